@@ -89,7 +89,8 @@ class ServiceLearner:
         self._pending: tuple[Percept, Choice] | None = None
         self._unreported: list[Experience] = []
         self.archive = archive
-        """When given, every reported experience is also appended here (for replays)."""
+        """When given, every reported experience that grew a tree (``learned``) is also appended
+        here, so a replay into a fresh knowledge base rebuilds the same trees."""
 
     @property
     def learning(self) -> bool:
@@ -104,10 +105,11 @@ class ServiceLearner:
         """Report the experiences not yet sent (one batched ``POST /learn``)."""
         batch, self._unreported = self._unreported, []
         if batch:
-            for result in self.service.learn_many(batch):
+            results = self.service.learn_many(batch)
+            for result in results:
                 self.agent.learned(result)
             if self.archive is not None:
-                self.archive.extend(batch)
+                self.archive.extend(e for e, r in zip(batch, results, strict=True) if r.learned)
 
     def act(self, observation: Observation) -> Action:
         percept = self.agent.percept(observation.sensors, observation.pose, observation.goal)

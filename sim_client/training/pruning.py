@@ -3,9 +3,10 @@
 The service reports the CV accuracy of the tree it serves. The training knowledge bases keep
 their trees unpruned (a prune threshold above any example count: the service cross-validates on
 every tree rebuild once a world is above the threshold, too slow for step-by-step training), so
-their accuracy is the *before pruning* column. For the *after pruning* column the same
-experiences are replayed into a fresh knowledge base with the thesis's threshold (about 200
-examples, §4.8.4), where the service's prune / un-prune policy decides once per world.
+their accuracy is the *before pruning* column. For the *after pruning* column the experiences
+that grew the training trees are replayed into a fresh knowledge base with the thesis's
+threshold (about 200 examples, §4.8.4), where the service's prune / un-prune policy decides once
+per world.
 """
 
 from __future__ import annotations
@@ -18,10 +19,21 @@ from clients.models import Experience, LearnResult, WorldsOverview
 from sim_client.training.results import WorldStat
 from sim_client.training.trainer import world_stats
 
-UNPRUNED_CONFIG = {"prune_threshold": 1_000_000}
+NAVIGATION_CONFIG = {
+    "learn_policy": "new",
+    "consequents": "frequency",
+    "output_policy": "largest_mode",
+    "near_miss_reading": 900,
+}
+"""The demo's knowledge-base options beyond the thesis's defaults (docs/knowledge.md, docs/demo.md
+§7): learn only new knowledge (§5.6 step 6), frequency-weighted consequents, one output mode, no
+credit for near misses."""
+UNPRUNED_CONFIG = {**NAVIGATION_CONFIG, "prune_threshold": 1_000_000}
 """Training knowledge bases: never pruned while they learn (see the module docstring)."""
-PRUNED_CONFIG = {"prune_threshold": 200}
-"""The replay: the thesis's pruning threshold (§4.8.4, §7.9)."""
+PRUNED_CONFIG = {**NAVIGATION_CONFIG, "learn_policy": "all", "prune_threshold": 200}
+"""The replay: the thesis's pruning threshold (§4.8.4, §7.9). Only the experiences that grew the
+training trees are replayed (the archive keeps those), and all of them must grow the replayed
+trees too: without a decision id a followed decision cannot be told from an explored action."""
 
 
 class ReplayService(Protocol):

@@ -171,8 +171,8 @@ def train(
 ) -> TrainingResult:
     """Climb the curriculum with one robot; every run is one episode, counted.
 
-    ``archive`` receives every experience reported (e.g. to replay them into another
-    knowledge base)."""
+    ``archive`` receives every reported experience that grew a tree (e.g. to replay them into
+    another knowledge base)."""
     began = time.monotonic()
     curriculum = Curriculum(plan.stages)
     agent = LearningAgent(mode, robot_id=robot_id, seed=plan.seed, front_side=plan.front_side)

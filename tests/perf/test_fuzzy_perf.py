@@ -104,8 +104,6 @@ def test_batch_vs_single_calls() -> None:
     print(
         f"\nfuzzy: {N_INPUTS} single calls {single / N_INPUTS * 1e6:.1f} us each; "
         f"infer_batch {batch / N_INPUTS * 1e6:.2f} us per input -> {single / batch:.1f}x "
-        f"(target 10x{'' if single / batch >= 10.0 else ': MISSED'})"
+        f"(target 10x)"
     )
-    # Printed, not asserted: on an idle machine the single call got fast enough (14.5 us) that
-    # the ratio came out at 9.0x (2026-12-14), so the target does not hold comfortably.
-    assert batch < single
+    assert single / batch >= 10.0

@@ -81,3 +81,12 @@ def test_model_validates_its_fields() -> None:
         SensorModel(angles=(0.0,))
     with pytest.raises(ValueError, match="noise"):
         SensorModel(noise=1.5)
+
+
+def test_a_robot_touching_a_wall_is_not_blind() -> None:
+    # in contact (the motion model keeps the rim at most 1 mm off the wall, never past it)
+    # the rays start on the wall's surface; the front sensors must read saturation, not 0
+    for gap in (0.0005, 0.0):
+        touching = sense(ARENA, at(0.5 - 0.0275 - gap, 0.5, 0.0), None)
+        assert touching[2] == 1023, gap
+        assert touching[3] == 1023, gap

@@ -1,24 +1,32 @@
 """Precompiled numpy form of an engine's inputs and rules (the inference hot path).
 
 Every input term becomes one entry of a flat membership vector, followed by two pseudo
-terms, ``ONE`` (always 1) and ``ZERO`` (always 0). Rule strengths are then two gathers and two
-segmented reductions (``reduceat``), for one input or a batch of columns alike. A rule without
-conditions gets the ONE condition (it always fires fully, like a one-leaf tree) and a disabled
-rule only the ZERO condition (it never fires).
+terms, ``ONE`` (always 1) and ``ZERO`` (always 0). For one input, rule strengths are then two
+gathers and two segmented reductions (``reduceat``, :class:`RuleTable`); for a batch,
+:class:`BatchPlan` lays the same values out as rows of columns. A rule without conditions
+gets the ONE condition (it always fires fully, like a one-leaf tree) and a disabled rule only
+the ZERO condition (it never fires).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
 
+from service.core.fuzzy.geometry import OutputGeometry
 from service.core.fuzzy.rules import Rule
+from service.core.fuzzy.seam import SeamPolicy, apply_seam_policy_columns
 from service.core.fuzzy.terms import FloatArray
 from service.core.fuzzy.variables import LinguisticVariable
 
 IntArray = npt.NDArray[np.intp]
+
+# Columns per pass of the batch path: a pass's workspace (about 2 MB for the reference
+# engine) stays within a core's L2 cache and has the same size pass after pass.
+CHUNK = 1024
 
 
 class InputBank:
@@ -152,16 +160,12 @@ class InputBank:
 
 
 class RuleTable:
-    """Rules as flat index arrays into the flat membership vector, reduced segment by segment:
+    """Rules as flat index arrays into the flat membership vector of one input, reduced
+    segment by segment with ``ufunc.reduceat`` (inlined in ``MamdaniEngine._infer_mu``):
     conditions are max over their allowed terms, rules min over their conditions, output terms
-    max over the rules that name them. One input uses ``ufunc.reduceat`` on the flat arrays
-    (inlined in ``MamdaniEngine._infer_mu``); batches reduce equal-length segments together
-    (:class:`SegmentGroups`), as ``reduceat`` along the first axis of 2-D arrays is slow."""
+    max over the rules that name them."""
 
     __slots__ = (
-        "_cond_groups",
-        "_out_groups",
-        "_rule_groups",
         "cond_starts",
         "cond_terms",
         "n_rules",
@@ -215,71 +219,6 @@ class RuleTable:
             np.array([w for p in pairs for _, w in p]) if weighted else None
         )
         self.n_rules = len(rules)
-        # The batch path reduces equal-length segments together (reduceat on 2-D is slow).
-        self._cond_groups = SegmentGroups([list(cols) for cols, _ in ordered])
-        self._rule_groups = SegmentGroups(
-            [[self._cond_groups.position[c] for c in ids] for ids in per_rule]
-        )
-        self._out_groups = SegmentGroups(
-            [[self._rule_groups.position[r] for r, _ in p] for p in pairs],
-            [[w for _, w in p] for p in pairs] if weighted else None,
-        )
-
-    def strengths_columns(self, mu: FloatArray) -> FloatArray:
-        """Rule strengths (and the silent pseudo rule) for memberships ``(width, n)`` ->
-        ``(rules + 1, n)``, rows in grouped order (:meth:`rule_order` restores rule order)."""
-        cond = self._cond_groups.reduce(mu, np.maximum)
-        return self._rule_groups.reduce(cond, np.minimum)
-
-    def rule_order(self, strengths: FloatArray) -> FloatArray:
-        """Rows of :meth:`strengths_columns` back in rule order."""
-        out: FloatArray = strengths[self._rule_groups.inverse]
-        return out
-
-    def activation_columns(self, strengths: FloatArray) -> FloatArray:
-        """Activations ``(terms, n)`` in term order from :meth:`strengths_columns`."""
-        out: FloatArray = self._out_groups.reduce(strengths, np.maximum)[self._out_groups.inverse]
-        return out
-
-
-class SegmentGroups:
-    """Segments of row indices, grouped by length, reduced column-wise with a ufunc.
-
-    The result's rows come in grouped order; ``position[i]`` is where segment ``i`` lands and
-    ``inverse`` gathers them back into segment order.
-    """
-
-    __slots__ = ("inverse", "parts", "position")
-
-    def __init__(self, segments: list[list[int]], weights: list[list[float]] | None = None) -> None:
-        by_length: dict[int, list[int]] = {}
-        for i, segment in enumerate(segments):
-            by_length.setdefault(len(segment), []).append(i)
-        self.parts: list[tuple[IntArray, FloatArray | None]] = []
-        order: list[int] = []
-        for length in sorted(by_length):
-            ids = by_length[length]
-            order += ids
-            index = np.array([segments[i] for i in ids], dtype=np.intp).T.copy()
-            scale = None
-            if weights is not None:
-                scale = np.array([weights[i] for i in ids]).T[:, :, None].copy()
-            self.parts.append((index, scale))
-        self.position = {seg: pos for pos, seg in enumerate(order)}
-        self.inverse: IntArray = np.array(
-            [self.position[i] for i in range(len(segments))], dtype=np.intp
-        )
-
-    def reduce(self, values: FloatArray, ufunc: np.ufunc) -> FloatArray:
-        """Per segment, ``ufunc`` over its rows of ``values`` (shape ``(rows, n)``)."""
-        out = []
-        for index, scale in self.parts:
-            gathered = values[index]
-            if scale is not None:
-                gathered *= scale
-            out.append(ufunc.reduce(gathered, 0) if index.shape[0] > 1 else gathered[0])
-        result: FloatArray = np.concatenate(out) if len(out) > 1 else out[0]
-        return result
 
 
 def _segments(groups: list[list[int]]) -> tuple[IntArray, IntArray]:
@@ -287,3 +226,445 @@ def _segments(groups: list[list[int]]) -> tuple[IntArray, IntArray]:
     flat = np.array([i for g in groups for i in g], dtype=np.intp)
     starts = np.cumsum([0] + [len(g) for g in groups[:-1]], dtype=np.intp)
     return flat, starts
+
+
+_MU, _PREFIX, _SUFFIX, _ONE, _ZERO = range(5)
+_Atom = tuple[int, int, int]  # (kind, variable, term position): one workspace row
+
+
+class _Block(NamedTuple):
+    """Input variables with ``k`` terms each, side by side: term ``t`` of the block's
+    ``p``-th variable is membership row ``base + t * g + p``, so a term position of all of
+    them is ``g`` contiguous rows."""
+
+    base: int
+    g: int
+    k: int
+
+
+class _Running(NamedTuple):
+    """Running maxima of one block: prefix position ``t`` (``1..upto``) of all its variables
+    at rows ``pre + t * g``, suffix position ``t`` (``since..k-2``) at ``suf + t * g``."""
+
+    base: int
+    g: int
+    k: int
+    upto: int
+    since: int
+    pre: int
+    suf: int
+
+
+class BatchPlan:
+    """The batch hot path: crisp input columns ``(n_inputs, n)`` -> rule strengths and
+    output-term activations, with exactly the values of the single path.
+
+    A pass works in the rows of one workspace (a row holds one value per input column):
+
+    - the membership of every input term, laid out so that a term position of all the
+      variables with as many terms is one contiguous block (:class:`_Block`); a ramp that
+      is >= 1 all over its universe (a vertical edge at its end) is not computed;
+    - ONE and ZERO;
+    - where conditions need them, running maxima over each variable's terms from the left
+      (prefix) and from the right (suffix): a condition takes one row per run of consecutive
+      allowed terms, so ``V is not T`` -- the usual condition of several terms -- is the max
+      of at most two rows, whatever the number of terms;
+    - the conditions of several rows (max), then the rules of several conditions (min), in
+      groups of equal length (one gather, one reduction a group);
+    - ramp and gather scratch.
+
+    Memberships are left unclipped: clipping to [0, 1] commutes with min and max (which only
+    select), so it is applied once, to the activations, or to rule strengths before weights.
+    """
+
+    __slots__ = (
+        "blocks",
+        "den",
+        "hi",
+        "lo",
+        "m",
+        "mins",
+        "n_out",
+        "one",
+        "ones",
+        "reductions",
+        "right_den",
+        "rows",
+        "rule_rows",
+        "running",
+        "scratch",
+        "steep",
+        "steps",
+        "subtracts",
+        "terms",
+        "tmp",
+        "zero",
+    )
+
+    def __init__(
+        self,
+        inputs: Sequence[LinguisticVariable],
+        output: LinguisticVariable,
+        rules: Sequence[Rule],
+        bank: InputBank,
+    ) -> None:
+        self.lo: FloatArray = bank.lo[:, None].copy()
+        self.hi: FloatArray = bank.hi[:, None].copy()
+        self.steep = bank.steep
+        groups = self._memberships(inputs, bank)
+        self.one, self.zero = self.m, self.m + 1
+        rule_atoms, need_prefix, need_suffix = _rule_atoms(inputs, rules)
+        rows = self.m + 2
+        atom_row: dict[_Atom, int] = {}
+        for (base, g, k), group in zip(self.blocks, groups, strict=True):
+            for p, i in enumerate(group):
+                atom_row.update(((_MU, i, t), base + t * g + p) for t in range(k))
+        self.running: list[_Running] = []
+        for (base, g, k), group in zip(self.blocks, groups, strict=True):
+            upto = max(need_prefix.get(i, 0) for i in group)
+            since = min(need_suffix.get(i, k - 1) for i in group)
+            if upto == 0 and since == k - 1:
+                continue
+            pre = rows - g  # prefix position 1 is the first new row
+            rows += upto * g
+            suf = rows - since * g
+            rows += (k - 1 - since) * g
+            for p, i in enumerate(group):
+                atom_row.update(((_PREFIX, i, t), pre + t * g + p) for t in range(1, upto + 1))
+                atom_row.update(((_SUFFIX, i, t), suf + t * g + p) for t in range(since, k - 1))
+            self.running.append(_Running(base, g, k, upto, since, pre, suf))
+        atom_row[_ONE, 0, 0] = self.one
+        atom_row[_ZERO, 0, 0] = self.zero
+        self.reductions: list[tuple[int, IntArray, np.ufunc]] = []
+        conditions = [[tuple(atom_row[a] for a in c) for c in cs] for cs in rule_atoms]
+        multi = [c for cs in conditions for c in cs if len(c) > 1]
+        cond_row, rows = self._grouped(multi, rows, np.maximum)
+        per_rule = [
+            tuple(sorted({c[0] if len(c) == 1 else cond_row[c] for c in cs})) for cs in conditions
+        ]
+        strength_row, rows = self._grouped([r for r in per_rule if len(r) > 1], rows, np.minimum)
+        self.rule_rows: IntArray = np.array(
+            [r[0] if len(r) == 1 else strength_row[r] for r in per_rule], dtype=np.intp
+        )
+        self.terms = self._outputs(output, rules)
+        scratch = max((index.size for _, index, _ in [*self.reductions, *self.terms]), default=1)
+        self.tmp = rows  # the right ramps of terms where both sides count
+        self.scratch = self.tmp + len(self.right_den)
+        self.rows = self.scratch + scratch
+
+    def _memberships(
+        self, inputs: Sequence[LinguisticVariable], bank: InputBank
+    ) -> list[list[int]]:
+        """Lay out the membership rows (``m``, ``blocks`` and how to compute them); the
+        variables of each block."""
+        n_terms = [len(v.terms) for v in inputs]
+        blocks: dict[int, list[int]] = {}
+        for i in sorted(range(len(inputs)), key=lambda i: (n_terms[i], i)):
+            blocks.setdefault(n_terms[i], []).append(i)
+        width = bank.width
+
+        def ramp(i: int, t: int, side: int) -> tuple[float, float]:
+            """(origin, den) of a ramp (side 0 left, 1 right), as InputBank has it."""
+            c = bank.offsets[i] + t + side * width
+            return float(bank.origin2[c]), float(bank.den2[c])
+
+        def at_least_one(i: int, t: int, side: int) -> bool:
+            """Whether the ramp is >= 1 all over the universe (it is monotone in x)."""
+            origin, den = ramp(i, t, side)
+            x = inputs[i].minimum if side == 0 else inputs[i].maximum
+            with np.errstate(over="ignore"):
+                return bool((np.float64(x) - origin) / den >= 1.0)
+
+        def origins(group: list[int], a: int, b: int, side: int) -> FloatArray:
+            """The origins of term positions a..b, ``(positions, variables, 1)``."""
+            values = [ramp(i, t, side)[0] for t in range(a, b + 1) for i in group]
+            return np.array(values, dtype=np.float64).reshape(b - a + 1, len(group), 1)
+
+        self.blocks: list[_Block] = []
+        self.subtracts: list[tuple[slice | IntArray, bool, int, FloatArray]] = []
+        self.ones: list[tuple[int, int]] = []
+        self.mins: list[tuple[int, int, int]] = []
+        den: list[float] = []
+        right_den: list[float] = []
+        row_of: dict[int, int] = {}  # InputBank column -> membership row
+        for k, group in blocks.items():
+            g, base = len(group), len(den)
+            self.blocks.append(_Block(base, g, k))
+            contiguous = group == list(range(group[0], group[0] + g))
+            source = slice(group[0], group[0] + g) if contiguous else np.array(group, dtype=np.intp)
+            # A ramp is computed unless it is >= 1 for every variable of the block; the row
+            # of a term takes its left ramp, else its right one, else 1 (both >= 1).
+            left = {t for t in range(k) if not all(at_least_one(i, t, 0) for i in group)}
+            right = {t for t in range(k) if not all(at_least_one(i, t, 1) for i in group)}
+            for a, b in _runs(sorted(left)):
+                self.subtracts.append((source, False, base + a * g, origins(group, a, b, 0)))
+            for a, b in _runs(sorted(right - left)):
+                self.subtracts.append((source, False, base + a * g, origins(group, a, b, 1)))
+            for a, b in _runs(sorted(left & right)):
+                at, size = len(right_den), (b - a + 1) * g
+                self.subtracts.append((source, True, at, origins(group, a, b, 1)))
+                self.mins.append((base + a * g, at, size))
+                right_den += [ramp(i, t, 1)[1] for t in range(a, b + 1) for i in group]
+            for a, b in _runs(sorted(set(range(k)) - left - right)):
+                self.ones.append((base + a * g, base + (b + 1) * g))
+            for t in range(k):
+                for p, i in enumerate(group):
+                    side = 0 if t in left else 1
+                    den.append(ramp(i, t, side)[1] if t in left | right else 1.0)
+                    row_of[bank.offsets[i] + t] = base + t * g + p
+        self.m = len(den)
+        self.den: FloatArray = np.array(den, dtype=np.float64)[:, None]
+        self.right_den: FloatArray = np.array(right_den, dtype=np.float64)[:, None]
+        self.steps = tuple(
+            (row_of[col], int(bank.var_of[col]), side == "left", edge)
+            for col, side, edge in bank.steps
+        )
+        return list(blocks.values())
+
+    def _grouped(
+        self, keys: list[tuple[int, ...]], start: int, ufunc: np.ufunc
+    ) -> tuple[dict[tuple[int, ...], int], int]:
+        """Rows from ``start`` on for the distinct ``keys`` (reductions of several rows), in
+        length groups appended to ``reductions``; the row of each key, and the next free row."""
+        row_of: dict[tuple[int, ...], int] = {}
+        by_length: dict[int, list[tuple[int, ...]]] = {}
+        for key in dict.fromkeys(keys):
+            by_length.setdefault(len(key), []).append(key)
+        for _, group in sorted(by_length.items()):
+            self.reductions.append((start, np.array(group, dtype=np.intp).T.copy(), ufunc))
+            for key in group:
+                row_of[key] = start
+                start += 1
+        return row_of, start
+
+    def _outputs(
+        self, output: LinguisticVariable, rules: Sequence[Rule]
+    ) -> list[tuple[slice | IntArray, IntArray, FloatArray | None]]:
+        """Per group of output terms named by as many rules: the terms, the strength rows
+        ``(rules, terms)`` and, if any rule is weighted, the weights ``(rules, terms, 1)``."""
+        self.n_out = len(output.terms)
+        weighted = any(rule.weights is not None for rule in rules)
+        per_term: list[list[tuple[int, float]]] = [[] for _ in output.terms]
+        for r, rule in enumerate(rules):
+            for term, w in zip(rule.consequents, rule.consequent_weights, strict=True):
+                per_term[output.term_index(term)].append((int(self.rule_rows[r]), w))
+        by_count: dict[int, list[int]] = {}
+        for j, pairs in enumerate(per_term):
+            by_count.setdefault(len(pairs), []).append(j)
+        out: list[tuple[slice | IntArray, IntArray, FloatArray | None]] = []
+        for count, js in sorted(by_count.items()):
+            contiguous = js == list(range(js[0], js[0] + len(js)))
+            target = slice(js[0], js[0] + len(js)) if contiguous else np.array(js, dtype=np.intp)
+            if count == 0:  # no rule names these terms: ZERO
+                out.append((target, np.full((1, len(js)), self.zero, dtype=np.intp), None))
+                continue
+            index = np.array([[r for r, _ in per_term[j]] for j in js], dtype=np.intp).T.copy()
+            scale = None
+            if weighted:
+                scale = np.array([[w for _, w in per_term[j]] for j in js]).T[:, :, None].copy()
+            out.append((target, index, scale))
+        return out
+
+    def workspace(self, x: FloatArray) -> FloatArray:
+        """A pass's workspace for crisp input columns ``x`` (``(n_inputs, n)``, no NaN,
+        n at most about :data:`CHUNK`), clamped to each universe."""
+        if self.steep:
+            with np.errstate(over="ignore"):
+                return self._workspace(x)
+        return self._workspace(x)
+
+    def _workspace(self, x: FloatArray) -> FloatArray:
+        n = x.shape[1]
+        xs = np.minimum(np.maximum(x, self.lo), self.hi)
+        w = np.empty((self.rows, n))
+        mu, tmp = w[: self.m], w[self.tmp : self.scratch]
+        for source, to_tmp, start, origins in self.subtracts:
+            t, g = origins.shape[0], origins.shape[1]
+            out = (tmp if to_tmp else mu)[start : start + t * g].reshape(t, g, n)
+            np.subtract(xs[source][None], origins, out=out)
+        for start, stop in self.ones:
+            mu[start:stop] = 1.0
+        mu /= self.den
+        tmp /= self.right_den
+        for start, right, size in self.mins:
+            both = mu[start : start + size]
+            np.minimum(both, tmp[right : right + size], out=both)
+        for row, i, left, edge in self.steps:
+            mu[row, xs[i] < edge if left else xs[i] > edge] = 0.0
+        w[self.one] = 1.0
+        w[self.zero] = 0.0
+        for base, g, k, upto, since, pre, suf in self.running:
+
+            def at(first: int, t: int, g: int = g) -> FloatArray:
+                return w[first + t * g : first + (t + 1) * g]
+
+            if upto > 0:
+                np.maximum(at(base, 0), at(base, 1), out=at(pre, 1))
+                for t in range(2, upto + 1):
+                    np.maximum(at(pre, t - 1), at(base, t), out=at(pre, t))
+            if since < k - 1:
+                np.maximum(at(base, k - 1), at(base, k - 2), out=at(suf, k - 2))
+                for t in range(k - 3, since - 1, -1):
+                    np.maximum(at(suf, t + 1), at(base, t), out=at(suf, t))
+        # take() copies its whole source when that overlaps ``out``: the rows below the
+        # scratch do not (the indices are valid, and mode="clip" skips checking them).
+        rows, scratch = w[: self.scratch], w[self.scratch :]
+        for start, index, ufunc in self.reductions:
+            gathered = scratch[: index.size].reshape(*index.shape, n)
+            np.take(rows, index, axis=0, out=gathered, mode="clip")
+            ufunc.reduce(gathered, axis=0, out=w[start : start + index.shape[1]])
+        return w
+
+    def strengths(self, w: FloatArray) -> FloatArray:
+        """Rule strengths ``(rules, n)`` in rule order, in [0, 1]."""
+        s: FloatArray = w[self.rule_rows]
+        np.minimum(s, 1.0, out=s)
+        np.maximum(s, 0.0, out=s)
+        return s
+
+    def activations(self, w: FloatArray) -> FloatArray:
+        """Output-term activations ``(terms, n)`` in term order, in [0, 1] (eq 7.9)."""
+        n = w.shape[1]
+        h = np.empty((self.n_out, n))
+        rows, scratch = w[: self.scratch], w[self.scratch :]
+        for target, index, scale in self.terms:
+            fired = scratch[: index.size].reshape(*index.shape, n)
+            np.take(rows, index, axis=0, out=fired, mode="clip")
+            if scale is not None:
+                np.minimum(fired, 1.0, out=fired)
+                np.maximum(fired, 0.0, out=fired)
+                fired *= scale
+            if isinstance(target, slice):
+                np.maximum.reduce(fired, axis=0, out=h[target])
+            else:
+                h[target] = np.maximum.reduce(fired, axis=0)
+        np.minimum(h, 1.0, out=h)
+        np.maximum(h, 0.0, out=h)
+        return h
+
+
+def _rule_atoms(
+    inputs: Sequence[LinguisticVariable], rules: Sequence[Rule]
+) -> tuple[list[list[tuple[_Atom, ...]]], dict[int, int], dict[int, int]]:
+    """Each rule's conditions as the atoms whose max they are; the last prefix and the first
+    suffix position each variable needs."""
+    position = {v.name: i for i, v in enumerate(inputs)}
+    need_prefix: dict[int, int] = {}
+    need_suffix: dict[int, int] = {}
+    out: list[list[tuple[_Atom, ...]]] = []
+    for rule in rules:
+        conditions: list[tuple[_Atom, ...]] = []
+        for condition in rule.conditions:
+            i = position[condition.variable]
+            k = len(inputs[i].terms)
+            atoms: set[_Atom] = set()
+            for a, b in _runs(sorted(inputs[i].term_index(t) for t in condition.allowed)):
+                if a == b:
+                    atoms.add((_MU, i, a))
+                elif a == 0:
+                    need_prefix[i] = max(need_prefix.get(i, 0), b)
+                    atoms.add((_PREFIX, i, b))
+                elif b == k - 1:
+                    need_suffix[i] = min(need_suffix.get(i, k - 1), a)
+                    atoms.add((_SUFFIX, i, a))
+                else:
+                    atoms.update((_MU, i, t) for t in range(a, b + 1))
+            conditions.append(tuple(sorted(atoms)))
+        if not rule.enabled:
+            conditions = [((_ZERO, 0, 0),)]
+        out.append(conditions or [((_ONE, 0, 0),)])
+    return out, need_prefix, need_suffix
+
+
+def _runs(values: list[int]) -> list[tuple[int, int]]:
+    """Maximal runs of consecutive integers in sorted ``values``, as (first, last)."""
+    runs: list[tuple[int, int]] = []
+    for v in values:
+        if runs and runs[-1][1] == v - 1:
+            runs[-1] = (runs[-1][0], v)
+        else:
+            runs.append((v, v))
+    return runs
+
+
+class SeamColumns:
+    """The seam policy for activations ``(terms, n)`` (all >= 0). ``"dominant_side"`` is
+    :func:`service.core.fuzzy.seam.apply_seam_policy` column by column with the same
+    arithmetic in the same order -- so a batch settles every near-tie as a single call does --
+    and looks only at the columns with seam terms active at both ends; other policies go to
+    :func:`~service.core.fuzzy.seam.apply_seam_policy_columns`."""
+
+    __slots__ = (
+        "a",
+        "d",
+        "fall",
+        "geometry",
+        "lower",
+        "lower_seam",
+        "mode",
+        "rise",
+        "support",
+        "upper",
+        "upper_seam",
+    )
+
+    def __init__(self, geometry: OutputGeometry, seam: SeamPolicy) -> None:
+        self.geometry = geometry
+        both_ends = bool(geometry.upper_seam) and bool(geometry.lower_seam)
+        self.mode: SeamPolicy = seam if seam != "dominant_side" or both_ends else "linear"
+        self.upper_seam = list(geometry.upper_seam)
+        self.lower_seam = list(geometry.lower_seam)
+        centres, middle = geometry.centres, geometry.middle
+        self.upper = [j for j, c in enumerate(centres) if c > middle]
+        self.lower = [j for j, c in enumerate(centres) if c < middle]
+        a, d = geometry.a, geometry.d
+        self.a: FloatArray = np.array(a, dtype=np.float64)[:, None]
+        self.d: FloatArray = np.array(d, dtype=np.float64)[:, None]
+        self.support: FloatArray = np.array([dj - aj for aj, dj in zip(a, d, strict=True)])[:, None]
+        self.rise: FloatArray = np.array(geometry.rise, dtype=np.float64)[:, None]
+        self.fall: FloatArray = np.array(geometry.fall, dtype=np.float64)[:, None]
+
+    def apply(self, h: FloatArray) -> FloatArray:
+        """``h`` under the policy (changed in place, or a new array)."""
+        if self.mode == "linear":
+            return h
+        if self.mode != "dominant_side":
+            return apply_seam_policy_columns(self.geometry, h, self.mode)
+        straddle = _any_active(h, self.upper_seam)
+        straddle &= _any_active(h, self.lower_seam)
+        cols = np.flatnonzero(straddle)
+        if not cols.size:
+            return h
+        hs = h[:, cols]
+        # Every term's area clipped at hs, as shape_area_moment(a, d, hs, rise, fall) has it:
+        # hs * ((d - a) + (x3 - x2)) / 2 with x2 = a + hs * rise, x3 = d - hs * fall.
+        x2 = hs * self.rise
+        x2 += self.a
+        area = hs * self.fall
+        np.subtract(self.d, area, out=area)
+        area -= x2
+        area += self.support
+        area *= hs
+        area /= 2.0
+        wins = _total(area, self.upper) >= _total(area, self.lower)  # ties: the upper side
+        for j in self.lower_seam:
+            h[j, cols[wins]] = 0.0
+        for j in self.upper_seam:
+            h[j, cols[~wins]] = 0.0
+        return h
+
+
+def _any_active(h: FloatArray, rows: list[int]) -> npt.NDArray[np.bool_]:
+    active: npt.NDArray[np.bool_] = h[rows[0]] > 0.0
+    for j in rows[1:]:
+        active |= h[j] > 0.0
+    return active
+
+
+def _total(values: FloatArray, rows: list[int]) -> FloatArray:
+    """``values[rows]`` summed row by row in order from 0.0, as the single call's loop adds
+    (an inactive term's area is exactly 0.0 there)."""
+    total: FloatArray = np.zeros(values.shape[1])
+    for j in rows:
+        total += values[j]
+    return total

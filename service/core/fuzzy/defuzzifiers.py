@@ -56,6 +56,8 @@ class Centroid:
         return min(max(moment / area, geometry.minimum), geometry.maximum)
 
     def crisp_columns(self, geometry: OutputGeometry, activation: FloatArray) -> FloatArray:
+        if geometry.chain:
+            return CentroidColumns(geometry)(np.where(activation > 0.0, activation, 0.0))
         area, moment = geometry.area_moment_columns(activation)
         out = np.full(area.shape, np.nan)
         ok = area > 0.0
@@ -70,6 +72,63 @@ class Centroid:
 
     def __repr__(self) -> str:
         return "Centroid()"
+
+
+class CentroidColumns:
+    """:meth:`Centroid.crisp` on a *chain* geometry for activations ``(terms, n)``, all >= 0
+    (0 = inactive), with the arithmetic of ``OutputGeometry.area_moment`` in the same order,
+    so every column's result is bit-identical to the single call's (an inactive term adds
+    exactly 0.0 where the single call skips it). NaN where nothing is active.
+
+    The terms and the neighbour overlaps are stacked, ``(terms + overlaps, n)``, so each step
+    of the closed forms (``OutputGeometry.coefficients``) is one numpy call.
+    """
+
+    __slots__ = ("apex", "coefficients", "first", "hi", "lo", "n_terms", "second")
+
+    def __init__(self, geometry: OutputGeometry) -> None:
+        if not geometry.chain:
+            raise ValueError("CentroidColumns needs a chain geometry")
+        self.lo = geometry.minimum
+        self.hi = geometry.maximum
+        overlaps = geometry.overlap_coefficients
+        self.n_terms = len(geometry.coefficients)
+        rows = [*geometry.coefficients, *(o[3:] for o in overlaps)]
+        self.coefficients: FloatArray = np.array(rows, dtype=np.float64).T[:, :, None].copy()
+        self.first = np.array([o[0] for o in overlaps], dtype=np.intp)
+        self.second = np.array([o[1] for o in overlaps], dtype=np.intp)
+        self.apex: FloatArray = np.array([o[2] for o in overlaps], dtype=np.float64)[:, None]
+
+    def __call__(self, h: FloatArray) -> FloatArray:
+        n, t = h.shape[1], self.n_terms
+        x = np.empty((self.coefficients.shape[1], n))
+        x[:t] = h
+        if self.first.size:  # the height of each overlap: min(h_j, h_k, apex)
+            ho = x[t:]
+            np.take(h, self.first, axis=0, out=ho, mode="clip")
+            np.minimum(ho, h[self.second], out=ho)
+            np.minimum(ho, self.apex, out=ho)
+        L, K, P, Q, S = self.coefficients
+        parts = np.empty((2, len(x), n))
+        area, moment = parts  # per row: h (L - h K) and h (P - h (Q - h S))
+        np.multiply(x, K, out=area)
+        np.subtract(L, area, out=area)
+        area *= x
+        np.multiply(x, S, out=moment)
+        np.subtract(Q, moment, out=moment)
+        moment *= x
+        np.subtract(P, moment, out=moment)
+        moment *= x
+        total = parts[:, 0].copy()  # (area, moment), summed in the single call's order
+        for j in range(1, t):
+            total += parts[:, j]
+        for j in range(t, len(x)):
+            total -= parts[:, j]
+        out = np.full(n, np.nan)
+        np.divide(total[1], total[0], out=out, where=total[0] > 0.0)
+        np.maximum(out, self.lo, out=out)
+        np.minimum(out, self.hi, out=out)
+        return out
 
 
 class AreaWeightedCentroid:

@@ -10,20 +10,19 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from functools import cached_property
-from itertools import repeat
+from itertools import pairwise, repeat
 
 import numpy as np
 import numpy.typing as npt
 
-from service.core.fuzzy.compiled import InputBank, RuleTable
-from service.core.fuzzy.defuzzifiers import Centroid, Defuzzifier
+from service.core.fuzzy.compiled import CHUNK, BatchPlan, InputBank, RuleTable, SeamColumns
+from service.core.fuzzy.defuzzifiers import Centroid, CentroidColumns, Defuzzifier
 from service.core.fuzzy.geometry import OutputGeometry
 from service.core.fuzzy.rules import Rule
 from service.core.fuzzy.seam import (
     DEFAULT_SEAM,
     SeamPolicy,
     apply_seam_policy,
-    apply_seam_policy_columns,
     check_seam,
 )
 from service.core.fuzzy.terms import FloatArray
@@ -111,6 +110,7 @@ class MamdaniEngine:
 
     __slots__ = (
         "_bank",
+        "_batch",
         "_geometry",
         "_highs",
         "_input_names",
@@ -153,6 +153,7 @@ class MamdaniEngine:
         self._bank = InputBank(self.inputs)
         self._table = RuleTable(self.inputs, self.output, self.rules, self._bank)
         self._geometry = OutputGeometry(self.output)
+        self._batch: _Batch | None = None  # compiled on the first batch call
 
     def _validate(self) -> None:
         if not self.inputs:
@@ -267,18 +268,32 @@ class MamdaniEngine:
 
     def infer_batch(self, values: npt.ArrayLike) -> FloatArray:
         """Outputs for many crisp inputs: ``(n, n_inputs)`` in input order -> ``(n,)``;
-        NaN where no rule fires."""
-        return self._defuzzify_columns(self._activation_columns(self._columns(values)))
+        NaN where no rule fires. Each equals the single call's output exactly."""
+        batch = self._compiled()
+        x = self._columns(values)
+        out = np.empty(x.shape[1])
+        for part in _chunks(x.shape[1]):
+            w = batch.plan.workspace(x[:, part])
+            out[part] = batch.crisp(batch.plan.activations(w))
+        return out
 
     def activation_batch(self, values: npt.ArrayLike) -> FloatArray:
         """Per-term activations for many crisp inputs: ``(n, n_inputs)`` -> ``(n, terms)``."""
-        return self._activation_columns(self._columns(values)).T
+        plan = self._compiled().plan
+        x = self._columns(values)
+        out = np.empty((x.shape[1], plan.n_out))
+        for part in _chunks(x.shape[1]):
+            out[part] = plan.activations(plan.workspace(x[:, part])).T
+        return out
 
     def strengths_batch(self, values: npt.ArrayLike) -> FloatArray:
         """Per-rule strengths for many crisp inputs: ``(n, n_inputs)`` -> ``(n, rules)``."""
-        mu = self._bank.memberships_columns(self._columns(values))
-        strengths = self._table.rule_order(self._table.strengths_columns(mu))
-        return strengths[: self._table.n_rules].T
+        plan = self._compiled().plan
+        x = self._columns(values)
+        out = np.empty((x.shape[1], len(self.rules)))
+        for part in _chunks(x.shape[1]):
+            out[part] = plan.strengths(plan.workspace(x[:, part])).T
+        return out
 
     def defuzzify_batch(self, activation: npt.ArrayLike) -> FloatArray:
         """Crisp outputs (NaN where nothing is active) for rows of activations
@@ -288,7 +303,20 @@ class MamdaniEngine:
             raise ValueError(
                 f"activation must have shape (n, {len(self.output.terms)}), got {h.shape}"
             )
-        return self._defuzzify_columns(np.ascontiguousarray(h.T))
+        # A value <= 0 (or NaN) is inactive, as in a single call; a fresh array is ours to edit.
+        batch = self._compiled()
+        out = np.empty(h.shape[0])
+        for part in _chunks(h.shape[0]):
+            out[part] = batch.crisp(np.where(h[part].T > 0.0, h[part].T, 0.0))
+        return out
+
+    def _compiled(self) -> _Batch:
+        batch = self._batch
+        # Rebuilt if the public defuzzifier or seam were reassigned; two threads may both
+        # build it, and either result is the same.
+        if batch is None or batch.defuzzifier is not self.defuzzifier or batch.policy != self.seam:
+            batch = self._batch = _Batch(self)
+        return batch
 
     def _columns(self, values: npt.ArrayLike) -> FloatArray:
         x = np.asarray(values, dtype=np.float64)
@@ -300,14 +328,6 @@ class MamdaniEngine:
         if np.isnan(x).any():
             raise ValueError("values contain NaN")
         return np.ascontiguousarray(x.T)
-
-    def _activation_columns(self, columns: FloatArray) -> FloatArray:
-        mu = self._bank.memberships_columns(columns)
-        return self._table.activation_columns(self._table.strengths_columns(mu))
-
-    def _defuzzify_columns(self, h: FloatArray) -> FloatArray:
-        h = apply_seam_policy_columns(self._geometry, h, self.seam)
-        return self.defuzzifier.crisp_columns(self._geometry, h)
 
     # -- value semantics ---------------------------------------------------------------
 
@@ -338,3 +358,33 @@ class MamdaniEngine:
             f"output={self.output.name!r}, rules={len(self.rules)}, "
             f"defuzzifier={self.defuzzifier!r}, seam={self.seam!r})"
         )
+
+
+class _Batch:
+    """An engine's batch path, compiled: the rule plan, the seam policy and the defuzzifier
+    for columns of activations (the exact chain centroid when it applies)."""
+
+    __slots__ = ("centroid", "defuzzifier", "geometry", "plan", "policy", "seam")
+
+    def __init__(self, engine: MamdaniEngine) -> None:
+        self.plan = BatchPlan(engine.inputs, engine.output, engine.rules, engine._bank)
+        self.geometry = engine._geometry
+        self.policy = engine.seam
+        self.seam = SeamColumns(engine._geometry, engine.seam)
+        self.defuzzifier = engine.defuzzifier
+        exact = type(engine.defuzzifier) is Centroid and engine._geometry.chain
+        self.centroid = CentroidColumns(engine._geometry) if exact else None
+
+    def crisp(self, h: FloatArray) -> FloatArray:
+        """Crisp outputs for activations ``(terms, n)`` in [0, 1], which it may change."""
+        h = self.seam.apply(h)
+        if self.centroid is not None:
+            return self.centroid(h)
+        return self.defuzzifier.crisp_columns(self.geometry, h)
+
+
+def _chunks(n: int) -> list[slice]:
+    """Column ranges of at most :data:`CHUNK`, nearly equal (so passes reuse one size)."""
+    passes = -(-n // CHUNK)
+    bounds = [n * i // passes for i in range(passes + 1)] if passes else [0]
+    return [slice(a, b) for a, b in pairwise(bounds)]

@@ -22,7 +22,6 @@ from service.core.fuzzy.defuzzifiers import defuzzifier_named
 from service.core.fuzzy.engine import MamdaniEngine
 from service.core.fuzzy.fll import to_fll
 from service.core.fuzzy.rules import Rule
-from service.core.fuzzy.seam import DEFAULT_SEAM
 from service.core.fuzzy.variables import LinguisticVariable
 from service.core.iti import CVReport
 from service.core.knowledge.config import KBConfig
@@ -73,7 +72,7 @@ class KnowledgeBase:
         self._worlds: dict[int, World] = {}
         self._empty: dict[int, World] = {}
         self._defuzzifier = defuzzifier_named(self.config.defuzzifier)
-        self._turns = TurnDefuzzifier(self.space.turn, self._defuzzifier)
+        self._turns = TurnDefuzzifier(self.space.turn, self._defuzzifier, self.config.output_policy)
         # activation tuple -> (turn, term): defuzzification is a pure function of it
         self._crisp_memo: dict[
             tuple[float, ...], tuple[float, str, tuple[tuple[str, float], ...]] | None
@@ -255,13 +254,20 @@ class KnowledgeBase:
             over_general = False
             h = [0.0] * n_classes
             fired = []
+            weights = view.class_weights
             for i, s in active:
                 fired.append(fast_fired_rule(ids[i], k, texts[i], s, freqs[i].copy()))
                 if flags[i]:
                     over_general = True
-                for j in class_indices[i]:
-                    if s > h[j]:
-                        h[j] = s
+                if weights is None:
+                    for j in class_indices[i]:
+                        if s > h[j]:
+                            h[j] = s
+                else:
+                    for j, weight in zip(class_indices[i], weights[i], strict=True):
+                        v = s * weight
+                        if v > h[j]:
+                            h[j] = v
             if over_general:
                 return fast_decision(
                     world,
@@ -377,6 +383,9 @@ class KnowledgeBase:
             side = experience.percept.wall_side
             assert side is not None
             return wall_following_useful(outcome, side, self.config), c
+        after = outcome.sensors_after
+        if after is not None and max(after) >= self.config.near_miss_reading:
+            return False, c
         return usefulness(outcome), c
 
     def _prepare(
@@ -398,7 +407,8 @@ class KnowledgeBase:
         (§4.5, §5.5.2, §5.9) and the world's version goes up by one."""
         world, useful, c, label, instances, own_rules = self._prepare(experience)
         w = self._world(world)
-        if useful:
+        grows = self._grows(useful, own_rules)
+        if grows:
             for inst in instances:
                 w.tree.add(inst, label)
         for rid in own_rules:
@@ -413,7 +423,11 @@ class KnowledgeBase:
             )
             progress = experience.outcome.progress if experience.outcome is not None else None
             self.tracker.observe(percept.robot_id, turn, progress, useful)
-        return LearnResult(True, useful, useful, c, world, w.version, w.examples)
+        return LearnResult(True, grows, useful, c, world, w.version, w.examples)
+
+    def _grows(self, useful: bool, own_rules: list[str]) -> bool:
+        """Whether a learning event adds its examples to the tree (``learn_policy``)."""
+        return useful and (self.config.learn_policy == "all" or not own_rules)
 
     def unlearn(self, experience: Experience) -> LearnResult:
         """The exact inverse of ``learn`` (removes its examples, takes back its rule
@@ -426,7 +440,7 @@ class KnowledgeBase:
         for rid in own_rules:
             new_records[rid] = new_records.get(rid, _EMPTY_RECORD).add(useful, sign=-1)
         removed: list[dict[str, str]] = []
-        if useful:
+        if self._grows(useful, own_rules):
             try:
                 for inst in instances:
                     w.tree.remove(inst, label)
@@ -497,17 +511,28 @@ class KnowledgeBase:
             raise ValueError("a fuzzy engine exists only for a fuzzy knowledge base (mode='fuzzy')")
         check_world(world)
         inputs = [self._variable(f) for f in self.space.feature_names(world)]
-        rules = [
-            Rule(
-                r.conditions,
-                tuple(sorted(r.classes, key=self.space.turn.term_names.index)),
-                name=r.id,
-                enabled=not r.inhibited,
+        order = self.space.turn.term_names.index
+        weighted = self.config.consequents == "frequency"
+        rules = []
+        for r in self.rules(world):
+            classes = tuple(sorted(r.classes, key=order))
+            top = max(r.classes.values())
+            rules.append(
+                Rule(
+                    r.conditions,
+                    classes,
+                    name=r.id,
+                    enabled=not r.inhibited,
+                    weights=tuple(r.classes[c] / top for c in classes) if weighted else None,
+                )
             )
-            for r in self.rules(world)
-        ]
         return MamdaniEngine(
-            inputs, self.space.turn, rules, self._defuzzifier, seam=DEFAULT_SEAM, name=f"w{world}"
+            inputs,
+            self.space.turn,
+            rules,
+            self._defuzzifier,
+            seam=self.config.output_policy,
+            name=f"w{world}",
         )
 
     def _variable(self, feature: str) -> LinguisticVariable:

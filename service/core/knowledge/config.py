@@ -16,6 +16,9 @@ from typing import Any, Literal
 Mode = Literal["fuzzy", "crisp"]
 MetricName = Literal["ks", "gain_ratio", "info_gain"]
 DefuzzifierName = Literal["centroid", "area_weighted"]
+ConsequentWeighting = Literal["uniform", "frequency"]
+LearnPolicy = Literal["all", "new"]
+OutputPolicy = Literal["dominant_side", "largest_mode"]
 
 MembershipSpec = dict[str, dict[str, tuple[float, ...]]]
 """Per variable group ("distance", "GRL", "turn"): term name -> 3 (triangle) or 4 (trapezoid)
@@ -33,6 +36,24 @@ class KBConfig:
     do not (both put ``D2 = SC`` at the root and answer TRI)."""
     defuzzifier: DefuzzifierName = "centroid"
     """Exact centroid of the aggregated set, or the thesis's area-weighted eq 7.11."""
+    learn_policy: LearnPolicy = "all"
+    """Which useful experiences grow a world's tree: ``all`` of them, or only ``new``
+    knowledge (§5.6, step 6): an experience whose action followed a decision of the same
+    world's own rules teaches that world nothing new -- it only adds evidence to those rules'
+    records (inhibition, augmentation) -- while explored actions and decisions borrowed from a
+    lower world (propagation, §5.6 NavigationMode step 10) are learned. Without it the robot's
+    own decisions are learned back as examples and their frequencies feed on themselves."""
+    consequents: ConsequentWeighting = "uniform"
+    """How a leaf's classes fire: every class at the rule's strength (``uniform``, §7.8.2 as
+    the thesis states it), or each class at the strength times its frequency tag relative to
+    the leaf's most frequent class (``frequency``, the fuzzy reading of §5.8's frequency tags:
+    a class seen once among a hundred examples no longer pulls the turn as hard as the
+    hundred)."""
+    output_policy: OutputPolicy = "dominant_side"
+    """What happens when the aggregated turn has separated modes: ``dominant_side`` resolves
+    only the ±180° seam (TLB against TRB); ``largest_mode`` keeps the mode with the larger area
+    wherever they are, so "pass left" and "pass right" never average to "straight into the
+    obstacle" (``service.core.fuzzy.seam``)."""
 
     # dynamic rule inhibition (§4.9, §5.9)
     inhibition_min_evidence: int = 5
@@ -43,6 +64,9 @@ class KBConfig:
     # augmentation (§4.9)
     over_general_min_each: int = 3
     """Over-general when at least this many useful AND this many harmful outcomes ..."""
+    over_general_max_useful_share: float = 0.8
+    """... and useful in at most this share of its outcomes (between this and
+    ``inhibition_ratio`` a rule is a toss-up worth specialising) ..."""
     over_general_cover_factor: float = 2.0
     """... while its leaf covers at most factor x (useful + harmful) examples; exploration
     adds examples to the leaf, which specialises (new paths, new ids) or outgrows the flag."""
@@ -62,6 +86,11 @@ class KBConfig:
     crisp_sectors: int = 7
     """GoalRelLoc encoding: 7 sectors (§5.5.1) or 8 compass points (§4.6)."""
 
+    near_miss_reading: int = 1024
+    """A step after which some reading is at least this high came too close to an obstacle
+    and is not useful in w0..w3 either (when the outcome carries ``sensors_after``); 1024,
+    above every reading, leaves eq 4.10 as the thesis states it. w4 has ``wall_too_close``."""
+
     # oscillation and wall-following (§4.3.2, §7.12)
     oscillation_window: int = 8
     """Steps per robot looked at by the oscillation detector."""
@@ -71,6 +100,11 @@ class KBConfig:
     """Turns smaller than this (degrees) count as going straight (no sign)."""
     oscillation_min_progress: float = 0.0
     """Net approach to the goal over the window (metres) at or below this is no progress."""
+    stuck_window: int = 40
+    """Decisions per robot looked at by the stuck detector (percepts with a goal distance)."""
+    stuck_min_progress: float = 0.01
+    """Coming less than this much closer to the goal (metres) over the window, with an
+    obstacle in view, is being stuck in a local minimum: the robot enters w4."""
     wall_detect: int = 200
     """w4 usefulness: the followed wall must still be seen on its side (reading >= this) ..."""
     wall_too_close: int = 900
@@ -84,12 +118,16 @@ class KBConfig:
         _one_of("mode", self.mode, ("fuzzy", "crisp"))
         _one_of("metric", self.metric, ("ks", "gain_ratio", "info_gain"))
         _one_of("defuzzifier", self.defuzzifier, ("centroid", "area_weighted"))
+        _one_of("learn_policy", self.learn_policy, ("all", "new"))
+        _one_of("consequents", self.consequents, ("uniform", "frequency"))
+        _one_of("output_policy", self.output_policy, ("dominant_side", "largest_mode"))
         for name in (
             "inhibition_min_evidence",
             "over_general_min_each",
             "prune_threshold",
             "oscillation_window",
             "oscillation_reversals",
+            "stuck_window",
         ):
             _int_at_least(name, getattr(self, name), 1)
         _int_at_least("cv_folds", self.cv_folds, 2)
@@ -98,13 +136,16 @@ class KBConfig:
         _int_at_least("uncertain_band", self.uncertain_band, 0)
         _int_at_least("wall_detect", self.wall_detect, 0)
         _int_at_least("wall_too_close", self.wall_too_close, 1)
+        _int_at_least("near_miss_reading", self.near_miss_reading, 1)
         _one_of("crisp_sectors", self.crisp_sectors, (7, 8))
         _number_in("inhibition_ratio", self.inhibition_ratio, 0.0, 1.0)
+        _number_in("over_general_max_useful_share", self.over_general_max_useful_share, 0.0, 1.0)
         _number_in("required_accuracy", self.required_accuracy, 0.0, 100.0)
         _number_in("over_general_cover_factor", self.over_general_cover_factor, 0.0, 1e9)
         _number_in("oscillation_min_turn", self.oscillation_min_turn, 0.0, 180.0)
         _number_in("oscillation_min_progress", self.oscillation_min_progress, -1e9, 1e9)
         _number_in("goal_clear_cone", self.goal_clear_cone, 0.0, 180.0)
+        _number_in("stuck_min_progress", self.stuck_min_progress, -1e9, 1e9)
         if self.crisp_threshold + self.uncertain_band > 1023:
             raise ValueError("crisp_threshold + uncertain_band must not exceed 1023")
         object.__setattr__(self, "membership", _membership(self.membership))

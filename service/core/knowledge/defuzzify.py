@@ -22,7 +22,7 @@ from collections.abc import Sequence
 
 from service.core.fuzzy.defuzzifiers import Centroid, Defuzzifier
 from service.core.fuzzy.geometry import OutputGeometry
-from service.core.fuzzy.seam import DEFAULT_SEAM, apply_seam_policy
+from service.core.fuzzy.seam import DEFAULT_SEAM, SeamPolicy, apply_seam_policy
 from service.core.fuzzy.variables import LinguisticVariable
 from service.core.knowledge.trapezoids import ScalarTrapezoids
 
@@ -37,14 +37,21 @@ class TurnDefuzzifier:
         "maximum",
         "minimum",
         "overlaps",
+        "policy",
         "shapes",
         "terms",
         "upper_seam",
         "variable",
     )
 
-    def __init__(self, variable: LinguisticVariable, defuzzifier: Defuzzifier) -> None:
+    def __init__(
+        self,
+        variable: LinguisticVariable,
+        defuzzifier: Defuzzifier,
+        policy: SeamPolicy = DEFAULT_SEAM,
+    ) -> None:
         g = OutputGeometry(variable)
+        self.policy = policy
         self.variable = variable
         self.geometry = g
         self.defuzzifier = defuzzifier
@@ -60,8 +67,10 @@ class TurnDefuzzifier:
         self.overlaps = g.overlap_coefficients
 
     def crisp(self, h: Sequence[float]) -> float | None:
-        """The crisp turn of activations ``h`` (term order) under the ``dominant_side`` seam
-        policy; None when nothing is active."""
+        """The crisp turn of activations ``h`` (term order) under the output policy; None
+        when nothing is active."""
+        if self.policy == "largest_mode":
+            h = apply_seam_policy(self.geometry, h, "largest_mode")
         for j in self.upper_seam:  # both ends active: the seam policy decides (rare)
             if h[j] > 0.0:
                 for k in self.lower_seam:

@@ -6,11 +6,20 @@ degrees count as straight and are skipped) while it makes no progress toward the
 summed approach ``E[n-1] - E[n]`` of the steps with an outcome is at most
 ``oscillation_min_progress`` metres, and no step without an outcome was useful.
 
-The next decision for that robot enters w4 with ``WallLoc`` = the side of the nearer wall
-(``wall_side_of``); it stays in w4 until the way to the goal is clear — some sensor looks
-within ``goal_clear_cone`` degrees of the goal direction and none of those detects an
-obstacle — or until no sensor sees any obstacle at all (the wall is lost). The state is
-per robot and in memory only; it is not part of the knowledge base's serialized state.
+A robot is *stuck* in a local minimum when its percepts carry the distance to the goal
+(``Percept.goal_distance``, from the pose and goal the robot sends) and over its last
+``stuck_window`` decisions it came no closer than ``stuck_min_progress`` metres while an
+obstacle is in view — pushing against a wall, or circling in front of it. Unlike the
+oscillation test this needs no reported outcomes, so it works in NavigationMode (learning off)
+as well.
+
+The next decision for an oscillating or stuck robot enters w4 with ``WallLoc`` = the side of
+the nearer wall (``wall_side_of``); it stays in w4 until the way to the goal is clear — some
+sensor looks within ``goal_clear_cone`` degrees of the goal direction and none of those
+detects an obstacle — and, when distances are known, the robot is closer to the goal than
+where it entered w4 (Bug2's leave condition, so it does not turn back into the same trap), or
+until no sensor sees any obstacle at all (the wall is lost). The state is per robot and in
+memory only; it is not part of the knowledge base's serialized state.
 """
 
 from __future__ import annotations
@@ -42,6 +51,10 @@ class RobotState:
 
     steps: deque[Step] = field(default_factory=deque)
     wall_side: WallSide | None = None
+    distances: deque[float] = field(default_factory=deque)
+    """Goal distances of the robot's last decisions (``stuck_window`` of them)."""
+    entry_distance: float | None = None
+    """Goal distance when the robot entered w4 (None: unknown, or not in w4)."""
 
 
 def count_reversals(signs: Sequence[int]) -> int:
@@ -88,9 +101,24 @@ class OscillationTracker:
         state = self._robots.get(robot_id)
         if state is None:
             state = self._robots[robot_id] = RobotState(
-                deque(maxlen=self.config.oscillation_window)
+                deque(maxlen=self.config.oscillation_window),
+                distances=deque(maxlen=self.config.stuck_window),
             )
         return state
+
+    def stuck(self, robot_id: str) -> bool:
+        """The stuck test of the module docstring (obstacle in view is the caller's part).
+
+        >>> t = OscillationTracker(KBConfig(stuck_window=3, stuck_min_progress=0.01))
+        >>> for d in (0.50, 0.499, 0.498):
+        ...     _ = t.switch("r", None, (0, 0, 900, 900, 0, 0), 0.0, [2, 3], d)
+        >>> t.wall_side("r")
+        'LE'
+        """
+        state = self._robots.get(robot_id)
+        if state is None or len(state.distances) < self.config.stuck_window:
+            return False
+        return state.distances[0] - state.distances[-1] < self.config.stuck_min_progress
 
     def observe(self, robot_id: str, turn: float, progress: float | None, useful: bool) -> None:
         """Record one reported step (called by ``learn``)."""
@@ -123,6 +151,7 @@ class OscillationTracker:
         sensors: Sequence[int],
         goal_angle: float,
         detecting: Sequence[int],
+        goal_distance: float | None = None,
     ) -> WallSide | None:
         """Wall side for this decision: enter, keep or leave w4 (called by ``decide``).
 
@@ -130,24 +159,46 @@ class OscillationTracker:
         ``wall_side``; the same exit rule applies.
         """
         state = self._robots.get(robot_id) if robot_id is not None else None
+        if robot_id is not None and goal_distance is not None:
+            state = self._state(robot_id)
+            state.distances.append(goal_distance)
         side = state.wall_side if state is not None and state.wall_side else echoed_side
         if side is not None:
-            if not detecting or way_clear(
-                sensors, goal_angle, detecting, self.config.goal_clear_cone
-            ):
+            if not detecting or self._may_leave(state, sensors, goal_angle, detecting):
                 if state is not None:
                     state.wall_side = None
+                    state.entry_distance = None
                     state.steps.clear()
+                    state.distances.clear()
                 return None
             if robot_id is not None:
-                self._state(robot_id).wall_side = side
+                state = self._state(robot_id)
+                if state.wall_side is None:
+                    state.entry_distance = goal_distance
+                state.wall_side = side
             return side
-        if robot_id is not None and detecting and self.oscillating(robot_id):
+        trapped = robot_id is not None and (self.oscillating(robot_id) or self.stuck(robot_id))
+        if robot_id is not None and detecting and trapped:
             state = self._state(robot_id)
             state.wall_side = wall_side_of(sensors)
+            state.entry_distance = goal_distance
             state.steps.clear()
+            state.distances.clear()
             return state.wall_side
         return None
+
+    def _may_leave(
+        self,
+        state: RobotState | None,
+        sensors: Sequence[int],
+        goal_angle: float,
+        detecting: Sequence[int],
+    ) -> bool:
+        if not way_clear(sensors, goal_angle, detecting, self.config.goal_clear_cone):
+            return False
+        if state is None or state.entry_distance is None or not state.distances:
+            return True
+        return state.distances[-1] < state.entry_distance
 
     def forget(self, robot_id: str) -> None:
         """Drop one robot's state."""

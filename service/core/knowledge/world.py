@@ -52,6 +52,9 @@ class WorldView:
     class_indices: tuple[tuple[int, ...], ...]
     firing: FiringTable
     rule_ids: tuple[str, ...]
+    class_weights: tuple[tuple[float, ...], ...] | None = None
+    """Per rule, the weight of each of its classes (aligned with ``class_indices``) when the
+    knowledge base weights consequents by frequency; None: every class at full strength."""
 
 
 class World:
@@ -186,6 +189,11 @@ class World:
         inhibited = tuple(r.inhibited for r in marked)
         over_general = tuple(r.over_general for r in marked)
         class_indices = tuple(tuple(class_index[c] for c in r.classes) for r in marked)
+        class_weights = (
+            tuple(_relative_frequencies(r.classes) for r in marked)
+            if self.config.consequents == "frequency"
+            else None
+        )
         firing = FiringTable(compiled, self.number, inhibited)
         return WorldView(
             tuple(marked),
@@ -201,6 +209,7 @@ class World:
             class_indices,
             firing,
             tuple(r.id for r in marked),
+            class_weights,
         )
 
     def cv_report(self, compute: bool = True) -> CVReport | None:
@@ -325,3 +334,13 @@ def _view_leaves(tree: ITITree) -> list[tuple[Node, LeafPath]]:
         stack.append((node.false_branch, (*path, (test, False))))
         stack.append((node.true_branch, (*path, (test, True))))
     return out
+
+
+def _relative_frequencies(classes: dict[str, int]) -> tuple[float, ...]:
+    """Each class's count over the leaf's largest count (the most frequent class weighs 1).
+
+    >>> _relative_frequencies({"TLE": 30, "TRI": 10})
+    (1.0, 0.3333333333333333)
+    """
+    top = max(classes.values())
+    return tuple(k / top for k in classes.values())

@@ -9,11 +9,14 @@ from service.core.fuzzy.defaults import TURN_CENTRES, TURN_TERMS, turn_variable
 from service.core.fuzzy.defuzzifiers import (
     AreaWeightedCentroid,
     Centroid,
+    CentroidColumns,
     centroid,
     defuzzifier_named,
     defuzzify,
 )
 from service.core.fuzzy.geometry import OutputGeometry
+from service.core.fuzzy.terms import Trapezoid
+from service.core.fuzzy.variables import LinguisticVariable
 
 # Largest |exact - area-weighted| found over 100,000 random activation vectors (seed 0) for
 # the default turn variable: 12.01 degrees (docs/fuzzy.md). A shoulder alone: up to 6.99.
@@ -81,12 +84,28 @@ def test_nothing_active_is_none() -> None:
 def test_columns_match_single() -> None:
     geometry = OutputGeometry(turn_variable())
     h = random_activations(300, seed=2)
-    for method in (Centroid(), AreaWeightedCentroid()):
-        columns = method.crisp_columns(geometry, h)
-        for j in range(h.shape[1]):
-            single = method.crisp(geometry, h[:, j].tolist())
-            assert single is not None
-            assert columns[j] == pytest.approx(single, abs=1e-9)
+    exact = Centroid().crisp_columns(geometry, h)
+    fast = AreaWeightedCentroid().crisp_columns(geometry, h)
+    for j in range(h.shape[1]):
+        assert exact[j] == Centroid().crisp(geometry, h[:, j].tolist())  # bit for bit
+        single = AreaWeightedCentroid().crisp(geometry, h[:, j].tolist())
+        assert single is not None
+        assert fast[j] == pytest.approx(single, abs=1e-9)
+
+
+def test_centroid_columns_need_a_chain_and_treat_what_is_not_positive_as_inactive() -> None:
+    turn = turn_variable()
+    crossing = LinguisticVariable(
+        "x", 0, 10, [Trapezoid("A", 0, 1, 6, 8), Trapezoid("B", 2, 4, 9, 10)]
+    )
+    with pytest.raises(ValueError, match="chain"):
+        CentroidColumns(OutputGeometry(crossing))
+    h = np.array([[0, -0.5, 1.0, 0, 0, 0, np.nan], [0, 0, 0, 0, -1, 0, 0]]).T
+    out = Centroid().crisp_columns(OutputGeometry(turn), h)
+    assert out[0] == centroid(turn, {"TSL": 1.0})
+    assert np.isnan(out[1])
+    non_chain = Centroid().crisp_columns(OutputGeometry(crossing), np.array([[0.5], [1.0]]))
+    assert non_chain[0] == Centroid().crisp(OutputGeometry(crossing), [0.5, 1.0])
 
 
 def test_bad_activations_and_names() -> None:

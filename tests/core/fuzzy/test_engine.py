@@ -16,7 +16,7 @@ from service.core.fuzzy.defaults import (
     distance_variable,
     turn_variable,
 )
-from service.core.fuzzy.defuzzifiers import AreaWeightedCentroid, defuzzify
+from service.core.fuzzy.defuzzifiers import AreaWeightedCentroid, Centroid, defuzzify
 from service.core.fuzzy.engine import MamdaniEngine
 from service.core.fuzzy.reference import random_inputs, reference_engine
 from service.core.fuzzy.rules import Condition, Rule
@@ -95,23 +95,76 @@ def test_compiled_inference_equals_the_textbook(seed: int, unit: list[float]) ->
     assert again.output == result.output
 
 
+def assert_batch_equals_single_calls(engine: MamdaniEngine, xs: np.ndarray) -> None:
+    """Every batch result equals the single call's, bit for bit (NaN for None)."""
+    batch = engine.infer_batch(xs)
+    strengths = engine.strengths_batch(xs)
+    activation = engine.activation_batch(xs)
+    for i, row in enumerate(xs):
+        single = engine.infer(dict(zip(engine.input_names, row.tolist(), strict=True)))
+        assert strengths[i].tolist() == list(single.strengths)
+        assert activation[i].tolist() == list(single.activation.values())
+        if single.output is None:
+            assert math.isnan(batch[i])
+        else:
+            assert batch[i] == single.output
+
+
 def test_batch_equals_single_calls() -> None:
     seams: tuple[SeamPolicy, ...] = ("linear", "dominant_side")
     for seam in seams:
         engine = reference_engine(seed=7, seam=seam)
         xs = random_inputs(engine, 400, seed=3)
         xs[:20] *= 1.5  # some values beyond the universes: clamped alike
-        batch = engine.infer_batch(xs)
-        strengths = engine.strengths_batch(xs)
-        activation = engine.activation_batch(xs)
-        for i, row in enumerate(xs):
-            single = engine.infer(dict(zip(engine.input_names, row.tolist(), strict=True)))
-            assert strengths[i].tolist() == list(single.strengths)
-            assert activation[i].tolist() == list(single.activation.values())
-            if single.output is None:
-                assert math.isnan(batch[i])
-            else:
-                assert batch[i] == pytest.approx(single.output, abs=1e-9)
+        assert_batch_equals_single_calls(engine, xs)
+
+
+def seam_engine(weights: bool = False) -> MamdaniEngine:
+    """TLB and TRB (the two ends of ``turn``) fired by D0 and D1 alike, TSL and TSR by D2 and
+    D3 alike (TFW, in the middle, counts for neither side): symmetric inputs give near-ties
+    (the mirrored terms' clipped areas round differently), the others either side winning."""
+    inputs = [distance_variable(n) for n in DISTANCE_NAMES[:4]]
+    w = (lambda *ws: ws) if weights else (lambda *ws: None)
+    rules = [
+        Rule((Condition.is_("D0", "SF"),), ("TLB",)),
+        Rule((Condition.is_("D1", "SF"),), ("TRB",)),
+        Rule((Condition.is_("D2", "CL"),), ("TSL", "TLE"), weights=w(1.0, 0.5)),
+        Rule((Condition.is_("D3", "CL"),), ("TSR", "TRI"), weights=w(1.0, 0.5)),
+        Rule((Condition.is_not("D2", "VC", DISTANCE_TERMS),), ("TFW",), weights=w(0.25)),
+        Rule((Condition.is_("D0", "VF"), Condition.is_("D1", "VF")), ("TFW",), enabled=False),
+    ]
+    return MamdaniEngine(inputs, turn_variable(), rules)
+
+
+def test_batch_settles_seam_near_ties_exactly_as_single_calls() -> None:
+    rng = np.random.default_rng(11)
+    a = rng.uniform(95, 320, size=(300, 2))  # D0/D1 in SF's support, D2/D3 in CL's
+    b = rng.uniform(420, 800, size=(300, 2))
+    xs = np.column_stack([a[:, 0], a[:, 1], b[:, 0], b[:, 1]])
+    xs[:100, 1] = xs[:100, 0]  # TLB == TRB
+    xs[:50, 3] = xs[:50, 2]  # and TSL == TSR: the sides' areas differ by rounding only
+    for weights in (False, True):
+        engine = seam_engine(weights)
+        assert_batch_equals_single_calls(engine, xs)
+        h = engine.activation_batch(xs)
+        straddles = (h[:, 0] > 0) & (h[:, 6] > 0)
+        assert straddles.sum() > 250
+        upper = engine.defuzzify_batch(h) > 0
+        assert 0 < upper[straddles].sum() < straddles.sum()
+
+
+def test_defuzzify_batch_equals_the_single_defuzzification() -> None:
+    engine = reference_engine(seam="dominant_side")
+    rng = np.random.default_rng(4)
+    h = rng.uniform(-0.2, 1.0, size=(500, 7)) * (rng.random((500, 7)) < 0.5)
+    h[:100, 6] = h[:100, 0]  # symmetric ends
+    h[100:110] = 0.0
+    out = engine.defuzzify_batch(h)
+    for i, row in enumerate(h):
+        active = {t: float(v) for t, v in zip(engine.output.term_names, row, strict=True) if v > 0}
+        single = defuzzify(engine.output, active, Centroid(), "dominant_side")
+        assert math.isnan(out[i]) if single is None else out[i] == single
+    assert np.isnan(out[100:110]).all()
 
 
 def test_no_rule_fires_gives_none() -> None:

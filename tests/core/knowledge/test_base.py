@@ -327,9 +327,18 @@ _labels = st.sampled_from(("TLB", "TLE", "TSL", "TFW", "TSR", "TRI", "TRB"))
         max_size=6,
     ),
 )
-def test_fuzzy_decide_agrees_with_the_fuzzy_engine(data, percepts) -> None:  # type: ignore[no-untyped-def]
+@pytest.mark.parametrize(
+    "config",
+    [
+        KBConfig(),
+        KBConfig(consequents="frequency", output_policy="largest_mode"),
+        KBConfig(output_policy="largest_mode"),
+    ],
+    ids=["thesis", "frequency+largest_mode", "largest_mode"],
+)
+def test_fuzzy_decide_agrees_with_the_fuzzy_engine(config, data, percepts) -> None:  # type: ignore[no-untyped-def]
     features = ("D0", "D1", "D2", "D3", "D4", "D5", "GRL")
-    kb = KnowledgeBase()
+    kb = KnowledgeBase(config)
     kb.learn_vectors(3, [(dict(zip(features, v, strict=True)), y) for v, y in data])
     engine = kb.fuzzy_engine(3)
     for sensors, angle in percepts:
@@ -344,3 +353,64 @@ def test_fuzzy_decide_agrees_with_the_fuzzy_engine(data, percepts) -> None:  # t
             {t: h for t, h in inference.activation.items() if h > 0.0}
         )
         assert d.term == kb.space.turn_label(d.turn)
+
+
+def test_learn_policy_new_learns_explored_and_borrowed_actions_only() -> None:
+    kb = KnowledgeBase(KBConfig(learn_policy="new"))
+    p = Percept(CLEAR, 30.0)
+    first = kb.learn(Experience(p, "TSL", useful=True))  # explored: no rule fired
+    assert first.learned
+    assert kb.summary(0, exact=False).examples == 1
+    d = kb.decide(p)
+    followed = kb.learn(Experience(p, "TSL", useful=True, fired_rules=d.fired_rule_ids))
+    assert followed.useful
+    assert not followed.learned
+    assert kb.summary(0, exact=False).examples == 1
+    assert kb.rules(0)[0].useful == 1
+    # a w1 percept decided by w0's knowledge (propagation) is new knowledge for w1
+    q = Percept((0, 0, 300, 0, 0, 0), 30.0)
+    borrowed = kb.decide(q)
+    assert borrowed.knowledge_world == 0
+    r = kb.learn(Experience(q, "TSL", useful=True, fired_rules=borrowed.fired_rule_ids))
+    assert r.world == 1
+    assert r.learned
+    # unlearn stays the exact inverse
+    before = kb.to_json()
+    e = Experience(p, "TFW", useful=True, fired_rules=d.fired_rule_ids)
+    kb.learn(e)
+    kb.unlearn(e)
+    after = kb.to_json()
+    for doc in (before, after):
+        for w in doc["worlds"].values():
+            w.pop("version")
+    assert before == after
+
+
+def test_a_mostly_useful_rule_is_not_over_general() -> None:
+    kb = KnowledgeBase()
+    p = Percept(CLEAR, 30.0)
+    kb.learn(Experience(p, "TSL", useful=True))
+    rid = kb.decide(p).fired_rule_ids
+    for i in range(40):
+        kb.learn(Experience(p, "TSL", useful=i % 10 != 0, fired_rules=rid))
+    rule = kb.rules(0)[0]
+    assert (rule.useful, rule.harmful) == (36, 4)
+    assert not rule.over_general  # useful share 0.9 > over_general_max_useful_share 0.8
+    assert not kb.decide(p).explore
+    mixed = KnowledgeBase(KBConfig(over_general_max_useful_share=0.95))
+    mixed.learn(Experience(p, "TSL", useful=True))
+    for i in range(40):
+        mixed.learn(Experience(p, "TSL", useful=i % 10 != 0, fired_rules=rid))
+    assert mixed.rules(0)[0].over_general
+
+
+def test_a_near_miss_is_not_useful() -> None:
+    step = {"before": Pose(0, 0, 0), "after": Pose(0.006, 0, 0), "goal": Point(1, 0)}
+    close = Outcome(**step, sensors_after=(0, 0, 950, 940, 0, 0))  # type: ignore[arg-type]
+    p = Percept((0, 0, 600, 600, 0, 0), 0.0)
+    thesis = KnowledgeBase()
+    assert thesis.learn(Experience(p, "TFW", outcome=close)).useful  # eq 4.10 alone
+    careful = KnowledgeBase(KBConfig(near_miss_reading=900))
+    assert not careful.learn(Experience(p, "TFW", outcome=close)).useful
+    clear = Outcome(**step, sensors_after=(0, 0, 700, 690, 0, 0))  # type: ignore[arg-type]
+    assert careful.learn(Experience(p, "TFW", outcome=clear)).useful

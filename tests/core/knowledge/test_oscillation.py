@@ -78,3 +78,33 @@ def test_way_clear_looks_towards_the_goal() -> None:
     assert way_clear(WALL_LEFT, -45.0, [0, 1], 50.0)
     assert not way_clear(WALL_LEFT, 60.0, [0, 1], 50.0)
     assert not way_clear((0,) * 6, 170.0, [], 50.0)  # no sensor looks behind
+
+
+WALL_AHEAD = (0, 150, 900, 900, 150, 0)
+
+
+def test_a_robot_pushing_against_a_wall_is_stuck_and_follows_it() -> None:
+    t = OscillationTracker(KBConfig(stuck_window=5, stuck_min_progress=0.01))
+    for i in range(4):  # creeping 1 mm per decision: no real progress
+        assert t.switch("r", None, WALL_AHEAD, 0.0, [1, 2, 3, 4], 0.500 - 0.001 * i) is None
+    assert t.switch("r", None, WALL_AHEAD, 0.0, [1, 2, 3, 4], 0.496) in ("LE", "RI")
+    # progressing robots and robots without distances are never stuck
+    for i in range(10):
+        assert t.switch("fast", None, WALL_AHEAD, 0.0, [1, 2, 3, 4], 0.5 - 0.01 * i) is None
+        assert t.switch("blind", None, WALL_AHEAD, 0.0, [1, 2, 3, 4]) is None
+    # nothing in view: no local minimum, whatever the distances say
+    for _ in range(10):
+        assert t.switch("open", None, (0,) * 6, 0.0, [], 0.5) is None
+
+
+def test_w4_is_left_only_closer_to_the_goal_than_where_it_was_entered() -> None:
+    t = OscillationTracker(KBConfig(stuck_window=3, stuck_min_progress=0.01))
+    for _ in range(3):
+        side = t.switch("r", None, WALL_AHEAD, 0.0, [1, 2, 3, 4], 0.50)
+    assert side is not None
+    goal_left_clear = (0, 0, 0, 0, 400, 600)  # wall on the right, goal ahead-left and clear
+    # the way looks clear, but the robot is farther from the goal than at entry: stay
+    assert t.switch("r", None, goal_left_clear, 30.0, [4, 5], 0.62) == side
+    # closer than at entry and clear: leave w4
+    assert t.switch("r", None, goal_left_clear, 30.0, [4, 5], 0.45) is None
+    assert t.wall_side("r") is None
