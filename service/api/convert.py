@@ -6,7 +6,7 @@ from typing import Any
 
 from service.api.schemas import ExperienceIn, OutcomeIn, PerceptIn, PoseIn
 from service.core.knowledge import Decision, Experience, WorldSummary
-from service.core.percepts import Percept, Point, Pose, goal_angle
+from service.core.percepts import Percept, Point, Pose, goal_angle, goal_distance
 from service.core.reward import Outcome
 
 
@@ -15,14 +15,24 @@ def _pose(p: PoseIn) -> Pose:
 
 
 def to_percept(p: PerceptIn) -> Percept:
-    """The core percept; ``pose`` and ``goal`` become the goal angle (eq 4.7-4.8)."""
+    """The core percept; ``pose`` and ``goal`` become the goal angle (eq 4.7-4.8) and the goal
+    distance (for the stuck detector).
+
+    ``PerceptIn`` has checked every rule ``Percept`` checks (six strict ints in 0..1023, a finite
+    angle in [-180, 180], ``wall_side`` LE/RI), so the percept is built without checking again
+    (``tests/api/test_api_decide.py`` pins that both constructors agree)."""
     if p.goal_angle is not None:
-        angle = p.goal_angle
-    else:
-        assert p.pose is not None
-        assert p.goal is not None
-        angle = goal_angle(_pose(p.pose), Point(p.goal.x, p.goal.y))
-    return Percept(tuple(p.sensors), angle, robot_id=p.robot_id, wall_side=p.wall_side)
+        return Percept.trusted(tuple(p.sensors), p.goal_angle, p.robot_id, p.wall_side)
+    assert p.pose is not None
+    assert p.goal is not None
+    pose, goal = _pose(p.pose), Point(p.goal.x, p.goal.y)
+    return Percept.trusted(
+        tuple(p.sensors),
+        goal_angle(pose, goal),
+        p.robot_id,
+        p.wall_side,
+        goal_distance(pose, goal),
+    )
 
 
 def _outcome(o: OutcomeIn) -> Outcome:

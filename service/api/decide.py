@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import re
-import secrets
 from collections.abc import Callable, Coroutine
 from typing import Annotated, Any
 
@@ -18,7 +17,6 @@ from starlette.concurrency import run_in_threadpool
 
 from service.api.convert import decision_answer, to_percept
 from service.api.deps import READ, AppState, KBName, State
-from service.api.errors import validation_error
 from service.api.schemas import (
     BODY_ERRORS,
     KB_NAME_PATTERN,
@@ -31,7 +29,7 @@ from service.api.security import check_scope
 from service.core.knowledge import Decision
 from service.core.percepts import Percept
 from service.runtime.kb_state import KBRuntime
-from service.runtime.recorder import RecordedDecision
+from service.runtime.recorder import DecisionValues
 from service.store.codec import percept_to_dict
 
 
@@ -67,6 +65,40 @@ def _decide_locked(rt: KBRuntime, percepts: list[Percept]) -> list[Decision]:
         return [rt.kb.decide(p) for p in percepts]
 
 
+def _answer_parts(
+    state: AppState, rt: KBRuntime, percepts: list[Percept], made: list[Decision]
+) -> list[bytes]:
+    """Each decision's answer as JSON bytes, recorded in bulk (one lock, one metrics update per
+    world and explore flag); the recorded answer text is the same bytes as the response's."""
+    kb = rt.name
+    ids = state.registry.recorder.new_ids(len(made))
+    parts: list[bytes] = []
+    rows: list[DecisionValues] = []
+    counts: dict[tuple[int, bool], int] = {}
+    dumps = orjson.dumps
+    for percept, decision, decision_id in zip(percepts, made, ids, strict=True):
+        raw = dumps(decision_answer(decision, decision_id, kb))
+        parts.append(raw)
+        world = decision.world
+        rows.append(
+            (
+                decision_id,
+                kb,
+                world,
+                decision.version,
+                dumps([r.rule_id for r in decision.fired_rules]).decode(),
+                dumps(percept_to_dict(percept)).decode(),
+                raw.decode(),
+            )
+        )
+        key = (world, decision.explore)
+        counts[key] = counts.get(key, 0) + 1
+    state.registry.recorder.record_rows(rows)
+    for (world, explore), n in counts.items():
+        state.metrics.decision_counter(kb, world, explore).inc(n)
+    return parts
+
+
 async def decide_items(state: AppState, body: PerceptIn | list[PerceptIn], kb: str) -> Response:
     """Decide every percept of the body, record the decisions, answer in body order."""
     items: list[PerceptIn] = body if isinstance(body, list) else [body]
@@ -78,71 +110,55 @@ async def decide_items(state: AppState, body: PerceptIn | list[PerceptIn], kb: s
     rt = state.registry.peek(kb)
     if rt is None:
         rt = await run_in_threadpool(state.registry.get, kb)
-    percepts: list[Percept] = []
-    for i, item in enumerate(items):
-        try:
-            percepts.append(to_percept(item))
-        except ValueError as exc:
-            raise validation_error(
-                ("body", i) if isinstance(body, list) else ("body",), str(exc)
-            ) from exc
+    percepts = [to_percept(item) for item in items]
     if rt.lock.acquire(blocking=False):
         try:
-            decisions = [rt.kb.decide(p) for p in percepts]
+            decide = rt.kb.decide
+            made = [decide(p) for p in percepts]
         finally:
             rt.lock.release()
     else:  # a write holds the knowledge base: wait for it off the event loop
-        decisions = await run_in_threadpool(_decide_locked, rt, percepts)
-    answers: list[dict[str, Any]] = []
-    recorder = state.registry.recorder
-    for percept, decision in zip(percepts, decisions, strict=True):
-        decision_id = secrets.token_hex(16)
-        answer = decision_answer(decision, decision_id, rt.name)
-        recorder.record(
-            RecordedDecision(
-                decision_id,
-                rt.name,
-                decision.world,
-                decision.version,
-                decision.fired_rule_ids,
-                percept_to_dict(percept),
-                answer,
-            )
-        )
-        state.metrics.decision_counter(rt.name, decision.world, decision.explore).inc()
-        answers.append(answer)
-    content = answers if isinstance(body, list) else answers[0]
-    return Response(orjson.dumps(content), media_type="application/json")
+        made = await run_in_threadpool(_decide_locked, rt, percepts)
+    parts = _answer_parts(state, rt, percepts, made)
+    # orjson writes a list as "[" + its items joined by "," + "]": the same bytes as dumps(list)
+    content = b"[" + b",".join(parts) + b"]" if isinstance(body, list) else parts[0]
+    return JSONBytes(content)
 
 
-BODY_ADAPTER: TypeAdapter[PerceptIn | list[PerceptIn]] = TypeAdapter(PerceptBody)
-KB_NAME = re.compile(KB_NAME_PATTERN)
+class JSONBytes(Response):
+    """A 200 with a body already serialised to JSON (headers built directly)."""
+
+    media_type = "application/json"
+
+    def __init__(self, content: bytes) -> None:
+        self.status_code = 200
+        self.background = None
+        self.body = content
+        self.raw_headers = [
+            (b"content-length", str(len(content)).encode()),
+            (b"content-type", b"application/json"),
+        ]
 
 
-async def lean_decide(request: Request) -> Response:
-    """The /decide handler as served: the same checks as the declared endpoint below (token,
-    ``kb`` pattern, body schema), without FastAPI's per-request dependency solving, which costs
-    about as much as the decision itself (DESIGN §4: a decision costs microseconds)."""
-    state: AppState = request.app.state.fdt
-    if not state.started:
-        await run_in_threadpool(state.ensure_started)
-    check_scope(request, state.settings, "read")
-    kb = request.query_params.get("kb", "default")
-    if len(kb) > 64 or KB_NAME.match(kb) is None:
-        raise RequestValidationError(
-            [
-                {
-                    "loc": ("query", "kb"),
-                    "msg": f"String should match pattern '{KB_NAME_PATTERN}'",
-                    "type": "string_pattern_mismatch",
-                    "input": kb,
-                    "ctx": {"pattern": KB_NAME_PATTERN},
-                }
-            ]
-        )
-    raw = await request.body()
+LONG_NUMBER = re.compile(rb"[0-9]{19}")
+
+
+def _json_body(raw: bytes) -> Any:
+    """The parsed body, exactly as ``json.loads`` parses it (FastAPI's parser: NaN and Infinity
+    become floats that the schema then refuses by field).
+
+    orjson parses it first, 5x faster: where it succeeds the value is the same, except for
+    integers of 19 digits or more (it may read them as floats), so a body holding such a run of
+    digits, and anything orjson refuses (NaN, Infinity, a byte-order mark, lone surrogates,
+    malformed JSON), goes to ``json.loads``, whose answer (a field-level 422, or the decode
+    error) is the one given before."""
+    if LONG_NUMBER.search(raw) is None:
+        try:
+            return orjson.loads(raw)
+        except orjson.JSONDecodeError:
+            pass
     try:
-        data = json.loads(raw)
+        return json.loads(raw)
     except json.JSONDecodeError as exc:
         raise RequestValidationError(
             [
@@ -157,6 +173,41 @@ async def lean_decide(request: Request) -> Response:
         ) from exc
     except UnicodeDecodeError as exc:
         raise HTTPException(400, detail="There was an error parsing the body") from exc
+
+
+BODY_ADAPTER: TypeAdapter[PerceptIn | list[PerceptIn]] = TypeAdapter(PerceptBody)
+KB_NAME = re.compile(KB_NAME_PATTERN)
+
+
+async def lean_decide(request: Request) -> Response:
+    """The /decide handler as served: the same checks as the declared endpoint below (token,
+    ``kb`` pattern, body schema), without FastAPI's per-request dependency solving, which costs
+    about as much as the decision itself (DESIGN §4: a decision costs microseconds)."""
+    state: AppState = request.app.state.fdt
+    if not state.started:
+        await run_in_threadpool(state.ensure_started)
+    check_scope(request, state.settings, "read")
+    kb = "default"
+    if request.scope.get("query_string"):  # else (the usual request) nothing to parse
+        kb = request.query_params.get("kb", "default")
+        if len(kb) > 64 or KB_NAME.match(kb) is None:
+            raise RequestValidationError(
+                [
+                    {
+                        "loc": ("query", "kb"),
+                        "msg": f"String should match pattern '{KB_NAME_PATTERN}'",
+                        "type": "string_pattern_mismatch",
+                        "input": kb,
+                        "ctx": {"pattern": KB_NAME_PATTERN},
+                    }
+                ]
+            )
+    raw = await request.body()
+    if not raw:  # as FastAPI answers for a required body that is absent
+        raise RequestValidationError(
+            [{"loc": ("body",), "msg": "Field required", "type": "missing", "input": None}]
+        )
+    data = _json_body(raw)
     try:
         body = BODY_ADAPTER.validate_python(data)
     except ValidationError as exc:

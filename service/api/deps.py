@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import threading
 from dataclasses import dataclass, field
 from typing import Annotated
@@ -43,7 +44,27 @@ class AppState:
             except Exception as exc:
                 self.startup_error = f"{exc.__class__.__name__}: {exc}"
                 raise
+            freeze_startup_state()
             self.started = True
+
+
+_FROZEN = False
+
+
+def freeze_startup_state() -> None:
+    """Move everything alive after the first start (modules, the framework, the loaded
+    knowledge bases) out of the cyclic garbage collector's reach, once per process.
+
+    A batch of decisions allocates thousands of short-lived objects, enough to trigger full
+    collections that would otherwise traverse that whole long-lived heap each time: measured,
+    they took a sixth of a busy server's time. Frozen objects are still freed by reference
+    counting; only cycles among them stay (a bounded, one-time amount)."""
+    global _FROZEN
+    if _FROZEN:
+        return
+    gc.collect()
+    gc.freeze()
+    _FROZEN = True
 
 
 async def app_state(request: Request) -> AppState:

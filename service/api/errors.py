@@ -1,9 +1,11 @@
 """Error answers: 422 bodies that always serialise, and helpers for errors found after parsing.
 
 FastAPI's default validation handler echoes the offending ``input``; a body holding NaN or
-Infinity (Python's json module accepts them) then fails to serialise and becomes a 500. This
-handler replaces non-finite numbers by their names, drops the tag segments of one-or-many bodies
-from ``loc``, and keeps FastAPI's shape ``{"detail": [{"loc", "msg", "type"}]}``.
+Infinity (Python's json module accepts them), or a string with a lone surrogate (``"\ud800"``,
+also accepted, but not encodable as UTF-8), then fails to serialise and becomes a 500. This
+handler replaces non-finite numbers by their names and such strings by their backslash escapes,
+drops the tag segments of one-or-many bodies from ``loc``, and keeps FastAPI's shape
+``{"detail": [{"loc", "msg", "type"}]}``.
 """
 
 from __future__ import annotations
@@ -22,8 +24,22 @@ from starlette.routing import Match
 from service.api.schemas import BODY_TAGS
 
 
+def utf8_safe(text: str) -> str:
+    r"""``text``, or its backslash-escaped form when it holds lone surrogates (not UTF-8).
+
+    >>> utf8_safe("r1"), utf8_safe("r\ud800")
+    ('r1', 'r\\ud800')
+    """
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        return text.encode("utf-8", "backslashreplace").decode("utf-8")
+    return text
+
+
 def finite_json(value: Any) -> Any:
-    """A JSON-serialisable copy with NaN and ±Infinity replaced by their names.
+    """A JSON-serialisable copy with NaN and ±Infinity replaced by their names, and strings
+    made encodable (``utf8_safe``).
 
     >>> finite_json({"a": [float("nan"), 1.5, float("-inf")]})
     {'a': ['NaN', 1.5, '-Infinity']}
@@ -34,20 +50,22 @@ def finite_json(value: Any) -> Any:
         if math.isinf(value):
             return "Infinity" if value > 0 else "-Infinity"
         return value
+    if isinstance(value, str):
+        return utf8_safe(value)
     if isinstance(value, dict):
-        return {str(k): finite_json(v) for k, v in value.items()}
+        return {utf8_safe(str(k)): finite_json(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
         return [finite_json(v) for v in value]
-    if value is None or isinstance(value, str | int | bool):
+    if value is None or isinstance(value, int | bool):
         return value
-    return str(value)
+    return utf8_safe(str(value))
 
 
 def clean_error(error: dict[str, Any]) -> dict[str, Any]:
-    loc = list(error.get("loc", ()))
+    loc = [utf8_safe(part) if isinstance(part, str) else part for part in error.get("loc", ())]
     if len(loc) >= 2 and loc[0] == "body" and loc[1] in BODY_TAGS:
         del loc[1]
-    msg = str(error.get("msg", "invalid"))
+    msg = utf8_safe(str(error.get("msg", "invalid")))
     if msg.startswith("Value error, "):
         msg = msg[len("Value error, ") :]
     out: dict[str, Any] = {"loc": loc, "msg": msg, "type": str(error.get("type", "value_error"))}

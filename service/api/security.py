@@ -8,11 +8,19 @@ A missing or unknown token is 401, a token without the scope is 403.
 
 from __future__ import annotations
 
+import functools
 import hmac
+from collections.abc import Mapping
 
 from fastapi import HTTPException, Request
 
-from service.settings import Scope, Settings
+from service.settings import Scope, Settings, parse_tokens
+
+
+@functools.lru_cache(maxsize=16)
+def _token_scopes(tokens: str) -> Mapping[str, frozenset[Scope]]:
+    """``FDT_TOKENS`` parsed once per distinct value (settings are frozen), not per request."""
+    return parse_tokens(tokens)
 
 
 def _token_of(request: Request) -> str | None:
@@ -27,7 +35,7 @@ def _token_of(request: Request) -> str | None:
 
 def check_scope(request: Request, settings: Settings, scope: Scope) -> None:
     """Raise 401/403 unless the request's bearer token grants ``scope``."""
-    tokens = settings.token_scopes()
+    tokens = _token_scopes(settings.tokens)
     if not tokens or (scope == "read" and settings.public_read):
         return
     given = _token_of(request)

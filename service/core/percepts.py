@@ -81,8 +81,15 @@ class Percept:
     goal_angle: float
     robot_id: str | None = None
     wall_side: WallSide | None = None
+    goal_distance: float | None = None
+    """Metres to the goal, when the robot sent its pose and the goal: not a feature of any tree,
+    only what the stuck detector watches (``knowledge.oscillation``)."""
 
     def __post_init__(self) -> None:
+        if self.goal_distance is not None:
+            _require_finite("goal_distance", self.goal_distance)
+            if self.goal_distance < 0:
+                raise ValueError(f"goal_distance must be >= 0, got {self.goal_distance}")
         object.__setattr__(self, "sensors", validate_sensors(self.sensors))
         _require_finite("goal_angle", self.goal_angle)
         if not -180.0 <= self.goal_angle <= 180.0:
@@ -92,6 +99,35 @@ class Percept:
             raise ValueError(f"wall_side must be 'LE', 'RI' or None, got {self.wall_side!r}")
         if self.robot_id is not None and not isinstance(self.robot_id, str):
             raise ValueError("robot_id must be a string or None")
+
+    @classmethod
+    def trusted(
+        cls,
+        sensors: tuple[int, ...],
+        goal_angle: float,
+        robot_id: str | None = None,
+        wall_side: WallSide | None = None,
+        goal_distance: float | None = None,
+    ) -> Percept:
+        """A percept from values its caller has already checked against the same rules (six
+        ints in 0..1023, a finite angle in [-180, 180], ``wall_side`` LE/RI/None, ``robot_id``
+        a string or None, ``goal_distance`` a finite number >= 0 or None), built without
+        checking them again (the service's batch hot path).
+        The angle is normalised as the checked constructor normalises it, so for valid values
+        ``Percept.trusted(...) == Percept(...)``; for invalid ones the result is unspecified.
+
+        >>> readings = (0, 12, 800, 640, 3, 0)
+        >>> Percept.trusted(readings, -180.0) == Percept(readings, -180.0)
+        True
+        """
+        percept = object.__new__(cls)
+        d = percept.__dict__
+        d["sensors"] = sensors
+        d["goal_angle"] = normalize_angle(float(goal_angle))
+        d["robot_id"] = robot_id
+        d["wall_side"] = wall_side
+        d["goal_distance"] = goal_distance
+        return percept
 
 
 def _require_finite(name: str, value: float) -> None:

@@ -9,9 +9,15 @@ from typing import cast
 
 from sqlalchemy import Connection, Row, Table, delete, func, insert, select
 
-from service.store.models import DecisionRow, as_utc
+from service.store import models
+from service.store.models import as_utc
 
-TABLE = cast(Table, DecisionRow.__table__)
+TABLE = cast(Table, models.DecisionRow.__table__)
+
+DecisionValues = tuple[str, str, int, int, str, str, str]
+"""A decision to insert: ``(decision_id, kb, world, version, fired_rules, percept, answer)``,
+the last three JSON texts."""
+ROW_COLUMNS = ("decision_id", "kb", "world", "version", "fired_rules", "percept", "answer")
 
 
 @dataclass(frozen=True)
@@ -58,6 +64,43 @@ def insert_decisions(conn: Connection, records: Sequence[DecisionRecord]) -> Non
             for r in records
         ],
     )
+
+
+def insert_rows(conn: Connection, rows: Sequence[DecisionValues]) -> None:
+    """Insert decisions given as plain tuples (the recorder's bulk path); every row of one call
+    gets the same ``created_at``.
+
+    On SQLite the rows go to the driver as multi-row ``INSERT``s of up to
+    ``SQLITE_ROWS_PER_INSERT`` rows: the driver releases the GIL around every statement step, so
+    ``executemany`` would hand the GIL to and from the event loop once per row, and SQLAlchemy's
+    per-row parameter handling costs more than SQLite's insert itself. The time is the value
+    SQLAlchemy binds (its own bind processor for the column)."""
+    if not rows:
+        return
+    now = models.utcnow()
+    dialect = conn.dialect
+    if dialect.name != "sqlite" or dialect.paramstyle != "qmark":
+        conn.execute(
+            insert(TABLE),
+            [{**dict(zip(ROW_COLUMNS, row, strict=True)), "created_at": now} for row in rows],
+        )
+        return
+    process = TABLE.c.created_at.type.bind_processor(dialect)
+    stamp = process(now) if process is not None else now
+    for start in range(0, len(rows), SQLITE_ROWS_PER_INSERT):
+        chunk = rows[start : start + SQLITE_ROWS_PER_INSERT]
+        params = tuple(v for row in chunk for v in (*row, stamp))
+        conn.exec_driver_sql(_qmark_insert(len(chunk)), params)
+
+
+SQLITE_ROWS_PER_INSERT = 100
+"""Rows per statement: 800 parameters, within SQLite's oldest limit (999)."""
+_ROW_MARKS = f"({', '.join('?' * (len(ROW_COLUMNS) + 1))})"
+_INSERT_HEAD = f"INSERT INTO {TABLE.name} ({', '.join((*ROW_COLUMNS, 'created_at'))}) VALUES "
+
+
+def _qmark_insert(n: int) -> str:
+    return _INSERT_HEAD + ", ".join([_ROW_MARKS] * n)
 
 
 def get_decision(conn: Connection, kb: str, decision_id: str) -> DecisionRecord | None:

@@ -157,6 +157,20 @@ TABLE: list[tuple[str, str, str, list[Any], str]] = [
         "at least 6",
     ),
     ("not an object", "/decide", '"hello"', ["body"], "dictionary"),
+    (
+        "lone surrogate in robot_id",
+        "/decide",
+        '{"sensors": [0, 0, 0, 0, 0, 0], "goal_angle": 1.0, "robot_id": "r\\ud800"}',
+        ["body", "robot_id"],
+        "string",
+    ),
+    (
+        "lone surrogate as a field name",
+        "/decide",
+        '{"sensors": [0, 0, 0, 0, 0, 0], "goal_angle": 1.0, "\\udc00": 1}',
+        ["body"],
+        "unicode",
+    ),
     ("invalid JSON", "/decide", '{"sensors": [', ["body", 13], "JSON"),
     (
         "no judgement",

@@ -5,6 +5,12 @@ from __future__ import annotations
 from typing import Any
 
 from fastapi.testclient import TestClient
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from service.api.convert import to_percept
+from service.api.schemas import PerceptIn
+from service.core.percepts import Percept, Point, Pose, goal_angle, goal_distance
 
 
 def test_decide_without_knowledge_says_explore(client: TestClient, bodies: Any) -> None:
@@ -105,3 +111,134 @@ def test_lean_handler_keeps_the_declared_contract(make_client: Any, bodies: Any)
         bad_kb.json()
         == client.post("/decide-declared", params={"kb": "Bad!"}, json=bodies.percept()).json()
     )
+
+
+def test_a_batch_is_answered_and_recorded_as_single_requests_are(
+    client: TestClient, bodies: Any
+) -> None:
+    """The batch path serialises each answer once (the response item and the record are the
+    same bytes); item for item it equals the single answers, and every item is recorded."""
+    assert client.post("/learn", json=bodies.experience(30.0, "TSL")).status_code == 200
+    percepts = [
+        bodies.percept(30.0),
+        bodies.percept(-180.0, robot_id="r2"),
+        {"sensors": [310, 150, 165, 255, 110, 140], "goal_angle": 5, "wall_side": "LE"},
+        {"sensors": [0] * 6, "pose": {"x": 0, "y": 0, "heading": 0}, "goal": {"x": 0, "y": 1}},
+    ]
+    batch = client.post("/decide", json=percepts)
+    assert batch.status_code == 200
+    assert batch.headers["content-type"] == "application/json"
+    assert int(batch.headers["content-length"]) == len(batch.content)
+    answers = batch.json()
+    singles = [client.post("/decide", json=p).json() for p in percepts]
+    assert [strip(a) for a in answers] == [strip(s) for s in singles]
+    for answer in answers:
+        record = client.get(f"/decisions/{answer['decision_id']}").json()
+        assert record["decision"] == answer
+        assert record["fired_rules"] == [r["id"] for r in answer["rules"]]
+    assert client.get(f"/decisions/{answers[1]['decision_id']}").json()["percept"] == {
+        "sensors": [0, 0, 0, 0, 0, 0],
+        "goal_angle": 180.0,  # normalised into (-180, 180]
+        "robot_id": "r2",
+        "wall_side": None,
+    }
+
+
+def test_batch_metrics_count_every_decision(client: TestClient, bodies: Any) -> None:
+    client.post("/decide", json=[bodies.percept(a) for a in (1.0, 2.0, 3.0)])
+    client.post("/decide", json=bodies.percept(4.0))
+    text = client.get("/metrics").text
+    line = 'fdt_decisions_total{explore="true",kb="default",world="0"} 4.0'
+    assert line in text
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    sensors=st.lists(st.integers(0, 1023), min_size=6, max_size=6),
+    angle=st.one_of(
+        st.floats(-180.0, 180.0),
+        st.integers(-180, 180),
+        st.sampled_from([-180.0, 180.0, -0.0, 0.0, -179.99999999999997]),
+    ),
+    robot_id=st.one_of(st.none(), st.text(min_size=1, max_size=64)),
+    wall_side=st.sampled_from([None, "LE", "RI"]),
+    pose=st.one_of(
+        st.none(),
+        st.tuples(
+            st.floats(-1e6, 1e6),
+            st.floats(-1e6, 1e6),
+            st.floats(-1e6, 1e6),
+            st.floats(-1e6, 1e6),
+            st.floats(-1e6, 1e6),
+        ),
+    ),
+)
+def test_the_api_builds_the_percept_the_checked_constructor_builds(
+    sensors: list[int],
+    angle: float,
+    robot_id: str | None,
+    wall_side: str | None,
+    pose: tuple[float, float, float, float, float] | None,
+) -> None:
+    """``to_percept`` skips ``Percept``'s checks because ``PerceptIn`` has made them: for every
+    body the schema accepts, the result equals what the checked constructor builds."""
+    body: dict[str, Any] = {"sensors": sensors, "robot_id": robot_id, "wall_side": wall_side}
+    if pose is None:
+        body["goal_angle"] = angle
+    else:
+        x, y, heading, gx, gy = pose
+        body["pose"] = {"x": x, "y": y, "heading": heading}
+        body["goal"] = {"x": gx, "y": gy}
+    p = PerceptIn.model_validate(body)
+    fast = to_percept(p)
+    distance = None
+    if pose is None:
+        expected_angle = float(angle)
+    else:
+        x, y, heading, gx, gy = pose
+        expected_angle = goal_angle(Pose(x, y, heading), Point(gx, gy))
+        distance = goal_distance(Pose(x, y, heading), Point(gx, gy))
+    checked = Percept(
+        tuple(sensors),
+        expected_angle,
+        robot_id=robot_id,
+        wall_side=wall_side,  # type: ignore[arg-type]
+        goal_distance=distance,
+    )
+    assert fast == checked
+    assert type(fast.goal_angle) is float
+    assert type(fast.sensors) is tuple
+    assert repr(fast.goal_angle) == repr(checked.goal_angle)  # -0.0 and 0.0 alike
+
+
+def test_lean_parsing_answers_odd_bodies_as_the_declared_endpoint(make_client: Any) -> None:
+    """The lean handler parses with orjson and falls back to ``json.loads`` (FastAPI's parser)
+    for what orjson reads differently or refuses: the answers are the declared endpoint's."""
+    from service.api import decide as decide_module
+
+    client = make_client()
+    client.app.add_api_route("/decide-declared", decide_module.decide, methods=["POST"])  # type: ignore[attr-defined]
+    raw_bodies = [
+        b'{"sensors": [123456789012345678901234, 0, 0, 0, 0, 0], "goal_angle": 1}',
+        b'{"sensors": [0, 0, 0, 0, 0, 0], "goal_angle": 1234567890123456789012}',
+        b'{"sensors": [0, 0, 0, 0, 0, 0], "goal_angle": -9223372036854775809}',
+        b'{"sensors": [0, 0, 0, 0, 0, 0], "goal_angle": NaN}',
+        b'{"sensors": [0, 0, 0, 0, 0, 0], "goal_angle": -Infinity}',
+        b'{"sensors": [0, 0, 0, 0, 0, 0], "goal_angle": 1e400}',
+        b'\xef\xbb\xbf{"sensors": [0, 0, 0, 0, 0, 0], "goal_angle": 1.5}',
+        b'{"sensors": [0, 0, 0, 0, 0, 0], "goal_angle": 2.5, "robot_id": "\\ud800"}',
+        b'{"sensors": [0, 0, 0, 0, 0, 0], "goal_angle": 2.5, "goal_angle": 3.5}',
+        b'{"sensors": [0, 0, 0, 0, 0, 0], "goal_angle": 0.1000000000000000055511151231257827}',
+        b'{"sensors": [0, 0, 0, 0, 0, 0], "goal_angle": 1.0',
+        b"\xff\xfe",
+        b"",
+    ]
+    for raw in raw_bodies:
+        headers = {"content-type": "application/json"}
+        lean = client.post("/decide", content=raw, headers=headers)
+        declared = client.post("/decide-declared", content=raw, headers=headers)
+        assert lean.status_code == declared.status_code, raw
+        if lean.status_code == 200:
+            assert strip(lean.json()) == strip(declared.json()), raw
+        else:
+            assert lean.json() == declared.json(), raw

@@ -4,6 +4,8 @@ Figures are printed as ratios against baselines measured in the same run:
 - ``/decide`` requests/s at 1 and 8 connections vs ``/health`` (a trivial endpoint of the same
   app); target ≥ 0.8×;
 - percepts/s with batches of 100 per request vs single requests; target ≥ 20×;
+  both also print the server's CPU time per request (or percept), read from ``/proc``: on a
+  shared machine it moves less than the rates, which follow whatever else runs;
 - durable ``/learn``: throughput and p50/p99 latency (sequential and 8 threads);
 - resident memory with 5 worlds × 10,000 experiences; target ≤ 300 MB.
 """
@@ -88,6 +90,12 @@ class Uvicorn:
         assert match
         return int(match.group(1)) / 1024
 
+    def cpu_seconds(self) -> float:
+        """User + system CPU time of the server process so far (all its threads)."""
+        assert self.proc is not None
+        fields = Path(f"/proc/{self.proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
     def stop(self) -> None:
         if self.proc is not None and self.proc.poll() is None:
             os.killpg(self.proc.pid, signal.SIGTERM)
@@ -125,7 +133,8 @@ def train(url: str, per_world: int, rng: random.Random, batch: int = 256) -> Non
                 done += n
 
 
-def wrk(url: str, path: str, connections: int, body: str | None, seconds: int = 5) -> float:
+def wrk_run(url: str, path: str, connections: int, body: str | None, seconds: int = 5) -> str:
+    """``wrk``'s report for one run (no non-2xx answer allowed)."""
     assert WRK is not None
     script = Path(f"/tmp/fdt-wrk-{os.getpid()}-{connections}.lua")
     if body is None:
@@ -142,9 +151,29 @@ def wrk(url: str, path: str, connections: int, body: str | None, seconds: int = 
     ).stdout  # fmt: skip
     script.unlink()
     assert "Non-2xx" not in out, out
+    return out
+
+
+def wrk(url: str, path: str, connections: int, body: str | None, seconds: int = 5) -> float:
+    """Requests per second."""
+    out = wrk_run(url, path, connections, body, seconds)
     match = re.search(r"Requests/sec:\s+([\d.]+)", out)
     assert match, out
     return float(match.group(1))
+
+
+def load(
+    server: Uvicorn, path: str, connections: int, body: str | None, seconds: int = 5
+) -> tuple[float, float]:
+    """Requests per second and the server's CPU µs per request over one ``wrk`` run."""
+    before = server.cpu_seconds()
+    out = wrk_run(server.url, path, connections, body, seconds)
+    cpu = server.cpu_seconds() - before
+    rate = re.search(r"Requests/sec:\s+([\d.]+)", out)
+    count = re.search(r"(\d+) requests in", out)
+    assert rate, out
+    assert count, out
+    return float(rate.group(1)), cpu / max(1, int(count.group(1))) * 1e6
 
 
 needs_wrk = pytest.mark.skipif(WRK is None, reason="wrk is not installed (apt-get install wrk)")
@@ -158,11 +187,12 @@ def test_decide_vs_trivial_endpoint(server: Uvicorn) -> None:
     wrk(server.url, "/health", 8, None, seconds=2)  # warm-up
     print()
     for connections in (1, 8):
-        floor = wrk(server.url, "/health", connections, None)
-        decide = wrk(server.url, "/decide", connections, body)
+        floor, floor_cpu = load(server, "/health", connections, None)
+        decide, decide_cpu = load(server, "/decide", connections, body)
         print(
             f"/decide at {connections} connection(s): {decide:.0f} req/s, /health {floor:.0f} "
-            f"req/s, ratio {decide / floor:.2f} (target >= 0.8)"
+            f"req/s, ratio {decide / floor:.2f} (target >= 0.8); server CPU per request "
+            f"{decide_cpu:.0f} µs vs {floor_cpu:.0f} µs, ratio {floor_cpu / decide_cpu:.2f}"
         )
 
 
@@ -177,11 +207,14 @@ def test_batched_decide_throughput(server: Uvicorn) -> None:
         for _ in range(100)
     ]
     batch = json.dumps(percepts)
-    single = wrk(server.url, "/decide", 8, one)
-    batched = wrk(server.url, "/decide", 8, batch) * 100
+    single, single_cpu = load(server, "/decide", 8, one)
+    batched, batch_cpu = load(server, "/decide", 8, batch)
+    batched *= 100
+    batch_cpu /= 100
     print(
         f"\npercepts/s: single {single:.0f}, batches of 100 {batched:.0f}, "
-        f"ratio {batched / single:.1f} (target >= 20)"
+        f"ratio {batched / single:.1f} (target >= 20); server CPU per percept {single_cpu:.0f} "
+        f"µs single, {batch_cpu:.1f} µs batched, ratio {single_cpu / batch_cpu:.1f}"
     )
 
 

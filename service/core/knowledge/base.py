@@ -134,6 +134,7 @@ class KnowledgeBase:
                 sensors,
                 percept.goal_angle,
                 self._detecting(sensors),
+                percept.goal_distance,
             )
         if side is not None:
             world = 4
