@@ -403,9 +403,10 @@ class KnowledgeBase:
         return world, useful, c, label, instances, own_rules
 
     def learn(self, experience: Experience) -> LearnResult:
-        """One learning event of the experience's world: a useful experience grows its tree,
-        a useless one is forgotten; either way the fired rules of that world get the outcome
-        (§4.5, §5.5.2, §5.9) and the world's version goes up by one."""
+        """One learning event of the experience's world: a useful experience grows its tree
+        (with ``learn_policy="new"`` only when it did not follow that world's own rules, §5.6
+        step 6), a useless one is forgotten; either way the fired rules of that world get the
+        outcome (§4.5, §5.5.2, §5.9) and the world's version goes up by one."""
         world, useful, c, label, instances, own_rules = self._prepare(experience)
         w = self._world(world)
         grows = self._grows(useful, own_rules)
