@@ -11,6 +11,7 @@ Every figure is printed as a ratio against a baseline measured in the same run.
 
 from __future__ import annotations
 
+import gc
 import random
 import statistics
 import time
@@ -74,10 +75,16 @@ def hoeffding(nominal: bool) -> Any:
 
 def per_second(fn: Callable[..., object], calls: list[tuple[Any, ...]]) -> float:
     """Calls of ``fn`` per second over the argument tuples ``calls``."""
-    t0 = time.perf_counter()
+    return rates(fn, calls)[0]
+
+
+def rates(fn: Callable[..., object], calls: list[tuple[Any, ...]]) -> tuple[float, float]:
+    """Calls of ``fn`` per second of wall-clock time and per second of this process's CPU time
+    (the machine is shared: the second one is what other work on it leaves least changed)."""
+    t0, c0 = time.perf_counter(), time.process_time()
     for args in calls:
         fn(*args)
-    return len(calls) / (time.perf_counter() - t0)
+    return len(calls) / (time.perf_counter() - t0), len(calls) / (time.process_time() - c0)
 
 
 def test_prequential_accuracy_against_river() -> None:
@@ -108,14 +115,17 @@ def test_incremental_cost_and_throughput_at_5000() -> None:
 
     eager = ITITree.batch(ATTRIBUTES, base)
     eager_adds = 300
-    eager_rate = per_second(eager.add, more[:eager_adds])
+    gc.collect()  # start from the same heap, whatever ran before
+    eager_rate, eager_cpu = rates(eager.add, more[:eager_adds])
     assert eager.snapshot() == ITITree.batch(ATTRIBUTES, base + more[:eager_adds]).snapshot()
     # the knowledge base's metric (KBConfig.metric = "info_gain")
     rebuild_ig = statistics.median(
         _timed(lambda: ITITree.batch(ATTRIBUTES, base, "info_gain")) for _ in range(3)
     )
     eager_ig = ITITree.batch(ATTRIBUTES, base, "info_gain")
-    eager_ig_rate = per_second(eager_ig.add, more[:eager_adds])
+    # start from the same heap: under pytest a full collection could fall into these 300 adds
+    gc.collect()
+    eager_ig_rate, eager_ig_cpu = rates(eager_ig.add, more[:eager_adds])
     check_ig = ITITree.batch(ATTRIBUTES, base + more[:eager_adds], "info_gain")
     assert eager_ig.content_hash() == check_ig.content_hash()
 
@@ -132,12 +142,16 @@ def test_incremental_cost_and_throughput_at_5000() -> None:
     river_rate = per_second(river.learn_one, more[:lazy_adds])
 
     print(f"\nbatch rebuild of 5,000 instances: {rebuild * 1000:.0f} ms")
+    # the issue's target, 2,000 eager adds/s at this size, is printed, not asserted: on the
+    # shared machine it is not met reliably (docs/iti.md, "Quality and speed")
     print(
-        f"eager add (restores the whole tree every time): {eager_rate:.0f}/s, "
+        f"eager add (restores the whole tree every time): {eager_rate:.0f}/s "
+        f"({eager_cpu:.0f}/s of process time; target 2,000/s), "
         f"{rebuild * eager_rate:.0f}x cheaper than a rebuild"
     )
     print(
-        f"eager add, info_gain (the knowledge base's metric): {eager_ig_rate:.0f}/s, "
+        f"eager add, info_gain (the knowledge base's metric): {eager_ig_rate:.0f}/s "
+        f"({eager_ig_cpu:.0f}/s of process time), "
         f"{rebuild_ig * eager_ig_rate:.0f}x cheaper than its rebuild ({rebuild_ig * 1000:.0f} ms)"
     )
     print(

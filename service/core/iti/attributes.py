@@ -58,6 +58,18 @@ class Test:
         if (self.value is None) == (self.cut is None):
             raise ValueError(f"Test on {self.attribute!r}: exactly one of value and cut is set")
 
+    def __eq__(self, other: object) -> bool:
+        # the generated one compares field tuples; trees compare tests often
+        if self is other:
+            return True
+        if not isinstance(other, Test):
+            return NotImplemented
+        return (
+            self.value == other.value
+            and self.cut == other.cut
+            and self.attribute == other.attribute
+        )
+
     def passes(self, v: Value) -> bool:
         """True when ``v`` satisfies the test; a missing value never does."""
         if v is None:

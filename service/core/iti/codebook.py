@@ -9,7 +9,7 @@ all symbolic candidate tests of a node are one fancy-indexing away.
 >>> from service.core.iti.attributes import Attribute
 >>> book = Codebook([Attribute("a", "symbolic"), Attribute("x", "numeric")])
 >>> rows, label, _, _ = book.encode(("v", 1.0), "p")
->>> rows.tolist(), label, book.encode(("u", None), "q")[0].tolist()
+>>> rows, label, book.encode(("u", None), "q")[0]
 ([0], 0, [1])
 >>> [(i, v) for i, v in book.canonical()[1]]
 [(0, 'u'), (0, 'v')]
@@ -21,7 +21,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .attributes import Attribute, Row
+from .attributes import Attribute, Row, Test
 
 #: candidate order keys: attribute position * ORDER_SPAN + rank within the attribute
 ORDER_SPAN = 1 << 32
@@ -30,7 +30,7 @@ ORDER_SPAN = 1 << 32
 _CACHED_ROWS = 1 << 17
 
 #: ``Codebook.encode`` of one instance
-Code = tuple[np.ndarray, int, int, tuple[int, ...]]
+Code = tuple[list[int], int, int, tuple[int, ...]]
 
 
 class Codebook:
@@ -40,7 +40,9 @@ class Codebook:
         "_attr_array",
         "_codes",
         "_keys",
+        "_names",
         "_order",
+        "_tests",
         "attr_of_row",
         "class_of",
         "n_rows",
@@ -59,6 +61,9 @@ class Codebook:
             i for i, a in enumerate(attributes) if a.kind == "numeric"
         )
         self.row_of: list[dict[str, int]] = [{} for _ in attributes]
+        self._names = [a.name for a in attributes]
+        #: the test ``attribute = value`` of every row code, made on first use
+        self._tests: list[Test | None] = []
         #: the attribute position of every row code
         self.attr_of_row: list[int] = []
         self._attr_array: np.ndarray | None = None
@@ -77,10 +82,20 @@ class Codebook:
             r = codes[v] = self.n_rows
             self.n_rows += 1
             self.attr_of_row.append(i)
+            self._tests.append(None)
             self._order = None
             self._keys = None
             self._attr_array = None
         return r
+
+    def test(self, r: int) -> Test:
+        """The test ``attribute = value`` of row code ``r`` (one shared object per code)."""
+        test = self._tests[r]
+        if test is None:
+            i = self.attr_of_row[r]
+            value = next(v for v, code in self.row_of[i].items() if code == r)
+            test = self._tests[r] = Test(self._names[i], value, None)
+        return test
 
     def label(self, label: str) -> int:
         """The column code of a class label (a new one on first sight)."""
@@ -106,7 +121,7 @@ class Codebook:
         of its missing symbolic values."""
         rows = self.row_codes(row)
         missing = tuple(i for i in self.symbolic if row[i] is None)
-        return np.array(rows, dtype=np.intp), self.label(label), max(rows, default=-1) + 1, missing
+        return rows, self.label(label), max(rows, default=-1) + 1, missing
 
     def order_keys(self) -> tuple[np.ndarray, list[tuple[int, str]]]:
         """Per row code, its key in the canonical candidate order (``attribute position *

@@ -73,6 +73,30 @@ def ks_distance(true: Sequence[int], totals: Sequence[int]) -> float:
     return best
 
 
+def ks_of(true: Sequence[int], totals: Sequence[int], size: int, n: int) -> float:
+    """``ks_distance(true, totals)`` given ``size = sum(true)`` and ``n = sum(totals)`` (at least
+    two classes); the same float, found faster.
+
+    >>> ks_of([4, 1, 0], [4, 2, 2], 5, 8) == ks_distance([4, 1, 0], [4, 2, 2])
+    True
+    """
+    if len(totals) == 2:
+        return abs(true[0] / totals[0] - true[1] / totals[1])
+    ratios = [a / b for a, b in zip(true, totals)]  # noqa: B905 (equal lengths)
+    best = 0.0
+    t = 0
+    m = 0
+    for j in sorted(range(len(totals)), key=ratios.__getitem__)[:-1]:
+        t += true[j]
+        m += totals[j]
+        d = t / m - (size - t) / (n - m)
+        if d < 0:
+            d = -d
+        if d > best:
+            best = d
+    return best
+
+
 def entropy(counts: Sequence[int]) -> float:
     """Shannon entropy in bits of a class-count vector.
 
@@ -141,19 +165,63 @@ def check_metric(metric: object) -> MetricName:
     return metric
 
 
-def _log_tables(n: int) -> tuple[np.ndarray, np.ndarray]:
+def log_tables(n: int) -> tuple[np.ndarray, np.ndarray]:
     """``(x log2 x, log2 x)`` for the integers ``0..n`` (0 at 0), computed with ``math.log2``
     exactly as ``entropy`` does, so merits gathered from them are bit-identical."""
-    global _XLOG2, _LOG2
+    global _XLOG2, _LOG2, _XLOG2_LIST, _LOG2_LIST
     if len(_LOG2) <= n:
         size = max(n + 1, 2 * len(_LOG2))
-        _LOG2 = np.array([0.0] + [math.log2(x) for x in range(1, size)])
-        _XLOG2 = np.array([0.0] + [x * math.log2(x) for x in range(1, size)])
+        _LOG2_LIST = [0.0] + [math.log2(x) for x in range(1, size)]
+        _XLOG2_LIST = [0.0] + [x * math.log2(x) for x in range(1, size)]
+        _LOG2 = np.array(_LOG2_LIST)
+        _XLOG2 = np.array(_XLOG2_LIST)
     return _XLOG2, _LOG2
 
 
 _XLOG2 = np.zeros(1)
 _LOG2 = np.zeros(1)
+_XLOG2_LIST = [0.0]
+_LOG2_LIST = [0.0]
+
+
+def entropy_of(counts: Sequence[int], n: int) -> float:
+    """``entropy(counts)`` given ``n = sum(counts) > 0``, from the ``log_tables`` (call it for
+    ``n`` first); the same float.
+
+    >>> log_tables(4)[0].size > 4, entropy_of([2, 2], 4) == entropy([2, 2]) == 1.0
+    (True, True)
+    """
+    xlog2 = _XLOG2_LIST
+    acc = 0.0
+    for c in counts:
+        acc += xlog2[c]
+    return _LOG2_LIST[n] - acc / n
+
+
+def xlog2_of(x: int) -> float:
+    """``x log2 x`` (0 at 0), from the tables when they reach ``x``."""
+    return _XLOG2_LIST[x] if x < len(_XLOG2_LIST) else x * math.log2(x)
+
+
+def gain_of(true: Sequence[int], totals: Sequence[int], n: int, base: float) -> float:
+    """``gain(true, totals)`` given ``n = sum(totals)`` and ``base = entropy(totals)``, from the
+    ``log_tables`` (call it for ``n`` first); the same floats, found faster.
+
+    >>> log_tables(4)[0].size > 4, gain_of([2, 0], [2, 2], 4, 1.0) == gain([2, 0], [2, 2])
+    (True, True)
+    """
+    xlog2, log2 = _XLOG2_LIST, _LOG2_LIST
+    nt = 0
+    acc_true = 0.0
+    acc_false = 0.0
+    for t, c in zip(true, totals, strict=True):
+        nt += t
+        acc_true += xlog2[t]
+        acc_false += xlog2[c - t]
+    nf = n - nt
+    h_true = log2[nt] - acc_true / nt if nt else 0.0
+    h_false = log2[nf] - acc_false / nf if nf else 0.0
+    return base - (nt * h_true + nf * h_false) / n
 
 
 # -- class-major vectorised merits ------------------------------------------------------------
@@ -196,7 +264,7 @@ def gain_columns(
     ...              np.array([2, 2]), 4).tolist()
     [1.0, 0.0]
     """
-    xlog2, log2 = _log_tables(n)
+    xlog2, log2 = log_tables(n)
     m = t.shape[1]
     both = np.concatenate((t, tot[:, None] - t), axis=1)
     # a reduction over the first axis adds the rows one after the other, in label order
@@ -210,7 +278,7 @@ def gain_columns(
 
 def split_information_columns(sizes: np.ndarray, n: int) -> np.ndarray:
     """``split_information`` of every candidate from its true-branch size."""
-    xlog2, log2 = _log_tables(n)
+    xlog2, log2 = log_tables(n)
     out: np.ndarray = log2[n] - (xlog2[sizes] + xlog2[n - sizes]) / n
     return out
 
@@ -269,3 +337,59 @@ def choose_columns(
         return pick(ratio, keys)[0], -1.0, None
     merits[~candidate] = -math.inf
     return (*pick(merits, keys), merits)
+
+
+# -- candidate-column merits of an all-symbolic node ---------------------------------------------
+# ``t`` holds the true counts of the node's classes (rows, in label order) for its candidates
+# (columns), ``totals`` the node's class counts in label order, ``sizes`` the candidates' true
+# branch sizes (all in ``1 .. n - 1``). Same IEEE operations in the same order as the scalar
+# functions, like the ``*_columns`` functions above, with fewer numpy calls (counts are exact
+# in float64, so dividing converted counts is dividing the integers).
+
+
+def ks_candidates(t: np.ndarray, totals: Sequence[int], sizes: np.ndarray, n: int) -> np.ndarray:
+    """``ks_distance`` of every candidate column.
+
+    >>> ks_candidates(np.array([[1, 2], [1, 0]]), [2, 2], np.array([2, 2]), 4).tolist()
+    [0.0, 1.0]
+    """
+    tf = t.astype(np.float64)
+    if len(totals) == 2:
+        two: np.ndarray = np.abs(tf[0] / totals[0] - tf[1] / totals[1])
+        return two
+    nk = np.array(totals, dtype=np.float64)
+    order = (tf / nk[:, None]).argsort(axis=0, kind="stable")
+    m = t.shape[1]
+    columns = _COLUMNS[m] if m < len(_COLUMNS) else np.arange(m)
+    cum_t = np.add.accumulate(tf[order, columns], axis=0)[:-1]
+    cum_n = np.add.accumulate(nk.take(order), axis=0)[:-1]
+    d = np.abs(cum_t / cum_n - (sizes.astype(np.float64) - cum_t) / (n - cum_n))
+    many: np.ndarray = np.maximum.reduce(d, axis=0)
+    return many
+
+
+#: ``np.arange(m)`` for small ``m``
+_COLUMNS = [np.arange(m) for m in range(256)]
+
+
+def gain_candidates(t: np.ndarray, totals: Sequence[int], sizes: np.ndarray, n: int) -> np.ndarray:
+    """``gain`` of every candidate column.
+
+    >>> gain_candidates(np.array([[2, 1], [0, 1]]), [2, 2], np.array([2, 2]), 4).tolist()
+    [1.0, 0.0]
+    """
+    xlog2, log2 = log_tables(n)
+    nk = np.array(totals, dtype=np.int64)
+    m = t.shape[1]
+    # an accumulation over the first axis adds the rows one after the other, in label order
+    # (a reduction may sum a contiguous axis pairwise: one candidate column and 8 classes)
+    terms = xlog2.take(np.concatenate((t, nk[:, None] - t), axis=1))
+    acc = np.add.accumulate(terms, axis=0)[-1]
+    acc_true, acc_false = acc[:m], acc[m:]
+    n_false = n - sizes
+    size_f = sizes.astype(np.float64)
+    false_f = n - size_f
+    h_true = log2.take(sizes) - acc_true / size_f
+    h_false = log2.take(n_false) - acc_false / false_f
+    out: np.ndarray = entropy_of(totals, n) - (size_f * h_true + false_f * h_false) / n
+    return out

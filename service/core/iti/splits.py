@@ -20,11 +20,21 @@ import numpy as np
 
 from .attributes import Attribute, Test
 from .codebook import ORDER_SPAN, Codebook
-from .metrics import MetricName, choose, choose_columns, gain, ks_distance
+from .metrics import (
+    MetricName,
+    choose_columns,
+    entropy_of,
+    gain_candidates,
+    gain_of,
+    ks_candidates,
+    ks_of,
+    log_tables,
+)
 from .nodes import Node
 
 #: Safety margin of the merit guard: the installed test is kept without re-evaluating the
-#: candidates only while ``lead > 2 * drift + GUARD`` (every merit moved by at most ``drift``).
+#: candidates only while ``scale * lead - shift > 2 * drift + GUARD`` (``Node.update``); it
+#: also covers the rounding of merits and bounds in ``recheck``.
 GUARD = 1e-9
 
 
@@ -53,10 +63,11 @@ def best_test(
     node.guard_lead = -1.0
     if len(counts) < 2:
         return None
+    if not book.numeric:
+        return _best_symbolic(node, attributes, metric, book)
+    node.ensure_tables()
     labels = sorted(counts)
     n = node.n
-    if n <= SCALAR_AT_MOST and not book.numeric:
-        return _best_test_scalar(node, attributes, metric, book, labels)
     merits_of: list[tuple[np.ndarray, np.ndarray, list[int], np.ndarray, np.ndarray]] = []
     numeric: list[tuple[int, float]] = []
     if book.symbolic:
@@ -66,12 +77,11 @@ def best_test(
         tot = np.zeros(mat.shape[0], dtype=np.int64)
         tot[classes] = [counts[c] for c in labels]
         sizes = node.vt[:r]
-        keys, pairs = book.order_keys()
+        keys = book.order_keys()[0]
         candidate = (sizes > 0) & (sizes < n)
         merits_of.append((mat[:, :r], tot, classes, sizes, candidate))
     else:
         keys = np.zeros(0, dtype=np.int64)
-        pairs = []
     for i in book.numeric:
         if node.num_tables[i]:
             trues, cuts = _numeric_candidates(node, i, labels)
@@ -92,65 +102,80 @@ def best_test(
     if metric != "gain_ratio":
         node.guard_lead = lead
         node.guard_drift = 0.0
+        node.guard_scale = 1.0
+        node.guard_shift = 0.0
         node.guard_merits = merits
+        node.guard_cand = None
         node.guard_rows = book.n_rows if book.symbolic else 0
+        node.guard_code = index
+        if merits is not None and index >= 0:
+            best = merits[index]
+            merits[index] = -math.inf
+            node.guard_second = float(np.maximum.reduce(merits))
+            merits[index] = best
     if index < 0:
         return None
     if book.symbolic:
         if index < book.n_rows:
-            i, value = pairs[index]
-            return Test(attributes[i].name, value, None)
+            return book.test(index)
         index -= book.n_rows
     i, cut = numeric[index]
     return Test(attributes[i].name, None, cut)
 
 
-#: Nodes of at most this many instances (all attributes symbolic) are scored candidate by
-#: candidate with the scalar merits: with few values present that beats numpy's overhead.
-SCALAR_AT_MOST = 12
-
-
-def _best_test_scalar(
-    node: Node,
-    attributes: Sequence[Attribute],
-    metric: MetricName,
-    book: Codebook,
-    labels: list[str],
+def _best_symbolic(
+    node: Node, attributes: Sequence[Attribute], metric: MetricName, book: Codebook
 ) -> Test | None:
-    """``best_test`` of a small all-symbolic node, with the scalar reference ``choose``."""
-    n = node.n
+    """``best_test`` of a node of an all-symbolic tree (at least two classes).
+
+    Only the candidate columns of the count matrix are scored (``metrics.ks_candidates``,
+    ``gain_candidates``; bit-identical to the scalar merits), ties to the smallest order key.
+    The guard keeps the merits by candidate position, ``guard_cand`` their row codes.
+    """
     counts = node.counts
-    totals = [counts[c] for c in labels]
+    n = node.n
+    labels = sorted(counts)
+    class_of = book.class_of
     mat = node.matrix(book)
-    present = np.flatnonzero(node.vt[: book.n_rows])
-    keys, pairs = book.order_keys()
-    sizes = node.vt[present].tolist()
-    trues = mat[[book.class_of[c] for c in labels]][:, present].T.tolist()
-    candidates = sorted(
-        (int(keys[code]), code, t)
-        for code, size, t in zip(present.tolist(), sizes, trues, strict=True)
-        if size < n
-    )
-    node.guard_merits = None
-    if not candidates:
+    sizes = node.vt[: book.n_rows]
+    cand = ((sizes > 0) & (sizes < n)).nonzero()[0]
+    if not len(cand):
+        node.guard_merits = None
         return None
-    if metric == "gain_ratio":
-        index = choose(metric, [t for _, _, t in candidates], totals)
+    totals = [counts[c] for c in labels]
+    t = mat.take([class_of[c] for c in labels], axis=0).take(cand, axis=1)
+    size = sizes.take(cand)
+    if metric == "ks":
+        merits = ks_candidates(t, totals, size, n)
     else:
-        merit = ks_distance if metric == "ks" else gain
-        index, best, second = -1, -math.inf, -math.inf
-        for j, (_, _, t) in enumerate(candidates):
-            m = merit(t, totals)
-            if m > best:
-                index, best, second = j, m, best
-            elif m > second:
-                second = m
+        merits = gain_candidates(t, totals, size, n)
+    if metric == "gain_ratio":
+        mean = math.fsum(merits.tolist()) / len(merits)
+        xlog2, log2 = log_tables(n)
+        ratio = merits / (log2[n] - (xlog2.take(size) + xlog2.take(n - size)) / n)
+        ratio[merits < mean] = -math.inf
+        merits = ratio
+    j = int(merits.argmax())
+    best = float(merits[j])
+    second = -math.inf
+    if len(merits) > 1:
+        merits[j] = -math.inf
+        second = float(np.maximum.reduce(merits))
+        merits[j] = best
+    if second == best:
+        ties = (merits == best).nonzero()[0]
+        j = int(ties[book.order_keys()[0].take(cand.take(ties)).argmin()])
+    if metric != "gain_ratio":
         node.guard_lead = best - second
         node.guard_drift = 0.0
-    if index < 0:
-        return None
-    i, value = pairs[candidates[index][1]]
-    return Test(attributes[i].name, value, None)
+        node.guard_scale = 1.0
+        node.guard_shift = 0.0
+        node.guard_merits = merits
+        node.guard_cand = cand
+        node.guard_rows = len(cand)
+        node.guard_code = j
+        node.guard_second = second
+    return book.test(int(cand[j]))
 
 
 def _choose_mixed(
@@ -208,12 +233,16 @@ def _numeric_candidates(
 
 
 def installed_test_holds(node: Node) -> bool:
-    """True when the merit guard proves the installed test is still the best."""
-    return node.guard_lead > 2.0 * node.guard_drift + GUARD
+    """True when the merit guard proves the installed test is still the best: its lead over
+    every other candidate is at least ``scale * lead - shift - 2 * drift`` (``Node.update``)."""
+    return node.guard_scale * node.guard_lead - node.guard_shift > 2.0 * node.guard_drift + GUARD
 
 
 #: At most this many contenders are re-scored one by one by ``recheck``.
 RECHECK_AT_MOST = 4
+
+#: Added to the bounds ``recheck`` carries over, so their rounding errors never accumulate.
+_CARRY = 1e-12
 
 
 def recheck(
@@ -221,31 +250,106 @@ def recheck(
 ) -> Test | None:
     """The best test at a guarded decision node from a few exact merits; None if undecided.
 
-    While the guard is valid every merit has moved by at most ``guard_drift`` since the last
-    full evaluation, so only the candidates then within ``2 * drift`` of the best can be the
-    best now. When they are few (and symbolic), they are re-scored exactly with the scalar
-    merits (bit-identical to the vectorised ones) and the best of them, ties to the canonical
-    order, is the node's best test.
+    ``guard_merits`` holds, per candidate, an upper bound on its merit relative to the
+    installed test's (exact merits right after a full evaluation; the installed test has the
+    largest). While the guard is valid the gap from the installed test to every candidate has
+    shrunk by at most ``(1 - scale) * gap + shift + 2 * drift`` (``Node.update``), so only the
+    candidates then within ``(shift + 2 * drift) / scale`` of the top can be the best now.
+    When they are few (and symbolic), they are re-scored exactly with the scalar merits
+    (bit-identical to the vectorised ones) and the best of them, ties to the canonical order,
+    is the node's best test. The guard is then carried over: the re-scored candidates get
+    their exact merits, every other one the bound it has now, measured from the installed
+    test's exact merit; ``lead`` becomes the winner's lead over that and the drift restarts.
+
+    For KS, where every merit moves by at most ``drift`` on its own, the installed test is
+    re-scored first: if it still beats the runner-up's bound plus ``drift`` it stays; otherwise
+    the contenders are the candidates whose bound plus ``drift`` reaches its exact merit, and
+    the bounds carried over are the old ones plus ``drift``.
     """
     merits = node.guard_merits
-    if merits is None or node.guard_lead < 0:
-        return None
-    threshold = float(merits.max()) - 2.0 * node.guard_drift - GUARD
-    contenders = np.flatnonzero(merits >= threshold)
-    if len(contenders) > RECHECK_AT_MOST or contenders[-1] >= node.guard_rows:
+    b = node.guard_code
+    if merits is None or node.guard_lead < 0 or not 0 <= b < node.guard_rows:
         return None
     counts = node.counts
     labels = sorted(counts)
     totals = [counts[c] for c in labels]
-    classes = [book.class_of[c] for c in labels]
-    trues = node.matrix(book)[classes][:, contenders].T.tolist()
-    merit = ks_distance if metric == "ks" else gain
-    keys, pairs = book.order_keys()
+    flat = node.flat()
+    width = node.mat.shape[1]
+    rows = [book.class_of[c] * width for c in labels]
+    drift = node.guard_drift
+    cand = node.guard_cand
+    n = node.n
+    known = math.nan  # the installed test's exact merit, once found
+    vt = node.vt
+    if metric == "ks":
+        column = b if cand is None else int(cand[b])
+        known = ks_of([flat[k + column] for k in rows], totals, int(vt[column]), n)
+        second = node.guard_second + drift
+        if known - second > GUARD:
+            if drift:
+                merits += drift
+            merits[b] = known
+            node.guard_second = second
+            node.guard_lead = known - second
+            node.guard_drift = 0.0
+            return node._test
+
+        def merit(true: Sequence[int], totals: Sequence[int], size: int) -> float:
+            return ks_of(true, totals, size, n)
+
+    else:
+        log_tables(n)
+        base = entropy_of(totals, n)
+
+        def merit(true: Sequence[int], totals: Sequence[int], size: int) -> float:
+            return gain_of(true, totals, n, base)
+
+    scale = node.guard_scale
+    spent = node.guard_shift + 2.0 * drift
+    top = float(merits[b])
+    # KS: every merit is within drift of its bound on its own
+    ks = metric == "ks"
+    threshold = known - drift - GUARD if ks else top - (spent + GUARD) / scale
+    contenders = (merits >= threshold).nonzero()[0]
+    if len(contenders) > RECHECK_AT_MOST or contenders[-1] >= node.guard_rows:
+        return None
+    keys = book.order_keys()[0]
+    codes = contenders.tolist()
+    columns = codes if cand is None else cand.take(contenders).tolist()
+    exact = [
+        known
+        if code == b and known == known
+        else merit([flat[k + c] for k in rows], totals, int(vt[c]))
+        for code, c in zip(codes, columns, strict=True)
+    ]
     best_code, best, best_key = -1, -math.inf, 0
-    for code, t in zip(contenders.tolist(), trues, strict=True):
-        m = merit(t, totals)
-        key = int(keys[code])
+    installed = math.nan
+    for code, column, m in zip(codes, columns, exact, strict=True):
+        key = int(keys[column])
         if m > best or (m == best and key < best_key):
             best_code, best, best_key = code, m, key
-    i, value = pairs[best_code]
-    return Test(attributes[i].name, value, None)
+        if code == b:
+            installed = m
+    if math.isnan(installed):
+        return None
+    # upper bounds on every merit now (KS: each moved by at most drift; information gain: in
+    # the installed test's frame), exact at the contenders
+    if ks:
+        merits += drift + _CARRY
+    else:
+        merits *= scale
+        merits += installed - scale * top + spent + _CARRY
+    for code, m in zip(codes, exact, strict=True):
+        merits[code] = m
+    merits[best_code] = -math.inf
+    runner_up = float(np.maximum.reduce(merits))
+    merits[best_code] = best
+    node.guard_lead = best - runner_up if runner_up < best else 0.0
+    node.guard_second = runner_up
+    node.guard_code = best_code
+    node.guard_drift = 0.0
+    node.guard_scale = 1.0
+    node.guard_shift = 0.0
+    if best_code == b:
+        return node._test
+    return book.test(best_code if cand is None else int(cand[best_code]))

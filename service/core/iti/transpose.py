@@ -25,9 +25,7 @@ from .nodes import Node, RowKey
 
 
 def _leaf(items: dict[RowKey, int], attributes: Sequence[Attribute], template: Node) -> Node:
-    node = Node(attributes, template._view)
-    node.add_rows(items)
-    node.make_leaf(items)
+    node = Node.leaf(items, attributes, template._view)
     node.stale = True
     return node
 
@@ -40,17 +38,18 @@ def _join(
         return b
     if b is None:
         return a
-    node = Node.merged(a, b, attributes)
-    node.make_decision(test, a, b)
+    node = Node.joined(test, a, b, attributes)
     node.stale = True
     return node
 
 
-def _uniform(node: Node, test: Test, index: int) -> int:
-    """+1 when all of ``node``'s instances pass ``test``, -1 when none does, 0 otherwise."""
+def _uniform(node: Node, test: Test, index: int, code: int | None) -> int:
+    """+1 when all of ``node``'s instances pass ``test``, -1 when none does, 0 otherwise
+    (``code``: the row code of a symbolic test)."""
     if test.value is not None:
-        passing = node.passing(index, test.value)
+        passing = node.passing(index, test.value, code)
     else:
+        node.ensure_tables()
         table = node.num_tables[index]
         assert table is not None
         assert test.cut is not None
@@ -67,25 +66,38 @@ def _uniform(node: Node, test: Test, index: int) -> int:
 
 
 def split_by(
-    node: Node, test: Test, index: int, attributes: Sequence[Attribute]
+    node: Node, test: Test, index: int, attributes: Sequence[Attribute], code: int | None = None
 ) -> tuple[Node | None, Node | None]:
-    """The subtree ``node`` cut by ``test`` into the part that passes and the part that fails."""
-    side = _uniform(node, test, index)
-    if side:
-        return (node, None) if side > 0 else (None, node)
+    """The subtree ``node`` cut by ``test`` into the part that passes and the part that fails
+    (``code``: the row code of a symbolic test, if known)."""
+    value = test.value
+    if value is not None:
+        passing = node.passing(index, value, code)
+        if passing == 0:
+            return None, node
+        if passing == node.n:
+            return node, None
+    else:
+        side = _uniform(node, test, index, code)
+        if side:
+            return (node, None) if side > 0 else (None, node)
     own = node._test
     if own is None:
-        passing: dict[RowKey, int] = {}
-        failing: dict[RowKey, int] = {}
-        for key, k in node.rows.items():
-            (passing if test.passes(key[0][index]) else failing)[key] = k
-        return _leaf(passing, attributes, node), _leaf(failing, attributes, node)
+        yes: dict[RowKey, int] = {}
+        no: dict[RowKey, int] = {}
+        if value is not None:
+            for key, k in node.rows.items():
+                (yes if key[0][index] == value else no)[key] = k
+        else:
+            for key, k in node.rows.items():
+                (yes if test.passes(key[0][index]) else no)[key] = k
+        return _leaf(yes, attributes, node), _leaf(no, attributes, node)
     assert node._true is not None
     assert node._false is not None
-    if own == test:
+    if own is test or own == test:
         return node._true, node._false
-    at, af = split_by(node._true, test, index, attributes)
-    bt, bf = split_by(node._false, test, index, attributes)
+    at, af = split_by(node._true, test, index, attributes, code)
+    bt, bf = split_by(node._false, test, index, attributes, code)
     return _join(own, at, bt, attributes), _join(own, af, bf, attributes)
 
 
@@ -95,8 +107,9 @@ def transpose(node: Node, test: Test, index: int, attributes: Sequence[Attribute
     assert own is not None
     assert node._true is not None
     assert node._false is not None
-    at, af = split_by(node._true, test, index, attributes)
-    bt, bf = split_by(node._false, test, index, attributes)
+    code = None if test.value is None else node._view.book.row_of[index].get(test.value)
+    at, af = split_by(node._true, test, index, attributes, code)
+    bt, bf = split_by(node._false, test, index, attributes, code)
     passing = _join(own, at, bt, attributes)
     failing = _join(own, af, bf, attributes)
     assert passing is not None

@@ -38,12 +38,12 @@ from .attributes import (
 )
 from .codebook import Codebook
 from .metrics import MetricName, check_metric
-from .nodes import Node, PruneView, RowKey
-from .splits import best_test, installed_test_holds, recheck
+from .nodes import Node, PruneView, RowKey, gain_lead_step
+from .splits import GUARD, best_test, recheck
 from .transpose import transpose
 
 #: Subtrees this small are rebuilt from their instances rather than transposed.
-REBUILD_AT_MOST = 16
+REBUILD_AT_MOST = 0
 
 PathStep = tuple[Test, bool]
 
@@ -107,6 +107,8 @@ class ITITree:
         #: path it takes); eager (default): every add/remove restores the whole tree at once.
         self._lazy = bool(lazy)
         self._unsettled = False
+        #: the metric has a merit guard (``splits.GUARD``)
+        self._guarded = self.metric != "gain_ratio"
 
     # -- construction ----------------------------------------------------------------------
     @classmethod
@@ -186,13 +188,17 @@ class ITITree:
         code = self._book.encode(row, label)
         ks = self.metric == "ks"
         while True:
-            node.update(row, label, 1, code, ks)
-            node.stale = True
             test = node._test
             if test is None:
+                node.update(row, label, 1, code, ks)
+                node.stale = True
                 break
             nxt = node._true if test.passes(row[self._index[test.attribute]]) else node._false
             assert nxt is not None
+            # information gain: the lead of the installed test shrinks by at most this (nodes.py)
+            step = -1.0 if ks else gain_lead_step(nxt.n, nxt.counts.get(label, 0))
+            node.update(row, label, 1, code, ks, step)
+            node.stale = True
             node = nxt
         key = (row, label)
         node.rows[key] = node.rows.get(key, 0) + 1
@@ -223,15 +229,15 @@ class ITITree:
                 f"no training instance {dict(zip(self._index, row, strict=True))!r} "
                 f"with label {label!r} in the tree"
             )
+        code = self._book.encode(row, label)
+        ks = self.metric == "ks"
+        for node in path:  # before the leaf loses the row: unfilled tables are counted from it
+            node.update(row, label, -1, code, ks)
+            node.stale = True
         if k == 1:
             del leaf.rows[key]
         else:
             leaf.rows[key] = k - 1
-        code = self._book.encode(row, label)
-        ks = self.metric == "ks"
-        for node in path:
-            node.update(row, label, -1, code, ks)
-            node.stale = True
         self._unsettled = True
         self._marks_dirty = True
         if not self._lazy:
@@ -246,15 +252,16 @@ class ITITree:
         """
         node.stale = False
         test: Test | None = None
-        if node._test is not None and self.metric != "gain_ratio":
-            if installed_test_holds(node):
+        installed = node._test
+        if installed is not None and self._guarded and node.guard_lead >= 0.0:
+            if (
+                node.guard_scale * node.guard_lead - node.guard_shift
+                > 2.0 * node.guard_drift + GUARD
+            ):  # splits.installed_test_holds
                 return False
             test = recheck(node, self.attributes, self.metric, self._book)
-            if test == node._test:
+            if test is installed or test == installed:
                 return False
-            if test is not None:  # the guard spoke for the old test only
-                node.guard_lead = -1.0
-                node.guard_merits = None
         if test is None:
             test = best_test(node, self.attributes, self.metric, self._book)
         if node._test is None:
@@ -275,17 +282,22 @@ class ITITree:
     def _ensure(self, node: Node) -> None:
         """Ensure the best test at ``node`` and at every stale node below it."""
         stack = [node]
+        check = self._check
+        every = self._lazy
         while stack:
             node = stack.pop()
-            if node.stale and self._check(node):
+            if node.stale and check(node):
                 continue
             if node._test is None:
                 continue
-            assert node._true is not None
-            assert node._false is not None
-            for child in (node._false, node._true):
-                if self._lazy or child.stale:
-                    stack.append(child)
+            child = node._false
+            assert child is not None
+            if every or child.stale:
+                stack.append(child)
+            child = node._true
+            assert child is not None
+            if every or child.stale:
+                stack.append(child)
 
     def _restore(self, row: Row | None = None) -> None:
         """Bring the tree (or, for ``row``, the path it takes) back to its best-test state."""

@@ -15,13 +15,20 @@ from service.core.iti.metrics import (
     choose,
     choose_columns,
     entropy,
+    entropy_of,
     gain,
+    gain_candidates,
     gain_columns,
+    gain_of,
+    ks_candidates,
     ks_columns,
     ks_distance,
+    ks_of,
+    log_tables,
     split_information,
     split_information_columns,
 )
+from service.core.iti.nodes import gain_lead_step
 
 
 def brute_force_ks(true: list[int], totals: list[int]) -> float:
@@ -150,3 +157,77 @@ def test_vectorised_choice_skips_non_candidates() -> None:
     assert choose_columns("ks", t, [0, 1], tot, sizes, 4, only_middle, keys)[:2] == (1, math.inf)
     nothing = np.zeros(3, dtype=bool)
     assert choose_columns("info_gain", t, [0, 1], tot, sizes, 4, nothing, keys)[0] == -1
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.integers(2, 9).flatmap(
+        lambda k: st.tuples(
+            st.lists(st.integers(1, 400), min_size=k, max_size=k),
+            st.lists(
+                st.lists(st.integers(0, 400), min_size=k, max_size=k), min_size=1, max_size=40
+            ),
+        )
+    )
+)
+def test_candidate_merits_are_bit_identical_to_the_scalar_ones(
+    case: tuple[list[int], list[list[int]]],
+) -> None:
+    """``ks_candidates``/``gain_candidates`` (int32 counts, as nodes keep them) and the scalar
+    ``ks_of``, ``gain_of``, ``entropy_of``."""
+    totals, raw = case
+    n = sum(totals)
+    trues = [[min(t, c) for t, c in zip(row, totals, strict=True)] for row in raw]
+    # candidates have two non-empty branches
+    trues = [x for x in trues if 0 < sum(x) < n] or [[totals[0]] + [0] * (len(totals) - 1)]
+    t = np.array(trues, dtype=np.int32).T.copy()
+    sizes = t.sum(axis=0).astype(np.int32)
+    assert ks_candidates(t, totals, sizes, n).tolist() == [ks_distance(x, totals) for x in trues]
+    assert gain_candidates(t, totals, sizes, n).tolist() == [gain(x, totals) for x in trues]
+    assert [ks_of(x, totals, sum(x), n) for x in trues] == [ks_distance(x, totals) for x in trues]
+    log_tables(n)
+    base = entropy_of(totals, n)
+    assert base == entropy(totals)
+    assert [gain_of(x, totals, n, base) for x in trues] == [gain(x, totals) for x in trues]
+
+
+@settings(max_examples=400, deadline=None)
+@given(
+    st.integers(2, 6).flatmap(
+        lambda k: st.tuples(
+            st.lists(st.integers(1, 60), min_size=k, max_size=k),
+            st.lists(
+                st.tuples(st.lists(st.integers(0, 60), min_size=k, max_size=k), st.booleans()),
+                min_size=2,
+                max_size=12,
+            ),
+            st.integers(0, k - 1),
+        )
+    )
+)
+def test_one_more_instance_shrinks_every_information_gain_gap_by_at_most_the_lead_step(
+    case: tuple[list[int], list[tuple[list[int], bool]], int],
+) -> None:
+    """``nodes.gain_lead_step``: with ``b`` the first test and the new instance (class ``c``)
+    passing or failing each test, ``r_j' >= (n r_j - step_b) / (n + 1)`` for every ``j``."""
+    totals, raw, c = case
+    n = sum(totals)
+    tests = [([min(t, m) for t, m in zip(row, totals, strict=True)], p) for row, p in raw]
+    after = list(totals)
+    after[c] += 1
+
+    def gain_after(true: list[int], passes: bool) -> float:
+        moved = list(true)
+        if passes:
+            moved[c] += 1
+        return gain(moved, after)
+
+    (true_b, passes_b), others = tests[0], tests[1:]
+    branch = sum(true_b) if passes_b else n - sum(true_b)
+    same = true_b[c] if passes_b else totals[c] - true_b[c]
+    step = gain_lead_step(branch, same)
+    g_b, g_b_after = gain(true_b, totals), gain_after(true_b, passes_b)
+    for true_j, passes_j in others:
+        gap = g_b - gain(true_j, totals)
+        gap_after = g_b_after - gain_after(true_j, passes_j)
+        assert gap_after >= (n * gap - step) / (n + 1) - 1e-12

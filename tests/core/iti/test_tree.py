@@ -315,3 +315,27 @@ def test_rechecking_every_contender_one_by_one_gives_the_batch_tree(
     monkeypatch.setattr(splits, "RECHECK_AT_MOST", 10**9)
     with restructuring_by(16 if seed == 1 else 0):
         check_few_hundred(metric, seed)
+
+
+@pytest.mark.parametrize("metric", ["ks", "info_gain", "gain_ratio"])
+def test_more_than_seven_classes_incremental_equals_batch(metric: str) -> None:
+    """Twelve classes (the property tests stop at seven), adds in random order and removals:
+    the staged re-checks (scalar merits) and full evaluations (vectorised) must agree."""
+    rng = random.Random(11)
+    attributes = [Attribute(f"a{i}", "symbolic") for i in range(4)]
+    labels = [f"c{i:02d}" for i in range(12)]
+    examples: list[tuple[Any, str]] = []
+    for _ in range(260):
+        x = {a.name: rng.choice("pqrst"[: 2 + i]) for i, a in enumerate(attributes)}
+        y = labels[("pqrst".index(x["a3"]) * 3 + "pqrst".index(x["a1"])) % 12]
+        if rng.random() < 0.2:
+            y = rng.choice(labels)
+        examples.append((x, y))
+    order = list(examples)
+    rng.shuffle(order)
+    tree = incremental(attributes, order, metric)
+    assert tree.snapshot() == ITITree.batch(attributes, examples, metric).snapshot()  # type: ignore[arg-type]
+    for x, y in order[::4]:
+        tree.remove(x, y)
+    remaining = [e for i, e in enumerate(order) if i % 4]
+    assert tree.snapshot() == ITITree.batch(attributes, remaining, metric).snapshot()  # type: ignore[arg-type]
