@@ -35,6 +35,8 @@ def digest(value: Any) -> str:
 
 
 def percept_to_dict(p: Percept) -> dict[str, Any]:
+    # goal_distance is left out: learning never reads it (only decide's stuck detector does),
+    # so the log and replays stay as they were
     return {
         "sensors": list(p.sensors),
         "goal_angle": p.goal_angle,
