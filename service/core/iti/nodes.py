@@ -316,12 +316,7 @@ class Node:
     ) -> Node:
         """A fresh leaf holding ``items``, its tables filled when first needed."""
         node = cls(attributes, view)
-        counts = node.counts
-        n = 0
-        for (_, label), k in items.items():
-            counts[label] = counts.get(label, 0) + k
-            n += k
-        node.n = n
+        node._count_classes(items)
         node.rows = items
         node._lazy = True
         return node
@@ -483,13 +478,17 @@ class Node:
 
     def add_rows(self, items: dict[RowKey, int]) -> None:
         """Count a multiset of rows into a fresh node (class counts and tables)."""
+        self._count_classes(items)
+        self._fill(items)
+
+    def _count_classes(self, items: dict[RowKey, int]) -> None:
+        """Class counts and size of a fresh node from the multiset of rows below it."""
         counts = self.counts
         n = 0
         for (_, label), k in items.items():
             counts[label] = counts.get(label, 0) + k
             n += k
         self.n = n
-        self._fill(items)
 
     def _fill(self, items: dict[RowKey, int]) -> None:
         """Fill the count tables from the multiset of rows below this node."""

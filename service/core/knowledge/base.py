@@ -45,7 +45,7 @@ from service.core.knowledge.types import (
     fast_fired_rule,
 )
 from service.core.knowledge.wall_following import wall_following_useful
-from service.core.knowledge.world import World
+from service.core.knowledge.world import World, relative_frequencies
 from service.core.percepts import Percept, group_cover
 from service.core.reward import cost as step_cost
 from service.core.reward import usefulness
@@ -518,14 +518,14 @@ class KnowledgeBase:
         rules = []
         for r in self.rules(world):
             classes = tuple(sorted(r.classes, key=order))
-            top = max(r.classes.values())
+            weights = relative_frequencies(r.classes) if weighted else None
             rules.append(
                 Rule(
                     r.conditions,
                     classes,
                     name=r.id,
                     enabled=not r.inhibited,
-                    weights=tuple(r.classes[c] / top for c in classes) if weighted else None,
+                    weights=None if weights is None else tuple(weights[c] for c in classes),
                 )
             )
         return MamdaniEngine(

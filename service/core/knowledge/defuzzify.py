@@ -1,12 +1,13 @@
 """The turn of a decision's activation vector, on the decide hot path (§7.7, eq 7.9-7.11).
 
 :class:`TurnDefuzzifier` answers exactly what the fuzzy package answers —
-``defuzzifier.crisp(geometry, apply_seam_policy(geometry, h, "dominant_side"))`` — and does it
-with fewer Python-level steps in the common case: the seam policy is only consulted when seam
-terms at both ends are active, and for the exact centroid on a *chain* term set (the default
-``turn`` variable) the closed-form area and moment of :class:`OutputGeometry` are summed over
-the active terms only, in the same order and with the same arithmetic as
-``OutputGeometry.area_moment``, so the result is bit-identical. Every other case (eq 7.11, a
+``defuzzifier.crisp(geometry, apply_seam_policy(geometry, h, policy))`` — and does it with
+fewer Python-level steps in the common case: under ``"dominant_side"`` the seam policy is only
+consulted when seam terms at both ends are active (``"largest_mode"`` is always applied), and
+for the exact centroid on a *chain* term set (the default ``turn`` variable) the closed-form
+area and moment of :class:`OutputGeometry` are summed over the active terms only, in the same
+order and with the same arithmetic as ``OutputGeometry.area_moment``, so the result is
+bit-identical. Every other case (eq 7.11, a
 non-chain term set) goes through the fuzzy package unchanged.
 
 >>> from service.core.fuzzy.defaults import turn_variable
@@ -69,15 +70,16 @@ class TurnDefuzzifier:
     def crisp(self, h: Sequence[float]) -> float | None:
         """The crisp turn of activations ``h`` (term order) under the output policy; None
         when nothing is active."""
-        if self.policy == "largest_mode":
-            h = apply_seam_policy(self.geometry, h, "largest_mode")
-        for j in self.upper_seam:  # both ends active: the seam policy decides (rare)
-            if h[j] > 0.0:
-                for k in self.lower_seam:
-                    if h[k] > 0.0:
-                        h = apply_seam_policy(self.geometry, h, DEFAULT_SEAM)
-                        break
-                break
+        if self.policy != DEFAULT_SEAM:  # the policy resolves the seam as well
+            h = apply_seam_policy(self.geometry, h, self.policy)
+        else:
+            for j in self.upper_seam:  # both ends active: the seam policy decides (rare)
+                if h[j] > 0.0:
+                    for k in self.lower_seam:
+                        if h[k] > 0.0:
+                            h = apply_seam_policy(self.geometry, h, DEFAULT_SEAM)
+                            break
+                    break
         shapes = self.shapes
         if shapes is None:
             return self.defuzzifier.crisp(self.geometry, h)

@@ -190,7 +190,7 @@ class World:
         over_general = tuple(r.over_general for r in marked)
         class_indices = tuple(tuple(class_index[c] for c in r.classes) for r in marked)
         class_weights = (
-            tuple(_relative_frequencies(r.classes) for r in marked)
+            tuple(tuple(relative_frequencies(r.classes).values()) for r in marked)
             if self.config.consequents == "frequency"
             else None
         )
@@ -336,11 +336,12 @@ def _view_leaves(tree: ITITree) -> list[tuple[Node, LeafPath]]:
     return out
 
 
-def _relative_frequencies(classes: dict[str, int]) -> tuple[float, ...]:
-    """Each class's count over the leaf's largest count (the most frequent class weighs 1).
+def relative_frequencies(classes: dict[str, int]) -> dict[str, float]:
+    """Each class's count over the leaf's largest count (the most frequent class weighs 1):
+    the consequent weights of ``consequents="frequency"``.
 
-    >>> _relative_frequencies({"TLE": 30, "TRI": 10})
-    (1.0, 0.3333333333333333)
+    >>> relative_frequencies({"TLE": 30, "TRI": 10})
+    {'TLE': 1.0, 'TRI': 0.3333333333333333}
     """
     top = max(classes.values())
-    return tuple(k / top for k in classes.values())
+    return {c: k / top for c, k in classes.items()}
