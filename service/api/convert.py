@@ -4,9 +4,20 @@ from __future__ import annotations
 
 from typing import Any
 
+import orjson
+
 from service.api.schemas import ExperienceIn, OutcomeIn, PerceptIn, PoseIn
 from service.core.knowledge import Decision, Experience, WorldSummary
-from service.core.percepts import Percept, Point, Pose, goal_angle, goal_distance
+from service.core.knowledge.encoding import WALL_LOC_TERMS, WALL_ROWS, FeatureSpace
+from service.core.knowledge.types import pending_fuzzified
+from service.core.percepts import (
+    SENSOR_MAX,
+    Percept,
+    Point,
+    Pose,
+    goal_angle,
+    goal_distance,
+)
 from service.core.reward import Outcome
 
 
@@ -83,6 +94,118 @@ def decision_answer(d: Decision, decision_id: str, kb: str) -> dict[str, Any]:
         "fuzzified": d.fuzzified,
         "activation": d.activation,
     }
+
+
+class AnswerEncoder:
+    """The JSON answers of one knowledge base's decisions: for every decision the same bytes as
+    ``orjson.dumps(decision_answer(d, decision_id, kb))``, made with cached pieces (the hot
+    path of ``/decide``).
+
+    ``fuzzified`` is written from the arguments of the decision's lazy builder (``fuzzified_of``:
+    world, readings, GRL row, wall side) without building the dict: every sensor reading's
+    memberships are serialised once (6 x 1024 pieces, made on first use), a GRL row once per
+    distinct row (a bounded cache: the rows of a plateau, where one term is 1, recur whatever
+    the angles); the rest as ``decision_answer`` has it. orjson writes a dict as ``{`` +
+    ``"key":value`` pairs joined by ``,`` + ``}``, with no spaces, so joining the pieces gives
+    its own bytes (``tests/api/test_decide_batch.py``).
+    """
+
+    KEPT = 4096
+    """Entries of each bounded cache (cleared when full)."""
+
+    def __init__(self, space: FeatureSpace) -> None:
+        self._space = space
+        self._fuzzified_of = space.fuzzified_of
+        self._readings: tuple[tuple[bytes, ...], ...] | None = None
+        self._grl_terms = space.grl.term_names
+        self._grl: dict[tuple[float, ...], bytes] = {}
+        self._wall = {
+            side: b',"WallLoc":' + orjson.dumps(dict(zip(WALL_LOC_TERMS, row, strict=True)))
+            for side, row in WALL_ROWS.items()
+        }
+
+    def _reading_pieces(self) -> tuple[tuple[bytes, ...], ...]:
+        """``"D<i>":{memberships}`` of every reading of every sensor."""
+        space = self._space
+        self._readings = tuple(
+            tuple(
+                orjson.dumps(name) + b":" + orjson.dumps(dict(space.reading_memberships(i, v)))
+                for v in range(SENSOR_MAX + 1)
+            )
+            for i, name in enumerate(space.sensor_names)
+        )
+        return self._readings
+
+    def fuzzified(self, d: Decision) -> bytes:
+        """``orjson.dumps(d.fuzzified)``, without building the dict when it is still lazy."""
+        lazy = pending_fuzzified(d)
+        if lazy is None or lazy[0] != self._fuzzified_of:
+            return orjson.dumps(d.fuzzified)
+        world, sensors, goal, side = lazy[1]
+        grl = self._grl.get(goal)
+        if grl is None:
+            if len(self._grl) >= self.KEPT:
+                self._grl.clear()
+            # a row is made by ``goal_row``: finite memberships, 0.0 never -0.0, so equal rows
+            # (the cache's key) have the same JSON
+            grl = self._grl[goal] = b'"GRL":' + orjson.dumps(
+                dict(zip(self._grl_terms, goal, strict=True))
+            )
+        if world == 0:
+            return b"{" + grl + b"}"
+        r = self._readings or self._reading_pieces()
+        s0, s1, s2, s3, s4, s5 = sensors
+        body = b",".join((r[0][s0], r[1][s1], r[2][s2], r[3][s3], r[4][s4], r[5][s5], grl))
+        if world == 4:
+            return b"{" + body + self._wall[side] + b"}"
+        return b"{" + body + b"}"
+
+    def answer(self, d: Decision, decision_id: str, kb: str) -> bytes:
+        """``orjson.dumps(decision_answer(d, decision_id, kb))``."""
+        return orjson.dumps(
+            {
+                "decision_id": decision_id,
+                "kb": kb,
+                "world": d.world,
+                "knowledge_world": d.knowledge_world,
+                "propagated": d.propagated,
+                "explore": d.explore,
+                "explore_reason": d.explore_reason,
+                "turn": d.turn,
+                "term": d.term,
+                "wall_side": d.wall_side,
+                "version": d.version,
+                "rules": [
+                    {
+                        "id": r.rule_id,
+                        "world": r.world,
+                        "text": r.text,
+                        "strength": r.strength,
+                        "classes": r.classes,
+                    }
+                    for r in d.fired_rules
+                ],
+                "fuzzified": orjson.Fragment(self.fuzzified(d)),
+                "activation": d.activation,
+            }
+        )
+
+
+_ENCODERS: dict[int, tuple[FeatureSpace, AnswerEncoder]] = {}
+ENCODERS_KEPT = 16
+
+
+def answer_encoder(space: FeatureSpace) -> AnswerEncoder:
+    """The encoder of a knowledge base's feature space (cached; the entry holds the space, so
+    its id cannot be reused while cached)."""
+    found = _ENCODERS.get(id(space))
+    if found is not None and found[0] is space:
+        return found[1]
+    if len(_ENCODERS) >= ENCODERS_KEPT:
+        _ENCODERS.clear()
+    encoder = AnswerEncoder(space)
+    _ENCODERS[id(space)] = (space, encoder)
+    return encoder
 
 
 def summary_answer(s: WorldSummary) -> dict[str, Any]:

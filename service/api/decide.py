@@ -15,7 +15,7 @@ from fastapi.routing import APIRoute
 from pydantic import RootModel, TypeAdapter, ValidationError
 from starlette.concurrency import run_in_threadpool
 
-from service.api.convert import decision_answer, to_percept
+from service.api.convert import answer_encoder, to_percept
 from service.api.deps import READ, AppState, KBName, State
 from service.api.schemas import (
     BODY_ERRORS,
@@ -62,22 +62,24 @@ EXAMPLES = {
 
 def _decide_locked(rt: KBRuntime, percepts: list[Percept]) -> list[Decision]:
     with rt.lock:
-        return [rt.kb.decide(p) for p in percepts]
+        return rt.kb.decide_batch(percepts)
 
 
 def _answer_parts(
     state: AppState, rt: KBRuntime, percepts: list[Percept], made: list[Decision]
 ) -> list[bytes]:
-    """Each decision's answer as JSON bytes, recorded in bulk (one lock, one metrics update per
+    """Each decision's answer as JSON bytes (``AnswerEncoder``: the bytes of
+    ``orjson.dumps(decision_answer(...))``), recorded in bulk (one lock, one metrics update per
     world and explore flag); the recorded answer text is the same bytes as the response's."""
     kb = rt.name
     ids = state.registry.recorder.new_ids(len(made))
+    encode = answer_encoder(rt.kb.space).answer
     parts: list[bytes] = []
     rows: list[DecisionValues] = []
     counts: dict[tuple[int, bool], int] = {}
     dumps = orjson.dumps
     for percept, decision, decision_id in zip(percepts, made, ids, strict=True):
-        raw = dumps(decision_answer(decision, decision_id, kb))
+        raw = encode(decision, decision_id, kb)
         parts.append(raw)
         world = decision.world
         rows.append(
@@ -102,27 +104,108 @@ def _answer_parts(
 async def decide_items(state: AppState, body: PerceptIn | list[PerceptIn], kb: str) -> Response:
     """Decide every percept of the body, record the decisions, answer in body order."""
     items: list[PerceptIn] = body if isinstance(body, list) else [body]
-    if len(items) > state.settings.max_batch:
+    return await decide_percepts(
+        state, [to_percept(item) for item in items], kb, isinstance(body, list)
+    )
+
+
+async def decide_percepts(
+    state: AppState, percepts: list[Percept], kb: str, as_list: bool
+) -> Response:
+    """Decide validated percepts (``kb.decide_batch``: the same decisions as ``decide`` one by
+    one), record them, answer in order: a JSON list when the body was one."""
+    if len(percepts) > state.settings.max_batch:
         return JSONResponse(
-            {"detail": f"batch of {len(items)} exceeds FDT_MAX_BATCH ({state.settings.max_batch})"},
+            {
+                "detail": f"batch of {len(percepts)} exceeds FDT_MAX_BATCH "
+                f"({state.settings.max_batch})"
+            },
             status_code=413,
         )
     rt = state.registry.peek(kb)
     if rt is None:
         rt = await run_in_threadpool(state.registry.get, kb)
-    percepts = [to_percept(item) for item in items]
     if rt.lock.acquire(blocking=False):
         try:
-            decide = rt.kb.decide
-            made = [decide(p) for p in percepts]
+            made = rt.kb.decide_batch(percepts)
         finally:
             rt.lock.release()
     else:  # a write holds the knowledge base: wait for it off the event loop
         made = await run_in_threadpool(_decide_locked, rt, percepts)
     parts = _answer_parts(state, rt, percepts, made)
     # orjson writes a list as "[" + its items joined by "," + "]": the same bytes as dumps(list)
-    content = b"[" + b",".join(parts) + b"]" if isinstance(body, list) else parts[0]
+    content = b"[" + b",".join(parts) + b"]" if as_list else parts[0]
     return JSONBytes(content)
+
+
+PLAIN_KEYS = frozenset(("sensors", "goal_angle", "robot_id", "wall_side"))
+"""The fields of a percept that ``plain_percept`` reads itself (no pose and goal)."""
+
+
+def plain_percept(item: Any) -> Percept | None:
+    """The percept of a parsed JSON item that ``PerceptIn`` accepts with ``goal_angle`` (the
+    usual body), checked here by the same rules: a dict of only those fields, six ints (not
+    booleans) in 0..1023, a finite int or float angle in [-180, 180], ``robot_id`` None or a
+    string of 1..64 characters without lone surrogates, ``wall_side`` None, LE or RI. None
+    for anything else, which then goes through ``PerceptIn`` (its answer, and its 422
+    messages, as before); so this accepts a subset of what ``PerceptIn`` accepts and builds
+    the same percept from it (``tests/api/test_decide_batch.py`` checks both)."""
+    if type(item) is not dict:
+        return None
+    sensors: Any = item.get("sensors")
+    if type(sensors) is not list or len(sensors) != 6:
+        return None
+    for v in sensors:
+        if type(v) is not int or not 0 <= v <= 1023:
+            return None
+    angle: Any = item.get("goal_angle")
+    kind = type(angle)
+    if kind is float:
+        if not -180.0 <= angle <= 180.0:  # NaN fails too
+            return None
+    elif kind is not int or not -180 <= angle <= 180:
+        return None
+    robot_id = wall_side = None
+    if len(item) > 2:
+        if not PLAIN_KEYS.issuperset(item):
+            return None
+        robot_id = item.get("robot_id")
+        if robot_id is not None and (
+            type(robot_id) is not str
+            or not 1 <= len(robot_id) <= 64
+            or not (robot_id.isascii() or _utf8(robot_id))
+        ):
+            return None
+        wall_side = item.get("wall_side")
+        if wall_side is not None and wall_side != "LE" and wall_side != "RI":
+            return None
+    return Percept.trusted(tuple(sensors), angle, robot_id, wall_side)
+
+
+def _utf8(text: str) -> bool:
+    """Whether ``text`` is valid Unicode text (no lone surrogates, which ``json.loads`` lets
+    through and ``PerceptIn`` refuses)."""
+    try:
+        text.encode()
+    except UnicodeEncodeError:
+        return False
+    return True
+
+
+def plain_percepts(data: Any) -> list[Percept] | None:
+    """``plain_percept`` of a parsed body: one item or a non-empty list, else None."""
+    if type(data) is not list:
+        one = plain_percept(data)
+        return None if one is None else [one]
+    if not data:
+        return None
+    out = []
+    for item in data:
+        p = plain_percept(item)
+        if p is None:
+            return None
+        out.append(p)
+    return out
 
 
 class JSONBytes(Response):
@@ -208,6 +291,9 @@ async def lean_decide(request: Request) -> Response:
             [{"loc": ("body",), "msg": "Field required", "type": "missing", "input": None}]
         )
     data = _json_body(raw)
+    plain = plain_percepts(data)
+    if plain is not None:
+        return await decide_percepts(state, plain, kb, type(data) is list)
     try:
         body = BODY_ADAPTER.validate_python(data)
     except ValidationError as exc:

@@ -244,8 +244,11 @@ class DecisionOut(BaseModel):
     knowledge_world: int | None
     propagated: bool
     explore: bool
-    explore_reason: str | None
-    turn: float | None
+    explore_reason: str | None = Field(
+        description="why to explore: no_knowledge (no turn) or over_general (§4.9: the turn "
+        "of the rules is still given; a learner explores, a navigator may follow it)"
+    )
+    turn: float | None = Field(description="degrees, + = left; null when no rule gives an output")
     term: str | None
     wall_side: Literal["LE", "RI"] | None
     version: int

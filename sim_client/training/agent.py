@@ -65,6 +65,8 @@ class EpisodeStats:
     """Of ``explored``: steps for which the service had no knowledge at all."""
     forced: int = 0
     """Steps explored by the training schedule although the service had a decision."""
+    over_general_followed: int = 0
+    """Steps with learning off on which an over-general rule's turn was followed."""
     reported: int = 0
     learned: int = 0
     useful: int = 0
@@ -145,12 +147,20 @@ class LearningAgent:
         return self.front_side if max(sensors[2], sensors[3]) >= FRONT_OBSTACLE else None
 
     def choose(self, decision: Decision, sensors: Sequence[int] = ()) -> Choice:
-        """Follow the decision, or explore at random when the service asks for it."""
+        """Follow the decision, or explore at random when the service asks for it.
+
+        An over-general rule's ``explore`` is a request to specialise it (§4.9), which only a
+        learning robot can answer; with learning off the turn its rules give is followed.
+        """
         self.stats.steps += 1
         self.stats.worlds[decision.world] += 1
         if decision.knowledge_world is not None:
             self.stats.knowledge_worlds[decision.knowledge_world] += 1
         self.wall_side = decision.wall_side
+        over_general = decision.explore_reason == "over_general"
+        if over_general and not self.learning and decision.turn is not None:
+            self.stats.over_general_followed += 1
+            return Choice(float(decision.turn), decision.term, False, decision)
         if decision.explore or decision.turn is None:
             self.stats.explored += 1
             self.stats.unknown += int(decision.explore_reason != "over_general")

@@ -15,7 +15,7 @@ True
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 from service.core.fuzzy.defuzzifiers import defuzzifier_named
@@ -167,6 +167,31 @@ class KnowledgeBase:
             return self._explore(world, percept, {})
         return self._decide_fuzzy(percept, world)
 
+    def decide_batch(self, percepts: Sequence[Percept]) -> list[Decision]:
+        """``[self.decide(p) for p in percepts]``, in order, decision for decision (the
+        service's batch path): in fuzzy mode a percept that needs no oscillation tracking (no
+        ``robot_id``, no ``wall_side``; nothing of its decision depends on the percepts before
+        it) has its world found and its tree fired here directly, as ``decide`` does for it;
+        the others go through ``decide`` itself, in their order
+        (``tests/core/knowledge/test_decide_batch.py`` checks the equality)."""
+        if any(not isinstance(p, Percept) for p in percepts):
+            raise ValueError("percepts must be Percepts")
+        decide = self.decide
+        if self.mode != "fuzzy":
+            return [decide(p) for p in percepts]
+        b0, b1, b2, b3, b4, b5 = self.space._detect_bits
+        cover = self.space.cover_of_bits
+        fuzzy = self._decide_fuzzy
+        out: list[Decision] = []
+        append = out.append
+        for p in percepts:
+            if p.robot_id is not None or p.wall_side is not None:
+                append(decide(p))
+                continue
+            s0, s1, s2, s3, s4, s5 = p.sensors
+            append(fuzzy(p, cover[b0[s0] | b1[s1] | b2[s2] | b3[s3] | b4[s4] | b5[s5]]))
+        return out
+
     def _explore(
         self,
         world: int,
@@ -269,7 +294,10 @@ class KnowledgeBase:
                         v = s * weight
                         if v > h[j]:
                             h[j] = v
-            if over_general:
+            crisp = self._defuzzified(h)
+            if crisp is None:
+                if not over_general:
+                    continue
                 return fast_decision(
                     world,
                     k,
@@ -284,16 +312,13 @@ class KnowledgeBase:
                     fuzzified,
                     {},
                 )
-            crisp = self._defuzzified(h)
-            if crisp is None:
-                continue
             turn, term, activation = crisp
             return fast_decision(
                 world,
                 k,
                 k != world,
-                False,
-                None,
+                over_general,
+                "over_general" if over_general else None,
                 turn,
                 term,
                 side,
@@ -351,20 +376,11 @@ class KnowledgeBase:
             "version": w.version,
             "fuzzified": {},
         }
-        if rule.over_general:
-            return Decision(
-                explore=True,
-                explore_reason="over_general",
-                turn=None,
-                term=None,
-                activation={},
-                **common,
-            )
         seed = decision_seed(self.config.seed, w.number, w.version, percept)
         choice = choose_class(rule.classes, seed)
         return Decision(
-            explore=False,
-            explore_reason=None,
+            explore=rule.over_general,
+            explore_reason="over_general" if rule.over_general else None,
             turn=self.space.class_angles[choice],
             term=choice,
             activation=rule.frequencies,

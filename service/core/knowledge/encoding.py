@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import functools
 import itertools
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 from service.core.fuzzy.terms import Term, Trapezoid, Triangle
 from service.core.fuzzy.variables import LinguisticVariable
@@ -277,6 +277,15 @@ class FeatureSpace:
         if world == 4:
             out["WallLoc"] = dict(zip(WALL_LOC_TERMS, WALL_ROWS[side], strict=True))
         return out
+
+    def reading_memberships(self, sensor: int, reading: int) -> Mapping[str, float]:
+        """Term -> membership of one sensor's reading: the dict ``fuzzified_of`` copies for it
+        (shared: read it, never change it).
+
+        >>> FeatureSpace(KBConfig()).reading_memberships(0, 0)["VF"]
+        1.0
+        """
+        return self._row_dicts[sensor][reading]
 
     def turn_label(self, turn: float) -> str:
         """Strongest ``turn`` term of a crisp turn (eq 7.2; ties to the earlier term)."""

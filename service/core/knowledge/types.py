@@ -217,5 +217,19 @@ def fast_decision(
     return decision
 
 
+def pending_fuzzified(decision: Decision) -> FuzzifiedBuilder | None:
+    """The ``(function, args)`` builder of a decision whose ``fuzzified`` dict is not built yet,
+    else None: a reader that needs another form of the memberships (the service's JSON answer)
+    can make it from the same arguments without building the dict.
+
+    >>> lazy = fast_decision(0, None, False, True, "no_knowledge", None, None, None, (), 0,
+    ...                      (dict, ((("GRL", {"FR": 1.0}),),)), {})
+    >>> pending_fuzzified(lazy)[0] is dict, lazy.fuzzified, pending_fuzzified(lazy)
+    (True, {'GRL': {'FR': 1.0}}, None)
+    """
+    found: FuzzifiedBuilder | None = decision.__dict__.get(_LAZY_FUZZIFIED)
+    return found
+
+
 _new = object.__new__
 _LAZY_FUZZIFIED = "_fuzzified_builder"

@@ -31,9 +31,13 @@ def world_of(sensors: Sequence[int]) -> int:
 
 
 class FakeService:
-    def __init__(self, knows_after: int = 5, wall_side: str | None = None) -> None:
+    def __init__(
+        self, knows_after: int = 5, wall_side: str | None = None, over_general: bool = False
+    ) -> None:
         self.knows_after = knows_after
         self.wall_side = wall_side
+        self.over_general = over_general
+        """Once it knows, flag every rule over-general: explore, with the rules' turn."""
         self.percepts: list[Percept] = []
         self.experiences: list[Experience] = []
         self.examples = [0] * 5
@@ -49,8 +53,10 @@ class FakeService:
             "kb": "fake",
             "world": world,
             "knowledge_world": 0 if knows else None,
-            "explore": not knows,
-            "explore_reason": None if knows else "no_knowledge",
+            "explore": not knows or self.over_general,
+            "explore_reason": ("over_general" if self.over_general else None)
+            if knows
+            else "no_knowledge",
             "turn": max(-90.0, min(90.0, goal_angle_of(percept))) if knows else None,
             "term": "TFW" if knows else None,
             "wall_side": self.wall_side,

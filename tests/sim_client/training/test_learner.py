@@ -52,6 +52,21 @@ def test_explores_with_class_centres_then_follows_the_service(fake_service: Any)
     assert all(e.outcome is not None for e in service.experiences)
 
 
+def test_over_general_rules_are_explored_in_training_and_followed_in_navigation(
+    fake_service: Any,
+) -> None:
+    training = learner(fake_service(knows_after=0, over_general=True), seed=3)
+    run_episode(EMPTY, training, seed=0, max_steps=30)
+    assert training.agent.stats.explored == 30  # §4.9: a learner specialises the rule
+    assert training.agent.stats.over_general_followed == 0
+    navigating = learner(fake_service(knows_after=0, over_general=True), learning=False)
+    trace = run_episode(EMPTY, navigating, seed=0, max_steps=300)
+    stats = navigating.agent.stats
+    assert trace.reached  # it followed the rules' goal-seeking turns, not random ones
+    assert stats.explored == 0
+    assert stats.over_general_followed == stats.steps == trace.steps
+
+
 def test_decision_id_only_when_the_decision_was_followed(fake_service: Any) -> None:
     service = fake_service(knows_after=3)
     ctrl = learner(service, seed=2)
