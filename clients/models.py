@@ -288,7 +288,13 @@ class LearnResult(_WorldResponse):
 
 
 class WorldSummary(_WorldResponse):
-    """One world's tree: size, examples, cross-validated accuracy and version."""
+    """One world's tree: size, examples, cross-validated accuracy and version.
+
+    ``cv_accuracy`` is the mean CV accuracy (percent) of the tree as used; ``cv_accuracy_pruned``
+    that of the pruned tree when the service's prune policy (§7.9) tried pruning (more than
+    ``prune_threshold`` examples), whether it kept it (``pruned``) or not; None otherwise, and
+    from services that do not report it.
+    """
 
     world: int
     version: int
@@ -296,6 +302,7 @@ class WorldSummary(_WorldResponse):
     nodes: int
     leaves: int
     cv_accuracy: float | None = None
+    cv_accuracy_pruned: float | None = None
     inhibited: int = 0
     over_general: int = 0
     pruned: bool = False

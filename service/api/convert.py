@@ -216,6 +216,7 @@ def summary_answer(s: WorldSummary) -> dict[str, Any]:
         "nodes": s.nodes,
         "leaves": s.leaves,
         "cv_accuracy": s.cv_accuracy,
+        "cv_accuracy_pruned": s.cv_accuracy_pruned,
         "inhibited": s.inhibited,
         "over_general": s.over_general,
         "pruned": s.pruned,

@@ -292,32 +292,63 @@ WORLD_SUMMARY_EXAMPLE: dict[str, JsonValue] = {
     "nodes": 7,
     "leaves": 4,
     "cv_accuracy": 96.7,
+    "cv_accuracy_pruned": None,
     "inhibited": 1,
     "over_general": 0,
     "pruned": False,
     "content_hash": "5d41402abc4b2a76b9719d911017c592",
 }
+WORLD_SUMMARY_TRIED_EXAMPLE: dict[str, JsonValue] = {
+    "world": 3,
+    "version": 431,
+    "examples": 412,
+    "nodes": 95,
+    "leaves": 48,
+    "cv_accuracy": 48.3,
+    "cv_accuracy_pruned": 41.2,
+    "inhibited": 0,
+    "over_general": 2,
+    "pruned": False,
+    "content_hash": "7e240de74fb1ed08fa08d38063f6a6a91462a815aa1d16f2bd7a7e8a4f1b2c3d",
+}
+"""Above ``prune_threshold``: the policy tried pruning and un-pruned (41.2 % < 65 %)."""
 
 
 class WorldSummaryOut(BaseModel):
-    model_config = ConfigDict(json_schema_extra={"examples": [WORLD_SUMMARY_EXAMPLE]})
+    model_config = ConfigDict(
+        json_schema_extra={"examples": [WORLD_SUMMARY_EXAMPLE, WORLD_SUMMARY_TRIED_EXAMPLE]}
+    )
 
     world: int
     version: int
     examples: int
     nodes: int
     leaves: int
-    cv_accuracy: float | None
+    cv_accuracy: float | None = Field(
+        description="mean cv_folds-fold CV accuracy (percent) of the tree as used (pruned or "
+        "not); null with fewer examples than cv_folds"
+    )
+    cv_accuracy_pruned: float | None = Field(
+        description="mean CV accuracy (percent) of the pruned tree when the §7.9 policy tried "
+        "pruning this version (more than prune_threshold examples), whether it kept it "
+        "(pruned: true) or un-pruned it (below required_accuracy); null otherwise"
+    )
     inhibited: int
     over_general: int
-    pruned: bool
+    pruned: bool = Field(description="whether the tree is used pruned (§7.9)")
     content_hash: str
 
 
 class WorldsOut(BaseModel):
     model_config = ConfigDict(
         json_schema_extra={
-            "examples": [{"kb": "default", "mode": "fuzzy", "worlds": [WORLD_SUMMARY_EXAMPLE]}]
+            "examples": [
+                {
+                    "kb": "default",
+                    "mode": "fuzzy",
+                    "worlds": [WORLD_SUMMARY_EXAMPLE, WORLD_SUMMARY_TRIED_EXAMPLE],
+                }
+            ]
         }
     )
 

@@ -11,6 +11,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from sim_client.training.pruning import PRUNE_THRESHOLD, REQUIRED_ACCURACY
 from sim_client.training.results import (
     WORLDS,
     EvalEpisode,
@@ -117,11 +118,38 @@ def stage_table(result: TrainingResult) -> str:
     return markdown_table(["stage", "runs", "graduated"], rows)
 
 
+def after_pruning(
+    w: WorldStat,
+    prune_threshold: int = PRUNE_THRESHOLD,
+    required_accuracy: float = REQUIRED_ACCURACY,
+) -> str:
+    """Table 7.3's "after pruning" cell: the pruned tree's CV accuracy and whether the service's
+    policy (§7.9) kept it, or why there is none.
+
+    >>> after_pruning(WorldStat(3, 412, 95, 48, 431, cv_accuracy_pruned=0.412, pruned_kept=False))
+    '41.2% (not kept: below 65%)'
+    >>> after_pruning(WorldStat(0, 300, 9, 5, 300, cv_accuracy_pruned=0.72, pruned_kept=True))
+    '72.0% (kept)'
+    >>> after_pruning(WorldStat(1, 150, 13, 7, 151))
+    '– (≤ 200 examples, not pruned)'
+    >>> after_pruning(WorldStat(2, 250, 13, 7, 251))  # above the threshold, no replay row
+    '–'
+    """
+    if w.cv_accuracy_pruned is not None:
+        if w.pruned_kept is None:
+            return _pct(w.cv_accuracy_pruned)
+        verdict = "kept" if w.pruned_kept else f"not kept: below {required_accuracy:g}%"
+        return f"{_pct(w.cv_accuracy_pruned)} ({verdict})"
+    if w.examples <= prune_threshold:
+        return f"– (≤ {prune_threshold} examples, not pruned)"
+    return "–"
+
+
 def knowledge_table(worlds: Sequence[WorldStat]) -> str:
     """Table 7.3 and tree sizes: CV accuracy before/after pruning, nodes, leaves, inhibited.
 
-    "Before pruning" falls back to the served tree's accuracy; "after pruning" is empty where
-    the service's policy kept the tree unpruned (too few examples, or too low an accuracy).
+    "Before pruning" falls back to the served tree's accuracy; "after pruning" is the pruning
+    replay's pruned tree, kept by the service's policy or not (:func:`after_pruning`).
     """
     rows = [
         [
@@ -132,7 +160,7 @@ def knowledge_table(worlds: Sequence[WorldStat]) -> str:
             w.inhibited,
             "yes" if w.pruned else "no",
             _pct(w.cv_accuracy_unpruned if w.cv_accuracy_unpruned is not None else w.cv_accuracy),
-            _pct(w.cv_accuracy_pruned),
+            after_pruning(w),
         ]
         for w in worlds
     ]

@@ -49,10 +49,18 @@ class WorldStat:
     leaves: int
     version: int
     cv_accuracy: float | None = None
+    """Mean CV accuracy (a fraction) of the tree as the service uses it."""
     cv_accuracy_unpruned: float | None = None
+    """Table 7.3 "before pruning": the unpruned tree's CV accuracy."""
     cv_accuracy_pruned: float | None = None
+    """Table 7.3 "after pruning": the pruned tree's CV accuracy when the service's §7.9 policy
+    tried pruning (more than ``prune_threshold`` examples), whether it kept it or not."""
     pruned: bool = False
+    """Whether the service uses this tree pruned."""
     inhibited: int = 0
+    pruned_kept: bool | None = None
+    """Whether the policy kept the pruned tree it tried (``cv_accuracy_pruned``): False when it
+    un-pruned it (accuracy below ``required_accuracy``); None where it did not try."""
 
 
 @dataclass

@@ -34,10 +34,34 @@ class TrainingService(DecisionService, Protocol):
 
 
 def world_stats(overview: WorldsOverview) -> list[WorldStat]:
-    """The ``GET /worlds`` answer as report rows (extra fields a service adds are kept)."""
+    """The ``GET /worlds`` answer as report rows (extra fields a service adds are kept).
+
+    ``cv_accuracy_pruned`` is the pruned tree's accuracy whenever the service's prune policy
+    tried pruning, and ``pruned_kept`` whether it kept that tree; from a service that does not
+    report ``cv_accuracy_pruned``, only a tree served pruned gives it (its ``cv_accuracy``).
+
+    >>> from clients.models import WorldsOverview
+    >>> def row(**w: object) -> WorldStat:
+    ...     base = {"world": 3, "version": 9, "examples": 412, "nodes": 95, "leaves": 48}
+    ...     overview = {"kb": "k", "mode": "fuzzy", "worlds": [{**base, **w}]}
+    ...     return world_stats(WorldsOverview.model_validate(overview))[0]
+    >>> r = row(cv_accuracy=48.3, cv_accuracy_pruned=62.5, pruned=False)
+    >>> r.cv_accuracy, r.cv_accuracy_pruned, r.pruned_kept
+    (0.483, 0.625, False)
+    >>> r = row(cv_accuracy=70.0, cv_accuracy_pruned=None, pruned=False)
+    >>> r.cv_accuracy_pruned, r.pruned_kept
+    (None, None)
+    >>> r = row(cv_accuracy=70.0, pruned=True)  # an older service
+    >>> r.cv_accuracy_pruned, r.pruned_kept
+    (0.7, True)
+    """
     rows = []
     for w in overview.worlds:
         extra = w.model_extra or {}
+        accuracy = _fraction(w.cv_accuracy)
+        tried = _fraction(w.cv_accuracy_pruned)
+        if tried is None and w.pruned:
+            tried = accuracy
         rows.append(
             WorldStat(
                 world=w.world,
@@ -45,11 +69,12 @@ def world_stats(overview: WorldsOverview) -> list[WorldStat]:
                 nodes=w.nodes,
                 leaves=w.leaves,
                 version=w.version,
-                cv_accuracy=_fraction(w.cv_accuracy),
+                cv_accuracy=accuracy,
                 cv_accuracy_unpruned=_fraction(extra.get("cv_accuracy_unpruned")),
-                cv_accuracy_pruned=_fraction(extra.get("cv_accuracy_pruned")),
+                cv_accuracy_pruned=tried,
                 pruned=w.pruned,
                 inhibited=w.inhibited,
+                pruned_kept=None if tried is None else w.pruned,
             )
         )
     return sorted(rows, key=lambda r: r.world)

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import random
 from typing import Any
 
 from fastapi.testclient import TestClient
 from sqlalchemy import create_engine, text
+
+from service.core.knowledge import KnowledgeBase
 
 
 def test_worlds_summaries(client: TestClient, bodies: Any) -> None:
@@ -16,6 +19,52 @@ def test_worlds_summaries(client: TestClient, bodies: Any) -> None:
     w0 = doc["worlds"][0]
     assert (w0["version"], w0["examples"], w0["nodes"]) == (1, 1, 1)
     assert len(w0["content_hash"]) == 64
+
+
+def noisy_experiences(n: int, seed: int = 0) -> list[dict[str, Any]]:
+    """w0 experiences whose action is the goal angle's class 70 % of the time."""
+    space = KnowledgeBase().space
+    rng = random.Random(seed)
+    out = []
+    for _ in range(n):
+        angle = rng.choice((-150.0, -75.0, -30.0, 0.0, 30.0, 75.0, 150.0))
+        action = space.class_of(angle) if rng.random() < 0.7 else rng.choice(space.classes)
+        out.append(
+            {"percept": {"sensors": [0] * 6, "goal_angle": angle}, "action": action, "useful": True}
+        )
+    return out
+
+
+def test_worlds_give_the_pruned_trees_accuracy_whenever_the_policy_tried_it(
+    client: TestClient,
+) -> None:
+    config = {"prune_threshold": 50, "cv_folds": 5, "required_accuracy": 99.0}
+    assert client.post("/kbs", json={"name": "strict", "config": config}).status_code == 201
+    experiences = noisy_experiences(120)
+    client.post("/learn", params={"kb": "strict"}, json=experiences[:40])
+    below = client.get("/worlds", params={"kb": "strict"}).json()["worlds"][0]
+    assert below["examples"] == 40
+    assert below["cv_accuracy"] is not None  # CV of the tree as used ...
+    assert below["cv_accuracy_pruned"] is None  # ... but at most 50 examples: never tried
+    assert not below["pruned"]
+
+    client.post("/learn", params={"kb": "strict"}, json=experiences[40:])
+    above, *empty = client.get("/worlds", params={"kb": "strict"}).json()["worlds"]
+    assert above["examples"] == 120
+    assert above["cv_accuracy_pruned"] is not None  # tried ...
+    assert above["cv_accuracy_pruned"] < 99.0  # ... below required_accuracy: not kept
+    assert not above["pruned"]
+    assert above["cv_accuracy"] is not None  # the unpruned tree's, as used
+    assert above["cv_accuracy"] != above["cv_accuracy_pruned"]
+    assert all(w["cv_accuracy_pruned"] is None for w in empty)
+
+    kept = {**config, "required_accuracy": 0.0}
+    assert client.post("/kbs", json={"name": "lenient", "config": kept}).status_code == 201
+    client.post("/learn", params={"kb": "lenient"}, json=experiences)
+    w0 = client.get("/worlds", params={"kb": "lenient"}).json()["worlds"][0]
+    assert w0["pruned"]
+    assert w0["cv_accuracy_pruned"] == above["cv_accuracy_pruned"]  # same examples, same CV
+    assert w0["cv_accuracy"] == w0["cv_accuracy_pruned"]  # used pruned
 
 
 def test_rollback_appends_and_keeps_history(

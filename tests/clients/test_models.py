@@ -169,6 +169,22 @@ def test_responses_keep_unknown_fields_and_read_world_labels() -> None:
         Decision.model_validate({"kb": "default", "world": 0, "explore": True, "version": 0})
 
 
+def test_world_summary_reads_the_pruned_trees_accuracy_and_defaults_it(shapes: Any) -> None:
+    tried = WorldSummary.model_validate(
+        shapes.world_summary(examples=412, cv_accuracy=48.3, cv_accuracy_pruned=41.2)
+    )
+    untried = WorldSummary.model_validate(shapes.world_summary(cv_accuracy_pruned=None))
+    older = shapes.world_summary()  # a service from before the field
+    older.pop("cv_accuracy_pruned", None)
+    legacy = WorldSummary.model_validate(older)
+
+    assert (tried.cv_accuracy, tried.cv_accuracy_pruned, tried.pruned) == (48.3, 41.2, False)
+    assert tried.model_extra == {}
+    assert untried.cv_accuracy_pruned is None
+    assert legacy.cv_accuracy_pruned is None
+    assert legacy.model_extra == {}
+
+
 def test_knowledge_base_names_follow_the_service_pattern() -> None:
     assert KnowledgeBaseCreate(name="crisp-demo_2").mode == "fuzzy"
     for name in ("Upper", "-lead", "a" * 65, "sp ace"):

@@ -191,3 +191,26 @@ def test_pages_load_nothing_from_outside_and_are_not_cached(
     js = client.get("/ui/static/audit.js")
     assert js.headers["content-type"].startswith("text/javascript")
     assert "http" not in js.text
+
+
+def test_world_page_shows_the_pruned_trees_accuracy_and_whether_it_was_kept(
+    taught_client: tuple[Any, Taught],
+) -> None:
+    client, _ = taught_client
+    config = {"prune_threshold": 50, "cv_folds": 5, "required_accuracy": 99.0}
+    assert client.post("/kbs", json={"name": "strict", "config": config}).status_code == 201
+    turns = [(-150.0, "TRB"), (-30.0, "TSR"), (0.0, "TFW"), (30.0, "TSL"), (150.0, "TLB")]
+    body = [
+        {
+            "percept": {"sensors": [0] * 6, "goal_angle": turns[i % 5][0]},
+            "action": turns[(i * 7 // 3) % 5][1],  # labels that no tree predicts well
+            "useful": True,
+        }
+        for i in range(80)
+    ]
+    assert client.post("/learn", params={"kb": "strict"}, json=body).status_code == 200
+    pruned = client.get("/worlds", params={"kb": "strict"}).json()["worlds"][0]
+    assert pruned["cv_accuracy_pruned"] is not None
+    assert not pruned["pruned"]
+    text = text_of(client.get("/ui/worlds/w0", params={"kb": "strict"}).text)
+    assert re.search(r"not pruned \(pruned tree's CV accuracy [\d.]+ ?% ?, not kept\)", text), text

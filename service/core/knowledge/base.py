@@ -611,11 +611,14 @@ class KnowledgeBase:
 
     def summary(self, world: int, exact: bool = True) -> WorldSummary:
         """One world at a glance. ``exact=False`` runs no cross-validation (for frequent
-        callers such as metrics): ``cv_accuracy`` is given only when already computed for
-        this version, and ``pruned`` is the view decisions use."""
+        callers such as metrics): ``cv_accuracy`` and ``cv_accuracy_pruned`` are given only
+        when already computed for this version, and ``pruned`` is the view decisions use."""
         w = self._peek(world)
         view = w.view(exact=exact)
         report = w.cv_report(compute=exact)
+        # the policy's decision of this version (exact=False: only when already computed;
+        # a provisional decision carries no report)
+        tried = w.pruning(exact=exact).report
         return WorldSummary(
             world=world,
             version=w.version,
@@ -623,6 +626,7 @@ class KnowledgeBase:
             nodes=w.tree.n_nodes,
             leaves=w.tree.n_leaves,
             cv_accuracy=None if report is None else report.mean.accuracy,
+            cv_accuracy_pruned=None if tried is None else tried.mean.accuracy,
             inhibited=sum(1 for r in view.rules if r.inhibited),
             over_general=sum(1 for r in view.rules if r.over_general),
             pruned=view.pruning.pruned,

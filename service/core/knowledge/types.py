@@ -144,6 +144,11 @@ class WorldSummary:
     nodes: int
     leaves: int
     cv_accuracy: float | None
+    """Mean CV accuracy (percent) of the tree as used, pruned or not."""
+    cv_accuracy_pruned: float | None
+    """Mean CV accuracy (percent) of the pruned tree when the §7.9 policy tried pruning this
+    version (more than ``prune_threshold`` examples), whether it kept the pruned tree
+    (``pruned``) or not (below ``required_accuracy``); None otherwise."""
     inhibited: int
     over_general: int
     pruned: bool

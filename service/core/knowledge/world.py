@@ -218,8 +218,10 @@ class World:
         that has not been run for this version)."""
         if not compute and self._prune_version != self.version:
             return None
-        view = self.view()
-        pruning = view.pruning
+        self.view()
+        # the exact decision: a view built earlier from the provisional decision of the same
+        # version (a decide before any read) is kept, and its ``pruning`` carries no reports
+        pruning = self.pruning()
         if pruning.report is not None and pruning.pruned:
             return pruning.report
         if pruning.unpruned_report is not None:

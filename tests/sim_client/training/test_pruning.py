@@ -5,7 +5,14 @@ from __future__ import annotations
 from typing import Any
 
 from clients.models import Experience
-from sim_client.training.pruning import merge_pruning, pruned_worlds, replayable
+from sim_client.training.pruning import (
+    PRUNE_THRESHOLD,
+    PRUNED_CONFIG,
+    REQUIRED_ACCURACY,
+    merge_pruning,
+    pruned_worlds,
+    replayable,
+)
 from sim_client.training.results import WorldStat
 
 
@@ -26,18 +33,55 @@ def test_replay_drops_the_original_ids() -> None:
     assert copy.percept == original.percept
 
 
-def test_merge_keeps_after_pruning_only_where_the_replay_pruned() -> None:
-    before = [WorldStat(0, 500, 30, 15, 500, cv_accuracy=0.61), WorldStat(1, 10, 3, 2, 10)]
+def test_merge_takes_the_pruned_accuracy_wherever_the_replay_tried_kept_or_not() -> None:
+    before = [
+        WorldStat(0, 500, 30, 15, 500, cv_accuracy=0.61),
+        WorldStat(1, 10, 3, 2, 10),
+        WorldStat(2, 400, 40, 20, 400, cv_accuracy=0.5),
+    ]
     after = [
-        WorldStat(0, 500, 9, 5, 500, cv_accuracy=0.66, pruned=True),
+        WorldStat(
+            0,
+            500,
+            9,
+            5,
+            500,
+            cv_accuracy=0.66,
+            cv_accuracy_pruned=0.66,
+            pruned=True,
+            pruned_kept=True,
+        ),
         WorldStat(1, 10, 3, 2, 10, cv_accuracy=None, pruned=False),
+        WorldStat(
+            2,
+            400,
+            40,
+            20,
+            400,
+            cv_accuracy=0.5,
+            cv_accuracy_pruned=0.41,
+            pruned=False,
+            pruned_kept=False,
+        ),
     ]
     merged = merge_pruning(before, after)
-    assert [(w.cv_accuracy_unpruned, w.cv_accuracy_pruned) for w in merged] == [
-        (0.61, 0.66),
-        (None, None),
+    assert [(w.cv_accuracy_unpruned, w.cv_accuracy_pruned, w.pruned_kept) for w in merged] == [
+        (0.61, 0.66, True),
+        (None, None, None),
+        (0.5, 0.41, False),
     ]
     assert merged[0].nodes == 30  # the served (training) tree's size
+    assert not merged[0].pruned  # ... served unpruned
+
+
+def test_merge_without_a_replay_row_leaves_the_column_empty() -> None:
+    (w,) = merge_pruning([WorldStat(3, 300, 9, 5, 300, cv_accuracy=0.7)], [])
+    assert (w.cv_accuracy_unpruned, w.cv_accuracy_pruned, w.pruned_kept) == (0.7, None, None)
+
+
+def test_the_replay_uses_the_thesis_policy() -> None:
+    assert PRUNED_CONFIG["prune_threshold"] == PRUNE_THRESHOLD == 200
+    assert PRUNED_CONFIG["required_accuracy"] == REQUIRED_ACCURACY == 65.0
 
 
 def test_pruned_worlds_replays_every_experience(fake_service: Any) -> None:

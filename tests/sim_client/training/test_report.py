@@ -23,7 +23,11 @@ def training() -> TrainingResult:
     ]
     worlds = [
         WorldStat(0, 150, 13, 7, 151, cv_accuracy=0.7, pruned=False),
-        WorldStat(1, 50, 21, 11, 60, cv_accuracy=None, cv_accuracy_pruned=0.8, inhibited=2),
+        WorldStat(1, 50, 21, 11, 60, cv_accuracy=None, inhibited=2),
+        WorldStat(
+            2, 412, 95, 48, 431, cv_accuracy=0.483, cv_accuracy_pruned=0.412, pruned_kept=False
+        ),
+        WorldStat(3, 300, 9, 5, 300, cv_accuracy=0.7, cv_accuracy_pruned=0.72, pruned_kept=True),
     ]
     stages = {"empty": 1, "sparse": 1}
     graduated = {"empty": True, "sparse": False}
@@ -74,10 +78,14 @@ def test_report_has_every_section_and_says_what_was_missed(tmp_path: Path) -> No
     assert "Targets missed: success." in text
     assert "**MISSED**" in text
     assert "80.0% of 10 runs" in text
-    assert "| Training examples | 150 | 50 | 0 | 0 | 0 |" in text
+    assert "| Training examples | 150 | 50 | 412 | 300 | 0 |" in text
     assert "| Runs that added examples | 2 | 1 | 0 | 0 | 0 |" in text
     assert "some stage ended on its run limit" in text
-    assert "| w1 | 50 | 21 | 11 | 2 | no | – | 80.0% |" in text
+    # Table 7.3: the pruned tree's accuracy whether the policy kept it or not, and why not
+    assert "| w0 | 150 | 13 | 7 | 0 | no | 70.0% | – (≤ 200 examples, not pruned) |" in text
+    assert "| w1 | 50 | 21 | 11 | 2 | no | – | – (≤ 200 examples, not pruned) |" in text
+    assert "| w2 | 412 | 95 | 48 | 0 | no | 48.3% | 41.2% (not kept: below 65%) |" in text
+    assert "| w3 | 300 | 9 | 5 | 0 | no | 70.0% | 72.0% (kept) |" in text
     assert "![a](pictures/a.png)" in text
     assert "5 of 6 runs reached the goal" in text
     path = write_report(report, tmp_path / "out" / "report.md")
