@@ -68,7 +68,11 @@ def to_experience(e: ExperienceIn, fired_rules: tuple[str, ...] = ()) -> Experie
     )
 
 
-def decision_answer(d: Decision, decision_id: str, kb: str) -> dict[str, Any]:
+def decision_answer(
+    d: Decision, decision_id: str, kb: str, fuzzified: Any = None
+) -> dict[str, Any]:
+    """The JSON answer of a decision; ``fuzzified`` replaces ``d.fuzzified`` when given (the
+    encoder passes pre-serialised bytes as an ``orjson.Fragment``)."""
     return {
         "decision_id": decision_id,
         "kb": kb,
@@ -91,7 +95,7 @@ def decision_answer(d: Decision, decision_id: str, kb: str) -> dict[str, Any]:
             }
             for r in d.fired_rules
         ],
-        "fuzzified": d.fuzzified,
+        "fuzzified": d.fuzzified if fuzzified is None else fuzzified,
         "activation": d.activation,
     }
 
@@ -162,33 +166,8 @@ class AnswerEncoder:
 
     def answer(self, d: Decision, decision_id: str, kb: str) -> bytes:
         """``orjson.dumps(decision_answer(d, decision_id, kb))``."""
-        return orjson.dumps(
-            {
-                "decision_id": decision_id,
-                "kb": kb,
-                "world": d.world,
-                "knowledge_world": d.knowledge_world,
-                "propagated": d.propagated,
-                "explore": d.explore,
-                "explore_reason": d.explore_reason,
-                "turn": d.turn,
-                "term": d.term,
-                "wall_side": d.wall_side,
-                "version": d.version,
-                "rules": [
-                    {
-                        "id": r.rule_id,
-                        "world": r.world,
-                        "text": r.text,
-                        "strength": r.strength,
-                        "classes": r.classes,
-                    }
-                    for r in d.fired_rules
-                ],
-                "fuzzified": orjson.Fragment(self.fuzzified(d)),
-                "activation": d.activation,
-            }
-        )
+        fuzzified = orjson.Fragment(self.fuzzified(d))
+        return orjson.dumps(decision_answer(d, decision_id, kb, fuzzified))
 
 
 _ENCODERS: dict[int, tuple[FeatureSpace, AnswerEncoder]] = {}

@@ -161,3 +161,28 @@ def test_decide_never_runs_the_fold_reports(monkeypatch: pytest.MonkeyPatch) -> 
     for angle in (-150.0, 0.0, 30.0, 150.0):
         assert kb.decide(Percept((0,) * 6, angle)).turn is not None
     assert kb.summary(0, exact=False).cv_accuracy is None
+
+
+def test_summary_gives_the_pruned_trees_accuracy_kept_or_not_and_lazily() -> None:
+    strict = KnowledgeBase(KBConfig(prune_threshold=50, cv_folds=5, required_accuracy=99.0))
+    noisy(strict, 40)
+    assert strict.summary(0).cv_accuracy_pruned is None  # at most the threshold: not tried
+    noisy(strict, 80, seed=1)
+    assert strict.summary(0, exact=False).cv_accuracy_pruned is None  # no CV run yet
+    rejected = strict.summary(0)
+    assert not rejected.pruned
+    assert rejected.cv_accuracy_pruned is not None
+    assert rejected.cv_accuracy_pruned < 99.0
+    assert strict.summary(0, exact=False) == rejected  # computed for this version now
+
+    lenient = KnowledgeBase(KBConfig(prune_threshold=50, cv_folds=5, required_accuracy=0.0))
+    noisy(lenient, 40)
+    noisy(lenient, 80, seed=1)
+    lenient.decide(Percept((0,) * 6, 30.0))  # a provisional (pruned) view before any read
+    kept = lenient.summary(0)
+    assert kept.pruned
+    assert kept.cv_accuracy_pruned == rejected.cv_accuracy_pruned
+    assert kept.cv_accuracy == kept.cv_accuracy_pruned  # the tree as used is the pruned one
+    report = lenient.cv_report(0)
+    assert report is not None
+    assert report.pruned
