@@ -206,7 +206,7 @@ def decision_page(state: AppState, kb: str, decision_id: str) -> dict[str, Any]:
     activation: dict[str, float] = {str(k): float(v) for k, v in answer["activation"].items()}
     output_set = None
     svg = None
-    if rt.mode == "fuzzy" and activation and not answer.get("explore"):
+    if rt.mode == "fuzzy" and activation:  # an over-general rule's decision has one too
         output_set = aggregate(rt.kb.space.turn, activation)
         svg = Markup(output_set_svg(output_set, turn=answer.get("turn")))
     sensors = list(percept.get("sensors", []))

@@ -90,6 +90,7 @@ class Taught:
 
     decision_ids: list[str]  # decisions that turned: a w1 one, then a w0 one where two rules fire
     explore_id: str  # a decision that asked for exploration (no knowledge yet)
+    over_general_id: str  # a decision that reached an over-general rule (explore, with a turn)
 
 
 def _angle_class(angle: float) -> str:
@@ -178,7 +179,8 @@ def teach(client: Poster, headers: dict[str, str] | None = None) -> Taught:
     ]
     turned = [d["decision_id"] for d in answered if not d["explore"]]
     assert len(turned) == 3, answered
-    return Taught(turned, explore["decision_id"])
+    assert answered[2]["explore_reason"] == "over_general", answered[2]
+    return Taught(turned, explore["decision_id"], answered[2]["decision_id"])
 
 
 def wait_for_flush(client: TestClient) -> None:

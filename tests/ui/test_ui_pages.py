@@ -166,6 +166,12 @@ def test_decision_explanation(taught_client: tuple[Any, Taught]) -> None:
     explore = text_of(client.get(f"/ui/decisions/{taught.explore_id}").text)
     assert "Explore : no world had knowledge for this percept" in explore
     assert "No output set" in explore
+    over = client.get(f"/decisions/{taught.over_general_id}").json()["decision"]
+    html = client.get(f"/ui/decisions/{taught.over_general_id}").text
+    text = text_of(html)
+    assert "a fired rule is over-general (§4.9)" in text
+    assert f"its rules give turn {over['turn']:.1f}° , term {over['term']}" in text
+    assert '<div class="output-box">' in html
 
 
 def test_pages_load_nothing_from_outside_and_are_not_cached(
