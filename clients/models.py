@@ -236,8 +236,10 @@ class FiredRule(_WorldResponse):
 class Decision(_WorldResponse):
     """The answer of ``/decide``: a turn (degrees, + = left) and the rules that produced it.
 
-    ``explore`` means no usable knowledge (or an over-general rule, §4.9): try an action of
-    your own and report it to ``/learn``.
+    ``explore`` means no usable knowledge (``explore_reason="no_knowledge"``, ``turn`` None) or
+    an over-general rule (``"over_general"``, §4.9): try an action of your own and report it to
+    ``/learn`` without the ``decision_id``; the over-general answer still carries the turn its
+    rules give, which a robot that does not learn may follow.
     """
 
     decision_id: str

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import weakref
 from typing import Any
 
 import orjson
@@ -118,8 +119,9 @@ class AnswerEncoder:
     """Entries of each bounded cache (cleared when full)."""
 
     def __init__(self, space: FeatureSpace) -> None:
-        self._space = space
-        self._fuzzified_of = space.fuzzified_of
+        # weakly: the encoders' cache is keyed by the space, and a value holding its key
+        # would keep it alive
+        self._space = weakref.ref(space)
         self._readings: tuple[tuple[bytes, ...], ...] | None = None
         self._grl_terms = space.grl.term_names
         self._grl: dict[tuple[float, ...], bytes] = {}
@@ -130,7 +132,8 @@ class AnswerEncoder:
 
     def _reading_pieces(self) -> tuple[tuple[bytes, ...], ...]:
         """``"D<i>":{memberships}`` of every reading of every sensor."""
-        space = self._space
+        space = self._space()
+        assert space is not None  # only called while encoding that space's decisions
         self._readings = tuple(
             tuple(
                 orjson.dumps(name) + b":" + orjson.dumps(dict(space.reading_memberships(i, v)))
@@ -143,7 +146,7 @@ class AnswerEncoder:
     def fuzzified(self, d: Decision) -> bytes:
         """``orjson.dumps(d.fuzzified)``, without building the dict when it is still lazy."""
         lazy = pending_fuzzified(d)
-        if lazy is None or lazy[0] != self._fuzzified_of:
+        if lazy is None or not _builds_for(lazy[0], self._space()):
             return orjson.dumps(d.fuzzified)
         world, sensors, goal, side = lazy[1]
         grl = self._grl.get(goal)
@@ -170,20 +173,24 @@ class AnswerEncoder:
         return orjson.dumps(decision_answer(d, decision_id, kb, fuzzified))
 
 
-_ENCODERS: dict[int, tuple[FeatureSpace, AnswerEncoder]] = {}
-ENCODERS_KEPT = 16
+def _builds_for(builder: object, space: FeatureSpace | None) -> bool:
+    """Whether a lazy ``fuzzified`` builder is ``space.fuzzified_of``."""
+    return getattr(builder, "__self__", None) is space and (
+        getattr(builder, "__func__", None) is FeatureSpace.fuzzified_of
+    )
+
+
+_ENCODERS: weakref.WeakKeyDictionary[FeatureSpace, AnswerEncoder] = weakref.WeakKeyDictionary()
+"""One encoder per live feature space (one per knowledge base and version in use), dropped
+with its space: however many knowledge bases take turns, none rebuilds its pieces (about 2.5 ms)
+while its space lives."""
 
 
 def answer_encoder(space: FeatureSpace) -> AnswerEncoder:
-    """The encoder of a knowledge base's feature space (cached; the entry holds the space, so
-    its id cannot be reused while cached)."""
-    found = _ENCODERS.get(id(space))
-    if found is not None and found[0] is space:
-        return found[1]
-    if len(_ENCODERS) >= ENCODERS_KEPT:
-        _ENCODERS.clear()
-    encoder = AnswerEncoder(space)
-    _ENCODERS[id(space)] = (space, encoder)
+    """The encoder of a knowledge base's feature space (cached for the space's lifetime)."""
+    encoder = _ENCODERS.get(space)
+    if encoder is None:
+        encoder = _ENCODERS[space] = AnswerEncoder(space)
     return encoder
 
 

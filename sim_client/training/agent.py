@@ -60,7 +60,7 @@ class EpisodeStats:
 
     steps: int = 0
     explored: int = 0
-    """Steps on which the service answered ``explore`` (no knowledge, or over-general)."""
+    """Steps explored: the service had no knowledge, or (learning on) an over-general rule."""
     unknown: int = 0
     """Of ``explored``: steps for which the service had no knowledge at all."""
     forced: int = 0
@@ -77,8 +77,9 @@ class EpisodeStats:
 class LearningAgent:
     """Percepts out, decisions in, experiences out; one per robot.
 
-    ``learning=False`` is navigation only (NavigationMode): the decided turn is followed, an
-    ``explore`` answer is met with the agent's random action, and nothing is reported.
+    ``learning=False`` is navigation only (NavigationMode): the decided turn is followed (an
+    over-general rule's too), an ``explore`` answer without a turn is met with the agent's
+    random action, and nothing is reported.
     """
 
     def __init__(

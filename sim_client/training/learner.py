@@ -6,7 +6,8 @@ the decided turn. ``observe`` reports the step's experience with its outcome to 
 so the next ``act`` already uses what was just learned (with ``report_every`` > 1 the
 experiences of a few steps travel in one batched request: the same experiences, fewer tree
 rebuilds). With ``learning=False`` it is the
-navigation-only controller of the evaluation (NavigationMode).
+navigation-only controller of the evaluation (NavigationMode), which follows an over-general
+rule's turn: only a learning robot can specialise the rule.
 """
 
 from __future__ import annotations

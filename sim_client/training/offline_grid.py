@@ -136,12 +136,13 @@ class GridNavigation:
 def navigate(
     service: TrainingService, grid: GridMap, rng: np.random.Generator, robot_id: str
 ) -> GridNavigation:
-    """Follow the trees' decisions (a random move where the service has none) (step 3)."""
+    """Follow the trees' decisions (a random move where the service has none) (step 3); an
+    over-general rule's turn is followed too, since navigation does not learn (§4.9)."""
     state = GridState(grid.start, grid.start_heading)
     collisions = 0
     for step in range(grid.max_steps):
         decision = service.decide(percept_of(grid, state, robot_id))
-        if decision.explore or decision.turn is None:
+        if decision.turn is None:
             action = int(rng.integers(len(ACTION_ANGLES)))
         else:
             action = nearest_action(decision.turn)

@@ -3,6 +3,7 @@ same bytes and percepts as ``orjson.dumps(decision_answer(...))`` and ``PerceptI
 
 from __future__ import annotations
 
+import gc
 import math
 from typing import Any
 
@@ -12,6 +13,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pydantic import ValidationError
 
+from service.api import convert
 from service.api.convert import AnswerEncoder, answer_encoder, decision_answer, to_percept
 from service.api.decide import BODY_ADAPTER, plain_percept, plain_percepts
 from service.api.schemas import PerceptIn
@@ -36,6 +38,17 @@ def test_encoded_answer_is_the_dumps_of_decision_answer(
             assert isinstance(d.fuzzified, dict)
         raw = encoder.answer(d, decision_id, kb.name)
         assert raw == orjson.dumps(decision_answer(d, decision_id, kb.name))
+
+
+def test_encoders_live_as_long_as_their_spaces_however_many_take_turns() -> None:
+    kbs = [KnowledgeBase() for _ in range(40)]
+    first = [answer_encoder(kb.space) for kb in kbs]
+    again = [answer_encoder(kb.space) for kb in kbs]
+    assert all(a is b for a, b in zip(first, again, strict=True))  # none was rebuilt
+    held = len(convert._ENCODERS)
+    del kbs, first, again
+    gc.collect()
+    assert len(convert._ENCODERS) <= held - 40  # dropped with their spaces
 
 
 def test_encoder_is_cached_per_feature_space_and_covers_every_world() -> None:

@@ -611,7 +611,7 @@ class KnowledgeBase:
 
     def summary(self, world: int, exact: bool = True) -> WorldSummary:
         """One world at a glance. ``exact=False`` runs no cross-validation (for frequent
-        callers such as metrics): ``cv_accuracy`` and ``cv_accuracy_pruned`` are given only
+        callers): ``cv_accuracy`` and ``cv_accuracy_pruned`` are given only
         when already computed for this version, and ``pruned`` is the view decisions use."""
         w = self._peek(world)
         view = w.view(exact=exact)
