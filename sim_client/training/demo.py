@@ -103,7 +103,7 @@ def demo_plan(quick: bool, seed: int = 0) -> DemoPlan:
         training=TrainingPlan(
             stages, seed=seed, max_steps=500, epsilon_start=1.0, report_every=8, random_start=True
         ),
-        evaluation=EvalPlan(arenas, seeds=(0, 1), max_steps=1000),
+        evaluation=EvalPlan(arenas, seeds=(0, 1, 2, 3), max_steps=1000),
         learning_on=EvalPlan(arenas, seeds=(0,), max_steps=1000),
         fleet_robots=3,
         fleet_stages=stages[:3],
