@@ -1,4 +1,4 @@
-"""Shared fixtures: the PostgreSQL gate and a scratch SQLite URL.
+"""Shared fixtures: the PostgreSQL gate, a scratch SQLite URL and a migrated store on both backends.
 
 Tests marked ``postgres`` need the server on 127.0.0.1:5432 (trust auth, database ``test``).
 Where none answers they are skipped with that reason -- except under ``CI=true``, where a missing
@@ -14,6 +14,11 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+
+from service.settings import Settings
+from service.store import kbs
+from service.store.db import Database
+from service.store.migrate import upgrade_to_head
 
 POSTGRES_HOST = os.environ.get("FDT_TEST_PG_HOST", "127.0.0.1")
 POSTGRES_PORT = int(os.environ.get("FDT_TEST_PG_PORT", "5432"))
@@ -61,3 +66,24 @@ def postgres_url() -> Iterator[str]:
 def sqlite_url(tmp_path: Path) -> str:
     """A SQLite database file in the test's temporary folder."""
     return f"sqlite:///{tmp_path / 'fdt.sqlite3'}"
+
+
+def _store(url: str) -> Iterator[Database]:
+    """A migrated store at ``url`` with the ``default`` knowledge base; disposed afterwards."""
+    upgrade_to_head(url)
+    db = Database(Settings(database_url=url))
+    with db.write() as conn:
+        kbs.create_kb(conn, "default", "fuzzy", "{}")
+    yield db
+    db.dispose()
+
+
+@pytest.fixture(params=["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)])
+def database(request: pytest.FixtureRequest) -> Iterator[Database]:
+    yield from _store(request.getfixturevalue(f"{request.param}_url"))
+
+
+@pytest.fixture
+def pg_database(postgres_url: str) -> Iterator[Database]:
+    """The store on PostgreSQL only (the event listener's tests)."""
+    yield from _store(postgres_url)

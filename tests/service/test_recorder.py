@@ -6,28 +6,14 @@ from __future__ import annotations
 
 import re
 import time
-from collections.abc import Iterator
 from typing import Any
 
 import orjson
 import pytest
 
 from service.runtime.recorder import DecisionRecorder, RecordedDecision, decision_row
-from service.settings import Settings
-from service.store import decisions, kbs
+from service.store import decisions
 from service.store.db import Database
-from service.store.migrate import upgrade_to_head
-
-
-@pytest.fixture(params=["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)])
-def db(request: pytest.FixtureRequest) -> Iterator[Database]:
-    url = str(request.getfixturevalue(f"{request.param}_url"))
-    upgrade_to_head(url)
-    database = Database(Settings(database_url=url))
-    with database.write() as conn:
-        kbs.create_kb(conn, "default", "fuzzy", "{}")
-    yield database
-    database.dispose()
 
 
 def recorded(decision_id: str, i: int) -> RecordedDecision:
@@ -44,8 +30,8 @@ def recorded(decision_id: str, i: int) -> RecordedDecision:
     return RecordedDecision(decision_id, "default", i % 4, i, (f"w1:{i:08x}",), percept, answer)
 
 
-def test_ids_are_32_hex_distinct_and_time_ordered(db: Database) -> None:
-    recorder = DecisionRecorder(db, retention=100)
+def test_ids_are_32_hex_distinct_and_time_ordered(database: Database) -> None:
+    recorder = DecisionRecorder(database, retention=100)
     before = time.time_ns() // 1_000_000
     ids = recorder.new_ids(3) + recorder.new_ids(5000) + recorder.new_ids(1)
     after = time.time_ns() // 1_000_000
@@ -58,7 +44,7 @@ def test_ids_are_32_hex_distinct_and_time_ordered(db: Database) -> None:
     assert len({i[12:] for i in ids}) == len(ids)  # the random part alone tells them apart
 
 
-def test_recorded_rows_are_the_stored_form(db: Database) -> None:
+def test_recorded_rows_are_the_stored_form(database: Database) -> None:
     d = recorded("0" * 32, 7)
     row = decision_row(d)
     assert row == (
@@ -72,8 +58,8 @@ def test_recorded_rows_are_the_stored_form(db: Database) -> None:
     )
 
 
-def test_find_gives_the_same_from_memory_and_from_the_store(db: Database) -> None:
-    recorder = DecisionRecorder(db, retention=1000)
+def test_find_gives_the_same_from_memory_and_from_the_store(database: Database) -> None:
+    recorder = DecisionRecorder(database, retention=1000)
     ids = recorder.new_ids(250)
     originals = [recorded(decision_id, i) for i, decision_id in enumerate(ids)]
     recorder.record_rows([decision_row(d) for d in originals[:200]])
@@ -85,14 +71,14 @@ def test_find_gives_the_same_from_memory_and_from_the_store(db: Database) -> Non
     assert recorder.find("other", ids[0]) is None
     assert recorder.flush() == 250
     assert recorder.pending() == 0
-    restarted = DecisionRecorder(db, retention=1000)  # nothing in memory: the store answers
+    restarted = DecisionRecorder(database, retention=1000)  # nothing in memory: the store answers
     assert [restarted.find("default", i) for i in ids] == originals
     assert restarted.find("other", ids[0]) is None
     assert restarted.find("default", "f" * 32) is None
 
 
-def test_memory_and_store_are_bounded(db: Database) -> None:
-    recorder = DecisionRecorder(db, retention=50, memory=20)
+def test_memory_and_store_are_bounded(database: Database) -> None:
+    recorder = DecisionRecorder(database, retention=50, memory=20)
     ids: list[str] = []
     for _ in range(8):
         batch = recorder.new_ids(25)
@@ -100,7 +86,7 @@ def test_memory_and_store_are_bounded(db: Database) -> None:
         recorder.record_rows([decision_row(recorded(d, i)) for i, d in enumerate(batch)])
         assert len(recorder._recent) <= 20
         recorder.flush()
-    with db.read() as conn:
+    with database.read() as conn:
         stored = decisions.count_decisions(conn)
         newest = decisions.get_decision(conn, "default", ids[-1])
         oldest = decisions.get_decision(conn, "default", ids[0])
@@ -112,8 +98,8 @@ def test_memory_and_store_are_bounded(db: Database) -> None:
     assert recorder.find("default", ids[0]) is None  # beyond the retention
 
 
-def test_a_failed_flush_keeps_the_rows_for_the_next(db: Database) -> None:
-    recorder = DecisionRecorder(db, retention=100)
+def test_a_failed_flush_keeps_the_rows_for_the_next(database: Database) -> None:
+    recorder = DecisionRecorder(database, retention=100)
     [first] = recorder.new_ids(1)
     recorder.record(recorded(first, 1))
     recorder.flush()
@@ -125,17 +111,17 @@ def test_a_failed_flush_keeps_the_rows_for_the_next(db: Database) -> None:
     assert recorder.pending() == 2
 
 
-def test_bulk_insert_stores_what_the_sqlalchemy_path_stores(db: Database) -> None:
+def test_bulk_insert_stores_what_the_sqlalchemy_path_stores(database: Database) -> None:
     """``insert_rows`` (on SQLite: multi-row statements, in chunks) against ``insert_decisions``
     (SQLAlchemy's executemany): the same records read back, also across chunk boundaries."""
     n = decisions.SQLITE_ROWS_PER_INSERT * 2 + 7
     fast = [decision_row(recorded(f"{i:032x}", i)) for i in range(n)]
     slow = [decisions.DecisionRecord(*decision_row(recorded(f"{n + i:032x}", i))) for i in range(9)]
-    with db.write() as conn:
+    with database.write() as conn:
         decisions.insert_rows(conn, fast)
         decisions.insert_decisions(conn, slow)
         decisions.insert_rows(conn, [])
-    with db.read() as conn:
+    with database.read() as conn:
         assert decisions.count_decisions(conn) == n + len(slow)
         got_fast = [decisions.get_decision(conn, "default", r[0]) for r in fast]
         got_slow = [decisions.get_decision(conn, "default", r.decision_id) for r in slow]

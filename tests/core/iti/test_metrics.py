@@ -92,22 +92,22 @@ def columns(trues: list[list[int]], totals: list[int], spare: int) -> tuple[Any,
     return t, codes, tot, sizes, sum(totals)
 
 
-@settings(max_examples=300, deadline=None)
-@given(
-    st.integers(2, 9).flatmap(
-        lambda k: st.tuples(
-            st.lists(st.integers(1, 400), min_size=k, max_size=k),
-            st.lists(
-                st.lists(st.integers(0, 400), min_size=k, max_size=k), min_size=1, max_size=40
-            ),
-            st.integers(0, 2),
-        )
+CLASS_TABLES = st.integers(2, 9).flatmap(
+    lambda k: st.tuples(
+        st.lists(st.integers(1, 400), min_size=k, max_size=k),
+        st.lists(st.lists(st.integers(0, 400), min_size=k, max_size=k), min_size=1, max_size=40),
     )
 )
+"""(class totals, raw per-candidate class counts) of 2..9 classes; counts are clipped to the
+totals by each test."""
+
+
+@settings(max_examples=300, deadline=None)
+@given(CLASS_TABLES, st.integers(0, 2))
 def test_vectorised_merits_are_bit_identical_to_the_scalar_ones(
-    case: tuple[list[int], list[list[int]], int],
+    case: tuple[list[int], list[list[int]]], spare: int
 ) -> None:
-    totals, raw, spare = case
+    totals, raw = case
     trues = [[min(t, n) for t, n in zip(row, totals, strict=True)] for row in raw]
     t, codes, tot, sizes, n = columns(trues, totals, spare)
     assert ks_columns(t, codes, tot).tolist() == [ks_distance(x, totals) for x in trues]
@@ -160,16 +160,7 @@ def test_vectorised_choice_skips_non_candidates() -> None:
 
 
 @settings(max_examples=300, deadline=None)
-@given(
-    st.integers(2, 9).flatmap(
-        lambda k: st.tuples(
-            st.lists(st.integers(1, 400), min_size=k, max_size=k),
-            st.lists(
-                st.lists(st.integers(0, 400), min_size=k, max_size=k), min_size=1, max_size=40
-            ),
-        )
-    )
-)
+@given(CLASS_TABLES)
 def test_candidate_merits_are_bit_identical_to_the_scalar_ones(
     case: tuple[list[int], list[list[int]]],
 ) -> None:
