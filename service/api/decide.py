@@ -29,8 +29,7 @@ from service.api.security import check_scope
 from service.core.knowledge import Decision
 from service.core.percepts import Percept
 from service.runtime.kb_state import KBRuntime
-from service.runtime.recorder import DecisionValues
-from service.store.codec import percept_to_dict
+from service.runtime.recorder import batch_decision_ids
 
 
 class DecisionsOut(RootModel[DecisionOut | list[DecisionOut]]):
@@ -66,36 +65,19 @@ def _decide_locked(rt: KBRuntime, percepts: list[Percept]) -> list[Decision]:
 
 
 def _answer_parts(
-    state: AppState, rt: KBRuntime, percepts: list[Percept], made: list[Decision]
+    state: AppState, rt: KBRuntime, batch_id: str, made: list[Decision]
 ) -> list[bytes]:
     """Each decision's answer as JSON bytes (``AnswerEncoder``: the bytes of
-    ``orjson.dumps(decision_answer(...))``), recorded in bulk (one lock, one metrics update per
-    world and explore flag); the recorded answer text is the same bytes as the response's."""
+    ``orjson.dumps(decision_answer(...))``), with the ids of the decision batch ``batch_id``;
+    one metrics update per world and explore flag."""
     kb = rt.name
-    ids = state.registry.recorder.new_ids(len(made))
     encode = answer_encoder(rt.kb.space).answer
     parts: list[bytes] = []
-    rows: list[DecisionValues] = []
     counts: dict[tuple[int, bool], int] = {}
-    dumps = orjson.dumps
-    for percept, decision, decision_id in zip(percepts, made, ids, strict=True):
-        raw = encode(decision, decision_id, kb)
-        parts.append(raw)
-        world = decision.world
-        rows.append(
-            (
-                decision_id,
-                kb,
-                world,
-                decision.version,
-                dumps([r.rule_id for r in decision.fired_rules]).decode(),
-                dumps(percept_to_dict(percept)).decode(),
-                raw.decode(),
-            )
-        )
-        key = (world, decision.explore)
+    for decision, decision_id in zip(made, batch_decision_ids(batch_id, len(made)), strict=True):
+        parts.append(encode(decision, decision_id, kb))
+        key = (decision.world, decision.explore)
         counts[key] = counts.get(key, 0) + 1
-    state.registry.recorder.record_rows(rows)
     for (world, explore), n in counts.items():
         state.metrics.decision_counter(kb, world, explore).inc(n)
     return parts
@@ -113,7 +95,8 @@ async def decide_percepts(
     state: AppState, percepts: list[Percept], kb: str, as_list: bool
 ) -> Response:
     """Decide validated percepts (``kb.decide_batch``: the same decisions as ``decide`` one by
-    one), record them, answer in order: a JSON list when the body was one."""
+    one), record them as one decision batch, answer in order: a JSON list when the body was
+    one."""
     if len(percepts) > state.settings.max_batch:
         return JSONResponse(
             {
@@ -132,10 +115,14 @@ async def decide_percepts(
             rt.lock.release()
     else:  # a write holds the knowledge base: wait for it off the event loop
         made = await run_in_threadpool(_decide_locked, rt, percepts)
-    parts = _answer_parts(state, rt, percepts, made)
+    recorder = state.registry.recorder
+    batch_id = recorder.new_batch_id()
+    parts = _answer_parts(state, rt, batch_id, made)
     # orjson writes a list as "[" + its items joined by "," + "]": the same bytes as dumps(list)
-    content = b"[" + b",".join(parts) + b"]" if as_list else parts[0]
-    return JSONBytes(content)
+    answers = b"[" + b",".join(parts) + b"]"
+    # one decision batch per request; the recorded answers are the response's bytes
+    recorder.record_batch(rt.name, batch_id, percepts, parts, answers)
+    return JSONBytes(answers if as_list else parts[0])
 
 
 PLAIN_KEYS = frozenset(("sensors", "goal_angle", "robot_id", "wall_side"))

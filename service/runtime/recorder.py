@@ -1,15 +1,21 @@
-"""Recorded decisions: kept in memory at once, written to the store in batches (bounded retention).
+"""Recorded decisions: kept in memory at once, written to the store in the background (bounded
+retention), one row per ``/decide`` request.
 
 ``/decide`` computes inline on the event loop, so it must not wait for a commit; the recorder keeps
-each decision in a bounded in-memory index (for immediate ``decision_id`` look-ups) and a flush
-buffer that a background task writes every ``FDT_DECISION_FLUSH_INTERVAL`` seconds. A decision is
-an audit aid, not the source of truth: one made less than a flush interval before a crash is lost,
-and an experience naming it is then refused (422) like any unknown ``decision_id``.
+each request's decisions (a *decision batch*) in a bounded in-memory index (for immediate
+``decision_id`` look-ups) and a flush buffer that a background task writes every
+``FDT_DECISION_FLUSH_INTERVAL`` seconds. A decision is an audit aid, not the source of truth: one
+made less than a flush interval before a crash is lost, and an experience naming it is then
+refused (422) like any unknown ``decision_id``.
 
-A decision is held as the row the store will get (its JSON texts made once, when it is recorded),
-so recording a batch is one list operation and a flush only hands the rows to the store. Decision
-ids begin with the time in milliseconds: the store's unique index on them then grows at its end,
-which keeps an insert (and the retention trim) several times cheaper than with random keys.
+A batch is held as the request made it: its percepts, each answer's JSON bytes and the JSON list
+of them (the bytes of a list request's response), so recording a request is one append; the
+flush writes one row per batch (``models.DecisionBatchRow``), its percepts serialised there, off
+the event loop. A row costs the store about the same to insert whatever it holds, so a batch of
+100 costs it what one decision did. Decision ids are the batch id (the time in milliseconds, then
+random digits) and the position in the batch: the store's unique index on batch ids then grows
+at its end, which keeps an insert (and the retention trim) several times cheaper than with
+random keys, and the ids of a request follow its order.
 """
 
 from __future__ import annotations
@@ -24,14 +30,16 @@ from typing import Any
 
 import orjson
 
+from service.core.percepts import Percept
 from service.store import decisions
+from service.store.codec import percept_to_dict
 from service.store.db import Database
 
-DecisionValues = decisions.DecisionValues
-"""``(decision_id, kb, world, version, fired_rules JSON, percept JSON, answer JSON)``."""
-
-ENTROPY_BYTES = 10 * 4096
-"""Random bytes fetched at once for decision ids (4096 ids per system call)."""
+ENTROPY_BYTES = 8 * 4096
+"""Random bytes fetched at once for batch ids (over 4000 ids per system call)."""
+RANDOM_DIGITS = decisions.BATCH_ID_DIGITS - 12
+_SUFFIXES = tuple(f"{i:05x}" for i in range(4096))
+"""The last digits of the first decision ids of a batch, made once."""
 
 
 @dataclass(frozen=True)
@@ -45,30 +53,38 @@ class RecordedDecision:
     answer: dict[str, Any]
 
 
-def decision_row(d: RecordedDecision) -> DecisionValues:
-    """The stored form of ``d`` (compact JSON texts, as ``orjson.dumps`` writes them)."""
-    return (
-        d.decision_id,
-        d.kb,
-        d.world,
-        d.version,
-        orjson.dumps(list(d.fired_rules)).decode(),
-        orjson.dumps(d.percept).decode(),
-        orjson.dumps(d.answer).decode(),
-    )
-
-
-def _recorded(row: DecisionValues) -> RecordedDecision:
-    decision_id, kb, world, version, fired_rules, percept, answer = row
+def recorded_decision(
+    decision_id: str, kb: str, percept: dict[str, Any], answer: dict[str, Any]
+) -> RecordedDecision:
+    """A decision from its percept and answer: the answer says the world, the version and the
+    fired rules (``rules[].id``, in firing order)."""
     return RecordedDecision(
         decision_id,
         kb,
-        world,
-        version,
-        tuple(orjson.loads(fired_rules)),
-        orjson.loads(percept),
-        orjson.loads(answer),
+        int(answer["world"]),
+        int(answer["version"]),
+        tuple(str(rule["id"]) for rule in answer["rules"]),
+        percept,
+        answer,
     )
+
+
+def batch_decision_ids(batch_id: str, n: int) -> list[str]:
+    """The ids of the ``n`` decisions of a batch, in order (32 hex digits each)."""
+    if n > decisions.MAX_BATCH:
+        raise ValueError(f"a decision batch numbers at most {decisions.MAX_BATCH} decisions")
+    if n <= len(_SUFFIXES):
+        return [batch_id + suffix for suffix in _SUFFIXES[:n]]
+    return [decisions.decision_id(batch_id, i) for i in range(n)]
+
+
+@dataclass(frozen=True, slots=True)
+class _Batch:
+    """A request's decisions as recorded: ``answers[i]`` answered ``percepts[i]``."""
+
+    kb: str
+    percepts: Sequence[Percept]
+    answers: Sequence[bytes]
 
 
 class DecisionRecorder:
@@ -76,81 +92,112 @@ class DecisionRecorder:
         self.db = db
         self.retention = retention
         self.memory = min(memory, retention)
-        self._recent: OrderedDict[str, DecisionValues] = OrderedDict()
-        self._pending: list[DecisionValues] = []
+        self._recent: OrderedDict[str, _Batch] = OrderedDict()
+        self._remembered = 0  # decisions in _recent
+        self._pending: list[tuple[str, _Batch, bytes]] = []
         self._guard = threading.Lock()
         self._since_trim = 0
         self._entropy = ""
         self._entropy_at = 0
 
-    def new_ids(self, n: int) -> list[str]:
-        """``n`` fresh decision ids of 32 hex digits: 12 of the time in milliseconds, then 20
-        random ones (80 bits from ``os.urandom``, fetched for thousands of ids at once)."""
+    def new_batch_id(self) -> str:
+        """A fresh batch id of 27 hex digits: 12 of the time in milliseconds, then 15 random
+        ones (60 bits from ``os.urandom``, fetched for thousands of ids at once)."""
         prefix = f"{time.time_ns() // 1_000_000:012x}"
-        need = 20 * n
         with self._guard:
             at = self._entropy_at
-            if at + need > len(self._entropy):
-                self._entropy = os.urandom(max(ENTROPY_BYTES, 10 * n)).hex()
+            if at + RANDOM_DIGITS > len(self._entropy):
+                self._entropy = os.urandom(ENTROPY_BYTES).hex()
                 at = 0
-            self._entropy_at = at + need
+            self._entropy_at = at + RANDOM_DIGITS
             pool = self._entropy
-        return [prefix + pool[i : i + 20] for i in range(at, at + need, 20)]
+        return prefix + pool[at : at + RANDOM_DIGITS]
 
-    def record(self, decision: RecordedDecision) -> None:
-        self.record_rows([decision_row(decision)])
+    def record_batch(
+        self,
+        kb: str,
+        batch_id: str,
+        percepts: Sequence[Percept],
+        answers: Sequence[bytes],
+        body: bytes | None = None,
+    ) -> None:
+        """Record a request's decisions: ``answers[i]`` is the JSON answer to ``percepts[i]``,
+        holding the id ``batch_decision_ids(batch_id, n)[i]``; ``body`` the JSON list of the
+        answers, ``b"[" + b",".join(answers) + b"]"`` (made here when not given). The recorder
+        keeps the sequences given: the caller must not change them afterwards.
 
-    def record_rows(self, rows: Sequence[DecisionValues]) -> None:
-        """Record decisions in their stored form (one lock for the whole batch)."""
+        The memory index holds whole batches, the newest ones up to ``memory`` decisions (and
+        always the newest batch, however large)."""
+        n = len(answers)
+        if n != len(percepts):
+            raise ValueError(f"{len(percepts)} percepts for {n} answers")
+        if n == 0:
+            return
+        if body is None:
+            body = b"[" + b",".join(answers) + b"]"
+        batch = _Batch(kb, percepts, answers)
         with self._guard:
             recent = self._recent
-            for row in rows:
-                recent[row[0]] = row
-            for _ in range(len(recent) - self.memory):
-                recent.popitem(last=False)
-            self._pending.extend(rows)
+            recent[batch_id] = batch
+            self._remembered += n
+            while self._remembered > self.memory and len(recent) > 1:
+                _, old = recent.popitem(last=False)
+                self._remembered -= len(old.answers)
+            self._pending.append((batch_id, batch, body))
 
     def find(self, kb: str, decision_id: str) -> RecordedDecision | None:
         """The decision from memory, else from the store; None when unknown in ``kb``."""
-        with self._guard:
-            found = self._recent.get(decision_id)
-        if found is not None:
-            return _recorded(found) if found[1] == kb else None
-        with self.db.read() as conn:
-            row = decisions.get_decision(conn, kb, decision_id)
-        if row is None:
+        split = decisions.split_decision_id(decision_id)
+        if split is None:
             return None
-        return _recorded(
-            (
-                row.decision_id,
-                row.kb,
-                row.world,
-                row.version,
-                row.fired_rules,
-                row.percept,
-                row.answer,
-            )
-        )
+        batch_id, index = split
+        with self._guard:
+            batch = self._recent.get(batch_id)
+        if batch is not None:  # the whole batch is here: the store has no more of it
+            if batch.kb != kb or index >= len(batch.answers):
+                return None
+            # the percept as the store gives it back (its JSON, read)
+            percept = orjson.loads(orjson.dumps(percept_to_dict(batch.percepts[index])))
+            return recorded_decision(decision_id, kb, percept, orjson.loads(batch.answers[index]))
+        with self.db.read() as conn:
+            stored = decisions.get_decision(conn, kb, decision_id)
+        if stored is None:
+            return None
+        return recorded_decision(stored.decision_id, stored.kb, stored.percept, stored.answer)
 
     def pending(self) -> int:
+        """Decisions recorded and not yet written to the store."""
         with self._guard:
-            return len(self._pending)
+            return sum(len(batch.answers) for _, batch, _ in self._pending)
 
     def flush(self) -> int:
-        """Write the buffered decisions (one transaction) and trim to the retention bound."""
+        """Write the buffered batches (one transaction, one row each) and trim to the retention
+        bound every ``retention // 10`` decisions; returns how many decisions were written."""
         with self._guard:
-            batch, self._pending = self._pending, []
-        if not batch:
+            pending, self._pending = self._pending, []
+        if not pending:
             return 0
         try:
+            rows = [
+                decisions.NewDecisionBatch(
+                    batch_id,
+                    batch.kb,
+                    0,
+                    len(batch.answers),
+                    orjson.dumps([percept_to_dict(p) for p in batch.percepts]).decode(),
+                    body.decode(),
+                )
+                for batch_id, batch, body in pending
+            ]
+            written = sum(row.count for row in rows)
+            trim = self._since_trim + written >= max(1, self.retention // 10)
             with self.db.write() as conn:
-                decisions.insert_rows(conn, batch)
-                self._since_trim += len(batch)
-                if self._since_trim >= max(1, self.retention // 10):
+                decisions.insert_batches(conn, rows)
+                if trim:
                     decisions.trim_decisions(conn, self.retention)
-                    self._since_trim = 0
+            self._since_trim = 0 if trim else self._since_trim + written
         except Exception:
             with self._guard:
-                self._pending[:0] = batch
+                self._pending[:0] = pending
             raise
-        return len(batch)
+        return written

@@ -1,131 +1,255 @@
-"""Recorded decisions (bounded retention): later outcomes are attributed to the rules fired."""
+"""Recorded decisions (bounded retention): later outcomes are attributed to the rules fired.
+
+Stored one row per ``/decide`` request, a *decision batch* (``models.DecisionBatchRow`` gives
+the layout: ids, answers, sequence numbers). Writers hand whole batches to ``insert_batches``;
+readers get single decisions (``get_decision``, ``recent_decisions``), cut out of their batch.
+"""
 
 from __future__ import annotations
 
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from datetime import datetime
-from typing import cast
+from typing import Any, cast
 
-from sqlalchemy import Connection, Row, Table, delete, func, insert, select
+import orjson
+from sqlalchemy import Connection, Row, Table, delete, func, insert, select, text
 
 from service.store import models
 from service.store.models import as_utc
 
-TABLE = cast(Table, models.DecisionRow.__table__)
+TABLE = cast(Table, models.DecisionBatchRow.__table__)
 
-DecisionValues = tuple[str, str, int, int, str, str, str]
-"""A decision to insert: ``(decision_id, kb, world, version, fired_rules, percept, answer)``,
-the last three JSON texts."""
-ROW_COLUMNS = ("decision_id", "kb", "world", "version", "fired_rules", "percept", "answer")
+BATCH_ID_DIGITS = 27
+"""Hex digits of a batch id: 12 of the time in milliseconds, 15 random."""
+INDEX_DIGITS = 5
+"""Hex digits after the batch id in a decision id: ``first_index`` + the position."""
+MAX_BATCH = 16**INDEX_DIGITS
+"""Most decisions one batch can number (``FDT_MAX_BATCH`` is at most 100,000)."""
+DECISION_ID = re.compile(r"[0-9a-f]{32}")
+
+FLUSH_LOCK = 0x46445444  # "FDTD"
+"""PostgreSQL advisory lock (the one-key space, apart from the writers' two-key locks) that
+the decision flushes of several processes take in turn, so their sequence numbers follow on."""
+
+
+def decision_id(batch_id: str, index: int) -> str:
+    """The id of the decision numbered ``index`` in its batch (``first_index`` included).
+
+    >>> decision_id("0" * 27, 10)[-6:]
+    '00000a'
+    """
+    return f"{batch_id}{index:05x}"
+
+
+def split_decision_id(value: str) -> tuple[str, int] | None:
+    """``(batch_id, index)`` of a decision id; None for anything but 32 lowercase hex digits.
+
+    >>> split_decision_id("0" * 27 + "0001f")
+    ('000000000000000000000000000', 31)
+    >>> split_decision_id("0" * 27 + "+001f") is None
+    True
+    """
+    if DECISION_ID.fullmatch(value) is None:
+        return None
+    return value[:BATCH_ID_DIGITS], int(value[BATCH_ID_DIGITS:], 16)
+
+
+@dataclass(frozen=True, slots=True)
+class NewDecisionBatch:
+    """A batch to insert; ``percepts`` and ``answers`` are the JSON texts of two lists of
+    ``count`` items."""
+
+    batch_id: str
+    kb: str
+    first_index: int
+    count: int
+    percepts: str
+    answers: str
+
+    def values(self) -> tuple[str, str, int, int, str, str]:
+        """The column values, in the order of ``NEW_COLUMNS``."""
+        return (self.batch_id, self.kb, self.first_index, self.count, self.percepts, self.answers)
+
+
+NEW_COLUMNS = ("batch_id", "kb", "first_index", "count", "percepts", "answers")
 
 
 @dataclass(frozen=True)
-class DecisionRecord:
+class StoredDecision:
+    """One decision cut out of its stored batch."""
+
     decision_id: str
     kb: str
-    world: int
-    version: int
-    fired_rules: str
-    percept: str
-    answer: str
+    percept: dict[str, Any]
+    answer: dict[str, Any]
     created_at: datetime | None = field(default=None, compare=False)  # UTC, set by the store
 
 
-def _record(r: Row[tuple[object, ...]]) -> DecisionRecord:
+@dataclass(frozen=True)
+class StoredDecisionBatch:
+    first_seq: int
+    batch_id: str
+    kb: str
+    first_index: int
+    count: int
+    percepts: str
+    answers: str
+    created_at: datetime | None = field(default=None, compare=False)
+
+    def decisions(self) -> list[StoredDecision]:
+        """The batch's decisions, in order."""
+        percepts: list[dict[str, Any]] = orjson.loads(self.percepts)
+        answers: list[dict[str, Any]] = orjson.loads(self.answers)
+        return [
+            StoredDecision(
+                decision_id(self.batch_id, self.first_index + i),
+                self.kb,
+                percept,
+                answer,
+                self.created_at,
+            )
+            for i, (percept, answer) in enumerate(zip(percepts, answers, strict=True))
+        ]
+
+
+def _batch(r: Row[tuple[object, ...]]) -> StoredDecisionBatch:
     m = r._mapping
-    return DecisionRecord(
-        str(m["decision_id"]),
+    return StoredDecisionBatch(
+        int(m["first_seq"]),
+        str(m["batch_id"]),
         str(m["kb"]),
-        int(m["world"]),
-        int(m["version"]),
-        str(m["fired_rules"]),
-        str(m["percept"]),
-        str(m["answer"]),
+        int(m["first_index"]),
+        int(m["count"]),
+        str(m["percepts"]),
+        str(m["answers"]),
         as_utc(m["created_at"]),
     )
 
 
-def insert_decisions(conn: Connection, records: Sequence[DecisionRecord]) -> None:
-    if not records:
-        return
-    conn.execute(
-        insert(TABLE),
-        [
-            {
-                "decision_id": r.decision_id,
-                "kb": r.kb,
-                "world": r.world,
-                "version": r.version,
-                "fired_rules": r.fired_rules,
-                "percept": r.percept,
-                "answer": r.answer,
-            }
-            for r in records
-        ],
-    )
+def next_seq(conn: Connection) -> int:
+    """The sequence number the next stored decision gets (1 in an empty table)."""
+    end = conn.execute(
+        select(TABLE.c.first_seq + TABLE.c.count).order_by(TABLE.c.first_seq.desc()).limit(1)
+    ).scalar()
+    return 1 if end is None else int(end)
 
 
-def insert_rows(conn: Connection, rows: Sequence[DecisionValues]) -> None:
-    """Insert decisions given as plain tuples (the recorder's bulk path); every row of one call
-    gets the same ``created_at``.
+def insert_batches(
+    conn: Connection, batches: Sequence[NewDecisionBatch], *, portable: bool = False
+) -> int:
+    """Insert batches, their decisions numbered on from the newest stored ones; every batch of
+    one call gets the same ``created_at``. Returns the sequence number after the last.
 
-    On SQLite the rows go to the driver as multi-row ``INSERT``s of up to
-    ``SQLITE_ROWS_PER_INSERT`` rows: the driver releases the GIL around every statement step, so
-    ``executemany`` would hand the GIL to and from the event loop once per row, and SQLAlchemy's
-    per-row parameter handling costs more than SQLite's insert itself. The time is the value
-    SQLAlchemy binds (its own bind processor for the column)."""
-    if not rows:
-        return
-    now = models.utcnow()
+    The flushes of several processes take turns: on SQLite every write holds the write lock,
+    on PostgreSQL they take the advisory lock ``FLUSH_LOCK`` first. On SQLite (unless
+    ``portable``) the rows go to the driver as multi-row ``INSERT``s of up to
+    ``SQLITE_ROWS_PER_INSERT`` rows: the driver releases the GIL around every statement step,
+    so ``executemany`` would hand the GIL to and from the event loop once per row, and
+    SQLAlchemy's per-row parameter handling costs more than SQLite's insert itself. The time is
+    the value SQLAlchemy binds (its own bind processor for the column)."""
     dialect = conn.dialect
-    if dialect.name != "sqlite" or dialect.paramstyle != "qmark":
+    if dialect.name == "postgresql":
+        conn.execute(text("SELECT pg_advisory_xact_lock(:key)"), {"key": FLUSH_LOCK})
+    seq = next_seq(conn)
+    if not batches:
+        return seq
+    seqs = []
+    for b in batches:
+        seqs.append(seq)
+        seq += b.count
+    now = models.utcnow()
+    if portable or dialect.name != "sqlite" or dialect.paramstyle != "qmark":
         conn.execute(
             insert(TABLE),
-            [{**dict(zip(ROW_COLUMNS, row, strict=True)), "created_at": now} for row in rows],
+            [
+                {
+                    "first_seq": s,
+                    **dict(zip(NEW_COLUMNS, b.values(), strict=True)),
+                    "created_at": now,
+                }
+                for s, b in zip(seqs, batches, strict=True)
+            ],
         )
-        return
+        return seq
     process = TABLE.c.created_at.type.bind_processor(dialect)
     stamp = process(now) if process is not None else now
-    for start in range(0, len(rows), SQLITE_ROWS_PER_INSERT):
-        chunk = rows[start : start + SQLITE_ROWS_PER_INSERT]
-        params = tuple(v for row in chunk for v in (*row, stamp))
+    for start in range(0, len(batches), SQLITE_ROWS_PER_INSERT):
+        chunk = range(start, min(start + SQLITE_ROWS_PER_INSERT, len(batches)))
+        params = tuple(v for i in chunk for v in (seqs[i], *batches[i].values(), stamp))
         conn.exec_driver_sql(_qmark_insert(len(chunk)), params)
+    return seq
 
 
+ROW_COLUMNS = ("first_seq", *NEW_COLUMNS, "created_at")
 SQLITE_ROWS_PER_INSERT = 100
 """Rows per statement: 800 parameters, within SQLite's oldest limit (999)."""
-_ROW_MARKS = f"({', '.join('?' * (len(ROW_COLUMNS) + 1))})"
-_INSERT_HEAD = f"INSERT INTO {TABLE.name} ({', '.join((*ROW_COLUMNS, 'created_at'))}) VALUES "
+_ROW_MARKS = f"({', '.join('?' * len(ROW_COLUMNS))})"
+_INSERT_HEAD = f"INSERT INTO {TABLE.name} ({', '.join(ROW_COLUMNS)}) VALUES "
 
 
 def _qmark_insert(n: int) -> str:
     return _INSERT_HEAD + ", ".join([_ROW_MARKS] * n)
 
 
-def get_decision(conn: Connection, kb: str, decision_id: str) -> DecisionRecord | None:
-    r = conn.execute(
-        select(TABLE).where(TABLE.c.kb == kb, TABLE.c.decision_id == decision_id)
-    ).first()
-    return None if r is None else _record(r)
+def get_batch(conn: Connection, kb: str, batch_id: str) -> StoredDecisionBatch | None:
+    r = conn.execute(select(TABLE).where(TABLE.c.kb == kb, TABLE.c.batch_id == batch_id)).first()
+    return None if r is None else _batch(r)
 
 
-def recent_decisions(conn: Connection, kb: str, limit: int = 20) -> list[DecisionRecord]:
-    """The newest ``limit`` stored decisions of ``kb``, newest first."""
-    rows = conn.execute(
-        select(TABLE).where(TABLE.c.kb == kb).order_by(TABLE.c.id.desc()).limit(limit)
-    ).all()
-    return [_record(r) for r in rows]
+def get_decision(conn: Connection, kb: str, decision_id: str) -> StoredDecision | None:
+    """The decision of that id in ``kb``; None when unknown there (or past retention)."""
+    split = split_decision_id(decision_id)
+    if split is None:
+        return None
+    batch = get_batch(conn, kb, split[0])
+    if batch is None:
+        return None
+    position = split[1] - batch.first_index
+    if not 0 <= position < batch.count:
+        return None
+    return batch.decisions()[position]
+
+
+def recent_decisions(conn: Connection, kb: str, limit: int = 20) -> list[StoredDecision]:
+    """The newest ``limit`` stored decisions of ``kb``, newest first (across batches: the last
+    decision of the newest batch first)."""
+    out: list[StoredDecision] = []
+    if limit <= 0:
+        return out
+    # every batch holds at least one decision: ``limit`` batches are enough
+    result = conn.execute(
+        select(TABLE).where(TABLE.c.kb == kb).order_by(TABLE.c.first_seq.desc()).limit(limit)
+    )
+    try:
+        for r in result:
+            for d in reversed(_batch(r).decisions()):
+                out.append(d)
+                if len(out) == limit:
+                    return out
+    finally:
+        result.close()
+    return out
 
 
 def count_decisions(conn: Connection) -> int:
+    return int(conn.execute(select(func.coalesce(func.sum(TABLE.c.count), 0))).scalar_one())
+
+
+def count_batches(conn: Connection) -> int:
     return int(conn.execute(select(func.count()).select_from(TABLE)).scalar_one())
 
 
 def trim_decisions(conn: Connection, keep: int) -> int:
-    """Delete all but the newest ``keep`` decisions; returns how many were deleted."""
-    newest = conn.execute(select(func.max(TABLE.c.id))).scalar_one()
-    if newest is None:
+    """Delete the batches whose decisions are all older than the newest ``keep`` decisions
+    (counted by sequence number, whatever their knowledge base); returns how many batches were
+    deleted. The batch holding the oldest decision kept stays whole, so up to its size − 1
+    older decisions stay with it."""
+    cutoff = next_seq(conn) - keep  # the oldest sequence number kept
+    if cutoff <= 1:
         return 0
-    result = conn.execute(delete(TABLE).where(TABLE.c.id <= int(newest) - keep))
+    first, count = TABLE.c.first_seq, TABLE.c.count
+    # ``first < cutoff`` lets the primary key find the rows; the second test is the rule
+    result = conn.execute(delete(TABLE).where(first < cutoff, first + count <= cutoff))
     return int(result.rowcount)

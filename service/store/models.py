@@ -1,6 +1,7 @@
 """The database schema (DESIGN §5): knowledge bases, the append-only event log, tree snapshots,
-idempotency records and recorded decisions. Alembic (``migrations/``) owns the DDL; these classes
-must match it (``tests/migrations`` checks that autogenerate finds no difference).
+idempotency records and recorded decisions (one row per ``/decide`` request). Alembic
+(``migrations/``) owns the DDL; these classes must match it (``tests/migrations`` checks that
+autogenerate finds no difference).
 """
 
 from __future__ import annotations
@@ -112,17 +113,35 @@ class IdempotencyRow(Base):
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
 
 
-class DecisionRow(Base):
-    """A decision as answered, kept (bounded retention) to attribute later outcomes to its rules."""
+class DecisionBatchRow(Base):
+    """The decisions of one ``/decide`` request (a *decision batch*), kept (bounded retention) so
+    that a later outcome naming a ``decision_id`` is attributed to the rules that fired.
 
-    __tablename__ = "decisions"
+    One row per request, not per decision: a row costs the same to insert whatever it holds,
+    and recording must not cost more than deciding. ``answers`` is the JSON list of the answers,
+    byte for byte the body of a list request (a single request's answer in a list of one), so
+    each decision's world, version and fired rule ids are read from its answer; ``percepts`` the
+    JSON list of the percepts (``percept_to_dict``), in the same order.
 
-    id: Mapped[int] = mapped_column(Id, primary_key=True, autoincrement=True)
-    decision_id: Mapped[str] = mapped_column(String(32), unique=True)
+    Decision ids: the ``batch_id`` (27 hex digits: 12 of the time in milliseconds, 15 random)
+    followed by 5 hex digits of ``first_index`` + the decision's position in the batch.
+    ``first_index`` is 0 for every batch the service records; a decision recorded before
+    batches (one row each, migrated by revision 0002) became a batch of one that keeps its id,
+    so its last 5 digits are its ``first_index``.
+
+    ``first_seq`` numbers the decisions: a batch's decisions are ``first_seq`` ..
+    ``first_seq + count - 1``, the next batch stored continues after them. Retention counts
+    decisions with it (a batch is deleted once its last decision is beyond the newest
+    ``FDT_DECISION_RETENTION``), and it orders the batches (newest first for the audit page).
+    """
+
+    __tablename__ = "decision_batches"
+
+    first_seq: Mapped[int] = mapped_column(Id, primary_key=True, autoincrement=False)
+    batch_id: Mapped[str] = mapped_column(String(27), unique=True)
     kb: Mapped[str] = mapped_column(String(64), ForeignKey("kbs.name"))
-    world: Mapped[int] = mapped_column(Integer)
-    version: Mapped[int] = mapped_column(Integer)
-    fired_rules: Mapped[str] = mapped_column(Text)
-    percept: Mapped[str] = mapped_column(Text)
-    answer: Mapped[str] = mapped_column(Text)
+    first_index: Mapped[int] = mapped_column(Integer)
+    count: Mapped[int] = mapped_column(Integer)
+    percepts: Mapped[str] = mapped_column(Text)
+    answers: Mapped[str] = mapped_column(Text)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)

@@ -9,10 +9,8 @@ this module only shapes them for the page (storage lives in ``service/store`` al
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from datetime import datetime
-from typing import Any
 
 from service.core.reward import cost as step_cost
 from service.store import decisions, events
@@ -102,19 +100,19 @@ class DecisionBrief:
 
 def recent_decisions(db: Database, kb: str, limit: int = 20) -> list[DecisionBrief]:
     """The newest ``limit`` decisions of ``kb`` written to the store (the recorder flushes every
-    ``FDT_DECISION_FLUSH_INTERVAL``), newest first."""
+    ``FDT_DECISION_FLUSH_INTERVAL``), newest first, across requests (the last decision of the
+    newest request first)."""
     with db.read() as conn:
-        records = decisions.recent_decisions(conn, kb, limit)
+        stored = decisions.recent_decisions(conn, kb, limit)
     out: list[DecisionBrief] = []
-    for record in records:
-        answer: dict[str, Any] = json.loads(record.answer)
-        percept: dict[str, Any] = json.loads(record.percept)
+    for d in stored:
+        answer, percept = d.answer, d.percept
         out.append(
             DecisionBrief(
-                decision_id=record.decision_id,
-                world=record.world,
-                version=record.version,
-                created_at=record.created_at,
+                decision_id=d.decision_id,
+                world=int(answer["world"]),
+                version=int(answer["version"]),
+                created_at=d.created_at,
                 turn=answer.get("turn"),
                 term=answer.get("term"),
                 explore=bool(answer.get("explore", False)),

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import orjson
 from fastapi.testclient import TestClient
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -11,6 +12,7 @@ from hypothesis import strategies as st
 from service.api.convert import to_percept
 from service.api.schemas import PerceptIn
 from service.core.percepts import Percept, Point, Pose, goal_angle, goal_distance
+from service.store import decisions
 
 
 def test_decide_without_knowledge_says_explore(client: TestClient, bodies: Any) -> None:
@@ -69,6 +71,50 @@ def test_recorded_decisions_reach_the_store(make_client: Any, bodies: Any) -> No
     first.__exit__(None, None, None)  # the lifespan's end flushes the buffer
     second = make_client()
     assert second.get(f"/decisions/{decision_id}").status_code == 200
+
+
+def test_a_request_is_recorded_as_one_batch_of_its_answers(make_client: Any, bodies: Any) -> None:
+    """One row per request: its answers are the response's bytes (a list request's body; a
+    single answer in a list of one), its percepts as the log writes them; every decision,
+    the first and the last of a batch of 100 too, is found from memory, after the flush and
+    by another process reading the store."""
+    first = make_client(decision_flush_interval=60)
+    assert first.post("/learn", json=bodies.experience(30.0, "TSL")).status_code == 200
+    percepts = [bodies.percept(-90.0 + 1.5 * i, robot_id=f"r{i % 3}") for i in range(100)]
+    batch = first.post("/decide", json=percepts)
+    single = first.post("/decide", json=bodies.percept(30.0))
+    answers = batch.json()
+    ids = [a["decision_id"] for a in answers]
+    assert len({i[:27] for i in ids}) == 1
+    assert ids == sorted(ids)
+    chosen = [(answers[0], percepts[0]), (answers[99], percepts[99]), (single.json(), None)]
+
+    def check(client: TestClient) -> None:
+        for answer, percept in chosen:
+            record = client.get(f"/decisions/{answer['decision_id']}").json()
+            assert record["decision"] == answer
+            assert record["fired_rules"] == [r["id"] for r in answer["rules"]]
+            assert (record["world"], record["version"]) == (answer["world"], answer["version"])
+            if percept is not None:
+                assert record["percept"] == {**percept, "wall_side": None}
+
+    check(first)  # from memory
+    state = first.app.state.fdt
+    assert state.registry.recorder.flush() == 101
+    with state.db.read() as conn:
+        stored = decisions.get_batch(conn, "default", ids[0][:27])
+        one = decisions.get_batch(conn, "default", single.json()["decision_id"][:27])
+    assert stored is not None
+    assert one is not None
+    assert stored.answers.encode() == batch.content
+    assert one.answers.encode() == b"[" + single.content + b"]"
+    assert orjson.loads(stored.percepts) == [{**p, "wall_side": None} for p in percepts]
+    check(first)
+    check(make_client())  # another app on the same store: nothing in its memory
+    learned = first.post(
+        "/learn", json=bodies.experience(30.0, "TSL", useful=False, decision_id=ids[99])
+    )
+    assert learned.status_code == 200
 
 
 def test_unknown_kb_is_404(client: TestClient, bodies: Any) -> None:

@@ -1,16 +1,34 @@
-"""Alembic owns the schema: empty → head, head → base → head with data, models == migrations."""
+"""Alembic owns the schema: empty → head, head → base → head with data, models == migrations,
+and revision 0002 moving recorded decisions into batches and back."""
 
 from __future__ import annotations
 
+from datetime import UTC, datetime
+from typing import Any
+
+import orjson
 import pytest
+from alembic import command
 from alembic.autogenerate import compare_metadata
 from alembic.runtime.migration import MigrationContext
-from sqlalchemy import create_engine, inspect, text
+from sqlalchemy import Engine, create_engine, inspect, text
 
-from service.store.migrate import current_revision, downgrade_to, head_revision, upgrade_to_head
-from service.store.models import Base
+from service.core.percepts import Percept
+from service.runtime.recorder import DecisionRecorder, RecordedDecision, batch_decision_ids
+from service.settings import Settings
+from service.store import decisions
+from service.store.codec import percept_to_dict
+from service.store.db import Database
+from service.store.migrate import (
+    alembic_config,
+    current_revision,
+    downgrade_to,
+    head_revision,
+    upgrade_to_head,
+)
+from service.store.models import Base, as_utc
 
-TABLES = {"kbs", "events", "snapshots", "idempotency", "decisions"}
+TABLES = {"kbs", "events", "snapshots", "idempotency", "decision_batches"}
 
 
 def url_for(request: pytest.FixtureRequest, backend: str) -> str:
@@ -42,6 +60,18 @@ def test_upgrade_downgrade_upgrade_with_data(request: pytest.FixtureRequest, bac
             ),
             {"t": "2026-01-01T00:00:00+00:00"},
         )
+        conn.execute(
+            text(
+                "INSERT INTO decision_batches (first_seq, batch_id, kb, first_index, count,"
+                " percepts, answers, created_at) VALUES (1, :b, 'k', 0, 1, :p, :a, :t)"
+            ),
+            {
+                "b": "0" * 27,
+                "p": '[{"sensors": [0, 0, 0, 0, 0, 0], "goal_angle": 0.0}]',
+                "a": '[{"world": 0, "version": 0, "rules": []}]',
+                "t": "2026-01-01T00:00:00+00:00",
+            },
+        )
     downgrade_to(url, "base")
     assert current_revision(engine) is None
     assert not TABLES & set(inspect(engine).get_table_names())
@@ -49,6 +79,7 @@ def test_upgrade_downgrade_upgrade_with_data(request: pytest.FixtureRequest, bac
     assert current_revision(engine) == head_revision()
     with engine.connect() as conn:
         assert conn.execute(text("SELECT count(*) FROM events")).scalar_one() == 0
+        assert conn.execute(text("SELECT count(*) FROM decision_batches")).scalar_one() == 0
     engine.dispose()
 
 
@@ -61,3 +92,132 @@ def test_models_match_the_migrations(request: pytest.FixtureRequest, backend: st
         diff = compare_metadata(MigrationContext.configure(conn), Base.metadata)
     engine.dispose()
     assert diff == []
+
+
+OLD_COLUMNS = "decision_id, kb, world, version, fired_rules, percept, answer, created_at"
+
+
+def old_decision(decision_id: str, i: int, created_at: datetime) -> dict[str, Any]:
+    """A ``decisions`` row as the recorder before batches wrote it."""
+    answer = {
+        "decision_id": decision_id,
+        "kb": "default",
+        "world": i % 4,
+        "explore": False,
+        "turn": -12.75 + i,
+        "version": 10 + i,
+        "rules": [{"id": f"w2:{i:08x}", "world": 2, "strength": 0.8, "classes": {"TRI": 1.0}}],
+        "fuzzified": {"GRL": {"SR": 0.6, "FR": 0.4}},
+    }
+    percept = {"sensors": [i, 2, 3, 4, 5, 1023], "goal_angle": 30.5, "robot_id": f"r{i}",
+               "wall_side": None}  # fmt: skip
+    return {
+        "decision_id": decision_id,
+        "kb": "default",
+        "world": i % 4,
+        "version": 10 + i,
+        "fired_rules": orjson.dumps([f"w2:{i:08x}"]).decode(),
+        "percept": orjson.dumps(percept).decode(),
+        "answer": orjson.dumps(answer).decode(),
+        "created_at": created_at,
+    }
+
+
+def old_rows(engine: Engine) -> list[dict[str, Any]]:
+    with engine.connect() as conn:
+        rows = conn.execute(text(f"SELECT {OLD_COLUMNS} FROM decisions ORDER BY id")).mappings()
+        return [{**r, "created_at": as_utc(_time(r["created_at"]))} for r in rows]
+
+
+def _time(value: Any) -> datetime:
+    return value if isinstance(value, datetime) else datetime.fromisoformat(str(value))
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_recorded_decisions_move_into_batches_and_back(
+    request: pytest.FixtureRequest, backend: str
+) -> None:
+    """0001 → 0002: each ``decisions`` row becomes a batch of one keeping its id (the recorder
+    finds it, the same decision as before); 0002 → 0001: every batch, also one of 100 recorded
+    after the upgrade, becomes one row per decision, as the old recorder wrote them; 0001 →
+    0002 again makes the same batches and finds every decision as it was."""
+    url = url_for(request, backend)
+    command.upgrade(alembic_config(url), "0001")
+    engine = create_engine(url)
+    created = datetime(2026, 1, 2, 3, 4, 5, 123000, tzinfo=UTC)
+    old_ids = ["019b7c2e1d00" + "5f3a9c0de1b2c4a6f701", "019b7c2e1d01" + "00000000000000000abc"]
+    olds = [old_decision(d, i, created) for i, d in enumerate(old_ids)]
+    with engine.begin() as conn:
+        conn.execute(
+            text(
+                "INSERT INTO kbs (name, mode, config, created_at) VALUES ('default', 'fuzzy', '{}',"
+                " :t)"
+            ),
+            {"t": created},
+        )
+        conn.execute(
+            text(f"INSERT INTO decisions ({OLD_COLUMNS}) VALUES (:decision_id, :kb, :world,"
+                 " :version, :fired_rules, :percept, :answer, :created_at)"),
+            olds,
+        )  # fmt: skip
+    upgrade_to_head(url)
+    db = Database(Settings(database_url=url))
+    try:
+        recorder = DecisionRecorder(db, retention=1000)
+        for i, old in enumerate(olds):
+            assert recorder.find("default", old["decision_id"]) == RecordedDecision(
+                old["decision_id"],
+                "default",
+                i % 4,
+                10 + i,
+                (f"w2:{i:08x}",),
+                orjson.loads(old["percept"]),
+                orjson.loads(old["answer"]),
+            )
+        with db.read() as conn:
+            recent = decisions.recent_decisions(conn, "default")
+            assert decisions.next_seq(conn) == 3  # numbered by their old ids
+        assert [d.decision_id for d in recent] == old_ids[::-1]
+        assert recent[0].created_at == created
+        batch_id = recorder.new_batch_id()
+        ids = batch_decision_ids(batch_id, 100)
+        percepts = [Percept((k, 0, 0, 0, 0, 0), k - 50.5, robot_id="r") for k in range(100)]
+        answers = [
+            orjson.dumps({**orjson.loads(olds[k % 2]["answer"]), "decision_id": d, "version": k})
+            for k, d in enumerate(ids)
+        ]
+        found_old = recorder.find("default", old_ids[1])
+        recorder.record_batch("default", batch_id, percepts, answers)
+        assert recorder.flush() == 100
+        new = [recorder.find("default", d) for d in ids]
+    finally:
+        db.dispose()
+
+    downgrade_to(url, "0001")
+    assert "decision_batches" not in inspect(engine).get_table_names()
+    rows = old_rows(engine)
+    assert rows[:2] == olds
+    assert [r["decision_id"] for r in rows[2:]] == ids
+    for row, p, a in zip(rows[2:], percepts, answers, strict=True):
+        parsed = orjson.loads(a)
+        assert row["answer"] == a.decode()  # orjson's bytes again
+        assert row["percept"] == orjson.dumps(percept_to_dict(p)).decode()
+        assert row["fired_rules"] == orjson.dumps([r["id"] for r in parsed["rules"]]).decode()
+        assert (row["world"], row["version"]) == (parsed["world"], parsed["version"])
+
+    upgrade_to_head(url)
+    db = Database(Settings(database_url=url))
+    try:
+        recorder = DecisionRecorder(db, retention=1000)
+        assert [recorder.find("default", d) for d in ids] == new
+        assert recorder.find("default", old_ids[1]) == found_old
+        with db.read() as conn:
+            assert decisions.count_batches(conn) == 3  # the 100 rows are one batch again
+            assert decisions.next_seq(conn) == 103
+            regrouped = decisions.get_batch(conn, "default", batch_id)
+        assert regrouped is not None
+        assert (regrouped.first_seq, regrouped.first_index, regrouped.count) == (3, 0, 100)
+        assert regrouped.answers == (b"[" + b",".join(answers) + b"]").decode()
+    finally:
+        db.dispose()
+    engine.dispose()

@@ -1,137 +1,262 @@
-"""The decision recorder: ids, bulk recording, look-ups from memory and from the store, bounded
-retention, and the bulk insert (on SQLite its own multi-row statements) storing what the
-SQLAlchemy path stores."""
+"""The decision recorder: ids, recording a request's decisions as one batch, look-ups from memory
+and from the store, bounded memory and retention (counted in decisions), and the bulk insert (on
+SQLite its own multi-row statements) storing what the SQLAlchemy path stores."""
 
 from __future__ import annotations
 
 import re
 import time
+from dataclasses import dataclass
 from typing import Any
 
 import orjson
 import pytest
 
-from service.runtime.recorder import DecisionRecorder, RecordedDecision, decision_row
-from service.store import decisions
+from service.api.schemas import DECISION_ID_PATTERN
+from service.core.percepts import Percept
+from service.runtime.recorder import DecisionRecorder, RecordedDecision, batch_decision_ids
+from service.store import decisions, kbs
+from service.store.codec import percept_to_dict
 from service.store.db import Database
 
 
-def recorded(decision_id: str, i: int) -> RecordedDecision:
-    answer: dict[str, Any] = {
+def answer(decision_id: str, i: int, kb: str) -> dict[str, Any]:
+    """An answer shaped as ``decision_answer`` makes it."""
+    return {
         "decision_id": decision_id,
-        "kb": "default",
+        "kb": kb,
         "world": i % 4,
+        "knowledge_world": i % 4,
+        "propagated": False,
+        "explore": i % 3 == 0,
+        "explore_reason": "no_knowledge" if i % 3 == 0 else None,
         "turn": 12.5 + i / 3,
-        "rules": [{"id": f"w1:{i:08x}", "strength": 0.1 * (i % 10), "classes": {"TSL": 1.0}}],
-        "fuzzified": {"GRL": {"SL": 0.8, "FR": 0.2}},
-        "activation": {},
-    }
-    percept = {"sensors": [i % 1024, 0, 1, 2, 3, 4], "goal_angle": -30.25, "robot_id": "r1"}
-    return RecordedDecision(decision_id, "default", i % 4, i, (f"w1:{i:08x}",), percept, answer)
+        "term": "TSL",
+        "wall_side": None,
+        "version": i,
+        "rules": [
+            {"id": f"w1:{i:08x}", "world": 1, "text": "IF D0 is VF THEN turn is TSL",
+             "strength": 0.1 * (i % 10), "classes": {"TSL": 1.0}},
+            {"id": f"w0:{i:08x}", "world": 0, "text": "IF GRL is SL THEN turn is TSL",
+             "strength": 0.25, "classes": {"TSL": 0.5, "TFW": 0.5}},
+        ],
+        "fuzzified": {"GRL": {"SL": 0.8, "FR": 0.2}, "D0": {"VF": 1.0}},
+        "activation": {"TSL": 0.8},
+    }  # fmt: skip
 
 
-def test_ids_are_32_hex_distinct_and_time_ordered(database: Database) -> None:
-    recorder = DecisionRecorder(database, retention=100)
-    before = time.time_ns() // 1_000_000
-    ids = recorder.new_ids(3) + recorder.new_ids(5000) + recorder.new_ids(1)
-    after = time.time_ns() // 1_000_000
-    assert all(re.fullmatch(r"[0-9a-f]{32}", i) for i in ids)
-    assert len(set(ids)) == len(ids)
-    stamps = [int(i[:12], 16) for i in ids]
-    assert stamps == sorted(stamps)
-    assert before <= stamps[0]
-    assert stamps[-1] <= after
-    assert len({i[12:] for i in ids}) == len(ids)  # the random part alone tells them apart
-
-
-def test_recorded_rows_are_the_stored_form(database: Database) -> None:
-    d = recorded("0" * 32, 7)
-    row = decision_row(d)
-    assert row == (
-        d.decision_id,
-        "default",
-        3,
-        7,
-        orjson.dumps(list(d.fired_rules)).decode(),
-        orjson.dumps(d.percept).decode(),
-        orjson.dumps(d.answer).decode(),
+def percept(i: int) -> Percept:
+    return Percept(
+        (i % 1024, 0, 1, 2, 3, 1023),
+        -179.5 + i % 359,
+        robot_id="r1" if i % 2 else None,
+        wall_side="LE" if i % 5 == 0 else None,
     )
 
 
-def test_find_gives_the_same_from_memory_and_from_the_store(database: Database) -> None:
-    recorder = DecisionRecorder(database, retention=1000)
-    ids = recorder.new_ids(250)
-    originals = [recorded(decision_id, i) for i, decision_id in enumerate(ids)]
-    recorder.record_rows([decision_row(d) for d in originals[:200]])
-    recorder.record(originals[200])
-    recorder.record_rows([decision_row(d) for d in originals[201:]])
-    assert recorder.pending() == 250
-    in_memory = [recorder.find("default", i) for i in ids]
-    assert in_memory == originals
-    assert recorder.find("other", ids[0]) is None
-    assert recorder.flush() == 250
-    assert recorder.pending() == 0
-    restarted = DecisionRecorder(database, retention=1000)  # nothing in memory: the store answers
-    assert [restarted.find("default", i) for i in ids] == originals
-    assert restarted.find("other", ids[0]) is None
-    assert restarted.find("default", "f" * 32) is None
+@dataclass(frozen=True)
+class Batch:
+    kb: str
+    batch_id: str
+    ids: list[str]
+    percepts: list[Percept]
+    answers: list[bytes]
+
+    def expected(self, i: int) -> RecordedDecision:
+        """What ``find`` must give for the batch's ``i``-th decision, from what was recorded."""
+        return RecordedDecision(
+            self.ids[i],
+            self.kb,
+            i % 4,
+            i,
+            (f"w1:{i:08x}", f"w0:{i:08x}"),
+            percept_to_dict(self.percepts[i]),
+            orjson.loads(self.answers[i]),
+        )
 
 
-def test_memory_and_store_are_bounded(database: Database) -> None:
-    recorder = DecisionRecorder(database, retention=50, memory=20)
-    ids: list[str] = []
-    for _ in range(8):
-        batch = recorder.new_ids(25)
-        ids += batch
-        recorder.record_rows([decision_row(recorded(d, i)) for i, d in enumerate(batch)])
-        assert len(recorder._recent) <= 20
-        recorder.flush()
-    with database.read() as conn:
-        stored = decisions.count_decisions(conn)
-        newest = decisions.get_decision(conn, "default", ids[-1])
-        oldest = decisions.get_decision(conn, "default", ids[0])
-    assert 50 <= stored < 50 + 25  # trimmed to the retention every retention // 10 decisions
-    assert newest is not None
-    assert oldest is None
-    assert recorder.find("default", ids[-1]) is not None  # in memory
-    assert recorder.find("default", ids[-30]) is not None  # in the store only
-    assert recorder.find("default", ids[0]) is None  # beyond the retention
+def record(recorder: DecisionRecorder, n: int, kb: str = "default", body: bool = True) -> Batch:
+    """Record ``n`` decisions as ``/decide`` does (with the list body, or letting the recorder
+    join it)."""
+    batch_id = recorder.new_batch_id()
+    ids = batch_decision_ids(batch_id, n)
+    percepts = [percept(i) for i in range(n)]
+    answers = [orjson.dumps(answer(d, i, kb)) for i, d in enumerate(ids)]
+    joined = b"[" + b",".join(answers) + b"]" if body else None
+    recorder.record_batch(kb, batch_id, percepts, answers, joined)
+    return Batch(kb, batch_id, ids, percepts, answers)
 
 
-def test_a_failed_flush_keeps_the_rows_for_the_next(database: Database) -> None:
+def test_ids_are_32_hex_distinct_time_ordered_and_in_request_order(database: Database) -> None:
     recorder = DecisionRecorder(database, retention=100)
-    [first] = recorder.new_ids(1)
-    recorder.record(recorded(first, 1))
+    before = time.time_ns() // 1_000_000
+    batch_ids = [recorder.new_batch_id() for _ in range(5000)]
+    after = time.time_ns() // 1_000_000
+    assert all(re.fullmatch(r"[0-9a-f]{27}", b) for b in batch_ids)
+    assert len({b[12:] for b in batch_ids}) == len(batch_ids)  # the random part tells them apart
+    stamps = [int(b[:12], 16) for b in batch_ids]
+    assert stamps == sorted(stamps)
+    assert before <= stamps[0]
+    assert stamps[-1] <= after
+    ids = [d for b in batch_ids[:3] for d in batch_decision_ids(b, 300)]
+    assert all(re.fullmatch(DECISION_ID_PATTERN, d) for d in ids)
+    assert len(set(ids)) == len(ids)
+    one = batch_decision_ids(batch_ids[0], 300)
+    assert one == sorted(one)
+    assert [decisions.split_decision_id(d) for d in one] == [(batch_ids[0], i) for i in range(300)]
+
+
+def test_ids_of_large_batches() -> None:
+    big = batch_decision_ids("a" * 27, 100_000)  # FDT_MAX_BATCH at most
+    assert big[4095:4097] == ["a" * 27 + "00fff", "a" * 27 + "01000"]
+    assert big[-1] == "a" * 27 + f"{99_999:05x}"
+    assert big == sorted(big)
+    with pytest.raises(ValueError, match="at most"):
+        batch_decision_ids("a" * 27, decisions.MAX_BATCH + 1)
+
+
+def test_find_gives_the_same_from_memory_and_from_the_store(database: Database) -> None:
+    with database.write() as conn:
+        kbs.create_kb(conn, "other", "fuzzy", "{}")
+    recorder = DecisionRecorder(database, retention=1000)
+    single = record(recorder, 1)
+    hundred = record(recorder, 100, body=False)
+    other = record(recorder, 150, kb="other")
+    assert recorder.pending() == 251
+    wanted = [(single, 0), (hundred, 0), (hundred, 1), (hundred, 57), (hundred, 99)]
+    wanted += [(other, 0), (other, 149)]
+
+    def check(r: DecisionRecorder) -> None:
+        for batch, i in wanted:
+            assert r.find(batch.kb, batch.ids[i]) == batch.expected(i)
+        assert r.find("other", hundred.ids[0]) is None  # another knowledge base's
+        assert r.find("default", other.ids[0]) is None
+        assert r.find("default", decisions.decision_id(hundred.batch_id, 100)) is None  # past
+        assert r.find("default", decisions.decision_id(single.batch_id, 1)) is None  # its end
+        assert r.find("default", "f" * 32) is None
+        assert r.find("default", hundred.ids[0].upper()) is None
+        assert r.find("default", hundred.ids[0][:-1]) is None
+
+    check(recorder)  # from memory
+    assert recorder.flush() == 251
+    assert recorder.pending() == 0
+    assert recorder.flush() == 0
+    check(recorder)  # from memory still
+    check(DecisionRecorder(database, retention=1000))  # nothing in memory: the store answers
+    with database.read() as conn:
+        stored = decisions.get_batch(conn, "default", hundred.batch_id)
+        assert decisions.count_batches(conn) == 3
+        assert decisions.count_decisions(conn) == 251
+    assert stored is not None
+    assert stored.answers == (b"[" + b",".join(hundred.answers) + b"]").decode()
+    assert orjson.loads(stored.percepts) == [percept_to_dict(p) for p in hundred.percepts]
+    assert (stored.first_index, stored.count) == (0, 100)
+
+
+def test_memory_keeps_whole_batches_up_to_its_bound(database: Database) -> None:
+    recorder = DecisionRecorder(database, retention=1000, memory=20)
+    small = [record(recorder, 5) for _ in range(5)]  # 25 decisions: the oldest batch goes
+    assert list(recorder._recent) == [b.batch_id for b in small[1:]]
+    large = record(recorder, 25)  # larger than the bound: kept alone, whole
+    assert list(recorder._recent) == [large.batch_id]
+    assert recorder.find("default", large.ids[0]) == large.expected(0)
+    assert recorder.find("default", small[4].ids[4]) is None  # out of memory, not yet stored
     recorder.flush()
-    recorder.record(recorded(first, 1))  # the same id again: the unique index refuses the batch
-    [second] = recorder.new_ids(1)
-    recorder.record(recorded(second, 2))
+    assert recorder.find("default", small[0].ids[3]) == small[0].expected(3)  # from the store
+
+
+def test_retention_counts_decisions_across_batches(database: Database) -> None:
+    """Every flush below writes at least 5 decisions (retention // 10), so every flush trims:
+    afterwards the store holds exactly the batches holding one of the newest 50 decisions,
+    whichever knowledge base they belong to."""
+    with database.write() as conn:
+        kbs.create_kb(conn, "other", "fuzzy", "{}")
+    recorder = DecisionRecorder(database, retention=50)
+    made: list[Batch] = []
+    for step, sizes in enumerate([[7], [1, 1, 1, 1, 1], [30], [12], [5, 2], [40], [1] * 9, [64]]):
+        made += [record(recorder, n, kb="other" if step == 4 else "default") for n in sizes]
+        recorder.flush()
+        total = sum(len(b.ids) for b in made)
+        ends = [sum(len(b.ids) for b in made[: k + 1]) for k in range(len(made))]
+        kept = [b for b, end in zip(made, ends, strict=True) if end > total - 50]
+        gone = [b for b, end in zip(made, ends, strict=True) if end <= total - 50]
+        with database.read() as conn:
+            assert decisions.count_batches(conn) == len(kept)
+            assert decisions.count_decisions(conn) == sum(len(b.ids) for b in kept)
+            assert decisions.next_seq(conn) == total + 1
+        assert sum(len(b.ids) for b in kept) >= min(50, total)
+        restarted = DecisionRecorder(database, retention=50)
+        for b in kept:
+            assert restarted.find(b.kb, b.ids[0]) == b.expected(0)
+            assert restarted.find(b.kb, b.ids[-1]) == b.expected(len(b.ids) - 1)
+        for b in gone:
+            assert restarted.find(b.kb, b.ids[-1]) is None
+    assert len(made[-1].ids) > 50
+    assert restarted.find("default", made[-2].ids[0]) is None  # the last batch alone is kept
+    assert recorder.find("default", made[-1].ids[0]) is not None
+
+
+def test_a_failed_flush_keeps_the_batches_for_the_next(database: Database) -> None:
+    recorder = DecisionRecorder(database, retention=100)
+    first = record(recorder, 3)
+    recorder.flush()
+    # the same batch id again: the unique index refuses the whole flush
+    recorder.record_batch("default", first.batch_id, first.percepts, first.answers)
+    second = record(recorder, 2)
     with pytest.raises(Exception):  # noqa: B017 - the driver's IntegrityError
         recorder.flush()
-    assert recorder.pending() == 2
+    assert recorder.pending() == 5
+    with database.read() as conn:
+        assert decisions.count_decisions(conn) == 3
+    assert recorder.find("default", second.ids[1]) == second.expected(1)  # still in memory
+
+
+def test_record_batch_refuses_mismatched_lengths_and_ignores_empty(database: Database) -> None:
+    recorder = DecisionRecorder(database, retention=100)
+    with pytest.raises(ValueError, match="2 percepts for 1 answers"):
+        recorder.record_batch("default", "0" * 27, [percept(0), percept(1)], [b"{}"])
+    recorder.record_batch("default", "0" * 27, [], [])
+    assert recorder.pending() == 0
+    assert not recorder._recent
 
 
 def test_bulk_insert_stores_what_the_sqlalchemy_path_stores(database: Database) -> None:
-    """``insert_rows`` (on SQLite: multi-row statements, in chunks) against ``insert_decisions``
-    (SQLAlchemy's executemany): the same records read back, also across chunk boundaries."""
+    """``insert_batches`` (on SQLite: multi-row statements, in chunks) against its
+    ``portable`` form (SQLAlchemy's executemany): the same batches read back, numbered on one
+    after the other, also across chunk boundaries."""
     n = decisions.SQLITE_ROWS_PER_INSERT * 2 + 7
-    fast = [decision_row(recorded(f"{i:032x}", i)) for i in range(n)]
-    slow = [decisions.DecisionRecord(*decision_row(recorded(f"{n + i:032x}", i))) for i in range(9)]
+
+    def new(i: int) -> decisions.NewDecisionBatch:
+        count = 1 + i % 3
+        return decisions.NewDecisionBatch(
+            f"{i:027x}",
+            "default",
+            i % 2,
+            count,
+            orjson.dumps([percept_to_dict(percept(k)) for k in range(count)]).decode(),
+            orjson.dumps([answer(f"{i:032x}", k, "default") for k in range(count)]).decode(),
+        )
+
+    fast = [new(i) for i in range(n)]
+    slow = [new(n + i) for i in range(9)]
     with database.write() as conn:
-        decisions.insert_rows(conn, fast)
-        decisions.insert_decisions(conn, slow)
-        decisions.insert_rows(conn, [])
+        end_fast = decisions.insert_batches(conn, fast)
+        end_slow = decisions.insert_batches(conn, slow, portable=True)
+        assert decisions.insert_batches(conn, []) == end_slow
     with database.read() as conn:
-        assert decisions.count_decisions(conn) == n + len(slow)
-        got_fast = [decisions.get_decision(conn, "default", r[0]) for r in fast]
-        got_slow = [decisions.get_decision(conn, "default", r.decision_id) for r in slow]
-    assert got_fast == [decisions.DecisionRecord(*r) for r in fast]
-    assert got_slow == slow
-    stamps = {g.created_at for g in got_fast if g is not None}
+        assert decisions.count_batches(conn) == n + len(slow)
+        got = [decisions.get_batch(conn, "default", b.batch_id) for b in fast + slow]
+    assert end_fast == 1 + sum(b.count for b in fast)
+    assert end_slow == end_fast + sum(b.count for b in slow)
+    seq = 1
+    for b, g in zip(fast + slow, got, strict=True):
+        assert g == decisions.StoredDecisionBatch(seq, *b.values())
+        seq += b.count
+    stamps = {g.created_at for g in got[:n] if g is not None}
     assert len(stamps) == 1  # one time for the rows of one call, stored as SQLAlchemy stores it
     [stamp] = stamps
     assert stamp is not None
     assert stamp.tzinfo is not None
-    other = got_slow[0].created_at if got_slow[0] is not None else None
+    other = got[-1].created_at if got[-1] is not None else None
     assert other is not None
     assert abs((other - stamp).total_seconds()) < 60

@@ -3,9 +3,10 @@ version history, when each world last learned, the newest recorded decisions."""
 
 from __future__ import annotations
 
+import json
 from datetime import UTC, datetime, timedelta
 
-from service.store import decisions, events
+from service.store import decisions, events, kbs
 from service.store.db import Database
 
 
@@ -65,20 +66,37 @@ def test_last_event_times_per_world(database: Database) -> None:
     assert all(t.tzinfo is not None for t in last.values())
 
 
-def test_recent_decisions_newest_first(database: Database) -> None:
-    records = [
-        decisions.DecisionRecord(f"{i:032x}", "default", i % 4, i, "[]", "{}", f'{{"i": {i}}}')
-        for i in range(6)
-    ]
+def test_recent_decisions_newest_first_across_batches(database: Database) -> None:
+    def batch(i: int, count: int, kb: str = "default") -> decisions.NewDecisionBatch:
+        return decisions.NewDecisionBatch(
+            f"{i:027x}",
+            kb,
+            0,
+            count,
+            json.dumps([{"n": f"{i}.{k}"} for k in range(count)]),
+            json.dumps([{"i": f"{i}.{k}"} for k in range(count)]),
+        )
+
     with database.write() as conn:
-        decisions.insert_decisions(conn, records[:3])
-        decisions.insert_decisions(conn, records[3:])
+        kbs.create_kb(conn, "other", "fuzzy", "{}")
+        decisions.insert_batches(conn, [batch(0, 3), batch(1, 1)])
+        decisions.insert_batches(conn, [batch(2, 2, kb="other"), batch(3, 4)])
     with database.read() as conn:
-        recent = decisions.recent_decisions(conn, "default", limit=4)
+        recent = decisions.recent_decisions(conn, "default", limit=6)
         everything = decisions.recent_decisions(conn, "default")
-        assert decisions.recent_decisions(conn, "other") == []
-    assert recent == records[::-1][:4]
-    assert [d.decision_id for d in everything] == [r.decision_id for r in records[::-1]]
-    assert recent[0].answer == '{"i": 5}'
+        assert decisions.recent_decisions(conn, "default", limit=0) == []
+        assert decisions.recent_decisions(conn, "nobody") == []
+        other = decisions.recent_decisions(conn, "other")
+    assert [d.answer["i"] for d in recent] == ["3.3", "3.2", "3.1", "3.0", "1.0", "0.2"]
+    assert [d.percept["n"] for d in recent] == [d.answer["i"] for d in recent]
+    assert [d.decision_id for d in recent[3:]] == [
+        f"{3:027x}00000",
+        f"{1:027x}00000",
+        f"{0:027x}00002",
+    ]
+    assert len(everything) == 8
+    assert everything[-1].decision_id == f"{0:027x}00000"
+    assert [d.answer["i"] for d in other] == ["2.1", "2.0"]
+    assert {d.kb for d in other} == {"other"}
     assert recent[0].created_at is not None
     assert recent[0].created_at.tzinfo is not None

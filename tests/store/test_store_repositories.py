@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import threading
 
 import pytest
@@ -95,18 +96,59 @@ def test_idempotency_first_answer_wins(database: Database) -> None:
         assert idempotency.get_idempotency(conn, "default", "k2") is None
 
 
-def test_decisions_have_bounded_retention(database: Database) -> None:
-    records = [
-        decisions.DecisionRecord(f"{i:032x}", "default", 1, 0, "[]", "{}", "{}") for i in range(10)
+def decision_batch(i: int, count: int, kb: str = "default") -> decisions.NewDecisionBatch:
+    """A stored batch of ``count`` decisions (answers reduced to what a reader needs)."""
+    answers = [
+        {
+            "world": 1,
+            "version": k,
+            "rules": [],
+            "decision_id": decisions.decision_id(f"{i:027x}", k),
+        }
+        for k in range(count)
     ]
+    percepts = [{"sensors": [k] * 6, "goal_angle": 0.0} for k in range(count)]
+    return decisions.NewDecisionBatch(
+        f"{i:027x}", kb, 0, count, json.dumps(percepts), json.dumps(answers)
+    )
+
+
+def test_decisions_have_bounded_retention_counted_in_decisions(database: Database) -> None:
+    batches = [decision_batch(i, n) for i, n in enumerate([3, 1, 4, 2])]  # numbered 1..10
     with database.write() as conn:
-        decisions.insert_decisions(conn, records)
-        deleted = decisions.trim_decisions(conn, keep=4)
+        assert decisions.trim_decisions(conn, keep=4) == 0  # nothing stored yet
+        assert decisions.insert_batches(conn, batches) == 11
+        deleted = decisions.trim_decisions(conn, keep=4)  # keeps 7..10: batches 3 and 4
+        assert decisions.trim_decisions(conn, keep=4) == 0
     with database.read() as conn:
-        assert decisions.count_decisions(conn) == 4
-        assert decisions.get_decision(conn, "default", f"{9:032x}") == records[9]
-        assert decisions.get_decision(conn, "default", f"{0:032x}") is None
-    assert deleted == 6
+        assert deleted == 2
+        assert decisions.count_batches(conn) == 2
+        assert decisions.count_decisions(conn) == 6  # batch 3 (5..8) stays whole
+        assert decisions.get_decision(conn, "default", f"{2:027x}00000") is not None
+        assert decisions.get_decision(conn, "default", f"{1:027x}00000") is None
+        assert decisions.get_decision(conn, "default", f"{3:027x}00001") is not None
+        assert decisions.next_seq(conn) == 11
+    with database.write() as conn:
+        assert decisions.insert_batches(conn, [decision_batch(9, 5)]) == 16
+        assert decisions.trim_decisions(conn, keep=5) == 2
+    with database.read() as conn:
+        assert decisions.count_decisions(conn) == 5
+
+
+def test_a_decision_is_cut_out_of_its_batch(database: Database) -> None:
+    with database.write() as conn:
+        decisions.insert_batches(conn, [decision_batch(7, 3)])
+    with database.read() as conn:
+        got = decisions.get_decision(conn, "default", f"{7:027x}00002")
+        assert decisions.get_decision(conn, "default", f"{7:027x}00003") is None
+        assert decisions.get_decision(conn, "other", f"{7:027x}00002") is None
+        assert decisions.get_decision(conn, "default", "not an id") is None
+    assert got is not None
+    assert got.decision_id == f"{7:027x}00002"
+    assert got.answer["version"] == 2
+    assert got.percept == {"sensors": [2] * 6, "goal_angle": 0.0}
+    assert got.created_at is not None
+    assert got.created_at.tzinfo is not None
 
 
 def test_kbs_create_list_and_conflict(database: Database) -> None:

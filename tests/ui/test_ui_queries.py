@@ -54,3 +54,29 @@ def test_history_last_learned_and_recent_decisions(make_ui_client: Any) -> None:
     assert recent[1].term == "TSL"
     assert not recent[1].explore
     assert queries.recent_decisions(db, "default", limit=1)[0].decision_id == ids[1]
+
+
+def test_recent_decisions_across_requests(make_ui_client: Any) -> None:
+    """A batch request's decisions are listed one by one, newest (its last) first, and a limit
+    may end inside a request."""
+    client = make_ui_client()
+    state = client.app.state.fdt
+
+    def decide(body: Any) -> list[dict[str, Any]]:
+        answer = client.post("/decide", json=body).json()
+        return answer if isinstance(answer, list) else [answer]
+
+    percept = {"sensors": [0] * 6, "goal_angle": 10.0}
+    made = decide(percept)
+    made += decide([{**percept, "robot_id": f"r{i}"} for i in range(5)])
+    state.registry.recorder.flush()
+    made += decide({**percept, "goal_angle": -10.0})
+    made += decide([percept, percept])
+    state.registry.recorder.flush()
+    recent = queries.recent_decisions(state.db, "default", limit=100)
+    assert [d.decision_id for d in recent] == [m["decision_id"] for m in made[::-1]]
+    assert [d.robot_id for d in recent[3:8]] == ["r4", "r3", "r2", "r1", "r0"]
+    assert all(d.explore and d.world == 0 and d.version == 0 for d in recent)
+    assert [d.decision_id for d in queries.recent_decisions(state.db, "default", limit=4)] == [
+        m["decision_id"] for m in made[::-1][:4]
+    ]
