@@ -95,12 +95,16 @@ def learn(
     # one key names one answer: a key twice in a batch, or a batch's own key on one of its
     # items, would store two answers under it
     batch_keys: set[str] = set()
+    # one look-up for all: the items of a /learn often name the decisions of one request
+    recorded_by_id = registry.recorder.find_many(
+        kb, [item.decision_id for item in items if item.decision_id is not None]
+    )
     for i, item in enumerate(items):
         index = i if batch else None
         base: tuple[str | int, ...] = ("body", i) if batch else ("body",)
         fired: tuple[str, ...] = ()
         if item.decision_id is not None:
-            recorded = registry.recorder.find(kb, item.decision_id)
+            recorded = recorded_by_id.get(item.decision_id)
             if recorded is None:
                 raise validation_error(
                     (*base, "decision_id"),

@@ -95,7 +95,11 @@ class DecisionRecorder:
         self._recent: OrderedDict[str, _Batch] = OrderedDict()
         self._remembered = 0  # decisions in _recent
         self._pending: list[tuple[str, _Batch, bytes]] = []
+        self._writing: list[tuple[str, _Batch, bytes]] = []  # taken by the flush in flight
         self._guard = threading.Lock()
+        self._flushing = threading.Lock()
+        """Held by a flush: the shutdown flush waits for one in flight, then writes what it
+        handed back if it failed."""
         self._since_trim = 0
         self._entropy = ""
         self._entropy_at = 0
@@ -147,23 +151,44 @@ class DecisionRecorder:
 
     def find(self, kb: str, decision_id: str) -> RecordedDecision | None:
         """The decision from memory, else from the store; None when unknown in ``kb``."""
-        split = decisions.split_decision_id(decision_id)
-        if split is None:
-            return None
-        batch_id, index = split
+        return self.find_many(kb, [decision_id]).get(decision_id)
+
+    def find_many(self, kb: str, decision_ids: Sequence[str]) -> dict[str, RecordedDecision]:
+        """The decisions of those ids known in ``kb``, by id: from memory (the recent batches,
+        and those not yet flushed), else from the store, each stored batch read once."""
+        out: dict[str, RecordedDecision] = {}
+        missing: list[str] = []
+        for value in decision_ids:
+            split = decisions.split_decision_id(value)
+            if split is None or value in out:
+                continue
+            batch = self._in_memory(split[0])
+            if batch is None:
+                missing.append(value)
+                continue
+            index = split[1]
+            if batch.kb == kb and index < len(batch.answers):
+                # the percept as the store gives it back (its JSON, read)
+                percept = orjson.loads(orjson.dumps(percept_to_dict(batch.percepts[index])))
+                answer = orjson.loads(batch.answers[index])
+                out[value] = recorded_decision(value, kb, percept, answer)
+        if missing:
+            with self.db.read() as conn:
+                stored = decisions.get_decisions(conn, kb, missing)
+            for value, d in stored.items():
+                out[value] = recorded_decision(d.decision_id, d.kb, d.percept, d.answer)
+        return out
+
+    def _in_memory(self, batch_id: str) -> _Batch | None:
+        """A batch held in memory: among the recent ones, or (dropped from those before its
+        flush) still waiting to be written. A batch here is whole: the store has no more of it."""
         with self._guard:
             batch = self._recent.get(batch_id)
-        if batch is not None:  # the whole batch is here: the store has no more of it
-            if batch.kb != kb or index >= len(batch.answers):
-                return None
-            # the percept as the store gives it back (its JSON, read)
-            percept = orjson.loads(orjson.dumps(percept_to_dict(batch.percepts[index])))
-            return recorded_decision(decision_id, kb, percept, orjson.loads(batch.answers[index]))
-        with self.db.read() as conn:
-            stored = decisions.get_decision(conn, kb, decision_id)
-        if stored is None:
-            return None
-        return recorded_decision(stored.decision_id, stored.kb, stored.percept, stored.answer)
+            if batch is None:
+                for pending_id, pending, _ in (*self._writing, *self._pending):
+                    if pending_id == batch_id:
+                        return pending
+        return batch
 
     def pending(self) -> int:
         """Decisions recorded and not yet written to the store."""
@@ -173,31 +198,36 @@ class DecisionRecorder:
     def flush(self) -> int:
         """Write the buffered batches (one transaction, one row each) and trim to the retention
         bound every ``retention // 10`` decisions; returns how many decisions were written."""
-        with self._guard:
-            pending, self._pending = self._pending, []
-        if not pending:
-            return 0
-        try:
-            rows = [
-                decisions.NewDecisionBatch(
-                    batch_id,
-                    batch.kb,
-                    0,
-                    len(batch.answers),
-                    orjson.dumps([percept_to_dict(p) for p in batch.percepts]).decode(),
-                    body.decode(),
-                )
-                for batch_id, batch, body in pending
-            ]
-            written = sum(row.count for row in rows)
-            trim = self._since_trim + written >= max(1, self.retention // 10)
-            with self.db.write() as conn:
-                decisions.insert_batches(conn, rows)
-                if trim:
-                    decisions.trim_decisions(conn, self.retention)
-            self._since_trim = 0 if trim else self._since_trim + written
-        except Exception:
+        with self._flushing:
             with self._guard:
-                self._pending[:0] = pending
-            raise
-        return written
+                pending, self._pending = self._pending, []
+                self._writing = pending
+            if not pending:
+                return 0
+            try:
+                rows = [
+                    decisions.NewDecisionBatch(
+                        batch_id,
+                        batch.kb,
+                        0,
+                        len(batch.answers),
+                        orjson.dumps([percept_to_dict(p) for p in batch.percepts]).decode(),
+                        body.decode(),
+                    )
+                    for batch_id, batch, body in pending
+                ]
+                written = sum(row.count for row in rows)
+                trim = self._since_trim + written >= max(1, self.retention // 10)
+                with self.db.write() as conn:
+                    decisions.insert_batches(conn, rows)
+                    if trim:
+                        decisions.trim_decisions(conn, self.retention)
+                self._since_trim = 0 if trim else self._since_trim + written
+            except Exception:
+                with self._guard:
+                    self._pending[:0] = pending
+                    self._writing = []
+                raise
+            with self._guard:
+                self._writing = []
+            return written

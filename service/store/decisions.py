@@ -200,16 +200,31 @@ def get_batch(conn: Connection, kb: str, batch_id: str) -> StoredDecisionBatch |
 
 def get_decision(conn: Connection, kb: str, decision_id: str) -> StoredDecision | None:
     """The decision of that id in ``kb``; None when unknown there (or past retention)."""
-    split = split_decision_id(decision_id)
-    if split is None:
-        return None
-    batch = get_batch(conn, kb, split[0])
-    if batch is None:
-        return None
-    position = split[1] - batch.first_index
-    if not 0 <= position < batch.count:
-        return None
-    return batch.decisions()[position]
+    found = get_decisions(conn, kb, [decision_id])
+    return found.get(decision_id)
+
+
+def get_decisions(
+    conn: Connection, kb: str, decision_ids: Sequence[str]
+) -> dict[str, StoredDecision]:
+    """The decisions of those ids found in ``kb``, by id: each batch is read (and its JSON
+    parsed) once, however many of its decisions are asked for."""
+    wanted: dict[str, list[tuple[str, int]]] = {}
+    for value in decision_ids:
+        split = split_decision_id(value)
+        if split is not None:
+            wanted.setdefault(split[0], []).append((value, split[1]))
+    out: dict[str, StoredDecision] = {}
+    for batch_id, asked in wanted.items():
+        batch = get_batch(conn, kb, batch_id)
+        if batch is None:
+            continue
+        items = batch.decisions()
+        for value, index in asked:
+            position = index - batch.first_index
+            if 0 <= position < batch.count:
+                out[value] = items[position]
+    return out
 
 
 def recent_decisions(conn: Connection, kb: str, limit: int = 20) -> list[StoredDecision]:

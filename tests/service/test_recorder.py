@@ -5,6 +5,7 @@ SQLite its own multi-row statements) storing what the SQLAlchemy path stores."""
 from __future__ import annotations
 
 import re
+import threading
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -160,7 +161,8 @@ def test_memory_keeps_whole_batches_up_to_its_bound(database: Database) -> None:
     large = record(recorder, 25)  # larger than the bound: kept alone, whole
     assert list(recorder._recent) == [large.batch_id]
     assert recorder.find("default", large.ids[0]) == large.expected(0)
-    assert recorder.find("default", small[4].ids[4]) is None  # out of memory, not yet stored
+    # out of the recent batches, not yet stored: still known, from the flush buffer
+    assert recorder.find("default", small[4].ids[4]) == small[4].expected(4)
     recorder.flush()
     assert recorder.find("default", small[0].ids[3]) == small[0].expected(3)  # from the store
 
@@ -209,6 +211,73 @@ def test_a_failed_flush_keeps_the_batches_for_the_next(database: Database) -> No
     with database.read() as conn:
         assert decisions.count_decisions(conn) == 3
     assert recorder.find("default", second.ids[1]) == second.expected(1)  # still in memory
+
+
+def test_find_many_reads_each_stored_batch_once(
+    database: Database, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    recorder = DecisionRecorder(database, retention=1000)
+    big, small = record(recorder, 256), record(recorder, 3)
+    recorder.flush()
+    reads: list[str] = []
+    get_batch = decisions.get_batch
+
+    def counted(conn: Any, kb: str, batch_id: str) -> Any:
+        reads.append(batch_id)
+        return get_batch(conn, kb, batch_id)
+
+    monkeypatch.setattr(decisions, "get_batch", counted)
+    restarted = DecisionRecorder(database, retention=1000)  # nothing in memory
+    unknown = decisions.decision_id("0" * 27, 0)
+    found = restarted.find_many("default", [*big.ids, *small.ids, unknown, "not an id"])
+    assert sorted(reads) == sorted([big.batch_id, small.batch_id, "0" * 27])
+    assert found == {
+        **{d: big.expected(i) for i, d in enumerate(big.ids)},
+        **{d: small.expected(i) for i, d in enumerate(small.ids)},
+    }
+
+
+def test_a_flush_waits_for_the_one_in_flight_and_writes_what_it_handed_back(
+    database: Database, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The shutdown flush may start while the background one is still writing: it waits for it,
+    and when that write fails it writes the batches handed back. Meanwhile a batch taken by the
+    write in flight is still found in memory."""
+    recorder = DecisionRecorder(database, retention=1000, memory=5)
+    made = [record(recorder, 4) for _ in range(3)]  # memory keeps the newest batch only
+    inside, release = threading.Event(), threading.Event()
+    insert = decisions.insert_batches
+    failures: list[BaseException] = []
+
+    def failing_once(conn: Any, batches: Any, **kw: Any) -> int:
+        monkeypatch.setattr(decisions, "insert_batches", insert)
+        inside.set()
+        release.wait(10)
+        raise RuntimeError("disk full")
+
+    def background() -> None:
+        try:
+            recorder.flush()
+        except RuntimeError as exc:
+            failures.append(exc)
+
+    monkeypatch.setattr(decisions, "insert_batches", failing_once)
+    first = threading.Thread(target=background)
+    first.start()
+    assert inside.wait(10)
+    assert recorder.find("default", made[0].ids[3]) == made[0].expected(3)  # being written
+    written: list[int] = []
+    last = threading.Thread(target=lambda: written.append(recorder.flush()))
+    last.start()
+    last.join(0.2)
+    assert last.is_alive()  # waits for the flush in flight
+    release.set()
+    first.join(10)
+    last.join(10)
+    assert [str(e) for e in failures] == ["disk full"]
+    assert written == [12]
+    with database.read() as conn:
+        assert decisions.count_decisions(conn) == 12
 
 
 def test_record_batch_refuses_mismatched_lengths_and_ignores_empty(database: Database) -> None:
