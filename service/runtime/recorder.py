@@ -95,7 +95,7 @@ class DecisionRecorder:
         self._recent: OrderedDict[str, _Batch] = OrderedDict()
         self._remembered = 0  # decisions in _recent
         self._pending: list[tuple[str, _Batch, bytes]] = []
-        self._writing: list[tuple[str, _Batch, bytes]] = []  # taken by the flush in flight
+        self._unwritten: dict[str, _Batch] = {}  # recorded, not yet in the store
         self._guard = threading.Lock()
         self._flushing = threading.Lock()
         """Held by a flush: the shutdown flush waits for one in flight, then writes what it
@@ -148,6 +148,7 @@ class DecisionRecorder:
                 _, old = recent.popitem(last=False)
                 self._remembered -= len(old.answers)
             self._pending.append((batch_id, batch, body))
+            self._unwritten[batch_id] = batch
 
     def find(self, kb: str, decision_id: str) -> RecordedDecision | None:
         """The decision from memory, else from the store; None when unknown in ``kb``."""
@@ -181,14 +182,9 @@ class DecisionRecorder:
 
     def _in_memory(self, batch_id: str) -> _Batch | None:
         """A batch held in memory: among the recent ones, or (dropped from those before its
-        flush) still waiting to be written. A batch here is whole: the store has no more of it."""
+        flush) not yet written. A batch here is whole: the store has no more of it."""
         with self._guard:
-            batch = self._recent.get(batch_id)
-            if batch is None:
-                for pending_id, pending, _ in (*self._writing, *self._pending):
-                    if pending_id == batch_id:
-                        return pending
-        return batch
+            return self._recent.get(batch_id) or self._unwritten.get(batch_id)
 
     def pending(self) -> int:
         """Decisions recorded and not yet written to the store."""
@@ -201,7 +197,6 @@ class DecisionRecorder:
         with self._flushing:
             with self._guard:
                 pending, self._pending = self._pending, []
-                self._writing = pending
             if not pending:
                 return 0
             try:
@@ -226,8 +221,8 @@ class DecisionRecorder:
             except Exception:
                 with self._guard:
                     self._pending[:0] = pending
-                    self._writing = []
                 raise
             with self._guard:
-                self._writing = []
+                for batch_id, _, _ in pending:
+                    self._unwritten.pop(batch_id, None)
             return written
