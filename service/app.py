@@ -59,6 +59,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(_app: FastAPI) -> AsyncIterator[None]:
+        if db.closed:  # this app's lifespan ran before: serve again, from what is stored
+            db.reopen()
         await run_in_threadpool(state.ensure_started)
         task = asyncio.create_task(_background(state))
         try:
@@ -70,6 +72,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 await run_in_threadpool(state.registry.recorder.flush)
             finally:
                 db.dispose()
+                state.started = False  # a later lifespan starts again (ensure_started)
 
     app = FastAPI(
         title="FDT Navigator",

@@ -43,12 +43,18 @@ class Registry:
         self.loaded = False
 
     def start(self) -> None:
-        """Ensure ``default`` exists, then load every knowledge base (refusing on a mismatch)."""
+        """Ensure ``default`` exists, then load every knowledge base (refusing on a mismatch).
+        Started again (a new lifespan of the same app), it loads only the knowledge bases it
+        does not hold and brings the others up to date with the log."""
         self._ensure_default()
         with self.db.read() as conn:
             records = kbs.list_kbs(conn)
+        held = self.peek_names()
         for record in records:
-            self._load(record)
+            if record.name not in held:
+                self._load(record)
+        if held:
+            self.sync()
         self.loaded = True
         if self.settings.sync_listen and not self.db.is_sqlite and self.db.listener is None:
             self.db.listen(self.on_notice, on_connect=self.sync)
@@ -76,6 +82,11 @@ class Registry:
             self._writers[record.name] = Writer(runtime, self.settings.snapshot_every)
         log.info("loaded knowledge base %s (%s)", record.name, config.mode)
         return runtime
+
+    def peek_names(self) -> set[str]:
+        """Names of the knowledge bases loaded in this process."""
+        with self._guard:
+            return set(self._runtimes)
 
     def names(self) -> list[str]:
         with self._guard:

@@ -175,11 +175,18 @@ class Database:
     def closed(self) -> bool:
         return self._closed
 
+    def reopen(self) -> None:
+        """Serve again after ``dispose`` (an app whose lifespan starts again, as a second
+        ``TestClient`` block does): the engine makes new connections on demand."""
+        with self._idle:
+            self._closed = False
+
     def dispose(self, wait: float = 30.0) -> None:
         """Stop the listener, wait up to ``wait`` seconds for transactions in flight, close
-        every pooled connection; the store refuses any later use."""
+        every pooled connection; the store refuses any later use until ``reopen``."""
         if self.listener is not None:
             self.listener.stop()
+            self.listener = None
         with self._idle:
             self._closed = True
             if not self._idle.wait_for(lambda: self._in_flight == 0, wait):
