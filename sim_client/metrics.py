@@ -54,6 +54,7 @@ class EpisodeMetrics:
     seed: int
     reached: bool
     collisions: int
+    """Contact onsets: a robot pinned against a wall for many steps counts once."""
     steps: int
     path_length: float
     shortest_path: float | None
@@ -61,6 +62,8 @@ class EpisodeMetrics:
     heading_change_per_m: float
     reversals_per_m: float
     world_steps: dict[int, int] = field(default_factory=dict)
+    contact_steps: int = 0
+    """Steps that ended touching an obstacle (what ``collisions`` does not show)."""
 
     def to_dict(self) -> dict[str, object]:
         """JSON-ready."""
@@ -70,6 +73,7 @@ class EpisodeMetrics:
             "seed": self.seed,
             "reached": self.reached,
             "collisions": self.collisions,
+            "contact_steps": self.contact_steps,
             "steps": self.steps,
             "path_length": self.path_length,
             "shortest_path": self.shortest_path,
@@ -120,6 +124,7 @@ def episode_metrics(trace: Trace, arena: Arena, robot: RobotSpec = DEFAULT_ROBOT
         heading_change_per_m=heading_change(trace.poses[:, 2]) * per_m,
         reversals_per_m=turn_reversals(trace.turns) * per_m,
         world_steps={int(w): int(c) for w, c in zip(worlds, counts, strict=True)},
+        contact_steps=int(trace.contacts.sum()),
     )
 
 

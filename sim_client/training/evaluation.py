@@ -136,6 +136,7 @@ def evaluate(
                     seed=seed,
                     reached=m.reached,
                     collisions=m.collisions,
+                    contact_steps=m.contact_steps,
                     steps=m.steps,
                     path_length=m.path_length,
                     shortest=m.shortest_path,

@@ -124,6 +124,8 @@ class EvalEpisode:
     reversals_per_metre: float
     heading_change_per_metre: float
     learning: bool = False
+    contact_steps: int = 0
+    """Steps that ended touching an obstacle; ``collisions`` counts only the contacts' onsets."""
 
     @property
     def success(self) -> bool:
@@ -147,6 +149,8 @@ class EvalSummary:
     success_rate: float
     reached_rate: float
     collisions: float
+    contact_share: float
+    """Share of all steps that ended touching an obstacle (pinned robots show here)."""
     median_steps: float | None
     median_path_ratio: float | None
     median_reversals_per_metre: float | None
@@ -156,6 +160,10 @@ class EvalSummary:
 def _median(values: Iterable[float | None]) -> float | None:
     kept = [v for v in values if v is not None and math.isfinite(v)]
     return statistics.median(kept) if kept else None
+
+
+def _share(part: int, whole: int) -> float:
+    return part / whole if whole else 0.0
 
 
 def summarise(episodes: Sequence[EvalEpisode], controller: str, arena: str) -> EvalSummary:
@@ -179,6 +187,9 @@ def summarise(episodes: Sequence[EvalEpisode], controller: str, arena: str) -> E
         success_rate=sum(e.success for e in episodes) / n if n else 0.0,
         reached_rate=len(reached) / n if n else 0.0,
         collisions=sum(e.collisions for e in episodes) / n if n else 0.0,
+        contact_share=_share(
+            sum(e.contact_steps for e in episodes), sum(e.steps for e in episodes)
+        ),
         median_steps=_median(e.steps for e in reached),
         median_path_ratio=_median(e.path_ratio for e in reached),
         median_reversals_per_metre=_median(e.reversals_per_metre for e in reached),

@@ -55,6 +55,27 @@ def test_zigzag_shows_in_the_smoothness_metrics() -> None:
     assert world_shares([straight, zig]) == {0: 1.0}
 
 
+class IntoTheWall:
+    """Drives at the goal and never turns: in the U trap it stays pinned inside the U."""
+
+    def act(self, observation: Observation) -> Action:
+        return Action(observation.goal_angle, 0.08)
+
+
+def test_a_pinned_robot_counts_one_collision_and_many_contact_steps() -> None:
+    arena = load_arena("eval_u_trap")
+    trace = run_episode(arena, IntoTheWall(), seed=0, max_steps=300, name="pinned")
+    m = episode_metrics(trace, arena)
+    assert not m.reached
+    assert m.collisions == int(trace.collisions.sum()) <= 3
+    assert m.contact_steps == int(trace.contacts.sum()) > 150
+    assert m.to_dict()["contact_steps"] == m.contact_steps
+    free = episode_metrics(
+        run_episode(load_arena("empty"), Straight(), seed=0), load_arena("empty")
+    )
+    assert free.contact_steps == 0
+
+
 def test_helpers() -> None:
     assert turn_reversals([5, 5, -5, 0.5, -5, 5]) == 2
     assert heading_change(np.array([0.0, 90.0, -90.0])) == 270.0

@@ -35,7 +35,11 @@ def training() -> TrainingResult:
 
 
 def episode(controller: str, reached: bool) -> EvalEpisode:
-    return EvalEpisode(controller, "eval_open", 0, reached, 0, 150, 1.2, 1.0, 0.3, 20.0)
+    contact = 0 if reached else 120  # the failed run pinned for 120 of its 150 steps
+    return EvalEpisode(
+        controller, "eval_open", 0, reached, 1 - reached, 150, 1.2, 1.0, 0.3, 20.0,
+        contact_steps=contact,
+    )  # fmt: skip
 
 
 def test_markdown_table_shape() -> None:
@@ -88,6 +92,8 @@ def test_report_has_every_section_and_says_what_was_missed(tmp_path: Path) -> No
     assert "| w3 | 300 | 9 | 5 | 0 | no | 70.0% | 72.0% (kept) |" in text
     assert "![a](pictures/a.png)" in text
     assert "5 of 6 runs reached the goal" in text
+    assert "| collisions / run | steps in contact |" in text
+    assert "| Bug2 | eval_open | 1 | 0.0% | 0.0% | 1.00 | 80.0% |" in text
     path = write_report(report, tmp_path / "out" / "report.md")
     assert path.read_text(encoding="utf-8") == text
 

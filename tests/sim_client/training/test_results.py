@@ -76,10 +76,21 @@ def test_medians_ignore_runs_that_did_not_reach() -> None:
     assert s.median_reversals_per_metre == 1.0
 
 
+def test_contact_share_is_the_share_of_all_steps_in_contact() -> None:
+    s = summarise(
+        [episode(steps=100, contact_steps=0), episode(steps=300, collisions=1, contact_steps=280)],
+        "fdt",
+        "a",
+    )
+    assert s.collisions == 0.5
+    assert s.contact_share == 0.7
+
+
 def test_summary_of_nothing_is_empty_not_an_error() -> None:
     s = summarise([], "fdt", "a")
     assert s.episodes == 0
     assert s.success_rate == 0.0
+    assert s.contact_share == 0.0
     assert s.median_steps is None
 
 
