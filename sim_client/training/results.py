@@ -149,12 +149,12 @@ class EvalSummary:
     success_rate: float
     reached_rate: float
     collisions: float
-    contact_share: float
-    """Share of all steps that ended touching an obstacle (pinned robots show here)."""
     median_steps: float | None
     median_path_ratio: float | None
     median_reversals_per_metre: float | None
     median_heading_change_per_metre: float | None
+    contact_share: float = 0.0
+    """Share of all steps that ended touching an obstacle (pinned robots show here)."""
 
 
 def _median(values: Iterable[float | None]) -> float | None:
