@@ -85,6 +85,8 @@ class _Batch:
     kb: str
     percepts: Sequence[Percept]
     answers: Sequence[bytes]
+    body: bytes
+    """The JSON list of ``answers`` (what the store gets)."""
 
 
 class DecisionRecorder:
@@ -94,12 +96,12 @@ class DecisionRecorder:
         self.memory = min(memory, retention)
         self._recent: OrderedDict[str, _Batch] = OrderedDict()
         self._remembered = 0  # decisions in _recent
-        self._pending: list[tuple[str, _Batch, bytes]] = []
-        self._unwritten: dict[str, _Batch] = {}  # recorded, not yet in the store
+        self._unwritten: dict[str, _Batch] = {}
+        """Batches recorded and not yet in the store, oldest first: the flush buffer."""
         self._guard = threading.Lock()
         self._flushing = threading.Lock()
-        """Held by a flush: the shutdown flush waits for one in flight, then writes what it
-        handed back if it failed."""
+        """Held by a flush: the shutdown flush waits for one in flight, then writes what is
+        still buffered (all of that flush's batches too, if its write failed)."""
         self._since_trim = 0
         self._entropy = ""
         self._entropy_at = 0
@@ -139,7 +141,7 @@ class DecisionRecorder:
             return
         if body is None:
             body = b"[" + b",".join(answers) + b"]"
-        batch = _Batch(kb, percepts, answers)
+        batch = _Batch(kb, percepts, answers, body)
         with self._guard:
             recent = self._recent
             recent[batch_id] = batch
@@ -147,7 +149,6 @@ class DecisionRecorder:
             while self._remembered > self.memory and len(recent) > 1:
                 _, old = recent.popitem(last=False)
                 self._remembered -= len(old.answers)
-            self._pending.append((batch_id, batch, body))
             self._unwritten[batch_id] = batch
 
     def find(self, kb: str, decision_id: str) -> RecordedDecision | None:
@@ -182,47 +183,42 @@ class DecisionRecorder:
 
     def _in_memory(self, batch_id: str) -> _Batch | None:
         """A batch held in memory: among the recent ones, or (dropped from those before its
-        flush) not yet written. A batch here is whole: the store has no more of it."""
+        flush) still buffered. A batch here is whole: the store has no more of it."""
         with self._guard:
             return self._recent.get(batch_id) or self._unwritten.get(batch_id)
 
     def pending(self) -> int:
         """Decisions recorded and not yet written to the store."""
         with self._guard:
-            return sum(len(batch.answers) for _, batch, _ in self._pending)
+            return sum(len(batch.answers) for batch in self._unwritten.values())
 
     def flush(self) -> int:
         """Write the buffered batches (one transaction, one row each) and trim to the retention
         bound every ``retention // 10`` decisions; returns how many decisions were written."""
-        with self._flushing:
+        with self._flushing:  # one flush at a time: the batches taken stay buffered until written
             with self._guard:
-                pending, self._pending = self._pending, []
+                pending = list(self._unwritten.items())
             if not pending:
                 return 0
-            try:
-                rows = [
-                    decisions.NewDecisionBatch(
-                        batch_id,
-                        batch.kb,
-                        0,
-                        len(batch.answers),
-                        orjson.dumps([percept_to_dict(p) for p in batch.percepts]).decode(),
-                        body.decode(),
-                    )
-                    for batch_id, batch, body in pending
-                ]
-                written = sum(row.count for row in rows)
-                trim = self._since_trim + written >= max(1, self.retention // 10)
-                with self.db.write() as conn:
-                    decisions.insert_batches(conn, rows)
-                    if trim:
-                        decisions.trim_decisions(conn, self.retention)
-                self._since_trim = 0 if trim else self._since_trim + written
-            except Exception:
-                with self._guard:
-                    self._pending[:0] = pending
-                raise
+            rows = [
+                decisions.NewDecisionBatch(
+                    batch_id,
+                    batch.kb,
+                    0,
+                    len(batch.answers),
+                    orjson.dumps([percept_to_dict(p) for p in batch.percepts]).decode(),
+                    batch.body.decode(),
+                )
+                for batch_id, batch in pending
+            ]
+            written = sum(row.count for row in rows)
+            trim = self._since_trim + written >= max(1, self.retention // 10)
+            with self.db.write() as conn:  # on failure the batches stay for the next flush
+                decisions.insert_batches(conn, rows)
+                if trim:
+                    decisions.trim_decisions(conn, self.retention)
+            self._since_trim = 0 if trim else self._since_trim + written
             with self._guard:
-                for batch_id, _, _ in pending:
-                    self._unwritten.pop(batch_id, None)
+                for batch_id, _ in pending:
+                    del self._unwritten[batch_id]
             return written

@@ -49,7 +49,7 @@ class Registry:
         self._ensure_default()
         with self.db.read() as conn:
             records = kbs.list_kbs(conn)
-        held = self.peek_names()
+        held = set(self.names())
         for record in records:
             if record.name not in held:
                 self._load(record)
@@ -82,11 +82,6 @@ class Registry:
             self._writers[record.name] = Writer(runtime, self.settings.snapshot_every)
         log.info("loaded knowledge base %s (%s)", record.name, config.mode)
         return runtime
-
-    def peek_names(self) -> set[str]:
-        """Names of the knowledge bases loaded in this process."""
-        with self._guard:
-            return set(self._runtimes)
 
     def names(self) -> list[str]:
         with self._guard:

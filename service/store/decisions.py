@@ -98,19 +98,21 @@ class StoredDecisionBatch:
     answers: str
     created_at: datetime | None = field(default=None, compare=False)
 
-    def decisions(self) -> list[StoredDecision]:
-        """The batch's decisions, in order."""
+    def decisions(self, positions: Sequence[int] | None = None) -> list[StoredDecision]:
+        """The batch's decisions at ``positions`` (0 .. ``count`` - 1), or all, in order."""
         percepts: list[dict[str, Any]] = orjson.loads(self.percepts)
         answers: list[dict[str, Any]] = orjson.loads(self.answers)
+        if len(percepts) != self.count or len(answers) != self.count:
+            raise ValueError(f"decision batch {self.batch_id}: lists do not hold {self.count}")
         return [
             StoredDecision(
                 decision_id(self.batch_id, self.first_index + i),
                 self.kb,
-                percept,
-                answer,
+                percepts[i],
+                answers[i],
                 self.created_at,
             )
-            for i, (percept, answer) in enumerate(zip(percepts, answers, strict=True))
+            for i in (range(self.count) if positions is None else positions)
         ]
 
 
@@ -219,11 +221,11 @@ def get_decisions(
         batch = get_batch(conn, kb, batch_id)
         if batch is None:
             continue
-        items = batch.decisions()
-        for value, index in asked:
-            position = index - batch.first_index
-            if 0 <= position < batch.count:
-                out[value] = items[position]
+        found = [
+            (v, i - batch.first_index) for v, i in asked if 0 <= i - batch.first_index < batch.count
+        ]
+        for (value, _), d in zip(found, batch.decisions([p for _, p in found]), strict=True):
+            out[value] = d
     return out
 
 

@@ -55,16 +55,9 @@ def test_zigzag_shows_in_the_smoothness_metrics() -> None:
     assert world_shares([straight, zig]) == {0: 1.0}
 
 
-class IntoTheWall:
-    """Drives at the goal and never turns: in the U trap it stays pinned inside the U."""
-
-    def act(self, observation: Observation) -> Action:
-        return Action(observation.goal_angle, 0.08)
-
-
 def test_a_pinned_robot_counts_one_collision_and_many_contact_steps() -> None:
-    arena = load_arena("eval_u_trap")
-    trace = run_episode(arena, IntoTheWall(), seed=0, max_steps=300, name="pinned")
+    arena = load_arena("eval_u_trap")  # heading straight for the goal pins it inside the U
+    trace = run_episode(arena, Straight(), seed=0, max_steps=300, name="pinned")
     m = episode_metrics(trace, arena)
     assert not m.reached
     assert m.collisions == int(trace.collisions.sum()) <= 3
