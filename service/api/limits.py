@@ -4,11 +4,22 @@ from __future__ import annotations
 
 import json
 
+from starlette.exceptions import HTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 
-class BodyTooLargeError(Exception):
-    pass
+class BodyTooLargeError(HTTPException):
+    """The body grew past the limit while it was read: an HTTP 413, so that FastAPI's body
+    parsing passes it on (it turns any other error into a 400) and the app's handler answers
+    it; a read outside FastAPI's parsing ends in the middleware's own 413."""
+
+    def __init__(self, max_bytes: int) -> None:
+        super().__init__(413, detail=too_large(max_bytes))
+
+
+def too_large(max_bytes: int) -> str:
+    """The detail of every 413 for the body size."""
+    return f"request body exceeds FDT_MAX_BODY_BYTES ({max_bytes} bytes)"
 
 
 class BodyLimitMiddleware:
@@ -17,9 +28,7 @@ class BodyLimitMiddleware:
         self.max_bytes = max_bytes
 
     async def _reject(self, send: Send) -> None:
-        body = json.dumps(
-            {"detail": f"request body exceeds FDT_MAX_BODY_BYTES ({self.max_bytes} bytes)"}
-        ).encode()
+        body = json.dumps({"detail": too_large(self.max_bytes)}).encode()
         await send(
             {
                 "type": "http.response.start",
@@ -54,7 +63,7 @@ class BodyLimitMiddleware:
             if message["type"] == "http.request":
                 received += len(message.get("body", b""))
                 if received > self.max_bytes:
-                    raise BodyTooLargeError
+                    raise BodyTooLargeError(self.max_bytes)
             return message
 
         async def tracking_send(message: Message) -> None:

@@ -3,8 +3,10 @@
 A write takes the writer lock of every world it touches (``BEGIN IMMEDIATE`` on SQLite,
 ``pg_advisory_xact_lock`` per (kb, world) on PostgreSQL), catches the in-memory knowledge base up
 with events other workers committed, applies the new experiences, appends them to the log with the
-next ``seq`` and commits; only then does it answer. When anything fails after the in-memory state
-changed, the touched worlds are rebuilt from the store, so memory never holds what the log lacks.
+next ``seq`` and commits; only then does it answer. The knowledge base's lock is held from the first
+change in memory until the commit, so no reader (``/decide``, ``/rules``, their ETags) sees a state
+the log may not get. When anything fails after the in-memory state changed, the touched worlds are
+rebuilt from the store (still under the lock), so memory never holds what the log lacks.
 Idempotency keys are checked before and again inside the lock; the first answer is returned for
 the same body, and a different body under the same key is a conflict.
 """
@@ -13,6 +15,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Sequence
+from contextlib import ExitStack
 from dataclasses import dataclass
 from typing import Any
 
@@ -119,70 +122,83 @@ class Writer:
             except ValueError as exc:
                 raise InvalidItemError(_loc(item), str(exc)) from exc
         keys = [(rt.name, w) for w in sorted(set(worlds.values()))]
+        request = (
+            None if request_key is None or request_hash is None else (request_key, request_hash)
+        )
         touched: set[int] = set()
-        try:
-            with rt.db.write(keys) as conn:
-                if request_key is not None and request_hash is not None:
-                    whole = _stored(conn, rt.name, request_key, request_hash, "request")
-                    if whole is not None:
-                        return LearnOutcome(whole if batch else [whole], True, 0, [])
-                replays = self._replays(conn, items)
-                rt.catch_up(sorted(set(worlds.values())), conn)
-                answers: list[dict[str, Any] | None] = [replays.get(i) for i in range(len(items))]
-                fresh: list[tuple[int, LearnItem, LearnResult]] = []
-                with rt.lock:
-                    for i, item in enumerate(items):
-                        if answers[i] is not None:
-                            continue
-                        touched.add(worlds[i])
-                        try:
-                            result = rt.kb.learn(item.experience)
-                        except ValueError as exc:
-                            raise InvalidItemError(_loc(item), str(exc)) from exc
-                        rt.examples[result.world] = result.examples
-                        fresh.append((i, item, result))
-                    snaps = self._snapshots_due(fresh)
-                results: list[tuple[int, bool]] = []
-                for i, item, result in fresh:
-                    event_id = events.append_event(
-                        conn,
-                        NewEvent(
-                            kb=rt.name,
-                            world=result.world,
-                            seq=result.version,
-                            kind="learn",
-                            experience=experience_to_json(item.experience),
-                            idempotency_key=item.key,
-                            request_hash=item.body_hash,
-                        ),
-                    )
-                    answer = result_answer(result, event_id)
-                    answers[i] = answer
-                    results.append((result.world, result.learned))
-                    if item.key is not None:
-                        idempotency.put_idempotency(
-                            conn,
-                            rt.name,
-                            idempotency.IdempotencyRecord(
-                                item.key, item.body_hash, canonical(answer)
-                            ),
-                        )
-                final = [a for a in answers if a is not None]
-                if request_key is not None and request_hash is not None:
-                    whole_answer: Any = final if batch else final[0]
-                    idempotency.put_idempotency(
-                        conn,
-                        rt.name,
-                        idempotency.IdempotencyRecord(
-                            request_key, request_hash, canonical(whole_answer)
-                        ),
-                    )
-                for snap in snaps:
-                    snapshots.save_snapshot(conn, snap)
-        except BaseException:
-            if touched:
-                rt.reload_worlds(touched)
-            raise
+        with ExitStack() as held:  # rt.lock, once taken, is released after the commit
+            try:
+                with rt.db.write(keys) as conn:
+                    return self._write(conn, held, items, worlds, touched, request, batch)
+            except BaseException:
+                if touched:
+                    rt.reload_worlds(touched)  # still under rt.lock: no reader saw the change
+                raise
+
+    def _write(
+        self,
+        conn: Connection,
+        held: ExitStack,
+        items: Sequence[LearnItem],
+        worlds: dict[int, int],
+        touched: set[int],
+        request: tuple[str, str] | None,
+        batch: bool,
+    ) -> LearnOutcome:
+        """The transaction of ``_learn``: replays, catch-up, learning (under ``rt.lock``, entered
+        on ``held``), the log's new events, idempotency records and due snapshots."""
+        rt = self.rt
+        if request is not None:
+            whole = _stored(conn, rt.name, *request, "request")
+            if whole is not None:
+                return LearnOutcome(whole if batch else [whole], True, 0, [])
+        replays = self._replays(conn, items)
+        rt.catch_up(sorted(set(worlds.values())), conn)
+        answers: list[dict[str, Any] | None] = [replays.get(i) for i in range(len(items))]
+        fresh: list[tuple[int, LearnItem, LearnResult]] = []
+        held.enter_context(rt.lock)  # until after the commit: see the module docstring
+        for i, item in enumerate(items):
+            if answers[i] is not None:
+                continue
+            touched.add(worlds[i])
+            try:
+                result = rt.kb.learn(item.experience)
+            except ValueError as exc:
+                raise InvalidItemError(_loc(item), str(exc)) from exc
+            rt.examples[result.world] = result.examples
+            fresh.append((i, item, result))
+        snaps = self._snapshots_due(fresh)
+        results: list[tuple[int, bool]] = []
+        for i, item, result in fresh:
+            event_id = events.append_event(
+                conn,
+                NewEvent(
+                    kb=rt.name,
+                    world=result.world,
+                    seq=result.version,
+                    kind="learn",
+                    experience=experience_to_json(item.experience),
+                    idempotency_key=item.key,
+                    request_hash=item.body_hash,
+                ),
+            )
+            answer = result_answer(result, event_id)
+            answers[i] = answer
+            results.append((result.world, result.learned))
+            if item.key is not None:
+                idempotency.put_idempotency(
+                    conn,
+                    rt.name,
+                    idempotency.IdempotencyRecord(item.key, item.body_hash, canonical(answer)),
+                )
+        final = [a for a in answers if a is not None]
+        if request is not None:
+            whole_answer: Any = final if batch else final[0]
+            idempotency.put_idempotency(
+                conn, rt.name, idempotency.IdempotencyRecord(*request, canonical(whole_answer))
+            )
+        for snap in snaps:
+            snapshots.save_snapshot(conn, snap)
         return LearnOutcome(final, not fresh, len(fresh), results)
 
     def _snapshots_due(
@@ -213,53 +229,55 @@ class Writer:
         ``unlearn`` for each experience learned since, newest first, and ``learn`` again for each
         one undone since, oldest first. Returns the number of events appended."""
         rt = self.rt
-        touched = False
-        try:
-            with rt.db.write([(rt.name, world)]) as conn:
-                rt.catch_up([world], conn)
-                log = events.events_of_world(conn, rt.name, world)
-                current = len(log)
-                if to_version > current:
-                    raise ConflictError(
-                        f"to_version {to_version} is beyond w{world}'s current version {current}"
-                    )
-                target = _effective(log[:to_version])
-                now = _effective(log)
-                undo = sorted(set(now) - set(target), key=lambda o: now[o][1], reverse=True)
-                redo = sorted(set(target) - set(now))
-                plan: list[tuple[EventKind, int, str]] = [
-                    ("unlearn", origin, now[origin][0]) for origin in undo
-                ] + [("learn", origin, target[origin][0]) for origin in redo]
-                from service.store.codec import experience_from_json
+        touched: set[int] = set()
+        with ExitStack() as held:  # rt.lock, once taken, is released after the commit
+            try:
+                with rt.db.write([(rt.name, world)]) as conn:
+                    return self._roll_back(conn, held, world, to_version, touched)
+            except BaseException:
+                if touched:
+                    rt.reload_worlds(touched)  # still under rt.lock: no reader saw the change
+                raise
 
-                with rt.lock:
-                    touched = bool(plan)
-                    for kind, _origin, text in plan:
-                        exp = experience_from_json(text)
-                        done = rt.kb.unlearn(exp) if kind == "unlearn" else rt.kb.learn(exp)
-                        rt.examples[world] = done.examples
-                    seq = current
-                for kind, origin, text in plan:
-                    seq += 1
-                    events.append_event(
-                        conn,
-                        NewEvent(
-                            rt.name,
-                            world,
-                            seq,
-                            kind,
-                            text,
-                            target_event_id=origin,
-                        ),
-                    )
-                if rt.kb.version(world) != seq:
-                    raise ConflictError(
-                        f"rollback left w{world} at version {rt.kb.version(world)}, expected {seq}"
-                    )
-        except BaseException:
-            if touched:
-                rt.reload_worlds([world])
-            raise
+    def _roll_back(
+        self, conn: Connection, held: ExitStack, world: int, to_version: int, touched: set[int]
+    ) -> int:
+        """The transaction of ``rollback``: the plan from the log, applied in memory (under
+        ``rt.lock``, entered on ``held``) and appended to the log."""
+        from service.store.codec import experience_from_json
+
+        rt = self.rt
+        rt.catch_up([world], conn)
+        log = events.events_of_world(conn, rt.name, world)
+        current = len(log)
+        if to_version > current:
+            raise ConflictError(
+                f"to_version {to_version} is beyond w{world}'s current version {current}"
+            )
+        target = _effective(log[:to_version])
+        now = _effective(log)
+        undo = sorted(set(now) - set(target), key=lambda o: now[o][1], reverse=True)
+        redo = sorted(set(target) - set(now))
+        plan: list[tuple[EventKind, int, str]] = [
+            ("unlearn", origin, now[origin][0]) for origin in undo
+        ] + [("learn", origin, target[origin][0]) for origin in redo]
+        held.enter_context(rt.lock)  # until after the commit: see the module docstring
+        if plan:
+            touched.add(world)
+        for kind, _origin, text in plan:
+            exp = experience_from_json(text)
+            done = rt.kb.unlearn(exp) if kind == "unlearn" else rt.kb.learn(exp)
+            rt.examples[world] = done.examples
+        seq = current
+        for kind, origin, text in plan:
+            seq += 1
+            events.append_event(
+                conn, NewEvent(rt.name, world, seq, kind, text, target_event_id=origin)
+            )
+        if rt.kb.version(world) != seq:
+            raise ConflictError(
+                f"rollback left w{world} at version {rt.kb.version(world)}, expected {seq}"
+            )
         return len(plan)
 
 

@@ -2,10 +2,16 @@
 
 from __future__ import annotations
 
+import json
+import threading
+from collections.abc import Iterator
 from typing import Any
 
+import pytest
 from fastapi.testclient import TestClient
 from sqlalchemy import create_engine, text
+
+from service.store import events
 
 
 def events_in(url: str) -> list[tuple[Any, ...]]:
@@ -166,6 +172,26 @@ def test_body_limit_is_413(make_client: Any, bodies: Any) -> None:
     assert "FDT_MAX_BODY_BYTES" in r.json()["detail"]
 
 
+@pytest.mark.parametrize("path", ["/decide", "/learn", "/kbs", "/worlds/w0/rollback"])
+def test_body_limit_is_413_without_a_declared_length(
+    make_client: Any, bodies: Any, sqlite_url: str, path: str
+) -> None:
+    """A chunked body (no Content-Length) is counted as it arrives: past the limit it is a 413
+    on every endpoint, FastAPI-parsed bodies included, and nothing is stored."""
+    client = make_client(max_body_bytes=1024)
+    raw = json.dumps([bodies.experience()] * 20).encode()
+    assert len(raw) > 1024
+
+    def chunks() -> Iterator[bytes]:
+        for at in range(0, len(raw), 256):
+            yield raw[at : at + 256]
+
+    r = client.post(path, content=chunks(), headers={"Content-Type": "application/json"})
+    assert r.status_code == 413, r.text
+    assert "FDT_MAX_BODY_BYTES" in r.json()["detail"]
+    assert events_in(sqlite_url) == []
+
+
 def test_learned_experiences_survive_a_restart(make_client: Any, bodies: Any) -> None:
     first = make_client(snapshot_every=2)
     for a in (10.0, 20.0, 30.0):
@@ -201,3 +227,36 @@ def test_a_batch_key_reused_by_its_item_is_422(
     assert detail["loc"] == ["body", 0, "idempotency_key"]
     assert "Idempotency-Key header" in detail["msg"]
     assert events_in(sqlite_url) == []
+
+
+def test_readers_wait_for_the_commit_and_never_see_a_failed_learn(
+    make_client: Any, bodies: Any, sqlite_url: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A read during a /learn's transaction waits for it to end; when the write fails, the
+    reader gets the state before (its ETag too), never the experience the log did not take."""
+    client = make_client()
+    before = client.get("/rules/w0")
+    seen: dict[str, Any] = {}
+
+    def read_rules() -> None:
+        seen["rules"] = client.get("/rules/w0")
+
+    def failing_append(*_: Any, **__: Any) -> int:
+        reader = threading.Thread(target=read_rules)
+        reader.start()
+        reader.join(timeout=0.5)
+        seen["waited"] = reader.is_alive()
+        seen["reader"] = reader
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(events, "append_event", failing_append)
+    with pytest.raises(RuntimeError, match="disk full"):
+        client.post("/learn", json=bodies.experience())
+    seen["reader"].join(timeout=10)
+    assert seen["waited"], "the read did not wait for the write's transaction"
+    after = seen["rules"]
+    assert after.status_code == 200
+    assert after.headers["etag"] == before.headers["etag"]
+    assert after.text == before.text
+    assert events_in(sqlite_url) == []
+    assert client.get("/worlds").json()["worlds"][0]["version"] == 0
