@@ -260,7 +260,7 @@ async def lean_decide(request: Request) -> Response:
     kb = "default"
     if request.scope.get("query_string"):  # else (the usual request) nothing to parse
         kb = request.query_params.get("kb", "default")
-        if len(kb) > 64 or KB_NAME.match(kb) is None:
+        if len(kb) > 64 or KB_NAME.fullmatch(kb) is None:
             raise RequestValidationError(
                 [
                     {

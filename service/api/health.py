@@ -3,10 +3,12 @@ head, trees loaded)."""
 
 from __future__ import annotations
 
-from fastapi import APIRouter
+import contextlib
+
+from fastapi import APIRouter, Request
 from fastapi.responses import JSONResponse
 
-from service.api.deps import State
+from service.api.deps import AppState
 from service.api.schemas import HealthOut, ReadyOut
 from service.store.migrate import current_revision, head_revision
 
@@ -26,7 +28,13 @@ async def health() -> HealthOut:
         503: {"model": ReadyOut, "description": "not ready"},
     },
 )
-def ready(state: State) -> JSONResponse:
+def ready(request: Request) -> JSONResponse:
+    """Not ``State``: that dependency fails with the start-up itself, and this answer must report
+    a failed start (``startup_error``) as a 503 with its reason."""
+    state: AppState = request.app.state.fdt
+    if not state.started:
+        with contextlib.suppress(Exception):  # recorded in startup_error, reported below
+            state.ensure_started()
     database = schema = False
     revision: str | None = None
     detail: str | None = state.startup_error

@@ -152,11 +152,12 @@ def test_lean_handler_keeps_the_declared_contract(make_client: Any, bodies: Any)
             ]
         else:
             assert lean.json() == declared.json()
-    bad_kb = client.post("/decide", params={"kb": "Bad!"}, json=bodies.percept())
-    assert (
-        bad_kb.json()
-        == client.post("/decide-declared", params={"kb": "Bad!"}, json=bodies.percept()).json()
-    )
+    for name in ("Bad!", "default\n"):  # re's `$` would let a final newline through
+        bad_kb = client.post("/decide", params={"kb": name}, json=bodies.percept())
+        assert bad_kb.status_code == 422
+        assert bad_kb.json()["detail"][0]["loc"] == ["query", "kb"]
+        declared = client.post("/decide-declared", params={"kb": name}, json=bodies.percept())
+        assert bad_kb.json() == declared.json()
 
 
 def test_a_batch_is_answered_and_recorded_as_single_requests_are(

@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 from fastapi.testclient import TestClient
 from sqlalchemy import create_engine, text
+
+from service.app import create_app
+from service.settings import Settings
 
 
 def test_health_and_ready(client: TestClient) -> None:
@@ -24,6 +28,20 @@ def test_not_ready_when_schema_is_behind(client: TestClient, sqlite_url: str) ->
     r = client.get("/ready")
     assert r.status_code == 503
     assert r.json()["schema_at_head"] is False
+    assert client.get("/health").status_code == 200
+
+
+def test_a_failed_start_is_a_503_with_its_reason(tmp_path: Path) -> None:
+    """Without the lifespan (``uvicorn --lifespan off``) the first request starts the app; when
+    that fails (here: an empty database and no auto-migration) /ready says why, as a 503."""
+    settings = Settings(database_url=f"sqlite:///{tmp_path / 'empty.sqlite3'}", auto_migrate=False)
+    client = TestClient(create_app(settings))  # no `with`: the lifespan does not run
+    r = client.get("/ready")
+    assert r.status_code == 503, r.text
+    body = r.json()
+    assert body["status"] == "not_ready"
+    assert body["trees_loaded"] is False
+    assert "no such table" in body["detail"]
     assert client.get("/health").status_code == 200
 
 
