@@ -112,9 +112,11 @@ class LearningAgent:
 
     @property
     def episode_robot_id(self) -> str:
-        """The robot id the service sees: one per episode, so the service's per-robot
-        oscillation window (§7.12) never spans the jump to a new start."""
-        return f"{self.robot_id}-e{self.episode}"
+        """The robot id the service sees: one per agent and episode (the agent's ``session``
+        makes it unique), so the service's per-robot oscillation and stuck windows (§7.12)
+        never span the jump to a new start, nor pass from one evaluation run's fresh agent to
+        the next one's."""
+        return f"{self.robot_id}-{self.session}-e{self.episode}"
 
     def start_episode(self) -> None:
         self.episode += 1

@@ -49,6 +49,10 @@ def test_every_controller_arena_and_seed_is_run(fake_service: Any) -> None:
     assert all(e.steps <= 60 for e in run.episodes)
     assert service.experiences == []  # learning off
     assert all(e.shortest is not None and e.shortest > 0 for e in run.episodes)
+    # every run is a robot of its own: the service's stuck window starts afresh each time
+    ids = [p.robot_id for p in service.percepts]
+    assert len(set(ids)) == 2 * 2
+    assert all(i is not None and i.startswith("e-") for i in ids)
 
 
 def test_learning_on_reports_experiences(fake_service: Any) -> None:

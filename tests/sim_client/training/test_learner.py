@@ -124,7 +124,8 @@ def test_each_episode_is_a_new_robot_for_the_service(fake_service: Any) -> None:
     run_episode(EMPTY, ctrl, seed=0, max_steps=2)
     run_episode(EMPTY, ctrl, seed=0, max_steps=2)
     ids = [p.robot_id for p in service.percepts]
-    assert ids == ["r-e1", "r-e1", "r-e2", "r-e2"]
+    session = ctrl.agent.session
+    assert ids == [f"r-{session}-e1", f"r-{session}-e1", f"r-{session}-e2", f"r-{session}-e2"]
 
 
 def test_forced_exploration_in_training_only(fake_service: Any) -> None:
