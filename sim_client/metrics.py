@@ -23,12 +23,15 @@ TURN_DEAD_BAND = 1.0  # degrees; smaller turns are "straight" for the reversal c
 
 
 def turn_reversals(turns: Sequence[float] | np.ndarray, dead_band: float = TURN_DEAD_BAND) -> int:
-    """Number of sign changes between successive turns larger than ``dead_band``.
+    """Number of sign changes between successive turns of at least ``dead_band`` (smaller ones
+    count as straight, as the docs say: "turns under 1° ignored").
 
     >>> turn_reversals([10.0, -5.0, 0.2, -3.0, 4.0])
     2
+    >>> turn_reversals([1.0, -1.0, 0.99, 2.0, -2.0])
+    3
     """
-    signs = [1 if t > 0 else -1 for t in turns if abs(t) > dead_band]
+    signs = [1 if t > 0 else -1 for t in turns if abs(t) >= dead_band]
     return sum(1 for a, b in itertools.pairwise(signs) if a != b)
 
 
@@ -134,7 +137,9 @@ class Summary:
 
     controller: str
     runs: int
-    success_rate: float
+    reached_rate: float
+    """Share of the runs that reached the goal, with or without collisions (the demo's
+    *success* also needs no collision)."""
     collisions: float
     steps: float
     path_ratio: float | None
@@ -158,7 +163,7 @@ def summarize(runs: Sequence[EpisodeMetrics]) -> list[Summary]:
             Summary(
                 controller=name,
                 runs=len(ms),
-                success_rate=sum(m.reached for m in ms) / len(ms),
+                reached_rate=sum(m.reached for m in ms) / len(ms),
                 collisions=_mean([m.collisions for m in ms]),
                 steps=_mean([m.steps for m in ms]),
                 path_ratio=_mean(ratios) if ratios else None,
@@ -188,13 +193,12 @@ def markdown_table(runs: Sequence[EpisodeMetrics]) -> str:
         )
     lines += [
         "",
-        "| controller | runs | success rate | collisions | steps | path ratio | °/m "
-        "| reversals/m |",
+        "| controller | runs | reached | collisions | steps | path ratio | °/m | reversals/m |",
         "| --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for s in summarize(runs):
         lines.append(
-            f"| {s.controller} | {s.runs} | {100 * s.success_rate:.0f}% | "
+            f"| {s.controller} | {s.runs} | {100 * s.reached_rate:.0f}% | "
             f"{_fmt(s.collisions, 1)} | "
             f"{_fmt(s.steps, 0)} | {_fmt(s.path_ratio)} | {_fmt(s.heading_change_per_m, 0)} | "
             f"{_fmt(s.reversals_per_m, 1)} |"

@@ -84,11 +84,11 @@ def _fraction(value: object) -> float | None:
     """An accuracy as a fraction: the service reports percent (App. B layout, ``96.7``).
 
     >>> _fraction(75.0), _fraction(0.5), _fraction(None)
-    (0.75, 0.5, None)
+    (0.75, 0.005, None)
     """
     if not isinstance(value, int | float) or isinstance(value, bool):
         return None
-    return float(value) / 100.0 if value > 1.0 else float(value)
+    return float(value) / 100.0
 
 
 @dataclass

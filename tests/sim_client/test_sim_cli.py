@@ -58,7 +58,7 @@ def test_baselines_writes_table_and_pictures(
     assert main(["baselines", "--output", str(tmp_path), *args]) == 0
     table = (tmp_path / "results.md").read_text()
     assert "| eval_u_trap | bug2 | yes |" in table
-    assert "success rate" in table
+    assert "| controller | runs | reached |" in table
     assert len(list(tmp_path.glob("*.png"))) == 4
     doc = json.loads((tmp_path / "results.json").read_text())
     assert {s["controller"] for s in doc["summary"]} == {"bug2", "fuzzy"}
