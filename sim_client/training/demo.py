@@ -179,6 +179,7 @@ def train_kb(
         finally:
             bar.close()
         replay_kb = fresh_kb(client, f"{kb}-pruned", mode, PRUNED_CONFIG)
+    result.replay_kb = replay_kb
     try:
         with FDTClient(base_url, kb=replay_kb, token=config.token, timeout=600) as replay:
             after = pruned_worlds(replay, archive)
@@ -388,6 +389,7 @@ def run_demo(config: DemoConfig) -> DemoOutcome:
         },
         seconds=time.monotonic() - began,
         database=None if process is None else process.database,
+        grid_kb=grid_kb,
     )
     write_json(out / "results.json", fuzzy, crisp, fleet, grid, off, on)
     path = write_report(report, out / "report.md")
@@ -409,6 +411,7 @@ def build_report(
     pictures: Mapping[str, list[Path]],
     seconds: float,
     database: Path | None,
+    grid_kb: str = "grid-offline",
 ) -> DemoReport:
     out = config.output
     walls = long_wall_arenas(plan.evaluation.arenas)
@@ -447,7 +450,11 @@ def build_report(
         "mode": "quick" if config.quick else "full",
         "service": config.url or "local, started on loopback by the demo",
         "database": str(database.relative_to(out)) if database else "the service's own",
-        "knowledge bases": f"{fuzzy.kb} (fuzzy), {crisp.kb} (crisp), {fleet.kb} (fleet)",
+        "knowledge bases": ", ".join(
+            [f"{fuzzy.kb} (fuzzy)", f"{crisp.kb} (crisp)", f"{fleet.kb} (fleet)"]
+            + [f"{r.replay_kb} (pruning replay)" for r in (fuzzy, crisp) if r.replay_kb]
+            + [f"{grid_kb} (grid world, off-line)"]
+        ),
         "evaluation arenas": ", ".join(plan.evaluation.arenas),
         "wall time": f"{seconds:.0f} s",
     }

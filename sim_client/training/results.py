@@ -77,6 +77,8 @@ class TrainingResult:
     robots: int = 1
     notes: list[str] = field(default_factory=list)
     """Anything that went wrong or differs from the plan, said in the report."""
+    replay_kb: str | None = None
+    """The knowledge base the pruning replay (Table 7.3) went into, when there was one."""
 
     @property
     def total_runs(self) -> int:

@@ -37,6 +37,10 @@ def test_quick_demo_writes_everything_and_stops_the_service(tmp_path: Path) -> N
     for heading in headings:
         assert heading in text
     assert "QUICK RUN" in text
+    # every knowledge base the demo made is named (on a shared service they may be suffixed)
+    for kb in ("fuzzy (fuzzy)", "crisp (crisp)", "fleet (fleet)", "fuzzy-pruned", "crisp-pruned"):
+        assert kb in text
+    assert "grid-offline (grid world, off-line)" in text
     for world in range(5):
         rules = out / "rules" / f"w{world}.txt"
         assert rules.read_text(encoding="utf-8").startswith(f"# w{world}")
