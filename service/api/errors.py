@@ -85,10 +85,23 @@ def validation_error(
     )
 
 
-async def validation_handler(_request: Request, exc: Exception) -> JSONResponse:
+async def validation_handler(request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, RequestValidationError)
-    detail = [clean_error(dict(e)) for e in exc.errors()]
+    detail = []
+    for e in exc.errors():
+        error = clean_error(dict(e))
+        if error["loc"] == ["body"] and isinstance(e.get("input"), bytes):
+            error["msg"] = unparsed_body_message(request)
+        detail.append(error)
     return JSONResponse({"detail": detail}, status_code=422)
+
+
+def unparsed_body_message(request: Request) -> str:
+    """FastAPI parses a body as JSON only when its Content-Type says JSON; otherwise the model
+    gets the raw bytes, and its message ("Input should be a valid dictionary …") does not say
+    why. (``/decide`` reads any body as JSON, whatever its type.)"""
+    given = request.headers.get("content-type") or "none"
+    return f"the body must be JSON sent with Content-Type: application/json (got {given})"
 
 
 async def http_handler(request: Request, exc: Exception) -> Response:

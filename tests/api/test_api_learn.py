@@ -260,3 +260,17 @@ def test_readers_wait_for_the_commit_and_never_see_a_failed_learn(
     assert after.text == before.text
     assert events_in(sqlite_url) == []
     assert client.get("/worlds").json()["worlds"][0]["version"] == 0
+
+
+@pytest.mark.parametrize("content_type", ["text/plain", "application/x-www-form-urlencoded", None])
+def test_a_body_not_sent_as_json_is_a_422_that_says_so(
+    client: TestClient, bodies: Any, sqlite_url: str, content_type: str | None
+) -> None:
+    headers = {} if content_type is None else {"Content-Type": content_type}
+    r = client.post("/learn", content=json.dumps(bodies.experience()).encode(), headers=headers)
+    assert r.status_code == 422
+    [error] = r.json()["detail"]
+    assert error["loc"] == ["body"]
+    assert "Content-Type: application/json" in error["msg"]
+    assert f"(got {content_type or 'none'})" in error["msg"]
+    assert events_in(sqlite_url) == []
