@@ -10,8 +10,8 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 class BodyTooLargeError(HTTPException):
     """The body grew past the limit while it was read: an HTTP 413, so that FastAPI's body
-    parsing passes it on (it turns any other error into a 400) and the app's handler answers
-    it; a read outside FastAPI's parsing ends in the middleware's own 413."""
+    parsing passes it on (it turns any other error into a 400) and the app's HTTP error
+    handler answers it, as it does for a handler that reads the body itself (``/decide``)."""
 
     def __init__(self, max_bytes: int) -> None:
         super().__init__(413, detail=too_large(max_bytes))
@@ -55,7 +55,6 @@ class BodyLimitMiddleware:
                     await self._reject(send)
                     return
         received = 0
-        started = False
 
         async def limited_receive() -> Message:
             nonlocal received
@@ -66,14 +65,4 @@ class BodyLimitMiddleware:
                     raise BodyTooLargeError(self.max_bytes)
             return message
 
-        async def tracking_send(message: Message) -> None:
-            nonlocal started
-            if message["type"] == "http.response.start":
-                started = True
-            await send(message)
-
-        try:
-            await self.app(scope, limited_receive, tracking_send)
-        except BodyTooLargeError:
-            if not started:
-                await self._reject(send)
+        await self.app(scope, limited_receive, send)

@@ -411,7 +411,7 @@ def build_report(
     pictures: Mapping[str, list[Path]],
     seconds: float,
     database: Path | None,
-    grid_kb: str = "grid-offline",
+    grid_kb: str,
 ) -> DemoReport:
     out = config.output
     walls = long_wall_arenas(plan.evaluation.arenas)
