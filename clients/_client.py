@@ -18,6 +18,7 @@ from clients._calls import (
     joined,
 )
 from clients._session import ClientOptions, Exchange, Outcome, SessionClient
+from clients.errors import unreadable_answer
 from clients.models import (
     Decision,
     DecisionRecord,
@@ -85,6 +86,8 @@ class FDTClient(SessionClient):
             return self._http.send(exchange.request())
         except httpx.TransportError as exc:
             return exc
+        except httpx.RequestError as exc:  # an answer came, but it cannot be read
+            raise unreadable_answer(exc) from exc
 
     def _send(self, call: Call[T]) -> T:
         exchange = self._session.exchange(call, self._http)

@@ -62,7 +62,8 @@ class RetryPolicy:
             raise ValueError(f"backoff must be a finite number >= 0, got {self.backoff}")
 
     def delay(self, attempt: int, retry_after: float | None = None) -> float:
-        """Seconds to wait before retry number ``attempt + 1``; ``Retry-After`` wins if given."""
+        """Seconds to wait before retry number ``attempt + 1``; ``Retry-After`` wins if given;
+        either is capped at ``max_delay``."""
         wanted = self.backoff * 2.0**attempt if retry_after is None else retry_after
         return min(wanted, self.max_delay)
 

@@ -4,7 +4,8 @@ Everything the client raises on purpose is an :class:`FDTError`:
 
 - :class:`TransportError` -- no HTTP answer (connection refused, reset, DNS, ...);
   :class:`TimeoutError` when the cause is a timeout (it is also a builtin ``TimeoutError``).
-- :class:`UnexpectedResponseError` -- a success answer that does not match the contract.
+- :class:`UnexpectedResponseError` -- a success answer that does not match the contract, or an
+  answer that cannot be read at all (a body that does not decode, too many redirects).
 - :class:`APIError` -- the service answered with an error status; it carries ``status_code``,
   the decoded ``body`` and the server's ``message``. 4xx answers are :class:`BadRequestError`
   (or one of its more specific subclasses), 5xx answers :class:`ServerError`.
@@ -39,7 +40,8 @@ class TimeoutError(TransportError, builtins.TimeoutError):
 
 
 class UnexpectedResponseError(FDTError):
-    """The service answered with success, but not in the shape of the API contract."""
+    """The service answered with success, but not in the shape of the API contract; or it
+    answered, but not readably (``__cause__`` is then the ``httpx`` error)."""
 
     def __init__(self, message: str, *, response: httpx.Response | None = None) -> None:
         super().__init__(message)
@@ -182,3 +184,11 @@ def transport_error(exc: httpx.TransportError) -> TransportError:
         request = None
     message = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
     return kind(message, request=request)
+
+
+def unreadable_answer(exc: httpx.RequestError) -> UnexpectedResponseError:
+    """Our error for an ``httpx`` request error that is not a transport error: an answer came
+    but could not be read (``DecodingError``: the body does not match its Content-Encoding;
+    ``TooManyRedirects``). Not retried: the next attempt would get the same answer."""
+    message = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+    return UnexpectedResponseError(message)

@@ -4,7 +4,7 @@
 form ``FDT_TOKENS="tokenA:read,write;tokenB:admin"`` (``;`` between tokens, ``,`` between scopes).
 Scopes are ordered ``read < write < admin``: a token holds its listed scopes and every lower one.
 
->>> s = Settings(tokens="abc:write;root:admin", database_url="sqlite://")
+>>> s = Settings(tokens="abc:write;root:admin")
 >>> sorted(s.token_scopes()["abc"])
 ['read', 'write']
 >>> s.tokens_configured
@@ -53,6 +53,20 @@ def parse_tokens(text: str) -> dict[str, frozenset[Scope]]:
     return tokens
 
 
+def in_memory_sqlite(url: str) -> bool:
+    """Whether a SQLite URL names an in-memory database (no path, ``:memory:``, or
+    ``mode=memory``).
+
+    >>> in_memory_sqlite("sqlite://"), in_memory_sqlite("sqlite:///:memory:")
+    (True, True)
+    >>> in_memory_sqlite("sqlite:///./data/fdt.sqlite3")
+    False
+    """
+    _, _, rest = url.partition(":///")
+    path, _, query = rest.partition("?")
+    return not path or path == ":memory:" or "mode=memory" in query
+
+
 class Settings(BaseSettings):
     """Service configuration; every field is the env var ``FDT_<NAME>`` (docs/configuration.md)."""
 
@@ -83,6 +97,18 @@ class Settings(BaseSettings):
     @classmethod
     def _tokens_parse(cls, value: str) -> str:
         parse_tokens(value)
+        return value
+
+    @field_validator("database_url")
+    @classmethod
+    def _database_on_disk(cls, value: str) -> str:
+        """In-memory SQLite gives every connection its own empty database, and the service
+        opens several (writer, readers, the decision flush): refused here, by name."""
+        if value.startswith("sqlite") and in_memory_sqlite(value):
+            raise ValueError(
+                f"FDT_DATABASE_URL: in-memory SQLite ({value!r}) is not supported, the "
+                "service opens several connections; use a file, e.g. sqlite:///./data/fdt.sqlite3"
+            )
         return value
 
     @property

@@ -10,7 +10,7 @@ from fastapi import APIRouter, Body
 from service.api.deps import ADMIN, READ, State
 from service.api.errors import validation_error
 from service.api.schemas import BODY_ERRORS, READ_ERRORS, ErrorOut, KBIn, KBListOut, KBOut
-from service.core.knowledge import KBConfig
+from service.core.knowledge import KBConfig, KnowledgeBase
 
 router = APIRouter(tags=["knowledge bases"])
 
@@ -45,6 +45,9 @@ def list_kbs(state: State) -> KBListOut:
 def create_kb(state: State, body: Annotated[KBIn, Body()]) -> KBOut:
     try:
         config = KBConfig.from_json({**body.config, "mode": body.mode})
+        # building it checks what the fields alone cannot (the term names and shapes the
+        # engine needs), before anything is stored: a stored one must load at every start
+        KnowledgeBase(config, body.name)
     except (ValueError, TypeError) as exc:
         raise validation_error(("body", "config"), str(exc), body.config) from exc
     rt = state.registry.create(body.name, config)

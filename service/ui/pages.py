@@ -54,7 +54,8 @@ def check_version(field: str, text: str | None) -> int | None:
     if text is None or not text.strip():
         return None
     value = text.strip()
-    if not value.isdigit() or int(value) > MAX_VERSION:
+    # ASCII digits only: str.isdigit() also passes "²" and "٣", which int() refuses or reads
+    if not re.fullmatch(r"[0-9]{1,20}", value) or int(value) > MAX_VERSION:
         raise BadInputError(f"{field}: {text!r} must be a whole number from 0 to {MAX_VERSION}")
     return int(value)
 

@@ -307,6 +307,14 @@ TABLE: list[tuple[str, str, str, list[Any], str]] = [
         ["body", "config"],
         "membership.GRL.FR",
     ),
+    (
+        "wrong term names in kb membership",
+        "/kbs",
+        '{"name": "k1", "config": {"membership": {"GRL": {"A": [-180, -180, 0, 10], '
+        '"B": [0, 10, 180, 180]}}}}',
+        ["body", "config"],
+        "terms must be exactly LB, LE, SL, FR, SR, RI, RB",
+    ),
 ]
 
 

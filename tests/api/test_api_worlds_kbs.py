@@ -125,3 +125,19 @@ def test_a_kb_created_by_another_process_is_found(make_client: Any, bodies: Any)
     assert first.post("/kbs", json={"name": "shared"}).status_code == 201
     r = second.post("/learn", params={"kb": "shared"}, json=bodies.experience())
     assert r.status_code == 200
+
+
+def test_a_kb_whose_config_cannot_be_built_is_refused_and_never_stored(make_client: Any) -> None:
+    """Term names are checked by building the knowledge base, before its row is written: a
+    stored knowledge base must load at every start (before the fix: 500, the row kept, and
+    every later start failed)."""
+    client = make_client()
+    wrong_terms = {"GRL": {"A": [-180, -180, 0, 10], "B": [0, 10, 180, 180]}}
+    r = client.post("/kbs", json={"name": "bad", "config": {"membership": wrong_terms}})
+    assert r.status_code == 422, r.text
+    assert r.json()["detail"][0]["loc"] == ["body", "config"]
+    assert [k["name"] for k in client.get("/kbs").json()["kbs"]] == ["default"]
+    assert client.post("/kbs", json={"name": "bad"}).status_code == 201
+    restarted = make_client()
+    assert restarted.get("/ready").status_code == 200
+    assert [k["name"] for k in restarted.get("/kbs").json()["kbs"]] == ["bad", "default"]

@@ -573,6 +573,23 @@ def test_answers_off_the_contract_raise_unexpected_response(
     assert isinstance(caught.value, clients.FDTError)
 
 
+def test_an_answer_that_cannot_be_decoded_is_unexpected_and_not_retried(api: Any) -> None:
+    """httpx raises DecodingError (not a TransportError) for a body that does not match its
+    Content-Encoding; before the fix it reached the caller as a raw httpx error."""
+
+    def garbled(request: httpx.Request) -> httpx.Response:
+        gzip = {"Content-Encoding": "gzip"}
+        return httpx.Response(200, stream=httpx.ByteStream(b"not gzip"), headers=gzip)
+
+    api.service.on("GET", "/worlds", garbled)
+
+    with pytest.raises(clients.UnexpectedResponseError, match="DecodingError") as caught:
+        api.client().worlds()
+
+    assert isinstance(caught.value.__cause__, httpx.DecodingError)
+    assert len(api.service.requests) == 1
+
+
 def test_rules_are_revalidated_with_their_etag(api: Any) -> None:
     api.service.on(
         "GET",

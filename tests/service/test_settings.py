@@ -51,3 +51,12 @@ def test_bounds_are_checked() -> None:
         Settings(max_batch=0)
     with pytest.raises(ValidationError, match="sync_interval"):
         Settings(sync_interval=0)
+
+
+@pytest.mark.parametrize(
+    "url", ["sqlite://", "sqlite:///:memory:", "sqlite+pysqlite://", "sqlite:///x.db?mode=memory"]
+)
+def test_in_memory_sqlite_is_refused_by_name(url: str) -> None:
+    """Before, the service started and then failed with 'no such table: kbs'."""
+    with pytest.raises(ValidationError, match="FDT_DATABASE_URL: in-memory SQLite"):
+        Settings(database_url=url)

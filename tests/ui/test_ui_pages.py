@@ -117,6 +117,14 @@ def test_diff_page(taught_client: tuple[Any, Taught]) -> None:
     ("url", "status", "message"),
     [
         ("/ui/worlds/w0/diff?from=abc", 422, "from: &#39;abc&#39; must be a whole number"),
+        # Unicode digits pass str.isdigit(): a superscript made int() raise (500), an Arabic
+        # three was read as 3; both are refused like any other non-number
+        ("/ui/worlds/w0?version=%C2%B2", 422, "version: &#39;²&#39; must be a whole number"),
+        ("/ui/worlds/w0?version=%D9%A3", 422, "version: &#39;٣&#39; must be a whole number"),
+        ("/ui/worlds/w0/diff?to=%C2%B9", 422, "to: &#39;¹&#39; must be a whole number"),
+        ("/ui/worlds/w0/tree.svg?version=%C2%B2", 422, "must be a whole number"),
+        ("/ui/worlds/w0?history_before=%E2%91%A0", 422, "must be a whole number"),
+        ("/ui/worlds/w0?version=" + "1" * 5000, 422, "must be a whole number"),
         ("/ui/worlds/w0/diff?from=1&to=500", 404, "w0 has no version 500 yet"),
         ("/ui/worlds/w7", 422, "world: &#39;w7&#39; must be one of w0"),
         ("/ui?kb=Bad%20Name", 422, "kb: &#39;Bad Name&#39; must match"),
