@@ -199,6 +199,11 @@ class Exchange(Generic[T]):
             raise UnexpectedResponseError(
                 f"unexpected status {response.status_code}", response=response
             )
-        value = call.parse(response)
+        try:
+            value = call.parse(response)
+        except UnexpectedResponseError:
+            if response.is_error:  # a listed error status (/ready's 503) from something else,
+                raise api_error(response) from None  # such as a balancer's HTML page
+            raise
         session.remember(call, response)
         return value

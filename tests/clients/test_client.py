@@ -296,6 +296,18 @@ def test_decision_record_and_readiness_are_typed(api: Any, shapes: Any) -> None:
     assert len(api.service.requests) == 2, "a not-ready answer is final, not retried"
 
 
+def test_a_503_page_from_a_balancer_on_ready_is_a_server_error(api: Any) -> None:
+    """/ready's own 503 is an answer; an HTML 503 (haproxy with no server up) is not the
+    service's: ServerError, as for any 5xx, not 'the answer is not JSON'."""
+    page = "<html><body><h1>503 Service Unavailable</h1></body></html>"
+    api.service.on("GET", "/ready", httpx.Response(503, text=page))
+
+    with pytest.raises(clients.ServerError) as caught:
+        api.client().ready()
+
+    assert caught.value.status_code == 503
+
+
 def test_decide_many_batches_in_order(api: Any, shapes: Any) -> None:
     def answer(request: httpx.Request) -> httpx.Response:
         percepts = json.loads(request.content)
