@@ -127,6 +127,18 @@ def split_information(true: Sequence[int], totals: Sequence[int]) -> float:
     return entropy([nt, sum(totals) - nt])
 
 
+def tie_safe_mean(gains: Sequence[float]) -> float:
+    """The mean gain that gain ratio's candidates must reach (Quinlan's rule), never above the
+    best gain: for k equal gains ``fsum([g] * k) / k`` can round to just above g (k = 3, 5, 6,
+    ...), which would drop every candidate and leave a splittable node a leaf.
+
+    >>> g = 0.1908745046211096
+    >>> math.fsum([g] * 3) / 3 > g, tie_safe_mean([g] * 3) == g
+    (True, True)
+    """
+    return min(math.fsum(gains) / len(gains), max(gains))
+
+
 def choose(metric: MetricName, trues: Sequence[Sequence[int]], totals: Sequence[int]) -> int:
     """Index of the best candidate under ``metric`` (first of equals wins); -1 if none.
 
@@ -139,7 +151,7 @@ def choose(metric: MetricName, trues: Sequence[Sequence[int]], totals: Sequence[
         return -1
     if metric == "gain_ratio":
         gains = [gain(t, totals) for t in trues]
-        mean = math.fsum(gains) / len(gains)
+        mean = tie_safe_mean(gains)
         best_i, best = -1, -math.inf
         for i, t in enumerate(trues):
             if gains[i] < mean:
@@ -328,8 +340,7 @@ def choose_columns(
     else:
         merits = gain_columns(t, classes, tot, sizes, n)
     if metric == "gain_ratio":
-        g = merits[candidate]
-        mean = math.fsum(g.tolist()) / len(g)
+        mean = tie_safe_mean(merits[candidate].tolist())
         si = split_information_columns(sizes, n)
         ratio = np.zeros_like(merits)
         np.divide(merits, si, out=ratio, where=si > 0)

@@ -29,6 +29,7 @@ from .metrics import (
     ks_candidates,
     ks_of,
     log_tables,
+    tie_safe_mean,
 )
 from .nodes import Node
 
@@ -150,7 +151,7 @@ def _best_symbolic(
     else:
         merits = gain_candidates(t, totals, size, n)
     if metric == "gain_ratio":
-        mean = math.fsum(merits.tolist()) / len(merits)
+        mean = tie_safe_mean(merits.tolist())
         xlog2, log2 = log_tables(n)
         ratio = merits / (log2[n] - (xlog2.take(size) + xlog2.take(n - size)) / n)
         ratio[merits < mean] = -math.inf

@@ -201,7 +201,9 @@ class FiringTable:
                         if mu < s:
                             s = mu
                         continue
-                elif false_node is not None:
+                elif false_node is not None and (not first or row_max[f] > 0.0):
+                    # (an input with no membership at all, in a gap of its partition, is no
+                    # term: a path testing it for the first time cannot fire)
                     node = false_node
                     if first:
                         mu = row_max[f]

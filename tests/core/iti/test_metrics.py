@@ -8,9 +8,11 @@ import random
 from typing import Any
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from service.core.iti import Attribute, ITITree
 from service.core.iti.metrics import (
     choose,
     choose_columns,
@@ -67,6 +69,25 @@ def test_ties_go_to_the_first_candidate() -> None:
     for metric in ("ks", "info_gain", "gain_ratio"):
         assert choose(metric, [[1, 0], [0, 1], [1, 0]], [1, 1]) == 0
     assert choose("ks", [], [1, 1]) == -1
+
+
+@pytest.mark.parametrize("kind", ["numeric", "symbolic"])
+@pytest.mark.parametrize("copies", [3, 5, 6, 7])
+def test_gain_ratio_splits_when_every_candidate_has_the_same_gain(kind: str, copies: int) -> None:
+    """The mean of k equal gains can round to just above each of them (k = 3, 5, 6, 7 here);
+    before the fix every candidate then fell below the mean and a node that one test
+    separates perfectly stayed a leaf (numeric attributes), or the symbolic path took its
+    first candidate by accident of argmax over -inf."""
+    attrs = [Attribute(f"x{i}", kind) for i in range(copies)]  # type: ignore[arg-type]
+
+    def row(v: int) -> dict[str, Any]:
+        return {a.name: (v if kind == "numeric" else str(v)) for a in attrs}
+
+    examples = [(row(0), "A")] * 2 + [(row(1), "B")] * 4
+    tree = ITITree.batch(attrs, examples, "gain_ratio")
+    assert tree.n_leaves == 2
+    assert tree.predict(row(0)) == "A"
+    assert tree.predict(row(1)) == "B"
 
 
 def test_gain_ratio_ignores_candidates_below_the_mean_gain() -> None:

@@ -313,6 +313,15 @@ def test_any_order_gives_the_same_knowledge_base(order: list[int]) -> None:
     assert a.to_json() == b.to_json()
 
 
+GAPPED_DISTANCE = {
+    "VF": (0, 0, 100, 200),
+    "SF": (300, 350, 400, 450),
+    "SC": (400, 450, 500, 550),
+    "CL": (500, 550, 650, 800),
+    "VC": (650, 800, 1023, 1023),
+}
+"""A distance partition with a gap (200..300: no term at all). Before the fix a path that
+tested such a reading on a false branch fired at strength 0, and was listed as fired."""
 _terms = st.sampled_from(("VF", "SF", "SC", "CL", "VC"))
 _grl = st.sampled_from(("LB", "LE", "SL", "FR", "SR", "RI", "RB"))
 _labels = st.sampled_from(("TLB", "TLE", "TSL", "TFW", "TSR", "TRI", "TRB"))
@@ -333,8 +342,9 @@ _labels = st.sampled_from(("TLB", "TLE", "TSL", "TFW", "TSR", "TRI", "TRB"))
         KBConfig(),
         KBConfig(consequents="frequency", output_policy="largest_mode"),
         KBConfig(output_policy="largest_mode"),
+        KBConfig(membership={"distance": GAPPED_DISTANCE}),
     ],
-    ids=["thesis", "frequency+largest_mode", "largest_mode"],
+    ids=["thesis", "frequency+largest_mode", "largest_mode", "gapped partition"],
 )
 def test_fuzzy_decide_agrees_with_the_fuzzy_engine(config, data, percepts) -> None:  # type: ignore[no-untyped-def]
     features = ("D0", "D1", "D2", "D3", "D4", "D5", "GRL")
@@ -353,6 +363,8 @@ def test_fuzzy_decide_agrees_with_the_fuzzy_engine(config, data, percepts) -> No
             {t: h for t, h in inference.activation.items() if h > 0.0}
         )
         assert d.term == kb.space.turn_label(d.turn)
+        names = [r.id for r in kb.rules(3)]
+        assert [r.rule_id for r in d.fired_rules] == [names[i] for i in inference.fired]
 
 
 def test_learn_policy_new_learns_explored_and_borrowed_actions_only() -> None:
@@ -414,3 +426,34 @@ def test_a_near_miss_is_not_useful() -> None:
     assert not careful.learn(Experience(p, "TFW", outcome=close)).useful
     clear = Outcome(**step, sensors_after=(0, 0, 700, 690, 0, 0))  # type: ignore[arg-type]
     assert careful.learn(Experience(p, "TFW", outcome=clear)).useful
+
+
+def test_a_reading_in_a_gap_of_the_partition_fires_no_rule_that_tests_it() -> None:
+    """D0 = 250 has no distance term at all under ``GAPPED_DISTANCE``: the rule reached by
+    "D0 is not VF" cannot fire (strength 0). Before the fix it was listed among the fired
+    rules, so clients reported outcomes for it, and as an over-general rule it made the
+    whole decision an explore."""
+    kb = KnowledgeBase(KBConfig(membership={"distance": GAPPED_DISTANCE}))
+    features = ("D0", "D1", "D2", "D3", "D4", "D5", "GRL")
+
+    def vector(d0: str, grl: str) -> dict[str, str]:
+        return dict(zip(features, (d0, "VF", "SC", "SC", "VF", "VF", grl), strict=True))
+
+    kb.learn_vectors(
+        1,
+        [
+            (vector("VF", "FR"), "TLE"),
+            (vector("SF", "FR"), "TRI"),
+            (vector("VF", "SL"), "TSL"),
+            (vector("SF", "SL"), "TSL"),
+        ],
+    )
+    percept = Percept((250, 0, 450, 450, 0, 0), 10.0)
+    values = {**{f"D{i}": float(v) for i, v in enumerate(percept.sensors)}, "GRL": 10.0}
+    names = [r.id for r in kb.rules(1)]
+    expected = [names[i] for i in kb.fuzzy_engine(1).infer(values).fired]
+
+    d = kb.decide(percept)
+
+    assert [r.rule_id for r in d.fired_rules] == expected
+    assert all(r.strength > 0.0 for r in d.fired_rules)
