@@ -14,6 +14,7 @@ from service.api.errors import validation_error
 from service.api.schemas import (
     BODY_ERRORS,
     EXPERIENCE_EXAMPLES,
+    IDEMPOTENCY_KEY_PATTERN,
     ErrorOut,
     ExperienceBody,
     ExperienceIn,
@@ -78,6 +79,7 @@ def learn(
             alias="Idempotency-Key",
             min_length=1,
             max_length=200,
+            pattern=IDEMPOTENCY_KEY_PATTERN,
             description="makes a retry safe: the same key returns the first answer",
         ),
     ] = None,

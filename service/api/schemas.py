@@ -29,6 +29,9 @@ from pydantic import (
 WORLD_PATTERN = r"^w[0-4]$"
 KB_NAME_PATTERN = r"^[a-z0-9][a-z0-9_-]{0,63}$"
 DECISION_ID_PATTERN = r"^[0-9a-f]{32}$"
+IDEMPOTENCY_KEY_PATTERN = r"^[^\x00-\x1f\x7f]+$"
+"""No control characters: PostgreSQL text cannot hold U+0000 (it was a 500 there, a 200 on
+SQLite), and none belongs in a key."""
 
 Reading = Annotated[StrictInt, Field(ge=0, le=1023)]
 Sensors = Annotated[
@@ -169,7 +172,10 @@ class ExperienceIn(Strict):
     cost: Annotated[float, Field(allow_inf_nan=False, ge=-1e6, le=1e6)] | None = None
     outcome: OutcomeIn | None = None
     decision_id: Annotated[StrictStr, Field(pattern=DECISION_ID_PATTERN)] | None = None
-    idempotency_key: Annotated[StrictStr, Field(min_length=1, max_length=200)] | None = None
+    idempotency_key: (
+        Annotated[StrictStr, Field(min_length=1, max_length=200, pattern=IDEMPOTENCY_KEY_PATTERN)]
+        | None
+    ) = None
 
     @model_validator(mode="after")
     def _one_judgement(self) -> ExperienceIn:

@@ -24,13 +24,13 @@ def read_world(
             return current, read(rt.kb)
     if version > current:
         rt.catch_up([world])
-        current = rt.kb.version(world)
+        with rt.lock:  # read the version under the lock: a notice or a write may move it on
+            current = rt.kb.version(world)
+            if version == current:
+                return current, read(rt.kb)
         if version > current:
             raise HTTPException(
                 404, detail=f"w{world} has no version {version} yet (current {current})"
             )
-        if version == current:
-            with rt.lock:
-                return current, read(rt.kb)
     past = rt.at_version(world, version)
     return version, read(past)

@@ -169,6 +169,7 @@ class Writer:
             fresh.append((i, item, result))
         snaps = self._snapshots_due(fresh)
         results: list[tuple[int, bool]] = []
+        keys: list[idempotency.IdempotencyRecord] = []
         for i, item, result in fresh:
             event_id = events.append_event(
                 conn,
@@ -186,17 +187,19 @@ class Writer:
             answers[i] = answer
             results.append((result.world, result.learned))
             if item.key is not None:
-                idempotency.put_idempotency(
-                    conn,
-                    rt.name,
-                    idempotency.IdempotencyRecord(item.key, item.body_hash, canonical(answer)),
+                keys.append(
+                    idempotency.IdempotencyRecord(item.key, item.body_hash, canonical(answer))
                 )
         final = [a for a in answers if a is not None]
         if request is not None:
             whole_answer: Any = final if batch else final[0]
-            idempotency.put_idempotency(
-                conn, rt.name, idempotency.IdempotencyRecord(*request, canonical(whole_answer))
-            )
+            keys.append(idempotency.IdempotencyRecord(*request, canonical(whole_answer)))
+        # in key order: two requests in different worlds (different write locks, so concurrent
+        # on PostgreSQL) that share keys then wait for each other in one direction only; in
+        # body order [x, y] against [y, x] deadlocked (a 500) instead of one of them failing
+        # on the taken key (retried: replay or 409)
+        for record in sorted(keys, key=lambda r: r.key):
+            idempotency.put_idempotency(conn, rt.name, record)
         for snap in snaps:
             snapshots.save_snapshot(conn, snap)
         return LearnOutcome(final, not fresh, len(fresh), results)

@@ -257,6 +257,14 @@ TABLE: list[tuple[str, str, str, list[Any], str]] = [
         "at least 1",
     ),
     (
+        # PostgreSQL text cannot hold U+0000: it was a 500 there (and a 200 on SQLite)
+        "control character in key",
+        "/learn",
+        json.dumps({**GOOD_EXPERIENCE, "idempotency_key": "r1-\u0000-7"}),
+        ["body", "idempotency_key"],
+        "pattern",
+    ),
+    (
         "negative distance",
         "/learn",
         json.dumps(

@@ -107,3 +107,61 @@ def test_fll_of_a_crisp_kb_is_422_naming_format(client: TestClient, bodies: Any)
         assert detail["loc"] == ["query", "format"]
         assert "fuzzy" in detail["msg"]
     assert client.get("/rules/w0", params={"kb": "crisp"}).status_code == 200
+
+
+class _LockWithHook:
+    """A knowledge base's lock that runs ``hook`` once, just before it is next taken."""
+
+    def __init__(self, real: Any) -> None:
+        self.real = real
+        self.hook: Any = None
+
+    def __enter__(self) -> Any:
+        hook, self.hook = self.hook, None
+        if hook is not None:
+            hook()
+        return self.real.__enter__()
+
+    def __exit__(self, *exc: Any) -> Any:
+        return self.real.__exit__(*exc)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.real, name)
+
+
+def test_a_version_read_after_catching_up_is_that_version_even_if_the_world_moves_on(
+    make_client: Any, bodies: Any
+) -> None:
+    """A replica behind asks for version N: it catches up to N, then another write (a notice,
+    the poll, a local learn) lands before it reads. It must still answer version N's rules
+    under N's ETag (before the fix it read the live tree, then at N + 1)."""
+    writer, reader = make_client(), make_client()
+    for angle in (30.0, -30.0, 0.0):
+        writer.post("/learn", json=bodies.experience(angle, "TSL"))
+    reader.get("/worlds")
+    rt = reader.app.state.fdt.registry.get("default")
+    rt.catch_up()
+    n = writer.post("/learn", json=bodies.experience(150.0, "TLB")).json()["version"]
+    catch_up = rt.catch_up
+    lock = _LockWithHook(rt.lock)
+
+    def then_another_write(*args: Any, **kwargs: Any) -> int:
+        applied = catch_up(*args, **kwargs)
+
+        def commit_elsewhere() -> None:
+            writer.post("/learn", json=bodies.experience(-150.0, "TRB"))
+            catch_up([0])
+
+        lock.hook = commit_elsewhere
+        return applied
+
+    rt.lock = lock
+    rt.catch_up = then_another_write
+    r = reader.get("/rules/w0", params={"version": n})
+    rt.catch_up = catch_up
+    rt.lock = lock.real
+
+    assert rt.kb.version(0) == n + 1
+    assert r.headers["etag"] == f'"default-w0-v{n}-text"'
+    assert r.text == writer.get("/rules/w0", params={"version": n}).text
+    assert "turn is TRB" not in r.text

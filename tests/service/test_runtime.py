@@ -269,3 +269,50 @@ def test_shutdown_waits_for_a_catch_up_in_flight(database_url: str) -> None:
     assert done == ["sync"]
     assert state.db.closed
     gc.collect()
+
+
+@pytest.mark.postgres
+def test_batches_sharing_keys_in_opposite_orders_never_deadlock(postgres_url: str) -> None:
+    """Two replicas learn [x, y] in w0 and [y, x] in w3 at once: different worlds take
+    different write locks, so on PostgreSQL both transactions run together. Keys inserted in
+    body order deadlocked (a 500 in about half the rounds); in key order one request waits, then
+    fails on the taken key and is retried: a replay of the first answer or a 409."""
+    upgrade_to_head(postgres_url)
+    apps = [
+        TestClient(create_app(Settings(database_url=postgres_url)), raise_server_exceptions=False)
+        for _ in range(2)
+    ]
+    for c in apps:
+        c.__enter__()
+        assert c.post("/learn", json={}).status_code == 422  # build the route (see `clients`)
+    seen: list[tuple[int, int]] = []
+    try:
+        for i in range(12):
+            keys = [f"x{i}", f"y{i}"]
+            bodies = [
+                [
+                    {
+                        "percept": {"sensors": sensors, "goal_angle": 10.0 * n},
+                        "action": "TSL",
+                        "useful": True,
+                        "idempotency_key": key,
+                    }
+                    for n, key in enumerate(order)
+                ]
+                for sensors, order in (([0] * 6, keys), ([800, 0, 800, 0, 800, 0], keys[::-1]))
+            ]
+            status: list[int] = [0, 0]
+
+            def post(who: int, bodies: list[Any] = bodies, status: list[int] = status) -> None:
+                status[who] = apps[who].post("/learn", json=bodies[who]).status_code
+
+            threads = [threading.Thread(target=post, args=(who,)) for who in (0, 1)]
+            for t in threads:
+                t.start()
+            for t in threads:
+                t.join()
+            seen.append((min(status), max(status)))
+    finally:
+        for c in apps:
+            c.__exit__(None, None, None)
+    assert all(pair == (200, 409) for pair in seen), seen
