@@ -183,7 +183,10 @@ class Experience(_Request):
     cost: float | None = None
     outcome: Outcome | None = None
     decision_id: str | None = Field(default=None, min_length=1)
-    idempotency_key: str | None = Field(default=None, min_length=1, max_length=200)
+    idempotency_key: str | None = Field(
+        default=None, min_length=1, max_length=200, pattern=r"^[^\x00-\x1f\x7f]+$"
+    )
+    """1..200 characters, none of them a control character (the service's rule)."""
 
     @field_validator("action", mode="before")
     @classmethod

@@ -190,3 +190,13 @@ def test_knowledge_base_names_follow_the_service_pattern() -> None:
     for name in ("Upper", "-lead", "a" * 65, "sp ace"):
         with pytest.raises(pydantic.ValidationError, match="name"):
             KnowledgeBaseCreate(name=name)
+
+
+def test_idempotency_keys_follow_the_service_rule() -> None:
+    """1..200 characters and no control character, as the service checks (U+0000 cannot be
+    stored in PostgreSQL text)."""
+    ok = Experience(percept=Percept(**PERCEPT), action="TSL", useful=True, idempotency_key="r1-7")
+    assert ok.idempotency_key == "r1-7"
+    for key in ("", "k" * 201, "r1-\x00-7", "tab\tkey"):
+        with pytest.raises(pydantic.ValidationError, match="idempotency_key"):
+            Experience(percept=Percept(**PERCEPT), action="TSL", useful=True, idempotency_key=key)
