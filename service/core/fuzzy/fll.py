@@ -17,8 +17,16 @@ Export writes what the real fuzzylite (6.x) loads and evaluates to the same numb
 What FLL cannot say -- the defuzzifier choice, the seam policy, rule names, disabled rules
 and how split lines group into one rule -- travels in ``# fdt-...`` comment lines (JSON) that
 fuzzylite ignores; a disabled rule's lines are commented out, so fuzzylite skips it too.
-``from_fll(to_fll(engine)) == engine`` exactly. FLL without these comments imports with the
-``"linear"`` seam policy (fuzzylite's own semantics).
+``from_fll(to_fll(engine)) == engine`` exactly. The ``Centroid N`` resolution is checked but
+not kept (this engine's centroid is exact), so ``to_fll(from_fll(t), n) == t`` for a text
+``t`` that ``to_fll`` wrote at resolution ``n`` -- without ``n`` only at the default 1000.
+FLL without these comments imports with the ``"linear"`` seam policy (fuzzylite's own
+semantics).
+
+Several conditions on one variable in one rule (``(D0 is SF or D0 is SC) and D0 is SF``)
+are imported only when one of them allows no term the others refuse: fuzzylite takes the min
+of their maxima, a :class:`~service.core.fuzzy.rules.Rule` the max over their common terms,
+and the two agree whatever the memberships only then.
 
 >>> from service.core.fuzzy.defaults import distance_variable, turn_variable
 >>> from service.core.fuzzy.engine import MamdaniEngine
@@ -119,7 +127,8 @@ def _consequent_runs(rule: Rule) -> list[tuple[list[str], float]]:
 
 
 def to_fll(engine: MamdaniEngine, resolution: int = 1000) -> str:
-    """The engine in FLL; fuzzylite integrates its centroid at ``resolution`` points."""
+    """The engine in FLL; fuzzylite integrates its centroid at ``resolution`` points
+    (``from_fll`` does not keep it: pass it again to re-export the same text)."""
     if isinstance(resolution, bool) or not isinstance(resolution, int) or resolution < 1:
         raise ValueError(f"resolution must be a positive integer, got {resolution!r}")
     meta = {"defuzzifier": engine.defuzzifier.name, "seam": engine.seam}
@@ -188,6 +197,7 @@ class _Variable:
 @dataclass
 class _ParsedRule:
     conditions: list[Condition]
+    variables: list[str]  # every variable the antecedent names, ``V is any`` included
     consequents: list[str]
     weight: float | None
     line: int
@@ -271,40 +281,64 @@ def _split(tokens: list[str], keyword: str) -> Iterator[list[str]]:
     yield part
 
 
-def _parse_antecedent(text: str, line: int) -> list[Condition]:
+def _check_repeated(conditions: list[Condition], line: int) -> None:
+    """Refuse several conditions on one variable unless one lies within all the others.
+
+    fuzzylite evaluates ``A and B`` on one variable as min(max A, max B), a ``Rule`` merges
+    them into max(A & B); the two agree for all memberships exactly when A & B is A or B.
+    """
+    allowed: dict[str, list[frozenset[str]]] = {}
+    for condition in conditions:
+        allowed.setdefault(condition.variable, []).append(condition.allowed)
+    for variable, sets in allowed.items():
+        if frozenset.intersection(*sets) not in sets:
+            listed = " and ".join(str(sorted(s)) for s in sets)
+            raise FLLError(
+                line,
+                f"conditions on {variable!r} allow {listed}: fuzzylite takes the min of their "
+                "max memberships, this engine the max over their common terms, which agree "
+                "in general only when one condition's terms lie within every other's",
+            )
+
+
+def _parse_antecedent(text: str, line: int) -> tuple[list[Condition], list[str]]:
+    """The antecedent's conditions and every variable it names."""
     tokens = _tokens(text)
     conditions: list[Condition] = []
+    variables: list[str] = []
     for item in _split(tokens, "and"):
         if not item:
             raise FLLError(line, "empty proposition in antecedent")
         if item[0] == "(" and item[-1] == ")":
             inner = item[1:-1]
             props = [_proposition(p, line) for p in _split(inner, "or")]
-            variables = {v for v, _ in props}
-            if len(variables) != 1 or any(t is None for _, t in props):
+            if len({v for v, _ in props}) != 1 or any(t is None for _, t in props):
                 raise FLLError(line, "a disjunction must name terms of one variable")
+            variables.append(props[0][0])
             conditions.append(Condition(props[0][0], frozenset(t for _, t in props if t)))
         else:
             if "or" in item or "(" in item:
                 raise FLLError(line, "mixing 'and' and 'or' needs parentheses around each 'or'")
             variable, term = _proposition(item, line)
+            variables.append(variable)
             if term is not None:
                 conditions.append(Condition.is_(variable, term))
-    return conditions
+    _check_repeated(conditions, line)
+    return conditions, variables
 
 
 def _parse_rule(text: str, line: int, output: str) -> _ParsedRule:
     match = re.match(r"^if\s+(.*?)\s+then\s+(.*?)(?:\s+with\s+(\S+))?$", text.strip())
     if not match:
         raise FLLError(line, f"rule must read 'if ... then ... [with w]', got {text!r}")
-    conditions = _parse_antecedent(match.group(1), line)
+    conditions, variables = _parse_antecedent(match.group(1), line)
     consequents = []
     for part in _split(_tokens(match.group(2)), "and"):
         if len(part) != 3 or part[1] != "is" or part[0] != output:
             raise FLLError(line, f"consequent must read '{output} is T', got {' '.join(part)!r}")
         consequents.append(part[2])
     weight = _float(match.group(3), line, "rule weight") if match.group(3) else None
-    return _ParsedRule(conditions, consequents, weight, line)
+    return _ParsedRule(conditions, variables, consequents, weight, line)
 
 
 class _Parser:
@@ -316,6 +350,7 @@ class _Parser:
         self.resolution: int | None = None
         self.section: str | None = None
         self.rules: list[Rule] = []
+        self.sources: list[list[_ParsedRule]] = []  # the lines of each rule
         self.pending: dict[str, Any] | None = None
         self.group: list[_ParsedRule] = []
         self.rule_blocks = 0
@@ -464,6 +499,7 @@ class _Parser:
             )
         except ValueError as exc:
             raise FLLError(first.line, str(exc)) from None
+        self.sources.append(group)
 
 
 def _variable(parsed: _Variable) -> LinguisticVariable:
@@ -471,6 +507,34 @@ def _variable(parsed: _Variable) -> LinguisticVariable:
         return LinguisticVariable(parsed.name, parsed.minimum, parsed.maximum, parsed.terms)
     except ValueError as exc:
         raise FLLError(parsed.line, str(exc)) from None
+
+
+def _check_names(
+    rule: Rule,
+    lines: list[_ParsedRule],
+    inputs: list[LinguisticVariable],
+    output: LinguisticVariable,
+) -> None:
+    """Every variable and term a rule names exists; an error names the rule's own line."""
+    by_name = {v.name: v for v in inputs}
+    label = f"rule {rule.name!r}: " if rule.name else ""
+    for parsed in lines:
+        for name in parsed.variables:
+            if name not in by_name:
+                raise FLLError(parsed.line, f"{label}unknown input variable {name!r}")
+        for condition in parsed.conditions:
+            variable = by_name[condition.variable]
+            unknown = condition.allowed.difference(variable.term_names)
+            if unknown:
+                raise FLLError(
+                    parsed.line,
+                    f"{label}variable {variable.name!r} has no terms {sorted(unknown)}",
+                )
+        unknown_out = set(parsed.consequents).difference(output.term_names)
+        if unknown_out:
+            raise FLLError(
+                parsed.line, f"{label}output {output.name!r} has no terms {sorted(unknown_out)}"
+            )
 
 
 def from_fll(text: str) -> MamdaniEngine:
@@ -491,10 +555,21 @@ def from_fll(text: str) -> MamdaniEngine:
         if "defuzzifier" in parser.meta
         else Centroid()
     )
+    seen: set[str] = set()
+    for parsed in parser.inputs:
+        if parsed.name in seen:
+            raise FLLError(parsed.line, f"duplicate InputVariable {parsed.name!r}")
+        seen.add(parsed.name)
+    if parser.output.name in seen:
+        raise FLLError(parser.output.line, f"output {parser.output.name!r} is also an input")
+    inputs = [_variable(v) for v in parser.inputs]
+    output = _variable(parser.output)
+    for rule, source in zip(parser.rules, parser.sources, strict=True):
+        _check_names(rule, source, inputs, output)
     try:
         return MamdaniEngine(
-            [_variable(v) for v in parser.inputs],
-            _variable(parser.output),
+            inputs,
+            output,
             parser.rules,
             defuzzifier,
             seam=seam,

@@ -184,13 +184,22 @@ def test_export_refuses_names_fll_cannot_hold() -> None:
 def run_fuzzylite(
     tmp_path: Path, engine: MamdaniEngine, xs: np.ndarray, resolution: int
 ) -> np.ndarray:
+    return run_fuzzylite_text(
+        tmp_path, to_fll(engine, resolution), engine.input_names, xs, f"_{resolution}"
+    )
+
+
+def run_fuzzylite_text(
+    tmp_path: Path, text: str, names: tuple[str, ...], xs: np.ndarray, tag: str = ""
+) -> np.ndarray:
+    """fuzzylite's outputs for FLL ``text`` on the rows of ``xs`` (columns ``names``)."""
     assert FUZZYLITE is not None
-    fll = tmp_path / f"engine_{resolution}.fll"
+    fll = tmp_path / f"engine{tag}.fll"
     fld = tmp_path / "inputs.fld"
-    out = tmp_path / f"outputs_{resolution}.fld"
-    fll.write_text(to_fll(engine, resolution), encoding="utf-8")
+    out = tmp_path / f"outputs{tag}.fld"
+    fll.write_text(text, encoding="utf-8")
     rows = "\n".join(" ".join(repr(float(v)) for v in row) for row in xs)
-    fld.write_text(" ".join(engine.input_names) + "\n" + rows + "\n", encoding="utf-8")
+    fld.write_text(" ".join(names) + "\n" + rows + "\n", encoding="utf-8")
     subprocess.run(
         [
             FUZZYLITE,
@@ -294,3 +303,145 @@ def test_fuzzylite_re_export_imports_back(tmp_path: Path) -> None:
     assert again.inputs == engine.inputs
     assert again.output == engine.output
     assert again.rules == tuple(Rule(r.conditions, r.consequents) for r in engine.rules)
+
+
+# -- what import refuses or keeps, and where it says so ----------------------------------
+
+
+def plain_text(*rules: str) -> str:
+    """Plain FLL (no fdt comments) of inputs D0, D3 and output turn with these rule lines."""
+    engine = MamdaniEngine([distance_variable("D0"), distance_variable("D3")], turn_variable(), [])
+    lines = [line for line in to_fll(engine).splitlines() if not line.startswith("#")]
+    return "\n".join(lines + [f"  rule: {r}" for r in rules]) + "\n"
+
+
+def line_of(text: str, line: str) -> int:
+    return text.splitlines().index(line) + 1
+
+
+@pytest.mark.parametrize(
+    "antecedent",
+    [
+        "(D0 is SF or D0 is SC) and (D0 is SF or D0 is CL)",  # the review's case
+        "D0 is SF and D0 is SC",
+        "(D0 is SF or D0 is SC) and D3 is VF and (D0 is SC or D0 is CL) "
+        "and (D0 is SF or D0 is SC or D0 is CL)",
+    ],
+)
+def test_overlapping_conditions_on_one_variable_are_refused_at_their_line(antecedent: str) -> None:
+    # fuzzylite takes min(max A, max B); a Rule would keep max(A & B): not the same engine.
+    text = plain_text(f"if {antecedent} then turn is TLE", "if D0 is VC then turn is TRI")
+    line = line_of(text, f"  rule: if {antecedent} then turn is TLE")
+    with pytest.raises(FLLError, match=f"^FLL line {line}: conditions on 'D0' allow") as info:
+        from_fll(text)
+    assert info.value.line == line
+
+
+@pytest.mark.parametrize(
+    ("antecedent", "sets", "allowed"),
+    [
+        ("D0 is SF and (D0 is SF or D0 is SC)", [{"SF"}, {"SF", "SC"}], {"SF"}),
+        (
+            "(D0 is SF or D0 is SC or D0 is CL) and (D0 is SC or D0 is CL)",
+            [{"SF", "SC", "CL"}, {"SC", "CL"}],
+            {"SC", "CL"},
+        ),
+        (  # A and B overlap without nesting, but C lies within both
+            "(D0 is SF or D0 is SC) and (D0 is SF or D0 is CL) and D0 is SF",
+            [{"SF", "SC"}, {"SF", "CL"}, {"SF"}],
+            {"SF"},
+        ),
+        ("D0 is any and D0 is SC", [None, {"SC"}], {"SC"}),
+        ("D0 is CL and D0 is CL", [{"CL"}, {"CL"}], {"CL"}),
+    ],
+)
+def test_nested_conditions_on_one_variable_import_as_the_smallest(
+    antecedent: str, sets: list[set[str] | None], allowed: set[str]
+) -> None:
+    engine = from_fll(plain_text(f"if {antecedent} then turn is TLE"))
+    (rule,) = engine.rules
+    assert rule.conditions == (Condition("D0", frozenset(allowed)),)
+    d0 = distance_variable("D0")
+    for x in np.linspace(0, 1023, 2047):
+        mu = d0.fuzzify(float(x))
+        # fuzzylite's value: min over the propositions of each one's max ("any" is 1)
+        expected = min(1.0 if s is None else max(mu[t] for t in s) for s in sets)
+        assert engine.infer({"D0": float(x), "D3": 0.0}).strengths == (expected,)
+
+
+@needs_fuzzylite
+def test_fuzzylite_agrees_on_nested_conditions_and_not_on_refused_ones(tmp_path: Path) -> None:
+    rules = (
+        "if D0 is SF and (D0 is SF or D0 is SC) and D3 is VF then turn is TLE",
+        "if (D0 is SC or D0 is CL or D0 is VC) and (D0 is CL or D0 is VC) "
+        "and (D3 is SF or D3 is SC) then turn is TRI",
+        "if (D0 is VF or D0 is SF) and (D0 is VF or D0 is SC) and D0 is VF then turn is TFW",
+        "if D3 is any and D3 is CL then turn is TSL",
+        "if D3 is VC and (D3 is CL or D3 is VC) then turn is TSR and turn is TLB",
+    )
+    text = plain_text(*rules)
+    engine = from_fll(text)
+    xs = random_inputs(engine, 1000, seed=5)
+    theirs = run_fuzzylite_text(tmp_path, text, engine.input_names, xs, "_nested")
+    replica = midpoint_centroids(engine, xs, 1000)
+    fired = ~np.isnan(replica)
+    assert fired.sum() >= 500
+    assert np.array_equal(fired, ~np.isnan(theirs))
+    assert np.abs(replica[fired] - theirs[fired]).max() < 1e-6
+
+    # The refused case: with the conditions merged, D0 = 450 fires nothing; fuzzylite fires.
+    refused = plain_text("if (D0 is SF or D0 is SC) and (D0 is SF or D0 is CL) then turn is TLE")
+    merged = MamdaniEngine(
+        engine.inputs, engine.output, [Rule((Condition.is_("D0", "SF"),), ("TLE",))]
+    )
+    assert merged.infer({"D0": 450.0, "D3": 0.0}).output is None
+    (value,) = run_fuzzylite_text(tmp_path, refused, ("D0", "D3"), np.array([[450.0, 0.0]]), "_r")
+    assert value == pytest.approx(75.0, abs=0.01)
+
+
+@pytest.mark.parametrize(
+    ("rule", "message"),
+    [
+        ("if D0 is XX then turn is TLE", r"variable 'D0' has no terms \['XX'\]"),
+        ("if D0 is SF and D9 is VF then turn is TLE", "unknown input variable 'D9'"),
+        ("if D9 is any then turn is TLE", "unknown input variable 'D9'"),
+        ("if D0 is SF then turn is TLE and turn is XX", r"output 'turn' has no terms \['XX'\]"),
+    ],
+)
+def test_unknown_names_in_a_rule_are_reported_at_its_own_line(rule: str, message: str) -> None:
+    text = plain_text("if D0 is VC then turn is TRI", rule, "if D0 is VF then turn is TFW")
+    line = line_of(text, f"  rule: {rule}")
+    assert line < len(text.splitlines())  # not the last line
+    with pytest.raises(FLLError, match=f"^FLL line {line}: {message}$") as info:
+        from_fll(text)
+    assert info.value.line == line
+
+
+def test_an_unknown_consequent_of_a_split_rule_is_reported_at_its_line() -> None:
+    text = to_fll(varied_engine())
+    assert "then turn is TLE with 1\n" in text
+    text = text.replace("then turn is TLE with 1\n", "then turn is XX with 1\n")
+    line = next(i for i, s in enumerate(text.splitlines(), 1) if "turn is XX" in s)
+    with pytest.raises(FLLError, match=rf"^FLL line {line}: output 'turn' has no terms \['XX'\]$"):
+        from_fll(text)
+
+
+def test_a_duplicate_input_variable_is_reported_at_its_line() -> None:
+    text = plain_text().replace("InputVariable: D3", "InputVariable: D0")
+    line = [i for i, s in enumerate(text.splitlines(), 1) if s == "InputVariable: D0"][1]
+    with pytest.raises(FLLError, match=f"^FLL line {line}: duplicate InputVariable 'D0'$"):
+        from_fll(text)
+    text = plain_text().replace("OutputVariable: turn", "OutputVariable: D3")
+    line = line_of(text, "OutputVariable: D3")
+    with pytest.raises(FLLError, match=f"^FLL line {line}: output 'D3' is also an input$"):
+        from_fll(text)
+
+
+def test_the_resolution_is_not_kept_so_pass_it_again_to_re_export() -> None:
+    # docs/fuzzy.md: the round trip of a text is exact at 1000, or with its resolution.
+    engine = reference_engine()
+    assert to_fll(from_fll(to_fll(engine))) == to_fll(engine)
+    text = to_fll(engine, 200)
+    assert from_fll(text) == engine
+    assert to_fll(from_fll(text)) != text
+    assert to_fll(from_fll(text), 200) == text
