@@ -18,7 +18,7 @@ from clients._calls import (
     joined,
 )
 from clients._session import ClientOptions, Exchange, Outcome, SessionClient
-from clients.errors import unreadable_answer
+from clients.errors import FDTError, PartlyStoredError, unreadable_answer
 from clients.models import (
     Decision,
     DecisionRecord,
@@ -107,8 +107,19 @@ class AsyncFDTClient(SessionClient):
         return await self._send(self._calls.learn(experience, idempotency_key))
 
     async def learn_many(self, experiences: Sequence[ExperienceLike]) -> list[LearnResult]:
-        """Report many experiences, in order, each under its own idempotency key."""
-        return joined([await self._send(call) for call in self._calls.learn_many(experiences)])
+        """Report many experiences, in order, each under its own idempotency key. When the list
+        takes several requests (``MAX_BATCH`` = 256 items each) and one fails after others were
+        stored, ``PartlyStoredError`` says which were stored."""
+        done: list[list[LearnResult]] = []
+        calls = self._calls.learn_many(experiences)
+        for call in calls:
+            try:
+                done.append(await self._send(call))
+            except FDTError as exc:
+                if not done:
+                    raise
+                raise PartlyStoredError(joined(done), len(experiences), exc) from exc
+        return joined(done)
 
     @overload
     async def rules(

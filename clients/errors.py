@@ -6,6 +6,8 @@ Everything the client raises on purpose is an :class:`FDTError`:
   :class:`TimeoutError` when the cause is a timeout (it is also a builtin ``TimeoutError``).
 - :class:`UnexpectedResponseError` -- a success answer that does not match the contract, or an
   answer that cannot be read at all (a body that does not decode, too many redirects).
+- :class:`PartlyStoredError` -- a ``learn_many`` whose list went in several requests failed
+  after some of them were stored; it says which, so a retry does not store them twice.
 - :class:`APIError` -- the service answered with an error status; it carries ``status_code``,
   the decoded ``body`` and the server's ``message``. 4xx answers are :class:`BadRequestError`
   (or one of its more specific subclasses), 5xx answers :class:`ServerError`.
@@ -47,6 +49,22 @@ class UnexpectedResponseError(FDTError):
         super().__init__(message)
         self.message = message
         self.response = response
+
+
+class PartlyStoredError(FDTError):
+    """``learn_many`` sent its list in several requests and one failed after others were
+    stored: ``results`` are the answers for the first ``len(results)`` experiences (stored,
+    do not send them again), ``failed_at`` the index of the first experience of the request
+    that failed; ``__cause__`` is that request's error. (Nothing after ``failed_at`` was sent.)
+    """
+
+    def __init__(self, results: list[Any], total: int, cause: FDTError) -> None:
+        self.results = results
+        self.failed_at = len(results)
+        self.total = total
+        super().__init__(
+            f"{self.failed_at} of {total} experiences were stored before a request failed: {cause}"
+        )
 
 
 class APIError(FDTError):

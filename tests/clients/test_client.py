@@ -413,6 +413,39 @@ def test_learn_many_keys_each_item_and_keeps_the_keys_on_retry(api: Any, shapes:
     assert "Idempotency-Key" not in api.service.last.headers
 
 
+def test_learn_many_says_what_was_stored_when_a_later_request_fails(api: Any, shapes: Any) -> None:
+    """300 experiences take two requests; the second is refused (422). Before, the caller got
+    the 422 alone, with the first 256 stored and their answers lost, so a retry of the same
+    list stored them twice."""
+    refusal = {"detail": [{"loc": ["body", 3, "decision_id"], "msg": "unknown", "type": "x"}]}
+
+    def answer(request: httpx.Request) -> httpx.Response:
+        items = json.loads(request.content)
+        if len(api.service.requests) == 1:
+            return httpx.Response(200, json=[shapes.learn_result(version=i) for i in range(256)])
+        assert len(items) == 44
+        return httpx.Response(422, json=refusal)
+
+    api.service.on("POST", "/learn", answer)
+
+    with pytest.raises(clients.PartlyStoredError) as caught:
+        api.client().learn_many([EXPERIENCE] * 300)
+
+    assert (caught.value.failed_at, caught.value.total) == (256, 300)
+    assert [r.version for r in caught.value.results] == list(range(256))
+    assert isinstance(caught.value.__cause__, clients.UnprocessableError)
+    assert "256 of 300 experiences were stored" in str(caught.value)
+
+
+def test_learn_many_whose_first_request_fails_raises_that_error(api: Any) -> None:
+    api.service.on("POST", "/learn", httpx.Response(422, json={"detail": "no"}))
+
+    with pytest.raises(clients.UnprocessableError):
+        api.client().learn_many([EXPERIENCE] * 300)
+
+    assert len(api.service.requests) == 1
+
+
 @pytest.mark.parametrize("status", [429, 502, 503, 504])
 def test_retryable_statuses_are_retried_then_raised(api: Any, status: int) -> None:
     api.service.on("GET", "/worlds", httpx.Response(status, json={"detail": "busy"}))
