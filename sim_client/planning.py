@@ -135,6 +135,9 @@ def shortest_path(
         cells.append(parent[cells[-1]])
     cells.reverse()
     raw = [(arena.start.x, arena.start.y)] + [grid.centre(c) for c in cells[1:]]
+    goal = (arena.goal.x, arena.goal.y)
+    if len(raw) > 1 and grid.free[grid.cell_of(*goal)]:
+        raw[-1] = goal  # aim at the goal's centre: the cut below then meets the disc head-on
     pulled = [raw[0]]
     i = 0
     while i < len(raw) - 1:
@@ -143,6 +146,30 @@ def shortest_path(
             j -= 1
         pulled.append(raw[j])
         i = j
-    pts = np.array(pulled)
+    pts = until_goal(np.array(pulled), goal, arena.goal_radius)
     length = float(np.hypot(*np.diff(pts, axis=0).T).sum()) if len(pts) > 1 else 0.0
     return ShortestPath(points=pts, length=length)
+
+
+def until_goal(points: np.ndarray, goal: tuple[float, float], radius: float) -> np.ndarray:
+    """The polyline cut where it first enters the goal's disc: a run ends there, while the grid
+    path goes on to the centre of its last cell (up to a cell further, which made the
+    yardstick long and let path ratios fall below 1).
+
+    >>> until_goal(np.array([[0.0, 0.0], [1.0, 0.0]]), (1.0, 0.0), 0.25).tolist()
+    [[0.0, 0.0], [0.75, 0.0]]
+    """
+    g = np.asarray(goal, dtype=float)
+    for k in range(1, len(points)):
+        a, d = points[k - 1], points[k] - points[k - 1]
+        f = a - g
+        qa, qb, qc = float(d @ d), 2.0 * float(f @ d), float(f @ f) - radius * radius
+        if qc <= 0.0:  # this point is already inside
+            return points[:k]
+        disc = qb * qb - 4.0 * qa * qc
+        if qa == 0.0 or disc < 0.0:
+            continue
+        t = (-qb - math.sqrt(disc)) / (2.0 * qa)
+        if 0.0 <= t <= 1.0:
+            return np.vstack([points[:k], a + t * d])
+    return points

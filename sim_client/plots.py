@@ -38,17 +38,24 @@ def figure(path: Path, dpi: int, **subplots: Any) -> Iterator[tuple[Any, Any]]:
         plt.close(fig)
 
 
-def draw_arena(ax: Any, arena: Arena, robot_radius: float = 0.0275) -> None:
-    """Walls, boxes, circles, start (S, with heading) and goal (G, with its radius) on ``ax``."""
+def draw_arena(
+    ax: Any,
+    arena: Arena,
+    robot_radius: float = 0.0275,
+    start: tuple[float, float, float] | None = None,
+) -> None:
+    """Walls, boxes, circles, start (S, with heading) and goal (G, with its radius) on ``ax``;
+    ``start`` (x, y, heading) is where a run really began, when not at the arena's own start
+    (training runs start at random points, evaluation seeds turn the start heading)."""
     for x1, y1, x2, y2 in arena.segments:
         ax.plot([x1, x2], [y1, y2], color="black", linewidth=2)
     for c in arena.circles:
         ax.add_patch(CirclePatch((c.center.x, c.center.y), c.radius, color="black"))
-    s = arena.start
-    ax.add_patch(CirclePatch((s.x, s.y), robot_radius, fill=False, color="tab:blue"))
-    h = np.radians(s.heading)
-    ax.arrow(s.x, s.y, 0.05 * np.cos(h), 0.05 * np.sin(h), width=0.004, color="tab:blue")
-    ax.text(s.x, s.y - 0.06, "S", ha="center", color="tab:blue")
+    sx, sy, sh = (arena.start.x, arena.start.y, arena.start.heading) if start is None else start
+    ax.add_patch(CirclePatch((sx, sy), robot_radius, fill=False, color="tab:blue"))
+    h = np.radians(sh)
+    ax.arrow(sx, sy, 0.05 * np.cos(h), 0.05 * np.sin(h), width=0.004, color="tab:blue")
+    ax.text(sx, sy - 0.06, "S", ha="center", color="tab:blue")
     ax.add_patch(
         CirclePatch((arena.goal.x, arena.goal.y), arena.goal_radius, alpha=0.2, color="gold")
     )

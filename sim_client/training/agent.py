@@ -72,6 +72,8 @@ class EpisodeStats:
     useful: int = 0
     worlds: Counter[int] = field(default_factory=Counter)
     knowledge_worlds: Counter[int] = field(default_factory=Counter)
+    learned_worlds: Counter[int] = field(default_factory=Counter)
+    """Of ``learned``: per world."""
 
 
 class LearningAgent:
@@ -221,4 +223,6 @@ class LearningAgent:
     def learned(self, result: LearnResult) -> None:
         self.stats.reported += 1
         self.stats.learned += int(result.learned)
+        if result.learned:
+            self.stats.learned_worlds[result.world] += 1
         self.stats.useful += int(result.useful)

@@ -293,7 +293,7 @@ def training_pictures(log: TrainingLog, folder: Path, prefix: str) -> list[Path]
         slug = stage.replace(" ", "-")
         paths.append(
             save_side_by_side(
-                load_arena(traces[0].arena),
+                [load_arena(t.arena) for t in traces],  # a stage may have two arenas
                 labelled,
                 folder / f"{prefix}-training-{slug}.png",
                 title=f"{prefix} training, stage {stage}",
@@ -430,7 +430,8 @@ def build_report(
         "Success = reached the goal with no collision. Steps, path ratio and smoothness are "
         "medians over the runs that reached the goal.",
         "Path ratio = path length / shortest collision-free path for the robot's radius "
-        "(visibility graph on the inflated obstacles).",
+        "(Dijkstra on a 1 cm grid of the inflated obstacles, straightened, ending where it "
+        "first enters the goal's radius; within about 1 % of the true shortest path).",
         "Zigzag = turn-sign reversals per metre (turns under 1° count as straight) and total "
         "heading change per metre (§5.10, Fig 7.34).",
         f"Evaluation seeds {', '.join(map(str, plan.evaluation.seeds))}: the seed draws the "

@@ -22,26 +22,41 @@ from sim_client.training.results import TrainingResult
 
 
 def _title(label: str, trace: Trace) -> str:
+    """Outcome, steps, collisions (contact onsets) and steps in contact: a robot pinned
+    against a wall for hundreds of steps is one collision, and only the last figure shows it."""
     outcome = "reached" if trace.reached else "not reached"
-    return f"{label}\n{outcome}, {trace.steps} steps, {int(trace.collisions.sum())} collisions"
+    return (
+        f"{label}\n{outcome}, {trace.steps} steps, {int(trace.collisions.sum())} collisions, "
+        f"{int(trace.contacts.sum())} steps in contact"
+    )
 
 
 def save_side_by_side(
-    arena: Arena, runs: Sequence[tuple[str, Trace]], path: Path, title: str | None = None
+    arena: Arena | Sequence[Arena],
+    runs: Sequence[tuple[str, Trace]],
+    path: Path,
+    title: str | None = None,
 ) -> Path:
-    """One panel per (label, trace) over the same arena."""
+    """One panel per (label, trace), over ``arena`` or over each run's own arena (one per
+    run); the start drawn is where the run began."""
+    arenas = [arena] * len(runs) if isinstance(arena, Arena) else list(arena)
+    if len(arenas) != len(runs):
+        raise ValueError(f"{len(arenas)} arenas for {len(runs)} runs")
     n = max(1, len(runs))
     # room between the panels for each one's world legend (drawn right of its axes)
     with figure(
         path, 80, ncols=n, figsize=(4.5 * n, 4.3), squeeze=False, gridspec_kw={"wspace": 0.3}
     ) as (fig, axes):
-        for ax, (label, trace) in zip(axes[0], runs, strict=False):
-            draw_arena(ax, arena)
+        for ax, panel_arena, (label, trace) in zip(axes[0], arenas, runs, strict=False):
+            x, y, heading = (float(v) for v in trace.poses[0])
+            draw_arena(ax, panel_arena, start=(x, y, heading))
             draw_trace(ax, trace)
             ax.set_title(_title(label, trace), fontsize=8)
-            ax.set_xticks([])
-            ax.set_yticks([])
-        fig.suptitle(title or arena.name, fontsize=10)
+            ax.tick_params(labelsize=6)
+            ax.set_xlabel("x (m)", fontsize=7)
+            ax.set_ylabel("y (m)", fontsize=7)
+        names = sorted({a.name for a in arenas})
+        fig.suptitle(title or " / ".join(names), fontsize=10)
     return path
 
 
@@ -63,7 +78,7 @@ def save_training_curves(results: Sequence[TrainingResult], folder: Path) -> lis
         save_learning_curve(
             examples,
             folder / "learning-curve-examples.png",
-            ylabel="examples learned (all worlds)",
+            ylabel="examples in the knowledge base (all worlds)",
             title="Knowledge base growth during the curriculum",
         ),
     ]

@@ -33,6 +33,9 @@ class TrainingRun:
     """Examples per world in the knowledge base right after this run (``GET /worlds``)."""
     decided_worlds: Mapping[int, int] = field(default_factory=dict)
     """Steps per world the service classified the percept into during this run."""
+    learned_worlds: Mapping[int, int] | None = None
+    """Experiences of this run that grew each world's tree (its own ``/learn`` answers); None
+    when not recorded, and then the growth of ``examples`` since the previous run counts."""
 
     @property
     def clean(self) -> bool:
@@ -90,6 +93,8 @@ class TrainingResult:
 
     def runs_per_world(self) -> dict[int, int]:
         """Runs that added at least one example to each world: the thesis's "runs" per world.
+        A run's own ``learned_worlds`` say it where recorded: with several robots learning at
+        once, the knowledge base also grows by the others' experiences during a run.
 
         >>> r = [TrainingRun(1, "s", "a", "r", True, 0, 9, 9, 3, 1.0, {0: 3}),
         ...      TrainingRun(2, "s", "a", "r", True, 0, 9, 0, 1, 1.0, {0: 4, 1: 2}),
@@ -101,7 +106,9 @@ class TrainingResult:
         before: Mapping[int, int] = {}
         for run in self.runs:
             for w in WORLDS:
-                if run.examples.get(w, 0) > before.get(w, 0):
+                if run.learned_worlds is not None:
+                    counts[w] += run.learned_worlds.get(w, 0) > 0
+                elif run.examples.get(w, 0) > before.get(w, 0):
                     counts[w] += 1
             before = run.examples
         return counts

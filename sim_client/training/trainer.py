@@ -278,6 +278,7 @@ def training_run(
         path_length=path_length(trace),
         examples={w.world: w.examples for w in overview.worlds},
         decided_worlds=dict(stats.worlds),
+        learned_worlds=dict(stats.learned_worlds),
     )
 
 

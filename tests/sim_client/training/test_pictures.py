@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import Any
 
 import matplotlib.pyplot as plt
+import pytest
 
 from sim_client.arena import load_arena
 from sim_client.controllers.registry import make_baseline
@@ -34,3 +35,31 @@ def test_side_by_side_legends_overlap_no_other_panel(tmp_path: Path, monkeypatch
             assert not any(box.overlaps(p) for j, p in enumerate(panels) if j != i)
     finally:
         plt.close(fig)
+
+
+def test_each_panel_shows_its_own_arena_and_where_its_run_began(
+    tmp_path: Path, monkeypatch: Any
+) -> None:
+    """A stage of two arenas (long walls, U trap) drew its last run over the first run's arena
+    before, and every start at the arena's nominal one."""
+    walls, trap = load_arena("long_wall"), load_arena("u_trap")
+    runs = [
+        ("first", run_episode(walls, make_baseline("bug2"), seed=0, max_steps=30)),
+        ("last", run_episode(trap, make_baseline("bug2"), seed=0, max_steps=30)),
+    ]
+    figures: list[Any] = []
+    monkeypatch.setattr(plt, "close", figures.append)
+    pictures.save_side_by_side([walls, trap], runs, tmp_path / "s.png")
+    (fig,) = figures
+    try:
+        drawn = [len(ax.lines) for ax in fig.axes]
+        # one line per wall segment, then the goal's star and the contact marks
+        assert drawn[0] - drawn[1] == len(walls.segments) - len(trap.segments) != 0
+        for ax, (_, trace) in zip(fig.axes, runs, strict=True):
+            start = next(t for t in ax.texts if t.get_text() == "S")
+            assert start.get_position()[0] == trace.poses[0][0]
+            assert "steps in contact" in ax.get_title()
+    finally:
+        plt.close(fig)
+    with pytest.raises(ValueError, match="2 arenas for 1 runs"):
+        pictures.save_side_by_side([walls, trap], runs[:1], tmp_path / "t.png")

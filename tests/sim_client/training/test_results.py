@@ -50,6 +50,19 @@ def test_runs_per_world_counts_runs_that_added_examples() -> None:
     assert ungraduated.runs_to_graduate() is None
 
 
+def test_runs_per_world_counts_a_runs_own_learning_where_recorded() -> None:
+    """In a fleet the knowledge base grows by every robot's experiences during a run: a run
+    that learned nothing itself, while the examples grew, adds no run to any world (before,
+    the growth counted)."""
+    own = [
+        TrainingRun(1, "s", "a", "r1", True, 0, 10, 0, 4, 1.0, {0: 71}, learned_worlds={0: 4}),
+        TrainingRun(2, "s", "a", "r2", True, 0, 10, 0, 0, 1.0, {0: 74, 4: 1}, learned_worlds={}),
+        TrainingRun(3, "s", "a", "r3", True, 0, 10, 0, 2, 1.0, {0: 74, 1: 2}, {}, {1: 2}),
+    ]
+    result = TrainingResult("kb", "fuzzy", own, {"s": 3}, {"s": True}, [], 1.0)
+    assert result.runs_per_world() == {0: 1, 1: 1, 2: 0, 3: 0, 4: 0}
+
+
 def test_success_means_reached_without_collision() -> None:
     assert episode().success
     assert not episode(collisions=1).success
