@@ -44,6 +44,25 @@ def pytest_runtest_setup(item: pytest.Item) -> None:
     pytest.skip(reason)
 
 
+CI_TOOLS = ("fuzzylite", "chromium", "haproxy")
+"""The system tools ``.ci/run`` installs for the cross-check tests. Under ``CI=true`` a test
+skipped for want of one fails instead, as a missing PostgreSQL does: a CI run can never go green
+without having run them."""
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]) -> Iterator[None]:
+    outcome = yield
+    report = outcome.get_result()  # type: ignore[attr-defined]
+    if not report.skipped or os.environ.get("CI") != "true" or "perf" in item.keywords:
+        return
+    reason = str(report.longrepr[2] if isinstance(report.longrepr, tuple) else report.longrepr)
+    missing = [t for t in CI_TOOLS if t in reason.lower()]
+    if missing:
+        report.outcome = "failed"
+        report.longrepr = f"CI=true requires {missing[0]}, but the test was skipped: {reason}"
+
+
 @pytest.fixture
 def postgres_url() -> Iterator[str]:
     """A fresh, empty PostgreSQL database (dropped afterwards); use it in ``postgres`` tests."""

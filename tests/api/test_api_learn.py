@@ -229,13 +229,46 @@ def test_a_batch_key_reused_by_its_item_is_422(
     assert events_in(sqlite_url) == []
 
 
+class _WatchedLock:
+    """A knowledge base's lock that says when a thread other than ``owner`` tries to take it
+    and when it has it (so a test can see a read blocked on it, whatever the machine's speed).
+    """
+
+    def __init__(self, real: Any) -> None:
+        self.real = real
+        self.owner: threading.Thread | None = None
+        self.trying = threading.Event()
+        self.got = threading.Event()
+
+    def acquire(self, blocking: bool = True, timeout: float = -1) -> bool:
+        watched = self.owner is not None and threading.current_thread() is not self.owner
+        if watched:
+            self.trying.set()
+        taken = bool(self.real.acquire(blocking, timeout))
+        if watched and taken:
+            self.got.set()
+        return taken
+
+    def release(self) -> None:
+        self.real.release()
+
+    def __enter__(self) -> bool:
+        return self.acquire()
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
+
+
 def test_readers_wait_for_the_commit_and_never_see_a_failed_learn(
     make_client: Any, bodies: Any, sqlite_url: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """A read during a /learn's transaction waits for it to end; when the write fails, the
     reader gets the state before (its ETag too), never the experience the log did not take."""
-    client = make_client()
+    client = make_client(sync_interval=3600)  # no background catch-up takes the lock
     before = client.get("/rules/w0")
+    rt = client.app.state.fdt.registry.get("default")
+    lock = _WatchedLock(rt.lock)
+    monkeypatch.setattr(rt, "lock", lock)
     seen: dict[str, Any] = {}
 
     def read_rules() -> None:
@@ -243,17 +276,20 @@ def test_readers_wait_for_the_commit_and_never_see_a_failed_learn(
 
     def failing_append(*_: Any, **__: Any) -> int:
         reader = threading.Thread(target=read_rules)
+        lock.owner = threading.current_thread()  # the write, holding the lock
         reader.start()
-        reader.join(timeout=0.5)
-        seen["waited"] = reader.is_alive()
+        seen["tried"] = lock.trying.wait(timeout=30)
+        # the write holds the lock until its transaction ends: the read cannot have it now
+        seen["blocked"] = not lock.got.wait(timeout=0.2)
         seen["reader"] = reader
         raise RuntimeError("disk full")
 
     monkeypatch.setattr(events, "append_event", failing_append)
     with pytest.raises(RuntimeError, match="disk full"):
         client.post("/learn", json=bodies.experience())
-    seen["reader"].join(timeout=10)
-    assert seen["waited"], "the read did not wait for the write's transaction"
+    seen["reader"].join(timeout=30)
+    assert seen["tried"], "the read never asked for the knowledge base's lock"
+    assert seen["blocked"], "the read got the lock inside the write's transaction"
     after = seen["rules"]
     assert after.status_code == 200
     assert after.headers["etag"] == before.headers["etag"]

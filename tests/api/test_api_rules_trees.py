@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import json
 from typing import Any
 
 from fastapi.testclient import TestClient
+
+from service.core.knowledge import Experience, KnowledgeBase
+from service.core.percepts import Percept
 
 
 def learn_three(client: TestClient, bodies: Any) -> None:
@@ -21,7 +25,11 @@ def test_rules_text_json_and_fll(client: TestClient, bodies: Any) -> None:
     assert "THEN turn is TSL" in text.text
     doc = client.get("/rules/w0", params={"format": "json"}).json()
     assert doc["version"] == 3
-    assert {r["id"] for r in doc["rules"]} >= {doc["rules"][0]["id"]}
+    same = KnowledgeBase(name="default")  # the same three experiences, learned in-process
+    for angle, action in ((30.0, "TSL"), (-30.0, "TSR"), (35.0, "TSL")):
+        same.learn(Experience(Percept((0,) * 6, angle), action, useful=True))
+    assert doc == json.loads(json.dumps(same.rules_json(0)))
+    assert len(doc["rules"]) >= 2
     fll = client.get("/rules/w0", params={"format": "fll"}).text
     assert "Engine: w0" in fll
     assert "RuleBlock" in fll

@@ -145,7 +145,10 @@ def test_plain_percepts_of_a_body() -> None:
 )
 @given(st.lists(valid_items, min_size=1, max_size=30))
 def test_batch_answers_are_the_single_answers(client: TestClient, batch: list[Any]) -> None:
-    if client.get("/worlds").json()["worlds"] == []:
+    # the client (and its knowledge) lives across hypothesis examples: teach it once. (The
+    # test used to test for an empty world list, which a knowledge base never has, so every
+    # answer compared was an exploration without rules.)
+    if sum(w["version"] for w in client.get("/worlds").json()["worlds"]) == 0:
         for body in (
             {"percept": {"sensors": [0] * 6, "goal_angle": 30.0}, "action": "TSL", "useful": True},
             {"percept": {"sensors": [800, 0, 0, 800, 0, 0], "goal_angle": -5}, "action": "TRI",
@@ -159,6 +162,7 @@ def test_batch_answers_are_the_single_answers(client: TestClient, batch: list[An
     assert r.status_code == 200
     answers = r.json()
     singles = [client.post("/decide", json=p).json() for p in batch]
+    assert any(not a["explore"] and a["rules"] for a in answers)  # w0 knows; others borrow
     strip = [{k: v for k, v in a.items() if k != "decision_id"} for a in answers]
     assert strip == [{k: v for k, v in s.items() if k != "decision_id"} for s in singles]
     for answer in answers[:3]:

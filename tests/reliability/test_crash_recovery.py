@@ -3,7 +3,10 @@ SQLite and on PostgreSQL.
 
 After each restart every acknowledged experience is in the log exactly once, none twice, the
 unacknowledged ones are retried safely with their idempotency keys, and every world's tree equals
-the rebuild of its log from empty.
+the rebuild of its log from empty. Whether a kill lands between a commit and its answer is luck
+(about one cycle in five here), so at the end every acknowledged experience is also sent again
+after the crashes: the service cannot tell that from a retry of a committed, unanswered one, and
+each must get its first answer back and store nothing.
 """
 
 from __future__ import annotations
@@ -46,10 +49,11 @@ class Stream(threading.Thread):
 
     def __init__(
         self, url: str, retries: list[dict[str, Any]], rng: random.Random, start: int,
-        acked: dict[str, Any],
+        acked: dict[str, Any], sent: dict[str, Any],
     ) -> None:  # fmt: skip
         super().__init__(daemon=True)
         self.url, self.retries, self.rng, self.n, self.acked = url, retries, rng, start, acked
+        self.sent = sent
         self.in_flight: dict[str, Any] | None = None
         self.errors: list[str] = []
 
@@ -71,6 +75,7 @@ class Stream(threading.Thread):
                     self.errors.append(r.text)
                     return
                 self.acked[body["idempotency_key"]] = r.json()
+                self.sent[body["idempotency_key"]] = body
                 self.in_flight = None
 
 
@@ -100,11 +105,12 @@ def test_sigkill_loses_no_acknowledged_experience(
     rng = random.Random(6)
     server = server_factory(url, tmp_path / "server.log", FDT_SNAPSHOT_EVERY="5")
     acked: dict[str, Any] = {}
+    sent: dict[str, Any] = {}
     pending: list[dict[str, Any]] = []
     n = 0
     for _cycle in range(CYCLES):
         server.start()
-        stream = Stream(server.url, pending, rng, n, acked)
+        stream = Stream(server.url, pending, rng, n, acked, sent)
         stream.start()
         time.sleep(rng.uniform(0.3, 1.2))
         server.kill()
@@ -126,6 +132,13 @@ def test_sigkill_loses_no_acknowledged_experience(
         for body in pending:
             assert client.post("/learn", json=body).status_code == 200
             acked[body["idempotency_key"]] = True
+        stored = len(log_rows(url))
+        for key, body in sent.items():  # committed and answered before some crash
+            again = client.post("/learn", json=body)
+            assert again.status_code == 200
+            assert again.headers["idempotent-replayed"] == "true"
+            assert again.json() == acked[key]
+        assert len(log_rows(url)) == stored
         worlds = client.get("/worlds").json()["worlds"]
         trees = {w: client.get(f"/trees/w{w}").json() for w in range(5)}
     server.stop()

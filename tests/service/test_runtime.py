@@ -16,7 +16,7 @@ from sqlalchemy import create_engine, text
 
 from service.core.knowledge import Experience, KBConfig, KnowledgeBase
 from service.core.percepts import Percept
-from service.runtime import Registry, StartupRefusedError
+from service.runtime import Registry, StartupRefusedError, learning
 from service.runtime.learning import LearnItem
 from service.settings import Settings
 from service.store.codec import experience_from_json
@@ -146,26 +146,37 @@ def test_a_snapshot_that_disagrees_with_the_log_refuses_start(
     registry(database_url, verify_on_start=False)  # the check can be turned off
 
 
-def test_a_failed_commit_leaves_memory_as_the_log(database_url: str, registry: Any) -> None:
+def test_a_failed_commit_leaves_memory_as_the_log(
+    database_url: str, registry: Any, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The store fails on the second event of a two-world batch, after both worlds learned in
+    memory: the rollback must restore both from the log. (The test used to make the catch-up
+    fail on a bad row instead, before any world was touched, so it passed without the
+    restore.)"""
     r = registry(database_url)
     writer = r.writer("default")
     writer.learn([item(10.0, key="dup")])
     rt = r.get("default")
-    before = rt.kb.content_hash(0)
-    engine = create_engine(database_url)
-    with engine.begin() as conn:  # make the next event's seq collide
-        conn.execute(
-            text(
-                "INSERT INTO events (kb, world, seq, kind, experience, created_at)"
-                " VALUES ('default', 1, 1, 'learn', :e, CURRENT_TIMESTAMP)"
-            ),
-            {"e": '{"bogus": true}'},
-        )
-    engine.dispose()
-    with pytest.raises(Exception):  # noqa: B017 - the store's error, whatever its class
+    before = {w: (rt.kb.version(w), rt.kb.content_hash(w)) for w in (0, 1)}
+    append = learning.events.append_event
+    calls: list[int] = []
+
+    def failing_second(*args: Any, **kwargs: Any) -> int:
+        calls.append(1)
+        if len(calls) == 2:
+            raise RuntimeError("disk full")
+        return append(*args, **kwargs)
+
+    monkeypatch.setattr(learning.events, "append_event", failing_second)
+    with pytest.raises(RuntimeError, match="disk full"):
         writer.learn([item(20.0), LearnItem(None, _w1_experience(), None, "h")])
-    assert rt.kb.content_hash(0) == before
-    assert rt.kb.version(0) == 1
+    monkeypatch.undo()
+    assert len(calls) == 2, "both worlds learned in memory before the failure"
+    assert {w: (rt.kb.version(w), rt.kb.content_hash(w)) for w in (0, 1)} == before
+    engine = create_engine(database_url)
+    with engine.connect() as conn:
+        assert conn.execute(text("SELECT count(*) FROM events")).scalar_one() == 1
+    engine.dispose()
 
 
 def _w1_experience() -> Experience:

@@ -1,4 +1,5 @@
-"""Fixtures of the audit page tests: the app with ``service.ui.router`` on a scratch SQLite file,
+"""Fixtures of the audit page tests: the app as ``create_app`` builds it (the audit page
+included) on a scratch SQLite file,
 and a teacher that learns a small curriculum through the public API (several worlds with several
 leaves, an inhibited rule, an over-general rule, recorded decisions)."""
 
@@ -22,7 +23,6 @@ with warnings.catch_warnings():
     from fastapi import FastAPI
     from fastapi.testclient import TestClient
 
-import service.ui
 from service.app import create_app
 from service.settings import Settings
 from service.store.migrate import upgrade_to_head
@@ -32,15 +32,11 @@ ARTIFACTS = ROOT / "test-artifacts" / "ui"
 EVIL = "<script>alert('x')</script>"
 
 
-def with_ui(app: FastAPI) -> FastAPI:
-    """The app with the audit page, unless ``create_app`` already includes it."""
-    if not any(getattr(r, "path", "").startswith("/ui") for r in app.routes):
-        app.include_router(service.ui.router)
-    return app
-
-
 def ui_app(settings: Settings) -> FastAPI:
-    return with_ui(create_app(settings))
+    """The app users run: ``create_app`` mounts the audit page itself. (The tests used to mount
+    ``service.ui.router`` again whenever they did not see it among the routes, which on FastAPI
+    0.163 was always, so no test checked ``create_app``'s own mount.)"""
+    return create_app(settings)
 
 
 @pytest.fixture(scope="session")

@@ -43,15 +43,11 @@ pytestmark = [
     ),
 ]
 
-# The service as `uvicorn --factory` would run it, with the audit page included if create_app
-# does not include it yet.
+# The service as `uvicorn --factory` runs it (create_app mounts the audit page).
 LAUNCHER = """
-import sys, uvicorn, service.ui
+import sys, uvicorn
 from service.app import create_app
-app = create_app()
-if not any(getattr(r, "path", "").startswith("/ui") for r in app.routes):
-    app.include_router(service.ui.router)
-uvicorn.run(app, host="127.0.0.1", port=int(sys.argv[1]), log_level="warning")
+uvicorn.run(create_app(), host="127.0.0.1", port=int(sys.argv[1]), log_level="warning")
 """
 
 
