@@ -46,6 +46,17 @@ class Box:
     height: float
     angle: float = 0.0
 
+    def contains(self, x: float, y: float) -> bool:
+        """Whether a point lies inside the block (its edges included).
+
+        >>> Box(Point(0.5, 0.5), 0.2, 0.1, 90.0).contains(0.5, 0.58)
+        True
+        """
+        c, s = math.cos(math.radians(self.angle)), math.sin(math.radians(self.angle))
+        dx, dy = x - self.center.x, y - self.center.y
+        u, v = c * dx + s * dy, -s * dx + c * dy
+        return abs(u) <= self.width / 2.0 and abs(v) <= self.height / 2.0
+
     def corners(self) -> list[Point]:
         """The four corners, counter-clockwise."""
         c, s = math.cos(math.radians(self.angle)), math.sin(math.radians(self.angle))
@@ -126,6 +137,11 @@ class Arena:
         """
         return point_clearance(x, y, self.segment_set, self.circle_array)
 
+    def free(self, x: float, y: float, radius: float) -> bool:
+        """Whether a round robot of ``radius`` centred at (x, y) touches no obstacle and is not
+        inside a box (the clearance of a point inside a box is its distance to the edges)."""
+        return self.clearance(x, y) >= radius and not any(b.contains(x, y) for b in self.boxes)
+
     def to_dict(self) -> dict[str, Any]:
         """The arena as a JSON-ready document (the inverse of :func:`arena_from_dict`)."""
         doc: dict[str, Any] = {
@@ -159,11 +175,18 @@ EMPTY_EXAMPLE: dict[str, Any] = {
 
 
 def _number(value: Any, where: str, *, positive: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+    if isinstance(value, bool) or not isinstance(value, int | float) or not _finite(value):
         raise ArenaError(f"{where}: must be a finite number, got {value!r}")
     if positive and value <= 0:
         raise ArenaError(f"{where}: must be > 0, got {value!r}")
     return float(value)
+
+
+def _finite(value: float) -> bool:
+    try:
+        return math.isfinite(value)
+    except OverflowError:  # an int too large for a float
+        return False
 
 
 def _pair(value: Any, where: str) -> tuple[float, float]:
@@ -172,10 +195,28 @@ def _pair(value: Any, where: str) -> tuple[float, float]:
     return _number(value[0], f"{where}[0]"), _number(value[1], f"{where}[1]")
 
 
-def _mapping(value: Any, where: str) -> Mapping[str, Any]:
+def _mapping(value: Any, where: str, allowed: tuple[str, ...] | None = None) -> Mapping[str, Any]:
     if not isinstance(value, Mapping):
         raise ArenaError(f"{where}: must be an object, got {value!r}")
+    if allowed is not None:
+        unknown = sorted(set(value) - set(allowed))
+        if unknown:
+            raise ArenaError(
+                f"{where}.{unknown[0]}: unknown field (allowed: {', '.join(sorted(allowed))})"
+            )
     return value
+
+
+def _list(doc: Mapping[str, Any], key: str) -> list[Any]:
+    value = doc.get(key, [])
+    if not isinstance(value, list):
+        raise ArenaError(f"{key}: must be a list, got {value!r}")
+    return value
+
+
+ROBOT_RADIUS = 0.0275
+"""The Khepera's radius (``robot.DEFAULT_ROBOT``): a start closer than this to an obstacle
+overlaps it, and the motion sweep cannot stop a robot that starts inside a wall."""
 
 
 def arena_from_dict(doc: Mapping[str, Any], *, split: Split | None = None) -> Arena:
@@ -215,20 +256,20 @@ def arena_from_dict(doc: Mapping[str, Any], *, split: Split | None = None) -> Ar
         raise ArenaError("size: required, [width, height] in metres")
     sx, sy = _pair(doc["size"], "size")
     width, height = _number(sx, "size[0]", positive=True), _number(sy, "size[1]", positive=True)
-    start_doc = _mapping(doc.get("start"), "start")
+    start_doc = _mapping(doc.get("start"), "start", ("x", "y", "heading"))
     start = Pose(
         _number(start_doc.get("x"), "start.x"),
         _number(start_doc.get("y"), "start.y"),
         _number(start_doc.get("heading", 0.0), "start.heading"),
     )
-    goal_doc = _mapping(doc.get("goal"), "goal")
+    goal_doc = _mapping(doc.get("goal"), "goal", ("x", "y", "radius"))
     goal = Point(_number(goal_doc.get("x"), "goal.x"), _number(goal_doc.get("y"), "goal.y"))
     goal_radius = _number(goal_doc.get("radius", 0.05), "goal.radius", positive=True)
     for label, p in (("start", start), ("goal", goal)):
         if not (0.0 < p.x < width and 0.0 < p.y < height):
             raise ArenaError(f"{label}: ({p.x}, {p.y}) lies outside the arena {width} × {height}")
     walls = []
-    for i, w in enumerate(doc.get("walls", [])):
+    for i, w in enumerate(_list(doc, "walls")):
         if not isinstance(w, Sequence) or len(w) != 4:
             raise ArenaError(f"walls[{i}]: must be [x1, y1, x2, y2], got {w!r}")
         x1, y1, x2, y2 = (_number(v, f"walls[{i}]") for v in w)
@@ -236,16 +277,16 @@ def arena_from_dict(doc: Mapping[str, Any], *, split: Split | None = None) -> Ar
             raise ArenaError(f"walls[{i}]: has zero length")
         walls.append(Wall(Point(x1, y1), Point(x2, y2)))
     boxes = []
-    for i, b in enumerate(doc.get("boxes", [])):
-        b = _mapping(b, f"boxes[{i}]")
+    for i, b in enumerate(_list(doc, "boxes")):
+        b = _mapping(b, f"boxes[{i}]", ("center", "size", "angle"))
         cx, cy = _pair(b.get("center"), f"boxes[{i}].center")
         bw, bh = _pair(b.get("size"), f"boxes[{i}].size")
         _number(bw, f"boxes[{i}].size[0]", positive=True)
         _number(bh, f"boxes[{i}].size[1]", positive=True)
         boxes.append(Box(Point(cx, cy), bw, bh, _number(b.get("angle", 0.0), f"boxes[{i}].angle")))
     circles = []
-    for i, c in enumerate(doc.get("circles", [])):
-        c = _mapping(c, f"circles[{i}]")
+    for i, c in enumerate(_list(doc, "circles")):
+        c = _mapping(c, f"circles[{i}]", ("center", "radius"))
         cx, cy = _pair(c.get("center"), f"circles[{i}].center")
         r = _number(c.get("radius"), f"circles[{i}].radius", positive=True)
         circles.append(Circle(Point(cx, cy), r))
@@ -261,7 +302,7 @@ def arena_from_dict(doc: Mapping[str, Any], *, split: Split | None = None) -> Ar
     description = doc.get("description", "")
     if not isinstance(description, str):
         raise ArenaError("description: must be a string")
-    return Arena(
+    arena = Arena(
         name=name,
         width=width,
         height=height,
@@ -276,6 +317,14 @@ def arena_from_dict(doc: Mapping[str, Any], *, split: Split | None = None) -> Ar
         world_hint=hint,
         description=description,
     )
+    if not arena.free(start.x, start.y, ROBOT_RADIUS):
+        raise ArenaError(
+            f"start: the robot (radius {ROBOT_RADIUS} m) at ({start.x}, {start.y}) overlaps an "
+            "obstacle or a wall"
+        )
+    if not arena.free(goal.x, goal.y, 0.0):
+        raise ArenaError(f"goal: ({goal.x}, {goal.y}) lies inside an obstacle")
+    return arena
 
 
 def _arena_files(split: Split) -> Iterator[tuple[str, str]]:

@@ -84,6 +84,8 @@ def grid_from_rows(
         for x, ch in enumerate(line):
             if ch == "#":
                 obstacles.add((x, y))
+            elif ch in "SG" and (start if ch == "S" else goal) is not None:
+                raise ValueError(f"rows[{r}][{x}]: a second {ch} (need exactly one S and one G)")
             elif ch == "S":
                 start = (x, y)
             elif ch == "G":

@@ -103,6 +103,9 @@ def step(
     turn, speed = _validated(action, spec)
     slip = spec.slip if rng is not None else 0.0
     eps = rng.normal(0.0, slip, 4) if rng is not None and slip > 0.0 else np.zeros(4)
+    # slip makes a wheel roll less or more, never backwards: a factor below 0 (possible for
+    # large slip) would drive the robot backwards, which the forward sweep does not check
+    eps = np.maximum(eps, -1.0)
     half_base = 0.5 * spec.wheel_base
     encoders = _Encoders(state, spec)
     x, y, heading = state.pose.x, state.pose.y, state.pose.heading
@@ -127,6 +130,8 @@ def step(
         near = known if known is not None else arena.clearance(x, y)
         if near - spec.radius > forward + 2.0 * spec.stop_margin:
             free = math.inf  # nothing within reach: the sweep cannot find a hit
+        elif near < spec.radius:
+            free = 0.0  # already overlapping (a start arena_from_dict refuses): no way on
         else:
             free = arena.inflated(spec.radius).sweep(np.array([x, y]), np.array([ux, uy]))
         travelled = min(forward, max(0.0, free - spec.stop_margin))

@@ -11,6 +11,8 @@ import argparse
 import importlib
 from collections.abc import Sequence
 
+from sim_client.arena import ArenaError
+
 COMMAND_MODULES: tuple[str, ...] = ("arenas", "run", "baselines", "sensor_curve", "grid", "demo")
 
 
@@ -27,6 +29,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Parse ``argv`` and run the command; returns the exit code."""
-    args = build_parser().parse_args(argv)
-    code: int = args.func(args)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        code: int = args.func(args)
+    except ArenaError as exc:  # a bad arena file: say what is wrong with it, no traceback
+        parser.exit(2, f"{parser.prog}: error: {exc}\n")
     return code

@@ -170,7 +170,7 @@ def start_pose(
             x = float(rng.uniform(0.0, arena.width))
             y = float(rng.uniform(0.0, arena.height))
             far = np.hypot(x - arena.goal.x, y - arena.goal.y) >= MIN_START_DISTANCE
-            if far and arena.clearance(x, y) > radius + START_CLEARANCE:
+            if far and arena.free(x, y, radius + START_CLEARANCE):
                 return Pose(x, y, heading)
     return Pose(arena.start.x, arena.start.y, heading)
 

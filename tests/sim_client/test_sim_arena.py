@@ -64,10 +64,27 @@ def test_load_arena_from_a_file(tmp_path: Path) -> None:
         ({"max_steps": 0}, "max_steps"),
         ({"colour": "red"}, "colour"),
         ({"start": {"x": "a", "y": 0.1}}, "start.x"),
+        # nested typos were ignored (a misspelt radius left the default)
+        ({"goal": {"x": 0.9, "y": 0.9, "raduis": 0.2}}, "goal.raduis: unknown field"),
+        ({"start": {"x": 0.1, "y": 0.1, "headng": 90}}, "start.headng: unknown field"),
+        ({"boxes": [{"center": [0.5, 0.5], "size": [0.1, 0.1], "colour": 1}]}, "colour"),
+        # not lists, or numbers too large for a float: TypeError / OverflowError before
+        ({"walls": None}, "walls: must be a list"),
+        ({"circles": {"center": [0.5, 0.5]}}, "circles: must be a list"),
+        ({"size": [10**400, 1.0]}, "size[0]: must be a finite number"),
+        # a start overlapping an obstacle, a goal inside one: the robot drove through before
+        ({"walls": [[0.12, 0.0, 0.12, 0.5]]}, "start: the robot"),
+        ({"boxes": [{"center": [0.5, 0.5], "size": [0.9, 0.9]}]}, "start: the robot"),
+        ({"circles": [{"center": [0.9, 0.9], "radius": 0.05}]}, "goal: .* inside an obstacle"),
+        (
+            {"boxes": [{"center": [0.85, 0.85], "size": [0.2, 0.2], "angle": 30}]},
+            "goal: .* inside an obstacle",
+        ),
     ],
 )
 def test_bad_documents_name_the_field(patch: dict[str, object], message: str) -> None:
-    with pytest.raises(ArenaError, match=message.replace("[", r"\[").replace("]", r"\]")):
+    pattern = message.replace("[", r"\[").replace("]", r"\]")
+    with pytest.raises(ArenaError, match=pattern):
         arena_from_dict({**EMPTY_EXAMPLE, **patch})
 
 

@@ -5,6 +5,7 @@ from pathlib import Path
 
 import pytest
 
+from sim_client.arena import EMPTY_EXAMPLE
 from sim_client.cli import COMMAND_MODULES, build_parser, main
 
 
@@ -38,6 +39,17 @@ def test_run_writes_a_picture_and_prints_metrics(
     assert metrics["reached"] is True
     assert metrics["arena"] == "eval_sparse"
     assert out.stat().st_size > 5000
+
+
+def test_a_bad_arena_file_is_an_error_message_not_a_traceback(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({**EMPTY_EXAMPLE, "walls": None}))
+    with pytest.raises(SystemExit) as caught:
+        main(["run", "--arena", str(bad), "--controller", "potential"])
+    assert caught.value.code == 2
+    assert "error: walls: must be a list" in capsys.readouterr().err
 
 
 def test_sensor_curve(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:

@@ -72,3 +72,8 @@ def test_bad_maps_name_the_problem() -> None:
         grid_from_rows("t", ["S?G"])
     with pytest.raises(ValueError, match="S"):
         grid_from_rows("t", ["..G"])
+    # a second S or G used to overwrite the first
+    with pytest.raises(ValueError, match=r"rows\[1\]\[0\]: a second S"):
+        grid_from_rows("t", ["S.G", "S.."])
+    with pytest.raises(ValueError, match="a second G"):
+        grid_from_rows("t", ["S.G", "..G"])

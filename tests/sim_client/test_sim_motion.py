@@ -77,6 +77,26 @@ def test_the_robot_never_passes_through_an_obstacle(actions, seed) -> None:  # t
         assert 0 < state.pose.y < arena.height
 
 
+def test_even_large_slip_never_drives_the_robot_backwards() -> None:
+    """With slip 0.4, seed 3993 draws wheel factors 1 - 1.01 and 1 - 1.25 for the drive: both
+    wheels rolled backwards, where the forward sweep does not look, and the robot went 6 mm
+    back through the wall behind it. Now a wheel at worst stands still."""
+    spec = RobotSpec(slip=0.4)
+    assert (np.random.default_rng(3993).normal(0.0, 0.4, 4)[2:] < -1.0).all()
+    state = RobotState.at(Pose(0.5295, 0.5, 0.0))  # 2 mm from the wall behind it
+    result = step(WALL, state, Action(0.0, 0.08), np.random.default_rng(3993), spec)
+    assert result.travelled >= 0.0
+    assert result.state.pose.x > 0.5 + spec.radius - 1e-9
+
+
+def test_a_robot_that_overlaps_a_wall_does_not_move_on_through_it() -> None:
+    """arena_from_dict refuses such a start; a state placed there by hand is blocked."""
+    state = RobotState.at(Pose(0.49, 0.5, 0.0))
+    result = step(WALL, state, Action(0.0, 0.08), None)
+    assert result.blocked
+    assert result.travelled == 0.0
+
+
 def test_dead_reckoning_is_exact_up_to_encoder_resolution_without_slip() -> None:
     state = RobotState.at(Pose(0.5, 0.5, 0.0))
     for i in range(200):

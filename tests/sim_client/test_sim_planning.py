@@ -59,3 +59,14 @@ def test_a_gap_narrower_than_the_robot_is_closed() -> None:
         {**EMPTY_EXAMPLE, "walls": [[0.0, 0.5, 0.44, 0.5], [0.56, 0.5, 1.0, 0.5]]}
     )
     assert shortest_path(wide) is not None
+
+
+def test_the_inside_of_a_box_is_not_free() -> None:
+    """A point deep inside a big box is far from its edges; the grid counted it free."""
+    arena = arena_from_dict(
+        {**EMPTY_EXAMPLE, "boxes": [{"center": [0.5, 0.5], "size": [0.3, 0.3], "angle": 20}]}
+    )
+    grid = occupancy_grid(arena, 0.0275)
+    assert not grid.free[grid.cell_of(0.5, 0.5)]
+    assert not arena.free(0.5, 0.5, 0.0275)
+    assert arena.free(0.1, 0.1, 0.0275)

@@ -66,6 +66,22 @@ def test_random_starts_are_free_and_far_from_the_goal() -> None:
     assert fixed == arena.start
 
 
+def test_random_starts_are_never_inside_a_box() -> None:
+    """Deep inside a big box the distance to its edges passed the clearance test: 21 of 300
+    random starts in a 0.3 m box before."""
+    import numpy as np
+
+    from sim_client.arena import EMPTY_EXAMPLE, arena_from_dict
+    from sim_client.training.trainer import start_pose
+
+    box = {"center": [0.5, 0.5], "size": [0.3, 0.3], "angle": 0.0}
+    arena = arena_from_dict({**EMPTY_EXAMPLE, "boxes": [box]})
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        p = start_pose(arena, rng, random_heading=True, random_start=True)
+        assert not arena.boxes[0].contains(p.x, p.y)
+
+
 def test_each_arena_is_loaded_once_per_training(fake_service: Any, monkeypatch: Any) -> None:
     # loading an arena parses every packaged arena file: a curriculum must not do it every run
     from sim_client.training import trainer
