@@ -52,10 +52,15 @@ class Box:
         >>> Box(Point(0.5, 0.5), 0.2, 0.1, 90.0).contains(0.5, 0.58)
         True
         """
+        return bool(self.contains_all(np.array([x]), np.array([y]))[0])
+
+    def contains_all(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+        """:meth:`contains` for arrays of points."""
         c, s = math.cos(math.radians(self.angle)), math.sin(math.radians(self.angle))
-        dx, dy = x - self.center.x, y - self.center.y
+        dx, dy = xs - self.center.x, ys - self.center.y
         u, v = c * dx + s * dy, -s * dx + c * dy
-        return abs(u) <= self.width / 2.0 and abs(v) <= self.height / 2.0
+        result: np.ndarray = (np.abs(u) <= self.width / 2.0) & (np.abs(v) <= self.height / 2.0)
+        return result
 
     def corners(self) -> list[Point]:
         """The four corners, counter-clockwise."""

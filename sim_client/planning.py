@@ -64,10 +64,7 @@ def occupancy_grid(
     inside = (gx < arena.width) & (gy < arena.height)
     free = clearances(arena, gx.ravel(), gy.ravel()).reshape(rows, cols) >= radius + margin
     for box in arena.boxes:  # a point deep inside a box is far from its edges, yet not free
-        c, s = math.cos(math.radians(box.angle)), math.sin(math.radians(box.angle))
-        dx, dy = gx - box.center.x, gy - box.center.y
-        u, v = c * dx + s * dy, -s * dx + c * dy
-        free &= (np.abs(u) > box.width / 2.0) | (np.abs(v) > box.height / 2.0)
+        free &= ~box.contains_all(gx, gy)
     return OccupancyGrid(free=free & inside, resolution=resolution)
 
 
