@@ -89,3 +89,9 @@ def test_usefulness_is_eq_4_10(x, y, h, x2, y2, gx, gy) -> None:  # type: ignore
     assert abs(c) <= 1.0 + 1e-9  # |E[n-1] - E[n]| <= d (triangle inequality)
     if o.travelled > 1e-9:
         assert usefulness(o) == (c >= 0)
+
+
+def test_leaving_the_goal_it_started_on_is_not_useful() -> None:
+    o = Outcome(Pose(0, 0, 0), Pose(1, 0, 0), Point(0, 0))  # started on the goal, drove 1 m away
+    assert cost(o) == -1.0
+    assert not usefulness(o)

@@ -1,0 +1,88 @@
+"""World caches stay in step with the tree: ``load_world`` replaces the decision view, the
+content hash and the prune decision; an exact read replaces the provisional decision view; the
+CV report follows the examples, not their count. (Each test kills a mutant that the rest of the
+suite let through: the cache line removed, the code otherwise unchanged.)"""
+
+from __future__ import annotations
+
+import random
+
+from service.core.iti.serialize import content_hash
+from service.core.knowledge import Experience, KBConfig, KnowledgeBase
+from service.core.percepts import Percept
+
+P = Percept((0,) * 6, 30.0)
+
+
+def _noisy(
+    kb: KnowledgeBase, n: int, seed: int = 0, useful_every: int = 1, truth_p: float = 0.7
+) -> None:
+    rng = random.Random(seed)
+    for i in range(n):
+        angle = rng.choice((-150.0, -75.0, -30.0, 0.0, 30.0, 75.0, 150.0))
+        truth = kb.space.class_of(angle)
+        action = truth if rng.random() < truth_p else rng.choice(kb.space.classes)
+        kb.learn(Experience(Percept((0,) * 6, angle), action, useful=i % useful_every == 0))
+
+
+def test_content_hash_changes_after_learn() -> None:
+    kb = KnowledgeBase()
+    kb.learn(Experience(P, "TSL", useful=True))
+    h1 = kb.content_hash(0)
+    kb.learn(Experience(P, "TLE", useful=True))
+    assert kb.content_hash(0) != h1
+    assert kb.content_hash(0) == content_hash(kb.world_to_json(0))
+
+
+def test_load_world_replaces_decisions_and_hash() -> None:
+    a, b = KnowledgeBase(), KnowledgeBase()
+    a.learn(Experience(P, "TSL", useful=True))
+    b.learn(Experience(P, "TRB", useful=True))
+    assert a.decide(P).term == "TSL"
+    h = a.content_hash(0)
+    a.load_world(0, b.world_to_json(0))
+    assert a.decide(P).term == "TRB"
+    assert a.content_hash(0) == b.content_hash(0) != h
+
+
+def test_load_world_of_the_same_version_recomputes_the_prune_decision() -> None:
+    cfg = KBConfig(prune_threshold=50, cv_folds=5, required_accuracy=0.0)
+    a, b = KnowledgeBase(cfg), KnowledgeBase(cfg)
+    _noisy(a, 120)
+    _noisy(b, 120, useful_every=10)  # same version (120 events), 12 examples
+    assert a.summary(0).pruned
+    assert a.version(0) == b.version(0)
+    a.load_world(0, b.world_to_json(0))
+    s = a.summary(0)
+    assert not s.pruned
+    assert s.cv_accuracy_pruned is None
+
+
+def test_cv_is_recomputed_when_the_multiset_changes_but_not_its_size() -> None:
+    cfg = KBConfig(prune_threshold=50, cv_folds=5, required_accuracy=0.0)
+    kb = KnowledgeBase(cfg)
+    _noisy(kb, 120)
+    before = kb.cv_report(0)
+    e = Experience(Percept((0,) * 6, -150.0), "TRB", useful=True)
+    kb.learn(e)
+    kb.summary(0)  # CV of 121 examples
+    kb.unlearn(e)
+    f = Experience(Percept((0,) * 6, 150.0), "TRB", useful=True)
+    kb.learn(f)  # 121 examples again, a different multiset
+    fresh = KnowledgeBase(cfg)
+    _noisy(fresh, 120)
+    fresh.learn(f)
+    assert kb.cv_report(0).to_text() == fresh.cv_report(0).to_text()
+    assert before is not None
+
+
+def test_an_exact_read_replaces_the_provisional_decision_view() -> None:
+    kb = KnowledgeBase(KBConfig(prune_threshold=50, cv_folds=5, required_accuracy=100.0))
+    _noisy(kb, 120, truth_p=0.2)  # so noisy that MDL prunes the tree to fewer rules
+    probes = [Percept((0,) * 6, a) for a in (-150.0, -75.0, -30.0, 0.0, 30.0, 75.0, 150.0)]
+    for p in probes:
+        kb.decide(p)  # provisional decision: pruned view
+    assert not kb.summary(0).pruned  # the exact decision un-prunes
+    ids = {r.id for r in kb.rules(0)}
+    for p in probes:
+        assert {f.rule_id for f in kb.decide(p).fired_rules} <= ids
