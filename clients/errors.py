@@ -200,13 +200,16 @@ def transport_error(exc: httpx.TransportError) -> TransportError:
         request: httpx.Request | None = exc.request
     except RuntimeError:  # httpx raises when the error was built without a request
         request = None
-    message = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
-    return kind(message, request=request)
+    return kind(_described(exc), request=request)
 
 
 def unreadable_answer(exc: httpx.RequestError) -> UnexpectedResponseError:
     """Our error for an ``httpx`` request error that is not a transport error: an answer came
     but could not be read (``DecodingError``: the body does not match its Content-Encoding;
     ``TooManyRedirects``). Not retried: the next attempt would get the same answer."""
-    message = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
-    return UnexpectedResponseError(message)
+    return UnexpectedResponseError(_described(exc))
+
+
+def _described(exc: httpx.HTTPError) -> str:
+    """``DecodingError: <what httpx said>``, or the class name alone when it said nothing."""
+    return f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__

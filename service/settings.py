@@ -129,10 +129,7 @@ class Settings(BaseSettings):
 
     def sqlite_path(self) -> Path | None:
         """The database file of a file-backed SQLite URL (None for memory or other engines)."""
-        if not self.is_sqlite:
+        if not self.is_sqlite or in_memory_sqlite(self.database_url):
             return None
         _, _, rest = self.database_url.partition(":///")
-        path = rest.split("?", 1)[0]
-        if not path or path == ":memory:":
-            return None
-        return Path(path)
+        return Path(rest.split("?", 1)[0])

@@ -19,6 +19,7 @@ import numpy as np
 
 from sim_client.geometry import Point, Pose
 from sim_client.raycast import InflatedObstacles, SegmentSet, point_clearance
+from sim_client.robot import DEFAULT_ROBOT
 
 Split = Literal["train", "eval", "custom"]
 SPLITS: tuple[Split, ...] = ("train", "eval")
@@ -219,11 +220,6 @@ def _list(doc: Mapping[str, Any], key: str) -> list[Any]:
     return value
 
 
-ROBOT_RADIUS = 0.0275
-"""The Khepera's radius (``robot.DEFAULT_ROBOT``): a start closer than this to an obstacle
-overlaps it, and the motion sweep cannot stop a robot that starts inside a wall."""
-
-
 def arena_from_dict(doc: Mapping[str, Any], *, split: Split | None = None) -> Arena:
     """Validate an arena document and build the :class:`Arena` (format: docs/simulator.md §2).
 
@@ -322,9 +318,11 @@ def arena_from_dict(doc: Mapping[str, Any], *, split: Split | None = None) -> Ar
         world_hint=hint,
         description=description,
     )
-    if not arena.free(start.x, start.y, ROBOT_RADIUS):
+    # a start where the robot overlaps an obstacle: the motion sweep cannot stop it there
+    radius = DEFAULT_ROBOT.radius
+    if not arena.free(start.x, start.y, radius):
         raise ArenaError(
-            f"start: the robot (radius {ROBOT_RADIUS} m) at ({start.x}, {start.y}) overlaps an "
+            f"start: the robot (radius {radius} m) at ({start.x}, {start.y}) overlaps an "
             "obstacle or a wall"
         )
     if not arena.free(goal.x, goal.y, 0.0):

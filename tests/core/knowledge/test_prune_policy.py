@@ -11,13 +11,17 @@ from service.core.knowledge import Experience, KBConfig, KnowledgeBase
 from service.core.percepts import Percept
 
 
-def noisy(kb: KnowledgeBase, n: int, seed: int = 0) -> None:
+def noisy(
+    kb: KnowledgeBase, n: int, seed: int = 0, useful_every: int = 1, truth_p: float = 0.7
+) -> None:
+    """``n`` w0 experiences whose action is the goal angle's class with probability
+    ``truth_p``; every ``useful_every``-th one useful, the others not (so not learned)."""
     rng = random.Random(seed)
-    for _ in range(n):
+    for i in range(n):
         angle = rng.choice((-150.0, -75.0, -30.0, 0.0, 30.0, 75.0, 150.0))
         truth = kb.space.class_of(angle)
-        action = truth if rng.random() < 0.7 else rng.choice(kb.space.classes)
-        kb.learn(Experience(Percept((0,) * 6, angle), action, useful=True))
+        action = truth if rng.random() < truth_p else rng.choice(kb.space.classes)
+        kb.learn(Experience(Percept((0,) * 6, angle), action, useful=i % useful_every == 0))
 
 
 def test_no_pruning_below_the_threshold() -> None:
@@ -186,3 +190,24 @@ def test_summary_gives_the_pruned_trees_accuracy_kept_or_not_and_lazily() -> Non
     report = lenient.cv_report(0)
     assert report is not None
     assert report.pruned
+
+
+# the documented side of each limit (a mutant sweep found both unpinned)
+def test_accuracy_equal_to_required_keeps_pruning() -> None:
+    kb = KnowledgeBase(KBConfig(prune_threshold=50, cv_folds=5, required_accuracy=0.0))
+    noisy(kb, 120)
+    acc = kb.summary(0).cv_accuracy_pruned
+    assert acc is not None
+    kb2 = KnowledgeBase(KBConfig(prune_threshold=50, cv_folds=5, required_accuracy=acc))
+    noisy(kb2, 120)
+    assert kb2.summary(0).pruned
+
+
+def test_exactly_threshold_examples_is_not_pruned() -> None:
+    kb = KnowledgeBase(KBConfig(prune_threshold=60, cv_folds=5, required_accuracy=0.0))
+    noisy(kb, 60)
+    s = kb.summary(0)
+    assert not s.pruned
+    assert s.cv_accuracy_pruned is None
+    noisy(kb, 1, seed=1)
+    assert kb.summary(0).pruned

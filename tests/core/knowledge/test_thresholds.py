@@ -5,7 +5,6 @@ kills a mutant that the rest of the suite let through.)"""
 from __future__ import annotations
 
 import math
-import random
 
 from service.core.knowledge import Experience, KBConfig, KnowledgeBase
 from service.core.knowledge.augmentation import is_over_general
@@ -97,35 +96,6 @@ def test_near_miss_reading_is_inclusive() -> None:
     o = Outcome(**step, sensors_after=(0, 0, 900, 0, 0, 0))
     kb = KnowledgeBase(KBConfig(near_miss_reading=900))
     assert not kb.learn(Experience(Percept((0, 0, 600, 600, 0, 0), 0.0), "TFW", outcome=o)).useful
-
-
-def _noisy(kb: KnowledgeBase, n: int, seed: int = 0) -> None:
-    rng = random.Random(seed)
-    for _ in range(n):
-        angle = rng.choice((-150.0, -75.0, -30.0, 0.0, 30.0, 75.0, 150.0))
-        truth = kb.space.class_of(angle)
-        action = truth if rng.random() < 0.7 else rng.choice(kb.space.classes)
-        kb.learn(Experience(Percept((0,) * 6, angle), action, useful=True))
-
-
-def test_accuracy_equal_to_required_keeps_pruning() -> None:
-    kb = KnowledgeBase(KBConfig(prune_threshold=50, cv_folds=5, required_accuracy=0.0))
-    _noisy(kb, 120)
-    acc = kb.summary(0).cv_accuracy_pruned
-    assert acc is not None
-    kb2 = KnowledgeBase(KBConfig(prune_threshold=50, cv_folds=5, required_accuracy=acc))
-    _noisy(kb2, 120)
-    assert kb2.summary(0).pruned
-
-
-def test_exactly_threshold_examples_is_not_pruned() -> None:
-    kb = KnowledgeBase(KBConfig(prune_threshold=60, cv_folds=5, required_accuracy=0.0))
-    _noisy(kb, 60)
-    s = kb.summary(0)
-    assert not s.pruned
-    assert s.cv_accuracy_pruned is None
-    _noisy(kb, 1, seed=1)
-    assert kb.summary(0).pruned
 
 
 def test_echoed_entry_records_the_entry_distance() -> None:

@@ -5,24 +5,12 @@ suite let through: the cache line removed, the code otherwise unchanged.)"""
 
 from __future__ import annotations
 
-import random
-
 from service.core.iti.serialize import content_hash
 from service.core.knowledge import Experience, KBConfig, KnowledgeBase
 from service.core.percepts import Percept
+from tests.core.knowledge.test_prune_policy import noisy
 
 P = Percept((0,) * 6, 30.0)
-
-
-def _noisy(
-    kb: KnowledgeBase, n: int, seed: int = 0, useful_every: int = 1, truth_p: float = 0.7
-) -> None:
-    rng = random.Random(seed)
-    for i in range(n):
-        angle = rng.choice((-150.0, -75.0, -30.0, 0.0, 30.0, 75.0, 150.0))
-        truth = kb.space.class_of(angle)
-        action = truth if rng.random() < truth_p else rng.choice(kb.space.classes)
-        kb.learn(Experience(Percept((0,) * 6, angle), action, useful=i % useful_every == 0))
 
 
 def test_content_hash_changes_after_learn() -> None:
@@ -48,8 +36,8 @@ def test_load_world_replaces_decisions_and_hash() -> None:
 def test_load_world_of_the_same_version_recomputes_the_prune_decision() -> None:
     cfg = KBConfig(prune_threshold=50, cv_folds=5, required_accuracy=0.0)
     a, b = KnowledgeBase(cfg), KnowledgeBase(cfg)
-    _noisy(a, 120)
-    _noisy(b, 120, useful_every=10)  # same version (120 events), 12 examples
+    noisy(a, 120)
+    noisy(b, 120, useful_every=10)  # same version (120 events), 12 examples
     assert a.summary(0).pruned
     assert a.version(0) == b.version(0)
     a.load_world(0, b.world_to_json(0))
@@ -61,7 +49,7 @@ def test_load_world_of_the_same_version_recomputes_the_prune_decision() -> None:
 def test_cv_is_recomputed_when_the_multiset_changes_but_not_its_size() -> None:
     cfg = KBConfig(prune_threshold=50, cv_folds=5, required_accuracy=0.0)
     kb = KnowledgeBase(cfg)
-    _noisy(kb, 120)
+    noisy(kb, 120)
     before = kb.cv_report(0)
     e = Experience(Percept((0,) * 6, -150.0), "TRB", useful=True)
     kb.learn(e)
@@ -70,7 +58,7 @@ def test_cv_is_recomputed_when_the_multiset_changes_but_not_its_size() -> None:
     f = Experience(Percept((0,) * 6, 150.0), "TRB", useful=True)
     kb.learn(f)  # 121 examples again, a different multiset
     fresh = KnowledgeBase(cfg)
-    _noisy(fresh, 120)
+    noisy(fresh, 120)
     fresh.learn(f)
     assert kb.cv_report(0).to_text() == fresh.cv_report(0).to_text()
     assert before is not None
@@ -78,7 +66,7 @@ def test_cv_is_recomputed_when_the_multiset_changes_but_not_its_size() -> None:
 
 def test_an_exact_read_replaces_the_provisional_decision_view() -> None:
     kb = KnowledgeBase(KBConfig(prune_threshold=50, cv_folds=5, required_accuracy=100.0))
-    _noisy(kb, 120, truth_p=0.2)  # so noisy that MDL prunes the tree to fewer rules
+    noisy(kb, 120, truth_p=0.2)  # so noisy that MDL prunes the tree to fewer rules
     probes = [Percept((0,) * 6, a) for a in (-150.0, -75.0, -30.0, 0.0, 30.0, 75.0, 150.0)]
     for p in probes:
         kb.decide(p)  # provisional decision: pruned view
