@@ -248,8 +248,9 @@ def arena_from_dict(doc: Mapping[str, Any], *, split: Split | None = None) -> Ar
     unknown = sorted(set(doc) - known)
     if unknown:
         raise ArenaError(f"{unknown[0]}: unknown field (allowed: {', '.join(sorted(known))})")
-    if doc.get("format", FORMAT_VERSION) != FORMAT_VERSION:
-        raise ArenaError(f"format: only version {FORMAT_VERSION} is supported")
+    fmt = doc.get("format", FORMAT_VERSION)
+    if type(fmt) is not int or fmt != FORMAT_VERSION:  # true and 1.0 equal 1 but are not it
+        raise ArenaError(f"format: only version {FORMAT_VERSION} is supported, got {fmt!r}")
     name = doc.get("name")
     if not isinstance(name, str) or not name:
         raise ArenaError("name: must be a non-empty string")
@@ -295,7 +296,7 @@ def arena_from_dict(doc: Mapping[str, Any], *, split: Split | None = None) -> Ar
     if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps <= 0:
         raise ArenaError(f"max_steps: must be a positive integer, got {max_steps!r}")
     hint = doc.get("world_hint")
-    if hint is not None and (isinstance(hint, bool) or hint not in (0, 1, 2, 3, 4)):
+    if hint is not None and (type(hint) is not int or hint not in (0, 1, 2, 3, 4)):
         raise ArenaError(f"world_hint: must be null or one of 0..4, got {hint!r}")
     doc_split = doc.get("split", "custom")
     if doc_split not in ("train", "eval", "custom"):

@@ -85,9 +85,24 @@ def check_zigzag(fuzzy: EvalSummary, crisp: EvalSummary) -> TargetCheck:
         f"fuzzy {_num(fz, unit='/m')} vs crisp {_num(cz, unit='/m')} (ratio {_num(ratio)}); "
         f"success fuzzy "
         f"{_pct(fuzzy.success_rate)} vs crisp {_pct(crisp.success_rate)} "
-        f"({fuzzy.episodes} runs each)",
+        f"({fuzzy.episodes} runs each)" + _unmeasured(fuzzy, crisp),
         met,
     )
+
+
+def _unmeasured(fuzzy: EvalSummary, crisp: EvalSummary) -> str:
+    """Why the zigzag ratio could not be measured (reversals per metre are medians over runs
+    that reached the goal), or "".
+
+    >>> f = EvalSummary("f", "walls", 4, 0.0, 0.0, 2.0, None, None, None, None)
+    >>> c = EvalSummary("c", "walls", 4, 0.5, 0.5, 0.0, 90, 1.1, 1.0, 5.0)
+    >>> _unmeasured(f, c)
+    '; not measurable: no f run reached the goal on these arenas'
+    """
+    missing = [s.controller for s in (fuzzy, crisp) if s.median_reversals_per_metre is None]
+    if not missing:
+        return ""
+    return f"; not measurable: no {' or '.join(missing)} run reached the goal on these arenas"
 
 
 def check_baselines(

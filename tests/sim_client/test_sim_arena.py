@@ -62,6 +62,12 @@ def test_load_arena_from_a_file(tmp_path: Path) -> None:
         ({"boxes": [{"center": [0.5, 0.5], "size": [0.0, 0.1]}]}, "boxes[0].size"),
         ({"circles": [{"center": [0.5, 0.5], "radius": -1}]}, "circles[0].radius"),
         ({"max_steps": 0}, "max_steps"),
+        # equal to an allowed value, but not an int: 2.0 and true were accepted
+        ({"world_hint": 2.0}, "world_hint"),
+        ({"world_hint": True}, "world_hint"),
+        ({"format": True}, "format"),
+        ({"format": 1.0}, "format"),
+        ({"format": 2}, "format"),
         ({"colour": "red"}, "colour"),
         ({"start": {"x": "a", "y": 0.1}}, "start.x"),
         # nested typos were ignored (a misspelt radius left the default)
