@@ -91,7 +91,9 @@ services:
     volumes:
       - fdt-pg:/var/lib/postgresql/data
     healthcheck:
-      test: ["CMD-SHELL", "pg_isready -U fdt -d fdt"]
+      # -h 127.0.0.1: over TCP, as the replicas connect; the image's first-run init server
+      # listens on the socket only, and a socket check passes during it
+      test: ["CMD-SHELL", "pg_isready -h 127.0.0.1 -U fdt -d fdt"]
       interval: 5s
       timeout: 3s
       retries: 10

@@ -21,6 +21,7 @@ their place; a stale ``-wal`` next to a restored file would corrupt it, hence th
 from __future__ import annotations
 
 import argparse
+import errno
 import json
 import os
 import sqlite3
@@ -33,6 +34,14 @@ from pathlib import Path
 
 DEFAULT_DATABASE_URL = "sqlite:///./data/fdt.sqlite3"
 SIDE_FILES = ("-wal", "-shm", "-journal")
+WAL_DMS_BYTE = 128
+"""The byte of the ``-shm`` file on which every connection to a WAL database holds a shared
+POSIX lock while it is open (the "DMS" lock, https://sqlite.org/walformat.html §2.3.1)."""
+
+try:
+    import fcntl
+except ImportError:  # not a POSIX system: the in-use check is skipped
+    fcntl = None  # type: ignore[assignment]
 
 
 class BackupError(RuntimeError):
@@ -169,10 +178,37 @@ def move_aside(database: Path, stamp: str) -> tuple[str, ...]:
     return tuple(moved)
 
 
+def in_use(database: Path) -> bool:
+    """Whether another process has the WAL database open (holds the ``-shm`` file's DMS lock).
+
+    A service running on the file would go on writing to the moved-aside copy and answer
+    ``/learn`` with 200 for experiences that the restored file never sees."""
+    shm = database.with_name(database.name + "-shm")
+    if fcntl is None or not shm.exists():
+        return False
+    fd = os.open(shm, os.O_RDWR)
+    try:
+        fcntl.lockf(fd, fcntl.LOCK_EX | fcntl.LOCK_NB, 1, WAL_DMS_BYTE)
+    except OSError as exc:
+        if exc.errno in (errno.EAGAIN, errno.EACCES):
+            return True
+        raise
+    else:
+        fcntl.lockf(fd, fcntl.LOCK_UN, 1, WAL_DMS_BYTE)
+        return False
+    finally:
+        os.close(fd)
+
+
 def restore(backup_file: Path, database: Path) -> Report:
-    """Replace ``database`` by a checked copy of ``backup_file``; the service must be stopped."""
+    """Replace ``database`` by a checked copy of ``backup_file``; the service must be stopped
+    (refused while another process has the database open)."""
     if backup_file.resolve() == database.resolve():
         raise BackupError("backup file and database are the same file")
+    if in_use(database):
+        raise BackupError(
+            f"{str(database)!r} is open in another process (the service?); stop it, then restore"
+        )
     database.parent.mkdir(parents=True, exist_ok=True)
     partial = database.with_name(f".{database.name}.restoring")
     partial.unlink(missing_ok=True)

@@ -243,6 +243,8 @@ def _json_body(raw: bytes) -> Any:
         ) from exc
     except UnicodeDecodeError as exc:
         raise HTTPException(400, detail="There was an error parsing the body") from exc
+    except RecursionError as exc:  # deeper than orjson's 1024 levels and json's stack
+        raise HTTPException(400, detail="the body is nested too deeply to parse") from exc
 
 
 BODY_ADAPTER: TypeAdapter[PerceptIn | list[PerceptIn]] = TypeAdapter(PerceptBody)

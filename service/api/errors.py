@@ -18,6 +18,7 @@ from fastapi import FastAPI, Request
 from fastapi.exception_handlers import http_exception_handler
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, Response
+from fastapi.routing import iter_route_contexts
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.routing import Match
 
@@ -37,12 +38,19 @@ def utf8_safe(text: str) -> str:
     return text
 
 
-def finite_json(value: Any) -> Any:
-    """A JSON-serialisable copy with NaN and ±Infinity replaced by their names, and strings
-    made encodable (``utf8_safe``).
+ECHO_DEPTH = 32
+"""Levels of an offending ``input`` echoed in a 422; deeper values become ``"…"`` (a body of
+a few hundred nested lists would otherwise exhaust the recursion limit: a 500)."""
+
+
+def finite_json(value: Any, depth: int = 0) -> Any:
+    """A JSON-serialisable copy with NaN and ±Infinity replaced by their names, strings made
+    encodable (``utf8_safe``) and containers below ``ECHO_DEPTH`` levels elided.
 
     >>> finite_json({"a": [float("nan"), 1.5, float("-inf")]})
     {'a': ['NaN', 1.5, '-Infinity']}
+    >>> finite_json([[[1]]], depth=ECHO_DEPTH - 2)
+    [['…']]
     """
     if isinstance(value, float):
         if math.isnan(value):
@@ -52,10 +60,12 @@ def finite_json(value: Any) -> Any:
         return value
     if isinstance(value, str):
         return utf8_safe(value)
+    if isinstance(value, dict | list | tuple) and depth >= ECHO_DEPTH:
+        return "…"
     if isinstance(value, dict):
-        return {utf8_safe(str(k)): finite_json(v) for k, v in value.items()}
+        return {utf8_safe(str(k)): finite_json(v, depth + 1) for k, v in value.items()}
     if isinstance(value, list | tuple):
-        return [finite_json(v) for v in value]
+        return [finite_json(v, depth + 1) for v in value]
     if value is None or isinstance(value, int | bool):
         return value
     return utf8_safe(str(value))
@@ -111,10 +121,12 @@ async def http_handler(request: Request, exc: Exception) -> Response:
     if exc.status_code != 405:
         return await http_exception_handler(request, exc)
     allowed: set[str] = set()
-    for route in request.app.router.routes:
+    # iter_route_contexts: the routes of included routers too (app.router.routes holds the
+    # routers themselves, which have no methods: an empty Allow)
+    for route in iter_route_contexts(request.app.router.routes):
         match, _ = route.matches(request.scope)
         if match in (Match.PARTIAL, Match.FULL):
-            allowed.update(getattr(route, "methods", None) or ())
+            allowed.update(route.methods or ())
     return JSONResponse(
         {"detail": exc.detail},
         status_code=405,

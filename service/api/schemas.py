@@ -369,15 +369,22 @@ class RollbackIn(Strict):
     to_version: Annotated[StrictInt, Field(ge=0, le=2**31 - 1)]
 
 
-def _finite_json(value: Any, path: str = "config") -> None:
+CONFIG_DEPTH = 16
+"""Levels of nesting a knowledge base's ``config`` may have (its deepest field, a membership
+partition, has four)."""
+
+
+def _finite_json(value: Any, path: str = "config", depth: int = 0) -> None:
     if isinstance(value, float) and not math.isfinite(value):
         raise ValueError(f"{path} must not contain NaN or Infinity")
+    if isinstance(value, dict | list) and depth >= CONFIG_DEPTH:
+        raise ValueError(f"config must not be nested more than {CONFIG_DEPTH} levels deep")
     if isinstance(value, dict):
         for k, v in value.items():
-            _finite_json(v, f"{path}.{k}")
+            _finite_json(v, f"{path}.{k}", depth + 1)
     elif isinstance(value, list):
         for i, v in enumerate(value):
-            _finite_json(v, f"{path}[{i}]")
+            _finite_json(v, f"{path}[{i}]", depth + 1)
 
 
 class KBIn(Strict):

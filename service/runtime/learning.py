@@ -71,9 +71,7 @@ def _stored(conn: Connection, kb: str, key: str, body_hash: str, where: str) -> 
     if record is None:
         return None
     if record.request_hash != body_hash:
-        raise ConflictError(
-            f"Idempotency-Key {key!r} ({where}) was first used with a different body"
-        )
+        raise ConflictError(f"{where} {key!r} was first used with a different body")
     return json.loads(record.response)
 
 
@@ -101,7 +99,11 @@ class Writer:
         found: dict[int, dict[str, Any]] = {}
         for i, item in enumerate(items):
             if item.key is not None:
-                where = "body" if item.index is None else f"body[{item.index}]"
+                where = (
+                    "Idempotency-Key"
+                    if item.index is None
+                    else f"the idempotency_key of body[{item.index}]"
+                )
                 stored = _stored(conn, self.rt.name, item.key, item.body_hash, where)
                 if stored is not None:
                     found[i] = stored
@@ -149,7 +151,7 @@ class Writer:
         on ``held``), the log's new events, idempotency records and due snapshots."""
         rt = self.rt
         if request is not None:
-            whole = _stored(conn, rt.name, *request, "request")
+            whole = _stored(conn, rt.name, *request, "the batch's Idempotency-Key")
             if whole is not None:
                 return LearnOutcome(whole if batch else [whole], True, 0, [])
         replays = self._replays(conn, items)

@@ -316,7 +316,7 @@ def render(report: DemoReport) -> str:
         out += [""]
     if report.rules_files:
         out += ["## Learned rules", ""]
-        out += [f"- [{Path(p).name}]({p})" for p in report.rules_files]
+        out += [f"- [{p}]({p})" for p in report.rules_files]  # the path says which tree
         out += [""]
     if report.notes:
         out += ["## Notes", ""]

@@ -357,3 +357,56 @@ def test_bad_path_and_query_are_422(client: TestClient, path: str, loc: list[Any
     r = client.get(path)
     assert r.status_code == 422
     assert r.json()["detail"][0]["loc"] == loc
+
+
+def nested(depth: int) -> str:
+    return "[" * depth + "]" * depth
+
+
+@pytest.mark.parametrize("depth", [500, 2000])
+@pytest.mark.parametrize(
+    ("path", "wrap"),
+    [
+        ("/decide", "{}"),
+        ("/decide", '{{"sensors": [0, 0, 0, 0, 0, 0], "goal_angle": 0, "robot_id": {}}}'),
+        ("/learn", "{}"),
+        ("/kbs", '{{"name": "deep", "config": {{"seed": {}}}}}'),
+        ("/worlds/w1/rollback", "{}"),
+    ],
+)
+def test_deeply_nested_bodies_are_4xx(client: TestClient, path: str, wrap: str, depth: int) -> None:
+    """A few hundred nested lists exhausted the recursion limit while echoing the input (a 500
+    on every route); past orjson's 1,024 levels /decide's fallback parser did too."""
+    r = client.post(
+        path, content=wrap.format(nested(depth)), headers={"content-type": "application/json"}
+    )
+    assert 400 <= r.status_code < 500, r.text[:300]
+    if r.status_code == 422:
+        assert len(r.content) < 10_000  # the echo is cut, not the whole body again
+    assert all(w["version"] == 0 for w in client.get("/worlds").json()["worlds"])
+
+
+def test_deep_kb_config_names_the_rule(client: TestClient) -> None:
+    config = {"seed": 1, "membership": {"x": {"y": [[[[[[[[[[[[[[[[1]]]]]]]]]]]]]]]]}}}
+    r = client.post("/kbs", json={"name": "deep", "config": config})
+    assert r.status_code == 422
+    assert "nested more than 16 levels" in r.json()["detail"][0]["msg"]
+
+
+@pytest.mark.parametrize(
+    ("method", "path", "allow"),
+    [
+        ("GET", "/decide", "POST"),
+        ("PUT", "/learn", "POST"),
+        ("DELETE", "/rules/w1", "GET"),
+        ("GET", "/worlds/w1/rollback", "POST"),
+        ("POST", "/health", "GET"),
+    ],
+)
+def test_405_lists_the_allowed_methods(
+    client: TestClient, method: str, path: str, allow: str
+) -> None:
+    """Allow was empty: the routers' routes sit inside included-router wrappers."""
+    r = client.request(method, path)
+    assert r.status_code == 405
+    assert r.headers["allow"] == allow

@@ -90,7 +90,7 @@ def test_same_key_different_body_is_409(client: TestClient, bodies: Any, sqlite_
     client.post("/learn", json=bodies.experience(idempotency_key="k"))
     r = client.post("/learn", json=bodies.experience(angle=-30.0, idempotency_key="k"))
     assert r.status_code == 409
-    assert "k" in r.json()["detail"]
+    assert r.json()["detail"] == "Idempotency-Key 'k' was first used with a different body"
     assert len(events_in(sqlite_url)) == 1
 
 
@@ -103,6 +103,7 @@ def test_batch_with_header_key_replays_the_whole_answer(
     assert again.json() == first.json()
     other = client.post("/learn", json=batch[:1], headers={"Idempotency-Key": "batch-1"})
     assert other.status_code == 409
+    assert other.json()["detail"].startswith("the batch's Idempotency-Key 'batch-1' was first")
     assert len(events_in(sqlite_url)) == 2
 
 

@@ -123,7 +123,7 @@ def test_cluster_profile_has_postgres_two_replicas_and_a_balancer(kit) -> None:
     assert {"postgres", "migrate", "api-1", "api-2", "lb"} <= set(services)
     postgres = services["postgres"]
     assert postgres["image"].startswith("postgres:16")
-    assert "pg_isready" in " ".join(postgres["healthcheck"]["test"])
+    assert "pg_isready -h 127.0.0.1" in " ".join(postgres["healthcheck"]["test"])
     assert any(v["source"] == "fdt-pg" for v in postgres["volumes"])
     migrate = services["migrate"]
     assert migrate["command"] == ["alembic", "upgrade", "head"]

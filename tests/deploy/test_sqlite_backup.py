@@ -301,3 +301,43 @@ def test_a_sqlite_url_names_the_path_it_was_made_from(path: list[str], absolute:
     assert tool.sqlite_path(f"sqlite:///{file}") == file
     assert tool.sqlite_path(f"sqlite:///{file}?timeout=5") == file
     assert tool.sqlite_path(str(file)) == file
+
+
+HOLDER = """
+import sqlite3, sys, time
+from pathlib import Path
+conn = sqlite3.connect(sys.argv[1], isolation_level=None)
+conn.execute("PRAGMA journal_mode=WAL")
+conn.execute("SELECT count(*) FROM events").fetchone()
+Path(sys.argv[2]).touch()
+time.sleep(120)
+"""
+
+
+def test_restore_is_refused_while_another_process_has_the_database_open(tmp_path: Path) -> None:
+    """A restore under a running service went ahead: the service kept writing to the
+    moved-aside file and acknowledged learns that the restored file never had."""
+    backup_file = tmp_path / "b.sqlite3"
+    source = tmp_path / "old.sqlite3"
+    make_database(source, rows=10)
+    assert run_tool("backup", str(backup_file), database=source).returncode == 0
+    live = tmp_path / "fdt.sqlite3"
+    make_database(live, rows=99)
+    opened = tmp_path / "opened"
+    holder = subprocess.Popen([sys.executable, "-c", HOLDER, str(live), str(opened)])
+    try:
+        deadline = time.monotonic() + 30
+        while not opened.exists():
+            assert holder.poll() is None
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
+        refused = run_tool("restore", str(backup_file), database=live)
+        assert refused.returncode != 0
+        assert "open in another process" in refused.stderr
+        assert assert_consistent(live) == 99  # left alone
+    finally:
+        holder.kill()
+        holder.wait()
+    done = run_tool("restore", str(backup_file), database=live)
+    assert done.returncode == 0, done.stderr
+    assert assert_consistent(live) == 10

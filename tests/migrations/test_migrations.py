@@ -3,7 +3,12 @@ and revision 0002 moving recorded decisions into batches and back."""
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+import time
 from datetime import UTC, datetime
+from pathlib import Path
 from typing import Any
 
 import orjson
@@ -28,6 +33,7 @@ from service.store.migrate import (
 )
 from service.store.models import Base, as_utc
 
+ROOT = Path(__file__).resolve().parents[2]
 TABLES = {"kbs", "events", "snapshots", "idempotency", "decision_batches"}
 
 
@@ -221,3 +227,58 @@ def test_recorded_decisions_move_into_batches_and_back(
     finally:
         db.dispose()
     engine.dispose()
+
+
+GATED_UPGRADE = """
+import sys, time
+from pathlib import Path
+from service.store.migrate import upgrade_to_head  # every import done before the gate
+Path(sys.argv[2]).touch()
+while not Path(sys.argv[1]).exists():
+    time.sleep(0.001)
+upgrade_to_head(sys.argv[3])
+"""
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_replicas_migrating_at_once_migrate_once(
+    request: pytest.FixtureRequest, backend: str, tmp_path: Path
+) -> None:
+    """Replicas started together each run the migrations on an empty database: the lock in
+    migrations/env.py (an advisory lock on PostgreSQL, BEGIN IMMEDIATE on SQLite) lets one
+    migrate and the others find the head (without the lock, 7 of 9 runs failed on PostgreSQL)."""
+    url = url_for(request, backend)
+    go = tmp_path / "go"
+    env = {k: v for k, v in os.environ.items() if not k.startswith("FDT_")}
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", GATED_UPGRADE, str(go), str(tmp_path / f"ready{i}"), url],
+            cwd=ROOT,
+            env={**env, "PYTHONPATH": str(ROOT)},
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        for i in range(4)
+    ]
+    try:
+        deadline = time.monotonic() + 60
+        while not all((tmp_path / f"ready{i}").exists() for i in range(4)):
+            assert all(p.poll() is None for p in procs)
+            assert time.monotonic() < deadline
+            time.sleep(0.01)
+        go.touch()
+        outputs = [p.communicate(timeout=120)[0] for p in procs]
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+    assert [p.returncode for p in procs] == [0, 0, 0, 0], "\n----\n".join(outputs)
+    engine = create_engine(url)
+    try:
+        assert current_revision(engine) == head_revision()
+        with engine.connect() as conn:
+            assert conn.execute(text("SELECT count(*) FROM alembic_version")).scalar_one() == 1
+        assert set(inspect(engine).get_table_names()) >= TABLES
+    finally:
+        engine.dispose()

@@ -91,6 +91,7 @@ def test_report_has_every_section_and_says_what_was_missed(tmp_path: Path) -> No
     assert "| w2 | 412 | 95 | 48 | 0 | no | 48.3% | 41.2% (not kept: below 65%) |" in text
     assert "| w3 | 300 | 9 | 5 | 0 | no | 70.0% | 72.0% (kept) |" in text
     assert "![a](pictures/a.png)" in text
+    assert "- [rules/w0.txt](rules/w0.txt)" in text  # the folder says fuzzy or crisp
     assert "5 of 6 runs reached the goal" in text
     assert "| collisions / run | steps in contact |" in text
     assert "| Bug2 | eval_open | 1 | 0.0% | 0.0% | 1.00 | 80.0% |" in text
