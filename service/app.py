@@ -21,7 +21,7 @@ from service.api.limits import BodyLimitMiddleware
 from service.api.telemetry import Metrics, MetricsMiddleware
 from service.runtime import Registry, ServiceError
 from service.runtime.errors import InvalidItemError
-from service.settings import Settings
+from service.settings import Settings, settings_from_env
 from service.store.db import Database
 from service.ui import router as ui_router
 
@@ -51,9 +51,11 @@ async def _background(state: AppState) -> None:
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
-    settings = settings or Settings()
+    settings = settings or settings_from_env()
     logging.basicConfig(level=settings.log_level.upper())
     logging.getLogger("alembic.runtime.migration").setLevel(logging.WARNING)
+    if not settings.tokens_configured:
+        log.warning("authentication is off: FDT_TOKENS is empty, so every route is open")
     db = Database(settings)
     state = AppState(settings=settings, db=db, registry=Registry(db, settings), metrics=Metrics())
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Literal
 
-from pydantic import Field, field_validator
+from pydantic import Field, ValidationError, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 Scope = Literal["read", "write", "admin"]
@@ -133,3 +133,30 @@ class Settings(BaseSettings):
             return None
         _, _, rest = self.database_url.partition(":///")
         return Path(rest.split("?", 1)[0])
+
+
+class SettingsError(ValueError):
+    """The ``FDT_*`` environment is invalid; the message names each variable and its rule."""
+
+
+def settings_from_env() -> Settings:
+    """``Settings()``, with errors that name the environment variables (``FDT_MAX_BATCH``,
+    not ``max_batch``); values are not echoed, since tokens and URLs may be secrets.
+
+    >>> import os; os.environ["FDT_MAX_BATCH"] = "0"
+    >>> try:
+    ...     settings_from_env()
+    ... except SettingsError as e:
+    ...     print(e)
+    invalid configuration: FDT_MAX_BATCH: Input should be greater than or equal to 1
+    >>> del os.environ["FDT_MAX_BATCH"]
+    """
+    try:
+        return Settings()
+    except ValidationError as exc:
+        problems = [
+            f"FDT_{'_'.join(str(part) for part in e['loc']).upper()}: "
+            + str(e["msg"]).removeprefix("Value error, ")
+            for e in exc.errors()
+        ]
+        raise SettingsError("invalid configuration: " + "; ".join(problems)) from None

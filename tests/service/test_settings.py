@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 from pydantic import ValidationError
 
-from service.settings import Settings, parse_tokens
+from service.settings import Settings, SettingsError, parse_tokens, settings_from_env
 
 
 def test_defaults() -> None:
@@ -60,3 +60,36 @@ def test_in_memory_sqlite_is_refused_by_name(url: str) -> None:
     """Before, the service started and then failed with 'no such table: kbs'."""
     with pytest.raises(ValidationError, match="FDT_DATABASE_URL: in-memory SQLite"):
         Settings(database_url=url)
+
+
+def test_environment_errors_name_the_variable(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The service stopped with 'max_batch  Input should be …', a field name, not a variable."""
+    monkeypatch.setenv("FDT_MAX_BATCH", "0")
+    monkeypatch.setenv("FDT_SQLITE_SYNCHRONOUS", "SOMETIMES")
+    monkeypatch.setenv("FDT_TOKENS", "secret-token-without-scope")
+    with pytest.raises(SettingsError) as caught:
+        settings_from_env()
+    message = str(caught.value)
+    assert "FDT_MAX_BATCH: Input should be greater than or equal to 1" in message
+    assert "FDT_SQLITE_SYNCHRONOUS: Input should be 'OFF', 'NORMAL', 'FULL' or 'EXTRA'" in message
+    assert "FDT_TOKENS:" in message
+
+
+def test_create_app_reads_the_environment_and_says_when_authentication_is_off(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    from service.app import create_app
+
+    monkeypatch.setenv("FDT_DATABASE_URL", f"sqlite:///{tmp_path / 'fdt.sqlite3'}")
+    monkeypatch.setenv("FDT_MAX_BATCH", "0")
+    with pytest.raises(SettingsError, match="FDT_MAX_BATCH"):
+        create_app()
+    monkeypatch.setenv("FDT_MAX_BATCH", "8")
+    with caplog.at_level("WARNING", logger="fdt.app"):
+        create_app()
+    assert "authentication is off" in caplog.text
+    caplog.clear()
+    monkeypatch.setenv("FDT_TOKENS", "t:read")
+    with caplog.at_level("WARNING", logger="fdt.app"):
+        create_app()
+    assert "authentication is off" not in caplog.text
