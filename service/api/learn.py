@@ -146,10 +146,11 @@ def learn(
     try:
         outcome = writer.learn(prepared, request_key, request_hash, batch)
     except InvalidItemError as exc:
-        loc = exc.loc
-        if exc.msg.startswith("action"):
+        loc, value = exc.loc, exc.value
+        if exc.msg.startswith("action"):  # a term the knowledge base's mode does not have
+            value = items[int(loc[1]) if batch else 0].action
             loc = (*loc, "action")
-        raise validation_error(loc, exc.msg, exc.value) from exc
+        raise validation_error(loc, exc.msg, value) from exc
     for world, learned in outcome.results:
         state.metrics.learns.labels(kb, str(world), str(learned).lower()).inc()
     headers = {"Idempotent-Replayed": "true"} if outcome.replayed else None

@@ -410,3 +410,14 @@ def test_405_lists_the_allowed_methods(
     r = client.request(method, path)
     assert r.status_code == 405
     assert r.headers["allow"] == allow
+
+
+def test_an_unknown_term_is_echoed_as_input(client: TestClient) -> None:
+    """The 422 for a term of the other mode said ``"input": null``."""
+    one = client.post("/learn", json={**GOOD_EXPERIENCE, "action": "LEFT"})
+    assert one.status_code == 422
+    assert one.json()["detail"][0]["input"] == "LEFT"
+    batch = client.post("/learn", json=[GOOD_EXPERIENCE, {**GOOD_EXPERIENCE, "action": "FL"}])
+    assert batch.status_code == 422
+    error = batch.json()["detail"][0]
+    assert (error["loc"], error["input"]) == (["body", 1, "action"], "FL")
