@@ -138,14 +138,17 @@ def _as(model: type[M], value: M | Mapping[str, Any]) -> M:
 
 
 def _keyed(experience: Experience, key: str | None) -> Experience:
-    """The experience with its idempotency key: the given one, its own, or a new one."""
+    """The experience with its idempotency key: the given one (checked by the field's rule),
+    its own, or a new one."""
     own = experience.idempotency_key
     if key is not None and own is not None and key != own:
         raise ValueError(f"idempotency_key {key!r} differs from the experience's own {own!r}")
-    chosen = key or own or new_idempotency_key()
-    return (
-        experience if chosen == own else experience.model_copy(update={"idempotency_key": chosen})
-    )
+    if key is not None and own is None:
+        # validated: model_copy(update=...) would send a key the field refuses
+        return Experience.model_validate({**dict(experience), "idempotency_key": key})
+    if own is not None:
+        return experience
+    return experience.model_copy(update={"idempotency_key": new_idempotency_key()})
 
 
 def joined(batches: list[list[T]]) -> list[T]:
@@ -194,12 +197,28 @@ class Endpoints:
     def learn(self, experience: ExperienceLike, idempotency_key: str | None) -> Call[LearnResult]:
         """``POST /learn`` with one experience, its idempotency key in the body and header."""
         keyed = _keyed(_as(Experience, experience), idempotency_key)
-        headers = {IDEMPOTENCY_HEADER: str(keyed.idempotency_key)}
+        key = str(keyed.idempotency_key)
+        # a header carries ASCII only; the body's field carries any key on its own
+        headers = {IDEMPOTENCY_HEADER: key} if key.isascii() else {}
         return Call("POST", "/learn", _model(LearnResult), self._params(), keyed.to_json(), headers)
 
-    def learn_many(self, experiences: Sequence[ExperienceLike]) -> list[Call[list[LearnResult]]]:
-        """``POST /learn`` with lists of experiences, each with its own idempotency key."""
-        bodies = [_keyed(_as(Experience, item), None).to_json() for item in experiences]
+    def keyed(self, experiences: Sequence[ExperienceLike]) -> list[Experience]:
+        """The experiences, validated, each with its idempotency key (its own or a new one);
+        a key given to two of them is refused, as the service refuses it in one request."""
+        keyed = [_keyed(_as(Experience, item), None) for item in experiences]
+        first: dict[str | None, int] = {}
+        for i, e in enumerate(keyed):
+            j = first.setdefault(e.idempotency_key, i)
+            if j != i:
+                raise ValueError(
+                    f"idempotency_key {e.idempotency_key!r} is used twice (experiences {j} and {i})"
+                )
+        return keyed
+
+    def learn_many(self, experiences: Sequence[Experience]) -> list[Call[list[LearnResult]]]:
+        """``POST /learn`` with lists of keyed experiences (``keyed``), at most ``MAX_BATCH``
+        per request."""
+        bodies = [e.to_json() for e in experiences]
         return [
             Call("POST", "/learn", _models(LearnResult, len(chunk)), self._params(), list(chunk))
             for chunk in _chunks(bodies)

@@ -112,16 +112,17 @@ class FDTClient(SessionClient):
     def learn_many(self, experiences: Sequence[ExperienceLike]) -> list[LearnResult]:
         """Report many experiences, in order, each under its own idempotency key. When the list
         takes several requests (``MAX_BATCH`` = 256 items each) and one fails after others were
-        stored, ``PartlyStoredError`` says which were stored."""
+        stored, ``PartlyStoredError`` says which were stored, and holds the rest with their
+        keys (``remaining``: send those again)."""
         done: list[list[LearnResult]] = []
-        calls = self._calls.learn_many(experiences)
-        for call in calls:
+        keyed = self._calls.keyed(experiences)
+        for call in self._calls.learn_many(keyed):
             try:
                 done.append(self._send(call))
             except FDTError as exc:
                 if not done:
                     raise
-                raise PartlyStoredError(joined(done), len(experiences), exc) from exc
+                raise PartlyStoredError(joined(done), keyed, exc) from exc
         return joined(done)
 
     @overload

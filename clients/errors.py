@@ -19,6 +19,7 @@ or a plain ``ValueError`` naming the argument.
 from __future__ import annotations
 
 import builtins
+from collections.abc import Sequence
 from typing import Any
 
 import httpx
@@ -55,15 +56,23 @@ class PartlyStoredError(FDTError):
     """``learn_many`` sent its list in several requests and one failed after others were
     stored: ``results`` are the answers for the first ``len(results)`` experiences (stored,
     do not send them again), ``failed_at`` the index of the first experience of the request
-    that failed; ``__cause__`` is that request's error. (Nothing after ``failed_at`` was sent.)
+    that failed, ``remaining`` the experiences from there on, each with the idempotency key it
+    was sent with; ``__cause__`` is that request's error.
+
+    Nothing after the failed request was sent; the failed request itself may have been stored
+    when its answer was lost (a ``TransportError`` or ``ServerError`` cause), so resend
+    ``remaining`` (``learn_many(err.remaining)``): their keys make the service answer what it
+    stored from the first answer and store the rest once.
     """
 
-    def __init__(self, results: list[Any], total: int, cause: FDTError) -> None:
+    def __init__(self, results: list[Any], experiences: Sequence[Any], cause: FDTError) -> None:
         self.results = results
         self.failed_at = len(results)
-        self.total = total
+        self.total = len(experiences)
+        self.remaining = list(experiences[self.failed_at :])
         super().__init__(
-            f"{self.failed_at} of {total} experiences were stored before a request failed: {cause}"
+            f"{self.failed_at} of {self.total} experiences were stored before a request "
+            f"failed: {cause}"
         )
 
 

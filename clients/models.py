@@ -182,7 +182,8 @@ class Experience(_Request):
     useful: bool | None = None
     cost: float | None = None
     outcome: Outcome | None = None
-    decision_id: str | None = Field(default=None, min_length=1)
+    decision_id: str | None = Field(default=None, pattern=r"^[0-9a-f]{32}$")
+    """The 32 hex digits of the followed decision's ``decision_id`` (the service's rule)."""
     idempotency_key: str | None = Field(
         default=None, min_length=1, max_length=200, pattern=r"^[^\x00-\x1f\x7f]+$"
     )
