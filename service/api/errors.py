@@ -18,7 +18,7 @@ from fastapi import FastAPI, Request
 from fastapi.exception_handlers import http_exception_handler
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, Response
-from fastapi.routing import iter_route_contexts
+from fastapi.routing import get_route_path, iter_route_contexts
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.routing import Match
 
@@ -102,8 +102,24 @@ async def validation_handler(request: Request, exc: Exception) -> JSONResponse:
         error = clean_error(dict(e))
         if error["loc"] == ["body"] and isinstance(e.get("input"), bytes):
             error["msg"] = unparsed_body_message(request)
+        elif error["loc"] == ["body"] and error["type"] in WRONG_BODY_TYPES:
+            error["msg"] = wrong_body_message(request)
+            error.pop("ctx", None)  # the model's class name, not the API's
         detail.append(error)
     return JSONResponse({"detail": detail}, status_code=422)
+
+
+WRONG_BODY_TYPES = frozenset(("model_type", "model_attributes_type", "dict_type", "list_type"))
+"""pydantic's error types for a body that is not even an object (a number, a string, null)."""
+ONE_OR_MANY_PATHS = frozenset(("/decide", "/learn"))
+
+
+def wrong_body_message(request: Request) -> str:
+    """What the body of this route must be, instead of pydantic's message naming a model class
+    ("Input should be a valid dictionary or instance of PerceptIn")."""
+    if get_route_path(request.scope) in ONE_OR_MANY_PATHS:
+        return "the body must be a JSON object or a non-empty list of JSON objects"
+    return "the body must be a JSON object"
 
 
 def unparsed_body_message(request: Request) -> str:

@@ -156,7 +156,7 @@ TABLE: list[tuple[str, str, str, list[Any], str]] = [
         ["body", 1, "sensors"],
         "at least 6",
     ),
-    ("not an object", "/decide", '"hello"', ["body"], "dictionary"),
+    ("not an object", "/decide", '"hello"', ["body"], "JSON object"),
     (
         "lone surrogate in robot_id",
         "/decide",
@@ -421,3 +421,25 @@ def test_an_unknown_term_is_echoed_as_input(client: TestClient) -> None:
     assert batch.status_code == 422
     error = batch.json()["detail"][0]
     assert (error["loc"], error["input"]) == (["body", 1, "action"], "FL")
+
+
+@pytest.mark.parametrize("raw", ["5", '"x"', "null", "true"])
+@pytest.mark.parametrize(
+    ("path", "rule"),
+    [
+        ("/decide", "a JSON object or a non-empty list of JSON objects"),
+        ("/learn", "a JSON object or a non-empty list of JSON objects"),
+        ("/kbs", "the body must be a JSON object"),
+        ("/worlds/w1/rollback", "the body must be a JSON object"),
+    ],
+)
+def test_a_body_that_is_not_an_object_says_what_it_must_be(
+    client: TestClient, path: str, rule: str, raw: str
+) -> None:
+    """The message named a model class ('… instance of PerceptIn') and not the list form."""
+    r = client.post(path, content=raw, headers={"content-type": "application/json"})
+    assert r.status_code == 422
+    (error,) = r.json()["detail"]
+    assert error["loc"] == ["body"]
+    assert rule in error["msg"]
+    assert "ctx" not in error
