@@ -20,7 +20,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, Response
 from fastapi.routing import iter_route_contexts
 from starlette.exceptions import HTTPException as StarletteHTTPException
-from starlette.routing import Match, get_route_path
+from starlette.routing import Match
 
 from service.api.schemas import BODY_TAGS
 
@@ -117,7 +117,7 @@ ONE_OR_MANY_PATHS = frozenset(("/decide", "/learn"))
 def wrong_body_message(request: Request) -> str:
     """What the body of this route must be, instead of pydantic's message naming a model class
     ("Input should be a valid dictionary or instance of PerceptIn")."""
-    if get_route_path(request.scope) in ONE_OR_MANY_PATHS:
+    if getattr(request.scope.get("route"), "path", None) in ONE_OR_MANY_PATHS:
         return "the body must be a JSON object or a non-empty list of JSON objects"
     return "the body must be a JSON object"
 
