@@ -18,6 +18,7 @@ from service.api.schemas import (
     WorldsOut,
     WorldSummaryOut,
 )
+from service.core.knowledge import WORLDS
 
 router = APIRouter(tags=["worlds"])
 
@@ -30,6 +31,7 @@ router = APIRouter(tags=["worlds"])
 )
 def worlds(state: State, kb: KBName = "default") -> WorldsOut:
     rt = state.registry.get(kb)
+    rt.prepare_reads(WORLDS)
     with rt.lock:
         summaries = [summary_answer(s) for s in rt.kb.summaries()]
     return WorldsOut.model_validate({"kb": rt.name, "mode": rt.mode, "worlds": summaries})

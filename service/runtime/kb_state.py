@@ -87,6 +87,19 @@ class KBRuntime:
         self._history_size = history_cache_size
         self._history_guard = threading.Lock()
 
+    def prepare_reads(self, worlds: Iterable[int]) -> None:
+        """Run the cross-validations that reading ``worlds`` now would run, without holding
+        the lock, and hand the reports to the knowledge base: a CV of a large world takes
+        seconds, and every ``/decide`` on this knowledge base waits for the lock. When a
+        learn moves a world on meanwhile, its reports are dropped and the read runs its
+        own CV under the lock, as before."""
+        with self.lock:
+            jobs = self.kb.cv_jobs(worlds)
+        for world, job in jobs:
+            reports = job.run()
+            with self.lock:
+                self.kb.accept_cv(world, job, reports)
+
     @property
     def config_json(self) -> str:
         return canonical(self.config.to_json())

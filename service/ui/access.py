@@ -9,7 +9,7 @@ same ``FDT_PUBLIC_READ``, same 401/403 — by presenting it as the bearer header
 
 from __future__ import annotations
 
-from urllib.parse import urlencode
+from urllib.parse import unquote, urlencode
 
 from fastapi import Request
 from starlette.datastructures import MutableHeaders
@@ -40,7 +40,9 @@ def as_bearer(request: Request, token: str | None) -> Request:
     if "authorization" in headers:
         del headers["authorization"]
     if token is not None:
-        headers["authorization"] = f"Bearer {token}"
+        # as a server reads a header's UTF-8 bytes (Latin-1): a token with other characters
+        # is then refused like any wrong token, as by the API, instead of failing to encode
+        headers["authorization"] = "Bearer " + token.encode("utf-8").decode("latin-1")
     scope["headers"] = headers.raw
     return Request(scope)
 
@@ -62,13 +64,19 @@ def without_token(request: Request) -> str:
 
 
 def safe_next(target: str | None) -> str:
-    """A redirect target inside the page (``/ui…``), never another site.
+    """A redirect target inside the page (``/ui``, ``/ui/…``, ``/ui?…``), never another site
+    nor another part of this one.
 
     >>> safe_next("/ui/worlds/w1?kb=default"), safe_next("//evil.example/ui"), safe_next(None)
     ('/ui/worlds/w1?kb=default', '/ui', '/ui')
+    >>> safe_next("/ui/../docs"), safe_next("/ui/%2E%2e/docs"), safe_next("/ui.evil.example")
+    ('/ui', '/ui', '/ui')
     """
-    if not target or not target.startswith("/ui") or target.startswith("//"):
+    if not target or any(c in target for c in "\\\r\n"):
         return "/ui"
-    if any(c in target for c in "\\\r\n"):
+    path = target.split("?", 1)[0].split("#", 1)[0]
+    if path != "/ui" and not path.startswith("/ui/"):
+        return "/ui"
+    if any(unquote(segment) in (".", "..") for segment in path.split("/")):  # %2e%2e too
         return "/ui"
     return target

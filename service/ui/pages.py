@@ -19,7 +19,7 @@ from service.api.deps import AppState
 from service.api.schemas import DECISION_ID_PATTERN, KB_NAME_PATTERN, WORLD_PATTERN
 from service.api.views import read_world
 from service.core.iti import CVReport
-from service.core.knowledge import KnowledgeBase, WorldSummary
+from service.core.knowledge import WORLDS, KnowledgeBase, WorldSummary
 from service.core.rules_diff import RuleState, diff_rules
 from service.runtime.kb_state import KBRuntime
 from service.ui import queries
@@ -87,6 +87,7 @@ def _rule_texts(rules_json: dict[str, Any]) -> dict[str, str]:
 
 def overview(state: AppState, kb: str) -> dict[str, Any]:
     rt, base = _kb_page(state, kb)
+    rt.prepare_reads(WORLDS)
     with rt.lock:
         summaries = rt.kb.summaries()
     last = queries.last_learned(state.db, kb)
@@ -117,11 +118,18 @@ def world_page(
     state: AppState, kb: str, world: int, version: int | None, history_before: int | None
 ) -> dict[str, Any]:
     rt, base = _kb_page(state, kb)
-    with rt.lock:
-        current = rt.kb.version(world)
+    if version is None:
+        rt.prepare_reads([world])  # its CV, run without holding the lock
     shown, view = read_world(rt, world, version, lambda k: _world_view(k, world))
+    if version is None:
+        current = shown  # the page asked for the current version: the one read is it
+    else:
+        with rt.lock:
+            current = max(shown, rt.kb.version(world))
     rules = [{"state": RuleState.from_json(r), "json": r} for r in view.rules_json.get("rules", [])]
-    history = queries.world_history(state.db, kb, world, HISTORY_PAGE, history_before)
+    # never versions newer than the one shown (a learn may land while the page is made)
+    before = shown + 1 if history_before is None else min(history_before, shown + 1)
+    history = queries.world_history(state.db, kb, world, HISTORY_PAGE, before)
     older = history[-1].version if history and history[-1].version > 1 else None
     return {
         **base,
@@ -161,8 +169,8 @@ def diff_page(
         v_to = current
     if v_from is None:
         v_from = max(0, v_to - 1)
-    _, before = read_world(rt, world, v_from, lambda k: k.rules_json(world))
-    _, after = read_world(rt, world, v_to, lambda k: k.rules_json(world))
+    _, before = read_world(rt, world, v_from, lambda k: k.rules_json(world, cv=False))
+    _, after = read_world(rt, world, v_to, lambda k: k.rules_json(world, cv=False))
     return {
         **base,
         "world": world,

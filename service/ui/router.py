@@ -105,7 +105,7 @@ def serve(request: Request, state: AppState, build: Callable[[], Response]) -> R
     """Check the read scope (taking a ``?token=`` into the cookie first), then build the page;
     errors become HTML pages with the API's status codes."""
     given = request.query_params.get("token")
-    if given is not None:
+    if given is not None and given.strip():  # an empty ?token= is no token (the header's holds)
         try:
             authorize(request, state.settings, "read", token=given.strip())
         except HTTPException as exc:

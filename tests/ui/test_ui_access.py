@@ -90,3 +90,39 @@ def test_safe_next_keeps_redirects_inside_the_page() -> None:
     assert safe_next("/ui/worlds/w2") == "/ui/worlds/w2"
     for target in ("https://evil.example/ui", "//evil.example", "/docs", "/ui\\@evil", ""):
         assert safe_next(target) == "/ui"
+
+
+TOKENS = "reader:read;writer:write"
+
+
+def test_non_latin1_token_in_query_is_a_401_not_a_500(make_ui_client: Any) -> None:
+    client = make_ui_client(tokens=TOKENS)
+    client.raise_server_exceptions = False  # type: ignore[attr-defined]
+    r = client.get("/ui?token=%E2%82%AC")  # '€': MutableHeaders encodes latin-1
+    assert r.status_code == 401, r.status_code
+
+
+def test_non_latin1_token_in_login_form_is_a_401_not_a_500(make_ui_client: Any) -> None:
+    client = make_ui_client(tokens=TOKENS)
+    client.raise_server_exceptions = False  # type: ignore[attr-defined]
+    r = client.post("/ui/login", data={"token": "€", "next": "/ui"})
+    assert r.status_code == 401, r.status_code
+
+
+def test_an_empty_query_token_leaves_the_bearer_header_in_charge(make_ui_client: Any) -> None:
+    client = make_ui_client(tokens=TOKENS)
+    ok = client.get("/ui", headers={"Authorization": "Bearer reader"})
+    assert ok.status_code == 200
+    r = client.get("/ui?token=", headers={"Authorization": "Bearer reader"})
+    assert r.status_code == 200, r.status_code  # was 401: the empty ?token= won
+
+
+@pytest.mark.parametrize(
+    "target",
+    ["/ui/../docs", "/ui/%2e%2E/docs", "/ui.evil.example", "/ui@evil.example", "/uix", "/docs"],
+)
+def test_login_never_returns_outside_the_audit_pages(make_ui_client: Any, target: str) -> None:
+    client = make_ui_client(tokens=TOKENS)
+    r = client.post("/ui/login", data={"token": "reader", "next": target}, follow_redirects=False)
+    assert r.status_code == 303
+    assert r.headers["location"] == "/ui"

@@ -9,6 +9,7 @@ from typing import Any
 
 import pytest
 
+from service.ui import pages as ui_pages
 from service.ui.render import CSP
 
 Taught = Any
@@ -228,3 +229,52 @@ def test_world_page_shows_the_pruned_trees_accuracy_and_whether_it_was_kept(
     assert not pruned["pruned"]
     text = text_of(client.get("/ui/worlds/w0", params={"kb": "strict"}).text)
     assert re.search(r"not pruned \(pruned tree's CV accuracy [\d.]+ ?% ?, not kept\)", text), text
+
+
+def test_history_never_lists_versions_newer_than_the_one_shown(
+    taught_client: tuple[Any, Any], monkeypatch: Any
+) -> None:
+    """A learn that landed while the world page was made (between read_world and the
+    history query) put a version newer than the page's title into the history table."""
+    client, _ = taught_client
+    original = ui_pages.queries.world_history
+
+    def learn_then_read(*args: Any, **kwargs: Any) -> Any:
+        body = {
+            "percept": {"sensors": [0] * 6, "goal_angle": 33.0},
+            "action": "TSL",
+            "useful": True,
+        }
+        assert client.post("/learn", json=body).status_code == 200
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(ui_pages.queries, "world_history", learn_then_read)
+    html = client.get("/ui/worlds/w0").text
+    shown = int(re.search(r"<h1>World w0 <small>version (\d+)", html).group(1))
+    listed = [int(v) for v in re.findall(r'version=(\d+)">\1</a>', html)]
+    assert max(listed) <= shown, (shown, max(listed))
+
+
+def test_current_page_never_says_it_is_a_past_version(
+    taught_client: tuple[Any, Any], monkeypatch: Any
+) -> None:
+    """world_page read ``current`` under the lock, then read_world(version=None) read the
+    (newer) current again: a learn in between gave 'version 20 of 19' and the banner."""
+    client, _ = taught_client
+    original = ui_pages.read_world
+    done = []
+
+    def learn_then_read(*args: Any, **kwargs: Any) -> Any:
+        if not done:
+            done.append(1)
+            body = {
+                "percept": {"sensors": [0] * 6, "goal_angle": 33.0},
+                "action": "TSL",
+                "useful": True,
+            }
+            assert client.post("/learn", json=body).status_code == 200
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(ui_pages, "read_world", learn_then_read)
+    html = client.get("/ui/worlds/w0").text
+    assert "You are looking at version" not in html, re.search(r"<h1>.*?</h1>", html).group(0)

@@ -45,7 +45,7 @@ from service.core.knowledge.types import (
     fast_fired_rule,
 )
 from service.core.knowledge.wall_following import wall_following_useful
-from service.core.knowledge.world import World, relative_frequencies
+from service.core.knowledge.world import CVJob, World, relative_frequencies
 from service.core.percepts import Percept, group_cover
 from service.core.reward import cost as step_cost
 from service.core.reward import usefulness
@@ -502,9 +502,9 @@ class KnowledgeBase:
         """Every rule of a world with its marks, numbered in leaf order."""
         return list(self._peek(world).view().rules)
 
-    def _header(self, world: int) -> RulesHeader:
+    def _header(self, world: int, cv: bool = True) -> RulesHeader:
         w = self._peek(world)
-        report = self.cv_report(world)
+        report = self.cv_report(world) if cv else None
         return RulesHeader(
             world=world,
             kb=self.name,
@@ -519,9 +519,11 @@ class KnowledgeBase:
         """Header line and one IF-THEN line per rule (DESIGN §3.9)."""
         return render_rules_text(self._header(world), self.rules(world), self._domains)
 
-    def rules_json(self, world: int) -> dict[str, Any]:
-        """The rules for programs: ids, conditions, classes, frequencies, cover, marks."""
-        return render_rules_json(self._header(world), self.rules(world), self._domains)
+    def rules_json(self, world: int, cv: bool = True) -> dict[str, Any]:
+        """The rules for programs: ids, conditions, classes, frequencies, cover, marks;
+        ``cv=False`` leaves the header's ``cv_accuracy`` None rather than cross-validate for
+        it (a diff compares rules only)."""
+        return render_rules_json(self._header(world, cv), self.rules(world), self._domains)
 
     def fuzzy_engine(self, world: int) -> MamdaniEngine:
         """A Mamdani engine holding the world's rules (inhibited ones disabled)."""
@@ -608,6 +610,16 @@ class KnowledgeBase:
     def cv_report(self, world: int) -> CVReport | None:
         """The world's n-fold CV report (Appendix B layout via ``to_text()``)."""
         return self._peek(world).cv_report()
+
+    def cv_jobs(self, worlds: Iterable[int] = WORLDS) -> list[tuple[int, CVJob]]:
+        """The cross-validations that reading these worlds now would run (``World.cv_job``),
+        to be run apart (``CVJob.run``) and handed back with ``accept_cv``."""
+        return [(w, job) for w in worlds if (job := self._peek(w).cv_job()) is not None]
+
+    def accept_cv(self, world: int, job: CVJob, reports: dict[bool, CVReport]) -> None:
+        """Keep the reports of a ``cv_jobs`` job for the world's reads (dropped when the world
+        has moved on)."""
+        self._peek(world).accept_cv(job, reports)
 
     def summary(self, world: int, exact: bool = True) -> WorldSummary:
         """One world at a glance. ``exact=False`` runs no cross-validation (for frequent

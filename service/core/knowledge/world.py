@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from service.core.fuzzy.rules import Condition
-from service.core.iti import CVReport, ITITree, LeafPath, Node, fold_reports
+from service.core.iti import Attribute, CVReport, ITITree, LeafPath, MetricName, Node, fold_reports
 from service.core.knowledge.augmentation import is_over_general
 from service.core.knowledge.config import KBConfig
 from service.core.knowledge.encoding import FeatureSpace
@@ -55,6 +55,26 @@ class WorldView:
     class_weights: tuple[tuple[float, ...], ...] | None = None
     """Per rule, the weight of each of its classes (aligned with ``class_indices``) when the
     knowledge base weights consequents by frequency; None: every class at full strength."""
+
+
+@dataclass(frozen=True)
+class CVJob:
+    """The inputs of one world version's cross-validation (``World.cv_job``): copies, so
+    ``run`` needs nothing of the world."""
+
+    version: int
+    attributes: tuple[Attribute, ...]
+    examples: list[tuple[dict[str, Any], str]]
+    folds: int
+    seed: int
+    metric: MetricName
+    views: tuple[bool, ...]
+
+    def run(self) -> dict[bool, CVReport]:
+        """``fold_reports`` of the examples for the views (False: unpruned, True: pruned)."""
+        return fold_reports(
+            self.attributes, self.examples, self.folds, self.seed, self.metric, self.views
+        )
 
 
 class World:
@@ -231,6 +251,35 @@ class World:
                 self._cv = self._reports((False,))[False]
             self._cv_done = True
         return self._cv
+
+    def cv_job(self) -> CVJob | None:
+        """The cross-validation that reading this version would run (``cv_report``, the exact
+        ``pruning``), as a job that runs apart from the world (``CVJob.run``); None when no CV
+        would run (too few examples, or reports already at hand).
+
+        A CV of a large world takes seconds: a caller that holds a lock around reads can run
+        the job without it and hand the reports back with ``accept_cv``."""
+        if self.tree.size < self.config.cv_folds:
+            return None
+        full = needs_cv(self.tree, self.config)
+        if full and self._prune_version == self.version and self._prune.report is not None:
+            return None
+        if not full and self._cv_done:
+            return None
+        views = (False, True) if full else (False,)
+        examples = self.tree.examples()
+        cached = self._cv_cache
+        if cached is not None and all(v in cached[1] for v in views) and cached[0] == examples:
+            return None
+        c = self.config
+        attributes = tuple(self.tree.attributes)
+        return CVJob(self.version, attributes, examples, c.cv_folds, c.seed, c.metric, views)
+
+    def accept_cv(self, job: CVJob, reports: dict[bool, CVReport]) -> None:
+        """Keep the reports of ``job`` (run apart) for this version's reads; a job of an
+        earlier version is dropped."""
+        if job.version == self.version:
+            self._cv_cache = (job.examples, reports)
 
     def _reports(self, views: tuple[bool, ...]) -> dict[bool, CVReport]:
         """CV reports of the current examples for ``views`` (False: unpruned, True: pruned),

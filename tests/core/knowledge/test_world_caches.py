@@ -5,8 +5,11 @@ suite let through: the cache line removed, the code otherwise unchanged.)"""
 
 from __future__ import annotations
 
+import pytest
+
 from service.core.iti.serialize import content_hash
 from service.core.knowledge import Experience, KBConfig, KnowledgeBase
+from service.core.knowledge import world as world_module
 from service.core.percepts import Percept
 from tests.core.knowledge.test_prune_policy import noisy
 
@@ -74,3 +77,44 @@ def test_an_exact_read_replaces_the_provisional_decision_view() -> None:
     ids = {r.id for r in kb.rules(0)}
     for p in probes:
         assert {f.rule_id for f in kb.decide(p).fired_rules} <= ids
+
+
+@pytest.mark.parametrize(
+    "cfg",
+    [
+        KBConfig(prune_threshold=50, cv_folds=5, required_accuracy=0.0),  # pruning needs CV
+        KBConfig(prune_threshold=10_000, cv_folds=5),  # only the CV report
+    ],
+)
+def test_a_cv_job_run_apart_gives_the_reports_a_read_would_compute(
+    cfg: KBConfig, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``cv_jobs`` + ``CVJob.run`` + ``accept_cv``: what a read then serves equals a fresh
+    knowledge base's own CV, and the read runs no CV of its own."""
+    kb, fresh = KnowledgeBase(cfg), KnowledgeBase(cfg)
+    noisy(kb, 120)
+    noisy(fresh, 120)
+    expected = (fresh.summary(0), fresh.cv_report(0))
+    ((world, job),) = kb.cv_jobs([0, 1])  # w1 is empty: nothing to run
+    assert world == 0
+    kb.accept_cv(0, job, job.run())
+    assert kb.cv_jobs([0]) == []
+    calls: list[object] = []
+    real = world_module.fold_reports
+    monkeypatch.setattr(
+        world_module, "fold_reports", lambda *a, **k: calls.append(a) or real(*a, **k)
+    )
+    assert (kb.summary(0), kb.cv_report(0)) == expected
+    assert calls == []
+
+
+def test_a_cv_job_of_an_earlier_version_is_dropped() -> None:
+    cfg = KBConfig(prune_threshold=10_000, cv_folds=5)
+    kb = KnowledgeBase(cfg)
+    noisy(kb, 60)
+    ((_, job),) = kb.cv_jobs([0])
+    kb.learn(Experience(Percept((0,) * 6, -150.0), "TRB", useful=True))  # the world moves on
+    kb.accept_cv(0, job, job.run())
+    ((_, again),) = kb.cv_jobs([0])  # still to run, for the new examples
+    assert again.version == job.version + 1
+    assert len(again.examples) == len(job.examples) + 1
