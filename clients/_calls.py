@@ -195,11 +195,13 @@ class Endpoints:
         ]
 
     def learn(self, experience: ExperienceLike, idempotency_key: str | None) -> Call[LearnResult]:
-        """``POST /learn`` with one experience, its idempotency key in the body and header."""
+        """``POST /learn`` with one experience, its idempotency key in the body and, when a
+        header can carry it, in the ``Idempotency-Key`` header too."""
         keyed = _keyed(_as(Experience, experience), idempotency_key)
         key = str(keyed.idempotency_key)
-        # a header carries ASCII only; the body's field carries any key on its own
-        headers = {IDEMPOTENCY_HEADER: key} if key.isascii() else {}
+        # a header value is ASCII without surrounding spaces (httpx refuses others before
+        # sending); the body's field carries any key on its own
+        headers = {IDEMPOTENCY_HEADER: key} if key.isascii() and key == key.strip() else {}
         return Call("POST", "/learn", _model(LearnResult), self._params(), keyed.to_json(), headers)
 
     def keyed(self, experiences: Sequence[ExperienceLike]) -> list[Experience]:

@@ -32,14 +32,21 @@ def parse_tokens(text: str) -> dict[str, frozenset[Scope]]:
     {}
     """
     tokens: dict[str, frozenset[Scope]] = {}
-    for raw in text.split(";"):
-        entry = raw.strip()
-        if not entry:
-            continue
+    entries = [raw.strip() for raw in text.split(";")]
+    for number, entry in enumerate((e for e in entries if e), start=1):
         token, sep, scopes_text = entry.partition(":")
         token = token.strip()
+        # the entry is named by its place, never echoed: it may be a secret with a typo
         if not sep or not token:
-            raise ValueError(f"FDT_TOKENS entry {entry!r} must look like 'token:scope[,scope]'")
+            raise ValueError(
+                f"FDT_TOKENS entry {number} must look like 'token:scope[,scope]' (no ':' or "
+                "no token before it)"
+            )
+        if not token.isascii() or not token.isprintable() or " " in token:
+            raise ValueError(
+                f"FDT_TOKENS entry {number}: a token is printable ASCII without spaces (an "
+                "HTTP header carries it)"
+            )
         granted: set[Scope] = set()
         for scope_raw in scopes_text.split(","):
             scope = scope_raw.strip()
@@ -154,9 +161,9 @@ def settings_from_env() -> Settings:
     try:
         return Settings()
     except ValidationError as exc:
-        problems = [
-            f"FDT_{'_'.join(str(part) for part in e['loc']).upper()}: "
-            + str(e["msg"]).removeprefix("Value error, ")
-            for e in exc.errors()
-        ]
+        problems = []
+        for e in exc.errors():
+            name = f"FDT_{'_'.join(str(part) for part in e['loc']).upper()}"
+            msg = str(e["msg"]).removeprefix("Value error, ")
+            problems.append(msg if msg.startswith(name) else f"{name}: {msg}")
         raise SettingsError("invalid configuration: " + "; ".join(problems)) from None

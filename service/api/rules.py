@@ -77,8 +77,8 @@ def rules(
         etag = etag_for(kb, w, probe, format)
         if _matches(request.headers.get("if-none-match"), etag):
             return Response(status_code=304, headers={"ETag": etag})
-    if version is None or version == known:
-        rt.prepare_reads([w])  # the header's CV accuracy, run without holding the lock
+    if version is None or version == known:  # CVs run without holding the lock
+        rt.prepare_reads([w], report=format != "fll")  # FLL has no CV accuracy
     if format == "json":
         v, content = read_world(rt, w, version, lambda k: k.rules_json(w))
         return JSONResponse(content, headers={"ETag": etag_for(kb, w, v, format)})
@@ -123,6 +123,8 @@ def rules_diff(
     w = world_number(world)
     rt = state.registry.get(kb)
     # cv=False: a diff compares rules; the header's CV accuracy would cost a CV per version
+    # (the current side's prune decision may still need one: run without holding the lock)
+    rt.prepare_read(w, to_version, report=False)
     _, before = read_world(rt, w, from_version, lambda k: k.rules_json(w, cv=False))
     _, after = read_world(rt, w, to_version, lambda k: k.rules_json(w, cv=False))
     diff = diff_rules(before, after)

@@ -86,19 +86,46 @@ class KBRuntime:
         self._history: OrderedDict[tuple[int, int], KnowledgeBase] = OrderedDict()
         self._history_size = history_cache_size
         self._history_guard = threading.Lock()
+        self._cv_running: dict[tuple[int, int], threading.Event] = {}
+        """The CVs that ``prepare_reads`` is running, by world and version."""
+        self._cv_guard = threading.Lock()
 
-    def prepare_reads(self, worlds: Iterable[int]) -> None:
-        """Run the cross-validations that reading ``worlds`` now would run, without holding
-        the lock, and hand the reports to the knowledge base: a CV of a large world takes
-        seconds, and every ``/decide`` on this knowledge base waits for the lock. When a
-        learn moves a world on meanwhile, its reports are dropped and the read runs its
-        own CV under the lock, as before."""
+    def prepare_reads(self, worlds: Iterable[int], report: bool = True) -> None:
+        """Run the cross-validations that reading ``worlds`` now would run (``report=False``:
+        reads that show no CV accuracy, where only a prune decision above the threshold needs
+        one), without holding the lock, and hand the reports to the knowledge base: a CV of a
+        large world takes seconds, and every ``/decide`` on this knowledge base waits for the
+        lock. One CV per world version runs at a time; other readers of it wait for its
+        reports. When a learn moves a world on meanwhile, the reports are dropped and the read
+        runs its own CV under the lock, as before."""
         with self.lock:
-            jobs = self.kb.cv_jobs(worlds)
+            jobs = self.kb.cv_jobs(worlds, report)
         for world, job in jobs:
-            reports = job.run()
+            key = (world, job.version)
+            with self._cv_guard:
+                running = self._cv_running.get(key)
+                if running is None:
+                    mine = self._cv_running[key] = threading.Event()
+            if running is not None:
+                running.wait()
+                continue
+            try:
+                reports = job.run()
+                with self.lock:
+                    self.kb.accept_cv(world, job, reports)
+            finally:
+                with self._cv_guard:
+                    del self._cv_running[key]
+                mine.set()
+
+    def prepare_read(self, world: int, version: int | None, report: bool = True) -> None:
+        """``prepare_reads`` for a read of ``world`` at ``version`` when that is the current
+        version (past versions are read from their own knowledge base, outside the lock)."""
+        if version is not None:
             with self.lock:
-                self.kb.accept_cv(world, job, reports)
+                if version != self.kb.version(world):
+                    return
+        self.prepare_reads([world], report)
 
     @property
     def config_json(self) -> str:

@@ -118,8 +118,7 @@ def world_page(
     state: AppState, kb: str, world: int, version: int | None, history_before: int | None
 ) -> dict[str, Any]:
     rt, base = _kb_page(state, kb)
-    if version is None:
-        rt.prepare_reads([world])  # its CV, run without holding the lock
+    rt.prepare_read(world, version)  # its CV, run without holding the lock
     shown, view = read_world(rt, world, version, lambda k: _world_view(k, world))
     if version is None:
         current = shown  # the page asked for the current version: the one read is it
@@ -153,8 +152,9 @@ def world_page(
 def tree_document(state: AppState, kb: str, world: int, version: int | None) -> str:
     """The tree of a world (at ``version``) as a standalone SVG document."""
     rt = state.registry.get(kb)
+    rt.prepare_read(world, version, report=False)
     _, (tree, rules) = read_world(
-        rt, world, version, lambda k: (k.tree_json(world), k.rules_json(world))
+        rt, world, version, lambda k: (k.tree_json(world), k.rules_json(world, cv=False))
     )
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + tree_svg(tree, _rule_texts(rules))
 
@@ -169,6 +169,7 @@ def diff_page(
         v_to = current
     if v_from is None:
         v_from = max(0, v_to - 1)
+    rt.prepare_read(world, v_to, report=False)
     _, before = read_world(rt, world, v_from, lambda k: k.rules_json(world, cv=False))
     _, after = read_world(rt, world, v_to, lambda k: k.rules_json(world, cv=False))
     return {

@@ -6,6 +6,7 @@ made)."""
 from __future__ import annotations
 
 import threading
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -17,10 +18,9 @@ from service.core.knowledge.world import CVJob
 PERCEPT = {"sensors": [0] * 6, "goal_angle": 10.0}
 
 
-def taught(client: TestClient) -> None:
-    r = client.post(
-        "/kbs", json={"name": "cv", "config": {"prune_threshold": 100_000, "cv_folds": 5}}
-    )
+def taught(client: TestClient, threshold: int = 100_000) -> None:
+    config = {"prune_threshold": threshold, "cv_folds": 5}
+    r = client.post("/kbs", json={"name": "cv", "config": config})
     assert r.status_code == 201, r.text
     batch = [
         {"percept": {"sensors": [0] * 6, "goal_angle": a}, "action": t, "useful": True}
@@ -89,3 +89,94 @@ def test_a_diff_runs_no_cross_validation(
     assert client.get("/rules/w0/diff?kb=cv&from=40&to=57").status_code == 200
     assert client.get("/ui/worlds/w0/diff?kb=cv&from=40&to=57").status_code == 200
     assert calls == []
+
+
+def spy_on_cvs(
+    client: TestClient, monkeypatch: pytest.MonkeyPatch, delay: float = 0.0
+) -> list[bool]:
+    """One entry per cross-validation run from now on: whether the knowledge base's lock was
+    held by the thread that ran it."""
+    from service.core.knowledge import world as world_module
+
+    rt = client.app.state.fdt.registry.get("cv")
+    held: list[bool] = []
+    real = world_module.fold_reports
+
+    def spy(*args: Any, **kwargs: Any) -> Any:
+        held.append(rt.lock._is_owned())
+        time.sleep(delay)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(world_module, "fold_reports", spy)
+    return held
+
+
+@pytest.mark.parametrize("threshold", [100_000, 10])  # 10: the prune decision needs a CV
+@pytest.mark.parametrize(
+    "path",
+    [
+        "/worlds?kb=cv",
+        "/rules/w0?kb=cv",
+        "/rules/w0?kb=cv&format=json",
+        "/rules/w0?kb=cv&format=fll",
+        "/rules/w0/diff?kb=cv&from=40&to=57",
+        "/rules/w0/diff?kb=cv&from=40",
+        "/trees/w0?kb=cv",
+        "/ui?kb=cv",
+        "/ui/worlds/w0?kb=cv",
+        "/ui/worlds/w0?kb=cv&version=57",  # the history table links the current version so
+        "/ui/worlds/w0/tree.svg?kb=cv",
+        "/ui/worlds/w0/diff?kb=cv",
+    ],
+)
+def test_no_read_cross_validates_under_the_lock(
+    client: TestClient, monkeypatch: pytest.MonkeyPatch, path: str, threshold: int
+) -> None:
+    """Before, the tree picture, /trees, a world page opened at its current version number and
+    a diff's current side still cross-validated under the lock."""
+    taught(client, threshold)
+    assert client.app.state.fdt.registry.get("cv").kb.version(0) == 57
+    held = spy_on_cvs(client, monkeypatch)
+    assert client.get(path).status_code == 200
+    assert True not in held
+
+
+@pytest.mark.parametrize(
+    "path",
+    [
+        "/rules/w0?kb=cv&format=fll",
+        "/trees/w0?kb=cv",
+        "/ui/worlds/w0/tree.svg?kb=cv",
+        "/rules/w0/diff?kb=cv&from=40",
+    ],
+)
+def test_reads_without_cv_accuracy_run_no_cv_below_the_threshold(
+    client: TestClient, monkeypatch: pytest.MonkeyPatch, path: str
+) -> None:
+    taught(client)
+    held = spy_on_cvs(client, monkeypatch)
+    assert client.get(path).status_code == 200
+    assert held == []
+
+
+def test_concurrent_reads_of_one_version_run_one_cv(
+    client: TestClient, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Outside the lock, every reader ran the same CV (4 reads, 4 CVs, competing for the cores
+    that /decide needs); the lock had made the later ones find the first one's reports."""
+    taught(client)
+    held = spy_on_cvs(client, monkeypatch, delay=0.5)
+    barrier = threading.Barrier(4)
+    answers: list[int] = []
+
+    def read() -> None:
+        barrier.wait()
+        answers.append(client.get("/rules/w0?kb=cv").status_code)
+
+    threads = [threading.Thread(target=read) for _ in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(60)
+    assert answers == [200] * 4
+    assert held == [False]

@@ -27,14 +27,17 @@ def test_a_bad_key_argument_is_refused_before_sending(api: Any, key: str) -> Non
     assert api.service.requests == []
 
 
-def test_a_non_ascii_key_is_sent_in_the_body_only(api: Any, shapes: Any) -> None:
+@pytest.mark.parametrize("key", ["ключ-1", "padded ", " padded"])
+def test_a_key_a_header_cannot_carry_is_sent_in_the_body_only(
+    api: Any, shapes: Any, key: str
+) -> None:
     """The model and the service's body field accept the key; an HTTP header cannot carry it
     (and the service would read it as latin-1 and find it differs from the body's)."""
     api.service.on("POST", "/learn", httpx.Response(200, json=shapes.learn_result()))
 
-    api.client().learn(EXPERIENCE, idempotency_key="ключ-1")
+    api.client().learn(EXPERIENCE, idempotency_key=key)
 
-    assert json.loads(api.service.last.content)["idempotency_key"] == "ключ-1"
+    assert json.loads(api.service.last.content)["idempotency_key"] == key
     assert "Idempotency-Key" not in api.service.last.headers
 
 

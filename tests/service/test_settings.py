@@ -72,7 +72,9 @@ def test_environment_errors_name_the_variable(monkeypatch: pytest.MonkeyPatch) -
     message = str(caught.value)
     assert "FDT_MAX_BATCH: Input should be greater than or equal to 1" in message
     assert "FDT_SQLITE_SYNCHRONOUS: Input should be 'OFF', 'NORMAL', 'FULL' or 'EXTRA'" in message
-    assert "FDT_TOKENS:" in message
+    assert "FDT_TOKENS entry 1 must look like" in message
+    assert "secret-token-without-scope" not in message  # a token is never echoed
+    assert message.count("FDT_TOKENS") == 1
 
 
 def test_create_app_reads_the_environment_and_says_when_authentication_is_off(
@@ -93,3 +95,10 @@ def test_create_app_reads_the_environment_and_says_when_authentication_is_off(
     with caplog.at_level("WARNING", logger="fdt.app"):
         create_app()
     assert "authentication is off" not in caplog.text
+
+
+@pytest.mark.parametrize("token", ["clé", "tab\there", "two words", "nul\x00"])
+def test_a_token_no_header_can_carry_is_refused(token: str) -> None:
+    """A non-ASCII token was accepted, and no request could ever present it."""
+    with pytest.raises(ValidationError, match="FDT_TOKENS entry 2: a token is printable ASCII"):
+        Settings(tokens=f"ok:read;{token}:read")

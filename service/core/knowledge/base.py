@@ -611,10 +611,13 @@ class KnowledgeBase:
         """The world's n-fold CV report (Appendix B layout via ``to_text()``)."""
         return self._peek(world).cv_report()
 
-    def cv_jobs(self, worlds: Iterable[int] = WORLDS) -> list[tuple[int, CVJob]]:
-        """The cross-validations that reading these worlds now would run (``World.cv_job``),
-        to be run apart (``CVJob.run``) and handed back with ``accept_cv``."""
-        return [(w, job) for w in worlds if (job := self._peek(w).cv_job()) is not None]
+    def cv_jobs(
+        self, worlds: Iterable[int] = WORLDS, report: bool = True
+    ) -> list[tuple[int, CVJob]]:
+        """The cross-validations that reading these worlds now would run (``World.cv_job``;
+        ``report=False``: for reads without CV accuracy), to be run apart (``CVJob.run``) and
+        handed back with ``accept_cv``."""
+        return [(w, job) for w in worlds if (job := self._peek(w).cv_job(report)) is not None]
 
     def accept_cv(self, world: int, job: CVJob, reports: dict[bool, CVReport]) -> None:
         """Keep the reports of a ``cv_jobs`` job for the world's reads (dropped when the world

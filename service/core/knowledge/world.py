@@ -252,16 +252,19 @@ class World:
             self._cv_done = True
         return self._cv
 
-    def cv_job(self) -> CVJob | None:
+    def cv_job(self, report: bool = True) -> CVJob | None:
         """The cross-validation that reading this version would run (``cv_report``, the exact
-        ``pruning``), as a job that runs apart from the world (``CVJob.run``); None when no CV
-        would run (too few examples, or reports already at hand).
+        ``pruning``; with ``report=False`` only the one the prune decision needs, for reads
+        that show no CV accuracy), as a job that runs apart from the world (``CVJob.run``);
+        None when no CV would run (too few examples, or reports already at hand).
 
         A CV of a large world takes seconds: a caller that holds a lock around reads can run
         the job without it and hand the reports back with ``accept_cv``."""
         if self.tree.size < self.config.cv_folds:
             return None
         full = needs_cv(self.tree, self.config)
+        if not full and not report:
+            return None
         if full and self._prune_version == self.version and self._prune.report is not None:
             return None
         if not full and self._cv_done:
