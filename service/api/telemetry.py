@@ -77,6 +77,10 @@ class Metrics:
         return pair
 
 
+METHODS = frozenset(("GET", "HEAD", "POST", "PUT", "PATCH", "DELETE", "OPTIONS"))
+"""The methods counted under their own name; any other is counted as ``other``."""
+
+
 class MetricsMiddleware:
     """Counts every HTTP request by its route template (``/rules/{world}``, not ``/rules/w3``)."""
 
@@ -102,6 +106,8 @@ class MetricsMiddleware:
             route: Any = scope.get("route")
             template = getattr(route, "path", None) or "unmatched"
             method = scope.get("method", "GET")
+            if method not in METHODS:  # a label per made-up method would grow without bound
+                method = "other"
             count, latency = self.metrics.request_children(method, template, status["code"])
             count.inc()
             latency.observe(time.perf_counter() - start)

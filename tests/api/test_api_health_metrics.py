@@ -75,3 +75,13 @@ def test_metrics_examples_follow_learns_and_restarts(make_client: Any, bodies: A
     text_ = second.get("/metrics").text
     assert 'fdt_tree_examples{kb="default",world="0"} 2.0' in text_
     assert 'fdt_tree_version{kb="default",world="0"} 3.0' in text_
+
+
+def test_made_up_methods_share_one_metrics_label(client: TestClient) -> None:
+    """Every method a client made up added a series to /metrics (and a cached child)."""
+    for method in ("PURGE", "SEARCH", "M1"):
+        assert client.request(method, "/decide").status_code == 405
+    text = client.get("/metrics").text
+    assert 'method="other",route="/decide",status="405"} 3.0' in text
+    assert "PURGE" not in text
+    assert "SEARCH" not in text
