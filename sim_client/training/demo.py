@@ -351,6 +351,10 @@ def run_demo(config: DemoConfig) -> DemoOutcome:
         off = evaluate_all(
             base_url, config, plan.evaluation, kbs, learning=False, baselines=BASELINES
         )
+        # the rules as the learning-off evaluation used them: learning on changes the trees
+        say("fetching GET /rules/w0 ... /rules/w4")
+        rules = fetch_rules(base_url, config, fuzzy_kb, out / "rules")
+        crisp_rules = fetch_rules(base_url, config, crisp_kb, out / "rules" / "crisp")
         say("evaluating the fuzzy trees again, learning on")
         on = evaluate_all(
             base_url,
@@ -360,9 +364,6 @@ def run_demo(config: DemoConfig) -> DemoOutcome:
             learning=True,
             baselines=(),
         )
-        say("fetching GET /rules/w0 ... /rules/w4")
-        rules = fetch_rules(base_url, config, fuzzy_kb, out / "rules")
-        crisp_rules = fetch_rules(base_url, config, crisp_kb, out / "rules" / "crisp")
     say("service stopped; writing the report and pictures")
     report = build_report(
         config,
