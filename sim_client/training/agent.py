@@ -212,10 +212,6 @@ class LearningAgent:
         if self.send_sensors_after and sensors_after is not None and OUTCOME_HAS_SENSORS_AFTER:
             outcome_fields["sensors_after"] = [min(1023, max(0, int(s))) for s in sensors_after]
         key = f"{self.session}-{self.robot_id}-{self.episode:04d}-{self.stats.steps:05d}"
-        if percept.wall_side is not None and choice.decision.wall_side is None:
-            # the service left w4 on this step and a lower world decided it: learn it there
-            # (with the echoed side it would be filed under w4, its decision's rule unjudged)
-            percept = percept.model_copy(update={"wall_side": None})
         return Experience(
             percept=percept,
             action=round(float(choice.turn), 3),
