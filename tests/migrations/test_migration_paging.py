@@ -16,9 +16,9 @@ from service.settings import Settings
 from service.store import decisions
 from service.store.db import Database
 from service.store.migrate import alembic_config, downgrade_to, upgrade_to_head
+from tests.migrations.test_migrations import insert_legacy_decisions
 
 BACKENDS = ["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)]
-OLD_COLUMNS = "decision_id, kb, world, version, fired_rules, percept, answer, created_at"
 LEGACY = 1_200  # pre-batch rows: two pages
 LARGE = 1_500  # decisions of one batch recorded after the upgrade: spans two pages going down
 
@@ -55,18 +55,7 @@ def test_decisions_move_page_by_page_without_loss(
     engine = create_engine(url)
     try:
         with engine.begin() as conn:
-            conn.execute(
-                text(
-                    "INSERT INTO kbs (name, mode, config, created_at)"
-                    " VALUES ('default', 'fuzzy', '{}', :t)"
-                ),
-                {"t": created},
-            )
-            conn.execute(
-                text(f"INSERT INTO decisions ({OLD_COLUMNS}) VALUES (:decision_id, :kb, :world,"
-                     " :version, :fired_rules, :percept, :answer, :created_at)"),
-                olds,
-            )  # fmt: skip
+            insert_legacy_decisions(conn, olds, created)
     finally:
         engine.dispose()
     upgrade_to_head(url)

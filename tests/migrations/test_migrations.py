@@ -16,7 +16,7 @@ import pytest
 from alembic import command
 from alembic.autogenerate import compare_metadata
 from alembic.runtime.migration import MigrationContext
-from sqlalchemy import Engine, create_engine, inspect, text
+from sqlalchemy import Connection, Engine, create_engine, inspect, text
 
 from service.core.percepts import Percept
 from service.runtime.recorder import DecisionRecorder, RecordedDecision, batch_decision_ids
@@ -129,6 +129,23 @@ def old_decision(decision_id: str, i: int, created_at: datetime) -> dict[str, An
     }
 
 
+def insert_legacy_decisions(
+    conn: Connection, olds: list[dict[str, Any]], created: datetime
+) -> None:
+    """The ``default`` knowledge base and ``olds`` as revision 0001's ``decisions`` rows."""
+    conn.execute(
+        text(
+            "INSERT INTO kbs (name, mode, config, created_at) VALUES ('default', 'fuzzy', '{}', :t)"
+        ),
+        {"t": created},
+    )
+    conn.execute(
+        text(f"INSERT INTO decisions ({OLD_COLUMNS}) VALUES (:decision_id, :kb, :world,"
+             " :version, :fired_rules, :percept, :answer, :created_at)"),
+        olds,
+    )  # fmt: skip
+
+
 def old_rows(engine: Engine) -> list[dict[str, Any]]:
     with engine.connect() as conn:
         rows = conn.execute(text(f"SELECT {OLD_COLUMNS} FROM decisions ORDER BY id")).mappings()
@@ -154,18 +171,7 @@ def test_recorded_decisions_move_into_batches_and_back(
     old_ids = ["019b7c2e1d00" + "5f3a9c0de1b2c4a6f701", "019b7c2e1d01" + "00000000000000000abc"]
     olds = [old_decision(d, i, created) for i, d in enumerate(old_ids)]
     with engine.begin() as conn:
-        conn.execute(
-            text(
-                "INSERT INTO kbs (name, mode, config, created_at) VALUES ('default', 'fuzzy', '{}',"
-                " :t)"
-            ),
-            {"t": created},
-        )
-        conn.execute(
-            text(f"INSERT INTO decisions ({OLD_COLUMNS}) VALUES (:decision_id, :kb, :world,"
-                 " :version, :fired_rules, :percept, :answer, :created_at)"),
-            olds,
-        )  # fmt: skip
+        insert_legacy_decisions(conn, olds, created)
     upgrade_to_head(url)
     db = Database(Settings(database_url=url))
     try:

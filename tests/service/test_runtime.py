@@ -16,11 +16,10 @@ from sqlalchemy import create_engine, text
 
 from service.core.knowledge import Experience, KBConfig, KnowledgeBase
 from service.core.percepts import Percept
-from service.runtime import Registry, StartupRefusedError, learning
+from service.runtime import StartupRefusedError, learning
 from service.runtime.learning import LearnItem
 from service.settings import Settings
 from service.store.codec import experience_from_json
-from service.store.db import Database
 from service.store.migrate import upgrade_to_head
 
 with warnings.catch_warnings():
@@ -28,30 +27,6 @@ with warnings.catch_warnings():
     from fastapi.testclient import TestClient
 
     from service.app import create_app
-
-
-@pytest.fixture(params=["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)])
-def database_url(request: pytest.FixtureRequest) -> str:
-    url = str(request.getfixturevalue(f"{request.param}_url"))
-    upgrade_to_head(url)
-    return url
-
-
-@pytest.fixture
-def registry() -> Iterator[Any]:
-    """Build started registries; their engines are disposed at teardown."""
-    built: list[Registry] = []
-
-    def build(url: str, **overrides: Any) -> Registry:
-        settings = Settings(database_url=url, **overrides)
-        r = Registry(Database(settings), settings)
-        built.append(r)
-        r.start()
-        return r
-
-    yield build
-    for r in built:
-        r.db.dispose()
 
 
 def item(angle: float, action: str = "TSL", key: str | None = None) -> LearnItem:

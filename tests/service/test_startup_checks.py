@@ -7,7 +7,6 @@ never carry fired rules)."""
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
 from typing import Any
 
 import pytest
@@ -15,35 +14,9 @@ from sqlalchemy import create_engine, text
 
 from service.core.knowledge import Experience, KBConfig, KnowledgeBase
 from service.core.percepts import Percept
-from service.runtime import Registry, StartupRefusedError
+from service.runtime import StartupRefusedError
 from service.runtime.errors import ConflictError
 from service.runtime.learning import LearnItem
-from service.settings import Settings
-from service.store.db import Database
-from service.store.migrate import upgrade_to_head
-
-
-@pytest.fixture(params=["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)])
-def database_url(request: pytest.FixtureRequest) -> str:
-    url = str(request.getfixturevalue(f"{request.param}_url"))
-    upgrade_to_head(url)
-    return url
-
-
-@pytest.fixture
-def registry() -> Iterator[Any]:
-    built: list[Registry] = []
-
-    def build(url: str, **overrides: Any) -> Registry:
-        settings = Settings(database_url=url, **overrides)
-        r = Registry(Database(settings), settings)
-        built.append(r)
-        r.start()
-        return r
-
-    yield build
-    for r in built:
-        r.db.dispose()
 
 
 def item(angle: float, action: str = "TSL") -> LearnItem:

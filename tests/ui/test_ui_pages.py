@@ -231,6 +231,12 @@ def test_world_page_shows_the_pruned_trees_accuracy_and_whether_it_was_kept(
     assert re.search(r"not pruned \(pruned tree's CV accuracy [\d.]+ ?% ?, not kept\)", text), text
 
 
+def learn_one(client: Any) -> None:
+    """One more w0 experience, through the API."""
+    body = {"percept": {"sensors": [0] * 6, "goal_angle": 33.0}, "action": "TSL", "useful": True}
+    assert client.post("/learn", json=body).status_code == 200
+
+
 def test_history_never_lists_versions_newer_than_the_one_shown(
     taught_client: tuple[Any, Any], monkeypatch: Any
 ) -> None:
@@ -240,12 +246,7 @@ def test_history_never_lists_versions_newer_than_the_one_shown(
     original = ui_pages.queries.world_history
 
     def learn_then_read(*args: Any, **kwargs: Any) -> Any:
-        body = {
-            "percept": {"sensors": [0] * 6, "goal_angle": 33.0},
-            "action": "TSL",
-            "useful": True,
-        }
-        assert client.post("/learn", json=body).status_code == 200
+        learn_one(client)
         return original(*args, **kwargs)
 
     monkeypatch.setattr(ui_pages.queries, "world_history", learn_then_read)
@@ -267,12 +268,7 @@ def test_current_page_never_says_it_is_a_past_version(
     def learn_then_read(*args: Any, **kwargs: Any) -> Any:
         if not done:
             done.append(1)
-            body = {
-                "percept": {"sensors": [0] * 6, "goal_angle": 33.0},
-                "action": "TSL",
-                "useful": True,
-            }
-            assert client.post("/learn", json=body).status_code == 200
+            learn_one(client)
         return original(*args, **kwargs)
 
     monkeypatch.setattr(ui_pages, "read_world", learn_then_read)
