@@ -73,24 +73,6 @@ def test_decide_does_not_wait_for_a_reads_cross_validation(
     assert worlds[0]["cv_accuracy"] is not None
 
 
-def test_a_diff_runs_no_cross_validation(
-    client: TestClient, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    """A diff compares rules; both versions' header CV ran only to be thrown away (19 of 19.6 s
-    of a diff of a 3,000-example world)."""
-    from service.core.knowledge import world as world_module
-
-    taught(client)
-    calls: list[object] = []
-    real = world_module.fold_reports
-    monkeypatch.setattr(
-        world_module, "fold_reports", lambda *a, **k: calls.append(a) or real(*a, **k)
-    )
-    assert client.get("/rules/w0/diff?kb=cv&from=40&to=57").status_code == 200
-    assert client.get("/ui/worlds/w0/diff?kb=cv&from=40&to=57").status_code == 200
-    assert calls == []
-
-
 def spy_on_cvs(
     client: TestClient, monkeypatch: pytest.MonkeyPatch, delay: float = 0.0
 ) -> list[bool]:
@@ -148,11 +130,15 @@ def test_no_read_cross_validates_under_the_lock(
         "/trees/w0?kb=cv",
         "/ui/worlds/w0/tree.svg?kb=cv",
         "/rules/w0/diff?kb=cv&from=40",
+        "/rules/w0/diff?kb=cv&from=40&to=57",
+        "/ui/worlds/w0/diff?kb=cv&from=40&to=57",
     ],
 )
 def test_reads_without_cv_accuracy_run_no_cv_below_the_threshold(
     client: TestClient, monkeypatch: pytest.MonkeyPatch, path: str
 ) -> None:
+    """A diff, the FLL export and the tree show no CV accuracy: a diff's two headers ran a CV
+    each only to be thrown away (19 of 19.6 s of a diff of a 3,000-example world)."""
     taught(client)
     held = spy_on_cvs(client, monkeypatch)
     assert client.get(path).status_code == 200

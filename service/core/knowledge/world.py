@@ -271,8 +271,7 @@ class World:
             return None
         views = (False, True) if full else (False,)
         examples = self.tree.examples()
-        cached = self._cv_cache
-        if cached is not None and all(v in cached[1] for v in views) and cached[0] == examples:
+        if self._cached_reports(views, examples) is not None:
             return None
         c = self.config
         attributes = tuple(self.tree.attributes)
@@ -284,13 +283,22 @@ class World:
         if job.version == self.version:
             self._cv_cache = (job.examples, reports)
 
+    def _cached_reports(
+        self, views: tuple[bool, ...], examples: list[tuple[dict[str, Any], str]]
+    ) -> dict[bool, CVReport] | None:
+        """The kept CV reports when they cover ``views`` and were made from ``examples``."""
+        cached = self._cv_cache
+        if cached is not None and all(v in cached[1] for v in views) and cached[0] == examples:
+            return cached[1]
+        return None
+
     def _reports(self, views: tuple[bool, ...]) -> dict[bool, CVReport]:
         """CV reports of the current examples for ``views`` (False: unpruned, True: pruned),
         reused while the example multiset is the one they were made from."""
         examples = self.tree.examples()
-        cached = self._cv_cache
-        if cached is not None and all(v in cached[1] for v in views) and cached[0] == examples:
-            return cached[1]
+        cached = self._cached_reports(views, examples)
+        if cached is not None:
+            return cached
         c = self.config
         reports = fold_reports(self.tree.attributes, examples, c.cv_folds, c.seed, c.metric, views)
         self._cv_cache = (examples, reports)
