@@ -58,7 +58,9 @@ class Trace:
     readings of each observation. ``turns``, ``speeds`` (N,): the applied (clipped) action.
     ``worlds`` (N,): the world in control of each step — the controller's (e.g. the service's
     decision) when it attached one, else the local estimate (``world_source`` says which).
-    ``contacts`` / ``collisions`` (N,): contact, and contact onsets.
+    ``contacts`` / ``collisions`` (N,): contact, and contact onsets. ``notes`` (N, or empty):
+    each step's ``Action.note`` (the service's learner notes the term and the rule that decided,
+    :mod:`sim_client.training.attribution`).
     """
 
     arena: str
@@ -75,6 +77,7 @@ class Trace:
     collisions: np.ndarray
     reached: bool
     steps: int
+    notes: tuple[str | None, ...] = ()
 
 
 def _row(p: Pose) -> tuple[float, float, float]:
@@ -95,13 +98,23 @@ class TraceRecorder:
         self.sources: list[str] = []
         self.contacts: list[bool] = []
         self.collisions: list[bool] = []
+        self.notes: list[str | None] = []
 
     @property
     def steps(self) -> int:
         return len(self.turns)
 
-    def record(self, result: StepResult, world: int, source: str, after: Observation) -> None:
-        """One step: the applied action, the world in control (and whose it is), the new pose."""
+    def record(
+        self,
+        result: StepResult,
+        world: int,
+        source: str,
+        after: Observation,
+        note: str | None = None,
+    ) -> None:
+        """One step: the applied action, the world in control (and whose it is), the new pose,
+        the action's note."""
+        self.notes.append(note)
         self.turns.append(result.turn_deg)
         self.speeds.append(result.speed)
         self.worlds.append(world)
@@ -128,6 +141,7 @@ class TraceRecorder:
             collisions=np.array(self.collisions, dtype=bool),
             reached=reached,
             steps=self.steps,
+            notes=tuple(self.notes),
         )
 
 
@@ -165,7 +179,11 @@ def run_episode(
         next_obs = observation_of(arena, state, rng, sensors)
         reached = reached_goal(arena, state.pose)
         record.record(
-            result, world, "controller" if action.world is not None else "local", next_obs
+            result,
+            world,
+            "controller" if action.world is not None else "local",
+            next_obs,
+            action.note,
         )
         if observer is not None:
             done = reached or record.steps >= limit

@@ -29,6 +29,11 @@ from tqdm import tqdm
 from clients import AsyncFDTClient, ConflictError, Experience, FDTClient, FDTError
 from sim_client.arena import load_arena
 from sim_client.episode import Trace
+from sim_client.training.attribution import (
+    CollisionAttribution,
+    attribute_collisions,
+    rule_index,
+)
 from sim_client.training.curriculum import Stage, default_stages
 from sim_client.training.evaluation import (
     HAND_FUZZY,
@@ -248,6 +253,11 @@ def evaluate_all(
         return evaluate(controllers, eval_plan, learning=learning, on_episode=hook)
 
 
+def rules_folder(out: Path, controller: str) -> Path:
+    """Where the rules of the fuzzy (``rules/``) or crisp (``rules/crisp/``) trees go."""
+    return out / "rules" / "crisp" if controller == CRISP else out / "rules"
+
+
 def fetch_rules(base_url: str, config: DemoConfig, kb: str, folder: Path) -> list[Path]:
     """``GET /rules/w0`` … ``/rules/w4`` (text and JSON) into ``folder``."""
     folder.mkdir(parents=True, exist_ok=True)
@@ -353,8 +363,8 @@ def run_demo(config: DemoConfig) -> DemoOutcome:
         )
         # the rules as the learning-off evaluation used them: learning on changes the trees
         say("fetching GET /rules/w0 ... /rules/w4")
-        rules = fetch_rules(base_url, config, fuzzy_kb, out / "rules")
-        crisp_rules = fetch_rules(base_url, config, crisp_kb, out / "rules" / "crisp")
+        rules = fetch_rules(base_url, config, fuzzy_kb, rules_folder(out, FUZZY))
+        crisp_rules = fetch_rules(base_url, config, crisp_kb, rules_folder(out, CRISP))
         say("evaluating the fuzzy trees again, learning on")
         on = evaluate_all(
             base_url,
@@ -365,6 +375,10 @@ def run_demo(config: DemoConfig) -> DemoOutcome:
             baselines=(),
         )
     say("service stopped; writing the report and pictures")
+    collisions = [
+        attribute_collisions(label, [t for e, t in off.traces if e.controller == label])
+        for label in (FUZZY, CRISP)
+    ]
     report = build_report(
         config,
         plan,
@@ -375,6 +389,7 @@ def run_demo(config: DemoConfig) -> DemoOutcome:
         off,
         on,
         rules + crisp_rules,
+        collisions,
         pictures={
             "Trajectories in the unseen arenas (learning off, seed 0)": trajectory_pictures(
                 off, pictures, (FUZZY, CRISP, HAND_FUZZY)
@@ -392,7 +407,7 @@ def run_demo(config: DemoConfig) -> DemoOutcome:
         database=None if process is None else process.database,
         grid_kb=grid_kb,
     )
-    write_json(out / "results.json", fuzzy, crisp, fleet, grid, off, on)
+    write_json(out / "results.json", fuzzy, crisp, fleet, grid, off, on, collisions)
     path = write_report(report, out / "report.md")
     print(f"report: {path.resolve()}")
     return DemoOutcome(path, pid)
@@ -408,6 +423,7 @@ def build_report(
     off: EvalRun,
     on: EvalRun,
     rules: list[Path],
+    collisions: list[CollisionAttribution],
     *,
     pictures: Mapping[str, list[Path]],
     seconds: float,
@@ -471,6 +487,8 @@ def build_report(
         evaluation_on=on.episodes,
         fleet=FleetResult(plan.fleet_robots, fleet, single_runs),
         grid=grid,
+        collisions=collisions,
+        rules_by_id={label: rule_index(rules_folder(out, label)) for label in (FUZZY, CRISP)},
         pictures={k: _relative(v, out) for k, v in pictures.items()},
         rules_files=_relative(rules, out),
         notes=notes,
@@ -485,6 +503,7 @@ def write_json(
     grid: GridWorldResult,
     off: EvalRun,
     on: EvalRun,
+    collisions: list[CollisionAttribution],
 ) -> Path:
     """Every measured number, for programs (report.md is for people)."""
     doc = {
@@ -493,6 +512,7 @@ def write_json(
         "grid": asdict(grid),
         "evaluation_learning_off": [asdict(e) for e in off.episodes],
         "evaluation_learning_on": [asdict(e) for e in on.episodes],
+        "collisions_learning_off": [asdict(a) for a in collisions],
     }
     path.write_text(json.dumps(doc, indent=1, default=str), encoding="utf-8")
     return path

@@ -23,6 +23,7 @@ from sim_client.episode import Trace, TraceRecorder, observation_of, reached_goa
 from sim_client.motion import step
 from sim_client.robot import Action, RobotState
 from sim_client.training.agent import LearningAgent
+from sim_client.training.attribution import choice_note
 from sim_client.training.curriculum import Curriculum, StageProgress
 from sim_client.training.evaluation import step_limit
 from sim_client.training.exploration import Mode
@@ -72,7 +73,8 @@ async def run_episode_async(
         percept = agent.percept(obs.sensors, obs.pose, obs.goal)
         decision = await service.decide(percept)
         choice = agent.choose(decision, obs.sensors)
-        result = step(arena, state, Action(choice.turn, speed, world=decision.world), rng)
+        action = Action(choice.turn, speed, world=decision.world, note=choice_note(choice))
+        result = step(arena, state, action, rng)
         state = result.state
         next_obs = observation_of(arena, state, rng)
         reached = reached_goal(arena, state.pose)
@@ -82,7 +84,7 @@ async def run_episode_async(
                 for learned in await service.learn_many(unreported):
                     agent.learned(learned)
                 unreported = []
-        record.record(result, decision.world, "controller", next_obs)
+        record.record(result, decision.world, "controller", next_obs, action.note)
         obs = next_obs
         await asyncio.sleep(0)  # let the other robots step, however fast the service answers
     return record.trace(arena.name, name, seed, reached)

@@ -21,6 +21,7 @@ from sim_client.geometry import Pose, wrap_degrees
 from sim_client.motion import StepResult
 from sim_client.robot import Action
 from sim_client.training.agent import Choice, LearningAgent
+from sim_client.training.attribution import choice_note
 
 DEFAULT_SPEED = 0.06
 """Forward speed of every step, m/s (6 mm per 0.1 s step; the Khepera's top speed is 0.08)."""
@@ -117,7 +118,7 @@ class ServiceLearner:
         decision = self.service.decide(percept)
         choice = self.agent.choose(decision, observation.sensors)
         self._pending = (percept, choice)
-        return Action(choice.turn, self.speed, world=decision.world, note=choice.term)
+        return Action(choice.turn, self.speed, world=decision.world, note=choice_note(choice))
 
     def observe(self, transition: Transition) -> None:
         if self._pending is None:

@@ -7,10 +7,11 @@ with what was measured, and links to the trajectory pictures, learning curves an
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from sim_client.training.attribution import CollisionAttribution, RuleRef, rule_label
 from sim_client.training.pruning import PRUNE_THRESHOLD, REQUIRED_ACCURACY
 from sim_client.training.results import (
     WORLDS,
@@ -61,6 +62,10 @@ class DemoReport:
     evaluation_on: list[EvalEpisode] = field(default_factory=list)
     fleet: FleetResult | None = None
     grid: GridWorldResult | None = None
+    collisions: list[CollisionAttribution] = field(default_factory=list)
+    """The learning-off contact onsets of the learned controllers, by deciding rule."""
+    rules_by_id: dict[str, dict[str, RuleRef]] = field(default_factory=dict)
+    """Controller → its rules as fetched (id → world, number, text), for ``collisions``."""
     pictures: dict[str, list[str]] = field(default_factory=dict)
     """Section title → image paths relative to the report."""
     rules_files: list[str] = field(default_factory=list)
@@ -86,6 +91,15 @@ def _fmt(x: float | None, digits: int = 2, suffix: str = "") -> str:
 
 def _pct(x: float | None) -> str:
     return "–" if x is None else f"{100.0 * x:.1f}%"
+
+
+def _count(n: int, noun: str) -> str:
+    """``n`` and the noun, plural unless one.
+
+    >>> _count(1, "run"), _count(3, "step")
+    ('1 run', '3 steps')
+    """
+    return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
 
 
 def _world_headers() -> list[str]:
@@ -220,6 +234,43 @@ def targets_table(checks: Sequence[TargetCheck]) -> str:
     return markdown_table(["target", "asked", "measured", "result"], rows)
 
 
+COLLISION_RULES_SHOWN = 8
+"""Deciding rules listed per controller in "Where the learned trees collide"."""
+
+
+def collision_section(
+    attribution: CollisionAttribution,
+    rules: Mapping[str, RuleRef],
+    shown: int = COLLISION_RULES_SHOWN,
+) -> str:
+    """One controller's contact onsets by deciding rule: a sentence, then the rules under which
+    the most began, with the steps each decided (:mod:`sim_client.training.attribution`)."""
+    a = attribution
+    lead = (
+        f"**{a.controller}**: {_count(a.onsets, 'contact onset')} in {_count(a.runs, 'run')} "
+        f"({_count(a.steps, 'step')})."
+    )
+    if a.onsets == 0:
+        return lead
+    top = a.rules[:shown]
+    covered = sum(r.onsets for r in top)
+    lead += (
+        f" The {len(top)} deciding rules below account for {covered} of them "
+        f"({100.0 * covered / a.onsets:.0f} %)"
+    )
+    lead += f"; {a.unattributed} fell on steps without a decision note." if a.unattributed else "."
+    rows = []
+    for r in top:
+        label, text = rule_label(r.rule, rules)
+        terms = ", ".join(f"{term} {n}" for term, n in r.terms)
+        rows.append([label, text, r.onsets, r.decided, _pct(r.onset_rate), terms])
+    table = markdown_table(
+        ["rule", "IF-THEN", "onsets", "steps it decided", "onsets per step", "term at onset"],
+        rows,
+    )
+    return lead + "\n\n" + table
+
+
 def grid_table(grid: GridWorldResult) -> str:
     """Table 4.4: exploration runs and training examples per world in the grid world."""
     rows = [
@@ -307,6 +358,18 @@ def render(report: DemoReport) -> str:
     if report.evaluation_off:
         out += ["## Evaluation in the unseen arenas — learning off", ""]
         out += [evaluation_table(report.evaluation_off), ""]
+    if report.collisions:
+        out += ["## Where the learned trees collide (learning off)", ""]
+        out += [
+            "Each step is put down to its deciding rule: of the rules the service said fired, "
+            "the one that gave the term taken its largest activation (strength × the term's "
+            "weight in the rule), or exploration. A contact onset belongs to the step that "
+            "began it. Rule numbers are those of the rules files below.",
+            "",
+        ]
+        for attribution in report.collisions:
+            rules = report.rules_by_id.get(attribution.controller, {})
+            out += [collision_section(attribution, rules), ""]
     if report.evaluation_on:
         out += ["## Evaluation in the unseen arenas — learning on", ""]
         out += [evaluation_table(report.evaluation_on), ""]

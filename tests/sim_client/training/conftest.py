@@ -25,6 +25,16 @@ def goal_angle_of(percept: Percept) -> float:
     return (angle + 180.0) % 360.0 - 180.0
 
 
+FAKE_RULE = {
+    "id": "w0:fake",
+    "world": 0,
+    "text": "IF GRL is anything THEN turn is TFW",
+    "strength": 1.0,
+    "classes": {"TFW": 1.0},
+}
+"""The one rule that fires for every decision the fake makes once it knows."""
+
+
 def world_of(sensors: Sequence[int]) -> int:
     near = [i for i, s in enumerate(sensors) if s > 200]
     return min(3, len(near))
@@ -61,6 +71,7 @@ class FakeService:
             "term": "TFW" if knows else None,
             "wall_side": self.wall_side,
             "version": sum(self.examples),
+            "rules": [FAKE_RULE] if knows else [],
         }
         return Decision.model_validate(body)
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 
@@ -33,6 +34,7 @@ def test_quick_demo_writes_everything_and_stops_the_service(tmp_path: Path) -> N
         "## Off-line mode in the grid world",
         "learning off",
         "learning on",
+        "## Where the learned trees collide (learning off)",
     )
     for heading in headings:
         assert heading in text
@@ -49,6 +51,17 @@ def test_quick_demo_writes_everything_and_stops_the_service(tmp_path: Path) -> N
     assert pictures
     assert all(f"pictures/{p.name}" in text for p in pictures)
     assert (out / "fdt.sqlite3").stat().st_size > 0
-    assert (out / "results.json").exists()
+    results = json.loads((out / "results.json").read_text(encoding="utf-8"))
+    # every contact onset of the learned trees' evaluation is put down to a deciding rule
+    blamed = {a["controller"]: a for a in results["collisions_learning_off"]}
+    assert set(blamed) == {"fuzzy DT", "crisp DT"}
+    for controller, a in blamed.items():
+        episodes = [e for e in results["evaluation_learning_off"] if e["controller"] == controller]
+        assert a["runs"] == len(episodes)
+        assert a["steps"] == sum(e["steps"] for e in episodes)
+        assert a["onsets"] == sum(e["collisions"] for e in episodes)
+        assert a["unattributed"] == 0
+        assert sum(r["onsets"] for r in a["rules"]) == a["onsets"]
+        assert f"**{controller}**: " in text
     assert outcome.service_pid is not None
     assert not _alive(outcome.service_pid)
