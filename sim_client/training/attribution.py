@@ -2,13 +2,13 @@
 "Where the learned trees collide").
 
 Every decision of the service names the rules that fired, with their strengths and classes
-(§3.9, §7.8.1). The learner keeps one of them per step in the trace (``Action.note``, made by
-:func:`decision_note`): the **deciding rule**, the fired rule that gave the term taken its
-largest activation (strength × the term's weight in the rule, as eq 7.9 aggregates it), or
-``explored`` when the robot tried an action of its own. :func:`attribute_collisions` then counts,
-over some runs, the contact onsets (collisions) under each deciding rule, beside how many steps
-that rule decided: so a rule that collides on one step in three stands out from one that
-decides much and collides little.
+(DESIGN §3.9, thesis §7.8.1). The learner keeps one of them per step in the trace
+(``Action.note``, made by :func:`decision_note`): the **deciding rule**, the fired rule that
+gave the term taken its largest activation (strength × the term's weight in the rule, as eq 7.9
+aggregates it), or ``explored`` when the robot tried an action of its own.
+:func:`attribute_collisions` then counts, over some runs, the contact onsets (collisions) under
+each deciding rule, beside how many steps that rule decided: so a rule that collides on one
+step in three stands out from one that decides much and collides little.
 """
 
 from __future__ import annotations
