@@ -109,7 +109,9 @@ class Bug2:
         """Keep the wall on side ``self._side`` (+1 = wall on the left).
 
         Touching something no sensor sees (a wall's end between two sensors) means the
-        obstacle is beside the robot on the wall side: turn well away from it.
+        obstacle is beside the robot on the wall side: turn well away from it. Something within
+        2 cm of the far diagonal sensor (45° on the other side: a corridor narrowing, an
+        obstacle met while following) adds 10° toward the wall, away from it.
         """
         d = distances(s)
         if self._side > 0:
@@ -131,5 +133,5 @@ class Bug2:
         error = perp - self.wall_distance
         turn = clamp(-away * 1500.0 * error, -20.0, 20.0)
         if far_diag < 0.02:
-            turn += -self._side * 10.0
+            turn += self._side * 10.0
         return Action(turn, self.speed * clamp(1.0 - abs(turn) / 60.0, 0.3, 1.0))

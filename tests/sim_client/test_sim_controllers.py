@@ -6,11 +6,13 @@ import pytest
 
 from sim_client.arena import list_arenas, load_arena
 from sim_client.controllers.base import Observation
+from sim_client.controllers.bug2 import Bug2
 from sim_client.controllers.fuzzy import FuzzyController
 from sim_client.controllers.registry import BASELINES, make_baseline
 from sim_client.episode import run_episode
 from sim_client.geometry import Point, Pose
 from sim_client.metrics import episode_metrics
+from sim_client.sensors import DEFAULT_SENSORS
 
 
 @pytest.mark.parametrize("name", sorted(BASELINES))
@@ -33,6 +35,19 @@ def test_bug2_reaches_every_evaluation_goal() -> None:
 def test_bug2_escapes_the_training_u_trap_and_dead_end() -> None:
     for name in ("u_trap", "dead_end", "long_wall"):
         assert run_episode(load_arena(name), make_baseline("bug2"), seed=2).reached, name
+
+
+@pytest.mark.parametrize("side", [1, -1])
+def test_bug2_following_turns_away_from_an_obstacle_at_the_far_diagonal(side: int) -> None:
+    curve = DEFAULT_SENSORS.curve
+    wall = round(curve.reading(0.016))  # the wall side at the following distance
+    near = round(curve.reading(0.015))  # the far diagonal sensor: something at 1.5 cm
+    sensors = [wall, 0, 0, 0, near, 0] if side > 0 else [0, near, 0, 0, 0, wall]
+    bug = Bug2(side=side)
+    bug._side = side  # following with the wall on this side (+1 left)
+    free = bug._follow(tuple(s if s == wall else 0 for s in sensors), in_contact=False)
+    crowded = bug._follow(tuple(sensors), in_contact=False)
+    assert side * (crowded.turn_deg - free.turn_deg) == pytest.approx(10.0)
 
 
 def test_unknown_baseline_is_a_clear_error() -> None:
