@@ -45,6 +45,7 @@ from sim_client.training.evaluation import (
     evaluate,
     long_wall_arenas,
     service_controller,
+    step_limit,
 )
 from sim_client.training.exploration import Mode
 from sim_client.training.fleet import train_fleet
@@ -108,8 +109,10 @@ def demo_plan(quick: bool, seed: int = 0) -> DemoPlan:
         training=TrainingPlan(
             stages, seed=seed, max_steps=500, epsilon_start=1.0, report_every=8, random_start=True
         ),
-        evaluation=EvalPlan(arenas, seeds=(0, 1, 2, 3), max_steps=1000),
-        learning_on=EvalPlan(arenas, seeds=(0,), max_steps=1000),
+        # every run may take its arena's own step limit: Bug2 needs about 1,250 steps in the
+        # long walls, the potential field up to 2,200 in the U trap
+        evaluation=EvalPlan(arenas, seeds=(0, 1, 2, 3)),
+        learning_on=EvalPlan(arenas, seeds=(0,)),
         fleet_robots=3,
         fleet_stages=stages[:3],
         grid_runs=10,
@@ -251,6 +254,22 @@ def evaluate_all(
             bar.update(1)
 
         return evaluate(controllers, eval_plan, learning=learning, on_episode=hook)
+
+
+def step_limits(plan: EvalPlan) -> str:
+    """The step limits of a plan's runs, as the report says them.
+
+    >>> step_limits(EvalPlan(("eval_open", "eval_u_trap")))
+    "the arena's own step limit (1500–3000 steps)"
+    >>> step_limits(EvalPlan(("eval_open", "eval_u_trap"), max_steps=150))
+    '150 steps'
+    """
+    limits = sorted({step_limit(load_arena(name), plan.max_steps) for name in plan.arenas})
+    if plan.max_steps is not None:
+        lower = "" if limits == [plan.max_steps] else ", or the arena's own limit where lower"
+        return f"{plan.max_steps} steps{lower}"
+    span = f"{limits[0]}" if len(limits) == 1 else f"{limits[0]}–{limits[-1]}"
+    return f"the arena's own step limit ({span} steps)"
 
 
 def rules_folder(out: Path, controller: str) -> Path:
@@ -454,7 +473,8 @@ def build_report(
         "Zigzag = turn-sign reversals per metre (turns under 1° count as straight) and total "
         "heading change per metre (§5.10, Fig 7.34).",
         f"Evaluation seeds {', '.join(map(str, plan.evaluation.seeds))}: the seed draws the "
-        "sensor noise and turns the arena's start heading by a fixed offset.",
+        "sensor noise and turns the arena's start heading by a fixed offset. A run ends at "
+        f"the goal or after {step_limits(plan.evaluation)}.",
         f"Training: one robot, start heading drawn from seed {plan.training.seed}; a random "
         f"action with probability {plan.training.epsilon_start:g} in a stage's first run, "
         f"halved every further run, besides the service's own `explore` answers; experiences "
