@@ -3,6 +3,7 @@ learned trees collide")."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import warnings
 from pathlib import Path
@@ -118,8 +119,7 @@ def test_onsets_are_counted_under_the_rule_that_decided_their_step() -> None:
 
 
 def test_a_trace_without_notes_leaves_every_onset_unattributed() -> None:
-    bare = trace([None, None], [True, False])
-    bare = Trace(**{**bare.__dict__, "notes": ()})
+    bare = dataclasses.replace(trace([None, None], [True, False]), notes=())
     got = attribute_collisions("c", [bare])
     assert (got.onsets, got.unattributed, got.rules) == (1, 1, ())
 
