@@ -19,7 +19,7 @@ import functools
 import json
 import time
 from collections.abc import Callable, Iterator, Mapping
-from contextlib import ExitStack, contextmanager
+from contextlib import AsyncExitStack, ExitStack, contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -64,6 +64,7 @@ from sim_client.training.pruning import (
 from sim_client.training.report import DemoReport, FleetResult, GridWorldResult, write_report
 from sim_client.training.results import EvalEpisode, TrainingResult, TrainingRun
 from sim_client.training.service_process import ServiceProcess
+from sim_client.training.side_by_side import evaluate_side_by_side
 from sim_client.training.targets import check_all
 from sim_client.training.trainer import TrainingLog, TrainingPlan, train
 
@@ -226,25 +227,14 @@ def evaluate_all(
     learning: bool,
     baselines: tuple[str, ...],
 ) -> EvalRun:
-    """Every knowledge base's trees and every baseline in the plan's arenas."""
+    """Every knowledge base's trees, then every baseline, in the plan's arenas. With learning
+    off the runs of every knowledge base go side by side, one batched ``POST /decide`` per step
+    (:mod:`sim_client.training.side_by_side`: the same traces as one run after another); with
+    learning on they go one after another, since each run learns from the ones before."""
+    factories = baseline_factories(baselines)
+    total = (len(kbs) + len(factories)) * len(eval_plan.arenas) * len(eval_plan.seeds)
+    desc = "evaluation, learning " + ("on" if learning else "off")
     with ExitStack() as stack:  # every client is closed, however far the setup got
-        clients = {
-            label: stack.enter_context(FDTClient(base_url, kb=kb, token=config.token, timeout=120))
-            for label, (kb, _) in kbs.items()
-        }
-        controllers: dict[str, ControllerFactory] = {
-            label: functools.partial(
-                service_controller,
-                clients[label],
-                mode,
-                learning=learning,
-                robot_id=f"eval-{label.split()[0]}",
-            )
-            for label, (_, mode) in kbs.items()
-        }
-        controllers.update(baseline_factories(baselines))
-        total = len(controllers) * len(eval_plan.arenas) * len(eval_plan.seeds)
-        desc = "evaluation, learning " + ("on" if learning else "off")
         bar = stack.enter_context(
             tqdm(total=total, desc=desc, unit="run", disable=not config.progress)
         )
@@ -253,7 +243,58 @@ def evaluate_all(
             bar.set_postfix_str(f"{e.controller} in {e.arena}")
             bar.update(1)
 
-        return evaluate(controllers, eval_plan, learning=learning, on_episode=hook)
+        if learning:
+            controllers: dict[str, ControllerFactory] = {
+                label: functools.partial(
+                    service_controller,
+                    stack.enter_context(
+                        FDTClient(base_url, kb=kb, token=config.token, timeout=120)
+                    ),
+                    mode,
+                    learning=True,
+                    robot_id=eval_robot_id(label),
+                )
+                for label, (kb, mode) in kbs.items()
+            }
+            runs = [evaluate(controllers, eval_plan, learning=True, on_episode=hook)]
+        else:
+            runs = asyncio.run(_learned_side_by_side(base_url, config, eval_plan, kbs, hook))
+        runs.append(evaluate(factories, eval_plan, learning=learning, on_episode=hook))
+    return EvalRun(
+        episodes=[e for run in runs for e in run.episodes],
+        traces=[t for run in runs for t in run.traces],
+    )
+
+
+def eval_robot_id(label: str) -> str:
+    """The robot id prefix of a controller's evaluation runs.
+
+    >>> eval_robot_id("fuzzy DT (learning on)")
+    'eval-fuzzy'
+    """
+    return f"eval-{label.split()[0]}"
+
+
+async def _learned_side_by_side(
+    base_url: str,
+    config: DemoConfig,
+    eval_plan: EvalPlan,
+    kbs: Mapping[str, tuple[str, Mode]],
+    hook: Callable[[EvalEpisode], None],
+) -> list[EvalRun]:
+    """Every knowledge base's learning-off runs at once, one batcher per knowledge base."""
+    async with AsyncExitStack() as stack:
+        jobs = []
+        for label, (kb, mode) in kbs.items():
+            client = await stack.enter_async_context(
+                AsyncFDTClient(base_url, kb=kb, token=config.token, timeout=120)
+            )
+            jobs.append(
+                evaluate_side_by_side(
+                    client, label, mode, eval_plan, robot_id=eval_robot_id(label), on_episode=hook
+                )
+            )
+        return list(await asyncio.gather(*jobs))
 
 
 def step_limits(plan: EvalPlan) -> str:

@@ -98,8 +98,34 @@ def service_controller(
     speed: float = DEFAULT_SPEED,
 ) -> ServiceLearner:
     """The trees of one knowledge base as a controller (learning off: NavigationMode)."""
-    agent = LearningAgent(mode, robot_id=robot_id, seed=seed, learning=learning)
+    agent = evaluation_agent(mode, learning=learning, robot_id=robot_id, seed=seed)
     return ServiceLearner(service, agent, speed=speed)
+
+
+def evaluation_agent(mode: Mode, *, learning: bool, robot_id: str, seed: int = 0) -> LearningAgent:
+    """The agent of one evaluation run: a fresh session, so a robot id of its own."""
+    return LearningAgent(mode, robot_id=robot_id, seed=seed, learning=learning)
+
+
+def eval_episode(
+    label: str, arena: Arena, seed: int, trace: Trace, *, learning: bool
+) -> EvalEpisode:
+    """The metrics of one evaluation run (:func:`sim_client.metrics.episode_metrics`)."""
+    m = episode_metrics(trace, arena)
+    return EvalEpisode(
+        controller=label,
+        arena=arena.name,
+        seed=seed,
+        reached=m.reached,
+        collisions=m.collisions,
+        contact_steps=m.contact_steps,
+        steps=m.steps,
+        path_length=m.path_length,
+        shortest=m.shortest_path,
+        reversals_per_metre=m.reversals_per_m,
+        heading_change_per_metre=m.heading_change_per_m,
+        learning=learning,
+    )
 
 
 def baseline_factories(names: Sequence[str]) -> dict[str, ControllerFactory]:
@@ -129,21 +155,7 @@ def evaluate(
                     start=start_of(arena, seed),
                     name=label,
                 )
-                m = episode_metrics(trace, arena)
-                episode = EvalEpisode(
-                    controller=label,
-                    arena=arena.name,
-                    seed=seed,
-                    reached=m.reached,
-                    collisions=m.collisions,
-                    contact_steps=m.contact_steps,
-                    steps=m.steps,
-                    path_length=m.path_length,
-                    shortest=m.shortest_path,
-                    reversals_per_metre=m.reversals_per_m,
-                    heading_change_per_metre=m.heading_change_per_m,
-                    learning=learning,
-                )
+                episode = eval_episode(label, arena, seed, trace, learning=learning)
                 out.episodes.append(episode)
                 out.traces.append((episode, trace))
                 if on_episode is not None:

@@ -39,12 +39,16 @@ from sim_client.training.trainer import (
 )
 
 
-class AsyncTrainingService(Protocol):
-    """What the fleet needs from :class:`clients.AsyncFDTClient`."""
+class AsyncDecisionService(Protocol):
+    """What one robot's episode needs from :class:`clients.AsyncFDTClient`."""
 
     async def decide(self, percept: Percept) -> Decision: ...
 
     async def learn_many(self, experiences: Sequence[Experience]) -> list[LearnResult]: ...
+
+
+class AsyncTrainingService(AsyncDecisionService, Protocol):
+    """What the fleet needs from :class:`clients.AsyncFDTClient`."""
 
     async def worlds(self) -> WorldsOverview: ...
 
@@ -52,7 +56,7 @@ class AsyncTrainingService(Protocol):
 async def run_episode_async(
     arena: Arena,
     agent: LearningAgent,
-    service: AsyncTrainingService,
+    service: AsyncDecisionService,
     *,
     seed: int,
     max_steps: int,
