@@ -65,6 +65,7 @@ from sim_client.training.report import DemoReport, FleetResult, GridWorldResult,
 from sim_client.training.results import EvalEpisode, TrainingResult, TrainingRun
 from sim_client.training.service_process import ServiceProcess
 from sim_client.training.side_by_side import evaluate_side_by_side
+from sim_client.training.step_log import write_step_log
 from sim_client.training.targets import check_all
 from sim_client.training.trainer import TrainingLog, TrainingPlan, train
 
@@ -372,6 +373,16 @@ def training_pictures(log: TrainingLog, folder: Path, prefix: str) -> list[Path]
     return paths
 
 
+def save_step_log(folder: Path, label: str, traces: list[Trace]) -> Path:
+    """``folder/<label>.csv`` (spaces as dashes): every step of ``traces``
+    (:func:`sim_client.training.step_log.write_step_log`)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"{label.replace(' ', '-')}.csv"
+    with path.open("w", encoding="utf-8", newline="") as f:
+        write_step_log(f, traces)
+    return path
+
+
 def _relative(paths: list[Path], root: Path) -> list[str]:
     return [str(p.relative_to(root)) for p in paths]
 
@@ -439,6 +450,10 @@ def run_demo(config: DemoConfig) -> DemoOutcome:
         attribute_collisions(label, [t for e, t in off.traces if e.controller == label])
         for label in (FUZZY, CRISP)
     ]
+    step_logs = [
+        save_step_log(out / "steps", label, [t for e, t in off.traces if e.controller == label])
+        for label in (FUZZY, CRISP)
+    ]
     report = build_report(
         config,
         plan,
@@ -466,6 +481,7 @@ def run_demo(config: DemoConfig) -> DemoOutcome:
         seconds=time.monotonic() - began,
         database=None if process is None else process.database,
         grid_kb=grid_kb,
+        step_logs=step_logs,
     )
     write_json(out / "results.json", fuzzy, crisp, fleet, grid, off, on, collisions)
     path = write_report(report, out / "report.md")
@@ -489,6 +505,7 @@ def build_report(
     seconds: float,
     database: Path | None,
     grid_kb: str,
+    step_logs: list[Path] | None = None,
 ) -> DemoReport:
     out = config.output
     walls = long_wall_arenas(plan.evaluation.arenas)
@@ -552,6 +569,7 @@ def build_report(
         rules_by_id={label: rule_index(rules_folder(out, label)) for label in (FUZZY, CRISP)},
         pictures={k: _relative(v, out) for k, v in pictures.items()},
         rules_files=_relative(rules, out),
+        step_logs=_relative(step_logs or [], out),
         notes=notes,
     )
 

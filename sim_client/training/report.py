@@ -69,6 +69,8 @@ class DemoReport:
     pictures: dict[str, list[str]] = field(default_factory=dict)
     """Section title → image paths relative to the report."""
     rules_files: list[str] = field(default_factory=list)
+    step_logs: list[str] = field(default_factory=list)
+    """Paths of the learned controllers' learning-off step logs (CSV), relative to the report."""
     notes: list[str] = field(default_factory=list)
 
 
@@ -367,6 +369,13 @@ def render(report: DemoReport) -> str:
             "began it. Rule numbers are those of the rules files below.",
             "",
         ]
+        if report.step_logs:
+            links = ", ".join(f"[{p}]({p})" for p in report.step_logs)
+            out += [
+                f"Every step of these runs, with its readings, world, turn and deciding rule: "
+                f"{links}.",
+                "",
+            ]
         for attribution in report.collisions:
             rules = report.rules_by_id.get(attribution.controller, {})
             out += [collision_section(attribution, rules), ""]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 import os
 from pathlib import Path
@@ -63,5 +64,13 @@ def test_quick_demo_writes_everything_and_stops_the_service(tmp_path: Path) -> N
         assert a["unattributed"] == 0
         assert sum(r["onsets"] for r in a["rules"]) == a["onsets"]
         assert f"**{controller}**: " in text
+        # and every step of those runs is in the step log, its collisions with them
+        log = f"steps/{controller.replace(' ', '-')}.csv"
+        assert f"]({log})" in text
+        with (out / log).open(encoding="utf-8", newline="") as f:
+            rows = list(csv.DictReader(f))
+        assert len(rows) == a["steps"]
+        assert sum(int(r["collision"]) for r in rows) == a["onsets"]
+        assert all(r["rule"] for r in rows)  # explored, or the rule that decided
     assert outcome.service_pid is not None
     assert not _alive(outcome.service_pid)
