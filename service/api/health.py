@@ -1,5 +1,5 @@
 """``GET /health`` (the process is alive) and ``GET /ready`` (database reachable, schema at
-head, trees loaded)."""
+head or at a later release's revision, trees loaded)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from fastapi.responses import JSONResponse
 
 from service.api.deps import AppState
 from service.api.schemas import HealthOut, ReadyOut
-from service.store.migrate import current_revision, head_revision
+from service.store.migrate import current_revision, head_revision, newer_than_head
 
 router = APIRouter(tags=["health"])
 
@@ -22,7 +22,7 @@ async def health() -> HealthOut:
 
 @router.get(
     "/ready",
-    summary="Readiness: database reachable, schema at head, trees loaded",
+    summary="Readiness: database reachable, schema at head (or a later release's), trees loaded",
     responses={
         200: {"model": ReadyOut, "description": "ready"},
         503: {"model": ReadyOut, "description": "not ready"},
@@ -35,26 +35,30 @@ def ready(request: Request) -> JSONResponse:
     if not state.started:
         with contextlib.suppress(Exception):  # recorded in startup_error, reported below
             state.ensure_started()
-    database = schema = False
+    database = schema = newer = False
     revision: str | None = None
+    note: str | None = None
     detail: str | None = state.startup_error
     try:
         state.db.ping()
         database = True
         revision = current_revision(state.db.engine)
         schema = revision is not None and revision == head_revision()
-        if not schema:
+        newer = newer_than_head(revision)
+        if newer:
+            note = f"schema at {revision}, newer than this release's head {head_revision()}"
+        elif not schema:
             detail = detail or f"schema at {revision}, head is {head_revision()}"
     except Exception as exc:  # the readiness probe reports, it does not crash
         detail = f"database unreachable: {exc.__class__.__name__}"
     loaded = state.registry.loaded
-    ok = database and schema and loaded
+    ok = database and (schema or newer) and loaded
     body = ReadyOut(
         status="ready" if ok else "not_ready",
         database=database,
         schema_at_head=schema,
         trees_loaded=loaded,
         revision=revision,
-        detail=None if ok else (detail or "trees not loaded"),
+        detail=note if ok else (detail or "trees not loaded"),
     )
     return JSONResponse(body.model_dump(), status_code=200 if ok else 503)

@@ -48,3 +48,19 @@ def current_revision(engine: Engine) -> str | None:
 
 def schema_at_head(engine: Engine) -> bool:
     return current_revision(engine) == head_revision()
+
+
+def newer_than_head(revision: str | None) -> bool:
+    """Whether ``revision`` is a later release's: revision ids are sequence numbers (``0001``,
+    ``0002``, …; ``tests/migrations`` checks it), so one above this code's head is newer. The
+    upgrade policy (docs/operations.md, "Upgrades and migrations") makes every migration one the
+    previous release tolerates unless its docstring says otherwise, so during a rolling upgrade
+    the replicas still on that release keep serving after ``migrate`` ran.
+
+    >>> newer_than_head("9999"), newer_than_head(head_revision()), newer_than_head("old")
+    (True, False, False)
+    """
+    head = head_revision()
+    if revision is None or head is None or not (revision.isdigit() and head.isdigit()):
+        return False
+    return int(revision) > int(head)

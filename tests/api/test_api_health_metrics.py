@@ -31,6 +31,34 @@ def test_not_ready_when_schema_is_behind(client: TestClient, sqlite_url: str) ->
     assert client.get("/health").status_code == 200
 
 
+def _set_revision(sqlite_url: str, revision: str) -> None:
+    engine = create_engine(sqlite_url)
+    with engine.begin() as conn:
+        conn.execute(text("UPDATE alembic_version SET version_num = :r"), {"r": revision})
+    engine.dispose()
+
+
+def test_ready_on_a_later_release_schema_not_on_an_earlier_one(
+    client: TestClient, sqlite_url: str
+) -> None:
+    """During a rolling upgrade the new release's ``migrate`` runs first; the replicas still on
+    this release keep serving on its schema (docs/operations.md), and say so."""
+    head = client.get("/ready").json()["revision"]
+    later = f"{int(head) + 1:04d}"
+    _set_revision(sqlite_url, later)
+    r = client.get("/ready")
+    assert r.status_code == 200, r.text
+    body = r.json()
+    assert body["status"] == "ready"
+    assert body["schema_at_head"] is False
+    assert body["revision"] == later
+    assert body["detail"] == f"schema at {later}, newer than this release's head {head}"
+    _set_revision(sqlite_url, "0001")
+    r = client.get("/ready")
+    assert r.status_code == 503
+    assert r.json()["detail"] == f"schema at 0001, head is {head}"
+
+
 def test_a_failed_start_is_a_503_with_its_reason(tmp_path: Path) -> None:
     """Without the lifespan (``uvicorn --lifespan off``) the first request starts the app; when
     that fails (here: an empty database and no auto-migration) /ready says why, as a 503."""

@@ -16,6 +16,7 @@ import pytest
 from alembic import command
 from alembic.autogenerate import compare_metadata
 from alembic.runtime.migration import MigrationContext
+from alembic.script import ScriptDirectory
 from sqlalchemy import Connection, Engine, create_engine, inspect, text
 
 from service.core.percepts import Percept
@@ -98,6 +99,16 @@ def test_models_match_the_migrations(request: pytest.FixtureRequest, backend: st
         diff = compare_metadata(MigrationContext.configure(conn), Base.metadata)
     engine.dispose()
     assert diff == []
+
+
+def test_revision_ids_are_sequence_numbers() -> None:
+    """``/ready`` tells a later release's schema by its larger number (``newer_than_head``):
+    every revision is the next four-digit number after the one it revises."""
+    script = ScriptDirectory.from_config(alembic_config("sqlite://"))
+    chain = list(reversed(list(script.walk_revisions())))
+    assert [r.revision for r in chain] == [f"{n:04d}" for n in range(1, len(chain) + 1)]
+    assert [r.down_revision for r in chain] == [None, *(r.revision for r in chain[:-1])]
+    assert chain[-1].revision == head_revision()
 
 
 OLD_COLUMNS = "decision_id, kb, world, version, fired_rules, percept, answer, created_at"
