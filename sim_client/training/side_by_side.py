@@ -4,7 +4,7 @@
 With learning off the trees do not change, and every run is a robot of its own: its own agent
 (its own random draws), its own robot id (its own stuck window in the service, §7.12), its own
 sensor noise. So running the runs side by side gives each run the trace it has alone
-(``tests/sim_client/training/test_side_by_side.py`` checks it against the real service), with
+(``tests/sim_client/training/test_side_by_side.py`` checks it through the real app), with
 one request per step for all of them instead of one per robot and step: the demo's 28 runs per
 knowledge base share their requests, which is what a batch of percepts is for.
 
