@@ -89,6 +89,9 @@ class RuleCollisions:
     decided: int
     onsets: int
     terms: tuple[tuple[str, int], ...] = ()
+    percept_worlds: tuple[tuple[int, int], ...] = ()
+    """The worlds of the percepts at those onsets (most frequent first): a rule of a lower
+    world than its percepts' was borrowed (propagation, §5.6)."""
 
     @property
     def onset_rate(self) -> float:
@@ -121,12 +124,15 @@ def attribute_collisions(controller: str, traces: Iterable[Trace]) -> CollisionA
     decided: Counter[str] = Counter()
     onsets: Counter[str] = Counter()
     terms: dict[str, Counter[str]] = {}
+    worlds: dict[str, Counter[int]] = {}
     runs = steps = total = unattributed = 0
     for trace in traces:
         runs += 1
         steps += trace.steps
         notes = trace.notes if trace.notes else (None,) * trace.steps
-        for note, onset in zip(notes, trace.collisions.tolist(), strict=True):
+        for note, onset, world in zip(
+            notes, trace.collisions.tolist(), trace.worlds.tolist(), strict=True
+        ):
             read = read_note(note)
             total += bool(onset)
             if read is None:
@@ -137,8 +143,15 @@ def attribute_collisions(controller: str, traces: Iterable[Trace]) -> CollisionA
             if onset:
                 onsets[rule] += 1
                 terms.setdefault(rule, Counter())[term or "-"] += 1
+                worlds.setdefault(rule, Counter())[int(world)] += 1
     rules = [
-        RuleCollisions(rule, decided[rule], n, tuple(terms[rule].most_common()))
+        RuleCollisions(
+            rule,
+            decided[rule],
+            n,
+            tuple(terms[rule].most_common()),
+            tuple(sorted(worlds[rule].items(), key=lambda wn: (-wn[1], wn[0]))),
+        )
         for rule, n in onsets.items()
     ]
     rules.sort(key=lambda r: (-r.onsets, -r.decided, r.rule))

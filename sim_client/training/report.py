@@ -265,11 +265,10 @@ def collision_section(
     for r in top:
         label, text = rule_label(r.rule, rules)
         terms = ", ".join(f"{term} {n}" for term, n in r.terms)
-        rows.append([label, text, r.onsets, r.decided, _pct(r.onset_rate), terms])
-    table = markdown_table(
-        ["rule", "IF-THEN", "onsets", "steps it decided", "onsets per step", "term at onset"],
-        rows,
-    )
+        worlds = ", ".join(f"w{w} {n}" for w, n in r.percept_worlds)
+        rows.append([label, text, r.onsets, r.decided, _pct(r.onset_rate), terms, worlds])
+    headers = ["rule", "IF-THEN", "onsets", "steps it decided", "onsets per step"]
+    table = markdown_table([*headers, "term at onset", "percept's world at onset"], rows)
     return lead + "\n\n" + table
 
 
@@ -366,7 +365,8 @@ def render(report: DemoReport) -> str:
             "Each step is put down to its deciding rule: of the rules the service said fired, "
             "the one that gave the term taken its largest activation (strength × the term's "
             "weight in the rule), or exploration. A contact onset belongs to the step that "
-            "began it. Rule numbers are those of the rules files below.",
+            "began it. Rule numbers are those of the rules files below; a rule of a lower "
+            "world than the percepts it decided was borrowed (propagation).",
             "",
         ]
         if report.step_logs:

@@ -53,7 +53,7 @@ def decision(*rules: FiredRule) -> Decision:
     )
 
 
-def trace(notes: list[str | None], onsets: list[bool]) -> Trace:
+def trace(notes: list[str | None], onsets: list[bool], worlds: list[int] | None = None) -> Trace:
     n = len(onsets)
     return Trace(
         arena="a",
@@ -64,7 +64,7 @@ def trace(notes: list[str | None], onsets: list[bool]) -> Trace:
         sensors=np.zeros((n + 1, 6), dtype=np.int64),
         turns=np.zeros(n),
         speeds=np.zeros(n),
-        worlds=np.zeros(n, dtype=np.int64),
+        worlds=np.array(worlds or [0] * n, dtype=np.int64),
         world_source=("controller",),
         contacts=np.array(onsets, dtype=bool),
         collisions=np.array(onsets, dtype=bool),
@@ -111,9 +111,13 @@ def test_onsets_are_counted_under_the_rule_that_decided_their_step() -> None:
         1,
     )
     assert got.rules == (
-        RuleCollisions("w1:a", decided=3, onsets=2, terms=(("TRI", 2),)),
-        RuleCollisions("w1:b", decided=2, onsets=2, terms=(("TLE", 1), ("TRI", 1))),
-        RuleCollisions(EXPLORED, decided=1, onsets=1, terms=(("TFW", 1),)),
+        RuleCollisions("w1:a", decided=3, onsets=2, terms=(("TRI", 2),), percept_worlds=((0, 2),)),
+        RuleCollisions(
+            "w1:b", decided=2, onsets=2, terms=(("TLE", 1), ("TRI", 1)), percept_worlds=((0, 2),)
+        ),
+        RuleCollisions(
+            EXPLORED, decided=1, onsets=1, terms=(("TFW", 1),), percept_worlds=((0, 1),)
+        ),
     )
     assert got.rules[0].onset_rate == pytest.approx(2 / 3)
 
@@ -150,14 +154,17 @@ def test_rule_index_reads_the_fetched_rules(tmp_path: Path) -> None:
 
 
 def test_the_report_lists_the_rules_under_which_the_collisions_began() -> None:
-    runs = [trace(["TRI w1:a", "TRI w1:a", "TLE explored", "TFW w1:gone"], [True] * 4)]
+    notes = ["TRI w1:a", "TRI w1:a", "TRI w1:a", "TLE explored", "TFW w1:gone"]
+    runs = [trace(notes, [True] * 5, worlds=[2, 1, 2, 1, 1])]
     got = attribute_collisions("fuzzy DT", runs)
     index = {"w1:a": RuleRef(1, 12, "IF GRL is RI THEN turn is TRI")}
     text = collision_section(got, index, shown=2)
-    assert text.startswith("**fuzzy DT**: 4 contact onsets in 1 run (4 steps).")
-    assert "The 2 deciding rules below account for 3 of them (75 %)." in text
-    assert "| w1 R12 | IF GRL is RI THEN turn is TRI | 2 | 2 | 100.0% | TRI 2 |" in text
-    assert "| explored | a random action (exploration) | 1 | 1 | 100.0% | TLE 1 |" in text
+    assert text.startswith("**fuzzy DT**: 5 contact onsets in 1 run (5 steps).")
+    assert "The 2 deciding rules below account for 4 of them (80 %)." in text
+    # w1's rule decided two w2 percepts (borrowed) and one of its own world
+    row = "| w1 R12 | IF GRL is RI THEN turn is TRI | 3 | 3 | 100.0% | TRI 3 | w2 2, w1 1 |"
+    assert row in text
+    assert "| explored | a random action (exploration) | 1 | 1 | 100.0% | TLE 1 | w1 1 |" in text
     assert "w1:gone" not in text  # beyond the rows shown
     quiet = attribute_collisions("crisp DT", [trace(["TFW w1:a"], [False])])
     assert collision_section(quiet, index) == "**crisp DT**: 0 contact onsets in 1 run (1 step)."

@@ -63,6 +63,7 @@ def test_quick_demo_writes_everything_and_stops_the_service(tmp_path: Path) -> N
         assert a["onsets"] == sum(e["collisions"] for e in episodes)
         assert a["unattributed"] == 0
         assert sum(r["onsets"] for r in a["rules"]) == a["onsets"]
+        assert all(sum(n for _, n in r["percept_worlds"]) == r["onsets"] for r in a["rules"])
         assert f"**{controller}**: " in text
         # and every step of those runs is in the step log, its collisions with them
         log = f"steps/{controller.replace(' ', '-')}.csv"
