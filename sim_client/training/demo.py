@@ -446,14 +446,11 @@ def run_demo(config: DemoConfig) -> DemoOutcome:
             baselines=(),
         )
     say("service stopped; writing the report and pictures")
-    collisions = [
-        attribute_collisions(label, [t for e, t in off.traces if e.controller == label])
-        for label in (FUZZY, CRISP)
-    ]
-    step_logs = [
-        save_step_log(out / "steps", label, [t for e, t in off.traces if e.controller == label])
-        for label in (FUZZY, CRISP)
-    ]
+    learned = {
+        label: [t for e, t in off.traces if e.controller == label] for label in (FUZZY, CRISP)
+    }
+    collisions = [attribute_collisions(label, traces) for label, traces in learned.items()]
+    step_logs = [save_step_log(out / "steps", label, traces) for label, traces in learned.items()]
     report = build_report(
         config,
         plan,

@@ -32,7 +32,7 @@ from collections.abc import Callable, Sequence
 from typing import Protocol
 
 from clients.models import Decision, Experience, LearnResult, Percept
-from sim_client.arena import load_arena
+from sim_client.arena import Arena, load_arena
 from sim_client.episode import Trace
 from sim_client.robot import RobotState
 from sim_client.training.evaluation import (
@@ -111,9 +111,9 @@ async def evaluate_side_by_side(
     learning off, every arena and seed at once; episodes in the plan's order (``on_episode``
     hears them as they finish)."""
     batcher = DecisionBatcher(service)
+    arenas = [load_arena(name) for name in plan.arenas]
 
-    async def one(arena_name: str, seed: int) -> tuple[EvalEpisode, Trace]:
-        arena = load_arena(arena_name)
+    async def one(arena: Arena, seed: int) -> tuple[EvalEpisode, Trace]:
         trace = await run_episode_async(
             arena,
             evaluation_agent(mode, learning=False, robot_id=robot_id),
@@ -129,5 +129,5 @@ async def evaluate_side_by_side(
             on_episode(episode)
         return episode, trace
 
-    done = await asyncio.gather(*(one(a, s) for a in plan.arenas for s in plan.seeds))
+    done = await asyncio.gather(*(one(a, s) for a in arenas for s in plan.seeds))
     return EvalRun(episodes=[e for e, _ in done], traces=list(done))
