@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import email.message
 import json
 import re
 from collections.abc import Callable, Coroutine
@@ -247,6 +248,27 @@ def _json_body(raw: bytes) -> Any:
         raise HTTPException(400, detail="the body is nested too deeply to parse") from exc
 
 
+def is_json_content_type(value: str | None) -> bool:
+    """FastAPI's rule for parsing a body as JSON (``strict_content_type``, its default): a
+    Content-Type of ``application/json`` or ``application/<anything>+json``, parameters and
+    case aside; none at all is not JSON.
+
+    >>> [is_json_content_type(v) for v in ("application/json", "Application/JSON; charset=utf-8",
+    ...  "application/merge-patch+json", "text/plain", "application/jsonx", None)]
+    [True, True, True, False, False, False]
+    """
+    if value == "application/json":  # what every client sends
+        return True
+    if not value:
+        return False
+    message = email.message.Message()
+    message["content-type"] = value
+    subtype = message.get_content_subtype()
+    return message.get_content_maintype() == "application" and (
+        subtype == "json" or subtype.endswith("+json")
+    )
+
+
 BODY_ADAPTER: TypeAdapter[PerceptIn | list[PerceptIn]] = TypeAdapter(PerceptBody)
 KB_NAME = re.compile(KB_NAME_PATTERN)
 
@@ -278,6 +300,18 @@ async def lean_decide(request: Request) -> Response:
     if not raw:  # as FastAPI answers for a required body that is absent
         raise RequestValidationError(
             [{"loc": ("body",), "msg": "Field required", "type": "missing", "input": None}]
+        )
+    if not is_json_content_type(request.headers.get("content-type")):
+        # FastAPI hands such a body to the model as bytes; errors.validation_handler words it
+        raise RequestValidationError(
+            [
+                {
+                    "loc": ("body",),
+                    "msg": "Input should be a valid dictionary or object",
+                    "type": "model_attributes_type",
+                    "input": raw,
+                }
+            ]
         )
     data = _json_body(raw)
     plain = plain_percepts(data)

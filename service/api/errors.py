@@ -125,7 +125,7 @@ def wrong_body_message(request: Request) -> str:
 def unparsed_body_message(request: Request) -> str:
     """FastAPI parses a body as JSON only when its Content-Type says JSON; otherwise the model
     gets the raw bytes, and its message ("Input should be a valid dictionary …") does not say
-    why. (``/decide`` reads any body as JSON, whatever its type.)"""
+    why. (``/decide``, which parses its body itself, follows the same rule.)"""
     given = request.headers.get("content-type") or "none"
     return f"the body must be JSON sent with Content-Type: application/json (got {given})"
 

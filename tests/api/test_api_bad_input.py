@@ -443,3 +443,46 @@ def test_a_body_that_is_not_an_object_says_what_it_must_be(
     assert error["loc"] == ["body"]
     assert rule in error["msg"]
     assert "ctx" not in error
+
+
+NOT_JSON = ["text/plain", "application/x-www-form-urlencoded", "application/jsonx", None]
+
+
+@pytest.mark.parametrize("content_type", NOT_JSON)
+@pytest.mark.parametrize(
+    ("path", "body"),
+    [
+        ("/decide", GOOD_PERCEPT),
+        ("/decide", [GOOD_PERCEPT]),
+        ("/learn", GOOD_EXPERIENCE),
+        ("/kbs", {"name": "ct", "mode": "fuzzy"}),
+    ],
+)
+def test_a_json_body_without_a_json_content_type_is_422_on_every_endpoint(
+    client: TestClient, path: str, body: Any, content_type: str | None
+) -> None:
+    """/decide parses its body itself; it refuses what FastAPI refuses on the other routes,
+    with the same answer, and decides (records) nothing."""
+    headers = {} if content_type is None else {"content-type": content_type}
+    r = client.post(path, content=json.dumps(body), headers=headers)
+    assert r.status_code == 422
+    (error,) = r.json()["detail"]
+    assert error["loc"] == ["body"]
+    assert error["type"] == "model_attributes_type"
+    given = content_type or "none"
+    assert error["msg"] == (
+        f"the body must be JSON sent with Content-Type: application/json (got {given})"
+    )
+    assert "fdt_decisions_total{" not in client.get("/metrics").text
+
+
+@pytest.mark.parametrize(
+    "content_type",
+    ["application/json", "Application/JSON; charset=utf-8", "application/merge-patch+json"],
+)
+def test_decide_reads_every_json_content_type(client: TestClient, content_type: str) -> None:
+    r = client.post(
+        "/decide", content=json.dumps(GOOD_PERCEPT), headers={"content-type": content_type}
+    )
+    assert r.status_code == 200
+    assert r.json()["world"] == 0
