@@ -53,17 +53,14 @@ def _loc(item: LearnItem, field: str | None = None) -> tuple[str | int, ...]:
     return base if field is None else (*base, field)
 
 
+ANSWER_KEYS = ("accepted", "learned", "useful", "cost", "world", "version", "examples", "event_id")
+"""The keys of one item's answer, in the order a first answer has them (``result_answer``)."""
+
+
 def result_answer(result: LearnResult, event_id: int) -> dict[str, Any]:
-    return {
-        "accepted": result.accepted,
-        "learned": result.learned,
-        "useful": result.useful,
-        "cost": result.cost,
-        "world": result.world,
-        "version": result.version,
-        "examples": result.examples,
-        "event_id": event_id,
-    }
+    r = result
+    values = (r.accepted, r.learned, r.useful, r.cost, r.world, r.version, r.examples, event_id)
+    return dict(zip(ANSWER_KEYS, values, strict=True))
 
 
 def _stored(conn: Connection, kb: str, key: str, body_hash: str, where: str) -> Any | None:
@@ -72,7 +69,25 @@ def _stored(conn: Connection, kb: str, key: str, body_hash: str, where: str) -> 
         return None
     if record.request_hash != body_hash:
         raise ConflictError(f"{where} {key!r} was first used with a different body")
-    return json.loads(record.response)
+    return in_answer_order(json.loads(record.response))
+
+
+def in_answer_order(stored: Any) -> Any:
+    """A stored answer (or list of answers) with its keys in the first answer's order: the
+    record keeps canonical JSON (sorted keys), and a replay should be the same bytes as the
+    first answer, not only the same JSON.
+
+    >>> in_answer_order([{"world": 0, "accepted": True, "cost": None, "event_id": 1,
+    ...     "examples": 1, "learned": True, "useful": True, "version": 1}])[0] == {
+    ...     "accepted": True, "learned": True, "useful": True, "cost": None, "world": 0,
+    ...     "version": 1, "examples": 1, "event_id": 1}
+    True
+    """
+    if isinstance(stored, list):
+        return [in_answer_order(item) for item in stored]
+    if isinstance(stored, dict) and stored.keys() == set(ANSWER_KEYS):
+        return {k: stored[k] for k in ANSWER_KEYS}
+    return stored
 
 
 class Writer:

@@ -73,7 +73,7 @@ def test_same_key_returns_the_first_answer_and_stores_once(
     first = client.post("/learn", json=body)
     again = client.post("/learn", json=body)
     assert again.status_code == 200
-    assert again.json() == first.json()
+    assert again.content == first.content  # the same bytes, keys in the same order
     assert again.headers["idempotent-replayed"] == "true"
     assert len(events_in(sqlite_url)) == 1
 
@@ -100,7 +100,7 @@ def test_batch_with_header_key_replays_the_whole_answer(
     batch = [bodies.experience(a) for a in (1.0, 2.0)]
     first = client.post("/learn", json=batch, headers={"Idempotency-Key": "batch-1"})
     again = client.post("/learn", json=batch, headers={"Idempotency-Key": "batch-1"})
-    assert again.json() == first.json()
+    assert again.content == first.content
     other = client.post("/learn", json=batch[:1], headers={"Idempotency-Key": "batch-1"})
     assert other.status_code == 409
     assert other.json()["detail"].startswith("the batch's Idempotency-Key 'batch-1' was first")
@@ -108,7 +108,7 @@ def test_batch_with_header_key_replays_the_whole_answer(
 
 
 def test_batch_items_with_their_own_keys(client: TestClient, bodies: Any, sqlite_url: str) -> None:
-    client.post("/learn", json=bodies.experience(5.0, idempotency_key="a"))
+    first = client.post("/learn", json=bodies.experience(5.0, idempotency_key="a"))
     r = client.post(
         "/learn",
         json=[
@@ -118,6 +118,9 @@ def test_batch_items_with_their_own_keys(client: TestClient, bodies: Any, sqlite
     )
     assert [a["version"] for a in r.json()] == [1, 2]
     assert [e[3] for e in events_in(sqlite_url)] == ["a", "b"]
+    # the replayed item reads as its first answer did, keys in the same order as the new one's
+    assert r.content.startswith(b"[" + first.content + b",{")
+    assert list(r.json()[0]) == list(r.json()[1])
 
 
 def test_decision_id_attributes_the_fired_rules(
