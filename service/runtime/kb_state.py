@@ -31,7 +31,13 @@ def apply_event(kb: KnowledgeBase, event: EventRecord) -> LearnResult:
             f"event {event.id} of {event.kb}/w{event.world} has seq {event.seq}, "
             f"but the world is at version {kb.version(event.world)}"
         )
-    experience = experience_from_json(event.experience)
+    try:
+        experience = experience_from_json(event.experience)
+    except (ValueError, KeyError, TypeError) as exc:
+        raise StartupRefusedError(
+            f"event {event.id} of {event.kb}/w{event.world}: this release cannot read its "
+            f"experience ({exc!r}); was it logged by a newer release?"
+        ) from exc
     result = kb.learn(experience) if event.kind == "learn" else kb.unlearn(experience)
     if kb.version(event.world) != event.seq:
         raise StartupRefusedError(

@@ -18,7 +18,7 @@ import threading
 from sqlalchemy.exc import IntegrityError
 
 from service.core.knowledge import KBConfig
-from service.runtime.errors import ConflictError, NotFoundError
+from service.runtime.errors import ConflictError, NotFoundError, StartupRefusedError
 from service.runtime.kb_state import WORLDS, KBRuntime
 from service.runtime.learning import Writer
 from service.runtime.recorder import DecisionRecorder
@@ -71,7 +71,13 @@ class Registry:
             pass  # another worker created it first
 
     def _load(self, record: kbs.KBRecord) -> KBRuntime:
-        config = KBConfig.from_json(json.loads(record.config))
+        try:
+            config = KBConfig.from_json(json.loads(record.config))
+        except ValueError as exc:  # JSONDecodeError is one too
+            raise StartupRefusedError(
+                f"knowledge base {record.name!r}: this release cannot load its stored "
+                f"configuration ({exc}); was it created by a newer release?"
+            ) from exc
         runtime = KBRuntime(self.db, record.name, config, self.settings.history_cache_size)
         runtime.load(verify=self.settings.verify_on_start)
         with self._guard:

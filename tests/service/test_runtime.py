@@ -302,3 +302,32 @@ def test_batches_sharing_keys_in_opposite_orders_never_deadlock(postgres_url: st
         for c in apps:
             c.__exit__(None, None, None)
     assert all(pair == (200, 409) for pair in seen), seen
+
+
+def test_a_stored_configuration_this_release_cannot_load_refuses_start_naming_it(
+    database_url: str, registry: Any
+) -> None:
+    """A newer release may store a configuration field this one does not know: start-up is
+    refused, naming the knowledge base and the field (it was a bare ValueError)."""
+    r = registry(database_url)
+    r.create("newer", KBConfig())
+    engine = create_engine(database_url)
+    with engine.begin() as conn:
+        config = json.dumps({**KBConfig().to_json(), "from_a_newer_release": 1})
+        conn.execute(text("UPDATE kbs SET config = :c WHERE name = 'newer'"), {"c": config})
+    engine.dispose()
+    with pytest.raises(StartupRefusedError, match=r"'newer'.*from_a_newer_release"):
+        registry(database_url)
+
+
+def test_a_logged_experience_this_release_cannot_read_refuses_start_naming_it(
+    database_url: str, registry: Any
+) -> None:
+    registry(database_url).writer("default").learn([item(10.0)])
+    engine = create_engine(database_url)
+    with engine.begin() as conn:
+        event_id = conn.execute(text("SELECT id FROM events")).scalar_one()
+        conn.execute(text("UPDATE events SET experience = :e"), {"e": '{"percept": {}}'})
+    engine.dispose()
+    with pytest.raises(StartupRefusedError, match=f"event {event_id} of default/w0"):
+        registry(database_url)
