@@ -21,6 +21,7 @@ from service.api.deps import READ, AppState, KBName, State
 from service.api.schemas import (
     BODY_ERRORS,
     KB_NAME_PATTERN,
+    KB_UNAVAILABLE,
     DecisionOut,
     ErrorOut,
     PerceptBody,
@@ -344,6 +345,7 @@ router = APIRouter(tags=["decide"], route_class=DecideRoute)
     summary="Decide a turn for one percept or a batch",
     responses={
         **BODY_ERRORS,
+        **KB_UNAVAILABLE,
         200: {"model": DecisionsOut, "description": "the decision(s)"},
         401: {"model": ErrorOut, "description": "no valid token (when tokens are configured)"},
         403: {"model": ErrorOut, "description": "token lacks the read scope"},

@@ -7,7 +7,13 @@ from typing import Annotated
 from fastapi import APIRouter, HTTPException, Path
 
 from service.api.deps import READ, KBName, State
-from service.api.schemas import DECISION_ID_PATTERN, READ_ERRORS, DecisionRecordOut, ErrorOut
+from service.api.schemas import (
+    DECISION_ID_PATTERN,
+    KB_UNAVAILABLE,
+    READ_ERRORS,
+    DecisionRecordOut,
+    ErrorOut,
+)
 
 router = APIRouter(tags=["decisions"])
 
@@ -18,6 +24,7 @@ router = APIRouter(tags=["decisions"])
     summary="A recorded decision, with the percept it answered",
     responses={
         **READ_ERRORS,
+        **KB_UNAVAILABLE,
         404: {"model": ErrorOut, "description": "unknown (or expired) decision"},
     },
 )

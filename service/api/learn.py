@@ -15,6 +15,7 @@ from service.api.schemas import (
     BODY_ERRORS,
     EXPERIENCE_EXAMPLES,
     IDEMPOTENCY_KEY_PATTERN,
+    KB_UNAVAILABLE,
     ErrorOut,
     ExperienceBody,
     ExperienceIn,
@@ -61,6 +62,7 @@ EXAMPLES = {
     summary="Learn from one experience or a batch (idempotent with a key)",
     responses={
         **BODY_ERRORS,
+        **KB_UNAVAILABLE,
         200: {"model": LearnResultsOut, "description": "committed; one result per experience"},
         401: {"model": ErrorOut, "description": "no valid token"},
         403: {"model": ErrorOut, "description": "token lacks the write scope"},

@@ -11,7 +11,14 @@ from fastapi.responses import JSONResponse, PlainTextResponse
 from service.api.convert import world_number
 from service.api.deps import READ, KBName, State
 from service.api.errors import validation_error
-from service.api.schemas import READ_ERRORS, WORLD_PATTERN, ErrorOut, RuleChangeOut, RulesDiffOut
+from service.api.schemas import (
+    KB_UNAVAILABLE,
+    READ_ERRORS,
+    WORLD_PATTERN,
+    ErrorOut,
+    RuleChangeOut,
+    RulesDiffOut,
+)
 from service.api.views import read_world
 from service.core.knowledge import KnowledgeBase
 from service.core.rules_diff import RuleChange, diff_rules
@@ -49,6 +56,7 @@ def _matches(if_none_match: str | None, etag: str) -> bool:
     summary="The rules of a world (text, JSON or FLL), now or at a past version",
     responses={
         **READ_ERRORS,
+        **KB_UNAVAILABLE,
         200: {
             "description": "the rules",
             "content": {
@@ -126,6 +134,7 @@ def _change_out(change: RuleChange) -> RuleChangeOut:
     summary="Rules added, removed or changed between two versions of a world",
     response_model=RulesDiffOut,
     responses={
+        **KB_UNAVAILABLE,
         200: {
             "description": "the diff (JSON, or text with format=text)",
             "content": {"text/plain": {"schema": {"type": "string"}}},

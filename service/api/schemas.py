@@ -564,6 +564,12 @@ READ_ERRORS: dict[int | str, dict[str, Any]] = {
     401: {"model": ErrorOut, "description": "no valid token (when tokens are configured)"},
     403: {"model": ErrorOut, "description": "the token lacks the read scope"},
 }
+KB_UNAVAILABLE: dict[int | str, dict[str, Any]] = {
+    503: {
+        "model": ErrorOut,
+        "description": "the knowledge base cannot be loaded by this release (detail says why)",
+    },
+}
 BODY_ERRORS: dict[int | str, dict[str, Any]] = {
     400: {"model": ErrorOut, "description": "the body is not decodable JSON"},
     413: {"model": ErrorOut, "description": "the body exceeds FDT_MAX_BODY_BYTES"},

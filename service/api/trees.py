@@ -8,7 +8,7 @@ from fastapi import APIRouter, Path, Query
 
 from service.api.convert import world_number
 from service.api.deps import READ, KBName, State
-from service.api.schemas import READ_ERRORS, WORLD_PATTERN, ErrorOut
+from service.api.schemas import KB_UNAVAILABLE, READ_ERRORS, WORLD_PATTERN, ErrorOut
 from service.api.views import read_world
 
 router = APIRouter(tags=["trees"])
@@ -20,6 +20,7 @@ router = APIRouter(tags=["trees"])
     summary="The tree of a world as JSON, now or at a past version",
     responses={
         **READ_ERRORS,
+        **KB_UNAVAILABLE,
         200: {
             "description": "the tree",
             "content": {

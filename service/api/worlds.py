@@ -11,6 +11,7 @@ from service.api.convert import summary_answer, world_number
 from service.api.deps import ADMIN, READ, KBName, State
 from service.api.schemas import (
     BODY_ERRORS,
+    KB_UNAVAILABLE,
     READ_ERRORS,
     WORLD_PATTERN,
     ErrorOut,
@@ -27,7 +28,11 @@ router = APIRouter(tags=["worlds"])
     "/worlds",
     dependencies=READ,
     summary="Every world of a knowledge base at a glance",
-    responses={**READ_ERRORS, 404: {"model": ErrorOut, "description": "unknown knowledge base"}},
+    responses={
+        **READ_ERRORS,
+        **KB_UNAVAILABLE,
+        404: {"model": ErrorOut, "description": "unknown knowledge base"},
+    },
 )
 def worlds(state: State, kb: KBName = "default") -> WorldsOut:
     rt = state.registry.get(kb)
@@ -43,6 +48,7 @@ def worlds(state: State, kb: KBName = "default") -> WorldsOut:
     summary="Return a world to an earlier version by appending inverse events",
     responses={
         **BODY_ERRORS,
+        **KB_UNAVAILABLE,
         401: {"model": ErrorOut, "description": "no valid token"},
         403: {"model": ErrorOut, "description": "token lacks the admin scope"},
         404: {"model": ErrorOut, "description": "unknown knowledge base"},

@@ -32,4 +32,8 @@ class InvalidItemError(ServiceError):
 
 
 class StartupRefusedError(ServiceError):
-    """The log and the snapshots disagree: the service must not serve (DESIGN §5)."""
+    """The log and the snapshots disagree, or this release cannot read what is stored: the
+    service must not serve it (DESIGN §5). At start-up it stops the start; a knowledge base
+    loaded later, on its first request, answers 503 (another replica may serve it)."""
+
+    status = 503

@@ -290,3 +290,30 @@ def test_examples_gauge_after_a_restart_on_a_snapshot(make_client: Any, bodies: 
     text_ = second.get("/metrics").text
     assert 'fdt_tree_version{kb="default",world="0"} 2.0' in text_
     assert 'fdt_tree_examples{kb="default",world="0"} 2.0' in text_
+
+
+def test_a_knowledge_base_this_release_cannot_load_is_a_503_naming_it(
+    client: TestClient, sqlite_url: str
+) -> None:
+    """Another (newer) replica created it with a configuration field this release does not
+    know: its first request here is a 503 that says why, and the rest of the service serves."""
+    from sqlalchemy import create_engine, text
+
+    engine = create_engine(sqlite_url)
+    with engine.begin() as conn:
+        conn.execute(
+            text(
+                "INSERT INTO kbs (name, mode, config, created_at)"
+                " VALUES ('newer', 'fuzzy', :c, '2026-12-15T00:00:00+00:00')"
+            ),
+            {"c": '{"mode": "fuzzy", "from_a_newer_release": 1}'},
+        )
+    engine.dispose()
+    r = client.post("/decide?kb=newer", json={"sensors": [0] * 6, "goal_angle": 0.0})
+    assert r.status_code == 503
+    assert r.json()["detail"] == (
+        "knowledge base 'newer': this release cannot load its stored configuration (config has "
+        "unknown fields: from_a_newer_release); was it created by a newer release?"
+    )
+    assert client.post("/decide", json={"sensors": [0] * 6, "goal_angle": 0.0}).status_code == 200
+    assert client.get("/ready").status_code == 200
