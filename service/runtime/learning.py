@@ -77,10 +77,9 @@ def in_answer_order(stored: Any) -> Any:
     record keeps canonical JSON (sorted keys), and a replay should be the same bytes as the
     first answer, not only the same JSON.
 
-    >>> in_answer_order([{"world": 0, "accepted": True, "cost": None, "event_id": 1,
-    ...     "examples": 1, "learned": True, "useful": True, "version": 1}])[0] == {
-    ...     "accepted": True, "learned": True, "useful": True, "cost": None, "world": 0,
-    ...     "version": 1, "examples": 1, "event_id": 1}
+    >>> stored = {"accepted": True, "cost": None, "event_id": 1, "examples": 1, "learned": True,
+    ...           "useful": True, "version": 1, "world": 0}
+    >>> list(in_answer_order([stored])[0]) == list(ANSWER_KEYS)
     True
     """
     if isinstance(stored, list):
