@@ -9,7 +9,7 @@ HOST    ?= $(or $(FDT_HOST),127.0.0.1)
 PORT    ?= $(or $(FDT_PORT),8000)
 WORKERS ?= $(or $(FDT_WORKERS),1)
 
-.PHONY: test lint format bench serve demo demo-quick clean
+.PHONY: test lint format bench serve demo demo-quick sweep clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -49,5 +49,10 @@ demo: $(SIM)
 demo-quick: $(SIM)
 	$(BIN)/python -m sim_client demo --quick --output demo-output
 
+SEEDS ?= 0 1 2 3
+JOBS ?= 2
+sweep: $(SIM)
+	$(BIN)/python -m sim_client sweep --seeds $(SEEDS) --jobs $(JOBS) --output sweep-output
+
 clean:
-	rm -rf $(VENV) demo-output .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) demo-output sweep-output .pytest_cache .mypy_cache .ruff_cache

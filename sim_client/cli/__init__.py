@@ -13,7 +13,15 @@ from collections.abc import Sequence
 
 from sim_client.arena import ArenaError
 
-COMMAND_MODULES: tuple[str, ...] = ("arenas", "run", "baselines", "sensor_curve", "grid", "demo")
+COMMAND_MODULES: tuple[str, ...] = (
+    "arenas",
+    "run",
+    "baselines",
+    "sensor_curve",
+    "grid",
+    "demo",
+    "sweep",
+)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,252 @@
+"""The demo over several training seeds: how much of a result is the curriculum's luck.
+
+One demo trains each knowledge base through one curriculum (its ``--seed``), and single
+curricula differ by several evaluation runs (docs/demo.md §7: the same code gave the fuzzy
+trees 8, 4, 8 and 8 successes of 28 on training seeds 0–3). ``run_sweep`` runs the demo once per
+seed, ``jobs`` at a time (each starts its own service on a free loopback port), into
+``<output>/seed-<n>/``, and ``write_sweep`` puts every seed's learning-off evaluation side by
+side in ``sweep.md`` and ``sweep.json``: per controller and seed, successes, goals reached,
+collisions per run and training runs, the totals over the seeds, and successes per arena.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+TRAINED = {"fuzzy": "fuzzy DT", "crisp": "crisp DT"}
+"""Training mode → the controller name its evaluation runs carry."""
+
+
+@dataclass(frozen=True)
+class SeedRow:
+    """One controller's learning-off evaluation in the demo of one training seed."""
+
+    seed: int
+    controller: str
+    runs: int
+    successes: int
+    reached: int
+    collisions: int
+    training_runs: int | None
+    """Runs of the curriculum that trained it (None for a baseline, which is not trained)."""
+    arenas: dict[str, tuple[int, int]] = field(default_factory=dict)
+    """Per arena: (successes, runs)."""
+
+    @property
+    def collisions_per_run(self) -> float:
+        return self.collisions / self.runs if self.runs else 0.0
+
+
+def seed_rows(seed: int, results: Mapping[str, Any]) -> list[SeedRow]:
+    """The rows of one demo's ``results.json``, controllers in the order they were evaluated.
+
+    >>> doc = {"training": [{"mode": "fuzzy", "runs": [{}, {}]}], "evaluation_learning_off": [
+    ...     {"controller": "fuzzy DT", "arena": "open", "reached": True, "collisions": 0},
+    ...     {"controller": "fuzzy DT", "arena": "dense", "reached": True, "collisions": 3},
+    ...     {"controller": "Bug2", "arena": "open", "reached": False, "collisions": 0}]}
+    >>> [(r.controller, r.successes, r.reached, r.collisions, r.training_runs, r.arenas)
+    ...  for r in seed_rows(7, doc)]  # doctest: +NORMALIZE_WHITESPACE
+    [('fuzzy DT', 1, 2, 3, 2, {'open': (1, 1), 'dense': (0, 1)}),
+     ('Bug2', 0, 0, 0, None, {'open': (0, 1)})]
+    """
+    training = {TRAINED[t["mode"]]: len(t["runs"]) for t in results.get("training", ())}
+    episodes: dict[str, list[Mapping[str, Any]]] = {}
+    for e in results["evaluation_learning_off"]:
+        episodes.setdefault(e["controller"], []).append(e)
+    rows = []
+    for controller, runs in episodes.items():
+        arenas: dict[str, tuple[int, int]] = {}
+        for e in runs:
+            won, n = arenas.get(e["arena"], (0, 0))
+            arenas[e["arena"]] = (won + int(_success(e)), n + 1)
+        rows.append(
+            SeedRow(
+                seed=seed,
+                controller=controller,
+                runs=len(runs),
+                successes=sum(_success(e) for e in runs),
+                reached=sum(bool(e["reached"]) for e in runs),
+                collisions=sum(int(e["collisions"]) for e in runs),
+                training_runs=training.get(controller),
+                arenas=arenas,
+            )
+        )
+    return rows
+
+
+def _success(episode: Mapping[str, Any]) -> bool:
+    """Reached without a collision (``EvalEpisode.success``)."""
+    return bool(episode["reached"]) and int(episode["collisions"]) == 0
+
+
+def sweep_markdown(rows: Sequence[SeedRow]) -> str:
+    """``sweep.md``: a table per controller (one line per seed and the total), then the
+    successes per arena summed over the seeds.
+
+    >>> rows = [SeedRow(0, "fuzzy DT", 2, 1, 2, 3, 5, {"open": (1, 1), "dense": (0, 1)}),
+    ...         SeedRow(1, "fuzzy DT", 2, 2, 2, 0, 6, {"open": (1, 1), "dense": (1, 1)})]
+    >>> print(sweep_markdown(rows), end="")  # doctest: +ELLIPSIS
+    # The demo over 2 training seeds
+    ...
+    | all | 3 of 4 (75.0 %) | 4 of 4 (100.0 %) | 0.8 | 11 |
+    ...
+    | fuzzy DT | 2 of 2 | 1 of 2 |
+    """
+    seeds = sorted({r.seed for r in rows})
+    controllers = list(dict.fromkeys(r.controller for r in rows))
+    lines = [
+        f"# The demo over {len(seeds)} training seeds",
+        "",
+        "Learning-off evaluation in the unseen arenas, one demo per training seed "
+        f"({', '.join(str(s) for s in seeds)}; `python -m sim_client sweep`). A success is a run "
+        "that reached the goal without a collision. Each seed's own report is in "
+        "`seed-<n>/report.md`.",
+    ]
+    for controller in controllers:
+        mine = sorted((r for r in rows if r.controller == controller), key=lambda r: r.seed)
+        lines += [
+            "",
+            f"## {controller}",
+            "",
+            "| seed | success | reached | collisions per run | training runs |",
+            "| --- | --- | --- | --- | --- |",
+        ]
+        first = dataclasses.replace(mine[0], seed=0)
+        untrained = all(r.training_runs is None for r in mine)
+        if (
+            untrained
+            and len(mine) > 1
+            and all(dataclasses.replace(r, seed=0) == first for r in mine)
+        ):
+            lines.insert(-2, "The same in every seed (it is not trained).\n")
+            shown: list[SeedRow] = []
+        else:
+            shown = mine
+        for r in shown:
+            lines.append(
+                f"| {r.seed} | {_share(r.successes, r.runs)} | {_share(r.reached, r.runs)} "
+                f"| {r.collisions_per_run:.1f} | {_or_dash(r.training_runs)} |"
+            )
+        runs = sum(r.runs for r in mine)
+        trained = [r.training_runs for r in mine if r.training_runs is not None]
+        lines.append(
+            f"| all | {_share(sum(r.successes for r in mine), runs)} "
+            f"| {_share(sum(r.reached for r in mine), runs)} "
+            f"| {sum(r.collisions for r in mine) / runs if runs else 0.0:.1f} "
+            f"| {sum(trained) if trained else '–'} |"
+        )
+    arenas = list(dict.fromkeys(a for r in rows for a in r.arenas))
+    lines += [
+        "",
+        "## Successes per arena, all seeds",
+        "",
+        "| controller | " + " | ".join(a.removeprefix("eval_") for a in arenas) + " |",
+        "| --- |" + " --- |" * len(arenas),
+    ]
+    for controller in controllers:
+        cells = []
+        for arena in arenas:
+            won = sum(r.arenas.get(arena, (0, 0))[0] for r in rows if r.controller == controller)
+            n = sum(r.arenas.get(arena, (0, 0))[1] for r in rows if r.controller == controller)
+            cells.append(f"{won} of {n}")
+        lines.append(f"| {controller} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _share(part: int, whole: int) -> str:
+    return f"{part} of {whole} ({100.0 * part / whole:.1f} %)" if whole else "–"
+
+
+def _or_dash(value: int | None) -> str:
+    return "–" if value is None else str(value)
+
+
+def seed_folder(output: Path, seed: int) -> Path:
+    return output / f"seed-{seed}"
+
+
+def write_sweep(output: Path, seeds: Iterable[int]) -> Path:
+    """Read ``seed-<n>/results.json`` of every seed, write ``sweep.md`` and ``sweep.json``;
+    the path of ``sweep.md``. A seed without results is a ``FileNotFoundError`` naming it."""
+    rows: list[SeedRow] = []
+    for seed in seeds:
+        path = seed_folder(output, seed) / "results.json"
+        if not path.exists():
+            raise FileNotFoundError(f"no results for training seed {seed}: {path} is missing")
+        rows += seed_rows(seed, json.loads(path.read_text(encoding="utf-8")))
+    (output / "sweep.json").write_text(
+        json.dumps([asdict(r) for r in rows], indent=1), encoding="utf-8"
+    )
+    report = output / "sweep.md"
+    report.write_text(sweep_markdown(rows), encoding="utf-8")
+    return report
+
+
+def demo_command(seed: int, folder: Path, quick: bool = False) -> list[str]:
+    """The demo of one training seed, as a child process (no progress bars)."""
+    cmd = [sys.executable, "-m", "sim_client", "demo", "--output", str(folder)]
+    cmd += ["--seed", str(seed), "--no-progress"]
+    return cmd + (["--quick"] if quick else [])
+
+
+@dataclass(frozen=True)
+class SweepConfig:
+    output: Path
+    seeds: tuple[int, ...]
+    jobs: int = 1
+    quick: bool = False
+
+
+def run_sweep(
+    config: SweepConfig,
+    command: Callable[[int, Path, bool], list[str]] = demo_command,
+    log: TextIO = sys.stderr,
+) -> Path:
+    """Run one demo per seed (``config.jobs`` at a time), then ``write_sweep``. A demo that
+    fails stops the sweep with its exit code and the end of its log (``seed-<n>.log``)."""
+    if config.jobs < 1:
+        raise ValueError(f"jobs must be at least 1, got {config.jobs}")
+    if not config.seeds:
+        raise ValueError("give at least one seed")
+    config.output.mkdir(parents=True, exist_ok=True)
+    started = time.monotonic()
+
+    def one(seed: int) -> None:
+        folder = seed_folder(config.output, seed)
+        log_path = config.output / f"seed-{seed}.log"
+        t = time.monotonic()
+        with log_path.open("wb") as out:
+            code = subprocess.run(
+                command(seed, folder, config.quick), stdout=out, stderr=subprocess.STDOUT
+            ).returncode
+        if code != 0:
+            tail = log_path.read_text(encoding="utf-8", errors="replace")[-2000:]
+            raise RuntimeError(f"the demo of training seed {seed} exited with {code}:\n{tail}")
+        print(f"sweep: seed {seed} done in {time.monotonic() - t:.0f} s", file=log, flush=True)
+
+    print(
+        f"sweep: {len(config.seeds)} demos, {config.jobs} at a time, into {config.output}",
+        file=log,
+        flush=True,
+    )
+    with ThreadPoolExecutor(max_workers=config.jobs) as pool:
+        futures = [pool.submit(one, seed) for seed in config.seeds]
+        try:
+            for future in futures:
+                future.result()
+        except BaseException:
+            for future in futures:
+                future.cancel()  # the demos not started yet; the running ones finish
+            raise
+    report = write_sweep(config.output, config.seeds)
+    print(f"sweep: {time.monotonic() - started:.0f} s in all; report: {report}", file=log)
+    return report
