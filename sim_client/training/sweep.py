@@ -113,53 +113,55 @@ def sweep_markdown(rows: Sequence[SeedRow]) -> str:
     ]
     for controller in controllers:
         mine = sorted((r for r in rows if r.controller == controller), key=lambda r: r.seed)
-        lines += [
-            "",
-            f"## {controller}",
-            "",
-            "| seed | success | reached | collisions per run | training runs |",
-            "| --- | --- | --- | --- | --- |",
-        ]
-        first = dataclasses.replace(mine[0], seed=0)
-        untrained = all(r.training_runs is None for r in mine)
-        if (
-            untrained
-            and len(mine) > 1
-            and all(dataclasses.replace(r, seed=0) == first for r in mine)
-        ):
-            lines.insert(-2, "The same in every seed (it is not trained).\n")
-            shown: list[SeedRow] = []
-        else:
-            shown = mine
-        for r in shown:
-            lines.append(
-                f"| {r.seed} | {_share(r.successes, r.runs)} | {_share(r.reached, r.runs)} "
-                f"| {r.collisions_per_run:.1f} | {_or_dash(r.training_runs)} |"
-            )
-        runs = sum(r.runs for r in mine)
-        trained = [r.training_runs for r in mine if r.training_runs is not None]
-        lines.append(
-            f"| all | {_share(sum(r.successes for r in mine), runs)} "
-            f"| {_share(sum(r.reached for r in mine), runs)} "
-            f"| {sum(r.collisions for r in mine) / runs if runs else 0.0:.1f} "
-            f"| {sum(trained) if trained else '–'} |"
-        )
-    arenas = list(dict.fromkeys(a for r in rows for a in r.arenas))
+        lines += ["", f"## {controller}", "", *_controller_table(mine)]
+    lines += ["", "## Successes per arena, all seeds", "", *_arena_table(rows, controllers)]
+    return "\n".join(lines) + "\n"
+
+
+def _controller_table(mine: Sequence[SeedRow]) -> list[str]:
+    """One line per seed and the total; a baseline that scored the same in every seed (it
+    is not trained) gets the total alone."""
+    first = dataclasses.replace(mine[0], seed=0)
+    once = len(mine) > 1 and all(
+        r.training_runs is None and dataclasses.replace(r, seed=0) == first for r in mine
+    )
+    lines = ["The same in every seed (it is not trained).", ""] if once else []
     lines += [
-        "",
-        "## Successes per arena, all seeds",
-        "",
+        "| seed | success | reached | collisions per run | training runs |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    for r in [] if once else mine:
+        lines.append(
+            f"| {r.seed} | {_share(r.successes, r.runs)} | {_share(r.reached, r.runs)} "
+            f"| {r.collisions_per_run:.1f} | {_or_dash(r.training_runs)} |"
+        )
+    runs = sum(r.runs for r in mine)
+    trained = [r.training_runs for r in mine if r.training_runs is not None]
+    lines.append(
+        f"| all | {_share(sum(r.successes for r in mine), runs)} "
+        f"| {_share(sum(r.reached for r in mine), runs)} "
+        f"| {sum(r.collisions for r in mine) / runs if runs else 0.0:.1f} "
+        f"| {sum(trained) if trained else '–'} |"
+    )
+    return lines
+
+
+def _arena_table(rows: Sequence[SeedRow], controllers: Sequence[str]) -> list[str]:
+    """Successes of each controller per arena, summed over the seeds."""
+    arenas = list(dict.fromkeys(a for r in rows for a in r.arenas))
+    lines = [
         "| controller | " + " | ".join(a.removeprefix("eval_") for a in arenas) + " |",
         "| --- |" + " --- |" * len(arenas),
     ]
     for controller in controllers:
-        cells = []
-        for arena in arenas:
-            won = sum(r.arenas.get(arena, (0, 0))[0] for r in rows if r.controller == controller)
-            n = sum(r.arenas.get(arena, (0, 0))[1] for r in rows if r.controller == controller)
-            cells.append(f"{won} of {n}")
+        mine = [r for r in rows if r.controller == controller]
+        cells = [
+            f"{sum(r.arenas.get(a, (0, 0))[0] for r in mine)} of "
+            f"{sum(r.arenas.get(a, (0, 0))[1] for r in mine)}"
+            for a in arenas
+        ]
         lines.append(f"| {controller} | " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n"
+    return lines
 
 
 def _share(part: int, whole: int) -> str:
