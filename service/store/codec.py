@@ -45,7 +45,25 @@ def percept_to_dict(p: Percept) -> dict[str, Any]:
     }
 
 
+def _only_known(d: dict[str, Any], known: frozenset[str], what: str) -> dict[str, Any]:
+    """``d`` if all its keys are ones this release writes; a field it does not know (a newer
+    release's) is a ValueError, not ignored: ignoring it would learn something else from the
+    same log than the release that wrote it. Missing keys are fine (older rows)."""
+    unknown = d.keys() - known
+    if unknown:
+        raise ValueError(
+            f"{what} has fields this release does not know: {', '.join(sorted(unknown))}"
+        )
+    return d
+
+
+PERCEPT_KEYS = frozenset(("sensors", "goal_angle", "robot_id", "wall_side"))
+OUTCOME_KEYS = frozenset(("before", "after", "goal", "distance", "collided", "sensors_after"))
+EXPERIENCE_KEYS = frozenset(("percept", "action", "useful", "cost", "outcome", "fired_rules"))
+
+
 def percept_from_dict(d: dict[str, Any]) -> Percept:
+    _only_known(d, PERCEPT_KEYS, "percept")
     return Percept(
         sensors=tuple(int(s) for s in d["sensors"]),
         goal_angle=float(d["goal_angle"]),
@@ -70,6 +88,7 @@ def _outcome_to_dict(o: Outcome) -> dict[str, Any]:
 
 
 def _outcome_from_dict(d: dict[str, Any]) -> Outcome:
+    _only_known(d, OUTCOME_KEYS, "outcome")
     after_sensors = d.get("sensors_after")
     return Outcome(
         before=_pose(d["before"]),
@@ -93,6 +112,7 @@ def experience_to_dict(e: Experience) -> dict[str, Any]:
 
 
 def experience_from_dict(d: dict[str, Any]) -> Experience:
+    _only_known(d, EXPERIENCE_KEYS, "experience")
     action = d["action"]
     return Experience(
         percept=percept_from_dict(d["percept"]),

@@ -320,14 +320,32 @@ def test_a_stored_configuration_this_release_cannot_load_refuses_start_naming_it
         registry(database_url)
 
 
+@pytest.mark.parametrize(
+    ("where", "why"),
+    [
+        (None, "KeyError"),  # not an experience at all
+        ("experience", "experience has fields this release does not know: from_a_newer_release"),
+        ("percept", "percept has fields this release does not know: from_a_newer_release"),
+    ],
+)
 def test_a_logged_experience_this_release_cannot_read_refuses_start_naming_it(
-    database_url: str, registry: Any
+    database_url: str, registry: Any, where: str | None, why: str
 ) -> None:
+    """A newer release's field is refused, not ignored: ignoring it would learn something else
+    from the same log than the release that wrote it."""
     registry(database_url).writer("default").learn([item(10.0)])
     engine = create_engine(database_url)
     with engine.begin() as conn:
-        event_id = conn.execute(text("SELECT id FROM events")).scalar_one()
-        conn.execute(text("UPDATE events SET experience = :e"), {"e": '{"percept": {}}'})
+        event_id, logged = conn.execute(text("SELECT id, experience FROM events")).one()
+        changed = json.loads(logged)
+        if where is None:
+            changed = {"percept": {}}
+        elif where == "experience":
+            changed["from_a_newer_release"] = 1
+        else:
+            changed[where]["from_a_newer_release"] = 1
+        conn.execute(text("UPDATE events SET experience = :e"), {"e": json.dumps(changed)})
     engine.dispose()
-    with pytest.raises(StartupRefusedError, match=f"event {event_id} of default/w0"):
+    with pytest.raises(StartupRefusedError, match=f"event {event_id} of default/w0") as refused:
         registry(database_url)
+    assert why in str(refused.value)
