@@ -45,8 +45,8 @@ def percept_to_dict(p: Percept) -> dict[str, Any]:
     }
 
 
-def _only_known(d: dict[str, Any], known: frozenset[str], what: str) -> dict[str, Any]:
-    """``d`` if all its keys are ones this release writes; a field it does not know (a newer
+def _only_known(d: dict[str, Any], known: frozenset[str], what: str) -> None:
+    """Every key of ``d`` is one this release writes; a field it does not know (a newer
     release's) is a ValueError, not ignored: ignoring it would learn something else from the
     same log than the release that wrote it. Missing keys are fine (older rows)."""
     unknown = d.keys() - known
@@ -54,7 +54,6 @@ def _only_known(d: dict[str, Any], known: frozenset[str], what: str) -> dict[str
         raise ValueError(
             f"{what} has fields this release does not know: {', '.join(sorted(unknown))}"
         )
-    return d
 
 
 PERCEPT_KEYS = frozenset(("sensors", "goal_angle", "robot_id", "wall_side"))

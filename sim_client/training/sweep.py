@@ -219,6 +219,9 @@ def run_sweep(
         raise ValueError(f"jobs must be at least 1, got {config.jobs}")
     if not config.seeds:
         raise ValueError("give at least one seed")
+    twice = sorted({s for s in config.seeds if config.seeds.count(s) > 1})
+    if twice:
+        raise ValueError(f"seeds given twice (one folder each): {twice}")
     config.output.mkdir(parents=True, exist_ok=True)
     started = time.monotonic()
 

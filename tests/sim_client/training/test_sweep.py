@@ -87,6 +87,8 @@ def test_the_cli_aggregates_folders_already_there_and_names_a_missing_seed(
     assert "no results for training seed 5" in capsys.readouterr().err
     assert cli_main(["sweep", "--jobs", "0", "--output", str(tmp_path)]) == 1
     assert "jobs must be at least 1" in capsys.readouterr().err
+    assert cli_main(["sweep", "--seeds", "1", "1", "--output", str(tmp_path)]) == 1
+    assert "seeds given twice (one folder each): [1]" in capsys.readouterr().err
 
 
 def test_the_demo_command_of_a_seed() -> None:
