@@ -26,7 +26,7 @@ from service.core.knowledge import Experience, LearnResult
 from service.runtime.errors import ConflictError, InvalidItemError
 from service.runtime.kb_state import KBRuntime
 from service.store import events, idempotency, snapshots
-from service.store.codec import canonical, experience_to_json
+from service.store.codec import canonical, compact_json, experience_to_json
 from service.store.events import EventKind, NewEvent
 
 
@@ -53,14 +53,17 @@ def _loc(item: LearnItem, field: str | None = None) -> tuple[str | int, ...]:
     return base if field is None else (*base, field)
 
 
-ANSWER_KEYS = ("accepted", "learned", "useful", "cost", "world", "version", "examples", "event_id")
-"""The keys of one item's answer, in the order a first answer has them (``result_answer``)."""
-
-
 def result_answer(result: LearnResult, event_id: int) -> dict[str, Any]:
-    r = result
-    values = (r.accepted, r.learned, r.useful, r.cost, r.world, r.version, r.examples, event_id)
-    return dict(zip(ANSWER_KEYS, values, strict=True))
+    return {
+        "accepted": result.accepted,
+        "learned": result.learned,
+        "useful": result.useful,
+        "cost": result.cost,
+        "world": result.world,
+        "version": result.version,
+        "examples": result.examples,
+        "event_id": event_id,
+    }
 
 
 def _stored(conn: Connection, kb: str, key: str, body_hash: str, where: str) -> Any | None:
@@ -69,24 +72,7 @@ def _stored(conn: Connection, kb: str, key: str, body_hash: str, where: str) -> 
         return None
     if record.request_hash != body_hash:
         raise ConflictError(f"{where} {key!r} was first used with a different body")
-    return in_answer_order(json.loads(record.response))
-
-
-def in_answer_order(stored: Any) -> Any:
-    """A stored answer (or list of answers) with its keys in the first answer's order: the
-    record keeps canonical JSON (sorted keys), and a replay should be the same bytes as the
-    first answer, not only the same JSON.
-
-    >>> stored = {"accepted": True, "cost": None, "event_id": 1, "examples": 1, "learned": True,
-    ...           "useful": True, "version": 1, "world": 0}
-    >>> list(in_answer_order([stored])[0]) == list(ANSWER_KEYS)
-    True
-    """
-    if isinstance(stored, list):
-        return [in_answer_order(item) for item in stored]
-    if isinstance(stored, dict) and stored.keys() == set(ANSWER_KEYS):
-        return {k: stored[k] for k in ANSWER_KEYS}
-    return stored
+    return json.loads(record.response)
 
 
 class Writer:
@@ -204,12 +190,12 @@ class Writer:
             results.append((result.world, result.learned))
             if item.key is not None:
                 keys.append(
-                    idempotency.IdempotencyRecord(item.key, item.body_hash, canonical(answer))
+                    idempotency.IdempotencyRecord(item.key, item.body_hash, compact_json(answer))
                 )
         final = [a for a in answers if a is not None]
         if request is not None:
             whole_answer: Any = final if batch else final[0]
-            keys.append(idempotency.IdempotencyRecord(*request, canonical(whole_answer)))
+            keys.append(idempotency.IdempotencyRecord(*request, compact_json(whole_answer)))
         # in key order: two requests in different worlds (different write locks, so concurrent
         # on PostgreSQL) that share keys then wait for each other in one direction only; in
         # body order [x, y] against [y, x] deadlocked (a 500) instead of one of them failing

@@ -29,6 +29,12 @@ def canonical(value: Any) -> str:
     return json.dumps(value, sort_keys=True, separators=(",", ":"), allow_nan=False)
 
 
+def compact_json(value: Any) -> str:
+    """Compact JSON with the keys in their order, NaN refused: an answer stored to be given
+    again (an idempotent replay) reads as it was first given, byte for byte."""
+    return json.dumps(value, separators=(",", ":"), allow_nan=False)
+
+
 def digest(value: Any) -> str:
     """SHA-256 of the canonical JSON of ``value`` (request hashes for idempotency)."""
     return hashlib.sha256(canonical(value).encode("utf-8")).hexdigest()

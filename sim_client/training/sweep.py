@@ -22,7 +22,9 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
-TRAINED = {"fuzzy": "fuzzy DT", "crisp": "crisp DT"}
+from sim_client.training.demo import CRISP, FUZZY
+
+TRAINED = {"fuzzy": FUZZY, "crisp": CRISP}
 """Training mode → the controller name its evaluation runs carry."""
 
 
