@@ -18,7 +18,7 @@ from clients._calls import (
     joined,
 )
 from clients._session import ClientOptions, Exchange, Outcome, SessionClient
-from clients.errors import FDTError, PartlyStoredError, unreadable_answer
+from clients.errors import FDTError, counted_in_list, learn_many_error, unreadable_answer
 from clients.models import (
     Decision,
     DecisionRecord,
@@ -100,8 +100,16 @@ class FDTClient(SessionClient):
         return self._send(self._calls.decide(percept))
 
     def decide_many(self, percepts: Sequence[PerceptLike]) -> list[Decision]:
-        """The decisions for many percepts, in order (batched ``POST /decide``)."""
-        return joined([self._send(call) for call in self._calls.decide_many(percepts)])
+        """The decisions for many percepts, in order (batched ``POST /decide``, at most
+        ``MAX_BATCH`` per request); a 422's ``loc`` index counts within ``percepts``."""
+        done: list[list[Decision]] = []
+        for call in self._calls.decide_many(percepts):
+            try:
+                done.append(self._send(call))
+            except FDTError as exc:
+                failure = counted_in_list(exc, sum(map(len, done)))
+                raise failure from failure.__cause__
+        return joined(done)
 
     def learn(
         self, experience: ExperienceLike, *, idempotency_key: str | None = None
@@ -110,19 +118,19 @@ class FDTClient(SessionClient):
         return self._send(self._calls.learn(experience, idempotency_key))
 
     def learn_many(self, experiences: Sequence[ExperienceLike]) -> list[LearnResult]:
-        """Report many experiences, in order, each under its own idempotency key. When the list
-        takes several requests (``MAX_BATCH`` = 256 items each) and one fails after others were
-        stored, ``PartlyStoredError`` says which were stored, and holds the rest with their
-        keys (``remaining``: send those again)."""
+        """Report many experiences, in order, each under its own idempotency key, in requests
+        of at most ``MAX_BATCH`` (256). When a request fails after some experiences were
+        stored, or may have been (its answer was lost), ``PartlyStoredError`` says which were
+        stored and holds the rest with their keys (``remaining``: send those again); a 4xx of
+        the first request is raised as it is (nothing was stored)."""
         done: list[list[LearnResult]] = []
         keyed = self._calls.keyed(experiences)
         for call in self._calls.learn_many(keyed):
             try:
                 done.append(self._send(call))
             except FDTError as exc:
-                if not done:
-                    raise
-                raise PartlyStoredError(joined(done), keyed, exc) from exc
+                failure = learn_many_error(joined(done), keyed, exc)
+                raise failure from failure.__cause__
         return joined(done)
 
     @overload

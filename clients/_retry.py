@@ -4,6 +4,8 @@ A request is retried on transport errors and on 429, 502, 503 and 504 answers, w
 backoff (``backoff * 2**n`` seconds, capped) or the server's ``Retry-After`` when it gives one.
 Requests that change state and carry no idempotency key are retried only when they cannot have
 reached the service (connection refused or connect timeout) or were refused unprocessed (429).
+A request that cannot be sent as built (``httpx.LocalProtocolError``: a header value HTTP cannot
+carry, say) is never retried: every attempt would fail the same way.
 """
 
 from __future__ import annotations
@@ -98,6 +100,8 @@ class RetryState:
 
     def after_error(self, error: httpx.TransportError) -> float | None:
         """Seconds to wait before trying again after a transport ``error``, or None to stop."""
+        if isinstance(error, httpx.LocalProtocolError):
+            return None
         if not (self._safe or isinstance(error, NOT_SENT_ERRORS)):
             return None
         return self._next(None)

@@ -35,6 +35,28 @@ def _base_url(url: str | httpx.URL) -> str:
     return str(parsed).rstrip("/")
 
 
+def _checked_token(token: str) -> str:
+    """``token``, when it is one the service can hold: printable ASCII without spaces (the rule
+    of ``FDT_TOKENS``). Else a ``ValueError`` that does not repeat it (it may be a secret):
+    such a token cannot go in a header, and sending it would fail on every attempt.
+
+    >>> _checked_token("robot-7f3a")
+    'robot-7f3a'
+    >>> _checked_token("robot-7f3a\\n")  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    ValueError: token must be printable ASCII without spaces...: character 10 is not (...)
+    """
+    for position, char in enumerate(token):
+        if not (char.isascii() and char.isprintable()) or char == " ":
+            hint = " (a token read from a file may end with a newline)" if char == "\n" else ""
+            raise ValueError(
+                "token must be printable ASCII without spaces (as FDT_TOKENS holds it): "
+                f"character {position} is not{hint}"
+            )
+    return token
+
+
 def _resolve_base_url(base_url: str | None, http: httpx.Client | httpx.AsyncClient | None) -> str:
     """The explicit ``base_url``, else an injected client's own, else :data:`DEFAULT_BASE_URL`."""
     if base_url is not None:
@@ -85,7 +107,7 @@ class Session:
         self.headers = {"User-Agent": USER_AGENT}
         token = options.get("token")
         if token:
-            self.headers["Authorization"] = f"Bearer {token}"
+            self.headers["Authorization"] = f"Bearer {_checked_token(token)}"
         self._cache: dict[CacheKey, httpx.Response] = {}
         self._cache_lock = threading.Lock()
 

@@ -6,8 +6,9 @@ Everything the client raises on purpose is an :class:`FDTError`:
   :class:`TimeoutError` when the cause is a timeout (it is also a builtin ``TimeoutError``).
 - :class:`UnexpectedResponseError` -- a success answer that does not match the contract, or an
   answer that cannot be read at all (a body that does not decode, too many redirects).
-- :class:`PartlyStoredError` -- a ``learn_many`` whose list went in several requests failed
-  after some of them were stored; it says which, so a retry does not store them twice.
+- :class:`PartlyStoredError` -- a ``learn_many`` failed after some of its experiences were
+  stored, or may have been (a request whose answer was lost); it says which, and holds the
+  rest with their idempotency keys, so a retry does not store them twice.
 - :class:`APIError` -- the service answered with an error status; it carries ``status_code``,
   the decoded ``body`` and the server's ``message``. 4xx answers are :class:`BadRequestError`
   (or one of its more specific subclasses), 5xx answers :class:`ServerError`.
@@ -53,16 +54,17 @@ class UnexpectedResponseError(FDTError):
 
 
 class PartlyStoredError(FDTError):
-    """``learn_many`` sent its list in several requests and one failed after others were
-    stored: ``results`` are the answers for the first ``len(results)`` experiences (stored,
-    do not send them again), ``failed_at`` the index of the first experience of the request
-    that failed, ``remaining`` the experiences from there on, each with the idempotency key it
-    was sent with; ``__cause__`` is that request's error.
+    """``learn_many`` failed after some of its experiences were stored, or may have been:
+    ``results`` are the answers for the first ``len(results)`` experiences (stored, do not
+    send them again), ``failed_at`` the index of the first experience of the request that
+    failed, ``remaining`` the experiences from there on, each with the idempotency key it was
+    sent with; ``__cause__`` is that request's error.
 
     Nothing after the failed request was sent; the failed request itself may have been stored
-    when its answer was lost (a ``TransportError`` or ``ServerError`` cause), so resend
+    when its answer was lost (any cause but a 4xx :class:`BadRequestError`), so resend
     ``remaining`` (``learn_many(err.remaining)``): their keys make the service answer what it
-    stored from the first answer and store the rest once.
+    stored from the first answer and store the rest once. That holds for the first request
+    too: it is raised with no ``results`` when the first request's answer was lost.
     """
 
     def __init__(self, results: list[Any], experiences: Sequence[Any], cause: FDTError) -> None:
@@ -200,6 +202,50 @@ def api_error(response: httpx.Response) -> APIError:
         body = response.text
     message = _message_of(body, response.reason_phrase or "error")
     return error_class(response.status_code)(response.status_code, body, message, response=response)
+
+
+def counted_in_list(error: FDTError, first: int) -> FDTError:
+    """``error`` as the caller of ``decide_many``/``learn_many`` sees it: the failed request
+    carried the caller's items from index ``first`` on, and a 422's ``loc`` indexes
+    (``["body", i, ...]``) count within that request; here they count within the caller's
+    list. The service's own answer stays in ``response``; ``__cause__`` is ``error``.
+
+    >>> body = {"detail": [{"loc": ["body", 4, "pose", "x"], "msg": "too far", "type": "x"}]}
+    >>> moved = counted_in_list(UnprocessableError(422, body, "body.4.pose.x: too far"), 256)
+    >>> moved.errors[0]["loc"], moved.message
+    (['body', 260, 'pose', 'x'], 'body.260.pose.x: too far')
+    """
+    if first == 0 or not isinstance(error, UnprocessableError) or not isinstance(error.body, dict):
+        return error
+    detail = error.body.get("detail")
+    if not isinstance(detail, list):
+        return error
+    body = {**error.body, "detail": [_item_in_list(item, first) for item in detail]}
+    moved = UnprocessableError(
+        error.status_code, body, _message_of(body, error.message), response=error.response
+    )
+    moved.__cause__ = error
+    return moved
+
+
+def _item_in_list(item: Any, first: int) -> Any:
+    loc = item.get("loc") if isinstance(item, dict) else None
+    if not isinstance(loc, list) or len(loc) < 2 or loc[0] != "body" or type(loc[1]) is not int:
+        return item
+    return {**item, "loc": ["body", loc[1] + first, *loc[2:]]}
+
+
+def learn_many_error(results: list[Any], experiences: Sequence[Any], error: FDTError) -> FDTError:
+    """What ``learn_many`` raises when the request after ``results`` failed with ``error``:
+    :class:`PartlyStoredError` when some experiences are stored or may be (any ``error`` but a
+    4xx, which refuses its whole request), else ``error`` itself (nothing was stored), its
+    ``loc`` indexes counted within ``experiences``."""
+    error = counted_in_list(error, len(results))
+    if not results and isinstance(error, BadRequestError):
+        return error
+    partly = PartlyStoredError(results, experiences, error)
+    partly.__cause__ = error
+    return partly
 
 
 def transport_error(exc: httpx.TransportError) -> TransportError:
