@@ -75,7 +75,8 @@ def test_a_decide_many_422_counts_loc_within_the_callers_list(api: Any, shapes: 
     err = caught.value
     assert err.errors == [{**REFUSAL["detail"][0], "loc": ["body", 260, "pose", "x"]}]
     assert str(err) == "HTTP 422: body.260.pose.x: too far"
-    assert err.response is not None and err.response.json() == REFUSAL, "the service's answer"
+    assert err.response is not None
+    assert err.response.json() == REFUSAL, "the service's own answer"
     assert isinstance(err.__cause__, clients.UnprocessableError)
     assert err.__cause__.errors[0]["loc"] == ["body", 4, "pose", "x"]
 
