@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import gc
+import re
 import threading
 from dataclasses import dataclass, field
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import Depends, Query, Request
+from pydantic import BeforeValidator, Field
 from starlette.concurrency import run_in_threadpool
 
 from service.api.schemas import KB_NAME_PATTERN
@@ -79,6 +81,30 @@ State = Annotated[AppState, Depends(app_state)]
 KBName = Annotated[
     str, Query(pattern=KB_NAME_PATTERN, max_length=64, description="knowledge base name")
 ]
+MAX_VERSION = 2**31 - 1
+DECIMAL = re.compile(r"[0-9]+")
+
+
+def decimal_digits(value: Any) -> Any:
+    """A version number as a query gives it: the digits 0-9 alone. pydantic's lax parsing
+    would read ``1_0`` as 10 and take ``+1``, `` 1`` and ``1.0`` for 1.
+
+    >>> decimal_digits("12")
+    '12'
+    >>> decimal_digits("1_0")
+    Traceback (most recent call last):
+    ...
+    ValueError: must be written in the digits 0-9 alone, got '1_0'
+    """
+    if isinstance(value, str) and DECIMAL.fullmatch(value) is None:
+        raise ValueError(f"must be written in the digits 0-9 alone, got {value!r}")
+    return value
+
+
+# the bounds before the validator: after it, pydantic writes them as "ge"/"le" in the OpenAPI
+# schema instead of "minimum"/"maximum"
+VersionNumber = Annotated[int, Field(ge=0, le=MAX_VERSION), BeforeValidator(decimal_digits)]
+"""A tree version in a query (``version``, ``from``, ``to``): 0 .. ``MAX_VERSION``, in digits."""
 
 
 async def need_read(request: Request) -> None:

@@ -5,7 +5,9 @@ Infinity (Python's json module accepts them), or a string with a lone surrogate 
 also accepted, but not encodable as UTF-8), then fails to serialise and becomes a 500. This
 handler replaces non-finite numbers by their names and such strings by their backslash escapes,
 drops the tag segments of one-or-many bodies from ``loc``, and keeps FastAPI's shape
-``{"detail": [{"loc", "msg", "type"}]}``.
+``{"detail": [{"loc", "msg", "type"}]}``. The echo is bounded: strings beyond ``ECHO_CHARS``
+characters and containers beyond ``ECHO_DEPTH`` levels are cut, and a body that was not parsed
+(not sent as JSON) is not echoed at all (its ``repr`` could be five times the body).
 """
 
 from __future__ import annotations
@@ -41,6 +43,11 @@ def utf8_safe(text: str) -> str:
 ECHO_DEPTH = 32
 """Levels of an offending ``input`` echoed in a 422; deeper values become ``"…"`` (a body of
 a few hundred nested lists would otherwise exhaust the recursion limit: a 500)."""
+ECHO_CHARS = 1000
+"""Characters of an offending string echoed in a 422; a longer one ends in ``"…"``."""
+OBJECT_EXPECTED = "Input should be a valid dictionary or object to extract fields from"
+"""pydantic's message for a value that is not an object, as FastAPI's own validation gives it
+(a strict model's ``model_type`` error names the model class instead)."""
 
 
 def finite_json(value: Any, depth: int = 0) -> Any:
@@ -51,6 +58,8 @@ def finite_json(value: Any, depth: int = 0) -> Any:
     {'a': ['NaN', 1.5, '-Infinity']}
     >>> finite_json([[[1]]], depth=ECHO_DEPTH - 2)
     [['…']]
+    >>> len(finite_json("x" * 5000))
+    1001
     """
     if isinstance(value, float):
         if math.isnan(value):
@@ -59,7 +68,7 @@ def finite_json(value: Any, depth: int = 0) -> Any:
             return "Infinity" if value > 0 else "-Infinity"
         return value
     if isinstance(value, str):
-        return utf8_safe(value)
+        return utf8_safe(value if len(value) <= ECHO_CHARS else value[:ECHO_CHARS] + "…")
     if isinstance(value, dict | list | tuple) and depth >= ECHO_DEPTH:
         return "…"
     if isinstance(value, dict):
@@ -79,9 +88,11 @@ def clean_error(error: dict[str, Any]) -> dict[str, Any]:
     if msg.startswith("Value error, "):
         msg = msg[len("Value error, ") :]
     out: dict[str, Any] = {"loc": loc, "msg": msg, "type": str(error.get("type", "value_error"))}
-    if "input" in error:
+    if "input" in error and not isinstance(error["input"], bytes):  # bytes: a body not parsed
         out["input"] = finite_json(error["input"])
-    if error.get("ctx"):
+    if out["type"] == "model_type":
+        out["type"], out["msg"] = "model_attributes_type", OBJECT_EXPECTED
+    elif error.get("ctx"):
         out["ctx"] = finite_json(error["ctx"])
     return out
 

@@ -47,7 +47,7 @@ def create_kb(state: State, body: Annotated[KBIn, Body()]) -> KBOut:
         config = KBConfig.from_json({**body.config, "mode": body.mode})
         # building it checks what the fields alone cannot (the term names and shapes the
         # engine needs), before anything is stored: a stored one must load at every start
-        KnowledgeBase(config, body.name)
+        KnowledgeBase(config, body.name).space.check_membership()
     except (ValueError, TypeError) as exc:
         raise validation_error(("body", "config"), str(exc), body.config) from exc
     rt = state.registry.create(body.name, config)

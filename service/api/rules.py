@@ -9,7 +9,7 @@ from fastapi import APIRouter, Path, Query, Request, Response
 from fastapi.responses import JSONResponse, PlainTextResponse
 
 from service.api.convert import world_number
-from service.api.deps import READ, KBName, State
+from service.api.deps import READ, KBName, State, VersionNumber
 from service.api.errors import validation_error
 from service.api.schemas import (
     KB_UNAVAILABLE,
@@ -25,7 +25,7 @@ from service.core.rules_diff import RuleChange, diff_rules
 
 router = APIRouter(tags=["rules"])
 WorldPath = Annotated[str, Path(pattern=WORLD_PATTERN, description="w0 .. w4")]
-Version = Annotated[int | None, Query(ge=0, le=2**31 - 1, description="a past version")]
+Version = Annotated[VersionNumber | None, Query(description="a past version")]
 
 
 def etag_for(kb: str, world: int, version: int, fmt: str, content: str) -> str:
@@ -146,8 +146,8 @@ def _change_out(change: RuleChange) -> RuleChangeOut:
 def rules_diff(
     state: State,
     world: WorldPath,
-    from_version: Annotated[int, Query(alias="from", ge=0, le=2**31 - 1)],
-    to_version: Annotated[int | None, Query(alias="to", ge=0, le=2**31 - 1)] = None,
+    from_version: Annotated[VersionNumber, Query(alias="from")],
+    to_version: Annotated[VersionNumber | None, Query(alias="to")] = None,
     kb: KBName = "default",
     format: Annotated[Literal["json", "text"], Query()] = "json",
 ) -> Response | RulesDiffOut:

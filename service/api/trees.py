@@ -7,7 +7,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Path, Query
 
 from service.api.convert import world_number
-from service.api.deps import READ, KBName, State
+from service.api.deps import READ, KBName, State, VersionNumber
 from service.api.schemas import KB_UNAVAILABLE, READ_ERRORS, WORLD_PATTERN, ErrorOut
 from service.api.views import read_world
 
@@ -51,7 +51,7 @@ def tree(
     state: State,
     world: Annotated[str, Path(pattern=WORLD_PATTERN, description="w0 .. w4")],
     kb: KBName = "default",
-    version: Annotated[int | None, Query(ge=0, le=2**31 - 1)] = None,
+    version: Annotated[VersionNumber | None, Query()] = None,
 ) -> dict[str, Any]:
     w = world_number(world)
     rt = state.registry.get(kb)

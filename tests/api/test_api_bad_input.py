@@ -486,3 +486,65 @@ def test_decide_reads_every_json_content_type(client: TestClient, content_type: 
     )
     assert r.status_code == 200
     assert r.json()["world"] == 0
+
+
+@pytest.mark.parametrize("path", ["/decide", "/learn", "/kbs"])
+def test_a_body_not_sent_as_json_is_not_echoed(client: TestClient, path: str) -> None:
+    """Before, the 422 echoed the raw body's ``repr``: 15 MB for a 3 MB body of "é"s."""
+    raw = json.dumps({**GOOD_PERCEPT, "robot_id": "é" * 300_000}, ensure_ascii=False).encode()
+    r = client.post(path, content=raw, headers={"content-type": "text/plain"})
+    assert r.status_code == 422
+    (error,) = r.json()["detail"]
+    assert "input" not in error
+    assert len(r.content) < 1000
+
+
+def test_a_long_offending_string_is_echoed_cut(client: TestClient) -> None:
+    r = client.post("/decide", json=with_percept(wall_side="x" * 50_000))
+    assert r.status_code == 422
+    (error,) = r.json()["detail"]
+    assert error["loc"] == ["body", "wall_side"]
+    assert error["input"] == "x" * 1000 + "…"
+
+
+@pytest.mark.parametrize(
+    ("path", "body", "loc"),
+    [
+        ("/decide", [1], ["body", 0]),
+        ("/decide", [GOOD_PERCEPT, None], ["body", 1]),
+        ("/decide", {"sensors": [0] * 6, "pose": 5, "goal": GOAL}, ["body", "pose"]),
+        ("/learn", [1], ["body", 0]),
+        ("/learn", {**GOOD_EXPERIENCE, "percept": 5}, ["body", "percept"]),
+    ],
+)
+def test_a_value_that_should_be_an_object_is_worded_alike_everywhere(
+    client: TestClient, path: str, body: Any, loc: list[Any]
+) -> None:
+    """/decide's strict models said "… instance of PerceptIn" (type model_type, the class in
+    ctx) where /learn said FastAPI's "… object to extract fields from"."""
+    r = client.post(path, json=body)
+    assert r.status_code == 422
+    (error,) = r.json()["detail"]
+    assert error["loc"] == loc
+    assert error["type"] == "model_attributes_type"
+    assert error["msg"] == "Input should be a valid dictionary or object to extract fields from"
+    assert "ctx" not in error
+
+
+@pytest.mark.parametrize("written", ["1_0", "+1", " 1", "1.0", "0x1", "١"])
+@pytest.mark.parametrize(
+    ("path", "name"),
+    [("/rules/w0", "version"), ("/trees/w0", "version"), ("/rules/w0/diff", "from")],
+)
+def test_a_version_is_written_in_digits(
+    client: TestClient, path: str, name: str, written: str
+) -> None:
+    """pydantic's lax parsing read ``version=1_0`` as version 10 (a 404 "no version 10") and
+    ``+1``, `` 1``, ``1.0`` as version 1."""
+    client.post("/learn", json=GOOD_EXPERIENCE)
+    r = client.get(path, params={name: written})
+    assert r.status_code == 422, r.text
+    (error,) = r.json()["detail"]
+    assert error["loc"] == ["query", name]
+    assert error["msg"] == f"must be written in the digits 0-9 alone, got {written!r}"
+    assert client.get(path, params={name: "1"}).status_code == 200

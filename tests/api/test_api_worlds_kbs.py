@@ -2,13 +2,22 @@
 
 from __future__ import annotations
 
+import json
 import random
 from typing import Any
 
+import pytest
 from fastapi.testclient import TestClient
 from sqlalchemy import create_engine, text
 
-from service.core.knowledge import KnowledgeBase
+from service.core.fuzzy import defaults
+from service.core.knowledge import KBConfig, KnowledgeBase
+from service.settings import Settings
+from service.store import kbs as store_kbs
+from service.store.db import Database
+
+TERMS = defaults.TURN_TERMS
+GRL_DEFAULT = {name: list(c) for name, c in defaults.angle_corners(defaults.GRL_TERMS).items()}
 
 
 def test_worlds_summaries(client: TestClient, bodies: Any) -> None:
@@ -141,3 +150,82 @@ def test_a_kb_whose_config_cannot_be_built_is_refused_and_never_stored(make_clie
     restarted = make_client()
     assert restarted.get("/ready").status_code == 200
     assert [k["name"] for k in restarted.get("/kbs").json()["kbs"]] == ["bad", "default"]
+
+
+SHARP_IR = {  # docs/api.md's example
+    "VF": [0, 0, 200, 400],
+    "SF": [200, 350, 450, 550],
+    "SC": [450, 550, 650, 750],
+    "CL": [650, 750, 850, 950],
+    "VC": [850, 950, 1023, 1023],
+}
+GAP_AT_200 = {**SHARP_IR, "VF": [0, 0, 100, 200], "SF": [200, 350, 450, 550]}
+
+
+@pytest.mark.parametrize(
+    ("membership", "says"),
+    [
+        (
+            {"turn": {term: [1000, 1500, 2000] for term in TERMS}},
+            "membership.turn.TLB: breakpoints must lie in [-180, 180], got [1000.0, 1500.0, "
+            "2000.0]",
+        ),
+        (
+            {"distance": {**SHARP_IR, "VC": [850, 950, 1023, 1100]}},
+            "membership.distance.VC: breakpoints must lie in [0, 1023]",
+        ),
+        (
+            {"distance": {**SHARP_IR, "VF": [-50, 0, 200, 400]}},
+            "membership.distance.VF: breakpoints must lie in [0, 1023]",
+        ),
+        (
+            {"distance": GAP_AT_200},
+            "membership.distance: no term is above 0 at 200 (the terms must cover [0, 1023])",
+        ),
+        (
+            {"GRL": {**GRL_DEFAULT, "FR": [-5, 0, 5]}},
+            "membership.GRL: no term is above 0 at -5 (the terms must cover [-180, 180])",
+        ),
+    ],
+)
+def test_a_partition_that_leaves_its_range_or_a_gap_is_refused(
+    client: TestClient, membership: dict[str, Any], says: str
+) -> None:
+    """Before: 201, and the knowledge base then explored forever (turn terms beyond ±180°
+    are never reached) or read a reading in the gap as "no obstacle" (world 0)."""
+    r = client.post("/kbs", json={"name": "bad", "config": {"membership": membership}})
+    assert r.status_code == 422, r.text
+    (error,) = r.json()["detail"]
+    assert error["loc"] == ["body", "config"]
+    assert says in error["msg"]
+    assert [k["name"] for k in client.get("/kbs").json()["kbs"]] == ["default"]
+
+
+def test_the_documented_sharp_ir_partition_is_accepted(client: TestClient) -> None:
+    r = client.post(
+        "/kbs", json={"name": "sharp-ir", "config": {"membership": {"distance": SHARP_IR}}}
+    )
+    assert r.status_code == 201, r.text
+    decided = client.post(
+        "/decide", params={"kb": "sharp-ir"}, json={"sensors": [500] * 6, "goal_angle": 0}
+    )
+    assert decided.json()["world"] == 3
+
+
+def test_a_kb_stored_before_the_partition_rule_still_loads(
+    make_client: Any, sqlite_url: str
+) -> None:
+    """The rule is checked when a knowledge base is created: one stored with a gap by an
+    earlier release keeps loading (a stored knowledge base must load at every start)."""
+    make_client()  # the schema and the default knowledge base
+    config = KBConfig(membership={"distance": GAP_AT_200}).to_json()
+    db = Database(Settings(database_url=sqlite_url))
+    try:
+        with db.write() as conn:
+            store_kbs.create_kb(conn, "old", "fuzzy", json.dumps(config))
+    finally:
+        db.dispose()
+    restarted = make_client()
+    assert restarted.get("/ready").status_code == 200
+    r = restarted.post("/decide", params={"kb": "old"}, json={"sensors": [0] * 6, "goal_angle": 0})
+    assert r.status_code == 200, r.text

@@ -8,6 +8,7 @@ order wins.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 
@@ -79,6 +80,30 @@ class LinguisticVariable:
         if x != x:
             raise ValueError(f"variable {self.name!r}: value is NaN")
         return min(max(float(x), self.minimum), self.maximum)
+
+    def uncovered(self) -> float | None:
+        """A value of the universe at which every term is 0, or None when the terms cover it
+        (a crisp input there would fuzzify to nothing). Terms are piecewise linear, so a gap
+        holds a corner, a universe edge or the middle of two neighbouring ones: those are
+        the values tested.
+
+        >>> from service.core.fuzzy.terms import Trapezoid
+        >>> near = Trapezoid("NEAR", 0, 0, 100, 200)
+        >>> def d(far): return LinguisticVariable("D", 0, 400, [near, far])
+        >>> d(Trapezoid("FAR", 150, 300, 400, 400)).uncovered()
+        >>> d(Trapezoid("FAR", 200, 300, 400, 400)).uncovered()
+        200.0
+        """
+        low, high = self.minimum, self.maximum
+        points = {low, high}
+        for term in self.terms:
+            points.update(c for c in getattr(term, "corners", ()) if low < c < high)
+        ordered = sorted(points)
+        middles = [(a + b) / 2.0 for a, b in itertools.pairwise(ordered)]
+        for x in sorted((*ordered, *middles)):
+            if all(term.membership(x) == 0.0 for term in self.terms):
+                return x
+        return None
 
     def fuzzify(self, x: float) -> dict[str, float]:
         """Membership of ``x`` (clamped) in every term, in term order."""

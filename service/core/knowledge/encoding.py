@@ -69,6 +69,38 @@ def _variable(
     return LinguisticVariable(name, low, high, terms)
 
 
+def check_partition(group: str, variable: LinguisticVariable, *, cover: bool) -> None:
+    """What a configured partition (``membership.<group>``) must meet beyond its shapes: every
+    corner of every term lies in the variable's universe (a term beyond it never fires; an
+    output term beyond it is never reached), and, with ``cover`` (the inputs), some term is
+    above 0 at every value of the universe (a reading in a gap fuzzifies to nothing: it reads
+    as no obstacle). ``ValueError`` naming the term or the value otherwise.
+
+    >>> from service.core.fuzzy import defaults
+    >>> check_partition("GRL", defaults.goal_variable(), cover=True)
+    >>> gap = LinguisticVariable("D0", 0, 1023, [Trapezoid("VF", 0, 0, 100, 200),
+    ...                                          Trapezoid("VC", 300, 400, 1023, 1023)])
+    >>> check_partition("distance", gap, cover=True)
+    Traceback (most recent call last):
+    ...
+    ValueError: membership.distance: no term is above 0 at 200 (the terms must cover [0, 1023])
+    """
+    low, high = variable.minimum, variable.maximum
+    for term in variable.terms:
+        points = (term.a, term.b, term.c) if isinstance(term, Triangle) else term.corners
+        if any(not low <= c <= high for c in points):
+            raise ValueError(
+                f"membership.{group}.{term.name}: breakpoints must lie in [{low:g}, {high:g}], "
+                f"got {list(points)}"
+            )
+    gap = variable.uncovered() if cover else None
+    if gap is not None:
+        raise ValueError(
+            f"membership.{group}: no term is above 0 at {gap:g} (the terms must cover "
+            f"[{low:g}, {high:g}])"
+        )
+
+
 class FeatureSpace:
     """The variables, attributes and encodings of one knowledge base."""
 
@@ -277,6 +309,19 @@ class FeatureSpace:
         if world == 4:
             out["WallLoc"] = dict(zip(WALL_LOC_TERMS, WALL_ROWS[side], strict=True))
         return out
+
+    def check_membership(self) -> None:
+        """``check_partition`` of every configured group: the inputs (``distance``, ``GRL``)
+        cover their universe, every term lies in it. Checked when a knowledge base is
+        created; one stored before this rule still loads."""
+        configured = self.config.membership
+        for group, variable, cover in (
+            ("distance", self.distance[0], True),
+            ("GRL", self.grl, True),
+            ("turn", self.turn, False),
+        ):
+            if group in configured:
+                check_partition(group, variable, cover=cover)
 
     def reading_memberships(self, sensor: int, reading: int) -> Mapping[str, float]:
         """Term -> membership of one sensor's reading: the dict ``fuzzified_of`` copies for it
