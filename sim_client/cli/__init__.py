@@ -11,6 +11,7 @@ import argparse
 import importlib
 from collections.abc import Sequence
 
+from clients import AuthenticationError, FDTError, PermissionDeniedError, TransportError
 from sim_client.arena import ArenaError
 
 COMMAND_MODULES: tuple[str, ...] = (
@@ -43,4 +44,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         code: int = args.func(args)
     except ArenaError as exc:  # a bad arena file: say what is wrong with it, no traceback
         parser.exit(2, f"{parser.prog}: error: {exc}\n")
+    except FDTError as exc:  # the service refused, or did not answer: say so, no traceback
+        parser.exit(1, f"{parser.prog} {args.command}: error: {service_failure(exc)}\n")
     return code
+
+
+def service_failure(exc: FDTError) -> str:
+    """What went wrong between a command and the service, with what to try.
+
+    >>> from clients import PermissionDeniedError
+    >>> service_failure(PermissionDeniedError(403, {}, "no 'admin' scope"))
+    "HTTP 403: no 'admin' scope (--token needs the admin scope: the demo creates knowledge bases)"
+    """
+    if isinstance(exc, AuthenticationError):
+        return f"{exc} (give --token a token the service holds)"
+    if isinstance(exc, PermissionDeniedError):
+        return f"{exc} (--token needs the admin scope: the demo creates knowledge bases)"
+    if isinstance(exc, TransportError):
+        return f"{exc} (no answer from the service: is it running at --url?)"
+    return str(exc)

@@ -174,6 +174,14 @@ def _run_bar(total: int, label: str, enabled: bool) -> tuple[Any, Callable[[Trai
     return bar, hook
 
 
+def _close_bar(bar: Any) -> None:
+    """Close a run bar at the runs done: its total is the stages' run limits, and stages that
+    graduate early leave it short, with a time estimate for runs that will never come."""
+    bar.total = bar.n
+    bar.refresh()
+    bar.close()
+
+
 def train_kb(
     base_url: str, config: DemoConfig, plan: DemoPlan, kb: str, mode: Mode, log: TrainingLog
 ) -> TrainingResult:
@@ -187,7 +195,7 @@ def train_kb(
                 client, plan.training, kb=kb, mode=mode, log=log, on_run=hook, archive=archive
             )
         finally:
-            bar.close()
+            _close_bar(bar)
         replay_kb = fresh_kb(client, f"{kb}-pruned", mode, PRUNED_CONFIG)
     result.replay_kb = replay_kb
     try:
@@ -216,7 +224,7 @@ def train_fleet_kb(base_url: str, config: DemoConfig, plan: DemoPlan, kb: str) -
     try:
         return asyncio.run(go())
     finally:
-        bar.close()
+        _close_bar(bar)
 
 
 def evaluate_all(
@@ -445,7 +453,11 @@ def run_demo(config: DemoConfig) -> DemoOutcome:
             learning=True,
             baselines=(),
         )
-    say("service stopped; writing the report and pictures")
+    say(
+        "service stopped; writing the report and pictures"
+        if config.url is None
+        else f"done with the service at {config.url}; writing the report and pictures"
+    )
     learned = {
         label: [t for e, t in off.traces if e.controller == label] for label in (FUZZY, CRISP)
     }
@@ -529,8 +541,14 @@ def build_report(
         "heading change per metre (§5.10, Fig 7.34).",
         f"Evaluation seeds {', '.join(map(str, plan.evaluation.seeds))}: the seed draws the "
         "sensor noise and turns the arena's start heading by a fixed offset. A run ends at "
-        f"the goal or after {step_limits(plan.evaluation)}.",
-        f"Training: one robot, start heading drawn from seed {plan.training.seed}; a random "
+        f"the goal or after {step_limits(plan.evaluation)}"
+        + (
+            f" (learning on: {step_limits(plan.learning_on)})."
+            if step_limits(plan.learning_on) != step_limits(plan.evaluation)
+            else "."
+        ),
+        f"Training: one robot, {training_starts(plan.training)} drawn from seed "
+        f"{plan.training.seed}; a random "
         f"action with probability {plan.training.epsilon_start:g} in a stage's first run, "
         f"halved every further run, besides the service's own `explore` answers; experiences "
         f"reported every {plan.training.report_every} steps in one batched `/learn`.",
@@ -543,6 +561,7 @@ def build_report(
         )
     settings = {
         "mode": "quick" if config.quick else "full",
+        "training seed": str(config.seed),
         "service": config.url or "local, started on loopback by the demo",
         "database": str(database.relative_to(out)) if database else "the service's own",
         "knowledge bases": ", ".join(
@@ -554,7 +573,7 @@ def build_report(
         "wall time": f"{seconds:.0f} s",
     }
     return DemoReport(
-        command="python -m sim_client demo" + (" --quick" if config.quick else ""),
+        command=demo_command_line(config),
         settings=settings,
         training=[fuzzy, crisp],
         targets=targets,
@@ -569,6 +588,35 @@ def build_report(
         step_logs=_relative(step_logs or [], out),
         notes=notes,
     )
+
+
+def demo_command_line(config: DemoConfig) -> str:
+    """The command that makes this report (the token left out: it may be a secret).
+
+    >>> demo_command_line(DemoConfig(Path("out"), quick=True, seed=3, url="http://fdt:8000"))
+    'python -m sim_client demo --quick --seed 3 --url http://fdt:8000'
+    >>> demo_command_line(DemoConfig(Path("demo-output")))
+    'python -m sim_client demo'
+    """
+    words = ["python -m sim_client demo"]
+    if config.quick:
+        words.append("--quick")
+    if config.seed != 0:
+        words.append(f"--seed {config.seed}")
+    if config.url is not None:
+        words.append(f"--url {config.url}")
+    return " ".join(words)
+
+
+def training_starts(plan: TrainingPlan) -> str:
+    """What a training run's start draws at random, for the report's notes.
+
+    >>> training_starts(TrainingPlan((), random_start=True))
+    'start position and heading'
+    """
+    if plan.random_start:
+        return "start position and heading" if plan.random_heading else "start position"
+    return "start heading" if plan.random_heading else "the arena's own start, nothing"
 
 
 def write_json(

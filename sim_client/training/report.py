@@ -346,8 +346,9 @@ def render(report: DemoReport) -> str:
         out += ["## Off-line mode in the grid world (chapter 4, Table 4.4)", ""]
         out += [
             f"{grid.exploration_runs} random exploration runs in the grid maps "
-            f"{', '.join(grid.grids)} collected {grid.collected} experiences; sent in one batch "
-            f"to a fresh crisp knowledge base, {grid.learned} were useful and learned.",
+            f"{', '.join(grid.grids)} collected {grid.collected} experiences; sent after the "
+            f"exploration, in batched `/learn` requests, to a fresh crisp knowledge base, "
+            f"{grid.learned} were useful and learned.",
             "",
             grid_table(grid),
             "",

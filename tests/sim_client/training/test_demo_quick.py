@@ -24,7 +24,7 @@ def _alive(pid: int) -> bool:
 @pytest.mark.timeout(180)
 def test_quick_demo_writes_everything_and_stops_the_service(tmp_path: Path) -> None:
     out = tmp_path / "demo"
-    outcome = run_demo(DemoConfig(output=out, quick=True, progress=False))
+    outcome = run_demo(DemoConfig(output=out, quick=True, progress=False, seed=1))
     assert outcome.report == out / "report.md"
     text = outcome.report.read_text(encoding="utf-8")
     headings = (
@@ -40,6 +40,11 @@ def test_quick_demo_writes_everything_and_stops_the_service(tmp_path: Path) -> N
     for heading in headings:
         assert heading in text
     assert "QUICK RUN" in text
+    # how it was made, and the step limits of both evaluations (learning on stops sooner)
+    assert "Produced by `python -m sim_client demo --quick --seed 1`." in text
+    assert "| training seed | 1 |" in text
+    assert "after 150 steps (learning on: 100 steps)." in text
+    assert "Training: one robot, start heading drawn from seed 1;" in text
     # every knowledge base the demo made is named (on a shared service they may be suffixed)
     for kb in ("fuzzy (fuzzy)", "crisp (crisp)", "fleet (fleet)", "fuzzy-pruned", "crisp-pruned"):
         assert kb in text

@@ -1,0 +1,54 @@
+"""A command that talks to the service and fails there says so in one line (exit 1).
+
+Before, a wrong token or an unreachable ``--url`` ended the demo in a traceback of 29 to 81
+lines whose last line named the client's exception.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from sim_client.cli import main
+from sim_client.training.service_process import ServiceProcess, free_port
+
+
+def run_failing(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
+    with pytest.raises(SystemExit) as caught:
+        main(argv)
+    assert caught.value.code == 1
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    return lines[0]
+
+
+def test_a_url_that_does_not_answer(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    url = f"http://127.0.0.1:{free_port()}"
+    line = run_failing(
+        ["demo", "--quick", "--no-progress", "--url", url, "--output", str(tmp_path)], capsys
+    )
+    assert line.startswith("python -m sim_client demo: error: ConnectError")
+    assert line.endswith("(no answer from the service: is it running at --url?)")
+
+
+@pytest.mark.slow
+def test_a_token_without_the_admin_scope(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    tokens = {"FDT_TOKENS": "robot-w:write;root:admin"}
+    with ServiceProcess(tmp_path / "db.sqlite3", tmp_path / "log", extra_env=tokens) as service:
+        argv = ["demo", "--quick", "--no-progress", "--url", service.base_url]
+        out = ["--output", str(tmp_path / "out")]
+        denied = run_failing([*argv, "--token", "robot-w", *out], capsys)
+        unknown = run_failing([*argv, "--token", "guess", *out], capsys)
+        missing = run_failing([*argv, *out], capsys)
+    assert denied == (
+        "python -m sim_client demo: error: HTTP 403: this token lacks the 'admin' scope "
+        "(--token needs the admin scope: the demo creates knowledge bases)"
+    )
+    assert unknown.startswith("python -m sim_client demo: error: HTTP 401")
+    assert unknown.endswith("(give --token a token the service holds)")
+    assert missing.startswith("python -m sim_client demo: error: HTTP 401")
