@@ -47,6 +47,34 @@ def test_configuration_defaults_in_the_table_are_the_code_defaults(doc: str) -> 
         assert shown in cell.replace("`", ""), f"FDT_{name.upper()}: {cell!r} vs {default!r}"
 
 
+def _bounds(name: str) -> list[float]:
+    """The numeric bounds (``ge``, ``gt``, ``le``, ``lt``) pydantic enforces on a setting."""
+    out = []
+    for rule in Settings.model_fields[name].metadata:
+        for attr in ("ge", "gt", "le", "lt"):
+            value = getattr(rule, attr, None)
+            if isinstance(value, int | float):
+                out.append(value)
+    return out
+
+
+@pytest.mark.parametrize("doc", ["README.md", "docs/configuration.md"])
+def test_configuration_ranges_in_the_table_are_the_code_bounds(doc: str) -> None:
+    """A bound the code enforces is in the setting's row (the caps of 60 s and 3,600 s on the
+    flush and sync intervals were not)."""
+    text = (ROOT / doc).read_text(encoding="utf-8")
+    rows = dict(
+        re.findall(r"^\| `(FDT_[A-Z_]+)` \| [^|]+ \| ([^\n]+) \|$", text, flags=re.MULTILINE)
+    )
+    for name in Settings.model_fields:
+        cell = rows[f"FDT_{name.upper()}"]
+        for bound in _bounds(name):
+            shown = {f"{bound:g}", f"{bound:,g}"}
+            assert any(form in cell for form in shown), (
+                f"FDT_{name.upper()}: no {bound:g} in {cell!r}"
+            )
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
