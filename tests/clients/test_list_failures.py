@@ -60,14 +60,20 @@ def test_local_protocol_errors_are_final_for_every_call() -> None:
         assert RetryState(RetryPolicy(), safe=safe).after_error(error) is None
 
 
-def test_a_decide_many_422_counts_loc_within_the_callers_list(api: Any, shapes: Any) -> None:
+def first_request_then_refused(answer_one: Any) -> Any:
+    """A fake endpoint: a full first request of 256 items is answered, the next refused."""
+
     def answer(request: httpx.Request) -> httpx.Response:
         items = json.loads(request.content)
         if len(items) == 256:
-            return httpx.Response(200, json=[shapes.decision() for _ in items])
+            return httpx.Response(200, json=[answer_one() for _ in items])
         return httpx.Response(422, json=REFUSAL)
 
-    api.service.on("POST", "/decide", answer)
+    return answer
+
+
+def test_a_decide_many_422_counts_loc_within_the_callers_list(api: Any, shapes: Any) -> None:
+    api.service.on("POST", "/decide", first_request_then_refused(shapes.decision))
 
     with pytest.raises(clients.UnprocessableError) as caught:
         api.client().decide_many([PERCEPT] * 261)
@@ -91,13 +97,7 @@ def test_a_first_request_422_is_raised_as_the_service_gave_it(api: Any) -> None:
 
 
 def test_a_later_learn_many_422_counts_loc_within_the_callers_list(api: Any, shapes: Any) -> None:
-    def answer(request: httpx.Request) -> httpx.Response:
-        items = json.loads(request.content)
-        if len(items) == 256:
-            return httpx.Response(200, json=[shapes.learn_result() for _ in items])
-        return httpx.Response(422, json=REFUSAL)
-
-    api.service.on("POST", "/learn", answer)
+    api.service.on("POST", "/learn", first_request_then_refused(shapes.learn_result))
 
     with pytest.raises(clients.PartlyStoredError) as caught:
         api.client().learn_many([EXPERIENCE] * 300)
