@@ -12,7 +12,6 @@ from sqlalchemy import (
     BigInteger,
     DateTime,
     ForeignKey,
-    Index,
     Integer,
     MetaData,
     String,
@@ -69,10 +68,7 @@ class EventRow(Base):
     """One learning event of a world; ``seq`` is the world's version after it (1-based)."""
 
     __tablename__ = "events"
-    __table_args__ = (
-        UniqueConstraint("kb", "world", "seq"),
-        Index("ix_events_kb_idempotency_key", "kb", "idempotency_key"),
-    )
+    __table_args__ = (UniqueConstraint("kb", "world", "seq"),)
 
     id: Mapped[int] = mapped_column(Id, primary_key=True, autoincrement=True)
     kb: Mapped[str] = mapped_column(String(64), ForeignKey("kbs.name"))

@@ -1,5 +1,5 @@
 """Alembic owns the schema: empty → head, head → base → head with data, models == migrations,
-and revision 0002 moving recorded decisions into batches and back."""
+revision 0002 moving recorded decisions into batches and back, 0003 dropping an unused index."""
 
 from __future__ import annotations
 
@@ -299,3 +299,43 @@ def test_replicas_migrating_at_once_migrate_once(
         assert set(inspect(engine).get_table_names()) >= TABLES
     finally:
         engine.dispose()
+
+
+def event_indexes(engine: Engine) -> set[str]:
+    return {str(ix["name"]) for ix in inspect(engine).get_indexes("events")}
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_0003_drops_the_unused_event_key_index_and_keeps_the_events(
+    request: pytest.FixtureRequest, backend: str
+) -> None:
+    """0002 → 0003 drops ``ix_events_kb_idempotency_key`` (no query used it), every event and
+    its key kept; 0003 → 0002 builds it again."""
+    url = url_for(request, backend)
+    engine = create_engine(url)
+    upgrade_to_head(url)
+    downgrade_to(url, "0002")
+    assert "ix_events_kb_idempotency_key" in event_indexes(engine)
+    with engine.begin() as conn:
+        conn.execute(
+            text(
+                "INSERT INTO kbs (name, mode, config, created_at) VALUES ('k', 'fuzzy', '{}', :t)"
+            ),
+            {"t": "2026-01-01T00:00:00+00:00"},
+        )
+        for seq in (1, 2):
+            conn.execute(
+                text(
+                    "INSERT INTO events (kb, world, seq, kind, experience, idempotency_key,"
+                    " created_at) VALUES ('k', 0, :s, 'learn', '{}', :key, :t)"
+                ),
+                {"s": seq, "key": f"key-{seq}", "t": "2026-01-01T00:00:00+00:00"},
+            )
+    upgrade_to_head(url)
+    assert "ix_events_kb_idempotency_key" not in event_indexes(engine)
+    with engine.connect() as conn:
+        keys = conn.execute(text("SELECT idempotency_key FROM events ORDER BY seq")).scalars()
+        assert list(keys) == ["key-1", "key-2"]
+    downgrade_to(url, "0002")
+    assert "ix_events_kb_idempotency_key" in event_indexes(engine)
+    engine.dispose()
