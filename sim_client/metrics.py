@@ -179,15 +179,17 @@ def _fmt(value: float | None, digits: int = 2) -> str:
 
 
 def markdown_table(runs: Sequence[EpisodeMetrics]) -> str:
-    """Per-run table (one row per controller × arena) followed by the per-controller summary."""
+    """Per-run table (one row per arena × controller × seed) followed by the per-controller
+    summary."""
     lines = [
-        "| arena | controller | reached | collisions | steps | path (m) | ratio | °/m "
+        "| arena | controller | seed | reached | collisions | steps | path (m) | ratio | °/m "
         "| reversals/m |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for m in runs:
         lines.append(
-            f"| {m.arena} | {m.controller} | {'yes' if m.reached else 'no'} | {m.collisions} | "
+            f"| {m.arena} | {m.controller} | {m.seed} | {'yes' if m.reached else 'no'} | "
+            f"{m.collisions} | "
             f"{m.steps} | {m.path_length:.2f} | {_fmt(m.path_ratio)} | "
             f"{m.heading_change_per_m:.0f} | {m.reversals_per_m:.1f} |"
         )

@@ -99,6 +99,8 @@ def save_trace_plot(
     with figure(path, 100, figsize=(5, 5)) as (_, ax):
         draw_arena(ax, arena)
         draw_trace(ax, trace, shortest)
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
         source = "+".join(trace.world_source) or "none"
         outcome = "reached" if trace.reached else "not reached"
         ax.set_title(
@@ -154,6 +156,11 @@ def save_sensor_curve(path: Path, model: SensorModel | None = None, seed: int = 
     return path
 
 
+#: Marker and line style per series, in order: lines that coincide (every run at the step limit)
+#: still both show, a dashed line over a solid one and a smaller marker inside a larger one.
+CURVE_STYLES = (("o", "-"), ("s", "--"), ("^", "-."), ("D", ":"), ("v", (0, (5, 1, 1, 1))))
+
+
 def save_learning_curve(
     series: Mapping[str, Sequence[float]],
     path: Path,
@@ -161,17 +168,25 @@ def save_learning_curve(
     ylabel: str = "steps to goal",
     title: str = "Learning curve",
 ) -> Path:
-    """One line per named series (e.g. steps or success per training run)."""
+    """One line per named series (e.g. steps or success per training run), each with its own
+    marker and line style; the legend outside the axes on the right, where it hides no point."""
     with figure(path, 100, figsize=(6, 4)) as (_, ax):
-        for name, values in series.items():
+        for i, (name, values) in enumerate(series.items()):
+            marker, linestyle = CURVE_STYLES[i % len(CURVE_STYLES)]
             ax.plot(
-                np.arange(1, len(values) + 1), list(values), marker="o", markersize=3, label=name
+                np.arange(1, len(values) + 1),
+                list(values),
+                marker=marker,
+                markersize=max(2.5, 7.0 - 1.5 * i),
+                fillstyle="none",
+                linestyle=linestyle,
+                label=name,
             )
         ax.set_xlabel(xlabel)
         ax.set_ylabel(ylabel)
         ax.set_title(title)
         if series:
-            ax.legend()
+            ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0, fontsize=8)
     return path
 
 
@@ -180,7 +195,8 @@ def save_gallery(arenas: Sequence[Arena], path: Path) -> Path:
     n = len(arenas)
     cols = min(4, max(1, n))
     rows = (n + cols - 1) // cols
-    with figure(path, 80, figsize=(3 * cols, 3 * rows), squeeze=False) as (_, axes):
+    size = (3 * cols, 3 * rows)
+    with figure(path, 80, nrows=rows, ncols=cols, figsize=size, squeeze=False) as (_, axes):
         for ax, arena in zip(axes.ravel(), arenas, strict=False):
             draw_arena(ax, arena)
             ax.set_title(arena.name, fontsize=8)

@@ -43,7 +43,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         code: int = args.func(args)
     except ArenaError as exc:  # a bad arena file: say what is wrong with it, no traceback
-        parser.exit(2, f"{parser.prog}: error: {exc}\n")
+        parser.exit(2, f"{parser.prog} {args.command}: error: {exc}\n")
     except FDTError as exc:  # the service refused, or did not answer: say so, no traceback
         parser.exit(1, f"{parser.prog} {args.command}: error: {service_failure(exc)}\n")
     return code

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -11,15 +12,42 @@ from sim_client.comparison import ComparisonReport, run_comparison
 from sim_client.controllers.registry import BASELINES
 
 
+def controller_names(text: str) -> list[str]:
+    """The comma-separated baseline names of ``text``; ValueError names the known ones.
+
+    >>> controller_names("bug2, fuzzy")
+    ['bug2', 'fuzzy']
+    """
+    chosen = [n.strip() for n in text.split(",") if n.strip()]
+    unknown = [n for n in chosen if n not in BASELINES]
+    if unknown:
+        raise ValueError(f"unknown {', '.join(unknown)} (choose from {', '.join(BASELINES)})")
+    return chosen
+
+
+def _controllers_argument(text: str) -> str:
+    """``--controllers``, checked while parsing: an unknown name is a usage error (exit 2)."""
+    try:
+        controller_names(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
 def register(sub: Any) -> None:
     """Add the ``baselines`` command."""
     p = sub.add_parser("baselines", help="compare the baseline controllers on the arenas")
     p.add_argument("--output", type=Path, required=True, help="folder for results.md/json and PNGs")
     p.add_argument("--split", choices=("train", "eval", "all"), default="eval")
-    p.add_argument("--controllers", default=",".join(BASELINES), help="comma-separated names")
+    p.add_argument(
+        "--controllers",
+        type=_controllers_argument,
+        default=",".join(BASELINES),
+        help=f"comma-separated names, from {', '.join(BASELINES)}",
+    )
     p.add_argument("--seeds", type=int, default=1, help="runs per arena and controller")
     p.add_argument("--arenas", default="", help="comma-separated arena names (default: the split)")
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (off unless a TTY)")
     p.set_defaults(func=run)
 
 
@@ -31,11 +59,8 @@ def compare(
     progress: bool = True,
     arena_names: str = "",
 ) -> ComparisonReport:
-    """The comparison behind the command (also used by ``demo``)."""
-    chosen = [n.strip() for n in names.split(",") if n.strip()]
-    unknown = [n for n in chosen if n not in BASELINES]
-    if unknown:
-        raise SystemExit(f"--controllers: unknown {unknown} (known: {', '.join(BASELINES)})")
+    """The comparison behind the command; ValueError for an unknown controller name."""
+    chosen = controller_names(names)
     arenas = list_arenas(None if split == "all" else split)  # type: ignore[arg-type]
     wanted = [n.strip() for n in arena_names.split(",") if n.strip()]
     if wanted:
@@ -44,10 +69,10 @@ def compare(
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the comparison and print the table."""
-    report = compare(
-        args.output, args.split, args.controllers, args.seeds, not args.no_progress, args.arenas
-    )
+    """Run the comparison and print the table; the progress bar only on a terminal (as the
+    demo's), so redirected output gets no bar redrawn into it."""
+    progress = not args.no_progress and sys.stderr.isatty()
+    report = compare(args.output, args.split, args.controllers, args.seeds, progress, args.arenas)
     print(report.table)
     print(f"wrote {args.output / 'results.md'} and {len(report.pictures)} pictures")
     return 0

@@ -43,10 +43,11 @@ def save_side_by_side(
     if len(arenas) != len(runs):
         raise ValueError(f"{len(arenas)} arenas for {len(runs)} runs")
     n = max(1, len(runs))
-    # room between the panels for each one's world legend (drawn right of its axes)
-    with figure(
-        path, 80, ncols=n, figsize=(4.5 * n, 4.3), squeeze=False, gridspec_kw={"wspace": 0.3}
-    ) as (fig, axes):
+    # constrained layout leaves room for the suptitle above the panels' titles, whatever their
+    # number, and between the panels for each one's world legend (drawn right of its axes)
+    size = (4.5 * n, 4.6)
+    with figure(path, 80, ncols=n, figsize=size, squeeze=False, layout="constrained") as sheet:
+        fig, axes = sheet
         for ax, panel_arena, (label, trace) in zip(axes[0], arenas, runs, strict=False):
             x, y, heading = (float(v) for v in trace.poses[0])
             draw_arena(ax, panel_arena, start=(x, y, heading))

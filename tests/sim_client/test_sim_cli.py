@@ -69,16 +69,11 @@ def test_baselines_writes_table_and_pictures(
     args = ["--controllers", "bug2,fuzzy", "--arenas", "eval_open,eval_u_trap", "--no-progress"]
     assert main(["baselines", "--output", str(tmp_path), *args]) == 0
     table = (tmp_path / "results.md").read_text()
-    assert "| eval_u_trap | bug2 | yes |" in table
+    assert "| eval_u_trap | bug2 | 0 | yes |" in table
     assert "| controller | runs | reached |" in table
     assert len(list(tmp_path.glob("*.png"))) == 4
     doc = json.loads((tmp_path / "results.json").read_text())
     assert {s["controller"] for s in doc["summary"]} == {"bug2", "fuzzy"}
-
-
-def test_baselines_rejects_unknown_controllers(tmp_path: Path) -> None:
-    with pytest.raises(SystemExit, match="unknown"):
-        main(["baselines", "--output", str(tmp_path), "--controllers", "bug3"])
 
 
 @pytest.mark.slow

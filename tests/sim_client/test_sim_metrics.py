@@ -50,7 +50,7 @@ def test_zigzag_shows_in_the_smoothness_metrics() -> None:
     rows = summarize([straight, zig])
     assert [r.controller for r in rows] == ["straight", "zigzag"]
     table = markdown_table([straight, zig])
-    assert "| empty | zigzag | yes |" in table
+    assert "| empty | zigzag | 0 | yes |" in table
     assert "100%" in table
     assert world_shares([straight, zig]) == {0: 1.0}
 

@@ -1,6 +1,9 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
+
+import pytest
 
 from sim_client.arena import list_arenas, load_arena
 from sim_client.controllers.registry import make_baseline
@@ -75,3 +78,76 @@ def test_a_failed_picture_leaves_no_figure_open(tmp_path: Path) -> None:
         save_trace_plot(broken, arena, tmp_path / "broken.png")
     assert set(plt.get_fignums()) == before
     assert not (tmp_path / "broken.png").exists()
+
+
+def _kept_figures(monkeypatch: Any) -> list[Any]:
+    """The figures the pictures close, kept open for the test to inspect (close them after)."""
+    import matplotlib.pyplot as plt
+
+    figures: list[Any] = []
+    monkeypatch.setattr(plt, "close", figures.append)
+    return figures
+
+
+def test_the_arenas_gallery_draws_every_arena(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: Any
+) -> None:
+    """``arenas --picture`` drew the first arena only: the grid's rows and columns were lost."""
+    import matplotlib.pyplot as plt
+
+    from sim_client.cli import main
+
+    figures = _kept_figures(monkeypatch)
+    assert main(["arenas", "--split", "eval", "--picture", str(tmp_path / "all.png")]) == 0
+    (fig,) = figures
+    try:
+        arenas = list_arenas("eval")
+        drawn = [ax for ax in fig.axes if ax.axison]
+        assert [ax.get_title() for ax in drawn] == [a.name for a in arenas]
+        assert all(ax.lines for ax in drawn)  # walls and goal on every sheet cell
+        assert len(fig.axes) == 8  # 7 arenas on 2 rows of 4, the eighth cell blank
+    finally:
+        plt.close(fig)
+
+
+def test_learning_curves_that_coincide_both_show_and_the_legend_hides_no_point(
+    tmp_path: Path, monkeypatch: Any
+) -> None:
+    """Every run at the step limit: the fuzzy line lay hidden under the crisp one, same marker
+    and style; and the legend sat inside the axes, on the data."""
+    import matplotlib.pyplot as plt
+
+    figures = _kept_figures(monkeypatch)
+    limit = [500.0] * 14
+    out = save_learning_curve({"fuzzy": limit, "crisp": limit, "w2": limit}, tmp_path / "lc.png")
+    assert is_png(out)
+    (fig,) = figures
+    try:
+        (ax,) = fig.axes
+        styles = [(line.get_marker(), line.get_linestyle()) for line in ax.lines]
+        assert len({m for m, _ in styles}) == len({s for _, s in styles}) == 3
+        sizes = [line.get_markersize() for line in ax.lines]
+        assert sizes == sorted(sizes, reverse=True)  # later markers fit inside earlier ones
+        assert all(line.get_fillstyle() == "none" for line in ax.lines)
+        renderer = fig.canvas.get_renderer()
+        legend = ax.get_legend()
+        assert legend is not None
+        assert not legend.get_window_extent(renderer).overlaps(ax.get_window_extent(renderer))
+    finally:
+        plt.close(fig)
+
+
+def test_a_trajectory_picture_labels_its_axes_in_metres(tmp_path: Path, monkeypatch: Any) -> None:
+    import matplotlib.pyplot as plt
+
+    figures = _kept_figures(monkeypatch)
+    arena = load_arena("empty")
+    save_trace_plot(
+        run_episode(arena, make_baseline("bug2"), max_steps=3), arena, tmp_path / "t.png"
+    )
+    (fig,) = figures
+    try:
+        (ax,) = fig.axes
+        assert (ax.get_xlabel(), ax.get_ylabel()) == ("x (m)", "y (m)")
+    finally:
+        plt.close(fig)

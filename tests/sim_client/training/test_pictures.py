@@ -63,3 +63,29 @@ def test_each_panel_shows_its_own_arena_and_where_its_run_began(
         plt.close(fig)
     with pytest.raises(ValueError, match="2 arenas for 1 runs"):
         pictures.save_side_by_side([walls, trap], runs[:1], tmp_path / "t.png")
+
+
+@pytest.mark.parametrize("panels", [1, 2, 3])
+def test_the_suptitle_clears_the_panel_titles_whatever_the_number_of_panels(
+    tmp_path: Path, monkeypatch: Any, panels: int
+) -> None:
+    """A stage with one training run got a 4.5 in × 4.3 in sheet whose suptitle ("fuzzy
+    training, stage sparse") was drawn over the panel's two-line title."""
+    arena = load_arena("sparse")
+    trace = run_episode(arena, make_baseline("bug2"), seed=0, max_steps=30)
+    runs = [("first run of the stage", trace)] * panels
+    figures: list[Any] = []
+    monkeypatch.setattr(plt, "close", figures.append)
+    title = "fuzzy training, stage sparse"
+    pictures.save_side_by_side([arena] * panels, runs, tmp_path / "s.png", title=title)
+    (fig,) = figures
+    try:
+        renderer = fig.canvas.get_renderer()
+        (suptitle,) = fig.texts  # what fig.suptitle drew
+        assert suptitle.get_text() == title
+        top = suptitle.get_window_extent(renderer)
+        for ax in fig.axes:
+            assert not top.overlaps(ax.title.get_window_extent(renderer))
+            assert top.y0 > ax.title.get_window_extent(renderer).y1
+    finally:
+        plt.close(fig)

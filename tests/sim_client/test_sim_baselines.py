@@ -1,0 +1,88 @@
+"""``python -m sim_client baselines``: its table, pictures, progress bar and usage errors."""
+
+from __future__ import annotations
+
+import io
+import sys
+from pathlib import Path
+from typing import Any
+
+import matplotlib.pyplot as plt
+import pytest
+
+from sim_client.cli import main
+from sim_client.cli.baselines import compare
+
+QUICK = ["--controllers", "bug2", "--arenas", "eval_open"]  # one run, under a second
+
+
+def test_every_seed_has_its_row_and_labelled_picture(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: Any
+) -> None:
+    """With --seeds 2 the two rows of a deterministic controller looked identical (no seed
+    column), and the pictures had no axis labels."""
+    figures: list[Any] = []
+    monkeypatch.setattr(plt, "close", figures.append)
+    assert main(["baselines", "--output", str(tmp_path), *QUICK, "--seeds", "2"]) == 0
+    table = (tmp_path / "results.md").read_text(encoding="utf-8")
+    assert table.startswith("| arena | controller | seed | reached |")
+    assert "| --- | --- | --- | --- |" in table.splitlines()[1]
+    assert "| eval_open | bug2 | 0 | yes |" in table
+    assert "| eval_open | bug2 | 1 | yes |" in table
+    assert "| bug2 | 2 | 100% |" in table  # the summary is unchanged
+    assert table in capsys.readouterr().out
+    assert sorted(p.name for p in tmp_path.glob("*.png")) == [
+        "bug2_eval_open_s0.png",
+        "bug2_eval_open_s1.png",
+    ]
+    try:
+        assert len(figures) == 2
+        for fig in figures:
+            (ax,) = (a for a in fig.axes if a.get_legend() is not None)
+            assert (ax.get_xlabel(), ax.get_ylabel()) == ("x (m)", "y (m)")
+    finally:
+        monkeypatch.undo()  # plt.close closes again
+        for fig in figures:
+            plt.close(fig)
+
+
+def test_the_progress_bar_shows_on_a_terminal_only(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: Any
+) -> None:
+    """Redirected stderr got tqdm's bar (carriage returns and all), unlike the demo's."""
+    assert main(["baselines", "--output", str(tmp_path / "piped"), *QUICK]) == 0
+    assert capsys.readouterr().err == ""
+
+    class Terminal(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    terminal = Terminal()
+    monkeypatch.setattr(sys, "stderr", terminal)
+    assert main(["baselines", "--output", str(tmp_path / "tty"), *QUICK]) == 0
+    assert "baselines: 100%" in terminal.getvalue()
+    terminal.truncate(0)
+    args = ["baselines", "--output", str(tmp_path / "quiet"), *QUICK, "--no-progress"]
+    assert main(args) == 0
+    assert terminal.getvalue() == ""
+
+
+def test_an_unknown_controller_is_a_usage_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """It exited 1 with a bare message; --arenas and --split errors exit 2 with the prefix."""
+    with pytest.raises(SystemExit) as exc:
+        main(["baselines", "--output", str(tmp_path), "--controllers", "bug2,nosuch"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert err.startswith("usage: python -m sim_client baselines")
+    assert err.endswith(
+        "python -m sim_client baselines: error: argument --controllers: unknown nosuch "
+        "(choose from potential, bug2, braitenberg, fuzzy)\n"
+    )
+    assert not tmp_path.joinpath("results.md").exists()
+
+
+def test_compare_refuses_an_unknown_controller_with_a_value_error(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match=r"unknown bug3 \(choose from potential, bug2"):
+        compare(tmp_path, names="bug3", progress=False)
