@@ -20,6 +20,7 @@ from service.api.schemas import DECISION_ID_PATTERN, KB_NAME_PATTERN, WORLD_PATT
 from service.api.views import read_world
 from service.core.iti import CVReport
 from service.core.knowledge import WORLDS, KnowledgeBase, WorldSummary
+from service.core.percepts import crisp_symbol
 from service.core.rules_diff import RuleState, diff_rules
 from service.runtime.kb_state import KBRuntime
 from service.ui import queries
@@ -216,21 +217,78 @@ def decision_page(state: AppState, kb: str, decision_id: str) -> dict[str, Any]:
     activation: dict[str, float] = {str(k): float(v) for k, v in answer["activation"].items()}
     output_set = None
     svg = None
+    policy = rt.config.output_policy
     if rt.mode == "fuzzy" and activation:  # an over-general rule's decision has one too
-        output_set = aggregate(rt.kb.space.turn, activation)
+        # the policy the knowledge base defuzzified with: the same set, the same centroid
+        output_set = aggregate(rt.kb.space.turn, activation, policy)
         svg = Markup(output_set_svg(output_set, turn=answer.get("turn")))
     sensors = list(percept.get("sensors", []))
     rules = sorted(answer.get("rules", []), key=lambda r: -float(r.get("strength", 0.0)))
+    marks = _rule_marks(rt, answer)
+    weighted = rt.mode == "fuzzy" and rt.config.consequents == "frequency"
+    rules = [{**r, **marks.get(str(r.get("id")), {}), "fires": _fires(r, weighted)} for r in rules]
     return {
         **base,
         "decision_id": decision_id,
         "answer": answer,
         "percept": percept,
-        "sensors": [{"name": f"S{i}", "reading": v} for i, v in enumerate(sensors)],
+        "sensors": _sensor_cells(rt, sensors),
+        "crisp_goal": (
+            rt.kb.space.grl_value(float(percept["goal_angle"]))
+            if rt.mode == "crisp" and isinstance(percept.get("goal_angle"), int | float)
+            else None
+        ),
+        "crisp_threshold": rt.config.crisp_threshold,
         "fuzzified": _fuzzified_rows(answer.get("fuzzified", {})),
         "rules": rules,
         "activation": activation,
         "output_set": output_set,
         "output_svg": svg,
         "defuzzifier": rt.config.defuzzifier,
+        "output_policy": policy,
+        "consequents": rt.config.consequents,
+        "over_general_rules": [r["id"] for r in rules if r.get("over_general")],
     }
+
+
+def _sensor_cells(rt: KBRuntime, sensors: list[Any]) -> list[dict[str, Any]]:
+    """Each reading, and in crisp mode the Y/N a decision reads it as (the bare threshold)."""
+    crisp = rt.mode == "crisp"
+    threshold = rt.config.crisp_threshold
+    return [
+        {
+            "name": f"S{i}",
+            "reading": v,
+            "symbol": crisp_symbol(int(v), threshold) if crisp and isinstance(v, int) else None,
+        }
+        for i, v in enumerate(sensors)
+    ]
+
+
+def _rule_marks(rt: KBRuntime, answer: dict[str, Any]) -> dict[str, dict[str, bool]]:
+    """The marks (over-general, inhibited) of the deciding world's rules at the version that
+    decided, by rule id: the answer names its rules, not what the world thought of them."""
+    world, version = answer.get("knowledge_world"), answer.get("version")
+    if not isinstance(world, int) or not isinstance(version, int):
+        return {}
+    _, doc = read_world(rt, world, version, lambda k: k.rules_json(world, cv=False))
+    return {
+        str(r["id"]): {"over_general": bool(r["over_general"]), "inhibited": bool(r["inhibited"])}
+        for r in doc.get("rules", [])
+    }
+
+
+def _fires(rule: dict[str, Any], weighted: bool) -> dict[str, float]:
+    """The strength each class of a fired rule contributes (eq 7.9's h before the max): the
+    rule's strength, times the class's count over the leaf's largest count when the knowledge
+    base weighs its consequents by frequency (``consequents="frequency"``).
+
+    >>> _fires({"strength": 0.8, "classes": {"TLE": 0.5, "TSR": 0.25}}, True)
+    {'TLE': 0.8, 'TSR': 0.4}
+    """
+    strength = float(rule.get("strength", 0.0))
+    classes = {str(c): float(f) for c, f in rule.get("classes", {}).items()}
+    top = max(classes.values(), default=0.0)
+    if not weighted or top <= 0.0:
+        return dict.fromkeys(classes, strength)
+    return {c: strength * f / top for c, f in classes.items()}

@@ -186,7 +186,7 @@ def test_decision_explanation(taught_client: tuple[Any, Taught]) -> None:
     over = client.get(f"/decisions/{taught.over_general_id}").json()["decision"]
     html = client.get(f"/ui/decisions/{taught.over_general_id}").text
     text = text_of(html)
-    assert "a fired rule is over-general (§4.9)" in text
+    assert "a fired rule is over-general (§4.9: w" in text
     assert f"its rules give turn {over['turn']:.1f}° , term {over['term']}" in text
     assert '<div class="output-box">' in html
 
@@ -295,3 +295,62 @@ def test_an_unknown_address_under_ui_is_the_pages_own_404(
         assert r.headers["content-type"].startswith("text/html")
         assert r.headers["content-security-policy"] == CSP
         assert f"no page at {url}" in r.text
+
+
+def test_the_over_general_rule_is_named_and_marked(taught_client: tuple[Any, Taught]) -> None:
+    """The verdict said "a fired rule is over-general" and the fired-rules table marked none:
+    the mark was on the world page at that version only."""
+    client, taught = taught_client
+    over = client.get(f"/decisions/{taught.over_general_id}").json()["decision"]
+    world, version = over["knowledge_world"], over["version"]
+    rules = client.get(f"/rules/w{world}", params={"format": "json", "version": version}).json()
+    flagged = [r["id"] for r in rules["rules"] if r["over_general"]]
+    fired = [r["id"] for r in over["rules"] if r["id"] in flagged]
+    assert fired
+    html = client.get(f"/ui/decisions/{taught.over_general_id}").text
+    verdict = text_of(html.split('id="verdict"')[1].split("</p>")[0])
+    assert all(rid in verdict for rid in fired)
+    table = html.split('id="fired-rules"')[1].split("</table>")[0]
+    assert table.count('class="mark over-general"') == len(fired)
+
+
+BIMODAL = {"output_policy": "largest_mode", "consequents": "frequency"}
+
+
+def test_the_output_set_is_the_one_the_knowledge_base_defuzzified(make_ui_client: Any) -> None:
+    """With ``output_policy="largest_mode"`` the page drew and computed the default policy's
+    set: its centroid differed from the turn answered (by up to 80° in a demo run); and with
+    ``consequents="frequency"`` the activations could not be worked out from the page."""
+    client = make_ui_client()
+    assert client.post("/kbs", json={"name": "modes", "config": BIMODAL}).status_code == 201
+    experiences = [
+        {"percept": {"sensors": [0] * 6, "goal_angle": 0.0}, "action": action, "useful": True}
+        for action in ("TLE", "TLE", "TRI")
+    ]
+    assert client.post("/learn", params={"kb": "modes"}, json=experiences).status_code == 200
+    answer = client.post(
+        "/decide", params={"kb": "modes"}, json={"sensors": [0] * 6, "goal_angle": 0.0}
+    ).json()
+    assert set(answer["activation"]) == {"TLE", "TRI"}
+    (rule,) = answer["rules"]
+    html = client.get(f"/ui/decisions/{answer['decision_id']}", params={"kb": "modes"}).text
+    text = text_of(html)
+    assert f"(exact, eq 7.10): {answer['turn']:.2f}°" in text
+    assert "output policy largest_mode, consequents frequency" in text
+    assert "silenced by the output policy (largest_mode" in text
+    strength = rule["strength"]
+    assert f"TLE {strength:.3f}, TRI {strength / 2:.3f}" in text  # counts 2 and 1
+    assert f"{answer['activation']['TRI']:.3f}" == f"{strength / 2:.3f}"
+
+
+def test_a_crisp_decision_shows_how_it_read_the_percept(make_ui_client: Any) -> None:
+    client = make_ui_client()
+    assert client.post("/kbs", json={"name": "yn", "mode": "crisp"}).status_code == 201
+    percept = {"sensors": [0, 0, 997, 0, 0, 0], "goal_angle": 10.0}
+    body = {"percept": percept, "action": "L", "useful": True}
+    assert client.post("/learn", params={"kb": "yn"}, json=body).status_code == 200
+    answer = client.post("/decide", params={"kb": "yn"}, json=percept).json()
+    text = text_of(client.get(f"/ui/decisions/{answer['decision_id']}", params={"kb": "yn"}).text)
+    assert "N N Y N N N GRL" in text
+    assert "reads a sensor as Y (obstacle) at 750 or more" in text
+    assert "min over its variables" not in text  # the fuzzy caption
