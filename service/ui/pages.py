@@ -131,6 +131,8 @@ def world_page(
     before = shown + 1 if history_before is None else min(history_before, shown + 1)
     history = queries.world_history(state.db, kb, world, HISTORY_PAGE, before)
     older = history[-1].version if history and history[-1].version > 1 else None
+    # the page of versions just above this one (the newest page needs no history_before)
+    newer = None if before > shown else min(before + HISTORY_PAGE, shown + 1)
     return {
         **base,
         "world": world,
@@ -147,6 +149,7 @@ def world_page(
         "cv_text": view.cv.to_text() if view.cv is not None else "",
         "history": history,
         "older": older,
+        "newer": newer,
     }
 
 

@@ -8,7 +8,11 @@ from fastapi import HTTPException
 from fastapi.responses import Response
 
 STATIC = Path(__file__).resolve().parent / "static"
-MEDIA_TYPES = {".css": "text/css; charset=utf-8", ".js": "text/javascript; charset=utf-8"}
+MEDIA_TYPES = {
+    ".css": "text/css; charset=utf-8",
+    ".js": "text/javascript; charset=utf-8",
+    ".svg": "image/svg+xml",
+}
 
 
 def static_files() -> dict[str, Path]:

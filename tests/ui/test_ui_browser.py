@@ -190,6 +190,14 @@ def test_audit_walkthrough(live: tuple[str, Any], browser: Any, ui_kit: Any) -> 
     assert page.locator("table.history tbody tr").count() == 18
     page.fill("#rule-filter", "TRI")
     assert page.locator("#rule-list li:visible").count() == 1
+    assert page.locator("#rule-filter-empty").is_hidden()
+    # a phrase matches whole: "D1 is CL" is not "D1 is not CL" (it matched word by word)
+    with_phrase = sum("d1 is cl" in t.lower() for t in rules.all_inner_texts())
+    page.fill("#rule-filter", "D1  is CL")
+    assert page.locator("#rule-list li:visible").count() == with_phrase
+    page.fill("#rule-filter", "D1 is CL, no such class")
+    assert page.locator("#rule-list li:visible").count() == 0
+    assert page.locator("#rule-filter-empty").is_visible()  # the list emptied with no word
     page.fill("#rule-filter", "")
     shot(page, folder, "2-world-w1")
 
@@ -246,6 +254,17 @@ def test_audit_walkthrough(live: tuple[str, Any], browser: Any, ui_kit: Any) -> 
     assert page.locator(".output-box svg text.term-label[font-weight=bold]").count() == 2
     assert page.locator("#centroid-value").is_visible()
     shot(page, folder, "5-decision-two-rules")
+
+    # On a phone-sized screen the page does not scroll sideways: a wide table scrolls alone.
+    page.set_viewport_size({"width": 420, "height": 900})
+    for url in (
+        f"{base}/ui?kb=default",
+        f"{base}/ui/decisions/{taught.decision_ids[1]}?kb=default",
+    ):
+        page.goto(url)
+        width = page.evaluate("document.documentElement.scrollWidth")
+        assert width <= 420, f"{url} is {width} px wide at 420 px"
+    shot(page, folder, "6-decision-narrow")
 
     assert not outside, f"the page asked for resources outside the service: {outside}"
     assert not failed, f"requests failed: {failed}"

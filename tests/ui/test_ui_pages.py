@@ -354,3 +354,35 @@ def test_a_crisp_decision_shows_how_it_read_the_percept(make_ui_client: Any) -> 
     assert "N N Y N N N GRL" in text
     assert "reads a sensor as Y (obstacle) at 750 or more" in text
     assert "min over its variables" not in text  # the fuzzy caption
+
+
+def test_history_pages_link_both_ways(
+    taught_client: tuple[Any, Taught], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """An older page of the history had "older versions →" only: no way back up."""
+    client, _ = taught_client
+    monkeypatch.setattr(ui_pages, "HISTORY_PAGE", 5)  # w0 is at version 19
+
+    def links(query: str) -> dict[str, str]:
+        html = client.get(f"/ui/worlds/w0?kb=default{query}").text
+        found = re.findall(r'<a href="([^"]+)">(← newer versions|older versions →)</a>', html)
+        return {label: href.replace("&amp;", "&") for href, label in found}
+
+    assert links("") == {"older versions →": "/ui/worlds/w0?kb=default&history_before=15"}
+    assert links("&history_before=15") == {
+        "← newer versions": "/ui/worlds/w0?kb=default",
+        "older versions →": "/ui/worlds/w0?kb=default&history_before=10",
+    }
+    assert links("&history_before=10")["← newer versions"] == (
+        "/ui/worlds/w0?kb=default&history_before=15"
+    )
+
+
+def test_the_page_has_its_own_icon(taught_client: tuple[Any, Taught]) -> None:
+    """Browsers asked for /favicon.ico on every page: a 404 in the console each time."""
+    client, _ = taught_client
+    assert '<link rel="icon" href="/ui/static/favicon.svg"' in client.get("/ui").text
+    icon = client.get("/ui/static/favicon.svg")
+    assert icon.status_code == 200
+    assert icon.headers["content-type"] == "image/svg+xml"
+    assert ET.fromstring(icon.text).tag == "{http://www.w3.org/2000/svg}svg"
