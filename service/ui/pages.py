@@ -129,7 +129,9 @@ def world_page(
     rules = [{"state": RuleState.from_json(r), "json": r} for r in view.rules_json.get("rules", [])]
     # never versions newer than the one shown (a learn may land while the page is made)
     before = shown + 1 if history_before is None else min(history_before, shown + 1)
-    history = queries.world_history(state.db, kb, world, HISTORY_PAGE, before)
+    history = queries.world_history(
+        state.db, kb, world, HISTORY_PAGE, before, effect=rt.kb.learning_effect
+    )
     older = history[-1].version if history and history[-1].version > 1 else None
     # the page of versions just above this one (the newest page needs no history_before)
     newer = None if before > shown else min(before + HISTORY_PAGE, shown + 1)

@@ -9,9 +9,11 @@ this module only shapes them for the page (storage lives in ``service/store`` al
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import datetime
 
+from service.core.knowledge import Experience
 from service.core.reward import cost as step_cost
 from service.store import decisions, events
 from service.store.codec import experience_from_json
@@ -38,10 +40,17 @@ class HistoryEntry:
     sensors: tuple[int, ...]
     goal_angle: float
     robot_id: str | None
+    useful: bool | None = None
+    """As the knowledge base judges the experience (None: not judged)."""
+    examples: int | None = None
+    """Examples the event added to the tree (removed, for an unlearn); None: not judged."""
 
 
-def _evidence(experience_json: str) -> tuple[str, str, tuple[int, ...], float, str | None]:
-    e = experience_from_json(experience_json)
+LearningEffect = Callable[[Experience], tuple[bool, int]]
+"""``KnowledgeBase.learning_effect``: usefulness and examples added, from the experience."""
+
+
+def _evidence(e: Experience) -> tuple[str, str, tuple[int, ...], float, str | None]:
     if e.useful is not None:
         evidence = "useful" if e.useful else "not useful"
     elif e.cost is not None:
@@ -58,15 +67,22 @@ def _evidence(experience_json: str) -> tuple[str, str, tuple[int, ...], float, s
 
 
 def world_history(
-    db: Database, kb: str, world: int, limit: int = 50, before: int | None = None
+    db: Database,
+    kb: str,
+    world: int,
+    limit: int = 50,
+    before: int | None = None,
+    effect: LearningEffect | None = None,
 ) -> list[HistoryEntry]:
     """The newest ``limit`` versions of a world below version ``before`` (None: all), newest
-    first."""
+    first; with ``effect``, each judged as the knowledge base judged it."""
     with db.read() as conn:
         page = events.newest_events(conn, kb, world, limit, before_seq=before)
     out: list[HistoryEntry] = []
     for event in page:
-        action, evidence, sensors, angle, robot = _evidence(event.experience)
+        experience = experience_from_json(event.experience)
+        action, evidence, sensors, angle, robot = _evidence(experience)
+        useful, examples = (None, None) if effect is None else effect(experience)
         out.append(
             HistoryEntry(
                 version=event.seq,
@@ -79,6 +95,8 @@ def world_history(
                 sensors=sensors,
                 goal_angle=angle,
                 robot_id=robot,
+                useful=useful,
+                examples=examples,
             )
         )
     return out

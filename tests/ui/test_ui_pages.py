@@ -386,3 +386,32 @@ def test_the_page_has_its_own_icon(taught_client: tuple[Any, Taught]) -> None:
     assert icon.status_code == 200
     assert icon.headers["content-type"] == "image/svg+xml"
     assert ET.fromstring(icon.text).tag == "{http://www.w3.org/2000/svg}svg"
+
+
+def test_the_history_says_what_each_version_did_to_the_tree(
+    taught_client: tuple[Any, Taught],
+) -> None:
+    """Every row read "learn · useful" or "outcome: cost …", with no way to tell a version that
+    grew the tree from one that only added evidence (fuzzy w1 of a demo: 73 versions for 31
+    examples)."""
+    client, _ = taught_client
+    cells = re.findall(r'<td class="judged">([^<]*)</td>', client.get("/ui/worlds/w0").text)
+    assert len(cells) == 19
+    assert cells.count("useful, +1 example") == 14  # the curriculum's w0 examples
+    assert cells.count("not useful") == 5  # the straight rule blamed five times
+    assert client.get("/worlds").json()["worlds"][0]["examples"] == 14
+
+    assert (
+        client.post("/kbs", json={"name": "new", "config": {"learn_policy": "new"}}).status_code
+        == 201
+    )
+    percept = {"sensors": [0] * 6, "goal_angle": 30.0}
+    first = {"percept": percept, "action": "TSL", "useful": True}
+    assert client.post("/learn", params={"kb": "new"}, json=first).status_code == 200
+    decided = client.post("/decide", params={"kb": "new"}, json=percept).json()
+    followed = {**first, "decision_id": decided["decision_id"]}
+    assert client.post("/learn", params={"kb": "new"}, json=followed).status_code == 200
+    cells = re.findall(
+        r'<td class="judged">([^<]*)</td>', client.get("/ui/worlds/w0", params={"kb": "new"}).text
+    )
+    assert cells == ["useful, followed its own rules: no example", "useful, +1 example"]

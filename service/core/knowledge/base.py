@@ -443,6 +443,20 @@ class KnowledgeBase:
             self.tracker.observe(percept.robot_id, turn, progress, useful)
         return LearnResult(True, grows, useful, c, world, w.version, w.examples)
 
+    def learning_effect(self, experience: Experience) -> tuple[bool, int]:
+        """What learning ``experience`` does to its world, from the experience and the
+        configuration alone: whether it is useful (eq 4.10, the near-miss and w4 rules) and how
+        many examples it adds to the tree (0 when it is not useful or, with
+        ``learn_policy="new"``, when it followed that world's own rules, §5.6 step 6).
+
+        >>> from service.core.percepts import Percept
+        >>> kb = KnowledgeBase()
+        >>> kb.learning_effect(Experience(Percept((0,) * 6, 30.0), "TSL", useful=True))
+        (True, 1)
+        """
+        _, useful, _, _, instances, own_rules = self._prepare(experience)
+        return useful, len(instances) if self._grows(useful, own_rules) else 0
+
     def _grows(self, useful: bool, own_rules: list[str]) -> bool:
         """Whether a learning event adds its examples to the tree (``learn_policy``)."""
         return useful and (self.config.learn_policy == "all" or not own_rules)
