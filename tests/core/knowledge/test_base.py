@@ -457,3 +457,39 @@ def test_a_reading_in_a_gap_of_the_partition_fires_no_rule_that_tests_it() -> No
 
     assert [r.rule_id for r in d.fired_rules] == expected
     assert all(r.strength > 0.0 for r in d.fired_rules)
+
+
+READINGS = st.sampled_from((0, 120, 300, 560, 700, 760, 900, 1023))
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    mode=st.sampled_from(("fuzzy", "crisp")),
+    policy=st.sampled_from(("all", "new")),
+    steps=st.lists(
+        st.tuples(
+            st.tuples(*[READINGS] * 6),
+            st.floats(-180, 180),
+            st.booleans(),
+            st.booleans(),
+        ),
+        min_size=1,
+        max_size=25,
+    ),
+)
+def test_learning_effect_says_what_learn_will_do(
+    mode: str, policy: str, steps: list[tuple[tuple[int, ...], float, bool, bool]]
+) -> None:
+    """``learning_effect`` (the audit page's judged column) tells, before ``learn``, its
+    usefulness and how many examples it adds, whatever was learned before."""
+    kb = KnowledgeBase(KBConfig(mode=mode, learn_policy=policy))  # type: ignore[arg-type]
+    for sensors, angle, useful, follow in steps:
+        percept = Percept(sensors, angle)
+        fired = kb.decide(percept).fired_rule_ids if follow else ()
+        action = kb.space.classes[int(abs(angle)) % len(kb.space.classes)]
+        e = Experience(percept, action, useful=useful, fired_rules=fired)
+        said = kb.learning_effect(e)
+        world = kb.world_of_experience(e)
+        before = kb.summary(world, exact=False).examples
+        result = kb.learn(e)
+        assert said == (result.useful, kb.summary(world, exact=False).examples - before)
