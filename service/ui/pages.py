@@ -231,7 +231,10 @@ def decision_page(state: AppState, kb: str, decision_id: str) -> dict[str, Any]:
     rules = sorted(answer.get("rules", []), key=lambda r: -float(r.get("strength", 0.0)))
     marks = _rule_marks(rt, answer)
     weighted = rt.mode == "fuzzy" and rt.config.consequents == "frequency"
-    rules = [{**r, **marks.get(str(r.get("id")), {}), "fires": _fires(r, weighted)} for r in rules]
+    rules = [
+        {**r, **marks.get(str(r.get("id")), UNKNOWN_MARKS), "fires": _fires(r, weighted)}
+        for r in rules
+    ]
     return {
         **base,
         "decision_id": decision_id,
@@ -270,16 +273,22 @@ def _sensor_cells(rt: KBRuntime, sensors: list[Any]) -> list[dict[str, Any]]:
     ]
 
 
+UNKNOWN_MARKS = {"over_general": False, "inhibited": False, "marks_known": False}
+
+
 def _rule_marks(rt: KBRuntime, answer: dict[str, Any]) -> dict[str, dict[str, bool]]:
     """The marks (over-general, inhibited) of the deciding world's rules at the version that
-    decided, by rule id: the answer names its rules, not what the world thought of them."""
+    decided, by rule id: the answer names its rules, not what the world thought of them. They
+    come from the view decisions use (``decision_rules``: no CV, so no wait on the lock); at a
+    past version, from that version rebuilt, whose view may be pruned where the live one was
+    not: a fired rule it does not hold has unknown marks (``UNKNOWN_MARKS``)."""
     world, version = answer.get("knowledge_world"), answer.get("version")
     if not isinstance(world, int) or not isinstance(version, int):
         return {}
-    _, doc = read_world(rt, world, version, lambda k: k.rules_json(world, cv=False))
+    _, rules = read_world(rt, world, version, lambda k: k.decision_rules(world))
     return {
-        str(r["id"]): {"over_general": bool(r["over_general"]), "inhibited": bool(r["inhibited"])}
-        for r in doc.get("rules", [])
+        r.id: {"over_general": r.over_general, "inhibited": r.inhibited, "marks_known": True}
+        for r in rules
     }
 
 

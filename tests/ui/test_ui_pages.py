@@ -415,3 +415,41 @@ def test_the_history_says_what_each_version_did_to_the_tree(
         r'<td class="judged">([^<]*)</td>', client.get("/ui/worlds/w0", params={"kb": "new"}).text
     )
     assert cells == ["useful, followed its own rules: no example", "useful, +1 example"]
+
+
+def test_a_decision_above_the_prune_threshold_is_explained(make_ui_client: Any) -> None:
+    """Above ``prune_threshold`` the marks came from the exact (cross-validated) view while the
+    decision used the provisional one: a fired rule missing from it made the page a 500, and
+    reading it ran the CV under the knowledge base's lock."""
+    import random
+
+    client = make_ui_client()
+    config = {"prune_threshold": 30, "cv_folds": 5}
+    assert client.post("/kbs", json={"name": "big", "config": config}).status_code == 201
+    rng = random.Random(5)
+    terms = ("TLB", "TLE", "TSL", "TFW", "TSR", "TRI", "TRB")
+    body = [
+        {
+            "percept": {
+                "sensors": [rng.choice((0, 300, 600, 900)), *[0] * 2, rng.choice((0, 700)), 0, 0],
+                "goal_angle": rng.uniform(-170, 170),
+            },
+            "action": rng.choice(terms),
+            "useful": True,
+        }
+        for _ in range(120)
+    ]
+    assert client.post("/learn", params={"kb": "big"}, json=body).status_code == 200
+    kb = client.app.state.fdt.registry.get("big").kb  # type: ignore[attr-defined]
+    for item in body[:40]:
+        answer = client.post("/decide", params={"kb": "big"}, json=item["percept"]).json()
+        r = client.get(f"/ui/decisions/{answer['decision_id']}", params={"kb": "big"})
+        assert r.status_code == 200, r.text[-500:]
+        world = answer["knowledge_world"]
+        if world is None:
+            continue
+        marks = {rule.id: rule.over_general for rule in kb.decision_rules(world)}
+        assert all(rule["id"] in marks for rule in answer["rules"])
+        table = r.text.split('id="fired-rules"')[1].split("</table>")[0]
+        flagged = sum(marks[rule["id"]] for rule in answer["rules"])
+        assert table.count('class="mark over-general"') == flagged

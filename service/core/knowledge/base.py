@@ -516,6 +516,12 @@ class KnowledgeBase:
         """Every rule of a world with its marks, numbered in leaf order."""
         return list(self._peek(world).view().rules)
 
+    def decision_rules(self, world: int) -> list[RuleView]:
+        """The rules decisions use now, with their marks: the view of ``exact=False`` (above
+        ``prune_threshold``, until a read has cross-validated this version, it may be pruned
+        where ``rules`` is not); it never runs a CV."""
+        return list(self._peek(world).decision_view().rules)
+
     def _header(self, world: int, cv: bool = True) -> RulesHeader:
         w = self._peek(world)
         report = self.cv_report(world) if cv else None
