@@ -11,7 +11,7 @@ from __future__ import annotations
 from clients._async_client import AsyncFDTClient
 from clients._client import FDTClient
 from clients._retry import RetryPolicy
-from clients._session import DEFAULT_BASE_URL, ClientOptions
+from clients._session import DEFAULT_BASE_URL, ClientOptions, check_token
 from clients._version import USER_AGENT, __version__
 from clients.errors import (
     APIError,
@@ -90,4 +90,5 @@ __all__ = [
     "WorldSummary",
     "WorldsOverview",
     "__version__",
+    "check_token",
 ]

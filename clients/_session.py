@@ -35,14 +35,15 @@ def _base_url(url: str | httpx.URL) -> str:
     return str(parsed).rstrip("/")
 
 
-def _checked_token(token: str) -> str:
+def check_token(token: str) -> str:
     """``token``, when it is one the service can hold: printable ASCII without spaces (the rule
     of ``FDT_TOKENS``). Else a ``ValueError`` that does not repeat it (it may be a secret):
-    such a token cannot go in a header, and sending it would fail on every attempt.
+    such a token cannot go in a header, and sending it would fail on every attempt. The
+    clients check their ``token`` with it; a command line can check its own argument.
 
-    >>> _checked_token("robot-7f3a")
+    >>> check_token("robot-7f3a")
     'robot-7f3a'
-    >>> _checked_token("robot-7f3a\\n")  # doctest: +ELLIPSIS
+    >>> check_token("robot-7f3a\\n")  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
     ValueError: token must be printable ASCII without spaces...: character 10 is not (...)
@@ -107,7 +108,7 @@ class Session:
         self.headers = {"User-Agent": USER_AGENT}
         token = options.get("token")
         if token:
-            self.headers["Authorization"] = f"Bearer {_checked_token(token)}"
+            self.headers["Authorization"] = f"Bearer {check_token(token)}"
         self._cache: dict[CacheKey, httpx.Response] = {}
         self._cache_lock = threading.Lock()
 

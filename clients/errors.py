@@ -61,7 +61,8 @@ class PartlyStoredError(FDTError):
     sent with; ``__cause__`` is that request's error.
 
     Nothing after the failed request was sent; the failed request itself may have been stored
-    when its answer was lost (any cause but a 4xx :class:`BadRequestError`), so resend
+    when its answer was lost (any cause but a 4xx :class:`BadRequestError` other than a 429
+    :class:`RateLimitError`), so resend
     ``remaining`` (``learn_many(err.remaining)``): their keys make the service answer what it
     stored from the first answer and store the rest once. That holds for the first request
     too: it is raised with no ``results`` when the first request's answer was lost.
@@ -237,11 +238,14 @@ def _item_in_list(item: Any, first: int) -> Any:
 
 def learn_many_error(results: list[Any], experiences: Sequence[Any], error: FDTError) -> FDTError:
     """What ``learn_many`` raises when the request after ``results`` failed with ``error``:
-    :class:`PartlyStoredError` when some experiences are stored or may be (any ``error`` but a
-    4xx, which refuses its whole request), else ``error`` itself (nothing was stored), its
-    ``loc`` indexes counted within ``experiences``."""
+    :class:`PartlyStoredError` when some experiences are stored or may be, else ``error``
+    itself (nothing was stored), its ``loc`` indexes counted within ``experiences``.
+
+    A 4xx refuses its whole request, and every attempt of a request carries the same body, key
+    and token, so a 4xx last answer means no attempt stored it, except a 429: an earlier
+    attempt may have been stored and lost its answer before the service began refusing."""
     error = counted_in_list(error, len(results))
-    if not results and isinstance(error, BadRequestError):
+    if not results and isinstance(error, BadRequestError) and not isinstance(error, RateLimitError):
         return error
     partly = PartlyStoredError(results, experiences, error)
     partly.__cause__ = error

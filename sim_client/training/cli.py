@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from clients import check_token
 from sim_client.training.demo import DemoConfig, run_demo
 
 
@@ -35,6 +36,7 @@ def register(sub: Any) -> None:
     p.add_argument("--url", default=None, help="use this running service instead of a local one")
     p.add_argument(
         "--token",
+        type=_token,
         default=None,
         help="bearer token with the admin scope (the demo creates knowledge bases)",
     )
@@ -44,6 +46,14 @@ def register(sub: Any) -> None:
 
 
 add_parser = register
+
+
+def _token(text: str) -> str:
+    """``--token``, checked as the client checks it (a usage error, not a traceback)."""
+    try:
+        return check_token(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def main(args: argparse.Namespace) -> int:

@@ -148,3 +148,21 @@ def test_a_first_request_refused_with_a_4xx_stored_nothing(api: Any) -> None:
 
     with pytest.raises(clients.ConflictError):
         api.client().learn_many([EXPERIENCE] * 3)
+
+
+def test_a_429_after_a_lost_answer_keeps_the_keys(api: Any, shapes: Any) -> None:
+    """Attempt 1 was stored and lost its answer, the retries got 429: the bare RateLimitError
+    left the caller only new keys, so resending stored the experiences twice."""
+    stored: list[str] = []
+
+    def store_then_lose(request: httpx.Request) -> httpx.Response:
+        stored.extend(item["idempotency_key"] for item in json.loads(request.content))
+        raise httpx.ReadTimeout("the answer was lost", request=request)
+
+    api.service.on("POST", "/learn", store_then_lose, httpx.Response(429, json={"detail": "slow"}))
+
+    with pytest.raises(clients.PartlyStoredError) as caught:
+        api.client(retries=2).learn_many([EXPERIENCE] * 3)
+
+    assert isinstance(caught.value.__cause__, clients.RateLimitError)
+    assert [e.idempotency_key for e in caught.value.remaining] == stored

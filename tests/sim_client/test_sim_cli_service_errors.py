@@ -52,3 +52,20 @@ def test_a_token_without_the_admin_scope(
     assert unknown.startswith("python -m sim_client demo: error: HTTP 401")
     assert unknown.endswith("(give --token a token the service holds)")
     assert missing.startswith("python -m sim_client demo: error: HTTP 401")
+
+
+def test_a_token_http_cannot_carry_is_a_usage_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The client refuses it when made (a ValueError); the demo's command line then ended in
+    that traceback instead of an argparse error."""
+    with pytest.raises(SystemExit) as caught:
+        main(["demo", "--quick", "--url", "http://127.0.0.1:9", "--token", "a b"])
+    assert caught.value.code == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    assert err.strip().endswith(
+        "python -m sim_client demo: error: argument --token: token must be printable ASCII "
+        "without spaces (as FDT_TOKENS holds it): character 1 is not"
+    )
+    assert "a b" not in err
