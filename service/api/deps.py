@@ -94,10 +94,12 @@ def decimal_digits(value: Any) -> Any:
     >>> decimal_digits("1_0")
     Traceback (most recent call last):
     ...
-    ValueError: must be written in the digits 0-9 alone, got '1_0'
+    ValueError: must be written in the digits 0-9 alone
+
+    The value is not repeated in the message: the 422's ``input`` echoes it (cut).
     """
     if isinstance(value, str) and DECIMAL.fullmatch(value) is None:
-        raise ValueError(f"must be written in the digits 0-9 alone, got {value!r}")
+        raise ValueError("must be written in the digits 0-9 alone")
     return value
 
 

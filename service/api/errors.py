@@ -77,14 +77,14 @@ def finite_json(value: Any, depth: int = 0) -> Any:
         return [finite_json(v, depth + 1) for v in value]
     if value is None or isinstance(value, int | bool):
         return value
-    return utf8_safe(str(value))
+    return finite_json(str(value), depth)  # an exception in ctx, say: cut like any string
 
 
 def clean_error(error: dict[str, Any]) -> dict[str, Any]:
     loc = [utf8_safe(part) if isinstance(part, str) else part for part in error.get("loc", ())]
     if len(loc) >= 2 and loc[0] == "body" and loc[1] in BODY_TAGS:
         del loc[1]
-    msg = utf8_safe(str(error.get("msg", "invalid")))
+    msg = finite_json(str(error.get("msg", "invalid")))
     if msg.startswith("Value error, "):
         msg = msg[len("Value error, ") :]
     out: dict[str, Any] = {"loc": loc, "msg": msg, "type": str(error.get("type", "value_error"))}

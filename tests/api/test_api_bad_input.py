@@ -546,5 +546,14 @@ def test_a_version_is_written_in_digits(
     assert r.status_code == 422, r.text
     (error,) = r.json()["detail"]
     assert error["loc"] == ["query", name]
-    assert error["msg"] == f"must be written in the digits 0-9 alone, got {written!r}"
+    assert error["msg"] == "must be written in the digits 0-9 alone"
+    assert error["input"] == written
     assert client.get(path, params={name: "1"}).status_code == 200
+
+
+def test_no_part_of_a_422_echoes_more_than_the_cut(client: TestClient) -> None:
+    """A 20,000-character version came back three times: in ``msg``, ``input`` (cut) and
+    ``ctx.error`` (the exception's text, not cut): 41 KB."""
+    r = client.get("/rules/w0", params={"version": "x" * 20_000})
+    assert r.status_code == 422
+    assert len(r.content) < 3_000

@@ -18,6 +18,7 @@ from service.store.db import Database
 
 TERMS = defaults.TURN_TERMS
 GRL_DEFAULT = {name: list(c) for name, c in defaults.angle_corners(defaults.GRL_TERMS).items()}
+TURN_DEFAULT = {name: list(c) for name, c in defaults.angle_corners(defaults.TURN_TERMS).items()}
 
 
 def test_worlds_summaries(client: TestClient, bodies: Any) -> None:
@@ -171,12 +172,12 @@ GAP_AT_200 = {**SHARP_IR, "VF": [0, 0, 100, 200], "SF": [200, 350, 450, 550]}
             "2000.0]",
         ),
         (
-            {"distance": {**SHARP_IR, "VC": [850, 950, 1023, 1100]}},
-            "membership.distance.VC: breakpoints must lie in [0, 1023]",
+            {"distance": {**SHARP_IR, "VC": [1100, 1200, 1300, 1400]}},
+            "membership.distance.VC: never above 0 in [0, 1023], so it could never fire",
         ),
         (
-            {"distance": {**SHARP_IR, "VF": [-50, 0, 200, 400]}},
-            "membership.distance.VF: breakpoints must lie in [0, 1023]",
+            {"turn": {**TURN_DEFAULT, "TRB": [-200, -180, -150, -120]}},
+            "membership.turn.TRB: breakpoints must lie in [-180, 180]",
         ),
         (
             {"distance": GAP_AT_200},
@@ -199,6 +200,22 @@ def test_a_partition_that_leaves_its_range_or_a_gap_is_refused(
     assert error["loc"] == ["body", "config"]
     assert says in error["msg"]
     assert [k["name"] for k in client.get("/kbs").json()["kbs"]] == ["default"]
+
+
+@pytest.mark.parametrize(
+    "distance",
+    [
+        {**SHARP_IR, "VC": [850, 950, 1023, 1100]},  # the same as [850, 950, 1023, 1023] there
+        {**SHARP_IR, "VF": [-50, 0, 200, 400]},
+    ],
+)
+def test_an_input_corner_beyond_the_range_is_accepted(
+    client: TestClient, distance: dict[str, list[int]]
+) -> None:
+    """An input is fuzzified only inside its range: a shoulder drawn past its edge changes no
+    membership there (the review of the first version of this rule refused these)."""
+    body = {"name": "shoulders", "config": {"membership": {"distance": distance}}}
+    assert client.post("/kbs", json=body).status_code == 201
 
 
 def test_the_documented_sharp_ir_partition_is_accepted(client: TestClient) -> None:

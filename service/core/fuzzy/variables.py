@@ -81,11 +81,21 @@ class LinguisticVariable:
             raise ValueError(f"variable {self.name!r}: value is NaN")
         return min(max(float(x), self.minimum), self.maximum)
 
+    def _probes(self) -> list[float]:
+        """Values where piecewise-linear terms can be told apart on the universe: its edges,
+        every corner inside it and the middle of each two neighbouring ones (a term above 0
+        somewhere in the universe is above 0 at one of them, and so is a gap between terms)."""
+        low, high = self.minimum, self.maximum
+        points = {low, high}
+        for term in self.terms:
+            points.update(c for c in getattr(term, "corners", ()) if low < c < high)
+        ordered = sorted(points)
+        middles = [(a + b) / 2.0 for a, b in itertools.pairwise(ordered)]
+        return sorted((*ordered, *middles))
+
     def uncovered(self) -> float | None:
         """A value of the universe at which every term is 0, or None when the terms cover it
-        (a crisp input there would fuzzify to nothing). Terms are piecewise linear, so a gap
-        holds a corner, a universe edge or the middle of two neighbouring ones: those are
-        the values tested.
+        (a crisp input there would fuzzify to nothing).
 
         >>> from service.core.fuzzy.terms import Trapezoid
         >>> near = Trapezoid("NEAR", 0, 0, 100, 200)
@@ -94,16 +104,21 @@ class LinguisticVariable:
         >>> d(Trapezoid("FAR", 200, 300, 400, 400)).uncovered()
         200.0
         """
-        low, high = self.minimum, self.maximum
-        points = {low, high}
-        for term in self.terms:
-            points.update(c for c in getattr(term, "corners", ()) if low < c < high)
-        ordered = sorted(points)
-        middles = [(a + b) / 2.0 for a, b in itertools.pairwise(ordered)]
-        for x in sorted((*ordered, *middles)):
+        for x in self._probes():
             if all(term.membership(x) == 0.0 for term in self.terms):
                 return x
         return None
+
+    def silent_terms(self) -> tuple[str, ...]:
+        """The terms that are 0 at every value of the universe (they can never fire).
+
+        >>> from service.core.fuzzy.terms import Trapezoid
+        >>> near, beyond = Trapezoid("NEAR", -50, 0, 100, 200), Trapezoid("B", 400, 500, 600, 700)
+        >>> LinguisticVariable("D", 0, 400, [near, beyond]).silent_terms()
+        ('B',)
+        """
+        probes = self._probes()
+        return tuple(t.name for t in self.terms if all(t.membership(x) == 0.0 for x in probes))
 
     def fuzzify(self, x: float) -> dict[str, float]:
         """Membership of ``x`` (clamped) in every term, in term order."""

@@ -70,22 +70,38 @@ def _variable(
 
 
 def check_partition(group: str, variable: LinguisticVariable, *, cover: bool) -> None:
-    """What a configured partition (``membership.<group>``) must meet beyond its shapes: every
-    corner of every term lies in the variable's universe (a term beyond it never fires; an
-    output term beyond it is never reached), and, with ``cover`` (the inputs), some term is
-    above 0 at every value of the universe (a reading in a gap fuzzifies to nothing: it reads
-    as no obstacle). ``ValueError`` naming the term or the value otherwise.
+    """What a configured partition (``membership.<group>``) must meet beyond its shapes.
+    An input (``cover``: distance, GRL) is only ever fuzzified inside its universe, so a
+    corner beyond it is harmless (``[850, 950, 1023, 1100]`` is ``[850, 950, 1023, 1023]``
+    there), but every term must be above 0 somewhere in it (else it never fires) and some term
+    above 0 at every value of it (a reading in a gap fuzzifies to nothing: it reads as no
+    obstacle). The output (``turn``) is defuzzified over its universe, seam and all, so every
+    corner must lie in it. ``ValueError`` naming the term or the value otherwise.
 
     >>> from service.core.fuzzy import defaults
     >>> check_partition("GRL", defaults.goal_variable(), cover=True)
-    >>> gap = LinguisticVariable("D0", 0, 1023, [Trapezoid("VF", 0, 0, 100, 200),
-    ...                                          Trapezoid("VC", 300, 400, 1023, 1023)])
+    >>> gap = LinguisticVariable("D0", 0, 1023, [Trapezoid("VF", -50, 0, 100, 200),
+    ...                                          Trapezoid("VC", 300, 400, 1023, 1100)])
     >>> check_partition("distance", gap, cover=True)
     Traceback (most recent call last):
     ...
     ValueError: membership.distance: no term is above 0 at 200 (the terms must cover [0, 1023])
     """
     low, high = variable.minimum, variable.maximum
+    if cover:
+        silent = variable.silent_terms()
+        if silent:
+            raise ValueError(
+                f"membership.{group}.{silent[0]}: never above 0 in [{low:g}, {high:g}], so it "
+                "could never fire"
+            )
+        gap = variable.uncovered()
+        if gap is not None:
+            raise ValueError(
+                f"membership.{group}: no term is above 0 at {gap:g} (the terms must cover "
+                f"[{low:g}, {high:g}])"
+            )
+        return
     for term in variable.terms:
         points = (term.a, term.b, term.c) if isinstance(term, Triangle) else term.corners
         if any(not low <= c <= high for c in points):
@@ -93,12 +109,6 @@ def check_partition(group: str, variable: LinguisticVariable, *, cover: bool) ->
                 f"membership.{group}.{term.name}: breakpoints must lie in [{low:g}, {high:g}], "
                 f"got {list(points)}"
             )
-    gap = variable.uncovered() if cover else None
-    if gap is not None:
-        raise ValueError(
-            f"membership.{group}: no term is above 0 at {gap:g} (the terms must cover "
-            f"[{low:g}, {high:g}])"
-        )
 
 
 class FeatureSpace:
@@ -312,8 +322,9 @@ class FeatureSpace:
 
     def check_membership(self) -> None:
         """``check_partition`` of every configured group: the inputs (``distance``, ``GRL``)
-        cover their universe, every term lies in it. Checked when a knowledge base is
-        created; one stored before this rule still loads."""
+        cover their universe and every term of theirs fires somewhere in it; the output's
+        terms lie in it. Checked when a knowledge base is created; one stored before this rule
+        still loads."""
         configured = self.config.membership
         for group, variable, cover in (
             ("distance", self.distance[0], True),
