@@ -7,9 +7,9 @@
     document.querySelectorAll("select[data-autosubmit]").forEach(function (select) {
       select.addEventListener("change", function () { select.form.submit(); });
     });
-    // Filter a list (the rules) by the words typed, all of which must appear.
-    // Comma-separated phrases, each matched whole ("D0 is SC" is not "D0 is not SC"), all
-    // of them; spaces and case do not count. data-filter-empty names what says "none".
+    // Filter a list (the rules) by what is typed: comma-separated phrases, each matched whole
+    // ("D0 is SC" is not "D0 is not SC"), all of them; spaces and case do not count.
+    // data-filter-empty names what says "none".
     var squeeze = function (text) { return text.toLowerCase().replace(/\s+/g, " ").trim(); };
     document.querySelectorAll("input[data-filter]").forEach(function (input) {
       var items = document.querySelectorAll(input.getAttribute("data-filter"));
