@@ -145,7 +145,16 @@ def test_audit_walkthrough(live: tuple[str, Any], browser: Any, ui_kit: Any) -> 
     page = context.new_page()
     errors: list[str] = []
     page.on("pageerror", lambda exc: errors.append(str(exc)))
-    page.on("requestfailed", lambda req: failed.append(req.url))
+    # the browser cancels a page's icon request when the page is left before it loaded
+    # (net::ERR_ABORTED); any other failed request is a defect
+    page.on(
+        "requestfailed",
+        lambda req: (
+            None
+            if req.url.endswith("/ui/static/favicon.svg") and "ERR_ABORTED" in (req.failure or "")
+            else failed.append(f"{req.url} ({req.failure})")
+        ),
+    )
     page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
 
     # Without a token the page asks for one (same tokens as the API).
