@@ -11,6 +11,7 @@ from contextlib import asynccontextmanager
 
 from fastapi import FastAPI, Request
 from fastapi.responses import JSONResponse
+from fastapi.telemetry import TelemetryConfig
 from starlette.concurrency import run_in_threadpool
 
 from service.api import decide, decisions, health, kbs, learn, metrics, rules, trees, worlds
@@ -50,6 +51,15 @@ async def _background(state: AppState) -> None:
             log.exception("background sync failed; retrying")
 
 
+TELEMETRY: TelemetryConfig = {"logs": False}
+"""FastAPI's native OpenTelemetry: tracing and metrics as FastAPI has them (on once a provider
+is configured), its log events off. FastAPI 0.163 tells an unconfigured logger provider by the
+module of its class, which opentelemetry-api 1.46 moved (``opentelemetry.logs._internal``), so
+it took the API's placeholder for a configured provider and ran its telemetry on every request
+with nothing to receive it (about 20 µs of CPU a request, in-process). The service logs
+through Python's ``logging`` (``FDT_LOG_LEVEL``)."""
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or settings_from_env()
     logging.basicConfig(level=settings.log_level.upper())
@@ -81,6 +91,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         version="1.0.0",
         description=DESCRIPTION,
         lifespan=lifespan,
+        telemetry=TELEMETRY,
     )
     app.state.fdt = state
     install_error_handlers(app)
