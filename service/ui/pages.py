@@ -15,7 +15,7 @@ from typing import Any
 from fastapi import HTTPException
 from markupsafe import Markup
 
-from service.api.deps import AppState
+from service.api.deps import MAX_VERSION, AppState
 from service.api.schemas import DECISION_ID_PATTERN, KB_NAME_PATTERN, WORLD_PATTERN
 from service.api.views import read_world
 from service.core.iti import CVReport
@@ -29,7 +29,6 @@ from service.ui.svg import tree_svg
 
 HISTORY_PAGE = 50
 RECENT_DECISIONS = 25
-MAX_VERSION = 2**31 - 1
 
 
 class BadInputError(ValueError):

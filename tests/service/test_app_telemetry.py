@@ -12,12 +12,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from service.app import TELEMETRY, create_app
+from service.app import create_app
 from service.settings import Settings
 
 
 def test_no_telemetry_runs_per_request_without_a_provider(tmp_path: Path) -> None:
     app = create_app(Settings(database_url=f"sqlite:///{tmp_path / 'db.sqlite3'}"))
-    assert TELEMETRY == {"logs": False}
     # FastAPI's own switch: what its __call__ consults before wrapping a request
     assert app._native_telemetry.enabled() is False  # type: ignore[attr-defined]

@@ -3,6 +3,7 @@ their headers, and that nothing shown can run as markup."""
 
 from __future__ import annotations
 
+import random
 import re
 import xml.etree.ElementTree as ET
 from typing import Any
@@ -421,8 +422,6 @@ def test_a_decision_above_the_prune_threshold_is_explained(make_ui_client: Any) 
     """Above ``prune_threshold`` the marks came from the exact (cross-validated) view while the
     decision used the provisional one: a fired rule missing from it made the page a 500, and
     reading it ran the CV under the knowledge base's lock."""
-    import random
-
     client = make_ui_client()
     config = {"prune_threshold": 30, "cv_folds": 5}
     assert client.post("/kbs", json={"name": "big", "config": config}).status_code == 201
