@@ -18,6 +18,7 @@ from starlette.concurrency import run_in_threadpool
 
 from service.api.convert import answer_encoder, to_percept
 from service.api.deps import READ, AppState, KBName, State
+from service.api.errors import not_utf8_message
 from service.api.schemas import (
     BODY_ERRORS,
     KB_NAME_PATTERN,
@@ -246,7 +247,7 @@ def _json_body(raw: bytes) -> Any:
             ]
         ) from exc
     except UnicodeDecodeError as exc:
-        raise HTTPException(400, detail="There was an error parsing the body") from exc
+        raise HTTPException(400, detail=not_utf8_message(exc)) from exc
     except RecursionError as exc:  # deeper than orjson's 1024 levels and json's stack
         raise HTTPException(400, detail="the body is nested too deeply to parse") from exc
 

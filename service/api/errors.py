@@ -141,10 +141,34 @@ def unparsed_body_message(request: Request) -> str:
     return f"the body must be JSON sent with Content-Type: application/json (got {given})"
 
 
+FASTAPI_PARSE_ERROR = "There was an error parsing the body"
+"""FastAPI's 400 detail for a JSON body its parser could not even read (not UTF-8 text)."""
+
+
+def not_utf8_message(exc: UnicodeDecodeError) -> str:
+    """What a 400 for a body that is not UTF-8 says instead of FastAPI's "There was an error
+    parsing the body": which byte, where, and why.
+
+    >>> try:
+    ...     b'{"a": "\\xff"}'.decode("utf-8")
+    ... except UnicodeDecodeError as exc:
+    ...     print(not_utf8_message(exc))
+    the body is not UTF-8 text: byte 0xff at position 7 (invalid start byte)
+    """
+    byte = exc.object[exc.start : exc.start + 1].hex()
+    return f"the body is not UTF-8 text: byte 0x{byte} at position {exc.start} ({exc.reason})"
+
+
 async def http_handler(request: Request, exc: Exception) -> Response:
     """FastAPI's HTTP error answer, except that a 405 lists in ``Allow`` every method of the
-    path (Starlette lists only those of the first route that matched the path)."""
+    path (Starlette lists only those of the first route that matched the path), and a 400 for
+    a body that is not UTF-8 says where (``not_utf8_message``)."""
     assert isinstance(exc, StarletteHTTPException)
+    if exc.status_code == 400 and exc.detail == FASTAPI_PARSE_ERROR:
+        try:
+            (await request.body()).decode("utf-8")
+        except UnicodeDecodeError as undecodable:
+            return JSONResponse({"detail": not_utf8_message(undecodable)}, status_code=400)
     if exc.status_code != 405:
         return await http_exception_handler(request, exc)
     allowed: set[str] = set()

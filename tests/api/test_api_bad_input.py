@@ -386,6 +386,18 @@ def test_deeply_nested_bodies_are_4xx(client: TestClient, path: str, wrap: str, 
     assert all(w["version"] == 0 for w in client.get("/worlds").json()["worlds"])
 
 
+@pytest.mark.parametrize("path", ["/decide", "/learn", "/kbs", "/worlds/w1/rollback"])
+def test_a_body_that_is_not_utf8_says_which_byte(client: TestClient, path: str) -> None:
+    """FastAPI answered "There was an error parsing the body", which does not say why."""
+    raw = b'{"sensors": [0, 0, 0, 0, 0, 0], "goal_angle": 1, "robot_id": "\xff"}'
+    r = client.post(path, content=raw, headers={"content-type": "application/json"})
+    assert r.status_code == 400
+    assert r.json()["detail"] == (
+        "the body is not UTF-8 text: byte 0xff at position 62 (invalid start byte)"
+    )
+    assert all(w["version"] == 0 for w in client.get("/worlds").json()["worlds"])
+
+
 def test_deep_kb_config_names_the_rule(client: TestClient) -> None:
     config = {"seed": 1, "membership": {"x": {"y": [[[[[[[[[[[[[[[[1]]]]]]]]]]]]]]]]}}}
     r = client.post("/kbs", json={"name": "deep", "config": config})
