@@ -90,3 +90,12 @@ def test_a_robot_touching_a_wall_is_not_blind() -> None:
         touching = sense(ARENA, at(0.5 - 0.0275 - gap, 0.5, 0.0), None)
         assert touching[2] == 1023, gap
         assert touching[3] == 1023, gap
+
+
+def test_the_service_assumes_the_simulators_sensor_axes() -> None:
+    """The stuck detector's "way to the goal is clear" test (service) looks along the sensor
+    axes; it had the front pair at ±12° where the simulated robot has them at ±10°."""
+    from service.core.knowledge.oscillation import SENSOR_DIRECTIONS
+    from sim_client.sensors import SENSOR_ANGLES
+
+    assert SENSOR_DIRECTIONS == SENSOR_ANGLES == DEFAULT_SENSORS.angles

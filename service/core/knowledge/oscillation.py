@@ -33,7 +33,7 @@ from service.core.knowledge.actions import angular_distance
 from service.core.knowledge.config import KBConfig
 from service.core.percepts import WallSide, wall_side_of
 
-SENSOR_DIRECTIONS: tuple[float, ...] = (90.0, 45.0, 12.0, -12.0, -45.0, -90.0)
+SENSOR_DIRECTIONS: tuple[float, ...] = (90.0, 45.0, 10.0, -10.0, -45.0, -90.0)
 """Axes of the six frontal IR sensors of a Khepera, degrees from the heading, + = left."""
 
 
