@@ -51,6 +51,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
+from service.core.fuzzy.defaults import ANGLE_RANGE
 from service.core.fuzzy.defuzzifiers import Centroid, Defuzzifier, defuzzifier_named
 from service.core.fuzzy.engine import MamdaniEngine
 from service.core.fuzzy.rules import Condition, Rule
@@ -64,6 +65,14 @@ DISABLED_PREFIX = "# rule:"
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _KEYWORDS = frozenset({"if", "then", "and", "or", "is", "with", "not", "any", "very", "somewhat"})
 _KEYWORDS |= frozenset({"seldom", "extremely", "nan", "inf"})
+GOAL_NOTE = (
+    "  # GRL: give goal angles in (-180, 180]; decide reads -180 as 180 (LB), "
+    "fuzzylite reads it as RB"
+)
+"""The comment ``to_fll`` writes under a ``GRL`` input on [-180, 180]: ``decide`` normalises a
+percept's goal angle into (-180, 180] (``service.core.percepts``), the variable here is a plain
+interval, so at -180 fuzzylite (and this engine fed the raw value) fire RB where ``decide``
+fires LB."""
 
 
 def _number(x: float) -> str:
@@ -140,6 +149,8 @@ def to_fll(engine: MamdaniEngine, resolution: int = 1000) -> str:
     lines.append(f"Engine: {engine.name}")
     for variable in engine.inputs:
         lines += _variable_head("InputVariable", variable)
+        if variable.name == "GRL" and (variable.minimum, variable.maximum) == ANGLE_RANGE:
+            lines.append(GOAL_NOTE)
         lines += [_term_line(t) for t in variable.terms]
     output = engine.output
     lines += _variable_head("OutputVariable", output)

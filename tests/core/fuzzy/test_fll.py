@@ -12,10 +12,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from service.core.fuzzy.defaults import DISTANCE_TERMS, distance_variable, turn_variable
+from service.core.fuzzy.defaults import (
+    DISTANCE_TERMS,
+    distance_variable,
+    goal_variable,
+    turn_variable,
+)
 from service.core.fuzzy.defuzzifiers import AreaWeightedCentroid
 from service.core.fuzzy.engine import MamdaniEngine
-from service.core.fuzzy.fll import FLLError, from_fll, to_fll
+from service.core.fuzzy.fll import GOAL_NOTE, FLLError, from_fll, to_fll
 from service.core.fuzzy.reference import random_inputs, reference_engine
 from service.core.fuzzy.rules import Condition, Rule
 from service.core.fuzzy.terms import Trapezoid, Triangle
@@ -445,3 +450,15 @@ def test_the_resolution_is_not_kept_so_pass_it_again_to_re_export() -> None:
     assert from_fll(text) == engine
     assert to_fll(from_fll(text)) != text
     assert to_fll(from_fll(text), 200) == text
+
+
+def test_only_a_grl_angle_input_gets_the_goal_note() -> None:
+    # decide reads a goal angle of -180 as 180; the FLL's GRL is a plain interval (docs/fuzzy.md)
+    grl = goal_variable()
+    with_goal = to_fll(MamdaniEngine([distance_variable("D0"), grl], turn_variable(), []))
+    lines = with_goal.splitlines()
+    assert lines.count(GOAL_NOTE) == 1
+    assert lines[lines.index("InputVariable: GRL") + 4] == GOAL_NOTE
+    other = LinguisticVariable("GRL", 0, 90, [Trapezoid("A", 0, 0, 90, 90)])
+    assert GOAL_NOTE not in to_fll(MamdaniEngine([other], turn_variable(), []))
+    assert GOAL_NOTE not in to_fll(varied_engine())
