@@ -23,7 +23,11 @@ fuzzylite ignores; a disabled rule's lines are commented out, so fuzzylite skips
 not kept (this engine's centroid is exact), so ``to_fll(from_fll(t), n) == t`` for a text
 ``t`` that ``to_fll`` wrote at resolution ``n`` -- without ``n`` only at the default 1000.
 FLL without these comments imports with the ``"linear"`` seam policy (fuzzylite's own
-semantics).
+semantics). Import refuses, naming the line: metadata with unknown keys or mistyped values, a
+rule's ``weights`` that differ from its lines' ``with`` (the lines are what fuzzylite runs),
+what fuzzylite could not run (``and``/``or`` under a ``none`` or missing conjunction or
+disjunction, a resolution below 1, no aggregation, defuzzifier or implication for an enabled
+rule) and names ``to_fll`` could not write back.
 
 Several conditions on one variable in one rule (``(D0 is SF or D0 is SC) and D0 is SF``)
 are imported only when one of them allows no term the others refuse: fuzzylite takes the min
@@ -73,6 +77,8 @@ GOAL_NOTE = (
 percept's goal angle into (-180, 180] (``service.core.percepts``), the variable here is a plain
 interval, so at -180 fuzzylite (and this engine fed the raw value) fire RB where ``decide``
 fires LB."""
+_ENGINE_KEYS = frozenset({"defuzzifier", "seam"})
+_RULE_KEYS = frozenset({"name", "enabled", "weights", "lines"})
 
 
 def _number(x: float) -> str:
@@ -214,6 +220,7 @@ class _ParsedRule:
     consequents: list[str]
     weight: float | None
     line: int
+    operators: frozenset[str]  # "and" / "or" where the antecedent combines propositions
 
 
 class FLLError(ValueError):
@@ -234,22 +241,33 @@ def _float(token: str, line: int, what: str) -> float:
     return value
 
 
+def _checked_name(kind: str, name: str, line: int) -> str:
+    """``name`` if ``to_fll`` could write it back; ``FLLError`` at ``line`` otherwise."""
+    try:
+        return _check_name(kind, name)
+    except ValueError as exc:
+        raise FLLError(line, str(exc)) from None
+
+
+_TERM_SIZES = {"Trapezoid": 4, "Triangle": 3}
+
+
 def _parse_term(text: str, line: int) -> Term:
     parts = text.split()
     if len(parts) < 2:
         raise FLLError(line, f"term needs a name and a type, got {text!r}")
-    name, kind, values = parts[0], parts[1], parts[2:]
+    name, kind, values = _checked_name("term", parts[0], line), parts[1], parts[2:]
+    if _TERM_SIZES.get(kind) != len(values):
+        raise FLLError(
+            line,
+            f"term {name!r}: {kind} with {len(values)} parameters is not supported "
+            "(only 'Trapezoid a b c d' and 'Triangle a b c')",
+        )
     numbers = [_float(v, line, f"corner of term {name!r}") for v in values]
     try:
-        if kind == "Trapezoid" and len(numbers) == 4:
-            return Trapezoid(name, *numbers)
-        if kind == "Triangle" and len(numbers) == 3:
-            return Triangle(name, *numbers)
+        return Trapezoid(name, *numbers) if kind == "Trapezoid" else Triangle(name, *numbers)
     except ValueError as exc:
         raise FLLError(line, str(exc)) from None
-    raise FLLError(
-        line, f"term {name!r}: only 'Trapezoid a b c d' and 'Triangle a b c' are supported"
-    )
 
 
 _REQUIRED = {
@@ -314,17 +332,21 @@ def _check_repeated(conditions: list[Condition], line: int) -> None:
             )
 
 
-def _parse_antecedent(text: str, line: int) -> tuple[list[Condition], list[str]]:
-    """The antecedent's conditions and every variable it names."""
+def _parse_antecedent(text: str, line: int) -> tuple[list[Condition], list[str], frozenset[str]]:
+    """The antecedent's conditions, every variable it names and the operators it uses."""
     tokens = _tokens(text)
     conditions: list[Condition] = []
     variables: list[str] = []
-    for item in _split(tokens, "and"):
+    items = list(_split(tokens, "and"))
+    operators = {"and"} if len(items) > 1 else set()
+    for item in items:
         if not item:
             raise FLLError(line, "empty proposition in antecedent")
         if item[0] == "(" and item[-1] == ")":
             inner = item[1:-1]
             props = [_proposition(p, line) for p in _split(inner, "or")]
+            if len(props) > 1:
+                operators.add("or")
             if len({v for v, _ in props}) != 1 or any(t is None for _, t in props):
                 raise FLLError(line, "a disjunction must name terms of one variable")
             variables.append(props[0][0])
@@ -337,45 +359,97 @@ def _parse_antecedent(text: str, line: int) -> tuple[list[Condition], list[str]]
             if term is not None:
                 conditions.append(Condition.is_(variable, term))
     _check_repeated(conditions, line)
-    return conditions, variables
+    return conditions, variables, frozenset(operators)
 
 
 def _parse_rule(text: str, line: int, output: str) -> _ParsedRule:
     match = re.match(r"^if\s+(.*?)\s+then\s+(.*?)(?:\s+with\s+(\S+))?$", text.strip())
     if not match:
         raise FLLError(line, f"rule must read 'if ... then ... [with w]', got {text!r}")
-    conditions, variables = _parse_antecedent(match.group(1), line)
+    conditions, variables, operators = _parse_antecedent(match.group(1), line)
     consequents = []
     for part in _split(_tokens(match.group(2)), "and"):
         if len(part) != 3 or part[1] != "is" or part[0] != output:
             raise FLLError(line, f"consequent must read '{output} is T', got {' '.join(part)!r}")
         consequents.append(part[2])
     weight = _float(match.group(3), line, "rule weight") if match.group(3) else None
-    return _ParsedRule(conditions, variables, consequents, weight, line)
+    return _ParsedRule(conditions, variables, consequents, weight, line, operators)
+
+
+def _engine_meta(data: dict[str, Any], line: int) -> tuple[Defuzzifier, SeamPolicy]:
+    """The defuzzifier and seam policy an ``# fdt-engine:`` line names."""
+    unknown = sorted(set(data) - _ENGINE_KEYS)
+    if unknown:
+        raise FLLError(line, f"unknown fdt-engine keys {unknown} (known: defuzzifier, seam)")
+    for key in ("defuzzifier", "seam"):
+        if key in data and not isinstance(data[key], str):
+            raise FLLError(line, f"fdt-engine {key!r} must be a string, got {data[key]!r}")
+    try:
+        defuzzifier = (
+            defuzzifier_named(data["defuzzifier"]) if "defuzzifier" in data else Centroid()
+        )
+        seam = check_seam(data.get("seam", "linear"))
+    except ValueError as exc:
+        raise FLLError(line, f"fdt-engine: {exc}") from None
+    return defuzzifier, seam
+
+
+def _rule_meta(data: dict[str, Any], line: int) -> dict[str, Any]:
+    """An ``# fdt-rule:`` object whose keys and value types are the ones ``to_fll`` writes."""
+    unknown = sorted(set(data) - _RULE_KEYS)
+    if unknown:
+        raise FLLError(
+            line, f"unknown fdt-rule keys {unknown} (known: enabled, lines, name, weights)"
+        )
+    if "name" in data and not isinstance(data["name"], str):
+        raise FLLError(line, f"fdt-rule 'name' must be a string, got {data['name']!r}")
+    if "enabled" in data and not isinstance(data["enabled"], bool):
+        raise FLLError(line, f"fdt-rule 'enabled' must be true or false, got {data['enabled']!r}")
+    lines = data.get("lines", 1)
+    if isinstance(lines, bool) or not isinstance(lines, int) or lines < 1:
+        raise FLLError(line, f"fdt-rule 'lines' must be an integer >= 1, got {lines!r}")
+    weights = data.get("weights", [])
+    if not isinstance(weights, list) or not all(
+        isinstance(w, int | float) and not isinstance(w, bool) and math.isfinite(w) for w in weights
+    ):
+        raise FLLError(line, f"fdt-rule 'weights' must be a list of numbers, got {weights!r}")
+    return data
+
+
+@dataclass
+class _Block:
+    line: int
+    properties: dict[str, str] = field(default_factory=dict)
 
 
 class _Parser:
     def __init__(self) -> None:
         self.name = "fdt"
-        self.meta: dict[str, Any] = {}
+        self.defuzzifier: Defuzzifier = Centroid()
+        self.seam: SeamPolicy = "linear"
         self.inputs: list[_Variable] = []
         self.output: _Variable | None = None
+        self.output_keys: set[str] = set()
+        self.blocks: list[_Block] = []
         self.resolution: int | None = None
         self.section: str | None = None
         self.rules: list[Rule] = []
         self.sources: list[list[_ParsedRule]] = []  # the lines of each rule
+        self.source_blocks: list[int] = []  # the RuleBlock of each rule
         self.pending: dict[str, Any] | None = None
+        self.pending_line = 0
         self.group: list[_ParsedRule] = []
-        self.rule_blocks = 0
 
     def feed(self, number: int, raw: str) -> None:
         stripped = raw.strip()
         if stripped.startswith(ENGINE_TAG):
-            self.meta = self._json(stripped[len(ENGINE_TAG) :], number)
+            meta = self._json(stripped[len(ENGINE_TAG) :], number)
+            self.defuzzifier, self.seam = _engine_meta(meta, number)
             return
         if stripped.startswith(RULE_TAG):
             self._flush(number)
-            self.pending = self._json(stripped[len(RULE_TAG) :], number)
+            self.pending = _rule_meta(self._json(stripped[len(RULE_TAG) :], number), number)
+            self.pending_line = number
             return
         if stripped.startswith(DISABLED_PREFIX) and self.pending is not None:
             if self.pending.get("enabled", True):
@@ -415,13 +489,13 @@ class _Parser:
         if key == "Engine":
             self.name = value or "fdt"
         elif key == "InputVariable":
-            self.inputs.append(_Variable(value, number))
+            self.inputs.append(_Variable(_checked_name("variable", value, number), number))
         elif key == "OutputVariable":
             if self.output is not None:
                 raise FLLError(number, "only one OutputVariable is supported")
-            self.output = _Variable(value, number)
+            self.output = _Variable(_checked_name("variable", value, number), number)
         else:
-            self.rule_blocks += 1
+            self.blocks.append(_Block(number))
 
     def _current(self, number: int) -> _Variable:
         if self.section == "InputVariable" and self.inputs:
@@ -433,6 +507,8 @@ class _Parser:
     def _property(self, key: str, value: str, number: int) -> None:
         if self.section in ("InputVariable", "OutputVariable"):
             variable = self._current(number)
+            if self.section == "OutputVariable":
+                self.output_keys.add(key)
             if key == "range":
                 parts = value.split()
                 if len(parts) != 2:
@@ -452,6 +528,12 @@ class _Parser:
                         self.resolution = int(parts[1])
                     except ValueError:
                         raise FLLError(number, f"bad resolution {parts[1]!r}") from None
+                    if self.resolution < 1:
+                        raise FLLError(
+                            number,
+                            f"the resolution must be >= 1, got {parts[1]!r} (fuzzylite "
+                            "answers nan)",
+                        )
                 return
             if key == "default" and self.section == "OutputVariable":
                 if value.lower() != "nan":
@@ -460,6 +542,7 @@ class _Parser:
             if key in ("lock-range", "description"):
                 return
         elif self.section == "RuleBlock":
+            self.blocks[-1].properties[key] = value
             allowed = {"conjunction": ("Minimum", "none"), "disjunction": ("Maximum", "none")}
             if key in allowed:
                 if value not in allowed[key]:
@@ -480,39 +563,97 @@ class _Parser:
             raise FLLError(number, "rules must follow the OutputVariable")
         parsed = _parse_rule(text, number, self.output.name)
         self.group.append(parsed)
-        expected = int((self.pending or {}).get("lines", 1))
-        if len(self.group) >= expected:
+        if len(self.group) >= (self.pending or {}).get("lines", 1):
             self._flush(number)
 
     def _flush(self, number: int) -> None:
         if not self.group:
             if self.pending is not None:
-                raise FLLError(number, "fdt-rule metadata without its rule")
+                raise FLLError(self.pending_line, "fdt-rule metadata without its rule")
             return
         meta = self.pending or {}
         group, self.group, self.pending = self.group, [], None
         first = group[0]
+        if len(group) < meta.get("lines", 1):
+            raise FLLError(
+                self.pending_line,
+                f"fdt-rule metadata announces {meta['lines']} rule lines, found {len(group)}",
+            )
         if any(g.conditions != first.conditions for g in group[1:]):
             raise FLLError(first.line, "the lines of one rule must share the antecedent")
         consequents = [t for g in group for t in g.consequents]
-        weights = meta.get("weights")
-        if weights is None and any(g.weight is not None for g in group):
-            weights = [
-                g.weight if g.weight is not None else 1.0 for g in group for _ in g.consequents
-            ]
+        # fuzzylite reads a line without ``with`` as weight 1.
+        line_weights = [1.0 if g.weight is None else g.weight for g in group for _ in g.consequents]
+        weights: list[float] | None = meta.get("weights")
+        if weights is not None:
+            self._check_weights(weights, group)
+        elif any(g.weight is not None for g in group):
+            weights = line_weights
         try:
             self.rules.append(
                 Rule(
                     tuple(first.conditions),
                     tuple(consequents),
-                    name=str(meta.get("name", "")),
-                    enabled=bool(meta.get("enabled", True)),
+                    name=meta.get("name", ""),
+                    enabled=meta.get("enabled", True),
                     weights=None if weights is None else tuple(float(w) for w in weights),
                 )
             )
         except ValueError as exc:
             raise FLLError(first.line, str(exc)) from None
         self.sources.append(group)
+        self.source_blocks.append(len(self.blocks) - 1)
+
+    def _check_weights(self, weights: list[float], group: list[_ParsedRule]) -> None:
+        """The metadata's weights are the ones the rule lines give fuzzylite."""
+        count = sum(len(g.consequents) for g in group)
+        if len(weights) != count:
+            raise FLLError(
+                self.pending_line,
+                f"fdt-rule has {len(weights)} weights for the rule's {count} consequents",
+            )
+        position = 0
+        for g in group:
+            line_weight = 1.0 if g.weight is None else g.weight
+            for term in g.consequents:
+                if float(weights[position]) != line_weight:
+                    raise FLLError(
+                        g.line,
+                        f"{term!r} weighs {_number(line_weight)} on this line (what fuzzylite "
+                        f"uses) but {_number(float(weights[position]))} in its fdt-rule "
+                        "metadata: make them agree",
+                    )
+                position += 1
+
+    def check_runnable(self) -> None:
+        """Refuse what fuzzylite could not evaluate: an enabled rule whose operator its
+        RuleBlock leaves out (``none`` or missing), or no aggregation, defuzzifier or
+        implication for the rules to fire with."""
+        assert self.output is not None
+        active = [i for i, r in enumerate(self.rules) if r.enabled]
+        if not active:
+            return
+        for key in ("aggregation", "defuzzifier"):
+            if key not in self.output_keys:
+                raise FLLError(
+                    self.output.line, f"the OutputVariable has no {key}: fuzzylite needs one"
+                )
+        operators = {"and": ("conjunction", "Minimum"), "or": ("disjunction", "Maximum")}
+        for i in active:
+            block = self.blocks[self.source_blocks[i]]
+            if "implication" not in block.properties:
+                raise FLLError(block.line, "the RuleBlock has no implication: fuzzylite needs one")
+            for parsed in self.sources[i]:
+                for op in sorted(parsed.operators):
+                    key, needed = operators[op]
+                    value = block.properties.get(key, "none")
+                    if value == "none":
+                        raise FLLError(
+                            parsed.line,
+                            f"the rule uses '{op}' but its RuleBlock (line {block.line}) has "
+                            f"{key}: {value}, which fuzzylite cannot evaluate "
+                            f"(write {key}: {needed})",
+                        )
 
 
 def _variable(parsed: _Variable) -> LinguisticVariable:
@@ -555,6 +696,8 @@ def from_fll(text: str) -> MamdaniEngine:
     ``ValueError``) names the offending line otherwise."""
     parser = _Parser()
     lines = text.splitlines()
+    if not text.strip():
+        raise FLLError(1, "the text is empty (expected Engine, InputVariable, OutputVariable)")
     for number, raw in enumerate(lines, start=1):
         parser.feed(number, raw)
     parser._flush(len(lines))
@@ -562,12 +705,7 @@ def from_fll(text: str) -> MamdaniEngine:
         raise FLLError(len(lines), "no OutputVariable")
     if not parser.inputs:
         raise FLLError(len(lines), "no InputVariable")
-    seam: SeamPolicy = check_seam(str(parser.meta.get("seam", "linear")))
-    defuzzifier: Defuzzifier = (
-        defuzzifier_named(str(parser.meta["defuzzifier"]))
-        if "defuzzifier" in parser.meta
-        else Centroid()
-    )
+    parser.check_runnable()
     seen: set[str] = set()
     for parsed in parser.inputs:
         if parsed.name in seen:
@@ -584,8 +722,8 @@ def from_fll(text: str) -> MamdaniEngine:
             inputs,
             output,
             parser.rules,
-            defuzzifier,
-            seam=seam,
+            parser.defuzzifier,
+            seam=parser.seam,
             name=parser.name,
         )
     except FLLError:

@@ -1,0 +1,194 @@
+"""What ``from_fll`` refuses, at which line: metadata that contradicts or mistypes the FLL,
+and FLL that fuzzylite could not run or ``to_fll`` could not write back (docs/fuzzy.md)."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from service.core.fuzzy.defaults import distance_variable, turn_variable
+from service.core.fuzzy.engine import MamdaniEngine
+from service.core.fuzzy.fll import FLLError, from_fll, to_fll
+from service.core.fuzzy.rules import Condition, Rule
+
+FUZZYLITE = shutil.which("fuzzylite")
+
+
+def exported() -> str:
+    rules = [
+        Rule((Condition("D3", frozenset({"VF", "SF"})),), ("TLB",)),
+        Rule(  # two lines, 'with 0.5' and 'with 1'
+            (Condition.is_("D0", "SF"), Condition.is_("D3", "VC")),
+            ("TFW", "TSR"),
+            name="r",
+            weights=(0.5, 1.0),
+        ),
+    ]
+    inputs = [distance_variable("D0"), distance_variable("D3")]
+    return to_fll(MamdaniEngine(inputs, turn_variable(), rules))
+
+
+def line_with(text: str, fragment: str) -> int:
+    """The first line holding ``fragment``."""
+    return next(i for i, s in enumerate(text.splitlines(), 1) if fragment in s)
+
+
+def refused(text: str, line: int, message: str) -> None:
+    with pytest.raises(FLLError, match=f"^FLL line {line}: .*{message}") as info:
+        from_fll(text)
+    assert info.value.line == line
+
+
+def test_a_with_weight_that_contradicts_the_metadata_is_refused_at_its_line() -> None:
+    text = exported()
+    assert from_fll(text).rules[1].weights == (0.5, 1.0)
+    edited = text.replace("turn is TFW with 0.5", "turn is TFW with 0.8")
+    # fuzzylite would use 0.8; the metadata says 0.5: neither is silently preferred
+    refused(edited, line_with(edited, "with 0.8"), "'TFW' weighs 0.8 on this line")
+    no_with = text.replace("turn is TSR with 1", "turn is TSR")  # fuzzylite's 1: agrees
+    assert from_fll(no_with).rules[1].weights == (0.5, 1.0)
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "message"),
+    [
+        ('"seam": "dominant_side"', '"seam": "circular"', "seam must be one of"),
+        ('"defuzzifier": "centroid"', '"defuzzifier": "bisector"', "defuzzifier must be one of"),
+        ('"defuzzifier": "centroid"', '"defuzzifier": 1', "'defuzzifier' must be a string"),
+        ('"seam": "dominant_side"', '"sea": "linear"', r"unknown fdt-engine keys \['sea'\]"),
+    ],
+)
+def test_bad_engine_metadata_is_refused_at_its_line(old: str, new: str, message: str) -> None:
+    text = exported()
+    assert old in text.splitlines()[0]
+    refused(text.replace(old, new), 1, message)
+
+
+@pytest.mark.parametrize(
+    ("new", "message"),
+    [
+        ('{"lines": "a", "name": "r", "weights": [0.5, 1.0]}', "'lines' must be an integer >= 1"),
+        ('{"lines": 0, "name": "r", "weights": [0.5, 1.0]}', "'lines' must be an integer >= 1"),
+        ('{"lines": true, "name": "r", "weights": [0.5, 1.0]}', "'lines' must be an integer"),
+        ('{"lines": 3, "name": "r", "weights": [0.5, 1.0]}', "announces 3 rule lines, found 2"),
+        ('{"enabled": "false", "lines": 2, "name": "r"}', "'enabled' must be true or false"),
+        ('{"lines": 2, "name": 7}', "'name' must be a string"),
+        ('{"lines": 2, "weights": "0.5"}', "'weights' must be a list of numbers"),
+        ('{"lines": 2, "weights": [true, 1]}', "'weights' must be a list of numbers"),
+        ('{"lines": 2, "weights": [0.5]}', "has 1 weights for the rule's 2 consequents"),
+        ('{"enable": false, "lines": 2}', r"unknown fdt-rule keys \['enable'\]"),
+    ],
+)
+def test_bad_rule_metadata_is_refused_at_its_line(new: str, message: str) -> None:
+    text = exported()
+    old = '{"lines": 2, "name": "r", "weights": [0.5, 1.0]}'
+    assert old in text
+    edited = text.replace(old, new)
+    refused(edited, line_with(edited, "# fdt-rule:"), message)
+
+
+def test_empty_text_is_refused_at_line_1() -> None:
+    for text in ("", "\n\n  \n"):
+        refused(text, 1, "the text is empty")
+
+
+@pytest.mark.parametrize("resolution", ["0", "-5"])
+def test_a_resolution_below_1_is_refused(resolution: str) -> None:
+    text = exported().replace("Centroid 1000", f"Centroid {resolution}")
+    refused(text, line_with(text, "defuzzifier:"), "the resolution must be >= 1")
+
+
+def test_an_operator_the_rule_block_leaves_out_is_refused_at_the_rule() -> None:
+    text = exported()
+    and_rule = line_with(text, "D0 is SF and D3 is VC")
+    or_rule = line_with(text, "(D3 is VF or D3 is SF)")
+    block = line_with(text, "RuleBlock:")
+    no_and = text.replace("conjunction: Minimum", "conjunction: none")
+    refused(no_and, and_rule, f"uses 'and' but its RuleBlock \\(line {block}\\) has conjunction")
+    refused(text.replace("  conjunction: Minimum\n", ""), and_rule - 1, "uses 'and'")
+    refused(text.replace("disjunction: Maximum", "disjunction: none"), or_rule, "uses 'or'")
+    # none is fine where no rule needs it (fuzzylite's own examples say none)
+    single = text.replace("D0 is SF and D3 is VC", "D0 is SF").replace(
+        "conjunction: Minimum", "conjunction: none"
+    )
+    assert from_fll(single).rules[1].conditions == (Condition.is_("D0", "SF"),)
+
+
+@pytest.mark.parametrize(
+    ("line", "message"),
+    [
+        ("  implication: Minimum\n", "the RuleBlock has no implication"),
+        ("  aggregation: Maximum\n", "the OutputVariable has no aggregation"),
+        ("  defuzzifier: Centroid 1000\n", "the OutputVariable has no defuzzifier"),
+    ],
+)
+def test_an_operator_fuzzylite_needs_to_fire_rules_must_be_there(line: str, message: str) -> None:
+    text = exported()
+    section = "RuleBlock:" if "implication" in line else "OutputVariable:"
+    edited = text.replace(line, "")
+    refused(edited, line_with(edited, section), message)
+
+
+@pytest.mark.parametrize("name", ["x.y", "1x", "x-y", "not"])
+def test_names_to_fll_could_not_write_back_are_refused_on_import(name: str) -> None:
+    text = exported()
+    variable = text.replace("InputVariable: D3", f"InputVariable: {name}").replace(
+        "D3 is", f"{name} is"
+    )
+    refused(variable, line_with(variable, f"InputVariable: {name}"), "cannot be written to FLL")
+    term = text.replace("term: VC ", f"term: {name} ", 1)
+    refused(term, line_with(term, f"term: {name} "), f"term name '{name}' cannot be written")
+
+
+def test_an_unsupported_term_names_its_type() -> None:
+    text = exported().replace("term: VF Trapezoid 0 0 100 200", "term: VF Gaussian 0 100", 1)
+    refused(text, line_with(text, "Gaussian"), "term 'VF': Gaussian with 2 parameters")
+    text = exported().replace("term: VF Trapezoid 0 0 100 200", "term: VF Triangle 0 0 100 200", 1)
+    refused(text, line_with(text, "VF Triangle"), "Triangle with 4 parameters")
+
+
+@pytest.mark.skipif(
+    FUZZYLITE is None, reason="the fuzzylite CLI is not installed (apt-get install fuzzylite)"
+)
+@pytest.mark.parametrize(
+    ("old", "new"),
+    [
+        ("conjunction: Minimum", "conjunction: none"),
+        ("Centroid 1000", "Centroid 0"),
+        ("  implication: Minimum\n", ""),
+    ],
+)
+def test_what_is_refused_fuzzylite_cannot_run(tmp_path: Path, old: str, new: str) -> None:
+    assert FUZZYLITE is not None
+    fll, data, out = tmp_path / "e.fll", tmp_path / "in.fld", tmp_path / "out.fld"
+    text = exported().replace(old, new)
+    fll.write_text(text, encoding="utf-8")
+    data.write_text("D0 D3\n150 900\n", encoding="utf-8")  # fires the 'and' rule
+    subprocess.run(
+        [
+            *(FUZZYLITE, "-i", str(fll), "-of", "fld", "-d", str(data), "-o", str(out)),
+            *("-dheader", "false", "-dinputs", "false"),
+        ],
+        capture_output=True,
+        timeout=60,
+    )
+    assert out.read_text().strip() in ("", "nan")  # no turn
+    with pytest.raises(FLLError):
+        from_fll(text)
+    good = tmp_path / "good.fll"
+    good.write_text(exported(), encoding="utf-8")
+    subprocess.run(
+        [
+            *(FUZZYLITE, "-i", str(good), "-of", "fld", "-d", str(data), "-o", str(out)),
+            *("-dheader", "false", "-dinputs", "false"),
+        ],
+        check=True,
+        capture_output=True,
+        timeout=60,
+    )
+    assert float(out.read_text()) == pytest.approx(
+        from_fll(exported()).infer({"D0": 150.0, "D3": 900.0}).output, abs=0.05
+    )
