@@ -169,6 +169,11 @@ class Outcome(_Request):
     collided: bool = False
     sensors_after: Readings | None = None
 
+    @field_validator("distance")
+    @classmethod
+    def _check_distance(cls, value: float | None) -> float | None:
+        return None if value is None else _finite(value, "distance")
+
 
 class Experience(_Request):
     """One experience for ``/learn``: the percept, the action taken, and how it went.

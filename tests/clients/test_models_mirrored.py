@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import pydantic
@@ -47,3 +48,15 @@ def test_a_decision_id_is_32_lowercase_hex_digits(bad: str) -> None:
         Experience(percept=Percept(**PERCEPT), action="TSL", useful=True, decision_id=bad)
     ok = Experience(percept=Percept(**PERCEPT), action="TSL", useful=True, decision_id="ab" * 16)
     assert ok.decision_id == "ab" * 16
+
+
+def test_an_outcome_distance_is_finite_and_refused_before_sending(api: Any) -> None:
+    """``distance=inf`` passed ``ge=0`` (NaN did not) and failed inside httpx ("Out of range
+    float values are not JSON compliant")."""
+    pose = {"x": 0.0, "y": 0.0, "heading": 0.0}
+    outcome = {"before": pose, "after": pose, "goal": {"x": 1.0, "y": 0.0}, "distance": math.inf}
+    experience = {"percept": PERCEPT, "action": "TSL", "outcome": outcome}
+
+    with pytest.raises(pydantic.ValidationError, match="distance must be a finite number"):
+        api.client().learn(experience)
+    assert api.service.requests == []
