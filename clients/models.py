@@ -9,6 +9,7 @@ not know, so a newer service does not break an older client.
 
 from __future__ import annotations
 
+import json
 import math
 from typing import Annotated, Any, Literal
 
@@ -18,6 +19,7 @@ from pydantic import (
     BeforeValidator,
     ConfigDict,
     Field,
+    TypeAdapter,
     field_validator,
     model_validator,
 )
@@ -356,6 +358,12 @@ class KnowledgeBaseInfo(_Response):
     config: dict[str, Any] = Field(default_factory=dict)
 
 
+_JSON_KEEPING_NAN: TypeAdapter[Any] = TypeAdapter(
+    Any, config=ConfigDict(ser_json_inf_nan="constants")
+)
+"""Any value in its JSON form (sets as lists, dates as text), NaN and inf kept to be found."""
+
+
 class KnowledgeBaseCreate(_Request):
     """The body of ``POST /kbs``."""
 
@@ -368,6 +376,11 @@ class KnowledgeBaseCreate(_Request):
     def _check_config(cls, config: dict[str, Any]) -> dict[str, Any]:
         if "mode" in config:
             raise ValueError("config must not repeat mode; give it as the mode argument")
+        try:  # as it will be sent: NaN and inf would go as null, a lone surrogate fail in httpx
+            as_json = _JSON_KEEPING_NAN.dump_python(config, mode="json")
+            json.dumps(as_json, allow_nan=False, ensure_ascii=False).encode("utf-8")
+        except (TypeError, ValueError) as exc:  # UnicodeEncodeError is a ValueError
+            raise ValueError(f"config must be JSON (finite numbers, UTF-8 text): {exc}") from None
         return config
 
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import math
 from typing import Any
 
 import httpx
@@ -720,6 +721,10 @@ def test_bad_percepts_fail_before_sending(api: Any, percept: dict[str, Any]) -> 
         (lambda c: c.decision(""), "decision_id must not be empty"),
         (lambda c: c.create_knowledge_base("Bad Name"), "String should match pattern"),
         (lambda c: c.create_knowledge_base("x", config={"mode": "crisp"}), "must not repeat mode"),
+        # NaN and inf went as null; a lone surrogate failed inside httpx (UnicodeEncodeError)
+        (lambda c: c.create_knowledge_base("x", config={"a": math.nan}), "config must be JSON"),
+        (lambda c: c.create_knowledge_base("x", config={"a": [-math.inf]}), "Out of range"),
+        (lambda c: c.create_knowledge_base("x", config={"n": "\udc80"}), "config.*surrogate"),
     ],
 )
 def test_bad_arguments_fail_before_sending(api: Any, call: Any, message: str) -> None:
