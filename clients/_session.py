@@ -7,6 +7,7 @@ The clients only send the requests and sleep, each in its own way (blocking or `
 
 from __future__ import annotations
 
+import math
 import re
 import threading
 from typing import Any, Generic, TypedDict, TypeVar, Unpack
@@ -58,6 +59,23 @@ def check_token(token: str) -> str:
     return token
 
 
+def _timeout(timeout: object) -> float | httpx.Timeout | None:
+    """``timeout`` when httpx can apply it: None, an ``httpx.Timeout``, or seconds > 0 (a bad
+    value would fail only on the first request, with httpx's own error)."""
+    if timeout is None or isinstance(timeout, httpx.Timeout):
+        return timeout
+    if (
+        isinstance(timeout, int | float)
+        and not isinstance(timeout, bool)
+        and math.isfinite(timeout)
+        and timeout > 0
+    ):
+        return float(timeout)
+    raise ValueError(
+        f"timeout must be seconds > 0 (a finite number), an httpx.Timeout or None, got {timeout!r}"
+    )
+
+
 def _resolve_base_url(base_url: str | None, http: httpx.Client | httpx.AsyncClient | None) -> str:
     """The explicit ``base_url``, else an injected client's own, else :data:`DEFAULT_BASE_URL`."""
     if base_url is not None:
@@ -72,7 +90,7 @@ class ClientOptions(TypedDict, total=False):
 
     ``token``: sent as ``Authorization: Bearer <token>`` (default: none);
     ``kb``: the knowledge base every call addresses (default ``"default"``);
-    ``timeout``: seconds, or an ``httpx.Timeout``, or None for none (default 5.0);
+    ``timeout``: seconds > 0, or an ``httpx.Timeout``, or None for none (default 5.0);
     ``retries``: how many times a failed request is repeated (default 3);
     ``backoff``: the first wait between attempts in seconds, doubling each time (default 0.1).
     """
@@ -104,7 +122,7 @@ class Session:
         self.policy = RetryPolicy(
             retries=options.get("retries", 3), backoff=options.get("backoff", 0.1)
         )
-        self.timeout = options.get("timeout", 5.0)
+        self.timeout = _timeout(options.get("timeout", 5.0))
         self.headers = {"User-Agent": USER_AGENT}
         token = options.get("token")
         if token:
