@@ -98,7 +98,7 @@ class AsyncFDTClient(SessionClient):
 
     async def decide_many(self, percepts: Sequence[PerceptLike]) -> list[Decision]:
         """The decisions for many percepts, in order (batched ``POST /decide``, at most
-        ``MAX_BATCH`` per request); a 422's ``loc`` index counts within ``percepts``."""
+        ``max_batch`` per request); a 422's ``loc`` index counts within ``percepts``."""
         done: list[list[Decision]] = []
         for call in self._calls.decide_many(percepts):
             try:
@@ -116,7 +116,7 @@ class AsyncFDTClient(SessionClient):
 
     async def learn_many(self, experiences: Sequence[ExperienceLike]) -> list[LearnResult]:
         """Report many experiences, in order, each under its own idempotency key, in requests
-        of at most ``MAX_BATCH`` (256). When a request fails after some experiences were
+        of at most ``max_batch`` (default 256). When a request fails after some experiences were
         stored, or may have been (its answer was lost), ``PartlyStoredError`` says which were
         stored and holds the rest with their keys (``remaining``: send those again); a 4xx of
         the first request is raised as it is (nothing was stored)."""

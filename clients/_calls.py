@@ -166,15 +166,17 @@ def _version(version: int, name: str) -> int:
     return version
 
 
-def _chunks(items: Sequence[T]) -> list[Sequence[T]]:
-    return [items[start : start + MAX_BATCH] for start in range(0, len(items), MAX_BATCH)]
+def _chunks(items: Sequence[T], size: int) -> list[Sequence[T]]:
+    return [items[start : start + size] for start in range(0, len(items), size)]
 
 
 @dataclass(frozen=True)
 class Endpoints:
-    """Builds the :class:`Call` of each endpoint for one knowledge base ``kb``."""
+    """Builds the :class:`Call` of each endpoint for one knowledge base ``kb``; lists go in
+    requests of at most ``max_batch`` items."""
 
     kb: str
+    max_batch: int = MAX_BATCH
 
     def _params(self, **extra: str | int | None) -> dict[str, str | int]:
         params: dict[str, str | int] = {"kb": self.kb}
@@ -187,11 +189,11 @@ class Endpoints:
         return Call("POST", "/decide", _model(Decision), self._params(), body)
 
     def decide_many(self, percepts: Sequence[PerceptLike]) -> list[Call[list[Decision]]]:
-        """``POST /decide`` with lists of percepts, at most ``MAX_BATCH`` per request."""
+        """``POST /decide`` with lists of percepts, at most ``max_batch`` per request."""
         bodies = [_as(Percept, percept).to_json() for percept in percepts]
         return [
             Call("POST", "/decide", _models(Decision, len(chunk)), self._params(), list(chunk))
-            for chunk in _chunks(bodies)
+            for chunk in _chunks(bodies, self.max_batch)
         ]
 
     def learn(self, experience: ExperienceLike, idempotency_key: str | None) -> Call[LearnResult]:
@@ -218,12 +220,12 @@ class Endpoints:
         return keyed
 
     def learn_many(self, experiences: Sequence[Experience]) -> list[Call[list[LearnResult]]]:
-        """``POST /learn`` with lists of keyed experiences (``keyed``), at most ``MAX_BATCH``
+        """``POST /learn`` with lists of keyed experiences (``keyed``), at most ``max_batch``
         per request."""
         bodies = [e.to_json() for e in experiences]
         return [
             Call("POST", "/learn", _models(LearnResult, len(chunk)), self._params(), list(chunk))
-            for chunk in _chunks(bodies)
+            for chunk in _chunks(bodies, self.max_batch)
         ]
 
     def rules(

@@ -43,7 +43,8 @@ class FDTClient(SessionClient):
     Keyword options (:class:`~clients._session.ClientOptions`): ``token`` (sent as
     ``Authorization: Bearer``), ``kb`` (the knowledge base of every call, default
     ``"default"``), ``timeout`` (seconds, default 5.0), ``retries`` (default 3) and ``backoff``
-    (seconds, default 0.1, doubling per retry; see :mod:`clients._retry`).
+    (seconds, default 0.1, doubling per retry; see :mod:`clients._retry`), ``max_batch`` (most
+    items in one ``decide_many``/``learn_many`` request, default 256).
 
     Pass ``transport`` (e.g. ``httpx.MockTransport``) or a whole ``client`` (e.g.
     ``fastapi.testclient.TestClient``) to choose how requests travel. An injected ``client`` is
@@ -101,7 +102,7 @@ class FDTClient(SessionClient):
 
     def decide_many(self, percepts: Sequence[PerceptLike]) -> list[Decision]:
         """The decisions for many percepts, in order (batched ``POST /decide``, at most
-        ``MAX_BATCH`` per request); a 422's ``loc`` index counts within ``percepts``."""
+        ``max_batch`` per request); a 422's ``loc`` index counts within ``percepts``."""
         done: list[list[Decision]] = []
         for call in self._calls.decide_many(percepts):
             try:
@@ -119,7 +120,7 @@ class FDTClient(SessionClient):
 
     def learn_many(self, experiences: Sequence[ExperienceLike]) -> list[LearnResult]:
         """Report many experiences, in order, each under its own idempotency key, in requests
-        of at most ``MAX_BATCH`` (256). When a request fails after some experiences were
+        of at most ``max_batch`` (default 256). When a request fails after some experiences were
         stored, or may have been (its answer was lost), ``PartlyStoredError`` says which were
         stored and holds the rest with their keys (``remaining``: send those again); a 4xx of
         the first request is raised as it is (nothing was stored)."""

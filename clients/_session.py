@@ -18,7 +18,7 @@ from clients._calls import Call, Endpoints
 from clients._retry import RetryPolicy, RetryState
 from clients._version import USER_AGENT
 from clients.errors import UnexpectedResponseError, api_error, transport_error
-from clients.models import KB_NAME_PATTERN
+from clients.models import KB_NAME_PATTERN, MAX_BATCH
 
 T = TypeVar("T")
 
@@ -76,6 +76,12 @@ def _timeout(timeout: object) -> float | httpx.Timeout | None:
     )
 
 
+def _max_batch(max_batch: object) -> int:
+    if isinstance(max_batch, bool) or not isinstance(max_batch, int) or max_batch < 1:
+        raise ValueError(f"max_batch must be an int >= 1, got {max_batch!r}")
+    return max_batch
+
+
 def _resolve_base_url(base_url: str | None, http: httpx.Client | httpx.AsyncClient | None) -> str:
     """The explicit ``base_url``, else an injected client's own, else :data:`DEFAULT_BASE_URL`."""
     if base_url is not None:
@@ -92,7 +98,9 @@ class ClientOptions(TypedDict, total=False):
     ``kb``: the knowledge base every call addresses (default ``"default"``);
     ``timeout``: seconds > 0, or an ``httpx.Timeout``, or None for none (default 5.0);
     ``retries``: how many times a failed request is repeated (default 3);
-    ``backoff``: the first wait between attempts in seconds, doubling each time (default 0.1).
+    ``backoff``: the first wait between attempts in seconds, doubling each time (default 0.1);
+    ``max_batch``: most items in one ``decide_many``/``learn_many`` request (default 256, the
+    service's default ``FDT_MAX_BATCH``; give a smaller service's own).
     """
 
     token: str | None
@@ -100,6 +108,7 @@ class ClientOptions(TypedDict, total=False):
     timeout: float | httpx.Timeout | None
     retries: int
     backoff: float
+    max_batch: int
 
 
 class Session:
@@ -118,7 +127,7 @@ class Session:
         if not re.fullmatch(KB_NAME_PATTERN, kb):
             raise ValueError(f"kb must match {KB_NAME_PATTERN} (a knowledge base name), got {kb!r}")
         self.base_url = _resolve_base_url(base_url, http)
-        self.endpoints = Endpoints(kb)
+        self.endpoints = Endpoints(kb, _max_batch(options.get("max_batch", MAX_BATCH)))
         self.policy = RetryPolicy(
             retries=options.get("retries", 3), backoff=options.get("backoff", 0.1)
         )

@@ -3,6 +3,7 @@ client does once it cannot send any more (closed, or another event loop)."""
 
 from __future__ import annotations
 
+import json
 import math
 from typing import Any
 
@@ -29,3 +30,29 @@ def test_timeouts_httpx_can_apply_are_sent(api: Any, good: Any) -> None:
     api.client(timeout=good).health()
 
     assert api.service.last.extensions["timeout"] == httpx.Timeout(good).as_dict()
+
+
+@pytest.mark.parametrize("make", CLIENTS)
+@pytest.mark.parametrize("bad", [0, -3, 2.0, "8", True])
+def test_a_bad_max_batch_is_refused_when_the_client_is_made(make: Any, bad: Any) -> None:
+    with pytest.raises(ValueError, match="max_batch must be an int >= 1"):
+        make(max_batch=bad)
+
+
+def test_max_batch_splits_both_batch_calls(api: Any, shapes: Any) -> None:
+    api.service.on(
+        "POST",
+        "/decide",
+        lambda r: httpx.Response(200, json=[shapes.decision()] * len(json.loads(r.content))),
+    )
+    api.service.on(
+        "POST",
+        "/learn",
+        lambda r: httpx.Response(200, json=[shapes.learn_result()] * len(json.loads(r.content))),
+    )
+    client = api.client(max_batch=2)
+    percept = {"sensors": [0] * 6, "goal_angle": 0.0}
+
+    assert len(client.decide_many([percept] * 5)) == 5
+    assert len(client.learn_many([{"percept": percept, "action": "TSL", "useful": True}] * 5)) == 5
+    assert [len(body) for body in api.service.bodies()] == [2, 2, 1, 2, 2, 1]

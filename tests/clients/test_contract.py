@@ -208,6 +208,19 @@ def test_batches_in_order_and_the_batch_limit(live: LiveService) -> None:
         fdt.decide_many(percepts * 3)  # 9 > FDT_MAX_BATCH=8 of this app
 
 
+def test_max_batch_fits_the_lists_to_a_smaller_service(live: LiveService) -> None:
+    """With 256 per request, lists longer than this app's FDT_MAX_BATCH=8 failed with 413."""
+    fdt = live.client(max_batch=8)
+    percepts = [{"sensors": [0] * 6, "goal_angle": float(angle)} for angle in range(-90, 90, 9)]
+
+    results = fdt.learn_many([{"percept": p, "action": "TSL", "useful": True} for p in percepts])
+    decisions = fdt.decide_many(percepts)
+
+    assert [r.examples for r in results] == list(range(1, 21))
+    assert len(decisions) == 20
+    assert live.statuses[-6:] == [200] * 6, "3 + 3 requests of at most 8"
+
+
 def test_rules_in_every_format_with_etag_revalidation(live: LiveService) -> None:
     fdt = live.client()
     fdt.learn({"percept": EMPTY_W0, "action": "TSL", "useful": True})
