@@ -43,7 +43,8 @@ class FDTClient(SessionClient):
     Keyword options (:class:`~clients._session.ClientOptions`): ``token`` (sent as
     ``Authorization: Bearer``), ``kb`` (the knowledge base of every call, default
     ``"default"``), ``timeout`` (seconds, default 5.0), ``retries`` (default 3) and ``backoff``
-    (seconds, default 0.1, doubling per retry; see :mod:`clients._retry`), ``max_batch`` (most
+    (seconds, default 0.1, doubling per retry; see :mod:`clients._retry`) or a whole
+    ``retry_policy`` (a :class:`~clients.RetryPolicy`), ``max_batch`` (most
     items in one ``decide_many``/``learn_many`` request, default 256).
 
     Pass ``transport`` (e.g. ``httpx.MockTransport``) or a whole ``client`` (e.g.

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import email.utils
 import math
+import random
 import time
 from dataclasses import dataclass
 
@@ -44,9 +45,21 @@ def retry_after_seconds(value: str | None, *, now: float | None = None) -> float
     return max(0.0, seconds) if math.isfinite(seconds) else None
 
 
+_random = random.random  # tests replace it to make the jitter known
+
+
+def _number(value: object) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
 @dataclass(frozen=True)
 class RetryPolicy:
-    """How many times to retry and how long to wait between attempts.
+    """How many times to retry and how long to wait between attempts; a client takes one as
+    its ``retry_policy`` option.
+
+    ``jitter`` adds up to that fraction of each wait at random (0.5: up to 50 % longer), so
+    clients that failed together do not all retry at the same moment; the wait is still
+    capped at ``max_delay``.
 
     >>> policy = RetryPolicy(retries=3, backoff=0.1)
     >>> [policy.delay(n) for n in range(3)]
@@ -56,17 +69,24 @@ class RetryPolicy:
     retries: int = 3
     backoff: float = 0.1
     max_delay: float = 30.0
+    jitter: float = 0.0
 
     def __post_init__(self) -> None:
-        if self.retries < 0:
-            raise ValueError(f"retries must be >= 0, got {self.retries}")
-        if not (math.isfinite(self.backoff) and self.backoff >= 0):
-            raise ValueError(f"backoff must be a finite number >= 0, got {self.backoff}")
+        if isinstance(self.retries, bool) or not isinstance(self.retries, int) or self.retries < 0:
+            raise ValueError(f"retries must be an int >= 0, got {self.retries!r}")
+        if not (_number(self.backoff) and self.backoff >= 0):
+            raise ValueError(f"backoff must be a finite number >= 0, got {self.backoff!r}")
+        if not (_number(self.max_delay) and self.max_delay >= 0):
+            raise ValueError(f"max_delay must be a finite number >= 0, got {self.max_delay!r}")
+        if not (_number(self.jitter) and 0 <= self.jitter <= 1):
+            raise ValueError(f"jitter must be a number in [0, 1], got {self.jitter!r}")
 
     def delay(self, attempt: int, retry_after: float | None = None) -> float:
         """Seconds to wait before retry number ``attempt + 1``; ``Retry-After`` wins if given;
-        either is capped at ``max_delay``."""
+        either, with its jitter, is capped at ``max_delay``."""
         wanted = self.backoff * 2.0**attempt if retry_after is None else retry_after
+        if self.jitter:
+            wanted *= 1.0 + self.jitter * _random()
         return min(wanted, self.max_delay)
 
 

@@ -76,6 +76,19 @@ def _timeout(timeout: object) -> float | httpx.Timeout | None:
     )
 
 
+def _retry_policy(options: ClientOptions) -> RetryPolicy:
+    """The ``retry_policy`` option, or one made of ``retries`` and ``backoff``."""
+    policy = options.get("retry_policy")
+    if policy is None:
+        return RetryPolicy(retries=options.get("retries", 3), backoff=options.get("backoff", 0.1))
+    if not isinstance(policy, RetryPolicy):
+        raise ValueError(f"retry_policy must be a clients.RetryPolicy, got {policy!r}")
+    given = [name for name in ("retries", "backoff") if name in options]
+    if given:
+        raise ValueError(f"give either retry_policy or {' and '.join(given)}, not both")
+    return policy
+
+
 def _max_batch(max_batch: object) -> int:
     if isinstance(max_batch, bool) or not isinstance(max_batch, int) or max_batch < 1:
         raise ValueError(f"max_batch must be an int >= 1, got {max_batch!r}")
@@ -99,6 +112,8 @@ class ClientOptions(TypedDict, total=False):
     ``timeout``: seconds > 0, or an ``httpx.Timeout``, or None for none (default 5.0);
     ``retries``: how many times a failed request is repeated (default 3);
     ``backoff``: the first wait between attempts in seconds, doubling each time (default 0.1);
+    ``retry_policy``: a whole :class:`~clients.RetryPolicy` instead of ``retries`` and
+    ``backoff`` (its ``max_delay`` and ``jitter`` too);
     ``max_batch``: most items in one ``decide_many``/``learn_many`` request (default 256, the
     service's default ``FDT_MAX_BATCH``; give a smaller service's own).
     """
@@ -108,6 +123,7 @@ class ClientOptions(TypedDict, total=False):
     timeout: float | httpx.Timeout | None
     retries: int
     backoff: float
+    retry_policy: RetryPolicy
     max_batch: int
 
 
@@ -128,9 +144,7 @@ class Session:
             raise ValueError(f"kb must match {KB_NAME_PATTERN} (a knowledge base name), got {kb!r}")
         self.base_url = _resolve_base_url(base_url, http)
         self.endpoints = Endpoints(kb, _max_batch(options.get("max_batch", MAX_BATCH)))
-        self.policy = RetryPolicy(
-            retries=options.get("retries", 3), backoff=options.get("backoff", 0.1)
-        )
+        self.policy = _retry_policy(options)
         self.timeout = _timeout(options.get("timeout", 5.0))
         self.headers = {"User-Agent": USER_AGENT}
         token = options.get("token")

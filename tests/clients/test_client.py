@@ -749,7 +749,7 @@ def test_timeout_is_applied_to_every_request(api: Any) -> None:
 def test_bad_settings_are_refused() -> None:
     with pytest.raises(ValueError, match="base_url must be an http"):
         clients.FDTClient("127.0.0.1:8000")
-    with pytest.raises(ValueError, match="retries must be >= 0"):
+    with pytest.raises(ValueError, match="retries must be an int >= 0"):
         clients.FDTClient(retries=-1)
     with pytest.raises(TypeError, match="unknown client options: tokn"):
         clients.FDTClient(tokn="x")  # type: ignore[call-arg]

@@ -11,6 +11,7 @@ import httpx
 import pytest
 
 import clients
+from clients import _retry
 
 CLIENTS = [clients.FDTClient, clients.AsyncFDTClient]
 
@@ -56,3 +57,30 @@ def test_max_batch_splits_both_batch_calls(api: Any, shapes: Any) -> None:
     assert len(client.decide_many([percept] * 5)) == 5
     assert len(client.learn_many([{"percept": percept, "action": "TSL", "useful": True}] * 5)) == 5
     assert [len(body) for body in api.service.bodies()] == [2, 2, 1, 2, 2, 1]
+
+
+def test_a_retry_policy_sets_retries_backoff_cap_and_jitter(
+    api: Any, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The policy was exported and documented, but no client took one (TypeError)."""
+    monkeypatch.setattr(_retry, "_random", lambda: 0.5)
+    api.service.on("GET", "/worlds", httpx.Response(503))
+    policy = clients.RetryPolicy(retries=3, backoff=1.0, max_delay=2.5, jitter=0.2)
+
+    with pytest.raises(clients.ServerError):
+        api.client(retry_policy=policy).worlds()
+
+    assert api.sleeps == [1.1, 2.2, 2.5], "1, 2, 4 s, each 10 % longer, capped at 2.5 s"
+    assert len(api.service.requests) == 4
+
+
+@pytest.mark.parametrize("make", CLIENTS)
+def test_a_retry_policy_is_refused_with_retries_or_backoff_or_when_it_is_not_one(
+    make: Any,
+) -> None:
+    with pytest.raises(ValueError, match="give either retry_policy or retries, not both"):
+        make(retry_policy=clients.RetryPolicy(), retries=1)
+    with pytest.raises(ValueError, match="give either retry_policy or backoff, not both"):
+        make(retry_policy=clients.RetryPolicy(), backoff=1.0)
+    with pytest.raises(ValueError, match=r"retry_policy must be a clients\.RetryPolicy"):
+        make(retry_policy={"retries": 1})

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import email.utils
+from typing import Any
 
 import httpx
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from clients import _retry
 from clients._retry import RetryPolicy, RetryState, retry_after_seconds
 
 REQUEST = httpx.Request("GET", "http://fdt.test/worlds")
@@ -51,6 +53,31 @@ def test_retry_after_header_forms() -> None:
 def test_bad_policies_are_refused(retries: int, backoff: float) -> None:
     with pytest.raises(ValueError, match="must be"):
         RetryPolicy(retries=retries, backoff=backoff)
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        ({"max_delay": float("nan")}, "max_delay must be a finite number >= 0"),
+        ({"max_delay": -1.0}, "max_delay must be a finite number >= 0"),
+        ({"jitter": 1.5}, r"jitter must be a number in \[0, 1\]"),
+        ({"jitter": float("nan")}, r"jitter must be a number in \[0, 1\]"),
+        ({"retries": 2.5}, "retries must be an int >= 0"),
+        ({"backoff": "0.1"}, "backoff must be a finite number >= 0"),
+    ],
+)
+def test_bad_caps_jitters_and_types_are_refused(options: dict[str, Any], message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        RetryPolicy(**options)
+
+
+def test_jitter_lengthens_each_wait_by_up_to_its_fraction(monkeypatch: pytest.MonkeyPatch) -> None:
+    policy = RetryPolicy(backoff=1.0, max_delay=10.0, jitter=0.5)
+    monkeypatch.setattr(_retry, "_random", lambda: 0.0)
+    assert [policy.delay(n) for n in range(3)] == [1.0, 2.0, 4.0]
+    monkeypatch.setattr(_retry, "_random", lambda: 1.0)
+    assert [policy.delay(n) for n in range(4)] == [1.5, 3.0, 6.0, 10.0]
+    assert policy.delay(0, retry_after=2.0) == 3.0, "never shorter than Retry-After"
 
 
 def response(status: int, **headers: str) -> httpx.Response:
