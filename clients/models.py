@@ -323,15 +323,19 @@ class WorldSummary(_WorldResponse):
 
 
 class RuleChange(_Response):
-    """One rule of a diff: its text before and after (None where it did not exist)."""
+    """One rule of a diff: its text before and after (None where it did not exist) and, for a
+    changed rule, what changed (``"classes"``, ``"cover"``, ``"inhibited"``,
+    ``"over_general"``, ``"evidence"``)."""
 
     id: str
     before: str | None = None
     after: str | None = None
+    changes: list[str] = Field(default_factory=list)
 
 
 class RulesDiff(_WorldResponse):
-    """The answer of ``GET /rules/{world}/diff``: rules added, removed and changed."""
+    """The answer of ``GET /rules/{world}/diff``: rules added, removed and changed, and how
+    many are unchanged."""
 
     kb: str
     world: int
@@ -340,6 +344,8 @@ class RulesDiff(_WorldResponse):
     added: list[RuleChange] = Field(default_factory=list)
     removed: list[RuleChange] = Field(default_factory=list)
     changed: list[RuleChange] = Field(default_factory=list)
+    unchanged: int = 0
+    """Rules present in both versions and alike."""
 
 
 class WorldsOverview(_Response):

@@ -316,3 +316,28 @@ def test_token_scopes(guarded: LiveService) -> None:
     with pytest.raises(clients.PermissionDeniedError):
         writer.rollback(0, 0)
     assert root.rollback(0, 0).examples == 0
+
+
+def test_a_rules_diff_says_what_changed_and_how_many_did_not(live: LiveService) -> None:
+    """``changes`` and ``unchanged`` came from the service but were untyped extras."""
+    fdt = live.client()
+    left = {"percept": EMPTY_W0, "action": "TSL", "useful": True}
+    right = {"percept": {"sensors": [0] * 6, "goal_angle": -120.0}, "action": "TRB", "useful": True}
+    fdt.learn_many([left, right])
+    fdt.learn(left)
+
+    diff = fdt.rules_diff(0, 2, 3)
+
+    assert diff.changed
+    assert all(isinstance(change, clients.RuleChange) for change in diff.changed)
+    assert diff.changed[0].changes
+    assert set(diff.changed[0].changes) <= {
+        "classes",
+        "cover",
+        "inhibited",
+        "over_general",
+        "evidence",
+    }
+    assert diff.unchanged >= 1
+    assert diff.model_extra == {}
+    assert diff.changed[0].model_extra == {}
