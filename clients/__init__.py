@@ -9,6 +9,7 @@
 from __future__ import annotations
 
 from clients._async_client import AsyncFDTClient
+from clients._calls import RulesFormat
 from clients._client import FDTClient
 from clients._retry import RetryPolicy
 from clients._session import DEFAULT_BASE_URL, ClientOptions, check_token
@@ -81,6 +82,7 @@ __all__ = [
     "RetryPolicy",
     "RuleChange",
     "RulesDiff",
+    "RulesFormat",
     "ServerError",
     "TimeoutError",
     "TransportError",

@@ -142,6 +142,10 @@ class AsyncFDTClient(SessionClient):
     async def rules(
         self, world: WorldRef, *, format: Literal["json"], version: int | None = None
     ) -> dict[str, Any]: ...
+    @overload
+    async def rules(
+        self, world: WorldRef, *, format: RulesFormat, version: int | None = None
+    ) -> str | dict[str, Any]: ...
     async def rules(
         self, world: WorldRef, *, format: RulesFormat = "text", version: int | None = None
     ) -> str | dict[str, Any]:

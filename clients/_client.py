@@ -147,6 +147,10 @@ class FDTClient(SessionClient):
     def rules(
         self, world: WorldRef, *, format: Literal["json"], version: int | None = None
     ) -> dict[str, Any]: ...
+    @overload
+    def rules(
+        self, world: WorldRef, *, format: RulesFormat, version: int | None = None
+    ) -> str | dict[str, Any]: ...
     def rules(
         self, world: WorldRef, *, format: RulesFormat = "text", version: int | None = None
     ) -> str | dict[str, Any]:

@@ -25,6 +25,8 @@ from typing import Any
 
 import httpx
 
+from clients.models import Experience, LearnResult
+
 
 class FDTError(Exception):
     """Base class of every error raised by the FDT Navigator client."""
@@ -68,7 +70,9 @@ class PartlyStoredError(FDTError):
     too: it is raised with no ``results`` when the first request's answer was lost.
     """
 
-    def __init__(self, results: list[Any], experiences: Sequence[Any], cause: FDTError) -> None:
+    def __init__(
+        self, results: list[LearnResult], experiences: Sequence[Experience], cause: FDTError
+    ) -> None:
         self.results = results
         self.failed_at = len(results)
         self.total = len(experiences)
@@ -236,7 +240,9 @@ def _item_in_list(item: Any, first: int) -> Any:
     return {**item, "loc": ["body", loc[1] + first, *loc[2:]]}
 
 
-def learn_many_error(results: list[Any], experiences: Sequence[Any], error: FDTError) -> FDTError:
+def learn_many_error(
+    results: list[LearnResult], experiences: Sequence[Experience], error: FDTError
+) -> FDTError:
     """What ``learn_many`` raises when the request after ``results`` failed with ``error``:
     :class:`PartlyStoredError` when some experiences are stored or may be, else ``error``
     itself (nothing was stored), its ``loc`` indexes counted within ``experiences``.
