@@ -18,7 +18,13 @@ from clients._calls import (
     joined,
 )
 from clients._session import ClientOptions, Exchange, Outcome, SessionClient
-from clients.errors import FDTError, counted_in_list, learn_many_error, unreadable_answer
+from clients.errors import (
+    EventLoopError,
+    FDTError,
+    counted_in_list,
+    learn_many_error,
+    unreadable_answer,
+)
 from clients.models import (
     Decision,
     DecisionRecord,
@@ -59,15 +65,18 @@ class AsyncFDTClient(SessionClient):
         super().__init__(base_url, client, options)
         self._owns_http = client is None
         self._http = client if client is not None else httpx.AsyncClient(transport=transport)
+        self._loop: asyncio.AbstractEventLoop | None = None
 
     async def aclose(self) -> None:
         """Close the connections (not those of an injected ``client``)."""
+        self._closed = True
         if self._owns_http:
             await self._http.aclose()
 
     close = aclose
 
     async def __aenter__(self) -> AsyncFDTClient:
+        self._check_open(self._http)
         return self
 
     async def __aexit__(
@@ -86,7 +95,20 @@ class AsyncFDTClient(SessionClient):
         except httpx.RequestError as exc:  # an answer came, but it cannot be read
             raise unreadable_answer(exc) from exc
 
+    def _check_loop(self) -> None:
+        """Bind this client to the event loop of its first call; refuse calls on any other."""
+        loop = asyncio.get_running_loop()
+        if self._loop is None:
+            self._loop = loop
+        elif loop is not self._loop:
+            raise EventLoopError(
+                "this AsyncFDTClient was first used on another event loop, which holds its "
+                "connections; make one client per event loop"
+            )
+
     async def _send(self, call: Call[T]) -> T:
+        self._check_open(self._http)
+        self._check_loop()
         exchange = self._session.exchange(call, self._http)
         while (delay := exchange.receive(await self._attempt(exchange))) is not None:
             await _sleep(delay)

@@ -69,10 +69,12 @@ class FDTClient(SessionClient):
 
     def close(self) -> None:
         """Close the connections (not those of an injected ``client``)."""
+        self._closed = True
         if self._owns_http:
             self._http.close()
 
     def __enter__(self) -> FDTClient:
+        self._check_open(self._http)
         return self
 
     def __exit__(
@@ -92,6 +94,7 @@ class FDTClient(SessionClient):
             raise unreadable_answer(exc) from exc
 
     def _send(self, call: Call[T]) -> T:
+        self._check_open(self._http)
         exchange = self._session.exchange(call, self._http)
         while (delay := exchange.receive(self._attempt(exchange))) is not None:
             _sleep(delay)

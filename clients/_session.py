@@ -17,7 +17,7 @@ import httpx
 from clients._calls import Call, Endpoints
 from clients._retry import RetryPolicy, RetryState
 from clients._version import USER_AGENT
-from clients.errors import UnexpectedResponseError, api_error, transport_error
+from clients.errors import ClientClosedError, UnexpectedResponseError, api_error, transport_error
 from clients.models import KB_NAME_PATTERN, MAX_BATCH
 
 T = TypeVar("T")
@@ -189,6 +189,14 @@ class SessionClient:
     ) -> None:
         self._session = Session(base_url, http, **options)
         self._calls = self._session.endpoints
+        self._closed = False
+
+    def _check_open(self, http: httpx.Client | httpx.AsyncClient) -> None:
+        """Refuse a call once this client, or the ``httpx`` client it sends with, is closed."""
+        if self._closed or http.is_closed:
+            raise ClientClosedError(
+                f"this {type(self).__name__} is closed; make a new one (one per with-block)"
+            )
 
     @property
     def base_url(self) -> str:

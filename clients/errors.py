@@ -9,6 +9,9 @@ Everything the client raises on purpose is an :class:`FDTError`:
 - :class:`PartlyStoredError` -- a ``learn_many`` failed after some of its experiences were
   stored, or may have been (a request whose answer was lost); it says which, and holds the
   rest with their idempotency keys, so a retry does not store them twice.
+- :class:`ClientClosedError` -- a call on a client that was closed (``close()``, or the end of
+  its ``with`` block); :class:`EventLoopError` -- an :class:`~clients.AsyncFDTClient` used on
+  another event loop than its first. Both are also ``RuntimeError``; nothing was sent.
 - :class:`APIError` -- the service answered with an error status; it carries ``status_code``,
   the decoded ``body`` and the server's ``message``. 4xx answers are :class:`BadRequestError`
   (or one of its more specific subclasses), 5xx answers :class:`ServerError`.
@@ -53,6 +56,16 @@ class UnexpectedResponseError(FDTError):
         super().__init__(message)
         self.message = message
         self.response = response
+
+
+class ClientClosedError(FDTError, RuntimeError):
+    """The client was closed (``close()``, or the end of its ``with`` block): make a new one."""
+
+
+class EventLoopError(FDTError, RuntimeError):
+    """An :class:`~clients.AsyncFDTClient` was called on another event loop than the one it was
+    first used on (its connections belong to that loop): make one client per event loop, e.g.
+    inside the coroutine that ``asyncio.run`` runs."""
 
 
 class PartlyStoredError(FDTError):

@@ -3,6 +3,7 @@ client does once it cannot send any more (closed, or another event loop)."""
 
 from __future__ import annotations
 
+import asyncio
 import json
 import math
 from typing import Any
@@ -84,3 +85,56 @@ def test_a_retry_policy_is_refused_with_retries_or_backoff_or_when_it_is_not_one
         make(retry_policy=clients.RetryPolicy(), backoff=1.0)
     with pytest.raises(ValueError, match=r"retry_policy must be a clients\.RetryPolicy"):
         make(retry_policy={"retries": 1})
+
+
+def _health_transport(service: Any) -> Any:
+    service.on("GET", "/health", httpx.Response(200, json={"status": "ok"}))
+    return httpx.MockTransport(service.handle)
+
+
+def test_a_closed_client_says_so(service: Any) -> None:
+    """httpx's own "Cannot send a request, as the client has been closed" leaked out."""
+    with clients.FDTClient(transport=_health_transport(service)) as fdt:
+        fdt.health()
+
+    with pytest.raises(clients.ClientClosedError, match="FDTClient is closed; make a new one"):
+        fdt.health()
+    with pytest.raises(RuntimeError, match="is closed"), fdt:
+        pass
+    assert len(service.requests) == 1
+    http = httpx.Client(transport=_health_transport(service))
+    lent = clients.FDTClient(client=http)
+    http.close()  # by its owner
+    with pytest.raises(clients.ClientClosedError):
+        lent.health()
+
+
+def test_a_closed_async_client_says_so(service: Any) -> None:
+    async def use_after_close() -> None:
+        async with clients.AsyncFDTClient(transport=_async_health(service)) as fdt:
+            await fdt.health()
+        with pytest.raises(clients.ClientClosedError, match="AsyncFDTClient is closed"):
+            await fdt.health()
+
+    asyncio.run(use_after_close())
+    assert len(service.requests) == 1
+
+
+def test_an_async_client_stays_on_its_first_event_loop(service: Any) -> None:
+    """On another loop httpx failed with a plain RuntimeError (its connections belong to the
+    first loop, "Event loop is closed" once that one has ended)."""
+    fdt = clients.AsyncFDTClient(transport=_async_health(service))
+
+    assert asyncio.run(fdt.health()).status == "ok"
+    with pytest.raises(clients.EventLoopError, match="one client per event loop"):
+        asyncio.run(fdt.health())
+    assert len(service.requests) == 1
+
+
+def _async_health(service: Any) -> Any:
+    service.on("GET", "/health", httpx.Response(200, json={"status": "ok"}))
+
+    async def handle(request: httpx.Request) -> httpx.Response:
+        return service.handle(request)
+
+    return httpx.MockTransport(handle)
