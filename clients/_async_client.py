@@ -133,8 +133,14 @@ class AsyncFDTClient(SessionClient):
     async def learn(
         self, experience: ExperienceLike, *, idempotency_key: str | None = None
     ) -> LearnResult:
-        """Report one experience (``POST /learn``); retried safely under one idempotency key."""
-        return await self._send(self._calls.learn(experience, idempotency_key))
+        """Report one experience (``POST /learn``); retried safely under one idempotency key,
+        which an error raised here carries as ``.idempotency_key`` (to resend it under)."""
+        call = self._calls.learn(experience, idempotency_key)
+        try:
+            return await self._send(call)
+        except FDTError as exc:
+            exc.idempotency_key = call.json["idempotency_key"]
+            raise
 
     async def learn_many(self, experiences: Sequence[ExperienceLike]) -> list[LearnResult]:
         """Report many experiences, in order, each under its own idempotency key, in requests

@@ -32,7 +32,13 @@ from clients.models import Experience, LearnResult
 
 
 class FDTError(Exception):
-    """Base class of every error raised by the FDT Navigator client."""
+    """Base class of every error raised by the FDT Navigator client.
+
+    ``idempotency_key`` is set on errors raised by ``learn()``: the key the experience was sent
+    under (generated when none was given); resend it under that key after a lost answer.
+    """
+
+    idempotency_key: str | None = None
 
 
 class TransportError(FDTError):

@@ -68,3 +68,33 @@ def test_partly_stored_holds_the_rest_with_the_keys_they_were_sent_with(
     api.service.on("POST", "/learn", stored)
     api.client().learn_many(err.remaining)
     assert [item["idempotency_key"] for item in json.loads(api.service.last.content)] == sent
+
+
+@pytest.mark.parametrize("given", [None, "r1-000042"])
+def test_an_error_of_learn_carries_the_key_to_resend_under(
+    api: Any, shapes: Any, given: str | None
+) -> None:
+    """A generated key was lost with the answer: resending made a new one, stored twice."""
+    api.service.on(
+        "POST", "/learn", httpx.ReadError, httpx.Response(200, json=shapes.learn_result())
+    )
+    client = api.client(retries=0)
+
+    with pytest.raises(clients.TransportError) as caught:
+        client.learn(EXPERIENCE, idempotency_key=given)
+    key = caught.value.idempotency_key
+    client.learn(EXPERIENCE, idempotency_key=key)
+
+    sent = [body["idempotency_key"] for body in api.service.bodies()]
+    assert key is not None
+    assert sent == [key, key]
+    assert given in (None, key)
+
+
+def test_an_api_error_of_learn_carries_its_key_too(api: Any) -> None:
+    api.service.on("POST", "/learn", httpx.Response(500, json={"detail": "boom"}))
+
+    with pytest.raises(clients.ServerError) as caught:
+        api.client(retries=0).learn(EXPERIENCE)
+
+    assert caught.value.idempotency_key == json.loads(api.service.last.content)["idempotency_key"]
