@@ -113,7 +113,7 @@ class ClientOptions(TypedDict, total=False):
     ``retries``: how many times a failed request is repeated (default 3);
     ``backoff``: the first wait between attempts in seconds, doubling each time (default 0.1);
     ``retry_policy``: a whole :class:`~clients.RetryPolicy` instead of ``retries`` and
-    ``backoff`` (its ``max_delay`` and ``jitter`` too);
+    ``backoff`` (its ``max_delay`` and ``jitter`` too; None: made of those);
     ``max_batch``: most items in one ``decide_many``/``learn_many`` request (default 256, the
     service's default ``FDT_MAX_BATCH``; give a smaller service's own).
     """
@@ -123,7 +123,7 @@ class ClientOptions(TypedDict, total=False):
     timeout: float | httpx.Timeout | None
     retries: int
     backoff: float
-    retry_policy: RetryPolicy
+    retry_policy: RetryPolicy | None
     max_batch: int
 
 
