@@ -9,6 +9,7 @@
 from __future__ import annotations
 
 from clients._async_client import AsyncFDTClient
+from clients._calls import RulesFormat
 from clients._client import FDTClient
 from clients._retry import RetryPolicy
 from clients._session import DEFAULT_BASE_URL, ClientOptions, check_token
@@ -17,7 +18,9 @@ from clients.errors import (
     APIError,
     AuthenticationError,
     BadRequestError,
+    ClientClosedError,
     ConflictError,
+    EventLoopError,
     FDTError,
     NotFoundError,
     PartlyStoredError,
@@ -57,10 +60,12 @@ __all__ = [
     "AsyncFDTClient",
     "AuthenticationError",
     "BadRequestError",
+    "ClientClosedError",
     "ClientOptions",
     "ConflictError",
     "Decision",
     "DecisionRecord",
+    "EventLoopError",
     "Experience",
     "FDTClient",
     "FDTError",
@@ -81,6 +86,7 @@ __all__ = [
     "RetryPolicy",
     "RuleChange",
     "RulesDiff",
+    "RulesFormat",
     "ServerError",
     "TimeoutError",
     "TransportError",

@@ -18,7 +18,13 @@ from clients._calls import (
     joined,
 )
 from clients._session import ClientOptions, Exchange, Outcome, SessionClient
-from clients.errors import FDTError, counted_in_list, learn_many_error, unreadable_answer
+from clients.errors import (
+    EventLoopError,
+    FDTError,
+    counted_in_list,
+    learn_many_error,
+    unreadable_answer,
+)
 from clients.models import (
     Decision,
     DecisionRecord,
@@ -59,15 +65,18 @@ class AsyncFDTClient(SessionClient):
         super().__init__(base_url, client, options)
         self._owns_http = client is None
         self._http = client if client is not None else httpx.AsyncClient(transport=transport)
+        self._loop: asyncio.AbstractEventLoop | None = None
 
     async def aclose(self) -> None:
         """Close the connections (not those of an injected ``client``)."""
+        self._closed = True
         if self._owns_http:
             await self._http.aclose()
 
     close = aclose
 
     async def __aenter__(self) -> AsyncFDTClient:
+        self._check_open(self._http)
         return self
 
     async def __aexit__(
@@ -86,7 +95,20 @@ class AsyncFDTClient(SessionClient):
         except httpx.RequestError as exc:  # an answer came, but it cannot be read
             raise unreadable_answer(exc) from exc
 
+    def _check_loop(self) -> None:
+        """Bind this client to the event loop of its first call; refuse calls on any other."""
+        loop = asyncio.get_running_loop()
+        if self._loop is None:
+            self._loop = loop
+        elif loop is not self._loop:
+            raise EventLoopError(
+                "this AsyncFDTClient was first used on another event loop, which holds its "
+                "connections; make one client per event loop"
+            )
+
     async def _send(self, call: Call[T]) -> T:
+        self._check_open(self._http)
+        self._check_loop()
         exchange = self._session.exchange(call, self._http)
         while (delay := exchange.receive(await self._attempt(exchange))) is not None:
             await _sleep(delay)
@@ -98,7 +120,7 @@ class AsyncFDTClient(SessionClient):
 
     async def decide_many(self, percepts: Sequence[PerceptLike]) -> list[Decision]:
         """The decisions for many percepts, in order (batched ``POST /decide``, at most
-        ``MAX_BATCH`` per request); a 422's ``loc`` index counts within ``percepts``."""
+        ``max_batch`` per request); a 422's ``loc`` index counts within ``percepts``."""
         done: list[list[Decision]] = []
         for call in self._calls.decide_many(percepts):
             try:
@@ -111,12 +133,18 @@ class AsyncFDTClient(SessionClient):
     async def learn(
         self, experience: ExperienceLike, *, idempotency_key: str | None = None
     ) -> LearnResult:
-        """Report one experience (``POST /learn``); retried safely under one idempotency key."""
-        return await self._send(self._calls.learn(experience, idempotency_key))
+        """Report one experience (``POST /learn``); retried safely under one idempotency key,
+        which an error raised here carries as ``.idempotency_key`` (to resend it under)."""
+        call = self._calls.learn(experience, idempotency_key)
+        try:
+            return await self._send(call)
+        except FDTError as exc:
+            exc.idempotency_key = call.json["idempotency_key"]
+            raise
 
     async def learn_many(self, experiences: Sequence[ExperienceLike]) -> list[LearnResult]:
         """Report many experiences, in order, each under its own idempotency key, in requests
-        of at most ``MAX_BATCH`` (256). When a request fails after some experiences were
+        of at most ``max_batch`` (default 256). When a request fails after some experiences were
         stored, or may have been (its answer was lost), ``PartlyStoredError`` says which were
         stored and holds the rest with their keys (``remaining``: send those again); a 4xx of
         the first request is raised as it is (nothing was stored)."""
@@ -142,6 +170,10 @@ class AsyncFDTClient(SessionClient):
     async def rules(
         self, world: WorldRef, *, format: Literal["json"], version: int | None = None
     ) -> dict[str, Any]: ...
+    @overload
+    async def rules(
+        self, world: WorldRef, *, format: RulesFormat, version: int | None = None
+    ) -> str | dict[str, Any]: ...
     async def rules(
         self, world: WorldRef, *, format: RulesFormat = "text", version: int | None = None
     ) -> str | dict[str, Any]:

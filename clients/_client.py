@@ -43,7 +43,9 @@ class FDTClient(SessionClient):
     Keyword options (:class:`~clients._session.ClientOptions`): ``token`` (sent as
     ``Authorization: Bearer``), ``kb`` (the knowledge base of every call, default
     ``"default"``), ``timeout`` (seconds, default 5.0), ``retries`` (default 3) and ``backoff``
-    (seconds, default 0.1, doubling per retry; see :mod:`clients._retry`).
+    (seconds, default 0.1, doubling per retry; see :mod:`clients._retry`) or a whole
+    ``retry_policy`` (a :class:`~clients.RetryPolicy`), ``max_batch`` (most
+    items in one ``decide_many``/``learn_many`` request, default 256).
 
     Pass ``transport`` (e.g. ``httpx.MockTransport``) or a whole ``client`` (e.g.
     ``fastapi.testclient.TestClient``) to choose how requests travel. An injected ``client`` is
@@ -67,10 +69,12 @@ class FDTClient(SessionClient):
 
     def close(self) -> None:
         """Close the connections (not those of an injected ``client``)."""
+        self._closed = True
         if self._owns_http:
             self._http.close()
 
     def __enter__(self) -> FDTClient:
+        self._check_open(self._http)
         return self
 
     def __exit__(
@@ -90,6 +94,7 @@ class FDTClient(SessionClient):
             raise unreadable_answer(exc) from exc
 
     def _send(self, call: Call[T]) -> T:
+        self._check_open(self._http)
         exchange = self._session.exchange(call, self._http)
         while (delay := exchange.receive(self._attempt(exchange))) is not None:
             _sleep(delay)
@@ -101,7 +106,7 @@ class FDTClient(SessionClient):
 
     def decide_many(self, percepts: Sequence[PerceptLike]) -> list[Decision]:
         """The decisions for many percepts, in order (batched ``POST /decide``, at most
-        ``MAX_BATCH`` per request); a 422's ``loc`` index counts within ``percepts``."""
+        ``max_batch`` per request); a 422's ``loc`` index counts within ``percepts``."""
         done: list[list[Decision]] = []
         for call in self._calls.decide_many(percepts):
             try:
@@ -114,12 +119,18 @@ class FDTClient(SessionClient):
     def learn(
         self, experience: ExperienceLike, *, idempotency_key: str | None = None
     ) -> LearnResult:
-        """Report one experience (``POST /learn``); retried safely under one idempotency key."""
-        return self._send(self._calls.learn(experience, idempotency_key))
+        """Report one experience (``POST /learn``); retried safely under one idempotency key,
+        which an error raised here carries as ``.idempotency_key`` (to resend it under)."""
+        call = self._calls.learn(experience, idempotency_key)
+        try:
+            return self._send(call)
+        except FDTError as exc:
+            exc.idempotency_key = call.json["idempotency_key"]
+            raise
 
     def learn_many(self, experiences: Sequence[ExperienceLike]) -> list[LearnResult]:
         """Report many experiences, in order, each under its own idempotency key, in requests
-        of at most ``MAX_BATCH`` (256). When a request fails after some experiences were
+        of at most ``max_batch`` (default 256). When a request fails after some experiences were
         stored, or may have been (its answer was lost), ``PartlyStoredError`` says which were
         stored and holds the rest with their keys (``remaining``: send those again); a 4xx of
         the first request is raised as it is (nothing was stored)."""
@@ -145,6 +156,10 @@ class FDTClient(SessionClient):
     def rules(
         self, world: WorldRef, *, format: Literal["json"], version: int | None = None
     ) -> dict[str, Any]: ...
+    @overload
+    def rules(
+        self, world: WorldRef, *, format: RulesFormat, version: int | None = None
+    ) -> str | dict[str, Any]: ...
     def rules(
         self, world: WorldRef, *, format: RulesFormat = "text", version: int | None = None
     ) -> str | dict[str, Any]:

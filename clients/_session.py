@@ -7,6 +7,7 @@ The clients only send the requests and sleep, each in its own way (blocking or `
 
 from __future__ import annotations
 
+import math
 import re
 import threading
 from typing import Any, Generic, TypedDict, TypeVar, Unpack
@@ -16,8 +17,8 @@ import httpx
 from clients._calls import Call, Endpoints
 from clients._retry import RetryPolicy, RetryState
 from clients._version import USER_AGENT
-from clients.errors import UnexpectedResponseError, api_error, transport_error
-from clients.models import KB_NAME_PATTERN
+from clients.errors import ClientClosedError, UnexpectedResponseError, api_error, transport_error
+from clients.models import KB_NAME_PATTERN, MAX_BATCH
 
 T = TypeVar("T")
 
@@ -58,6 +59,42 @@ def check_token(token: str) -> str:
     return token
 
 
+def _timeout(timeout: object) -> float | httpx.Timeout | None:
+    """``timeout`` when httpx can apply it: None, an ``httpx.Timeout``, or seconds > 0 (a bad
+    value would fail only on the first request, with httpx's own error)."""
+    if timeout is None or isinstance(timeout, httpx.Timeout):
+        return timeout
+    if (
+        isinstance(timeout, int | float)
+        and not isinstance(timeout, bool)
+        and math.isfinite(timeout)
+        and timeout > 0
+    ):
+        return float(timeout)
+    raise ValueError(
+        f"timeout must be seconds > 0 (a finite number), an httpx.Timeout or None, got {timeout!r}"
+    )
+
+
+def _retry_policy(options: ClientOptions) -> RetryPolicy:
+    """The ``retry_policy`` option, or one made of ``retries`` and ``backoff``."""
+    policy = options.get("retry_policy")
+    if policy is None:
+        return RetryPolicy(retries=options.get("retries", 3), backoff=options.get("backoff", 0.1))
+    if not isinstance(policy, RetryPolicy):
+        raise ValueError(f"retry_policy must be a clients.RetryPolicy, got {policy!r}")
+    given = [name for name in ("retries", "backoff") if name in options]
+    if given:
+        raise ValueError(f"give either retry_policy or {' and '.join(given)}, not both")
+    return policy
+
+
+def _max_batch(max_batch: object) -> int:
+    if isinstance(max_batch, bool) or not isinstance(max_batch, int) or max_batch < 1:
+        raise ValueError(f"max_batch must be an int >= 1, got {max_batch!r}")
+    return max_batch
+
+
 def _resolve_base_url(base_url: str | None, http: httpx.Client | httpx.AsyncClient | None) -> str:
     """The explicit ``base_url``, else an injected client's own, else :data:`DEFAULT_BASE_URL`."""
     if base_url is not None:
@@ -72,9 +109,13 @@ class ClientOptions(TypedDict, total=False):
 
     ``token``: sent as ``Authorization: Bearer <token>`` (default: none);
     ``kb``: the knowledge base every call addresses (default ``"default"``);
-    ``timeout``: seconds, or an ``httpx.Timeout``, or None for none (default 5.0);
+    ``timeout``: seconds > 0, or an ``httpx.Timeout``, or None for none (default 5.0);
     ``retries``: how many times a failed request is repeated (default 3);
-    ``backoff``: the first wait between attempts in seconds, doubling each time (default 0.1).
+    ``backoff``: the first wait between attempts in seconds, doubling each time (default 0.1);
+    ``retry_policy``: a whole :class:`~clients.RetryPolicy` instead of ``retries`` and
+    ``backoff`` (its ``max_delay`` and ``jitter`` too; None: made of those);
+    ``max_batch``: most items in one ``decide_many``/``learn_many`` request (default 256, the
+    service's default ``FDT_MAX_BATCH``; give a smaller service's own).
     """
 
     token: str | None
@@ -82,6 +123,8 @@ class ClientOptions(TypedDict, total=False):
     timeout: float | httpx.Timeout | None
     retries: int
     backoff: float
+    retry_policy: RetryPolicy | None
+    max_batch: int
 
 
 class Session:
@@ -100,11 +143,9 @@ class Session:
         if not re.fullmatch(KB_NAME_PATTERN, kb):
             raise ValueError(f"kb must match {KB_NAME_PATTERN} (a knowledge base name), got {kb!r}")
         self.base_url = _resolve_base_url(base_url, http)
-        self.endpoints = Endpoints(kb)
-        self.policy = RetryPolicy(
-            retries=options.get("retries", 3), backoff=options.get("backoff", 0.1)
-        )
-        self.timeout = options.get("timeout", 5.0)
+        self.endpoints = Endpoints(kb, _max_batch(options.get("max_batch", MAX_BATCH)))
+        self.policy = _retry_policy(options)
+        self.timeout = _timeout(options.get("timeout", 5.0))
         self.headers = {"User-Agent": USER_AGENT}
         token = options.get("token")
         if token:
@@ -148,6 +189,14 @@ class SessionClient:
     ) -> None:
         self._session = Session(base_url, http, **options)
         self._calls = self._session.endpoints
+        self._closed = False
+
+    def _check_open(self, http: httpx.Client | httpx.AsyncClient) -> None:
+        """Refuse a call once this client, or the ``httpx`` client it sends with, is closed."""
+        if self._closed or http.is_closed:
+            raise ClientClosedError(
+                f"this {type(self).__name__} is closed; make a new one (one per with-block)"
+            )
 
     @property
     def base_url(self) -> str:

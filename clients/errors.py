@@ -9,6 +9,9 @@ Everything the client raises on purpose is an :class:`FDTError`:
 - :class:`PartlyStoredError` -- a ``learn_many`` failed after some of its experiences were
   stored, or may have been (a request whose answer was lost); it says which, and holds the
   rest with their idempotency keys, so a retry does not store them twice.
+- :class:`ClientClosedError` -- a call on a client that was closed (``close()``, or the end of
+  its ``with`` block); :class:`EventLoopError` -- an :class:`~clients.AsyncFDTClient` used on
+  another event loop than its first. Both are also ``RuntimeError``; nothing was sent.
 - :class:`APIError` -- the service answered with an error status; it carries ``status_code``,
   the decoded ``body`` and the server's ``message``. 4xx answers are :class:`BadRequestError`
   (or one of its more specific subclasses), 5xx answers :class:`ServerError`.
@@ -25,9 +28,17 @@ from typing import Any
 
 import httpx
 
+from clients.models import Experience, LearnResult
+
 
 class FDTError(Exception):
-    """Base class of every error raised by the FDT Navigator client."""
+    """Base class of every error raised by the FDT Navigator client.
+
+    ``idempotency_key`` is set on errors raised by ``learn()``: the key the experience was sent
+    under (generated when none was given); resend it under that key after a lost answer.
+    """
+
+    idempotency_key: str | None = None
 
 
 class TransportError(FDTError):
@@ -53,6 +64,16 @@ class UnexpectedResponseError(FDTError):
         self.response = response
 
 
+class ClientClosedError(FDTError, RuntimeError):
+    """The client was closed (``close()``, or the end of its ``with`` block): make a new one."""
+
+
+class EventLoopError(FDTError, RuntimeError):
+    """An :class:`~clients.AsyncFDTClient` was called on another event loop than the one it was
+    first used on (its connections belong to that loop): make one client per event loop, e.g.
+    inside the coroutine that ``asyncio.run`` runs."""
+
+
 class PartlyStoredError(FDTError):
     """``learn_many`` failed after some of its experiences were stored, or may have been:
     ``results`` are the answers for the first ``len(results)`` experiences (stored, do not
@@ -68,7 +89,9 @@ class PartlyStoredError(FDTError):
     too: it is raised with no ``results`` when the first request's answer was lost.
     """
 
-    def __init__(self, results: list[Any], experiences: Sequence[Any], cause: FDTError) -> None:
+    def __init__(
+        self, results: list[LearnResult], experiences: Sequence[Experience], cause: FDTError
+    ) -> None:
         self.results = results
         self.failed_at = len(results)
         self.total = len(experiences)
@@ -236,7 +259,9 @@ def _item_in_list(item: Any, first: int) -> Any:
     return {**item, "loc": ["body", loc[1] + first, *loc[2:]]}
 
 
-def learn_many_error(results: list[Any], experiences: Sequence[Any], error: FDTError) -> FDTError:
+def learn_many_error(
+    results: list[LearnResult], experiences: Sequence[Experience], error: FDTError
+) -> FDTError:
     """What ``learn_many`` raises when the request after ``results`` failed with ``error``:
     :class:`PartlyStoredError` when some experiences are stored or may be, else ``error``
     itself (nothing was stored), its ``loc`` indexes counted within ``experiences``.

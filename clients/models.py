@@ -9,6 +9,7 @@ not know, so a newer service does not break an older client.
 
 from __future__ import annotations
 
+import json
 import math
 from typing import Annotated, Any, Literal
 
@@ -18,6 +19,7 @@ from pydantic import (
     BeforeValidator,
     ConfigDict,
     Field,
+    TypeAdapter,
     field_validator,
     model_validator,
 )
@@ -169,6 +171,11 @@ class Outcome(_Request):
     collided: bool = False
     sensors_after: Readings | None = None
 
+    @field_validator("distance")
+    @classmethod
+    def _check_distance(cls, value: float | None) -> float | None:
+        return None if value is None else _finite(value, "distance")
+
 
 class Experience(_Request):
     """One experience for ``/learn``: the percept, the action taken, and how it went.
@@ -316,15 +323,19 @@ class WorldSummary(_WorldResponse):
 
 
 class RuleChange(_Response):
-    """One rule of a diff: its text before and after (None where it did not exist)."""
+    """One rule of a diff: its text before and after (None where it did not exist) and, for a
+    changed rule, what changed (``"classes"``, ``"cover"``, ``"inhibited"``,
+    ``"over_general"``, ``"evidence"``)."""
 
     id: str
     before: str | None = None
     after: str | None = None
+    changes: list[str] = Field(default_factory=list)
 
 
 class RulesDiff(_WorldResponse):
-    """The answer of ``GET /rules/{world}/diff``: rules added, removed and changed."""
+    """The answer of ``GET /rules/{world}/diff``: rules added, removed and changed, and how
+    many are unchanged."""
 
     kb: str
     world: int
@@ -333,6 +344,8 @@ class RulesDiff(_WorldResponse):
     added: list[RuleChange] = Field(default_factory=list)
     removed: list[RuleChange] = Field(default_factory=list)
     changed: list[RuleChange] = Field(default_factory=list)
+    unchanged: int = 0
+    """Rules present in both versions and alike."""
 
 
 class WorldsOverview(_Response):
@@ -351,6 +364,12 @@ class KnowledgeBaseInfo(_Response):
     config: dict[str, Any] = Field(default_factory=dict)
 
 
+_JSON_KEEPING_NAN: TypeAdapter[Any] = TypeAdapter(
+    Any, config=ConfigDict(ser_json_inf_nan="constants")
+)
+"""Any value in its JSON form (sets as lists, dates as text), NaN and inf kept to be found."""
+
+
 class KnowledgeBaseCreate(_Request):
     """The body of ``POST /kbs``."""
 
@@ -363,6 +382,11 @@ class KnowledgeBaseCreate(_Request):
     def _check_config(cls, config: dict[str, Any]) -> dict[str, Any]:
         if "mode" in config:
             raise ValueError("config must not repeat mode; give it as the mode argument")
+        try:  # as it will be sent: NaN and inf would go as null, a lone surrogate fail in httpx
+            as_json = _JSON_KEEPING_NAN.dump_python(config, mode="json")
+            json.dumps(as_json, allow_nan=False, ensure_ascii=False).encode("utf-8")
+        except (TypeError, ValueError) as exc:  # UnicodeEncodeError is a ValueError
+            raise ValueError(f"config must be JSON (finite numbers, UTF-8 text): {exc}") from None
         return config
 
 

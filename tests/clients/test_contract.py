@@ -208,6 +208,19 @@ def test_batches_in_order_and_the_batch_limit(live: LiveService) -> None:
         fdt.decide_many(percepts * 3)  # 9 > FDT_MAX_BATCH=8 of this app
 
 
+def test_max_batch_fits_the_lists_to_a_smaller_service(live: LiveService) -> None:
+    """With 256 per request, lists longer than this app's FDT_MAX_BATCH=8 failed with 413."""
+    fdt = live.client(max_batch=8)
+    percepts = [{"sensors": [0] * 6, "goal_angle": float(angle)} for angle in range(-90, 90, 9)]
+
+    results = fdt.learn_many([{"percept": p, "action": "TSL", "useful": True} for p in percepts])
+    decisions = fdt.decide_many(percepts)
+
+    assert [r.examples for r in results] == list(range(1, 21))
+    assert len(decisions) == 20
+    assert live.statuses[-6:] == [200] * 6, "3 + 3 requests of at most 8"
+
+
 def test_rules_in_every_format_with_etag_revalidation(live: LiveService) -> None:
     fdt = live.client()
     fdt.learn({"percept": EMPTY_W0, "action": "TSL", "useful": True})
@@ -303,3 +316,28 @@ def test_token_scopes(guarded: LiveService) -> None:
     with pytest.raises(clients.PermissionDeniedError):
         writer.rollback(0, 0)
     assert root.rollback(0, 0).examples == 0
+
+
+def test_a_rules_diff_says_what_changed_and_how_many_did_not(live: LiveService) -> None:
+    """``changes`` and ``unchanged`` came from the service but were untyped extras."""
+    fdt = live.client()
+    left = {"percept": EMPTY_W0, "action": "TSL", "useful": True}
+    right = {"percept": {"sensors": [0] * 6, "goal_angle": -120.0}, "action": "TRB", "useful": True}
+    fdt.learn_many([left, right])
+    fdt.learn(left)
+
+    diff = fdt.rules_diff(0, 2, 3)
+
+    assert diff.changed
+    assert all(isinstance(change, clients.RuleChange) for change in diff.changed)
+    assert diff.changed[0].changes
+    assert set(diff.changed[0].changes) <= {
+        "classes",
+        "cover",
+        "inhibited",
+        "over_general",
+        "evidence",
+    }
+    assert diff.unchanged >= 1
+    assert diff.model_extra == {}
+    assert diff.changed[0].model_extra == {}

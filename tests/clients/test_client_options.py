@@ -1,0 +1,140 @@
+"""Client options checked when the client is made (timeout, max_batch, retry_policy) and what a
+client does once it cannot send any more (closed, or another event loop)."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+from typing import Any
+
+import httpx
+import pytest
+
+import clients
+from clients import _retry
+
+CLIENTS = [clients.FDTClient, clients.AsyncFDTClient]
+
+
+@pytest.mark.parametrize("make", CLIENTS)
+@pytest.mark.parametrize("bad", [-1, 0, 0.0, math.nan, math.inf, "5", True])
+def test_a_bad_timeout_is_refused_when_the_client_is_made(make: Any, bad: Any) -> None:
+    """They failed on the first request, with httpx's errors (or waited forever for inf)."""
+    with pytest.raises(ValueError, match="timeout must be seconds > 0"):
+        make(timeout=bad)
+
+
+@pytest.mark.parametrize("good", [None, 120, 0.5, httpx.Timeout(3.0, connect=1.0)])
+def test_timeouts_httpx_can_apply_are_sent(api: Any, good: Any) -> None:
+    api.service.on("GET", "/health", httpx.Response(200, json={"status": "ok"}))
+
+    api.client(timeout=good).health()
+
+    assert api.service.last.extensions["timeout"] == httpx.Timeout(good).as_dict()
+
+
+@pytest.mark.parametrize("make", CLIENTS)
+@pytest.mark.parametrize("bad", [0, -3, 2.0, "8", True])
+def test_a_bad_max_batch_is_refused_when_the_client_is_made(make: Any, bad: Any) -> None:
+    with pytest.raises(ValueError, match="max_batch must be an int >= 1"):
+        make(max_batch=bad)
+
+
+def test_max_batch_splits_both_batch_calls(api: Any, shapes: Any) -> None:
+    api.service.on(
+        "POST",
+        "/decide",
+        lambda r: httpx.Response(200, json=[shapes.decision()] * len(json.loads(r.content))),
+    )
+    api.service.on(
+        "POST",
+        "/learn",
+        lambda r: httpx.Response(200, json=[shapes.learn_result()] * len(json.loads(r.content))),
+    )
+    client = api.client(max_batch=2)
+    percept = {"sensors": [0] * 6, "goal_angle": 0.0}
+
+    assert len(client.decide_many([percept] * 5)) == 5
+    assert len(client.learn_many([{"percept": percept, "action": "TSL", "useful": True}] * 5)) == 5
+    assert [len(body) for body in api.service.bodies()] == [2, 2, 1, 2, 2, 1]
+
+
+def test_a_retry_policy_sets_retries_backoff_cap_and_jitter(
+    api: Any, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The policy was exported and documented, but no client took one (TypeError)."""
+    monkeypatch.setattr(_retry, "_random", lambda: 0.5)
+    api.service.on("GET", "/worlds", httpx.Response(503))
+    policy = clients.RetryPolicy(retries=3, backoff=1.0, max_delay=2.5, jitter=0.2)
+
+    with pytest.raises(clients.ServerError):
+        api.client(retry_policy=policy).worlds()
+
+    assert api.sleeps == [1.1, 2.2, 2.5], "1, 2, 4 s, each 10 % longer, capped at 2.5 s"
+    assert len(api.service.requests) == 4
+
+
+@pytest.mark.parametrize("make", CLIENTS)
+def test_a_retry_policy_is_refused_with_retries_or_backoff_or_when_it_is_not_one(
+    make: Any,
+) -> None:
+    with pytest.raises(ValueError, match="give either retry_policy or retries, not both"):
+        make(retry_policy=clients.RetryPolicy(), retries=1)
+    with pytest.raises(ValueError, match="give either retry_policy or backoff, not both"):
+        make(retry_policy=clients.RetryPolicy(), backoff=1.0)
+    with pytest.raises(ValueError, match=r"retry_policy must be a clients\.RetryPolicy"):
+        make(retry_policy={"retries": 1})
+
+
+def _health_transport(service: Any) -> Any:
+    service.on("GET", "/health", httpx.Response(200, json={"status": "ok"}))
+    return httpx.MockTransport(service.handle)
+
+
+def test_a_closed_client_says_so(service: Any) -> None:
+    """httpx's own "Cannot send a request, as the client has been closed" leaked out."""
+    with clients.FDTClient(transport=_health_transport(service)) as fdt:
+        fdt.health()
+
+    with pytest.raises(clients.ClientClosedError, match="FDTClient is closed; make a new one"):
+        fdt.health()
+    with pytest.raises(RuntimeError, match="is closed"), fdt:
+        pass
+    assert len(service.requests) == 1
+    http = httpx.Client(transport=_health_transport(service))
+    lent = clients.FDTClient(client=http)
+    http.close()  # by its owner
+    with pytest.raises(clients.ClientClosedError):
+        lent.health()
+
+
+def test_a_closed_async_client_says_so(service: Any) -> None:
+    async def use_after_close() -> None:
+        async with clients.AsyncFDTClient(transport=_async_health(service)) as fdt:
+            await fdt.health()
+        with pytest.raises(clients.ClientClosedError, match="AsyncFDTClient is closed"):
+            await fdt.health()
+
+    asyncio.run(use_after_close())
+    assert len(service.requests) == 1
+
+
+def test_an_async_client_stays_on_its_first_event_loop(service: Any) -> None:
+    """On another loop httpx failed with a plain RuntimeError (its connections belong to the
+    first loop, "Event loop is closed" once that one has ended)."""
+    fdt = clients.AsyncFDTClient(transport=_async_health(service))
+
+    assert asyncio.run(fdt.health()).status == "ok"
+    with pytest.raises(clients.EventLoopError, match="one client per event loop"):
+        asyncio.run(fdt.health())
+    assert len(service.requests) == 1
+
+
+def _async_health(service: Any) -> Any:
+    service.on("GET", "/health", httpx.Response(200, json={"status": "ok"}))
+
+    async def handle(request: httpx.Request) -> httpx.Response:
+        return service.handle(request)
+
+    return httpx.MockTransport(handle)
