@@ -41,8 +41,11 @@ x-api-common: &api-common
     retries: 3
     start_period: 30s
 
+# The password stays out of the URL (where it would need URL-encoding, and the server would be
+# given the encoded text): libpq, under psycopg, reads it from PGPASSWORD as it is.
 x-cluster-database: &cluster-database
-  FDT_DATABASE_URL: postgresql+psycopg://fdt:${FDT_PG_PASSWORD:-fdt}@postgres:5432/fdt
+  FDT_DATABASE_URL: postgresql+psycopg://fdt@postgres:5432/fdt
+  PGPASSWORD: ${FDT_PG_PASSWORD:-fdt}
 
 x-api-replica: &api-replica
   <<: *api-common

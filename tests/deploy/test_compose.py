@@ -98,10 +98,51 @@ def test_settings_reach_the_service_from_the_host_environment(kit) -> None:
     for replica in ("api-1", "api-2"):
         environment = model["services"][replica]["environment"]
         assert environment["FDT_TOKENS"] == "t:admin"
-        assert environment["FDT_DATABASE_URL"] == (
-            "postgresql+psycopg://fdt:s3cret@postgres:5432/fdt"
-        )
+        assert environment["FDT_DATABASE_URL"] == "postgresql+psycopg://fdt@postgres:5432/fdt"
+        assert environment["PGPASSWORD"] == "s3cret"
     assert model["services"]["postgres"]["environment"]["POSTGRES_PASSWORD"] == "s3cret"
+
+
+PASSWORD = "p@ss:w/rd%20#?&=é"  # everything that breaks a URL, or is read differently in one
+
+
+def test_a_postgres_password_with_special_characters_reaches_every_client_as_it_is(kit) -> None:
+    """The password is given as PGPASSWORD (read by libpq), never inside the URL: the server was
+    initialised with the raw text while the replicas sent the URL-decoded one (or a broken URL)."""
+    services = resolved(kit, ("cluster",), FDT_PG_PASSWORD=PASSWORD)["services"]
+    assert services["postgres"]["environment"]["POSTGRES_PASSWORD"] == PASSWORD
+    clients = {
+        name
+        for name, service in services.items()
+        if service.get("environment", {}).get("FDT_DATABASE_URL", "").startswith("postgresql")
+    }
+    assert clients == {"migrate", "api-1", "api-2"}
+    for name in clients:
+        environment = services[name]["environment"]
+        assert environment["FDT_DATABASE_URL"] == "postgresql+psycopg://fdt@postgres:5432/fdt"
+        assert environment["PGPASSWORD"] == PASSWORD, name
+
+
+@pytest.mark.postgres
+def test_the_service_connects_with_the_password_from_pgpassword(
+    postgres_url: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Both ways the service reaches PostgreSQL (its engine, and the LISTEN connection made from
+    the same URL) hand libpq the PGPASSWORD text unchanged when the URL has no password."""
+    import psycopg
+
+    from service.store.db import make_engine
+    from service.store.notify import libpq_conninfo
+
+    monkeypatch.setenv("PGPASSWORD", PASSWORD)
+    engine = make_engine(Settings(database_url=postgres_url))
+    try:
+        with engine.connect() as connection:
+            assert connection.connection.dbapi_connection.info.password == PASSWORD
+    finally:
+        engine.dispose()
+    with psycopg.connect(libpq_conninfo(postgres_url)) as listener:
+        assert listener.info.password == PASSWORD
 
 
 def test_demo_profile_trains_over_the_compose_network_into_a_mounted_folder(kit) -> None:
