@@ -70,16 +70,19 @@ def sqlite_path(database: str) -> Path:
     PosixPath('data/fdt.sqlite3')
     >>> sqlite_path("/tmp/x.sqlite3")
     PosixPath('/tmp/x.sqlite3')
-    >>> sqlite_path("postgresql+psycopg://fdt@db/fdt")  # doctest: +IGNORE_EXCEPTION_DETAIL
-    Traceback (most recent call last):
-    BackupError: FDT_DATABASE_URL '...' is not a SQLite file URL
+    >>> try:
+    ...     sqlite_path("postgresql+psycopg://fdt:s3cret@db/fdt")
+    ... except BackupError as exc:
+    ...     print(str(exc).split(";")[0])
+    FDT_DATABASE_URL 'postgresql+psycopg://…' is not a SQLite file URL
     """
     if "://" not in database:
         return Path(database)
     scheme, _, rest = database.partition("://")
     if not scheme.startswith("sqlite"):
         raise BackupError(
-            f"FDT_DATABASE_URL {database!r} is not a SQLite file URL; back up PostgreSQL with "
+            # only the scheme: the rest of the URL may hold a password (docs/configuration.md)
+            f"FDT_DATABASE_URL '{scheme}://…' is not a SQLite file URL; back up PostgreSQL with "
             "pg_dump (docs/operations.md)"
         )
     path = rest.removeprefix("/").split("?", 1)[0]

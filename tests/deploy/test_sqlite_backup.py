@@ -219,6 +219,31 @@ def test_a_postgres_url_is_refused_with_a_pointer_to_pg_dump(
     assert "pg_dump" in result.stderr
 
 
+@pytest.mark.parametrize("given_as", ["FDT_DATABASE_URL", "--database"])
+def test_a_refused_url_is_named_by_its_scheme_only(tmp_path: Path, given_as: str) -> None:
+    """The URL may hold a password (docs/configuration.md): the message showed all of it."""
+    url = "postgresql+psycopg://fdt:s3cret-pw@db.internal:5432/fdt"
+    env = {"PATH": str(Path(sys.executable).parent)}
+    args = ["backup", "x.sqlite3"]
+    if given_as == "FDT_DATABASE_URL":
+        env["FDT_DATABASE_URL"] = url
+    else:
+        args = ["--database", url, *args]
+    result = subprocess.run(
+        [sys.executable, str(SCRIPT), *args],
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=60,
+        cwd=tmp_path,
+        env=env,
+    )
+    assert result.returncode == 1
+    assert "'postgresql+psycopg://…' is not a SQLite file URL" in result.stderr
+    for secret in ("s3cret-pw", "fdt:", "db.internal"):
+        assert secret not in result.stderr + result.stdout
+
+
 def test_missing_database_and_existing_backup_are_refused(tmp_path: Path) -> None:
     missing = run_tool("backup", str(tmp_path / "b.sqlite3"), database=tmp_path / "nope.sqlite3")
     assert missing.returncode == 1
