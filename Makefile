@@ -38,10 +38,11 @@ test: lint
 bench: $(DEV)
 	$(BIN)/pytest tests/perf -m perf -s -p no:randomly
 
+# FDT_LOG_LEVEL is read by the service for its own logs; uvicorn's (start-up, access) need the flag
 serve: $(SIM)
 	$(BIN)/python -m alembic upgrade head
 	$(BIN)/uvicorn --factory service.app:create_app --host $(HOST) --port $(PORT) \
-		--workers $(WORKERS)
+		--workers $(WORKERS) --log-level $(or $(FDT_LOG_LEVEL),info)
 
 demo: $(SIM)
 	$(BIN)/python -m sim_client demo --output demo-output

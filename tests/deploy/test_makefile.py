@@ -1,0 +1,52 @@
+"""``make serve``, checked as a dry run (``make -n``): the uvicorn command it would run."""
+
+from __future__ import annotations
+
+import shlex
+import subprocess
+
+import pytest
+
+
+def serve_command(kit, *args: str, **env: str) -> list[str]:
+    """The uvicorn argv of ``make -n serve`` (its continuation lines joined)."""
+    make = kit.tool("make", "GNU make runs the Makefile")
+    result = subprocess.run(
+        [str(make), "-n", "serve", *args],
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=60,
+        cwd=kit.repo,
+        env=kit.env(**env),
+    )
+    assert result.returncode == 0, result.stderr
+    script = result.stdout.replace("\\\n", " ")
+    [line] = [line for line in script.splitlines() if "uvicorn --factory" in line]
+    return shlex.split(line)
+
+
+def option(argv: list[str], name: str) -> str:
+    assert argv.count(name) == 1, argv
+    return argv[argv.index(name) + 1]
+
+
+@pytest.mark.parametrize("given_as", ["environment", "make argument"])
+def test_serve_gives_uvicorn_the_log_level_of_fdt_log_level(kit, given_as: str) -> None:
+    """uvicorn's own logs (start-up, access lines) stayed at info whatever FDT_LOG_LEVEL said;
+    the image's entrypoint passes it, and now `make serve` does too."""
+    if given_as == "environment":
+        argv = serve_command(kit, FDT_LOG_LEVEL="warning")
+    else:
+        argv = serve_command(kit, "FDT_LOG_LEVEL=warning")
+    assert option(argv, "--log-level") == "warning"
+
+
+def test_serve_logs_at_info_by_default_and_binds_as_documented(kit) -> None:
+    argv = serve_command(kit)
+    assert option(argv, "--log-level") == "info"  # the default of the setting
+    assert (option(argv, "--host"), option(argv, "--port"), option(argv, "--workers")) == (
+        "127.0.0.1",
+        "8000",
+        "1",
+    )
