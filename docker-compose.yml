@@ -77,6 +77,9 @@ services:
     user: "${FDT_UID:-10001}:${FDT_GID:-10001}"
     init: true
     command: ["python", "-m", "sim_client", "demo", "--url", "http://api:8000", "--output", "/report"]
+    environment:
+      # A token with the admin scope when api has FDT_TOKENS (the demo reads it without --token).
+      FDT_DEMO_TOKEN:
     volumes:
       - ./demo-output:/report
     depends_on:

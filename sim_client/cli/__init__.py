@@ -52,14 +52,17 @@ def main(argv: Sequence[str] | None = None) -> int:
 def service_failure(exc: FDTError) -> str:
     """What went wrong between a command and the service, with what to try.
 
-    >>> from clients import PermissionDeniedError
-    >>> service_failure(PermissionDeniedError(403, {}, "no 'admin' scope"))
-    "HTTP 403: no 'admin' scope (--token needs the admin scope: the demo creates knowledge bases)"
+    >>> from clients import AuthenticationError
+    >>> service_failure(AuthenticationError(401, {}, "unknown token"))
+    'HTTP 401: unknown token (give --token or FDT_DEMO_TOKEN a token the service holds)'
     """
     if isinstance(exc, AuthenticationError):
-        return f"{exc} (give --token a token the service holds)"
+        return f"{exc} (give --token or FDT_DEMO_TOKEN a token the service holds)"
     if isinstance(exc, PermissionDeniedError):
-        return f"{exc} (--token needs the admin scope: the demo creates knowledge bases)"
+        return (
+            f"{exc} (--token or FDT_DEMO_TOKEN needs the admin scope: the demo creates "
+            "knowledge bases)"
+        )
     if isinstance(exc, TransportError):
         return f"{exc} (no answer from the service: is it running at --url?)"
     return str(exc)

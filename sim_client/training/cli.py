@@ -1,5 +1,8 @@
 """The ``demo`` command: ``python -m sim_client demo [--quick] [--output DIR] [--url URL]``.
 
+With ``--url`` and no ``--token`` the token is ``$FDT_DEMO_TOKEN`` when set (as docker-compose.yml
+passes it: a compose command cannot leave an option out when a variable is empty).
+
 Follows :mod:`sim_client.cli`'s convention: :func:`register` adds the sub-command and sets
 ``func``; :func:`add_parser` is the same, and :func:`main` runs parsed arguments.
 """
@@ -7,7 +10,9 @@ Follows :mod:`sim_client.cli`'s convention: :func:`register` adds the sub-comman
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -38,7 +43,10 @@ def register(sub: Any) -> None:
         "--token",
         type=_token,
         default=None,
-        help="bearer token with the admin scope (the demo creates knowledge bases)",
+        help=(
+            "bearer token with the admin scope (the demo creates knowledge bases); with --url "
+            f"the default is ${TOKEN_VARIABLE} when set"
+        ),
     )
     p.add_argument("--seed", type=int, default=0, help="seed of training and exploration")
     p.add_argument(
@@ -50,6 +58,9 @@ def register(sub: Any) -> None:
 
 
 add_parser = register
+
+TOKEN_VARIABLE = "FDT_DEMO_TOKEN"
+"""The environment variable holding the token when ``--token`` is not given."""
 
 
 def _token(text: str) -> str:
@@ -69,14 +80,38 @@ def main(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 2
+    token = args.token
+    if token is None and args.url:
+        try:
+            token = token_from_environment(os.environ)
+        except ValueError as exc:
+            print(f"python -m sim_client demo: error: {exc}", file=sys.stderr)
+            return 2
     config = DemoConfig(
         output=args.output,
         quick=args.quick,
         url=args.url,
-        token=args.token,
+        token=token,
         seed=args.seed,
         progress=not args.no_progress and sys.stderr.isatty(),
         progress_lines=not args.no_progress and not sys.stderr.isatty(),
     )
     run_demo(config)
     return 0
+
+
+def token_from_environment(environ: Mapping[str, str]) -> str | None:
+    """``$FDT_DEMO_TOKEN`` checked as ``--token`` is; None when unset or empty.
+
+    >>> token_from_environment({"FDT_DEMO_TOKEN": "ops-91c2"})
+    'ops-91c2'
+    >>> token_from_environment({"FDT_DEMO_TOKEN": ""}) is None
+    True
+    """
+    text = environ.get(TOKEN_VARIABLE, "")
+    if not text:
+        return None
+    try:
+        return check_token(text)
+    except ValueError as exc:  # the message names the character, never the token
+        raise ValueError(f"{TOKEN_VARIABLE}: {exc}") from None

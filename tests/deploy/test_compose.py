@@ -159,6 +159,20 @@ def test_demo_profile_trains_over_the_compose_network_into_a_mounted_folder(kit)
     assert sim["depends_on"]["api"]["condition"] == "service_healthy"
 
 
+def test_the_demo_takes_its_token_from_the_host_environment(kit) -> None:
+    """A service with FDT_TOKENS answered the compose demo 401: its command has no --token."""
+    from sim_client.training.cli import TOKEN_VARIABLE
+
+    model = resolved(kit, ("demo",), FDT_TOKENS="ops-91c2:admin", FDT_DEMO_TOKEN="ops-91c2")
+    sim = model["services"]["sim"]
+    assert TOKEN_VARIABLE == "FDT_DEMO_TOKEN"
+    assert sim["environment"][TOKEN_VARIABLE] == "ops-91c2"
+    assert "--token" not in sim["command"]  # the token is not in the container's argv
+    assert model["services"]["api"]["environment"]["FDT_TOKENS"] == "ops-91c2:admin"
+    unset = resolved(kit, ("demo",))["services"]["sim"]
+    assert unset.get("environment", {}).get(TOKEN_VARIABLE) is None
+
+
 def test_cluster_profile_has_postgres_two_replicas_and_a_balancer(kit) -> None:
     services = resolved(kit, ("cluster",))["services"]
     assert {"postgres", "migrate", "api-1", "api-2", "lb"} <= set(services)

@@ -36,8 +36,9 @@ def test_a_url_that_does_not_answer(tmp_path: Path, capsys: pytest.CaptureFixtur
 
 @pytest.mark.slow
 def test_a_token_without_the_admin_scope(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
+    monkeypatch.delenv("FDT_DEMO_TOKEN", raising=False)  # `missing` is no token at all
     tokens = {"FDT_TOKENS": "robot-w:write;root:admin"}
     with ServiceProcess(tmp_path / "db.sqlite3", tmp_path / "log", extra_env=tokens) as service:
         argv = ["demo", "--quick", "--no-progress", "--url", service.base_url]
@@ -47,10 +48,10 @@ def test_a_token_without_the_admin_scope(
         missing = run_failing([*argv, *out], capsys)
     assert denied == (
         "python -m sim_client demo: error: HTTP 403: this token lacks the 'admin' scope "
-        "(--token needs the admin scope: the demo creates knowledge bases)"
+        "(--token or FDT_DEMO_TOKEN needs the admin scope: the demo creates knowledge bases)"
     )
     assert unknown.startswith("python -m sim_client demo: error: HTTP 401")
-    assert unknown.endswith("(give --token a token the service holds)")
+    assert unknown.endswith("(give --token or FDT_DEMO_TOKEN a token the service holds)")
     assert missing.startswith("python -m sim_client demo: error: HTTP 401")
 
 
