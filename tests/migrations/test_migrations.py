@@ -339,3 +339,41 @@ def test_0003_drops_the_unused_event_key_index_and_keeps_the_events(
     downgrade_to(url, "0002")
     assert "ix_events_kb_idempotency_key" in event_indexes(engine)
     engine.dispose()
+
+
+def test_0004_deletes_format_1_snapshots_and_the_service_rebuilds_from_the_log(
+    sqlite_url: str,
+) -> None:
+    """World documents gained the prune checkpoint (format 2); a format-1 snapshot left in the
+    store stopped the service at start ("format_version must be 2"). 0004 deletes snapshots,
+    which the log reproduces; the events stay and the service serves the same worlds."""
+    from fastapi.testclient import TestClient
+
+    from service.app import create_app
+
+    upgrade_to_head(sqlite_url)
+    settings = Settings(database_url=sqlite_url, auto_migrate=False, snapshot_every=3)
+    body = [
+        {"percept": {"sensors": [0] * 6, "goal_angle": a}, "action": "TSL", "useful": True}
+        for a in range(-150, 150, 30)
+    ]
+    with TestClient(create_app(settings)) as client:
+        assert client.post("/learn", json=body).status_code == 200
+        before = client.get("/worlds").json()
+    engine = create_engine(sqlite_url)
+    downgrade_to(sqlite_url, "0003")
+    with engine.begin() as conn:  # what the old release wrote: format-1 documents
+        conn.execute(
+            text(
+                "INSERT INTO snapshots (kb, world, version, content_hash, state, created_at)"
+                " VALUES ('default', 0, 10, 'x', :s, :t)"
+            ),
+            {"s": '{"format": "fdt-world", "format_version": 1}', "t": "2026-01-01T00:00:00"},
+        )
+    upgrade_to_head(sqlite_url)
+    with engine.connect() as conn:
+        assert conn.execute(text("SELECT count(*) FROM snapshots")).scalar() == 0
+        assert conn.execute(text("SELECT count(*) FROM events")).scalar() == len(body)
+    engine.dispose()
+    with TestClient(create_app(settings)) as client:
+        assert client.get("/worlds").json() == before
