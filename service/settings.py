@@ -93,6 +93,7 @@ class Settings(BaseSettings):
     sync_listen: bool = True
     verify_on_start: bool = True
     history_cache_size: int = Field(16, ge=1)
+    max_robots: int = Field(10_000, ge=1)
     sqlite_busy_timeout_ms: int = Field(30_000, ge=0)
     sqlite_synchronous: Literal["OFF", "NORMAL", "FULL", "EXTRA"] = "FULL"
     default_kb_mode: Literal["fuzzy", "crisp"] = "fuzzy"

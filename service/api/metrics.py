@@ -36,6 +36,9 @@ def metrics(state: State) -> Response:
         for world in WORLDS:  # no summaries(): they would run cross-validations
             m.tree_version.labels(name, str(world)).set(rt.kb.version(world))
             m.tree_examples.labels(name, str(world)).set(rt.examples.get(world, 0))
+        tracker = rt.kb.tracker
+        m.robots_tracked.labels(name).set(len(tracker))
+        m.robots_evicted.labels(name).set(tracker.evicted)
     recorder = state.registry.recorder
     m.decisions_unwritten.set(recorder.pending())
     m.decisions_dropped.set(recorder.dropped)

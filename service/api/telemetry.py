@@ -63,6 +63,20 @@ class Metrics:
             "FDT_DECISION_RETENTION while the store refuses writes",
             registry=self.registry,
         )
+        self.robots_tracked = Gauge(
+            "fdt_robots_tracked",
+            "Robots whose oscillation state a knowledge base keeps in memory (at most "
+            "FDT_MAX_ROBOTS)",
+            ["kb"],
+            registry=self.registry,
+        )
+        self.robots_evicted = Gauge(
+            "fdt_robots_evicted",
+            "Robots whose oscillation state was dropped since start, the least recently seen "
+            "first, to keep at most FDT_MAX_ROBOTS",
+            ["kb"],
+            registry=self.registry,
+        )
         self._decision_children: dict[tuple[str, int, bool], Any] = {}
         self._request_children: dict[tuple[str, str, int], tuple[Any, Any]] = {}
 

@@ -17,6 +17,7 @@ from contextlib import contextmanager
 from sqlalchemy import Connection
 
 from service.core.knowledge import Experience, HistoryError, KBConfig, KnowledgeBase, LearnResult
+from service.core.knowledge.oscillation import DEFAULT_MAX_ROBOTS
 from service.runtime.errors import StartupRefusedError, StoreUnavailableError
 from service.store import events, snapshots
 from service.store.codec import canonical, experience_from_json
@@ -149,13 +150,21 @@ class KBRuntime:
     """A knowledge base, its configuration, its lock and a cache of past versions."""
 
     def __init__(
-        self, db: Database, name: str, config: KBConfig, history_cache_size: int = 16
+        self,
+        db: Database,
+        name: str,
+        config: KBConfig,
+        history_cache_size: int = 16,
+        max_robots: int = DEFAULT_MAX_ROBOTS,
     ) -> None:
         self.db = db
         self.name = name
         self.config = config
         self.mode = config.mode
+        self.max_robots = max_robots
+        """Robots whose oscillation state the live knowledge base keeps (``FDT_MAX_ROBOTS``)."""
         self.kb = KnowledgeBase(config, name=name)
+        self.kb.tracker.max_robots = max_robots
         self.lock = threading.RLock()
         self.examples: dict[int, int] = {}
         """Examples per world, as the last learning event reported (cheap, for /metrics)."""
@@ -241,6 +250,7 @@ class KBRuntime:
             # a replayed tail fed the robots' oscillation state, a batch rebuild does not:
             # a restart knows no robot either way
             self.kb.forget_robots()
+            self.kb.tracker.max_robots = self.max_robots
 
     def _load_world(self, world: int) -> bool:
         """Load one world from the store; True when a snapshot was used."""

@@ -78,7 +78,13 @@ class Registry:
                 f"knowledge base {record.name!r}: this release cannot load its stored "
                 f"configuration ({exc}); was it created by a newer release?"
             ) from exc
-        runtime = KBRuntime(self.db, record.name, config, self.settings.history_cache_size)
+        runtime = KBRuntime(
+            self.db,
+            record.name,
+            config,
+            self.settings.history_cache_size,
+            max_robots=self.settings.max_robots,
+        )
         runtime.load(verify=self.settings.verify_on_start)
         with self._guard:
             existing = self._runtimes.get(record.name)

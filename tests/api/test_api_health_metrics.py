@@ -113,3 +113,32 @@ def test_made_up_methods_share_one_metrics_label(client: TestClient) -> None:
     assert 'method="other",route="/decide",status="405"} 3.0' in text
     assert "PURGE" not in text
     assert "SEARCH" not in text
+
+
+def test_robots_beyond_fdt_max_robots_are_dropped_and_counted(make_client: Any) -> None:
+    """Each new robot_id held ~2 kB for ever (a client making ids up could exhaust memory):
+    at most FDT_MAX_ROBOTS are kept, the least recently seen dropped."""
+    client = make_client(max_robots=3)
+    for i in range(10):
+        percept = {
+            "sensors": [0] * 6,
+            "pose": {"x": 0.0, "y": 0.0, "heading": 0.0},
+            "goal": {"x": 1.0, "y": 0.0},
+            "robot_id": f"r{i}",
+        }
+        assert client.post("/decide", json=percept).status_code == 200
+    experience = {
+        "percept": {"sensors": [0] * 6, "goal_angle": 10.0, "robot_id": "learner"},
+        "action": "TFW",
+        "useful": True,
+    }
+    assert client.post("/learn", json=experience).status_code == 200
+    tracker = client.app.state.fdt.registry.get("default").kb.tracker  # type: ignore[attr-defined]
+    assert tracker.robots() == ["learner", "r8", "r9"]
+    text_ = client.get("/metrics").text
+    assert 'fdt_robots_tracked{kb="default"} 3.0' in text_
+    assert 'fdt_robots_evicted{kb="default"} 8.0' in text_
+    # a restart (a new load) keeps the cap
+    again = make_client(max_robots=3)
+    kb = again.app.state.fdt.registry.get("default").kb  # type: ignore[attr-defined]
+    assert kb.tracker.max_robots == 3

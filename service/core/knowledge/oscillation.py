@@ -20,12 +20,15 @@ sensor looks within ``goal_clear_cone`` degrees of the goal direction and none o
 detects an obstacle — and, when distances are known, the robot is closer to the goal than
 where it entered w4 (Bug2's leave condition, so it does not turn back into the same trap), or
 until no sensor sees any obstacle at all (the wall is lost). The state is per robot and in
-memory only; it is not part of the knowledge base's serialized state.
+memory only; it is not part of the knowledge base's serialized state. At most ``max_robots``
+robots are tracked: a new one beyond that drops the least recently seen (which, if it comes
+back, starts afresh like a robot after a restart), so robot ids a client makes up cannot grow
+the memory without bound.
 """
 
 from __future__ import annotations
 
-from collections import deque
+from collections import OrderedDict, deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -91,16 +94,46 @@ def way_clear(
     return bool(facing) and not any(i in detecting for i in facing)
 
 
-class OscillationTracker:
-    """Oscillation state of every robot of one knowledge base."""
+DEFAULT_MAX_ROBOTS = 10_000
+"""Robots tracked per knowledge base unless told otherwise (``FDT_MAX_ROBOTS`` in the service)."""
 
-    def __init__(self, config: KBConfig) -> None:
+
+class OscillationTracker:
+    """Oscillation state of every robot of one knowledge base, the ``max_robots`` most recently
+    seen of them.
+
+    >>> t = OscillationTracker(KBConfig(), max_robots=2)
+    >>> for r in ("a", "b", "a", "c"):
+    ...     t.observe(r, 30.0, None, False)
+    >>> t.robots(), t.evicted
+    (['a', 'c'], 1)
+    """
+
+    def __init__(self, config: KBConfig, max_robots: int = DEFAULT_MAX_ROBOTS) -> None:
+        if max_robots < 1:
+            raise ValueError("max_robots must be at least 1")
         self.config = config
-        self._robots: dict[str, RobotState] = {}
+        self.max_robots = max_robots
+        """The cap; the service sets it from ``FDT_MAX_ROBOTS`` (lowering it takes effect as
+        new robots arrive)."""
+        self.evicted = 0
+        """Robots dropped to stay within ``max_robots``, since this tracker was made."""
+        # least recently seen first
+        self._robots: OrderedDict[str, RobotState] = OrderedDict()
+
+    def _seen(self, robot_id: str) -> RobotState | None:
+        """The robot's state, if any, marked as the most recently seen."""
+        state = self._robots.get(robot_id)
+        if state is not None:
+            self._robots.move_to_end(robot_id)
+        return state
 
     def _state(self, robot_id: str) -> RobotState:
-        state = self._robots.get(robot_id)
+        state = self._seen(robot_id)
         if state is None:
+            while len(self._robots) >= self.max_robots:
+                self._robots.popitem(last=False)
+                self.evicted += 1
             state = self._robots[robot_id] = RobotState(
                 deque(maxlen=self.config.oscillation_window),
                 distances=deque(maxlen=self.config.stuck_window),
@@ -160,7 +193,7 @@ class OscillationTracker:
         A robot without id (or unknown to this process) is in w4 when its percept echoes a
         ``wall_side``; the same exit rule applies.
         """
-        state = self._robots.get(robot_id) if robot_id is not None else None
+        state = self._seen(robot_id) if robot_id is not None else None
         if robot_id is not None and goal_distance is not None:
             state = self._state(robot_id)
             state.distances.append(goal_distance)
@@ -205,6 +238,10 @@ class OscillationTracker:
     def forget(self, robot_id: str) -> None:
         """Drop one robot's state."""
         self._robots.pop(robot_id, None)
+
+    def __len__(self) -> int:
+        """Robots with state (read without a lock: ``len`` of a dict is atomic)."""
+        return len(self._robots)
 
     def robots(self) -> list[str]:
         """Robots with state, sorted."""

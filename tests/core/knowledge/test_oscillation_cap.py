@@ -1,0 +1,59 @@
+"""The tracker keeps the ``max_robots`` most recently seen robots (FDT_MAX_ROBOTS): robot ids a
+client makes up cannot grow the memory without bound."""
+
+from __future__ import annotations
+
+import pytest
+
+from service.core.knowledge import KBConfig
+from service.core.knowledge.oscillation import DEFAULT_MAX_ROBOTS, OscillationTracker
+
+WALL_AHEAD = (0, 100, 900, 900, 100, 0)
+
+
+def zigzag(t: OscillationTracker, robot: str, steps: int = 8) -> None:
+    for i in range(steps):
+        t.observe(robot, 45.0 if i % 2 == 0 else -45.0, 0.0, False)
+
+
+def test_the_tracker_never_holds_more_than_its_cap() -> None:
+    t = OscillationTracker(KBConfig(), max_robots=50)
+    for i in range(1000):
+        t.observe(f"r{i}", 30.0, None, False)
+        t.switch(f"d{i}", None, WALL_AHEAD, 0.0, [2, 3], goal_distance=0.5)
+        assert len(t) <= 50
+    assert len(t) == 50
+    assert t.evicted == 2000 - 50
+
+
+def test_an_evicted_robot_starts_afresh_and_a_recent_one_keeps_its_state() -> None:
+    t = OscillationTracker(KBConfig(), max_robots=3)
+    zigzag(t, "old")
+    zigzag(t, "recent")
+    assert t.oscillating("old")
+    assert t.oscillating("recent")
+    t.switch("recent", None, WALL_AHEAD, 0.0, [2, 3])  # seen: now the most recent
+    assert t.wall_side("recent") is not None
+    t.observe("other", 30.0, None, False)
+    t.observe("new", 30.0, None, False)  # beyond the cap: the least recently seen goes
+    assert t.robots() == ["new", "other", "recent"]
+    assert t.wall_side("recent") is not None  # kept its w4 state
+    assert not t.oscillating("old")  # forgotten: a fresh window
+    t.observe("old", 45.0, 0.0, False)
+    assert not t.oscillating("old")
+    assert t.robots() == ["new", "old", "other"]  # "recent" was now the least recently seen
+
+
+def test_a_decision_marks_a_robot_as_seen() -> None:
+    t = OscillationTracker(KBConfig(), max_robots=2)
+    zigzag(t, "a")
+    t.observe("b", 30.0, None, False)
+    t.switch("a", None, (0,) * 6, 0.0, [])  # a decision of "a", nothing in view
+    t.observe("c", 30.0, None, False)
+    assert t.robots() == ["a", "c"]
+
+
+def test_the_default_cap_and_its_bound() -> None:
+    assert OscillationTracker(KBConfig()).max_robots == DEFAULT_MAX_ROBOTS == 10_000
+    with pytest.raises(ValueError, match="max_robots"):
+        OscillationTracker(KBConfig(), max_robots=0)
