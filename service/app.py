@@ -19,6 +19,8 @@ from service.api.deps import AppState
 from service.api.errors import finite_json
 from service.api.errors import install as install_error_handlers
 from service.api.limits import BodyLimitMiddleware
+from service.api.methods import MethodsMiddleware
+from service.api.openapi import with_security
 from service.api.telemetry import Metrics, MetricsMiddleware
 from service.runtime import Registry, ServiceError
 from service.runtime.errors import InvalidItemError
@@ -123,6 +125,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     for module in (decide, learn, rules, trees, worlds, kbs, decisions, health, metrics):
         app.include_router(module.router)
     app.include_router(ui_router)
+    app.openapi = with_security(app, settings)  # type: ignore[method-assign]
+    app.add_middleware(MethodsMiddleware)
     app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_body_bytes)
     app.add_middleware(MetricsMiddleware, metrics=state.metrics)
     return app

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import email.message
 import json
 import re
 from collections.abc import Callable, Coroutine
@@ -18,7 +17,12 @@ from starlette.concurrency import run_in_threadpool
 
 from service.api.convert import answer_encoder, to_percept
 from service.api.deps import READ, AppState, KBName, State
-from service.api.errors import not_utf8_message
+from service.api.errors import (
+    TOO_DEEP,
+    check_utf8_json,
+    is_json_content_type,
+)
+from service.api.routing import check_query
 from service.api.schemas import (
     BODY_ERRORS,
     KB_NAME_PATTERN,
@@ -226,12 +230,14 @@ def _json_body(raw: bytes) -> Any:
     integers of 19 digits or more (it may read them as floats), so a body holding such a run of
     digits, and anything orjson refuses (NaN, Infinity, a byte-order mark, lone surrogates,
     malformed JSON), goes to ``json.loads``, whose answer (a field-level 422, or the decode
-    error) is the one given before."""
+    error) is the one given before. Only UTF-8 goes there (``check_utf8_json``: a 400 for
+    UTF-16 or UTF-32, which ``json.loads`` would read)."""
     if LONG_NUMBER.search(raw) is None:
         try:
             return orjson.loads(raw)
         except orjson.JSONDecodeError:
             pass
+    check_utf8_json(raw)
     try:
         return json.loads(raw)
     except json.JSONDecodeError as exc:
@@ -246,40 +252,19 @@ def _json_body(raw: bytes) -> Any:
                 }
             ]
         ) from exc
-    except UnicodeDecodeError as exc:
-        raise HTTPException(400, detail=not_utf8_message(exc)) from exc
     except RecursionError as exc:  # deeper than orjson's 1024 levels and json's stack
-        raise HTTPException(400, detail="the body is nested too deeply to parse") from exc
+        raise HTTPException(400, detail=TOO_DEEP) from exc
 
 
-def is_json_content_type(value: str | None) -> bool:
-    """FastAPI's rule for parsing a body as JSON (``strict_content_type``, its default): a
-    Content-Type of ``application/json`` or ``application/<anything>+json``, parameters and
-    case aside; none at all is not JSON.
-
-    >>> [is_json_content_type(v) for v in ("application/json", "Application/JSON; charset=utf-8",
-    ...  "application/merge-patch+json", "text/plain", "application/jsonx", None)]
-    [True, True, True, False, False, False]
-    """
-    if value == "application/json":  # what every client sends
-        return True
-    if not value:
-        return False
-    message = email.message.Message()
-    message["content-type"] = value
-    subtype = message.get_content_subtype()
-    return message.get_content_maintype() == "application" and (
-        subtype == "json" or subtype.endswith("+json")
-    )
-
-
+DECIDE_QUERY = frozenset(("kb",))
 BODY_ADAPTER: TypeAdapter[PerceptIn | list[PerceptIn]] = TypeAdapter(PerceptBody)
 KB_NAME = re.compile(KB_NAME_PATTERN)
 
 
 async def lean_decide(request: Request) -> Response:
-    """The /decide handler as served: the same checks as the declared endpoint below (token,
-    ``kb`` pattern, body schema), without FastAPI's per-request dependency solving, which costs
+    """The /decide handler as served: the same checks as the declared endpoint below and the
+    other routes (token, ``kb`` pattern and no other query parameter, UTF-8, body schema),
+    without FastAPI's per-request dependency solving, which costs
     about as much as the decision itself (DESIGN §4: a decision costs microseconds)."""
     state: AppState = request.app.state.fdt
     if not state.started:
@@ -287,7 +272,9 @@ async def lean_decide(request: Request) -> Response:
     check_scope(request, state.settings, "read")
     kb = "default"
     if request.scope.get("query_string"):  # else (the usual request) nothing to parse
-        kb = request.query_params.get("kb", "default")
+        params = request.query_params
+        check_query(params.keys(), DECIDE_QUERY)
+        kb = params.get("kb", "default")
         if len(kb) > 64 or KB_NAME.fullmatch(kb) is None:
             raise RequestValidationError(
                 [

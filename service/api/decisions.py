@@ -7,6 +7,7 @@ from typing import Annotated
 from fastapi import APIRouter, HTTPException, Path
 
 from service.api.deps import READ, KBName, State
+from service.api.routing import CheckedRoute
 from service.api.schemas import (
     DECISION_ID_PATTERN,
     KB_UNAVAILABLE,
@@ -15,7 +16,7 @@ from service.api.schemas import (
     ErrorOut,
 )
 
-router = APIRouter(tags=["decisions"])
+router = APIRouter(tags=["decisions"], route_class=CheckedRoute)
 
 
 @router.get(

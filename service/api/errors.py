@@ -12,18 +12,19 @@ characters and containers beyond ``ECHO_DEPTH`` levels are cut, and a body that 
 
 from __future__ import annotations
 
+import email.message
+import json
 import math
 from collections.abc import Sequence
 from typing import Any
 
-from fastapi import FastAPI, Request
+from fastapi import FastAPI, HTTPException, Request
 from fastapi.exception_handlers import http_exception_handler
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, Response
-from fastapi.routing import iter_route_contexts
 from starlette.exceptions import HTTPException as StarletteHTTPException
-from starlette.routing import Match
 
+from service.api.methods import allowed_methods
 from service.api.schemas import BODY_TAGS
 
 
@@ -159,25 +160,69 @@ def not_utf8_message(exc: UnicodeDecodeError) -> str:
     return f"the body is not UTF-8 text: byte 0x{byte} at position {exc.start} ({exc.reason})"
 
 
+TOO_DEEP = "the body is nested too deeply to parse"
+"""The 400 detail for a JSON body nested deeper than the parser's stack, on every route."""
+
+
+def check_utf8_json(raw: bytes) -> None:
+    """400 unless a JSON body is UTF-8 text (RFC 8259 §8.1; a UTF-8 byte-order mark is
+    allowed). Python's ``json.loads`` would read UTF-16 and UTF-32 too, by their byte-order
+    mark or their zero bytes, and the API says UTF-8.
+
+    >>> check_utf8_json('{"a": 1}'.encode("utf-16"))
+    Traceback (most recent call last):
+    ...
+    fastapi.exceptions.HTTPException: 400: the body is UTF-16 text; JSON bodies must be UTF-8
+    """
+    encoding = json.detect_encoding(raw)
+    if encoding not in ("utf-8", "utf-8-sig"):
+        raise HTTPException(
+            400, detail=f"the body is {encoding.upper()} text; JSON bodies must be UTF-8"
+        )
+    try:
+        raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise HTTPException(400, detail=not_utf8_message(exc)) from exc
+
+
+def is_json_content_type(value: str | None) -> bool:
+    """FastAPI's rule for parsing a body as JSON (``strict_content_type``, its default): a
+    Content-Type of ``application/json`` or ``application/<anything>+json``, parameters and
+    case aside; none at all is not JSON.
+
+    >>> [is_json_content_type(v) for v in ("application/json", "Application/JSON; charset=utf-8",
+    ...  "application/merge-patch+json", "text/plain", "application/jsonx", None)]
+    [True, True, True, False, False, False]
+    """
+    if value == "application/json":  # what every client sends
+        return True
+    if not value:
+        return False
+    message = email.message.Message()
+    message["content-type"] = value
+    subtype = message.get_content_subtype()
+    return message.get_content_maintype() == "application" and (
+        subtype == "json" or subtype.endswith("+json")
+    )
+
+
 async def http_handler(request: Request, exc: Exception) -> Response:
     """FastAPI's HTTP error answer, except that a 405 lists in ``Allow`` every method of the
-    path (Starlette lists only those of the first route that matched the path), and a 400 for
-    a body that is not UTF-8 says where (``not_utf8_message``)."""
+    path (``allowed_methods``; Starlette lists only those of the first route that matched the
+    path), and a 400 for
+    a body FastAPI could not parse says why: not UTF-8 (``not_utf8_message``), or nested too
+    deeply (``TOO_DEEP``, as ``/decide`` says)."""
     assert isinstance(exc, StarletteHTTPException)
     if exc.status_code == 400 and exc.detail == FASTAPI_PARSE_ERROR:
         try:
             (await request.body()).decode("utf-8")
         except UnicodeDecodeError as undecodable:
             return JSONResponse({"detail": not_utf8_message(undecodable)}, status_code=400)
+        if isinstance(exc.__cause__, RecursionError):
+            return JSONResponse({"detail": TOO_DEEP}, status_code=400)
     if exc.status_code != 405:
         return await http_exception_handler(request, exc)
-    allowed: set[str] = set()
-    # iter_route_contexts: the routes of included routers too (app.router.routes holds the
-    # routers themselves, which have no methods: an empty Allow)
-    for route in iter_route_contexts(request.app.router.routes):
-        match, _ = route.matches(request.scope)
-        if match in (Match.PARTIAL, Match.FULL):
-            allowed.update(route.methods or ())
+    allowed = allowed_methods(request.app, request.scope)
     return JSONResponse(
         {"detail": exc.detail},
         status_code=405,

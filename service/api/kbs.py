@@ -9,10 +9,11 @@ from fastapi import APIRouter, Body
 
 from service.api.deps import ADMIN, READ, State
 from service.api.errors import validation_error
+from service.api.routing import CheckedRoute
 from service.api.schemas import BODY_ERRORS, READ_ERRORS, ErrorOut, KBIn, KBListOut, KBOut
 from service.core.knowledge import KBConfig, KnowledgeBase
 
-router = APIRouter(tags=["knowledge bases"])
+router = APIRouter(tags=["knowledge bases"], route_class=CheckedRoute)
 
 
 @router.get(

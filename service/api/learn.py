@@ -11,6 +11,7 @@ from pydantic import RootModel
 from service.api.convert import to_experience
 from service.api.deps import WRITE, KBName, State
 from service.api.errors import validation_error
+from service.api.routing import CheckedRoute
 from service.api.schemas import (
     BODY_ERRORS,
     EXPERIENCE_EXAMPLES,
@@ -25,7 +26,7 @@ from service.runtime.errors import InvalidItemError
 from service.runtime.learning import LearnItem
 from service.store.codec import digest
 
-router = APIRouter(tags=["learn"])
+router = APIRouter(tags=["learn"], route_class=CheckedRoute)
 
 
 class LearnResultsOut(RootModel[LearnResultOut | list[LearnResultOut]]):

@@ -11,6 +11,7 @@ from fastapi.responses import JSONResponse, PlainTextResponse
 from service.api.convert import world_number
 from service.api.deps import READ, KBName, State, VersionNumber
 from service.api.errors import validation_error
+from service.api.routing import CheckedRoute
 from service.api.schemas import (
     KB_UNAVAILABLE,
     READ_ERRORS,
@@ -23,7 +24,7 @@ from service.api.views import read_world
 from service.core.knowledge import KnowledgeBase
 from service.core.rules_diff import RuleChange, diff_rules
 
-router = APIRouter(tags=["rules"])
+router = APIRouter(tags=["rules"], route_class=CheckedRoute)
 WorldPath = Annotated[str, Path(pattern=WORLD_PATTERN, description="w0 .. w4")]
 Version = Annotated[VersionNumber | None, Query(description="a past version")]
 

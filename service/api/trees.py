@@ -8,10 +8,11 @@ from fastapi import APIRouter, Path, Query
 
 from service.api.convert import world_number
 from service.api.deps import READ, KBName, State, VersionNumber
+from service.api.routing import CheckedRoute
 from service.api.schemas import KB_UNAVAILABLE, READ_ERRORS, WORLD_PATTERN, ErrorOut
 from service.api.views import read_world
 
-router = APIRouter(tags=["trees"])
+router = APIRouter(tags=["trees"], route_class=CheckedRoute)
 
 
 @router.get(

@@ -9,6 +9,7 @@ from fastapi import APIRouter, Body, Path
 
 from service.api.convert import summary_answer, world_number
 from service.api.deps import ADMIN, READ, KBName, State
+from service.api.routing import CheckedRoute
 from service.api.schemas import (
     BODY_ERRORS,
     KB_UNAVAILABLE,
@@ -21,7 +22,7 @@ from service.api.schemas import (
 )
 from service.core.knowledge import WORLDS
 
-router = APIRouter(tags=["worlds"])
+router = APIRouter(tags=["worlds"], route_class=CheckedRoute)
 
 
 @router.get(

@@ -408,11 +408,12 @@ def test_deep_kb_config_names_the_rule(client: TestClient) -> None:
 @pytest.mark.parametrize(
     ("method", "path", "allow"),
     [
-        ("GET", "/decide", "POST"),
-        ("PUT", "/learn", "POST"),
-        ("DELETE", "/rules/w1", "GET"),
-        ("GET", "/worlds/w1/rollback", "POST"),
-        ("POST", "/health", "GET"),
+        ("GET", "/decide", "OPTIONS, POST"),
+        ("PUT", "/learn", "OPTIONS, POST"),
+        ("HEAD", "/learn", "OPTIONS, POST"),
+        ("DELETE", "/rules/w1", "GET, HEAD, OPTIONS"),
+        ("GET", "/worlds/w1/rollback", "OPTIONS, POST"),
+        ("POST", "/health", "GET, HEAD, OPTIONS"),
     ],
 )
 def test_405_lists_the_allowed_methods(

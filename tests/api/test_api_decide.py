@@ -261,11 +261,19 @@ def test_the_api_builds_the_percept_the_checked_constructor_builds(
 
 def test_lean_parsing_answers_odd_bodies_as_the_declared_endpoint(make_client: Any) -> None:
     """The lean handler parses with orjson and falls back to ``json.loads`` (FastAPI's parser)
-    for what orjson reads differently or refuses: the answers are the declared endpoint's."""
+    for what orjson reads differently or refuses: the answers are the declared endpoint's, as
+    the other routes serve it (``CheckedRoute``)."""
     from service.api import decide as decide_module
+    from service.api.routing import CheckedRoute
 
     client = make_client()
-    client.app.add_api_route("/decide-declared", decide_module.decide, methods=["POST"])  # type: ignore[attr-defined]
+    client.app.router.add_api_route(  # type: ignore[attr-defined]
+        "/decide-declared",
+        decide_module.decide,
+        methods=["POST"],
+        route_class_override=CheckedRoute,
+    )
+    utf16 = '{"sensors": [0, 0, 0, 0, 0, 0], "goal_angle": 1.5}'.encode("utf-16-le")
     raw_bodies = [
         b'{"sensors": [123456789012345678901234, 0, 0, 0, 0, 0], "goal_angle": 1}',
         b'{"sensors": [0, 0, 0, 0, 0, 0], "goal_angle": 1234567890123456789012}',
@@ -280,6 +288,10 @@ def test_lean_parsing_answers_odd_bodies_as_the_declared_endpoint(make_client: A
         b'{"sensors": [0, 0, 0, 0, 0, 0], "goal_angle": 1.0',
         b"\xff\xfe",
         b"",
+        utf16,
+        b"\xff\xfe" + utf16,
+        b"[" * 5000 + b"]" * 5000,
+        b'{"sensors": [0, 0, 0, 0, 0, 0], "goal_angle": 1.5, "robot_id": "\xed\xa0\x80"}',
     ]
     for raw in raw_bodies:
         headers = {"content-type": "application/json"}

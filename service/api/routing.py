@@ -1,0 +1,99 @@
+"""``CheckedRoute``: the checks every API route makes before FastAPI reads its body.
+
+In this order: the bearer token (``check_scope`` with the route's scope: a request without the
+right token is a 401/403 whatever its body holds), the query (a parameter the route does not
+take is a 422 naming it and the known ones: a misspelt ``?KB=`` or ``?verison=`` would
+otherwise be ignored, answering for the default knowledge base or the current version; ``kb``
+is taken everywhere, ``ANY_ROUTE``), and
+a JSON body's encoding (UTF-8 only, ``check_utf8_json``). ``POST /decide`` serves its own
+request path (``service/api/decide.py``) with the same checks.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Coroutine, Iterable
+from typing import Any
+
+from fastapi import Request, Response
+from fastapi.dependencies.models import Dependant
+from fastapi.exceptions import RequestValidationError
+from fastapi.routing import APIRoute
+
+from service.api.deps import need_admin, need_read, need_write
+from service.api.errors import check_utf8_json, is_json_content_type
+from service.api.security import check_scope
+from service.settings import Scope
+
+SCOPE_OF: dict[Callable[..., Any], Scope] = {
+    need_read: "read",
+    need_write: "write",
+    need_admin: "admin",
+}
+
+
+def route_scope(dependencies: Iterable[Any]) -> Scope | None:
+    """The scope a route's dependencies (``READ``, ``WRITE``, ``ADMIN``) ask for, if any."""
+    for dependency in dependencies:
+        scope = SCOPE_OF.get(getattr(dependency, "dependency", None))  # type: ignore[arg-type]
+        if scope is not None:
+            return scope
+    return None
+
+
+def query_names(dependant: Dependant) -> frozenset[str]:
+    """The query parameters a route takes, by the names a client writes (aliases)."""
+    names = {field.alias for field in dependant.query_params}
+    for sub in dependant.dependencies:
+        names |= query_names(sub)
+    return frozenset(names)
+
+
+def check_query(names: Iterable[str], known: frozenset[str]) -> None:
+    """422 at ``["query", name]`` for the first parameter not in ``known``.
+
+    >>> check_query(["kb"], frozenset({"kb"}))
+    >>> try:
+    ...     check_query(["kb", "KB"], frozenset({"kb", "version"}))
+    ... except RequestValidationError as exc:
+    ...     print(exc.errors()[0]["loc"], exc.errors()[0]["msg"])
+    ('query', 'KB') unknown query parameter 'KB'; this route takes: kb, version
+    """
+    for name in names:
+        if name not in known:
+            takes = ", ".join(sorted(known))
+            raise RequestValidationError(
+                [
+                    {
+                        "loc": ("query", name),
+                        "msg": f"unknown query parameter {name!r}; this route takes: {takes}",
+                        "type": "value_error",
+                        "input": name,
+                    }
+                ]
+            )
+
+
+ANY_ROUTE = frozenset(("kb",))
+"""Taken by every route: the client library (``clients/``) sends its knowledge base with every
+request, and ``/kbs``, ``/health``, ``/ready`` and ``/metrics``, which serve none, ignore it."""
+
+
+class CheckedRoute(APIRoute):
+    """An ``APIRoute`` that checks token, query and body encoding first (module docstring)."""
+
+    def get_route_handler(self) -> Callable[[Request], Coroutine[Any, Any, Response]]:
+        handler = super().get_route_handler()
+        scope = route_scope(self.dependencies)
+        known = query_names(self.dependant) | ANY_ROUTE
+        takes_body = self.body_field is not None
+
+        async def checked(request: Request) -> Response:
+            if scope is not None:
+                check_scope(request, request.app.state.fdt.settings, scope)
+            if request.scope.get("query_string"):
+                check_query(request.query_params.keys(), known)
+            if takes_body and is_json_content_type(request.headers.get("content-type")):
+                check_utf8_json(await request.body())  # read once: FastAPI reuses it
+            return await handler(request)
+
+        return checked
