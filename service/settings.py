@@ -33,6 +33,7 @@ def parse_tokens(text: str) -> dict[str, frozenset[Scope]]:
     {}
     """
     tokens: dict[str, frozenset[Scope]] = {}
+    first_entry: dict[str, int] = {}
     entries = [raw.strip() for raw in text.split(";")]
     for number, entry in enumerate((e for e in entries if e), start=1):
         token, sep, scopes_text = entry.partition(":")
@@ -57,6 +58,12 @@ def parse_tokens(text: str) -> dict[str, frozenset[Scope]]:
                 )
             rank = SCOPE_ORDER.index(scope)
             granted.update(SCOPE_ORDER[: rank + 1])
+        if token in first_entry:
+            raise ValueError(
+                f"FDT_TOKENS entry {number} repeats the token of entry {first_entry[token]} "
+                "(list a token once, with all its scopes)"
+            )
+        first_entry[token] = number
         tokens[token] = frozenset(granted)
     return tokens
 

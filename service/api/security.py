@@ -1,7 +1,8 @@
 """Bearer tokens with scopes (read < write < admin) from ``FDT_TOKENS``.
 
 With no tokens configured every request is allowed. Otherwise: reads (``/decide`` and the GETs)
-need ``read`` unless ``FDT_PUBLIC_READ`` is true, ``/learn`` needs ``write``, rollback and
+need ``read`` unless ``FDT_PUBLIC_READ`` is true (then a request without a token is let through,
+and one with an unknown token is still a 401), ``/learn`` needs ``write``, rollback and
 knowledge-base creation need ``admin``; ``/health``, ``/ready`` and ``/metrics`` are open.
 A missing or unknown token is 401, a token without the scope is 403.
 """
@@ -36,9 +37,11 @@ def _token_of(request: Request) -> str | None:
 def check_scope(request: Request, settings: Settings, scope: Scope) -> None:
     """Raise 401/403 unless the request's bearer token grants ``scope``."""
     tokens = _token_scopes(settings.tokens)
-    if not tokens or (scope == "read" and settings.public_read):
+    if not tokens:
         return
     given = _token_of(request)
+    if given is None and scope == "read" and settings.public_read:
+        return  # a token presented is still checked: a wrong one is a client's mistake
     granted: frozenset[Scope] | None = None
     if given is not None:
         for token, scopes in tokens.items():

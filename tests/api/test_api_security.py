@@ -60,3 +60,45 @@ def test_reads_need_read_unless_public(secured: TestClient, make_client: Any, bo
 def test_no_tokens_means_open(client: TestClient, bodies: Any) -> None:
     assert client.post("/learn", json=bodies.experience()).status_code == 200
     assert client.post("/kbs", json={"name": "open"}).status_code == 201
+
+
+def test_public_reads_still_check_a_presented_token(make_client: Any, bodies: Any) -> None:
+    """With FDT_PUBLIC_READ, ``Bearer bad`` was let through: a wrong token is a client's
+    mistake, said with a 401; no token, or a known one, reads."""
+    public = make_client(tokens=TOKENS, public_read=True)
+    for token, status in (("bad", 401), ("reader", 200), ("writer", 200)):
+        assert public.get("/worlds", headers=auth(token)).status_code == status, token
+        decided = public.post("/decide", json=bodies.percept(), headers=auth(token))
+        assert decided.status_code == status, token
+    assert public.get("/worlds").status_code == 200
+    assert public.get("/rules/w0", headers=auth("bad")).headers["www-authenticate"] == "Bearer"
+
+
+@pytest.mark.parametrize(
+    ("path", "raw"),
+    [
+        ("/learn", b"{not json"),
+        ("/learn", b'{"a": "\xff"}'),
+        ("/learn", b"[" * 5000 + b"]" * 5000),
+        ("/kbs", b"{not json"),
+        ("/kbs", '{"name": "x"}'.encode("utf-16")),
+        ("/worlds/w0/rollback", b"{not json"),
+        ("/worlds/w0/rollback", b"[" * 5000 + b"]" * 5000),
+        ("/decide", b"{not json"),
+        ("/decide", b'{"a": "\xff"}'),
+    ],
+)
+def test_the_token_is_checked_before_the_body(secured: TestClient, path: str, raw: bytes) -> None:
+    """/learn, /kbs and rollback parsed the body first (a 422 or 400 to a client without a
+    token) while /decide said 401: every route checks the token first."""
+    headers = {"content-type": "application/json"}
+    assert secured.post(path, content=raw, headers=headers).status_code == 401
+    reader = {**headers, **auth("reader")}
+    expected = 403 if path != "/decide" else 400 if b"\xff" in raw else 422
+    assert secured.post(path, content=raw, headers=reader).status_code == expected
+
+
+def test_the_token_is_checked_before_the_query(secured: TestClient) -> None:
+    assert secured.get("/worlds?KB=x").status_code == 401
+    assert secured.post("/decide?KB=x", json={}).status_code == 401
+    assert secured.get("/worlds?KB=x", headers=auth("reader")).status_code == 422

@@ -141,3 +141,11 @@ def test_an_invalid_environment_stops_a_program_with_one_line(
     assert done.stderr.strip().splitlines() == [
         "fdt: invalid configuration: FDT_MAX_BATCH: Input should be greater than or equal to 1"
     ]
+
+
+def test_a_repeated_token_is_refused_naming_its_entries() -> None:
+    """``a:read;a:admin`` merged silently, the last entry winning: a typo upgraded a token."""
+    with pytest.raises(ValidationError, match="FDT_TOKENS entry 3 repeats the token of entry 1"):
+        Settings(tokens="a:read;b:write;a:admin")
+    with pytest.raises(ValidationError, match="entry 2 repeats"):
+        Settings(tokens=" a :read; a:read")
