@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Body, Header
 from fastapi.responses import JSONResponse
@@ -22,6 +22,7 @@ from service.api.schemas import (
     ExperienceIn,
     LearnResultOut,
 )
+from service.core.percepts import Percept
 from service.runtime.errors import InvalidItemError
 from service.runtime.learning import LearnItem
 from service.store.codec import digest
@@ -57,6 +58,53 @@ EXAMPLES = {
 }
 
 
+def header_text(value: str) -> str:
+    """The ``Idempotency-Key`` header as the UTF-8 text its bytes spell (Starlette reads header
+    bytes as Latin-1: ``ключ-1`` arrived as ``ÐºÐ»Ñ\x8eÑ\x87-1``, unequal to the same key in
+    the field); 422 for bytes that are not UTF-8.
+
+    >>> header_text("ключ-1".encode().decode("latin-1"))
+    'ключ-1'
+    """
+    if value.isascii():
+        return value
+    try:
+        return value.encode("latin-1").decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise validation_error(
+            ("header", "Idempotency-Key"),
+            "the Idempotency-Key header must be UTF-8 text (or put the key in the "
+            "idempotency_key field)",
+            value.encode("latin-1").decode("utf-8", "backslashreplace"),
+        ) from exc
+
+
+def percept_difference(recorded: dict[str, Any], percept: Percept) -> str | None:
+    """How an experience's percept differs from the one its decision answered (the recorder's
+    ``percept``), or None: the sensors, the goal angle as resolved (from ``pose`` and ``goal``
+    too), and the ``robot_id`` when both name one. ``wall_side`` may differ: the experience
+    echoes the one a decision switched to. Otherwise the outcome would be counted against
+    rules that did not fire for this percept (§5.9).
+
+    >>> from service.core.percepts import Percept
+    >>> seen = {"sensors": [0] * 6, "goal_angle": 60.0, "robot_id": "r1", "wall_side": None}
+    >>> percept_difference(seen, Percept((0,) * 6, 60, robot_id="r1", wall_side="LE")) is None
+    True
+    >>> percept_difference(seen, Percept((0,) * 6, -60.0))
+    'goal_angle 60.0, this experience -60.0'
+    """
+    sensors = list(percept.sensors)
+    if recorded.get("sensors") != sensors:
+        return f"sensors {recorded.get('sensors')}, this experience {sensors}"
+    angle = recorded.get("goal_angle")
+    if not isinstance(angle, int | float) or float(angle) != float(percept.goal_angle):
+        return f"goal_angle {angle}, this experience {percept.goal_angle}"
+    robot = recorded.get("robot_id")
+    if robot is not None and percept.robot_id is not None and robot != percept.robot_id:
+        return f"robot_id {robot!r}, this experience {percept.robot_id!r}"
+    return None
+
+
 @router.post(
     "/learn",
     dependencies=WRITE,
@@ -87,6 +135,8 @@ def learn(
         ),
     ] = None,
 ) -> JSONResponse:
+    if idempotency_key is not None:
+        idempotency_key = header_text(idempotency_key)
     batch = isinstance(body, list)
     items: list[ExperienceIn] = body if isinstance(body, list) else [body]
     if len(items) > state.settings.max_batch:
@@ -131,6 +181,7 @@ def learn(
             key = idempotency_key
         fired: tuple[str, ...] = ()
         unknown: str | None = None
+        recorded = None
         if item.decision_id is not None:
             recorded = recorded_by_id.get(item.decision_id)
             if recorded is not None:
@@ -147,6 +198,14 @@ def learn(
             experience = to_experience(item, fired)
         except ValueError as exc:
             raise validation_error(base, str(exc)) from exc
+        if recorded is not None:
+            other = percept_difference(recorded.percept, experience.percept)
+            if other is not None:
+                raise validation_error(
+                    (*base, "decision_id"),
+                    f"decision {item.decision_id} was made for another percept: {other}",
+                    item.decision_id,
+                )
         body_hash = digest(item.model_dump(mode="json", exclude={"idempotency_key"}))
         prepared.append(LearnItem(index, experience, key, body_hash, unknown))
     request_hash = digest([i.model_dump(mode="json") for i in items]) if request_key else None

@@ -112,9 +112,8 @@ def test_a_request_is_recorded_as_one_batch_of_its_answers(make_client: Any, bod
     assert orjson.loads(stored.percepts) == [{**p, "wall_side": None} for p in percepts]
     check(first)
     check(make_client())  # another app on the same store: nothing in its memory
-    learned = first.post(
-        "/learn", json=bodies.experience(30.0, "TSL", useful=False, decision_id=ids[99])
-    )
+    experience = {"percept": percepts[99], "action": "TSL", "useful": False}
+    learned = first.post("/learn", json={**experience, "decision_id": ids[99]})
     assert learned.status_code == 200
 
 

@@ -439,3 +439,101 @@ def test_a_decide_queued_behind_the_failing_write_is_not_served_from_it(
     decider.join(10)
     assert len(failed) == 1
     assert answers[0].status_code == 503
+
+
+def test_a_non_ascii_header_key_is_read_as_utf8(
+    client: TestClient, bodies: Any, sqlite_url: str
+) -> None:
+    """Starlette reads header bytes as Latin-1: ``ключ-1`` in the header was stored as
+    mojibake, and the same key in the field was a different one (a 422)."""
+    body = bodies.experience()
+    header = {"Idempotency-Key": "ключ-1".encode()}
+    both = client.post("/learn", json={**body, "idempotency_key": "ключ-1"}, headers=header)
+    assert both.status_code == 200
+    field_only = client.post("/learn", json={**body, "idempotency_key": "ключ-1"})
+    assert field_only.headers["idempotent-replayed"] == "true"
+    header_only = client.post("/learn", json=body, headers=header)
+    assert header_only.content == both.content
+    assert [e[3] for e in events_in(sqlite_url)] == ["ключ-1"]
+    batch = client.post("/learn", json=[body], headers={"Idempotency-Key": "пакет".encode()})
+    assert batch.status_code == 200
+    assert (
+        client.post("/learn", json=[body], headers={"Idempotency-Key": "пакет".encode()}).headers[
+            "idempotent-replayed"
+        ]
+        == "true"
+    )
+
+
+def test_a_header_key_that_is_not_utf8_is_422(client: TestClient, bodies: Any) -> None:
+    # httpx's ASGI transport passes header bytes as they are (the TestClient re-encodes them)
+    import anyio
+    import httpx
+
+    async def post() -> httpx.Response:
+        transport = httpx.ASGITransport(app=client.app)
+        async with httpx.AsyncClient(transport=transport, base_url="http://t") as raw:
+            headers = {"Idempotency-Key": b"cl\xe9"}
+            return await raw.post("/learn", json=bodies.experience(), headers=headers)
+
+    r = anyio.run(post)
+    assert r.status_code == 422
+    error = r.json()["detail"][0]
+    assert error["loc"] == ["header", "Idempotency-Key"]
+    assert "must be UTF-8 text" in error["msg"]
+
+
+def test_a_decision_id_of_another_percept_is_422_and_nothing_stored(
+    client: TestClient, bodies: Any, sqlite_url: str
+) -> None:
+    """A decision_id was attached whatever the experience's percept: the outcome of a turn at
+    goal angle -60 was counted against the rules that fired at +60, and a percept of another
+    world was taken too."""
+    client.post("/learn", json=bodies.experience(60.0, "TSL"))
+    decision = client.post("/decide", json=bodies.percept(60.0, robot_id="r1")).json()
+    did = decision["decision_id"]
+    before = len(events_in(sqlite_url))
+    mismatches = [
+        (bodies.percept(-60.0), "goal_angle 60.0, this experience -60.0"),
+        (bodies.percept(60.0, sensors=[0, 0, 900, 900, 0, 0]), "sensors [0, 0, 0, 0, 0, 0]"),
+        (bodies.percept(60.0, robot_id="r2"), "robot_id 'r1', this experience 'r2'"),
+    ]
+    for percept, said in mismatches:
+        experience = {"percept": percept, "action": "TRI", "useful": False, "decision_id": did}
+        one = client.post("/learn", json=experience)
+        assert one.status_code == 422, percept
+        error = one.json()["detail"][0]
+        assert error["loc"] == ["body", "decision_id"]
+        assert error["msg"].startswith(f"decision {did} was made for another percept: {said}")
+        batch = client.post("/learn", json=[bodies.experience(10.0), experience])
+        assert batch.status_code == 422
+        assert batch.json()["detail"][0]["loc"] == ["body", 1, "decision_id"]
+    assert len(events_in(sqlite_url)) == before
+    assert client.get("/rules/w0", params={"format": "json"}).json()["rules"][0]["harmful"] == 0
+    # the same percept, without robot_id, with the int angle, or echoing a wall side: its own
+    same = [
+        bodies.percept(60.0),
+        bodies.percept(60),
+        bodies.percept(60.0, robot_id="r1", wall_side="LE"),
+    ]
+    for percept in same:
+        experience = {"percept": percept, "action": "TSL", "useful": True, "decision_id": did}
+        assert client.post("/learn", json=experience).status_code == 200, percept
+
+
+def test_a_decision_from_pose_and_goal_matches_the_same_pose_and_goal(client: TestClient) -> None:
+    percept = {
+        "sensors": [0] * 6,
+        "pose": {"x": 0.1, "y": 0.2, "heading": 33.0},
+        "goal": {"x": 1.0, "y": 0.7},
+    }
+    decision = client.post("/decide", json=percept).json()
+    experience = {"percept": percept, "action": "TFW", "useful": True}
+    learned = client.post("/learn", json={**experience, "decision_id": decision["decision_id"]})
+    assert learned.status_code == 200
+    moved = {**percept, "pose": {"x": 0.1, "y": 0.2, "heading": 34.0}}
+    r = client.post(
+        "/learn", json={**experience, "percept": moved, "decision_id": decision["decision_id"]}
+    )
+    assert r.status_code == 422
+    assert "was made for another percept: goal_angle" in r.json()["detail"][0]["msg"]
