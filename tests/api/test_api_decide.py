@@ -112,9 +112,8 @@ def test_a_request_is_recorded_as_one_batch_of_its_answers(make_client: Any, bod
     assert orjson.loads(stored.percepts) == [{**p, "wall_side": None} for p in percepts]
     check(first)
     check(make_client())  # another app on the same store: nothing in its memory
-    learned = first.post(
-        "/learn", json=bodies.experience(30.0, "TSL", useful=False, decision_id=ids[99])
-    )
+    experience = {"percept": percepts[99], "action": "TSL", "useful": False}
+    learned = first.post("/learn", json={**experience, "decision_id": ids[99]})
     assert learned.status_code == 200
 
 
@@ -261,11 +260,19 @@ def test_the_api_builds_the_percept_the_checked_constructor_builds(
 
 def test_lean_parsing_answers_odd_bodies_as_the_declared_endpoint(make_client: Any) -> None:
     """The lean handler parses with orjson and falls back to ``json.loads`` (FastAPI's parser)
-    for what orjson reads differently or refuses: the answers are the declared endpoint's."""
+    for what orjson reads differently or refuses: the answers are the declared endpoint's, as
+    the other routes serve it (``CheckedRoute``)."""
     from service.api import decide as decide_module
+    from service.api.routing import CheckedRoute
 
     client = make_client()
-    client.app.add_api_route("/decide-declared", decide_module.decide, methods=["POST"])  # type: ignore[attr-defined]
+    client.app.router.add_api_route(  # type: ignore[attr-defined]
+        "/decide-declared",
+        decide_module.decide,
+        methods=["POST"],
+        route_class_override=CheckedRoute,
+    )
+    utf16 = '{"sensors": [0, 0, 0, 0, 0, 0], "goal_angle": 1.5}'.encode("utf-16-le")
     raw_bodies = [
         b'{"sensors": [123456789012345678901234, 0, 0, 0, 0, 0], "goal_angle": 1}',
         b'{"sensors": [0, 0, 0, 0, 0, 0], "goal_angle": 1234567890123456789012}',
@@ -280,6 +287,10 @@ def test_lean_parsing_answers_odd_bodies_as_the_declared_endpoint(make_client: A
         b'{"sensors": [0, 0, 0, 0, 0, 0], "goal_angle": 1.0',
         b"\xff\xfe",
         b"",
+        utf16,
+        b"\xff\xfe" + utf16,
+        b"[" * 5000 + b"]" * 5000,
+        b'{"sensors": [0, 0, 0, 0, 0, 0], "goal_angle": 1.5, "robot_id": "\xed\xa0\x80"}',
     ]
     for raw in raw_bodies:
         headers = {"content-type": "application/json"}
