@@ -9,11 +9,11 @@ from fastapi import APIRouter, Request
 from fastapi.responses import JSONResponse
 
 from service.api.deps import AppState
-from service.api.routing import CheckedRoute
+from service.api.routing import ProbeRoute
 from service.api.schemas import HealthOut, ReadyOut
 from service.store.migrate import current_revision, head_revision, newer_than_head
 
-router = APIRouter(tags=["health"], route_class=CheckedRoute)
+router = APIRouter(tags=["health"], route_class=ProbeRoute)
 
 
 @router.get("/health", summary="Liveness")

@@ -6,10 +6,10 @@ from fastapi import APIRouter, Response
 from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 
 from service.api.deps import State
-from service.api.routing import CheckedRoute
+from service.api.routing import ProbeRoute
 from service.runtime.kb_state import WORLDS
 
-router = APIRouter(tags=["health"], route_class=CheckedRoute)
+router = APIRouter(tags=["health"], route_class=ProbeRoute)
 
 
 @router.get(

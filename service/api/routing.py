@@ -81,19 +81,29 @@ request, and ``/kbs``, ``/health``, ``/ready`` and ``/metrics``, which serve non
 class CheckedRoute(APIRoute):
     """An ``APIRoute`` that checks token, query and body encoding first (module docstring)."""
 
+    checks_query = True
+
     def get_route_handler(self) -> Callable[[Request], Coroutine[Any, Any, Response]]:
         handler = super().get_route_handler()
         scope = route_scope(self.dependencies)
         known = query_names(self.dependant) | ANY_ROUTE
+        checks_query = self.checks_query
         takes_body = self.body_field is not None
 
         async def checked(request: Request) -> Response:
             if scope is not None:
                 check_scope(request, request.app.state.fdt.settings, scope)
-            if request.scope.get("query_string"):
+            if checks_query and request.scope.get("query_string"):
                 check_query(request.query_params.keys(), known)
             if takes_body and is_json_content_type(request.headers.get("content-type")):
                 check_utf8_json(await request.body())  # read once: FastAPI reuses it
             return await handler(request)
 
         return checked
+
+
+class ProbeRoute(CheckedRoute):
+    """``/health``, ``/ready``, ``/metrics``: they take no parameter to misspell, and probes
+    and scrapers may add their own (a cache-busting ``?t=…``), so the query is not checked."""
+
+    checks_query = False

@@ -34,9 +34,6 @@ PERCEPT = {"sensors": [0] * 6, "goal_angle": 30.0}
         ("GET", "/decisions/" + "0" * 32, "KB", "kb"),
         ("POST", "/worlds/w0/rollback", "to_version", "kb"),
         ("POST", "/kbs", "name", "kb"),
-        ("GET", "/health", "x", "kb"),
-        ("GET", "/ready", "x", "kb"),
-        ("GET", "/metrics", "x", "kb"),
     ],
 )
 def test_an_unknown_query_parameter_is_422_naming_the_known_ones(
@@ -51,6 +48,13 @@ def test_an_unknown_query_parameter_is_422_naming_the_known_ones(
     assert error["loc"] == ["query", bad]
     assert error["msg"] == f"unknown query parameter {bad!r}; this route takes: {known}"
     assert events_in(sqlite_url) == []
+
+
+@pytest.mark.parametrize("path", ["/health", "/ready", "/metrics"])
+def test_probes_take_any_query(client: TestClient, path: str) -> None:
+    """Nothing to misspell there, and uptime checkers add their own (``?t=…``)."""
+    assert client.get(f"{path}?t=1700000000").status_code == 200
+    assert client.head(f"{path}?t=1700000000").status_code == 200
 
 
 def test_known_query_parameters_still_work(client: TestClient) -> None:
