@@ -66,6 +66,9 @@ class AsyncFDTClient(SessionClient):
         self._owns_http = client is None
         self._http = client if client is not None else httpx.AsyncClient(transport=transport)
         self._loop: asyncio.AbstractEventLoop | None = None
+        # only the client's own connection pool is bound to a loop; an injected transport
+        # (ASGITransport, MockTransport) or client is the caller's to manage
+        self._loop_bound = client is None and transport is None
 
     async def aclose(self) -> None:
         """Close the connections (not those of an injected ``client``)."""
@@ -96,7 +99,10 @@ class AsyncFDTClient(SessionClient):
             raise unreadable_answer(exc) from exc
 
     def _check_loop(self) -> None:
-        """Bind this client to the event loop of its first call; refuse calls on any other."""
+        """Bind this client to the event loop of its first call; refuse calls on any other
+        (with its own connections, which belong to that loop)."""
+        if not self._loop_bound:
+            return
         loop = asyncio.get_running_loop()
         if self._loop is None:
             self._loop = loop

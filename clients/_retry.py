@@ -83,11 +83,16 @@ class RetryPolicy:
 
     def delay(self, attempt: int, retry_after: float | None = None) -> float:
         """Seconds to wait before retry number ``attempt + 1``; ``Retry-After`` wins if given;
-        either, with its jitter, is capped at ``max_delay``."""
+        either is capped at ``max_delay``. Jitter lengthens the wait by up to its fraction; a
+        backoff wait at the cap is spread as far below it instead, so clients that failed
+        together still retry apart (a ``Retry-After`` wait is never shortened below the cap)."""
         wanted = self.backoff * 2.0**attempt if retry_after is None else retry_after
-        if self.jitter:
-            wanted *= 1.0 + self.jitter * _random()
-        return min(wanted, self.max_delay)
+        if not self.jitter:
+            return min(wanted, self.max_delay)
+        spread = self.jitter * _random()
+        if retry_after is None and wanted >= self.max_delay:
+            return self.max_delay * (1.0 - spread / (1.0 + self.jitter))
+        return min(wanted * (1.0 + spread), self.max_delay)
 
 
 class RetryState:

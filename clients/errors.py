@@ -270,6 +270,8 @@ def learn_many_error(
     and token, so a 4xx last answer means no attempt stored it, except a 429: an earlier
     attempt may have been stored and lost its answer before the service began refusing."""
     error = counted_in_list(error, len(results))
+    if not results and isinstance(error, ClientClosedError | EventLoopError):
+        return error  # refused before anything was sent
     if not results and isinstance(error, BadRequestError) and not isinstance(error, RateLimitError):
         return error
     partly = PartlyStoredError(results, experiences, error)

@@ -43,6 +43,10 @@ def sqlite_url(path: Path) -> str:
     return f"sqlite:///{path.resolve()}"
 
 
+OWN_SERVICE_UNSET = frozenset(("FDT_TOKENS", "FDT_PUBLIC_READ"))
+"""Settings of the caller's environment that a ``ServiceProcess`` does not pass on."""
+
+
 class ServiceStartError(RuntimeError):
     """The service process died or never answered ``/health``."""
 
@@ -79,7 +83,10 @@ class ServiceProcess:
         return f"http://{HOST}:{self.port}"
 
     def environment(self) -> dict[str, str]:
-        env = dict(os.environ)
+        """The caller's environment, on this process's database and without the caller's
+        tokens: the service is the caller's own, open on loopback (an exported
+        ``FDT_TOKENS`` made every demo request a 401); ``extra_env`` may set them."""
+        env = {k: v for k, v in os.environ.items() if k not in OWN_SERVICE_UNSET}
         env["FDT_DATABASE_URL"] = sqlite_url(self.database)
         env.update(self.extra_env)
         return env

@@ -71,7 +71,8 @@ def test_a_retry_policy_sets_retries_backoff_cap_and_jitter(
     with pytest.raises(clients.ServerError):
         api.client(retry_policy=policy).worlds()
 
-    assert api.sleeps == [1.1, 2.2, 2.5], "1, 2, 4 s, each 10 % longer, capped at 2.5 s"
+    # 1 and 2 s, each 10 % longer; 4 s is over the cap: spread below it instead
+    assert api.sleeps == pytest.approx([1.1, 2.2, 2.5 * (1 - 0.1 / 1.2)])
     assert len(api.service.requests) == 4
 
 
@@ -120,15 +121,47 @@ def test_a_closed_async_client_says_so(service: Any) -> None:
     assert len(service.requests) == 1
 
 
-def test_an_async_client_stays_on_its_first_event_loop(service: Any) -> None:
+def test_an_async_client_stays_on_its_first_event_loop() -> None:
     """On another loop httpx failed with a plain RuntimeError (its connections belong to the
     first loop, "Event loop is closed" once that one has ended)."""
+    fdt = clients.AsyncFDTClient("http://127.0.0.1:9", retries=0)  # its own connections
+
+    with pytest.raises(clients.TransportError):
+        asyncio.run(fdt.health())
+    with pytest.raises(clients.EventLoopError, match="one client per event loop"):
+        asyncio.run(fdt.health())
+
+
+def test_an_injected_transport_may_serve_several_event_loops(service: Any) -> None:
+    """An ASGI or mock transport holds no connection of a loop (a module-scoped fixture used
+    from function-scoped loops)."""
     fdt = clients.AsyncFDTClient(transport=_async_health(service))
 
     assert asyncio.run(fdt.health()).status == "ok"
-    with pytest.raises(clients.EventLoopError, match="one client per event loop"):
+    assert asyncio.run(fdt.health()).status == "ok"
+    assert len(service.requests) == 2
+
+
+@pytest.mark.parametrize("close", [True, False])
+def test_learn_many_refused_before_sending_says_why(service: Any, close: bool) -> None:
+    """A closed client, or one on another loop, raised ``PartlyStoredError`` from
+    ``learn_many`` ("may have been stored") although nothing was sent."""
+    experience = {
+        "percept": {"sensors": [0] * 6, "goal_angle": 1.0},
+        "action": "TFW",
+        "useful": True,
+    }
+    if close:
+        sync = clients.FDTClient(transport=_health_transport(service))
+        sync.close()
+        with pytest.raises(clients.ClientClosedError):
+            sync.learn_many([experience])
+        return
+    fdt = clients.AsyncFDTClient("http://127.0.0.1:9", retries=0)
+    with pytest.raises(clients.TransportError):
         asyncio.run(fdt.health())
-    assert len(service.requests) == 1
+    with pytest.raises(clients.EventLoopError):
+        asyncio.run(fdt.learn_many([experience]))
 
 
 def _async_health(service: Any) -> Any:

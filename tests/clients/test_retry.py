@@ -80,6 +80,17 @@ def test_jitter_lengthens_each_wait_by_up_to_its_fraction(monkeypatch: pytest.Mo
     assert policy.delay(0, retry_after=2.0) == 3.0, "never shorter than Retry-After"
 
 
+def test_jitter_spreads_waits_at_the_cap_below_it(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every capped wait was exactly ``max_delay``: robots that failed together retried
+    together once their backoff reached the cap."""
+    policy = RetryPolicy(backoff=1.0, max_delay=10.0, jitter=0.5)
+    monkeypatch.setattr(_retry, "_random", lambda: 1.0)
+    assert policy.delay(5) == pytest.approx(10.0 * (1 - 0.5 / 1.5))  # 32 s wanted
+    assert policy.delay(0, retry_after=30.0) == 10.0, "a Retry-After is not cut below the cap"
+    monkeypatch.setattr(_retry, "_random", lambda: 0.0)
+    assert policy.delay(5) == 10.0
+
+
 def response(status: int, **headers: str) -> httpx.Response:
     return httpx.Response(status, headers=headers, request=REQUEST)
 

@@ -646,13 +646,13 @@ class _Parser:
             for parsed in self.sources[i]:
                 for op in sorted(parsed.operators):
                     key, needed = operators[op]
-                    value = block.properties.get(key, "none")
-                    if value == "none":
+                    value = block.properties.get(key)
+                    if value in (None, "none"):
+                        has = f"no {key}" if value is None else f"{key}: none"
                         raise FLLError(
                             parsed.line,
                             f"the rule uses '{op}' but its RuleBlock (line {block.line}) has "
-                            f"{key}: {value}, which fuzzylite cannot evaluate "
-                            f"(write {key}: {needed})",
+                            f"{has}, which fuzzylite cannot evaluate (write {key}: {needed})",
                         )
 
 

@@ -108,7 +108,7 @@ def test_an_operator_the_rule_block_leaves_out_is_refused_at_the_rule() -> None:
     block = line_with(text, "RuleBlock:")
     no_and = text.replace("conjunction: Minimum", "conjunction: none")
     refused(no_and, and_rule, f"uses 'and' but its RuleBlock \\(line {block}\\) has conjunction")
-    refused(text.replace("  conjunction: Minimum\n", ""), and_rule - 1, "uses 'and'")
+    refused(text.replace("  conjunction: Minimum\n", ""), and_rule - 1, "has no conjunction, which")
     refused(text.replace("disjunction: Maximum", "disjunction: none"), or_rule, "uses 'or'")
     # none is fine where no rule needs it (fuzzylite's own examples say none)
     single = text.replace("D0 is SF and D3 is VC", "D0 is SF").replace(

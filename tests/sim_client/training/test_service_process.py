@@ -67,3 +67,21 @@ def test_a_failed_start_leaves_no_child_running(
     (child,) = started
     assert child.poll() is not None, "the child still runs after a failed start"
     assert process.process is None
+
+
+def test_the_callers_tokens_do_not_reach_its_own_service(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``make demo`` in a shell that exported ``FDT_TOKENS`` (docs/operations.md shows it)
+    started its own service with those tokens and then failed with a 401 on every request."""
+    monkeypatch.setenv("FDT_TOKENS", "robots:write;ops:admin")
+    monkeypatch.setenv("FDT_PUBLIC_READ", "true")
+    monkeypatch.setenv("FDT_SNAPSHOT_EVERY", "50")
+    env = ServiceProcess(tmp_path / "db.sqlite3", tmp_path / "log").environment()
+    assert "FDT_TOKENS" not in env
+    assert "FDT_PUBLIC_READ" not in env
+    assert env["FDT_SNAPSHOT_EVERY"] == "50"  # other settings still pass
+    given = ServiceProcess(
+        tmp_path / "db.sqlite3", tmp_path / "log", extra_env={"FDT_TOKENS": "a:read"}
+    )
+    assert given.environment()["FDT_TOKENS"] == "a:read"
