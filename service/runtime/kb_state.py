@@ -18,7 +18,6 @@ from sqlalchemy import Connection
 
 from service.core.knowledge import Experience, HistoryError, KBConfig, KnowledgeBase, LearnResult
 from service.core.knowledge.oscillation import DEFAULT_MAX_ROBOTS
-from service.core.knowledge.world import WORLD_FORMAT_VERSION, WorldFormatError
 from service.runtime.errors import StartupRefusedError, StoreUnavailableError
 from service.store import events, snapshots
 from service.store.codec import canonical, experience_from_json
@@ -114,17 +113,10 @@ def load_from_store(
         tail = events.events_of_world(conn, name, world, after_seq=snap.version, upto_seq=version)
         reached = snap.version + len(tail)
         if version is None or len(tail) <= max(REPLAY_AT_MOST, reached // REPLAY_SHARE):
-            try:
-                load_snapshot(kb, snap)
-            except WorldFormatError as exc:  # before 0004 deleted them, or an old replica's
-                log.warning(
-                    "snapshot %s/w%d v%d is of world format %r, not %d: rebuilding from the log",
-                    name, world, snap.version, exc.found, WORLD_FORMAT_VERSION,
-                )  # fmt: skip
-            else:
-                for event in tail:
-                    apply_event(kb, event)
-                return True
+            load_snapshot(kb, snap)
+            for event in tail:
+                apply_event(kb, event)
+            return True
         # the tail is read already: only the log up to the snapshot is left to read
         todo = events.events_of_world(conn, name, world, upto_seq=snap.version) + tail
     if todo:
@@ -148,8 +140,6 @@ def load_snapshot(kb: KnowledgeBase, snap: snapshots.SnapshotRecord) -> None:
 
     try:
         kb.load_world(snap.world, json.loads(snap.state))
-    except WorldFormatError:
-        raise
     except ValueError as exc:  # json's JSONDecodeError is one too
         raise StartupRefusedError(
             f"snapshot {snap.kb}/w{snap.world} v{snap.version} cannot be read: {exc}"

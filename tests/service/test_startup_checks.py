@@ -67,22 +67,6 @@ def test_a_snapshot_that_cannot_be_read_refuses_start_naming_it(
         registry(database_url, verify_on_start=False)
 
 
-def test_a_snapshot_of_world_format_1_is_rebuilt_from_the_log(
-    database_url: str, registry: Any
-) -> None:
-    """World documents gained the prune checkpoint (format 2); an old release's snapshot
-    (written by an old replica during a rollout) is passed over for the log."""
-    learn_four(database_url, registry)
-    served = registry(database_url).get("default").kb.world_to_json(0)
-    run_sql(
-        database_url,
-        "UPDATE snapshots SET state = :s WHERE world = 0 AND version = 4",
-        s='{"format": "fdt-world", "format_version": 1}',
-    )
-    rebuilt = registry(database_url, verify_on_start=False).get("default").kb
-    assert rebuilt.world_to_json(0) == served
-
-
 @pytest.mark.parametrize("verify", [True, False])
 def test_a_snapshot_row_naming_a_later_version_refuses_start(
     database_url: str, registry: Any, verify: bool

@@ -31,12 +31,6 @@ from service.core.knowledge.encoding import WALL_LOC_TERMS, WALL_ROWS, FeatureSp
 from service.core.knowledge.inhibition import RuleRecord
 from service.core.knowledge.oscillation import OscillationTracker
 from service.core.knowledge.propagation import search_order
-from service.core.knowledge.pruning import (
-    PruneCheckpoint,
-    above_threshold,
-    checkpoint_due,
-    decide_pruning,
-)
 from service.core.knowledge.serialize import KB_FORMAT, KB_FORMAT_VERSION, check_kb_document
 from service.core.knowledge.types import (
     WORLDS,
@@ -387,7 +381,7 @@ class KnowledgeBase:
         return crisp
 
     def _decide_crisp(self, w: World, percept: Percept, world: int) -> Decision | None:
-        view = w.decision_view()
+        view = w.view(exact=False)
         instance = self.space.crisp_instance(percept, w.number)
         found = w.tree.classify(instance)
         if not found.distribution:
@@ -567,10 +561,7 @@ class KnowledgeBase:
         features = empty.features
         counts: dict[tuple[tuple[str, ...], str], int] = {}
         records: dict[str, RuleRecord] = {}
-        version = size = 0
-        # the last prune checkpoint (pruning.checkpoint_due): its version, examples and the
-        # example counts then, decided once the history is read
-        due: tuple[int, int, dict[tuple[tuple[str, ...], str], int]] | None = None
+        version = 0
         for index, (kind, experience) in enumerate(history):
             try:
                 if kind not in ("learn", "unlearn"):
@@ -593,31 +584,17 @@ class KnowledgeBase:
                                 "in the tree"
                             )
                         counts[key] = n
-                    size += sign * len(instances)
             except ValueError as exc:
                 raise HistoryError(index, str(exc)) from exc
             version += 1
-            if not above_threshold(size, self.config):
-                due = None
-            elif checkpoint_due(None if due is None else due[1], size, self.config):
-                due = (version, size, dict(counts))
-        tree = self._batch_tree(empty, counts)
-        checkpoint = None
-        if due is not None:
-            at, made_on, then = due
-            pruned = decide_pruning(self._batch_tree(empty, then), self.config).pruned
-            checkpoint = PruneCheckpoint(at, made_on, pruned)
-        kept = {rid: r for rid, r in records.items() if r.useful or r.harmful}
-        self._world(world).replace(tree, kept, version, checkpoint)
-
-    def _batch_tree(self, empty: World, counts: dict[tuple[tuple[str, ...], str], int]) -> ITITree:
-        """ITI's tree of the examples ``counts`` holds, built in one batch."""
         examples = [
-            (dict(zip(empty.features, values, strict=True)), label)
+            (dict(zip(features, values, strict=True)), label)
             for (values, label), n in sorted(counts.items())
             for _ in range(n)
         ]
-        return ITITree.batch(empty.tree.attributes, examples, self.config.metric)
+        tree = ITITree.batch(empty.tree.attributes, examples, self.config.metric)
+        kept = {rid: r for rid, r in records.items() if r.useful or r.harmful}
+        self._world(world).replace(tree, kept, version)
 
     def learn_vectors(
         self, world: int, vectors: Iterable[tuple[Mapping[str, str], str]]
@@ -649,8 +626,9 @@ class KnowledgeBase:
         return list(self._peek(world).view().rules)
 
     def decision_rules(self, world: int) -> list[RuleView]:
-        """The rules decisions use now, with their marks: ``rules`` (the prune checkpoint's
-        view), from the decide path's cache."""
+        """The rules decisions use now, with their marks: the view of ``exact=False`` (above
+        ``prune_threshold``, until a read has cross-validated this version, it may be pruned
+        where ``rules`` is not); it never runs a CV."""
         return list(self._peek(world).decision_view().rules)
 
     def _header(self, world: int, cv: bool = True) -> RulesHeader:
@@ -777,13 +755,14 @@ class KnowledgeBase:
 
     def summary(self, world: int, exact: bool = True) -> WorldSummary:
         """One world at a glance. ``exact=False`` runs no cross-validation (for frequent
-        callers): ``cv_accuracy`` and ``cv_accuracy_pruned`` are given only when already
-        computed for this version. ``pruned`` is the prune checkpoint's decision, which
-        decisions use either way."""
+        callers): ``cv_accuracy`` and ``cv_accuracy_pruned`` are given only
+        when already computed for this version, and ``pruned`` is the view decisions use."""
         w = self._peek(world)
-        view = w.view()
+        view = w.view(exact=exact)
         report = w.cv_report(compute=exact)
-        tried = w.pruning(exact=exact).report  # this version's pruned tree, above the threshold
+        # the policy's decision of this version (exact=False: only when already computed;
+        # a provisional decision carries no report)
+        tried = w.pruning(exact=exact).report
         return WorldSummary(
             world=world,
             version=w.version,

@@ -77,10 +77,6 @@ class KBConfig:
     cv_folds: int = 15
     required_accuracy: float = 65.0
     """Un-prune when the pruned tree's mean CV accuracy (percent) falls below this."""
-    prune_recheck_growth: float = 1.25
-    """The prune decision is made again (one CV) when a world's examples have grown to this
-    factor of the count it was last made at, or shrunk to its inverse; 1 re-decides whenever
-    the count changes."""
     seed: int = 0
     """Seeds the CV folds and the crisp random choice (per decision, never a global RNG)."""
 
@@ -145,7 +141,6 @@ class KBConfig:
         _number_in("inhibition_ratio", self.inhibition_ratio, 0.0, 1.0)
         _number_in("over_general_max_useful_share", self.over_general_max_useful_share, 0.0, 1.0)
         _number_in("required_accuracy", self.required_accuracy, 0.0, 100.0)
-        _number_in("prune_recheck_growth", self.prune_recheck_growth, 1.0, 1e9)
         _number_in("over_general_cover_factor", self.over_general_cover_factor, 0.0, 1e9)
         _number_in("oscillation_min_turn", self.oscillation_min_turn, 0.0, 180.0)
         _number_in("oscillation_min_progress", self.oscillation_min_progress, -1e9, 1e9)

@@ -5,16 +5,13 @@
          IF the pruned tree's mean ``cv_folds``-fold CV accuracy < ``required_accuracy``
          THEN un-prune it
 
-One decision above the threshold costs an n-fold CV (about 0.3 s at 1,000 examples), too much
-for every learning event, so a world makes it at *checkpoints* and keeps it in between
-(``PruneCheckpoint``): the event that first takes the world above the threshold, then each
-event after which its examples have grown to ``prune_recheck_growth`` times (or shrunk to the
-inverse of) the count of the last checkpoint. A checkpoint's decision is a function of the
-example multiset at that event (CV folds are dealt from the examples in canonical order with
-``seed``), and where the checkpoints fall is a function of the world's learning events, so
-the tree decisions use, and the rules every read shows, are the same in every process that
-applied the same log, whoever read what (decisions used to take the last decision a read had
-computed). The checkpoint is part of the world's state (its document and content hash).
+The decision is a function of the example multiset (CV folds are dealt from the examples in
+canonical order with ``seed``), so it does not depend on the order the examples arrived in.
+It is evaluated lazily, once per version, by the reads that show the tree (rules, tree, summary,
+CV report). One evaluation above the threshold costs an n-fold CV, so decisions never run it:
+they use the exact decision of the version when a read computed it, else the last decision
+computed above the threshold, else the policy's first step (pruned). Serialization does not
+depend on it (the full tree is stored; the decision is derived).
 
 The CV is ITI's (Appendix B) ``fold_reports``: the unpruned and the pruned view's reports come
 from one pass of removing and re-adding each fold.
@@ -43,42 +40,9 @@ class PruneDecision:
         return None if self.report is None else self.report.mean.accuracy
 
 
-@dataclass(frozen=True)
-class PruneCheckpoint:
-    """The prune decision a world's decisions and reads use: made after its learning event
-    ``version``, on ``examples`` examples."""
-
-    version: int
-    examples: int
-    pruned: bool
-
-
 def needs_cv(tree: ITITree, config: KBConfig) -> bool:
     """Whether the policy must cross-validate (more examples than the threshold)."""
-    return above_threshold(tree.size, config)
-
-
-def above_threshold(examples: int, config: KBConfig) -> bool:
-    """Whether a tree of ``examples`` examples is above the policy's threshold (it needs a CV;
-    below it the tree is used unpruned)."""
-    return examples > config.prune_threshold and examples >= config.cv_folds
-
-
-def checkpoint_due(last: int | None, examples: int, config: KBConfig) -> bool:
-    """Whether an event that leaves a world above the threshold with ``examples`` examples
-    makes a new checkpoint, when the last one was made at ``last`` examples (None: none since
-    the world was last at or below the threshold).
-
-    >>> c = KBConfig()  # prune_recheck_growth 1.25
-    >>> checkpoint_due(None, 201, c), checkpoint_due(201, 251, c), checkpoint_due(201, 252, c)
-    (True, False, True)
-    >>> checkpoint_due(400, 320, c), checkpoint_due(400, 321, c)
-    (True, False)
-    """
-    if last is None:
-        return True
-    growth = config.prune_recheck_growth
-    return examples != last and (examples >= last * growth or examples * growth <= last)
+    return tree.size > config.prune_threshold and tree.size >= config.cv_folds
 
 
 def decide_pruning(

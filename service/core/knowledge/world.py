@@ -1,10 +1,9 @@
 """One world of the hierarchy: its tree, version, rule records and derived views (§3.8).
 
 A world's state is a pure function of its own learning events: the tree is ITI's (a function
-of the example multiset), the records are commutative counts, the prune checkpoint is made at
-events the example counts pick (``pruning.checkpoint_due``), and everything else — the rules,
-their marks, the compiled decision structure, the CV report — is derived from those lazily and
-cached until the next event.
+of the example multiset), the records are commutative counts, and everything else — the
+prune decision, the rules, their marks, the compiled decision structure, the CV report — is
+derived from those lazily and cached until the next event.
 """
 
 from __future__ import annotations
@@ -20,10 +19,7 @@ from service.core.knowledge.encoding import FeatureSpace
 from service.core.knowledge.inference import CompiledTree, FiringTable
 from service.core.knowledge.inhibition import RuleRecord, is_inhibited
 from service.core.knowledge.pruning import (
-    PruneCheckpoint,
     PruneDecision,
-    above_threshold,
-    checkpoint_due,
     decide_pruning,
     needs_cv,
 )
@@ -36,18 +32,7 @@ from service.core.rules import (
 )
 
 WORLD_FORMAT = "fdt-world"
-WORLD_FORMAT_VERSION = 2
-"""2: the prune checkpoint is part of the document (1 had none: the decision was derived)."""
-
-
-class WorldFormatError(ValueError):
-    """A world document of another ``format_version`` (another release's snapshot)."""
-
-    def __init__(self, found: object) -> None:
-        super().__init__(
-            f"world document format_version must be {WORLD_FORMAT_VERSION}, got {found!r}"
-        )
-        self.found = found
+WORLD_FORMAT_VERSION = 1
 
 
 @dataclass(frozen=True)
@@ -103,8 +88,6 @@ class World:
         self.tree = ITITree(space.attributes(number), config.metric)
         self.version = 0
         self.records: dict[str, RuleRecord] = {}
-        self.checkpoint: PruneCheckpoint | None = None
-        """The prune decision in use (None: at or below the threshold, used unpruned)."""
         self._view: WorldView | None = None
         self._decision_view: WorldView | None = None
         self._paths: dict[tuple[Any, ...], tuple[tuple[Condition, ...], str, str]] = {}
@@ -120,31 +103,13 @@ class World:
 
     # -- events ----------------------------------------------------------------------------
     def touch(self) -> None:
-        """One learning event happened: bump the version, drop the derived views, and make a
-        prune checkpoint when one is due (one CV)."""
+        """One learning event happened: bump the version, drop the derived views."""
         self.version += 1
         self._view = None
         self._hash = None
         self._decision_view = None
         self._cv = None
         self._cv_done = False
-        self._recheck()
-
-    def _recheck(self) -> None:
-        size = self.tree.size
-        if not above_threshold(size, self.config):
-            self.checkpoint = None
-            return
-        last = None if self.checkpoint is None else self.checkpoint.examples
-        if checkpoint_due(last, size, self.config):
-            decision = decide_pruning(self.tree, self.config, self._reports((False, True)))
-            self.checkpoint = PruneCheckpoint(self.version, size, decision.pruned)
-            self._prune, self._prune_version = decision, self.version
-
-    @property
-    def pruned(self) -> bool:
-        """Whether decisions and reads use the tree pruned (the checkpoint's decision)."""
-        return self.checkpoint is not None and self.checkpoint.pruned
 
     @property
     def examples(self) -> int:
@@ -152,26 +117,25 @@ class World:
 
     # -- derived views ---------------------------------------------------------------------
     def pruning(self, exact: bool = True) -> PruneDecision:
-        """The prune decision in use (``pruned``, the checkpoint's) with this version's CV
-        reports of the pruned and the unpruned tree above the threshold: computed when
-        ``exact`` (one CV per example multiset), else only when already at hand. The reports
-        are for reads to show; no decision depends on them."""
+        """The prune decision of this version.
+
+        ``exact=False`` (decisions) never runs a CV: below the threshold the answer is free;
+        above it, the exact decision of this version if one was computed, else the last one
+        computed above the threshold, else the policy's first step (pruned).
+        """
         if self._prune_version == self.version:
             return self._prune
-        if not needs_cv(self.tree, self.config):
-            self._prune, self._prune_version = PruneDecision(False), self.version
+        if exact or not needs_cv(self.tree, self.config):
+            reports = self._reports((False, True)) if needs_cv(self.tree, self.config) else None
+            self._prune = decide_pruning(self.tree, self.config, reports)
+            self._prune_version = self.version
             return self._prune
-        if not exact:
-            return PruneDecision(self.pruned)
-        reports = self._reports((False, True))
-        self._prune = PruneDecision(self.pruned, reports[True], reports[False])
-        self._prune_version = self.version
-        return self._prune
+        last = self._prune
+        return PruneDecision(last.pruned if last.report is not None else True)
 
-    def view(self) -> WorldView:
-        """Rules with marks and the compiled tree of this version, pruned as the checkpoint
-        says (never a CV)."""
-        pruning = PruneDecision(self.pruned)
+    def view(self, exact: bool = True) -> WorldView:
+        """Prune decision, rules with marks, and the compiled tree of this version."""
+        pruning = self.pruning(exact)
         key = (self.version, pruning.pruned)
         if self.tree.pruned != pruning.pruned:
             if pruning.pruned:
@@ -185,10 +149,11 @@ class World:
         return self._view
 
     def decision_view(self) -> WorldView:
-        """``view()``, kept until the next event (the decide hot path)."""
+        """The view decisions use (``view(exact=False)``), kept until the next event or until
+        a read replaces that view (the decide hot path)."""
         view = self._decision_view
         if view is None:
-            view = self._decision_view = self.view()
+            view = self._decision_view = self.view(exact=False)
         return view
 
     def _build_view(self, pruning: PruneDecision) -> WorldView:
@@ -273,6 +238,9 @@ class World:
         that has not been run for this version)."""
         if not compute and self._prune_version != self.version:
             return None
+        self.view()
+        # the exact decision: a view built earlier from the provisional decision of the same
+        # version (a decide before any read) is kept, and its ``pruning`` carries no reports
         pruning = self.pruning()
         if pruning.report is not None and pruning.pruned:
             return pruning.report
@@ -292,9 +260,11 @@ class World:
 
         A CV of a large world takes seconds: a caller that holds a lock around reads can run
         the job without it and hand the reports back with ``accept_cv``."""
-        if self.tree.size < self.config.cv_folds or not report:
+        if self.tree.size < self.config.cv_folds:
             return None
         full = needs_cv(self.tree, self.config)
+        if not full and not report:
+            return None
         if full and self._prune_version == self.version and self._prune.report is not None:
             return None
         if not full and self._cv_done:
@@ -336,8 +306,8 @@ class World:
 
     # -- serialization ---------------------------------------------------------------------
     def to_json(self) -> dict[str, Any]:
-        """Canonical document: the tree (full, unpruned view), the version, the prune
-        checkpoint and the non-empty rule records."""
+        """Canonical document: the tree (full, unpruned view: the prune decision is derived,
+        not stored), the version and the non-empty rule records."""
         was_pruned = self.tree.pruned
         if was_pruned:
             self.tree.unprune()
@@ -350,7 +320,6 @@ class World:
             "world": self.number,
             "version": self.version,
             "tree": tree,
-            "prune": None if self.checkpoint is None else checkpoint_json(self.checkpoint),
             "records": {
                 rid: [r.useful, r.harmful]
                 for rid, r in sorted(self.records.items())
@@ -371,7 +340,7 @@ class World:
         if not isinstance(d, dict) or d.get("format") != WORLD_FORMAT:
             raise ValueError(f"world document must have format {WORLD_FORMAT!r}")
         if d.get("format_version") != WORLD_FORMAT_VERSION:
-            raise WorldFormatError(d.get("format_version"))
+            raise ValueError(f"world document format_version must be {WORLD_FORMAT_VERSION}")
         if d.get("world") != self.number:
             raise ValueError(f"world document is for world {d.get('world')!r}, not {self.number}")
         version = d.get("version")
@@ -398,65 +367,20 @@ class World:
             ):
                 raise ValueError(f"world document record {rid!r} must be [useful, harmful] >= 0")
             records[rid] = RuleRecord(pair[0], pair[1])
-        checkpoint = checkpoint_of(d.get("prune"), version, tree.size, self.config)
-        self.replace(tree, records, version, checkpoint)
+        self.replace(tree, records, version)
 
-    def replace(
-        self,
-        tree: ITITree,
-        records: dict[str, RuleRecord],
-        version: int,
-        checkpoint: PruneCheckpoint | None,
-    ) -> None:
-        """Take ``tree`` (unpruned), ``records``, ``version`` and the prune ``checkpoint`` as
-        this world's state."""
+    def replace(self, tree: ITITree, records: dict[str, RuleRecord], version: int) -> None:
+        """Take ``tree`` (unpruned), ``records`` and ``version`` as this world's state."""
         tree.unprune()
         self.tree = tree
         self.records = records
         self.version = version
-        self.checkpoint = checkpoint
         self._view = None
         self._hash = None
         self._decision_view = None
         self._prune_version = -1
         self._cv = None
         self._cv_done = False
-
-
-def checkpoint_json(checkpoint: PruneCheckpoint) -> dict[str, Any]:
-    return {
-        "version": checkpoint.version,
-        "examples": checkpoint.examples,
-        "pruned": checkpoint.pruned,
-    }
-
-
-def checkpoint_of(
-    doc: object, version: int, examples: int, config: KBConfig
-) -> PruneCheckpoint | None:
-    """The checkpoint of a world document's ``prune`` field (``checkpoint_json`` or null),
-    checked against the world it belongs to: null exactly when the tree is at or below the
-    threshold, made at a version and on an example count the world can have had."""
-    if doc is None:
-        if above_threshold(examples, config):
-            raise ValueError("world document has no prune checkpoint above the threshold")
-        return None
-    if not isinstance(doc, dict) or set(doc) != {"version", "examples", "pruned"}:
-        raise ValueError("world document prune must be null or {version, examples, pruned}")
-    at, made_on, pruned = doc["version"], doc["examples"], doc["pruned"]
-    if isinstance(at, bool) or not isinstance(at, int) or not 0 < at <= version:
-        raise ValueError(f"world document prune version must be an integer in 1..{version}")
-    if isinstance(made_on, bool) or not isinstance(made_on, int):
-        raise ValueError("world document prune examples must be an integer")
-    if not above_threshold(made_on, config) or not above_threshold(examples, config):
-        raise ValueError("world document prune checkpoint below the threshold")
-    if not isinstance(pruned, bool):
-        raise ValueError("world document prune pruned must be true or false")
-    if checkpoint_due(made_on, examples, config):
-        raise ValueError(
-            f"world document prune checkpoint on {made_on} examples is out of date at {examples}"
-        )
-    return PruneCheckpoint(at, made_on, pruned)
 
 
 def _view_leaves(tree: ITITree) -> list[tuple[Node, LeafPath]]:

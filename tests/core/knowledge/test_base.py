@@ -549,7 +549,6 @@ def test_the_reason_for_not_useful_is_given_exactly_when_learn_finds_it_not_usef
 @given(
     st.sampled_from(["fuzzy", "crisp"]),
     st.sampled_from(["all", "new"]),
-    st.sampled_from([(200, 1.25), (2, 1.0), (3, 1.25), (6, 2.0)]),  # prune checkpoints
     st.lists(
         st.tuples(
             st.lists(st.sampled_from([0, 0, 120, 400, 800, 1023]), min_size=6, max_size=6),
@@ -563,23 +562,11 @@ def test_the_reason_for_not_useful_is_given_exactly_when_learn_finds_it_not_usef
     ),
 )
 def test_a_world_rebuilt_in_one_batch_equals_its_events_one_by_one(
-    mode: str,
-    policy: str,
-    pruning: tuple[int, float],
-    steps: list[tuple[list[int], float, bool, bool, int]],
+    mode: str, policy: str, steps: list[tuple[list[int], float, bool, bool, int]]
 ) -> None:
     """``rebuild_world`` (start-up verification, past versions) gives the same world, hash
-    and version as ``learn`` and ``unlearn`` of its events in order, prune checkpoint
-    included (low thresholds put checkpoints among the events)."""
-    threshold, growth = pruning
-    config = KBConfig(
-        mode=mode,  # type: ignore[arg-type]
-        learn_policy=policy,  # type: ignore[arg-type]
-        prune_threshold=threshold,
-        cv_folds=2,
-        prune_recheck_growth=growth,
-    )
-    kb = KnowledgeBase(config)
+    and version as ``learn`` and ``unlearn`` of its events in order."""
+    kb = KnowledgeBase(KBConfig(mode=mode, learn_policy=policy))  # type: ignore[arg-type]
     history: dict[int, list[tuple[str, Experience]]] = {}
     learned: list[Experience] = []
     for sensors, angle, useful, follow, pick in steps:

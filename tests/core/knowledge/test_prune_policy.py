@@ -65,9 +65,7 @@ def test_too_few_examples_for_cv() -> None:
     assert "15-fold CV accuracy n/a" in kb.rules_text(0)
 
 
-def test_decisions_and_reads_use_the_checkpoint_and_decide_runs_no_cv(
-    monkeypatch: pytest.MonkeyPatch,
-) -> None:
+def test_decide_never_cross_validates(monkeypatch: pytest.MonkeyPatch) -> None:
     import service.core.knowledge.pruning as pruning
     import service.core.knowledge.world as world
 
@@ -81,62 +79,17 @@ def test_decisions_and_reads_use_the_checkpoint_and_decide_runs_no_cv(
     monkeypatch.setattr(pruning, "fold_reports", refuse)
     monkeypatch.setattr(world, "fold_reports", refuse)
     p = Percept((0,) * 6, 30.0)
-    first = kb.decide(p)
-    # un-pruned (accuracy < 100 %), as decided on the 100 examples of the last checkpoint
-    assert not kb._worlds[0].tree.pruned
-    doc = kb.world_to_json(0)  # snapshots need no CV either: the checkpoint is stored
-    assert doc["prune"] == {"version": 100, "examples": 100, "pruned": False}
+    kb.decide(p)  # above the threshold, no decision yet: the policy's first step (pruned)
+    assert kb._worlds[0].tree.pruned
+    doc = kb.world_to_json(0)  # snapshots need no CV either: the full tree is stored
     assert "pruned" not in doc["tree"]["root"]
     monkeypatch.setattr(pruning, "fold_reports", real)
     monkeypatch.setattr(world, "fold_reports", real)
-    s = kb.summary(0)  # this version's CV, for the reads
-    assert not s.pruned
-    assert s.cv_accuracy_pruned is not None
+    assert not kb.summary(0).pruned  # the exact decision: un-pruned (accuracy < 100 %)
     monkeypatch.setattr(pruning, "fold_reports", refuse)
     monkeypatch.setattr(world, "fold_reports", refuse)
-    assert kb.decide(p) == first
-
-
-def test_checkpoints_fall_where_the_example_counts_say(monkeypatch: pytest.MonkeyPatch) -> None:
-    """The first event above the threshold, then every 1.25-fold growth (and shrinkage):
-    one CV each, and no other CV while learning."""
-    import service.core.knowledge.world as world
-
-    calls: list[int] = []
-    real = world.decide_pruning
-
-    def counting(tree: object, config: object, reports: object = None) -> object:
-        calls.append(kb._worlds[0].tree.size)
-        return real(tree, config, reports)  # type: ignore[arg-type]
-
-    monkeypatch.setattr(world, "decide_pruning", counting)
-    kb = KnowledgeBase(KBConfig(prune_threshold=50, cv_folds=5))
-    noisy(kb, 120)
-    assert calls == [51, 64, 80, 100]
-    checkpoint = kb._worlds[0].checkpoint
-    assert checkpoint is not None
-    assert (checkpoint.version, checkpoint.examples) == (100, 100)
-    noisy(kb, 10, seed=5, useful_every=1000)  # 1 useful, 9 forgotten: 121 examples
-    assert calls == [51, 64, 80, 100]
-
-
-def test_reads_never_change_decisions() -> None:
-    """Decisions used to take the prune decision of the last read that had computed one, so a
-    GET changed the next turns, and a restart (no read yet) decided with the pruned tree."""
-    config = KBConfig(prune_threshold=50, cv_folds=5, required_accuracy=75.0)
-    read, unread = KnowledgeBase(config), KnowledgeBase(config)
-    probes = [Percept((0,) * 6, a) for a in range(-170, 180, 7)]
-    for n in range(0, 160, 20):
-        noisy(read, 20, seed=n)
-        noisy(unread, 20, seed=n)
-        read.summary(0)
-        read.rules_text(0)
-        read.cv_report(0)
-        assert [read.decide(p) for p in probes] == [unread.decide(p) for p in probes]
-        restarted = KnowledgeBase(config)
-        restarted.load_world(0, unread.world_to_json(0))
-        assert [restarted.decide(p) for p in probes] == [unread.decide(p) for p in probes]
-        assert read.content_hash(0) == unread.content_hash(0) == restarted.content_hash(0)
+    kb.decide(p)
+    assert not kb._worlds[0].tree.pruned  # decide now uses the exact decision
 
 
 def test_cheap_summaries_run_no_cv(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -241,13 +194,12 @@ def test_summary_gives_the_pruned_trees_accuracy_kept_or_not_and_lazily() -> Non
 
 # the documented side of each limit (a mutant sweep found both unpinned)
 def test_accuracy_equal_to_required_keeps_pruning() -> None:
-    config = KBConfig(prune_threshold=50, cv_folds=5, required_accuracy=0.0)
-    kb = KnowledgeBase(config)
-    noisy(kb, 100)  # 100 examples: a checkpoint (51, 64, 80, 100)
+    kb = KnowledgeBase(KBConfig(prune_threshold=50, cv_folds=5, required_accuracy=0.0))
+    noisy(kb, 120)
     acc = kb.summary(0).cv_accuracy_pruned
     assert acc is not None
-    kb2 = KnowledgeBase(dataclasses.replace(config, required_accuracy=acc))
-    noisy(kb2, 100)
+    kb2 = KnowledgeBase(KBConfig(prune_threshold=50, cv_folds=5, required_accuracy=acc))
+    noisy(kb2, 120)
     assert kb2.summary(0).pruned
 
 

@@ -1,7 +1,7 @@
 """World caches stay in step with the tree: ``load_world`` replaces the decision view, the
-content hash and the prune decision; a read keeps the view decisions use; the CV report
-follows the examples, not their count. (Each test kills a mutant that the rest of the suite let
-through: the cache line removed, the code otherwise unchanged.)"""
+content hash and the prune decision; an exact read replaces the provisional decision view; the
+CV report follows the examples, not their count. (Each test kills a mutant that the rest of the
+suite let through: the cache line removed, the code otherwise unchanged.)"""
 
 from __future__ import annotations
 
@@ -67,16 +67,16 @@ def test_cv_is_recomputed_when_the_multiset_changes_but_not_its_size() -> None:
     assert before is not None
 
 
-def test_a_read_keeps_the_view_decisions_use() -> None:
+def test_an_exact_read_replaces_the_provisional_decision_view() -> None:
     kb = KnowledgeBase(KBConfig(prune_threshold=50, cv_folds=5, required_accuracy=100.0))
     noisy(kb, 120, truth_p=0.2)  # so noisy that MDL prunes the tree to fewer rules
     probes = [Percept((0,) * 6, a) for a in (-150.0, -75.0, -30.0, 0.0, 30.0, 75.0, 150.0)]
-    before = [kb.decide(p) for p in probes]
-    assert not kb.summary(0).pruned  # the checkpoint un-prunes (accuracy < 100 %)
+    for p in probes:
+        kb.decide(p)  # provisional decision: pruned view
+    assert not kb.summary(0).pruned  # the exact decision un-prunes
     ids = {r.id for r in kb.rules(0)}
-    assert [kb.decide(p) for p in probes] == before
-    for d in before:
-        assert {f.rule_id for f in d.fired_rules} <= ids
+    for p in probes:
+        assert {f.rule_id for f in kb.decide(p).fired_rules} <= ids
 
 
 @pytest.mark.parametrize(
