@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import email.message
 import json
+import logging
 import math
 from collections.abc import Sequence
 from typing import Any
@@ -22,10 +23,15 @@ from fastapi import FastAPI, HTTPException, Request
 from fastapi.exception_handlers import http_exception_handler
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, Response
+from sqlalchemy.exc import DBAPIError, OperationalError
+from sqlalchemy.exc import TimeoutError as PoolTimeoutError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from service.api.methods import allowed_methods
 from service.api.schemas import BODY_TAGS
+from service.store.db import DatabaseClosedError
+
+log = logging.getLogger("fdt.api")
 
 
 def utf8_safe(text: str) -> str:
@@ -230,6 +236,54 @@ async def http_handler(request: Request, exc: Exception) -> Response:
     )
 
 
+STORE_UNAVAILABLE = (
+    "the store is unavailable ({reason}); retry later: a /learn retried with the same "
+    "Idempotency-Key is learned once (its first answer if it was committed)"
+)
+"""The 503 detail of a request that could not reach the store. A commit whose connection broke
+may or may not have been committed, hence the key: its retry is answered from the stored first
+answer, or learned then."""
+
+
+def store_unreachable(exc: BaseException) -> bool:
+    """Whether ``exc`` says the store could not be reached or used at all (a connection refused
+    or lost, SQLite's file locked or unreadable, no pooled connection free in time), not that a
+    statement was wrong: those stay 500s.
+
+    >>> store_unreachable(OperationalError("SELECT 1", {}, Exception("connection refused")))
+    True
+    >>> from sqlalchemy.exc import IntegrityError
+    >>> store_unreachable(IntegrityError("INSERT", {}, Exception("UNIQUE constraint failed")))
+    False
+    """
+    if isinstance(exc, OperationalError | PoolTimeoutError | DatabaseClosedError):
+        return True
+    return isinstance(exc, DBAPIError) and exc.connection_invalidated
+
+
+async def store_handler(request: Request, exc: Exception) -> Response:
+    """A 503 JSON answer for a request the store could not serve (``store_unreachable``); any
+    other database error goes on to the server's 500 (a bug: its traceback is logged)."""
+    if not store_unreachable(exc):
+        raise exc
+    if isinstance(exc, DatabaseClosedError):  # shutting down: another replica may serve it
+        reason = str(exc)
+    else:
+        reason = exc.__class__.__name__
+        cause = str(getattr(exc, "orig", None) or exc).strip().splitlines()
+        # one line per request: the outage is reported by /ready and the background sync
+        log.warning(
+            "%s %s: the store is unavailable: %s: %s",
+            request.method,
+            request.url.path,
+            reason,
+            cause[0] if cause else "",
+        )
+    return JSONResponse({"detail": STORE_UNAVAILABLE.format(reason=reason)}, status_code=503)
+
+
 def install(app: FastAPI) -> None:
     app.add_exception_handler(RequestValidationError, validation_handler)
     app.add_exception_handler(StarletteHTTPException, http_handler)
+    for error in (DBAPIError, PoolTimeoutError, DatabaseClosedError):
+        app.add_exception_handler(error, store_handler)

@@ -16,7 +16,6 @@ from service.api.schemas import (
     BODY_ERRORS,
     EXPERIENCE_EXAMPLES,
     IDEMPOTENCY_KEY_PATTERN,
-    KB_UNAVAILABLE,
     ErrorOut,
     ExperienceBody,
     ExperienceIn,
@@ -111,7 +110,12 @@ def percept_difference(recorded: dict[str, Any], percept: Percept) -> str | None
     summary="Learn from one experience or a batch (idempotent with a key)",
     responses={
         **BODY_ERRORS,
-        **KB_UNAVAILABLE,
+        503: {
+            "model": ErrorOut,
+            "description": "the knowledge base cannot be loaded by this release, or the store "
+            "is unavailable (detail says which); a retry with the same Idempotency-Key is "
+            "learned once",
+        },
         200: {"model": LearnResultsOut, "description": "committed; one result per experience"},
         401: {"model": ErrorOut, "description": "no valid token"},
         403: {"model": ErrorOut, "description": "token lacks the write scope"},

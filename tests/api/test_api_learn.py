@@ -381,8 +381,9 @@ def test_a_write_that_fails_with_the_store_gone_is_not_served_until_undone(
     with monkeypatch.context() as gone:
         gone.setattr(events, "append_event", store_gone)
         gone.setattr(kb_state, "build_world", store_gone)
-        with pytest.raises(OperationalError):
-            client.post("/learn", json=bodies.experience())
+        failed = client.post("/learn", json=bodies.experience())
+        assert failed.status_code == 503
+        assert "the store is unavailable (OperationalError)" in failed.json()["detail"]
         decided = client.post("/decide", json=bodies.percept())
         assert decided.status_code == 503
         assert "'default' is not served" in decided.json()["detail"]
@@ -416,13 +417,10 @@ def test_a_decide_queued_behind_the_failing_write_is_not_served_from_it(
 
     monkeypatch.setattr(events, "append_event", hangs_then_fails)
     monkeypatch.setattr(kb_state, "build_world", store_gone)
-    failed: list[BaseException] = []
+    failed: list[int] = []
 
     def learn() -> None:
-        try:
-            client.post("/learn", json=bodies.experience())
-        except OperationalError as exc:
-            failed.append(exc)
+        failed.append(client.post("/learn", json=bodies.experience()).status_code)
 
     writer = threading.Thread(target=learn)
     writer.start()
@@ -437,7 +435,7 @@ def test_a_decide_queued_behind_the_failing_write_is_not_served_from_it(
     release.set()
     writer.join(10)
     decider.join(10)
-    assert len(failed) == 1
+    assert failed == [503]
     assert answers[0].status_code == 503
 
 
