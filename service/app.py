@@ -36,26 +36,93 @@ DESCRIPTION = (
 )
 
 
+SYNC_RETRY_MAX = 30.0
+"""Seconds between the background catch-up's attempts at most while they keep failing."""
+
+
+class _Retry:
+    """The background loop's failures: the first one logged with its traceback, the next ones
+    in one line each, retried with exponential backoff (from ``first`` seconds, doubling up to
+    ``cap``), and the recovery in an info line. The loop ran every tick through an outage, and
+    each failure logged a traceback of about 110 lines (3,904 lines in 20 s)."""
+
+    def __init__(self, first: float, cap: float = SYNC_RETRY_MAX) -> None:
+        self.first = first
+        self.cap = cap
+        self.failures = 0
+        self.delay = first
+        self.next_at = 0.0
+        self.since = 0.0
+
+    def due(self, now: float) -> bool:
+        return now >= self.next_at
+
+    def failed(self, now: float, exc: Exception) -> None:
+        self.failures += 1
+        if self.failures == 1:
+            self.since = now
+            self.delay = self.first
+            log.exception(
+                "background sync failed; retrying in %.3g s, then backing off up to %.3g s "
+                "(one line per failure until it recovers)",
+                self.delay,
+                self.cap,
+            )
+        else:
+            self.delay = min(self.delay * 2, self.cap)
+            lines = str(exc).strip().splitlines()
+            log.warning(
+                "background sync failed again (%d failures): %s: %s; retrying in %.3g s",
+                self.failures,
+                exc.__class__.__name__,
+                lines[0] if lines else "",
+                self.delay,
+            )
+        self.next_at = now + self.delay
+
+    def succeeded(self, now: float) -> None:
+        if self.failures:
+            log.info(
+                "background sync recovered after %d failure(s) in %.1f s",
+                self.failures,
+                now - self.since,
+            )
+        self.failures = 0
+        self.next_at = 0.0
+
+
 async def _background(state: AppState) -> None:
     """Catch up with the log every ``sync_interval`` and flush recorded decisions every
-    ``decision_flush_interval``."""
+    ``decision_flush_interval``; while that fails (the store is unreachable), retry with
+    backoff (``_Retry``)."""
     settings = state.settings
-    tick = min(settings.sync_interval, settings.decision_flush_interval)
+    flush_every = settings.decision_flush_interval
+    tick = min(settings.sync_interval, flush_every)
     last_sync = last_flush = time.monotonic()
+    retry = _Retry(first=tick)
     while True:
         await asyncio.sleep(tick)
+        now = time.monotonic()
+        if not retry.due(now):
+            continue
+        # a little early still counts: asyncio may wake a sleep up to its clock resolution
+        # before time, and the next tick would be a whole tick late; a retry runs both
+        flush = retry.failures > 0 or now - last_flush >= flush_every - 0.01 * tick
+        sync = retry.failures > 0 or now - last_sync >= settings.sync_interval - 0.01 * tick
+        if not (flush or sync):
+            continue
         try:
-            # a little early still counts: asyncio may wake a sleep up to its clock resolution
-            # before time, and the next tick would be a whole tick late
-            if time.monotonic() - last_flush >= settings.decision_flush_interval - 0.01 * tick:
-                last_flush = time.monotonic()
+            if flush:
+                last_flush = now
                 if state.registry.recorder.pending():
                     await run_in_threadpool(state.registry.recorder.flush)
-            if time.monotonic() - last_sync >= settings.sync_interval - 0.01 * tick:
-                last_sync = time.monotonic()
+            if sync:
+                last_sync = now
                 await run_in_threadpool(state.registry.sync)
-        except Exception:
-            log.exception("background sync failed; retrying")
+        except Exception as exc:
+            retry.failed(time.monotonic(), exc)
+        else:
+            retry.succeeded(time.monotonic())
 
 
 TELEMETRY: TelemetryConfig = {"logs": False}
