@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import sys
 import time
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -26,6 +27,7 @@ from service.runtime import Registry, ServiceError
 from service.runtime.errors import InvalidItemError
 from service.settings import Settings, settings_or_exit
 from service.store.db import Database
+from service.store.migrate import current_revision, schema_problem
 from service.ui import router as ui_router
 
 log = logging.getLogger("fdt.app")
@@ -134,17 +136,36 @@ with nothing to receive it (about 20 µs of CPU a request, in-process). The serv
 through Python's ``logging`` (``FDT_LOG_LEVEL``)."""
 
 
+def _schema_or_exit(db: Database) -> None:
+    """End the process with one line, as an invalid environment does (``settings_or_exit``),
+    when the schema is behind this release's head (``schema_problem``); a replica on an
+    unmigrated PostgreSQL died in its lifespan with a SQL traceback. A store that does not
+    answer yet is left to the start-up itself."""
+    try:
+        problem = schema_problem(current_revision(db.engine))
+    except Exception:  # not reachable (yet): the lifespan's start reports it
+        return
+    if problem is not None:
+        db.dispose()
+        print(f"fdt: {problem}", file=sys.stderr, flush=True)
+        raise SystemExit(2)
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     """The service's app. Without ``settings`` it reads the ``FDT_*`` environment, as the
     program's entry (``uvicorn --factory service.app:create_app``): an invalid environment then
     ends the process with its one-line message (``settings_or_exit``); pass ``Settings`` (or
-    call ``settings_from_env``) to handle that yourself."""
+    call ``settings_from_env``) to handle that yourself. So does a schema behind this release's
+    head when nothing migrates it at start (``_schema_or_exit``)."""
+    from_env = settings is None
     settings = settings or settings_or_exit()
+    db = Database(settings)
+    if from_env and not settings.migrate_at_start:
+        _schema_or_exit(db)
     logging.basicConfig(level=settings.log_level.upper())
     logging.getLogger("alembic.runtime.migration").setLevel(logging.WARNING)
     if not settings.tokens_configured:
         log.warning("authentication is off: FDT_TOKENS is empty, so every route is open")
-    db = Database(settings)
     state = AppState(settings=settings, db=db, registry=Registry(db, settings), metrics=Metrics())
 
     @asynccontextmanager

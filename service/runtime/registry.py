@@ -26,6 +26,7 @@ from service.settings import Settings
 from service.store import kbs
 from service.store.codec import canonical
 from service.store.db import Database
+from service.store.migrate import revision_of, schema_problem
 from service.store.notify import EventNotice
 
 log = logging.getLogger("fdt.runtime")
@@ -43,9 +44,14 @@ class Registry:
         self.loaded = False
 
     def start(self) -> None:
-        """Ensure ``default`` exists, then load every knowledge base (refusing on a mismatch).
-        Started again (a new lifespan of the same app), it loads only the knowledge bases it
-        does not hold and brings the others up to date with the log."""
+        """Check the schema (StartupRefusedError when it is behind this release's head: never
+        migrated, or not yet), ensure ``default`` exists, then load every knowledge base
+        (refusing on a mismatch). Started again (a new lifespan of the same app), it loads only
+        the knowledge bases it does not hold and brings the others up to date with the log."""
+        with self.db.read() as conn:
+            problem = schema_problem(revision_of(conn))
+        if problem is not None:
+            raise StartupRefusedError(problem)
         self._ensure_default()
         with self.db.read() as conn:
             records = kbs.list_kbs(conn)

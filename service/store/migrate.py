@@ -10,7 +10,7 @@ from alembic import command
 from alembic.config import Config
 from alembic.runtime.migration import MigrationContext
 from alembic.script import ScriptDirectory
-from sqlalchemy import Engine
+from sqlalchemy import Connection, Engine
 
 # FDT_APP_DIR: where alembic.ini and migrations/ are when the package is installed non-editable
 # (the Docker image sets it to /app); a checkout finds them beside the package.
@@ -43,7 +43,31 @@ def head_revision() -> str | None:
 
 def current_revision(engine: Engine) -> str | None:
     with engine.connect() as conn:
-        return MigrationContext.configure(conn).get_current_revision()
+        return revision_of(conn)
+
+
+def revision_of(conn: Connection) -> str | None:
+    """The schema's Alembic revision as ``conn`` sees it; None for a database never migrated."""
+    return MigrationContext.configure(conn).get_current_revision()
+
+
+MIGRATE_HINT = "run alembic upgrade head (or FDT_AUTO_MIGRATE=true)"
+
+
+def schema_problem(revision: str | None) -> str | None:
+    """Why this release must not load a store whose schema is at ``revision``, or None: it is
+    at the head, or at a later release's revision (``newer_than_head``: a rolling upgrade). A
+    schema behind the head, or never migrated, made the start fail on a SQL error (``relation
+    "kbs" does not exist``).
+
+    >>> schema_problem(head_revision()) is None, schema_problem("9999") is None
+    (True, True)
+    >>> schema_problem(None) == f"schema at None, head is {head_revision()}: {MIGRATE_HINT}"
+    True
+    """
+    if revision == head_revision() or newer_than_head(revision):
+        return None
+    return f"schema at {revision}, head is {head_revision()}: {MIGRATE_HINT}"
 
 
 def schema_at_head(engine: Engine) -> bool:

@@ -10,6 +10,7 @@ from sqlalchemy import create_engine, text
 
 from service.app import create_app
 from service.settings import Settings
+from service.store.migrate import head_revision
 
 
 def test_health_and_ready(client: TestClient) -> None:
@@ -69,7 +70,10 @@ def test_a_failed_start_is_a_503_with_its_reason(tmp_path: Path) -> None:
     body = r.json()
     assert body["status"] == "not_ready"
     assert body["trees_loaded"] is False
-    assert "no such table" in body["detail"]
+    assert body["detail"] == (  # was the SQL error of its first query: "no such table: kbs"
+        f"StartupRefusedError: schema at None, head is {head_revision()}: "
+        "run alembic upgrade head (or FDT_AUTO_MIGRATE=true)"
+    )
     assert client.get("/health").status_code == 200
 
 

@@ -1,0 +1,95 @@
+"""The schema is checked against this release's head before anything is loaded: a replica on a
+store never migrated (or migrated to an older release only) and nothing to migrate it at start
+exits with one line, as an invalid environment does; it died in its lifespan with a SQL
+traceback (``relation "kbs" does not exist``). A later release's schema is still accepted
+(rolling upgrades, docs/operations.md)."""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from fastapi.testclient import TestClient
+from sqlalchemy import create_engine, text
+
+from service.app import create_app
+from service.runtime import StartupRefusedError
+from service.settings import Settings
+from service.store.migrate import downgrade_to, head_revision, upgrade_to_head
+
+ROOT = Path(__file__).resolve().parents[2]
+HINT = "run alembic upgrade head (or FDT_AUTO_MIGRATE=true)"
+
+
+@pytest.mark.parametrize(
+    "backend", ["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)]
+)
+def test_uvicorn_on_an_unmigrated_store_exits_with_one_line(
+    backend: str, request: pytest.FixtureRequest
+) -> None:
+    url = str(request.getfixturevalue(f"{backend}_url"))
+    env = {**os.environ, "FDT_DATABASE_URL": url, "FDT_AUTO_MIGRATE": "false"}
+    uvicorn = Path(sys.executable).parent / "uvicorn"
+    done = subprocess.run(
+        [str(uvicorn), "--factory", "service.app:create_app", "--port", "0"],
+        cwd=ROOT, env=env, capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.strip().splitlines() == [
+        f"fdt: schema at None, head is {head_revision()}: {HINT}"
+    ]
+
+
+def test_a_schema_behind_the_head_stops_the_program_and_the_app(
+    sqlite_url: str, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    upgrade_to_head(sqlite_url)
+    downgrade_to(sqlite_url, "0003")
+    expected = f"schema at 0003, head is {head_revision()}: {HINT}"
+    monkeypatch.setenv("FDT_DATABASE_URL", sqlite_url)
+    monkeypatch.setenv("FDT_AUTO_MIGRATE", "false")
+    with pytest.raises(SystemExit) as stopped:  # the program's entry
+        create_app()
+    assert stopped.value.code == 2
+    assert capsys.readouterr().err == f"fdt: {expected}\n"
+    # an app given its settings refuses to start with the same reason (and /ready says it)
+    settings = Settings(database_url=sqlite_url, auto_migrate=False)
+    with (
+        pytest.raises(StartupRefusedError, match=re.escape(expected)),
+        TestClient(create_app(settings)),
+    ):
+        pass
+    ready = TestClient(create_app(settings)).get("/ready")
+    assert ready.status_code == 503
+    assert ready.json()["detail"] == f"StartupRefusedError: {expected}"
+    # nothing was created in the old schema meanwhile
+    engine = create_engine(sqlite_url)
+    with engine.connect() as conn:
+        assert conn.execute(text("SELECT count(*) FROM kbs")).scalar() == 0
+    engine.dispose()
+    monkeypatch.setenv("FDT_AUTO_MIGRATE", "true")  # the hint's other way: migrates, serves
+    with TestClient(create_app()) as client:
+        assert client.get("/ready").status_code == 200
+
+
+def test_a_later_release_schema_is_served(sqlite_url: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A rolling upgrade: the new release migrated, an old replica restarts and serves."""
+    upgrade_to_head(sqlite_url)
+    later = f"{int(str(head_revision())) + 1:04d}"
+    engine = create_engine(sqlite_url)
+    with engine.begin() as conn:
+        conn.execute(text("UPDATE alembic_version SET version_num = :v"), {"v": later})
+    engine.dispose()
+    monkeypatch.setenv("FDT_DATABASE_URL", sqlite_url)
+    monkeypatch.setenv("FDT_AUTO_MIGRATE", "false")
+    with TestClient(create_app()) as client:
+        r = client.get("/ready")
+        assert r.status_code == 200, r.text
+        assert r.json()["revision"] == later
+        assert (
+            client.post("/decide", json={"sensors": [0] * 6, "goal_angle": 5.0}).status_code == 200
+        )
