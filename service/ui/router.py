@@ -265,8 +265,13 @@ def logout(request: Request, state: State) -> Response:
 
 
 @router.get("/static/{name}")
-def static(name: str) -> Response:
-    return static_response(name)
+def static(request: Request, state: State, name: str) -> Response:
+    """A file of the allow-list (no token needed: the login page uses them), else the UI's
+    own 404 page, as for any other address under ``/ui``."""
+    try:
+        return static_response(name)
+    except HTTPException as exc:
+        return _error(request, state, exc.status_code, str(exc.detail))
 
 
 @router.get("/{rest:path}")

@@ -300,6 +300,17 @@ def test_an_unknown_address_under_ui_is_the_pages_own_404(
         assert f"no page at {url}" in r.text
 
 
+def test_an_unknown_static_file_is_the_pages_own_404(taught_client: tuple[Any, Taught]) -> None:
+    """It was the API's JSON, {"detail": "no static file 'app.css'"}."""
+    client, _ = taught_client
+    r = client.get("/ui/static/app.css")
+    assert r.status_code == 404
+    assert r.headers["content-type"].startswith("text/html")
+    assert r.headers["content-security-policy"] == CSP
+    assert "no static file &#39;app.css&#39;" in r.text
+    assert '<link rel="stylesheet" href="/ui/static/audit.css">' in r.text
+
+
 def test_the_over_general_rule_is_named_and_marked(taught_client: tuple[Any, Taught]) -> None:
     """The verdict said "a fired rule is over-general" and the fired-rules table marked none:
     the mark was on the world page at that version only."""
