@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import sys
 import time
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -26,6 +27,7 @@ from service.runtime import Registry, ServiceError
 from service.runtime.errors import InvalidItemError
 from service.settings import Settings, settings_or_exit
 from service.store.db import Database
+from service.store.migrate import current_revision, schema_problem
 from service.ui import router as ui_router
 
 log = logging.getLogger("fdt.app")
@@ -36,26 +38,93 @@ DESCRIPTION = (
 )
 
 
+SYNC_RETRY_MAX = 30.0
+"""Seconds between the background catch-up's attempts at most while they keep failing."""
+
+
+class _Retry:
+    """The background loop's failures: the first one logged with its traceback, the next ones
+    in one line each, retried with exponential backoff (from ``first`` seconds, doubling up to
+    ``cap``), and the recovery in an info line. The loop ran every tick through an outage, and
+    each failure logged a traceback of about 110 lines (3,904 lines in 20 s)."""
+
+    def __init__(self, first: float, cap: float = SYNC_RETRY_MAX) -> None:
+        self.first = first
+        self.cap = cap
+        self.failures = 0
+        self.delay = first
+        self.next_at = 0.0
+        self.since = 0.0
+
+    def due(self, now: float) -> bool:
+        return now >= self.next_at
+
+    def failed(self, now: float, exc: Exception) -> None:
+        self.failures += 1
+        if self.failures == 1:
+            self.since = now
+            self.delay = self.first
+            log.exception(
+                "background sync failed; retrying in %.3g s, then backing off up to %.3g s "
+                "(one line per failure until it recovers)",
+                self.delay,
+                self.cap,
+            )
+        else:
+            self.delay = min(self.delay * 2, self.cap)
+            lines = str(exc).strip().splitlines()
+            log.warning(
+                "background sync failed again (%d failures): %s: %s; retrying in %.3g s",
+                self.failures,
+                exc.__class__.__name__,
+                lines[0] if lines else "",
+                self.delay,
+            )
+        self.next_at = now + self.delay
+
+    def succeeded(self, now: float) -> None:
+        if self.failures:
+            log.info(
+                "background sync recovered after %d failure(s) in %.1f s",
+                self.failures,
+                now - self.since,
+            )
+        self.failures = 0
+        self.next_at = 0.0
+
+
 async def _background(state: AppState) -> None:
     """Catch up with the log every ``sync_interval`` and flush recorded decisions every
-    ``decision_flush_interval``."""
+    ``decision_flush_interval``; while that fails (the store is unreachable), retry with
+    backoff (``_Retry``)."""
     settings = state.settings
-    tick = min(settings.sync_interval, settings.decision_flush_interval)
+    flush_every = settings.decision_flush_interval
+    tick = min(settings.sync_interval, flush_every)
     last_sync = last_flush = time.monotonic()
+    retry = _Retry(first=tick)
     while True:
         await asyncio.sleep(tick)
+        now = time.monotonic()
+        if not retry.due(now):
+            continue
+        # a little early still counts: asyncio may wake a sleep up to its clock resolution
+        # before time, and the next tick would be a whole tick late; a retry runs both
+        flush = retry.failures > 0 or now - last_flush >= flush_every - 0.01 * tick
+        sync = retry.failures > 0 or now - last_sync >= settings.sync_interval - 0.01 * tick
+        if not (flush or sync):
+            continue
         try:
-            # a little early still counts: asyncio may wake a sleep up to its clock resolution
-            # before time, and the next tick would be a whole tick late
-            if time.monotonic() - last_flush >= settings.decision_flush_interval - 0.01 * tick:
-                last_flush = time.monotonic()
+            if flush:
+                last_flush = now
                 if state.registry.recorder.pending():
                     await run_in_threadpool(state.registry.recorder.flush)
-            if time.monotonic() - last_sync >= settings.sync_interval - 0.01 * tick:
-                last_sync = time.monotonic()
+            if sync:
+                last_sync = now
                 await run_in_threadpool(state.registry.sync)
-        except Exception:
-            log.exception("background sync failed; retrying")
+        except Exception as exc:
+            retry.failed(time.monotonic(), exc)
+        else:
+            retry.succeeded(time.monotonic())
 
 
 TELEMETRY: TelemetryConfig = {"logs": False}
@@ -67,17 +136,36 @@ with nothing to receive it (about 20 µs of CPU a request, in-process). The serv
 through Python's ``logging`` (``FDT_LOG_LEVEL``)."""
 
 
+def _schema_or_exit(db: Database) -> None:
+    """End the process with one line, as an invalid environment does (``settings_or_exit``),
+    when the schema is behind this release's head (``schema_problem``); a replica on an
+    unmigrated PostgreSQL died in its lifespan with a SQL traceback. A store that does not
+    answer yet is left to the start-up itself."""
+    try:
+        problem = schema_problem(current_revision(db.engine))
+    except Exception:  # not reachable (yet): the lifespan's start reports it
+        return
+    if problem is not None:
+        db.dispose()
+        print(f"fdt: {problem}", file=sys.stderr, flush=True)
+        raise SystemExit(2)
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     """The service's app. Without ``settings`` it reads the ``FDT_*`` environment, as the
     program's entry (``uvicorn --factory service.app:create_app``): an invalid environment then
     ends the process with its one-line message (``settings_or_exit``); pass ``Settings`` (or
-    call ``settings_from_env``) to handle that yourself."""
+    call ``settings_from_env``) to handle that yourself. So does a schema behind this release's
+    head when nothing migrates it at start (``_schema_or_exit``)."""
+    from_env = settings is None
     settings = settings or settings_or_exit()
+    db = Database(settings)
+    if from_env and not settings.migrate_at_start:
+        _schema_or_exit(db)
     logging.basicConfig(level=settings.log_level.upper())
     logging.getLogger("alembic.runtime.migration").setLevel(logging.WARNING)
     if not settings.tokens_configured:
         log.warning("authentication is off: FDT_TOKENS is empty, so every route is open")
-    db = Database(settings)
     state = AppState(settings=settings, db=db, registry=Registry(db, settings), metrics=Metrics())
 
     @asynccontextmanager
