@@ -48,8 +48,8 @@ def test_a_schema_behind_the_head_stops_the_program_and_the_app(
     sqlite_url: str, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     upgrade_to_head(sqlite_url)
-    downgrade_to(sqlite_url, "0003")
-    expected = f"schema at 0003, head is {head_revision()}: {HINT}"
+    downgrade_to(sqlite_url, "0002")
+    expected = f"schema at 0002, head is {head_revision()}: {HINT}"
     monkeypatch.setenv("FDT_DATABASE_URL", sqlite_url)
     monkeypatch.setenv("FDT_AUTO_MIGRATE", "false")
     with pytest.raises(SystemExit) as stopped:  # the program's entry
