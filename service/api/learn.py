@@ -202,16 +202,16 @@ def learn(
             experience = to_experience(item, fired)
         except ValueError as exc:
             raise validation_error(base, str(exc)) from exc
+        refusal: str | None = None
         if recorded is not None:
             other = percept_difference(recorded.percept, experience.percept)
             if other is not None:
-                raise validation_error(
-                    (*base, "decision_id"),
-                    f"decision {item.decision_id} was made for another percept: {other}",
-                    item.decision_id,
-                )
+                refusal = f"decision {item.decision_id} was made for another percept: {other}"
+                if key is None and request_key is None:
+                    raise validation_error((*base, "decision_id"), refusal, item.decision_id)
+                unknown = item.decision_id  # a retry of a request stored before this check
         body_hash = digest(item.model_dump(mode="json", exclude={"idempotency_key"}))
-        prepared.append(LearnItem(index, experience, key, body_hash, unknown))
+        prepared.append(LearnItem(index, experience, key, body_hash, unknown, refusal))
     request_hash = digest([i.model_dump(mode="json") for i in items]) if request_key else None
     try:
         outcome = writer.learn(prepared, request_key, request_hash, batch)

@@ -42,8 +42,11 @@ class LearnItem:
     body_hash: str
     unknown_decision: str | None = None
     """A ``decision_id`` the recorder does not know (flushed away, past retention, recorded by
-    another process and lost): only its key's stored first answer can answer the item (a
-    retry); otherwise it is a 422, as its fired rules are unknown."""
+    another process and lost), or one it cannot take (``refusal``): only its key's stored
+    first answer can answer the item (a retry); otherwise it is a 422 at ``decision_id``."""
+    refusal: str | None = None
+    """Why ``unknown_decision`` is refused when no stored answer takes it (default: no such
+    recorded decision)."""
 
 
 @dataclass(frozen=True)
@@ -199,9 +202,10 @@ class Writer:
         replays = self._replays(conn, items)
         for i, item in enumerate(items):
             if item.unknown_decision is not None and i not in replays:
+                unknown = f"no recorded decision {item.unknown_decision} in knowledge base"
                 raise InvalidItemError(
                     _loc(item, "decision_id"),
-                    f"no recorded decision {item.unknown_decision} in knowledge base {rt.name!r}",
+                    item.refusal or f"{unknown} {rt.name!r}",
                     item.unknown_decision,
                 )
         rt.catch_up(sorted(set(worlds.values())), conn)

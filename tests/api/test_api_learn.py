@@ -519,6 +519,35 @@ def test_a_decision_id_of_another_percept_is_422_and_nothing_stored(
         assert client.post("/learn", json=experience).status_code == 200, percept
 
 
+def test_a_keyed_retry_stored_before_the_percept_check_gets_its_first_answer(
+    client: TestClient, bodies: Any, sqlite_url: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A request the previous release stored with a decision of another percept: its retry
+    under the same key was refused by the new check instead of getting its first answer."""
+    from service.api import learn as learn_module
+
+    decision = client.post("/decide", json=bodies.percept(60.0)).json()
+    experience = {
+        "percept": bodies.percept(-60.0),
+        "action": "TRI",
+        "useful": True,
+        "decision_id": decision["decision_id"],
+    }
+    headers = {"Idempotency-Key": "old-1"}
+    with monkeypatch.context() as old:
+        old.setattr(learn_module, "percept_difference", lambda recorded, percept: None)
+        first = client.post("/learn", json=experience, headers=headers)
+    assert first.status_code == 200
+    again = client.post("/learn", json=experience, headers=headers)
+    assert again.status_code == 200
+    assert again.headers["Idempotent-Replayed"] == "true"
+    assert again.json() == first.json()
+    fresh = client.post("/learn", json=experience, headers={"Idempotency-Key": "new-1"})
+    assert fresh.status_code == 422
+    assert fresh.json()["detail"][0]["msg"].startswith("decision ")
+    assert len(events_in(sqlite_url)) == 1
+
+
 def test_a_decision_from_pose_and_goal_matches_the_same_pose_and_goal(client: TestClient) -> None:
     percept = {
         "sensors": [0] * 6,
