@@ -26,6 +26,7 @@ def allowed_methods(app: Any, scope: Scope) -> set[str]:
         match, _ = route.matches(scope)
         if match in (Match.PARTIAL, Match.FULL):
             allowed.update(route.methods or ())
+            scope.setdefault("route", route)  # so the metrics count it under its route
     if allowed:
         allowed.add("OPTIONS")
         if "GET" in allowed:

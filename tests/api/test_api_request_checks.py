@@ -145,3 +145,7 @@ def test_options_lists_the_methods_of_the_path(client: TestClient) -> None:
         assert r.status_code == 204, path
         assert r.headers["allow"] == allow
     assert client.options("/nowhere").status_code == 404
+    metrics = client.get("/metrics").text
+    # counted under its route (it was "unmatched": the answer came before routing)
+    assert 'fdt_requests_total{method="OPTIONS",route="/learn",status="204"} 1.0' in metrics
+    assert 'method="OPTIONS",route="unmatched",status="204"' not in metrics
