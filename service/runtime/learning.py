@@ -77,6 +77,10 @@ def result_answer(result: LearnResult, event_id: int) -> dict[str, Any]:
 
 def _stored(conn: Connection, kb: str, key: str, body_hash: str, where: str) -> Any | None:
     record = idempotency.get_idempotency(conn, kb, key)
+    if record is None and not key.isascii():
+        # before 2026-12-15 a non-ASCII Idempotency-Key header was stored as its UTF-8 bytes
+        # read as Latin-1: a retry sent across the upgrade must find its first answer there
+        record = idempotency.get_idempotency(conn, kb, key.encode("utf-8").decode("latin-1"))
     if record is None:
         return None
     if record.request_hash != body_hash:

@@ -463,6 +463,26 @@ def test_a_non_ascii_header_key_is_read_as_utf8(
     )
 
 
+def test_a_header_key_stored_as_latin1_by_the_old_release_is_found(
+    client: TestClient, bodies: Any, sqlite_url: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A retry across the upgrade: the old release stored ``ключ-1`` (header) as its mojibake;
+    the new one read the same header as ``ключ-1`` and learned the experience twice."""
+    from service.api import learn as learn_module
+
+    body = bodies.experience()
+    header = {"Idempotency-Key": "ключ-1".encode()}
+    with monkeypatch.context() as old:
+        old.setattr(learn_module, "header_text", lambda value: value)  # the old reading
+        first = client.post("/learn", json=body, headers=header)
+    assert first.status_code == 200
+    assert [e[3] for e in events_in(sqlite_url)] == ["ключ-1".encode().decode("latin-1")]
+    retry = client.post("/learn", json=body, headers=header)
+    assert retry.headers["idempotent-replayed"] == "true"
+    assert retry.content == first.content
+    assert len(events_in(sqlite_url)) == 1
+
+
 def test_a_header_key_that_is_not_utf8_is_422(client: TestClient, bodies: Any) -> None:
     # httpx's ASGI transport passes header bytes as they are (the TestClient re-encodes them)
     import anyio
