@@ -41,6 +41,7 @@ def list_kbs(state: State) -> KBListOut:
         401: {"model": ErrorOut, "description": "no valid token"},
         403: {"model": ErrorOut, "description": "token lacks the admin scope"},
         409: {"model": ErrorOut, "description": "a knowledge base of that name exists"},
+        503: {"model": ErrorOut, "description": "the store is unavailable"},
     },
 )
 def create_kb(state: State, body: Annotated[KBIn, Body()]) -> KBOut:

@@ -567,7 +567,8 @@ READ_ERRORS: dict[int | str, dict[str, Any]] = {
 KB_UNAVAILABLE: dict[int | str, dict[str, Any]] = {
     503: {
         "model": ErrorOut,
-        "description": "the knowledge base cannot be loaded by this release (detail says why)",
+        "description": "the knowledge base cannot be loaded by this release, or the store is "
+        "unavailable (detail says which)",
     },
 }
 BODY_ERRORS: dict[int | str, dict[str, Any]] = {
