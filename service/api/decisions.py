@@ -37,7 +37,9 @@ def get_decision(
     state.registry.get(kb)
     found = state.registry.recorder.find(kb, decision_id)
     if found is None:
-        raise HTTPException(404, detail=f"no recorded decision {decision_id} in {kb!r}")
+        raise HTTPException(
+            404, detail=f"no recorded decision {decision_id} in knowledge base {kb!r}"
+        )
     return DecisionRecordOut.model_validate(
         {
             "decision_id": found.decision_id,

@@ -20,7 +20,7 @@ router = APIRouter(tags=["knowledge bases"], route_class=CheckedRoute)
     "/kbs",
     dependencies=READ,
     summary="List the knowledge bases",
-    responses={**READ_ERRORS},
+    responses={**READ_ERRORS, 503: {"model": ErrorOut, "description": "the store is unavailable"}},
 )
 def list_kbs(state: State) -> KBListOut:
     return KBListOut(

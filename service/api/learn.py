@@ -57,6 +57,10 @@ EXAMPLES = {
 }
 
 
+HEADER_KEY_BYTES = 200
+"""Bytes of an ``Idempotency-Key`` header at most (a key in the field may hold 200 characters)."""
+
+
 def header_text(value: str) -> str:
     """The ``Idempotency-Key`` header as the UTF-8 text its bytes spell (Starlette reads header
     bytes as Latin-1: ``ключ-1`` arrived as ``ÐºÐ»Ñ\x8eÑ\x87-1``, unequal to the same key in
@@ -65,6 +69,13 @@ def header_text(value: str) -> str:
     >>> header_text("ключ-1".encode().decode("latin-1"))
     'ключ-1'
     """
+    if len(value) > HEADER_KEY_BYTES:  # Starlette's Latin-1 reading: one character per byte
+        raise validation_error(
+            ("header", "Idempotency-Key"),
+            f"the Idempotency-Key header may hold at most {HEADER_KEY_BYTES} bytes of UTF-8, "
+            f"this one holds {len(value)} (put a longer key in the idempotency_key field)",
+            value.encode("latin-1").decode("utf-8", "backslashreplace"),
+        )
     if value.isascii():
         return value
     try:
@@ -133,9 +144,9 @@ def learn(
         Header(
             alias="Idempotency-Key",
             min_length=1,
-            max_length=200,
             pattern=IDEMPOTENCY_KEY_PATTERN,
-            description="makes a retry safe: the same key returns the first answer",
+            description="makes a retry safe: the same key returns the first answer; at most "
+            "200 bytes of UTF-8 (a longer key goes in the idempotency_key field)",
         ),
     ] = None,
 ) -> JSONResponse:

@@ -22,6 +22,7 @@ from fastapi import APIRouter, HTTPException, Request
 from fastapi.responses import RedirectResponse, Response
 
 from service.api.deps import AppState, State
+from service.api.errors import store_unreachable
 from service.runtime import ServiceError
 from service.ui import pages
 from service.ui.access import (
@@ -129,6 +130,12 @@ def serve(request: Request, state: AppState, build: Callable[[], Response]) -> R
         return _error(request, state, exc.status_code, str(exc.detail))
     except ServiceError as exc:
         return _error(request, state, exc.status, str(exc))
+    except Exception as exc:
+        if not store_unreachable(exc):
+            raise
+        return _error(
+            request, state, 503, "the store is unavailable; the page needs it: try again later"
+        )
 
 
 def serve_page(

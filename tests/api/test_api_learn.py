@@ -483,6 +483,27 @@ def test_a_header_key_stored_as_latin1_by_the_old_release_is_found(
     assert len(events_in(sqlite_url)) == 1
 
 
+def test_a_header_key_is_counted_in_bytes_and_says_so(client: TestClient, bodies: Any) -> None:
+    """101 Cyrillic letters (202 bytes) were refused as "at most 200 characters", the key
+    echoed as Latin-1 mojibake."""
+    header = {"Idempotency-Key": ("я" * 101).encode()}
+    r = client.post("/learn", json=bodies.experience(), headers=header)
+    assert r.status_code == 422
+    (error,) = r.json()["detail"]
+    assert error["loc"] == ["header", "Idempotency-Key"]
+    assert error["msg"] == (
+        "the Idempotency-Key header may hold at most 200 bytes of UTF-8, this one holds 202 "
+        "(put a longer key in the idempotency_key field)"
+    )
+    assert error["input"] == "я" * 101
+    ok = client.post(
+        "/learn", json=bodies.experience(), headers={"Idempotency-Key": ("я" * 100).encode()}
+    )
+    assert ok.status_code == 200
+    field = client.post("/learn", json={**bodies.experience(), "idempotency_key": "я" * 101})
+    assert field.status_code == 200
+
+
 def test_a_header_key_that_is_not_utf8_is_422(client: TestClient, bodies: Any) -> None:
     # httpx's ASGI transport passes header bytes as they are (the TestClient re-encodes them)
     import anyio

@@ -83,6 +83,7 @@ def test_every_route_that_needs_the_store_answers_503_json(unreachable: Any) -> 
         ("GET", "/trees/w0?version=1", None),
         ("GET", "/decisions/" + "ab" * 16, None),  # not in memory: looked up in the store
         ("GET", "/worlds?kb=other", None),  # not loaded here: looked up in the store
+        ("GET", "/kbs", None),  # the list is the store's
     ]:
         r = client.request(method, path, json=body)
         assert_store_unavailable(r)
@@ -90,6 +91,19 @@ def test_every_route_that_needs_the_store_answers_503_json(unreachable: Any) -> 
     assert client.post("/decide", json=Bodies.percept()).json()["version"] == 2
     assert client.get("/rules/w0").status_code == 200
     assert client.get("/ready").json()["detail"] == "database unreachable: OperationalError"
+
+
+def test_an_audit_page_that_needs_the_store_is_the_uis_own_503_page(unreachable: Any) -> None:
+    """It was the API's JSON 503 (about /learn retries), without the pages' headers."""
+    client, _recover = unreachable
+    r = client.get("/ui")
+    assert r.status_code == 503
+    assert r.headers["content-type"].startswith("text/html")
+    assert "content-security-policy" in r.headers
+    assert "the store is unavailable" in r.text
+    world = client.get("/ui/worlds/w0")  # its history is read from the log
+    assert world.status_code == 503
+    assert world.headers["content-type"].startswith("text/html")
 
 
 def test_nothing_is_stored_and_a_retry_after_recovery_learns(
