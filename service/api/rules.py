@@ -155,8 +155,7 @@ def rules_diff(
     w = world_number(world)
     rt = state.registry.get(kb)
     # cv=False: a diff compares rules; the header's CV accuracy would cost a CV per version
-    # (the current side's prune decision may still need one: run without holding the lock)
-    rt.prepare_read(w, to_version, report=False)
+    # (the prune state is recorded, not cross-validated by the read: no CV at all)
     _, before = read_world(rt, w, from_version, lambda k: k.rules_json(w, cv=False))
     _, after = read_world(rt, w, to_version, lambda k: k.rules_json(w, cv=False))
     diff = diff_rules(before, after)

@@ -56,6 +56,5 @@ def tree(
 ) -> dict[str, Any]:
     w = world_number(world)
     rt = state.registry.get(kb)
-    rt.prepare_read(w, version, report=False)  # a prune decision's CV, without the lock
     _, doc = read_world(rt, w, version, lambda k: k.tree_json(w))
     return doc

@@ -3,6 +3,15 @@
 The live ``KnowledgeBase`` applies each world's events strictly in ``seq`` order, so its
 ``version(w)`` is always the ``seq`` of the last event of ``w`` it applied. ``lock`` guards it:
 ``/decide`` reads under it, event application writes under it.
+
+Prune decisions (§7.9, ``service/store/prune.py``): the state each world's tree is used in is
+read from the ``prune_decisions`` rows with the events and set on the knowledge base
+(``KnowledgeBase.set_prune_states``; a row applies from its ``version`` on). When a world is due
+a new decision (``KnowledgeBase.prune_due``), ``check_pruning`` copies its examples under the
+lock and cross-validates them in a thread of its own, outside every lock and transaction (one
+per world at a time); a short write transaction then records the decision from the world's
+next version in the log (``max_seq + 1``), so no process has reached that version yet and
+every process applies it at the same version. Learning never waits for a CV.
 """
 
 from __future__ import annotations
@@ -10,16 +19,27 @@ from __future__ import annotations
 import functools
 import logging
 import threading
+import time
 from collections import OrderedDict
 from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
 
 from sqlalchemy import Connection
 
-from service.core.knowledge import Experience, HistoryError, KBConfig, KnowledgeBase, LearnResult
+from service.core.iti import CVReport
+from service.core.knowledge import (
+    Experience,
+    HistoryError,
+    KBConfig,
+    KnowledgeBase,
+    LearnResult,
+    PruneState,
+)
 from service.core.knowledge.oscillation import DEFAULT_MAX_ROBOTS
+from service.core.knowledge.pruning import checkpoint_due, decide_pruning
+from service.core.knowledge.world import CVJob, PruneJob
 from service.runtime.errors import StartupRefusedError, StoreUnavailableError
-from service.store import events, snapshots
+from service.store import events, prune, snapshots
 from service.store.codec import canonical, experience_from_json
 from service.store.db import Database
 from service.store.events import EventRecord
@@ -102,9 +122,16 @@ def load_from_store(
 ) -> bool:
     """Put ``world`` of ``kb`` at ``version`` (default: the log's newest) from the store: the
     nearest snapshot at or below it and the events after it; or, with no snapshot, or for a
-    past version whose tail is long (``REPLAY_SHARE``), the whole log in one batch. The newest
-    snapshot is always kept, so the newest version's tail is at most ``FDT_SNAPSHOT_EVERY``
-    events. True when a snapshot was used."""
+    past version whose tail is long (``REPLAY_SHARE``), the whole log in one batch; then its
+    recorded prune decisions (read after the events: a row at or below a version is committed
+    before that version's event). The newest snapshot is always kept, so the newest version's
+    tail is at most ``FDT_SNAPSHOT_EVERY`` events. True when a snapshot was used."""
+    used = _load_events(kb, conn, world, version)
+    kb.set_prune_states(world, prune.decisions_of_world(conn, kb.name, world))
+    return used
+
+
+def _load_events(kb: KnowledgeBase, conn: Connection, world: int, version: int | None) -> bool:
     name = kb.name
     snap = snapshots.latest_snapshot(conn, name, world, at_most=version)
     if snap is None:
@@ -179,6 +206,9 @@ class KBRuntime:
         self._cv_running: dict[tuple[int, int], threading.Event] = {}
         """The CVs that ``prepare_reads`` is running, by world and version."""
         self._cv_guard = threading.Lock()
+        self._pruning: set[int] = set()
+        """Worlds whose prune decision's CV is running (``check_pruning``)."""
+        self._prune_guard = threading.Condition()
         self.diverged: set[int] = set()
         """Worlds whose memory may hold changes the log did not get: a write failed and the
         store could not be read to undo them (``discard_changes``). Not served until
@@ -256,6 +286,7 @@ class KBRuntime:
             # a restart knows no robot either way
             self.kb.forget_robots()
             self.kb.tracker.max_robots = self.max_robots
+        self.check_pruning(WORLDS)  # e.g. above the threshold with no decision recorded yet
 
     def _load_world(self, world: int) -> bool:
         """Load one world from the store; True when a snapshot was used."""
@@ -270,6 +301,7 @@ class KBRuntime:
             for world in sorted(set(worlds)):
                 rebuilt = build_world(self.db, self.name, self.config, world)
                 self.kb.load_world(world, rebuilt.world_to_json(world))
+                self.kb.set_prune_states(world, rebuilt.prune_states(world))
                 self.examples[world] = self.kb.examples(world)
 
     def discard_changes(self, worlds: Iterable[int]) -> None:
@@ -315,10 +347,17 @@ class KBRuntime:
                 ) from exc
             self.diverged.clear()
 
-    def apply_new(self, todo: Iterable[EventRecord]) -> int:
-        """Apply the events not applied yet (skipping those already in); returns how many."""
+    def apply_new(
+        self, todo: Iterable[EventRecord], states: dict[int, list[PruneState]] | None = None
+    ) -> int:
+        """Apply the events not applied yet (skipping those already in), with the prune
+        decisions ``states`` read after them (under the same hold of the lock: no reader sees
+        a version without the decision in effect at it); returns how many events."""
         applied = 0
         with self.lock:
+            for world, held in (states or {}).items():
+                for state in held:
+                    self.kb.add_prune_state(world, state)
             for event in todo:
                 if event.seq <= self.kb.version(event.world):
                     continue
@@ -327,8 +366,10 @@ class KBRuntime:
         return applied
 
     def catch_up(self, worlds: Iterable[int] | None = None, conn: Connection | None = None) -> int:
-        """Apply events other workers or replicas have committed since we last looked
-        (inside ``conn``'s transaction when given, else in a read transaction of its own)."""
+        """Apply events and prune decisions other workers or replicas have committed since we
+        last looked (inside ``conn``'s transaction when given, else in a read transaction of
+        its own); returns the events applied. A world that the events leave due a prune
+        decision gets its CV started (``check_pruning``)."""
         if self.diverged:
             self.resync()
         if conn is None:
@@ -340,11 +381,128 @@ class KBRuntime:
         else:
             tops = events.max_seqs(conn, self.name)
         todo: list[EventRecord] = []
+        before: dict[int, int] = {}
         for world in wanted:
-            current = self.kb.version(world)
+            current = before[world] = self.kb.version(world)
             if tops.get(world, 0) > current:
                 todo.extend(events.events_of_world(conn, self.name, world, after_seq=current))
-        return self.apply_new(todo) if todo else 0
+        # after the events (PostgreSQL reads each statement at its own snapshot): every row at
+        # or below a version was committed before that version's event
+        states = prune.decisions_after(conn, self.name, before)
+        applied = self.apply_new(todo, states) if todo or states else 0
+        if applied:
+            self.check_pruning(sorted({e.world for e in todo}))
+        return applied
+
+    # -- prune decisions -------------------------------------------------------------------
+    def check_pruning(self, worlds: Iterable[int]) -> None:
+        """Start the prune decision of each of ``worlds`` that is due one and has none
+        running: its examples are copied under the lock, cross-validated in a thread of its
+        own, outside every lock and transaction, and recorded by ``_record_pruning``."""
+        started: list[tuple[int, PruneJob]] = []
+        with self.lock:
+            for world in worlds:
+                if world in self.diverged or not self.kb.prune_due(world):
+                    continue
+                with self._prune_guard:
+                    if world in self._pruning:
+                        continue
+                    job = self.kb.prune_job(world)
+                    if job is None:
+                        continue
+                    self._pruning.add(world)
+                started.append((world, job))
+        for world, job in started:
+            threading.Thread(
+                target=self._decide_pruning,
+                args=(world, job),
+                name=f"fdt-prune-{self.name}-w{world}",
+                daemon=True,
+            ).start()
+
+    def _decide_pruning(self, world: int, prune_job: PruneJob) -> None:
+        """The thread of one prune decision: CV, then ``_record_pruning``."""
+        recorded: PruneState | None = None
+        try:
+            began = time.perf_counter()
+            job = prune_job.cv_job()
+            reports = job.run()
+            took = time.perf_counter() - began
+            recorded = self._record_pruning(world, job, reports, took)
+        except Exception as exc:  # the store closed or failed: the next event retries
+            log.warning(
+                "%s/w%d: prune decision of v%d not recorded: %s: %s",
+                self.name,
+                world,
+                prune_job.version,
+                type(exc).__name__,
+                str(exc).strip().splitlines()[0] if str(exc).strip() else "",
+            )
+        finally:
+            with self._prune_guard:
+                self._pruning.discard(world)
+                self._prune_guard.notify_all()
+        if recorded is not None:  # the world may have grown past the next checkpoint meanwhile
+            self.check_pruning([world])
+
+    def _record_pruning(
+        self, world: int, job: CVJob, reports: dict[bool, CVReport], took: float
+    ) -> PruneState | None:
+        """Record the policy's decision on ``job``'s examples in a short write transaction, from
+        the log's next version of the world on, unless the rows already hold a decision not
+        older than it, one not in effect yet, or one it is not due against; then hold the rows
+        memory lacks (so its ``prune_due`` agrees with the store). Returns the state recorded
+        (None: none)."""
+        n = len(job.examples)
+        decision = decide_pruning(n, self.config, reports)
+        state: PruneState | None = None
+        with self.db.write([(self.name, world)]) as conn:
+            current = events.max_seq(conn, self.name, world)
+            held = prune.decisions_of_world(conn, self.name, world)
+            last = held[-1] if held else None
+            made_on = None if last is None or last.pruned is None else last.examples
+            if job.version > current:
+                pass  # memory ahead of the log: never recorded
+            elif last is not None and last.version > current:
+                pass  # a decision waits for the next event already
+            elif (
+                last is not None
+                and last.decided_on_version is not None
+                and last.decided_on_version >= job.version
+            ):
+                pass  # decided on these examples or later ones already
+            elif checkpoint_due(made_on, n, self.config):
+                state = PruneState(current + 1, decision.pruned, job.version, n)
+                prune.insert_decision(conn, self.name, world, state)
+        with self.lock:
+            # only versions memory lacks: a rollback committed since may have replaced the row
+            # of a version not reached yet, in the store and in memory, after this read it
+            have = {s.version for s in self.kb.prune_states(world)}
+            for s in [*held, *([state] if state is not None else [])]:
+                if s.version not in have:
+                    self.kb.add_prune_state(world, s)
+            self.kb.accept_cv(world, job, reports)
+        if state is not None:
+            tried = decision.accuracy
+            log.info(
+                "%s/w%d: prune decision recorded: %s (pruned tree's CV accuracy %s, required "
+                "%.1f %%) on the %d examples of v%d, from v%d on (CV %.2f s)",
+                self.name,
+                world,
+                "pruned" if decision.pruned else "unpruned",
+                "n/a" if tried is None else f"{tried:.1f} %",
+                self.config.required_accuracy,
+                n,
+                job.version,
+                state.version,
+                took,
+            )
+        return state
+
+    def wait_for_pruning(self, timeout: float = 60.0) -> bool:
+        """Wait until no prune decision's CV is running (tests, shutdown); False on timeout."""
+        with self._prune_guard:
+            return self._prune_guard.wait_for(lambda: not self._pruning, timeout)
 
     def at_version(self, world: int, version: int) -> KnowledgeBase:
         """A knowledge base holding ``world`` at a past ``version`` (LRU-cached)."""

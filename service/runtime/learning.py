@@ -15,6 +15,7 @@ the same body, and a different body under the same key is a conflict.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from collections.abc import Sequence
 from contextlib import ExitStack
@@ -24,10 +25,10 @@ from typing import Any
 from sqlalchemy import Connection
 from sqlalchemy.exc import IntegrityError
 
-from service.core.knowledge import Experience, LearnResult
+from service.core.knowledge import Experience, LearnResult, PruneState
 from service.runtime.errors import ConflictError, InvalidItemError
 from service.runtime.kb_state import KBRuntime
-from service.store import events, idempotency, snapshots
+from service.store import events, idempotency, prune, snapshots
 from service.store.codec import canonical, compact_json, experience_to_json
 from service.store.events import EventKind, NewEvent
 
@@ -136,11 +137,16 @@ class Writer:
         request_hash: str | None = None,
         batch: bool = False,
     ) -> LearnOutcome:
-        """Learn ``items`` durably; retried once when a concurrent request took a key first."""
+        """Learn ``items`` durably; retried once when a concurrent request took a key first.
+        A world it leaves due a prune decision gets its CV started, after the commit and
+        without waiting for it (``KBRuntime.check_pruning``)."""
         try:
-            return self._learn(items, request_key, request_hash, batch)
+            outcome = self._learn(items, request_key, request_hash, batch)
         except IntegrityError:
-            return self._learn(items, request_key, request_hash, batch)
+            outcome = self._learn(items, request_key, request_hash, batch)
+        if outcome.results:
+            self.rt.check_pruning(sorted({world for world, _ in outcome.results}))
+        return outcome
 
     def _replays(self, conn: Connection, items: Sequence[LearnItem]) -> dict[int, dict[str, Any]]:
         found: dict[int, dict[str, Any]] = {}
@@ -294,17 +300,22 @@ class Writer:
     def rollback(self, world: int, to_version: int) -> int:
         """Return ``world`` to the state of ``to_version`` by appending events (never deleting):
         ``unlearn`` for each experience learned since, newest first, and ``learn`` again for each
-        one undone since, oldest first. Returns the number of events appended."""
+        one undone since, oldest first; with them, in the same transaction, a prune decision
+        restoring the one in effect at ``to_version`` from the version they leave the world at
+        (so its rules are ``to_version``'s). Returns the number of events appended."""
         rt = self.rt
         touched: set[int] = set()
         with ExitStack() as held:  # rt.lock, once taken, is released after the commit
             try:
                 with rt.db.write([(rt.name, world)]) as conn:
-                    return self._roll_back(conn, held, world, to_version, touched)
+                    appended = self._roll_back(conn, held, world, to_version, touched)
             except BaseException:
                 if touched:  # still under rt.lock: no reader saw the change
                     rt.discard_changes(touched)
                 raise
+        if appended:
+            rt.check_pruning([world])
+        return appended
 
     def _roll_back(
         self, conn: Connection, held: ExitStack, world: int, to_version: int, touched: set[int]
@@ -345,6 +356,15 @@ class Writer:
             raise ConflictError(
                 f"rollback left w{world} at version {rt.kb.version(world)}, expected {seq}"
             )
+        if plan:
+            # the prune state of to_version from seq on (replacing a decision recorded for
+            # version seq = current + 1, which no process has reached)
+            was = rt.kb.prune_state(world, to_version)
+            restore = (
+                PruneState(seq, None) if was is None else dataclasses.replace(was, version=seq)
+            )
+            prune.replace_pending(conn, rt.name, world, restore)
+            rt.kb.add_prune_state(world, restore)
         return len(plan)
 
 

@@ -1,7 +1,7 @@
 """The database schema (DESIGN §5): knowledge bases, the append-only event log, tree snapshots,
-idempotency records and recorded decisions (one row per ``/decide`` request). Alembic
-(``migrations/``) owns the DDL; these classes must match it (``tests/migrations`` checks that
-autogenerate finds no difference).
+prune decisions, idempotency records and recorded decisions (one row per ``/decide`` request).
+Alembic (``migrations/``) owns the DDL; these classes must match it (``tests/migrations`` checks
+that autogenerate finds no difference).
 """
 
 from __future__ import annotations
@@ -10,6 +10,7 @@ from datetime import UTC, datetime
 
 from sqlalchemy import (
     BigInteger,
+    Boolean,
     DateTime,
     ForeignKey,
     Integer,
@@ -94,6 +95,26 @@ class SnapshotRow(Base):
     version: Mapped[int] = mapped_column(Integer)
     content_hash: Mapped[str] = mapped_column(String(128))
     state: Mapped[str] = mapped_column(Text)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+
+class PruneDecisionRow(Base):
+    """From world version ``version`` on, the world's tree is used pruned (``pruned`` true) or
+    unpruned (false; null: no decision, unpruned), as decided by a CV of the ``examples``
+    examples it had at ``decided_on_version`` (a rollback's row copies those of the decision it
+    restores; both null when it restores none). The log stays the source of truth of the
+    examples; these rows are that of the prune state (``service/store/prune.py``)."""
+
+    __tablename__ = "prune_decisions"
+    __table_args__ = (UniqueConstraint("kb", "world", "version"),)
+
+    id: Mapped[int] = mapped_column(Id, primary_key=True, autoincrement=True)
+    kb: Mapped[str] = mapped_column(String(64), ForeignKey("kbs.name"))
+    world: Mapped[int] = mapped_column(Integer)
+    version: Mapped[int] = mapped_column(Integer)
+    decided_on_version: Mapped[int | None] = mapped_column(Integer)
+    examples: Mapped[int | None] = mapped_column(Integer)
+    pruned: Mapped[bool | None] = mapped_column(Boolean)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
 
 

@@ -71,6 +71,11 @@ def test_worlds_give_the_pruned_trees_accuracy_whenever_the_policy_tried_it(
     kept = {**config, "required_accuracy": 0.0}
     assert client.post("/kbs", json={"name": "lenient", "config": kept}).status_code == 201
     client.post("/learn", params={"kb": "lenient"}, json=experiences)
+    # the prune decision is recorded apart, from the next version on
+    assert client.app.state.fdt.registry.get("lenient").wait_for_pruning()  # type: ignore[attr-defined]
+    assert not client.get("/worlds", params={"kb": "lenient"}).json()["worlds"][0]["pruned"]
+    useless = {**experiences[0], "useful": False}
+    client.post("/learn", params={"kb": "lenient"}, json=useless)
     w0 = client.get("/worlds", params={"kb": "lenient"}).json()["worlds"][0]
     assert w0["pruned"]
     assert w0["cv_accuracy_pruned"] == above["cv_accuracy_pruned"]  # same examples, same CV

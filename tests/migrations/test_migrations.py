@@ -1,5 +1,6 @@
 """Alembic owns the schema: empty → head, head → base → head with data, models == migrations,
-revision 0002 moving recorded decisions into batches and back, 0003 dropping an unused index."""
+revision 0002 moving recorded decisions into batches and back, 0003 dropping an unused index, 0004
+adding the prune decisions."""
 
 from __future__ import annotations
 
@@ -35,7 +36,7 @@ from service.store.migrate import (
 from service.store.models import Base, as_utc
 
 ROOT = Path(__file__).resolve().parents[2]
-TABLES = {"kbs", "events", "snapshots", "idempotency", "decision_batches"}
+TABLES = {"kbs", "events", "snapshots", "idempotency", "decision_batches", "prune_decisions"}
 
 
 def url_for(request: pytest.FixtureRequest, backend: str) -> str:
@@ -338,4 +339,80 @@ def test_0003_drops_the_unused_event_key_index_and_keeps_the_events(
         assert list(keys) == ["key-1", "key-2"]
     downgrade_to(url, "0002")
     assert "ix_events_kb_idempotency_key" in event_indexes(engine)
+    engine.dispose()
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_0004_adds_prune_decisions_and_the_service_decides_with_them(
+    request: pytest.FixtureRequest, backend: str
+) -> None:
+    """0003 → 0004 adds ``prune_decisions`` (the events stay, the service serves them with no
+    decision recorded: unpruned, and records one itself); a row's nullable fields hold a
+    rollback's "no decision"; the (kb, world, version) key refuses a second row at one version;
+    0004 → 0003 drops the table and keeps the events, which the old release serves."""
+    from fastapi.testclient import TestClient
+    from sqlalchemy.exc import IntegrityError
+
+    from service.app import create_app
+
+    url = url_for(request, backend)
+    engine = create_engine(url)
+    upgrade_to_head(url)
+    downgrade_to(url, "0003")
+    assert "prune_decisions" not in inspect(engine).get_table_names()
+    config = '{"prune_threshold": 5, "cv_folds": 2}'
+    t = "2026-01-01T00:00:00+00:00"
+    with engine.begin() as conn:
+        conn.execute(
+            text("INSERT INTO kbs (name, mode, config, created_at) VALUES ('k', 'fuzzy', :c, :t)"),
+            {"c": config, "t": t},
+        )
+        for seq in range(1, 9):
+            experience = {
+                "percept": {"sensors": [0] * 6, "goal_angle": float(seq * 20 - 90)},
+                "action": "TSL",
+                "useful": True,
+            }
+            conn.execute(
+                text(
+                    "INSERT INTO events (kb, world, seq, kind, experience, created_at)"
+                    " VALUES ('k', 0, :s, 'learn', :e, :t)"
+                ),
+                {"s": seq, "e": orjson.dumps(experience).decode(), "t": t},
+            )
+    upgrade_to_head(url)
+    with engine.begin() as conn:
+        conn.execute(
+            text(
+                "INSERT INTO prune_decisions (kb, world, version, decided_on_version, examples,"
+                " pruned, created_at) VALUES ('k', 1, 3, NULL, NULL, NULL, :t)"
+            ),
+            {"t": t},
+        )
+    with pytest.raises(IntegrityError), engine.begin() as conn:
+        conn.execute(
+            text(
+                "INSERT INTO prune_decisions (kb, world, version, pruned, created_at)"
+                " VALUES ('k', 1, 3, TRUE, :t)"
+            ),
+            {"t": t},
+        )
+    settings = Settings(database_url=url, auto_migrate=False)
+    with TestClient(create_app(settings)) as client:
+        rt = client.app.state.fdt.registry.get("k")  # type: ignore[attr-defined]
+        assert rt.wait_for_pruning()  # 8 examples, above 5, no decision yet: one recorded
+        w0 = client.get("/worlds", params={"kb": "k"}).json()["worlds"][0]
+        assert (w0["version"], w0["pruned"]) == (8, False)
+    with engine.connect() as conn:
+        recorded = conn.execute(
+            text(
+                "SELECT world, version, decided_on_version, examples FROM prune_decisions"
+                " ORDER BY world"
+            )
+        ).all()
+    assert [tuple(r) for r in recorded] == [(0, 9, 8, 8), (1, 3, None, None)]
+    downgrade_to(url, "0003")
+    assert "prune_decisions" not in inspect(engine).get_table_names()
+    with engine.connect() as conn:
+        assert conn.execute(text("SELECT count(*) FROM events")).scalar() == 8
     engine.dispose()

@@ -220,7 +220,10 @@ def test_summary_cross_validation_speed() -> None:
     t = time.perf_counter()
     first = kb.summary(2)
     ours = time.perf_counter() - t
-    assert first.pruned == keep
+    state = kb.apply_prune_policy(2)  # the summary's reports: no second CV
+    assert state is not None
+    assert state.pruned == keep
+    first = kb.summary(2)
     assert kb.cv_report(2) == (pruned if keep else unpruned)
     useless = teacher_percepts(kb, 1, seed=9)[0]
     kb.learn(Experience(useless.percept, useless.action, useful=False))

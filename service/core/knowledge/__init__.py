@@ -5,6 +5,7 @@ Public names follow docs/architecture.md §3.
 
 from service.core.knowledge.base import HistoryError, KnowledgeBase
 from service.core.knowledge.config import KBConfig
+from service.core.knowledge.pruning import PruneState
 from service.core.knowledge.types import (
     WORLDS,
     Decision,
@@ -24,6 +25,7 @@ __all__ = [
     "KBConfig",
     "KnowledgeBase",
     "LearnResult",
+    "PruneState",
     "RuleView",
     "WorldSummary",
 ]

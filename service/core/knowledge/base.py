@@ -31,6 +31,7 @@ from service.core.knowledge.encoding import WALL_LOC_TERMS, WALL_ROWS, FeatureSp
 from service.core.knowledge.inhibition import RuleRecord
 from service.core.knowledge.oscillation import OscillationTracker
 from service.core.knowledge.propagation import search_order
+from service.core.knowledge.pruning import PruneState, decide_pruning, needs_cv
 from service.core.knowledge.serialize import KB_FORMAT, KB_FORMAT_VERSION, check_kb_document
 from service.core.knowledge.types import (
     WORLDS,
@@ -45,7 +46,7 @@ from service.core.knowledge.types import (
     fast_fired_rule,
 )
 from service.core.knowledge.wall_following import wall_following_not_useful_because
-from service.core.knowledge.world import CVJob, World, relative_frequencies
+from service.core.knowledge.world import CVJob, PruneJob, World, relative_frequencies
 from service.core.percepts import Percept, group_cover
 from service.core.reward import cost as step_cost
 from service.core.reward import not_useful_because
@@ -381,7 +382,7 @@ class KnowledgeBase:
         return crisp
 
     def _decide_crisp(self, w: World, percept: Percept, world: int) -> Decision | None:
-        view = w.view(exact=False)
+        view = w.decision_view()
         instance = self.space.crisp_instance(percept, w.number)
         found = w.tree.classify(instance)
         if not found.distribution:
@@ -626,9 +627,8 @@ class KnowledgeBase:
         return list(self._peek(world).view().rules)
 
     def decision_rules(self, world: int) -> list[RuleView]:
-        """The rules decisions use now, with their marks: the view of ``exact=False`` (above
-        ``prune_threshold``, until a read has cross-validated this version, it may be pruned
-        where ``rules`` is not); it never runs a CV."""
+        """The rules decisions use now, with their marks: the same as ``rules`` (both use the
+        world's prune state in use), from the decide path's cached view; it never runs a CV."""
         return list(self._peek(world).decision_view().rules)
 
     def _header(self, world: int, cv: bool = True) -> RulesHeader:
@@ -641,7 +641,7 @@ class KnowledgeBase:
             examples=w.examples,
             folds=self.config.cv_folds,
             cv_accuracy=None if report is None else report.mean.accuracy,
-            pruned=w.view().pruning.pruned,
+            pruned=w.view().pruned,
         )
 
     def rules_text(self, world: int) -> str:
@@ -731,7 +731,7 @@ class KnowledgeBase:
             "world": world,
             "version": w.version,
             "examples": w.examples,
-            "pruned": view.pruning.pruned,
+            "pruned": view.pruned,
             "features": list(w.features),
             "root": walk(w.tree.root),
         }
@@ -755,31 +755,79 @@ class KnowledgeBase:
 
     def summary(self, world: int, exact: bool = True) -> WorldSummary:
         """One world at a glance. ``exact=False`` runs no cross-validation (for frequent
-        callers): ``cv_accuracy`` and ``cv_accuracy_pruned`` are given only
-        when already computed for this version, and ``pruned`` is the view decisions use."""
+        callers): ``cv_accuracy`` and ``cv_accuracy_pruned`` are given only when already
+        computed for this version. ``pruned`` is the prune state in use either way."""
         w = self._peek(world)
-        view = w.view(exact=exact)
-        report = w.cv_report(compute=exact)
-        # the policy's decision of this version (exact=False: only when already computed;
-        # a provisional decision carries no report)
-        tried = w.pruning(exact=exact).report
+        view = w.view()
+        reports = w.shown_reports(compute=exact)
+        used = None if reports is None else reports[view.pruned]
+        tried = None if reports is None else reports.get(True)
         return WorldSummary(
             world=world,
             version=w.version,
             examples=w.examples,
             nodes=w.tree.n_nodes,
             leaves=w.tree.n_leaves,
-            cv_accuracy=None if report is None else report.mean.accuracy,
+            cv_accuracy=None if used is None else used.mean.accuracy,
             cv_accuracy_pruned=None if tried is None else tried.mean.accuracy,
             inhibited=sum(1 for r in view.rules if r.inhibited),
             over_general=sum(1 for r in view.rules if r.over_general),
-            pruned=view.pruning.pruned,
+            pruned=view.pruned,
             content_hash=self.content_hash(world),
         )
 
     def summaries(self, exact: bool = True) -> list[WorldSummary]:
         """``summary`` of every world w0..w4."""
         return [self.summary(w, exact) for w in WORLDS]
+
+    # -- prune state (§7.9) ------------------------------------------------------------------
+    def set_prune_states(self, world: int, states: Iterable[PruneState]) -> None:
+        """Take ``states`` as the prune decisions of ``world`` (the service: its recorded
+        ``prune_decisions``); each applies from its ``version`` on, and the world's tree is used
+        as the newest one at or below its version says (``pruning`` module docstring)."""
+        check_world(world)
+        self._world(world).set_prune_states(states)
+
+    def add_prune_state(self, world: int, state: PruneState) -> None:
+        """Add one prune decision to ``world`` (replacing one of the same ``version``)."""
+        check_world(world)
+        self._world(world).add_prune_state(state)
+
+    def prune_states(self, world: int) -> tuple[PruneState, ...]:
+        """The world's prune decisions, by version."""
+        return self._peek(world).prune_states
+
+    def prune_state(self, world: int, version: int | None = None) -> PruneState | None:
+        """The prune decision in effect at ``version`` (default: the world's current one)."""
+        return self._peek(world).prune_state(version)
+
+    def pruned(self, world: int) -> bool:
+        """Whether ``decide`` and the reads use the world's tree pruned now."""
+        return self._peek(world).pruned_in_use()
+
+    def prune_due(self, world: int) -> bool:
+        """Whether the world is due a new prune decision (``pruning.checkpoint_due``)."""
+        return self._peek(world).prune_due()
+
+    def prune_job(self, world: int) -> PruneJob | None:
+        """The CV a prune decision of the world's current examples needs (None at or below the
+        threshold), to run apart (``job.cv_job().run()``); ``decide_pruning(job.examples,
+        config, reports)`` is then the policy's decision."""
+        return self._peek(world).prune_job()
+
+    def apply_prune_policy(self, world: int) -> PruneState | None:
+        """In-process convenience: cross-validate the world's current examples now and record
+        the policy's decision as in effect from its current version (None at or below the
+        threshold: nothing to decide). The service does this apart from its locks instead,
+        recording the decision from the world's next version."""
+        w = self._peek(world)
+        if not needs_cv(w.tree, self.config):
+            return None
+        reports = w.policy_reports()
+        decision = decide_pruning(w.examples, self.config, reports)
+        state = PruneState(w.version, decision.pruned, w.version, w.examples)
+        self.add_prune_state(world, state)
+        return state
 
     # -- serialization ---------------------------------------------------------------------
     def world_to_json(self, world: int) -> dict[str, Any]:

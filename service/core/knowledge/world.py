@@ -1,28 +1,28 @@
 """One world of the hierarchy: its tree, version, rule records and derived views (§3.8).
 
 A world's state is a pure function of its own learning events: the tree is ITI's (a function
-of the example multiset), the records are commutative counts, and everything else — the
-prune decision, the rules, their marks, the compiled decision structure, the CV report — is
+of the example multiset), the records are commutative counts. The prune state the tree is used
+in is an explicit input (``set_prune_states``, ``pruning.PruneState``), not derived. Everything
+else — the rules, their marks, the compiled decision structure, the CV reports shown — is
 derived from those lazily and cached until the next event.
 """
 
 from __future__ import annotations
 
+from bisect import bisect_right
+from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
 from service.core.fuzzy.rules import Condition
 from service.core.iti import Attribute, CVReport, ITITree, LeafPath, MetricName, Node, fold_reports
+from service.core.iti.attributes import row_sort_key
 from service.core.knowledge.augmentation import is_over_general
 from service.core.knowledge.config import KBConfig
 from service.core.knowledge.encoding import FeatureSpace
 from service.core.knowledge.inference import CompiledTree, FiringTable
 from service.core.knowledge.inhibition import RuleRecord, is_inhibited
-from service.core.knowledge.pruning import (
-    PruneDecision,
-    decide_pruning,
-    needs_cv,
-)
+from service.core.knowledge.pruning import PruneState, checkpoint_due, needs_cv
 from service.core.rules import (
     RuleView,
     antecedent_text,
@@ -43,7 +43,7 @@ class WorldView:
     by_id: dict[str, RuleView]
     compiled: CompiledTree
     leaf_rule: dict[int, int]
-    pruning: PruneDecision
+    pruned: bool
     texts: tuple[str, ...]
     class_index: dict[str, int]
     frequencies: tuple[dict[str, float], ...]
@@ -77,6 +77,43 @@ class CVJob:
         )
 
 
+@dataclass(frozen=True)
+class PruneJob:
+    """The inputs of one prune decision's cross-validation (``World.prune_job``): the example
+    multiset copied as it is held (a millisecond at 3,700 examples, under the caller's lock),
+    ordered canonically by ``cv_job`` apart from the world (ordering them costs 30 times
+    more)."""
+
+    version: int
+    attributes: tuple[Attribute, ...]
+    rows: dict[tuple[tuple[Any, ...], str], int]
+    folds: int
+    seed: int
+    metric: MetricName
+
+    @property
+    def examples(self) -> int:
+        return sum(self.rows.values())
+
+    def cv_job(self) -> CVJob:
+        """The ``CVJob`` of both views over the examples in canonical order (as
+        ``ITITree.examples``)."""
+        names = [a.name for a in self.attributes]
+        examples: list[tuple[dict[str, Any], str]] = []
+        ordered = sorted(self.rows.items(), key=lambda e: (row_sort_key(e[0][0]), e[0][1]))
+        for (row, label), k in ordered:
+            examples.extend((dict(zip(names, row, strict=True)), label) for _ in range(k))
+        return CVJob(
+            self.version,
+            self.attributes,
+            examples,
+            self.folds,
+            self.seed,
+            self.metric,
+            (False, True),
+        )
+
+
 class World:
     """The tree and rule records of one world."""
 
@@ -92,10 +129,11 @@ class World:
         self._decision_view: WorldView | None = None
         self._paths: dict[tuple[Any, ...], tuple[tuple[Condition, ...], str, str]] = {}
         self._view_key: tuple[int, bool] = (-1, False)
-        self._prune = PruneDecision(False)
-        self._prune_version = -1
-        self._cv: CVReport | None = None
-        self._cv_done = False
+        self._prune_states: list[PruneState] = []
+        self._prune_versions: list[int] = []
+        # the CV reports shown for a version (None: too few examples), once computed
+        self._shown: dict[bool, CVReport] | None = None
+        self._shown_version = -1
         self._hash: str | None = None
         # the last CV reports and the examples they were made from: an event that leaves the
         # example multiset unchanged (a useless experience, rule evidence) reuses them
@@ -108,55 +146,97 @@ class World:
         self._view = None
         self._hash = None
         self._decision_view = None
-        self._cv = None
-        self._cv_done = False
 
     @property
     def examples(self) -> int:
         return self.tree.size
 
+    # -- prune state -----------------------------------------------------------------------
+    def set_prune_states(self, states: Iterable[PruneState]) -> None:
+        """Take ``states`` as the world's prune decisions (one per version: a later one in
+        ``states`` replaces an earlier one of the same version)."""
+        by_version = {s.version: s for s in states}
+        self._prune_states = [by_version[v] for v in sorted(by_version)]
+        self._prune_versions = sorted(by_version)
+        self._view = None
+        self._decision_view = None
+
+    def add_prune_state(self, state: PruneState) -> None:
+        """Add (or replace, same version) one prune decision; one already held changes
+        nothing (the views are kept)."""
+        i = bisect_right(self._prune_versions, state.version)
+        if i and self._prune_states[i - 1] == state:
+            return
+        self.set_prune_states([*self._prune_states, state])
+
+    @property
+    def prune_states(self) -> tuple[PruneState, ...]:
+        return tuple(self._prune_states)
+
+    def prune_state(self, version: int | None = None) -> PruneState | None:
+        """The prune decision in effect at ``version`` (default: the world's): the newest one
+        at or below it."""
+        at = self.version if version is None else version
+        i = bisect_right(self._prune_versions, at)
+        return self._prune_states[i - 1] if i else None
+
+    def pruned_in_use(self) -> bool:
+        """Whether decisions and reads use the tree pruned: above the threshold, as the
+        decision in effect says (no decision: unpruned)."""
+        if not needs_cv(self.tree, self.config):
+            return False
+        state = self.prune_state()
+        return state is not None and state.pruned is True
+
+    def prune_due(self) -> bool:
+        """Whether a new prune decision is due (``pruning.checkpoint_due``) against the newest
+        decision recorded, also one that takes effect at a later version."""
+        last = self._prune_states[-1] if self._prune_states else None
+        made_on = None if last is None or last.pruned is None else last.examples
+        return checkpoint_due(made_on, self.tree.size, self.config)
+
+    def policy_reports(self) -> dict[bool, CVReport]:
+        """Both views' CV reports of the current examples (reused while they are the ones the
+        kept reports were made from), for the policy (``decide_pruning``)."""
+        return self._reports((False, True))
+
+    def prune_job(self) -> PruneJob | None:
+        """The cross-validation a prune decision of this version needs (both views), as a job
+        that runs apart from the world (``PruneJob.cv_job().run()``); None at or below the
+        threshold."""
+        if not needs_cv(self.tree, self.config):
+            return None
+        c = self.config
+        rows = self.tree.root.gather_rows()
+        return PruneJob(
+            self.version, tuple(self.tree.attributes), rows, c.cv_folds, c.seed, c.metric
+        )
+
     # -- derived views ---------------------------------------------------------------------
-    def pruning(self, exact: bool = True) -> PruneDecision:
-        """The prune decision of this version.
-
-        ``exact=False`` (decisions) never runs a CV: below the threshold the answer is free;
-        above it, the exact decision of this version if one was computed, else the last one
-        computed above the threshold, else the policy's first step (pruned).
-        """
-        if self._prune_version == self.version:
-            return self._prune
-        if exact or not needs_cv(self.tree, self.config):
-            reports = self._reports((False, True)) if needs_cv(self.tree, self.config) else None
-            self._prune = decide_pruning(self.tree, self.config, reports)
-            self._prune_version = self.version
-            return self._prune
-        last = self._prune
-        return PruneDecision(last.pruned if last.report is not None else True)
-
-    def view(self, exact: bool = True) -> WorldView:
-        """Prune decision, rules with marks, and the compiled tree of this version."""
-        pruning = self.pruning(exact)
-        key = (self.version, pruning.pruned)
-        if self.tree.pruned != pruning.pruned:
-            if pruning.pruned:
+    def view(self) -> WorldView:
+        """Rules with marks and the compiled tree of this version, in the prune state in use
+        (``pruned_in_use``); no CV."""
+        pruned = self.pruned_in_use()
+        key = (self.version, pruned)
+        if self.tree.pruned != pruned:
+            if pruned:
                 self.tree.prune()
             else:
                 self.tree.unprune()
         if self._view is None or self._view_key != key:
-            self._view = self._build_view(pruning)
+            self._view = self._build_view(pruned)
             self._view_key = key
             self._decision_view = None
         return self._view
 
     def decision_view(self) -> WorldView:
-        """The view decisions use (``view(exact=False)``), kept until the next event or until
-        a read replaces that view (the decide hot path)."""
+        """``view()``, kept until the next event or prune state (the decide hot path)."""
         view = self._decision_view
         if view is None:
-            view = self._decision_view = self.view(exact=False)
+            view = self._decision_view = self.view()
         return view
 
-    def _build_view(self, pruning: PruneDecision) -> WorldView:
+    def _build_view(self, pruned: bool) -> WorldView:
         domains = {f: self.space.domain(f) for f in self.features}
         leaves = _view_leaves(self.tree)
         # per path: conditions, rule id and antecedent text, kept from the previous view (an
@@ -220,7 +300,7 @@ class World:
             {r.id: r for r in marked},
             compiled,
             leaf_rule,
-            pruning,
+            pruned,
             texts,
             class_index,
             frequencies,
@@ -232,44 +312,52 @@ class World:
             class_weights,
         )
 
+    def _shown_views(self) -> tuple[bool, ...] | None:
+        """The views whose CV reports the reads show: both above the threshold (the tree as
+        used, and the pruned tree's accuracy), the unpruned one below; None with fewer examples
+        than folds."""
+        if self.tree.size < self.config.cv_folds:
+            return None
+        return (False, True) if needs_cv(self.tree, self.config) else (False,)
+
+    def shown_reports(self, compute: bool = True) -> dict[bool, CVReport] | None:
+        """The CV reports of this version's examples the reads show (``_shown_views``); None
+        with too few examples, or, with ``compute=False``, when they would need a CV not run
+        for this version yet. Nothing the world decides depends on them."""
+        if self._shown_version == self.version:
+            return self._shown
+        views = self._shown_views()
+        if views is None:
+            reports = None
+        elif not compute:
+            return None
+        else:
+            reports = self._reports(views)
+        self._shown, self._shown_version = reports, self.version
+        return reports
+
     def cv_report(self, compute: bool = True) -> CVReport | None:
         """The n-fold CV report of the tree as it is used (pruned or not); None when there
         are fewer examples than folds (or, with ``compute=False``, when it would need a CV
         that has not been run for this version)."""
-        if not compute and self._prune_version != self.version:
+        reports = self.shown_reports(compute)
+        if reports is None:
             return None
-        self.view()
-        # the exact decision: a view built earlier from the provisional decision of the same
-        # version (a decide before any read) is kept, and its ``pruning`` carries no reports
-        pruning = self.pruning()
-        if pruning.report is not None and pruning.pruned:
-            return pruning.report
-        if pruning.unpruned_report is not None:
-            return pruning.unpruned_report
-        if not self._cv_done and compute:
-            if self.tree.size >= self.config.cv_folds:
-                self._cv = self._reports((False,))[False]
-            self._cv_done = True
-        return self._cv
+        return reports[self.pruned_in_use()]
 
     def cv_job(self, report: bool = True) -> CVJob | None:
-        """The cross-validation that reading this version would run (``cv_report``, the exact
-        ``pruning``; with ``report=False`` only the one the prune decision needs, for reads
-        that show no CV accuracy), as a job that runs apart from the world (``CVJob.run``);
-        None when no CV would run (too few examples, or reports already at hand).
+        """The cross-validation that reading this version's CV accuracies would run
+        (``shown_reports``), as a job that runs apart from the world (``CVJob.run``); None when
+        no CV would run (too few examples, reports already at hand, or ``report=False``: a read
+        that shows no CV accuracy needs none, the prune state being an input).
 
         A CV of a large world takes seconds: a caller that holds a lock around reads can run
         the job without it and hand the reports back with ``accept_cv``."""
-        if self.tree.size < self.config.cv_folds:
+        if not report or self._shown_version == self.version:
             return None
-        full = needs_cv(self.tree, self.config)
-        if not full and not report:
+        views = self._shown_views()
+        if views is None:
             return None
-        if full and self._prune_version == self.version and self._prune.report is not None:
-            return None
-        if not full and self._cv_done:
-            return None
-        views = (False, True) if full else (False,)
         examples = self.tree.examples()
         if self._cached_reports(views, examples) is not None:
             return None
@@ -280,8 +368,12 @@ class World:
     def accept_cv(self, job: CVJob, reports: dict[bool, CVReport]) -> None:
         """Keep the reports of ``job`` (run apart) for this version's reads; a job of an
         earlier version is dropped."""
-        if job.version == self.version:
-            self._cv_cache = (job.examples, reports)
+        if job.version != self.version:
+            return
+        self._cv_cache = (job.examples, reports)
+        views = self._shown_views()
+        if views is not None and all(v in reports for v in views):
+            self._shown, self._shown_version = {v: reports[v] for v in views}, self.version
 
     def _cached_reports(
         self, views: tuple[bool, ...], examples: list[tuple[dict[str, Any], str]]
@@ -306,8 +398,8 @@ class World:
 
     # -- serialization ---------------------------------------------------------------------
     def to_json(self) -> dict[str, Any]:
-        """Canonical document: the tree (full, unpruned view: the prune decision is derived,
-        not stored), the version and the non-empty rule records."""
+        """Canonical document: the tree (full, unpruned view: the prune state is an input
+        kept apart, not stored), the version and the non-empty rule records."""
         was_pruned = self.tree.pruned
         if was_pruned:
             self.tree.unprune()
@@ -370,7 +462,8 @@ class World:
         self.replace(tree, records, version)
 
     def replace(self, tree: ITITree, records: dict[str, RuleRecord], version: int) -> None:
-        """Take ``tree`` (unpruned), ``records`` and ``version`` as this world's state."""
+        """Take ``tree`` (unpruned), ``records`` and ``version`` as this world's state (its prune
+        decisions are kept: they are set apart)."""
         tree.unprune()
         self.tree = tree
         self.records = records
@@ -378,9 +471,7 @@ class World:
         self._view = None
         self._hash = None
         self._decision_view = None
-        self._prune_version = -1
-        self._cv = None
-        self._cv_done = False
+        self._shown_version = -1
 
 
 def _view_leaves(tree: ITITree) -> list[tuple[Node, LeafPath]]:

@@ -7,7 +7,7 @@ import random
 
 import pytest
 
-from service.core.knowledge import Experience, KBConfig, KnowledgeBase
+from service.core.knowledge import Experience, KBConfig, KnowledgeBase, PruneState
 from service.core.percepts import Percept
 
 
@@ -37,6 +37,10 @@ def test_no_pruning_below_the_threshold() -> None:
 def test_pruned_above_the_threshold_when_accurate_enough() -> None:
     kb = KnowledgeBase(KBConfig(prune_threshold=50, cv_folds=5, required_accuracy=0.0))
     noisy(kb, 120)
+    assert not kb.summary(0).pruned  # no decision recorded: used unpruned
+    state = kb.apply_prune_policy(0)
+    assert state is not None
+    assert (state.version, state.pruned, state.examples) == (120, True, 120)
     s = kb.summary(0)
     assert s.pruned
     report = kb.cv_report(0)
@@ -50,6 +54,9 @@ def test_pruned_above_the_threshold_when_accurate_enough() -> None:
 def test_unpruned_when_the_pruned_tree_is_not_accurate_enough() -> None:
     kb = KnowledgeBase(KBConfig(prune_threshold=50, cv_folds=5, required_accuracy=100.0))
     noisy(kb, 120)
+    state = kb.apply_prune_policy(0)
+    assert state is not None
+    assert state.pruned is False
     s = kb.summary(0)
     assert not s.pruned
     report = kb.cv_report(0)
@@ -65,35 +72,95 @@ def test_too_few_examples_for_cv() -> None:
     assert "15-fold CV accuracy n/a" in kb.rules_text(0)
 
 
-def test_decide_never_cross_validates(monkeypatch: pytest.MonkeyPatch) -> None:
-    import service.core.knowledge.pruning as pruning
+def test_decide_and_reads_use_the_recorded_state_and_decide_runs_no_cv(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
     import service.core.knowledge.world as world
 
     kb = KnowledgeBase(KBConfig(prune_threshold=50, cv_folds=5, required_accuracy=100.0))
-    noisy(kb, 120)
+    noisy(kb, 120, truth_p=0.2)  # so noisy that MDL prunes the tree to fewer rules
+    unpruned_rules = kb.rules(0)
 
     def refuse(*args: object, **kwargs: object) -> None:
         raise AssertionError("decide ran a cross-validation")
 
-    real = pruning.fold_reports
-    monkeypatch.setattr(pruning, "fold_reports", refuse)
     monkeypatch.setattr(world, "fold_reports", refuse)
-    p = Percept((0,) * 6, 30.0)
-    kb.decide(p)  # above the threshold, no decision yet: the policy's first step (pruned)
+    probes = [Percept((0,) * 6, a) for a in (-150.0, -75.0, -30.0, 0.0, 30.0, 75.0, 150.0)]
+    first = [kb.decide(p) for p in probes]  # no decision recorded: unpruned
+    assert not kb._worlds[0].tree.pruned
+    kb.add_prune_state(0, PruneState(121, True, 120, 120))  # from the next version on
+    assert [kb.decide(p) for p in probes] == first
+    assert kb.prune_state(0) is None
+    kb.add_prune_state(0, PruneState(120, True, 120, 120))  # from this version on
+    pruned = [kb.decide(p) for p in probes]
     assert kb._worlds[0].tree.pruned
-    doc = kb.world_to_json(0)  # snapshots need no CV either: the full tree is stored
+    assert kb.rules(0) == kb.decision_rules(0) != unpruned_rules
+    ids = {r.id for r in kb.rules(0)}
+    assert all({f.rule_id for f in d.fired_rules} <= ids for d in pruned)
+    doc = kb.world_to_json(0)  # snapshots need no CV and hold no prune state
     assert "pruned" not in doc["tree"]["root"]
-    monkeypatch.setattr(pruning, "fold_reports", real)
-    monkeypatch.setattr(world, "fold_reports", real)
-    assert not kb.summary(0).pruned  # the exact decision: un-pruned (accuracy < 100 %)
-    monkeypatch.setattr(pruning, "fold_reports", refuse)
-    monkeypatch.setattr(world, "fold_reports", refuse)
-    kb.decide(p)
-    assert not kb._worlds[0].tree.pruned  # decide now uses the exact decision
+    assert "prune" not in doc
+    kb.set_prune_states(0, [])
+    assert [kb.decide(p) for p in probes] == first
+
+
+def test_the_state_in_effect_is_the_newest_at_or_below_the_version() -> None:
+    kb = KnowledgeBase(KBConfig(prune_threshold=50, cv_folds=5))
+    noisy(kb, 120)
+    states = [PruneState(60, True, 58, 55), PruneState(100, False, 90, 80), PruneState(130, None)]
+    kb.set_prune_states(0, reversed(states))
+    assert kb.prune_states(0) == tuple(states)
+    assert [kb.prune_state(0, v) for v in (59, 60, 99, 100, 129, 130)] == [
+        None,
+        states[0],
+        states[0],
+        states[1],
+        states[1],
+        states[2],
+    ]
+    assert kb.prune_state(0) == states[1]
+    assert not kb.pruned(0)
+    noisy(kb, 10, seed=3, useful_every=1000)  # version 130: "no decision" again
+    assert kb.prune_state(0) == states[2]
+    assert kb.prune_due(0)  # a None state is no decision: due above the threshold
+
+
+def test_a_decision_is_due_first_above_the_threshold_then_at_each_quarter() -> None:
+    kb = KnowledgeBase(KBConfig(prune_threshold=50, cv_folds=5))
+    due: list[int] = []
+    for n in range(1, 121):
+        noisy(kb, 1, seed=n)
+        if kb.prune_due(0):
+            due.append(kb.examples(0))
+            kb.add_prune_state(0, PruneState(kb.version(0) + 1, False, kb.version(0), n))
+    assert due == [51, 64, 80, 100]
+
+
+def test_reads_never_change_decisions() -> None:
+    """Decisions used to take the prune decision of the last read that had computed one, so a
+    GET changed the next turns, and a restart (no read yet) decided with the pruned tree."""
+    config = KBConfig(prune_threshold=50, cv_folds=5, required_accuracy=75.0)
+    read, unread = KnowledgeBase(config), KnowledgeBase(config)
+    probes = [Percept((0,) * 6, a) for a in range(-170, 180, 7)]
+    for n in range(0, 160, 20):
+        noisy(read, 20, seed=n)
+        noisy(unread, 20, seed=n)
+        if read.prune_due(0):
+            state = read.apply_prune_policy(0)
+            assert state is not None
+            unread.add_prune_state(0, state)
+        read.summary(0)
+        read.rules_text(0)
+        read.cv_report(0)
+        assert [read.decide(p) for p in probes] == [unread.decide(p) for p in probes]
+        restarted = KnowledgeBase(config)
+        restarted.load_world(0, unread.world_to_json(0))
+        restarted.set_prune_states(0, unread.prune_states(0))
+        assert [restarted.decide(p) for p in probes] == [unread.decide(p) for p in probes]
+        assert read.content_hash(0) == unread.content_hash(0) == restarted.content_hash(0)
 
 
 def test_cheap_summaries_run_no_cv(monkeypatch: pytest.MonkeyPatch) -> None:
-    import service.core.knowledge.pruning as pruning
     import service.core.knowledge.world as world
 
     kb = KnowledgeBase(KBConfig(prune_threshold=50, cv_folds=5))
@@ -103,7 +170,6 @@ def test_cheap_summaries_run_no_cv(monkeypatch: pytest.MonkeyPatch) -> None:
         raise AssertionError("ran a cross-validation")
 
     with monkeypatch.context() as m:
-        m.setattr(pruning, "fold_reports", refuse)
         m.setattr(world, "fold_reports", refuse)
         cheap = kb.summary(0, exact=False)
         assert cheap.cv_accuracy is None
@@ -116,22 +182,20 @@ def test_cheap_summaries_run_no_cv(monkeypatch: pytest.MonkeyPatch) -> None:
 def test_one_pass_gives_both_views_and_events_that_keep_the_examples_reuse_it(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    import service.core.knowledge.pruning as pruning
     import service.core.knowledge.world as world
     from service.core.iti import cross_validate as iti_cross_validate
 
     kb = KnowledgeBase(KBConfig(prune_threshold=50, cv_folds=5, required_accuracy=100.0))
     noisy(kb, 120)
     calls: list[object] = []
-    real = pruning.fold_reports
+    real = world.fold_reports
 
     def counting(*args: object, **kwargs: object) -> object:
         calls.append(args)
         return real(*args, **kwargs)  # type: ignore[arg-type]
 
-    monkeypatch.setattr(pruning, "fold_reports", counting)
     monkeypatch.setattr(world, "fold_reports", counting)
-    s = kb.summary(0)  # un-pruned (accuracy < 100 %): its report came from the same pass
+    s = kb.summary(0)  # unpruned: its report came from the same pass as the pruned one
     assert not s.pruned
     assert len(calls) == 1
     tree = kb._worlds[0].tree
@@ -151,7 +215,6 @@ def test_one_pass_gives_both_views_and_events_that_keep_the_examples_reuse_it(
 
 
 def test_decide_never_runs_the_fold_reports(monkeypatch: pytest.MonkeyPatch) -> None:
-    import service.core.knowledge.pruning as pruning
     import service.core.knowledge.world as world
 
     kb = KnowledgeBase(KBConfig(prune_threshold=50, cv_folds=5))
@@ -160,7 +223,6 @@ def test_decide_never_runs_the_fold_reports(monkeypatch: pytest.MonkeyPatch) -> 
     def refuse(*args: object, **kwargs: object) -> None:
         raise AssertionError("decide ran a cross-validation")
 
-    monkeypatch.setattr(pruning, "fold_reports", refuse)
     monkeypatch.setattr(world, "fold_reports", refuse)
     for angle in (-150.0, 0.0, 30.0, 150.0):
         assert kb.decide(Percept((0,) * 6, angle)).turn is not None
@@ -182,7 +244,9 @@ def test_summary_gives_the_pruned_trees_accuracy_kept_or_not_and_lazily() -> Non
     lenient = KnowledgeBase(KBConfig(prune_threshold=50, cv_folds=5, required_accuracy=0.0))
     noisy(lenient, 40)
     noisy(lenient, 80, seed=1)
-    lenient.decide(Percept((0,) * 6, 30.0))  # a provisional (pruned) view before any read
+    lenient.decide(Percept((0,) * 6, 30.0))  # before any decision: unpruned
+    assert not lenient.summary(0).pruned
+    lenient.apply_prune_policy(0)
     kept = lenient.summary(0)
     assert kept.pruned
     assert kept.cv_accuracy_pruned == rejected.cv_accuracy_pruned
@@ -200,14 +264,21 @@ def test_accuracy_equal_to_required_keeps_pruning() -> None:
     assert acc is not None
     kb2 = KnowledgeBase(KBConfig(prune_threshold=50, cv_folds=5, required_accuracy=acc))
     noisy(kb2, 120)
+    state = kb2.apply_prune_policy(0)
+    assert state is not None
+    assert state.pruned
     assert kb2.summary(0).pruned
 
 
 def test_exactly_threshold_examples_is_not_pruned() -> None:
     kb = KnowledgeBase(KBConfig(prune_threshold=60, cv_folds=5, required_accuracy=0.0))
     noisy(kb, 60)
+    assert kb.apply_prune_policy(0) is None
+    assert not kb.prune_due(0)
+    kb.add_prune_state(0, PruneState(0, True))  # a pruned state is not used at the threshold
     s = kb.summary(0)
     assert not s.pruned
     assert s.cv_accuracy_pruned is None
     noisy(kb, 1, seed=1)
+    assert kb.prune_due(0)
     assert kb.summary(0).pruned

@@ -1,5 +1,5 @@
 """World caches stay in step with the tree: ``load_world`` replaces the decision view, the
-content hash and the prune decision; an exact read replaces the provisional decision view; the
+content hash and the CV reports; a new prune state replaces the decision view; the
 CV report follows the examples, not their count. (Each test kills a mutant that the rest of the
 suite let through: the cache line removed, the code otherwise unchanged.)"""
 
@@ -41,6 +41,7 @@ def test_load_world_of_the_same_version_recomputes_the_prune_decision() -> None:
     a, b = KnowledgeBase(cfg), KnowledgeBase(cfg)
     noisy(a, 120)
     noisy(b, 120, useful_every=10)  # same version (120 events), 12 examples
+    a.apply_prune_policy(0)
     assert a.summary(0).pruned
     assert a.version(0) == b.version(0)
     a.load_world(0, b.world_to_json(0))
@@ -67,13 +68,14 @@ def test_cv_is_recomputed_when_the_multiset_changes_but_not_its_size() -> None:
     assert before is not None
 
 
-def test_an_exact_read_replaces_the_provisional_decision_view() -> None:
-    kb = KnowledgeBase(KBConfig(prune_threshold=50, cv_folds=5, required_accuracy=100.0))
+def test_a_new_prune_state_replaces_the_decision_view() -> None:
+    kb = KnowledgeBase(KBConfig(prune_threshold=50, cv_folds=5, required_accuracy=0.0))
     noisy(kb, 120, truth_p=0.2)  # so noisy that MDL prunes the tree to fewer rules
     probes = [Percept((0,) * 6, a) for a in (-150.0, -75.0, -30.0, 0.0, 30.0, 75.0, 150.0)]
     for p in probes:
-        kb.decide(p)  # provisional decision: pruned view
-    assert not kb.summary(0).pruned  # the exact decision un-prunes
+        kb.decide(p)  # no decision yet: the unpruned view
+    kb.apply_prune_policy(0)
+    assert kb.summary(0).pruned
     ids = {r.id for r in kb.rules(0)}
     for p in probes:
         assert {f.rule_id for f in kb.decide(p).fired_rules} <= ids
@@ -118,3 +120,26 @@ def test_a_cv_job_of_an_earlier_version_is_dropped() -> None:
     ((_, again),) = kb.cv_jobs([0])  # still to run, for the new examples
     assert again.version == job.version + 1
     assert len(again.examples) == len(job.examples) + 1
+
+
+def test_a_prune_job_copies_the_multiset_and_orders_it_apart() -> None:
+    """``prune_job`` copies the example multiset (cheap, under a caller's lock); its
+    ``cv_job`` gives the examples in the canonical order ``ITITree.examples`` has, and the
+    policy's decision on its reports is ``apply_prune_policy``'s."""
+    from service.core.knowledge.pruning import decide_pruning
+
+    cfg = KBConfig(prune_threshold=50, cv_folds=5, required_accuracy=0.0)
+    kb = KnowledgeBase(cfg)
+    noisy(kb, 60)
+    assert kb.prune_job(1) is None  # empty: nothing to decide
+    job = kb.prune_job(0)
+    assert job is not None
+    assert (job.version, job.examples) == (60, 60)
+    noisy(kb, 5, seed=4)  # the world moves on: the job keeps its copy
+    cv = job.cv_job()
+    fresh = KnowledgeBase(cfg)
+    noisy(fresh, 60)
+    assert cv.examples == fresh._worlds[0].tree.examples()
+    state = fresh.apply_prune_policy(0)
+    assert state is not None
+    assert decide_pruning(job.examples, cfg, cv.run()).pruned == state.pruned
