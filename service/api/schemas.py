@@ -317,7 +317,7 @@ WORLD_SUMMARY_TRIED_EXAMPLE: dict[str, JsonValue] = {
     "pruned": False,
     "content_hash": "7e240de74fb1ed08fa08d38063f6a6a91462a815aa1d16f2bd7a7e8a4f1b2c3d",
 }
-"""Above ``prune_threshold``: the policy tried pruning and un-pruned (41.2 % < 65 %)."""
+"""Above ``prune_threshold``: the pruned tree's accuracy is shown; used unpruned (41.2 % < 65 %)."""
 
 
 class WorldSummaryOut(BaseModel):
@@ -335,13 +335,17 @@ class WorldSummaryOut(BaseModel):
         "not); null with fewer examples than cv_folds"
     )
     cv_accuracy_pruned: float | None = Field(
-        description="mean CV accuracy (percent) of the pruned tree when the §7.9 policy tried "
-        "pruning this version (more than prune_threshold examples), whether it kept it "
-        "(pruned: true) or un-pruned it (below required_accuracy); null otherwise"
+        description="mean CV accuracy (percent) of the pruned tree on this version's examples "
+        "when the §7.9 policy would try pruning (more than prune_threshold examples), whatever "
+        "the prune state in use; null otherwise"
     )
     inhibited: int
     over_general: int
-    pruned: bool = Field(description="whether the tree is used pruned (§7.9)")
+    pruned: bool = Field(
+        description="whether the tree is used pruned (§7.9): the prune state recorded for this "
+        "version, as /decide, /rules and /trees use it (a decision, made by a CV apart from the "
+        "requests, takes effect at the world's next learning event; none yet: unpruned)"
+    )
     content_hash: str
 
 

@@ -226,3 +226,20 @@ def test_two_replicas_converge_on_the_prune_state(
     assert (
         a.get("/worlds", params={"kb": "k"}).json() == b.get("/worlds", params={"kb": "k"}).json()
     )
+
+
+def test_a_rollback_of_one_event_replaces_the_decision_waiting_for_it(
+    client: TestClient, sqlite_url: str
+) -> None:
+    """A decision recorded at 120 examples waits for version 121; a rollback to 119 appends
+    that version (one unlearn), so its row restoring 119's state replaces the waiting one."""
+    assert client.post("/kbs", json={"name": "k", "config": ACCEPTS}).status_code == 201
+    learn(client, "k", noisy(120))
+    assert rows(sqlite_url, "k") == [(121, 120, 120, True)]
+    target_rules = rule_lines(client, "k", version=119)
+    r = client.post("/worlds/w0/rollback", params={"kb": "k"}, json={"to_version": 119})
+    assert r.status_code == 200, r.text
+    assert (r.json()["version"], r.json()["pruned"]) == (121, False)
+    assert runtime(client, "k").wait_for_pruning()
+    assert rows(sqlite_url, "k")[0] == (121, None, None, None)
+    assert rule_lines(client, "k") == target_rules
