@@ -216,8 +216,8 @@ class KBRuntime:
 
     def prepare_reads(self, worlds: Iterable[int], report: bool = True) -> None:
         """Run the cross-validations that reading ``worlds`` now would run (``report=False``:
-        reads that show no CV accuracy, where only a prune decision above the threshold needs
-        one), without holding the lock, and hand the reports to the knowledge base: a CV of a
+        reads that show no CV accuracy, which need none: the prune state is recorded, not read
+        off a CV), without holding the lock, and hand the reports to the knowledge base: a CV of a
         large world takes seconds, and every ``/decide`` on this knowledge base waits for the
         lock. One CV per world version runs at a time; other readers of it wait for its
         reports. When a learn moves a world on meanwhile, the reports are dropped and the read

@@ -146,12 +146,14 @@ class WorldSummary:
     cv_accuracy: float | None
     """Mean CV accuracy (percent) of the tree as used, pruned or not."""
     cv_accuracy_pruned: float | None
-    """Mean CV accuracy (percent) of the pruned tree when the §7.9 policy tried pruning this
-    version (more than ``prune_threshold`` examples), whether it kept the pruned tree
-    (``pruned``) or not (below ``required_accuracy``); None otherwise."""
+    """Mean CV accuracy (percent) of the pruned tree on this version's examples when the §7.9
+    policy would try pruning (more than ``prune_threshold`` examples), whatever the prune state
+    in use; None otherwise."""
     inhibited: int
     over_general: int
     pruned: bool
+    """Whether the tree is used pruned: the prune state in effect (``KnowledgeBase.prune_state``),
+    as ``decide`` uses it."""
     content_hash: str
 
 
