@@ -172,6 +172,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def lifespan(_app: FastAPI) -> AsyncIterator[None]:
         if db.closed:  # this app's lifespan ran before: serve again, from what is stored
             db.reopen()
+            state.registry.resume_pruning()
         await run_in_threadpool(state.ensure_started)
         task = asyncio.create_task(_background(state))
         try:
@@ -179,6 +180,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         finally:
             task.cancel()
             await asyncio.gather(task, return_exceptions=True)
+            await run_in_threadpool(state.registry.stop_pruning)
             try:
                 await run_in_threadpool(state.registry.recorder.flush)
             finally:

@@ -41,7 +41,7 @@ from service.core.knowledge.world import CVJob, PruneJob
 from service.runtime.errors import StartupRefusedError, StoreUnavailableError
 from service.store import events, prune, snapshots
 from service.store.codec import canonical, experience_from_json
-from service.store.db import Database
+from service.store.db import Database, DatabaseClosedError
 from service.store.events import EventRecord
 
 WORLDS = (0, 1, 2, 3, 4)
@@ -208,6 +208,8 @@ class KBRuntime:
         self._cv_guard = threading.Lock()
         self._pruning: set[int] = set()
         """Worlds whose prune decision's CV is running (``check_pruning``)."""
+        self.stopping = False
+        """Set at shutdown (``stop_pruning``): no new prune decision is started."""
         self._prune_guard = threading.Condition()
         self.diverged: set[int] = set()
         """Worlds whose memory may hold changes the log did not get: a write failed and the
@@ -400,6 +402,8 @@ class KBRuntime:
         running: its examples are copied under the lock, cross-validated in a thread of its
         own, outside every lock and transaction, and recorded by ``_record_pruning``."""
         started: list[tuple[int, PruneJob]] = []
+        if self.stopping:
+            return
         with self.lock:
             for world in worlds:
                 if world in self.diverged or not self.kb.prune_due(world):
@@ -422,14 +426,15 @@ class KBRuntime:
 
     def _decide_pruning(self, world: int, prune_job: PruneJob) -> None:
         """The thread of one prune decision: CV, then ``_record_pruning``."""
-        recorded: PruneState | None = None
         try:
             began = time.perf_counter()
             job = prune_job.cv_job()
             reports = job.run()
             took = time.perf_counter() - began
-            recorded = self._record_pruning(world, job, reports, took)
-        except Exception as exc:  # the store closed or failed: the next event retries
+            self._record_pruning(world, job, reports, took)
+        except DatabaseClosedError:  # shutting down: the next start decides again
+            log.debug("%s/w%d: prune decision dropped at shutdown", self.name, world)
+        except Exception as exc:  # the store failed: the next event retries
             log.warning(
                 "%s/w%d: prune decision of v%d not recorded: %s: %s",
                 self.name,
@@ -442,7 +447,9 @@ class KBRuntime:
             with self._prune_guard:
                 self._pruning.discard(world)
                 self._prune_guard.notify_all()
-        if recorded is not None:  # the world may have grown past the next checkpoint meanwhile
+        if not self.stopping:
+            # the world may have grown past the next checkpoint meanwhile, or a rollback may
+            # have superseded these examples (its check found this CV running)
             self.check_pruning([world])
 
     def _record_pruning(
@@ -465,6 +472,8 @@ class KBRuntime:
                 pass  # memory ahead of the log: never recorded
             elif last is not None and last.version > current:
                 pass  # a decision waits for the next event already
+            elif last is not None and last.version > job.version:
+                pass  # recorded since these examples were copied: a rollback's, another's
             elif (
                 last is not None
                 and last.decided_on_version is not None
@@ -498,6 +507,12 @@ class KBRuntime:
                 took,
             )
         return state
+
+    def stop_pruning(self, timeout: float) -> bool:
+        """Start no more prune decisions and wait up to ``timeout`` seconds for the running
+        ones (shutdown, before the store closes); False when some still run."""
+        self.stopping = True
+        return self.wait_for_pruning(timeout)
 
     def wait_for_pruning(self, timeout: float = 60.0) -> bool:
         """Wait until no prune decision's CV is running (tests, shutdown); False on timeout."""

@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import logging
 import threading
+import time
 
 from sqlalchemy.exc import IntegrityError
 
@@ -139,6 +140,22 @@ class Registry:
     def records(self) -> list[kbs.KBRecord]:
         with self.db.read() as conn:
             return kbs.list_kbs(conn)
+
+    def stop_pruning(self, timeout: float = 5.0) -> None:
+        """At shutdown: start no more prune decisions, and give the running ones ``timeout``
+        seconds in all to be recorded (a CV cut short is made again at the next start)."""
+        with self._guard:
+            runtimes = list(self._runtimes.values())
+        deadline = time.monotonic() + timeout
+        for runtime in runtimes:
+            runtime.stop_pruning(max(0.0, deadline - time.monotonic()))
+
+    def resume_pruning(self) -> None:
+        """A new lifespan of the same app: prune decisions may start again."""
+        with self._guard:
+            runtimes = list(self._runtimes.values())
+        for runtime in runtimes:
+            runtime.stopping = False
 
     def sync(self) -> int:
         """Catch every loaded knowledge base up with the log; returns events applied."""

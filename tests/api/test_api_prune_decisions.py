@@ -243,3 +243,53 @@ def test_a_rollback_of_one_event_replaces_the_decision_waiting_for_it(
     assert runtime(client, "k").wait_for_pruning()
     assert rows(sqlite_url, "k")[0] == (121, None, None, None)
     assert rule_lines(client, "k") == target_rules
+
+
+def test_a_cv_started_before_a_rollback_does_not_override_its_restored_state(
+    client: TestClient, sqlite_url: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The CV of the pre-rollback examples was recorded on top of the state the rollback had
+    restored, so at the next event the world used the pruned tree on examples whose own CV
+    rejects it (found by the review of this change)."""
+    real = CVJob.run
+
+    def slow(job: CVJob) -> Any:
+        time.sleep(1.0)
+        return real(job)
+
+    config = {"prune_threshold": 50, "cv_folds": 5, "required_accuracy": 20.0}
+    assert client.post("/kbs", json={"name": "k", "config": config}).status_code == 201
+    monkeypatch.setattr(CVJob, "run", slow)
+    assert client.post("/learn", params={"kb": "k"}, json=noisy(120)).status_code == 200
+    assert runtime(client, "k")._pruning == {0}  # its CV, of the 120 examples, is running
+    target = rule_lines(client, "k", version=40)
+    r = client.post("/worlds/w0/rollback", params={"kb": "k"}, json={"to_version": 40})
+    assert r.status_code == 200, r.text
+    rt = runtime(client, "k")
+    deadline = time.monotonic() + 30
+    while rt._pruning and time.monotonic() < deadline:  # this CV, then the one of 40 examples
+        assert rt.wait_for_pruning()
+    decided_on = {row[1] for row in rows(sqlite_url, "k")}
+    assert 120 not in decided_on, rows(sqlite_url, "k")
+    learn(client, "k", [USELESS])
+    assert rule_lines(client, "k") == target
+
+
+def test_shutdown_waits_for_a_running_cv_and_records_it(
+    make_client: ClientFactory, sqlite_url: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The CV outlived the lifespan, then logged a warning that the store was closed, and its
+    decision was lost until the next start."""
+    real = CVJob.run
+
+    def slow(job: CVJob) -> Any:
+        time.sleep(0.5)
+        return real(job)
+
+    client = make_client()
+    assert client.post("/kbs", json={"name": "k", "config": ACCEPTS}).status_code == 201
+    monkeypatch.setattr(CVJob, "run", slow)
+    assert client.post("/learn", params={"kb": "k"}, json=noisy(60)).status_code == 200
+    assert runtime(client, "k")._pruning == {0}
+    client.__exit__(None, None, None)
+    assert rows(sqlite_url, "k") == [(61, 60, 60, True)]
