@@ -47,6 +47,17 @@ USELESS = {"percept": {"sensors": [0] * 6, "goal_angle": 0.0}, "action": "TFW", 
 """A learning event that leaves the examples alone (a decision recorded takes effect at it)."""
 
 
+def slow_cv(monkeypatch: pytest.MonkeyPatch, seconds: float) -> None:
+    """Every prune decision's CV takes ``seconds`` longer (so a test can act while it runs)."""
+    real = CVJob.run
+
+    def slow(job: CVJob) -> Any:
+        time.sleep(seconds)
+        return real(job)
+
+    monkeypatch.setattr(CVJob, "run", slow)
+
+
 def runtime(client: TestClient, kb: str) -> KBRuntime:
     rt: KBRuntime = client.app.state.fdt.registry.get(kb)  # type: ignore[attr-defined]
     return rt
@@ -180,13 +191,7 @@ def test_a_learn_never_waits_for_a_running_cv(
     """The CV of a prune decision (about 1.2 s at 3,700 examples) runs in a thread of its own,
     outside the knowledge base's lock and every transaction: a /learn of the same knowledge base
     or another one answers at once (it waited 1.05 s behind a CV in /learn before)."""
-    real = CVJob.run
-
-    def slow(job: CVJob) -> Any:
-        time.sleep(1.0)
-        return real(job)
-
-    monkeypatch.setattr(CVJob, "run", slow)
+    slow_cv(monkeypatch, 1.0)
     assert client.post("/kbs", json={"name": "k", "config": ACCEPTS}).status_code == 201
     assert client.post("/kbs", json={"name": "other", "config": ACCEPTS}).status_code == 201
     assert client.post("/learn", params={"kb": "k"}, json=noisy(60)).status_code == 200
@@ -251,15 +256,9 @@ def test_a_cv_started_before_a_rollback_does_not_override_its_restored_state(
     """The CV of the pre-rollback examples was recorded on top of the state the rollback had
     restored, so at the next event the world used the pruned tree on examples whose own CV
     rejects it (found by the review of this change)."""
-    real = CVJob.run
-
-    def slow(job: CVJob) -> Any:
-        time.sleep(1.0)
-        return real(job)
-
     config = {"prune_threshold": 50, "cv_folds": 5, "required_accuracy": 20.0}
     assert client.post("/kbs", json={"name": "k", "config": config}).status_code == 201
-    monkeypatch.setattr(CVJob, "run", slow)
+    slow_cv(monkeypatch, 1.0)
     assert client.post("/learn", params={"kb": "k"}, json=noisy(120)).status_code == 200
     assert runtime(client, "k")._pruning == {0}  # its CV, of the 120 examples, is running
     target = rule_lines(client, "k", version=40)
@@ -280,15 +279,9 @@ def test_shutdown_waits_for_a_running_cv_and_records_it(
 ) -> None:
     """The CV outlived the lifespan, then logged a warning that the store was closed, and its
     decision was lost until the next start."""
-    real = CVJob.run
-
-    def slow(job: CVJob) -> Any:
-        time.sleep(0.5)
-        return real(job)
-
     client = make_client()
     assert client.post("/kbs", json={"name": "k", "config": ACCEPTS}).status_code == 201
-    monkeypatch.setattr(CVJob, "run", slow)
+    slow_cv(monkeypatch, 0.5)
     assert client.post("/learn", params={"kb": "k"}, json=noisy(60)).status_code == 200
     assert runtime(client, "k")._pruning == {0}
     client.__exit__(None, None, None)
