@@ -304,9 +304,9 @@ class WorldSummary(_WorldResponse):
     """One world's tree: size, examples, cross-validated accuracy and version.
 
     ``cv_accuracy`` is the mean CV accuracy (percent) of the tree as used; ``cv_accuracy_pruned``
-    that of the pruned tree when the service's prune policy (§7.9) tried pruning (more than
-    ``prune_threshold`` examples), whether it kept it (``pruned``) or not; None otherwise, and
-    from services that do not report it.
+    that of the pruned tree of the current examples above ``prune_threshold``, whatever the
+    prune state in use; None otherwise, and from services that do not report it. ``pruned`` is
+    that state: the service's recorded prune decision (§7.9), which ``decide`` uses too.
     """
 
     world: int
