@@ -36,7 +36,7 @@ from service.core.knowledge import (
     PruneState,
 )
 from service.core.knowledge.oscillation import DEFAULT_MAX_ROBOTS
-from service.core.knowledge.pruning import checkpoint_due, decide_pruning
+from service.core.knowledge.pruning import decide_pruning, due_after
 from service.core.knowledge.world import CVJob, PruneJob
 from service.runtime.errors import StartupRefusedError, StoreUnavailableError
 from service.store import events, prune, snapshots
@@ -467,7 +467,6 @@ class KBRuntime:
             current = events.max_seq(conn, self.name, world)
             held = prune.decisions_of_world(conn, self.name, world)
             last = held[-1] if held else None
-            made_on = None if last is None or last.pruned is None else last.examples
             if job.version > current:
                 pass  # memory ahead of the log: never recorded
             elif last is not None and last.version > current:
@@ -480,7 +479,7 @@ class KBRuntime:
                 and last.decided_on_version >= job.version
             ):
                 pass  # decided on these examples or later ones already
-            elif checkpoint_due(made_on, n, self.config):
+            elif due_after(last, n, self.config):
                 state = PruneState(current + 1, decision.pruned, job.version, n)
                 prune.insert_decision(conn, self.name, world, state)
         with self.lock:

@@ -9,7 +9,6 @@ row not in effect yet (``replace_pending``).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import cast
 
 from sqlalchemy import Connection, Row, Table, and_, insert, or_, select, update
@@ -20,25 +19,14 @@ from service.store.models import PruneDecisionRow
 TABLE = cast(Table, PruneDecisionRow.__table__)
 
 
-@dataclass(frozen=True)
-class PruneRecord:
-    kb: str
-    world: int
-    state: PruneState
-
-
-def _record(r: Row[tuple[object, ...]]) -> PruneRecord:
+def _state(r: Row[tuple[object, ...]]) -> PruneState:
     m = r._mapping
     pruned = m["pruned"]
-    return PruneRecord(
-        kb=str(m["kb"]),
-        world=int(m["world"]),
-        state=PruneState(
-            version=int(m["version"]),
-            pruned=None if pruned is None else bool(pruned),
-            decided_on_version=m["decided_on_version"],
-            examples=m["examples"],
-        ),
+    return PruneState(
+        version=int(m["version"]),
+        pruned=None if pruned is None else bool(pruned),
+        decided_on_version=m["decided_on_version"],
+        examples=m["examples"],
     )
 
 
@@ -72,14 +60,10 @@ def replace_pending(conn: Connection, kb: str, world: int, state: PruneState) ->
         insert_decision(conn, kb, world, state)
 
 
-def decisions_of_world(
-    conn: Connection, kb: str, world: int, after_version: int | None = None
-) -> list[PruneState]:
-    """The world's rows with ``version > after_version`` (None: all), in version order."""
+def decisions_of_world(conn: Connection, kb: str, world: int) -> list[PruneState]:
+    """The world's rows, in version order."""
     query = select(TABLE).where(TABLE.c.kb == kb, TABLE.c.world == world)
-    if after_version is not None:
-        query = query.where(TABLE.c.version > after_version)
-    return [_record(r).state for r in conn.execute(query.order_by(TABLE.c.version)).all()]
+    return [_state(r) for r in conn.execute(query.order_by(TABLE.c.version)).all()]
 
 
 def decisions_after(
@@ -95,6 +79,5 @@ def decisions_after(
     )
     out: dict[int, list[PruneState]] = {}
     for r in conn.execute(query.order_by(TABLE.c.world, TABLE.c.version)).all():
-        record = _record(r)
-        out.setdefault(record.world, []).append(record.state)
+        out.setdefault(int(r._mapping["world"]), []).append(_state(r))
     return out

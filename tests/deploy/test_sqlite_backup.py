@@ -63,7 +63,12 @@ def committed(path: Path) -> int:
         return int(conn.execute("SELECT total FROM ledger").fetchone()[0])
 
 
-def run_tool(*args: str, database: Path | None = None) -> subprocess.CompletedProcess[str]:
+def run_tool(
+    *args: str,
+    database: Path | None = None,
+    env: dict[str, str] | None = None,
+    cwd: Path | None = None,
+) -> subprocess.CompletedProcess[str]:
     prefix = ["--database", str(database)] if database is not None else []
     return subprocess.run(
         [sys.executable, str(SCRIPT), *prefix, *args],
@@ -71,6 +76,8 @@ def run_tool(*args: str, database: Path | None = None) -> subprocess.CompletedPr
         text=True,
         check=False,
         timeout=120,
+        env=env,
+        cwd=cwd,
     )
 
 
@@ -229,15 +236,7 @@ def test_a_refused_url_is_named_by_its_scheme_only(tmp_path: Path, given_as: str
         env["FDT_DATABASE_URL"] = url
     else:
         args = ["--database", url, *args]
-    result = subprocess.run(
-        [sys.executable, str(SCRIPT), *args],
-        capture_output=True,
-        text=True,
-        check=False,
-        timeout=60,
-        cwd=tmp_path,
-        env=env,
-    )
+    result = run_tool(*args, env=env, cwd=tmp_path)
     assert result.returncode == 1
     assert "'postgresql+psycopg://…' is not a SQLite file URL" in result.stderr
     for secret in ("s3cret-pw", "fdt:", "db.internal"):

@@ -93,6 +93,18 @@ def checkpoint_due(last: int | None, examples: int, config: KBConfig) -> bool:
     )
 
 
+def due_after(newest: PruneState | None, examples: int, config: KBConfig) -> bool:
+    """``checkpoint_due`` against the newest recorded state (one not in effect yet counts; a
+    state saying "no decision" is none).
+
+    >>> c = KBConfig()
+    >>> due_after(PruneState(5, None), 201, c), due_after(PruneState(5, True, 4, 201), 230, c)
+    (True, False)
+    """
+    made_on = None if newest is None or newest.pruned is None else newest.examples
+    return checkpoint_due(made_on, examples, config)
+
+
 def decide_pruning(
     examples: int, config: KBConfig, reports: Mapping[bool, CVReport] | None = None
 ) -> PruneDecision:

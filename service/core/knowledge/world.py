@@ -22,7 +22,7 @@ from service.core.knowledge.config import KBConfig
 from service.core.knowledge.encoding import FeatureSpace
 from service.core.knowledge.inference import CompiledTree, FiringTable
 from service.core.knowledge.inhibition import RuleRecord, is_inhibited
-from service.core.knowledge.pruning import PruneState, checkpoint_due, needs_cv
+from service.core.knowledge.pruning import PruneState, due_after, needs_cv
 from service.core.rules import (
     RuleView,
     antecedent_text,
@@ -191,9 +191,8 @@ class World:
     def prune_due(self) -> bool:
         """Whether a new prune decision is due (``pruning.checkpoint_due``) against the newest
         decision recorded, also one that takes effect at a later version."""
-        last = self._prune_states[-1] if self._prune_states else None
-        made_on = None if last is None or last.pruned is None else last.examples
-        return checkpoint_due(made_on, self.tree.size, self.config)
+        newest = self._prune_states[-1] if self._prune_states else None
+        return due_after(newest, self.tree.size, self.config)
 
     def policy_reports(self) -> dict[bool, CVReport]:
         """Both views' CV reports of the current examples (reused while they are the ones the
