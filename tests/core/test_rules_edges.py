@@ -49,6 +49,6 @@ def test_a_rule_becoming_over_general_is_a_change() -> None:
 def test_a_document_of_another_format_version_is_refused() -> None:
     # (killed: S1)
     doc = KnowledgeBase().to_json()
-    doc["format_version"] = 2
+    doc["format_version"] = 3  # 1 and 2 are read
     with pytest.raises(ValueError, match="format_version"):
         KnowledgeBase.from_json(doc)

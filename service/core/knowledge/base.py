@@ -32,7 +32,13 @@ from service.core.knowledge.inhibition import RuleRecord
 from service.core.knowledge.oscillation import OscillationTracker
 from service.core.knowledge.propagation import search_order
 from service.core.knowledge.pruning import PruneState, decide_pruning, needs_cv
-from service.core.knowledge.serialize import KB_FORMAT, KB_FORMAT_VERSION, check_kb_document
+from service.core.knowledge.serialize import (
+    KB_FORMAT,
+    KB_FORMAT_VERSION,
+    check_kb_document,
+    prune_states_from_json,
+    prune_states_to_json,
+)
 from service.core.knowledge.types import (
     WORLDS,
     Decision,
@@ -844,22 +850,35 @@ class KnowledgeBase:
         return self._peek(world).content_hash()
 
     def to_json(self) -> dict[str, Any]:
-        """The whole knowledge base, canonically (per-robot oscillation state excluded)."""
+        """The whole knowledge base, canonically: config, every used world's snapshot document
+        and, apart from them, its prune decisions (``serialize`` module docstring; per-robot
+        oscillation state excluded)."""
+        worlds = sorted(self._worlds)
         return {
             "format": KB_FORMAT,
             "format_version": KB_FORMAT_VERSION,
             "name": self.name,
             "config": self.config.to_json(),
-            "worlds": {str(k): self._worlds[k].to_json() for k in sorted(self._worlds)},
+            "worlds": {str(k): self._worlds[k].to_json() for k in worlds},
+            "prune_states": {
+                str(k): prune_states_to_json(self._worlds[k].prune_states)
+                for k in worlds
+                if self._worlds[k].prune_states
+            },
         }
 
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> KnowledgeBase:
-        """Inverse of ``to_json``; ValueError naming the field on a malformed document."""
+        """Inverse of ``to_json``: the knowledge base decides, reads and is due prune decisions
+        as the one written. A format-version-1 document (no prune states) loads with none
+        recorded. ValueError naming the field on a malformed document."""
         check_kb_document(d)
+        states = prune_states_from_json(d)
         kb = cls(KBConfig.from_json(d["config"]), name=d["name"])
         for key, doc in d["worlds"].items():
             kb.load_world(int(key), doc)
+        for world, held in states.items():
+            kb.set_prune_states(world, held)
         return kb
 
 
