@@ -274,6 +274,17 @@ class Decision(_WorldResponse):
         return world_number(value) if isinstance(value, str) else value
 
 
+class RecordedPercept(_Response):
+    """The percept a recorded decision answered, as the service recorded it: the readings, the
+    goal angle in degrees (+ = goal to the left; resolved by the service when the request gave
+    ``pose`` and ``goal``, which are not kept), the robot and the wall side sent with it."""
+
+    sensors: list[int]
+    goal_angle: float
+    robot_id: str | None = None
+    wall_side: WallSide | None = None
+
+
 class DecisionRecord(_WorldResponse):
     """A recorded decision (``GET /decisions/{id}``): the percept, the rules that fired, the
     decision itself."""
@@ -283,7 +294,7 @@ class DecisionRecord(_WorldResponse):
     world: int
     version: int
     fired_rules: list[str] = Field(default_factory=list)
-    percept: dict[str, Any] = Field(default_factory=dict)
+    percept: RecordedPercept
     decision: Decision
 
 

@@ -437,6 +437,17 @@ class KBListOut(BaseModel):
     kbs: list[KBOut]
 
 
+class RecordedPerceptOut(BaseModel):
+    """The percept a recorded decision answered, as the recorder holds it
+    (``store.codec.percept_to_dict``): the readings, the goal angle as resolved (also when the
+    request gave ``pose`` and ``goal`` instead), the robot and the wall side it was sent with."""
+
+    sensors: list[int]
+    goal_angle: float = Field(description="degrees, + = goal to the left; resolved from pose/goal")
+    robot_id: str | None = None
+    wall_side: Literal["LE", "RI"] | None = None
+
+
 class DecisionRecordOut(BaseModel):
     model_config = ConfigDict(
         json_schema_extra={
@@ -479,7 +490,7 @@ class DecisionRecordOut(BaseModel):
     world: int
     version: int
     fired_rules: list[str]
-    percept: dict[str, Any]
+    percept: RecordedPerceptOut
     decision: DecisionOut
 
 

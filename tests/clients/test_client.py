@@ -291,7 +291,9 @@ def test_decision_record_and_readiness_are_typed(api: Any, shapes: Any) -> None:
 
     assert record.fired_rules == ["w1:3fa2c1d0"]
     assert record.decision.term == "TSL"
-    assert record.percept == PERCEPT
+    assert record.percept == clients.RecordedPercept(**PERCEPT)
+    assert (record.percept.sensors, record.percept.goal_angle) == (PERCEPT["sensors"], 30.0)
+    assert record.percept.robot_id is None
     assert readiness.ready is False
     assert readiness.detail == "schema is not at head"
     assert len(api.service.requests) == 2, "a not-ready answer is final, not retried"

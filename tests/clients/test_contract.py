@@ -148,7 +148,26 @@ def test_decide_explores_without_knowledge_and_is_recorded(live: LiveService) ->
     assert decision.rules == []
     assert record.decision_id == decision.decision_id
     assert record.decision == decision
-    assert record.percept["sensors"] == EMPTY_W0["sensors"]
+    assert record.percept == clients.RecordedPercept(
+        sensors=EMPTY_W0["sensors"], goal_angle=25.0, robot_id="r1", wall_side=None
+    )
+
+
+def test_a_recorded_percept_holds_the_goal_angle_the_service_resolved(live: LiveService) -> None:
+    fdt = live.client()
+    located = {
+        "sensors": [0] * 6,
+        "pose": {"x": 0.0, "y": 0.0, "heading": 0.0},
+        "goal": {"x": 1.0, "y": 1.0},
+        "wall_side": "LE",
+    }
+
+    record = fdt.decision(fdt.decide(located).decision_id)
+
+    assert isinstance(record.percept, clients.RecordedPercept)
+    assert record.percept.goal_angle == pytest.approx(45.0)
+    assert (record.percept.sensors, record.percept.wall_side) == ([0] * 6, "LE")
+    assert record.percept.model_extra == {}
 
 
 def test_learning_grows_a_tree_that_then_decides(live: LiveService) -> None:

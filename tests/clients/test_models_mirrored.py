@@ -8,7 +8,15 @@ from typing import Any
 import pydantic
 import pytest
 
-from clients.models import Decision, Experience, Percept, Point, Pose
+from clients.models import (
+    Decision,
+    DecisionRecord,
+    Experience,
+    Percept,
+    Point,
+    Pose,
+    RecordedPercept,
+)
 
 PERCEPT = {"sensors": [0] * 6, "goal_angle": 0.0}
 
@@ -60,3 +68,42 @@ def test_an_outcome_distance_is_finite_and_refused_before_sending(api: Any) -> N
     with pytest.raises(pydantic.ValidationError, match="distance must be a finite number"):
         api.client().learn(experience)
     assert api.service.requests == []
+
+
+def _shape(schema: Any) -> Any:
+    """A JSON schema without its prose (titles, descriptions, examples): the shape alone."""
+    if isinstance(schema, dict):
+        return {
+            k: _shape(v) for k, v in schema.items() if k not in ("title", "description", "examples")
+        }
+    if isinstance(schema, list):
+        return [_shape(v) for v in schema]
+    return schema
+
+
+def test_a_recorded_percept_mirrors_the_services_response_model() -> None:
+    """``DecisionRecord.percept`` was a plain dict; it is the service's ``RecordedPerceptOut``
+    (what ``GET /decisions/{id}`` answers), field for field, type for type, default for
+    default."""
+    from service.api.schemas import DecisionRecordOut, RecordedPerceptOut
+
+    service = _shape(RecordedPerceptOut.model_json_schema())
+    # the one difference: the client keeps fields it does not know
+    assert _shape(RecordedPercept.model_json_schema()) == {**service, "additionalProperties": True}
+    assert DecisionRecord.model_fields.keys() == DecisionRecordOut.model_fields.keys()
+    assert DecisionRecord.model_fields["percept"].annotation is RecordedPercept
+
+
+def test_a_recorded_percept_keeps_fields_it_does_not_know() -> None:
+    """Like every response model: a newer service's extra field does not break the client."""
+    percept = RecordedPercept.model_validate({**PERCEPT, "robot_id": "r1", "goal_distance": 1.5})
+
+    assert (percept.sensors, percept.goal_angle, percept.robot_id, percept.wall_side) == (
+        [0] * 6,
+        0.0,
+        "r1",
+        None,
+    )
+    assert percept.model_extra == {"goal_distance": 1.5}
+    with pytest.raises(pydantic.ValidationError, match="wall_side"):
+        RecordedPercept.model_validate({**PERCEPT, "wall_side": "UP"})
