@@ -52,9 +52,15 @@ def parse_tokens(text: str) -> dict[str, frozenset[Scope]]:
         granted: set[Scope] = set()
         for scope_raw in scopes_text.split(","):
             scope = scope_raw.strip()
+            if ":" in scope:
+                # "a:admin,b:write": the second token would be echoed as a scope
+                raise ValueError(
+                    f"FDT_TOKENS entry {number}: a scope holds ':', so two tokens seem to be "
+                    "joined by ','; separate entries with ';' ('tok:write;tok2:admin')"
+                )
             if scope not in SCOPE_ORDER:
                 raise ValueError(
-                    f"FDT_TOKENS scope {scope!r} for a token is not one of read, write, admin"
+                    f"FDT_TOKENS entry {number}: scope {scope!r} is not one of read, write, admin"
                 )
             rank = SCOPE_ORDER.index(scope)
             granted.update(SCOPE_ORDER[: rank + 1])

@@ -114,6 +114,22 @@ def test_a_token_no_header_can_carry_is_refused(token: str) -> None:
         Settings(tokens=f"ok:read;{token}:read")
 
 
+def test_tokens_joined_by_a_comma_are_explained_without_echoing_one() -> None:
+    """``a:admin,b:write`` said "scope 'b:write' ... is not one of read, write, admin": the
+    second token in the log, and no word of the separator."""
+    with pytest.raises(ValidationError) as caught:
+        Settings(tokens="admin1:admin,writer-secret:write")
+    message = caught.value.errors()[0]["msg"]  # what the start-up line prints, not the input
+    assert "FDT_TOKENS entry 1" in message
+    assert "separate entries with ';'" in message
+    assert "writer-secret" not in message
+
+
+def test_an_unknown_scope_names_its_entry() -> None:
+    with pytest.raises(ValidationError, match="FDT_TOKENS entry 2: scope 'wirte' is not one of"):
+        Settings(tokens="ok:read;tok:wirte")
+
+
 @pytest.mark.parametrize(
     "program",
     [
