@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import sys
 from logging.config import fileConfig
 
 from alembic import context
 from sqlalchemy import Connection, create_engine, text
 
 from service.settings import Settings, settings_or_exit
+from service.store.migrate import DatabaseEncodingError, encoding_problem
 from service.store.models import Base
 
 config = context.config
@@ -32,6 +34,12 @@ def run_with(connection: Connection) -> None:
         render_as_batch=connection.dialect.name == "sqlite",
         compare_type=True,
     )
+    problem = encoding_problem(connection)
+    if problem is not None:
+        if config.cmd_opts is not None:  # the alembic program: one line, as for a bad setting
+            print(f"fdt: {problem}", file=sys.stderr, flush=True)
+            raise SystemExit(2)
+        raise DatabaseEncodingError(problem)
     with context.begin_transaction():
         if connection.dialect.name == "postgresql":
             connection.execute(text("SELECT pg_advisory_xact_lock(8311, 0)"))
@@ -50,12 +58,12 @@ def run_online() -> None:
         run_with(given)
         return
     url = database_url()
-    if url.startswith("sqlite"):
-        from service.store.db import make_engine
+    from service.store.db import POSTGRES_CONNECT_ARGS, make_engine
 
+    if url.startswith("sqlite"):
         engine = make_engine(Settings(database_url=url))
     else:
-        engine = create_engine(url)
+        engine = create_engine(url, connect_args=POSTGRES_CONNECT_ARGS)
     try:
         with engine.connect() as connection:
             run_with(connection)

@@ -27,7 +27,7 @@ from service.runtime import Registry, ServiceError
 from service.runtime.errors import InvalidItemError
 from service.settings import Settings, settings_or_exit
 from service.store.db import Database
-from service.store.migrate import current_revision, schema_problem
+from service.store.migrate import encoding_problem, revision_of, schema_problem
 from service.ui import router as ui_router
 
 log = logging.getLogger("fdt.app")
@@ -138,11 +138,13 @@ through Python's ``logging`` (``FDT_LOG_LEVEL``)."""
 
 def _schema_or_exit(db: Database) -> None:
     """End the process with one line, as an invalid environment does (``settings_or_exit``),
-    when the schema is behind this release's head (``schema_problem``); a replica on an
-    unmigrated PostgreSQL died in its lifespan with a SQL traceback. A store that does not
+    when the schema is behind this release's head (``schema_problem``) or the PostgreSQL
+    database is not UTF8 (``encoding_problem``); a replica on an unmigrated PostgreSQL died in
+    its lifespan with a SQL traceback. A store that does not
     answer yet is left to the start-up itself."""
     try:
-        problem = schema_problem(current_revision(db.engine))
+        with db.engine.connect() as conn:
+            problem = encoding_problem(conn) or schema_problem(revision_of(conn))
     except Exception:  # not reachable (yet): the lifespan's start reports it
         return
     if problem is not None:

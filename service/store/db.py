@@ -37,11 +37,23 @@ class DatabaseClosedError(RuntimeError):
     """The store was disposed (the service is shutting down)."""
 
 
+POSTGRES_CONNECT_ARGS = {"client_encoding": "utf8"}
+"""What the engine asks of every PostgreSQL connection: UTF-8 whatever the database's default
+(on a ``SQL_ASCII`` database psycopg returned bytes and SQLAlchemy's first query failed; the
+start refuses any database that is not UTF8, ``migrate.encoding_problem``)."""
+
+
 def make_engine(settings: Settings) -> Engine:
     """The engine for ``settings.database_url``, with the pragmas and BEGIN policy above."""
     url = settings.database_url
     if not settings.is_sqlite:
-        return create_engine(url, pool_pre_ping=True, pool_size=10, max_overflow=20)
+        return create_engine(
+            url,
+            connect_args=POSTGRES_CONNECT_ARGS,
+            pool_pre_ping=True,
+            pool_size=10,
+            max_overflow=20,
+        )
     path = settings.sqlite_path()
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)

@@ -10,7 +10,7 @@ from alembic import command
 from alembic.config import Config
 from alembic.runtime.migration import MigrationContext
 from alembic.script import ScriptDirectory
-from sqlalchemy import Connection, Engine
+from sqlalchemy import Connection, Engine, text
 
 # FDT_APP_DIR: where alembic.ini and migrations/ are when the package is installed non-editable
 # (the Docker image sets it to /app); a checkout finds them beside the package.
@@ -52,6 +52,28 @@ def revision_of(conn: Connection) -> str | None:
 
 
 MIGRATE_HINT = "run alembic upgrade head (or FDT_AUTO_MIGRATE=true)"
+
+
+class DatabaseEncodingError(RuntimeError):
+    """The PostgreSQL database is not UTF8 (``encoding_problem``); raised by the migrations."""
+
+
+def encoding_problem(conn: Connection) -> str | None:
+    """Why the store cannot live in ``conn``'s database, or None: a PostgreSQL database must be
+    UTF8. Knowledge-base names, robot ids and idempotency keys are Unicode; a ``LATIN1``
+    database refuses some of them at the first insert, and on ``SQL_ASCII`` (a server
+    initialised without a UTF-8 locale) the migration died in a traceback from SQLAlchemy's
+    first query (the engine now asks for UTF-8 itself, ``db.POSTGRES_CONNECT_ARGS``).
+    SQLite is always UTF-8."""
+    if conn.dialect.name != "postgresql":
+        return None
+    encoding = str(conn.execute(text("SHOW server_encoding")).scalar_one())
+    if encoding.upper().replace("-", "") == "UTF8":
+        return None
+    return (
+        f"the PostgreSQL database's encoding is {encoding}, and FDT Navigator needs UTF8: "
+        "create it with CREATE DATABASE ... ENCODING 'UTF8' TEMPLATE template0"
+    )
 
 
 def schema_problem(revision: str | None) -> str | None:
