@@ -25,6 +25,7 @@ from service.core.percepts import crisp_symbol
 from service.core.rules_diff import RuleState, diff_rules
 from service.runtime.kb_state import KBRuntime
 from service.ui import queries
+from service.ui.prune_view import PruneView, between, changes_by_version, prune_view
 from service.ui.output_set import aggregate, crisp_choice_svg, output_set_svg
 from service.ui.svg import tree_svg
 
@@ -86,16 +87,39 @@ def _rule_texts(rules_json: dict[str, Any]) -> dict[str, str]:
     return {str(r["id"]): str(r["text"]) for r in rules_json.get("rules", [])}
 
 
+def _prune_view(
+    rt: KBRuntime, k: KnowledgeBase, summary: WorldSummary, current: bool
+) -> PruneView:
+    """The prune state of ``summary``'s world and version; the recorded states and whether a
+    decision is due come from the live knowledge base ``k`` (under its lock)."""
+    world = summary.world
+    return prune_view(
+        k.prune_states(world),
+        summary.version,
+        current,
+        summary.examples,
+        rt.config.prune_threshold,
+        rt.config.required_accuracy,
+        summary.pruned,
+        current and k.prune_due(world),
+        summary.cv_accuracy_pruned,
+    )
+
+
 def overview(state: AppState, kb: str) -> dict[str, Any]:
     rt, base = _kb_page(state, kb)
     rt.prepare_reads(WORLDS)
     with rt.reading() as knowledge:
         summaries = knowledge.summaries()
+        prunes = [_prune_view(rt, knowledge, s, True) for s in summaries]
     last = queries.last_learned(state.db, kb)
     return {
         **base,
         "folds": rt.config.cv_folds,
-        "worlds": [{"s": s, "last_learned": last.get(s.world)} for s in summaries],
+        "worlds": [
+            {"s": s, "prune": p, "last_learned": last.get(s.world)}
+            for s, p in zip(summaries, prunes, strict=True)
+        ],
     }
 
 
@@ -129,11 +153,11 @@ def world_page(
     rt, base = _kb_page(state, kb)
     rt.prepare_read(world, version)  # its CV, run without holding the lock
     shown, view = read_world(rt, world, version, lambda k: _world_view(k, world))
-    if version is None:
-        current = shown  # the page asked for the current version: the one read is it
-    else:
-        with rt.reading() as knowledge:
-            current = max(shown, knowledge.version(world))
+    with rt.reading() as knowledge:
+        # the page asked for the current version: the one read is it (a learn may land since)
+        current = shown if version is None else max(shown, knowledge.version(world))
+        prune = _prune_view(rt, knowledge, view.summary, shown == current)
+        prune_changes = changes_by_version(knowledge.prune_states(world))
     rules = [{"state": RuleState.from_json(r), "json": r} for r in view.rules_json.get("rules", [])]
     # never versions newer than the one shown (a learn may land while the page is made)
     before = shown + 1 if history_before is None else min(history_before, shown + 1)
@@ -150,6 +174,8 @@ def world_page(
         "current": current,
         "is_current": shown == current,
         "summary": view.summary,
+        "prune": prune,
+        "prune_changes": prune_changes,
         "folds": rt.config.cv_folds,
         "header": view.rules_text.splitlines()[0] if view.rules_text else "",
         "rules_text": view.rules_text,
@@ -186,6 +212,8 @@ def diff_page(
     rt.prepare_read(world, v_to, report=False)
     _, before = read_world(rt, world, v_from, lambda k: k.rules_json(world, cv=False))
     _, after = read_world(rt, world, v_to, lambda k: k.rules_json(world, cv=False))
+    with rt.reading() as knowledge:
+        changes = between(knowledge.prune_states(world), v_from, v_to)
     return {
         **base,
         "world": world,
@@ -193,6 +221,9 @@ def diff_page(
         "from_version": v_from,
         "to_version": v_to,
         "diff": diff_rules(before, after),
+        "pruned_from": bool(before.get("pruned")),
+        "pruned_to": bool(after.get("pruned")),
+        "prune_changes": changes,
     }
 
 

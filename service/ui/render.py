@@ -16,6 +16,8 @@ from urllib.parse import urlencode
 from fastapi.responses import HTMLResponse
 from jinja2 import Environment, FileSystemLoader, StrictUndefined
 
+from service.ui.prune_view import describe
+
 HERE = Path(__file__).resolve().parent
 TEMPLATES = HERE / "templates"
 
@@ -97,6 +99,7 @@ def environment() -> Environment:
     env.filters["when"] = when
     env.filters["number"] = number
     env.filters["plural"] = plural
+    env.filters["prune_state"] = describe
     return env
 
 

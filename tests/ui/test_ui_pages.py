@@ -236,11 +236,13 @@ def test_world_page_shows_the_pruned_trees_accuracy_and_whether_it_was_kept(
         for i in range(80)
     ]
     assert client.post("/learn", params={"kb": "strict"}, json=body).status_code == 200
+    assert client.app.state.fdt.registry.get("strict").wait_for_pruning()
     pruned = client.get("/worlds", params={"kb": "strict"}).json()["worlds"][0]
     assert pruned["cv_accuracy_pruned"] is not None
     assert not pruned["pruned"]
     text = text_of(client.get("/ui/worlds/w0", params={"kb": "strict"}).text)
-    assert re.search(r"not pruned \(pruned tree's CV accuracy [\d.]+ ?% ?, not kept\)", text), text
+    assert "Decided: unpruned (the pruned tree was not kept), by a CV of 80 examples" in text
+    assert re.search(r"pruned tree's 5-fold CV accuracy on these 80 examples: [\d.]+%", text)
 
 
 def learn_one(client: Any) -> None:
