@@ -3,7 +3,7 @@
 A program sends ``Authorization: Bearer <token>`` as to the API. A browser cannot, so the page
 also accepts the token from the cookie ``fdt_token`` (set by the login form, ``POST /ui/login``,
 or by opening any page once with ``?token=<token>``, which is then removed from the address by a
-redirect). Whatever carries it, the token is checked by the API's ``check_scope`` — same tokens,
+redirect; a link on another site only offers that login, ``router.serve``). Whatever carries it, the token is checked by the API's ``check_scope`` — same tokens,
 same ``FDT_PUBLIC_READ``, same 401/403 — by presenting it as the bearer header.
 """
 
@@ -86,8 +86,9 @@ def cross_site(request: Request) -> bool:
     """Whether a browser says this request comes from another site: ``Sec-Fetch-Site:
     cross-site``, or an ``Origin`` (``null`` included) whose host and port are not the
     request's ``Host``. A request with neither header (a program, an old browser) is not.
-    The login and logout forms refuse such posts: another site could otherwise log a visitor
-    in under its own token, or out (login CSRF).
+    The login and logout forms refuse such posts, and a ``?token=`` link such a request opens
+    only offers to log in: another site could otherwise log a visitor in under its own token,
+    or out (login CSRF).
 
     >>> from starlette.requests import Request
     >>> def post(**headers):

@@ -85,10 +85,24 @@ def _login(
         message=message,
         next=safe_next(target),
         kb=request.query_params.get("kb", "default"),
+        cookie_hours=COOKIE_MAX_AGE // 3600,
     )
     if status == 401:
         response.headers["WWW-Authenticate"] = "Bearer"
     return response
+
+
+def _confirm_link_login(request: Request, state: AppState, token: str, target: str) -> Response:
+    """The page a ``?token=`` link from another site opens: a same-site form that logs in with
+    the link's token, if the visitor wants it; nothing is stored until then."""
+    return page(
+        "link_login.html",
+        **_common(request, state),
+        token=token,
+        next=safe_next(target),
+        replaces=request.cookies.get(COOKIE) is not None,
+        kb=None,
+    )
 
 
 def _with_cookie(response: Response, request: Request, token: str) -> Response:
@@ -98,7 +112,10 @@ def _with_cookie(response: Response, request: Request, token: str) -> Response:
         max_age=COOKIE_MAX_AGE,
         path=COOKIE_PATH,
         httponly=True,
-        samesite="strict",
+        # Lax: sent when a link on another site (mail, chat, a dashboard) opens a page, which
+        # are all GETs that change nothing; the forms that change the cookie (POST login and
+        # logout) refuse other sites themselves (cross_site)
+        samesite="lax",
         secure=request.url.scheme == "https",
     )
     return response
@@ -109,12 +126,17 @@ def serve(request: Request, state: AppState, build: Callable[[], Response]) -> R
     errors become HTML pages with the API's status codes."""
     given = request.query_params.get("token")
     if given is not None and given.strip():  # an empty ?token= is no token (the header's holds)
+        token = given.strip()
         try:
-            authorize(request, state.settings, "read", token=given.strip())
+            authorize(request, state.settings, "read", token=token)
         except HTTPException as exc:
             return _login(request, state, exc.status_code, str(exc.detail))
-        redirect = RedirectResponse(without_token(request), status_code=303)
-        return _with_cookie(redirect, request, given.strip())
+        target = without_token(request)
+        if cross_site(request) and request.cookies.get(COOKIE) != token:
+            # a link on another site: the cookie is not replaced unless the visitor says so
+            # (else any site could log a visitor in under its own token: login CSRF)
+            return _confirm_link_login(request, state, token, target)
+        return _with_cookie(RedirectResponse(target, status_code=303), request, token)
     try:
         authorize(request, state.settings, "read")
     except HTTPException as exc:

@@ -47,7 +47,7 @@ def test_token_in_the_query_moves_into_a_cookie(secured: Any) -> None:
     assert cookie.startswith("fdt_token=reader;")
     assert "HttpOnly" in cookie
     assert "Path=/ui" in cookie
-    assert "SameSite=strict" in cookie
+    assert "SameSite=lax" in cookie  # sent when a link on another site opens a page
     assert secured.get(r.headers["location"]).status_code == 200
     bad = secured.get("/ui?token=wrong", follow_redirects=False)
     assert bad.status_code == 401
@@ -162,3 +162,59 @@ def test_login_from_the_page_itself_is_accepted(make_ui_client: Any) -> None:
     assert r.headers["set-cookie"].startswith("fdt_token=reader;")
     out = client.post("/ui/logout", headers=same, follow_redirects=False)
     assert out.status_code == 303
+
+
+CROSS = {"Sec-Fetch-Site": "cross-site"}
+
+
+def test_a_token_link_from_another_site_asks_before_it_logs_in(secured: Any) -> None:
+    """Login CSRF through ``?token=``: a link on another site stored its token in the
+    visitor's cookie silently, replacing the visitor's own. It now asks, with a same-site
+    form; nothing is stored until the visitor confirms."""
+    r = secured.get("/ui/worlds/w0?kb=default&token=writer", headers=CROSS, follow_redirects=False)
+    assert r.status_code == 200
+    assert "set-cookie" not in r.headers
+    assert "Log in with the token in this link?" in r.text
+    assert 'action="/ui/login"' in r.text
+    assert 'name="next" value="/ui/worlds/w0?kb=default"' in r.text
+    assert "replaces the token" not in r.text  # nobody is logged in here yet
+    # a visitor logged in under another token is told it would be replaced, and stays logged in
+    secured.cookies.set("fdt_token", "reader", path="/ui")
+    again = secured.get("/ui?token=writer", headers=CROSS, follow_redirects=False)
+    assert again.status_code == 200
+    assert "set-cookie" not in again.headers
+    assert "replaces the token this browser is logged in with now" in again.text
+    assert secured.get("/ui").status_code == 200  # with the cookie as it was
+    # confirming posts the form from the page itself: logged in, back to the page
+    same = {"Origin": "http://testserver", "Sec-Fetch-Site": "same-origin"}
+    form = {"token": "writer", "next": "/ui/worlds/w0?kb=default"}
+    done = secured.post("/ui/login", data=form, headers=same, follow_redirects=False)
+    assert done.status_code == 303
+    assert done.headers["location"] == "/ui/worlds/w0?kb=default"
+    assert done.headers["set-cookie"].startswith("fdt_token=writer;")
+
+
+def test_a_token_link_from_another_site_with_the_token_held_goes_straight_on(
+    secured: Any,
+) -> None:
+    secured.cookies.set("fdt_token", "reader", path="/ui")
+    r = secured.get("/ui?kb=default&token=reader", headers=CROSS, follow_redirects=False)
+    assert r.status_code == 303
+    assert r.headers["location"] == "/ui?kb=default"
+    wrong = secured.get("/ui?token=nope", headers=CROSS, follow_redirects=False)
+    assert wrong.status_code == 401  # a token that is not accepted is not offered
+
+
+@pytest.mark.parametrize("site", ["same-origin", "same-site", "none"])
+def test_a_token_link_opened_from_this_site_or_typed_logs_in_at_once(
+    secured: Any, site: str
+) -> None:
+    r = secured.get("/ui?token=reader", headers={"Sec-Fetch-Site": site}, follow_redirects=False)
+    assert r.status_code == 303
+    assert r.headers["set-cookie"].startswith("fdt_token=reader;")
+
+
+def test_the_login_page_says_how_long_the_cookie_lasts(secured: Any) -> None:
+    text = secured.get("/ui/login").text
+    assert "SameSite=Lax" in text
+    assert "for 12 hours, or until you log out" in text
