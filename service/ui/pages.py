@@ -10,13 +10,15 @@ from __future__ import annotations
 
 import functools
 import re
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 from fastapi import HTTPException
 from markupsafe import Markup
 
 from service.api.deps import MAX_VERSION, AppState
+from service.api.errors import store_unreachable
 from service.api.schemas import DECISION_ID_PATTERN, KB_NAME_PATTERN, WORLD_PATTERN
 from service.api.views import read_world
 from service.core.iti import CVReport
@@ -30,6 +32,7 @@ from service.ui.output_set import aggregate, crisp_choice_svg, output_set_svg
 from service.ui.svg import tree_svg
 
 HISTORY_PAGE = 50
+OTHER_KBS = "knowledge bases not loaded by this process (the switch lists those loaded)"
 RECENT_DECISIONS = 25
 
 
@@ -72,14 +75,40 @@ def check_decision_id(decision_id: str) -> str:
     return value
 
 
-def kb_choices(state: AppState) -> list[dict[str, str]]:
-    return [{"name": r.name, "mode": r.mode} for r in state.registry.records()]
+T = TypeVar("T")
+
+
+def from_store(read: Callable[[], T], what: str, unavailable: list[str]) -> T | None:
+    """``read()``, or None when the store cannot be reached (``what`` is then added to
+    ``unavailable``, which the page shows): a page shows what the service holds in memory
+    and marks only the parts read from the store, as the API serves from memory meanwhile."""
+    try:
+        return read()
+    except Exception as exc:
+        if not store_unreachable(exc):
+            raise
+        unavailable.append(what)
+        return None
+
+
+def kb_choices(state: AppState, unavailable: list[str] | None = None) -> list[dict[str, str]]:
+    """Every knowledge base (the store's list); while the store cannot be reached, those this
+    process has loaded."""
+    noted = unavailable if unavailable is not None else []
+    records = from_store(state.registry.records, OTHER_KBS, noted)
+    if records is not None:
+        return [{"name": r.name, "mode": r.mode} for r in records]
+    loaded = ((n, state.registry.peek(n)) for n in state.registry.names())
+    return [{"name": n, "mode": rt.mode} for n, rt in loaded if rt is not None]
 
 
 def _kb_page(state: AppState, kb: str) -> tuple[KBRuntime, dict[str, Any]]:
-    """The runtime of ``kb`` (404 when unknown) and what every page shows of it."""
+    """The runtime of ``kb`` (404 when unknown) and what every page shows of it;
+    ``unavailable`` lists what the page could not read from the store."""
     rt = state.registry.get(kb)
-    return rt, {"kb": kb, "mode": rt.mode, "kbs": kb_choices(state)}
+    unavailable: list[str] = []
+    choices = kb_choices(state, unavailable)
+    return rt, {"kb": kb, "mode": rt.mode, "kbs": choices, "unavailable": unavailable}
 
 
 def _rule_texts(rules_json: dict[str, Any]) -> dict[str, str]:
@@ -112,12 +141,16 @@ def overview(state: AppState, kb: str) -> dict[str, Any]:
     with rt.reading() as knowledge:
         summaries = knowledge.summaries()
         prunes = [_prune_view(rt, knowledge, s, True) for s in summaries]
-    last = queries.last_learned(state.db, kb)
+    last = from_store(
+        lambda: queries.last_learned(state.db, kb), "when each world last learned",
+        base["unavailable"],
+    )  # fmt: skip
     return {
         **base,
         "folds": rt.config.cv_folds,
+        "last_known": last is not None,
         "worlds": [
-            {"s": s, "prune": p, "last_learned": last.get(s.world)}
+            {"s": s, "prune": p, "last_learned": None if last is None else last.get(s.world)}
             for s, p in zip(summaries, prunes, strict=True)
         ],
     }
@@ -161,12 +194,16 @@ def world_page(
     rules = [{"state": RuleState.from_json(r), "json": r} for r in view.rules_json.get("rules", [])]
     # never versions newer than the one shown (a learn may land while the page is made)
     before = shown + 1 if history_before is None else min(history_before, shown + 1)
-    history = queries.world_history(
-        state.db, kb, world, HISTORY_PAGE, before, effect=functools.partial(_judged, rt.kb)
+    history = from_store(
+        lambda: queries.world_history(
+            state.db, kb, world, HISTORY_PAGE, before, effect=functools.partial(_judged, rt.kb)
+        ),
+        "the version history",
+        base["unavailable"],
     )
     older = history[-1].version if history and history[-1].version > 1 else None
     # the page of versions just above this one (the newest page needs no history_before)
-    newer = None if before > shown else min(before + HISTORY_PAGE, shown + 1)
+    newer = None if before > shown or history is None else min(before + HISTORY_PAGE, shown + 1)
     return {
         **base,
         "world": world,
@@ -229,10 +266,12 @@ def diff_page(
 
 def decisions_page(state: AppState, kb: str) -> dict[str, Any]:
     _, base = _kb_page(state, kb)
-    return {
-        **base,
-        "recent": queries.recent_decisions(state.db, kb, RECENT_DECISIONS),
-    }
+    recent = from_store(
+        lambda: queries.recent_decisions(state.db, kb, RECENT_DECISIONS),
+        "the recent decisions",
+        base["unavailable"],
+    )
+    return {**base, "recent": recent}
 
 
 def _fuzzified_rows(fuzzified: dict[str, dict[str, float]]) -> list[dict[str, Any]]:
@@ -270,10 +309,12 @@ def decision_page(state: AppState, kb: str, decision_id: str) -> dict[str, Any]:
         svg = Markup(crisp_choice_svg(rt.kb.space.class_angles, activation, answer.get("term")))
     sensors = list(percept.get("sensors", []))
     rules = sorted(answer.get("rules", []), key=lambda r: -float(r.get("strength", 0.0)))
-    marks = _rule_marks(rt, answer)
+    marks = from_store(
+        lambda: _rule_marks(rt, answer), "the rules' marks at that version", base["unavailable"]
+    )
     weighted = rt.mode == "fuzzy" and rt.config.consequents == "frequency"
     rules = [
-        {**r, **marks.get(str(r.get("id")), UNKNOWN_MARKS), "fires": _fires(r, weighted)}
+        {**r, **(marks or {}).get(str(r.get("id")), UNKNOWN_MARKS), "fires": _fires(r, weighted)}
         for r in rules
     ]
     return {
@@ -298,6 +339,7 @@ def decision_page(state: AppState, kb: str, decision_id: str) -> dict[str, Any]:
         "output_policy": policy,
         "consequents": rt.config.consequents,
         "over_general_rules": [r["id"] for r in rules if r.get("over_general")],
+        "marks_read": marks is not None,
     }
 
 

@@ -40,6 +40,11 @@ from service.ui.static import static_response
 
 router = APIRouter(prefix="/ui", include_in_schema=False)
 CROSS_SITE = "a login or logout form posted from another site is refused"
+STORE_DOWN = (
+    "the store is unavailable and this page needs it (a past version is rebuilt from the log, "
+    "an older decision read from it): try again later. The overview and the current version "
+    "of each world are shown from memory meanwhile."
+)
 
 
 def _common(request: Request, state: AppState) -> dict[str, Any]:
@@ -155,9 +160,7 @@ def serve(request: Request, state: AppState, build: Callable[[], Response]) -> R
     except Exception as exc:
         if not store_unreachable(exc):
             raise
-        return _error(
-            request, state, 503, "the store is unavailable; the page needs it: try again later"
-        )
+        return _error(request, state, 503, STORE_DOWN)
 
 
 def serve_page(

@@ -94,16 +94,14 @@ def test_every_route_that_needs_the_store_answers_503_json(unreachable: Any) -> 
 
 
 def test_an_audit_page_that_needs_the_store_is_the_uis_own_503_page(unreachable: Any) -> None:
-    """It was the API's JSON 503 (about /learn retries), without the pages' headers."""
+    """It was the API's JSON 503 (about /learn retries), without the pages' headers. (Pages
+    that memory can serve stay up: tests/ui/test_ui_store_outage.py.)"""
     client, _recover = unreachable
-    r = client.get("/ui")
+    r = client.get("/ui/worlds/w0?version=1")  # a past version is rebuilt from the log
     assert r.status_code == 503
     assert r.headers["content-type"].startswith("text/html")
     assert "content-security-policy" in r.headers
     assert "the store is unavailable" in r.text
-    world = client.get("/ui/worlds/w0")  # its history is read from the log
-    assert world.status_code == 503
-    assert world.headers["content-type"].startswith("text/html")
 
 
 def test_nothing_is_stored_and_a_retry_after_recovery_learns(
