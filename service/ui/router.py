@@ -62,14 +62,25 @@ def _switch_target(path: str) -> str:
     return "/ui/decisions" if path.startswith("/ui/decisions/") else path
 
 
-def _error(request: Request, state: AppState, status: int, message: str) -> Response:
+def _error(
+    request: Request, state: AppState, status: int, message: str, authorized: bool = False
+) -> Response:
+    """The error page. Its links keep the request's ``kb`` only when that knowledge base
+    exists (else they lead to ``/ui`` and, for a visitor with the read scope, the page lists
+    the knowledge bases there are): an unknown or malformed ``kb`` made every link a dead end."""
+    asked = request.query_params.get("kb")
+    known = pages.kb_choices(state) if authorized or asked is not None else []
+    names = {k["name"] for k in known}
+    kb = asked if asked in names else None
     return page(
         "error.html",
         status=status,
         **_common(request, state),
         status_code=status,
         message=message,
-        kb=request.query_params.get("kb", "default"),
+        kb=kb,
+        bad_kb=asked is not None and kb is None,
+        known_kbs=known if authorized else [],
     )
 
 
@@ -152,15 +163,15 @@ def serve(request: Request, state: AppState, build: Callable[[], Response]) -> R
     try:
         return build()
     except pages.BadInputError as exc:
-        return _error(request, state, 422, str(exc))
+        return _error(request, state, 422, str(exc), authorized=True)
     except HTTPException as exc:
-        return _error(request, state, exc.status_code, str(exc.detail))
+        return _error(request, state, exc.status_code, str(exc.detail), authorized=True)
     except ServiceError as exc:
-        return _error(request, state, exc.status, str(exc))
+        return _error(request, state, exc.status, str(exc), authorized=True)
     except Exception as exc:
         if not store_unreachable(exc):
             raise
-        return _error(request, state, 503, STORE_DOWN)
+        return _error(request, state, 503, STORE_DOWN, authorized=True)
 
 
 def serve_page(

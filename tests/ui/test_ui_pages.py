@@ -554,3 +554,36 @@ def test_recent_decisions_say_whose_version_it_is(make_ui_client: Any) -> None:
     row = re.search(r"<tbody>\s*<tr>(.*?)</tr>", client.get("/ui/decisions").text, re.S)
     assert row is not None
     assert "w1 w0 at version 3 (propagated) TSL" in text_of(row[1])
+
+
+@pytest.mark.parametrize(("kb", "status"), [("nope", 404), ("NOPE", 422)])
+def test_an_unknown_knowledge_base_page_leads_somewhere(
+    taught_client: tuple[Any, Taught], kb: str, status: int
+) -> None:
+    """Every link of the error page reused the bad ``kb``: each led back to the same error."""
+    client, _ = taught_client
+    assert client.post("/kbs", json={"name": "crisp-demo", "mode": "crisp"}).status_code == 201
+    r = client.get("/ui/worlds/w1", params={"kb": kb})
+    assert r.status_code == status
+    links = re.findall(r'href="([^"]+)"', r.text)
+    assert not [u for u in links if f"kb={kb}" in u], links
+    assert "/ui" in links
+    known = re.search(r'<p id="known-kbs">(.*?)</p>', r.text, re.S)
+    assert known, "the page does not list the knowledge bases there are"
+    assert text_of(known[1]).strip() == "Knowledge bases here: crisp-demo (crisp), default (fuzzy)."
+    assert '<a href="/ui?kb=crisp-demo">crisp-demo</a>' in known[1]
+    # a known knowledge base is kept in the links of its own errors
+    missing = client.get("/ui/worlds/w1", params={"kb": "crisp-demo", "version": 99})
+    assert missing.status_code == 404
+    assert "/ui?kb=crisp-demo" in missing.text
+    assert 'id="known-kbs"' not in missing.text
+
+
+def test_an_error_page_lists_no_knowledge_bases_to_a_visitor_without_a_token(
+    make_ui_client: Any,
+) -> None:
+    client = make_ui_client(tokens="reader:read")
+    r = client.get("/ui/nope", params={"kb": "secret-name"})
+    assert r.status_code == 404
+    assert 'id="known-kbs"' not in r.text
+    assert "kb=secret-name" not in r.text
