@@ -3,8 +3,9 @@
 A program sends ``Authorization: Bearer <token>`` as to the API. A browser cannot, so the page
 also accepts the token from the cookie ``fdt_token`` (set by the login form, ``POST /ui/login``,
 or by opening any page once with ``?token=<token>``, which is then removed from the address by a
-redirect; a link on another site only offers that login, ``router.serve``). Whatever carries it, the token is checked by the API's ``check_scope`` — same tokens,
-same ``FDT_PUBLIC_READ``, same 401/403 — by presenting it as the bearer header.
+redirect; a link on another site only offers that login, ``router.serve``). Whatever carries
+it, the token is checked by the API's ``check_scope`` — same tokens, same ``FDT_PUBLIC_READ``,
+same 401/403 — by presenting it as the bearer header.
 """
 
 from __future__ import annotations

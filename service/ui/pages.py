@@ -24,11 +24,13 @@ from service.api.views import read_world
 from service.core.iti import CVReport
 from service.core.knowledge import WORLDS, Experience, KnowledgeBase, WorldSummary
 from service.core.percepts import crisp_symbol
+from service.core.rules import RulesHeader
 from service.core.rules_diff import RuleState, diff_rules
 from service.runtime.kb_state import KBRuntime
+from service.store.codec import percept_from_dict
 from service.ui import queries
-from service.ui.prune_view import PruneView, between, changes_by_version, prune_view
 from service.ui.output_set import aggregate, crisp_choice_svg, output_set_svg
+from service.ui.prune_view import PruneView, between, changes_by_version, prune_view
 from service.ui.svg import tree_svg
 
 HISTORY_PAGE = 50
@@ -63,6 +65,15 @@ def check_version(field: str, text: str | None) -> int | None:
     if not re.fullmatch(r"[0-9]{1,20}", value) or int(value) > MAX_VERSION:
         raise BadInputError(f"{field}: {text!r} must be a whole number from 0 to {MAX_VERSION}")
     return int(value)
+
+
+def check_flag(field: str, text: str | None) -> bool:
+    """An optional ``1`` (empty or absent: no)."""
+    if text is None or not text.strip():
+        return False
+    if text.strip() != "1":
+        raise BadInputError(f"{field}: {text!r} must be 1 or left out")
+    return True
 
 
 def check_decision_id(decision_id: str) -> str:
@@ -116,9 +127,7 @@ def _rule_texts(rules_json: dict[str, Any]) -> dict[str, str]:
     return {str(r["id"]): str(r["text"]) for r in rules_json.get("rules", [])}
 
 
-def _prune_view(
-    rt: KBRuntime, k: KnowledgeBase, summary: WorldSummary, current: bool
-) -> PruneView:
+def _prune_view(rt: KBRuntime, k: KnowledgeBase, summary: WorldSummary, current: bool) -> PruneView:
     """The prune state of ``summary``'s world and version; the recorded states and whether a
     decision is due come from the live knowledge base ``k`` (under its lock)."""
     world = summary.world
@@ -163,13 +172,40 @@ class WorldView:
     rules_text: str
     tree: dict[str, Any]
     cv: CVReport | None
+    cv_computed: bool
+    """False when the version's CV was not run for the page (a past version not asked for it,
+    ``cv=1``): its accuracies are then not shown."""
 
 
-def _world_view(k: KnowledgeBase, world: int) -> WorldView:
-    return WorldView(
-        k.summary(world), k.rules_json(world), k.rules_text(world), k.tree_json(world),
-        k.cv_report(world),
-    )  # fmt: skip
+def _world_view(k: KnowledgeBase, world: int, cv: bool) -> WorldView:
+    """The world as the page shows it; with ``cv`` False it runs no cross-validation (the
+    accuracies are shown only if already computed for the version): a past version's CV took
+    seconds on every visit to its page, most of its cost."""
+    summary = k.summary(world, exact=cv)
+    computed = cv or summary.cv_accuracy is not None or summary.examples < k.config.cv_folds
+    rules_json = k.rules_json(world, cv=computed)
+    if computed:
+        text, report = k.rules_text(world), k.cv_report(world)
+    else:
+        text, report = _rules_text(rules_json), None
+    return WorldView(summary, rules_json, text, k.tree_json(world), report, computed)
+
+
+def _rules_text(rules_json: dict[str, Any]) -> str:
+    """``rules_text`` rebuilt from a ``rules_json`` read without a CV (``cv=False``): the same
+    lines, the header saying the accuracy was not computed rather than "n/a"."""
+    header = RulesHeader(
+        world=int(rules_json["world"]),
+        kb=str(rules_json["kb"]),
+        version=int(rules_json["version"]),
+        examples=int(rules_json["examples"]),
+        folds=int(rules_json["cv_folds"]),
+        cv_accuracy=None,
+        pruned=bool(rules_json.get("pruned")),
+    ).text()
+    header = header.replace("CV accuracy n/a", "CV accuracy not computed")
+    lines = [RuleState.from_json(r).line() for r in rules_json.get("rules", [])]
+    return "\n".join([header, *lines]) + "\n"
 
 
 def _judged(kb: KnowledgeBase, experience: Experience) -> tuple[bool, int, str | None]:
@@ -181,11 +217,19 @@ def _judged(kb: KnowledgeBase, experience: Experience) -> tuple[bool, int, str |
 
 
 def world_page(
-    state: AppState, kb: str, world: int, version: int | None, history_before: int | None
+    state: AppState,
+    kb: str,
+    world: int,
+    version: int | None,
+    history_before: int | None,
+    cv: bool = False,
 ) -> dict[str, Any]:
+    """The world page; a past version runs its CV only when asked (``cv``)."""
     rt, base = _kb_page(state, kb)
     rt.prepare_read(world, version)  # its CV, run without holding the lock
-    shown, view = read_world(rt, world, version, lambda k: _world_view(k, world))
+    # the current version (the live knowledge base) shows its CV, run apart just above
+    # (prepare_read); a past one (a knowledge base rebuilt from the log) only when asked
+    shown, view = read_world(rt, world, version, lambda k: _world_view(k, world, cv or k is rt.kb))
     with rt.reading() as knowledge:
         # the page asked for the current version: the one read is it (a learn may land since)
         current = shown if version is None else max(shown, knowledge.version(world))
@@ -217,8 +261,9 @@ def world_page(
         "header": view.rules_text.splitlines()[0] if view.rules_text else "",
         "rules_text": view.rules_text,
         "rules": rules,
-        "tree_svg": Markup(tree_svg(view.tree, _rule_texts(view.rules_json))),
+        "tree_svg": Markup(tree_svg(view.tree, _rule_texts(view.rules_json), link_rules=True)),
         "cv": view.cv,
+        "cv_computed": view.cv_computed,
         "cv_text": view.cv.to_text() if view.cv is not None else "",
         "history": history,
         "older": older,
@@ -247,8 +292,10 @@ def diff_page(
     if v_from is None:
         v_from = max(0, v_to - 1)
     rt.prepare_read(world, v_to, report=False)
-    _, before = read_world(rt, world, v_from, lambda k: k.rules_json(world, cv=False))
+    # ``to`` first: a ``to`` beyond the world's version is the error to report, not the
+    # default ``from`` one below it
     _, after = read_world(rt, world, v_to, lambda k: k.rules_json(world, cv=False))
+    _, before = read_world(rt, world, v_from, lambda k: k.rules_json(world, cv=False))
     with rt.reading() as knowledge:
         changes = between(knowledge.prune_states(world), v_from, v_to)
     return {
@@ -340,6 +387,12 @@ def decision_page(state: AppState, kb: str, decision_id: str) -> dict[str, Any]:
         "consequents": rt.config.consequents,
         "over_general_rules": [r["id"] for r in rules if r.get("over_general")],
         "marks_read": marks is not None,
+        "covering_inhibited": from_store(
+            lambda: _covering_inhibited(rt, answer, percept),
+            "which rules covered the percept at that version",
+            base["unavailable"],
+        )
+        or [],
     }
 
 
@@ -374,6 +427,36 @@ def _rule_marks(rt: KBRuntime, answer: dict[str, Any]) -> dict[str, dict[str, bo
         r.id: {"over_general": r.over_general, "inhibited": r.inhibited, "marks_known": True}
         for r in rules
     }
+
+
+def _covering_inhibited(
+    rt: KBRuntime, answer: dict[str, Any], percept: dict[str, Any]
+) -> list[dict[str, Any]]:
+    """For a decision that explored because no world answered (``no_knowledge``): the rules of
+    the percept's world, at the version that decided, that cover the percept but are inhibited
+    (§5.9: kept in the tree, never fired), the reason that world gave no answer. A rule covers
+    it when, in fuzzy mode, each of its conditions allows a term of non-zero membership among
+    the recorded fuzzified values (§7.8.1), in crisp mode when the percept's Y/N reading meets
+    them (§5.8)."""
+    if answer.get("explore_reason") != "no_knowledge":
+        return []
+    world, version = answer.get("world"), answer.get("version")
+    if not isinstance(world, int) or not isinstance(version, int) or version == 0:
+        return []
+    _, rules = read_world(rt, world, version, lambda k: k.rules_json(world, cv=False)["rules"])
+    if rt.mode == "fuzzy":
+        mu: dict[str, dict[str, float]] = answer.get("fuzzified") or {}
+
+        def allows(c: dict[str, Any]) -> bool:
+            terms = mu.get(c["variable"])
+            return terms is not None and any(terms.get(t, 0.0) > 0.0 for t in c["allowed"])
+    else:
+        reading = rt.kb.space.crisp_instance(percept_from_dict(percept), world)
+
+        def allows(c: dict[str, Any]) -> bool:
+            return reading.get(c["variable"]) in c["allowed"]
+
+    return [r for r in rules if r["inhibited"] and all(allows(c) for c in r["conditions"])]
 
 
 def _fires(rule: dict[str, Any], weighted: bool) -> dict[str, float]:

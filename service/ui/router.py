@@ -16,10 +16,12 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from typing import Any
-from urllib.parse import parse_qs
+from urllib.parse import parse_qs, urlencode
 
 from fastapi import APIRouter, HTTPException, Request
 from fastapi.responses import RedirectResponse, Response
+from fastapi.routing import APIRoute
+from starlette.routing import Match
 
 from service.api.deps import AppState, State
 from service.api.errors import store_unreachable
@@ -108,6 +110,17 @@ def _login(
     return response
 
 
+def _refused(exc: HTTPException, which: str) -> str:
+    """What the login page says of a token that was refused (the API's 401 text is about the
+    Authorization header, which a browser user never wrote)."""
+    if exc.status_code == 403:
+        return f"The token {which} does not hold the read scope these pages need."
+    return (
+        f"The token {which} was not accepted (a wrong token, or one replaced since it was "
+        "given): log in again with a current one."
+    )
+
+
 def _confirm_link_login(request: Request, state: AppState, token: str, target: str) -> Response:
     """The page a ``?token=`` link from another site opens: a same-site form that logs in with
     the link's token, if the visitor wants it; nothing is stored until then."""
@@ -146,7 +159,7 @@ def serve(request: Request, state: AppState, build: Callable[[], Response]) -> R
         try:
             authorize(request, state.settings, "read", token=token)
         except HTTPException as exc:
-            return _login(request, state, exc.status_code, str(exc.detail))
+            return _login(request, state, exc.status_code, _refused(exc, "in this link"))
         target = without_token(request)
         if cross_site(request) and request.cookies.get(COOKIE) != token:
             # a link on another site: the cookie is not replaced unless the visitor says so
@@ -158,7 +171,8 @@ def serve(request: Request, state: AppState, build: Callable[[], Response]) -> R
     except HTTPException as exc:
         if exc.status_code == 401:
             presented = token_from(request) is not None  # a first visit needs no reproach
-            return _login(request, state, 401, str(exc.detail) if presented else None)
+            message = _refused(exc, "this browser presented") if presented else None
+            return _login(request, state, 401, message)
         return _error(request, state, exc.status_code, str(exc.detail))
     try:
         return build()
@@ -198,6 +212,7 @@ def world(
     kb: str = "default",
     version: str | None = None,
     history_before: str | None = None,
+    cv: str | None = None,
 ) -> Response:
     return serve_page(
         request,
@@ -209,6 +224,7 @@ def world(
             pages.check_world(world),
             pages.check_version("version", version),
             pages.check_version("history_before", history_before),
+            cv=pages.check_flag("cv", cv),
         ),
     )
 
@@ -276,25 +292,41 @@ def decision(request: Request, state: State, decision_id: str, kb: str = "defaul
     )
 
 
+LOGIN_FAILURES = {
+    # why a login failed (``/ui/login?failed=…``): status and what the page says
+    "empty": (401, "token: enter a token that holds the read scope"),
+    "rejected": (401, "That token was not accepted: check it and try again."),
+    "scope": (403, "That token does not hold the read scope these pages need."),
+}
+
+
 @router.get("/login")
-def login_form(request: Request, state: State) -> Response:
-    return _login(request, state, 200, None)
+def login_form(request: Request, state: State, failed: str | None = None) -> Response:
+    """The login form, returning to ``?next=``; ``failed`` says why the last attempt failed
+    (the POST redirects here: post/redirect/get, so that Back never re-posts the form)."""
+    status, message = LOGIN_FAILURES.get(failed or "", (200, None))
+    return _login(request, state, status, message, safe_next(request.query_params.get("next")))
 
 
 @router.post("/login")
 async def login(request: Request, state: State) -> Response:
-    """Form body ``token=…&next=/ui/…``: check the token's read scope, keep it in the cookie."""
+    """Form body ``token=…&next=/ui/…``: check the token's read scope, keep it in the cookie
+    and go to ``next``; a failure goes back to the form (303, never a page in answer to the
+    POST, which Back could only show again by re-posting it)."""
     if cross_site(request):
         return _error(request, state, 403, CROSS_SITE)
     form = parse_qs((await request.body()).decode("utf-8", "replace"))
     token = (form.get("token") or [""])[0].strip()
     target = safe_next((form.get("next") or ["/ui"])[0])
-    if not token:
-        return _login(request, state, 401, "token: enter a token that holds the read scope", target)
-    try:
-        authorize(request, state.settings, "read", token=token)
-    except HTTPException as exc:
-        return _login(request, state, exc.status_code, str(exc.detail), target)
+    failed = "empty" if not token else None
+    if token:
+        try:
+            authorize(request, state.settings, "read", token=token)
+        except HTTPException as exc:
+            failed = "scope" if exc.status_code == 403 else "rejected"
+    if failed is not None:
+        query = urlencode({"next": target, "failed": failed})
+        return RedirectResponse(f"/ui/login?{query}", status_code=303)
     return _with_cookie(RedirectResponse(target, status_code=303), request, token)
 
 
@@ -322,3 +354,34 @@ def not_a_page(request: Request, state: State, rest: str) -> Response:
     """Any other address under ``/ui``: the UI's own 404 page (with its headers), not the API's
     JSON. Registered last, so every page above matches first."""
     return _error(request, state, 404, f"no page at /ui/{rest}")
+
+
+OTHER_METHODS = ["POST", "PUT", "PATCH", "DELETE"]
+
+
+@router.api_route("", methods=OTHER_METHODS)
+@router.api_route("/{rest:path}", methods=OTHER_METHODS)
+def not_a_form(request: Request, state: State) -> Response:
+    """Another method at a page's address (``POST /ui``): the UI's own 405 page, not the API's
+    JSON; elsewhere under ``/ui`` its 404. The login and logout forms, registered above, match
+    first."""
+    path = request.url.path
+    if not _is_page(request):
+        return _error(request, state, 404, f"no page at {path}")
+    response = _error(
+        request, state, 405, f"{request.method} is not served at {path}: its page is read with GET"
+    )
+    response.headers["Allow"] = "GET"
+    return response
+
+
+def _is_page(request: Request) -> bool:
+    """Whether a page (a GET route other than the catch-all) has the request's address."""
+    scope = {**request.scope, "method": "GET"}
+    for route in router.routes:
+        if getattr(route, "endpoint", None) is not_a_page or not isinstance(route, APIRoute):
+            continue
+        match, _ = route.matches(scope)
+        if match is Match.FULL:
+            return True
+    return False

@@ -157,7 +157,9 @@ def _f(v: float) -> str:
     return f"{v:.1f}"
 
 
-def _draw_box(b: _Box, rule_texts: Mapping[str, str]) -> list[str]:
+def _draw_box(
+    b: _Box, rule_texts: Mapping[str, str], is_root: bool = False, link_rules: bool = False
+) -> list[str]:
     node = b.node
     left = b.x - b.width / 2
     if b.kind == "decision":
@@ -174,10 +176,18 @@ def _draw_box(b: _Box, rule_texts: Mapping[str, str]) -> list[str]:
     rule_id = node.get("rule_id")
     if rule_id:
         attrs += f' data-rule-id="{escape(str(rule_id))}"'
-    out = [f"<g {attrs}>"]
+    if is_root:
+        attrs += ' data-root="true"'
     tip = b.lines[0] if b.kind == "decision" else " · ".join(b.lines)
     if rule_id and str(rule_id) in rule_texts:
         tip = f"{node.get('rule', '')} ({rule_id}): {rule_texts[str(rule_id)]}"
+    linked = link_rules and b.kind == "leaf" and bool(rule_id)
+    out = []
+    if linked:  # focusable by keyboard, named by its IF-THEN text (not only a hover title)
+        out.append(
+            f'<a href="#rule-{escape(str(rule_id))}" class="rule-link" aria-label="{escape(tip)}">'
+        )
+    out.append(f"<g {attrs}>")
     out.append(f"<title>{escape(tip)}</title>")
     rx = "4" if b.kind == "decision" else "1"
     out.append(
@@ -194,6 +204,8 @@ def _draw_box(b: _Box, rule_texts: Mapping[str, str]) -> list[str]:
             f'text-anchor="middle"{weight}{deco}>{escape(line)}</text>'
         )
     out.append("</g>")
+    if linked:
+        out.append("</a>")
     return out
 
 
@@ -217,9 +229,15 @@ def _draw_edges(b: _Box) -> list[str]:
     return out
 
 
-def tree_svg(tree: Mapping[str, Any], rule_texts: Mapping[str, str] | None = None) -> str:
+def tree_svg(
+    tree: Mapping[str, Any],
+    rule_texts: Mapping[str, str] | None = None,
+    link_rules: bool = False,
+) -> str:
     """The SVG of a ``tree_json`` document; ``rule_texts`` (rule id → IF-THEN text) become the
-    leaves' tooltips."""
+    leaves' tooltips. With ``link_rules`` (a drawing embedded beside the rule list) each leaf
+    is a link to ``#rule-<id>`` named by that text, so a keyboard reaches it. The root's group
+    carries ``data-root`` (the page scrolls a wide tree to it)."""
     root_doc = tree.get("root")
     if not isinstance(root_doc, Mapping):
         raise ValueError("tree document must have a 'root' node object")
@@ -238,6 +256,6 @@ def tree_svg(tree: Mapping[str, Any], rule_texts: Mapping[str, str] | None = Non
     parts.extend(_draw_edges(root))
     texts = rule_texts or {}
     for b in _walk(root):
-        parts.extend(_draw_box(b, texts))
+        parts.extend(_draw_box(b, texts, b is root, link_rules))
     parts.append("</svg>")
     return "\n".join(parts)

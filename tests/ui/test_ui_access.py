@@ -26,7 +26,16 @@ def test_without_a_token_the_page_asks_for_one(secured: Any) -> None:
     assert 'role="alert"' not in r.text  # a first visit is not an error
     wrong = secured.get("/ui", headers={"Authorization": "Bearer nope"})
     assert wrong.status_code == 401
-    assert "a valid bearer token is required" in wrong.text
+    # said for a browser user, not about an Authorization header they never wrote
+    assert "The token this browser presented was not accepted" in wrong.text
+    assert "log in again" in wrong.text
+    assert "Authorization: Bearer" not in wrong.text
+    secured.cookies.set("fdt_token", "rotated", path="/ui")
+    stale = secured.get("/ui")
+    assert stale.status_code == 401
+    assert "The token this browser presented was not accepted" in stale.text
+    link = secured.get("/ui?token=rotated")
+    assert "The token in this link was not accepted" in link.text
 
 
 def test_bearer_header_and_cookie_are_accepted(secured: Any) -> None:
@@ -67,7 +76,7 @@ def test_login_form_and_logout(make_ui_client: Any) -> None:
     assert client.get("/ui").status_code == 401
     wrong = client.post("/ui/login", data={"token": "nope", "next": "/ui"})
     assert wrong.status_code == 401
-    assert "a valid bearer token is required" in wrong.text
+    assert "That token was not accepted" in wrong.text
     empty = client.post("/ui/login", data={"token": " "})
     assert empty.status_code == 401
     assert "token: enter a token" in empty.text
@@ -218,3 +227,25 @@ def test_the_login_page_says_how_long_the_cookie_lasts(secured: Any) -> None:
     text = secured.get("/ui/login").text
     assert "SameSite=Lax" in text
     assert "for 12 hours, or until you log out" in text
+
+
+def test_a_failed_login_redirects_to_the_form_instead_of_answering_the_post(
+    make_ui_client: Any,
+) -> None:
+    """Post/redirect/get: a page rendered in answer to the POST gave ERR_CACHE_MISS on Back."""
+    client = make_ui_client(tokens=TOKENS)
+    form = {"token": "nope", "next": "/ui/worlds/w2?kb=default"}
+    r = client.post("/ui/login", data=form, follow_redirects=False)
+    assert r.status_code == 303
+    assert (
+        r.headers["location"] == "/ui/login?next=%2Fui%2Fworlds%2Fw2%3Fkb%3Ddefault&failed=rejected"
+    )
+    assert "set-cookie" not in r.headers
+    shown = client.get(r.headers["location"])
+    assert shown.status_code == 401
+    assert "That token was not accepted" in shown.text
+    assert 'name="next" value="/ui/worlds/w2?kb=default"' in shown.text  # still returns there
+    empty = client.post("/ui/login", data={"token": ""}, follow_redirects=False)
+    assert empty.headers["location"].endswith("failed=empty")
+    evil = client.get("/ui/login?next=//evil.example/&failed=rejected")
+    assert 'name="next" value="/ui"' in evil.text

@@ -32,8 +32,9 @@ CHROMIUM_ARGS = [
     "--disable-sync",
     "--no-first-run",
 ]
-TOKENS = "reader:read;writer:write"
+TOKENS = "reader:read;writer:write;admin:admin"
 WRITER = {"Authorization": "Bearer writer"}
+ADMIN = {"Authorization": "Bearer admin"}
 
 pytestmark = [
     pytest.mark.browser,
@@ -128,6 +129,14 @@ def shot(page: Any, folder: Path, name: str) -> Path:
     return path
 
 
+def apply_filter(page: Any, text: str) -> None:
+    """Type ``text`` into the rule filter and wait until the list shows it (the filter runs
+    once typing pauses)."""
+    page.fill("#rule-filter", text)
+    applied = ", ".join(p for p in (" ".join(t.lower().split()) for t in text.split(",")) if p)
+    page.locator(f'#rule-list[data-filter-applied="{applied}"]').wait_for(state="attached")
+
+
 def test_audit_walkthrough(live: tuple[str, Any], browser: Any, ui_kit: Any) -> None:
     base, taught = live
     folder = ui_kit.artifacts
@@ -197,17 +206,17 @@ def test_audit_walkthrough(live: tuple[str, Any], browser: Any, ui_kit: Any) -> 
     assert tree.bounding_box()["width"] > 300
     assert page.locator("table.cv tfoot").inner_text().startswith("mean")
     assert page.locator("table.history tbody tr").count() == 18
-    page.fill("#rule-filter", "TRI")
+    apply_filter(page, "TRI")
     assert page.locator("#rule-list li:visible").count() == 1
     assert page.locator("#rule-filter-empty").is_hidden()
     # a phrase matches whole: "D1 is CL" is not "D1 is not CL" (it matched word by word)
     with_phrase = sum("d1 is cl" in t.lower() for t in rules.all_inner_texts())
-    page.fill("#rule-filter", "D1  is CL")
+    apply_filter(page, "D1  is CL")
     assert page.locator("#rule-list li:visible").count() == with_phrase
-    page.fill("#rule-filter", "D1 is CL, no such class")
+    apply_filter(page, "D1 is CL, no such class")
     assert page.locator("#rule-list li:visible").count() == 0
     assert page.locator("#rule-filter-empty").is_visible()  # the list emptied with no word
-    page.fill("#rule-filter", "")
+    apply_filter(page, "")
     shot(page, folder, "2-world-w1")
 
     # w0 shows its inhibited rule, struck through, in the list and in the tree.
@@ -287,4 +296,203 @@ def test_audit_walkthrough(live: tuple[str, Any], browser: Any, ui_kit: Any) -> 
     assert not outside, f"the page asked for resources outside the service: {outside}"
     assert not failed, f"requests failed: {failed}"
     assert not errors, f"the browser reported errors: {errors}"
+    context.close()
+
+
+READER_LOGIN = "/ui?token=reader"  # typed into the address bar: logs in at once
+
+
+def logged_in(browser: Any, base: str, **options: Any) -> tuple[Any, Any]:
+    context = browser.new_context(viewport={"width": 1280, "height": 900}, **options)
+    page = context.new_page()
+    response = page.goto(base + READER_LOGIN)
+    assert response is not None
+    assert response.status == 200
+    return context, page
+
+
+def other_site(base: str) -> str:
+    """The same service under another site's name (localhost is not 127.0.0.1's site)."""
+    return base.replace("127.0.0.1", "localhost")
+
+
+def follow_link_from(page: Any, start: str, target: str) -> Any:
+    """Open ``start``, put a link to ``target`` in it and click it, as a person would follow
+    a link on that page; returns the response of the page it opens."""
+    page.goto(start)
+    page.evaluate(
+        "url => { const a = document.createElement('a'); a.href = url; a.id = 'outside-link';"
+        " a.textContent = 'follow'; document.body.prepend(a); }",
+        target,
+    )
+    with page.expect_navigation() as navigation:
+        page.click("#outside-link")
+    return navigation.value
+
+
+def test_a_link_from_another_site_opens_the_page_logged_in(
+    live: tuple[str, Any], browser: Any
+) -> None:
+    """SameSite=Strict kept the cookie off a navigation from another site: the login page."""
+    base, _ = live
+    context, page = logged_in(browser, base)
+    response = follow_link_from(
+        page, other_site(base) + "/ui/login", base + "/ui/worlds/w1?kb=default"
+    )
+    assert response.status == 200
+    assert page.get_by_role("heading", name="World w1").is_visible()
+    context.close()
+
+
+def test_a_token_link_from_another_site_asks_first(live: tuple[str, Any], browser: Any) -> None:
+    base, _ = live
+    context = browser.new_context()
+    page = context.new_page()
+    target = base + "/ui/worlds/w1?kb=default&token=reader"
+    response = follow_link_from(page, other_site(base) + "/ui/login", target)
+    assert response.status == 200
+    assert page.get_by_role("heading", name="Log in with the token in this link?").is_visible()
+    assert not [c for c in context.cookies(base + "/ui/") if c["name"] == "fdt_token"]
+    page.click("text=log in with the link's token")
+    page.wait_for_url(base + "/ui/worlds/w1?kb=default")
+    assert page.get_by_role("heading", name="World w1").is_visible()
+    assert [c["sameSite"] for c in context.cookies(base + "/ui/") if c["name"] == "fdt_token"] == [
+        "Lax"
+    ]
+    context.close()
+
+
+def test_back_and_forward_over_a_failed_login(live: tuple[str, Any], browser: Any) -> None:
+    """A page rendered in answer to the login POST: Back then Forward gave ERR_CACHE_MISS."""
+    base, _ = live
+    context = browser.new_context()
+    page = context.new_page()
+    page.goto(base + "/ui/worlds/w0?kb=default")
+    page.fill("#token", "wrong")
+    page.click("text=open the audit page")
+    page.wait_for_url("**/ui/login?**failed=rejected")
+    assert "That token was not accepted" in page.locator("p.error").inner_text()
+    page.go_back()
+    response = page.go_forward()
+    assert response is not None
+    assert response.status == 401
+    assert "That token was not accepted" in page.locator("p.error").inner_text()
+    page.fill("#token", "reader")
+    page.click("text=open the audit page")
+    page.wait_for_url(base + "/ui/worlds/w0?kb=default")
+    context.close()
+
+
+def test_keyboard_use(live: tuple[str, Any], browser: Any) -> None:
+    """One ArrowDown in the knowledge-base switch navigated away (WCAG 3.2.2) and hid the
+    button; the leaves' IF-THEN texts were hover titles only."""
+    base, taught = live
+    r = httpx.post(f"{base}/kbs", json={"name": "second", "mode": "crisp"}, headers=ADMIN)
+    assert r.status_code in (201, 409), r.text
+    context, page = logged_in(browser, base)
+    page.goto(base + "/ui/worlds/w1?kb=default")
+    switch = page.get_by_role("button", name="switch")
+    assert switch.is_visible()
+    page.focus("#kb-select")
+    page.keyboard.press("ArrowDown")
+    assert page.locator("#kb-select").input_value() == "second"
+    page.evaluate("() => new Promise(r => setTimeout(r, 500))")  # a submit would have left
+    assert page.url == base + "/ui/worlds/w1?kb=default"
+    with page.expect_navigation():
+        page.keyboard.press("Enter")  # the form submits when asked
+    assert page.url == base + "/ui/worlds/w1?kb=second"
+
+    page.goto(base + "/ui/worlds/w1?kb=default")
+    leaves = page.locator(".tree-box a.rule-link")
+    assert leaves.count() == 5
+    named = page.get_by_role("link", name="IF D1 is CL THEN turn is TSR")
+    assert named.count() >= 1
+    leaves.first.focus()
+    first_name = page.evaluate("document.activeElement.getAttribute('aria-label')")
+    assert " IF " in f" {first_name}"
+    assert "THEN" in first_name
+    page.keyboard.press("Tab")
+    assert page.evaluate("document.activeElement.classList.contains('rule-link')")
+    focused = page.evaluate(
+        "document.activeElement.querySelector('g').getAttribute('data-rule-id')"
+    )
+    page.keyboard.press("Enter")
+    target = page.locator("#rule-list li:target")
+    assert target.count() == 1
+    assert target.get_attribute("id") == f"rule-{focused}"
+
+    # a decision id pasted with spaces around it (the box's pattern refused it)
+    page.goto(base + "/ui/decisions?kb=default")
+    page.fill("#decision-id", f"  {taught.decision_ids[0]} ")
+    page.click("text=explain")
+    page.wait_for_url(f"**/ui/decisions/{taught.decision_ids[0]}?kb=default")
+    context.close()
+
+
+def test_the_rule_filter_needs_its_script_and_waits_for_a_pause(
+    live: tuple[str, Any], browser: Any
+) -> None:
+    base, _ = live
+    context, page = logged_in(browser, base, java_script_enabled=False)
+    page.goto(base + "/ui/worlds/w1?kb=default")
+    assert page.locator("#rule-list li").count() == 5
+    assert not page.locator("#rule-filter").is_visible()  # it would do nothing
+    context.close()
+
+    context, page = logged_in(browser, base)
+    page.goto(base + "/ui/worlds/w1?kb=default")
+    assert page.locator("#rule-filter").is_visible()
+    page.evaluate(
+        "() => { window.filterRuns = 0; new MutationObserver(ms => { window.filterRuns +="
+        " ms.length; }).observe(document.querySelector('#rule-list'),"
+        " {attributes: true, attributeFilter: ['data-filter-applied']}); }"
+    )
+    page.locator("#rule-filter").press_sequentially("D1 is CL")  # 8 keystrokes, no pause
+    page.locator('#rule-list[data-filter-applied="d1 is cl"]').wait_for(state="attached")
+    runs = page.evaluate("window.filterRuns")
+    assert 1 <= runs <= 2, f"the filter ran {runs} times for 8 keystrokes"
+    context.close()
+
+
+def test_a_huge_tree_opens_at_its_root(live: tuple[str, Any], browser: Any, ui_kit: Any) -> None:
+    """A tree of some 600 leaves (about 57,000 px wide) opened scrolled to x=0, its root out
+    of sight; and the filter "R1" showed R10–R19 too."""
+    import random
+
+    base, _ = live
+    r = httpx.post(f"{base}/kbs", json={"name": "big"}, headers=ADMIN)
+    assert r.status_code in (201, 409), r.text
+    rng = random.Random(3)
+    classes = ["TLB", "TLE", "TSL", "TFW", "TSR", "TRI", "TRB"]
+    body = []
+    for _ in range(1000):
+        s = [rng.choice((0, 300, 500, 700, 900, 1000)) for _ in range(6)]
+        s[0], s[2], s[4] = max(s[0], 600), max(s[2], 600), max(s[4], 600)  # w3
+        percept = {"sensors": s, "goal_angle": rng.uniform(-170, 170)}
+        body.append({"percept": percept, "action": rng.choice(classes), "useful": True})
+    with httpx.Client(base_url=base, headers=WRITER, timeout=60) as client:
+        for i in range(0, 1000, 250):
+            assert client.post("/learn?kb=big", json=body[i : i + 250]).status_code == 200
+    context, page = logged_in(browser, base)
+    page.goto(base + "/ui/worlds/w3?kb=big")
+    box = page.locator(".tree-box")
+    svg_width = page.locator(".tree-box svg").bounding_box()["width"]
+    assert svg_width > 20_000
+    root = page.locator(".tree-box svg [data-root]").bounding_box()
+    seen = box.bounding_box()
+    assert seen["x"] <= root["x"]
+    assert root["x"] + root["width"] <= seen["x"] + seen["width"]
+    shot(page, ui_kit.artifacts, "7-huge-tree-at-its-root")
+    fit = page.get_by_role("button", name="fit the tree to the width")
+    fit.click()
+    assert fit.get_attribute("aria-pressed") == "true"
+    assert page.locator(".tree-box svg").bounding_box()["width"] <= seen["width"]
+    fit.click()
+    assert fit.get_attribute("aria-pressed") == "false"
+
+    rules = page.locator("#rule-list li")
+    assert rules.count() > 20
+    apply_filter(page, "R1")
+    visible = page.locator("#rule-list li:visible .label").all_inner_texts()
+    assert visible == ["R1"], visible
     context.close()

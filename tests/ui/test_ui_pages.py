@@ -68,7 +68,7 @@ def test_world_page_shows_rules_tree_cv_and_history(taught_client: tuple[Any, Ta
     assert "inhibited: useful 0/5" in text
     assert html.count('<li id="rule-w0:') == 7
     assert 'class="rule inhibited"' in html
-    svg = html.split('<div class="tree-box">')[1].split("</div>")[0]
+    svg = html.split('<div class="tree-box" id="tree-box">')[1].split("</div>")[0]
     root = ET.fromstring(svg)
     classes = [g.get("class") for g in root.iter("{http://www.w3.org/2000/svg}g")]
     assert classes.count("leaf inhibited") == 1
@@ -587,3 +587,110 @@ def test_an_error_page_lists_no_knowledge_bases_to_a_visitor_without_a_token(
     assert r.status_code == 404
     assert 'id="known-kbs"' not in r.text
     assert "kb=secret-name" not in r.text
+
+
+def test_a_past_version_runs_its_cv_only_when_asked(
+    taught_client: tuple[Any, Taught], monkeypatch: Any
+) -> None:
+    """Every visit to a past version's page cross-validated it (seconds for a large world)."""
+    from service.core.knowledge import world as world_module
+
+    client, _ = taught_client
+    runs: list[int] = []
+    real = world_module.fold_reports
+
+    def counted(*args: Any, **kwargs: Any) -> Any:
+        runs.append(1)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(world_module, "fold_reports", counted)
+    past = client.get("/ui/worlds/w1?version=17")  # 15 examples: a 15-fold CV is possible
+    assert past.status_code == 200
+    assert runs == []
+    text = text_of(past.text)
+    assert "15-fold CV accuracy not computed: compute it" in text
+    assert "Not computed for this past version" in text
+    assert "CV accuracy not computed" in past.text.split('<pre class="rules-text">')[1]
+    assert '<table class="cv">' not in past.text
+    asked = client.get("/ui/worlds/w1?version=17&cv=1")
+    assert asked.status_code == 200
+    assert len(runs) == 1
+    assert '<table class="cv">' in asked.text
+    assert "15-fold CV accuracy 60.0%" in text_of(asked.text)
+    # computed once, the past version (kept in the cache) shows it without asking again
+    again = client.get("/ui/worlds/w1?version=17")
+    assert len(runs) == 1
+    assert '<table class="cv">' in again.text
+    assert client.get("/ui/worlds/w1?version=17&cv=yes").status_code == 422
+
+
+def test_a_diff_to_a_version_not_there_yet_names_that_version(
+    taught_client: tuple[Any, Taught],
+) -> None:
+    """It said "w1 has no version 99998 yet": the default ``from`` was read before ``to``."""
+    client, _ = taught_client
+    r = client.get("/ui/worlds/w1/diff?to=99999")
+    assert r.status_code == 404
+    assert "w1 has no version 99999 yet (current 18)" in r.text
+
+
+def test_post_to_a_page_is_the_pages_own_405(taught_client: tuple[Any, Taught]) -> None:
+    """It was the API's JSON 405."""
+    client, _ = taught_client
+    for method, url in (("POST", "/ui"), ("POST", "/ui/worlds/w1"), ("DELETE", "/ui/decisions")):
+        r = client.request(method, url)
+        assert r.status_code == 405, url
+        assert r.headers["content-type"].startswith("text/html")
+        assert r.headers["allow"] == "GET"
+        assert r.headers["content-security-policy"] == CSP
+        assert f"{method} is not served at {url}: its page is read with GET" in r.text
+    nowhere = client.post("/ui/nope")
+    assert nowhere.status_code == 404
+    assert "no page at /ui/nope" in nowhere.text
+    assert client.post("/ui/login", data={"token": ""}).status_code == 401  # still the form
+
+
+def test_the_decision_id_box_takes_a_pasted_id_with_spaces(
+    taught_client: tuple[Any, Taught],
+) -> None:
+    client, taught = taught_client
+    html = client.get("/ui/decisions").text
+    pattern = re.search(r'id="decision-id"[^>]*pattern="([^"]+)"', html)
+    assert pattern
+    assert re.fullmatch(pattern[1], f"  {taught.decision_ids[0]} ")  # the browser's check
+    r = client.get("/ui/decisions", params={"decision_id": f" {taught.decision_ids[0]} "})
+    assert r.status_code == 200
+    assert taught.decision_ids[0] in r.url.path
+
+
+@pytest.mark.parametrize(("mode", "action"), [("fuzzy", "TFW"), ("crisp", "F")])
+def test_an_exploring_decision_says_when_the_covering_rule_is_inhibited(
+    make_ui_client: Any, mode: str, action: str
+) -> None:
+    """It said "no world had knowledge for this percept" of a world whose covering rule was
+    inhibited."""
+    client = make_ui_client()
+    assert client.post("/kbs", json={"name": "k", "mode": mode}).status_code == 201
+    percept = {"sensors": [0] * 6, "goal_angle": 0.0}
+    first = {"percept": percept, "action": action, "useful": True}
+    assert client.post("/learn?kb=k", json=first).status_code == 200
+    blamed = client.post("/decide?kb=k", json=percept).json()
+    for _ in range(5):
+        body = {**first, "useful": False, "decision_id": blamed["decision_id"]}
+        assert client.post("/learn?kb=k", json=body).status_code == 200
+    answer = client.post("/decide?kb=k", json=percept).json()
+    assert (answer["explore"], answer["explore_reason"]) == (True, "no_knowledge")
+    verdict = re.search(
+        r'id="verdict">(.*?)</p>',
+        client.get(f"/ui/decisions/{answer['decision_id']}?kb=k").text,
+        re.S,
+    )
+    assert verdict
+    text = text_of(verdict[1])
+    assert "the rule of w0 covering this percept at version 6, R1" in text
+    assert "is inhibited (§5.9: kept in the tree, never fired)" in text
+    assert "no world had knowledge" not in text
+    # an explore with nothing learned still says so
+    empty = client.post("/decide", json={"sensors": [0, 0, 0, 0, 900, 0], "goal_angle": 0.0})
+    page = client.get(f"/ui/decisions/{empty.json()['decision_id']}").text
+    assert "no world had knowledge for this percept" in page

@@ -171,9 +171,8 @@ def test_the_history_and_the_diff_say_where_the_tree_switches(accepting: Any) ->
     assert summary.startswith("1 appeared · 7 disappeared")
     note = re.search(r'id="diff-prune" role="status">(.*?)</p>', diff, re.S)
     assert note, "the diff does not say the tree was pruned"
-    assert (
-        "The tree is used unpruned at version 80 and pruned at version 81 (§7.9)"
-        in text_of(note[1])
+    assert "The tree is used unpruned at version 80 and pruned at version 81 (§7.9)" in text_of(
+        note[1]
     )
     assert "At version 81 : decision pruned, by a CV of 80 examples at version 80" in text_of(
         note[1]

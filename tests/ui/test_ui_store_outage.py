@@ -61,7 +61,7 @@ def test_the_current_world_page_shows_all_but_the_history(outage: Any) -> None:
     text = text_of(r.text)
     assert "World w0 version 19" in text
     assert r.text.count('<li id="rule-w0:') == 7
-    assert '<div class="tree-box">' in r.text
+    assert '<div class="tree-box" id="tree-box">' in r.text
     assert "The version history is read from the store, which cannot be reached now." in text
     assert '<table class="history">' not in r.text
 

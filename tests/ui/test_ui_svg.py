@@ -154,3 +154,25 @@ def test_layout_keeps_boxes_apart_inside_the_drawing(tree: dict[str, Any]) -> No
         for x2, y2, w2, h2 in boxes[i + 1 :]:
             apart = x1 + w1 <= x2 or x2 + w2 <= x1 or y1 + h1 <= y2 or y2 + h2 <= y1
             assert apart, "two node boxes overlap"
+
+
+def test_embedded_leaves_are_links_named_by_their_rules_and_the_root_is_marked() -> None:
+    """Leaf IF-THEN texts were only hover titles, out of a keyboard's reach."""
+    kb = KnowledgeBase()
+    for angle, term in ((150, "TLB"), (80, "TLE"), (30, "TSL"), (0, "TFW"), (-30, "TSR")):
+        kb.learn(Experience(Percept((0, 0, 0, 0, 0, 0), angle), term, useful=True))
+    tree = kb.tree_json(0)
+    texts = {str(r["id"]): str(r["text"]) for r in kb.rules_json(0, cv=False)["rules"]}
+    texts[next(iter(texts))] = "IF <b> & 'x' THEN \"y\""
+    root = ET.fromstring(tree_svg(tree, texts, link_rules=True))
+    links = list(root.iter(f"{NS}a"))
+    assert len(links) == 5
+    for a in links:
+        (leaf,) = a.findall(f"{NS}g")
+        rid = leaf.get("data-rule-id")
+        assert a.get("href") == f"#rule-{rid}"
+        assert a.get("aria-label", "").endswith(texts[str(rid)])  # escaped, read back whole
+    marked = [g for g in root.iter(f"{NS}g") if g.get("data-root")]
+    assert len(marked) == 1
+    assert marked[0].get("class") == "decision"
+    assert not list(ET.fromstring(tree_svg(tree, texts)).iter(f"{NS}a"))  # standalone: none

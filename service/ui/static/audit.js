@@ -2,29 +2,91 @@
 (function () {
   "use strict";
   document.documentElement.classList.add("js");
-  document.addEventListener("DOMContentLoaded", function () {
-    // Switch knowledge base as soon as one is picked.
-    document.querySelectorAll("select[data-autosubmit]").forEach(function (select) {
-      select.addEventListener("change", function () { select.form.submit(); });
+
+  // Filter a list (the rules) by what is typed: comma-separated phrases, all of them, each
+  // matched whole: "D0 is SC" is not "D0 is not SC", and "R1" is not R10; spaces and case do
+  // not count. It runs once typing pauses (a keystroke filtering 700 rules took 0.6 s).
+  // data-filter-empty names what says "none"; the list's data-filter-applied says what the
+  // filter shows now.
+  var DEBOUNCE_MS = 200;
+  var squeeze = function (text) { return text.toLowerCase().replace(/\s+/g, " ").trim(); };
+  var wordChar = /[a-z0-9_]/;
+  var matchesWhole = function (text, phrase) {
+    var startsWord = wordChar.test(phrase.charAt(0));
+    var endsWord = wordChar.test(phrase.charAt(phrase.length - 1));
+    for (var i = text.indexOf(phrase); i >= 0; i = text.indexOf(phrase, i + 1)) {
+      var before = i > 0 ? text.charAt(i - 1) : "";
+      var after = text.charAt(i + phrase.length);
+      if ((!startsWord || !wordChar.test(before)) && (!endsWord || !wordChar.test(after))) {
+        return true;
+      }
+    }
+    return false;
+  };
+  var setUpFilter = function (input) {
+    var items = Array.prototype.slice.call(document.querySelectorAll(input.getAttribute("data-filter")));
+    var texts = items.map(function (item) { return squeeze(item.textContent); });
+    var empty = document.querySelector(input.getAttribute("data-filter-empty") || "#none");
+    var list = items.length ? items[0].parentNode : null;
+    var timer = null;
+    var apply = function () {
+      timer = null;
+      var phrases = input.value.split(",").map(squeeze).filter(Boolean);
+      var visible = 0;
+      items.forEach(function (item, i) {
+        var shown = phrases.every(function (p) { return matchesWhole(texts[i], p); });
+        item.classList.toggle("hidden-by-filter", !shown);
+        if (shown) { visible += 1; }
+      });
+      if (empty) { empty.hidden = visible > 0; }
+      if (list) { list.setAttribute("data-filter-applied", phrases.join(", ")); }
+    };
+    input.addEventListener("input", function () {
+      if (timer !== null) { clearTimeout(timer); }
+      timer = setTimeout(apply, DEBOUNCE_MS);
     });
-    // Filter a list (the rules) by what is typed: comma-separated phrases, each matched whole
-    // ("D0 is SC" is not "D0 is not SC"), all of them; spaces and case do not count.
-    // data-filter-empty names what says "none".
-    var squeeze = function (text) { return text.toLowerCase().replace(/\s+/g, " ").trim(); };
-    document.querySelectorAll("input[data-filter]").forEach(function (input) {
-      var items = document.querySelectorAll(input.getAttribute("data-filter"));
-      var empty = document.querySelector(input.getAttribute("data-filter-empty") || "#none");
-      input.addEventListener("input", function () {
-        var phrases = input.value.split(",").map(squeeze).filter(Boolean);
-        var visible = 0;
-        items.forEach(function (item) {
-          var text = squeeze(item.textContent);
-          var shown = phrases.every(function (p) { return text.indexOf(p) >= 0; });
-          item.classList.toggle("hidden-by-filter", !shown);
-          if (shown) { visible += 1; }
-        });
-        if (empty) { empty.hidden = visible > 0; }
+    input.addEventListener("keydown", function (event) {
+      if (event.key === "Enter") { event.preventDefault(); if (timer !== null) { clearTimeout(timer); } apply(); }
+    });
+    // the box does nothing without this script: it is hidden until now
+    var holder = input.closest("[data-needs-js]");
+    if (holder) { holder.hidden = false; }
+  };
+
+  // A tree wider than its box opens scrolled to its root (it opened at the far left, the root
+  // out of sight), with a button to fit it to the box's width and back.
+  var setUpTree = function (box) {
+    var svg = box.querySelector("svg");
+    var root = svg ? svg.querySelector("[data-root]") : null;
+    if (!root || box.scrollWidth <= box.clientWidth + 1) { return; }
+    var centre = function () {
+      var b = root.getBoundingClientRect();
+      var r = box.getBoundingClientRect();
+      box.scrollLeft += (b.left + b.width / 2) - (r.left + r.width / 2);
+    };
+    centre();
+    var button = document.createElement("button");
+    button.type = "button";
+    button.className = "tree-fit";
+    button.textContent = "fit the tree to the width";
+    button.setAttribute("aria-pressed", "false");
+    button.addEventListener("click", function () {
+      var on = box.classList.toggle("fit");
+      button.setAttribute("aria-pressed", on ? "true" : "false");
+      if (!on) { centre(); }
+    });
+    box.parentNode.insertBefore(button, box);
+  };
+
+  document.addEventListener("DOMContentLoaded", function () {
+    // The knowledge-base switch goes only when asked: its button, or Enter in the list (it
+    // went on every change, so one arrow key left the page: WCAG 3.2.2).
+    document.querySelectorAll("select[data-submit-on-enter]").forEach(function (select) {
+      select.addEventListener("keydown", function (event) {
+        if (event.key === "Enter" && select.form) { event.preventDefault(); select.form.requestSubmit(); }
       });
     });
+    document.querySelectorAll("input[data-filter]").forEach(setUpFilter);
+    document.querySelectorAll(".tree-box").forEach(setUpTree);
   });
 })();
