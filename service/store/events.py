@@ -123,6 +123,23 @@ def newest_events(
     return [_record(r) for r in rows]
 
 
+def event_links(
+    conn: Connection, kb: str, world: int
+) -> list[tuple[int, int, EventKind, int | None]]:
+    """``(seq, id, kind, target_event_id)`` of every event of the world, in seq order: the
+    log's shape without its experiences (which experiences each version holds, for showing
+    what a rollback's events undo and where they lead back to)."""
+    query = (
+        select(TABLE.c.seq, TABLE.c.id, TABLE.c.kind, TABLE.c.target_event_id)
+        .where(TABLE.c.kb == kb, TABLE.c.world == world)
+        .order_by(TABLE.c.seq)
+    )
+    return [
+        (int(seq), int(id_), kind, None if target is None else int(target))
+        for seq, id_, kind, target in conn.execute(query).all()
+    ]
+
+
 def last_event_times(conn: Connection, kb: str) -> dict[int, datetime]:
     """World → time (UTC) of its newest event, for worlds with events."""
     rows = conn.execute(

@@ -245,7 +245,7 @@ def world_page(
         "the version history",
         base["unavailable"],
     )
-    older = history[-1].version if history and history[-1].version > 1 else None
+    older = history[-1].oldest_version if history and history[-1].oldest_version > 1 else None
     # the page of versions just above this one (the newest page needs no history_before)
     newer = None if before > shown or history is None else min(before + HISTORY_PAGE, shown + 1)
     return {

@@ -1,15 +1,16 @@
 """What the audit page shows of the log and of the recorded decisions.
 
-The page reads knowledge through the same registry as the API; only three things come from the
-log or the decision table directly: when each world last learned, a page of a world's version
-history (each version is one logged event, DESIGN §5) and the most recent recorded decisions (to
-pick one). The store's repositories (``service/store/events.py``, ``decisions.py``) read them;
+The page reads knowledge through the same registry as the API; only these come from the log or
+the decision table directly: when each world last learned, a page of a world's version history
+(each version is one logged event, DESIGN §5; with the log's shape when the page holds a
+rollback's events, to say what they undo and where they lead back to) and the most recent
+recorded decisions (to pick one). The store's repositories (``service/store/events.py``, ``decisions.py``) read them;
 this module only shapes them for the page (storage lives in ``service/store`` alone).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from datetime import datetime
 from typing import Any
@@ -47,6 +48,62 @@ class HistoryEntry:
     """Examples the event added to the tree (removed, for an unlearn); None: not judged."""
     reason: str | None = None
     """Why it was judged not useful (``KnowledgeBase.not_useful_because``)."""
+    target_version: int | None = None
+    """For a rollback's event (``target_event_id`` set): the version whose experience it
+    unlearns or learns again."""
+
+    @property
+    def oldest_version(self) -> int:
+        return self.version
+
+
+@dataclass(frozen=True)
+class RollbackGroup:
+    """The events one rollback appended (``POST /worlds/{w}/rollback``): ``unlearn`` for each
+    experience learned since its target, newest first, then ``learn`` again for each one undone
+    since, oldest first (``service.runtime.learning``)."""
+
+    entries: tuple[HistoryEntry, ...]
+    """Newest first, as the history lists them (those on this page)."""
+    to_version: int | None
+    """The newest version before the rollback whose experiences are those it left in effect
+    (its target, or one equal to it); None when the events before it do not show one."""
+    first: int
+    last: int
+    """The versions of the rollback's first and last events (some may be on another page)."""
+
+    @property
+    def version(self) -> int:
+        return self.entries[0].version
+
+    @property
+    def oldest_version(self) -> int:
+        return self.entries[-1].version
+
+    @property
+    def unlearned(self) -> list[int]:
+        """The versions whose experiences it unlearned, ascending."""
+        return sorted(e.target_version for e in self.entries if e.kind == "unlearn" and
+                      e.target_version is not None)  # fmt: skip
+
+    @property
+    def relearned(self) -> list[int]:
+        """The versions whose experiences it learned again, ascending."""
+        return sorted(e.target_version for e in self.entries if e.kind == "learn" and
+                      e.target_version is not None)  # fmt: skip
+
+    @property
+    def examples_removed(self) -> int:
+        return sum(e.examples or 0 for e in self.entries if e.kind == "unlearn")
+
+    @property
+    def examples_added(self) -> int:
+        return sum(e.examples or 0 for e in self.entries if e.kind == "learn")
+
+
+HistoryRow = HistoryEntry | RollbackGroup
+Links = Sequence[tuple[int, int, str, int | None]]
+"""``events.event_links``: (seq, id, kind, target_event_id) of each event, in seq order."""
 
 
 LearningEffect = Callable[[Experience], tuple[bool, int, str | None]]
@@ -77,11 +134,15 @@ def world_history(
     limit: int = 50,
     before: int | None = None,
     effect: LearningEffect | None = None,
-) -> list[HistoryEntry]:
+) -> list[HistoryRow]:
     """The newest ``limit`` versions of a world below version ``before`` (None: all), newest
-    first; with ``effect``, each judged as the knowledge base judged it."""
+    first, a rollback's events on the page as one ``RollbackGroup``; with ``effect``, each
+    judged as the knowledge base judged it."""
     with db.read() as conn:
         page = events.newest_events(conn, kb, world, limit, before_seq=before)
+        rolled_back = any(e.target_event_id is not None for e in page)
+        links = events.event_links(conn, kb, world) if rolled_back else []
+    seq_of = {event_id: seq for seq, event_id, _, _ in links}
     out: list[HistoryEntry] = []
     for event in page:
         experience = experience_from_json(event.experience)
@@ -102,9 +163,114 @@ def world_history(
                 useful=useful,
                 examples=examples,
                 reason=reason,
+                target_version=(
+                    None if event.target_event_id is None else seq_of.get(event.target_event_id)
+                ),
             )
         )
-    return out
+    return _grouped(out, links)
+
+
+def _grouped(entries: list[HistoryEntry], links: Links) -> list[HistoryRow]:
+    """``entries`` (newest first) with each run of one rollback's events made one group: the
+    events that name a ``target_event_id``, in a row; a new rollback begins where an
+    ``unlearn`` follows a ``learn`` again (a rollback appends its unlearns first)."""
+    runs: list[list[HistoryEntry]] = []
+    for e in reversed(entries):  # oldest first
+        if e.target_event_id is None:
+            runs.append([e])
+            continue
+        last = runs[-1] if runs else None
+        joins = (
+            last is not None
+            and last[-1].target_event_id is not None
+            and last[-1].version == e.version - 1
+            and not (last[-1].kind == "learn" and e.kind == "unlearn")
+        )
+        if joins and last is not None:
+            last.append(e)
+        else:
+            runs.append([e])
+    rows: list[HistoryRow] = []
+    for run in reversed(runs):
+        if run[0].target_event_id is None:
+            rows.append(run[0])
+        else:
+            start, end = _whole_rollback(links, run[0].version, run[-1].version)
+            group = RollbackGroup(tuple(reversed(run)), _restored(links, start, end), start, end)
+            rows.append(group)
+    return rows
+
+
+def _whole_rollback(links: Links, start: int, end: int) -> tuple[int, int]:
+    """The versions of the first and last events of the rollback whose events ``start..end``
+    are (a page of the history may hold part of it): the run of events naming a target around
+    them, a new rollback beginning where an ``unlearn`` follows a ``learn`` again."""
+    by_seq = {seq: (kind, target) for seq, _, kind, target in links}
+
+    def joined(older: int, newer: int) -> bool:
+        a, b = by_seq.get(older), by_seq.get(newer)
+        return (
+            a is not None and b is not None and a[1] is not None and b[1] is not None
+            and not (a[0] == "learn" and b[0] == "unlearn")
+        )  # fmt: skip
+
+    while joined(start - 1, start):
+        start -= 1
+    while joined(end, end + 1):
+        end += 1
+    return start, end
+
+
+def _restored(links: Links, start: int, end: int) -> int | None:
+    """The newest version below ``start`` whose experiences in effect equal those at ``end``
+    (the events of ``start..end`` being one rollback's), preferring one a learning event made
+    (not another rollback's event): its target, or a version equal to it. An experience is
+    named by its first learn event (a rollback's events name it by ``target_event_id``); each
+    version is compared by count and a sum of mixed ids, and the one found is checked
+    exactly."""
+
+    def mix(x: int) -> int:  # splitmix64's finaliser: ids spread over 64 bits
+        x = (x + 0x9E3779B97F4A7C15) & 0xFFFFFFFFFFFFFFFF
+        x = ((x ^ (x >> 30)) * 0xBF58476D1CE4E5B9) & 0xFFFFFFFFFFFFFFFF
+        x = ((x ^ (x >> 27)) * 0x94D049BB133111EB) & 0xFFFFFFFFFFFFFFFF
+        return x ^ (x >> 31)
+
+    def replay(upto: int) -> set[int]:
+        active: set[int] = set()
+        for seq, event_id, kind, target in links:
+            if seq > upto:
+                break
+            origin = event_id if target is None else target
+            if kind == "learn":
+                active.add(origin)
+            else:
+                active.discard(origin)
+        return active
+
+    active: set[int] = set()
+    total = 0
+    signatures = [(0, 0)]  # per version, from 0
+    for seq, event_id, kind, target in links:
+        if seq > end:
+            break
+        origin = event_id if target is None else target
+        if kind == "learn" and origin not in active:
+            active.add(origin)
+            total = (total + mix(origin)) & 0xFFFFFFFFFFFFFFFF
+        elif kind != "learn" and origin in active:
+            active.discard(origin)
+            total = (total - mix(origin)) & 0xFFFFFFFFFFFFFFFF
+        signatures.append((len(active), total))
+    if len(signatures) <= end:
+        return None
+    goal = signatures[end]
+    by_rollback = {seq for seq, _, _, target in links if target is not None}
+    equal = [v for v in range(start - 1, -1, -1) if signatures[v] == goal]
+    for v in sorted(equal, key=lambda v: (v in by_rollback, -v)):
+        if replay(v) == active:
+            return v
+    return None
 
 
 @dataclass(frozen=True)

@@ -86,6 +86,24 @@ def plural(count: int, singular: str, many: str | None = None) -> str:
     return many if many is not None else f"{singular}s"
 
 
+def ranges(values: list[int]) -> str:
+    """Whole numbers as ascending runs.
+
+    >>> ranges([7, 3, 5, 6, 9, 10]), ranges([])
+    ('3, 5–7, 9–10', 'none')
+    """
+    ordered = sorted(set(values))
+    if not ordered:
+        return "none"
+    runs: list[list[int]] = [[ordered[0], ordered[0]]]
+    for v in ordered[1:]:
+        if v == runs[-1][1] + 1:
+            runs[-1][1] = v
+        else:
+            runs.append([v, v])
+    return ", ".join(str(a) if a == b else f"{a}–{b}" for a, b in runs)
+
+
 def environment() -> Environment:
     env = Environment(
         loader=FileSystemLoader(str(TEMPLATES)),
@@ -100,6 +118,7 @@ def environment() -> Environment:
     env.filters["number"] = number
     env.filters["plural"] = plural
     env.filters["prune_state"] = describe
+    env.filters["ranges"] = ranges
     return env
 
 

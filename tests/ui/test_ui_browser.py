@@ -482,7 +482,7 @@ def test_a_huge_tree_opens_at_its_root(live: tuple[str, Any], browser: Any, ui_k
     seen = box.bounding_box()
     assert seen["x"] <= root["x"]
     assert root["x"] + root["width"] <= seen["x"] + seen["width"]
-    shot(page, ui_kit.artifacts, "7-huge-tree-at-its-root")
+    box.screenshot(path=str(ui_kit.artifacts / "7-huge-tree-at-its-root.png"))
     fit = page.get_by_role("button", name="fit the tree to the width")
     fit.click()
     assert fit.get_attribute("aria-pressed") == "true"

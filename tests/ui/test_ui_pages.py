@@ -694,3 +694,47 @@ def test_an_exploring_decision_says_when_the_covering_rule_is_inhibited(
     empty = client.post("/decide", json={"sensors": [0, 0, 0, 0, 900, 0], "goal_angle": 0.0})
     page = client.get(f"/ui/decisions/{empty.json()['decision_id']}").text
     assert "no world had knowledge for this percept" in page
+
+
+def test_a_rollback_is_one_history_row_saying_where_it_led_back(make_ui_client: Any) -> None:
+    """A rollback showed as one row per event, "unlearn of event 2852" (an event id shown
+    nowhere else), and nothing said "rolled back to version N"."""
+    client = make_ui_client()
+    angles = [(-150.0, "TRB"), (-30.0, "TSR"), (0.0, "TFW"), (30.0, "TSL"), (150.0, "TLB")]
+    body = [
+        {
+            "percept": {"sensors": [0] * 6, "goal_angle": angles[i % 5][0] + i % 7},
+            "action": angles[i % 5][1],
+            "useful": True,
+        }
+        for i in range(30)
+    ]
+    assert client.post("/learn", json=body).status_code == 200
+    r = client.post("/worlds/w0/rollback", json={"to_version": 20})  # 10 unlearns: 31–40
+    assert r.status_code == 200, r.text
+    assert client.post("/learn", json=body[:2]).status_code == 200  # 41, 42
+    r = client.post("/worlds/w0/rollback", json={"to_version": 25})  # 2 unlearns, 5 learns
+    assert r.status_code == 200, r.text
+    html = client.get("/ui/worlds/w0").text
+    rows = re.findall(r"<tr(?: class=\"([^\"]*)\")?>\s*<td class=\"num\">(.*?)</tr>", html, re.S)
+    firsts = [text_of(cells).replace(" – ", "–").split()[0] for _, cells in rows]
+    assert firsts[:4] == ["43–49", "42", "41", "31–40"], firsts[:6]
+    assert len(rows) == 30 + 2 + 2  # 30 learns, 2 learns, 2 rollbacks
+    newest, older = (re.sub(r" ([:;,)])", r"\1", text_of(rows[i][1])) for i in (0, 3))
+    assert "rollback to version 25: 7 events" in newest
+    assert "unlearns the experiences of versions 41–42; learns again those of versions 21–25" in (
+        newest
+    )
+    assert "rollback to version 20: 10 events" in older
+    assert "unlearns the experiences of versions 21–30 (−10 examples)" in older
+    assert "version 40: unlearn of version 21" in older  # newest first: the oldest last
+    assert "of event" not in html
+    assert "rollback" in rows[0][0]
+    # a page that begins inside the group shows the part of it there is
+    part = client.get("/ui/worlds/w0?history_before=36").text
+    first = re.search(r"<tr class=\"rollback\">\s*<td class=\"num\">(.*?)</tr>", part, re.S)
+    assert first
+    assert text_of(first[1]).replace(" – ", "–").split()[0] == "31–35"
+    assert "rollback to version 20 : 10 events, versions 31–40 (5 of them on this page)" in (
+        text_of(first[1])
+    )
