@@ -10,25 +10,31 @@ from __future__ import annotations
 
 import functools
 import re
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 from fastapi import HTTPException
 from markupsafe import Markup
 
 from service.api.deps import MAX_VERSION, AppState
+from service.api.errors import store_unreachable
 from service.api.schemas import DECISION_ID_PATTERN, KB_NAME_PATTERN, WORLD_PATTERN
 from service.api.views import read_world
 from service.core.iti import CVReport
 from service.core.knowledge import WORLDS, Experience, KnowledgeBase, WorldSummary
 from service.core.percepts import crisp_symbol
+from service.core.rules import RulesHeader
 from service.core.rules_diff import RuleState, diff_rules
 from service.runtime.kb_state import KBRuntime
+from service.store.codec import percept_from_dict
 from service.ui import queries
 from service.ui.output_set import aggregate, crisp_choice_svg, output_set_svg
+from service.ui.prune_view import PruneView, between, changes_by_version, prune_view
 from service.ui.svg import tree_svg
 
 HISTORY_PAGE = 50
+OTHER_KBS = "knowledge bases not loaded by this process (the switch lists those loaded)"
 RECENT_DECISIONS = 25
 
 
@@ -61,6 +67,15 @@ def check_version(field: str, text: str | None) -> int | None:
     return int(value)
 
 
+def check_flag(field: str, text: str | None) -> bool:
+    """An optional ``1`` (empty or absent: no)."""
+    if text is None or not text.strip():
+        return False
+    if text.strip() != "1":
+        raise BadInputError(f"{field}: {text!r} must be 1 or left out")
+    return True
+
+
 def check_decision_id(decision_id: str) -> str:
     value = decision_id.strip().lower()
     if not re.fullmatch(DECISION_ID_PATTERN, value):
@@ -71,14 +86,40 @@ def check_decision_id(decision_id: str) -> str:
     return value
 
 
-def kb_choices(state: AppState) -> list[dict[str, str]]:
-    return [{"name": r.name, "mode": r.mode} for r in state.registry.records()]
+T = TypeVar("T")
+
+
+def from_store(read: Callable[[], T], what: str, unavailable: list[str]) -> T | None:
+    """``read()``, or None when the store cannot be reached (``what`` is then added to
+    ``unavailable``, which the page shows): a page shows what the service holds in memory
+    and marks only the parts read from the store, as the API serves from memory meanwhile."""
+    try:
+        return read()
+    except Exception as exc:
+        if not store_unreachable(exc):
+            raise
+        unavailable.append(what)
+        return None
+
+
+def kb_choices(state: AppState, unavailable: list[str] | None = None) -> list[dict[str, str]]:
+    """Every knowledge base (the store's list); while the store cannot be reached, those this
+    process has loaded."""
+    noted = unavailable if unavailable is not None else []
+    records = from_store(state.registry.records, OTHER_KBS, noted)
+    if records is not None:
+        return [{"name": r.name, "mode": r.mode} for r in records]
+    loaded = ((n, state.registry.peek(n)) for n in state.registry.names())
+    return [{"name": n, "mode": rt.mode} for n, rt in loaded if rt is not None]
 
 
 def _kb_page(state: AppState, kb: str) -> tuple[KBRuntime, dict[str, Any]]:
-    """The runtime of ``kb`` (404 when unknown) and what every page shows of it."""
+    """The runtime of ``kb`` (404 when unknown) and what every page shows of it;
+    ``unavailable`` lists what the page could not read from the store."""
     rt = state.registry.get(kb)
-    return rt, {"kb": kb, "mode": rt.mode, "kbs": kb_choices(state)}
+    unavailable: list[str] = []
+    choices = kb_choices(state, unavailable)
+    return rt, {"kb": kb, "mode": rt.mode, "kbs": choices, "unavailable": unavailable}
 
 
 def _rule_texts(rules_json: dict[str, Any]) -> dict[str, str]:
@@ -86,16 +127,41 @@ def _rule_texts(rules_json: dict[str, Any]) -> dict[str, str]:
     return {str(r["id"]): str(r["text"]) for r in rules_json.get("rules", [])}
 
 
+def _prune_view(rt: KBRuntime, k: KnowledgeBase, summary: WorldSummary, current: bool) -> PruneView:
+    """The prune state of ``summary``'s world and version; the recorded states and whether a
+    decision is due come from the live knowledge base ``k`` (under its lock)."""
+    world = summary.world
+    return prune_view(
+        k.prune_states(world),
+        summary.version,
+        current,
+        summary.examples,
+        rt.config.prune_threshold,
+        rt.config.required_accuracy,
+        summary.pruned,
+        current and k.prune_due(world),
+        summary.cv_accuracy_pruned,
+    )
+
+
 def overview(state: AppState, kb: str) -> dict[str, Any]:
     rt, base = _kb_page(state, kb)
     rt.prepare_reads(WORLDS)
     with rt.reading() as knowledge:
         summaries = knowledge.summaries()
-    last = queries.last_learned(state.db, kb)
+        prunes = [_prune_view(rt, knowledge, s, True) for s in summaries]
+    last = from_store(
+        lambda: queries.last_learned(state.db, kb), "when each world last learned",
+        base["unavailable"],
+    )  # fmt: skip
     return {
         **base,
         "folds": rt.config.cv_folds,
-        "worlds": [{"s": s, "last_learned": last.get(s.world)} for s in summaries],
+        "last_known": last is not None,
+        "worlds": [
+            {"s": s, "prune": p, "last_learned": None if last is None else last.get(s.world)}
+            for s, p in zip(summaries, prunes, strict=True)
+        ],
     }
 
 
@@ -106,13 +172,40 @@ class WorldView:
     rules_text: str
     tree: dict[str, Any]
     cv: CVReport | None
+    cv_computed: bool
+    """False when the version's CV was not run for the page (a past version not asked for it,
+    ``cv=1``): its accuracies are then not shown."""
 
 
-def _world_view(k: KnowledgeBase, world: int) -> WorldView:
-    return WorldView(
-        k.summary(world), k.rules_json(world), k.rules_text(world), k.tree_json(world),
-        k.cv_report(world),
-    )  # fmt: skip
+def _world_view(k: KnowledgeBase, world: int, cv: bool) -> WorldView:
+    """The world as the page shows it; with ``cv`` False it runs no cross-validation (the
+    accuracies are shown only if already computed for the version): a past version's CV took
+    seconds on every visit to its page, most of its cost."""
+    summary = k.summary(world, exact=cv)
+    computed = cv or summary.cv_accuracy is not None or summary.examples < k.config.cv_folds
+    rules_json = k.rules_json(world, cv=computed)
+    if computed:
+        text, report = k.rules_text(world), k.cv_report(world)
+    else:
+        text, report = _rules_text(rules_json), None
+    return WorldView(summary, rules_json, text, k.tree_json(world), report, computed)
+
+
+def _rules_text(rules_json: dict[str, Any]) -> str:
+    """``rules_text`` rebuilt from a ``rules_json`` read without a CV (``cv=False``): the same
+    lines, the header saying the accuracy was not computed rather than "n/a"."""
+    header = RulesHeader(
+        world=int(rules_json["world"]),
+        kb=str(rules_json["kb"]),
+        version=int(rules_json["version"]),
+        examples=int(rules_json["examples"]),
+        folds=int(rules_json["cv_folds"]),
+        cv_accuracy=None,
+        pruned=bool(rules_json.get("pruned")),
+    ).text()
+    header = header.replace("CV accuracy n/a", "CV accuracy not computed")
+    lines = [RuleState.from_json(r).line() for r in rules_json.get("rules", [])]
+    return "\n".join([header, *lines]) + "\n"
 
 
 def _judged(kb: KnowledgeBase, experience: Experience) -> tuple[bool, int, str | None]:
@@ -124,25 +217,37 @@ def _judged(kb: KnowledgeBase, experience: Experience) -> tuple[bool, int, str |
 
 
 def world_page(
-    state: AppState, kb: str, world: int, version: int | None, history_before: int | None
+    state: AppState,
+    kb: str,
+    world: int,
+    version: int | None,
+    history_before: int | None,
+    cv: bool = False,
 ) -> dict[str, Any]:
+    """The world page; a past version runs its CV only when asked (``cv``)."""
     rt, base = _kb_page(state, kb)
     rt.prepare_read(world, version)  # its CV, run without holding the lock
-    shown, view = read_world(rt, world, version, lambda k: _world_view(k, world))
-    if version is None:
-        current = shown  # the page asked for the current version: the one read is it
-    else:
-        with rt.reading() as knowledge:
-            current = max(shown, knowledge.version(world))
+    # the current version (the live knowledge base) shows its CV, run apart just above
+    # (prepare_read); a past one (a knowledge base rebuilt from the log) only when asked
+    shown, view = read_world(rt, world, version, lambda k: _world_view(k, world, cv or k is rt.kb))
+    with rt.reading() as knowledge:
+        # the page asked for the current version: the one read is it (a learn may land since)
+        current = shown if version is None else max(shown, knowledge.version(world))
+        prune = _prune_view(rt, knowledge, view.summary, shown == current)
+        prune_changes = changes_by_version(knowledge.prune_states(world))
     rules = [{"state": RuleState.from_json(r), "json": r} for r in view.rules_json.get("rules", [])]
     # never versions newer than the one shown (a learn may land while the page is made)
     before = shown + 1 if history_before is None else min(history_before, shown + 1)
-    history = queries.world_history(
-        state.db, kb, world, HISTORY_PAGE, before, effect=functools.partial(_judged, rt.kb)
+    history = from_store(
+        lambda: queries.world_history(
+            state.db, kb, world, HISTORY_PAGE, before, effect=functools.partial(_judged, rt.kb)
+        ),
+        "the version history",
+        base["unavailable"],
     )
-    older = history[-1].version if history and history[-1].version > 1 else None
+    older = history[-1].oldest_version if history and history[-1].oldest_version > 1 else None
     # the page of versions just above this one (the newest page needs no history_before)
-    newer = None if before > shown else min(before + HISTORY_PAGE, shown + 1)
+    newer = None if before > shown or history is None else min(before + HISTORY_PAGE, shown + 1)
     return {
         **base,
         "world": world,
@@ -150,12 +255,15 @@ def world_page(
         "current": current,
         "is_current": shown == current,
         "summary": view.summary,
+        "prune": prune,
+        "prune_changes": prune_changes,
         "folds": rt.config.cv_folds,
         "header": view.rules_text.splitlines()[0] if view.rules_text else "",
         "rules_text": view.rules_text,
         "rules": rules,
-        "tree_svg": Markup(tree_svg(view.tree, _rule_texts(view.rules_json))),
+        "tree_svg": Markup(tree_svg(view.tree, _rule_texts(view.rules_json), link_rules=True)),
         "cv": view.cv,
+        "cv_computed": view.cv_computed,
         "cv_text": view.cv.to_text() if view.cv is not None else "",
         "history": history,
         "older": older,
@@ -184,8 +292,12 @@ def diff_page(
     if v_from is None:
         v_from = max(0, v_to - 1)
     rt.prepare_read(world, v_to, report=False)
-    _, before = read_world(rt, world, v_from, lambda k: k.rules_json(world, cv=False))
+    # ``to`` first: a ``to`` beyond the world's version is the error to report, not the
+    # default ``from`` one below it
     _, after = read_world(rt, world, v_to, lambda k: k.rules_json(world, cv=False))
+    _, before = read_world(rt, world, v_from, lambda k: k.rules_json(world, cv=False))
+    with rt.reading() as knowledge:
+        changes = between(knowledge.prune_states(world), v_from, v_to)
     return {
         **base,
         "world": world,
@@ -193,15 +305,20 @@ def diff_page(
         "from_version": v_from,
         "to_version": v_to,
         "diff": diff_rules(before, after),
+        "pruned_from": bool(before.get("pruned")),
+        "pruned_to": bool(after.get("pruned")),
+        "prune_changes": changes,
     }
 
 
 def decisions_page(state: AppState, kb: str) -> dict[str, Any]:
     _, base = _kb_page(state, kb)
-    return {
-        **base,
-        "recent": queries.recent_decisions(state.db, kb, RECENT_DECISIONS),
-    }
+    recent = from_store(
+        lambda: queries.recent_decisions(state.db, kb, RECENT_DECISIONS),
+        "the recent decisions",
+        base["unavailable"],
+    )
+    return {**base, "recent": recent}
 
 
 def _fuzzified_rows(fuzzified: dict[str, dict[str, float]]) -> list[dict[str, Any]]:
@@ -239,10 +356,12 @@ def decision_page(state: AppState, kb: str, decision_id: str) -> dict[str, Any]:
         svg = Markup(crisp_choice_svg(rt.kb.space.class_angles, activation, answer.get("term")))
     sensors = list(percept.get("sensors", []))
     rules = sorted(answer.get("rules", []), key=lambda r: -float(r.get("strength", 0.0)))
-    marks = _rule_marks(rt, answer)
+    marks = from_store(
+        lambda: _rule_marks(rt, answer), "the rules' marks at that version", base["unavailable"]
+    )
     weighted = rt.mode == "fuzzy" and rt.config.consequents == "frequency"
     rules = [
-        {**r, **marks.get(str(r.get("id")), UNKNOWN_MARKS), "fires": _fires(r, weighted)}
+        {**r, **(marks or {}).get(str(r.get("id")), UNKNOWN_MARKS), "fires": _fires(r, weighted)}
         for r in rules
     ]
     return {
@@ -267,6 +386,13 @@ def decision_page(state: AppState, kb: str, decision_id: str) -> dict[str, Any]:
         "output_policy": policy,
         "consequents": rt.config.consequents,
         "over_general_rules": [r["id"] for r in rules if r.get("over_general")],
+        "marks_read": marks is not None,
+        "covering_inhibited": from_store(
+            lambda: _covering_inhibited(rt, answer, percept),
+            "which rules covered the percept at that version",
+            base["unavailable"],
+        )
+        or [],
     }
 
 
@@ -301,6 +427,36 @@ def _rule_marks(rt: KBRuntime, answer: dict[str, Any]) -> dict[str, dict[str, bo
         r.id: {"over_general": r.over_general, "inhibited": r.inhibited, "marks_known": True}
         for r in rules
     }
+
+
+def _covering_inhibited(
+    rt: KBRuntime, answer: dict[str, Any], percept: dict[str, Any]
+) -> list[dict[str, Any]]:
+    """For a decision that explored because no world answered (``no_knowledge``): the rules of
+    the percept's world, at the version that decided, that cover the percept but are inhibited
+    (§5.9: kept in the tree, never fired), the reason that world gave no answer. A rule covers
+    it when, in fuzzy mode, each of its conditions allows a term of non-zero membership among
+    the recorded fuzzified values (§7.8.1), in crisp mode when the percept's Y/N reading meets
+    them (§5.8)."""
+    if answer.get("explore_reason") != "no_knowledge":
+        return []
+    world, version = answer.get("world"), answer.get("version")
+    if not isinstance(world, int) or not isinstance(version, int) or version == 0:
+        return []
+    _, rules = read_world(rt, world, version, lambda k: k.rules_json(world, cv=False)["rules"])
+    if rt.mode == "fuzzy":
+        mu: dict[str, dict[str, float]] = answer.get("fuzzified") or {}
+
+        def allows(c: dict[str, Any]) -> bool:
+            terms = mu.get(c["variable"])
+            return terms is not None and any(terms.get(t, 0.0) > 0.0 for t in c["allowed"])
+    else:
+        reading = rt.kb.space.crisp_instance(percept_from_dict(percept), world)
+
+        def allows(c: dict[str, Any]) -> bool:
+            return reading.get(c["variable"]) in c["allowed"]
+
+    return [r for r in rules if r["inhibited"] and all(allows(c) for c in r["conditions"])]
 
 
 def _fires(rule: dict[str, Any], weighted: bool) -> dict[str, float]:

@@ -68,7 +68,7 @@ def test_world_page_shows_rules_tree_cv_and_history(taught_client: tuple[Any, Ta
     assert "inhibited: useful 0/5" in text
     assert html.count('<li id="rule-w0:') == 7
     assert 'class="rule inhibited"' in html
-    svg = html.split('<div class="tree-box">')[1].split("</div>")[0]
+    svg = html.split('<div class="tree-box" id="tree-box">')[1].split("</div>")[0]
     root = ET.fromstring(svg)
     classes = [g.get("class") for g in root.iter("{http://www.w3.org/2000/svg}g")]
     assert classes.count("leaf inhibited") == 1
@@ -236,11 +236,13 @@ def test_world_page_shows_the_pruned_trees_accuracy_and_whether_it_was_kept(
         for i in range(80)
     ]
     assert client.post("/learn", params={"kb": "strict"}, json=body).status_code == 200
+    assert client.app.state.fdt.registry.get("strict").wait_for_pruning()
     pruned = client.get("/worlds", params={"kb": "strict"}).json()["worlds"][0]
     assert pruned["cv_accuracy_pruned"] is not None
     assert not pruned["pruned"]
     text = text_of(client.get("/ui/worlds/w0", params={"kb": "strict"}).text)
-    assert re.search(r"not pruned \(pruned tree's CV accuracy [\d.]+ ?% ?, not kept\)", text), text
+    assert "Decided: unpruned (the pruned tree was not kept), by a CV of 80 examples" in text
+    assert re.search(r"pruned tree's 5-fold CV accuracy on these 80 examples: [\d.]+%", text)
 
 
 def learn_one(client: Any) -> None:
@@ -552,3 +554,187 @@ def test_recent_decisions_say_whose_version_it_is(make_ui_client: Any) -> None:
     row = re.search(r"<tbody>\s*<tr>(.*?)</tr>", client.get("/ui/decisions").text, re.S)
     assert row is not None
     assert "w1 w0 at version 3 (propagated) TSL" in text_of(row[1])
+
+
+@pytest.mark.parametrize(("kb", "status"), [("nope", 404), ("NOPE", 422)])
+def test_an_unknown_knowledge_base_page_leads_somewhere(
+    taught_client: tuple[Any, Taught], kb: str, status: int
+) -> None:
+    """Every link of the error page reused the bad ``kb``: each led back to the same error."""
+    client, _ = taught_client
+    assert client.post("/kbs", json={"name": "crisp-demo", "mode": "crisp"}).status_code == 201
+    r = client.get("/ui/worlds/w1", params={"kb": kb})
+    assert r.status_code == status
+    links = re.findall(r'href="([^"]+)"', r.text)
+    assert not [u for u in links if f"kb={kb}" in u], links
+    assert "/ui" in links
+    known = re.search(r'<p id="known-kbs">(.*?)</p>', r.text, re.S)
+    assert known, "the page does not list the knowledge bases there are"
+    assert text_of(known[1]).strip() == "Knowledge bases here: crisp-demo (crisp), default (fuzzy)."
+    assert '<a href="/ui?kb=crisp-demo">crisp-demo</a>' in known[1]
+    # a known knowledge base is kept in the links of its own errors
+    missing = client.get("/ui/worlds/w1", params={"kb": "crisp-demo", "version": 99})
+    assert missing.status_code == 404
+    assert "/ui?kb=crisp-demo" in missing.text
+    assert 'id="known-kbs"' not in missing.text
+
+
+def test_an_error_page_lists_no_knowledge_bases_to_a_visitor_without_a_token(
+    make_ui_client: Any,
+) -> None:
+    client = make_ui_client(tokens="reader:read")
+    r = client.get("/ui/nope", params={"kb": "secret-name"})
+    assert r.status_code == 404
+    assert 'id="known-kbs"' not in r.text
+    assert "kb=secret-name" not in r.text
+
+
+def test_a_past_version_runs_its_cv_only_when_asked(
+    taught_client: tuple[Any, Taught], monkeypatch: Any
+) -> None:
+    """Every visit to a past version's page cross-validated it (seconds for a large world)."""
+    from service.core.knowledge import world as world_module
+
+    client, _ = taught_client
+    runs: list[int] = []
+    real = world_module.fold_reports
+
+    def counted(*args: Any, **kwargs: Any) -> Any:
+        runs.append(1)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(world_module, "fold_reports", counted)
+    past = client.get("/ui/worlds/w1?version=17")  # 15 examples: a 15-fold CV is possible
+    assert past.status_code == 200
+    assert runs == []
+    text = text_of(past.text)
+    assert "15-fold CV accuracy not computed: compute it" in text
+    assert "Not computed for this past version" in text
+    assert "CV accuracy not computed" in past.text.split('<pre class="rules-text">')[1]
+    assert '<table class="cv">' not in past.text
+    asked = client.get("/ui/worlds/w1?version=17&cv=1")
+    assert asked.status_code == 200
+    assert len(runs) == 1
+    assert '<table class="cv">' in asked.text
+    assert "15-fold CV accuracy 60.0%" in text_of(asked.text)
+    # computed once, the past version (kept in the cache) shows it without asking again
+    again = client.get("/ui/worlds/w1?version=17")
+    assert len(runs) == 1
+    assert '<table class="cv">' in again.text
+    assert client.get("/ui/worlds/w1?version=17&cv=yes").status_code == 422
+
+
+def test_a_diff_to_a_version_not_there_yet_names_that_version(
+    taught_client: tuple[Any, Taught],
+) -> None:
+    """It said "w1 has no version 99998 yet": the default ``from`` was read before ``to``."""
+    client, _ = taught_client
+    r = client.get("/ui/worlds/w1/diff?to=99999")
+    assert r.status_code == 404
+    assert "w1 has no version 99999 yet (current 18)" in r.text
+
+
+def test_post_to_a_page_is_the_pages_own_405(taught_client: tuple[Any, Taught]) -> None:
+    """It was the API's JSON 405."""
+    client, _ = taught_client
+    for method, url in (("POST", "/ui"), ("POST", "/ui/worlds/w1"), ("DELETE", "/ui/decisions")):
+        r = client.request(method, url)
+        assert r.status_code == 405, url
+        assert r.headers["content-type"].startswith("text/html")
+        assert r.headers["allow"] == "GET"
+        assert r.headers["content-security-policy"] == CSP
+        assert f"{method} is not served at {url}: its page is read with GET" in r.text
+    nowhere = client.post("/ui/nope")
+    assert nowhere.status_code == 404
+    assert "no page at /ui/nope" in nowhere.text
+    assert client.post("/ui/login", data={"token": ""}).status_code == 401  # still the form
+
+
+def test_the_decision_id_box_takes_a_pasted_id_with_spaces(
+    taught_client: tuple[Any, Taught],
+) -> None:
+    client, taught = taught_client
+    html = client.get("/ui/decisions").text
+    pattern = re.search(r'id="decision-id"[^>]*pattern="([^"]+)"', html)
+    assert pattern
+    assert re.fullmatch(pattern[1], f"  {taught.decision_ids[0]} ")  # the browser's check
+    r = client.get("/ui/decisions", params={"decision_id": f" {taught.decision_ids[0]} "})
+    assert r.status_code == 200
+    assert taught.decision_ids[0] in r.url.path
+
+
+@pytest.mark.parametrize(("mode", "action"), [("fuzzy", "TFW"), ("crisp", "F")])
+def test_an_exploring_decision_says_when_the_covering_rule_is_inhibited(
+    make_ui_client: Any, mode: str, action: str
+) -> None:
+    """It said "no world had knowledge for this percept" of a world whose covering rule was
+    inhibited."""
+    client = make_ui_client()
+    assert client.post("/kbs", json={"name": "k", "mode": mode}).status_code == 201
+    percept = {"sensors": [0] * 6, "goal_angle": 0.0}
+    first = {"percept": percept, "action": action, "useful": True}
+    assert client.post("/learn?kb=k", json=first).status_code == 200
+    blamed = client.post("/decide?kb=k", json=percept).json()
+    for _ in range(5):
+        body = {**first, "useful": False, "decision_id": blamed["decision_id"]}
+        assert client.post("/learn?kb=k", json=body).status_code == 200
+    answer = client.post("/decide?kb=k", json=percept).json()
+    assert (answer["explore"], answer["explore_reason"]) == (True, "no_knowledge")
+    verdict = re.search(
+        r'id="verdict">(.*?)</p>',
+        client.get(f"/ui/decisions/{answer['decision_id']}?kb=k").text,
+        re.S,
+    )
+    assert verdict
+    text = text_of(verdict[1])
+    assert "the rule of w0 covering this percept at version 6, R1" in text
+    assert "is inhibited (§5.9: kept in the tree, never fired)" in text
+    assert "no world had knowledge" not in text
+    # an explore with nothing learned still says so
+    empty = client.post("/decide", json={"sensors": [0, 0, 0, 0, 900, 0], "goal_angle": 0.0})
+    page = client.get(f"/ui/decisions/{empty.json()['decision_id']}").text
+    assert "no world had knowledge for this percept" in page
+
+
+def test_a_rollback_is_one_history_row_saying_where_it_led_back(make_ui_client: Any) -> None:
+    """A rollback showed as one row per event, "unlearn of event 2852" (an event id shown
+    nowhere else), and nothing said "rolled back to version N"."""
+    client = make_ui_client()
+    angles = [(-150.0, "TRB"), (-30.0, "TSR"), (0.0, "TFW"), (30.0, "TSL"), (150.0, "TLB")]
+    body = [
+        {
+            "percept": {"sensors": [0] * 6, "goal_angle": angles[i % 5][0] + i % 7},
+            "action": angles[i % 5][1],
+            "useful": True,
+        }
+        for i in range(30)
+    ]
+    assert client.post("/learn", json=body).status_code == 200
+    r = client.post("/worlds/w0/rollback", json={"to_version": 20})  # 10 unlearns: 31–40
+    assert r.status_code == 200, r.text
+    assert client.post("/learn", json=body[:2]).status_code == 200  # 41, 42
+    r = client.post("/worlds/w0/rollback", json={"to_version": 25})  # 2 unlearns, 5 learns
+    assert r.status_code == 200, r.text
+    html = client.get("/ui/worlds/w0").text
+    rows = re.findall(r"<tr(?: class=\"([^\"]*)\")?>\s*<td class=\"num\">(.*?)</tr>", html, re.S)
+    firsts = [text_of(cells).replace(" – ", "–").split()[0] for _, cells in rows]
+    assert firsts[:4] == ["43–49", "42", "41", "31–40"], firsts[:6]
+    assert len(rows) == 30 + 2 + 2  # 30 learns, 2 learns, 2 rollbacks
+    newest, older = (re.sub(r" ([:;,)])", r"\1", text_of(rows[i][1])) for i in (0, 3))
+    assert "rollback to version 25: 7 events" in newest
+    assert "unlearns the experiences of versions 41–42; learns again those of versions 21–25" in (
+        newest
+    )
+    assert "rollback to version 20: 10 events" in older
+    assert "unlearns the experiences of versions 21–30 (−10 examples)" in older
+    assert "version 40: unlearn of version 21" in older  # newest first: the oldest last
+    assert "of event" not in html
+    assert "rollback" in rows[0][0]
+    # a page that begins inside the group shows the part of it there is
+    part = client.get("/ui/worlds/w0?history_before=36").text
+    first = re.search(r"<tr class=\"rollback\">\s*<td class=\"num\">(.*?)</tr>", part, re.S)
+    assert first
+    assert text_of(first[1]).replace(" – ", "–").split()[0] == "31–35"
+    assert "rollback to version 20 : 10 events, versions 31–40 (5 of them on this page)" in (
+        text_of(first[1])
+    )
