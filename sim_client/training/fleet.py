@@ -160,9 +160,10 @@ async def train_fleet(
                 name=f"{mode} DT fleet",
                 report_every=plan.report_every,
             )
-            run = training_run(
-                len(runs) + 1, progress.stage.name, name, agent, trace, await service.worlds()
-            )
+            overview = await service.worlds()
+            # numbered only after the await, with no await before the append: robots that
+            # finish together each get their own number (both took len(runs) + 1 before)
+            run = training_run(len(runs) + 1, progress.stage.name, name, agent, trace, overview)
             runs.append(run)
             outcome = run_outcome(run, agent)
             if progress.finished:

@@ -33,3 +33,42 @@ def test_a_fleet_needs_robots(async_fake_service: Any) -> None:
     plan = TrainingPlan((Stage("empty", 0, ("empty",)),))
     with pytest.raises(ValueError, match="robots"):
         asyncio.run(train_fleet(async_fake_service(), plan, robots=0, kb="k", mode="fuzzy"))
+
+
+class WorldsTogether:
+    """The fake service, whose first ``GET /worlds`` answers only once every robot waits on
+    it: the robots finish their first runs at the same time."""
+
+    def __init__(self, service: Any, robots: int) -> None:
+        self.service, self.robots = service, robots
+        self.waiting: list[asyncio.Future[None]] = []
+        self.held = 0
+
+    async def decide(self, percept: Any) -> Any:
+        return await self.service.decide(percept)
+
+    async def learn_many(self, experiences: Any) -> Any:
+        return await self.service.learn_many(experiences)
+
+    async def worlds(self) -> Any:
+        if self.held < self.robots:
+            self.held += 1
+            if self.held < self.robots:
+                future = asyncio.get_running_loop().create_future()
+                self.waiting.append(future)
+                await future
+            else:
+                for future in self.waiting:
+                    future.set_result(None)
+        return await self.service.worlds()
+
+
+def test_robots_finishing_together_get_their_own_run_numbers(async_fake_service: Any) -> None:
+    """The numbers were taken before ``await service.worlds()``: two robots finishing at once
+    were both run 1 (the quick demo's results.json had fleet runs 1, 1)."""
+    stages = (Stage("empty", 0, ("empty",), min_runs=4, max_runs=4, streak=4),)
+    plan = TrainingPlan(stages, seed=3, max_steps=20, report_every=5)
+    service = WorldsTogether(async_fake_service(knows_after=10), robots=3)
+    result = asyncio.run(train_fleet(service, plan, robots=3, kb="fake", mode="fuzzy"))
+    assert service.held == 3  # three runs ended together
+    assert [r.run for r in result.runs] == [1, 2, 3, 4]
