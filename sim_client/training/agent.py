@@ -26,6 +26,7 @@ from clients.models import (
     Point,
     Pose,
     WallSide,
+    WorldsOverview,
 )
 from sim_client import geometry
 from sim_client.training.exploration import Mode, RandomExplorer
@@ -74,6 +75,10 @@ class EpisodeStats:
     knowledge_worlds: Counter[int] = field(default_factory=Counter)
     learned_worlds: Counter[int] = field(default_factory=Counter)
     """Of ``learned``: per world."""
+    added_worlds: Counter[int] = field(default_factory=Counter)
+    """Examples the learned experiences added, per world: the growth of the world's count in
+    the ``/learn`` answers. One experience may add several (crisp mode, a sensor in the
+    uncertain band, §4.8.2), so this is not ``learned_worlds``."""
 
 
 class LearningAgent:
@@ -111,6 +116,9 @@ class LearningAgent:
         self.wall_side: WallSide | None = None
         self.episode = 0
         self.stats = EpisodeStats()
+        self.known_examples: dict[int, int] = {}
+        """Each world's example count as last seen (a ``/learn`` answer or ``GET /worlds``),
+        kept across episodes: what the next learned experience's count grew from."""
 
     @property
     def episode_robot_id(self) -> str:
@@ -225,4 +233,13 @@ class LearningAgent:
         self.stats.learned += int(result.learned)
         if result.learned:
             self.stats.learned_worlds[result.world] += 1
+            before = self.known_examples.get(result.world, 0)
+            self.stats.added_worlds[result.world] += max(0, result.examples - before)
+        self.known_examples[result.world] = result.examples
         self.stats.useful += int(result.useful)
+
+    def saw(self, overview: WorldsOverview) -> None:
+        """The knowledge base's example counts (``GET /worlds``), for :meth:`learned`'s growth.
+        With one robot learning the growth is exact; with several at once it also holds what
+        the others added between this robot's answers."""
+        self.known_examples = {w.world: w.examples for w in overview.worlds}

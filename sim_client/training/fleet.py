@@ -132,6 +132,7 @@ async def train_fleet(
     runs: list[TrainingRun] = []
     arenas: dict[str, Arena] = {}
     rng = np.random.default_rng(plan.seed)
+    start = await service.worlds()
 
     async def robot(index: int) -> None:
         agent = LearningAgent(
@@ -140,6 +141,7 @@ async def train_fleet(
             seed=plan.seed * 100 + index,
             front_side=plan.front_side,
         )
+        agent.saw(start)
         while not curriculum.done:
             progress = dispatch.take()
             if progress is None:
@@ -164,6 +166,7 @@ async def train_fleet(
             # numbered only after the await, with no await before the append: robots that
             # finish together each get their own number (both took len(runs) + 1 before)
             run = training_run(len(runs) + 1, progress.stage.name, name, agent, trace, overview)
+            agent.saw(overview)
             runs.append(run)
             outcome = run_outcome(run, agent)
             if progress.finished:

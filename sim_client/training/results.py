@@ -36,6 +36,10 @@ class TrainingRun:
     learned_worlds: Mapping[int, int] | None = None
     """Experiences of this run that grew each world's tree (its own ``/learn`` answers); None
     when not recorded, and then the growth of ``examples`` since the previous run counts."""
+    added_worlds: Mapping[int, int] | None = None
+    """Examples those experiences added to each world (the growth of the world's count in the
+    ``/learn`` answers; in crisp mode one experience may add several, §4.8.2); None when not
+    recorded, and then the growth of ``examples`` since the previous run counts."""
 
     @property
     def clean(self) -> bool:
@@ -116,12 +120,13 @@ class TrainingResult:
         return counts
 
     def examples_added(self, stage: str, world: int) -> int:
-        """Examples the runs of ``stage`` added to ``world``'s tree (their own ``/learn``
-        answers where recorded, else the growth of ``examples`` over each run).
+        """Examples (not experiences: Tables 5.1 / 7.6 count examples) the runs of ``stage``
+        added to ``world``'s tree: the growth their own ``/learn`` answers show where
+        recorded, else the growth of ``examples`` over each run.
 
         >>> r = [TrainingRun(1, "a", "x", "r", True, 0, 9, 9, 3, 1.0, {0: 3}),
         ...      TrainingRun(2, "b", "x", "r", True, 0, 9, 0, 1, 1.0, {0: 3, 3: 2})]
-        >>> t = TrainingResult("kb", "fuzzy", r, {}, {}, [], 0.0)
+        >>> t = TrainingResult("kb", "crisp", r, {}, {}, [], 0.0)
         >>> t.examples_added("a", 3), t.examples_added("b", 3)
         (0, 2)
         """
@@ -129,8 +134,8 @@ class TrainingResult:
         before: Mapping[int, int] = {}
         for run in self.runs:
             if run.stage == stage:
-                if run.learned_worlds is not None:
-                    added += run.learned_worlds.get(world, 0)
+                if run.added_worlds is not None:
+                    added += run.added_worlds.get(world, 0)
                 else:
                     added += max(0, run.examples.get(world, 0) - before.get(world, 0))
             before = run.examples

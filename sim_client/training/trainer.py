@@ -207,6 +207,7 @@ def train(
     rng = np.random.default_rng(plan.seed)
     runs: list[TrainingRun] = []
     arenas: dict[str, Arena] = {}
+    agent.saw(service.worlds())  # what the first run's examples grow from
     while not curriculum.done:
         progress = curriculum.current
         name = progress.next_arena()
@@ -221,7 +222,9 @@ def train(
             start=start_pose(arena, rng, plan.random_heading, plan.random_start),
             name=f"{mode} DT (learning)",
         )
-        run = training_run(len(runs) + 1, progress.stage.name, name, agent, trace, service.worlds())
+        overview = service.worlds()
+        run = training_run(len(runs) + 1, progress.stage.name, name, agent, trace, overview)
+        agent.saw(overview)
         runs.append(run)
         curriculum.record(run_outcome(run, agent))
         if log is not None:
@@ -280,6 +283,7 @@ def training_run(
         examples={w.world: w.examples for w in overview.worlds},
         decided_worlds=dict(stats.worlds),
         learned_worlds=dict(stats.learned_worlds),
+        added_worlds=dict(stats.added_worlds),
     )
 
 

@@ -36,22 +36,24 @@ def test_a_fleet_needs_robots(async_fake_service: Any) -> None:
 
 
 class WorldsTogether:
-    """The fake service, whose first ``GET /worlds`` answers only once every robot waits on
-    it: the robots finish their first runs at the same time."""
+    """The fake service, whose first ``GET /worlds`` after a run answers only once every robot
+    waits on it: the robots finish their first runs at the same time."""
 
     def __init__(self, service: Any, robots: int) -> None:
         self.service, self.robots = service, robots
         self.waiting: list[asyncio.Future[None]] = []
         self.held = 0
+        self.running = False
 
     async def decide(self, percept: Any) -> Any:
+        self.running = True
         return await self.service.decide(percept)
 
     async def learn_many(self, experiences: Any) -> Any:
         return await self.service.learn_many(experiences)
 
     async def worlds(self) -> Any:
-        if self.held < self.robots:
+        if self.running and self.held < self.robots:
             self.held += 1
             if self.held < self.robots:
                 future = asyncio.get_running_loop().create_future()

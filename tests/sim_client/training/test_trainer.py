@@ -103,3 +103,31 @@ def test_each_arena_is_loaded_once_per_training(fake_service: Any, monkeypatch: 
     )
     assert result.total_runs == 3
     assert loaded == ["empty"]
+
+
+def test_the_stage_table_counts_examples_not_experiences(fake_service: Any) -> None:
+    """In crisp mode an experience with a sensor in the uncertain band becomes several examples
+    (§4.8.2): "examples added to its world" summed the learned experiences instead."""
+    from sim_client.training.report import stage_table
+
+    class TwoExamplesEach(fake_service):  # type: ignore[misc,valid-type]
+        def _learn(self, experience: Any) -> Any:
+            result = super()._learn(experience)
+            if result.learned:
+                self.examples[result.world] += 1  # the second example of the same experience
+                result = result.model_copy(update={"examples": self.examples[result.world]})
+            return result
+
+    service = TwoExamplesEach(knows_after=20)
+    stages = (Stage("empty", 0, ("empty",), min_runs=1, max_runs=2, streak=1),)
+    result = train(
+        service, TrainingPlan(stages, seed=1, max_steps=60, report_every=4), kb="k", mode="crisp"
+    )
+    learned = sum(r.learned for r in result.runs)
+    assert learned > 0
+    assert service.examples[0] == 2 * learned
+    assert result.examples_added("empty", 0) == service.examples[0]
+    assert [r.added_worlds for r in result.runs] == [
+        {0: 2 * r.learned} if r.learned else {} for r in result.runs
+    ]
+    assert f"| empty | {result.total_runs} | no | w0: {2 * learned} |" in stage_table(result)
