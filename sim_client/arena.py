@@ -348,11 +348,26 @@ def list_arenas(split: Split | None = None) -> list[Arena]:
     return out
 
 
+def read_arena_document(path: Path) -> Any:
+    """The JSON document of an arena file; ``ArenaError`` naming the file, and the line and
+    column, when it is not UTF-8 JSON (a ``JSONDecodeError`` traceback before)."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise ArenaError(f"{path}: not UTF-8 text (byte {exc.start}: {exc.reason})") from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ArenaError(
+            f"{path}: not valid JSON at line {exc.lineno}, column {exc.colno}: {exc.msg}"
+        ) from None
+
+
 def load_arena(name_or_path: str | Path) -> Arena:
     """A packaged arena by name (``dense_a``), or an arena JSON file by path."""
     path = Path(name_or_path)
     if path.suffix == ".json" and path.exists():
-        return arena_from_dict(json.loads(path.read_text(encoding="utf-8")))
+        return arena_from_dict(read_arena_document(path))
     for arena in list_arenas():
         if arena.name == str(name_or_path):
             return arena

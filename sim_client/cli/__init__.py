@@ -9,7 +9,11 @@ from __future__ import annotations
 
 import argparse
 import importlib
-from collections.abc import Sequence
+import signal
+import threading
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from types import FrameType
 
 from clients import AuthenticationError, FDTError, PermissionDeniedError, TransportError
 from sim_client.arena import ArenaError
@@ -36,17 +40,71 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(SystemExit):
+    """SIGTERM arrived: raised in the main thread, so every ``finally`` and context manager on
+    the way out runs (the demo's service child is stopped as on Ctrl-C)."""
+
+    def __init__(self) -> None:
+        super().__init__(128 + signal.SIGTERM)
+
+
+def _terminate(signum: int, frame: FrameType | None) -> None:
+    raise Terminated()
+
+
+@contextmanager
+def sigterm_raises() -> Iterator[None]:
+    """While a command runs, SIGTERM raises :class:`Terminated` instead of killing the process
+    on the spot (which left the demo's uvicorn child running); the previous handler after.
+    Only the main thread can set a handler; elsewhere nothing changes."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _terminate)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Parse ``argv`` and run the command; returns the exit code."""
+    """Parse ``argv`` and run the command; returns the exit code. A failure the user can act
+    on ends in one line ``python -m sim_client <command>: error: …`` and no traceback: a bad
+    arena (2), the service (1), a file or folder that cannot be written or read (1), Ctrl-C
+    (130) and SIGTERM (143)."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    said = f"{parser.prog} {args.command}"
     try:
-        code: int = args.func(args)
+        with sigterm_raises():
+            code: int = args.func(args)
     except ArenaError as exc:  # a bad arena file: say what is wrong with it, no traceback
-        parser.exit(2, f"{parser.prog} {args.command}: error: {exc}\n")
+        parser.exit(2, f"{said}: error: {exc}\n")
     except FDTError as exc:  # the service refused, or did not answer: say so, no traceback
-        parser.exit(1, f"{parser.prog} {args.command}: error: {service_failure(exc)}\n")
+        parser.exit(1, f"{said}: error: {service_failure(exc)}\n")
+    except OSError as exc:  # --output is a file, a folder cannot be made, a disk is full …
+        parser.exit(1, f"{said}: error: {file_failure(exc)}\n")
+    except KeyboardInterrupt:
+        parser.exit(130, f"{said}: interrupted\n")
+    except Terminated as exc:
+        parser.exit(exc.code if isinstance(exc.code, int) else 1, f"{said}: terminated\n")
     return code
+
+
+def file_failure(exc: OSError) -> str:
+    """An ``OSError`` as one line naming the file.
+
+    >>> file_failure(FileExistsError(17, "File exists", "out"))
+    'out: File exists (a file is in the way of a folder the command writes into)'
+    >>> file_failure(OSError("no name"))
+    'no name'
+    """
+    if exc.filename is None or exc.strerror is None:
+        return str(exc)
+    text = f"{exc.filename}: {exc.strerror}"
+    if isinstance(exc, FileExistsError | NotADirectoryError):
+        text += " (a file is in the way of a folder the command writes into)"
+    return text
 
 
 def service_failure(exc: FDTError) -> str:

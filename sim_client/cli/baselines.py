@@ -8,17 +8,21 @@ from pathlib import Path
 from typing import Any
 
 from sim_client.arena import list_arenas, load_arena
+from sim_client.cli.argtypes import positive_int
 from sim_client.comparison import ComparisonReport, run_comparison
 from sim_client.controllers.registry import BASELINES
 
 
 def controller_names(text: str) -> list[str]:
-    """The comma-separated baseline names of ``text``; ValueError names the known ones.
+    """The comma-separated baseline names of ``text``; ValueError names the known ones, and
+    for no name at all (``","`` gave an empty table and exit code 0).
 
     >>> controller_names("bug2, fuzzy")
     ['bug2', 'fuzzy']
     """
     chosen = [n.strip() for n in text.split(",") if n.strip()]
+    if not chosen:
+        raise ValueError(f"no controller named in {text!r} (choose from {', '.join(BASELINES)})")
     unknown = [n for n in chosen if n not in BASELINES]
     if unknown:
         raise ValueError(f"unknown {', '.join(unknown)} (choose from {', '.join(BASELINES)})")
@@ -45,7 +49,12 @@ def register(sub: Any) -> None:
         default=",".join(BASELINES),
         help=f"comma-separated names, from {', '.join(BASELINES)}",
     )
-    p.add_argument("--seeds", type=int, default=1, help="runs per arena and controller")
+    p.add_argument(
+        "--seeds",
+        type=positive_int,
+        default=1,
+        help="runs per arena and controller: seeds 0 … N-1 (default 1)",
+    )
     p.add_argument("--arenas", default="", help="comma-separated arena names (default: the split)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar (off unless a TTY)")
     p.set_defaults(func=run)
@@ -59,8 +68,11 @@ def compare(
     progress: bool = True,
     arena_names: str = "",
 ) -> ComparisonReport:
-    """The comparison behind the command; ValueError for an unknown controller name."""
+    """The comparison behind the command; ValueError for an unknown controller name, no
+    controller or fewer than one seed."""
     chosen = controller_names(names)
+    if seeds < 1:
+        raise ValueError(f"seeds must be at least 1, got {seeds}")
     arenas = list_arenas(None if split == "all" else split)  # type: ignore[arg-type]
     wanted = [n.strip() for n in arena_names.split(",") if n.strip()]
     if wanted:

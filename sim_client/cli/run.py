@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from sim_client.arena import load_arena
+from sim_client.cli.argtypes import non_negative_int, positive_int
 from sim_client.controllers.registry import BASELINES, make_baseline
 from sim_client.episode import run_episode
 from sim_client.metrics import episode_metrics
@@ -20,8 +21,18 @@ def register(sub: Any) -> None:
     p = sub.add_parser("run", help="run one baseline controller in one arena")
     p.add_argument("--arena", required=True, help="packaged arena name or a JSON file")
     p.add_argument("--controller", choices=sorted(BASELINES), default="bug2")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--max-steps", type=int, default=None)
+    p.add_argument(
+        "--seed",
+        type=non_negative_int,
+        default=0,
+        help="seed of the sensor noise and the potential field's escapes (default 0)",
+    )
+    p.add_argument(
+        "--max-steps",
+        type=positive_int,
+        default=None,
+        help="step limit of the run (default: the arena's own max_steps)",
+    )
     p.add_argument(
         "--output", type=Path, default=None, help="PNG path (default run-<ctrl>-<arena>.png)"
     )

@@ -13,7 +13,12 @@ from sim_client.sensors import DEFAULT_SENSORS
 def register(sub: Any) -> None:
     """Add the ``sensor-curve`` command."""
     p = sub.add_parser("sensor-curve", help="plot the IR sensor response curve")
-    p.add_argument("--output", type=Path, default=Path("sensor-curve.png"))
+    p.add_argument(
+        "--output",
+        type=Path,
+        default=Path("sensor-curve.png"),
+        help="PNG path (default sensor-curve.png)",
+    )
     p.set_defaults(func=run)
 
 

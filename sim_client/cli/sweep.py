@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from sim_client.cli.argtypes import non_negative_int, positive_int
 from sim_client.training.sweep import SweepConfig, run_sweep, write_sweep
 
 
@@ -22,10 +23,17 @@ def register(sub: Any) -> None:
         ),
     )
     p.add_argument(
-        "--seeds", type=int, nargs="+", default=[0, 1, 2, 3], help="training seeds (default 0-3)"
+        "--seeds",
+        type=non_negative_int,
+        nargs="+",
+        default=[0, 1, 2, 3],
+        help="training seeds (default 0-3)",
     )
     p.add_argument(
-        "--jobs", type=int, default=1, help="demos at a time (default 1; each needs about 1 core)"
+        "--jobs",
+        type=positive_int,
+        default=1,
+        help="demos at a time (default 1; each needs about 1 core)",
     )
     p.add_argument(
         "--output", type=Path, default=Path("sweep-output"), help="folder (default sweep-output)"

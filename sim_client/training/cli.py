@@ -17,7 +17,9 @@ from pathlib import Path
 from typing import Any
 
 from clients import check_token
-from sim_client.training.demo import DemoConfig, run_demo
+from sim_client.cli.argtypes import http_url, non_negative_int
+from sim_client.training.demo import DemoConfig, OutputFolderError, run_demo
+from sim_client.training.service_process import ServiceStartError
 
 
 def register(sub: Any) -> None:
@@ -38,7 +40,12 @@ def register(sub: Any) -> None:
         help="output folder (default: demo-output)",
     )
     p.add_argument("--quick", action="store_true", help="tiny run (under 2 minutes) for tests")
-    p.add_argument("--url", default=None, help="use this running service instead of a local one")
+    p.add_argument(
+        "--url",
+        type=http_url,
+        default=None,
+        help="use this running service (http:// or https://) instead of a local one",
+    )
     p.add_argument(
         "--token",
         type=_token,
@@ -48,7 +55,12 @@ def register(sub: Any) -> None:
             f"the default is ${TOKEN_VARIABLE} when set"
         ),
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of training and exploration")
+    p.add_argument(
+        "--seed",
+        type=non_negative_int,
+        default=0,
+        help="seed of training and exploration (an integer >= 0)",
+    )
     p.add_argument(
         "--no-progress",
         action="store_true",
@@ -96,7 +108,14 @@ def main(args: argparse.Namespace) -> int:
         progress=not args.no_progress and sys.stderr.isatty(),
         progress_lines=not args.no_progress and not sys.stderr.isatty(),
     )
-    run_demo(config)
+    try:
+        run_demo(config)
+    except OutputFolderError as exc:
+        print(f"python -m sim_client demo: error: {exc}", file=sys.stderr)
+        return 2
+    except ServiceStartError as exc:
+        print(f"python -m sim_client demo: error: {exc}", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -17,9 +17,10 @@ import asyncio
 import dataclasses
 import functools
 import json
+import sqlite3
 import time
 from collections.abc import Callable, Iterator, Mapping
-from contextlib import AsyncExitStack, ExitStack, contextmanager
+from contextlib import AsyncExitStack, ExitStack, closing, contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -130,21 +131,88 @@ class DemoConfig:
     url: str | None = None
     token: str | None = None
     seed: int = 0
+    """Training and exploration seed, >= 0 (numpy's generators take no negative seed: refused
+    here, not after the service has started and the training has run)."""
     progress: bool = True
     """Progress bars (on a terminal)."""
     progress_lines: bool = False
     """Without bars, a plain progress line now and then (logs and pipes)."""
 
+    def __post_init__(self) -> None:
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
+
+
+DATABASE = "fdt.sqlite3"
+"""The local service's database in the output folder."""
+DEMO_APPLICATION_ID = 0x46445444
+"""``PRAGMA application_id`` ("FDTD") of the database a demo makes: the SQLite header says the
+demo made it, so only such a file is ever deleted to start afresh (the service sets no
+application id; its databases hold 0)."""
+SQLITE_MAGIC = b"SQLite format 3\x00"
+
+
+class OutputFolderError(ValueError):
+    """The output folder holds something the demo must not delete or overwrite."""
+
+
+def made_by_a_demo(out: Path) -> bool:
+    """Whether ``out/fdt.sqlite3`` is a database a local demo made: its SQLite header holds
+    ``DEMO_APPLICATION_ID``, or, made before the demo marked its databases, the folder's
+    ``report.md`` is a demo's whose settings name this file as its database."""
+    try:
+        with (out / DATABASE).open("rb") as f:
+            header = f.read(100)
+    except OSError:
+        return False
+    marked = int.from_bytes(header[68:72], "big") == DEMO_APPLICATION_ID
+    if header.startswith(SQLITE_MAGIC) and len(header) == 100 and marked:
+        return True
+    try:
+        report = (out / "report.md").read_text(encoding="utf-8")
+    except (OSError, ValueError):
+        return False
+    return report.startswith(f"# {DemoReport.title}") and f"| database | {DATABASE} |" in report
+
+
+def check_output(config: DemoConfig) -> None:
+    """Refuse, before anything is deleted or started, an output folder whose ``fdt.sqlite3``
+    a demo did not make: a local run deletes it to start afresh, and ``--output data`` from
+    the project root would otherwise have erased the service's own ``./data/fdt.sqlite3``."""
+    if config.url:
+        return  # the service's own database; the demo deletes no file but its own outputs
+    database = config.output / DATABASE
+    if database.is_dir():
+        raise OutputFolderError(f"{database} is a folder (the demo's database goes there)")
+    if database.exists() and not made_by_a_demo(config.output):
+        raise OutputFolderError(
+            f"{database} is not a database a demo made; the demo deletes its database to "
+            "start afresh, so it leaves this one alone: give another --output (or delete the "
+            "file yourself if it may go)"
+        )
+
+
+def fresh_database(out: Path) -> Path:
+    """Delete the earlier demo's ``fdt.sqlite3`` (and its ``-wal`` and ``-shm``; call
+    :func:`check_output` first) and make it anew, empty, marked as the demo's."""
+    database = out / DATABASE
+    for suffix in ("", "-wal", "-shm"):
+        Path(f"{database}{suffix}").unlink(missing_ok=True)
+    with closing(sqlite3.connect(database)) as conn:
+        conn.execute(f"PRAGMA application_id = {DEMO_APPLICATION_ID}")
+        conn.commit()
+    return database
+
 
 @contextmanager
 def service_at(config: DemoConfig) -> Iterator[tuple[str, ServiceProcess | None]]:
-    """The base URL of the service to train: ``config.url``, or a fresh local one."""
+    """The base URL of the service to train: ``config.url``, or a fresh local one (on a new
+    ``fdt.sqlite3``; :func:`check_output` first)."""
     if config.url:
         yield config.url.rstrip("/"), None
         return
-    database = config.output / "fdt.sqlite3"
-    for suffix in ("", "-wal", "-shm"):
-        Path(f"{database}{suffix}").unlink(missing_ok=True)
+    check_output(config)
+    database = fresh_database(config.output)
     with ServiceProcess(database, config.output / "service.log") as process:
         yield process.base_url, process
 
@@ -490,8 +558,6 @@ def run_demo(config: DemoConfig) -> DemoOutcome:
     began = time.monotonic()
     out = config.output
     out.mkdir(parents=True, exist_ok=True)
-    if gone := clear_previous_run(out):
-        say(f"cleared {counted(gone, 'file')} of an earlier run from {out}")
     pictures = out / "pictures"
     plan = demo_plan(config.quick, config.seed)
     fuzzy_log, crisp_log = TrainingLog(), TrainingLog()
@@ -503,6 +569,10 @@ def run_demo(config: DemoConfig) -> DemoOutcome:
             crisp_kb = fresh_kb(admin, "crisp", "crisp", plan.kb_config)
             fleet_kb = fresh_kb(admin, "fleet", "fuzzy", plan.kb_config)
             grid_kb = fresh_kb(admin, "grid-offline", "crisp", GRID_KB_CONFIG)
+        # only now that the service answers and the knowledge bases exist: a run that fails
+        # to start (no answer at --url, a refused token) leaves the earlier one whole
+        if gone := clear_previous_run(out):
+            say(f"cleared {counted(gone, 'file')} of an earlier run from {out}")
         stages = len(plan.training.stages)
         say(f"training the fuzzy knowledge base {fuzzy_kb!r} through {stages} curriculum stages")
         fuzzy = train_kb(base_url, config, plan, fuzzy_kb, "fuzzy", fuzzy_log)

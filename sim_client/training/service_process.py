@@ -55,7 +55,10 @@ class ServiceProcess:
     """The service in a child process: ``with ServiceProcess(db) as svc: svc.base_url``.
 
     ``migrate`` runs ``alembic upgrade head`` against the same database first, as ``make serve``
-    does. The child's output goes to ``log_path`` so a failed start can be diagnosed.
+    does. The child's output goes to ``log_path`` so a failed start can be diagnosed. ``stop``
+    (and leaving the ``with``) ends it; should this process die without stopping it (SIGKILL),
+    the kernel sends the child SIGTERM on Linux (:mod:`sim_client.training.child_guard`), so
+    start it from a thread that outlives it (the main thread, as the demo does).
     """
 
     def __init__(
@@ -110,6 +113,8 @@ class ServiceProcess:
             command = [
                 sys.executable,
                 "-m",
+                "sim_client.training.child_guard",  # the child dies with this process
+                str(os.getpid()),
                 "uvicorn",
                 "--factory",
                 APP_FACTORY,

@@ -87,8 +87,8 @@ def test_the_cli_aggregates_folders_already_there_and_names_a_missing_seed(
     said = capsys.readouterr().err
     assert "no results for training seed 5" in said
     assert "(pass the --seeds that were run; seed-0, seed-1 in " in said  # what to do
-    assert cli_main(["sweep", "--jobs", "0", "--output", str(tmp_path)]) == 1
-    assert "jobs must be at least 1" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="jobs must be at least 1"):  # the command: exit 2
+        run_sweep(SweepConfig(tmp_path, (0,), jobs=0), fake_demo, io.StringIO())
     assert cli_main(["sweep", "--seeds", "1", "1", "--output", str(tmp_path)]) == 1
     assert "seeds given twice (one folder each): [1]" in capsys.readouterr().err
 

@@ -1,0 +1,68 @@
+"""Argument types shared by the commands: a bad value is a usage error (exit 2) while parsing,
+not a traceback from deep inside a run (numpy refuses a negative seed only after the demo has
+started its service and trained)."""
+
+from __future__ import annotations
+
+import argparse
+
+import httpx
+
+
+def non_negative_int(text: str) -> int:
+    """A seed: an integer ≥ 0 (numpy's generators take no negative seed).
+
+    >>> non_negative_int("3")
+    3
+    >>> non_negative_int("-1")
+    Traceback (most recent call last):
+    ...
+    argparse.ArgumentTypeError: must be an integer >= 0, got '-1'
+    """
+    value = _int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}")
+    return value
+
+
+def positive_int(text: str) -> int:
+    """A count or a step limit: an integer ≥ 1.
+
+    >>> positive_int("0")
+    Traceback (most recent call last):
+    ...
+    argparse.ArgumentTypeError: must be an integer >= 1, got '0'
+    """
+    value = _int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}")
+    return value
+
+
+def _int(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+
+
+def http_url(text: str) -> str:
+    """A service's base URL: ``http://`` or ``https://`` with a host (what the clients accept).
+
+    >>> http_url("http://fdt:8000/")
+    'http://fdt:8000/'
+    >>> http_url("notaurl")
+    Traceback (most recent call last):
+    ...
+    argparse.ArgumentTypeError: must be an http:// or https:// URL with a host, got 'notaurl'
+    """
+    try:
+        url = httpx.URL(text)
+        ok = url.scheme in ("http", "https") and bool(url.host)
+    except (httpx.InvalidURL, ValueError):  # e.g. a port that is not a number
+        ok = False
+    if not ok:
+        raise argparse.ArgumentTypeError(
+            f"must be an http:// or https:// URL with a host, got {text!r}"
+        )
+    return text

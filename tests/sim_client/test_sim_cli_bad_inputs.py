@@ -1,0 +1,116 @@
+"""A bad input to any command ends in one line saying what is wrong, never a traceback.
+
+Before, invalid JSON in an arena file, a negative seed (the demo's only after it had started its
+service and trained), a step limit of 0, ``--url notaurl``, an ``--output`` that is a file or
+cannot be made and Ctrl-C all ended in Python tracebacks; ``baselines --seeds 0`` and
+``--controllers ,`` wrote empty tables with exit code 0.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from sim_client.cli import main
+
+UNMAKEABLE = "/proc/fdt-no-such-folder/out"
+"""A folder no one can make (``/proc`` takes no new entries, not even from root)."""
+
+CASES: list[tuple[str, list[str], int, str]] = [
+    # arena files
+    ("json syntax", ["run", "--arena", "{bad_json}"], 2, "not valid JSON at line 2, column 1"),
+    ("not utf-8", ["run", "--arena", "{binary_json}"], 2, "not UTF-8 text (byte 0"),
+    # numbers
+    ("run seed", ["run", "--arena", "empty", "--seed", "-1"], 2, "argument --seed: must be"),
+    ("demo seed", ["demo", "--quick", "--seed", "-1"], 2, "argument --seed: must be"),
+    ("sweep seed", ["sweep", "--seeds", "0", "-1"], 2, "argument --seeds: must be"),
+    ("sweep jobs", ["sweep", "--jobs", "0"], 2, "argument --jobs: must be an integer >= 1"),
+    ("steps 0", ["run", "--arena", "empty", "--max-steps", "0"], 2, "argument --max-steps"),
+    ("steps -5", ["run", "--arena", "empty", "--max-steps", "-5"], 2, "argument --max-steps"),
+    ("steps x", ["run", "--arena", "empty", "--max-steps", "x"], 2, "must be an integer, got"),
+    ("seeds 0", ["baselines", "--output", "{tmp}/b", "--seeds", "0"], 2, "argument --seeds"),
+    ("seeds -2", ["baselines", "--output", "{tmp}/b", "--seeds", "-2"], 2, "argument --seeds"),
+    (
+        "no controller",
+        ["baselines", "--output", "{tmp}/b", "--controllers", ","],
+        2,
+        "argument --controllers: no controller named in ','",
+    ),
+    # service URLs
+    ("url word", ["demo", "--url", "notaurl"], 2, "argument --url: must be an http:// or"),
+    ("url ftp", ["demo", "--url", "ftp://x"], 2, "argument --url: must be an http:// or"),
+    ("url port", ["demo", "--url", "http://x:port"], 2, "argument --url: must be an http://"),
+    # output paths: a file in the way, a folder that cannot be made
+    ("run output", ["run", "--arena", "empty", "--output", "{file}/x.png"], 1, "in the way"),
+    ("baselines file", ["baselines", "--output", "{file}"], 1, "in the way"),
+    ("demo file", ["demo", "--quick", "--output", "{file}"], 1, "in the way"),
+    ("sweep file", ["sweep", "--quick", "--seeds", "0", "--output", "{file}"], 1, "in the way"),
+    ("picture file", ["arenas", "--picture", "{file}/x.png"], 1, "in the way"),
+    ("demo below file", ["demo", "--quick", "--output", "{file}/sub"], 1, "in the way"),
+    ("demo unmakeable", ["demo", "--quick", "--output", UNMAKEABLE], 1, "No such file"),
+    ("baselines unmakeable", ["baselines", "--output", UNMAKEABLE], 1, "No such file"),
+    ("curve unmakeable", ["sensor-curve", "--output", f"{UNMAKEABLE}/c.png"], 1, "No such file"),
+]
+
+
+@pytest.mark.parametrize(
+    ("argv", "code", "says"), [c[1:] for c in CASES], ids=[c[0] for c in CASES]
+)
+def test_a_bad_input_is_one_line_and_an_exit_code(
+    argv: list[str], code: int, says: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bad_json = tmp_path / "bad.json"
+    bad_json.write_text('{"name": "x",\n}', encoding="utf-8")
+    binary_json = tmp_path / "binary.json"
+    binary_json.write_bytes(b"\xff\xfe{}")
+    a_file = tmp_path / "a-file"
+    a_file.write_text("not a folder", encoding="utf-8")
+    names = {"bad_json": bad_json, "binary_json": binary_json, "file": a_file, "tmp": tmp_path}
+    args = [a.format(**names) for a in argv]
+    with pytest.raises(SystemExit) as caught:
+        main(args)
+    assert caught.value.code == code
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    last = err.strip().splitlines()[-1]
+    assert last.startswith(f"python -m sim_client {args[0]}: error: "), err
+    assert says in last, err
+    assert a_file.read_text(encoding="utf-8") == "not a folder"  # nothing wrote over it
+    assert not (tmp_path / "b").exists()  # a usage error runs nothing
+
+
+def test_a_bad_arena_file_names_itself(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bad = tmp_path / "walls.json"
+    bad.write_text('{"name": "x", "size": [1, 1],\n "walls": [[0, 0, 1, 1]]]}', encoding="utf-8")
+    with pytest.raises(SystemExit):
+        main(["run", "--arena", str(bad)])
+    assert capsys.readouterr().err.strip() == (
+        f"python -m sim_client run: error: {bad}: not valid JSON at line 2, column 25: "
+        "Expecting ',' delimiter"
+    )
+
+
+@pytest.mark.parametrize(
+    ("argv", "target"),
+    [
+        (["run", "--arena", "eval_open"], "sim_client.cli.run.run_episode"),
+        (["baselines", "--arenas", "eval_open"], "sim_client.cli.baselines.run_comparison"),
+    ],
+    ids=["run", "baselines"],
+)
+def test_ctrl_c_is_one_line_and_exit_130(
+    argv: list[str],
+    target: str,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    def interrupted(*args: object, **kwargs: object) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(target, interrupted)
+    with pytest.raises(SystemExit) as caught:
+        main([*argv, "--output", str(tmp_path / "out")])
+    assert caught.value.code == 130
+    assert capsys.readouterr().err == f"python -m sim_client {argv[0]}: interrupted\n"

@@ -1,0 +1,199 @@
+"""What the demo may delete in its output folder, and its service child on a signal.
+
+Before, ``demo --output data`` from the project root deleted the service's own
+``./data/fdt.sqlite3``; a demo that could not reach its service had already deleted the earlier
+run's pictures, rules and step logs (its report.md then linked to missing files); and SIGTERM
+left the demo's uvicorn child running.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from contextlib import closing
+from pathlib import Path
+
+import pytest
+
+from sim_client.cli import main
+from sim_client.training.demo import (
+    DEMO_APPLICATION_ID,
+    DemoConfig,
+    OutputFolderError,
+    check_output,
+    fresh_database,
+    made_by_a_demo,
+)
+from sim_client.training.report import DemoReport, render
+from sim_client.training.service_process import free_port
+
+ROOT = Path(__file__).resolve().parents[3]
+
+
+def earlier_run(out: Path, database: str = "fdt.sqlite3") -> list[Path]:
+    """The files a finished demo leaves (a few of each kind)."""
+    report = render(DemoReport(settings={"mode": "quick", "database": database}))
+    files = {
+        out / "report.md": report,
+        out / "results.json": "{}",
+        out / "pictures" / "eval-eval_open.png": "png",
+        out / "rules" / "w0.txt": "# w0",
+        out / "steps" / "fuzzy-DT.csv": "arena,seed",
+    }
+    for path, text in files.items():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text, encoding="utf-8")
+    return list(files)
+
+
+def test_a_database_the_demo_did_not_make_is_left_alone(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    data = tmp_path / "data"  # the service's default folder: ./data/fdt.sqlite3
+    data.mkdir()
+    for suffix in ("", "-wal", "-shm"):
+        (data / f"fdt.sqlite3{suffix}").write_text("the service's own", encoding="utf-8")
+    assert main(["demo", "--quick", "--no-progress", "--output", "data"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(
+        "python -m sim_client demo: error: data/fdt.sqlite3 is not a database a demo made;"
+    )
+    assert err.strip().endswith("give another --output (or delete the file yourself if it may go)")
+    for suffix in ("", "-wal", "-shm"):
+        assert (data / f"fdt.sqlite3{suffix}").read_text(encoding="utf-8") == "the service's own"
+    assert sorted(p.name for p in data.iterdir()) == [
+        "fdt.sqlite3",
+        "fdt.sqlite3-shm",
+        "fdt.sqlite3-wal",
+    ]
+
+
+def test_only_the_file_a_demo_made_counts_as_its_database(tmp_path: Path) -> None:
+    config = DemoConfig(output=tmp_path)
+    check_output(config)  # no database yet: nothing to refuse
+    database = fresh_database(tmp_path)
+    assert database == tmp_path / "fdt.sqlite3"
+    assert made_by_a_demo(tmp_path)
+    check_output(config)
+    database.unlink()  # say, the service made its own database here since
+    with closing(sqlite3.connect(database)) as conn:
+        conn.execute("CREATE TABLE kbs (name TEXT)")
+    assert not made_by_a_demo(tmp_path)
+    with pytest.raises(OutputFolderError, match=r"fdt\.sqlite3 is not a database a demo made"):
+        check_output(config)
+    # the report of a demo that used --url says nothing about a file here
+    earlier_run(tmp_path, database="the service's own")
+    assert not made_by_a_demo(tmp_path)
+    # a folder from before the record: the report of a local demo names its database
+    earlier_run(tmp_path)
+    assert made_by_a_demo(tmp_path)
+    check_output(DemoConfig(output=tmp_path, url="http://fdt:8000"))  # --url deletes no file
+
+
+def test_a_demo_that_cannot_reach_its_service_keeps_the_earlier_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    files = earlier_run(tmp_path)
+    url = f"http://127.0.0.1:{free_port()}"
+    with pytest.raises(SystemExit) as caught:
+        main(["demo", "--quick", "--no-progress", "--url", url, "--output", str(tmp_path)])
+    assert caught.value.code == 1
+    assert "no answer from the service" in capsys.readouterr().err
+    assert all(path.exists() for path in files)
+
+
+@pytest.mark.slow
+def test_a_local_service_that_fails_to_start_keeps_the_earlier_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    files = earlier_run(tmp_path)
+    monkeypatch.setenv("FDT_LOG_LEVEL", "not-a-level")  # the service refuses to start
+    assert main(["demo", "--quick", "--no-progress", "--output", str(tmp_path)]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("python -m sim_client demo: error: ")
+    assert len(err.strip().splitlines()) == 1
+    assert "service.log" in err
+    assert all(path.exists() for path in files)
+
+
+def _running(pid: int) -> bool:
+    """Whether ``pid`` is a live process (a zombie waiting for its reaper is not)."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text(encoding="utf-8")
+    except FileNotFoundError:
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] != "Z"
+
+
+def start_demo(out: Path) -> tuple[subprocess.Popen[str], int]:
+    """The quick demo as a command, and its service's pid once the service answers."""
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
+    }
+    demo = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "sim_client",
+            "demo",
+            "--quick",
+            "--no-progress",
+            "--output",
+            str(out),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+    assert demo.stdout is not None
+    for line in demo.stdout:
+        if line.startswith("demo: service at ") and "(pid " in line:
+            return demo, int(line.rsplit("(pid ", 1)[1].rstrip(")\n"))
+    demo.wait()
+    pytest.fail(
+        f"the demo ended before its service answered: {demo.stderr.read() if demo.stderr else ''}"
+    )
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+@pytest.mark.parametrize(
+    ("signum", "code", "said"),
+    [(signal.SIGTERM, 143, "terminated"), (signal.SIGINT, 130, "interrupted")],
+    ids=["SIGTERM", "SIGINT"],
+)
+@pytest.mark.timeout(240)
+def test_a_signal_stops_the_demo_and_its_service(
+    tmp_path: Path, signum: int, code: int, said: str
+) -> None:
+    demo, service = start_demo(tmp_path / "out")
+    assert _running(service)
+    demo.send_signal(signum)
+    _, err = demo.communicate(timeout=120)
+    assert demo.returncode == code
+    assert err == f"python -m sim_client demo: {said}\n"
+    assert not _running(service)  # the demo stopped and reaped it before it exited
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG")
+@pytest.mark.timeout(240)
+def test_the_service_dies_with_a_killed_demo(tmp_path: Path) -> None:
+    """SIGKILL runs no handler: the kernel's parent-death signal stops the child."""
+    demo, service = start_demo(tmp_path / "out")
+    demo.kill()
+    demo.communicate(timeout=60)
+    deadline = time.monotonic() + 60.0  # uvicorn's own shutdown, then its reaper
+    while _running(service) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not _running(service)
+    with closing(sqlite3.connect(tmp_path / "out" / "fdt.sqlite3")) as conn:
+        (marked,) = conn.execute("PRAGMA application_id").fetchone()
+    assert marked == DEMO_APPLICATION_ID  # the service kept the demo's mark
