@@ -143,6 +143,39 @@ class Arena:
         """
         return point_clearance(x, y, self.segment_set, self.circle_array)
 
+    def clearances(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+        """:meth:`clearance` of many points at once (vectorised over the points)."""
+        seg = self.segment_set
+        px = xs[:, None] - seg.ax
+        py = ys[:, None] - seg.ay
+        ee = seg.ex * seg.ex + seg.ey * seg.ey
+        s = np.clip((px * seg.ex + py * seg.ey) / ee, 0.0, 1.0)
+        best = np.sqrt((px - s * seg.ex) ** 2 + (py - s * seg.ey) ** 2).min(axis=1)
+        circ = self.circle_array
+        if circ.shape[0]:
+            dc = np.hypot(xs[:, None] - circ[:, 0], ys[:, None] - circ[:, 1]) - circ[:, 2]
+            best = np.minimum(best, dc.min(axis=1))
+        return np.asarray(best)
+
+    def goal_reachable_room(self, radius: float) -> float:
+        """An upper bound of the largest clearance a point of the goal's disc has, less
+        ``radius``: negative when the centre of a robot of ``radius`` can never come within
+        the goal radius (no point of the disc is ``radius`` from every obstacle). The disc is
+        sampled (17 rings × 64); clearance changes by at most the distance moved, so the
+        largest sample plus the farthest any point of the disc lies from a sample bounds it."""
+        rings, spokes = 16, 64
+        r = self.goal_radius * np.repeat(np.arange(rings + 1) / rings, spokes)
+        a = np.tile(np.arange(spokes) * (2.0 * math.pi / spokes), rings + 1)
+        xs, ys = self.goal.x + r * np.cos(a), self.goal.y + r * np.sin(a)
+        room = self.clearances(xs, ys)
+        inside = (xs > 0.0) & (xs < self.width) & (ys > 0.0) & (ys < self.height)
+        for box in self.boxes:
+            inside &= ~box.contains_all(xs, ys)
+        room = np.where(inside, room, 0.0)
+        step = self.goal_radius / rings
+        spread = math.hypot(step / 2.0, self.goal_radius * math.pi / spokes)
+        return float(room.max()) + spread - radius
+
     def free(self, x: float, y: float, radius: float) -> bool:
         """Whether a round robot of ``radius`` centred at (x, y) touches no obstacle and is not
         inside a box (the clearance of a point inside a box is its distance to the edges)."""
@@ -272,9 +305,9 @@ def arena_from_dict(doc: Mapping[str, Any], *, split: Split | None = None) -> Ar
             raise ArenaError(f"{label}: ({p.x}, {p.y}) lies outside the arena {width} × {height}")
     walls = []
     for i, w in enumerate(_list(doc, "walls")):
-        if not isinstance(w, Sequence) or len(w) != 4:
-            raise ArenaError(f"walls[{i}]: must be [x1, y1, x2, y2], got {w!r}")
-        x1, y1, x2, y2 = (_number(v, f"walls[{i}]") for v in w)
+        if isinstance(w, str) or not isinstance(w, Sequence) or len(w) != 4:
+            raise ArenaError(f"walls[{i}]: must be a list of 4 numbers [x1, y1, x2, y2], got {w!r}")
+        x1, y1, x2, y2 = (_number(v, f"walls[{i}][{k}]") for k, v in enumerate(w))
         if (x1, y1) == (x2, y2):
             raise ArenaError(f"walls[{i}]: has zero length")
         walls.append(Wall(Point(x1, y1), Point(x2, y2)))
@@ -326,8 +359,15 @@ def arena_from_dict(doc: Mapping[str, Any], *, split: Split | None = None) -> Ar
             f"start: the robot (radius {radius} m) at ({start.x}, {start.y}) overlaps an "
             "obstacle or a wall"
         )
-    if not arena.free(goal.x, goal.y, 0.0):
-        raise ArenaError(f"goal: ({goal.x}, {goal.y}) lies inside an obstacle")
+    on = arena.clearance(goal.x, goal.y) < 1e-9  # on a wall, up to rounding
+    if on or not arena.free(goal.x, goal.y, 0.0):
+        raise ArenaError(f"goal: ({goal.x}, {goal.y}) lies on or inside an obstacle")
+    if arena.goal_reachable_room(radius) < 0.0:
+        raise ArenaError(
+            f"goal: the robot's centre can never come within the goal radius {goal_radius} m "
+            f"of ({goal.x}, {goal.y}): every point there is closer than the robot's radius "
+            f"({radius} m) to an obstacle"
+        )
     return arena
 
 

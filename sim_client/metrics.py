@@ -145,6 +145,8 @@ class Summary:
     path_ratio: float | None
     heading_change_per_m: float
     reversals_per_m: float
+    reached_without_ratio: int = 0
+    """Reached runs with no path ratio (no planned path): not in ``path_ratio``."""
 
 
 def _mean(values: Sequence[float]) -> float:
@@ -169,6 +171,7 @@ def summarize(runs: Sequence[EpisodeMetrics]) -> list[Summary]:
                 path_ratio=_mean(ratios) if ratios else None,
                 heading_change_per_m=_mean([m.heading_change_per_m for m in ms]),
                 reversals_per_m=_mean([m.reversals_per_m for m in ms]),
+                reached_without_ratio=sum(m.reached and m.path_ratio is None for m in ms),
             )
         )
     return out
@@ -176,6 +179,13 @@ def summarize(runs: Sequence[EpisodeMetrics]) -> list[Summary]:
 
 def _fmt(value: float | None, digits: int = 2) -> str:
     return "–" if value is None or math.isnan(value) else f"{value:.{digits}f}"
+
+
+def _ratio(s: Summary) -> str:
+    """The mean path ratio, and how many reached runs it leaves out (no planned path)."""
+    if not s.reached_without_ratio:
+        return _fmt(s.path_ratio)
+    return f"{_fmt(s.path_ratio)} ({s.reached_without_ratio} reached without a ratio)"
 
 
 def markdown_table(runs: Sequence[EpisodeMetrics]) -> str:
@@ -202,7 +212,7 @@ def markdown_table(runs: Sequence[EpisodeMetrics]) -> str:
         lines.append(
             f"| {s.controller} | {s.runs} | {100 * s.reached_rate:.0f}% | "
             f"{_fmt(s.collisions, 1)} | "
-            f"{_fmt(s.steps, 0)} | {_fmt(s.path_ratio)} | {_fmt(s.heading_change_per_m, 0)} | "
+            f"{_fmt(s.steps, 0)} | {_ratio(s)} | {_fmt(s.heading_change_per_m, 0)} | "
             f"{_fmt(s.reversals_per_m, 1)} |"
         )
     return "\n".join(lines) + "\n"

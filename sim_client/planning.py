@@ -38,18 +38,8 @@ class OccupancyGrid:
 
 
 def clearances(arena: Arena, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
-    """Distance from each point to the nearest obstacle surface (vectorised over points)."""
-    seg = arena.segment_set
-    px = xs[:, None] - seg.ax
-    py = ys[:, None] - seg.ay
-    ee = seg.ex * seg.ex + seg.ey * seg.ey
-    s = np.clip((px * seg.ex + py * seg.ey) / ee, 0.0, 1.0)
-    best = np.sqrt((px - s * seg.ex) ** 2 + (py - s * seg.ey) ** 2).min(axis=1)
-    circ = arena.circle_array
-    if circ.shape[0]:
-        dc = np.hypot(xs[:, None] - circ[:, 0], ys[:, None] - circ[:, 1]) - circ[:, 2]
-        best = np.minimum(best, dc.min(axis=1))
-    return np.asarray(best)
+    """Distance from each point to the nearest obstacle surface (:meth:`Arena.clearances`)."""
+    return arena.clearances(xs, ys)
 
 
 def occupancy_grid(
@@ -87,17 +77,38 @@ def _line_free(grid: OccupancyGrid, a: tuple[float, float], b: tuple[float, floa
     return True
 
 
+MARGIN = 0.002
+"""Clearance beyond the robot's radius that a free cell of the first grid keeps, metres."""
+FALLBACK = (0.0025, 0.0)
+"""(resolution, margin) of the second attempt, when the first grid finds no path: a gap a few
+millimetres wider than the robot (58–68 mm for the 55 mm robot, which drives through them
+without contact) has no 10 mm cell centre ≥ radius + 2 mm from both sides. Only then, so every
+path the first grid finds, and every path ratio measured with it, stays as it was."""
+
+
 def shortest_path(
     arena: Arena, radius: float = 0.0275, resolution: float = 0.01
 ) -> ShortestPath | None:
     """Shortest collision-free path for a robot of ``radius`` from start to goal; None if none.
+    First on a ``resolution`` grid whose free cells keep ``MARGIN``; if that finds none, once
+    more on the finer ``FALLBACK`` grid (seconds instead of a fiftieth of one, in 1 m²).
 
     >>> from sim_client.arena import arena_from_dict, EMPTY_EXAMPLE
     >>> path = shortest_path(arena_from_dict(EMPTY_EXAMPLE))
     >>> round(path.length, 2)  # straight diagonal 1.131 m minus the 0.05 m goal radius
     1.08
     """
-    grid = occupancy_grid(arena, radius, resolution)
+    path = _shortest_on_grid(arena, radius, resolution, MARGIN)
+    fine, margin = FALLBACK
+    if path is None and fine < resolution:
+        path = _shortest_on_grid(arena, radius, fine, margin)
+    return path
+
+
+def _shortest_on_grid(
+    arena: Arena, radius: float, resolution: float, margin: float
+) -> ShortestPath | None:
+    grid = occupancy_grid(arena, radius, resolution, margin)
     rows, cols = grid.free.shape
     start = grid.cell_of(arena.start.x, arena.start.y)
     if not grid.free[start]:

@@ -9,6 +9,7 @@ from typing import Any
 
 from sim_client.arena import list_arenas, load_arena
 from sim_client.cli.argtypes import positive_int
+from sim_client.cli.run import no_path_warning
 from sim_client.comparison import ComparisonReport, run_comparison
 from sim_client.controllers.registry import BASELINES
 
@@ -87,4 +88,6 @@ def run(args: argparse.Namespace) -> int:
     report = compare(args.output, args.split, args.controllers, args.seeds, progress, args.arenas)
     print(report.table)
     print(f"wrote {args.output / 'results.md'} and {len(report.pictures)} pictures")
+    for arena in dict.fromkeys(m.arena for m in report.runs if m.shortest_path is None):
+        print(no_path_warning(arena), file=sys.stderr)
     return 0

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -55,4 +56,19 @@ def run(args: argparse.Namespace) -> int:
     save_trace_plot(trace, arena, out, shortest=None if best is None else best.points)
     print(json.dumps(metrics.to_dict(), indent=1))
     print(f"wrote {out}")
+    if best is None:
+        print(no_path_warning(arena.name), file=sys.stderr)
     return 0
+
+
+def no_path_warning(arena: str) -> str:
+    """What a command says of an arena in which the planner found no path.
+
+    >>> no_path_warning("mine")  # doctest: +ELLIPSIS
+    "warning: arena 'mine': no collision-free path from its start to its goal for the 55 mm ..."
+    """
+    return (
+        f"warning: arena {arena!r}: no collision-free path from its start to its goal for the "
+        "55 mm robot (docs/simulator.md §5): the goal may be walled in; its runs get no path "
+        "ratio"
+    )

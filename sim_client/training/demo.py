@@ -688,10 +688,11 @@ def build_report(
         "Success = reached the goal with no collision. Steps, path ratio and smoothness are "
         "medians over the runs that reached the goal.",
         "Path ratio = path length / shortest collision-free path for the robot's radius "
-        "(Dijkstra on a 1 cm grid of the inflated obstacles, straightened, ending where it "
-        "first enters the goal's radius; exact in the open, longer than the true shortest "
-        "path round obstacles: by 2.6 % or more in the long-walls arena, measured against a "
-        "1.25 mm grid, so path ratios there read that much low).",
+        "(Dijkstra on a 1 cm grid of the inflated obstacles, or a 2.5 mm one where that "
+        "finds no path, straightened, ending where it first enters the goal's radius; exact "
+        "in the open, longer than the true shortest path round obstacles: by 2.6 % or more "
+        "in the long-walls arena, measured against a 1.25 mm grid, so path ratios there read "
+        "that much low).",
         "Zigzag = turn-sign reversals per metre (turns under 1° count as straight) and total "
         "heading change per metre (§5.10, Fig 7.34).",
         f"Evaluation seeds {', '.join(map(str, plan.evaluation.seeds))}: the seed draws the "

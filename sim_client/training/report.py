@@ -213,6 +213,17 @@ def knowledge_table(worlds: Sequence[WorldStat]) -> str:
     )
 
 
+def ratio_cell(ratio: float | None, without: int) -> str:
+    """A path ratio cell, saying how many reached runs have no ratio (no planned path).
+
+    >>> ratio_cell(1.234, 0), ratio_cell(1.5, 2), ratio_cell(None, 1)
+    ('1.23', '1.50 (2 reached runs without a ratio)', '– (1 reached run without a ratio)')
+    """
+    if not without:
+        return _fmt(ratio)
+    return f"{_fmt(ratio)} ({counted(without, 'reached run')} without a ratio)"
+
+
 def evaluation_table(episodes: Sequence[EvalEpisode]) -> str:
     """Per controller and arena: success, collisions, steps, path ratio, zigzag."""
     rows = [
@@ -225,7 +236,7 @@ def evaluation_table(episodes: Sequence[EvalEpisode]) -> str:
             _fmt(s.collisions),
             _pct(s.contact_share),
             _fmt(s.median_steps, 0),
-            _fmt(s.median_path_ratio),
+            ratio_cell(s.median_path_ratio, s.reached_without_ratio),
             _fmt(s.median_reversals_per_metre),
             _fmt(s.median_heading_change_per_metre, 0),
         ]

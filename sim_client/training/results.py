@@ -192,6 +192,9 @@ class EvalSummary:
     median_heading_change_per_metre: float | None
     contact_share: float = 0.0
     """Share of all steps that ended touching an obstacle (pinned robots show here)."""
+    reached_without_ratio: int = 0
+    """Reached runs with no path ratio (the planner found no path for their arena): not in
+    ``median_path_ratio``, and said beside it."""
 
 
 def _median(values: Iterable[float | None]) -> float | None:
@@ -229,6 +232,7 @@ def summarise(episodes: Sequence[EvalEpisode], controller: str, arena: str) -> E
         ),
         median_steps=_median(e.steps for e in reached),
         median_path_ratio=_median(e.path_ratio for e in reached),
+        reached_without_ratio=sum(e.path_ratio is None for e in reached),
         median_reversals_per_metre=_median(e.reversals_per_metre for e in reached),
         median_heading_change_per_metre=_median(e.heading_change_per_metre for e in reached),
     )

@@ -86,10 +86,23 @@ def test_load_arena_from_a_file(tmp_path: Path) -> None:
             {"boxes": [{"center": [0.85, 0.85], "size": [0.2, 0.2], "angle": 30}]},
             "goal: .* inside an obstacle",
         ),
+        # a string of 4 characters passed for a wall and was blamed on walls[0] as a whole
+        ({"walls": ["abcd"]}, "walls[0]: must be a list of 4 numbers [x1, y1, x2, y2]"),
+        ({"walls": [[0.2, 0.2, "x", 0.4]]}, "walls[0][2]: must be a finite number, got 'x'"),
+        # a goal exactly on a wall, and one whose disc no robot centre can enter, were accepted
+        ({"walls": [[0.8, 0.9, 0.95, 0.9]]}, "goal: (0.9, 0.9) lies on or inside an obstacle"),
+        (
+            {
+                "goal": {"x": 0.9, "y": 0.9, "radius": 0.01},
+                "walls": [[0.8, 0.92, 0.95, 0.92], [0.8, 0.88, 0.95, 0.88]],
+            },
+            "goal: the robot's centre can never come within the goal radius 0.01 m",
+        ),
     ],
 )
 def test_bad_documents_name_the_field(patch: dict[str, object], message: str) -> None:
-    pattern = message.replace("[", r"\[").replace("]", r"\]")
+    pattern = message.replace("[", r"\[").replace("]", r"\]").replace("(", r"\(")
+    pattern = pattern.replace(")", r"\)")
     with pytest.raises(ArenaError, match=pattern):
         arena_from_dict({**EMPTY_EXAMPLE, **patch})
 
@@ -97,3 +110,31 @@ def test_bad_documents_name_the_field(patch: dict[str, object], message: str) ->
 def test_unknown_arena_name_lists_the_known_ones() -> None:
     with pytest.raises(ArenaError, match=r"known: .*dense"):
         load_arena("nowhere")
+
+
+def test_a_goal_disc_reachable_only_at_its_rim_is_accepted() -> None:
+    """The disc check is an upper bound: a goal whose centre is too close to walls but whose
+    disc reaches free space still loads (the robot can enter the disc at its rim)."""
+    walls = [[0.8, 0.92, 0.95, 0.92], [0.8, 0.88, 0.95, 0.88]]  # a 40 mm slot
+    arena = arena_from_dict({**EMPTY_EXAMPLE, "goal": {"x": 0.9, "y": 0.9}, "walls": walls})
+    assert arena.goal_reachable_room(DEFAULT_ROBOT.radius) > 0.0
+    assert shortest_path(arena) is not None
+
+
+def test_a_walled_in_goal_loads_and_the_run_command_warns(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Loading stays fast (no planning); the planner finds no path, and ``run`` says so."""
+    from sim_client.cli import main
+
+    walled = {**EMPTY_EXAMPLE, "walls": [[0.7, 0.7, 1.0, 0.7], [0.7, 0.7, 0.7, 1.0]]}
+    path = tmp_path / "walled.json"
+    path.write_text(json.dumps(walled), encoding="utf-8")
+    assert shortest_path(load_arena(path)) is None
+    args = ["run", "--arena", str(path), "--max-steps", "20", "--output", str(tmp_path / "r.png")]
+    assert main(args) == 0
+    assert capsys.readouterr().err == (
+        "warning: arena 'example': no collision-free path from its start to its goal for the "
+        "55 mm robot (docs/simulator.md §5): the goal may be walled in; its runs get no path "
+        "ratio\n"
+    )

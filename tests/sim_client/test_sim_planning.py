@@ -2,10 +2,16 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
-from sim_client.arena import EMPTY_EXAMPLE, arena_from_dict, list_arenas, load_arena
+from sim_client import planning
+from sim_client.arena import EMPTY_EXAMPLE, Arena, arena_from_dict, list_arenas, load_arena
+from sim_client.controllers.base import Observation
+from sim_client.episode import run_episode
+from sim_client.metrics import episode_metrics, markdown_table, summarize
 from sim_client.planning import occupancy_grid, shortest_path
+from sim_client.robot import Action
 
 
 def test_straight_line_in_an_empty_arena() -> None:
@@ -70,3 +76,70 @@ def test_the_inside_of_a_box_is_not_free() -> None:
     assert not grid.free[grid.cell_of(0.5, 0.5)]
     assert not arena.free(0.5, 0.5, 0.0275)
     assert arena.free(0.1, 0.1, 0.0275)
+
+
+def _gap(width: float) -> Arena:
+    """A wall across the arena with a gap of ``width`` metres straight between start and goal."""
+    return arena_from_dict(
+        {
+            "name": "gap",
+            "size": [1.0, 1.0],
+            "start": {"x": 0.5, "y": 0.1, "heading": 90.0},
+            "goal": {"x": 0.5, "y": 0.9},
+            "walls": [[0.0, 0.5, 0.5 - width / 2, 0.5], [0.5 + width / 2, 0.5, 1.0, 0.5]],
+        }
+    )
+
+
+class Straight:
+    def act(self, obs: Observation) -> Action:
+        return Action(turn_deg=obs.goal_angle, speed=0.06)
+
+
+@pytest.mark.parametrize("width_mm", [58, 62, 66, 68])
+def test_a_gap_the_robot_drives_through_has_a_path_and_its_runs_a_ratio(width_mm: int) -> None:
+    """The 10 mm grid with a 2 mm margin has no free cell in a gap of 58–68 mm: the planner
+    gave None, and runs that drove through without contact had no path ratio."""
+    arena = _gap(width_mm / 1000)
+    trace = run_episode(arena, Straight(), seed=0)
+    metrics = episode_metrics(trace, arena)
+    assert metrics.reached
+    assert metrics.contact_steps == 0
+    path = shortest_path(arena)
+    assert path is not None
+    assert path.length == pytest.approx(0.75)  # straight up from the start to the goal disc
+    assert metrics.path_ratio == pytest.approx(1.0)
+
+
+def test_the_finer_grid_is_only_a_fallback(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every packaged arena has its path on the first grid, so the fallback changes none of
+    their paths (nor the demo's path ratios)."""
+    paths = {a.name: shortest_path(a) for a in list_arenas()}
+    monkeypatch.setattr(planning, "FALLBACK", (1.0, 0.0))  # coarser than the first: never tried
+    for arena in list_arenas():
+        first, fallback = shortest_path(arena), paths[arena.name]
+        assert first is not None, arena.name
+        assert fallback is not None, arena.name
+        assert np.array_equal(first.points, fallback.points), arena.name
+    assert shortest_path(_gap(0.060)) is None  # what the first grid alone says
+
+
+def test_reached_runs_without_a_ratio_are_counted() -> None:
+    from sim_client.training.report import evaluation_table
+    from sim_client.training.results import EvalEpisode, summarise
+
+    runs = [
+        EvalEpisode("fdt", "a", 0, True, 0, 100, 1.2, 1.0, 0.5, 10.0),
+        EvalEpisode("fdt", "a", 1, True, 0, 100, 1.2, None, 0.5, 10.0),
+        EvalEpisode("fdt", "a", 2, False, 0, 400, 3.0, None, 0.5, 10.0),
+    ]
+    assert summarise(runs, "fdt", "a").reached_without_ratio == 1
+    assert "| 1.20 (1 reached run without a ratio) |" in evaluation_table(runs)
+    arena = _gap(0.056)  # narrower than the robot plus a cell: no path on either grid
+    trace = run_episode(arena, Straight(), seed=0)
+    metrics = episode_metrics(trace, arena)
+    assert metrics.reached
+    assert metrics.path_ratio is None
+    (summary,) = summarize([metrics])
+    assert summary.reached_without_ratio == 1
+    assert "(1 reached without a ratio)" in markdown_table([metrics])
