@@ -647,7 +647,21 @@ def run_demo(config: DemoConfig) -> DemoOutcome:
         grid_kb=grid_kb,
         step_logs=step_logs,
     )
-    write_json(out / "results.json", fuzzy, crisp, fleet, grid, off, on, collisions)
+    write_json(
+        out / "results.json",
+        fuzzy,
+        crisp,
+        fleet,
+        grid,
+        off,
+        on,
+        collisions,
+        settings={
+            "mode": "quick" if config.quick else "full",
+            "seed": config.seed,
+            "command": demo_command_line(config),
+        },
+    )
     path = write_report(report, out / "report.md")
     print(f"report: {path.resolve()}")
     return DemoOutcome(path, pid)
@@ -784,9 +798,12 @@ def write_json(
     off: EvalRun,
     on: EvalRun,
     collisions: list[CollisionAttribution],
+    settings: Mapping[str, Any] | None = None,
 ) -> Path:
-    """Every measured number, for programs (report.md is for people)."""
+    """Every measured number, for programs (report.md is for people); ``settings`` says how
+    the run was made (``mode`` quick or full, training ``seed``: what ``sweep`` checks)."""
     doc = {
+        "settings": dict(settings or {}),
         "training": [asdict(r) for r in (fuzzy, crisp)],
         "fleet": asdict(fleet),
         "grid": asdict(grid),

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 import subprocess
 import sys
 import time
@@ -178,20 +179,57 @@ def seed_folder(output: Path, seed: int) -> Path:
     return output / f"seed-{seed}"
 
 
+def demo_settings(folder: Path, results: Mapping[str, Any]) -> tuple[str | None, int | None]:
+    """(mode, training seed) of the demo in ``folder``: from its ``results.json``, or, in one
+    written before it recorded them, from the settings table of its ``report.md``; None where
+    neither says.
+
+    >>> demo_settings(Path("."), {"settings": {"mode": "quick", "seed": 3}})
+    ('quick', 3)
+    """
+    settings = results.get("settings")
+    if isinstance(settings, Mapping) and "mode" in settings:
+        seed = settings.get("seed")
+        return str(settings["mode"]), seed if isinstance(seed, int) else None
+    try:
+        report = (folder / "report.md").read_text(encoding="utf-8")
+    except OSError:
+        return None, None
+    mode = re.search(r"^\| mode \| (\w+) \|$", report, re.MULTILINE)
+    seed = re.search(r"^\| training seed \| (\d+) \|$", report, re.MULTILINE)
+    return (mode.group(1) if mode else None), (int(seed.group(1)) if seed else None)
+
+
 def write_sweep(output: Path, seeds: Iterable[int]) -> Path:
     """Read ``seed-<n>/results.json`` of every seed, write ``sweep.md`` and ``sweep.json``;
-    the path of ``sweep.md``. A seed without results is a ``FileNotFoundError`` naming it."""
+    the path of ``sweep.md``. A seed without results is a ``FileNotFoundError`` naming it; a
+    folder holding the demo of another seed, or quick and full demos mixed, a ``ValueError``
+    (where the demos say: :func:`demo_settings`)."""
     rows: list[SeedRow] = []
+    modes: dict[str, list[str]] = {}
     for seed in seeds:
-        path = seed_folder(output, seed) / "results.json"
+        folder = seed_folder(output, seed)
+        path = folder / "results.json"
         if not path.exists():
             found = sorted(p.name for p in output.glob("seed-*") if (p / "results.json").exists())
             raise FileNotFoundError(
                 f"no results for training seed {seed}: {path} is missing (pass the --seeds "
                 f"that were run; {', '.join(found) or 'no seed folder'} in {output} "
-                f"{'has' if len(found) == 1 else 'have'} results)"
+                f"{'have' if len(found) > 1 else 'has'} results)"
             )
-        rows += seed_rows(seed, json.loads(path.read_text(encoding="utf-8")))
+        results = json.loads(path.read_text(encoding="utf-8"))
+        mode, trained = demo_settings(folder, results)
+        if trained is not None and trained != seed:
+            raise ValueError(
+                f"{folder} holds the demo of training seed {trained}, not {seed} "
+                f"(seed-<n> must be the demo of --seed n)"
+            )
+        if mode is not None:
+            modes.setdefault(mode, []).append(folder.name)
+        rows += seed_rows(seed, results)
+    if len(modes) > 1:
+        mixed = "; ".join(f"{mode}: {', '.join(names)}" for mode, names in sorted(modes.items()))
+        raise ValueError(f"the seed folders mix quick and full demos ({mixed}): run them alike")
     (output / "sweep.json").write_text(
         json.dumps([asdict(r) for r in rows], indent=1), encoding="utf-8"
     )

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from sim_client.training.demo import DemoConfig, clear_previous_run, run_demo
+from sim_client.training.demo import DemoConfig, clear_previous_run, made_by_a_demo, run_demo
 
 
 def _alive(pid: int) -> bool:
@@ -76,7 +76,15 @@ def test_quick_demo_writes_everything_and_stops_the_service(
     assert pictures
     assert all(f"pictures/{p.name}" in text for p in pictures)
     assert (out / "fdt.sqlite3").stat().st_size > 0
+    assert made_by_a_demo(out)  # so the next demo here may delete it
     results = json.loads((out / "results.json").read_text(encoding="utf-8"))
+    assert results["settings"] == {
+        "mode": "quick",
+        "seed": 1,
+        "command": "python -m sim_client demo --quick --seed 1",
+    }
+    fleet = [r["run"] for r in results["fleet"]["runs"]]
+    assert fleet == list(range(1, len(fleet) + 1))
     # every contact onset of the learned trees' evaluation is put down to a deciding rule
     blamed = {a["controller"]: a for a in results["collisions_learning_off"]}
     assert set(blamed) == {"fuzzy DT", "crisp DT"}

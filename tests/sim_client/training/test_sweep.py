@@ -99,3 +99,44 @@ def test_the_demo_command_of_a_seed() -> None:
         "-m", "sim_client", "demo", "--output", "out/seed-3", "--seed", "3", "--no-progress",
         "--quick",
     ]  # fmt: skip
+
+
+def _demo_folder(
+    output: Path, seed: int, settings: dict[str, object] | None, report: str = ""
+) -> None:
+    folder = output / f"seed-{seed}"
+    folder.mkdir(parents=True)
+    doc: dict[str, object] = {"evaluation_learning_off": []}
+    if settings is not None:
+        doc["settings"] = settings
+    (folder / "results.json").write_text(json.dumps(doc), encoding="utf-8")
+    if report:
+        (folder / "report.md").write_text(report, encoding="utf-8")
+
+
+def test_aggregating_checks_the_seed_and_mode_each_demo_says(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Before, any results.json in seed-<n> counted as seed n's, quick and full alike."""
+    _demo_folder(tmp_path, 0, {"mode": "full", "seed": 0})
+    _demo_folder(tmp_path, 1, {"mode": "full", "seed": 2})  # copied from another seed
+    args = ["sweep", "--aggregate-only", "--output", str(tmp_path), "--seeds"]
+    assert cli_main([*args, "0", "1"]) == 1
+    assert capsys.readouterr().err.strip() == (
+        f"python -m sim_client sweep: error: {tmp_path / 'seed-1'} holds the demo of training "
+        "seed 2, not 1 (seed-<n> must be the demo of --seed n)"
+    )
+    # a demo from before results.json said it: its report.md's settings table
+    _demo_folder(tmp_path, 3, {}, report="| mode | quick |\n| training seed | 3 |\n")
+    assert cli_main([*args, "0", "3"]) == 1
+    assert "the seed folders mix quick and full demos (full: seed-0; quick: seed-3)" in (
+        capsys.readouterr().err
+    )
+    assert cli_main([*args, "3"]) == 0
+
+
+def test_a_missing_seed_with_no_folder_there_reads_well(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert cli_main(["sweep", "--aggregate-only", "--output", str(tmp_path), "--seeds", "0"]) == 1
+    assert f"no seed folder in {tmp_path} has results)" in capsys.readouterr().err
