@@ -211,7 +211,9 @@ class AsyncFDTClient(SessionClient):
     async def create_knowledge_base(
         self, name: str, mode: Mode = "fuzzy", config: Mapping[str, Any] | None = None
     ) -> KnowledgeBaseInfo:
-        """Create a knowledge base (``POST /kbs``)."""
+        """Create a knowledge base (``POST /kbs``), or find it: ``created`` is False when the
+        name already holds one of this mode and configuration (a different one is a
+        ``ConflictError`` naming what differs). Retried like a read."""
         return await self._send(self._calls.create_knowledge_base(name, mode, config))
 
     async def decision(self, decision_id: str) -> DecisionRecord:

@@ -113,6 +113,12 @@ def _models(model: type[M], expected: int | None = None) -> Callable[[httpx.Resp
     return parse
 
 
+def _created_kb(response: httpx.Response) -> KnowledgeBaseInfo:
+    """The answer of ``POST /kbs``, ``created`` as its status says (201 created, 200 found)."""
+    info = _model(KnowledgeBaseInfo)(response)
+    return info.model_copy(update={"created": response.status_code == 201})
+
+
 def _json_object(response: httpx.Response) -> dict[str, Any]:
     body = _json_body(response)
     if not isinstance(body, dict):
@@ -269,10 +275,11 @@ class Endpoints:
     def create_knowledge_base(
         self, name: str, mode: Mode, config: Mapping[str, Any] | None
     ) -> Call[KnowledgeBaseInfo]:
-        """``POST /kbs``; not repeated once it may have arrived."""
+        """``POST /kbs``, repeated safely: the service answers a name that holds the same mode
+        and configuration with that knowledge base (``200``, ``created`` False)."""
         request = KnowledgeBaseCreate(name=name, mode=mode, config=dict(config or {}))
         body = request.model_dump(mode="json")
-        return Call("POST", "/kbs", _model(KnowledgeBaseInfo), self._params(), body, safe=False)
+        return Call("POST", "/kbs", _created_kb, self._params(), body)
 
     def decision(self, decision_id: str) -> Call[DecisionRecord]:
         """``GET /decisions/{decision_id}``."""

@@ -191,7 +191,9 @@ class FDTClient(SessionClient):
     def create_knowledge_base(
         self, name: str, mode: Mode = "fuzzy", config: Mapping[str, Any] | None = None
     ) -> KnowledgeBaseInfo:
-        """Create a knowledge base (``POST /kbs``)."""
+        """Create a knowledge base (``POST /kbs``), or find it: ``created`` is False when the
+        name already holds one of this mode and configuration (a different one is a
+        ``ConflictError`` naming what differs). Retried like a read."""
         return self._send(self._calls.create_knowledge_base(name, mode, config))
 
     def decision(self, decision_id: str) -> DecisionRecord:

@@ -362,6 +362,11 @@ class KnowledgeBaseInfo(_Response):
     name: str
     mode: str
     config: dict[str, Any] = Field(default_factory=dict)
+    created: bool | None = None
+    """From ``create_knowledge_base()``: True when its request created the knowledge base
+    (``201``), False when the name already held it with this mode and configuration (``200``:
+    made by an earlier call, by someone else, or by this call's own attempt whose answer was
+    lost and retried). None in ``knowledge_bases()``."""
 
 
 _JSON_KEEPING_NAN: TypeAdapter[Any] = TypeAdapter(

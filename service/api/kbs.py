@@ -1,11 +1,15 @@
-"""``GET /kbs`` and ``POST /kbs``: knowledge bases side by side, each with its mode and config."""
+"""``GET /kbs`` and ``POST /kbs``: knowledge bases side by side, each with its mode and config.
+
+``POST /kbs`` is idempotent by name: the name is the knowledge base's identity, so a request
+for a name that exists with the same mode and configuration answers that one (200), and one
+with another is a 409 naming the differences (docs/api.md, "Knowledge bases")."""
 
 from __future__ import annotations
 
 import json
 from typing import Annotated
 
-from fastapi import APIRouter, Body
+from fastapi import APIRouter, Body, Response
 
 from service.api.deps import ADMIN, READ, State
 from service.api.errors import validation_error
@@ -31,20 +35,48 @@ def list_kbs(state: State) -> KBListOut:
     )
 
 
+CREATED_EXAMPLE = {"name": "crisp-demo", "mode": "crisp", "config": {"mode": "crisp", "seed": 1}}
+"""An answer of ``POST /kbs`` (the stored configuration holds every field; shortened here)."""
+
+
 @router.post(
     "/kbs",
     dependencies=ADMIN,
     status_code=201,
-    summary="Create a knowledge base with its mode and configuration",
+    summary="Create a knowledge base with its mode and configuration (safe to retry)",
     responses={
         **BODY_ERRORS,
+        201: {
+            "model": KBOut,
+            "description": "created; the configuration as stored (every field, defaults applied)",
+            "content": {"application/json": {"example": CREATED_EXAMPLE}},
+        },
+        200: {
+            "model": KBOut,
+            "description": "the knowledge base of that name already exists with this mode and "
+            "configuration (compared as stored, defaults applied): nothing is created, the "
+            "answer is the existing one, so a retry whose answer was lost is safe",
+            "content": {"application/json": {"example": CREATED_EXAMPLE}},
+        },
         401: {"model": ErrorOut, "description": "no valid token"},
         403: {"model": ErrorOut, "description": "token lacks the admin scope"},
-        409: {"model": ErrorOut, "description": "a knowledge base of that name exists"},
+        409: {
+            "model": ErrorOut,
+            "description": "a knowledge base of that name exists with another mode or "
+            "configuration; detail names each field that differs, stored value first",
+            "content": {
+                "application/json": {
+                    "example": {
+                        "detail": "knowledge base 'crisp-demo' already exists with another "
+                        "configuration: seed is 1, this request 3"
+                    }
+                }
+            },
+        },
         503: {"model": ErrorOut, "description": "the store is unavailable"},
     },
 )
-def create_kb(state: State, body: Annotated[KBIn, Body()]) -> KBOut:
+def create_kb(state: State, body: Annotated[KBIn, Body()], response: Response) -> KBOut:
     try:
         config = KBConfig.from_json({**body.config, "mode": body.mode})
         # building it checks what the fields alone cannot (the term names and shapes the
@@ -52,7 +84,9 @@ def create_kb(state: State, body: Annotated[KBIn, Body()]) -> KBOut:
         KnowledgeBase(config, body.name).space.check_membership()
     except (ValueError, TypeError) as exc:
         raise validation_error(("body", "config"), str(exc), body.config) from exc
-    rt = state.registry.create(body.name, config)
+    rt, created = state.registry.create(body.name, config)
+    if not created:
+        response.status_code = 200
     return KBOut.model_validate(
         {"name": rt.name, "mode": rt.mode, "config": json.loads(rt.config_json)}
     )

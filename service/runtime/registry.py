@@ -129,13 +129,39 @@ class Registry:
         self.get(name)
         return self._writers[name]
 
-    def create(self, name: str, config: KBConfig) -> KBRuntime:
+    def create(self, name: str, config: KBConfig) -> tuple[KBRuntime, bool]:
+        """Create the knowledge base ``name``; True with it when this call created it. A name
+        that exists with the same configuration (compared as stored: defaults applied) is that
+        knowledge base, not created (False), so a retry whose answer was lost is safe; one with
+        another configuration is a ConflictError naming what differs."""
         try:
             with self.db.write() as conn:
                 kbs.create_kb(conn, name, config.mode, canonical(config.to_json()))
         except IntegrityError as exc:
-            raise ConflictError(f"knowledge base {name!r} already exists") from exc
-        return self.get(name)
+            with self.db.read() as conn:
+                record = kbs.get_kb(conn, name)
+            if record is None:  # deleted meanwhile: there is no deletion, so not expected
+                raise ConflictError(f"knowledge base {name!r} already exists") from exc
+            try:
+                stored = KBConfig.from_json(json.loads(record.config))
+            except ValueError:
+                raise ConflictError(
+                    f"knowledge base {name!r} already exists, with a configuration this "
+                    "release cannot read"
+                ) from exc
+            differences = [
+                f"{field} is {mine}, this request {asked}"
+                for field, mine, asked in stored.differences(config)
+            ]
+            if differences:
+                shown = "; ".join(differences[:5])
+                if len(differences) > 5:
+                    shown += f"; {len(differences) - 5} more"
+                raise ConflictError(
+                    f"knowledge base {name!r} already exists with another configuration: {shown}"
+                ) from exc
+            return self.get(name), False
+        return self.get(name), True
 
     def records(self) -> list[kbs.KBRecord]:
         with self.db.read() as conn:

@@ -149,15 +149,26 @@ def service_at(config: DemoConfig) -> Iterator[tuple[str, ServiceProcess | None]
         yield process.base_url, process
 
 
+FRESH_NAME_TRIES = 10
+"""Names ``fresh_kb`` tries before it gives up (``name``, then time-suffixed ones)."""
+
+
 def fresh_kb(client: FDTClient, name: str, mode: Mode, config: Mapping[str, Any]) -> str:
-    """Create a knowledge base; on a shared service whose name is taken, a suffixed name."""
-    try:
-        client.create_knowledge_base(name, mode, dict(config) or None)
-        return name
-    except ConflictError:
-        unique = f"{name}-{int(time.time())}"
-        client.create_knowledge_base(unique, mode, dict(config) or None)
-        return unique
+    """Create a knowledge base that has learned nothing, and return its name: ``name``, or on a
+    shared service whose name is taken, a time-suffixed one (``fuzzy-1766000000``, then
+    ``-2``, ``-3`` … while those are taken too). Taken means any knowledge base of that name:
+    one of another configuration (409) and one of the same (the service answers it with 200,
+    ``created`` False, since ``POST /kbs`` is safe to retry), which may hold another run's
+    experiences: the demo learns from nothing, so it uses only one its own request created."""
+    stamp = f"{name}-{int(time.time())}"
+    names = [name, stamp, *(f"{stamp}-{i}" for i in range(2, FRESH_NAME_TRIES))]
+    for candidate in names:
+        try:
+            if client.create_knowledge_base(candidate, mode, dict(config) or None).created:
+                return candidate
+        except ConflictError:
+            pass
+    raise FDTError(f"the knowledge base names {names[0]!r} … {names[-1]!r} are all taken")
 
 
 def say(message: str) -> None:

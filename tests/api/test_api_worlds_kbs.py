@@ -134,6 +134,90 @@ def test_kbs_default_exists_and_others_are_created(client: TestClient, bodies: A
     assert client.get("/worlds").json()["worlds"][0]["version"] == 0
 
 
+def test_creating_a_kb_again_with_the_same_configuration_answers_it(
+    client: TestClient, bodies: Any
+) -> None:
+    """A retry of ``POST /kbs`` whose answer was lost was a 409: the client could not tell
+    it had created the knowledge base. The same name, mode and configuration (compared as
+    stored, defaults applied) is now a 200 with the existing one, which keeps what it learned."""
+    body = {"name": "crisp-demo", "mode": "crisp", "config": {"seed": 3}}
+    first = client.post("/kbs", json=body)
+    assert first.status_code == 201, first.text
+    learned = client.post("/learn", params={"kb": "crisp-demo"}, json=bodies.experience(0.0, "F"))
+    assert learned.status_code == 200, learned.text
+    again = client.post("/kbs", json=body)
+    assert (again.status_code, again.json()) == (200, first.json())
+    spelled_out = {**body, "config": {"seed": 3, "cv_folds": 15, "prune_threshold": 200}}
+    assert client.post("/kbs", json=spelled_out).status_code == 200  # the defaults' values
+    assert client.post("/kbs", json={"name": "default"}).status_code == 200
+    worlds = client.get("/worlds", params={"kb": "crisp-demo"}).json()["worlds"]
+    assert worlds[0]["version"] == 1
+    assert [k["name"] for k in client.get("/kbs").json()["kbs"]] == ["crisp-demo", "default"]
+
+
+SHARP = {  # docs/api.md's example (SHARP_IR below)
+    "VF": [0, 0, 200, 400],
+    "SF": [200, 350, 450, 550],
+    "SC": [450, 550, 650, 750],
+    "CL": [650, 750, 850, 950],
+    "VC": [850, 950, 1023, 1023],
+}
+
+
+@pytest.mark.parametrize(
+    ("body", "named"),
+    [
+        ({"mode": "fuzzy", "config": {"seed": 3}}, 'mode is "crisp", this request "fuzzy"'),
+        ({"mode": "crisp", "config": {}}, "seed is 3, this request 0"),
+        (
+            {"mode": "crisp", "config": {"seed": 3, "membership": {"distance": SHARP}}},
+            'membership.distance is none, this request {"VF": [0.0, 0.0, 200.0, 400.0], ',
+        ),
+        (
+            {"mode": "fuzzy", "config": {"seed": 4, "cv_folds": 5}},
+            'mode is "crisp", this request "fuzzy"; cv_folds is 15, this request 5; '
+            "seed is 3, this request 4",
+        ),
+    ],
+    ids=["mode", "config", "membership", "several"],
+)
+def test_creating_a_kb_again_with_another_configuration_is_409_naming_it(
+    client: TestClient, body: dict[str, Any], named: str
+) -> None:
+    base = {"name": "crisp-demo", "mode": "crisp", "config": {"seed": 3}}
+    assert client.post("/kbs", json=base).status_code == 201
+    r = client.post("/kbs", json={"name": "crisp-demo", **body})
+    assert r.status_code == 409, r.text
+    detail = r.json()["detail"]
+    prefix = "knowledge base 'crisp-demo' already exists with another configuration: "
+    assert detail.startswith(prefix)
+    assert named in detail
+    assert client.get("/worlds", params={"kb": "crisp-demo"}).json()["mode"] == "crisp"
+
+
+def test_a_kb_stored_with_fewer_fields_is_the_same_as_its_defaults(
+    make_client: Any, sqlite_url: str
+) -> None:
+    """The comparison is of configurations as this release reads them: one stored by an
+    earlier release without a field since added (here all but two) equals a request that
+    leaves it out or gives its default; created by another process, not loaded here yet."""
+    client = make_client()
+    db = Database(Settings(database_url=sqlite_url))
+    try:
+        with db.write() as conn:
+            store_kbs.create_kb(conn, "old", "fuzzy", json.dumps({"mode": "fuzzy", "seed": 2}))
+    finally:
+        db.dispose()
+    r = client.post("/kbs", json={"name": "old", "config": {"seed": 2}})
+    assert r.status_code == 200, r.text
+    assert r.json()["config"] == KBConfig(seed=2).to_json()
+    assert (
+        client.post("/kbs", json={"name": "old", "config": {"seed": 2, "cv_folds": 15}}).status_code
+        == 200
+    )
+    assert client.post("/kbs", json={"name": "old"}).status_code == 409
+
+
 def test_a_kb_created_by_another_process_is_found(make_client: Any, bodies: Any) -> None:
     first = make_client()
     second = make_client()

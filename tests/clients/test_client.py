@@ -241,6 +241,8 @@ def test_every_endpoint_request_shape_and_answer(
     assert (request.method, request.url.path) == (method, path)
     assert query(request) == {"kb": "robots", **extra_query}
     assert (json.loads(request.content) if request.content else None) == body
+    if name == "create_knowledge_base":  # the answer's 201 says it was created
+        payload = {**payload, "created": True}
     if isinstance(result, pydantic.BaseModel):
         assert result == type(result).model_validate(payload)
         assert result.model_dump(mode="json", exclude_unset=True) == payload
@@ -510,35 +512,61 @@ def test_timeouts_raise_timeout_error(api: Any) -> None:
     assert len(api.service.requests) == 2
 
 
-@pytest.mark.parametrize(
-    ("name", "args", "method", "path"),
-    [
-        ("rollback", (2, 5), "POST", "/worlds/w2/rollback"),
-        ("create_knowledge_base", ("robots",), "POST", "/kbs"),
-    ],
-)
 def test_state_changing_calls_without_a_key_are_not_repeated_once_sent(
-    api: Any, shapes: Any, name: str, args: tuple[Any, ...], method: str, path: str
+    api: Any, shapes: Any
 ) -> None:
+    method, path = "POST", "/worlds/w2/rollback"
     api.service.on(method, path, httpx.Response(503), httpx.ReadError)
     client = api.client()
 
     with pytest.raises(clients.ServerError):
-        getattr(client, name)(*args)
+        client.rollback(2, 5)
     with pytest.raises(clients.TransportError):
-        getattr(client, name)(*args)
+        client.rollback(2, 5)
     assert len(api.service.requests) == 2
 
-    answer = (
-        shapes.world_summary()
-        if name == "rollback"
-        else {"name": "robots", "mode": "fuzzy", "config": {}}
-    )
+    answer = shapes.world_summary()
     api.service.on(
         method, path, httpx.ConnectError, httpx.Response(429), httpx.Response(200, json=answer)
     )
-    getattr(client, name)(*args)
+    client.rollback(2, 5)
     assert len(api.service.requests) == 5, "refused connections and 429s never reached the app"
+
+
+KB_ANSWER = {"name": "robots", "mode": "fuzzy", "config": {"mode": "fuzzy", "seed": 0}}
+
+
+def test_creating_a_knowledge_base_is_retried_and_says_whether_it_created_it(api: Any) -> None:
+    """``POST /kbs`` is safe to repeat (a name holding the same knowledge base answers 200):
+    a lost answer or a 503 is retried like a read, and ``created`` tells 201 from 200. Before,
+    it was not repeated once sent, and a repeat by hand was a 409."""
+    api.service.on(
+        "POST", "/kbs", httpx.ReadError, httpx.Response(503), httpx.Response(200, json=KB_ANSWER)
+    )
+    found = api.client().create_knowledge_base("robots")
+    assert len(api.service.requests) == 3
+    assert api.service.bodies() == [{"name": "robots", "mode": "fuzzy", "config": {}}] * 3
+    assert (found.name, found.created) == ("robots", False)
+
+    api.service.on("POST", "/kbs", httpx.Response(201, json=KB_ANSWER))
+    created = api.client().create_knowledge_base("robots")
+    assert (created.name, created.config["seed"], created.created) == ("robots", 0, True)
+
+    api.service.on("GET", "/kbs", httpx.Response(200, json={"kbs": [KB_ANSWER]}))
+    assert [kb.created for kb in api.client().knowledge_bases()] == [None]
+
+
+def test_a_knowledge_base_of_another_configuration_is_a_conflict_not_retried(api: Any) -> None:
+    detail = (
+        "knowledge base 'robots' already exists with another configuration: "
+        "seed is 0, this request 1"
+    )
+    api.service.on("POST", "/kbs", httpx.Response(409, json={"detail": detail}))
+
+    with pytest.raises(clients.ConflictError) as caught:
+        api.client().create_knowledge_base("robots", config={"seed": 1})
+    assert caught.value.message == detail
+    assert len(api.service.requests) == 1
 
 
 ERRORS = [

@@ -272,12 +272,14 @@ def test_knowledge_bases_side_by_side(live: LiveService) -> None:
     names = {kb.name: kb.mode for kb in fdt.knowledge_bases()}
     crisp = live.client(kb="crisp-demo")
 
-    assert (created.name, created.mode) == ("crisp-demo", "crisp")
+    assert (created.name, created.mode, created.created) == ("crisp-demo", "crisp", True)
     assert names == {"default": "fuzzy", "crisp-demo": "crisp"}
     assert crisp.worlds().mode == "crisp"
     assert crisp.decide(EMPTY_W0).kb == "crisp-demo"
-    with pytest.raises(clients.ConflictError):
-        fdt.create_knowledge_base("crisp-demo")
+    again = fdt.create_knowledge_base("crisp-demo", "crisp", {"seed": 1, "cv_folds": 15})
+    assert (again.created, again.config) == (False, created.config)  # 15: the default
+    with pytest.raises(clients.ConflictError, match='mode is "crisp", this request "fuzzy"'):
+        fdt.create_knowledge_base("crisp-demo", config={"seed": 1})
     with pytest.raises(clients.NotFoundError):
         live.client(kb="nope").decide(EMPTY_W0)
 

@@ -9,6 +9,7 @@ True
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -168,6 +169,40 @@ class KBConfig:
         if unknown:
             raise ValueError(f"config has unknown fields: {', '.join(unknown)}")
         return cls(**d)
+
+    def differences(self, other: KBConfig) -> list[tuple[str, str, str]]:
+        """Where ``other`` differs from this configuration: (field, this value, other's value)
+        per field, the values as JSON (``none``: not given), ``membership`` down to its terms,
+        ``mode`` first.
+
+        >>> KBConfig(mode="crisp", seed=3).differences(KBConfig(seed=1))
+        [('mode', '"crisp"', '"fuzzy"'), ('seed', '3', '1')]
+        >>> KBConfig(membership={"GRL": {"A": [0, 1, 2]}}).differences(KBConfig())
+        [('membership.GRL', '{"A": [0.0, 1.0, 2.0]}', 'none')]
+        >>> KBConfig(required_accuracy=65).differences(KBConfig(required_accuracy=65.0))
+        []
+        """
+
+        def shown(value: object) -> str:
+            return "none" if value is None else json.dumps(value)
+
+        out: list[tuple[str, str, str]] = []
+        mine, theirs = self.to_json(), other.to_json()
+        for key in ["mode", *(k for k in mine if k not in ("mode", "membership"))]:
+            if mine[key] != theirs[key]:
+                out.append((key, shown(mine[key]), shown(theirs[key])))
+        for group in sorted({*mine["membership"], *theirs["membership"]}):
+            a, b = mine["membership"].get(group), theirs["membership"].get(group)
+            if a is None or b is None:
+                if a != b:
+                    out.append((f"membership.{group}", shown(a), shown(b)))
+                continue
+            for term in sorted({*a, *b}):
+                if a.get(term) != b.get(term):
+                    out.append(
+                        (f"membership.{group}.{term}", shown(a.get(term)), shown(b.get(term)))
+                    )
+        return out
 
     def replace(self, **changes: Any) -> KBConfig:
         """A copy with some fields changed (validated again)."""
