@@ -7,11 +7,13 @@ The live ``KnowledgeBase`` applies each world's events strictly in ``seq`` order
 Prune decisions (§7.9, ``service/store/prune.py``): the state each world's tree is used in is
 read from the ``prune_decisions`` rows with the events and set on the knowledge base
 (``KnowledgeBase.set_prune_states``; a row applies from its ``version`` on). When a world is due
-a new decision (``KnowledgeBase.prune_due``), ``check_pruning`` copies its examples under the
-lock and cross-validates them in a thread of its own, outside every lock and transaction (one
-per world at a time); a short write transaction then records the decision from the world's
-next version in the log (``max_seq + 1``), so no process has reached that version yet and
-every process applies it at the same version. Learning never waits for a CV.
+a new decision (``KnowledgeBase.prune_due``), ``check_pruning`` queues it on the process's
+``PruneScheduler`` (``service/runtime/pruning.py``: a few CVs at once across every knowledge
+base, one per world at a time); when a worker picks it up, the world is checked again, its
+examples are copied under the lock and cross-validated outside every lock and transaction; a
+short write transaction then records the decision from the world's next version in the log
+(``max_seq + 1``), so no process has reached that version yet and every process applies it at
+the same version. Learning never waits for a CV.
 """
 
 from __future__ import annotations
@@ -39,6 +41,7 @@ from service.core.knowledge.oscillation import DEFAULT_MAX_ROBOTS
 from service.core.knowledge.pruning import decide_pruning, due_after
 from service.core.knowledge.world import CVJob, PruneJob
 from service.runtime.errors import StartupRefusedError, StoreUnavailableError
+from service.runtime.pruning import PruneScheduler, PruneTask
 from service.store import events, prune, snapshots
 from service.store.codec import canonical, experience_from_json
 from service.store.db import Database, DatabaseClosedError
@@ -188,8 +191,12 @@ class KBRuntime:
         config: KBConfig,
         history_cache_size: int = 16,
         max_robots: int = DEFAULT_MAX_ROBOTS,
+        *,
+        pruner: PruneScheduler,
     ) -> None:
         self.db = db
+        self.pruner = pruner
+        """Runs the prune decisions' CVs, shared by every knowledge base of the process."""
         self.name = name
         self.config = config
         self.mode = config.mode
@@ -207,9 +214,7 @@ class KBRuntime:
         """The CVs that ``prepare_reads`` is running, by world and version."""
         self._cv_guard = threading.Lock()
         self._pruning: set[int] = set()
-        """Worlds whose prune decision's CV is running (``check_pruning``)."""
-        self.stopping = False
-        """Set at shutdown (``stop_pruning``): no new prune decision is started."""
+        """Worlds whose prune decision is queued or its CV running (``check_pruning``)."""
         self._prune_guard = threading.Condition()
         self.diverged: set[int] = set()
         """Worlds whose memory may hold changes the log did not get: a write failed and the
@@ -398,12 +403,12 @@ class KBRuntime:
 
     # -- prune decisions -------------------------------------------------------------------
     def check_pruning(self, worlds: Iterable[int]) -> None:
-        """Start the prune decision of each of ``worlds`` that is due one and has none
-        running: its examples are copied under the lock, cross-validated in a thread of its
-        own, outside every lock and transaction, and recorded by ``_record_pruning``."""
-        started: list[tuple[int, PruneJob]] = []
-        if self.stopping:
+        """Queue the prune decision of each of ``worlds`` that is due one and has none queued
+        or running (``_run_pruning`` runs it when the process's ``PruneScheduler`` has room);
+        nothing while the scheduler is stopping (shutdown)."""
+        if self.pruner.stopping:
             return
+        queued: list[int] = []
         with self.lock:
             for world in worlds:
                 if world in self.diverged or not self.kb.prune_due(world):
@@ -411,21 +416,47 @@ class KBRuntime:
                 with self._prune_guard:
                     if world in self._pruning:
                         continue
-                    job = self.kb.prune_job(world)
-                    if job is None:
-                        continue
                     self._pruning.add(world)
-                started.append((world, job))
-        for world, job in started:
-            threading.Thread(
-                target=self._decide_pruning,
-                args=(world, job),
-                name=f"fdt-prune-{self.name}-w{world}",
-                daemon=True,
-            ).start()
+                queued.append(world)
+        for world in queued:
+            task = PruneTask(
+                f"{self.name}/w{world}",
+                functools.partial(self._run_pruning, world),
+                functools.partial(self._pruning_done, world),
+            )
+            if not self.pruner.submit(task):
+                self._pruning_done(world)
+
+    def _pruning_done(self, world: int) -> None:
+        """The world's prune decision is no longer queued or running (done, or dropped at
+        shutdown: the next start decides again)."""
+        with self._prune_guard:
+            self._pruning.discard(world)
+            self._prune_guard.notify_all()
+
+    def _run_pruning(self, world: int) -> None:
+        """A queued prune decision, now that a worker runs it: the world is checked again
+        first (a decision recorded while it waited, another replica's or a rollback's, may
+        have left it not due), then its examples are copied under the lock, cross-validated
+        outside it and recorded (``_decide_pruning``)."""
+        job: PruneJob | None = None
+        try:
+            if not self.pruner.stopping:
+                with self.lock:
+                    if world not in self.diverged and self.kb.prune_due(world):
+                        job = self.kb.prune_job(world)
+            if job is not None:
+                self._decide_pruning(world, job)
+        finally:
+            self._pruning_done(world)
+        if job is not None and not self.pruner.stopping:
+            # the world may have grown past the next checkpoint meanwhile, or a rollback may
+            # have superseded these examples (its check found this CV running)
+            self.check_pruning([world])
 
     def _decide_pruning(self, world: int, prune_job: PruneJob) -> None:
-        """The thread of one prune decision: CV, then ``_record_pruning``."""
+        """One prune decision: CV, then ``_record_pruning``; failures are logged (the next
+        event that leaves the world due tries again)."""
         try:
             began = time.perf_counter()
             job = prune_job.cv_job()
@@ -443,14 +474,6 @@ class KBRuntime:
                 type(exc).__name__,
                 str(exc).strip().splitlines()[0] if str(exc).strip() else "",
             )
-        finally:
-            with self._prune_guard:
-                self._pruning.discard(world)
-                self._prune_guard.notify_all()
-        if not self.stopping:
-            # the world may have grown past the next checkpoint meanwhile, or a rollback may
-            # have superseded these examples (its check found this CV running)
-            self.check_pruning([world])
 
     def _record_pruning(
         self, world: int, job: CVJob, reports: dict[bool, CVReport], took: float
@@ -507,14 +530,9 @@ class KBRuntime:
             )
         return state
 
-    def stop_pruning(self, timeout: float) -> bool:
-        """Start no more prune decisions and wait up to ``timeout`` seconds for the running
-        ones (shutdown, before the store closes); False when some still run."""
-        self.stopping = True
-        return self.wait_for_pruning(timeout)
-
     def wait_for_pruning(self, timeout: float = 60.0) -> bool:
-        """Wait until no prune decision's CV is running (tests, shutdown); False on timeout."""
+        """Wait until no prune decision of this knowledge base is queued or running (tests);
+        False on timeout."""
         with self._prune_guard:
             return self._prune_guard.wait_for(lambda: not self._pruning, timeout)
 

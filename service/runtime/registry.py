@@ -14,7 +14,6 @@ from __future__ import annotations
 import json
 import logging
 import threading
-import time
 
 from sqlalchemy.exc import IntegrityError
 
@@ -22,6 +21,7 @@ from service.core.knowledge import KBConfig
 from service.runtime.errors import ConflictError, NotFoundError, StartupRefusedError
 from service.runtime.kb_state import WORLDS, KBRuntime
 from service.runtime.learning import Writer
+from service.runtime.pruning import PruneScheduler
 from service.runtime.recorder import DecisionRecorder
 from service.settings import Settings
 from service.store import kbs
@@ -32,6 +32,10 @@ from service.store.notify import EventNotice
 
 log = logging.getLogger("fdt.runtime")
 DEFAULT_KB = "default"
+PRUNE_CONCURRENCY = 1
+"""Prune decisions' CVs running at once in a process, across every knowledge base. A CV is
+pure Python and holds the GIL, so more at once finish no sooner and slow everything else
+(docs/knowledge.md, "Prune / un-prune", has the start-up figures that chose 1)."""
 
 
 class Registry:
@@ -39,6 +43,7 @@ class Registry:
         self.db = db
         self.settings = settings
         self.recorder = DecisionRecorder(db, settings.decision_retention)
+        self.pruner = PruneScheduler(PRUNE_CONCURRENCY)
         self._runtimes: dict[str, KBRuntime] = {}
         self._writers: dict[str, Writer] = {}
         self._guard = threading.Lock()
@@ -57,11 +62,14 @@ class Registry:
         with self.db.read() as conn:
             records = kbs.list_kbs(conn)
         held = set(self.names())
-        for record in records:
-            if record.name not in held:
-                self._load(record)
-        if held:
-            self.sync()
+        with self.pruner.held():  # the prune decisions due are queued, and run once all loaded
+            for record in records:
+                if record.name not in held:
+                    self._load(record)
+            if held:
+                self.sync()
+                for name in held:  # a decision dropped at the last shutdown is made again
+                    self._runtimes[name].check_pruning(WORLDS)
         self.loaded = True
         if self.settings.sync_listen and not self.db.is_sqlite and self.db.listener is None:
             self.db.listen(self.on_notice, on_connect=self.sync)
@@ -91,6 +99,7 @@ class Registry:
             config,
             self.settings.history_cache_size,
             max_robots=self.settings.max_robots,
+            pruner=self.pruner,
         )
         runtime.load(verify=self.settings.verify_on_start)
         with self._guard:
@@ -167,21 +176,19 @@ class Registry:
         with self.db.read() as conn:
             return kbs.list_kbs(conn)
 
-    def stop_pruning(self, timeout: float = 5.0) -> None:
-        """At shutdown: start no more prune decisions, and give the running ones ``timeout``
-        seconds in all to be recorded (a CV cut short is made again at the next start)."""
-        with self._guard:
-            runtimes = list(self._runtimes.values())
-        deadline = time.monotonic() + timeout
-        for runtime in runtimes:
-            runtime.stop_pruning(max(0.0, deadline - time.monotonic()))
+    def stop_pruning(self, timeout: float = 5.0) -> bool:
+        """At shutdown: queue and start no more prune decisions, drop the queued ones, and
+        give the running ones ``timeout`` seconds in all to be recorded (a decision dropped or
+        cut short is made again at the next start); False when some still run."""
+        finished = self.pruner.stop(timeout)
+        if not finished:
+            log.warning("prune decisions still running at shutdown; made again at the next start")
+        return finished
 
     def resume_pruning(self) -> None:
-        """A new lifespan of the same app: prune decisions may start again."""
-        with self._guard:
-            runtimes = list(self._runtimes.values())
-        for runtime in runtimes:
-            runtime.stopping = False
+        """A new lifespan of the same app: prune decisions may be queued again (``start``
+        queues those still due)."""
+        self.pruner.resume()
 
     def sync(self) -> int:
         """Catch every loaded knowledge base up with the log; returns events applied."""

@@ -12,6 +12,7 @@ that MDL prunes the tree to fewer rules.
 from __future__ import annotations
 
 import random
+import threading
 import time
 from typing import Any
 
@@ -21,7 +22,9 @@ from sqlalchemy import create_engine, text
 
 from service.core.knowledge import KnowledgeBase
 from service.core.knowledge.world import CVJob
+from service.runtime import registry as registry_module
 from service.runtime.kb_state import KBRuntime
+from service.runtime.registry import Registry
 from tests.api.conftest import ClientFactory
 
 REJECTS = {"prune_threshold": 50, "cv_folds": 5, "required_accuracy": 99.0}
@@ -286,3 +289,170 @@ def test_shutdown_waits_for_a_running_cv_and_records_it(
     assert runtime(client, "k")._pruning == {0}
     client.__exit__(None, None, None)
     assert rows(sqlite_url, "k") == [(61, 60, 60, True)]
+
+
+class Gate:
+    """The test hook of the tests below: every CV (``CVJob.run``) waits at the gate until it is
+    opened (``hold(job)`` False: it passes), and the gate counts the CVs in ``run`` at once
+    (``peak``) and the example counts of those that started (``started``), so concurrency is
+    observed directly, not by timing."""
+
+    def __init__(
+        self,
+        monkeypatch: pytest.MonkeyPatch,
+        hold: Any = lambda job: True,
+        on_start: Any = lambda: None,
+    ) -> None:
+        self.cond = threading.Condition()
+        self.running = 0
+        self.peak = 0
+        self.started: list[int] = []
+        self.at_start: list[Any] = []
+        """What ``on_start()`` said as each CV started."""
+        self.opened = False
+        real = CVJob.run
+
+        def run(job: CVJob) -> Any:
+            self.at_start.append(on_start())
+            with self.cond:
+                self.running += 1
+                self.peak = max(self.peak, self.running)
+                self.started.append(len(job.examples))
+                self.cond.notify_all()
+                self.cond.wait_for(lambda: self.opened or not hold(job), timeout=120)
+            try:
+                return real(job)
+            finally:
+                with self.cond:
+                    self.running -= 1
+                    self.cond.notify_all()
+
+        monkeypatch.setattr(CVJob, "run", run)
+
+    def wait_started(self, n: int) -> None:
+        with self.cond:
+            assert self.cond.wait_for(lambda: len(self.started) >= n, timeout=120), self.started
+
+    def open(self) -> None:
+        with self.cond:
+            self.opened = True
+            self.cond.notify_all()
+
+
+def registry(client: TestClient) -> Registry:
+    reg: Registry = client.app.state.fdt.registry  # type: ignore[attr-defined]
+    return reg
+
+
+KBS = [f"k{i}" for i in range(5)]
+
+
+def store_all_due(make_client: ClientFactory, sqlite_url: str) -> None:
+    """Five knowledge bases of 60 w0 examples with no prune decision recorded (as after the
+    upgrade that added them): each is due one at the next start."""
+    first = make_client()
+    for i, name in enumerate(KBS):
+        assert first.post("/kbs", json={"name": name, "config": ACCEPTS}).status_code == 201
+        learn(first, name, noisy(60, seed=i))
+    first.__exit__(None, None, None)
+    engine = create_engine(sqlite_url)
+    with engine.begin() as conn:
+        conn.execute(text("DELETE FROM prune_decisions"))
+    engine.dispose()
+
+
+@pytest.mark.parametrize("limit", [1, 2])
+def test_a_start_with_many_worlds_due_runs_a_bounded_number_of_cvs_at_once(
+    make_client: ClientFactory, sqlite_url: str, monkeypatch: pytest.MonkeyPatch, limit: int
+) -> None:
+    """Every world due at start started its CV in a thread of its own at once, while the
+    other knowledge bases were still loading (16 knowledge bases of 800 examples: ready after
+    6.5 s instead of 2.3 s). Now the process runs at most ``PRUNE_CONCURRENCY`` of them, from
+    when all are loaded, and queues the rest; a /learn still waits for none."""
+    store_all_due(make_client, sqlite_url)
+    monkeypatch.setattr(registry_module, "PRUNE_CONCURRENCY", limit, raising=False)
+    loaded: list[str] = []
+    load = Registry._load
+
+    def counted(self: Registry, record: Any) -> KBRuntime:
+        loaded.append(record.name)
+        return load(self, record)
+
+    monkeypatch.setattr(Registry, "_load", counted)
+    gate = Gate(monkeypatch, on_start=lambda: len(loaded))
+    client = make_client()
+    gate.wait_started(limit)
+    assert gate.at_start == [len(KBS) + 1] * limit  # not before all (and default) were loaded
+    r = client.post("/learn", params={"kb": KBS[-1]}, json=[USELESS])  # its CV is queued
+    assert r.status_code == 200, r.text
+    assert (gate.running, len(gate.started)) == (limit, limit)  # none started meanwhile
+    pruner = registry(client).pruner
+    assert (pruner.running, pruner.queued) == (limit, len(KBS) - limit)
+    gate.open()
+    for name in KBS:
+        assert runtime(client, name).wait_for_pruning()
+    assert (gate.peak, len(gate.started)) == (limit, len(KBS))
+    assert pruner.peak == limit
+    decided = [r[1:] for name in KBS for r in rows(sqlite_url, name)]
+    # the last one's examples were taken when its turn came: after the /learn, at version 61
+    assert decided == [(60, 60, True)] * (len(KBS) - 1) + [(61, 60, True)]
+
+
+def test_shutdown_drops_the_queued_cvs_and_the_next_start_makes_them(
+    make_client: ClientFactory, sqlite_url: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Shutdown waits (at most 5 s) for the running CV only: the queued ones are dropped, not
+    run, and decided at the next start."""
+    store_all_due(make_client, sqlite_url)
+    gate = Gate(monkeypatch)
+    client = make_client()
+    gate.wait_started(1)
+    reg = registry(client)
+    assert reg.pruner.queued == len(KBS) - 1
+    stopped: list[bool] = []
+    stopping = threading.Thread(target=lambda: stopped.append(reg.stop_pruning(timeout=120)))
+    stopping.start()
+    deadline = time.monotonic() + 60
+    while reg.pruner.queued and time.monotonic() < deadline:
+        time.sleep(0.01)  # until the stop has dropped the queue
+    assert reg.pruner.stopping
+    assert reg.pruner.queued == 0
+    gate.open()
+    stopping.join(120)
+    assert stopped == [True]
+    assert len(gate.started) == 1  # the queued four never ran
+    assert sum(len(rows(sqlite_url, name)) for name in KBS) == 1  # the running one: recorded
+    for name in KBS:
+        assert runtime(client, name).wait_for_pruning(0)  # nothing queued or running
+    client.__exit__(None, None, None)
+
+    restarted = make_client()
+    for name in KBS:
+        assert runtime(restarted, name).wait_for_pruning()
+    assert len(gate.started) == len(KBS)
+    assert [len(rows(sqlite_url, name)) for name in KBS] == [1] * len(KBS)
+
+
+def test_a_queued_cv_checks_again_when_it_is_its_turn(
+    make_client: ClientFactory, sqlite_url: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A world queued behind another knowledge base's CV, whose decision another replica
+    records meanwhile, is not cross-validated when its turn comes: the examples are taken then,
+    and the world is no longer due."""
+    a = make_client()
+    b = make_client()
+    for name in ("blocker", "k"):
+        assert a.post("/kbs", json={"name": name, "config": ACCEPTS}).status_code == 201
+    gate = Gate(monkeypatch, hold=lambda job: len(job.examples) == 60)  # blocker's only
+    assert a.post("/learn", params={"kb": "blocker"}, json=noisy(60)).status_code == 200
+    gate.wait_started(1)
+    assert a.post("/learn", params={"kb": "k"}, json=noisy(70, seed=1)).status_code == 200
+    assert (registry(a).pruner.queued, gate.started) == (1, [60])  # k's waits its turn
+    assert runtime(b, "k").wait_for_pruning()  # b loads k, finds it due and decides it
+    assert rows(sqlite_url, "k") == [(71, 70, 70, True)]
+    runtime(a, "k").catch_up()  # a reads b's row (its poll would, too)
+    gate.open()
+    assert runtime(a, "blocker").wait_for_pruning()
+    assert runtime(a, "k").wait_for_pruning()
+    assert gate.started.count(70) == 1  # b's only
+    assert rows(sqlite_url, "k") == [(71, 70, 70, True)]
