@@ -10,6 +10,7 @@ import pytest
 from fastapi.testclient import TestClient
 from sqlalchemy import create_engine, text
 
+from service.app import create_app
 from service.core.fuzzy import defaults
 from service.core.knowledge import KBConfig, KnowledgeBase
 from service.settings import Settings
@@ -193,6 +194,35 @@ def test_creating_a_kb_again_with_another_configuration_is_409_naming_it(
     assert detail.startswith(prefix)
     assert named in detail
     assert client.get("/worlds", params={"kb": "crisp-demo"}).json()["mode"] == "crisp"
+
+
+@pytest.mark.postgres
+def test_creating_a_kb_again_on_postgres(postgres_url: str) -> None:
+    """The name's unique violation aborts PostgreSQL's transaction: the stored one is read in
+    a transaction of its own, and a second process (not holding it yet) answers alike."""
+    settings = Settings(database_url=postgres_url, auto_migrate=True)
+    with TestClient(create_app(settings)) as first, TestClient(create_app(settings)) as second:
+        body = {"name": "crisp-demo", "mode": "crisp", "config": {"seed": 3}}
+        created = first.post("/kbs", json=body)
+        assert created.status_code == 201, created.text
+        assert (first.post("/kbs", json=body).status_code, created.json()) == (
+            200,
+            second.post("/kbs", json=body).json(),
+        )
+        other = second.post("/kbs", json={**body, "config": {"seed": 4}})
+        assert (other.status_code, "seed is 3, this request 4" in other.text) == (409, True)
+        assert (
+            first.post(
+                "/learn",
+                params={"kb": "crisp-demo"},
+                json={
+                    "percept": {"sensors": [0] * 6, "goal_angle": 0.0},
+                    "action": "F",
+                    "useful": True,
+                },
+            ).status_code
+            == 200
+        )
 
 
 def test_a_kb_stored_with_fewer_fields_is_the_same_as_its_defaults(
