@@ -4,8 +4,9 @@ The page reads knowledge through the same registry as the API; only these come f
 the decision table directly: when each world last learned, a page of a world's version history
 (each version is one logged event, DESIGN §5; with the log's shape when the page holds a
 rollback's events, to say what they undo and where they lead back to) and the most recent
-recorded decisions (to pick one). The store's repositories (``service/store/events.py``, ``decisions.py``) read them;
-this module only shapes them for the page (storage lives in ``service/store`` alone).
+recorded decisions (to pick one). The store's repositories (``service/store/events.py``,
+``decisions.py``) read them; this module only shapes them for the page (storage lives in
+``service/store`` alone).
 """
 
 from __future__ import annotations
