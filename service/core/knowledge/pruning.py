@@ -16,7 +16,8 @@ still cross-validate the current examples to show their accuracies, and nothing 
 
 When a new decision is due (``checkpoint_due``): the first time a world is above the threshold
 with no decision, then each time its example count has grown to ``RECHECK_GROWTH`` times (or
-shrunk to the inverse of) the count the last decision was made on.
+shrunk to the inverse of) the count the last decision was made on; never while the newest
+decision takes effect at a later version only (``World.prune_due``).
 
 The CV is ITI's (Appendix B) ``fold_reports``: the unpruned and the pruned view's reports come
 from one pass of removing and re-adding each fold.

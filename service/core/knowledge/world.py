@@ -190,8 +190,16 @@ class World:
 
     def prune_due(self) -> bool:
         """Whether a new prune decision is due (``pruning.checkpoint_due``) against the newest
-        decision recorded, also one that takes effect at a later version."""
+        decision recorded; never while that one takes effect at a later version only.
+
+        A decision is recorded from the world's next version on, and at most one waits so (the
+        service records none while one waits: it would take effect at the same version). Due
+        meanwhile, a world got a CV that could not be recorded, then another and another until
+        its next event: a CV that started at 400 examples and ended after a /learn to 800 left
+        the world at 800 re-running its 800-example CV for good."""
         newest = self._prune_states[-1] if self._prune_states else None
+        if newest is not None and newest.version > self.version:
+            return False
         return due_after(newest, self.tree.size, self.config)
 
     def policy_reports(self) -> dict[bool, CVReport]:

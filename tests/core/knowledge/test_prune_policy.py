@@ -136,6 +136,26 @@ def test_a_decision_is_due_first_above_the_threshold_then_at_each_quarter() -> N
     assert due == [51, 64, 80, 100]
 
 
+def test_no_decision_is_due_while_the_newest_waits_for_a_later_version() -> None:
+    """The service records a decision from the world's next version on, and none while one
+    waits so. A world due meanwhile had CV after CV that could not be recorded until its next
+    event: in the start-up benchmark's build a CV of 400 examples ended after a /learn to 800,
+    and the world at 800 then re-ran its 800-example CV for good (1 build in 10)."""
+    kb = KnowledgeBase(KBConfig(prune_threshold=50, cv_folds=5))
+    noisy(kb, 60)
+    job = kb.prune_job(0)
+    assert job is not None
+    assert (job.version, job.examples) == (60, 60)
+    noisy(kb, 40, seed=1)  # learned while the CV ran: 100 examples, 1.25 times 60 and more
+    waiting = PruneState(kb.version(0) + 1, False, job.version, job.examples)
+    kb.add_prune_state(0, waiting)
+    assert kb.prune_state(0) is None  # not in effect yet
+    assert not kb.prune_due(0)
+    noisy(kb, 1, seed=2)  # the next event: in effect now, and the 101 examples are due
+    assert kb.prune_state(0) == waiting
+    assert kb.prune_due(0)
+
+
 def test_reads_never_change_decisions() -> None:
     """Decisions used to take the prune decision of the last read that had computed one, so a
     GET changed the next turns, and a restart (no read yet) decided with the pruned tree."""
