@@ -33,6 +33,7 @@ operations in the same order and so give bit-identical merits (checked in ``test
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Sequence
 from typing import Literal
 
@@ -165,15 +166,24 @@ def log_tables(n: int) -> tuple[np.ndarray, np.ndarray]:
     """``(x log2 x, log2 x)`` for the integers ``0..n`` (0 at 0), computed with ``math.log2``
     exactly as ``entropy`` does, so merits gathered from them are bit-identical."""
     global _XLOG2, _LOG2, _XLOG2_LIST, _LOG2_LIST
-    if len(_LOG2) <= n:
-        size = max(n + 1, 2 * len(_LOG2))
-        _LOG2_LIST = [0.0] + [math.log2(x) for x in range(1, size)]
-        _XLOG2_LIST = [0.0] + [x * math.log2(x) for x in range(1, size)]
-        _LOG2 = np.array(_LOG2_LIST)
-        _XLOG2 = np.array(_XLOG2_LIST)
-    return _XLOG2, _LOG2
+    xlog2, log2 = _XLOG2, _LOG2
+    if len(log2) > n and len(xlog2) > n:
+        return xlog2, log2
+    # A prune CV's thread and request threads grow the tables: unlocked, a thread that had
+    # read the old length could replace larger tables with smaller ones after another thread's
+    # check, which then indexed past their end. Under the lock they only ever grow, and each
+    # global is replaced whole, so every table is at least as long as any caller has checked.
+    with _GROWING:
+        if len(_LOG2_LIST) <= n:
+            size = max(n + 1, 2 * len(_LOG2_LIST))
+            log2_list = [0.0] + [math.log2(x) for x in range(1, size)]
+            xlog2_list = [0.0] + [x * math.log2(x) for x in range(1, size)]
+            _LOG2_LIST, _XLOG2_LIST = log2_list, xlog2_list
+            _LOG2, _XLOG2 = np.array(log2_list), np.array(xlog2_list)
+        return _XLOG2, _LOG2
 
 
+_GROWING = threading.Lock()
 _XLOG2 = np.zeros(1)
 _LOG2 = np.zeros(1)
 _XLOG2_LIST = [0.0]

@@ -243,3 +243,43 @@ def test_one_more_instance_shrinks_every_information_gain_gap_by_at_most_the_lea
         gap = g_b - gain(true_j, totals)
         gap_after = g_b_after - gain_after(true_j, passes_j)
         assert gap_after >= (n * gap - step) / (n + 1) - 1e-12
+
+
+def test_log_tables_grow_safely_from_several_threads() -> None:
+    """A prune CV's thread and request threads grow the shared tables at once: unlocked, one
+    thread could replace larger tables with the smaller ones it had begun to build, and a
+    caller that had just been served indexed past their end (an IndexError in a merit)."""
+    import sys
+    import threading
+
+    from service.core.iti import metrics
+
+    short: list[tuple[int, int]] = []
+    start = threading.Barrier(6)
+
+    def grow(offset: int) -> None:
+        start.wait()
+        for step in range(40):
+            n = 2_000 + (step * 6 + offset) * 1_500
+            metrics.log_tables(n)
+            if min(len(metrics._LOG2_LIST), len(metrics._XLOG2_LIST)) <= n:
+                short.append((n, len(metrics._LOG2_LIST)))
+
+    saved_interval = sys.getswitchinterval()
+    saved = (metrics._XLOG2, metrics._LOG2, metrics._XLOG2_LIST, metrics._LOG2_LIST)
+    sys.setswitchinterval(1e-6)
+    try:
+        metrics._XLOG2, metrics._LOG2 = np.zeros(1), np.zeros(1)
+        metrics._XLOG2_LIST, metrics._LOG2_LIST = [0.0], [0.0]
+        threads = [threading.Thread(target=grow, args=(i,)) for i in range(6)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+    finally:
+        sys.setswitchinterval(saved_interval)
+        metrics._XLOG2, metrics._LOG2, metrics._XLOG2_LIST, metrics._LOG2_LIST = saved
+    assert short == []
+    xlog2, log2 = metrics.log_tables(10)
+    assert log2[8] == 3.0
+    assert xlog2[8] == 24.0
