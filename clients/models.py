@@ -318,6 +318,10 @@ class WorldSummary(_WorldResponse):
     that of the pruned tree of the current examples above ``prune_threshold``, whatever the
     prune state in use; None otherwise, and from services that do not report it. ``pruned`` is
     that state: the service's recorded prune decision (§7.9), which ``decide`` uses too.
+    ``cv_version`` is the version whose examples the accuracies were computed on: ``version``,
+    or an earlier one when learning moved the world on while its CV ran (the service shows the
+    newest accuracy computed rather than cross-validate while holding its lock); None when none
+    was computed, and from services that do not report it.
     """
 
     world: int
@@ -331,6 +335,7 @@ class WorldSummary(_WorldResponse):
     over_general: int = 0
     pruned: bool = False
     content_hash: str = ""
+    cv_version: int | None = None
 
 
 class RuleChange(_Response):

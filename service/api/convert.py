@@ -207,6 +207,7 @@ def summary_answer(s: WorldSummary) -> dict[str, Any]:
         "over_general": s.over_general,
         "pruned": s.pruned,
         "content_hash": s.content_hash,
+        "cv_version": s.cv_version,
     }
 
 

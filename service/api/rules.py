@@ -107,11 +107,16 @@ def rules(
         rt.prepare_reads([w], report=format != "fll")  # FLL has no CV accuracy
 
     def render(k: KnowledgeBase) -> tuple[Any, str]:
+        live = k is rt.kb  # under its lock: no CV there (prepare_reads ran it, or the newest)
         if format == "json":
-            body: Any = k.rules_json(w)
+            body: Any = k.rules_json(w, newest=live)
         else:
-            body = k.rules_fll(w) if format == "fll" else k.rules_text(w)
-        return body, content_tag(config, k, w)
+            body = k.rules_fll(w) if format == "fll" else k.rules_text(w, newest=live)
+        tag = content_tag(config, k, w)
+        shown = k.cv_version(w) if live and format != "fll" else None
+        if shown is not None and shown != k.version(w):  # an earlier version's accuracy:
+            tag += f"-cv{shown}"  # not the ETag of the rendering with this version's
+        return body, tag
 
     v, (body, tag) = read_world(rt, w, version, render)
     headers = {"ETag": etag_for(kb, w, v, format, tag)}

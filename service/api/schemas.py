@@ -303,6 +303,7 @@ WORLD_SUMMARY_EXAMPLE: dict[str, JsonValue] = {
     "over_general": 0,
     "pruned": False,
     "content_hash": "5d41402abc4b2a76b9719d911017c592",
+    "cv_version": 18,
 }
 WORLD_SUMMARY_TRIED_EXAMPLE: dict[str, JsonValue] = {
     "world": 3,
@@ -316,8 +317,10 @@ WORLD_SUMMARY_TRIED_EXAMPLE: dict[str, JsonValue] = {
     "over_general": 2,
     "pruned": False,
     "content_hash": "7e240de74fb1ed08fa08d38063f6a6a91462a815aa1d16f2bd7a7e8a4f1b2c3d",
+    "cv_version": 429,
 }
-"""Above ``prune_threshold``: the pruned tree's accuracy is shown; used unpruned (41.2 % < 65 %)."""
+"""Above ``prune_threshold``: the pruned tree's accuracy is shown; used unpruned (41.2 % < 65 %).
+The figures are of version 429: events moved the world on while the CV of 429 ran."""
 
 
 class WorldSummaryOut(BaseModel):
@@ -347,6 +350,13 @@ class WorldSummaryOut(BaseModel):
         "requests, takes effect at the world's next learning event; none yet: unpruned)"
     )
     content_hash: str
+    cv_version: int | None = Field(
+        default=None,
+        description="the version whose examples cv_accuracy and cv_accuracy_pruned were "
+        "computed on: `version`, or an earlier one when events moved the world on while its "
+        "CV ran (the service never cross-validates while holding the knowledge base's lock, "
+        "and shows the newest accuracy computed meanwhile); null when none was computed",
+    )
 
 
 class WorldsOut(BaseModel):

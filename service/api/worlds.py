@@ -37,9 +37,9 @@ router = APIRouter(tags=["worlds"], route_class=CheckedRoute)
 )
 def worlds(state: State, kb: KBName = "default") -> WorldsOut:
     rt = state.registry.get(kb)
-    rt.prepare_reads(WORLDS)
+    rt.prepare_reads(WORLDS)  # the CVs outside the lock; none under it (newest)
     with rt.reading() as knowledge:
-        summaries = [summary_answer(s) for s in knowledge.summaries()]
+        summaries = [summary_answer(s) for s in knowledge.summaries(exact=False, newest=True)]
     return WorldsOut.model_validate({"kb": rt.name, "mode": rt.mode, "worlds": summaries})
 
 
@@ -65,7 +65,8 @@ def rollback(
     w = world_number(world)
     state.registry.writer(kb).rollback(w, body.to_version)
     rt = state.registry.get(kb)
+    rt.prepare_reads([w])  # the CV of the version reached, outside the lock
     with rt.reading() as knowledge:
-        summary = summary_answer(knowledge.summary(w))
+        summary = summary_answer(knowledge.summary(w, exact=False, newest=True))
     state.metrics.tree_version.labels(kb, str(w)).set(summary["version"])
     return WorldSummaryOut.model_validate(summary)

@@ -194,6 +194,9 @@ class RulesHeader:
     folds: int
     cv_accuracy: float | None
     pruned: bool = False
+    cv_version: int | None = None
+    """The version ``cv_accuracy`` was computed for when it is not ``version`` (a read that
+    runs no CV shows the newest computed); None or ``version``: this version's."""
 
     def text(self) -> str:
         """E.g. ``# w3 · knowledge base default · version 118 · 72 examples · 15-fold CV
@@ -202,6 +205,8 @@ class RulesHeader:
             cv = f"{self.folds}-fold CV accuracy n/a"
         else:
             cv = f"{self.folds}-fold CV accuracy {self.cv_accuracy:.1f}%"
+            if self.cv_version is not None and self.cv_version != self.version:
+                cv += f" (of version {self.cv_version})"
         parts = [
             f"# w{self.world}",
             f"knowledge base {self.kb}",
@@ -257,6 +262,7 @@ def rules_json(
         "examples": header.examples,
         "cv_folds": header.folds,
         "cv_accuracy": header.cv_accuracy,
+        "cv_version": header.cv_version,
         "pruned": header.pruned,
         "rules": [rule_json(r, domains) for r in rules],
     }

@@ -78,6 +78,10 @@ def apply_event(kb: KnowledgeBase, event: EventRecord) -> LearnResult:
     return result
 
 
+PREPARE_ROUNDS = 3
+"""Rounds of CVs ``prepare_reads`` runs for a read while events keep moving its worlds on
+(each round is the CV of the version reached); then the read shows the newest computed."""
+
 REPLAY_AT_MOST = 64
 """Events after a snapshot always applied one by one (``load_from_store``)."""
 REPLAY_SHARE = 16
@@ -221,33 +225,46 @@ class KBRuntime:
         store could not be read to undo them (``discard_changes``). Not served until
         ``resync`` rebuilds them."""
 
-    def prepare_reads(self, worlds: Iterable[int], report: bool = True) -> None:
+    def prepare_reads(self, worlds: Iterable[int], report: bool = True) -> bool:
         """Run the cross-validations that reading ``worlds`` now would run (``report=False``:
         reads that show no CV accuracy, which need none: the prune state is recorded, not read
         off a CV), without holding the lock, and hand the reports to the knowledge base: a CV of a
         large world takes seconds, and every ``/decide`` on this knowledge base waits for the
         lock. One CV per world version runs at a time; other readers of it wait for its
-        reports. When a learn moves a world on meanwhile, the reports are dropped and the read
-        runs its own CV under the lock, as before."""
+        reports. When an event moves a world on meanwhile (in a cluster, any replica's learn
+        does), the reports are kept only as the newest computed (``KnowledgeBase.summary(newest=
+        True)``) and the CV of the new version is run, at most ``PREPARE_ROUNDS`` rounds in all.
+        True when every world's reports are this version's; else the reads show the newest
+        figures, labelled with their version (they never cross-validate under the lock)."""
+        wanted = tuple(worlds)
+        for _ in range(PREPARE_ROUNDS):
+            with self.lock:
+                jobs = self.kb.cv_jobs(wanted, report)
+            if not jobs:
+                return True
+            for world, job in jobs:
+                self._run_read_cv(world, job)
         with self.lock:
-            jobs = self.kb.cv_jobs(worlds, report)
-        for world, job in jobs:
-            key = (world, job.version)
+            return not self.kb.cv_jobs(wanted, report)
+
+    def _run_read_cv(self, world: int, job: CVJob) -> None:
+        """One read's CV outside the lock, or a wait for the same one another reader runs."""
+        key = (world, job.version)
+        with self._cv_guard:
+            running = self._cv_running.get(key)
+            if running is None:
+                mine = self._cv_running[key] = threading.Event()
+        if running is not None:
+            running.wait()
+            return
+        try:
+            reports = job.run()
+            with self.lock:
+                self.kb.accept_cv(world, job, reports)
+        finally:
             with self._cv_guard:
-                running = self._cv_running.get(key)
-                if running is None:
-                    mine = self._cv_running[key] = threading.Event()
-            if running is not None:
-                running.wait()
-                continue
-            try:
-                reports = job.run()
-                with self.lock:
-                    self.kb.accept_cv(world, job, reports)
-            finally:
-                with self._cv_guard:
-                    del self._cv_running[key]
-                mine.set()
+                del self._cv_running[key]
+            mine.set()
 
     def prepare_read(self, world: int, version: int | None, report: bool = True) -> None:
         """``prepare_reads`` for a read of ``world`` at ``version`` when that is the current

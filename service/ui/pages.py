@@ -148,7 +148,7 @@ def overview(state: AppState, kb: str) -> dict[str, Any]:
     rt, base = _kb_page(state, kb)
     rt.prepare_reads(WORLDS)
     with rt.reading() as knowledge:
-        summaries = knowledge.summaries()
+        summaries = knowledge.summaries(exact=False, newest=True)  # no CV under the lock
         prunes = [_prune_view(rt, knowledge, s, True) for s in summaries]
     last = from_store(
         lambda: queries.last_learned(state.db, kb), "when each world last learned",
@@ -177,10 +177,19 @@ class WorldView:
     ``cv=1``): its accuracies are then not shown."""
 
 
-def _world_view(k: KnowledgeBase, world: int, cv: bool) -> WorldView:
+def _world_view(k: KnowledgeBase, world: int, cv: bool, newest: bool = False) -> WorldView:
     """The world as the page shows it; with ``cv`` False it runs no cross-validation (the
     accuracies are shown only if already computed for the version): a past version's CV took
-    seconds on every visit to its page, most of its cost."""
+    seconds on every visit to its page, most of its cost. ``newest`` (the live knowledge base,
+    under its lock) runs none either and shows the newest accuracies computed, of the version
+    ``summary.cv_version`` says."""
+    if newest:
+        summary = k.summary(world, exact=False, newest=True)
+        computed = summary.cv_version is not None or summary.examples < k.config.cv_folds
+        rules_json = k.rules_json(world, cv=computed, newest=True)
+        text = k.rules_text(world, newest=True) if computed else _rules_text(rules_json)
+        report = k.cv_report(world, newest=True) if computed else None
+        return WorldView(summary, rules_json, text, k.tree_json(world), report, computed)
     summary = k.summary(world, exact=cv)
     computed = cv or summary.cv_accuracy is not None or summary.examples < k.config.cv_folds
     rules_json = k.rules_json(world, cv=computed)
@@ -229,7 +238,9 @@ def world_page(
     rt.prepare_read(world, version)  # its CV, run without holding the lock
     # the current version (the live knowledge base) shows its CV, run apart just above
     # (prepare_read); a past one (a knowledge base rebuilt from the log) only when asked
-    shown, view = read_world(rt, world, version, lambda k: _world_view(k, world, cv or k is rt.kb))
+    shown, view = read_world(
+        rt, world, version, lambda k: _world_view(k, world, cv, newest=k is rt.kb)
+    )
     with rt.reading() as knowledge:
         # the page asked for the current version: the one read is it (a learn may land since)
         current = shown if version is None else max(shown, knowledge.version(world))

@@ -166,3 +166,111 @@ def test_concurrent_reads_of_one_version_run_one_cv(
         t.join(60)
     assert answers == [200] * 4
     assert held == [False]
+
+
+def learn_during_cvs(
+    client: TestClient, monkeypatch: pytest.MonkeyPatch, moves: int | None
+) -> list[bool]:
+    """``spy_on_cvs``, and each of the first ``moves`` CVs (None: every one) run outside the
+    lock is overtaken by a learn of a new example in w0, as another replica's learn moves
+    every replica's world on while its CV runs (in a cluster, the normal case)."""
+    from service.core.knowledge import world as world_module
+
+    rt = client.app.state.fdt.registry.get("cv")
+    held: list[bool] = []
+    real = world_module.fold_reports
+    angles = iter(range(-169, 170, 2))
+
+    def learn() -> None:
+        body = {"percept": {"sensors": [0] * 6, "goal_angle": next(angles)}, "action": "TSL"}
+        r = client.post("/learn?kb=cv", json={**body, "useful": True})
+        assert r.status_code == 200, r.text
+
+    def spy(*args: Any, **kwargs: Any) -> Any:
+        owned = rt.lock._is_owned()
+        held.append(owned)
+        if not owned and (moves is None or len(held) <= moves):
+            mover = threading.Thread(target=learn)  # it takes the lock: not held here
+            mover.start()
+            mover.join(30)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(world_module, "fold_reports", spy)
+    return held
+
+
+READS_WHILE_LEARNING = [
+    "/worlds?kb=cv",
+    "/rules/w0?kb=cv",
+    "/rules/w0?kb=cv&format=json",
+    "/ui?kb=cv",
+    "/ui/worlds/w0?kb=cv",
+]
+
+
+@pytest.mark.parametrize("path", READS_WHILE_LEARNING)
+def test_a_read_whose_world_moves_on_during_its_cv_cross_validates_the_new_version_apart(
+    client: TestClient, monkeypatch: pytest.MonkeyPatch, path: str
+) -> None:
+    """Before, a learn landing while the read's CV ran (outside the lock) made the read run
+    the new version's CV under the lock: /decide on that replica waited seconds (GET /worlds
+    7.5-12.1 s at 1,500-2,400 examples under 3 replicas' learning, /decide blocked 4.7 s)."""
+    taught(client)
+    held = learn_during_cvs(client, monkeypatch, moves=1)
+    r = client.get(path)
+    assert r.status_code == 200, r.text
+    assert held == [False, False]  # the overtaken version's CV, then the new one's, apart
+    w0 = client.get("/worlds?kb=cv").json()["worlds"][0]
+    assert w0["version"] == 58
+    assert w0["cv_version"] == 58
+    assert w0["cv_accuracy"] is not None
+
+
+@pytest.mark.parametrize("path", READS_WHILE_LEARNING)
+def test_a_read_overtaken_every_round_shows_the_newest_accuracy_labelled_with_its_version(
+    client: TestClient, monkeypatch: pytest.MonkeyPatch, path: str
+) -> None:
+    """Learning that outpaces the CVs: after ``PREPARE_ROUNDS`` rounds the read answers with
+    the newest accuracy computed, saying which version it belongs to, rather than run a CV
+    under the lock."""
+    from service.runtime.kb_state import PREPARE_ROUNDS
+
+    taught(client)
+    held = learn_during_cvs(client, monkeypatch, moves=None)
+    r = client.get(path)
+    assert r.status_code == 200, r.text
+    assert held == [False] * PREPARE_ROUNDS
+    now, computed = 57 + PREPARE_ROUNDS, 57 + PREPARE_ROUNDS - 1
+    if path.startswith("/worlds"):
+        w0 = r.json()["worlds"][0]
+        assert (w0["version"], w0["cv_version"]) == (now, computed)
+        assert w0["cv_accuracy"] is not None
+    elif "format=json" in path:
+        assert (r.json()["version"], r.json()["cv_version"]) == (now, computed)
+        assert r.json()["cv_accuracy"] is not None
+    elif path.startswith("/rules"):
+        header = r.text.splitlines()[0]
+        assert f"version {now} ·" in header
+        assert f"% (of version {computed})" in header
+    else:
+        assert f"v{computed}" in r.text or f"version {computed}" in r.text
+    monkeypatch.undo()
+    # once learning pauses, the next read computes the current version's, apart too
+    w0 = client.get("/worlds?kb=cv").json()["worlds"][0]
+    assert (w0["version"], w0["cv_version"]) == (now, now)
+
+
+def test_a_rollbacks_answer_does_not_cross_validate_under_the_lock(
+    client: TestClient, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Before, the rollback's answer (its summary, exact) always ran the CV of the version
+    reached under the lock: 2.95 s with /decide blocked 2.80 s at 1,500 examples."""
+    taught(client)
+    held = spy_on_cvs(client, monkeypatch)
+    r = client.post("/worlds/w0/rollback?kb=cv", json={"to_version": 40})
+    assert r.status_code == 200, r.text
+    assert held == [False]
+    answer = r.json()
+    assert answer["version"] > 57
+    assert answer["cv_version"] == answer["version"]
+    assert answer["cv_accuracy"] is not None

@@ -637,9 +637,10 @@ class KnowledgeBase:
         world's prune state in use), from the decide path's cached view; it never runs a CV."""
         return list(self._peek(world).decision_view().rules)
 
-    def _header(self, world: int, cv: bool = True) -> RulesHeader:
+    def _header(self, world: int, cv: bool = True, newest: bool = False) -> RulesHeader:
         w = self._peek(world)
-        report = self.cv_report(world) if cv else None
+        shown = w.shown_at(compute=not newest, newest=newest) if cv else None
+        report = None if shown is None or shown[1] is None else shown[1][shown[2]]
         return RulesHeader(
             world=world,
             kb=self.name,
@@ -648,17 +649,22 @@ class KnowledgeBase:
             folds=self.config.cv_folds,
             cv_accuracy=None if report is None else report.mean.accuracy,
             pruned=w.view().pruned,
+            cv_version=None if shown is None else shown[0],
         )
 
-    def rules_text(self, world: int) -> str:
-        """Header line and one IF-THEN line per rule (DESIGN §3.9)."""
-        return render_rules_text(self._header(world), self.rules(world), self._domains)
+    def rules_text(self, world: int, newest: bool = False) -> str:
+        """Header line and one IF-THEN line per rule (DESIGN §3.9). ``newest=True`` runs no
+        cross-validation: the header gives the newest CV accuracy computed, labelled with its
+        version when that is an earlier one (``World.shown_at``)."""
+        return render_rules_text(
+            self._header(world, newest=newest), self.rules(world), self._domains
+        )
 
-    def rules_json(self, world: int, cv: bool = True) -> dict[str, Any]:
+    def rules_json(self, world: int, cv: bool = True, newest: bool = False) -> dict[str, Any]:
         """The rules for programs: ids, conditions, classes, frequencies, cover, marks;
         ``cv=False`` leaves the header's ``cv_accuracy`` None rather than cross-validate for
-        it (a diff compares rules only)."""
-        return render_rules_json(self._header(world, cv), self.rules(world), self._domains)
+        it (a diff compares rules only); ``newest`` as for ``rules_text``."""
+        return render_rules_json(self._header(world, cv, newest), self.rules(world), self._domains)
 
     def fuzzy_engine(self, world: int) -> MamdaniEngine:
         """A Mamdani engine holding the world's rules (inhibited ones disabled)."""
@@ -742,9 +748,13 @@ class KnowledgeBase:
             "root": walk(w.tree.root),
         }
 
-    def cv_report(self, world: int) -> CVReport | None:
-        """The world's n-fold CV report (Appendix B layout via ``to_text()``)."""
-        return self._peek(world).cv_report()
+    def cv_report(self, world: int, newest: bool = False) -> CVReport | None:
+        """The world's n-fold CV report (Appendix B layout via ``to_text()``); ``newest=True``
+        runs no CV: the newest report computed, of the version ``cv_version`` says."""
+        if not newest:
+            return self._peek(world).cv_report()
+        shown = self._peek(world).shown_at(compute=False, newest=True)
+        return None if shown is None or shown[1] is None else shown[1][shown[2]]
 
     def cv_jobs(
         self, worlds: Iterable[int] = WORLDS, report: bool = True
@@ -759,14 +769,17 @@ class KnowledgeBase:
         has moved on)."""
         self._peek(world).accept_cv(job, reports)
 
-    def summary(self, world: int, exact: bool = True) -> WorldSummary:
+    def summary(self, world: int, exact: bool = True, newest: bool = False) -> WorldSummary:
         """One world at a glance. ``exact=False`` runs no cross-validation (for frequent
         callers): ``cv_accuracy`` and ``cv_accuracy_pruned`` are given only when already
-        computed for this version. ``pruned`` is the prune state in use either way."""
+        computed for this version, or, with ``newest``, the newest ones computed for an
+        earlier version; ``cv_version`` says which version they belong to. ``pruned`` is the
+        prune state in use either way."""
         w = self._peek(world)
         view = w.view()
-        reports = w.shown_reports(compute=exact)
-        used = None if reports is None else reports[view.pruned]
+        shown = w.shown_at(compute=exact, newest=newest)
+        reports = None if shown is None else shown[1]
+        used = None if shown is None or reports is None else reports[shown[2]]
         tried = None if reports is None else reports.get(True)
         return WorldSummary(
             world=world,
@@ -780,11 +793,18 @@ class KnowledgeBase:
             over_general=sum(1 for r in view.rules if r.over_general),
             pruned=view.pruned,
             content_hash=self.content_hash(world),
+            cv_version=None if shown is None else shown[0],
         )
 
-    def summaries(self, exact: bool = True) -> list[WorldSummary]:
+    def cv_version(self, world: int) -> int | None:
+        """The version whose CV figures a read that runs none shows (``newest``): the world's
+        version, an earlier one, or None (none computed)."""
+        shown = self._peek(world).shown_at(compute=False, newest=True)
+        return None if shown is None else shown[0]
+
+    def summaries(self, exact: bool = True, newest: bool = False) -> list[WorldSummary]:
         """``summary`` of every world w0..w4."""
-        return [self.summary(w, exact) for w in WORLDS]
+        return [self.summary(w, exact, newest) for w in WORLDS]
 
     # -- prune state (§7.9) ------------------------------------------------------------------
     def set_prune_states(self, world: int, states: Iterable[PruneState]) -> None:

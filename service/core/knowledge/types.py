@@ -155,6 +155,10 @@ class WorldSummary:
     """Whether the tree is used pruned: the prune state in effect (``KnowledgeBase.prune_state``),
     as ``decide`` uses it."""
     content_hash: str
+    cv_version: int | None = None
+    """The version whose examples ``cv_accuracy`` and ``cv_accuracy_pruned`` were computed on:
+    ``version``, or an earlier one for a summary that runs no CV (``summary(newest=True)``);
+    None when no CV figure was computed."""
 
 
 FuzzifiedBuilder = tuple[Callable[..., dict[str, dict[str, float]]], tuple[Any, ...]]

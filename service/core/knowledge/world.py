@@ -134,6 +134,10 @@ class World:
         # the CV reports shown for a version (None: too few examples), once computed
         self._shown: dict[bool, CVReport] | None = None
         self._shown_version = -1
+        # the newest CV figures computed for any version, with the version and whether the tree
+        # was used pruned at it: what a read that runs no CV shows when this version's are not
+        # computed yet (a learn moved the world on while its CV ran apart)
+        self._newest: tuple[int, dict[bool, CVReport] | None, bool] | None = None
         self._hash: str | None = None
         # the last CV reports and the examples they were made from: an event that leaves the
         # example multiset unchanged (a useless experience, rule evidence) reuses them
@@ -332,8 +336,26 @@ class World:
             return None
         else:
             reports = self._reports(views)
-        self._shown, self._shown_version = reports, self.version
+        self._show(reports)
         return reports
+
+    def _show(self, reports: dict[bool, CVReport] | None) -> None:
+        """Take ``reports`` as this version's shown CV reports (and the newest computed)."""
+        self._shown, self._shown_version = reports, self.version
+        self._newest = (self.version, reports, self.pruned_in_use())
+
+    def shown_at(
+        self, compute: bool = True, newest: bool = False
+    ) -> tuple[int, dict[bool, CVReport] | None, bool] | None:
+        """The CV reports the reads show, as ``(version, reports, pruned)``: the version they
+        were computed for, the reports (None: too few examples) and whether the tree was used
+        pruned at that version. This version's (``shown_reports``); with ``compute=False`` and
+        ``newest``, when this version's are not computed, the newest computed for an earlier
+        version; None when there are none."""
+        reports = self.shown_reports(compute)
+        if self._shown_version == self.version:
+            return self.version, reports, self.pruned_in_use()
+        return self._newest if newest else None
 
     def cv_report(self, compute: bool = True) -> CVReport | None:
         """The n-fold CV report of the tree as it is used (pruned or not); None when there
@@ -358,7 +380,9 @@ class World:
         if views is None:
             return None
         examples = self.tree.examples()
-        if self._cached_reports(views, examples) is not None:
+        cached = self._cached_reports(views, examples)
+        if cached is not None:  # the example multiset did not change: shown without a CV
+            self._show({v: cached[v] for v in views})
             return None
         c = self.config
         attributes = tuple(self.tree.attributes)
@@ -366,13 +390,22 @@ class World:
 
     def accept_cv(self, job: CVJob, reports: dict[bool, CVReport]) -> None:
         """Keep the reports of ``job`` (run apart) for this version's reads; a job of an
-        earlier version is dropped."""
+        earlier version is not kept for this version, only as the newest figures computed
+        (``shown_at``) when none later are."""
         if job.version != self.version:
+            if job.version < self.version and (
+                self._newest is None or self._newest[0] < job.version
+            ):
+                state = self.prune_state(job.version)
+                pruned = True in job.views and state is not None and state.pruned is True
+                shown = {v: reports[v] for v in job.views if v in reports}
+                if pruned in shown:
+                    self._newest = (job.version, shown, pruned)
             return
         self._cv_cache = (job.examples, reports)
         views = self._shown_views()
         if views is not None and all(v in reports for v in views):
-            self._shown, self._shown_version = {v: reports[v] for v in views}, self.version
+            self._show({v: reports[v] for v in views})
 
     def _cached_reports(
         self, views: tuple[bool, ...], examples: list[tuple[dict[str, Any], str]]
@@ -471,6 +504,7 @@ class World:
         self._hash = None
         self._decision_view = None
         self._shown_version = -1
+        self._newest = None
 
 
 def _view_leaves(tree: ITITree) -> list[tuple[Node, LeafPath]]:

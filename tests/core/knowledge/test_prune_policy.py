@@ -206,7 +206,7 @@ def test_one_pass_gives_both_views_and_events_that_keep_the_examples_reuse_it(
     # a useless experience and rule evidence leave the examples alone: no new CV
     kb.learn(Experience(Percept((0,) * 6, 30.0), "TSL", useful=False))
     assert kb.summary(0) == dataclasses.replace(
-        s, version=s.version + 1, content_hash=kb.content_hash(0)
+        s, version=s.version + 1, content_hash=kb.content_hash(0), cv_version=s.version + 1
     )
     assert len(calls) == 1
     kb.learn(Experience(Percept((0,) * 6, 30.0), "TSL", useful=True))
