@@ -169,6 +169,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     if not settings.tokens_configured:
         log.warning("authentication is off: FDT_TOKENS is empty, so every route is open")
     state = AppState(settings=settings, db=db, registry=Registry(db, settings), metrics=Metrics())
+    state.metrics.watch_pruning(state.registry.pruner)
 
     @asynccontextmanager
     async def lifespan(_app: FastAPI) -> AsyncIterator[None]:

@@ -4,10 +4,15 @@ pure-ASGI middleware that counts requests and their latencies by route template.
 from __future__ import annotations
 
 import time
+from collections.abc import Iterator
 from typing import Any
 
 from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram
+from prometheus_client.core import CounterMetricFamily, GaugeMetricFamily, Metric
+from prometheus_client.registry import Collector
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+from service.runtime.pruning import PruneScheduler
 
 LATENCY_BUCKETS = (0.0005, 0.001, 0.002, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5)
 
@@ -77,8 +82,16 @@ class Metrics:
             ["kb"],
             registry=self.registry,
         )
+        self._prune_collector: PruneCollector | None = None
         self._decision_children: dict[tuple[str, int, bool], Any] = {}
         self._request_children: dict[tuple[str, str, int], tuple[Any, Any]] = {}
+
+    def watch_pruning(self, scheduler: PruneScheduler) -> None:
+        """Report ``scheduler``'s prune work (``PruneCollector``) from now on."""
+        if self._prune_collector is not None:
+            self.registry.unregister(self._prune_collector)
+        self._prune_collector = PruneCollector(scheduler)
+        self.registry.register(self._prune_collector)
 
     def decision_counter(self, kb: str, world: int, explore: bool) -> Any:
         """The labelled child of ``decisions`` (cached: ``labels()`` costs microseconds)."""
@@ -100,6 +113,50 @@ class Metrics:
                 self.latency.labels(method, route),
             )
         return pair
+
+
+class PruneCollector(Collector):
+    """The prune decisions' work (§7.9) of the process, read off its ``PruneScheduler`` at
+    each scrape: CVs started, how they ended, decisions skipped, and those running or queued."""
+
+    def __init__(self, scheduler: PruneScheduler) -> None:
+        self.scheduler = scheduler
+
+    def collect(self) -> Iterator[Metric]:
+        s = self.scheduler
+        counts = dict(s.counts)
+        started = CounterMetricFamily(
+            "fdt_prune_cvs_started", "Prune decisions' cross-validations started since start"
+        )
+        started.add_metric([], counts["started"])
+        yield started
+        ended = CounterMetricFamily(
+            "fdt_prune_cvs_finished",
+            "Prune decisions' cross-validations finished since start, by outcome: recorded (a "
+            "decision row inserted), superseded (dropped: the rows hold a newer or another "
+            "replica's decision), failed (the store failed, or shutdown)",
+            labels=["outcome"],
+        )
+        for outcome in ("recorded", "superseded", "failed"):
+            ended.add_metric([outcome], counts[outcome])
+        yield ended
+        skipped = CounterMetricFamily(
+            "fdt_prune_decisions_skipped",
+            "Prune decisions due that ran no CV here, by reason: lease_held_elsewhere (another "
+            "replica runs it), decided_elsewhere (the store held the decision already)",
+            labels=["reason"],
+        )
+        for reason in ("lease_held_elsewhere", "decided_elsewhere"):
+            skipped.add_metric([reason], counts[reason])
+        yield skipped
+        pending = GaugeMetricFamily(
+            "fdt_prune_cvs",
+            "Prune decisions' cross-validations running now, and decisions queued for one",
+            labels=["state"],
+        )
+        pending.add_metric(["running"], s.running)
+        pending.add_metric(["queued"], s.queued)
+        yield pending
 
 
 METHODS = frozenset(("GET", "HEAD", "POST", "PUT", "PATCH", "DELETE", "OPTIONS"))

@@ -10,7 +10,9 @@ read from the ``prune_decisions`` rows with the events and set on the knowledge 
 a new decision (``KnowledgeBase.prune_due``), ``check_pruning`` queues it on the process's
 ``PruneScheduler`` (``service/runtime/pruning.py``: a few CVs at once across every knowledge
 base, one per world at a time); when a worker picks it up, the world is checked again, its
-examples are copied under the lock and cross-validated outside every lock and transaction; a
+examples are copied under the lock and, holding the world's CV lease (``service/store/lease.py``:
+on PostgreSQL one replica runs it, the others skip it), cross-validated outside every lock and
+transaction; a
 short write transaction then records the decision from the world's next version in the log
 (``max_seq + 1``), so no process has reached that version yet and every process applies it at
 the same version. Learning never waits for a CV.
@@ -42,7 +44,7 @@ from service.core.knowledge.pruning import decide_pruning, due_after
 from service.core.knowledge.world import CVJob, PruneJob
 from service.runtime.errors import StartupRefusedError, StoreUnavailableError
 from service.runtime.pruning import PruneScheduler, PruneTask
-from service.store import events, prune, snapshots
+from service.store import events, lease, prune, snapshots
 from service.store.codec import canonical, experience_from_json
 from service.store.db import Database, DatabaseClosedError
 from service.store.events import EventRecord
@@ -454,35 +456,89 @@ class KBRuntime:
     def _run_pruning(self, world: int) -> None:
         """A queued prune decision, now that a worker runs it: the world is checked again
         first (a decision recorded while it waited, another replica's or a rollback's, may
-        have left it not due), then its examples are copied under the lock, cross-validated
-        outside it and recorded (``_decide_pruning``)."""
+        have left it not due), then its examples are copied under the lock and, holding the
+        world's CV lease (``service/store/lease.py``: one replica at a time runs it),
+        cross-validated outside every lock and transaction and recorded (``_decide_pruning``).
+        Without the lease nothing runs: the replica holding it records the decision, and
+        the next event that leaves the world due checks again (the lease of a replica that
+        died is released with its connection)."""
         job: PruneJob | None = None
+        ran = False
         try:
             if not self.pruner.stopping:
                 with self.lock:
                     if world not in self.diverged and self.kb.prune_due(world):
                         job = self.kb.prune_job(world)
             if job is not None:
-                self._decide_pruning(world, job)
+                ran = self._decide_under_lease(world, job)
         finally:
             self._pruning_done(world)
-        if job is not None and not self.pruner.stopping:
+        if ran and not self.pruner.stopping:
             # the world may have grown past the next checkpoint meanwhile, or a rollback may
             # have superseded these examples (its check found this CV running)
             self.check_pruning([world])
 
+    def _decide_under_lease(self, world: int, job: PruneJob) -> bool:
+        """``_decide_pruning`` holding the world's CV lease, unless another process holds it
+        or the store holds a decision on these examples already; True when the CV ran."""
+        try:
+            with lease.cv_lease(self.db, self.name, world) as held:
+                if not held:
+                    self.pruner.count("lease_held_elsewhere")
+                    log.debug("%s/w%d: prune CV runs on another replica", self.name, world)
+                    return False
+                if self._decided_elsewhere(world, job):
+                    self.pruner.count("decided_elsewhere")
+                    return False
+                self._decide_pruning(world, job)
+                return True
+        except DatabaseClosedError:
+            log.debug("%s/w%d: prune decision dropped at shutdown", self.name, world)
+        except Exception as exc:  # the store failed: the next event retries
+            log.warning(
+                "%s/w%d: prune decision of v%d not started (CV lease): %s",
+                self.name,
+                world,
+                job.version,
+                type(exc).__name__,
+            )
+        return False
+
+    def _decided_elsewhere(self, world: int, job: PruneJob) -> bool:
+        """Whether the store's rows, read now (holding the lease), make the decision on
+        ``job``'s examples not due: a replica that held the lease before recorded it after
+        this process found the world due. The rows are taken into memory then."""
+        with self.db.read() as conn:
+            held = prune.decisions_of_world(conn, self.name, world)
+        last = held[-1] if held else None
+        if last is None:
+            return False
+        done = last.decided_on_version is not None and last.decided_on_version >= job.version
+        if not done and due_after(last, job.examples, self.config):
+            return False
+        with self.lock:
+            have = {s.version for s in self.kb.prune_states(world)}
+            for s in held:
+                if s.version not in have:
+                    self.kb.add_prune_state(world, s)
+        return True
+
     def _decide_pruning(self, world: int, prune_job: PruneJob) -> None:
         """One prune decision: CV, then ``_record_pruning``; failures are logged (the next
         event that leaves the world due tries again)."""
+        self.pruner.count("started")
         try:
             began = time.perf_counter()
             job = prune_job.cv_job()
             reports = job.run()
             took = time.perf_counter() - began
-            self._record_pruning(world, job, reports, took)
+            recorded = self._record_pruning(world, job, reports, took)
+            self.pruner.count("superseded" if recorded is None else "recorded")
         except DatabaseClosedError:  # shutting down: the next start decides again
+            self.pruner.count("failed")
             log.debug("%s/w%d: prune decision dropped at shutdown", self.name, world)
         except Exception as exc:  # the store failed: the next event retries
+            self.pruner.count("failed")
             log.warning(
                 "%s/w%d: prune decision of v%d not recorded: %s: %s",
                 self.name,

@@ -26,6 +26,22 @@ from dataclasses import dataclass
 log = logging.getLogger("fdt.runtime")
 
 
+OUTCOMES = (
+    "started",
+    "recorded",
+    "superseded",
+    "failed",
+    "lease_held_elsewhere",
+    "decided_elsewhere",
+)
+"""What ``PruneScheduler.counts`` counts, since the scheduler was made: CVs ``started``; of
+those, ``recorded`` (a row inserted), ``superseded`` (no row: the rows hold a newer decision, a
+rollback's, another replica's, or memory was ahead of the log) and ``failed`` (the store
+failed, or shutdown); and decisions not started: ``lease_held_elsewhere`` (another replica runs
+that CV, ``service/store/lease.py``) and ``decided_elsewhere`` (the store holds a decision on
+these examples already, recorded since this process found the world due)."""
+
+
 @dataclass(frozen=True)
 class PruneTask:
     """One queued prune decision: ``run`` takes the examples, runs the CV and records it;
@@ -47,6 +63,8 @@ class PruneScheduler:
         """Set by ``stop``: nothing is queued or started until ``resume``."""
         self.peak = 0
         """The most tasks that ran at once since this scheduler was made (diagnostics, tests)."""
+        self.counts: dict[str, int] = dict.fromkeys(OUTCOMES, 0)
+        """Prune decisions by outcome (``OUTCOMES``), for ``/metrics``; see ``count``."""
         self._queue: deque[PruneTask] = deque()
         self._running = 0
         self._workers = 0
@@ -62,6 +80,11 @@ class PruneScheduler:
     def queued(self) -> int:
         with self._cond:
             return len(self._queue)
+
+    def count(self, outcome: str) -> None:
+        """One more prune decision with ``outcome`` (one of ``OUTCOMES``)."""
+        with self._cond:
+            self.counts[outcome] += 1
 
     def submit(self, task: PruneTask) -> bool:
         """Queue ``task``, starting a worker when fewer than ``limit`` run; False (not queued)

@@ -20,6 +20,7 @@ import pytest
 from fastapi.testclient import TestClient
 from sqlalchemy import create_engine, text
 
+from service.app import create_app
 from service.core.knowledge import KnowledgeBase
 from service.core.knowledge.world import CVJob
 from service.runtime import registry as registry_module
@@ -273,6 +274,12 @@ def test_a_cv_started_before_a_rollback_does_not_override_its_restored_state(
         assert rt.wait_for_pruning()
     decided_on = {row[1] for row in rows(sqlite_url, "k")}
     assert 120 not in decided_on, rows(sqlite_url, "k")
+    seen = prune_metrics(client)  # the CV of the 120 examples ran and was dropped
+    assert seen['fdt_prune_cvs_finished_total{outcome="superseded"}'] == 1
+    assert seen["fdt_prune_cvs_started_total"] == sum(
+        seen[f'fdt_prune_cvs_finished_total{{outcome="{o}"}}']
+        for o in ("recorded", "superseded", "failed")
+    )
     learn(client, "k", [USELESS])
     assert rule_lines(client, "k") == target
 
@@ -456,3 +463,82 @@ def test_a_queued_cv_checks_again_when_it_is_its_turn(
     assert runtime(a, "k").wait_for_pruning()
     assert gate.started.count(70) == 1  # b's only
     assert rows(sqlite_url, "k") == [(71, 70, 70, True)]
+
+
+def prune_metrics(client: TestClient) -> dict[str, float]:
+    """The prune work figures of ``/metrics`` (``fdt_prune_*``), by sample name and labels."""
+    out: dict[str, float] = {}
+    for line in client.get("/metrics").text.splitlines():
+        if line.startswith("fdt_prune_"):
+            name, value = line.rsplit(" ", 1)
+            out[name] = float(value)
+    return out
+
+
+@pytest.mark.postgres
+def test_one_replica_runs_a_checkpoints_cv_the_others_skip_it(
+    postgres_url: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Two apps on one PostgreSQL database: both apply the event that crosses a checkpoint
+    and find the world due, only the one holding the world's CV lease cross-validates. Before,
+    each ran the CV and all rows but the first were dropped (replicas that served nothing spent
+    14-19 s of CPU a minute on them under learning)."""
+    from service.settings import Settings
+
+    settings = Settings(database_url=postgres_url, auto_migrate=True, sync_interval=60.0)
+    gate = Gate(monkeypatch, hold=lambda job: len(gate.started) < 2)  # a second CV opens it
+    with TestClient(create_app(settings)) as a, TestClient(create_app(settings)) as b:
+        assert a.post("/kbs", json={"name": "k", "config": ACCEPTS}).status_code == 201
+        assert a.post("/learn", params={"kb": "k"}, json=noisy(70)).status_code == 200
+        gate.wait_started(1)  # a's CV, holding the lease
+        assert runtime(b, "k").kb.prune_due(0)  # b loads k: due, its decision queued
+        assert runtime(b, "k").wait_for_pruning()
+        assert gate.started == [70]  # b ran none
+        gate.open()
+        assert runtime(a, "k").wait_for_pruning()
+        assert rows(postgres_url, "k") == [(71, 70, 70, True)]
+        runtime(b, "k").catch_up()
+        assert not runtime(b, "k").kb.prune_due(0)
+        assert gate.started == [70]
+        assert (
+            prune_metrics(b)['fdt_prune_decisions_skipped_total{reason="lease_held_elsewhere"}']
+            == 1
+        )
+        assert prune_metrics(b)["fdt_prune_cvs_started_total"] == 0
+        seen = prune_metrics(a)
+        assert seen["fdt_prune_cvs_started_total"] == 1
+        assert seen['fdt_prune_cvs_finished_total{outcome="recorded"}'] == 1
+
+
+@pytest.mark.postgres
+def test_a_lease_held_by_a_replica_that_dies_passes_to_the_next_events_check(
+    postgres_url: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """While another session holds the world's CV lease the app runs no CV (and does not
+    retry on its own); once that session ends (its replica died), the next event that leaves
+    the world due takes the lease and records the decision."""
+    import psycopg
+
+    from service.settings import Settings
+    from service.store.lease import cv_lease_key
+
+    settings = Settings(database_url=postgres_url, auto_migrate=True, sync_interval=60.0)
+    gate = Gate(monkeypatch, hold=lambda job: False)  # counts the CVs only
+    dsn = postgres_url.replace("postgresql+psycopg://", "postgresql://")
+    with TestClient(create_app(settings)) as a:
+        assert a.post("/kbs", json={"name": "k", "config": ACCEPTS}).status_code == 201
+        other = psycopg.connect(dsn, autocommit=True)  # the replica holding the lease
+        assert other.execute(
+            "SELECT pg_try_advisory_lock(%s)", (cv_lease_key("k", 0),)
+        ).fetchone() == (True,)
+        learn(a, "k", noisy(70))
+        assert (gate.started, rows(postgres_url, "k")) == ([], [])
+        assert runtime(a, "k").kb.prune_due(0)
+        other.close()  # it dies: PostgreSQL ends its session, and the lease with it
+        learn(a, "k", [USELESS])
+        assert gate.started == [70]
+        assert rows(postgres_url, "k") == [(72, 71, 70, True)]
+        seen = prune_metrics(a)
+        assert seen['fdt_prune_decisions_skipped_total{reason="lease_held_elsewhere"}'] == 1
+        assert seen['fdt_prune_cvs_finished_total{outcome="recorded"}'] == 1
+        assert seen['fdt_prune_cvs{state="running"}'] == 0
