@@ -80,7 +80,7 @@ def apply_event(kb: KnowledgeBase, event: EventRecord) -> LearnResult:
     return result
 
 
-PREPARE_ROUNDS = 3
+PREPARE_ROUNDS = 2
 """Rounds of CVs ``prepare_reads`` runs for a read while events keep moving its worlds on
 (each round is the CV of the version reached); then the read shows the newest computed."""
 
@@ -456,21 +456,19 @@ class KBRuntime:
     def _run_pruning(self, world: int) -> None:
         """A queued prune decision, now that a worker runs it: the world is checked again
         first (a decision recorded while it waited, another replica's or a rollback's, may
-        have left it not due), then its examples are copied under the lock and, holding the
-        world's CV lease (``service/store/lease.py``: one replica at a time runs it),
+        have left it not due), then, holding the world's CV lease (``service/store/lease.py``:
+        one replica at a time runs it), its examples are copied under the lock,
         cross-validated outside every lock and transaction and recorded (``_decide_pruning``).
         Without the lease nothing runs: the replica holding it records the decision, and
         the next event that leaves the world due checks again (the lease of a replica that
         died is released with its connection)."""
-        job: PruneJob | None = None
         ran = False
         try:
             if not self.pruner.stopping:
                 with self.lock:
-                    if world not in self.diverged and self.kb.prune_due(world):
-                        job = self.kb.prune_job(world)
-            if job is not None:
-                ran = self._decide_under_lease(world, job)
+                    due = world not in self.diverged and self.kb.prune_due(world)
+                if due:
+                    ran = self._decide_under_lease(world)
         finally:
             self._pruning_done(world)
         if ran and not self.pruner.stopping:
@@ -478,14 +476,21 @@ class KBRuntime:
             # have superseded these examples (its check found this CV running)
             self.check_pruning([world])
 
-    def _decide_under_lease(self, world: int, job: PruneJob) -> bool:
-        """``_decide_pruning`` holding the world's CV lease, unless another process holds it
-        or the store holds a decision on these examples already; True when the CV ran."""
+    def _decide_under_lease(self, world: int) -> bool:
+        """Holding the world's CV lease, copy its examples (under the lock, if still due) and
+        ``_decide_pruning``, unless another process holds the lease or the store holds a
+        decision on these examples already; True when the CV ran. The lease is tried before
+        the copy: a replica without it spends one query, not a copy, per event."""
         try:
             with lease.cv_lease(self.db, self.name, world) as held:
                 if not held:
                     self.pruner.count("lease_held_elsewhere")
                     log.debug("%s/w%d: prune CV runs on another replica", self.name, world)
+                    return False
+                with self.lock:
+                    due = world not in self.diverged and self.kb.prune_due(world)
+                    job = self.kb.prune_job(world) if due else None
+                if job is None:
                     return False
                 if self._decided_elsewhere(world, job):
                     self.pruner.count("decided_elsewhere")
@@ -496,10 +501,9 @@ class KBRuntime:
             log.debug("%s/w%d: prune decision dropped at shutdown", self.name, world)
         except Exception as exc:  # the store failed: the next event retries
             log.warning(
-                "%s/w%d: prune decision of v%d not started (CV lease): %s",
+                "%s/w%d: prune decision not started (CV lease): %s",
                 self.name,
                 world,
-                job.version,
                 type(exc).__name__,
             )
         return False
