@@ -80,9 +80,12 @@ def apply_event(kb: KnowledgeBase, event: EventRecord) -> LearnResult:
     return result
 
 
-PREPARE_ROUNDS = 2
-"""Rounds of CVs ``prepare_reads`` runs for a read while events keep moving its worlds on
-(each round is the CV of the version reached); then the read shows the newest computed."""
+PREPARE_ROUNDS = 1
+"""Rounds of CVs ``prepare_reads`` runs for a read while events move its worlds on (each
+round is the CV of the version reached); then the read shows the newest figure computed,
+labelled with its version. Measured with 3 replicas on PostgreSQL under steady learning
+(docs/knowledge.md): every further round was overtaken too, and GET /worlds took 3.9-7.8 s
+with 2 rounds, 1.5-1.7 s with 1."""
 
 REPLAY_AT_MOST = 64
 """Events after a snapshot always applied one by one (``load_from_store``)."""

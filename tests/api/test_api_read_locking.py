@@ -209,38 +209,23 @@ READS_WHILE_LEARNING = [
 
 
 @pytest.mark.parametrize("path", READS_WHILE_LEARNING)
-def test_a_read_whose_world_moves_on_during_its_cv_cross_validates_the_new_version_apart(
-    client: TestClient, monkeypatch: pytest.MonkeyPatch, path: str
-) -> None:
-    """Before, a learn landing while the read's CV ran (outside the lock) made the read run
-    the new version's CV under the lock: /decide on that replica waited seconds (GET /worlds
-    7.5-12.1 s at 1,500-2,400 examples under 3 replicas' learning, /decide blocked 4.7 s)."""
-    taught(client)
-    held = learn_during_cvs(client, monkeypatch, moves=1)
-    r = client.get(path)
-    assert r.status_code == 200, r.text
-    assert held == [False, False]  # the overtaken version's CV, then the new one's, apart
-    w0 = client.get("/worlds?kb=cv").json()["worlds"][0]
-    assert w0["version"] == 58
-    assert w0["cv_version"] == 58
-    assert w0["cv_accuracy"] is not None
-
-
-@pytest.mark.parametrize("path", READS_WHILE_LEARNING)
 def test_a_read_overtaken_every_round_shows_the_newest_accuracy_labelled_with_its_version(
     client: TestClient, monkeypatch: pytest.MonkeyPatch, path: str
 ) -> None:
-    """Learning that outpaces the CVs: after ``PREPARE_ROUNDS`` rounds the read answers with
-    the newest accuracy computed, saying which version it belongs to, rather than run a CV
-    under the lock."""
-    from service.runtime.kb_state import PREPARE_ROUNDS
+    """Learning that outpaces the CVs (in a cluster every replica's worlds move with every
+    learn anywhere): after ``PREPARE_ROUNDS`` rounds the read answers with the newest accuracy
+    computed, saying which version it belongs to. Before, a learn landing while the read's CV
+    ran apart made the read run the new version's CV under the lock: /decide on that replica
+    waited seconds (GET /worlds 7.5-12.1 s at 1,500-2,400 examples, /decide blocked 4.7 s)."""
+    from service.runtime import kb_state
 
+    rounds = getattr(kb_state, "PREPARE_ROUNDS", 1)  # 1: what the code before it ran apart
     taught(client)
     held = learn_during_cvs(client, monkeypatch, moves=None)
     r = client.get(path)
     assert r.status_code == 200, r.text
-    assert held == [False] * PREPARE_ROUNDS
-    now, computed = 57 + PREPARE_ROUNDS, 57 + PREPARE_ROUNDS - 1
+    assert held == [False] * rounds
+    now, computed = 57 + rounds, 57 + rounds - 1
     if path.startswith("/worlds"):
         w0 = r.json()["worlds"][0]
         assert (w0["version"], w0["cv_version"]) == (now, computed)
