@@ -482,7 +482,8 @@ class KBRuntime:
     def _decide_under_lease(self, world: int) -> bool:
         """Holding the world's CV lease, copy its examples (under the lock, if still due) and
         ``_decide_pruning``, unless another process holds the lease or the store holds a
-        decision on these examples already; True when the CV ran. The lease is tried before
+        decision on these examples already; True when the world should be checked again: the
+        CV was recorded, or the world moved on while it ran. The lease is tried before
         the copy: a replica without it spends one query, not a copy, per event."""
         try:
             with lease.cv_lease(self.db, self.name, world) as held:
@@ -498,8 +499,12 @@ class KBRuntime:
                 if self._decided_elsewhere(world, job):
                     self.pruner.count("decided_elsewhere")
                     return False
-                self._decide_pruning(world, job)
-                return True
+                recorded = self._decide_pruning(world, job)
+                with self.lock:
+                    moved = self.kb.version(world) != job.version
+                # a CV whose result was not recorded, on a world that has not moved since,
+                # would only be run again on the same examples: the next event re-checks
+                return recorded or moved
         except DatabaseClosedError:
             log.debug("%s/w%d: prune decision dropped at shutdown", self.name, world)
         except Exception as exc:  # the store failed: the next event retries
@@ -530,9 +535,9 @@ class KBRuntime:
                     self.kb.add_prune_state(world, s)
         return True
 
-    def _decide_pruning(self, world: int, prune_job: PruneJob) -> None:
-        """One prune decision: CV, then ``_record_pruning``; failures are logged (the next
-        event that leaves the world due tries again)."""
+    def _decide_pruning(self, world: int, prune_job: PruneJob) -> bool:
+        """One prune decision: CV, then ``_record_pruning``; True when it was recorded.
+        Failures are logged (the next event that leaves the world due tries again)."""
         self.pruner.count("started")
         try:
             began = time.perf_counter()
@@ -541,6 +546,7 @@ class KBRuntime:
             took = time.perf_counter() - began
             recorded = self._record_pruning(world, job, reports, took)
             self.pruner.count("superseded" if recorded is None else "recorded")
+            return recorded is not None
         except DatabaseClosedError:  # shutting down: the next start decides again
             self.pruner.count("failed")
             log.debug("%s/w%d: prune decision dropped at shutdown", self.name, world)
@@ -554,6 +560,7 @@ class KBRuntime:
                 type(exc).__name__,
                 str(exc).strip().splitlines()[0] if str(exc).strip() else "",
             )
+        return False
 
     def _record_pruning(
         self, world: int, job: CVJob, reports: dict[bool, CVReport], took: float

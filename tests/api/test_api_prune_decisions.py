@@ -542,3 +542,26 @@ def test_a_lease_held_by_a_replica_that_dies_passes_to_the_next_events_check(
         assert seen['fdt_prune_decisions_skipped_total{reason="lease_held_elsewhere"}'] == 1
         assert seen['fdt_prune_cvs_finished_total{outcome="recorded"}'] == 1
         assert seen['fdt_prune_cvs{state="running"}'] == 0
+
+
+def test_a_cv_overtaken_by_learning_is_not_run_again_and_again(
+    client: TestClient, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A CV still running when the world grew past the next checkpoint is recorded from the
+    next version on; the world then looked due against it (80 examples against 60), but no
+    decision could be recorded while that one waited for its event, so the CV of 80 ran again
+    and again, for ever on a world that stopped learning (a benchmark's build hung in about 1
+    run in 10). Now the world waits for that event, and one CV runs after it."""
+    assert client.post("/kbs", json={"name": "k", "config": ACCEPTS}).status_code == 201
+    gate = Gate(monkeypatch, hold=lambda job: len(job.examples) == 60)
+    assert client.post("/learn", params={"kb": "k"}, json=noisy(60)).status_code == 200
+    gate.wait_started(1)
+    assert client.post("/learn", params={"kb": "k"}, json=noisy(20, seed=1)).status_code == 200
+    gate.open()
+    rt = runtime(client, "k")
+    assert rt.wait_for_pruning(timeout=30)
+    assert gate.started == [60]
+    assert [(s.version, s.examples) for s in rt.kb.prune_states(0)] == [(81, 60)]
+    learn(client, "k", [USELESS])  # version 81: the decision of 60 takes effect, 81 is due
+    assert gate.started == [60, 80]
+    assert [(s.version, s.examples) for s in rt.kb.prune_states(0)] == [(81, 60), (82, 80)]
