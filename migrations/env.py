@@ -33,6 +33,11 @@ def run_with(connection: Connection) -> None:
         target_metadata=target_metadata,
         render_as_batch=connection.dialect.name == "sqlite",
         compare_type=True,
+        # SQLite runs DDL in transactions; Alembic assumes it does not and commits after each
+        # revision, which let a process waiting on BEGIN IMMEDIATE in between see revision 0001
+        # and migrate on while the first one went on with the steps it had planned (table
+        # decision_batches already exists). One transaction holds the lock to the end.
+        transactional_ddl=True,
     )
     problem = encoding_problem(connection)
     if problem is not None:

@@ -247,6 +247,32 @@ def test_recorded_decisions_move_into_batches_and_back(
     engine.dispose()
 
 
+def test_an_upgrade_on_sqlite_commits_once(
+    sqlite_url: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Alembic takes SQLite's DDL for non-transactional and committed after each revision,
+    releasing the BEGIN IMMEDIATE lock in between: a replica waiting on it saw revision 0001
+    and migrated on while the first went on with the steps it had planned (``table
+    decision_batches already exists``, seen once in a CI run of the test below). Now the whole
+    upgrade is one transaction, holding the lock to the end."""
+    from sqlalchemy import event
+
+    from service.store import db as db_module
+
+    commits: list[str] = []
+    made = db_module.make_engine
+
+    def counted(settings: Settings) -> Engine:
+        engine = made(settings)
+        event.listen(engine, "commit", lambda conn: commits.append("commit"))
+        return engine
+
+    monkeypatch.setattr(db_module, "make_engine", counted)
+    upgrade_to_head(sqlite_url)
+    assert commits == ["commit"]
+    assert current_revision(create_engine(sqlite_url)) == head_revision()
+
+
 GATED_UPGRADE = """
 import sys, time
 from pathlib import Path
