@@ -6,7 +6,7 @@ import sys
 from logging.config import fileConfig
 
 from alembic import context
-from sqlalchemy import Connection, create_engine, text
+from sqlalchemy import Connection, text
 
 from service.settings import Settings, settings_or_exit
 from service.store.migrate import DatabaseEncodingError, encoding_problem
@@ -62,13 +62,9 @@ def run_online() -> None:
     if given is not None:
         run_with(given)
         return
-    url = database_url()
-    from service.store.db import POSTGRES_CONNECT_ARGS, make_engine
+    from service.store.db import make_engine  # the service's engine: pragmas, UTF-8
 
-    if url.startswith("sqlite"):
-        engine = make_engine(Settings(database_url=url))
-    else:
-        engine = create_engine(url, connect_args=POSTGRES_CONNECT_ARGS)
+    engine = make_engine(Settings(database_url=database_url()))
     try:
         with engine.connect() as connection:
             run_with(connection)
