@@ -96,7 +96,10 @@ def cost(outcome: Outcome) -> float:
     elif e_before <= _EPS:
         theta_before = theta_after
     sign = _sgn(math.cos(math.radians(theta_after - theta_before)))
-    return ((e_before - e_after) / d) * sign + 0.0
+    # |E[n-1] - E[n]| <= d by the triangle inequality; for a tiny d the rounding of the two
+    # distances can put the ratio a little outside [-1, 1] (1.00000008 for d = 1e-9)
+    ratio = min(1.0, max(-1.0, (e_before - e_after) / d))
+    return ratio * sign + 0.0
 
 
 def usefulness(outcome: Outcome) -> bool:

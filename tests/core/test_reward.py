@@ -91,6 +91,12 @@ def test_usefulness_is_eq_4_10(x, y, h, x2, y2, gx, gy) -> None:  # type: ignore
         assert usefulness(o) == (c >= 0)
 
 
+def test_cost_of_a_tiny_step_stays_within_one() -> None:
+    # found by hypothesis: the two goal distances' rounding gave 1.0000000827 for d = 1e-9
+    o = Outcome(Pose(0.0, 2.0, 0.0), Pose(1e-9, 2.0, 0.0), Point(2.0, 2.0))
+    assert cost(o) == 1.0
+
+
 def test_leaving_the_goal_it_started_on_is_not_useful() -> None:
     o = Outcome(Pose(0, 0, 0), Pose(1, 0, 0), Point(0, 0))  # started on the goal, drove 1 m away
     assert cost(o) == -1.0
