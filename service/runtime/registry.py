@@ -1,12 +1,19 @@
 """All knowledge bases of the service: load at start, create, find, keep in sync with the log.
 
 Several workers or replicas may share one database: each catches up from the log before every
-write and on a short poll (``FDT_SYNC_INTERVAL``), and learns about knowledge bases another
-process created when a request names them. On PostgreSQL each process also listens for the notice
-every committed write sends (``FDT_SYNC_LISTEN``, ``service/store/notify.py``) and catches the
-named world up at once; the poll stays as the fallback for a notice that was missed. Catching up
-applies a world's events under the knowledge base's lock, strictly in ``seq`` order, whoever
-triggered it (a write, the poll or a notice).
+write and on a short poll (``FDT_SYNC_INTERVAL``). The poll also loads the knowledge bases
+another process created since (one query lists them), so every process follows every knowledge
+base, its catch-up and its prune decisions' CVs, whether or not a request named it here; a
+request naming one before the poll loads it at once. On PostgreSQL each process also listens for
+the notice every committed write sends (``FDT_SYNC_LISTEN``, ``service/store/notify.py``) and
+catches the named world up at once, loading its knowledge base first when it does not hold it;
+the poll stays as the fallback for a notice that was missed. Catching up applies a world's
+events under the knowledge base's lock, strictly in ``seq`` order, whoever triggered it (a
+write, the poll or a notice).
+
+A knowledge base this release cannot load (a newer release's stored configuration or event, in
+a rolling upgrade) refuses the start, as before; created while this process runs, it is logged
+once, skipped by the poll and the notices, and every request naming it gets the refusal.
 """
 
 from __future__ import annotations
@@ -47,6 +54,11 @@ class Registry:
         self._runtimes: dict[str, KBRuntime] = {}
         self._writers: dict[str, Writer] = {}
         self._guard = threading.Lock()
+        self._loading: dict[str, threading.Lock] = {}
+        """One lock per knowledge base being loaded: a request and the poll load it once."""
+        self._unloadable: dict[str, str] = {}
+        """Knowledge bases found after start that this release cannot load, and why (logged
+        once; the poll and the notices skip them, ``get`` tries again and says why)."""
         self.loaded = False
 
     def start(self) -> None:
@@ -84,6 +96,24 @@ class Registry:
                 kbs.create_kb(conn, DEFAULT_KB, config.mode, canonical(config.to_json()))
         except IntegrityError:
             pass  # another worker created it first
+
+    def _load_once(self, record: kbs.KBRecord) -> KBRuntime:
+        """``_load``, unless another thread loads or loaded the same knowledge base: then
+        wait for it and return the one it loaded (a request and the poll load it once)."""
+        with self._guard:
+            existing = self._runtimes.get(record.name)
+            if existing is not None:
+                return existing
+            lock = self._loading.setdefault(record.name, threading.Lock())
+        with lock:
+            existing = self._runtimes.get(record.name)
+            if existing is not None:
+                return existing
+            try:
+                return self._load(record)
+            finally:
+                with self._guard:
+                    self._loading.pop(record.name, None)
 
     def _load(self, record: kbs.KBRecord) -> KBRuntime:
         try:
@@ -132,7 +162,7 @@ class Registry:
             record = kbs.get_kb(conn, name)
         if record is None:
             raise NotFoundError(f"knowledge base {name!r} does not exist")
-        return self._load(record)
+        return self._load_once(record)
 
     def writer(self, name: str) -> Writer:
         self.get(name)
@@ -191,18 +221,57 @@ class Registry:
         self.pruner.resume()
 
     def sync(self) -> int:
-        """Catch every loaded knowledge base up with the log; returns events applied."""
+        """Catch every loaded knowledge base up with the log, then load the knowledge bases
+        another process created since (``_load_new``); returns events applied (a knowledge
+        base loaded counts its whole log)."""
         with self._guard:
             runtimes = list(self._runtimes.values())
-        return sum(rt.catch_up() for rt in runtimes)
+        applied = 0
+        for rt in runtimes:
+            applied += rt.catch_up()
+        with self.db.read() as conn:
+            records = kbs.list_kbs(conn)
+        for record in records:
+            if record.name not in self._runtimes and record.name not in self._unloadable:
+                loaded = self._load_new(record)
+                if loaded is not None:
+                    applied += sum(loaded.kb.version(w) for w in WORLDS)
+        return applied
+
+    def _load_new(self, record: kbs.KBRecord) -> KBRuntime | None:
+        """Load a knowledge base another process created while this one runs (the poll, a
+        notice); None, logged once and remembered, when this release cannot load it (a newer
+        release's configuration or event): the other knowledge bases are served on, and a
+        request naming it gets the refusal (``get``). A store failure is raised."""
+        try:
+            runtime = self._load_once(record)
+        except StartupRefusedError as exc:
+            with self._guard:
+                first = record.name not in self._unloadable
+                self._unloadable[record.name] = str(exc)
+            if first:
+                log.error("knowledge base %s not loaded: %s", record.name, exc)
+            return None
+        log.info("knowledge base %s created elsewhere, now followed here", record.name)
+        return runtime
 
     def on_notice(self, notice: EventNotice) -> int:
         """Another process committed ``notice.kb``/``w{world}`` up to ``seq``: catch that world
-        up now, unless it is already there (our own writes) or the knowledge base is not loaded
-        here (it is read from the log when a request first names it)."""
-        runtime = self.peek(notice.kb)
-        if runtime is None or notice.world not in WORLDS:
+        up now, unless it is already there (our own writes); a knowledge base not loaded here
+        is loaded first (created elsewhere: its log is read whole), unless this release cannot
+        load it (``_load_new``)."""
+        if notice.world not in WORLDS:
             return 0
+        runtime = self.peek(notice.kb)
+        if runtime is None:
+            if notice.kb in self._unloadable:
+                return 0
+            with self.db.read() as conn:
+                record = kbs.get_kb(conn, notice.kb)
+            if record is None:
+                return 0
+            loaded = self._load_new(record)
+            return 0 if loaded is None else loaded.kb.version(notice.world)
         if runtime.kb.version(notice.world) >= notice.seq:
             return 0
         return runtime.catch_up([notice.world])

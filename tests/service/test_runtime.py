@@ -303,8 +303,79 @@ def test_on_notice_ignores_what_it_has_or_does_not_know(database_url: str, regis
     r = registry(database_url, sync_listen=False)
     r.writer("default").learn([item(10.0)])
     assert r.on_notice(EventNotice("default", 0, 1)) == 0  # already applied (our own write)
-    assert r.on_notice(EventNotice("elsewhere", 0, 7)) == 0  # not loaded here
+    assert r.on_notice(EventNotice("elsewhere", 0, 7)) == 0  # no such knowledge base
     assert r.on_notice(EventNotice("default", 9, 7)) == 0  # not a world
+
+
+def test_the_poll_follows_a_knowledge_base_created_elsewhere(
+    database_url: str, registry: Any
+) -> None:
+    """B's poll ignored the knowledge bases it had not loaded: another replica's ``POST /kbs``
+    and learns were read only once a request named that knowledge base here (its catch-up and
+    its prune CVs waited too). Now the poll loads it, and follows it from then on."""
+    a = registry(database_url, sync_listen=False)
+    b = registry(database_url, sync_listen=False)
+    a.create("k", KBConfig())
+    writer = a.writer("k")
+    for i in range(3):
+        writer.learn([item(float(i * 30 - 60))])
+    assert b.peek("k") is None
+    assert b.sync() == 3  # its whole log, read as it is loaded
+    rt = b.peek("k")
+    assert rt is not None
+    assert rt.kb.version(0) == 3
+    assert rt.kb.content_hash(0) == a.get("k").kb.content_hash(0)
+    writer.learn([item(50.0)])
+    assert b.sync() == 1
+    assert b.get("k") is rt
+    assert rt.kb.version(0) == 4
+    assert b.sync() == 0
+
+
+def test_a_notice_naming_a_knowledge_base_not_loaded_loads_it(
+    database_url: str, registry: Any
+) -> None:
+    from service.store.notify import EventNotice
+
+    a = registry(database_url, sync_listen=False)
+    b = registry(database_url, sync_listen=False)
+    a.create("k", KBConfig())
+    a.writer("k").learn([item(10.0)])
+    assert b.on_notice(EventNotice("k", 0, 1)) == 1  # was 0: not loaded here
+    rt = b.peek("k")
+    assert rt is not None
+    assert rt.kb.version(0) == 1
+    assert b.on_notice(EventNotice("k", 0, 1)) == 0  # now it is there
+
+
+def test_a_knowledge_base_this_release_cannot_load_does_not_stop_the_poll(
+    database_url: str, registry: Any, caplog: pytest.LogCaptureFixture
+) -> None:
+    """Created after the start by a newer release (a rolling upgrade): the poll logs it once
+    and follows the others; a request naming it still gets the refusal."""
+    from service.store.notify import EventNotice
+
+    a = registry(database_url, sync_listen=False)
+    b = registry(database_url, sync_listen=False)
+    a.create("newer", KBConfig())
+    engine = create_engine(database_url)
+    with engine.begin() as conn:
+        config = json.dumps({**KBConfig().to_json(), "from_a_newer_release": 1})
+        conn.execute(text("UPDATE kbs SET config = :c WHERE name = 'newer'"), {"c": config})
+    engine.dispose()
+    a.create("k", KBConfig())
+    a.writer("k").learn([item(10.0)])
+    with caplog.at_level("ERROR", logger="fdt.runtime"):
+        assert b.sync() == 1
+        a.writer("k").learn([item(20.0)])
+        assert b.sync() == 1
+        assert b.on_notice(EventNotice("newer", 0, 1)) == 0
+    refused = [r for r in caplog.records if "'newer'" in r.getMessage()]
+    assert len(refused) == 1, [r.getMessage() for r in caplog.records]
+    assert "from_a_newer_release" in refused[0].getMessage()
+    assert b.names() == ["default", "k"]
+    with pytest.raises(StartupRefusedError, match=r"'newer'.*from_a_newer_release"):
+        b.get("newer")
 
 
 def test_shutdown_waits_for_a_catch_up_in_flight(database_url: str) -> None:
