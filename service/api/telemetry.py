@@ -143,10 +143,12 @@ class PruneCollector(Collector):
         skipped = CounterMetricFamily(
             "fdt_prune_decisions_skipped",
             "Prune decisions due that ran no CV here, by reason: lease_held_elsewhere (another "
-            "replica runs it), decided_elsewhere (the store held the decision already)",
+            "replica runs it), decided_elsewhere (the store held the decision already), "
+            "backed_off (a check skipped: the lease was held elsewhere or the store failed, "
+            "less than its back-off ago)",
             labels=["reason"],
         )
-        for reason in ("lease_held_elsewhere", "decided_elsewhere"):
+        for reason in ("lease_held_elsewhere", "decided_elsewhere", "backed_off"):
             skipped.add_metric([reason], counts[reason])
         yield skipped
         pending = GaugeMetricFamily(

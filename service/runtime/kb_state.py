@@ -16,6 +16,15 @@ transaction; a
 short write transaction then records the decision from the world's next version in the log
 (``max_seq + 1``), so no process has reached that version yet and every process applies it at
 the same version. Learning never waits for a CV.
+
+A world whose decision was not made backs off (``KBRuntime.retry_pruning``): its lease found
+held elsewhere, it is not tried again for ``LEASE_RETRY_AFTER`` seconds (the holder records the
+decision meanwhile, and every event is one lease query less); its store failing (a CV not
+recorded, the lease not taken), for ``STORE_RETRY_FIRST`` seconds doubling up to
+``STORE_RETRY_MAX``, reset once a decision is recorded. Events meanwhile skip it
+(``backed_off``); the first check after the interval, an event's or the registry's poll,
+tries again, so a due decision is still made when the lease's holder died (its lease is
+released with its connection) or the store is back, even on a world that no longer learns.
 """
 
 from __future__ import annotations
@@ -25,7 +34,7 @@ import logging
 import threading
 import time
 from collections import OrderedDict
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 
 from sqlalchemy import Connection
@@ -51,6 +60,17 @@ from service.store.events import EventRecord
 
 WORLDS = (0, 1, 2, 3, 4)
 log = logging.getLogger("fdt.runtime")
+
+LEASE_RETRY_AFTER = 5.0
+"""Seconds a world whose CV lease was found held by another process is not tried again here
+(one lease query per event before: 727 a minute on each idle replica, docs/knowledge.md). The
+holder records the decision meanwhile (a CV of 3,700 examples took 1.1 s); once the interval
+has passed, the next event or poll that finds the world still due tries again."""
+STORE_RETRY_FIRST = 1.0
+STORE_RETRY_MAX = 60.0
+"""A prune decision the store failed (not recorded, or the lease not taken) is not tried again
+for ``STORE_RETRY_FIRST`` seconds, doubling at each failure in a row up to ``STORE_RETRY_MAX``
+(before, one whole CV per event while the store was down); reset once one is recorded."""
 
 
 def apply_event(kb: KnowledgeBase, event: EventRecord) -> LearnResult:
@@ -225,6 +245,12 @@ class KBRuntime:
         self._pruning: set[int] = set()
         """Worlds whose prune decision is queued or its CV running (``check_pruning``)."""
         self._prune_guard = threading.Condition()
+        self._retry_at: dict[int, float] = {}
+        """Worlds whose prune decision backs off, and when (``clock``) it may be tried again."""
+        self._store_delay: dict[int, float] = {}
+        """The last back-off of each world whose store failed, seconds (doubles, then reset)."""
+        self.clock: Callable[[], float] = time.monotonic
+        """The clock of the back-offs (tests replace it)."""
         self.diverged: set[int] = set()
         """Worlds whose memory may hold changes the log did not get: a write failed and the
         store could not be read to undo them (``discard_changes``). Not served until
@@ -425,19 +451,29 @@ class KBRuntime:
 
     # -- prune decisions -------------------------------------------------------------------
     def check_pruning(self, worlds: Iterable[int]) -> None:
-        """Queue the prune decision of each of ``worlds`` that is due one and has none queued
-        or running (``_run_pruning`` runs it when the process's ``PruneScheduler`` has room);
-        nothing while the scheduler is stopping (shutdown)."""
+        """Queue the prune decision of each of ``worlds`` that is due one, has none queued
+        or running and is not backing off (``_back_off``: counted ``backed_off``);
+        ``_run_pruning`` runs it when the process's ``PruneScheduler`` has room. Nothing while
+        the scheduler is stopping (shutdown)."""
         if self.pruner.stopping:
             return
         queued: list[int] = []
+        now = self.clock()
         with self.lock:
             for world in worlds:
-                if world in self.diverged or not self.kb.prune_due(world):
+                if world in self.diverged:
+                    continue
+                if not self.kb.prune_due(world):
+                    with self._prune_guard:  # decided (elsewhere, say): no back-off is left
+                        self._retry_at.pop(world, None)
                     continue
                 with self._prune_guard:
                     if world in self._pruning:
                         continue
+                    if self._retry_at.get(world, now) > now:
+                        self.pruner.count("backed_off")
+                        continue
+                    self._retry_at.pop(world, None)
                     self._pruning.add(world)
                 queued.append(world)
         for world in queued:
@@ -448,6 +484,35 @@ class KBRuntime:
             )
             if not self.pruner.submit(task):
                 self._pruning_done(world)
+
+    def retry_pruning(self) -> None:
+        """Check again the worlds whose prune decision backed off, once their interval has
+        passed (the registry's poll calls it: a world that no longer learns still gets its
+        decision); no query unless one is still due and tried."""
+        now = self.clock()
+        with self._prune_guard:
+            ready = sorted(w for w, at in self._retry_at.items() if at <= now)
+        if ready:
+            self.check_pruning(ready)
+
+    def _back_off(self, world: int, store_failed: bool) -> None:
+        """Try ``world``'s prune decision again no sooner than its back-off: a lease held
+        elsewhere, ``LEASE_RETRY_AFTER``; a store failure, the next of ``STORE_RETRY_FIRST``
+        doubling up to ``STORE_RETRY_MAX``."""
+        with self._prune_guard:
+            if store_failed:
+                last = self._store_delay.get(world)
+                delay = STORE_RETRY_FIRST if last is None else min(last * 2, STORE_RETRY_MAX)
+                self._store_delay[world] = delay
+            else:
+                delay = LEASE_RETRY_AFTER
+            self._retry_at[world] = self.clock() + delay
+
+    def _store_answered(self, world: int) -> None:
+        """A prune decision of ``world`` was recorded (or found recorded): the next store
+        failure backs off from ``STORE_RETRY_FIRST`` again."""
+        with self._prune_guard:
+            self._store_delay.pop(world, None)
 
     def _pruning_done(self, world: int) -> None:
         """The world's prune decision is no longer queued or running (done, or dropped at
@@ -463,8 +528,9 @@ class KBRuntime:
         one replica at a time runs it), its examples are copied under the lock,
         cross-validated outside every lock and transaction and recorded (``_decide_pruning``).
         Without the lease nothing runs: the replica holding it records the decision, and
-        the next event that leaves the world due checks again (the lease of a replica that
-        died is released with its connection)."""
+        the first check of the world after ``LEASE_RETRY_AFTER`` (an event's, or the poll's
+        ``retry_pruning``) tries again if it is still due (the lease of a replica that died
+        is released with its connection)."""
         ran = False
         try:
             if not self.pruner.stopping:
@@ -484,11 +550,13 @@ class KBRuntime:
         ``_decide_pruning``, unless another process holds the lease or the store holds a
         decision on these examples already; True when the world should be checked again: the
         CV was recorded, or the world moved on while it ran. The lease is tried before
-        the copy: a replica without it spends one query, not a copy, per event."""
+        the copy: a replica without it spends one query, not a copy, and then backs off
+        (``LEASE_RETRY_AFTER``: one query per interval, not per event)."""
         try:
             with lease.cv_lease(self.db, self.name, world) as held:
                 if not held:
                     self.pruner.count("lease_held_elsewhere")
+                    self._back_off(world, store_failed=False)
                     log.debug("%s/w%d: prune CV runs on another replica", self.name, world)
                     return False
                 with self.lock:
@@ -498,6 +566,7 @@ class KBRuntime:
                     return False
                 if self._decided_elsewhere(world, job):
                     self.pruner.count("decided_elsewhere")
+                    self._store_answered(world)
                     return False
                 recorded = self._decide_pruning(world, job)
                 with self.lock:
@@ -507,7 +576,8 @@ class KBRuntime:
                 return recorded or moved
         except DatabaseClosedError:
             log.debug("%s/w%d: prune decision dropped at shutdown", self.name, world)
-        except Exception as exc:  # the store failed: the next event retries
+        except Exception as exc:  # the store failed: retried after the back-off
+            self._back_off(world, store_failed=True)
             log.warning(
                 "%s/w%d: prune decision not started (CV lease): %s",
                 self.name,
@@ -537,7 +607,8 @@ class KBRuntime:
 
     def _decide_pruning(self, world: int, prune_job: PruneJob) -> bool:
         """One prune decision: CV, then ``_record_pruning``; True when it was recorded.
-        Failures are logged (the next event that leaves the world due tries again)."""
+        Failures are logged; a store failure backs the world off (``_back_off``: the first
+        check after it tries again), a recording resets that."""
         self.pruner.count("started")
         try:
             began = time.perf_counter()
@@ -546,12 +617,14 @@ class KBRuntime:
             took = time.perf_counter() - began
             recorded = self._record_pruning(world, job, reports, took)
             self.pruner.count("superseded" if recorded is None else "recorded")
+            self._store_answered(world)
             return recorded is not None
         except DatabaseClosedError:  # shutting down: the next start decides again
             self.pruner.count("failed")
             log.debug("%s/w%d: prune decision dropped at shutdown", self.name, world)
-        except Exception as exc:  # the store failed: the next event retries
+        except Exception as exc:  # the store failed: retried after the back-off
             self.pruner.count("failed")
+            self._back_off(world, store_failed=True)
             log.warning(
                 "%s/w%d: prune decision of v%d not recorded: %s: %s",
                 self.name,

@@ -33,13 +33,16 @@ OUTCOMES = (
     "failed",
     "lease_held_elsewhere",
     "decided_elsewhere",
+    "backed_off",
 )
 """What ``PruneScheduler.counts`` counts, since the scheduler was made: CVs ``started``; of
 those, ``recorded`` (a row inserted), ``superseded`` (no row: the rows hold a newer decision, a
 rollback's, another replica's, or memory was ahead of the log) and ``failed`` (the store
 failed, or shutdown); and decisions not started: ``lease_held_elsewhere`` (another replica runs
 that CV, ``service/store/lease.py``) and ``decided_elsewhere`` (the store holds a decision on
-these examples already, recorded since this process found the world due)."""
+these examples already, recorded since this process found the world due) and ``backed_off``
+(a check of a due world skipped, no query: the world's lease was found held elsewhere, or the
+store failed it, less than its back-off ago, ``KBRuntime._back_off``)."""
 
 
 @dataclass(frozen=True)

@@ -221,7 +221,8 @@ class Registry:
         self.pruner.resume()
 
     def sync(self) -> int:
-        """Catch every loaded knowledge base up with the log, then load the knowledge bases
+        """Catch every loaded knowledge base up with the log, retry the prune decisions whose
+        back-off has passed (``KBRuntime.retry_pruning``), then load the knowledge bases
         another process created since (``_load_new``); returns events applied (a knowledge
         base loaded counts its whole log)."""
         with self._guard:
@@ -229,6 +230,7 @@ class Registry:
         applied = 0
         for rt in runtimes:
             applied += rt.catch_up()
+            rt.retry_pruning()
         with self.db.read() as conn:
             records = kbs.list_kbs(conn)
         for record in records:

@@ -7,9 +7,11 @@ session-level advisory lock (``pg_try_advisory_lock``, in the one-key space, apa
 writers' two-key transaction locks and from the decision flushes' ``FLUSH_LOCK``), taken on a
 connection of its own in autocommit mode (no transaction stays open while the CV runs) and
 held for the block. It is released at the block's end, and by PostgreSQL when the holder's
-connection ends (a killed replica): a replica that did not get it skips the decision, and the
-next event that leaves the world due checks again. SQLite serves one process, whose
-``PruneScheduler`` already runs one CV per world at a time: the lease is always granted.
+connection ends (a killed replica): a replica that did not get it skips the decision and
+backs off (``service/runtime/kb_state.py``, ``LEASE_RETRY_AFTER``), and its first check of the
+world after that, an event's or the poll's, tries again if the world is still due. SQLite
+serves one process, whose ``PruneScheduler`` already runs one CV per world at a time: the lease
+is always granted.
 """
 
 from __future__ import annotations

@@ -510,15 +510,35 @@ def test_one_replica_runs_a_checkpoints_cv_the_others_skip_it(
         assert seen['fdt_prune_cvs_finished_total{outcome="recorded"}'] == 1
 
 
+class Clock:
+    """A fake clock for a knowledge base's prune back-offs (``KBRuntime.clock``)."""
+
+    def __init__(self) -> None:
+        self.now = 1000.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+SKIPPED = "fdt_prune_decisions_skipped_total{reason=%s}"
+
+
+def skipped(client: TestClient, reason: str) -> float:
+    return prune_metrics(client).get(SKIPPED % f'"{reason}"', 0)
+
+
 @pytest.mark.postgres
-def test_a_lease_held_by_a_replica_that_dies_passes_to_the_next_events_check(
+def test_a_lease_held_by_a_replica_that_dies_passes_to_a_check_after_the_back_off(
     postgres_url: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """While another session holds the world's CV lease the app runs no CV (and does not
-    retry on its own); once that session ends (its replica died), the next event that leaves
-    the world due takes the lease and records the decision."""
+    """While another session holds the world's CV lease the app runs no CV. It tried the
+    lease again at every event (one query each: 727 a minute on an idle replica); now the
+    world backs off for ``LEASE_RETRY_AFTER`` (``backed_off``, no query), and once that has
+    passed and the session has ended (its replica died) the next check, an event's or the
+    poll's alone (a world that no longer learns), takes the lease and records the decision."""
     import psycopg
 
+    from service.runtime import kb_state
     from service.settings import Settings
     from service.store.lease import cv_lease_key
 
@@ -527,21 +547,85 @@ def test_a_lease_held_by_a_replica_that_dies_passes_to_the_next_events_check(
     dsn = postgres_url.replace("postgresql+psycopg://", "postgresql://")
     with TestClient(create_app(settings)) as a:
         assert a.post("/kbs", json={"name": "k", "config": ACCEPTS}).status_code == 201
+        clock = runtime(a, "k").clock = Clock()
         other = psycopg.connect(dsn, autocommit=True)  # the replica holding the lease
         assert other.execute(
             "SELECT pg_try_advisory_lock(%s)", (cv_lease_key("k", 0),)
         ).fetchone() == (True,)
         learn(a, "k", noisy(70))
+        for _ in range(3):
+            learn(a, "k", [USELESS])
         assert (gate.started, rows(postgres_url, "k")) == ([], [])
         assert runtime(a, "k").kb.prune_due(0)
+        assert (skipped(a, "lease_held_elsewhere"), skipped(a, "backed_off")) == (1, 3)
+        clock.now += getattr(kb_state, "LEASE_RETRY_AFTER", 5.0)
+        learn(a, "k", [USELESS])  # the lease is tried again: still held
+        assert (skipped(a, "lease_held_elsewhere"), skipped(a, "backed_off")) == (2, 3)
         other.close()  # it dies: PostgreSQL ends its session, and the lease with it
-        learn(a, "k", [USELESS])
+        learn(a, "k", [USELESS])  # within the back-off: no query
+        assert (gate.started, skipped(a, "backed_off")) == ([], 4)
+        clock.now += getattr(kb_state, "LEASE_RETRY_AFTER", 5.0) - 0.5
+        registry(a).sync()
+        assert runtime(a, "k").wait_for_pruning()
+        assert gate.started == []
+        clock.now += 0.5
+        registry(a).sync()  # the poll, with no event: the back-off has passed
+        assert runtime(a, "k").wait_for_pruning()
         assert gate.started == [70]
-        assert rows(postgres_url, "k") == [(72, 71, 70, True)]
+        assert rows(postgres_url, "k") == [(76, 75, 70, True)]
         seen = prune_metrics(a)
-        assert seen['fdt_prune_decisions_skipped_total{reason="lease_held_elsewhere"}'] == 1
+        assert (skipped(a, "lease_held_elsewhere"), skipped(a, "backed_off")) == (2, 4)
         assert seen['fdt_prune_cvs_finished_total{outcome="recorded"}'] == 1
         assert seen['fdt_prune_cvs{state="running"}'] == 0
+
+
+def test_a_decision_the_store_fails_backs_off_exponentially_until_recorded(
+    make_client: ClientFactory, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A CV whose recording the store failed was run again, whole, at the next event (one CV
+    per event through an outage). Now the world backs off ``STORE_RETRY_FIRST`` seconds,
+    doubling at each failure in a row up to ``STORE_RETRY_MAX``; the poll retries it once the
+    back-off has passed, and a recorded decision resets it."""
+    from sqlalchemy.exc import OperationalError
+
+    from service.runtime import kb_state
+    from service.store import prune
+
+    monkeypatch.setattr(kb_state, "STORE_RETRY_MAX", 4.0, raising=False)
+    gate = Gate(monkeypatch, hold=lambda job: False)  # counts the CVs only
+    client = make_client(sync_interval=3600.0)
+    assert client.post("/kbs", json={"name": "k", "config": ACCEPTS}).status_code == 201
+    rt = runtime(client, "k")
+    clock = rt.clock = Clock()
+    real_insert = prune.insert_decision
+
+    def down(*args: Any, **kwargs: Any) -> None:
+        raise OperationalError("INSERT", {}, Exception("the store is down"))
+
+    monkeypatch.setattr(prune, "insert_decision", down)
+    learn(client, "k", noisy(60))
+    assert len(gate.started) == 1
+    for _ in range(3):
+        learn(client, "k", [USELESS])
+    assert len(gate.started) == 1  # before: one CV per event
+    assert skipped(client, "backed_off") == 3
+    ran = []
+    for delay in (1.0, 2.0, 4.0, 4.0):  # STORE_RETRY_FIRST doubling, bounded
+        clock.now += delay - 0.1
+        learn(client, "k", [USELESS])
+        ran.append(len(gate.started))
+        clock.now += 0.1
+        learn(client, "k", [USELESS])
+        ran.append(len(gate.started))
+    assert ran == [1, 2, 2, 3, 3, 4, 4, 5]
+    assert prune_metrics(client)['fdt_prune_cvs_finished_total{outcome="failed"}'] == 5
+    monkeypatch.setattr(prune, "insert_decision", real_insert)  # the store is back
+    clock.now += 4.0
+    registry(client).sync()  # the poll retries it, no event needed
+    assert rt.wait_for_pruning()
+    assert len(gate.started) == 6
+    assert [(s.version, s.examples) for s in rt.kb.prune_states(0)] == [(72, 60)]
+    assert rt._store_delay == {}  # reset: the next failure backs off STORE_RETRY_FIRST
 
 
 def test_a_cv_overtaken_by_learning_is_not_run_again_and_again(
