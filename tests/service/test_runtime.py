@@ -332,6 +332,26 @@ def test_the_poll_follows_a_knowledge_base_created_elsewhere(
     assert b.sync() == 0
 
 
+def test_the_poll_makes_the_prune_decision_of_a_knowledge_base_created_elsewhere(
+    sqlite_url: str, registry: Any
+) -> None:
+    """A decision due in a knowledge base no request named here was not made here: its CV
+    waited for a request. A's pruning is stopped (as if it went down), so only B's poll can."""
+    upgrade_to_head(sqlite_url)
+    a = registry(sqlite_url, sync_listen=False)
+    b = registry(sqlite_url, sync_listen=False)
+    a.stop_pruning()
+    a.create("k", KBConfig(prune_threshold=50, cv_folds=5, required_accuracy=0.0))
+    actions = ("TSL", "TSR", "TFW", "TLE")
+    a.writer("k").learn([item(float(i * 7 % 360 - 180), actions[i * 5 % 4]) for i in range(60)])
+    assert a.get("k").kb.prune_due(0)
+    b.sync()
+    rt = b.peek("k")
+    assert rt is not None
+    assert rt.wait_for_pruning()
+    assert [(s.version, s.examples) for s in rt.kb.prune_states(0)] == [(61, 60)]
+
+
 def test_a_notice_naming_a_knowledge_base_not_loaded_loads_it(
     database_url: str, registry: Any
 ) -> None:
