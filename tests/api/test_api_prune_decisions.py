@@ -486,8 +486,11 @@ def test_one_replica_runs_a_checkpoints_cv_the_others_skip_it(
     from service.settings import Settings
 
     settings = Settings(database_url=postgres_url, auto_migrate=True, sync_interval=60.0)
+    # b neither listens nor polls before the test asks it to: a notice would load k on b and
+    # race a for the lease (either may win; the test needs to know which)
+    quiet = settings.model_copy(update={"sync_listen": False})
     gate = Gate(monkeypatch, hold=lambda job: len(gate.started) < 2)  # a second CV opens it
-    with TestClient(create_app(settings)) as a, TestClient(create_app(settings)) as b:
+    with TestClient(create_app(settings)) as a, TestClient(create_app(quiet)) as b:
         assert a.post("/kbs", json={"name": "k", "config": ACCEPTS}).status_code == 201
         assert a.post("/learn", params={"kb": "k"}, json=noisy(70)).status_code == 200
         gate.wait_started(1)  # a's CV, holding the lease
