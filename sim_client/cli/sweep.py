@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from sim_client.cli.argtypes import non_negative_int, positive_int
-from sim_client.training.sweep import SweepConfig, run_sweep, write_sweep
+from sim_client.training.sweep import SweepConfig, SweepStoppedError, run_sweep, write_sweep
 
 
 def register(sub: Any) -> None:
@@ -48,13 +48,17 @@ def register(sub: Any) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    """Run the sweep (or only its tables); 0 on success, 1 with the reason otherwise."""
+    """Run the sweep (or only its tables); 0 on success, 1 with the reason otherwise; on
+    Ctrl-C (130) or SIGTERM (143), once the running demos are stopped, one line naming them."""
     try:
         if args.aggregate_only:
             report = write_sweep(args.output, args.seeds)
             print(f"sweep: report: {report}", file=sys.stderr)
         else:
             run_sweep(SweepConfig(args.output, tuple(args.seeds), args.jobs, args.quick))
+    except SweepStoppedError as exc:
+        print(f"python -m sim_client sweep: {exc}", file=sys.stderr)
+        return exc.code
     except (RuntimeError, FileNotFoundError, ValueError) as exc:
         print(f"python -m sim_client sweep: error: {exc}", file=sys.stderr)
         return 1

@@ -18,11 +18,11 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any, BinaryIO, TextIO
 
+from sim_client.training.child_guard import guarded
 from sim_client.training.demo import CRISP, FUZZY
 
 TRAINED = {"fuzzy": FUZZY, "crisp": CRISP}
@@ -253,13 +253,118 @@ class SweepConfig:
     quick: bool = False
 
 
+STOP_TIMEOUT = 30.0
+"""Seconds a demo has, after SIGTERM, to stop its own service and exit (it gives the service
+10 s, then SIGKILLs it) before the sweep SIGKILLs the demo (whose service then gets SIGTERM
+from the kernel)."""
+POLL = 0.1
+"""Seconds between looks at the running demos."""
+
+
+class SweepStoppedError(Exception):
+    """A signal stopped the sweep: ``code`` is the exit code (130 for Ctrl-C, 143 for SIGTERM),
+    and the message the one line that says which demos were stopped and which had finished."""
+
+    def __init__(
+        self,
+        code: int,
+        stopped: Sequence[int],
+        finished: Sequence[int],
+        not_started: Sequence[int],
+    ) -> None:
+        self.code, self.stopped = code, tuple(stopped)
+        self.finished, self.not_started = tuple(finished), tuple(not_started)
+        super().__init__(stopped_line(code, stopped, finished, not_started))
+
+
+def stopped_line(
+    code: int, stopped: Sequence[int], finished: Sequence[int], not_started: Sequence[int]
+) -> str:
+    """What a signal left of the sweep, in one line.
+
+    >>> stopped_line(143, [1, 2], [0], [3])
+    'terminated; stopped the demos of training seeds 1, 2 (their folders are incomplete); finished: seed 0 (whole); not started: seed 3'
+    >>> stopped_line(130, [], [], [0])
+    'interrupted; no demo was running; not started: seed 0'
+    """  # noqa: E501
+    said = "interrupted" if code == 130 else "terminated"
+    if stopped:
+        its = "its folder is" if len(stopped) == 1 else "their folders are"
+        parts = [
+            f"{said}; stopped the demo{'s' if len(stopped) > 1 else ''} of "
+            f"{_seeds(stopped)} ({its} incomplete)"
+        ]
+    else:
+        parts = [f"{said}; no demo was running"]
+    if finished:
+        parts.append(f"finished: {_seeds(finished, short=True)} (whole)")
+    if not_started:
+        parts.append(f"not started: {_seeds(not_started, short=True)}")
+    return "; ".join(parts)
+
+
+def _seeds(seeds: Sequence[int], short: bool = False) -> str:
+    word = "seed" if short else "training seed"
+    return f"{word}{'s' if len(seeds) > 1 else ''} {', '.join(str(s) for s in seeds)}"
+
+
+def _exit_code(exc: BaseException) -> int | None:
+    """The exit code a signal's exception stands for: Ctrl-C 130, the command's SIGTERM
+    (``sim_client.cli.Terminated``, a ``SystemExit``) its code; None for anything else."""
+    if isinstance(exc, KeyboardInterrupt):
+        return 130
+    if isinstance(exc, SystemExit) and isinstance(exc.code, int):
+        return exc.code
+    return None
+
+
+@dataclass
+class _Demo:
+    seed: int
+    process: subprocess.Popen[bytes]
+    log: BinaryIO
+    started: float
+
+
+def stop_demos(demos: Sequence[_Demo], timeout: float = STOP_TIMEOUT) -> None:
+    """SIGTERM every demo still running, wait up to ``timeout`` for them all, SIGKILL any
+    left, and reap them. A second signal while they stop (Ctrl-C again) skips the wait."""
+    for demo in demos:
+        if demo.process.poll() is None:
+            demo.process.terminate()
+    deadline = time.monotonic() + timeout
+    try:
+        for demo in demos:
+            demo.process.wait(timeout=max(0.0, deadline - time.monotonic()))
+    except (subprocess.TimeoutExpired, KeyboardInterrupt, SystemExit):
+        pass
+    finally:
+        for demo in demos:
+            if demo.process.poll() is None:
+                demo.process.kill()
+        for demo in demos:
+            demo.process.wait()
+            demo.log.close()
+
+
 def run_sweep(
     config: SweepConfig,
     command: Callable[[int, Path, bool], list[str]] = demo_command,
     log: TextIO = sys.stderr,
+    stop_timeout: float = STOP_TIMEOUT,
 ) -> Path:
     """Run one demo per seed (``config.jobs`` at a time), then ``write_sweep``. A demo that
-    fails stops the sweep with its exit code and the end of its log (``seed-<n>.log``)."""
+    fails stops the sweep with its exit code and the end of its log (``seed-<n>.log``): no
+    demo starts after it, and the running ones finish.
+
+    The demos are child processes started (and watched) from this thread, each through
+    :mod:`sim_client.training.child_guard`, so the kernel sends them SIGTERM should this
+    process die without a word (SIGKILL), and each in a session of its own, so a Ctrl-C at the
+    terminal reaches the sweep alone. On Ctrl-C or SIGTERM (the command raises
+    ``KeyboardInterrupt`` or ``SystemExit(143)`` here) every running demo gets SIGTERM, which
+    stops its own service, and SIGKILL after ``stop_timeout`` seconds; once all are reaped,
+    :class:`SweepStoppedError` says which seeds were stopped. The folders of finished seeds
+    are not touched, and no ``sweep.md`` is written."""
     if config.jobs < 1:
         raise ValueError(f"jobs must be at least 1, got {config.jobs}")
     if not config.seeds:
@@ -269,34 +374,64 @@ def run_sweep(
         raise ValueError(f"seeds given twice (one folder each): {twice}")
     config.output.mkdir(parents=True, exist_ok=True)
     started = time.monotonic()
-
-    def one(seed: int) -> None:
-        folder = seed_folder(config.output, seed)
-        log_path = config.output / f"seed-{seed}.log"
-        t = time.monotonic()
-        with log_path.open("wb") as out:
-            code = subprocess.run(
-                command(seed, folder, config.quick), stdout=out, stderr=subprocess.STDOUT
-            ).returncode
-        if code != 0:
-            tail = log_path.read_text(encoding="utf-8", errors="replace")[-2000:]
-            raise RuntimeError(f"the demo of training seed {seed} exited with {code}:\n{tail}")
-        print(f"sweep: seed {seed} done in {time.monotonic() - t:.0f} s", file=log, flush=True)
-
     print(
         f"sweep: {len(config.seeds)} demos, {config.jobs} at a time, into {config.output}",
         file=log,
         flush=True,
     )
-    with ThreadPoolExecutor(max_workers=config.jobs) as pool:
-        futures = [pool.submit(one, seed) for seed in config.seeds]
+    waiting = list(config.seeds)
+    running: list[_Demo] = []
+    finished: list[int] = []
+    failure: str | None = None
+
+    def start(seed: int) -> None:
+        out = (config.output / f"seed-{seed}.log").open("wb")
         try:
-            for future in futures:
-                future.result()
+            process = subprocess.Popen(
+                guarded(command(seed, seed_folder(config.output, seed), config.quick)),
+                stdin=subprocess.DEVNULL,
+                stdout=out,
+                stderr=subprocess.STDOUT,
+                start_new_session=True,
+            )
         except BaseException:
-            for future in futures:
-                future.cancel()  # the demos not started yet; the running ones finish
+            out.close()
             raise
+        running.append(_Demo(seed, process, out, time.monotonic()))
+
+    def ended(demo: _Demo, code: int) -> str | None:
+        running.remove(demo)
+        demo.log.close()
+        if code != 0:
+            path = config.output / f"seed-{demo.seed}.log"
+            tail = path.read_text(encoding="utf-8", errors="replace")[-2000:]
+            return f"the demo of training seed {demo.seed} exited with {code}:\n{tail}"
+        finished.append(demo.seed)
+        took = time.monotonic() - demo.started
+        print(f"sweep: seed {demo.seed} done in {took:.0f} s", file=log, flush=True)
+        return None
+
+    try:
+        while running or (waiting and failure is None):
+            while waiting and failure is None and len(running) < config.jobs:
+                start(waiting[0])
+                del waiting[0]
+            for demo in list(running):
+                code = demo.process.poll()
+                if code is not None:
+                    failed = ended(demo, code)
+                    failure = failure or failed  # the first failure is the one said
+            time.sleep(POLL)
+    except BaseException as exc:
+        stopped = [d.seed for d in running]
+        stop_demos(running, stop_timeout)
+        code = _exit_code(exc)
+        if code is None:
+            raise
+        not_started = [s for s in waiting if s not in stopped]
+        raise SweepStoppedError(code, stopped, finished, not_started) from None
+    if failure is not None:
+        raise RuntimeError(failure)
     report = write_sweep(config.output, config.seeds)
     print(f"sweep: {time.monotonic() - started:.0f} s in all; report: {report}", file=log)
     return report
