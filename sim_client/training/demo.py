@@ -175,10 +175,30 @@ def made_by_a_demo(out: Path) -> bool:
     return report.startswith(f"# {DemoReport.title}") and f"| database | {DATABASE} |" in report
 
 
+SERVICE_DATA = Path("data")
+"""The folder of the service's default database, ``./data/fdt.sqlite3`` (``FDT_DATABASE_URL``'s
+default, which ``make serve`` uses from the project root)."""
+PROJECT_ROOT = Path(__file__).resolve().parents[2]
+
+
+def service_data_folders(cwd: Path | None = None) -> tuple[Path, ...]:
+    """Where the service keeps its database by default: ``data`` in the current folder (a
+    service started here) and in the project root (``make serve``), resolved."""
+    bases = (Path.cwd() if cwd is None else cwd, PROJECT_ROOT)
+    return tuple(dict.fromkeys((base / SERVICE_DATA).resolve() for base in bases))
+
+
 def check_output(config: DemoConfig) -> None:
-    """Refuse, before anything is deleted or started, an output folder whose ``fdt.sqlite3``
-    a demo did not make: a local run deletes it to start afresh, and ``--output data`` from
-    the project root would otherwise have erased the service's own ``./data/fdt.sqlite3``."""
+    """Refuse, before anything is deleted or started, an output folder that is the service's
+    default ``data`` folder (whatever it holds: a demo's database there would be the one
+    ``make serve`` then uses, marked as a demo's, and a later demo would delete it), or whose
+    ``fdt.sqlite3`` a demo did not make (a local run deletes it to start afresh)."""
+    if config.output.resolve() in service_data_folders():
+        raise OutputFolderError(
+            f"{config.output} is the folder of the service's own database (./data/fdt.sqlite3, "
+            "the default FDT_DATABASE_URL that make serve uses), which the demo never writes "
+            "into: give another --output (e.g. demo-output)"
+        )
     if config.url:
         return  # the service's own database; the demo deletes no file but its own outputs
     database = config.output / DATABASE
@@ -568,6 +588,7 @@ def run_demo(config: DemoConfig) -> DemoOutcome:
     """Everything of the module docstring."""
     began = time.monotonic()
     out = config.output
+    check_output(config)  # before anything is made, deleted or started
     out.mkdir(parents=True, exist_ok=True)
     pictures = out / "pictures"
     plan = demo_plan(config.quick, config.seed)

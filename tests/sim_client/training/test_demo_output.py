@@ -54,14 +54,14 @@ def test_a_database_the_demo_did_not_make_is_left_alone(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
     monkeypatch.chdir(tmp_path)
-    data = tmp_path / "data"  # the service's default folder: ./data/fdt.sqlite3
+    data = tmp_path / "served"  # say, a service's FDT_DATABASE_URL=sqlite:///./served/fdt.sqlite3
     data.mkdir()
     for suffix in ("", "-wal", "-shm"):
         (data / f"fdt.sqlite3{suffix}").write_text("the service's own", encoding="utf-8")
-    assert main(["demo", "--quick", "--no-progress", "--output", "data"]) == 2
+    assert main(["demo", "--quick", "--no-progress", "--output", "served"]) == 2
     err = capsys.readouterr().err
     assert err.startswith(
-        "python -m sim_client demo: error: data/fdt.sqlite3 is not a database a demo made;"
+        "python -m sim_client demo: error: served/fdt.sqlite3 is not a database a demo made;"
     )
     assert err.strip().endswith("give another --output (or delete the file yourself if it may go)")
     for suffix in ("", "-wal", "-shm"):
@@ -71,6 +71,35 @@ def test_a_database_the_demo_did_not_make_is_left_alone(
         "fdt.sqlite3-shm",
         "fdt.sqlite3-wal",
     ]
+
+
+SERVICE_FOLDER = (
+    "python -m sim_client demo: error: {} is the folder of the service's own database "
+    "(./data/fdt.sqlite3, the default FDT_DATABASE_URL that make serve uses), which the demo "
+    "never writes into: give another --output (e.g. demo-output)\n"
+)
+
+
+@pytest.mark.parametrize("url", [None, "http://127.0.0.1:{port}"], ids=["local", "url"])
+def test_the_services_data_folder_is_refused_even_empty(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    url: str | None,
+) -> None:
+    """Before, a demo into an empty ``./data`` made a marked ``data/fdt.sqlite3`` that
+    ``make serve`` then used as its own, and a later demo deleted it (the mark stays)."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "data").mkdir()
+    more = [] if url is None else ["--url", url.format(port=free_port())]
+    for output in ("data", "./data", str(tmp_path / "data"), "data/../data"):
+        assert main(["demo", "--quick", "--no-progress", "--output", output, *more]) == 2
+        assert capsys.readouterr().err == SERVICE_FOLDER.format(Path(output))
+    assert list((tmp_path / "data").iterdir()) == []  # nothing made, nothing started
+    # the project's own data folder (make serve's), from anywhere
+    with pytest.raises(OutputFolderError, match="the folder of the service's own database"):
+        check_output(DemoConfig(output=ROOT / "data"))
+    check_output(DemoConfig(output=tmp_path / "data" / "demo"))  # a folder inside is another
 
 
 def test_only_the_file_a_demo_made_counts_as_its_database(tmp_path: Path) -> None:
