@@ -50,17 +50,19 @@ def parse_tokens(text: str) -> dict[str, frozenset[Scope]]:
                 "HTTP header carries it)"
             )
         granted: set[Scope] = set()
-        for scope_raw in scopes_text.split(","):
+        for place, scope_raw in enumerate(scopes_text.split(","), start=1):
             scope = scope_raw.strip()
+            # a scope is named by its place too: "a:write,b" (',' for ';') makes token b a scope
             if ":" in scope:
-                # "a:admin,b:write": the second token would be echoed as a scope
                 raise ValueError(
-                    f"FDT_TOKENS entry {number}: a scope holds ':', so two tokens seem to be "
-                    "joined by ','; separate entries with ';' ('tok:write;tok2:admin')"
+                    f"FDT_TOKENS entry {number}: scope {place} holds ':', so two tokens seem to "
+                    "be joined by ','; separate entries with ';' ('tok:write;tok2:admin')"
                 )
             if scope not in SCOPE_ORDER:
                 raise ValueError(
-                    f"FDT_TOKENS entry {number}: scope {scope!r} is not one of read, write, admin"
+                    f"FDT_TOKENS entry {number}: scope {place} is "
+                    f"{'empty' if not scope else 'not read, write or admin'} (',' separates the "
+                    "scopes of a token, ';' separates entries: 'tok:write;tok2:admin')"
                 )
             rank = SCOPE_ORDER.index(scope)
             granted.update(SCOPE_ORDER[: rank + 1])
@@ -127,9 +129,9 @@ class Settings(BaseSettings):
         """In-memory SQLite gives every connection its own empty database, and the service
         opens several (writer, readers, the decision flush): refused here, by name."""
         if value.startswith("sqlite") and in_memory_sqlite(value):
-            raise ValueError(
-                f"FDT_DATABASE_URL: in-memory SQLite ({value!r}) is not supported, the "
-                "service opens several connections; use a file, e.g. sqlite:///./data/fdt.sqlite3"
+            raise ValueError(  # the URL is not echoed: its query may carry a secret
+                "FDT_DATABASE_URL: in-memory SQLite is not supported, the service opens several "
+                "connections; use a file, e.g. sqlite:///./data/fdt.sqlite3"
             )
         return value
 

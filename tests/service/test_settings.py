@@ -125,9 +125,36 @@ def test_tokens_joined_by_a_comma_are_explained_without_echoing_one() -> None:
     assert "writer-secret" not in message
 
 
-def test_an_unknown_scope_names_its_entry() -> None:
-    with pytest.raises(ValidationError, match="FDT_TOKENS entry 2: scope 'wirte' is not one of"):
+def test_an_unknown_scope_names_its_entry_and_place() -> None:
+    with pytest.raises(ValidationError, match="FDT_TOKENS entry 2: scope 1 is not read, write or"):
         Settings(tokens="ok:read;tok:wirte")
+    with pytest.raises(ValidationError, match="FDT_TOKENS entry 1: scope 2 is empty"):
+        Settings(tokens="tok:read,")
+
+
+@pytest.mark.parametrize(
+    ("env", "secret", "rule"),
+    [
+        # ',' typed for ';' before a token without scopes: the token became an unknown scope
+        ("FDT_TOKENS", "robot-7f3a:write,ops-91c2", "FDT_TOKENS entry 1: scope 2 is not"),
+        ("FDT_TOKENS", "ops-91c2:wirte", "FDT_TOKENS entry 1: scope 1 is not"),
+        ("FDT_DATABASE_URL", "sqlite:///:memory:?secret=hunter2", "in-memory SQLite is not"),
+    ],
+)
+def test_an_invalid_value_is_never_echoed(
+    env: str, secret: str, rule: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The start-up line printed "scope 'ops-91c2' is not one of ..." (a token: the entries were
+    joined by ',') and the whole in-memory URL, query and all."""
+    monkeypatch.setenv(env, secret)
+    with pytest.raises(SettingsError) as caught:
+        settings_from_env()
+    message = str(caught.value)
+    assert rule in message
+    for part in ("ops-91c2", "robot-7f3a", "wirte", "hunter2", ":memory:"):
+        assert part not in message
+    if env == "FDT_TOKENS":
+        assert "';' separates entries" in message
 
 
 @pytest.mark.parametrize(
