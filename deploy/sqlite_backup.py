@@ -162,10 +162,25 @@ def backup(database: Path, destination: Path, overwrite: bool = False) -> Report
     )
 
 
+UNREADABLE = (sqlite3.SQLITE_CORRUPT, sqlite3.SQLITE_NOTADB)
+"""SQLite's codes for a file it cannot read as a database: damaged ("database disk image is
+malformed") or not one at all ("file is not a database")."""
+
+
 def verify(path: Path) -> Report:
-    """Integrity verdict and table row counts of a database or backup file."""
+    """Integrity verdict and table row counts of a database or backup file.
+
+    A file SQLite cannot read is a verdict too, not a failure of the command: the report then
+    holds SQLite's error as its ``integrity`` and no table counts (exit status 1)."""
     with closing(open_existing(path)) as connection:
-        verdict, tables = inspect(connection)
+        try:
+            verdict, tables = inspect(connection)
+        except sqlite3.DatabaseError as exc:
+            # a busy or locked file (other codes) is not a damaged one; & 0xFF: the primary code
+            code = getattr(exc, "sqlite_errorcode", None)
+            if code is None or code & 0xFF not in UNREADABLE:
+                raise
+            verdict, tables = str(exc), {}
     return Report("verify", str(path), str(path), verdict, tables, path.stat().st_size)
 
 

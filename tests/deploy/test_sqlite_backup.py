@@ -365,3 +365,32 @@ def test_restore_is_refused_while_another_process_has_the_database_open(tmp_path
     done = run_tool("restore", str(backup_file), database=live)
     assert done.returncode == 0, done.stderr
     assert assert_consistent(live) == 10
+
+
+@pytest.mark.parametrize(
+    ("damage", "error"),
+    [("header", "database disk image is malformed"), ("not_a_database", "file is not a database")],
+)
+def test_verify_reports_a_file_sqlite_cannot_read_as_json(
+    tmp_path: Path, damage: str, error: str
+) -> None:
+    """docs/operations.md: verify prints its report also when the file is damaged, and exits 1.
+    A file SQLite could not read at all got only 'verify failed: …' on stderr, no report."""
+    target = tmp_path / "damaged.sqlite3"
+    if damage == "header":
+        make_database(target, rows=20)
+        with closing(sqlite3.connect(target)) as conn:
+            conn.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+        data = bytearray(target.read_bytes())
+        data[100:4096] = b"\xff" * (4096 - 100)  # wreck the first page's b-tree header
+        target.write_bytes(bytes(data))
+    else:
+        target.write_bytes(b"not a database, just text")
+    checked = run_tool("verify", str(target))
+    assert checked.returncode == 1
+    assert checked.stderr == ""
+    report = json.loads(checked.stdout)
+    assert report["action"] == "verify"
+    assert report["integrity"] == error
+    assert report["tables"] == {}
+    assert report["bytes"] == target.stat().st_size
