@@ -133,8 +133,10 @@ def test_decide_speed_continuous_readings() -> None:
 
 def test_decide_right_after_learn() -> None:
     """The robot's loop: learn a step's experience, then decide the next percept. The first
-    decide of a new version rebuilds that world's decision view (rules, marks, compiled tree,
-    the MDL marking of pruning §7.9); printed against a decide of an unchanged version."""
+    decide of a new version builds that world's decision view (rules, marks, compiled tree) from
+    the previous one's, walking only what the learn changed (``view_walk``); printed against a
+    decide of an unchanged version. No prune decision is recorded here, so w2's tree is used
+    unpruned (some 380 leaves)."""
     gc.collect()  # start from the same heap, whatever ran before
     kb = KnowledgeBase()
     for e in teacher_percepts(kb, 1000, seed=6):
@@ -151,13 +153,19 @@ def test_decide_right_after_learn() -> None:
         kb.decide(e.percept)
         again.append(time.perf_counter() - t)
     first, steady = statistics.median(after) * 1e6, statistics.median(again) * 1e6
+    summary = kb.summary(2)
+    tree = f"w2 at ~1,300 examples ({summary.leaves} leaves, pruned: {summary.pruned})"
     print(
-        f"\nfuzzy decide right after a learn, w2 at ~1,300 examples ({kb.summary(2).leaves} "
-        f"leaves): median {first:.0f} µs, p90 {sorted(after)[len(after) * 9 // 10] * 1e6:.0f} "
-        f"µs; the same decide again: {steady:.1f} µs; ratio {first / steady:.1f}"
+        f"\nfuzzy decide right after a learn, {tree}: median {first:.0f} µs, p90 "
+        f"{sorted(after)[len(after) * 9 // 10] * 1e6:.0f} µs; the same decide again: "
+        f"{steady:.1f} µs; ratio {first / steady:.1f}"
     )
-    # 45-49 with the incremental MDL marking, 166-177 with a whole marking per version
-    assert first / steady <= 100
+    # Medians of perf_counter, 2-core machine under load, 2026-12-15 (CPU time, thread_time,
+    # in brackets): on this unpruned tree of 381 leaves a whole rebuild per version took
+    # 7,500-12,400 µs (4,600-5,200 µs CPU), ratio 310-370 (217 on a quiet machine); the
+    # incremental view 890-1,220 µs (800-1,060 µs CPU), ratio 47-54. (On the 33 leaves of the
+    # MDL-pruned tree the whole rebuild gave 45-49.) A whole rebuild per version fails this.
+    assert first / steady <= 120, f"{tree}: ratio {first / steady:.1f}"
 
 
 def test_learn_speed() -> None:

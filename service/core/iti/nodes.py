@@ -8,12 +8,21 @@ test was last checked is *stale*. The nodes that transposition makes (and often 
 get their tables only when first needed: the sums of their children's, or the count of their
 rows.
 
-Outside ``service.core.iti`` nodes are read-only: ``test``, ``true_branch``, ``false_branch`` and
-``class_counts``. In the tree's pruned view (§7 virtual pruning) a pruned node reads as a leaf.
+Outside ``service.core.iti`` nodes are read-only: ``test``, ``true_branch``, ``false_branch``,
+``class_counts`` and ``stamp``. In the tree's pruned view (§7 virtual pruning) a pruned node reads
+as a leaf.
+
+Every change of a node gives it a new ``stamp`` (unique across all nodes). A node changes only
+where an add or remove passes, or below a node that restructuring rebuilt, so every ancestor of
+a changed node changes too: a node whose stamp is the one seen before heads the same subtree,
+counts and tests, as then (its pruned marks aside, which follow from the subtree and the number
+of classes). Caches of derived views key on it (``knowledge.view_walk``), as the MDL marking
+keys on ``mdl_dirty``.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 from bisect import bisect_left, insort
 from collections.abc import Iterator, Sequence
@@ -23,6 +32,9 @@ import numpy as np
 from .attributes import Attribute, Row, Test, Value
 from .codebook import Code, Codebook
 from .metrics import xlog2_of
+
+#: the source of ``Node.stamp``
+_STAMPS = itertools.count()
 
 RowKey = tuple[Row, str]
 ClassCounts = dict[str, int]
@@ -151,6 +163,7 @@ class Node:
         "rows",
         "sorted_keys",
         "stale",
+        "stamp",
         "vt",
     )
 
@@ -188,6 +201,8 @@ class Node:
         self.mdl_bits = 0.0
         self.mdl_classes = -1
         self.mdl_dirty = True
+        #: a new number at every change of the node (module docstring)
+        self.stamp = next(_STAMPS)
         #: merit guard: lead of the installed test at its last check, and the most the merits
         #: can have moved since (negative lead = no guard)
         self.guard_lead = -1.0
@@ -400,6 +415,7 @@ class Node:
         single-valued attribute) invalidates the guard.
         """
         self.mdl_dirty = True
+        self.stamp = next(_STAMPS)
         if self._lazy:
             self.ensure_tables()
         counts = self.counts
@@ -488,6 +504,7 @@ class Node:
     def add_rows(self, items: dict[RowKey, int]) -> None:
         """Count a multiset of rows into a fresh node (class counts and tables)."""
         self.mdl_dirty = True
+        self.stamp = next(_STAMPS)
         self._count_classes(items)
         self._fill(items)
 
@@ -597,6 +614,7 @@ class Node:
 
     def make_leaf(self, rows: dict[RowKey, int]) -> None:
         self.mdl_dirty = True
+        self.stamp = next(_STAMPS)
         self._test = None
         self._true = None
         self._false = None
@@ -604,6 +622,7 @@ class Node:
 
     def make_decision(self, test: Test, true_branch: Node, false_branch: Node) -> None:
         self.mdl_dirty = True
+        self.stamp = next(_STAMPS)
         self._test = test
         self._true = true_branch
         self._false = false_branch

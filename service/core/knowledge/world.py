@@ -14,8 +14,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
-from service.core.fuzzy.rules import Condition
-from service.core.iti import Attribute, CVReport, ITITree, LeafPath, MetricName, Node, fold_reports
+from service.core.iti import Attribute, CVReport, ITITree, MetricName, fold_reports
 from service.core.iti.attributes import row_sort_key
 from service.core.knowledge.augmentation import is_over_general
 from service.core.knowledge.config import KBConfig
@@ -23,13 +22,8 @@ from service.core.knowledge.encoding import FeatureSpace
 from service.core.knowledge.inference import CompiledTree, FiringTable
 from service.core.knowledge.inhibition import RuleRecord, is_inhibited
 from service.core.knowledge.pruning import PruneState, due_after, needs_cv
-from service.core.rules import (
-    RuleView,
-    antecedent_text,
-    consequent_text,
-    path_conditions,
-    rule_id,
-)
+from service.core.knowledge.view_walk import LeafPiece, ViewWalker
+from service.core.rules import RuleView
 
 WORLD_FORMAT = "fdt-world"
 WORLD_FORMAT_VERSION = 1
@@ -127,7 +121,12 @@ class World:
         self.records: dict[str, RuleRecord] = {}
         self._view: WorldView | None = None
         self._decision_view: WorldView | None = None
-        self._paths: dict[tuple[Any, ...], tuple[tuple[Condition, ...], str, str]] = {}
+        # the last view's walk (its shadow: per-leaf pieces by path) and rules by id, reused
+        # by the next view (an event changes few leaves)
+        self._walker = ViewWalker(
+            number, self.features, {f: space.domain(f) for f in self.features}, space.classes
+        )
+        self._rules: dict[str, RuleView] = {}
         self._view_key: tuple[int, bool] = (-1, False)
         self._prune_states: list[PruneState] = []
         self._prune_versions: list[int] = []
@@ -248,79 +247,65 @@ class World:
         return view
 
     def _build_view(self, pruned: bool) -> WorldView:
-        domains = {f: self.space.domain(f) for f in self.features}
-        leaves = _view_leaves(self.tree)
-        # per path: conditions, rule id and antecedent text, kept from the previous view (an
-        # event changes few paths); only the paths of this view are kept
-        previous = self._paths
-        paths: dict[tuple[Any, ...], tuple[tuple[Condition, ...], str, str]] = {}
-        marked: list[RuleView] = []
-        texts_list: list[str] = []
-        for _, leaf in leaves:
-            if not leaf.class_counts:
-                continue
-            entry = previous.get(leaf.tests)
-            if entry is None:
-                conditions = path_conditions(leaf.tests, domains)
-                entry = (
-                    conditions,
-                    rule_id(self.number, conditions),
-                    antecedent_text(conditions, domains),
-                )
-            paths[leaf.tests] = entry
-            conditions, rid, antecedent = entry
-            classes = dict(leaf.class_counts)
-            record = self.records.get(rid)
-            marked.append(
-                RuleView(
-                    id=rid,
-                    world=self.number,
-                    number=len(marked) + 1,
-                    conditions=conditions,
-                    classes=classes,
-                    cover=leaf.n,
-                    inhibited=is_inhibited(record, self.config),
-                    over_general=is_over_general(record, leaf.n, self.config),
-                    useful=record.useful if record else 0,
-                    harmful=record.harmful if record else 0,
-                )
-            )
-            texts_list.append(f"IF {antecedent} THEN {consequent_text(classes)}")  # rule_body
-        self._paths = paths
-        leaf_rule: dict[int, int] = {}
-        k = 0
-        for node, leaf in leaves:
-            if leaf.class_counts:
-                leaf_rule[id(node)] = k
-                k += 1
-        compiled = CompiledTree.build(self.tree.root, self.features, domains, leaf_rule)
-        texts = tuple(texts_list)
-        class_index = {c: j for j, c in enumerate(self.space.classes)}
-        frequencies = tuple(r.frequencies for r in marked)
+        """The view of the tree as it reads now: the leaves' pieces and the compiled tree from
+        the incremental walk (``view_walk``), rules reused from the previous view where their
+        number, classes and record are the same."""
+        walk = self._walker.walk(self.tree.root, pruned)
+        marked = [
+            self._rule(number, piece, self._rules.get(piece.path.rule_id))
+            for number, (_, piece) in enumerate(walk.leaves, start=1)
+        ]
+        by_id = {r.id: r for r in marked}
+        self._rules = by_id
+        pieces = [piece for _, piece in walk.leaves]
         inhibited = tuple(r.inhibited for r in marked)
-        over_general = tuple(r.over_general for r in marked)
-        class_indices = tuple(tuple(class_index[c] for c in r.classes) for r in marked)
         class_weights = (
-            tuple(tuple(relative_frequencies(r.classes).values()) for r in marked)
+            tuple(tuple(relative_frequencies(p.classes).values()) for p in pieces)
             if self.config.consequents == "frequency"
             else None
         )
-        firing = FiringTable(compiled, self.number, inhibited)
         return WorldView(
             tuple(marked),
-            {r.id: r for r in marked},
-            compiled,
-            leaf_rule,
+            by_id,
+            walk.compiled,
+            {id(node): k for k, (node, _) in enumerate(walk.leaves)},
             pruned,
-            texts,
-            class_index,
-            frequencies,
+            tuple(p.text for p in pieces),
+            self._walker.class_index,
+            tuple(p.frequencies for p in pieces),
             inhibited,
-            over_general,
-            class_indices,
-            firing,
+            tuple(r.over_general for r in marked),
+            tuple(p.class_indices for p in pieces),
+            FiringTable(walk.compiled, self.number, inhibited),
             tuple(r.id for r in marked),
             class_weights,
+        )
+
+    def _rule(self, number: int, piece: LeafPiece, previous: RuleView | None) -> RuleView:
+        """Rule ``number`` of the leaf ``piece``, with its record's marks: ``previous`` (the
+        last view's rule of that id) when nothing it shows changed."""
+        path = piece.path
+        record = self.records.get(path.rule_id)
+        useful, harmful = (record.useful, record.harmful) if record else (0, 0)
+        if (
+            previous is not None
+            and previous.number == number
+            and previous.classes is piece.classes
+            and previous.useful == useful
+            and previous.harmful == harmful
+        ):
+            return previous
+        return RuleView(
+            id=path.rule_id,
+            world=self.number,
+            number=number,
+            conditions=path.conditions,
+            classes=piece.classes,
+            cover=piece.n,
+            inhibited=is_inhibited(record, self.config),
+            over_general=is_over_general(record, piece.n, self.config),
+            useful=useful,
+            harmful=harmful,
         )
 
     def _shown_views(self) -> tuple[bool, ...] | None:
@@ -513,24 +498,6 @@ class World:
         self._decision_view = None
         self._shown_version = -1
         self._newest = None
-
-
-def _view_leaves(tree: ITITree) -> list[tuple[Node, LeafPath]]:
-    """Leaves of the current view, true branch first, with their nodes and paths."""
-    out: list[tuple[Node, LeafPath]] = []
-    stack: list[tuple[Node, tuple[Any, ...]]] = [(tree.root, ())]  # root: marks refreshed
-    while stack:
-        node, path = stack.pop()
-        test = node.test
-        if test is None:
-            counts = node.class_counts
-            out.append((node, LeafPath(path, counts, sum(counts.values()))))
-            continue
-        assert node.true_branch is not None
-        assert node.false_branch is not None
-        stack.append((node.false_branch, (*path, (test, False))))
-        stack.append((node.true_branch, (*path, (test, True))))
-    return out
 
 
 def relative_frequencies(classes: dict[str, int]) -> dict[str, float]:

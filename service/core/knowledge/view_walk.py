@@ -1,0 +1,239 @@
+"""The walk of a world's tree that a decision view is built from, reusing what the previous
+view derived from the parts of the tree that did not change (DESIGN §3.7, §3.8).
+
+A learn changes the class counts along one root-to-leaf path and restructures at most a few
+subtrees on it; every other subtree keeps its path, tests and counts. The walk keeps what it
+derived in a *shadow* of the tree: per decision node a ``Branch`` (its test, the node's
+``stamp``, the subtree's leaves and compiled form), per leaf a ``LeafPiece`` (the rule's
+conditions, id and texts, its frequencies: functions of the leaf's path and class counts). The
+next walk descends the new tree and the shadow side by side while their tests agree (both are
+then at the same path):
+
+- a node of the stamp its branch was made at heads the same subtree (``Node.stamp``): its leaves
+  and compiled subtree are taken whole (leaf indices shifted when leaves before it came or
+  went), nothing below it is visited;
+- a leaf of the class counts its piece was made from takes the piece; of other counts, the
+  piece's path part;
+- only the leaves of a restructured subtree get their path pieces (a sha256, the texts) made
+  afresh.
+
+In the pruned view a node's marks also follow from the number of classes: a walk in another
+view mode (pruned or not, number of classes) than the last one reuses no subtree.
+
+The compiled tree is the one ``CompiledTree.build`` makes: leaf ``k`` is the ``k``-th leaf with
+classes, in true-branch-first order.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
+from typing import Any
+
+from service.core.fuzzy.rules import Condition
+from service.core.iti import Node, Test
+from service.core.iti.tree import PathStep
+from service.core.knowledge.inference import CompiledNode, CompiledTree
+from service.core.rules import antecedent_text, consequent_text, path_conditions, rule_id
+
+_EMPTY = -1
+
+Chain = tuple[PathStep, Any] | None
+"""A path as a linked list from the leaf up, ``(step, parent chain)``; None: the root. Made in
+O(1) per node; turned into a tuple only for a leaf whose pieces are made afresh."""
+
+
+@dataclass(frozen=True, eq=False)
+class PathPiece:
+    """What a view derives from a leaf's path alone."""
+
+    tests: tuple[PathStep, ...]
+    features: tuple[int, ...]
+    """Indices of the features tested on the path, sorted (the compiled leaf's)."""
+    conditions: tuple[Condition, ...]
+    rule_id: str
+    antecedent: str
+
+
+@dataclass(frozen=True, eq=False)
+class LeafPiece:
+    """What a view derives from a leaf: its path's pieces and those of its class counts."""
+
+    path: PathPiece
+    classes: dict[str, int]
+    """The leaf's class counts in label order (``Node.class_counts``); never changed."""
+    n: int
+    text: str
+    """``IF … THEN …`` (``rules.rule_body``)."""
+    frequencies: dict[str, float]
+    class_indices: tuple[int, ...]
+
+
+@dataclass(frozen=True, eq=False)
+class Branch:
+    """A decision node of the shadow: its test (compiled: feature index and term bit), the
+    node's stamp, and its subtree's shadows, leaves with classes and compiled form (its first
+    leaf at index ``offset``)."""
+
+    test: Test
+    feature: int
+    bit: int
+    stamp: int = -1
+    true: Shadow = None
+    false: Shadow = None
+    leaves: tuple[tuple[Node, LeafPiece], ...] = ()
+    compiled: CompiledNode = -1
+    offset: int = 0
+
+
+Shadow = Branch | LeafPiece | None
+"""The shadow of a subtree; None: an empty leaf, or nothing known (a fresh subtree)."""
+
+
+@dataclass(frozen=True)
+class Walk:
+    """One walk's result: the leaves with classes in order, with their nodes and pieces; the
+    compiled tree; the shadow for the next walk."""
+
+    leaves: list[tuple[Node, LeafPiece]]
+    compiled: CompiledTree
+
+
+class ViewWalker:
+    """Walks one world's trees (``walk``), keeping the shadow of the last walk."""
+
+    def __init__(
+        self,
+        world: int,
+        features: Sequence[str],
+        domains: Mapping[str, Sequence[str]],
+        classes: Sequence[str],
+    ) -> None:
+        self.world = world
+        self.domains = domains
+        self.index = {f: i for i, f in enumerate(features)}
+        self.term_index = {f: {t: j for j, t in enumerate(domains[f])} for f in features}
+        self.class_index = {c: j for j, c in enumerate(classes)}
+        self.shadow: Shadow = None
+        self.mode: tuple[bool, int] | None = None
+        self._reuse = False
+
+    def walk(self, root: Node | None, pruned: bool = False) -> Walk:
+        """Walk the current view of the tree below ``root`` (``pruned``: the tree's pruned view
+        is on) against the last walk's shadow."""
+        leaves: list[tuple[Node, LeafPiece]] = []
+        if root is None:
+            compiled: CompiledNode = _EMPTY
+            self.shadow, self.mode = None, None
+        else:
+            mode = (pruned, len(root.class_counts))
+            self._reuse = mode == self.mode
+            compiled, self.shadow = self._visit(root, self.shadow, None, leaves)
+            self.mode = mode
+        features = tuple((k, piece.path.features) for k, (_, piece) in enumerate(leaves))
+        return Walk(leaves, CompiledTree(compiled, features))
+
+    def _visit(
+        self, node: Node, shadow: Shadow, chain: Chain, leaves: list[tuple[Node, LeafPiece]]
+    ) -> tuple[CompiledNode, Shadow]:
+        """The compiled subtree and shadow of ``node`` (at path ``chain``; ``shadow``: the last
+        walk's at that path, or None); appends its leaves with classes to ``leaves``."""
+        test = node.test
+        if test is None:
+            piece = self._leaf(node, shadow, chain)
+            if piece is None:
+                return _EMPTY, None
+            leaves.append((node, piece))
+            return len(leaves) - 1, piece
+        branch = self._branch(test, shadow)
+        if self._reuse and branch.stamp == node.stamp:
+            return self._reused(branch, leaves)
+        true_node, false_node = node.true_branch, node.false_branch
+        assert true_node is not None
+        assert false_node is not None
+        offset = len(leaves)
+        t, true_shadow = self._visit(true_node, branch.true, ((test, True), chain), leaves)
+        e, false_shadow = self._visit(false_node, branch.false, ((test, False), chain), leaves)
+        compiled = _EMPTY if t == _EMPTY and e == _EMPTY else (branch.feature, branch.bit, t, e)
+        made = Branch(
+            test,
+            branch.feature,
+            branch.bit,
+            node.stamp,
+            true_shadow,
+            false_shadow,
+            tuple(leaves[offset:]),
+            compiled,
+            offset,
+        )
+        return compiled, made
+
+    def _reused(
+        self, branch: Branch, leaves: list[tuple[Node, LeafPiece]]
+    ) -> tuple[CompiledNode, Branch]:
+        """An unchanged subtree's compiled form and shadow, its leaves appended to ``leaves``
+        (leaf indices shifted to where they now start)."""
+        offset = len(leaves)
+        leaves.extend(branch.leaves)
+        if offset == branch.offset:
+            return branch.compiled, branch
+        compiled = _shifted(branch.compiled, offset - branch.offset)
+        return compiled, replace(branch, compiled=compiled, offset=offset)
+
+    def _branch(self, test: Test, shadow: Shadow) -> Branch:
+        """``shadow`` when it is a branch of ``test`` (the walk goes on at the same paths);
+        else a fresh one, of no stamp and no children."""
+        if isinstance(shadow, Branch) and (shadow.test is test or shadow.test == test):
+            return shadow
+        assert test.value is not None
+        bit = 1 << self.term_index[test.attribute][test.value]
+        return Branch(test, self.index[test.attribute], bit)
+
+    def _leaf(self, node: Node, shadow: Shadow, chain: Chain) -> LeafPiece | None:
+        """The piece of a leaf (None without classes): ``shadow``'s when it is a leaf piece of
+        the same class counts, else one made from its path piece (kept, or made afresh)."""
+        classes = node.class_counts
+        if not classes:
+            return None
+        if isinstance(shadow, LeafPiece):
+            if shadow.classes == classes:
+                return shadow
+            return self._counts_piece(shadow.path, classes)
+        return self._counts_piece(self._path_piece(chain), classes)
+
+    def _path_piece(self, chain: Chain) -> PathPiece:
+        """The pieces of the path ``chain``, made afresh."""
+        steps: list[PathStep] = []
+        while chain is not None:
+            step, chain = chain
+            steps.append(step)
+        tests = tuple(reversed(steps))
+        features = tuple(sorted({self.index[test.attribute] for test, _ in tests}))
+        conditions = path_conditions(tests, self.domains)
+        return PathPiece(
+            tests,
+            features,
+            conditions,
+            rule_id(self.world, conditions),
+            antecedent_text(conditions, self.domains),
+        )
+
+    def _counts_piece(self, path: PathPiece, classes: dict[str, int]) -> LeafPiece:
+        """The piece of a leaf at ``path`` with class counts ``classes``."""
+        n = sum(classes.values())
+        return LeafPiece(
+            path,
+            classes,
+            n,
+            f"IF {path.antecedent} THEN {consequent_text(classes)}",
+            {c: k / n for c, k in classes.items()},
+            tuple(self.class_index[c] for c in classes),
+        )
+
+
+def _shifted(compiled: CompiledNode, delta: int) -> CompiledNode:
+    """``compiled`` with every leaf index moved by ``delta``."""
+    if type(compiled) is int:
+        return compiled if compiled == _EMPTY else compiled + delta
+    f, bit, t, e = compiled
+    return (f, bit, _shifted(t, delta), _shifted(e, delta))
