@@ -47,7 +47,6 @@ O(1) per node; turned into a tuple only for a leaf whose pieces are made afresh.
 class PathPiece:
     """What a view derives from a leaf's path alone."""
 
-    tests: tuple[PathStep, ...]
     features: tuple[int, ...]
     """Indices of the features tested on the path, sorted (the compiled leaf's)."""
     conditions: tuple[Condition, ...]
@@ -92,8 +91,8 @@ Shadow = Branch | LeafPiece | None
 
 @dataclass(frozen=True)
 class Walk:
-    """One walk's result: the leaves with classes in order, with their nodes and pieces; the
-    compiled tree; the shadow for the next walk."""
+    """One walk's result: the leaves with classes in order, with their nodes and pieces, and
+    the compiled tree."""
 
     leaves: list[tuple[Node, LeafPiece]]
     compiled: CompiledTree
@@ -211,7 +210,6 @@ class ViewWalker:
         features = tuple(sorted({self.index[test.attribute] for test, _ in tests}))
         conditions = path_conditions(tests, self.domains)
         return PathPiece(
-            tests,
             features,
             conditions,
             rule_id(self.world, conditions),
