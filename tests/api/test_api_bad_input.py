@@ -323,6 +323,59 @@ TABLE: list[tuple[str, str, str, list[Any], str]] = [
         ["body", "config"],
         "terms must be exactly LB, LE, SL, FR, SR, RI, RB",
     ),
+    # a window of 2**63 made every later /learn with a robot_id a 500 (deque maxlen)
+    (
+        "oscillation window beyond its bound",
+        "/kbs",
+        '{"name": "k1", "config": {"oscillation_window": 9223372036854775808}}',
+        ["body", "config"],
+        "oscillation_window must be an integer in [1, 1000]",
+    ),
+    (
+        "stuck window beyond its bound",
+        "/kbs",
+        '{"name": "k1", "config": {"stuck_window": 1001}}',
+        ["body", "config"],
+        "stuck_window must be an integer in [1, 1000]",
+    ),
+    (
+        "cv folds beyond their bound",
+        "/kbs",
+        '{"name": "k1", "config": {"cv_folds": 10000000000000000000}}',
+        ["body", "config"],
+        "cv_folds must be an integer in [2, 100]",
+    ),
+    (
+        "seed beyond 64 bits",
+        "/kbs",
+        '{"name": "k1", "config": {"seed": 18446744073709551616}}',
+        ["body", "config"],
+        "seed must be an integer in [0, 9223372036854775807]",
+    ),
+    # an integer beyond the float range in a real field was a 500 (OverflowError)
+    (
+        "huge integer for a ratio",
+        "/kbs",
+        '{"name": "k1", "config": {"inhibition_ratio": 1' + "0" * 400 + "}}",
+        ["body", "config"],
+        "inhibition_ratio must lie in [0.0, 1.0], got an integer of about 401 digits",
+    ),
+    (
+        "huge integer for an accuracy",
+        "/kbs",
+        '{"name": "k1", "config": {"required_accuracy": ' + "9" * 401 + "}}",
+        ["body", "config"],
+        "required_accuracy must lie in [0.0, 100.0]",
+    ),
+    (
+        "huge integer breakpoint",
+        "/kbs",
+        '{"name": "k1", "config": {"membership": {"GRL": {"LB": [-180, -180, -170, '
+        + "9" * 401
+        + "]}}}}",
+        ["body", "config"],
+        "membership.GRL.LB breakpoints must be finite",
+    ),
 ]
 
 

@@ -26,6 +26,42 @@ MembershipSpec = dict[str, dict[str, tuple[float, ...]]]
 breakpoints. Missing groups use the fuzzy engine's defaults (DESIGN §3.3)."""
 
 
+MAX_COUNT = 1_000_000_000
+"""Upper bound of the thresholds that count examples or outcomes (``prune_threshold``,
+``inhibition_min_evidence``, ``over_general_min_each``): more than a world's tree holds in
+memory, so a larger one would only mean "never"."""
+MAX_WINDOW = 1_000
+"""Upper bound of the detectors' windows (``oscillation_window``, ``stuck_window``) and of
+``oscillation_reversals``: the oscillation tracker keeps that many steps per robot for up to
+``FDT_MAX_ROBOTS`` robots (10,000 by default: 10^7 entries per window at most), and a window of
+more than 1,000 steps (minutes of driving) no longer describes oscillating or being stuck."""
+MAX_FOLDS = 100
+"""Upper bound of ``cv_folds``: each fold builds a tree again, and 100 folds already leave a
+test fold of 1 % (the thesis uses 15)."""
+MAX_SEED = 2**63 - 1
+"""Upper bound of ``seed`` (a signed 64-bit integer)."""
+MAX_READING = 1024
+"""Upper bound of the reading thresholds: readings are 0..1023, so 1024 means "never"."""
+
+INT_BOUNDS: dict[str, tuple[int, int]] = {
+    "inhibition_min_evidence": (1, MAX_COUNT),
+    "over_general_min_each": (1, MAX_COUNT),
+    "prune_threshold": (1, MAX_COUNT),
+    "cv_folds": (2, MAX_FOLDS),
+    "seed": (0, MAX_SEED),
+    "crisp_threshold": (1, 1023),
+    "uncertain_band": (0, 1022),
+    "near_miss_reading": (1, MAX_READING),
+    "oscillation_window": (1, MAX_WINDOW),
+    "oscillation_reversals": (1, MAX_WINDOW),
+    "stuck_window": (1, MAX_WINDOW),
+    "wall_detect": (0, MAX_READING),
+    "wall_too_close": (1, MAX_READING),
+}
+"""Every integer option of ``KBConfig`` with its inclusive range (docs/knowledge.md,
+"Configuration bounds"); ``crisp_sectors`` is 7 or 8."""
+
+
 @dataclass(frozen=True)
 class KBConfig:
     """Every knob of a knowledge base; immutable, JSON round-trippable."""
@@ -122,22 +158,8 @@ class KBConfig:
         _one_of("learn_policy", self.learn_policy, ("all", "new"))
         _one_of("consequents", self.consequents, ("uniform", "frequency"))
         _one_of("output_policy", self.output_policy, ("dominant_side", "largest_mode"))
-        for name in (
-            "inhibition_min_evidence",
-            "over_general_min_each",
-            "prune_threshold",
-            "oscillation_window",
-            "oscillation_reversals",
-            "stuck_window",
-        ):
-            _int_at_least(name, getattr(self, name), 1)
-        _int_at_least("cv_folds", self.cv_folds, 2)
-        _int_at_least("seed", self.seed, 0)
-        _int_at_least("crisp_threshold", self.crisp_threshold, 1)
-        _int_at_least("uncertain_band", self.uncertain_band, 0)
-        _int_at_least("wall_detect", self.wall_detect, 0)
-        _int_at_least("wall_too_close", self.wall_too_close, 1)
-        _int_at_least("near_miss_reading", self.near_miss_reading, 1)
+        for name, (low, high) in INT_BOUNDS.items():
+            _int_in(name, getattr(self, name), low, high)
         _one_of("crisp_sectors", self.crisp_sectors, (7, 8))
         _number_in("inhibition_ratio", self.inhibition_ratio, 0.0, 1.0)
         _number_in("over_general_max_useful_share", self.over_general_max_useful_share, 0.0, 1.0)
@@ -214,13 +236,34 @@ def _one_of(name: str, value: object, allowed: tuple[object, ...]) -> None:
         raise ValueError(f"{name} must be one of {', '.join(map(repr, allowed))}, got {value!r}")
 
 
-def _int_at_least(name: str, value: object, low: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+def _shown(value: object) -> str:
+    """``repr`` of a value for a message; an integer of more than 40 digits by its size (the
+    digits of a huge one would fill the answer, or fail to convert at all)."""
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 132:
+        return f"an integer of about {int(value.bit_length() * math.log10(2)) + 1} digits"
+    return repr(value)
+
+
+def _int_in(name: str, value: object, low: int, high: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+        raise ValueError(f"{name} must be an integer in [{low}, {high}], got {_shown(value)}")
+
+
+def _finite(value: object) -> bool:
+    """Whether ``value`` is an int or float that is a finite float (an int beyond the float
+    range, 10**400 say, is not: ``math.isfinite`` would raise ``OverflowError`` on it)."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return False
+    try:
+        return math.isfinite(float(value))
+    except OverflowError:
+        return False
 
 
 def _number_in(name: str, value: object, low: float, high: float) -> None:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+    if isinstance(value, int) and not isinstance(value, bool) and not _finite(value):
+        raise ValueError(f"{name} must lie in [{low}, {high}], got {_shown(value)}")
+    if not _finite(value):
         raise ValueError(f"{name} must be a finite number, got {value!r}")
     if not low <= value <= high:
         raise ValueError(f"{name} must lie in [{low}, {high}], got {value!r}")
@@ -248,8 +291,10 @@ def _membership(spec: object) -> MembershipSpec:
                 or any(isinstance(p, bool) or not isinstance(p, int | float) for p in points)
             ):
                 raise ValueError(f"{where} must hold 3 (triangle) or 4 (trapezoid) numbers")
+            if not all(_finite(p) for p in points):
+                raise ValueError(f"{where} breakpoints must be finite and non-decreasing")
             values = tuple(float(p) for p in points)
-            if any(not math.isfinite(p) for p in values) or list(values) != sorted(values):
+            if list(values) != sorted(values):
                 raise ValueError(f"{where} breakpoints must be finite and non-decreasing")
             parsed[str(term)] = values
         out[group] = parsed
