@@ -21,6 +21,7 @@ from service.api.errors import (
     TOO_DEEP,
     check_utf8_json,
     is_json_content_type,
+    long_integer_error,
 )
 from service.api.routing import check_query
 from service.api.schemas import (
@@ -252,6 +253,8 @@ def _json_body(raw: bytes) -> Any:
                 }
             ]
         ) from exc
+    except ValueError as exc:  # an integer of more digits than Python reads (4,300)
+        raise long_integer_error(raw) from exc
     except RecursionError as exc:  # deeper than orjson's 1024 levels and json's stack
         raise HTTPException(400, detail=TOO_DEEP) from exc
 

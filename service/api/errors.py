@@ -16,6 +16,7 @@ import email.message
 import json
 import logging
 import math
+import sys
 from collections.abc import Sequence
 from typing import Any
 
@@ -191,6 +192,67 @@ def check_utf8_json(raw: bytes) -> None:
         raise HTTPException(400, detail=not_utf8_message(exc)) from exc
 
 
+class _LongInteger:
+    """Stands for an integer literal ``int`` refused to read (more digits than
+    ``sys.get_int_max_str_digits()``), so that the parse goes on and finds where it was."""
+
+    __slots__ = ("digits",)
+
+    def __init__(self, digits: int) -> None:
+        self.digits = digits
+
+
+def _parse_int(text: str) -> int | _LongInteger:
+    try:
+        return int(text)
+    except ValueError:  # beyond the interpreter's limit of digits
+        return _LongInteger(len(text.lstrip("-")))
+
+
+def _long_integer_at(data: Any) -> tuple[tuple[str | int, ...], int] | None:
+    """Where the first ``_LongInteger`` of a parsed body is (document order), and its digits;
+    iterative, since a body may be nested a thousand levels deep."""
+    stack: list[tuple[tuple[str | int, ...], Any]] = [((), data)]
+    while stack:
+        loc, value = stack.pop()
+        if isinstance(value, _LongInteger):
+            return loc, value.digits
+        if isinstance(value, dict):
+            stack.extend(((*loc, k), v) for k, v in reversed(value.items()))
+        elif isinstance(value, list):
+            stack.extend(((*loc, i), v) for i, v in reversed(list(enumerate(value))))
+    return None
+
+
+def long_integer_error(raw: bytes) -> RequestValidationError:
+    """The 422 for a JSON body ``json.loads`` refuses with a plain ``ValueError`` (not a
+    decode error): an integer literal of more digits than Python converts (4,300 by default),
+    which FastAPI answered with a 400 "There was an error parsing the body" and ``/decide``
+    with a 500. It names the field holding the number (``["body", "goal_angle"]``, ``["body",
+    0, "cost"]``; a field the route does not take too: no schema reads such a number).
+
+    >>> long_integer_error(b'{"a": [1, ' + b"9" * 5000 + b"]}").errors()[0]["loc"]
+    ('body', 'a', 1)
+    """
+    limit = sys.get_int_max_str_digits()
+    try:
+        found = _long_integer_at(json.loads(raw, parse_int=_parse_int))
+    except (ValueError, RecursionError):
+        found = None
+    loc, digits = found if found is not None else ((), 0)
+    size = f"of {digits} digits " if digits else ""
+    return RequestValidationError(
+        [
+            {
+                "loc": ("body", *loc),
+                "msg": f"the integer {size}is too long to read: at most {limit} digits",
+                "type": "int_parsing_size",
+                "ctx": {"max_digits": limit},
+            }
+        ]
+    )
+
+
 def is_json_content_type(value: str | None) -> bool:
     """FastAPI's rule for parsing a body as JSON (``strict_content_type``, its default): a
     Content-Type of ``application/json`` or ``application/<anything>+json``, parameters and
@@ -217,7 +279,8 @@ async def http_handler(request: Request, exc: Exception) -> Response:
     path (``allowed_methods``; Starlette lists only those of the first route that matched the
     path), and a 400 for
     a body FastAPI could not parse says why: not UTF-8 (``not_utf8_message``), or nested too
-    deeply (``TOO_DEEP``, as ``/decide`` says)."""
+    deeply (``TOO_DEEP``, as ``/decide`` says); an integer too long to read is a 422 naming
+    its field (``long_integer_error``), as on ``/decide``."""
     assert isinstance(exc, StarletteHTTPException)
     if exc.status_code == 400 and exc.detail == FASTAPI_PARSE_ERROR:
         try:
@@ -226,6 +289,8 @@ async def http_handler(request: Request, exc: Exception) -> Response:
             return JSONResponse({"detail": not_utf8_message(undecodable)}, status_code=400)
         if isinstance(exc.__cause__, RecursionError):
             return JSONResponse({"detail": TOO_DEEP}, status_code=400)
+        if isinstance(exc.__cause__, ValueError):  # not a JSONDecodeError: FastAPI's 422
+            return await validation_handler(request, long_integer_error(await request.body()))
     if exc.status_code != 405:
         return await http_exception_handler(request, exc)
     allowed = allowed_methods(request.app, request.scope)

@@ -623,3 +623,49 @@ def test_no_part_of_a_422_echoes_more_than_the_cut(client: TestClient) -> None:
     r = client.get("/rules/w0", params={"version": "x" * 20_000})
     assert r.status_code == 422
     assert len(r.content) < 3_000
+
+
+LONG = "9" * 5000
+"""An integer literal of more digits than Python converts (4,300): ``json.loads`` raised a
+plain ValueError, a 500 on /decide and FastAPI's 400 "There was an error parsing the body"
+elsewhere."""
+
+
+@pytest.mark.parametrize(
+    ("path", "raw", "loc"),
+    [
+        ("/decide", f'{{"sensors": [0, 0, 0, 0, 0, 0], "goal_angle": {LONG}}}', ["goal_angle"]),
+        (
+            "/decide",
+            f'[{{"sensors": [0, 0, 0, 0, 0, -{LONG}], "goal_angle": 1}}]',
+            [0, "sensors", 5],
+        ),
+        ("/decide", f'{{"sensors": [0, 0, 0, 0, 0, 0], "goal_angle": 1, "x": {LONG}}}', ["x"]),
+        (
+            "/learn",
+            '{"percept": {"sensors": [0, 12, 800, 640, 3, 0], "goal_angle": 30.0}, '
+            f'"action": "TSL", "cost": {LONG}}}',
+            ["cost"],
+        ),
+        ("/kbs", f'{{"name": "bb", "config": {{"seed": {LONG}}}}}', ["config", "seed"]),
+        ("/worlds/w1/rollback", f'{{"to_version": {LONG}}}', ["to_version"]),
+    ],
+)
+def test_an_integer_too_long_to_read_is_422_naming_its_field(
+    client: TestClient, path: str, raw: str, loc: list[Any]
+) -> None:
+    r = client.post(path, content=raw, headers={"content-type": "application/json"})
+    assert r.status_code == 422, r.text[:300]
+    (error,) = r.json()["detail"]
+    assert error["loc"] == ["body", *loc]
+    assert error["type"] == "int_parsing_size"
+    assert error["msg"] == "the integer of 5000 digits is too long to read: at most 4300 digits"
+    assert len(r.content) < 1000  # the number is not echoed
+    assert all(w["version"] == 0 for w in client.get("/worlds").json()["worlds"])
+
+
+def test_a_long_run_of_digits_in_a_float_is_read(client: TestClient) -> None:
+    """The limit is Python's on integers: a float of 5,000 digits reads as usual."""
+    raw = '{"sensors": [0, 0, 0, 0, 0, 0], "goal_angle": 1.' + "0" * 5000 + "}"
+    r = client.post("/decide", content=raw, headers={"content-type": "application/json"})
+    assert r.status_code == 200, r.text[:300]
