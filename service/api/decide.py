@@ -23,7 +23,7 @@ from service.api.errors import (
     is_json_content_type,
     long_integer_error,
 )
-from service.api.routing import check_query
+from service.api.routing import check_query, query_names_sent
 from service.api.schemas import (
     BODY_ERRORS,
     KB_NAME_PATTERN,
@@ -276,7 +276,7 @@ async def lean_decide(request: Request) -> Response:
     kb = "default"
     if request.scope.get("query_string"):  # else (the usual request) nothing to parse
         params = request.query_params
-        check_query(params.keys(), DECIDE_QUERY)
+        check_query(query_names_sent(request), DECIDE_QUERY)
         kb = params.get("kb", "default")
         if len(kb) > 64 or KB_NAME.fullmatch(kb) is None:
             raise RequestValidationError(

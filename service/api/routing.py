@@ -4,7 +4,8 @@ In this order: the bearer token (``check_scope`` with the route's scope: a reque
 right token is a 401/403 whatever its body holds), the query (a parameter the route does not
 take is a 422 naming it and the known ones: a misspelt ``?KB=`` or ``?verison=`` would
 otherwise be ignored, answering for the default knowledge base or the current version; ``kb``
-is taken everywhere, ``ANY_ROUTE``), and
+is taken everywhere, ``ANY_ROUTE``; a parameter given twice is a 422 too, not its last value),
+and
 a JSON body's encoding (UTF-8 only, ``check_utf8_json``). ``POST /decide`` serves its own
 request path (``service/api/decide.py``) with the same checks.
 """
@@ -49,28 +50,42 @@ def query_names(dependant: Dependant) -> frozenset[str]:
 
 
 def check_query(names: Iterable[str], known: frozenset[str]) -> None:
-    """422 at ``["query", name]`` for the first parameter not in ``known``.
+    """422 at ``["query", name]`` for the first parameter not in ``known``, or given twice.
+
+    ``names`` are every parameter's name as sent (``[k for k, _ in params.multi_items()]``):
+    a repeated one was resolved to its last value, so ``POST /learn?kb=h4&kb=default`` learned
+    into ``default``.
 
     >>> check_query(["kb"], frozenset({"kb"}))
-    >>> try:
-    ...     check_query(["kb", "KB"], frozenset({"kb", "version"}))
-    ... except RequestValidationError as exc:
-    ...     print(exc.errors()[0]["loc"], exc.errors()[0]["msg"])
-    ('query', 'KB') unknown query parameter 'KB'; this route takes: kb, version
+    >>> def first_error(names):
+    ...     try:
+    ...         check_query(names, frozenset({"kb", "version"}))
+    ...     except RequestValidationError as exc:
+    ...         return exc.errors()[0]["loc"], exc.errors()[0]["msg"]
+    >>> first_error(["kb", "KB"])
+    (('query', 'KB'), "unknown query parameter 'KB'; this route takes: kb, version")
+    >>> first_error(["kb", "version", "kb"])
+    (('query', 'kb'), "query parameter 'kb' is given more than once; give it once")
     """
+    seen: set[str] = set()
     for name in names:
         if name not in known:
             takes = ", ".join(sorted(known))
-            raise RequestValidationError(
-                [
-                    {
-                        "loc": ("query", name),
-                        "msg": f"unknown query parameter {name!r}; this route takes: {takes}",
-                        "type": "value_error",
-                        "input": name,
-                    }
-                ]
-            )
+            msg = f"unknown query parameter {name!r}; this route takes: {takes}"
+        elif name in seen:
+            msg = f"query parameter {name!r} is given more than once; give it once"
+        else:
+            seen.add(name)
+            continue
+        raise RequestValidationError(
+            [{"loc": ("query", name), "msg": msg, "type": "value_error", "input": name}]
+        )
+
+
+def query_names_sent(request: Request) -> list[str]:
+    """Every query parameter's name as sent, repeats included (``QueryParams.keys()`` holds
+    each name once)."""
+    return [name for name, _ in request.query_params.multi_items()]
 
 
 ANY_ROUTE = frozenset(("kb",))
@@ -94,7 +109,7 @@ class CheckedRoute(APIRoute):
             if scope is not None:
                 check_scope(request, request.app.state.fdt.settings, scope)
             if checks_query and request.scope.get("query_string"):
-                check_query(request.query_params.keys(), known)
+                check_query(query_names_sent(request), known)
             if takes_body and is_json_content_type(request.headers.get("content-type")):
                 check_utf8_json(await request.body())  # read once: FastAPI reuses it
             return await handler(request)

@@ -50,6 +50,40 @@ def test_an_unknown_query_parameter_is_422_naming_the_known_ones(
     assert events_in(sqlite_url) == []
 
 
+@pytest.mark.parametrize(
+    ("method", "path", "query", "name"),
+    [
+        ("POST", "/learn", "kb=h4&kb=default", "kb"),
+        ("POST", "/worlds/w1/rollback", "kb=h4&kb=default", "kb"),
+        ("POST", "/decide", "kb=h4&kb=default", "kb"),
+        ("POST", "/decide", "kb=default&kb=default", "kb"),
+        ("GET", "/rules/w1", "version=1&version=2", "version"),
+        ("GET", "/rules/w1", "format=json&kb=default&format=text", "format"),
+        ("GET", "/worlds", "kb=h4&kb=default", "kb"),
+        ("GET", "/kbs", "kb=a&kb=b", "kb"),
+        ("POST", "/kbs", "kb=a&kb=b", "kb"),
+    ],
+)
+def test_a_repeated_query_parameter_is_422(
+    client: TestClient, sqlite_url: str, method: str, path: str, query: str, name: str
+) -> None:
+    """A repeated parameter was resolved to its last value: ``POST /learn?kb=h4&kb=default``
+    learned into ``default``, a rollback rolled ``default`` back."""
+    body = {
+        "/learn": EXPERIENCE,
+        "/decide": PERCEPT,
+        "/worlds/w1/rollback": {"to_version": 0},
+        "/kbs": {"name": "h5"},
+    }.get(path)
+    r = client.request(method, f"{path}?{query}", json=body)
+    assert r.status_code == 422, r.text
+    (error,) = r.json()["detail"]
+    assert error["loc"] == ["query", name]
+    assert error["msg"] == f"query parameter {name!r} is given more than once; give it once"
+    assert events_in(sqlite_url) == []
+    assert [kb["name"] for kb in client.get("/kbs").json()["kbs"]] == ["default"]
+
+
 @pytest.mark.parametrize("path", ["/health", "/ready", "/metrics"])
 def test_probes_take_any_query(client: TestClient, path: str) -> None:
     """Nothing to misspell there, and uptime checkers add their own (``?t=…``)."""
