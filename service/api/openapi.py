@@ -1,15 +1,19 @@
 """The OpenAPI document's security: an HTTP bearer scheme and, per operation, the scope it
 needs (``check_scope`` enforces them; this only describes them, so that Swagger UI's
-"Authorize" sends the token and clients see which routes need which scope)."""
+"Authorize" sends the token and clients see which routes need which scope); and the nulls of
+the models' examples, which FastAPI's encoding drops (``restore_example_nulls``)."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from typing import Any
 
 from fastapi import FastAPI
+from fastapi.encoders import jsonable_encoder
 from fastapi.routing import APIRoute, iter_route_contexts
+from pydantic import BaseModel
 
+from service.api import schemas
 from service.api.routing import route_scope
 from service.settings import Settings
 
@@ -44,13 +48,42 @@ def add_security(schema: dict[str, Any], app: FastAPI, settings: Settings) -> No
                 operation["security"] = required
 
 
+def restore_example_nulls(schema: dict[str, Any], models: Iterable[type[BaseModel]]) -> None:
+    """Put back each component's ``examples`` as its model declares them (in place).
+
+    FastAPI encodes the document with ``exclude_none=True``, which drops every ``null`` of an
+    example too: a required nullable field (``cv_accuracy_pruned``, ``explore_reason``,
+    ``wall_side``, a rule change's ``before``) went missing, and the example was invalid
+    against its own schema."""
+    components = schema.get("components", {}).get("schemas", {})
+    for model in models:
+        component = components.get(model.__name__)
+        extra = model.model_config.get("json_schema_extra")
+        if (
+            component is None
+            or component.get("title") != model.__name__
+            or not isinstance(extra, dict)
+            or "examples" not in extra
+        ):
+            continue
+        component["examples"] = jsonable_encoder(extra["examples"])
+
+
+def api_models() -> list[type[BaseModel]]:
+    """The models of ``service.api.schemas`` (every one with examples is there)."""
+    return [v for v in vars(schemas).values() if isinstance(v, type) and issubclass(v, BaseModel)]
+
+
 def with_security(app: FastAPI, settings: Settings) -> Callable[[], dict[str, Any]]:
-    """``app.openapi`` with ``add_security`` applied to the document it builds (once)."""
+    """``app.openapi`` with ``add_security`` and ``restore_example_nulls`` applied to the
+    document it builds (once)."""
     build = app.openapi
 
     def openapi() -> dict[str, Any]:
         if app.openapi_schema is None:
-            add_security(build(), app, settings)
+            document = build()
+            add_security(document, app, settings)
+            restore_example_nulls(document, api_models())
         assert app.openapi_schema is not None
         return app.openapi_schema
 

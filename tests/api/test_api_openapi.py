@@ -70,3 +70,68 @@ def test_the_document_declares_the_bearer_scheme_and_each_scope(make_client: Any
     assert public["paths"]["/learn"]["post"]["security"] == [{"bearerAuth": ["write"]}]
     open_ = make_client().get("/openapi.json").json()  # no tokens: every route open
     assert open_["paths"]["/kbs"]["post"]["security"] == [{}, {"bearerAuth": ["admin"]}]
+
+
+def examples_in(doc: dict[str, Any]) -> list[tuple[str, dict[str, Any], Any]]:
+    """Every example of the document with the schema it illustrates: the components'
+    ``examples``, and each request body's, response's and parameter's ``example`` /
+    ``examples``."""
+    out: list[tuple[str, dict[str, Any], Any]] = []
+    for name, schema in doc["components"]["schemas"].items():
+        for i, example in enumerate(schema.get("examples", [])):
+            out.append((f"{name} example {i}", {"$ref": f"#/components/schemas/{name}"}, example))
+    for path, operations in doc["paths"].items():
+        for method, op in operations.items():
+            media: list[tuple[str, dict[str, Any]]] = []
+            for ct, content in op.get("requestBody", {}).get("content", {}).items():
+                media.append((f"{method} {path} request {ct}", content))
+            for status, response in op.get("responses", {}).items():
+                for ct, content in response.get("content", {}).items():
+                    media.append((f"{method} {path} {status} {ct}", content))
+            for param in op.get("parameters", []):
+                media.append((f"{method} {path} {param['in']} {param['name']}", param))
+            for where, content in media:
+                if "schema" not in content:
+                    continue
+                if "example" in content:
+                    out.append((where, content["schema"], content["example"]))
+                for key, named in content.get("examples", {}).items():
+                    out.append((f"{where} {key}", content["schema"], named["value"]))
+    return out
+
+
+def test_every_example_is_valid_against_its_schema(client: TestClient) -> None:
+    """FastAPI encodes the document without nulls (exclude_none), which dropped the null of a
+    required field from four examples (WorldSummaryOut's cv_accuracy_pruned, DecisionOut's
+    explore_reason and wall_side, RulesDiffOut's before): invalid against their own schema."""
+    from jsonschema import Draft202012Validator
+
+    doc = client.get("/openapi.json").json()
+    examples = examples_in(doc)
+    assert len(examples) >= 20
+    invalid = []
+    for where, schema, example in examples:
+        validator = Draft202012Validator({**schema, "components": doc["components"]})
+        errors = [f"{list(e.absolute_path)}: {e.message}" for e in validator.iter_errors(example)]
+        if errors:
+            invalid.append((where, errors[:3]))
+    assert invalid == []
+
+
+PROBES = {"/health", "/ready", "/metrics"}
+
+
+def test_every_checked_route_lists_kb_and_its_422(client: TestClient) -> None:
+    """GET /kbs took ``?kb=`` and answered ``?x=1`` with a 422, but its operation listed no
+    parameter and no 422 (so did POST /kbs for ``kb``)."""
+    doc = client.get("/openapi.json").json()
+    for path, operations in doc["paths"].items():
+        if path in PROBES:
+            continue
+        for method, op in operations.items():
+            query = [p["name"] for p in op.get("parameters", []) if p["in"] == "query"]
+            assert "kb" in query, (method, path)
+            assert "422" in op["responses"], (method, path)
+    assert client.get("/kbs?kb=").status_code == 200
+    assert client.get("/kbs?kb=anything").status_code == 200
+    assert client.get("/kbs?x=1").status_code == 422
