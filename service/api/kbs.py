@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 from typing import Annotated
 
-from fastapi import APIRouter, Body, Response
+from fastapi import APIRouter, Body, Query, Response
 
 from service.api.deps import ADMIN, READ, State
 from service.api.errors import validation_error
@@ -19,6 +19,16 @@ from service.core.knowledge import KBConfig, KnowledgeBase
 
 router = APIRouter(tags=["knowledge bases"], route_class=CheckedRoute)
 
+IgnoredKB = Annotated[
+    str | None,
+    Query(
+        description="ignored: taken on every route, as the client library sends its knowledge "
+        "base with each request; any other parameter, or kb given twice, is a 422"
+    ),
+]
+"""``kb`` on ``/kbs``, which serves no knowledge base (``routing.ANY_ROUTE``); declared so that
+the OpenAPI document lists it and the 422 of a wrong query."""
+
 
 @router.get(
     "/kbs",
@@ -26,7 +36,7 @@ router = APIRouter(tags=["knowledge bases"], route_class=CheckedRoute)
     summary="List the knowledge bases",
     responses={**READ_ERRORS, 503: {"model": ErrorOut, "description": "the store is unavailable"}},
 )
-def list_kbs(state: State) -> KBListOut:
+def list_kbs(state: State, kb: IgnoredKB = None) -> KBListOut:
     return KBListOut(
         kbs=[
             KBOut.model_validate({"name": r.name, "mode": r.mode, "config": json.loads(r.config)})
@@ -76,7 +86,9 @@ CREATED_EXAMPLE = {"name": "crisp-demo", "mode": "crisp", "config": {"mode": "cr
         503: {"model": ErrorOut, "description": "the store is unavailable"},
     },
 )
-def create_kb(state: State, body: Annotated[KBIn, Body()], response: Response) -> KBOut:
+def create_kb(
+    state: State, body: Annotated[KBIn, Body()], response: Response, kb: IgnoredKB = None
+) -> KBOut:
     try:
         config = KBConfig.from_json({**body.config, "mode": body.mode})
         # building it checks what the fields alone cannot (the term names and shapes the
