@@ -320,8 +320,9 @@ class WorldSummary(_WorldResponse):
     that state: the service's recorded prune decision (§7.9), which ``decide`` uses too.
     ``cv_version`` is the version whose examples the accuracies were computed on: ``version``,
     or an earlier one when learning moved the world on while its CV ran (the service shows the
-    newest accuracy computed rather than cross-validate while holding its lock); None when none
-    was computed, and from services that do not report it.
+    newest accuracy computed rather than cross-validate while holding its lock); None when
+    ``cv_accuracy`` is None (none computed, or fewer examples than folds), and from services
+    that do not report it.
     """
 
     world: int

@@ -355,7 +355,8 @@ class WorldSummaryOut(BaseModel):
         description="the version whose examples cv_accuracy and cv_accuracy_pruned were "
         "computed on: `version`, or an earlier one when events moved the world on while its "
         "CV ran (the service never cross-validates while holding the knowledge base's lock, "
-        "and shows the newest accuracy computed meanwhile); null when none was computed",
+        "and shows the newest accuracy computed meanwhile); null when cv_accuracy is null (none "
+        "computed yet, or fewer examples than cv_folds)",
     )
 
 

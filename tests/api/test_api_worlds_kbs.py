@@ -365,3 +365,21 @@ def test_a_kb_stored_before_the_partition_rule_still_loads(
     assert restarted.get("/ready").status_code == 200
     r = restarted.post("/decide", params={"kb": "old"}, json={"sensors": [0] * 6, "goal_angle": 0})
     assert r.status_code == 200, r.text
+
+
+def test_cv_version_is_null_with_the_accuracy(client: TestClient) -> None:
+    """Documented "null when none was computed", cv_version was the version while cv_accuracy
+    was null (fewer examples than folds), version 0 too."""
+    experience = {
+        "percept": {"sensors": [0, 12, 800, 640, 3, 0], "goal_angle": 30.0},
+        "action": "TSL",
+        "useful": True,
+    }
+    assert client.post("/learn", json=experience).status_code == 200
+    for w in client.get("/worlds").json()["worlds"]:
+        assert w["cv_accuracy"] is None
+        assert w["cv_version"] is None, w
+    r = client.get("/rules/w1?format=json").json()
+    assert (r["version"], r["cv_accuracy"], r["cv_version"]) == (1, None, None)
+    r = client.post("/worlds/w1/rollback", json={"to_version": 0}).json()
+    assert (r["cv_accuracy"], r["cv_version"]) == (None, None)

@@ -649,7 +649,7 @@ class KnowledgeBase:
             folds=self.config.cv_folds,
             cv_accuracy=None if report is None else report.mean.accuracy,
             pruned=w.view().pruned,
-            cv_version=None if shown is None else shown[0],
+            cv_version=None if shown is None or report is None else shown[0],
         )
 
     def rules_text(self, world: int, newest: bool = False) -> str:
@@ -793,12 +793,15 @@ class KnowledgeBase:
             over_general=sum(1 for r in view.rules if r.over_general),
             pruned=view.pruned,
             content_hash=self.content_hash(world),
-            cv_version=None if shown is None else shown[0],
+            # null with the accuracies: fewer examples than folds computes none
+            cv_version=None if shown is None or used is None else shown[0],
         )
 
     def cv_version(self, world: int) -> int | None:
         """The version whose CV figures a read that runs none shows (``newest``): the world's
-        version, an earlier one, or None (none computed)."""
+        version, an earlier one, or None (none computed). Unlike ``WorldSummary.cv_version``
+        it is given for a version of fewer examples than folds too (its figures: none, "n/a"),
+        which the rules' ETag tells apart from this version's."""
         shown = self._peek(world).shown_at(compute=False, newest=True)
         return None if shown is None else shown[0]
 

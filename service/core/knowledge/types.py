@@ -158,7 +158,7 @@ class WorldSummary:
     cv_version: int | None = None
     """The version whose examples ``cv_accuracy`` and ``cv_accuracy_pruned`` were computed on:
     ``version``, or an earlier one for a summary that runs no CV (``summary(newest=True)``);
-    None when no CV figure was computed."""
+    None exactly when ``cv_accuracy`` is: no CV figure computed, or fewer examples than folds."""
 
 
 FuzzifiedBuilder = tuple[Callable[..., dict[str, dict[str, float]]], tuple[Any, ...]]
