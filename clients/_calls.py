@@ -7,11 +7,11 @@ shapes and the parsing of answers exist once (docs/architecture.md §4).
 from __future__ import annotations
 
 import functools
+import re
 import uuid
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Generic, Literal, TypeVar
-from urllib.parse import quote
 
 import httpx
 from pydantic import BaseModel, TypeAdapter
@@ -19,7 +19,9 @@ from pydantic import ValidationError as PydanticValidationError
 
 from clients.errors import UnexpectedResponseError
 from clients.models import (
+    DECISION_ID_PATTERN,
     MAX_BATCH,
+    SERVICE_ANSWER,
     Decision,
     DecisionRecord,
     Experience,
@@ -36,6 +38,8 @@ from clients.models import (
     WorldSummary,
     world_number,
 )
+
+_DECISION_ID = re.compile(DECISION_ID_PATTERN)
 
 T = TypeVar("T")
 M = TypeVar("M", bound=BaseModel)
@@ -82,7 +86,7 @@ def _json_body(response: httpx.Response) -> Any:
 def _model(model: type[M]) -> Callable[[httpx.Response], M]:
     def parse(response: httpx.Response) -> M:
         try:
-            return model.model_validate(_json_body(response))
+            return model.model_validate(_json_body(response), context=SERVICE_ANSWER)
         except PydanticValidationError as exc:
             raise UnexpectedResponseError(
                 f"the answer is not a {model.__name__}: {exc}", response=response
@@ -99,7 +103,9 @@ def _list_adapter(model: type[BaseModel]) -> TypeAdapter[list[Any]]:
 def _models(model: type[M], expected: int | None = None) -> Callable[[httpx.Response], list[M]]:
     def parse(response: httpx.Response) -> list[M]:
         try:
-            items: list[M] = _list_adapter(model).validate_python(_json_body(response))
+            items: list[M] = _list_adapter(model).validate_python(
+                _json_body(response), context=SERVICE_ANSWER
+            )
         except PydanticValidationError as exc:
             raise UnexpectedResponseError(
                 f"the answer is not a list of {model.__name__}: {exc}", response=response
@@ -114,7 +120,13 @@ def _models(model: type[M], expected: int | None = None) -> Callable[[httpx.Resp
 
 
 def _created_kb(response: httpx.Response) -> KnowledgeBaseInfo:
-    """The answer of ``POST /kbs``, ``created`` as its status says (201 created, 200 found)."""
+    """The answer of ``POST /kbs``, ``created`` as its status says (201 created, 200 found);
+    any other success status is not an answer this client knows."""
+    if response.status_code not in (200, 201):
+        raise UnexpectedResponseError(
+            f"POST /kbs answered {response.status_code}; expected 201 (created) or 200 (found)",
+            response=response,
+        )
     info = _model(KnowledgeBaseInfo)(response)
     return info.model_copy(update={"created": response.status_code == 201})
 
@@ -282,10 +294,11 @@ class Endpoints:
         return Call("POST", "/kbs", _created_kb, self._params(), body)
 
     def decision(self, decision_id: str) -> Call[DecisionRecord]:
-        """``GET /decisions/{decision_id}``."""
-        if not decision_id:
-            raise ValueError("decision_id must not be empty")
-        path = f"/decisions/{quote(decision_id, safe='')}"
+        """``GET /decisions/{decision_id}``; the id is checked here (32 lower-case hex digits),
+        as the other arguments are, before anything is sent."""
+        if not isinstance(decision_id, str) or _DECISION_ID.fullmatch(decision_id) is None:
+            raise ValueError(f"decision_id must be 32 lower-case hex digits, got {decision_id!r}")
+        path = f"/decisions/{decision_id}"
         return Call("GET", path, _model(DecisionRecord), self._params())
 
     def health(self) -> Call[Health]:

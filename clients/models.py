@@ -20,6 +20,7 @@ from pydantic import (
     ConfigDict,
     Field,
     TypeAdapter,
+    ValidationInfo,
     field_validator,
     model_validator,
 )
@@ -36,11 +37,19 @@ MAX_TERM_LENGTH = 16
 """Longest class term accepted as an action (``TLB`` ... ``TRB``, crisp ``F`` ... ``FL``)."""
 KB_NAME_PATTERN = r"^[a-z0-9][a-z0-9_-]{0,63}$"
 """Knowledge base names: lower-case letters, digits, ``_`` and ``-``, at most 64."""
+DECISION_ID_PATTERN = r"^[0-9a-f]{32}$"
+"""A ``decision_id``: 32 lower-case hex digits."""
 WORLDS = (0, 1, 2, 3, 4)
 """w0..w3 by obstacle complexity (§5.3.2), w4 wall-following (§7.12)."""
 
 WallSide = Literal["LE", "RI"]
+"""The wall sides a request may give. Answers carry them as plain ``str`` (``LE`` or ``RI``
+today), as they carry ``mode``, ``explore_reason`` and ``term``: a value a newer service adds
+does not break an older client's parsing."""
 Mode = Literal["fuzzy", "crisp"]
+SERVICE_ANSWER: dict[str, Any] = {"service_answer": True}
+"""The validation context the client parses the service's answers with (``_calls._model``):
+what a model fills in itself (``KnowledgeBaseInfo.created``) is not taken from the answer."""
 
 
 class _Request(BaseModel):
@@ -189,7 +198,7 @@ class Experience(_Request):
     useful: bool | None = None
     cost: float | None = None
     outcome: Outcome | None = None
-    decision_id: str | None = Field(default=None, pattern=r"^[0-9a-f]{32}$")
+    decision_id: str | None = Field(default=None, pattern=DECISION_ID_PATTERN)
     """The 32 hex digits of the followed decision's ``decision_id`` (the service's rule)."""
     idempotency_key: str | None = Field(
         default=None, min_length=1, max_length=200, pattern=r"^[^\x00-\x1f\x7f]+$"
@@ -262,7 +271,8 @@ class Decision(_WorldResponse):
     explore_reason: str | None = None
     turn: float | None = None
     term: str | None = None
-    wall_side: WallSide | None = None
+    wall_side: str | None = None
+    """The side of the followed wall (``LE``, ``RI``; a ``str``: see ``WallSide``)."""
     version: int
     rules: list[FiredRule] = Field(default_factory=list)
     fuzzified: dict[str, dict[str, float]] = Field(default_factory=dict)
@@ -282,7 +292,8 @@ class RecordedPercept(_Response):
     sensors: list[int]
     goal_angle: float
     robot_id: str | None = None
-    wall_side: WallSide | None = None
+    wall_side: str | None = None
+    """As sent (``LE``, ``RI``; a ``str``: see ``WallSide``)."""
 
 
 class DecisionRecord(_WorldResponse):
@@ -383,7 +394,17 @@ class KnowledgeBaseInfo(_Response):
     """From ``create_knowledge_base()``: True when its request created the knowledge base
     (``201``), False when the name already held it with this mode and configuration (``200``:
     made by an earlier call, by someone else, or by this call's own attempt whose answer was
-    lost and retried). None in ``knowledge_bases()``."""
+    lost and retried). None in ``knowledge_bases()``. The client fills it in from the status
+    after parsing: a ``created`` field in the service's answer (none today) is ignored, so a
+    newer service sending one (a date, say) does not break parsing."""
+
+    @model_validator(mode="before")
+    @classmethod
+    def _not_the_services_created(cls, data: Any, info: ValidationInfo) -> Any:
+        answer = isinstance(info.context, dict) and info.context.get("service_answer")
+        if answer and isinstance(data, dict) and "created" in data:
+            return {k: v for k, v in data.items() if k != "created"}
+        return data
 
 
 _JSON_KEEPING_NAN: TypeAdapter[Any] = TypeAdapter(

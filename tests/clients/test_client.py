@@ -748,7 +748,11 @@ def test_bad_percepts_fail_before_sending(api: Any, percept: dict[str, Any]) -> 
         (lambda c: c.rules_diff(1, 1, -2), "to_version must be an int >= 0"),
         (lambda c: c.tree(1, version="3"), "version must be an int >= 0"),
         (lambda c: c.rollback(1, -1), "to_version must be an int >= 0"),
-        (lambda c: c.decision(""), "decision_id must not be empty"),
+        (lambda c: c.decision(""), "decision_id must be 32 lower-case hex digits, got ''"),
+        # was sent, quoted, as /decisions/abc%2F..%2Fx: checked here like the other arguments
+        (lambda c: c.decision("abc/../x"), "decision_id must be 32 lower-case hex digits"),
+        (lambda c: c.decision("A" * 32), "decision_id must be 32 lower-case hex digits"),
+        (lambda c: c.decision("0" * 32 + "\n"), "decision_id must be 32 lower-case hex digits"),
         (lambda c: c.create_knowledge_base("Bad Name"), "String should match pattern"),
         (lambda c: c.create_knowledge_base("x", config={"mode": "crisp"}), "must not repeat mode"),
         # NaN and inf went as null; a lone surrogate failed inside httpx (UnicodeEncodeError)

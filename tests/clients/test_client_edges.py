@@ -41,11 +41,52 @@ def test_a_304_without_a_cached_answer_is_unexpected(api: Any) -> None:
         api.client().rules(0)
 
 
-def test_a_decision_id_is_one_path_segment(api: Any) -> None:
-    with pytest.raises(clients.NotFoundError):  # the fake has no route: 404
-        api.client().decision("../kbs")
+@pytest.mark.parametrize("decision_id", ["../kbs", "abc/../x", "A" * 32, "0" * 31, "0" * 33])
+def test_a_decision_id_is_checked_before_sending(api: Any, decision_id: str) -> None:
+    """``decision("abc/../x")`` was sent (quoted as one path segment) for the service to
+    refuse; the id is checked here like the other arguments."""
+    with pytest.raises(ValueError, match="decision_id must be 32 lower-case hex digits"):
+        api.client().decision(decision_id)
+    assert api.service.requests == []
 
-    assert api.service.last.url.raw_path == b"/decisions/..%2Fkbs?kb=default"
+
+KB_ANSWER = {"name": "x", "mode": "fuzzy", "config": {}}
+
+
+def test_a_created_field_in_the_answer_does_not_break_parsing(api: Any) -> None:
+    """``created`` was a model field the client fills in from the status: a service sending
+    its own (a date) broke parsing with UnexpectedResponseError."""
+    api.service.on("POST", "/kbs", httpx.Response(201, json={**KB_ANSWER, "created": "2026-01-01"}))
+    api.service.on("GET", "/kbs", httpx.Response(200, json={"kbs": [{**KB_ANSWER, "created": 1}]}))
+    assert api.client().create_knowledge_base("x").created is True
+    assert [kb.created for kb in api.client().knowledge_bases()] == [None]
+
+
+@pytest.mark.parametrize("status", [202, 204, 206])
+def test_another_success_status_from_post_kbs_is_unexpected(api: Any, status: int) -> None:
+    """A 2xx other than 201 and 200 was taken as ``created=False`` (found)."""
+    api.service.on("POST", "/kbs", httpx.Response(status, json=KB_ANSWER))
+    with pytest.raises(clients.UnexpectedResponseError, match=f"POST /kbs answered {status}"):
+        api.client().create_knowledge_base("x")
+
+
+def test_a_new_wall_side_from_a_newer_service_is_kept(api: Any) -> None:
+    """``wall_side`` was ``Literal["LE", "RI"]`` in the answers: a value a newer service adds
+    broke an older client, against the promise that answers are forward compatible."""
+    decision = {
+        "decision_id": "a" * 32, "kb": "default", "world": 4, "explore": False, "version": 1,
+        "wall_side": "BOTH",
+    }  # fmt: skip
+    record = {
+        "decision_id": "a" * 32, "kb": "default", "world": 4, "version": 1,
+        "percept": {"sensors": [0] * 6, "goal_angle": 1.0, "wall_side": "XX"},
+        "decision": decision,
+    }  # fmt: skip
+    api.service.on("POST", "/decide", httpx.Response(200, json=decision))
+    api.service.on("GET", f"/decisions/{'a' * 32}", httpx.Response(200, json=record))
+    assert api.client().decide({"sensors": [0] * 6, "goal_angle": 0}).wall_side == "BOTH"
+    got = api.client().decision("a" * 32)
+    assert (got.percept.wall_side, got.decision.wall_side) == ("XX", "BOTH")
 
 
 @pytest.mark.parametrize(

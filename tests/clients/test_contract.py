@@ -311,9 +311,8 @@ def test_server_side_validation_names_the_field(live: LiveService) -> None:
         fdt.learn({"percept": EMPTY_W0, "action": "TSL", "useful": True, "decision_id": unknown})
     assert caught.value.errors[0]["loc"][-1] == "decision_id"
     assert unknown in caught.value.message
-    with pytest.raises(clients.UnprocessableError) as caught:
-        fdt.decision("not-a-decision-id")
-    assert caught.value.errors[0]["loc"][0] == "path"
+    with pytest.raises(ValueError, match="decision_id must be 32 lower-case hex digits"):
+        fdt.decision("not-a-decision-id")  # checked before sending
     with pytest.raises(clients.NotFoundError):
         fdt.decision(unknown)
 

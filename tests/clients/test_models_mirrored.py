@@ -88,7 +88,11 @@ def test_a_recorded_percept_mirrors_the_services_response_model() -> None:
     from service.api.schemas import DecisionRecordOut, RecordedPerceptOut
 
     service = _shape(RecordedPerceptOut.model_json_schema())
-    # the one difference: the client keeps fields it does not know
+    # the differences: the client keeps fields it does not know, and reads wall_side as any
+    # string (a side a newer service adds does not break it)
+    wall_side = {"anyOf": [{"type": "string"}, {"type": "null"}], "default": None}
+    assert service["properties"]["wall_side"] != wall_side
+    service["properties"] = {**service["properties"], "wall_side": wall_side}
     assert _shape(RecordedPercept.model_json_schema()) == {**service, "additionalProperties": True}
     assert DecisionRecord.model_fields.keys() == DecisionRecordOut.model_fields.keys()
     assert DecisionRecord.model_fields["percept"].annotation is RecordedPercept
@@ -105,5 +109,5 @@ def test_a_recorded_percept_keeps_fields_it_does_not_know() -> None:
         None,
     )
     assert percept.model_extra == {"goal_distance": 1.5}
-    with pytest.raises(pydantic.ValidationError, match="wall_side"):
-        RecordedPercept.model_validate({**PERCEPT, "wall_side": "UP"})
+    # a wall side a newer service adds is kept, not refused
+    assert RecordedPercept.model_validate({**PERCEPT, "wall_side": "UP"}).wall_side == "UP"
