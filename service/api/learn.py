@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Body, Header
+from fastapi import APIRouter, Body, Header, Request
 from fastapi.responses import JSONResponse
 from pydantic import RootModel
 
@@ -89,6 +89,22 @@ def header_text(value: str) -> str:
         ) from exc
 
 
+def one_header_key(request: Request) -> None:
+    """422 at ``["header", "Idempotency-Key"]`` for more than one key: the header given twice,
+    or one header of comma-separated values (how HTTP merges repeated headers: a proxy may
+    send ``a, b`` for two). FastAPI reads the first alone, so the request was stored under
+    ``a`` and a retry keyed ``b`` learned it again. A key with a comma goes in the field."""
+    values = request.headers.getlist("idempotency-key")
+    if len(values) > 1 or (values and "," in values[0]):
+        shown = ", ".join(values)
+        raise validation_error(
+            ("header", "Idempotency-Key"),
+            "the Idempotency-Key header holds more than one key (given twice, or "
+            "comma-separated); give one (a key with a comma goes in the idempotency_key field)",
+            shown.encode("latin-1").decode("utf-8", "backslashreplace"),
+        )
+
+
 def percept_difference(recorded: dict[str, Any], percept: Percept) -> str | None:
     """How an experience's percept differs from the one its decision answered (the recorder's
     ``percept``), or None: the sensors, the goal angle as resolved (from ``pose`` and ``goal``
@@ -136,6 +152,7 @@ def percept_difference(recorded: dict[str, Any], percept: Percept) -> str | None
     },
 )
 def learn(
+    request: Request,
     state: State,
     body: Annotated[ExperienceBody, Body(openapi_examples=EXAMPLES)],
     kb: KBName = "default",
@@ -151,6 +168,7 @@ def learn(
     ] = None,
 ) -> JSONResponse:
     if idempotency_key is not None:
+        one_header_key(request)
         idempotency_key = header_text(idempotency_key)
     batch = isinstance(body, list)
     items: list[ExperienceIn] = body if isinstance(body, list) else [body]

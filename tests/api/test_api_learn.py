@@ -605,3 +605,27 @@ def test_a_decision_from_pose_and_goal_matches_the_same_pose_and_goal(client: Te
     )
     assert r.status_code == 422
     assert "was made for another percept: goal_angle" in r.json()["detail"][0]["msg"]
+
+
+@pytest.mark.parametrize(
+    "headers",
+    [
+        [("Idempotency-Key", "a2"), ("Idempotency-Key", "b2")],
+        [("Idempotency-Key", "a2, b2")],  # as HTTP merges the two (a proxy may)
+        [("Idempotency-Key", "a2,b2")],
+    ],
+)
+def test_more_than_one_idempotency_key_header_is_422(
+    client: TestClient, sqlite_url: str, bodies: Any, headers: list[tuple[str, str]]
+) -> None:
+    """Two keys were stored under the first alone: a retry keyed by the second learned the
+    experience again."""
+    r = client.post("/learn", json=bodies.experience(), headers=headers)
+    assert r.status_code == 422, r.text
+    (error,) = r.json()["detail"]
+    assert error["loc"] == ["header", "Idempotency-Key"]
+    assert "more than one key" in error["msg"]
+    assert events_in(sqlite_url) == []
+    # a key with a comma still goes in the field
+    body = {**bodies.experience(), "idempotency_key": "a2, b2"}
+    assert client.post("/learn", json=body).status_code == 200
