@@ -220,8 +220,10 @@ class Endpoints:
         keyed = _keyed(_as(Experience, experience), idempotency_key)
         key = str(keyed.idempotency_key)
         # a header value is ASCII without surrounding spaces (httpx refuses others before
-        # sending); the body's field carries any key on its own
-        headers = {IDEMPOTENCY_HEADER: key} if key.isascii() and key == key.strip() else {}
+        # sending) and, for the service, without a comma (which separates a header's values);
+        # the body's field carries any key on its own
+        fits = key.isascii() and key == key.strip() and "," not in key
+        headers = {IDEMPOTENCY_HEADER: key} if fits else {}
         return Call("POST", "/learn", _model(LearnResult), self._params(), keyed.to_json(), headers)
 
     def keyed(self, experiences: Sequence[ExperienceLike]) -> list[Experience]:

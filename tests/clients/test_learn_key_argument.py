@@ -27,7 +27,7 @@ def test_a_bad_key_argument_is_refused_before_sending(api: Any, key: str) -> Non
     assert api.service.requests == []
 
 
-@pytest.mark.parametrize("key", ["ключ-1", "padded ", " padded"])
+@pytest.mark.parametrize("key", ["ключ-1", "padded ", " padded", "a, b", "a,b"])
 def test_a_key_a_header_cannot_carry_is_sent_in_the_body_only(
     api: Any, shapes: Any, key: str
 ) -> None:
