@@ -33,10 +33,24 @@ READABLE_FORMAT_VERSIONS = (1, 2)
 _STATE_KEYS = ("version", "pruned", "decided_on_version", "examples")
 
 
+KB_DOCUMENT_KEYS = frozenset(
+    ("format", "format_version", "name", "config", "worlds", "prune_states")
+)
+"""The top-level fields of a knowledge-base document (``KnowledgeBase.to_json``)."""
+
+
 def check_kb_document(d: Any) -> None:
-    """ValueError naming the field when ``d`` is not a knowledge-base document."""
+    """ValueError naming the field when ``d`` is not a knowledge-base document; a top-level
+    field this release does not write is one (a misspelt ``prunestates`` loaded silently,
+    without its prune states), as ``service.store.codec`` refuses a stored row's."""
     if not isinstance(d, dict):
         raise ValueError("knowledge base document must be a JSON object")
+    unknown = d.keys() - KB_DOCUMENT_KEYS
+    if unknown:
+        raise ValueError(
+            "knowledge base document has fields this release does not know: "
+            + ", ".join(sorted(map(str, unknown)))
+        )
     if d.get("format") != KB_FORMAT:
         raise ValueError(f"format must be {KB_FORMAT!r}, got {d.get('format')!r}")
     version = d.get("format_version")

@@ -142,6 +142,15 @@ def test_malformed_prune_states_are_refused(states: Any, version: int, match: st
         KnowledgeBase.from_json(_doc_with(states, version))
 
 
+@pytest.mark.parametrize("key", ["prunestates", "Worlds", "comment"])
+def test_an_unknown_top_level_field_is_refused(key: str) -> None:
+    """A misspelt ``prunestates`` loaded silently, without the prune states it held."""
+    doc = _doc_with({"0": [GOOD]})
+    with pytest.raises(ValueError, match=f"fields this release does not know: {key}$"):
+        KnowledgeBase.from_json({**doc, key: doc["prune_states"]})
+    assert KnowledgeBase.from_json(doc).to_json() == doc
+
+
 def test_a_none_state_and_null_fields_round_trip() -> None:
     none = {"version": 0, "pruned": None, "decided_on_version": None, "examples": None}
     doc = _doc_with({"0": [none]})
