@@ -169,7 +169,8 @@ class LearningAgent:
         self.stats.worlds[decision.world] += 1
         if decision.knowledge_world is not None:
             self.stats.knowledge_worlds[decision.knowledge_world] += 1
-        self.wall_side = decision.wall_side
+        side = decision.wall_side  # a str in answers: a side this agent does not know is none
+        self.wall_side = "LE" if side == "LE" else "RI" if side == "RI" else None
         over_general = decision.explore_reason == "over_general"
         if over_general and not self.learning and decision.turn is not None:
             self.stats.over_general_followed += 1

@@ -12,7 +12,7 @@ import dataclasses
 import json
 import math
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, Literal, TypeGuard
 
 Mode = Literal["fuzzy", "crisp"]
 MetricName = Literal["ks", "gain_ratio", "info_gain"]
@@ -249,7 +249,7 @@ def _int_in(name: str, value: object, low: int, high: int) -> None:
         raise ValueError(f"{name} must be an integer in [{low}, {high}], got {_shown(value)}")
 
 
-def _finite(value: object) -> bool:
+def _finite(value: object) -> TypeGuard[int | float]:
     """Whether ``value`` is an int or float that is a finite float (an int beyond the float
     range, 10**400 say, is not: ``math.isfinite`` would raise ``OverflowError`` on it)."""
     if isinstance(value, bool) or not isinstance(value, int | float):
