@@ -21,8 +21,9 @@ from service.api.errors import (
     TOO_DEEP,
     check_utf8_json,
     is_json_content_type,
+    long_integer_error,
 )
-from service.api.routing import check_query
+from service.api.routing import check_query, query_names_sent
 from service.api.schemas import (
     BODY_ERRORS,
     KB_NAME_PATTERN,
@@ -252,6 +253,8 @@ def _json_body(raw: bytes) -> Any:
                 }
             ]
         ) from exc
+    except ValueError as exc:  # an integer of more digits than Python reads (4,300)
+        raise long_integer_error(raw) from exc
     except RecursionError as exc:  # deeper than orjson's 1024 levels and json's stack
         raise HTTPException(400, detail=TOO_DEEP) from exc
 
@@ -273,7 +276,7 @@ async def lean_decide(request: Request) -> Response:
     kb = "default"
     if request.scope.get("query_string"):  # else (the usual request) nothing to parse
         params = request.query_params
-        check_query(params.keys(), DECIDE_QUERY)
+        check_query(query_names_sent(request), DECIDE_QUERY)
         kb = params.get("kb", "default")
         if len(kb) > 64 or KB_NAME.fullmatch(kb) is None:
             raise RequestValidationError(
