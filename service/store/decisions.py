@@ -8,6 +8,7 @@ readers get single decisions (``get_decision``, ``recent_decisions``), cut out o
 from __future__ import annotations
 
 import re
+import sqlite3
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from datetime import datetime
@@ -175,13 +176,31 @@ def insert_batches(
             ],
         )
         return seq
-    process = TABLE.c.created_at.type.bind_processor(dialect)
-    stamp = process(now) if process is not None else now
+    stamp = _sqlite_stamp(now, dialect)
     for start in range(0, len(batches), SQLITE_ROWS_PER_INSERT):
-        chunk = range(start, min(start + SQLITE_ROWS_PER_INSERT, len(batches)))
-        params = tuple(v for i in chunk for v in (seqs[i], *batches[i].values(), stamp))
-        conn.exec_driver_sql(_qmark_insert(len(chunk)), params)
+        end = min(start + SQLITE_ROWS_PER_INSERT, len(batches))
+        params: list[object] = []
+        for i in range(start, end):
+            b = batches[i]
+            params += (seqs[i], b.batch_id, b.kb, b.first_index, b.count, b.percepts, b.answers)
+            params.append(stamp)
+        conn.exec_driver_sql(_qmark_insert(end - start), tuple(params))
     return seq
+
+
+def _sqlite_stamp(now: datetime, dialect: Any) -> object:
+    """``now`` as the SQLite driver stores it: SQLAlchemy's bind processor for the column if
+    it has one (it has none: ``DateTime`` leaves it to the driver), else the driver's
+    registered adapter (``sqlite3.adapters``, looked up by exact type as the driver does, which
+    would apply it to every row's parameter: applied once here, the same text)."""
+    process = TABLE.c.created_at.type.bind_processor(dialect)
+    if process is not None:
+        return process(now)
+    dbapi = getattr(dialect, "dbapi", None) or sqlite3
+    adapters = getattr(dbapi, "adapters", None)
+    protocol = getattr(dbapi, "PrepareProtocol", None)
+    adapt = None if adapters is None else adapters.get((type(now), protocol))
+    return now if adapt is None else adapt(now)
 
 
 ROW_COLUMNS = ("first_seq", *NEW_COLUMNS, "created_at")

@@ -416,3 +416,31 @@ def test_bulk_insert_stores_what_the_sqlalchemy_path_stores(database: Database) 
     other = got[-1].created_at if got[-1] is not None else None
     assert other is not None
     assert abs((other - stamp).total_seconds()) < 60
+
+
+def test_bulk_insert_stores_the_time_as_the_driver_adapts_it(
+    database: Database, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """On SQLite the bulk insert adapts the batches' one time once (``_sqlite_stamp``) instead of
+    letting the driver adapt it in every row: the stored text is the driver's own, byte for
+    byte (what the per-row parameter gave), and every row of a call holds it."""
+    if database.engine.dialect.name != "sqlite":
+        pytest.skip("the driver's adapter is SQLite's")
+    import sqlite3
+    from datetime import UTC, datetime
+
+    now = datetime(2026, 12, 15, 11, 2, 3, 456789, tzinfo=UTC)
+    monkeypatch.setattr(decisions.models, "utcnow", lambda: now)
+    n = decisions.SQLITE_ROWS_PER_INSERT + 3
+    batches = [
+        decisions.NewDecisionBatch(f"{i:027x}", "default", 0, 1, "[{}]", "[{}]") for i in range(n)
+    ]
+    with database.write() as conn:
+        decisions.insert_batches(conn, batches)
+        stored = {
+            row[0]
+            for row in conn.exec_driver_sql("SELECT created_at FROM decision_batches").fetchall()
+        }
+        [[driver]] = conn.exec_driver_sql("SELECT ?", (now,)).fetchall()  # adapted per row
+    assert driver == sqlite3.adapters[(datetime, sqlite3.PrepareProtocol)](now)
+    assert stored == {driver}
