@@ -103,6 +103,12 @@ def database(request: pytest.FixtureRequest) -> Iterator[Database]:
 
 
 @pytest.fixture
+def sqlite_database(sqlite_url: str) -> Iterator[Database]:
+    """The store on SQLite only (what only SQLite's driver does)."""
+    yield from _store(sqlite_url)
+
+
+@pytest.fixture
 def pg_database(postgres_url: str) -> Iterator[Database]:
     """The store on PostgreSQL only (the event listener's tests)."""
     yield from _store(postgres_url)

@@ -419,13 +419,13 @@ def test_bulk_insert_stores_what_the_sqlalchemy_path_stores(database: Database) 
 
 
 def test_bulk_insert_stores_the_time_as_the_driver_adapts_it(
-    database: Database, monkeypatch: pytest.MonkeyPatch
+    sqlite_database: Database, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """On SQLite the bulk insert adapts the batches' one time once (``_sqlite_stamp``) instead of
     letting the driver adapt it in every row: the stored text is the driver's own, byte for
-    byte (what the per-row parameter gave), and every row of a call holds it."""
-    if database.engine.dialect.name != "sqlite":
-        pytest.skip("the driver's adapter is SQLite's")
+    byte (what the per-row parameter gave), and every row of a call holds it (SQLite only: on
+    PostgreSQL the driver's own insert runs)."""
+    database = sqlite_database
     import sqlite3
     from datetime import UTC, datetime
 
