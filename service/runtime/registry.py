@@ -6,14 +6,15 @@ another process created since (one query lists them), so every process follows e
 base, its catch-up and its prune decisions' CVs, whether or not a request named it here; a
 request naming one before the poll loads it at once. On PostgreSQL each process also listens for
 the notice every committed write sends (``FDT_SYNC_LISTEN``, ``service/store/notify.py``) and
-catches the named world up at once, loading its knowledge base first when it does not hold it;
-the poll stays as the fallback for a notice that was missed. Catching up applies a world's
-events under the knowledge base's lock, strictly in ``seq`` order, whoever triggered it (a
-write, the poll or a notice).
+catches the named world up at once (a knowledge base it does not hold yet is left to the poll,
+which reads its whole log); the poll stays as the fallback for a notice that was missed.
+Catching up applies a world's events under the knowledge base's lock, strictly in ``seq``
+order, whoever triggered it (a write, the poll or a notice).
 
 A knowledge base this release cannot load (a newer release's stored configuration or event, in
-a rolling upgrade) refuses the start, as before; created while this process runs, it is logged
-once, skipped by the poll and the notices, and every request naming it gets the refusal.
+a rolling upgrade) refuses the start, as before; found while this process runs (created
+elsewhere, or an event in one it follows), it is logged once and the poll goes on with the
+others; every request naming it gets the refusal.
 """
 
 from __future__ import annotations
@@ -57,8 +58,8 @@ class Registry:
         self._loading: dict[str, threading.Lock] = {}
         """One lock per knowledge base being loaded: a request and the poll load it once."""
         self._unloadable: dict[str, str] = {}
-        """Knowledge bases found after start that this release cannot load, and why (logged
-        once; the poll and the notices skip them, ``get`` tries again and says why)."""
+        """Knowledge bases found after start that this release cannot load or follow, and why
+        (logged once; the poll does not load them, ``get`` tries again and says why)."""
         self.loaded = False
 
     def start(self) -> None:
@@ -221,59 +222,72 @@ class Registry:
         self.pruner.resume()
 
     def sync(self) -> int:
-        """Catch every loaded knowledge base up with the log, retry the prune decisions whose
-        back-off has passed (``KBRuntime.retry_pruning``), then load the knowledge bases
-        another process created since (``_load_new``); returns events applied (a knowledge
-        base loaded counts its whole log)."""
+        """The poll: catch every loaded knowledge base up with the log and retry the prune
+        decisions whose back-off has passed (``KBRuntime.retry_pruning``), then load the
+        knowledge bases another process created since (``_load_new``); returns events applied
+        (a knowledge base loaded counts its whole log). One knowledge base's failure does not
+        stop the others: a log this release cannot apply is logged once, a store failure is
+        raised after the rest were tried (the poll's back-off sees it)."""
         with self._guard:
             runtimes = list(self._runtimes.values())
         applied = 0
+        failure: Exception | None = None
         for rt in runtimes:
-            applied += rt.catch_up()
-            rt.retry_pruning()
-        with self.db.read() as conn:
-            records = kbs.list_kbs(conn)
-        for record in records:
-            if record.name not in self._runtimes and record.name not in self._unloadable:
+            try:
+                applied += rt.catch_up()
+                rt.retry_pruning()
+            except StartupRefusedError as exc:  # a newer release's event: nothing to retry
+                self._refused(rt.name, exc)
+            except Exception as exc:
+                failure = failure or exc
+        try:
+            with self.db.read() as conn:
+                records = kbs.list_kbs(conn)
+            for record in records:
                 loaded = self._load_new(record)
                 if loaded is not None:
                     applied += sum(loaded.kb.version(w) for w in WORLDS)
+        except Exception as exc:
+            failure = failure or exc
+        if failure is not None:
+            raise failure
         return applied
 
+    def _refused(self, name: str, exc: StartupRefusedError) -> None:
+        """Remember (and log, the first time) that this release cannot load or follow the
+        knowledge base ``name``; the poll goes on with the others."""
+        with self._guard:
+            first = name not in self._unloadable
+            self._unloadable[name] = str(exc)
+        if first:
+            log.error("knowledge base %s not followed: %s", name, exc)
+
     def _load_new(self, record: kbs.KBRecord) -> KBRuntime | None:
-        """Load a knowledge base another process created while this one runs (the poll, a
-        notice); None, logged once and remembered, when this release cannot load it (a newer
-        release's configuration or event): the other knowledge bases are served on, and a
-        request naming it gets the refusal (``get``). A store failure is raised."""
+        """Load a knowledge base another process created while this one runs (the poll);
+        None when it is loaded already or being loaded (by a request: the poll does not wait
+        for it), or when this release cannot load it (a newer release's configuration or
+        event: logged once, and a request naming it gets the refusal, ``get``). A store
+        failure is raised."""
+        with self._guard:
+            name = record.name
+            if name in self._runtimes or name in self._unloadable or name in self._loading:
+                return None
         try:
             runtime = self._load_once(record)
         except StartupRefusedError as exc:
-            with self._guard:
-                first = record.name not in self._unloadable
-                self._unloadable[record.name] = str(exc)
-            if first:
-                log.error("knowledge base %s not loaded: %s", record.name, exc)
+            self._refused(record.name, exc)
             return None
         log.info("knowledge base %s created elsewhere, now followed here", record.name)
         return runtime
 
     def on_notice(self, notice: EventNotice) -> int:
         """Another process committed ``notice.kb``/``w{world}`` up to ``seq``: catch that world
-        up now, unless it is already there (our own writes); a knowledge base not loaded here
-        is loaded first (created elsewhere: its log is read whole), unless this release cannot
-        load it (``_load_new``)."""
-        if notice.world not in WORLDS:
-            return 0
+        up now, unless it is already there (our own writes) or the knowledge base is not loaded
+        here: the poll loads it (``sync``), since reading a whole log in the listener would hold
+        every other knowledge base's notices up for as long (seconds for a large one)."""
         runtime = self.peek(notice.kb)
-        if runtime is None:
-            if notice.kb in self._unloadable:
-                return 0
-            with self.db.read() as conn:
-                record = kbs.get_kb(conn, notice.kb)
-            if record is None:
-                return 0
-            loaded = self._load_new(record)
-            return 0 if loaded is None else loaded.kb.version(notice.world)
+        if runtime is None or notice.world not in WORLDS:
+            return 0
         if runtime.kb.version(notice.world) >= notice.seq:
             return 0
         return runtime.catch_up([notice.world])

@@ -9,9 +9,10 @@ connection of its own in autocommit mode (no transaction stays open while the CV
 held for the block. It is released at the block's end, and by PostgreSQL when the holder's
 connection ends (a killed replica): a replica that did not get it skips the decision and
 backs off (``service/runtime/kb_state.py``, ``LEASE_RETRY_AFTER``), and its first check of the
-world after that, an event's or the poll's, tries again if the world is still due. SQLite
-serves one process, whose ``PruneScheduler`` already runs one CV per world at a time: the lease
-is always granted.
+world after that, an event's or the poll's, tries again if the world is still due. On SQLite
+the lease is always granted: within a process the ``PruneScheduler`` runs one CV at a time, and
+worker processes sharing one file (``FDT_WORKERS``) each run the CV, the first row recorded
+winning (docs/operations.md).
 """
 
 from __future__ import annotations

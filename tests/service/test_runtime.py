@@ -352,20 +352,60 @@ def test_the_poll_makes_the_prune_decision_of_a_knowledge_base_created_elsewhere
     assert [(s.version, s.examples) for s in rt.kb.prune_states(0)] == [(61, 60)]
 
 
-def test_a_notice_naming_a_knowledge_base_not_loaded_loads_it(
+def test_a_notice_naming_a_knowledge_base_not_loaded_leaves_it_to_the_poll(
     database_url: str, registry: Any
 ) -> None:
+    """Loading it in the listener held every other knowledge base's notices up for the whole
+    load (a review measured 10 s behind a 51,200-event log): the poll loads it instead."""
     from service.store.notify import EventNotice
 
     a = registry(database_url, sync_listen=False)
     b = registry(database_url, sync_listen=False)
     a.create("k", KBConfig())
     a.writer("k").learn([item(10.0)])
-    assert b.on_notice(EventNotice("k", 0, 1)) == 1  # was 0: not loaded here
+    assert b.on_notice(EventNotice("k", 0, 1)) == 0
+    assert b.peek("k") is None
+    assert b.sync() == 1
     rt = b.peek("k")
     assert rt is not None
     assert rt.kb.version(0) == 1
-    assert b.on_notice(EventNotice("k", 0, 1)) == 0  # now it is there
+    a.writer("k").learn([item(20.0)])
+    assert b.on_notice(EventNotice("k", 0, 2)) == 1  # followed now: caught up at once
+
+
+def test_a_knowledge_base_whose_log_cannot_be_applied_does_not_stop_the_poll(
+    database_url: str, registry: Any, caplog: pytest.LogCaptureFixture
+) -> None:
+    """An event of a newer release in a knowledge base the poll follows ended every poll
+    there: the knowledge bases after it were not caught up, none created elsewhere was
+    loaded (a review saw one never loaded), no backed-off prune decision was retried."""
+    a = registry(database_url, sync_listen=False)
+    b = registry(database_url, sync_listen=False)
+    a.create("bad", KBConfig())
+    a.writer("bad").learn([item(10.0)])
+    assert b.sync() == 1  # b follows "bad"
+    engine = create_engine(database_url)
+    with engine.begin() as conn:  # what a newer release could log
+        conn.execute(
+            text(
+                "INSERT INTO events (kb, world, seq, kind, experience, created_at) "
+                "SELECT kb, world, seq + 1, 'merge', experience, created_at FROM events "
+                "WHERE kb = 'bad'"
+            )
+        )
+    engine.dispose()
+    a.create("k", KBConfig())
+    a.writer("k").learn([item(20.0)])
+    with caplog.at_level("ERROR", logger="fdt.runtime"):
+        assert b.sync() == 1  # "k" loaded despite "bad"
+        a.writer("k").learn([item(30.0)])
+        assert b.sync() == 1
+    rt = b.peek("k")
+    assert rt is not None
+    assert rt.kb.version(0) == 2
+    refused = [r.getMessage() for r in caplog.records if "bad" in r.getMessage()]
+    assert len(refused) == 1, refused
+    assert "merge" in refused[0]
 
 
 def test_a_knowledge_base_this_release_cannot_load_does_not_stop_the_poll(
