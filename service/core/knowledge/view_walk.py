@@ -117,6 +117,11 @@ class ViewWalker:
         self.mode: tuple[bool, int] | None = None
         self._reuse = False
 
+    def forget(self) -> None:
+        """Drop the shadow (the world took another tree: none of its stamps can match, and the
+        shadow's leaves would keep the old tree's nodes alive until the next walk)."""
+        self.shadow, self.mode = None, None
+
     def walk(self, root: Node | None, pruned: bool = False) -> Walk:
         """Walk the current view of the tree below ``root`` (``pruned``: the tree's pruned view
         is on) against the last walk's shadow."""

@@ -496,6 +496,7 @@ class World:
         self._view = None
         self._hash = None
         self._decision_view = None
+        self._walker.forget()
         self._shown_version = -1
         self._newest = None
 

@@ -17,6 +17,7 @@ from service.core.knowledge.augmentation import is_over_general
 from service.core.knowledge.inference import CompiledTree, FiringTable
 from service.core.knowledge.inhibition import is_inhibited
 from service.core.knowledge.pruning import PruneState
+from service.core.knowledge.view_walk import Branch
 from service.core.knowledge.world import World, WorldView, relative_frequencies
 from service.core.percepts import Percept
 from service.core.rules import RuleView, path_conditions, rule_body, rule_id
@@ -107,7 +108,9 @@ def w2_percept(rng: random.Random, kb: KnowledgeBase) -> Percept:
 
 
 OPS = st.lists(
-    st.sampled_from(("learn", "learn", "learn", "harmful", "useful", "unlearn", "prune")),
+    st.sampled_from(
+        ("learn", "learn", "learn", "harmful", "useful", "unlearn", "prune", "rebuild")
+    ),
     min_size=30,
     max_size=120,
 )
@@ -147,6 +150,10 @@ def test_incremental_view_equals_a_view_from_scratch(
             )
         elif op == "unlearn" and learned:
             kb.unlearn(learned.pop(rng.randrange(len(learned))))
+            e = None
+        elif op == "rebuild":  # the tree replaced (restart, catch-up, rollback): a batch build
+            kb.rebuild_world(2, [("learn", x) for x in learned])
+            w = kb._worlds[2]
             e = None
         else:
             kb.add_prune_state(2, PruneState(kb.version(2), rng.random() < 0.7))
@@ -201,6 +208,38 @@ def test_switching_the_pruned_view_reuses_no_subtree_of_the_other() -> None:
         assert w.view().pruned is pruned
         assert_same_view(w.view(), scratch_view(w))
     assert 1 < len(w.view().rules) < len(scratch_view_unpruned(w))
+
+
+def shadow_nodes(shadow: Any) -> list[Node]:
+    """The tree nodes a walker's shadow refers to."""
+    if not isinstance(shadow, Branch):
+        return []
+    return [n for n, _ in shadow.leaves] + shadow_nodes(shadow.true) + shadow_nodes(shadow.false)
+
+
+def test_a_world_that_takes_another_tree_keeps_none_of_the_old_one() -> None:
+    """After a rebuild (restart, catch-up, rollback) the shadow held the replaced tree's leaves,
+    and with them most of its nodes, until the world was next read (6-10 MB for a 3,000-example
+    world, a review measured); the pruned view's leaves are decision nodes, which is worse."""
+    kb = KnowledgeBase(KBConfig(prune_threshold=20))
+    rng = random.Random(3)
+    learned = []
+    for _ in range(300):
+        p = w2_percept(rng, kb)  # towards the goal, 10 % noise: the pruned tree keeps some tests
+        action = kb.space.class_of(p.goal_angle) if rng.random() > 0.1 else "TRB"
+        learned.append(Experience(p, action, useful=True))
+    for e in learned:
+        kb.learn(e)
+    for pruned in (False, True):
+        kb.add_prune_state(2, PruneState(kb.version(2), pruned))
+        w = kb._worlds[2]
+        w.view()
+        assert shadow_nodes(w._walker.shadow)
+        kb.rebuild_world(2, [("learn", e) for e in learned[:50]])
+        w = kb._worlds[2]
+        current = {id(n) for n in w.tree.root.iter_nodes()}
+        assert all(id(n) in current for n in shadow_nodes(w._walker.shadow))
+        assert_same_view(w.view(), scratch_view(w))
 
 
 def scratch_view_unpruned(w: World) -> tuple[RuleView, ...]:
