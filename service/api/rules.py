@@ -98,9 +98,8 @@ def rules(
         if version is None or version == known:
             etag = etag_for(kb, w, known, format, known_tag)
         else:
-            etag = etag_for(
-                kb, w, version, format, content_tag(config, rt.at_version(w, version), w)
-            )
+            with rt.at_version(w, version) as past:
+                etag = etag_for(kb, w, version, format, content_tag(config, past, w))
         if _matches(request.headers.get("if-none-match"), etag):
             return Response(status_code=304, headers={"ETag": etag})
     if version is None or version == known:  # CVs run without holding the lock

@@ -32,5 +32,5 @@ def read_world(
             raise HTTPException(
                 404, detail=f"w{world} has no version {version} yet (current {current})"
             )
-    past = rt.at_version(world, version)
-    return version, read(past)
+    with rt.at_version(world, version) as past:
+        return version, read(past)

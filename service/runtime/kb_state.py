@@ -236,7 +236,9 @@ class KBRuntime:
         self.lock = threading.RLock()
         self.examples: dict[int, int] = {}
         """Examples per world, as the last learning event reported (cheap, for /metrics)."""
-        self._history: OrderedDict[tuple[int, int], KnowledgeBase] = OrderedDict()
+        self._history: OrderedDict[tuple[int, int], tuple[KnowledgeBase, threading.Lock]] = (
+            OrderedDict()
+        )
         self._history_size = history_cache_size
         self._history_guard = threading.Lock()
         self._cv_running: dict[tuple[int, int], threading.Event] = {}
@@ -696,17 +698,24 @@ class KBRuntime:
         with self._prune_guard:
             return self._prune_guard.wait_for(lambda: not self._pruning, timeout)
 
-    def at_version(self, world: int, version: int) -> KnowledgeBase:
-        """A knowledge base holding ``world`` at a past ``version`` (LRU-cached)."""
+    @contextmanager
+    def at_version(self, world: int, version: int) -> Iterator[KnowledgeBase]:
+        """A knowledge base holding ``world`` at a past ``version`` (LRU-cached), held under
+        its own lock for the block: reads change a knowledge base's derived state (a rules
+        text unprunes and prunes the tree again, a view reuses the last walk's shadow), so two
+        requests reading one past version at once must take turns, as on the live one."""
         key = (world, version)
         with self._history_guard:
             cached = self._history.get(key)
             if cached is not None:
                 self._history.move_to_end(key)
-                return cached
-        built = build_world(self.db, self.name, self.config, world, version)
-        with self._history_guard:
-            self._history[key] = built
-            while len(self._history) > self._history_size:
-                self._history.popitem(last=False)
-        return built
+        if cached is None:
+            built = (build_world(self.db, self.name, self.config, world, version), threading.Lock())
+            with self._history_guard:
+                cached = self._history.setdefault(key, built)
+                self._history.move_to_end(key)
+                while len(self._history) > self._history_size:
+                    self._history.popitem(last=False)
+        past, lock = cached
+        with lock:
+            yield past

@@ -123,7 +123,8 @@ def test_old_snapshots_are_thinned_and_past_versions_still_read(
         log = events.events_of_world(conn, "default", 0)
     for event in log[:31]:
         replayed.learn(experience_from_json(event.experience))
-    assert rt.at_version(0, 31).content_hash(0) == replayed.content_hash(0)
+    with rt.at_version(0, 31) as past:
+        assert past.content_hash(0) == replayed.content_hash(0)
     second = registry(database_url, snapshot_every=2, verify_on_start=True)
     assert second.get("default").kb.content_hash(0) == rt.kb.content_hash(0)
 
@@ -169,7 +170,8 @@ def test_a_long_log_is_rebuilt_in_one_batch_as_its_events_one_by_one(
     again = registry(database_url, snapshot_every=1000, verify_on_start=True)
     assert again.get("default").kb.content_hash(0) == expected
     assert batches == [100]  # loaded in one batch, which is its own verification
-    assert again.get("default").at_version(0, 45).content_hash(0) == step.content_hash(0)
+    with again.get("default").at_version(0, 45) as past:
+        assert past.content_hash(0) == step.content_hash(0)
     assert batches == [100, 45]
 
 
@@ -598,4 +600,43 @@ def test_a_past_version_far_from_its_snapshot_is_read_in_one_batch(
         step.learn(experience_from_json(event.experience))
     monkeypatch.setattr(kb_state, "REPLAY_AT_MOST", 0)  # every tail counts as long
     monkeypatch.setattr(kb_state, "REPLAY_SHARE", 10**9)
-    assert rt.at_version(0, 37).content_hash(0) == step.content_hash(0)
+    with rt.at_version(0, 37) as past:
+        assert past.content_hash(0) == step.content_hash(0)
+
+
+def test_two_reads_of_one_past_version_take_turns(sqlite_url: str, registry: Any) -> None:
+    """A past version's knowledge base was read without a lock: two requests reading it at once
+    shared its tree's prune/unprune and its view's walk (a review found it by reading); now the
+    second read waits for the first, as on the live knowledge base."""
+    from service.api.views import read_world
+
+    upgrade_to_head(sqlite_url)
+    r = registry(sqlite_url, sync_listen=False)
+    writer = r.writer("default")
+    for i in range(6):
+        writer.learn([item(float(i * 30 - 90))])
+    rt = r.get("default")
+    inside = threading.Event()
+    release = threading.Event()
+    overlaps: list[bool] = []
+
+    def slow(kb: KnowledgeBase) -> int:
+        inside.set()
+        release.wait(5)
+        return kb.version(0)
+
+    def quick(kb: KnowledgeBase) -> int:
+        overlaps.append(not release.is_set())  # entered while the first read still ran
+        return kb.version(0)
+
+    first = threading.Thread(target=read_world, args=(rt, 0, 3, slow))
+    first.start()
+    assert inside.wait(5)
+    second = threading.Thread(target=read_world, args=(rt, 0, 3, quick))
+    second.start()
+    second.join(0.3)
+    release.set()
+    first.join(5)
+    second.join(5)
+    assert overlaps == [False]
+    assert read_world(rt, 0, 3, lambda kb: kb.version(0)) == (3, 3)

@@ -110,9 +110,9 @@ def test_a_past_version_is_built_from_a_snapshot_at_or_below_it(
         expected = KnowledgeBase(KBConfig())
         for angle in (10.0, 20.0, 30.0, 40.0)[:version]:
             expected.learn(item(angle).experience)
-        past = rt.at_version(0, version)
-        assert past.version(0) == version
-        assert past.content_hash(0) == expected.content_hash(0)
+        with rt.at_version(0, version) as past:
+            assert past.version(0) == version
+            assert past.content_hash(0) == expected.content_hash(0)
 
 
 def test_a_rollback_to_the_current_version_appends_nothing(
