@@ -19,9 +19,16 @@ from typing import Literal
 
 from pydantic import Field, ValidationError, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
+from sqlalchemy.engine import make_url
+from sqlalchemy.exc import ArgumentError
 
 Scope = Literal["read", "write", "admin"]
 SCOPE_ORDER: tuple[Scope, ...] = ("read", "write", "admin")
+
+DATABASES: dict[str, str] = {"sqlite": "pysqlite", "postgresql": "psycopg"}
+"""The databases the store runs on (``service/store/db.py``) and the one driver of each: a URL
+that names no driver gets SQLAlchemy 2.1's default, which is this one (``sqlite://``,
+``postgresql://``)."""
 
 
 def parse_tokens(text: str) -> dict[str, frozenset[Scope]]:
@@ -76,6 +83,32 @@ def parse_tokens(text: str) -> dict[str, frozenset[Scope]]:
     return tokens
 
 
+def database_url_problem(url: str) -> str | None:
+    """Why ``url`` cannot be the store's URL, or None; the URL itself is never in the answer
+    (it may hold a password).
+
+    >>> database_url_problem("postgresql+psycopg://fdt:s3cret@db/fdt") is None
+    True
+    >>> print(database_url_problem("mysql://fdt:s3cret@db/fdt"))  # doctest: +ELLIPSIS
+    FDT_DATABASE_URL: the store runs on SQLite ... names another database or driver
+    """
+    try:
+        parsed = make_url(url)
+        parsed.port  # noqa: B018  (a port that is not a number fails here, if not above)
+    except (ArgumentError, ValueError):
+        return (
+            "FDT_DATABASE_URL: not a SQLAlchemy URL (dialect+driver://user:password@host:port/"
+            "database), e.g. sqlite:///./data/fdt.sqlite3 or postgresql+psycopg://user@host/db"
+        )
+    backend, _, driver = parsed.drivername.partition("+")
+    if backend not in DATABASES or driver not in ("", DATABASES[backend]):
+        return (
+            "FDT_DATABASE_URL: the store runs on SQLite (sqlite:///path) or PostgreSQL "
+            "(postgresql+psycopg://user@host/db), and this URL names another database or driver"
+        )
+    return None
+
+
 def in_memory_sqlite(url: str) -> bool:
     """Whether a SQLite URL names an in-memory database (no path, ``:memory:``, or
     ``mode=memory``).
@@ -126,8 +159,13 @@ class Settings(BaseSettings):
     @field_validator("database_url")
     @classmethod
     def _database_on_disk(cls, value: str) -> str:
-        """In-memory SQLite gives every connection its own empty database, and the service
-        opens several (writer, readers, the decision flush): refused here, by name."""
+        """A URL SQLAlchemy cannot read, or one of a database or driver the store does not run
+        on, is refused here, by name (it failed at engine creation with a traceback). So is
+        in-memory SQLite: it gives every connection its own empty database, and the service
+        opens several (writer, readers, the decision flush)."""
+        problem = database_url_problem(value)
+        if problem is not None:
+            raise ValueError(problem)  # the URL is not echoed: it may hold a password
         if value.startswith("sqlite") and in_memory_sqlite(value):
             raise ValueError(  # the URL is not echoed: its query may carry a secret
                 "FDT_DATABASE_URL: in-memory SQLite is not supported, the service opens several "

@@ -67,6 +67,43 @@ def test_in_memory_sqlite_is_refused_by_name(url: str) -> None:
         Settings(database_url=url)
 
 
+@pytest.mark.parametrize(
+    ("url", "rule"),
+    [
+        ("not a url", "not a SQLAlchemy URL"),
+        ("", "not a SQLAlchemy URL"),
+        ("postgresql://fdt:hunter2@db:five432/fdt", "not a SQLAlchemy URL"),
+        ("postgresql+nodriver://fdt:hunter2@db/fdt", "names another database or driver"),
+        ("postgresql+psycopg2://fdt:hunter2@db/fdt", "names another database or driver"),
+        ("mysql://fdt:hunter2@db/fdt", "names another database or driver"),
+        ("sqlite+aiosqlite:///./hunter2.sqlite3", "names another database or driver"),
+    ],
+)
+def test_a_database_url_the_store_cannot_use_is_refused_by_name(url: str, rule: str) -> None:
+    """Before, such a URL passed and the engine's creation failed with a traceback (at start-up
+    and in ``alembic upgrade head``), some of them echoing the URL."""
+    with pytest.raises(ValidationError) as caught:
+        Settings(database_url=url)
+    message = caught.value.errors()[0]["msg"]  # what the start-up line prints, not the input
+    assert "FDT_DATABASE_URL: " in message
+    assert rule in message
+    for part in ("hunter2", "fdt@", "nodriver", "mysql", "five432", "aiosqlite"):
+        assert part not in message
+
+
+@pytest.mark.parametrize(
+    "url",
+    [
+        "sqlite:///./data/fdt.sqlite3",
+        "sqlite+pysqlite:///x.sqlite3",
+        "postgresql://fdt@db/fdt",
+        "postgresql+psycopg://fdt:pw@db:5432/fdt?sslmode=require",
+    ],
+)
+def test_the_database_urls_the_store_runs_on_are_accepted(url: str) -> None:
+    assert Settings(database_url=url).database_url == url
+
+
 def test_environment_errors_name_the_variable(monkeypatch: pytest.MonkeyPatch) -> None:
     """The service stopped with 'max_batch  Input should be …', a field name, not a variable."""
     monkeypatch.setenv("FDT_MAX_BATCH", "0")
@@ -139,6 +176,8 @@ def test_an_unknown_scope_names_its_entry_and_place() -> None:
         ("FDT_TOKENS", "robot-7f3a:write,ops-91c2", "FDT_TOKENS entry 1: scope 2 is not"),
         ("FDT_TOKENS", "ops-91c2:wirte", "FDT_TOKENS entry 1: scope 1 is not"),
         ("FDT_DATABASE_URL", "sqlite:///:memory:?secret=hunter2", "in-memory SQLite is not"),
+        ("FDT_DATABASE_URL", "postgres ql://fdt:hunter2@db/fdt", "not a SQLAlchemy URL"),
+        ("FDT_DATABASE_URL", "mysql://fdt:hunter2@db/fdt", "another database or driver"),
     ],
 )
 def test_an_invalid_value_is_never_echoed(
@@ -151,39 +190,62 @@ def test_an_invalid_value_is_never_echoed(
         settings_from_env()
     message = str(caught.value)
     assert rule in message
-    for part in ("ops-91c2", "robot-7f3a", "wirte", "hunter2", ":memory:"):
+    for part in ("ops-91c2", "robot-7f3a", "wirte", "hunter2", ":memory:", "@db"):
         assert part not in message
     if env == "FDT_TOKENS":
         assert "';' separates entries" in message
 
 
+PROGRAMS = {
+    "uvicorn": ["uvicorn", "--factory", "service.app:create_app", "--port", "0"],
+    "alembic": ["python", "-m", "alembic", "upgrade", "head"],
+}
+
+
+BAD_ENVIRONMENTS = {
+    "max-batch": (
+        {"FDT_MAX_BATCH": "0"},
+        "FDT_MAX_BATCH: Input should be greater than or equal to 1",
+    ),
+    # a URL SQLAlchemy cannot read, or of another driver: the settings passed and the engine's
+    # creation failed with a traceback
+    "url-unparsed": ({"FDT_DATABASE_URL": "not a url"}, "FDT_DATABASE_URL: not a SQLAlchemy URL"),
+    "url-driver": (
+        {"FDT_DATABASE_URL": "postgresql+nodriver://fdt:hunter2@db/fdt"},
+        "FDT_DATABASE_URL: the store runs on SQLite",
+    ),
+}
+
+
 @pytest.mark.parametrize(
-    "program",
+    ("program", "setting", "line"),
     [
-        ["uvicorn", "--factory", "service.app:create_app", "--port", "0"],
-        ["python", "-m", "alembic", "upgrade", "head"],
+        pytest.param(program, setting, line, id=f"{program}-{case}")
+        for program in PROGRAMS
+        for case, (setting, line) in BAD_ENVIRONMENTS.items()
     ],
-    ids=["uvicorn", "alembic"],
 )
 def test_an_invalid_environment_stops_a_program_with_one_line(
-    program: list[str], tmp_path: Path
+    program: str, setting: dict[str, str], line: str, tmp_path: Path
 ) -> None:
     """``make serve`` with FDT_MAX_BATCH=0 printed a 36-43 line traceback with the message on
     its last line; now the message alone, and exit status 2."""
+    command = PROGRAMS[program]
     bin_dir = Path(sys.executable).parent
     env = {
         **os.environ,
-        "FDT_MAX_BATCH": "0",
         "FDT_DATABASE_URL": f"sqlite:///{tmp_path / 'x.sqlite3'}",
+        **setting,
     }
     done = subprocess.run(
-        [str(bin_dir / program[0]), *program[1:]],
+        [str(bin_dir / command[0]), *command[1:]],
         cwd=ROOT, env=env, capture_output=True, text=True, timeout=60,
     )  # fmt: skip
-    assert done.returncode == 2
-    assert done.stderr.strip().splitlines() == [
-        "fdt: invalid configuration: FDT_MAX_BATCH: Input should be greater than or equal to 1"
-    ]
+    assert done.returncode == 2, done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1, done.stderr
+    assert lines[0].startswith(f"fdt: invalid configuration: {line}")
+    assert "hunter2" not in done.stderr
 
 
 def test_a_repeated_token_is_refused_naming_its_entries() -> None:
