@@ -42,6 +42,30 @@ class BadInputError(ValueError):
     """A page parameter that breaks its rule; the message names the field and the rule."""
 
 
+def repeated_name(names: list[str]) -> str | None:
+    """The first query parameter given a second time (``names`` as sent, repeats included),
+    which a page refuses (:func:`given_twice`): it was read as its last value, so
+    ``/ui/worlds/w1?version=3&version=9`` showed version 9 without a word (the API refuses it
+    too, ``service.api.routing.check_query``).
+
+    >>> repeated_name(["kb", "version"]) is None
+    True
+    >>> repeated_name(["kb", "version", "kb"])
+    'kb'
+    """
+    seen: set[str] = set()
+    for name in names:
+        if name in seen:
+            return name
+        seen.add(name)
+    return None
+
+
+def given_twice(name: str) -> str:
+    """What a page says of the query parameter ``name`` given more than once (422)."""
+    return f"{name}: given more than once in the address; give it once"
+
+
 def check_kb(kb: str) -> str:
     if not re.fullmatch(KB_NAME_PATTERN, kb):
         raise BadInputError(

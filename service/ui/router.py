@@ -151,8 +151,12 @@ def _with_cookie(response: Response, request: Request, token: str) -> Response:
 
 
 def serve(request: Request, state: AppState, build: Callable[[], Response]) -> Response:
-    """Check the read scope (taking a ``?token=`` into the cookie first), then build the page;
-    errors become HTML pages with the API's status codes."""
+    """Check the read scope (taking a ``?token=`` into the cookie first) and that no query
+    parameter is repeated, then build the page; errors become HTML pages with the API's status
+    codes."""
+    repeated = pages.repeated_name([name for name, _ in request.query_params.multi_items()])
+    if repeated == "token":  # refused before either is taken (which one did the link mean?)
+        return _error(request, state, 422, pages.given_twice(repeated))
     given = request.query_params.get("token")
     if given is not None and given.strip():  # an empty ?token= is no token (the header's holds)
         token = given.strip()
@@ -174,6 +178,8 @@ def serve(request: Request, state: AppState, build: Callable[[], Response]) -> R
             message = _refused(exc, "this browser presented") if presented else None
             return _login(request, state, 401, message)
         return _error(request, state, exc.status_code, str(exc.detail))
+    if repeated is not None:  # after the token, as the API checks its query after the scope
+        return _error(request, state, 422, pages.given_twice(repeated), authorized=True)
     try:
         return build()
     except pages.BadInputError as exc:

@@ -249,3 +249,20 @@ def test_a_failed_login_redirects_to_the_form_instead_of_answering_the_post(
     assert empty.headers["location"].endswith("failed=empty")
     evil = client.get("/ui/login?next=//evil.example/&failed=rejected")
     assert 'name="next" value="/ui"' in evil.text
+
+
+def test_a_repeated_token_in_a_link_is_refused_before_either_is_taken(secured: Any) -> None:
+    """``?token=reader&token=writer`` logged in with the last token, without a word."""
+    r = secured.get("/ui?token=reader&token=writer", follow_redirects=False)
+    assert r.status_code == 422
+    assert "token: given more than once in the address; give it once" in r.text
+    assert "set-cookie" not in r.headers
+    assert 'id="known-kbs"' not in r.text  # no token was checked: nothing is listed
+
+
+def test_a_repeated_parameter_is_refused_after_the_token_is_checked(secured: Any) -> None:
+    """As the API checks the scope before the query: without a token, the login page."""
+    assert secured.get("/ui/worlds/w1?version=1&version=2").status_code == 401
+    r = secured.get("/ui/worlds/w1?version=1&version=2", headers={"Authorization": "Bearer reader"})
+    assert r.status_code == 422
+    assert "version: given more than once" in r.text

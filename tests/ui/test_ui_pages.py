@@ -738,3 +738,40 @@ def test_a_rollback_is_one_history_row_saying_where_it_led_back(make_ui_client: 
     assert "rollback to version 20 : 10 events, versions 31–40 (5 of them on this page)" in (
         text_of(first[1])
     )
+
+
+@pytest.mark.parametrize(
+    ("url", "name"),
+    [
+        ("/ui?kb=default&kb=missing", "kb"),
+        ("/ui/worlds/w1?version=3&version=6", "version"),
+        ("/ui/worlds/w1?history_before=3&kb=default&history_before=6", "history_before"),
+        ("/ui/worlds/w1?cv=1&cv=", "cv"),
+        ("/ui/worlds/w1/tree.svg?version=6&version=6", "version"),
+        ("/ui/worlds/w0/diff?from=14&to=19&from=0", "from"),
+        ("/ui/worlds/w0/diff?to=19&to=18", "to"),
+        ("/ui/decisions?decision_id=x&decision_id=y", "decision_id"),
+        ("/ui/decisions/" + "0" * 32 + "?kb=default&kb=default", "kb"),
+        # a parameter no page reads is ignored when given once, refused when repeated
+        ("/ui/worlds/w1?utm=a&version=3&utm=b&version=6", "utm"),
+    ],
+)
+def test_a_repeated_query_parameter_is_refused_naming_it(
+    taught_client: tuple[Any, Taught], url: str, name: str
+) -> None:
+    """The page took the last value without a word (``?version=3&version=6`` showed version 6);
+    the API refuses a repeated parameter with a 422 at ["query", name], and so does the page."""
+    client, _ = taught_client
+    r = client.get(url, follow_redirects=False)
+    assert r.status_code == 422, r.text
+    assert r.headers["content-type"].startswith("text/html")
+    assert f"{name}: given more than once in the address; give it once" in r.text
+    assert "default-src 'none'" in r.headers["content-security-policy"]  # the page's headers
+
+
+def test_a_parameter_given_once_or_unknown_still_serves_the_page(
+    taught_client: tuple[Any, Taught],
+) -> None:
+    client, _ = taught_client
+    assert client.get("/ui/worlds/w1?version=6&utm=x").status_code == 200
+    assert client.get("/ui/worlds/w0/diff?kb=default&from=14&to=19").status_code == 200
