@@ -19,16 +19,11 @@ from typing import Literal
 
 from pydantic import Field, ValidationError, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
-from sqlalchemy.engine import make_url
-from sqlalchemy.exc import ArgumentError
+
+from service.store.urls import database_url_problem
 
 Scope = Literal["read", "write", "admin"]
 SCOPE_ORDER: tuple[Scope, ...] = ("read", "write", "admin")
-
-DATABASES: dict[str, str] = {"sqlite": "pysqlite", "postgresql": "psycopg"}
-"""The databases the store runs on (``service/store/db.py``) and the one driver of each: a URL
-that names no driver gets SQLAlchemy 2.1's default, which is this one (``sqlite://``,
-``postgresql://``)."""
 
 
 def parse_tokens(text: str) -> dict[str, frozenset[Scope]]:
@@ -81,32 +76,6 @@ def parse_tokens(text: str) -> dict[str, frozenset[Scope]]:
         first_entry[token] = number
         tokens[token] = frozenset(granted)
     return tokens
-
-
-def database_url_problem(url: str) -> str | None:
-    """Why ``url`` cannot be the store's URL, or None; the URL itself is never in the answer
-    (it may hold a password).
-
-    >>> database_url_problem("postgresql+psycopg://fdt:s3cret@db/fdt") is None
-    True
-    >>> print(database_url_problem("mysql://fdt:s3cret@db/fdt"))  # doctest: +ELLIPSIS
-    FDT_DATABASE_URL: the store runs on SQLite ... names another database or driver
-    """
-    try:
-        parsed = make_url(url)
-        parsed.port  # noqa: B018  (a port that is not a number fails here, if not above)
-    except (ArgumentError, ValueError):
-        return (
-            "FDT_DATABASE_URL: not a SQLAlchemy URL (dialect+driver://user:password@host:port/"
-            "database), e.g. sqlite:///./data/fdt.sqlite3 or postgresql+psycopg://user@host/db"
-        )
-    backend, _, driver = parsed.drivername.partition("+")
-    if backend not in DATABASES or driver not in ("", DATABASES[backend]):
-        return (
-            "FDT_DATABASE_URL: the store runs on SQLite (sqlite:///path) or PostgreSQL "
-            "(postgresql+psycopg://user@host/db), and this URL names another database or driver"
-        )
-    return None
 
 
 def in_memory_sqlite(url: str) -> bool:
