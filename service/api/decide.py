@@ -37,7 +37,7 @@ from service.api.security import check_scope
 from service.core.knowledge import Decision
 from service.core.percepts import Percept
 from service.runtime.kb_state import KBRuntime
-from service.runtime.recorder import FIRST_SUFFIX, batch_decision_ids
+from service.runtime.recorder import batch_decision_ids
 
 
 class DecisionsOut(RootModel[DecisionOut | list[DecisionOut]]):
@@ -80,11 +80,6 @@ def _answer_parts(
     one metrics update per world and explore flag."""
     kb = rt.name
     encode = answer_encoder(rt.kb.space).answer
-    if len(made) == 1:  # the usual request: its one id is the batch's first
-        one = made[0]
-        part = encode(one, batch_id + FIRST_SUFFIX, kb)
-        state.metrics.decision_counter(kb, one.world, one.explore).inc(1)
-        return [part]
     parts: list[bytes] = []
     counts: dict[tuple[int, bool], int] = {}
     for decision, decision_id in zip(made, batch_decision_ids(batch_id, len(made)), strict=True):

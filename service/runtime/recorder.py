@@ -40,8 +40,6 @@ ENTROPY_BYTES = 8 * 4096
 RANDOM_DIGITS = decisions.BATCH_ID_DIGITS - 12
 _SUFFIXES = tuple(f"{i:05x}" for i in range(4096))
 """The last digits of the first decision ids of a batch, made once."""
-FIRST_SUFFIX = _SUFFIXES[0]
-"""The last digits of a batch's first decision id: ``batch_decision_ids(b, 1) == [b + it]``."""
 
 
 @dataclass(frozen=True)

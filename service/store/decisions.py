@@ -181,9 +181,7 @@ def insert_batches(
         end = min(start + SQLITE_ROWS_PER_INSERT, len(batches))
         params: list[object] = []
         for i in range(start, end):
-            b = batches[i]
-            params += (seqs[i], b.batch_id, b.kb, b.first_index, b.count, b.percepts, b.answers)
-            params.append(stamp)
+            params += (seqs[i], *batches[i].values(), stamp)
         conn.exec_driver_sql(_qmark_insert(end - start), tuple(params))
     return seq
 
