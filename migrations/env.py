@@ -11,6 +11,7 @@ from sqlalchemy import Connection, text
 from service.settings import Settings, settings_or_exit
 from service.store.migrate import DatabaseEncodingError, encoding_problem
 from service.store.models import Base
+from service.store.urls import database_url_problem
 
 config = context.config
 if config.config_file_name is not None and config.attributes.get("configure_logging", True):
@@ -20,8 +21,19 @@ target_metadata = Base.metadata
 
 
 def database_url() -> str:
+    """The URL given to Alembic (``sqlalchemy.url`` in its ini file, or the programmatic
+    attribute), checked as settings check ``FDT_DATABASE_URL``, else the environment's."""
     url = config.attributes.get("database_url") or config.get_main_option("sqlalchemy.url")
-    return str(url) if url else settings_or_exit().database_url
+    if not url:
+        return settings_or_exit().database_url
+    problem = database_url_problem(str(url))
+    if problem is None:
+        return str(url)
+    message = "sqlalchemy.url: " + problem.removeprefix("FDT_DATABASE_URL: ")
+    if config.cmd_opts is not None:  # the alembic program: one line, as for a bad setting
+        print(f"fdt: {message}", file=sys.stderr, flush=True)
+        raise SystemExit(2)
+    raise ValueError(message)
 
 
 def run_with(connection: Connection) -> None:

@@ -16,6 +16,7 @@ import orjson
 import pytest
 from alembic import command
 from alembic.autogenerate import compare_metadata
+from alembic.config import Config
 from alembic.runtime.migration import MigrationContext
 from alembic.script import ScriptDirectory
 from sqlalchemy import Connection, Engine, create_engine, inspect, text
@@ -442,3 +443,33 @@ def test_0004_adds_prune_decisions_and_the_service_decides_with_them(
     with engine.connect() as conn:
         assert conn.execute(text("SELECT count(*) FROM events")).scalar() == 8
     engine.dispose()
+
+
+@pytest.mark.parametrize("url", ["mysql://fdt:s3cret@db/fdt", "sqlite+nosuch:///x.db", "::"])
+def test_a_bad_sqlalchemy_url_in_the_ini_file_stops_alembic_with_one_line(
+    url: str, tmp_path: Path
+) -> None:
+    ini = (
+        (ROOT / "alembic.ini")
+        .read_text()
+        .replace("[alembic]\n", f"[alembic]\nsqlalchemy.url = {url}\n", 1)
+    )
+    ini = ini.replace("%(here)s/migrations", str(ROOT / "migrations"))
+    (tmp_path / "alembic.ini").write_text(ini)
+    done = subprocess.run(
+        [sys.executable, "-m", "alembic", "-c", str(tmp_path / "alembic.ini"), "upgrade", "head"],
+        cwd=ROOT, capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert done.returncode == 2, done.stderr
+    lines = [line for line in done.stderr.splitlines() if line.startswith("fdt: sqlalchemy.url: ")]
+    assert len(lines) == 1, done.stderr
+    assert "Traceback" not in done.stderr
+    assert "s3cret" not in done.stderr
+
+
+def test_a_bad_url_given_programmatically_is_a_named_error(tmp_path: Path) -> None:
+    config = Config(str(ROOT / "alembic.ini"))
+    config.attributes["database_url"] = "mysql://fdt@db/fdt"
+    config.attributes["configure_logging"] = False
+    with pytest.raises(ValueError, match=r"^sqlalchemy\.url: the store runs on SQLite"):
+        command.upgrade(config, "head")
