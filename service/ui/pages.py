@@ -303,6 +303,7 @@ def world_page(
         "history": history,
         "older": older,
         "newer": newer,
+        "history_before": before,
     }
 
 

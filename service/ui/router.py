@@ -14,6 +14,7 @@ Server-side Jinja2 pages over the same registry, read helpers and tokens as the 
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable
 from typing import Any
 from urllib.parse import parse_qs, urlencode
@@ -25,6 +26,7 @@ from starlette.routing import Match
 
 from service.api.deps import AppState, State
 from service.api.errors import store_unreachable
+from service.api.schemas import KB_NAME_PATTERN
 from service.runtime import ServiceError
 from service.ui import pages
 from service.ui.access import (
@@ -86,6 +88,13 @@ def _error(
     )
 
 
+def _well_formed_kb(kb: str | None) -> str | None:
+    """The request's ``kb`` for the login page's links when it is a valid name, else None
+    (links to ``/ui``): a malformed one led every link to the 422 page. Whether it exists is
+    not looked up, since that would tell a visitor without a token which names are taken."""
+    return kb if kb is not None and re.fullmatch(KB_NAME_PATTERN, kb) else None
+
+
 def _login(
     request: Request,
     state: AppState,
@@ -102,7 +111,7 @@ def _login(
         **_common(request, state),
         message=message,
         next=safe_next(target),
-        kb=request.query_params.get("kb", "default"),
+        kb=_well_formed_kb(request.query_params.get("kb")),
         cookie_hours=COOKIE_MAX_AGE // 3600,
     )
     if status == 401:

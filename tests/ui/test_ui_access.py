@@ -3,6 +3,7 @@ form (service/ui/access.py, router.py)."""
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
 import pytest
@@ -36,6 +37,17 @@ def test_without_a_token_the_page_asks_for_one(secured: Any) -> None:
     assert "The token this browser presented was not accepted" in stale.text
     link = secured.get("/ui?token=rotated")
     assert "The token in this link was not accepted" in link.text
+
+
+def test_the_login_pages_links_drop_a_malformed_kb(secured: Any) -> None:
+    """The login page's links kept ``kb=Bad"x``, so after logging in they led to the 422 page."""
+    r = secured.get("/ui/worlds/w0", params={"kb": 'Bad"x'})
+    assert r.status_code == 401
+    hrefs = re.findall(r'<a [^>]*href="([^"]*)"', r.text)
+    assert not [h for h in hrefs if "kb=" in h], hrefs
+    assert '<a href="/ui">Overview</a>' in r.text
+    kept = secured.get("/ui/worlds/w0", params={"kb": "other-kb"})
+    assert '<a href="/ui?kb=other-kb">Overview</a>' in kept.text  # well formed: kept
 
 
 def test_bearer_header_and_cookie_are_accepted(secured: Any) -> None:

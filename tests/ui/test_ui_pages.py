@@ -419,6 +419,15 @@ def test_history_pages_link_both_ways(
     assert links("&history_before=10")["← newer versions"] == (
         "/ui/worlds/w0?kb=default&history_before=15"
     )
+    # before version 1 there is nothing: said so, with the way back (it read "No learning
+    # events yet." for a world at version 19, with no link)
+    for before in ("0", "1"):
+        html = client.get(f"/ui/worlds/w0?kb=default&history_before={before}").text
+        assert "No learning events yet." not in html
+        assert f"No learning events before version {before}." in html
+        assert links(f"&history_before={before}") == {
+            "← newer versions": f"/ui/worlds/w0?kb=default&history_before={int(before) + 5}"
+        }
 
 
 def test_the_page_has_its_own_icon(taught_client: tuple[Any, Taught]) -> None:

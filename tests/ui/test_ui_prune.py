@@ -180,3 +180,35 @@ def test_the_history_and_the_diff_say_where_the_tree_switches(accepting: Any) ->
     # a diff within one state says nothing of pruning
     same = client.get("/ui/worlds/w0/diff", params={"kb": "k", "from": 10, "to": 20}).text
     assert 'id="diff-prune"' not in same
+
+
+def test_a_past_version_names_a_decision_not_in_effect_yet_without_a_dead_link(
+    accepting: Any,
+) -> None:
+    """The world stopped learning at version 80 with a decision for 81: a past version's page
+    said it "took effect at version 81" and linked to a version that does not exist (404)."""
+    client = accepting
+    html = client.get("/ui/worlds/w0", params={"kb": "k", "version": 40}).text
+    past = prune_text(client, version=40)
+    assert (
+        "The next recorded decision, pruned, by a CV of 80 examples at version 80, takes effect "
+        "at the world's next learning event (version 81)."
+    ) in past
+    assert "took effect" not in past
+    assert "version=81" not in html
+    assert client.get("/ui/worlds/w0", params={"kb": "k", "version": 81}).status_code == 404
+
+
+def test_the_diff_links_the_decisions_cv_figures_to_a_page_that_shows_them(
+    accepting: Any,
+) -> None:
+    client = accepting
+    learn(client, USELESS)  # version 81: pruned, decided on version 80
+    diff = client.get("/ui/worlds/w0/diff", params={"kb": "k"}).text
+    found = re.search(r'CV figures of those examples: <a href="([^"]+)"', diff)
+    assert found, diff[:2000]
+    target = found[1].replace("&amp;", "&")
+    assert "version=80" in target
+    assert "cv=1" in target
+    shown = prune_text(client, version=80, cv=1)
+    assert re.search(r"The pruned tree's 5-fold CV accuracy on these 80 examples: [\d.]+%", shown)
