@@ -140,6 +140,13 @@ class PruneCollector(Collector):
         for outcome in ("recorded", "superseded", "failed"):
             ended.add_metric([outcome], counts[outcome])
         yield ended
+        reused = CounterMetricFamily(
+            "fdt_prune_cv_results_reused",
+            "Prune CV results the store had failed to record, recorded again at a retry "
+            "without running the CV again (each counted once more in fdt_prune_cvs_finished)",
+        )
+        reused.add_metric([], counts["reused"])
+        yield reused
         skipped = CounterMetricFamily(
             "fdt_prune_decisions_skipped",
             "Prune decisions due that ran no CV here, by reason: lease_held_elsewhere (another "

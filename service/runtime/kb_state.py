@@ -24,7 +24,10 @@ recorded, the lease not taken), for ``STORE_RETRY_FIRST`` seconds doubling up to
 ``STORE_RETRY_MAX``, reset once a decision is recorded. Events meanwhile skip it
 (``backed_off``); the first check after the interval, an event's or the registry's poll,
 tries again, so a due decision is still made when the lease's holder died (its lease is
-released with its connection) or the store is back, even on a world that no longer learns.
+released with it) or the store is back, even on a world that no longer learns. A CV whose
+result the store failed to record is kept (``KeptCV``, one per world): the retry records it
+without running the CV again, as long as the world holds the same examples at the same version
+under the same configuration.
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ import time
 from collections import OrderedDict
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
+from dataclasses import dataclass
 
 from sqlalchemy import Connection
 
@@ -71,6 +75,17 @@ STORE_RETRY_MAX = 60.0
 """A prune decision the store failed (not recorded, or the lease not taken) is not tried again
 for ``STORE_RETRY_FIRST`` seconds, doubling at each failure in a row up to ``STORE_RETRY_MAX``
 (before, one whole CV per event while the store was down); reset once one is recorded."""
+
+
+@dataclass(frozen=True)
+class KeptCV:
+    """A prune decision's CV whose result the store failed to record (``KBRuntime._kept``):
+    its inputs, under which configuration, and its reports and duration."""
+
+    config: KBConfig
+    job: PruneJob
+    reports: dict[bool, CVReport]
+    took: float
 
 
 def apply_event(kb: KnowledgeBase, event: EventRecord) -> LearnResult:
@@ -251,6 +266,9 @@ class KBRuntime:
         """Worlds whose prune decision backs off, and when (``clock``) it may be tried again."""
         self._store_delay: dict[int, float] = {}
         """The last back-off of each world whose store failed, seconds (doubles, then reset)."""
+        self._kept: dict[int, KeptCV] = {}
+        """Per world, the CV whose result the store failed to record, for its retry to record
+        without running it again (``_decide_pruning``); at most one per world."""
         self.clock: Callable[[], float] = time.monotonic
         """The clock of the back-offs (tests replace it)."""
         self.diverged: set[int] = set()
@@ -468,6 +486,7 @@ class KBRuntime:
                 if not self.kb.prune_due(world):
                     with self._prune_guard:  # decided (elsewhere, say): no back-off is left
                         self._retry_at.pop(world, None)
+                        self._kept.pop(world, None)
                     continue
                 with self._prune_guard:
                     if world in self._pruning:
@@ -569,6 +588,8 @@ class KBRuntime:
                 if self._decided_elsewhere(world, job):
                     self.pruner.count("decided_elsewhere")
                     self._store_answered(world)
+                    with self._prune_guard:
+                        self._kept.pop(world, None)
                     return False
                 recorded = self._decide_pruning(world, job)
                 with self.lock:
@@ -610,13 +631,24 @@ class KBRuntime:
     def _decide_pruning(self, world: int, prune_job: PruneJob) -> bool:
         """One prune decision: CV, then ``_record_pruning``; True when it was recorded.
         Failures are logged; a store failure backs the world off (``_back_off``: the first
-        check after it tries again), a recording resets that."""
-        self.pruner.count("started")
+        check after it tries again), a recording resets that. A result the store failed to
+        record is kept (``_kept``): the retry on the same examples, version and configuration
+        only records it (counted ``reused``, not ``started``); any other job drops it."""
+        with self._prune_guard:
+            kept = self._kept.pop(world, None)
+        if kept is not None and (kept.job != prune_job or kept.config != self.config):
+            kept = None  # the world moved on (or was rebuilt): its CV is run anew
+        reports: dict[bool, CVReport] | None = None
         try:
-            began = time.perf_counter()
-            job = prune_job.cv_job()
-            reports = job.run()
-            took = time.perf_counter() - began
+            if kept is None:
+                self.pruner.count("started")
+                began = time.perf_counter()
+                job = prune_job.cv_job()
+                reports = job.run()
+                took = time.perf_counter() - began
+            else:
+                self.pruner.count("reused")
+                job, reports, took = prune_job.cv_job(), kept.reports, kept.took
             recorded = self._record_pruning(world, job, reports, took)
             self.pruner.count("superseded" if recorded is None else "recorded")
             self._store_answered(world)
@@ -626,6 +658,9 @@ class KBRuntime:
             log.debug("%s/w%d: prune decision dropped at shutdown", self.name, world)
         except Exception as exc:  # the store failed: retried after the back-off
             self.pruner.count("failed")
+            if reports is not None:  # the CV ran: its retry only records it
+                with self._prune_guard:
+                    self._kept[world] = KeptCV(self.config, prune_job, reports, took)
             self._back_off(world, store_failed=True)
             log.warning(
                 "%s/w%d: prune decision of v%d not recorded: %s: %s",

@@ -34,6 +34,7 @@ OUTCOMES = (
     "lease_held_elsewhere",
     "decided_elsewhere",
     "backed_off",
+    "reused",
 )
 """What ``PruneScheduler.counts`` counts, since the scheduler was made: CVs ``started``; of
 those, ``recorded`` (a row inserted), ``superseded`` (no row: the rows hold a newer decision, a
@@ -42,7 +43,9 @@ failed, or shutdown); and decisions not started: ``lease_held_elsewhere`` (anoth
 that CV, ``service/store/lease.py``) and ``decided_elsewhere`` (the store holds a decision on
 these examples already, recorded since this process found the world due) and ``backed_off``
 (a check of a due world skipped, no query: the world's lease was found held elsewhere, or the
-store failed it, less than its back-off ago, ``KBRuntime._back_off``)."""
+store failed it, less than its back-off ago, ``KBRuntime._back_off``); and ``reused``: results
+of CVs the store had failed to record, recorded at a retry without running the CV again
+(``KBRuntime._kept``), each then counted ``recorded``, ``superseded`` or ``failed`` once more."""
 
 
 @dataclass(frozen=True)

@@ -475,17 +475,28 @@ def prune_metrics(client: TestClient) -> dict[str, float]:
     return out
 
 
-@pytest.mark.postgres
+@pytest.fixture(params=["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)])
+def store_url(request: pytest.FixtureRequest) -> str:
+    """A migrated store for apps sharing it (two workers on a SQLite file, or two replicas on
+    a PostgreSQL database)."""
+    from service.store.migrate import upgrade_to_head
+
+    url = str(request.getfixturevalue(f"{request.param}_url"))
+    upgrade_to_head(url)
+    return url
+
+
 def test_one_replica_runs_a_checkpoints_cv_the_others_skip_it(
-    postgres_url: str, monkeypatch: pytest.MonkeyPatch
+    store_url: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """Two apps on one PostgreSQL database: both apply the event that crosses a checkpoint
-    and find the world due, only the one holding the world's CV lease cross-validates. Before,
-    each ran the CV and all rows but the first were dropped (replicas that served nothing spent
-    14-19 s of CPU a minute on them under learning)."""
+    """Two apps on one store (two replicas on PostgreSQL, two workers on a SQLite file): both
+    apply the event that crosses a checkpoint and find the world due, only the one holding
+    the world's CV lease cross-validates. Before, each ran the CV and all rows but the first
+    were dropped (replicas that served nothing spent 14-19 s of CPU a minute on them under
+    learning); on SQLite until 2026-12-15 (the lease was always granted there)."""
     from service.settings import Settings
 
-    settings = Settings(database_url=postgres_url, auto_migrate=True, sync_interval=60.0)
+    settings = Settings(database_url=store_url, sync_interval=60.0)
     # b neither listens nor polls before the test asks it to: a notice would load k on b and
     # race a for the lease (either may win; the test needs to know which)
     quiet = settings.model_copy(update={"sync_listen": False})
@@ -499,7 +510,7 @@ def test_one_replica_runs_a_checkpoints_cv_the_others_skip_it(
         assert gate.started == [70]  # b ran none
         gate.open()
         assert runtime(a, "k").wait_for_pruning()
-        assert rows(postgres_url, "k") == [(71, 70, 70, True)]
+        assert rows(store_url, "k") == [(71, 70, 70, True)]
         runtime(b, "k").catch_up()
         assert not runtime(b, "k").kb.prune_due(0)
         assert gate.started == [70]
@@ -530,41 +541,37 @@ def skipped(client: TestClient, reason: str) -> float:
     return prune_metrics(client).get(SKIPPED % f'"{reason}"', 0)
 
 
-@pytest.mark.postgres
 def test_a_lease_held_by_a_replica_that_dies_passes_to_a_check_after_the_back_off(
-    postgres_url: str, monkeypatch: pytest.MonkeyPatch
+    store_url: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """While another session holds the world's CV lease the app runs no CV. It tried the
     lease again at every event (one query each: 727 a minute on an idle replica); now the
     world backs off for ``LEASE_RETRY_AFTER`` (``backed_off``, no query), and once that has
     passed and the session has ended (its replica died) the next check, an event's or the
-    poll's alone (a world that no longer learns), takes the lease and records the decision."""
-    import psycopg
-
+    poll's alone (a world that no longer learns), takes the lease and records the decision.
+    The holder is another process, killed with SIGKILL (PostgreSQL ends its session; on
+    SQLite the kernel drops its file lock)."""
     from service.runtime import kb_state
     from service.settings import Settings
-    from service.store.lease import cv_lease_key
+    from tests.store.test_store_lease import Holder
 
-    settings = Settings(database_url=postgres_url, auto_migrate=True, sync_interval=60.0)
+    settings = Settings(database_url=store_url, sync_interval=60.0)
     gate = Gate(monkeypatch, hold=lambda job: False)  # counts the CVs only
-    dsn = postgres_url.replace("postgresql+psycopg://", "postgresql://")
     with TestClient(create_app(settings)) as a:
         assert a.post("/kbs", json={"name": "k", "config": ACCEPTS}).status_code == 201
         clock = runtime(a, "k").clock = Clock()
-        other = psycopg.connect(dsn, autocommit=True)  # the replica holding the lease
-        assert other.execute(
-            "SELECT pg_try_advisory_lock(%s)", (cv_lease_key("k", 0),)
-        ).fetchone() == (True,)
+        other = Holder(store_url, "k", 0)  # the replica (or worker) holding the lease
+        assert other.said == "held"
         learn(a, "k", noisy(70))
         for _ in range(3):
             learn(a, "k", [USELESS])
-        assert (gate.started, rows(postgres_url, "k")) == ([], [])
+        assert (gate.started, rows(store_url, "k")) == ([], [])
         assert runtime(a, "k").kb.prune_due(0)
         assert (skipped(a, "lease_held_elsewhere"), skipped(a, "backed_off")) == (1, 3)
         clock.now += getattr(kb_state, "LEASE_RETRY_AFTER", 5.0)
         learn(a, "k", [USELESS])  # the lease is tried again: still held
         assert (skipped(a, "lease_held_elsewhere"), skipped(a, "backed_off")) == (2, 3)
-        other.close()  # it dies: PostgreSQL ends its session, and the lease with it
+        other.kill()  # it dies: its lease goes with it
         learn(a, "k", [USELESS])  # within the back-off: no query
         assert (gate.started, skipped(a, "backed_off")) == ([], 4)
         clock.now += getattr(kb_state, "LEASE_RETRY_AFTER", 5.0) - 0.5
@@ -575,7 +582,7 @@ def test_a_lease_held_by_a_replica_that_dies_passes_to_a_check_after_the_back_of
         registry(a).sync()  # the poll, with no event: the back-off has passed
         assert runtime(a, "k").wait_for_pruning()
         assert gate.started == [70]
-        assert rows(postgres_url, "k") == [(76, 75, 70, True)]
+        assert rows(store_url, "k") == [(76, 75, 70, True)]
         seen = prune_metrics(a)
         assert (skipped(a, "lease_held_elsewhere"), skipped(a, "backed_off")) == (2, 4)
         assert seen['fdt_prune_cvs_finished_total{outcome="recorded"}'] == 1
@@ -626,9 +633,71 @@ def test_a_decision_the_store_fails_backs_off_exponentially_until_recorded(
     clock.now += 4.0
     registry(client).sync()  # the poll retries it, no event needed
     assert rt.wait_for_pruning()
-    assert len(gate.started) == 6
+    assert len(gate.started) == 5  # v71's CV, not recorded, is recorded without running again
+    assert prune_metrics(client)["fdt_prune_cv_results_reused_total"] == 1
     assert [(s.version, s.examples) for s in rt.kb.prune_states(0)] == [(72, 60)]
     assert rt._store_delay == {}  # reset: the next failure backs off STORE_RETRY_FIRST
+
+
+def test_a_cv_result_the_store_failed_to_record_is_recorded_at_the_retry_without_rerunning(
+    make_client: ClientFactory, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A CV whose result the store failed to record was run again, whole, at its retry (on a
+    large world, seconds of CPU for the same figures). Now its result is kept: the retry on
+    the same examples at the same version records it without a CV; once the world has moved
+    on (a learn in between) the kept result is dropped and the CV runs on the new examples."""
+    from sqlalchemy.exc import OperationalError
+
+    from service.runtime import kb_state
+    from service.store import prune
+
+    gate = Gate(monkeypatch, hold=lambda job: False)  # counts the CVs only
+    client = make_client(sync_interval=3600.0)
+    real_insert = prune.insert_decision
+    failures = {"k": 1, "j": 1}  # each knowledge base's first recording fails
+
+    def flaky(conn: Any, kb: str, *args: Any, **kwargs: Any) -> None:
+        if failures[kb]:
+            failures[kb] -= 1
+            raise OperationalError("INSERT", {}, Exception("the store is down"))
+        real_insert(conn, kb, *args, **kwargs)
+
+    monkeypatch.setattr(prune, "insert_decision", flaky)
+    for name in ("k", "j"):
+        assert client.post("/kbs", json={"name": name, "config": ACCEPTS}).status_code == 201
+        runtime(client, name).clock = Clock()
+    retry = getattr(kb_state, "STORE_RETRY_FIRST", 1.0)
+
+    learn(client, "k", noisy(60))
+    assert gate.started == [60]
+    assert rows_of(client, "k") == []
+    runtime(client, "k").clock.now += retry  # type: ignore[attr-defined]
+    registry(client).sync()  # the poll retries it: same examples, same version
+    assert runtime(client, "k").wait_for_pruning()
+    assert gate.started == [60]  # before: [60, 60]
+    assert rows_of(client, "k") == [(61, 60, 60, True)]
+    seen = prune_metrics(client)
+    assert seen["fdt_prune_cvs_started_total"] == 1
+    assert seen["fdt_prune_cv_results_reused_total"] == 1
+    assert seen['fdt_prune_cvs_finished_total{outcome="failed"}'] == 1
+    assert seen['fdt_prune_cvs_finished_total{outcome="recorded"}'] == 1
+    assert runtime(client, "k")._kept == {}
+
+    learn(client, "j", noisy(60))
+    assert gate.started == [60, 60]
+    learn(client, "j", noisy(1, seed=7))  # the world moves on (within the back-off: no check)
+    runtime(client, "j").clock.now += retry  # type: ignore[attr-defined]
+    registry(client).sync()
+    assert runtime(client, "j").wait_for_pruning()
+    assert gate.started == [60, 60, 61]  # the kept result was of v60: run anew
+    assert rows_of(client, "j") == [(62, 61, 61, True)]
+    assert prune_metrics(client)["fdt_prune_cv_results_reused_total"] == 1
+    assert runtime(client, "j")._kept == {}
+
+
+def rows_of(client: TestClient, kb: str) -> list[tuple[Any, ...]]:
+    """``rows`` of the store ``client`` serves."""
+    return rows(client.app.state.fdt.settings.database_url, kb)  # type: ignore[attr-defined]
 
 
 def test_a_cv_overtaken_by_learning_is_not_run_again_and_again(
