@@ -11,9 +11,8 @@ a new decision (``KnowledgeBase.prune_due``), ``check_pruning`` queues it on the
 ``PruneScheduler`` (``service/runtime/pruning.py``: a few CVs at once across every knowledge
 base, one per world at a time); when a worker picks it up, the world is checked again, its
 examples are copied under the lock and, holding the world's CV lease (``service/store/lease.py``:
-on PostgreSQL one replica runs it, the others skip it), cross-validated outside every lock and
-transaction; a
-short write transaction then records the decision from the world's next version in the log
+one process runs it, the others skip it), cross-validated outside every lock and transaction;
+a short write transaction then records the decision from the world's next version in the log
 (``max_seq + 1``), so no process has reached that version yet and every process applies it at
 the same version. Learning never waits for a CV.
 
@@ -551,7 +550,7 @@ class KBRuntime:
         Without the lease nothing runs: the replica holding it records the decision, and
         the first check of the world after ``LEASE_RETRY_AFTER`` (an event's, or the poll's
         ``retry_pruning``) tries again if it is still due (the lease of a replica that died
-        is released with its connection)."""
+        is released when it dies)."""
         ran = False
         try:
             if not self.pruner.stopping:

@@ -13,19 +13,22 @@ import os
 import signal
 import subprocess
 import sys
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from sqlalchemy import create_engine, text
 
 from service.store import lease
 from service.store.db import Database, DatabaseClosedError
-from service.store.lease import cv_lease, sqlite_lease_path
+from service.store.lease import cv_lease, cv_lease_key, sqlite_lease_path
 
 ROOT = Path(__file__).resolve().parents[2]
 
 HOLDER = """
 import sys
+from service.settings import Settings
 from service.store.db import Database
 from service.store.lease import cv_lease
 
@@ -40,6 +43,7 @@ class Holder:
     """Another process taking the lease of (``kb``, ``world``) on ``url`` and keeping it."""
 
     def __init__(self, url: str, kb: str = "default", world: int = 0) -> None:
+        self.url, self.key = url, cv_lease_key(kb, world)
         env = {**os.environ, "PYTHONPATH": str(ROOT)}
         self.proc = subprocess.Popen(
             [sys.executable, "-c", HOLDER, url, kb, str(world)],
@@ -52,11 +56,29 @@ class Holder:
         self.said = self.proc.stdout.readline().decode().strip()
 
     def kill(self) -> None:
+        """SIGKILL it. Its file locks are gone once it is reaped; PostgreSQL ends its session
+        a moment after the socket closes: wait (bounded) until the lock is no longer listed."""
         self.proc.send_signal(signal.SIGKILL)
         self.proc.wait(timeout=30)
         for stream in (self.proc.stdin, self.proc.stdout):
             if stream is not None:
                 stream.close()
+        if self.said != "held" or not self.url.startswith("postgresql"):
+            return
+        engine = create_engine(self.url)
+        query = text(
+            "SELECT count(*) FROM pg_locks WHERE locktype = 'advisory' AND classid = :c"
+            " AND objid = :o AND objsubid = 1"
+        )
+        params = {"c": (self.key >> 32) & 0xFFFFFFFF, "o": self.key & 0xFFFFFFFF}
+        try:
+            deadline = time.monotonic() + 30
+            with engine.connect() as conn:
+                while conn.execute(query, params).scalar() and time.monotonic() < deadline:
+                    conn.rollback()
+                    time.sleep(0.01)
+        finally:
+            engine.dispose()
 
 
 @pytest.fixture
