@@ -447,7 +447,9 @@ def test_a_queued_cv_checks_again_when_it_is_its_turn(
     records meanwhile, is not cross-validated when its turn comes: the examples are taken then,
     and the world is no longer due."""
     a = make_client()
-    b = make_client()
+    # b does not poll: a poll loading k before a's learn of it left b's k behind the log (not
+    # due, so b decided nothing) when the test asked for it (seen once under load)
+    b = make_client(sync_interval=3600.0)
     for name in ("blocker", "k"):
         assert a.post("/kbs", json={"name": name, "config": ACCEPTS}).status_code == 201
     gate = Gate(monkeypatch, hold=lambda job: len(job.examples) == 60)  # blocker's only
