@@ -11,9 +11,8 @@ a new decision (``KnowledgeBase.prune_due``), ``check_pruning`` queues it on the
 ``PruneScheduler`` (``service/runtime/pruning.py``: a few CVs at once across every knowledge
 base, one per world at a time); when a worker picks it up, the world is checked again, its
 examples are copied under the lock and, holding the world's CV lease (``service/store/lease.py``:
-on PostgreSQL one replica runs it, the others skip it), cross-validated outside every lock and
-transaction; a
-short write transaction then records the decision from the world's next version in the log
+one process runs it, the others skip it), cross-validated outside every lock and transaction;
+a short write transaction then records the decision from the world's next version in the log
 (``max_seq + 1``), so no process has reached that version yet and every process applies it at
 the same version. Learning never waits for a CV.
 
@@ -24,7 +23,10 @@ recorded, the lease not taken), for ``STORE_RETRY_FIRST`` seconds doubling up to
 ``STORE_RETRY_MAX``, reset once a decision is recorded. Events meanwhile skip it
 (``backed_off``); the first check after the interval, an event's or the registry's poll,
 tries again, so a due decision is still made when the lease's holder died (its lease is
-released with its connection) or the store is back, even on a world that no longer learns.
+released with it) or the store is back, even on a world that no longer learns. A CV whose
+result the store failed to record is kept (``KeptCV``, one per world): the retry records it
+without running the CV again, as long as the world holds the same examples at the same version
+under the same configuration.
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ import time
 from collections import OrderedDict
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
+from dataclasses import dataclass
 
 from sqlalchemy import Connection
 
@@ -71,6 +74,17 @@ STORE_RETRY_MAX = 60.0
 """A prune decision the store failed (not recorded, or the lease not taken) is not tried again
 for ``STORE_RETRY_FIRST`` seconds, doubling at each failure in a row up to ``STORE_RETRY_MAX``
 (before, one whole CV per event while the store was down); reset once one is recorded."""
+
+
+@dataclass(frozen=True)
+class KeptCV:
+    """A prune decision's CV whose result the store failed to record (``KBRuntime._kept``):
+    its inputs, under which configuration, and its reports and duration."""
+
+    config: KBConfig
+    job: PruneJob
+    reports: dict[bool, CVReport]
+    took: float
 
 
 def apply_event(kb: KnowledgeBase, event: EventRecord) -> LearnResult:
@@ -251,6 +265,9 @@ class KBRuntime:
         """Worlds whose prune decision backs off, and when (``clock``) it may be tried again."""
         self._store_delay: dict[int, float] = {}
         """The last back-off of each world whose store failed, seconds (doubles, then reset)."""
+        self._kept: dict[int, KeptCV] = {}
+        """Per world, the CV whose result the store failed to record, for its retry to record
+        without running it again (``_decide_pruning``); at most one per world."""
         self.clock: Callable[[], float] = time.monotonic
         """The clock of the back-offs (tests replace it)."""
         self.diverged: set[int] = set()
@@ -468,6 +485,7 @@ class KBRuntime:
                 if not self.kb.prune_due(world):
                     with self._prune_guard:  # decided (elsewhere, say): no back-off is left
                         self._retry_at.pop(world, None)
+                        self._kept.pop(world, None)
                     continue
                 with self._prune_guard:
                     if world in self._pruning:
@@ -532,7 +550,7 @@ class KBRuntime:
         Without the lease nothing runs: the replica holding it records the decision, and
         the first check of the world after ``LEASE_RETRY_AFTER`` (an event's, or the poll's
         ``retry_pruning``) tries again if it is still due (the lease of a replica that died
-        is released with its connection)."""
+        is released when it dies)."""
         ran = False
         try:
             if not self.pruner.stopping:
@@ -569,6 +587,8 @@ class KBRuntime:
                 if self._decided_elsewhere(world, job):
                     self.pruner.count("decided_elsewhere")
                     self._store_answered(world)
+                    with self._prune_guard:
+                        self._kept.pop(world, None)
                     return False
                 recorded = self._decide_pruning(world, job)
                 with self.lock:
@@ -610,13 +630,24 @@ class KBRuntime:
     def _decide_pruning(self, world: int, prune_job: PruneJob) -> bool:
         """One prune decision: CV, then ``_record_pruning``; True when it was recorded.
         Failures are logged; a store failure backs the world off (``_back_off``: the first
-        check after it tries again), a recording resets that."""
-        self.pruner.count("started")
+        check after it tries again), a recording resets that. A result the store failed to
+        record is kept (``_kept``): the retry on the same examples, version and configuration
+        only records it (counted ``reused``, not ``started``); any other job drops it."""
+        with self._prune_guard:
+            kept = self._kept.pop(world, None)
+        if kept is not None and (kept.job != prune_job or kept.config != self.config):
+            kept = None  # the world moved on (or was rebuilt): its CV is run anew
+        reports: dict[bool, CVReport] | None = None
         try:
-            began = time.perf_counter()
-            job = prune_job.cv_job()
-            reports = job.run()
-            took = time.perf_counter() - began
+            if kept is None:
+                self.pruner.count("started")
+                began = time.perf_counter()
+                job = prune_job.cv_job()
+                reports = job.run()
+                took = time.perf_counter() - began
+            else:
+                self.pruner.count("reused")
+                job, reports, took = prune_job.cv_job(), kept.reports, kept.took
             recorded = self._record_pruning(world, job, reports, took)
             self.pruner.count("superseded" if recorded is None else "recorded")
             self._store_answered(world)
@@ -626,6 +657,9 @@ class KBRuntime:
             log.debug("%s/w%d: prune decision dropped at shutdown", self.name, world)
         except Exception as exc:  # the store failed: retried after the back-off
             self.pruner.count("failed")
+            if reports is not None:  # the CV ran: its retry only records it
+                with self._prune_guard:
+                    self._kept[world] = KeptCV(self.config, prune_job, reports, took)
             self._back_off(world, store_failed=True)
             log.warning(
                 "%s/w%d: prune decision of v%d not recorded: %s: %s",
