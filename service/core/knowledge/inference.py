@@ -96,6 +96,42 @@ FiringNode = Any
 the first time."""
 
 
+def firing_row(world: int, feature: int) -> int:
+    """The input (row of w4's order, D0..D5, GRL, WallLoc) of ``feature`` of ``world``'s
+    features: w0 tests GRL alone."""
+    return 6 if world == 0 else feature
+
+
+def firing_node(row: int, bit: int, first: bool, true: FiringNode, false: FiringNode) -> FiringNode:
+    """The firing node testing term ``bit`` of input ``row`` (``first``: the path tests that
+    input here for the first time) above the firing subtrees ``true`` and ``false``; None when
+    neither can fire.
+
+    >>> firing_node(1, 0b10, True, 3, None)[:6]
+    (1, 1, 512, 65280, 8, True)
+    """
+    if bit >= 1 << 8:
+        raise ValueError("a firing table input has at most 8 terms")
+    if true is None and false is None:
+        return None
+    shift = 8 * row
+    return (row, bit.bit_length() - 1, bit << shift, 0xFF << shift, shift, first, true, false)
+
+
+def shifted_firing(node: FiringNode, delta: int) -> FiringNode:
+    """``node`` with every rule index moved by ``delta`` (its subtree's leaves moved).
+
+    >>> shifted_firing((1, 1, 512, 65280, 8, True, 3, None), 2)[6:]
+    (5, None)
+    """
+    if node is None:
+        return None
+    if type(node) is int:
+        return node + delta
+    r, j, bit, field, shift, first, t, e = node
+    return (r, j, bit, field, shift, first, shifted_firing(t, delta), shifted_firing(e, delta))
+
+
 def pack_masks(masks: Sequence[int]) -> int:
     """Per-input bit masks (at most 8 terms each) packed into one int, input i at bit 8 i.
 
@@ -127,7 +163,7 @@ class FiringTable:
     __slots__ = ("root",)
 
     def __init__(self, compiled: CompiledTree, world: int, inhibited: Sequence[bool]) -> None:
-        row_of = (6,) if world == 0 else tuple(range(8))
+        row_of = tuple(firing_row(world, f) for f in range(8))
         leaves = compiled.leaves
 
         def convert(node: CompiledNode, on_path: frozenset[int]) -> FiringNode:
@@ -136,27 +172,20 @@ class FiringTable:
                     return None
                 return leaves[node][0]
             f, bit, true_node, false_node = node
-            if bit >= 1 << 8:
-                raise ValueError("a firing table input has at most 8 terms")
             r = row_of[f]
             below = on_path | {r}
             t = convert(true_node, below)
             e = convert(false_node, below)
-            if t is None and e is None:
-                return None
-            shift = 8 * r
-            return (
-                r,
-                bit.bit_length() - 1,
-                bit << shift,
-                0xFF << shift,
-                shift,
-                r not in on_path,
-                t,
-                e,
-            )
+            return firing_node(r, bit, r not in on_path, t, e)
 
         self.root: FiringNode = convert(compiled.root, frozenset())
+
+    @classmethod
+    def of(cls, root: FiringNode) -> FiringTable:
+        """The table of a firing tree made elsewhere (``view_walk``, from ``firing_node``)."""
+        table = cls.__new__(cls)
+        table.root = root
+        return table
 
     def fire(
         self,

@@ -11,19 +11,29 @@ from __future__ import annotations
 
 from bisect import bisect_right
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from operator import attrgetter, itemgetter
 from typing import Any
 
-from service.core.iti import Attribute, CVReport, ITITree, MetricName, fold_reports
+from service.core.iti import Attribute, CVReport, ITITree, MetricName, Node, fold_reports
 from service.core.iti.attributes import row_sort_key
 from service.core.knowledge.augmentation import is_over_general
 from service.core.knowledge.config import KBConfig
 from service.core.knowledge.encoding import FeatureSpace
-from service.core.knowledge.inference import CompiledTree, FiringTable
+from service.core.knowledge.inference import FiringTable
 from service.core.knowledge.inhibition import RuleRecord, is_inhibited
 from service.core.knowledge.pruning import PruneState, due_after, needs_cv
-from service.core.knowledge.view_walk import LeafPiece, ViewWalker
+from service.core.knowledge.view_walk import LeafPiece, ViewWalker, Walk
 from service.core.rules import RuleView
+
+_NODE, _PIECE = itemgetter(0), itemgetter(1)
+_ID, _INHIBITED, _OVER_GENERAL = (
+    attrgetter("id"),
+    attrgetter("inhibited"),
+    attrgetter("over_general"),
+)
+_TEXT, _FREQUENCIES = attrgetter("text"), attrgetter("frequencies")
+_CLASS_INDICES = attrgetter("class_indices")
 
 WORLD_FORMAT = "fdt-world"
 WORLD_FORMAT_VERSION = 1
@@ -35,7 +45,6 @@ class WorldView:
 
     rules: tuple[RuleView, ...]
     by_id: dict[str, RuleView]
-    compiled: CompiledTree
     leaf_rule: dict[int, int]
     pruned: bool
     texts: tuple[str, ...]
@@ -121,12 +130,14 @@ class World:
         self.records: dict[str, RuleRecord] = {}
         self._view: WorldView | None = None
         self._decision_view: WorldView | None = None
-        # the last view's walk (its shadow: per-leaf pieces by path) and rules by id, reused
-        # by the next view (an event changes few leaves)
+        # the last view's walk (its shadow: per-leaf pieces by path), and the last view built
+        # with the walk's leaves, reused by the next view (an event changes few leaves)
         self._walker = ViewWalker(
             number, self.features, {f: space.domain(f) for f in self.features}, space.classes
         )
-        self._rules: dict[str, RuleView] = {}
+        self._last: tuple[list[tuple[Node, LeafPiece]], WorldView] | None = None
+        # the records as the last walk saw them (a shallow copy): which changed since
+        self._records_seen: dict[str, RuleRecord] | None = None
         self._view_key: tuple[int, bool] = (-1, False)
         self._prune_states: list[PruneState] = []
         self._prune_versions: list[int] = []
@@ -224,7 +235,7 @@ class World:
 
     # -- derived views ---------------------------------------------------------------------
     def view(self) -> WorldView:
-        """Rules with marks and the compiled tree of this version, in the prune state in use
+        """Rules with marks and the firing tree of this version, in the prune state in use
         (``pruned_in_use``); no CV."""
         pruned = self.pruned_in_use()
         key = (self.version, pruned)
@@ -247,39 +258,125 @@ class World:
         return view
 
     def _build_view(self, pruned: bool) -> WorldView:
-        """The view of the tree as it reads now: the leaves' pieces and the compiled tree from
-        the incremental walk (``view_walk``), rules reused from the previous view where their
-        number, classes and record are the same."""
-        walk = self._walker.walk(self.tree.root, pruned)
-        marked = [
-            self._rule(number, piece, self._rules.get(piece.path.rule_id))
-            for number, (_, piece) in enumerate(walk.leaves, start=1)
-        ]
-        by_id = {r.id: r for r in marked}
-        self._rules = by_id
-        pieces = [piece for _, piece in walk.leaves]
-        inhibited = tuple(r.inhibited for r in marked)
-        class_weights = (
-            tuple(tuple(relative_frequencies(p.classes).values()) for p in pieces)
-            if self.config.consequents == "frequency"
-            else None
+        """The view of the tree as it reads now: the leaves' pieces and the firing tree from
+        the incremental walk (``view_walk``; a subtree taken whole takes its firing subtree
+        while no rule's inhibition changed), the rest from the last view: with as many leaves,
+        only the leaves the walk did not take from it and the rules of changed records are
+        looked at (``_updated_view``); else rules are reused from it where their number,
+        classes and record are the same."""
+        records, config, seen = self.records, self.config, self._records_seen or {}
+        changed = self._changed_records()
+        marks_kept = changed is not None and all(
+            is_inhibited(seen.get(rid), config) == is_inhibited(records.get(rid), config)
+            for rid in changed
         )
+        walk = self._walker.walk(
+            self.tree.root,
+            pruned,
+            lambda piece: is_inhibited(records.get(piece.path.rule_id), config),
+            marks_kept,
+        )
+        self._records_seen = dict(records)
+        last = self._last
+        if last is not None and changed is not None and len(last[0]) == len(walk.leaves):
+            view = self._updated_view(last[0], last[1], walk, changed, pruned)
+        else:
+            view = self._new_view(walk, pruned, {} if last is None else last[1].by_id)
+        self._last = (walk.leaves, view)
+        return view
+
+    def _new_view(self, walk: Walk, pruned: bool, rules: dict[str, RuleView]) -> WorldView:
+        """The view of ``walk``, every rule looked at (``rules``: the last view's, by id)."""
+        leaves = walk.leaves
+        pieces = list(map(_PIECE, leaves))
+        marked = [
+            self._rule(number, piece, rules.get(piece.path.rule_id))
+            for number, piece in enumerate(pieces, start=1)
+        ]
+        rule_ids = tuple(map(_ID, marked))
+        return WorldView(
+            tuple(marked),
+            dict(zip(rule_ids, marked, strict=True)),
+            dict(zip(map(id, map(_NODE, leaves)), range(len(leaves)), strict=True)),
+            pruned,
+            tuple(map(_TEXT, pieces)),
+            self._walker.class_index,
+            tuple(map(_FREQUENCIES, pieces)),
+            tuple(map(_INHIBITED, marked)),
+            tuple(map(_OVER_GENERAL, marked)),
+            tuple(map(_CLASS_INDICES, pieces)),
+            FiringTable.of(walk.firing),
+            rule_ids,
+            tuple(map(self._weights, pieces)) if self.config.consequents == "frequency" else None,
+        )
+
+    def _updated_view(
+        self,
+        previous: list[tuple[Node, LeafPiece]],
+        last: WorldView,
+        walk: Walk,
+        changed: set[str],
+        pruned: bool,
+    ) -> WorldView:
+        """The view of ``walk`` as ``last`` (the view of the walk of leaves ``previous``, as
+        many) with the leaves at the indices where the walk's leaf is not the last one's, and
+        the rules of the records ``changed`` since, looked at again."""
+        leaves = walk.leaves
+        redo = {k for k, (a, b) in enumerate(zip(previous, leaves, strict=True)) if a is not b}
+        for rid in changed:
+            rule = last.by_id.get(rid)
+            if rule is not None:
+                redo.add(rule.number - 1)
+        if not redo:
+            return replace(last, pruned=pruned, firing=FiringTable.of(walk.firing))
+        marked, rule_ids, texts = list(last.rules), list(last.rule_ids), list(last.texts)
+        frequencies, class_indices = list(last.frequencies), list(last.class_indices)
+        inhibited, over_general = list(last.inhibited), list(last.over_general)
+        weights = None if last.class_weights is None else list(last.class_weights)
+        by_id, leaf_rule = dict(last.by_id), dict(last.leaf_rule)
+        for k in redo:  # (all out first: a rule or node may move between these indices)
+            del by_id[rule_ids[k]], leaf_rule[id(previous[k][0])]
+        for k in redo:
+            node, piece = leaves[k]
+            rule = self._rule(k + 1, piece, last.by_id.get(piece.path.rule_id))
+            marked[k], rule_ids[k], texts[k] = rule, rule.id, piece.text
+            frequencies[k], class_indices[k] = piece.frequencies, piece.class_indices
+            inhibited[k], over_general[k] = rule.inhibited, rule.over_general
+            if weights is not None:
+                weights[k] = self._weights(piece)
+            by_id[rule.id], leaf_rule[id(node)] = rule, k
         return WorldView(
             tuple(marked),
             by_id,
-            walk.compiled,
-            {id(node): k for k, (node, _) in enumerate(walk.leaves)},
+            leaf_rule,
             pruned,
-            tuple(p.text for p in pieces),
-            self._walker.class_index,
-            tuple(p.frequencies for p in pieces),
-            inhibited,
-            tuple(r.over_general for r in marked),
-            tuple(p.class_indices for p in pieces),
-            FiringTable(walk.compiled, self.number, inhibited),
-            tuple(r.id for r in marked),
-            class_weights,
+            tuple(texts),
+            last.class_index,
+            tuple(frequencies),
+            tuple(inhibited),
+            tuple(over_general),
+            tuple(class_indices),
+            FiringTable.of(walk.firing),
+            tuple(rule_ids),
+            None if weights is None else tuple(weights),
         )
+
+    @staticmethod
+    def _weights(piece: LeafPiece) -> tuple[float, ...]:
+        """The consequent weights of a leaf with ``consequents="frequency"``."""
+        return tuple(relative_frequencies(piece.classes).values())
+
+    def _changed_records(self) -> set[str] | None:
+        """The rule ids whose records changed since the last walk (a changed record is a new
+        object: records are values); None when there was no walk."""
+        seen, records = self._records_seen, self.records
+        if seen is None:
+            return None
+        if seen == records:  # compares the unchanged records by identity
+            return set()
+        return {
+            rid for rid in seen.keys() | records.keys() if seen.get(rid) is not records.get(rid)
+        }
 
     def _rule(self, number: int, piece: LeafPiece, previous: RuleView | None) -> RuleView:
         """Rule ``number`` of the leaf ``piece``, with its record's marks: ``previous`` (the
@@ -497,6 +594,8 @@ class World:
         self._hash = None
         self._decision_view = None
         self._walker.forget()
+        self._records_seen = None
+        self._last = None
         self._shown_version = -1
         self._newest = None
 

@@ -74,7 +74,6 @@ def scratch_view(w: World) -> WorldView:
     return WorldView(
         tuple(rules),
         {r.id: r for r in rules},
-        compiled,
         leaf_rule,
         w.tree.pruned,
         tuple(rule_body(r, domains) for r in rules),
@@ -165,11 +164,19 @@ def test_incremental_view_equals_a_view_from_scratch(
         assert_same_view(w.view(), scratch_view(w))
 
 
+def firing_subtrees(node: Any) -> list[Any]:
+    """Every decision node of a firing tree."""
+    if not isinstance(node, tuple):
+        return []
+    return [node, *firing_subtrees(node[6]), *firing_subtrees(node[7])]
+
+
 def test_the_leaves_a_learn_did_not_reach_keep_their_pieces() -> None:
     """Learning an experience again adds to one leaf's counts: when the tree keeps its shape
     (the same rules), every other rule keeps the previous view's piece (its class counts are the
-    previous rule's object: the walk made nothing of it again), and the view still equals one
-    from scratch."""
+    previous rule's object: the walk made nothing of it again) and is the previous view's rule,
+    the firing subtrees beside the learn's path are the previous view's, and the view still
+    equals one from scratch."""
     kb = KnowledgeBase()
     rng = random.Random(1)
     learned = [
@@ -190,6 +197,12 @@ def test_the_leaves_a_learn_did_not_reach_keep_their_pieces() -> None:
         shapes += 1
         kept = [r.classes is b.classes for r, b in zip(after.rules, before.rules, strict=True)]
         assert kept.count(False) == 1
+        # the other rules are the previous view's, and so is most of the firing tree
+        kept = [r is b for r, b in zip(after.rules, before.rules, strict=True)]
+        assert kept.count(False) == 1
+        old = {id(n) for n in firing_subtrees(before.firing.root)}
+        shared = [id(n) in old for n in firing_subtrees(after.firing.root)]
+        assert shared.count(True) > len(shared) // 2
     assert shapes >= 3
 
 
@@ -248,3 +261,32 @@ def scratch_view_unpruned(w: World) -> tuple[RuleView, ...]:
         return scratch_view(w).rules
     finally:
         w.tree.prune()
+
+
+def test_rule_outcomes_that_inhibit_and_release_rules_give_the_firing_tree_from_scratch() -> None:
+    """Useless experiences inhibit the rules that fired (no tree change: the whole tree is
+    taken from the last walk, its firing form made again), a learn below them then takes the
+    subtrees beside its path, useful outcomes release rules again: each view equals one from
+    scratch (it did not when a subtree taken after the marks changed kept the firing form of
+    its branches from the walk before)."""
+    kb = KnowledgeBase(KBConfig(inhibition_min_evidence=2))
+    rng = random.Random(4)
+    for _ in range(150):
+        kb.learn(Experience(w2_percept(rng, kb), rng.choice(kb.space.classes), useful=True))
+    w = kb._worlds[2]
+    inhibited = released = 0
+    for _ in range(4):
+        p = w2_percept(rng, kb)
+        for useful in (False, False, None, True, True, True):
+            fired = tuple(r.rule_id for r in kb.decide(p).fired_rules)
+            before = sum(w.view().inhibited)
+            if useful is None:  # grows the tree below the inhibited rules
+                kb.learn(Experience(p, rng.choice(kb.space.classes), useful=True))
+            else:
+                kb.learn(Experience(p, "TFW", useful=useful, fired_rules=fired))
+            view = w.view()
+            assert_same_view(view, scratch_view(w))
+            inhibited = max(inhibited, sum(view.inhibited))
+            released += sum(view.inhibited) < before
+    assert inhibited > 0
+    assert released > 0
