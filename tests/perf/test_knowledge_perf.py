@@ -133,7 +133,7 @@ def test_decide_speed_continuous_readings() -> None:
 
 def test_decide_right_after_learn() -> None:
     """The robot's loop: learn a step's experience, then decide the next percept. The first
-    decide of a new version builds that world's decision view (rules, marks, compiled tree) from
+    decide of a new version builds that world's decision view (rules, marks, firing tree) from
     the previous one's, walking only what the learn changed (``view_walk``); printed against a
     decide of an unchanged version. No prune decision is recorded here, so w2's tree is used
     unpruned (some 380 leaves)."""
@@ -165,6 +165,9 @@ def test_decide_right_after_learn() -> None:
     # 7,500-12,400 µs (4,600-5,200 µs CPU), ratio 310-370 (217 on a quiet machine); the
     # incremental view 890-1,220 µs (800-1,060 µs CPU), ratio 47-54. (On the 33 leaves of the
     # MDL-pruned tree the whole rebuild gave 45-49.) A whole rebuild per version fails this.
+    # With the firing tree made by the walk and the rest of the view from the last one
+    # (load average 12-13, alternately with main: 1,090-1,166 µs, ratio 55-59): 339-516 µs,
+    # ratio 22-25 (360-390 µs CPU against 1,085-1,091 in a scratch run of 600 versions).
     assert first / steady <= 120, f"{tree}: ratio {first / steady:.1f}"
 
 

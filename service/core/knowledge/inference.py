@@ -11,7 +11,10 @@ among the terms the path still allows (the min-max chain of §7.8.1) — exactly
 
 ``CompiledTree`` is the compiled structure of a version; ``FiringTable`` is what ``decide``
 runs: the walk over a copy without inhibited leaves, carrying each path's running strength so
-that one pass yields every fired rule's strength.
+that one pass yields every fired rule's strength. A world's decision view does not convert a
+``CompiledTree``: ``view_walk`` makes its firing tree per subtree from the same ``firing_node``,
+reusing the last version's firing subtrees (``FiringTable.of``); ``CompiledTree.build`` and
+``FiringTable(compiled, …)`` make it from scratch (the reference the view is tested against).
 
 >>> compiled = CompiledTree.build(None, ("D2",), {"D2": ("VF", "SF")}, {})
 >>> compiled.leaves
