@@ -12,10 +12,13 @@ rule's turn: only a learning robot can specialise the rule.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from typing import Protocol
 
 from clients.models import Decision, Experience, LearnResult, Percept
+from clients.models import Point as ClientPoint
+from clients.models import Pose as ClientPose
 from sim_client.controllers.base import Observation, Transition
 from sim_client.geometry import Pose, wrap_degrees
 from sim_client.motion import StepResult
@@ -25,6 +28,44 @@ from sim_client.training.attribution import choice_note
 
 DEFAULT_SPEED = 0.06
 """Forward speed of every step, m/s (6 mm per 0.1 s step; the Khepera's top speed is 0.08)."""
+
+
+W4_MIRROR = os.environ.get("FDT_W4_MIRROR") == "1"
+"""Temporary switch (exp-w4): also report the mirror image of every explored w4 experience."""
+
+
+def _mirror_pose(p: ClientPose) -> ClientPose:
+    return ClientPose(x=p.x, y=-p.y, heading=-p.heading)
+
+
+def mirrored(e: Experience) -> Experience:
+    """The experience reflected in the x axis: left and right swap (S0..S5 reversed, the turn
+    and the goal angle negated, the wall on the other side); no robot id (the oscillation
+    window is not fed), no decision id."""
+    p = e.percept
+    assert p.pose is not None and p.goal is not None and e.outcome is not None
+    o = e.outcome
+    side = {"LE": "RI", "RI": "LE"}[str(p.wall_side)]
+    percept = Percept(
+        sensors=list(reversed(p.sensors)),
+        pose=_mirror_pose(p.pose),
+        goal=ClientPoint(x=p.goal.x, y=-p.goal.y),
+        wall_side=side,
+    )
+    outcome = o.model_copy(
+        update={
+            "before": _mirror_pose(o.before),
+            "after": _mirror_pose(o.after),
+            "goal": ClientPoint(x=o.goal.x, y=-o.goal.y),
+            "sensors_after": None if o.sensors_after is None else list(reversed(o.sensors_after)),
+        }
+    )
+    return Experience(
+        percept=percept,
+        action=-float(e.action),
+        outcome=outcome,
+        idempotency_key=None if e.idempotency_key is None else e.idempotency_key + "-m",
+    )
 
 
 class DecisionService(Protocol):
@@ -136,5 +177,7 @@ class ServiceLearner:
             transition.next_observation,
         )
         self._unreported.append(experience)
+        if W4_MIRROR and choice.explored and percept.wall_side is not None:
+            self._unreported.append(mirrored(experience))
         if len(self._unreported) >= self.report_every or transition.done:
             self.flush()
