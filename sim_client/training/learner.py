@@ -32,6 +32,9 @@ DEFAULT_SPEED = 0.06
 
 W4_MIRROR = os.environ.get("FDT_W4_MIRROR") == "1"
 """Temporary switch (exp-w4): also report the mirror image of every explored w4 experience."""
+W4_LOOKAHEAD = int(os.environ.get("FDT_W4_LOOKAHEAD", "0"))
+"""Temporary switch (exp-w4): when w4 ends with the wall lost (no reading of 200 or more), the
+last this many w4 experiences are reported as not useful."""
 
 
 def _mirror_pose(p: ClientPose) -> ClientPose:
@@ -144,9 +147,11 @@ class ServiceLearner:
         self.agent.start_episode()
         self._pending = None
 
-    def flush(self) -> None:
-        """Report the experiences not yet sent (one batched ``POST /learn``)."""
-        batch, self._unreported = self._unreported, []
+    def flush(self, keep: int = 0) -> None:
+        """Report the experiences not yet sent (one batched ``POST /learn``), all but the
+        last ``keep``."""
+        cut = len(self._unreported) - keep
+        batch, self._unreported = self._unreported[:cut], self._unreported[cut:]
         if batch:
             results = self.service.learn_many(batch)
             for result in results:
@@ -157,9 +162,28 @@ class ServiceLearner:
     def act(self, observation: Observation) -> Action:
         percept = self.agent.percept(observation.sensors, observation.pose, observation.goal)
         decision = self.service.decide(percept)
+        if (
+            W4_LOOKAHEAD
+            and self.agent.learning
+            and percept.wall_side is not None
+            and decision.world != 4
+            and max(observation.sensors) < 200
+        ):
+            self._w4_lost()
         choice = self.agent.choose(decision, observation.sensors)
         self._pending = (percept, choice)
         return Action(choice.turn, self.speed, world=decision.world, note=choice_note(choice))
+
+    def _w4_lost(self) -> None:
+        """w4 ended with the wall out of sight: its last steps did not follow the wall."""
+        for i in range(max(0, len(self._unreported) - W4_LOOKAHEAD), len(self._unreported)):
+            e = self._unreported[i]
+            if e.percept.wall_side is None or e.useful is not None:
+                continue
+            d = e.model_dump(exclude_none=True)
+            d.pop("outcome", None)
+            d["useful"] = False
+            self._unreported[i] = Experience.model_validate(d)
 
     def observe(self, transition: Transition) -> None:
         if self._pending is None:
@@ -179,5 +203,7 @@ class ServiceLearner:
         self._unreported.append(experience)
         if W4_MIRROR and choice.explored and percept.wall_side is not None:
             self._unreported.append(mirrored(experience))
-        if len(self._unreported) >= self.report_every or transition.done:
+        if transition.done:
             self.flush()
+        elif len(self._unreported) >= self.report_every + W4_LOOKAHEAD:
+            self.flush(keep=W4_LOOKAHEAD)
