@@ -12,13 +12,10 @@ rule's turn: only a learning robot can specialise the rule.
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
 from typing import Protocol
 
 from clients.models import Decision, Experience, LearnResult, Percept
-from clients.models import Point as ClientPoint
-from clients.models import Pose as ClientPose
 from sim_client.controllers.base import Observation, Transition
 from sim_client.geometry import Pose, wrap_degrees
 from sim_client.motion import StepResult
@@ -28,47 +25,6 @@ from sim_client.training.attribution import choice_note
 
 DEFAULT_SPEED = 0.06
 """Forward speed of every step, m/s (6 mm per 0.1 s step; the Khepera's top speed is 0.08)."""
-
-
-W4_MIRROR = os.environ.get("FDT_W4_MIRROR") == "1"
-"""Temporary switch (exp-w4): also report the mirror image of every explored w4 experience."""
-W4_LOOKAHEAD = int(os.environ.get("FDT_W4_LOOKAHEAD", "0"))
-"""Temporary switch (exp-w4): when w4 ends with the wall lost (no reading of 200 or more), the
-last this many w4 experiences are reported as not useful."""
-
-
-def _mirror_pose(p: ClientPose) -> ClientPose:
-    return ClientPose(x=p.x, y=-p.y, heading=-p.heading)
-
-
-def mirrored(e: Experience) -> Experience:
-    """The experience reflected in the x axis: left and right swap (S0..S5 reversed, the turn
-    and the goal angle negated, the wall on the other side); no robot id (the oscillation
-    window is not fed), no decision id."""
-    p = e.percept
-    assert p.pose is not None and p.goal is not None and e.outcome is not None
-    o = e.outcome
-    side = {"LE": "RI", "RI": "LE"}[str(p.wall_side)]
-    percept = Percept(
-        sensors=list(reversed(p.sensors)),
-        pose=_mirror_pose(p.pose),
-        goal=ClientPoint(x=p.goal.x, y=-p.goal.y),
-        wall_side=side,
-    )
-    outcome = o.model_copy(
-        update={
-            "before": _mirror_pose(o.before),
-            "after": _mirror_pose(o.after),
-            "goal": ClientPoint(x=o.goal.x, y=-o.goal.y),
-            "sensors_after": None if o.sensors_after is None else list(reversed(o.sensors_after)),
-        }
-    )
-    return Experience(
-        percept=percept,
-        action=-float(e.action),
-        outcome=outcome,
-        idempotency_key=None if e.idempotency_key is None else e.idempotency_key + "-m",
-    )
 
 
 class DecisionService(Protocol):
@@ -147,11 +103,9 @@ class ServiceLearner:
         self.agent.start_episode()
         self._pending = None
 
-    def flush(self, keep: int = 0) -> None:
-        """Report the experiences not yet sent (one batched ``POST /learn``), all but the
-        last ``keep``."""
-        cut = len(self._unreported) - keep
-        batch, self._unreported = self._unreported[:cut], self._unreported[cut:]
+    def flush(self) -> None:
+        """Report the experiences not yet sent (one batched ``POST /learn``)."""
+        batch, self._unreported = self._unreported, []
         if batch:
             results = self.service.learn_many(batch)
             for result in results:
@@ -162,28 +116,9 @@ class ServiceLearner:
     def act(self, observation: Observation) -> Action:
         percept = self.agent.percept(observation.sensors, observation.pose, observation.goal)
         decision = self.service.decide(percept)
-        if (
-            W4_LOOKAHEAD
-            and self.agent.learning
-            and percept.wall_side is not None
-            and decision.world != 4
-            and max(observation.sensors) < 200
-        ):
-            self._w4_lost()
         choice = self.agent.choose(decision, observation.sensors)
         self._pending = (percept, choice)
         return Action(choice.turn, self.speed, world=decision.world, note=choice_note(choice))
-
-    def _w4_lost(self) -> None:
-        """w4 ended with the wall out of sight: its last steps did not follow the wall."""
-        for i in range(max(0, len(self._unreported) - W4_LOOKAHEAD), len(self._unreported)):
-            e = self._unreported[i]
-            if e.percept.wall_side is None or e.useful is not None:
-                continue
-            d = e.model_dump(exclude_none=True)
-            d.pop("outcome", None)
-            d["useful"] = False
-            self._unreported[i] = Experience.model_validate(d)
 
     def observe(self, transition: Transition) -> None:
         if self._pending is None:
@@ -201,9 +136,5 @@ class ServiceLearner:
             transition.next_observation,
         )
         self._unreported.append(experience)
-        if W4_MIRROR and choice.explored and percept.wall_side is not None:
-            self._unreported.append(mirrored(experience))
-        if transition.done:
+        if len(self._unreported) >= self.report_every or transition.done:
             self.flush()
-        elif len(self._unreported) >= self.report_every + W4_LOOKAHEAD:
-            self.flush(keep=W4_LOOKAHEAD)
