@@ -16,6 +16,7 @@ from sim_client.controllers.base import (
     Observation,
     Observing,
     Resettable,
+    Seeded,
     Transition,
 )
 from sim_client.geometry import Point, Pose, distance, goal_angle
@@ -158,12 +159,15 @@ def run_episode(
 ) -> Trace:
     """Run ``controller`` from the arena's start (or ``start``) until it reaches the goal or the
     step limit (``max_steps``, default the arena's). Sensor noise and wheel slip draw from a
-    generator seeded with ``seed``, so a deterministic controller gives a reproducible trace.
+    generator seeded with ``seed``, and so does a controller's own randomness (a ``Seeded``
+    controller is reseeded with ``seed``), so every seed gives a reproducible trace.
     """
     rng = np.random.default_rng(seed)
     limit = arena.max_steps if max_steps is None else max_steps
     if limit <= 0:
         raise ValueError(f"max_steps: must be > 0, got {limit}")
+    if isinstance(controller, Seeded):
+        controller.reseed(seed)
     if isinstance(controller, Resettable):
         controller.reset()
     state = RobotState.at(start or arena.start)

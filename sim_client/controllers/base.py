@@ -1,8 +1,10 @@
 """What a controller sees and does: :class:`Observation`, :class:`Transition`, :class:`Controller`.
 
-A controller is anything with ``act(observation) -> Action``. Two optional hooks, called by the
-episode runner when present: ``reset()`` before an episode and ``observe(transition)`` after
-every step (learning controllers report the experience there).
+A controller is anything with ``act(observation) -> Action``. Three optional hooks, called by the
+episode runner when present: ``reseed(seed)`` with the episode's seed and then ``reset()`` before
+an episode (a controller with randomness of its own draws it from the episode's seed, as the
+sensor noise does), and ``observe(transition)`` after every step (learning controllers report the
+experience there).
 """
 
 from __future__ import annotations
@@ -68,6 +70,15 @@ class Resettable(Protocol):
 
     def reset(self) -> None:
         """Forget the previous episode."""
+        ...
+
+
+@runtime_checkable
+class Seeded(Protocol):
+    """A controller with randomness of its own (the potential field's escapes)."""
+
+    def reseed(self, seed: int) -> None:
+        """Draw the next episode's randomness from ``seed`` (called before ``reset()``)."""
         ...
 
 

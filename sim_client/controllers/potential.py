@@ -21,7 +21,8 @@ from sim_client.robot import Action
 
 
 class PotentialField:
-    """``PotentialField()`` is deterministic except while escaping (seeded by ``seed``)."""
+    """``PotentialField()`` is deterministic except while escaping (seeded by ``seed``; an
+    episode of :func:`sim_client.episode.run_episode` reseeds it with the episode's seed)."""
 
     name = "potential"
 
@@ -40,6 +41,10 @@ class PotentialField:
         self.gain, self.max_turn = gain, max_turn
         self.patience, self.escape_steps, self.seed = patience, escape_steps, seed
         self.reset()
+
+    def reseed(self, seed: int) -> None:
+        """Seed the escapes of the next episode (from the next ``reset()`` on)."""
+        self.seed = seed
 
     def reset(self) -> None:
         """Forget progress and escape state; reseed the escape generator."""

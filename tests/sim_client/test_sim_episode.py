@@ -70,3 +70,43 @@ def test_observation_uses_dead_reckoning() -> None:
     t = rec.transitions[-1]
     assert t.next_observation.pose == t.result.state.odometry
     assert t.next_observation.percept()["sensors"] == list(t.next_observation.sensors)
+
+
+@dataclass
+class SeededRecorder:
+    """A controller with randomness of its own: records the seeds it was given."""
+
+    seeds: list[int] = field(default_factory=list)
+    order: list[str] = field(default_factory=list)
+
+    def reseed(self, seed: int) -> None:
+        self.seeds.append(seed)
+        self.order.append("reseed")
+
+    def reset(self) -> None:
+        self.order.append("reset")
+
+    def act(self, observation: Observation) -> Action:
+        return Action(observation.goal_angle, 0.05)
+
+
+def test_a_seeded_controller_is_reseeded_with_the_episode_seed_before_reset() -> None:
+    controller = SeededRecorder()
+    for seed in (0, 3):
+        run_episode(load_arena("empty"), controller, seed=seed, max_steps=2)
+    assert controller.seeds == [0, 3]
+    assert controller.order == ["reseed", "reset", "reseed", "reset"]
+
+
+def test_the_potential_fields_escapes_follow_the_episode_seed() -> None:
+    """docs/simulator.md §6 and §9: a seed draws the potential field's escapes too (each seed
+    of the demo's evaluation used to get the escapes of seed 0)."""
+    from sim_client.controllers.registry import make_baseline
+
+    draws = []
+    for seed in (0, 1, 1):
+        controller = make_baseline("potential")
+        run_episode(load_arena("eval_u_trap"), controller, seed=seed, max_steps=1)
+        draws.append(controller._rng.random())  # type: ignore[attr-defined]
+    assert draws[0] == np.random.default_rng(0).random()
+    assert draws[1] == draws[2] == np.random.default_rng(1).random()
