@@ -15,7 +15,14 @@ from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from types import FrameType
 
-from clients import AuthenticationError, FDTError, PermissionDeniedError, TransportError
+from clients import (
+    APIError,
+    AuthenticationError,
+    FDTError,
+    PermissionDeniedError,
+    TransportError,
+    UnexpectedResponseError,
+)
 from sim_client.arena import ArenaError
 
 COMMAND_MODULES: tuple[str, ...] = (
@@ -110,9 +117,11 @@ def file_failure(exc: OSError) -> str:
 def service_failure(exc: FDTError) -> str:
     """What went wrong between a command and the service, with what to try.
 
-    >>> from clients import AuthenticationError
+    >>> from clients import AuthenticationError, ServerError
     >>> service_failure(AuthenticationError(401, {}, "unknown token"))
     'HTTP 401: unknown token (give --token or FDT_DEMO_TOKEN a token the service holds)'
+    >>> service_failure(ServerError(501, "<!DOCTYPE HTML>\\n<html>…", "<!DOCTYPE HTML>…"))
+    "HTTP 501, an answer that is not the service's JSON (not an FDT Navigator service at --url?)"
     """
     if isinstance(exc, AuthenticationError):
         return f"{exc} (give --token or FDT_DEMO_TOKEN a token the service holds)"
@@ -123,4 +132,12 @@ def service_failure(exc: FDTError) -> str:
         )
     if isinstance(exc, TransportError):
         return f"{exc} (no answer from the service: is it running at --url?)"
+    not_the_service = "not an FDT Navigator service at --url?"
+    if isinstance(exc, APIError) and not isinstance(exc.body, dict):
+        # the service answers every error in JSON; a page of HTML is another server's
+        reason = exc.response.reason_phrase if exc.response is not None else ""
+        said = f"HTTP {exc.status_code}{f' {reason}' if reason else ''}"
+        return f"{said}, an answer that is not the service's JSON ({not_the_service})"
+    if isinstance(exc, UnexpectedResponseError):
+        return f"{exc.message.splitlines()[0] if exc.message else exc} ({not_the_service})"
     return str(exc)

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 from typing import Any
 
 from sim_client.arena import list_arenas
+from sim_client.cli.argtypes import picture_path
 from sim_client.gridworld import list_grids
 from sim_client.plots import save_gallery
 
@@ -15,7 +15,13 @@ def register(sub: Any) -> None:
     """Add the ``arenas`` command."""
     p = sub.add_parser("arenas", help="list the packaged arenas")
     p.add_argument("--split", choices=("train", "eval"), default=None)
-    p.add_argument("--picture", type=Path, default=None, help="also draw them all into this PNG")
+    p.add_argument(
+        "--picture",
+        type=picture_path,
+        default=None,
+        help="also draw them all into this picture (PNG unless its extension names another "
+        "format matplotlib writes)",
+    )
     p.set_defaults(func=run)
 
 

@@ -5,8 +5,13 @@ started its service and trained)."""
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 import httpx
+from matplotlib.backend_bases import FigureCanvasBase
+
+PICTURE_FORMATS: tuple[str, ...] = tuple(sorted(FigureCanvasBase.get_supported_filetypes()))
+"""The extensions a picture may have: the formats matplotlib writes (png, pdf, svg, …)."""
 
 
 def non_negative_int(text: str) -> int:
@@ -60,9 +65,37 @@ def http_url(text: str) -> str:
         url = httpx.URL(text)
         ok = url.scheme in ("http", "https") and bool(url.host)
     except (httpx.InvalidURL, ValueError):  # e.g. a port that is not a number
-        ok = False
+        ok, url = False, None
     if not ok:
         raise argparse.ArgumentTypeError(
             f"must be an http:// or https:// URL with a host, got {text!r}"
         )
+    if url is not None and url.port is not None and not 0 < url.port <= 65535:
+        # httpx takes any number; the connection would fail only after the run had begun
+        raise argparse.ArgumentTypeError(f"port must be 1-65535, got {url.port} in {text!r}")
     return text
+
+
+def picture_path(text: str) -> Path:
+    """A picture to write: its extension says the format, one of :data:`PICTURE_FORMATS`
+    (checked here: matplotlib refused another only after the run, with a traceback); without
+    one, PNG, and ``.png`` is added to the name, as matplotlib does when it saves.
+
+    >>> picture_path("run")
+    PosixPath('run.png')
+    >>> picture_path("curve.xyz")  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    argparse.ArgumentTypeError: 'curve.xyz': .xyz is not a picture format ... (give avif, ...)
+    """
+    path = Path(text)
+    if not path.name:
+        raise argparse.ArgumentTypeError(f"must be a file name, got {text!r}")
+    if not path.suffix:
+        return path.with_name(f"{path.name}.png")
+    if path.suffix[1:].lower() not in PICTURE_FORMATS:
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: {path.suffix} is not a picture format matplotlib writes (give "
+            f"{', '.join(PICTURE_FORMATS)})"
+        )
+    return path

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from sim_client.arena import load_arena
-from sim_client.cli.argtypes import non_negative_int, positive_int
+from sim_client.cli.argtypes import non_negative_int, picture_path, positive_int
 from sim_client.controllers.registry import BASELINES, make_baseline
 from sim_client.episode import run_episode
 from sim_client.metrics import episode_metrics
@@ -35,7 +35,11 @@ def register(sub: Any) -> None:
         help="step limit of the run (default: the arena's own max_steps)",
     )
     p.add_argument(
-        "--output", type=Path, default=None, help="PNG path (default run-<ctrl>-<arena>.png)"
+        "--output",
+        type=picture_path,
+        default=None,
+        help="picture path, PNG unless its extension names another format matplotlib writes "
+        "(default run-<ctrl>-<arena>.png)",
     )
     p.set_defaults(func=run)
 
@@ -53,9 +57,9 @@ def run(args: argparse.Namespace) -> int:
     metrics = episode_metrics(trace, arena)
     out = args.output or Path(f"run-{args.controller}-{arena.name}.png")
     best = shortest_path(arena)
-    save_trace_plot(trace, arena, out, shortest=None if best is None else best.points)
+    saved = save_trace_plot(trace, arena, out, shortest=None if best is None else best.points)
     print(json.dumps(metrics.to_dict(), indent=1))
-    print(f"wrote {out}")
+    print(f"wrote {saved}")
     if best is None:
         print(no_path_warning(arena.name), file=sys.stderr)
     return 0

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from sim_client.cli.argtypes import picture_path
 from sim_client.plots import save_sensor_curve
 from sim_client.sensors import DEFAULT_SENSORS
 
@@ -15,9 +16,10 @@ def register(sub: Any) -> None:
     p = sub.add_parser("sensor-curve", help="plot the IR sensor response curve")
     p.add_argument(
         "--output",
-        type=Path,
+        type=picture_path,
         default=Path("sensor-curve.png"),
-        help="PNG path (default sensor-curve.png)",
+        help="picture path, PNG unless its extension names another format matplotlib writes "
+        "(default sensor-curve.png)",
     )
     p.set_defaults(func=run)
 

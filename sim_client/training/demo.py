@@ -168,11 +168,56 @@ def made_by_a_demo(out: Path) -> bool:
     marked = int.from_bytes(header[68:72], "big") == DEMO_APPLICATION_ID
     if header.startswith(SQLITE_MAGIC) and len(header) == 100 and marked:
         return True
+    report = demo_report_text(out)
+    return report is not None and f"| database | {DATABASE} |" in report
+
+
+REPORT, RESULTS = "report.md", "results.json"
+UNFINISHED = "unfinished.md"
+"""The note a run leaves in its output folder from the moment it clears the earlier run's files
+until its own report is written: a folder holding it is plainly one run's unfinished output."""
+UNFINISHED_TITLE = "# Unfinished demo run"
+
+
+def demo_report_text(out: Path) -> str | None:
+    """The text of ``out/report.md`` when it is a demo's report (its title, then its settings
+    table), else None: a ``report.md`` of one's own is not a demo's."""
     try:
-        report = (out / "report.md").read_text(encoding="utf-8")
+        text = (out / REPORT).read_text(encoding="utf-8")
+    except (OSError, ValueError):
+        return None
+    is_demo = text.startswith(f"# {DemoReport.title}\n") and "\n| setting | value |\n" in text
+    return text if is_demo else None
+
+
+def demo_results(out: Path) -> dict[str, Any] | None:
+    """``out/results.json`` when it is a demo's (a JSON object whose ``settings`` give the
+    ``mode``, as every demo since they were recorded writes), else None."""
+    try:
+        doc = json.loads((out / RESULTS).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    settings = doc.get("settings") if isinstance(doc, dict) else None
+    return doc if isinstance(settings, dict) and "mode" in settings else None
+
+
+def unfinished_run(out: Path) -> bool:
+    """Whether ``out`` holds the note of a demo that began writing there and did not finish."""
+    try:
+        return (out / UNFINISHED).read_text(encoding="utf-8").startswith(UNFINISHED_TITLE)
     except (OSError, ValueError):
         return False
-    return report.startswith(f"# {DemoReport.title}") and f"| database | {DATABASE} |" in report
+
+
+def holds_a_demo(out: Path) -> bool:
+    """Whether ``out`` is a demo's output folder: a demo's ``report.md`` or ``results.json``,
+    the note of an unfinished run, or a database a demo made (:func:`made_by_a_demo`)."""
+    return (
+        demo_report_text(out) is not None
+        or demo_results(out) is not None
+        or unfinished_run(out)
+        or made_by_a_demo(out)
+    )
 
 
 SERVICE_DATA = Path("data")
@@ -568,14 +613,35 @@ WRITTEN: tuple[tuple[str, str], ...] = (
 """The files a demo writes under its output folder, by folder and name pattern."""
 
 
-def clear_previous_run(out: Path) -> int:
-    """Delete the pictures, step logs and rules files an earlier demo left in ``out`` (a quick
-    run after a full one would otherwise leave the full one's pictures beside its own): only
-    when ``out`` holds a demo's ``report.md`` or ``results.json``, and only files of the demo's
-    own names (``WRITTEN``), none in deeper folders. Returns how many files went."""
-    if not ((out / "report.md").is_file() or (out / "results.json").is_file()):
+def unfinished_note(command: str) -> str:
+    """The text of ``unfinished.md``."""
+    began = time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime())
+    return (
+        f"{UNFINISHED_TITLE}\n\n"
+        f"A demo (`{command}`) began writing into this folder at {began} and has not "
+        "finished: it deleted the earlier run's report.md, results.json, pictures, step logs "
+        "and rules files, and the files here are part of this one run only. Run the demo "
+        "again into this folder (it clears them first); a run that finishes writes report.md "
+        "and results.json and deletes this note.\n"
+    )
+
+
+def clear_previous_run(out: Path, command: str = "python -m sim_client demo") -> int:
+    """Start this run's writing in ``out``: leave the note ``unfinished.md`` there, then delete
+    what an earlier demo left (a quick run after a full one would otherwise leave the full
+    one's pictures beside its own, and a run stopped half-way the earlier report beside its
+    own files): its ``report.md`` and ``results.json``, and the pictures, step logs and rules
+    files of the demo's own names (``WRITTEN``, none in deeper folders), only when ``out``
+    holds a demo's (:func:`holds_a_demo`). Returns how many files went."""
+    earlier = holds_a_demo(out)  # before the note, which would make any folder a demo's
+    (out / UNFINISHED).write_text(unfinished_note(command), encoding="utf-8")
+    if not earlier:
         return 0
     gone = 0
+    for name, demo_file in ((REPORT, demo_report_text), (RESULTS, demo_results)):
+        if demo_file(out) is not None:
+            (out / name).unlink()
+            gone += 1
     for folder, pattern in WRITTEN:
         for path in (out / folder).glob(pattern):
             if path.is_file():
@@ -589,7 +655,8 @@ def run_demo(config: DemoConfig) -> DemoOutcome:
     began = time.monotonic()
     out = config.output
     check_output(config)  # before anything is made, deleted or started
-    out.mkdir(parents=True, exist_ok=True)
+    if config.url is None:  # the local service's database and log go there
+        out.mkdir(parents=True, exist_ok=True)
     pictures = out / "pictures"
     plan = demo_plan(config.quick, config.seed)
     fuzzy_log, crisp_log = TrainingLog(), TrainingLog()
@@ -602,8 +669,10 @@ def run_demo(config: DemoConfig) -> DemoOutcome:
             fleet_kb = fresh_kb(admin, "fleet", "fuzzy", plan.kb_config)
             grid_kb = fresh_kb(admin, "grid-offline", "crisp", GRID_KB_CONFIG)
         # only now that the service answers and the knowledge bases exist: a run that fails
-        # to start (no answer at --url, a refused token) leaves the earlier one whole
-        if gone := clear_previous_run(out):
+        # to start (no answer at --url, a refused token) leaves the earlier one whole (and
+        # makes no folder with --url)
+        out.mkdir(parents=True, exist_ok=True)
+        if gone := clear_previous_run(out, demo_command_line(config)):
             say(f"cleared {counted(gone, 'file')} of an earlier run from {out}")
         stages = len(plan.training.stages)
         say(f"training the fuzzy knowledge base {fuzzy_kb!r} through {stages} curriculum stages")
@@ -680,7 +749,7 @@ def run_demo(config: DemoConfig) -> DemoOutcome:
         step_logs=step_logs,
     )
     write_json(
-        out / "results.json",
+        out / RESULTS,
         fuzzy,
         crisp,
         fleet,
@@ -694,7 +763,8 @@ def run_demo(config: DemoConfig) -> DemoOutcome:
             "command": demo_command_line(config),
         },
     )
-    path = write_report(report, out / "report.md")
+    path = write_report(report, out / REPORT)
+    (out / UNFINISHED).unlink(missing_ok=True)  # the folder now holds this one run, whole
     print(f"report: {path.resolve()}")
     return DemoOutcome(path, pid)
 

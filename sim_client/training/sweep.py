@@ -17,13 +17,13 @@ import re
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO, TextIO
 
 from sim_client.training.child_guard import guarded
-from sim_client.training.demo import CRISP, FUZZY
+from sim_client.training.demo import CRISP, FUZZY, demo_report_text
 
 TRAINED = {"fuzzy": FUZZY, "crisp": CRISP}
 """Training mode → the controller name its evaluation runs carry."""
@@ -191,20 +191,54 @@ def demo_settings(folder: Path, results: Mapping[str, Any]) -> tuple[str | None,
     if isinstance(settings, Mapping) and "mode" in settings:
         seed = settings.get("seed")
         return str(settings["mode"]), seed if isinstance(seed, int) else None
-    try:
-        report = (folder / "report.md").read_text(encoding="utf-8")
-    except OSError:
+    report = demo_report_text(folder)
+    if report is None:
         return None, None
     mode = re.search(r"^\| mode \| (\w+) \|$", report, re.MULTILINE)
     seed = re.search(r"^\| training seed \| (\d+) \|$", report, re.MULTILINE)
     return (mode.group(1) if mode else None), (int(seed.group(1)) if seed else None)
 
 
-def write_sweep(output: Path, seeds: Iterable[int]) -> Path:
+def check_seeds(seeds: Sequence[int]) -> None:
+    """Refuse no seed, or a seed given twice (one folder each, and counted once).
+
+    >>> check_seeds([0, 1, 0])
+    Traceback (most recent call last):
+    ...
+    ValueError: seeds given twice (one folder each): [0]
+    """
+    if not seeds:
+        raise ValueError("give at least one seed")
+    twice = sorted({s for s in seeds if list(seeds).count(s) > 1})
+    if twice:
+        raise ValueError(f"seeds given twice (one folder each): {twice}")
+
+
+def read_results(path: Path) -> dict[str, Any]:
+    """A demo's ``results.json``: a ``ValueError`` in one line when it is not one (not JSON,
+    or no ``evaluation_learning_off`` list of runs, which the tables are made from)."""
+    try:
+        doc: Any = json.loads(path.read_text(encoding="utf-8"))
+    except ValueError as exc:
+        raise ValueError(f"{path} is not a demo's results.json (not JSON: {exc})") from None
+    runs = doc.get("evaluation_learning_off") if isinstance(doc, dict) else None
+    if not isinstance(runs, list) or not all(
+        isinstance(e, dict) and {"controller", "arena", "reached", "collisions"} <= e.keys()
+        for e in runs
+    ):
+        raise ValueError(
+            f"{path} is not a demo's results.json (no evaluation_learning_off list of runs)"
+        )
+    return dict(doc)
+
+
+def write_sweep(output: Path, seeds: Sequence[int]) -> Path:
     """Read ``seed-<n>/results.json`` of every seed, write ``sweep.md`` and ``sweep.json``;
-    the path of ``sweep.md``. A seed without results is a ``FileNotFoundError`` naming it; a
-    folder holding the demo of another seed, or quick and full demos mixed, a ``ValueError``
-    (where the demos say: :func:`demo_settings`)."""
+    the path of ``sweep.md``. No seed or a seed given twice is a ``ValueError``
+    (:func:`check_seeds`), a seed without results a ``FileNotFoundError`` naming it; a
+    ``results.json`` that is not a demo's, a folder holding the demo of another seed, or quick
+    and full demos mixed, a ``ValueError`` (where the demos say: :func:`demo_settings`)."""
+    check_seeds(seeds)
     rows: list[SeedRow] = []
     modes: dict[str, list[str]] = {}
     for seed in seeds:
@@ -217,7 +251,7 @@ def write_sweep(output: Path, seeds: Iterable[int]) -> Path:
                 f"that were run; {', '.join(found) or 'no seed folder'} in {output} "
                 f"{'have' if len(found) > 1 else 'has'} results)"
             )
-        results = json.loads(path.read_text(encoding="utf-8"))
+        results = read_results(path)
         mode, trained = demo_settings(folder, results)
         if trained is not None and trained != seed:
             raise ValueError(
@@ -367,11 +401,7 @@ def run_sweep(
     are not touched, and no ``sweep.md`` is written."""
     if config.jobs < 1:
         raise ValueError(f"jobs must be at least 1, got {config.jobs}")
-    if not config.seeds:
-        raise ValueError("give at least one seed")
-    twice = sorted({s for s in config.seeds if config.seeds.count(s) > 1})
-    if twice:
-        raise ValueError(f"seeds given twice (one folder each): {twice}")
+    check_seeds(config.seeds)
     config.output.mkdir(parents=True, exist_ok=True)
     started = time.monotonic()
     print(

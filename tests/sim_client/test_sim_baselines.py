@@ -86,3 +86,27 @@ def test_an_unknown_controller_is_a_usage_error(
 def test_compare_refuses_an_unknown_controller_with_a_value_error(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match=r"unknown bug3 \(choose from potential, bug2"):
         compare(tmp_path, names="bug3", progress=False)
+
+
+def test_a_second_run_into_the_folder_leaves_none_of_the_first_runs_pictures(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Before, a run with fewer seeds left the earlier run's ``bug2_eval_open_s1.png``."""
+    assert (
+        main(["baselines", "--output", str(tmp_path), *QUICK, "--seeds", "2", "--no-progress"]) == 0
+    )
+    mine = tmp_path / "holiday_s1.png"  # not a comparison's name: it stays
+    mine.write_bytes(b"")
+    assert main(["baselines", "--output", str(tmp_path), *QUICK, "--no-progress"]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "bug2_eval_open_s0.png",
+        "holiday_s1.png",
+        "results.json",
+        "results.md",
+    ]
+    # a folder without a comparison's results.json is not cleared
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "bug2_eval_open_s7.png").write_bytes(b"")
+    assert main(["baselines", "--output", str(other), *QUICK, "--no-progress"]) == 0
+    assert (other / "bug2_eval_open_s7.png").exists()

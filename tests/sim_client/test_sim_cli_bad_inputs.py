@@ -41,6 +41,12 @@ CASES: list[tuple[str, list[str], int, str]] = [
     ("url word", ["demo", "--url", "notaurl"], 2, "argument --url: must be an http:// or"),
     ("url ftp", ["demo", "--url", "ftp://x"], 2, "argument --url: must be an http:// or"),
     ("url port", ["demo", "--url", "http://x:port"], 2, "argument --url: must be an http://"),
+    ("url port 70000", ["demo", "--url", "http://x:70000"], 2, "--url: port must be 1-65535"),
+    ("url port 0", ["demo", "--url", "http://x:0"], 2, "--url: port must be 1-65535, got 0"),
+    # picture formats: matplotlib refused them after the run, in a traceback
+    ("run txt", ["run", "--arena", "empty", "--output", "{tmp}/b/run.txt"], 2, "--output: '"),
+    ("curve xyz", ["sensor-curve", "--output", "{tmp}/b/c.xyz"], 2, ".xyz is not a picture"),
+    ("gallery foo", ["arenas", "--picture", "{tmp}/b/gal.foo"], 2, "(give avif, eps, gif, jp"),
     # output paths: a file in the way, a folder that cannot be made
     ("run output", ["run", "--arena", "empty", "--output", "{file}/x.png"], 1, "in the way"),
     ("baselines file", ["baselines", "--output", "{file}"], 1, "in the way"),
@@ -114,3 +120,15 @@ def test_ctrl_c_is_one_line_and_exit_130(
         main([*argv, "--output", str(tmp_path / "out")])
     assert caught.value.code == 130
     assert capsys.readouterr().err == f"python -m sim_client {argv[0]}: interrupted\n"
+
+
+def test_a_picture_without_extension_is_a_png_and_says_so(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Before, ``run --output noext`` wrote noext.png and said ``wrote noext``."""
+    out = tmp_path / "noext"
+    assert main(["run", "--arena", "empty", "--max-steps", "3", "--output", str(out)]) == 0
+    assert capsys.readouterr().out.strip().splitlines()[-1] == f"wrote {out}.png"
+    assert (tmp_path / "noext.png").exists()
+    assert main(["run", "--arena", "empty", "--max-steps", "3", "--output", f"{out}.svg"]) == 0
+    assert (tmp_path / "noext.svg").read_text(encoding="utf-8").lstrip().startswith("<?xml")

@@ -6,6 +6,8 @@ lines whose last line named the client's exception.
 
 from __future__ import annotations
 
+import http.server
+import threading
 from pathlib import Path
 
 import pytest
@@ -32,6 +34,36 @@ def test_a_url_that_does_not_answer(tmp_path: Path, capsys: pytest.CaptureFixtur
     )
     assert line.startswith("python -m sim_client demo: error: ConnectError")
     assert line.endswith("(no answer from the service: is it running at --url?)")
+
+
+class QuietHandler(http.server.SimpleHTTPRequestHandler):
+    def log_message(self, format: str, *args: object) -> None:
+        pass  # the test reads stderr
+
+
+def test_a_server_that_is_not_the_service(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Before, ``python -m http.server`` at --url made the error its 12-line HTML page."""
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), QuietHandler)
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    try:
+        url = f"http://127.0.0.1:{server.server_address[1]}"
+        out = tmp_path / "out"
+        line = run_failing(
+            ["demo", "--quick", "--no-progress", "--url", url, "--output", str(out)], capsys
+        )
+    finally:
+        server.shutdown()
+        server.server_close()
+        thread.join()
+    assert line == (
+        "python -m sim_client demo: error: HTTP 501 Unsupported method ('POST'), an answer "
+        "that is not "
+        "the service's JSON (not an FDT Navigator service at --url?)"
+    )
+    assert not out.exists()
 
 
 @pytest.mark.slow

@@ -22,10 +22,13 @@ import pytest
 from sim_client.cli import main
 from sim_client.training.demo import (
     DEMO_APPLICATION_ID,
+    UNFINISHED,
     DemoConfig,
     OutputFolderError,
     check_output,
+    clear_previous_run,
     fresh_database,
+    holds_a_demo,
     made_by_a_demo,
 )
 from sim_client.training.report import DemoReport, render
@@ -39,7 +42,7 @@ def earlier_run(out: Path, database: str = "fdt.sqlite3") -> list[Path]:
     report = render(DemoReport(settings={"mode": "quick", "database": database}))
     files = {
         out / "report.md": report,
-        out / "results.json": "{}",
+        out / "results.json": '{"settings": {"mode": "quick", "seed": 0}}',
         out / "pictures" / "eval-eval_open.png": "png",
         out / "rules" / "w0.txt": "# w0",
         out / "steps" / "fuzzy-DT.csv": "arena,seed",
@@ -124,6 +127,57 @@ def test_only_the_file_a_demo_made_counts_as_its_database(tmp_path: Path) -> Non
     check_output(DemoConfig(output=tmp_path, url="http://fdt:8000"))  # --url deletes no file
 
 
+def test_a_folder_with_a_report_of_ones_own_is_not_cleared(tmp_path: Path) -> None:
+    """Before, any report.md or results.json made a folder a demo's: the demo's file names
+    went from a folder of thesis notes (3 files of 3 here)."""
+    files = {
+        tmp_path / "report.md": "# My thesis notes\n\n| setting | value |\n",
+        tmp_path / "results.json": '{"accuracy": 0.9}',
+        tmp_path / "pictures" / "eval-figure1.png": "png",
+        tmp_path / "rules" / "w1.txt": "my rules",
+        tmp_path / "steps" / "my-DT.csv": "a,b",
+    }
+    for path, text in files.items():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text, encoding="utf-8")
+    assert not holds_a_demo(tmp_path)
+    assert clear_previous_run(tmp_path) == 0
+    assert all(path.read_text(encoding="utf-8") == text for path, text in files.items())
+    (tmp_path / UNFINISHED).unlink()  # the note of this run, which only begins here
+    # a demo's own report or results.json does make it a demo's folder
+    (tmp_path / "report.md").write_text(
+        render(DemoReport(settings={"mode": "full"})), encoding="utf-8"
+    )
+    assert holds_a_demo(tmp_path)
+    assert clear_previous_run(tmp_path) == 4  # report.md and the demo's three names
+
+
+def test_a_run_stopped_after_clearing_leaves_a_folder_plainly_unfinished(
+    tmp_path: Path,
+) -> None:
+    """Before, a demo stopped once it had cleared the earlier run left that run's report.md
+    and results.json (linking pictures now gone) beside its own database and log."""
+    earlier = earlier_run(tmp_path)
+    fresh_database(tmp_path)  # the stopped run's service had its database here
+    assert clear_previous_run(tmp_path, "python -m sim_client demo --quick") == len(earlier)
+    assert not any(path.exists() for path in earlier)
+    note = (tmp_path / UNFINISHED).read_text(encoding="utf-8")
+    assert note.startswith("# Unfinished demo run\n")
+    assert "`python -m sim_client demo --quick`" in note
+    # it got as far as the rules files; then the next run into the same folder
+    (tmp_path / "rules").mkdir(exist_ok=True)
+    (tmp_path / "rules" / "w2.txt").write_text("# w2", encoding="utf-8")
+    (tmp_path / "fdt.sqlite3").unlink()  # say, a run with --url: no database to go by
+    assert holds_a_demo(tmp_path)  # the note says whose folder it is
+    check_output(DemoConfig(output=tmp_path))
+    assert clear_previous_run(tmp_path) == 1
+    assert not (tmp_path / "rules" / "w2.txt").exists()
+    # and a folder holding only a demo's database is a demo's folder too
+    (tmp_path / UNFINISHED).unlink()
+    fresh_database(tmp_path)
+    assert holds_a_demo(tmp_path)
+
+
 def test_a_demo_that_cannot_reach_its_service_keeps_the_earlier_run(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -134,6 +188,20 @@ def test_a_demo_that_cannot_reach_its_service_keeps_the_earlier_run(
     assert caught.value.code == 1
     assert "no answer from the service" in capsys.readouterr().err
     assert all(path.exists() for path in files)
+    assert not (tmp_path / UNFINISHED).exists()
+
+
+def test_a_demo_that_cannot_reach_its_service_makes_no_folder(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Before, ``--output`` was made before the service was asked, and left empty."""
+    url = f"http://127.0.0.1:{free_port()}"
+    out = tmp_path / "new" / "out"
+    with pytest.raises(SystemExit) as caught:
+        main(["demo", "--quick", "--no-progress", "--url", url, "--output", str(out)])
+    assert caught.value.code == 1
+    assert "no answer from the service" in capsys.readouterr().err
+    assert not (tmp_path / "new").exists()
 
 
 @pytest.mark.slow

@@ -30,7 +30,7 @@ def test_quick_demo_writes_everything_and_stops_the_service(
     stale = out / "pictures" / "eval-from-an-earlier-run.png"  # a full run's, say
     stale.parent.mkdir(parents=True)
     stale.write_bytes(b"")
-    (out / "report.md").write_text("an earlier demo's report", encoding="utf-8")
+    (out / "results.json").write_text('{"settings": {"mode": "full"}}', encoding="utf-8")
     mine = [out / "pictures" / "holiday" / "beach.png", out / "rules" / "README.txt"]
     for path in mine:  # not the demo's: they stay
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -41,7 +41,7 @@ def test_quick_demo_writes_everything_and_stops_the_service(
     assert all(path.exists() for path in mine)
     # without a terminal, progress comes as lines (a log heard nothing for minutes)
     said = capsys.readouterr().out
-    assert "demo: cleared 1 file of an earlier run" in said
+    assert "demo: cleared 2 files of an earlier run" in said  # the picture and results.json
     for desc in ("training fuzzy", "training crisp", "evaluation, learning off"):
         assert re.search(rf"demo: {desc}: (\d+)/\1 runs, done", said), desc
     assert outcome.report == out / "report.md"
@@ -77,6 +77,7 @@ def test_quick_demo_writes_everything_and_stops_the_service(
     assert all(f"pictures/{p.name}" in text for p in pictures)
     assert (out / "fdt.sqlite3").stat().st_size > 0
     assert made_by_a_demo(out)  # so the next demo here may delete it
+    assert not (out / "unfinished.md").exists()  # the run finished: its note is gone
     results = json.loads((out / "results.json").read_text(encoding="utf-8"))
     assert results["settings"] == {
         "mode": "quick",
@@ -116,6 +117,11 @@ def test_a_folder_that_holds_no_demo_is_not_cleared(tmp_path: Path) -> None:
     picture.write_bytes(b"")
     assert clear_previous_run(tmp_path) == 0
     assert picture.exists()
-    (tmp_path / "results.json").write_text("{}", encoding="utf-8")
-    assert clear_previous_run(tmp_path) == 1
+    (tmp_path / "unfinished.md").unlink()  # the note of the run that began writing there
+    (tmp_path / "results.json").write_text("{}", encoding="utf-8")  # not a demo's either
+    assert clear_previous_run(tmp_path) == 0
+    assert picture.exists()
+    (tmp_path / "unfinished.md").unlink()
+    (tmp_path / "results.json").write_text('{"settings": {"mode": "quick"}}', encoding="utf-8")
+    assert clear_previous_run(tmp_path) == 2
     assert not picture.exists()

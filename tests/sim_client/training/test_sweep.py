@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from sim_client.cli import main as cli_main
+from sim_client.training.report import DemoReport, render
 from sim_client.training.sweep import SweepConfig, demo_command, run_sweep
 
 FAKE_DEMO = """
@@ -127,7 +128,8 @@ def test_aggregating_checks_the_seed_and_mode_each_demo_says(
         "seed 2, not 1 (seed-<n> must be the demo of --seed n)"
     )
     # a demo from before results.json said it: its report.md's settings table
-    _demo_folder(tmp_path, 3, {}, report="| mode | quick |\n| training seed | 3 |\n")
+    report = render(DemoReport(settings={"mode": "quick", "training seed": "3"}))
+    _demo_folder(tmp_path, 3, {}, report=report)
     assert cli_main([*args, "0", "3"]) == 1
     assert "the seed folders mix quick and full demos (full: seed-0; quick: seed-3)" in (
         capsys.readouterr().err
@@ -140,3 +142,43 @@ def test_a_missing_seed_with_no_folder_there_reads_well(
 ) -> None:
     assert cli_main(["sweep", "--aggregate-only", "--output", str(tmp_path), "--seeds", "0"]) == 1
     assert f"no seed folder in {tmp_path} has results)" in capsys.readouterr().err
+
+
+def test_aggregating_refuses_a_seed_given_twice(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Before, ``--aggregate-only --seeds 0 0`` counted seed 0's runs twice (the sweep itself
+    refused it)."""
+    _demo_folder(tmp_path, 0, {"mode": "full", "seed": 0})
+    args = ["sweep", "--aggregate-only", "--output", str(tmp_path), "--seeds", "0", "0"]
+    assert cli_main(args) == 1
+    assert capsys.readouterr().err.strip() == (
+        "python -m sim_client sweep: error: seeds given twice (one folder each): [0]"
+    )
+    assert not (tmp_path / "sweep.md").exists()
+
+
+@pytest.mark.parametrize(
+    ("text", "says"),
+    [
+        ("{}", "no evaluation_learning_off list of runs"),
+        ('{"evaluation_learning_off": [{"arena": "x"}]}', "no evaluation_learning_off list"),
+        ("[1, 2]", "no evaluation_learning_off list of runs"),
+        ("not json", "not JSON: Expecting value"),
+    ],
+    ids=["empty", "runs without fields", "a list", "not JSON"],
+)
+def test_a_results_json_that_is_not_a_demos_is_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str, says: str
+) -> None:
+    """Before, ``{}`` was a KeyError traceback."""
+    (tmp_path / "seed-0").mkdir()
+    path = tmp_path / "seed-0" / "results.json"
+    path.write_text(text, encoding="utf-8")
+    assert cli_main(["sweep", "--aggregate-only", "--output", str(tmp_path), "--seeds", "0"]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith(
+        f"python -m sim_client sweep: error: {path} is not a demo's results.json ("
+    )
+    assert says in err
+    assert len(err.strip().splitlines()) == 1
