@@ -15,8 +15,10 @@ from __future__ import annotations
 
 import asyncio
 import dataclasses
+import errno
 import functools
 import json
+import os
 import sqlite3
 import time
 from collections.abc import Callable, Iterator, Mapping
@@ -245,6 +247,13 @@ def check_output(config: DemoConfig) -> None:
             "into: give another --output (e.g. demo-output)"
         )
     if config.url:
+        # the folder is made only once the service answers: a file in its way is said now,
+        # before knowledge bases are made on the service
+        for folder in (config.output, *config.output.parents):
+            if folder.exists():
+                if not folder.is_dir():
+                    raise FileExistsError(errno.EEXIST, os.strerror(errno.EEXIST), str(folder))
+                break
         return  # the service's own database; the demo deletes no file but its own outputs
     database = config.output / DATABASE
     if database.is_dir():

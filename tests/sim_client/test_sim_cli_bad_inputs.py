@@ -54,6 +54,7 @@ CASES: list[tuple[str, list[str], int, str]] = [
     ("sweep file", ["sweep", "--quick", "--seeds", "0", "--output", "{file}"], 1, "in the way"),
     ("picture file", ["arenas", "--picture", "{file}/x.png"], 1, "in the way"),
     ("demo below file", ["demo", "--quick", "--output", "{file}/sub"], 1, "in the way"),
+    ("demo url file", ["demo", "--url", "http://127.0.0.1:1", "--output", "{file}/s"], 1, "in the"),
     ("demo unmakeable", ["demo", "--quick", "--output", UNMAKEABLE], 1, "No such file"),
     ("baselines unmakeable", ["baselines", "--output", UNMAKEABLE], 1, "No such file"),
     ("curve unmakeable", ["sensor-curve", "--output", f"{UNMAKEABLE}/c.png"], 1, "No such file"),
