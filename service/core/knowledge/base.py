@@ -536,6 +536,7 @@ class KnowledgeBase:
             except KeyError:
                 for inst in removed:
                     w.tree.add(inst, label)
+                w.drop_views()  # the same content, but restructured: other node objects
                 raise ValueError(
                     f"experience was never learned in w{world}: its example is not in the tree"
                 ) from None

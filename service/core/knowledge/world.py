@@ -157,6 +157,11 @@ class World:
     def touch(self) -> None:
         """One learning event happened: bump the version, drop the derived views."""
         self.version += 1
+        self.drop_views()
+
+    def drop_views(self) -> None:
+        """Forget the derived views of this version (they map leaves by node identity, and a
+        tree restructured back to the same content has new nodes)."""
         self._view = None
         self._hash = None
         self._decision_view = None
