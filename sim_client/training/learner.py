@@ -12,14 +12,10 @@ rule's turn: only a learning robot can specialise the rule.
 
 from __future__ import annotations
 
-import math
-import os
 from collections.abc import Sequence
 from typing import Protocol
 
 from clients.models import Decision, Experience, LearnResult, Percept
-from clients.models import Point as ModelPoint
-from clients.models import Pose as ModelPose
 from sim_client.controllers.base import Observation, Transition
 from sim_client.geometry import Pose, wrap_degrees
 from sim_client.motion import StepResult
@@ -29,46 +25,6 @@ from sim_client.training.attribution import choice_note
 
 DEFAULT_SPEED = 0.06
 """Forward speed of every step, m/s (6 mm per 0.1 s step; the Khepera's top speed is 0.08)."""
-
-
-SPELL_ENV = "FDT_W4_SPELL"
-"""Set to 1 to judge w4 experiences over their whole spell (:func:`judge_spell`); temporary."""
-
-
-def _distance(pose: ModelPose, goal: ModelPoint) -> float:
-    return math.hypot(goal.x - pose.x, goal.y - pose.y)
-
-
-def judge_spell(spell: Sequence[Experience], *, reached: bool) -> list[Experience]:
-    """The experiences of one w4 spell, judged over the spell rather than step by step.
-
-    A spell is a run of consecutive experiences the service files under w4 (their percept
-    echoes a wall side). It succeeded when none of its steps collided and the robot ended it
-    closer to the goal than where it began (Bug2's leave condition) or at the goal; then its
-    steps are reported ``useful``, otherwise not useful. The percepts go without ``robot_id``:
-    the service clears a robot's oscillation window when it leaves w4, which is when a spell
-    is reported, and a step with ``useful`` and no outcome would block the oscillation test.
-    """
-    if not spell:
-        return []
-
-    first, last = spell[0], spell[-1]
-    assert first.outcome is not None
-    assert last.outcome is not None
-    start = _distance(first.percept.pose or first.outcome.before, first.outcome.goal)
-    end = _distance(last.outcome.after, last.outcome.goal)
-    clean = not any(e.outcome is not None and e.outcome.collided for e in spell)
-    success = clean and (reached or end < start)
-    return [
-        Experience(
-            percept=e.percept.model_copy(update={"robot_id": None}),
-            action=e.action,
-            useful=success,
-            decision_id=e.decision_id,
-            idempotency_key=e.idempotency_key,
-        )
-        for e in spell
-    ]
 
 
 class DecisionService(Protocol):
@@ -123,7 +79,6 @@ class ServiceLearner:
         speed: float = DEFAULT_SPEED,
         report_every: int = 1,
         archive: list[Experience] | None = None,
-        judge_spells: bool | None = None,
     ) -> None:
         if speed <= 0:
             raise ValueError(f"speed must be > 0, got {speed}")
@@ -138,24 +93,15 @@ class ServiceLearner:
         self.archive = archive
         """When given, every reported experience that grew a tree (``learned``) is also appended
         here, so a replay into a fresh knowledge base rebuilds the same trees."""
-        self.judge_spells = (
-            os.environ.get(SPELL_ENV, "") == "1" if judge_spells is None else judge_spells
-        )
-        self._spell: list[Experience] = []
 
     @property
     def learning(self) -> bool:
         return self.agent.learning
 
     def reset(self) -> None:
-        self._end_spell(reached=False)
         self.flush()
         self.agent.start_episode()
         self._pending = None
-
-    def _end_spell(self, *, reached: bool) -> None:
-        spell, self._spell = self._spell, []
-        self._unreported.extend(judge_spell(spell, reached=reached))
 
     def flush(self) -> None:
         """Report the experiences not yet sent (one batched ``POST /learn``)."""
@@ -189,12 +135,6 @@ class ServiceLearner:
             transition.result,
             transition.next_observation,
         )
-        if self.judge_spells and experience.percept.wall_side is not None:
-            self._spell.append(experience)
-            if transition.done:
-                self._end_spell(reached=transition.reached)
-        else:
-            self._end_spell(reached=False)
-            self._unreported.append(experience)
+        self._unreported.append(experience)
         if len(self._unreported) >= self.report_every or transition.done:
             self.flush()
