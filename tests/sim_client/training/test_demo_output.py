@@ -152,6 +152,36 @@ def test_a_folder_with_a_report_of_ones_own_is_not_cleared(tmp_path: Path) -> No
     assert clear_previous_run(tmp_path) == 4  # report.md and the demo's three names
 
 
+@pytest.mark.parametrize("url", [None, "http://127.0.0.1:{port}"], ids=["local", "url"])
+@pytest.mark.parametrize(
+    ("name", "text"),
+    [("report.md", "# My thesis notes\n"), ("results.json", '{"accuracy": 0.9}')],
+)
+def test_a_report_or_results_of_ones_own_is_not_overwritten(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    name: str,
+    text: str,
+    url: str | None,
+) -> None:
+    """Before, only the clearing was guarded: the finished run wrote its report.md and
+    results.json over a folder's own."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "notes").mkdir()
+    (tmp_path / "notes" / name).write_text(text, encoding="utf-8")
+    more = [] if url is None else ["--url", url.format(port=free_port())]
+    assert main(["demo", "--quick", "--no-progress", "--output", "notes", *more]) == 2
+    assert capsys.readouterr().err == (
+        f"python -m sim_client demo: error: notes/{name} is not a demo's {name}, and the demo "
+        "writes its own there: give another --output (or move the file yourself if it may go)\n"
+    )
+    assert [p.name for p in (tmp_path / "notes").iterdir()] == [name]  # nothing made
+    assert (tmp_path / "notes" / name).read_text(encoding="utf-8") == text
+    earlier_run(tmp_path / "demo")  # a demo's own are the demo's to replace
+    check_output(DemoConfig(output=tmp_path / "demo"))
+
+
 def test_a_run_stopped_after_clearing_leaves_a_folder_plainly_unfinished(
     tmp_path: Path,
 ) -> None:
