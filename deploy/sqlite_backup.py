@@ -27,6 +27,7 @@ import os
 import sqlite3
 import sys
 import time
+import urllib.parse
 from collections.abc import Mapping, Sequence
 from contextlib import closing
 from dataclasses import asdict, dataclass
@@ -85,10 +86,23 @@ def sqlite_path(database: str) -> Path:
             f"FDT_DATABASE_URL '{scheme}://…' is not a SQLite file URL; back up PostgreSQL with "
             "pg_dump (docs/operations.md)"
         )
-    path = rest.removeprefix("/").split("?", 1)[0]
+    # as SQLAlchemy reads it (the service's engine): the query cut off, then %XX decoded
+    path = urllib.parse.unquote(rest.removeprefix("/").split("?", 1)[0])
     if not path or path == ":memory:":
         raise BackupError(f"FDT_DATABASE_URL {database!r} names no database file")
     return Path(path)
+
+
+def sqlite_uri(path: Path, mode: str) -> str:
+    """The ``file:`` URI of ``path`` with SQLite's open ``mode`` (https://sqlite.org/uri.html).
+
+    The path is percent-encoded: as it is, a ``#`` or ``?`` in it would end the file name there
+    (and drop the ``mode``, so SQLite would create an empty file), and a ``%41`` be decoded.
+
+    >>> sqlite_uri(Path("/data/a#b/c%41 d?.sqlite3"), "rw")
+    'file:/data/a%23b/c%2541%20d%3F.sqlite3?mode=rw'
+    """
+    return f"file:{urllib.parse.quote(str(path.absolute()))}?mode={mode}"
 
 
 def database_from(environ: Mapping[str, str], override: str | None) -> Path:
@@ -100,7 +114,7 @@ def open_existing(path: Path, busy_timeout_s: float = 30.0) -> sqlite3.Connectio
     """Connect to a database file that must already exist (never creates an empty one)."""
     if not path.is_file():
         raise BackupError(f"database file {str(path)!r} does not exist")
-    return sqlite3.connect(f"file:{path}?mode=rw", uri=True, timeout=busy_timeout_s)
+    return sqlite3.connect(sqlite_uri(path, "rw"), uri=True, timeout=busy_timeout_s)
 
 
 def inspect(connection: sqlite3.Connection) -> tuple[str, dict[str, int]]:
@@ -131,7 +145,7 @@ def fsync_path(path: Path) -> None:
 
 def copy_database(source: sqlite3.Connection, target: Path) -> tuple[str, dict[str, int]]:
     """Copy ``source`` into the new file ``target`` in one snapshot, then check the copy."""
-    with closing(sqlite3.connect(target)) as copy:
+    with closing(sqlite3.connect(sqlite_uri(target, "rwc"), uri=True)) as copy:
         source.backup(copy)  # pages=-1: the whole snapshot in one read transaction
         copy.execute("PRAGMA journal_mode=DELETE")  # one self-contained file, no -wal
         verdict, tables = inspect(copy)

@@ -7,6 +7,7 @@ commit keeps holds in it), and hold at least every row committed before the back
 
 from __future__ import annotations
 
+import doctest
 import functools
 import importlib.util
 import json
@@ -15,6 +16,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import urllib.parse
 from contextlib import closing
 from pathlib import Path
 from types import ModuleType
@@ -394,3 +396,81 @@ def test_verify_reports_a_file_sqlite_cannot_read_as_json(
     assert report["integrity"] == error
     assert report["tables"] == {}
     assert report["bytes"] == target.stat().st_size
+
+
+# Characters that mean something in a SQLite ``file:`` URI (``#`` ends it, ``?`` starts its query,
+# ``%XX`` is decoded) or in a URL; each a folder of its own and also in the file names.
+ODD_NAMES = ["a#b", "a?b", "c%41", "d%2541", "sp ace", "e&mode=ro"]
+
+
+def files_under(folder: Path) -> list[str]:
+    return sorted(str(p.relative_to(folder)) for p in folder.rglob("*"))
+
+
+@pytest.mark.parametrize("name", ODD_NAMES)
+def test_backup_verify_restore_of_files_whose_path_needs_escaping(
+    tmp_path: Path, name: str
+) -> None:
+    """Before, a ``#`` or ``?`` in the path backed up, verified and restored an empty database
+    (``file:odd/a#b/…`` opened ``odd/a``, creating it) and ``%41`` opened another folder."""
+    folder = tmp_path / name
+    folder.mkdir()
+    live = folder / f"fdt{name}.sqlite3"
+    make_database(live, rows=7)
+    copy = folder / f"backup{name}.sqlite3"
+
+    made = run_tool("backup", str(copy), database=live, cwd=tmp_path)
+    assert made.returncode == 0, made.stderr
+    assert json.loads(made.stdout)["tables"] == {"events": 7, "ledger": 1}
+    assert assert_consistent(copy) == 7
+
+    checked = run_tool("verify", str(copy.relative_to(tmp_path)), cwd=tmp_path)
+    assert checked.returncode == 0, checked.stderr
+    assert json.loads(checked.stdout)["tables"] == {"events": 7, "ledger": 1}
+
+    target = folder / f"restored{name}.sqlite3"
+    make_database(target, rows=2)
+    back = run_tool("restore", str(copy), database=target, cwd=tmp_path)
+    assert back.returncode == 0, back.stderr
+    assert json.loads(back.stdout)["tables"] == {"events": 7, "ledger": 1}
+    assert assert_consistent(target) == 7
+    moved = json.loads(back.stdout)["moved_aside"]
+    assert len(moved) == 1
+    assert assert_consistent(Path(moved[0])) == 2
+    # nothing but the three databases (and what the restore moved aside) anywhere
+    assert files_under(tmp_path) == sorted(
+        [name, *(str(p.relative_to(tmp_path)) for p in (live, copy, target, Path(moved[0])))]
+    )
+
+
+@pytest.mark.parametrize("name", ODD_NAMES)
+def test_a_missing_file_whose_path_needs_escaping_is_not_created(tmp_path: Path, name: str) -> None:
+    (tmp_path / name).mkdir()
+    missing = tmp_path / name / "nope.sqlite3"
+    refused = run_tool("verify", str(missing), cwd=tmp_path)
+    assert refused.returncode == 1
+    assert "does not exist" in refused.stderr
+    assert files_under(tmp_path) == [name]
+
+
+@pytest.mark.parametrize("name", ODD_NAMES)
+def test_a_sqlite_url_names_the_file_the_service_opens(name: str) -> None:
+    """``FDT_DATABASE_URL`` is read as the service's engine reads it (SQLAlchemy decodes
+    ``%XX`` in the database part and cuts the query off at the first ``?``)."""
+    from sqlalchemy.engine import make_url
+
+    tool = load_tool_module()
+    for url in (
+        f"sqlite:////data/{name}/fdt.sqlite3",
+        f"sqlite:///./{urllib.parse.quote(name)}/fdt.sqlite3?timeout=5",
+        f"sqlite:////data/{urllib.parse.quote(name)}/fdt.sqlite3",
+    ):
+        database = make_url(url).database
+        assert database is not None
+        assert tool.sqlite_path(url) == Path(database), url
+
+
+def test_the_tools_docstring_examples_run() -> None:
+    result = doctest.testmod(load_tool_module())
+    assert result.attempted > 0
+    assert result.failed == 0
