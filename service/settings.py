@@ -20,7 +20,7 @@ from typing import Literal
 from pydantic import Field, ValidationError, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-from service.store.urls import database_url_problem
+from service.store.urls import database_url_problem, sqlite_file
 
 Scope = Literal["read", "write", "admin"]
 SCOPE_ORDER: tuple[Scope, ...] = ("read", "write", "admin")
@@ -162,8 +162,7 @@ class Settings(BaseSettings):
         """The database file of a file-backed SQLite URL (None for memory or other engines)."""
         if not self.is_sqlite or in_memory_sqlite(self.database_url):
             return None
-        _, _, rest = self.database_url.partition(":///")
-        return Path(rest.split("?", 1)[0])
+        return Path(sqlite_file(self.database_url))
 
 
 class SettingsError(ValueError):

@@ -41,3 +41,12 @@ def database_url_problem(url: str) -> str | None:
             "(postgresql+psycopg://user@host/db), and this URL names another database or driver"
         )
     return None
+
+
+def sqlite_file(url: str) -> str:
+    """The file a SQLite URL names, as the engine opens it (``%XX`` decoded, the query cut off).
+
+    >>> sqlite_file("sqlite:///./data/a%23b/fdt.sqlite3?timeout=5")
+    './data/a#b/fdt.sqlite3'
+    """
+    return make_url(url).database or ""

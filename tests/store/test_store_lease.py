@@ -20,6 +20,7 @@ from pathlib import Path
 import pytest
 from sqlalchemy import create_engine, text
 
+from service.settings import Settings
 from service.store import lease
 from service.store.db import Database, DatabaseClosedError
 from service.store.lease import cv_lease, cv_lease_key, sqlite_lease_path
@@ -132,6 +133,24 @@ def test_the_sqlite_lease_file_sits_next_to_the_database(sqlite_database: Databa
     assert odd.parent == lock.parent
     assert odd.name.startswith("cv-h")
     assert odd.name.endswith("-w0.lock")
+
+
+def test_a_percent_encoded_sqlite_url_names_one_folder_for_the_file_and_its_leases(
+    tmp_path: Path,
+) -> None:
+    """SQLAlchemy decodes ``%23`` in a SQLite URL; the store made the folder ``a%23b`` while
+    SQLite opened ``a#b`` (and put the leases beside a file that was not there)."""
+    db = Database(Settings(database_url=f"sqlite:///{tmp_path}/a%23b/fdt.sqlite3"))
+    try:
+        with db.engine.connect() as conn:
+            conn.execute(text("SELECT 1"))
+        with cv_lease(db, "default", 1) as held:
+            assert held
+    finally:
+        db.dispose()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a#b"]
+    assert (tmp_path / "a#b" / "fdt.sqlite3").is_file()
+    assert (tmp_path / "a#b" / "fdt.sqlite3.leases" / "cv-default-w1.lock").is_file()
 
 
 def test_without_a_lock_the_sqlite_lease_is_granted_with_a_log_line(
