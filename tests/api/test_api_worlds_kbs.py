@@ -306,6 +306,11 @@ GAP_AT_200 = {**SHARP_IR, "VF": [0, 0, 100, 200], "SF": [200, 350, 450, 550]}
             {"GRL": {**GRL_DEFAULT, "FR": [-5, 0, 5]}},
             "membership.GRL: no term is above 0 at -5 (the terms must cover [-180, 180])",
         ),
+        (  # before: 500, a ZeroDivisionError computing the term's centre
+            {"turn": {**TURN_DEFAULT, "TSL": [0, 0, 5e-324]}},
+            "membership.turn.TSL: an output term must have an area > 0, got breakpoints "
+            "[0.0, 0.0, 5e-324]",
+        ),
     ],
 )
 def test_a_partition_that_leaves_its_range_or_a_gap_is_refused(

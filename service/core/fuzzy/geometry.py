@@ -62,6 +62,17 @@ def shape_area_moment(
     return area, moment
 
 
+def term_area(corners: tuple[float, float, float, float]) -> float:
+    """Area of the term with these corners, as :class:`OutputGeometry` computes it: an output
+    term must have one > 0 to be defuzzified (a support of 5e-324 has area 0 in floats).
+
+    >>> term_area((0.0, 0.0, 0.0, 5e-324)), term_area((-15.0, -5.0, 5.0, 15.0))
+    (0.0, 20.0)
+    """
+    a, b, c, d = corners
+    return shape_area_moment(a, d, 1.0, b - a, d - c)[0]
+
+
 class OutputGeometry:
     """Precomputed geometry of an output variable's terms, for fast defuzzification.
 
@@ -112,6 +123,12 @@ class OutputGeometry:
             shape_area_moment(c[0], c[3], 1.0, c[1] - c[0], c[3] - c[2]) for c in corners
         ]
         self.full_areas = [am[0] for am in areas_moments]
+        for name, area, c in zip(self.names, self.full_areas, corners, strict=True):
+            if not area > 0.0:
+                raise ValueError(
+                    f"output term {name!r} of {variable.name!r}: its area must be > 0 to "
+                    f"defuzzify, got {area!r} for corners {list(c)}"
+                )
         self.centres = [am[1] / am[0] for am in areas_moments]
         self.by_centre = tuple(sorted(range(len(corners)), key=lambda j: (self.centres[j], j)))
         self.upper_seam = tuple(

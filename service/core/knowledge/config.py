@@ -14,6 +14,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Literal, TypeGuard
 
+from service.core.fuzzy.geometry import term_area
+
 Mode = Literal["fuzzy", "crisp"]
 MetricName = Literal["ks", "gain_ratio", "info_gain"]
 DefuzzifierName = Literal["centroid", "area_weighted"]
@@ -272,6 +274,13 @@ def _number_in(name: str, value: object, low: float, high: float) -> None:
 _GROUPS = ("distance", "GRL", "turn")
 
 
+def _corners(values: tuple[float, ...]) -> tuple[float, float, float, float]:
+    """A triangle's or trapezoid's breakpoints as four corners (a triangle's peak twice)."""
+    if len(values) == 3:
+        return (values[0], values[1], values[1], values[2])
+    return (values[0], values[1], values[2], values[3])
+
+
 def _membership(spec: object) -> MembershipSpec:
     if not isinstance(spec, dict):
         raise ValueError("membership must be an object of variable groups")
@@ -296,6 +305,12 @@ def _membership(spec: object) -> MembershipSpec:
             values = tuple(float(p) for p in points)
             if list(values) != sorted(values):
                 raise ValueError(f"{where} breakpoints must be finite and non-decreasing")
+            if group == "turn" and not term_area(_corners(values)) > 0.0:
+                # the output is defuzzified by its area (OutputGeometry divides by it)
+                raise ValueError(
+                    f"{where}: an output term must have an area > 0, got breakpoints "
+                    f"{list(values)}"
+                )
             parsed[str(term)] = values
         out[group] = parsed
     return out

@@ -102,3 +102,28 @@ def test_columns_match_single() -> None:
             a, m = geometry.area_moment(h[:, j].tolist())
             assert area[j] == pytest.approx(a, abs=1e-9)
             assert moment[j] == pytest.approx(m, abs=1e-7)
+
+
+@pytest.mark.parametrize(
+    "term",
+    [Triangle("TSL", 0, 0, 5e-324), Trapezoid("TSL", 0, 0, 0, 5e-324)],
+    ids=["triangle", "trapezoid"],
+)
+def test_an_output_term_of_zero_area_is_refused_by_name(term: Triangle | Trapezoid) -> None:
+    """A support of 5e-324 has area 0 in floats: before, a ZeroDivisionError computing the
+    term's centre (a 500 through ``POST /kbs``); now a ValueError naming the term, from the
+    geometry and from an engine built on it."""
+    from service.core.fuzzy.engine import MamdaniEngine
+    from service.core.fuzzy.rules import Rule
+
+    output = LinguisticVariable("turn", -180, 180, [term, Trapezoid("TFW", -15, -5, 5, 15)])
+    with pytest.raises(ValueError, match=r"output term 'TSL' of 'turn': its area must be > 0"):
+        OutputGeometry(output)
+    x = LinguisticVariable("X", 0, 1, [Triangle("x", 0, 0, 1)])
+    with pytest.raises(ValueError, match=r"output term 'TSL'"):
+        MamdaniEngine([x], output, [Rule((), ("TSL",))], seam="linear")
+
+
+def test_a_tiny_output_term_of_positive_area_is_kept() -> None:
+    output = LinguisticVariable("turn", -180, 180, [Triangle("T", 0, 5e-324, 1e-323)])
+    assert OutputGeometry(output).full_areas[0] > 0

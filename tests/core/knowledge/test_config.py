@@ -31,6 +31,8 @@ def test_round_trip_with_membership() -> None:
         ("membership", {"GRL": {"FR": [-10, True, 0, 10]}}, r"membership\.GRL\.FR .*numbers"),
         ("membership", {"GRL": {"FR": [-10, "a", 0, 10]}}, r"membership\.GRL\.FR .*numbers"),
         ("membership", {"GRL": {"FR": [-10, float("nan"), 0, 10]}}, r"membership\.GRL\.FR"),
+        # an output term is defuzzified by its area: one of 0 (5e-324 wide) is refused
+        ("membership", {"turn": {"TSL": [0, 0, 5e-324]}}, r"membership\.turn\.TSL: .*area > 0"),
     ],
 )
 def test_bad_values_name_the_field(field: str, value: object, message: str) -> None:
