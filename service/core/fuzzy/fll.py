@@ -231,14 +231,34 @@ class FLLError(ValueError):
         self.line = line
 
 
+_DECIMAL = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
+"""An FLL number as fuzzylite reads it: ASCII digits, an optional point and exponent
+(``1e3``, ``-0.5``, ``2.5e-05``). Python's ``float`` alone would take more: ``1_80``,
+Arabic-Indic digits, surrounding whitespace."""
+_NON_FINITE = frozenset({"nan", "+nan", "-nan", "inf", "+inf", "-inf", "infinity", "-infinity"})
+
+
 def _float(token: str, line: int, what: str) -> float:
-    try:
-        value = float(token)
-    except ValueError:
-        raise FLLError(line, f"{what} must be a number, got {token!r}") from None
-    if not math.isfinite(value):
+    if _DECIMAL.fullmatch(token) is None:
+        if token.lower() in _NON_FINITE:
+            raise FLLError(line, f"{what} must be finite, got {token!r}")
+        raise FLLError(
+            line, f"{what} must be a number (ASCII digits, point, exponent), got {token!r}"
+        )
+    value = float(token)
+    if not math.isfinite(value):  # beyond the float range: 1e400
         raise FLLError(line, f"{what} must be finite, got {token!r}")
     return value
+
+
+def _resolution(token: str, line: int) -> int:
+    """``Centroid N``'s ``N``: a number of integer value >= 1 (``1000``, ``1e3``)."""
+    value = _float(token, line, "the resolution")
+    if not value.is_integer():
+        raise FLLError(line, f"the resolution must be an integer, got {token!r}")
+    if value < 1:
+        raise FLLError(line, f"the resolution must be >= 1, got {token!r} (fuzzylite answers nan)")
+    return int(value)
 
 
 def _checked_name(kind: str, name: str, line: int) -> str:
@@ -524,16 +544,7 @@ class _Parser:
                 if not parts or parts[0] != "Centroid" or len(parts) > 2:
                     raise FLLError(number, f"only 'Centroid N' is supported, got {value!r}")
                 if len(parts) == 2:
-                    try:
-                        self.resolution = int(parts[1])
-                    except ValueError:
-                        raise FLLError(number, f"bad resolution {parts[1]!r}") from None
-                    if self.resolution < 1:
-                        raise FLLError(
-                            number,
-                            f"the resolution must be >= 1, got {parts[1]!r} (fuzzylite "
-                            "answers nan)",
-                        )
+                    self.resolution = _resolution(parts[1], number)
                 return
             if key == "default" and self.section == "OutputVariable":
                 if value.lower() != "nan":

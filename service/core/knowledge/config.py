@@ -308,8 +308,7 @@ def _membership(spec: object) -> MembershipSpec:
             if group == "turn" and not term_area(_corners(values)) > 0.0:
                 # the output is defuzzified by its area (OutputGeometry divides by it)
                 raise ValueError(
-                    f"{where}: an output term must have an area > 0, got breakpoints "
-                    f"{list(values)}"
+                    f"{where}: an output term must have an area > 0, got breakpoints {list(values)}"
                 )
             parsed[str(term)] = values
         out[group] = parsed

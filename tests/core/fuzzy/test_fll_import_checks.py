@@ -192,3 +192,61 @@ def test_what_is_refused_fuzzylite_cannot_run(tmp_path: Path, old: str, new: str
     assert float(out.read_text()) == pytest.approx(
         from_fll(exported()).infer({"D0": 150.0, "D3": 900.0}).output, abs=0.05
     )
+
+
+NOT_FLL_NUMBER = "must be a number \\(ASCII digits, point, exponent\\)"
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "what"),
+    [
+        ("range: 0 1023", "range: 0 1_023", "range maximum"),
+        ("term: SF Trapezoid 95 150 240 320", "term: SF Trapezoid 9_5 150 240 320", "corner"),
+        (
+            "term: SF Trapezoid 95 150 240 320",
+            "term: SF Trapezoid \u0669\u0665 150 240 320",
+            "corner",
+        ),
+        ("term: SF Trapezoid 95 150 240 320", "term: SF Trapezoid 0x5f 150 240 320", "corner"),
+        ("Centroid 1000", "Centroid 1_000", "the resolution"),
+        ("turn is TFW with 0.5", "turn is TFW with 0_5", "rule weight"),
+    ],
+)
+def test_number_syntax_fuzzylite_refuses_is_refused(old: str, new: str, what: str) -> None:
+    """Before: Python's ``float``/``int`` took ``1_023``, ``1_000`` and Arabic-Indic digits
+    (fuzzylite refuses the file), and ``with 0_5`` failed as "weights must lie in [0, 1],
+    got 5.0"."""
+    text = exported()
+    assert old in text
+    edited = text.replace(old, new, 1)
+    refused(edited, line_with(edited, new), f"{what}.* {NOT_FLL_NUMBER}, got '")
+
+
+@pytest.mark.parametrize("resolution", ["1e3", "1E3", "+1000", "1000.0", "10000"])
+def test_a_resolution_of_integer_value_in_any_fll_number_syntax_is_accepted(
+    resolution: str,
+) -> None:
+    """fuzzylite reads ``Centroid 1e3`` as 1000 (before: refused as a bad resolution)."""
+    text = exported()
+    assert from_fll(text.replace("Centroid 1000", f"Centroid {resolution}")) == from_fll(text)
+
+
+def test_a_resolution_that_is_not_an_integer_is_refused() -> None:
+    text = exported().replace("Centroid 1000", "Centroid 1.5")  # fuzzylite answers nan
+    refused(text, line_with(text, "defuzzifier:"), "the resolution must be an integer")
+
+
+@pytest.mark.parametrize(
+    ("old", "new"),
+    [
+        ("term: SF Trapezoid 95 150 240 320", "term: SF Trapezoid 9.5e1 1.5e+2 +240 320."),
+        ("term: SF Trapezoid 95 150 240 320", "term: SF Trapezoid 95.0 150 240 3.2E2"),
+        ("turn is TFW with 0.5", "turn is TFW with 5e-1"),
+        ("turn is TFW with 0.5", "turn is TFW with .5"),
+        ("range: 0 1023", "range: -0.0 1023"),
+    ],
+)
+def test_fll_decimal_and_exponent_numbers_stay_valid(old: str, new: str) -> None:
+    text = exported()
+    assert old in text
+    assert from_fll(text.replace(old, new, 1)) == from_fll(text)
