@@ -706,7 +706,11 @@ def from_fll(text: str) -> MamdaniEngine:
     """An engine from FLL text (the subset :func:`to_fll` writes); ``FLLError`` (a
     ``ValueError``) names the offending line otherwise."""
     parser = _Parser()
-    lines = text.splitlines()
+    # fuzzylite splits on "\n" alone; str.splitlines would also break at "\r", "\x0b",
+    # "\x85", "\u2028" ..., which an engine name may hold (to_fll writes it as it is)
+    lines = [line.removesuffix("\r") for line in text.split("\n")]
+    if lines[-1] == "":
+        lines.pop()
     if not text.strip():
         raise FLLError(1, "the text is empty (expected Engine, InputVariable, OutputVariable)")
     for number, raw in enumerate(lines, start=1):

@@ -71,3 +71,37 @@ def test_a_commented_out_rule_of_an_enabled_rule_is_refused() -> None:  # F15
     )
     with pytest.raises(FLLError, match="must be marked enabled: false"):
         from_fll(text + "\n")
+
+
+@pytest.mark.parametrize(
+    "name",
+    ["a\rb", "a\x0bb", "a\x0cb", "a\x1cb", "a\x1db", "a\x1eb", "a\x85b", "a\u2028b", "a\u2029b"],
+)
+def test_an_engine_name_with_a_splitlines_break_round_trips(name: str) -> None:
+    """Lines are split at "\\n" alone, as fuzzylite does (it loads these files and keeps the
+    name whole); before, ``str.splitlines`` cut the ``Engine:`` line in two and the import
+    failed on the second half."""
+    rule = Rule((Condition.is_("D0", "SF"),), ("TFW",))
+    engine = MamdaniEngine([distance_variable("D0")], turn_variable(), [rule], name=name)
+    text = to_fll(engine)
+    assert f"Engine: {name}\n" in text
+    back = from_fll(text)
+    assert back == engine
+    assert back.name == name
+    assert to_fll(back) == text
+
+
+def test_crlf_text_imports_as_its_lf_text() -> None:
+    """A trailing "\\r" is dropped from each line, so a file saved with CRLF reads the same."""
+    engine = engine_with([Rule((Condition.is_("D0", "SF"),), ("TFW",), name="r")])
+    text = to_fll(engine)
+    assert from_fll(text.replace("\n", "\r\n")) == engine
+    assert from_fll(text.replace("\n", "\r\n").rstrip("\r\n")) == engine
+
+
+def test_error_lines_count_newlines_only() -> None:
+    text = to_fll(engine_with([])).replace("Engine: fdt", "Engine: a\x0cb")
+    broken = text.replace("  lock-previous: false", "  lock-previous: true")
+    number = broken.split("\n").index("  lock-previous: true") + 1
+    with pytest.raises(FLLError, match=f"^FLL line {number}: lock-previous must be false"):
+        from_fll(broken)
