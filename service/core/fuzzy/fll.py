@@ -352,34 +352,95 @@ def _check_repeated(conditions: list[Condition], line: int) -> None:
             )
 
 
-def _parse_antecedent(text: str, line: int) -> tuple[list[Condition], list[str], frozenset[str]]:
-    """The antecedent's conditions, every variable it names and the operators it uses."""
-    tokens = _tokens(text)
-    conditions: list[Condition] = []
-    variables: list[str] = []
-    items = list(_split(tokens, "and"))
-    operators = {"and"} if len(items) > 1 else set()
-    for item in items:
-        if not item:
+_SHAPE = (
+    "a rule's antecedent must be propositions and 'or's of propositions on one variable "
+    "joined by 'and' (like 'D0 is SF and (D3 is SF or D3 is SC)'): the only shape a rule of "
+    "this engine holds"
+)
+
+
+def _at_top(tokens: list[str], keyword: str) -> bool:
+    """Whether ``keyword`` occurs outside every bracket of ``tokens``."""
+    return len(list(_split(tokens, keyword))) > 1
+
+
+def _unwrap(tokens: list[str]) -> list[str]:
+    """``tokens`` without the brackets that enclose all of them: ``((A is x))`` -> ``A is x``."""
+    while len(tokens) >= 2 and tokens[0] == "(" and _closing(tokens) == len(tokens) - 1:
+        tokens = tokens[1:-1]
+    return tokens
+
+
+def _closing(tokens: list[str]) -> int:
+    """The index of the bracket that closes ``tokens[0]`` (-1: none)."""
+    depth = 0
+    for i, tok in enumerate(tokens):
+        depth += tok == "("
+        depth -= tok == ")"
+        if depth == 0:
+            return i
+    return -1
+
+
+def _disjunction(tokens: list[str], line: int, operators: set[str]) -> tuple[str, set[str] | None]:
+    """The variable and the terms (``None``: ``is any``) of a proposition or an ``or`` of
+    propositions on one variable, in brackets or not."""
+    tokens = _unwrap(tokens)
+    if not tokens:
+        raise FLLError(line, "empty proposition in antecedent")
+    parts = list(_split(tokens, "or"))
+    if len(parts) == 1:
+        if _at_top(tokens, "and"):
+            raise FLLError(line, f"an 'or' joins one variable's propositions alone: {_SHAPE}")
+        variable, term = _proposition(tokens, line)
+        return variable, None if term is None else {term}
+    operators.add("or")
+    props = [_disjunction(part, line, operators) for part in parts]
+    if len({v for v, _ in props}) != 1:
+        raise FLLError(line, f"an 'or' must join terms of one variable: {_SHAPE}")
+    if any(terms is None for _, terms in props):  # max(mu, 1) = 1: as 'V is any'
+        return props[0][0], None
+    return props[0][0], set().union(*(terms for _, terms in props if terms is not None))
+
+
+def _conjunction(
+    tokens: list[str], line: int, operators: set[str], out: list[tuple[str, set[str] | None]]
+) -> None:
+    """Append the conditions of an ``and`` of (bracketed) disjunctions to ``out``."""
+    tokens = _unwrap(tokens)
+    parts = list(_split(tokens, "and"))
+    if len(parts) == 1:
+        out.append(_disjunction(tokens, line, operators))
+        return
+    operators.add("and")
+    for part in parts:
+        if _at_top(part, "or"):
+            raise FLLError(line, "mixing 'and' and 'or' needs parentheses around each 'or'")
+        if not part:
             raise FLLError(line, "empty proposition in antecedent")
-        if item[0] == "(" and item[-1] == ")":
-            inner = item[1:-1]
-            props = [_proposition(p, line) for p in _split(inner, "or")]
-            if len(props) > 1:
-                operators.add("or")
-            if len({v for v, _ in props}) != 1 or any(t is None for _, t in props):
-                raise FLLError(line, "a disjunction must name terms of one variable")
-            variables.append(props[0][0])
-            conditions.append(Condition(props[0][0], frozenset(t for _, t in props if t)))
-        else:
-            if "or" in item or "(" in item:
-                raise FLLError(line, "mixing 'and' and 'or' needs parentheses around each 'or'")
-            variable, term = _proposition(item, line)
-            variables.append(variable)
-            if term is not None:
-                conditions.append(Condition.is_(variable, term))
+        _conjunction(part, line, operators, out)
+
+
+def _parse_antecedent(text: str, line: int) -> tuple[list[Condition], list[str], frozenset[str]]:
+    """The antecedent's conditions, every variable it names and the operators it uses.
+
+    An ``or`` is on one variable (a :class:`Condition` allowing several terms), at the top
+    or in brackets; brackets that change nothing (``((D0 is SF))``) are dropped."""
+    tokens = _tokens(text)
+    depth = 0
+    for tok in tokens:
+        depth += tok == "("
+        depth -= tok == ")"
+        if depth < 0:
+            break
+    if depth != 0:
+        raise FLLError(line, "unbalanced parentheses in antecedent")
+    items: list[tuple[str, set[str] | None]] = []
+    operators: set[str] = set()
+    _conjunction(tokens, line, operators, items)
+    conditions = [Condition(v, frozenset(terms)) for v, terms in items if terms is not None]
     _check_repeated(conditions, line)
-    return conditions, variables, frozenset(operators)
+    return conditions, [v for v, _ in items], frozenset(operators)
 
 
 def _parse_rule(text: str, line: int, output: str) -> _ParsedRule:

@@ -250,3 +250,55 @@ def test_fll_decimal_and_exponent_numbers_stay_valid(old: str, new: str) -> None
     text = exported()
     assert old in text
     assert from_fll(text.replace(old, new, 1)) == from_fll(text)
+
+
+def with_antecedent(antecedent: str) -> str:
+    text = exported()
+    old = "if (D3 is VF or D3 is SF) then"
+    assert old in text
+    return text.replace(old, f"if {antecedent} then", 1)
+
+
+@pytest.mark.parametrize(
+    ("antecedent", "allowed"),
+    [
+        ("D3 is VF or D3 is SF", {"D3": {"VF", "SF"}}),  # before: "mixing 'and' and 'or'"
+        ("(D3 is VF) or (D3 is SF)", {"D3": {"VF", "SF"}}),  # before: unsupported proposition
+        ("((D3 is VF))", {"D3": {"VF"}}),  # before: unsupported proposition
+        ("((D3 is VF or D3 is SF))", {"D3": {"VF", "SF"}}),
+        ("(D3 is VF or (D3 is SF or D3 is SC))", {"D3": {"VF", "SF", "SC"}}),
+        ("((D3 is VF) or D3 is SF) and ((D0 is CL))", {"D3": {"VF", "SF"}, "D0": {"CL"}}),
+        ("(D0 is CL and (D3 is VF or D3 is SF))", {"D0": {"CL"}, "D3": {"VF", "SF"}}),
+        ("D3 is VF or D3 is any", {}),  # max(mu, 1) = 1: no condition, as 'D3 is any'
+    ],
+)
+def test_an_or_on_one_variable_imports_with_or_without_brackets(
+    antecedent: str, allowed: dict[str, set[str]]
+) -> None:
+    (rule, _) = from_fll(with_antecedent(antecedent)).rules
+    assert {c.variable: set(c.allowed) for c in rule.conditions} == allowed
+
+
+def test_a_top_level_or_needs_a_disjunction_in_its_rule_block() -> None:
+    text = with_antecedent("D3 is VF or D3 is SF").replace(
+        "disjunction: Maximum", "disjunction: none"
+    )
+    refused(text, line_with(text, "D3 is VF or D3 is SF"), "uses 'or' but its RuleBlock")
+
+
+@pytest.mark.parametrize(
+    ("antecedent", "message"),
+    [
+        ("D3 is VF or D0 is SF", "an 'or' must join terms of one variable: a rule's antecedent"),
+        ("(D3 is VF and D0 is SF) or D3 is SC", "an 'or' joins one variable's propositions alone"),
+        ("D3 is VF or D3 is SF and D0 is SF", "mixing 'and' and 'or' needs parentheses"),
+        ("((D3 is VF)", "unbalanced parentheses"),
+        ("(D3 is VF))", "unbalanced parentheses"),
+        ("D3 is VF or", "empty proposition"),
+    ],
+)
+def test_what_a_rule_cannot_hold_is_refused_saying_what_it_can(
+    antecedent: str, message: str
+) -> None:
+    text = with_antecedent(antecedent)
+    refused(text, line_with(text, antecedent), message)
