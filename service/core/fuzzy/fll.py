@@ -23,11 +23,14 @@ fuzzylite ignores; a disabled rule's lines are commented out, so fuzzylite skips
 not kept (this engine's centroid is exact), so ``to_fll(from_fll(t), n) == t`` for a text
 ``t`` that ``to_fll`` wrote at resolution ``n`` -- without ``n`` only at the default 1000.
 FLL without these comments imports with the ``"linear"`` seam policy (fuzzylite's own
-semantics). Import refuses, naming the line: metadata with unknown keys or mistyped values, a
-rule's ``weights`` that differ from its lines' ``with`` (the lines are what fuzzylite runs),
-what fuzzylite could not run (``and``/``or`` under a ``none`` or missing conjunction or
-disjunction, a resolution below 1, no aggregation, defuzzifier or implication for an enabled
-rule) and names ``to_fll`` could not write back.
+semantics). As fuzzylite, import splits lines at ``\n`` alone (dropping a trailing ``\r``) and
+reads numbers in ASCII decimal/exponent syntax only; an antecedent may hold what a
+:class:`~service.core.fuzzy.rules.Rule` holds: ``and`` of propositions and of ``or``s on one
+variable, with or without (redundant) brackets. Import refuses, naming the line: metadata
+with unknown keys or mistyped values, a rule's ``weights`` that differ from its lines'
+``with`` (the lines are what fuzzylite runs), what fuzzylite could not run (``and``/``or``
+under a ``none`` or missing conjunction or disjunction, a resolution below 1, no aggregation,
+defuzzifier or implication for an enabled rule) and names ``to_fll`` could not write back.
 
 Several conditions on one variable in one rule (``(D0 is SF or D0 is SC) and D0 is SF``)
 are imported only when one of them allows no term the others refuse: fuzzylite takes the min
