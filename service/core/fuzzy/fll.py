@@ -23,11 +23,14 @@ fuzzylite ignores; a disabled rule's lines are commented out, so fuzzylite skips
 not kept (this engine's centroid is exact), so ``to_fll(from_fll(t), n) == t`` for a text
 ``t`` that ``to_fll`` wrote at resolution ``n`` -- without ``n`` only at the default 1000.
 FLL without these comments imports with the ``"linear"`` seam policy (fuzzylite's own
-semantics). Import refuses, naming the line: metadata with unknown keys or mistyped values, a
-rule's ``weights`` that differ from its lines' ``with`` (the lines are what fuzzylite runs),
-what fuzzylite could not run (``and``/``or`` under a ``none`` or missing conjunction or
-disjunction, a resolution below 1, no aggregation, defuzzifier or implication for an enabled
-rule) and names ``to_fll`` could not write back.
+semantics). As fuzzylite, import splits lines at ``\n`` alone (dropping a trailing ``\r``) and
+reads numbers in ASCII decimal/exponent syntax only; an antecedent may hold what a
+:class:`~service.core.fuzzy.rules.Rule` holds: ``and`` of propositions and of ``or``s on one
+variable, with or without (redundant) brackets. Import refuses, naming the line: metadata
+with unknown keys or mistyped values, a rule's ``weights`` that differ from its lines'
+``with`` (the lines are what fuzzylite runs), what fuzzylite could not run (``and``/``or``
+under a ``none`` or missing conjunction or disjunction, a resolution below 1, no aggregation,
+defuzzifier or implication for an enabled rule) and names ``to_fll`` could not write back.
 
 Several conditions on one variable in one rule (``(D0 is SF or D0 is SC) and D0 is SF``)
 are imported only when one of them allows no term the others refuse: fuzzylite takes the min
@@ -231,14 +234,34 @@ class FLLError(ValueError):
         self.line = line
 
 
+_DECIMAL = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
+"""An FLL number as fuzzylite reads it: ASCII digits, an optional point and exponent
+(``1e3``, ``-0.5``, ``2.5e-05``). Python's ``float`` alone would take more: ``1_80``,
+Arabic-Indic digits, surrounding whitespace."""
+_NON_FINITE = frozenset({"nan", "+nan", "-nan", "inf", "+inf", "-inf", "infinity", "-infinity"})
+
+
 def _float(token: str, line: int, what: str) -> float:
-    try:
-        value = float(token)
-    except ValueError:
-        raise FLLError(line, f"{what} must be a number, got {token!r}") from None
-    if not math.isfinite(value):
+    if _DECIMAL.fullmatch(token) is None:
+        if token.lower() in _NON_FINITE:
+            raise FLLError(line, f"{what} must be finite, got {token!r}")
+        raise FLLError(
+            line, f"{what} must be a number (ASCII digits, point, exponent), got {token!r}"
+        )
+    value = float(token)
+    if not math.isfinite(value):  # beyond the float range: 1e400
         raise FLLError(line, f"{what} must be finite, got {token!r}")
     return value
+
+
+def _resolution(token: str, line: int) -> int:
+    """``Centroid N``'s ``N``: a number of integer value >= 1 (``1000``, ``1e3``)."""
+    value = _float(token, line, "the resolution")
+    if not value.is_integer():
+        raise FLLError(line, f"the resolution must be an integer, got {token!r}")
+    if value < 1:
+        raise FLLError(line, f"the resolution must be >= 1, got {token!r} (fuzzylite answers nan)")
+    return int(value)
 
 
 def _checked_name(kind: str, name: str, line: int) -> str:
@@ -332,34 +355,95 @@ def _check_repeated(conditions: list[Condition], line: int) -> None:
             )
 
 
-def _parse_antecedent(text: str, line: int) -> tuple[list[Condition], list[str], frozenset[str]]:
-    """The antecedent's conditions, every variable it names and the operators it uses."""
-    tokens = _tokens(text)
-    conditions: list[Condition] = []
-    variables: list[str] = []
-    items = list(_split(tokens, "and"))
-    operators = {"and"} if len(items) > 1 else set()
-    for item in items:
-        if not item:
+_SHAPE = (
+    "a rule's antecedent must be propositions and 'or's of propositions on one variable "
+    "joined by 'and' (like 'D0 is SF and (D3 is SF or D3 is SC)'): the only shape a rule of "
+    "this engine holds"
+)
+
+
+def _at_top(tokens: list[str], keyword: str) -> bool:
+    """Whether ``keyword`` occurs outside every bracket of ``tokens``."""
+    return len(list(_split(tokens, keyword))) > 1
+
+
+def _unwrap(tokens: list[str]) -> list[str]:
+    """``tokens`` without the brackets that enclose all of them: ``((A is x))`` -> ``A is x``."""
+    while len(tokens) >= 2 and tokens[0] == "(" and _closing(tokens) == len(tokens) - 1:
+        tokens = tokens[1:-1]
+    return tokens
+
+
+def _closing(tokens: list[str]) -> int:
+    """The index of the bracket that closes ``tokens[0]`` (-1: none)."""
+    depth = 0
+    for i, tok in enumerate(tokens):
+        depth += tok == "("
+        depth -= tok == ")"
+        if depth == 0:
+            return i
+    return -1
+
+
+def _disjunction(tokens: list[str], line: int, operators: set[str]) -> tuple[str, set[str] | None]:
+    """The variable and the terms (``None``: ``is any``) of a proposition or an ``or`` of
+    propositions on one variable, in brackets or not."""
+    tokens = _unwrap(tokens)
+    if not tokens:
+        raise FLLError(line, "empty proposition in antecedent")
+    parts = list(_split(tokens, "or"))
+    if len(parts) == 1:
+        if _at_top(tokens, "and"):
+            raise FLLError(line, f"an 'or' joins one variable's propositions alone: {_SHAPE}")
+        variable, term = _proposition(tokens, line)
+        return variable, None if term is None else {term}
+    operators.add("or")
+    props = [_disjunction(part, line, operators) for part in parts]
+    if len({v for v, _ in props}) != 1:
+        raise FLLError(line, f"an 'or' must join terms of one variable: {_SHAPE}")
+    if any(terms is None for _, terms in props):  # max(mu, 1) = 1: as 'V is any'
+        return props[0][0], None
+    return props[0][0], set().union(*(terms for _, terms in props if terms is not None))
+
+
+def _conjunction(
+    tokens: list[str], line: int, operators: set[str], out: list[tuple[str, set[str] | None]]
+) -> None:
+    """Append the conditions of an ``and`` of (bracketed) disjunctions to ``out``."""
+    tokens = _unwrap(tokens)
+    parts = list(_split(tokens, "and"))
+    if len(parts) == 1:
+        out.append(_disjunction(tokens, line, operators))
+        return
+    operators.add("and")
+    for part in parts:
+        if _at_top(part, "or"):
+            raise FLLError(line, "mixing 'and' and 'or' needs parentheses around each 'or'")
+        if not part:
             raise FLLError(line, "empty proposition in antecedent")
-        if item[0] == "(" and item[-1] == ")":
-            inner = item[1:-1]
-            props = [_proposition(p, line) for p in _split(inner, "or")]
-            if len(props) > 1:
-                operators.add("or")
-            if len({v for v, _ in props}) != 1 or any(t is None for _, t in props):
-                raise FLLError(line, "a disjunction must name terms of one variable")
-            variables.append(props[0][0])
-            conditions.append(Condition(props[0][0], frozenset(t for _, t in props if t)))
-        else:
-            if "or" in item or "(" in item:
-                raise FLLError(line, "mixing 'and' and 'or' needs parentheses around each 'or'")
-            variable, term = _proposition(item, line)
-            variables.append(variable)
-            if term is not None:
-                conditions.append(Condition.is_(variable, term))
+        _conjunction(part, line, operators, out)
+
+
+def _parse_antecedent(text: str, line: int) -> tuple[list[Condition], list[str], frozenset[str]]:
+    """The antecedent's conditions, every variable it names and the operators it uses.
+
+    An ``or`` is on one variable (a :class:`Condition` allowing several terms), at the top
+    or in brackets; brackets that change nothing (``((D0 is SF))``) are dropped."""
+    tokens = _tokens(text)
+    depth = 0
+    for tok in tokens:
+        depth += tok == "("
+        depth -= tok == ")"
+        if depth < 0:
+            break
+    if depth != 0:
+        raise FLLError(line, "unbalanced parentheses in antecedent")
+    items: list[tuple[str, set[str] | None]] = []
+    operators: set[str] = set()
+    _conjunction(tokens, line, operators, items)
+    conditions = [Condition(v, frozenset(terms)) for v, terms in items if terms is not None]
     _check_repeated(conditions, line)
-    return conditions, variables, frozenset(operators)
+    return conditions, [v for v, _ in items], frozenset(operators)
 
 
 def _parse_rule(text: str, line: int, output: str) -> _ParsedRule:
@@ -524,16 +608,7 @@ class _Parser:
                 if not parts or parts[0] != "Centroid" or len(parts) > 2:
                     raise FLLError(number, f"only 'Centroid N' is supported, got {value!r}")
                 if len(parts) == 2:
-                    try:
-                        self.resolution = int(parts[1])
-                    except ValueError:
-                        raise FLLError(number, f"bad resolution {parts[1]!r}") from None
-                    if self.resolution < 1:
-                        raise FLLError(
-                            number,
-                            f"the resolution must be >= 1, got {parts[1]!r} (fuzzylite "
-                            "answers nan)",
-                        )
+                    self.resolution = _resolution(parts[1], number)
                 return
             if key == "default" and self.section == "OutputVariable":
                 if value.lower() != "nan":
@@ -695,7 +770,11 @@ def from_fll(text: str) -> MamdaniEngine:
     """An engine from FLL text (the subset :func:`to_fll` writes); ``FLLError`` (a
     ``ValueError``) names the offending line otherwise."""
     parser = _Parser()
-    lines = text.splitlines()
+    # fuzzylite splits on "\n" alone; str.splitlines would also break at "\r", "\x0b",
+    # "\x85", "\u2028" ..., which an engine name may hold (to_fll writes it as it is)
+    lines = [line.removesuffix("\r") for line in text.split("\n")]
+    if lines[-1] == "":
+        lines.pop()
     if not text.strip():
         raise FLLError(1, "the text is empty (expected Engine, InputVariable, OutputVariable)")
     for number, raw in enumerate(lines, start=1):
