@@ -194,13 +194,18 @@ def demo_report_text(out: Path) -> str | None:
 
 def demo_results(out: Path) -> dict[str, Any] | None:
     """``out/results.json`` when it is a demo's (a JSON object whose ``settings`` give the
-    ``mode``, as every demo since they were recorded writes), else None."""
+    ``mode``, as every demo since they were recorded writes, or, from a demo before that, whose
+    ``evaluation_learning_off`` lists its runs, as ``sweep`` reads them), else None."""
     try:
         doc = json.loads((out / RESULTS).read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return None
-    settings = doc.get("settings") if isinstance(doc, dict) else None
-    return doc if isinstance(settings, dict) and "mode" in settings else None
+    if not isinstance(doc, dict):
+        return None
+    settings = doc.get("settings")
+    if isinstance(settings, dict) and "mode" in settings:
+        return doc
+    return doc if isinstance(doc.get("evaluation_learning_off"), list) else None
 
 
 def unfinished_run(out: Path) -> bool:

@@ -777,6 +777,10 @@ def from_fll(text: str) -> MamdaniEngine:
         lines.pop()
     if not text.strip():
         raise FLLError(1, "the text is empty (expected Engine, InputVariable, OutputVariable)")
+    if "\r" in text and "\n" not in text.strip():
+        raise FLLError(
+            1, "lines must end in \\n (or \\r\\n); this text separates them by \\r alone"
+        )
     for number, raw in enumerate(lines, start=1):
         parser.feed(number, raw)
     parser._flush(len(lines))

@@ -99,6 +99,14 @@ def test_crlf_text_imports_as_its_lf_text() -> None:
     assert from_fll(text.replace("\n", "\r\n").rstrip("\r\n")) == engine
 
 
+def test_text_whose_lines_end_in_cr_alone_is_refused_saying_so() -> None:
+    """Split at "\\n" alone (as fuzzylite), old Mac line ends made one line, refused with a JSON
+    error from the metadata comment."""
+    text = to_fll(engine_with([Rule((Condition.is_("D0", "SF"),), ("TFW",), name="r")]))
+    with pytest.raises(FLLError, match=r"^FLL line 1: lines must end in \\n .* by \\r alone"):
+        from_fll(text.replace("\n", "\r"))
+
+
 def test_error_lines_count_newlines_only() -> None:
     text = to_fll(engine_with([])).replace("Engine: fdt", "Engine: a\x0cb")
     broken = text.replace("  lock-previous: false", "  lock-previous: true")

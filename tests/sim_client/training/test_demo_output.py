@@ -182,6 +182,21 @@ def test_a_report_or_results_of_ones_own_is_not_overwritten(
     check_output(DemoConfig(output=tmp_path / "demo"))
 
 
+def test_an_older_demos_results_without_settings_are_still_a_demos(tmp_path: Path) -> None:
+    """A demo before its settings were recorded wrote results.json without ``settings``: the
+    next demo into that folder was refused (exit 2) and a sweep over old seed folders too."""
+    earlier_run(tmp_path)
+    (tmp_path / "results.json").write_text(
+        '{"training": {}, "evaluation_learning_off": [], "evaluation_learning_on": []}',
+        encoding="utf-8",
+    )
+    check_output(DemoConfig(output=tmp_path))
+    (tmp_path / "report.md").unlink()
+    assert holds_a_demo(tmp_path)
+    assert clear_previous_run(tmp_path) == 4  # results.json and the demo's three names
+    assert not (tmp_path / "results.json").exists()
+
+
 def test_a_run_stopped_after_clearing_leaves_a_folder_plainly_unfinished(
     tmp_path: Path,
 ) -> None:
