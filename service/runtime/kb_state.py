@@ -79,10 +79,11 @@ for ``STORE_RETRY_FIRST`` seconds, doubling at each failure in a row up to ``STO
 @dataclass(frozen=True)
 class KeptCV:
     """A prune decision's CV whose result the store failed to record (``KBRuntime._kept``):
-    its inputs, under which configuration, and its reports and duration."""
+    its inputs, under which configuration, the CV job it ran, and its reports and duration."""
 
     config: KBConfig
     job: PruneJob
+    cv: CVJob
     reports: dict[bool, CVReport]
     took: float
 
@@ -647,7 +648,7 @@ class KBRuntime:
                 took = time.perf_counter() - began
             else:
                 self.pruner.count("reused")
-                job, reports, took = prune_job.cv_job(), kept.reports, kept.took
+                job, reports, took = kept.cv, kept.reports, kept.took
             recorded = self._record_pruning(world, job, reports, took)
             self.pruner.count("superseded" if recorded is None else "recorded")
             self._store_answered(world)
@@ -659,7 +660,7 @@ class KBRuntime:
             self.pruner.count("failed")
             if reports is not None:  # the CV ran: its retry only records it
                 with self._prune_guard:
-                    self._kept[world] = KeptCV(self.config, prune_job, reports, took)
+                    self._kept[world] = KeptCV(self.config, prune_job, job, reports, took)
             self._back_off(world, store_failed=True)
             log.warning(
                 "%s/w%d: prune decision of v%d not recorded: %s: %s",

@@ -47,10 +47,15 @@ def earlier_run(out: Path, database: str = "fdt.sqlite3") -> list[Path]:
         out / "rules" / "w0.txt": "# w0",
         out / "steps" / "fuzzy-DT.csv": "arena,seed",
     }
+    write_files(files)
+    return list(files)
+
+
+def write_files(files: dict[Path, str]) -> None:
+    """Write each text at its path, making the folders."""
     for path, text in files.items():
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(text, encoding="utf-8")
-    return list(files)
 
 
 def test_a_database_the_demo_did_not_make_is_left_alone(
@@ -137,9 +142,7 @@ def test_a_folder_with_a_report_of_ones_own_is_not_cleared(tmp_path: Path) -> No
         tmp_path / "rules" / "w1.txt": "my rules",
         tmp_path / "steps" / "my-DT.csv": "a,b",
     }
-    for path, text in files.items():
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(text, encoding="utf-8")
+    write_files(files)
     assert not holds_a_demo(tmp_path)
     assert clear_previous_run(tmp_path) == 0
     assert all(path.read_text(encoding="utf-8") == text for path, text in files.items())
