@@ -38,9 +38,12 @@ test: lint
 bench: $(DEV)
 	$(BIN)/pytest tests/perf -m perf -s -p no:randomly
 
-# FDT_LOG_LEVEL is read by the service for its own logs; uvicorn's (start-up, access) need the flag
+# FDT_LOG_LEVEL is read by the service for its own logs; uvicorn's (start-up, access) need the flag.
+# The store is verified once before uvicorn (exit 3 on a refused start): with several workers
+# uvicorn itself would exit 0 (docs/operations.md, "A start refused by FDT_VERIFY_ON_START").
 serve: $(SIM)
 	$(BIN)/python -m alembic upgrade head
+	$(BIN)/python -m service.runtime.verify
 	$(BIN)/uvicorn --factory service.app:create_app --host $(HOST) --port $(PORT) \
 		--workers $(WORKERS) --log-level $(or $(FDT_LOG_LEVEL),info)
 

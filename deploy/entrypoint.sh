@@ -2,7 +2,10 @@
 # FDT Navigator container entrypoint (also runs unchanged outside a container).
 #
 # With no arguments: bring the schema to the newest revision (Alembic owns the schema,
-# DESIGN §5), then replace this shell with uvicorn so that it receives SIGTERM directly.
+# DESIGN §5), check once that the store would start (python -m service.runtime.verify: exit 3
+# and one line when the start would be refused, 2 for a schema behind the head), then replace
+# this shell with uvicorn so that it receives SIGTERM directly. The check runs here because
+# uvicorn with --workers N (N > 1) exits 0 when its workers' start is refused.
 # With arguments: run them instead, in the same environment, e.g.
 #   entrypoint.sh alembic downgrade -1
 #   entrypoint.sh python /app/deploy/sqlite_backup.py backup /data/backups/fdt.sqlite3
@@ -27,6 +30,9 @@ export FDT_HOST FDT_PORT FDT_WORKERS FDT_LOG_LEVEL FDT_AUTO_MIGRATE
 
 echo "entrypoint: alembic upgrade head" >&2
 alembic -c "$APP_DIR/alembic.ini" upgrade head
+
+echo "entrypoint: python -m service.runtime.verify" >&2
+python -m service.runtime.verify || exit $?
 
 echo "entrypoint: serving on $FDT_HOST:$FDT_PORT with $FDT_WORKERS worker(s)" >&2
 exec uvicorn --factory service.app:create_app \

@@ -27,7 +27,7 @@ from service.runtime import Registry, ServiceError
 from service.runtime.errors import InvalidItemError
 from service.settings import Settings, settings_or_exit
 from service.store.db import Database
-from service.store.migrate import encoding_problem, revision_of, schema_problem
+from service.store.migrate import store_problem
 from service.ui import router as ui_router
 
 log = logging.getLogger("fdt.app")
@@ -144,7 +144,7 @@ def _schema_or_exit(db: Database) -> None:
     answer yet is left to the start-up itself."""
     try:
         with db.engine.connect() as conn:
-            problem = encoding_problem(conn) or schema_problem(revision_of(conn))
+            problem = store_problem(conn)
     except Exception:  # not reachable (yet): the lifespan's start reports it
         return
     if problem is not None:

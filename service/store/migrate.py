@@ -92,6 +92,14 @@ def schema_problem(revision: str | None) -> str | None:
     return f"schema at {revision}, head is {head_revision()}: {MIGRATE_HINT}"
 
 
+def store_problem(conn: Connection) -> str | None:
+    """Why this release must not serve the store ``conn`` reaches, or None: a PostgreSQL
+    database that is not UTF8 (``encoding_problem``) or a schema behind this release's head
+    (``schema_problem``). The app factory and ``python -m service.runtime.verify`` end the
+    process with it on one line, exit status 2."""
+    return encoding_problem(conn) or schema_problem(revision_of(conn))
+
+
 def schema_at_head(engine: Engine) -> bool:
     return current_revision(engine) == head_revision()
 

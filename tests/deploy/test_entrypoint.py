@@ -9,6 +9,8 @@ sets it) so that what works from the checkout is known to work from the image's 
 
 from __future__ import annotations
 
+import json
+import re
 import shutil
 import signal
 import sqlite3
@@ -20,6 +22,14 @@ from pathlib import Path
 import pytest
 from alembic.config import Config
 from alembic.script import ScriptDirectory
+
+from service.core.knowledge import Experience, KBConfig, KnowledgeBase
+from service.core.percepts import Percept
+from service.runtime import Registry
+from service.runtime.learning import LearnItem
+from service.settings import Settings
+from service.store.db import Database
+from service.store.migrate import upgrade_to_head
 
 REPO = Path(__file__).resolve().parents[2]
 ENTRYPOINT = REPO / "deploy" / "entrypoint.sh"
@@ -190,4 +200,79 @@ def test_entrypoint_reaches_ready_from_the_image_layout_with_two_workers(
         "both uvicorn workers started (FDT_WORKERS=2)",
         process.exited,
     )
+    assert_graceful_stop(process)
+
+
+def experience(angle: float, action: str = "TSL") -> Experience:
+    return Experience(Percept((0, 0, 0, 0, 0, 0), angle), action, useful=True)
+
+
+def forge_a_snapshot(database: Path) -> None:
+    """Four experiences of default/w0 (snapshots at v2 and v4), then the v4 snapshot replaced
+    by the tree of other experiences, hash consistent, as tests/service/test_runtime.py forges
+    it: only the rebuild from the log (``FDT_VERIFY_ON_START``) tells."""
+    url = f"sqlite:///{database}"
+    upgrade_to_head(url)
+    settings = Settings(database_url=url, snapshot_every=2)
+    registry = Registry(Database(settings), settings)
+    registry.start()
+    writer = registry.writer("default")
+    for angle in (10.0, 20.0, 30.0, 40.0):
+        writer.learn([LearnItem(None, experience(angle), None, f"hash-{angle}")])
+    registry.stop_pruning()
+    registry.db.dispose()
+    forged = KnowledgeBase(KBConfig())
+    for angle in (10.0, 20.0, 30.0):
+        forged.learn(experience(angle))
+    forged.learn(experience(-90.0, "TRB"))
+    with closing(sqlite3.connect(database)) as conn, conn:
+        conn.execute(
+            "UPDATE snapshots SET state = ?, content_hash = ? WHERE world = 0 AND version = 4",
+            (json.dumps(forged.world_to_json(0)), forged.content_hash(0)),
+        )
+
+
+def test_a_refused_start_exits_3_with_one_line_under_two_workers(kit, tmp_path: Path) -> None:
+    """uvicorn --workers 2 exited 0 when its workers' start was refused (each worker exits 3,
+    the parent stops as after a clean shutdown), so restart: on-failure left the service down:
+    the entrypoint verifies the store once before uvicorn and exits 3 with the refusal on one
+    line. The recovery of docs/operations.md (drop the world's snapshots) then serves."""
+    database = tmp_path / "fdt.sqlite3"
+    forge_a_snapshot(database)
+    env = kit.env(
+        FDT_DATABASE_URL=f"sqlite:///{database}",
+        FDT_HOST="127.0.0.1",
+        FDT_PORT=str(kit.free_port()),
+        FDT_WORKERS="2",
+    )
+    refused = subprocess.run(
+        [str(ENTRYPOINT)], capture_output=True, text=True, check=False, timeout=120, env=env
+    )
+    assert refused.returncode == 3, refused.stdout + refused.stderr
+    assert "Traceback" not in refused.stderr, refused.stderr
+    assert "entrypoint: serving" not in refused.stderr  # uvicorn never started
+    lines = [line for line in refused.stderr.splitlines() if line.startswith("fdt:")]
+    assert len(lines) == 1, refused.stderr
+    found = re.fullmatch(
+        r"fdt: start refused: default/w0 v4: snapshot \+ log replay gives (\w+), a rebuild "
+        r"from the log gives (\w+); refusing to serve",
+        lines[0],
+    )
+    assert found is not None, lines[0]
+    rebuilt = found.group(2)
+    assert refused.stderr.rstrip().endswith(lines[0])  # the last thing it says
+    with closing(sqlite3.connect(database)) as conn, conn:
+        conn.execute("DELETE FROM snapshots WHERE kb = 'default' AND world = 0")
+    process, base = serve(kit, REPO, database, workers=2)
+    assert "fdt: the store would start: 1 knowledge base(s) loaded" in process.output()
+    kit.wait_until(
+        lambda: process.output().count("Application startup complete") >= 2,
+        READY_TIMEOUT_S,
+        "both uvicorn workers started (FDT_WORKERS=2)",
+        process.exited,
+    )
+    status, _, body = kit.http_get(f"{base}/worlds")
+    assert status == 200, body
+    [w0] = [w for w in json.loads(body)["worlds"] if w["world"] == 0]
+    assert w0["content_hash"] == rebuilt  # the world served is the log's
     assert_graceful_stop(process)

@@ -50,3 +50,26 @@ def test_serve_logs_at_info_by_default_and_binds_as_documented(kit) -> None:
         "8000",
         "1",
     )
+
+
+def test_serve_verifies_the_store_once_before_uvicorn(kit) -> None:
+    """With WORKERS > 1 uvicorn exits 0 when its workers' start is refused, so `make serve`
+    runs the start-up's checks first, once, and stops there on a refusal (exit 3 of the check:
+    make's own error)."""
+    make = kit.tool("make", "GNU make runs the Makefile")
+    result = subprocess.run(
+        [str(make), "-n", "serve", "WORKERS=2"],
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=60,
+        cwd=kit.repo,
+        env=kit.env(),
+    )
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.replace("\\\n", " ").splitlines()
+    steps = [
+        next(i for i, line in enumerate(lines) if needle in line)
+        for needle in ("alembic upgrade head", "-m service.runtime.verify", "uvicorn --factory")
+    ]
+    assert steps == sorted(steps), lines

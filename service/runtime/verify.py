@@ -1,0 +1,105 @@
+"""``python -m service.runtime.verify``: the start-up's checks of the store, once, in a process
+of their own (DESIGN §5; docs/operations.md, "A start refused by FDT_VERIFY_ON_START").
+
+It loads every knowledge base exactly as a service process starts (``Registry.start``: the
+schema, ``default`` made if missing, each knowledge base's configuration, its worlds from the
+latest snapshot and the log after it, and with ``FDT_VERIFY_ON_START`` every world loaded from
+a snapshot rebuilt from its whole log and compared), then exits:
+
+- 0 when a service process would start on this store (one line on stderr says what was loaded);
+- 2 with one line, ``fdt: …``, for an invalid environment or a store this release must not
+  serve at all: a schema behind its head, never migrated, or a PostgreSQL database not UTF8
+  (as ``uvicorn --factory service.app:create_app`` itself does);
+- 3 with one line, ``fdt: start refused: …``, when the start would be refused
+  (``StartupRefusedError``: a snapshot that disagrees with the log, a configuration or a logged
+  experience this release cannot read, …), the status a one-worker uvicorn exits with.
+
+Any other failure (the store not answering) is raised, traceback and exit status 1. Nothing
+but a missing ``default`` knowledge base is written, as at every start; no prune decision is
+made (the scheduler is stopped before anything is loaded) and nothing is listened for.
+
+``deploy/entrypoint.sh`` and ``make serve`` run it after ``alembic upgrade head`` and before
+uvicorn: with ``--workers N`` (N > 1) a refused start made each worker exit 3 and uvicorn's
+parent exit 0, as after a clean shutdown, so ``restart: on-failure`` left the service down.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Sequence
+
+from service.runtime.errors import StartupRefusedError
+from service.runtime.registry import Registry
+from service.settings import Settings, settings_or_exit
+from service.store.db import Database
+from service.store.migrate import store_problem
+
+EXIT_INVALID = 2
+"""An invalid environment or a store this release must not serve (``store_problem``)."""
+EXIT_REFUSED = 3
+"""The start would be refused (``StartupRefusedError``): uvicorn's start-up failure status."""
+
+
+class StoreProblemError(Exception):
+    """The store is one this release must not serve (``store_problem``): exit status 2."""
+
+
+def verify_store(settings: Settings) -> list[str]:
+    """Load every knowledge base of ``settings``' store as a service process's start does and
+    return their names; ``StoreProblemError`` for a store this release must not serve,
+    ``StartupRefusedError`` when the start would be refused."""
+    quiet = settings.model_copy(update={"sync_listen": False})
+    db = Database(quiet)
+    try:
+        with db.engine.connect() as conn:
+            problem = store_problem(conn)
+        if problem is not None:
+            raise StoreProblemError(problem)
+        registry = Registry(db, quiet)
+        registry.pruner.stop(0.0)  # queue no prune decision: only the loading is checked
+        registry.start()
+        return registry.names()
+    finally:
+        db.dispose()
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """The command: verify the store of the ``FDT_*`` environment; the exit status."""
+    parser = argparse.ArgumentParser(
+        prog="python -m service.runtime.verify",
+        description=(
+            "Load every knowledge base of FDT_DATABASE_URL as the service's start does (with "
+            "FDT_VERIFY_ON_START, every world loaded from a snapshot also rebuilt from its "
+            "log) and exit 0 if it would start, 3 if the start would be refused, 2 for an "
+            "invalid environment or a schema behind this release's head."
+        ),
+    )
+    parser.parse_args(argv)
+    settings = settings_or_exit()
+    started = time.perf_counter()
+    try:
+        names = verify_store(settings)
+    except StoreProblemError as exc:
+        print(f"fdt: {exc}", file=sys.stderr, flush=True)
+        return EXIT_INVALID
+    except StartupRefusedError as exc:
+        print(f"fdt: start refused: {exc}", file=sys.stderr, flush=True)
+        return EXIT_REFUSED
+    checked = (
+        "each world loaded from a snapshot rebuilt from its log and compared"
+        if settings.verify_on_start
+        else "FDT_VERIFY_ON_START is off: not compared with rebuilds from the log"
+    )
+    print(
+        f"fdt: the store would start: {len(names)} knowledge base(s) loaded ({checked}) in "
+        f"{time.perf_counter() - started:.1f} s",
+        file=sys.stderr,
+        flush=True,
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,165 @@
+"""``python -m service.runtime.verify``: the start-up's checks once, before uvicorn's workers
+(``deploy/entrypoint.sh`` and ``make serve`` run it). Exit 0 when a service process would start,
+3 with one line when its start would be refused, 2 with one line for a schema behind the head;
+tests/deploy/test_entrypoint.py runs it through the entrypoint with two workers."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+from sqlalchemy import create_engine, text
+
+from service.core.knowledge import Experience, KBConfig, KnowledgeBase
+from service.core.percepts import Percept
+from service.runtime.learning import LearnItem
+from service.runtime.pruning import PruneScheduler
+from service.runtime.verify import EXIT_INVALID, EXIT_REFUSED, main
+from service.store.migrate import downgrade_to, head_revision, upgrade_to_head
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def item(angle: float, action: str = "TSL") -> LearnItem:
+    exp = Experience(Percept((0, 0, 0, 0, 0, 0), angle), action, useful=True)
+    return LearnItem(None, exp, None, f"hash-{angle}-{action}")
+
+
+def forge_v4(url: str, registry: Any) -> None:
+    """default/w0 learns four experiences (snapshots at v2, v4); the v4 snapshot is then the
+    tree of other experiences, hash consistent (test_runtime.py's forgery)."""
+    writer = registry(url, snapshot_every=2).writer("default")
+    for angle in (10.0, 20.0, 30.0, 40.0):
+        writer.learn([item(angle)])
+    forged = KnowledgeBase(KBConfig())
+    for angle in (10.0, 20.0, 30.0):
+        forged.learn(item(angle).experience)
+    forged.learn(item(-90.0, "TRB").experience)
+    engine = create_engine(url)
+    with engine.begin() as conn:
+        conn.execute(
+            text(
+                "UPDATE snapshots SET state = :s, content_hash = :h WHERE world = 0 AND version = 4"
+            ),
+            {"s": json.dumps(forged.world_to_json(0)), "h": forged.content_hash(0)},
+        )
+    engine.dispose()
+
+
+@pytest.fixture
+def env(monkeypatch: pytest.MonkeyPatch) -> pytest.MonkeyPatch:
+    for name in ("FDT_VERIFY_ON_START", "FDT_AUTO_MIGRATE", "FDT_TOKENS", "FDT_MAX_BATCH"):
+        monkeypatch.delenv(name, raising=False)
+    return monkeypatch
+
+
+def test_a_store_that_would_start_exits_0_and_says_what_it_loaded(
+    database_url: str, registry: Any, env: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    r = registry(database_url, snapshot_every=2)
+    r.create("nav", KBConfig())
+    for angle in (10.0, 20.0, 30.0):
+        r.writer("nav").learn([item(angle)])
+    env.setenv("FDT_DATABASE_URL", database_url)
+    assert main([]) == 0
+    [line] = capsys.readouterr().err.splitlines()
+    assert line.startswith("fdt: the store would start: 2 knowledge base(s) loaded (each world ")
+
+
+def test_a_snapshot_that_disagrees_with_the_log_exits_3_with_one_line(
+    database_url: str, registry: Any, env: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    forge_v4(database_url, registry)
+    env.setenv("FDT_DATABASE_URL", database_url)
+    assert main([]) == EXIT_REFUSED == 3
+    [line] = capsys.readouterr().err.splitlines()
+    assert line.startswith("fdt: start refused: default/w0 v4: snapshot + log replay gives ")
+    assert line.endswith("; refusing to serve")
+    env.setenv("FDT_VERIFY_ON_START", "false")  # as the start: the check can be turned off
+    assert main([]) == 0
+    assert "FDT_VERIFY_ON_START is off" in capsys.readouterr().err
+
+
+def test_a_configuration_this_release_cannot_load_exits_3_naming_it(
+    sqlite_url: str, registry: Any, env: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Not only the verify rebuild: whatever refuses the start refuses here (the load)."""
+    upgrade_to_head(sqlite_url)
+    registry(sqlite_url).create("newer", KBConfig())
+    engine = create_engine(sqlite_url)
+    with engine.begin() as conn:
+        conn.execute(
+            text("UPDATE kbs SET config = :c WHERE name = 'newer'"),
+            {"c": json.dumps({**KBConfig().to_json(), "from_a_newer_release": 1})},
+        )
+    engine.dispose()
+    env.setenv("FDT_DATABASE_URL", sqlite_url)
+    env.setenv("FDT_VERIFY_ON_START", "false")
+    assert main([]) == EXIT_REFUSED
+    [line] = capsys.readouterr().err.splitlines()
+    assert line.startswith("fdt: start refused: knowledge base 'newer': this release cannot load")
+
+
+def test_a_schema_behind_the_head_exits_2_as_the_app_does(
+    sqlite_url: str, env: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    upgrade_to_head(sqlite_url)
+    downgrade_to(sqlite_url, "0002")
+    env.setenv("FDT_DATABASE_URL", sqlite_url)
+    assert main([]) == EXIT_INVALID == 2
+    assert capsys.readouterr().err == (
+        f"fdt: schema at 0002, head is {head_revision()}: run alembic upgrade head "
+        "(or FDT_AUTO_MIGRATE=true)\n"
+    )
+    env.setenv("FDT_AUTO_MIGRATE", "true")  # a check: it migrates nothing, whatever the setting
+    assert main([]) == EXIT_INVALID
+    engine = create_engine(sqlite_url)
+    with engine.connect() as conn:
+        assert conn.execute(text("SELECT version_num FROM alembic_version")).scalar() == "0002"
+        assert conn.execute(text("SELECT count(*) FROM kbs")).scalar() == 0
+    engine.dispose()
+
+
+def test_an_invalid_environment_exits_2_with_its_line(
+    sqlite_url: str, env: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    env.setenv("FDT_DATABASE_URL", sqlite_url)
+    env.setenv("FDT_MAX_BATCH", "0")
+    with pytest.raises(SystemExit) as stopped:
+        main([])
+    assert stopped.value.code == 2
+    assert capsys.readouterr().err.startswith("fdt: invalid configuration: FDT_MAX_BATCH: ")
+
+
+def test_no_prune_decision_is_made_by_the_check(
+    sqlite_url: str, registry: Any, env: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A world due a prune decision is left to the service: the check only loads."""
+    upgrade_to_head(sqlite_url)
+    r = registry(sqlite_url)
+    r.create("small", KBConfig(prune_threshold=2, cv_folds=3))
+    r.stop_pruning()
+    r.writer("small").learn([item(float(angle)) for angle in range(-60, 60, 10)])
+    assert r.get("small").kb.prune_due(0)  # 12 examples: above the threshold, >= cv_folds
+    submitted: list[str] = []
+    env.setattr(PruneScheduler, "submit", lambda _self, task: submitted.append(task.name))
+    env.setenv("FDT_DATABASE_URL", sqlite_url)
+    assert main([]) == 0
+    assert submitted == []  # not even queued
+    engine = create_engine(sqlite_url)
+    with engine.connect() as conn:
+        assert conn.execute(text("SELECT count(*) FROM prune_decisions")).scalar() == 0
+    engine.dispose()
+
+
+def test_the_command_runs_as_a_module(sqlite_url: str) -> None:
+    done = subprocess.run(
+        [sys.executable, "-m", "service.runtime.verify", "--help"],
+        cwd=ROOT, capture_output=True, text=True, timeout=60, check=False,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert "exit 0 if it would start, 3 if the start would be refused" in done.stdout
