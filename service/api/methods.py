@@ -5,24 +5,45 @@ a ``HEAD /health`` from an uptime checker was a 405).
 (``Content-Length`` included) and no body; a path without ``GET`` answers 405 as before.
 ``OPTIONS`` answers 204 with ``Allow``: the methods of the path (``allowed_methods``), or 404
 when no route has that path. Neither is listed in the OpenAPI document.
+
+A route marked ``fallback`` (the audit page's catch-alls under ``/ui``, which answer every
+other address and method with the page's own 404 or 405) is no method of any path: ``OPTIONS
+/ui`` listed ``DELETE, PATCH, POST, PUT`` because those catch-alls match every ``/ui`` path,
+while ``POST /ui`` answered 405.
 """
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Callable
+from typing import Any, TypeVar
 
 from fastapi.routing import iter_route_contexts
 from starlette.routing import Match
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+FALLBACK = "fdt_fallback"
+"""The attribute ``fallback`` sets on an endpoint."""
+
+Endpoint = TypeVar("Endpoint", bound=Callable[..., Any])
+
+
+def fallback(endpoint: Endpoint) -> Endpoint:
+    """Mark ``endpoint`` as a catch-all that answers the addresses and methods no other route
+    serves (with a 404 or 405 of its own): its methods are none of a path's
+    (``allowed_methods``). Apply it below the route decorator."""
+    setattr(endpoint, FALLBACK, True)
+    return endpoint
+
 
 def allowed_methods(app: Any, scope: Scope) -> set[str]:
     """Every method of the routes whose path matches ``scope``'s, with ``HEAD`` for a ``GET``
-    and ``OPTIONS`` (empty when no route has that path)."""
+    and ``OPTIONS`` (empty when no route has that path); ``fallback`` routes left out."""
     allowed: set[str] = set()
     # iter_route_contexts: the routes of included routers too (app.router.routes holds the
     # routers themselves, which have no methods)
     for route in iter_route_contexts(app.router.routes):
+        if getattr(getattr(route, "endpoint", None), FALLBACK, False):
+            continue
         match, _ = route.matches(scope)
         if match in (Match.PARTIAL, Match.FULL):
             allowed.update(route.methods or ())

@@ -21,11 +21,10 @@ from urllib.parse import parse_qs, urlencode
 
 from fastapi import APIRouter, HTTPException, Request
 from fastapi.responses import RedirectResponse, Response
-from fastapi.routing import APIRoute
-from starlette.routing import Match
 
 from service.api.deps import AppState, State
 from service.api.errors import store_unreachable
+from service.api.methods import allowed_methods, fallback
 from service.api.schemas import KB_NAME_PATTERN
 from service.runtime import ServiceError
 from service.ui import pages
@@ -365,38 +364,41 @@ def static(request: Request, state: State, name: str) -> Response:
 
 
 @router.get("/{rest:path}")
-def not_a_page(request: Request, state: State, rest: str) -> Response:
+@fallback
+def not_a_page(request: Request, state: State) -> Response:
     """Any other address under ``/ui``: the UI's own 404 page (with its headers), not the API's
-    JSON. Registered last, so every page above matches first."""
-    return _error(request, state, 404, f"no page at /ui/{rest}")
+    JSON; a ``GET`` of the logout form's address, the form's 405 (``_not_served``). Registered
+    last, so every page above matches first."""
+    return _not_served(request, state)
 
 
-OTHER_METHODS = ["POST", "PUT", "PATCH", "DELETE"]
+OTHER_METHODS = ["POST", "PUT", "PATCH", "DELETE", "OPTIONS"]
+"""``OPTIONS`` too: the middleware answers it (204) at a page's address, so it gets here only
+at an address that is none (the page's 404, not the API's JSON 405)."""
 
 
 @router.api_route("", methods=OTHER_METHODS)
 @router.api_route("/{rest:path}", methods=OTHER_METHODS)
+@fallback
 def not_a_form(request: Request, state: State) -> Response:
     """Another method at a page's address (``POST /ui``): the UI's own 405 page, not the API's
     JSON; elsewhere under ``/ui`` its 404. The login and logout forms, registered above, match
     first."""
+    return _not_served(request, state)
+
+
+def _not_served(request: Request, state: AppState) -> Response:
+    """The UI's 405 page, ``Allow`` listing what the address answers (``allowed_methods``, as
+    ``OPTIONS`` lists it: ``GET, HEAD, OPTIONS`` at a page), when a route of ``/ui`` other than
+    the catch-alls has the request's address; else its 404 page."""
     path = request.url.path
-    if not _is_page(request):
+    allowed = allowed_methods(request.app, request.scope)
+    if not allowed:
         return _error(request, state, 404, f"no page at {path}")
-    response = _error(
-        request, state, 405, f"{request.method} is not served at {path}: its page is read with GET"
-    )
-    response.headers["Allow"] = "GET"
+    if "GET" in allowed:
+        why = "its page is read with GET"
+    else:
+        why = "it takes " + ", ".join(sorted(allowed - {"OPTIONS"}))
+    response = _error(request, state, 405, f"{request.method} is not served at {path}: {why}")
+    response.headers["Allow"] = ", ".join(sorted(allowed))
     return response
-
-
-def _is_page(request: Request) -> bool:
-    """Whether a page (a GET route other than the catch-all) has the request's address."""
-    scope = {**request.scope, "method": "GET"}
-    for route in router.routes:
-        if getattr(route, "endpoint", None) is not_a_page or not isinstance(route, APIRoute):
-            continue
-        match, _ = route.matches(scope)
-        if match is Match.FULL:
-            return True
-    return False

@@ -650,13 +650,56 @@ def test_post_to_a_page_is_the_pages_own_405(taught_client: tuple[Any, Taught]) 
         r = client.request(method, url)
         assert r.status_code == 405, url
         assert r.headers["content-type"].startswith("text/html")
-        assert r.headers["allow"] == "GET"
+        assert r.headers["allow"] == "GET, HEAD, OPTIONS"  # as OPTIONS lists them
         assert r.headers["content-security-policy"] == CSP
         assert f"{method} is not served at {url}: its page is read with GET" in r.text
     nowhere = client.post("/ui/nope")
     assert nowhere.status_code == 404
     assert "no page at /ui/nope" in nowhere.text
     assert client.post("/ui/login", data={"token": ""}).status_code == 401  # still the form
+
+
+UI_ADDRESSES = {
+    "/ui": "GET, HEAD, OPTIONS",
+    "/ui/": "GET, HEAD, OPTIONS",
+    "/ui/worlds/w1": "GET, HEAD, OPTIONS",
+    "/ui/worlds/w1/tree.svg": "GET, HEAD, OPTIONS",
+    "/ui/worlds/w1/diff": "GET, HEAD, OPTIONS",
+    "/ui/decisions": "GET, HEAD, OPTIONS",
+    "/ui/decisions/0123456789abcdef0123456789abcdef": "GET, HEAD, OPTIONS",
+    "/ui/static/audit.css": "GET, HEAD, OPTIONS",
+    "/ui/login": "GET, HEAD, OPTIONS, POST",
+    "/ui/logout": "OPTIONS, POST",
+}
+
+
+def test_options_on_the_pages_lists_what_they_answer(make_ui_client: Any) -> None:
+    """``OPTIONS /ui`` answered 204 with ``DELETE, GET, HEAD, OPTIONS, PATCH, POST, PUT`` (the
+    methods of the catch-alls that answer the page's own 404 and 405), while ``POST /ui`` was
+    the page's 405. Now each address lists what it answers, a method it lists is never a 405,
+    one it does not is the page's 405 with the same ``Allow``, and an address that is no page
+    is the page's 404 for OPTIONS too."""
+    client = make_ui_client()
+    for url, allow in UI_ADDRESSES.items():
+        options = client.options(url)
+        assert (options.status_code, options.headers.get("allow")) == (204, allow), url
+        listed = allow.split(", ")
+        for method in ("GET", "HEAD", "POST", "PUT", "PATCH", "DELETE"):
+            r = client.request(method, url, follow_redirects=False)
+            if method in listed:
+                assert r.status_code != 405, (method, url)
+            else:
+                assert r.status_code == 405, (method, url, r.status_code)
+                assert r.headers["allow"] == allow, (method, url)
+                assert r.headers["content-type"].startswith("text/html")
+    assert "GET is not served at /ui/logout: it takes POST" in client.get("/ui/logout").text
+    for url in ("/ui/nope", "/ui/worlds/w1/nope"):
+        nowhere = client.options(url)
+        assert nowhere.status_code == 404, url
+        assert "allow" not in nowhere.headers
+        assert nowhere.headers["content-type"].startswith("text/html")  # the page's, not JSON
+        assert f"no page at {url}" in nowhere.text
+    assert client.options("/health").headers["allow"] == "GET, HEAD, OPTIONS"  # the API's
 
 
 def test_the_decision_id_box_takes_a_pasted_id_with_spaces(
