@@ -114,15 +114,38 @@ def file_failure(exc: OSError) -> str:
     return text
 
 
+def service_answered(exc: APIError) -> bool:
+    """Whether an error answer is the service's own: it answers every error in JSON, an object
+    with ``detail`` (a page of HTML, or another API's JSON, is another server's).
+
+    >>> from clients import AuthenticationError
+    >>> service_answered(AuthenticationError(401, {"detail": "unknown token"}, "unknown token"))
+    True
+    >>> service_answered(AuthenticationError(401, "<html>…", "<html>…"))
+    False
+    """
+    return isinstance(exc.body, dict) and "detail" in exc.body
+
+
 def service_failure(exc: FDTError) -> str:
     """What went wrong between a command and the service, with what to try.
 
     >>> from clients import AuthenticationError, ServerError
-    >>> service_failure(AuthenticationError(401, {}, "unknown token"))
+    >>> service_failure(AuthenticationError(401, {"detail": "unknown token"}, "unknown token"))
     'HTTP 401: unknown token (give --token or FDT_DEMO_TOKEN a token the service holds)'
     >>> service_failure(ServerError(501, "<!DOCTYPE HTML>\\n<html>…", "<!DOCTYPE HTML>…"))
     "HTTP 501, an answer that is not the service's JSON (not an FDT Navigator service at --url?)"
+    >>> service_failure(AuthenticationError(401, {"error": "login"}, "{'error': 'login'}"))
+    "HTTP 401, an answer that is not the service's JSON (not an FDT Navigator service at --url?)"
+
+    The token hints are for the service's own 401 and 403: another server's (a page of HTML,
+    JSON without ``detail``) got "give --token …", which no token at --url can help.
     """
+    not_the_service = "not an FDT Navigator service at --url?"
+    if isinstance(exc, APIError) and not service_answered(exc):
+        reason = exc.response.reason_phrase if exc.response is not None else ""
+        said = f"HTTP {exc.status_code}{f' {reason}' if reason else ''}"
+        return f"{said}, an answer that is not the service's JSON ({not_the_service})"
     if isinstance(exc, AuthenticationError):
         return f"{exc} (give --token or FDT_DEMO_TOKEN a token the service holds)"
     if isinstance(exc, PermissionDeniedError):
@@ -132,12 +155,6 @@ def service_failure(exc: FDTError) -> str:
         )
     if isinstance(exc, TransportError):
         return f"{exc} (no answer from the service: is it running at --url?)"
-    not_the_service = "not an FDT Navigator service at --url?"
-    if isinstance(exc, APIError) and not isinstance(exc.body, dict):
-        # the service answers every error in JSON; a page of HTML is another server's
-        reason = exc.response.reason_phrase if exc.response is not None else ""
-        said = f"HTTP {exc.status_code}{f' {reason}' if reason else ''}"
-        return f"{said}, an answer that is not the service's JSON ({not_the_service})"
     if isinstance(exc, UnexpectedResponseError):
         return f"{exc.message.splitlines()[0] if exc.message else exc} ({not_the_service})"
     return str(exc)

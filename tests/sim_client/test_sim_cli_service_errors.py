@@ -66,6 +66,104 @@ def test_a_server_that_is_not_the_service(
     assert not out.exists()
 
 
+def stand_in(
+    status: int, content_type: str, body: bytes
+) -> type[http.server.BaseHTTPRequestHandler]:
+    """A handler answering every request with ``status`` and ``body``, as a server in front of
+    nothing, or another application, at --url would."""
+
+    class Answer(http.server.BaseHTTPRequestHandler):
+        def answer(self) -> None:
+            length = int(self.headers.get("Content-Length") or 0)
+            self.rfile.read(length)
+            self.send_response(status)
+            self.send_header("Content-Type", content_type)
+            self.send_header("Content-Length", str(len(body)))
+            if status == 401:
+                self.send_header("WWW-Authenticate", 'Basic realm="intranet"')
+            self.end_headers()
+            self.wfile.write(body)
+
+        def do_GET(self) -> None:
+            self.answer()
+
+        def do_POST(self) -> None:
+            self.answer()
+
+        def log_message(self, format: str, *args: object) -> None:
+            pass
+
+    return Answer
+
+
+HTML_401 = b"<html><body><h1>401 Authorization Required</h1></body></html>"
+NOT_THE_SERVICE = (
+    "an answer that is not the service's JSON (not an FDT Navigator service at --url?)"
+)
+
+
+@pytest.mark.parametrize(
+    ("status", "content_type", "body", "expected"),
+    [
+        (401, "text/html", HTML_401, f"HTTP 401 Unauthorized, {NOT_THE_SERVICE}"),
+        (
+            401,
+            "application/json",
+            b'{"error": "unauthorized"}',
+            f"HTTP 401 Unauthorized, {NOT_THE_SERVICE}",
+        ),
+        (401, "text/plain", b"", f"HTTP 401 Unauthorized, {NOT_THE_SERVICE}"),
+        (403, "text/html", b"<h1>Forbidden</h1>", f"HTTP 403 Forbidden, {NOT_THE_SERVICE}"),
+        (
+            401,
+            "application/json",
+            b'{"detail": "unknown token"}',
+            "HTTP 401: unknown token (give --token or FDT_DEMO_TOKEN a token the service holds)",
+        ),
+    ],
+    ids=["401-html", "401-other-json", "401-empty", "403-html", "401-the-services-json"],
+)
+def test_a_401_that_is_not_the_services_gets_no_token_hint(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    status: int,
+    content_type: str,
+    body: bytes,
+    expected: str,
+) -> None:
+    """Another server's 401 (an intranet proxy's login, another API) said "give --token or
+    FDT_DEMO_TOKEN a token the service holds", which no token can help; the token hints are for
+    the service's own JSON error (``{"detail": …}``), the last case."""
+    monkeypatch.delenv("FDT_DEMO_TOKEN", raising=False)
+    handler = stand_in(status, content_type, body)
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    try:
+        url = f"http://127.0.0.1:{server.server_address[1]}"
+        out = tmp_path / "out"
+        line = run_failing(
+            [
+                "demo",
+                "--quick",
+                "--no-progress",
+                "--url",
+                url,
+                "--token",
+                "t",
+                "--output",
+                str(out),
+            ],
+            capsys,
+        )
+    finally:
+        server.shutdown()
+        server.server_close()
+        thread.join()
+    assert line == f"python -m sim_client demo: error: {expected}"
+
+
 @pytest.mark.slow
 def test_a_token_without_the_admin_scope(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
