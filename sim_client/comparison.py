@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import re
+import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,28 +30,90 @@ class ComparisonReport:
     pictures: list[Path]
 
 
+RESULTS, TABLE = "results.json", "results.md"
+UNFINISHED = "unfinished.md"
+"""The note a comparison leaves in its output folder from the moment it clears the earlier
+comparison's files until its own ``results.json`` is written (the demo leaves one of the same
+name and kind, ``sim_client.training.demo``): a run stopped half-way leaves pictures and no
+``results.json``, and the note is how the next run knows them for its own and clears them."""
+UNFINISHED_TITLE = "# Unfinished baselines comparison"
+
+
+class ComparisonFolderError(ValueError):
+    """The output folder holds a file the comparison would overwrite but did not write."""
+
+
+def unfinished_comparison(output: Path) -> bool:
+    """Whether ``output`` holds the note of a comparison that began writing there and did not
+    finish (``UNFINISHED``)."""
+    try:
+        return (output / UNFINISHED).read_text(encoding="utf-8").startswith(UNFINISHED_TITLE)
+    except (OSError, ValueError):
+        return False
+
+
+def holds_a_comparison(output: Path) -> bool:
+    """Whether ``output`` is a comparison's folder: its ``results.json``, or the note of an
+    unfinished one."""
+    return made_by_a_comparison(output) or unfinished_comparison(output)
+
+
+def check_comparison_output(output: Path) -> None:
+    """Refuse, before anything runs or goes, a folder whose ``results.json`` or ``unfinished.md``
+    is not a comparison's (a demo's, one's own): the comparison writes its own there."""
+    for name, ours in ((RESULTS, made_by_a_comparison), (UNFINISHED, unfinished_comparison)):
+        path = output / name
+        if (path.exists() or path.is_symlink()) and not ours(output):
+            raise ComparisonFolderError(
+                f"{path} is not a baselines comparison's {name}, and the comparison writes its "
+                "own there: give another --output (or move the file yourself if it may go)"
+            )
+
+
+def unfinished_note(command: str) -> str:
+    """The text of ``unfinished.md``."""
+    began = time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime())
+    return (
+        f"{UNFINISHED_TITLE}\n\n"
+        f"A comparison (`{command}`) began writing into this folder at {began} and has not "
+        "finished: it deleted the earlier comparison's results.md, results.json and pictures, "
+        "and the pictures here are part of this one run only. Run it again into this folder "
+        "(it clears them first); a run that finishes writes results.md and results.json and "
+        "deletes this note.\n"
+    )
+
+
 def made_by_a_comparison(output: Path) -> bool:
     """Whether ``output`` holds a comparison's ``results.json`` (an object of ``runs`` and
     ``summary`` lists, as :func:`run_comparison` writes)."""
     try:
-        doc = json.loads((output / "results.json").read_text(encoding="utf-8"))
+        doc = json.loads((output / RESULTS).read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return False
     return isinstance(doc, dict) and all(isinstance(doc.get(k), list) for k in ("runs", "summary"))
 
 
-def clear_previous_comparison(output: Path, controllers: Iterable[str] = ()) -> int:
-    """Delete what an earlier comparison left in ``output`` (a run with fewer seeds, arenas or
-    controllers would otherwise leave the earlier pictures beside its own): ``results.md``,
-    ``results.json`` and the pictures ``<controller>_<arena>_s<seed>.png`` of the baselines
-    and of ``controllers``, only when ``output`` holds a comparison's ``results.json``, none
-    in deeper folders. Returns how many files went."""
-    if not made_by_a_comparison(output):
+def clear_previous_comparison(
+    output: Path,
+    controllers: Iterable[str] = (),
+    command: str = "python -m sim_client baselines",
+) -> int:
+    """Start this comparison's writing in ``output``: leave the note ``unfinished.md`` there
+    (the folder made if need be), then delete what an earlier comparison left (a run with
+    fewer seeds, arenas or controllers would otherwise leave the earlier pictures beside its
+    own): ``results.md``, ``results.json`` and the pictures ``<controller>_<arena>_s<seed>.png``
+    of the baselines and of ``controllers``, only when ``output`` holds a comparison's
+    (``holds_a_comparison``: its ``results.json``, or the note of a run stopped half-way),
+    none in deeper folders. Returns how many files went."""
+    earlier = holds_a_comparison(output)  # before the note, which would make any folder one
+    output.mkdir(parents=True, exist_ok=True)
+    (output / UNFINISHED).write_text(unfinished_note(command), encoding="utf-8")
+    if not earlier:
         return 0
     names = "|".join(re.escape(n) for n in sorted({*BASELINES, *controllers}))
     picture = re.compile(rf"(?:{names})_.+_s\d+\.png")
     gone = [p for p in output.iterdir() if p.is_file() and picture.fullmatch(p.name)]
-    gone += [p for p in (output / "results.md", output / "results.json") if p.is_file()]
+    gone += [p for p in (output / TABLE, output / RESULTS) if p.is_file()]
     for path in gone:
         path.unlink()
     return len(gone)
@@ -65,8 +128,10 @@ def run_comparison(
 ) -> ComparisonReport:
     """Every controller on every arena for every seed; with ``output``, write ``results.md``,
     ``results.json`` and ``<controller>_<arena>_s<seed>.png`` there, once an earlier
-    comparison's files there are gone (:func:`clear_previous_comparison`)."""
+    comparison's files there are gone (:func:`clear_previous_comparison`, after
+    :func:`check_comparison_output`), and delete the note ``unfinished.md`` at the end."""
     if output is not None:
+        check_comparison_output(output)
         clear_previous_comparison(output, controllers)
     jobs = [(a, n, s) for a in arenas for n in controllers for s in seeds]
     runs: list[EpisodeMetrics] = []
@@ -88,10 +153,11 @@ def run_comparison(
     table = markdown_table(runs)
     if output is not None:
         output.mkdir(parents=True, exist_ok=True)
-        (output / "results.md").write_text(table, encoding="utf-8")
+        (output / TABLE).write_text(table, encoding="utf-8")
         doc = {
             "runs": [m.to_dict() for m in runs],
             "summary": [s.__dict__ for s in summarize(runs)],
         }
-        (output / "results.json").write_text(json.dumps(doc, indent=1), encoding="utf-8")
+        (output / RESULTS).write_text(json.dumps(doc, indent=1), encoding="utf-8")
+        (output / UNFINISHED).unlink(missing_ok=True)
     return ComparisonReport(runs=runs, table=table, pictures=pictures)

@@ -10,7 +10,7 @@ from typing import Any
 from sim_client.arena import list_arenas, load_arena
 from sim_client.cli.argtypes import positive_int
 from sim_client.cli.run import no_path_warning
-from sim_client.comparison import ComparisonReport, run_comparison
+from sim_client.comparison import ComparisonFolderError, ComparisonReport, run_comparison
 from sim_client.controllers.registry import BASELINES
 
 
@@ -83,9 +83,16 @@ def compare(
 
 def run(args: argparse.Namespace) -> int:
     """Run the comparison and print the table; the progress bar only on a terminal (as the
-    demo's), so redirected output gets no bar redrawn into it."""
+    demo's), so redirected output gets no bar redrawn into it. A ``results.json`` or
+    ``unfinished.md`` in ``--output`` that is not a comparison's is refused (exit 2)."""
     progress = not args.no_progress and sys.stderr.isatty()
-    report = compare(args.output, args.split, args.controllers, args.seeds, progress, args.arenas)
+    try:
+        report = compare(
+            args.output, args.split, args.controllers, args.seeds, progress, args.arenas
+        )
+    except ComparisonFolderError as exc:  # a file of the folder it did not write: exit 2
+        print(f"python -m sim_client baselines: error: {exc}", file=sys.stderr)
+        return 2
     print(report.table)
     print(f"wrote {args.output / 'results.md'} and {len(report.pictures)} pictures")
     for arena in dict.fromkeys(m.arena for m in report.runs if m.shortest_path is None):

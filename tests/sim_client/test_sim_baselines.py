@@ -10,6 +10,7 @@ from typing import Any
 import matplotlib.pyplot as plt
 import pytest
 
+from sim_client import comparison
 from sim_client.cli import main
 from sim_client.cli.baselines import compare
 
@@ -110,3 +111,66 @@ def test_a_second_run_into_the_folder_leaves_none_of_the_first_runs_pictures(
     (other / "bug2_eval_open_s7.png").write_bytes(b"")
     assert main(["baselines", "--output", str(other), *QUICK, "--no-progress"]) == 0
     assert (other / "bug2_eval_open_s7.png").exists()
+
+
+def test_a_run_stopped_half_way_is_recognised_and_cleared_by_the_next(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: Any
+) -> None:
+    """A run stopped before its results.json left pictures the next run did not know for a
+    comparison's (it knew only a results.json), so they stayed beside its own; now the run
+    leaves the note unfinished.md while it writes, as the demo does."""
+    real = comparison.save_trace_plot
+    saved: list[Path] = []
+
+    def stop_at_the_second(*args: Any, **kwargs: Any) -> Path:
+        if saved:
+            raise KeyboardInterrupt
+        saved.append(real(*args, **kwargs))
+        return saved[-1]
+
+    monkeypatch.setattr(comparison, "save_trace_plot", stop_at_the_second)
+    args = ["baselines", "--output", str(tmp_path), *QUICK, "--no-progress"]
+    with pytest.raises(SystemExit) as stopped:
+        main([*args, "--seeds", "2"])
+    assert stopped.value.code == 130
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bug2_eval_open_s0.png", "unfinished.md"]
+    note = (tmp_path / "unfinished.md").read_text(encoding="utf-8")
+    assert note.startswith("# Unfinished baselines comparison\n")
+    monkeypatch.undo()
+    mine = tmp_path / "holiday_s0.png"  # not a comparison's name: it stays
+    mine.write_bytes(b"")
+    other = ["baselines", "--output", str(tmp_path), "--controllers", "potential"]
+    assert main([*other, "--arenas", "eval_open", "--no-progress"]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "holiday_s0.png",
+        "potential_eval_open_s0.png",
+        "results.json",
+        "results.md",
+    ]
+
+
+@pytest.mark.parametrize(
+    ("name", "text"),
+    [
+        ("unfinished.md", "# Unfinished demo run\n\nA demo began writing …\n"),
+        ("unfinished.md", "# My list of things to finish\n"),
+        ("results.json", '{"settings": {"mode": "fuzzy"}, "evaluation_learning_off": []}'),
+    ],
+    ids=["a-demos-note", "ones-own-note", "a-demos-results"],
+)
+def test_a_file_of_those_names_that_is_not_a_comparisons_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], name: str, text: str
+) -> None:
+    """The comparison writes its own unfinished.md and results.json: another's (a demo's, one's
+    own) is refused before anything runs, as the demo refuses a report.md not its own."""
+    (tmp_path / name).write_text(text, encoding="utf-8")
+    picture = tmp_path / "bug2_eval_open_s0.png"
+    picture.write_bytes(b"")
+    assert main(["baselines", "--output", str(tmp_path), *QUICK, "--no-progress"]) == 2
+    assert capsys.readouterr().err == (
+        f"python -m sim_client baselines: error: {tmp_path / name} is not a baselines "
+        f"comparison's {name}, and the comparison writes its own there: give another --output "
+        "(or move the file yourself if it may go)\n"
+    )
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([name, picture.name])
+    assert (tmp_path / name).read_text(encoding="utf-8") == text
