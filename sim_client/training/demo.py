@@ -245,16 +245,22 @@ def check_output(config: DemoConfig) -> None:
     default ``data`` folder (whatever it holds: a demo's database there would be the one
     ``make serve`` then uses, marked as a demo's, and a later demo would delete it), whose
     ``fdt.sqlite3`` a demo did not make (a local run deletes it to start afresh), or that holds
-    a ``report.md`` or ``results.json`` that is not a demo's (the run's own would replace it)."""
+    a ``report.md``, ``results.json`` or ``unfinished.md`` that is not a demo's (the run's own
+    would replace it)."""
     if config.output.resolve() in service_data_folders():
         raise OutputFolderError(
             f"{config.output} is the folder of the service's own database (./data/fdt.sqlite3, "
             "the default FDT_DATABASE_URL that make serve uses), which the demo never writes "
             "into: give another --output (e.g. demo-output)"
         )
-    for name, demo_file in ((REPORT, demo_report_text), (RESULTS, demo_results)):
+    own_files = (
+        (REPORT, demo_report_text),
+        (RESULTS, demo_results),
+        (UNFINISHED, unfinished_run),
+    )
+    for name, demo_file in own_files:
         path = config.output / name
-        if (path.exists() or path.is_symlink()) and demo_file(config.output) is None:
+        if (path.exists() or path.is_symlink()) and not demo_file(config.output):
             raise OutputFolderError(
                 f"{path} is not a demo's {name}, and the demo writes its own there: give "
                 "another --output (or move the file yourself if it may go)"

@@ -158,7 +158,11 @@ def test_a_folder_with_a_report_of_ones_own_is_not_cleared(tmp_path: Path) -> No
 @pytest.mark.parametrize("url", [None, "http://127.0.0.1:{port}"], ids=["local", "url"])
 @pytest.mark.parametrize(
     ("name", "text"),
-    [("report.md", "# My thesis notes\n"), ("results.json", '{"accuracy": 0.9}')],
+    [
+        ("report.md", "# My thesis notes\n"),
+        ("results.json", '{"accuracy": 0.9}'),
+        ("unfinished.md", "# My to-do list\n"),  # the note was written over it
+    ],
 )
 def test_a_report_or_results_of_ones_own_is_not_overwritten(
     tmp_path: Path,
