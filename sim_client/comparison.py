@@ -60,8 +60,14 @@ def holds_a_comparison(output: Path) -> bool:
 
 def check_comparison_output(output: Path) -> None:
     """Refuse, before anything runs or goes, a folder whose ``results.json`` or ``unfinished.md``
-    is not a comparison's (a demo's, one's own): the comparison writes its own there."""
-    for name, ours in ((RESULTS, made_by_a_comparison), (UNFINISHED, unfinished_comparison)):
+    is not a comparison's (a demo's, one's own), or that holds a ``results.md`` but neither (it
+    is a comparison's only beside them): the comparison writes its own there."""
+    owned = (
+        (RESULTS, made_by_a_comparison),
+        (UNFINISHED, unfinished_comparison),
+        (TABLE, holds_a_comparison),
+    )
+    for name, ours in owned:
         path = output / name
         if (path.exists() or path.is_symlink()) and not ours(output):
             raise ComparisonFolderError(

@@ -155,8 +155,9 @@ def test_a_run_stopped_half_way_is_recognised_and_cleared_by_the_next(
         ("unfinished.md", "# Unfinished demo run\n\nA demo began writing …\n"),
         ("unfinished.md", "# My list of things to finish\n"),
         ("results.json", '{"settings": {"mode": "fuzzy"}, "evaluation_learning_off": []}'),
+        ("results.md", "# My results\n"),  # written over at the end, before
     ],
-    ids=["a-demos-note", "ones-own-note", "a-demos-results"],
+    ids=["a-demos-note", "ones-own-note", "a-demos-results", "ones-own-table"],
 )
 def test_a_file_of_those_names_that_is_not_a_comparisons_is_refused(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], name: str, text: str
