@@ -12,7 +12,13 @@ from clients._async_client import AsyncFDTClient
 from clients._calls import RulesFormat
 from clients._client import FDTClient
 from clients._retry import RetryPolicy
-from clients._session import DEFAULT_BASE_URL, ClientOptions, check_token
+from clients._session import (
+    DEFAULT_BASE_URL,
+    DEFAULT_TIMEOUT,
+    SLOW_TIMEOUT,
+    ClientOptions,
+    check_token,
+)
 from clients._version import USER_AGENT, __version__
 from clients.errors import (
     APIError,
@@ -33,6 +39,7 @@ from clients.errors import (
     UnexpectedResponseError,
     UnprocessableError,
     ValidationError,
+    partly_stored,
 )
 from clients.models import (
     Decision,
@@ -56,6 +63,8 @@ from clients.models import (
 
 __all__ = [
     "DEFAULT_BASE_URL",
+    "DEFAULT_TIMEOUT",
+    "SLOW_TIMEOUT",
     "USER_AGENT",
     "APIError",
     "AsyncFDTClient",
@@ -99,4 +108,5 @@ __all__ = [
     "WorldsOverview",
     "__version__",
     "check_token",
+    "partly_stored",
 ]

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import socket
 from collections.abc import Mapping, Sequence
 from types import TracebackType
 from typing import Any, Literal, TypeVar, Unpack, overload
@@ -22,6 +24,8 @@ from clients.errors import (
     EventLoopError,
     FDTError,
     counted_in_list,
+    interrupted,
+    learn_error,
     learn_many_error,
     unreadable_answer,
 )
@@ -41,6 +45,24 @@ from clients.models import (
 T = TypeVar("T")
 
 _sleep = asyncio.sleep  # tests replace it to observe the backoff without waiting
+
+
+def _shut_down_sockets(http: httpx.AsyncClient) -> int:
+    """Shut down the sockets of ``http``'s pooled connections without their event loop (which
+    is closed, so they cannot be closed through it): the service sees each connection end at
+    once; the file descriptors go with the client. How many were shut down (0 when httpx's pool
+    is not the one this client made, whose connections it reaches)."""
+    pool = getattr(getattr(http, "_transport", None), "_pool", None)
+    shut = 0
+    for connection in getattr(pool, "connections", ()):
+        stream = getattr(getattr(connection, "_connection", None), "_network_stream", None)
+        sock = stream.get_extra_info("socket") if stream is not None else None
+        if sock is None:
+            continue
+        with contextlib.suppress(OSError):  # already closed by the peer
+            sock.shutdown(socket.SHUT_RDWR)
+            shut += 1
+    return shut
 
 
 class AsyncFDTClient(SessionClient):
@@ -71,7 +93,33 @@ class AsyncFDTClient(SessionClient):
         self._loop_bound = client is None and transport is None
 
     async def aclose(self) -> None:
-        """Close the connections (not those of an injected ``client``)."""
+        """Close the connections (not those of an injected ``client``).
+
+        On another event loop than the one the client was first used on, which holds its
+        connections: when that loop is running (in another thread) they are closed on it;
+        when it is closed (a finished ``asyncio.run``) their sockets are shut down without it,
+        the client is closed, and ``EventLoopError`` says so; when it is open but not running,
+        ``EventLoopError`` and nothing changes: close the client on its own loop."""
+        own = self._loop
+        if self._owns_http and own is not None and own is not asyncio.get_running_loop():
+            if own.is_running():
+                await asyncio.wrap_future(asyncio.run_coroutine_threadsafe(self._aclose(), own))
+                return
+            if not own.is_closed():
+                raise EventLoopError(
+                    "aclose() on another event loop than this AsyncFDTClient's, which is open "
+                    "but not running; close it on its own loop"
+                )
+            shut = _shut_down_sockets(self._http)
+            self._closed = True
+            raise EventLoopError(
+                "aclose() after the event loop of this AsyncFDTClient was closed: its "
+                f"{shut} connection(s) were shut down without it; close a client inside the "
+                "coroutine that asyncio.run runs (async with AsyncFDTClient(...) as fdt)"
+            )
+        await self._aclose()
+
+    async def _aclose(self) -> None:
         self._closed = True
         if self._owns_http:
             await self._http.aclose()
@@ -140,28 +188,40 @@ class AsyncFDTClient(SessionClient):
         self, experience: ExperienceLike, *, idempotency_key: str | None = None
     ) -> LearnResult:
         """Report one experience (``POST /learn``); retried safely under one idempotency key,
-        which an error raised here carries as ``.idempotency_key`` (to resend it under)."""
-        call = self._calls.learn(experience, idempotency_key)
+        which an error raised here carries as ``.idempotency_key`` (to resend it under), with
+        ``.may_be_stored`` (False: certainly not stored). Interrupted (``KeyboardInterrupt``,
+        a cancellation), it re-raises that exception with the key attached
+        (``clients.partly_stored``)."""
+        keyed = self._calls.keyed_one(experience, idempotency_key)
         try:
-            return await self._send(call)
+            return await self._send(self._calls.learn(keyed))
         except FDTError as exc:
-            exc.idempotency_key = call.json["idempotency_key"]
+            learn_error(exc, keyed)
+            raise
+        except BaseException as exc:
+            interrupted(exc, [], [keyed], single=True)
             raise
 
     async def learn_many(self, experiences: Sequence[ExperienceLike]) -> list[LearnResult]:
         """Report many experiences, in order, each under its own idempotency key, in requests
         of at most ``max_batch`` (default 256). When a request fails after some experiences were
-        stored, or may have been (its answer was lost), ``PartlyStoredError`` says which were
-        stored and holds the rest with their keys (``remaining``: send those again); a 4xx of
-        the first request is raised as it is (nothing was stored)."""
+        stored, or may have been (its answer was lost, or an earlier attempt of a request whose
+        retry was refused may have been stored), ``PartlyStoredError`` says which were stored
+        and holds the rest with their keys (``remaining``: send those again); a 4xx of the first
+        request none of whose attempts may have reached the service is raised as it is (nothing
+        was stored). Interrupted (``KeyboardInterrupt``, a cancellation), it re-raises that
+        exception with the same record attached (``clients.partly_stored``)."""
         done: list[list[LearnResult]] = []
         keyed = self._calls.keyed(experiences)
-        for call in self._calls.learn_many(keyed):
-            try:
+        try:
+            for call in self._calls.learn_many(keyed):
                 done.append(await self._send(call))
-            except FDTError as exc:
-                failure = learn_many_error(joined(done), keyed, exc)
-                raise failure from failure.__cause__
+        except FDTError as exc:
+            failure = learn_many_error(joined(done), keyed, exc)
+            raise failure from failure.__cause__
+        except BaseException as exc:
+            interrupted(exc, joined(done), keyed)
+            raise
         return joined(done)
 
     @overload

@@ -57,7 +57,9 @@ class Call(Generic[T]):
 
     ``safe`` says whether the request may be repeated after it may have reached the service;
     ``cacheable`` whether its answer is revalidated with ``ETag`` / ``If-None-Match``;
-    ``answers`` lists error statuses whose body is the answer (not retried, not raised).
+    ``answers`` lists error statuses whose body is the answer (not retried, not raised);
+    ``slow`` whether the service may take long to answer it (cross-validations, a rebuild, a
+    batch of experiences), so it gets the longer default timeout (``clients._session``).
     """
 
     method: str
@@ -69,6 +71,7 @@ class Call(Generic[T]):
     safe: bool = True
     cacheable: bool = False
     answers: frozenset[int] = frozenset()
+    slow: bool = False
 
 
 def new_idempotency_key() -> str:
@@ -214,10 +217,14 @@ class Endpoints:
             for chunk in _chunks(bodies, self.max_batch)
         ]
 
-    def learn(self, experience: ExperienceLike, idempotency_key: str | None) -> Call[LearnResult]:
-        """``POST /learn`` with one experience, its idempotency key in the body and, when a
-        header can carry it, in the ``Idempotency-Key`` header too."""
-        keyed = _keyed(_as(Experience, experience), idempotency_key)
+    def keyed_one(self, experience: ExperienceLike, idempotency_key: str | None) -> Experience:
+        """The experience, validated, with its idempotency key: ``idempotency_key``, its own
+        (the two must agree) or a new one."""
+        return _keyed(_as(Experience, experience), idempotency_key)
+
+    def learn(self, keyed: Experience) -> Call[LearnResult]:
+        """``POST /learn`` with one keyed experience (``keyed_one``), its idempotency key in the
+        body and, when a header can carry it, in the ``Idempotency-Key`` header too."""
         key = str(keyed.idempotency_key)
         # a header value is ASCII without surrounding spaces (httpx refuses others before
         # sending) and, for the service, without a comma (which separates a header's values);
@@ -244,7 +251,14 @@ class Endpoints:
         per request."""
         bodies = [e.to_json() for e in experiences]
         return [
-            Call("POST", "/learn", _models(LearnResult, len(chunk)), self._params(), list(chunk))
+            Call(
+                "POST",
+                "/learn",
+                _models(LearnResult, len(chunk)),
+                self._params(),
+                list(chunk),
+                slow=True,
+            )
             for chunk in _chunks(bodies, self.max_batch)
         ]
 
@@ -255,7 +269,7 @@ class Endpoints:
         checked = None if version is None else _version(version, "version")
         params = self._params(format=fmt, version=checked)
         path = f"/rules/{_world_path(world)}"
-        return Call("GET", path, _rules_parser(fmt), params, cacheable=True)
+        return Call("GET", path, _rules_parser(fmt), params, cacheable=True, slow=True)
 
     def rules_diff(
         self, world: WorldRef, from_version: int, to_version: int | None
@@ -264,22 +278,24 @@ class Endpoints:
         params = self._params(**{"from": _version(from_version, "from_version")})
         if to_version is not None:
             params["to"] = _version(to_version, "to_version")
-        return Call("GET", f"/rules/{_world_path(world)}/diff", _model(RulesDiff), params)
+        path = f"/rules/{_world_path(world)}/diff"
+        return Call("GET", path, _model(RulesDiff), params, slow=True)
 
     def tree(self, world: WorldRef, version: int | None) -> Call[dict[str, Any]]:
         """``GET /trees/{world}``, now or at ``version``."""
         params = self._params(version=None if version is None else _version(version, "version"))
-        return Call("GET", f"/trees/{_world_path(world)}", _json_object, params)
+        return Call("GET", f"/trees/{_world_path(world)}", _json_object, params, slow=True)
 
     def worlds(self) -> Call[WorldsOverview]:
         """``GET /worlds``."""
-        return Call("GET", "/worlds", _model(WorldsOverview), self._params())
+        return Call("GET", "/worlds", _model(WorldsOverview), self._params(), slow=True)
 
     def rollback(self, world: WorldRef, to_version: int) -> Call[WorldSummary]:
         """``POST /worlds/{world}/rollback``; not repeated once it may have arrived."""
         path = f"/worlds/{_world_path(world)}/rollback"
         body = {"to_version": _version(to_version, "to_version")}
-        return Call("POST", path, _model(WorldSummary), self._params(), body, safe=False)
+        parse = _model(WorldSummary)
+        return Call("POST", path, parse, self._params(), body, safe=False, slow=True)
 
     def knowledge_bases(self) -> Call[list[KnowledgeBaseInfo]]:
         """``GET /kbs``."""
@@ -293,7 +309,7 @@ class Endpoints:
         and configuration with that knowledge base (``200``, ``created`` False)."""
         request = KnowledgeBaseCreate(name=name, mode=mode, config=dict(config or {}))
         body = request.model_dump(mode="json")
-        return Call("POST", "/kbs", _created_kb, self._params(), body)
+        return Call("POST", "/kbs", _created_kb, self._params(), body, slow=True)
 
     def decision(self, decision_id: str) -> Call[DecisionRecord]:
         """``GET /decisions/{decision_id}``; the id is checked here (32 lower-case hex digits),

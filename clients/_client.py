@@ -18,7 +18,14 @@ from clients._calls import (
     joined,
 )
 from clients._session import ClientOptions, Exchange, Outcome, SessionClient
-from clients.errors import FDTError, counted_in_list, learn_many_error, unreadable_answer
+from clients.errors import (
+    FDTError,
+    counted_in_list,
+    interrupted,
+    learn_error,
+    learn_many_error,
+    unreadable_answer,
+)
 from clients.models import (
     Decision,
     DecisionRecord,
@@ -42,7 +49,8 @@ class FDTClient(SessionClient):
 
     Keyword options (:class:`~clients._session.ClientOptions`): ``token`` (sent as
     ``Authorization: Bearer``), ``kb`` (the knowledge base of every call, default
-    ``"default"``), ``timeout`` (seconds, default 5.0), ``retries`` (default 3) and ``backoff``
+    ``"default"``), ``timeout`` (seconds or an ``httpx.Timeout`` for every request; default
+    10 s, 120 s for the slow calls, 5 s to connect), ``retries`` (default 3) and ``backoff``
     (seconds, default 0.1, doubling per retry; see :mod:`clients._retry`) or a whole
     ``retry_policy`` (a :class:`~clients.RetryPolicy`), ``max_batch`` (most
     items in one ``decide_many``/``learn_many`` request, default 256).
@@ -120,28 +128,40 @@ class FDTClient(SessionClient):
         self, experience: ExperienceLike, *, idempotency_key: str | None = None
     ) -> LearnResult:
         """Report one experience (``POST /learn``); retried safely under one idempotency key,
-        which an error raised here carries as ``.idempotency_key`` (to resend it under)."""
-        call = self._calls.learn(experience, idempotency_key)
+        which an error raised here carries as ``.idempotency_key`` (to resend it under), with
+        ``.may_be_stored`` (False: certainly not stored). Interrupted (``KeyboardInterrupt``,
+        a cancellation), it re-raises that exception with the key attached
+        (``clients.partly_stored``)."""
+        keyed = self._calls.keyed_one(experience, idempotency_key)
         try:
-            return self._send(call)
+            return self._send(self._calls.learn(keyed))
         except FDTError as exc:
-            exc.idempotency_key = call.json["idempotency_key"]
+            learn_error(exc, keyed)
+            raise
+        except BaseException as exc:
+            interrupted(exc, [], [keyed], single=True)
             raise
 
     def learn_many(self, experiences: Sequence[ExperienceLike]) -> list[LearnResult]:
         """Report many experiences, in order, each under its own idempotency key, in requests
         of at most ``max_batch`` (default 256). When a request fails after some experiences were
-        stored, or may have been (its answer was lost), ``PartlyStoredError`` says which were
-        stored and holds the rest with their keys (``remaining``: send those again); a 4xx of
-        the first request is raised as it is (nothing was stored)."""
+        stored, or may have been (its answer was lost, or an earlier attempt of a request whose
+        retry was refused may have been stored), ``PartlyStoredError`` says which were stored
+        and holds the rest with their keys (``remaining``: send those again); a 4xx of the first
+        request none of whose attempts may have reached the service is raised as it is (nothing
+        was stored). Interrupted (``KeyboardInterrupt``, a cancellation), it re-raises that
+        exception with the same record attached (``clients.partly_stored``)."""
         done: list[list[LearnResult]] = []
         keyed = self._calls.keyed(experiences)
-        for call in self._calls.learn_many(keyed):
-            try:
+        try:
+            for call in self._calls.learn_many(keyed):
                 done.append(self._send(call))
-            except FDTError as exc:
-                failure = learn_many_error(joined(done), keyed, exc)
-                raise failure from failure.__cause__
+        except FDTError as exc:
+            failure = learn_many_error(joined(done), keyed, exc)
+            raise failure from failure.__cause__
+        except BaseException as exc:
+            interrupted(exc, joined(done), keyed)
+            raise
         return joined(done)
 
     @overload

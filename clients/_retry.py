@@ -23,6 +23,24 @@ NOT_PROCESSED_STATUSES = frozenset({429})
 NOT_SENT_ERRORS = (httpx.ConnectError, httpx.ConnectTimeout)
 
 
+def may_have_arrived(outcome: httpx.Response | httpx.TransportError) -> bool:
+    """Whether an attempt that ended with ``outcome`` may have reached the service and taken
+    effect: anything but a connection never made (``ConnectError``, ``ConnectTimeout``), a
+    request that could not be sent as built (``LocalProtocolError``) or a ``429`` refusal.
+
+    >>> request = httpx.Request("POST", "http://fdt.test/learn")
+    >>> may_have_arrived(httpx.ConnectError("refused")), may_have_arrived(httpx.Response(429))
+    (False, False)
+    >>> may_have_arrived(httpx.ReadTimeout("lost", request=request))
+    True
+    >>> may_have_arrived(httpx.Response(502)), may_have_arrived(httpx.Response(200))
+    (True, True)
+    """
+    if isinstance(outcome, httpx.Response):
+        return outcome.status_code not in NOT_PROCESSED_STATUSES
+    return not isinstance(outcome, (*NOT_SENT_ERRORS, httpx.LocalProtocolError))
+
+
 def retry_after_seconds(value: str | None, *, now: float | None = None) -> float | None:
     """Seconds to wait from a ``Retry-After`` header (delta-seconds or an HTTP date).
 

@@ -15,9 +15,15 @@ from typing import Any, Generic, TypedDict, TypeVar, Unpack
 import httpx
 
 from clients._calls import Call, Endpoints
-from clients._retry import RetryPolicy, RetryState
+from clients._retry import RetryPolicy, RetryState, may_have_arrived
 from clients._version import USER_AGENT
-from clients.errors import ClientClosedError, UnexpectedResponseError, api_error, transport_error
+from clients.errors import (
+    ClientClosedError,
+    FDTError,
+    UnexpectedResponseError,
+    api_error,
+    transport_error,
+)
 from clients.models import KB_NAME_PATTERN, MAX_BATCH
 
 T = TypeVar("T")
@@ -25,15 +31,31 @@ T = TypeVar("T")
 DEFAULT_BASE_URL = "http://127.0.0.1:8000"
 MAX_CACHED = 64
 """Most rule answers kept for ``ETag`` revalidation; the oldest is dropped first."""
+DEFAULT_TIMEOUT = httpx.Timeout(10.0, connect=5.0)
+"""The timeout of each request when the client is given no ``timeout``: 5 s to connect, 10 s
+for each of the other phases (``/decide``, one ``/learn``, ``/health``...)."""
+SLOW_TIMEOUT = httpx.Timeout(120.0, connect=5.0)
+"""The timeout of requests the service may take long to answer when the client is given no
+``timeout``: ``rollback``, ``worlds``, ``rules``, ``rules_diff``, ``tree`` (cross-validations
+outside its lock, a rebuild from the log), ``create_knowledge_base`` and each ``learn_many``
+request (a batch of up to ``max_batch`` experiences); a rollback took 38 s under load."""
 Outcome = httpx.Response | httpx.TransportError
 CacheKey = tuple[str, tuple[tuple[str, str], ...]]
 
 
 def _base_url(url: str | httpx.URL) -> str:
+    """``url`` as the prefix of every request's address: an http(s) URL with a host, without a
+    query or a fragment (each call appends its own path and ``?kb=...``)."""
     parsed = httpx.URL(url)
     if parsed.scheme not in ("http", "https") or not parsed.host:
         raise ValueError(f"base_url must be an http:// or https:// URL, got {str(url)!r}")
-    return str(parsed).rstrip("/")
+    text = str(parsed)
+    if "?" in text or "#" in text:
+        raise ValueError(
+            "base_url must have no query (?...) or fragment (#...): each call appends its own "
+            f"path and ?kb=; got {str(url)!r}"
+        )
+    return text.rstrip("/")
 
 
 def check_token(token: str) -> str:
@@ -109,7 +131,8 @@ class ClientOptions(TypedDict, total=False):
 
     ``token``: sent as ``Authorization: Bearer <token>`` (default: none);
     ``kb``: the knowledge base every call addresses (default ``"default"``);
-    ``timeout``: seconds > 0, or an ``httpx.Timeout``, or None for none (default 5.0);
+    ``timeout``: seconds > 0, or an ``httpx.Timeout``, or None for none, applied to every
+    request (default: :data:`DEFAULT_TIMEOUT`, :data:`SLOW_TIMEOUT` for the slow calls);
     ``retries``: how many times a failed request is repeated (default 3);
     ``backoff``: the first wait between attempts in seconds, doubling each time (default 0.1);
     ``retry_policy``: a whole :class:`~clients.RetryPolicy` instead of ``retries`` and
@@ -145,7 +168,8 @@ class Session:
         self.base_url = _resolve_base_url(base_url, http)
         self.endpoints = Endpoints(kb, _max_batch(options.get("max_batch", MAX_BATCH)))
         self.policy = _retry_policy(options)
-        self.timeout = _timeout(options.get("timeout", 5.0))
+        self._timeout = _timeout(options["timeout"]) if "timeout" in options else None
+        self._timeout_given = "timeout" in options
         self.headers = {"User-Agent": USER_AGENT}
         token = options.get("token")
         if token:
@@ -157,6 +181,13 @@ class Session:
     def kb(self) -> str:
         """The knowledge base every call addresses (the ``kb`` query parameter)."""
         return self.endpoints.kb
+
+    def timeout(self, call: Call[Any]) -> float | httpx.Timeout | None:
+        """The timeout of ``call``'s requests: the client's ``timeout`` when it was given one,
+        else :data:`SLOW_TIMEOUT` for a slow call and :data:`DEFAULT_TIMEOUT` for the others."""
+        if self._timeout_given:
+            return self._timeout
+        return SLOW_TIMEOUT if call.slow else DEFAULT_TIMEOUT
 
     def exchange(self, call: Call[T], http: httpx.Client | httpx.AsyncClient) -> Exchange[T]:
         """The attempts of one ``call`` through ``http``."""
@@ -225,6 +256,7 @@ class Exchange(Generic[T]):
         self._http = http
         self._retry = RetryState(session.policy, safe=call.safe, answers=call.answers)
         self._outcome: Outcome | None = None
+        self._arrived_before = False  # an attempt before the last may have reached the service
 
     def request(self) -> httpx.Request:
         """The request of the next attempt."""
@@ -239,24 +271,32 @@ class Exchange(Generic[T]):
             params=dict(call.params),
             json=call.json,
             headers=headers,
-            timeout=session.timeout,
+            timeout=session.timeout(call),
         )
 
     def receive(self, outcome: Outcome) -> float | None:
         """Record an attempt's outcome; the seconds to wait before retrying, or None if final."""
+        if self._outcome is not None and may_have_arrived(self._outcome):
+            self._arrived_before = True
         self._outcome = outcome
         if isinstance(outcome, httpx.Response):
             return self._retry.after_response(outcome)
         return self._retry.after_error(outcome)
 
     def result(self) -> T:
-        """The parsed answer of the final attempt, or the error it ended with."""
+        """The parsed answer of the final attempt, or the error it ended with; the error says
+        whether an earlier attempt may have reached the service
+        (``earlier_attempt_may_have_arrived``)."""
         outcome = self._outcome
         if outcome is None:
             raise RuntimeError("result() before any outcome was received")
-        if isinstance(outcome, httpx.TransportError):
-            raise transport_error(outcome) from outcome
-        return self._answer(outcome)
+        try:
+            if isinstance(outcome, httpx.TransportError):
+                raise transport_error(outcome) from outcome
+            return self._answer(outcome)
+        except FDTError as error:
+            error.earlier_attempt_may_have_arrived = self._arrived_before
+            raise
 
     def _answer(self, response: httpx.Response) -> T:
         call, session = self._call, self._session

@@ -8,7 +8,10 @@ Everything the client raises on purpose is an :class:`FDTError`:
   answer that cannot be read at all (a body that does not decode, too many redirects).
 - :class:`PartlyStoredError` -- a ``learn_many`` failed after some of its experiences were
   stored, or may have been (a request whose answer was lost); it says which, and holds the
-  rest with their idempotency keys, so a retry does not store them twice.
+  rest with their idempotency keys, so a retry does not store them twice. A ``learn`` or
+  ``learn_many`` interrupted by something else (``asyncio.CancelledError`` from
+  ``asyncio.wait_for`` or ``asyncio.timeout``, ``KeyboardInterrupt``) re-raises it unchanged
+  with one attached: :func:`partly_stored` finds it.
 - :class:`ClientClosedError` -- a call on a client that was closed (``close()``, or the end of
   its ``with`` block); :class:`EventLoopError` -- an :class:`~clients.AsyncFDTClient` used on
   another event loop than its first. Both are also ``RuntimeError``; nothing was sent.
@@ -39,6 +42,15 @@ class FDTError(Exception):
     """
 
     idempotency_key: str | None = None
+    may_be_stored: bool | None = None
+    """Set on errors raised by ``learn()``: False when the experience certainly was not stored
+    (refused before sending, or a 4xx with no earlier attempt that may have reached the
+    service), True when it may have been (resend it under ``idempotency_key``, never a new
+    key)."""
+    earlier_attempt_may_have_arrived: bool = False
+    """Set on an error a call ended with after retries: an attempt before the last one may have
+    reached the service (anything but a connection never made or a ``429`` refusal), so a
+    state-changing call may have taken effect even when the last answer is a 4xx."""
 
 
 class TransportError(FDTError):
@@ -82,23 +94,29 @@ class PartlyStoredError(FDTError):
     sent with; ``__cause__`` is that request's error.
 
     Nothing after the failed request was sent; the failed request itself may have been stored
-    when its answer was lost (any cause but a 4xx :class:`BadRequestError` other than a 429
-    :class:`RateLimitError`), so resend
-    ``remaining`` (``learn_many(err.remaining)``): their keys make the service answer what it
-    stored from the first answer and store the rest once. That holds for the first request
-    too: it is raised with no ``results`` when the first request's answer was lost.
+    when its answer was lost (any cause but a 4xx :class:`BadRequestError` after attempts none
+    of which may have reached the service), so resend ``remaining``
+    (``learn_many(err.remaining)``): their keys make the service answer what it stored from
+    the first answer and store the rest once. That holds for the first request too: it is
+    raised with no ``results`` when the first request's answer was lost, or when an earlier
+    attempt of it may have been stored before a retry was refused (a timeout on one replica,
+    then a ``422`` from another that does not know its ``decision_id`` yet).
+
+    One is also attached (not raised) to an exception that interrupted ``learn`` or
+    ``learn_many`` (:func:`partly_stored`); its ``__cause__`` is then unset.
     """
 
     def __init__(
-        self, results: list[LearnResult], experiences: Sequence[Experience], cause: FDTError
+        self, results: list[LearnResult], experiences: Sequence[Experience], cause: BaseException
     ) -> None:
         self.results = results
         self.failed_at = len(results)
         self.total = len(experiences)
         self.remaining = list(experiences[self.failed_at :])
+        what = "a request failed" if isinstance(cause, FDTError) else "it was interrupted"
         super().__init__(
-            f"{self.failed_at} of {self.total} experiences were stored before a request "
-            f"failed: {cause}"
+            f"{self.failed_at} of {self.total} experiences were stored before {what}: "
+            f"{_named(cause)}"
         )
 
 
@@ -259,24 +277,127 @@ def _item_in_list(item: Any, first: int) -> Any:
     return {**item, "loc": ["body", loc[1] + first, *loc[2:]]}
 
 
+def may_be_stored(error: FDTError) -> bool:
+    """Whether the state-changing request that ended with ``error`` may have taken effect.
+
+    A 4xx refuses its whole request, so a 4xx last answer means that attempt stored nothing;
+    but an earlier attempt may have (its answer lost, then the retry reached another replica,
+    which refused it: a ``422`` for a ``decision_id`` it does not know yet, say), unless none
+    of them may have reached the service (a connection never made, a ``429`` refusal).
+
+    >>> may_be_stored(UnprocessableError(422, {}, "no recorded decision"))
+    False
+    >>> late = UnprocessableError(422, {}, "no recorded decision")
+    >>> late.earlier_attempt_may_have_arrived = True
+    >>> may_be_stored(late), may_be_stored(TimeoutError("read timeout"))
+    (True, True)
+    """
+    if isinstance(error, ClientClosedError | EventLoopError):
+        return False  # refused before anything was sent
+    if isinstance(error, BadRequestError):
+        return error.earlier_attempt_may_have_arrived
+    return True  # an answer lost, a 5xx, an answer that could not be read
+
+
+def learn_error(error: FDTError, experience: Experience) -> FDTError:
+    """``error`` as ``learn`` raises it: with the key ``experience`` was sent under
+    (``idempotency_key``) and whether it may have been stored (``may_be_stored``)."""
+    error.idempotency_key = experience.idempotency_key
+    error.may_be_stored = may_be_stored(error)
+    return error
+
+
 def learn_many_error(
     results: list[LearnResult], experiences: Sequence[Experience], error: FDTError
 ) -> FDTError:
     """What ``learn_many`` raises when the request after ``results`` failed with ``error``:
     :class:`PartlyStoredError` when some experiences are stored or may be, else ``error``
-    itself (nothing was stored), its ``loc`` indexes counted within ``experiences``.
-
-    A 4xx refuses its whole request, and every attempt of a request carries the same body, key
-    and token, so a 4xx last answer means no attempt stored it, except a 429: an earlier
-    attempt may have been stored and lost its answer before the service began refusing."""
+    itself (nothing was stored: :func:`may_be_stored`), its ``loc`` indexes counted within
+    ``experiences``."""
+    stored = may_be_stored(error)
     error = counted_in_list(error, len(results))
-    if not results and isinstance(error, ClientClosedError | EventLoopError):
-        return error  # refused before anything was sent
-    if not results and isinstance(error, BadRequestError) and not isinstance(error, RateLimitError):
+    if not results and not stored:
         return error
     partly = PartlyStoredError(results, experiences, error)
     partly.__cause__ = error
     return partly
+
+
+PROGRESS_ATTRIBUTE = "partly_stored"
+"""The attribute of an exception that interrupted ``learn``/``learn_many`` holding what they
+had stored (a :class:`PartlyStoredError`); read it with :func:`partly_stored`."""
+
+
+def interrupted(
+    exc: BaseException,
+    results: list[LearnResult],
+    experiences: Sequence[Experience],
+    *,
+    single: bool = False,
+) -> None:
+    """Attach to ``exc`` (not an :class:`FDTError`: a ``CancelledError``, a
+    ``KeyboardInterrupt``...), which interrupted ``learn``/``learn_many`` after ``results``, what
+    was stored: a :class:`PartlyStoredError` whose ``remaining`` are the experiences from there
+    on with their keys (the one in flight may be stored), and a note saying so. ``single``: it
+    was ``learn``, whose key also goes in ``exc.idempotency_key``. ``exc`` is not changed
+    otherwise; the caller re-raises it."""
+    progress = PartlyStoredError(results, experiences, exc)
+    remaining = progress.total - progress.failed_at
+    try:
+        setattr(exc, PROGRESS_ATTRIBUTE, progress)
+        if single:
+            setattr(exc, "idempotency_key", experiences[0].idempotency_key)  # noqa: B010
+    except (AttributeError, TypeError):  # an exception class that takes no attributes
+        pass
+    call = "learn" if single else "learn_many"
+    key = f" under idempotency_key {experiences[0].idempotency_key!r}" if single else ""
+    exc.add_note(
+        f"FDT client: {call}() was interrupted after {progress.failed_at} of {progress.total} "
+        f"experiences were stored; the other {remaining} may be stored in part: resend "
+        f"clients.partly_stored(error).remaining{key} (their idempotency keys make the service "
+        "store each once)"
+    )
+
+
+def partly_stored(exc: BaseException) -> PartlyStoredError | None:
+    """What an interrupted or failed ``learn``/``learn_many`` stored: ``exc`` itself when it is
+    a :class:`PartlyStoredError`, else the one attached to it or to an exception it came from
+    (``__cause__``, ``__context__``; ``asyncio.wait_for`` raises ``TimeoutError`` from the
+    ``CancelledError`` that interrupted the call); None when there is none.
+
+    >>> progress = PartlyStoredError([], [], KeyboardInterrupt())
+    >>> interrupt = KeyboardInterrupt()
+    >>> interrupt.partly_stored = progress
+    >>> try:
+    ...     try:
+    ...         raise interrupt
+    ...     except KeyboardInterrupt as inner:
+    ...         raise builtins.TimeoutError() from inner
+    ... except builtins.TimeoutError as outer:
+    ...     partly_stored(outer) is progress
+    True
+    """
+    seen: set[int] = set()
+    todo: list[BaseException] = [exc]
+    while todo:
+        current = todo.pop(0)
+        if id(current) in seen:
+            continue
+        seen.add(id(current))
+        if isinstance(current, PartlyStoredError):
+            return current
+        attached = getattr(current, PROGRESS_ATTRIBUTE, None)
+        if isinstance(attached, PartlyStoredError):
+            return attached
+        todo.extend(e for e in (current.__cause__, current.__context__) if e is not None)
+    return None
+
+
+def _named(exc: BaseException) -> str:
+    """``exc``'s message, or its class name when it has none (a ``CancelledError``)."""
+    if isinstance(exc, FDTError):
+        return str(exc)
+    return f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
 
 
 def transport_error(exc: httpx.TransportError) -> TransportError:

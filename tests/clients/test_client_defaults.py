@@ -24,9 +24,9 @@ def test_retries_backoff_and_timeout_default_to_the_documented_values(api: Any) 
 
     assert len(api.service.requests) == 4, "retries=3 by default"
     assert api.sleeps == pytest.approx([0.1, 0.2, 0.4]), "backoff=0.1 by default, doubling"
-    assert api.service.last.extensions["timeout"] == dict.fromkeys(
-        ("connect", "read", "write", "pool"), 5.0
-    ), "timeout=5.0 by default"
+    assert api.service.last.extensions["timeout"] == {
+        "connect": 5.0, "read": 120.0, "write": 120.0, "pool": 120.0
+    }, "GET /worlds: 120 s by default (5 s to connect)"  # fmt: skip
 
 
 def test_a_long_retry_after_is_capped_at_30_seconds_by_default(api: Any) -> None:

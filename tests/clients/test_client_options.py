@@ -171,3 +171,14 @@ def _async_health(service: Any) -> Any:
         return service.handle(request)
 
     return httpx.MockTransport(handle)
+
+
+@pytest.mark.parametrize("make", CLIENTS)
+@pytest.mark.parametrize(
+    "url", ["http://fdt.test/fdt?token=x", "http://fdt.test/?", "http://fdt.test/fdt#top"]
+)
+def test_a_base_url_with_a_query_or_fragment_is_refused(make: Any, url: str) -> None:
+    """``http://host/fdt?x=1`` gave ``http://host/fdt?x=1/decide?kb=default``: the query took
+    the path of every call."""
+    with pytest.raises(ValueError, match=r"base_url must have no query \(\?\.\.\.\) or fragment"):
+        make(url)
