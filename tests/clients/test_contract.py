@@ -361,3 +361,21 @@ def test_a_rules_diff_says_what_changed_and_how_many_did_not(live: LiveService) 
     assert diff.unchanged >= 1
     assert diff.model_extra == {}
     assert diff.changed[0].model_extra == {}
+
+
+def test_an_applied_rollback_shows_in_worlds_and_rules_diff(live: LiveService) -> None:
+    """docs/client.md: a rollback() that timed out may have been applied; worlds() shows the
+    world's version moved on, and rules_diff(world, to_version) then lists no change."""
+    fdt = live.client()
+    for angle, action in ((25.0, "TSL"), (-120.0, "TRB"), (60.0, "TLE")):
+        fdt.learn(
+            {"percept": {"sensors": [0] * 6, "goal_angle": angle}, "action": action, "useful": True}
+        )
+    before = {w.world: w.version for w in fdt.worlds().worlds}[0]
+    assert fdt.rules_diff(0, 1).added, "version 3 has rules version 1 has not"
+
+    fdt.rollback(0, 1)
+
+    assert {w.world: w.version for w in fdt.worlds().worlds}[0] > before
+    diff = fdt.rules_diff(0, 1)
+    assert (diff.added, diff.removed, diff.changed) == ([], [], [])
