@@ -91,6 +91,7 @@ class AsyncFDTClient(SessionClient):
         # only the client's own connection pool is bound to a loop; an injected transport
         # (ASGITransport, MockTransport) or client is the caller's to manage
         self._loop_bound = client is None and transport is None
+        self._abandoned = False  # its loop was closed: the sockets were shut down without it
 
     async def aclose(self) -> None:
         """Close the connections (not those of an injected ``client``).
@@ -99,7 +100,10 @@ class AsyncFDTClient(SessionClient):
         connections: when that loop is running (in another thread) they are closed on it;
         when it is closed (a finished ``asyncio.run``) their sockets are shut down without it,
         the client is closed, and ``EventLoopError`` says so; when it is open but not running,
-        ``EventLoopError`` and nothing changes: close the client on its own loop."""
+        ``EventLoopError`` and nothing changes: close the client on its own loop. Closing a
+        closed client again does nothing."""
+        if self._abandoned:
+            return
         own = self._loop
         if self._owns_http and own is not None and own is not asyncio.get_running_loop():
             if own.is_running():
@@ -111,7 +115,7 @@ class AsyncFDTClient(SessionClient):
                     "but not running; close it on its own loop"
                 )
             shut = _shut_down_sockets(self._http)
-            self._closed = True
+            self._closed = self._abandoned = True
             raise EventLoopError(
                 "aclose() after the event loop of this AsyncFDTClient was closed: its "
                 f"{shut} connection(s) were shut down without it; close a client inside the "

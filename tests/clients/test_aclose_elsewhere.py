@@ -68,6 +68,7 @@ def test_after_its_loop_was_closed_the_connections_are_shut_down(server: Any) ->
     assert server.ended.wait(5), "the service saw the connection end"
     with pytest.raises(clients.ClientClosedError):
         asyncio.run(fdt.health())
+    asyncio.run(fdt.aclose())  # closed already: nothing to do
     with warnings.catch_warnings():  # the dead loop's transport object goes with the client
         warnings.simplefilter("ignore", ResourceWarning)
         del fdt
