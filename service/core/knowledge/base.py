@@ -51,7 +51,10 @@ from service.core.knowledge.types import (
     fast_decision,
     fast_fired_rule,
 )
-from service.core.knowledge.wall_following import wall_following_not_useful_because
+from service.core.knowledge.wall_following import (
+    band_not_useful_because,
+    wall_following_not_useful_because,
+)
 from service.core.knowledge.world import CVJob, PruneJob, World, relative_frequencies
 from service.core.percepts import Percept, group_cover
 from service.core.reward import cost as step_cost
@@ -437,6 +440,10 @@ class KnowledgeBase:
         if world == 4:
             side = experience.percept.wall_side
             assert side is not None
+            if self.config.w4_usefulness == "band":
+                turn = self._turn_of(experience.action)
+                sensors = experience.percept.sensors
+                return band_not_useful_because(sensors, turn, outcome, side, self.config), c
             return wall_following_not_useful_because(outcome, side, self.config), c
         after = outcome.sensors_after
         near = self.config.near_miss_reading
@@ -447,6 +454,13 @@ class KnowledgeBase:
                 c,
             )
         return not_useful_because(outcome), c
+
+    def _turn_of(self, action: str | float) -> float:
+        """An action's turn in degrees: a class term's angle (refused as ``class_of`` does
+        when it is no class of this knowledge base), a number as is."""
+        if isinstance(action, str):
+            return self.space.class_angles[self.space.class_of(action)]
+        return float(action)
 
     def not_useful_because(self, experience: Experience) -> str | None:
         """Why ``learn`` judges ``experience`` not useful (reported so; eq 4.10 and its edge

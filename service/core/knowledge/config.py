@@ -22,6 +22,7 @@ DefuzzifierName = Literal["centroid", "area_weighted"]
 ConsequentWeighting = Literal["uniform", "frequency"]
 LearnPolicy = Literal["all", "new"]
 OutputPolicy = Literal["dominant_side", "largest_mode"]
+W4Usefulness = Literal["step", "band"]
 
 MembershipSpec = dict[str, dict[str, tuple[float, ...]]]
 """Per variable group ("distance", "GRL", "turn"): term name -> 3 (triangle) or 4 (trapezoid)
@@ -59,6 +60,9 @@ INT_BOUNDS: dict[str, tuple[int, int]] = {
     "stuck_window": (1, MAX_WINDOW),
     "wall_detect": (0, MAX_READING),
     "wall_too_close": (1, MAX_READING),
+    "wall_band_low": (0, MAX_READING),
+    "wall_band_high": (0, MAX_READING),
+    "w4_blind_decisions": (0, MAX_WINDOW),
 }
 """Every integer option of ``KBConfig`` with its inclusive range (docs/knowledge.md,
 "Configuration bounds"); ``crisp_sectors`` is 7 or 8."""
@@ -148,6 +152,21 @@ class KBConfig:
     """w4 usefulness: the followed wall must still be seen on its side (reading >= this) ..."""
     wall_too_close: int = 900
     """... but no reading may reach this (too close to keep a safe distance)."""
+    w4_usefulness: W4Usefulness = "step"
+    """Which rule judges a w4 step (``knowledge.wall_following``, §7.12): ``step`` (the wall
+    still seen on its side after the step) or ``band`` (§2.5.3's "follow long walls without
+    divergence or collision": the wall side's reading must stay in, or come closer to,
+    [``wall_band_low``, ``wall_band_high``], and a step that loses the wall must turn toward
+    it, rounding the wall's end)."""
+    wall_band_low: int = 220
+    """``band`` rule: the wall side's stronger reading this or more ... (the simulator's side
+    sensor reads about 220 at 25 mm from a wall, noise aside) ..."""
+    wall_band_high: int = 800
+    """... and at most this is the band of a followed wall (about 800 at 9 mm)."""
+    w4_blind_decisions: int = 0
+    """A robot in w4 that no longer detects anything stays in w4 for up to this many decisions
+    in a row (unless it is closer to the goal than where it entered w4), so that it can turn
+    round the end of the wall it lost; 0: w4 ends at once, as before."""
     goal_clear_cone: float = 50.0
     """w4 ends when no sensor within this angle of the goal direction detects an obstacle."""
 
@@ -160,6 +179,7 @@ class KBConfig:
         _one_of("learn_policy", self.learn_policy, ("all", "new"))
         _one_of("consequents", self.consequents, ("uniform", "frequency"))
         _one_of("output_policy", self.output_policy, ("dominant_side", "largest_mode"))
+        _one_of("w4_usefulness", self.w4_usefulness, ("step", "band"))
         for name, (low, high) in INT_BOUNDS.items():
             _int_in(name, getattr(self, name), low, high)
         _one_of("crisp_sectors", self.crisp_sectors, (7, 8))
@@ -173,6 +193,11 @@ class KBConfig:
         _number_in("stuck_min_progress", self.stuck_min_progress, -1e9, 1e9)
         if self.crisp_threshold + self.uncertain_band > 1023:
             raise ValueError("crisp_threshold + uncertain_band must not exceed 1023")
+        if self.wall_band_low > self.wall_band_high:
+            raise ValueError(
+                f"wall_band_low must not exceed wall_band_high, got {self.wall_band_low} > "
+                f"{self.wall_band_high}"
+            )
         object.__setattr__(self, "membership", _membership(self.membership))
 
     def to_json(self) -> dict[str, Any]:

@@ -19,7 +19,9 @@ the nearer wall (``wall_side_of``); it stays in w4 until the way to the goal is 
 sensor looks within ``goal_clear_cone`` degrees of the goal direction and none of those
 detects an obstacle — and, when distances are known, the robot is closer to the goal than
 where it entered w4 (Bug2's leave condition, so it does not turn back into the same trap), or
-until no sensor sees any obstacle at all (the wall is lost). The state is per robot and in
+until no sensor sees any obstacle at all (the wall is lost; with ``w4_blind_decisions`` = n > 0
+a tracked robot that is no closer to the goal than where it entered stays in w4 for n such
+decisions in a row first, so that it can turn round the end of the wall). The state is per robot and in
 memory only; it is not part of the knowledge base's serialized state. At most ``max_robots``
 robots are tracked: a new one beyond that drops the least recently seen (which, if it comes
 back, starts afresh like a robot after a restart), so robot ids a client makes up cannot grow
@@ -59,6 +61,8 @@ class RobotState:
     """Goal distances of the robot's last decisions (``stuck_window`` of them)."""
     entry_distance: float | None = None
     """Goal distance when the robot entered w4 (None: unknown, or not in w4)."""
+    blind: int = 0
+    """Consecutive w4 decisions so far with no sensor detecting (``w4_blind_decisions``)."""
 
 
 def count_reversals(signs: Sequence[int]) -> int:
@@ -199,10 +203,15 @@ class OscillationTracker:
             state.distances.append(goal_distance)
         side = state.wall_side if state is not None and state.wall_side else echoed_side
         if side is not None:
+            if self._keeps_blind(state, sensors, goal_angle, detecting):
+                assert state is not None
+                state.blind += 1
+                return side
             if not detecting or self._may_leave(state, sensors, goal_angle, detecting):
                 if state is not None:
                     state.wall_side = None
                     state.entry_distance = None
+                    state.blind = 0
                     state.steps.clear()
                     state.distances.clear()
                 return None
@@ -211,16 +220,41 @@ class OscillationTracker:
                 if state.wall_side is None:
                     state.entry_distance = goal_distance
                 state.wall_side = side
+                state.blind = 0
             return side
         trapped = robot_id is not None and (self.oscillating(robot_id) or self.stuck(robot_id))
         if robot_id is not None and detecting and trapped:
             state = self._state(robot_id)
             state.wall_side = wall_side_of(sensors)
             state.entry_distance = goal_distance
+            state.blind = 0
             state.steps.clear()
             state.distances.clear()
             return state.wall_side
         return None
+
+    def _keeps_blind(
+        self,
+        state: RobotState | None,
+        sensors: Sequence[int],
+        goal_angle: float,
+        detecting: Sequence[int],
+    ) -> bool:
+        """A tracked robot in w4 that detects nothing stays in w4 for up to
+        ``w4_blind_decisions`` decisions in a row, unless it may leave anyway (closer to the
+        goal than where it entered w4): time to turn round the end of the wall it lost.
+
+        >>> t = OscillationTracker(KBConfig(w4_blind_decisions=2, stuck_window=1))
+        >>> t.switch("r", None, (0, 0, 900, 900, 0, 0), 0.0, [2, 3], 0.5)
+        'LE'
+        >>> [t.switch("r", None, (0,) * 6, 0.0, [], 0.5) for _ in range(3)]
+        ['LE', 'LE', None]
+        """
+        if detecting or state is None or state.wall_side is None:
+            return False
+        if state.blind >= self.config.w4_blind_decisions:
+            return False
+        return not self._may_leave(state, sensors, goal_angle, detecting)
 
     def _may_leave(
         self,
