@@ -352,6 +352,27 @@ TABLE: list[tuple[str, str, str, list[Any], str]] = [
         ["body", "config"],
         "seed must be an integer in [0, 9223372036854775807]",
     ),
+    (
+        "unknown w4 usefulness rule",
+        "/kbs",
+        '{"name": "k1", "config": {"w4_usefulness": "spell"}}',
+        ["body", "config"],
+        "w4_usefulness must be one of 'step', 'band'",
+    ),
+    (
+        "wall band upside down",
+        "/kbs",
+        '{"name": "k1", "config": {"wall_band_low": 800, "wall_band_high": 220}}',
+        ["body", "config"],
+        "wall_band_low must not exceed wall_band_high",
+    ),
+    (
+        "blind w4 decisions beyond their bound",
+        "/kbs",
+        '{"name": "k1", "config": {"w4_blind_decisions": 1001}}',
+        ["body", "config"],
+        "w4_blind_decisions must be an integer in [0, 1000]",
+    ),
     # an integer beyond the float range in a real field was a 500 (OverflowError)
     (
         "huge integer for a ratio",

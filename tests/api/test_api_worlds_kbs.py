@@ -388,3 +388,34 @@ def test_cv_version_is_null_with_the_accuracy(client: TestClient) -> None:
     assert (r["version"], r["cv_accuracy"], r["cv_version"]) == (1, None, None)
     r = client.post("/worlds/w1/rollback", json={"to_version": 0}).json()
     assert (r["cv_accuracy"], r["cv_version"]) == (None, None)
+
+
+def test_a_kb_with_the_band_w4_rule_judges_w4_steps_by_it(client: TestClient) -> None:
+    """``w4_usefulness="band"`` is accepted by ``POST /kbs`` (and stored as given); a w4 step
+    that keeps a side reading of 200 but falls out of the band [220, 800] is useful to the
+    default ``step`` rule and not to the ``band`` rule (docs/knowledge.md, "w4 rule")."""
+    body = {"name": "band", "config": {"w4_usefulness": "band", "w4_blind_decisions": 5}}
+    created = client.post("/kbs", json=body)
+    assert created.status_code == 201, created.text
+    config = created.json()["config"]
+    assert (config["w4_usefulness"], config["wall_band_low"], config["wall_band_high"]) == (
+        "band",
+        220,
+        800,
+    )
+    assert config["w4_blind_decisions"] == 5
+    away = {
+        "percept": {"sensors": [500, 110, 0, 0, 0, 0], "goal_angle": 170.0, "wall_side": "LE"},
+        "action": -30.0,
+        "outcome": {
+            "before": {"x": 0.0, "y": 0.0, "heading": -30.0},
+            "after": {"x": 0.0052, "y": -0.003, "heading": -30.0},
+            "goal": {"x": -1.0, "y": 0.0},
+            "sensors_after": [210, 20, 0, 0, 0, 0],
+        },
+    }
+    by_step = client.post("/learn", json=away)
+    by_band = client.post("/learn", params={"kb": "band"}, json=away)
+    assert (by_step.status_code, by_band.status_code) == (200, 200), by_band.text
+    assert (by_step.json()["world"], by_band.json()["world"]) == (4, 4)
+    assert (by_step.json()["useful"], by_band.json()["useful"]) == (True, False)

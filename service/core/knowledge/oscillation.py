@@ -21,11 +21,11 @@ detects an obstacle — and, when distances are known, the robot is closer to th
 where it entered w4 (Bug2's leave condition, so it does not turn back into the same trap), or
 until no sensor sees any obstacle at all (the wall is lost; with ``w4_blind_decisions`` = n > 0
 a tracked robot that is no closer to the goal than where it entered stays in w4 for n such
-decisions in a row first, so that it can turn round the end of the wall). The state is per robot and in
-memory only; it is not part of the knowledge base's serialized state. At most ``max_robots``
-robots are tracked: a new one beyond that drops the least recently seen (which, if it comes
-back, starts afresh like a robot after a restart), so robot ids a client makes up cannot grow
-the memory without bound.
+decisions in a row first, so that it can turn round the end of the wall). The state is per
+robot and in memory only; it is not part of the knowledge base's serialized state. At most
+``max_robots`` robots are tracked: a new one beyond that drops the least recently seen (which,
+if it comes back, starts afresh like a robot after a restart), so robot ids a client makes up
+cannot grow the memory without bound.
 """
 
 from __future__ import annotations

@@ -69,7 +69,9 @@ def side_reading(sensors: Sequence[int], side: WallSide) -> tuple[int, int]:
     ((1, 500), (4, 90))
     """
     first, second = SIDE_SENSORS[side]
-    return (first, sensors[first]) if sensors[first] >= sensors[second] else (second, sensors[second])
+    return (
+        (first, sensors[first]) if sensors[first] >= sensors[second] else (second, sensors[second])
+    )
 
 
 def converging(before: int, after: int, config: KBConfig) -> bool:
@@ -133,8 +135,10 @@ def turned_toward_wall(turn: float, side: WallSide) -> bool:
     """The in-place turn went toward the wall side by ``TOWARD_WALL_MIN`` to
     ``TOWARD_WALL_MAX`` degrees (+ = left).
 
-    >>> turned_toward_wall(30.0, "LE"), turned_toward_wall(-75.0, "RI"), turned_toward_wall(0.0, "LE")
-    (True, True, False)
+    >>> turned_toward_wall(30.0, "LE"), turned_toward_wall(-75.0, "RI")
+    (True, True)
+    >>> turned_toward_wall(0.0, "LE")
+    False
     >>> turned_toward_wall(-30.0, "LE"), turned_toward_wall(150.0, "LE")
     (False, False)
     """
@@ -206,11 +210,15 @@ def band_not_useful_because(
     >>> def o(after):
     ...     return Outcome(Pose(0, 0, 0), Pose(0.006, 0, 0), Point(-1, 0), sensors_after=after)
     >>> band_not_useful_because((500, 110, 0, 0, 0, 0), 0.0, o((480, 100, 0, 0, 0, 0)), "LE", c)
-    >>> band_not_useful_because((500, 110, 0, 0, 0, 0), -30.0, o((210, 20, 0, 0, 0, 0)), "LE", c)
-    'diverged from the wall (w4 band rule: S0 read 500 before the step and 210 after it, away from 220..800)'
+    >>> print(band_not_useful_because((500, 110, 0, 0, 0, 0), -30.0, o((210, 20, 0, 0, 0, 0)),
+    ...     "LE", c))  # doctest: +NORMALIZE_WHITESPACE
+    diverged from the wall (w4 band rule: S0 read 500 before the step and 210 after it,
+    away from 220..800)
     >>> band_not_useful_because((300, 40, 0, 0, 0, 0), 30.0, o((20, 60, 0, 0, 0, 0)), "LE", c)
-    >>> band_not_useful_because((300, 40, 0, 0, 0, 0), 0.0, o((20, 60, 0, 0, 0, 0)), "LE", c)
-    'lost the wall without turning toward it (w4 band rule: no reading of 200 or more after the step; turned 0.0°, not 15..110° toward the LE side)'
+    >>> print(band_not_useful_because((300, 40, 0, 0, 0, 0), 0.0, o((20, 60, 0, 0, 0, 0)),
+    ...     "LE", c))  # doctest: +NORMALIZE_WHITESPACE
+    lost the wall without turning toward it (w4 band rule: no reading of 200 or more after
+    the step; turned 0.0°, not 15..110° toward the LE side)
     """
     common = _common_not_useful_because(outcome, config)
     after = outcome.sensors_after
