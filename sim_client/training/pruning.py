@@ -15,7 +15,6 @@ pruned tree was kept.
 from __future__ import annotations
 
 import dataclasses
-import os
 from collections.abc import Sequence
 from typing import Protocol
 
@@ -32,11 +31,6 @@ NAVIGATION_CONFIG = {
 """The demo's knowledge-base options beyond the thesis's defaults (docs/knowledge.md, docs/demo.md
 §7): learn only new knowledge (§5.6 step 6), frequency-weighted consequents, one output mode, no
 credit for near misses."""
-# TEMPORARY experiment switches (branch fix-w4, not for main)
-if os.environ.get("FDT_W4_USEFULNESS"):
-    NAVIGATION_CONFIG["w4_usefulness"] = os.environ["FDT_W4_USEFULNESS"]
-if os.environ.get("FDT_W4_BLIND"):
-    NAVIGATION_CONFIG["w4_blind_decisions"] = int(os.environ["FDT_W4_BLIND"])
 UNPRUNED_CONFIG = {**NAVIGATION_CONFIG, "prune_threshold": 1_000_000}
 """Training knowledge bases: never pruned while they learn (see the module docstring)."""
 PRUNE_THRESHOLD = 200
