@@ -305,9 +305,56 @@ STORE_UNAVAILABLE = (
     "the store is unavailable ({reason}); retry later: a /learn retried with the same "
     "Idempotency-Key is learned once (its first answer if it was committed)"
 )
-"""The 503 detail of a request that could not reach the store. A commit whose connection broke
-may or may not have been committed, hence the key: its retry is answered from the stored first
-answer, or learned then."""
+"""The 503 detail of a request that could not reach the store; ``reason`` is the error's class
+and, when known, its short cause (``OperationalError: database is locked``, ``store_cause``). A
+commit whose connection broke may or may not have been committed, hence the key: its retry is
+answered from the stored first answer, or learned then."""
+
+
+STORE_CAUSES: tuple[tuple[str, str], ...] = (
+    ("database or disk is full", "database or disk is full"),
+    ("no space left on device", "disk is full"),
+    ("could not extend file", "disk is full"),
+    ("database is locked", "database is locked"),
+    ("database table is locked", "database is locked"),
+    ("lock timeout", "database is locked"),
+    ("idle-in-transaction timeout", "transaction timed out while idle"),
+    ("readonly database", "database is read-only"),
+    ("read-only", "database is read-only"),
+    ("disk i/o error", "disk I/O error"),
+    ("unable to open database file", "database file cannot be opened"),
+    ("connection refused", "connection refused"),
+    ("timeout expired", "connection timed out"),
+    ("could not translate host name", "host name not found"),
+    ("too many clients", "too many connections"),
+    ("the database system is shutting down", "database is shutting down"),
+    ("the database system is starting up", "database is starting up"),
+    ("terminating connection", "connection terminated by the server"),
+    ("server closed the connection", "connection lost"),
+    ("connection is closed", "connection lost"),
+    ("consuming input failed", "connection lost"),
+)
+"""Known causes of a store outage: a phrase of the driver's message (lowercase) and the short
+cause the 503 names. Only these fixed texts reach the client, never the driver's message
+(it may name hosts, files or users)."""
+
+
+def store_cause(exc: BaseException) -> str | None:
+    """The short cause of a store outage for the 503 ``detail`` (``STORE_CAUSES``); None when
+    the driver's message is none of them, or there is none (a pool timeout names itself).
+
+    >>> full = Exception("database or disk is full")
+    >>> store_cause(OperationalError("INSERT", {}, full))
+    'database or disk is full'
+    >>> store_cause(OperationalError("SELECT 1", {}, Exception("something else at db.example")))
+    """
+    if isinstance(exc, PoolTimeoutError):
+        return "no pooled connection free in time"
+    message = str(getattr(exc, "orig", None) or "").lower()
+    for phrase, cause in STORE_CAUSES:
+        if phrase in message:
+            return cause
+    return None
 
 
 def store_unreachable(exc: BaseException) -> bool:
@@ -334,7 +381,8 @@ async def store_handler(request: Request, exc: Exception) -> Response:
     if isinstance(exc, DatabaseClosedError):  # shutting down: another replica may serve it
         reason = str(exc)
     else:
-        reason = exc.__class__.__name__
+        short = store_cause(exc)
+        reason = exc.__class__.__name__ if short is None else f"{exc.__class__.__name__}: {short}"
         cause = str(getattr(exc, "orig", None) or exc).strip().splitlines()
         # one line per request: the outage is reported by /ready and the background sync
         log.warning(

@@ -8,6 +8,16 @@ Inside one process a ``threading.Lock`` per lock key queues writers before they 
 so they never poll SQLite's busy handler. Events appended in a write transaction are announced to
 the other replicas at commit (``service/store/notify.py``).
 
+A write waits for its locks at most ``FDT_SQLITE_BUSY_TIMEOUT_MS`` (the *lock bound*) in all, from
+the moment it asks: the in-process lock is acquired with that timeout, and what is left of it is
+the database's own wait, SQLite's ``busy_timeout`` for that transaction, PostgreSQL's
+``lock_timeout`` (``SET LOCAL``, before each advisory lock and for the rest of the transaction).
+Past it the write fails with an ``OperationalError`` (``database is locked``, PostgreSQL's
+``LockNotAvailable``), which the API answers with a 503: the k-th of k writers queued behind a
+lock held too long gets its 503 after one bound, not k. PostgreSQL connections also end a
+transaction left idle (``idle_in_transaction_session_timeout``, which releases its locks) and
+probe an idle connection with TCP keepalives, so a lost peer is noticed (``postgres_connect_args``).
+
 ``dispose`` closes the store for good: it stops the event listener, waits for the transactions in
 flight (a background catch-up may still be running in a worker thread when the app shuts down)
 and only then closes the pool, so no connection outlives it; later use raises
@@ -18,6 +28,7 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 import zlib
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import ExitStack, contextmanager
@@ -33,14 +44,62 @@ WRITE_OPTION = "fdt_write"
 log = logging.getLogger("fdt.store")
 
 
+BUSY_OPTION = "fdt_busy_ms"
+"""Execution option of a SQLite write: the busy timeout (ms) of its ``BEGIN IMMEDIATE``."""
+BUSY_INFO = "fdt_busy_ms"
+"""Key, in a pooled SQLite connection's ``info``, of the busy timeout it is set to."""
+
+
 class DatabaseClosedError(RuntimeError):
     """The store was disposed (the service is shutting down)."""
+
+
+class LockWaitTimeoutError(Exception):
+    """A write waited for the in-process lock (another thread's write) for the whole lock
+    bound; raised as the ``orig`` of an ``OperationalError``, as the database's own timeout is."""
 
 
 POSTGRES_CONNECT_ARGS = {"client_encoding": "utf8"}
 """What the engine asks of every PostgreSQL connection: UTF-8 whatever the database's default
 (on a ``SQL_ASCII`` database psycopg returned bytes and SQLAlchemy's first query failed; the
 start refuses any database that is not UTF8, ``migrate.encoding_problem``)."""
+
+KEEPALIVE_PROBES = 3
+"""TCP keepalive probes lost before the kernel drops a PostgreSQL connection."""
+
+
+def keepalive_args(idle_s: int) -> dict[str, int]:
+    """libpq's TCP keepalive parameters: the first probe after ``idle_s`` seconds without
+    traffic, then one every third of that (at least 1 s), ``KEEPALIVE_PROBES`` lost ones end it.
+
+    >>> keepalive_args(30)
+    {'keepalives': 1, 'keepalives_idle': 30, 'keepalives_interval': 10, 'keepalives_count': 3}
+    """
+    return {
+        "keepalives": 1,
+        "keepalives_idle": idle_s,
+        "keepalives_interval": max(1, idle_s // 3),
+        "keepalives_count": KEEPALIVE_PROBES,
+    }
+
+
+def postgres_connect_args(settings: Settings) -> dict[str, Any]:
+    """The psycopg connect arguments of the engine's PostgreSQL connections: UTF-8, TCP
+    keepalives (``FDT_PG_KEEPALIVES_IDLE``) and, unless 0, ``idle_in_transaction_session_timeout``
+    (``FDT_PG_IDLE_IN_TRANSACTION_TIMEOUT_MS``): the server ends a session whose transaction
+    stays idle that long, releasing its locks (a hung holder of a world's advisory lock)."""
+    args: dict[str, Any] = {**POSTGRES_CONNECT_ARGS, **keepalive_args(settings.pg_keepalives_idle)}
+    idle_ms = settings.pg_idle_in_transaction_timeout_ms
+    if idle_ms:
+        args["options"] = f"-c idle_in_transaction_session_timeout={int(idle_ms)}"
+    return args
+
+
+def lock_timeout_error(statement: str, what: str) -> Exception:
+    """The ``OperationalError`` of a write that waited the whole lock bound for ``what``."""
+    from sqlalchemy.exc import OperationalError
+
+    return OperationalError(statement, None, LockWaitTimeoutError(f"database is locked ({what})"))
 
 
 def make_engine(settings: Settings) -> Engine:
@@ -49,7 +108,7 @@ def make_engine(settings: Settings) -> Engine:
     if not settings.is_sqlite:
         return create_engine(
             url,
-            connect_args=POSTGRES_CONNECT_ARGS,
+            connect_args=postgres_connect_args(settings),
             pool_pre_ping=True,
             pool_size=10,
             max_overflow=20,
@@ -64,7 +123,7 @@ def make_engine(settings: Settings) -> Engine:
     synchronous = settings.sqlite_synchronous
 
     @event.listens_for(engine, "connect")
-    def _on_connect(dbapi_connection: Any, _record: Any) -> None:
+    def _on_connect(dbapi_connection: Any, record: Any) -> None:
         # Take transaction control from the driver so BEGIN is ours (SQLAlchemy docs, pysqlite).
         dbapi_connection.isolation_level = None
         cursor = dbapi_connection.cursor()
@@ -73,10 +132,18 @@ def make_engine(settings: Settings) -> Engine:
         cursor.execute(f"PRAGMA synchronous={synchronous}")
         cursor.execute("PRAGMA foreign_keys=ON")
         cursor.close()
+        record.info[BUSY_INFO] = int(busy_ms)
 
     @event.listens_for(engine, "begin")
     def _on_begin(conn: Connection) -> None:
-        immediate = conn.get_execution_options().get(WRITE_OPTION, False)
+        options = conn.get_execution_options()
+        immediate = options.get(WRITE_OPTION, False)
+        # a write waits what is left of its lock bound; a read the whole busy timeout
+        want = int(options.get(BUSY_OPTION, busy_ms)) if immediate else int(busy_ms)
+        info = conn.connection.info
+        if info.get(BUSY_INFO) != want:
+            conn.exec_driver_sql(f"PRAGMA busy_timeout={want}")
+            info[BUSY_INFO] = want
         conn.exec_driver_sql("BEGIN IMMEDIATE" if immediate else "BEGIN")
 
     return engine
@@ -135,32 +202,62 @@ class Database:
         with self._tracked(), self.engine.connect() as conn, conn.begin():
             yield conn
 
+    @property
+    def lock_bound_ms(self) -> int:
+        """The longest a write waits for its locks, in all (``FDT_SQLITE_BUSY_TIMEOUT_MS``)."""
+        return int(self.settings.sqlite_busy_timeout_ms)
+
     @contextmanager
     def write(self, keys: Iterable[tuple[str, int]] = ()) -> Iterator[Connection]:
         """A write transaction holding the writer lock of every (kb, world) in ``keys``.
 
-        Commits when the block ends normally, rolls back on an exception.
+        Commits when the block ends normally, rolls back on an exception. The waits for the
+        locks (in-process, then the database's) end at one deadline, ``lock_bound_ms`` after the
+        call: past it an ``OperationalError`` (the API's 503).
         """
         ordered = sorted(set(keys))
+        deadline = time.monotonic() + self.lock_bound_ms / 1000
+
+        def left_ms() -> int:
+            return max(0, round((deadline - time.monotonic()) * 1000))
+
+        def acquire(lock: threading.Lock, what: str) -> threading.Lock:
+            if not lock.acquire(timeout=max(0.0, deadline - time.monotonic())):
+                raise lock_timeout_error("BEGIN", f"{what}: another write of this process")
+            return lock
+
         with ExitStack() as stack:
             stack.enter_context(self._tracked())
             if self.is_sqlite:
-                stack.enter_context(self._sqlite_lock)
+                stack.callback(acquire(self._sqlite_lock, "the write lock").release)
             else:
-                for key in ordered:
-                    stack.enter_context(self._lock_for(key))
+                for kb, world in ordered:
+                    lock = acquire(self._lock_for((kb, world)), f"{kb}/w{world}")
+                    stack.callback(lock.release)
             conn = stack.enter_context(self.engine.connect())
-            conn = conn.execution_options(**{WRITE_OPTION: True})
+            options: dict[str, Any] = {WRITE_OPTION: True}
+            if self.is_sqlite:  # 0 left: BEGIN IMMEDIATE takes a free lock, else fails at once
+                options[BUSY_OPTION] = left_ms()
+            conn = conn.execution_options(**options)
             stack.enter_context(conn.begin())
             if not self.is_sqlite:
                 for kb, world in ordered:
+                    self._set_lock_timeout(conn, left_ms())
                     k1, k2 = advisory_key(kb, world)
                     conn.execute(
                         text("SELECT pg_advisory_xact_lock(:k1, :k2)"), {"k1": k1, "k2": k2}
                     )
+                if not ordered:  # a write of no world (a decision flush, a new kb): the bound
+                    self._set_lock_timeout(conn, self.lock_bound_ms)
             begin_noting(conn)
             yield conn
             announce(conn)  # still inside the transaction: delivered at its commit
+
+    @staticmethod
+    def _set_lock_timeout(conn: Connection, ms: int) -> None:
+        """``SET LOCAL lock_timeout`` (PostgreSQL): the transaction's later lock waits end
+        after ``ms`` (at least 1: PostgreSQL reads 0 as no limit)."""
+        conn.execute(text("SELECT set_config('lock_timeout', :v, true)"), {"v": f"{max(1, ms)}ms"})
 
     def ping(self) -> None:
         with self._tracked(), self.engine.connect() as conn:
@@ -179,7 +276,12 @@ class Database:
         with self._idle:
             if self._closed:
                 raise DatabaseClosedError("the store is closed (the service is shutting down)")
-            self.listener = EventListener(self.settings.database_url, on_notice, on_connect)
+            self.listener = EventListener(
+                self.settings.database_url,
+                on_notice,
+                on_connect,
+                connect_args=keepalive_args(self.settings.pg_keepalives_idle),
+            )
         self.listener.start()
         return self.listener
 

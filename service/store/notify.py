@@ -19,6 +19,7 @@ import logging
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 from sqlalchemy import Connection, make_url, text
 
@@ -118,8 +119,12 @@ class EventListener:
         wake_every: float = 0.2,
         retry_min: float = 0.1,
         retry_max: float = 5.0,
+        connect_args: dict[str, Any] | None = None,
     ) -> None:
         self.conninfo = libpq_conninfo(database_url)
+        self.connect_args = dict(connect_args or {})
+        """More psycopg connect arguments (the engine's TCP keepalives, ``db.keepalive_args``,
+        so a listening connection whose peer is gone is noticed)."""
         self.on_notice = on_notice
         self.on_connect = on_connect
         self.wake_every = wake_every
@@ -145,7 +150,9 @@ class EventListener:
         delay = self.retry_min
         while not self._stop.is_set():
             try:
-                with psycopg.connect(self.conninfo, autocommit=True, connect_timeout=5) as conn:
+                with psycopg.connect(
+                    self.conninfo, autocommit=True, connect_timeout=5, **self.connect_args
+                ) as conn:
                     conn.execute(f"LISTEN {CHANNEL}")
                     self.listening.set()
                     delay = self.retry_min

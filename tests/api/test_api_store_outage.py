@@ -42,7 +42,7 @@ def test_a_learn_while_sqlite_is_locked_is_a_503_and_its_retry_learns_once(
     try:
         r = client.post("/learn", json=Bodies.experience(), headers=KEYED)
         assert_store_unavailable(r)
-        assert "(OperationalError)" in r.json()["detail"]
+        assert "(OperationalError: database is locked)" in r.json()["detail"]
         assert client.post("/decide", json=Bodies.percept()).json()["version"] == 0
     finally:
         holder.execute("ROLLBACK")
@@ -212,7 +212,7 @@ def test_postgres_going_away_is_a_503_and_the_retry_learns_once_back(postgres_ur
             proxy.stop()
             r = client.post("/learn", json=Bodies.experience(5.0), headers=KEYED)
             assert_store_unavailable(r)
-            assert "(OperationalError)" in r.json()["detail"]
+            assert "(OperationalError" in r.json()["detail"]
             assert_store_unavailable(client.get("/rules/w0?version=1"))
             assert client.get("/ready").status_code == 503
             assert client.post("/decide", json=Bodies.percept()).status_code == 200

@@ -147,11 +147,13 @@ def test_decision_flushes_of_two_processes_take_turns(
         assert decisions.count_decisions(conn) == 5
 
 
-def test_writers_sharing_a_sqlite_store_queue_without_a_busy_timeout(sqlite_url: str) -> None:
-    """In one process the writers queue on the ``Database``'s own lock, so even with
-    ``FDT_SQLITE_BUSY_TIMEOUT_MS=0`` none of them meets SQLite's 'database is locked'."""
+def test_writers_sharing_a_sqlite_store_queue_in_process(sqlite_url: str) -> None:
+    """In one process the writers queue on the ``Database``'s own lock, within the lock bound
+    (``FDT_SQLITE_BUSY_TIMEOUT_MS``, which counts that wait too: with 0 the second writer of
+    one process fails at once, ``test_store_lock_bound.py``); none meets SQLite's 'database is
+    locked'."""
     upgrade_to_head(sqlite_url)
-    db = Database(Settings(database_url=sqlite_url, sqlite_busy_timeout_ms=0))
+    db = Database(Settings(database_url=sqlite_url, sqlite_busy_timeout_ms=5000))
     with db.write() as conn:
         kbs.create_kb(conn, "default", "fuzzy", "{}")
     errors: list[BaseException] = []

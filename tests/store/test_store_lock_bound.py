@@ -1,0 +1,205 @@
+"""A write waits for its locks at most ``FDT_SQLITE_BUSY_TIMEOUT_MS`` in all (``Database.write``).
+
+Found by review at 4f00fff: on PostgreSQL nothing bounded the wait for a world's advisory lock (a
+``/learn`` whose lock another session held hung, and so did the decision flush behind
+``FLUSH_LOCK``); on SQLite writers queued on the in-process lock before SQLite's busy wait, so
+the k-th of k queued writers failed after k busy timeouts.
+"""
+
+from __future__ import annotations
+
+import sqlite3
+import threading
+import time
+from typing import Any
+
+import pytest
+from sqlalchemy import text
+from sqlalchemy.exc import DBAPIError, OperationalError
+
+from service.settings import Settings
+from service.store import decisions
+from service.store.db import Database, advisory_key, postgres_connect_args
+from service.store.migrate import upgrade_to_head
+
+BOUND_MS = 600
+
+
+def timed_write(db: Database, keys: list[tuple[str, int]], out: list[Any]) -> None:
+    """One write of ``keys``; appends (seconds taken, the exception or None) to ``out``."""
+    start = time.monotonic()
+    try:
+        with db.write(keys) as conn:
+            conn.execute(text("SELECT 1"))
+        out.append((time.monotonic() - start, None))
+    except Exception as exc:  # reported by the test
+        out.append((time.monotonic() - start, exc))
+
+
+def run_writers(db: Database, n: int, keys: list[tuple[str, int]]) -> list[Any]:
+    out: list[Any] = []
+    threads = [threading.Thread(target=timed_write, args=(db, keys, out)) for _ in range(n)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(30)
+    assert not any(t.is_alive() for t in threads), "a write still waits"
+    return out
+
+
+def test_sqlite_queued_writers_each_fail_after_one_bound(sqlite_url: str) -> None:
+    """Another process holds the write lock longer than the bound: every one of 4 writers of
+    this process fails after about one bound (it was 1, 2, 3, 4 bounds: the in-process queue
+    came first)."""
+    upgrade_to_head(sqlite_url)
+    db = Database(Settings(database_url=sqlite_url, sqlite_busy_timeout_ms=BOUND_MS))
+    holder = sqlite3.connect(sqlite_url.removeprefix("sqlite:///"), isolation_level=None)
+    holder.execute("BEGIN IMMEDIATE")
+    try:
+        out = run_writers(db, 4, [("default", 0)])
+    finally:
+        holder.execute("ROLLBACK")
+        holder.close()
+    try:
+        assert len(out) == 4
+        assert all(isinstance(exc, OperationalError) for _, exc in out), out
+        assert all("database is locked" in str(exc.orig) for _, exc in out)
+        slowest = max(took for took, _ in out)
+        assert slowest < 2 * BOUND_MS / 1000, sorted(took for took, _ in out)
+        # the store serves writes again, at the whole busy timeout for reads
+        with db.write() as conn:
+            conn.execute(text("SELECT 1"))
+        with db.read() as conn:
+            assert conn.execute(text("PRAGMA busy_timeout")).scalar_one() == BOUND_MS
+    finally:
+        db.dispose()
+
+
+def test_sqlite_a_write_queued_in_process_waits_what_is_left_of_its_bound(sqlite_url: str) -> None:
+    """A writer that waited for another thread's write gets only the rest of its bound from
+    SQLite's busy handler."""
+    upgrade_to_head(sqlite_url)
+    db = Database(Settings(database_url=sqlite_url, sqlite_busy_timeout_ms=2000))
+    seen: list[int] = []
+    release = threading.Event()
+
+    def first() -> None:
+        with db.write() as conn:
+            conn.execute(text("SELECT 1"))
+            release.wait(10)
+
+    t = threading.Thread(target=first)
+    t.start()
+    time.sleep(0.2)
+    threading.Timer(0.5, release.set).start()
+    with db.write() as conn:  # waited about 0.3 s for the first
+        seen.append(conn.execute(text("PRAGMA busy_timeout")).scalar_one())
+    t.join(10)
+    db.dispose()
+    assert 1000 < seen[0] < 1900, seen
+
+
+def test_sqlite_a_bound_of_zero_does_not_wait(sqlite_url: str) -> None:
+    """``FDT_SQLITE_BUSY_TIMEOUT_MS=0``: a write that finds the lock taken, by a thread of this
+    process too, fails at once."""
+    upgrade_to_head(sqlite_url)
+    db = Database(Settings(database_url=sqlite_url, sqlite_busy_timeout_ms=0))
+    out: list[Any] = []
+    with db.write() as conn:
+        conn.execute(text("SELECT 1"))
+        timed_write(db, [], out)
+    db.dispose()
+    took, exc = out[0]
+    assert isinstance(exc, OperationalError)
+    assert "database is locked" in str(exc.orig)
+    assert took < 0.5
+
+
+@pytest.fixture
+def held_advisory_lock(pg_database: Database) -> Any:
+    """A second session of the store that takes PostgreSQL advisory locks and holds them
+    until the test ends, as another replica (or ``psql``) would."""
+    conn = pg_database.engine.connect()
+    tx = conn.begin()
+
+    def take(*keys: int) -> None:
+        marks = ", ".join(f":k{i}" for i in range(len(keys)))
+        conn.execute(
+            text(f"SELECT pg_advisory_xact_lock({marks})"), {f"k{i}": k for i, k in enumerate(keys)}
+        )
+
+    yield take
+    tx.rollback()
+    conn.close()
+
+
+@pytest.mark.postgres
+def test_postgres_a_write_whose_world_lock_is_held_fails_after_the_bound(
+    postgres_url: str, held_advisory_lock: Any
+) -> None:
+    """It waited with no limit; now each of 3 queued writers gets LockNotAvailable (an
+    OperationalError) after about one bound."""
+    held_advisory_lock(*advisory_key("default", 0))
+    db = Database(Settings(database_url=postgres_url, sqlite_busy_timeout_ms=BOUND_MS))
+    try:
+        out = run_writers(db, 3, [("default", 0)])
+        assert all(isinstance(exc, OperationalError) for _, exc in out), out
+        slowest = max(took for took, _ in out)
+        assert slowest < 2 * BOUND_MS / 1000, sorted(took for took, _ in out)
+        causes = {type(exc.orig).__name__ for _, exc in out}
+        assert "LockNotAvailable" in causes, causes  # the first one waited on PostgreSQL
+        with db.write([("default", 1)]) as conn:  # another world is not held up
+            assert conn.execute(text("SHOW lock_timeout")).scalar_one().endswith("ms")
+    finally:
+        db.dispose()
+
+
+@pytest.mark.postgres
+def test_postgres_a_decision_flush_behind_a_held_flush_lock_fails_after_the_bound(
+    postgres_url: str, held_advisory_lock: Any
+) -> None:
+    held_advisory_lock(decisions.FLUSH_LOCK)
+    db = Database(Settings(database_url=postgres_url, sqlite_busy_timeout_ms=BOUND_MS))
+    batch = decisions.NewDecisionBatch("0" * 27, "default", 0, 1, "[{}]", "[{}]")
+    start = time.monotonic()
+    try:
+        with pytest.raises(OperationalError, match="lock timeout"), db.write() as conn:
+            decisions.insert_batches(conn, [batch])
+        assert time.monotonic() - start < 2 * BOUND_MS / 1000
+    finally:
+        db.dispose()
+
+
+@pytest.mark.postgres
+def test_postgres_sessions_end_an_idle_transaction_and_probe_with_keepalives(
+    pg_database: Database,
+) -> None:
+    url = pg_database.settings.database_url
+    settings = Settings(database_url=url, pg_idle_in_transaction_timeout_ms=300)
+    args = postgres_connect_args(settings)
+    assert args["keepalives"] == 1
+    assert args["keepalives_idle"] == 30
+    db = Database(settings)
+    try:
+        with db.read() as conn:
+            assert (
+                conn.execute(text("SHOW idle_in_transaction_session_timeout")).scalar() == "300ms"
+            )
+            params = conn.connection.dbapi_connection.info.get_parameters()  # type: ignore[union-attr]
+            assert params.get("keepalives_idle") == "30"
+        # a transaction left idle past it is ended by the server, its locks released
+        failed: list[Any] = []
+        try:
+            with db.write([("default", 2)]) as conn:
+                time.sleep(1.0)
+                conn.execute(text("SELECT 1"))
+        except DBAPIError as exc:  # IdleInTransactionSessionTimeout: the API's 503
+            failed.append(exc)
+        assert failed, "the idle transaction was not ended"
+        assert failed[0].connection_invalidated
+        with db.write([("default", 2)]) as conn:  # the lock is free again
+            conn.execute(text("SELECT 1"))
+    finally:
+        db.dispose()
+    off = Settings(database_url=url, pg_idle_in_transaction_timeout_ms=0)
+    assert "options" not in postgres_connect_args(off)
