@@ -8,7 +8,6 @@ readers get single decisions (``get_decision``, ``recent_decisions``), cut out o
 from __future__ import annotations
 
 import re
-import sqlite3
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from datetime import datetime
@@ -187,18 +186,16 @@ def insert_batches(
 
 
 def _sqlite_stamp(now: datetime, dialect: Any) -> object:
-    """``now`` as the SQLite driver stores it: SQLAlchemy's bind processor for the column if
-    it has one (it has none: ``DateTime`` leaves it to the driver), else the driver's
-    registered adapter (``sqlite3.adapters``, looked up by exact type as the driver does, which
-    would apply it to every row's parameter: applied once here, the same text)."""
-    process = TABLE.c.created_at.type.bind_processor(dialect)
-    if process is not None:
-        return process(now)
-    dbapi = getattr(dialect, "dbapi", None) or sqlite3
-    adapters = getattr(dbapi, "adapters", None)
-    protocol = getattr(dbapi, "PrepareProtocol", None)
-    adapt = None if adapters is None else adapters.get((type(now), protocol))
-    return now if adapt is None else adapt(now)
+    """``now`` as SQLAlchemy binds it for the column on this dialect: the bind processor of the
+    column type's dialect implementation (SQLite's ``DATETIME`` writes ``2026-12-15
+    16:22:44.154118``, the text every other insert of the table stores, through SQLAlchemy),
+    made and applied once per insert, not once per row; ``now`` itself where the dialect has none.
+
+    (Before 2026-12-15 this asked the generic ``DateTime`` type, which has no processor, and
+    fell back to the driver's adapter, which wrote ``…+00:00``: rows of two formats. Both read
+    back as the same time.)"""
+    process = TABLE.c.created_at.type.dialect_impl(dialect).bind_processor(dialect)
+    return now if process is None else process(now)
 
 
 ROW_COLUMNS = ("first_seq", *NEW_COLUMNS, "created_at")

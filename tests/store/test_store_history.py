@@ -4,7 +4,10 @@ version history, when each world last learned, the newest recorded decisions."""
 from __future__ import annotations
 
 import json
+import re
 from datetime import UTC, datetime, timedelta
+
+from sqlalchemy import text
 
 from service.store import decisions, events, kbs
 from service.store.db import Database
@@ -100,3 +103,23 @@ def test_recent_decisions_newest_first_across_batches(database: Database) -> Non
     assert {d.kb for d in other} == {"other"}
     assert recent[0].created_at is not None
     assert recent[0].created_at.tzinfo is not None
+
+
+def test_sqlite_decision_times_are_stored_in_one_text_format(sqlite_database: Database) -> None:
+    """The fast insert (multi-row ``INSERT`` through the driver) stores ``created_at`` as the
+    same text as SQLAlchemy's own insert (``portable``), and as every other table's time: it
+    stored ``…+00:00`` (the driver's adapter) where SQLAlchemy stores no offset."""
+    new = [decisions.NewDecisionBatch(f"{i:027x}", "default", 0, 1, "[{}]", "[{}]") for i in (1, 2)]
+    with sqlite_database.write() as conn:
+        decisions.insert_batches(conn, new[:1])
+        decisions.insert_batches(conn, new[1:], portable=True)
+        kbs.create_kb(conn, "other", "fuzzy", "{}")  # through the ORM table: SQLAlchemy's text
+    with sqlite_database.read() as conn:
+        stamps = [
+            v for (v,) in conn.exec_driver_sql("SELECT created_at FROM decision_batches ORDER BY 1")
+        ]
+        kb_stamp = conn.execute(text("SELECT created_at FROM kbs WHERE name = 'other'")).scalar()
+        back = [b.created_at for b in decisions.recent_decisions(conn, "default", 2)]
+    pattern = r"\d{4}-\d\d-\d\d \d\d:\d\d:\d\d\.\d{6}"
+    assert all(re.fullmatch(pattern, s) for s in [*stamps, kb_stamp]), (stamps, kb_stamp)
+    assert all(t is not None and t.tzinfo is not None for t in back)
