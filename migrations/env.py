@@ -63,10 +63,20 @@ def run_with(connection: Connection) -> None:
         context.run_migrations()
 
 
+OFFLINE_REFUSED = (
+    "offline mode (--sql) is not supported: revision 0002 moves the recorded decisions row by "
+    "row through a live connection, so no SQL script can stand for it; run `alembic upgrade "
+    "head` (or `downgrade`) against the database itself"
+)
+
+
 def run_offline() -> None:
-    context.configure(url=database_url(), target_metadata=target_metadata, literal_binds=True)
-    with context.begin_transaction():
-        context.run_migrations()
+    """Refuse: 0002's data migration reads and rewrites rows (it crashed with an
+    ``AttributeError`` half-way through the script it printed)."""
+    if config.cmd_opts is not None:  # the alembic program: one line, as for a bad setting
+        print(f"fdt: {OFFLINE_REFUSED}", file=sys.stderr, flush=True)
+        raise SystemExit(2)
+    raise RuntimeError(OFFLINE_REFUSED)
 
 
 def run_online() -> None:

@@ -4,7 +4,10 @@ The upgrade moves every ``decisions`` row into a batch of one that keeps its dec
 first 27 hex digits are the batch id, the last 5 its ``first_index``) and numbers it by its old
 ``id`` (``first_seq``, so retention keeps counting the same decisions); the downgrade expands
 every batch back into one row per decision, in sequence order, and a later upgrade makes those
-rows one batch again. (Two recorded decisions whose ids share their first 27 digits without
+rows one batch again. The downgrade does not keep the sequence numbers: the table numbers the
+rows it inserts afresh from 1 (an explicit ``id`` would leave a PostgreSQL sequence behind it),
+so after a downgrade and an upgrade ``first_seq`` starts at 1; decision ids, percepts, answers
+and times are kept, and ``first_seq`` is never shown (docs/operations.md, the downgrade). (Two recorded decisions whose ids share their first 27 digits without
 being neighbours of one batch would stop the upgrade at the unique index: their 60 random bits
 would have to collide within one millisecond.)
 

@@ -5,7 +5,9 @@ a CV of the examples at ``decided_on_version``". The service writes one after ea
 apart from its locks, and a rollback writes one restoring the target version's state; every
 process applies them in version order with the events, so decisions no longer follow the reads.
 The old release tolerates the schema (it only adds a table, which it never reads), so replicas
-may run through this upgrade; the downgrade drops the table (the old release decides as before).
+may run through this upgrade; the downgrade drops the table (the old release decides as before),
+and with it every recorded decision for good: upgraded again, every version of every world is
+used unpruned until a new decision is recorded (docs/operations.md, the downgrade).
 
 Revision ID: 0004
 Revises: 0003

@@ -473,3 +473,28 @@ def test_a_bad_url_given_programmatically_is_a_named_error(tmp_path: Path) -> No
     config.attributes["configure_logging"] = False
     with pytest.raises(ValueError, match=r"^sqlalchemy\.url: the store runs on SQLite"):
         command.upgrade(config, "head")
+
+
+@pytest.mark.parametrize(
+    "command_line", [["upgrade", "head", "--sql"], ["downgrade", "0004:0001", "--sql"]]
+)
+def test_offline_mode_is_refused_with_one_line(command_line: list[str], tmp_path: Path) -> None:
+    """``alembic upgrade head --sql`` crashed in 0002 (its data migration needs a live
+    connection) with a traceback, after printing part of a script."""
+    env = {**os.environ, "FDT_DATABASE_URL": f"sqlite:///{tmp_path / 'fdt.sqlite3'}"}
+    done = subprocess.run(
+        [sys.executable, "-m", "alembic", "-c", str(ROOT / "alembic.ini"), *command_line],
+        cwd=ROOT, capture_output=True, text=True, timeout=60, env=env,
+    )  # fmt: skip
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.strip().splitlines()[-1].startswith("fdt: offline mode (--sql) is not")
+    assert "Traceback" not in done.stderr
+    assert "CREATE TABLE" not in done.stdout
+    assert not (tmp_path / "fdt.sqlite3").exists()
+
+
+def test_offline_mode_called_from_python_is_a_named_error() -> None:
+    config = Config(str(ROOT / "alembic.ini"))
+    config.attributes["configure_logging"] = False
+    with pytest.raises(RuntimeError, match=r"^offline mode \(--sql\) is not supported"):
+        command.upgrade(config, "head", sql=True)
