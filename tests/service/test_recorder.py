@@ -418,15 +418,14 @@ def test_bulk_insert_stores_what_the_sqlalchemy_path_stores(database: Database) 
     assert abs((other - stamp).total_seconds()) < 60
 
 
-def test_bulk_insert_stores_the_time_as_the_driver_adapts_it(
+def test_bulk_insert_stores_the_time_as_sqlalchemy_binds_it(
     sqlite_database: Database, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """On SQLite the bulk insert adapts the batches' one time once (``_sqlite_stamp``) instead of
-    letting the driver adapt it in every row: the stored text is the driver's own, byte for
-    byte (what the per-row parameter gave), and every row of a call holds it (SQLite only: on
-    PostgreSQL the driver's own insert runs)."""
+    """On SQLite the bulk insert binds the batches' one time once (``_sqlite_stamp``) instead of
+    in every row: the stored text is SQLAlchemy's for the column (what its own insert stores,
+    no ``+00:00``: the driver's adapter, used before 2026-12-15, wrote that), and every row of
+    a call holds it (SQLite only: on PostgreSQL SQLAlchemy's insert runs)."""
     database = sqlite_database
-    import sqlite3
     from datetime import UTC, datetime
 
     now = datetime(2026, 12, 15, 11, 2, 3, 456789, tzinfo=UTC)
@@ -441,6 +440,4 @@ def test_bulk_insert_stores_the_time_as_the_driver_adapts_it(
             row[0]
             for row in conn.exec_driver_sql("SELECT created_at FROM decision_batches").fetchall()
         }
-        [[driver]] = conn.exec_driver_sql("SELECT ?", (now,)).fetchall()  # adapted per row
-    assert driver == sqlite3.adapters[(datetime, sqlite3.PrepareProtocol)](now)
-    assert stored == {driver}
+    assert stored == {"2026-12-15 11:02:03.456789"}
