@@ -111,9 +111,10 @@ class DecisionRecorder:
         self._flushing = threading.Lock()
         """Held by a flush: the shutdown flush waits for one in flight, then writes what is
         still buffered (all of that flush's batches too, if its write failed)."""
-        self._since_trim = 0
         self._entropy = ""
         self._entropy_at = 0
+        self._trim_low: int | None = None
+        """No stored batch starts below this sequence number (``decisions.trim_from``)."""
 
     def new_batch_id(self) -> str:
         """A fresh batch id of 27 hex digits: 12 of the time in milliseconds, then 15 random
@@ -212,8 +213,10 @@ class DecisionRecorder:
             return self._unwritten_count
 
     def flush(self) -> int:
-        """Write the buffered batches (one transaction, one row each) and trim to the retention
-        bound every ``retention // 10`` decisions; returns how many decisions were written."""
+        """Write the buffered batches (one transaction, one row each) and trim the store to the
+        retention bound in the same transaction, every flush: the bound holds exactly (but for
+        the batch holding the oldest decision kept), whichever process flushed last, and across
+        restarts. Returns how many decisions were written."""
         with self._flushing:  # one flush at a time: the batches taken stay buffered until written
             with self._guard:
                 pending = list(self._unwritten.items())
@@ -231,21 +234,19 @@ class DecisionRecorder:
                 for batch_id, batch in pending
             ]
             written = sum(row.count for row in rows)
-            trim = self._since_trim + written >= max(1, self.retention // 10)
             with self._guard:  # from here on a batch leaving the full buffer may still be written
                 self._in_flight = {batch_id for batch_id, _ in pending}
             try:
                 with self.db.write() as conn:  # on failure the batches stay for the next flush
-                    decisions.insert_batches(conn, rows)
-                    if trim:
-                        decisions.trim_decisions(conn, self.retention)
+                    end = decisions.insert_batches(conn, rows)
+                    _, low = decisions.trim_from(conn, self.retention, end, self._trim_low)
             except BaseException:
                 with self._guard:  # those that left the full buffer meanwhile are lost now
                     self.dropped += self._evicted_in_flight
                     self._evicted_in_flight = 0
                     self._in_flight = set()
                 raise
-            self._since_trim = 0 if trim else self._since_trim + written
+            self._trim_low = low
             with self._guard:
                 for batch_id, _ in pending:
                     # gone already if it left the full buffer meanwhile: written all the same

@@ -277,10 +277,31 @@ def trim_decisions(conn: Connection, keep: int) -> int:
     (counted by sequence number, whatever their knowledge base); returns how many batches were
     deleted. The batch holding the oldest decision kept stays whole, so up to its size − 1
     older decisions stay with it."""
-    cutoff = next_seq(conn) - keep  # the oldest sequence number kept
+    return trim_from(conn, keep)[0]
+
+
+def trim_from(
+    conn: Connection, keep: int, end: int | None = None, low: int | None = None
+) -> tuple[int, int | None]:
+    """``trim_decisions``, cheap enough for every flush: ``end`` is the sequence number after
+    the newest stored decision when the caller knows it (``insert_batches`` returns it), and
+    ``low`` a sequence number below which no batch is left (the second value returned by the
+    previous call, which may have been another process's: batches are only ever deleted below
+    and inserted above). Returns (batches deleted, the ``low`` for the next call).
+
+    Why ``low``: the deleted rows stay in the primary key index until PostgreSQL's vacuum
+    removes them, and a scan of ``first_seq < cutoff`` visited every one of them (22,000 index
+    entries, 1.9 ms, one flush of 10 decisions after 2,000 such flushes at retention 100,000),
+    each flush more; from ``low`` it visits those deleted since the last trim. The remaining
+    rows at or above ``low`` all end after the cutoff, and the rows are disjoint runs of
+    sequence numbers, so the newest end of a deleted row is the next ``low``."""
+    cutoff = (next_seq(conn) if end is None else end) - keep  # the oldest sequence number kept
     if cutoff <= 1:
-        return 0
+        return 0, low
     first, count = TABLE.c.first_seq, TABLE.c.count
     # ``first < cutoff`` lets the primary key find the rows; the second test is the rule
-    result = conn.execute(delete(TABLE).where(first < cutoff, first + count <= cutoff))
-    return int(result.rowcount)
+    rule = [first < cutoff, first + count <= cutoff]
+    if low is not None:
+        rule.append(first >= low)
+    ends = conn.execute(delete(TABLE).where(*rule).returning(first + count)).scalars().all()
+    return len(ends), max((int(e) for e in ends), default=low)

@@ -62,14 +62,32 @@ def test_memory_never_holds_more_than_the_retention(database: Database) -> None:
 
 
 def test_small_flushes_add_up_to_a_trim(database: Database) -> None:
-    """RR6 (the count since the last trim forgotten): flushes of one decision each, fewer than
-    retention // 10, still trim once they add up to it."""
-    recorder = DecisionRecorder(database, retention=20)  # a trim every 2 decisions
+    """RR6 (the count since the last trim forgotten): flushes of one decision each still trim;
+    since every flush trims, the store holds exactly the newest 20."""
+    recorder = DecisionRecorder(database, retention=20)
     for i in range(30):
         record_one(recorder, i)
         assert recorder.flush() == 1
         with database.read() as conn:
-            assert decisions.count_decisions(conn) <= 21, i
+            assert decisions.count_decisions(conn) == min(i + 1, 20), i
+
+
+def test_retention_holds_exactly_across_processes_and_restarts(database: Database) -> None:
+    """The bound overshot: each process trimmed every retention // 10 decisions of its own, its
+    count starting at 0 again at each restart, so two workers flushing in turn (or one
+    restarted) left up to retention + 2 × (retention // 10 − 1) decisions. Every flush trims
+    now: two recorders on one store, flushing in turn, one of them restarted half-way, keep
+    exactly the newest 50."""
+    first, second = DecisionRecorder(database, retention=50), DecisionRecorder(database, 50)
+    for i in range(160):
+        if i == 80:
+            first = DecisionRecorder(database, retention=50)  # restarted: no count, no low
+        recorder = first if i % 2 else second
+        record_one(recorder, i)
+        recorder.flush()
+        with database.read() as conn:
+            assert decisions.count_decisions(conn) == min(i + 1, 50), i
+            assert decisions.next_seq(conn) == i + 2
 
 
 def test_apply_new_skips_every_event_already_applied(registries: Any) -> None:
