@@ -26,6 +26,7 @@ from sqlalchemy import Connection
 from sqlalchemy.exc import IntegrityError
 
 from service.core.knowledge import Experience, LearnResult, PruneState
+from service.runtime import faults
 from service.runtime.errors import ConflictError, InvalidItemError
 from service.runtime.kb_state import KBRuntime
 from service.store import events, idempotency, prune, snapshots
@@ -144,6 +145,8 @@ class Writer:
             outcome = self._learn(items, request_key, request_hash, batch)
         except IntegrityError:
             outcome = self._learn(items, request_key, request_hash, batch)
+        if not outcome.replayed:
+            faults.reached("learn-committed")  # test-only: a crash between commit and answer
         if outcome.results:
             self.rt.check_pruning(sorted({world for world, _ in outcome.results}))
         return outcome

@@ -3,10 +3,14 @@ SQLite and on PostgreSQL.
 
 After each restart every acknowledged experience is in the log exactly once, none twice, the
 unacknowledged ones are retried safely with their idempotency keys, and every world's tree equals
-the rebuild of its log from empty. Whether a kill lands between a commit and its answer is luck
-(about one cycle in five here), so at the end every acknowledged experience is also sent again
-after the crashes: the service cannot tell that from a retry of a committed, unanswered one, and
-each must get its first answer back and store nothing.
+the rebuild of its log from empty. Whether a random kill lands between a commit and its answer
+is luck (about one cycle in five here), so one cycle of the five is a crash at exactly that
+point: the server is started with ``FDT_TEST_FAULT=learn-committed:<n>``
+(``service/runtime/faults.py``) and ends itself after committing its n-th learn, before the
+answer; that experience must be in the log, and its retry answered from it
+(``Idempotent-Replayed``), not learned again. At the end every acknowledged experience is also
+sent again after the crashes: the service cannot tell that from a retry of a committed,
+unanswered one, and each must get its first answer back and store nothing.
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ import pytest
 from sqlalchemy import create_engine, text
 
 from service.core.knowledge import KBConfig, KnowledgeBase
+from service.runtime.faults import FAULT_ENV, FAULT_EXIT
 from service.store.codec import experience_from_json
 
 TERMS = ("TLB", "TLE", "TSL", "TFW", "TSR", "TRI", "TRB")
@@ -33,6 +38,9 @@ SENSORS = (
     [310, 150, 165, 255, 110, 140],
 )
 CYCLES = 5
+FAULT_CYCLE = 2
+"""The cycle that ends by the fault point after a commit, before its answer; the others by a
+SIGKILL at a random moment."""
 
 
 def experience(rng: random.Random, n: int) -> dict[str, Any]:
@@ -56,6 +64,8 @@ class Stream(threading.Thread):
         self.sent = sent
         self.in_flight: dict[str, Any] | None = None
         self.errors: list[str] = []
+        self.replayed: set[str] = set()
+        """Keys answered from their stored first answer (``Idempotent-Replayed``)."""
 
     def bodies(self) -> Any:
         yield from self.retries
@@ -76,6 +86,8 @@ class Stream(threading.Thread):
                     return
                 self.acked[body["idempotency_key"]] = r.json()
                 self.sent[body["idempotency_key"]] = body
+                if r.headers.get("idempotent-replayed") == "true":
+                    self.replayed.add(body["idempotency_key"])
                 self.in_flight = None
 
 
@@ -108,21 +120,38 @@ def test_sigkill_loses_no_acknowledged_experience(
     sent: dict[str, Any] = {}
     pending: list[dict[str, Any]] = []
     n = 0
-    for _cycle in range(CYCLES):
+    committed_unanswered: str | None = None
+    for cycle in range(CYCLES):
+        fault = cycle == FAULT_CYCLE
+        server.env.pop(FAULT_ENV, None)
+        if fault:  # the n-th learn of this start (retries included) ends the server
+            server.env[FAULT_ENV] = f"learn-committed:{rng.randint(len(pending) + 3, 12)}"
         server.start()
         stream = Stream(server.url, pending, rng, n, acked, sent)
         stream.start()
-        time.sleep(rng.uniform(0.3, 1.2))
-        server.kill()
+        if fault:
+            assert server.proc is not None
+            assert server.proc.wait(timeout=30) == FAULT_EXIT, server.tail()
+        else:
+            time.sleep(rng.uniform(0.3, 1.2))
+            server.kill()
         stream.join(timeout=15)
         assert not stream.is_alive()
         assert stream.errors == []
+        if committed_unanswered is not None:  # retried first in this cycle: answered, not learned
+            assert committed_unanswered in stream.replayed
+            committed_unanswered = None
         n = stream.n
         pending = [] if stream.in_flight is None else [stream.in_flight]
         rows = log_rows(url)
         keys = [r.idempotency_key for r in rows]
         assert len(keys) == len(set(keys)), "an experience was stored twice"
         assert set(acked) <= set(keys), "an acknowledged experience was lost"
+        if fault:  # the crash came after the commit: unanswered, yet in the log
+            assert len(pending) == 1
+            committed_unanswered = pending[0]["idempotency_key"]
+            assert committed_unanswered not in acked
+            assert committed_unanswered in keys
         by_key = {r.idempotency_key: r for r in rows}
         for key, answer in acked.items():
             assert (by_key[key].world, by_key[key].seq) == (answer["world"], answer["version"])
