@@ -7,7 +7,8 @@ every batch back into one row per decision, in sequence order, and a later upgra
 rows one batch again. The downgrade does not keep the sequence numbers: the table numbers the
 rows it inserts afresh from 1 (an explicit ``id`` would leave a PostgreSQL sequence behind it),
 so after a downgrade and an upgrade ``first_seq`` starts at 1; decision ids, percepts, answers
-and times are kept, and ``first_seq`` is never shown (docs/operations.md, the downgrade). (Two recorded decisions whose ids share their first 27 digits without
+and times are kept, and ``first_seq`` is never shown (docs/operations.md, the downgrade).
+(Two recorded decisions whose ids share their first 27 digits without
 being neighbours of one batch would stop the upgrade at the unique index: their 60 random bits
 would have to collide within one millisecond.)
 
