@@ -8,7 +8,6 @@ readers get single decisions (``get_decision``, ``recent_decisions``), cut out o
 from __future__ import annotations
 
 import re
-import sqlite3
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from datetime import datetime
@@ -187,18 +186,16 @@ def insert_batches(
 
 
 def _sqlite_stamp(now: datetime, dialect: Any) -> object:
-    """``now`` as the SQLite driver stores it: SQLAlchemy's bind processor for the column if
-    it has one (it has none: ``DateTime`` leaves it to the driver), else the driver's
-    registered adapter (``sqlite3.adapters``, looked up by exact type as the driver does, which
-    would apply it to every row's parameter: applied once here, the same text)."""
-    process = TABLE.c.created_at.type.bind_processor(dialect)
-    if process is not None:
-        return process(now)
-    dbapi = getattr(dialect, "dbapi", None) or sqlite3
-    adapters = getattr(dbapi, "adapters", None)
-    protocol = getattr(dbapi, "PrepareProtocol", None)
-    adapt = None if adapters is None else adapters.get((type(now), protocol))
-    return now if adapt is None else adapt(now)
+    """``now`` as SQLAlchemy binds it for the column on this dialect: the bind processor of the
+    column type's dialect implementation (SQLite's ``DATETIME`` writes ``2026-12-15
+    16:22:44.154118``, the text every other insert of the table stores, through SQLAlchemy),
+    made and applied once per insert, not once per row; ``now`` itself where the dialect has none.
+
+    (Before 2026-12-15 this asked the generic ``DateTime`` type, which has no processor, and
+    fell back to the driver's adapter, which wrote ``…+00:00``: rows of two formats. Both read
+    back as the same time.)"""
+    process = TABLE.c.created_at.type.dialect_impl(dialect).bind_processor(dialect)
+    return now if process is None else process(now)
 
 
 ROW_COLUMNS = ("first_seq", *NEW_COLUMNS, "created_at")
@@ -280,10 +277,31 @@ def trim_decisions(conn: Connection, keep: int) -> int:
     (counted by sequence number, whatever their knowledge base); returns how many batches were
     deleted. The batch holding the oldest decision kept stays whole, so up to its size − 1
     older decisions stay with it."""
-    cutoff = next_seq(conn) - keep  # the oldest sequence number kept
+    return trim_from(conn, keep)[0]
+
+
+def trim_from(
+    conn: Connection, keep: int, end: int | None = None, low: int | None = None
+) -> tuple[int, int | None]:
+    """``trim_decisions``, cheap enough for every flush: ``end`` is the sequence number after
+    the newest stored decision when the caller knows it (``insert_batches`` returns it), and
+    ``low`` a sequence number below which no batch is left (the second value returned by the
+    previous call, which may have been another process's: batches are only ever deleted below
+    and inserted above). Returns (batches deleted, the ``low`` for the next call).
+
+    Why ``low``: the deleted rows stay in the primary key index until PostgreSQL's vacuum
+    removes them, and a scan of ``first_seq < cutoff`` visited every one of them (22,000 index
+    entries, 1.9 ms, one flush of 10 decisions after 2,000 such flushes at retention 100,000),
+    each flush more; from ``low`` it visits those deleted since the last trim. The remaining
+    rows at or above ``low`` all end after the cutoff, and the rows are disjoint runs of
+    sequence numbers, so the newest end of a deleted row is the next ``low``."""
+    cutoff = (next_seq(conn) if end is None else end) - keep  # the oldest sequence number kept
     if cutoff <= 1:
-        return 0
+        return 0, low
     first, count = TABLE.c.first_seq, TABLE.c.count
     # ``first < cutoff`` lets the primary key find the rows; the second test is the rule
-    result = conn.execute(delete(TABLE).where(first < cutoff, first + count <= cutoff))
-    return int(result.rowcount)
+    rule = [first < cutoff, first + count <= cutoff]
+    if low is not None:
+        rule.append(first >= low)
+    ends = conn.execute(delete(TABLE).where(*rule).returning(first + count)).scalars().all()
+    return len(ends), max((int(e) for e in ends), default=low)
