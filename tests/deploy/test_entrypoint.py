@@ -23,13 +23,8 @@ import pytest
 from alembic.config import Config
 from alembic.script import ScriptDirectory
 
-from service.core.knowledge import Experience, KBConfig, KnowledgeBase
-from service.core.percepts import Percept
-from service.runtime import Registry
-from service.runtime.learning import LearnItem
-from service.settings import Settings
-from service.store.db import Database
 from service.store.migrate import upgrade_to_head
+from tests.service.forgery import forge_v4_snapshot
 
 REPO = Path(__file__).resolve().parents[2]
 ENTRYPOINT = REPO / "deploy" / "entrypoint.sh"
@@ -203,33 +198,12 @@ def test_entrypoint_reaches_ready_from_the_image_layout_with_two_workers(
     assert_graceful_stop(process)
 
 
-def experience(angle: float, action: str = "TSL") -> Experience:
-    return Experience(Percept((0, 0, 0, 0, 0, 0), angle), action, useful=True)
-
-
 def forge_a_snapshot(database: Path) -> None:
-    """Four experiences of default/w0 (snapshots at v2 and v4), then the v4 snapshot replaced
-    by the tree of other experiences, hash consistent, as tests/service/test_runtime.py forges
-    it: only the rebuild from the log (``FDT_VERIFY_ON_START``) tells."""
+    """A store whose v4 snapshot of default/w0 is the tree of other experiences, hash
+    consistent (tests/service/forgery.py): only the rebuild from the log tells."""
     url = f"sqlite:///{database}"
     upgrade_to_head(url)
-    settings = Settings(database_url=url, snapshot_every=2)
-    registry = Registry(Database(settings), settings)
-    registry.start()
-    writer = registry.writer("default")
-    for angle in (10.0, 20.0, 30.0, 40.0):
-        writer.learn([LearnItem(None, experience(angle), None, f"hash-{angle}")])
-    registry.stop_pruning()
-    registry.db.dispose()
-    forged = KnowledgeBase(KBConfig())
-    for angle in (10.0, 20.0, 30.0):
-        forged.learn(experience(angle))
-    forged.learn(experience(-90.0, "TRB"))
-    with closing(sqlite3.connect(database)) as conn, conn:
-        conn.execute(
-            "UPDATE snapshots SET state = ?, content_hash = ? WHERE world = 0 AND version = 4",
-            (json.dumps(forged.world_to_json(0)), forged.content_hash(0)),
-        )
+    forge_v4_snapshot(url)
 
 
 def test_a_refused_start_exits_3_with_one_line_under_two_workers(kit, tmp_path: Path) -> None:

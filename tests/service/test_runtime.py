@@ -24,6 +24,7 @@ from service.settings import Settings
 from service.store import events
 from service.store.codec import experience_from_json
 from service.store.migrate import upgrade_to_head
+from tests.service.forgery import forge_v4_snapshot
 
 with warnings.catch_warnings():
     warnings.simplefilter("ignore")
@@ -178,24 +179,7 @@ def test_a_long_log_is_rebuilt_in_one_batch_as_its_events_one_by_one(
 def test_a_snapshot_that_disagrees_with_the_log_refuses_start(
     database_url: str, registry: Any
 ) -> None:
-    r = registry(database_url, snapshot_every=2)
-    writer = r.writer("default")
-    for angle in (10.0, 20.0, 30.0, 40.0):
-        writer.learn([item(angle)])
-    # forge the v4 snapshot: a tree learned from a different experience, hash consistent
-    forged = KnowledgeBase(KBConfig())
-    for angle in (10.0, 20.0, 30.0):
-        forged.learn(item(angle).experience)
-    forged.learn(item(-90.0, "TRB").experience)
-    engine = create_engine(database_url)
-    with engine.begin() as conn:
-        conn.execute(
-            text(
-                "UPDATE snapshots SET state = :s, content_hash = :h WHERE world = 0 AND version = 4"
-            ),
-            {"s": json.dumps(forged.world_to_json(0)), "h": forged.content_hash(0)},
-        )
-    engine.dispose()
+    forge_v4_snapshot(database_url)
     with pytest.raises(StartupRefusedError, match="refusing to serve"):
         registry(database_url)
     registry(database_url, verify_on_start=False)  # the check can be turned off

@@ -14,12 +14,13 @@ from typing import Any
 import pytest
 from sqlalchemy import create_engine, text
 
-from service.core.knowledge import Experience, KBConfig, KnowledgeBase
+from service.core.knowledge import Experience, KBConfig
 from service.core.percepts import Percept
 from service.runtime.learning import LearnItem
 from service.runtime.pruning import PruneScheduler
 from service.runtime.verify import EXIT_INVALID, EXIT_REFUSED, main
 from service.store.migrate import downgrade_to, head_revision, upgrade_to_head
+from tests.service.forgery import forge_v4_snapshot
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -27,27 +28,6 @@ ROOT = Path(__file__).resolve().parents[2]
 def item(angle: float, action: str = "TSL") -> LearnItem:
     exp = Experience(Percept((0, 0, 0, 0, 0, 0), angle), action, useful=True)
     return LearnItem(None, exp, None, f"hash-{angle}-{action}")
-
-
-def forge_v4(url: str, registry: Any) -> None:
-    """default/w0 learns four experiences (snapshots at v2, v4); the v4 snapshot is then the
-    tree of other experiences, hash consistent (test_runtime.py's forgery)."""
-    writer = registry(url, snapshot_every=2).writer("default")
-    for angle in (10.0, 20.0, 30.0, 40.0):
-        writer.learn([item(angle)])
-    forged = KnowledgeBase(KBConfig())
-    for angle in (10.0, 20.0, 30.0):
-        forged.learn(item(angle).experience)
-    forged.learn(item(-90.0, "TRB").experience)
-    engine = create_engine(url)
-    with engine.begin() as conn:
-        conn.execute(
-            text(
-                "UPDATE snapshots SET state = :s, content_hash = :h WHERE world = 0 AND version = 4"
-            ),
-            {"s": json.dumps(forged.world_to_json(0)), "h": forged.content_hash(0)},
-        )
-    engine.dispose()
 
 
 @pytest.fixture
@@ -73,7 +53,7 @@ def test_a_store_that_would_start_exits_0_and_says_what_it_loaded(
 def test_a_snapshot_that_disagrees_with_the_log_exits_3_with_one_line(
     database_url: str, registry: Any, env: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    forge_v4(database_url, registry)
+    forge_v4_snapshot(database_url)
     env.setenv("FDT_DATABASE_URL", database_url)
     assert main([]) == EXIT_REFUSED == 3
     [line] = capsys.readouterr().err.splitlines()
