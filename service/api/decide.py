@@ -10,7 +10,6 @@ from typing import Annotated, Any
 import orjson
 from fastapi import APIRouter, Body, HTTPException, Request, Response
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse
 from fastapi.routing import APIRoute
 from pydantic import RootModel, TypeAdapter, ValidationError
 from starlette.concurrency import run_in_threadpool
@@ -23,8 +22,10 @@ from service.api.errors import (
     is_json_content_type,
     long_integer_error,
 )
+from service.api.limits import batch_too_large, check_content_encoding
 from service.api.routing import check_query, query_names_sent
 from service.api.schemas import (
+    BATCH_TOO_LARGE,
     BODY_ERRORS,
     KB_NAME_PATTERN,
     KB_UNAVAILABLE,
@@ -106,13 +107,7 @@ async def decide_percepts(
     one), record them as one decision batch, answer in order: a JSON list when the body was
     one."""
     if len(percepts) > state.settings.max_batch:
-        return JSONResponse(
-            {
-                "detail": f"batch of {len(percepts)} exceeds FDT_MAX_BATCH "
-                f"({state.settings.max_batch})"
-            },
-            status_code=413,
-        )
+        return batch_too_large(len(percepts), state.settings.max_batch)
     rt = state.registry.peek(kb)
     if rt is None or rt.diverged:
         rt = await run_in_threadpool(state.registry.get, kb)
@@ -290,6 +285,7 @@ async def lean_decide(request: Request) -> Response:
                     }
                 ]
             )
+    check_content_encoding(request.headers.get("content-encoding"))
     raw = await request.body()
     if not raw:  # as FastAPI answers for a required body that is absent
         raise RequestValidationError(
@@ -308,6 +304,8 @@ async def lean_decide(request: Request) -> Response:
             ]
         )
     data = _json_body(raw)
+    if type(data) is list and len(data) > state.settings.max_batch:  # before any item's check
+        return batch_too_large(len(data), state.settings.max_batch)
     plain = plain_percepts(data)
     if plain is not None:
         return await decide_percepts(state, plain, kb, type(data) is list)
@@ -338,7 +336,9 @@ router = APIRouter(tags=["decide"], route_class=DecideRoute)
     summary="Decide a turn for one percept or a batch",
     responses={
         **BODY_ERRORS,
+        **BATCH_TOO_LARGE,
         **KB_UNAVAILABLE,
+        415: {"model": ErrorOut, "description": "a Content-Encoding other than identity"},
         200: {"model": DecisionsOut, "description": "the decision(s)"},
         401: {"model": ErrorOut, "description": "no valid token (when tokens are configured)"},
         403: {"model": ErrorOut, "description": "token lacks the read scope"},

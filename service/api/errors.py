@@ -114,10 +114,27 @@ def validation_error(
     )
 
 
+MAX_ERRORS = 50
+"""Errors listed in a 422 at most; one more entry (``type`` ``too_many_errors``) says how many
+were left out (a list of 100,000 invalid items gave a 422 of 8 MB)."""
+
+
+def errors_left_out(total: int) -> dict[str, Any]:
+    """The last entry of a 422 that lists the first ``MAX_ERRORS`` of ``total`` errors."""
+    return {
+        "loc": ["body"],
+        "msg": f"{total - MAX_ERRORS} more errors not listed (the first {MAX_ERRORS} of {total} "
+        "are)",
+        "type": "too_many_errors",
+        "ctx": {"listed": MAX_ERRORS, "total": total},
+    }
+
+
 async def validation_handler(request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, RequestValidationError)
     detail = []
-    for e in exc.errors():
+    errors = exc.errors()
+    for e in errors[:MAX_ERRORS]:
         error = clean_error(dict(e))
         if error["loc"] == ["body"] and isinstance(e.get("input"), bytes):
             error["msg"] = unparsed_body_message(request)
@@ -125,6 +142,8 @@ async def validation_handler(request: Request, exc: Exception) -> JSONResponse:
             error["msg"] = wrong_body_message(request)
             error.pop("ctx", None)  # the model's class name, not the API's
         detail.append(error)
+    if len(errors) > MAX_ERRORS:
+        detail.append(errors_left_out(len(errors)))
     return JSONResponse({"detail": detail}, status_code=422)
 
 

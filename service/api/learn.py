@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Body, Header, Request
@@ -11,10 +12,13 @@ from pydantic import RootModel
 from service.api.convert import to_experience
 from service.api.deps import WRITE, KBName, State
 from service.api.errors import validation_error
-from service.api.routing import CheckedRoute
+from service.api.limits import batch_too_large
+from service.api.routing import BatchRoute
 from service.api.schemas import (
+    BATCH_TOO_LARGE,
     BODY_ERRORS,
     EXPERIENCE_EXAMPLES,
+    IDEMPOTENCY_HEADER_PATTERN,
     IDEMPOTENCY_KEY_PATTERN,
     ErrorOut,
     ExperienceBody,
@@ -26,7 +30,7 @@ from service.runtime.errors import InvalidItemError
 from service.runtime.learning import LearnItem
 from service.store.codec import digest
 
-router = APIRouter(tags=["learn"], route_class=CheckedRoute)
+router = APIRouter(tags=["learn"], route_class=BatchRoute)
 
 
 class LearnResultsOut(RootModel[LearnResultOut | list[LearnResultOut]]):
@@ -57,6 +61,7 @@ EXAMPLES = {
 }
 
 
+KEY_TEXT = re.compile(IDEMPOTENCY_KEY_PATTERN)
 HEADER_KEY_BYTES = 200
 """Bytes of an ``Idempotency-Key`` header at most (a key in the field may hold 200 characters)."""
 
@@ -66,9 +71,29 @@ def header_text(value: str) -> str:
     bytes as Latin-1: ``ключ-1`` arrived as ``ÐºÐ»Ñ\x8eÑ\x87-1``, unequal to the same key in
     the field); 422 for bytes that are not UTF-8.
 
+    Spaces and tabs around the value are not part of it (RFC 9110 §5.5: a field value has no
+    leading or trailing whitespace; ``r1-1 `` was stored as a key of its own), and a value of
+    only whitespace is no key (422).
+
     >>> header_text("ключ-1".encode().decode("latin-1"))
     'ключ-1'
+    >>> header_text(" r1-1\t")
+    'r1-1'
     """
+    value = value.strip(" \t")
+    if not value:
+        raise validation_error(
+            ("header", "Idempotency-Key"),
+            "the Idempotency-Key header is empty (only spaces or tabs); give a key or leave the "
+            "header out",
+            "",
+        )
+    if KEY_TEXT.fullmatch(value) is None:  # a tab inside: the field's rule
+        raise validation_error(
+            ("header", "Idempotency-Key"),
+            f"String should match pattern '{IDEMPOTENCY_KEY_PATTERN}' (no control character)",
+            value.encode("latin-1").decode("utf-8", "backslashreplace"),
+        )
     if len(value) > HEADER_KEY_BYTES:  # Starlette's Latin-1 reading: one character per byte
         raise validation_error(
             ("header", "Idempotency-Key"),
@@ -148,7 +173,8 @@ def percept_difference(recorded: dict[str, Any], percept: Percept) -> str | None
         403: {"model": ErrorOut, "description": "token lacks the write scope"},
         404: {"model": ErrorOut, "description": "unknown knowledge base"},
         409: {"model": ErrorOut, "description": "idempotency key reused with a different body"},
-        413: {"model": ErrorOut, "description": "body or batch too large"},
+        **BATCH_TOO_LARGE,
+        415: {"model": ErrorOut, "description": "a Content-Encoding other than identity"},
     },
 )
 def learn(
@@ -161,7 +187,9 @@ def learn(
         Header(
             alias="Idempotency-Key",
             min_length=1,
-            pattern=IDEMPOTENCY_KEY_PATTERN,
+            pattern=IDEMPOTENCY_HEADER_PATTERN,
+            # in bytes, checked by header_text (its 422 says so), hence only in the schema
+            json_schema_extra={"maxLength": HEADER_KEY_BYTES},
             description="makes a retry safe: the same key returns the first answer; at most "
             "200 bytes of UTF-8 (a longer key goes in the idempotency_key field)",
         ),
@@ -172,11 +200,8 @@ def learn(
         idempotency_key = header_text(idempotency_key)
     batch = isinstance(body, list)
     items: list[ExperienceIn] = body if isinstance(body, list) else [body]
-    if len(items) > state.settings.max_batch:
-        return JSONResponse(
-            {"detail": f"batch of {len(items)} exceeds FDT_MAX_BATCH ({state.settings.max_batch})"},
-            status_code=413,
-        )
+    if len(items) > state.settings.max_batch:  # BatchRoute answered it before validation
+        return batch_too_large(len(items), state.settings.max_batch)
     registry = state.registry
     writer = registry.writer(kb)
     request_key = idempotency_key if batch else None
@@ -204,7 +229,8 @@ def learn(
                     (*base, "idempotency_key"), f"idempotency_key {key!r} is used twice", key
                 )
             batch_keys.add(key)
-        if not batch and idempotency_key is not None:
+        from_header = not batch and idempotency_key is not None
+        if from_header:
             if key is not None and key != idempotency_key:
                 raise validation_error(
                     (*base, "idempotency_key"),
@@ -240,7 +266,7 @@ def learn(
                     raise validation_error((*base, "decision_id"), refusal, item.decision_id)
                 unknown = item.decision_id  # a retry of a request stored before this check
         body_hash = digest(item.model_dump(mode="json", exclude={"idempotency_key"}))
-        prepared.append(LearnItem(index, experience, key, body_hash, unknown, refusal))
+        prepared.append(LearnItem(index, experience, key, body_hash, unknown, refusal, from_header))
     request_hash = digest([i.model_dump(mode="json") for i in items]) if request_key else None
     try:
         outcome = writer.learn(prepared, request_key, request_hash, batch)

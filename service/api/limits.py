@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 from starlette.exceptions import HTTPException
+from starlette.responses import JSONResponse
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 
@@ -66,3 +67,38 @@ class BodyLimitMiddleware:
             return message
 
         await self.app(scope, limited_receive, send)
+
+
+def batch_too_large(items: int, max_batch: int) -> JSONResponse:
+    """The 413 of a ``/decide`` or ``/learn`` list longer than ``FDT_MAX_BATCH``, answered
+    from the parsed JSON before any item is validated (a list of 100,000 invalid items was
+    validated in full, and its 422 echoed every error)."""
+    return JSONResponse(
+        {"detail": f"batch of {items} exceeds FDT_MAX_BATCH ({max_batch})"}, status_code=413
+    )
+
+
+def check_content_encoding(value: str | None) -> None:
+    """415 for a body sent with a ``Content-Encoding`` other than ``identity`` (RFC 9110
+    §8.4, §15.5.16): the service decodes none, so a gzip body was a misleading 400 "not
+    UTF-8", and plain JSON labelled gzip was accepted.
+
+    >>> check_content_encoding(None), check_content_encoding("Identity")
+    (None, None)
+    >>> try:
+    ...     check_content_encoding("gzip")
+    ... except HTTPException as exc:
+    ...     print(exc.status_code, exc.detail)
+    415 Content-Encoding 'gzip' is not supported: send the body uncompressed (identity)
+    """
+    if value is None:
+        return
+    codings = [c.strip().lower() for c in value.split(",") if c.strip()]
+    other = [c for c in codings if c != "identity"]
+    if other:
+        raise HTTPException(
+            415,
+            detail=f"Content-Encoding {', '.join(other)!r} is not supported: send the body "
+            "uncompressed (identity)",
+            headers={"Accept-Encoding": "identity"},
+        )

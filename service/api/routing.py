@@ -6,8 +6,11 @@ take is a 422 naming it and the known ones: a misspelt ``?KB=`` or ``?verison=``
 otherwise be ignored, answering for the default knowledge base or the current version; ``kb``
 is taken everywhere, ``ANY_ROUTE``; a parameter given twice is a 422 too, not its last value),
 and
-a JSON body's encoding (UTF-8 only, ``check_utf8_json``). ``POST /decide`` serves its own
-request path (``service/api/decide.py``) with the same checks.
+a body's ``Content-Encoding`` (none but ``identity``: a 415, ``check_content_encoding``), a
+JSON body's encoding (UTF-8 only, ``check_utf8_json``) and, on a one-or-many route
+(``BatchRoute``: ``/learn``), a list's length (over ``FDT_MAX_BATCH``: a 413 before any item is
+validated). ``POST /decide`` serves its own request path (``service/api/decide.py``) with the
+same checks.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from fastapi.routing import APIRoute
 
 from service.api.deps import need_admin, need_read, need_write
 from service.api.errors import check_utf8_json, is_json_content_type
+from service.api.limits import batch_too_large, check_content_encoding
 from service.api.security import check_scope
 from service.settings import Scope
 
@@ -97,6 +101,9 @@ class CheckedRoute(APIRoute):
     """An ``APIRoute`` that checks token, query and body encoding first (module docstring)."""
 
     checks_query = True
+    checks_batch = False
+    """Whether a JSON list body longer than ``FDT_MAX_BATCH`` is a 413 before FastAPI
+    validates it (``BatchRoute``)."""
 
     def get_route_handler(self) -> Callable[[Request], Coroutine[Any, Any, Response]]:
         handler = super().get_route_handler()
@@ -104,17 +111,43 @@ class CheckedRoute(APIRoute):
         known = query_names(self.dependant) | ANY_ROUTE
         checks_query = self.checks_query
         takes_body = self.body_field is not None
+        checks_batch = self.checks_batch
 
         async def checked(request: Request) -> Response:
             if scope is not None:
                 check_scope(request, request.app.state.fdt.settings, scope)
             if checks_query and request.scope.get("query_string"):
                 check_query(query_names_sent(request), known)
+            if takes_body:
+                check_content_encoding(request.headers.get("content-encoding"))
             if takes_body and is_json_content_type(request.headers.get("content-type")):
                 check_utf8_json(await request.body())  # read once: FastAPI reuses it
+                if checks_batch:
+                    items = await list_length(request)
+                    limit = request.app.state.fdt.settings.max_batch
+                    if items is not None and items > limit:
+                        return batch_too_large(items, limit)
             return await handler(request)
 
         return checked
+
+
+async def list_length(request: Request) -> int | None:
+    """The length of a JSON body that is a list, else None (an object, or a body that does not
+    parse: FastAPI answers that as before). ``Request.json`` keeps what it parsed, and FastAPI
+    reads the body through it, so the body is parsed once."""
+    try:
+        data = await request.json()
+    except Exception:  # FastAPI parses it again and answers its own 400 or 422
+        return None
+    return len(data) if type(data) is list else None
+
+
+class BatchRoute(CheckedRoute):
+    """A one-or-many route (``/learn``): a list over ``FDT_MAX_BATCH`` items is a 413 before
+    the body model validates a single one (``CheckedRoute.checks_batch``)."""
+
+    checks_batch = True
 
 
 class ProbeRoute(CheckedRoute):

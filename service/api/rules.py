@@ -26,7 +26,7 @@ from service.core.rules_diff import RuleChange, diff_rules
 
 router = APIRouter(tags=["rules"], route_class=CheckedRoute)
 WorldPath = Annotated[str, Path(pattern=WORLD_PATTERN, description="w0 .. w4")]
-Version = Annotated[VersionNumber | None, Query(description="a past version")]
+Version = Annotated[VersionNumber | None, Query(description="a past version", examples=[2])]
 
 
 def etag_for(kb: str, world: int, version: int, fmt: str, content: str) -> str:
@@ -151,8 +151,13 @@ def _change_out(change: RuleChange) -> RuleChangeOut:
 def rules_diff(
     state: State,
     world: WorldPath,
-    from_version: Annotated[VersionNumber, Query(alias="from")],
-    to_version: Annotated[VersionNumber | None, Query(alias="to")] = None,
+    from_version: Annotated[
+        VersionNumber, Query(alias="from", description="the older version", examples=[1])
+    ],
+    to_version: Annotated[
+        VersionNumber | None,
+        Query(alias="to", description="the newer version (default: the current)", examples=[3]),
+    ] = None,
     kb: KBName = "default",
     format: Annotated[Literal["json", "text"], Query()] = "json",
 ) -> Response | RulesDiffOut:

@@ -21,10 +21,14 @@ from pydantic import (
     StrictInt,
     StrictStr,
     Tag,
+    ValidationInfo,
     WithJsonSchema,
     field_validator,
     model_validator,
 )
+
+from service.core.percepts import Pose
+from service.core.reward import distance_shortfall
 
 WORLD_PATTERN = r"^w[0-4]$"
 KB_NAME_PATTERN = r"^[a-z0-9][a-z0-9_-]{0,63}$"
@@ -32,6 +36,9 @@ DECISION_ID_PATTERN = r"^[0-9a-f]{32}$"
 IDEMPOTENCY_KEY_PATTERN = r"^[^\x00-\x1f\x7f]+$"
 """No control characters: PostgreSQL text cannot hold U+0000 (it was a 500 there, a 200 on
 SQLite), and none belongs in a key."""
+IDEMPOTENCY_HEADER_PATTERN = r"^[^\x00-\x08\x0a-\x1f\x7f]+$"
+"""The ``Idempotency-Key`` header as sent: a tab may surround the key (RFC 9110 §5.5's
+whitespace, stripped with the spaces); the key inside matches ``IDEMPOTENCY_KEY_PATTERN``."""
 
 Reading = Annotated[StrictInt, Field(ge=0, le=1023)]
 Sensors = Annotated[
@@ -135,9 +142,28 @@ class OutcomeIn(Strict):
     before: PoseIn
     after: PoseIn
     goal: PointIn
-    distance: Annotated[float, Field(allow_inf_nan=False, ge=0.0, le=1e6)] | None = None
+    distance: Annotated[float, Field(allow_inf_nan=False, ge=0.0, le=1e6)] | None = Field(
+        None,
+        description="the path length travelled from before to after, metres (d of eq 4.9; "
+        "default: the straight line between them); never shorter than that straight line",
+    )
     collided: StrictBool = False
     sensors_after: Sensors | None = None
+
+    @field_validator("distance")
+    @classmethod
+    def _not_shorter_than_the_move(cls, value: float | None, info: ValidationInfo) -> float | None:
+        """422 at ``outcome.distance`` for a path shorter than the move (``distance_shortfall``,
+        the core's own check of ``Outcome``), named there rather than at the experience."""
+        before, after = info.data.get("before"), info.data.get("after")
+        if value is None or before is None or after is None:
+            return value
+        short = distance_shortfall(
+            Pose(before.x, before.y, before.heading), Pose(after.x, after.y, after.heading), value
+        )
+        if short is not None:
+            raise ValueError(short)
+        return value
 
 
 EXPERIENCE_EXAMPLES: list[JsonValue] = [
@@ -379,9 +405,17 @@ class WorldsOut(BaseModel):
 
 
 class RollbackIn(Strict):
-    model_config = ConfigDict(json_schema_extra={"examples": [{"to_version": 12}]})
+    model_config = ConfigDict(json_schema_extra={"examples": [{"to_version": 0}]})
 
-    to_version: Annotated[StrictInt, Field(ge=0, le=2**31 - 1)]
+    to_version: Annotated[
+        StrictInt,
+        Field(
+            ge=0,
+            le=2**31 - 1,
+            description="the version to return to: 0 (no examples) up to the world's current "
+            "version (GET /worlds); beyond it is a 409",
+        ),
+    ]
 
 
 CONFIG_DEPTH = 16
@@ -528,15 +562,17 @@ class RulesDiffOut(BaseModel):
                     "world": 0,
                     "from_version": 1,
                     "to_version": 3,
-                    "added": [
+                    "added": [],
+                    "removed": [],
+                    "changed": [
                         {
-                            "id": "w0:1a2b3c4d",
-                            "before": None,
-                            "after": "IF GRL is SR THEN turn is TSR  [cover 1]",
+                            "id": "w0:dfe88090",
+                            "before": "R1: IF TRUE THEN turn is TSL  [cover 1]",
+                            "after": "R1: IF TRUE THEN turn is TSL  [cover 3]",
+                            "changes": ["classes", "cover"],
                         }
                     ],
-                    "removed": [],
-                    "changed": [],
+                    "unchanged": 0,
                 }
             ]
         }
@@ -601,3 +637,11 @@ BODY_ERRORS: dict[int | str, dict[str, Any]] = {
     400: {"model": ErrorOut, "description": "the body is not decodable JSON"},
     413: {"model": ErrorOut, "description": "the body exceeds FDT_MAX_BODY_BYTES"},
 }
+BATCH_TOO_LARGE: dict[int | str, dict[str, Any]] = {
+    413: {
+        "model": ErrorOut,
+        "description": "the body exceeds FDT_MAX_BODY_BYTES, or its list holds more items than "
+        "FDT_MAX_BATCH (checked before any item is validated)",
+    },
+}
+"""The 413 of the one-or-many routes, ``/decide`` and ``/learn`` (in place of BODY_ERRORS')."""

@@ -24,6 +24,29 @@ from dataclasses import dataclass
 from service.core.percepts import Point, Pose, goal_angle, goal_distance
 
 _EPS = 1e-12
+DISTANCE_TOLERANCE = 1e-9
+"""How much (relative, and in metres for short steps) ``distance`` may fall short of the
+straight line between the poses: rounding, not a shorter path."""
+
+
+def distance_shortfall(before: Pose, after: Pose, distance: float) -> str | None:
+    """Why ``distance`` cannot be the path travelled from ``before`` to ``after`` (d of eq 4.9:
+    a path is never shorter than the straight line between its ends), or None; the message
+    follows the field's name. A shorter one made a step of 1.4e6 m with ``distance`` 0 "did
+    not move", and 5e-324 gave cost 0.
+
+    >>> distance_shortfall(Pose(0, 0, 0), Pose(3, 4, 0), 5.0) is None
+    True
+    >>> distance_shortfall(Pose(0, 0, 0), Pose(3, 4, 0), 0.0)
+    'must be at least the straight line from before to after (5 m; the path travelled), got 0.0'
+    """
+    straight = math.hypot(after.x - before.x, after.y - before.y)
+    if distance >= straight - DISTANCE_TOLERANCE * max(1.0, straight):
+        return None
+    return (
+        f"must be at least the straight line from before to after ({straight:.6g} m; the path "
+        f"travelled), got {distance!r}"
+    )
 
 
 @dataclass(frozen=True)
@@ -45,6 +68,9 @@ class Outcome:
                 raise ValueError(f"outcome.distance must be a finite number, got {d!r}")
             if d < 0:
                 raise ValueError(f"outcome.distance must be >= 0, got {d}")
+            short = distance_shortfall(self.before, self.after, float(d))
+            if short is not None:
+                raise ValueError(f"outcome.distance {short}")
         if not isinstance(self.collided, bool):
             raise ValueError("outcome.collided must be a boolean")
         if self.sensors_after is not None:

@@ -20,6 +20,7 @@ import json
 from collections.abc import Sequence
 from contextlib import ExitStack
 from dataclasses import dataclass
+from datetime import UTC, datetime
 from typing import Any
 
 from sqlalchemy import Connection
@@ -48,6 +49,17 @@ class LearnItem:
     refusal: str | None = None
     """Why ``unknown_decision`` is refused when no stored answer takes it (default: no such
     recorded decision)."""
+    header_key: bool = False
+    """``key`` came from the ``Idempotency-Key`` header (a single experience's; equal to its
+    field if both were given), not from the ``idempotency_key`` field alone: the 409 names its
+    source, and only a header key may have been stored by an old release as Latin-1
+    (``LEGACY_HEADER_KEYS_BEFORE``)."""
+
+    def key_source(self) -> str:
+        """Where ``key`` came from, as the 409 names it."""
+        if self.index is not None:
+            return f"the idempotency_key of body[{self.index}]"
+        return "the Idempotency-Key header" if self.header_key else "the idempotency_key field"
 
 
 @dataclass(frozen=True)
@@ -76,12 +88,37 @@ def result_answer(result: LearnResult, event_id: int) -> dict[str, Any]:
     }
 
 
-def _stored(conn: Connection, kb: str, key: str, body_hash: str, where: str) -> Any | None:
+LEGACY_HEADER_KEYS_BEFORE = datetime(2026, 12, 15, 6, 25, 14, tzinfo=UTC)
+"""When the service began reading an ``Idempotency-Key`` header's bytes as UTF-8 (commit
+6b0aa6f). Before it, a non-ASCII header key was stored as those bytes read as Latin-1
+(``ключ-1`` as ``ÐºÐ»Ñ\x8eÑ\x87-1``); no field key, and nothing stored since, was."""
+
+
+def legacy_header_key(key: str) -> str | None:
+    """The form an old release stored the non-ASCII header key ``key`` in (its UTF-8 bytes read
+    as Latin-1), or None for an ASCII key (stored as itself).
+
+    >>> legacy_header_key("order-é"), legacy_header_key("order-1")
+    ('order-Ã©', None)
+    """
+    return None if key.isascii() else key.encode("utf-8").decode("latin-1")
+
+
+def _stored(
+    conn: Connection, kb: str, key: str, body_hash: str, where: str, header: bool
+) -> Any | None:
+    """The stored first answer of ``key`` (None if it has none), or a 409 (``ConflictError``
+    naming the key's source ``where``) when it answered another body. A header key not found
+    is also looked up in its old-release form (``legacy_header_key``), among the records
+    stored before ``LEGACY_HEADER_KEYS_BEFORE`` alone: the form is also a key of its own
+    (``order-Ã©`` in a field, or in a header since), which must not stand for ``order-é``."""
     record = idempotency.get_idempotency(conn, kb, key)
-    if record is None and not key.isascii():
-        # before 2026-12-15 a non-ASCII Idempotency-Key header was stored as its UTF-8 bytes
-        # read as Latin-1: a retry sent across the upgrade must find its first answer there
-        record = idempotency.get_idempotency(conn, kb, key.encode("utf-8").decode("latin-1"))
+    legacy = legacy_header_key(key) if header else None
+    if record is None and legacy is not None:
+        # a retry sent across the upgrade must find its first answer there
+        record = idempotency.get_idempotency(
+            conn, kb, legacy, created_before=LEGACY_HEADER_KEYS_BEFORE
+        )
     if record is None:
         return None
     if record.request_hash != body_hash:
@@ -152,12 +189,14 @@ class Writer:
         found: dict[int, dict[str, Any]] = {}
         for i, item in enumerate(items):
             if item.key is not None:
-                where = (
-                    "Idempotency-Key"
-                    if item.index is None
-                    else f"the idempotency_key of body[{item.index}]"
+                stored = _stored(
+                    conn,
+                    self.rt.name,
+                    item.key,
+                    item.body_hash,
+                    item.key_source(),
+                    item.header_key and item.index is None,
                 )
-                stored = _stored(conn, self.rt.name, item.key, item.body_hash, where)
                 if stored is not None:
                     found[i] = stored
         return found
@@ -206,7 +245,7 @@ class Writer:
         on ``held``), the log's new events, idempotency records and due snapshots."""
         rt = self.rt
         if request is not None:
-            whole = _stored(conn, rt.name, *request, "the batch's Idempotency-Key")
+            whole = _stored(conn, rt.name, *request, "the batch's Idempotency-Key header", True)
             if whole is not None:
                 return LearnOutcome(whole if batch else [whole], True, 0, [])
         replays = self._replays(conn, items)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from datetime import datetime
 from typing import cast
 
 from sqlalchemy import Connection, Table, insert, select
@@ -19,8 +20,14 @@ class IdempotencyRecord:
     response: str
 
 
-def get_idempotency(conn: Connection, kb: str, key: str) -> IdempotencyRecord | None:
-    r = conn.execute(select(TABLE).where(TABLE.c.kb == kb, TABLE.c.key == key)).first()
+def get_idempotency(
+    conn: Connection, kb: str, key: str, created_before: datetime | None = None
+) -> IdempotencyRecord | None:
+    """The record of ``key``; with ``created_before``, only if it was stored before then."""
+    query = select(TABLE).where(TABLE.c.kb == kb, TABLE.c.key == key)
+    if created_before is not None:
+        query = query.where(TABLE.c.created_at < created_before)
+    r = conn.execute(query).first()
     return None if r is None else IdempotencyRecord(r.key, r.request_hash, r.response)
 
 

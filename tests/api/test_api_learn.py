@@ -24,6 +24,14 @@ def events_in(url: str) -> list[tuple[Any, ...]]:
     return [tuple(r) for r in rows]
 
 
+def backdate_keys(url: str) -> None:
+    """Date every idempotency record to the day before the header keys were read as UTF-8."""
+    engine = create_engine(url)
+    with engine.begin() as conn:
+        conn.execute(text("UPDATE idempotency SET created_at = '2026-12-14 12:00:00.000000'"))
+    engine.dispose()
+
+
 def test_learn_answers_with_the_new_version(client: TestClient, bodies: Any) -> None:
     r = client.post("/learn", json=bodies.experience())
     assert r.status_code == 200
@@ -90,7 +98,10 @@ def test_same_key_different_body_is_409(client: TestClient, bodies: Any, sqlite_
     client.post("/learn", json=bodies.experience(idempotency_key="k"))
     r = client.post("/learn", json=bodies.experience(angle=-30.0, idempotency_key="k"))
     assert r.status_code == 409
-    assert r.json()["detail"] == "Idempotency-Key 'k' was first used with a different body"
+    # the key came from the field: the 409 names the field (it said "Idempotency-Key")
+    assert (
+        r.json()["detail"] == "the idempotency_key field 'k' was first used with a different body"
+    )
     assert len(events_in(sqlite_url)) == 1
 
 
@@ -103,7 +114,9 @@ def test_batch_with_header_key_replays_the_whole_answer(
     assert again.content == first.content
     other = client.post("/learn", json=batch[:1], headers={"Idempotency-Key": "batch-1"})
     assert other.status_code == 409
-    assert other.json()["detail"].startswith("the batch's Idempotency-Key 'batch-1' was first")
+    assert other.json()["detail"].startswith(
+        "the batch's Idempotency-Key header 'batch-1' was first"
+    )
     assert len(events_in(sqlite_url)) == 2
 
 
@@ -477,6 +490,7 @@ def test_a_header_key_stored_as_latin1_by_the_old_release_is_found(
         first = client.post("/learn", json=body, headers=header)
     assert first.status_code == 200
     assert [e[3] for e in events_in(sqlite_url)] == ["ключ-1".encode().decode("latin-1")]
+    backdate_keys(sqlite_url)  # stored before the cut-over, as the old release's records were
     retry = client.post("/learn", json=body, headers=header)
     assert retry.headers["idempotent-replayed"] == "true"
     assert retry.content == first.content
