@@ -338,7 +338,6 @@ router = APIRouter(tags=["decide"], route_class=DecideRoute)
         **BODY_ERRORS,
         **BATCH_TOO_LARGE,
         **KB_UNAVAILABLE,
-        415: {"model": ErrorOut, "description": "a Content-Encoding other than identity"},
         200: {"model": DecisionsOut, "description": "the decision(s)"},
         401: {"model": ErrorOut, "description": "no valid token (when tokens are configured)"},
         403: {"model": ErrorOut, "description": "token lacks the read scope"},

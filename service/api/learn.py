@@ -174,7 +174,6 @@ def percept_difference(recorded: dict[str, Any], percept: Percept) -> str | None
         404: {"model": ErrorOut, "description": "unknown knowledge base"},
         409: {"model": ErrorOut, "description": "idempotency key reused with a different body"},
         **BATCH_TOO_LARGE,
-        415: {"model": ErrorOut, "description": "a Content-Encoding other than identity"},
     },
 )
 def learn(

@@ -636,6 +636,10 @@ KB_UNAVAILABLE: dict[int | str, dict[str, Any]] = {
 BODY_ERRORS: dict[int | str, dict[str, Any]] = {
     400: {"model": ErrorOut, "description": "the body is not decodable JSON"},
     413: {"model": ErrorOut, "description": "the body exceeds FDT_MAX_BODY_BYTES"},
+    415: {
+        "model": ErrorOut,
+        "description": "a Content-Encoding other than identity (the body is not decoded)",
+    },
 }
 BATCH_TOO_LARGE: dict[int | str, dict[str, Any]] = {
     413: {

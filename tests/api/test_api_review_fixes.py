@@ -184,7 +184,7 @@ def _outcome(distance: float, after: tuple[float, float] = (1.0, 0.0)) -> dict[s
     }
 
 
-@pytest.mark.parametrize("distance", [0.0, 5e-324, 0.5])
+@pytest.mark.parametrize("distance", [0.0, 5e-324, 0.5, 0.898])
 def test_a_distance_shorter_than_the_move_is_a_422_at_the_field(
     client: TestClient, bodies: Any, distance: float, sqlite_url: str
 ) -> None:
@@ -195,15 +195,16 @@ def test_a_distance_shorter_than_the_move_is_a_422_at_the_field(
     (error,) = r.json()["detail"]
     assert error["loc"] == ["body", "outcome", "distance"]
     assert error["msg"] == (
-        "must be at least the straight line from before to after (1 m; the path travelled), "
-        f"got {distance!r}"
+        "must be at least the straight line from before to after (1 m, less 1 mm + 10% for "
+        f"measurement error: it is the path travelled), got {distance!r}"
     )
     assert events_count(sqlite_url) == 0
 
 
 def test_a_distance_as_long_as_the_move_or_longer_is_taken(client: TestClient, bodies: Any) -> None:
     straight = math.hypot(0.1, 0.2)
-    for distance in (straight * (1 - 1e-12), straight, 2.0):  # rounding, the line, a curve
+    # odometry's error (the simulator's 6 mm steps: 0.03 mm), rounding, the line, a curve
+    for distance in (straight * 0.9 - 0.0009, straight * (1 - 1e-12), straight, 2.0):
         body = {
             "percept": bodies.percept(),
             "action": "TFW",
