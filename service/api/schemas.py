@@ -21,14 +21,10 @@ from pydantic import (
     StrictInt,
     StrictStr,
     Tag,
-    ValidationInfo,
     WithJsonSchema,
     field_validator,
     model_validator,
 )
-
-from service.core.percepts import Pose
-from service.core.reward import distance_shortfall
 
 WORLD_PATTERN = r"^w[0-4]$"
 KB_NAME_PATTERN = r"^[a-z0-9][a-z0-9_-]{0,63}$"
@@ -145,25 +141,10 @@ class OutcomeIn(Strict):
     distance: Annotated[float, Field(allow_inf_nan=False, ge=0.0, le=1e6)] | None = Field(
         None,
         description="the path length travelled from before to after, metres (d of eq 4.9; "
-        "default: the straight line between them); never shorter than that straight line",
+        "default: the straight line between them)",
     )
     collided: StrictBool = False
     sensors_after: Sensors | None = None
-
-    @field_validator("distance")
-    @classmethod
-    def _not_shorter_than_the_move(cls, value: float | None, info: ValidationInfo) -> float | None:
-        """422 at ``outcome.distance`` for a path shorter than the move (``distance_shortfall``,
-        the core's own check of ``Outcome``), named there rather than at the experience."""
-        before, after = info.data.get("before"), info.data.get("after")
-        if value is None or before is None or after is None:
-            return value
-        short = distance_shortfall(
-            Pose(before.x, before.y, before.heading), Pose(after.x, after.y, after.heading), value
-        )
-        if short is not None:
-            raise ValueError(short)
-        return value
 
 
 EXPERIENCE_EXAMPLES: list[JsonValue] = [

@@ -24,35 +24,6 @@ from dataclasses import dataclass
 from service.core.percepts import Point, Pose, goal_angle, goal_distance
 
 _EPS = 1e-12
-DISTANCE_SLACK_M = 1e-3
-DISTANCE_SLACK_REL = 0.1
-"""How far ``distance`` may fall short of the straight line between the poses: 1 mm plus 10% of
-that line. The two are often measured apart (the poses by odometry, quantised to the encoder's
-pulses and drifting with wheel slip, the distance by the drive or the simulator's sweep): the
-simulator's 6 mm steps differ by up to 0.03 mm without slip. Within that a short ``distance``
-only saturates eq 4.9's ratio at ±1 (its sign, and so U, unchanged); the check is for a value
-that is not the path at all (0 or 5e-324 after a move of metres)."""
-
-
-def distance_shortfall(before: Pose, after: Pose, distance: float) -> str | None:
-    """Why ``distance`` cannot be the path travelled from ``before`` to ``after`` (d of eq 4.9:
-    a path is never shorter than the straight line between its ends), or None; the message
-    follows the field's name. A shorter one made a step of 1.4e6 m with ``distance`` 0 "did
-    not move", and 5e-324 gave cost 0.
-
-    >>> distance_shortfall(Pose(0, 0, 0), Pose(3, 4, 0), 4.6) is None
-    True
-    >>> short = distance_shortfall(Pose(0, 0, 0), Pose(3, 4, 0), 0.0)
-    >>> short.split(" less")[0], short.split(", got ")[1]
-    ('must be at least the straight line from before to after (5 m,', '0.0')
-    """
-    straight = math.hypot(after.x - before.x, after.y - before.y)
-    if distance >= straight * (1.0 - DISTANCE_SLACK_REL) - DISTANCE_SLACK_M:
-        return None
-    return (
-        f"must be at least the straight line from before to after ({straight:.6g} m, less 1 mm "
-        f"+ 10% for measurement error: it is the path travelled), got {distance!r}"
-    )
 
 
 @dataclass(frozen=True)
@@ -74,9 +45,6 @@ class Outcome:
                 raise ValueError(f"outcome.distance must be a finite number, got {d!r}")
             if d < 0:
                 raise ValueError(f"outcome.distance must be >= 0, got {d}")
-            short = distance_shortfall(self.before, self.after, float(d))
-            if short is not None:
-                raise ValueError(f"outcome.distance {short}")
         if not isinstance(self.collided, bool):
             raise ValueError("outcome.collided must be a boolean")
         if self.sensors_after is not None:

@@ -1,20 +1,16 @@
 """The HTTP API review's findings: batch size before validation, the 422's error cap, the
-old-release key fallback, the header key's whitespace, ``outcome.distance`` and
+old-release key fallback, the header key's whitespace and
 ``Content-Encoding``, and the OpenAPI details."""
 
 from __future__ import annotations
 
 import gzip
 import json
-import math
 from typing import Any
 
 import pytest
 from fastapi.testclient import TestClient
 from sqlalchemy import create_engine, text
-
-from service.core.percepts import Point, Pose
-from service.core.reward import Outcome
 
 MAX_ERRORS = 50  # docs/api.md: a 422 lists the first 50 errors (service.api.errors.MAX_ERRORS)
 
@@ -170,53 +166,6 @@ def test_whitespace_around_the_header_key_is_not_part_of_it(
         assert r.json()["detail"][0]["loc"] == ["header", "Idempotency-Key"]
     inner = client.post("/learn", json=body, headers={"Idempotency-Key": "k\t1"})
     assert inner.status_code == 422  # a control character inside the key, as in the field
-
-
-# 4. outcome.distance: the path travelled, never shorter than the move
-
-
-def _outcome(distance: float, after: tuple[float, float] = (1.0, 0.0)) -> dict[str, Any]:
-    return {
-        "before": {"x": 0.0, "y": 0.0, "heading": 0.0},
-        "after": {"x": after[0], "y": after[1], "heading": 0.0},
-        "goal": {"x": 3.0, "y": 0.0},
-        "distance": distance,
-    }
-
-
-@pytest.mark.parametrize("distance", [0.0, 5e-324, 0.5, 0.898])
-def test_a_distance_shorter_than_the_move_is_a_422_at_the_field(
-    client: TestClient, bodies: Any, distance: float, sqlite_url: str
-) -> None:
-    """``distance: 0`` with a move of 1 m was a step that "did not move"; 5e-324 gave cost 0."""
-    body = {"percept": bodies.percept(), "action": "TFW", "outcome": _outcome(distance)}
-    r = client.post("/learn", json=body)
-    assert r.status_code == 422, r.text
-    (error,) = r.json()["detail"]
-    assert error["loc"] == ["body", "outcome", "distance"]
-    assert error["msg"] == (
-        "must be at least the straight line from before to after (1 m, less 1 mm + 10% for "
-        f"measurement error: it is the path travelled), got {distance!r}"
-    )
-    assert events_count(sqlite_url) == 0
-
-
-def test_a_distance_as_long_as_the_move_or_longer_is_taken(client: TestClient, bodies: Any) -> None:
-    straight = math.hypot(0.1, 0.2)
-    # odometry's error (the simulator's 6 mm steps: 0.03 mm), rounding, the line, a curve
-    for distance in (straight * 0.9 - 0.0009, straight * (1 - 1e-12), straight, 2.0):
-        body = {
-            "percept": bodies.percept(),
-            "action": "TFW",
-            "outcome": _outcome(distance, (0.1, 0.2)),
-        }
-        assert client.post("/learn", json=body).status_code == 200
-
-
-def test_the_core_outcome_refuses_a_distance_shorter_than_the_move() -> None:
-    with pytest.raises(ValueError, match=r"^outcome.distance must be at least the straight"):
-        Outcome(Pose(0, 0, 0), Pose(1.4e6, 0, 0), Point(3, 0), distance=0.0)
-    assert Outcome(Pose(0, 0, 0), Pose(3, 4, 0), Point(9, 9), distance=5.0).travelled == 5.0
 
 
 # 5. Content-Encoding: the service decodes none
