@@ -39,7 +39,8 @@ VERSION = 1
 
 
 MAX_COUNT = 2**31
-"""Counts are kept in int32 tables: a leaf row repeated this often cannot be loaded."""
+"""Counts are kept in int32 tables: a document whose instance counts (one leaf row's, or all of
+them: the root's tables hold every instance) reach this cannot be loaded."""
 
 
 def canonical_json(d: dict[str, Any]) -> str:
@@ -95,13 +96,16 @@ def _field(d: Any, key: str, where: str) -> Any:
     return d[key]
 
 
-def _collect(node: Any, attributes: list[Attribute], where: str, out: dict[RowKey, int]) -> None:
+def _collect(
+    node: Any, attributes: list[Attribute], where: str, out: dict[RowKey, int], total: int = 0
+) -> int:
+    """Add the leaf instances below ``node`` to ``out``; returns the running instance total
+    (``total`` before), which must stay below ``MAX_COUNT``."""
     if not isinstance(node, dict):
         raise ValueError(f"{where}: a node must be an object")
     if "test" in node:
-        _collect(_field(node, "true", where), attributes, f"{where}.true", out)
-        _collect(_field(node, "false", where), attributes, f"{where}.false", out)
-        return
+        total = _collect(_field(node, "true", where), attributes, f"{where}.true", out, total)
+        return _collect(_field(node, "false", where), attributes, f"{where}.false", out, total)
     instances = _field(node, "instances", where)
     if not isinstance(instances, list):
         raise ValueError(f"{where}.instances: must be a list")
@@ -115,8 +119,14 @@ def _collect(node: Any, attributes: list[Attribute], where: str, out: dict[RowKe
         count = _field(item, "count", here)
         if isinstance(count, bool) or not isinstance(count, int) or not 1 <= count < MAX_COUNT:
             raise ValueError(f"{here}.count: must be a positive integer below 2**31")
+        total += count
+        if total >= MAX_COUNT:
+            raise ValueError(
+                f"{here}.count: the instance counts of the document must total below 2**31"
+            )
         key = (row, label)
         out[key] = out.get(key, 0) + count
+    return total
 
 
 def tree_from_json(d: Any) -> ITITree:

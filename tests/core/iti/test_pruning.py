@@ -112,35 +112,52 @@ def _fresh_marking(root: Node, attributes: list[Attribute]) -> tuple[float, dict
 
 
 SYMBOLIC = [Attribute("a", "symbolic"), Attribute("b", "symbolic")]
+LABELS = [f"c{i:02d}" for i in range(25)]
 operations = st.lists(
     st.tuples(
-        st.sampled_from(["add", "add", "add", "remove", "toggle"]),
+        st.sampled_from(["add", "add", "add", "noisy", "remove", "vanish", "toggle"]),
         st.sampled_from("pqr"),
         st.sampled_from("uv"),
         st.integers(0, 12),
-        st.sampled_from(["hi", "lo", "mid"]),
+        st.integers(0, 24),
     ),
-    max_size=120,
+    min_size=20,
+    max_size=150,
 )
 
 
-@settings(max_examples=60, deadline=None)
-@given(operations, st.booleans(), st.booleans(), st.sampled_from(METRICS))
+@settings(max_examples=100, deadline=None)
+@given(operations, st.booleans(), st.booleans(), st.sampled_from(METRICS), st.integers(2, 25))
 def test_the_cached_marking_equals_a_fresh_one_after_any_updates(
-    ops: list[tuple[str, str, str, int, str]], symbolic: bool, lazy: bool, metric: MetricName
+    ops: list[tuple[str, str, str, int, int]],
+    symbolic: bool,
+    lazy: bool,
+    metric: MetricName,
+    n_labels: int,
 ) -> None:
     """``mark_pruned`` reuses the code of every subtree unchanged since the last marking; the
     marks and the description length must be those of a marking from scratch, whatever was
-    added, removed or restructured in between (classes appearing and vanishing included)."""
+    added, removed or restructured in between -- classes appearing and vanishing included
+    (labels mostly a function of the instance, over up to 25 classes; ``vanish`` removes every
+    instance of one label, so the number of classes of the whole tree, which every leaf code
+    depends on, changes while other subtrees stay unchanged)."""
     attributes = SYMBOLIC if symbolic else ATTRIBUTES
     tree = ITITree(attributes, metric, lazy=lazy)
     tree.prune()
     held: list[tuple[dict[str, object], str]] = []
-    for op, a, b, x, y in ops:
+    for op, a, b, x, noise in ops:
+        # mostly a function of the instance, so that subtrees survive the pruning
+        rule = "pqr".index(a) * 5 + ("uv".index(b) * 2 if symbolic else x)
+        y = LABELS[(noise if op == "noisy" else rule) % n_labels]
         if op == "toggle":
             (tree.unprune if tree.pruned else tree.prune)()
         elif op == "remove" and held:
             tree.remove(*held.pop(x % len(held)))  # type: ignore[arg-type]
+        elif op == "vanish" and held:
+            gone = held[x % len(held)][1]
+            for instance, label_ in [e for e in held if e[1] == gone]:
+                tree.remove(instance, label_)  # type: ignore[arg-type]
+                held.remove((instance, label_))
         else:
             instance: dict[str, object] = {"a": a, "b": b} if symbolic else {"a": a, "x": float(x)}
             tree.add(instance, y)  # type: ignore[arg-type]
@@ -151,3 +168,6 @@ def test_the_cached_marking_equals_a_fresh_one_after_any_updates(
         bits, marks = _fresh_marking(tree._root, attributes)
         assert {id(n): n.pruned_mark for n in tree._root.iter_nodes()} == marks
         assert mark_pruned(tree._root, attributes) == bits
+        batch = ITITree.batch(attributes, held, metric)  # type: ignore[arg-type]
+        batch.prune()
+        assert tree.leaves() == batch.leaves()

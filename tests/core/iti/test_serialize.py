@@ -79,3 +79,26 @@ def test_malformed_documents_are_rejected_naming_the_field(mutate: Any, message:
     mutate(doc)
     with pytest.raises(ValueError, match=message):
         ITITree.from_json(doc)
+
+
+def test_instance_counts_totalling_2_31_are_rejected_naming_the_field() -> None:
+    """Each count below 2**31 is not enough: the root's int32 tables hold all of them."""
+    big = 2**31 - 1
+    d = {
+        "format": "fdt-iti",
+        "version": 1,
+        "metric": "ks",
+        "attributes": [{"name": "s", "kind": "symbolic"}],
+        "pruned": False,
+        "size": 3 * big,
+        "root": {
+            "n": 3 * big,
+            "class_counts": {"p": 3 * big},
+            "instances": [{"values": [v], "label": "p", "count": big} for v in "abc"],
+        },
+    }
+    with pytest.raises(ValueError, match=r"root\.instances\[1\]\.count: .*total below 2\*\*31"):
+        ITITree.from_json(d)
+    d["root"]["instances"] = d["root"]["instances"][:1]  # type: ignore[index]
+    with pytest.raises(ValueError, match=r"document\.root: the tree is not"):
+        ITITree.from_json(d)  # one row of 2**31 - 1 loads as far as the counts go

@@ -20,10 +20,11 @@ NUMBERS = (-1.5, 0.0, 0.25, 1.0, 2.0, 3.5, 10.0)
 
 @st.composite
 def datasets(draw: st.DrawFn, max_size: int = 120) -> tuple[list[Attribute], list[tuple[Any, str]]]:
-    """Attributes (1-4, symbolic and numeric), and examples over 1-7 classes with missing values."""
+    """Attributes (1-4, symbolic and numeric), and examples over 1-25 classes (mostly up to 7)
+    with missing values, duplicates and contradictory copies."""
     kinds = draw(st.lists(st.sampled_from(["symbolic", "numeric"]), min_size=1, max_size=4))
     attributes = [Attribute(f"x{i}", k) for i, k in enumerate(kinds)]  # type: ignore[arg-type]
-    n_classes = draw(st.integers(1, 7))
+    n_classes = draw(st.one_of(st.integers(1, 7), st.integers(8, 25)))
     labels = [f"c{i}" for i in range(n_classes)]
     value_strategies = [
         st.one_of(st.none(), st.sampled_from(SYMBOLS))
@@ -81,8 +82,9 @@ def restructuring_by(rebuild_at_most: int) -> Iterator[None]:
 
 
 def check_any_order(data: Any, metric: str, seed: int, lazy: bool) -> None:
+    """Adds in a random order; after every add (a lazy tree: after about every third, so paths
+    stay unrestored in between) the tree is the batch tree of the instances added so far."""
     attributes, examples = data
-    batch = ITITree.batch(attributes, examples, metric)  # type: ignore[arg-type]
     shuffled = list(examples)
     rng = random.Random(seed)
     rng.shuffle(shuffled)
@@ -93,9 +95,22 @@ def check_any_order(data: Any, metric: str, seed: int, lazy: bool) -> None:
             prefix = ITITree.batch(attributes, shuffled[: i + 1], metric)  # type: ignore[arg-type]
             probe = rng.choice(examples)[0]
             assert tree.classify(probe) == prefix.classify(probe)
+        elif not lazy or rng.random() < 0.3:
+            assert_is_batch_tree(tree, shuffled[: i + 1], f"after add {i + 1}")
+    batch = ITITree.batch(attributes, examples, metric)  # type: ignore[arg-type]
     assert tree.snapshot() == batch.snapshot()
     assert tree.to_json() == batch.to_json()
     assert tree.size == len(examples)
+
+
+def assert_is_batch_tree(tree: ITITree, held: list[tuple[Any, str]], when: str) -> None:
+    """``tree`` is exactly ``ITITree.batch`` of the multiset ``held`` (pruned view included)."""
+    batch = ITITree.batch(tree.attributes, held, tree.metric)
+    if tree.pruned:
+        batch.prune()
+    assert tree.snapshot() == batch.snapshot(), f"{when}: not the batch tree of {len(held)}"
+    if tree.pruned:
+        assert tree.leaves() == batch.leaves(), f"{when}: pruned view differs"
 
 
 @settings(max_examples=100, deadline=None)
@@ -114,22 +129,34 @@ def test_interleaved_adds_and_removes_give_the_batch_tree_of_what_remains(
 
 
 def check_interleaved(data: Any, metric: str, ops: list[tuple[bool, int]], lazy: bool) -> None:
+    """Adds and removes interleaved, then the rest added and everything removed again, with a
+    ``from_json(to_json())`` round trip half-way: after every operation (a lazy tree: about
+    every third) the tree is the batch tree of what it holds, down to the empty tree."""
     attributes, examples = data
     tree = ITITree(attributes, metric, lazy=lazy)  # type: ignore[arg-type]
     pending = list(examples)
     held: list[tuple[Any, str]] = []
-    for remove, pick in ops + [(False, 0)] * len(examples):
+    steps = ops + [(False, 0)] * len(examples)
+    steps += [(True, pick) for _, pick in ops] + [(True, 0)] * len(examples)
+    reload_at = len(steps) // 3
+    for step, (remove, pick) in enumerate(steps):
         if remove and held:
             x, y = held.pop(pick % len(held))
             tree.remove(x, y)
-        elif pending:
+        elif not remove and pending:
             x, y = pending.pop(pick % len(pending))
             tree.add(x, y)
             held.append((x, y))
-    batch = ITITree.batch(attributes, held, metric)  # type: ignore[arg-type]
-    assert tree.snapshot() == batch.snapshot()
-    for x, y in held:
-        tree.remove(x, y)
+        else:
+            continue
+        if step >= reload_at >= 0:
+            reload_at = -1
+            document = tree.to_json()
+            tree = ITITree.from_json(document)
+            assert tree.to_json() == document  # (the loaded tree is eager)
+        if not lazy or step % 3 == 0:
+            assert_is_batch_tree(tree, held, f"step {step}")
+    assert not held
     assert tree.snapshot() == ITITree(attributes, metric).snapshot()  # type: ignore[arg-type]
 
 
