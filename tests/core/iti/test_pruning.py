@@ -155,9 +155,9 @@ def test_the_cached_marking_equals_a_fresh_one_after_any_updates(
             tree.remove(*held.pop(x % len(held)))  # type: ignore[arg-type]
         elif op == "vanish" and held:
             gone = held[x % len(held)][1]
-            for instance, label_ in [e for e in held if e[1] == gone]:
-                tree.remove(instance, label_)  # type: ignore[arg-type]
-                held.remove((instance, label_))
+            for each in [e for e in held if e[1] == gone]:
+                tree.remove(*each)  # type: ignore[arg-type]
+                held.remove(each)
         else:
             instance: dict[str, object] = {"a": a, "b": b} if symbolic else {"a": a, "x": float(x)}
             tree.add(instance, y)  # type: ignore[arg-type]
