@@ -81,10 +81,16 @@ def test_malformed_documents_are_rejected_naming_the_field(mutate: Any, message:
         ITITree.from_json(doc)
 
 
-def test_instance_counts_totalling_2_31_are_rejected_naming_the_field() -> None:
-    """Each count below 2**31 is not enough: the root's int32 tables hold all of them."""
+@pytest.mark.parametrize(
+    "rows", [[("a", "p"), ("b", "p"), ("c", "p")], [("a", "p"), ("a", "q"), ("a", "r")]]
+)
+def test_instance_counts_totalling_2_31_are_rejected_naming_the_field(
+    rows: list[tuple[str, str]],
+) -> None:
+    """Each count below 2**31 is not enough: the root's int32 tables hold all of them (three
+    rows of 2**31 - 1 loaded without complaint, or failed with numpy's message, naming no field)."""
     big = 2**31 - 1
-    d = {
+    d: dict[str, Any] = {
         "format": "fdt-iti",
         "version": 1,
         "metric": "ks",
@@ -94,11 +100,11 @@ def test_instance_counts_totalling_2_31_are_rejected_naming_the_field() -> None:
         "root": {
             "n": 3 * big,
             "class_counts": {"p": 3 * big},
-            "instances": [{"values": [v], "label": "p", "count": big} for v in "abc"],
+            "instances": [{"values": [v], "label": y, "count": big} for v, y in rows],
         },
     }
     with pytest.raises(ValueError, match=r"root\.instances\[1\]\.count: .*total below 2\*\*31"):
         ITITree.from_json(d)
-    d["root"]["instances"] = d["root"]["instances"][:1]  # type: ignore[index]
+    d["root"]["instances"] = d["root"]["instances"][:1]
     with pytest.raises(ValueError, match=r"document\.root: the tree is not"):
-        ITITree.from_json(d)  # one row of 2**31 - 1 loads as far as the counts go
+        ITITree.from_json(d)  # one row of 2**31 - 1 passes the count checks
