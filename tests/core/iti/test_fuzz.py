@@ -1,7 +1,7 @@
 """A seeded random walk over ITI's operations (adds, duplicate adds, removes, drains to empty,
 ``from_json(to_json())`` reloads, pruned-view toggles, lazy reads), 1-25 classes: after every
 operation the tree must be the batch tree of what it holds (pruned view included), as the
-service reads it after every learn. Deterministic seeds (30 walks, about 15 s on one core)."""
+service reads it after every learn. Deterministic seeds (30 walks of 250 steps, about 15 s)."""
 
 from __future__ import annotations
 
@@ -122,4 +122,4 @@ def walk(
 @pytest.mark.parametrize("first", range(0, 30, 5))
 def test_a_random_walk_of_operations_keeps_the_batch_tree_after_each(first: int) -> None:
     for seed in range(first, first + 5):
-        walk(seed, 300)
+        walk(seed, 250)

@@ -366,3 +366,25 @@ def test_more_than_seven_classes_incremental_equals_batch(metric: str) -> None:
         tree.remove(x, y)
     remaining = [e for i, e in enumerate(order) if i % 4]
     assert tree.snapshot() == ITITree.batch(attributes, remaining, metric).snapshot()  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("metric", ["info_gain", "gain_ratio"])
+def test_draining_by_removals_keeps_the_batch_tree_after_each(metric: str) -> None:
+    """150 instances added, then removed one by one in random order: after every removal the
+    tree is the batch tree of what remains. Information gain bounds the drift of a node's
+    merits on a removal by ``nodes.gain_step``; a bound too small keeps a test that is no longer
+    the best (seed 6, information gain: 82 instances left), which a later full re-evaluation
+    would heal, so only a check after each removal sees it."""
+    seed = 6
+    attributes, examples = random_dataset(seed, 150)
+    rng = random.Random(seed)
+    order = list(examples)
+    rng.shuffle(order)
+    tree = incremental(attributes, order, metric)
+    held = list(order)
+    rng.shuffle(held)
+    while held:
+        x, y = held.pop()
+        tree.remove(x, y)
+        assert_is_batch_tree(tree, held, f"{len(held)} left")
+    assert tree.snapshot() == ITITree(attributes, metric).snapshot()  # type: ignore[arg-type]
