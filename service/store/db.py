@@ -27,6 +27,7 @@ and only then closes the pool, so no connection outlives it; later use raises
 from __future__ import annotations
 
 import logging
+import sqlite3
 import threading
 import time
 import zlib
@@ -102,6 +103,26 @@ def lock_timeout_error(statement: str, what: str) -> Exception:
     return OperationalError(statement, None, LockWaitTimeoutError(f"database is locked ({what})"))
 
 
+WAL_RETRY_S = 0.01
+"""Pause between attempts of ``PRAGMA journal_mode=WAL`` on a locked database."""
+
+
+def wal_mode(cursor: Any, busy_ms: float) -> None:
+    """``PRAGMA journal_mode=WAL``, retried for up to ``busy_ms``: on a database not yet in WAL
+    mode that another connection holds a write lock on (a replica creating the file at the same
+    moment), SQLite answers "database is locked" at once, without its busy handler, so the busy
+    timeout alone does not wait for it (seen in the migration race test under load)."""
+    deadline = time.monotonic() + busy_ms / 1000
+    while True:
+        try:
+            cursor.execute("PRAGMA journal_mode=WAL")
+            return
+        except sqlite3.OperationalError as exc:
+            if "locked" not in str(exc) or time.monotonic() >= deadline:
+                raise
+            time.sleep(WAL_RETRY_S)
+
+
 def make_engine(settings: Settings) -> Engine:
     """The engine for ``settings.database_url``, with the pragmas and BEGIN policy above."""
     url = settings.database_url
@@ -127,8 +148,8 @@ def make_engine(settings: Settings) -> Engine:
         # Take transaction control from the driver so BEGIN is ours (SQLAlchemy docs, pysqlite).
         dbapi_connection.isolation_level = None
         cursor = dbapi_connection.cursor()
-        cursor.execute("PRAGMA journal_mode=WAL")
         cursor.execute(f"PRAGMA busy_timeout={int(busy_ms)}")
+        wal_mode(cursor, busy_ms)
         cursor.execute(f"PRAGMA synchronous={synchronous}")
         cursor.execute("PRAGMA foreign_keys=ON")
         cursor.close()

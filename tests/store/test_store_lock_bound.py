@@ -203,3 +203,27 @@ def test_postgres_sessions_end_an_idle_transaction_and_probe_with_keepalives(
         db.dispose()
     off = Settings(database_url=url, pg_idle_in_transaction_timeout_ms=0)
     assert "options" not in postgres_connect_args(off)
+
+
+def test_a_new_connection_waits_for_wal_mode_behind_another_writer(tmp_path: Any) -> None:
+    """``PRAGMA journal_mode=WAL`` on a database not yet in WAL mode that another connection
+    holds a write lock on failed at once ("database is locked", without SQLite's busy handler):
+    a replica creating the file beside another one failed its start (the migration race test,
+    once under load). It is retried within the busy timeout now."""
+    path = tmp_path / "fresh.sqlite3"
+    holder = sqlite3.connect(path, isolation_level=None, check_same_thread=False)
+    holder.execute("CREATE TABLE t (i INTEGER)")  # a rollback-journal database
+    holder.execute("BEGIN IMMEDIATE")
+    release = threading.Timer(0.3, lambda: holder.execute("COMMIT"))
+    release.start()
+    db = Database(Settings(database_url=f"sqlite:///{path}", sqlite_busy_timeout_ms=5000))
+    try:
+        start = time.monotonic()
+        with db.engine.connect() as conn:
+            mode = conn.exec_driver_sql("PRAGMA journal_mode").scalar_one()
+        assert mode == "wal"
+        assert time.monotonic() - start >= 0.2  # it waited for the holder
+    finally:
+        release.join()
+        db.dispose()
+        holder.close()
