@@ -35,7 +35,7 @@ from collections.abc import Callable, Iterable, Iterator
 from contextlib import ExitStack, contextmanager
 from typing import Any
 
-from sqlalchemy import Connection, Engine, create_engine, event, text
+from sqlalchemy import Connection, Engine, create_engine, event, make_url, text
 from sqlalchemy.pool import StaticPool
 
 from service.settings import Settings
@@ -88,12 +88,37 @@ def postgres_connect_args(settings: Settings) -> dict[str, Any]:
     """The psycopg connect arguments of the engine's PostgreSQL connections: UTF-8, TCP
     keepalives (``FDT_PG_KEEPALIVES_IDLE``) and, unless 0, ``idle_in_transaction_session_timeout``
     (``FDT_PG_IDLE_IN_TRANSACTION_TIMEOUT_MS``): the server ends a session whose transaction
-    stays idle that long, releasing its locks (a hung holder of a world's advisory lock)."""
-    args: dict[str, Any] = {**POSTGRES_CONNECT_ARGS, **keepalive_args(settings.pg_keepalives_idle)}
+    stays idle that long, releasing its locks (a hung holder of a world's advisory lock).
+
+    Connect arguments take the place of the URL's query parameters of the same name, so what the
+    URL sets itself is kept: a keepalive parameter of its own is left out here, and its
+    ``options`` (``-c search_path=…``) follow ours, so that its own ``-c`` settings win.
+
+    >>> s = Settings(database_url="postgresql+psycopg://h/db?options=-c%20search_path%3Dnav")
+    >>> postgres_connect_args(s)["options"]
+    '-c idle_in_transaction_session_timeout=120000 -c search_path=nav'
+    """
+    query = make_url(settings.database_url).query
+    args: dict[str, Any] = {
+        **POSTGRES_CONNECT_ARGS,
+        **{
+            name: value
+            for name, value in keepalive_args(settings.pg_keepalives_idle).items()
+            if name not in query
+        },
+    }
+    options = [] if "options" not in query else [url_query_text(query["options"])]
     idle_ms = settings.pg_idle_in_transaction_timeout_ms
     if idle_ms:
-        args["options"] = f"-c idle_in_transaction_session_timeout={int(idle_ms)}"
+        options.insert(0, f"-c idle_in_transaction_session_timeout={int(idle_ms)}")
+    if options:
+        args["options"] = " ".join(options)
     return args
+
+
+def url_query_text(value: str | tuple[str, ...]) -> str:
+    """A URL query parameter's text (SQLAlchemy gives a repeated one as a tuple: joined)."""
+    return value if isinstance(value, str) else " ".join(value)
 
 
 def lock_timeout_error(statement: str, what: str) -> Exception:

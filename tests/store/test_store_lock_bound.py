@@ -213,17 +213,49 @@ def test_a_new_connection_waits_for_wal_mode_behind_another_writer(tmp_path: Any
     path = tmp_path / "fresh.sqlite3"
     holder = sqlite3.connect(path, isolation_level=None, check_same_thread=False)
     holder.execute("CREATE TABLE t (i INTEGER)")  # a rollback-journal database
-    holder.execute("BEGIN IMMEDIATE")
-    release = threading.Timer(0.3, lambda: holder.execute("COMMIT"))
-    release.start()
     db = Database(Settings(database_url=f"sqlite:///{path}", sqlite_busy_timeout_ms=5000))
+    holder.execute("BEGIN IMMEDIATE")
+    released: list[float] = []
+
+    def commit() -> None:
+        released.append(time.monotonic())  # before: the connection may succeed at once after
+        holder.execute("COMMIT")
+
+    release = threading.Timer(0.3, commit)
+    release.start()
     try:
-        start = time.monotonic()
-        with db.engine.connect() as conn:
+        with db.engine.connect() as conn:  # the engine's first connection
             mode = conn.exec_driver_sql("PRAGMA journal_mode").scalar_one()
+            connected = time.monotonic()
         assert mode == "wal"
-        assert time.monotonic() - start >= 0.2  # it waited for the holder
+        assert released, "connected before the holder released its lock"
+        assert connected >= released[0]  # it waited for the holder
     finally:
         release.join()
         db.dispose()
         holder.close()
+
+
+@pytest.mark.postgres
+def test_postgres_url_options_and_keepalives_are_kept(pg_database: Database) -> None:
+    """The engine's connect arguments took the place of the URL's ``options`` and keepalive
+    parameters, so a URL's own ``-c search_path=…`` or ``application_name`` was silently
+    dropped (found in the final read of the diff)."""
+    base = pg_database.settings.database_url
+    sep = "&" if "?" in base else "?"
+    url = (
+        f"{base}{sep}options=-c%20application_name%3Dmine%20"
+        "-c%20idle_in_transaction_session_timeout%3D7000&keepalives_idle=5"
+    )
+    db = Database(Settings(database_url=url))
+    try:
+        with db.read() as conn:
+            assert conn.execute(text("SHOW application_name")).scalar() == "mine"
+            # the URL's own -c wins over the service's default
+            assert conn.execute(text("SHOW idle_in_transaction_session_timeout")).scalar() == "7s"
+            params = conn.connection.dbapi_connection.info.get_parameters()  # type: ignore[union-attr]
+            assert params.get("keepalives_idle") == "5"
+    finally:
+        db.dispose()
+    plain = postgres_connect_args(Settings(database_url=base))
+    assert plain["options"] == "-c idle_in_transaction_session_timeout=120000"
