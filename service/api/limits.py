@@ -78,13 +78,19 @@ def batch_too_large(items: int, max_batch: int) -> JSONResponse:
     )
 
 
+CONTENT_CODINGS = frozenset({"gzip", "x-gzip", "deflate", "br", "zstd", "compress", "x-compress"})
+"""The content codings of IANA's registry a client compresses a body with (RFC 9110 §8.4.1)."""
+
+
 def check_content_encoding(value: str | None) -> None:
-    """415 for a body sent with a ``Content-Encoding`` other than ``identity`` (RFC 9110
-    §8.4, §15.5.16): the service decodes none, so a gzip body was a misleading 400 "not
-    UTF-8", and plain JSON labelled gzip was accepted.
+    """415 for a body sent with a content coding (``CONTENT_CODINGS``; RFC 9110 §8.4,
+    §15.5.16): the service decodes none, so a gzip body was a misleading 400 "not UTF-8", and
+    plain JSON labelled gzip was accepted. Other values (``identity``, or a charset some
+    clients put there, ``utf-8``) name no compression and are let through, as before.
 
     >>> check_content_encoding(None), check_content_encoding("Identity")
     (None, None)
+    >>> check_content_encoding("utf-8")
     >>> try:
     ...     check_content_encoding("gzip")
     ... except HTTPException as exc:
@@ -94,7 +100,7 @@ def check_content_encoding(value: str | None) -> None:
     if value is None:
         return
     codings = [c.strip().lower() for c in value.split(",") if c.strip()]
-    other = [c for c in codings if c != "identity"]
+    other = [c for c in codings if c in CONTENT_CODINGS]
     if other:
         raise HTTPException(
             415,

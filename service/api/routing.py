@@ -6,7 +6,7 @@ take is a 422 naming it and the known ones: a misspelt ``?KB=`` or ``?verison=``
 otherwise be ignored, answering for the default knowledge base or the current version; ``kb``
 is taken everywhere, ``ANY_ROUTE``; a parameter given twice is a 422 too, not its last value),
 and
-a body's ``Content-Encoding`` (none but ``identity``: a 415, ``check_content_encoding``), a
+a body's ``Content-Encoding`` (a compression such as gzip: a 415, ``check_content_encoding``), a
 JSON body's encoding (UTF-8 only, ``check_utf8_json``) and, on a one-or-many route
 (``BatchRoute``: ``/learn``), a list's length (over ``FDT_MAX_BATCH``: a 413 before any item is
 validated). ``POST /decide`` serves its own request path (``service/api/decide.py``) with the

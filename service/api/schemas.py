@@ -619,7 +619,8 @@ BODY_ERRORS: dict[int | str, dict[str, Any]] = {
     413: {"model": ErrorOut, "description": "the body exceeds FDT_MAX_BODY_BYTES"},
     415: {
         "model": ErrorOut,
-        "description": "a Content-Encoding other than identity (the body is not decoded)",
+        "description": "a compressed body (Content-Encoding gzip, deflate, br, zstd or "
+        "compress): the service decodes none",
     },
 }
 BATCH_TOO_LARGE: dict[int | str, dict[str, Any]] = {

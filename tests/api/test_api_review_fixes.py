@@ -190,12 +190,13 @@ def test_a_compressed_body_is_a_415_naming_the_coding(
             f"Content-Encoding {named!r} is not supported: send the body uncompressed (identity)"
         )
         assert r.headers["accept-encoding"] == "identity"
-    plain = client.post(
-        path,
-        content=raw,
-        headers={"content-type": "application/json", "content-encoding": "identity"},
-    )
-    assert plain.status_code in (200, 201), plain.text
+    for coding in ("identity", "utf-8", "json"):  # no compression named: as before
+        plain = client.post(
+            path,
+            content=raw,
+            headers={"content-type": "application/json", "content-encoding": coding},
+        )
+        assert plain.status_code in (200, 201), (coding, plain.text)
 
 
 # 6. /openapi.json
