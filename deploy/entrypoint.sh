@@ -31,8 +31,11 @@ export FDT_HOST FDT_PORT FDT_WORKERS FDT_LOG_LEVEL FDT_AUTO_MIGRATE
 echo "entrypoint: alembic upgrade head" >&2
 alembic -c "$APP_DIR/alembic.ini" upgrade head
 
-echo "entrypoint: python -m service.runtime.verify" >&2
-python -m service.runtime.verify || exit $?
+# the interpreter of the service's packages: python3 on PATH (the image's venv; a host may have
+# no plain "python"), else python
+PYTHON=$(command -v python3 || command -v python || echo python3)
+echo "entrypoint: $PYTHON -m service.runtime.verify" >&2
+"$PYTHON" -m service.runtime.verify || exit $?
 
 echo "entrypoint: serving on $FDT_HOST:$FDT_PORT with $FDT_WORKERS worker(s)" >&2
 exec uvicorn --factory service.app:create_app \

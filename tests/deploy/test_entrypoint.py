@@ -10,6 +10,7 @@ sets it) so that what works from the checkout is known to work from the image's 
 from __future__ import annotations
 
 import json
+import os
 import re
 import shutil
 import signal
@@ -24,6 +25,7 @@ from alembic.config import Config
 from alembic.script import ScriptDirectory
 
 from service.store.migrate import upgrade_to_head
+from tests.deploy.conftest import VENV_BIN
 from tests.service.forgery import forge_v4_snapshot
 
 REPO = Path(__file__).resolve().parents[2]
@@ -250,3 +252,28 @@ def test_a_refused_start_exits_3_with_one_line_under_two_workers(kit, tmp_path: 
     [w0] = [w for w in json.loads(body)["worlds"] if w["world"] == 0]
     assert w0["content_hash"] == rebuilt  # the world served is the log's
     assert_graceful_stop(process)
+
+
+def test_the_check_runs_where_there_is_no_plain_python(tmp_path: Path) -> None:
+    """Outside the image a host may have ``python3`` but no ``python`` (Debian); the entrypoint
+    ran ``python -m service.runtime.verify`` and stopped there ("python: not found")."""
+    database = tmp_path / "fdt.sqlite3"
+    forge_a_snapshot(database)
+    tools = tmp_path / "bin"
+    tools.mkdir()
+    for name in ("alembic", "uvicorn"):  # their shebangs name the venv's interpreter
+        (tools / name).symlink_to(VENV_BIN / name)
+    python3 = tools / "python3"  # the venv's, as a venv's bin on PATH gives it
+    python3.write_text(f'#!/bin/sh\nexec "{VENV_BIN / "python3"}" "$@"\n', encoding="utf-8")
+    python3.chmod(0o755)
+    env = {
+        "PATH": f"{tools}{os.pathsep}/usr/bin{os.pathsep}/bin",
+        "HOME": str(tmp_path),
+        "FDT_DATABASE_URL": f"sqlite:///{database}",
+    }
+    refused = subprocess.run(
+        ["/bin/sh", str(ENTRYPOINT)], capture_output=True, text=True, timeout=120, env=env
+    )
+    assert "not found" not in refused.stderr, refused.stderr
+    assert refused.returncode == 3, refused.stderr  # the check ran, and refused the forgery
+    assert refused.stderr.rstrip().splitlines()[-1].startswith("fdt: start refused: ")
