@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import http.server
 import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -41,23 +43,29 @@ class QuietHandler(http.server.SimpleHTTPRequestHandler):
         pass  # the test reads stderr
 
 
-def test_a_server_that_is_not_the_service(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
-    """Before, ``python -m http.server`` at --url made the error its 12-line HTML page."""
-    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), QuietHandler)
+@contextmanager
+def serving(handler: type[http.server.BaseHTTPRequestHandler]) -> Iterator[str]:
+    """A stand-in HTTP server on a free loopback port, its base URL; stopped at the end."""
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
     thread = threading.Thread(target=server.serve_forever, daemon=True)
     thread.start()
     try:
-        url = f"http://127.0.0.1:{server.server_address[1]}"
-        out = tmp_path / "out"
-        line = run_failing(
-            ["demo", "--quick", "--no-progress", "--url", url, "--output", str(out)], capsys
-        )
+        yield f"http://127.0.0.1:{server.server_address[1]}"
     finally:
         server.shutdown()
         server.server_close()
         thread.join()
+
+
+def test_a_server_that_is_not_the_service(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Before, ``python -m http.server`` at --url made the error its 12-line HTML page."""
+    out = tmp_path / "out"
+    with serving(QuietHandler) as url:
+        line = run_failing(
+            ["demo", "--quick", "--no-progress", "--url", url, "--output", str(out)], capsys
+        )
     assert line == (
         "python -m sim_client demo: error: HTTP 501 Unsupported method ('POST'), an answer "
         "that is not "
@@ -136,13 +144,8 @@ def test_a_401_that_is_not_the_services_gets_no_token_hint(
     FDT_DEMO_TOKEN a token the service holds", which no token can help; the token hints are for
     the service's own JSON error (``{"detail": …}``), the last case."""
     monkeypatch.delenv("FDT_DEMO_TOKEN", raising=False)
-    handler = stand_in(status, content_type, body)
-    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
-    thread = threading.Thread(target=server.serve_forever, daemon=True)
-    thread.start()
-    try:
-        url = f"http://127.0.0.1:{server.server_address[1]}"
-        out = tmp_path / "out"
+    out = tmp_path / "out"
+    with serving(stand_in(status, content_type, body)) as url:
         line = run_failing(
             [
                 "demo",
@@ -157,10 +160,6 @@ def test_a_401_that_is_not_the_services_gets_no_token_hint(
             ],
             capsys,
         )
-    finally:
-        server.shutdown()
-        server.server_close()
-        thread.join()
     assert line == f"python -m sim_client demo: error: {expected}"
 
 
