@@ -8,6 +8,8 @@ SIM    := $(VENV)/.installed-sim
 HOST    ?= $(or $(FDT_HOST),127.0.0.1)
 PORT    ?= $(or $(FDT_PORT),8000)
 WORKERS ?= $(or $(FDT_WORKERS),1)
+# `make test` runs the suite on this many pytest-xdist processes (0: in this one), a file to each
+TEST_WORKERS ?= 2
 
 .PHONY: test lint format bench serve demo demo-quick sweep clean
 
@@ -47,7 +49,7 @@ format: $(DEV)
 	$(BIN)/ruff check --fix .
 
 test: lint
-	$(BIN)/pytest
+	$(BIN)/pytest -n $(TEST_WORKERS) --dist loadfile
 
 bench: $(DEV)
 	$(BIN)/pytest tests/perf -m perf -s -p no:randomly

@@ -63,6 +63,26 @@ def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]) ->
         report.longrepr = f"CI=true requires {missing[0]}, but the test was skipped: {reason}"
 
 
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Give every test its own node id, and refuse a run where two share one.
+
+    pytest-xdist (``make test`` runs two workers) schedules tests by node id: of tests that share
+    one, all but one are silently never run. Under pytest 9.2 schemathesis's items (one per API
+    operation) all got the id ``test_every_operation_conforms``, without the operation in it.
+    """
+    for item in items:
+        label = getattr(item, "operation_label", None)
+        if isinstance(item, pytest.Function) and label and "[" not in item.nodeid:
+            # SchemathesisFunction: its name holds the operation, its id lost it (no public setter)
+            item._id = item.parent.id.child(item.originalname).with_params(label)  # type: ignore[union-attr]
+    seen: dict[str, int] = {}
+    for item in items:
+        seen[item.nodeid] = seen.get(item.nodeid, 0) + 1
+    shared = sorted(nodeid for nodeid, count in seen.items() if count > 1)
+    if shared:
+        raise pytest.UsageError(f"tests sharing a node id (xdist would run one of each): {shared}")
+
+
 @pytest.fixture
 def postgres_url() -> Iterator[str]:
     """A fresh, empty PostgreSQL database (dropped afterwards); use it in ``postgres`` tests."""
