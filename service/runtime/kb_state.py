@@ -38,7 +38,7 @@ import time
 from collections import OrderedDict
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 from sqlalchemy import Connection
@@ -100,6 +100,18 @@ class _PastBuild:
     error: BaseException | None = None
 
 
+@dataclass
+class _CatchUpBuild:
+    """One world's batch catch-up in flight (``catch_up``'s single flight): the version its
+    source reaches; the other catch-ups of the world block on ``done``, then read the log
+    again (the build is installed by then, or failed)."""
+
+    version: int
+    done: threading.Event = field(default_factory=threading.Event)
+    waiters: int = 0
+    """Catch-ups that waited for this build besides the one running it."""
+
+
 @dataclass(frozen=True)
 class KeptCV:
     """A prune decision's CV whose result the store failed to record (``KBRuntime._kept``):
@@ -158,9 +170,10 @@ log is cheaper replayed, a long one (a past version far from the snapshots kept)
 
 
 CATCH_UP_ROUNDS = 3
-"""Batch builds one ``catch_up`` without a transaction of its own runs before it applies the
-rest event by event: a world that other processes moved on by a long tail again while it was
-being built is built again from the newer log, at most this many times."""
+"""Rounds of one ``catch_up`` without a transaction of its own, each a batch build or a wait
+for another catch-up's build of the same world (its single flight), before it applies the
+rest inside a read transaction: a world that other processes moved on by a long tail again
+while it was being built is built again from the newer log, at most this many times."""
 
 
 def long_tail(tail: int, rollback_events: int) -> bool:
@@ -231,6 +244,13 @@ class WorldSource:
     snapshot: snapshots.SnapshotRecord | None
     events: list[EventRecord]
     prune_states: list[PruneState]
+
+    @property
+    def version(self) -> int:
+        """The version the world is at once built from this source."""
+        if self.events:
+            return self.events[-1].seq
+        return 0 if self.snapshot is None else self.snapshot.version
 
 
 def read_world(
@@ -343,6 +363,13 @@ class KBRuntime:
         which may run its CV): at most ``PAST_BUILDS``."""
         self.past_builds = 0
         """Past versions built since start (each once, however many asked at the same time)."""
+        self._catching_up: dict[int, _CatchUpBuild] = {}
+        """The worlds a catch-up is building in one batch (after its read transaction), by
+        world: the other catch-ups of a world wait for its build (``catch_up``)."""
+        self._catch_up_guard = threading.Lock()
+        self.catch_up_builds = 0
+        """Batch builds of catch-ups run since start (``_build_apart``, after a read
+        transaction; concurrent catch-ups of one world run one)."""
         self._cv_running: dict[tuple[int, int], threading.Event] = {}
         """The CVs that ``prepare_reads`` is running, by world and version."""
         self._cv_guard = threading.Lock()
@@ -546,10 +573,21 @@ class KBRuntime:
         (``_install``). Without ``conn`` the read is a read transaction of its own (which applies
         the other worlds' short tails, one query for them all as before) and the build runs
         after it, outside every transaction and the lock; the worlds built are then looked at
-        again for what came meanwhile (at most ``CATCH_UP_ROUNDS`` builds apart, then one in
+        again for what came meanwhile (at most ``CATCH_UP_ROUNDS`` rounds, then one build in
         a transaction). With ``conn`` (a write's transaction) the build runs inside it,
         outside the lock, unless ``refuse_long``: then ``LongTailError`` is raised before
-        anything changes, for the caller to catch up without its transaction and try again."""
+        anything changes, for the caller to catch up without its transaction and try again.
+
+        The builds after a read transaction are single-flight per world (``_claim``): while
+        one catch-up builds a world, another that finds the world's tail long (the poll, a
+        notice, a concurrent ``/learn``) does not read or build it but waits for that build,
+        holding no transaction and no lock, then reads the log again as its next round: the
+        build it waited for has put memory at the version it read (what it needed, or a
+        prefix of it: the rest is then a short tail, applied event by event, or long, built
+        once more). A build that failed wakes its waiters the same way, and the next round
+        builds it again (its error is the builder's alone). A catch-up inside a transaction
+        (``conn``, or the last round) neither waits for a build in flight nor is waited for:
+        nothing waits while it holds a transaction or a write lock another could need."""
         if self.diverged:
             self.resync()
         wanted = WORLDS if worlds is None else tuple(worlds)
@@ -558,15 +596,66 @@ class KBRuntime:
         applied = 0
         for _ in range(CATCH_UP_ROUNDS):
             with self.db.read() as own:
-                stepped, sources = self._catch_up_in(wanted, own, "defer")
+                stepped, sources, joined = self._catch_up_in(wanted, own, "defer")
             applied += stepped
-            if not sources:
+            if not sources and not joined:
                 return applied
-            # outside every transaction and the lock: tens of microseconds an event of the log
-            applied += self._install(self._build_apart(sources))
-            wanted = tuple(source.world for source in sources)  # what came meanwhile
+            mine, theirs = self._claim(sources, joined)
+            if mine:  # outside every transaction and the lock: tens of microseconds an event
+                applied += self._build_in_flight(mine)
+            for flight in theirs:  # none of ours is in flight any more: no wait for each other
+                flight.done.wait()
+            # what came meanwhile, or what the builds waited for left
+            wanted = tuple(sorted({source.world for source in sources} | set(joined)))
         with self.db.read() as own:
             return applied + self._catch_up_in(wanted, own, "build")[0]
+
+    def _claim(
+        self, sources: Sequence[WorldSource], joined: Sequence[int]
+    ) -> tuple[list[tuple[WorldSource, _CatchUpBuild]], list[_CatchUpBuild]]:
+        """Which of the long tails read this catch-up builds (each source whose world no
+        other catch-up builds, and that memory has not reached meanwhile: a build that ended
+        since the read installed it), registering its flight; and the flights of the others
+        (``joined``: found in flight at the read) to wait for."""
+        mine: list[tuple[WorldSource, _CatchUpBuild]] = []
+        theirs: list[tuple[int, _CatchUpBuild]] = []
+        with self._catch_up_guard:
+            for world in joined:
+                flight = self._catching_up.get(world)
+                if flight is not None:  # else it ended since the read: the next round reads
+                    flight.waiters += 1
+                    theirs.append((world, flight))
+            for source in sources:
+                flight = self._catching_up.get(source.world)
+                if flight is not None:
+                    flight.waiters += 1
+                    theirs.append((source.world, flight))
+                elif self.kb.version(source.world) < source.version:
+                    flight = self._catching_up[source.world] = _CatchUpBuild(source.version)
+                    mine.append((source, flight))
+        for world, flight in theirs:
+            log.debug(
+                "%s/w%d: waits for the batch build to v%d in flight",
+                self.name,
+                world,
+                flight.version,
+            )
+        return mine, [flight for _, flight in theirs]
+
+    def _build_in_flight(self, mine: Sequence[tuple[WorldSource, _CatchUpBuild]]) -> int:
+        """Build the sources ``_claim`` gave this catch-up and install them; then, built or
+        failed, end their flights and wake every catch-up waiting for them."""
+        try:
+            apart = self._build_apart([source for source, _ in mine])
+            with self._catch_up_guard:
+                self.catch_up_builds += 1
+            return self._install(apart)
+        finally:
+            with self._catch_up_guard:
+                for source, _ in mine:
+                    del self._catching_up[source.world]
+            for _, flight in mine:
+                flight.done.set()
 
     def _build_apart(self, sources: Sequence[WorldSource]) -> tuple[KnowledgeBase, list[int]]:
         """A knowledge base of its own holding each source's world (``apply_world``), built
@@ -620,14 +709,16 @@ class KBRuntime:
 
     def _catch_up_in(
         self, wanted: Sequence[int], conn: Connection, long: Literal["build", "defer", "refuse"]
-    ) -> tuple[int, list[WorldSource]]:
+    ) -> tuple[int, list[WorldSource], list[int]]:
         """``catch_up`` inside ``conn``'s transaction: short tails applied event by event under
         the lock (``apply_new``, with the prune decisions read after them); a long one
         (``long_tail``) read as a ``WorldSource`` at the log's newest version (``read_world``),
         then, by ``long``: ``"build"``, built apart in one batch (in this transaction, outside
         the lock) and installed; ``"defer"``, returned unapplied for the caller to build after
-        the transaction; ``"refuse"``, ``LongTailError`` before anything changes. Returns the
-        events applied and the sources deferred."""
+        the transaction, or, when another catch-up is building that world already, not read
+        but returned as joined, for the caller to wait for that build; ``"refuse"``,
+        ``LongTailError`` before anything changes. Returns the events applied, the sources
+        deferred and the worlds joined."""
         if len(wanted) == 1:
             tops = {wanted[0]: events.max_seq(conn, self.name, wanted[0])}
         else:
@@ -648,6 +739,11 @@ class KBRuntime:
                 todo.extend(events.events_of_world(conn, self.name, world, after_seq=current))
         if behind and long == "refuse":
             raise LongTailError(self.name, behind)
+        joined: list[int] = []
+        if behind and long == "defer":
+            with self._catch_up_guard:
+                joined = [w for w in behind if w in self._catching_up]
+            behind = [w for w in behind if w not in joined]
         # a source's prune decisions are read after its events, as a start reads them
         sources = [read_world(self.kb, conn, w, tops[w]) for w in behind]
         applied = 0
@@ -660,7 +756,7 @@ class KBRuntime:
         stepped = self.apply_new(todo, states) if todo or states else 0
         if stepped:
             self.check_pruning(sorted({e.world for e in todo}))
-        return applied + stepped, sources
+        return applied + stepped, sources, joined
 
     # -- prune decisions -------------------------------------------------------------------
     def check_pruning(self, worlds: Iterable[int]) -> None:

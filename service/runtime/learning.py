@@ -12,8 +12,8 @@ the store cannot be read for that either, those worlds are not served until it c
 A rollback builds the world it leads to before its write transaction, from the log read in a
 read transaction, and only appends and installs it inside (``Writer.rollback``). A ``/learn``
 that finds a world far behind the log (another replica's rollback: ``kb_state.long_tail``)
-gives its transaction up and catches up without it, the tail built in one batch
-(``LEARN_ATTEMPTS``).
+gives its transaction up and catches up without it, the tail built in one batch, or the build
+another catch-up of the world runs already waited for (``LEARN_ATTEMPTS``).
 Idempotency keys are checked before and again inside the lock; the first answer is returned for
 the same body, and a different body under the same key is a conflict.
 """

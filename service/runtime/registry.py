@@ -9,7 +9,9 @@ the notice every committed write sends (``FDT_SYNC_LISTEN``, ``service/store/not
 catches the named world up at once (a knowledge base it does not hold yet is left to the poll,
 which reads its whole log); the poll stays as the fallback for a notice that was missed.
 Catching up applies a world's events under the knowledge base's lock, strictly in ``seq``
-order, whoever triggered it (a write, the poll or a notice).
+order, whoever triggered it (a write, the poll or a notice); a long tail (another process's
+rollback) is built in one batch, once however many of them find it at the same time
+(``KBRuntime.catch_up``: the others wait for that build).
 
 A knowledge base this release cannot load (a newer release's stored configuration or event, in
 a rolling upgrade) refuses the start, as before; found while this process runs (created
