@@ -18,10 +18,12 @@ from clients._calls import Call, Endpoints
 from clients._retry import RetryPolicy, RetryState, may_have_arrived
 from clients._version import USER_AGENT
 from clients.errors import (
+    REQUEST_ID_HEADER,
     ClientClosedError,
     FDTError,
     UnexpectedResponseError,
     api_error,
+    new_call_id,
     transport_error,
 )
 from clients.models import KB_NAME_PATTERN, MAX_BATCH
@@ -257,11 +259,18 @@ class Exchange(Generic[T]):
         self._retry = RetryState(session.policy, safe=call.safe, answers=call.answers)
         self._outcome: Outcome | None = None
         self._arrived_before = False  # an attempt before the last may have reached the service
+        self._call_id = new_call_id()
+        self._attempts = 0
 
     def request(self) -> httpx.Request:
-        """The request of the next attempt."""
+        """The request of the next attempt, with its own ``X-Request-ID``: the call's id and
+        the attempt's number (``3f9a0c1d2e4b5a67-1``, ``-2`` for the first retry...), unless
+        the injected ``httpx`` client sends one of its own."""
         call, session = self._call, self._session
+        self._attempts += 1
         headers: dict[str, str] = {**session.headers, **call.headers}
+        if REQUEST_ID_HEADER not in self._http.headers:
+            headers[REQUEST_ID_HEADER] = f"{self._call_id}-{self._attempts}"
         cached = session.cached(call)
         if cached is not None:
             headers["If-None-Match"] = cached.headers["ETag"]

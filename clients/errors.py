@@ -27,6 +27,7 @@ or a plain ``ValueError`` naming the argument.
 from __future__ import annotations
 
 import builtins
+import os
 from collections.abc import Sequence
 from typing import Any
 
@@ -53,10 +54,12 @@ class FDTError(Exception):
     reached the service (anything but a connection never made or a ``429`` refusal), so a
     state-changing call may have taken effect even when the last answer is a 4xx."""
     request_id: str | None = None
-    """The service's id of the request whose answer this error describes (the answer's
-    ``X-Request-ID`` header, else a 5xx body's ``request_id``): the id of its log lines, to
-    quote in a report. None when no answer came (:class:`TransportError`) or it had none (a
-    proxy's own error page). After retries it is the last attempt's."""
+    """The id of the request this error describes, to quote in a report: the id of the
+    service's log lines for it. The answer's ``X-Request-ID`` header, else a 5xx body's
+    ``request_id``, else the ``X-Request-ID`` the client sent with the request (when no answer
+    came, :class:`TransportError`, or the answer named none, a proxy's own error page). After
+    retries it is the last attempt's. None only when the client sent none (an error raised
+    before sending, or an injected ``httpx`` client whose hooks removed it)."""
 
 
 class TransportError(FDTError):
@@ -259,23 +262,53 @@ REQUEST_ID_CHARS = 128
 """An id longer than the service ever returns is not taken (a stray header's value)."""
 
 
+def new_call_id() -> str:
+    """The id of one call, 16 hex digits from ``os.urandom`` (not ``random``, which a program
+    may seed: its ids would repeat from run to run); each attempt of the call sends it with
+    its number as its ``X-Request-ID`` (``_session.Exchange.request``).
+
+    >>> len(new_call_id()), new_call_id() != new_call_id()
+    (16, True)
+    """
+    return os.urandom(8).hex()
+
+
+def sent_request_id(request: httpx.Request | None) -> str | None:
+    """The ``X-Request-ID`` ``request`` was sent with, if any.
+
+    >>> sent_request_id(httpx.Request("GET", "http://fdt.test", headers={"X-Request-ID": "a-1"}))
+    'a-1'
+    """
+    found = request.headers.get(REQUEST_ID_HEADER) if request is not None else None
+    return found if found and len(found) <= REQUEST_ID_CHARS else None
+
+
+def _request_of(exc_or_response: httpx.Response | httpx.RequestError) -> httpx.Request | None:
+    try:
+        return exc_or_response.request
+    except RuntimeError:  # httpx raises when it was built without a request
+        return None
+
+
 def request_id_of(response: httpx.Response, body: Any = None) -> str | None:
     """The request id of an answer: its ``X-Request-ID`` header, else the ``request_id`` of
-    its JSON ``body`` (a 5xx's), else None; at most ``REQUEST_ID_CHARS`` characters.
+    its JSON ``body`` (a 5xx's), else the ``X-Request-ID`` its request was sent with, else
+    None; at most ``REQUEST_ID_CHARS`` characters.
 
     >>> request_id_of(httpx.Response(503, headers={"X-Request-ID": "9f86d081884c7d65"}))
     '9f86d081884c7d65'
     >>> request_id_of(httpx.Response(502), {"request_id": "abc"})
     'abc'
-    >>> request_id_of(httpx.Response(502)) is None
-    True
+    >>> sent = httpx.Request("GET", "http://fdt.test", headers={"X-Request-ID": "3f9a-1"})
+    >>> request_id_of(httpx.Response(502, request=sent)), request_id_of(httpx.Response(502))
+    ('3f9a-1', None)
     """
     found: Any = response.headers.get(REQUEST_ID_HEADER)
     if not found and isinstance(body, dict):
         found = body.get("request_id")
     if isinstance(found, str) and 0 < len(found) <= REQUEST_ID_CHARS:
         return found
-    return None
+    return sent_request_id(_request_of(response))
 
 
 def api_error(response: httpx.Response) -> APIError:
@@ -366,6 +399,7 @@ def learn_many_error(
         return error
     partly = PartlyStoredError(results, experiences, error)
     partly.__cause__ = error
+    partly.request_id = error.request_id
     return partly
 
 
@@ -447,20 +481,26 @@ def _named(exc: BaseException) -> str:
 
 
 def transport_error(exc: httpx.TransportError) -> TransportError:
-    """Our :class:`TransportError` (or :class:`TimeoutError`) for an ``httpx`` transport error."""
+    """Our :class:`TransportError` (or :class:`TimeoutError`) for an ``httpx`` transport error,
+    with the ``X-Request-ID`` the request was sent with as its ``request_id``, which its text
+    ends with, as a 5xx's does: ``ReadTimeout: timed out (request id 3f9a0c1d2e4b5a67-4)``
+    (the service's log lines for it say whether it arrived)."""
     kind = TimeoutError if isinstance(exc, httpx.TimeoutException) else TransportError
-    try:
-        request: httpx.Request | None = exc.request
-    except RuntimeError:  # httpx raises when the error was built without a request
-        request = None
-    return kind(_described(exc), request=request)
+    request = _request_of(exc)
+    request_id = sent_request_id(request)
+    text = _described(exc) + (f" (request id {request_id})" if request_id else "")
+    error = kind(text, request=request)
+    error.request_id = request_id
+    return error
 
 
 def unreadable_answer(exc: httpx.RequestError) -> UnexpectedResponseError:
     """Our error for an ``httpx`` request error that is not a transport error: an answer came
     but could not be read (``DecodingError``: the body does not match its Content-Encoding;
     ``TooManyRedirects``). Not retried: the next attempt would get the same answer."""
-    return UnexpectedResponseError(_described(exc))
+    error = UnexpectedResponseError(_described(exc))
+    error.request_id = sent_request_id(_request_of(exc))
+    return error
 
 
 def _described(exc: httpx.HTTPError) -> str:

@@ -92,6 +92,18 @@ class Driver:
         self._closers.append(lambda: self._loop.run_until_complete(async_client.aclose()))
         return Blocking(async_client, self._loop)
 
+    def injected(self, headers: dict[str, str], **options: Any) -> Any:
+        """A client like :meth:`client`'s, sending through an injected ``httpx`` client that
+        has ``headers`` as its own."""
+        transport = httpx.MockTransport(self.service.handle)
+        if self.kind == "sync":
+            http = httpx.Client(transport=transport, headers=headers)
+            self._closers.append(http.close)
+            return clients.FDTClient(client=http, **options)
+        async_http = httpx.AsyncClient(transport=transport, headers=headers)
+        self._closers.append(lambda: self._loop.run_until_complete(async_http.aclose()))
+        return Blocking(clients.AsyncFDTClient(client=async_http, **options), self._loop)
+
     def close(self) -> None:
         for close in self._closers:
             close()

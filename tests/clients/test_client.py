@@ -595,8 +595,10 @@ def test_error_statuses_raise_their_class_with_status_and_body(
     error = caught.value
     assert type(error) is kind
     assert (error.status_code, error.body, error.message) == (status, body, body["detail"])
-    assert str(error) == f"HTTP {status}: {body['detail']}"
     assert error.response is not None
+    assert error.request_id == api.service.last.headers["X-Request-ID"]  # the answer named none
+    quoted = f" (request id {error.request_id})" if status >= 500 else ""
+    assert str(error) == f"HTTP {status}: {body['detail']}{quoted}"
 
 
 def test_422_exposes_the_field_errors(api: Any) -> None:

@@ -4,6 +4,7 @@ with it, so that a user's report names the service's log lines."""
 
 from __future__ import annotations
 
+import re
 from collections.abc import Iterator
 from typing import Any
 
@@ -15,6 +16,7 @@ from service.runtime.errors import StartupRefusedError
 from tests.clients.test_contract import LiveService, _live
 
 PERCEPT = {"sensors": [0, 12, 800, 640, 3, 0], "goal_angle": 30.0}
+EXPERIENCE = {"percept": PERCEPT, "action": "TSL", "useful": True}
 STORE_DOWN = "the store is unavailable (OperationalError); retry later"
 
 
@@ -82,17 +84,65 @@ def test_a_4xx_carries_the_id_but_its_message_is_unchanged(api: Any) -> None:
     assert str(caught.value) == "HTTP 404: no version 7 of w3"
 
 
-def test_an_answer_without_an_id_and_no_answer_at_all_give_none(api: Any) -> None:
+def test_an_answer_without_an_id_and_no_answer_at_all_name_the_id_sent(api: Any) -> None:
+    """A proxy's own error page names no id, and a lost answer none at all: the error then
+    names the ``X-Request-ID`` the client sent, which the service's log lines carry if the
+    request arrived (before, both were None: a timed-out ``learn()`` could not be traced)."""
     api.service.on("GET", "/metrics", httpx.Response(502, text="Bad Gateway"))
     with pytest.raises(clients.ServerError) as caught:
         api.client(retries=0).metrics()
-    assert caught.value.request_id is None
-    assert str(caught.value) == "HTTP 502: Bad Gateway"
+    sent = api.service.last.headers["X-Request-ID"]
+    assert caught.value.request_id == sent
+    assert str(caught.value) == f"HTTP 502: Bad Gateway (request id {sent})"
 
+    api.service.on("POST", "/learn", httpx.ConnectError, httpx.ReadTimeout)
+    with pytest.raises(clients.TimeoutError) as lost:
+        api.client(retries=1).learn(EXPERIENCE)
+    sent = api.service.last.headers["X-Request-ID"]
+    assert lost.value.request_id == sent
+    assert str(lost.value) == f"ReadTimeout: fake ReadTimeout (request id {sent})"
+
+
+def test_each_attempt_sends_the_calls_id_and_its_number(api: Any) -> None:
+    api.service.on("POST", "/decide", httpx.Response(503, json={"detail": STORE_DOWN}))
+    fdt = api.client(retries=2)
+
+    for _ in range(2):
+        with pytest.raises(clients.ServerError):
+            fdt.decide(PERCEPT)
+
+    sent = [request.headers["X-Request-ID"] for request in api.service.requests]
+    calls = [identifier.rsplit("-", 1) for identifier in sent]
+    assert [number for _, number in calls] == ["1", "2", "3"] * 2
+    assert len({call for call, _ in calls[:3]}) == len({call for call, _ in calls[3:]}) == 1
+    assert calls[0][0] != calls[3][0]  # a new call, a new id
+    assert all(re.fullmatch(r"[0-9a-f]{16}-[1-3]", identifier) for identifier in sent)
+
+
+def test_an_id_of_the_injected_clients_own_is_sent_instead(api: Any) -> None:
     api.service.on("GET", "/health", httpx.ConnectError)
+    fdt = api.injected(headers={"X-Request-ID": "robot-7-trace"}, retries=0)
+
     with pytest.raises(clients.TransportError) as lost:
-        api.client(retries=0).health()
-    assert lost.value.request_id is None
+        fdt.health()
+
+    assert [r.headers.get_list("X-Request-ID") for r in api.service.requests] == [["robot-7-trace"]]
+    assert lost.value.request_id == "robot-7-trace"
+
+
+def test_a_partly_stored_learn_many_names_the_failed_requests_id(api: Any, shapes: Any) -> None:
+    api.service.on(
+        "POST",
+        "/learn",
+        httpx.Response(200, json=[shapes.learn_result()]),
+        httpx.ReadTimeout,
+    )
+
+    with pytest.raises(clients.PartlyStoredError) as caught:
+        api.client(retries=0, max_batch=1).learn_many([EXPERIENCE, EXPERIENCE])
+
+    assert caught.value.request_id == api.service.last.headers["X-Request-ID"]
+    assert caught.value.request_id == caught.value.__cause__.request_id  # type: ignore[union-attr]
 
 
 def test_an_unexpected_answer_carries_its_id(api: Any) -> None:
@@ -127,9 +177,10 @@ def test_the_real_services_5xx_names_its_request_id(
 
     error = caught.value
     assert error.response is not None
-    sent = error.response.headers["X-Request-ID"]
-    assert error.request_id == sent == error.body["request_id"]
-    assert len(sent) == 16
+    sent = error.response.request.headers["X-Request-ID"]  # the client's own, kept by the service
+    assert error.request_id == sent == error.response.headers["X-Request-ID"]
+    assert sent == error.body["request_id"]
+    assert re.fullmatch(r"[0-9a-f]{16}-1", sent)
     assert str(error) == (
         f"HTTP 503: knowledge base 'lab': its log and snapshots disagree (request id {sent})"
     )
