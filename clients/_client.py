@@ -147,9 +147,10 @@ class FDTClient(SessionClient):
         of at most ``max_batch`` (default 256). When a request fails after some experiences were
         stored, or may have been (its answer was lost, or an earlier attempt of a request whose
         retry was refused may have been stored), ``PartlyStoredError`` says which were stored
-        and holds the rest with their keys (``remaining``: send those again); a 4xx of the first
-        request none of whose attempts may have reached the service is raised as it is (nothing
-        was stored). Interrupted (``KeyboardInterrupt``, a cancellation), it re-raises that
+        and holds the rest with their keys (``remaining``: send those again); a 4xx or a
+        connection never made (``TransportError``, the service down) ending the first request,
+        none of whose attempts may have reached the service, is raised as it is (nothing was
+        stored). Interrupted (``KeyboardInterrupt``, a cancellation), it re-raises that
         exception with the same record attached (``clients.partly_stored``)."""
         done: list[list[LearnResult]] = []
         keyed = self._calls.keyed(experiences)

@@ -3,7 +3,8 @@
 A request is retried on transport errors and on 429, 502, 503 and 504 answers, with exponential
 backoff (``backoff * 2**n`` seconds, capped) or the server's ``Retry-After`` when it gives one.
 Requests that change state and carry no idempotency key are retried only when they cannot have
-reached the service (connection refused or connect timeout) or were refused unprocessed (429).
+reached the service (connection refused, a connect timeout, or no connection free in the pool
+within its timeout) or were refused unprocessed (429).
 A request that cannot be sent as built (``httpx.LocalProtocolError``: a header value HTTP cannot
 carry, say) is never retried: every attempt would fail the same way.
 """
@@ -20,17 +21,22 @@ import httpx
 
 RETRY_STATUSES = frozenset({429, 502, 503, 504})
 NOT_PROCESSED_STATUSES = frozenset({429})
-NOT_SENT_ERRORS = (httpx.ConnectError, httpx.ConnectTimeout)
+NOT_SENT_ERRORS = (httpx.ConnectError, httpx.ConnectTimeout, httpx.PoolTimeout)
+"""Transport errors of a request never sent: no connection was made, or none came free in the
+pool (``PoolTimeout``: the request waited for one and was not written anywhere)."""
 
 
 def may_have_arrived(outcome: httpx.Response | httpx.TransportError) -> bool:
     """Whether an attempt that ended with ``outcome`` may have reached the service and taken
-    effect: anything but a connection never made (``ConnectError``, ``ConnectTimeout``), a
-    request that could not be sent as built (``LocalProtocolError``) or a ``429`` refusal.
+    effect: anything but a connection never made (``ConnectError``, ``ConnectTimeout``,
+    ``PoolTimeout``), a request that could not be sent as built (``LocalProtocolError``) or a
+    ``429`` refusal.
 
     >>> request = httpx.Request("POST", "http://fdt.test/learn")
     >>> may_have_arrived(httpx.ConnectError("refused")), may_have_arrived(httpx.Response(429))
     (False, False)
+    >>> may_have_arrived(httpx.PoolTimeout("no connection free"))
+    False
     >>> may_have_arrived(httpx.ReadTimeout("lost", request=request))
     True
     >>> may_have_arrived(httpx.Response(502)), may_have_arrived(httpx.Response(200))

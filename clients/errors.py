@@ -33,6 +33,7 @@ from typing import Any
 
 import httpx
 
+from clients._retry import may_have_arrived
 from clients.models import Experience, LearnResult
 
 
@@ -46,9 +47,9 @@ class FDTError(Exception):
     idempotency_key: str | None = None
     may_be_stored: bool | None = None
     """Set on errors raised by ``learn()``: False when the experience certainly was not stored
-    (refused before sending, or a 4xx with no earlier attempt that may have reached the
-    service), True when it may have been (resend it under ``idempotency_key``, never a new
-    key)."""
+    (refused before sending; a 4xx, or a connection never made, with no earlier attempt that
+    may have reached the service), True when it may have been (resend it under
+    ``idempotency_key``, never a new key)."""
     earlier_attempt_may_have_arrived: bool = False
     """Set on an error a call ended with after retries: an attempt before the last one may have
     reached the service (anything but a connection never made or a ``429`` refusal), so a
@@ -63,12 +64,21 @@ class FDTError(Exception):
 
 
 class TransportError(FDTError):
-    """The request got no HTTP answer; ``__cause__`` is the underlying ``httpx`` error."""
+    """The request got no HTTP answer; ``__cause__`` is the underlying ``httpx`` error.
 
-    def __init__(self, message: str, *, request: httpx.Request | None = None) -> None:
+    ``may_have_arrived`` is False when the request was certainly not sent (no connection was
+    made: refused, a connect timeout, no connection free in the pool), True otherwise (a
+    timeout or a reset after it was written may hide a request that took effect); earlier
+    attempts are in :attr:`FDTError.earlier_attempt_may_have_arrived`.
+    """
+
+    def __init__(
+        self, message: str, *, request: httpx.Request | None = None, may_have_arrived: bool = True
+    ) -> None:
         super().__init__(message)
         self.message = message
         self.request = request
+        self.may_have_arrived = may_have_arrived
 
 
 class TimeoutError(TransportError, builtins.TimeoutError):
@@ -105,8 +115,9 @@ class PartlyStoredError(FDTError):
     sent with; ``__cause__`` is that request's error.
 
     Nothing after the failed request was sent; the failed request itself may have been stored
-    when its answer was lost (any cause but a 4xx :class:`BadRequestError` after attempts none
-    of which may have reached the service), so resend ``remaining``
+    when its answer was lost (any cause but a 4xx :class:`BadRequestError` or a
+    :class:`TransportError` of a connection never made, after attempts none of which may have
+    reached the service), so resend ``remaining``
     (``learn_many(err.remaining)``): their keys make the service answer what it stored from
     the first answer and store the rest once. That holds for the first request too: it is
     raised with no ``results`` when the first request's answer was lost, or when an earlier
@@ -362,7 +373,9 @@ def may_be_stored(error: FDTError) -> bool:
     A 4xx refuses its whole request, so a 4xx last answer means that attempt stored nothing;
     but an earlier attempt may have (its answer lost, then the retry reached another replica,
     which refused it: a ``422`` for a ``decision_id`` it does not know yet, say), unless none
-    of them may have reached the service (a connection never made, a ``429`` refusal).
+    of them may have reached the service (a connection never made, a ``429`` refusal). A
+    transport error likewise stored nothing when no attempt may have reached it: every attempt
+    found no connection (the service down, say).
 
     >>> may_be_stored(UnprocessableError(422, {}, "no recorded decision"))
     False
@@ -370,11 +383,15 @@ def may_be_stored(error: FDTError) -> bool:
     >>> late.earlier_attempt_may_have_arrived = True
     >>> may_be_stored(late), may_be_stored(TimeoutError("read timeout"))
     (True, True)
+    >>> may_be_stored(TransportError("connection refused", may_have_arrived=False))
+    False
     """
     if isinstance(error, ClientClosedError | EventLoopError):
         return False  # refused before anything was sent
     if isinstance(error, BadRequestError):
         return error.earlier_attempt_may_have_arrived
+    if isinstance(error, TransportError):
+        return error.may_have_arrived or error.earlier_attempt_may_have_arrived
     return True  # an answer lost, a 5xx, an answer that could not be read
 
 
@@ -489,7 +506,7 @@ def transport_error(exc: httpx.TransportError) -> TransportError:
     request = _request_of(exc)
     request_id = sent_request_id(request)
     text = _described(exc) + (f" (request id {request_id})" if request_id else "")
-    error = kind(text, request=request)
+    error = kind(text, request=request, may_have_arrived=may_have_arrived(exc))
     error.request_id = request_id
     return error
 

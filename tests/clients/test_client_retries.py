@@ -14,9 +14,9 @@ from hypothesis import strategies as st
 import clients
 from clients import _async_client, _client
 
-OUTCOMES = [200, 400, 429, 500, 502, 503, 504, "connect", "read"]
-RETRIED_WHEN_SAFE = {429, 502, 503, 504, "connect", "read"}
-RETRIED_WHEN_UNSAFE = {429, "connect"}  # never reached the app
+OUTCOMES = [200, 400, 429, 500, 502, 503, 504, "connect", "pool", "read"]
+RETRIED_WHEN_SAFE = {429, 502, 503, 504, "connect", "pool", "read"}
+RETRIED_WHEN_UNSAFE = {429, "connect", "pool"}  # never reached the app
 SUMMARY = {"world": 1, "version": 3, "examples": 2, "nodes": 3, "leaves": 2}
 FINAL_ERRORS: dict[Any, type[Exception]] = {
     400: clients.BadRequestError,
@@ -26,6 +26,7 @@ FINAL_ERRORS: dict[Any, type[Exception]] = {
     503: clients.ServerError,
     504: clients.ServerError,
     "connect": clients.TransportError,
+    "pool": clients.TimeoutError,
     "read": clients.TransportError,
 }
 
@@ -36,6 +37,8 @@ def scripted(script: list[Any], seen: list[httpx.Request]) -> Any:
         seen.append(request)
         if outcome == "connect":
             raise httpx.ConnectError("refused", request=request)
+        if outcome == "pool":  # no connection of the pool came free: nothing was sent
+            raise httpx.PoolTimeout("no connection free", request=request)
         if outcome == "read":
             raise httpx.ReadError("reset", request=request)
         payload = (
@@ -98,3 +101,18 @@ def test_attempts_waits_and_result_follow_the_policy(
         assert isinstance(result, clients.WorldsOverview if safe else clients.WorldSummary)
     else:
         assert type(result) is FINAL_ERRORS[final]
+
+
+def test_a_rollback_that_found_no_free_connection_is_retried() -> None:
+    """``PoolTimeout``: the request waited for a connection of the pool and was never sent, so
+    a rollback is repeated as after a refused connection (it raised ``TimeoutError``, which
+    the docs say may hide an applied rollback)."""
+    for kind in ("sync", "async"):
+        seen: list[httpx.Request] = []
+        with (
+            mock.patch.object(_client, "_sleep", mock.Mock()),
+            mock.patch.object(_async_client, "_sleep", mock.AsyncMock()),
+        ):
+            result = run(kind, False, 1, scripted(["pool", 200], seen))
+        assert isinstance(result, clients.WorldSummary), kind
+        assert len(seen) == 2

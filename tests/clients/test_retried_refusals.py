@@ -147,8 +147,11 @@ def test_learn_says_whether_its_experience_may_be_stored(api: Any, shapes: Any) 
         ([httpx.ConnectError, _refused(422, UNKNOWN)], clients.UnprocessableError, False),
         ([_refused(500, {"detail": "boom"})], clients.ServerError, True),
         ([httpx.ReadError], clients.TransportError, True),
+        ([httpx.ConnectError], clients.TransportError, False),
+        ([httpx.ConnectTimeout, httpx.PoolTimeout], clients.TimeoutError, False),
+        ([httpx.ReadTimeout, httpx.ConnectError], clients.TransportError, True),
     ],
-    ids=["422", "connect-error-422", "500", "read-error"],
+    ids=["422", "connect-error-422", "500", "read-error", "refused", "never-sent", "read-refused"],
 )
 def test_may_be_stored_of_learn_errors(
     api: Any, replies: list[Any], kind: type, stored: bool
@@ -159,3 +162,17 @@ def test_may_be_stored_of_learn_errors(
         api.client(retries=len(replies) - 1).learn(EXPERIENCE)
 
     assert caught.value.may_be_stored is stored
+
+
+def test_learn_many_to_a_service_that_is_down_raises_its_transport_error(api: Any) -> None:
+    """Every attempt of the first request refused a connection: nothing was stored, so the
+    ``TransportError`` is raised as it is, as the 4xx of such a request is (it was a
+    ``PartlyStoredError`` of 0 experiences, which an ``except TransportError`` missed)."""
+    api.service.on("POST", "/learn", httpx.ConnectError, httpx.ConnectTimeout)
+
+    with pytest.raises(clients.TransportError) as caught:
+        api.client(retries=1).learn_many([EXPERIENCE, {**EXPERIENCE, "decision_id": None}])
+
+    assert not isinstance(caught.value, clients.PartlyStoredError)
+    assert caught.value.may_have_arrived is False
+    assert len(api.service.requests) == 2
