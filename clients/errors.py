@@ -356,6 +356,7 @@ def counted_in_list(error: FDTError, first: int) -> FDTError:
         response=error.response,
         request_id=error.request_id,
     )
+    moved.earlier_attempt_may_have_arrived = error.earlier_attempt_may_have_arrived
     moved.__cause__ = error
     return moved
 

@@ -176,3 +176,26 @@ def test_learn_many_to_a_service_that_is_down_raises_its_transport_error(api: An
     assert not isinstance(caught.value, clients.PartlyStoredError)
     assert caught.value.may_have_arrived is False
     assert len(api.service.requests) == 2
+
+
+def test_a_later_requests_refusal_keeps_what_its_earlier_attempt_may_have_done(
+    api: Any, shapes: Any
+) -> None:
+    """The 422 of a later request, its ``loc`` counted within the caller's list, still says
+    that an earlier attempt of it may have been stored (the copy made to move the index lost
+    ``earlier_attempt_may_have_arrived``)."""
+    api.service.on(
+        "POST",
+        "/learn",
+        httpx.Response(200, json=[shapes.learn_result()]),
+        httpx.ReadTimeout,
+        _refused(422, UNKNOWN),
+    )
+
+    with pytest.raises(clients.PartlyStoredError) as caught:
+        api.client(max_batch=1).learn_many([EXPERIENCE, EXPERIENCE])
+
+    cause = caught.value.__cause__
+    assert isinstance(cause, clients.UnprocessableError)
+    assert cause.errors[0]["loc"] == ["body", 1, "decision_id"]
+    assert cause.earlier_attempt_may_have_arrived is True
