@@ -261,6 +261,7 @@ class Exchange(Generic[T]):
         self._arrived_before = False  # an attempt before the last may have reached the service
         self._call_id = new_call_id()
         self._attempts = 0
+        self._revalidated: httpx.Response | None = None  # the answer If-None-Match named
 
     def request(self) -> httpx.Request:
         """The request of the next attempt, with its own ``X-Request-ID``: the call's id and
@@ -271,7 +272,7 @@ class Exchange(Generic[T]):
         headers: dict[str, str] = {**session.headers, **call.headers}
         if REQUEST_ID_HEADER not in self._http.headers:
             headers[REQUEST_ID_HEADER] = f"{self._call_id}-{self._attempts}"
-        cached = session.cached(call)
+        self._revalidated = cached = session.cached(call)
         if cached is not None:
             headers["If-None-Match"] = cached.headers["ETag"]
         return self._http.build_request(
@@ -310,10 +311,14 @@ class Exchange(Generic[T]):
     def _answer(self, response: httpx.Response) -> T:
         call, session = self._call, self._session
         if response.status_code == 304:
-            cached = session.cached(call)
+            # the answer this attempt revalidated, which another thread's calls may have
+            # replaced or pushed out of the cache meanwhile
+            cached = self._revalidated
             if cached is None:
                 raise UnexpectedResponseError("304 without a cached answer", response=response)
-            return call.parse(cached)
+            value = call.parse(cached)
+            session.remember(call, cached)  # revalidated: the newest in the cache again
+            return value
         if response.is_error and response.status_code not in call.answers:
             raise api_error(response)
         if not (response.is_success or response.status_code in call.answers):

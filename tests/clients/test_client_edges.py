@@ -34,6 +34,25 @@ def test_a_revalidated_answer_counts_as_new_in_the_etag_cache(
     assert revalidated == [False, False, True, False, True]
 
 
+def test_a_304_answers_the_rules_it_revalidated_though_they_left_the_cache(api: Any) -> None:
+    """Another thread's ``rules()`` calls may push the answer out of the cache (or replace it)
+    while this call's ``If-None-Match`` is on its way: the 304 still means the rules it named
+    (it was an ``UnexpectedResponseError``, "304 without a cached answer")."""
+    client = api.client()
+
+    def answer(request: httpx.Request) -> httpx.Response:
+        if "If-None-Match" not in request.headers:
+            return httpx.Response(200, text="R1", headers={"ETag": '"e1"'})
+        client._session._cache.clear()  # meanwhile, in another thread: 64 other rules read
+        return httpx.Response(304, headers={"ETag": '"e1"'})
+
+    api.service.on("GET", "/rules/w0", answer)
+
+    assert [client.rules(0) for _ in range(3)] == ["R1"] * 3
+    revalidated = ["If-None-Match" in request.headers for request in api.service.requests]
+    assert revalidated == [False, True, True]  # and it stays cached after the 304
+
+
 def test_a_304_without_a_cached_answer_is_unexpected(api: Any) -> None:
     api.service.on("GET", "/rules/w0", httpx.Response(304))
 
