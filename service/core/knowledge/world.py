@@ -24,7 +24,7 @@ from service.core.knowledge.inference import FiringTable
 from service.core.knowledge.inhibition import RuleRecord, is_inhibited
 from service.core.knowledge.pruning import PruneState, due_after, needs_cv
 from service.core.knowledge.view_walk import LeafPiece, ViewWalker, Walk
-from service.core.rules import RuleView
+from service.core.rules import RuleView, failure_label
 
 _NODE, _PIECE = itemgetter(0), itemgetter(1)
 _ID, _INHIBITED, _OVER_GENERAL = (
@@ -573,6 +573,7 @@ class World:
             raise ValueError(
                 f"world document tree uses metric {tree.metric!r}, not {self.config.metric!r}"
             )
+        self._check_examples(tree)
         records_doc = d.get("records", {})
         if not isinstance(records_doc, dict):
             raise ValueError("world document records must be an object")
@@ -588,6 +589,30 @@ class World:
                 raise ValueError(f"world document record {rid!r} must be [useful, harmful] >= 0")
             records[rid] = RuleRecord(pair[0], pair[1])
         self.replace(tree, records, version)
+
+    def _check_examples(self, tree: ITITree) -> None:
+        """ValueError naming the feature or label when a loaded tree holds an example this
+        knowledge base cannot have learned: a value outside its feature's domain (a fuzzy w0
+        document, ``GRL`` terms, in a crisp knowledge base, whose ``GRL`` is a sector) or a
+        label that is no class (in w4 also a class's failure label, ``w4_failures``). Such a
+        tree loaded, and every decide or read of the world then failed with a KeyError."""
+        domains = [frozenset(self.space.domain(f)) for f in self.features]
+        labels = set(self.space.classes)
+        if self.number == 4:
+            labels |= {failure_label(c) for c in self.space.classes}
+        for row, label in tree.root.gather_rows():
+            for feature, domain, value in zip(self.features, domains, row, strict=True):
+                if value not in domain:
+                    raise ValueError(
+                        f"world document tree: {value!r} is not a value of {feature} in "
+                        f"w{self.number} of this knowledge base "
+                        f"({', '.join(self.space.domain(feature))})"
+                    )
+            if label not in labels:
+                raise ValueError(
+                    f"world document tree: label {label!r} is not a class of w{self.number} "
+                    f"of this knowledge base ({', '.join(self.space.classes)})"
+                )
 
     def replace(self, tree: ITITree, records: dict[str, RuleRecord], version: int) -> None:
         """Take ``tree`` (unpruned), ``records`` and ``version`` as this world's state (its prune
