@@ -478,6 +478,12 @@ def test_contradictory_settings_are_refused_on_creation_only(
         (error,) = r.json()["detail"]
         assert error["loc"] == ["body", "config"]
         assert says in error["msg"]
+    # a crisp sensor detects above the uncertain band: at 1023 none does (every percept w0)
+    r = client.post(
+        "/kbs", json={"name": "odd", "mode": "crisp", "config": {"crisp_threshold": 870}}
+    )
+    assert r.status_code == 422, r.text
+    assert "crisp_threshold + uncertain_band must be below 1023" in r.json()["detail"][0]["msg"]
     ok = {"wall_detect": 899, "oscillation_window": 5}
     assert client.post("/kbs", json={"name": "fine", "config": ok}).status_code == 201
     db = Database(Settings(database_url=sqlite_url))

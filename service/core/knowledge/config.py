@@ -395,6 +395,13 @@ def _check_new(config: KBConfig) -> None:
             f"{config.wall_too_close} (a wall seen on its side would always be too close: no "
             "step could be useful by the w4 step rule)"
         )
+    if config.mode == "crisp" and config.crisp_threshold + config.uncertain_band >= 1023:
+        raise ValueError(
+            f"crisp_threshold + uncertain_band must be below 1023 in crisp mode, got "
+            f"{config.crisp_threshold} + {config.uncertain_band} = "
+            f"{config.crisp_threshold + config.uncertain_band} (a sensor detects when it reads "
+            "above the uncertain band, and no reading is above 1023: every percept would be w0)"
+        )
     if config.oscillation_reversals >= config.oscillation_window:
         raise ValueError(
             f"oscillation_reversals must be below oscillation_window, got "

@@ -111,6 +111,15 @@ def test_a_stored_config_is_checked_as_the_releases_that_wrote_it_checked_it() -
             {"oscillation_window": 2, "oscillation_reversals": 3},
             "oscillation_reversals must be below oscillation_window, got 3 >= 2",
         ),
+        # a crisp sensor detects above the band: at 1023 no reading does, every percept was w0
+        (
+            {"mode": "crisp", "crisp_threshold": 870, "uncertain_band": 153},
+            r"crisp_threshold \+ uncertain_band must be below 1023 in crisp mode, got 870 \+ 153",
+        ),
+        (
+            {"mode": "crisp", "crisp_threshold": 1023, "uncertain_band": 0},
+            r"crisp_threshold \+ uncertain_band must be below 1023 in crisp mode, got 1023 \+ 0",
+        ),
     ],
 )
 def test_contradictory_settings_are_refused_when_created(fields: dict[str, int], says: str) -> None:
@@ -122,6 +131,12 @@ def test_contradictory_settings_are_refused_when_created(fields: dict[str, int],
 def test_the_closest_settings_that_still_work_are_accepted() -> None:
     KBConfig(wall_detect=899, oscillation_window=5, oscillation_reversals=4)
     KBConfig(oscillation_window=2, oscillation_reversals=1)
+    KBConfig(crisp_threshold=1023, uncertain_band=0)  # fuzzy mode reads neither
+    from service.core.knowledge import KnowledgeBase
+    from service.core.percepts import Percept
+
+    top = KnowledgeBase(KBConfig(mode="crisp", crisp_threshold=869, uncertain_band=153))
+    assert top.world_of_percept(Percept((1023, 0, 0, 0, 0, 0), 0.0)) == 1
 
 
 def test_a_kb_document_with_an_earlier_releases_config_loads() -> None:
