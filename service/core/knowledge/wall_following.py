@@ -231,7 +231,7 @@ def band_not_useful_because(
             f"the step, {config.wall_band_low} or more and more than the front read before)"
         )
     index, r_before = side_reading(before, side)
-    _, r_after = side_reading(after, side)
+    index_after, r_after = side_reading(after, side)
     if converging(r_before, r_after, config):
         return None
     if wall_lost(after, config):
@@ -242,7 +242,10 @@ def band_not_useful_because(
             f"{config.wall_detect} or more after the step; turned {turn:.1f}°, not "
             f"{TOWARD_WALL_MIN:.0f}..{TOWARD_WALL_MAX:.0f}° toward the {side} side)"
         )
+    # the side's stronger sensor may be the other one after the step: name it then
+    named_after = "" if index_after == index else f"S{index_after} "
     return (
         f"diverged from the wall (w4 band rule: S{index} read {r_before} before the step and "
-        f"{r_after} after it, away from {config.wall_band_low}..{config.wall_band_high})"
+        f"{named_after}{r_after} after it, away from {config.wall_band_low}.."
+        f"{config.wall_band_high})"
     )

@@ -125,6 +125,16 @@ def test_heading_away_while_a_side_sensor_still_reads_200_is_divergence() -> Non
     )
 
 
+def test_divergence_names_the_sensor_that_read_each_reading() -> None:
+    """The side's stronger sensor before the step (S0 504) may be the other one after it (S1
+    210): the reason said "S0 read 504 before the step and 210 after it", with S0 at 90."""
+    reason = band((504, 111, 0, 0, 0, 0), -30.0, (90, 210, 0, 0, 0, 0))
+    assert reason == (
+        "diverged from the wall (w4 band rule: S0 read 504 before the step and S1 210 after "
+        "it, away from 220..800)"
+    )
+
+
 def test_turning_away_from_the_wall_and_losing_it_is_not_useful() -> None:
     reason = band((504, 111, 0, 0, 0, 0), -75.0, (0, 0, 0, 0, 0, 0))
     assert reason == (
