@@ -566,7 +566,7 @@ class KnowledgeBase:
         evidence); itself a learning event (version + 1). Oscillation state is untouched."""
         world, useful, c, label, instances, own_rules = self._prepare(experience)
         w = self._worlds.get(world)
-        if w is None:
+        if w is None or w.version == 0:  # (a prune state set creates the world at version 0)
             raise ValueError(f"nothing was learned in w{world}: cannot unlearn")
         new_records = dict(w.records)
         for rid in own_rules:

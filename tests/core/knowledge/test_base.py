@@ -601,3 +601,20 @@ def test_rebuilding_refuses_what_unlearn_refuses() -> None:
     with pytest.raises(ValueError, match="an experience of w0 in the history of w1"):
         kb.rebuild_world(1, [("learn", e)])
     assert kb.version(0) == 0  # nothing changed
+
+
+def test_unlearn_in_a_world_at_version_0_is_refused_as_rebuilding_refuses_it() -> None:
+    """Setting a world's prune states (the service does it for every world at start) creates
+    it at version 0; there ``unlearn`` of an experience that leaves no trace was accepted as an
+    event (version 1), while ``rebuild_world`` of the same history refuses it: the world built
+    from its log would not be the one built event by event."""
+    traceless = Experience(Percept((0,) * 6, 30.0), "TSL", useful=False)
+    kb = KnowledgeBase()
+    kb.set_prune_states(0, [])
+    with pytest.raises(ValueError, match="nothing was learned in w0"):
+        kb.unlearn(traceless)
+    with pytest.raises(ValueError, match="nothing was learned in w0"):
+        KnowledgeBase().rebuild_world(0, [("unlearn", traceless)])
+    assert kb.version(0) == 0
+    kb.learn(traceless)
+    assert kb.unlearn(traceless).version == 2  # once something happened, as before
