@@ -136,8 +136,9 @@ class KnowledgeBase:
 
     def forget_robots(self) -> None:
         """Drop every robot's oscillation state (per robot, in memory only, §4.3.2): what a
-        restart knows of the robots, whichever way its worlds were loaded."""
-        self.tracker = OscillationTracker(self.config)
+        restart knows of the robots, whichever way its worlds were loaded. The tracker's cap
+        (``max_robots``, ``FDT_MAX_ROBOTS`` in the service) is kept."""
+        self.tracker = OscillationTracker(self.config, self.tracker.max_robots)
 
     def check_experience(self, experience: Experience) -> int:
         """The world ``learn`` files ``experience`` under; ValueError wherever ``learn`` would

@@ -57,3 +57,17 @@ def test_the_default_cap_and_its_bound() -> None:
     assert OscillationTracker(KBConfig()).max_robots == DEFAULT_MAX_ROBOTS == 10_000
     with pytest.raises(ValueError, match="max_robots"):
         OscillationTracker(KBConfig(), max_robots=0)
+
+
+def test_forgetting_the_robots_keeps_the_cap() -> None:
+    """``KnowledgeBase.forget_robots`` (a reload) made a tracker of the default cap, so a
+    service with ``FDT_MAX_ROBOTS`` = 2 tracked 10,000 robots after it unless it set the cap
+    again."""
+    from service.core.knowledge import KnowledgeBase
+
+    kb = KnowledgeBase()
+    kb.tracker.max_robots = 2
+    kb.tracker.observe("a", 30.0, None, False)
+    kb.forget_robots()
+    assert len(kb.tracker) == 0
+    assert kb.tracker.max_robots == 2
