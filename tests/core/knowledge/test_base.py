@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import random
 from pathlib import Path
+from typing import Any
 
 import pytest
 from hypothesis import given, settings
@@ -588,6 +589,63 @@ def test_a_world_rebuilt_in_one_batch_equals_its_events_one_by_one(
         assert rebuilt.version(world) == kb.version(world) == len(events)
         assert rebuilt.world_to_json(world) == kb.world_to_json(world)
         assert rebuilt.content_hash(world) == kb.content_hash(world)
+
+
+_READING = st.sampled_from([0, 0, 150, 400, 800, 950, 1023])
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    st.sampled_from(
+        [
+            KBConfig(w4_failures="learn"),
+            KBConfig(w4_failures="contact", w4_usefulness="band", near_miss_reading=900),
+            KBConfig(mode="crisp", w4_failures="learn", learn_policy="new"),
+        ]
+    ),
+    st.lists(
+        st.tuples(
+            st.tuples(*[_READING] * 6),
+            st.sampled_from([None, "LE", "RI"]),
+            st.tuples(*[_READING] * 6),  # the readings after the step
+            st.floats(-0.02, 0.02),  # the step's displacement along x
+            st.booleans(),  # collided
+            st.integers(0, 9),  # > 6: unlearn an earlier learned one instead
+        ),
+        min_size=1,
+        max_size=30,
+    ),
+)
+def test_a_rebuilt_world_equals_its_events_with_outcomes_and_w4_failures(
+    config: KBConfig, steps: list[tuple[Any, ...]]
+) -> None:
+    """``rebuild_world`` equals the events one by one when usefulness comes from outcomes: the
+    w4 rules (step, band), failures learned as examples, near misses, decided rules followed."""
+    kb = KnowledgeBase(config)
+    history: dict[int, list[tuple[str, Experience]]] = {}
+    learned: list[Experience] = []
+    for sensors, side, after, dx, collided, pick in steps:
+        if pick > 6 and learned:
+            e = learned.pop(pick % len(learned))
+            kb.unlearn(e)
+            history.setdefault(kb.world_of_experience(e), []).append(("unlearn", e))
+            continue
+        percept = Percept(sensors, 45.0, wall_side=side)
+        decision = kb.decide(percept)
+        outcome = Outcome(Pose(0, 0, 0), Pose(dx, 0.001, 0), Point(1, 1), None, collided, after)
+        action = kb.space.classes[pick % len(kb.space.classes)]
+        e = Experience(percept, action, outcome=outcome, fired_rules=decision.fired_rule_ids)
+        kb.learn(e)
+        learned.append(e)
+        history.setdefault(kb.world_of_experience(e), []).append(("learn", e))
+    rebuilt = KnowledgeBase(config)
+    for world, events in history.items():
+        rebuilt.rebuild_world(world, events)
+        assert rebuilt.world_to_json(world) == kb.world_to_json(world)
+        assert rebuilt.rules_json(world, cv=False) == kb.rules_json(world, cv=False)
+    for sensors, side, *_ in steps:
+        probe = Percept(sensors, -60.0, wall_side=side)
+        assert rebuilt.decide(probe) == kb.decide(probe)
 
 
 def test_rebuilding_refuses_what_unlearn_refuses() -> None:
