@@ -136,8 +136,9 @@ class KnowledgeBase:
 
     def forget_robots(self) -> None:
         """Drop every robot's oscillation state (per robot, in memory only, §4.3.2): what a
-        restart knows of the robots, whichever way its worlds were loaded."""
-        self.tracker = OscillationTracker(self.config)
+        restart knows of the robots, whichever way its worlds were loaded. The tracker's cap
+        (``max_robots``, ``FDT_MAX_ROBOTS`` in the service) is kept."""
+        self.tracker = OscillationTracker(self.config, self.tracker.max_robots)
 
     def check_experience(self, experience: Experience) -> int:
         """The world ``learn`` files ``experience`` under; ValueError wherever ``learn`` would
@@ -566,7 +567,7 @@ class KnowledgeBase:
         evidence); itself a learning event (version + 1). Oscillation state is untouched."""
         world, useful, c, label, instances, own_rules = self._prepare(experience)
         w = self._worlds.get(world)
-        if w is None:
+        if w is None or w.version == 0:  # (a prune state set creates the world at version 0)
             raise ValueError(f"nothing was learned in w{world}: cannot unlearn")
         new_records = dict(w.records)
         for rid in own_rules:

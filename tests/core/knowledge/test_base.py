@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import random
 from pathlib import Path
+from typing import Any
 
 import pytest
 from hypothesis import given, settings
@@ -590,6 +591,63 @@ def test_a_world_rebuilt_in_one_batch_equals_its_events_one_by_one(
         assert rebuilt.content_hash(world) == kb.content_hash(world)
 
 
+_READING = st.sampled_from([0, 0, 150, 400, 800, 950, 1023])
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    st.sampled_from(
+        [
+            KBConfig(w4_failures="learn"),
+            KBConfig(w4_failures="contact", w4_usefulness="band", near_miss_reading=900),
+            KBConfig(mode="crisp", w4_failures="learn", learn_policy="new"),
+        ]
+    ),
+    st.lists(
+        st.tuples(
+            st.tuples(*[_READING] * 6),
+            st.sampled_from([None, "LE", "RI"]),
+            st.tuples(*[_READING] * 6),  # the readings after the step
+            st.floats(-0.02, 0.02),  # the step's displacement along x
+            st.booleans(),  # collided
+            st.integers(0, 9),  # > 6: unlearn an earlier learned one instead
+        ),
+        min_size=1,
+        max_size=30,
+    ),
+)
+def test_a_rebuilt_world_equals_its_events_with_outcomes_and_w4_failures(
+    config: KBConfig, steps: list[tuple[Any, ...]]
+) -> None:
+    """``rebuild_world`` equals the events one by one when usefulness comes from outcomes: the
+    w4 rules (step, band), failures learned as examples, near misses, decided rules followed."""
+    kb = KnowledgeBase(config)
+    history: dict[int, list[tuple[str, Experience]]] = {}
+    learned: list[Experience] = []
+    for sensors, side, after, dx, collided, pick in steps:
+        if pick > 6 and learned:
+            e = learned.pop(pick % len(learned))
+            kb.unlearn(e)
+            history.setdefault(kb.world_of_experience(e), []).append(("unlearn", e))
+            continue
+        percept = Percept(sensors, 45.0, wall_side=side)
+        decision = kb.decide(percept)
+        outcome = Outcome(Pose(0, 0, 0), Pose(dx, 0.001, 0), Point(1, 1), None, collided, after)
+        action = kb.space.classes[pick % len(kb.space.classes)]
+        e = Experience(percept, action, outcome=outcome, fired_rules=decision.fired_rule_ids)
+        kb.learn(e)
+        learned.append(e)
+        history.setdefault(kb.world_of_experience(e), []).append(("learn", e))
+    rebuilt = KnowledgeBase(config)
+    for world, events in history.items():
+        rebuilt.rebuild_world(world, events)
+        assert rebuilt.world_to_json(world) == kb.world_to_json(world)
+        assert rebuilt.rules_json(world, cv=False) == kb.rules_json(world, cv=False)
+    for sensors, side, *_ in steps:
+        probe = Percept(sensors, -60.0, wall_side=side)
+        assert rebuilt.decide(probe) == kb.decide(probe)
+
+
 def test_rebuilding_refuses_what_unlearn_refuses() -> None:
     e = Experience(Percept((0,) * 6, 30.0), "TSL", useful=True)
     other = Experience(Percept((0,) * 6, -90.0), "TRI", useful=True)
@@ -601,3 +659,20 @@ def test_rebuilding_refuses_what_unlearn_refuses() -> None:
     with pytest.raises(ValueError, match="an experience of w0 in the history of w1"):
         kb.rebuild_world(1, [("learn", e)])
     assert kb.version(0) == 0  # nothing changed
+
+
+def test_unlearn_in_a_world_at_version_0_is_refused_as_rebuilding_refuses_it() -> None:
+    """Setting a world's prune states (the service does it for every world at start) creates
+    it at version 0; there ``unlearn`` of an experience that leaves no trace was accepted as an
+    event (version 1), while ``rebuild_world`` of the same history refuses it: the world built
+    from its log would not be the one built event by event."""
+    traceless = Experience(Percept((0,) * 6, 30.0), "TSL", useful=False)
+    kb = KnowledgeBase()
+    kb.set_prune_states(0, [])
+    with pytest.raises(ValueError, match="nothing was learned in w0"):
+        kb.unlearn(traceless)
+    with pytest.raises(ValueError, match="nothing was learned in w0"):
+        KnowledgeBase().rebuild_world(0, [("unlearn", traceless)])
+    assert kb.version(0) == 0
+    kb.learn(traceless)
+    assert kb.unlearn(traceless).version == 2  # once something happened, as before
