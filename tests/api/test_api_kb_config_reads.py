@@ -96,11 +96,15 @@ def test_each_integer_option_takes_its_whole_float_and_refuses_a_fraction(
     (error,) = half.json()["detail"]
     assert error["loc"] == ["body", "config"]
     low, high = INT_BOUNDS[name]
-    assert error["msg"] == f"{name} must be an integer in [{low}, {high}], got {default + 0.5}"
+    assert error["msg"] == (
+        f"{name} must be an integer in [{low}, {high}], got {default + 0.5}, not a whole number "
+        "(1.0 stands for 1)"
+    )
 
 
 def test_a_fraction_a_boolean_or_a_string_is_still_refused(client: Any) -> None:
-    for value, shown in [(1.5, "1.5"), (True, "True"), ("1", "'1'")]:
+    fraction = ", not a whole number (1.0 stands for 1)"
+    for value, shown in [(1.5, f"1.5{fraction}"), (True, "True"), ("1", "'1'")]:
         r = client.post("/kbs", json={"name": "odd", "config": {"seed": value}})
         assert r.status_code == 422, r.text
         assert r.json()["detail"][0]["msg"] == (

@@ -381,9 +381,11 @@ def _int_in(name: str, value: object, low: int, high: int | None) -> None:
     integer = isinstance(value, int) and not isinstance(value, bool)
     if integer and low <= value and (high is None or value <= high):  # type: ignore[operator]
         return
+    # a whole float (1.0) was taken as its integer before this: say why 1.5 is not one
+    fraction = ", not a whole number (1.0 stands for 1)" if isinstance(value, float) else ""
     if high is None:
-        raise ValueError(f"{name} must be an integer >= {low}, got {_shown(value)}")
-    raise ValueError(f"{name} must be an integer in [{low}, {high}], got {_shown(value)}")
+        raise ValueError(f"{name} must be an integer >= {low}, got {_shown(value)}{fraction}")
+    raise ValueError(f"{name} must be an integer in [{low}, {high}], got {_shown(value)}{fraction}")
 
 
 def _check_new(config: KBConfig) -> None:
