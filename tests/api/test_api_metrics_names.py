@@ -175,3 +175,17 @@ def test_the_alert_rules_parse() -> None:
         promql_parser.parse(rule["expr"])  # ValueError naming what is wrong
     with pytest.raises(ValueError):
         promql_parser.parse("sum by (kb (rate(fdt_requests_total[5m]))")
+
+
+def test_the_api_overview_names_every_metric_and_only_those(client: Any) -> None:
+    """docs/api.md's ``GET /metrics`` row names every metric family ``/metrics`` exposes (the
+    monitoring section's names are checked above), and no other."""
+    assert client.post("/decide", json={"sensors": [0] * 6, "goal_angle": 0.0}).status_code == 200
+    families = {
+        f.name + ("_total" if f.type == "counter" else "") + ("_info" if f.type == "info" else "")
+        for f in text_string_to_metric_families(client.get("/metrics").text)
+        if not f.name.endswith("_created")  # a counter's or histogram's creation time
+    }
+    api = (ROOT / "docs" / "api.md").read_text(encoding="utf-8")
+    row = next(line for line in api.splitlines() if line.startswith("| `GET /metrics` |"))
+    assert set(re.findall(r"`(fdt_[a-z_]+)", row)) == families
