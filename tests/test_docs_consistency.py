@@ -1,8 +1,8 @@
 """Docs that quote the same thing agree (the demo's results table), every relative link and
 anchor exists, and what a page names is there: its ``FDT_*`` variables, repository paths and
-``make`` commands, docs/api.md's table of operations against ``/openapi.json``, and the
-balancer's backends in the third-replica recipe (tests/test_readme.py checks the
-configuration tables)."""
+``make`` commands, docs/api.md's table of operations against ``/openapi.json``, the balancer's
+backends in the third-replica recipe and the compose file's own variables with their defaults
+(tests/test_readme.py checks the configuration tables)."""
 
 from __future__ import annotations
 
@@ -176,3 +176,22 @@ def test_the_third_replica_recipe_names_every_backend_that_lists_the_replicas() 
     text = (ROOT / "docs" / "operations.md").read_text(encoding="utf-8")
     recipe = next(p for p in text.split("\n\n") if p.startswith("A third replica"))
     assert [b for b in backends if f"`{b}`" not in recipe] == []
+
+
+def test_the_compose_variables_table_gives_the_compose_file_defaults() -> None:
+    """operations.md's table of the variables only the compose file reads lists each
+    ``${FDT_…:-default}`` of docker-compose.yml (a setting such as ``FDT_WORKERS`` aside) with
+    that default."""
+    from service.settings import setting_names
+
+    compose = (ROOT / "docker-compose.yml").read_text(encoding="utf-8")
+    defaults = dict(re.findall(r"\$\{(FDT_[A-Z_]+):-([^}]*)\}", compose))
+    compose_only = {k: v for k, v in defaults.items() if k not in setting_names()}
+    text = (ROOT / "docs" / "operations.md").read_text(encoding="utf-8")
+    table = text.split("Variables that only the compose file reads:\n\n", 1)[1].split("\n\n")[0]
+    documented: dict[str, str] = {}
+    for row in table.splitlines()[2:]:
+        names, default = [c.strip() for c in row.strip("|").split(" | ")][:2]
+        for name in re.findall(r"`(FDT_[A-Z_]+)`", names):
+            documented[name] = default.strip("`")
+    assert documented == compose_only

@@ -1,4 +1,5 @@
-"""The README says what the code does: its commands, its configuration table, its Python example."""
+"""The README says what the code does: its commands, its configuration table (defaults, bounds and
+choices, as docs/configuration.md's), its Python example."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Literal, get_args, get_origin
 
 import httpx
 import pytest
@@ -139,3 +141,17 @@ def test_the_curl_examples_answer_as_shown(served: str) -> None:
     rules = httpx.get(f"{served}/rules/w1").text
     assert rules.startswith("# w1 · knowledge base default · version 1 · 1 example · ")
     assert "THEN turn is TSL  [cover 1]" in rules
+
+
+@pytest.mark.parametrize("doc", ["README.md", "docs/configuration.md"])
+def test_configuration_choices_in_the_table_are_the_code_choices(doc: str) -> None:
+    """A setting that takes one of a few values (``FDT_SQLITE_SYNCHRONOUS``, ``FDT_LOG_LEVEL``,
+    ``FDT_DEFAULT_KB_MODE``) names every one of them in its row."""
+    text = (ROOT / doc).read_text(encoding="utf-8")
+    rows = dict(
+        re.findall(r"^\| `(FDT_[A-Z_]+)` \| [^|]+ \| ([^\n]+) \|$", text, flags=re.MULTILINE)
+    )
+    for name, field in Settings.model_fields.items():
+        choices = get_args(field.annotation) if get_origin(field.annotation) is Literal else ()
+        for choice in choices:
+            assert f"`{choice}`" in rows[f"FDT_{name.upper()}"], (name, choice)
