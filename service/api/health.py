@@ -111,6 +111,15 @@ def _timed_out(state: AppState) -> ReadyOut:
 @router.get(
     "/ready",
     summary="Readiness: database reachable, schema at head (or a later release's), trees loaded",
+    # the handler's docstring is for maintainers; /docs shows this (docs/api.md's /ready row)
+    description=(
+        "200 when the database answers, the schema is at this release's Alembic head and the "
+        "trees are loaded; also on a later release's schema (schema_at_head false, detail says "
+        "so), so that old replicas keep serving during a rolling upgrade. 503 with the reason "
+        "otherwise (a schema behind the head, an unknown revision, the database unreachable). "
+        f"Answers within {READY_TIMEOUT_S:g} s whatever the database does: one check runs at a "
+        "time, shared by the probes that arrive meanwhile."
+    ),
     responses={
         200: {"model": ReadyOut, "description": "ready"},
         503: {"model": NotReadyOut, "description": "not ready"},

@@ -135,3 +135,13 @@ def test_every_checked_route_lists_kb_and_its_422(client: TestClient) -> None:
     assert client.get("/kbs?kb=").status_code == 200
     assert client.get("/kbs?kb=anything").status_code == 200
     assert client.get("/kbs?x=1").status_code == 422
+
+
+def test_ready_tells_its_caller_what_it_checks_not_how_it_is_built(client: TestClient) -> None:
+    """``/docs`` showed ``/ready``'s handler docstring, notes for maintainers ("Not ``State``:
+    that dependency fails with the start-up itself …", what a frozen PostgreSQL once did)."""
+    description = client.get("/openapi.json").json()["paths"]["/ready"]["get"]["description"]
+    assert "State" not in description
+    assert "``" not in description
+    assert description.startswith("200 when the database answers")
+    assert "within 4 s" in description
