@@ -173,54 +173,62 @@ def world_history(
 
 
 def _grouped(entries: list[HistoryEntry], links: Links) -> list[HistoryRow]:
-    """``entries`` (newest first) with each run of one rollback's events made one group: the
-    events that name a ``target_event_id``, in a row; a new rollback begins where an
-    ``unlearn`` follows a ``learn`` again (a rollback appends its unlearns first)."""
-    runs: list[list[HistoryEntry]] = []
+    """``entries`` (newest first) with each run of one rollback's events made one group
+    (``_rollback_runs``: the whole rollback's first and last versions, some perhaps on another
+    page)."""
+    runs = _rollback_runs(links)
+    groups: list[list[HistoryEntry]] = []
     for e in reversed(entries):  # oldest first
-        if e.target_event_id is None:
-            runs.append([e])
-            continue
-        last = runs[-1] if runs else None
-        joins = (
-            last is not None
-            and last[-1].target_event_id is not None
-            and last[-1].version == e.version - 1
-            and not (last[-1].kind == "learn" and e.kind == "unlearn")
-        )
-        if joins and last is not None:
+        run = runs.get(e.version) if e.target_event_id is not None else None
+        last = groups[-1] if groups else None
+        if run is not None and last is not None and runs.get(last[-1].version) == run:
             last.append(e)
         else:
-            runs.append([e])
+            groups.append([e])
     rows: list[HistoryRow] = []
-    for run in reversed(runs):
-        if run[0].target_event_id is None:
-            rows.append(run[0])
+    for group in reversed(groups):
+        first = group[0]
+        run = runs.get(first.version) if first.target_event_id is not None else None
+        if run is None:
+            rows.append(first)
         else:
-            start, end = _whole_rollback(links, run[0].version, run[-1].version)
-            group = RollbackGroup(tuple(reversed(run)), _restored(links, start, end), start, end)
-            rows.append(group)
+            start, end = run
+            rows.append(
+                RollbackGroup(tuple(reversed(group)), _restored(links, start, end), start, end)
+            )
     return rows
 
 
-def _whole_rollback(links: Links, start: int, end: int) -> tuple[int, int]:
-    """The versions of the first and last events of the rollback whose events ``start..end``
-    are (a page of the history may hold part of it): the run of events naming a target around
-    them, a new rollback beginning where an ``unlearn`` follows a ``learn`` again."""
-    by_seq = {seq: (kind, target) for seq, _, kind, target in links}
-
-    def joined(older: int, newer: int) -> bool:
-        a, b = by_seq.get(older), by_seq.get(newer)
-        return (
-            a is not None and b is not None and a[1] is not None and b[1] is not None
-            and not (a[0] == "learn" and b[0] == "unlearn")
-        )  # fmt: skip
-
-    while joined(start - 1, start):
-        start -= 1
-    while joined(end, end + 1):
-        end += 1
-    return start, end
+def _rollback_runs(links: Links) -> dict[int, tuple[int, int]]:
+    """The version of each rollback's event → the versions of that rollback's first and last
+    events. A rollback appends a run of events naming a target: its ``unlearn``s, then its
+    ``learn``s, and never unlearns and learns again one experience (what it unlearns is in
+    effect, what it learns again is not). So a new rollback begins where an ``unlearn``
+    follows a ``learn``, and where a ``learn`` brings back an experience the run unlearned:
+    a rollback to 5 and then one back to 19 were one row, "rollback to version 19", and the
+    rollback to 5 was shown nowhere."""
+    runs: list[list[int]] = []
+    unlearned: set[int] = set()
+    previous: tuple[int, str] | None = None  # the run's last event: seq, kind
+    for seq, _, kind, target in links:
+        if target is None:
+            previous = None
+            continue
+        joins = (
+            previous is not None
+            and previous[0] == seq - 1
+            and not (previous[1] == "learn" and kind == "unlearn")
+            and not (kind == "learn" and target in unlearned)
+        )
+        if joins:
+            runs[-1].append(seq)
+        else:
+            runs.append([seq])
+            unlearned = set()
+        if kind == "unlearn":
+            unlearned.add(target)
+        previous = (seq, kind)
+    return {seq: (run[0], run[-1]) for run in runs for seq in run}
 
 
 def _restored(links: Links, start: int, end: int) -> int | None:

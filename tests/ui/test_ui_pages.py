@@ -796,6 +796,37 @@ def test_a_rollback_is_one_history_row_saying_where_it_led_back(make_ui_client: 
     )
 
 
+def test_a_rollback_undone_by_another_is_two_history_rows(make_ui_client: Any) -> None:
+    """A rollback to 20 and then one back to 30 were one row, "rollback to version 30: 20
+    events", unlearning and learning again versions 21-30: the rollback to 20, and the
+    versions at which the world held version 20's rules, were shown nowhere."""
+    client = make_ui_client()
+    body = [
+        {"percept": {"sensors": [0] * 6, "goal_angle": -150.0 + 10 * i}, "action": "TFW",
+         "useful": True}
+        for i in range(30)
+    ]  # fmt: skip
+    assert client.post("/learn", json=body).status_code == 200
+    assert client.post("/worlds/w0/rollback", json={"to_version": 20}).status_code == 200
+    assert client.post("/worlds/w0/rollback", json={"to_version": 30}).status_code == 200
+    html = client.get("/ui/worlds/w0").text
+    rows = re.findall(r"<tr class=\"rollback[^\"]*\">\s*<td class=\"num\">(.*?)</tr>", html, re.S)
+    texts = [re.sub(r" ([:;,)])", r"\1", text_of(r)).replace(" – ", "–") for r in rows]
+    assert len(texts) == 2, texts
+    assert texts[0].split()[0] == "41–50"
+    assert "rollback to version 30: 10 events" in texts[0]
+    assert "learns again those of versions 21–30" in texts[0]
+    assert "unlearns" not in texts[0]
+    assert texts[1].split()[0] == "31–40"
+    assert "rollback to version 20: 10 events" in texts[1]
+    assert "learns again" not in texts[1]
+    assert 'diff?kb=default&amp;from=40&amp;to=50">diff' in rows[0]
+    # a page holding part of a rollback links the diff across all of it, as the row names it
+    part = client.get("/ui/worlds/w0?history_before=36").text
+    assert "versions 31–40 (5 of them on this page)" in text_of(part).replace(" – ", "–")
+    assert 'diff?kb=default&amp;from=30&amp;to=40">diff' in part
+
+
 @pytest.mark.parametrize(
     ("url", "name"),
     [
