@@ -273,7 +273,9 @@ def tree_svg(
 ) -> str:
     """The SVG of a ``tree_json`` document; ``rule_texts`` (rule id → IF-THEN text) become the
     leaves' tooltips. With ``link_rules`` (a drawing embedded beside the rule list) each leaf
-    is a link to ``#rule-<id>`` named by that text, so a keyboard reaches it. The root's group
+    is a link to ``#rule-<id>`` named by that text, so a keyboard reaches it, and the drawing
+    is a ``group`` rather than an ``img`` (whose children assistive technology does not
+    expose). The root's group
     carries ``data-root`` (the page scrolls a wide tree to it)."""
     root_doc = tree.get("root")
     if not isinstance(root_doc, Mapping):
@@ -283,8 +285,11 @@ def tree_svg(
     world = tree.get("world")
     version = tree.get("version")
     title = f"tree of w{world} at version {version}" if world is not None else "decision tree"
+    # an image's children are presentational (ARIA role img): its leaf links would be hidden
+    # from assistive technology (Firefox prunes them), so a drawing with links is a group
+    role = "group" if link_rules else "img"
     parts = [
-        f'<svg xmlns="http://www.w3.org/2000/svg" class="tree" role="img" '
+        f'<svg xmlns="http://www.w3.org/2000/svg" class="tree" role="{role}" '
         f'width="{_f(width)}" height="{_f(height)}" viewBox="0 0 {_f(width)} {_f(height)}" '
         f'font-family="monospace" font-size="12">',
         f"<title>{escape(title)}</title>",

@@ -175,7 +175,12 @@ def test_embedded_leaves_are_links_named_by_their_rules_and_the_root_is_marked()
     marked = [g for g in root.iter(f"{NS}g") if g.get("data-root")]
     assert len(marked) == 1
     assert marked[0].get("class") == "decision"
-    assert not list(ET.fromstring(tree_svg(tree, texts)).iter(f"{NS}a"))  # standalone: none
+    standalone = ET.fromstring(tree_svg(tree, texts))
+    assert not list(standalone.iter(f"{NS}a"))  # standalone: none
+    # role img makes its children presentational: the links would be hidden from a screen
+    # reader (Firefox prunes them); a drawing with links is a group, named by its title
+    assert root.get("role") == "group"
+    assert standalone.get("role") == "img"
 
 
 def _balanced(depth: int, start: int = 0) -> dict[str, Any]:
