@@ -19,6 +19,7 @@ from jinja2 import Environment, FileSystemLoader, StrictUndefined
 from markupsafe import Markup
 
 from service.ui.prune_view import describe
+from service.ui.static import static_url
 
 HERE = Path(__file__).resolve().parent
 TEMPLATES = HERE / "templates"
@@ -151,6 +152,7 @@ def environment() -> Environment:
         lstrip_blocks=True,
     )
     env.globals["link"] = link
+    env.globals["static_url"] = static_url
     env.filters["percent"] = percent
     env.filters["when"] = when
     env.filters["number"] = number

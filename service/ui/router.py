@@ -400,9 +400,11 @@ def logout(request: Request, state: State) -> Response:
 @router.get("/static/{name}")
 def static(request: Request, state: State, name: str) -> Response:
     """A file of the allow-list (no token needed: the login page uses them), else the UI's
-    own 404 page, as for any other address under ``/ui``."""
+    own 404 page, as for any other address under ``/ui``; ``?v=`` (``static_url``) names
+    its digest."""
     try:
-        return static_response(name)
+        v = request.query_params.get("v")
+        return static_response(name, v, request.headers.get("if-none-match"))
     except HTTPException as exc:
         return _error(request, state, exc.status_code, str(exc.detail))
 

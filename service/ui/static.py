@@ -1,7 +1,15 @@
-"""The page's own stylesheet and script, served from the package (no CDN, nothing external)."""
+"""The page's own stylesheet and script, served from the package (no CDN, nothing external).
+
+The pages name each file with its content's digest (``static_url``: ``audit.js?v=…``), so a
+browser may keep that address for good: the pages themselves are never cached, so after an
+upgrade they name the new files at once. A file was served with five minutes' cache under one
+address, so for up to five minutes after an upgrade a browser ran the old script (and its
+styles) against the new page. Every answer carries an ``ETag``; ``If-None-Match`` gets a 304.
+"""
 
 from __future__ import annotations
 
+import hashlib
 from pathlib import Path
 
 from fastapi import HTTPException
@@ -13,6 +21,10 @@ MEDIA_TYPES = {
     ".js": "text/javascript; charset=utf-8",
     ".svg": "image/svg+xml",
 }
+FOR_GOOD = "public, max-age=31536000, immutable"
+"""The cache of an address naming the file's current digest (it never serves other bytes)."""
+REVALIDATE = "public, no-cache"
+"""The cache of any other address of a file: kept, but checked (``ETag``) before each use."""
 
 
 def static_files() -> dict[str, Path]:
@@ -21,15 +33,41 @@ def static_files() -> dict[str, Path]:
 
 
 FILES = static_files()
+CONTENTS = {name: path.read_bytes() for name, path in FILES.items()}
+DIGESTS = {name: hashlib.sha256(body).hexdigest()[:16] for name, body in CONTENTS.items()}
 
 
-def static_response(name: str) -> Response:
-    """The file called ``name``, or 404; an allow-list, so no path ever escapes the folder."""
-    path = FILES.get(name)
-    if path is None:
+def static_url(name: str) -> str:
+    """The address the pages use for the file ``name``: its digest in the query.
+
+    >>> static_url("audit.js") == f"/ui/static/audit.js?v={DIGESTS['audit.js']}"
+    True
+    """
+    return f"/ui/static/{name}?v={DIGESTS[name]}"
+
+
+def _matches(if_none_match: str | None, etag: str) -> bool:
+    if not if_none_match:
+        return False
+    tags = {t.strip() for t in if_none_match.split(",")}
+    return "*" in tags or etag in tags or f"W/{etag}" in tags
+
+
+def static_response(
+    name: str, version: str | None = None, if_none_match: str | None = None
+) -> Response:
+    """The file called ``name``, or 404; an allow-list, so no path ever escapes the folder.
+    ``version`` (the address's ``v``) equal to the file's digest lets a browser keep it for
+    good; a 304 when ``if_none_match`` holds its ``ETag``."""
+    body = CONTENTS.get(name)
+    if body is None:
         raise HTTPException(404, detail=f"no static file {name!r}")
-    return Response(
-        path.read_bytes(),
-        media_type=MEDIA_TYPES[path.suffix],
-        headers={"Cache-Control": "public, max-age=300", "X-Content-Type-Options": "nosniff"},
-    )
+    etag = f'"{DIGESTS[name]}"'
+    headers = {
+        "Cache-Control": FOR_GOOD if version == DIGESTS[name] else REVALIDATE,
+        "ETag": etag,
+        "X-Content-Type-Options": "nosniff",
+    }
+    if _matches(if_none_match, etag):
+        return Response(status_code=304, headers=headers)
+    return Response(body, media_type=MEDIA_TYPES[FILES[name].suffix], headers=headers)

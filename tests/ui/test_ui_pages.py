@@ -12,6 +12,7 @@ import pytest
 
 from service.ui import pages as ui_pages
 from service.ui.render import CSP
+from service.ui.static import STATIC
 
 Taught = Any
 
@@ -310,7 +311,7 @@ def test_an_unknown_static_file_is_the_pages_own_404(taught_client: tuple[Any, T
     assert r.headers["content-type"].startswith("text/html")
     assert r.headers["content-security-policy"] == CSP
     assert "no static file &#39;app.css&#39;" in r.text
-    assert '<link rel="stylesheet" href="/ui/static/audit.css">' in r.text
+    assert '<link rel="stylesheet" href="/ui/static/audit.css?v=' in r.text
 
 
 def test_the_over_general_rule_is_named_and_marked(taught_client: tuple[Any, Taught]) -> None:
@@ -428,6 +429,31 @@ def test_history_pages_link_both_ways(
         assert links(f"&history_before={before}") == {
             "← newer versions": f"/ui/worlds/w0?kb=default&history_before={int(before) + 5}"
         }
+
+
+def test_pages_name_their_script_and_styles_by_digest(taught_client: tuple[Any, Taught]) -> None:
+    """The script and the stylesheet were cached five minutes under one address, with no
+    validator: for five minutes after an upgrade a browser ran the old script against the new
+    page, and refetched both whole every five minutes. The pages (never cached) name each by
+    its digest, kept for good; any other address revalidates, and a known ETag is a 304."""
+    client, _ = taught_client
+    html = client.get("/ui").text
+    for name in ("audit.css", "audit.js"):
+        (url,) = re.findall(rf'"(/ui/static/{re.escape(name)}\?v=[0-9a-f]{{16}})"', html)
+        kept = client.get(url)
+        assert kept.status_code == 200
+        assert kept.headers["cache-control"] == "public, max-age=31536000, immutable"
+        assert kept.content == (STATIC / name).read_bytes()
+        etag = kept.headers["etag"]
+        assert etag == '"' + url.rsplit("=", 1)[1] + '"'
+        for other in (f"/ui/static/{name}", f"/ui/static/{name}?v=0123456789abcdef"):
+            r = client.get(other)
+            assert r.headers["cache-control"] == "public, no-cache", other
+            assert r.headers["etag"] == etag
+        again = client.get(f"/ui/static/{name}", headers={"If-None-Match": etag})
+        assert again.status_code == 304
+        assert again.content == b""
+        assert again.headers["etag"] == etag
 
 
 def test_the_page_has_its_own_icon(taught_client: tuple[Any, Taught]) -> None:
