@@ -135,10 +135,21 @@ class PruneChange:
 
 
 def changes_by_version(states: Sequence[PruneState]) -> dict[int, PruneChange]:
-    """Each recorded state by the version it takes effect at, with the one before it."""
+    """Each recorded state by the version it takes effect at, with the one before it; but not
+    a rollback's "no decision" where none was in effect either (it changes nothing: every
+    rollback of a world that never had a decision read "prune decision takes effect: no
+    decision", in its history row and in its diff).
+
+    >>> sorted(changes_by_version([PruneState(5, None), PruneState(9, True, 8, 80)]))
+    [9]
+    >>> sorted(changes_by_version([PruneState(9, True, 8, 80), PruneState(12, None)]))
+    [9, 12]
+    """
     out: dict[int, PruneChange] = {}
     before: PruneState | None = None
     for s in states:
+        if s.pruned is None and (before is None or before.pruned is None):
+            continue
         out[s.version] = PruneChange(s, before)
         before = s
     return out

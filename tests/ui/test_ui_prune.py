@@ -212,3 +212,22 @@ def test_the_diff_links_the_decisions_cv_figures_to_a_page_that_shows_them(
     assert "cv=1" in target
     shown = prune_text(client, version=80, cv=1)
     assert re.search(r"The pruned tree's 5-fold CV accuracy on these 80 examples: [\d.]+%", shown)
+
+
+def test_a_rollback_of_a_world_that_never_had_a_decision_notes_no_prune_change(
+    make_ui_client: Any,
+) -> None:
+    """A rollback records the prune state of the version it restores, "no decision" for a
+    world that never had one: its history row read "prune decision takes effect: no decision
+    (…); the tree stays unpruned", and its diff listed it, though nothing changed."""
+    client = make_ui_client()
+    assert client.post("/learn", json=noisy(12)).status_code == 200  # below any threshold
+    assert client.post("/worlds/w0/rollback", json={"to_version": 6}).status_code == 200
+    states = client.app.state.fdt.registry.get("default").kb.prune_states(0)
+    assert [s.pruned for s in states] == [None]  # what the rollback recorded
+    html = client.get("/ui/worlds/w0").text
+    assert "rollback</strong> to version" in html
+    assert "prune-change" not in html
+    assert "prune decision" not in text_of(html)
+    diff = client.get("/ui/worlds/w0/diff", params={"from": 6, "to": 18}).text
+    assert 'id="diff-prune"' not in diff
