@@ -12,6 +12,7 @@ import pytest
 
 from service.ui import pages as ui_pages
 from service.ui.render import CSP
+from service.ui.static import STATIC
 
 Taught = Any
 
@@ -310,7 +311,7 @@ def test_an_unknown_static_file_is_the_pages_own_404(taught_client: tuple[Any, T
     assert r.headers["content-type"].startswith("text/html")
     assert r.headers["content-security-policy"] == CSP
     assert "no static file &#39;app.css&#39;" in r.text
-    assert '<link rel="stylesheet" href="/ui/static/audit.css">' in r.text
+    assert '<link rel="stylesheet" href="/ui/static/audit.css?v=' in r.text
 
 
 def test_the_over_general_rule_is_named_and_marked(taught_client: tuple[Any, Taught]) -> None:
@@ -428,6 +429,31 @@ def test_history_pages_link_both_ways(
         assert links(f"&history_before={before}") == {
             "← newer versions": f"/ui/worlds/w0?kb=default&history_before={int(before) + 5}"
         }
+
+
+def test_pages_name_their_script_and_styles_by_digest(taught_client: tuple[Any, Taught]) -> None:
+    """The script and the stylesheet were cached five minutes under one address, with no
+    validator: for five minutes after an upgrade a browser ran the old script against the new
+    page, and refetched both whole every five minutes. The pages (never cached) name each by
+    its digest, kept for good; any other address revalidates, and a known ETag is a 304."""
+    client, _ = taught_client
+    html = client.get("/ui").text
+    for name in ("audit.css", "audit.js"):
+        (url,) = re.findall(rf'"(/ui/static/{re.escape(name)}\?v=[0-9a-f]{{16}})"', html)
+        kept = client.get(url)
+        assert kept.status_code == 200
+        assert kept.headers["cache-control"] == "public, max-age=31536000, immutable"
+        assert kept.content == (STATIC / name).read_bytes()
+        etag = kept.headers["etag"]
+        assert etag == '"' + url.rsplit("=", 1)[1] + '"'
+        for other in (f"/ui/static/{name}", f"/ui/static/{name}?v=0123456789abcdef"):
+            r = client.get(other)
+            assert r.headers["cache-control"] == "public, no-cache", other
+            assert r.headers["etag"] == etag
+        again = client.get(f"/ui/static/{name}", headers={"If-None-Match": etag})
+        assert again.status_code == 304
+        assert again.content == b""
+        assert again.headers["etag"] == etag
 
 
 def test_the_page_has_its_own_icon(taught_client: tuple[Any, Taught]) -> None:
@@ -794,6 +820,37 @@ def test_a_rollback_is_one_history_row_saying_where_it_led_back(make_ui_client: 
     assert "rollback to version 20 : 10 events, versions 31–40 (5 of them on this page)" in (
         text_of(first[1])
     )
+
+
+def test_a_rollback_undone_by_another_is_two_history_rows(make_ui_client: Any) -> None:
+    """A rollback to 20 and then one back to 30 were one row, "rollback to version 30: 20
+    events", unlearning and learning again versions 21-30: the rollback to 20, and the
+    versions at which the world held version 20's rules, were shown nowhere."""
+    client = make_ui_client()
+    body = [
+        {"percept": {"sensors": [0] * 6, "goal_angle": -150.0 + 10 * i}, "action": "TFW",
+         "useful": True}
+        for i in range(30)
+    ]  # fmt: skip
+    assert client.post("/learn", json=body).status_code == 200
+    assert client.post("/worlds/w0/rollback", json={"to_version": 20}).status_code == 200
+    assert client.post("/worlds/w0/rollback", json={"to_version": 30}).status_code == 200
+    html = client.get("/ui/worlds/w0").text
+    rows = re.findall(r"<tr class=\"rollback[^\"]*\">\s*<td class=\"num\">(.*?)</tr>", html, re.S)
+    texts = [re.sub(r" ([:;,)])", r"\1", text_of(r)).replace(" – ", "–") for r in rows]
+    assert len(texts) == 2, texts
+    assert texts[0].split()[0] == "41–50"
+    assert "rollback to version 30: 10 events" in texts[0]
+    assert "learns again those of versions 21–30" in texts[0]
+    assert "unlearns" not in texts[0]
+    assert texts[1].split()[0] == "31–40"
+    assert "rollback to version 20: 10 events" in texts[1]
+    assert "learns again" not in texts[1]
+    assert 'diff?kb=default&amp;from=40&amp;to=50">diff' in rows[0]
+    # a page holding part of a rollback links the diff across all of it, as the row names it
+    part = client.get("/ui/worlds/w0?history_before=36").text
+    assert "versions 31–40 (5 of them on this page)" in text_of(part).replace(" – ", "–")
+    assert 'diff?kb=default&amp;from=30&amp;to=40">diff' in part
 
 
 @pytest.mark.parametrize(
