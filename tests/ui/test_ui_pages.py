@@ -888,3 +888,15 @@ def test_a_parameter_given_once_or_unknown_still_serves_the_page(
     client, _ = taught_client
     assert client.get("/ui/worlds/w1?version=6&utm=x").status_code == 200
     assert client.get("/ui/worlds/w0/diff?kb=default&from=14&to=19").status_code == 200
+
+
+def test_every_column_of_the_overview_and_the_history_has_a_heading(
+    taught_client: tuple[Any, Taught],
+) -> None:
+    """A screen reader names a cell by its column's heading: the diff links' column had none."""
+    client, _ = taught_client
+    for address in ("/ui", "/ui/worlds/w0"):
+        html = client.get(address).text
+        heads = re.findall(r"<th[^>]*>(.*?)</th>", html, flags=re.S)
+        assert heads, address
+        assert all(text_of(h).strip() for h in heads), (address, heads)
