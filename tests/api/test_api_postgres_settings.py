@@ -59,6 +59,9 @@ def waiting_advisory_locks(url: str) -> int:
                 conn.execute(
                     text(
                         "SELECT count(*) FROM pg_locks WHERE locktype = 'advisory' AND NOT granted"
+                        # this test's database only (pytest-xdist runs another test beside)
+                        " AND database = (SELECT oid FROM pg_database"
+                        " WHERE datname = current_database())"
                     )
                 ).scalar_one()
             )

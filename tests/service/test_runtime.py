@@ -256,6 +256,8 @@ def test_a_notice_catches_another_replica_up_at_once(postgres_url: str, registry
     b = registry(postgres_url)
     assert a.db.listener is not None
     assert wait_until(a.db.listener.listening.is_set)
+    assert b.db.listener is not None
+    assert wait_until(b.db.listener.listening.is_set)  # else B's first notices go unheard
     writer = b.writer("default")
     for i in range(5):
         writer.learn([item(float(i * 30 - 60), "TSL" if i % 2 else "TSR")])
@@ -264,8 +266,8 @@ def test_a_notice_catches_another_replica_up_at_once(postgres_url: str, registry
     assert wait_until(lambda: (rt_a.kb.version(0), rt_a.kb.version(1)) == (5, 1))
     assert rt_a.kb.content_hash(0) == rt_b.kb.content_hash(0)
     assert rt_a.kb.content_hash(1) == rt_b.kb.content_hash(1)
-    assert b.db.listener is not None
-    assert b.db.listener.received >= 2  # B hears its own notices too, and skips them
+    # B hears its own notices too, and skips them
+    assert wait_until(lambda: b.db.listener.received >= 2)
     assert rt_b.kb.version(0) == 5
 
 

@@ -304,7 +304,11 @@ def test_the_projects_own_variables_that_are_no_settings_are_let_through(
 
 
 PASSED_ON = {"FDT_MARK"}  # tests/deploy/test_entrypoint.py: to a command the entrypoint runs
-MISSPELLED_ON_PURPOSE = {"service/settings.py", "tests/service/test_settings.py"}
+MISSPELLED_ON_PURPOSE = {
+    "service/settings.py",
+    "tests/service/test_settings.py",
+    "tests/test_docs_consistency.py",  # NOT_VARIABLES: the names the docs give that are none
+}
 
 
 def test_every_fdt_variable_the_project_names_is_a_setting_or_let_through() -> None:

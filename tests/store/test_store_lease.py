@@ -69,7 +69,8 @@ class Holder:
         engine = create_engine(self.url)
         query = text(
             "SELECT count(*) FROM pg_locks WHERE locktype = 'advisory' AND classid = :c"
-            " AND objid = :o AND objsubid = 1"
+            " AND objid = :o AND objsubid = 1 AND database ="
+            " (SELECT oid FROM pg_database WHERE datname = current_database())"
         )
         params = {"c": (self.key >> 32) & 0xFFFFFFFF, "o": self.key & 0xFFFFFFFF}
         try:

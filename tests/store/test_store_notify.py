@@ -128,7 +128,9 @@ def test_the_listener_reconnects_and_asks_for_a_catch_up(postgres_url: str) -> N
         with psycopg.connect(libpq_conninfo(postgres_url), autocommit=True) as admin:
             admin.execute(
                 "SELECT pg_terminate_backend(pid) FROM pg_stat_activity "
-                "WHERE query LIKE 'LISTEN fdt_events%' AND pid <> pg_backend_pid()"
+                "WHERE query LIKE 'LISTEN fdt_events%' AND pid <> pg_backend_pid() "
+                # this test's database only: the other pytest-xdist process's listeners stay
+                "AND datname = current_database()"
             )
         assert wait_for(lambda: len(connects) == 2)
     finally:
