@@ -263,9 +263,10 @@ def recheck(
     test's exact merit; ``lead`` becomes the winner's lead over that and the drift restarts.
 
     For KS, where every merit moves by at most ``drift`` on its own, the installed test is
-    re-scored first: if it still beats the runner-up's bound plus ``drift`` it stays; otherwise
-    the contenders are the candidates whose bound plus ``drift`` reaches its exact merit, and
-    the bounds carried over are the old ones plus ``drift``.
+    re-scored first, from the class counts of its true branch (its true counts: the count matrix
+    is read only for the contenders): if it still beats the runner-up's bound plus ``drift`` it
+    stays; otherwise the contenders are the candidates whose bound plus ``drift`` reaches its
+    exact merit, and the bounds carried over are the old ones plus ``drift``.
     """
     merits = node.guard_merits
     b = node.guard_code
@@ -274,17 +275,15 @@ def recheck(
     counts = node.counts
     labels = sorted(counts)
     totals = [counts[c] for c in labels]
-    flat = node.flat()
-    width = node.mat.shape[1]
-    rows = [book.class_of[c] * width for c in labels]
     drift = node.guard_drift
-    cand = node.guard_cand
     n = node.n
     known = math.nan  # the installed test's exact merit, once found
-    vt = node.vt
     if metric == "ks":
-        column = b if cand is None else int(cand[b])
-        known = ks_of([flat[k + column] for k in rows], totals, int(vt[column]), n)
+        # the installed test's true counts are those of its passing branch
+        passing = node._true
+        assert passing is not None
+        true_counts = passing.counts
+        known = ks_of([true_counts.get(c, 0) for c in labels], totals, passing.n, n)
         second = node.guard_second + drift
         if known - second > GUARD:
             if drift:
@@ -314,6 +313,11 @@ def recheck(
     contenders = (merits >= threshold).nonzero()[0]
     if len(contenders) > RECHECK_AT_MOST or contenders[-1] >= node.guard_rows:
         return None
+    flat = node.flat()
+    width = node.mat.shape[1]
+    rows = [book.class_of[c] * width for c in labels]
+    vt = node.vt
+    cand = node.guard_cand
     keys = book.order_keys()[0]
     codes = contenders.tolist()
     columns = codes if cand is None else cand.take(contenders).tolist()
