@@ -277,13 +277,13 @@ def recheck(
     totals = [counts[c] for c in labels]
     drift = node.guard_drift
     n = node.n
-    known = math.nan  # the installed test's exact merit, once found
+    # the installed test's true counts are those of its true branch
+    passing = node._true
+    assert passing is not None
+    true_counts = passing.counts
+    installed_true = [true_counts.get(c, 0) for c in labels]
     if metric == "ks":
-        # the installed test's true counts are those of its passing branch
-        passing = node._true
-        assert passing is not None
-        true_counts = passing.counts
-        known = ks_of([true_counts.get(c, 0) for c in labels], totals, passing.n, n)
+        known = ks_of(installed_true, totals, passing.n, n)
         second = node.guard_second + drift
         if known - second > GUARD:
             if drift:
@@ -300,6 +300,7 @@ def recheck(
     else:
         log_tables(n)
         base = entropy_of(totals, n)
+        known = gain_of(installed_true, totals, n, base)
 
         def merit(true: Sequence[int], totals: Sequence[int], size: int) -> float:
             return gain_of(true, totals, n, base)
@@ -313,37 +314,32 @@ def recheck(
     contenders = (merits >= threshold).nonzero()[0]
     if len(contenders) > RECHECK_AT_MOST or contenders[-1] >= node.guard_rows:
         return None
+    codes = contenders.tolist()
+    if b not in codes:
+        return None
     flat = node.flat()
     width = node.mat.shape[1]
     rows = [book.class_of[c] * width for c in labels]
     vt = node.vt
     cand = node.guard_cand
-    keys = book.order_keys()[0]
-    codes = contenders.tolist()
     columns = codes if cand is None else cand.take(contenders).tolist()
     exact = [
-        known
-        if code == b and known == known
-        else merit([flat[k + c] for k in rows], totals, int(vt[c]))
+        known if code == b else merit([flat[k + c] for k in rows], totals, int(vt[c]))
         for code, c in zip(codes, columns, strict=True)
     ]
-    best_code, best, best_key = -1, -math.inf, 0
-    installed = math.nan
-    for code, column, m in zip(codes, columns, exact, strict=True):
-        key = int(keys[column])
-        if m > best or (m == best and key < best_key):
-            best_code, best, best_key = code, m, key
-        if code == b:
-            installed = m
-    if math.isnan(installed):
-        return None
+    best = max(exact)
+    winners = [i for i, m in enumerate(exact) if m == best]
+    if len(winners) > 1:  # ties go to the canonical order
+        keys = book.order_keys()[0]
+        winners.sort(key=lambda i: int(keys[columns[i]]))
+    best_code = codes[winners[0]]
     # upper bounds on every merit now (KS: each moved by at most drift; information gain: in
     # the installed test's frame), exact at the contenders
     if ks:
         merits += drift + _CARRY
     else:
         merits *= scale
-        merits += installed - scale * top + spent + _CARRY
+        merits += known - scale * top + spent + _CARRY
     for code, m in zip(codes, exact, strict=True):
         merits[code] = m
     merits[best_code] = -math.inf
