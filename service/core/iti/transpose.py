@@ -12,8 +12,9 @@ own test. Then ``N`` tests ``T`` and its new branches test ``S`` over the matchi
                     L_T R_T L_¬T R_¬T
 
 The count tables of a rejoined node are the sums of its two parts' tables; the instances stay at
-the leaves. Every node built this way is marked stale, so "ensure best test" then visits exactly
-the rebuilt part, while subtrees that merely moved keep their (still best) tests.
+the leaves. Every node built this way is marked stale (the parts of a split leaf only when it
+was: a settled leaf's parts are leaves), so "ensure best test" then visits exactly the rebuilt
+part, while subtrees that merely moved keep their (still best) tests.
 """
 
 from __future__ import annotations
@@ -24,9 +25,12 @@ from .attributes import Attribute, Test
 from .nodes import Node, RowKey
 
 
-def _leaf(items: dict[RowKey, int], attributes: Sequence[Attribute], template: Node) -> Node:
-    node = Node.leaf(items, attributes, template._view)
-    node.stale = True
+def _leaf(items: dict[RowKey, int], attributes: Sequence[Attribute], whole: Node) -> Node:
+    """A part of the leaf ``whole``; stale only if ``whole`` is: a settled leaf is pure or no
+    test separates its instances, and then the same holds for every part of it (a symbolic
+    candidate or a numeric class boundary of a part would be one of ``whole``)."""
+    node = Node.leaf(items, attributes, whole._view)
+    node.stale = whole.stale
     return node
 
 

@@ -7,7 +7,9 @@ from typing import Any
 
 from service.core.iti import Attribute, ITITree
 from service.core.iti import tree as tree_module
+from service.core.iti.attributes import Test
 from service.core.iti.nodes import Node
+from service.core.iti.transpose import split_by
 
 
 def all_nodes(node: Node) -> list[Node]:
@@ -47,3 +49,29 @@ def test_root_transpositions_reuse_subtrees_and_give_the_batch_tree() -> None:
         assert tree.snapshot() == ITITree.batch(attributes, examples).snapshot()
     finally:
         tree_module.REBUILD_AT_MOST = saved
+
+
+def test_the_parts_of_a_settled_leaf_are_not_revisited_those_of_a_stale_one_are() -> None:
+    """A settled leaf is pure or no test separates its instances, and so is every part of it:
+    ``split_by`` leaves its parts settled; a stale leaf's parts (say it just took an instance
+    that makes it splittable) stay stale, to be checked."""
+    attributes = [Attribute("a", "symbolic"), Attribute("b", "numeric")]
+    rows = [({"a": "p", "b": 1.0}, "x"), ({"a": "p", "b": 2.0}, "x"), ({"a": "p", "b": None}, "y")]
+    tree = ITITree.batch(attributes, rows)  # presence alone separates the classes: one leaf
+    leaf = tree.root
+    assert leaf.test is None
+    assert len(leaf.counts) == 2
+    assert not leaf.stale
+    cut = Test("b", None, 1.5)
+    passing, failing = split_by(leaf, cut, 1, tree.attributes)
+    assert passing is not None
+    assert failing is not None
+    assert not passing.stale
+    assert not failing.stale
+    assert ITITree.batch(attributes, rows[1:]).root.test is None  # the failing part: a leaf
+    leaf.stale = True
+    passing, failing = split_by(leaf, cut, 1, tree.attributes)
+    assert passing is not None
+    assert failing is not None
+    assert passing.stale
+    assert failing.stale
