@@ -263,9 +263,10 @@ def recheck(
     test's exact merit; ``lead`` becomes the winner's lead over that and the drift restarts.
 
     For KS, where every merit moves by at most ``drift`` on its own, the installed test is
-    re-scored first: if it still beats the runner-up's bound plus ``drift`` it stays; otherwise
-    the contenders are the candidates whose bound plus ``drift`` reaches its exact merit, and
-    the bounds carried over are the old ones plus ``drift``.
+    re-scored first, from the class counts of its true branch (its true counts: the count matrix
+    is read only for the contenders): if it still beats the runner-up's bound plus ``drift`` it
+    stays; otherwise the contenders are the candidates whose bound plus ``drift`` reaches its
+    exact merit, and the bounds carried over are the old ones plus ``drift``.
     """
     merits = node.guard_merits
     b = node.guard_code
@@ -274,17 +275,15 @@ def recheck(
     counts = node.counts
     labels = sorted(counts)
     totals = [counts[c] for c in labels]
-    flat = node.flat()
-    width = node.mat.shape[1]
-    rows = [book.class_of[c] * width for c in labels]
     drift = node.guard_drift
-    cand = node.guard_cand
     n = node.n
-    known = math.nan  # the installed test's exact merit, once found
-    vt = node.vt
+    # the installed test's true counts are those of its true branch
+    passing = node._true
+    assert passing is not None
+    true_counts = passing.counts
+    installed_true = [true_counts.get(c, 0) for c in labels]
     if metric == "ks":
-        column = b if cand is None else int(cand[b])
-        known = ks_of([flat[k + column] for k in rows], totals, int(vt[column]), n)
+        known = ks_of(installed_true, totals, passing.n, n)
         second = node.guard_second + drift
         if known - second > GUARD:
             if drift:
@@ -301,6 +300,7 @@ def recheck(
     else:
         log_tables(n)
         base = entropy_of(totals, n)
+        known = gain_of(installed_true, totals, n, base)
 
         def merit(true: Sequence[int], totals: Sequence[int], size: int) -> float:
             return gain_of(true, totals, n, base)
@@ -314,32 +314,32 @@ def recheck(
     contenders = (merits >= threshold).nonzero()[0]
     if len(contenders) > RECHECK_AT_MOST or contenders[-1] >= node.guard_rows:
         return None
-    keys = book.order_keys()[0]
     codes = contenders.tolist()
+    if b not in codes:
+        return None
+    flat = node.flat()
+    width = node.mat.shape[1]
+    rows = [book.class_of[c] * width for c in labels]
+    vt = node.vt
+    cand = node.guard_cand
     columns = codes if cand is None else cand.take(contenders).tolist()
     exact = [
-        known
-        if code == b and known == known
-        else merit([flat[k + c] for k in rows], totals, int(vt[c]))
+        known if code == b else merit([flat[k + c] for k in rows], totals, int(vt[c]))
         for code, c in zip(codes, columns, strict=True)
     ]
-    best_code, best, best_key = -1, -math.inf, 0
-    installed = math.nan
-    for code, column, m in zip(codes, columns, exact, strict=True):
-        key = int(keys[column])
-        if m > best or (m == best and key < best_key):
-            best_code, best, best_key = code, m, key
-        if code == b:
-            installed = m
-    if math.isnan(installed):
-        return None
+    best = max(exact)
+    winners = [i for i, m in enumerate(exact) if m == best]
+    if len(winners) > 1:  # ties go to the canonical order
+        keys = book.order_keys()[0]
+        winners.sort(key=lambda i: int(keys[columns[i]]))
+    best_code = codes[winners[0]]
     # upper bounds on every merit now (KS: each moved by at most drift; information gain: in
     # the installed test's frame), exact at the contenders
     if ks:
         merits += drift + _CARRY
     else:
         merits *= scale
-        merits += installed - scale * top + spent + _CARRY
+        merits += known - scale * top + spent + _CARRY
     for code, m in zip(codes, exact, strict=True):
         merits[code] = m
     merits[best_code] = -math.inf
