@@ -311,3 +311,11 @@ def test_get_kbs_lists_the_configuration_as_this_release_reads_it(
     new = client.post("/kbs", json={"name": "new"}).json()
     assert new["withdrawn"] == {}
     assert {k["name"]: k for k in client.get("/kbs").json()["kbs"]}["new"] == new
+
+
+def test_a_whole_float_out_of_range_in_a_stored_document_is_not_called_a_fraction() -> None:
+    """The stored path reads a document as written (no ``whole_integers`` first)."""
+    with pytest.raises(ValueError, match=r"got 1000\.0$"):
+        KBConfig.from_stored({"cv_folds": 1000.0})
+    with pytest.raises(ValueError, match=r"got 2\.5, not a whole number"):
+        KBConfig.from_stored({"cv_folds": 2.5})

@@ -382,7 +382,9 @@ def _int_in(name: str, value: object, low: int, high: int | None) -> None:
     if integer and low <= value and (high is None or value <= high):  # type: ignore[operator]
         return
     # a whole float (1.0) was taken as its integer before this: say why 1.5 is not one
-    fraction = ", not a whole number (1.0 stands for 1)" if isinstance(value, float) else ""
+    fraction = ""
+    if isinstance(value, float) and not value.is_integer():
+        fraction = ", not a whole number (1.0 stands for 1)"
     if high is None:
         raise ValueError(f"{name} must be an integer >= {low}, got {_shown(value)}{fraction}")
     raise ValueError(f"{name} must be an integer in [{low}, {high}], got {_shown(value)}{fraction}")
