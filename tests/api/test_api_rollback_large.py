@@ -52,22 +52,23 @@ def slow_events(monkeypatch: pytest.MonkeyPatch, seconds: float) -> None:
 def test_a_rollback_longer_than_the_idle_transaction_timeout_succeeds(
     postgres_url: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """12 experiences undone at 50 ms each were 0.6 s of Python work inside the write
-    transaction, past an idle-in-transaction timeout of 200 ms: 503 (``OperationalError``,
-    the session ended). The state is now built outside the transaction: 200, and the world is
+    """12 experiences undone at 150 ms each were 1.8 s of Python work inside the write
+    transaction, past an idle-in-transaction timeout of 1 s: 503 (``OperationalError``, the
+    session ended). (A timeout of 200 ms ended a plain ``/learn``'s transaction too, under the
+    load of a full run.) The state is now built outside the transaction: 200, and the world is
     the batch rebuild of its log, on this replica and on a fresh start."""
     upgrade_to_head(postgres_url)
     settings = Settings(
         database_url=postgres_url,
         sync_listen=False,
         sync_interval=3600,
-        pg_idle_in_transaction_timeout_ms=200,
+        pg_idle_in_transaction_timeout_ms=1000,
     )
     with TestClient(create_app(settings), raise_server_exceptions=False) as client:
         for i in range(12):
             assert client.post("/learn", json=experience(i)).status_code == 200
         at_0 = client.get("/worlds").json()["worlds"][0]
-        slow_events(monkeypatch, 0.05)
+        slow_events(monkeypatch, 0.15)
         r = client.post("/worlds/w0/rollback", json={"to_version": 0})
         assert r.status_code == 200, r.text
         after = r.json()

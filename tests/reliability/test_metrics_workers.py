@@ -101,7 +101,9 @@ def test_every_scrape_sums_both_workers_and_a_restart_starts_from_zero(
     send(server, REQUESTS)
     answered: set[int] = set()
     health, scrapes = [], []
-    for _ in range(SCRAPES):
+    # at least SCRAPES, and on until both workers answered one (under load one worker can win
+    # the accept of twenty fresh connections in a row)
+    while len(health) < SCRAPES or (answered != workers and len(health) < 10 * SCRAPES):
         pid, samples = scrape(server.port, workers)
         if pid is not None:
             answered.add(pid)
@@ -111,10 +113,10 @@ def test_every_scrape_sums_both_workers_and_a_restart_starts_from_zero(
         live = {int(s.labels["pid"]) for s in samples if s.name == "fdt_worker_info"}
         assert live == workers
     assert answered == workers, "one worker answered every scrape: nothing was summed"
-    assert health == [REQUESTS] * SCRAPES, health
+    assert health == [REQUESTS] * len(health), health
     assert scrapes == sorted(scrapes), scrapes
     # each scrape counts once it is answered: at most the one just before may not be in yet
-    assert SCRAPES - 2 <= scrapes[-1] <= SCRAPES - 1, scrapes
+    assert len(scrapes) - 2 <= scrapes[-1] <= len(scrapes) - 1, scrapes
     assert "each worker has its own /metrics" not in server.tail()
 
     server.stop()

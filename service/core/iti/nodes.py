@@ -4,7 +4,11 @@ Every node keeps, for the instances below it, the per-class counts and, per attr
 value-by-class count table (numeric attributes also keep their distinct values sorted, so the
 candidate cuts can be scanned in order). Missing values stay out of the tables. Only leaves keep
 the training instances, as a multiset of ``(row, label)``. A node whose tables changed since its
-test was last checked is *stale*. The nodes that transposition makes (and often discards unread)
+test was last checked is *stale*, with one exception: a part of a settled leaf that a
+transposition splits (``transpose._leaf``) is left settled, since a settled leaf is pure or no
+candidate test separates its instances, and then neither separates a part's. (That holds while
+``best_test`` declines only such nodes: a stopping rule added there must mark the parts stale.)
+The nodes that transposition makes (and often discards unread)
 get their tables only when first needed: the sums of their children's, or the count of their
 rows.
 
