@@ -5,11 +5,15 @@ from __future__ import annotations
 import random
 from typing import Any
 
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
 from service.core.iti import Attribute, ITITree
 from service.core.iti import tree as tree_module
 from service.core.iti.attributes import Test
 from service.core.iti.nodes import Node
 from service.core.iti.transpose import split_by
+from tests.core.iti.test_tree import METRIC, datasets, incremental
 
 
 def all_nodes(node: Node) -> list[Node]:
@@ -75,3 +79,27 @@ def test_the_parts_of_a_settled_leaf_are_not_revisited_those_of_a_stale_one_are(
     assert failing is not None
     assert passing.stale
     assert failing.stale
+
+
+@settings(max_examples=60, deadline=None)
+@given(data=datasets(max_size=40), metric=METRIC, rng=st.randoms(use_true_random=False))
+def test_any_part_of_a_settled_leaf_is_a_leaf_of_its_own(
+    data: tuple[list[Attribute], list[tuple[Any, str]]], metric: str, rng: random.Random
+) -> None:
+    """What ``transpose._leaf`` rests on (a split settled leaf's parts are left settled): the
+    batch tree of any part of a settled leaf's instances is one leaf. It holds while
+    ``best_test`` declines only pure or inseparable nodes; a stopping rule added there (a
+    minimum size, a merit floor) breaks it, and then the parts must be marked stale."""
+    attributes, examples = data
+    tree = incremental(attributes, examples, metric)
+    for node in all_nodes(tree.root):
+        if node._test is not None or node.stale:
+            continue
+        instances = [
+            ({a.name: v for a, v in zip(attributes, row, strict=True) if v is not None}, label)
+            for (row, label), k in node.gather_rows().items()
+            for _ in range(k)
+        ]
+        for _ in range(3):
+            part = [x for x in instances if rng.random() < 0.5]
+            assert ITITree.batch(attributes, part, metric).root.test is None  # type: ignore[arg-type]
