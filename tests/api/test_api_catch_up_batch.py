@@ -56,6 +56,18 @@ def count_stepped(monkeypatch: pytest.MonkeyPatch) -> list[int]:
     return seen
 
 
+def behind_a_rollback(make_client: ClientFactory) -> tuple[TestClient, TestClient, KBRuntime]:
+    """Replicas A and B of one store, B caught up on ``EVENTS`` learns of w0 that A then rolled
+    back to 0 (B has not seen the rollback): A, B and B's runtime."""
+    a = make_client(sync_interval=3600)
+    b = make_client(sync_interval=3600)
+    learn_many(a, EVENTS)
+    rt_b = runtime(b)
+    rt_b.catch_up()
+    assert a.post("/worlds/w0/rollback", json={"to_version": 0}).status_code == 200
+    return a, b, rt_b
+
+
 def world0(client: TestClient) -> tuple[int, str]:
     w = client.get("/worlds").json()["worlds"][0]
     return w["version"], w["content_hash"]
@@ -170,12 +182,7 @@ def test_events_applied_or_committed_while_the_batch_is_built(
     """While B builds the tail apart, another catch-up of B applies part of it (a notice) and A
     commits more: B installs the build (its memory was a prefix of the same log), applies what
     came after it, and ends at the log's newest version with its content, no event twice."""
-    a = make_client(sync_interval=3600)
-    b = make_client(sync_interval=3600)
-    learn_many(a, EVENTS)
-    rt_b = runtime(b)
-    rt_b.catch_up()
-    assert a.post("/worlds/w0/rollback", json={"to_version": 0}).status_code == 200
+    a, b, rt_b = behind_a_rollback(make_client)
     real = KBRuntime._build_apart
     calls: list[int] = []
 
@@ -206,12 +213,7 @@ def test_a_learn_that_waited_behind_a_rollback_gives_its_transaction_up_to_catch
     """A tail found long inside /learn's write transaction (the rollback committed while the
     learn waited for the world's lock) is not built there: the transaction is given up, the
     world caught up without it, and the learn written again."""
-    a = make_client(sync_interval=3600)
-    b = make_client(sync_interval=3600)
-    learn_many(a, EVENTS)
-    rt_b = runtime(b)
-    rt_b.catch_up()
-    assert a.post("/worlds/w0/rollback", json={"to_version": 0}).status_code == 200
+    _, b, _ = behind_a_rollback(make_client)
     inside: list[bool] = []
     real = KBRuntime.catch_up
 
@@ -274,12 +276,7 @@ def test_a_log_that_outruns_every_build_is_still_caught_up(
     """Each build apart is overtaken by another long rollback: after ``CATCH_UP_ROUNDS`` of
     them the last tail is built inside the read transaction (still outside the lock), so the
     catch-up ends, at the log's newest version."""
-    a = make_client(sync_interval=3600)
-    b = make_client(sync_interval=3600)
-    learn_many(a, EVENTS)
-    rt_b = runtime(b)
-    rt_b.catch_up()
-    assert a.post("/worlds/w0/rollback", json={"to_version": 0}).status_code == 200
+    a, b, rt_b = behind_a_rollback(make_client)
     real = KBRuntime._build_apart
     calls: list[int] = []
 

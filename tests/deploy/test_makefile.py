@@ -54,10 +54,8 @@ def test_serve_logs_at_info_by_default_and_binds_as_documented(kit) -> None:
     )
 
 
-def test_serve_verifies_the_store_once_before_uvicorn(kit) -> None:
-    """With WORKERS > 1 uvicorn exits 0 when its workers' start is refused, so `make serve`
-    runs the start-up's checks first, once, and stops there on a refusal (exit 3 of the check:
-    make's own error)."""
+def serve_two_workers_plan(kit) -> list[str]:
+    """The commands ``make -n serve WORKERS=2`` would run, one per line (continuations joined)."""
     make = kit.tool("make", "GNU make runs the Makefile")
     result = subprocess.run(
         [str(make), "-n", "serve", "WORKERS=2"],
@@ -69,7 +67,14 @@ def test_serve_verifies_the_store_once_before_uvicorn(kit) -> None:
         env=kit.env(),
     )
     assert result.returncode == 0, result.stderr
-    lines = result.stdout.replace("\\\n", " ").splitlines()
+    return result.stdout.replace("\\\n", " ").splitlines()
+
+
+def test_serve_verifies_the_store_once_before_uvicorn(kit) -> None:
+    """With WORKERS > 1 uvicorn exits 0 when its workers' start is refused, so `make serve`
+    runs the start-up's checks first, once, and stops there on a refusal (exit 3 of the check:
+    make's own error)."""
+    lines = serve_two_workers_plan(kit)
     steps = [
         next(i for i, line in enumerate(lines) if needle in line)
         for needle in ("alembic upgrade head", "-m service.runtime.verify", "uvicorn --factory")
@@ -107,18 +112,7 @@ def test_serve_tells_the_check_and_the_workers_how_many_workers_there_are(kit) -
     """``make serve WORKERS=2`` ran two uvicorn workers whose settings said ``FDT_WORKERS=1``,
     so they did not share their metrics (each answered /metrics with its own counts) and the
     check before uvicorn did not create ``FDT_METRICS_DIR``."""
-    make = kit.tool("make", "GNU make runs the Makefile")
-    result = subprocess.run(
-        [str(make), "-n", "serve", "WORKERS=2"],
-        capture_output=True,
-        text=True,
-        check=False,
-        timeout=60,
-        cwd=kit.repo,
-        env=kit.env(),
-    )
-    assert result.returncode == 0, result.stderr
-    lines = result.stdout.replace("\\\n", " ").splitlines()
+    lines = serve_two_workers_plan(kit)
     for needle in ("-m service.runtime.verify", "uvicorn --factory"):
         [line] = [line for line in lines if needle in line]
         assert shlex.split(line)[0] == "FDT_WORKERS=2", line
