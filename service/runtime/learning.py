@@ -399,7 +399,9 @@ class Writer:
     def rollback(self, world: int, to_version: int) -> int:
         """Return ``world`` to the state of ``to_version`` by appending events (never deleting):
         ``unlearn`` for each experience learned since, newest first, and ``learn`` again for each
-        one undone since, oldest first; with them, in the same transaction, a prune decision
+        one undone since, oldest first, each holding the version of the first of them (the
+        rollback's id in the log, ``events.append_rollback``, which the audit page's history
+        groups them by); with them, in the same transaction, a prune decision
         restoring the one in effect at ``to_version`` from the version they leave the world at
         (so its rules are ``to_version``'s). Returns the number of events appended.
 
@@ -507,7 +509,7 @@ class Writer:
             return 0
         built = prepared.built
         assert built is not None
-        events.append_events(
+        events.append_rollback(
             conn,
             [
                 NewEvent(rt.name, world, seq, kind, text, target_event_id=origin)

@@ -3,6 +3,11 @@
 An event is one learning event of one world: ``learn`` (an experience) or ``unlearn`` (the exact
 inverse of an earlier ``learn``, named by ``target_event_id``). ``seq`` is the world's version
 after the event, so version ``N`` of a world is the first ``N`` events of that world.
+
+A rollback's events (``append_rollback``) each name the experience they unlearn or learn again
+(``target_event_id``) and the rollback that appended them (``rollback_first_seq``: the ``seq`` of
+its first event; revision 0006). The replay reads ``kind``, ``experience`` and
+``target_event_id`` only.
 """
 
 from __future__ import annotations
@@ -44,6 +49,9 @@ class EventRecord:
     target_event_id: int | None
     idempotency_key: str | None
     created_at: datetime | None = None  # UTC
+    rollback_first_seq: int | None = None
+    """The ``seq`` of the first event of the rollback that appended this one; None for an event
+    no rollback appended, or one logged before revision 0006 or by a release before it."""
 
 
 def _record(r: Row[tuple[object, ...]]) -> EventRecord:
@@ -58,6 +66,7 @@ def _record(r: Row[tuple[object, ...]]) -> EventRecord:
         target_event_id=m["target_event_id"],
         idempotency_key=m["idempotency_key"],
         created_at=as_utc(m["created_at"]),
+        rollback_first_seq=m["rollback_first_seq"],
     )
 
 
@@ -86,12 +95,25 @@ def append_event(conn: Connection, event: NewEvent) -> int:
     return event_id
 
 
-def append_events(conn: Connection, new: Sequence[NewEvent]) -> None:
-    """Insert ``new`` in one statement (the driver's many-rows insert; their ids are not
-    returned), announced as ``append_event``'s are. A rollback's thousands of events took
-    about a millisecond each as single inserts (docs/api.md)."""
+def append_rollback(conn: Connection, new: Sequence[NewEvent]) -> int | None:
+    """Insert the events of one rollback, ``new`` (in seq order), in one statement (the driver's
+    many-rows insert; their ids are not returned), each with ``rollback_first_seq`` the ``seq``
+    of the first, which is returned (None: no event); announced as ``append_event``'s are. A
+    rollback's thousands of events took about a millisecond each as single inserts
+    (docs/api.md). ValueError unless they are consecutive events of one world each naming its
+    target (what a rollback appends, and what the audit page's history groups by that id)."""
     if not new:
-        return
+        return None
+    first = new[0]
+    for i, e in enumerate(new):
+        if (e.kb, e.world, e.seq) != (first.kb, first.world, first.seq + i):
+            raise ValueError(
+                f"a rollback's events are consecutive events of one world: event {i} is "
+                f"{e.kb!r} w{e.world} seq {e.seq}, after {first.kb!r} w{first.world} "
+                f"seq {first.seq}"
+            )
+        if e.target_event_id is None:
+            raise ValueError(f"a rollback's event names its target: event {i} (seq {e.seq})")
     conn.execute(
         insert(TABLE),
         [
@@ -104,12 +126,14 @@ def append_events(conn: Connection, new: Sequence[NewEvent]) -> None:
                 "target_event_id": e.target_event_id,
                 "idempotency_key": e.idempotency_key,
                 "request_hash": e.request_hash,
+                "rollback_first_seq": first.seq,
             }
             for e in new
         ],
     )
     for e in new:
         note_appended(conn, e.kb, e.world, e.seq)
+    return first.seq
 
 
 def max_seq(conn: Connection, kb: str, world: int) -> int:
@@ -162,20 +186,32 @@ def rollback_events_after(conn: Connection, kb: str, world: int, after_seq: int)
     return int(conn.execute(query).scalar_one())
 
 
-def event_links(
-    conn: Connection, kb: str, world: int
-) -> list[tuple[int, int, EventKind, int | None]]:
-    """``(seq, id, kind, target_event_id)`` of every event of the world, in seq order: the
-    log's shape without its experiences (which experiences each version holds, for showing
-    what a rollback's events undo and where they lead back to)."""
+EventLink = tuple[int, int, EventKind, int | None, int | None]
+"""``(seq, id, kind, target_event_id, rollback_first_seq)`` of one event."""
+
+
+def event_links(conn: Connection, kb: str, world: int) -> list[EventLink]:
+    """``(seq, id, kind, target_event_id, rollback_first_seq)`` of every event of the world, in
+    seq order: the log's shape without its experiences (which experiences each version holds,
+    and which rollback appended each of a rollback's events, for showing what a rollback's
+    events undo and where they lead back to)."""
     query = (
-        select(TABLE.c.seq, TABLE.c.id, TABLE.c.kind, TABLE.c.target_event_id)
+        select(
+            TABLE.c.seq, TABLE.c.id, TABLE.c.kind, TABLE.c.target_event_id,
+            TABLE.c.rollback_first_seq,
+        )
         .where(TABLE.c.kb == kb, TABLE.c.world == world)
         .order_by(TABLE.c.seq)
-    )
+    )  # fmt: skip
     return [
-        (int(seq), int(id_), kind, None if target is None else int(target))
-        for seq, id_, kind, target in conn.execute(query).all()
+        (
+            int(seq),
+            int(id_),
+            kind,
+            None if target is None else int(target),
+            None if rollback is None else int(rollback),
+        )
+        for seq, id_, kind, target, rollback in conn.execute(query).all()
     ]
 
 

@@ -70,7 +70,11 @@ class KnowledgeBaseRow(Base):
 
 
 class EventRow(Base):
-    """One learning event of a world; ``seq`` is the world's version after it (1-based)."""
+    """One learning event of a world; ``seq`` is the world's version after it (1-based).
+
+    ``rollback_first_seq``: for an event a rollback appended, the ``seq`` of that rollback's
+    first event (the same for all its events; revision 0006); NULL for any other event, and for
+    one logged before 0006 or by a release before it. Not part of the replay."""
 
     __tablename__ = "events"
     __table_args__ = (UniqueConstraint("kb", "world", "seq"),)
@@ -85,6 +89,7 @@ class EventRow(Base):
     idempotency_key: Mapped[str | None] = mapped_column(String(200))
     request_hash: Mapped[str | None] = mapped_column(String(64))
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    rollback_first_seq: Mapped[int | None] = mapped_column(Integer)
 
 
 class SnapshotRow(Base):

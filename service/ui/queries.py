@@ -103,8 +103,9 @@ class RollbackGroup:
 
 
 HistoryRow = HistoryEntry | RollbackGroup
-Links = Sequence[tuple[int, int, str, int | None]]
-"""``events.event_links``: (seq, id, kind, target_event_id) of each event, in seq order."""
+Links = Sequence[events.EventLink]
+"""``events.event_links``: (seq, id, kind, target_event_id, rollback_first_seq) of each event,
+in seq order."""
 
 
 LearningEffect = Callable[[Experience], tuple[bool, int, str | None]]
@@ -143,7 +144,7 @@ def world_history(
         page = events.newest_events(conn, kb, world, limit, before_seq=before)
         rolled_back = any(e.target_event_id is not None for e in page)
         links = events.event_links(conn, kb, world) if rolled_back else []
-    seq_of = {event_id: seq for seq, event_id, _, _ in links}
+    seq_of = {link[1]: link[0] for link in links}
     out: list[HistoryEntry] = []
     for event in page:
         experience = experience_from_json(event.experience)
@@ -201,25 +202,37 @@ def _grouped(entries: list[HistoryEntry], links: Links) -> list[HistoryRow]:
 
 def _rollback_runs(links: Links) -> dict[int, tuple[int, int]]:
     """The version of each rollback's event → the versions of that rollback's first and last
-    events. A rollback appends a run of events naming a target: its ``unlearn``s, then its
-    ``learn``s, and never unlearns and learns again one experience (what it unlearns is in
-    effect, what it learns again is not). So a new rollback begins where an ``unlearn``
-    follows a ``learn``, and where a ``learn`` brings back an experience the run unlearned:
-    a rollback to 5 and then one back to 19 were one row, "rollback to version 19", and the
-    rollback to 5 was shown nowhere."""
+    events.
+
+    Since revision 0006 each of a rollback's events holds the version of its first event
+    (``rollback_first_seq``), and the events holding the same one are that rollback's. An event
+    without it (logged before 0006, or by a replica of the release before it during a rolling
+    upgrade) is grouped by the order of the events, never with one that holds it: a rollback
+    appends a run of events naming a target, its ``unlearn``s, then its ``learn``s, and never
+    unlearns and learns again one experience (what it unlearns is in effect, what it learns
+    again is not). So there a new rollback begins where an ``unlearn`` follows a ``learn``,
+    and where a ``learn`` brings back an experience the run unlearned: a rollback to 5 and then
+    one back to 19 were one row, "rollback to version 19", and the rollback to 5 was shown
+    nowhere. The order cannot tell apart two rollbacks that only unlearn, one right after the
+    other, one that only unlearns followed by one that only learns again, nor rollbacks
+    stepping forward (to 1, then 2, then 3); their ids can."""
     runs: list[list[int]] = []
     unlearned: set[int] = set()
-    previous: tuple[int, str] | None = None  # the run's last event: seq, kind
-    for seq, _, kind, target in links:
+    previous: tuple[int, str, int | None] | None = None  # the run's last event: seq, kind, id
+    for seq, _, kind, target, rollback in links:
         if target is None:
             previous = None
             continue
-        joins = (
-            previous is not None
-            and previous[0] == seq - 1
-            and not (previous[1] == "learn" and kind == "unlearn")
-            and not (kind == "learn" and target in unlearned)
-        )
+        if rollback is not None:
+            joins = previous is not None and previous[2] == rollback
+        else:
+            joins = (
+                previous is not None
+                and previous[2] is None
+                and previous[0] == seq - 1
+                and not (previous[1] == "learn" and kind == "unlearn")
+                and not (kind == "learn" and target in unlearned)
+            )
         if joins:
             runs[-1].append(seq)
         else:
@@ -227,7 +240,7 @@ def _rollback_runs(links: Links) -> dict[int, tuple[int, int]]:
             unlearned = set()
         if kind == "unlearn":
             unlearned.add(target)
-        previous = (seq, kind)
+        previous = (seq, kind, rollback)
     return {seq: (run[0], run[-1]) for run in runs for seq in run}
 
 
@@ -247,7 +260,7 @@ def _restored(links: Links, start: int, end: int) -> int | None:
 
     def replay(upto: int) -> set[int]:
         active: set[int] = set()
-        for seq, event_id, kind, target in links:
+        for seq, event_id, kind, target, _ in links:
             if seq > upto:
                 break
             origin = event_id if target is None else target
@@ -260,7 +273,7 @@ def _restored(links: Links, start: int, end: int) -> int | None:
     active: set[int] = set()
     total = 0
     signatures = [(0, 0)]  # per version, from 0
-    for seq, event_id, kind, target in links:
+    for seq, event_id, kind, target, _ in links:
         if seq > end:
             break
         origin = event_id if target is None else target
@@ -274,7 +287,7 @@ def _restored(links: Links, start: int, end: int) -> int | None:
     if len(signatures) <= end:
         return None
     goal = signatures[end]
-    by_rollback = {seq for seq, _, _, target in links if target is not None}
+    by_rollback = {link[0] for link in links if link[3] is not None}
     equal = [v for v in range(start - 1, -1, -1) if signatures[v] == goal]
     for v in sorted(equal, key=lambda v: (v in by_rollback, -v)):
         if replay(v) == active:

@@ -1,6 +1,7 @@
 """Alembic owns the schema: empty → head, head → base → head with data, models == migrations,
 revision 0002 moving recorded decisions into batches and back, 0003 dropping an unused index, 0004
-adding the prune decisions, 0005 repairing a store of the withdrawn 0004."""
+adding the prune decisions, 0005 repairing a store of the withdrawn 0004, 0006 adding the
+rollback ids of the events."""
 
 from __future__ import annotations
 
@@ -548,6 +549,94 @@ def test_0005_repairs_a_store_of_the_withdrawn_0004(
     upgrade_to_head(url)
     with engine.connect() as conn:
         assert conn.execute(text("SELECT count(*) FROM snapshots")).scalar() >= 1
+    engine.dispose()
+
+
+def _history(client: Any) -> list[Any]:
+    """w0's history on the audit page: (first, last, target) per rollback, else the version."""
+    from service.ui import queries
+
+    rows = queries.world_history(client.app.state.fdt.db, "default", 0)
+    return [
+        (h.first, h.last, h.to_version) if isinstance(h, queries.RollbackGroup) else h.version
+        for h in rows
+    ]
+
+
+def _rollback_ids(engine: Engine) -> list[Any]:
+    with engine.connect() as conn:
+        query = text("SELECT rollback_first_seq FROM events ORDER BY seq")
+        return [s for (s,) in conn.execute(query).all()]
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_0006_adds_the_rollback_ids_and_keeps_the_events_both_ways(
+    request: pytest.FixtureRequest, backend: str
+) -> None:
+    """0005 → 0006 adds ``events.rollback_first_seq``, NULL in every event logged before (its
+    rollbacks grouped by their order, as before), and the service stamps its rollbacks' events
+    with it; the trees are the log's either way. 0006 → 0005 drops the column and keeps every
+    event (the old release's inserts, which do not name it, work on both); upgraded again, the
+    ids are gone and the same trees are served."""
+    from fastapi.testclient import TestClient
+
+    from service.app import create_app
+
+    url = url_for(request, backend)
+    engine = create_engine(url)
+    upgrade_to_head(url)
+    downgrade_to(url, "0005")
+    assert "rollback_first_seq" not in {c["name"] for c in inspect(engine).get_columns("events")}
+    t = "2026-12-16T00:00:00+00:00"
+    insert = text(
+        "INSERT INTO events (kb, world, seq, kind, experience, target_event_id, created_at)"
+        " VALUES ('default', 0, :s, :k, :e, :target, :t)"
+    )
+    with engine.begin() as conn:
+        conn.execute(
+            text("INSERT INTO kbs (name, mode, config, created_at) VALUES ('default', 'fuzzy',"
+                 " '{}', :t)"),
+            {"t": t},
+        )  # fmt: skip
+        texts = []
+        for seq in (1, 2, 3):
+            experience = {"percept": {"sensors": [0] * 6, "goal_angle": -90.0 + 60 * seq},
+                          "action": "TFW", "useful": True}  # fmt: skip
+            texts.append(orjson.dumps(experience).decode())
+            conn.execute(insert, {"s": seq, "k": "learn", "e": texts[-1], "target": None, "t": t})
+        ids = list(conn.execute(text("SELECT id FROM events ORDER BY seq")).scalars())
+        # the old release's rollbacks to 2 and then to 1: an unlearn each
+        for seq, origin in ((4, 2), (5, 1)):
+            conn.execute(
+                insert, {"s": seq, "k": "unlearn", "e": texts[origin], "target": ids[origin],
+                         "t": t},
+            )  # fmt: skip
+    upgrade_to_head(url)
+    assert current_revision(engine) == head_revision()
+    assert _rollback_ids(engine) == [None] * 5
+    settings = Settings(database_url=url, auto_migrate=False)
+    with TestClient(create_app(settings)) as client:
+        assert _history(client) == [(4, 5, 1), 3, 2, 1]  # their order cannot tell them apart
+        for to_version in (3, 2):
+            r = client.post("/worlds/w0/rollback", json={"to_version": to_version})
+            assert r.status_code == 200, r.text
+        assert _history(client) == [(8, 8, 2), (6, 7, 3), (4, 5, 1), 3, 2, 1]
+        content = client.app.state.fdt.registry.get("default").kb.content_hash(0)
+    assert _rollback_ids(engine) == [None] * 5 + [6, 6, 8]
+    downgrade_to(url, "0005")
+    assert "rollback_first_seq" not in {c["name"] for c in inspect(engine).get_columns("events")}
+    with engine.connect() as conn:
+        kept = conn.execute(text("SELECT seq, kind, target_event_id FROM events ORDER BY seq"))
+        assert [tuple(r) for r in kept][3:] == [
+            (4, "unlearn", ids[2]), (5, "unlearn", ids[1]), (6, "learn", ids[1]),
+            (7, "learn", ids[2]), (8, "unlearn", ids[2]),
+        ]  # fmt: skip
+    upgrade_to_head(url)
+    assert _rollback_ids(engine) == [None] * 8
+    with TestClient(create_app(settings)) as client:
+        rt = client.app.state.fdt.registry.get("default")
+        assert (rt.kb.version(0), rt.kb.content_hash(0)) == (8, content)
+        assert _history(client) == [(8, 8, 2), (6, 7, 3), (4, 5, 1), 3, 2, 1]  # by their order
     engine.dispose()
 
 

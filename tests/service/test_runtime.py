@@ -239,6 +239,32 @@ def test_rollback_then_replay_from_the_log(database_url: str, registry: Any) -> 
     assert experience_from_json(rows[-1][0]).action == "TSR"  # newest undone first, then older
 
 
+def test_each_rollback_stamps_its_events_and_the_replay_ignores_it(
+    database_url: str, registry: Any
+) -> None:
+    """``Writer.rollback`` writes the version of its first event into each of its events (two
+    rollbacks one right after the other: two ids); the trees a start replays do not depend on
+    them (the same content hash without them, as a log of the release before revision 0006)."""
+    r = registry(database_url)
+    writer = r.writer("default")
+    for angle, action in ((10.0, "TSL"), (-10.0, "TSR"), (90.0, "TLE")):
+        writer.learn([item(angle, action)])
+    assert writer.rollback(0, 2) == 1  # 4
+    assert writer.rollback(0, 1) == 1  # 5
+    assert writer.rollback(0, 3) == 2  # 6, 7
+    rt = r.get("default")
+    engine = create_engine(database_url)
+    with engine.connect() as conn:
+        stamps = conn.execute(text("SELECT rollback_first_seq FROM events ORDER BY seq")).all()
+    assert [s for (s,) in stamps] == [None, None, None, 4, 5, 6, 6]
+    with engine.begin() as conn:
+        conn.execute(text("UPDATE events SET rollback_first_seq = NULL"))
+    engine.dispose()
+    again = registry(database_url)
+    assert again.get("default").kb.version(0) == 7
+    assert again.get("default").kb.content_hash(0) == rt.kb.content_hash(0)
+
+
 def wait_until(condition: Any, timeout: float = 10.0) -> bool:
     deadline = time.monotonic() + timeout
     while not condition():

@@ -66,6 +66,65 @@ def test_unlearn_names_its_target(database: Database) -> None:
     assert (undo.kind, undo.target_event_id) == ("unlearn", first)
 
 
+def test_a_rollbacks_events_hold_the_version_of_its_first(database: Database) -> None:
+    """``append_rollback`` stamps each of a rollback's events with the ``seq`` of its first
+    (revision 0006), which the audit page groups them by; a ``/learn``'s event holds none."""
+    with database.write() as conn:
+        ids = [events.append_event(conn, event(s)) for s in (1, 2, 3)]
+
+    def undo(seq: int, target: int) -> events.NewEvent:
+        return events.NewEvent("default", 1, seq, "unlearn", "{}", target_event_id=target)
+
+    with database.write() as conn:
+        assert events.append_rollback(conn, [undo(4, ids[2]), undo(5, ids[1])]) == 4
+    with database.write() as conn:
+        assert events.append_rollback(conn, [undo(6, ids[0])]) == 6
+        assert events.append_rollback(conn, []) is None
+    with database.read() as conn:
+        log = events.events_of_world(conn, "default", 1)
+        links = events.event_links(conn, "default", 1)
+    assert [e.rollback_first_seq for e in log] == [None, None, None, 4, 4, 6]
+    assert [link[4] for link in links] == [None, None, None, 4, 4, 6]
+    assert [link[3] for link in links] == [None, None, None, ids[2], ids[1], ids[0]]
+
+
+def test_append_rollback_refuses_what_no_rollback_appends(database: Database) -> None:
+    with database.write() as conn:
+        first = events.append_event(conn, event(1))
+    learn = events.NewEvent("default", 1, 2, "learn", "{}", target_event_id=first)
+    gap = events.NewEvent("default", 1, 4, "learn", "{}", target_event_id=first)
+    other = events.NewEvent("default", 2, 3, "learn", "{}", target_event_id=first)
+    refused = [
+        ([learn, gap], "consecutive events of one world: event 1 is 'default' w1 seq 4"),
+        ([learn, other], "event 1 is 'default' w2 seq 3, after 'default' w1 seq 2"),
+        ([event(2)], r"names its target: event 0 \(seq 2\)"),
+    ]
+    for new, message in refused:
+        with pytest.raises(ValueError, match=message), database.write() as conn:
+            events.append_rollback(conn, new)
+    with database.read() as conn:
+        assert events.max_seq(conn, "default", 1) == 1
+
+
+def test_an_event_inserted_without_the_rollback_column_reads_as_none(database: Database) -> None:
+    """A replica of the release before revision 0006 inserts its events (a rollback's too)
+    naming only the columns it knows: they read back without a rollback id."""
+    with database.write() as conn:
+        first = events.append_event(conn, event(1))
+        conn.execute(
+            text(
+                "INSERT INTO events (kb, world, seq, kind, experience, target_event_id,"
+                " idempotency_key, request_hash, created_at)"
+                " VALUES ('default', 1, 2, 'unlearn', '{}', :t, NULL, NULL, :c)"
+            ),
+            {"t": first, "c": "2026-01-01T00:00:00+00:00"},
+        )
+    with database.read() as conn:
+        old = events.events_of_world(conn, "default", 1)[1]
+        assert events.event_links(conn, "default", 1)[1] == (2, old.id, "unlearn", first, None)
+    assert (old.target_event_id, old.rollback_first_seq) == (first, None)
+
+
 def test_snapshots_latest_and_at_most(database: Database) -> None:
     with database.write() as conn:
         for version in (10, 20, 30):

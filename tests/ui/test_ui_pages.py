@@ -853,6 +853,30 @@ def test_a_rollback_undone_by_another_is_two_history_rows(make_ui_client: Any) -
     assert 'diff?kb=default&amp;from=30&amp;to=40">diff' in part
 
 
+def test_rollbacks_stepping_forward_are_a_history_row_each(make_ui_client: Any) -> None:
+    """Rollbacks to 0, 1, 2 and 3 in turn were two rows, "rollback to version 3: 3 events"
+    and "rollback to version 0": the ones to 1 and 2 were named nowhere (their events, each
+    learning one experience again, carried no rollback id before revision 0006)."""
+    client = make_ui_client()
+    body = [
+        {"percept": {"sensors": [0] * 6, "goal_angle": -150.0 + 10 * i}, "action": "TFW",
+         "useful": True}
+        for i in range(3)
+    ]  # fmt: skip
+    assert client.post("/learn", json=body).status_code == 200
+    for to_version in (0, 1, 2, 3):
+        r = client.post("/worlds/w0/rollback", json={"to_version": to_version})
+        assert r.status_code == 200, r.text
+    html = client.get("/ui/worlds/w0").text
+    rows = re.findall(r"<tr class=\"rollback[^\"]*\">\s*<td class=\"num\">(.*?)</tr>", html, re.S)
+    texts = [re.sub(r" ([:;,)])", r"\1", text_of(r)).replace(" – ", "–") for r in rows]
+    assert [t.split()[0] for t in texts] == ["9", "8", "7", "4–6"], texts
+    for text, to_version, events in zip(texts, (3, 2, 1, 0), (1, 1, 1, 3), strict=True):
+        assert f"rollback to version {to_version}: {events} event" in text, text
+    assert "learns again those of version 2" in texts[1]
+    assert 'diff?kb=default&amp;from=7&amp;to=8">diff' in rows[1]
+
+
 @pytest.mark.parametrize(
     ("url", "name"),
     [

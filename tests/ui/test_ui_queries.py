@@ -5,6 +5,8 @@ from __future__ import annotations
 from datetime import UTC, datetime, timedelta
 from typing import Any
 
+from sqlalchemy import text
+
 from service.ui import queries
 
 
@@ -80,3 +82,86 @@ def test_recent_decisions_across_requests(make_ui_client: Any) -> None:
     assert [d.decision_id for d in queries.recent_decisions(state.db, "default", limit=4)] == [
         m["decision_id"] for m in made[::-1][:4]
     ]
+
+
+def _teach(client: Any, n: int, start: int = 0) -> None:
+    """``n`` experiences of w0, each its own (a distinct goal angle)."""
+    body = [
+        {"percept": {"sensors": [0] * 6, "goal_angle": -150.0 + 10 * (start + i)},
+         "action": "TFW", "useful": True}
+        for i in range(n)
+    ]  # fmt: skip
+    assert client.post("/learn", json=body).status_code == 200
+
+
+def _roll_back(client: Any, to_version: int) -> None:
+    r = client.post("/worlds/w0/rollback", json={"to_version": to_version})
+    assert r.status_code == 200, r.text
+
+
+def _rows(client: Any) -> list[Any]:
+    """The history of w0 as (first, last, target) per rollback row, a version per other row."""
+    history = queries.world_history(client.app.state.fdt.db, "default", 0)
+    return [
+        (h.first, h.last, h.to_version) if isinstance(h, queries.RollbackGroup) else h.version
+        for h in history
+    ]
+
+
+def test_rollbacks_stepping_forward_are_one_row_each(make_ui_client: Any) -> None:
+    """Rollbacks to 0, 1, 2 and 3 in turn: the last three each learn one experience again, and
+    the order of the events could not tell them apart: one row, "rollback to version 3: 3
+    events", and the rollbacks to 1 and 2 were shown nowhere."""
+    client = make_ui_client()
+    _teach(client, 3)
+    for to_version in (0, 1, 2, 3):
+        _roll_back(client, to_version)
+    assert _rows(client) == [(9, 9, 3), (8, 8, 2), (7, 7, 1), (4, 6, 0), 3, 2, 1]
+
+
+def test_an_unlearning_rollback_then_a_learning_one_are_two_rows(make_ui_client: Any) -> None:
+    """A rollback that only unlearns (to 1: version 6's experience) and then one that only
+    learns again (to 3: what the rollback to 1 before them unlearned) were one row, "rollback to
+    version 3: 3 events", that unlearned version 6 and learned again versions 2-3."""
+    client = make_ui_client()
+    _teach(client, 3)
+    _roll_back(client, 1)  # 4, 5
+    _teach(client, 1, start=3)  # 6
+    _roll_back(client, 1)  # 7: unlearns 6
+    _roll_back(client, 3)  # 8, 9: learn 2 and 3 again
+    assert _rows(client) == [(8, 9, 3), (7, 7, 1), 6, (4, 5, 1), 3, 2, 1]
+
+
+def test_two_unlearning_rollbacks_in_a_row_are_two_rows(make_ui_client: Any) -> None:
+    client = make_ui_client()
+    _teach(client, 3)
+    _roll_back(client, 2)  # 4
+    _roll_back(client, 1)  # 5
+    assert _rows(client) == [(5, 5, 1), (4, 4, 2), 3, 2, 1]
+
+
+def test_events_without_a_rollback_id_are_grouped_by_their_order(make_ui_client: Any) -> None:
+    """Events written before revision 0006, or by a replica of the release before it during a
+    rolling upgrade, carry no rollback id: the history tells their rollbacks apart by the order
+    of the events, as before, and never joins them to a rollback whose events carry one."""
+    client = make_ui_client()
+    _teach(client, 3)
+    for to_version in (0, 1, 2, 3):
+        _roll_back(client, to_version)
+    db = client.app.state.fdt.db
+    with db.engine.begin() as conn:
+        conn.execute(text("UPDATE events SET rollback_first_seq = NULL"))
+    assert _rows(client) == [(7, 9, 3), (4, 6, 0), 3, 2, 1]  # what the order tells
+    # an old replica's rollback (to 0: unlearns version 1's) right after this release's (to 1)
+    _roll_back(client, 1)  # 10, 11
+    _roll_back(client, 0)  # 12
+    with db.engine.begin() as conn:
+        conn.execute(text("UPDATE events SET rollback_first_seq = NULL WHERE seq = 12"))
+    assert _rows(client)[:2] == [(12, 12, 0), (10, 11, 1)]
+    # and this release's right after an old replica's
+    _teach(client, 3, start=5)  # 13-15
+    _roll_back(client, 14)  # 16
+    _roll_back(client, 13)  # 17
+    with db.engine.begin() as conn:
+        conn.execute(text("UPDATE events SET rollback_first_seq = NULL WHERE seq = 16"))
+    assert _rows(client)[:5] == [(17, 17, 13), (16, 16, 14), 15, 14, 13]
