@@ -15,7 +15,7 @@ from pydantic import RootModel, TypeAdapter, ValidationError
 from starlette.concurrency import run_in_threadpool
 
 from service.api.convert import answer_encoder, to_percept
-from service.api.deps import READ, AppState, KBName, State
+from service.api.deps import KB_NAME_MAX, READ, AppState, KBName, State
 from service.api.errors import (
     TOO_DEEP,
     check_utf8_json,
@@ -286,7 +286,19 @@ async def lean_decide(request: Request) -> Response:
         params = request.query_params
         check_query(query_names_sent(request), DECIDE_QUERY)
         kb = params.get("kb", "default")
-        if len(kb) > 64 or KB_NAME.fullmatch(kb) is None:
+        if len(kb) > KB_NAME_MAX:  # as ``KBName`` on the other routes: the length first
+            raise RequestValidationError(
+                [
+                    {
+                        "loc": ("query", "kb"),
+                        "msg": f"String should have at most {KB_NAME_MAX} characters",
+                        "type": "string_too_long",
+                        "input": kb,
+                        "ctx": {"max_length": KB_NAME_MAX},
+                    }
+                ]
+            )
+        if KB_NAME.fullmatch(kb) is None:
             raise RequestValidationError(
                 [
                     {

@@ -78,8 +78,11 @@ async def app_state(request: Request) -> AppState:
 
 
 State = Annotated[AppState, Depends(app_state)]
+KB_NAME_MAX = 64
+"""Characters of a ``kb`` name at most: a longer one is a ``string_too_long`` 422 (before its
+pattern is checked), on every route, ``/decide``'s own checks included."""
 KBName = Annotated[
-    str, Query(pattern=KB_NAME_PATTERN, max_length=64, description="knowledge base name")
+    str, Query(pattern=KB_NAME_PATTERN, max_length=KB_NAME_MAX, description="knowledge base name")
 ]
 MAX_VERSION = 2**31 - 1
 DECIMAL = re.compile(r"[0-9]+")

@@ -5,7 +5,8 @@ right token is a 401/403 whatever its body holds), the query (a parameter the ro
 take is a 422 naming it and the known ones: a misspelt ``?KB=`` or ``?verison=`` would
 otherwise be ignored, answering for the default knowledge base or the current version; ``kb``
 is taken everywhere, ``ANY_ROUTE``; a parameter given twice is a 422 too, not its last value),
-and
+on a route that takes a body the values of the path and query parameters (``check_params``: a
+``?kb=BAD`` or ``/worlds/w9`` is their 422 whatever the body, as on ``/decide``), and
 a body's ``Content-Encoding`` (a compression such as gzip: a 415, ``check_content_encoding``), a
 JSON body's encoding (UTF-8 only, ``check_utf8_json``) and, on a one-or-many route
 (``BatchRoute``: ``/learn``), a list's length (over ``FDT_MAX_BATCH``: a 413 before any item is
@@ -20,6 +21,7 @@ from typing import Any
 
 from fastapi import Request, Response
 from fastapi.dependencies.models import Dependant
+from fastapi.dependencies.utils import request_params_to_args
 from fastapi.exceptions import RequestValidationError
 from fastapi.routing import APIRoute
 
@@ -51,6 +53,29 @@ def query_names(dependant: Dependant) -> frozenset[str]:
     for sub in dependant.dependencies:
         names |= query_names(sub)
     return frozenset(names)
+
+
+def param_fields(dependant: Dependant) -> tuple[list[Any], list[Any]]:
+    """The path and the query parameters of a route, its sub-dependencies' included."""
+    path, query = list(dependant.path_params), list(dependant.query_params)
+    for sub in dependant.dependencies:
+        sub_path, sub_query = param_fields(sub)
+        path += sub_path
+        query += sub_query
+    return path, query
+
+
+def check_params(request: Request, path: list[Any], query: list[Any]) -> None:
+    """422 for path or query values the route's parameters refuse (``?kb=BAD``, ``/worlds/w9``,
+    ``?kb=`` of 65 characters), with FastAPI's own errors for them, before the body is looked
+    at: FastAPI validates them with the body, after ``CheckedRoute``'s body checks, so a
+    ``POST /learn?kb=BAD`` was a 413 for its list's length, a 415 for a gzip body or a 400 for
+    one not UTF-8, while ``/decide`` (its own checks, in the documented order) answered the
+    ``kb``'s 422."""
+    _, errors = request_params_to_args(path, request.path_params)
+    _, query_errors = request_params_to_args(query, request.query_params)
+    if errors or query_errors:
+        raise RequestValidationError([*errors, *query_errors])
 
 
 def check_query(names: Iterable[str], known: frozenset[str]) -> None:
@@ -112,6 +137,7 @@ class CheckedRoute(APIRoute):
         checks_query = self.checks_query
         takes_body = self.body_field is not None
         checks_batch = self.checks_batch
+        path_fields, query_fields = param_fields(self.dependant)
 
         async def checked(request: Request) -> Response:
             if scope is not None:
@@ -119,6 +145,7 @@ class CheckedRoute(APIRoute):
             if checks_query and request.scope.get("query_string"):
                 check_query(query_names_sent(request), known)
             if takes_body:
+                check_params(request, path_fields, query_fields)
                 check_content_encoding(request.headers.get("content-encoding"))
             if takes_body and is_json_content_type(request.headers.get("content-type")):
                 check_utf8_json(await request.body())  # read once: FastAPI reuses it

@@ -183,3 +183,63 @@ def test_options_lists_the_methods_of_the_path(client: TestClient) -> None:
     # counted under its route (it was "unmatched": the answer came before routing)
     assert 'fdt_requests_total{method="OPTIONS",route="/learn",status="204"} 1.0' in metrics
     assert 'method="OPTIONS",route="unmatched",status="204"' not in metrics
+
+
+@pytest.mark.parametrize(
+    ("method", "path", "loc"),
+    [
+        ("POST", "/learn?kb=BAD", ["query", "kb"]),
+        ("POST", "/decide?kb=BAD", ["query", "kb"]),
+        ("POST", "/worlds/w1/rollback?kb=BAD", ["query", "kb"]),
+        ("POST", "/worlds/w9/rollback", ["path", "world"]),
+    ],
+)
+@pytest.mark.parametrize("body", ["list over FDT_MAX_BATCH", "gzip", "not UTF-8", "invalid"])
+def test_path_and_query_values_are_checked_before_the_body(
+    make_client: Any, sqlite_url: str, method: str, path: str, loc: list[str], body: str
+) -> None:
+    """docs/api.md's order (token, query, body): ``POST /learn?kb=BAD`` was a 413 for its
+    list's length, a 415 for a gzip body, a 400 for one not UTF-8 (the ``kb``'s 422 came after
+    the body's checks, with FastAPI's validation of the body), while ``/decide`` answered the
+    ``kb``'s 422 to all of them."""
+    client = make_client(max_batch=2)
+    item = PERCEPT if path.startswith("/decide") else EXPERIENCE
+    headers = {"content-type": "application/json"}
+    if body == "list over FDT_MAX_BATCH":
+        raw = json.dumps([item] * 3).encode()
+    elif body == "gzip":
+        raw, headers["content-encoding"] = b"\x1f\x8b\x08\x00", "gzip"
+    elif body == "not UTF-8":
+        raw = b'{"a": "\xff"}'
+    else:
+        raw = b"{}"
+    r = client.request(method, path, content=raw, headers=headers)
+    assert r.status_code == 422, r.text
+    (error,) = r.json()["detail"]
+    assert error["loc"] == loc
+    assert error["type"] == "string_pattern_mismatch"
+    assert events_in(sqlite_url) == []
+
+
+@pytest.mark.parametrize(
+    ("method", "path"),
+    [("POST", "/decide"), ("POST", "/learn"), ("GET", "/worlds"), ("GET", "/rules/w0")],
+)
+def test_a_kb_name_too_long_is_the_same_422_on_every_route(
+    client: TestClient, method: str, path: str
+) -> None:
+    """``/decide?kb=`` of 65 characters said "String should match pattern …" where every other
+    route says "String should have at most 64 characters" (its own check of the name)."""
+    body = {"/learn": EXPERIENCE, "/decide": PERCEPT}.get(path)
+    r = client.request(method, path, params={"kb": "a" * 65}, json=body)
+    assert r.status_code == 422, r.text
+    (error,) = r.json()["detail"]
+    assert error == {
+        "loc": ["query", "kb"],
+        "msg": "String should have at most 64 characters",
+        "type": "string_too_long",
+        "input": "a" * 65,
+        "ctx": {"max_length": 64},
+    }
+    ok = client.request(method, path, params={"kb": "a" * 64}, json=body)
+    assert ok.status_code == 404, ok.text  # a name of 64 is well-formed: not found
