@@ -101,7 +101,8 @@ def rules(
         else:
             with rt.at_version(w, version) as past:
                 etag = etag_for(kb, w, version, format, content_tag(config, past, w))
-        if _matches(request.headers.get("if-none-match"), etag):
+        # every If-None-Match line: a list field may come on several (RFC 9110 §5.3)
+        if _matches(", ".join(request.headers.getlist("if-none-match")), etag):
             return Response(status_code=304, headers={"ETag": etag})
     if version is None or version == known:  # CVs run without holding the lock
         rt.prepare_reads([w], report=format != "fll")  # FLL has no CV accuracy

@@ -188,6 +188,22 @@ def test_if_none_match_star_weak_and_current_version(client: TestClient, bodies:
     assert r.headers["etag"].startswith('"default-w0-v1-text-')
 
 
+def test_if_none_match_on_several_lines_is_one_list(client: TestClient, bodies: Any) -> None:
+    """RFC 9110 §5.3: a list field sent on several lines is the list of them all; only the
+    first line was read, so a cache (or proxy) sending its tags on two lines got a 200."""
+    assert client.post("/learn", json=bodies.experience()).status_code == 200
+    etag = client.get("/rules/w0").headers["etag"]
+    for lines in (
+        [("If-None-Match", '"other"'), ("If-None-Match", etag)],
+        [("If-None-Match", etag), ("If-None-Match", '"other"')],
+    ):
+        r = client.get("/rules/w0", headers=lines)
+        assert r.status_code == 304, lines
+        assert r.headers["etag"] == etag
+    stale = [("If-None-Match", '"other"'), ("If-None-Match", '"another"')]
+    assert client.get("/rules/w0", headers=stale).status_code == 200
+
+
 # ---------------------------------------------------------------- metrics and readiness
 
 
