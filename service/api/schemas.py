@@ -545,42 +545,52 @@ class RecordedPerceptOut(BaseModel):
     wall_side: Literal["LE", "RI"] | None = None
 
 
+RECORD_EXAMPLE: dict[str, JsonValue] = {
+    "decision_id": "01a27ca758e64de1176c7970aef00000",
+    "kb": "default",
+    "world": 0,
+    "version": 1,
+    "fired_rules": ["w0:dfe88090"],
+    "percept": {
+        "sensors": [0, 0, 0, 0, 0, 0],
+        "goal_angle": 30.0,
+        "robot_id": None,
+        "wall_side": None,
+    },
+    "decision": {
+        "decision_id": "01a27ca758e64de1176c7970aef00000",
+        "kb": "default",
+        "world": 0,
+        "knowledge_world": 0,
+        "propagated": False,
+        "explore": False,
+        "explore_reason": None,
+        "turn": 30.0,
+        "term": "TSL",
+        "wall_side": None,
+        "version": 1,
+        "rules": [
+            {
+                "id": "w0:dfe88090",
+                "world": 0,
+                "text": "IF TRUE THEN turn is TSL",
+                "strength": 1.0,
+                "classes": {"TSL": 1.0},
+            }
+        ],
+        "fuzzified": {
+            "GRL": {"LB": 0.0, "LE": 0.0, "SL": 1.0, "FR": 0.0, "SR": 0.0, "RI": 0.0, "RB": 0.0}
+        },
+        "activation": {"TSL": 1.0},
+    },
+}
+"""A real record: the default knowledge base after one experience (w0, goal_angle 30, TSL,
+useful), the same percept decided. Its ``decision`` is the answer ``/decide`` gave, with the
+rule that fired (``fired_rules``) and w0's memberships (``GRL`` alone)."""
+
+
 class DecisionRecordOut(BaseModel):
-    model_config = ConfigDict(
-        json_schema_extra={
-            "examples": [
-                {
-                    "decision_id": "9f1c2e3d4b5a69788796a5b4c3d2e1f0",
-                    "kb": "default",
-                    "world": 0,
-                    "version": 1,
-                    "fired_rules": ["w0:76c03b7d"],
-                    "percept": {
-                        "sensors": [0, 0, 0, 0, 0, 0],
-                        "goal_angle": 30.0,
-                        "robot_id": None,
-                        "wall_side": None,
-                    },
-                    "decision": {
-                        "decision_id": "9f1c2e3d4b5a69788796a5b4c3d2e1f0",
-                        "kb": "default",
-                        "world": 0,
-                        "knowledge_world": 0,
-                        "propagated": False,
-                        "explore": False,
-                        "explore_reason": None,
-                        "turn": 30.0,
-                        "term": "TSL",
-                        "wall_side": None,
-                        "version": 1,
-                        "rules": [],
-                        "fuzzified": {},
-                        "activation": {"TSL": 1.0},
-                    },
-                }
-            ]
-        }
-    )
+    model_config = ConfigDict(json_schema_extra={"examples": [RECORD_EXAMPLE]})
 
     decision_id: str
     kb: str

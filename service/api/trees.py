@@ -14,6 +14,25 @@ from service.api.views import read_world
 
 router = APIRouter(tags=["trees"], route_class=CheckedRoute)
 
+TREE_EXAMPLE: dict[str, Any] = {
+    "kb": "default",
+    "world": 0,
+    "version": 1,
+    "examples": 1,
+    "pruned": False,
+    "features": ["GRL"],
+    "root": {
+        "n": 1,
+        "class_counts": {"TSL": 1},
+        "rule_id": "w0:dfe88090",
+        "rule": "R1",
+        "inhibited": False,
+        "over_general": False,
+    },
+}
+"""A real answer: w0 of the default knowledge base after one experience (goal_angle 30, TSL,
+useful); ``rule`` is the rule's label as ``GET /rules`` numbers it."""
+
 
 @router.get(
     "/trees/{world}",
@@ -26,22 +45,7 @@ router = APIRouter(tags=["trees"], route_class=CheckedRoute)
             "description": "the tree",
             "content": {
                 "application/json": {
-                    "example": {
-                        "kb": "default",
-                        "world": 0,
-                        "version": 1,
-                        "examples": 1,
-                        "pruned": False,
-                        "features": ["GRL"],
-                        "root": {
-                            "n": 1,
-                            "class_counts": {"TSL": 1},
-                            "rule_id": "w0:76c03b7d",
-                            "rule": "TSL",
-                            "inhibited": False,
-                            "over_general": False,
-                        },
-                    }
+                    "example": TREE_EXAMPLE,
                 }
             },
         },

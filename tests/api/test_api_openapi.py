@@ -145,3 +145,26 @@ def test_ready_tells_its_caller_what_it_checks_not_how_it_is_built(client: TestC
     assert "``" not in description
     assert description.startswith("200 when the database answers")
     assert "within 4 s" in description
+
+
+def test_the_record_and_tree_examples_are_answers_the_service_gives(client: TestClient) -> None:
+    """The examples of ``GET /decisions/{id}`` and ``GET /trees/{world}`` are those answers
+    for their scenario (one experience in w0, goal_angle 30, TSL, useful; that percept
+    decided), the decision's id aside. The record's example listed a fired rule in
+    ``fired_rules`` while its decision had ``rules: []`` and ``fuzzified: {}`` (a fuzzy w0
+    decision gives its rule and GRL's memberships), and the tree's named its rule by a stale id
+    (``w0:76c03b7d``) and its class (``"rule": "TSL"``) instead of its label (``R1``)."""
+    doc = client.get("/openapi.json").json()
+    record_example = doc["components"]["schemas"]["DecisionRecordOut"]["examples"][0]
+    tree_op = doc["paths"]["/trees/{world}"]["get"]
+    tree_example = tree_op["responses"]["200"]["content"]["application/json"]["example"]
+    percept = {"sensors": [0] * 6, "goal_angle": 30.0}
+    experience = {"percept": percept, "action": "TSL", "useful": True}
+    assert client.post("/learn", json=experience).status_code == 200
+    decision_id = client.post("/decide", json=percept).json()["decision_id"]
+    record = client.get(f"/decisions/{decision_id}").json()
+    expected = json.loads(
+        json.dumps(record_example).replace(record_example["decision_id"], decision_id)
+    )
+    assert record == expected
+    assert client.get("/trees/w0").json() == tree_example
