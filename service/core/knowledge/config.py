@@ -257,7 +257,9 @@ class KBConfig:
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(d) - known)
         if unknown:
-            raise ValueError(f"config has unknown fields: {', '.join(unknown)}")
+            # repr, so an empty or blank name is visible in the message
+            names = ", ".join(n if n.isidentifier() else repr(n) for n in unknown)
+            raise ValueError(f"config has unknown fields: {names}")
         return cls(**d)
 
     @classmethod

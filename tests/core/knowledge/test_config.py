@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import re
 
 import pytest
 
@@ -145,3 +146,9 @@ def test_a_kb_document_with_an_earlier_releases_config_loads() -> None:
     d = KnowledgeBase(KBConfig()).to_json()
     d["config"] = {**d["config"], "near_miss_reading": 2000, "prune_recheck_growth": 1.25}
     assert KnowledgeBase.from_json(d).config.near_miss_reading == 2000
+
+
+@pytest.mark.parametrize(("name", "shown"), [("", "''"), (" ", "' '"), ("a b", "'a b'")])
+def test_an_unknown_field_that_is_no_name_is_shown_quoted(name: str, shown: str) -> None:
+    with pytest.raises(ValueError, match=f"unknown fields: {re.escape(shown)}$"):
+        KBConfig.from_json({name: 1})
