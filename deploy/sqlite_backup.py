@@ -155,6 +155,8 @@ def copy_database(source: sqlite3.Connection, target: Path) -> tuple[str, dict[s
 
 def backup(database: Path, destination: Path, overwrite: bool = False) -> Report:
     """Write a consistent, checked copy of ``database`` to ``destination`` (service may run)."""
+    if destination.is_dir():
+        raise BackupError(f"backup file {str(destination)!r} is a folder; name a file in it")
     if destination.exists() and not overwrite:
         raise BackupError(f"backup file {str(destination)!r} exists; pass --overwrite to replace")
     if destination.resolve() == database.resolve():
@@ -237,6 +239,9 @@ def restore(backup_file: Path, database: Path) -> Report:
     (refused while another process has the database open)."""
     if backup_file.resolve() == database.resolve():
         raise BackupError("backup file and database are the same file")
+    if database.is_dir():
+        # move_aside would rename the folder and put the database in its place
+        raise BackupError(f"database {str(database)!r} is a folder, not a SQLite file")
     if in_use(database):
         raise BackupError(
             f"{str(database)!r} is open in another process (the service?); stop it, then restore"
@@ -285,7 +290,9 @@ def main(argv: Sequence[str] | None = None, environ: Mapping[str, str] = os.envi
                 report = backup(database, args.file, overwrite=args.overwrite)
             else:
                 report = restore(args.file, database)
-    except (BackupError, sqlite3.Error) as error:
+    except (BackupError, sqlite3.Error, OSError) as error:
+        # OSError: a folder this user cannot create or write (the image's user 10001 and
+        # /backups), a path through a file; one line as for every other refusal, no traceback
         print(f"{args.command} failed: {error}", file=sys.stderr)
         return 1
     print(json.dumps(asdict(report), indent=2, sort_keys=True))

@@ -474,3 +474,45 @@ def test_the_tools_docstring_examples_run() -> None:
     result = doctest.testmod(load_tool_module())
     assert result.attempted > 0
     assert result.failed == 0
+
+
+def assert_one_line_refusal(result: subprocess.CompletedProcess[str], command: str) -> str:
+    """Exit status 1 and one line on stderr, ``<command> failed: …``, no traceback."""
+    assert result.returncode == 1, result.stdout + result.stderr
+    assert "Traceback" not in result.stderr, result.stderr
+    lines = result.stderr.splitlines()
+    assert len(lines) == 1, result.stderr
+    assert lines[0].startswith(f"{command} failed: "), result.stderr
+    return lines[0]
+
+
+def test_a_backup_folder_that_cannot_be_made_is_one_line_not_a_traceback(tmp_path: Path) -> None:
+    """A folder the tool cannot create (in the image, user 10001 and ``backup /backups/x``:
+    PermissionError; here a path through a file: NotADirectoryError) ended in a traceback from
+    ``mkdir``, where docs/operations.md promises one line on stderr and exit status 1."""
+    source = tmp_path / "fdt.sqlite3"
+    make_database(source, rows=3)
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    result = run_tool("backup", str(blocker / "backups" / "b.sqlite3"), database=source)
+    assert str(blocker) in assert_one_line_refusal(result, "backup")
+    assert blocker.read_text() == ""
+
+
+def test_a_folder_is_neither_a_backup_file_nor_a_database(tmp_path: Path) -> None:
+    """``backup FOLDER --overwrite`` ended in IsADirectoryError's traceback after copying the
+    whole database; ``restore`` with a folder as the database renamed the folder to
+    ``<name>.pre-restore-…`` and put the database in its place. Both are refused up front."""
+    source = tmp_path / "fdt.sqlite3"
+    make_database(source, rows=3)
+    folder = tmp_path / "backups"
+    folder.mkdir()
+    (folder / "keep").write_text("kept")
+    made = run_tool("backup", str(folder), "--overwrite", database=source)
+    assert "is a folder" in assert_one_line_refusal(made, "backup")
+    assert sorted(p.name for p in folder.iterdir()) == ["keep"]  # no partial copy left either
+
+    restored = run_tool("restore", str(source), database=folder)
+    assert "is a folder" in assert_one_line_refusal(restored, "restore")
+    assert (folder / "keep").read_text() == "kept"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["backups", "fdt.sqlite3"]  # none moved
