@@ -212,14 +212,29 @@ def unknown_variables(environ: Mapping[str, str]) -> list[str]:
 
     >>> unknown_variables({"FDT_TOKEN": "ops:admin", "FDT_LB_API_3": "x", "HOME": "/"})
     ['FDT_TOKEN is not a setting (nearest: FDT_TOKENS)']
+
+    Settings are read whatever the case of their name (pydantic-settings is case-insensitive:
+    ``fdt_max_batch`` sets ``max_batch``), so names are compared so too: ``FDT_Max_Batch`` is
+    the setting, and a misspelled ``fdt_token`` is refused as ``FDT_TOKEN`` is. The project's
+    other variables are read by their exact name.
+
+    >>> environ = {"FDT_Max_Batch": "5", "fdt_token": "x", "fdt_app_dir": "/"}
+    >>> for problem in unknown_variables(environ):
+    ...     print(problem)
+    fdt_app_dir is not a setting (nearest: FDT_APP_DIR)
+    fdt_token is not a setting (nearest: FDT_TOKENS)
     """
-    known = set(setting_names()) | NOT_SETTINGS
+    settings = set(setting_names())
+    known = settings | NOT_SETTINGS
     candidates = sorted(known | {"FDT_LB_BIND", "FDT_LB_API_1", "FDT_TEST_FAULT"})
     problems = []
     for name in sorted(environ):
-        if not name.startswith("FDT_") or name in known or name.startswith(NOT_SETTING_PREFIXES):
+        upper = name.upper()
+        if not upper.startswith("FDT_") or upper in settings or name in NOT_SETTINGS:
             continue
-        [nearest] = difflib.get_close_matches(name, candidates, n=1, cutoff=0.0)
+        if name.startswith(NOT_SETTING_PREFIXES):
+            continue
+        [nearest] = difflib.get_close_matches(upper, candidates, n=1, cutoff=0.0)
         problems.append(f"{name} is not a setting (nearest: {nearest})")
     return problems
 

@@ -294,6 +294,33 @@ def test_an_fdt_variable_that_is_no_setting_is_refused_naming_the_nearest(
     assert "ops-91c2" not in message  # the value is never echoed
 
 
+@pytest.mark.parametrize("name", ["FDT_Max_Batch", "fdt_max_batch", "Fdt_MAX_BATCH"])
+def test_a_setting_named_in_another_case_is_read_not_refused(
+    name: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """pydantic-settings reads ``FDT_*`` names whatever their case, but the check of unknown
+    names compared them as written: ``FDT_Max_Batch=5`` was refused as "not a setting
+    (nearest: FDT_LB_PORT)" although it is the setting, and is read."""
+    monkeypatch.setenv(name, "5")
+    assert settings_from_env().max_batch == 5
+
+
+@pytest.mark.parametrize(
+    ("name", "nearest"), [("fdt_token", "FDT_TOKENS"), ("Fdt_Tokes", "FDT_TOKENS")]
+)
+def test_a_misspelled_setting_in_lower_case_is_refused_too(
+    name: str, nearest: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``fdt_tokens=ops:admin`` turns authentication on (read case-insensitively), but a
+    misspelled ``fdt_token=ops:admin`` was let through unnoticed, authentication left off: the
+    hazard the check of unknown names is there for."""
+    monkeypatch.setenv(name, "ops-91c2:admin")
+    with pytest.raises(SettingsError) as caught:
+        settings_from_env()
+    assert f"{name} is not a setting (nearest: {nearest})" in str(caught.value)
+    assert "ops-91c2" not in str(caught.value)
+
+
 def test_the_projects_own_variables_that_are_no_settings_are_let_through(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
