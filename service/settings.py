@@ -107,9 +107,9 @@ class Settings(BaseSettings):
     max_batch: int = Field(256, ge=1, le=100_000)
     max_body_bytes: int = Field(4_194_304, ge=1024)
     decision_retention: int = Field(100_000, ge=1)
-    decision_flush_interval: float = Field(0.2, gt=0, le=60)
+    decision_flush_interval: float = Field(0.2, gt=0, le=60, allow_inf_nan=False)
     snapshot_every: int = Field(200, ge=1)
-    sync_interval: float = Field(0.5, gt=0, le=3600)
+    sync_interval: float = Field(0.5, gt=0, le=3600, allow_inf_nan=False)
     sync_listen: bool = True
     verify_on_start: bool = True
     history_cache_size: int = Field(16, ge=1)

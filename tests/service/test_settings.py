@@ -321,6 +321,20 @@ def test_a_misspelled_setting_in_lower_case_is_refused_too(
     assert "ops-91c2" not in str(caught.value)
 
 
+@pytest.mark.parametrize("name", ["FDT_DECISION_FLUSH_INTERVAL", "FDT_SYNC_INTERVAL"])
+@pytest.mark.parametrize("value", ["nan", "NaN", "-nan"])
+def test_a_nan_interval_is_refused_as_not_a_number(
+    name: str, value: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``nan`` fails every comparison, so it was refused with a rule it does not break
+    ("Input should be less than or equal to 60"), which sent the operator looking for a
+    number that was too large."""
+    monkeypatch.setenv(name, value)
+    with pytest.raises(SettingsError) as caught:
+        settings_from_env()
+    assert str(caught.value) == f"invalid configuration: {name}: Input should be a finite number"
+
+
 def test_the_projects_own_variables_that_are_no_settings_are_let_through(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
