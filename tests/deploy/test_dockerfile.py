@@ -191,6 +191,10 @@ def test_the_build_context_leaves_out_local_state() -> None:
     patterns = dockerignore_patterns()
     for path in (".venv", ".git", "data/fdt.sqlite3", "demo-output/report.md", "tests/x.py"):
         assert ignored(path, patterns), path
+    # what the Makefile's sweep writes and what a `pip wheel .` from the checkout leaves (both in
+    # .gitignore): sent to the daemon with every build before, pictures and a copy of the code
+    for path in ("sweep-output/seed-0/report.md", "build/lib/service/app.py"):
+        assert ignored(path, patterns), path
     assert not ignored("service/app.py", patterns)
 
 
