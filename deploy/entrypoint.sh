@@ -15,6 +15,11 @@ set -eu
 # The folder holding alembic.ini: /app in the image, the checkout when run from a clone.
 APP_DIR=$(CDPATH='' cd -- "$(dirname -- "$0")/.." && pwd)
 cd "$APP_DIR"
+# The service checks the schema against the migrations of FDT_APP_DIR (service/store/migrate.py):
+# by default the ones this script migrates with, also where the project is installed without edit
+# mode outside the image (which sets FDT_APP_DIR=/app itself).
+: "${FDT_APP_DIR:=$APP_DIR}"
+export FDT_APP_DIR
 
 if [ "$#" -gt 0 ]; then
     exec "$@"

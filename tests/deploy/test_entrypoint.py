@@ -245,6 +245,30 @@ def test_entrypoint_reaches_ready_from_the_image_layout_with_two_workers(
     assert_graceful_stop(process)
 
 
+@pytest.mark.slow
+def test_the_entrypoint_gives_the_service_its_own_migrations_folder(kit, tmp_path: Path) -> None:
+    """Run from an app folder beside a non-editable install without ``FDT_APP_DIR`` (which only
+    the image sets), the entrypoint migrated with its own alembic.ini, then stopped at the
+    check, exit 2: ``no migrations folder at …/site/migrations (FDT_APP_DIR is not set …)``. It
+    now passes its own folder on as ``FDT_APP_DIR``, to the check, uvicorn and any command."""
+    site, app = image_layout(kit, tmp_path)
+    database = tmp_path / "data" / "fdt.sqlite3"
+    database.parent.mkdir()
+    process, _ = serve(kit, app, database, PYTHONPATH=str(site))
+    assert_migrated(database)
+    assert "no migrations folder" not in process.output()
+    assert_graceful_stop(process)
+    given = subprocess.run(
+        [str(app / "deploy" / "entrypoint.sh"), "sh", "-c", 'echo "$FDT_APP_DIR"'],
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=60,
+        env=kit.env(),
+    )
+    assert given.stdout.splitlines() == [str(app)]
+
+
 def forge_a_snapshot(database: Path) -> None:
     """A store whose v4 snapshot of default/w0 is the tree of other experiences, hash
     consistent (tests/service/forgery.py): only the rebuild from the log tells."""
