@@ -95,6 +95,13 @@ def in_memory_sqlite(url: str) -> bool:
     return not path or path == ":memory:" or "mode=memory" in query
 
 
+C_INT_MAX = 2_147_483_647
+"""The largest millisecond timeout SQLite's ``PRAGMA busy_timeout`` and PostgreSQL's
+``lock_timeout`` / ``idle_in_transaction_session_timeout`` take (a C ``int``): SQLite reads a
+larger one as 0, no wait at all, and PostgreSQL refuses it ("Value exceeds integer range"), every
+write transaction or every connection failing."""
+
+
 class Settings(BaseSettings):
     """Service configuration; every field is the env var ``FDT_<NAME>`` (docs/configuration.md)."""
 
@@ -114,8 +121,8 @@ class Settings(BaseSettings):
     verify_on_start: bool = True
     history_cache_size: int = Field(16, ge=1)
     max_robots: int = Field(10_000, ge=1)
-    sqlite_busy_timeout_ms: int = Field(30_000, ge=0)
-    pg_idle_in_transaction_timeout_ms: int = Field(120_000, ge=0)
+    sqlite_busy_timeout_ms: int = Field(30_000, ge=0, le=C_INT_MAX)
+    pg_idle_in_transaction_timeout_ms: int = Field(120_000, ge=0, le=C_INT_MAX)
     pg_keepalives_idle: int = Field(30, ge=1, le=86_400)
     pg_connect_timeout: int = Field(3, ge=2, le=3600)
     sqlite_synchronous: Literal["OFF", "NORMAL", "FULL", "EXTRA"] = "FULL"

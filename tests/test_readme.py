@@ -72,6 +72,8 @@ def test_configuration_ranges_in_the_table_are_the_code_bounds(doc: str) -> None
         cell = rows[f"FDT_{name.upper()}"]
         for bound in _bounds(name):
             shown = {f"{bound:g}", f"{bound:,g}"}
+            if isinstance(bound, int):  # :g writes 2147483647 as 2.14748e+09
+                shown |= {f"{bound}", f"{bound:,}"}
             assert any(form in cell for form in shown), (
                 f"FDT_{name.upper()}: no {bound:g} in {cell!r}"
             )

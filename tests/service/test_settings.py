@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import os
 import re
+import sqlite3
 import subprocess
 import sys
+from contextlib import closing
 from pathlib import Path
 
 import pytest
@@ -333,6 +335,40 @@ def test_a_nan_interval_is_refused_as_not_a_number(
     with pytest.raises(SettingsError) as caught:
         settings_from_env()
     assert str(caught.value) == f"invalid configuration: {name}: Input should be a finite number"
+
+
+@pytest.mark.parametrize(
+    "name", ["FDT_SQLITE_BUSY_TIMEOUT_MS", "FDT_PG_IDLE_IN_TRANSACTION_TIMEOUT_MS"]
+)
+def test_a_timeout_beyond_what_the_databases_take_is_refused(
+    name: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """No upper bound: FDT_SQLITE_BUSY_TIMEOUT_MS=3000000000 became SQLite's busy_timeout 0 (a
+    write finding the lock taken failed at once), and on PostgreSQL the same value failed every
+    write transaction (lock_timeout) or, as the idle timeout, every connection, the start ending
+    in a traceback ("Value exceeds integer range")."""
+    monkeypatch.setenv(name, "2147483648")
+    with pytest.raises(SettingsError) as caught:
+        settings_from_env()
+    assert str(caught.value) == (
+        f"invalid configuration: {name}: Input should be less than or equal to 2147483647"
+    )
+    monkeypatch.setenv(name, "2147483647")
+    assert settings_from_env()
+
+
+def test_the_largest_busy_timeout_accepted_is_the_one_sqlite_applies() -> None:
+    """The bound is SQLite's own: the largest value the setting takes is applied as given, one
+    more is read as 0 (why the bound is there)."""
+    largest = 2_147_483_647
+    assert Settings(sqlite_busy_timeout_ms=largest).sqlite_busy_timeout_ms == largest
+    with pytest.raises(ValidationError, match="less than or equal to 2147483647"):
+        Settings(sqlite_busy_timeout_ms=largest + 1)
+    with closing(sqlite3.connect(":memory:")) as conn:
+        conn.execute(f"PRAGMA busy_timeout={largest}")
+        assert conn.execute("PRAGMA busy_timeout").fetchone() == (largest,)
+        conn.execute(f"PRAGMA busy_timeout={largest + 1}")
+        assert conn.execute("PRAGMA busy_timeout").fetchone() == (0,)
 
 
 def test_the_projects_own_variables_that_are_no_settings_are_let_through(
