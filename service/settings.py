@@ -95,6 +95,13 @@ def in_memory_sqlite(url: str) -> bool:
     return not path or path == ":memory:" or "mode=memory" in query
 
 
+C_INT_MAX = 2_147_483_647
+"""The largest millisecond timeout SQLite's ``PRAGMA busy_timeout`` and PostgreSQL's
+``lock_timeout`` / ``idle_in_transaction_session_timeout`` take (a C ``int``): SQLite reads a
+larger one as 0, no wait at all, and PostgreSQL refuses it ("Value exceeds integer range"), every
+write transaction or every connection failing."""
+
+
 class Settings(BaseSettings):
     """Service configuration; every field is the env var ``FDT_<NAME>`` (docs/configuration.md)."""
 
@@ -107,15 +114,15 @@ class Settings(BaseSettings):
     max_batch: int = Field(256, ge=1, le=100_000)
     max_body_bytes: int = Field(4_194_304, ge=1024)
     decision_retention: int = Field(100_000, ge=1)
-    decision_flush_interval: float = Field(0.2, gt=0, le=60)
+    decision_flush_interval: float = Field(0.2, gt=0, le=60, allow_inf_nan=False)
     snapshot_every: int = Field(200, ge=1)
-    sync_interval: float = Field(0.5, gt=0, le=3600)
+    sync_interval: float = Field(0.5, gt=0, le=3600, allow_inf_nan=False)
     sync_listen: bool = True
     verify_on_start: bool = True
     history_cache_size: int = Field(16, ge=1)
     max_robots: int = Field(10_000, ge=1)
-    sqlite_busy_timeout_ms: int = Field(30_000, ge=0)
-    pg_idle_in_transaction_timeout_ms: int = Field(120_000, ge=0)
+    sqlite_busy_timeout_ms: int = Field(30_000, ge=0, le=C_INT_MAX)
+    pg_idle_in_transaction_timeout_ms: int = Field(120_000, ge=0, le=C_INT_MAX)
     pg_keepalives_idle: int = Field(30, ge=1, le=86_400)
     pg_connect_timeout: int = Field(3, ge=2, le=3600)
     sqlite_synchronous: Literal["OFF", "NORMAL", "FULL", "EXTRA"] = "FULL"
@@ -212,14 +219,29 @@ def unknown_variables(environ: Mapping[str, str]) -> list[str]:
 
     >>> unknown_variables({"FDT_TOKEN": "ops:admin", "FDT_LB_API_3": "x", "HOME": "/"})
     ['FDT_TOKEN is not a setting (nearest: FDT_TOKENS)']
+
+    Settings are read whatever the case of their name (pydantic-settings is case-insensitive:
+    ``fdt_max_batch`` sets ``max_batch``), so names are compared so too: ``FDT_Max_Batch`` is
+    the setting, and a misspelled ``fdt_token`` is refused as ``FDT_TOKEN`` is. The project's
+    other variables are read by their exact name.
+
+    >>> environ = {"FDT_Max_Batch": "5", "fdt_token": "x", "fdt_app_dir": "/"}
+    >>> for problem in unknown_variables(environ):
+    ...     print(problem)
+    fdt_app_dir is not a setting (nearest: FDT_APP_DIR)
+    fdt_token is not a setting (nearest: FDT_TOKENS)
     """
-    known = set(setting_names()) | NOT_SETTINGS
+    settings = set(setting_names())
+    known = settings | NOT_SETTINGS
     candidates = sorted(known | {"FDT_LB_BIND", "FDT_LB_API_1", "FDT_TEST_FAULT"})
     problems = []
     for name in sorted(environ):
-        if not name.startswith("FDT_") or name in known or name.startswith(NOT_SETTING_PREFIXES):
+        upper = name.upper()
+        if not upper.startswith("FDT_") or upper in settings or name in NOT_SETTINGS:
             continue
-        [nearest] = difflib.get_close_matches(name, candidates, n=1, cutoff=0.0)
+        if name.startswith(NOT_SETTING_PREFIXES):
+            continue
+        [nearest] = difflib.get_close_matches(upper, candidates, n=1, cutoff=0.0)
         problems.append(f"{name} is not a setting (nearest: {nearest})")
     return problems
 
