@@ -13,6 +13,7 @@ points it elsewhere.
 from __future__ import annotations
 
 import argparse
+import http.client
 import os
 import sys
 import urllib.error
@@ -46,6 +47,8 @@ def probe(url: str, timeout: float) -> str | None:
         return f"{url} answered {error.code}"
     except (urllib.error.URLError, OSError) as error:
         return f"{url} did not answer: {error}"
+    except (http.client.InvalidURL, ValueError) as error:  # FDT_PORT=abc; an unclosed IPv6 bracket
+        return f"{url} is not a valid address: {error}"
     if 200 <= status < 300:
         return None
     return f"{url} answered {status}"

@@ -124,6 +124,30 @@ def test_the_health_probe_fails_when_nothing_answers(kit) -> None:
     assert f"http://127.0.0.1:{port}/health did not answer" in probe.stderr
 
 
+@pytest.mark.parametrize(
+    ("args", "env", "reason"),
+    [
+        ([], {"FDT_PORT": "abc"}, "nonnumeric port: 'abc'"),
+        (["--base-url", "http://[::1"], {}, "Invalid IPv6 URL"),
+    ],
+)
+def test_the_health_probe_names_an_invalid_address_in_one_line(
+    kit, args: list[str], env: dict[str, str], reason: str
+) -> None:
+    probe = subprocess.run(
+        [sys.executable, str(REPO / "deploy" / "healthcheck.py"), "/health", *args],
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=30,
+        env=kit.env(**env),
+    )
+    assert probe.returncode == 1
+    assert "is not a valid address" in probe.stderr, probe.stderr
+    assert reason in probe.stderr, probe.stderr
+    assert "Traceback" not in probe.stderr
+
+
 def test_the_health_probe_ignores_a_proxy_in_the_environment(kit) -> None:
     """Docker's client ``proxies`` setting puts HTTP_PROXY into every container; the probe sent
     its request for 127.0.0.1 there, failed, and compose never started lb or sim."""
