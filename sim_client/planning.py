@@ -114,13 +114,14 @@ def _shortest_on_grid(
     grid = occupancy_grid(arena, radius, resolution, margin)
     rows, cols = grid.free.shape
     start = grid.cell_of(arena.start.x, arena.start.y)
-    if not grid.free[start]:
+    dist = start_cells(arena, grid, radius)
+    if not dist:
         return None
     gr, gc = arena.goal.y / resolution - 0.5, arena.goal.x / resolution - 0.5
     reach = (arena.goal_radius / resolution) ** 2
-    dist = {start: 0.0}
     parent: dict[tuple[int, int], tuple[int, int]] = {}
-    heap = [(0.0, start)]
+    heap = [(d, cell) for cell, d in sorted(dist.items())]
+    heapq.heapify(heap)
     end: tuple[int, int] | None = None
     while heap:
         d, cell = heapq.heappop(heap)
@@ -147,10 +148,12 @@ def _shortest_on_grid(
     if end is None:
         return None
     cells = [end]
-    while cells[-1] != start:
+    while cells[-1] in parent:
         cells.append(parent[cells[-1]])
     cells.reverse()
-    raw = [(arena.start.x, arena.start.y)] + [grid.centre(c) for c in cells[1:]]
+    # the start point stands for its own cell; a path from a cell beside it keeps that centre
+    first = 1 if cells[0] == start else 0
+    raw = [(arena.start.x, arena.start.y)] + [grid.centre(c) for c in cells[first:]]
     goal = (arena.goal.x, arena.goal.y)
     if len(raw) > 1 and grid.free[grid.cell_of(*goal)]:
         raw[-1] = goal  # aim at the goal's centre: the cut below then meets the disc head-on
@@ -164,6 +167,40 @@ def _shortest_on_grid(
     pts = until_goal(tight, goal, arena.goal_radius)
     length = float(np.hypot(*np.diff(pts, axis=0).T).sum()) if len(pts) > 1 else 0.0
     return ShortestPath(points=pts, length=length)
+
+
+START_REACH = 2
+"""How many cells (Chebyshev) round the start's own cell :func:`start_cells` looks for free
+cells when the start's own is not free."""
+
+
+def start_cells(arena: Arena, grid: OccupancyGrid, radius: float) -> dict[tuple[int, int], float]:
+    """Where the grid search begins, each cell with its distance from the start point.
+
+    The start's own cell when it is free (at distance 0). Otherwise the free cells within
+    :data:`START_REACH` cells of it whose centre the robot reaches on a straight leg from the
+    start that stays ``radius`` clear (:func:`legs_clear`): a start the arena allows (≥ radius
+    from every obstacle) can lie in a cell whose centre is closer than radius + margin to a
+    wall, and the planner said "no path" for it (29.6 mm beside a wall, a legal start, had no
+    path ratio). Empty when there is none of either.
+    """
+    start = grid.cell_of(arena.start.x, arena.start.y)
+    if grid.free[start]:
+        return {start: 0.0}
+    rows, cols = grid.free.shape
+    near = [
+        (r, c)
+        for r in range(start[0] - START_REACH, start[0] + START_REACH + 1)
+        for c in range(start[1] - START_REACH, start[1] + START_REACH + 1)
+        if 0 <= r < rows and 0 <= c < cols and grid.free[r, c]
+    ]
+    if not near:
+        return {}
+    origin = np.array([arena.start.x, arena.start.y])
+    centres = np.array([grid.centre(cell) for cell in near])
+    clear = legs_clear(arena, np.repeat(origin[None], len(near), 0), centres, radius)
+    lengths = np.hypot(*(centres - origin).T)
+    return {cell: float(d) for cell, d, ok in zip(near, lengths, clear, strict=True) if ok}
 
 
 COARSE = 0.01

@@ -10,7 +10,7 @@ from sim_client.arena import EMPTY_EXAMPLE, Arena, arena_from_dict, list_arenas,
 from sim_client.controllers.base import Observation
 from sim_client.episode import run_episode
 from sim_client.metrics import episode_metrics, markdown_table, summarize
-from sim_client.planning import occupancy_grid, shortest_path
+from sim_client.planning import legs_clear, occupancy_grid, shortest_path
 from sim_client.robot import Action
 
 
@@ -183,3 +183,33 @@ def test_the_yardstick_bends_only_as_close_as_the_robot_needs() -> None:
     inner = path.points[1:-1]
     closest = float(arena.clearances(inner[:, 0], inner[:, 1]).min())
     assert 0.0275 <= closest < 0.0285
+
+
+@pytest.mark.parametrize("gap_mm", [27.6, 28.0, 29.0])
+def test_a_start_close_beside_a_wall_has_a_path_and_its_runs_a_ratio(gap_mm: float) -> None:
+    """A start 27.6-29 mm from a wall is legal (the robot's radius is 27.5 mm), but its grid
+    cell's centre lay closer than radius + margin to the wall on both grids: the planner said
+    "no path", and a run straight to the goal got no path ratio."""
+    wall_x = 0.5013
+    start_x = wall_x + gap_mm / 1000
+    arena = arena_from_dict(
+        {
+            "name": "beside",
+            "size": [1.0, 1.0],
+            "start": {"x": start_x, "y": 0.5, "heading": 0.0},
+            "goal": {"x": 0.9, "y": 0.5},
+            "walls": [[wall_x, 0.2, wall_x, 0.8]],
+        }
+    )
+    path = shortest_path(arena)
+    assert path is not None
+    assert path.length == pytest.approx(0.85 - start_x, abs=1e-6)
+    assert path.points[0].tolist() == [start_x, 0.5]
+    a, b = path.points[:-1], path.points[1:]
+    assert legs_clear(arena, a, b, 0.0275).all()
+    trace = run_episode(arena, Straight(), seed=0)
+    metrics = episode_metrics(trace, arena)
+    assert metrics.reached
+    # a straight run; its last 6 mm step ends up to 6 mm inside the goal disc
+    assert metrics.path_ratio is not None
+    assert 1.0 <= metrics.path_ratio < 1.025
