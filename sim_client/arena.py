@@ -253,6 +253,27 @@ def _list(doc: Mapping[str, Any], key: str) -> list[Any]:
     return value
 
 
+def _check_name(name: str) -> None:
+    """An arena's name goes into file names (``run-<controller>-<name>.png``, the baselines'
+    ``<controller>_<name>_s<seed>.png``): a ``/`` or ``\\`` in it wrote the picture into other
+    folders (``../../x`` out of ``--output``), making folders on the way.
+
+    >>> _check_name("a/b")
+    Traceback (most recent call last):
+    ...
+    sim_client.arena.ArenaError: name: must not contain '/' (it is part of file names), got 'a/b'
+    """
+    for bad in ("/", "\\"):
+        if bad in name:
+            raise ArenaError(
+                f"name: must not contain {bad!r} (it is part of file names), got {name!r}"
+            )
+    if name in (".", "..") or any(not ch.isprintable() for ch in name):
+        raise ArenaError(
+            f"name: must be printable and not '.' or '..' (it is part of file names), got {name!r}"
+        )
+
+
 def arena_from_dict(doc: Mapping[str, Any], *, split: Split | None = None) -> Arena:
     """Validate an arena document and build the :class:`Arena` (format: docs/simulator.md §2).
 
@@ -287,6 +308,7 @@ def arena_from_dict(doc: Mapping[str, Any], *, split: Split | None = None) -> Ar
     name = doc.get("name")
     if not isinstance(name, str) or not name:
         raise ArenaError("name: must be a non-empty string")
+    _check_name(name)
     if "size" not in doc:
         raise ArenaError("size: required, [width, height] in metres")
     sx, sy = _pair(doc["size"], "size")

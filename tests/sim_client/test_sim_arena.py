@@ -85,6 +85,11 @@ def test_load_arena_from_a_file(tmp_path: Path) -> None:
             {"boxes": [{"center": [0.85, 0.85], "size": [0.2, 0.2], "angle": 30}]},
             "goal: .* inside an obstacle",
         ),
+        # the name goes into picture file names: "../../x" wrote outside the folder
+        ({"name": "../../escape"}, "name: must not contain '/'"),
+        ({"name": "a\\b"}, "name: must not contain '.+' .it is part of file names., got 'a"),
+        ({"name": ".."}, "name: must be printable and not '.' or '..'"),
+        ({"name": "two\nlines"}, "name: must be printable"),
         # a string of 4 characters passed for a wall and was blamed on walls[0] as a whole
         ({"walls": ["abcd"]}, "walls[0]: must be a list of 4 numbers [x1, y1, x2, y2]"),
         ({"walls": [[0.2, 0.2, "x", 0.4]]}, "walls[0][2]: must be a finite number, got 'x'"),
@@ -137,3 +142,22 @@ def test_a_walled_in_goal_loads_and_the_run_command_warns(
         "55 mm robot (docs/simulator.md §5): the goal may be walled in; its runs get no path "
         "ratio\n"
     )
+
+
+def test_an_arena_named_with_a_path_writes_no_picture_outside(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``run`` named its picture ``run-<controller>-<arena name>.png``: an arena file named
+    ``../../escape`` wrote ``escape.png`` two folders up (making ``run-bug2-..`` on the way)."""
+    from sim_client.cli import main
+
+    work = tmp_path / "a" / "b"
+    work.mkdir(parents=True)
+    arena = tmp_path / "escape.json"
+    arena.write_text(json.dumps({**EMPTY_EXAMPLE, "name": "../../escape"}), encoding="utf-8")
+    monkeypatch.chdir(work)
+    with pytest.raises(SystemExit) as stopped:
+        main(["run", "--arena", str(arena), "--max-steps", "5"])
+    assert stopped.value.code == 2
+    assert "name: must not contain '/'" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["a", "b", "escape.json"]
