@@ -12,7 +12,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from sim_client.arena import Arena
+from sim_client.arena import Arena, ArenaError
 from sim_client.controllers.base import Controller
 from sim_client.controllers.registry import BASELINES
 from sim_client.episode import run_episode
@@ -135,7 +135,17 @@ def run_comparison(
     """Every controller on every arena for every seed; with ``output``, write ``results.md``,
     ``results.json`` and ``<controller>_<arena>_s<seed>.png`` there, once an earlier
     comparison's files there are gone (:func:`clear_previous_comparison`, after
-    :func:`check_comparison_output`), and delete the note ``unfinished.md`` at the end."""
+    :func:`check_comparison_output`), and delete the note ``unfinished.md`` at the end.
+    ``ArenaError`` when two arenas share a name (a file named as a packaged arena): the
+    second's pictures overwrote the first's, the first's were drawn with the second's shortest
+    path, and their rows could not be told apart."""
+    names = [a.name for a in arenas]
+    twice = [n for n in dict.fromkeys(names) if names.count(n) > 1]
+    if twice:
+        raise ArenaError(
+            f"arenas: two arenas are named {twice[0]!r} (their rows and pictures would mix): "
+            "give each arena a name of its own"
+        )
     if output is not None:
         check_comparison_output(output)
         clear_previous_comparison(output, controllers)

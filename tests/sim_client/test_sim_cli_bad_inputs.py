@@ -46,6 +46,13 @@ CASES: list[tuple[str, list[str], int, str]] = [
         2,
         "argument --arenas: eval_open named twice",
     ),
+    # a file named as a packaged arena: one picture overwrote the other, drawn with its path
+    (
+        "arena name twice",
+        ["baselines", "--output", "{tmp}/b", "--arenas", "eval_open,{named_eval_open}"],
+        2,
+        "arenas: two arenas are named 'eval_open'",
+    ),
     # service URLs
     ("url word", ["demo", "--url", "notaurl"], 2, "argument --url: must be an http:// or"),
     ("url ftp", ["demo", "--url", "ftp://x"], 2, "argument --url: must be an http:// or"),
@@ -82,7 +89,19 @@ def test_a_bad_input_is_one_line_and_an_exit_code(
     binary_json.write_bytes(b"\xff\xfe{}")
     a_file = tmp_path / "a-file"
     a_file.write_text("not a folder", encoding="utf-8")
-    names = {"bad_json": bad_json, "binary_json": binary_json, "file": a_file, "tmp": tmp_path}
+    named_eval_open = tmp_path / "mine.json"
+    named_eval_open.write_text(
+        '{"name": "eval_open", "size": [1, 1], "start": {"x": 0.1, "y": 0.1}, '
+        '"goal": {"x": 0.3, "y": 0.3}}',
+        encoding="utf-8",
+    )
+    names = {
+        "bad_json": bad_json,
+        "binary_json": binary_json,
+        "file": a_file,
+        "tmp": tmp_path,
+        "named_eval_open": named_eval_open,
+    }
     args = [a.format(**names) for a in argv]
     with pytest.raises(SystemExit) as caught:
         main(args)
