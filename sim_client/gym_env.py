@@ -10,6 +10,7 @@ collision onset, +100 on reaching the goal. Episodes end when the goal is reache
 
 from __future__ import annotations
 
+import math
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
@@ -41,9 +42,10 @@ class NavigationEnv(gym.Env[np.ndarray, np.ndarray]):
         sensors: SensorModel = DEFAULT_SENSORS,
     ) -> None:
         super().__init__()
+        _check_arguments(speed, max_turn, max_steps)
         self.arena = load_arena(arena) if isinstance(arena, str) else arena
-        self.speed, self.max_turn = speed, max_turn
-        self.max_steps = max_steps or self.arena.max_steps
+        self.speed, self.max_turn = float(speed), float(max_turn)
+        self.max_steps = self.arena.max_steps if max_steps is None else max_steps
         self.robot, self.sensors = robot, sensors
         low = np.array([0.0] * 6 + [-180.0], dtype=np.float32)
         high = np.array([float(SENSOR_MAX)] * 6 + [180.0], dtype=np.float32)
@@ -86,6 +88,29 @@ class NavigationEnv(gym.Env[np.ndarray, np.ndarray]):
         self._last = observation_of(self.arena, self._state, self.np_random, self.sensors)
         info = {"pose": self._state.pose, "collision": result.collision, "contact": result.contact}
         return self._vector(self._last), float(reward), terminated, truncated, info
+
+
+def _check_arguments(speed: float, max_turn: float, max_steps: int | None) -> None:
+    """ValueError naming the argument: a negative ``max_turn`` turned the robot right for a
+    positive action (+ = left), ``max_steps=0`` gave the arena's limit and a negative one ended
+    every episode after one step, a NaN ``speed`` failed only at the first ``step``.
+
+    >>> _check_arguments(0.06, -90.0, None)
+    Traceback (most recent call last):
+    ...
+    ValueError: max_turn: must be a finite number > 0 (degrees per step), got -90.0
+    """
+    for name, value, unit in (("speed", speed, "m/s"), ("max_turn", max_turn, "degrees per step")):
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ValueError(f"{name}: must be a number ({unit}), got {value!r}")
+        if not (math.isfinite(value) and value > 0):
+            raise ValueError(f"{name}: must be a finite number > 0 ({unit}), got {value!r}")
+    if max_steps is not None and (
+        isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1
+    ):
+        raise ValueError(
+            f"max_steps: must be None (the arena's) or an integer >= 1, got {max_steps!r}"
+        )
 
 
 ENV_ID = "FDTNavigator/Khepera-v0"

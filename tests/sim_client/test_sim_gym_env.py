@@ -1,9 +1,11 @@
 from __future__ import annotations
 
+import re
 import warnings
 
 import gymnasium as gym
 import numpy as np
+import pytest
 from gymnasium.utils.env_checker import check_env
 
 from sim_client.gym_env import NavigationEnv, register_env
@@ -48,3 +50,35 @@ def test_a_bare_instance_warns_only_that_it_has_no_spec() -> None:
     assert len(messages) == 1, messages
     assert "not having a spec" in messages[0]
     assert NavigationEnv.metadata["render_modes"] == []
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "says"),
+    [
+        # a negative max_turn turned the robot right for a positive (left) action
+        ({"max_turn": -90.0}, "max_turn: must be a finite number > 0"),
+        ({"max_turn": float("nan")}, "max_turn: must be a finite number > 0"),
+        # a NaN speed failed only at the first step; a negative one never moved the robot
+        ({"speed": float("nan")}, "speed: must be a finite number > 0"),
+        ({"speed": -0.06}, "speed: must be a finite number > 0"),
+        ({"speed": "fast"}, "speed: must be a number"),
+        # 0 gave the arena's limit, a negative limit truncated every episode after one step
+        ({"max_steps": 0}, "max_steps: must be None (the arena's) or an integer >= 1"),
+        ({"max_steps": -3}, "max_steps: must be None"),
+        ({"max_steps": 2.5}, "max_steps: must be None"),
+    ],
+)
+def test_nonsense_arguments_are_refused_naming_the_argument(
+    kwargs: dict[str, object], says: str
+) -> None:
+    with pytest.raises(ValueError, match=re.escape(says)):
+        NavigationEnv("empty", **kwargs)  # type: ignore[arg-type]
+
+
+def test_a_positive_action_turns_left_and_max_steps_limits_the_episode() -> None:
+    env = NavigationEnv("empty", max_turn=90.0, max_steps=2)
+    env.reset(seed=0)
+    _, _, _, truncated, info = env.step(np.array([1.0], dtype=np.float32))
+    assert info["pose"].heading == pytest.approx(90.0)
+    assert not truncated
+    assert env.step(np.array([0.0], dtype=np.float32))[3]
