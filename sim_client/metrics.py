@@ -7,6 +7,7 @@ smaller than a dead band) per metre.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 from collections.abc import Mapping, Sequence
@@ -16,6 +17,7 @@ import numpy as np
 
 from sim_client.arena import Arena
 from sim_client.episode import Trace
+from sim_client.geometry import Pose
 from sim_client.planning import shortest_path
 from sim_client.robot import DEFAULT_ROBOT, RobotSpec
 
@@ -107,10 +109,21 @@ def path_length(trace: Trace) -> float:
     return float(np.hypot(*np.diff(trace.poses[:, 0:2], axis=0).T).sum())
 
 
+def started_arena(trace: Trace, arena: Arena) -> Arena:
+    """``arena`` with its start where the trace began (``run_episode(start=…)``, a training
+    run's random start): the shortest path, and so the path ratio, is measured from there, not
+    from the arena's own start (a run from beside the goal read a ratio far below 1)."""
+    x, y, heading = (float(v) for v in trace.poses[0])
+    if (x, y) == (arena.start.x, arena.start.y):
+        return arena
+    return dataclasses.replace(arena, start=Pose(x, y, heading))
+
+
 def episode_metrics(trace: Trace, arena: Arena, robot: RobotSpec = DEFAULT_ROBOT) -> EpisodeMetrics:
-    """Metrics of one trace in its arena."""
+    """Metrics of one trace in its arena; the path ratio against the shortest path from where
+    the trace began (:func:`started_arena`)."""
     length = path_length(trace)
-    best = shortest_length(arena, robot)
+    best = shortest_length(started_arena(trace, arena), robot)
     ratio = length / best if trace.reached and best and best > 0 else None
     per_m = 1.0 / length if length > 1e-9 else 0.0
     worlds, counts = np.unique(trace.worlds, return_counts=True)

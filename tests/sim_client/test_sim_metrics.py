@@ -1,11 +1,14 @@
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
 from sim_client.arena import load_arena
 from sim_client.controllers.base import Observation
 from sim_client.episode import run_episode
+from sim_client.geometry import Pose
 from sim_client.metrics import (
     episode_metrics,
     heading_change,
@@ -72,3 +75,23 @@ def test_a_pinned_robot_counts_one_collision_and_many_contact_steps() -> None:
 def test_helpers() -> None:
     assert turn_reversals([5, 5, -5, 0.5, -5, 5]) == 2
     assert heading_change(np.array([0.0, 90.0, -90.0])) == 270.0
+
+
+def test_the_path_ratio_of_a_run_from_another_start_is_measured_from_there() -> None:
+    """``run_episode(start=…)`` began elsewhere, but the ratio was taken against the shortest
+    path from the arena's own start: a straight run from beside the goal read about 0.2."""
+    arena = load_arena("empty")
+    start = Pose(0.6, 0.6, 45.0)
+    m = episode_metrics(run_episode(arena, Straight(), seed=0, start=start), arena)
+    assert m.reached
+    straight = math.hypot(arena.goal.x - 0.6, arena.goal.y - 0.6) - arena.goal_radius
+    assert m.shortest_path == pytest.approx(straight, abs=1e-3)
+    # 0.23 m straight; the last 8 mm step ends up to 8 mm inside the disc
+    assert m.path_ratio is not None
+    assert 1.0 <= m.path_ratio < 1.05
+    # the arena's own start is still the yardstick of a run that began there
+    own = episode_metrics(run_episode(arena, Straight(), seed=0), arena)
+    assert own.shortest_path == pytest.approx(
+        math.hypot(arena.goal.x - arena.start.x, arena.goal.y - arena.start.y) - arena.goal_radius,
+        abs=1e-3,
+    )
