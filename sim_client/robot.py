@@ -35,6 +35,11 @@ class RobotSpec:
                 raise ValueError(f"{name}: must be a finite number > 0, got {value!r}")
         if not (0.0 <= self.slip < 0.5):
             raise ValueError(f"slip: must be in [0, 0.5), got {self.slip!r}")
+        # a negative stop_margin let the robot drive 1 cm into a wall a step, and through it
+        for name in ("contact_clearance", "stop_margin"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name}: must be a finite number >= 0, got {value!r}")
 
     @property
     def max_step_length(self) -> float:

@@ -133,3 +133,27 @@ def test_spec_validates() -> None:
         RobotSpec(radius=0.0)
     with pytest.raises(ValueError, match="slip"):
         RobotSpec(slip=0.9)
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        # a negative margin drove the robot 1 cm into the wall a step, and out of the arena
+        ("stop_margin", -0.01),
+        ("stop_margin", math.nan),
+        ("contact_clearance", -0.001),
+        ("contact_clearance", math.inf),
+    ],
+)
+def test_a_negative_or_non_finite_margin_is_refused(field: str, value: float) -> None:
+    with pytest.raises(ValueError, match=f"{field}: must be a finite number >= 0"):
+        RobotSpec(**{field: value})  # type: ignore[arg-type]
+
+
+def test_the_margins_at_zero_still_stop_the_robot_at_the_wall() -> None:
+    spec = RobotSpec(stop_margin=0.0, contact_clearance=0.0)
+    state = RobotState.at(Pose(0.45, 0.5, 0.0))
+    for _ in range(20):
+        state = step(WALL, state, Action(0.0, 0.08), None, spec).state
+    assert state.pose.x <= 0.5 - spec.radius + 1e-9
+    assert state.pose.x == pytest.approx(0.5 - spec.radius, abs=1e-6)
