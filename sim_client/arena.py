@@ -149,7 +149,13 @@ class Arena:
         px = xs[:, None] - seg.ax
         py = ys[:, None] - seg.ay
         ee = seg.ex * seg.ex + seg.ey * seg.ey
-        s = np.clip((px * seg.ex + py * seg.ey) / ee, 0.0, 1.0)
+        # a degenerate edge (a box a subnormal wide) is its start point, as in point_clearance:
+        # dividing by its |e|² gave NaN clearances, and the planner no path
+        along = px * seg.ex + py * seg.ey
+        fraction = np.divide(
+            along, ee, out=np.zeros(px.shape), where=ee > np.finfo(np.float64).tiny
+        )
+        s = np.clip(fraction, 0.0, 1.0)
         best = np.sqrt((px - s * seg.ex) ** 2 + (py - s * seg.ey) ** 2).min(axis=1)
         circ = self.circle_array
         if circ.shape[0]:

@@ -150,7 +150,14 @@ class InflatedObstacles:
         """Inflate ``segments`` (S, 4) and ``circles`` (C, 3) by ``radius``."""
         a, b = segments[:, 0:2], segments[:, 2:4]
         e = b - a
-        n = np.stack([-e[:, 1], e[:, 0]], axis=1) / np.linalg.norm(e, axis=1, keepdims=True)
+        norm = np.linalg.norm(e, axis=1, keepdims=True)
+        # a degenerate segment (a box a subnormal wide) has no sides, only its end circles
+        n = np.divide(
+            np.stack([-e[:, 1], e[:, 0]], axis=1),
+            norm,
+            out=np.zeros_like(e),
+            where=norm > np.finfo(np.float64).tiny,
+        )
         sides = np.concatenate(
             [
                 np.hstack([a + radius * n, b + radius * n]),

@@ -1,8 +1,10 @@
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from sim_client.arena import EMPTY_EXAMPLE, ArenaError, arena_from_dict, list_arenas, load_arena
@@ -161,3 +163,19 @@ def test_an_arena_named_with_a_path_writes_no_picture_outside(
     assert stopped.value.code == 2
     assert "name: must not contain '/'" in capsys.readouterr().err
     assert sorted(p.name for p in tmp_path.rglob("*")) == ["a", "b", "escape.json"]
+
+
+def test_a_box_a_subnormal_wide_is_a_thin_wall_with_a_path_round_it() -> None:
+    """Its two short edges have |e|² = 0 in floating point: Arena.clearances divided by it,
+    every grid cell's clearance was NaN, and the planner found no path (with a RuntimeWarning)."""
+    box = {"center": [0.5, 0.5], "size": [1e-320, 0.1]}
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        arena = arena_from_dict({**EMPTY_EXAMPLE, "boxes": [box]})
+        xs, ys = np.array([0.5, 0.4, 0.5]), np.array([0.6, 0.5, 0.5])
+        assert arena.clearances(xs, ys) == pytest.approx([0.05, 0.1, 0.0])
+        path = shortest_path(arena)
+    assert path is not None
+    straight = shortest_path(arena_from_dict(EMPTY_EXAMPLE))
+    assert straight is not None
+    assert straight.length < path.length < straight.length + 0.02

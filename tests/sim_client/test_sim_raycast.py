@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 from hypothesis import given, settings
@@ -80,3 +81,15 @@ def test_sweep_stops_at_the_inflated_wall_and_lets_the_robot_back_away() -> None
         1.0 - math.sqrt(0.1**2 - 0.05**2),
         abs_tol=1e-8,
     )
+
+
+def test_a_degenerate_segment_inflates_to_its_end_circle_only() -> None:
+    """A box a subnormal wide has edges of length ~1e-320: dividing by their length gave NaN
+    normals (and a RuntimeWarning); such an edge now has no sides, only its round caps."""
+    tiny = np.array([[1.0, 0.0, 1.0, 1e-320]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        inflated = InflatedObstacles.build(tiny, np.zeros((0, 3)), 0.1)
+        free = inflated.sweep(np.array([0.0, 0.0]), np.array([1.0, 0.0]))
+    assert np.isfinite(inflated.normals).all()
+    assert math.isclose(free, 0.9, abs_tol=1e-8)
