@@ -104,12 +104,12 @@ def shortest_path(
     path = _shortest_on_grid(arena, radius, resolution, MARGIN)
     fine, margin = FALLBACK
     if path is None and fine < resolution:
-        path = _shortest_on_grid(arena, radius, fine, margin)
+        path = _shortest_on_grid(arena, radius, fine, margin, entries=True)
     return path
 
 
 def _shortest_on_grid(
-    arena: Arena, radius: float, resolution: float, margin: float
+    arena: Arena, radius: float, resolution: float, margin: float, *, entries: bool = False
 ) -> ShortestPath | None:
     grid = occupancy_grid(arena, radius, resolution, margin)
     rows, cols = grid.free.shape
@@ -145,6 +145,11 @@ def _shortest_on_grid(
                 dist[nxt] = nd
                 parent[nxt] = cell
                 heapq.heappush(heap, (nd, nxt))
+    entry: tuple[float, float] | None = None
+    if end is None and entries:
+        found = goal_entry(arena, grid, dist, radius)
+        if found is not None:
+            end, entry = found
     if end is None:
         return None
     cells = [end]
@@ -155,7 +160,9 @@ def _shortest_on_grid(
     first = 1 if cells[0] == start else 0
     raw = [(arena.start.x, arena.start.y)] + [grid.centre(c) for c in cells[first:]]
     goal = (arena.goal.x, arena.goal.y)
-    if len(raw) > 1 and grid.free[grid.cell_of(*goal)]:
+    if entry is not None:
+        raw.append(entry)  # into the goal's disc where no cell centre of it is free
+    elif len(raw) > 1 and grid.free[grid.cell_of(*goal)]:
         raw[-1] = goal  # aim at the goal's centre: the cut below then meets the disc head-on
     pulled = [0]
     while pulled[-1] < len(raw) - 1:
@@ -167,6 +174,72 @@ def _shortest_on_grid(
     pts = until_goal(tight, goal, arena.goal_radius)
     length = float(np.hypot(*np.diff(pts, axis=0).T).sum()) if len(pts) > 1 else 0.0
     return ShortestPath(points=pts, length=length)
+
+
+ENTRY_SPACING = 0.00025
+"""Spacing (metres) of the points of the goal's disc :func:`goal_entry` tries."""
+ENTRY_POINTS = 2000
+"""At most this many of them (evenly thinned) are paired with the cells beside them."""
+
+
+def goal_entry(
+    arena: Arena,
+    grid: OccupancyGrid,
+    dist: dict[tuple[int, int], float],
+    radius: float,
+) -> tuple[tuple[int, int], tuple[float, float]] | None:
+    """A reached cell and a point of the goal's disc that a straight clear leg joins, the pair
+    of the shortest path through them, when no free cell centre lies in the disc; None if none.
+
+    The arena accepts a goal whose disc the robot's centre can enter anywhere (a band of it
+    ``radius`` from every obstacle), but a band narrower than a cell held no free cell centre,
+    and the planner said "no path" (a 48 mm disc in a 40 mm slot, entered 0.5 mm deep from
+    above). The disc is sampled every :data:`ENTRY_SPACING` (coarser in a disc over 0.1 m in
+    radius); cells within :data:`START_REACH` cells of a point that the search reached are
+    paired with it, and the cheapest 4,096 pairs tried (a bound on the time: past them, None).
+    """
+    r = arena.goal_radius
+    span = (START_REACH + 1) * grid.resolution
+    reached = np.array(list(dist), dtype=float).reshape(-1, 2)  # (row, col) of every cell
+    centres = (reached[:, ::-1] + 0.5) * grid.resolution
+    close = np.hypot(centres[:, 0] - arena.goal.x, centres[:, 1] - arena.goal.y) <= r + span
+    if not close.any():
+        return None  # the search reached nothing beside the disc: walled in
+    near = [(int(row), int(col)) for row, col in reached[close]]
+    centres = centres[close]
+    spacing = max(ENTRY_SPACING, r / 400.0)  # at most 801 × 801 samples, for a huge disc
+    n = math.ceil(r / spacing)
+    offsets = np.arange(-n, n + 1) * spacing
+    ox, oy = np.meshgrid(offsets, offsets)
+    inside = ox * ox + oy * oy <= r * r
+    xs, ys = arena.goal.x + ox[inside], arena.goal.y + oy[inside]
+    keep = (xs > 0.0) & (xs < arena.width) & (ys > 0.0) & (ys < arena.height)
+    xs, ys = xs[keep], ys[keep]
+    clear = np.concatenate(
+        [arena.clearances(xs[k : k + 8192], ys[k : k + 8192]) for k in range(0, len(xs), 8192)]
+        or [np.zeros(0)]
+    )
+    ok = clear >= radius
+    for box in arena.boxes:
+        ok &= ~box.contains_all(xs, ys)
+    points = np.stack([xs[ok], ys[ok]], axis=1)
+    if not len(points):
+        return None
+    points = points[:: max(1, math.ceil(len(points) / ENTRY_POINTS))]
+    gaps = np.hypot(
+        centres[:, None, 0] - points[None, :, 0], centres[:, None, 1] - points[None, :, 1]
+    )
+    costs = np.array([dist[cell] for cell in near])[:, None] + gaps
+    costs[gaps > span] = np.inf
+    order = np.argsort(costs, axis=None, kind="stable")
+    order = order[np.isfinite(costs.ravel()[order])]
+    for k in range(0, min(len(order), 4096), 64):
+        ci, pi = np.unravel_index(order[k : k + 64], costs.shape)
+        clear_legs = legs_clear(arena, centres[ci], points[pi], radius)
+        if clear_legs.any():
+            j = int(np.argmax(clear_legs))
+            return near[int(ci[j])], (float(points[pi[j], 0]), float(points[pi[j], 1]))
+    return None
 
 
 START_REACH = 2

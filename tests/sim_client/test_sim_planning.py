@@ -213,3 +213,20 @@ def test_a_start_close_beside_a_wall_has_a_path_and_its_runs_a_ratio(gap_mm: flo
     # a straight run; its last 6 mm step ends up to 6 mm inside the goal disc
     assert metrics.path_ratio is not None
     assert 1.0 <= metrics.path_ratio < 1.025
+
+
+def test_a_goal_disc_entered_only_by_a_band_thinner_than_a_cell_has_a_path() -> None:
+    """A 48 mm goal disc in a 40 mm slot: the robot's centre can enter it only 0.5 mm deep,
+    above or below the slot (the arena accepts it), but no cell centre of either grid lay in
+    that band, and the planner said "no path" (and ``run`` that the goal may be walled in)."""
+    walls = [[0.8, 0.92, 0.95, 0.92], [0.8, 0.88, 0.95, 0.88]]
+    goal = {"x": 0.9, "y": 0.9, "radius": 0.048}
+    arena = arena_from_dict({**EMPTY_EXAMPLE, "goal": goal, "walls": walls})
+    path = shortest_path(arena)
+    assert path is not None
+    end = path.points[-1]
+    assert math.dist(end, (0.9, 0.9)) == pytest.approx(0.048, abs=1e-6)  # cut at the rim
+    assert arena.clearance(*end) >= 0.0275
+    assert legs_clear(arena, path.points[:-1], path.points[1:], 0.0275).all()
+    straight = math.dist((0.1, 0.1), end)
+    assert path.length == pytest.approx(straight, abs=1e-3)
