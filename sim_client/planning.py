@@ -254,7 +254,7 @@ def start_cells(arena: Arena, grid: OccupancyGrid, radius: float) -> dict[tuple[
     :data:`START_REACH` cells of it whose centre the robot reaches on a straight leg from the
     start that stays ``radius`` clear (:func:`legs_clear`): a start the arena allows (≥ radius
     from every obstacle) can lie in a cell whose centre is closer than radius + margin to a
-    wall, and the planner said "no path" for it (29.6 mm beside a wall, a legal start, had no
+    wall, and the planner said "no path" for it (27.6 mm beside a wall, a legal start, had no
     path ratio). Empty when there is none of either.
     """
     start = grid.cell_of(arena.start.x, arena.start.y)
