@@ -11,6 +11,7 @@ collision onset, +100 on reaching the goal. Episodes end when the goal is reache
 from __future__ import annotations
 
 import math
+import numbers
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
@@ -45,7 +46,7 @@ class NavigationEnv(gym.Env[np.ndarray, np.ndarray]):
         _check_arguments(speed, max_turn, max_steps)
         self.arena = load_arena(arena) if isinstance(arena, str) else arena
         self.speed, self.max_turn = float(speed), float(max_turn)
-        self.max_steps = self.arena.max_steps if max_steps is None else max_steps
+        self.max_steps = self.arena.max_steps if max_steps is None else int(max_steps)
         self.robot, self.sensors = robot, sensors
         low = np.array([0.0] * 6 + [-180.0], dtype=np.float32)
         high = np.array([float(SENSOR_MAX)] * 6 + [180.0], dtype=np.float32)
@@ -101,12 +102,12 @@ def _check_arguments(speed: float, max_turn: float, max_steps: int | None) -> No
     ValueError: max_turn: must be a finite number > 0 (degrees per step), got -90.0
     """
     for name, value, unit in (("speed", speed, "m/s"), ("max_turn", max_turn, "degrees per step")):
-        if isinstance(value, bool) or not isinstance(value, int | float):
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
             raise ValueError(f"{name}: must be a number ({unit}), got {value!r}")
         if not (math.isfinite(value) and value > 0):
             raise ValueError(f"{name}: must be a finite number > 0 ({unit}), got {value!r}")
     if max_steps is not None and (
-        isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1
+        isinstance(max_steps, bool) or not isinstance(max_steps, numbers.Integral) or max_steps < 1
     ):
         raise ValueError(
             f"max_steps: must be None (the arena's) or an integer >= 1, got {max_steps!r}"

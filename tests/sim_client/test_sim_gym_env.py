@@ -82,3 +82,10 @@ def test_a_positive_action_turns_left_and_max_steps_limits_the_episode() -> None
     assert info["pose"].heading == pytest.approx(90.0)
     assert not truncated
     assert env.step(np.array([0.0], dtype=np.float32))[3]
+
+
+def test_numpy_numbers_are_numbers() -> None:
+    env = NavigationEnv(
+        "empty", speed=np.float32(0.06), max_turn=np.float64(90), max_steps=np.int64(4)
+    )
+    assert (env.speed, env.max_turn, env.max_steps) == (pytest.approx(0.06), 90.0, 4)
