@@ -149,7 +149,13 @@ class Arena:
         px = xs[:, None] - seg.ax
         py = ys[:, None] - seg.ay
         ee = seg.ex * seg.ex + seg.ey * seg.ey
-        s = np.clip((px * seg.ex + py * seg.ey) / ee, 0.0, 1.0)
+        # a degenerate edge (a box a subnormal wide) is its start point, as in point_clearance:
+        # dividing by its |e|² gave NaN clearances, and the planner no path
+        along = px * seg.ex + py * seg.ey
+        fraction = np.divide(
+            along, ee, out=np.zeros(px.shape), where=ee > np.finfo(np.float64).tiny
+        )
+        s = np.clip(fraction, 0.0, 1.0)
         best = np.sqrt((px - s * seg.ex) ** 2 + (py - s * seg.ey) ** 2).min(axis=1)
         circ = self.circle_array
         if circ.shape[0]:
@@ -253,6 +259,27 @@ def _list(doc: Mapping[str, Any], key: str) -> list[Any]:
     return value
 
 
+def _check_name(name: str) -> None:
+    """An arena's name goes into file names (``run-<controller>-<name>.png``, the baselines'
+    ``<controller>_<name>_s<seed>.png``): a ``/`` or ``\\`` in it wrote the picture into other
+    folders (``../../x`` out of ``--output``), making folders on the way.
+
+    >>> _check_name("a/b")
+    Traceback (most recent call last):
+    ...
+    sim_client.arena.ArenaError: name: must not contain '/' (it is part of file names), got 'a/b'
+    """
+    for bad in ("/", "\\"):
+        if bad in name:
+            raise ArenaError(
+                f"name: must not contain {bad!r} (it is part of file names), got {name!r}"
+            )
+    if name in (".", "..") or any(not ch.isprintable() for ch in name):
+        raise ArenaError(
+            f"name: must be printable and not '.' or '..' (it is part of file names), got {name!r}"
+        )
+
+
 def arena_from_dict(doc: Mapping[str, Any], *, split: Split | None = None) -> Arena:
     """Validate an arena document and build the :class:`Arena` (format: docs/simulator.md §2).
 
@@ -287,6 +314,7 @@ def arena_from_dict(doc: Mapping[str, Any], *, split: Split | None = None) -> Ar
     name = doc.get("name")
     if not isinstance(name, str) or not name:
         raise ArenaError("name: must be a non-empty string")
+    _check_name(name)
     if "size" not in doc:
         raise ArenaError("size: required, [width, height] in metres")
     sx, sy = _pair(doc["size"], "size")

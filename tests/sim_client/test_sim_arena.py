@@ -1,8 +1,10 @@
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from sim_client.arena import EMPTY_EXAMPLE, ArenaError, arena_from_dict, list_arenas, load_arena
@@ -85,6 +87,11 @@ def test_load_arena_from_a_file(tmp_path: Path) -> None:
             {"boxes": [{"center": [0.85, 0.85], "size": [0.2, 0.2], "angle": 30}]},
             "goal: .* inside an obstacle",
         ),
+        # the name goes into picture file names: "../../x" wrote outside the folder
+        ({"name": "../../escape"}, "name: must not contain '/'"),
+        ({"name": "a\\b"}, "name: must not contain '.+' .it is part of file names., got 'a"),
+        ({"name": ".."}, "name: must be printable and not '.' or '..'"),
+        ({"name": "two\nlines"}, "name: must be printable"),
         # a string of 4 characters passed for a wall and was blamed on walls[0] as a whole
         ({"walls": ["abcd"]}, "walls[0]: must be a list of 4 numbers [x1, y1, x2, y2]"),
         ({"walls": [[0.2, 0.2, "x", 0.4]]}, "walls[0][2]: must be a finite number, got 'x'"),
@@ -137,3 +144,38 @@ def test_a_walled_in_goal_loads_and_the_run_command_warns(
         "55 mm robot (docs/simulator.md §5): the goal may be walled in; its runs get no path "
         "ratio\n"
     )
+
+
+def test_an_arena_named_with_a_path_writes_no_picture_outside(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``run`` named its picture ``run-<controller>-<arena name>.png``: an arena file named
+    ``../../escape`` wrote ``escape.png`` two folders up (making ``run-bug2-..`` on the way)."""
+    from sim_client.cli import main
+
+    work = tmp_path / "a" / "b"
+    work.mkdir(parents=True)
+    arena = tmp_path / "escape.json"
+    arena.write_text(json.dumps({**EMPTY_EXAMPLE, "name": "../../escape"}), encoding="utf-8")
+    monkeypatch.chdir(work)
+    with pytest.raises(SystemExit) as stopped:
+        main(["run", "--arena", str(arena), "--max-steps", "5"])
+    assert stopped.value.code == 2
+    assert "name: must not contain '/'" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["a", "b", "escape.json"]
+
+
+def test_a_box_a_subnormal_wide_is_a_thin_wall_with_a_path_round_it() -> None:
+    """Its two short edges have |e|² = 0 in floating point: Arena.clearances divided by it,
+    every grid cell's clearance was NaN, and the planner found no path (with a RuntimeWarning)."""
+    box = {"center": [0.5, 0.5], "size": [1e-320, 0.1]}
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        arena = arena_from_dict({**EMPTY_EXAMPLE, "boxes": [box]})
+        xs, ys = np.array([0.5, 0.4, 0.5]), np.array([0.6, 0.5, 0.5])
+        assert arena.clearances(xs, ys) == pytest.approx([0.05, 0.1, 0.0])
+        path = shortest_path(arena)
+    assert path is not None
+    straight = shortest_path(arena_from_dict(EMPTY_EXAMPLE))
+    assert straight is not None
+    assert straight.length < path.length < straight.length + 0.02
