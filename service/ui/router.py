@@ -130,6 +130,24 @@ def _well_formed_kb(kb: str | None) -> str | None:
     return kb if kb is not None and re.fullmatch(KB_NAME_PATTERN, kb) else None
 
 
+def signed_in(request: Request, state: AppState) -> dict[str, Any] | None:
+    """Who the login page says the visitor is logged in as: the scopes (in the order read,
+    write, admin) of the token the request presents (the bearer header, else the cookie) when
+    ``FDT_TOKENS`` accepts it, and what carries it (``"header"`` or ``"cookie"``); None when
+    no tokens are configured or no accepted token is presented. The token itself is never
+    part of it: the page names scopes only. The page said "A token is needed" to a visitor
+    whose cookie was valid."""
+    if not state.settings.tokens_configured:
+        return None
+    token = token_from(request)
+    granted = None if token is None else scopes_of(state.settings, token)
+    if not granted:
+        return None
+    scheme, _, given = request.headers.get("authorization", "").partition(" ")
+    via = "header" if scheme.lower() == "bearer" and given.strip() else "cookie"  # as token_from
+    return {"scopes": [s for s in SCOPES if s in granted], "via": via}
+
+
 def _login(
     request: Request,
     state: AppState,
@@ -148,6 +166,7 @@ def _login(
         next=safe_next(target),
         kb=_well_formed_kb(request.query_params.get("kb")),
         cookie_hours=COOKIE_MAX_AGE // 3600,
+        signed_in=signed_in(request, state),
     )
     if status == 401:
         response.headers["WWW-Authenticate"] = "Bearer"

@@ -278,3 +278,59 @@ def test_a_repeated_parameter_is_refused_after_the_token_is_checked(secured: Any
     r = secured.get("/ui/worlds/w1?version=1&version=2", headers={"Authorization": "Bearer reader"})
     assert r.status_code == 422
     assert "version: given more than once" in r.text
+
+
+def test_the_login_page_says_who_is_logged_in_without_the_token(make_ui_client: Any) -> None:
+    """``/ui/login`` said "A token is needed" to a visitor whose cookie held a valid token."""
+    client = make_ui_client(tokens="s3cret-reader:read;s3cret-writer:write")
+    client.cookies.set("fdt_token", "s3cret-writer", path="/ui")
+    r = client.get("/ui/login?next=/ui/worlds/w1%3Fkb%3Ddefault")
+    assert r.status_code == 200
+    assert "A token is needed" not in r.text
+    assert "<h1>You are logged in</h1>" in r.text
+    said = re.search(r'<p id="signed-in">(.*?)</p>', r.text)
+    assert said is not None
+    assert re.sub(r"<[^>]+>", "", said.group(1)) == (
+        "This browser is logged in: its token holds the read, write scopes."
+    )
+    assert "s3cret" not in r.text  # scopes are named, never the token
+    assert '<a id="go-on" href="/ui/worlds/w1?kb=default">' in r.text
+    assert 'id="signed-in-logout" method="post" action="/ui/logout"' in r.text
+    # the default return address is the overview
+    assert '<a id="go-on" href="/ui">Go on to the overview</a>' in client.get("/ui/login").text
+    # a read token: one scope
+    client.cookies.set("fdt_token", "s3cret-reader", path="/ui")
+    one = client.get("/ui/login").text
+    assert re.search(r"holds the <strong>read</strong> scope\.</p>", one)
+    # after a failed attempt the cookie still holds the earlier token: both are said
+    failed = client.get("/ui/login?failed=rejected")
+    assert failed.status_code == 401
+    assert "That token was not accepted" in failed.text
+    assert "This browser is still logged in" in failed.text
+    assert "<details open>" in failed.text  # the form to try again is not folded away
+    assert "s3cret" not in failed.text
+    # a link whose token is refused, opened by a visitor logged in with a cookie
+    link = client.get("/ui?token=s3cret-writer", follow_redirects=False)
+    assert link.status_code == 422
+    assert "This browser is still logged in" in link.text
+    assert "s3cret" not in link.text
+
+
+def test_the_login_page_of_a_stale_or_missing_token_still_asks_for_one(
+    make_ui_client: Any,
+) -> None:
+    client = make_ui_client(tokens=TOKENS)
+    assert "A token is needed" in client.get("/ui/login").text
+    client.cookies.set("fdt_token", "rotated", path="/ui")
+    stale = client.get("/ui/login")
+    assert "A token is needed" in stale.text
+    assert 'id="signed-in"' not in stale.text
+    # a program's bearer header is said to be one (log out cannot drop it)
+    client.cookies.clear()
+    header = client.get("/ui/login", headers={"Authorization": "Bearer viewer"}).text
+    assert "This request carries a token in its Authorization header" in header
+    assert 'id="signed-in-logout"' not in header
+    # with no tokens configured nobody is "logged in": every page is open
+    open_client = make_ui_client()
+    open_client.cookies.set("fdt_token", "anything", path="/ui")
+    assert "no tokens configured" in open_client.get("/ui/login").text

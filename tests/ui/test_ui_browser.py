@@ -362,6 +362,28 @@ def test_a_token_link_from_another_site_asks_first(live: tuple[str, Any], browse
     context.close()
 
 
+def test_the_login_page_of_a_logged_in_visitor(live: tuple[str, Any], browser: Any) -> None:
+    """It said "A token is needed" to a visitor logged in with a valid cookie."""
+    base, _ = live
+    context, page = logged_in(browser, base)
+    response = page.goto(base + "/ui/login")
+    assert response is not None
+    assert response.status == 200
+    assert page.get_by_role("heading", name="You are logged in").is_visible()
+    assert page.locator("#signed-in").inner_text() == (
+        "This browser is logged in: its token holds the read scope."
+    )
+    assert "reader" not in page.content()  # the token is never shown
+    page.get_by_role("link", name="Go on to the overview").click()
+    page.wait_for_url(base + "/ui")
+    page.goto(base + "/ui/login")
+    page.locator("#signed-in-logout").get_by_role("button", name="log out").click()
+    page.wait_for_url(base + "/ui/login")
+    assert page.get_by_role("heading", name="A token is needed").is_visible()
+    assert not [c for c in context.cookies(base + "/ui/") if c["name"] == "fdt_token"]
+    context.close()
+
+
 def test_back_and_forward_over_a_failed_login(live: tuple[str, Any], browser: Any) -> None:
     """A page rendered in answer to the login POST: Back then Forward gave ERR_CACHE_MISS."""
     base, _ = live
