@@ -137,6 +137,28 @@ def apply_filter(page: Any, text: str) -> None:
     page.locator(f'#rule-list[data-filter-applied="{applied}"]').wait_for(state="attached")
 
 
+def live_region(page: Any, element_id: str) -> dict[str, Any]:
+    """What Chromium's accessibility tree, the one screen readers read, holds of the element
+    ``element_id``: its live-region politeness and atomicity, and the text it holds (what a
+    change to it announces)."""
+    cdp = page.context.new_cdp_session(page)
+    try:
+        root = cdp.send("DOM.getDocument", {"depth": 0})["root"]["nodeId"]
+        node = cdp.send("DOM.querySelector", {"nodeId": root, "selector": f"#{element_id}"})
+        described = cdp.send("DOM.describeNode", {"nodeId": node["nodeId"]})
+        backend = described["node"]["backendNodeId"]
+        ax = cdp.send("Accessibility.getPartialAXTree", {"backendNodeId": backend})["nodes"]
+    finally:
+        cdp.detach()
+    mine = next(n for n in ax if n.get("backendDOMNodeId") == backend)
+    assert mine["role"]["value"] == "status", mine
+    props = {p["name"]: p["value"].get("value") for p in mine.get("properties", [])}
+    said = "".join(
+        n["name"]["value"] for n in ax if n.get("parentId") == mine["nodeId"] and "name" in n
+    )
+    return {"live": props.get("live"), "atomic": props.get("atomic"), "said": said}
+
+
 def test_audit_walkthrough(live: tuple[str, Any], browser: Any, ui_kit: Any) -> None:
     base, taught = live
     folder = ui_kit.artifacts
@@ -206,17 +228,30 @@ def test_audit_walkthrough(live: tuple[str, Any], browser: Any, ui_kit: Any) -> 
     assert tree.bounding_box()["width"] > 300
     assert page.locator("table.cv tfoot").inner_text().startswith("mean")
     assert page.locator("table.history tbody tr").count() == 18
+    # what the filter did is said in a live region, so a screen reader announces it (the
+    # "none" was only shown, and the count of matching rules not even that)
+    status = page.get_by_role("status").filter(has_text="the filter")
     apply_filter(page, "TRI")
     assert page.locator("#rule-list li:visible").count() == 1
-    assert page.locator("#rule-filter-empty").is_hidden()
+    assert status.inner_text() == "1 of 5 rules matches the filter."
+    assert live_region(page, "rule-filter-status") == {
+        "live": "polite",
+        "atomic": True,
+        "said": "1 of 5 rules matches the filter.",
+    }
     # a phrase matches whole: "D1 is CL" is not "D1 is not CL" (it matched word by word)
     with_phrase = sum("d1 is cl" in t.lower() for t in rules.all_inner_texts())
     apply_filter(page, "D1  is CL")
     assert page.locator("#rule-list li:visible").count() == with_phrase
+    agrees = "matches" if with_phrase == 1 else "match"
+    assert status.inner_text() == f"{with_phrase} of 5 rules {agrees} the filter."
     apply_filter(page, "D1 is CL, no such class")
     assert page.locator("#rule-list li:visible").count() == 0
-    assert page.locator("#rule-filter-empty").is_visible()  # the list emptied with no word
+    assert status.is_visible()  # the list emptied with no word
+    assert status.inner_text() == "No rule matches the filter."
+    assert live_region(page, "rule-filter-status")["said"] == "No rule matches the filter."
     apply_filter(page, "")
+    assert page.locator("#rule-filter-status").inner_text() == "All 5 rules shown."
     shot(page, folder, "2-world-w1")
 
     # w0 shows its inhibited rule, struck through, in the list and in the tree.
@@ -459,11 +494,16 @@ def test_the_rule_filter_needs_its_script_and_waits_for_a_pause(
     page.goto(base + "/ui/worlds/w1?kb=default")
     assert page.locator("#rule-list li").count() == 5
     assert not page.locator("#rule-filter").is_visible()  # it would do nothing
+    assert page.locator("#rule-filter-status").get_attribute("hidden") is not None
     context.close()
 
     context, page = logged_in(browser, base)
     page.goto(base + "/ui/worlds/w1?kb=default")
     assert page.locator("#rule-filter").is_visible()
+    # the live region is in the page, empty, before anything is typed (one shown at the
+    # moment it is filled is not reliably announced)
+    assert page.locator("#rule-filter-status").get_attribute("hidden") is None
+    assert live_region(page, "rule-filter-status") == {"live": "polite", "atomic": True, "said": ""}
     page.evaluate(
         "() => { window.filterRuns = 0; new MutationObserver(ms => { window.filterRuns +="
         " ms.length; }).observe(document.querySelector('#rule-list'),"

@@ -6,8 +6,9 @@
   // Filter a list (the rules) by what is typed: comma-separated phrases, all of them, each
   // matched whole: "D0 is SC" is not "D0 is not SC", and "R1" is not R10; spaces and case do
   // not count. It runs once typing pauses (a keystroke filtering 700 rules took 0.6 s).
-  // data-filter-empty names what says "none"; the list's data-filter-applied says what the
-  // filter shows now.
+  // data-filter-status names a live region (role=status) that says how many items match, or
+  // that none does, so a screen reader announces what typing did (the "none" was only shown);
+  // the list's data-filter-applied says what the filter shows now.
   var DEBOUNCE_MS = 200;
   var squeeze = function (text) { return text.toLowerCase().replace(/\s+/g, " ").trim(); };
   var wordChar = /[a-z0-9_]/;
@@ -26,7 +27,8 @@
   var setUpFilter = function (input) {
     var items = Array.prototype.slice.call(document.querySelectorAll(input.getAttribute("data-filter")));
     var texts = items.map(function (item) { return squeeze(item.textContent); });
-    var empty = document.querySelector(input.getAttribute("data-filter-empty") || "#none");
+    var status = document.querySelector(input.getAttribute("data-filter-status") || "#none");
+    var noun = function (n) { return n === 1 ? "rule" : "rules"; };
     var list = items.length ? items[0].parentNode : null;
     var timer = null;
     var apply = function () {
@@ -38,7 +40,19 @@
         item.classList.toggle("hidden-by-filter", !shown);
         if (shown) { visible += 1; }
       });
-      if (empty) { empty.hidden = visible > 0; }
+      if (status) {
+        var total = items.length;
+        var text;
+        if (!phrases.length) {
+          text = "All " + total + " " + noun(total) + " shown.";
+        } else if (visible === 0) {
+          text = "No rule matches the filter.";
+        } else {
+          text = visible + " of " + total + " " + noun(total) + " " + (visible === 1 ? "matches" : "match") + " the filter.";
+        }
+        status.classList.toggle("empty", visible === 0);
+        if (status.textContent !== text) { status.textContent = text; }
+      }
       if (list) { list.setAttribute("data-filter-applied", phrases.join(", ")); }
     };
     input.addEventListener("input", function () {
@@ -51,6 +65,9 @@
     // the box does nothing without this script: it is hidden until now
     var holder = input.closest("[data-needs-js]");
     if (holder) { holder.hidden = false; }
+    // the live region is in the page, empty, before its first words: a region shown at the
+    // moment it is filled is not reliably announced
+    if (status) { status.hidden = false; }
   };
 
   // A tree wider than its box opens scrolled to its root (it opened at the far left, the root
