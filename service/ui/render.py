@@ -107,25 +107,45 @@ def ranges(values: list[int]) -> str:
     return ", ".join(str(a) if a == b else f"{a}–{b}" for a, b in runs)
 
 
-INVISIBLE = frozenset(("Cc", "Cf", "Cs", "Co", "Cn", "Zl", "Zp"))
+INVISIBLE = frozenset(("Cc", "Cf", "Cs", "Co", "Cn", "Zl", "Zp", "Zs"))
 """Unicode categories a robot id shows as escapes: controls, format characters (the bidi
 overrides and isolates U+202A–U+202E, U+2066–U+2069, zero-width ones), surrogates, private
-use, unassigned, line and paragraph separators."""
+use, unassigned, line and paragraph separators, and space separators (U+00A0, U+3000 …; the
+plain space only where it would not show, ``visible``)."""
+
+IGNORABLE = (
+    frozenset(
+        (0x034F, 0x115F, 0x1160, 0x17B4, 0x17B5, 0x180B, 0x180C, 0x180D, 0x180F, 0x3164, 0xFFA0)
+    )
+    | frozenset(range(0xFE00, 0xFE10))
+    | frozenset(range(0xE0100, 0xE01F0))
+)
+"""Default-ignorable code points (Unicode's DerivedCoreProperties) of other categories than
+``INVISIBLE``'s: the combining grapheme joiner, the Hangul and Khmer fillers, the variation
+selectors. They draw nothing, so ``r1`` and ``r1`` + U+FE0F looked the same."""
 
 
 def visible(text: str) -> str:
-    r"""``text`` with every character of ``INVISIBLE`` written as a ``\uXXXX`` escape (``\xXX``
-    below 256, ``\UXXXXXXXX`` above the BMP) and a backslash doubled, so that what is shown
-    tells every id apart and nothing in it reorders or hides the page around it.
+    r"""``text`` with every character of ``INVISIBLE`` or ``IGNORABLE`` written as a ``\uXXXX``
+    escape (``\xXX`` below 256, ``\UXXXXXXXX`` above the BMP) and a backslash doubled, so that
+    what is shown tells every id apart and nothing in it reorders or hides the page around it.
+    A plain space is kept only alone between two other characters: at either end, or beside
+    another space (which HTML folds into one), it is ``\x20``, since ``r1`` and ``r1 `` looked
+    the same, and so did ``r 1`` and ``r  1``.
 
     >>> visible("r1\u202eevil"), visible("a\\b"), visible("tab\there"), visible("é")
     ('r1\\u202eevil', 'a\\\\b', 'tab\\x09here', 'é')
+    >>> visible("r 1"), visible(" r1 "), visible("r  1"), visible("r1\u00a0"), visible("r1\ufe0f")
+    ('r 1', '\\x20r1\\x20', 'r\\x20\\x201', 'r1\\xa0', 'r1\\ufe0f')
     """
     out = []
-    for c in text:
+    last = len(text) - 1
+    for i, c in enumerate(text):
         if c == "\\":
             out.append("\\\\")
-        elif unicodedata.category(c) in INVISIBLE:
+        elif c == " " and 0 < i < last and text[i - 1] != " " and text[i + 1] != " ":
+            out.append(c)
+        elif unicodedata.category(c) in INVISIBLE or ord(c) in IGNORABLE:
             n = ord(c)
             out.append(
                 f"\\x{n:02x}" if n < 0x100 else f"\\u{n:04x}" if n < 0x10000 else f"\\U{n:08x}"

@@ -119,3 +119,38 @@ def test_robot_ids_are_isolated_and_their_control_characters_shown(make_ui_clien
         assert shown in page.text, path
         assert "\u202e" not in page.text, path
         assert "\x07" not in page.text, path
+
+
+def test_robot_ids_that_differ_only_in_spaces_or_invisible_marks_are_told_apart(
+    make_ui_client: Any,
+) -> None:
+    """``r1``, ``r1 `` (a trailing space), ``r1`` + U+00A0, ``r  1`` against ``r 1`` (HTML folds
+    the two spaces) and ``r1`` + U+FE0F (a variation selector, drawn as nothing) all looked
+    the same on the pages; each is now shown as itself."""
+    client = make_ui_client()
+    shown = {
+        "r1": "<bdi>r1</bdi>",
+        "r1 ": "<bdi>r1\\x20</bdi>",
+        " r1": "<bdi>\\x20r1</bdi>",
+        "r1\u00a0": "<bdi>r1\\xa0</bdi>",
+        "r1\u3000": "<bdi>r1\\u3000</bdi>",
+        "r 1": "<bdi>r 1</bdi>",
+        "r  1": "<bdi>r\\x20\\x201</bdi>",
+        "r1\ufe0f": "<bdi>r1\\ufe0f</bdi>",
+        "r1\u3164": "<bdi>r1\\u3164</bdi>",
+    }
+    ids = {}
+    for robot in shown:
+        decided = client.post(
+            "/decide", json={"sensors": [0] * 6, "goal_angle": 10.0, "robot_id": robot}
+        )
+        assert decided.status_code == 200, decided.text
+        ids[robot] = decided.json()["decision_id"]
+    time.sleep(0.2)  # the decision flush (0.05 s) for the list of recent decisions
+    listed = client.get("/ui/decisions").text
+    cells = re.findall(r"<td>(<bdi>.*?</bdi>)</td>", listed)
+    assert sorted(cells) == sorted(shown.values())
+    assert len(set(cells)) == len(shown)  # no two look alike
+    for robot, decision_id in ids.items():
+        page = client.get(f"/ui/decisions/{decision_id}").text
+        assert f"<li>robot <strong>{shown[robot]}</strong></li>" in page, repr(robot)
