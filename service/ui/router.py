@@ -213,31 +213,47 @@ def _with_cookie(response: Response, request: Request, token: str) -> Response:
     return response
 
 
-def serve(request: Request, state: AppState, build: Callable[[], Response]) -> Response:
-    """Check the read scope (taking a ``?token=`` into the cookie first) and that no query
-    parameter is repeated, then build the page; errors become HTML pages with the API's status
-    codes."""
+def take_link_token(
+    request: Request, state: AppState, target: str | None = None
+) -> Response | None:
+    """What a ``?token=`` in the address leads to, None when there is none (or an empty one):
+    a repeated ``token`` refused (422) before either is taken; a token not accepted, the login
+    page (401); one holding the write or admin scope, the login page saying it is not taken
+    from a link (422); from another site, the page that asks first; else the cookie set and a
+    redirect to ``target`` (the address without the token, by default)."""
     repeated = pages.repeated_name([name for name, _ in request.query_params.multi_items()])
     if repeated == "token":  # refused before either is taken (which one did the link mean?)
         return _error(request, state, 422, pages.given_twice(repeated))
     given = request.query_params.get("token")
-    if given is not None and given.strip():  # an empty ?token= is no token (the header's holds)
-        token = given.strip()
-        try:
-            authorize(request, state.settings, "read", token=token)
-        except HTTPException as exc:
-            return _login(request, state, exc.status_code, _refused(exc, "in this link"))
-        strong = LINK_SCOPES_REFUSED & (scopes_of(state.settings, token) or frozenset())
-        if strong:
-            # the address, token and all, is written to access logs (uvicorn's, HAProxy's
-            # option httplog): only a read token may travel in one
-            return _login(request, state, 422, link_token_refused(max(strong, key=SCOPES.index)))
-        target = without_token(request)
-        if cross_site(request) and request.cookies.get(COOKIE) != token:
-            # a link on another site: the cookie is not replaced unless the visitor says so
-            # (else any site could log a visitor in under its own token: login CSRF)
-            return _confirm_link_login(request, state, token, target)
-        return _with_cookie(RedirectResponse(target, status_code=303), request, token)
+    if given is None or not given.strip():  # an empty ?token= is no token (the header's holds)
+        return None
+    token = given.strip()
+    try:
+        authorize(request, state.settings, "read", token=token)
+    except HTTPException as exc:
+        return _login(request, state, exc.status_code, _refused(exc, "in this link"), target)
+    strong = LINK_SCOPES_REFUSED & (scopes_of(state.settings, token) or frozenset())
+    if strong:
+        # the address, token and all, is written to access logs (uvicorn's, HAProxy's
+        # option httplog): only a read token may travel in one
+        scope = max(strong, key=SCOPES.index)
+        return _login(request, state, 422, link_token_refused(scope), target)
+    target = target if target is not None else without_token(request)
+    if cross_site(request) and request.cookies.get(COOKIE) != token:
+        # a link on another site: the cookie is not replaced unless the visitor says so
+        # (else any site could log a visitor in under its own token: login CSRF)
+        return _confirm_link_login(request, state, token, target)
+    return _with_cookie(RedirectResponse(target, status_code=303), request, token)
+
+
+def serve(request: Request, state: AppState, build: Callable[[], Response]) -> Response:
+    """Check the read scope (taking a ``?token=`` into the cookie first, ``take_link_token``)
+    and that no query parameter is repeated, then build the page; errors become HTML pages
+    with the API's status codes."""
+    taken = take_link_token(request, state)
+    if taken is not None:
+        return taken
+    repeated = pages.repeated_name([name for name, _ in request.query_params.multi_items()])
     try:
         authorize(request, state.settings, "read")
     except HTTPException as exc:
@@ -380,9 +396,15 @@ LOGIN_FAILURES = {
 @router.get("/login")
 def login_form(request: Request, state: State, failed: str | None = None) -> Response:
     """The login form, returning to ``?next=``; ``failed`` says why the last attempt failed
-    (the POST redirects here: post/redirect/get, so that Back never re-posts the form)."""
+    (the POST redirects here: post/redirect/get, so that Back never re-posts the form). A
+    ``?token=`` is taken as on any page (``take_link_token``), then goes on to ``next``: it
+    was ignored here, the form shown and the token left in the address."""
+    target = safe_next(request.query_params.get("next"))
+    taken = take_link_token(request, state, target)  # it was ignored here, left in the address
+    if taken is not None:
+        return taken
     status, message = LOGIN_FAILURES.get(failed or "", (200, None))
-    return _login(request, state, status, message, safe_next(request.query_params.get("next")))
+    return _login(request, state, status, message, target)
 
 
 @router.post("/login")

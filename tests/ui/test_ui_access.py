@@ -334,3 +334,37 @@ def test_the_login_page_of_a_stale_or_missing_token_still_asks_for_one(
     open_client = make_ui_client()
     open_client.cookies.set("fdt_token", "anything", path="/ui")
     assert "no tokens configured" in open_client.get("/ui/login").text
+
+
+def test_a_token_link_to_the_login_page_logs_in_and_goes_on(make_ui_client: Any) -> None:
+    """``/ui/login?token=reader`` showed the form and left the token in the address."""
+    client = make_ui_client(tokens="reader:read;writer:write")
+    r = client.get(
+        "/ui/login?token=reader&next=/ui/worlds/w1%3Fkb%3Ddefault", follow_redirects=False
+    )
+    assert r.status_code == 303
+    assert r.headers["location"] == "/ui/worlds/w1?kb=default"
+    assert r.headers["set-cookie"].startswith("fdt_token=reader;")
+    assert client.get(r.headers["location"]).status_code == 200
+    # without a next, the overview; a next outside the pages is not followed
+    client.cookies.clear()
+    assert client.get("/ui/login?token=reader", follow_redirects=False).headers["location"] == "/ui"
+    away = client.get("/ui/login?token=reader&next=//evil.example/", follow_redirects=False)
+    assert away.headers["location"] == "/ui"
+    # the link rules of every page hold: a wrong token, a write token, another site, twice
+    client.cookies.clear()
+    wrong = client.get("/ui/login?token=nope&next=/ui/decisions", follow_redirects=False)
+    assert wrong.status_code == 401
+    assert "The token in this link was not accepted" in wrong.text
+    assert 'name="next" value="/ui/decisions"' in wrong.text
+    strong = client.get("/ui/login?token=writer", follow_redirects=False)
+    assert strong.status_code == 422
+    assert "set-cookie" not in strong.headers
+    assert "holds the write scope" in strong.text
+    cross = client.get("/ui/login?token=reader", headers=CROSS, follow_redirects=False)
+    assert cross.status_code == 200
+    assert "set-cookie" not in cross.headers
+    assert "Log in with the token in this link?" in cross.text
+    twice = client.get("/ui/login?token=reader&token=writer", follow_redirects=False)
+    assert twice.status_code == 422
+    assert "set-cookie" not in twice.headers
