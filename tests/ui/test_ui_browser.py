@@ -478,6 +478,29 @@ def test_keyboard_use(live: tuple[str, Any], browser: Any) -> None:
     assert target.count() == 1
     assert target.get_attribute("id") == f"rule-{focused}"
 
+    # the tree's leaf links are passed in one step: a tree of 600 leaves took 600 Tabs to
+    # get past, to the cross-validation and the history
+    page.goto(base + "/ui/worlds/w1?kb=default")
+    page.get_by_role("link", name="GET /trees/w1").focus()
+    page.keyboard.press("Tab")
+    skip = page.get_by_role("link", name="Skip the tree's 5 leaf links")
+    assert page.evaluate("document.activeElement.id") == "skip-tree"
+    assert skip.is_visible()  # shown when focused
+    box = skip.bounding_box()
+    assert box is not None
+    assert box["width"] > 50
+    page.keyboard.press("Enter")
+    page.keyboard.press("Tab")
+    assert page.evaluate("document.activeElement.closest('#cv') !== null"), page.evaluate(
+        "document.activeElement.outerHTML"
+    )
+    page.keyboard.press("Tab")
+    assert not page.evaluate("document.activeElement.classList.contains('rule-link')")
+    page.keyboard.press("Escape")
+    page.locator("h1").click()  # the link is out of sight again once focus leaves it
+    skip_box = skip.bounding_box()
+    assert skip_box is None or skip_box["width"] <= 1
+
     # a decision id pasted with spaces around it (the box's pattern refused it)
     page.goto(base + "/ui/decisions?kb=default")
     page.fill("#decision-id", f"  {taught.decision_ids[0]} ")
