@@ -539,6 +539,49 @@ def test_the_rule_filter_needs_its_script_and_waits_for_a_pause(
     context.close()
 
 
+def test_back_to_a_filtered_page_filters_by_what_the_box_says(
+    live: tuple[str, Any], browser: Any
+) -> None:
+    """Back to a filtered world page showed every rule under the box's restored text."""
+    base, _ = live
+    context, page = logged_in(browser, base)
+    page.goto(base + "/ui/worlds/w1?kb=default")
+    apply_filter(page, "TRI")
+    assert page.locator("#rule-list li:visible").count() == 1
+    page.goto(base + "/ui/decisions?kb=default")
+    page.go_back()
+    page.wait_for_load_state("load")
+    page.evaluate("() => new Promise(r => setTimeout(r, 300))")  # pageshow, then the filter
+    assert page.input_value("#rule-filter") == "TRI"  # the browser brought the text back
+    assert page.locator("#rule-list li:visible").count() == 1
+    assert page.locator("#rule-filter-status").inner_text() == "1 of 5 rules matches the filter."
+    context.close()
+
+
+def test_a_link_to_a_rule_the_filter_hides_shows_it(live: tuple[str, Any], browser: Any) -> None:
+    """A tree leaf linking to a rule the filter hid went nowhere: the rule stayed hidden."""
+    base, _ = live
+    context, page = logged_in(browser, base)
+    page.goto(base + "/ui/worlds/w1?kb=default")
+    apply_filter(page, "TRI")
+    shown = page.locator("#rule-list li:visible").get_attribute("id")
+    leaf = page.locator(f".tree-box a.rule-link:not([href='#{shown}'])").first
+    wanted = leaf.get_attribute("href")
+    assert wanted is not None
+    leaf.focus()
+    page.keyboard.press("Enter")
+    target = page.locator("#rule-list li:target")
+    target.wait_for(state="visible", timeout=5_000)
+    assert f"#{target.get_attribute('id')}" == wanted
+    assert page.input_value("#rule-filter") == ""
+    assert page.locator("#rule-list li:visible").count() == 5
+    assert page.locator("#rule-filter-status").inner_text() == "All 5 rules shown."
+    box = target.bounding_box()
+    assert box is not None
+    assert -1 < box["y"] < 900  # scrolled to it (its top at the top of the window)
+    context.close()
+
+
 def test_a_huge_tree_opens_at_its_root(live: tuple[str, Any], browser: Any, ui_kit: Any) -> None:
     """A tree of some 600 leaves (about 57,000 px wide) opened scrolled to x=0, its root out
     of sight; and the filter "R1" showed R10–R19 too."""

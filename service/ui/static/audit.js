@@ -62,12 +62,27 @@
     input.addEventListener("keydown", function (event) {
       if (event.key === "Enter") { event.preventDefault(); if (timer !== null) { clearTimeout(timer); } apply(); }
     });
+    // a link to an item the filter hides (a tree leaf's "#rule-…") clears the filter: the
+    // page went nowhere, the rule out of sight
+    var reveal = function () {
+      var target = location.hash ? document.getElementById(decodeURIComponent(location.hash.slice(1))) : null;
+      if (!target || items.indexOf(target) < 0 || !target.classList.contains("hidden-by-filter")) { return; }
+      if (timer !== null) { clearTimeout(timer); timer = null; }
+      input.value = "";
+      apply();
+      target.scrollIntoView();
+    };
+    window.addEventListener("hashchange", reveal);
     // the box does nothing without this script: it is hidden until now
     var holder = input.closest("[data-needs-js]");
     if (holder) { holder.hidden = false; }
     // the live region is in the page, empty, before its first words: a region shown at the
     // moment it is filled is not reliably announced
     if (status) { status.hidden = false; }
+    // Back to the page brings the box's text back (Chromium restores form fields after
+    // "load", before "pageshow", firing no input event), and the list showed every rule under
+    // it: filter by what the box says
+    window.addEventListener("pageshow", function () { if (input.value.trim()) { apply(); reveal(); } });
   };
 
   // A tree wider than its box opens scrolled to its root (it opened at the far left, the root
