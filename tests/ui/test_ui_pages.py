@@ -924,3 +924,33 @@ def test_every_column_of_the_overview_and_the_history_has_a_heading(
         heads = re.findall(r"<th[^>]*>(.*?)</th>", html, flags=re.S)
         assert heads, address
         assert all(text_of(h).strip() for h in heads), (address, heads)
+
+
+def test_a_world_that_learned_but_holds_no_example_does_not_say_it_learned_nothing(
+    make_ui_client: Any,
+) -> None:
+    """Two experiences judged not useful: version 2, no example, no rule; the page said "No
+    rules yet: this world has learned nothing" above a history of two learning events."""
+    client = make_ui_client()
+    for angle in (10.0, 20.0):
+        body = {
+            "percept": {"sensors": [0] * 6, "goal_angle": angle},
+            "action": "TSL",
+            "useful": False,
+        }
+        r = client.post("/learn", json=body)
+        assert r.status_code == 200, r.text
+        assert r.json()["examples"] == 0
+    current = text_of(client.get("/ui/worlds/w0").text)
+    assert "learned nothing" not in current
+    assert (
+        "No rules: the tree holds no example after 2 learning events; the version history "
+        "below says what each did." in current
+    )
+    past = text_of(client.get("/ui/worlds/w0?version=1").text)
+    assert "the tree held no example at version 1, after 1 learning event;" in past
+    never = text_of(client.get("/ui/worlds/w0?version=0").text)
+    assert "No rules yet: this world has learned nothing at this version." in never
+    assert "No rules yet: this world has learned nothing." in text_of(
+        client.get("/ui/worlds/w2").text
+    )
