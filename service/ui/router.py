@@ -167,6 +167,7 @@ def _login(
         kb=_well_formed_kb(request.query_params.get("kb")),
         cookie_hours=COOKIE_MAX_AGE // 3600,
         signed_in=signed_in(request, state),
+        public_read=state.settings.public_read,
     )
     if status == 401:
         response.headers["WWW-Authenticate"] = "Bearer"

@@ -368,3 +368,26 @@ def test_a_token_link_to_the_login_page_logs_in_and_goes_on(make_ui_client: Any)
     twice = client.get("/ui/login?token=reader&token=writer", follow_redirects=False)
     assert twice.status_code == 422
     assert "set-cookie" not in twice.headers
+
+
+def test_under_public_read_the_login_page_does_not_say_a_token_is_needed(
+    make_ui_client: Any,
+) -> None:
+    """With ``FDT_PUBLIC_READ`` every page opens without a token, yet ``/ui/login`` (where log
+    out leads) said "A token is needed"."""
+    client = make_ui_client(tokens=TOKENS, public_read=True)
+    r = client.get("/ui/login?next=/ui/decisions")
+    assert r.status_code == 200
+    assert "A token is needed" not in r.text
+    assert "<h1>Log in</h1>" in r.text
+    assert "can be read without a token (<code>FDT_PUBLIC_READ</code>)" in r.text
+    assert '<a href="/ui/decisions">Continue without one</a>' in r.text
+    assert 'action="/ui/login"' in r.text  # a token may still be given
+    # a stale cookie is refused even so: the page says so, and how to drop it
+    client.cookies.set("fdt_token", "rotated", path="/ui")
+    stale = client.get("/ui")
+    assert stale.status_code == 401
+    assert "The token this browser presented was not accepted" in stale.text
+    assert "log out to drop the one this browser keeps" in stale.text
+    # without FDT_PUBLIC_READ it is still needed
+    assert "<h1>A token is needed</h1>" in make_ui_client(tokens=TOKENS).get("/ui/login").text
