@@ -220,14 +220,17 @@ def unknown_variables(environ: Mapping[str, str]) -> list[str]:
     >>> unknown_variables({"FDT_TOKEN": "ops:admin", "FDT_LB_API_3": "x", "HOME": "/"})
     ['FDT_TOKEN is not a setting (nearest: FDT_TOKENS)']
 
-    Settings are read whatever the case of their name (pydantic-settings is case-insensitive:
-    ``fdt_max_batch`` sets ``max_batch``), so names are compared so too: ``FDT_Max_Batch`` is
-    the setting, and a misspelled ``fdt_token`` is refused as ``FDT_TOKEN`` is. The project's
-    other variables are read by their exact name.
+    A setting written in another case is refused too, naming its spelling: pydantic-settings
+    would read it (``fdt_port`` sets ``port``), but the entrypoint, the Makefile and the tools
+    (``deploy/``) read ``FDT_PORT``, ``FDT_DATABASE_URL``, ... by their exact name, so the
+    service would serve on one port while its health probe asked another, or the backup copy a
+    database the service does not write. A misspelling in lower case (``fdt_token``) is refused
+    as ``FDT_TOKEN`` is.
 
-    >>> environ = {"FDT_Max_Batch": "5", "fdt_token": "x", "fdt_app_dir": "/"}
+    >>> environ = {"FDT_Port": "9000", "fdt_token": "x", "fdt_app_dir": "/"}
     >>> for problem in unknown_variables(environ):
     ...     print(problem)
+    FDT_Port is not written as the setting is: write it FDT_PORT
     fdt_app_dir is not a setting (nearest: FDT_APP_DIR)
     fdt_token is not a setting (nearest: FDT_TOKENS)
     """
@@ -237,9 +240,10 @@ def unknown_variables(environ: Mapping[str, str]) -> list[str]:
     problems = []
     for name in sorted(environ):
         upper = name.upper()
-        if not upper.startswith("FDT_") or upper in settings or name in NOT_SETTINGS:
+        if not upper.startswith("FDT_") or name in known or name.startswith(NOT_SETTING_PREFIXES):
             continue
-        if name.startswith(NOT_SETTING_PREFIXES):
+        if upper in settings:
+            problems.append(f"{name} is not written as the setting is: write it {upper}")
             continue
         [nearest] = difflib.get_close_matches(upper, candidates, n=1, cutoff=0.0)
         problems.append(f"{name} is not a setting (nearest: {nearest})")

@@ -296,15 +296,18 @@ def test_an_fdt_variable_that_is_no_setting_is_refused_naming_the_nearest(
     assert "ops-91c2" not in message  # the value is never echoed
 
 
-@pytest.mark.parametrize("name", ["FDT_Max_Batch", "fdt_max_batch", "Fdt_MAX_BATCH"])
-def test_a_setting_named_in_another_case_is_read_not_refused(
+@pytest.mark.parametrize("name", ["FDT_Port", "fdt_port", "Fdt_PORT", "FDT_Database_Url"])
+def test_a_setting_written_in_another_case_is_refused_naming_its_spelling(
     name: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """pydantic-settings reads ``FDT_*`` names whatever their case, but the check of unknown
-    names compared them as written: ``FDT_Max_Batch=5`` was refused as "not a setting
-    (nearest: FDT_LB_PORT)" although it is the setting, and is read."""
-    monkeypatch.setenv(name, "5")
-    assert settings_from_env().max_batch == 5
+    """pydantic-settings reads ``FDT_*`` names whatever their case, but the entrypoint, the
+    Makefile, the health probe and the backup tool read ``FDT_PORT`` and ``FDT_DATABASE_URL``
+    by their exact name: ``FDT_Port=9000`` let through served on 9000 while the probe asked
+    8000, and ``FDT_Database_Url`` had the backup copy another database than the service's."""
+    monkeypatch.setenv(name, "9000")
+    with pytest.raises(SettingsError) as caught:
+        settings_from_env()
+    assert f"{name} is not written as the setting is: write it {name.upper()}" in str(caught.value)
 
 
 @pytest.mark.parametrize(
