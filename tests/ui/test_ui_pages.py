@@ -454,6 +454,11 @@ def test_pages_name_their_script_and_styles_by_digest(taught_client: tuple[Any, 
         assert again.status_code == 304
         assert again.content == b""
         assert again.headers["etag"] == etag
+        # RFC 9110 §5.3: a list sent on several lines is one list (only the first was read)
+        lines = [("If-None-Match", '"other"'), ("If-None-Match", etag)]
+        assert client.get(f"/ui/static/{name}", headers=lines).status_code == 304
+        stale = [("If-None-Match", '"other"'), ("If-None-Match", '"another"')]
+        assert client.get(f"/ui/static/{name}", headers=stale).status_code == 200
 
 
 def test_the_page_has_its_own_icon(taught_client: tuple[Any, Taught]) -> None:
