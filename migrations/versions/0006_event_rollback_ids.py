@@ -1,4 +1,5 @@
-"""Add ``events.rollback_first_seq``: which rollback appended an event.
+"""Add ``events.rollback_first_seq`` and ``events.rollback_to_version``: which rollback
+appended an event, and the version it was asked to return to.
 
 A rollback (``POST /worlds/{w}/rollback``) appends a run of events, each naming the experience
 it unlearns or learns again (``target_event_id``), but nothing named the rollback, so the audit
@@ -11,17 +12,22 @@ The first event's ``seq`` rather than its id: the rollback knows it before it wr
 world's version + 1), so its events stay one many-rows insert (whose ids are not returned) with
 no update of the first row after it, and no foreign key of the table to itself; with ``kb`` and
 ``world`` it names the first event as the (kb, world, seq) key does, and it is the first version
-the page shows for the rollback. The column is not part of the replay: which experiences a
-version holds, and every tree and content hash, come from ``kind``, ``experience`` and
-``target_event_id`` as before.
+the page shows for the rollback. ``rollback_to_version`` holds the ``to_version`` the rollback
+was asked for, the same for all its events (NULL for every other event): the page's "rollback to
+version N". Inferred from the log it could not be told apart from an equal version (a rollback
+to 4, where version 4 was itself a rollback to 2, read "rollback to version 2"). The columns
+are not part of the replay: which experiences a version holds, and every tree and content
+hash, come from ``kind``, ``experience`` and ``target_event_id`` as before.
 
-Events logged before this revision keep NULL (the order of the events is all there is to tell
-their rollbacks apart, and the page still does so for them). The old release tolerates the
-schema: it never reads the column, and its inserts leave it NULL, so replicas may run through
-this upgrade (a rollback an old replica appends meanwhile is grouped as before). Adding a
+Events logged before this revision keep NULL in both (the order of the events is all there is
+to tell their rollbacks apart, and the page still does so for them and infers their targets).
+The old release tolerates the schema: it never reads the columns, and its inserts leave them
+NULL, so replicas may run through this upgrade (a rollback an old replica appends meanwhile is
+grouped and named as before). Adding a
 nullable column without a default rewrites no row on PostgreSQL and is one ``ALTER TABLE ...
-ADD COLUMN`` on SQLite. The downgrade drops the column, the events kept: the rollbacks logged
-since are then told apart by their order again (docs/operations.md, the downgrade).
+ADD COLUMN`` on SQLite. The downgrade drops the columns, the events kept: the rollbacks logged
+since are then told apart by their order again, and their targets inferred (docs/operations.md,
+the downgrade).
 
 Revision ID: 0006
 Revises: 0005
@@ -44,6 +50,7 @@ depends_on: str | Sequence[str] | None = None
 def upgrade() -> None:
     with op.batch_alter_table("events", schema=None) as batch_op:
         batch_op.add_column(sa.Column("rollback_first_seq", sa.Integer(), nullable=True))
+        batch_op.add_column(sa.Column("rollback_to_version", sa.Integer(), nullable=True))
 
 
 def downgrade() -> None:
@@ -52,4 +59,5 @@ def downgrade() -> None:
     # dropping the old table under a rollback's events (which name their targets) failed on
     # FOREIGN KEY constraint failed
     with op.batch_alter_table("events", schema=None, recreate="never") as batch_op:
+        batch_op.drop_column("rollback_to_version")
         batch_op.drop_column("rollback_first_seq")

@@ -401,9 +401,10 @@ class Writer:
         ``unlearn`` for each experience learned since, newest first, and ``learn`` again for each
         one undone since, oldest first, each holding the version of the first of them (the
         rollback's id in the log, ``events.append_rollback``, which the audit page's history
-        groups them by); with them, in the same transaction, a prune decision
-        restoring the one in effect at ``to_version`` from the version they leave the world at
-        (so its rules are ``to_version``'s). Returns the number of events appended.
+        groups them by) and ``to_version`` (which it names the rollback by); with them, in the
+        same transaction, a prune decision restoring the one in effect at ``to_version`` from
+        the version they leave the world at (so its rules are ``to_version``'s). Returns the
+        number of events appended.
 
         The state the events lead to is built before the write transaction, from the log read
         in a read transaction, in one batch (``KnowledgeBase.rebuild_world``: the tree a start
@@ -517,6 +518,7 @@ class Writer:
                     prepared.events, start=prepared.current + 1
                 )
             ],
+            to_version=to_version,
         )
         seq = prepared.current + len(prepared.events)
         if built.version(world) != seq:

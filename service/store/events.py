@@ -6,8 +6,8 @@ after the event, so version ``N`` of a world is the first ``N`` events of that w
 
 A rollback's events (``append_rollback``) each name the experience they unlearn or learn again
 (``target_event_id``) and the rollback that appended them (``rollback_first_seq``: the ``seq`` of
-its first event; revision 0006). The replay reads ``kind``, ``experience`` and
-``target_event_id`` only.
+its first event; ``rollback_to_version``: the version it was asked to return to; revision 0006).
+The replay reads ``kind``, ``experience`` and ``target_event_id`` only.
 """
 
 from __future__ import annotations
@@ -52,6 +52,9 @@ class EventRecord:
     rollback_first_seq: int | None = None
     """The ``seq`` of the first event of the rollback that appended this one; None for an event
     no rollback appended, or one logged before revision 0006 or by a release before it."""
+    rollback_to_version: int | None = None
+    """The ``to_version`` the rollback that appended this one was asked for; None where
+    ``rollback_first_seq`` is."""
 
 
 def _record(r: Row[tuple[object, ...]]) -> EventRecord:
@@ -67,6 +70,7 @@ def _record(r: Row[tuple[object, ...]]) -> EventRecord:
         idempotency_key=m["idempotency_key"],
         created_at=as_utc(m["created_at"]),
         rollback_first_seq=m["rollback_first_seq"],
+        rollback_to_version=m["rollback_to_version"],
     )
 
 
@@ -95,16 +99,23 @@ def append_event(conn: Connection, event: NewEvent) -> int:
     return event_id
 
 
-def append_rollback(conn: Connection, new: Sequence[NewEvent]) -> int | None:
-    """Insert the events of one rollback, ``new`` (in seq order), in one statement (the driver's
-    many-rows insert; their ids are not returned), each with ``rollback_first_seq`` the ``seq``
-    of the first, which is returned (None: no event); announced as ``append_event``'s are. A
-    rollback's thousands of events took about a millisecond each as single inserts
-    (docs/api.md). ValueError unless they are consecutive events of one world each naming its
-    target (what a rollback appends, and what the audit page's history groups by that id)."""
+def append_rollback(conn: Connection, new: Sequence[NewEvent], *, to_version: int) -> int | None:
+    """Insert the events of one rollback to ``to_version``, ``new`` (in seq order), in one
+    statement (the driver's many-rows insert; their ids are not returned), each with
+    ``rollback_first_seq`` the ``seq`` of the first, which is returned (None: no event), and
+    ``rollback_to_version`` ``to_version``; announced as ``append_event``'s are. A rollback's
+    thousands of events took about a millisecond each as single inserts (docs/api.md).
+    ValueError unless they are consecutive events of one world each naming its target (what a
+    rollback appends, and what the audit page's history groups by that id), and ``to_version``
+    a version before the first (0 up to its ``seq`` - 1)."""
     if not new:
         return None
     first = new[0]
+    if not 0 <= to_version < first.seq:
+        raise ValueError(
+            f"a rollback returns to a version before its first event: to_version {to_version}, "
+            f"first event seq {first.seq}"
+        )
     for i, e in enumerate(new):
         if (e.kb, e.world, e.seq) != (first.kb, first.world, first.seq + i):
             raise ValueError(
@@ -127,6 +138,7 @@ def append_rollback(conn: Connection, new: Sequence[NewEvent]) -> int | None:
                 "idempotency_key": e.idempotency_key,
                 "request_hash": e.request_hash,
                 "rollback_first_seq": first.seq,
+                "rollback_to_version": to_version,
             }
             for e in new
         ],

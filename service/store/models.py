@@ -74,7 +74,8 @@ class EventRow(Base):
 
     ``rollback_first_seq``: for an event a rollback appended, the ``seq`` of that rollback's
     first event (the same for all its events; revision 0006); NULL for any other event, and for
-    one logged before 0006 or by a release before it. Not part of the replay."""
+    one logged before 0006 or by a release before it. ``rollback_to_version``: likewise, the
+    ``to_version`` that rollback was asked for. Neither is part of the replay."""
 
     __tablename__ = "events"
     __table_args__ = (UniqueConstraint("kb", "world", "seq"),)
@@ -90,6 +91,7 @@ class EventRow(Base):
     request_hash: Mapped[str | None] = mapped_column(String(64))
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
     rollback_first_seq: Mapped[int | None] = mapped_column(Integer)
+    rollback_to_version: Mapped[int | None] = mapped_column(Integer)
 
 
 class SnapshotRow(Base):

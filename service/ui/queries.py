@@ -52,6 +52,9 @@ class HistoryEntry:
     target_version: int | None = None
     """For a rollback's event (``target_event_id`` set): the version whose experience it
     unlearns or learns again."""
+    rollback_to_version: int | None = None
+    """For a rollback's event since revision 0006: the version that rollback was asked to
+    return to (``events.rollback_to_version``); None before it, or from an older release."""
 
     @property
     def oldest_version(self) -> int:
@@ -67,8 +70,11 @@ class RollbackGroup:
     entries: tuple[HistoryEntry, ...]
     """Newest first, as the history lists them (those on this page)."""
     to_version: int | None
-    """The newest version before the rollback whose experiences are those it left in effect
-    (its target, or one equal to it); None when the events before it do not show one."""
+    """The version the rollback was asked to return to, as its events hold it (revision 0006);
+    for events that hold none (logged before 0006, or by a replica of the release before it),
+    the newest version before the rollback whose experiences are those it left in effect (its
+    target, or one equal to it: ``_restored``); None when the events before it do not show
+    one. The world at this version has the experiences the rollback left (the row's link)."""
     first: int
     last: int
     """The versions of the rollback's first and last events (some may be on another page)."""
@@ -168,6 +174,10 @@ def world_history(
                 target_version=(
                     None if event.target_event_id is None else seq_of.get(event.target_event_id)
                 ),
+                # only with its rollback's id: the row it names is then exactly that rollback
+                rollback_to_version=(
+                    None if event.rollback_first_seq is None else event.rollback_to_version
+                ),
             )
         )
     return _grouped(out, links)
@@ -194,9 +204,10 @@ def _grouped(entries: list[HistoryEntry], links: Links) -> list[HistoryRow]:
             rows.append(first)
         else:
             start, end = run
-            rows.append(
-                RollbackGroup(tuple(reversed(group)), _restored(links, start, end), start, end)
-            )
+            # a rollback's events hold its to_version (all of them), or none does (before 0006)
+            asked = first.rollback_to_version
+            target = asked if asked is not None else _restored(links, start, end)
+            rows.append(RollbackGroup(tuple(reversed(group)), target, start, end))
     return rows
 
 

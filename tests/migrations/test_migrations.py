@@ -564,20 +564,25 @@ def _history(client: Any) -> list[Any]:
 
 
 def _rollback_ids(engine: Engine) -> list[Any]:
+    """(rollback_first_seq, rollback_to_version) of each event, in seq order."""
     with engine.connect() as conn:
-        query = text("SELECT rollback_first_seq FROM events ORDER BY seq")
-        return [s for (s,) in conn.execute(query).all()]
+        query = text("SELECT rollback_first_seq, rollback_to_version FROM events ORDER BY seq")
+        return [tuple(r) for r in conn.execute(query).all()]
+
+
+ROLLBACK_COLUMNS = {"rollback_first_seq", "rollback_to_version"}
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_0006_adds_the_rollback_ids_and_keeps_the_events_both_ways(
     request: pytest.FixtureRequest, backend: str
 ) -> None:
-    """0005 → 0006 adds ``events.rollback_first_seq``, NULL in every event logged before (its
-    rollbacks grouped by their order, as before), and the service stamps its rollbacks' events
-    with it; the trees are the log's either way. 0006 → 0005 drops the column and keeps every
-    event (the old release's inserts, which do not name it, work on both); upgraded again, the
-    ids are gone and the same trees are served."""
+    """0005 → 0006 adds ``events.rollback_first_seq`` and ``rollback_to_version``, NULL in
+    every event logged before (its rollbacks grouped by their order and their targets inferred,
+    as before), and the service stamps its rollbacks' events with them; the trees are the log's
+    either way. 0006 → 0005 drops the columns and keeps every event (the old release's inserts,
+    which do not name them, work on both); upgraded again, the ids and targets are gone and the
+    same trees are served."""
     from fastapi.testclient import TestClient
 
     from service.app import create_app
@@ -586,7 +591,7 @@ def test_0006_adds_the_rollback_ids_and_keeps_the_events_both_ways(
     engine = create_engine(url)
     upgrade_to_head(url)
     downgrade_to(url, "0005")
-    assert "rollback_first_seq" not in {c["name"] for c in inspect(engine).get_columns("events")}
+    assert not ROLLBACK_COLUMNS & {c["name"] for c in inspect(engine).get_columns("events")}
     t = "2026-12-16T00:00:00+00:00"
     insert = text(
         "INSERT INTO events (kb, world, seq, kind, experience, target_event_id, created_at)"
@@ -613,18 +618,19 @@ def test_0006_adds_the_rollback_ids_and_keeps_the_events_both_ways(
             )  # fmt: skip
     upgrade_to_head(url)
     assert current_revision(engine) == head_revision()
-    assert _rollback_ids(engine) == [None] * 5
+    assert {c["name"] for c in inspect(engine).get_columns("events")} >= ROLLBACK_COLUMNS
+    assert _rollback_ids(engine) == [(None, None)] * 5
     settings = Settings(database_url=url, auto_migrate=False)
     with TestClient(create_app(settings)) as client:
         assert _history(client) == [(4, 5, 1), 3, 2, 1]  # their order cannot tell them apart
-        for to_version in (3, 2):
+        for to_version in (3, 4):  # version 4 holds version 2's experiences
             r = client.post("/worlds/w0/rollback", json={"to_version": to_version})
             assert r.status_code == 200, r.text
-        assert _history(client) == [(8, 8, 2), (6, 7, 3), (4, 5, 1), 3, 2, 1]
+        assert _history(client) == [(8, 8, 4), (6, 7, 3), (4, 5, 1), 3, 2, 1]
         content = client.app.state.fdt.registry.get("default").kb.content_hash(0)
-    assert _rollback_ids(engine) == [None] * 5 + [6, 6, 8]
+    assert _rollback_ids(engine) == [(None, None)] * 5 + [(6, 3), (6, 3), (8, 4)]
     downgrade_to(url, "0005")
-    assert "rollback_first_seq" not in {c["name"] for c in inspect(engine).get_columns("events")}
+    assert not ROLLBACK_COLUMNS & {c["name"] for c in inspect(engine).get_columns("events")}
     with engine.connect() as conn:
         kept = conn.execute(text("SELECT seq, kind, target_event_id FROM events ORDER BY seq"))
         assert [tuple(r) for r in kept][3:] == [
@@ -632,11 +638,12 @@ def test_0006_adds_the_rollback_ids_and_keeps_the_events_both_ways(
             (7, "learn", ids[2]), (8, "unlearn", ids[2]),
         ]  # fmt: skip
     upgrade_to_head(url)
-    assert _rollback_ids(engine) == [None] * 8
+    assert _rollback_ids(engine) == [(None, None)] * 8
     with TestClient(create_app(settings)) as client:
         rt = client.app.state.fdt.registry.get("default")
         assert (rt.kb.version(0), rt.kb.content_hash(0)) == (8, content)
-        assert _history(client) == [(8, 8, 2), (6, 7, 3), (4, 5, 1), 3, 2, 1]  # by their order
+        # by their order, the target inferred: the newest equal version no rollback made
+        assert _history(client) == [(8, 8, 2), (6, 7, 3), (4, 5, 1), 3, 2, 1]
     engine.dispose()
 
 

@@ -242,9 +242,10 @@ def test_rollback_then_replay_from_the_log(database_url: str, registry: Any) -> 
 def test_each_rollback_stamps_its_events_and_the_replay_ignores_it(
     database_url: str, registry: Any
 ) -> None:
-    """``Writer.rollback`` writes the version of its first event into each of its events (two
-    rollbacks one right after the other: two ids); the trees a start replays do not depend on
-    them (the same content hash without them, as a log of the release before revision 0006)."""
+    """``Writer.rollback`` writes the version of its first event and its ``to_version`` into
+    each of its events (two rollbacks one right after the other: two ids); the trees a start
+    replays do not depend on them (the same content hash without them, as a log of the release
+    before revision 0006)."""
     r = registry(database_url)
     writer = r.writer("default")
     for angle, action in ((10.0, "TSL"), (-10.0, "TSR"), (90.0, "TLE")):
@@ -255,10 +256,13 @@ def test_each_rollback_stamps_its_events_and_the_replay_ignores_it(
     rt = r.get("default")
     engine = create_engine(database_url)
     with engine.connect() as conn:
-        stamps = conn.execute(text("SELECT rollback_first_seq FROM events ORDER BY seq")).all()
-    assert [s for (s,) in stamps] == [None, None, None, 4, 5, 6, 6]
+        query = text("SELECT rollback_first_seq, rollback_to_version FROM events ORDER BY seq")
+        stamps = conn.execute(query).all()
+    assert [tuple(s) for s in stamps] == [(None, None)] * 3 + [(4, 2), (5, 1), (6, 3), (6, 3)]
     with engine.begin() as conn:
-        conn.execute(text("UPDATE events SET rollback_first_seq = NULL"))
+        conn.execute(
+            text("UPDATE events SET rollback_first_seq = NULL, rollback_to_version = NULL")
+        )
     engine.dispose()
     again = registry(database_url)
     assert again.get("default").kb.version(0) == 7

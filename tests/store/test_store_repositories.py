@@ -68,7 +68,8 @@ def test_unlearn_names_its_target(database: Database) -> None:
 
 def test_a_rollbacks_events_hold_the_version_of_its_first(database: Database) -> None:
     """``append_rollback`` stamps each of a rollback's events with the ``seq`` of its first
-    (revision 0006), which the audit page groups them by; a ``/learn``'s event holds none."""
+    (revision 0006), which the audit page groups them by, and the version it was asked to
+    return to, which the page names it by; a ``/learn``'s event holds neither."""
     with database.write() as conn:
         ids = [events.append_event(conn, event(s)) for s in (1, 2, 3)]
 
@@ -76,14 +77,15 @@ def test_a_rollbacks_events_hold_the_version_of_its_first(database: Database) ->
         return events.NewEvent("default", 1, seq, "unlearn", "{}", target_event_id=target)
 
     with database.write() as conn:
-        assert events.append_rollback(conn, [undo(4, ids[2]), undo(5, ids[1])]) == 4
+        assert events.append_rollback(conn, [undo(4, ids[2]), undo(5, ids[1])], to_version=1) == 4
     with database.write() as conn:
-        assert events.append_rollback(conn, [undo(6, ids[0])]) == 6
-        assert events.append_rollback(conn, []) is None
+        assert events.append_rollback(conn, [undo(6, ids[0])], to_version=5) == 6
+        assert events.append_rollback(conn, [], to_version=6) is None
     with database.read() as conn:
         log = events.events_of_world(conn, "default", 1)
         links = events.event_links(conn, "default", 1)
     assert [e.rollback_first_seq for e in log] == [None, None, None, 4, 4, 6]
+    assert [e.rollback_to_version for e in log] == [None, None, None, 1, 1, 5]
     assert [link[4] for link in links] == [None, None, None, 4, 4, 6]
     assert [link[3] for link in links] == [None, None, None, ids[2], ids[1], ids[0]]
 
@@ -101,14 +103,18 @@ def test_append_rollback_refuses_what_no_rollback_appends(database: Database) ->
     ]
     for new, message in refused:
         with pytest.raises(ValueError, match=message), database.write() as conn:
-            events.append_rollback(conn, new)
+            events.append_rollback(conn, new, to_version=0)
+    for to_version in (-1, 2, 3):  # a version before its first event (seq 2): 0 or 1
+        message = f"before its first event: to_version {to_version}, first event seq 2"
+        with pytest.raises(ValueError, match=message), database.write() as conn:
+            events.append_rollback(conn, [learn], to_version=to_version)
     with database.read() as conn:
         assert events.max_seq(conn, "default", 1) == 1
 
 
 def test_an_event_inserted_without_the_rollback_column_reads_as_none(database: Database) -> None:
     """A replica of the release before revision 0006 inserts its events (a rollback's too)
-    naming only the columns it knows: they read back without a rollback id."""
+    naming only the columns it knows: they read back without a rollback id or target."""
     with database.write() as conn:
         first = events.append_event(conn, event(1))
         conn.execute(
@@ -122,7 +128,9 @@ def test_an_event_inserted_without_the_rollback_column_reads_as_none(database: D
     with database.read() as conn:
         old = events.events_of_world(conn, "default", 1)[1]
         assert events.event_links(conn, "default", 1)[1] == (2, old.id, "unlearn", first, None)
-    assert (old.target_event_id, old.rollback_first_seq) == (first, None)
+    assert (old.target_event_id, old.rollback_first_seq, old.rollback_to_version) == (
+        first, None, None
+    )  # fmt: skip
 
 
 def test_snapshots_latest_and_at_most(database: Database) -> None:

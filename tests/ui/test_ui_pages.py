@@ -877,6 +877,30 @@ def test_rollbacks_stepping_forward_are_a_history_row_each(make_ui_client: Any) 
     assert 'diff?kb=default&amp;from=7&amp;to=8">diff' in rows[1]
 
 
+def test_a_rollback_to_a_rollbacks_version_is_named_by_it(make_ui_client: Any) -> None:
+    """A rollback to 4, where version 4 was itself a rollback to 2, read "rollback to version
+    2" and linked version 2 (the target was inferred from the log, which cannot tell two equal
+    versions apart): it reads and links the version asked for, 4."""
+    client = make_ui_client()
+    body = [
+        {"percept": {"sensors": [0] * 6, "goal_angle": -150.0 + 10 * i}, "action": "TFW",
+         "useful": True}
+        for i in range(4)
+    ]  # fmt: skip
+    assert client.post("/learn", json=body[:3]).status_code == 200
+    assert client.post("/worlds/w0/rollback", json={"to_version": 2}).status_code == 200  # 4
+    assert client.post("/learn", json=body[3:]).status_code == 200  # 5
+    assert client.post("/worlds/w0/rollback", json={"to_version": 4}).status_code == 200  # 6
+    html = client.get("/ui/worlds/w0").text
+    rows = re.findall(r"<tr class=\"rollback[^\"]*\">\s*<td class=\"num\">(.*?)</tr>", html, re.S)
+    texts = [re.sub(r" ([:;,)])", r"\1", text_of(r)) for r in rows]
+    assert [t.split()[0] for t in texts] == ["6", "4"], texts
+    assert "rollback to version 4: 1 event" in texts[0]
+    assert "rollback to version 2: 1 event" in texts[1]
+    assert 'href="/ui/worlds/w0?kb=default&amp;version=4">4</a>: 1 event' in rows[0]
+    assert 'diff?kb=default&amp;from=5&amp;to=6">diff' in rows[0]  # the rollback's own events
+
+
 @pytest.mark.parametrize(
     ("url", "name"),
     [

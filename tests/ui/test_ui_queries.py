@@ -108,6 +108,16 @@ def _rows(client: Any) -> list[Any]:
     ]
 
 
+def _as_before_0006(db: Any, seq: int | None = None) -> None:
+    """Clear the rollback columns of every event (or of the one at ``seq``), as an event logged
+    before revision 0006, or by a replica of the release before it, holds them."""
+    where = "" if seq is None else f" WHERE seq = {seq}"
+    with db.engine.begin() as conn:
+        conn.execute(
+            text(f"UPDATE events SET rollback_first_seq = NULL, rollback_to_version = NULL{where}")
+        )
+
+
 def test_rollbacks_stepping_forward_are_one_row_each(make_ui_client: Any) -> None:
     """Rollbacks to 0, 1, 2 and 3 in turn: the last three each learn one experience again, and
     the order of the events could not tell them apart: one row, "rollback to version 3: 3
@@ -140,6 +150,32 @@ def test_two_unlearning_rollbacks_in_a_row_are_two_rows(make_ui_client: Any) -> 
     assert _rows(client) == [(5, 5, 1), (4, 4, 2), 3, 2, 1]
 
 
+def test_a_rollback_is_named_by_the_version_it_was_asked_for(make_ui_client: Any) -> None:
+    """A rollback to 4, where version 4 was itself a rollback to 2, read "rollback to version
+    2": the target was inferred as the newest version with the same experiences, preferring
+    one no rollback made. Its events now hold the version asked for; events that hold none
+    (before revision 0006, or an old replica's) keep the inference."""
+    client = make_ui_client()
+    _teach(client, 3)
+    _roll_back(client, 2)  # 4: unlearns 3
+    _teach(client, 1, start=3)  # 5
+    _roll_back(client, 4)  # 6: unlearns 5, back to version 4 (= version 2's experiences)
+    _roll_back(client, 6)  # nothing to do: no event
+    _teach(client, 1, start=4)  # 7
+    _roll_back(client, 3)  # 8, 9: unlearns 7, learns 3 again (= version 3's experiences)
+    assert _rows(client) == [(8, 9, 3), 7, (6, 6, 4), 5, (4, 4, 2), 3, 2, 1]
+    db = client.app.state.fdt.db
+    with db.engine.begin() as conn:
+        conn.execute(text("UPDATE events SET rollback_to_version = NULL WHERE seq = 6"))
+    assert _rows(client)[2] == (6, 6, 2)  # inferred, as before revision 0006
+    with db.engine.begin() as conn:  # a target without its rollback id is not trusted
+        conn.execute(
+            text("UPDATE events SET rollback_first_seq = NULL, rollback_to_version = 4"
+                 " WHERE seq = 6")
+        )  # fmt: skip
+    assert _rows(client)[2] == (6, 6, 2)
+
+
 def test_events_without_a_rollback_id_are_grouped_by_their_order(make_ui_client: Any) -> None:
     """Events written before revision 0006, or by a replica of the release before it during a
     rolling upgrade, carry no rollback id: the history tells their rollbacks apart by the order
@@ -149,19 +185,16 @@ def test_events_without_a_rollback_id_are_grouped_by_their_order(make_ui_client:
     for to_version in (0, 1, 2, 3):
         _roll_back(client, to_version)
     db = client.app.state.fdt.db
-    with db.engine.begin() as conn:
-        conn.execute(text("UPDATE events SET rollback_first_seq = NULL"))
+    _as_before_0006(db)
     assert _rows(client) == [(7, 9, 3), (4, 6, 0), 3, 2, 1]  # what the order tells
     # an old replica's rollback (to 0: unlearns version 1's) right after this release's (to 1)
     _roll_back(client, 1)  # 10, 11
     _roll_back(client, 0)  # 12
-    with db.engine.begin() as conn:
-        conn.execute(text("UPDATE events SET rollback_first_seq = NULL WHERE seq = 12"))
+    _as_before_0006(db, seq=12)
     assert _rows(client)[:2] == [(12, 12, 0), (10, 11, 1)]
     # and this release's right after an old replica's
     _teach(client, 3, start=5)  # 13-15
     _roll_back(client, 14)  # 16
     _roll_back(client, 13)  # 17
-    with db.engine.begin() as conn:
-        conn.execute(text("UPDATE events SET rollback_first_seq = NULL WHERE seq = 16"))
+    _as_before_0006(db, seq=16)
     assert _rows(client)[:5] == [(17, 17, 13), (16, 16, 14), 15, 14, 13]
