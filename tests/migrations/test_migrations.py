@@ -647,6 +647,75 @@ def test_0006_adds_the_rollback_ids_and_keeps_the_events_both_ways(
     engine.dispose()
 
 
+@pytest.mark.postgres
+def test_0006_waits_a_bounded_time_for_its_lock_on_postgres(
+    postgres_url: str, tmp_path: Path
+) -> None:
+    """On PostgreSQL, ADD COLUMN takes an ACCESS EXCLUSIVE lock of ``events``: it waits for
+    a transaction that read the log, and meanwhile a new read of the log waits behind it too.
+    The revision waits ``LOCK_TIMEOUT_MS`` (5 s) for it, then rolls the upgrade back with a
+    message to run it again (the alembic program: one line, exit status 1); run again once that
+    transaction ended, it migrates. The downgrade waits the same way."""
+    import threading
+
+    upgrade_to_head(postgres_url)
+    downgrade_to(postgres_url, "0005")
+    engine = create_engine(postgres_url)
+    blocker = engine.connect()
+    blocker.execute(text("SELECT count(*) FROM events")).scalar_one()  # ACCESS SHARE, held
+    failure: list[BaseException] = []
+
+    def upgrade() -> None:
+        try:
+            upgrade_to_head(postgres_url)
+        except BaseException as exc:
+            failure.append(exc)
+
+    started = time.monotonic()
+    waiting = threading.Thread(target=upgrade, daemon=True)
+    waiting.start()
+    time.sleep(1.0)
+    with engine.connect() as reader:  # a read queued behind the waiting ALTER TABLE
+        reader.execute(text("SELECT set_config('statement_timeout', '500ms', true)"))
+        with pytest.raises(Exception, match="statement timeout"):
+            reader.execute(text("SELECT count(*) FROM events")).scalar_one()
+    waiting.join(30)
+    took = time.monotonic() - started
+    assert len(failure) == 1, failure
+    assert type(failure[0]).__name__ == "LockTimeoutError", failure
+    assert "revision 0006 waited 5000 ms for its lock of table events" in str(failure[0])
+    assert "run the upgrade again" in str(failure[0])
+    assert 4.5 < took < 15, took
+    assert current_revision(engine) == "0005"  # rolled back: no column
+    assert not ROLLBACK_COLUMNS & {c["name"] for c in inspect(engine).get_columns("events")}
+    ini = (ROOT / "alembic.ini").read_text()
+    ini = ini.replace("[alembic]\n", f"[alembic]\nsqlalchemy.url = {postgres_url}\n", 1)
+    (tmp_path / "alembic.ini").write_text(
+        ini.replace("%(here)s/migrations", str(ROOT / "migrations"))
+    )
+    done = subprocess.run(
+        [sys.executable, "-m", "alembic", "-c", str(tmp_path / "alembic.ini"), "upgrade", "head"],
+        cwd=ROOT, capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert done.returncode == 1, done.stderr
+    lines = [line for line in done.stderr.splitlines() if line.startswith("fdt: revision 0006 ")]
+    assert len(lines) == 1, done.stderr
+    assert "Traceback" not in done.stderr
+    blocker.rollback()  # the transaction ends: the upgrade run again migrates
+    upgrade_to_head(postgres_url)
+    assert current_revision(engine) == head_revision()
+    blocker.execute(text("SELECT count(*) FROM events")).scalar_one()
+    dropping = r"5000 ms for its lock of table events \(to drop its columns;.* the downgrade again"
+    with pytest.raises(Exception, match=dropping):
+        downgrade_to(postgres_url, "0005")
+    blocker.rollback()
+    assert current_revision(engine) == head_revision()
+    downgrade_to(postgres_url, "0005")
+    assert current_revision(engine) == "0005"
+    blocker.close()
+    engine.dispose()
+
+
 @pytest.mark.parametrize("url", ["mysql://fdt:s3cret@db/fdt", "sqlite+nosuch:///x.db", "::"])
 def test_a_bad_sqlalchemy_url_in_the_ini_file_stops_alembic_with_one_line(
     url: str, tmp_path: Path
