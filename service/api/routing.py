@@ -137,6 +137,9 @@ class CheckedRoute(APIRoute):
         checks_query = self.checks_query
         takes_body = self.body_field is not None
         checks_batch = self.checks_batch
+        # read from the route as declared, once: app.dependency_overrides is applied later,
+        # inside FastAPI's solve_dependencies, so an override that drops a path or query
+        # parameter of a sub-dependency would still be checked here (none has one today)
         path_fields, query_fields = param_fields(self.dependant)
 
         async def checked(request: Request) -> Response:
