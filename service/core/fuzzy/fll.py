@@ -301,6 +301,22 @@ _REQUIRED = {
     "enabled": "true",
 }
 
+_SECTION_KEYS: dict[str | None, frozenset[str]] = {
+    None: frozenset(),
+    "Engine": frozenset({"description"}),
+    "InputVariable": frozenset({"description", "enabled", "range", "lock-range", "term"}),
+    "OutputVariable": frozenset(
+        {"description", "enabled", "range", "lock-range", "term"}
+        | {"aggregation", "defuzzifier", "default", "lock-previous"}
+    ),
+    "RuleBlock": frozenset(
+        {"description", "enabled", "conjunction", "disjunction", "implication", "activation"}
+    ),
+}
+"""The properties fuzzylite (6.x) reads in each section; it refuses the file for one of them
+in another section (``aggregation`` under an InputVariable, ``enabled`` under Engine)."""
+_KNOWN_KEYS = frozenset().union(*_SECTION_KEYS.values())
+
 
 def _tokens(text: str) -> list[str]:
     return text.replace("(", " ( ").replace(")", " ) ").split()
@@ -424,20 +440,32 @@ def _conjunction(
         _conjunction(part, line, operators, out)
 
 
+MAX_NESTING = 32
+"""How deep an antecedent's parentheses may nest (``to_fll`` writes one level): the parser
+recurses once a level, so a deeper one would end in Python's RecursionError."""
+
+
 def _parse_antecedent(text: str, line: int) -> tuple[list[Condition], list[str], frozenset[str]]:
     """The antecedent's conditions, every variable it names and the operators it uses.
 
     An ``or`` is on one variable (a :class:`Condition` allowing several terms), at the top
     or in brackets; brackets that change nothing (``((D0 is SF))``) are dropped."""
     tokens = _tokens(text)
-    depth = 0
+    depth = deepest = 0
     for tok in tokens:
         depth += tok == "("
         depth -= tok == ")"
+        deepest = max(deepest, depth)
         if depth < 0:
             break
     if depth != 0:
         raise FLLError(line, "unbalanced parentheses in antecedent")
+    if deepest > MAX_NESTING:
+        raise FLLError(
+            line,
+            f"parentheses nested {deepest} deep in antecedent (at most {MAX_NESTING}: a rule's "
+            "antecedent needs one level)",
+        )
     items: list[tuple[str, set[str] | None]] = []
     operators: set[str] = set()
     _conjunction(tokens, line, operators, items)
@@ -478,6 +506,16 @@ def _engine_meta(data: dict[str, Any], line: int) -> tuple[Defuzzifier, SeamPoli
     return defuzzifier, seam
 
 
+def _finite(value: object) -> bool:
+    """Whether a JSON value is a finite number (not a bool; an int too big for a float is not)."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:  # an int beyond the float range
+        return False
+
+
 def _rule_meta(data: dict[str, Any], line: int) -> dict[str, Any]:
     """An ``# fdt-rule:`` object whose keys and value types are the ones ``to_fll`` writes."""
     unknown = sorted(set(data) - _RULE_KEYS)
@@ -493,9 +531,7 @@ def _rule_meta(data: dict[str, Any], line: int) -> dict[str, Any]:
     if isinstance(lines, bool) or not isinstance(lines, int) or lines < 1:
         raise FLLError(line, f"fdt-rule 'lines' must be an integer >= 1, got {lines!r}")
     weights = data.get("weights", [])
-    if not isinstance(weights, list) or not all(
-        isinstance(w, int | float) and not isinstance(w, bool) and math.isfinite(w) for w in weights
-    ):
+    if not isinstance(weights, list) or not all(map(_finite, weights)):
         raise FLLError(line, f"fdt-rule 'weights' must be a list of numbers, got {weights!r}")
     return data
 
@@ -563,6 +599,8 @@ class _Parser:
             data = json.loads(text)
         except json.JSONDecodeError as exc:
             raise FLLError(number, f"bad fdt metadata: {exc}") from None
+        except (ValueError, RecursionError) as exc:  # an integer of > 4300 digits, deep nesting
+            raise FLLError(number, f"bad fdt metadata: {type(exc).__name__}: {exc}") from None
         if not isinstance(data, dict):
             raise FLLError(number, "fdt metadata must be a JSON object")
         return data
@@ -589,6 +627,9 @@ class _Parser:
         raise FLLError(number, "property outside a variable")
 
     def _property(self, key: str, value: str, number: int) -> None:
+        if key in _KNOWN_KEYS and key not in _SECTION_KEYS[self.section]:
+            where = f"under {self.section}" if self.section else "before any section"
+            raise FLLError(number, f"{key!r} does not belong {where}: fuzzylite refuses the file")
         if self.section in ("InputVariable", "OutputVariable"):
             variable = self._current(number)
             if self.section == "OutputVariable":

@@ -383,3 +383,94 @@ def test_fuzzylite_reads_activation_none_as_general_and_refuses_default_nan_capi
     text = exported()
     assert run(text.replace("activation: General", "activation: none")) == run(text)
     assert "conversion error" in run(text.replace("default: nan", "default: NaN"))
+
+
+# -- a property in a section that does not have it; what would end in a traceback -------
+
+MISPLACED = [
+    ("  lock-range: true\n", "  lock-range: true\n  aggregation: Maximum\n", "InputVariable"),
+    ("  lock-range: true\n", "  lock-range: true\n  lock-previous: false\n", "InputVariable"),
+    ("  lock-range: true\n", "  lock-range: true\n  implication: Minimum\n", "InputVariable"),
+    ("  lock-previous: false\n", "  lock-previous: false\n  activation: General\n", "Output"),
+    ("  lock-previous: false\n", "  lock-previous: false\n  implication: Minimum\n", "Output"),
+    ("  implication: Minimum\n", "  implication: Minimum\n  aggregation: Maximum\n", "RuleBlock"),
+    ("  implication: Minimum\n", "  implication: Minimum\n  lock-previous: false\n", "RuleBlock"),
+    ("Engine: fdt\n", "Engine: fdt\n  enabled: true\n", "Engine"),
+]
+
+
+def fuzzylite_outputs(tmp_path: Path, text: str) -> str:
+    """What the fuzzylite CLI writes for D0 = 150, D3 = 900 on FLL ``text`` ("" when it
+    refuses the file: it prints an import error and writes nothing)."""
+    assert FUZZYLITE is not None
+    fll, data, out = tmp_path / "e.fll", tmp_path / "in.fld", tmp_path / "out.fld"
+    fll.write_text(text, encoding="utf-8")
+    data.write_text("D0 D3\n150 900\n", encoding="utf-8")
+    out.unlink(missing_ok=True)
+    subprocess.run(
+        [
+            *(FUZZYLITE, "-i", str(fll), "-of", "fld", "-d", str(data), "-o", str(out)),
+            *("-dheader", "false", "-dinputs", "false"),
+        ],
+        capture_output=True,
+        timeout=60,
+    )
+    return out.read_text().strip() if out.exists() else ""
+
+
+@pytest.mark.parametrize(("old", "new", "section"), MISPLACED)
+def test_a_property_in_a_section_fuzzylite_does_not_read_it_in_is_refused(
+    old: str, new: str, section: str
+) -> None:
+    text = exported().replace(old, new, 1)
+    key = new.split("\n")[-2].split(":")[0].strip()
+    at = line_with(text, old.strip()) + 1  # the line inserted after the first ``old``
+    refused(text, at, f"'{key}' does not belong under {section}")
+
+
+def test_a_property_before_any_section_is_refused() -> None:
+    refused("  enabled: true\n" + exported(), 1, "'enabled' does not belong before any section")
+
+
+@pytest.mark.skipif(
+    FUZZYLITE is None, reason="the fuzzylite CLI is not installed (apt-get install fuzzylite)"
+)
+@pytest.mark.parametrize(("old", "new", "section"), MISPLACED)
+def test_fuzzylite_refuses_a_property_in_a_section_without_it(
+    tmp_path: Path, old: str, new: str, section: str
+) -> None:
+    assert fuzzylite_outputs(tmp_path, exported()) != ""  # the file as written runs
+    assert fuzzylite_outputs(tmp_path, exported().replace(old, new, 1)) == ""
+
+
+@pytest.mark.parametrize("form", ["D0 is SF and ({})", "D0 is SF or ({})", "({})"])
+def test_deeply_nested_parentheses_are_an_fll_error_not_a_recursion_error(form: str) -> None:
+    text = exported()
+    rule = "if D0 is SF then turn is TLB"
+    fine = form.format("D0 is SF")
+    for _ in range(31):
+        fine = form.format(fine)
+    assert from_fll(text + f"  rule: if {fine} then turn is TLB\n").rules[-1] == Rule(
+        (Condition.is_("D0", "SF"),), ("TLB",)
+    )
+    deep = "D0 is SF"
+    for _ in range(2000):
+        deep = form.format(deep)
+    edited = text + "  " + rule.replace("D0 is SF", deep).replace("if ", "rule: if ", 1) + "\n"
+    refused(edited, len(edited.splitlines()), "parentheses nested 2000 deep in antecedent")
+
+
+@pytest.mark.parametrize(
+    ("metadata", "message"),
+    [
+        ("[" * 100_000 + "]" * 100_000, "bad fdt metadata: RecursionError"),
+        ('{"lines": ' + "9" * 5000 + "}", "bad fdt metadata: ValueError"),
+        ('{"weights": [' + "9" * 400 + ", 1]}", "'weights' must be a list of numbers"),
+    ],
+    ids=["deeply nested", "an integer of 5000 digits", "an integer beyond the float range"],
+)
+def test_metadata_python_cannot_read_is_an_fll_error(metadata: str, message: str) -> None:
+    original = '  # fdt-rule: {"lines": 2, "name": "r", "weights": [0.5, 1.0]}'
+    assert original in exported()
+    text = exported().replace(original, f"  # fdt-rule: {metadata}")
+    refused(text, line_with(text, "# fdt-rule: " + metadata[:20]), message)
