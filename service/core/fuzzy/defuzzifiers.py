@@ -4,7 +4,9 @@
   computed analytically (:mod:`service.core.fuzzy.geometry`), over the output universe.
 - :class:`AreaWeightedCentroid`: the thesis's fast form (eq 7.11-7.12),
   ``z0 = sum(A_i h_i M_i) / sum(A_i h_i)`` with ``A_i`` the area and ``M_i`` the centre of
-  gravity of the i-th (unclipped) output term, precomputed, and ``h_i`` its activation.
+  gravity of the i-th (unclipped) output term, precomputed, and ``h_i`` its activation;
+  clamped to the universe like the exact centroid (a term reaching beyond it can have its
+  centre of gravity outside).
 
 The two agree for a single active symmetric term and differ when sets overlap or are clipped
 (eq 7.11 counts overlaps twice and ignores how clipping moves a shoulder's centre); for the
@@ -150,7 +152,8 @@ class AreaWeightedCentroid:
                 moment += area * h * centre
         if weight <= 0.0:
             return None
-        return moment / weight
+        # clamped as Centroid is: a term reaching beyond the universe has its centre there
+        return min(max(moment / weight, geometry.minimum), geometry.maximum)
 
     def crisp_columns(self, geometry: OutputGeometry, activation: FloatArray) -> FloatArray:
         # summed term by term, in crisp()'s order: a batch equals single calls bit for bit
@@ -162,7 +165,7 @@ class AreaWeightedCentroid:
             moment += w * centre
         out = np.full(weight.shape, np.nan)
         ok = weight > 0.0
-        out[ok] = moment[ok] / weight[ok]
+        out[ok] = np.clip(moment[ok] / weight[ok], geometry.minimum, geometry.maximum)
         return out
 
     def __eq__(self, other: object) -> bool:

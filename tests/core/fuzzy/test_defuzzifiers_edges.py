@@ -9,8 +9,9 @@ the documented "crisp value in the output universe".
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
-from service.core.fuzzy.defuzzifiers import Centroid
+from service.core.fuzzy.defuzzifiers import AreaWeightedCentroid, Centroid
 from service.core.fuzzy.engine import MamdaniEngine
 from service.core.fuzzy.geometry import OutputGeometry
 from service.core.fuzzy.rules import Rule
@@ -87,3 +88,18 @@ def test_area_weighted_batch_with_nothing_active_is_nan_without_warnings() -> No
     assert np.isnan(out[0])
     assert engine.infer({"D0": 0.0}).output is None
     assert out[1] == engine.infer({"D0": 1023.0}).output
+
+
+def test_the_area_weighted_centroid_stays_inside_the_universe() -> None:
+    # B's centre of gravity is 193.8, beyond the universe's 180: eq 7.11 alone answers that
+    out = LinguisticVariable(
+        "turn", -180, 180, [Trapezoid("A", -10, 0, 0, 10), Trapezoid("B", 170, 190, 200, 216)]
+    )
+    g = OutputGeometry(out)
+    assert g.centres[1] > 180.0
+    assert AreaWeightedCentroid().crisp(g, [0.0, 1.0]) == 180.0
+    assert g.full_areas == [10.0, 28.0]
+    both = AreaWeightedCentroid().crisp(g, [1.0, 1.0])  # inside: not clamped
+    assert both == pytest.approx(28.0 * g.centres[1] / 38.0)
+    columns = AreaWeightedCentroid().crisp_columns(g, np.array([[0.0, 1.0], [1.0, 1.0]]))
+    assert columns.tolist() == [180.0, both]
