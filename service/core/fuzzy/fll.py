@@ -153,7 +153,7 @@ def to_fll(engine: MamdaniEngine, resolution: int = 1000) -> str:
         raise ValueError(f"resolution must be a positive integer, got {resolution!r}")
     meta = {"defuzzifier": engine.defuzzifier.name, "seam": engine.seam}
     lines = [f"{ENGINE_TAG} {json.dumps(meta, sort_keys=True)}"]
-    if "\n" in engine.name or "#" in engine.name or engine.name != engine.name.strip():
+    if "\n" in engine.name or "#" in engine.name or engine.name != engine.name.strip(_SPACE):
         raise ValueError(f"engine name {engine.name!r} cannot be written to FLL")
     lines.append(f"Engine: {engine.name}")
     for variable in engine.inputs:
@@ -274,9 +274,28 @@ def _checked_name(kind: str, name: str, line: int) -> str:
 
 _TERM_SIZES = {"Trapezoid": 4, "Triangle": 3}
 
+_SPACE = " \t\n\r\x0b\x0c"
+"""What fuzzylite (C++ ``isspace``, C locale) trims off lines and values and separates a
+rule's words by; other characters Python counts as space (U+00A0, U+2003, ...) are not."""
+
+
+def _fields(text: str, line: int, what: str) -> list[str]:
+    """``text`` split at spaces, as fuzzylite splits a term's, a range's and a defuzzifier's
+    values (``Op::split(text, " ")``): any other space inside is an error, not a separator."""
+    parts = [part for part in text.split(" ") if part]
+    for part in parts:
+        other = next((c for c in part if c.isspace()), None)
+        if other is not None:
+            raise FLLError(
+                line,
+                f"{what}: values must be separated by spaces ' ' only (fuzzylite splits at "
+                f"them alone), got {other!r} in {text!r}",
+            )
+    return parts
+
 
 def _parse_term(text: str, line: int) -> Term:
-    parts = text.split()
+    parts = _fields(text, line, "term")
     if len(parts) < 2:
         raise FLLError(line, f"term needs a name and a type, got {text!r}")
     name, kind, values = _checked_name("term", parts[0], line), parts[1], parts[2:]
@@ -319,7 +338,8 @@ _KNOWN_KEYS = frozenset().union(*_SECTION_KEYS.values())
 
 
 def _tokens(text: str) -> list[str]:
-    return text.replace("(", " ( ").replace(")", " ) ").split()
+    spaced = text.replace("(", " ( ").replace(")", " ) ")
+    return [tok for tok in re.split(f"[{_SPACE}]+", spaced) if tok]
 
 
 def _proposition(tokens: list[str], line: int) -> tuple[str, str | None]:
@@ -475,7 +495,14 @@ def _parse_antecedent(text: str, line: int) -> tuple[list[Condition], list[str],
 
 
 def _parse_rule(text: str, line: int, output: str) -> _ParsedRule:
-    match = re.match(r"^if\s+(.*?)\s+then\s+(.*?)(?:\s+with\s+(\S+))?$", text.strip())
+    other = next((c for c in text if c.isspace() and c not in _SPACE), None)
+    if other is not None:  # fuzzylite would read it as part of a word
+        raise FLLError(
+            line, f"a rule's words must be separated by spaces or tabs, got {other!r} in {text!r}"
+        )
+    match = re.match(
+        r"^if\s+(.*?)\s+then\s+(.*?)(?:\s+with\s+(\S+))?$", text.strip(_SPACE), re.ASCII
+    )
     if not match:
         raise FLLError(line, f"rule must read 'if ... then ... [with w]', got {text!r}")
     conditions, variables, operators = _parse_antecedent(match.group(1), line)
@@ -561,7 +588,7 @@ class _Parser:
         self.group: list[_ParsedRule] = []
 
     def feed(self, number: int, raw: str) -> None:
-        stripped = raw.strip()
+        stripped = raw.strip(_SPACE)
         if stripped.startswith(ENGINE_TAG):
             meta = self._json(stripped[len(ENGINE_TAG) :], number)
             self.defuzzifier, self.seam = _engine_meta(meta, number)
@@ -576,13 +603,13 @@ class _Parser:
                 raise FLLError(number, "a commented-out rule must be marked enabled: false")
             self._rule_line(stripped[len(DISABLED_PREFIX) :], number)
             return
-        stripped = stripped.split("#", 1)[0].strip()
+        stripped = stripped.split("#", 1)[0].strip(_SPACE)
         if not stripped:
             return
         key, sep, value = stripped.partition(":")
         if not sep:
             raise FLLError(number, f"expected 'key: value', got {stripped!r}")
-        key, value = key.strip(), value.strip()
+        key, value = key.strip(_SPACE), value.strip(_SPACE)
         if key in ("Engine", "InputVariable", "OutputVariable", "RuleBlock"):
             self._section(key, value, number)
         elif key == "rule":
@@ -635,7 +662,7 @@ class _Parser:
             if self.section == "OutputVariable":
                 self.output_keys.add(key)
             if key == "range":
-                parts = value.split()
+                parts = _fields(value, number, "range")
                 if len(parts) != 2:
                     raise FLLError(number, f"range needs two numbers, got {value!r}")
                 variable.minimum = _float(parts[0], number, "range minimum")
@@ -645,7 +672,7 @@ class _Parser:
                 variable.terms.append(_parse_term(value, number))
                 return
             if key == "defuzzifier" and self.section == "OutputVariable":
-                parts = value.split()
+                parts = _fields(value, number, "defuzzifier")
                 if not parts or parts[0] != "Centroid" or len(parts) > 2:
                     raise FLLError(number, f"only 'Centroid N' is supported, got {value!r}")
                 if len(parts) == 2:

@@ -474,3 +474,67 @@ def test_metadata_python_cannot_read_is_an_fll_error(metadata: str, message: str
     assert original in exported()
     text = exported().replace(original, f"  # fdt-rule: {metadata}")
     refused(text, line_with(text, "# fdt-rule: " + metadata[:20]), message)
+
+
+# -- spaces as fuzzylite reads them: " " between values, C isspace in rules and at the ends --
+
+OTHER_SPACES = [
+    ("term: CL Trapezoid 420 520", "term: CL Trapezoid 420\t520", "term: values must be"),
+    ("term: CL Trapezoid 420 520", "term: CL Trapezoid 420\u00a0520", "term: values must be"),
+    ("term: CL Trapezoid 420 520", "term: CL Trapezoid 420\u2003520", "term: values must be"),
+    ("range: 0 1023", "range: 0\t1023", "range: values must be separated by spaces"),
+    ("range: 0 1023", "range: 0 1023\u00a0", "range: values must be separated by spaces"),
+    ("Centroid 1000", "Centroid\t1000", "defuzzifier: values must be separated"),
+]
+
+
+@pytest.mark.parametrize(("old", "new", "message"), OTHER_SPACES)
+def test_values_separated_by_other_than_spaces_are_refused(
+    old: str, new: str, message: str
+) -> None:
+    text = exported().replace(old, new, 1)
+    refused(text, line_with(text, new), message)
+
+
+def test_a_rule_word_joined_by_a_space_fuzzylite_does_not_read_as_one_is_refused() -> None:
+    old = "rule: if D0 is SF and D3 is VC then turn is TFW"
+    text = exported().replace(old, old.replace("D0 is", "D0\u00a0is"), 1)
+    refused(text, line_with(text, "D0\u00a0is"), r"separated by spaces or tabs, got '\\xa0'")
+
+
+@pytest.mark.parametrize(
+    ("old", "new"),
+    [
+        ("rule: if D0 is SF and D3", "rule: if D0\tis SF and\x0bD3"),
+        ("  range: 0 1023", "\trange:\t0  1023\t"),
+        ("term: CL Trapezoid 420 520 650 800", "term:\tCL  Trapezoid 420 520  650 800 \t"),
+        ("with 0.5", "with\t0.5"),
+    ],
+)
+def test_what_fuzzylite_reads_as_spaces_still_imports(old: str, new: str) -> None:
+    text = exported()
+    assert from_fll(text.replace(old, new, 1)) == from_fll(text)
+
+
+@pytest.mark.skipif(
+    FUZZYLITE is None, reason="the fuzzylite CLI is not installed (apt-get install fuzzylite)"
+)
+def test_fuzzylite_refuses_or_reads_otherwise_what_is_refused_for_its_spaces(
+    tmp_path: Path,
+) -> None:
+    as_written = fuzzylite_outputs(tmp_path, exported())
+    assert as_written not in ("", "nan")
+    for old, new, _ in OTHER_SPACES:
+        assert fuzzylite_outputs(tmp_path, exported().replace(old, new, 1)) == ""
+    # In a rule, U+00A0 is part of the word "D0\xa0is": fuzzylite drops that line and
+    # answers TSR's line alone (-30), where a Python split would have read "D0 is".
+    old = "rule: if D0 is SF and D3 is VC then turn is TFW"
+    nbsp = exported().replace(old, old.replace("D0 is", "D0\u00a0is"), 1)
+    assert float(fuzzylite_outputs(tmp_path, nbsp)) == pytest.approx(-30.0)
+    assert float(as_written) != pytest.approx(-30.0)
+
+
+def test_an_engine_name_with_a_space_fuzzylite_does_not_trim_round_trips() -> None:
+    for name in ("x\u00a0", "\u2003y"):
+        engine = MamdaniEngine([distance_variable("D0")], turn_variable(), [], name=name)
+        assert from_fll(to_fll(engine)) == engine
