@@ -154,13 +154,32 @@ def antecedent_text(conditions: Sequence[Condition], domains: Mapping[str, Seque
     return " AND ".join(condition_text(c, domains[c.variable]) for c in conditions) or "TRUE"
 
 
+def frequency_text(share: float) -> str:
+    """A class's relative frequency to two decimals, never rounded to a certainty it is not:
+    a share above 0 that would read ``0.00`` reads ``<0.01``, one below 1 that would read
+    ``1.00`` reads ``>0.99``.
+
+    >>> frequency_text(0.625), frequency_text(1 / 400), frequency_text(399 / 400)
+    ('0.62', '<0.01', '>0.99')
+    """
+    text = f"{share:.2f}"
+    if text == "0.00" and share > 0.0:
+        return "<0.01"
+    if text == "1.00" and share < 1.0:
+        return ">0.99"
+    return text
+
+
 def consequent_text(classes: Mapping[str, int]) -> str:
-    """``turn is TFW (0.62) or TSR (0.38)``; a single class has no frequency."""
+    """``turn is TFW (0.62) or TSR (0.38)``; a single class has no frequency
+    (``frequency_text``: a class of 1 in 400 reads ``(<0.01)``, not ``(0.00)``)."""
     names = ordered_classes(classes)
     if len(names) == 1:
         return f"{OUTPUT_NAME} is {names[0]}"
     total = sum(classes.values())
-    return f"{OUTPUT_NAME} is " + " or ".join(f"{c} ({classes[c] / total:.2f})" for c in names)
+    return f"{OUTPUT_NAME} is " + " or ".join(
+        f"{c} ({frequency_text(classes[c] / total)})" for c in names
+    )
 
 
 def rule_body(rule: RuleView, domains: Mapping[str, Sequence[str]]) -> str:
@@ -228,6 +247,20 @@ def build_rules(
     return out
 
 
+def _percent(value: float) -> str:
+    """A percentage to one decimal that does not round to 100.0% or 0.0% unless exact.
+
+    >>> _percent(96.66), _percent(99.96), _percent(100.0), _percent(0.04)
+    ('96.7%', '>99.9%', '100.0%', '<0.1%')
+    """
+    text = f"{value:.1f}"
+    if text == "100.0" and value < 100.0:
+        return ">99.9%"
+    if text == "0.0" and value > 0.0:
+        return "<0.1%"
+    return f"{text}%"
+
+
 @dataclass(frozen=True)
 class RulesHeader:
     """What the header line says about a world."""
@@ -249,7 +282,7 @@ class RulesHeader:
         if self.cv_accuracy is None or not math.isfinite(self.cv_accuracy):
             cv = f"{self.folds}-fold CV accuracy n/a"
         else:
-            cv = f"{self.folds}-fold CV accuracy {self.cv_accuracy:.1f}%"
+            cv = f"{self.folds}-fold CV accuracy {_percent(self.cv_accuracy)}"
             if self.cv_version is not None and self.cv_version != self.version:
                 cv += f" (of version {self.cv_version})"
         parts = [

@@ -197,3 +197,33 @@ def test_the_header_counts_examples_in_the_singular_for_one(examples: int, said:
     """The header said ``1 examples``."""
     text = RulesHeader(1, "default", examples, examples, 15, None).text()
     assert f" · {said} · " in text
+
+
+@pytest.mark.parametrize(
+    ("classes", "said"),
+    [
+        ({"TFW": 399, "TSR": 1}, "turn is TFW (>0.99) or TSR (<0.01)"),  # said (1.00), (0.00)
+        ({"TFW": 199, "TSR": 1}, "turn is TFW (0.99) or TSR (0.01)"),  # 0.995 and 0.005
+        ({"TFW": 5, "TSR": 3}, "turn is TFW (0.62) or TSR (0.38)"),
+        ({"TLE": 1, "TRI": 1, "TSL": 1}, "turn is TLE (0.33) or TRI (0.33) or TSL (0.33)"),
+    ],
+)
+def test_a_rule_never_rounds_a_class_to_a_frequency_of_0_or_1(
+    classes: dict[str, int], said: str
+) -> None:
+    rule = RuleView("w3:x", 3, 1, (Condition.is_("D2", "SF"),), classes, sum(classes.values()))
+    assert rule_line(rule, DOMAINS) == (
+        f"R1: IF D2 is SF THEN {said}  [cover {sum(classes.values())}]"
+    )
+
+
+@pytest.mark.parametrize(
+    ("accuracy", "said"),
+    [(2499 / 2500 * 100, ">99.9%"), (100.0, "100.0%"), (0.01, "<0.1%"), (0.0, "0.0%")],
+)
+def test_the_header_never_rounds_a_cv_accuracy_to_100_or_0_percent(
+    accuracy: float, said: str
+) -> None:
+    """2,499 of 2,500 said ``CV accuracy 100.0%``."""
+    text = RulesHeader(1, "default", 3, 2500, 15, accuracy).text()
+    assert text.endswith(f"15-fold CV accuracy {said}")
