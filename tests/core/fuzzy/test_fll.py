@@ -462,3 +462,19 @@ def test_only_a_grl_angle_input_gets_the_goal_note() -> None:
     other = LinguisticVariable("GRL", 0, 90, [Trapezoid("A", 0, 0, 90, 90)])
     assert GOAL_NOTE not in to_fll(MamdaniEngine([other], turn_variable(), []))
     assert GOAL_NOTE not in to_fll(varied_engine())
+
+
+@needs_fuzzylite
+def test_fuzzylite_reads_an_input_within_1e_6_of_a_corner_as_on_it(tmp_path: Path) -> None:
+    """docs/fuzzy.md: fuzzylite 6.0 compares an input with a term's corners to within 1e-6,
+    so a ramp narrower than that is a step there; this engine keeps the ramp."""
+    x = LinguisticVariable("x", 0, 100, [Trapezoid("N", 0, 1e-7, 50, 100)])
+    y = LinguisticVariable("y", 0, 1, [Triangle("L", 0, 0, 1)])
+    engine = MamdaniEngine([x], y, [Rule((Condition.is_("x", "N"),), ("L",))], seam="linear")
+    xs = np.array([[5e-8], [50.0]])
+    assert engine.strengths_batch(xs).ravel().tolist() == [0.5, 1.0]
+    theirs = run_fuzzylite(tmp_path, engine, xs, 100_000)
+    ours_at_full = engine.infer_batch(xs)[1]
+    assert theirs[0] == pytest.approx(theirs[1], abs=1e-6)  # N at 1.0, as at x = 50
+    assert theirs[1] == pytest.approx(ours_at_full, abs=1e-4)
+    assert abs(engine.infer_batch(xs)[0] - theirs[0]) > 0.05
