@@ -14,6 +14,7 @@ area and first moment have closed forms:
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -148,6 +149,15 @@ class OutputGeometry:
             (j, k, apex, *shape_coefficients(x1, x4, r, f))
             for j, k, x1, x4, r, f, apex in self.overlaps
         )
+        for name, c, coefficients, area, centre in zip(
+            self.names, corners, self.coefficients, self.full_areas, self.centres, strict=True
+        ):
+            if not all(math.isfinite(v) for v in (*coefficients, area, centre)):
+                raise ValueError(
+                    f"output term {name!r} of {variable.name!r}: corners {list(c)} are too large "
+                    "to defuzzify in floating point (its area or moment overflows; keep them "
+                    "within about 1e150)"
+                )
 
     def _chain_overlaps(
         self,

@@ -5,9 +5,12 @@ from __future__ import annotations
 import pytest
 
 from service.core.fuzzy.defuzzifiers import centroid, defuzzify
+from service.core.fuzzy.engine import MamdaniEngine
+from service.core.fuzzy.fll import FLLError, from_fll, to_fll
 from service.core.fuzzy.geometry import OutputGeometry
+from service.core.fuzzy.rules import Condition, Rule
 from service.core.fuzzy.seam import apply_seam_policy
-from service.core.fuzzy.terms import Trapezoid
+from service.core.fuzzy.terms import Trapezoid, Triangle
 from service.core.fuzzy.variables import LinguisticVariable
 
 
@@ -75,3 +78,20 @@ def test_overlapping_active_terms_adjacent_in_centre_order_are_one_mode() -> Non
     h = [1.0, 0.6, 0.0, 0.0, 0.0]  # A and B overlap on [-6, 6]; centres -3.8 and 1.0
     assert sorted(map(sorted, modes(g, h))) == [[0, 1]]
     assert apply_seam_policy(g, h, "largest_mode") == h
+
+
+def test_an_output_term_too_large_to_defuzzify_is_refused_not_answered_nan() -> None:
+    """Corners of 1e160 made the moment overflow: every inference answered NaN (not None,
+    not a turn), single and batch alike."""
+    big = LinguisticVariable("y", 0, 1e160, [Triangle("L", 0, 5e159, 1e160)])
+    with pytest.raises(ValueError, match=r"'L' of 'y': corners .* are too large to defuzzify"):
+        OutputGeometry(big)
+    x = LinguisticVariable("x", 0, 1, [Triangle("A", 0, 0, 1)])
+    with pytest.raises(ValueError, match="too large to defuzzify"):
+        MamdaniEngine([x], big, [Rule((Condition.is_("x", "A"),), ("L",))], seam="linear")
+    fine = LinguisticVariable("y", 0, 1e150, [Triangle("L", 0, 5e149, 1e150)])
+    engine = MamdaniEngine([x], fine, [Rule((Condition.is_("x", "A"),), ("L",))], seam="linear")
+    assert engine.infer({"x": 0.5}).output == pytest.approx(5e149)
+    text = to_fll(engine).replace("1e+150", "1e+160").replace("5e+149", "5e+159")
+    with pytest.raises(FLLError, match="too large to defuzzify"):
+        from_fll(text)
