@@ -30,6 +30,11 @@ class Condition:
             raise ValueError(
                 f"Condition.variable must be a non-empty string, got {self.variable!r}"
             )
+        if isinstance(self.allowed, str):  # frozenset("SF") would allow the terms S and F
+            raise ValueError(
+                f"Condition on {self.variable!r}: allowed must be a set of term names, got the "
+                f"string {self.allowed!r} (use Condition.is_({self.variable!r}, {self.allowed!r}))"
+            )
         object.__setattr__(self, "allowed", frozenset(self.allowed))
         if not self.allowed:
             raise ValueError(f"Condition on {self.variable!r}: allowed must not be empty")

@@ -35,3 +35,11 @@ def test_disabled_copy_keeps_name_weights_and_conditions() -> None:  # R6
 @pytest.mark.parametrize("w", [-0.0, 0.0, 1.0])
 def test_weight_bounds_are_inclusive(w: float) -> None:
     assert Rule((), ("A",), weights=(w,)).weights == (w,)
+
+
+def test_a_condition_refuses_a_string_for_its_allowed_terms() -> None:
+    """``Condition("D3", "SF")`` allowed the terms "S" and "F" (a string is an iterable of
+    characters): its strength on D3's memberships was silently 0."""
+    with pytest.raises(ValueError, match=r"allowed must be a set of term names, got the string"):
+        Condition("D3", "SF")  # type: ignore[arg-type]
+    assert Condition("D3", ["SF"]).allowed == frozenset({"SF"})  # type: ignore[arg-type]
