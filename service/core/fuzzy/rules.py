@@ -112,6 +112,11 @@ class Rule:
         object.__setattr__(
             self, "conditions", tuple(Condition(v, allowed) for v, allowed in merged.items())
         )
+        if isinstance(self.consequents, str):  # tuple("TFW") would be T, F and W
+            raise ValueError(
+                f"rule {self.name!r}: consequents must be a sequence of term names, got the "
+                f"string {self.consequents!r} (write ({self.consequents!r},))"
+            )
         consequents = tuple(self.consequents)
         if not consequents:
             raise ValueError(f"rule {self.name!r}: consequents must not be empty")

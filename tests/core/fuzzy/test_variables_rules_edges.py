@@ -43,3 +43,10 @@ def test_a_condition_refuses_a_string_for_its_allowed_terms() -> None:
     with pytest.raises(ValueError, match=r"allowed must be a set of term names, got the string"):
         Condition("D3", "SF")  # type: ignore[arg-type]
     assert Condition("D3", ["SF"]).allowed == frozenset({"SF"})  # type: ignore[arg-type]
+
+
+def test_a_rule_refuses_a_string_for_its_consequents() -> None:
+    """``Rule((), "TFW")`` had the consequents T, F and W."""
+    with pytest.raises(ValueError, match=r"consequents must be a sequence of term names"):
+        Rule((), "TFW")  # type: ignore[arg-type]
+    assert Rule((), ["TFW"]).consequents == ("TFW",)  # type: ignore[arg-type]
