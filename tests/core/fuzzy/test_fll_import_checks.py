@@ -502,15 +502,16 @@ def test_a_rule_word_joined_by_a_space_fuzzylite_does_not_read_as_one_is_refused
     refused(text, line_with(text, "D0\u00a0is"), r"separated by spaces or tabs, got '\\xa0'")
 
 
-@pytest.mark.parametrize(
-    ("old", "new"),
-    [
-        ("rule: if D0 is SF and D3", "rule: if D0\tis SF and\x0bD3"),
-        ("  range: 0 1023", "\trange:\t0  1023\t"),
-        ("term: CL Trapezoid 420 520 650 800", "term:\tCL  Trapezoid 420 520  650 800 \t"),
-        ("with 0.5", "with\t0.5"),
-    ],
-)
+SPACES = [
+    ("rule: if D0 is SF and D3", "rule: if D0\tis SF and\x0bD3"),
+    ("rule: if D0 is SF and D3", "rule: if D0 is SF and\x0cD3"),
+    ("  range: 0 1023", "\trange:\t0  1023\t"),
+    ("term: CL Trapezoid 420 520 650 800", "term:\tCL  Trapezoid 420 520  650 800 \t"),
+    ("with 0.5", "with\t0.5"),
+]
+
+
+@pytest.mark.parametrize(("old", "new"), SPACES)
 def test_what_fuzzylite_reads_as_spaces_still_imports(old: str, new: str) -> None:
     text = exported()
     assert from_fll(text.replace(old, new, 1)) == from_fll(text)
@@ -532,6 +533,8 @@ def test_fuzzylite_refuses_or_reads_otherwise_what_is_refused_for_its_spaces(
     nbsp = exported().replace(old, old.replace("D0 is", "D0\u00a0is"), 1)
     assert float(fuzzylite_outputs(tmp_path, nbsp)) == pytest.approx(-30.0)
     assert float(as_written) != pytest.approx(-30.0)
+    for old, new in SPACES:  # what still imports, fuzzylite runs as the file as written
+        assert fuzzylite_outputs(tmp_path, exported().replace(old, new, 1)) == as_written
 
 
 def test_an_engine_name_with_a_space_fuzzylite_does_not_trim_round_trips() -> None:
