@@ -29,6 +29,18 @@ IntArray = npt.NDArray[np.intp]
 CHUNK = 1024
 
 
+def _at_least_one(edge: float, side: float) -> tuple[float, float]:
+    """``(origin, den)`` of a ramp ``(x - origin) / den`` that is exactly 1 at ``edge`` and > 1
+    beyond it on the universe's side (``side`` -1: the lower edge, x >= edge; +1: the upper,
+    x <= edge). The origin lies 1 beyond the edge -- or half the edge's magnitude where 1 is
+    below its float spacing (an edge of 1e17: ``1e17 - 1 == 1e17``, and ``x - lo + 1`` read
+    0 at ``lo``) -- and ``den = edge - origin`` as floats compute it, so ``(edge - origin) /
+    den`` is 1 exactly and monotone rounding keeps the rest >= 1."""
+    step = 1.0 if abs(edge) < 2.0**52 else abs(edge) / 2.0
+    origin = edge + side * step
+    return origin, edge - origin
+
+
 class InputBank:
     """Vectorised, exact fuzzification of every input term at once.
 
@@ -67,27 +79,31 @@ class InputBank:
                 if tb > ta:  # left = (x - a) / (b - a), as Trapezoid.membership computes it
                     left_origin.append(ta)
                     left_den.append(tb - ta)
-                else:  # x - lo + 1 >= 1 on [lo, hi]; an interior edge is fixed up by a step
-                    left_origin.append(lo - 1.0)
-                    left_den.append(1.0)
+                else:  # >= 1 on [lo, hi]; an interior edge is fixed up by a step
+                    origin, den = _at_least_one(lo, -1.0)
+                    left_origin.append(origin)
+                    left_den.append(den)
                     if ta > lo:
                         steps.append((col, "left", ta))
                 if td > tc:  # right = (x - d) / (c - d) == (d - x) / (d - c) exactly
                     right_origin.append(td)
                     right_den.append(tc - td)
                 else:
-                    right_origin.append(hi + 1.0)
-                    right_den.append(-1.0)
+                    origin, den = _at_least_one(hi, 1.0)
+                    right_origin.append(origin)
+                    right_den.append(den)
                     if td < hi:
                         steps.append((col, "right", td))
                 var_of.append(i)
         # The pseudo terms ONE (always 1) and ZERO (always 0), on the first input's values.
         lo0 = inputs[0].minimum if inputs else 0.0
         hi0 = inputs[0].maximum if inputs else 1.0
-        left_origin += [lo0 - 1.0, hi0 + 1.0]
-        left_den += [1.0, 1.0]
-        right_origin += [hi0 + 1.0, hi0 + 1.0]
-        right_den += [-1.0, -1.0]
+        one_left, one_right = _at_least_one(lo0, -1.0), _at_least_one(hi0, 1.0)
+        zero_origin, zero_den = _at_least_one(hi0, 1.0)  # <= -1 on [lo0, hi0]: -den
+        left_origin += [one_left[0], zero_origin]
+        left_den += [one_left[1], -zero_den]
+        right_origin += [one_right[0], one_right[0]]
+        right_den += [one_right[1], one_right[1]]
         var_of += [0, 0]
         self.width = len(left_origin)
         self.var_of: IntArray = np.asarray(var_of, dtype=np.intp)

@@ -54,3 +54,26 @@ def test_dominant_side_on_an_output_without_both_seam_ends_batches_like_single_c
     for i, (v,) in enumerate(xs.tolist()):
         single = engine.infer({"D0": v}).output
         assert np.isnan(batch[i]) if single is None else batch[i] == single
+
+
+def test_shoulders_at_the_ends_of_a_universe_far_from_0_are_1_there() -> None:
+    """On [1e17, 2e17] ``lo - 1 == lo`` in floats: the compiled ramp ``x - lo + 1`` of a
+    vertical edge at ``lo`` read 0 there, so the shoulders and a rule without conditions
+    (the ONE pseudo term) were 0 at the universe's ends in the single call and the batch,
+    while ``Trapezoid.membership`` is 1."""
+    for lo, hi in ((1e17, 2e17), (-3e17, -1e17), (-1e308, -5e307)):
+        mid = lo + (hi - lo) / 2
+        x = LinguisticVariable(
+            "x", lo, hi, [Trapezoid("A", lo, lo, mid, hi), Trapezoid("B", lo, mid, hi, hi)]
+        )
+        y = LinguisticVariable("y", 0, 1, [Trapezoid("L", 0, 0, 0, 1), Trapezoid("H", 0, 1, 1, 1)])
+        rules = [
+            Rule((Condition.is_("x", "A"),), ("L",)),
+            Rule((Condition.is_("x", "B"),), ("H",)),
+            Rule((), ("H",), weights=(0.5,)),
+        ]
+        engine = MamdaniEngine([x], y, rules, seam="linear")
+        for value, want in ((lo, (1.0, 0.0, 1.0)), (hi, (0.0, 1.0, 1.0))):
+            assert engine.infer({"x": value}).strengths == want
+            assert tuple(engine.strengths_batch([[value]])[0]) == want
+            assert engine.infer({"x": value}).memberships["x"] == x.fuzzify(value)

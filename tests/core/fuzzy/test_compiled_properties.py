@@ -1,6 +1,6 @@
 """Property: the compiled engine (single call and batch) equals the textbook min-max chain
 for any term set and any input, at every breakpoint and universe edge above all (§7.8.1,
-eq 7.9; docs/fuzzy.md "Batch evaluation")."""
+eq 7.9; docs/fuzzy.md "Batch evaluation"), on universes near 0 and far from it."""
 
 from __future__ import annotations
 
@@ -16,7 +16,9 @@ from service.core.fuzzy.rules import Condition, Rule
 from service.core.fuzzy.terms import Trapezoid, Triangle
 from service.core.fuzzy.variables import LinguisticVariable
 
-LOW, HIGH = 0.0, 1023.0
+UNIVERSES = [(0.0, 1023.0), (-180.0, 180.0), (1e17, 2e17), (-3e17, -1e17), (-1.0, 1.0)]
+"""The distance and angle universes, and universes so far from 0 that 1 is below their float
+spacing (``1e17 - 1 == 1e17``)."""
 
 
 @st.composite
@@ -35,7 +37,8 @@ def terms(draw: st.DrawFn, name: str, low: float, high: float) -> Trapezoid | Tr
     if draw(st.booleans()):
         d = c
     if a >= d:
-        d = a + draw(st.sampled_from([1.0, 1e-9, 50.0]))
+        width = draw(st.sampled_from([span / 1023, span * 1e-12, span / 20]))
+        d = max(a + width, math.nextafter(a, math.inf))
         b, c = min(max(b, a), d), min(max(c, a), d)
         b, c = min(b, c), max(b, c)
     if b == c and draw(st.booleans()):
@@ -51,7 +54,10 @@ def variables(draw: st.DrawFn, name: str, low: float, high: float) -> Linguistic
 
 @st.composite
 def engines(draw: st.DrawFn) -> MamdaniEngine:
-    inputs = [draw(variables(f"V{i}", LOW, HIGH)) for i in range(draw(st.integers(1, 3)))]
+    inputs = [
+        draw(variables(f"V{i}", *draw(st.sampled_from(UNIVERSES))))
+        for i in range(draw(st.integers(1, 3)))
+    ]
     output = draw(variables("turn", -180.0, 180.0))
     rules = []
     for r in range(draw(st.integers(0, 6))):
@@ -104,11 +110,12 @@ def test_compiled_single_and_batch_equal_the_textbook_at_breakpoints_and_edges(
     for _ in range(12):
         row = []
         for v in engine.inputs:
-            points = [LOW, HIGH, *(c for t in v.terms for c in t.corners)]
+            points = [v.minimum, v.maximum, *(c for t in v.terms for c in t.corners)]
+            span = v.maximum - v.minimum
             row.append(
                 data.draw(
                     st.sampled_from(points)
-                    | st.floats(LOW - 100, HIGH + 100)
+                    | st.floats(v.minimum - span / 10, v.maximum + span / 10)
                     | st.sampled_from([math.nextafter(p, math.inf) for p in points])
                     | st.sampled_from([math.nextafter(p, -math.inf) for p in points])
                 )
