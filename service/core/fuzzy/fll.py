@@ -30,7 +30,10 @@ variable, with or without (redundant) brackets. Import refuses, naming the line:
 with unknown keys or mistyped values, a rule's ``weights`` that differ from its lines'
 ``with`` (the lines are what fuzzylite runs), what fuzzylite could not run (``and``/``or``
 under a ``none`` or missing conjunction or disjunction, a resolution below 1, no aggregation,
-defuzzifier or implication for an enabled rule) and names ``to_fll`` could not write back.
+defuzzifier or implication for an enabled rule), names ``to_fll`` could not write back, a
+property in a section fuzzylite does not read it in, values separated by other than ``" "``
+(and rule words by other than C's spaces), and parentheses nested deeper than
+:data:`MAX_NESTING`.
 
 Several conditions on one variable in one rule (``(D0 is SF or D0 is SC) and D0 is SF``)
 are imported only when one of them allows no term the others refuse: fuzzylite takes the min
