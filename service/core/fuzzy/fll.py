@@ -30,7 +30,10 @@ variable, with or without (redundant) brackets. Import refuses, naming the line:
 with unknown keys or mistyped values, a rule's ``weights`` that differ from its lines'
 ``with`` (the lines are what fuzzylite runs), what fuzzylite could not run (``and``/``or``
 under a ``none`` or missing conjunction or disjunction, a resolution below 1, no aggregation,
-defuzzifier or implication for an enabled rule) and names ``to_fll`` could not write back.
+defuzzifier or implication for an enabled rule), names ``to_fll`` could not write back, a
+property in a section fuzzylite does not read it in, values separated by other than ``" "``
+(and rule words by other than C's spaces), and parentheses nested deeper than
+:data:`MAX_NESTING`.
 
 Several conditions on one variable in one rule (``(D0 is SF or D0 is SC) and D0 is SF``)
 are imported only when one of them allows no term the others refuse: fuzzylite takes the min
@@ -153,7 +156,7 @@ def to_fll(engine: MamdaniEngine, resolution: int = 1000) -> str:
         raise ValueError(f"resolution must be a positive integer, got {resolution!r}")
     meta = {"defuzzifier": engine.defuzzifier.name, "seam": engine.seam}
     lines = [f"{ENGINE_TAG} {json.dumps(meta, sort_keys=True)}"]
-    if "\n" in engine.name or "#" in engine.name or engine.name != engine.name.strip():
+    if "\n" in engine.name or "#" in engine.name or engine.name != engine.name.strip(_SPACE):
         raise ValueError(f"engine name {engine.name!r} cannot be written to FLL")
     lines.append(f"Engine: {engine.name}")
     for variable in engine.inputs:
@@ -274,9 +277,28 @@ def _checked_name(kind: str, name: str, line: int) -> str:
 
 _TERM_SIZES = {"Trapezoid": 4, "Triangle": 3}
 
+_SPACE = " \t\n\r\x0b\x0c"
+"""What fuzzylite (C++ ``isspace``, C locale) trims off lines and values and separates a
+rule's words by; other characters Python counts as space (U+00A0, U+2003, ...) are not."""
+
+
+def _fields(text: str, line: int, what: str) -> list[str]:
+    """``text`` split at spaces, as fuzzylite splits a term's, a range's and a defuzzifier's
+    values (``Op::split(text, " ")``): any other space inside is an error, not a separator."""
+    parts = [part for part in text.split(" ") if part]
+    for part in parts:
+        other = next((c for c in part if c.isspace()), None)
+        if other is not None:
+            raise FLLError(
+                line,
+                f"{what}: values must be separated by spaces ' ' only (fuzzylite splits at "
+                f"them alone), got {other!r} in {text!r}",
+            )
+    return parts
+
 
 def _parse_term(text: str, line: int) -> Term:
-    parts = text.split()
+    parts = _fields(text, line, "term")
     if len(parts) < 2:
         raise FLLError(line, f"term needs a name and a type, got {text!r}")
     name, kind, values = _checked_name("term", parts[0], line), parts[1], parts[2:]
@@ -301,9 +323,26 @@ _REQUIRED = {
     "enabled": "true",
 }
 
+_SECTION_KEYS: dict[str | None, frozenset[str]] = {
+    None: frozenset(),
+    "Engine": frozenset({"description"}),
+    "InputVariable": frozenset({"description", "enabled", "range", "lock-range", "term"}),
+    "OutputVariable": frozenset(
+        {"description", "enabled", "range", "lock-range", "term"}
+        | {"aggregation", "defuzzifier", "default", "lock-previous"}
+    ),
+    "RuleBlock": frozenset(
+        {"description", "enabled", "conjunction", "disjunction", "implication", "activation"}
+    ),
+}
+"""The properties fuzzylite (6.x) reads in each section; it refuses the file for one of them
+in another section (``aggregation`` under an InputVariable, ``enabled`` under Engine)."""
+_KNOWN_KEYS = frozenset().union(*_SECTION_KEYS.values())
+
 
 def _tokens(text: str) -> list[str]:
-    return text.replace("(", " ( ").replace(")", " ) ").split()
+    spaced = text.replace("(", " ( ").replace(")", " ) ")
+    return [tok for tok in re.split(f"[{_SPACE}]+", spaced) if tok]
 
 
 def _proposition(tokens: list[str], line: int) -> tuple[str, str | None]:
@@ -424,20 +463,32 @@ def _conjunction(
         _conjunction(part, line, operators, out)
 
 
+MAX_NESTING = 32
+"""How deep an antecedent's parentheses may nest (``to_fll`` writes one level): the parser
+recurses once a level, so a deeper one would end in Python's RecursionError."""
+
+
 def _parse_antecedent(text: str, line: int) -> tuple[list[Condition], list[str], frozenset[str]]:
     """The antecedent's conditions, every variable it names and the operators it uses.
 
     An ``or`` is on one variable (a :class:`Condition` allowing several terms), at the top
     or in brackets; brackets that change nothing (``((D0 is SF))``) are dropped."""
     tokens = _tokens(text)
-    depth = 0
+    depth = deepest = 0
     for tok in tokens:
         depth += tok == "("
         depth -= tok == ")"
+        deepest = max(deepest, depth)
         if depth < 0:
             break
     if depth != 0:
         raise FLLError(line, "unbalanced parentheses in antecedent")
+    if deepest > MAX_NESTING:
+        raise FLLError(
+            line,
+            f"parentheses nested {deepest} deep in antecedent (at most {MAX_NESTING}: a rule's "
+            "antecedent needs one level)",
+        )
     items: list[tuple[str, set[str] | None]] = []
     operators: set[str] = set()
     _conjunction(tokens, line, operators, items)
@@ -447,7 +498,14 @@ def _parse_antecedent(text: str, line: int) -> tuple[list[Condition], list[str],
 
 
 def _parse_rule(text: str, line: int, output: str) -> _ParsedRule:
-    match = re.match(r"^if\s+(.*?)\s+then\s+(.*?)(?:\s+with\s+(\S+))?$", text.strip())
+    other = next((c for c in text if c.isspace() and c not in _SPACE), None)
+    if other is not None:  # fuzzylite would read it as part of a word
+        raise FLLError(
+            line, f"a rule's words must be separated by spaces or tabs, got {other!r} in {text!r}"
+        )
+    match = re.match(
+        r"^if\s+(.*?)\s+then\s+(.*?)(?:\s+with\s+(\S+))?$", text.strip(_SPACE), re.ASCII
+    )
     if not match:
         raise FLLError(line, f"rule must read 'if ... then ... [with w]', got {text!r}")
     conditions, variables, operators = _parse_antecedent(match.group(1), line)
@@ -478,6 +536,16 @@ def _engine_meta(data: dict[str, Any], line: int) -> tuple[Defuzzifier, SeamPoli
     return defuzzifier, seam
 
 
+def _finite(value: object) -> bool:
+    """Whether a JSON value is a finite number (not a bool; an int too big for a float is not)."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:  # an int beyond the float range
+        return False
+
+
 def _rule_meta(data: dict[str, Any], line: int) -> dict[str, Any]:
     """An ``# fdt-rule:`` object whose keys and value types are the ones ``to_fll`` writes."""
     unknown = sorted(set(data) - _RULE_KEYS)
@@ -493,9 +561,7 @@ def _rule_meta(data: dict[str, Any], line: int) -> dict[str, Any]:
     if isinstance(lines, bool) or not isinstance(lines, int) or lines < 1:
         raise FLLError(line, f"fdt-rule 'lines' must be an integer >= 1, got {lines!r}")
     weights = data.get("weights", [])
-    if not isinstance(weights, list) or not all(
-        isinstance(w, int | float) and not isinstance(w, bool) and math.isfinite(w) for w in weights
-    ):
+    if not isinstance(weights, list) or not all(map(_finite, weights)):
         raise FLLError(line, f"fdt-rule 'weights' must be a list of numbers, got {weights!r}")
     return data
 
@@ -525,7 +591,7 @@ class _Parser:
         self.group: list[_ParsedRule] = []
 
     def feed(self, number: int, raw: str) -> None:
-        stripped = raw.strip()
+        stripped = raw.strip(_SPACE)
         if stripped.startswith(ENGINE_TAG):
             meta = self._json(stripped[len(ENGINE_TAG) :], number)
             self.defuzzifier, self.seam = _engine_meta(meta, number)
@@ -540,13 +606,13 @@ class _Parser:
                 raise FLLError(number, "a commented-out rule must be marked enabled: false")
             self._rule_line(stripped[len(DISABLED_PREFIX) :], number)
             return
-        stripped = stripped.split("#", 1)[0].strip()
+        stripped = stripped.split("#", 1)[0].strip(_SPACE)
         if not stripped:
             return
         key, sep, value = stripped.partition(":")
         if not sep:
             raise FLLError(number, f"expected 'key: value', got {stripped!r}")
-        key, value = key.strip(), value.strip()
+        key, value = key.strip(_SPACE), value.strip(_SPACE)
         if key in ("Engine", "InputVariable", "OutputVariable", "RuleBlock"):
             self._section(key, value, number)
         elif key == "rule":
@@ -563,6 +629,8 @@ class _Parser:
             data = json.loads(text)
         except json.JSONDecodeError as exc:
             raise FLLError(number, f"bad fdt metadata: {exc}") from None
+        except (ValueError, RecursionError) as exc:  # an integer of > 4300 digits, deep nesting
+            raise FLLError(number, f"bad fdt metadata: {type(exc).__name__}: {exc}") from None
         if not isinstance(data, dict):
             raise FLLError(number, "fdt metadata must be a JSON object")
         return data
@@ -589,12 +657,15 @@ class _Parser:
         raise FLLError(number, "property outside a variable")
 
     def _property(self, key: str, value: str, number: int) -> None:
+        if key in _KNOWN_KEYS and key not in _SECTION_KEYS[self.section]:
+            where = f"under {self.section}" if self.section else "before any section"
+            raise FLLError(number, f"{key!r} does not belong {where}: fuzzylite refuses the file")
         if self.section in ("InputVariable", "OutputVariable"):
             variable = self._current(number)
             if self.section == "OutputVariable":
                 self.output_keys.add(key)
             if key == "range":
-                parts = value.split()
+                parts = _fields(value, number, "range")
                 if len(parts) != 2:
                     raise FLLError(number, f"range needs two numbers, got {value!r}")
                 variable.minimum = _float(parts[0], number, "range minimum")
@@ -604,7 +675,7 @@ class _Parser:
                 variable.terms.append(_parse_term(value, number))
                 return
             if key == "defuzzifier" and self.section == "OutputVariable":
-                parts = value.split()
+                parts = _fields(value, number, "defuzzifier")
                 if not parts or parts[0] != "Centroid" or len(parts) > 2:
                     raise FLLError(number, f"only 'Centroid N' is supported, got {value!r}")
                 if len(parts) == 2:

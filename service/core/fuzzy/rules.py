@@ -30,6 +30,11 @@ class Condition:
             raise ValueError(
                 f"Condition.variable must be a non-empty string, got {self.variable!r}"
             )
+        if isinstance(self.allowed, str):  # frozenset("SF") would allow the terms S and F
+            raise ValueError(
+                f"Condition on {self.variable!r}: allowed must be a set of term names, got the "
+                f"string {self.allowed!r} (use Condition.is_({self.variable!r}, {self.allowed!r}))"
+            )
         object.__setattr__(self, "allowed", frozenset(self.allowed))
         if not self.allowed:
             raise ValueError(f"Condition on {self.variable!r}: allowed must not be empty")
@@ -107,6 +112,11 @@ class Rule:
         object.__setattr__(
             self, "conditions", tuple(Condition(v, allowed) for v, allowed in merged.items())
         )
+        if isinstance(self.consequents, str):  # tuple("TFW") would be T, F and W
+            raise ValueError(
+                f"rule {self.name!r}: consequents must be a sequence of term names, got the "
+                f"string {self.consequents!r} (write ({self.consequents!r},))"
+            )
         consequents = tuple(self.consequents)
         if not consequents:
             raise ValueError(f"rule {self.name!r}: consequents must not be empty")

@@ -383,3 +383,161 @@ def test_fuzzylite_reads_activation_none_as_general_and_refuses_default_nan_capi
     text = exported()
     assert run(text.replace("activation: General", "activation: none")) == run(text)
     assert "conversion error" in run(text.replace("default: nan", "default: NaN"))
+
+
+# -- a property in a section that does not have it; what would end in a traceback -------
+
+MISPLACED = [
+    ("  lock-range: true\n", "  lock-range: true\n  aggregation: Maximum\n", "InputVariable"),
+    ("  lock-range: true\n", "  lock-range: true\n  lock-previous: false\n", "InputVariable"),
+    ("  lock-range: true\n", "  lock-range: true\n  implication: Minimum\n", "InputVariable"),
+    ("  lock-previous: false\n", "  lock-previous: false\n  activation: General\n", "Output"),
+    ("  lock-previous: false\n", "  lock-previous: false\n  implication: Minimum\n", "Output"),
+    ("  implication: Minimum\n", "  implication: Minimum\n  aggregation: Maximum\n", "RuleBlock"),
+    ("  implication: Minimum\n", "  implication: Minimum\n  lock-previous: false\n", "RuleBlock"),
+    ("Engine: fdt\n", "Engine: fdt\n  enabled: true\n", "Engine"),
+]
+
+
+def fuzzylite_outputs(tmp_path: Path, text: str) -> str:
+    """What the fuzzylite CLI writes for D0 = 150, D3 = 900 on FLL ``text`` ("" when it
+    refuses the file: it prints an import error and writes nothing)."""
+    assert FUZZYLITE is not None
+    fll, data, out = tmp_path / "e.fll", tmp_path / "in.fld", tmp_path / "out.fld"
+    fll.write_text(text, encoding="utf-8")
+    data.write_text("D0 D3\n150 900\n", encoding="utf-8")
+    out.unlink(missing_ok=True)
+    subprocess.run(
+        [
+            *(FUZZYLITE, "-i", str(fll), "-of", "fld", "-d", str(data), "-o", str(out)),
+            *("-dheader", "false", "-dinputs", "false"),
+        ],
+        capture_output=True,
+        timeout=60,
+    )
+    return out.read_text().strip() if out.exists() else ""
+
+
+@pytest.mark.parametrize(("old", "new", "section"), MISPLACED)
+def test_a_property_in_a_section_fuzzylite_does_not_read_it_in_is_refused(
+    old: str, new: str, section: str
+) -> None:
+    text = exported().replace(old, new, 1)
+    key = new.split("\n")[-2].split(":")[0].strip()
+    at = line_with(text, old.strip()) + 1  # the line inserted after the first ``old``
+    refused(text, at, f"'{key}' does not belong under {section}")
+
+
+def test_a_property_before_any_section_is_refused() -> None:
+    refused("  enabled: true\n" + exported(), 1, "'enabled' does not belong before any section")
+
+
+@pytest.mark.skipif(
+    FUZZYLITE is None, reason="the fuzzylite CLI is not installed (apt-get install fuzzylite)"
+)
+@pytest.mark.parametrize(("old", "new", "section"), MISPLACED)
+def test_fuzzylite_refuses_a_property_in_a_section_without_it(
+    tmp_path: Path, old: str, new: str, section: str
+) -> None:
+    assert fuzzylite_outputs(tmp_path, exported()) != ""  # the file as written runs
+    assert fuzzylite_outputs(tmp_path, exported().replace(old, new, 1)) == ""
+
+
+@pytest.mark.parametrize("form", ["D0 is SF and ({})", "D0 is SF or ({})", "({})"])
+def test_deeply_nested_parentheses_are_an_fll_error_not_a_recursion_error(form: str) -> None:
+    text = exported()
+    rule = "if D0 is SF then turn is TLB"
+    fine = form.format("D0 is SF")
+    for _ in range(31):
+        fine = form.format(fine)
+    assert from_fll(text + f"  rule: if {fine} then turn is TLB\n").rules[-1] == Rule(
+        (Condition.is_("D0", "SF"),), ("TLB",)
+    )
+    deep = "D0 is SF"
+    for _ in range(2000):
+        deep = form.format(deep)
+    edited = text + "  " + rule.replace("D0 is SF", deep).replace("if ", "rule: if ", 1) + "\n"
+    refused(edited, len(edited.splitlines()), "parentheses nested 2000 deep in antecedent")
+
+
+@pytest.mark.parametrize(
+    ("metadata", "message"),
+    [
+        ("[" * 100_000 + "]" * 100_000, "bad fdt metadata: RecursionError"),
+        ('{"lines": ' + "9" * 5000 + "}", "bad fdt metadata: ValueError"),
+        ('{"weights": [' + "9" * 400 + ", 1]}", "'weights' must be a list of numbers"),
+    ],
+    ids=["deeply nested", "an integer of 5000 digits", "an integer beyond the float range"],
+)
+def test_metadata_python_cannot_read_is_an_fll_error(metadata: str, message: str) -> None:
+    original = '  # fdt-rule: {"lines": 2, "name": "r", "weights": [0.5, 1.0]}'
+    assert original in exported()
+    text = exported().replace(original, f"  # fdt-rule: {metadata}")
+    refused(text, line_with(text, "# fdt-rule: " + metadata[:20]), message)
+
+
+# -- spaces as fuzzylite reads them: " " between values, C isspace in rules and at the ends --
+
+OTHER_SPACES = [
+    ("term: CL Trapezoid 420 520", "term: CL Trapezoid 420\t520", "term: values must be"),
+    ("term: CL Trapezoid 420 520", "term: CL Trapezoid 420\u00a0520", "term: values must be"),
+    ("term: CL Trapezoid 420 520", "term: CL Trapezoid 420\u2003520", "term: values must be"),
+    ("range: 0 1023", "range: 0\t1023", "range: values must be separated by spaces"),
+    ("range: 0 1023", "range: 0 1023\u00a0", "range: values must be separated by spaces"),
+    ("Centroid 1000", "Centroid\t1000", "defuzzifier: values must be separated"),
+]
+
+
+@pytest.mark.parametrize(("old", "new", "message"), OTHER_SPACES)
+def test_values_separated_by_other_than_spaces_are_refused(
+    old: str, new: str, message: str
+) -> None:
+    text = exported().replace(old, new, 1)
+    refused(text, line_with(text, new), message)
+
+
+def test_a_rule_word_joined_by_a_space_fuzzylite_does_not_read_as_one_is_refused() -> None:
+    old = "rule: if D0 is SF and D3 is VC then turn is TFW"
+    text = exported().replace(old, old.replace("D0 is", "D0\u00a0is"), 1)
+    refused(text, line_with(text, "D0\u00a0is"), r"separated by spaces or tabs, got '\\xa0'")
+
+
+SPACES = [
+    ("rule: if D0 is SF and D3", "rule: if D0\tis SF and\x0bD3"),
+    ("rule: if D0 is SF and D3", "rule: if D0 is SF and\x0cD3"),
+    ("  range: 0 1023", "\trange:\t0  1023\t"),
+    ("term: CL Trapezoid 420 520 650 800", "term:\tCL  Trapezoid 420 520  650 800 \t"),
+    ("with 0.5", "with\t0.5"),
+]
+
+
+@pytest.mark.parametrize(("old", "new"), SPACES)
+def test_what_fuzzylite_reads_as_spaces_still_imports(old: str, new: str) -> None:
+    text = exported()
+    assert from_fll(text.replace(old, new, 1)) == from_fll(text)
+
+
+@pytest.mark.skipif(
+    FUZZYLITE is None, reason="the fuzzylite CLI is not installed (apt-get install fuzzylite)"
+)
+def test_fuzzylite_refuses_or_reads_otherwise_what_is_refused_for_its_spaces(
+    tmp_path: Path,
+) -> None:
+    as_written = fuzzylite_outputs(tmp_path, exported())
+    assert as_written not in ("", "nan")
+    for old, new, _ in OTHER_SPACES:
+        assert fuzzylite_outputs(tmp_path, exported().replace(old, new, 1)) == ""
+    # In a rule, U+00A0 is part of the word "D0\xa0is": fuzzylite drops that line and
+    # answers TSR's line alone (-30), where a Python split would have read "D0 is".
+    old = "rule: if D0 is SF and D3 is VC then turn is TFW"
+    nbsp = exported().replace(old, old.replace("D0 is", "D0\u00a0is"), 1)
+    assert float(fuzzylite_outputs(tmp_path, nbsp)) == pytest.approx(-30.0)
+    assert float(as_written) != pytest.approx(-30.0)
+    for old, new in SPACES:  # what still imports, fuzzylite runs as the file as written
+        assert fuzzylite_outputs(tmp_path, exported().replace(old, new, 1)) == as_written
+
+
+def test_an_engine_name_with_a_space_fuzzylite_does_not_trim_round_trips() -> None:
+    for name in ("x\u00a0", "\u2003y"):
+        engine = MamdaniEngine([distance_variable("D0")], turn_variable(), [], name=name)
+        assert from_fll(to_fll(engine)) == engine
