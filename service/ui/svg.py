@@ -23,6 +23,8 @@ from dataclasses import dataclass, field
 from html import escape
 from typing import Any
 
+from service.core.rules import frequency_text
+
 CHAR_W = 7.0  # width of one character of the 12 px monospace font, in px
 LINE_H = 15.0
 PAD = 8.0
@@ -94,7 +96,8 @@ def leaf_lines(node: Mapping[str, Any]) -> list[str]:
     lines = [head]
     shown = ordered if len(ordered) <= MAX_CLASS_LINES else ordered[: MAX_CLASS_LINES - 1]
     for c in shown:
-        lines.append(f"{c} {counts[c]} ({counts[c] / total:.2f})" if len(counts) > 1 else c)
+        share = frequency_text(counts[c] / total)
+        lines.append(f"{c} {counts[c]} ({share})" if len(counts) > 1 else c)
     if len(shown) < len(ordered):
         lines.append(f"+{len(ordered) - len(shown)} more classes")
     lines.append(f"cover {n}")

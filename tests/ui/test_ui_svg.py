@@ -95,6 +95,13 @@ def test_many_classes_are_summarised_and_empty_trees_say_so() -> None:
     assert len(groups(empty, "leaf")) == 1
 
 
+def test_a_leaf_never_rounds_a_share_to_a_certainty_it_is_not() -> None:
+    """A leaf of 399 TFW and 1 TSR read ``TFW 399 (1.00)`` and ``TSR 1 (0.00)``; its rule's
+    text says ``(>0.99)`` and ``(<0.01)`` (``frequency_text``), and so does the drawing now."""
+    lines = leaf_lines({"n": 400, "class_counts": {"TFW": 399, "TSR": 1}, "rule": "R1"})
+    assert lines[1:3] == ["TFW 399 (>0.99)", "TSR 1 (<0.01)"]
+
+
 def test_tests_are_described() -> None:
     assert describe_test({"attribute": "GRL", "value": "SL"}) == "GRL = SL"
     assert describe_test({"attribute": "S2", "cut": 750.0}) == "S2 < 750"
