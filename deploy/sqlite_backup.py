@@ -25,6 +25,7 @@ import errno
 import json
 import os
 import sqlite3
+import stat
 import sys
 import time
 import urllib.parse
@@ -110,11 +111,60 @@ def database_from(environ: Mapping[str, str], override: str | None) -> Path:
     return sqlite_path(override or environ.get("FDT_DATABASE_URL") or DEFAULT_DATABASE_URL)
 
 
-def open_existing(path: Path, busy_timeout_s: float = 30.0) -> sqlite3.Connection:
-    """Connect to a database file that must already exist (never creates an empty one)."""
-    if not path.is_file():
-        raise BackupError(f"database file {str(path)!r} does not exist")
+def cause(error: OSError) -> str:
+    """What went wrong, for a message that names the path itself: ``Permission denied``, with
+    the user the tool runs as when that is the cause (the image's user is 10001)."""
+    text = error.strerror or str(error)
+    if error.errno in (errno.EACCES, errno.EPERM) and hasattr(os, "geteuid"):
+        text += f" (the tool runs as user id {os.geteuid()})"
+    return text
+
+
+def open_existing(
+    path: Path, role: str = "database", busy_timeout_s: float = 30.0
+) -> sqlite3.Connection:
+    """Connect to a database file that must already exist (never creates an empty one).
+
+    ``role`` names the file in the refusals ("database", "backup file", "file"): a missing
+    file, a folder, and a file this user cannot read are each said as such, where SQLite says
+    only "unable to open database file"."""
+    try:
+        mode = path.stat().st_mode
+    except (FileNotFoundError, NotADirectoryError):
+        raise BackupError(f"{role} {str(path)!r} does not exist") from None
+    except OSError as exc:
+        raise BackupError(f"cannot reach {role} {str(path)!r}: {cause(exc)}") from exc
+    if stat.S_ISDIR(mode):
+        raise BackupError(f"{role} {str(path)!r} is a folder, not a SQLite file")
+    if not stat.S_ISREG(mode):
+        raise BackupError(f"{role} {str(path)!r} is not a regular file")
+    try:
+        os.close(os.open(path, os.O_RDONLY))
+    except OSError as exc:
+        raise BackupError(f"cannot read {role} {str(path)!r}: {cause(exc)}") from exc
     return sqlite3.connect(sqlite_uri(path, "rw"), uri=True, timeout=busy_timeout_s)
+
+
+def create_partial(partial: Path, role: str) -> None:
+    """Create the folder of ``partial`` if missing, then ``partial`` itself, empty.
+
+    This is the check, up front, that this user can write the folder: SQLite would say only
+    "unable to open database file" (a mounted ``/backups`` owned by root, the image's user
+    10001), so the folder and the cause are named here instead."""
+    folder = partial.parent
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        failed = exc.filename if exc.filename is not None else folder
+        raise BackupError(
+            f"cannot create folder {str(failed)!r} for the {role}: {cause(exc)}"
+        ) from exc
+    try:
+        os.close(os.open(partial, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644))
+    except OSError as exc:
+        raise BackupError(
+            f"cannot write to folder {str(folder)!r} for the {role}: {cause(exc)}"
+        ) from exc
 
 
 def inspect(connection: sqlite3.Connection) -> tuple[str, dict[str, int]]:
@@ -161,11 +211,11 @@ def backup(database: Path, destination: Path, overwrite: bool = False) -> Report
         raise BackupError(f"backup file {str(destination)!r} exists; pass --overwrite to replace")
     if destination.resolve() == database.resolve():
         raise BackupError("backup file and database are the same file")
-    destination.parent.mkdir(parents=True, exist_ok=True)
     partial = destination.with_name(f".{destination.name}.partial")
     partial.unlink(missing_ok=True)
     try:
-        with closing(open_existing(database)) as source:
+        with closing(open_existing(database, "database")) as source:
+            create_partial(partial, "backup file")
             verdict, tables = copy_database(source, partial)
         if verdict != "ok":
             raise BackupError(f"the copy of {str(database)!r} failed integrity_check: {verdict}")
@@ -188,7 +238,7 @@ def verify(path: Path) -> Report:
 
     A file SQLite cannot read is a verdict too, not a failure of the command: the report then
     holds SQLite's error as its ``integrity`` and no table counts (exit status 1)."""
-    with closing(open_existing(path)) as connection:
+    with closing(open_existing(path, "file")) as connection:
         try:
             verdict, tables = inspect(connection)
         except sqlite3.DatabaseError as exc:
@@ -246,11 +296,11 @@ def restore(backup_file: Path, database: Path) -> Report:
         raise BackupError(
             f"{str(database)!r} is open in another process (the service?); stop it, then restore"
         )
-    database.parent.mkdir(parents=True, exist_ok=True)
     partial = database.with_name(f".{database.name}.restoring")
     partial.unlink(missing_ok=True)
     try:
-        with closing(open_existing(backup_file)) as source:
+        with closing(open_existing(backup_file, "backup file")) as source:
+            create_partial(partial, "database")
             verdict, tables = inspect(source)
             if verdict != "ok":
                 raise BackupError(

@@ -11,12 +11,15 @@ import doctest
 import functools
 import importlib.util
 import json
+import os
+import shutil
 import sqlite3
 import subprocess
 import sys
 import tempfile
 import time
 import urllib.parse
+from collections.abc import Iterator
 from contextlib import closing
 from pathlib import Path
 from types import ModuleType
@@ -516,3 +519,124 @@ def test_a_folder_is_neither_a_backup_file_nor_a_database(tmp_path: Path) -> Non
     assert "is a folder" in assert_one_line_refusal(restored, "restore")
     assert (folder / "keep").read_text() == "kept"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["backups", "fdt.sqlite3"]  # none moved
+
+
+@pytest.mark.parametrize(
+    ("command", "role"),
+    [("backup", "database"), ("verify", "file"), ("restore", "backup file")],
+)
+def test_a_folder_given_as_the_file_to_read_is_said_to_be_a_folder(
+    tmp_path: Path, command: str, role: str
+) -> None:
+    """A folder as ``--database`` of a backup, or as the file of verify or restore, was refused
+    as "database file '…' does not exist", which it does."""
+    folder = tmp_path / "a-folder"
+    folder.mkdir()
+    source = tmp_path / "fdt.sqlite3"
+    make_database(source, rows=3)
+    args = {
+        "backup": ["--database", str(folder), "backup", str(tmp_path / "b.sqlite3")],
+        "verify": ["verify", str(folder)],
+        "restore": ["--database", str(source), "restore", str(folder)],
+    }[command]
+    line = assert_one_line_refusal(run_tool(*args), command)
+    assert f"{role} '{folder}' is a folder, not a SQLite file" in line
+    assert "does not exist" not in line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a-folder", "fdt.sqlite3"]
+    assert assert_consistent(source) == 3
+
+
+@pytest.fixture
+def unprivileged(tmp_path: Path) -> Iterator[tuple[list[str], Path]]:
+    """A command prefix that runs the tool as a user whom file permissions apply to (as the
+    image's user 10001) and a scratch folder that user can reach.
+
+    As root: ``setpriv`` to ``nobody`` (65534), in a folder outside root's private pytest
+    folder; otherwise the tool runs as this user."""
+    if not hasattr(os, "geteuid"):
+        pytest.skip("POSIX file permissions")
+    if os.geteuid() != 0:
+        yield [], tmp_path
+        return
+    setpriv = shutil.which("setpriv")
+    if setpriv is None:
+        pytest.skip("running as root, and no setpriv to drop root's bypass of permissions")
+    prefix = [setpriv, "--reuid=65534", "--regid=65534", "--clear-groups"]
+    scratch = Path(tempfile.mkdtemp(prefix="sqlite-backup-test-"))
+    try:
+        scratch.chmod(0o755)
+        probe = subprocess.run(
+            [*prefix, sys.executable, "-c", f"open({str(SCRIPT)!r}).read()"],
+            capture_output=True,
+            check=False,
+            timeout=60,
+        )
+        if probe.returncode != 0:
+            pytest.skip(f"user 65534 cannot run {sys.executable} on {SCRIPT}")
+        yield prefix, scratch
+    finally:
+        for folder in (scratch, *(p for p in scratch.rglob("*") if p.is_dir())):
+            folder.chmod(0o755)
+        shutil.rmtree(scratch)
+
+
+def run_as(prefix: list[str], *args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [*prefix, sys.executable, str(SCRIPT), *args],
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=120,
+        cwd=cwd,
+    )
+
+
+def test_an_existing_folder_this_user_cannot_write_is_named_with_the_cause(
+    unprivileged: tuple[list[str], Path],
+) -> None:
+    """A mounted ``/backups`` owned by root (the image runs as 10001): ``backup`` into it, and
+    ``restore`` of a database in such a folder, said only ``unable to open database file`` (from
+    SQLite opening the temporary copy), naming neither the folder nor the cause."""
+    prefix, scratch = unprivileged
+    source = scratch / "fdt.sqlite3"
+    make_database(source, rows=3)
+    with closing(sqlite3.connect(source)) as conn:
+        conn.execute("PRAGMA journal_mode=DELETE")  # readable without writing a -shm
+    source.chmod(0o644)
+    locked = scratch / "backups"
+    locked.mkdir()
+    locked_db = locked / "fdt.sqlite3"
+    make_database(locked_db, rows=5)
+    with closing(sqlite3.connect(locked_db)) as conn:
+        conn.execute("PRAGMA journal_mode=DELETE")
+    locked_db.chmod(0o644)
+    locked.chmod(0o555)
+
+    made = run_as(
+        prefix, "--database", str(source), "backup", str(locked / "b.sqlite3"), cwd=scratch
+    )
+    line = assert_one_line_refusal(made, "backup")
+    assert f"cannot write to folder '{locked}' for the backup file: Permission denied" in line
+    assert "unable to open database file" not in line
+
+    back = run_as(prefix, "--database", str(locked_db), "restore", str(source), cwd=scratch)
+    line = assert_one_line_refusal(back, "restore")
+    assert f"cannot write to folder '{locked}' for the database: Permission denied" in line
+
+    assert sorted(p.name for p in locked.iterdir()) == ["fdt.sqlite3"]  # nothing moved or left
+    assert assert_consistent(locked_db) == 5
+
+
+def test_a_database_this_user_cannot_read_is_named_with_the_cause(
+    unprivileged: tuple[list[str], Path],
+) -> None:
+    prefix, scratch = unprivileged
+    secret = scratch / "fdt.sqlite3"
+    make_database(secret, rows=3)
+    secret.chmod(0o000 if os.geteuid() != 0 else 0o600)  # root's 0o600: not the user's
+    checked = run_as(prefix, "verify", str(secret), cwd=scratch)
+    line = assert_one_line_refusal(checked, "verify")
+    assert f"cannot read file '{secret}': Permission denied" in line
+    made = run_as(prefix, "--database", str(secret), "backup", "b.sqlite3", cwd=scratch)
+    line = assert_one_line_refusal(made, "backup")
+    assert f"cannot read database '{secret}': Permission denied" in line
