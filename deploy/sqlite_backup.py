@@ -50,6 +50,11 @@ class BackupError(RuntimeError):
     """A backup or restore that must not go ahead; the message says why."""
 
 
+class HalfRestoredError(BackupError):
+    """A restore that moved the old database aside but could not put the restored copy in its
+    place nor the old files back; the message says where each of them is."""
+
+
 @dataclass(frozen=True)
 class Report:
     """What a backup, restore or verify did and found."""
@@ -250,16 +255,44 @@ def verify(path: Path) -> Report:
     return Report("verify", str(path), str(path), verdict, tables, path.stat().st_size)
 
 
-def move_aside(database: Path, stamp: str) -> tuple[str, ...]:
-    """Rename the database and its side files to ``<name>.pre-restore-<stamp>[-wal|-shm]``."""
-    moved: list[str] = []
-    for suffix in ("", *SIDE_FILES):
-        current = database.with_name(database.name + suffix)
-        if current.exists():
-            aside = database.with_name(f"{database.name}.pre-restore-{stamp}{suffix}")
-            os.replace(current, aside)
-            moved.append(str(aside))
-    return tuple(moved)
+def swap_in(copy: Path, database: Path, stamp: str) -> tuple[str, ...]:
+    """Rename the database and its side files to ``<name>.pre-restore-<stamp>[-wal|-shm]``,
+    then ``copy`` to ``database``; the names moved aside.
+
+    If a rename fails, the files moved so far are put back (BackupError: nothing changed). If
+    that fails too, HalfRestoredError says where the old files and ``copy`` are: until one of
+    them is moved back, ``database`` holds no database (or one without its ``-wal``), and the
+    service started with auto-migrate would create an empty one there."""
+    moved: list[tuple[Path, Path]] = []
+    try:
+        for suffix in ("", *SIDE_FILES):
+            current = database.with_name(database.name + suffix)
+            if current.exists():
+                aside = database.with_name(f"{database.name}.pre-restore-{stamp}{suffix}")
+                os.replace(current, aside)
+                moved.append((current, aside))
+        os.replace(copy, database)
+    except OSError as exc:
+        # the database first: its -wal must never come back without it (nor next to the copy)
+        for done, (current, aside) in enumerate(moved):
+            try:
+                os.replace(aside, current)
+            except OSError as back:
+                stuck = ", ".join(repr(str(name)) for _, name in moved[done:])
+                raise HalfRestoredError(
+                    f"could not put the restored copy in place of {str(database)!r}: {exc}; "
+                    f"moving the old files back failed too: {back}. {str(database)!r} is not "
+                    f"a usable database now: the old files still moved aside are {stuck}, the "
+                    f"checked restored copy is {str(copy)!r}. Before starting the service (it "
+                    f"would create an empty database there), rename those files back (drop "
+                    f"'.pre-restore-{stamp}' from their names), or, with no -wal left next to "
+                    f"it, the restored copy to {str(database)!r}"
+                ) from exc
+        raise BackupError(
+            f"could not put the restored copy in place of {str(database)!r}: {exc}; the "
+            "database was left as it was (nothing restored)"
+        ) from exc
+    return tuple(str(aside) for _, aside in moved)
 
 
 def in_use(database: Path) -> bool:
@@ -298,6 +331,7 @@ def restore(backup_file: Path, database: Path) -> Report:
         )
     partial = database.with_name(f".{database.name}.restoring")
     partial.unlink(missing_ok=True)
+    keep_partial = False  # the one copy of the restore when the old database is not back
     try:
         with closing(open_existing(backup_file, "backup file")) as source:
             create_partial(partial, "database")
@@ -309,11 +343,15 @@ def restore(backup_file: Path, database: Path) -> Report:
             verdict, tables = copy_database(source, partial)
         if verdict != "ok":
             raise BackupError(f"the restored copy failed integrity_check: {verdict}")
-        moved = move_aside(database, time.strftime("%Y%m%dT%H%M%S"))
-        os.replace(partial, database)
+        try:
+            moved = swap_in(partial, database, time.strftime("%Y%m%dT%H%M%S"))
+        except HalfRestoredError:
+            keep_partial = True
+            raise
         fsync_path(database.parent)
     finally:
-        partial.unlink(missing_ok=True)
+        if not keep_partial:
+            partial.unlink(missing_ok=True)
     return Report(
         "restore", str(database), str(backup_file), verdict, tables, database.stat().st_size, moved
     )

@@ -8,6 +8,7 @@ commit keeps holds in it), and hold at least every row committed before the back
 from __future__ import annotations
 
 import doctest
+import errno
 import functools
 import importlib.util
 import json
@@ -640,3 +641,87 @@ def test_a_database_this_user_cannot_read_is_named_with_the_cause(
     made = run_as(prefix, "--database", str(secret), "backup", "b.sqlite3", cwd=scratch)
     line = assert_one_line_refusal(made, "backup")
     assert f"cannot read database '{secret}': Permission denied" in line
+
+
+def failing_replace_into(monkeypatch: pytest.MonkeyPatch, target: Path) -> None:
+    """Make every ``os.replace`` onto ``target`` fail (EIO), as a failing disk would."""
+    real = os.replace
+
+    def replace(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> None:
+        if Path(dst) == target:
+            raise OSError(errno.EIO, "Input/output error (simulated)", str(src), None, str(dst))
+        real(src, dst)
+
+    monkeypatch.setattr(os, "replace", replace)
+
+
+def restore_case(tmp_path: Path) -> tuple[Path, Path]:
+    """A backup of 10 rows, and a current database of 99 with a stale -wal."""
+    source = tmp_path / "old.sqlite3"
+    make_database(source, rows=10)
+    backup_file = tmp_path / "b.sqlite3"
+    load_tool_module().backup(source, backup_file)
+    source.unlink()
+    current = tmp_path / "fdt.sqlite3"
+    make_database(current, rows=99)
+    Path(f"{current}-wal").write_bytes(b"stale write-ahead log")
+    return backup_file, current
+
+
+def test_a_restore_that_cannot_put_the_copy_in_place_puts_the_old_database_back(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``os.replace(copy, database)`` failing after the old database was moved aside printed
+    ``restore failed: [Errno 5] …`` and left no database at the path (the old one at
+    ``<name>.pre-restore-<time>``): a service started with auto-migrate would create an
+    empty one there."""
+    tool = load_tool_module()
+    backup_file, current = restore_case(tmp_path)
+    real = os.replace
+
+    def replace(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> None:
+        if Path(src).name.startswith(".") and Path(dst) == current:  # only the copy's move
+            raise OSError(errno.EIO, "Input/output error (simulated)", str(src), None, str(dst))
+        real(src, dst)
+
+    monkeypatch.setattr(os, "replace", replace)
+    status = tool.main(["--database", str(current), "restore", str(backup_file)], environ={})
+    err = capsys.readouterr().err
+    assert status == 1
+    assert err.startswith(
+        f"restore failed: could not put the restored copy in place of '{current}'"
+    )
+    assert "the database was left as it was (nothing restored)" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "b.sqlite3",
+        "fdt.sqlite3",
+        "fdt.sqlite3-wal",
+    ]
+    assert Path(f"{current}-wal").read_bytes() == b"stale write-ahead log"
+    assert assert_consistent(current) == 99
+
+
+def test_a_restore_stuck_half_way_says_where_the_old_database_and_the_copy_are(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The copy cannot be moved in, nor the old database back: the one line names every file
+    still moved aside and the restored copy (which is kept), and the -wal stays with its
+    database, not next to the empty path."""
+    tool = load_tool_module()
+    backup_file, current = restore_case(tmp_path)
+    failing_replace_into(monkeypatch, current)
+    status = tool.main(["--database", str(current), "restore", str(backup_file)], environ={})
+    err = capsys.readouterr().err
+    monkeypatch.undo()
+    assert status == 1
+    assert len(err.splitlines()) == 1, err
+    (old,) = tmp_path.glob("fdt.sqlite3.pre-restore-*[0-9]")
+    copy = tmp_path / ".fdt.sqlite3.restoring"
+    assert f"'{old}', '{old}-wal'" in err
+    assert f"the checked restored copy is '{copy}'" in err
+    assert f"'{current}' is not a usable database now" in err
+    assert not current.exists()
+    assert not Path(f"{current}-wal").exists()
+    assert assert_consistent(copy) == 10
+    assert Path(f"{old}-wal").read_bytes() == b"stale write-ahead log"
+    assert assert_consistent(old) == 99
