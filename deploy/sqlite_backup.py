@@ -295,6 +295,22 @@ def swap_in(copy: Path, database: Path, stamp: str) -> tuple[str, ...]:
     return tuple(str(aside) for _, aside in moved)
 
 
+def free_stamp(database: Path, stamp: str) -> str:
+    """``stamp``, or ``stamp.1``, ``stamp.2``…: the first for which no
+    ``<name>.pre-restore-<stamp>[-wal|-shm|-journal]`` exists yet.
+
+    Two restores in the same second moved the second's database onto the first's
+    ``.pre-restore-<time>`` name, and ``os.replace`` deleted the database moved aside first."""
+    candidate, n = stamp, 0
+    while any(
+        database.with_name(f"{database.name}.pre-restore-{candidate}{suffix}").exists()
+        for suffix in ("", *SIDE_FILES)
+    ):
+        n += 1
+        candidate = f"{stamp}.{n}"
+    return candidate
+
+
 def in_use(database: Path) -> bool:
     """Whether another process has the WAL database open (holds the ``-shm`` file's DMS lock).
 
@@ -344,7 +360,8 @@ def restore(backup_file: Path, database: Path) -> Report:
         if verdict != "ok":
             raise BackupError(f"the restored copy failed integrity_check: {verdict}")
         try:
-            moved = swap_in(partial, database, time.strftime("%Y%m%dT%H%M%S"))
+            stamp = free_stamp(database, time.strftime("%Y%m%dT%H%M%S"))
+            moved = swap_in(partial, database, stamp)
         except HalfRestoredError:
             keep_partial = True
             raise

@@ -725,3 +725,24 @@ def test_a_restore_stuck_half_way_says_where_the_old_database_and_the_copy_are(
     assert assert_consistent(copy) == 10
     assert Path(f"{old}-wal").read_bytes() == b"stale write-ahead log"
     assert assert_consistent(old) == 99
+
+
+def test_two_restores_in_the_same_second_keep_both_old_databases(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Both moved their database to ``<name>.pre-restore-<time>`` with the same time; the
+    second's rename replaced, and so deleted, the database the first had moved aside."""
+    tool = load_tool_module()
+    first, second, current = (tmp_path / n for n in ("a.sqlite3", "b.sqlite3", "fdt.sqlite3"))
+    make_database(first, rows=1)
+    make_database(second, rows=2)
+    make_database(current, rows=3)
+    monkeypatch.setattr(time, "strftime", lambda *_: "20261216T000000")
+    one = tool.restore(first, current)
+    two = tool.restore(second, current)
+    monkeypatch.undo()
+    assert one.moved_aside == (f"{current}.pre-restore-20261216T000000",)
+    assert two.moved_aside == (f"{current}.pre-restore-20261216T000000.1",)
+    assert assert_consistent(Path(one.moved_aside[0])) == 3
+    assert assert_consistent(Path(two.moved_aside[0])) == 1
+    assert assert_consistent(current) == 2
