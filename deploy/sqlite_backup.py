@@ -25,6 +25,7 @@ import errno
 import json
 import os
 import sqlite3
+import stat
 import sys
 import time
 import urllib.parse
@@ -47,6 +48,11 @@ except ImportError:  # not a POSIX system: the in-use check is skipped
 
 class BackupError(RuntimeError):
     """A backup or restore that must not go ahead; the message says why."""
+
+
+class HalfRestoredError(BackupError):
+    """A restore that moved the old database aside but could not put the restored copy in its
+    place nor the old files back; the message says where each of them is."""
 
 
 @dataclass(frozen=True)
@@ -110,11 +116,60 @@ def database_from(environ: Mapping[str, str], override: str | None) -> Path:
     return sqlite_path(override or environ.get("FDT_DATABASE_URL") or DEFAULT_DATABASE_URL)
 
 
-def open_existing(path: Path, busy_timeout_s: float = 30.0) -> sqlite3.Connection:
-    """Connect to a database file that must already exist (never creates an empty one)."""
-    if not path.is_file():
-        raise BackupError(f"database file {str(path)!r} does not exist")
+def cause(error: OSError) -> str:
+    """What went wrong, for a message that names the path itself: ``Permission denied``, with
+    the user the tool runs as when that is the cause (the image's user is 10001)."""
+    text = error.strerror or str(error)
+    if error.errno in (errno.EACCES, errno.EPERM) and hasattr(os, "geteuid"):
+        text += f" (the tool runs as user id {os.geteuid()})"
+    return text
+
+
+def open_existing(
+    path: Path, role: str = "database", busy_timeout_s: float = 30.0
+) -> sqlite3.Connection:
+    """Connect to a database file that must already exist (never creates an empty one).
+
+    ``role`` names the file in the refusals ("database", "backup file", "file"): a missing
+    file, a folder, and a file this user cannot read are each said as such, where SQLite says
+    only "unable to open database file"."""
+    try:
+        mode = path.stat().st_mode
+    except (FileNotFoundError, NotADirectoryError):
+        raise BackupError(f"{role} {str(path)!r} does not exist") from None
+    except OSError as exc:
+        raise BackupError(f"cannot reach {role} {str(path)!r}: {cause(exc)}") from exc
+    if stat.S_ISDIR(mode):
+        raise BackupError(f"{role} {str(path)!r} is a folder, not a SQLite file")
+    if not stat.S_ISREG(mode):
+        raise BackupError(f"{role} {str(path)!r} is not a regular file")
+    try:
+        os.close(os.open(path, os.O_RDONLY))
+    except OSError as exc:
+        raise BackupError(f"cannot read {role} {str(path)!r}: {cause(exc)}") from exc
     return sqlite3.connect(sqlite_uri(path, "rw"), uri=True, timeout=busy_timeout_s)
+
+
+def create_partial(partial: Path, role: str) -> None:
+    """Create the folder of ``partial`` if missing, then ``partial`` itself, empty.
+
+    This is the check, up front, that this user can write the folder: SQLite would say only
+    "unable to open database file" (a mounted ``/backups`` owned by root, the image's user
+    10001), so the folder and the cause are named here instead."""
+    folder = partial.parent
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        failed = exc.filename if exc.filename is not None else folder
+        raise BackupError(
+            f"cannot create folder {str(failed)!r} for the {role}: {cause(exc)}"
+        ) from exc
+    try:
+        os.close(os.open(partial, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644))
+    except OSError as exc:
+        raise BackupError(
+            f"cannot write to folder {str(folder)!r} for the {role}: {cause(exc)}"
+        ) from exc
 
 
 def inspect(connection: sqlite3.Connection) -> tuple[str, dict[str, int]]:
@@ -161,11 +216,11 @@ def backup(database: Path, destination: Path, overwrite: bool = False) -> Report
         raise BackupError(f"backup file {str(destination)!r} exists; pass --overwrite to replace")
     if destination.resolve() == database.resolve():
         raise BackupError("backup file and database are the same file")
-    destination.parent.mkdir(parents=True, exist_ok=True)
     partial = destination.with_name(f".{destination.name}.partial")
     partial.unlink(missing_ok=True)
     try:
-        with closing(open_existing(database)) as source:
+        with closing(open_existing(database, "database")) as source:
+            create_partial(partial, "backup file")
             verdict, tables = copy_database(source, partial)
         if verdict != "ok":
             raise BackupError(f"the copy of {str(database)!r} failed integrity_check: {verdict}")
@@ -188,7 +243,7 @@ def verify(path: Path) -> Report:
 
     A file SQLite cannot read is a verdict too, not a failure of the command: the report then
     holds SQLite's error as its ``integrity`` and no table counts (exit status 1)."""
-    with closing(open_existing(path)) as connection:
+    with closing(open_existing(path, "file")) as connection:
         try:
             verdict, tables = inspect(connection)
         except sqlite3.DatabaseError as exc:
@@ -200,16 +255,60 @@ def verify(path: Path) -> Report:
     return Report("verify", str(path), str(path), verdict, tables, path.stat().st_size)
 
 
-def move_aside(database: Path, stamp: str) -> tuple[str, ...]:
-    """Rename the database and its side files to ``<name>.pre-restore-<stamp>[-wal|-shm]``."""
-    moved: list[str] = []
-    for suffix in ("", *SIDE_FILES):
-        current = database.with_name(database.name + suffix)
-        if current.exists():
-            aside = database.with_name(f"{database.name}.pre-restore-{stamp}{suffix}")
-            os.replace(current, aside)
-            moved.append(str(aside))
-    return tuple(moved)
+def swap_in(copy: Path, database: Path, stamp: str) -> tuple[str, ...]:
+    """Rename the database and its side files to ``<name>.pre-restore-<stamp>[-wal|-shm]``,
+    then ``copy`` to ``database``; the names moved aside.
+
+    If a rename fails, the files moved so far are put back (BackupError: nothing changed). If
+    that fails too, HalfRestoredError says where the old files and ``copy`` are: until one of
+    them is moved back, ``database`` holds no database (or one without its ``-wal``), and the
+    service started with auto-migrate would create an empty one there."""
+    moved: list[tuple[Path, Path]] = []
+    try:
+        for suffix in ("", *SIDE_FILES):
+            current = database.with_name(database.name + suffix)
+            if current.exists():
+                aside = database.with_name(f"{database.name}.pre-restore-{stamp}{suffix}")
+                os.replace(current, aside)
+                moved.append((current, aside))
+        os.replace(copy, database)
+    except OSError as exc:
+        # the database first: its -wal must never come back without it (nor next to the copy)
+        for done, (current, aside) in enumerate(moved):
+            try:
+                os.replace(aside, current)
+            except OSError as back:
+                stuck = ", ".join(repr(str(name)) for _, name in moved[done:])
+                raise HalfRestoredError(
+                    f"could not put the restored copy in place of {str(database)!r}: {exc}; "
+                    f"moving the old files back failed too: {back}. {str(database)!r} is not "
+                    f"a usable database now: the old files still moved aside are {stuck}, the "
+                    f"checked restored copy is {str(copy)!r}. Before starting the service (it "
+                    f"would create an empty database there), rename those files back (drop "
+                    f"'.pre-restore-{stamp}' from their names), or, with no -wal left next to "
+                    f"it, the restored copy to {str(database)!r}"
+                ) from exc
+        raise BackupError(
+            f"could not put the restored copy in place of {str(database)!r}: {exc}; the "
+            "database was left as it was (nothing restored)"
+        ) from exc
+    return tuple(str(aside) for _, aside in moved)
+
+
+def free_stamp(database: Path, stamp: str) -> str:
+    """``stamp``, or ``stamp.1``, ``stamp.2``…: the first for which no
+    ``<name>.pre-restore-<stamp>[-wal|-shm|-journal]`` exists yet.
+
+    Two restores in the same second moved the second's database onto the first's
+    ``.pre-restore-<time>`` name, and ``os.replace`` deleted the database moved aside first."""
+    candidate, n = stamp, 0
+    while any(
+        database.with_name(f"{database.name}.pre-restore-{candidate}{suffix}").exists()
+        for suffix in ("", *SIDE_FILES)
+    ):
+        n += 1
+        candidate = f"{stamp}.{n}"
+    return candidate
 
 
 def in_use(database: Path) -> bool:
@@ -246,11 +345,12 @@ def restore(backup_file: Path, database: Path) -> Report:
         raise BackupError(
             f"{str(database)!r} is open in another process (the service?); stop it, then restore"
         )
-    database.parent.mkdir(parents=True, exist_ok=True)
     partial = database.with_name(f".{database.name}.restoring")
     partial.unlink(missing_ok=True)
+    keep_partial = False  # the one copy of the restore when the old database is not back
     try:
-        with closing(open_existing(backup_file)) as source:
+        with closing(open_existing(backup_file, "backup file")) as source:
+            create_partial(partial, "database")
             verdict, tables = inspect(source)
             if verdict != "ok":
                 raise BackupError(
@@ -259,11 +359,16 @@ def restore(backup_file: Path, database: Path) -> Report:
             verdict, tables = copy_database(source, partial)
         if verdict != "ok":
             raise BackupError(f"the restored copy failed integrity_check: {verdict}")
-        moved = move_aside(database, time.strftime("%Y%m%dT%H%M%S"))
-        os.replace(partial, database)
+        try:
+            stamp = free_stamp(database, time.strftime("%Y%m%dT%H%M%S"))
+            moved = swap_in(partial, database, stamp)
+        except HalfRestoredError:
+            keep_partial = True
+            raise
         fsync_path(database.parent)
     finally:
-        partial.unlink(missing_ok=True)
+        if not keep_partial:
+            partial.unlink(missing_ok=True)
     return Report(
         "restore", str(database), str(backup_file), verdict, tables, database.stat().st_size, moved
     )

@@ -8,15 +8,19 @@ commit keeps holds in it), and hold at least every row committed before the back
 from __future__ import annotations
 
 import doctest
+import errno
 import functools
 import importlib.util
 import json
+import os
+import shutil
 import sqlite3
 import subprocess
 import sys
 import tempfile
 import time
 import urllib.parse
+from collections.abc import Iterator
 from contextlib import closing
 from pathlib import Path
 from types import ModuleType
@@ -516,3 +520,229 @@ def test_a_folder_is_neither_a_backup_file_nor_a_database(tmp_path: Path) -> Non
     assert "is a folder" in assert_one_line_refusal(restored, "restore")
     assert (folder / "keep").read_text() == "kept"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["backups", "fdt.sqlite3"]  # none moved
+
+
+@pytest.mark.parametrize(
+    ("command", "role"),
+    [("backup", "database"), ("verify", "file"), ("restore", "backup file")],
+)
+def test_a_folder_given_as_the_file_to_read_is_said_to_be_a_folder(
+    tmp_path: Path, command: str, role: str
+) -> None:
+    """A folder as ``--database`` of a backup, or as the file of verify or restore, was refused
+    as "database file '…' does not exist", which it does."""
+    folder = tmp_path / "a-folder"
+    folder.mkdir()
+    source = tmp_path / "fdt.sqlite3"
+    make_database(source, rows=3)
+    args = {
+        "backup": ["--database", str(folder), "backup", str(tmp_path / "b.sqlite3")],
+        "verify": ["verify", str(folder)],
+        "restore": ["--database", str(source), "restore", str(folder)],
+    }[command]
+    line = assert_one_line_refusal(run_tool(*args), command)
+    assert f"{role} '{folder}' is a folder, not a SQLite file" in line
+    assert "does not exist" not in line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a-folder", "fdt.sqlite3"]
+    assert assert_consistent(source) == 3
+
+
+@pytest.fixture
+def unprivileged(tmp_path: Path) -> Iterator[tuple[list[str], Path]]:
+    """A command prefix that runs the tool as a user whom file permissions apply to (as the
+    image's user 10001) and a scratch folder that user can reach.
+
+    As root: ``setpriv`` to ``nobody`` (65534), in a folder outside root's private pytest
+    folder; otherwise the tool runs as this user."""
+    if not hasattr(os, "geteuid"):
+        pytest.skip("POSIX file permissions")
+    if os.geteuid() != 0:
+        yield [], tmp_path
+        return
+    setpriv = shutil.which("setpriv")
+    if setpriv is None:
+        pytest.skip("running as root, and no setpriv to drop root's bypass of permissions")
+    prefix = [setpriv, "--reuid=65534", "--regid=65534", "--clear-groups"]
+    scratch = Path(tempfile.mkdtemp(prefix="sqlite-backup-test-"))
+    try:
+        scratch.chmod(0o755)
+        probe = subprocess.run(
+            [*prefix, sys.executable, "-c", f"open({str(SCRIPT)!r}).read()"],
+            capture_output=True,
+            check=False,
+            timeout=60,
+        )
+        if probe.returncode != 0:
+            pytest.skip(f"user 65534 cannot run {sys.executable} on {SCRIPT}")
+        yield prefix, scratch
+    finally:
+        for folder in (scratch, *(p for p in scratch.rglob("*") if p.is_dir())):
+            folder.chmod(0o755)
+        shutil.rmtree(scratch)
+
+
+def run_as(prefix: list[str], *args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [*prefix, sys.executable, str(SCRIPT), *args],
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=120,
+        cwd=cwd,
+    )
+
+
+def test_an_existing_folder_this_user_cannot_write_is_named_with_the_cause(
+    unprivileged: tuple[list[str], Path],
+) -> None:
+    """A mounted ``/backups`` owned by root (the image runs as 10001): ``backup`` into it, and
+    ``restore`` of a database in such a folder, said only ``unable to open database file`` (from
+    SQLite opening the temporary copy), naming neither the folder nor the cause."""
+    prefix, scratch = unprivileged
+    source = scratch / "fdt.sqlite3"
+    make_database(source, rows=3)
+    with closing(sqlite3.connect(source)) as conn:
+        conn.execute("PRAGMA journal_mode=DELETE")  # readable without writing a -shm
+    source.chmod(0o644)
+    locked = scratch / "backups"
+    locked.mkdir()
+    locked_db = locked / "fdt.sqlite3"
+    make_database(locked_db, rows=5)
+    with closing(sqlite3.connect(locked_db)) as conn:
+        conn.execute("PRAGMA journal_mode=DELETE")
+    locked_db.chmod(0o644)
+    locked.chmod(0o555)
+
+    made = run_as(
+        prefix, "--database", str(source), "backup", str(locked / "b.sqlite3"), cwd=scratch
+    )
+    line = assert_one_line_refusal(made, "backup")
+    assert f"cannot write to folder '{locked}' for the backup file: Permission denied" in line
+    assert "unable to open database file" not in line
+
+    back = run_as(prefix, "--database", str(locked_db), "restore", str(source), cwd=scratch)
+    line = assert_one_line_refusal(back, "restore")
+    assert f"cannot write to folder '{locked}' for the database: Permission denied" in line
+
+    assert sorted(p.name for p in locked.iterdir()) == ["fdt.sqlite3"]  # nothing moved or left
+    assert assert_consistent(locked_db) == 5
+
+
+def test_a_database_this_user_cannot_read_is_named_with_the_cause(
+    unprivileged: tuple[list[str], Path],
+) -> None:
+    prefix, scratch = unprivileged
+    secret = scratch / "fdt.sqlite3"
+    make_database(secret, rows=3)
+    secret.chmod(0o000 if os.geteuid() != 0 else 0o600)  # root's 0o600: not the user's
+    checked = run_as(prefix, "verify", str(secret), cwd=scratch)
+    line = assert_one_line_refusal(checked, "verify")
+    assert f"cannot read file '{secret}': Permission denied" in line
+    made = run_as(prefix, "--database", str(secret), "backup", "b.sqlite3", cwd=scratch)
+    line = assert_one_line_refusal(made, "backup")
+    assert f"cannot read database '{secret}': Permission denied" in line
+
+
+def failing_replace_into(monkeypatch: pytest.MonkeyPatch, target: Path) -> None:
+    """Make every ``os.replace`` onto ``target`` fail (EIO), as a failing disk would."""
+    real = os.replace
+
+    def replace(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> None:
+        if Path(dst) == target:
+            raise OSError(errno.EIO, "Input/output error (simulated)", str(src), None, str(dst))
+        real(src, dst)
+
+    monkeypatch.setattr(os, "replace", replace)
+
+
+def restore_case(tmp_path: Path) -> tuple[Path, Path]:
+    """A backup of 10 rows, and a current database of 99 with a stale -wal."""
+    source = tmp_path / "old.sqlite3"
+    make_database(source, rows=10)
+    backup_file = tmp_path / "b.sqlite3"
+    load_tool_module().backup(source, backup_file)
+    source.unlink()
+    current = tmp_path / "fdt.sqlite3"
+    make_database(current, rows=99)
+    Path(f"{current}-wal").write_bytes(b"stale write-ahead log")
+    return backup_file, current
+
+
+def test_a_restore_that_cannot_put_the_copy_in_place_puts_the_old_database_back(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``os.replace(copy, database)`` failing after the old database was moved aside printed
+    ``restore failed: [Errno 5] …`` and left no database at the path (the old one at
+    ``<name>.pre-restore-<time>``): a service started with auto-migrate would create an
+    empty one there."""
+    tool = load_tool_module()
+    backup_file, current = restore_case(tmp_path)
+    real = os.replace
+
+    def replace(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> None:
+        if Path(src).name.startswith(".") and Path(dst) == current:  # only the copy's move
+            raise OSError(errno.EIO, "Input/output error (simulated)", str(src), None, str(dst))
+        real(src, dst)
+
+    monkeypatch.setattr(os, "replace", replace)
+    status = tool.main(["--database", str(current), "restore", str(backup_file)], environ={})
+    err = capsys.readouterr().err
+    assert status == 1
+    assert err.startswith(
+        f"restore failed: could not put the restored copy in place of '{current}'"
+    )
+    assert "the database was left as it was (nothing restored)" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "b.sqlite3",
+        "fdt.sqlite3",
+        "fdt.sqlite3-wal",
+    ]
+    assert Path(f"{current}-wal").read_bytes() == b"stale write-ahead log"
+    assert assert_consistent(current) == 99
+
+
+def test_a_restore_stuck_half_way_says_where_the_old_database_and_the_copy_are(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The copy cannot be moved in, nor the old database back: the one line names every file
+    still moved aside and the restored copy (which is kept), and the -wal stays with its
+    database, not next to the empty path."""
+    tool = load_tool_module()
+    backup_file, current = restore_case(tmp_path)
+    failing_replace_into(monkeypatch, current)
+    status = tool.main(["--database", str(current), "restore", str(backup_file)], environ={})
+    err = capsys.readouterr().err
+    monkeypatch.undo()
+    assert status == 1
+    assert len(err.splitlines()) == 1, err
+    (old,) = tmp_path.glob("fdt.sqlite3.pre-restore-*[0-9]")
+    copy = tmp_path / ".fdt.sqlite3.restoring"
+    assert f"'{old}', '{old}-wal'" in err
+    assert f"the checked restored copy is '{copy}'" in err
+    assert f"'{current}' is not a usable database now" in err
+    assert not current.exists()
+    assert not Path(f"{current}-wal").exists()
+    assert assert_consistent(copy) == 10
+    assert Path(f"{old}-wal").read_bytes() == b"stale write-ahead log"
+    assert assert_consistent(old) == 99
+
+
+def test_two_restores_in_the_same_second_keep_both_old_databases(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Both moved their database to ``<name>.pre-restore-<time>`` with the same time; the
+    second's rename replaced, and so deleted, the database the first had moved aside."""
+    tool = load_tool_module()
+    first, second, current = (tmp_path / n for n in ("a.sqlite3", "b.sqlite3", "fdt.sqlite3"))
+    make_database(first, rows=1)
+    make_database(second, rows=2)
+    make_database(current, rows=3)
+    monkeypatch.setattr(time, "strftime", lambda *_: "20261216T000000")
+    one = tool.restore(first, current)
+    two = tool.restore(second, current)
+    monkeypatch.undo()
+    assert one.moved_aside == (f"{current}.pre-restore-20261216T000000",)
+    assert two.moved_aside == (f"{current}.pre-restore-20261216T000000.1",)
+    assert assert_consistent(Path(one.moved_aside[0])) == 3
+    assert assert_consistent(Path(two.moved_aside[0])) == 1
+    assert assert_consistent(current) == 2
