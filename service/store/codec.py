@@ -54,7 +54,17 @@ def percept_to_dict(p: Percept) -> dict[str, Any]:
 def _only_known(d: dict[str, Any], known: frozenset[str], what: str) -> None:
     """Every key of ``d`` is one this release writes; a field it does not know (a newer
     release's) is a ValueError, not ignored: ignoring it would learn something else from the
-    same log than the release that wrote it. Missing keys are fine (older rows)."""
+    same log than the release that wrote it. Missing keys are fine (older rows). JSON that is
+    not an object is a ValueError too (it was an ``AttributeError`` from ``d.keys()``, which
+    no caller expects: the start died in a raw traceback instead of refusing the event).
+
+    >>> _only_known([], PERCEPT_KEYS, "percept")
+    Traceback (most recent call last):
+    ...
+    ValueError: percept must be a JSON object, not a list
+    """
+    if not isinstance(d, dict):
+        raise ValueError(f"{what} must be a JSON object, not a {type(d).__name__}")
     unknown = d.keys() - known
     if unknown:
         raise ValueError(

@@ -574,6 +574,39 @@ def test_a_logged_experience_this_release_cannot_read_refuses_start_naming_it(
     assert why in str(refused.value)
 
 
+@pytest.mark.parametrize(
+    ("logged", "why"),
+    [
+        ("[]", "experience must be a JSON object, not a list"),
+        ('"an experience"', "experience must be a JSON object, not a str"),
+        ("null", "experience must be a JSON object, not a NoneType"),
+        ('{"percept": [0, 0, 0, 0, 0, 0], "action": "TSL"}', "percept must be a JSON object"),
+        (
+            '{"percept": {"sensors": [0, 0, 0, 0, 0, 0], "goal_angle": 10.0}, "action": "TSL", '
+            '"outcome": []}',
+            "outcome must be a JSON object, not a list",
+        ),
+    ],
+    ids=["list", "string", "null", "percept-list", "outcome-list"],
+)
+def test_a_logged_experience_that_is_no_json_object_refuses_start_naming_it(
+    database_url: str, registry: Any, logged: str, why: str
+) -> None:
+    """JSON that is not an object where an experience, percept or outcome is logged: the start
+    is refused naming the event (exit 3 under ``service.runtime.verify``), as for any
+    experience this release cannot read; it ended in a raw ``AttributeError: 'list' object
+    has no attribute 'keys'`` (the poll, a rollback reading the log: a 500)."""
+    registry(database_url).writer("default").learn([item(10.0)])
+    engine = create_engine(database_url)
+    with engine.begin() as conn:
+        event_id = conn.execute(text("SELECT id FROM events")).scalar_one()
+        conn.execute(text("UPDATE events SET experience = :e"), {"e": logged})
+    engine.dispose()
+    with pytest.raises(StartupRefusedError, match=f"event {event_id} of default/w0") as refused:
+        registry(database_url)
+    assert why in str(refused.value)
+
+
 @pytest.mark.parametrize("snapshot_every", [200, 10], ids=["whole-log-batch", "tail-replayed"])
 def test_a_restart_knows_no_robot_whichever_way_it_loaded(
     database_url: str, registry: Any, snapshot_every: int
