@@ -389,6 +389,9 @@ class KBRuntime:
         """Worlds whose memory may hold changes the log did not get: a write failed and the
         store could not be read to undo them (``discard_changes``). Not served until
         ``resync`` rebuilds them."""
+        self.from_snapshot: set[int] = set()
+        """The worlds the last ``load`` put at their version from a snapshot (the others were
+        rebuilt from their log): what ``python -m service.runtime.verify`` reports compared."""
 
     def prepare_reads(self, worlds: Iterable[int], report: bool = True) -> bool:
         """Run the cross-validations that reading ``worlds`` now would run (``report=False``:
@@ -454,8 +457,11 @@ class KBRuntime:
         rebuild: KnowledgeBase | None = None
         with self.lock:
             self.kb = fresh
+            self.from_snapshot = set()
             for world in WORLDS:
                 from_snapshot = self._load_world(world)
+                if from_snapshot:
+                    self.from_snapshot.add(world)
                 if not (verify and from_snapshot):
                     continue
                 version = self.kb.version(world)

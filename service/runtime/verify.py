@@ -39,7 +39,6 @@ from service.runtime import metrics_runs
 from service.runtime.errors import StartupRefusedError
 from service.runtime.registry import Registry
 from service.settings import Settings, settings_or_exit
-from service.store import snapshots
 from service.store.db import Database, StoreAccessError
 from service.store.migrate import MigrationsNotFoundError, store_problem
 
@@ -104,15 +103,13 @@ def verify_store(settings: Settings) -> Loaded:
         names = registry.names()
         events = 0
         from_snapshot = 0
-        with db.read() as conn:
-            for name in names:
-                kb = registry.get(name).kb
-                for world in WORLDS:
-                    version = kb.version(world)
-                    events += version
-                    # a start loads the newest snapshot at or below the world's version
-                    versions = snapshots.snapshot_versions(conn, name, world)
-                    from_snapshot += any(v <= version for v in versions)
+        for name in names:
+            runtime = registry.get(name)
+            events += sum(runtime.kb.version(world) for world in WORLDS)
+            # the worlds the start loaded from a snapshot (and, with FDT_VERIFY_ON_START,
+            # compared with a rebuild): not every world with a snapshot row, since a knowledge
+            # base whose turn partition has a gap never reads its snapshots (read_world)
+            from_snapshot += len(runtime.from_snapshot)
         return Loaded(names, events, from_snapshot, registry.unserved())
     finally:
         db.dispose()

@@ -15,7 +15,7 @@ import pytest
 from sqlalchemy import create_engine, text
 
 from service.core.fuzzy.defaults import TURN_TERMS, angle_corners
-from service.core.knowledge import Experience, KBConfig
+from service.core.knowledge import Experience, KBConfig, KnowledgeBase
 from service.core.percepts import Percept
 from service.runtime.learning import LearnItem
 from service.runtime.pruning import PruneScheduler
@@ -93,6 +93,66 @@ def test_a_snapshot_that_disagrees_with_the_log_exits_3_with_one_line(
     env.setenv("FDT_VERIFY_ON_START", "false")  # as the start: the check can be turned off
     assert main([]) == 0
     assert "FDT_VERIFY_ON_START is off" in capsys.readouterr().err
+
+
+EARLIER = "2026-12-15T12:00:00+00:00"
+"""When the rows an earlier release wrote are said to be written."""
+
+
+def test_snapshots_a_start_does_not_read_are_not_counted_as_compared(
+    database_url: str, registry: Any, env: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A knowledge base whose turn partition has a gap (stored by an earlier release, which
+    also saved snapshots of it) is always loaded from its log: its snapshots are never read
+    (``kb_state.read_world``). The line counted its worlds with a snapshot as "loaded from a
+    snapshot, each rebuilt from its log and compared" though none was; it counts the worlds
+    the start did load from one."""
+    turn = {t: list(c) for t, c in angle_corners(TURN_TERMS).items()}
+    gap = KBConfig.from_stored({"membership": {"turn": {**turn, "TFW": [-15, -2, 2, 5]}}})
+    assert KnowledgeBase(gap).space.turn_gap is not None
+    r = registry(database_url, snapshot_every=2)
+    r.create("nav", KBConfig())
+    for angle in (10.0, 20.0, 30.0):
+        r.writer("nav").learn([item(angle)])
+    engine = create_engine(database_url)
+    with engine.begin() as conn:
+        conn.execute(
+            text(
+                "INSERT INTO kbs (name, mode, config, created_at) VALUES ('gap', 'fuzzy', :c, :t)"
+            ),
+            {"c": json.dumps(gap.to_json()), "t": EARLIER},
+        )
+        snapshot = conn.execute(
+            text("SELECT content_hash, state FROM snapshots WHERE kb = 'nav' AND world = 0")
+        ).one()
+        for seq in (1, 2):
+            experience = {"percept": {"sensors": [0] * 6, "goal_angle": 10.0 * seq}}
+            conn.execute(
+                text(
+                    "INSERT INTO events (kb, world, seq, kind, experience, created_at) "
+                    "VALUES ('gap', 0, :s, 'learn', :e, :t)"
+                ),
+                {
+                    "s": seq,
+                    "e": json.dumps({**experience, "action": "TSL", "useful": True}),
+                    "t": EARLIER,
+                },
+            )
+        conn.execute(  # an earlier release's snapshot of the gap knowledge base's w0 at v2
+            text(
+                "INSERT INTO snapshots (kb, world, version, content_hash, state, created_at) "
+                "VALUES ('gap', 0, 2, :h, :s, :t)"
+            ),
+            {"h": snapshot.content_hash, "s": snapshot.state, "t": EARLIER},
+        )
+    engine.dispose()
+    env.setenv("FDT_DATABASE_URL", database_url)
+    assert main([]) == 0
+    [line] = capsys.readouterr().err.splitlines()
+    assert line.startswith(
+        "fdt: the store would start: 3 knowledge base(s) loaded (5 events; 1 world loaded from a "
+        "snapshot, each rebuilt from its log and compared) in "
+    ), line
 
 
 def test_a_configuration_this_release_cannot_load_exits_3_naming_it(
