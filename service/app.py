@@ -91,11 +91,12 @@ class _Retry:
         if self.failures == 1:
             self.since = now
             self.delay = self.first
-            log.exception(
+            log.error(
                 "background sync failed; retrying in %.3g s, then backing off up to %.3g s "
                 "(one line per failure until it recovers)",
                 self.delay,
                 self.cap,
+                exc_info=exc,
             )
         else:
             self.delay = min(self.delay * 2, self.cap)
@@ -122,8 +123,8 @@ class _Retry:
 
 async def _background(state: AppState) -> None:
     """Catch up with the log every ``sync_interval`` and flush recorded decisions every
-    ``decision_flush_interval``; while that fails (the store is unreachable), retry with
-    backoff (``_Retry``). With several workers sharing their metrics (``Metrics.multiprocess``)
+    ``decision_flush_interval``, each whether or not the other failed; while either fails (the
+    store is unreachable), retry both with backoff (``_Retry``). With several workers sharing their metrics (``Metrics.multiprocess``)
     also refresh this worker's scrape-time figures every ``PUBLISH_EVERY`` seconds, whatever the
     store does (``metrics.refresh``: memory only)."""
     settings = state.settings
@@ -149,16 +150,25 @@ async def _background(state: AppState) -> None:
         sync = retry.failures > 0 or now - last_sync >= settings.sync_interval - 0.01 * tick
         if not (flush or sync):
             continue
-        try:
-            if flush:
-                last_flush = now
+        # each runs whatever the other did: a flush failing on every tick (its decisions'
+        # insert refused) kept the catch-up from ever running, and the process served trees
+        # without the others' learns (the poll is SQLite's workers' only catch-up)
+        failure: Exception | None = None
+        if flush:
+            last_flush = now
+            try:
                 if state.registry.recorder.pending():
                     await run_in_threadpool(state.registry.recorder.flush)
-            if sync:
-                last_sync = now
+            except Exception as exc:
+                failure = exc
+        if sync:
+            last_sync = now
+            try:
                 await run_in_threadpool(state.registry.sync)
-        except Exception as exc:
-            retry.failed(time.monotonic(), exc)
+            except Exception as exc:
+                failure = failure or exc
+        if failure is not None:
+            retry.failed(time.monotonic(), failure)
         else:
             retry.succeeded(time.monotonic())
 

@@ -66,6 +66,40 @@ def test_an_outage_logs_one_traceback_then_backs_off_and_says_when_it_recovers(
     assert f"recovered after {len(calls)} failure(s)" in recovered.getMessage()
 
 
+def test_a_failing_decision_flush_does_not_stop_the_catch_up(sqlite_url: str) -> None:
+    """The flush of recorded decisions and the catch-up with the log ran in one ``try``, the
+    flush first: while the flush failed (decisions buffered, their insert refused), the
+    catch-up never ran, so this process served trees without the other workers' and replicas'
+    learns (SQLite's workers have no notices: the poll is their only catch-up) until a flush
+    went through. Each now runs whatever the other did, and both back off together."""
+    settings = Settings(database_url=sqlite_url, sync_interval=0.02, decision_flush_interval=0.02)
+    app = create_app(settings)
+    registry = app.state.fdt.registry
+    real_sync = registry.sync
+    synced: list[float] = []
+    flushes: list[float] = []
+
+    def sync() -> int:
+        synced.append(time.monotonic())
+        return int(real_sync())
+
+    def flush() -> int:
+        flushes.append(time.monotonic())
+        raise OperationalError("INSERT", {}, Exception("database or disk is full"))
+
+    registry.sync = sync
+    registry.recorder.flush = flush
+    registry.recorder.pending = lambda: 1  # decisions wait to be written, every tick
+    with TestClient(app):
+        deadline = time.monotonic() + 5
+        while len(flushes) < 4 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        tried, caught_up = len(flushes), len(synced)  # the shutdown's last flush aside
+    assert tried >= 4, flushes
+    # a catch-up with each attempt at the flush (backing off with it)
+    assert caught_up >= tried - 1, (synced, flushes)
+
+
 def test_the_backoff_doubles_up_to_its_cap(caplog: pytest.LogCaptureFixture) -> None:
     retry = _Retry(first=0.5)
     error = OperationalError("SELECT", {}, Exception("gone"))
