@@ -549,17 +549,31 @@ class KBRuntime:
     ) -> int:
         """Apply the events not applied yet (skipping those already in), with the prune
         decisions ``states`` read after them (under the same hold of the lock: no reader sees
-        a version without the decision in effect at it); returns how many events."""
+        a version without the decision in effect at it); returns how many events.
+
+        A world whose next event cannot be applied (``StartupRefusedError``: a newer release's
+        event, say) stays at the last one applied, and the other worlds' events are applied all
+        the same; then the first refusal is raised. Before, it ended the run there, so the
+        worlds after it in ``todo`` were never caught up by the poll again."""
         applied = 0
+        refused: StartupRefusedError | None = None
+        stuck: set[int] = set()
         with self.lock:
             for world, held in (states or {}).items():
                 for state in held:
                     self.kb.add_prune_state(world, state)
             for event in todo:
-                if event.seq <= self.kb.version(event.world):
+                if event.world in stuck or event.seq <= self.kb.version(event.world):
                     continue
-                self.examples[event.world] = apply_event(self.kb, event).examples
+                try:
+                    self.examples[event.world] = apply_event(self.kb, event).examples
+                except StartupRefusedError as exc:
+                    stuck.add(event.world)
+                    refused = refused or exc
+                    continue
                 applied += 1
+        if refused is not None:
+            raise refused
         return applied
 
     def catch_up(
@@ -759,7 +773,11 @@ class KBRuntime:
         # after the events (PostgreSQL reads each statement at its own snapshot): every row at
         # or below a version was committed before that version's event
         states = prune.decisions_after(conn, self.name, before) if before else {}
-        stepped = self.apply_new(todo, states) if todo or states else 0
+        try:
+            stepped = self.apply_new(todo, states) if todo or states else 0
+        except StartupRefusedError:
+            self.check_pruning(sorted({e.world for e in todo}))  # the others moved on
+            raise
         if stepped:
             self.check_pruning(sorted({e.world for e in todo}))
         return applied + stepped, sources, joined

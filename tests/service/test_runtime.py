@@ -422,6 +422,43 @@ def test_a_knowledge_base_whose_log_cannot_be_applied_does_not_stop_the_poll(
     assert "merge" in refused[0]
 
 
+def test_a_world_whose_log_cannot_be_applied_does_not_stop_the_others_of_its_kb(
+    database_url: str, registry: Any, caplog: pytest.LogCaptureFixture
+) -> None:
+    """An event of a newer release in one world of a knowledge base the poll follows: the
+    catch-up applied every world's tail in one run, in world order, and stopped at that event,
+    so the other worlds of that knowledge base were never caught up by the poll again (on
+    SQLite, where the poll is the only catch-up, their reads stayed at that moment's trees for
+    good). The world that cannot be applied stays where it was, refused; the others go on."""
+    a = registry(database_url, sync_listen=False)
+    b = registry(database_url, sync_listen=False)
+    a.create("bad", KBConfig())
+    a.writer("bad").learn([item(10.0)])
+    assert b.sync() == 1
+    engine = create_engine(database_url)
+    with engine.begin() as conn:  # what a newer release could log in w0
+        conn.execute(
+            text(
+                "INSERT INTO events (kb, world, seq, kind, experience, created_at) "
+                "SELECT kb, world, seq + 1, 'merge', experience, created_at FROM events "
+                "WHERE kb = 'bad'"
+            )
+        )
+    engine.dispose()
+    w1 = LearnItem(None, _w1_experience(), None, "hash-w1")
+    a.writer("bad").learn([w1])  # w1 alone: its write catches up w1 alone
+    with caplog.at_level("ERROR", logger="fdt.runtime"):
+        b.sync()
+        a.writer("bad").learn([w1])
+        b.sync()
+    rt = b.peek("bad")
+    assert rt is not None
+    assert (rt.kb.version(0), rt.kb.version(1)) == (1, 2)
+    refused = [r.getMessage() for r in caplog.records if "bad" in r.getMessage()]
+    assert len(refused) == 1, refused
+    assert "merge" in refused[0]
+
+
 def test_a_knowledge_base_this_release_cannot_load_does_not_stop_the_poll(
     database_url: str, registry: Any, caplog: pytest.LogCaptureFixture
 ) -> None:
