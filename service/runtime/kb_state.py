@@ -614,12 +614,14 @@ class KBRuntime:
         if conn is not None:
             return self._catch_up_in(wanted, conn, "refuse" if refuse_long else "build")[0]
         applied = 0
+        refused: StartupRefusedError | None = None
         for _ in range(CATCH_UP_ROUNDS):
             with self.db.read() as own:
-                stepped, sources, joined = self._catch_up_in(wanted, own, "defer")
+                stepped, sources, joined, failed = self._catch_up_in(wanted, own, "defer")
             applied += stepped
+            refused = refused or failed
             if not sources and not joined:
-                return applied
+                break
             mine, theirs = self._claim(sources, joined)
             if mine:  # outside every transaction and the lock: tens of microseconds an event
                 applied += self._build_in_flight(mine)
@@ -627,8 +629,12 @@ class KBRuntime:
                 flight.done.wait()
             # what came meanwhile, or what the builds waited for left
             wanted = tuple(sorted({source.world for source in sources} | set(joined)))
-        with self.db.read() as own:
-            return applied + self._catch_up_in(wanted, own, "build")[0]
+        else:
+            with self.db.read() as own:
+                applied += self._catch_up_in(wanted, own, "build")[0]
+        if refused is not None:  # a world refused, after the others were caught up
+            raise refused
+        return applied
 
     def _claim(
         self, sources: Sequence[WorldSource], joined: Sequence[int]
@@ -729,7 +735,7 @@ class KBRuntime:
 
     def _catch_up_in(
         self, wanted: Sequence[int], conn: Connection, long: Literal["build", "defer", "refuse"]
-    ) -> tuple[int, list[WorldSource], list[int]]:
+    ) -> tuple[int, list[WorldSource], list[int], StartupRefusedError | None]:
         """``catch_up`` inside ``conn``'s transaction: short tails applied event by event under
         the lock (``apply_new``, with the prune decisions read after them); a long one
         (``long_tail``) read as a ``WorldSource`` at the log's newest version (``read_world``),
@@ -738,7 +744,9 @@ class KBRuntime:
         the transaction, or, when another catch-up is building that world already, not read
         but returned as joined, for the caller to wait for that build; ``"refuse"``,
         ``LongTailError`` before anything changes. Returns the events applied, the sources
-        deferred and the worlds joined."""
+        deferred, the worlds joined and, with ``"defer"``, the refusal of a world whose next
+        event cannot be applied (``apply_new``: the other worlds were), which the caller raises
+        once it built the sources; the other modes raise it."""
         if len(wanted) == 1:
             tops = {wanted[0]: events.max_seq(conn, self.name, wanted[0])}
         else:
@@ -773,14 +781,18 @@ class KBRuntime:
         # after the events (PostgreSQL reads each statement at its own snapshot): every row at
         # or below a version was committed before that version's event
         states = prune.decisions_after(conn, self.name, before) if before else {}
+        refused: StartupRefusedError | None = None
+        stepped = 0
         try:
             stepped = self.apply_new(todo, states) if todo or states else 0
-        except StartupRefusedError:
-            self.check_pruning(sorted({e.world for e in todo}))  # the others moved on
-            raise
-        if stepped:
+        except StartupRefusedError as exc:  # one world refused: the others were applied
+            if long != "defer":
+                self.check_pruning(sorted({e.world for e in todo}))
+                raise
+            refused = exc  # for the caller to raise once the deferred sources are built
+        if stepped or refused is not None:
             self.check_pruning(sorted({e.world for e in todo}))
-        return applied + stepped, sources, joined
+        return applied + stepped, sources, joined, refused
 
     # -- prune decisions -------------------------------------------------------------------
     def check_pruning(self, worlds: Iterable[int]) -> None:

@@ -18,7 +18,7 @@ from sqlalchemy import create_engine, text
 
 from service.core.knowledge import Experience, KBConfig, KnowledgeBase
 from service.core.percepts import Percept
-from service.runtime import StartupRefusedError, learning
+from service.runtime import StartupRefusedError, kb_state, learning
 from service.runtime.learning import LearnItem
 from service.settings import Settings
 from service.store import events
@@ -454,6 +454,48 @@ def test_a_world_whose_log_cannot_be_applied_does_not_stop_the_others_of_its_kb(
     rt = b.peek("bad")
     assert rt is not None
     assert (rt.kb.version(0), rt.kb.version(1)) == (1, 2)
+    refused = [r.getMessage() for r in caplog.records if "bad" in r.getMessage()]
+    assert len(refused) == 1, refused
+    assert "merge" in refused[0]
+
+
+def test_a_world_refused_does_not_stop_a_long_tail_of_another_world_being_built(
+    database_url: str, registry: Any, caplog: pytest.LogCaptureFixture
+) -> None:
+    """As above, with the other world far behind (another process's rollback of more than
+    ``REPLAY_AT_MOST`` events, built in one batch after the catch-up's read): the refusal
+    ended the catch-up before that build, at every poll."""
+    a = registry(database_url, sync_listen=False)
+    b = registry(database_url, sync_listen=False)
+    a.create("bad", KBConfig())
+    a.writer("bad").learn([item(10.0)])
+    many = kb_state.REPLAY_AT_MOST + 6
+    w1 = [
+        LearnItem(
+            i, Experience(Percept((0, 0, 900, 900, 0, 0), -170.0 + i), "TFW", True), None, f"h{i}"
+        )
+        for i in range(many)
+    ]
+    assert {a.peek("bad").kb.check_experience(i.experience) for i in w1} == {1}
+    a.writer("bad").learn(w1, batch=True)
+    assert b.sync() == 1 + many
+    engine = create_engine(database_url)
+    with engine.begin() as conn:  # what a newer release could log in w0
+        conn.execute(
+            text(
+                "INSERT INTO events (kb, world, seq, kind, experience, created_at) "
+                "SELECT kb, world, seq + 1, 'merge', experience, created_at FROM events "
+                "WHERE kb = 'bad' AND world = 0"
+            )
+        )
+    engine.dispose()
+    assert a.writer("bad").rollback(1, 0) == many  # a long tail of w1 for b
+    with caplog.at_level("ERROR", logger="fdt.runtime"):
+        b.sync()
+    rt = b.peek("bad")
+    assert rt is not None
+    assert (rt.kb.version(0), rt.kb.version(1)) == (1, 2 * many)
+    assert rt.kb.content_hash(1) == a.peek("bad").kb.content_hash(1)
     refused = [r.getMessage() for r in caplog.records if "bad" in r.getMessage()]
     assert len(refused) == 1, refused
     assert "merge" in refused[0]
