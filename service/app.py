@@ -124,9 +124,10 @@ class _Retry:
 async def _background(state: AppState) -> None:
     """Catch up with the log every ``sync_interval`` and flush recorded decisions every
     ``decision_flush_interval``, each whether or not the other failed; while either fails (the
-    store is unreachable), retry both with backoff (``_Retry``). With several workers sharing their metrics (``Metrics.multiprocess``)
-    also refresh this worker's scrape-time figures every ``PUBLISH_EVERY`` seconds, whatever the
-    store does (``metrics.refresh``: memory only)."""
+    store is unreachable), retry both with backoff (``_Retry``). With several workers sharing
+    their metrics (``Metrics.multiprocess``) also refresh this worker's scrape-time figures
+    every ``PUBLISH_EVERY`` seconds, whatever the store does (``metrics.refresh``: memory
+    only)."""
     settings = state.settings
     flush_every = settings.decision_flush_interval
     tick = min(settings.sync_interval, flush_every)
