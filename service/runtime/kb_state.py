@@ -389,6 +389,9 @@ class KBRuntime:
         """Worlds whose memory may hold changes the log did not get: a write failed and the
         store could not be read to undo them (``discard_changes``). Not served until
         ``resync`` rebuilds them."""
+        self.from_snapshot: set[int] = set()
+        """The worlds the last ``load`` put at their version from a snapshot (the others were
+        rebuilt from their log): what ``python -m service.runtime.verify`` reports compared."""
 
     def prepare_reads(self, worlds: Iterable[int], report: bool = True) -> bool:
         """Run the cross-validations that reading ``worlds`` now would run (``report=False``:
@@ -454,8 +457,11 @@ class KBRuntime:
         rebuild: KnowledgeBase | None = None
         with self.lock:
             self.kb = fresh
+            self.from_snapshot = set()
             for world in WORLDS:
                 from_snapshot = self._load_world(world)
+                if from_snapshot:
+                    self.from_snapshot.add(world)
                 if not (verify and from_snapshot):
                     continue
                 version = self.kb.version(world)
@@ -543,17 +549,31 @@ class KBRuntime:
     ) -> int:
         """Apply the events not applied yet (skipping those already in), with the prune
         decisions ``states`` read after them (under the same hold of the lock: no reader sees
-        a version without the decision in effect at it); returns how many events."""
+        a version without the decision in effect at it); returns how many events.
+
+        A world whose next event cannot be applied (``StartupRefusedError``: a newer release's
+        event, say) stays at the last one applied, and the other worlds' events are applied all
+        the same; then the first refusal is raised. Before, it ended the run there, so the
+        worlds after it in ``todo`` were never caught up by the poll again."""
         applied = 0
+        refused: StartupRefusedError | None = None
+        stuck: set[int] = set()
         with self.lock:
             for world, held in (states or {}).items():
                 for state in held:
                     self.kb.add_prune_state(world, state)
             for event in todo:
-                if event.seq <= self.kb.version(event.world):
+                if event.world in stuck or event.seq <= self.kb.version(event.world):
                     continue
-                self.examples[event.world] = apply_event(self.kb, event).examples
+                try:
+                    self.examples[event.world] = apply_event(self.kb, event).examples
+                except StartupRefusedError as exc:
+                    stuck.add(event.world)
+                    refused = refused or exc
+                    continue
                 applied += 1
+        if refused is not None:
+            raise refused
         return applied
 
     def catch_up(
@@ -594,12 +614,14 @@ class KBRuntime:
         if conn is not None:
             return self._catch_up_in(wanted, conn, "refuse" if refuse_long else "build")[0]
         applied = 0
+        refused: StartupRefusedError | None = None
         for _ in range(CATCH_UP_ROUNDS):
             with self.db.read() as own:
-                stepped, sources, joined = self._catch_up_in(wanted, own, "defer")
+                stepped, sources, joined, failed = self._catch_up_in(wanted, own, "defer")
             applied += stepped
+            refused = refused or failed
             if not sources and not joined:
-                return applied
+                break
             mine, theirs = self._claim(sources, joined)
             if mine:  # outside every transaction and the lock: tens of microseconds an event
                 applied += self._build_in_flight(mine)
@@ -607,8 +629,12 @@ class KBRuntime:
                 flight.done.wait()
             # what came meanwhile, or what the builds waited for left
             wanted = tuple(sorted({source.world for source in sources} | set(joined)))
-        with self.db.read() as own:
-            return applied + self._catch_up_in(wanted, own, "build")[0]
+        else:
+            with self.db.read() as own:
+                applied += self._catch_up_in(wanted, own, "build")[0]
+        if refused is not None:  # a world refused, after the others were caught up
+            raise refused
+        return applied
 
     def _claim(
         self, sources: Sequence[WorldSource], joined: Sequence[int]
@@ -709,7 +735,7 @@ class KBRuntime:
 
     def _catch_up_in(
         self, wanted: Sequence[int], conn: Connection, long: Literal["build", "defer", "refuse"]
-    ) -> tuple[int, list[WorldSource], list[int]]:
+    ) -> tuple[int, list[WorldSource], list[int], StartupRefusedError | None]:
         """``catch_up`` inside ``conn``'s transaction: short tails applied event by event under
         the lock (``apply_new``, with the prune decisions read after them); a long one
         (``long_tail``) read as a ``WorldSource`` at the log's newest version (``read_world``),
@@ -718,7 +744,9 @@ class KBRuntime:
         the transaction, or, when another catch-up is building that world already, not read
         but returned as joined, for the caller to wait for that build; ``"refuse"``,
         ``LongTailError`` before anything changes. Returns the events applied, the sources
-        deferred and the worlds joined."""
+        deferred, the worlds joined and, with ``"defer"``, the refusal of a world whose next
+        event cannot be applied (``apply_new``: the other worlds were), which the caller raises
+        once it built the sources; the other modes raise it."""
         if len(wanted) == 1:
             tops = {wanted[0]: events.max_seq(conn, self.name, wanted[0])}
         else:
@@ -753,10 +781,18 @@ class KBRuntime:
         # after the events (PostgreSQL reads each statement at its own snapshot): every row at
         # or below a version was committed before that version's event
         states = prune.decisions_after(conn, self.name, before) if before else {}
-        stepped = self.apply_new(todo, states) if todo or states else 0
-        if stepped:
+        refused: StartupRefusedError | None = None
+        stepped = 0
+        try:
+            stepped = self.apply_new(todo, states) if todo or states else 0
+        except StartupRefusedError as exc:  # one world refused: the others were applied
+            if long != "defer":
+                self.check_pruning(sorted({e.world for e in todo}))
+                raise
+            refused = exc  # for the caller to raise once the deferred sources are built
+        if stepped or refused is not None:
             self.check_pruning(sorted({e.world for e in todo}))
-        return applied + stepped, sources, joined
+        return applied + stepped, sources, joined, refused
 
     # -- prune decisions -------------------------------------------------------------------
     def check_pruning(self, worlds: Iterable[int]) -> None:

@@ -18,7 +18,7 @@ from sqlalchemy import create_engine, text
 
 from service.core.knowledge import Experience, KBConfig, KnowledgeBase
 from service.core.percepts import Percept
-from service.runtime import StartupRefusedError, learning
+from service.runtime import StartupRefusedError, kb_state, learning
 from service.runtime.learning import LearnItem
 from service.settings import Settings
 from service.store import events
@@ -426,6 +426,85 @@ def test_a_knowledge_base_whose_log_cannot_be_applied_does_not_stop_the_poll(
     assert "merge" in refused[0]
 
 
+def test_a_world_whose_log_cannot_be_applied_does_not_stop_the_others_of_its_kb(
+    database_url: str, registry: Any, caplog: pytest.LogCaptureFixture
+) -> None:
+    """An event of a newer release in one world of a knowledge base the poll follows: the
+    catch-up applied every world's tail in one run, in world order, and stopped at that event,
+    so the other worlds of that knowledge base were never caught up by the poll again (on
+    SQLite, where the poll is the only catch-up, their reads stayed at that moment's trees for
+    good). The world that cannot be applied stays where it was, refused; the others go on."""
+    a = registry(database_url, sync_listen=False)
+    b = registry(database_url, sync_listen=False)
+    a.create("bad", KBConfig())
+    a.writer("bad").learn([item(10.0)])
+    assert b.sync() == 1
+    engine = create_engine(database_url)
+    with engine.begin() as conn:  # what a newer release could log in w0
+        conn.execute(
+            text(
+                "INSERT INTO events (kb, world, seq, kind, experience, created_at) "
+                "SELECT kb, world, seq + 1, 'merge', experience, created_at FROM events "
+                "WHERE kb = 'bad'"
+            )
+        )
+    engine.dispose()
+    w1 = LearnItem(None, _w1_experience(), None, "hash-w1")
+    a.writer("bad").learn([w1])  # w1 alone: its write catches up w1 alone
+    with caplog.at_level("ERROR", logger="fdt.runtime"):
+        b.sync()
+        a.writer("bad").learn([w1])
+        b.sync()
+    rt = b.peek("bad")
+    assert rt is not None
+    assert (rt.kb.version(0), rt.kb.version(1)) == (1, 2)
+    refused = [r.getMessage() for r in caplog.records if "bad" in r.getMessage()]
+    assert len(refused) == 1, refused
+    assert "merge" in refused[0]
+
+
+def test_a_world_refused_does_not_stop_a_long_tail_of_another_world_being_built(
+    database_url: str, registry: Any, caplog: pytest.LogCaptureFixture
+) -> None:
+    """As above, with the other world far behind (another process's rollback of more than
+    ``REPLAY_AT_MOST`` events, built in one batch after the catch-up's read): the refusal
+    ended the catch-up before that build, at every poll."""
+    a = registry(database_url, sync_listen=False)
+    b = registry(database_url, sync_listen=False)
+    a.create("bad", KBConfig())
+    a.writer("bad").learn([item(10.0)])
+    many = kb_state.REPLAY_AT_MOST + 6
+    w1 = [
+        LearnItem(
+            i, Experience(Percept((0, 0, 900, 900, 0, 0), -170.0 + i), "TFW", True), None, f"h{i}"
+        )
+        for i in range(many)
+    ]
+    assert {a.peek("bad").kb.check_experience(i.experience) for i in w1} == {1}
+    a.writer("bad").learn(w1, batch=True)
+    assert b.sync() == 1 + many
+    engine = create_engine(database_url)
+    with engine.begin() as conn:  # what a newer release could log in w0
+        conn.execute(
+            text(
+                "INSERT INTO events (kb, world, seq, kind, experience, created_at) "
+                "SELECT kb, world, seq + 1, 'merge', experience, created_at FROM events "
+                "WHERE kb = 'bad' AND world = 0"
+            )
+        )
+    engine.dispose()
+    assert a.writer("bad").rollback(1, 0) == many  # a long tail of w1 for b
+    with caplog.at_level("ERROR", logger="fdt.runtime"):
+        b.sync()
+    rt = b.peek("bad")
+    assert rt is not None
+    assert (rt.kb.version(0), rt.kb.version(1)) == (1, 2 * many)
+    assert rt.kb.content_hash(1) == a.peek("bad").kb.content_hash(1)
+    refused = [r.getMessage() for r in caplog.records if "bad" in r.getMessage()]
+    assert len(refused) == 1, refused
+    assert "merge" in refused[0]
+
+
 def test_a_knowledge_base_this_release_cannot_load_does_not_stop_the_poll(
     database_url: str, registry: Any, caplog: pytest.LogCaptureFixture
 ) -> None:
@@ -572,6 +651,39 @@ def test_a_logged_experience_this_release_cannot_read_refuses_start_naming_it(
         else:
             changed[where]["from_a_newer_release"] = 1
         conn.execute(text("UPDATE events SET experience = :e"), {"e": json.dumps(changed)})
+    engine.dispose()
+    with pytest.raises(StartupRefusedError, match=f"event {event_id} of default/w0") as refused:
+        registry(database_url)
+    assert why in str(refused.value)
+
+
+@pytest.mark.parametrize(
+    ("logged", "why"),
+    [
+        ("[]", "experience must be a JSON object, not a list"),
+        ('"an experience"', "experience must be a JSON object, not a str"),
+        ("null", "experience must be a JSON object, not a NoneType"),
+        ('{"percept": [0, 0, 0, 0, 0, 0], "action": "TSL"}', "percept must be a JSON object"),
+        (
+            '{"percept": {"sensors": [0, 0, 0, 0, 0, 0], "goal_angle": 10.0}, "action": "TSL", '
+            '"outcome": []}',
+            "outcome must be a JSON object, not a list",
+        ),
+    ],
+    ids=["list", "string", "null", "percept-list", "outcome-list"],
+)
+def test_a_logged_experience_that_is_no_json_object_refuses_start_naming_it(
+    database_url: str, registry: Any, logged: str, why: str
+) -> None:
+    """JSON that is not an object where an experience, percept or outcome is logged: the start
+    is refused naming the event (exit 3 under ``service.runtime.verify``), as for any
+    experience this release cannot read; it ended in a raw ``AttributeError: 'list' object
+    has no attribute 'keys'`` (the poll, a rollback reading the log: a 500)."""
+    registry(database_url).writer("default").learn([item(10.0)])
+    engine = create_engine(database_url)
+    with engine.begin() as conn:
+        event_id = conn.execute(text("SELECT id FROM events")).scalar_one()
+        conn.execute(text("UPDATE events SET experience = :e"), {"e": logged})
     engine.dispose()
     with pytest.raises(StartupRefusedError, match=f"event {event_id} of default/w0") as refused:
         registry(database_url)
