@@ -2,7 +2,8 @@
 
 Smoothness follows the "zigzag" of §5.10 and Fig 7.34: total heading change per metre travelled,
 and turn-sign reversals (a left turn followed by a right one or vice versa, ignoring turns
-smaller than a dead band) per metre.
+smaller than a dead band) per metre. A run that travels no more than :data:`STILL` has no
+per-metre figure (None): a robot spinning in place read 0, as smooth as can be.
 """
 
 from __future__ import annotations
@@ -20,8 +21,11 @@ from sim_client.episode import Trace
 from sim_client.geometry import Pose
 from sim_client.planning import shortest_path
 from sim_client.robot import DEFAULT_ROBOT, RobotSpec
+from sim_client.wording import counted
 
 TURN_DEAD_BAND = 1.0  # degrees; smaller turns are "straight" for the reversal count
+STILL = 1e-9
+"""A run that travels this far or less (metres) did not move: its per-metre figures are None."""
 
 
 def turn_reversals(turns: Sequence[float] | np.ndarray, dead_band: float = TURN_DEAD_BAND) -> int:
@@ -52,7 +56,10 @@ def heading_change(headings: np.ndarray) -> float:
 
 @dataclass(frozen=True)
 class EpisodeMetrics:
-    """The metrics of one run. ``path_ratio`` is path length / shortest path, for reached runs."""
+    """The metrics of one run. ``path_ratio`` is path length / shortest path, for reached runs;
+    ``heading_change_per_m`` and ``reversals_per_m`` are None for a run that did not move
+    (:data:`STILL`): a figure per metre with no metres is undefined, and 0 made a robot turning
+    on the spot read perfectly smooth."""
 
     arena: str
     controller: str
@@ -64,8 +71,8 @@ class EpisodeMetrics:
     path_length: float
     shortest_path: float | None
     path_ratio: float | None
-    heading_change_per_m: float
-    reversals_per_m: float
+    heading_change_per_m: float | None
+    reversals_per_m: float | None
     world_steps: dict[int, int] = field(default_factory=dict)
     contact_steps: int = 0
     """Steps that ended touching an obstacle (what ``collisions`` does not show)."""
@@ -125,7 +132,7 @@ def episode_metrics(trace: Trace, arena: Arena, robot: RobotSpec = DEFAULT_ROBOT
     length = path_length(trace)
     best = shortest_length(started_arena(trace, arena), robot)
     ratio = length / best if trace.reached and best and best > 0 else None
-    per_m = 1.0 / length if length > 1e-9 else 0.0
+    moved = length > STILL
     worlds, counts = np.unique(trace.worlds, return_counts=True)
     return EpisodeMetrics(
         arena=trace.arena,
@@ -137,8 +144,8 @@ def episode_metrics(trace: Trace, arena: Arena, robot: RobotSpec = DEFAULT_ROBOT
         path_length=length,
         shortest_path=best,
         path_ratio=ratio,
-        heading_change_per_m=heading_change(trace.poses[:, 2]) * per_m,
-        reversals_per_m=turn_reversals(trace.turns) * per_m,
+        heading_change_per_m=heading_change(trace.poses[:, 2]) / length if moved else None,
+        reversals_per_m=turn_reversals(trace.turns) / length if moved else None,
         world_steps={int(w): int(c) for w, c in zip(worlds, counts, strict=True)},
         contact_steps=int(trace.contacts.sum()),
     )
@@ -156,14 +163,25 @@ class Summary:
     collisions: float
     steps: float
     path_ratio: float | None
-    heading_change_per_m: float
-    reversals_per_m: float
+    heading_change_per_m: float | None
+    """Mean over the runs that moved (None when none did)."""
+    reversals_per_m: float | None
+    """Mean over the runs that moved (None when none did)."""
     reached_without_ratio: int = 0
     """Reached runs with no path ratio (no planned path): not in ``path_ratio``."""
+    unmoved: int = 0
+    """Runs that did not move (:data:`STILL`), so have no figure per metre: not in
+    ``heading_change_per_m`` nor ``reversals_per_m``."""
 
 
 def _mean(values: Sequence[float]) -> float:
     return float(sum(values) / len(values)) if values else math.nan
+
+
+def _mean_defined(values: Sequence[float | None]) -> float | None:
+    """The mean of the values that are not None; None when there are none."""
+    kept = [v for v in values if v is not None]
+    return _mean(kept) if kept else None
 
 
 def summarize(runs: Sequence[EpisodeMetrics]) -> list[Summary]:
@@ -182,9 +200,10 @@ def summarize(runs: Sequence[EpisodeMetrics]) -> list[Summary]:
                 collisions=_mean([m.collisions for m in ms]),
                 steps=_mean([m.steps for m in ms]),
                 path_ratio=_mean(ratios) if ratios else None,
-                heading_change_per_m=_mean([m.heading_change_per_m for m in ms]),
-                reversals_per_m=_mean([m.reversals_per_m for m in ms]),
+                heading_change_per_m=_mean_defined([m.heading_change_per_m for m in ms]),
+                reversals_per_m=_mean_defined([m.reversals_per_m for m in ms]),
                 reached_without_ratio=sum(m.reached and m.path_ratio is None for m in ms),
+                unmoved=sum(m.reversals_per_m is None for m in ms),
             )
         )
     return out
@@ -201,6 +220,17 @@ def _ratio(s: Summary) -> str:
     return f"{_fmt(s.path_ratio)} ({s.reached_without_ratio} reached without a ratio)"
 
 
+def _per_metre(value: float | None, unmoved: int, digits: int) -> str:
+    """A mean per metre, and how many runs it leaves out (they did not move).
+
+    >>> _per_metre(12.34, 0, 1), _per_metre(None, 2, 0), _per_metre(3.0, 1, 1)
+    ('12.3', '– (2 runs did not move)', '3.0 (1 run did not move)')
+    """
+    if not unmoved:
+        return _fmt(value, digits)
+    return f"{_fmt(value, digits)} ({counted(unmoved, 'run')} did not move)"
+
+
 def markdown_table(runs: Sequence[EpisodeMetrics]) -> str:
     """Per-run table (one row per arena × controller × seed) followed by the per-controller
     summary."""
@@ -214,7 +244,7 @@ def markdown_table(runs: Sequence[EpisodeMetrics]) -> str:
             f"| {m.arena} | {m.controller} | {m.seed} | {'yes' if m.reached else 'no'} | "
             f"{m.collisions} | "
             f"{m.steps} | {m.path_length:.2f} | {_fmt(m.path_ratio)} | "
-            f"{m.heading_change_per_m:.0f} | {m.reversals_per_m:.1f} |"
+            f"{_fmt(m.heading_change_per_m, 0)} | {_fmt(m.reversals_per_m, 1)} |"
         )
     lines += [
         "",
@@ -225,8 +255,9 @@ def markdown_table(runs: Sequence[EpisodeMetrics]) -> str:
         lines.append(
             f"| {s.controller} | {s.runs} | {100 * s.reached_rate:.0f}% | "
             f"{_fmt(s.collisions, 1)} | "
-            f"{_fmt(s.steps, 0)} | {_ratio(s)} | {_fmt(s.heading_change_per_m, 0)} | "
-            f"{_fmt(s.reversals_per_m, 1)} |"
+            f"{_fmt(s.steps, 0)} | {_ratio(s)} | "
+            f"{_per_metre(s.heading_change_per_m, s.unmoved, 0)} | "
+            f"{_per_metre(s.reversals_per_m, s.unmoved, 1)} |"
         )
     return "\n".join(lines) + "\n"
 

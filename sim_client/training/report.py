@@ -239,6 +239,17 @@ def ratio_cell(ratio: float | None, without: int) -> str:
     return f"{_fmt(ratio)} ({counted(without, 'reached run')} without a ratio)"
 
 
+def per_metre_cell(value: float | None, unmoved: int, digits: int = 2) -> str:
+    """A median per metre, saying how many reached runs it leaves out (they did not move).
+
+    >>> per_metre_cell(0.5, 0), per_metre_cell(None, 1, 0)
+    ('0.50', '– (1 reached run did not move)')
+    """
+    if not unmoved:
+        return _fmt(value, digits)
+    return f"{_fmt(value, digits)} ({counted(unmoved, 'reached run')} did not move)"
+
+
 def evaluation_table(episodes: Sequence[EvalEpisode]) -> str:
     """Per controller and arena: success, collisions, steps, path ratio, zigzag."""
     rows = [
@@ -252,8 +263,8 @@ def evaluation_table(episodes: Sequence[EvalEpisode]) -> str:
             _pct(s.contact_share),
             _fmt(s.median_steps, 0),
             ratio_cell(s.median_path_ratio, s.reached_without_ratio),
-            _fmt(s.median_reversals_per_metre),
-            _fmt(s.median_heading_change_per_metre, 0),
+            per_metre_cell(s.median_reversals_per_metre, s.reached_unmoved),
+            per_metre_cell(s.median_heading_change_per_metre, s.reached_unmoved, 0),
         ]
         for s in summary_table(episodes)
     ]

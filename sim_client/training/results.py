@@ -163,8 +163,10 @@ class EvalEpisode:
     steps: int
     path_length: float
     shortest: float | None
-    reversals_per_metre: float
-    heading_change_per_metre: float
+    reversals_per_metre: float | None
+    """None for a run that did not move (:data:`sim_client.metrics.STILL`)."""
+    heading_change_per_metre: float | None
+    """None for a run that did not move."""
     learning: bool = False
     contact_steps: int = 0
     """Steps that ended touching an obstacle; ``collisions`` counts only the contacts' onsets."""
@@ -200,6 +202,9 @@ class EvalSummary:
     reached_without_ratio: int = 0
     """Reached runs with no path ratio (the planner found no path for their arena): not in
     ``median_path_ratio``, and said beside it."""
+    reached_unmoved: int = 0
+    """Reached runs that did not move, so have no figure per metre: not in the zigzag medians,
+    and said beside them."""
 
 
 def _median(values: Iterable[float | None]) -> float | None:
@@ -240,6 +245,7 @@ def summarise(episodes: Sequence[EvalEpisode], controller: str, arena: str) -> E
         reached_without_ratio=sum(e.path_ratio is None for e in reached),
         median_reversals_per_metre=_median(e.reversals_per_metre for e in reached),
         median_heading_change_per_metre=_median(e.heading_change_per_metre for e in reached),
+        reached_unmoved=sum(e.reversals_per_metre is None for e in reached),
     )
 
 

@@ -95,3 +95,37 @@ def test_the_path_ratio_of_a_run_from_another_start_is_measured_from_there() -> 
         math.hypot(arena.goal.x - arena.start.x, arena.goal.y - arena.start.y) - arena.goal_radius,
         abs=1e-3,
     )
+
+
+class SpinInPlace:
+    """Turns on the spot, never driving: a run with no metres."""
+
+    def act(self, observation: Observation) -> Action:
+        return Action(30.0 if observation.step % 2 else -30.0, 0.0)
+
+
+def test_a_run_that_does_not_move_has_no_figure_per_metre() -> None:
+    """A robot turning on the spot travelled 0 m: its heading change and reversals per metre
+    read 0 (perfectly smooth) and pulled the controller's means down; now they are None, the
+    mean covers the runs that moved, and the tables say how many were left out."""
+    arena = load_arena("empty")
+    spin = episode_metrics(run_episode(arena, SpinInPlace(), seed=0, max_steps=40, name="s"), arena)
+    assert spin.path_length == 0.0
+    assert spin.heading_change_per_m is None
+    assert spin.reversals_per_m is None
+    assert spin.to_dict()["reversals_per_m"] is None
+    moved = episode_metrics(run_episode(arena, Zigzag(), seed=0, name="s"), arena)
+    assert moved.reversals_per_m is not None
+    assert moved.reversals_per_m > 0
+    assert moved.heading_change_per_m is not None
+    (s,) = summarize([spin, moved])
+    assert s.unmoved == 1
+    assert s.reversals_per_m == pytest.approx(moved.reversals_per_m)  # the mover's alone
+    assert s.heading_change_per_m == pytest.approx(moved.heading_change_per_m)
+    table = markdown_table([spin, moved])
+    assert "| empty | s | 0 | no | 0 | 40 | 0.00 | – | – | – |" in table
+    assert f"{moved.reversals_per_m:.1f} (1 run did not move) |" in table
+    (only,) = summarize([spin])
+    assert only.reversals_per_m is None
+    assert only.heading_change_per_m is None
+    assert "| – (1 run did not move) | – (1 run did not move) |" in markdown_table([spin])

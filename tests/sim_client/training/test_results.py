@@ -134,3 +134,21 @@ def test_rates_are_fractions_and_medians_lie_within_the_data(
     else:
         assert s.median_path_ratio is None
     assert math.isfinite(s.collisions)
+
+
+def test_reached_runs_that_did_not_move_are_left_out_of_the_zigzag_medians() -> None:
+    """A run with no metres has no reversals per metre (None, not 0): the medians cover the
+    runs that moved, and the evaluation table says how many reached runs it left out."""
+    from sim_client.training.report import evaluation_table
+
+    runs = [
+        episode(seed=0, reversals_per_metre=2.0, heading_change_per_metre=40.0),
+        episode(seed=1, path_length=0.0, reversals_per_metre=None, heading_change_per_metre=None),
+    ]
+    s = summarise(runs, "fdt", "a")
+    assert s.median_reversals_per_metre == 2.0
+    assert s.median_heading_change_per_metre == 40.0
+    assert s.reached_unmoved == 1
+    assert "| 2.00 (1 reached run did not move) | 40 (1 reached run did not move) |" in (
+        evaluation_table(runs)
+    )
