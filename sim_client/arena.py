@@ -331,6 +331,13 @@ def arena_from_dict(doc: Mapping[str, Any], *, split: Split | None = None) -> Ar
     for label, p in (("start", start), ("goal", goal)):
         if not (0.0 < p.x < width and 0.0 < p.y < height):
             raise ArenaError(f"{label}: ({p.x}, {p.y}) lies outside the arena {width} × {height}")
+    if math.hypot(start.x - goal.x, start.y - goal.y) <= goal_radius:
+        # every run would have "reached" the goal before its first step: a homing task with
+        # nothing to do, that every controller passes in 0 steps
+        raise ArenaError(
+            f"start: ({start.x}, {start.y}) lies inside the goal's disc (radius {goal_radius} m "
+            f"round ({goal.x}, {goal.y})): every run would end before its first step"
+        )
     walls = []
     for i, w in enumerate(_list(doc, "walls")):
         if isinstance(w, str) or not isinstance(w, Sequence) or len(w) != 4:

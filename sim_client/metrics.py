@@ -77,6 +77,12 @@ class EpisodeMetrics:
     contact_steps: int = 0
     """Steps that ended touching an obstacle (what ``collisions`` does not show)."""
 
+    @property
+    def reached_at_start(self) -> bool:
+        """Began inside the goal's disc (``run_episode(start=…)``; an arena's own start there
+        is refused): reached in 0 steps, the shortest path 0 m, so no path ratio (0 / 0)."""
+        return self.reached and self.steps == 0
+
     def to_dict(self) -> dict[str, object]:
         """JSON-ready."""
         return {
@@ -168,7 +174,11 @@ class Summary:
     reversals_per_m: float | None
     """Mean over the runs that moved (None when none did)."""
     reached_without_ratio: int = 0
-    """Reached runs with no path ratio (no planned path): not in ``path_ratio``."""
+    """Reached runs with no path ratio because the planner found no path: not in
+    ``path_ratio``."""
+    reached_at_start: int = 0
+    """Reached runs that began inside the goal's disc (a path of 0 m, no ratio): not in
+    ``path_ratio`` either."""
     unmoved: int = 0
     """Runs that did not move (:data:`STILL`), so have no figure per metre: not in
     ``heading_change_per_m`` nor ``reversals_per_m``."""
@@ -202,7 +212,10 @@ def summarize(runs: Sequence[EpisodeMetrics]) -> list[Summary]:
                 path_ratio=_mean(ratios) if ratios else None,
                 heading_change_per_m=_mean_defined([m.heading_change_per_m for m in ms]),
                 reversals_per_m=_mean_defined([m.reversals_per_m for m in ms]),
-                reached_without_ratio=sum(m.reached and m.path_ratio is None for m in ms),
+                reached_without_ratio=sum(
+                    m.reached and m.path_ratio is None and not m.reached_at_start for m in ms
+                ),
+                reached_at_start=sum(m.reached_at_start for m in ms),
                 unmoved=sum(m.reversals_per_m is None for m in ms),
             )
         )
@@ -214,10 +227,11 @@ def _fmt(value: float | None, digits: int = 2) -> str:
 
 
 def _ratio(s: Summary) -> str:
-    """The mean path ratio, and how many reached runs it leaves out (no planned path)."""
-    if not s.reached_without_ratio:
-        return _fmt(s.path_ratio)
-    return f"{_fmt(s.path_ratio)} ({s.reached_without_ratio} reached without a ratio)"
+    """The mean path ratio, and how many reached runs it leaves out: no planned path, or
+    began inside the goal."""
+    notes = [f"{s.reached_without_ratio} reached without a ratio"] * bool(s.reached_without_ratio)
+    notes += [f"{s.reached_at_start} reached at the start"] * bool(s.reached_at_start)
+    return f"{_fmt(s.path_ratio)} ({', '.join(notes)})" if notes else _fmt(s.path_ratio)
 
 
 def _per_metre(value: float | None, unmoved: int, digits: int) -> str:

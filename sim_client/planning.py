@@ -101,6 +101,11 @@ def shortest_path(
     >>> round(path.length, 2)  # straight diagonal 1.131 m minus the 0.05 m goal radius
     1.08
     """
+    start = (arena.start.x, arena.start.y)
+    if math.dist(start, (arena.goal.x, arena.goal.y)) <= arena.goal_radius:
+        # already inside the goal's disc (run_episode's reached_goal): a path of 0 m, where the
+        # grid search could find none from a start cell that is not free
+        return ShortestPath(points=np.array([start]), length=0.0)
     path = _shortest_on_grid(arena, radius, resolution, MARGIN)
     fine, margin = FALLBACK
     if path is None and fine < resolution:
@@ -164,6 +169,8 @@ def _shortest_on_grid(
         raw.append(entry)  # into the goal's disc where no cell centre of it is free
     elif len(raw) > 1 and grid.free[grid.cell_of(*goal)]:
         raw[-1] = goal  # aim at the goal's centre: the cut below then meets the disc head-on
+    elif len(raw) == 1:
+        raw += _into_disc(arena, grid, start, radius)
     pulled = [0]
     while pulled[-1] < len(raw) - 1:
         i, j = pulled[-1], len(raw) - 1
@@ -174,6 +181,24 @@ def _shortest_on_grid(
     pts = until_goal(tight, goal, arena.goal_radius)
     length = float(np.hypot(*np.diff(pts, axis=0).T).sum()) if len(pts) > 1 else 0.0
     return ShortestPath(points=pts, length=length)
+
+
+def _into_disc(
+    arena: Arena, grid: OccupancyGrid, cell: tuple[int, int], radius: float
+) -> list[tuple[float, float]]:
+    """The last leg of a start outside the goal's disc whose own cell centre lies in it (the
+    search ends where it begins): to the disc's nearest point, else to that centre, the first
+    that is clear. The path was the start alone, 0 m long, and the run had no path ratio
+    (``[]`` when neither leg is clear, and it still is)."""
+    sx, sy = arena.start.x, arena.start.y
+    gx, gy = arena.goal.x, arena.goal.y
+    away = math.hypot(sx - gx, sy - gy)
+    scale = arena.goal_radius / away
+    nearest = (gx + (sx - gx) * scale, gy + (sy - gy) * scale)
+    for point in (nearest, grid.centre(cell)):
+        if legs_clear(arena, np.array([[sx, sy]]), np.array([point]), radius)[0]:
+            return [point]
+    return []
 
 
 ENTRY_SPACING = 0.00025

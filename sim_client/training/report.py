@@ -228,15 +228,18 @@ def knowledge_table(worlds: Sequence[WorldStat]) -> str:
     )
 
 
-def ratio_cell(ratio: float | None, without: int) -> str:
-    """A path ratio cell, saying how many reached runs have no ratio (no planned path).
+def ratio_cell(ratio: float | None, without: int, at_start: int = 0) -> str:
+    """A path ratio cell, saying how many reached runs have no ratio: no planned path
+    (``without``), or began inside the goal (``at_start``, a path of 0 m).
 
     >>> ratio_cell(1.234, 0), ratio_cell(1.5, 2), ratio_cell(None, 1)
     ('1.23', '1.50 (2 reached runs without a ratio)', '– (1 reached run without a ratio)')
+    >>> ratio_cell(1.5, 1, 1)
+    '1.50 (1 reached run without a ratio, 1 reached at the start)'
     """
-    if not without:
-        return _fmt(ratio)
-    return f"{_fmt(ratio)} ({counted(without, 'reached run')} without a ratio)"
+    notes = [f"{counted(without, 'reached run')} without a ratio"] * bool(without)
+    notes += [f"{at_start} reached at the start"] * bool(at_start)
+    return f"{_fmt(ratio)} ({', '.join(notes)})" if notes else _fmt(ratio)
 
 
 def per_metre_cell(value: float | None, unmoved: int, digits: int = 2) -> str:
@@ -262,7 +265,7 @@ def evaluation_table(episodes: Sequence[EvalEpisode]) -> str:
             _fmt(s.collisions),
             _pct(s.contact_share),
             _fmt(s.median_steps, 0),
-            ratio_cell(s.median_path_ratio, s.reached_without_ratio),
+            ratio_cell(s.median_path_ratio, s.reached_without_ratio, s.reached_at_start),
             per_metre_cell(s.median_reversals_per_metre, s.reached_unmoved),
             per_metre_cell(s.median_heading_change_per_metre, s.reached_unmoved, 0),
         ]

@@ -177,6 +177,12 @@ class EvalEpisode:
         return self.reached and self.collisions == 0
 
     @property
+    def reached_at_start(self) -> bool:
+        """Began inside the goal's disc: reached in 0 steps on a shortest path of 0 m (no
+        ratio), as :attr:`sim_client.metrics.EpisodeMetrics.reached_at_start`."""
+        return self.reached and self.steps == 0
+
+    @property
     def path_ratio(self) -> float | None:
         if not self.reached or not self.shortest or self.shortest <= 0:
             return None
@@ -202,6 +208,9 @@ class EvalSummary:
     reached_without_ratio: int = 0
     """Reached runs with no path ratio (the planner found no path for their arena): not in
     ``median_path_ratio``, and said beside it."""
+    reached_at_start: int = 0
+    """Reached runs that began inside the goal's disc (a path of 0 m, no ratio): not in
+    ``median_path_ratio`` either, and said beside it."""
     reached_unmoved: int = 0
     """Reached runs that did not move, so have no figure per metre: not in the zigzag medians,
     and said beside them."""
@@ -242,7 +251,8 @@ def summarise(episodes: Sequence[EvalEpisode], controller: str, arena: str) -> E
         ),
         median_steps=_median(e.steps for e in reached),
         median_path_ratio=_median(e.path_ratio for e in reached),
-        reached_without_ratio=sum(e.path_ratio is None for e in reached),
+        reached_without_ratio=sum(e.path_ratio is None and not e.reached_at_start for e in reached),
+        reached_at_start=sum(e.reached_at_start for e in reached),
         median_reversals_per_metre=_median(e.reversals_per_metre for e in reached),
         median_heading_change_per_metre=_median(e.heading_change_per_metre for e in reached),
         reached_unmoved=sum(e.reversals_per_metre is None for e in reached),

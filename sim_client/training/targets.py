@@ -64,13 +64,17 @@ def check_path_ratio(fdt: EvalSummary) -> TargetCheck:
     """
     ratio = fdt.median_path_ratio
     why = ""
-    if ratio is None:
-        why = (
-            f"; not measurable: no {fdt.controller} run reached the goal"
-            if fdt.reached_rate == 0
-            else f"; not measurable: the planner found no path in the arenas of the "
+    if ratio is None and fdt.reached_rate == 0:
+        why = f"; not measurable: no {fdt.controller} run reached the goal"
+    elif ratio is None:
+        reasons = [
+            f"the planner found no path in the arenas of the "
             f"{counted(fdt.reached_without_ratio, 'reached run')}"
-        )
+        ] * bool(fdt.reached_without_ratio)
+        reasons += [
+            f"{counted(fdt.reached_at_start, 'reached run')} began inside the goal (a path of 0 m)"
+        ] * bool(fdt.reached_at_start)
+        why = "; not measurable: " + " and ".join(reasons)
     return TargetCheck(
         "path length",
         f"median path ≤ {PATH_RATIO_TARGET}× the shortest collision-free path",

@@ -179,3 +179,28 @@ def test_a_box_a_subnormal_wide_is_a_thin_wall_with_a_path_round_it() -> None:
     straight = shortest_path(arena_from_dict(EMPTY_EXAMPLE))
     assert straight is not None
     assert straight.length < path.length < straight.length + 0.02
+
+
+@pytest.mark.parametrize(
+    "goal",
+    [
+        {"x": 0.12, "y": 0.1},  # the start 20 mm from the goal's centre, radius 50 mm
+        {"x": 0.1, "y": 0.15, "radius": 0.05},  # exactly on the disc's edge: reached too
+        {"x": 0.5, "y": 0.5, "radius": 0.6},  # a disc that covers the start
+    ],
+)
+def test_a_start_inside_the_goal_disc_is_refused(goal: dict[str, float]) -> None:
+    """Every run of such an arena reached the goal before its first step: each controller
+    scored a success in 0 steps, with a path of 0 m, reported as "reached without a ratio (no
+    planned path)"."""
+    with pytest.raises(ArenaError, match=r"^start: \(0\.1, 0\.1\) lies inside the goal's disc"):
+        arena_from_dict({**EMPTY_EXAMPLE, "goal": goal})
+
+
+def test_a_start_just_outside_the_goal_disc_is_accepted_with_its_short_path() -> None:
+    """0.1 mm outside the disc, in a cell whose centre lies inside it: the search ended where it
+    began, and the path was the start alone (0 m, so no path ratio)."""
+    arena = arena_from_dict({**EMPTY_EXAMPLE, "goal": {"x": 0.1, "y": 0.1501, "radius": 0.05}})
+    path = shortest_path(arena)
+    assert path is not None
+    assert path.length == pytest.approx(0.0001, abs=1e-9)

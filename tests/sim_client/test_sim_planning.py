@@ -6,9 +6,17 @@ import numpy as np
 import pytest
 
 from sim_client import planning
-from sim_client.arena import EMPTY_EXAMPLE, Arena, arena_from_dict, list_arenas, load_arena
+from sim_client.arena import (
+    EMPTY_EXAMPLE,
+    Arena,
+    Wall,
+    arena_from_dict,
+    list_arenas,
+    load_arena,
+)
 from sim_client.controllers.base import Observation
 from sim_client.episode import run_episode
+from sim_client.geometry import Point, Pose
 from sim_client.metrics import episode_metrics, markdown_table, summarize
 from sim_client.planning import legs_clear, occupancy_grid, shortest_path
 from sim_client.robot import Action
@@ -230,3 +238,66 @@ def test_a_goal_disc_entered_only_by_a_band_thinner_than_a_cell_has_a_path() -> 
     assert legs_clear(arena, path.points[:-1], path.points[1:], 0.0275).all()
     straight = math.dist((0.1, 0.1), end)
     assert path.length == pytest.approx(straight, abs=1e-3)
+
+
+class Never:
+    def act(self, obs: Observation) -> Action:
+        raise AssertionError("a run that starts in the goal takes no step")
+
+
+def test_a_run_begun_inside_the_goal_is_reached_at_the_start_not_without_a_path() -> None:
+    """``run_episode(start=…)`` inside the goal's disc reaches it in 0 steps. Its shortest path
+    exists and is 0 m long, so the ratio is 0 / 0 (None), but the tables said "reached without
+    a ratio", which means the planner found no path."""
+    arena = arena_from_dict(EMPTY_EXAMPLE)
+    inside = Pose(arena.goal.x, arena.goal.y - 0.01, 0.0)
+    metrics = episode_metrics(run_episode(arena, Never(), start=inside, name="c"), arena)
+    assert metrics.reached
+    assert metrics.shortest_path == 0.0
+    assert metrics.path_ratio is None
+    assert metrics.reached_at_start
+    moved = episode_metrics(run_episode(arena, Straight(), seed=0, name="c"), arena)
+    (summary,) = summarize([metrics, moved])
+    assert summary.reached_without_ratio == 0
+    assert summary.reached_at_start == 1
+    assert summary.path_ratio == moved.path_ratio
+    table = markdown_table([metrics, moved])
+    assert f"| {moved.path_ratio:.2f} (1 reached at the start) |" in table
+    assert "without a ratio" not in table
+
+
+def test_a_start_inside_the_goal_has_a_path_of_zero_even_where_its_cell_is_blocked() -> None:
+    """A start inside the goal's disc in a slot 55.8 mm wide: no cell of the 10 mm grid near it
+    is free, and the planner said "no path" (and ``run`` that the goal may be walled in)."""
+    w = 0.0558
+    walls = (
+        Wall(Point(0.3, 0.5 - w / 2), Point(0.7, 0.5 - w / 2)),
+        Wall(Point(0.3, 0.5 + w / 2), Point(0.7, 0.5 + w / 2)),
+    )
+    slot = Arena("slot", 1.0, 1.0, Pose(0.5, 0.5, 0.0), Point(0.5, 0.5), 0.01, walls=walls)
+    path = shortest_path(slot)
+    assert path is not None
+    assert path.length == 0.0
+    assert path.points.tolist() == [[0.5, 0.5]]
+
+
+def test_evaluation_runs_begun_inside_the_goal_are_counted_apart() -> None:
+    from sim_client.training.report import evaluation_table
+    from sim_client.training.results import EvalEpisode, summarise
+    from sim_client.training.targets import check_path_ratio
+
+    runs = [
+        EvalEpisode("fdt", "a", 0, True, 0, 100, 1.2, 1.0, 0.5, 10.0),
+        EvalEpisode("fdt", "a", 1, True, 0, 0, 0.0, 0.0, None, None),
+        EvalEpisode("fdt", "a", 2, True, 0, 100, 1.2, None, 0.5, 10.0),
+    ]
+    s = summarise(runs, "fdt", "a")
+    assert (s.reached_without_ratio, s.reached_at_start) == (1, 1)
+    assert "| 1.20 (1 reached run without a ratio, 1 reached at the start) |" in (
+        evaluation_table(runs)
+    )
+    only = summarise(runs[1:2], "fdt", "a")
+    assert (only.reached_without_ratio, only.reached_at_start) == (0, 1)
+    assert check_path_ratio(only).measured == (
+        "median n/a×; not measurable: 1 reached run began inside the goal (a path of 0 m)"
+    )
