@@ -25,6 +25,31 @@ Split = Literal["train", "eval", "custom"]
 SPLITS: tuple[Split, ...] = ("train", "eval")
 FORMAT_VERSION = 1
 
+MAX_SIDE = 3.0
+"""The largest width or height of an arena, metres (``size``). The planner's memory and time
+grow with the area: its 10 mm grid has 10,000 cells per m² (about 4 MB), and where that grid
+finds no path (a walled-in goal) its 2.5 mm fallback has 160,000, each reached one holding
+about 400 bytes of search state: about 65 MB and 10–15 s per m² (measured in 1 m², with the
+clearances computed in blocks, :data:`CLEARANCE_BLOCK`), so about 0.6 GB and 2 minutes at
+3 m × 3 m, where 100 m × 100 m would need some 650 GB. Every packaged arena is 1 m × 1 m,
+and the curriculum trains in them (its random starts lie inside them)."""
+MAX_WALLS = 256
+"""The most ``walls`` an arena may list (packaged: at most 5)."""
+MAX_BOXES = 64
+"""The most ``boxes`` (each is 4 edges; packaged: at most 9, ``dense``)."""
+MAX_CIRCLES = 256
+"""The most ``circles`` (packaged: at most 3). Every sensor ray, every motion sweep and every
+clearance the planner takes costs time in proportion to the edges and circles: at these bounds
+an arena has at most 4 + 256 + 4 · 64 = 516 edges, 13 times ``dense``'s 40."""
+MAX_STEPS = 100_000
+"""The largest ``max_steps`` (packaged: at most 3,000). An episode's trace keeps every step
+(poses, readings, actions: a peak of about 0.6 kB a step, measured), so 100,000 steps is about
+60 MB."""
+CLEARANCE_BLOCK = 1 << 20
+"""Points × (edges + circles) that :meth:`Arena.clearances` handles at once: its temporary
+arrays stay near 8 MB each, where the planner's 2.5 mm grid of ``dense`` (160,000 points × 42
+edges) took 0.43 GB at once."""
+
 
 class ArenaError(ValueError):
     """An arena document breaks a rule of the format; the message names the field."""
@@ -144,7 +169,18 @@ class Arena:
         return point_clearance(x, y, self.segment_set, self.circle_array)
 
     def clearances(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
-        """:meth:`clearance` of many points at once (vectorised over the points)."""
+        """:meth:`clearance` of many points at once (vectorised over the points, in blocks of
+        :data:`CLEARANCE_BLOCK` point-obstacle pairs, so memory stays bounded)."""
+        xs, ys = np.asarray(xs, dtype=np.float64), np.asarray(ys, dtype=np.float64)
+        block = max(1, CLEARANCE_BLOCK // (self.n_walls + self.circle_array.shape[0]))
+        if xs.shape[0] <= block:
+            return self._clearances(xs, ys)
+        parts = [
+            self._clearances(xs[k : k + block], ys[k : k + block]) for k in range(0, len(xs), block)
+        ]
+        return np.concatenate(parts)
+
+    def _clearances(self, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
         seg = self.segment_set
         px = xs[:, None] - seg.ax
         py = ys[:, None] - seg.ay
@@ -252,10 +288,15 @@ def _mapping(value: Any, where: str, allowed: tuple[str, ...] | None = None) -> 
     return value
 
 
-def _list(doc: Mapping[str, Any], key: str) -> list[Any]:
+def _list(doc: Mapping[str, Any], key: str, most: int | None = None) -> list[Any]:
     value = doc.get(key, [])
     if not isinstance(value, list):
         raise ArenaError(f"{key}: must be a list, got {value!r}")
+    if most is not None and len(value) > most:
+        raise ArenaError(
+            f"{key}: at most {most} entries (every obstacle costs each sensor ray, motion step "
+            f"and planner clearance time: docs/simulator.md §2), got {len(value)}"
+        )
     return value
 
 
@@ -319,6 +360,12 @@ def arena_from_dict(doc: Mapping[str, Any], *, split: Split | None = None) -> Ar
         raise ArenaError("size: required, [width, height] in metres")
     sx, sy = _pair(doc["size"], "size")
     width, height = _number(sx, "size[0]", positive=True), _number(sy, "size[1]", positive=True)
+    for k, side in enumerate((width, height)):
+        if side > MAX_SIDE:
+            raise ArenaError(
+                f"size[{k}]: must be at most {MAX_SIDE} m (the planner's memory grows with the "
+                f"area: docs/simulator.md §2), got {side!r}"
+            )
     start_doc = _mapping(doc.get("start"), "start", ("x", "y", "heading"))
     start = Pose(
         _number(start_doc.get("x"), "start.x"),
@@ -339,7 +386,7 @@ def arena_from_dict(doc: Mapping[str, Any], *, split: Split | None = None) -> Ar
             f"round ({goal.x}, {goal.y})): every run would end before its first step"
         )
     walls = []
-    for i, w in enumerate(_list(doc, "walls")):
+    for i, w in enumerate(_list(doc, "walls", MAX_WALLS)):
         if isinstance(w, str) or not isinstance(w, Sequence) or len(w) != 4:
             raise ArenaError(f"walls[{i}]: must be a list of 4 numbers [x1, y1, x2, y2], got {w!r}")
         x1, y1, x2, y2 = (_number(v, f"walls[{i}][{k}]") for k, v in enumerate(w))
@@ -347,7 +394,7 @@ def arena_from_dict(doc: Mapping[str, Any], *, split: Split | None = None) -> Ar
             raise ArenaError(f"walls[{i}]: has zero length")
         walls.append(Wall(Point(x1, y1), Point(x2, y2)))
     boxes = []
-    for i, b in enumerate(_list(doc, "boxes")):
+    for i, b in enumerate(_list(doc, "boxes", MAX_BOXES)):
         b = _mapping(b, f"boxes[{i}]", ("center", "size", "angle"))
         cx, cy = _pair(b.get("center"), f"boxes[{i}].center")
         bw, bh = _pair(b.get("size"), f"boxes[{i}].size")
@@ -355,7 +402,7 @@ def arena_from_dict(doc: Mapping[str, Any], *, split: Split | None = None) -> Ar
         _number(bh, f"boxes[{i}].size[1]", positive=True)
         boxes.append(Box(Point(cx, cy), bw, bh, _number(b.get("angle", 0.0), f"boxes[{i}].angle")))
     circles = []
-    for i, c in enumerate(_list(doc, "circles")):
+    for i, c in enumerate(_list(doc, "circles", MAX_CIRCLES)):
         c = _mapping(c, f"circles[{i}]", ("center", "radius"))
         cx, cy = _pair(c.get("center"), f"circles[{i}].center")
         r = _number(c.get("radius"), f"circles[{i}].radius", positive=True)
@@ -363,6 +410,11 @@ def arena_from_dict(doc: Mapping[str, Any], *, split: Split | None = None) -> Ar
     max_steps = doc.get("max_steps", 1500)
     if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps <= 0:
         raise ArenaError(f"max_steps: must be a positive integer, got {max_steps!r}")
+    if max_steps > MAX_STEPS:
+        raise ArenaError(
+            f"max_steps: must be at most {MAX_STEPS} (a run's trace keeps every step), "
+            f"got {max_steps!r}"
+        )
     hint = doc.get("world_hint")
     if hint is not None and (type(hint) is not int or hint not in (0, 1, 2, 3, 4)):
         raise ArenaError(f"world_hint: must be null or one of 0..4, got {hint!r}")

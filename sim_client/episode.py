@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim_client.arena import Arena
+from sim_client.arena import MAX_STEPS, Arena
 from sim_client.controllers.base import (
     Controller,
     Observation,
@@ -158,14 +158,15 @@ def run_episode(
     name: str | None = None,
 ) -> Trace:
     """Run ``controller`` from the arena's start (or ``start``) until it reaches the goal or the
-    step limit (``max_steps``, default the arena's). Sensor noise and wheel slip draw from a
+    step limit (``max_steps``, default the arena's; at most ``MAX_STEPS``, as the trace keeps
+    every step). Sensor noise and wheel slip draw from a
     generator seeded with ``seed``, and so does a controller's own randomness (a ``Seeded``
     controller is reseeded with ``seed``), so every seed gives a reproducible trace.
     """
     rng = np.random.default_rng(seed)
     limit = arena.max_steps if max_steps is None else max_steps
-    if limit <= 0:
-        raise ValueError(f"max_steps: must be > 0, got {limit}")
+    if not 0 < limit <= MAX_STEPS:
+        raise ValueError(f"max_steps: must be from 1 to {MAX_STEPS}, got {limit}")
     if isinstance(controller, Seeded):
         controller.reseed(seed)
     if isinstance(controller, Resettable):

@@ -10,6 +10,8 @@ from pathlib import Path
 import httpx
 from matplotlib.backend_bases import FigureCanvasBase
 
+from sim_client.arena import MAX_STEPS
+
 PICTURE_FORMATS: tuple[str, ...] = tuple(sorted(FigureCanvasBase.get_supported_filetypes()))
 """The extensions a picture may have: the formats matplotlib writes (png, pdf, svg, …)."""
 
@@ -41,6 +43,21 @@ def positive_int(text: str) -> int:
     value = _int(text)
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}")
+    return value
+
+
+def step_limit(text: str) -> int:
+    """A run's step limit: an integer from 1 to the arena format's ``MAX_STEPS`` (the trace
+    keeps every step).
+
+    >>> step_limit("100001")
+    Traceback (most recent call last):
+    ...
+    argparse.ArgumentTypeError: must be an integer from 1 to 100000, got '100001'
+    """
+    value = _int(text)
+    if not 1 <= value <= MAX_STEPS:
+        raise argparse.ArgumentTypeError(f"must be an integer from 1 to {MAX_STEPS}, got {text!r}")
     return value
 
 

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from sim_client.arena import load_arena
-from sim_client.cli.argtypes import non_negative_int, picture_path, positive_int
+from sim_client.cli.argtypes import non_negative_int, picture_path, step_limit
 from sim_client.controllers.registry import BASELINES, make_baseline
 from sim_client.episode import run_episode
 from sim_client.metrics import episode_metrics
@@ -30,7 +30,7 @@ def register(sub: Any) -> None:
     )
     p.add_argument(
         "--max-steps",
-        type=positive_int,
+        type=step_limit,
         default=None,
         help="step limit of the run (default: the arena's own max_steps)",
     )

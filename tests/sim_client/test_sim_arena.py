@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import json
+import math
 import warnings
 from pathlib import Path
 
@@ -204,3 +205,95 @@ def test_a_start_just_outside_the_goal_disc_is_accepted_with_its_short_path() ->
     path = shortest_path(arena)
     assert path is not None
     assert path.length == pytest.approx(0.0001, abs=1e-9)
+
+
+# --- bounds on what scales memory (docs/simulator.md §2) -----------------------------------------
+
+
+def _many(kind: str, n: int) -> list[object]:
+    """``n`` small obstacles of one kind in rows across the middle of the 1 m arena, clear of
+    EMPTY_EXAMPLE's start and goal."""
+    spots = [(0.2 + 0.6 * (i % 16) / 15, 0.3 + 0.4 * (i // 16) / 15) for i in range(n)]
+    if kind == "walls":
+        return [[x, y, x + 0.002, y] for x, y in spots]
+    if kind == "boxes":
+        return [{"center": [x, y], "size": [0.004, 0.004]} for x, y in spots]
+    return [{"center": [x, y], "radius": 0.002} for x, y in spots]
+
+
+@pytest.mark.parametrize(
+    ("patch", "message"),
+    [
+        ({"size": [3.01, 1.0]}, r"^size\[0\]: must be at most 3.0 m .*, got 3.01$"),
+        ({"size": [1.0, 100]}, r"^size\[1\]: must be at most 3.0 m .*, got 100.0$"),
+        ({"walls": _many("walls", 257)}, r"^walls: at most 256 entries .*, got 257$"),
+        ({"boxes": _many("boxes", 65)}, r"^boxes: at most 64 entries .*, got 65$"),
+        ({"circles": _many("circles", 257)}, r"^circles: at most 256 entries .*, got 257$"),
+        ({"max_steps": 100_001}, r"^max_steps: must be at most 100000 .*, got 100001$"),
+    ],
+)
+def test_what_scales_memory_is_bounded(patch: dict[str, object], message: str) -> None:
+    """A 100 m arena was accepted, and its planner grid would have needed hundreds of GB."""
+    with pytest.raises(ArenaError, match=message):
+        arena_from_dict({**EMPTY_EXAMPLE, **patch})
+
+
+def test_an_arena_at_the_bounds_is_accepted() -> None:
+    from sim_client.arena import MAX_BOXES, MAX_CIRCLES, MAX_STEPS, MAX_WALLS
+
+    full = arena_from_dict(
+        {
+            **EMPTY_EXAMPLE,
+            "walls": _many("walls", MAX_WALLS),
+            "boxes": _many("boxes", MAX_BOXES),
+            "circles": _many("circles", MAX_CIRCLES),
+            "max_steps": MAX_STEPS,
+        }
+    )
+    assert full.n_walls == 4 + MAX_WALLS + 4 * MAX_BOXES
+    large = arena_from_dict({**EMPTY_EXAMPLE, "size": [3.0, 3.0], "goal": {"x": 2.9, "y": 2.9}})
+    path = shortest_path(large)  # the 10 mm grid: 90,000 cells
+    assert path is not None
+    assert path.length == pytest.approx(math.hypot(2.8, 2.8) - 0.05, abs=1e-3)
+
+
+def test_every_packaged_arena_is_far_inside_the_bounds() -> None:
+    from sim_client.arena import MAX_BOXES, MAX_CIRCLES, MAX_SIDE, MAX_STEPS, MAX_WALLS
+
+    for a in ARENAS:
+        assert max(a.width, a.height) * 3 <= MAX_SIDE, a.name
+        assert len(a.walls) * 50 <= MAX_WALLS, a.name
+        assert len(a.boxes) * 7 <= MAX_BOXES, a.name
+        assert len(a.circles) * 85 <= MAX_CIRCLES, a.name
+        assert a.max_steps * 33 <= MAX_STEPS, a.name
+
+
+def test_run_episode_refuses_a_step_limit_above_the_bound() -> None:
+    from sim_client.episode import run_episode
+
+    class Still:
+        def act(self, observation: object) -> object:
+            raise AssertionError("refused before the first step")
+
+    with pytest.raises(ValueError, match=r"^max_steps: must be from 1 to 100000, got 100001$"):
+        run_episode(load_arena("empty"), Still(), max_steps=100_001)  # type: ignore[arg-type]
+
+
+def test_clearances_of_many_points_take_bounded_memory() -> None:
+    """The planner's 2.5 mm grid of a 1 m² arena is 160,000 points; with dense's 40 edges the
+    clearances took every point × edge at once (several arrays of 51 MB: 0.43 GB measured in a
+    whole fallback search), now blocks of about a million pairs."""
+    import tracemalloc
+
+    arena = load_arena("dense")
+    grid = (np.arange(400) + 0.5) * 0.0025
+    xs, ys = (g.ravel() for g in np.meshgrid(grid, grid))
+    tracemalloc.start()
+    try:
+        got = arena.clearances(xs, ys)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak < 100e6, f"{peak / 1e6:.0f} MB"
+    for k in range(0, len(xs), 9973):  # the blocks give each point its own clearance
+        assert got[k] == pytest.approx(arena.clearance(xs[k], ys[k]), abs=1e-12)

@@ -30,6 +30,13 @@ CASES: list[tuple[str, list[str], int, str]] = [
     ("steps 0", ["run", "--arena", "empty", "--max-steps", "0"], 2, "argument --max-steps"),
     ("steps -5", ["run", "--arena", "empty", "--max-steps", "-5"], 2, "argument --max-steps"),
     ("steps x", ["run", "--arena", "empty", "--max-steps", "x"], 2, "must be an integer, got"),
+    # no bound before: the trace of a run keeps every step
+    (
+        "steps too many",
+        ["run", "--arena", "empty", "--max-steps", "100001"],
+        2,
+        "argument --max-steps: must be an integer from 1 to 100000, got '100001'",
+    ),
     ("seeds 0", ["baselines", "--output", "{tmp}/b", "--seeds", "0"], 2, "argument --seeds"),
     ("seeds -2", ["baselines", "--output", "{tmp}/b", "--seeds", "-2"], 2, "argument --seeds"),
     (
