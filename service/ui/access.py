@@ -10,7 +10,7 @@ same 401/403 — by presenting it as the bearer header.
 
 from __future__ import annotations
 
-from urllib.parse import unquote, urlencode, urlsplit
+from urllib.parse import unquote, unquote_plus, urlencode, urlsplit
 
 from fastapi import Request
 from starlette.datastructures import MutableHeaders
@@ -64,14 +64,31 @@ def without_token(request: Request) -> str:
     return f"{path}?{urlencode(kept)}" if kept else path
 
 
+def _drop_token(target: str) -> str:
+    """``target`` without any ``token`` parameter in its query (its name decoded as Starlette
+    decodes it: ``%74oken`` and ``token`` are one), the other parameters kept as written."""
+    rest, hash_mark, fragment = target.partition("#")
+    path, question, query = rest.partition("?")
+    if not question:
+        return target
+    kept = [p for p in query.split("&") if unquote_plus(p.partition("=")[0]) != "token"]
+    kept_query = "&".join(p for p in kept if p)
+    return path + ("?" + kept_query if kept_query else "") + hash_mark + fragment
+
+
 def safe_next(target: str | None) -> str:
     """A redirect target inside the page (``/ui``, ``/ui/…``, ``/ui?…``), never another site
-    nor another part of this one.
+    nor another part of this one, and never with a ``token`` parameter (as ``without_token``):
+    ``/ui/login?next=/ui%3Ftoken%3D…`` from another site made the page's own links ("Open the
+    page without it", "Go on", "Continue without one") and the login's redirect same-site
+    ``?token=`` links, which replaced the visitor's cookie without asking (login CSRF).
 
     >>> safe_next("/ui/worlds/w1?kb=default"), safe_next("//evil.example/ui"), safe_next(None)
     ('/ui/worlds/w1?kb=default', '/ui', '/ui')
     >>> safe_next("/ui/../docs"), safe_next("/ui/%2E%2e/docs"), safe_next("/ui.evil.example")
     ('/ui', '/ui', '/ui')
+    >>> safe_next("/ui?token=x"), safe_next("/ui/decisions?kb=a&%74oken=x&token&kb2=b#rule-R1")
+    ('/ui', '/ui/decisions?kb=a&kb2=b#rule-R1')
     """
     if not target or any(c in target for c in "\\\r\n"):
         return "/ui"
@@ -80,7 +97,7 @@ def safe_next(target: str | None) -> str:
         return "/ui"
     if any(unquote(segment) in (".", "..") for segment in path.split("/")):  # %2e%2e too
         return "/ui"
-    return target
+    return _drop_token(target)
 
 
 def cross_site(request: Request) -> bool:

@@ -391,3 +391,52 @@ def test_under_public_read_the_login_page_does_not_say_a_token_is_needed(
     assert "log out to drop the one this browser keeps" in stale.text
     # without FDT_PUBLIC_READ it is still needed
     assert "<h1>A token is needed</h1>" in make_ui_client(tokens=TOKENS).get("/ui/login").text
+
+
+def test_safe_next_drops_every_token_parameter() -> None:
+    """``safe_next`` kept a ``token`` inside ``next``: the page's own links then carried it."""
+    assert safe_next("/ui?token=attacker") == "/ui"
+    assert safe_next("/ui/worlds/w1?kb=default&token=a&token=b") == "/ui/worlds/w1?kb=default"
+    assert safe_next("/ui?%74oken=a&kb=x") == "/ui?kb=x"  # the name as Starlette reads it
+    assert safe_next("/ui?token&kb=x#rule-R1") == "/ui?kb=x#rule-R1"
+    assert safe_next("/ui?tokens=1&my_token=2") == "/ui?tokens=1&my_token=2"
+
+
+ATTACK = "/ui/login?token=attacker&next=/ui%3Ftoken%3Dattacker"
+SAME_ORIGIN = {"Origin": "http://testserver", "Sec-Fetch-Site": "same-origin"}
+
+
+def test_a_next_with_a_token_leads_nowhere_that_logs_in(make_ui_client: Any) -> None:
+    """Login CSRF through ``next``: a link on another site to ``/ui/login?token=attacker&
+    next=/ui%3Ftoken%3Dattacker`` asked first, but its "Open the page without it" led to
+    ``/ui?token=attacker``, a same-site link that replaced the visitor's cookie silently; so
+    did the login page's "Go on" and "Continue without one" links and the login's redirect."""
+    client = make_ui_client(tokens="victim:read;attacker:read")
+    client.cookies.set("fdt_token", "victim", path="/ui")
+    asked = client.get(ATTACK, headers=CROSS, follow_redirects=False)
+    assert asked.status_code == 200
+    assert "Log in with the token in this link?" in asked.text
+    declined = re.findall(r'<a href="([^"]*)">Open the page without it', asked.text)
+    assert declined == ["/ui"]
+    assert 'name="next" value="/ui"' in asked.text
+    opened = client.get(declined[0], headers={"Sec-Fetch-Site": "same-origin"})
+    assert opened.status_code == 200
+    assert "set-cookie" not in opened.headers
+    assert client.cookies.get("fdt_token") == "victim"
+    # the logged-in visitor's "Go on" link
+    go_on = client.get("/ui/login?next=/ui/decisions%3Ftoken%3Dattacker%26kb%3Ddefault")
+    assert re.findall(r'<a id="go-on" href="([^"]*)"', go_on.text) == ["/ui/decisions?kb=default"]
+    assert "attacker" not in go_on.text
+    # FDT_PUBLIC_READ's "Continue without one"
+    public = make_ui_client(tokens="victim:read;attacker:read", public_read=True)
+    shown = public.get("/ui/login?next=/ui%3Ftoken%3Dattacker", headers=CROSS)
+    assert '<a href="/ui">Continue without one</a>' in shown.text
+    assert "attacker" not in shown.text
+    # the login's redirect, and a failed login's way back to the form
+    form = {"token": "victim", "next": "/ui/worlds/w1?token=attacker&kb=default"}
+    done = client.post("/ui/login", data=form, headers=SAME_ORIGIN, follow_redirects=False)
+    assert done.status_code == 303
+    assert done.headers["location"] == "/ui/worlds/w1?kb=default"
+    form = {"token": "nope", "next": "/ui?token=attacker"}
+    failed = client.post("/ui/login", data=form, headers=SAME_ORIGIN, follow_redirects=False)
+    assert "attacker" not in failed.headers["location"]

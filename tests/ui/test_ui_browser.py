@@ -582,6 +582,27 @@ def test_a_link_to_a_rule_the_filter_hides_shows_it(live: tuple[str, Any], brows
     context.close()
 
 
+def test_a_next_with_a_token_cannot_log_in_from_another_site(
+    live: tuple[str, Any], browser: Any
+) -> None:
+    """Login CSRF: ``/ui/login?token=…&next=/ui%3Ftoken%3D…`` on another site asked first,
+    but its "Open the page without it" led to ``/ui?token=…``, a same-site link that stored
+    the token without asking."""
+    base, _ = live
+    context = browser.new_context()
+    page = context.new_page()
+    target = base + "/ui/login?token=reader&next=/ui%3Ftoken%3Dreader"
+    response = follow_link_from(page, other_site(base) + "/ui/login", target)
+    assert response.status == 200
+    assert page.get_by_role("heading", name="Log in with the token in this link?").is_visible()
+    page.click("text=Open the page without it")
+    page.wait_for_load_state("load")
+    assert page.url == base + "/ui"
+    assert not [c for c in context.cookies(base + "/ui/") if c["name"] == "fdt_token"]
+    assert page.get_by_role("heading", name="A token is needed").is_visible()
+    context.close()
+
+
 def test_a_huge_tree_opens_at_its_root(live: tuple[str, Any], browser: Any, ui_kit: Any) -> None:
     """A tree of some 600 leaves (about 57,000 px wide) opened scrolled to x=0, its root out
     of sight; and the filter "R1" showed R10–R19 too."""
