@@ -148,6 +148,12 @@ def signed_in(request: Request, state: AppState) -> dict[str, Any] | None:
     return {"scopes": [s for s in SCOPES if s in granted], "via": via}
 
 
+def _past_login(target: str) -> str:
+    """Where the login page leads on: ``target``, or the overview for the login page itself
+    (going on to it would only show the same page again)."""
+    return "/ui" if target.startswith("/ui/login") else target
+
+
 def _login(
     request: Request,
     state: AppState,
@@ -155,9 +161,7 @@ def _login(
     message: str | None,
     next_url: str | None = None,
 ) -> Response:
-    target = next_url if next_url is not None else without_token(request)
-    if target.startswith("/ui/login"):
-        target = "/ui"
+    target = _past_login(next_url if next_url is not None else without_token(request))
     response = page(
         "login.html",
         status=status,
@@ -239,7 +243,8 @@ def take_link_token(
         # option httplog): only a read token may travel in one
         scope = max(strong, key=SCOPES.index)
         return _login(request, state, 422, link_token_refused(scope), target)
-    target = target if target is not None else without_token(request)
+    # a link to the login page itself goes on to the overview, as the login page does
+    target = _past_login(target if target is not None else without_token(request))
     if cross_site(request) and request.cookies.get(COOKIE) != token:
         # a link on another site: the cookie is not replaced unless the visitor says so
         # (else any site could log a visitor in under its own token: login CSRF)

@@ -440,3 +440,15 @@ def test_a_next_with_a_token_leads_nowhere_that_logs_in(make_ui_client: Any) -> 
     form = {"token": "nope", "next": "/ui?token=attacker"}
     failed = client.post("/ui/login", data=form, headers=SAME_ORIGIN, follow_redirects=False)
     assert "attacker" not in failed.headers["location"]
+
+
+def test_a_token_link_to_the_login_page_goes_on_to_the_overview(make_ui_client: Any) -> None:
+    """``/ui/login?token=reader&next=/ui/login`` logged in and redirected to the login page."""
+    client = make_ui_client(tokens="reader:read")
+    r = client.get("/ui/login?token=reader&next=/ui/login", follow_redirects=False)
+    assert r.status_code == 303
+    assert r.headers["location"] == "/ui"
+    assert r.headers["set-cookie"].startswith("fdt_token=reader;")
+    client.cookies.clear()
+    cross = client.get("/ui/login?token=reader&next=/ui/login%3Fnext%3D/ui", headers=CROSS)
+    assert re.findall(r'<a href="([^"]*)">Open the page without it', cross.text) == ["/ui"]
