@@ -582,6 +582,84 @@ def test_a_link_to_a_rule_the_filter_hides_shows_it(live: tuple[str, Any], brows
     context.close()
 
 
+def test_a_leaf_whose_rule_is_already_the_hash_shows_it(
+    live: tuple[str, Any], browser: Any
+) -> None:
+    """A leaf whose ``#rule-…`` was already the address's hash did nothing when the filter hid
+    that rule: no hashchange came, so the filter stayed and the rule out of sight."""
+    base, _ = live
+    context, page = logged_in(browser, base)
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.goto(base + "/ui/worlds/w1?kb=default")
+    apply_filter(page, "TRI")
+    shown = page.locator("#rule-list li:visible").get_attribute("id")
+    leaf = page.locator(f".tree-box a.rule-link:not([href='#{shown}'])").first
+    wanted = leaf.get_attribute("href")
+    assert wanted is not None
+    leaf.focus()
+    page.keyboard.press("Enter")  # the filter is cleared, the hash set
+    page.wait_for_function("h => location.hash === h", arg=wanted)
+    apply_filter(page, "TRI")  # the rule hidden again, the hash unchanged
+    rule = page.locator(f"[id='{wanted[1:]}']")
+    assert rule.is_hidden()
+    leaf.focus()
+    page.keyboard.press("Enter")
+    rule.wait_for(state="visible", timeout=5_000)
+    assert page.input_value("#rule-filter") == ""
+    assert page.locator("#rule-list li:visible").count() == 5
+    leaf.click()  # and by the mouse: the filter cleared again
+    apply_filter(page, "TRI")
+    leaf.click()
+    rule.wait_for(state="visible", timeout=5_000)
+    assert page.locator("#rule-filter-status").inner_text() == "All 5 rules shown."
+    assert not errors
+    context.close()
+
+
+def test_back_keeps_the_filter_even_when_the_hash_names_a_rule_it_hides(
+    live: tuple[str, Any], browser: Any
+) -> None:
+    """Back to a page whose address named a rule the filter hid cleared the filter the browser
+    had put back (pageshow ran the reveal of a link to a hidden rule)."""
+    base, _ = live
+    context, page = logged_in(browser, base)
+    page.goto(base + "/ui/worlds/w1?kb=default")
+    apply_filter(page, "TRI")
+    shown = page.locator("#rule-list li:visible").get_attribute("id")
+    leaf = page.locator(f".tree-box a.rule-link:not([href='#{shown}'])").first
+    wanted = leaf.get_attribute("href")
+    assert wanted is not None
+    leaf.click()
+    page.wait_for_function("h => location.hash === h", arg=wanted)
+    apply_filter(page, "TRI")  # the address names a rule the filter now hides
+    page.goto(base + "/ui/decisions?kb=default")
+    page.go_back()
+    page.wait_for_load_state("load")
+    page.evaluate("() => new Promise(r => setTimeout(r, 300))")  # pageshow, then the filter
+    assert page.url.endswith(wanted)
+    assert page.input_value("#rule-filter") == "TRI"
+    assert page.locator("#rule-list li:visible").count() == 1
+    assert page.locator("#rule-filter-status").inner_text() == "1 of 5 rules matches the filter."
+    context.close()
+
+
+def test_a_malformed_hash_is_no_error(live: tuple[str, Any], browser: Any) -> None:
+    """``#%E0%A4%A`` (an escape cut short) threw a URIError from decodeURIComponent."""
+    base, _ = live
+    context, page = logged_in(browser, base)
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.goto(base + "/ui/worlds/w1?kb=default")
+    apply_filter(page, "TRI")
+    page.evaluate("() => { location.hash = '%E0%A4%A'; }")
+    page.evaluate("() => new Promise(r => setTimeout(r, 300))")
+    assert page.input_value("#rule-filter") == "TRI"  # it names no rule: nothing to show
+    assert page.locator("#rule-list li:visible").count() == 1
+    assert not errors, errors
+    context.close()
+
+
 def test_a_next_with_a_token_cannot_log_in_from_another_site(
     live: tuple[str, Any], browser: Any
 ) -> None:

@@ -63,16 +63,30 @@
       if (event.key === "Enter") { event.preventDefault(); if (timer !== null) { clearTimeout(timer); } apply(); }
     });
     // a link to an item the filter hides (a tree leaf's "#rule-…") clears the filter: the
-    // page went nowhere, the rule out of sight
-    var reveal = function () {
-      var target = location.hash ? document.getElementById(decodeURIComponent(location.hash.slice(1))) : null;
+    // page went nowhere, the rule out of sight. On a change of the address's hash, and on a
+    // click of such a link too: a leaf whose "#rule-…" is already the hash changes nothing,
+    // so no hashchange came and the rule stayed hidden.
+    var idOf = function (hash) {
+      var raw = hash.charAt(0) === "#" ? hash.slice(1) : hash;
+      try {
+        return decodeURIComponent(raw);
+      } catch (e) {
+        return raw;  // a malformed escape ("%E0%A4%A") threw a URIError: the text as it is
+      }
+    };
+    var reveal = function (hash) {
+      var target = hash ? document.getElementById(idOf(hash)) : null;
       if (!target || items.indexOf(target) < 0 || !target.classList.contains("hidden-by-filter")) { return; }
       if (timer !== null) { clearTimeout(timer); timer = null; }
       input.value = "";
       apply();
       target.scrollIntoView();
     };
-    window.addEventListener("hashchange", reveal);
+    window.addEventListener("hashchange", function () { reveal(location.hash); });
+    document.addEventListener("click", function (event) {
+      var link = event.target.closest ? event.target.closest('a[href^="#rule-"]') : null;
+      if (link) { reveal(link.getAttribute("href")); }
+    });
     // the box does nothing without this script: it is hidden until now
     var holder = input.closest("[data-needs-js]");
     if (holder) { holder.hidden = false; }
@@ -81,8 +95,9 @@
     if (status) { status.hidden = false; }
     // Back to the page brings the box's text back (Chromium restores form fields after
     // "load", before "pageshow", firing no input event), and the list showed every rule under
-    // it: filter by what the box says
-    window.addEventListener("pageshow", function () { if (input.value.trim()) { apply(); reveal(); } });
+    // it: filter by what the box says. Not reveal: the box's text is what the visitor left,
+    // even when the address's hash names a rule it hides (reveal cleared it).
+    window.addEventListener("pageshow", function () { if (input.value.trim()) { apply(); } });
   };
 
   // A tree wider than its box opens scrolled to its root (it opened at the far left, the root
