@@ -113,16 +113,23 @@ overrides and isolates U+202A–U+202E, U+2066–U+2069, zero-width ones), surro
 use, unassigned, line and paragraph separators, and space separators (U+00A0, U+3000 …; the
 plain space only where it would not show, ``visible``)."""
 
+BLANK_SYMBOLS = frozenset((0x2800, 0x1D159))
+"""Symbols (category So) whose glyph is blank though Unicode does not call them ignorable:
+U+2800 BRAILLE PATTERN BLANK and U+1D159 MUSICAL SYMBOL NULL NOTEHEAD (``r1`` + U+2800 looked
+like ``r1``)."""
+
 IGNORABLE = (
     frozenset(
         (0x034F, 0x115F, 0x1160, 0x17B4, 0x17B5, 0x180B, 0x180C, 0x180D, 0x180F, 0x3164, 0xFFA0)
     )
     | frozenset(range(0xFE00, 0xFE10))
     | frozenset(range(0xE0100, 0xE01F0))
+    | BLANK_SYMBOLS
 )
 """Default-ignorable code points (Unicode's DerivedCoreProperties) of other categories than
 ``INVISIBLE``'s: the combining grapheme joiner, the Hangul and Khmer fillers, the variation
-selectors. They draw nothing, so ``r1`` and ``r1`` + U+FE0F looked the same."""
+selectors. They draw nothing, so ``r1`` and ``r1`` + U+FE0F looked the same. With them the
+``BLANK_SYMBOLS``."""
 
 
 def visible(text: str) -> str:
@@ -137,6 +144,8 @@ def visible(text: str) -> str:
     ('r1\\u202eevil', 'a\\\\b', 'tab\\x09here', 'é')
     >>> visible("r 1"), visible(" r1 "), visible("r  1"), visible("r1\u00a0"), visible("r1\ufe0f")
     ('r 1', '\\x20r1\\x20', 'r\\x20\\x201', 'r1\\xa0', 'r1\\ufe0f')
+    >>> visible("r1\u2800"), visible("r1\u3164"), visible("r1\U0001d159")
+    ('r1\\u2800', 'r1\\u3164', 'r1\\U0001d159')
     """
     out = []
     last = len(text) - 1

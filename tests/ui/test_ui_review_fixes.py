@@ -11,6 +11,8 @@ from typing import Any
 
 import pytest
 
+from service.ui.render import visible
+
 TOKENS = "reader:read;writer:write;boss:admin"
 BOSS = {"Authorization": "Bearer boss"}
 
@@ -154,3 +156,21 @@ def test_robot_ids_that_differ_only_in_spaces_or_invisible_marks_are_told_apart(
     for robot, decision_id in ids.items():
         page = client.get(f"/ui/decisions/{decision_id}").text
         assert f"<li>robot <strong>{shown[robot]}</strong></li>" in page, repr(robot)
+
+
+@pytest.mark.parametrize("blank", ["\u2800", "\U0001d159"])
+def test_robot_ids_with_a_blank_symbol_are_told_apart(make_ui_client: Any, blank: str) -> None:
+    """U+2800 BRAILLE PATTERN BLANK and U+1D159 MUSICAL SYMBOL NULL NOTEHEAD draw nothing, yet
+    are symbols (So), neither invisible nor default-ignorable: ``r1`` + U+2800 looked like
+    ``r1``."""
+    escaped = f"\\u{ord(blank):04x}" if ord(blank) < 0x10000 else f"\\U{ord(blank):08x}"
+    assert visible("r1" + blank) == "r1" + escaped
+    client = make_ui_client()
+    decided = client.post(
+        "/decide", json={"sensors": [0] * 6, "goal_angle": 10.0, "robot_id": "r1" + blank}
+    )
+    assert decided.status_code == 200, decided.text
+    time.sleep(0.2)  # the decision flush (0.05 s)
+    page = client.get(f"/ui/decisions/{decided.json()['decision_id']}").text
+    assert f"<li>robot <strong><bdi>r1{escaped}</bdi></strong></li>" in page
+    assert blank not in page
