@@ -392,6 +392,11 @@ class KBRuntime:
         self.from_snapshot: set[int] = set()
         """The worlds the last ``load`` put at their version from a snapshot (the others were
         rebuilt from their log): what ``python -m service.runtime.verify`` reports compared."""
+        self.refused: dict[int, str] = {}
+        """Worlds not followed: the last catch-up met an event of theirs this release cannot
+        apply (``StartupRefusedError``: a newer release's, say), so they stay at their last
+        event applied, and why; a world leaves it once it moves on again. The registry logs
+        each once (``Registry.sync``)."""
 
     def prepare_reads(self, worlds: Iterable[int], report: bool = True) -> bool:
         """Run the cross-validations that reading ``worlds`` now would run (``report=False``:
@@ -569,8 +574,10 @@ class KBRuntime:
                     self.examples[event.world] = apply_event(self.kb, event).examples
                 except StartupRefusedError as exc:
                     stuck.add(event.world)
+                    self.refused[event.world] = str(exc)
                     refused = refused or exc
                     continue
+                self.refused.pop(event.world, None)
                 applied += 1
         if refused is not None:
             raise refused
@@ -598,6 +605,12 @@ class KBRuntime:
         outside the lock, unless ``refuse_long``: then ``LongTailError`` is raised before
         anything changes, for the caller to catch up without its transaction and try again.
 
+        A world whose log holds an event this release cannot apply (``StartupRefusedError``: a
+        newer release's), in a short tail or a long one, stays at its last event applied (or,
+        long, where it was), recorded in ``refused``; every other world is caught up all the
+        same, short tails and long ones, then the first refusal is raised. A world refused in a
+        build is not read again in the next round (its log would be refused again).
+
         The builds after a read transaction are single-flight per world (``_claim``): while
         one catch-up builds a world, another that finds the world's tail long (the poll, a
         notice, a concurrent ``/learn``) does not read or build it but waits for that build,
@@ -615,6 +628,7 @@ class KBRuntime:
             return self._catch_up_in(wanted, conn, "refuse" if refuse_long else "build")[0]
         applied = 0
         refused: StartupRefusedError | None = None
+        stuck: set[int] = set()
         for _ in range(CATCH_UP_ROUNDS):
             with self.db.read() as own:
                 stepped, sources, joined, failed = self._catch_up_in(wanted, own, "defer")
@@ -624,11 +638,17 @@ class KBRuntime:
                 break
             mine, theirs = self._claim(sources, joined)
             if mine:  # outside every transaction and the lock: tens of microseconds an event
-                applied += self._build_in_flight(mine)
+                built, failed, worlds_refused = self._build_in_flight(mine)
+                applied += built
+                refused = refused or failed
+                stuck.update(worlds_refused)
             for flight in theirs:  # none of ours is in flight any more: no wait for each other
                 flight.done.wait()
-            # what came meanwhile, or what the builds waited for left
-            wanted = tuple(sorted({source.world for source in sources} | set(joined)))
+            # what came meanwhile, or what the builds waited for left; not a world whose build
+            # was refused (its log is the same at the next round: built again, refused again)
+            wanted = tuple(sorted(({s.world for s in sources} | set(joined)) - stuck))
+            if not wanted:
+                break
         else:
             with self.db.read() as own:
                 applied += self._catch_up_in(wanted, own, "build")[0]
@@ -668,14 +688,18 @@ class KBRuntime:
             )
         return mine, [flight for _, flight in theirs]
 
-    def _build_in_flight(self, mine: Sequence[tuple[WorldSource, _CatchUpBuild]]) -> int:
-        """Build the sources ``_claim`` gave this catch-up and install them; then, built or
-        failed, end their flights and wake every catch-up waiting for them."""
+    def _build_in_flight(
+        self, mine: Sequence[tuple[WorldSource, _CatchUpBuild]]
+    ) -> tuple[int, StartupRefusedError | None, list[int]]:
+        """Build the sources ``_claim`` gave this catch-up and install those built
+        (``_build_apart``: a source refused does not keep the others from it); then, built or
+        failed, end their flights and wake every catch-up waiting for them. Returns the events
+        installed, the first refusal and the worlds refused."""
         try:
-            apart = self._build_apart([source for source, _ in mine])
+            apart, refused, worlds_refused = self._build_apart([source for source, _ in mine])
             with self._catch_up_guard:
                 self.catch_up_builds += 1
-            return self._install(apart)
+            return self._install(apart), refused, worlds_refused
         finally:
             with self._catch_up_guard:
                 for source, _ in mine:
@@ -683,13 +707,31 @@ class KBRuntime:
             for _, flight in mine:
                 flight.done.set()
 
-    def _build_apart(self, sources: Sequence[WorldSource]) -> tuple[KnowledgeBase, list[int]]:
+    def _build_apart(
+        self, sources: Sequence[WorldSource]
+    ) -> tuple[tuple[KnowledgeBase, list[int]], StartupRefusedError | None, list[int]]:
         """A knowledge base of its own holding each source's world (``apply_world``), built
-        without the lock; with the worlds built."""
+        without the lock, with the worlds built; then the first refusal and the worlds refused.
+        Each source is built on its own: one whose log holds an event this release cannot apply
+        (``StartupRefusedError``) is left out (its world stays where memory has it, recorded in
+        ``refused``) and the others are built all the same, as ``apply_new`` does for short
+        tails. Before, the first refusal ended the loop, so a world refused kept every world
+        after it from being built, at every catch-up."""
         built = KnowledgeBase(self.config, name=self.name)
+        worlds: list[int] = []
+        refused: StartupRefusedError | None = None
+        worlds_refused: list[int] = []
         for source in sources:
-            apply_world(built, source)
-        return built, [source.world for source in sources]
+            try:
+                apply_world(built, source)
+            except StartupRefusedError as exc:  # the world as far as it got is not taken
+                with self.lock:
+                    self.refused[source.world] = str(exc)
+                refused = refused or exc
+                worlds_refused.append(source.world)
+                continue
+            worlds.append(source.world)
+        return (built, worlds), refused, worlds_refused
 
     def _install(self, apart: tuple[KnowledgeBase, list[int]]) -> int:
         """Under the lock, take each world ``built`` holds (``adopt_world``, which drops the
@@ -721,6 +763,7 @@ class KBRuntime:
                 self.kb.adopt_world(world, built)
                 self.kb.set_prune_states(world, [*read, *later])
                 self.examples[world] = self.kb.examples(world)
+                self.refused.pop(world, None)
                 moved += target - current
                 worlds.append(world)
         if worlds:
@@ -775,23 +818,25 @@ class KBRuntime:
         # a source's prune decisions are read after its events, as a start reads them
         sources = [read_world(self.kb, conn, w, tops[w]) for w in behind]
         applied = 0
-        if sources and long == "build":
-            applied += self._install(self._build_apart(sources))
+        refused: StartupRefusedError | None = None
+        if sources and long == "build":  # a source refused: the others and the short tails go on
+            apart, refused, _ = self._build_apart(sources)
+            applied += self._install(apart)
             sources = []
         # after the events (PostgreSQL reads each statement at its own snapshot): every row at
         # or below a version was committed before that version's event
         states = prune.decisions_after(conn, self.name, before) if before else {}
-        refused: StartupRefusedError | None = None
         stepped = 0
+        stepped_refused: StartupRefusedError | None = None
         try:
             stepped = self.apply_new(todo, states) if todo or states else 0
         except StartupRefusedError as exc:  # one world refused: the others were applied
-            if long != "defer":
-                self.check_pruning(sorted({e.world for e in todo}))
-                raise
-            refused = exc  # for the caller to raise once the deferred sources are built
-        if stepped or refused is not None:
+            stepped_refused = exc
+        if stepped or stepped_refused is not None:
             self.check_pruning(sorted({e.world for e in todo}))
+        refused = refused or stepped_refused
+        if refused is not None and long != "defer":
+            raise refused  # after every world it could catch up was
         return applied + stepped, sources, joined, refused
 
     # -- prune decisions -------------------------------------------------------------------

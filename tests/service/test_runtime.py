@@ -505,6 +505,99 @@ def test_a_world_refused_does_not_stop_a_long_tail_of_another_world_being_built(
     assert "merge" in refused[0]
 
 
+def _items_in(sensors: tuple[int, ...], n: int, action: str, tag: str) -> list[LearnItem]:
+    """``n`` experiences of one world (the one ``sensors`` put them in), each its own angle."""
+    return [
+        LearnItem(i, Experience(Percept(sensors, -170.0 + i), action, True), None, f"{tag}{i}")
+        for i in range(n)
+    ]
+
+
+W0, W1, W2 = (0, 0, 0, 0, 0, 0), (0, 0, 900, 900, 0, 0), (900, 900, 900, 900, 0, 0)
+
+
+def _log_a_newer_release_event(url: str, kb: str, world: int) -> None:
+    """Append to ``kb``/``world``'s log an event of a kind this release cannot apply, as a
+    newer release could log it."""
+    engine = create_engine(url)
+    with engine.begin() as conn:
+        conn.execute(
+            text(
+                "INSERT INTO events (kb, world, seq, kind, experience, created_at) "
+                "SELECT kb, world, seq + 1, 'merge', experience, created_at FROM events "
+                "WHERE kb = :kb AND world = :w AND seq = "
+                "(SELECT max(seq) FROM events WHERE kb = :kb AND world = :w)"
+            ),
+            {"kb": kb, "w": world},
+        )
+    engine.dispose()
+
+
+def _long_tails_with_w0_refused(url: str, registry: Any) -> tuple[Any, Any, int]:
+    """Replicas ``a`` and ``b`` of ``bad``: ``b`` followed ``many`` learns in w0 and w1 and one
+    in w2; then ``a`` rolled w0 and w1 back to 0 (a long tail each for ``b``: ``many`` rollback
+    events), learned once more in w2 (a short tail), and w0's long tail ends with an event of
+    a newer release."""
+    a = registry(url, sync_listen=False)
+    b = registry(url, sync_listen=False)
+    a.create("bad", KBConfig())
+    many = kb_state.REPLAY_AT_MOST + 6
+    w0, w1 = _items_in(W0, many, "TSL", "a"), _items_in(W1, many, "TFW", "b")
+    kb = a.peek("bad").kb
+    assert {kb.check_experience(i.experience) for i in w0} == {0}
+    assert {kb.check_experience(i.experience) for i in w1} == {1}
+    a.writer("bad").learn(w0, batch=True)
+    a.writer("bad").learn(w1, batch=True)
+    w2 = _items_in(W2, 2, "TFW", "c")
+    assert {kb.check_experience(i.experience) for i in w2} == {2}
+    a.writer("bad").learn(w2[:1])
+    assert b.sync() == 2 * many + 1
+    assert a.writer("bad").rollback(0, 0) == many
+    assert a.writer("bad").rollback(1, 0) == many
+    a.writer("bad").learn(w2[1:])
+    _log_a_newer_release_event(url, "bad", 0)
+    return a, b, many
+
+
+def test_a_refused_long_tail_does_not_keep_another_worlds_long_tail_from_being_built(
+    database_url: str, registry: Any, caplog: pytest.LogCaptureFixture
+) -> None:
+    """Two long tails (another replica's rollbacks), w0's ending with a newer release's event:
+    the batch build applied the sources in one loop, and w0's refusal ended it, so w1 was
+    never built (at every poll: on SQLite, its reads stayed at the old tree for good). Each
+    source is built on its own now: w0 stays where it was, w1 and w2 are caught up, and the
+    refusal is logged once."""
+    a, b, many = _long_tails_with_w0_refused(database_url, registry)
+    with caplog.at_level("ERROR", logger="fdt.runtime"):
+        for _ in range(3):
+            b.sync()  # the refusal is the poll's to log, not to raise
+    rt = b.peek("bad")
+    assert rt is not None
+    assert [rt.kb.version(w) for w in (0, 1, 2)] == [many, 2 * many, 2]
+    for world in (1, 2):
+        assert rt.kb.content_hash(world) == a.peek("bad").kb.content_hash(world)
+    assert set(rt.refused) == {0}
+    assert "merge" in rt.refused[0]
+    refused = [r.getMessage() for r in caplog.records if "bad" in r.getMessage()]
+    assert len(refused) == 1, refused
+
+
+def test_a_refused_long_tail_inside_a_transaction_lets_the_other_worlds_catch_up(
+    database_url: str, registry: Any
+) -> None:
+    """The same, caught up inside a transaction (a write's, or ``catch_up``'s last round): the
+    long tails were built before the short ones were applied, so w0's refusal kept w1's long
+    tail and w2's short one from memory too. Now they are caught up, then the refusal raised."""
+    a, b, many = _long_tails_with_w0_refused(database_url, registry)
+    rt = b.peek("bad")
+    assert rt is not None
+    with rt.db.read() as conn, pytest.raises(StartupRefusedError, match="merge"):
+        rt.catch_up(None, conn)
+    assert [rt.kb.version(w) for w in (0, 1, 2)] == [many, 2 * many, 2]
+    for world in (1, 2):
+        assert rt.kb.content_hash(world) == a.peek("bad").kb.content_hash(world)
+
+
 def test_a_knowledge_base_this_release_cannot_load_does_not_stop_the_poll(
     database_url: str, registry: Any, caplog: pytest.LogCaptureFixture
 ) -> None:
