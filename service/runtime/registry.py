@@ -14,9 +14,12 @@ rollback) is built in one batch, once however many of them find it at the same t
 (``KBRuntime.catch_up``: the others wait for that build).
 
 A knowledge base this release cannot load (a newer release's stored configuration or event, in
-a rolling upgrade) refuses the start, as before; found while this process runs (created
-elsewhere, or an event in one it follows), it is logged once and the poll goes on with the
-others; every request naming it gets the refusal. One whose stored configuration no release
+a rolling upgrade) refuses the start, as before; found while this process runs, it is logged
+once and the poll goes on with the others. Created elsewhere, the knowledge base is not loaded,
+and every request naming it gets the refusal; an event in one it follows leaves that world
+alone at its last event applied (logged once per world, ``Registry._stuck``): its reads are
+served at that version, its other worlds followed, and a write to it or a read of a version
+beyond memory gets the refusal. One whose stored configuration no release
 could build (``UnbuildableKBError``: stored by a release before a0f4a37, which stored before
 building and answered 500) is treated so at the start too: it never served anywhere, and one
 such row no longer keeps every other knowledge base from being served.
@@ -68,8 +71,11 @@ class Registry:
         self._loading: dict[str, threading.Lock] = {}
         """One lock per knowledge base being loaded: a request and the poll load it once."""
         self._unloadable: dict[str, str] = {}
-        """Knowledge bases found after start that this release cannot load or follow, and why
-        (logged once; the poll does not load them, ``get`` tries again and says why)."""
+        """Knowledge bases found after start that this release cannot load, and why (logged
+        once; the poll does not load them, ``get`` tries again and says why)."""
+        self._not_followed: set[tuple[str, int]] = set()
+        """The worlds of loaded knowledge bases logged as not followed (``_stuck``): each
+        (knowledge base, world) is logged once while it stays refused."""
         self.loaded = False
 
     def start(self) -> None:
@@ -289,8 +295,11 @@ class Registry:
         decisions whose back-off has passed (``KBRuntime.retry_pruning``), then load the
         knowledge bases another process created since (``_load_new``); returns events applied
         (a knowledge base loaded counts its whole log). One knowledge base's failure does not
-        stop the others: a log this release cannot apply is logged once, a store failure is
-        raised after the rest were tried (the poll's back-off sees it)."""
+        stop the others: a world whose log this release cannot apply is logged once
+        (``_stuck``), a store failure is raised after the rest were tried (the poll's back-off
+        sees it). The prune retries run whatever the catch-up did: they ran only after a
+        catch-up that returned, so one world refused for good stopped them in every world of
+        its knowledge base."""
         with self._guard:
             runtimes = list(self._runtimes.values())
         applied = 0
@@ -298,9 +307,12 @@ class Registry:
         for rt in runtimes:
             try:
                 applied += rt.catch_up()
+            except StartupRefusedError as exc:  # a newer release's event: the others went on
+                self._stuck(rt, exc)
+            except Exception as exc:
+                failure = failure or exc
+            try:
                 rt.retry_pruning()
-            except StartupRefusedError as exc:  # a newer release's event: nothing to retry
-                self._refused(rt.name, exc)
             except Exception as exc:
                 failure = failure or exc
         try:
@@ -325,6 +337,34 @@ class Registry:
         if first:
             log.error("knowledge base %s not followed: %s", name, exc)
 
+    def _stuck(self, rt: KBRuntime, exc: StartupRefusedError) -> None:
+        """A catch-up of ``rt`` was refused (``exc``): log each world it left not followed
+        (``KBRuntime.refused``) the first time, with the version it stays at; its reads of
+        that version are served, its other worlds followed. A world that moved on since is
+        logged again if it is refused again. A refusal no world holds (the store answered a
+        resync with a log that cannot be served) is the knowledge base's (``_refused``)."""
+        with rt.lock:
+            stuck = {w: (why, rt.kb.version(w)) for w, why in rt.refused.items()}
+        if not stuck:
+            self._refused(rt.name, exc)
+            return
+        with self._guard:
+            self._not_followed -= {
+                (n, w) for n, w in self._not_followed if n == rt.name and w not in stuck
+            }
+            first = sorted(w for w in stuck if (rt.name, w) not in self._not_followed)
+            self._not_followed.update((rt.name, w) for w in first)
+        for world in first:
+            why, version = stuck[world]
+            log.error(
+                "knowledge base %s world w%d not followed (it stays at v%d; the other worlds "
+                "are followed): %s",
+                rt.name,
+                world,
+                version,
+                why,
+            )
+
     def _load_new(self, record: kbs.KBRecord) -> KBRuntime | None:
         """Load a knowledge base another process created while this one runs (the poll);
         None when it is loaded already or being loaded (by a request: the poll does not wait
@@ -347,10 +387,16 @@ class Registry:
         """Another process committed ``notice.kb``/``w{world}`` up to ``seq``: catch that world
         up now, unless it is already there (our own writes) or the knowledge base is not loaded
         here: the poll loads it (``sync``), since reading a whole log in the listener would hold
-        every other knowledge base's notices up for as long (seconds for a large one)."""
+        every other knowledge base's notices up for as long (seconds for a large one). A world
+        this release cannot follow (``StartupRefusedError``) goes the poll's way (``_stuck``:
+        logged once, not a traceback for every notice naming it)."""
         runtime = self.peek(notice.kb)
         if runtime is None or notice.world not in WORLDS:
             return 0
         if runtime.kb.version(notice.world) >= notice.seq:
             return 0
-        return runtime.catch_up([notice.world])
+        try:
+            return runtime.catch_up([notice.world])
+        except StartupRefusedError as exc:
+            self._stuck(runtime, exc)
+            return 0

@@ -598,6 +598,88 @@ def test_a_refused_long_tail_inside_a_transaction_lets_the_other_worlds_catch_up
         assert rt.kb.content_hash(world) == a.peek("bad").kb.content_hash(world)
 
 
+def test_each_world_not_followed_is_logged_once_by_name(
+    database_url: str, registry: Any, caplog: pytest.LogCaptureFixture
+) -> None:
+    """Two worlds refused: the poll logged ``knowledge base bad not followed`` once for the
+    knowledge base, naming the first refusal only, though its other worlds are followed. Now
+    one line per world refused, naming it and the version it stays at, once each."""
+    a = registry(database_url, sync_listen=False)
+    b = registry(database_url, sync_listen=False)
+    a.create("bad", KBConfig())
+    a.writer("bad").learn([item(10.0)])
+    a.writer("bad").learn([LearnItem(None, _w1_experience(), None, "hash-w1")])
+    a.writer("bad").learn(_items_in(W2, 1, "TFW", "c"))
+    assert b.sync() == 3
+    _log_a_newer_release_event(database_url, "bad", 0)
+    _log_a_newer_release_event(database_url, "bad", 1)
+    a.writer("bad").learn(_items_in(W2, 2, "TFW", "c")[1:])
+    with caplog.at_level("ERROR", logger="fdt.runtime"):
+        for _ in range(3):
+            b.sync()
+    rt = b.peek("bad")
+    assert rt is not None
+    assert [rt.kb.version(w) for w in (0, 1, 2)] == [1, 1, 2]
+    lines = sorted(r.getMessage() for r in caplog.records if "bad" in r.getMessage())
+    assert len(lines) == 2, lines
+    for world, line in zip((0, 1), lines, strict=True):
+        assert line.startswith(f"knowledge base bad world w{world} not followed (it stays at v1")
+        assert "merge" in line
+    assert b.unserved() == {}  # served: reads of the version it stays at
+
+
+def test_a_notice_of_a_world_not_followed_is_logged_once_without_a_traceback(
+    database_url: str, registry: Any, caplog: pytest.LogCaptureFixture
+) -> None:
+    """On PostgreSQL every notice naming a refused world (each write there by a newer replica)
+    ran its catch-up in the listener, whose refusal escaped to the listener's catch-all: a full
+    traceback per notice (``event listener: the callback failed``). The notice now goes the
+    poll's way: the world logged once, no exception."""
+    from service.store.notify import EventNotice
+
+    a = registry(database_url, sync_listen=False)
+    b = registry(database_url, sync_listen=False)
+    a.create("bad", KBConfig())
+    a.writer("bad").learn([item(10.0)])
+    assert b.sync() == 1
+    _log_a_newer_release_event(database_url, "bad", 0)
+    with caplog.at_level("ERROR"):
+        for seq in range(2, 7):
+            assert b.on_notice(EventNotice("bad", 0, seq)) == 0
+        b.sync()
+    assert b.peek("bad").kb.version(0) == 1
+    errors = [r for r in caplog.records if r.levelname == "ERROR"]
+    assert [r.exc_info for r in errors] == [None], [r.getMessage() for r in errors]
+    assert errors[0].getMessage().startswith("knowledge base bad world w0 not followed")
+
+
+def test_a_world_not_followed_does_not_stop_the_prune_retries(
+    database_url: str, registry: Any
+) -> None:
+    """The poll retried a knowledge base's backed-off prune decisions (``retry_pruning``) only
+    after its catch-up returned: a world refused for good stopped them in every world."""
+    a = registry(database_url, sync_listen=False)
+    b = registry(database_url, sync_listen=False)
+    a.create("bad", KBConfig())
+    a.writer("bad").learn([item(10.0)])
+    assert b.sync() == 1
+    _log_a_newer_release_event(database_url, "bad", 0)
+    rt = b.peek("bad")
+    assert rt is not None
+    retried: list[int] = []
+    real = rt.retry_pruning
+
+    def retry_pruning() -> None:
+        retried.append(rt.kb.version(0))
+        real()
+
+    rt.retry_pruning = retry_pruning
+    b.sync()
+    b.sync()
+    assert retried == [1, 1]
+    assert set(rt.refused) == {0}
+
+
 def test_a_knowledge_base_this_release_cannot_load_does_not_stop_the_poll(
     database_url: str, registry: Any, caplog: pytest.LogCaptureFixture
 ) -> None:
