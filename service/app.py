@@ -66,18 +66,21 @@ def _configure_logging(level: str) -> None:
 
 
 SYNC_RETRY_MAX = 30.0
-"""Seconds between the background catch-up's attempts at most while they keep failing."""
+"""Seconds between the background catch-up's (or decision flush's) attempts at most while they
+keep failing."""
 
 
 class _Retry:
-    """The background loop's failures: the first one logged with its traceback, the next ones
-    in one line each, retried with exponential backoff (from ``first`` seconds, doubling up to
-    ``cap``), and the recovery in an info line. The loop ran every tick through an outage, and
-    each failure logged a traceback of about 110 lines (3,904 lines in 20 s)."""
+    """The failures of one of the background loop's jobs (``what``: ``"sync"``, the catch-up,
+    or ``"decision flush"``): the first one logged with its traceback, the next ones in one line
+    each, retried with exponential backoff (from ``first`` seconds, doubling up to ``cap``), and
+    the recovery in an info line, each line naming the job. The loop ran every tick through an
+    outage, and each failure logged a traceback of about 110 lines (3,904 lines in 20 s)."""
 
-    def __init__(self, first: float, cap: float = SYNC_RETRY_MAX) -> None:
+    def __init__(self, first: float, cap: float = SYNC_RETRY_MAX, what: str = "sync") -> None:
         self.first = first
         self.cap = cap
+        self.what = what
         self.failures = 0
         self.delay = first
         self.next_at = 0.0
@@ -92,8 +95,9 @@ class _Retry:
             self.since = now
             self.delay = self.first
             log.error(
-                "background sync failed; retrying in %.3g s, then backing off up to %.3g s "
+                "background %s failed; retrying in %.3g s, then backing off up to %.3g s "
                 "(one line per failure until it recovers)",
+                self.what,
                 self.delay,
                 self.cap,
                 exc_info=exc,
@@ -102,7 +106,8 @@ class _Retry:
             self.delay = min(self.delay * 2, self.cap)
             lines = str(exc).strip().splitlines()
             log.warning(
-                "background sync failed again (%d failures): %s: %s; retrying in %.3g s",
+                "background %s failed again (%d failures): %s: %s; retrying in %.3g s",
+                self.what,
                 self.failures,
                 exc.__class__.__name__,
                 lines[0] if lines else "",
@@ -113,7 +118,8 @@ class _Retry:
     def succeeded(self, now: float) -> None:
         if self.failures:
             log.info(
-                "background sync recovered after %d failure(s) in %.1f s",
+                "background %s recovered after %d failure(s) in %.1f s",
+                self.what,
                 self.failures,
                 now - self.since,
             )
@@ -123,8 +129,11 @@ class _Retry:
 
 async def _background(state: AppState) -> None:
     """Catch up with the log every ``sync_interval`` and flush recorded decisions every
-    ``decision_flush_interval``, each whether or not the other failed; while either fails (the
-    store is unreachable), retry both with backoff (``_Retry``). With several workers sharing
+    ``decision_flush_interval``, each whether or not the other failed, and each backing off on
+    its own while it fails (the store is unreachable, or refuses the decisions' insert: one
+    ``_Retry`` each, its lines naming it). One back-off for both held the catch-up to the
+    failing flush's pace, up to 30 s apart, and SQLite's workers (the poll is their only
+    catch-up) served trees without the others' learns as long. With several workers sharing
     their metrics (``Metrics.multiprocess``) also refresh this worker's scrape-time figures
     every ``PUBLISH_EVERY`` seconds, whatever the store does (``metrics.refresh``: memory
     only)."""
@@ -132,7 +141,8 @@ async def _background(state: AppState) -> None:
     flush_every = settings.decision_flush_interval
     tick = min(settings.sync_interval, flush_every)
     last_sync = last_flush = last_publish = time.monotonic()
-    retry = _Retry(first=tick)
+    sync_retry = _Retry(first=tick, what="sync")
+    flush_retry = _Retry(first=tick, what="decision flush")
     shared = state.metrics.multiprocess is not None
     while True:
         await asyncio.sleep(tick)
@@ -143,35 +153,30 @@ async def _background(state: AppState) -> None:
                 await run_in_threadpool(metrics.refresh, state)
             except Exception:  # a figure left stale must not stop the catch-up
                 log.exception("refreshing the shared metrics failed")
-        if not retry.due(now):
-            continue
         # a little early still counts: asyncio may wake a sleep up to its clock resolution
-        # before time, and the next tick would be a whole tick late; a retry runs both
-        flush = retry.failures > 0 or now - last_flush >= flush_every - 0.01 * tick
-        sync = retry.failures > 0 or now - last_sync >= settings.sync_interval - 0.01 * tick
-        if not (flush or sync):
-            continue
-        # each runs whatever the other did: a flush failing on every tick (its decisions'
-        # insert refused) kept the catch-up from ever running, and the process served trees
-        # without the others' learns (the poll is SQLite's workers' only catch-up)
-        failure: Exception | None = None
-        if flush:
+        # before time, and the next tick would be a whole tick late; a retry runs when due
+        early = 0.01 * tick
+        if flush_retry.due(now) and (
+            flush_retry.failures > 0 or now - last_flush >= flush_every - early
+        ):
             last_flush = now
             try:
                 if state.registry.recorder.pending():
                     await run_in_threadpool(state.registry.recorder.flush)
             except Exception as exc:
-                failure = exc
-        if sync:
+                flush_retry.failed(time.monotonic(), exc)
+            else:
+                flush_retry.succeeded(time.monotonic())
+        if sync_retry.due(now) and (
+            sync_retry.failures > 0 or now - last_sync >= settings.sync_interval - early
+        ):
             last_sync = now
             try:
                 await run_in_threadpool(state.registry.sync)
             except Exception as exc:
-                failure = failure or exc
-        if failure is not None:
-            retry.failed(time.monotonic(), failure)
-        else:
-            retry.succeeded(time.monotonic())
+                sync_retry.failed(time.monotonic(), exc)
+            else:
+                sync_retry.succeeded(time.monotonic())
 
 
 TELEMETRY: TelemetryConfig = {"logs": False}

@@ -71,7 +71,7 @@ def test_a_failing_decision_flush_does_not_stop_the_catch_up(sqlite_url: str) ->
     flush first: while the flush failed (decisions buffered, their insert refused), the
     catch-up never ran, so this process served trees without the other workers' and replicas'
     learns (SQLite's workers have no notices: the poll is their only catch-up) until a flush
-    went through. Each now runs whatever the other did, and both back off together."""
+    went through. Each now runs whatever the other did."""
     settings = Settings(database_url=sqlite_url, sync_interval=0.02, decision_flush_interval=0.02)
     app = create_app(settings)
     registry = app.state.fdt.registry
@@ -96,8 +96,50 @@ def test_a_failing_decision_flush_does_not_stop_the_catch_up(sqlite_url: str) ->
             time.sleep(0.02)
         tried, caught_up = len(flushes), len(synced)  # the shutdown's last flush aside
     assert tried >= 4, flushes
-    # a catch-up with each attempt at the flush (backing off with it)
     assert caught_up >= tried - 1, (synced, flushes)
+
+
+def test_the_catch_up_keeps_its_pace_while_the_flush_backs_off(
+    sqlite_url: str, caplog: pytest.LogCaptureFixture
+) -> None:
+    """One back-off served both: while the flush kept failing, the catch-up ran only at the
+    flush's back-off, 0.05 s, 0.1 s, 0.2 s … up to 30 s apart, and SQLite's workers served
+    trees that many seconds stale. Each backs off on its own now: the catch-up keeps
+    ``sync_interval``, the flush backs off, and its lines say it is the flush that fails."""
+    settings = Settings(database_url=sqlite_url, sync_interval=0.05, decision_flush_interval=0.05)
+    app = create_app(settings)
+    registry = app.state.fdt.registry
+    real_sync = registry.sync
+    synced: list[float] = []
+    flushes: list[float] = []
+
+    def sync() -> int:
+        synced.append(time.monotonic())
+        return int(real_sync())
+
+    def flush() -> int:
+        flushes.append(time.monotonic())
+        raise OperationalError("INSERT", {}, Exception("database or disk is full"))
+
+    registry.sync = sync
+    registry.recorder.flush = flush
+    registry.recorder.pending = lambda: 1  # decisions wait to be written, every tick
+    with caplog.at_level(logging.INFO, logger="fdt.app"), TestClient(app):
+        time.sleep(0.3)  # the start-up's own work aside
+        start = len(synced)
+        time.sleep(3.2)  # flush attempts 0.05 s, 0.1 s, … 1.6 s apart: about 6 of them
+        window = synced[start:]
+        flushed = len(flushes)
+    gaps = [b - a for a, b in itertools.pairwise(window)]
+    # 64 at 0.05 s: at least half of them on a loaded machine; the shared back-off made 3 or 4
+    assert len(window) >= 32, gaps
+    assert max(gaps) < 0.5, gaps
+    assert 4 <= flushed <= 9, flushes  # the flush backs off all the same
+    lines = [r.getMessage() for r in caplog.records if r.name == "fdt.app"]
+    failed = [m for m in lines if "failed" in m]
+    assert failed, lines
+    assert all(m.startswith("background decision flush failed") for m in failed), failed
+    assert "background decision flush failed again (2 failures): OperationalError" in failed[1]
 
 
 def test_the_backoff_doubles_up_to_its_cap(caplog: pytest.LogCaptureFixture) -> None:
