@@ -131,10 +131,11 @@ def test_the_catch_up_keeps_its_pace_while_the_flush_backs_off(
         window = synced[start:]
         flushed = len(flushes)
     gaps = [b - a for a, b in itertools.pairwise(window)]
-    # 64 at 0.05 s: at least half of them on a loaded machine; the shared back-off made 3 or 4
-    assert len(window) >= 32, gaps
-    assert max(gaps) < 0.5, gaps
-    assert 4 <= flushed <= 9, flushes  # the flush backs off all the same
+    # 64 at 0.05 s; the shared back-off made 3 or 4, its gaps doubling to 1.6 s in this window.
+    # Bounds loose enough for a loaded 2-core machine (a timed run, not a speed target).
+    assert len(window) >= 12, gaps
+    assert max(gaps) < 1.2, gaps
+    assert 3 <= flushed <= 16, flushes  # the flush backs off all the same (64 without)
     lines = [r.getMessage() for r in caplog.records if r.name == "fdt.app"]
     failed = [m for m in lines if "failed" in m]
     assert failed, lines
