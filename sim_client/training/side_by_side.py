@@ -70,6 +70,8 @@ class DecisionBatcher:
         self.service = service
         self._waiting: list[tuple[Percept, asyncio.Future[Decision]]] = []
         self._sender: asyncio.Task[None] | None = None
+        self._sending: set[asyncio.Task[None]] = set()
+        """Requests under way: :meth:`aclose` stops them."""
         self.requests = 0
         """``decide_many`` calls made so far."""
 
@@ -80,19 +82,38 @@ class DecisionBatcher:
         if self._sender is None:
             # a task starts after the callbacks already queued: the other ready robots first
             self._sender = loop.create_task(self._send())
+            self._sending.add(self._sender)
+            self._sender.add_done_callback(self._sending.discard)
         return await answer
 
     async def _send(self) -> None:
         batch, self._waiting, self._sender = self._waiting, [], None
+        # a robot cancelled while it waited (its evaluation stopped) wants no answer
+        batch = [(p, answer) for p, answer in batch if not answer.done()]
+        if not batch:
+            return
         self.requests += 1
         try:
             decisions = await self.service.decide_many([p for p, _ in batch])
         except Exception as exc:  # every robot of the batch sees the failure
             for _, answer in batch:
-                answer.set_exception(exc)
+                if not answer.done():
+                    answer.set_exception(exc)
             return
         for (_, answer), decision in zip(batch, decisions, strict=True):
-            answer.set_result(decision)
+            if not answer.done():
+                answer.set_result(decision)
+
+    async def aclose(self) -> None:
+        """Stop the requests still under way (their robots were stopped) and wait for them,
+        so none goes on calling the service, or fails unheard, once the evaluation is over.
+        Before 2026-12-16 a request sent for robots that were then cancelled (the other
+        knowledge base's evaluation had failed) went on after the demo closed its client,
+        and its answer ended in an ``InvalidStateError`` nobody heard."""
+        tasks = list(self._sending)
+        for task in tasks:
+            task.cancel()
+        await asyncio.gather(*tasks, return_exceptions=True)
 
     async def learn_many(self, experiences: Sequence[Experience]) -> list[LearnResult]:
         return await self.service.learn_many(experiences)
@@ -130,5 +151,8 @@ async def evaluate_side_by_side(
             on_episode(episode)
         return episode, trace
 
-    done = await all_or_none(one(a, s) for a in arenas for s in plan.seeds)
+    try:
+        done = await all_or_none(one(a, s) for a in arenas for s in plan.seeds)
+    finally:  # stopped (another evaluation failed) or failed: no request outlives it
+        await batcher.aclose()
     return EvalRun(episodes=[e for e, _ in done], traces=list(done))

@@ -19,6 +19,7 @@ from service.settings import Settings
 from sim_client.episode import Trace
 from sim_client.training.evaluation import EvalPlan, EvalRun, evaluate, service_controller
 from sim_client.training.side_by_side import DecisionBatcher, evaluate_side_by_side
+from sim_client.training.tasks import all_or_none
 
 PLAN = EvalPlan(("eval_open", "eval_sparse", "eval_corner_room"), seeds=(0, 1), max_steps=150)
 
@@ -151,3 +152,47 @@ def test_one_batch_per_round_of_ready_robots() -> None:
 
     assert asyncio.run(go()) == 5
     assert seen == [3, 2, 2, 1, 1]
+
+
+def test_a_stopped_evaluation_leaves_no_request_running() -> None:
+    """When the other knowledge base's evaluation fails, this one's robots are cancelled; the
+    batch request they were waiting for is stopped with them, not left calling the service
+    (and then failing with an ``InvalidStateError`` nobody hears) after the clients close."""
+    finished: list[int] = []
+
+    class Slow:
+        async def decide_many(self, percepts: Sequence[Percept]) -> list[Decision]:
+            await asyncio.sleep(0.2)
+            finished.append(len(percepts))
+            return [
+                Decision(decision_id="0" * 32, kb="k", world=0, explore=False, version=1)
+                for _ in percepts
+            ]
+
+        async def learn_many(self, experiences: Sequence[Experience]) -> list[Any]:
+            return []
+
+    async def other_kb_fails() -> EvalRun:
+        await asyncio.sleep(0.05)
+        raise RuntimeError("the crisp evaluation failed")
+
+    async def go() -> tuple[str, list[asyncio.Task[Any]], list[dict[str, Any]]]:
+        loop = asyncio.get_running_loop()
+        unheard: list[dict[str, Any]] = []
+        loop.set_exception_handler(lambda _, context: unheard.append(context))
+        plan = EvalPlan(("eval_open",), seeds=(0, 1), max_steps=20)
+        try:
+            await all_or_none(
+                [evaluate_side_by_side(Slow(), "DT", "fuzzy", plan, robot_id="e"), other_kb_fails()]
+            )
+        except RuntimeError as exc:
+            error = str(exc)
+        left = [t for t in asyncio.all_tasks() if t is not asyncio.current_task()]
+        await asyncio.sleep(0.3)  # what a request still under way would have done by now
+        return error, left, unheard
+
+    error, left, unheard = asyncio.run(go())
+    assert error == "the crisp evaluation failed"
+    assert left == []
+    assert finished == []
+    assert unheard == []
