@@ -341,7 +341,8 @@ def say(message: str) -> None:
 class LineProgress:
     """A progress bar's interface as plain ``say`` lines, one at most every ``every`` seconds
     and one at the end, for output that is not a terminal (a log would otherwise hear nothing
-    for minutes).
+    for minutes). The end says ``done``, or ``stopped`` for a phase that failed or was
+    interrupted (before 2026-12-16 that read ``done`` too, with the runs so far as the total).
 
     >>> p = LineProgress(3, "evaluation", every=0.0)
     >>> p.update(1)
@@ -349,12 +350,15 @@ class LineProgress:
     >>> p.total = p.n
     >>> p.close()
     demo: evaluation: 1/1 runs, done
+    >>> LineProgress(3, "training fuzzy").close(stopped=True)
+    demo: training fuzzy: 0/3 runs, stopped
     """
 
     def __init__(self, total: int, desc: str, every: float = 30.0) -> None:
         self.total, self.n, self.desc, self.every = total, 0, desc, every
         self._last = time.monotonic()
         self._postfix = ""
+        self._closed = False
 
     def update(self, n: int = 1) -> None:
         self.n += n
@@ -368,14 +372,18 @@ class LineProgress:
     def refresh(self) -> None:
         pass
 
-    def close(self) -> None:
-        say(f"{self.desc}: {self.n}/{self.total} runs, done")
+    def close(self, stopped: bool = False) -> None:
+        """The last line (once): ``done``, or ``stopped`` when the phase did not finish."""
+        if self._closed:
+            return
+        self._closed = True
+        say(f"{self.desc}: {self.n}/{self.total} runs, {'stopped' if stopped else 'done'}")
 
     def __enter__(self) -> LineProgress:
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    def __exit__(self, exc_type: type[BaseException] | None, *exc: object) -> None:
+        self.close(stopped=exc_type is not None)
 
 
 def progress_bar(total: int, desc: str, config: DemoConfig) -> Any:
@@ -400,9 +408,16 @@ def _run_bar(
     return bar, hook
 
 
-def _close_bar(bar: Any) -> None:
+def _close_bar(bar: Any, finished: bool = True) -> None:
     """Close a run bar at the runs done: its total is the stages' run limits, and stages that
-    graduate early leave it short, with a time estimate for runs that will never come."""
+    graduate early leave it short, with a time estimate for runs that will never come. A phase
+    that did not finish (an error, Ctrl-C) keeps its total and says ``stopped``."""
+    if not finished:
+        if isinstance(bar, LineProgress):
+            bar.close(stopped=True)
+        else:
+            bar.close()
+        return
     bar.total = bar.n
     bar.refresh()
     bar.close()
@@ -416,12 +431,14 @@ def train_kb(
     with FDTClient(base_url, kb=kb, token=config.token, timeout=120) as client:
         total = sum(s.max_runs for s in plan.training.stages)
         bar, hook = _run_bar(total, f"training {mode}", config)
+        finished = False
         try:
             result = train(
                 client, plan.training, kb=kb, mode=mode, log=log, on_run=hook, archive=archive
             )
+            finished = True
         finally:
-            _close_bar(bar)
+            _close_bar(bar, finished)
         replay_kb = fresh_kb(client, f"{kb}-pruned", mode, PRUNED_CONFIG)
     result.replay_kb = replay_kb
     try:
@@ -447,10 +464,13 @@ def train_fleet_kb(base_url: str, config: DemoConfig, plan: DemoPlan, kb: str) -
                 client, fleet_plan, robots=plan.fleet_robots, kb=kb, mode="fuzzy", on_run=hook
             )
 
+    finished = False
     try:
-        return asyncio.run(go())
+        result = asyncio.run(go())
+        finished = True
     finally:
-        _close_bar(bar)
+        _close_bar(bar, finished)
+    return result
 
 
 def evaluate_all(
