@@ -298,17 +298,72 @@ def fresh_database(out: Path) -> Path:
     return database
 
 
+EARLIER_DATABASE = ".fdt-earlier.sqlite3"
+"""Where the earlier run's ``fdt.sqlite3`` waits while the new run's service starts."""
+SQLITE_SUFFIXES = ("", "-wal", "-shm")
+
+
+def _database_files(out: Path, name: str) -> list[tuple[Path, Path]]:
+    """(``fdt.sqlite3`` file, its set-aside name) for the database and its ``-wal``/``-shm``."""
+    return [(out / f"{DATABASE}{x}", out / f"{name}{x}") for x in SQLITE_SUFFIXES]
+
+
+def set_earlier_database_aside(out: Path) -> None:
+    """Move the earlier run's ``fdt.sqlite3`` (and ``-wal``, ``-shm``; :func:`check_output`
+    first) to ``EARLIER_DATABASE``, so a service that fails to start leaves it as it was. One
+    already set aside (a run killed while its service started) is the earlier run's: it is
+    kept, and the ``fdt.sqlite3`` of that killed start, made anew, goes."""
+    pairs = _database_files(out, EARLIER_DATABASE)
+    if any(aside.exists() for _, aside in pairs):
+        for path, _ in pairs:
+            path.unlink(missing_ok=True)
+        return
+    for path, aside in pairs:
+        if path.exists():
+            os.replace(path, aside)
+
+
+def restore_earlier_database(out: Path) -> None:
+    """Put the set-aside database back in place of the new one (the new service did not
+    start); nothing happens when none was set aside."""
+    pairs = _database_files(out, EARLIER_DATABASE)
+    if not any(aside.exists() for _, aside in pairs):
+        return
+    for path, aside in pairs:
+        path.unlink(missing_ok=True)
+        if aside.exists():
+            os.replace(aside, path)
+
+
+def drop_earlier_database(out: Path) -> None:
+    """The new service answers: the earlier run's database goes, as every run makes its own."""
+    for _, aside in _database_files(out, EARLIER_DATABASE):
+        aside.unlink(missing_ok=True)
+
+
 @contextmanager
 def service_at(config: DemoConfig) -> Iterator[tuple[str, ServiceProcess | None]]:
     """The base URL of the service to train: ``config.url``, or a fresh local one (on a new
-    ``fdt.sqlite3``; :func:`check_output` first)."""
+    ``fdt.sqlite3``; :func:`check_output` first). The earlier run's database is set aside
+    until the new service answers, and put back when it does not start (until 2026-12-16 it
+    was deleted first, and a failed start lost it)."""
     if config.url:
         yield config.url.rstrip("/"), None
         return
     check_output(config)
-    database = fresh_database(config.output)
-    with ServiceProcess(database, config.output / "service.log") as process:
+    set_earlier_database_aside(config.output)
+    try:
+        database = fresh_database(config.output)
+        process = ServiceProcess(database, config.output / "service.log")
+        process.start()  # a failed start stops its child before it raises
+    except BaseException:
+        restore_earlier_database(config.output)
+        raise
+    drop_earlier_database(config.output)
+    try:
         yield process.base_url, process
+    finally:
+        process.stop()
 
 
 FRESH_NAME_TRIES = 10

@@ -346,3 +346,43 @@ def test_the_service_dies_with_a_killed_demo(tmp_path: Path) -> None:
     with closing(sqlite3.connect(tmp_path / "out" / "fdt.sqlite3")) as conn:
         (marked,) = conn.execute("PRAGMA application_id").fetchone()
     assert marked == DEMO_APPLICATION_ID  # the service kept the demo's mark
+
+
+@pytest.mark.slow
+def test_a_local_service_that_fails_to_start_keeps_the_earlier_database(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The earlier run's database is part of it (its report names it): a run whose service
+    does not start leaves it as it was. Before, it was deleted and made anew (empty) before the
+    service was started, so a failed start lost what the earlier run had learned."""
+    earlier_run(tmp_path)
+    database = fresh_database(tmp_path)  # the earlier run's, marked as a demo's
+    with closing(sqlite3.connect(database)) as conn:
+        conn.execute("CREATE TABLE learned (n INTEGER)")
+        conn.execute("INSERT INTO learned VALUES (42)")
+        conn.commit()
+    before = database.read_bytes()
+    monkeypatch.setenv("FDT_LOG_LEVEL", "not-a-level")  # the service refuses to start
+    assert main(["demo", "--quick", "--no-progress", "--output", str(tmp_path)]) == 1
+    assert "service.log" in capsys.readouterr().err
+    assert database.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.glob("*sqlite3*")) == ["fdt.sqlite3"]
+
+
+def test_a_database_set_aside_by_a_killed_start_is_the_one_kept(tmp_path: Path) -> None:
+    """A run killed while its service started leaves the earlier database set aside and its
+    own new one in place: the next run keeps the earlier one and drops the new one."""
+    from sim_client.training.demo import (
+        EARLIER_DATABASE,
+        restore_earlier_database,
+        set_earlier_database_aside,
+    )
+
+    (tmp_path / EARLIER_DATABASE).write_bytes(b"the earlier run's")
+    fresh_database(tmp_path)  # the killed start's, empty
+    set_earlier_database_aside(tmp_path)
+    assert not (tmp_path / "fdt.sqlite3").exists()
+    fresh_database(tmp_path)
+    restore_earlier_database(tmp_path)  # this start failed too
+    assert (tmp_path / "fdt.sqlite3").read_bytes() == b"the earlier run's"
+    assert not (tmp_path / EARLIER_DATABASE).exists()
