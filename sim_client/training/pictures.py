@@ -14,6 +14,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 
+from matplotlib.ticker import MaxNLocator
 
 from sim_client.arena import Arena
 from sim_client.episode import Trace
@@ -124,6 +125,8 @@ def save_steps_by_stage(results: Sequence[TrainingResult], path: Path) -> Path:
                         zorder=2,
                     )  # fmt: skip
             ax.set_xlim(0.5, max(1, len(r.runs)) + 0.5)
+            # whole runs only: a short curriculum had ticks 0.50, 0.75 … under "training run"
+            ax.xaxis.set_major_locator(MaxNLocator(integer=True))
             ax.set_ylabel("steps", fontsize=8)
             ax.set_title(curriculum_label(r), fontsize=9, loc="left", pad=16)
             ax.tick_params(labelsize=7)

@@ -130,3 +130,24 @@ def test_steps_per_run_show_each_curriculum_with_its_stages(
     finally:
         plt.close(fig)
     assert (tmp_path / "steps.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_training_runs_are_counted_in_whole_runs(tmp_path: Path, monkeypatch: Any) -> None:
+    """A short curriculum (the quick demo's fleet: 2 runs) had ticks 0.50, 0.75 … 2.50 under
+    "training run": a run is one episode, and the axis names runs only."""
+    from sim_client.training.results import TrainingResult, TrainingRun
+
+    runs = [TrainingRun(i, "empty", "empty", "r", False, 0, 120, 0, 0, 1.0, {}) for i in (1, 2)]
+    figures: list[Any] = []
+    monkeypatch.setattr(plt, "close", figures.append)
+    pictures.save_steps_by_stage(
+        [TrainingResult("fleet", "fuzzy", runs, {}, {}, [], 1.0, robots=2)], tmp_path / "s.png"
+    )
+    (fig,) = figures
+    try:
+        fig.canvas.draw()
+        (ax,) = fig.axes
+        shown = [t for t in ax.get_xticks() if 0.5 <= t <= 2.5]
+        assert shown == [1.0, 2.0]
+    finally:
+        plt.close(fig)
