@@ -113,8 +113,14 @@ def aggregate(
         activation={n: v for n, v in zip(names, h, strict=True) if v > 0.0},
         effective={n: v for n, v in zip(names, effective, strict=True) if v > 0.0},
         silenced=silenced,
-        centroid=Centroid().crisp(geometry, effective),
-        area_weighted=AreaWeightedCentroid().crisp(geometry, effective),
+        # None where a form would overflow in floats (a shoulder far beyond the universe can
+        # be too large for eq 7.11 and still fine for the exact centroid)
+        centroid=None if geometry.exact_overflow() else Centroid().crisp(geometry, effective),
+        area_weighted=(
+            None
+            if geometry.weighted_overflow()
+            else AreaWeightedCentroid().crisp(geometry, effective)
+        ),
     )
 
 

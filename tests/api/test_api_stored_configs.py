@@ -207,3 +207,40 @@ def test_a_creation_retried_for_what_an_earlier_release_created_is_still_200(
     assert fresh.json()["detail"][0]["loc"] == ["body", "config"]
     other = client.post("/kbs", json={"name": "old", "config": {**config, "seed": 3}})
     assert other.status_code == 422
+
+
+HUGE_SHOULDER_TURN = {  # TLB's shoulder 1e160 past the universe (accepted before a0f4a37)
+    "TLB": [90, 150, 180, 1e160],
+    "TLE": [40, 60, 90, 110],
+    "TSL": [5, 20, 40, 55],
+    "TFW": [-15, -5, 5, 15],
+    "TSR": [-55, -40, -20, -5],
+    "TRI": [-110, -90, -60, -40],
+    "TRB": [-180, -180, -120, -90],
+}
+
+
+def test_a_turn_shoulder_far_beyond_the_universe_loads_and_decides_as_before(
+    make_client: Any, sqlite_url: str, migrated_template: Path, bodies: Any
+) -> None:
+    """The exact centroid integrates such a (non-chain) set over [-180, 180] and answered
+    147.5; ffa45e2 refused every output term whose own area or moment overflows, so the
+    knowledge base was not built, and once it had learned the start was refused
+    (StartupRefusedError) on a database that served the day before."""
+    _store(
+        sqlite_url,
+        migrated_template,
+        {"default": {}, "huge": {"membership": {"turn": HUGE_SHOULDER_TURN}}},
+    )
+    client = make_client()
+    assert client.get("/ready").status_code == 200
+    for _ in range(6):
+        learned = client.post("/learn", params={"kb": "huge"}, json=bodies.experience(150.0, "TLB"))
+        assert learned.status_code == 200, learned.text
+    decided = client.post("/decide", params={"kb": "huge"}, json=bodies.percept(150.0))
+    assert decided.status_code == 200, decided.text
+    assert (decided.json()["term"], decided.json()["turn"]) == ("TLB", 147.5)
+    restarted = make_client()  # with its events: built again at the start
+    assert restarted.get("/ready").status_code == 200
+    again = restarted.post("/decide", params={"kb": "huge"}, json=bodies.percept(150.0))
+    assert (again.status_code, again.json()["turn"]) == (200, 147.5)

@@ -33,6 +33,11 @@ class Defuzzifier(Protocol):
 
     name: ClassVar[str]
 
+    def check(self, geometry: OutputGeometry) -> None:
+        """``ValueError`` saying why this defuzzifier could answer NaN or inf for ``geometry``
+        in floating point (an output too large for it); nothing when it cannot."""
+        ...
+
     def crisp(self, geometry: OutputGeometry, activation: Sequence[float]) -> float | None: ...
 
     def crisp_columns(self, geometry: OutputGeometry, activation: FloatArray) -> FloatArray:
@@ -50,6 +55,14 @@ class Centroid:
     """
 
     name: ClassVar[str] = "centroid"
+
+    def check(self, geometry: OutputGeometry) -> None:
+        """``ValueError`` where the exact centroid overflows (``OutputGeometry.exact_overflow``:
+        chain terms too large for their closed forms, or a universe too large to integrate
+        over); corners far beyond the universe of a non-chain set are fine."""
+        problem = geometry.exact_overflow()
+        if problem is not None:
+            raise ValueError(problem)
 
     def crisp(self, geometry: OutputGeometry, activation: Sequence[float]) -> float | None:
         area, moment = geometry.area_moment(activation)
@@ -144,6 +157,13 @@ class AreaWeightedCentroid:
 
     name: ClassVar[str] = "area_weighted"
 
+    def check(self, geometry: OutputGeometry) -> None:
+        """``ValueError`` where eq 7.11 overflows (``OutputGeometry.weighted_overflow``: a term's
+        full area times its centre, corners beyond the universe included)."""
+        problem = geometry.weighted_overflow()
+        if problem is not None:
+            raise ValueError(problem)
+
     def crisp(self, geometry: OutputGeometry, activation: Sequence[float]) -> float | None:
         weight = moment = 0.0
         for area, centre, h in zip(geometry.full_areas, geometry.centres, activation, strict=True):
@@ -219,8 +239,10 @@ def defuzzify(
     0.0
     """
     geometry = OutputGeometry(output)
+    method = method or Centroid()
+    method.check(geometry)
     h = apply_seam_policy(geometry, _activation_list(output, activation), check_seam(seam))
-    return (method or Centroid()).crisp(geometry, h)
+    return method.crisp(geometry, h)
 
 
 def centroid(output: LinguisticVariable, activation: Mapping[str, float]) -> float | None:

@@ -111,13 +111,13 @@ class MamdaniEngine:
     __slots__ = (
         "_bank",
         "_batch",
+        "_defuzzifier",
         "_geometry",
         "_highs",
         "_input_names",
         "_input_terms",
         "_lows",
         "_table",
-        "defuzzifier",
         "inputs",
         "name",
         "output",
@@ -138,7 +138,6 @@ class MamdaniEngine:
         self.inputs: tuple[LinguisticVariable, ...] = tuple(inputs)
         self.output = output
         self.rules: tuple[Rule, ...] = tuple(rules)
-        self.defuzzifier: Defuzzifier = defuzzifier if defuzzifier is not None else Centroid()
         self.seam: SeamPolicy = check_seam(seam)
         if not isinstance(name, str) or not name:
             raise ValueError(f"engine name must be a non-empty string, got {name!r}")
@@ -153,6 +152,7 @@ class MamdaniEngine:
         self._bank = InputBank(self.inputs)
         self._table = RuleTable(self.inputs, self.output, self.rules, self._bank)
         self._geometry = OutputGeometry(self.output)
+        self.defuzzifier = defuzzifier if defuzzifier is not None else Centroid()
         self._batch: _Batch | None = None  # compiled on the first batch call
 
     def _validate(self) -> None:
@@ -186,6 +186,17 @@ class MamdaniEngine:
                 raise ValueError(
                     f"rule {label}: output {self.output.name!r} has no terms {sorted(unknown_out)}"
                 )
+
+    @property
+    def defuzzifier(self) -> Defuzzifier:
+        """The defuzzifier; assigning one checks that it can defuzzify this output in floating
+        point (``Defuzzifier.check``: ``ValueError`` naming the term or the universe)."""
+        return self._defuzzifier
+
+    @defuzzifier.setter
+    def defuzzifier(self, defuzzifier: Defuzzifier) -> None:
+        defuzzifier.check(self._geometry)
+        self._defuzzifier = defuzzifier
 
     @property
     def input_names(self) -> tuple[str, ...]:
@@ -260,7 +271,7 @@ class MamdaniEngine:
             if x > 0.0:
                 if self.seam != "linear":
                     h = apply_seam_policy(self._geometry, h, self.seam)
-                output = self.defuzzifier.crisp(self._geometry, h)
+                output = self._defuzzifier.crisp(self._geometry, h)
                 break
         return Inference(output, strengths, activation, mu, self)
 
@@ -314,7 +325,7 @@ class MamdaniEngine:
         batch = self._batch
         # Rebuilt if the public defuzzifier or seam were reassigned; two threads may both
         # build it, and either result is the same.
-        if batch is None or batch.defuzzifier is not self.defuzzifier or batch.policy != self.seam:
+        if batch is None or batch.defuzzifier is not self._defuzzifier or batch.policy != self.seam:
             batch = self._batch = _Batch(self)
         return batch
 

@@ -102,6 +102,7 @@ class OutputGeometry:
         "minimum",
         "names",
         "order",
+        "output_name",
         "overlap_coefficients",
         "overlaps",
         "rise",
@@ -111,6 +112,7 @@ class OutputGeometry:
     def __init__(self, variable: LinguisticVariable) -> None:
         corners = [term.corners for term in variable.terms]
         self.names = variable.term_names
+        self.output_name = variable.name
         self.minimum = variable.minimum
         self.maximum = variable.maximum
         self.middle = (variable.minimum + variable.maximum) / 2.0
@@ -149,15 +151,86 @@ class OutputGeometry:
             (j, k, apex, *shape_coefficients(x1, x4, r, f))
             for j, k, x1, x4, r, f, apex in self.overlaps
         )
-        for name, c, coefficients, area, centre in zip(
-            self.names, corners, self.coefficients, self.full_areas, self.centres, strict=True
-        ):
-            if not all(math.isfinite(v) for v in (*coefficients, area, centre)):
-                raise ValueError(
-                    f"output term {name!r} of {variable.name!r}: corners {list(c)} are too large "
-                    "to defuzzify in floating point (its area or moment overflows; keep them "
-                    "within about 1e150)"
+
+    # -- what floats can defuzzify ----------------------------------------------------
+
+    def exact_overflow(self) -> str | None:
+        """Why the exact centroid (eq 7.10) of this output could answer NaN or inf in floating
+        point, or None when it cannot. A *chain* sums the closed forms (``coefficients``): for
+        activations in [0, 1] every term and overlap adds at most ``|L| + |K|`` to the area and
+        ``|P| + |Q| + |S|`` to the moment, so those sums must be finite. Any other term set is
+        integrated over the universe only -- corners beyond it (a shoulder reaching 1e160 past
+        a turn universe) never enter its sums -- and there the moment is at most
+        ``(max - min) * max(|min|, |max|)``, each piece's partial products 6 times that.
+
+        >>> from service.core.fuzzy.terms import Trapezoid
+        >>> out = lambda lo, hi, c: LinguisticVariable("y", lo, hi, [Trapezoid("T", *c)])
+        >>> OutputGeometry(out(-180, 180, (90, 150, 180, 1e160))).exact_overflow() is None
+        True
+        >>> OutputGeometry(out(0, 1e160, (0, 1, 2, 1e160))).exact_overflow()[:24]
+        "output term 'T' of 'y': "
+        """
+        if self.chain:
+            rows = [*self.coefficients, *(o[3:] for o in self.overlap_coefficients)]
+            for j, (L, K, P, Q, S) in enumerate(self.coefficients):
+                if not math.isfinite(abs(L) + abs(K)) or not math.isfinite(
+                    abs(P) + abs(Q) + abs(S)
+                ):
+                    return (
+                        f"{self._term_label(j)} are too large to defuzzify in floating point "
+                        "(the exact centroid's area or moment of the term overflows; keep them "
+                        "within about 1e150)"
+                    )
+            area = sum(abs(L) + abs(K) for L, K, _, _, _ in rows)
+            moment = sum(abs(P) + abs(Q) + abs(S) for _, _, P, Q, S in rows)
+            if not (math.isfinite(area) and math.isfinite(moment)):
+                return (
+                    f"output {self.output_name!r}: its terms together are too large to "
+                    "defuzzify in floating point (the exact centroid's sums overflow; keep "
+                    "their corners within about 1e150)"
                 )
+            return None
+        lo, hi = self.minimum, self.maximum
+        if not math.isfinite(6.0 * (hi - lo) * max(abs(lo), abs(hi))):
+            return (
+                f"output {self.output_name!r}: its universe [{lo!r}, {hi!r}] is too large to "
+                "defuzzify in floating point (the exact centroid's moment over it overflows; "
+                "keep its bounds within about 1e150)"
+            )
+        return None
+
+    def weighted_overflow(self) -> str | None:
+        """Why the area-weighted centroid (eq 7.11) of this output could answer NaN or inf in
+        floating point, or None when it cannot: it weighs every term's full area ``A`` (corners
+        beyond the universe included) and centre ``M``, so each ``A``, ``M`` and ``A M`` and
+        the sums of ``|A|`` and ``|A M|`` must be finite.
+
+        >>> from service.core.fuzzy.terms import Trapezoid
+        >>> big = LinguisticVariable("y", -180, 180, [Trapezoid("T", 90, 150, 180, 1e160)])
+        >>> OutputGeometry(big).weighted_overflow()[:24]
+        "output term 'T' of 'y': "
+        """
+        products = []
+        for j, (area, centre) in enumerate(zip(self.full_areas, self.centres, strict=True)):
+            product = area * centre
+            if not (math.isfinite(area) and math.isfinite(centre) and math.isfinite(product)):
+                return (
+                    f"{self._term_label(j)} are too large to defuzzify by the area-weighted "
+                    "centroid in floating point (its full area times its centre overflows; "
+                    "keep them within about 1e150, or use the exact centroid)"
+                )
+            products.append(abs(product))
+        if not (math.isfinite(sum(self.full_areas)) and math.isfinite(sum(products))):
+            return (
+                f"output {self.output_name!r}: its terms together are too large to defuzzify "
+                "by the area-weighted centroid in floating point (its sums overflow; keep "
+                "their corners within about 1e150, or use the exact centroid)"
+            )
+        return None
+
+    def _term_label(self, j: int) -> str:
+        corners = [self.a[j], self.b[j], self.c[j], self.d[j]]
+        return f"output term {self.names[j]!r} of {self.output_name!r}: corners {corners}"
 
     def _chain_overlaps(
         self,

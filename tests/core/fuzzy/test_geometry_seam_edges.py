@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from service.core.fuzzy.defuzzifiers import centroid, defuzzify
+from service.core.fuzzy.defaults import goal_variable, turn_variable
+from service.core.fuzzy.defuzzifiers import AreaWeightedCentroid, Centroid, centroid, defuzzify
 from service.core.fuzzy.engine import MamdaniEngine
 from service.core.fuzzy.fll import FLLError, from_fll, to_fll
 from service.core.fuzzy.geometry import OutputGeometry
@@ -81,11 +82,11 @@ def test_overlapping_active_terms_adjacent_in_centre_order_are_one_mode() -> Non
 
 
 def test_an_output_term_too_large_to_defuzzify_is_refused_not_answered_nan() -> None:
-    """Corners of 1e160 made the moment overflow: every inference answered NaN (not None,
-    not a turn), single and batch alike."""
+    """Corners of 1e160 inside a universe of 1e160 (a chain: the closed forms) made the moment
+    overflow: every inference answered NaN (not None, not a turn), single and batch alike."""
     big = LinguisticVariable("y", 0, 1e160, [Triangle("L", 0, 5e159, 1e160)])
     with pytest.raises(ValueError, match=r"'L' of 'y': corners .* are too large to defuzzify"):
-        OutputGeometry(big)
+        Centroid().check(OutputGeometry(big))
     x = LinguisticVariable("x", 0, 1, [Triangle("A", 0, 0, 1)])
     with pytest.raises(ValueError, match="too large to defuzzify"):
         MamdaniEngine([x], big, [Rule((Condition.is_("x", "A"),), ("L",))], seam="linear")
@@ -95,3 +96,49 @@ def test_an_output_term_too_large_to_defuzzify_is_refused_not_answered_nan() -> 
     text = to_fll(engine).replace("1e+150", "1e+160").replace("5e+149", "5e+159")
     with pytest.raises(FLLError, match="too large to defuzzify"):
         from_fll(text)
+
+
+def huge_shoulder_turn() -> LinguisticVariable:
+    """The default ``turn`` with TLB's shoulder reaching 1e160, far beyond the universe."""
+    terms = [
+        Trapezoid("TLB", 90, 150, 180, 1e160) if t.name == "TLB" else t
+        for t in turn_variable().terms
+    ]
+    return LinguisticVariable("turn", -180, 180, terms)
+
+
+def test_a_shoulder_far_beyond_the_universe_still_defuzzifies_by_the_exact_centroid() -> None:
+    """Not a chain, so the exact centroid integrates over [-180, 180] only: the term's own
+    area and moment (which overflow) are never used, and it answered 147.5 before ffa45e2
+    refused every such output, the area-weighted form's overflow with the exact one's."""
+    turn = huge_shoulder_turn()
+    g = OutputGeometry(turn)
+    assert not g.chain
+    assert g.exact_overflow() is None
+    goal = goal_variable()
+    rules = [Rule((Condition.is_("GRL", n),), ("TLB",)) for n in goal.term_names]
+    engine = MamdaniEngine([goal], turn, rules)
+    assert engine.infer({"GRL": 150.0}).output == 147.5
+    assert engine.infer_batch([[150.0], [0.0]]).tolist() == [147.5, 147.5]
+    # eq 7.11 does use the full area times the centre (inf): refused where it is used
+    with pytest.raises(ValueError, match=r"'TLB' of 'turn': corners .* area-weighted centroid"):
+        MamdaniEngine([goal], turn, rules, AreaWeightedCentroid())
+    with pytest.raises(ValueError, match="area-weighted centroid"):
+        engine.defuzzifier = AreaWeightedCentroid()
+    assert engine.defuzzifier == Centroid()  # the refused one is not kept
+    assert engine.infer({"GRL": 150.0}).output == 147.5
+
+
+def test_a_universe_too_large_to_integrate_over_is_refused_for_the_exact_centroid() -> None:
+    """A non-chain set is integrated over the universe: bounds of 1e160 overflow its moment."""
+    wide = LinguisticVariable(
+        "y", -1e160, 1e160, [Trapezoid("L", -1e160, -1e160, 0, 1), Trapezoid("R", -1, 0, 2, 3)]
+    )
+    g = OutputGeometry(wide)
+    assert not g.chain
+    with pytest.raises(ValueError, match=r"'y': its universe \[-1e\+160, 1e\+160\] is too large"):
+        Centroid().check(g)
+    ok = LinguisticVariable(
+        "y", -1e150, 1e150, [Trapezoid("L", -1e150, -1e150, 0, 1), Trapezoid("R", -1, 0, 2, 3)]
+    )
+    assert OutputGeometry(ok).exact_overflow() is None
