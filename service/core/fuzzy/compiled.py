@@ -10,6 +10,8 @@ the ZERO condition (it never fires).
 
 from __future__ import annotations
 
+import math
+import sys
 from collections.abc import Sequence
 from typing import NamedTuple
 
@@ -34,10 +36,18 @@ def _at_least_one(edge: float, side: float) -> tuple[float, float]:
     beyond it on the universe's side (``side`` -1: the lower edge, x >= edge; +1: the upper,
     x <= edge). The origin lies 1 beyond the edge -- or half the edge's magnitude where 1 is
     below its float spacing (an edge of 1e17: ``1e17 - 1 == 1e17``, and ``x - lo + 1`` read
-    0 at ``lo``) -- and ``den = edge - origin`` as floats compute it, so ``(edge - origin) /
-    den`` is 1 exactly and monotone rounding keeps the rest >= 1."""
+    0 at ``lo``), but no further than the largest float (an edge of 1.5e308 would put it at
+    inf, and every ramp inside at ``(x - inf) / -inf``: NaN) -- and ``den = edge - origin`` as
+    floats compute it, so ``(edge - origin) / den`` is 1 exactly and monotone rounding keeps
+    the rest >= 1.
+
+    >>> _at_least_one(0.0, -1.0), _at_least_one(1.5e308, 1.0)[0] == sys.float_info.max
+    ((-1.0, 1.0), True)
+    """
     step = 1.0 if abs(edge) < 2.0**52 else abs(edge) / 2.0
     origin = edge + side * step
+    if not math.isfinite(origin):
+        origin = side * sys.float_info.max
     return origin, edge - origin
 
 
@@ -114,9 +124,13 @@ class InputBank:
         self.hi: FloatArray = np.asarray([v.maximum for v in inputs] or [1.0])
         self.steps = tuple(steps)
         self.offsets = tuple(offsets)
-        # Ramps this steep overflow to +-inf away from the term; harmless (clipped), but numpy
-        # would warn, so such banks compute under errstate (other banks pay nothing for it).
-        self.steep = bool(np.abs(self.den2).min() < 1e-250)
+        # Ramps this steep overflow to +-inf away from the term, as does ``x - origin`` on a
+        # universe spanning most of the floats (an origin capped at the largest float);
+        # harmless (clipped), but numpy would warn, so such banks compute under errstate
+        # (other banks pay nothing for it).
+        with np.errstate(over="ignore"):
+            reach = np.maximum(np.abs(self.lo), np.abs(self.hi))[self.idx2] + np.abs(self.origin2)
+        self.steep = bool(np.abs(self.den2).min() < 1e-250) or not bool(np.isfinite(reach).all())
 
     @property
     def one(self) -> int:

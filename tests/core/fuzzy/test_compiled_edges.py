@@ -77,3 +77,29 @@ def test_shoulders_at_the_ends_of_a_universe_far_from_0_are_1_there() -> None:
             assert engine.infer({"x": value}).strengths == want
             assert tuple(engine.strengths_batch([[value]])[0]) == want
             assert engine.infer({"x": value}).memberships["x"] == x.fuzzify(value)
+
+
+def test_shoulders_of_a_universe_near_the_largest_float_keep_inputs_finite() -> None:
+    """The ramp of a vertical edge at ``hi`` starts half the edge's magnitude beyond it: for an
+    edge above about 1.2e308 that is inf, and every ramp inside read ``(x - inf) / -inf``,
+    NaN: on [0, 1.5e308] an interior input answered None (0.222 before 2a79e73), the batch
+    NaN. The origin now stops at the largest float."""
+    for lo, hi in ((0.0, 1.5e308), (-1.7e308, 0.0), (-1.5e308, 1.5e308)):
+        a, b = lo / 2 + hi / 4, hi / 2 if hi > 0 else lo / 4
+        x = LinguisticVariable(
+            "x", lo, hi, [Trapezoid("A", lo, lo, a, b), Trapezoid("B", a, b, hi, hi)]
+        )
+        y = LinguisticVariable(
+            "y", -1, 1, [Trapezoid("L", -1, -1, 0, 1), Trapezoid("R", -1, 0, 1, 1)]
+        )
+        rules = [
+            Rule((Condition.is_("x", "A"),), ("L",)),
+            Rule((Condition.is_("x", "B"),), ("R",)),
+            Rule((), ("R",), weights=(0.25,)),
+        ]
+        engine = MamdaniEngine([x], y, rules, seam="linear")
+        for value in (lo, hi, lo / 2 + hi / 2, a, b):
+            single = engine.infer({"x": value})
+            assert single.memberships["x"] == x.fuzzify(value), (lo, hi, value)
+            assert single.output is not None
+            assert engine.infer_batch([[value]])[0] == single.output

@@ -5,6 +5,7 @@ eq 7.9; docs/fuzzy.md "Batch evaluation"), on universes near 0 and far from it."
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 from hypothesis import given, settings
@@ -16,9 +17,24 @@ from service.core.fuzzy.rules import Condition, Rule
 from service.core.fuzzy.terms import Trapezoid, Triangle
 from service.core.fuzzy.variables import LinguisticVariable
 
-UNIVERSES = [(0.0, 1023.0), (-180.0, 180.0), (1e17, 2e17), (-3e17, -1e17), (-1.0, 1.0)]
-"""The distance and angle universes, and universes so far from 0 that 1 is below their float
-spacing (``1e17 - 1 == 1e17``)."""
+UNIVERSES = [
+    (0.0, 1023.0),
+    (-180.0, 180.0),
+    (1e17, 2e17),
+    (-3e17, -1e17),
+    (-1.0, 1.0),
+    (0.0, 1.5e308),
+    (-1.7e308, 0.0),
+]
+"""The distance and angle universes, universes so far from 0 that 1 is below their float
+spacing (``1e17 - 1 == 1e17``), and universes reaching so near the largest float that half
+their edge beyond it is inf (a vertical edge's ramp origin there made every input NaN)."""
+BIG = sys.float_info.max
+
+
+def _finite(x: float) -> float:
+    """``x`` within the floats (corners and inputs drawn beyond a universe near the largest)."""
+    return min(max(x, -BIG), BIG)
 
 
 @st.composite
@@ -27,9 +43,9 @@ def terms(draw: st.DrawFn, name: str, low: float, high: float) -> Trapezoid | Tr
     edges, zero-width cores and triangles."""
     span = high - low
     corner = st.one_of(
-        st.sampled_from([low, high, low - span / 10, high + span / 10]),
-        st.integers(int(low - span / 5), int(high + span / 5)).map(float),
-        st.floats(low - span / 5, high + span / 5),
+        st.sampled_from([low, high, _finite(low - span / 10), _finite(high + span / 10)]),
+        st.integers(int(_finite(low - span / 5)), int(_finite(high + span / 5))).map(float),
+        st.floats(_finite(low - span / 5), _finite(high + span / 5)),
     )
     a, b, c, d = sorted(draw(st.lists(corner, min_size=4, max_size=4)))
     if draw(st.booleans()):
@@ -115,7 +131,7 @@ def test_compiled_single_and_batch_equal_the_textbook_at_breakpoints_and_edges(
             row.append(
                 data.draw(
                     st.sampled_from(points)
-                    | st.floats(v.minimum - span / 10, v.maximum + span / 10)
+                    | st.floats(_finite(v.minimum - span / 10), _finite(v.maximum + span / 10))
                     | st.sampled_from([math.nextafter(p, math.inf) for p in points])
                     | st.sampled_from([math.nextafter(p, -math.inf) for p in points])
                 )
