@@ -22,6 +22,7 @@ from service.api.schemas import (
 )
 from service.api.views import read_world
 from service.core.knowledge import KnowledgeBase
+from service.core.rules import RENDERING_REVISIONS
 from service.core.rules_diff import RuleChange, diff_rules
 
 router = APIRouter(tags=["rules"], route_class=CheckedRoute)
@@ -37,10 +38,14 @@ def etag_for(kb: str, world: int, version: int, fmt: str, content: str) -> str:
     return f'"{kb}-w{world}-v{version}-{fmt}-{content}"'
 
 
-def content_tag(config_json: str, k: KnowledgeBase, world: int) -> str:
-    """16 hex digits of sha256 over the knowledge base's configuration and the world's content
-    hash (cached per version): what a rendering of that world depends on."""
-    digest = hashlib.sha256(f"{config_json}\n{k.content_hash(world)}".encode())
+def content_tag(config_json: str, k: KnowledgeBase, world: int, fmt: str) -> str:
+    """16 hex digits of sha256 over the knowledge base's configuration, the world's content
+    hash (cached per version) and the revision of the ``fmt`` rendering
+    (``RENDERING_REVISIONS``): what a rendering of that world depends on. Without the revision,
+    a release rendering the same rules otherwise (7327b04: ``(1.00)`` became ``(>0.99)``) sent
+    them under the old ETag: caches got a 304 for the old body."""
+    revision = RENDERING_REVISIONS[fmt]
+    digest = hashlib.sha256(f"{config_json}\n{k.content_hash(world)}\n{fmt} {revision}".encode())
     return digest.hexdigest()[:16]
 
 
@@ -88,7 +93,7 @@ def rules(
     config = rt.config_json
     with rt.reading() as knowledge:
         known = knowledge.version(w)
-        known_tag = content_tag(config, knowledge, w)
+        known_tag = content_tag(config, knowledge, w, format)
     if format == "fll" and rt.mode != "fuzzy":
         raise validation_error(
             ("query", "format"),
@@ -100,7 +105,7 @@ def rules(
             etag = etag_for(kb, w, known, format, known_tag)
         else:
             with rt.at_version(w, version) as past:
-                etag = etag_for(kb, w, version, format, content_tag(config, past, w))
+                etag = etag_for(kb, w, version, format, content_tag(config, past, w, format))
         # every If-None-Match line: a list field may come on several (RFC 9110 §5.3)
         if _matches(", ".join(request.headers.getlist("if-none-match")), etag):
             return Response(status_code=304, headers={"ETag": etag})
@@ -113,7 +118,7 @@ def rules(
             body: Any = k.rules_json(w, newest=live)
         else:
             body = k.rules_fll(w) if format == "fll" else k.rules_text(w, newest=live)
-        tag = content_tag(config, k, w)
+        tag = content_tag(config, k, w, format)
         shown = k.cv_version(w) if live and format != "fll" else None
         if shown is not None and shown != k.version(w):  # an earlier version's accuracy:
             tag += f"-cv{shown}"  # not the ETag of the rendering with this version's

@@ -154,6 +154,15 @@ def antecedent_text(conditions: Sequence[Condition], domains: Mapping[str, Seque
     return " AND ".join(condition_text(c, domains[c.variable]) for c in conditions) or "TRUE"
 
 
+RENDERING_REVISIONS: Mapping[str, int] = {"text": 2, "json": 1, "fll": 1}
+"""The revision of each rendering of a world's rules (``GET /rules``'s ``format``): bump it
+whenever the same rules render differently in that format (text 2: 7327b04, a frequency never
+reads ``(0.00)``/``(1.00)`` nor a CV accuracy ``100.0%``/``0.0%`` unless exact). The rules'
+strong ETag covers it (``service.api.rules.content_tag``), so a cache holding a body of an
+earlier rendering re-downloads it once after the upgrade, and two replicas of a rolling deploy
+never send different bodies under one ETag."""
+
+
 def frequency_text(share: float) -> str:
     """A class's relative frequency to two decimals, never rounded to a certainty it is not:
     a share above 0 that would read ``0.00`` reads ``<0.01``, one below 1 that would read
@@ -247,10 +256,10 @@ def build_rules(
     return out
 
 
-def _percent(value: float) -> str:
+def percent_text(value: float) -> str:
     """A percentage to one decimal that does not round to 100.0% or 0.0% unless exact.
 
-    >>> _percent(96.66), _percent(99.96), _percent(100.0), _percent(0.04)
+    >>> percent_text(96.66), percent_text(99.96), percent_text(100.0), percent_text(0.04)
     ('96.7%', '>99.9%', '100.0%', '<0.1%')
     """
     text = f"{value:.1f}"
@@ -282,7 +291,7 @@ class RulesHeader:
         if self.cv_accuracy is None or not math.isfinite(self.cv_accuracy):
             cv = f"{self.folds}-fold CV accuracy n/a"
         else:
-            cv = f"{self.folds}-fold CV accuracy {_percent(self.cv_accuracy)}"
+            cv = f"{self.folds}-fold CV accuracy {percent_text(self.cv_accuracy)}"
             if self.cv_version is not None and self.cv_version != self.version:
                 cv += f" (of version {self.cv_version})"
         parts = [

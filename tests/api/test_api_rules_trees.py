@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import re
 import shutil
 from pathlib import Path
 from typing import Any
 
+import pytest
 from fastapi.testclient import TestClient
 
 from service.core.knowledge import Experience, KnowledgeBase
@@ -71,6 +73,38 @@ def test_etag_and_if_none_match(client: TestClient, bodies: Any) -> None:
     stale = client.get("/rules/w0", headers={"If-None-Match": now.headers["etag"]})
     assert stale.status_code == 200
     assert etag_of("default", 0, 4, "text").fullmatch(stale.headers["etag"])
+
+
+def test_the_same_rules_rendered_by_another_release_are_not_a_304(
+    client: TestClient, bodies: Any, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """7327b04 changed the text of the same rules ('(1.00)' -> '(>0.99)', '100.0%' ->
+    '>99.9%') while the ETag hashed the configuration and the tree only: a cache holding the
+    old body got a 304, and in a rolling deploy two replicas sent different bodies under one
+    strong ETag. The ETag now covers the format's rendering revision."""
+    learn_three(client, bodies)
+    rt = client.app.state.fdt.registry.get("default")  # type: ignore[attr-defined]
+    with rt.reading() as k:
+        tree = k.content_hash(0)
+    earlier = hashlib.sha256(f"{rt.config_json}\n{tree}".encode()).hexdigest()[:16]
+    for fmt in ("text", "json", "fll"):  # the ETags the release before this one sent
+        old_tag = f'"default-w0-v3-{fmt}-{earlier}"'
+        r = client.get("/rules/w0", params={"format": fmt}, headers={"If-None-Match": old_tag})
+        assert r.status_code == 200, fmt
+        assert r.headers["etag"] != old_tag
+        again = client.get(
+            "/rules/w0", params={"format": fmt}, headers={"If-None-Match": r.headers["etag"]}
+        )
+        assert again.status_code == 304
+    text = client.get("/rules/w0").headers["etag"]
+    json_tag = client.get("/rules/w0", params={"format": "json"}).headers["etag"]
+    from service.core.rules import RENDERING_REVISIONS  # after the old tags: none before
+
+    monkeypatch.setitem(RENDERING_REVISIONS, "text", RENDERING_REVISIONS["text"] + 1)
+    bumped = client.get("/rules/w0", headers={"If-None-Match": text})
+    assert bumped.status_code == 200  # a bumped revision: a new tag, the old one not revalidated
+    assert bumped.headers["etag"] != text
+    assert client.get("/rules/w0", params={"format": "json"}).headers["etag"] == json_tag
 
 
 def test_the_same_version_with_other_rules_after_a_restore_is_not_a_304(
