@@ -18,6 +18,7 @@ from fastapi.responses import HTMLResponse
 from jinja2 import Environment, FileSystemLoader, StrictUndefined
 from markupsafe import Markup
 
+from service.core.rules import frequency_text, percent_text
 from service.ui.prune_view import describe
 from service.ui.static import static_url
 
@@ -50,14 +51,27 @@ def link(path: str, **params: Any) -> str:
 
 
 def percent(value: float | None) -> str:
-    """``96.7%``, or ``n/a``.
+    """``96.7%``, or ``n/a``; never rounded to a certainty it is not, as the rules' header
+    reads it (``percent_text``: 99.96 is ``>99.9%``, not ``100.0%``).
 
-    >>> percent(96.66), percent(None)
-    ('96.7%', 'n/a')
+    >>> percent(96.66), percent(None), percent(99.96), percent(0.04), percent(100.0)
+    ('96.7%', 'n/a', '>99.9%', '<0.1%', '100.0%')
     """
     if value is None or not math.isfinite(value):
         return "n/a"
-    return f"{value:.1f}%"
+    return percent_text(value)
+
+
+def frequency(value: float | None) -> str:
+    """A class's leaf frequency as the rules' text reads it (``frequency_text``: 1 in 400 is
+    ``<0.01``, not ``0.00``), or an em dash for none.
+
+    >>> frequency(0.625), frequency(1 / 400), frequency(399 / 400), frequency(None)
+    ('0.62', '<0.01', '>0.99', '—')
+    """
+    if value is None:
+        return "—"
+    return frequency_text(value)
 
 
 def when(value: datetime | None) -> str:
@@ -174,6 +188,7 @@ def environment() -> Environment:
     env.globals["link"] = link
     env.globals["static_url"] = static_url
     env.filters["percent"] = percent
+    env.filters["frequency"] = frequency
     env.filters["when"] = when
     env.filters["number"] = number
     env.filters["plural"] = plural

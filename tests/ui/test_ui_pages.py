@@ -6,12 +6,13 @@ from __future__ import annotations
 import random
 import re
 import xml.etree.ElementTree as ET
+from html import unescape
 from typing import Any
 
 import pytest
 
 from service.ui import pages as ui_pages
-from service.ui.render import CSP
+from service.ui.render import CSP, environment
 from service.ui.static import STATIC
 
 Taught = Any
@@ -983,3 +984,34 @@ def test_a_world_that_learned_but_holds_no_example_does_not_say_it_learned_nothi
     assert "No rules yet: this world has learned nothing." in text_of(
         client.get("/ui/worlds/w2").text
     )
+
+
+def test_the_decision_page_reads_leaf_frequencies_as_the_rule_text_does(
+    make_ui_client: Any,
+) -> None:
+    """A leaf of 399 TFW and 1 TSR: the fired rule's text says ``TFW (>0.99) or TSR (<0.01)``
+    (``frequency_text``) while the table beside it read ``TFW 1.00, TSR 0.00``."""
+    client = make_ui_client()
+    percept = {"sensors": [0] * 6, "goal_angle": 0.0}
+    experiences = [{"percept": percept, "action": "TFW", "useful": True}] * 399
+    experiences.append({"percept": percept, "action": "TSR", "useful": True})
+    for start in range(0, 400, 100):
+        learned = client.post("/learn", json=experiences[start : start + 100])
+        assert learned.status_code == 200, learned.text
+    answer = client.post("/decide", json=percept).json()
+    (rule,) = answer["rules"]
+    assert "TFW (>0.99) or TSR (<0.01)" in rule["text"]
+    html = client.get(f"/ui/decisions/{answer['decision_id']}").text
+    table = unescape(text_of(html.split('id="fired-rules"')[1].split("</table>")[0]))
+    assert "TFW >0.99, TSR <0.01" in table
+    assert "TFW 1.00, TSR 0.00" not in table
+
+
+def test_cv_accuracies_on_the_pages_never_round_to_a_certainty() -> None:
+    """The overview and world pages' ``percent`` showed 99.96 as ``100.0%`` where the rules'
+    header says ``>99.9%`` (``percent_text``)."""
+    env = environment()
+    shown = env.from_string("{{ a|percent }} {{ b|percent }} {{ c|percent }} {{ d|percent }}")
+    rendered = shown.render(a=99.96, b=0.04, c=100.0, d=None)
+    assert unescape(rendered) == ">99.9% <0.1% 100.0% n/a"
+    assert unescape(env.from_string("{{ f|frequency }}").render(f=1 / 400)) == "<0.01"
