@@ -89,8 +89,15 @@ def safe_next(target: str | None) -> str:
     ('/ui', '/ui', '/ui')
     >>> safe_next("/ui?token=x"), safe_next("/ui/decisions?kb=a&%74oken=x&token&kb2=b#rule-R1")
     ('/ui', '/ui/decisions?kb=a&kb2=b#rule-R1')
+
+    A control character, DEL or a space is refused whole: browsers drop tabs, CR and LF from an
+    address as they parse it, so ``/ui?to<TAB>ken=x`` kept its parameter here and was followed
+    as ``/ui?token=x``, and ``/ui/.<TAB>./docs`` as ``/docs``.
+
+    >>> safe_next("/ui?to\tken=x"), safe_next("/ui/.\t./docs"), safe_next("/ui?kb=a b")
+    ('/ui', '/ui', '/ui')
     """
-    if not target or any(c in target for c in "\\\r\n"):
+    if not target or "\\" in target or any(ord(c) < 0x21 or c == "\x7f" for c in target):
         return "/ui"
     path = target.split("?", 1)[0].split("#", 1)[0]
     if path != "/ui" and not path.startswith("/ui/"):

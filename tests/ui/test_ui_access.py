@@ -402,6 +402,25 @@ def test_safe_next_drops_every_token_parameter() -> None:
     assert safe_next("/ui?tokens=1&my_token=2") == "/ui?tokens=1&my_token=2"
 
 
+@pytest.mark.parametrize(
+    "target", ["/ui?to\tken=a", "/ui?\ttoken=a", "/ui?token\t=a", "/ui/.\t./docs", "/ui?a=\x7f"]
+)
+def test_safe_next_refuses_what_browsers_drop_from_an_address(target: str) -> None:
+    """Browsers drop tabs (and CR, LF) from an address as they parse it: ``/ui?to<TAB>ken=a``
+    kept its parameter here and was followed as ``/ui?token=a`` (the login CSRF again), and
+    ``/ui/.<TAB>./docs`` as ``/docs``."""
+    assert safe_next(target) == "/ui"
+
+
+def test_a_next_with_a_tab_in_token_leads_nowhere_that_logs_in(make_ui_client: Any) -> None:
+    client = make_ui_client(tokens="victim:read;attacker:read")
+    client.cookies.set("fdt_token", "victim", path="/ui")
+    attack = "/ui/login?token=attacker&next=/ui%3Fto%09ken%3Dattacker"
+    asked = client.get(attack, headers=CROSS, follow_redirects=False)
+    assert re.findall(r'<a href="([^"]*)">Open the page without it', asked.text) == ["/ui"]
+    assert "ken=attacker" not in asked.text
+
+
 ATTACK = "/ui/login?token=attacker&next=/ui%3Ftoken%3Dattacker"
 SAME_ORIGIN = {"Origin": "http://testserver", "Sec-Fetch-Site": "same-origin"}
 
