@@ -613,6 +613,12 @@ def test_a_leaf_whose_rule_is_already_the_hash_shows_it(
     leaf.click()
     rule.wait_for(state="visible", timeout=5_000)
     assert page.locator("#rule-filter-status").inner_text() == "All 5 rules shown."
+    # a leaf opened in another tab (Ctrl-click) left the filter of this one cleared
+    apply_filter(page, "TRI")
+    leaf.click(modifiers=["Control"])
+    page.wait_for_timeout(300)
+    assert page.input_value("#rule-filter") == "TRI"
+    assert rule.is_hidden()
     assert not errors
     context.close()
 

@@ -84,6 +84,8 @@
     };
     window.addEventListener("hashchange", function () { reveal(location.hash); });
     document.addEventListener("click", function (event) {
+      // a link opened in another tab or window leaves this page's filter as it is
+      if (event.button !== 0 || event.ctrlKey || event.metaKey || event.shiftKey || event.altKey) { return; }
       var link = event.target.closest ? event.target.closest('a[href^="#rule-"]') : null;
       if (link) { reveal(link.getAttribute("href")); }
     });
