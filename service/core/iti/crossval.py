@@ -145,6 +145,9 @@ def fold_reports(
         raise ValueError(f"folds must be an integer >= 2, not {folds!r}")
     if folds > len(data):
         raise ValueError(f"folds ({folds}) must not exceed the number of examples ({len(data)})")
+    if isinstance(seed, bool) or not isinstance(seed, int):
+        # random.Random(None) seeds from the clock: the folds would differ from run to run
+        raise ValueError(f"seed must be an integer (the folds are a function of it), not {seed!r}")
     order = sorted(set(views))
     rows: dict[bool, list[FoldResult]] = {v: [] for v in order}
     tree = ITITree.batch(attributes, data, metric, lazy=True)

@@ -89,6 +89,17 @@ def test_fold_reports_name_bad_folds() -> None:
         fold_reports([Attribute("a", "symbolic")], ex, folds=4)
 
 
+@pytest.mark.parametrize("seed", [None, True, 1.5, "7"])
+def test_a_seed_that_is_not_an_integer_is_refused_naming_it(seed: Any) -> None:
+    """``random.Random(None)`` seeds from the clock: the folds, and with them every report,
+    changed from run to run although cross-validation is documented as deterministic."""
+    ex = [({"a": "x"}, "p"), ({"a": "y"}, "q")] * 4
+    with pytest.raises(ValueError, match="seed must be an integer"):
+        fold_reports([Attribute("a", "symbolic")], ex, folds=2, seed=seed)
+    with pytest.raises(ValueError, match="seed must be an integer"):
+        cross_validate([Attribute("a", "symbolic")], ex, folds=2, seed=seed)
+
+
 def retrained_report(
     attributes: list[Attribute],
     data: list[tuple[dict[str, Any], str]],
