@@ -25,7 +25,8 @@ from __future__ import annotations
 
 import hashlib
 import json
-from typing import TYPE_CHECKING, Any
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from .attributes import Attribute, check_label, normalise_value, row_sort_key
 from .metrics import check_metric
@@ -33,6 +34,8 @@ from .nodes import Node, RowKey
 
 if TYPE_CHECKING:
     from .tree import ITITree
+
+T = TypeVar("T")
 
 FORMAT = "fdt-iti"
 VERSION = 1
@@ -143,6 +146,14 @@ def _field(d: Any, key: str, where: str) -> Any:
     return d[key]
 
 
+def _located(check: Callable[..., T], where: str, *args: Any) -> T:
+    """``check(*args)``, its ValueError prefixed with the document position ``where``."""
+    try:
+        return check(*args)
+    except ValueError as e:
+        raise ValueError(f"{where}: {e}") from None
+
+
 def _collect(node: Any, attributes: list[Attribute], where: str, out: dict[RowKey, int]) -> None:
     """Add the leaf instances below ``node`` to ``out`` (true branches first, with an explicit
     stack); their counts must total below ``MAX_COUNT``."""
@@ -165,8 +176,11 @@ def _collect(node: Any, attributes: list[Attribute], where: str, out: dict[RowKe
             values = _field(item, "values", here)
             if not isinstance(values, list) or len(values) != len(attributes):
                 raise ValueError(f"{here}.values: must be a list of {len(attributes)} values")
-            row = tuple(normalise_value(a, v) for a, v in zip(attributes, values, strict=True))
-            label = check_label(_field(item, "label", here))
+            row = tuple(
+                _located(normalise_value, f"{here}.values[{i}]", a, v)
+                for i, (a, v) in enumerate(zip(attributes, values, strict=True))
+            )
+            label = _located(check_label, f"{here}.label", _field(item, "label", here))
             count = _field(item, "count", here)
             if isinstance(count, bool) or not isinstance(count, int) or not 1 <= count < MAX_COUNT:
                 raise ValueError(f"{here}.count: must be a positive integer below 2**31")
@@ -193,7 +207,12 @@ def tree_from_json(d: Any) -> ITITree:
     if not isinstance(raw, list):
         raise ValueError("document.attributes: must be a list")
     attributes = [
-        Attribute(_field(a, "name", f"attributes[{i}]"), _field(a, "kind", f"attributes[{i}]"))
+        _located(
+            Attribute,
+            f"document.attributes[{i}]",
+            _field(a, "name", f"document.attributes[{i}]"),
+            _field(a, "kind", f"document.attributes[{i}]"),
+        )
         for i, a in enumerate(raw)
     ]
     items: dict[RowKey, int] = {}

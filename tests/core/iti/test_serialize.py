@@ -81,6 +81,45 @@ def test_malformed_documents_are_rejected_naming_the_field(mutate: Any, message:
         ITITree.from_json(doc)
 
 
+def _leaf(node: dict[str, Any]) -> dict[str, Any]:
+    while "test" in node:
+        node = node["true"]
+    return node
+
+
+@pytest.mark.parametrize(
+    ("mutate", "message"),
+    [
+        (
+            lambda d: _leaf(d["root"])["instances"][0]["values"].__setitem__(0, 7),
+            r"^root(\.true)*\.instances\[0\]\.values\[0\]: attribute 's' is symbolic",
+        ),
+        (
+            lambda d: _leaf(d["root"])["instances"][0].update(label=""),
+            r"^root(\.true)*\.instances\[0\]\.label: label must be a non-empty string",
+        ),
+        (
+            lambda d: d["attributes"][0].update(kind="fuzzy"),
+            r"^document\.attributes\[0\]: Attribute 's': kind must be",
+        ),
+        (
+            lambda d: d["attributes"][0].update(name=""),
+            r"^document\.attributes\[0\]: Attribute\.name must be",
+        ),
+        (lambda d: d["attributes"][0].pop("kind"), r"^document\.attributes\[0\]: missing field"),
+    ],
+)
+def test_a_bad_value_label_or_attribute_is_named_by_its_place_in_the_document(
+    mutate: Any, message: str
+) -> None:
+    """The value, label and attribute checks said what was wrong but not where: a document
+    with many leaves gave no way to find the instance."""
+    doc = copy.deepcopy(ITITree.batch(ATTRIBUTES, examples(2)).to_json())
+    mutate(doc)
+    with pytest.raises(ValueError, match=message):
+        ITITree.from_json(doc)
+
+
 @pytest.mark.parametrize(
     "rows", [[("a", "p"), ("b", "p"), ("c", "p")], [("a", "p"), ("a", "q"), ("a", "r")]]
 )
