@@ -299,71 +299,143 @@ def fresh_database(out: Path) -> Path:
 
 
 EARLIER_DATABASE = ".fdt-earlier.sqlite3"
-"""Where the earlier run's ``fdt.sqlite3`` waits while the new run's service starts."""
+"""Where the earlier run's ``fdt.sqlite3`` waits while the new run's service starts, until
+the new run has left its note ``unfinished.md`` (:func:`clear_previous_run`)."""
 SQLITE_SUFFIXES = ("", "-wal", "-shm")
 
 
 def _database_files(out: Path, name: str) -> list[tuple[Path, Path]]:
-    """(``fdt.sqlite3`` file, its set-aside name) for the database and its ``-wal``/``-shm``."""
+    """(``fdt.sqlite3`` file, its set-aside name) for the database and its ``-wal``/``-shm``:
+    the main file first."""
     return [(out / f"{DATABASE}{x}", out / f"{name}{x}") for x in SQLITE_SUFFIXES]
+
+
+def earlier_database_aside(out: Path) -> bool:
+    """Whether an earlier database is set aside: its main file is (moved last, put back first,
+    so its ``-wal``/``-shm`` aside without it are strays of an interrupted move)."""
+    return (out / EARLIER_DATABASE).exists()
+
+
+def _return_strays(out: Path) -> None:
+    """Put back an aside ``-wal``/``-shm`` whose main file was not set aside (a set-aside or a
+    restore interrupted half-way): it belongs to the live ``fdt.sqlite3``. A live one already
+    there is kept (the aside one no longer matches the database) and the stray goes. With
+    the main file aside too they are its own, and stay."""
+    if earlier_database_aside(out):
+        return
+    for path, aside in _database_files(out, EARLIER_DATABASE)[1:]:
+        if aside.exists():
+            if path.exists():
+                aside.unlink()
+            else:
+                os.replace(aside, path)
 
 
 def set_earlier_database_aside(out: Path) -> None:
     """Move the earlier run's ``fdt.sqlite3`` (and ``-wal``, ``-shm``; :func:`check_output`
-    first) to ``EARLIER_DATABASE``, so a service that fails to start leaves it as it was. One
-    already set aside (a run killed while its service started) is the earlier run's: it is
-    kept, and the ``fdt.sqlite3`` of that killed start, made anew, goes."""
+    first) to ``EARLIER_DATABASE``, so a service that fails to start leaves it as it was: the
+    ``-wal`` and ``-shm`` first, the main file last, so that an interruption half-way leaves
+    the database in place (its strays aside are put back by the next run) and never the main
+    file aside with its ``-wal`` live, where the next run would take it for a new one.
+
+    One already set aside (a run killed before it left its note) is the earlier run's: it is
+    kept, and the live ``fdt.sqlite3`` of that killed run, made anew, goes; a live ``-wal`` or
+    ``-shm`` with no live main file beside it was not made anew (:func:`fresh_database` makes
+    the main file first): it is the earlier one's, left by a set-aside that moved the main
+    file first (as before 2026-12-16), and joins it."""
     pairs = _database_files(out, EARLIER_DATABASE)
-    if any(aside.exists() for _, aside in pairs):
+    (main, main_aside), others = pairs[0], pairs[1:]
+    if main_aside.exists():
+        if not main.exists():
+            for path, aside in others:
+                if path.exists() and not aside.exists():
+                    os.replace(path, aside)
         for path, _ in pairs:
             path.unlink(missing_ok=True)
         return
-    for path, aside in pairs:
+    _return_strays(out)
+    for path, aside in (*others, pairs[0]):
         if path.exists():
             os.replace(path, aside)
 
 
-def restore_earlier_database(out: Path) -> None:
-    """Put the set-aside database back in place of the new one (the new service did not
-    start); nothing happens when none was set aside."""
-    pairs = _database_files(out, EARLIER_DATABASE)
-    if not any(aside.exists() for _, aside in pairs):
-        return
-    for path, aside in pairs:
+def discard_new_database(out: Path) -> None:
+    """Delete the live ``fdt.sqlite3`` (``-wal`` and ``-shm`` first), this run's own: its
+    service did not start, or the run ended before it began writing."""
+    for path, _ in reversed(_database_files(out, EARLIER_DATABASE)):
         path.unlink(missing_ok=True)
+
+
+def restore_earlier_database(out: Path) -> None:
+    """Put the set-aside database back in place of the new one, this run's (it ended before
+    it began writing: its service did not start, a Ctrl-C, an error), or, with none set aside
+    (there was no earlier database), delete the new one: the folder is left as it was, but for
+    ``service.log``, which says why. Call it only once :func:`set_earlier_database_aside` has
+    returned (the live files are then this run's). The new files go first; the main file comes
+    back before its ``-wal``/``-shm`` (strays the next run puts back)."""
+    discard_new_database(out)
+    if not earlier_database_aside(out):
+        return
+    for path, aside in _database_files(out, EARLIER_DATABASE):
         if aside.exists():
             os.replace(aside, path)
 
 
 def drop_earlier_database(out: Path) -> None:
-    """The new service answers: the earlier run's database goes, as every run makes its own."""
-    for _, aside in _database_files(out, EARLIER_DATABASE):
+    """The new run has begun writing (its note is there): the earlier run's database goes, as
+    every run makes its own; the main file last, so a half-done drop is still set aside."""
+    for _, aside in reversed(_database_files(out, EARLIER_DATABASE)):
         aside.unlink(missing_ok=True)
 
 
+Commit = Callable[[], None]
+"""What :func:`service_at` yields for the run to call once it has left its note
+``unfinished.md``: the earlier run's database may then go."""
+
+
 @contextmanager
-def service_at(config: DemoConfig) -> Iterator[tuple[str, ServiceProcess | None]]:
+def service_at(config: DemoConfig) -> Iterator[tuple[str, ServiceProcess | None, Commit]]:
     """The base URL of the service to train: ``config.url``, or a fresh local one (on a new
-    ``fdt.sqlite3``; :func:`check_output` first). The earlier run's database is set aside
-    until the new service answers, and put back when it does not start (until 2026-12-16 it
-    was deleted first, and a failed start lost it)."""
+    ``fdt.sqlite3``; :func:`check_output` first), with its process and ``commit``.
+
+    The earlier run's database is set aside until the run calls ``commit`` (right after
+    :func:`clear_previous_run`, which leaves the note ``unfinished.md``): a run that ends
+    before that (its service does not start, Ctrl-C, an error) stops its service, then puts
+    the earlier database back (or, with none, deletes its own new one), so the earlier
+    run's report never stands beside another run's database. Until 2026-12-16 the earlier
+    database was dropped as soon as the service answered, and before that deleted first."""
     if config.url:
-        yield config.url.rstrip("/"), None
+        yield config.url.rstrip("/"), None, lambda: None
         return
+    out = config.output
     check_output(config)
-    set_earlier_database_aside(config.output)
+    process: ServiceProcess | None = None
+    set_aside = committed = False
+
+    def commit() -> None:
+        nonlocal committed
+        committed = True  # the run's note is there: from now on the folder is this run's
+        drop_earlier_database(out)
+
     try:
-        database = fresh_database(config.output)
-        process = ServiceProcess(database, config.output / "service.log")
+        set_earlier_database_aside(out)
+        set_aside = True
+        database = fresh_database(out)
+        process = ServiceProcess(database, out / "service.log")
         process.start()  # a failed start stops its child before it raises
-    except BaseException:
-        restore_earlier_database(config.output)
-        raise
-    drop_earlier_database(config.output)
-    try:
-        yield process.base_url, process
+        yield process.base_url, process, commit
     finally:
-        process.stop()
+        try:
+            if process is not None:
+                process.stop()  # before its database is touched
+        finally:
+            if not committed:
+                if set_aside or not (out / DATABASE).exists():
+                    # interrupted as the main file went aside (it goes last) or as a killed
+                    # run's new one went: the live files are none or this run's
+                    restore_earlier_database(out)
+                else:
+                    _return_strays(out)  # interrupted before the main file went aside
 
 
 FRESH_NAME_TRIES = 10
@@ -730,15 +802,23 @@ def unfinished_note(command: str) -> str:
     )
 
 
-def clear_previous_run(out: Path, command: str = "python -m sim_client demo") -> int:
+def clear_previous_run(
+    out: Path,
+    command: str = "python -m sim_client demo",
+    noted: Callable[[], None] | None = None,
+) -> int:
     """Start this run's writing in ``out``: leave the note ``unfinished.md`` there, then delete
     what an earlier demo left (a quick run after a full one would otherwise leave the full
     one's pictures beside its own, and a run stopped half-way the earlier report beside its
     own files): its ``report.md`` and ``results.json``, and the pictures, step logs and rules
     files of the demo's own names (``WRITTEN``, none in deeper folders), only when ``out``
-    holds a demo's (:func:`holds_a_demo`). Returns how many files went."""
+    holds a demo's (:func:`holds_a_demo`). ``noted`` is called once the note is written
+    (:func:`service_at`'s ``commit``: the folder is now plainly this run's, and the earlier
+    run's database may go). Returns how many files went."""
     earlier = holds_a_demo(out)  # before the note, which would make any folder a demo's
     (out / UNFINISHED).write_text(unfinished_note(command), encoding="utf-8")
+    if noted is not None:
+        noted()
     if not earlier:
         return 0
     gone = 0
@@ -764,7 +844,7 @@ def run_demo(config: DemoConfig) -> DemoOutcome:
     pictures = out / "pictures"
     plan = demo_plan(config.quick, config.seed)
     fuzzy_log, crisp_log = TrainingLog(), TrainingLog()
-    with service_at(config) as (base_url, process):
+    with service_at(config) as (base_url, process, commit):
         pid = None if process is None else process.pid
         say(f"service at {base_url}" + ("" if process is None else f" (pid {pid})"))
         with FDTClient(base_url, token=config.token, timeout=120) as admin:
@@ -776,7 +856,8 @@ def run_demo(config: DemoConfig) -> DemoOutcome:
         # to start (no answer at --url, a refused token) leaves the earlier one whole (and
         # makes no folder with --url)
         out.mkdir(parents=True, exist_ok=True)
-        if gone := clear_previous_run(out, demo_command_line(config)):
+        # the earlier run's database goes once the note is there (commit), not before
+        if gone := clear_previous_run(out, demo_command_line(config), noted=commit):
             say(f"cleared {counted(gone, 'file')} of an earlier run from {out}")
         stages = len(plan.training.stages)
         say(f"training the fuzzy knowledge base {fuzzy_kb!r} through {stages} curriculum stages")
