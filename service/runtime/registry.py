@@ -75,7 +75,9 @@ class Registry:
         once; the poll does not load them, ``get`` tries again and says why)."""
         self._not_followed: set[tuple[str, int]] = set()
         """The worlds of loaded knowledge bases logged as not followed (``_stuck``): each
-        (knowledge base, world) is logged once while it stays refused."""
+        (knowledge base, world) is logged once while it stays refused, and dropped (logged as
+        followed again) by the first catch-up after it left ``KBRuntime.refused``
+        (``_followed_again``), so that a later refusal of it is logged again."""
         self.loaded = False
 
     def start(self) -> None:
@@ -296,10 +298,11 @@ class Registry:
         knowledge bases another process created since (``_load_new``); returns events applied
         (a knowledge base loaded counts its whole log). One knowledge base's failure does not
         stop the others: a world whose log this release cannot apply is logged once
-        (``_stuck``), a store failure is raised after the rest were tried (the poll's back-off
-        sees it). The prune retries run whatever the catch-up did: they ran only after a
-        catch-up that returned, so one world refused for good stopped them in every world of
-        its knowledge base."""
+        (``_stuck``), and logged again once it is followed again (``_followed_again``, after
+        every catch-up, returned or raised); a store failure is raised after the rest were
+        tried (the poll's back-off sees it). The prune retries run whatever the catch-up did:
+        they ran only after a catch-up that returned, so one world refused for good stopped
+        them in every world of its knowledge base."""
         with self._guard:
             runtimes = list(self._runtimes.values())
         applied = 0
@@ -311,6 +314,7 @@ class Registry:
                 self._stuck(rt, exc)
             except Exception as exc:
                 failure = failure or exc
+            self._followed_again(rt)
             try:
                 rt.retry_pruning()
             except Exception as exc:
@@ -340,18 +344,16 @@ class Registry:
     def _stuck(self, rt: KBRuntime, exc: StartupRefusedError) -> None:
         """A catch-up of ``rt`` was refused (``exc``): log each world it left not followed
         (``KBRuntime.refused``) the first time, with the version it stays at; its reads of
-        that version are served, its other worlds followed. A world that moved on since is
-        logged again if it is refused again. A refusal no world holds (the store answered a
-        resync with a log that cannot be served) is the knowledge base's (``_refused``)."""
+        that version are served, its other worlds followed. A world followed again since is
+        logged again if it is refused again (``_followed_again``). A refusal no world holds
+        (the store answered a resync with a log that cannot be served) is the knowledge
+        base's (``_refused``)."""
         with rt.lock:
             stuck = {w: (why, rt.kb.version(w)) for w, why in rt.refused.items()}
         if not stuck:
             self._refused(rt.name, exc)
             return
         with self._guard:
-            self._not_followed -= {
-                (n, w) for n, w in self._not_followed if n == rt.name and w not in stuck
-            }
             first = sorted(w for w in stuck if (rt.name, w) not in self._not_followed)
             self._not_followed.update((rt.name, w) for w in first)
         for world in first:
@@ -363,6 +365,27 @@ class Registry:
                 world,
                 version,
                 why,
+            )
+
+    def _followed_again(self, rt: KBRuntime) -> None:
+        """After a catch-up of ``rt`` (returned or raised): each world logged as not followed
+        (``_stuck``) that left ``KBRuntime.refused`` since (its log moved past the event, or
+        the event went) is logged as followed again, at the version it is at, and forgotten,
+        so that a later refusal of it is logged again. Before, the entries were dropped only
+        when a catch-up was refused, so a world followed again and refused later (with no
+        refusal of the knowledge base in between) was not logged the second time."""
+        with self._guard:
+            logged = [w for n, w in self._not_followed if n == rt.name]
+        if not logged:
+            return
+        with rt.lock:
+            again = {w: rt.kb.version(w) for w in logged if w not in rt.refused}
+        with self._guard:
+            again = {w: v for w, v in again.items() if (rt.name, w) in self._not_followed}
+            self._not_followed -= {(rt.name, w) for w in again}
+        for world in sorted(again):
+            log.info(
+                "knowledge base %s world w%d followed again at v%d", rt.name, world, again[world]
             )
 
     def _load_new(self, record: kbs.KBRecord) -> KBRuntime | None:
@@ -389,7 +412,7 @@ class Registry:
         here: the poll loads it (``sync``), since reading a whole log in the listener would hold
         every other knowledge base's notices up for as long (seconds for a large one). A world
         this release cannot follow (``StartupRefusedError``) goes the poll's way (``_stuck``:
-        logged once, not a traceback for every notice naming it)."""
+        logged once, not a traceback for every notice naming it; ``_followed_again`` after)."""
         runtime = self.peek(notice.kb)
         if runtime is None or notice.world not in WORLDS:
             return 0
@@ -400,3 +423,5 @@ class Registry:
         except StartupRefusedError as exc:
             self._stuck(runtime, exc)
             return 0
+        finally:
+            self._followed_again(runtime)

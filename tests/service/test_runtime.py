@@ -680,6 +680,135 @@ def test_a_world_not_followed_does_not_stop_the_prune_retries(
     assert set(rt.refused) == {0}
 
 
+def _drop_newer_release_events(url: str, kb: str) -> None:
+    """Delete the events ``_log_a_newer_release_event`` logged in ``kb`` (the refusal was
+    transient: a newer release's row taken back, say)."""
+    engine = create_engine(url)
+    with engine.begin() as conn:
+        conn.execute(text("DELETE FROM events WHERE kb = :kb AND kind = 'merge'"), {"kb": kb})
+    engine.dispose()
+
+
+def _not_followed_lines(caplog: pytest.LogCaptureFixture, kb: str) -> list[tuple[str, str]]:
+    """The (level, message) of each line logging a world of ``kb`` not followed or followed
+    again, in order."""
+    return [
+        (r.levelname, r.getMessage())
+        for r in caplog.records
+        if r.getMessage().startswith(f"knowledge base {kb} ")
+    ]
+
+
+def test_a_world_followed_again_is_logged_and_so_is_its_next_refusal(
+    database_url: str, registry: Any, caplog: pytest.LogCaptureFixture
+) -> None:
+    """A world refused, then followable again (the newer release's event gone, a learn after
+    it), then refused again: the registry forgot the world it had logged only when a catch-up
+    of its knowledge base was refused, so the second refusal went unlogged (and nothing said
+    the world was followed again). Now every catch-up, returned or raised, forgets the worlds
+    that left ``refused``, logging each as followed again; ``refused`` is empty meanwhile."""
+    a = registry(database_url, sync_listen=False)
+    b = registry(database_url, sync_listen=False)
+    a.create("bad", KBConfig())
+    a.writer("bad").learn([item(10.0)])
+    assert b.sync() == 1
+    rt = b.peek("bad")
+    assert rt is not None
+    with caplog.at_level("INFO", logger="fdt.runtime"):
+        _log_a_newer_release_event(database_url, "bad", 0)
+        b.sync()
+        assert set(rt.refused) == {0}
+        _drop_newer_release_events(database_url, "bad")
+        a.writer("bad").learn([item(20.0)])
+        assert b.sync() == 1
+        assert rt.kb.version(0) == 2
+        assert rt.refused == {}
+        b.sync()  # followed: nothing more to log
+        _log_a_newer_release_event(database_url, "bad", 0)
+        for _ in range(2):
+            b.sync()
+        assert set(rt.refused) == {0}
+    lines = _not_followed_lines(caplog, "bad")
+    assert [level for level, _ in lines] == ["ERROR", "INFO", "ERROR"], lines
+    assert lines[0][1].startswith("knowledge base bad world w0 not followed (it stays at v1;")
+    assert lines[1][1] == "knowledge base bad world w0 followed again at v2"
+    assert lines[2][1].startswith("knowledge base bad world w0 not followed (it stays at v2;")
+
+
+def test_a_world_followed_again_through_a_notice_is_logged(
+    database_url: str, registry: Any, caplog: pytest.LogCaptureFixture
+) -> None:
+    """The same, the world followed again by a notice's catch-up (``on_notice``, which
+    returns): it is forgotten there, so the next refusal, met by a notice too, is logged."""
+    from service.store.notify import EventNotice
+
+    a = registry(database_url, sync_listen=False)
+    b = registry(database_url, sync_listen=False)
+    a.create("bad", KBConfig())
+    a.writer("bad").learn([item(10.0)])
+    assert b.sync() == 1
+    rt = b.peek("bad")
+    assert rt is not None
+    with caplog.at_level("INFO", logger="fdt.runtime"):
+        _log_a_newer_release_event(database_url, "bad", 0)
+        assert b.on_notice(EventNotice("bad", 0, 2)) == 0
+        _drop_newer_release_events(database_url, "bad")
+        a.writer("bad").learn([item(20.0)])
+        assert b.on_notice(EventNotice("bad", 0, 2)) == 1
+        assert rt.refused == {}
+        _log_a_newer_release_event(database_url, "bad", 0)
+        assert b.on_notice(EventNotice("bad", 0, 3)) == 0
+    lines = _not_followed_lines(caplog, "bad")
+    assert [level for level, _ in lines] == ["ERROR", "INFO", "ERROR"], lines
+    assert lines[1][1] == "knowledge base bad world w0 followed again at v2"
+
+
+def test_a_refused_long_tail_followed_again_is_built_and_logged(
+    database_url: str, registry: Any, caplog: pytest.LogCaptureFixture
+) -> None:
+    """A long tail (another replica's rollback) refused at its end, then followable (the
+    newer release's event gone): the next poll builds it in one batch, and the world leaves
+    ``refused`` (``_install``), logged as followed again."""
+    a, b, many = _long_tails_with_w0_refused(database_url, registry)
+    rt = b.peek("bad")
+    assert rt is not None
+    with caplog.at_level("INFO", logger="fdt.runtime"):
+        b.sync()
+        assert set(rt.refused) == {0}
+        assert rt.kb.version(0) == many
+        _drop_newer_release_events(database_url, "bad")
+        b.sync()
+    assert rt.refused == {}
+    assert [rt.kb.version(w) for w in (0, 1, 2)] == [2 * many, 2 * many, 2]
+    assert rt.kb.content_hash(0) == a.peek("bad").kb.content_hash(0)
+    lines = _not_followed_lines(caplog, "bad")
+    assert [level for level, _ in lines] == ["ERROR", "INFO"], lines
+    assert lines[1][1] == f"knowledge base bad world w0 followed again at v{2 * many}"
+
+
+def test_a_refused_long_tail_is_built_once_in_a_catch_up(database_url: str, registry: Any) -> None:
+    """A long tail refused in its batch build is not read and built again in the catch-up's
+    later rounds (its log is the same: built again, refused again, up to
+    ``CATCH_UP_ROUNDS`` + 1 builds of thousands of events in one poll); the other worlds
+    are caught up all the same."""
+    _, b, many = _long_tails_with_w0_refused(database_url, registry)
+    rt = b.peek("bad")
+    assert rt is not None
+    built: list[list[int]] = []
+    real = rt._build_apart
+
+    def build_apart(sources: Any) -> Any:
+        built.append([s.world for s in sources])
+        return real(sources)
+
+    rt._build_apart = build_apart
+    with pytest.raises(StartupRefusedError, match="merge"):
+        rt.catch_up()
+    assert [w for worlds in built for w in worlds].count(0) == 1, built
+    assert [rt.kb.version(w) for w in (0, 1, 2)] == [many, 2 * many, 2]
+    assert set(rt.refused) == {0}
+
+
 def test_a_knowledge_base_this_release_cannot_load_does_not_stop_the_poll(
     database_url: str, registry: Any, caplog: pytest.LogCaptureFixture
 ) -> None:
