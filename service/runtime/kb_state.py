@@ -55,7 +55,12 @@ from service.core.knowledge import (
 from service.core.knowledge.oscillation import DEFAULT_MAX_ROBOTS
 from service.core.knowledge.pruning import decide_pruning, due_after
 from service.core.knowledge.world import CVJob, PruneJob
-from service.runtime.errors import BusyError, StartupRefusedError, StoreUnavailableError
+from service.runtime.errors import (
+    BusyError,
+    StartupRefusedError,
+    StoreUnavailableError,
+    WorldRefusedError,
+)
 from service.runtime.pruning import PruneScheduler, PruneTask
 from service.store import events, lease, prune, snapshots
 from service.store.codec import canonical, experience_from_json
@@ -558,8 +563,9 @@ class KBRuntime:
 
         A world whose next event cannot be applied (``StartupRefusedError``: a newer release's
         event, say) stays at the last one applied, and the other worlds' events are applied all
-        the same; then the first refusal is raised. Before, it ended the run there, so the
-        worlds after it in ``todo`` were never caught up by the poll again."""
+        the same; then the first refusal is raised (``WorldRefusedError``, naming its world).
+        Before, it ended the run there, so the worlds after it in ``todo`` were never caught up
+        by the poll again."""
         applied = 0
         refused: StartupRefusedError | None = None
         stuck: set[int] = set()
@@ -575,7 +581,7 @@ class KBRuntime:
                 except StartupRefusedError as exc:
                     stuck.add(event.world)
                     self.refused[event.world] = str(exc)
-                    refused = refused or exc
+                    refused = refused or WorldRefusedError(event.world, exc)
                     continue
                 self.refused.pop(event.world, None)
                 applied += 1
@@ -608,8 +614,10 @@ class KBRuntime:
         A world whose log holds an event this release cannot apply (``StartupRefusedError``: a
         newer release's), in a short tail or a long one, stays at its last event applied (or,
         long, where it was), recorded in ``refused``; every other world is caught up all the
-        same, short tails and long ones, then the first refusal is raised. A world refused in a
-        build is not read again in the next round (its log would be refused again).
+        same, short tails and long ones, then the first refusal is raised: a
+        ``WorldRefusedError`` naming its world (any other ``StartupRefusedError``, a resync's
+        say, is the knowledge base's). A world refused in a build is not read again in the
+        next round (its log would be refused again).
 
         The builds after a read transaction are single-flight per world (``_claim``): while
         one catch-up builds a world, another that finds the world's tail long (the poll, a
@@ -727,7 +735,7 @@ class KBRuntime:
             except StartupRefusedError as exc:  # the world as far as it got is not taken
                 with self.lock:
                     self.refused[source.world] = str(exc)
-                refused = refused or exc
+                refused = refused or WorldRefusedError(source.world, exc)
                 worlds_refused.append(source.world)
                 continue
             worlds.append(source.world)

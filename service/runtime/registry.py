@@ -39,6 +39,7 @@ from service.runtime.errors import (
     NotFoundError,
     StartupRefusedError,
     UnbuildableKBError,
+    WorldRefusedError,
 )
 from service.runtime.kb_state import WORLDS, KBRuntime
 from service.runtime.learning import Writer
@@ -342,17 +343,21 @@ class Registry:
             log.error("knowledge base %s not followed: %s", name, exc)
 
     def _stuck(self, rt: KBRuntime, exc: StartupRefusedError) -> None:
-        """A catch-up of ``rt`` was refused (``exc``): log each world it left not followed
-        (``KBRuntime.refused``) the first time, with the version it stays at; its reads of
-        that version are served, its other worlds followed. A world followed again since is
-        logged again if it is refused again (``_followed_again``). A refusal no world holds
-        (the store answered a resync with a log that cannot be served) is the knowledge
-        base's (``_refused``)."""
-        with rt.lock:
-            stuck = {w: (why, rt.kb.version(w)) for w, why in rt.refused.items()}
-        if not stuck:
+        """A catch-up of ``rt`` was refused (``exc``). A world's refusal
+        (``WorldRefusedError``: an event of its log this release cannot apply): log each world
+        the catch-up left not followed (``KBRuntime.refused``) the first time, with the version
+        it stays at; its reads of that version are served, its other worlds followed. A world
+        followed again since is logged again if it is refused again (``_followed_again``). Any
+        other refusal (the store answered a resync of a diverged world with a log that cannot
+        be served) is the knowledge base's (``_refused``), whatever worlds are refused besides.
+        Before, that was told from ``refused`` being empty: a resync refusal while a world was
+        refused went unlogged, and a world's refusal whose world a concurrent catch-up (a poll
+        racing a notice) had followed again meanwhile was logged as the knowledge base's."""
+        if not isinstance(exc, WorldRefusedError):
             self._refused(rt.name, exc)
             return
+        with rt.lock:
+            stuck = {w: (why, rt.kb.version(w)) for w, why in rt.refused.items()}
         with self._guard:
             first = sorted(w for w in stuck if (rt.name, w) not in self._not_followed)
             self._not_followed.update((rt.name, w) for w in first)

@@ -809,6 +809,80 @@ def test_a_refused_long_tail_is_built_once_in_a_catch_up(database_url: str, regi
     assert set(rt.refused) == {0}
 
 
+def test_a_resync_refusal_is_the_knowledge_bases_though_a_world_is_refused(
+    database_url: str, registry: Any, caplog: pytest.LogCaptureFixture
+) -> None:
+    """A catch-up refused by its resync (a diverged world whose log the store answered and
+    this release cannot serve) while another world was in ``refused`` already: the registry
+    told a world's refusal from the knowledge base's by ``refused`` being empty, so this one
+    was taken for w0's (logged already) and never logged. Now by where it came from."""
+    a = registry(database_url, sync_listen=False)
+    b = registry(database_url, sync_listen=False)
+    a.create("bad", KBConfig())
+    a.writer("bad").learn([item(10.0)])
+    a.writer("bad").learn([LearnItem(None, _w1_experience(), None, "hash-w1")])
+    assert b.sync() == 2
+    rt = b.peek("bad")
+    assert rt is not None
+    _log_a_newer_release_event(database_url, "bad", 0)
+    with caplog.at_level("ERROR", logger="fdt.runtime"):
+        b.sync()
+        assert set(rt.refused) == {0}
+        # a write to w1 failed with the store unreachable (``discard_changes``), and w1's log
+        # now holds what this release cannot apply: the resync is refused
+        rt.diverged.add(1)
+        _log_a_newer_release_event(database_url, "bad", 1)
+        for _ in range(2):
+            b.sync()
+    lines = [m for _, m in _not_followed_lines(caplog, "bad")]
+    assert len(lines) == 2, lines
+    assert lines[0].startswith("knowledge base bad world w0 not followed")
+    assert lines[1].startswith("knowledge base bad not followed: ")
+    assert "merge" in lines[1]
+
+
+def test_a_world_refusal_raced_by_its_recovery_is_not_the_knowledge_bases(
+    database_url: str, registry: Any, caplog: pytest.LogCaptureFixture
+) -> None:
+    """The poll's catch-up refused for w0, and a notice's catch-up followed w0 again before
+    the poll looked at ``refused`` (empty then): the registry took the refusal for the whole
+    knowledge base's and logged it so (``knowledge base bad not followed``). The refusal says
+    it is a world's now: nothing logged as refused, the world logged as followed again."""
+    from service.store.notify import EventNotice
+
+    a = registry(database_url, sync_listen=False)
+    b = registry(database_url, sync_listen=False)
+    a.create("bad", KBConfig())
+    a.writer("bad").learn([item(10.0)])
+    assert b.sync() == 1
+    rt = b.peek("bad")
+    assert rt is not None
+    _log_a_newer_release_event(database_url, "bad", 0)
+    real = rt.catch_up
+
+    def raced(*args: Any, **kwargs: Any) -> int:
+        try:
+            return real(*args, **kwargs)
+        except StartupRefusedError:
+            if not args:  # the poll's: a notice's catch-up follows w0 again meanwhile
+                _drop_newer_release_events(database_url, "bad")
+                a.writer("bad").learn([item(20.0)])
+                assert b.on_notice(EventNotice("bad", 0, 2)) == 1
+            raise
+
+    with caplog.at_level("INFO", logger="fdt.runtime"):
+        assert b.on_notice(EventNotice("bad", 0, 2)) == 0  # w0 refused, logged
+        rt.catch_up = raced
+        b.sync()
+    assert rt.refused == {}
+    assert rt.kb.version(0) == 2
+    lines = _not_followed_lines(caplog, "bad")
+    assert [level for level, _ in lines] == ["ERROR", "INFO"], lines
+    assert lines[0][1].startswith("knowledge base bad world w0 not followed")
+    assert lines[1][1] == "knowledge base bad world w0 followed again at v2"
+    assert b.unserved() == {}
+
+
 def test_a_knowledge_base_this_release_cannot_load_does_not_stop_the_poll(
     database_url: str, registry: Any, caplog: pytest.LogCaptureFixture
 ) -> None:
