@@ -350,7 +350,9 @@ def set_earlier_database_aside(out: Path) -> None:
             for path, aside in others:
                 if path.exists() and not aside.exists():
                     os.replace(path, aside)
-        for path, _ in pairs:
+        # main last: a kill between two unlinks leaves no -wal beside a missing main file,
+        # which the next run would take for the earlier database's (above)
+        for path, _ in reversed(pairs):
             path.unlink(missing_ok=True)
         return
     _return_strays(out)
