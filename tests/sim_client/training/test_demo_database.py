@@ -327,3 +327,31 @@ def test_a_demo_stopped_before_its_note_keeps_the_earlier_run_whole(
     assert learned(database) == [42]
     assert sqlite_files(tmp_path) == ["fdt.sqlite3"]
     assert RecordingProcess.stops[0] == (True, True)  # stopped, then the database put back
+
+
+def test_a_killed_runs_database_is_deleted_main_file_last(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """With a database already aside, the killed run's own live files go; they went main file
+    first, so a kill between two unlinks left a live ``-wal`` without its main file, which the
+    next run takes for the earlier database's and moves beside it."""
+    earlier_database(tmp_path)
+    set_earlier_database_aside(tmp_path)  # the earlier database aside, then a run killed
+    fresh_database(tmp_path)
+    for suffix in ("-wal", "-shm"):
+        (tmp_path / f"fdt.sqlite3{suffix}").write_bytes(b"killed run's")
+    unlink = Path.unlink
+    gone: list[str] = []
+
+    def killed_after_one(self: Path, missing_ok: bool = False) -> None:
+        if gone:
+            raise KeyboardInterrupt  # the kill, after the first file went
+        gone.append(self.name)
+        unlink(self, missing_ok=missing_ok)
+
+    monkeypatch.setattr(Path, "unlink", killed_after_one)
+    with pytest.raises(KeyboardInterrupt):
+        set_earlier_database_aside(tmp_path)
+    monkeypatch.setattr(Path, "unlink", unlink)
+    live = [n for n in sqlite_files(tmp_path) if not n.startswith(EARLIER_DATABASE)]
+    assert "fdt.sqlite3" in live or not [n for n in live if n.endswith("-wal")], live
