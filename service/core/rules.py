@@ -154,10 +154,12 @@ def antecedent_text(conditions: Sequence[Condition], domains: Mapping[str, Seque
     return " AND ".join(condition_text(c, domains[c.variable]) for c in conditions) or "TRUE"
 
 
-RENDERING_REVISIONS: Mapping[str, int] = {"text": 2, "json": 1, "fll": 1}
+RENDERING_REVISIONS: Mapping[str, int] = {"text": 2, "json": 2, "fll": 1}
 """The revision of each rendering of a world's rules (``GET /rules``'s ``format``): bump it
-whenever the same rules render differently in that format (text 2: 7327b04, a frequency never
-reads ``(0.00)``/``(1.00)`` nor a CV accuracy ``100.0%``/``0.0%`` unless exact). The rules'
+whenever the same rules render differently in that format (text 2 and json 2: 7327b04, a
+frequency never reads ``(0.00)``/``(1.00)`` nor a CV accuracy ``100.0%``/``0.0%`` unless exact;
+JSON's per-rule ``"text"`` is ``rule_body``, whose consequent is ``consequent_text``, so its
+body changed too). The rules'
 strong ETag covers it (``service.api.rules.content_tag``), so a cache holding a body of an
 earlier rendering re-downloads it once after the upgrade, and two replicas of a rolling deploy
 never send different bodies under one ETag."""

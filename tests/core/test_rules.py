@@ -14,10 +14,12 @@ from service.core.fuzzy.rules import Condition
 from service.core.knowledge import Experience, KBConfig, KnowledgeBase
 from service.core.percepts import Percept
 from service.core.rules import (
+    RENDERING_REVISIONS,
     RulesHeader,
     RuleView,
     condition_text,
     rule_id,
+    rule_json,
     rule_line,
 )
 
@@ -227,3 +229,14 @@ def test_the_header_never_rounds_a_cv_accuracy_to_100_or_0_percent(
     """2,499 of 2,500 said ``CV accuracy 100.0%``."""
     text = RulesHeader(1, "default", 3, 2500, 15, accuracy).text()
     assert text.endswith(f"15-fold CV accuracy {said}")
+
+
+def test_json_embeds_the_rule_text_so_its_revision_moved_with_the_frequencies() -> None:
+    """JSON's per-rule ``text`` is the text rendering's rule body: when 7327b04 stopped a
+    frequency of 399 in 400 reading ``(1.00)`` (text revision 2), the JSON body changed with it,
+    so its revision (in the rules' ETag) must have moved too, or a cache revalidated the old
+    body with a 304."""
+    rule = RuleView("w3:x", 3, 1, (Condition.is_("D2", "SF"),), {"TFW": 399, "TSR": 1}, 400)
+    assert rule_json(rule, DOMAINS)["text"] == "IF D2 is SF THEN turn is TFW (>0.99) or TSR (<0.01)"
+    assert rule_line(rule, DOMAINS).startswith(f"R1: {rule_json(rule, DOMAINS)['text']}")
+    assert RENDERING_REVISIONS["json"] >= 2  # 1 rendered (1.00) and (0.00)
