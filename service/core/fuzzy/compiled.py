@@ -41,13 +41,23 @@ def _at_least_one(edge: float, side: float) -> tuple[float, float]:
     floats compute it, so ``(edge - origin) / den`` is 1 exactly and monotone rounding keeps
     the rest >= 1.
 
+    An edge at the largest float itself has no float beyond it (the origin would be the edge,
+    ``den`` 0, and every ramp inside ``0 / 0`` or ``x / 0``: NaN, inf and numpy warnings).
+    There the ramp is always true instead, like a step's inside: the origin is the infinity on
+    the far side and ``den`` 1 with the universe's sign, so ``(x - origin) / den`` is +inf for
+    every finite ``x`` (exact in floats, no warning).
+
     >>> _at_least_one(0.0, -1.0), _at_least_one(1.5e308, 1.0)[0] == sys.float_info.max
     ((-1.0, 1.0), True)
+    >>> _at_least_one(-sys.float_info.max, -1.0), _at_least_one(sys.float_info.max, 1.0)
+    ((inf, -1.0), (-inf, 1.0))
     """
     step = 1.0 if abs(edge) < 2.0**52 else abs(edge) / 2.0
     origin = edge + side * step
     if not math.isfinite(origin):
         origin = side * sys.float_info.max
+    if origin == edge:  # no float beyond the edge: always true (+inf) inside the universe
+        return -side * math.inf, side
     return origin, edge - origin
 
 
@@ -109,11 +119,13 @@ class InputBank:
         lo0 = inputs[0].minimum if inputs else 0.0
         hi0 = inputs[0].maximum if inputs else 1.0
         one_left, one_right = _at_least_one(lo0, -1.0), _at_least_one(hi0, 1.0)
-        zero_origin, zero_den = _at_least_one(hi0, 1.0)  # <= -1 on [lo0, hi0]: -den
-        left_origin += [one_left[0], zero_origin]
-        left_den += [one_left[1], -zero_den]
-        right_origin += [one_right[0], one_right[0]]
-        right_den += [one_right[1], one_right[1]]
+        # ZERO is min(-(x + 1), x - 1) <= -1 for every finite x, finite even on a universe
+        # bounded by the largest floats (where ONE's ramps are +inf: an infinite ZERO times a
+        # rule weight of 0 would be NaN)
+        left_origin += [one_left[0], -1.0]
+        left_den += [one_left[1], -1.0]
+        right_origin += [one_right[0], 1.0]
+        right_den += [one_right[1], 1.0]
         var_of += [0, 0]
         self.width = len(left_origin)
         self.var_of: IntArray = np.asarray(var_of, dtype=np.intp)

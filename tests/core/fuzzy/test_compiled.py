@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import math
+import sys
 from itertools import combinations
 
 import numpy as np
+import pytest
 
 from service.core.fuzzy.compiled import CHUNK, BatchPlan, InputBank
 from service.core.fuzzy.defaults import (
@@ -147,3 +150,42 @@ def test_batches_beyond_one_pass_and_empty_batches() -> None:
     assert engine.strengths_batch(empty).shape == (0, 2)
     assert engine.activation_batch(empty).shape == (0, 7)
     assert engine.defuzzify_batch(np.empty((0, 7))).shape == (0,)
+
+
+@pytest.mark.parametrize(
+    ("lo", "hi"),
+    [
+        (0.0, sys.float_info.max),
+        (-sys.float_info.max, 0.0),
+        (-sys.float_info.max, sys.float_info.max),
+    ],
+)
+def test_a_universe_bounded_by_the_largest_float_infers_inside(lo: float, hi: float) -> None:
+    """No float lies beyond such an edge: the shoulder ramp's origin was the edge itself and
+    its ramp 0 / 0, so interior inputs answered None (NaN in a batch) with numpy's divide and
+    invalid warnings (errors here). The edge now counts as always inside."""
+    mid = lo / 2 + hi / 2
+    quarter = hi / 4 - lo / 4
+    x = LinguisticVariable(
+        "x",
+        lo,
+        hi,
+        [Trapezoid("L", lo, lo, mid - quarter, mid), Trapezoid("R", mid, mid + quarter, hi, hi)],
+    )
+    y = LinguisticVariable(
+        "y", 0.0, 1.0, [Trapezoid("A", 0.0, 0.0, 0.25, 0.5), Trapezoid("B", 0.5, 0.75, 1.0, 1.0)]
+    )
+    rules = [
+        Rule((Condition.is_("x", "L"),), ("A",)),
+        Rule((Condition.is_("x", "R"),), ("B",), weights=(0.5,)),
+    ]
+    engine = MamdaniEngine([x], y, rules, seam="linear")
+    points = [lo, hi, lo * 0.9 + hi * 0.1, lo * 0.1 + hi * 0.9, -math.inf, math.inf]
+    single = [engine.infer({"x": p}).output for p in points]
+    batch = engine.infer_batch(np.array([[p] for p in points])).tolist()
+    assert all(s is not None for s in single)
+    assert batch == single
+    left, right = engine.infer({"x": lo}).output, engine.infer({"x": hi}).output
+    assert left is not None
+    assert right is not None
+    assert left < 0.5 < right

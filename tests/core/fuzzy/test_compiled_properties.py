@@ -25,10 +25,14 @@ UNIVERSES = [
     (-1.0, 1.0),
     (0.0, 1.5e308),
     (-1.7e308, 0.0),
+    (0.0, sys.float_info.max),
+    (-sys.float_info.max, sys.float_info.max),
 ]
 """The distance and angle universes, universes so far from 0 that 1 is below their float
 spacing (``1e17 - 1 == 1e17``), and universes reaching so near the largest float that half
-their edge beyond it is inf (a vertical edge's ramp origin there made every input NaN)."""
+their edge beyond it is inf (a vertical edge's ramp origin there made every input NaN), and
+universes bounded by the largest float itself, with no float beyond the edge (the origin was
+the edge, its ramp 0 / 0: interior inputs answered None, with numpy warnings)."""
 BIG = sys.float_info.max
 
 
@@ -41,7 +45,7 @@ def _finite(x: float) -> float:
 def terms(draw: st.DrawFn, name: str, low: float, high: float) -> Trapezoid | Triangle:
     """A term with corners anywhere near the universe, often on its edges, with vertical
     edges, zero-width cores and triangles."""
-    span = high - low
+    span = _finite(high - low)
     corner = st.one_of(
         st.sampled_from([low, high, _finite(low - span / 10), _finite(high + span / 10)]),
         st.integers(int(_finite(low - span / 5)), int(_finite(high + span / 5))).map(float),
@@ -54,7 +58,8 @@ def terms(draw: st.DrawFn, name: str, low: float, high: float) -> Trapezoid | Tr
         d = c
     if a >= d:
         width = draw(st.sampled_from([span / 1023, span * 1e-12, span / 20]))
-        d = max(a + width, math.nextafter(a, math.inf))
+        d = _finite(max(a + width, math.nextafter(a, math.inf)))
+        a = min(a, math.nextafter(d, -math.inf))  # a at the largest float: d cannot pass it
         b, c = min(max(b, a), d), min(max(c, a), d)
         b, c = min(b, c), max(b, c)
     if b == c and draw(st.booleans()):
