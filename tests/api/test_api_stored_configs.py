@@ -244,3 +244,36 @@ def test_a_turn_shoulder_far_beyond_the_universe_loads_and_decides_as_before(
     assert restarted.get("/ready").status_code == 200
     again = restarted.post("/decide", params={"kb": "huge"}, json=bodies.percept(150.0))
     assert (again.status_code, again.json()["turn"]) == (200, 147.5)
+
+
+def test_an_area_weighted_turn_shoulder_far_beyond_the_universe_loads_and_decides(
+    make_client: Any, sqlite_url: str, migrated_template: Path, bodies: Any
+) -> None:
+    """Eq 7.11 weighs TLB's full area times its centre, inf for a shoulder reaching 1e160:
+    0af9b0c served such a knowledge base (answering inf wherever TLB fired), e2678c6 refused
+    its output, so once it had learned the start was refused (StartupRefusedError) and every
+    other knowledge base went offline with it. Now eq 7.11 is finite for finite corners: the
+    turn is TLB's centre clamped to the universe where TLB fires, the other terms' turns
+    elsewhere."""
+    config = {"defuzzifier": "area_weighted", "membership": {"turn": HUGE_SHOULDER_TURN}}
+    _store(sqlite_url, migrated_template, {"default": {}, "huge": config})
+    client = make_client()
+    assert client.get("/ready").status_code == 200
+    for angle, action in ((150.0, "TLB"), (150.0, "TLB"), (30.0, "TSL"), (30.0, "TSL")):
+        learned = client.post(
+            "/learn", params={"kb": "huge"}, json=bodies.experience(angle, action)
+        )
+        assert learned.status_code == 200, learned.text
+    turns = {}
+    for angle in (150.0, 30.0):
+        decided = client.post("/decide", params={"kb": "huge"}, json=bodies.percept(angle))
+        assert decided.status_code == 200, decided.text
+        turns[angle] = decided.json()["turn"]
+    assert turns[150.0] == 180.0  # TLB's centre (about 3e159) clamped to the universe
+    assert -180.0 <= turns[30.0] <= 180.0
+    restarted = make_client()  # with its events: built again at the start
+    assert restarted.get("/ready").status_code == 200
+    for angle, turn in turns.items():
+        again = restarted.post("/decide", params={"kb": "huge"}, json=bodies.percept(angle))
+        assert (again.status_code, again.json()["turn"]) == (200, turn)
+    assert restarted.post("/decide", json=bodies.percept(30.0)).status_code == 200  # default

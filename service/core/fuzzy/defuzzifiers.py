@@ -6,7 +6,8 @@
   ``z0 = sum(A_i h_i M_i) / sum(A_i h_i)`` with ``A_i`` the area and ``M_i`` the centre of
   gravity of the i-th (unclipped) output term, precomputed, and ``h_i`` its activation;
   clamped to the universe like the exact centroid (a term reaching beyond it can have its
-  centre of gravity outside).
+  centre of gravity outside); finite for any finite corners (where ``A_i M_i`` would overflow,
+  with the normalised areas and scaled centres ``OutputGeometry`` precomputes).
 
 The two agree for a single active symmetric term and differ when sets overlap or are clipped
 (eq 7.11 counts overlaps twice and ignores how clipping moves a shoulder's centre); for the
@@ -158,34 +159,44 @@ class AreaWeightedCentroid:
     name: ClassVar[str] = "area_weighted"
 
     def check(self, geometry: OutputGeometry) -> None:
-        """``ValueError`` where eq 7.11 overflows (``OutputGeometry.weighted_overflow``: a term's
-        full area times its centre, corners beyond the universe included)."""
-        problem = geometry.weighted_overflow()
-        if problem is not None:
-            raise ValueError(problem)
+        """Nothing: eq 7.11 is finite for any finite corners. Where the plain products
+        ``A h M`` could overflow (``OutputGeometry.weighted_overflow``: a shoulder reaching
+        1e160 past the universe), it weighs the normalised areas and scaled centres that
+        ``OutputGeometry`` precomputed (``weighted_areas``, ``weighted_centres``)."""
 
     def crisp(self, geometry: OutputGeometry, activation: Sequence[float]) -> float | None:
         weight = moment = 0.0
-        for area, centre, h in zip(geometry.full_areas, geometry.centres, activation, strict=True):
+        for area, centre, h in zip(
+            geometry.weighted_areas, geometry.weighted_centres, activation, strict=True
+        ):
             if h > 0.0:
                 weight += area * h
                 moment += area * h * centre
         if weight <= 0.0:
             return None
         # clamped as Centroid is: a term reaching beyond the universe has its centre there
-        return min(max(moment / weight, geometry.minimum), geometry.maximum)
+        if geometry.weighted_scale == 1.0:
+            return min(max(moment / weight, geometry.minimum), geometry.maximum)
+        z = min(max(moment / weight, geometry.weighted_minimum), geometry.weighted_maximum)
+        return min(max(z * geometry.weighted_scale, geometry.minimum), geometry.maximum)
 
     def crisp_columns(self, geometry: OutputGeometry, activation: FloatArray) -> FloatArray:
         # summed term by term, in crisp()'s order: a batch equals single calls bit for bit
         weight = np.zeros(activation.shape[1])
         moment = np.zeros(activation.shape[1])
-        for area, centre, h in zip(geometry.full_areas, geometry.centres, activation, strict=True):
+        for area, centre, h in zip(
+            geometry.weighted_areas, geometry.weighted_centres, activation, strict=True
+        ):
             w = area * h
             weight += w
             moment += w * centre
         out = np.full(weight.shape, np.nan)
         ok = weight > 0.0
-        out[ok] = np.clip(moment[ok] / weight[ok], geometry.minimum, geometry.maximum)
+        if geometry.weighted_scale == 1.0:
+            out[ok] = np.clip(moment[ok] / weight[ok], geometry.minimum, geometry.maximum)
+            return out
+        z = np.clip(moment[ok] / weight[ok], geometry.weighted_minimum, geometry.weighted_maximum)
+        out[ok] = np.clip(z * geometry.weighted_scale, geometry.minimum, geometry.maximum)
         return out
 
     def __eq__(self, other: object) -> bool:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import sys
 from collections.abc import Sequence
 
 import numpy as np
@@ -107,6 +108,11 @@ class OutputGeometry:
         "overlaps",
         "rise",
         "upper_seam",
+        "weighted_areas",
+        "weighted_centres",
+        "weighted_maximum",
+        "weighted_minimum",
+        "weighted_scale",
     )
 
     def __init__(self, variable: LinguisticVariable) -> None:
@@ -151,6 +157,7 @@ class OutputGeometry:
             (j, k, apex, *shape_coefficients(x1, x4, r, f))
             for j, k, x1, x4, r, f, apex in self.overlaps
         )
+        self._weighted_form(corners)
 
     # -- what floats can defuzzify ----------------------------------------------------
 
@@ -200,10 +207,12 @@ class OutputGeometry:
         return None
 
     def weighted_overflow(self) -> str | None:
-        """Why the area-weighted centroid (eq 7.11) of this output could answer NaN or inf in
-        floating point, or None when it cannot: it weighs every term's full area ``A`` (corners
-        beyond the universe included) and centre ``M``, so each ``A``, ``M`` and ``A M`` and
-        the sums of ``|A|`` and ``|A M|`` must be finite.
+        """Why the *plain* area-weighted centroid (eq 7.11, ``sum(A h M) / sum(A h)``) of this
+        output could answer NaN or inf in floating point, or None when it cannot: it weighs
+        every term's full area ``A`` (corners beyond the universe included) and centre ``M``,
+        so each ``A``, ``M`` and ``A M`` and the sums of ``|A|`` and ``|A M|`` must be finite.
+        Where they are not, ``AreaWeightedCentroid`` weighs the normalised, scaled form of
+        ``_weighted_form`` instead (finite for any finite corners).
 
         >>> from service.core.fuzzy.terms import Trapezoid
         >>> big = LinguisticVariable("y", -180, 180, [Trapezoid("T", 90, 150, 180, 1e160)])
@@ -227,6 +236,56 @@ class OutputGeometry:
                 "their corners within about 1e150, or use the exact centroid)"
             )
         return None
+
+    def _weighted_form(self, corners: Sequence[tuple[float, float, float, float]]) -> None:
+        """The areas and centres eq 7.11 weighs (``weighted_areas``, ``weighted_centres``), and
+        the ``weighted_scale`` and universe (``weighted_minimum``, ``weighted_maximum``) its
+        quotient is clamped to before it is scaled back, in the scaled units.
+
+        Where the plain form cannot overflow (``weighted_overflow`` is None: every ordinary
+        output) they are ``full_areas``, ``centres``, 1 and the universe, so the quotient is
+        the thesis's ``sum(A h M) / sum(A h)`` with its floating-point rounding unchanged.
+        Otherwise (a shoulder reaching 1e160 past the universe) every term is measured on its
+        corners scaled by a power of two (exact) to within 2**500, the areas are normalised
+        by the largest one's power of two (the largest in [0.5, 1); a common power of two
+        again: their ratios, which is all eq 7.11 needs, are unchanged; a term too small to
+        be seen beside it keeps the smallest normal weight, so alone it still defuzzifies),
+        and the centres are divided by ``2**k`` with
+        ``2**k`` above the number of terms, so no product or sum can overflow for finite
+        corners; the quotient is clamped in those units and multiplied back by ``2**k``.
+
+        >>> from service.core.fuzzy.terms import Trapezoid
+        >>> big = LinguisticVariable("y", -180, 180, [Trapezoid("T", 90, 150, 180, 1e160)])
+        >>> g = OutputGeometry(big)
+        >>> g.weighted_areas, g.weighted_centres[0] * g.weighted_scale, g.weighted_scale
+        ([0.7112827998352248], 3.333333333333333e+159, 4.0)
+        """
+        if self.weighted_overflow() is None:
+            self.weighted_areas = list(self.full_areas)
+            self.weighted_centres = list(self.centres)
+            self.weighted_scale = 1.0
+            self.weighted_minimum, self.weighted_maximum = self.minimum, self.maximum
+            return
+        k = len(corners).bit_length() + 1
+        mantissas: list[tuple[float, int]] = []
+        centres: list[float] = []
+        for c in corners:
+            largest = max(abs(x) for x in c)
+            shift = max(0, math.frexp(largest)[1] - 500)
+            a, b, cc, d = (math.ldexp(x, -shift) for x in c)
+            area, moment = shape_area_moment(a, d, 1.0, b - a, d - cc)
+            centre = min(max(moment / area, a), d)  # within the term, as it is exactly
+            centres.append(math.ldexp(centre, shift - k))
+            m, e = math.frexp(area)
+            mantissas.append((m, e + shift))
+        top = max(e for _, e in mantissas)
+        self.weighted_areas = [
+            max(math.ldexp(m, e - top), sys.float_info.min) for m, e in mantissas
+        ]
+        self.weighted_centres = centres
+        self.weighted_scale = math.ldexp(1.0, k)
+        self.weighted_minimum = math.ldexp(self.minimum, -k)
+        self.weighted_maximum = math.ldexp(self.maximum, -k)
 
     def _term_label(self, j: int) -> str:
         corners = [self.a[j], self.b[j], self.c[j], self.d[j]]

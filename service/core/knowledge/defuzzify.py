@@ -52,7 +52,7 @@ class TurnDefuzzifier:
         policy: SeamPolicy = DEFAULT_SEAM,
     ) -> None:
         g = OutputGeometry(variable)
-        defuzzifier.check(g)  # an output too large for it in floats: ValueError, not NaN turns
+        defuzzifier.check(g)  # too large for the exact centroid: ValueError, not NaN turns
         self.policy = policy
         self.variable = variable
         self.geometry = g

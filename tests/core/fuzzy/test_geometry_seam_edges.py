@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import sys
+
+import numpy as np
 import pytest
 
 from service.core.fuzzy.defaults import goal_variable, turn_variable
@@ -13,6 +16,8 @@ from service.core.fuzzy.rules import Condition, Rule
 from service.core.fuzzy.seam import apply_seam_policy
 from service.core.fuzzy.terms import Trapezoid, Triangle
 from service.core.fuzzy.variables import LinguisticVariable
+
+BIG = sys.float_info.max
 
 
 def spanning() -> LinguisticVariable:
@@ -120,13 +125,66 @@ def test_a_shoulder_far_beyond_the_universe_still_defuzzifies_by_the_exact_centr
     engine = MamdaniEngine([goal], turn, rules)
     assert engine.infer({"GRL": 150.0}).output == 147.5
     assert engine.infer_batch([[150.0], [0.0]]).tolist() == [147.5, 147.5]
-    # eq 7.11 does use the full area times the centre (inf): refused where it is used
-    with pytest.raises(ValueError, match=r"'TLB' of 'turn': corners .* area-weighted centroid"):
-        MamdaniEngine([goal], turn, rules, AreaWeightedCentroid())
-    with pytest.raises(ValueError, match="area-weighted centroid"):
-        engine.defuzzifier = AreaWeightedCentroid()
-    assert engine.defuzzifier == Centroid()  # the refused one is not kept
-    assert engine.infer({"GRL": 150.0}).output == 147.5
+    engine.defuzzifier = AreaWeightedCentroid()  # eq 7.11: finite too (below)
+    assert engine.infer({"GRL": 150.0}).output == 180.0
+
+
+@pytest.mark.parametrize(
+    "shoulder",
+    [(90, 150, 180, 1e160), (90, 180, 180, 1e160), (90, 150, 180, 1e300), (90, 150, BIG, BIG)],
+)
+def test_eq_7_11_is_finite_for_a_shoulder_far_beyond_the_universe(
+    shoulder: tuple[float, ...],
+) -> None:
+    """The full area times the centre of TLB reaching 1e160 overflows (inf): releases before
+    ffa45e2 answered inf wherever TLB fired, e2678c6 still refused the output (a stored
+    knowledge base with it stopped the start). Normalised areas and scaled centres answer
+    eq 7.11 itself: TLB's area dwarfs the others', so where it fires the turn is its centre
+    clamped to the universe (180), and where it does not the other terms answer as on the
+    default ``turn``."""
+    terms = [Trapezoid("TLB", *shoulder) if t.name == "TLB" else t for t in turn_variable().terms]
+    turn = LinguisticVariable("turn", -180, 180, terms)
+    g = OutputGeometry(turn)
+    assert g.weighted_overflow() is not None  # the plain products overflow
+    AreaWeightedCentroid().check(g)  # and nothing is refused
+    plain = OutputGeometry(turn_variable())
+    # an ordinary output keeps the plain form, so its turns are the same bit for bit
+    assert (plain.weighted_scale, plain.weighted_areas) == (1.0, plain.full_areas)
+    assert plain.weighted_centres == plain.centres
+    rows = [
+        [1.0, 0, 0, 0, 0, 0, 0],
+        [1e-9, 0, 1.0, 0, 0, 0, 0],
+        [0, 0, 1.0, 0, 0, 0, 0],
+        [0, 0, 1.0, 1.0, 0, 0, 0],
+        [0, 0.5, 0.2, 0, 0.7, 1.0, 0.3],
+        [0, 0, 0, 0, 0, 0, 0],
+    ]
+    single = [AreaWeightedCentroid().crisp(g, h) for h in rows]
+    assert single[:2] == [180.0, 180.0]
+    for got, h in zip(single[2:5], rows[2:5], strict=True):
+        want = AreaWeightedCentroid().crisp(plain, h)
+        assert got == pytest.approx(want, rel=1e-12, abs=1e-12)
+    assert single[5] is None
+    batch = AreaWeightedCentroid().crisp_columns(g, np.array(rows, dtype=float).T)
+    assert batch[:5].tolist() == single[:5]  # bit for bit
+    assert np.isnan(batch[5])
+
+
+def test_eq_7_11_is_finite_for_terms_spanning_all_the_floats() -> None:
+    """Both shoulders at the largest floats and a term from -max to +max: every area, centre
+    and product is inf or NaN in the plain form."""
+    terms = {t.name: t for t in turn_variable().terms}
+    terms["TLB"] = Trapezoid("TLB", 90, 150, BIG, BIG)
+    terms["TRB"] = Trapezoid("TRB", -BIG, -BIG, -120, -90)
+    terms["TFW"] = Trapezoid("TFW", -BIG, 0, 0, BIG)
+    g = OutputGeometry(LinguisticVariable("turn", -180, 180, list(terms.values())))
+    rows = [[1.0, 0, 0, 0, 0, 0, 0], [0, 0, 0, 0, 0, 0, 1.0], [0, 0, 0, 1.0, 0, 0, 0]]
+    rows.append([0.3, 0.2, 1.0, 0.5, 0.1, 0.9, 0.4])
+    single = [AreaWeightedCentroid().crisp(g, h) for h in rows]
+    assert single[:3] == [180.0, -180.0, 0.0]
+    assert all(s is not None and -180.0 <= s <= 180.0 for s in single)
+    batch = AreaWeightedCentroid().crisp_columns(g, np.array(rows).T)
+    assert batch.tolist() == single
 
 
 def test_a_universe_too_large_to_integrate_over_is_refused_for_the_exact_centroid() -> None:
