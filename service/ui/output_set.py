@@ -113,14 +113,10 @@ def aggregate(
         activation={n: v for n, v in zip(names, h, strict=True) if v > 0.0},
         effective={n: v for n, v in zip(names, effective, strict=True) if v > 0.0},
         silenced=silenced,
-        # None where a form would overflow in floats (a shoulder far beyond the universe can
-        # be too large for eq 7.11 and still fine for the exact centroid)
+        # None where the exact centroid would overflow in floats; eq 7.11 is computed in
+        # scaled units where its plain products would (OutputGeometry), so it always answers
         centroid=None if geometry.exact_overflow() else Centroid().crisp(geometry, effective),
-        area_weighted=(
-            None
-            if geometry.weighted_overflow()
-            else AreaWeightedCentroid().crisp(geometry, effective)
-        ),
+        area_weighted=AreaWeightedCentroid().crisp(geometry, effective),
     )
 
 

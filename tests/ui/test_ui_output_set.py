@@ -10,6 +10,8 @@ from hypothesis import strategies as st
 
 from service.core.fuzzy.defaults import TURN_TERMS, turn_variable
 from service.core.fuzzy.defuzzifiers import AreaWeightedCentroid, defuzzify
+from service.core.fuzzy.terms import Trapezoid
+from service.core.fuzzy.variables import LinguisticVariable
 from service.core.knowledge import Experience, KnowledgeBase
 from service.core.percepts import Percept
 from service.ui.output_set import aggregate, output_set_svg, whole_percents
@@ -110,3 +112,16 @@ def test_the_crisp_chart_percents_sum_to_100(counts: list[int]) -> None:
     assert sum(percents.values()) == 100
     for k, share in shares.items():
         assert abs(percents[k] - 100 * share) < 1
+
+
+def test_eq_7_11_is_shown_for_a_shoulder_far_beyond_the_universe() -> None:
+    """The knowledge base decides such a term by eq 7.11 in scaled units (180 here), but the
+    decision page showed no area-weighted value for it (None wherever its plain products
+    overflowed)."""
+    terms = [
+        Trapezoid("TLB", 90, 150, 180, 1e160) if t.name == "TLB" else t
+        for t in turn_variable().terms
+    ]
+    s = aggregate(LinguisticVariable("turn", -180, 180, terms), {"TLB": 1.0})
+    assert s.area_weighted == 180.0
+    assert s.centroid is not None
