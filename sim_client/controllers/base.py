@@ -75,7 +75,10 @@ class Resettable(Protocol):
 
 @runtime_checkable
 class Seeded(Protocol):
-    """A controller with randomness of its own (the potential field's escapes)."""
+    """A controller with randomness of its own drawn from the episode's seed (the potential
+    field's escapes, the evaluation's learned trees' random actions,
+    :class:`sim_client.training.learner.EvaluationLearner`; the training's ``ServiceLearner``
+    is not one: its exploration runs on from the training seed across the curriculum)."""
 
     def reseed(self, seed: int) -> None:
         """Draw the next episode's randomness from ``seed`` (called before ``reset()``)."""

@@ -1,8 +1,10 @@
 """Evaluation in the unseen arenas: the learned trees with learning off, then on (§7.12).
 
 Every controller — the fuzzy trees, the crisp trees, each baseline — runs the same arenas from
-the same starts with the same seeds (sensor noise), so the table compares like with like. A seed
-also turns the arena's start heading by a fixed offset, so the runs of one arena differ.
+the same starts with the same seeds, so the table compares like with like. A seed draws the
+sensor noise and slip and a controller's own randomness (the learned trees' random actions where
+the service answers ``explore``, the potential field's escapes), and turns the arena's start
+heading by a fixed offset, so the runs of one arena differ.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ from sim_client.geometry import Pose, wrap_degrees
 from sim_client.metrics import episode_metrics
 from sim_client.training.agent import LearningAgent
 from sim_client.training.exploration import Mode
-from sim_client.training.learner import DEFAULT_SPEED, DecisionService, ServiceLearner
+from sim_client.training.learner import DEFAULT_SPEED, DecisionService, EvaluationLearner
 from sim_client.training.results import EvalEpisode
 
 HEADING_OFFSETS = (0.0, 40.0, -40.0, 80.0, -80.0, 120.0, -120.0, 180.0)
@@ -96,14 +98,19 @@ def service_controller(
     robot_id: str,
     seed: int = 0,
     speed: float = DEFAULT_SPEED,
-) -> ServiceLearner:
-    """The trees of one knowledge base as a controller (learning off: NavigationMode)."""
+) -> EvaluationLearner:
+    """The trees of one knowledge base as a controller (learning off: NavigationMode).
+
+    Its random actions start from ``seed``; an episode of :func:`run_episode` reseeds them with
+    the episode's seed, so in :func:`evaluate` each seed draws its own."""
     agent = evaluation_agent(mode, learning=learning, robot_id=robot_id, seed=seed)
-    return ServiceLearner(service, agent, speed=speed)
+    return EvaluationLearner(service, agent, speed=speed)
 
 
-def evaluation_agent(mode: Mode, *, learning: bool, robot_id: str, seed: int = 0) -> LearningAgent:
-    """The agent of one evaluation run: a fresh session, so a robot id of its own."""
+def evaluation_agent(mode: Mode, *, learning: bool, robot_id: str, seed: int) -> LearningAgent:
+    """The agent of one evaluation run: a fresh session, so a robot id of its own; its random
+    actions drawn from ``seed``, the run's seed (what :func:`run_episode` reseeds
+    :func:`service_controller`'s with)."""
     return LearningAgent(mode, robot_id=robot_id, seed=seed, learning=learning)
 
 

@@ -84,6 +84,17 @@ class RandomExplorer:
         self.jitter = jitter
         self.rng = np.random.default_rng(seed)
 
+    def reseed(self, seed: int) -> None:
+        """Draw from ``seed`` from now on, as a new explorer of that seed would.
+
+        >>> a, b = RandomExplorer("fuzzy", seed=0), RandomExplorer("fuzzy", seed=5)
+        >>> _ = [a.choose() for _ in range(3)]
+        >>> a.reseed(5)
+        >>> [a.choose() for _ in range(4)] == [b.choose() for _ in range(4)]
+        True
+        """
+        self.rng = np.random.default_rng(seed)
+
     def choose(self, side: Literal["LE", "RI"] | None = None) -> ExplorationChoice:
         """A random class; with ``side``, one of the classes turning to that side.
 

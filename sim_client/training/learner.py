@@ -8,6 +8,11 @@ experiences of a few steps travel in one batched request: the same experiences, 
 rebuilds). With ``learning=False`` it is the
 navigation-only controller of the evaluation (NavigationMode), which follows an over-general
 rule's turn: only a learning robot can specialise the rule.
+
+:class:`EvaluationLearner` is the evaluation's controller: ``run_episode`` reseeds its random
+actions with the episode's seed (as the potential field's escapes). The training's
+:class:`ServiceLearner` is not reseeded: one exploration stream, seeded once by the training
+seed, runs through the whole curriculum.
 """
 
 from __future__ import annotations
@@ -140,3 +145,19 @@ class ServiceLearner:
         self._unreported.append(experience)
         if len(self._unreported) >= self.report_every or transition.done:
             self.flush()
+
+
+class EvaluationLearner(ServiceLearner):
+    """A :class:`ServiceLearner` whose random actions follow the episode's seed: the controller
+    of the evaluation runs (§7.12).
+
+    :func:`sim_client.episode.run_episode` calls :meth:`reseed` with the episode's seed before
+    :meth:`reset` (the ``Seeded`` hook, as for the potential field's escapes), so the random
+    actions taken where the service answers ``explore`` are those of that seed. Until
+    2026-12-16 every evaluation agent was seeded 0 and never reseeded, so every evaluation seed
+    drew the random actions of seed 0.
+    """
+
+    def reseed(self, seed: int) -> None:
+        """Draw the next episode's random actions from ``seed`` (called before ``reset()``)."""
+        self.agent.explorer.reseed(seed)

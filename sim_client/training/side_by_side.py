@@ -2,10 +2,11 @@
 ``POST /decide`` per step for all the robots still running (NavigationMode, §5.6).
 
 With learning off the trees do not change, and every run is a robot of its own: its own agent
-(its own random draws), its own robot id (its own stuck window in the service, §7.12), its own
-sensor noise. So running the runs side by side gives each run the trace it has alone
-(``tests/sim_client/training/test_side_by_side.py`` checks it through the real app), with
-one request per step for all of them instead of one per robot and step: the demo's 28 runs per
+(its own random draws, from the run's seed as in :func:`~sim_client.training.evaluation.evaluate`),
+its own robot id (its own stuck window in the service, §7.12), its own sensor noise. So running
+the runs side by side gives each run the trace it has alone
+(``tests/sim_client/training/test_side_by_side.py`` checks it through the real app), with one
+request per step for all of them instead of one per robot and step: the demo's 28 runs per
 knowledge base share their requests, which is what a batch of percepts is for.
 
 >>> import asyncio
@@ -138,7 +139,7 @@ async def evaluate_side_by_side(
     async def one(arena: Arena, seed: int) -> tuple[EvalEpisode, Trace]:
         trace = await run_episode_async(
             arena,
-            evaluation_agent(mode, learning=False, robot_id=robot_id),
+            evaluation_agent(mode, learning=False, robot_id=robot_id, seed=seed),
             batcher,
             seed=seed,
             max_steps=step_limit(arena, plan.max_steps),

@@ -4,7 +4,11 @@ from __future__ import annotations
 
 from typing import Any
 
+import pytest
+
 from sim_client.arena import load_arena
+from sim_client.episode import Trace, run_episode
+from sim_client.training.agent import LearningAgent
 from sim_client.training.evaluation import (
     BASELINE_LABELS,
     ControllerFactory,
@@ -16,6 +20,8 @@ from sim_client.training.evaluation import (
     service_controller,
     start_of,
 )
+from sim_client.training.exploration import RandomExplorer
+from sim_client.training.learner import ServiceLearner
 from sim_client.training.results import EvalEpisode
 
 
@@ -64,3 +70,56 @@ def test_learning_on_reports_experiences(fake_service: Any) -> None:
     )
     assert run.episodes[0].learning
     assert len(service.experiences) == run.episodes[0].steps
+
+
+NEVER_KNOWS = 10**9
+"""A fake service that never learns enough: every decision is ``explore``."""
+
+
+def explored_terms(trace: Trace) -> list[str]:
+    """The class of every random action of a run (the notes read ``"TLE explored"``)."""
+    assert trace.notes
+    assert all(n is not None and n.endswith(" explored") for n in trace.notes)
+    return [n.split()[0] for n in trace.notes if n is not None]
+
+
+def drawn_terms(seed: int, n: int) -> list[str]:
+    """What an explorer of ``seed`` draws first, ``n`` times."""
+    explorer = RandomExplorer("fuzzy", seed=seed)
+    return [explorer.choose().term for _ in range(n)]
+
+
+@pytest.mark.parametrize("learning", [False, True])
+def test_the_learned_trees_random_actions_follow_the_episode_seed(
+    fake_service: Any, learning: bool
+) -> None:
+    """Where the service answers ``explore`` the trees' random actions are drawn from the
+    episode's seed, as the potential field's escapes are: two seeds draw different ones, one
+    seed the same ones in every evaluation. Until 2026-12-16 every evaluation agent was seeded 0
+    and never reseeded, so every seed drew seed 0's random actions."""
+
+    def run() -> dict[int, list[str]]:
+        service = fake_service(knows_after=NEVER_KNOWS)
+        controllers: dict[str, ControllerFactory] = {
+            "DT": lambda: service_controller(service, "fuzzy", learning=learning, robot_id="e")
+        }
+        out = evaluate(controllers, EvalPlan(("eval_open",), seeds=(1, 2), max_steps=40))
+        return {e.seed: explored_terms(t) for e, t in out.traces}
+
+    first, again = run(), run()
+    assert first[1] != first[2]
+    assert first == again
+    for seed, terms in first.items():
+        assert len(terms) == 40
+        assert terms == drawn_terms(seed, len(terms))
+
+
+def test_the_training_learner_keeps_one_exploration_stream(fake_service: Any) -> None:
+    """The training's ``ServiceLearner`` is not reseeded by its episodes: the training seed
+    seeds one stream of random actions that runs on from episode to episode (docs/demo.md,
+    ``--seed``)."""
+    service = fake_service(knows_after=NEVER_KNOWS)
+    learner = ServiceLearner(service, LearningAgent("fuzzy", robot_id="r", seed=7))
+    arena = load_arena("eval_open")
+    terms = [explored_terms(run_episode(arena, learner, seed=s, max_steps=20)) for s in (1, 2)]
+    assert terms[0] + terms[1] == drawn_terms(7, 40)

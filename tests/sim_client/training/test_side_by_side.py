@@ -18,6 +18,7 @@ from service.app import create_app
 from service.settings import Settings
 from sim_client.episode import Trace
 from sim_client.training.evaluation import EvalPlan, EvalRun, evaluate, service_controller
+from sim_client.training.exploration import RandomExplorer
 from sim_client.training.side_by_side import DecisionBatcher, evaluate_side_by_side
 from sim_client.training.tasks import all_or_none
 
@@ -196,3 +197,36 @@ def test_a_stopped_evaluation_leaves_no_request_running() -> None:
     assert left == []
     assert finished == []
     assert unheard == []
+
+
+def test_side_by_side_random_actions_follow_the_run_seed(fake_service: Any) -> None:
+    """Each side-by-side run draws its random actions from its own seed, as the same run one
+    after another does (:func:`evaluate` reseeds its controller with the episode's seed): two
+    seeds draw different ones. Until 2026-12-16 every run's agent was seeded 0."""
+
+    class AlwaysExplore:
+        def __init__(self) -> None:
+            self.sync = fake_service(knows_after=10**9)
+
+        async def decide_many(self, percepts: Sequence[Percept]) -> list[Decision]:
+            return [self.sync.decide(p) for p in percepts]
+
+        async def learn_many(self, experiences: Sequence[Experience]) -> list[Any]:
+            return []
+
+    plan = EvalPlan(("eval_open", "eval_sparse"), seeds=(1, 2), max_steps=40)
+    together = asyncio.run(
+        evaluate_side_by_side(AlwaysExplore(), "DT", "fuzzy", plan, robot_id="e")
+    )
+    service = AlwaysExplore().sync
+    alone = evaluate(
+        {"DT": lambda: service_controller(service, "fuzzy", learning=False, robot_id="e")}, plan
+    )
+    assert all(_same(a, b) for (_, a), (_, b) in zip(alone.traces, together.traces, strict=True))
+    terms = {(e.arena, e.seed): [n.split()[0] for n in t.notes if n] for e, t in together.traces}
+    assert all(len(t) == 40 for t in terms.values())
+    for arena in plan.arenas:
+        assert terms[(arena, 1)] != terms[(arena, 2)]
+        for seed in plan.seeds:
+            explorer = RandomExplorer("fuzzy", seed=seed)
+            assert terms[(arena, seed)] == [explorer.choose().term for _ in range(40)]
