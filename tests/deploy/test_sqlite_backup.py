@@ -549,15 +549,17 @@ def test_a_folder_given_as_the_file_to_read_is_said_to_be_a_folder(
 
 @pytest.fixture
 def unprivileged(tmp_path: Path) -> Iterator[tuple[list[str], Path]]:
-    """A command prefix that runs the tool as a user whom file permissions apply to (as the
-    image's user 10001) and a scratch folder that user can reach.
+    """The command that runs the tool as a user whom file permissions apply to (as the image's
+    user 10001) and a scratch folder that user can reach.
 
     As root: ``setpriv`` to ``nobody`` (65534), in a folder outside root's private pytest
-    folder; otherwise the tool runs as this user."""
+    folder, with a copy of the tool there (a clone under ``mktemp -d`` is root's alone) run by
+    this interpreter if that user may, else by the system's Python 3 (the tool needs only the
+    standard library); otherwise the tool runs as this user."""
     if not hasattr(os, "geteuid"):
         pytest.skip("POSIX file permissions")
     if os.geteuid() != 0:
-        yield [], tmp_path
+        yield [sys.executable, str(SCRIPT)], tmp_path
         return
     setpriv = shutil.which("setpriv")
     if setpriv is None:
@@ -566,24 +568,36 @@ def unprivileged(tmp_path: Path) -> Iterator[tuple[list[str], Path]]:
     scratch = Path(tempfile.mkdtemp(prefix="sqlite-backup-test-"))
     try:
         scratch.chmod(0o755)
-        probe = subprocess.run(
-            [*prefix, sys.executable, "-c", f"open({str(SCRIPT)!r}).read()"],
-            capture_output=True,
-            check=False,
-            timeout=60,
-        )
-        if probe.returncode != 0:
-            pytest.skip(f"user 65534 cannot run {sys.executable} on {SCRIPT}")
-        yield prefix, scratch
+        script = scratch / SCRIPT.name
+        shutil.copy(SCRIPT, script)
+        script.chmod(0o644)
+        tried = []
+        for python in dict.fromkeys(
+            [sys.executable, "/usr/bin/python3", shutil.which("python3") or ""]
+        ):
+            if not python:
+                continue
+            tried.append(python)
+            probe = subprocess.run(
+                [*prefix, python, str(script), "--help"],
+                capture_output=True,
+                check=False,
+                timeout=60,
+            )
+            if probe.returncode == 0:
+                break
+        else:
+            pytest.skip(f"user 65534 can run the tool with none of {tried}")
+        yield [*prefix, python, str(script)], scratch
     finally:
         for folder in (scratch, *(p for p in scratch.rglob("*") if p.is_dir())):
             folder.chmod(0o755)
         shutil.rmtree(scratch)
 
 
-def run_as(prefix: list[str], *args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
+def run_as(command: list[str], *args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [*prefix, sys.executable, str(SCRIPT), *args],
+        [*command, *args],
         capture_output=True,
         text=True,
         check=False,
