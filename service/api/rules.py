@@ -8,6 +8,7 @@ from typing import Annotated, Any, Literal
 from fastapi import APIRouter, Path, Query, Request, Response
 from fastapi.responses import JSONResponse, PlainTextResponse
 
+from service.api.conditional import if_none_match_names
 from service.api.convert import world_number
 from service.api.deps import READ, KBName, State, VersionNumber
 from service.api.errors import validation_error
@@ -47,13 +48,6 @@ def content_tag(config_json: str, k: KnowledgeBase, world: int, fmt: str) -> str
     revision = RENDERING_REVISIONS[fmt]
     digest = hashlib.sha256(f"{config_json}\n{k.content_hash(world)}\n{fmt} {revision}".encode())
     return digest.hexdigest()[:16]
-
-
-def _matches(if_none_match: str | None, etag: str) -> bool:
-    if not if_none_match:
-        return False
-    tags = [t.strip() for t in if_none_match.split(",")]
-    return "*" in tags or etag in tags or f"W/{etag}" in tags
 
 
 @router.get(
@@ -106,8 +100,7 @@ def rules(
         else:
             with rt.at_version(w, version) as past:
                 etag = etag_for(kb, w, version, format, content_tag(config, past, w, format))
-        # every If-None-Match line: a list field may come on several (RFC 9110 §5.3)
-        if _matches(", ".join(request.headers.getlist("if-none-match")), etag):
+        if if_none_match_names(request, etag):
             return Response(status_code=304, headers={"ETag": etag})
     if version is None or version == known:  # CVs run without holding the lock
         rt.prepare_reads([w], report=format != "fll")  # FLL has no CV accuracy

@@ -451,8 +451,7 @@ def static(request: Request, state: State, name: str) -> Response:
     its digest."""
     try:
         v = request.query_params.get("v")
-        # every If-None-Match line: a list field may come on several (RFC 9110 §5.3)
-        return static_response(name, v, ", ".join(request.headers.getlist("if-none-match")))
+        return static_response(request, name, v)
     except HTTPException as exc:
         return _error(request, state, exc.status_code, str(exc.detail))
 

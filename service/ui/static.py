@@ -14,6 +14,9 @@ from pathlib import Path
 
 from fastapi import HTTPException
 from fastapi.responses import Response
+from starlette.requests import Request
+
+from service.api.conditional import if_none_match_names
 
 STATIC = Path(__file__).resolve().parent / "static"
 MEDIA_TYPES = {
@@ -46,19 +49,10 @@ def static_url(name: str) -> str:
     return f"/ui/static/{name}?v={DIGESTS[name]}"
 
 
-def _matches(if_none_match: str | None, etag: str) -> bool:
-    if not if_none_match:
-        return False
-    tags = {t.strip() for t in if_none_match.split(",")}
-    return "*" in tags or etag in tags or f"W/{etag}" in tags
-
-
-def static_response(
-    name: str, version: str | None = None, if_none_match: str | None = None
-) -> Response:
+def static_response(request: Request, name: str, version: str | None = None) -> Response:
     """The file called ``name``, or 404; an allow-list, so no path ever escapes the folder.
     ``version`` (the address's ``v``) equal to the file's digest lets a browser keep it for
-    good; a 304 when ``if_none_match`` holds its ``ETag``."""
+    good; a 304 when the request's ``If-None-Match`` names its ``ETag``."""
     body = CONTENTS.get(name)
     if body is None:
         raise HTTPException(404, detail=f"no static file {name!r}")
@@ -68,6 +62,6 @@ def static_response(
         "ETag": etag,
         "X-Content-Type-Options": "nosniff",
     }
-    if _matches(if_none_match, etag):
+    if if_none_match_names(request, etag):
         return Response(status_code=304, headers=headers)
     return Response(body, media_type=MEDIA_TYPES[FILES[name].suffix], headers=headers)
