@@ -9,6 +9,7 @@ import logging
 import threading
 import time
 import warnings
+from typing import Any
 
 import pytest
 from sqlalchemy.exc import OperationalError
@@ -66,13 +67,9 @@ def test_an_outage_logs_one_traceback_then_backs_off_and_says_when_it_recovers(
     assert f"recovered after {len(calls)} failure(s)" in recovered.getMessage()
 
 
-def test_a_failing_decision_flush_does_not_stop_the_catch_up(sqlite_url: str) -> None:
-    """The flush of recorded decisions and the catch-up with the log ran in one ``try``, the
-    flush first: while the flush failed (decisions buffered, their insert refused), the
-    catch-up never ran, so this process served trees without the other workers' and replicas'
-    learns (SQLite's workers have no notices: the poll is their only catch-up) until a flush
-    went through. Each now runs whatever the other did."""
-    settings = Settings(database_url=sqlite_url, sync_interval=0.02, decision_flush_interval=0.02)
+def app_whose_flush_fails(settings: Settings) -> tuple[Any, list[float], list[float]]:
+    """An app whose decision flush always fails (decisions wait, their insert refused), and the
+    times its catch-ups and flush attempts ran."""
     app = create_app(settings)
     registry = app.state.fdt.registry
     real_sync = registry.sync
@@ -90,6 +87,17 @@ def test_a_failing_decision_flush_does_not_stop_the_catch_up(sqlite_url: str) ->
     registry.sync = sync
     registry.recorder.flush = flush
     registry.recorder.pending = lambda: 1  # decisions wait to be written, every tick
+    return app, synced, flushes
+
+
+def test_a_failing_decision_flush_does_not_stop_the_catch_up(sqlite_url: str) -> None:
+    """The flush of recorded decisions and the catch-up with the log ran in one ``try``, the
+    flush first: while the flush failed (decisions buffered, their insert refused), the
+    catch-up never ran, so this process served trees without the other workers' and replicas'
+    learns (SQLite's workers have no notices: the poll is their only catch-up) until a flush
+    went through. Each now runs whatever the other did."""
+    settings = Settings(database_url=sqlite_url, sync_interval=0.02, decision_flush_interval=0.02)
+    app, synced, flushes = app_whose_flush_fails(settings)
     with TestClient(app):
         deadline = time.monotonic() + 5
         while len(flushes) < 4 and time.monotonic() < deadline:
@@ -107,23 +115,7 @@ def test_the_catch_up_keeps_its_pace_while_the_flush_backs_off(
     trees that many seconds stale. Each backs off on its own now: the catch-up keeps
     ``sync_interval``, the flush backs off, and its lines say it is the flush that fails."""
     settings = Settings(database_url=sqlite_url, sync_interval=0.05, decision_flush_interval=0.05)
-    app = create_app(settings)
-    registry = app.state.fdt.registry
-    real_sync = registry.sync
-    synced: list[float] = []
-    flushes: list[float] = []
-
-    def sync() -> int:
-        synced.append(time.monotonic())
-        return int(real_sync())
-
-    def flush() -> int:
-        flushes.append(time.monotonic())
-        raise OperationalError("INSERT", {}, Exception("database or disk is full"))
-
-    registry.sync = sync
-    registry.recorder.flush = flush
-    registry.recorder.pending = lambda: 1  # decisions wait to be written, every tick
+    app, synced, flushes = app_whose_flush_fails(settings)
     with caplog.at_level(logging.INFO, logger="fdt.app"), TestClient(app):
         time.sleep(0.3)  # the start-up's own work aside
         start = len(synced)
