@@ -272,6 +272,13 @@ BODY_ADAPTER: TypeAdapter[PerceptIn | list[PerceptIn]] = TypeAdapter(PerceptBody
 KB_NAME = re.compile(KB_NAME_PATTERN)
 
 
+def _kb_invalid(kb: str, kind: str, msg: str, ctx: dict[str, Any]) -> RequestValidationError:
+    """The 422 FastAPI gives a ``kb`` query value that breaks ``KBName``'s rule ``kind``."""
+    return RequestValidationError(
+        [{"loc": ("query", "kb"), "msg": msg, "type": kind, "input": kb, "ctx": ctx}]
+    )
+
+
 async def lean_decide(request: Request) -> Response:
     """The /decide handler as served: the same checks as the declared endpoint below and the
     other routes (token, ``kb`` pattern and no other query parameter, UTF-8, body schema),
@@ -287,28 +294,18 @@ async def lean_decide(request: Request) -> Response:
         check_query(query_names_sent(request), DECIDE_QUERY)
         kb = params.get("kb", "default")
         if len(kb) > KB_NAME_MAX:  # as ``KBName`` on the other routes: the length first
-            raise RequestValidationError(
-                [
-                    {
-                        "loc": ("query", "kb"),
-                        "msg": f"String should have at most {KB_NAME_MAX} characters",
-                        "type": "string_too_long",
-                        "input": kb,
-                        "ctx": {"max_length": KB_NAME_MAX},
-                    }
-                ]
+            raise _kb_invalid(
+                kb,
+                "string_too_long",
+                f"String should have at most {KB_NAME_MAX} characters",
+                {"max_length": KB_NAME_MAX},
             )
         if KB_NAME.fullmatch(kb) is None:
-            raise RequestValidationError(
-                [
-                    {
-                        "loc": ("query", "kb"),
-                        "msg": f"String should match pattern '{KB_NAME_PATTERN}'",
-                        "type": "string_pattern_mismatch",
-                        "input": kb,
-                        "ctx": {"pattern": KB_NAME_PATTERN},
-                    }
-                ]
+            raise _kb_invalid(
+                kb,
+                "string_pattern_mismatch",
+                f"String should match pattern '{KB_NAME_PATTERN}'",
+                {"pattern": KB_NAME_PATTERN},
             )
     check_content_encoding(request.headers.get("content-encoding"))
     raw = await request.body()
