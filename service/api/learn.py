@@ -32,8 +32,6 @@ from service.runtime.errors import InvalidItemError
 from service.runtime.learning import LearnItem
 from service.store.codec import digest
 
-router = APIRouter(tags=["learn"], route_class=BatchRoute)
-
 
 class LearnResultsOut(RootModel[LearnResultOut | list[LearnResultOut]]):
     """One learn result, or a list in the order of the experiences."""
@@ -132,6 +130,28 @@ def one_header_key(request: Request) -> None:
         )
 
 
+def header_key(request: Request) -> str | None:
+    """The request's ``Idempotency-Key`` as its key (``one_header_key``, then ``header_text``),
+    or None without one; the 422 of a header that breaks a rule."""
+    value = request.headers.get("idempotency-key")
+    if value is None:
+        return None
+    one_header_key(request)
+    return header_text(value)
+
+
+class LearnRoute(BatchRoute):
+    """``/learn``'s route: the ``Idempotency-Key`` header is a parameter, so its rules are
+    checked with the query's values, before the body (``CheckedRoute``): a key too long, empty
+    or given twice was the 422 of a bad body beside it, or its 413, 415 or 400."""
+
+    def check_headers(self, request: Request) -> None:
+        header_key(request)
+
+
+router = APIRouter(tags=["learn"], route_class=LearnRoute)
+
+
 def percept_difference(recorded: dict[str, Any], percept: Percept) -> str | None:
     """How an experience's percept differs from the one its decision answered (the recorder's
     ``percept``), or None: the sensors, the goal angle as resolved (from ``pose`` and ``goal``
@@ -196,9 +216,8 @@ def learn(
         ),
     ] = None,
 ) -> JSONResponse:
-    if idempotency_key is not None:
-        one_header_key(request)
-        idempotency_key = header_text(idempotency_key)
+    if idempotency_key is not None:  # its rules were checked before the body (LearnRoute)
+        idempotency_key = header_key(request)
     batch = isinstance(body, list)
     items: list[ExperienceIn] = body if isinstance(body, list) else [body]
     if len(items) > state.settings.max_batch:  # BatchRoute answered it before validation

@@ -5,8 +5,9 @@ right token is a 401/403 whatever its body holds), the query (a parameter the ro
 take is a 422 naming it and the known ones: a misspelt ``?KB=`` or ``?verison=`` would
 otherwise be ignored, answering for the default knowledge base or the current version; ``kb``
 is taken everywhere, ``ANY_ROUTE``; a parameter given twice is a 422 too, not its last value),
-on a route that takes a body the values of the path and query parameters (``check_params``: a
-``?kb=BAD`` or ``/worlds/w9`` is their 422 whatever the body, as on ``/decide``), and
+on a route that takes a body the values of the path, query and header parameters
+(``check_params``, then the route's own ``check_headers``: a ``?kb=BAD``, ``/worlds/w9`` or a
+malformed ``Idempotency-Key`` is their 422 whatever the body, as on ``/decide``), and
 a body's ``Content-Encoding`` (a compression such as gzip: a 415, ``check_content_encoding``), a
 JSON body's encoding (UTF-8 only, ``check_utf8_json``) and, on a one-or-many route
 (``BatchRoute``: ``/learn``), a list's length (over ``FDT_MAX_BATCH``: a 413 before any item is
@@ -55,27 +56,33 @@ def query_names(dependant: Dependant) -> frozenset[str]:
     return frozenset(names)
 
 
-def param_fields(dependant: Dependant) -> tuple[list[Any], list[Any]]:
-    """The path and the query parameters of a route, its sub-dependencies' included."""
+def param_fields(dependant: Dependant) -> tuple[list[Any], list[Any], list[Any]]:
+    """The path, query and header parameters of a route, its sub-dependencies' included."""
     path, query = list(dependant.path_params), list(dependant.query_params)
+    headers = list(dependant.header_params)
     for sub in dependant.dependencies:
-        sub_path, sub_query = param_fields(sub)
+        sub_path, sub_query, sub_headers = param_fields(sub)
         path += sub_path
         query += sub_query
-    return path, query
+        headers += sub_headers
+    return path, query, headers
 
 
-def check_params(request: Request, path: list[Any], query: list[Any]) -> None:
-    """422 for path or query values the route's parameters refuse (``?kb=BAD``, ``/worlds/w9``,
-    ``?kb=`` of 65 characters), with FastAPI's own errors for them, before the body is looked
-    at: FastAPI validates them with the body, after ``CheckedRoute``'s body checks, so a
+def check_params(
+    request: Request, path: list[Any], query: list[Any], headers: list[Any] | None = None
+) -> None:
+    """422 for path, query or header values the route's parameters refuse (``?kb=BAD``,
+    ``/worlds/w9``, ``?kb=`` of 65 characters, an ``Idempotency-Key`` with a control
+    character), with FastAPI's own errors for them, before the body is looked at: FastAPI
+    validates them with the body, after ``CheckedRoute``'s body checks, so a
     ``POST /learn?kb=BAD`` was a 413 for its list's length, a 415 for a gzip body or a 400 for
     one not UTF-8, while ``/decide`` (its own checks, in the documented order) answered the
     ``kb``'s 422."""
     _, errors = request_params_to_args(path, request.path_params)
     _, query_errors = request_params_to_args(query, request.query_params)
-    if errors or query_errors:
-        raise RequestValidationError([*errors, *query_errors])
+    _, header_errors = request_params_to_args(headers or [], request.headers)
+    if errors or query_errors or header_errors:
+        raise RequestValidationError([*errors, *query_errors, *header_errors])
 
 
 def check_query(names: Iterable[str], known: frozenset[str]) -> None:
@@ -130,6 +137,11 @@ class CheckedRoute(APIRoute):
     """Whether a JSON list body longer than ``FDT_MAX_BATCH`` is a 413 before FastAPI
     validates it (``BatchRoute``)."""
 
+    def check_headers(self, request: Request) -> None:
+        """The route's own rules for its header parameters beyond what their declaration
+        says (``/learn``: one ``Idempotency-Key``, at most 200 bytes of UTF-8), raising their
+        422; checked with the path and query values, before the body. None by default."""
+
     def get_route_handler(self) -> Callable[[Request], Coroutine[Any, Any, Response]]:
         handler = super().get_route_handler()
         scope = route_scope(self.dependencies)
@@ -140,7 +152,8 @@ class CheckedRoute(APIRoute):
         # read from the route as declared, once: app.dependency_overrides is applied later,
         # inside FastAPI's solve_dependencies, so an override that drops a path or query
         # parameter of a sub-dependency would still be checked here (none has one today)
-        path_fields, query_fields = param_fields(self.dependant)
+        path_fields, query_fields, header_fields = param_fields(self.dependant)
+        check_headers = self.check_headers
 
         async def checked(request: Request) -> Response:
             if scope is not None:
@@ -148,7 +161,8 @@ class CheckedRoute(APIRoute):
             if checks_query and request.scope.get("query_string"):
                 check_query(query_names_sent(request), known)
             if takes_body:
-                check_params(request, path_fields, query_fields)
+                check_params(request, path_fields, query_fields, header_fields)
+                check_headers(request)
                 check_content_encoding(request.headers.get("content-encoding"))
             if takes_body and is_json_content_type(request.headers.get("content-type")):
                 check_utf8_json(await request.body())  # read once: FastAPI reuses it

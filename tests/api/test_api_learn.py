@@ -643,3 +643,65 @@ def test_more_than_one_idempotency_key_header_is_422(
     # a key with a comma still goes in the field
     body = {**bodies.experience(), "idempotency_key": "a2, b2"}
     assert client.post("/learn", json=body).status_code == 200
+
+
+BAD_HEADER_KEYS = {
+    "too long": [("Idempotency-Key", "k" * 201)],
+    "only spaces": [("Idempotency-Key", "   ")],
+    "comma-separated": [("Idempotency-Key", "a3, b3")],
+    "given twice": [("Idempotency-Key", "a3"), ("Idempotency-Key", "b3")],
+    "a control character": [("Idempotency-Key", "a\x01b")],
+}
+BAD_BODIES = {
+    "a field missing": {"content": json.dumps({"action": "TSL", "useful": True})},
+    "not JSON": {"content": "{"},
+    "not UTF-8": {"content": b'{"action": "\xff"}'},
+    "gzip": {"content": "{}", "headers": [("Content-Encoding", "gzip")]},
+    "a list too long": {"content": json.dumps([{}] * 3)},
+}
+
+
+@pytest.mark.parametrize("body", list(BAD_BODIES))
+@pytest.mark.parametrize("key", list(BAD_HEADER_KEYS))
+def test_the_idempotency_key_header_is_checked_before_the_body(
+    make_client: Any, sqlite_url: str, key: str, body: str
+) -> None:
+    """A header is a parameter, checked with the path and the query before the body (as
+    docs/api.md orders them): a key too long, empty or given twice was the 422 of the bad body
+    beside it (or its 413, 415 or 400), so a client fixed its body first and then met the
+    header's 422."""
+    client = make_client(max_batch=2)
+    sent = BAD_BODIES[body]
+    headers = [
+        ("content-type", "application/json"),
+        *BAD_HEADER_KEYS[key],
+        *sent.get("headers", []),
+    ]
+    r = client.post("/learn", content=sent["content"], headers=headers)
+    assert r.status_code == 422, r.text
+    errors = r.json()["detail"]
+    assert [e["loc"] for e in errors] == [["header", "Idempotency-Key"]], errors
+    assert events_in(sqlite_url) == []
+
+
+def test_a_good_header_key_leaves_the_body_errors_as_they_were(
+    client: TestClient, bodies: Any
+) -> None:
+    r = client.post(
+        "/learn", json={"action": "TSL", "useful": True}, headers={"Idempotency-Key": "k9"}
+    )
+    assert r.status_code == 422
+    assert [e["loc"] for e in r.json()["detail"]] == [["body", "percept"]]
+    assert (
+        client.post(
+            "/learn", json=bodies.experience(), headers={"Idempotency-Key": "k9"}
+        ).status_code
+        == 200
+    )
+
+
+def test_a_bad_kb_comes_before_a_bad_header_key(client: TestClient, bodies: Any) -> None:
+    """The query first, then the headers (``check_params``, then ``check_headers``)."""
+    r = client.post("/learn?kb=BAD", json=bodies.experience(), headers={"Idempotency-Key": "   "})
+    assert r.status_code == 422
+    assert [e["loc"] for e in r.json()["detail"]] == [["query", "kb"]]
