@@ -3,7 +3,8 @@
 Every function here takes the app's state and checked parameters and returns the template's
 context. Knowledge is read from the live knowledge base under its lock, or from a past version
 through ``service.api.views.read_world`` (the path ``GET /rules?version=N`` uses); unknown
-knowledge bases, versions and decisions raise the API's own 404 errors.
+knowledge bases and versions raise the API's own 404 errors, unknown worlds and decisions
+``NoPageError`` (a 404 page linking to what there is).
 """
 
 from __future__ import annotations
@@ -14,7 +15,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, TypeVar
 
-from fastapi import HTTPException
 from markupsafe import Markup
 
 from service.api.deps import MAX_VERSION, AppState
@@ -40,6 +40,18 @@ RECENT_DECISIONS = 25
 
 class BadInputError(ValueError):
     """A page parameter that breaks its rule; the message names the field and the rule."""
+
+
+class NoPageError(LookupError):
+    """An address under ``/ui`` that names no page: a world other than w0..w4, or a path's
+    ``decision_id`` that is none (the API answers ``/rules/w5`` 422 at ``["path", "world"]``;
+    a person following or editing an address expects "not found"). A 404 page whose links
+    lead to what there is (``offer``: ``"worlds"`` lists the worlds, ``"decisions"`` the
+    page of recent decisions)."""
+
+    def __init__(self, message: str, offer: str) -> None:
+        super().__init__(message)
+        self.offer = offer
 
 
 def repeated_name(names: list[str]) -> str | None:
@@ -75,8 +87,10 @@ def check_kb(kb: str) -> str:
 
 
 def check_world(world: str) -> int:
+    """The number of a world in a page's address (``w0`` .. ``w4``); any other is no page
+    (``NoPageError``)."""
     if not re.fullmatch(WORLD_PATTERN, world):
-        raise BadInputError(f"world: {world!r} must be one of w0, w1, w2, w3, w4")
+        raise NoPageError(f"no world {world!r}", "worlds")  # the page lists them
     return int(world[1:])
 
 
@@ -100,13 +114,15 @@ def check_flag(field: str, text: str | None) -> bool:
     return True
 
 
-def check_decision_id(decision_id: str) -> str:
+def check_decision_id(decision_id: str, in_path: bool = False) -> str:
+    """A ``decision_id`` as pasted in the form (a 422 naming the rule when it breaks it) or
+    as a page's address holds it (``in_path``: a malformed one is no page, 404)."""
     value = decision_id.strip().lower()
     if not re.fullmatch(DECISION_ID_PATTERN, value):
-        raise BadInputError(
-            f"decision_id: {decision_id!r} must be the 32 hexadecimal digits "
-            "that POST /decide answered"
-        )
+        rule = "must be the 32 hexadecimal digits that POST /decide answered"
+        if in_path:
+            raise NoPageError(f"no decision {decision_id!r}: a decision_id {rule}", "decisions")
+        raise BadInputError(f"decision_id: {decision_id!r} {rule}")
     return value
 
 
@@ -377,7 +393,7 @@ def decision_page(state: AppState, kb: str, decision_id: str) -> dict[str, Any]:
     rt, base = _kb_page(state, kb)
     found = state.registry.recorder.find(kb, decision_id)
     if found is None:
-        raise HTTPException(404, detail=f"no recorded decision {decision_id} in {kb!r}")
+        raise NoPageError(f"no recorded decision {decision_id} in {kb!r}", "decisions")
     answer: dict[str, Any] = found.answer
     percept: dict[str, Any] = found.percept
     activation: dict[str, float] = {str(k): float(v) for k, v in answer["activation"].items()}

@@ -28,6 +28,7 @@ from service.api.methods import allowed_methods, fallback
 from service.api.schemas import KB_NAME_PATTERN
 from service.api.security import scopes_of
 from service.api.telemetry import request_id_of
+from service.core.knowledge import WORLDS
 from service.runtime import ServiceError
 from service.runtime.errors import BusyError
 from service.ui import pages
@@ -84,7 +85,12 @@ def _switch_target(path: str) -> str:
 
 
 def _error(
-    request: Request, state: AppState, status: int, message: str, authorized: bool = False
+    request: Request,
+    state: AppState,
+    status: int,
+    message: str,
+    authorized: bool = False,
+    offer: str | None = None,
 ) -> Response:
     """The error page. For a visitor with the read scope (``authorized``, or a token or
     ``FDT_PUBLIC_READ`` that grants it) its links keep the request's ``kb`` only when that
@@ -92,7 +98,8 @@ def _error(
     there are): an unknown or malformed ``kb`` made every link a dead end. For anyone else the
     ``kb`` is kept when it is well formed (``_well_formed_kb``), never looked up: a page that
     kept only existing names told a visitor without a token which names are taken. A 5xx page
-    shows the request id (``X-Request-ID``) to quote."""
+    shows the request id (``X-Request-ID``) to quote. ``offer`` (``NoPageError``'s) names the
+    pages it links to instead of the one asked for: ``"worlds"``, ``"decisions"``."""
     asked = request.query_params.get("kb")
     if authorized or _may_read(request, state):
         known = pages.kb_choices(state) if authorized or asked is not None else []
@@ -109,6 +116,8 @@ def _error(
         kb=kb,
         bad_kb=bad_kb,
         known_kbs=known,
+        offer=offer,
+        worlds=[f"w{w}" for w in WORLDS],
         request_id=request_id_of(request.scope) if status >= 500 else None,
     )
 
@@ -274,6 +283,8 @@ def serve(request: Request, state: AppState, build: Callable[[], Response]) -> R
         return build()
     except pages.BadInputError as exc:
         return _error(request, state, 422, str(exc), authorized=True)
+    except pages.NoPageError as exc:
+        return _error(request, state, 404, str(exc), authorized=True, offer=exc.offer)
     except HTTPException as exc:
         return _error(request, state, exc.status_code, str(exc.detail), authorized=True)
     except ServiceError as exc:
@@ -371,7 +382,7 @@ def decisions(
     def build() -> Response:
         name = pages.check_kb(kb)
         if decision_id is not None and decision_id.strip():
-            chosen = pages.check_decision_id(decision_id)
+            chosen = pages.check_decision_id(decision_id)  # typed in the form: a 422
             return RedirectResponse(f"/ui/decisions/{chosen}?kb={name}", status_code=303)
         ctx = pages.decisions_page(state, name)
         return page("decisions.html", **_common(request, state), **ctx)
@@ -386,7 +397,7 @@ def decision(request: Request, state: State, decision_id: str, kb: str = "defaul
         state,
         "decision.html",
         lambda: pages.decision_page(
-            state, pages.check_kb(kb), pages.check_decision_id(decision_id)
+            state, pages.check_kb(kb), pages.check_decision_id(decision_id, in_path=True)
         ),
     )
 

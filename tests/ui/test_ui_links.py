@@ -1,0 +1,82 @@
+"""The audit page's addresses and links: an address naming no world or decision is a 404 page
+that links to what there is; every link says where it leads; the raw documents the pages
+link to open in a browser logged in with the page's cookie."""
+
+from __future__ import annotations
+
+import re
+from html import unescape
+from typing import Any
+
+import pytest
+
+Taught = Any
+
+
+def main_of(html: str) -> str:
+    return html.split("<main>")[1].split("</main>")[0]
+
+
+def links_in(html: str) -> list[tuple[str, str]]:
+    """(href, text) of every link in the page's main part, the text with tags removed."""
+    found = re.findall(r'<a [^>]*href="([^"]*)"[^>]*>(.*?)</a>', main_of(html), re.S)
+    return [(unescape(h), re.sub(r"\s+", " ", re.sub(r"<[^>]+>", "", t)).strip()) for h, t in found]
+
+
+@pytest.mark.parametrize(
+    "path",
+    [
+        "/ui/worlds/w5",
+        "/ui/worlds/w5/diff?from=0&to=1",
+        "/ui/worlds/w5/tree.svg",
+        "/ui/worlds/W0",
+        "/ui/worlds/world1",
+    ],
+)
+def test_an_unknown_world_is_a_404_page_naming_the_worlds(
+    taught_client: tuple[Any, Taught], path: str
+) -> None:
+    """``/ui/worlds/w5`` was a 422 ("world: 'w5' must be one of …"): for a person who followed
+    or edited an address, a page that does not exist is a 404; the page links to each world."""
+    client, _ = taught_client
+    r = client.get(path)
+    assert r.status_code == 404
+    assert r.headers["content-type"].startswith("text/html")
+    world = path.split("/")[3]
+    assert f"no world &#39;{world}&#39;" in r.text
+    hrefs = [h for h, _ in links_in(r.text)]
+    for w in range(5):
+        assert f"/ui/worlds/w{w}" in hrefs
+    assert r.headers["Cache-Control"] == "no-store"
+
+
+def test_an_unknown_world_page_keeps_the_knowledge_base(
+    taught_client: tuple[Any, Taught],
+) -> None:
+    client, _ = taught_client
+    assert client.post("/kbs", json={"name": "other", "mode": "crisp"}).status_code == 201
+    r = client.get("/ui/worlds/w5?kb=other")
+    assert r.status_code == 404
+    assert ("/ui/worlds/w0?kb=other", "w0") in links_in(r.text)
+
+
+def test_the_api_keeps_its_422_for_an_unknown_world(taught_client: tuple[Any, Taught]) -> None:
+    client, _ = taught_client
+    for path in ("/rules/w5", "/trees/w5"):
+        r = client.get(path)
+        assert r.status_code == 422
+        assert r.json()["detail"][0]["loc"] == ["path", "world"]
+
+
+def test_a_decision_address_that_names_none_is_a_404_page(
+    taught_client: tuple[Any, Taught],
+) -> None:
+    """A malformed id in the address is no page (404, was 422), and the page of a decision not
+    recorded links to the list of decisions; pasted in the form it stays a 422 naming the
+    rule."""
+    client, _ = taught_client
+    for path in ("/ui/decisions/xyz", "/ui/decisions/" + "0" * 32):
+        r = client.get(path)
+        assert r.status_code == 404
+        assert ("/ui/decisions", "Find a decision") in links_in(r.text)
+    assert client.get("/ui/decisions?decision_id=xyz").status_code == 422
