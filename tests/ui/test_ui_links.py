@@ -80,3 +80,42 @@ def test_a_decision_address_that_names_none_is_a_404_page(
         assert r.status_code == 404
         assert ("/ui/decisions", "Find a decision") in links_in(r.text)
     assert client.get("/ui/decisions?decision_id=xyz").status_code == 422
+
+
+def names_to_addresses(links: list[tuple[str, str]]) -> dict[str, set[str]]:
+    named: dict[str, set[str]] = {}
+    for href, name in links:
+        named.setdefault(name, set()).add(href)
+    return named
+
+
+def test_each_history_link_says_which_versions_it_compares(
+    taught_client: tuple[Any, Taught],
+) -> None:
+    """Every row's link read "diff": 19 links of one name to 19 pages (a screen reader's list
+    of links showed "diff" 19 times). Now "diff v3→v4", a rollback's across it."""
+    client, _ = taught_client
+    r = client.post("/worlds/w0/rollback", json={"to_version": 16})
+    assert r.status_code == 200, r.text
+    html = client.get("/ui/worlds/w0").text
+    history = html.split('<section id="history">')[1].split("</section>")[0]
+    links = links_in(f"<main>{history}</main>")
+    diffs = [(h, t) for h, t in links if "/diff" in h]
+    assert len(diffs) == 20  # 19 versions, and the rollback's row (versions 20-22)
+    for href, text in diffs:
+        query = dict(p.split("=") for p in href.split("?")[1].split("&"))
+        assert text == f"diff v{query['from']}→v{query['to']}", (href, text)
+    assert ("/ui/worlds/w0/diff?kb=default&from=19&to=22", "diff v19→v22") in diffs
+    # no name leads to two addresses, in the whole table
+    clashes = {n: a for n, a in names_to_addresses(links).items() if len(a) > 1}
+    assert clashes == {}
+
+
+def test_the_overview_diff_links_name_their_world(taught_client: tuple[Any, Taught]) -> None:
+    client, _ = taught_client
+    links = links_in(client.get("/ui").text)
+    diffs = [(h, t) for h, t in links if "/diff" in h]
+    assert ("/ui/worlds/w0/diff?kb=default", "w0 diff v18→v19") in diffs
+    assert len({t for _, t in diffs}) == len(diffs) == 3  # w0, w1, w2 have learned
+    clashes = {n: a for n, a in names_to_addresses(links).items() if len(a) > 1}
+    assert clashes == {}
