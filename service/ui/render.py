@@ -20,6 +20,8 @@ from markupsafe import Markup
 
 from service.core.rules import frequency_text, percent_text
 from service.ui.prune_view import describe
+from service.ui.raw import PREFIX as RAW_PREFIX
+from service.ui.raw import RAW_PATHS
 from service.ui.static import static_url
 
 HERE = Path(__file__).resolve().parent
@@ -48,6 +50,19 @@ def link(path: str, **params: Any) -> str:
     """
     kept = {k: v for k, v in params.items() if v is not None and v != ""}
     return f"{path}?{urlencode(kept)}" if kept else path
+
+
+def raw_link(path: str, **params: Any) -> str:
+    """The address under which a page links to the API's read document ``path``
+    (``service.ui.raw``: served through the page's own login), with ``params`` as ``link``
+    takes them; a path it does not serve is a template error, not a dead link.
+
+    >>> raw_link("/rules/w1", kb="default", version=None, format="fll")
+    '/ui/api/rules/w1?kb=default&format=fll'
+    """
+    if RAW_PATHS.fullmatch(path) is None:
+        raise ValueError(f"{path} is not an API document the pages may link to (RAW_PATHS)")
+    return link(RAW_PREFIX + path, **params)
 
 
 def percent(value: float | None) -> str:
@@ -195,6 +210,7 @@ def environment() -> Environment:
         lstrip_blocks=True,
     )
     env.globals["link"] = link
+    env.globals["raw_link"] = raw_link
     env.globals["static_url"] = static_url
     env.filters["percent"] = percent
     env.filters["frequency"] = frequency

@@ -9,7 +9,9 @@ Server-side Jinja2 pages over the same registry, read helpers and tokens as the 
 - ``GET /ui/decisions?kb=`` (pick or paste a ``decision_id``) and
   ``GET /ui/decisions/{decision_id}?kb=``: why the robot turned;
 - ``GET|POST /ui/login``, ``POST /ui/logout``: keep a token in a cookie (``access.py``);
-- ``GET /ui/static/{name}``: the stylesheet and the script, nothing from outside.
+- ``GET /ui/static/{name}``: the stylesheet and the script, nothing from outside;
+- ``GET /ui/api/…``: the API's read documents the pages link to, under the page's login
+  (``raw.py``).
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ from service.api.telemetry import request_id_of
 from service.core.knowledge import WORLDS
 from service.runtime import ServiceError
 from service.runtime.errors import BusyError
-from service.ui import pages
+from service.ui import pages, raw
 from service.ui.access import (
     COOKIE,
     COOKIE_MAX_AGE,
@@ -261,10 +263,10 @@ def take_link_token(
     return _with_cookie(RedirectResponse(target, status_code=303), request, token)
 
 
-def serve(request: Request, state: AppState, build: Callable[[], Response]) -> Response:
-    """Check the read scope (taking a ``?token=`` into the cookie first, ``take_link_token``)
-    and that no query parameter is repeated, then build the page; errors become HTML pages
-    with the API's status codes."""
+def admit(request: Request, state: AppState) -> Response | None:
+    """None when the request may see a page: it has the read scope (a ``?token=`` taken into
+    the cookie first, ``take_link_token``) and repeats no query parameter; else the page that
+    says why (the login page, or an error page with the API's status code)."""
     taken = take_link_token(request, state)
     if taken is not None:
         return taken
@@ -279,6 +281,15 @@ def serve(request: Request, state: AppState, build: Callable[[], Response]) -> R
         return _error(request, state, exc.status_code, str(exc.detail))
     if repeated is not None:  # after the token, as the API checks its query after the scope
         return _error(request, state, 422, pages.given_twice(repeated), authorized=True)
+    return None
+
+
+def serve(request: Request, state: AppState, build: Callable[[], Response]) -> Response:
+    """Build the page for a request ``admit`` lets in; errors become HTML pages with the API's
+    status codes."""
+    refused = admit(request, state)
+    if refused is not None:
+        return refused
     try:
         return build()
     except pages.BadInputError as exc:
@@ -400,6 +411,22 @@ def decision(request: Request, state: State, decision_id: str, kb: str = "defaul
             state, pages.check_kb(kb), pages.check_decision_id(decision_id, in_path=True)
         ),
     )
+
+
+@router.get("/api/{rest:path}")
+async def api_document(request: Request, state: State, rest: str) -> Response:
+    """The API's answer to ``GET /{rest}`` (``service.ui.raw``) for a visitor the pages let
+    in, so that the pages' links to raw documents work with the cookie; other paths, the
+    page's 404."""
+    path = raw.api_path(request.url.path)
+    if path is None:
+        known = "/worlds, /rules/{world}, /rules/{world}/diff, /trees/{world}, /decisions/{id}"
+        message = f"no API document at {request.url.path}: {raw.PREFIX} serves GET {known}"
+        return _error(request, state, 404, message)
+    refused = admit(request, state)
+    if refused is not None:
+        return refused
+    return await raw.api_answer(request, path)
 
 
 LOGIN_FAILURES = {

@@ -119,3 +119,108 @@ def test_the_overview_diff_links_name_their_world(taught_client: tuple[Any, Taug
     assert len({t for _, t in diffs}) == len(diffs) == 3  # w0, w1, w2 have learned
     clashes = {n: a for n, a in names_to_addresses(links).items() if len(a) > 1}
     assert clashes == {}
+
+
+TOKENS = "reader:read;writer:read,write;boss:read,write,admin"
+
+
+@pytest.fixture
+def secured_taught(make_ui_client: Any, ui_kit: Any) -> tuple[Any, Taught]:
+    client = make_ui_client(tokens=TOKENS)
+    taught = ui_kit.teach(client, headers={"Authorization": "Bearer writer"})
+    return client, taught
+
+
+def raw_links(client: Any, page: str) -> list[str]:
+    """The page's links to API documents (anything but the pages and the OpenAPI schema)."""
+    hrefs = [h for h, _ in links_in(client.get(page).text)]
+    paths = [(h, h.split("?")[0].split("#")[0]) for h in hrefs]
+    pages = [h for h, p in paths if p == "/ui" or (p.startswith("/ui/") and "/ui/api/" not in p)]
+    return [h for h, p in paths if p and h not in pages]
+
+
+def test_the_raw_document_links_open_with_the_pages_login(
+    secured_taught: tuple[Any, Taught],
+) -> None:
+    """With FDT_TOKENS the pages linked to /rules/w0?format=fll, /trees/w0, /worlds … which
+    answered 401 to a browser: it holds the page's cookie, not a bearer header. Now each link
+    is served under /ui/api with the cookie's read scope, the API's own answer."""
+    client, taught = secured_taught
+    client.cookies.set("fdt_token", "reader", path="/ui")
+    pages = [
+        "/ui",
+        "/ui/worlds/w0",
+        "/ui/worlds/w0?version=3",
+        "/ui/worlds/w0/diff?from=14&to=19",
+        f"/ui/decisions/{taught.decision_ids[0]}",
+    ]
+    seen = []
+    for page in pages:
+        links = raw_links(client, page)
+        assert links, page
+        for href in links:
+            assert href.startswith("/ui/api/"), (page, href)  # no link that cannot work
+            r = client.get(href)
+            assert r.status_code == 200, (href, r.text[:200])
+            api = client.get(
+                href.removeprefix("/ui/api"), headers={"Authorization": "Bearer reader"}
+            )
+            assert r.content == api.content, href
+            assert r.headers["content-type"] == api.headers["content-type"]
+            assert r.headers["cache-control"] == "no-store"
+            seen.append(href.split("?")[0])
+    assert {"/ui/api/worlds", "/ui/api/rules/w0", "/ui/api/trees/w0", "/ui/api/rules/w0/diff",
+            f"/ui/api/decisions/{taught.decision_ids[0]}"} <= set(seen)  # fmt: skip
+    fll = client.get("/ui/api/rules/w0?format=fll")
+    assert fll.status_code == 200
+    assert "RuleBlock" in fll.text or "Engine" in fll.text
+
+
+def test_a_raw_document_needs_the_pages_login(secured_taught: tuple[Any, Taught]) -> None:
+    client, _ = secured_taught
+    r = client.get("/ui/api/rules/w0?format=fll")
+    assert r.status_code == 401
+    assert "A token is needed" in r.text  # the login page, which returns here
+    assert 'name="next" value="/ui/api/rules/w0?format=fll"' in r.text
+    client.cookies.set("fdt_token", "rotated", path="/ui")
+    assert client.get("/ui/api/trees/w0").status_code == 401
+    # a read token in a link is taken into the cookie, as on any page
+    taken = client.get("/ui/api/trees/w0?token=reader", follow_redirects=False)
+    assert taken.status_code == 303
+    assert taken.headers["location"] == "/ui/api/trees/w0"
+
+
+def test_only_the_read_documents_are_served(secured_taught: tuple[Any, Taught]) -> None:
+    """A cookie holding a write or admin token reaches no route that writes, nor any read the
+    pages do not link to."""
+    client, _ = secured_taught
+    client.cookies.set("fdt_token", "boss", path="/ui")
+    for path in ("/ui/api/kbs", "/ui/api/metrics", "/ui/api/ui", "/ui/api/rules/w0/diff/x",
+                 "/ui/api/learn", "/ui/api/worlds/w0/rollback"):  # fmt: skip
+        r = client.get(path)
+        assert r.status_code == 404, path
+        assert r.headers["content-type"].startswith("text/html")
+    for method in ("POST", "PUT", "DELETE"):
+        r = client.request(method, "/ui/api/worlds/w0/rollback", json={"to_version": 0})
+        assert r.status_code == 405, method
+    assert client.get("/worlds").status_code == 401  # the API itself still wants its header
+    versions = client.get("/ui/api/worlds", headers={"Authorization": "Bearer reader"}).json()
+    assert versions["worlds"][0]["version"] == 19  # nothing rolled back
+
+
+def test_a_raw_document_keeps_the_apis_errors_and_validators(
+    secured_taught: tuple[Any, Taught],
+) -> None:
+    client, _ = secured_taught
+    client.cookies.set("fdt_token", "reader", path="/ui")
+    bad = client.get("/ui/api/rules/w5")
+    assert bad.status_code == 422
+    assert bad.json()["detail"][0]["loc"] == ["path", "world"]
+    first = client.get("/ui/api/rules/w0")
+    again = client.get("/ui/api/rules/w0", headers={"If-None-Match": first.headers["etag"]})
+    assert again.status_code == 304
+    head = client.head("/ui/api/trees/w0")
+    assert head.status_code == 200
+    assert head.content == b""
+    ids = client.get("/ui/api/worlds", headers={"X-Request-ID": "ui-raw-1"})
+    assert ids.headers.get_list("x-request-id") == ["ui-raw-1"]
