@@ -261,6 +261,15 @@ def test_audit_walkthrough(live: tuple[str, Any], browser: Any, ui_kit: Any) -> 
     assert "inhibited: useful 0/5" in inhibited.inner_text()
     assert page.locator(".tree-box svg g.leaf.inhibited").count() == 1
     shot(page, folder, "2-world-w0")
+    # its raw documents open with the page's cookie: with FDT_TOKENS they answered 401 (the
+    # browser holds no bearer header)
+    for name, says in (("FLL", "Engine: w0"), ("GET /trees/w0", '"world":0')):
+        with page.expect_navigation() as opened:
+            page.get_by_role("link", name=name, exact=True).click()
+        assert opened.value is not None and opened.value.status == 200, name
+        assert page.url.startswith(f"{base}/ui/api/"), page.url
+        assert says in page.inner_text("body"), name
+        page.go_back()
 
     # A diff between two versions, picked with the form.
     page.goto(f"{base}/ui/worlds/w0?kb=default")
