@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import re
 from typing import Any
-from urllib.parse import urlencode
+from urllib.parse import quote, urlencode
 
 from fastapi import Request
 from fastapi.responses import Response
@@ -35,13 +35,13 @@ DROPPED_ANSWER_HEADERS = frozenset((REQUEST_ID_HEADER.lower().encode(), b"set-co
 it) and never sets a cookie of the API's."""
 
 
-def api_path(ui_path: str) -> str | None:
-    """The API path a ``/ui/api/…`` address names, or None when it names none it serves.
+def api_path(rest: str) -> str | None:
+    """The API path that ``/ui/api/{rest}`` names, or None when it names none served there.
 
-    >>> api_path("/ui/api/rules/w1"), api_path("/ui/api/kbs"), api_path("/ui/api/rules/w1/x")
+    >>> api_path("rules/w1"), api_path("kbs"), api_path("rules/w1/x")
     ('/rules/w1', None, None)
     """
-    path = ui_path.removeprefix(PREFIX)
+    path = "/" + rest
     return path if RAW_PATHS.fullmatch(path) else None
 
 
@@ -64,10 +64,11 @@ async def api_answer(request: Request, path: str) -> Response:
         for key in ("type", "asgi", "http_version", "scheme", "server", "client", "root_path")
         if key in request.scope
     }
+    full = scope.get("root_path", "") + path  # as a server gives it: the router strips it
     scope.update(
         method="GET",
-        path=path,
-        raw_path=path.encode("latin-1"),
+        path=full,
+        raw_path=quote(full).encode("ascii"),
         query_string=query.encode("latin-1"),
         headers=headers,
     )

@@ -418,7 +418,7 @@ async def api_document(request: Request, state: State, rest: str) -> Response:
     """The API's answer to ``GET /{rest}`` (``service.ui.raw``) for a visitor the pages let
     in, so that the pages' links to raw documents work with the cookie; other paths, the
     page's 404."""
-    path = raw.api_path(request.url.path)
+    path = raw.api_path(rest)
     if path is None:
         known = "/worlds, /rules/{world}, /rules/{world}/diff, /trees/{world}, /decisions/{id}"
         message = f"no API document at {request.url.path}: {raw.PREFIX} serves GET {known}"
