@@ -266,7 +266,8 @@ def test_audit_walkthrough(live: tuple[str, Any], browser: Any, ui_kit: Any) -> 
     for name, says in (("FLL", "Engine: w0"), ("GET /trees/w0", '"world":0')):
         with page.expect_navigation() as opened:
             page.get_by_role("link", name=name, exact=True).click()
-        assert opened.value is not None and opened.value.status == 200, name
+        assert opened.value is not None, name
+        assert opened.value.status == 200, name
         assert page.url.startswith(f"{base}/ui/api/"), page.url
         assert says in page.inner_text("body"), name
         page.go_back()
