@@ -21,6 +21,7 @@ from clients.errors import UnexpectedResponseError
 from clients.models import (
     DECISION_ID_PATTERN,
     MAX_BATCH,
+    MAX_VERSION,
     SERVICE_ANSWER,
     Decision,
     DecisionRecord,
@@ -182,8 +183,9 @@ def _world_path(world: WorldRef) -> str:
 
 
 def _version(version: int, name: str) -> int:
-    if isinstance(version, bool) or not isinstance(version, int) or version < 0:
-        raise ValueError(f"{name} must be an int >= 0, got {version!r}")
+    """``version`` when the service can take it: an int 0..``MAX_VERSION``."""
+    if isinstance(version, bool) or not isinstance(version, int) or not 0 <= version <= MAX_VERSION:
+        raise ValueError(f"{name} must be an int >= 0, at most {MAX_VERSION}, got {version!r}")
     return version
 
 

@@ -39,6 +39,11 @@ MAX_ANGLE = 180.0
 """Goal angles and turns are degrees in [-180, 180], + = left (REP-103)."""
 MAX_BATCH = 256
 """Most percepts or experiences in one ``/decide`` or ``/learn`` request."""
+MAX_MAGNITUDE = 1e6
+"""Largest magnitude the service takes for a coordinate or heading, a ``distance`` (metres,
+degrees) or a ``cost``: beyond it is a 422."""
+MAX_VERSION = 2**31 - 1
+"""Largest tree version a request may name (``version``, ``from``, ``to``, ``to_version``)."""
 MAX_TERM_LENGTH = 16
 """Longest class term accepted as an action (``TLB`` ... ``TRB``, crisp ``F`` ... ``FL``)."""
 KB_NAME_PATTERN = r"^[a-z0-9][a-z0-9_-]{0,63}$"
@@ -69,6 +74,23 @@ class _Response(BaseModel):
 def _finite(value: float, field: str) -> float:
     if not math.isfinite(value):
         raise ValueError(f"{field} must be a finite number, got {value}")
+    return value
+
+
+def _bounded(value: float, field: str, low: float = -MAX_MAGNITUDE) -> float:
+    """``value`` when it is finite and within ``[low, MAX_MAGNITUDE]``, the service's range
+    of coordinates, headings, distances and costs; a ``ValueError`` naming ``field`` else.
+
+    >>> _bounded(2.5, "x")
+    2.5
+    >>> _bounded(2e6, "x")
+    Traceback (most recent call last):
+    ...
+    ValueError: x must be within [-1000000, 1000000], got 2000000.0
+    """
+    _finite(value, field)
+    if not low <= value <= MAX_MAGNITUDE:
+        raise ValueError(f"{field} must be within [{low:.0f}, {MAX_MAGNITUDE:.0f}], got {value}")
     return value
 
 
@@ -166,7 +188,8 @@ error names the sensor)."""
 
 
 class Pose(_Request):
-    """Robot pose: metres, heading in degrees counter-clockwise (x forward, y left, REP-103)."""
+    """Robot pose: metres, heading in degrees counter-clockwise (x forward, y left, REP-103);
+    each finite and within ±1e6, the service's range (``MAX_MAGNITUDE``)."""
 
     x: Number
     y: Number
@@ -175,11 +198,11 @@ class Pose(_Request):
     @field_validator("x", "y", "heading")
     @classmethod
     def _check_finite(cls, value: float, info: Any) -> float:
-        return _finite(value, info.field_name)
+        return _bounded(value, info.field_name)
 
 
 class Point(_Request):
-    """A point in the arena, metres."""
+    """A point in the arena, metres; each coordinate finite and within ±1e6, as for ``Pose``."""
 
     x: Number
     y: Number
@@ -187,7 +210,7 @@ class Point(_Request):
     @field_validator("x", "y")
     @classmethod
     def _check_finite(cls, value: float, info: Any) -> float:
-        return _finite(value, info.field_name)
+        return _bounded(value, info.field_name)
 
 
 class Percept(_Request):
@@ -239,7 +262,7 @@ class Outcome(_Request):
     @field_validator("distance")
     @classmethod
     def _check_distance(cls, value: float | None) -> float | None:
-        return None if value is None else _finite(value, "distance")
+        return None if value is None else _bounded(value, "distance", low=0.0)
 
 
 class Experience(_Request):
@@ -277,7 +300,7 @@ class Experience(_Request):
     @field_validator("cost")
     @classmethod
     def _check_cost(cls, value: float | None) -> float | None:
-        return None if value is None else _finite(value, "cost")
+        return None if value is None else _bounded(value, "cost")
 
     @model_validator(mode="after")
     def _check_feedback(self) -> Experience:
@@ -478,6 +501,29 @@ _JSON_KEEPING_NAN: TypeAdapter[Any] = TypeAdapter(
 """Any value in its JSON form (sets as lists, dates as text), NaN and inf kept to be found."""
 
 
+CONFIG_DEPTH = 16
+"""Levels of nesting the service takes in a knowledge base's ``config`` (the config being the
+first): a list or object at the 17th is a 422."""
+
+
+def _nested_deeper_than(value: Any, levels: int) -> bool:
+    """Whether ``value`` holds a list, tuple or dict (``value`` itself at level 0) deeper than
+    ``levels``; iterative, so a value nested beyond the recursion limit is measured too.
+
+    >>> _nested_deeper_than({"a": [1]}, 1), _nested_deeper_than({"a": [[1]]}, 1)
+    (False, True)
+    """
+    stack: list[tuple[Any, int]] = [(value, 0)]
+    while stack:
+        item, depth = stack.pop()
+        if isinstance(item, dict | list | tuple):
+            if depth > levels:
+                return True
+            children = item.values() if isinstance(item, dict) else item
+            stack.extend((child, depth + 1) for child in children)
+    return False
+
+
 class KnowledgeBaseCreate(_Request):
     """The body of ``POST /kbs``."""
 
@@ -490,6 +536,8 @@ class KnowledgeBaseCreate(_Request):
     def _check_config(cls, config: dict[str, Any]) -> dict[str, Any]:
         if "mode" in config:
             raise ValueError("config must not repeat mode; give it as the mode argument")
+        if _nested_deeper_than(config, CONFIG_DEPTH - 1):
+            raise ValueError(f"config must not be nested more than {CONFIG_DEPTH} levels deep")
         try:  # as it will be sent: NaN and inf would go as null, a lone surrogate fail in httpx
             as_json = _JSON_KEEPING_NAN.dump_python(config, mode="json")
             json.dumps(as_json, allow_nan=False, ensure_ascii=False).encode("utf-8")
