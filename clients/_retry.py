@@ -110,7 +110,9 @@ class RetryPolicy:
         either is capped at ``max_delay``. Jitter lengthens the wait by up to its fraction; a
         backoff wait at the cap is spread as far below it instead, so clients that failed
         together still retry apart (a ``Retry-After`` wait is never shortened below the cap)."""
-        wanted = self.backoff * 2.0**attempt if retry_after is None else retry_after
+        # 2.0**1024 raises OverflowError; a product past the float range is inf (the cap)
+        doubled = self.backoff * 2.0 ** min(attempt, 1023)
+        wanted = doubled if retry_after is None else retry_after
         if not self.jitter:
             return min(wanted, self.max_delay)
         spread = self.jitter * _random()

@@ -140,3 +140,23 @@ def test_answer_statuses_are_final() -> None:
 
     assert state.after_response(response(503)) is None
     assert state.after_response(response(502)) is not None
+
+
+@pytest.mark.parametrize("jitter", [0.0, 0.5])
+def test_the_backoff_stays_at_the_cap_however_many_retries(jitter: float) -> None:
+    """``2.0**1024`` raised ``OverflowError`` (not an FDT error) from the 1,025th retry of a
+    client given ``retries`` in the thousands to ride out an outage."""
+    policy = RetryPolicy(retries=5000, backoff=0.1, max_delay=30.0, jitter=jitter)
+
+    delays = [policy.delay(attempt) for attempt in (1023, 1024, 1100, 4999)]
+    assert all(0 < delay <= 30.0 for delay in delays)
+    if not jitter:
+        assert delays == [30.0] * 4
+
+
+def test_a_long_run_of_failures_retries_until_the_retries_are_spent() -> None:
+    state = RetryState(RetryPolicy(retries=1500, backoff=0.1), safe=True)
+
+    waits = [state.after_response(httpx.Response(503, request=REQUEST)) for _ in range(1501)]
+    assert waits[:1500] == [min(0.1 * 2**n, 30.0) for n in range(9)] + [30.0] * 1491
+    assert waits[1500] is None
