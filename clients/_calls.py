@@ -17,7 +17,7 @@ import httpx
 from pydantic import BaseModel, TypeAdapter
 from pydantic import ValidationError as PydanticValidationError
 
-from clients.errors import UnexpectedResponseError
+from clients.errors import FDTError, PayloadTooLargeError, UnexpectedResponseError
 from clients.models import (
     DECISION_ID_PATTERN,
     MAX_BATCH,
@@ -193,6 +193,81 @@ def _chunks(items: Sequence[T], size: int) -> list[Sequence[T]]:
     return [items[start : start + size] for start in range(0, len(items), size)]
 
 
+BATCH_LIMIT = re.compile(r"exceeds FDT_MAX_BATCH \((\d+)\)")
+"""The service's 413 for a list longer than its ``FDT_MAX_BATCH``, which it names."""
+BODY_LIMIT = "exceeds FDT_MAX_BODY_BYTES"
+"""The service's 413 for a body larger than its ``FDT_MAX_BODY_BYTES``."""
+
+
+def smaller_batch(error: FDTError, size: int) -> tuple[int, bool] | None:
+    """The size to send a refused request of ``size`` items again in, and whether it is the
+    service's ``FDT_MAX_BATCH`` (True) or half the request, for a body too large (False); None
+    when ``error`` is no such refusal, or the request cannot be made smaller. The service
+    answers both 413s before reading any item (``service/api/limits.py``): nothing was done.
+
+    >>> too_long = PayloadTooLargeError(413, {}, "batch of 20 exceeds FDT_MAX_BATCH (8)")
+    >>> smaller_batch(too_long, 20), smaller_batch(too_long, 8)
+    ((8, True), None)
+    >>> smaller_batch(PayloadTooLargeError(413, {}, "request body exceeds FDT_MAX_BODY_BYTES "
+    ...                                    "(1024 bytes)"), 5)
+    (2, False)
+    """
+    if not isinstance(error, PayloadTooLargeError):
+        return None
+    found = BATCH_LIMIT.search(error.message)
+    if found is not None:
+        limit = int(found.group(1))
+        return (limit, True) if 1 <= limit < size else None
+    if BODY_LIMIT in error.message and size > 1:
+        return size // 2, False
+    return None
+
+
+class Batches(Generic[T]):
+    """The requests of one ``decide_many``/``learn_many``: ``items`` in order, at most
+    ``size`` per request, fewer after the service refused one as too large (its
+    ``FDT_MAX_BATCH``, which ``on_limit`` is told, or its body limit); ``done`` holds the
+    answers so far, one per item."""
+
+    def __init__(
+        self,
+        items: Sequence[Any],
+        size: int,
+        call: Callable[[Sequence[Any]], Call[list[T]]],
+        on_limit: Callable[[int], None],
+    ) -> None:
+        self._items = items
+        self._size = size
+        self._call = call
+        self._on_limit = on_limit
+        self._sent = 0
+        self.done: list[T] = []
+
+    def next(self) -> Call[list[T]] | None:
+        """The next request, or None when every item is answered."""
+        start = len(self.done)
+        if start >= len(self._items):
+            return None
+        chunk = self._items[start : start + self._size]
+        self._sent = len(chunk)
+        return self._call(chunk)
+
+    def answered(self, answers: list[T]) -> None:
+        """The answers of the last request."""
+        self.done.extend(answers)
+
+    def refused(self, error: FDTError) -> bool:
+        """Whether the last request, which ended with ``error``, is to be sent again smaller
+        (``next``): the service refused it as too large, before reading any item."""
+        smaller = smaller_batch(error, self._sent)
+        if smaller is None:
+            return False
+        self._size, is_limit = smaller
+        if is_limit:
+            self._on_limit(self._size)
+        return True
+
+
 @dataclass(frozen=True)
 class Endpoints:
     """Builds the :class:`Call` of each endpoint for one knowledge base ``kb``; lists go in
@@ -214,10 +289,18 @@ class Endpoints:
     def decide_many(self, percepts: Sequence[PerceptLike]) -> list[Call[list[Decision]]]:
         """``POST /decide`` with lists of percepts, at most ``max_batch`` per request."""
         bodies = [_as(Percept, percept).to_json() for percept in percepts]
-        return [
-            Call("POST", "/decide", _models(Decision, len(chunk)), self._params(), list(chunk))
-            for chunk in _chunks(bodies, self.max_batch)
-        ]
+        return [self.decide_batch(chunk) for chunk in _chunks(bodies, self.max_batch)]
+
+    def decide_batch(self, bodies: Sequence[dict[str, Any]]) -> Call[list[Decision]]:
+        """``POST /decide`` with one list of percepts, each as ``Percept.to_json`` gives it."""
+        return Call("POST", "/decide", _models(Decision, len(bodies)), self._params(), list(bodies))
+
+    def decide_batches(
+        self, percepts: Sequence[PerceptLike], size: int, on_limit: Callable[[int], None]
+    ) -> Batches[Decision]:
+        """The requests of ``decide_many(percepts)``, validated here, ``size`` per request."""
+        bodies = [_as(Percept, percept).to_json() for percept in percepts]
+        return Batches(bodies, size, self.decide_batch, on_limit)
 
     def keyed_one(self, experience: ExperienceLike, idempotency_key: str | None) -> Experience:
         """The experience, validated, with its idempotency key: ``idempotency_key``, its own
@@ -252,17 +335,20 @@ class Endpoints:
         """``POST /learn`` with lists of keyed experiences (``keyed``), at most ``max_batch``
         per request."""
         bodies = [e.to_json() for e in experiences]
-        return [
-            Call(
-                "POST",
-                "/learn",
-                _models(LearnResult, len(chunk)),
-                self._params(),
-                list(chunk),
-                slow=True,
-            )
-            for chunk in _chunks(bodies, self.max_batch)
-        ]
+        return [self.learn_batch(chunk) for chunk in _chunks(bodies, self.max_batch)]
+
+    def learn_batch(self, bodies: Sequence[dict[str, Any]]) -> Call[list[LearnResult]]:
+        """``POST /learn`` with one list of keyed experiences, as ``Experience.to_json``
+        gives them."""
+        parse = _models(LearnResult, len(bodies))
+        return Call("POST", "/learn", parse, self._params(), list(bodies), slow=True)
+
+    def learn_batches(
+        self, experiences: Sequence[Experience], size: int, on_limit: Callable[[int], None]
+    ) -> Batches[LearnResult]:
+        """The requests of ``learn_many`` for keyed experiences (``keyed``), ``size`` per
+        request."""
+        return Batches([e.to_json() for e in experiences], size, self.learn_batch, on_limit)
 
     def rules(
         self, world: WorldRef, fmt: RulesFormat, version: int | None

@@ -15,7 +15,6 @@ from clients._calls import (
     PerceptLike,
     RulesFormat,
     WorldRef,
-    joined,
 )
 from clients._session import ClientOptions, Exchange, Outcome, SessionClient
 from clients.errors import (
@@ -114,15 +113,20 @@ class FDTClient(SessionClient):
 
     def decide_many(self, percepts: Sequence[PerceptLike]) -> list[Decision]:
         """The decisions for many percepts, in order (batched ``POST /decide``, at most
-        ``max_batch`` per request); a 422's ``loc`` index counts within ``percepts``."""
-        done: list[list[Decision]] = []
-        for call in self._calls.decide_many(percepts):
+        ``max_batch`` per request, fewer when the service's 413 names a smaller limit: see
+        docs/client.md, "Lists and the service's limits"); a 422's ``loc`` index counts within
+        ``percepts``."""
+        session = self._session
+        batches = self._calls.decide_batches(percepts, session.max_batch, session.service_max_batch)
+        while (call := batches.next()) is not None:
             try:
-                done.append(self._send(call))
+                batches.answered(self._send(call))
             except FDTError as exc:
-                failure = counted_in_list(exc, sum(map(len, done)))
+                if batches.refused(exc):
+                    continue
+                failure = counted_in_list(exc, len(batches.done))
                 raise failure from failure.__cause__
-        return joined(done)
+        return batches.done
 
     def learn(
         self, experience: ExperienceLike, *, idempotency_key: str | None = None
@@ -144,7 +148,8 @@ class FDTClient(SessionClient):
 
     def learn_many(self, experiences: Sequence[ExperienceLike]) -> list[LearnResult]:
         """Report many experiences, in order, each under its own idempotency key, in requests
-        of at most ``max_batch`` (default 256). When a request fails after some experiences were
+        of at most ``max_batch`` (default 256; fewer when the service's 413 names a smaller
+        limit, as for ``decide_many``). When a request fails after some experiences were
         stored, or may have been (its answer was lost, or an earlier attempt of a request whose
         retry was refused may have been stored), ``PartlyStoredError`` says which were stored
         and holds the rest with their keys (``remaining``: send those again); a 4xx or a
@@ -152,18 +157,23 @@ class FDTClient(SessionClient):
         none of whose attempts may have reached the service, is raised as it is (nothing was
         stored). Interrupted (``KeyboardInterrupt``, a cancellation), it re-raises that
         exception with the same record attached (``clients.partly_stored``)."""
-        done: list[list[LearnResult]] = []
         keyed = self._calls.keyed(experiences)
+        session = self._session
+        batches = self._calls.learn_batches(keyed, session.max_batch, session.service_max_batch)
         try:
-            for call in self._calls.learn_many(keyed):
-                done.append(self._send(call))
+            while (call := batches.next()) is not None:
+                try:
+                    batches.answered(self._send(call))
+                except FDTError as exc:
+                    if not batches.refused(exc):
+                        raise
         except FDTError as exc:
-            failure = learn_many_error(joined(done), keyed, exc)
+            failure = learn_many_error(batches.done, keyed, exc)
             raise failure from failure.__cause__
         except BaseException as exc:
-            interrupted(exc, joined(done), keyed)
+            interrupted(exc, batches.done, keyed)
             raise
-        return joined(done)
+        return batches.done
 
     @overload
     def rules(

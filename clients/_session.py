@@ -140,7 +140,8 @@ class ClientOptions(TypedDict, total=False):
     ``retry_policy``: a whole :class:`~clients.RetryPolicy` instead of ``retries`` and
     ``backoff`` (its ``max_delay`` and ``jitter`` too; None: made of those);
     ``max_batch``: most items in one ``decide_many``/``learn_many`` request (default 256, the
-    service's default ``FDT_MAX_BATCH``; give a smaller service's own).
+    service's default ``FDT_MAX_BATCH``; a smaller service's own, which its 413 names, is
+    taken from that 413 on).
     """
 
     token: str | None
@@ -178,6 +179,14 @@ class Session:
             self.headers["Authorization"] = f"Bearer {check_token(token)}"
         self._cache: dict[CacheKey, httpx.Response] = {}
         self._cache_lock = threading.Lock()
+        self.max_batch = self.endpoints.max_batch
+        """Most items per list request: ``max_batch``, or the service's ``FDT_MAX_BATCH`` once
+        a 413 named a smaller one."""
+
+    def service_max_batch(self, limit: int) -> None:
+        """The service refused a list as longer than its ``FDT_MAX_BATCH``, ``limit``: send no
+        longer ones from now on."""
+        self.max_batch = min(self.max_batch, limit)
 
     @property
     def kb(self) -> str:

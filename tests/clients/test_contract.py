@@ -223,8 +223,23 @@ def test_batches_in_order_and_the_batch_limit(live: LiveService) -> None:
     assert [r.examples for r in results] == [1, 2, 2], "a useless experience is not learned"
     assert len(decisions) == 3
     assert len({d.decision_id for d in decisions}) == 3
-    with pytest.raises(clients.PayloadTooLargeError):
-        fdt.decide_many(percepts * 3)  # 9 > FDT_MAX_BATCH=8 of this app
+
+
+def test_lists_longer_than_the_services_batch_limit_are_split_by_it(live: LiveService) -> None:
+    """9 > this app's FDT_MAX_BATCH=8 was a ``PayloadTooLargeError`` (for ``learn_many`` too)
+    unless the client was given ``max_batch=8``; its 413 names the limit, before any item is
+    read, so the client splits the list by it, and sends no longer list from then on."""
+    fdt = live.client()
+    percepts = [{"sensors": [0] * 6, "goal_angle": float(angle)} for angle in range(-90, 90, 20)]
+
+    decisions = fdt.decide_many(percepts)
+    assert live.statuses == [413, 200, 200]
+    results = fdt.learn_many([{"percept": p, "action": "TSL", "useful": True} for p in percepts])
+
+    assert [r.examples for r in results] == list(range(1, 10)), "each learned once, in order"
+    assert live.statuses == [413, 200, 200, 200, 200], "the limit is remembered"
+    angles = [fdt.decision(d.decision_id).percept.goal_angle for d in decisions]
+    assert angles == [p["goal_angle"] for p in percepts], "in order"
 
 
 def test_max_batch_fits_the_lists_to_a_smaller_service(live: LiveService) -> None:
