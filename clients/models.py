@@ -291,11 +291,17 @@ class Experience(_Request):
             if not 1 <= len(value) <= MAX_TERM_LENGTH:
                 raise ValueError(f"action must be a class term of 1..{MAX_TERM_LENGTH} characters")
             return value
-        if isinstance(value, bool) or not isinstance(value, int | float):
+        # a number of any kind, NumPy's too (a turn computed on float32 arrays), as the
+        # other numeric fields take (``Number``)
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
             raise ValueError(f"action must be a class term or a turn in degrees, got {value!r}")
-        if not (math.isfinite(value) and -MAX_ANGLE <= value <= MAX_ANGLE):
+        try:
+            turn = float(value)
+        except OverflowError:  # an int beyond the float range
+            turn = math.inf
+        if not (math.isfinite(turn) and -MAX_ANGLE <= turn <= MAX_ANGLE):
             raise ValueError(f"action in degrees must be within [-180, 180], got {value}")
-        return float(value)
+        return turn
 
     @field_validator("cost")
     @classmethod

@@ -119,3 +119,24 @@ def test_numpy_booleans_are_booleans() -> None:
     for not_a_bool in (1, np.int64(1), "yes"):
         with pytest.raises(pydantic.ValidationError):
             Experience(percept=PERCEPT, action="TSL", useful=not_a_bool)
+
+
+@pytest.mark.parametrize("turn", [np.float32(12.5), np.float64(12.5), np.int64(12), np.int32(-30)])
+def test_a_numpy_turn_is_an_action(turn: Any) -> None:
+    """NumPy's float32 and integers were refused ("action must be a class term or a turn in
+    degrees"), though every other numeric field takes them; sent as a plain float."""
+    experience = Experience(percept=PERCEPT, action=turn, useful=True)
+
+    assert experience.action == float(turn)
+    assert type(experience.to_json()["action"]) is float
+
+
+@pytest.mark.parametrize(
+    "turn",
+    [np.float32(180.5), np.float64("nan"), 10**400, -(10**400)],
+    ids=["float32", "nan", "int-beyond-float", "negative-int-beyond-float"],
+)
+def test_a_turn_beyond_half_a_circle_is_refused_naming_the_action(turn: Any) -> None:
+    """An int beyond the float range raised OverflowError, not a ValidationError."""
+    with pytest.raises(pydantic.ValidationError, match="action in degrees must be within"):
+        Experience(percept=PERCEPT, action=turn, useful=True)
