@@ -290,6 +290,10 @@ class Experience(_Request):
         if isinstance(value, str):
             if not 1 <= len(value) <= MAX_TERM_LENGTH:
                 raise ValueError(f"action must be a class term of 1..{MAX_TERM_LENGTH} characters")
+            try:  # a lone surrogate cannot be sent: httpx raised UnicodeEncodeError
+                value.encode("utf-8")
+            except UnicodeEncodeError:
+                raise ValueError(f"action must be UTF-8 text, got {value!r}") from None
             return value
         # a number of any kind, NumPy's too (a turn computed on float32 arrays), as the
         # other numeric fields take (``Number``)

@@ -140,3 +140,13 @@ def test_a_turn_beyond_half_a_circle_is_refused_naming_the_action(turn: Any) -> 
     """An int beyond the float range raised OverflowError, not a ValidationError."""
     with pytest.raises(pydantic.ValidationError, match="action in degrees must be within"):
         Experience(percept=PERCEPT, action=turn, useful=True)
+
+
+def test_a_term_that_utf8_cannot_carry_is_refused_before_sending(api: Any) -> None:
+    """``robot_id`` and ``idempotency_key`` (strict strings) refused a lone surrogate; the
+    action's term went on to httpx, whose UnicodeEncodeError came out of ``learn``."""
+    experience = {"percept": PERCEPT, "action": "TS\ud800", "useful": True}
+
+    with pytest.raises(pydantic.ValidationError, match="action must be UTF-8 text"):
+        api.client().learn(experience)
+    assert api.service.requests == []
