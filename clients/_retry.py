@@ -72,8 +72,21 @@ def retry_after_seconds(value: str | None, *, now: float | None = None) -> float
 _random = random.random  # tests replace it to make the jitter known
 
 
-def _number(value: object) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+def finite_number(value: object) -> bool:
+    """Whether ``value`` is an int or a float (not a bool) that is a finite float.
+
+    >>> finite_number(2), finite_number(float("inf")), finite_number(10**400), finite_number(True)
+    (True, False, False, False)
+    """
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:  # an int beyond the float range
+        return False
+
+
+_number = finite_number
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,6 @@ The clients only send the requests and sleep, each in its own way (blocking or `
 
 from __future__ import annotations
 
-import math
 import re
 import threading
 from typing import Any, Generic, TypedDict, TypeVar, Unpack
@@ -15,7 +14,7 @@ from typing import Any, Generic, TypedDict, TypeVar, Unpack
 import httpx
 
 from clients._calls import Call, Endpoints
-from clients._retry import RetryPolicy, RetryState, may_have_arrived
+from clients._retry import RetryPolicy, RetryState, finite_number, may_have_arrived
 from clients._version import USER_AGENT
 from clients.errors import (
     REQUEST_ID_HEADER,
@@ -88,12 +87,7 @@ def _timeout(timeout: object) -> float | httpx.Timeout | None:
     value would fail only on the first request, with httpx's own error)."""
     if timeout is None or isinstance(timeout, httpx.Timeout):
         return timeout
-    if (
-        isinstance(timeout, int | float)
-        and not isinstance(timeout, bool)
-        and math.isfinite(timeout)
-        and timeout > 0
-    ):
+    if isinstance(timeout, int | float) and finite_number(timeout) and timeout > 0:
         return float(timeout)
     raise ValueError(
         f"timeout must be seconds > 0 (a finite number), an httpx.Timeout or None, got {timeout!r}"

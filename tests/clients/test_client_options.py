@@ -18,9 +18,12 @@ CLIENTS = [clients.FDTClient, clients.AsyncFDTClient]
 
 
 @pytest.mark.parametrize("make", CLIENTS)
-@pytest.mark.parametrize("bad", [-1, 0, 0.0, math.nan, math.inf, "5", True])
+@pytest.mark.parametrize(
+    "bad", [-1, 0, 0.0, math.nan, math.inf, "5", True, pytest.param(10**400, id="int-beyond-float")]
+)
 def test_a_bad_timeout_is_refused_when_the_client_is_made(make: Any, bad: Any) -> None:
-    """They failed on the first request, with httpx's errors (or waited forever for inf)."""
+    """They failed on the first request, with httpx's errors (or waited forever for inf); an
+    int beyond the float range raised OverflowError."""
     with pytest.raises(ValueError, match="timeout must be seconds > 0"):
         make(timeout=bad)
 

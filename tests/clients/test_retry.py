@@ -64,6 +64,10 @@ def test_bad_policies_are_refused(retries: int, backoff: float) -> None:
         ({"jitter": float("nan")}, r"jitter must be a number in \[0, 1\]"),
         ({"retries": 2.5}, "retries must be an int >= 0"),
         ({"backoff": "0.1"}, "backoff must be a finite number >= 0"),
+        # ints beyond the float range raised OverflowError
+        ({"backoff": 10**400}, "backoff must be a finite number >= 0"),
+        ({"max_delay": 10**400}, "max_delay must be a finite number >= 0"),
+        ({"jitter": 10**400}, r"jitter must be a number in \[0, 1\]"),
     ],
 )
 def test_bad_caps_jitters_and_types_are_refused(options: dict[str, Any], message: str) -> None:
