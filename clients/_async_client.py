@@ -83,6 +83,18 @@ class AsyncFDTClient(SessionClient):
     ) -> None:
         if client is not None and transport is not None:
             raise ValueError("give either transport or client, not both")
+        # a blocking one (httpx.HTTPTransport, an httpx.Client) failed only on the first call
+        # or at aclose(), with an AttributeError
+        if transport is not None and not isinstance(transport, httpx.AsyncBaseTransport):
+            raise TypeError(
+                "transport must be an httpx.AsyncBaseTransport (an httpx.BaseTransport is for "
+                f"FDTClient), got {type(transport).__name__}"
+            )
+        if client is not None and not isinstance(client, httpx.AsyncClient):
+            raise TypeError(
+                "client must be an httpx.AsyncClient (an httpx.Client is for FDTClient), "
+                f"got {type(client).__name__}"
+            )
         super().__init__(base_url, client, options)
         self._owns_http = client is None
         self._http = client if client is not None else httpx.AsyncClient(transport=transport)

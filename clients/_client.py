@@ -70,6 +70,18 @@ class FDTClient(SessionClient):
     ) -> None:
         if client is not None and transport is not None:
             raise ValueError("give either transport or client, not both")
+        # an asyncio one (httpx.ASGITransport, an httpx.AsyncClient) failed only on the first
+        # call or at close(), with an AttributeError
+        if transport is not None and not isinstance(transport, httpx.BaseTransport):
+            raise TypeError(
+                "transport must be an httpx.BaseTransport (an httpx.AsyncBaseTransport such as "
+                f"httpx.ASGITransport is for AsyncFDTClient), got {type(transport).__name__}"
+            )
+        if client is not None and not isinstance(client, httpx.Client):
+            raise TypeError(
+                "client must be an httpx.Client (an httpx.AsyncClient is for AsyncFDTClient), "
+                f"got {type(client).__name__}"
+            )
         super().__init__(base_url, client, options)
         self._owns_http = client is None
         self._http = client if client is not None else httpx.Client(transport=transport)

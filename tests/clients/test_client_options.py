@@ -185,3 +185,50 @@ def test_a_base_url_with_a_query_or_fragment_is_refused(make: Any, url: str) -> 
     the path of every call."""
     with pytest.raises(ValueError, match=r"base_url must have no query \(\?\.\.\.\) or fragment"):
         make(url)
+
+
+def _app(scope: Any, receive: Any, send: Any) -> None:  # never called
+    raise AssertionError("not sent")
+
+
+@pytest.mark.parametrize(
+    ("make", "options", "message"),
+    [
+        (
+            clients.FDTClient,
+            lambda: {"transport": httpx.ASGITransport(app=_app)},
+            "transport must be an httpx.BaseTransport",
+        ),
+        (
+            clients.FDTClient,
+            lambda: {"client": httpx.AsyncClient()},
+            "client must be an httpx.Client",
+        ),
+        (
+            clients.AsyncFDTClient,
+            lambda: {"transport": httpx.HTTPTransport()},
+            "transport must be an httpx.AsyncBaseTransport",
+        ),
+        (
+            clients.AsyncFDTClient,
+            lambda: {"client": httpx.Client()},
+            "client must be an httpx.AsyncClient",
+        ),
+    ],
+    ids=["sync-asgi-transport", "sync-async-client", "async-http-transport", "async-sync-client"],
+)
+def test_a_transport_or_client_of_the_other_kind_is_refused_when_made(
+    make: Any, options: Any, message: str
+) -> None:
+    """They were taken, and failed on the first call or at close() with an AttributeError
+    (``'ASGITransport' object has no attribute 'close'``)."""
+    with pytest.raises(TypeError, match=message):
+        make(**options())
+
+
+def test_a_mock_transport_serves_either_client() -> None:
+    """``httpx.MockTransport`` is both kinds, as before."""
+    mock = httpx.MockTransport(lambda request: httpx.Response(200, json={"status": "ok"}))
+    with clients.FDTClient(transport=mock) as fdt:
+        assert fdt.health().status == "ok"
+    clients.AsyncFDTClient(transport=mock)
