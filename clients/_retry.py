@@ -72,8 +72,21 @@ def retry_after_seconds(value: str | None, *, now: float | None = None) -> float
 _random = random.random  # tests replace it to make the jitter known
 
 
-def _number(value: object) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+def finite_number(value: object) -> bool:
+    """Whether ``value`` is an int or a float (not a bool) that is a finite float.
+
+    >>> finite_number(2), finite_number(float("inf")), finite_number(10**400), finite_number(True)
+    (True, False, False, False)
+    """
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:  # an int beyond the float range
+        return False
+
+
+_number = finite_number
 
 
 @dataclass(frozen=True)
@@ -110,7 +123,9 @@ class RetryPolicy:
         either is capped at ``max_delay``. Jitter lengthens the wait by up to its fraction; a
         backoff wait at the cap is spread as far below it instead, so clients that failed
         together still retry apart (a ``Retry-After`` wait is never shortened below the cap)."""
-        wanted = self.backoff * 2.0**attempt if retry_after is None else retry_after
+        # 2.0**1024 raises OverflowError; a product past the float range is inf (the cap)
+        doubled = self.backoff * 2.0 ** min(attempt, 1023)
+        wanted = doubled if retry_after is None else retry_after
         if not self.jitter:
             return min(wanted, self.max_delay)
         spread = self.jitter * _random()

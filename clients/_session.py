@@ -7,7 +7,6 @@ The clients only send the requests and sleep, each in its own way (blocking or `
 
 from __future__ import annotations
 
-import math
 import re
 import threading
 from typing import Any, Generic, TypedDict, TypeVar, Unpack
@@ -15,7 +14,7 @@ from typing import Any, Generic, TypedDict, TypeVar, Unpack
 import httpx
 
 from clients._calls import Call, Endpoints
-from clients._retry import RetryPolicy, RetryState, may_have_arrived
+from clients._retry import RetryPolicy, RetryState, finite_number, may_have_arrived
 from clients._version import USER_AGENT
 from clients.errors import (
     REQUEST_ID_HEADER,
@@ -88,12 +87,7 @@ def _timeout(timeout: object) -> float | httpx.Timeout | None:
     value would fail only on the first request, with httpx's own error)."""
     if timeout is None or isinstance(timeout, httpx.Timeout):
         return timeout
-    if (
-        isinstance(timeout, int | float)
-        and not isinstance(timeout, bool)
-        and math.isfinite(timeout)
-        and timeout > 0
-    ):
+    if isinstance(timeout, int | float) and finite_number(timeout) and timeout > 0:
         return float(timeout)
     raise ValueError(
         f"timeout must be seconds > 0 (a finite number), an httpx.Timeout or None, got {timeout!r}"
@@ -140,7 +134,8 @@ class ClientOptions(TypedDict, total=False):
     ``retry_policy``: a whole :class:`~clients.RetryPolicy` instead of ``retries`` and
     ``backoff`` (its ``max_delay`` and ``jitter`` too; None: made of those);
     ``max_batch``: most items in one ``decide_many``/``learn_many`` request (default 256, the
-    service's default ``FDT_MAX_BATCH``; give a smaller service's own).
+    service's default ``FDT_MAX_BATCH``; a smaller service's own, which its 413 names, is
+    taken from that 413 on).
     """
 
     token: str | None
@@ -178,6 +173,14 @@ class Session:
             self.headers["Authorization"] = f"Bearer {check_token(token)}"
         self._cache: dict[CacheKey, httpx.Response] = {}
         self._cache_lock = threading.Lock()
+        self.max_batch = self.endpoints.max_batch
+        """Most items per list request: ``max_batch``, or the service's ``FDT_MAX_BATCH`` once
+        a 413 named a smaller one."""
+
+    def service_max_batch(self, limit: int) -> None:
+        """The service refused a list as longer than its ``FDT_MAX_BATCH``, ``limit``: send no
+        longer ones from now on."""
+        self.max_batch = min(self.max_batch, limit)
 
     @property
     def kb(self) -> str:
