@@ -22,6 +22,7 @@ from typing import Any
 from urllib.parse import parse_qs, urlencode
 
 from fastapi import APIRouter, HTTPException, Request
+from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import RedirectResponse, Response
 
 from service.api.deps import AppState, State
@@ -418,12 +419,14 @@ async def api_document(request: Request, state: State, rest: str) -> Response:
     """The API's answer to ``GET /{rest}`` (``service.ui.raw``) for a visitor the pages let
     in, so that the pages' links to raw documents work with the cookie; other paths, the
     page's 404."""
+    # admit and _error may read the store (the knowledge bases an error page offers): in the
+    # threadpool, as every other page runs, so that a slow store does not stall the event loop
     path = raw.api_path(rest)
     if path is None:
         known = "/worlds, /rules/{world}, /rules/{world}/diff, /trees/{world}, /decisions/{id}"
         message = f"no API document at {request.url.path}: {raw.PREFIX} serves GET {known}"
-        return _error(request, state, 404, message)
-    refused = admit(request, state)
+        return await run_in_threadpool(_error, request, state, 404, message)
+    refused = await run_in_threadpool(admit, request, state)
     if refused is not None:
         return refused
     return await raw.api_answer(request, path)
@@ -456,8 +459,8 @@ async def login(request: Request, state: State) -> Response:
     """Form body ``token=…&next=/ui/…``: check the token's read scope, keep it in the cookie
     and go to ``next``; a failure goes back to the form (303, never a page in answer to the
     POST, which Back could only show again by re-posting it)."""
-    if cross_site(request):
-        return _error(request, state, 403, CROSS_SITE)
+    if cross_site(request):  # the error page may read the store: off the event loop
+        return await run_in_threadpool(_error, request, state, 403, CROSS_SITE)
     form = parse_qs((await request.body()).decode("utf-8", "replace"))
     token = (form.get("token") or [""])[0].strip()
     target = safe_next((form.get("next") or ["/ui"])[0])

@@ -224,3 +224,36 @@ def test_a_raw_document_keeps_the_apis_errors_and_validators(
     assert head.content == b""
     ids = client.get("/ui/api/worlds", headers={"X-Request-ID": "ui-raw-1"})
     assert ids.headers.get_list("x-request-id") == ["ui-raw-1"]
+
+
+@pytest.mark.parametrize(
+    "path",
+    ["/ui/api/worlds?kb=a&kb=b", "/ui/api/kbs?kb=default", "/ui/api/worlds?kb=default"],
+)
+def test_the_raw_documents_read_the_store_off_the_event_loop(
+    secured_taught: tuple[Any, Taught], monkeypatch: pytest.MonkeyPatch, path: str
+) -> None:
+    """``/ui/api/…`` is the one async page route: its error pages list the knowledge bases
+    (a store read), which ran on the event loop, so a slow store stalled /health and /decide
+    with it. The reads now run in the threadpool, as every other page's do."""
+    import asyncio
+
+    from service.ui import pages
+
+    client, _ = secured_taught
+    client.cookies.set("fdt_token", "reader", path="/ui")
+    on_loop: list[bool] = []
+    real = pages.kb_choices
+
+    def kb_choices(state: Any) -> Any:
+        try:
+            asyncio.get_running_loop()
+            on_loop.append(True)
+        except RuntimeError:
+            on_loop.append(False)
+        return real(state)
+
+    monkeypatch.setattr(pages, "kb_choices", kb_choices)
+    r = client.get(path)
+    assert r.status_code in (200, 404, 422)
+    assert True not in on_loop, f"{path}: the knowledge bases were read on the event loop"
