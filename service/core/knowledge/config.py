@@ -408,6 +408,16 @@ def _check_new(config: KBConfig) -> None:
             f"{config.crisp_threshold + config.uncertain_band} (a sensor detects when it reads "
             "above the uncertain band, and no reading is above 1023: every percept would be w0)"
         )
+    share, ratio = config.over_general_max_useful_share, config.inhibition_ratio
+    least = 2 * config.over_general_min_each
+    if share < ratio and least >= config.inhibition_min_evidence:
+        raise ValueError(
+            f"over_general_max_useful_share must not be below inhibition_ratio while 2 x "
+            f"over_general_min_each reaches inhibition_min_evidence, got {share:g} < {ratio:g} "
+            f"with {least} >= {config.inhibition_min_evidence} (an over-general rule has at "
+            "least that much evidence, so one useful in so small a share of it is inhibited: "
+            "no rule could ever be over-general)"
+        )
     if config.oscillation_reversals >= config.oscillation_window:
         raise ValueError(
             f"oscillation_reversals must be below oscillation_window, got "

@@ -112,6 +112,17 @@ def test_a_stored_config_is_checked_as_the_releases_that_wrote_it_checked_it() -
             {"oscillation_window": 2, "oscillation_reversals": 3},
             "oscillation_reversals must be below oscillation_window, got 3 >= 2",
         ),
+        # useful >= 3 and harmful >= 3 is evidence 6 >= 5: a share of 0.3 < 0.4 is inhibited
+        (
+            {"over_general_max_useful_share": 0.3},
+            "over_general_max_useful_share must not be below inhibition_ratio while 2 x "
+            "over_general_min_each reaches inhibition_min_evidence, got 0.3 < 0.4 with 6 >= 5",
+        ),
+        (
+            {"over_general_max_useful_share": 0.0, "over_general_min_each": 1,
+             "inhibition_min_evidence": 2},
+            "got 0 < 0.4 with 2 >= 2",
+        ),
         # a crisp sensor detects above the band: at 1023 no reading does, every percept was w0
         (
             {"mode": "crisp", "crisp_threshold": 870, "uncertain_band": 153},
@@ -129,10 +140,28 @@ def test_contradictory_settings_are_refused_when_created(fields: dict[str, int],
     assert KBConfig.from_stored(fields).to_json() == {**KBConfig().to_json(), **fields}
 
 
+def test_a_share_below_the_inhibition_ratio_leaves_no_over_general_rule() -> None:
+    """Why ``over_general_max_useful_share`` below ``inhibition_ratio`` is refused: every
+    record such a config could flag over-general is inhibited (exhaustive over the counts)."""
+    from service.core.knowledge.augmentation import is_over_general
+    from service.core.knowledge.inhibition import RuleRecord
+
+    ok = KBConfig(over_general_max_useful_share=0.4)
+    share = 0.3
+    for useful in range(0, 40):
+        for harmful in range(0, 40):
+            record = RuleRecord(useful, harmful)
+            flagged = is_over_general(record, 1, ok)
+            if flagged and useful <= share * record.evidence:
+                raise AssertionError(f"{record} would be over-general with a share of {share}")
+
+
 def test_the_closest_settings_that_still_work_are_accepted() -> None:
     KBConfig(wall_detect=899, oscillation_window=5, oscillation_reversals=4)
     KBConfig(oscillation_window=2, oscillation_reversals=1)
     KBConfig(crisp_threshold=1023, uncertain_band=0)  # fuzzy mode reads neither
+    KBConfig(over_general_max_useful_share=0.4)  # a share of 0.4 is not inhibited
+    KBConfig(over_general_max_useful_share=0.3, inhibition_min_evidence=7)  # evidence 6 is not
     from service.core.knowledge import KnowledgeBase
     from service.core.percepts import Percept
 
