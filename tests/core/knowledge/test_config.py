@@ -119,8 +119,11 @@ def test_a_stored_config_is_checked_as_the_releases_that_wrote_it_checked_it() -
             "over_general_min_each reaches inhibition_min_evidence, got 0.3 < 0.4 with 6 >= 5",
         ),
         (
-            {"over_general_max_useful_share": 0.0, "over_general_min_each": 1,
-             "inhibition_min_evidence": 2},
+            {
+                "over_general_max_useful_share": 0.0,
+                "over_general_min_each": 1,
+                "inhibition_min_evidence": 2,
+            },
             "got 0 < 0.4 with 2 >= 2",
         ),
         # a crisp sensor detects above the band: at 1023 no reading does, every percept was w0
