@@ -57,7 +57,37 @@ class WorldRefusedError(StartupRefusedError):
     def __init__(self, world: int, refusal: StartupRefusedError) -> None:
         super().__init__(str(refusal))
         self.world = world
+        self.refusal = refusal
         self.__cause__ = refusal
+
+    @property
+    def seq(self) -> int | None:
+        """The ``seq`` of the event refused (``EventRefusedError``); None for a refusal of
+        something else (a snapshot that does not reproduce its hash, say)."""
+        return self.refusal.seq if isinstance(self.refusal, EventRefusedError) else None
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        # the default pickles ``args`` (the message alone), which __init__ does not take
+        return (type(self), (self.world, self.refusal))
+
+
+class EventRefusedError(StartupRefusedError):
+    """One logged event this release cannot apply (its kind, its experience, its ``seq``
+    out of order), with the event's ``seq``: a world's refusal names it (``GET /ready``,
+    ``GET /kbs``), and the catch-up tells by it whether the same event still refuses its
+    world (``KBRuntime._refusal_holds``)."""
+
+    def __init__(self, msg: str, *, seq: int) -> None:
+        super().__init__(msg)
+        self.seq = seq
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (_event_refused, (str(self), self.seq))
+
+
+def _event_refused(msg: str, seq: int) -> EventRefusedError:
+    """Unpickle an ``EventRefusedError`` (its ``seq`` is keyword-only)."""
+    return EventRefusedError(msg, seq=seq)
 
 
 class UnbuildableKBError(StartupRefusedError):
