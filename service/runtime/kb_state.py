@@ -57,6 +57,7 @@ from service.core.knowledge.pruning import decide_pruning, due_after
 from service.core.knowledge.world import CVJob, PruneJob
 from service.runtime.errors import (
     BusyError,
+    EventRefusedError,
     StartupRefusedError,
     StoreUnavailableError,
     WorldRefusedError,
@@ -118,6 +119,40 @@ class _CatchUpBuild:
 
 
 @dataclass(frozen=True)
+class WorldRefusal:
+    """Why a world is not followed (``KBRuntime.refused``): the refusal's message and the
+    ``seq`` of the event refused (None when it was not one event: a snapshot that does not
+    reproduce its hash, say)."""
+
+    why: str
+    seq: int | None
+
+
+@dataclass(frozen=True)
+class _RefusedTail:
+    """A long tail whose batch build was refused at the event ``event`` (its row id, kind and
+    experience, at ``seq``), read with the newest snapshot at ``snapshot`` (None: none, or
+    none used for this knowledge base). While that event is still the world's event at
+    ``seq``, with no gap below it and no newer snapshot, the build would be refused at the
+    same event again (the log is appended to, not rewritten: the events before it are the
+    same), so it is not read or built again (``KBRuntime._refusal_holds``)."""
+
+    seq: int
+    event: tuple[int, str, str]
+    snapshot: int | None
+    error: StartupRefusedError
+
+
+def _event_key(event: EventRecord) -> tuple[int, str, str]:
+    # the id alone is not enough: SQLite gives a new row the id of the newest row deleted
+    return (event.id, event.kind, event.experience)
+
+
+def _refusal(exc: StartupRefusedError) -> WorldRefusal:
+    return WorldRefusal(str(exc), exc.seq if isinstance(exc, EventRefusedError) else None)
+
+
+@dataclass(frozen=True)
 class KeptCV:
     """A prune decision's CV whose result the store failed to record (``KBRuntime._kept``):
     its inputs, under which configuration, the CV job it ran, and its reports and duration."""
@@ -132,26 +167,30 @@ class KeptCV:
 def apply_event(kb: KnowledgeBase, event: EventRecord) -> LearnResult:
     """Apply one logged event; its seq must be the world's next version."""
     if kb.version(event.world) + 1 != event.seq:
-        raise StartupRefusedError(
+        raise EventRefusedError(
             f"event {event.id} of {event.kb}/w{event.world} has seq {event.seq}, "
-            f"but the world is at version {kb.version(event.world)}"
+            f"but the world is at version {kb.version(event.world)}",
+            seq=event.seq,
         )
     if event.kind not in ("learn", "unlearn"):
-        raise StartupRefusedError(
+        raise EventRefusedError(
             f"event {event.id} of {event.kb}/w{event.world} is of kind {event.kind!r}, which "
-            "this release cannot apply; was it logged by a newer release?"
+            "this release cannot apply; was it logged by a newer release?",
+            seq=event.seq,
         )
     experience = event_experience(event)
     try:
         result = kb.learn(experience) if event.kind == "learn" else kb.unlearn(experience)
     except ValueError as exc:
-        raise StartupRefusedError(
-            f"event {event.id} of {event.kb}/w{event.world} cannot be applied: {exc}"
+        raise EventRefusedError(
+            f"event {event.id} of {event.kb}/w{event.world} cannot be applied: {exc}",
+            seq=event.seq,
         ) from exc
     if kb.version(event.world) != event.seq:
-        raise StartupRefusedError(
+        raise EventRefusedError(
             f"applying event {event.id} left {event.kb}/w{event.world} at version "
-            f"{kb.version(event.world)}, expected {event.seq}"
+            f"{kb.version(event.world)}, expected {event.seq}",
+            seq=event.seq,
         )
     return result
 
@@ -214,17 +253,19 @@ def rebuild_from_log(kb: KnowledgeBase, world: int, todo: Sequence[EventRecord])
     history: list[tuple[str, Experience]] = []
     for expected, event in enumerate(todo, start=1):
         if event.seq != expected:
-            raise StartupRefusedError(
+            raise EventRefusedError(
                 f"event {event.id} of {event.kb}/w{event.world} has seq {event.seq}, "
-                f"but the world is at version {expected - 1}"
-            )
+                f"but the world is at version {expected - 1}",
+                seq=event.seq,
+                )
         history.append((event.kind, event_experience(event)))
     try:
         kb.rebuild_world(world, history)
     except HistoryError as exc:
         event = todo[exc.index]
-        raise StartupRefusedError(
-            f"event {event.id} of {event.kb}/w{event.world} cannot be applied: {exc}"
+        raise EventRefusedError(
+            f"event {event.id} of {event.kb}/w{event.world} cannot be applied: {exc}",
+            seq=event.seq,
         ) from exc
 
 
@@ -233,9 +274,10 @@ def event_experience(event: EventRecord) -> Experience:
     try:
         return experience_from_json(event.experience)
     except (ValueError, KeyError, TypeError) as exc:
-        raise StartupRefusedError(
+        raise EventRefusedError(
             f"event {event.id} of {event.kb}/w{event.world}: this release cannot read its "
-            f"experience ({exc!r}); was it logged by a newer release?"
+            f"experience ({exc!r}); was it logged by a newer release?",
+            seq=event.seq,
         ) from exc
 
 
@@ -249,6 +291,9 @@ class WorldSource:
     snapshot: snapshots.SnapshotRecord | None
     events: list[EventRecord]
     prune_states: list[PruneState]
+    snapshot_seen: int | None = None
+    """The version of the newest snapshot ``read_world`` found at or below the version read,
+    used or not (None: none, or snapshots are not used for this knowledge base)."""
 
     @property
     def version(self) -> int:
@@ -280,10 +325,12 @@ def read_world(
         tail = events.events_of_world(conn, name, world, after_seq=snap.version, upto_seq=version)
         reached = snap.version + len(tail)
         if version is None or len(tail) <= max(REPLAY_AT_MOST, reached // REPLAY_SHARE):
-            return WorldSource(world, snap, tail, prune.decisions_of_world(conn, name, world))
+            decisions = prune.decisions_of_world(conn, name, world)
+            return WorldSource(world, snap, tail, decisions, snap.version)
         # the tail is read already: only the log up to the snapshot is left to read
         todo = events.events_of_world(conn, name, world, upto_seq=snap.version) + tail
-    return WorldSource(world, None, todo, prune.decisions_of_world(conn, name, world))
+    seen = None if snap is None else snap.version
+    return WorldSource(world, None, todo, prune.decisions_of_world(conn, name, world), seen)
 
 
 def apply_world(kb: KnowledgeBase, source: WorldSource) -> bool:
@@ -397,11 +444,17 @@ class KBRuntime:
         self.from_snapshot: set[int] = set()
         """The worlds the last ``load`` put at their version from a snapshot (the others were
         rebuilt from their log): what ``python -m service.runtime.verify`` reports compared."""
-        self.refused: dict[int, str] = {}
+        self.refused: dict[int, WorldRefusal] = {}
         """Worlds not followed: the last catch-up met an event of theirs this release cannot
         apply (``StartupRefusedError``: a newer release's, say), so they stay at their last
         event applied, and why; a world leaves it once it moves on again. The registry logs
-        each once (``Registry.sync``)."""
+        each once (``Registry.sync``) and shows them (``Registry.refused_worlds``: ``GET
+        /ready``, ``GET /kbs``, ``fdt_world_refused``)."""
+        self._refused_tails: dict[int, _RefusedTail] = {}
+        """The refused worlds whose refusal was a long tail's batch build, and at which event:
+        not read or built again while that event still refuses them (``_refusal_holds``). A
+        refused long tail was read and built again (thousands of events) at every poll and
+        every notice naming the world, and refused again."""
 
     def prepare_reads(self, worlds: Iterable[int], report: bool = True) -> bool:
         """Run the cross-validations that reading ``worlds`` now would run (``report=False``:
@@ -580,10 +633,10 @@ class KBRuntime:
                     self.examples[event.world] = apply_event(self.kb, event).examples
                 except StartupRefusedError as exc:
                     stuck.add(event.world)
-                    self.refused[event.world] = str(exc)
+                    self.refused[event.world] = _refusal(exc)
                     refused = refused or WorldRefusedError(event.world, exc)
                     continue
-                self.refused.pop(event.world, None)
+                self._followed(event.world)
                 applied += 1
         if refused is not None:
             raise refused
@@ -734,7 +787,12 @@ class KBRuntime:
                 apply_world(built, source)
             except StartupRefusedError as exc:  # the world as far as it got is not taken
                 with self.lock:
-                    self.refused[source.world] = str(exc)
+                    self.refused[source.world] = _refusal(exc)
+                    met = [e for e in source.events if e.seq == getattr(exc, "seq", None)]
+                    if isinstance(exc, EventRefusedError) and met:
+                        self._refused_tails[source.world] = _RefusedTail(
+                            exc.seq, _event_key(met[0]), source.snapshot_seen, exc
+                        )
                 refused = refused or WorldRefusedError(source.world, exc)
                 worlds_refused.append(source.world)
                 continue
@@ -771,7 +829,7 @@ class KBRuntime:
                 self.kb.adopt_world(world, built)
                 self.kb.set_prune_states(world, [*read, *later])
                 self.examples[world] = self.kb.examples(world)
-                self.refused.pop(world, None)
+                self._followed(world)
                 moved += target - current
                 worlds.append(world)
         if worlds:
@@ -783,6 +841,37 @@ class KBRuntime:
             )
             self.check_pruning(worlds)
         return moved
+
+    def _followed(self, world: int) -> None:
+        """``world`` moved on (under the lock): it is followed, whatever refused it before."""
+        self.refused.pop(world, None)
+        self._refused_tails.pop(world, None)
+
+    def _refusal_holds(self, conn: Connection, world: int, top: int) -> StartupRefusedError | None:
+        """The refusal of ``world``'s long tail (``_RefusedTail``) when a batch build of its
+        log up to ``top`` would meet it again: the event refused is still the world's event
+        at its ``seq`` (same row, kind and experience), beyond memory, with every seq between
+        memory and it in the log, and the newest snapshot at or below ``top`` is the one read
+        then (a newer one, a newer release's, might take the world past the event). Else
+        None, and the tail is read and built as any other. Three small queries instead of a
+        read of the world's whole log and its build."""
+        with self.lock:
+            cached = self._refused_tails.get(world)
+            current = self.kb.version(world)
+        if cached is None or cached.seq <= current:
+            return None
+        found = events.events_of_world(
+            conn, self.name, world, after_seq=cached.seq - 1, upto_seq=cached.seq
+        )
+        if [_event_key(e) for e in found] != [cached.event]:
+            return None
+        between = events.count_between(conn, self.name, world, current, cached.seq)
+        if between != cached.seq - current - 1:  # a gap below it (a refusal of its own)
+            return None
+        if self.kb.space.turn_gap is None:  # else read_world uses no snapshot
+            if snapshots.newest_version(conn, self.name, world, at_most=top) != cached.snapshot:
+                return None
+        return cached.error
 
     def _catch_up_in(
         self, wanted: Sequence[int], conn: Connection, long: Literal["build", "defer", "refuse"]
@@ -808,6 +897,9 @@ class KBRuntime:
         for world in wanted:
             current = self.kb.version(world)
             top = tops.get(world, 0)
+            if top <= current and world in self.refused:
+                with self.lock:  # the event refused, beyond memory, is gone from the log
+                    self._followed(world)
             if top - current > REPLAY_AT_MOST and long_tail(
                 top - current, events.rollback_events_after(conn, self.name, world, current)
             ):
@@ -816,6 +908,12 @@ class KBRuntime:
             before[world] = current
             if top > current:
                 todo.extend(events.events_of_world(conn, self.name, world, after_seq=current))
+        held: StartupRefusedError | None = None
+        for world in list(behind):
+            again = self._refusal_holds(conn, world, tops[world])
+            if again is not None:  # refused as before: not read, not built
+                behind.remove(world)
+                held = held or WorldRefusedError(world, again)
         if behind and long == "refuse":
             raise LongTailError(self.name, behind)
         joined: list[int] = []
@@ -842,7 +940,7 @@ class KBRuntime:
             stepped_refused = exc
         if stepped or stepped_refused is not None:
             self.check_pruning(sorted({e.world for e in todo}))
-        refused = refused or stepped_refused
+        refused = held or refused or stepped_refused
         if refused is not None and long != "defer":
             raise refused  # after every world it could catch up was
         return applied + stepped, sources, joined, refused

@@ -156,6 +156,14 @@ def max_seq(conn: Connection, kb: str, world: int) -> int:
     return int(value or 0)
 
 
+def count_between(conn: Connection, kb: str, world: int, after_seq: int, before_seq: int) -> int:
+    """How many events of the world have ``after_seq < seq < before_seq``."""
+    query = select(func.count()).where(
+        TABLE.c.kb == kb, TABLE.c.world == world, TABLE.c.seq > after_seq, TABLE.c.seq < before_seq
+    )
+    return int(conn.execute(query).scalar_one())
+
+
 def max_seqs(conn: Connection, kb: str) -> dict[int, int]:
     """Every world's version in the log, for worlds with events."""
     rows = conn.execute(

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import cast
 
-from sqlalchemy import Connection, Table, delete, insert, select
+from sqlalchemy import Connection, Table, delete, func, insert, select
 
 from service.store.models import SnapshotRow
 
@@ -44,6 +44,16 @@ def latest_snapshot(
     if r is None:
         return None
     return SnapshotRecord(r.kb, r.world, r.version, r.content_hash, r.state)
+
+
+def newest_version(conn: Connection, kb: str, world: int, at_most: int | None = None) -> int | None:
+    """The version of the world's newest snapshot (with ``version <= at_most``), None: none
+    (``latest_snapshot`` without reading its state)."""
+    query = select(func.max(TABLE.c.version)).where(TABLE.c.kb == kb, TABLE.c.world == world)
+    if at_most is not None:
+        query = query.where(TABLE.c.version <= at_most)
+    value = conn.execute(query).scalar()
+    return None if value is None else int(value)
 
 
 def snapshot_versions(conn: Connection, kb: str, world: int) -> list[int]:
