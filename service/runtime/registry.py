@@ -30,6 +30,7 @@ from __future__ import annotations
 import json
 import logging
 import threading
+from dataclasses import dataclass
 
 from sqlalchemy.exc import IntegrityError
 
@@ -60,6 +61,19 @@ pure Python and holds the GIL, so more at once finish no sooner and slow everyth
 (docs/knowledge.md, "Prune / un-prune", has the start-up figures that chose 1)."""
 
 
+@dataclass(frozen=True)
+class RefusedWorld:
+    """A world of a loaded knowledge base that this process does not follow
+    (``KBRuntime.refused``): the version its reads are served at, the ``seq`` of the event
+    refused (None: the refusal was not one event's, a snapshot's say) and why."""
+
+    kb: str
+    world: int
+    version: int
+    seq: int | None
+    why: str
+
+
 class Registry:
     def __init__(self, db: Database, settings: Settings) -> None:
         self.db = db
@@ -79,6 +93,10 @@ class Registry:
         (knowledge base, world) is logged once while it stays refused, and dropped (logged as
         followed again) by the first catch-up after it left ``KBRuntime.refused``
         (``_followed_again``), so that a later refusal of it is logged again."""
+        self._follow_log = threading.Lock()
+        """Held while ``_stuck`` or ``_followed_again`` decides what to log and logs it: a
+        notice's catch-up and the poll's run at once, and a world followed again by one and
+        refused again by the other was logged "followed again" after its new refusal."""
         self.loaded = False
 
     def start(self) -> None:
@@ -187,6 +205,19 @@ class Registry:
             f"configuration (a release before a0f4a37, 2026-12-14, stored it while answering "
             f"500): {exc}"
         )
+
+    def refused_worlds(self) -> list[RefusedWorld]:
+        """The worlds of loaded knowledge bases this process does not follow (an event of
+        their log this release cannot apply), by knowledge base and world: their reads are
+        served at the version they stay at, their writes refused (no database access)."""
+        with self._guard:
+            runtimes = sorted(self._runtimes.items())
+        found: list[RefusedWorld] = []
+        for name, rt in runtimes:
+            with rt.lock:
+                stuck = sorted((w, r, rt.kb.version(w)) for w, r in rt.refused.items())
+            found += [RefusedWorld(name, w, v, r.seq, r.why) for w, r, v in stuck]
+        return found
 
     def unserved(self) -> dict[str, str]:
         """The knowledge bases this process does not serve, and why (``_refused``): not one it
@@ -309,13 +340,18 @@ class Registry:
         applied = 0
         failure: Exception | None = None
         for rt in runtimes:
+            in_step = False
             try:
                 applied += rt.catch_up()
+                in_step = True
             except StartupRefusedError as exc:  # a newer release's event: the others went on
                 self._stuck(rt, exc)
+                in_step = isinstance(exc, WorldRefusedError)  # its resync passed
             except Exception as exc:
                 failure = failure or exc
             self._followed_again(rt)
+            if in_step:
+                self._resynced(rt)
             try:
                 rt.retry_pruning()
             except Exception as exc:
@@ -356,21 +392,22 @@ class Registry:
         if not isinstance(exc, WorldRefusedError):
             self._refused(rt.name, exc)
             return
-        with rt.lock:
-            stuck = {w: (why, rt.kb.version(w)) for w, why in rt.refused.items()}
-        with self._guard:
-            first = sorted(w for w in stuck if (rt.name, w) not in self._not_followed)
-            self._not_followed.update((rt.name, w) for w in first)
-        for world in first:
-            why, version = stuck[world]
-            log.error(
-                "knowledge base %s world w%d not followed (it stays at v%d; the other worlds "
-                "are followed): %s",
-                rt.name,
-                world,
-                version,
-                why,
-            )
+        with self._follow_log:
+            with rt.lock:
+                stuck = {w: (r.why, rt.kb.version(w)) for w, r in rt.refused.items()}
+            with self._guard:
+                first = sorted(w for w in stuck if (rt.name, w) not in self._not_followed)
+                self._not_followed.update((rt.name, w) for w in first)
+            for world in first:
+                why, version = stuck[world]
+                log.error(
+                    "knowledge base %s world w%d not followed (it stays at v%d; the other "
+                    "worlds are followed): %s",
+                    rt.name,
+                    world,
+                    version,
+                    why,
+                )
 
     def _followed_again(self, rt: KBRuntime) -> None:
         """After a catch-up of ``rt`` (returned or raised): each world logged as not followed
@@ -383,15 +420,35 @@ class Registry:
             logged = [w for n, w in self._not_followed if n == rt.name]
         if not logged:
             return
-        with rt.lock:
-            again = {w: rt.kb.version(w) for w in logged if w not in rt.refused}
+        # decided and logged under ``_follow_log``: a refusal meanwhile (another catch-up) is
+        # logged after this line, or seen here and not logged as followed
+        with self._follow_log:
+            with rt.lock:
+                again = {w: rt.kb.version(w) for w in logged if w not in rt.refused}
+            with self._guard:
+                again = {w: v for w, v in again.items() if (rt.name, w) in self._not_followed}
+                self._not_followed -= {(rt.name, w) for w in again}
+            for world in sorted(again):
+                log.info(
+                    "knowledge base %s world w%d followed again at v%d",
+                    rt.name,
+                    world,
+                    again[world],
+                )
+
+    def _resynced(self, rt: KBRuntime) -> None:
+        """After a catch-up of ``rt`` that got past its resync (it returned, or a world of it
+        was refused): a knowledge base whose resync was refused before (``_refused``), in step
+        with its log again (nothing ``diverged``), is
+        forgotten there and logged as followed again, so that a later refusal is logged again.
+        Before, it stayed in ``_unloadable`` for good and a second refusal went unlogged."""
+        if rt.diverged:
+            return
         with self._guard:
-            again = {w: v for w, v in again.items() if (rt.name, w) in self._not_followed}
-            self._not_followed -= {(rt.name, w) for w in again}
-        for world in sorted(again):
-            log.info(
-                "knowledge base %s world w%d followed again at v%d", rt.name, world, again[world]
-            )
+            if rt.name not in self._unloadable or self._runtimes.get(rt.name) is not rt:
+                return
+            del self._unloadable[rt.name]
+        log.info("knowledge base %s followed again (in step with its log)", rt.name)
 
     def _load_new(self, record: kbs.KBRecord) -> KBRuntime | None:
         """Load a knowledge base another process created while this one runs (the poll);
@@ -423,10 +480,16 @@ class Registry:
             return 0
         if runtime.kb.version(notice.world) >= notice.seq:
             return 0
+        in_step = False
         try:
-            return runtime.catch_up([notice.world])
+            applied = runtime.catch_up([notice.world])
+            in_step = True
+            return applied
         except StartupRefusedError as exc:
             self._stuck(runtime, exc)
+            in_step = isinstance(exc, WorldRefusedError)  # its resync passed
             return 0
         finally:
             self._followed_again(runtime)
+            if in_step:
+                self._resynced(runtime)
