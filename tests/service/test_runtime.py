@@ -577,7 +577,7 @@ def test_a_refused_long_tail_does_not_keep_another_worlds_long_tail_from_being_b
     for world in (1, 2):
         assert rt.kb.content_hash(world) == a.peek("bad").kb.content_hash(world)
     assert set(rt.refused) == {0}
-    assert "merge" in rt.refused[0]
+    assert "merge" in rt.refused[0].why
     refused = [r.getMessage() for r in caplog.records if "bad" in r.getMessage()]
     assert len(refused) == 1, refused
 
@@ -1146,3 +1146,170 @@ def test_two_reads_of_one_past_version_take_turns(sqlite_url: str, registry: Any
     second.join(5)
     assert overlaps == [False]
     assert read_world(rt, 0, 3, lambda kb: kb.version(0)) == (3, 3)
+
+
+def test_a_refused_long_tail_is_not_read_or_built_again_until_its_log_changes(
+    database_url: str, registry: Any, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A long tail refused at its end (an event of a newer release) was read (the world's whole
+    log) and built again at every poll and every notice naming the world, and refused again.
+    Now the refusal is kept by the event refused (its seq and row id, and the newest snapshot
+    read): while that event is still there, a poll or a notice neither reads nor builds the
+    world again, even with more events of the newer release after it; once it is gone, the
+    next poll builds the world and follows it."""
+    from service.store.notify import EventNotice
+
+    a, b, many = _long_tails_with_w0_refused(database_url, registry)
+    rt = b.peek("bad")
+    assert rt is not None
+    reads: list[int] = []
+    real_read = kb_state.read_world
+
+    def read_world(kb: Any, conn: Any, world: int, version: int | None = None) -> Any:
+        reads.append(world)
+        return real_read(kb, conn, world, version)
+
+    monkeypatch.setattr(kb_state, "read_world", read_world)
+    b.sync()
+    assert (reads.count(0), rt.catch_up_builds) == (1, 1)
+    assert set(rt.refused) == {0}
+    for _ in range(2):
+        b.sync()
+        assert b.on_notice(EventNotice("bad", 0, 2 * many + 1)) == 0
+    _log_a_newer_release_event(database_url, "bad", 0)  # the newer release learns on
+    b.sync()
+    assert b.on_notice(EventNotice("bad", 0, 2 * many + 2)) == 0
+    assert (reads.count(0), rt.catch_up_builds) == (1, 1)
+    assert [rt.kb.version(w) for w in (0, 1, 2)] == [many, 2 * many, 2]
+    assert set(rt.refused) == {0}
+    assert rt.refused[0].seq == 2 * many + 1  # the first event refused
+
+    _drop_newer_release_events(database_url, "bad")  # the log changed: built and followed
+    b.sync()
+    assert (reads.count(0), rt.catch_up_builds) == (2, 2)
+    assert rt.refused == {}
+    assert rt.kb.version(0) == 2 * many
+    assert rt.kb.content_hash(0) == a.peek("bad").kb.content_hash(0)
+
+
+def test_a_refused_long_tail_whose_refused_event_was_replaced_is_built_again(
+    database_url: str, registry: Any
+) -> None:
+    """The refusal is kept by the event's row, not its seq alone: the refused event replaced
+    by one this release can apply at the same seq (its row taken back, the world learning
+    again) is built at the next poll."""
+    a, b, many = _long_tails_with_w0_refused(database_url, registry)
+    rt = b.peek("bad")
+    assert rt is not None
+    b.sync()
+    assert set(rt.refused) == {0}
+    _drop_newer_release_events(database_url, "bad")
+    a.writer("bad").learn(_items_in(W0, 1, "TSL", "z"))  # seq 2 * many + 1 again
+    b.sync()
+    assert rt.refused == {}
+    assert rt.kb.version(0) == 2 * many + 1
+    assert rt.kb.content_hash(0) == a.peek("bad").kb.content_hash(0)
+
+
+def test_a_world_refusal_pickles_with_its_world_and_event() -> None:
+    """``WorldRefusedError(world, refusal)`` could not be unpickled (the default pickles the
+    message alone, which its ``__init__`` does not take): a refusal crossing a process
+    boundary (a pool, multiprocessing) failed there with a TypeError instead."""
+    import pickle
+
+    from service.runtime.errors import WorldRefusedError
+
+    plain = pickle.loads(pickle.dumps(WorldRefusedError(2, StartupRefusedError("snapshot"))))
+    assert isinstance(plain, WorldRefusedError)
+    assert (plain.world, str(plain)) == (2, "snapshot")
+    assert isinstance(plain.__cause__, StartupRefusedError)
+
+    from service.runtime.errors import EventRefusedError
+
+    cause = EventRefusedError("event 7 of bad/w0 is of kind 'merge'", seq=3)
+    back = pickle.loads(pickle.dumps(WorldRefusedError(0, cause)))
+    assert (back.world, back.seq, str(back)) == (0, 3, str(cause))
+    assert isinstance(back.__cause__, EventRefusedError)
+    assert back.__cause__.seq == 3
+    assert plain.seq is None
+
+
+def test_followed_again_is_not_logged_after_a_new_refusal_that_raced_it(
+    database_url: str, registry: Any, caplog: pytest.LogCaptureFixture, monkeypatch: Any
+) -> None:
+    """The poll followed w0 again and, between forgetting it and logging "followed again",
+    a notice's catch-up refused w0 again and logged that: the last line said w0 followed
+    while it was not. The decision and its line are now taken under one lock, so the
+    refusal's line comes after (here the notice runs in its own thread, started from within
+    the "followed again" line, and is given up to 2 s to finish before that line is logged:
+    the old code logged its refusal first)."""
+    from service.runtime import registry as registry_module
+    from service.store.notify import EventNotice
+
+    a = registry(database_url, sync_listen=False)
+    b = registry(database_url, sync_listen=False)
+    a.create("bad", KBConfig())
+    a.writer("bad").learn([item(10.0)])
+    assert b.sync() == 1
+    rt = b.peek("bad")
+    assert rt is not None
+    with caplog.at_level("INFO", logger="fdt.runtime"):
+        _log_a_newer_release_event(database_url, "bad", 0)
+        b.sync()
+        assert set(rt.refused) == {0}
+        _drop_newer_release_events(database_url, "bad")
+        a.writer("bad").learn([item(20.0)])  # w0 followable again at v2
+        real_info = registry_module.log.info
+        raced: list[threading.Thread] = []
+
+        def info(msg: str, *args: Any) -> None:
+            if "followed again" in msg and not raced:
+                _log_a_newer_release_event(database_url, "bad", 0)  # v3: refused again
+                notice = threading.Thread(target=b.on_notice, args=(EventNotice("bad", 0, 3),))
+                raced.append(notice)
+                notice.start()
+                notice.join(timeout=2.0)
+            real_info(msg, *args)
+
+        monkeypatch.setattr(registry_module.log, "info", info)
+        b.sync()
+        raced[0].join(timeout=60.0)
+        assert not raced[0].is_alive()
+    assert set(rt.refused) == {0}
+    assert rt.kb.version(0) == 2
+    lines = _not_followed_lines(caplog, "bad")
+    assert [level for level, _ in lines] == ["ERROR", "INFO", "ERROR"], lines
+    assert lines[1][1] == "knowledge base bad world w0 followed again at v2"
+    assert lines[2][1].startswith("knowledge base bad world w0 not followed (it stays at v2;")
+
+
+def test_a_resync_refusal_is_forgotten_once_a_resync_passes_and_logged_if_it_comes_again(
+    database_url: str, registry: Any, caplog: pytest.LogCaptureFixture
+) -> None:
+    """A resync of a diverged world refused (its log holds what this release cannot apply)
+    put the knowledge base in the registry's refusals for good: once the resync passed (the
+    event gone), nothing said so, and a later refusal of the same kind was never logged."""
+    a = registry(database_url, sync_listen=False)
+    b = registry(database_url, sync_listen=False)
+    a.create("bad", KBConfig())
+    a.writer("bad").learn([item(10.0)])
+    assert b.sync() == 1
+    rt = b.peek("bad")
+    assert rt is not None
+    with caplog.at_level("INFO", logger="fdt.runtime"):
+        rt.diverged.add(0)  # a write failed with the store unreachable
+        _log_a_newer_release_event(database_url, "bad", 0)
+        b.sync()
+        b.sync()
+        _drop_newer_release_events(database_url, "bad")
+        b.sync()  # the resync passes
+        assert rt.diverged == set()
+        b.sync()
+        rt.diverged.add(0)
+        _log_a_newer_release_event(database_url, "bad", 0)
+        b.sync()
+    lines = _not_followed_lines(caplog, "bad")
+    assert [level for level, _ in lines] == ["ERROR", "INFO", "ERROR"], lines
+    assert lines[0][1].startswith("knowledge base bad not followed: ")
+    assert lines[1][1] == "knowledge base bad followed again (in step with its log)"
+    assert lines[2][1].startswith("knowledge base bad not followed: ")
