@@ -280,6 +280,8 @@ class Database:
         self._in_flight = 0
         self._closed = False
         self._idle = threading.Condition()
+        self._sessions: set[Connection] = set()
+        """Connections of ``session`` still open (a prune CV lease held while its CV runs)."""
         self.listener: EventListener | None = None
 
     def _lock_for(self, key: tuple[str, int]) -> threading.Lock:
@@ -303,6 +305,32 @@ class Database:
                 self._in_flight -= 1
                 if self._in_flight == 0:
                     self._idle.notify_all()
+
+    @contextmanager
+    def session(self) -> Iterator[Connection]:
+        """A connection of its own in autocommit mode, outside any transaction, for a
+        session-level lock held across a long block (the prune CV lease, ``lease.cv_lease``).
+        It is not a transaction ``dispose`` waits for: ``dispose`` ends one still open
+        (``Connection.invalidate``, which closes it: PostgreSQL releases its session locks),
+        where it stayed open until the block ended, after the store was closed (a CV running
+        on past the shutdown's wait, until the process exited). Check
+        ``Connection.invalidated`` before using it again after a long block."""
+        if self._closed:
+            raise DatabaseClosedError("the store is closed (the service is shutting down)")
+        conn = self.engine.connect()
+        with self._idle:
+            closed = self._closed
+            if not closed:
+                self._sessions.add(conn)
+        if closed:  # disposed while connecting
+            conn.close()
+            raise DatabaseClosedError("the store is closed (the service is shutting down)")
+        try:
+            yield conn.execution_options(isolation_level="AUTOCOMMIT")
+        finally:
+            with self._idle:
+                self._sessions.discard(conn)
+            conn.close()
 
     @contextmanager
     def read(self) -> Iterator[Connection]:
@@ -411,8 +439,9 @@ class Database:
             self._closed = False
 
     def dispose(self, wait: float = 30.0) -> None:
-        """Stop the listener, wait up to ``wait`` seconds for transactions in flight, close
-        every pooled connection; the store refuses any later use until ``reopen``."""
+        """Stop the listener, wait up to ``wait`` seconds for transactions in flight, end the
+        ``session`` connections still open, close every pooled connection; the store refuses
+        any later use until ``reopen``."""
         if self.listener is not None:
             self.listener.stop()
             self.listener = None
@@ -420,4 +449,16 @@ class Database:
             self._closed = True
             if not self._idle.wait_for(lambda: self._in_flight == 0, wait):
                 log.warning("closing the store with %d transaction(s) in flight", self._in_flight)
+            sessions = list(self._sessions)
+            self._sessions.clear()
+        if sessions:
+            log.warning(
+                "closing the store with %d session(s) open (prune CV leases: released)",
+                len(sessions),
+            )
+        for conn in sessions:
+            try:
+                conn.invalidate()
+            except Exception:  # closing it is all that is asked; it is gone either way
+                log.debug("a session connection failed to close", exc_info=True)
         self.engine.dispose()

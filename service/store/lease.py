@@ -11,7 +11,8 @@ check of the world after that, an event's or the poll's, tries again if the worl
 On PostgreSQL the lease is a session-level advisory lock (``pg_try_advisory_lock``, in the
 one-key space, apart from the writers' two-key transaction locks and from the decision flushes'
 ``FLUSH_LOCK``), taken on a connection of its own in autocommit mode (no transaction stays open
-while the CV runs); PostgreSQL releases it when the holder's connection ends (a killed replica).
+while the CV runs); PostgreSQL releases it when the holder's connection ends (a killed replica,
+or ``Database.dispose`` at shutdown, which ends a lease connection still open).
 
 On SQLite, where worker processes (``FDT_WORKERS``) share one file, it is an OS file lock
 (``flock(LOCK_EX | LOCK_NB)``) on a lock file of its own per (kb, world) in the folder
@@ -128,18 +129,14 @@ def cv_lease(db: Database, kb: str, world: int) -> Iterator[bool]:
             yield got
         return
     key = cv_lease_key(kb, world)
-    conn = db.engine.connect()
-    try:
-        conn = conn.execution_options(isolation_level="AUTOCOMMIT")
+    with db.session() as conn:  # ended by db.dispose if the block outlasts the store
         got = bool(conn.execute(text("SELECT pg_try_advisory_lock(:k)"), {"k": key}).scalar())
         try:
             yield got
         finally:
-            if got:
+            if got and not conn.invalidated:  # invalidated: its session ended, lock released
                 try:
                     conn.execute(text("SELECT pg_advisory_unlock(:k)"), {"k": key})
                 except Exception:  # the session is broken: end it, which releases the lock
                     log.warning("%s/w%d: CV lease not released; closing its connection", kb, world)
                     conn.invalidate()
-    finally:
-        conn.close()

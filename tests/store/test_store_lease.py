@@ -188,3 +188,25 @@ def test_a_closed_store_gives_no_lease(database: Database) -> None:
     with pytest.raises(DatabaseClosedError), cv_lease(database, "default", 0):
         pass
     database.reopen()
+
+
+@pytest.mark.postgres
+def test_a_lease_held_past_the_stores_disposal_is_released_by_it(
+    pg_database: Database, caplog: pytest.LogCaptureFixture
+) -> None:
+    """A prune CV still running when the shutdown closed the store (``dispose``: it waits for
+    transactions, not for the lease's connection of its own) kept its PostgreSQL connection,
+    and the lease, until the CV ended or the process exited. ``dispose`` now ends it: the
+    lease passes on, the block ends without an error, and the closed store's pool holds
+    nothing."""
+    second = Database(pg_database.settings)
+    try:
+        with caplog.at_level("WARNING", logger="fdt.store"), cv_lease(pg_database, "default", 0):
+            pg_database.dispose(wait=0.1)
+            with cv_lease(second, "default", 0) as other:
+                assert other  # before: False, held by a store that was closed
+        assert "1 session(s) open" in caplog.text
+        assert pg_database.engine.pool.checkedout() == 0
+    finally:
+        second.dispose()
+        pg_database.reopen()
