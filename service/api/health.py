@@ -1,6 +1,15 @@
 """``GET /health`` (the process is alive), ``GET /ready`` (database reachable, schema at
-head or at a later release's revision, trees loaded), and ``GET /``, a redirect to the audit
-page."""
+head or at a later release's revision, trees loaded; the worlds not followed listed), and
+``GET /``, a redirect to the audit page.
+
+A world not followed (the next event of its log is one this release cannot apply: a newer
+release's, in a rolling upgrade) leaves the process ready: its reads are served at the version
+it stays at and its writes answer 503, while the knowledge base's other worlds and every other
+knowledge base are served as before. Every replica of this release meets the same event in the
+shared log, so a 503 would take all of them out of a load balancer's rotation at once, for
+every knowledge base, where the newer release's replicas serve that world; the body lists the
+worlds (``refused_worlds``, ``detail``) and ``fdt_world_refused`` is the figure to alert on
+(docs/operations.md, "Worlds not followed")."""
 
 from __future__ import annotations
 
@@ -16,7 +25,7 @@ from starlette.concurrency import run_in_threadpool
 from service.api.deps import AppState
 from service.api.errors import log_failure
 from service.api.routing import ProbeRoute
-from service.api.schemas import HealthOut, NotReadyOut, ReadyOut
+from service.api.schemas import HealthOut, NotReadyOut, ReadyOut, ReadyRefusedWorldOut
 from service.api.telemetry import request_id_of
 from service.store.migrate import current_revision, head_revision, newer_than_head
 
@@ -78,6 +87,15 @@ def _check(state: AppState) -> tuple[ReadyOut, bool]:
             )
     except Exception as exc:  # the readiness probe reports, it does not crash
         detail = f"database unreachable: {exc.__class__.__name__}"
+    refused = [
+        ReadyRefusedWorldOut(kb=r.kb, world=r.world, version=r.version, seq=r.seq, why=r.why)
+        for r in state.registry.refused_worlds()
+    ]
+    if refused:
+        shown = ", ".join(f"{r.kb}/w{r.world} at v{r.version}" for r in refused)
+        note = "; ".join(
+            filter(None, (note, f"worlds not followed: {shown} (refused_worlds says why)"))
+        )
     loaded = state.registry.loaded
     ok = database and (schema or newer) and loaded
     body = ReadyOut(
@@ -87,6 +105,7 @@ def _check(state: AppState) -> tuple[ReadyOut, bool]:
         trees_loaded=loaded,
         revision=revision,
         detail=note if ok else (detail or "trees not loaded"),
+        refused_worlds=refused,
     )
     return body, ok
 
@@ -115,7 +134,9 @@ def _timed_out(state: AppState) -> ReadyOut:
     description=(
         "200 when the database answers, the schema is at this release's Alembic head and the "
         "trees are loaded; also on a later release's schema (schema_at_head false, detail says "
-        "so), so that old replicas keep serving during a rolling upgrade. 503 with the reason "
+        "so), so that old replicas keep serving during a rolling upgrade, and with worlds not "
+        "followed (refused_worlds: the next event of their log is one this release cannot "
+        "apply; served at the version they stay at). 503 with the reason "
         "otherwise (a schema behind the head, an unknown revision, the database unreachable). "
         f"Answers within {READY_TIMEOUT_S:g} s whatever the database does: one check runs at a "
         "time, shared by the probes that arrive meanwhile."

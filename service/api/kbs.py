@@ -21,6 +21,7 @@ from service.api.schemas import (
     KBIn,
     KBListOut,
     KBOut,
+    RefusedWorldOut,
     ServerErrorOut,
 )
 from service.core.knowledge import KBConfig, KnowledgeBase
@@ -51,20 +52,31 @@ the OpenAPI document lists it and the 422 of a wrong query."""
 )
 def list_kbs(state: State, kb: IgnoredKB = None) -> KBListOut:
     unserved = state.registry.unserved()
+    refused: dict[str, list[RefusedWorldOut]] = {}
+    for r in state.registry.refused_worlds():
+        out = RefusedWorldOut(world=r.world, version=r.version, seq=r.seq, why=r.why)
+        refused.setdefault(r.kb, []).append(out)
     return KBListOut(
         kbs=[
-            _listed(r.name, r.mode, r.config, unserved.get(r.name))
+            _listed(r.name, r.mode, r.config, unserved.get(r.name), refused.get(r.name, []))
             for r in state.registry.records()
         ]
     )
 
 
-def _listed(name: str, mode: str, stored: str, unserved: str | None = None) -> KBOut:
+def _listed(
+    name: str,
+    mode: str,
+    stored: str,
+    unserved: str | None = None,
+    refused: list[RefusedWorldOut] | None = None,
+) -> KBOut:
     """A knowledge base as listed: its configuration as this release reads and uses it
     (``KBConfig.from_stored``: every field, a field added since at its default, a withdrawn
     one dropped and shown in ``withdrawn`` with its stored value); one this release cannot
     read (a newer release's) as stored. ``unserved``: why this process does not serve it
-    (``Registry.unserved``)."""
+    (``Registry.unserved``); ``refused``: its worlds it does not follow
+    (``Registry.refused_worlds``)."""
     doc = json.loads(stored)
     try:
         config = KBConfig.from_stored(doc).to_json()
@@ -78,6 +90,7 @@ def _listed(name: str, mode: str, stored: str, unserved: str | None = None) -> K
             "config": config,
             "withdrawn": withdrawn,
             "unserved": unserved,
+            "refused_worlds": refused or [],
         }
     )
 

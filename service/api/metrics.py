@@ -1,4 +1,5 @@
-"""``GET /metrics``: Prometheus text (requests, latencies, decisions, learns, tree versions)."""
+"""``GET /metrics``: Prometheus text (requests, latencies, decisions, learns, tree versions,
+the worlds not followed)."""
 
 from __future__ import annotations
 
@@ -56,9 +57,11 @@ def refresh(state: AppState) -> None:
         rt = state.registry.peek(name)  # the in-memory figures: no store access
         if rt is None:
             continue
+        refused = set(rt.refused)
         for world in WORLDS:  # no summaries(): they would run cross-validations
             m.tree_version.labels(name, str(world)).set(rt.kb.version(world))
             m.tree_examples.labels(name, str(world)).set(rt.examples.get(world, 0))
+            m.world_refused.labels(name, str(world)).set(1 if world in refused else 0)
         tracker = rt.kb.tracker
         m.robots_tracked.labels(name).set(len(tracker))
         m.since_start.robots_evicted[name] = tracker.evicted

@@ -520,6 +520,11 @@ class KBOut(BaseModel):
         "could build, a newer release's configuration or event): every request naming it "
         "answers 503 with this reason; null when it is served",
     )
+    refused_worlds: list[RefusedWorldOut] = Field(
+        default_factory=list,
+        description="its worlds this process does not follow (served at the version they stay "
+        'at, docs/operations.md "Worlds not followed"); empty when every world is followed',
+    )
 
 
 class KBListOut(BaseModel):
@@ -667,6 +672,7 @@ class ReadyOut(BaseModel):
                     "trees_loaded": True,
                     "revision": "0001",
                     "detail": None,
+                    "refused_worlds": [],
                 }
             ]
         }
@@ -678,6 +684,12 @@ class ReadyOut(BaseModel):
     trees_loaded: bool
     revision: str | None
     detail: str | None = None
+    refused_worlds: list[ReadyRefusedWorldOut] = Field(
+        default_factory=list,
+        description="the worlds this process does not follow (the next event of their log is "
+        "one this release cannot apply): served at the version they stay at, so still ready "
+        '(docs/operations.md, "Worlds not followed"); alert on fdt_world_refused',
+    )
 
 
 class ErrorOut(BaseModel):

@@ -177,6 +177,17 @@ class Metrics:
             registry=self.registry,
             multiprocess_mode="livemax",
         )
+        # 1 where a live worker does not follow the world (the event refused is in the shared
+        # log: every worker of this release refuses it); the reason is in /ready and the log,
+        # not in a label (one series per world, not one per message)
+        self.world_refused = Gauge(
+            "fdt_world_refused",
+            "1 for a world this process does not follow (the next event of its log is one this "
+            "release cannot apply; its reads are served at the version it stays at), else 0",
+            ["kb", "world"],
+            registry=self.registry,
+            multiprocess_mode="livemax",
+        )
         self.decisions_unwritten = Gauge(
             "fdt_decisions_unwritten",
             "Recorded decisions not yet written to the store",

@@ -253,7 +253,8 @@ def test_a_kb_no_longer_followed_but_still_read_is_not_listed_unserved(
     client: Any, bodies: Any, sqlite_url: str
 ) -> None:
     """One whose log gained an event this release cannot apply (a newer release's, met while
-    running) still answers reads from what it had: it is not "not served"."""
+    running) still answers reads from what it had: it is not "not served" (its world not
+    followed is listed as such, ``tests/api/test_api_refused_worlds.py``)."""
     assert client.post("/learn", json=bodies.experience()).status_code == 200
     db = Database(Settings(database_url=sqlite_url))
     try:
@@ -265,7 +266,9 @@ def test_a_kb_no_longer_followed_but_still_read_is_not_listed_unserved(
     client.app.state.fdt.registry.sync()
     assert client.post("/decide", json=bodies.percept()).status_code == 200
     assert [k["unserved"] for k in client.get("/kbs").json()["kbs"]] == [None]
-    assert client.get("/ready").json()["detail"] is None
+    ready = client.get("/ready")
+    assert ready.status_code == 200
+    assert ready.json()["detail"] == "worlds not followed: default/w0 at v1 (refused_worlds says why)"
 
 
 def test_creation_refuses_every_zero_area_output_term_that_load_takes(client: Any) -> None:

@@ -1,0 +1,93 @@
+"""A world this process does not follow (the next event of its log is one this release cannot
+apply: a newer release's) is visible over HTTP: ``GET /ready`` lists it (and stays 200: its
+reads are served at the version it stays at), ``GET /kbs`` lists it under its knowledge base,
+``/metrics`` has ``fdt_world_refused`` at 1 for it. Before, the one sign was a log line:
+``/ready``, ``/kbs`` and ``/metrics`` showed the replica as healthy and in step."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi.testclient import TestClient
+from prometheus_client.parser import text_string_to_metric_families
+from sqlalchemy import create_engine, text
+
+
+def _log_a_newer_release_event(url: str, kb: str, world: int) -> None:
+    """Append to ``kb``/``world``'s log an event of a kind this release cannot apply."""
+    engine = create_engine(url)
+    with engine.begin() as conn:
+        conn.execute(
+            text(
+                "INSERT INTO events (kb, world, seq, kind, experience, created_at) "
+                "SELECT kb, world, seq + 1, 'merge', experience, created_at FROM events "
+                "WHERE kb = :kb AND world = :w AND seq = "
+                "(SELECT max(seq) FROM events WHERE kb = :kb AND world = :w)"
+            ),
+            {"kb": kb, "w": world},
+        )
+    engine.dispose()
+
+
+def _drop_newer_release_events(url: str) -> None:
+    engine = create_engine(url)
+    with engine.begin() as conn:
+        conn.execute(text("DELETE FROM events WHERE kind = 'merge'"))
+    engine.dispose()
+
+
+def _refused_gauge(client: TestClient) -> dict[tuple[str, str], float]:
+    body = client.get("/metrics").text
+    return {
+        (s.labels["kb"], s.labels["world"]): s.value
+        for family in text_string_to_metric_families(body)
+        for s in family.samples
+        if s.name == "fdt_world_refused"
+    }
+
+
+def test_a_world_not_followed_is_in_ready_kbs_and_metrics(
+    make_client: Any, sqlite_url: str, bodies: Any
+) -> None:
+    client = make_client(sync_interval=3600)  # the test runs the poll itself
+    registry = client.app.state.fdt.registry  # type: ignore[attr-defined]
+    assert client.post("/learn", json=bodies.experience(30.0)).status_code == 200
+    ready = client.get("/ready")
+    assert (ready.status_code, ready.json()["refused_worlds"]) == (200, [])
+    assert set(_refused_gauge(client).values()) == {0.0}
+
+    _log_a_newer_release_event(sqlite_url, "default", 0)  # seq 2 of default/w0
+    registry.sync()
+
+    ready = client.get("/ready")
+    assert ready.status_code == 200, ready.text  # still served: see health.py's docstring
+    body = ready.json()
+    assert body["status"] == "ready"
+    [refused] = body["refused_worlds"]
+    assert {k: refused[k] for k in ("kb", "world", "version", "seq")} == {
+        "kb": "default",
+        "world": 0,
+        "version": 1,
+        "seq": 2,
+    }
+    assert "'merge'" in refused["why"]
+    assert "worlds not followed: default/w0 at v1" in body["detail"]
+
+    listed = {k["name"]: k for k in client.get("/kbs").json()["kbs"]}
+    [in_kbs] = listed["default"]["refused_worlds"]
+    assert in_kbs == {k: refused[k] for k in ("world", "version", "seq", "why")}
+    assert listed["default"]["unserved"] is None  # served: at the version it stays at
+
+    gauge = _refused_gauge(client)
+    assert gauge[("default", "0")] == 1.0
+    assert {v for (kb, w), v in gauge.items() if w != "0"} == {0.0}
+
+    # the newer release's event gone and the world learning again: followed, and shown so
+    _drop_newer_release_events(sqlite_url)
+    registry.sync()
+    assert client.post("/learn", json=bodies.experience(40.0)).status_code == 200
+    ready = client.get("/ready").json()
+    assert ready["refused_worlds"] == []
+    assert "not followed" not in (ready["detail"] or "")
+    assert client.get("/kbs").json()["kbs"][0]["refused_worlds"] == []
+    assert _refused_gauge(client)[("default", "0")] == 0.0
