@@ -157,7 +157,7 @@ def test_the_alert_rules_are_valid(tmp_path: Path) -> None:
     rules.write_text(alert_rules())
     done = subprocess.run([promtool, "check", "rules", str(rules)], capture_output=True, text=True)
     assert done.returncode == 0, done.stdout + done.stderr
-    assert "SUCCESS: 7 rules found" in done.stdout
+    assert "SUCCESS: 8 rules found" in done.stdout
 
 
 def test_the_alert_rules_parse() -> None:
@@ -169,7 +169,7 @@ def test_the_alert_rules_parse() -> None:
 
     doc = yaml.safe_load(alert_rules())
     rules = [rule for group in doc["groups"] for rule in group["rules"]]
-    assert len(rules) == 7
+    assert len(rules) == 8
     for rule in rules:
         assert set(rule) >= {"alert", "expr", "annotations"}, rule
         promql_parser.parse(rule["expr"])  # ValueError naming what is wrong
