@@ -25,6 +25,7 @@ from pydantic import (
     StrictInt,
     StrictStr,
     Tag,
+    ValidationInfo,
     WithJsonSchema,
     field_validator,
     model_validator,
@@ -487,11 +488,39 @@ class KBIn(Strict):
 
     @field_validator("config")
     @classmethod
-    def _config_finite(cls, value: dict[str, Any]) -> dict[str, Any]:
+    def _config_finite(cls, value: dict[str, Any], info: ValidationInfo) -> dict[str, Any]:
         _finite_json(value)
-        if "mode" in value:
-            raise ValueError("config must not repeat mode; give it as the top-level field")
+        # the same mode repeated is the same knowledge base (a configuration as GET /kbs lists
+        # it, sent back); another one would be silently overridden: refused, naming both
+        mode = info.data.get("mode")  # absent when mode itself failed (its own 422)
+        if "mode" in value and mode is not None and value["mode"] != mode:
+            raise ValueError(
+                f"config.mode is {value['mode']!r}, mode is {mode!r}: config must not repeat "
+                "mode with another value; give it as the top-level field"
+            )
         return value
+
+
+class RefusedWorldOut(BaseModel):
+    """A world this process does not follow: the next event of its log is one this release
+    cannot apply (a newer release's, in a rolling upgrade)."""
+
+    world: int
+    version: int = Field(
+        description="the version it stays at: its reads (/decide, /rules, /trees) are served "
+        "at it, its writes answer 503"
+    )
+    seq: int | None = Field(
+        description="the seq of the event refused (null: the refusal was not one event's, a "
+        "snapshot that does not reproduce its hash say)"
+    )
+    why: str = Field(description="the refusal, as logged")
+
+
+class ReadyRefusedWorldOut(RefusedWorldOut):
+    """A world of a knowledge base this process does not follow (``GET /ready``)."""
+
+    kb: str
 
 
 class KBOut(BaseModel):

@@ -85,7 +85,24 @@ def test_kb_config_must_not_repeat_mode(client: TestClient) -> None:
     error = _only_error(r)
     assert error["loc"] == ["body", "config"]
     assert "must not repeat mode" in error["msg"]
+    assert "config.mode is 'crisp', mode is 'fuzzy'" in error["msg"]
     assert [k["name"] for k in client.get("/kbs").json()["kbs"]] == ["default"]
+
+
+def test_kb_config_may_repeat_mode_with_the_same_value(client: TestClient) -> None:
+    """``config.mode`` equal to ``mode`` (a configuration as ``GET /kbs`` lists it, sent back)
+    was a 422 too, though it names the same knowledge base: created, as without it, and the
+    same request again, with or without it, is that knowledge base (200)."""
+    body = {"name": "k1", "mode": "crisp", "config": {"mode": "crisp", "seed": 3}}
+    created = _post(client, "/kbs", body)
+    assert created.status_code == 201, created.text
+    assert (created.json()["mode"], created.json()["config"]["mode"]) == ("crisp", "crisp")
+    assert _post(client, "/kbs", body).status_code == 200
+    again = _post(client, "/kbs", {"name": "k1", "mode": "crisp", "config": {"seed": 3}})
+    assert again.status_code == 200, again.text
+    listed = {k["name"]: k for k in client.get("/kbs").json()["kbs"]}["k1"]
+    sent_back = {"name": "k1", "mode": listed["mode"], "config": listed["config"]}
+    assert _post(client, "/kbs", sent_back).status_code == 200
 
 
 def test_validator_messages_are_the_rule_without_pydantics_prefix(
