@@ -257,7 +257,7 @@ def rebuild_from_log(kb: KnowledgeBase, world: int, todo: Sequence[EventRecord])
                 f"event {event.id} of {event.kb}/w{event.world} has seq {event.seq}, "
                 f"but the world is at version {expected - 1}",
                 seq=event.seq,
-                )
+            )
         history.append((event.kind, event_experience(event)))
     try:
         kb.rebuild_world(world, history)
@@ -868,9 +868,10 @@ class KBRuntime:
         between = events.count_between(conn, self.name, world, current, cached.seq)
         if between != cached.seq - current - 1:  # a gap below it (a refusal of its own)
             return None
-        if self.kb.space.turn_gap is None:  # else read_world uses no snapshot
-            if snapshots.newest_version(conn, self.name, world, at_most=top) != cached.snapshot:
-                return None
+        uses_snapshots = self.kb.space.turn_gap is None  # else read_world reads none
+        newest = snapshots.newest_version(conn, self.name, world, at_most=top)
+        if uses_snapshots and newest != cached.snapshot:
+            return None
         return cached.error
 
     def _catch_up_in(

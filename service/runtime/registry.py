@@ -439,9 +439,9 @@ class Registry:
     def _resynced(self, rt: KBRuntime) -> None:
         """After a catch-up of ``rt`` that got past its resync (it returned, or a world of it
         was refused): a knowledge base whose resync was refused before (``_refused``), in step
-        with its log again (nothing ``diverged``), is
-        forgotten there and logged as followed again, so that a later refusal is logged again.
-        Before, it stayed in ``_unloadable`` for good and a second refusal went unlogged."""
+        with its log again (nothing ``diverged``), is forgotten there and logged as followed
+        again, so that a later refusal is logged again. Before, it stayed in ``_unloadable``
+        for good and a second refusal went unlogged."""
         if rt.diverged:
             return
         with self._guard:

@@ -268,7 +268,8 @@ def test_a_kb_no_longer_followed_but_still_read_is_not_listed_unserved(
     assert [k["unserved"] for k in client.get("/kbs").json()["kbs"]] == [None]
     ready = client.get("/ready")
     assert ready.status_code == 200
-    assert ready.json()["detail"] == "worlds not followed: default/w0 at v1 (refused_worlds says why)"
+    detail = ready.json()["detail"]
+    assert detail == "worlds not followed: default/w0 at v1 (refused_worlds says why)"
 
 
 def test_creation_refuses_every_zero_area_output_term_that_load_takes(client: Any) -> None:

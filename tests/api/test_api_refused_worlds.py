@@ -50,7 +50,7 @@ def test_a_world_not_followed_is_in_ready_kbs_and_metrics(
     make_client: Any, sqlite_url: str, bodies: Any
 ) -> None:
     client = make_client(sync_interval=3600)  # the test runs the poll itself
-    registry = client.app.state.fdt.registry  # type: ignore[attr-defined]
+    registry = client.app.state.fdt.registry
     assert client.post("/learn", json=bodies.experience(30.0)).status_code == 200
     ready = client.get("/ready")
     assert (ready.status_code, ready.json()["refused_worlds"]) == (200, [])

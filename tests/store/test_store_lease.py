@@ -19,6 +19,7 @@ from pathlib import Path
 
 import pytest
 from sqlalchemy import create_engine, text
+from sqlalchemy.pool import QueuePool
 
 from service.settings import Settings
 from service.store import lease
@@ -206,7 +207,9 @@ def test_a_lease_held_past_the_stores_disposal_is_released_by_it(
             with cv_lease(second, "default", 0) as other:
                 assert other  # before: False, held by a store that was closed
         assert "1 session(s) open" in caplog.text
-        assert pg_database.engine.pool.checkedout() == 0
+        pool = pg_database.engine.pool
+        assert isinstance(pool, QueuePool)
+        assert pool.checkedout() == 0
     finally:
         second.dispose()
         pg_database.reopen()
