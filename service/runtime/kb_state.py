@@ -855,9 +855,8 @@ class KBRuntime:
         then (a newer one, a newer release's, might take the world past the event). Else
         None, and the tail is read and built as any other. Three small queries instead of a
         read of the world's whole log and its build."""
-        with self.lock:
-            cached = self._refused_tails.get(world)
-            current = self.kb.version(world)
+        cached = self._refused_tails.get(world)  # no lock: this may run in a transaction
+        current = self.kb.version(world)
         if cached is None or cached.seq <= current:
             return None
         found = events.events_of_world(
