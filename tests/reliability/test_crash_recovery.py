@@ -1,16 +1,19 @@
 """Crash: a real uvicorn under a stream of /learn is SIGKILLed at random moments (5 cycles), on
 SQLite and on PostgreSQL.
 
-After each restart every acknowledged experience is in the log exactly once, none twice, the
-unacknowledged ones are retried safely with their idempotency keys, and every world's tree equals
-the rebuild of its log from empty. Whether a random kill lands between a commit and its answer
-is luck (about one cycle in five here), so one cycle of the five is a crash at exactly that
-point: the server is started with ``FDT_TEST_FAULT=learn-committed:<n>``
-(``service/runtime/faults.py``) and ends itself after committing its n-th learn, before the
-answer; that experience must be in the log, and its retry answered from it
-(``Idempotent-Replayed``), not learned again. At the end every acknowledged experience is also
-sent again after the crashes: the service cannot tell that from a retry of a committed,
-unanswered one, and each must get its first answer back and store nothing.
+After each crash every acknowledged experience is in the log exactly once, none twice; after
+each restart, before any new learn, every world is served (version, content hash, tree) as the
+batch rebuild of its log from empty (a restart that left out a replayed event, served one
+version behind until the next learn caught it up, passed when only the end was compared); the
+unacknowledged ones are retried safely with their idempotency keys.
+
+Whether a random kill lands between a commit and its answer is luck (about one cycle in five
+here), so one cycle of the five is a crash at exactly that point: the server is started with
+``FDT_TEST_FAULT=learn-committed:<n>`` (``service/runtime/faults.py``) and ends itself after
+committing its n-th learn, before the answer; that experience must be in the log, and its retry
+answered from it (``Idempotent-Replayed``), not learned again. At the end every acknowledged
+experience is also sent again after the crashes: the service cannot tell that from a retry of a
+committed, unanswered one, and each must get its first answer back and store nothing.
 
 It covers process crashes only: the kernel still writes out what the killed process handed it,
 so every ``FDT_SQLITE_SYNCHRONOUS`` level (``OFF`` too) passes it. Power loss, which ``FULL``
@@ -113,6 +116,27 @@ def rebuild(rows: list[Any]) -> KnowledgeBase:
     return kb
 
 
+def served(url: str) -> tuple[list[dict[str, Any]], dict[int, Any]]:
+    """What a server holds: its ``/worlds`` summaries and every world's ``/trees``."""
+    with httpx.Client(base_url=url, timeout=10.0) as client:
+        worlds = client.get("/worlds").json()["worlds"]
+        trees = {w: client.get(f"/trees/w{w}").json() for w in range(5)}
+    return worlds, trees
+
+
+def assert_serves_the_log(
+    worlds: list[dict[str, Any]], trees: dict[int, Any], rows: list[Any]
+) -> None:
+    """Every world served as the batch rebuild of its log: version, content hash, tree."""
+    expected = rebuild(rows)
+    assert len(worlds) == 5
+    for summary in worlds:
+        w = summary["world"]
+        assert summary["version"] == expected.version(w), f"w{w} is not at its log's version"
+        assert summary["content_hash"] == expected.content_hash(w), f"w{w} is not its log's"
+        assert trees[w] == json.loads(json.dumps(expected.tree_json(w))), f"w{w}'s tree differs"
+
+
 @pytest.mark.slow
 @pytest.mark.timeout(180)
 def test_sigkill_loses_no_acknowledged_experience(
@@ -132,6 +156,8 @@ def test_sigkill_loses_no_acknowledged_experience(
         if fault:  # the n-th learn of this start (retries included) ends the server
             server.env[FAULT_ENV] = f"learn-committed:{rng.randint(len(pending) + 3, 12)}"
         server.start()
+        if cycle:  # restarted after a crash: it serves exactly its log, before any new learn
+            assert_serves_the_log(*served(server.url), log_rows(url))
         stream = Stream(server.url, pending, rng, n, acked, sent)
         stream.start()
         if fault:
@@ -161,6 +187,7 @@ def test_sigkill_loses_no_acknowledged_experience(
         for key, answer in acked.items():
             assert (by_key[key].world, by_key[key].seq) == (answer["world"], answer["version"])
     server.start()
+    assert_serves_the_log(*served(server.url), log_rows(url))
     # retrying what never got an answer is safe: stored once whether or not it had committed
     with httpx.Client(base_url=server.url, timeout=10.0) as client:
         for body in pending:
@@ -173,18 +200,12 @@ def test_sigkill_loses_no_acknowledged_experience(
             assert again.headers["idempotent-replayed"] == "true"
             assert again.json() == acked[key]
         assert len(log_rows(url)) == stored
-        worlds = client.get("/worlds").json()["worlds"]
-        trees = {w: client.get(f"/trees/w{w}").json() for w in range(5)}
+    worlds, trees = served(server.url)
     server.stop()
     rows = log_rows(url)
     assert sorted(r.idempotency_key for r in rows) == sorted(acked)
     for world in range(5):
         seqs = [r.seq for r in rows if r.world == world]
         assert sorted(seqs) == list(range(1, len(seqs) + 1))
-    expected = rebuild(rows)
-    for summary in worlds:
-        w = summary["world"]
-        assert summary["version"] == expected.version(w)
-        assert summary["content_hash"] == expected.content_hash(w)
-        assert trees[w] == json.loads(json.dumps(expected.tree_json(w)))
+    assert_serves_the_log(worlds, trees, rows)
     assert sum(s["version"] for s in worlds) == len(acked)
