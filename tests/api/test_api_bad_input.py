@@ -1,5 +1,6 @@
 """The bad-input table: every invalid body is a 422 naming the field and the rule, never a 500,
-and nothing invalid reaches the log or the trees."""
+and nothing invalid reaches the log or the trees (both read after each: the store's tables and
+``/worlds``), nor the valid items of a batch refused for one of them."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from typing import Any
 
 import pytest
 from fastapi.testclient import TestClient
+from sqlalchemy import create_engine, text
 
 GOOD_PERCEPT: dict[str, Any] = {"sensors": [0, 1, 2, 3, 4, 5], "goal_angle": 10.0}
 GOOD_EXPERIENCE: dict[str, Any] = {"percept": GOOD_PERCEPT, "action": "TSL", "useful": True}
@@ -280,6 +282,29 @@ TABLE: list[tuple[str, str, str, list[Any], str]] = [
     ),
     ("empty learn batch", "/learn", "[]", ["body"], "at least 1"),
     (
+        "bad item after a good one in a learn batch",
+        "/learn",
+        json.dumps(
+            [GOOD_EXPERIENCE, {**GOOD_EXPERIENCE, "percept": with_percept(sensors=[2000] * 6)}]
+        ),
+        ["body", 1, "percept", "sensors", 0],
+        "1023",
+    ),
+    (
+        # refused by the writer (a keyed item may be a retry answered from its stored answer),
+        # after the good item before it was checked: nothing of the batch may be stored
+        "unknown decision after a good item in a learn batch",
+        "/learn",
+        json.dumps(
+            [
+                {**GOOD_EXPERIENCE, "idempotency_key": "b-0"},
+                {**GOOD_EXPERIENCE, "decision_id": "a" * 32, "idempotency_key": "b-1"},
+            ]
+        ),
+        ["body", 1, "decision_id"],
+        "no recorded decision",
+    ),
+    (
         "bad rollback version",
         "/worlds/w1/rollback",
         '{"to_version": -1}',
@@ -413,7 +438,7 @@ TABLE: list[tuple[str, str, str, list[Any], str]] = [
     [pytest.param(p, r, loc, w, id=case) for case, p, r, loc, w in TABLE],
 )
 def test_bad_input_is_422_naming_field_and_rule(
-    client: TestClient, path: str, raw: str, loc: list[Any], word: str
+    client: TestClient, sqlite_url: str, path: str, raw: str, loc: list[Any], word: str
 ) -> None:
     r = client.post(path, content=raw, headers={"content-type": "application/json"})
     assert r.status_code == 422, r.text
@@ -423,6 +448,14 @@ def test_bad_input_is_422_naming_field_and_rule(
     assert any(word.lower() in d["msg"].lower() for d in matching), matching
     worlds = client.get("/worlds").json()["worlds"]
     assert all(w["version"] == 0 for w in worlds)
+    engine = create_engine(sqlite_url)
+    try:
+        with engine.connect() as conn:  # nothing reached the log, nor an answer its key
+            for table in ("events", "idempotency", "snapshots"):
+                assert conn.execute(text(f"SELECT count(*) FROM {table}")).scalar_one() == 0
+            assert conn.execute(text("SELECT name FROM kbs")).scalars().all() == ["default"]
+    finally:
+        engine.dispose()
 
 
 @pytest.mark.parametrize(
