@@ -190,5 +190,8 @@ def test_sixteen_clients_two_workers(
         keys = [k for (k,) in conn.execute(text("SELECT idempotency_key FROM events"))]
         seqs = [s for (s,) in conn.execute(text("SELECT seq FROM events WHERE world = 0"))]
     engine.dispose()
-    assert len(keys) == len(set(keys)) == learned
+    # every request's experience in the log under its own key, once: a count alone let an
+    # event logged without its key pass
+    sent = [f"c{who}-{i}" for who in range(CLIENTS) for i in range(ROUNDS)]
+    assert sorted(keys, key=str) == sorted(sent)
     assert sorted(seqs) == list(range(1, learned + 1))
