@@ -7,7 +7,8 @@ Figures are printed as ratios against baselines measured in the same run:
   both also print the server's CPU time per request (or percept), read from ``/proc``: on a
   shared machine it moves less than the rates, which follow whatever else runs;
 - durable ``/learn``: throughput and p50/p99 latency (sequential and 8 threads);
-- resident memory with 5 worlds × 10,000 experiences; target ≤ 300 MB.
+- resident memory with 5 worlds × 10,000 experiences, of the server that learned them and of one
+  restarted on them; target ≤ 300 MB for each.
 """
 
 from __future__ import annotations
@@ -283,6 +284,9 @@ def test_memory_with_five_worlds_of_ten_thousand(tmp_path: Path) -> None:
     print(
         f"\n5 worlds x 10,000 experiences: trained in {trained:.0f} s ({50_000 / trained:.0f}/s "
         f"in batches of 256); RSS after training {rss_trained:.0f} MB; restart (snapshots + log "
-        f"+ verification) {startup:.1f} s, RSS {rss:.0f} MB (target <= 300 MB)"
+        f"+ verification) {startup:.1f} s, RSS {rss:.0f} MB (target <= 300 MB for each)"
     )
-    assert rss <= 300  # measured about 120 MB: a comfortable margin
+    # both processes hold the 5 x 10,000: the one that learned them (whatever learning kept
+    # besides the trees counts here) and the one that loaded them; measured 124 and 137 MB
+    assert rss_trained <= 300
+    assert rss <= 300
