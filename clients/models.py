@@ -543,9 +543,13 @@ class KnowledgeBaseCreate(_Request):
 
     @field_validator("config")
     @classmethod
-    def _check_config(cls, config: dict[str, Any]) -> dict[str, Any]:
-        if "mode" in config:
-            raise ValueError("config must not repeat mode; give it as the mode argument")
+    def _check_config(cls, config: dict[str, Any], info: ValidationInfo) -> dict[str, Any]:
+        mode = info.data.get("mode")  # absent when mode itself failed
+        if "mode" in config and mode is not None and config["mode"] != mode:  # same: same base
+            raise ValueError(
+                f"config.mode is {config['mode']!r}, mode is {mode!r}: config must not repeat "
+                "mode with another value"
+            )
         if _nested_deeper_than(config, CONFIG_DEPTH - 1):
             raise ValueError(f"config must not be nested more than {CONFIG_DEPTH} levels deep")
         try:  # as it will be sent: NaN and inf would go as null, a lone surrogate fail in httpx

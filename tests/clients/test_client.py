@@ -538,6 +538,16 @@ def test_state_changing_calls_without_a_key_are_not_repeated_once_sent(
 KB_ANSWER = {"name": "robots", "mode": "fuzzy", "config": {"mode": "fuzzy", "seed": 0}}
 
 
+def test_config_may_repeat_mode_with_the_same_value(api: Any) -> None:
+    """As the service takes it (a row of ``GET /kbs`` sent back): refused before sending."""
+    answer = {"name": "robots", "mode": "crisp", "config": {"mode": "crisp", "seed": 0}}
+    api.service.on("POST", "/kbs", httpx.Response(201, json=answer))
+    made = api.client().create_knowledge_base("robots", "crisp", config={"mode": "crisp"})
+    assert made.mode == "crisp"
+    sent = {"name": "robots", "mode": "crisp", "config": {"mode": "crisp"}}
+    assert api.service.bodies() == [sent]
+
+
 def test_creating_a_knowledge_base_is_retried_and_says_whether_it_created_it(api: Any) -> None:
     """``POST /kbs`` is safe to repeat (a name holding the same knowledge base answers 200):
     a lost answer or a 503 is retried like a read, and ``created`` tells 201 from 200. Before,
@@ -756,7 +766,8 @@ def test_bad_percepts_fail_before_sending(api: Any, percept: dict[str, Any]) -> 
         (lambda c: c.decision("A" * 32), "decision_id must be 32 lower-case hex digits"),
         (lambda c: c.decision("0" * 32 + "\n"), "decision_id must be 32 lower-case hex digits"),
         (lambda c: c.create_knowledge_base("Bad Name"), "String should match pattern"),
-        (lambda c: c.create_knowledge_base("x", config={"mode": "crisp"}), "must not repeat mode"),
+        (lambda c: c.create_knowledge_base("x", config={"mode": "crisp"}),
+         "config.mode is 'crisp', mode is 'fuzzy': config must not repeat mode"),
         # NaN and inf went as null; a lone surrogate failed inside httpx (UnicodeEncodeError)
         (lambda c: c.create_knowledge_base("x", config={"a": math.nan}), "config must be JSON"),
         (lambda c: c.create_knowledge_base("x", config={"a": [-math.inf]}), "Out of range"),
