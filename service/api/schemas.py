@@ -89,7 +89,8 @@ def _action(value: object) -> str | float:
         return value
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise ValueError("action must be a class term (string) or a turn in degrees (number)")
-    number = float(value)
+    # an int beyond the float range is out of range too (float() raised OverflowError: a 500)
+    number = float(value) if not isinstance(value, int) or abs(value) <= 180 else math.inf
     if not math.isfinite(number) or not -180.0 <= number <= 180.0:
         raise ValueError("action in degrees must be a finite number within [-180, 180]")
     return number

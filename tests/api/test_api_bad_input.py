@@ -422,6 +422,38 @@ TABLE: list[tuple[str, str, str, list[Any], str]] = [
         "required_accuracy must lie in [0.0, 100.0]",
     ),
     (
+        "huge integer turn",
+        "/learn",
+        '{"percept": {"sensors": [0,0,0,0,0,0], "goal_angle": 0}, "action": 1'
+        + "0" * 400
+        + ', "useful": true}',
+        ["body", "action"],
+        "action in degrees must be a finite number within [-180, 180]",
+    ),
+    (
+        "huge negative integer turn",
+        "/learn",
+        '{"percept": {"sensors": [0,0,0,0,0,0], "goal_angle": 0}, "action": -9'
+        + "9" * 400
+        + ', "useful": true}',
+        ["body", "action"],
+        "within [-180, 180]",
+    ),
+    (
+        "huge integer goal angle",
+        "/decide",
+        '{"sensors": [0,0,0,0,0,0], "goal_angle": 1' + "0" * 400 + "}",
+        ["body", "goal_angle"],
+        "",
+    ),
+    (
+        "huge integer reading",
+        "/decide",
+        '{"sensors": [0,0,0,0,0,1' + "0" * 400 + '], "goal_angle": 0}',
+        ["body", "sensors", 5],
+        "",
+    ),
+    (
         "huge integer breakpoint",
         "/kbs",
         '{"name": "k1", "config": {"membership": {"GRL": {"LB": [-180, -180, -170, '
