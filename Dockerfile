@@ -14,10 +14,13 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
     PATH=/opt/venv/bin:$PATH
 
 # Build stage: the project installed (non-editable) into a virtualenv that is copied as a whole.
+# setup.py copies alembic.ini and migrations/ into the package (service/store/schema/); the build
+# stops without them.
 FROM base AS build
 WORKDIR /src
 RUN python -m venv /opt/venv
-COPY pyproject.toml README.md ./
+COPY pyproject.toml README.md setup.py alembic.ini ./
+COPY migrations/ migrations/
 COPY service/ service/
 COPY clients/ clients/
 COPY sim_client/ sim_client/
@@ -34,7 +37,8 @@ RUN groupadd --system --gid 10001 fdt \
     && mkdir -p /data /report \
     && chown 10001:10001 /data /report
 WORKDIR /app
-# Where alembic.ini and migrations/ are (the installed package holds neither).
+# Where alembic.ini and migrations/ are: the entrypoint and `alembic` (run in /app) use these,
+# the same files as the installed package's copy.
 ENV FDT_APP_DIR=/app
 COPY alembic.ini ./
 COPY migrations/ migrations/

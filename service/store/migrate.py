@@ -12,9 +12,22 @@ from alembic.runtime.migration import MigrationContext
 from alembic.script import ScriptDirectory
 from sqlalchemy import Connection, Engine, text
 
-# FDT_APP_DIR: where alembic.ini and migrations/ are when the package is installed non-editable
-# (the Docker image sets it to /app); a checkout finds them beside the package.
-ROOT = Path(os.environ.get("FDT_APP_DIR") or Path(__file__).resolve().parents[2])
+PACKAGED_SCHEMA = Path(__file__).resolve().parent / "schema"
+"""The copy of alembic.ini and migrations/ a built (non-editable) package carries (setup.py)."""
+
+
+def schema_root() -> Path:
+    """The folder holding alembic.ini and migrations/: ``FDT_APP_DIR`` when set (the Docker
+    image sets /app), else the installed package's copy, else the checkout beside the package."""
+    given = os.environ.get("FDT_APP_DIR")
+    if given:
+        return Path(given)
+    if (PACKAGED_SCHEMA / "migrations").is_dir():
+        return PACKAGED_SCHEMA
+    return Path(__file__).resolve().parents[2]
+
+
+ROOT = schema_root()
 ALEMBIC_INI = ROOT / "alembic.ini"
 MIGRATIONS = ROOT / "migrations"
 
@@ -25,15 +38,16 @@ class MigrationsNotFoundError(RuntimeError):
 
 
 def migrations_problem() -> str | None:
-    """Why the migrations cannot be found, or None. Installed without edit mode the package
-    does not hold them, and without ``FDT_APP_DIR`` ``python -m service.runtime.verify`` died
-    in Alembic's ``CommandError: Path doesn't exist: …/site-packages/migrations``, exit 1."""
+    """Why the migrations cannot be found, or None: ``FDT_APP_DIR`` names a folder without
+    them, or a package built without them (before setup.py copied them in) is installed.
+    ``python -m service.runtime.verify`` died in Alembic's ``CommandError: Path doesn't exist:
+    …/site-packages/migrations``, exit 1."""
     if MIGRATIONS.is_dir():
         return None
     why = (
         "FDT_APP_DIR names it"
         if os.environ.get("FDT_APP_DIR")
-        else "FDT_APP_DIR is not set, and an installed package does not hold them"
+        else "FDT_APP_DIR is not set, and the installed package holds no copy of them"
     )
     return (
         f"no migrations folder at {MIGRATIONS} ({why}): set FDT_APP_DIR to the folder holding "

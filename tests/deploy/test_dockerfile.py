@@ -187,6 +187,20 @@ def test_every_copied_path_is_in_the_build_context() -> None:
         assert not ignored(source, patterns), f"COPY {source}: excluded by .dockerignore"
 
 
+def test_the_build_stage_copies_what_the_wheel_build_needs() -> None:
+    """setup.py copies alembic.ini and migrations/ into the package and stops the build without
+    them, so the build stage must COPY all three beside pyproject.toml and the packages."""
+    build = by_name(stages(DOCKERFILE.read_text(encoding="utf-8")))["build"]
+    sources = {
+        source.rstrip("/")
+        for keyword, arg in build.instructions
+        if keyword == "COPY" and not arg.startswith("--from")
+        for source in arg.split()[:-1]
+    }
+    wanted = {"pyproject.toml", "README.md", "setup.py", "alembic.ini", "migrations", "service"}
+    assert wanted | {"clients", "sim_client"} <= sources, sorted(sources)
+
+
 def test_the_build_context_leaves_out_local_state() -> None:
     patterns = dockerignore_patterns()
     for path in (".venv", ".git", "data/fdt.sqlite3", "demo-output/report.md", "tests/x.py"):

@@ -217,10 +217,10 @@ def image_layout(kit, root: Path) -> tuple[Path, Path]:
     site folder (not editable), and an app folder with alembic.ini, migrations/ and deploy/."""
     source, site, app = root / "src", root / "site", root / "app"
     source.mkdir()
-    for name in ("pyproject.toml", "README.md"):
+    for name in ("pyproject.toml", "README.md", "setup.py", "alembic.ini"):
         shutil.copy2(REPO / name, source / name)
     ignore = shutil.ignore_patterns("__pycache__", "*.pyc")
-    for package in ("service", "clients", "sim_client"):
+    for package in ("service", "clients", "sim_client", "migrations"):
         shutil.copytree(REPO / package, source / package, ignore=ignore)
     pip = [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps"]
     built = subprocess.run(
@@ -430,19 +430,23 @@ def test_an_unwritable_data_folder_stops_the_start_with_one_line(
 
 
 @pytest.mark.slow
-def test_an_installed_package_without_fdt_app_dir_says_to_set_it(kit, tmp_path: Path) -> None:
-    """Installed without edit mode and without FDT_APP_DIR, ``python -m service.runtime.verify``
-    ended in Alembic's CommandError (Path doesn't exist: .../site-packages/migrations), exit 1."""
+def test_an_fdt_app_dir_without_migrations_says_so(kit, tmp_path: Path) -> None:
+    """Installed without edit mode, the package finds its own copy of the migrations; an
+    ``FDT_APP_DIR`` naming a folder without them stops ``python -m service.runtime.verify`` and
+    the service with one line (it was Alembic's CommandError, Path doesn't exist, exit 1)."""
     site, _ = image_layout(kit, tmp_path)
+    elsewhere = tmp_path / "no-migrations-here"
+    elsewhere.mkdir()
     for program in ("verify", "uvicorn"):
         line = one_line_start_failure(
             kit,
             START_PROGRAMS[program],
             tmp_path,
             PYTHONPATH=str(site),
+            FDT_APP_DIR=str(elsewhere),
             FDT_DATABASE_URL=f"sqlite:///{tmp_path / 'fdt.sqlite3'}",
         )
-        assert f"no migrations folder at {site / 'migrations'}" in line
+        assert f"no migrations folder at {elsewhere / 'migrations'} (FDT_APP_DIR names it)" in line
         assert "set FDT_APP_DIR to the folder holding alembic.ini and migrations/" in line
 
 
