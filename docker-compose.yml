@@ -8,6 +8,8 @@ name: fdt-navigator
 
 # Every service setting (service/settings.py) the host may set; a key without a value is passed
 # through from the host environment when set there and left to the service default otherwise.
+# One set but empty (an .env line "FDT_MAX_BATCH=") is passed as "", which deploy/entrypoint.sh
+# drops, so it means the default too.
 x-fdt-settings: &fdt-settings
   FDT_TOKENS:
   FDT_PUBLIC_READ:

@@ -1,6 +1,7 @@
 #!/bin/sh
 # FDT Navigator container entrypoint (also runs unchanged outside a container).
 #
+# First, empty FDT_* variables are dropped (an empty setting means its default, below).
 # With no arguments: bring the schema to the newest revision (Alembic owns the schema,
 # DESIGN §5), check once that the store would start (python -m service.runtime.verify: exit 3
 # and one line when the start would be refused, 2 for a schema behind the head or, with
@@ -11,6 +12,21 @@
 #   entrypoint.sh alembic downgrade -1
 #   entrypoint.sh python /app/deploy/sqlite_backup.py backup /data/backups/fdt.sqlite3
 set -eu
+
+# the interpreter of the service's packages: python3 on PATH (the image's venv; a host may have
+# no plain "python"), else python
+PYTHON=$(command -v python3 || command -v python || echo python3)
+
+# An empty FDT_* variable counts as unset: docker-compose.yml passes each setting through from the
+# host, and an `.env` line left empty (FDT_MAX_BATCH=) reached the container as the empty string,
+# which the settings refuse (or, FDT_HOST, take as given) instead of using the default. Dropped
+# here, before anything reads them. Not FDT_DATABASE_URL: an empty one stays refused rather than
+# falling back to a default file inside the container.
+for name in $("$PYTHON" -I -c 'import os, re
+print(*(k for k, v in os.environ.items()
+        if not v and re.fullmatch("FDT_[A-Z0-9_]+", k) and k != "FDT_DATABASE_URL"))'); do
+    unset "$name"
+done
 
 # The folder holding alembic.ini: /app in the image, the checkout when run from a clone.
 APP_DIR=$(CDPATH='' cd -- "$(dirname -- "$0")/.." && pwd)
@@ -37,9 +53,6 @@ export FDT_HOST FDT_PORT FDT_WORKERS FDT_LOG_LEVEL FDT_AUTO_MIGRATE
 echo "entrypoint: alembic upgrade head" >&2
 alembic -c "$APP_DIR/alembic.ini" upgrade head
 
-# the interpreter of the service's packages: python3 on PATH (the image's venv; a host may have
-# no plain "python"), else python
-PYTHON=$(command -v python3 || command -v python || echo python3)
 echo "entrypoint: $PYTHON -m service.runtime.verify" >&2
 "$PYTHON" -m service.runtime.verify || exit $?
 

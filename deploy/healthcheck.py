@@ -28,8 +28,14 @@ def default_base_url(environ: Mapping[str, str] = os.environ) -> str:
     'http://127.0.0.1:8000'
     >>> default_base_url({"FDT_PORT": "9000"})
     'http://127.0.0.1:9000'
+
+    An empty ``FDT_PORT`` is unset, as the entrypoint takes it (it served on 8000 while the probe
+    asked ``http://127.0.0.1:``, and the container never became healthy):
+
+    >>> default_base_url({"FDT_PORT": ""})
+    'http://127.0.0.1:8000'
     """
-    return f"http://127.0.0.1:{environ.get('FDT_PORT', '8000')}"
+    return f"http://127.0.0.1:{environ.get('FDT_PORT') or '8000'}"
 
 
 # No proxy, whatever HTTP_PROXY / http_proxy say: the probe asks the container's own service, and

@@ -236,3 +236,23 @@ def test_the_simulator_cli_accepts_the_demo_command(kit) -> None:
     assert result.returncode == 0, result.stderr
     missing = [option for option in options if option not in result.stdout]
     assert missing == [], f"`sim_client demo` has no {missing}:\n{result.stdout}"
+
+
+def test_every_variable_the_compose_file_reads_means_its_default_when_empty(kit) -> None:
+    """``${NAME}`` or ``${NAME-default}`` would pass an empty ``.env`` value on as it is (an empty
+    port, user or password); ``${NAME:-default}`` takes empty as unset. The settings passed
+    through by name are dropped when empty by the entrypoint (test_entrypoint.py)."""
+    import re
+
+    text = COMPOSE_FILE.read_text(encoding="utf-8")
+    interpolations = re.findall(r"\$\{([^}]*)\}", text)
+    assert interpolations
+    bare = [i for i in interpolations if not re.fullmatch(r"FDT_[A-Z0-9_]+:-[^}]+", i)]
+    assert bare == [], bare
+    empty = {name: "" for name in re.findall(r"\$\{(FDT_[A-Z0-9_]+):-", text)}
+    services = resolved(kit, ("demo", "cluster"), **empty)["services"]
+    assert services["sim"]["user"] == "10001:10001"
+    assert services["api"]["ports"][0]["host_ip"] == "127.0.0.1"
+    assert services["api"]["ports"][0]["published"] == "8000"
+    assert services["postgres"]["environment"]["POSTGRES_PASSWORD"] == "fdt"
+    assert services["api"]["environment"]["FDT_WORKERS"] == "1"
