@@ -3,10 +3,11 @@
 #
 # First, empty FDT_* variables are dropped (an empty setting means its default, below).
 # With no arguments: bring the schema to the newest revision (Alembic owns the schema,
-# DESIGN §5), check once that the store would start (python -m service.runtime.verify: exit 3
-# and one line when the start would be refused, 2 for a schema behind the head or, with
-# FDT_WORKERS > 1, an FDT_METRICS_DIR that cannot be created), then replace
-# this shell with uvicorn so that it receives SIGTERM directly. The check runs here because
+# DESIGN §5; a schema already past it, a later release's, is left as it is), check once that
+# the store would start (python -m service.runtime.verify: exit 3 and one line when the start
+# would be refused, 2 for a schema behind the head or, with FDT_WORKERS > 1, an FDT_METRICS_DIR
+# that cannot be created), then replace this shell with uvicorn so that it receives SIGTERM
+# directly. The check runs here because
 # uvicorn with --workers N (N > 1) exits 0 when its workers' start is refused.
 # With arguments: run them instead, in the same environment, e.g.
 #   entrypoint.sh alembic downgrade -1
@@ -50,8 +51,28 @@ fi
 : "${FDT_AUTO_MIGRATE:=false}"
 export FDT_HOST FDT_PORT FDT_WORKERS FDT_LOG_LEVEL FDT_AUTO_MIGRATE
 
-echo "entrypoint: alembic upgrade head" >&2
-alembic -c "$APP_DIR/alembic.ini" upgrade head
+# A schema past this release's head (a rolling upgrade: `migrate` ran with the new image, and
+# this old replica restarted) is one the service serves (service/store/migrate.py,
+# newer_than_head) but Alembic cannot upgrade ("Can't locate revision"): leave it alone. Any
+# other answer, or none (the database unreachable, a bad setting), goes on to Alembic, which
+# says what is wrong in its one line.
+ahead=$("$PYTHON" -c 'from service.settings import settings_from_env
+from service.store.db import make_engine
+from service.store.migrate import current_revision, head_revision, newer_than_head
+engine = make_engine(settings_from_env())
+try:
+    revision = current_revision(engine)
+finally:
+    engine.dispose()
+if newer_than_head(revision):
+    print(revision, head_revision())' 2>/dev/null || true)
+if [ -n "$ahead" ]; then
+    echo "entrypoint: the schema is at revision ${ahead% *}, newer than this release's head" \
+        "${ahead#* }: not migrated (a rolling upgrade: replace this release)" >&2
+else
+    echo "entrypoint: alembic upgrade head" >&2
+    alembic -c "$APP_DIR/alembic.ini" upgrade head
+fi
 
 echo "entrypoint: $PYTHON -m service.runtime.verify" >&2
 "$PYTHON" -m service.runtime.verify || exit $?

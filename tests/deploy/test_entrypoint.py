@@ -256,6 +256,32 @@ def test_an_empty_database_url_is_still_refused_by_name(kit, tmp_path: Path) -> 
     assert line.startswith("fdt: invalid configuration: FDT_DATABASE_URL: "), line
 
 
+@pytest.mark.slow
+def test_an_old_release_restarted_on_a_newer_schema_serves_it(kit, tmp_path: Path) -> None:
+    """A rolling upgrade: ``migrate`` has brought the schema past this release's head and an old
+    replica restarts (``restart: unless-stopped`` after a crash). Its ``alembic upgrade head``
+    failed (``Can't locate revision identified by …``), so the replica never came back, though
+    the service serves a newer schema (``/ready`` says so). The entrypoint now leaves such a
+    schema alone, says why, and serves."""
+    database = tmp_path / "fdt.sqlite3"
+    upgrade_to_head(f"sqlite:///{database}")
+    head = head_revision()
+    assert head is not None and head.isdigit()
+    newer = f"{int(head) + 1:04d}"
+    with closing(sqlite3.connect(database)) as conn, conn:
+        conn.execute("UPDATE alembic_version SET version_num = ?", (newer,))
+    process, base = serve(kit, REPO, database)
+    assert (
+        f"entrypoint: the schema is at revision {newer}, newer than this release's head {head}: "
+        "not migrated"
+    ) in process.output()
+    status, _, body = kit.http_get(f"{base}/ready")
+    assert status == 200, body
+    with closing(sqlite3.connect(database)) as conn:
+        assert conn.execute("SELECT version_num FROM alembic_version").fetchall() == [(newer,)]
+    assert_graceful_stop(process)
+
+
 def test_a_failing_migration_stops_the_entrypoint_before_uvicorn(kit, tmp_path: Path) -> None:
     port = kit.free_port()
     env = kit.env(
