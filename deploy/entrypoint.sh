@@ -78,7 +78,12 @@ echo "entrypoint: $PYTHON -m service.runtime.verify" >&2
 "$PYTHON" -m service.runtime.verify || exit $?
 
 echo "entrypoint: serving on $FDT_HOST:$FDT_PORT with $FDT_WORKERS worker(s)" >&2
-# deploy/logging.json: uvicorn's lines with the time and pid, as the service's (LOG_FORMAT)
+# deploy/logging.json: uvicorn's lines with the time and pid, as the service's (LOG_FORMAT).
+# --timeout-graceful-shutdown: after SIGTERM uvicorn waited for every open request without end,
+# so one client stalled in its upload kept it from the lifespan's shutdown (the last decision
+# flush) until Docker's SIGKILL (10 s for docker stop, compose's stop_grace_period 20 s); past
+# 8 s the requests still running are cancelled (none of them answered) and the shutdown runs.
 exec uvicorn --factory service.app:create_app \
     --host "$FDT_HOST" --port "$FDT_PORT" --workers "$FDT_WORKERS" \
+    --timeout-graceful-shutdown 8 \
     --log-level "$FDT_LOG_LEVEL" --log-config "$APP_DIR/deploy/logging.json"

@@ -15,6 +15,7 @@ import os
 import re
 import shutil
 import signal
+import socket
 import sqlite3
 import subprocess
 import sys
@@ -108,6 +109,28 @@ def test_entrypoint_migrates_serves_and_stops_on_sigterm(kit, tmp_path: Path) ->
         process.output(),
         re.M,
     ), process.output()
+    assert_graceful_stop(process)
+
+
+def test_a_stalled_upload_does_not_hold_up_the_shutdown(kit, tmp_path: Path) -> None:
+    """After SIGTERM uvicorn waited for every open request without end: a client stalled in
+    the middle of its ``/learn`` body kept the service from its lifespan's shutdown (the last
+    decision flush) until Docker's SIGKILL. The entrypoint bounds the wait (8 s), then the
+    shutdown runs. The bound here is generous: without it the process never exits."""
+    process, base = serve(kit, REPO, tmp_path / "fdt.sqlite3")
+    port = int(base.rsplit(":", 1)[1])
+    with socket.create_connection(("127.0.0.1", port), timeout=30) as client:
+        client.sendall(
+            b"POST /learn HTTP/1.1\r\nHost: fdt\r\nContent-Type: application/json\r\n"
+            b"Content-Length: 1000\r\n\r\n{"
+        )
+        # answered after the stalled request's headers reached the same event loop
+        assert kit.http_get(f"{base}/health", timeout=30)[0] == 200
+        process.popen.send_signal(signal.SIGTERM)
+        try:
+            process.popen.wait(timeout=90)
+        except subprocess.TimeoutExpired:
+            pytest.fail(f"still running 90 s after SIGTERM:\n{process.output()}")
     assert_graceful_stop(process)
 
 
