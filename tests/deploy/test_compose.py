@@ -249,7 +249,7 @@ def test_every_variable_the_compose_file_reads_means_its_default_when_empty(kit)
     assert interpolations
     bare = [i for i in interpolations if not re.fullmatch(r"FDT_[A-Z0-9_]+:-[^}]+", i)]
     assert bare == [], bare
-    empty = {name: "" for name in re.findall(r"\$\{(FDT_[A-Z0-9_]+):-", text)}
+    empty = dict.fromkeys(re.findall(r"\$\{(FDT_[A-Z0-9_]+):-", text), "")
     services = resolved(kit, ("demo", "cluster"), **empty)["services"]
     assert services["sim"]["user"] == "10001:10001"
     assert services["api"]["ports"][0]["host_ip"] == "127.0.0.1"

@@ -209,7 +209,8 @@ def test_the_health_probe_ignores_a_proxy_in_the_environment(kit) -> None:
 
 def load_healthcheck():
     spec = importlib.util.spec_from_file_location("healthcheck", REPO / "deploy" / "healthcheck.py")
-    assert spec is not None and spec.loader is not None
+    assert spec is not None
+    assert spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
@@ -289,7 +290,8 @@ def test_an_old_release_restarted_on_a_newer_schema_serves_it(kit, tmp_path: Pat
     database = tmp_path / "fdt.sqlite3"
     upgrade_to_head(f"sqlite:///{database}")
     head = head_revision()
-    assert head is not None and head.isdigit()
+    assert head is not None
+    assert head.isdigit()
     newer = f"{int(head) + 1:04d}"
     with closing(sqlite3.connect(database)) as conn, conn:
         conn.execute("UPDATE alembic_version SET version_num = ?", (newer,))

@@ -97,9 +97,8 @@ def built(tmp_path_factory: pytest.TempPathFactory) -> Built:
     for path in tracked:
         (source / path).parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(REPO / path, source / path)
-    requires = tomllib.loads((REPO / "pyproject.toml").read_text(encoding="utf-8"))[
-        "build-system"
-    ]["requires"]
+    project = tomllib.loads((REPO / "pyproject.toml").read_text(encoding="utf-8"))
+    requires = project["build-system"]["requires"]
     backend = root / "backend"
     pip = [sys.executable, "-m", "pip", "install", "--quiet", "--target"]
     run([*pip, str(backend), *requires], root, env)
@@ -172,13 +171,10 @@ def test_the_installed_wheel_migrates_an_empty_database_and_serves_without_the_c
         kit.env(PIP_DISABLE_PIP_VERSION_CHECK="1"),
     )  # fmt: skip
     env = kit.env(PYTHONPATH=str(site))
-    where = run(
-        [sys.executable, "-c",
-         "import service, service.store.migrate as m; print(service.__file__); print(m.MIGRATIONS)"],
-        cwd,
-        env,
-    ).splitlines()  # fmt: skip
-    assert [Path(line).is_relative_to(site) for line in where] == [True, True], where
+    code = "import service, service.store.migrate as m; print(service.__file__); print(m.ROOT)"
+    where = run([sys.executable, "-c", code], cwd, env).splitlines()
+    assert Path(where[0]).is_relative_to(site), where  # the installed copy, not the checkout
+    assert Path(where[1]) == site.joinpath(*SCHEMA), where  # and the migrations it carries
     head = ScriptDirectory.from_config(Config(str(REPO / "alembic.ini"))).get_current_head()
 
     database = tmp_path / "data" / "fdt.sqlite3"
