@@ -1,16 +1,33 @@
 #!/bin/sh
 # FDT Navigator container entrypoint (also runs unchanged outside a container).
 #
+# First, empty FDT_* variables are dropped (an empty setting means its default, below).
 # With no arguments: bring the schema to the newest revision (Alembic owns the schema,
-# DESIGN §5), check once that the store would start (python -m service.runtime.verify: exit 3
-# and one line when the start would be refused, 2 for a schema behind the head or, with
-# FDT_WORKERS > 1, an FDT_METRICS_DIR that cannot be created), then replace
-# this shell with uvicorn so that it receives SIGTERM directly. The check runs here because
+# DESIGN §5; a schema already past it, a later release's, is left as it is), check once that
+# the store would start (python -m service.runtime.verify: exit 3 and one line when the start
+# would be refused, 2 for a schema behind the head or, with FDT_WORKERS > 1, an FDT_METRICS_DIR
+# that cannot be created), then replace this shell with uvicorn so that it receives SIGTERM
+# directly. The check runs here because
 # uvicorn with --workers N (N > 1) exits 0 when its workers' start is refused.
 # With arguments: run them instead, in the same environment, e.g.
 #   entrypoint.sh alembic downgrade -1
 #   entrypoint.sh python /app/deploy/sqlite_backup.py backup /data/backups/fdt.sqlite3
 set -eu
+
+# the interpreter of the service's packages: python3 on PATH (the image's venv; a host may have
+# no plain "python"), else python
+PYTHON=$(command -v python3 || command -v python || echo python3)
+
+# An empty FDT_* variable counts as unset: docker-compose.yml passes each setting through from the
+# host, and an `.env` line left empty (FDT_MAX_BATCH=) reached the container as the empty string,
+# which the settings refuse (or, FDT_HOST, take as given) instead of using the default. Dropped
+# here, before anything reads them. Not FDT_DATABASE_URL: an empty one stays refused rather than
+# falling back to a default file inside the container.
+for name in $("$PYTHON" -I -c 'import os, re
+print(*(k for k, v in os.environ.items()
+        if not v and re.fullmatch("FDT_[A-Z0-9_]+", k) and k != "FDT_DATABASE_URL"))'); do
+    unset "$name"
+done
 
 # The folder holding alembic.ini: /app in the image, the checkout when run from a clone.
 APP_DIR=$(CDPATH='' cd -- "$(dirname -- "$0")/.." && pwd)
@@ -34,17 +51,39 @@ fi
 : "${FDT_AUTO_MIGRATE:=false}"
 export FDT_HOST FDT_PORT FDT_WORKERS FDT_LOG_LEVEL FDT_AUTO_MIGRATE
 
-echo "entrypoint: alembic upgrade head" >&2
-alembic -c "$APP_DIR/alembic.ini" upgrade head
+# A schema past this release's head (a rolling upgrade: `migrate` ran with the new image, and
+# this old replica restarted) is one the service serves (service/store/migrate.py,
+# newer_than_head) but Alembic cannot upgrade ("Can't locate revision"): leave it alone. Any
+# other answer, or none (the database unreachable, a bad setting), goes on to Alembic, which
+# says what is wrong in its one line.
+ahead=$("$PYTHON" -c 'from service.settings import settings_from_env
+from service.store.db import make_engine
+from service.store.migrate import current_revision, head_revision, newer_than_head
+engine = make_engine(settings_from_env())
+try:
+    revision = current_revision(engine)
+finally:
+    engine.dispose()
+if newer_than_head(revision):
+    print(revision, head_revision())' 2>/dev/null || true)
+if [ -n "$ahead" ]; then
+    echo "entrypoint: the schema is at revision ${ahead% *}, newer than this release's head" \
+        "${ahead#* }: not migrated (a rolling upgrade: replace this release)" >&2
+else
+    echo "entrypoint: alembic upgrade head" >&2
+    alembic -c "$APP_DIR/alembic.ini" upgrade head
+fi
 
-# the interpreter of the service's packages: python3 on PATH (the image's venv; a host may have
-# no plain "python"), else python
-PYTHON=$(command -v python3 || command -v python || echo python3)
 echo "entrypoint: $PYTHON -m service.runtime.verify" >&2
 "$PYTHON" -m service.runtime.verify || exit $?
 
 echo "entrypoint: serving on $FDT_HOST:$FDT_PORT with $FDT_WORKERS worker(s)" >&2
-# deploy/logging.json: uvicorn's lines with the time and pid, as the service's (LOG_FORMAT)
+# deploy/logging.json: uvicorn's lines with the time and pid, as the service's (LOG_FORMAT).
+# --timeout-graceful-shutdown: after SIGTERM uvicorn waited for every open request without end,
+# so one client stalled in its upload kept it from the lifespan's shutdown (the last decision
+# flush) until Docker's SIGKILL (10 s for docker stop, compose's stop_grace_period 20 s); past
+# 8 s the requests still running are cancelled (none of them answered) and the shutdown runs.
 exec uvicorn --factory service.app:create_app \
     --host "$FDT_HOST" --port "$FDT_PORT" --workers "$FDT_WORKERS" \
+    --timeout-graceful-shutdown 8 \
     --log-level "$FDT_LOG_LEVEL" --log-config "$APP_DIR/deploy/logging.json"
