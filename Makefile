@@ -63,7 +63,8 @@ serve: $(SIM)
 	$(BIN)/python -m alembic upgrade head
 	FDT_WORKERS=$(WORKERS) $(BIN)/python -m service.runtime.verify
 	FDT_WORKERS=$(WORKERS) $(BIN)/uvicorn --factory service.app:create_app --host $(HOST) --port $(PORT) \
-		--workers $(WORKERS) --log-level $(or $(FDT_LOG_LEVEL),info) --log-config deploy/logging.json
+		--workers $(WORKERS) --timeout-graceful-shutdown 8 --log-level $(or $(FDT_LOG_LEVEL),info) \
+		--log-config deploy/logging.json
 
 demo: $(SIM)
 	$(BIN)/python -m sim_client demo --output demo-output

@@ -116,3 +116,11 @@ def test_serve_tells_the_check_and_the_workers_how_many_workers_there_are(kit) -
     for needle in ("-m service.runtime.verify", "uvicorn --factory"):
         [line] = [line for line in lines if needle in line]
         assert shlex.split(line)[0] == "FDT_WORKERS=2", line
+
+
+def test_serve_bounds_the_graceful_shutdown_as_the_entrypoint_does(kit) -> None:
+    """After SIGTERM uvicorn waited for every open request without end: one stalled upload
+    held ``make serve`` (and the service's own shutdown, which writes out the last recorded
+    decisions) until it was killed. The image's entrypoint gives it 8 s; so does ``make serve``."""
+    argv = serve_command(kit)
+    assert option(argv, "--timeout-graceful-shutdown") == "8"
