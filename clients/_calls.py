@@ -17,7 +17,7 @@ import httpx
 from pydantic import BaseModel, TypeAdapter
 from pydantic import ValidationError as PydanticValidationError
 
-from clients.errors import FDTError, PayloadTooLargeError, UnexpectedResponseError
+from clients.errors import FDTError, PayloadTooLargeError, UnexpectedResponseError, may_be_stored
 from clients.models import (
     DECISION_ID_PATTERN,
     MAX_BATCH,
@@ -235,8 +235,10 @@ class Batches(Generic[T]):
         size: int,
         call: Callable[[Sequence[Any]], Call[list[T]]],
         on_limit: Callable[[int], None],
+        stores: bool = False,
     ) -> None:
         self._items = items
+        self._stores = stores
         self._size = size
         self._call = call
         self._on_limit = on_limit
@@ -258,7 +260,12 @@ class Batches(Generic[T]):
 
     def refused(self, error: FDTError) -> bool:
         """Whether the last request, which ended with ``error``, is to be sent again smaller
-        (``next``): the service refused it as too large, before reading any item."""
+        (``next``): the service refused it as too large, before reading any item. A list that
+        stores (``learn_many``) is not split when an earlier attempt of the refused request may
+        have arrived (its answer lost, the retry refused by a replica of a smaller limit): that
+        attempt may have stored it all, which only the error raised now can say."""
+        if self._stores and may_be_stored(error):
+            return False
         smaller = smaller_batch(error, self._sent)
         if smaller is None:
             return False
@@ -348,7 +355,8 @@ class Endpoints:
     ) -> Batches[LearnResult]:
         """The requests of ``learn_many`` for keyed experiences (``keyed``), ``size`` per
         request."""
-        return Batches([e.to_json() for e in experiences], size, self.learn_batch, on_limit)
+        bodies = [e.to_json() for e in experiences]
+        return Batches(bodies, size, self.learn_batch, on_limit, stores=True)
 
     def rules(
         self, world: WorldRef, fmt: RulesFormat, version: int | None

@@ -117,3 +117,24 @@ def test_a_413_naming_no_smaller_limit_is_raised(api: Any, detail: str) -> None:
     with pytest.raises(clients.PayloadTooLargeError):
         api.client().decide_many([PERCEPT] * 9)
     assert _sizes(api.service) == [9]
+
+
+def test_a_learn_list_an_earlier_attempt_may_have_stored_is_not_split(api: Any) -> None:
+    """The first attempt's answer is lost (it may have stored all six), its retry reaches a
+    replica of a smaller limit (413), and the first smaller request is refused (403): a split
+    there raised the 403 alone, which says nothing was stored, and the keys were lost with it.
+    The 413 is raised as before the split existed: partly stored, with every key."""
+    limit = "batch of 6 exceeds FDT_MAX_BATCH (2)"
+    api.service.on(
+        "POST",
+        "/learn",
+        httpx.ReadTimeout,
+        httpx.Response(413, json={"detail": limit}),
+        httpx.Response(403, json={"detail": "token lacks the write scope"}),
+    )
+
+    with pytest.raises(clients.PartlyStoredError) as raised:
+        api.client().learn_many([EXPERIENCE] * 6)
+    assert isinstance(raised.value.__cause__, clients.PayloadTooLargeError)
+    assert raised.value.failed_at == 0 and len(raised.value.remaining) == 6
+    assert _sizes(api.service) == [6, 6]
