@@ -70,12 +70,36 @@ def trapezoid_membership(corners: tuple[float, float, float, float], x: float) -
     if x < a or x > d:
         return 0.0
     if x < b:
-        return (x - a) / (b - a)
+        rise = b - a
+        if rise == math.inf:  # see ramp_overflows: halved, the same ramp within the floats
+            return (x / 2.0 - a / 2.0) / (b / 2.0 - a / 2.0)
+        return (x - a) / rise
     if x <= c:
         return 1.0
     if x < d:
-        return (d - x) / (d - c)
+        fall = d - c
+        if fall == math.inf:
+            return (d / 2.0 - x / 2.0) / (d / 2.0 - c / 2.0)
+        return (d - x) / fall
     return 0.0
+
+
+def ramp_overflows(low: float, high: float) -> bool:
+    """Whether the width ``high - low`` of a ramp (``a..b`` or ``c..d``, ``low < high``)
+    overflows to inf: only for edges on either side of 0 within a factor 2 of the largest
+    float, such as ``(-1e308, 1e308)``. ``(x - a) / (b - a)`` would read 0 inside such a ramp
+    (a finite numerator over inf) and NaN near its far end (inf over inf), so such a ramp is
+    computed on halved values, ``(x/2 - a/2) / (b/2 - a/2)``: each difference of halves is
+    at most the largest float, so finite, and the ramp is monotone, 0 at ``a`` and 1 at
+    ``b`` exactly. A ramp whose width is finite keeps the plain form (halving would round a
+    subnormal ``x``). :mod:`service.core.fuzzy.compiled` makes the same choice per ramp.
+
+    >>> ramp_overflows(-1e308, 1e308), ramp_overflows(0.0, 1.7e308), ramp_overflows(-1.0, 1.0)
+    (True, False, False)
+    >>> trapezoid_membership((-1e308, 1e308, 1e308, 1e308), 0.0)
+    0.5
+    """
+    return high - low == math.inf
 
 
 def trapezoid_membership_array(
@@ -87,8 +111,19 @@ def trapezoid_membership_array(
         raise ValueError("membership of NaN is undefined")
     a, b, c, d = corners
     # Clamping x onto each ramp first keeps steep ramps from overflowing far away from them.
-    left = (np.clip(x, a, b) - a) / (b - a) if b > a else np.where(x >= a, 1.0, 0.0)
-    right = (d - np.clip(x, c, d)) / (d - c) if d > c else np.where(x <= d, 1.0, 0.0)
+    # A ramp whose width overflows is computed on halved values (ramp_overflows).
+    if not b > a:
+        left = np.where(x >= a, 1.0, 0.0)
+    elif ramp_overflows(a, b):
+        left = (np.clip(x, a, b) / 2.0 - a / 2.0) / (b / 2.0 - a / 2.0)
+    else:
+        left = (np.clip(x, a, b) - a) / (b - a)
+    if not d > c:
+        right = np.where(x <= d, 1.0, 0.0)
+    elif ramp_overflows(c, d):
+        right = (d / 2.0 - np.clip(x, c, d) / 2.0) / (d / 2.0 - c / 2.0)
+    else:
+        right = (d - np.clip(x, c, d)) / (d - c)
     out: FloatArray = np.minimum(left, right)
     out[(x < a) | (x > d)] = 0.0
     return out

@@ -92,3 +92,40 @@ def test_membership_is_in_unit_interval_and_one_on_the_core(t: Trapezoid, x: flo
     assert t.membership((t.b + t.c) / 2) == 1.0
     if x < t.a or x > t.d:
         assert m == 0.0
+
+
+BIG = 1.7976931348623157e308
+wide = st.floats(min_value=-BIG, max_value=BIG, allow_nan=False) | st.sampled_from(
+    [-BIG, BIG, -1e308, 1e308, 0.0, 5e-324]
+)
+
+
+def test_a_ramp_wider_than_the_largest_float_is_linear_not_0_or_nan() -> None:
+    """``d - c`` of (-max, -max, -max, max) overflows to inf: ``(d - x) / (d - c)`` read 0
+    inside the ramp and inf / inf = NaN near -max. It is now computed on halved values."""
+    t = Trapezoid("T", -BIG, -BIG, -BIG, BIG)
+    near = math.nextafter(-BIG, 0.0)
+    xs = [-BIG, near, -1e308, 0.0, 1e308, BIG]
+    got = [t.membership(x) for x in xs]
+    assert (got[0], got[3], got[5]) == (1.0, 0.5, 0.0)
+    assert got == sorted(got, reverse=True)
+    assert got[1] > got[2] > 0.5
+    assert t.membership_array(xs).tolist() == got
+    rising = Triangle("R", -1e308, 1e308, 1.5e308)
+    assert [rising.membership(x) for x in (-1e308, 0.0, 1e308)] == [0.0, 0.5, 1.0]
+    assert rising.membership_array([-1e308, 0.0, 1e308]).tolist() == [0.0, 0.5, 1.0]
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(wide, min_size=4, max_size=4), st.lists(wide, min_size=1, max_size=20))
+def test_terms_anywhere_in_the_floats_have_memberships_in_the_unit_interval(
+    corners: list[float], xs: list[float]
+) -> None:
+    a, b, c, d = sorted(corners)
+    if a == d:
+        return
+    t = Trapezoid("T", a, b, c, d)
+    got = [t.membership(x) for x in xs]
+    assert all(0.0 <= m <= 1.0 for m in got), got  # NaN fails this too
+    assert t.membership_array(xs).tolist() == got
+    assert (t.membership(b), t.membership(c)) == (1.0, 1.0)
