@@ -21,7 +21,7 @@ import numpy.typing as npt
 from service.core.fuzzy.geometry import OutputGeometry
 from service.core.fuzzy.rules import Rule
 from service.core.fuzzy.seam import SeamPolicy, apply_seam_policy_columns
-from service.core.fuzzy.terms import FloatArray
+from service.core.fuzzy.terms import FloatArray, ramp_overflows
 from service.core.fuzzy.variables import LinguisticVariable
 
 IntArray = npt.NDArray[np.intp]
@@ -67,6 +67,10 @@ class InputBank:
     Each term's membership is ``clip(min(left, right), 0, 1)`` with linear ramps
     ``(x - origin) / den``, bit-identical to :meth:`Trapezoid.membership`; a vertical edge at
     the universe's edge becomes a ramp that stays >= 1 inside it, an interior one a step.
+    A ramp whose width overflows (:func:`~service.core.fuzzy.terms.ramp_overflows`, edges
+    such as -1e308 and 1e308) is ``(x * 0.5 - origin) / den`` with origin and den halved at
+    compile time, as the term computes it; ``scale2`` (1 or 0.5 per ramp) exists only in a
+    bank with such a ramp, so no other bank does the multiplication.
     """
 
     __slots__ = (
@@ -76,6 +80,7 @@ class InputBank:
         "lo",
         "offsets",
         "origin2",
+        "scale2",
         "steep",
         "steps",
         "var_of",
@@ -87,6 +92,8 @@ class InputBank:
         left_den: list[float] = []
         right_origin: list[float] = []
         right_den: list[float] = []
+        left_scale: list[float] = []
+        right_scale: list[float] = []
         var_of: list[int] = []
         steps: list[tuple[int, str, float]] = []
         offsets: list[int] = []
@@ -96,22 +103,34 @@ class InputBank:
             for term in variable.terms:
                 ta, tb, tc, td = term.corners
                 col = len(left_origin)
-                if tb > ta:  # left = (x - a) / (b - a), as Trapezoid.membership computes it
+                if tb > ta and ramp_overflows(ta, tb):  # (x/2 - a/2) / (b/2 - a/2)
+                    left_origin.append(ta / 2.0)
+                    left_den.append(tb / 2.0 - ta / 2.0)
+                    left_scale.append(0.5)
+                elif tb > ta:  # left = (x - a) / (b - a), as Trapezoid.membership computes it
                     left_origin.append(ta)
                     left_den.append(tb - ta)
+                    left_scale.append(1.0)
                 else:  # >= 1 on [lo, hi]; an interior edge is fixed up by a step
                     origin, den = _at_least_one(lo, -1.0)
                     left_origin.append(origin)
                     left_den.append(den)
+                    left_scale.append(1.0)
                     if ta > lo:
                         steps.append((col, "left", ta))
-                if td > tc:  # right = (x - d) / (c - d) == (d - x) / (d - c) exactly
+                if td > tc and ramp_overflows(tc, td):  # (x/2 - d/2) / (c/2 - d/2)
+                    right_origin.append(td / 2.0)
+                    right_den.append(tc / 2.0 - td / 2.0)
+                    right_scale.append(0.5)
+                elif td > tc:  # right = (x - d) / (c - d) == (d - x) / (d - c) exactly
                     right_origin.append(td)
                     right_den.append(tc - td)
+                    right_scale.append(1.0)
                 else:
                     origin, den = _at_least_one(hi, 1.0)
                     right_origin.append(origin)
                     right_den.append(den)
+                    right_scale.append(1.0)
                     if td < hi:
                         steps.append((col, "right", td))
                 var_of.append(i)
@@ -126,12 +145,16 @@ class InputBank:
         left_den += [one_left[1], -1.0]
         right_origin += [one_right[0], 1.0]
         right_den += [one_right[1], 1.0]
+        left_scale += [1.0, 1.0]
+        right_scale += [1.0, 1.0]
         var_of += [0, 0]
         self.width = len(left_origin)
         self.var_of: IntArray = np.asarray(var_of, dtype=np.intp)
         self.idx2: IntArray = np.concatenate([self.var_of, self.var_of])
         self.origin2: FloatArray = np.asarray(left_origin + right_origin)
         self.den2: FloatArray = np.asarray(left_den + right_den)
+        scale = left_scale + right_scale
+        self.scale2: FloatArray | None = np.asarray(scale) if min(scale) < 1.0 else None
         self.lo: FloatArray = np.asarray([v.minimum for v in inputs] or [0.0])
         self.hi: FloatArray = np.asarray([v.maximum for v in inputs] or [1.0])
         self.steps = tuple(steps)
@@ -143,6 +166,8 @@ class InputBank:
         with np.errstate(over="ignore"):
             reach = np.maximum(np.abs(self.lo), np.abs(self.hi))[self.idx2] + np.abs(self.origin2)
         self.steep = bool(np.abs(self.den2).min() < 1e-250) or not bool(np.isfinite(reach).all())
+        # A bank with halved ramps takes the steep branch too, so others never test for them.
+        self.steep = self.steep or self.scale2 is not None
 
     @property
     def one(self) -> int:
@@ -162,11 +187,16 @@ class InputBank:
         clip at 0: a value <= 0 means membership 0 (the engine clips what it reports)."""
         if self.steep:
             with np.errstate(over="ignore"):
-                return self._fuzzify_inside(xs)
-        return self._fuzzify_inside(xs)
+                if self.scale2 is not None:
+                    ramps = xs[self.idx2] * self.scale2
+                    ramps -= self.origin2
+                    return self._fuzzify_ramps(xs, ramps)
+                return self._fuzzify_ramps(xs, xs[self.idx2] - self.origin2)
+        return self._fuzzify_ramps(xs, xs[self.idx2] - self.origin2)
 
-    def _fuzzify_inside(self, xs: FloatArray) -> FloatArray:
-        ramps = xs[self.idx2] - self.origin2
+    def _fuzzify_ramps(self, xs: FloatArray, ramps: FloatArray) -> FloatArray:
+        """:meth:`fuzzify_inside` from ``x - origin`` of every ramp (``x * scale - origin``
+        in a bank with halved ramps), which it divides in place."""
         ramps /= self.den2
         width = self.width
         mu: FloatArray = np.minimum(ramps[:width], ramps[width:])
@@ -188,6 +218,8 @@ class InputBank:
     def _memberships_columns(self, x: FloatArray) -> FloatArray:
         xs = np.minimum(np.maximum(x, self.lo[:, None]), self.hi[:, None])
         ramps = xs[self.idx2]
+        if self.scale2 is not None:
+            ramps *= self.scale2[:, None]
         ramps -= self.origin2[:, None]
         ramps /= self.den2[:, None]
         width = self.width
@@ -405,25 +437,33 @@ class BatchPlan:
             blocks.setdefault(n_terms[i], []).append(i)
         width = bank.width
 
-        def ramp(i: int, t: int, side: int) -> tuple[float, float]:
-            """(origin, den) of a ramp (side 0 left, 1 right), as InputBank has it."""
+        def ramp(i: int, t: int, side: int) -> tuple[float, float, float]:
+            """(origin, den, scale) of a ramp (side 0 left, 1 right), as InputBank has it."""
             c = bank.offsets[i] + t + side * width
-            return float(bank.origin2[c]), float(bank.den2[c])
+            scale = 1.0 if bank.scale2 is None else float(bank.scale2[c])
+            return float(bank.origin2[c]), float(bank.den2[c]), scale
 
         def at_least_one(i: int, t: int, side: int) -> bool:
             """Whether the ramp is >= 1 all over the universe (it is monotone in x)."""
-            origin, den = ramp(i, t, side)
+            origin, den, scale = ramp(i, t, side)
             x = inputs[i].minimum if side == 0 else inputs[i].maximum
             with np.errstate(over="ignore"):
-                return bool((np.float64(x) - origin) / den >= 1.0)
+                return bool((np.float64(x) * scale - origin) / den >= 1.0)
 
-        def origins(group: list[int], a: int, b: int, side: int) -> FloatArray:
-            """The origins of term positions a..b, ``(positions, variables, 1)``."""
-            values = [ramp(i, t, side)[0] for t in range(a, b + 1) for i in group]
-            return np.array(values, dtype=np.float64).reshape(b - a + 1, len(group), 1)
+        def origins(
+            group: list[int], a: int, b: int, side: int
+        ) -> tuple[FloatArray, FloatArray | None]:
+            """The origins of term positions a..b, ``(positions, variables, 1)``, and their
+            scales where any is halved."""
+            shape = (b - a + 1, len(group), 1)
+            ramps = [ramp(i, t, side) for t in range(a, b + 1) for i in group]
+            scales = [scale for _, _, scale in ramps]
+            halved = np.array(scales).reshape(shape) if min(scales) < 1.0 else None
+            return np.array([o for o, _, _ in ramps], dtype=np.float64).reshape(shape), halved
 
         self.blocks: list[_Block] = []
-        self.subtracts: list[tuple[slice | IntArray, bool, int, FloatArray]] = []
+        # (inputs, into tmp, first row, origins, scales or None): rows = x * scales - origins
+        self.subtracts: list[tuple[slice | IntArray, bool, int, FloatArray, FloatArray | None]] = []
         self.ones: list[tuple[int, int]] = []
         self.mins: list[tuple[int, int, int]] = []
         den: list[float] = []
@@ -439,12 +479,12 @@ class BatchPlan:
             left = {t for t in range(k) if not all(at_least_one(i, t, 0) for i in group)}
             right = {t for t in range(k) if not all(at_least_one(i, t, 1) for i in group)}
             for a, b in _runs(sorted(left)):
-                self.subtracts.append((source, False, base + a * g, origins(group, a, b, 0)))
+                self.subtracts.append((source, False, base + a * g, *origins(group, a, b, 0)))
             for a, b in _runs(sorted(right - left)):
-                self.subtracts.append((source, False, base + a * g, origins(group, a, b, 1)))
+                self.subtracts.append((source, False, base + a * g, *origins(group, a, b, 1)))
             for a, b in _runs(sorted(left & right)):
                 at, size = len(right_den), (b - a + 1) * g
-                self.subtracts.append((source, True, at, origins(group, a, b, 1)))
+                self.subtracts.append((source, True, at, *origins(group, a, b, 1)))
                 self.mins.append((base + a * g, at, size))
                 right_den += [ramp(i, t, 1)[1] for t in range(a, b + 1) for i in group]
             for a, b in _runs(sorted(set(range(k)) - left - right)):
@@ -520,10 +560,14 @@ class BatchPlan:
         xs = np.minimum(np.maximum(x, self.lo), self.hi)
         w = np.empty((self.rows, n))
         mu, tmp = w[: self.m], w[self.tmp : self.scratch]
-        for source, to_tmp, start, origins in self.subtracts:
+        for source, to_tmp, start, origins, scales in self.subtracts:
             t, g = origins.shape[0], origins.shape[1]
             out = (tmp if to_tmp else mu)[start : start + t * g].reshape(t, g, n)
-            np.subtract(xs[source][None], origins, out=out)
+            if scales is None:
+                np.subtract(xs[source][None], origins, out=out)
+            else:  # halved ramps (InputBank): x * 0.5 - origin, x * 1.0 - origin exactly
+                np.multiply(xs[source][None], scales, out=out)
+                out -= origins
         for start, stop in self.ones:
             mu[start:stop] = 1.0
         mu /= self.den

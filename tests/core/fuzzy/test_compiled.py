@@ -117,7 +117,7 @@ def test_batch_conditions_equal_the_max_over_every_allowed_subset() -> None:
 def test_plan_skips_only_ramps_at_least_one_for_a_whole_block() -> None:
     def computed(inputs: list[LinguisticVariable]) -> int:
         plan = BatchPlan(inputs, turn_variable(), [], InputBank(inputs))
-        return sum(origins.shape[0] * origins.shape[1] for *_, origins in plan.subtracts)
+        return sum(origins.shape[0] * origins.shape[1] for *_, origins, _ in plan.subtracts)
 
     # Each default variable has a vertical edge at both ends of its universe: 74 ramps, 60 left.
     reference = [distance_variable(n) for n in DISTANCE_NAMES] + [goal_variable()]

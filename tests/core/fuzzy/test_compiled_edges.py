@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import math
+import sys
 import warnings
 
 import numpy as np
 
 from service.core.fuzzy.defaults import distance_variable
 from service.core.fuzzy.engine import MamdaniEngine
+from service.core.fuzzy.reference import reference_engine
 from service.core.fuzzy.rules import Condition, Rule
 from service.core.fuzzy.terms import Trapezoid
 from service.core.fuzzy.variables import LinguisticVariable
@@ -103,3 +106,80 @@ def test_shoulders_of_a_universe_near_the_largest_float_keep_inputs_finite() -> 
             assert single.memberships["x"] == x.fuzzify(value), (lo, hi, value)
             assert single.output is not None
             assert engine.infer_batch([[value]])[0] == single.output
+
+
+def test_a_ramp_wider_than_the_largest_float_is_finite_in_the_single_call_and_batch() -> None:
+    """The failing example of ``test_compiled_properties.py`` with ``--hypothesis-seed=6``
+    (universes near the largest float drawn again): on [-max, max], T0 = (-max, -max, -max,
+    max) falls over a width ``max - -max`` that overflows to inf. ``Trapezoid.membership``
+    read ``(max - x) / inf``, 0 inside the ramp and NaN near -max, and the compiled ramp
+    ``(x - max) / -inf`` NaN near -max (numpy's invalid-value warning in the batch, None from
+    a single call). Such a ramp is now computed on halved values, in both."""
+    big = sys.float_info.max
+    near = math.nextafter(-big, 0.0)
+    v0 = LinguisticVariable(
+        "V0",
+        -big,
+        big,
+        [Trapezoid("T0", -big, -big, -big, big), Trapezoid("T1", -big, -big, -1565672.0, big)],
+    )
+    v1 = LinguisticVariable(
+        "V1",
+        -big,
+        big,
+        [
+            Trapezoid("T0", -big, -big, 1e-250, 3.270367710109319e16),
+            Trapezoid("T1", -1e308, 1e308, 1e308, 1.5e308),  # a rising ramp as wide
+        ],
+    )
+    y = LinguisticVariable("y", 0, 1, [Trapezoid("L", 0, 0, 0, 1), Trapezoid("H", 0, 1, 1, 1)])
+    rules = [
+        Rule((Condition.is_("V0", "T0"),), ("L",)),
+        Rule((Condition.is_("V0", "T1"), Condition.is_("V1", "T1")), ("H",), weights=(0.25,)),
+    ]
+    engine = MamdaniEngine([v0, v1], y, rules, seam="linear")
+    t0 = v0.terms[0]
+    assert [t0.membership(x) for x in (-big, 0.0, big)] == [1.0, 0.5, 0.0]
+    assert 0.0 < t0.membership(1e308) < 0.5 < t0.membership(-1e308) < t0.membership(near) < 1.0
+    assert v1.terms[1].membership(0.0) == 0.5
+    rows = [
+        [near, 3.2703677101093196e16],
+        [-big, near],
+        [-math.inf, near],
+        [near, 5.172517573089676e16],
+        [0.0, 0.0],
+        [1e308, -1e308],
+        [big, math.inf],
+    ]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        singles = [engine.infer({"V0": a, "V1": b}) for a, b in rows]
+        strengths = engine.strengths_batch(np.array(rows))
+        outputs = engine.infer_batch(np.array(rows))
+    for i, ((a, b), single) in enumerate(zip(rows, singles, strict=True)):
+        assert single.memberships == {"V0": v0.fuzzify(a), "V1": v1.fuzzify(b)}
+        want = (v0.fuzzify(a)["T0"], min(v0.fuzzify(a)["T1"], v1.fuzzify(b)["T1"]))
+        assert single.strengths == want
+        assert strengths[i].tolist() == list(want)
+        if single.output is None:
+            assert math.isnan(outputs[i])
+        else:
+            assert outputs[i] == single.output
+    assert singles[4].strengths == (0.5, 0.5)
+
+
+def test_only_a_bank_with_a_ramp_wider_than_the_largest_float_scales_its_inputs() -> None:
+    """The hot path of ordinary engines is unchanged: no scale vector, not the steep branch."""
+    bank = reference_engine()._bank
+    assert bank.scale2 is None
+    assert not bank.steep
+    wide = LinguisticVariable("w", -1.0, 1.0, [Trapezoid("W", -1e308, 1e308, 1e308, 1e308)])
+    halved = MamdaniEngine(
+        [distance_variable("D0"), wide],
+        LinguisticVariable("y", 0, 1, [Trapezoid("L", 0, 0, 0, 1)]),
+        [Rule((Condition.is_("w", "W"),), ("L",))],
+        seam="linear",
+    )._bank
+    assert halved.steep
+    assert halved.scale2 is not None
+    assert sorted(set(halved.scale2.tolist())) == [0.5, 1.0]

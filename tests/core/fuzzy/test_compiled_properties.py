@@ -23,13 +23,19 @@ UNIVERSES = [
     (1e17, 2e17),
     (-3e17, -1e17),
     (-1.0, 1.0),
+    (0.0, 1.5e308),
+    (-1.7e308, 0.0),
+    (0.0, sys.float_info.max),
+    (-sys.float_info.max, sys.float_info.max),
 ]
-"""The distance and angle universes, and universes so far from 0 that 1 is below their float
-spacing (``1e17 - 1 == 1e17``). Universes reaching near the largest float (``(0, 1.5e308)``,
-``(-1.7e308, 0)``, ``(0, max)``, ``(-max, max)``) are left to the fixed cases of
-test_compiled.py / test_compiled_edges.py: drawn here, some term sets on them still give NaN
-(a difference of two corners or inputs overflowing to inf; found with --hypothesis-seed=6 on
-2026-12-16, not fixed)."""
+"""The distance and angle universes, universes so far from 0 that 1 is below their float
+spacing (``1e17 - 1 == 1e17``), universes reaching so near the largest float that half
+their edge beyond it is inf (a vertical edge's ramp origin there made every input NaN),
+universes bounded by the largest float itself, with no float beyond the edge (the origin was
+the edge, its ramp 0 / 0: interior inputs answered None, with numpy warnings), and on these
+last, ramps wider than the largest float (``d - c`` of (-max, -max, -max, max) is inf: NaN
+near -max in the reference and the compiled engine; found with --hypothesis-seed=6, now
+computed on halved values, terms.ramp_overflows)."""
 BIG = sys.float_info.max
 
 
