@@ -18,6 +18,17 @@ import numpy.typing as npt
 from service.core.fuzzy.terms import FloatArray, Term
 
 
+def _middle(a: float, b: float) -> float:
+    """The middle of ``a < b``; halves first where ``a + b`` overflows (1e308 and 1.5e308:
+    ``(a + b) / 2`` is inf, outside every universe).
+
+    >>> _middle(1.0, 2.0), _middle(1e308, 1.5e308)
+    (1.5, 1.25e+308)
+    """
+    middle = (a + b) / 2.0
+    return middle if math.isfinite(middle) else a / 2.0 + b / 2.0
+
+
 class LinguisticVariable:
     """A linguistic variable ``(x, T(x), U)`` (§7.3.1) with piecewise-linear terms.
 
@@ -90,7 +101,7 @@ class LinguisticVariable:
         for term in self.terms:
             points.update(c for c in getattr(term, "corners", ()) if low < c < high)
         ordered = sorted(points)
-        middles = [(a + b) / 2.0 for a, b in itertools.pairwise(ordered)]
+        middles = [_middle(a, b) for a, b in itertools.pairwise(ordered)]
         return sorted((*ordered, *middles))
 
     def uncovered(self) -> float | None:

@@ -91,3 +91,24 @@ def test_fuzzify_array_and_labels_match_scalar(xs: list[float]) -> None:
 def test_equality() -> None:
     assert distance() == distance()
     assert distance() != LinguisticVariable("D", 0, 1000, distance().terms)
+
+
+def test_coverage_probes_stay_in_a_universe_near_the_largest_float() -> None:
+    """The middle of two probes was ``(a + b) / 2``: inf for 1e308 and 1.5e308, where every
+    term is 0, so covered terms on [0, 1.7e308] reported a gap at inf (outside the
+    universe), and a real gap between 1e308 and 1.5e308 was reported at inf too."""
+    covered = LinguisticVariable(
+        "x",
+        0,
+        1.7e308,
+        [Trapezoid("A", 0, 0, 1e308, 1.5e308), Trapezoid("B", 1e308, 1.5e308, 1.7e308, 1.7e308)],
+    )
+    assert covered.uncovered() is None
+    assert covered.silent_terms() == ()
+    gap = LinguisticVariable(
+        "x",
+        0,
+        1.7e308,
+        [Trapezoid("A", 0, 0, 1e308, 1e308), Trapezoid("B", 1.5e308, 1.5e308, 1.7e308, 1.7e308)],
+    )
+    assert gap.uncovered() == 1.25e308
