@@ -160,14 +160,19 @@ class InputBank:
         self.steps = tuple(steps)
         self.offsets = tuple(offsets)
         # Ramps this steep overflow to +-inf away from the term, as does ``x - origin`` on a
-        # universe spanning most of the floats (an origin capped at the largest float);
-        # harmless (clipped), but numpy would warn, so such banks compute under errstate
-        # (other banks pay nothing for it).
+        # universe spanning most of the floats (an origin capped at the largest float), or
+        # any ramp whose ``|x - origin| / |den|`` can pass the largest float inside the
+        # universe (``reach`` bounds it: rounding is monotone); harmless (clipped), but numpy
+        # would warn, so such banks compute under errstate (other banks pay nothing for it).
+        # A bank with halved ramps takes the same branch, so others never test for them.
         with np.errstate(over="ignore"):
             reach = np.maximum(np.abs(self.lo), np.abs(self.hi))[self.idx2] + np.abs(self.origin2)
-        self.steep = bool(np.abs(self.den2).min() < 1e-250) or not bool(np.isfinite(reach).all())
-        # A bank with halved ramps takes the steep branch too, so others never test for them.
-        self.steep = self.steep or self.scale2 is not None
+            bound = reach / np.abs(self.den2)
+        self.steep = (
+            bool(np.abs(self.den2).min() < 1e-250)
+            or not bool(np.isfinite(bound).all())
+            or self.scale2 is not None
+        )
 
     @property
     def one(self) -> int:
@@ -184,14 +189,19 @@ class InputBank:
 
     def fuzzify_inside(self, xs: FloatArray) -> FloatArray:
         """:meth:`memberships` of one input row already inside its universes, *without* the
-        clip at 0: a value <= 0 means membership 0 (the engine clips what it reports)."""
+        clip at 0: a value <= 0 means membership 0 (the engine clips what it reports) -- but
+        in a steep bank, whose ramps can reach -inf, clipped at 0 (-inf times a rule weight
+        of 0 would be NaN, and NaN wins every max of the output term's activation)."""
         if self.steep:
             with np.errstate(over="ignore"):
-                if self.scale2 is not None:
+                if self.scale2 is None:
+                    mu = self._fuzzify_ramps(xs, xs[self.idx2] - self.origin2)
+                else:
                     ramps = xs[self.idx2] * self.scale2
                     ramps -= self.origin2
-                    return self._fuzzify_ramps(xs, ramps)
-                return self._fuzzify_ramps(xs, xs[self.idx2] - self.origin2)
+                    mu = self._fuzzify_ramps(xs, ramps)
+            np.maximum(mu, 0.0, out=mu)
+            return mu
         return self._fuzzify_ramps(xs, xs[self.idx2] - self.origin2)
 
     def _fuzzify_ramps(self, xs: FloatArray, ramps: FloatArray) -> FloatArray:

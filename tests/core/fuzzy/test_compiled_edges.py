@@ -183,3 +183,50 @@ def test_only_a_bank_with_a_ramp_wider_than_the_largest_float_scales_its_inputs(
     assert halved.steep
     assert halved.scale2 is not None
     assert sorted(set(halved.scale2.tolist())) == [0.5, 1.0]
+
+
+def test_a_ramp_at_minus_inf_times_a_rule_weight_of_0_does_not_hide_another_rule() -> None:
+    """On [-1.7e308, 1.7e308], T's left ramp at -1.7e308 is ``(x - 1e308) / den`` = -inf (the
+    difference overflows). The single call leaves memberships unclipped at 0, so a rule
+    weighted 0 on T fired -inf * 0 = NaN, which won the max over L's rules: the rule without
+    conditions (0.5 on L) was lost, activation L read 0 and the output None (the batch, which
+    clips before weighing, said 0.5), with numpy's invalid-value warning. A steep bank now
+    clips its memberships at 0."""
+    v = LinguisticVariable(
+        "V", -1.7e308, 1.7e308, [Trapezoid("T", 1e308, 1.5e308, 1.6e308, 1.7e308)]
+    )
+    y = LinguisticVariable("y", 0, 1, [Trapezoid("L", 0, 0, 0, 1), Trapezoid("H", 0, 1, 1, 1)])
+    rules = [
+        Rule((Condition.is_("V", "T"),), ("L",), weights=(0.0,)),
+        Rule((), ("L",), weights=(0.5,)),
+    ]
+    engine = MamdaniEngine([v], y, rules, seam="linear")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        single = engine.infer({"V": -1.7e308})
+        batch = engine.infer_batch([[-1.7e308]])
+    assert single.activation == {"L": 0.5, "H": 0.0}
+    assert single.output is not None
+    assert batch[0] == single.output
+
+
+def test_a_steep_ramp_over_a_universe_near_the_largest_float_overflows_silently() -> None:
+    """A den of 1e-100 passed the steep check (den < 1e-250, or ``|x| + |origin|`` inf), but
+    ``1e300 / 1e-100`` overflows: numpy warned (an error under pytest) on every input near
+    1e300. The check now bounds ``(|x| + |origin|) / |den|``."""
+    w = LinguisticVariable(
+        "W", 0, 1e300, [Trapezoid("A", 0, 1e-100, 1, 2), Trapezoid("B", 1, 2, 1e300, 1e300)]
+    )
+    y = LinguisticVariable("y", 0, 1, [Trapezoid("L", 0, 0, 0, 1), Trapezoid("H", 0, 1, 1, 1)])
+    rules = [Rule((Condition.is_("W", "A"),), ("L",)), Rule((Condition.is_("W", "B"),), ("H",))]
+    engine = MamdaniEngine([w], y, rules, seam="linear")
+    values = [0.0, 5e-101, 1.5, 1e300]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        singles = [engine.infer({"W": x}) for x in values]
+        batch = engine.infer_batch([[x] for x in values])
+    for x, single, out in zip(values, singles, batch.tolist(), strict=True):
+        assert single.memberships["W"] == w.fuzzify(x)
+        assert math.isnan(out) if single.output is None else out == single.output
+    assert singles[0].output is None  # A is 0 at its corner a, B at its corner a
+    assert all(s.output is not None for s in singles[1:])
