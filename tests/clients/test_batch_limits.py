@@ -136,5 +136,6 @@ def test_a_learn_list_an_earlier_attempt_may_have_stored_is_not_split(api: Any) 
     with pytest.raises(clients.PartlyStoredError) as raised:
         api.client().learn_many([EXPERIENCE] * 6)
     assert isinstance(raised.value.__cause__, clients.PayloadTooLargeError)
-    assert raised.value.failed_at == 0 and len(raised.value.remaining) == 6
+    assert raised.value.failed_at == 0
+    assert len(raised.value.remaining) == 6
     assert _sizes(api.service) == [6, 6]
