@@ -766,8 +766,10 @@ def test_bad_percepts_fail_before_sending(api: Any, percept: dict[str, Any]) -> 
         (lambda c: c.decision("A" * 32), "decision_id must be 32 lower-case hex digits"),
         (lambda c: c.decision("0" * 32 + "\n"), "decision_id must be 32 lower-case hex digits"),
         (lambda c: c.create_knowledge_base("Bad Name"), "String should match pattern"),
-        (lambda c: c.create_knowledge_base("x", config={"mode": "crisp"}),
-         "config.mode is 'crisp', mode is 'fuzzy': config must not repeat mode"),
+        (
+            lambda c: c.create_knowledge_base("x", config={"mode": "crisp"}),
+            "config.mode is 'crisp', mode is 'fuzzy': config must not repeat mode",
+        ),
         # NaN and inf went as null; a lone surrogate failed inside httpx (UnicodeEncodeError)
         (lambda c: c.create_knowledge_base("x", config={"a": math.nan}), "config must be JSON"),
         (lambda c: c.create_knowledge_base("x", config={"a": [-math.inf]}), "Out of range"),
