@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 from functools import cache
 from pathlib import Path
 
@@ -16,15 +17,27 @@ PACKAGED_SCHEMA = Path(__file__).resolve().parent / "schema"
 """The copy of alembic.ini and migrations/ a built (non-editable) package carries (setup.py)."""
 
 
-def schema_root() -> Path:
+def schema_root(
+    environ: Mapping[str, str] = os.environ, store_dir: Path = PACKAGED_SCHEMA.parent
+) -> Path:
     """The folder holding alembic.ini and migrations/: ``FDT_APP_DIR`` when set (the Docker
-    image sets /app), else the installed package's copy, else the checkout beside the package."""
-    given = os.environ.get("FDT_APP_DIR")
+    image sets /app), else the checkout when the package sits in one (its pyproject.toml and
+    migrations/ beside ``service/``), else the installed package's copy. The checkout comes
+    first so that a stray copy in ``service/store/schema`` (an unpacked wheel, say) cannot hide
+    a migration added to the checkout's own ``migrations/``.
+
+    >>> schema_root({"FDT_APP_DIR": "/app"})
+    PosixPath('/app')
+    """
+    given = environ.get("FDT_APP_DIR")
     if given:
         return Path(given)
-    if (PACKAGED_SCHEMA / "migrations").is_dir():
-        return PACKAGED_SCHEMA
-    return Path(__file__).resolve().parents[2]
+    checkout = store_dir.parents[1]
+    if (checkout / "pyproject.toml").is_file() and (checkout / "migrations").is_dir():
+        return checkout
+    if (store_dir / "schema" / "migrations").is_dir():
+        return store_dir / "schema"
+    return checkout
 
 
 ROOT = schema_root()
