@@ -75,19 +75,21 @@ class EventRefusedError(StartupRefusedError):
     """One logged event this release cannot apply (its kind, its experience, its ``seq``
     out of order), with the event's ``seq``: a world's refusal names it (``GET /ready``,
     ``GET /kbs``), and the catch-up tells by it whether the same event still refuses its
-    world (``KBRuntime._refusal_holds``)."""
+    world (``KBRuntime._refusal_holds``). ``gap``: refused for its ``seq`` alone (one missing
+    below it), not for what it holds: filling the gap lets it apply."""
 
-    def __init__(self, msg: str, *, seq: int) -> None:
+    def __init__(self, msg: str, *, seq: int, gap: bool = False) -> None:
         super().__init__(msg)
         self.seq = seq
+        self.gap = gap
 
     def __reduce__(self) -> tuple[Any, ...]:
-        return (_event_refused, (str(self), self.seq))
+        return (_event_refused, (str(self), self.seq, self.gap))
 
 
-def _event_refused(msg: str, seq: int) -> EventRefusedError:
-    """Unpickle an ``EventRefusedError`` (its ``seq`` is keyword-only)."""
-    return EventRefusedError(msg, seq=seq)
+def _event_refused(msg: str, seq: int, gap: bool = False) -> EventRefusedError:
+    """Unpickle an ``EventRefusedError`` (its ``seq`` and ``gap`` are keyword-only)."""
+    return EventRefusedError(msg, seq=seq, gap=gap)
 
 
 class UnbuildableKBError(StartupRefusedError):

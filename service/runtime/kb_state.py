@@ -130,15 +130,19 @@ class WorldRefusal:
 
 @dataclass(frozen=True)
 class _RefusedTail:
-    """A long tail whose batch build was refused at the event ``event`` (its row id, kind and
-    experience, at ``seq``), read with the newest snapshot at ``snapshot`` (None: none, or
-    none used for this knowledge base). While that event is still the world's event at
-    ``seq``, with no gap below it and no newer snapshot, the build would be refused at the
-    same event again (the log is appended to, not rewritten: the events before it are the
-    same), so it is not read or built again (``KBRuntime._refusal_holds``)."""
+    """A long tail whose batch build was refused for what the event ``event`` holds (its row
+    id, kind and experience, at ``seq``; not a gap below it), with memory at ``memory``, the
+    events read between ``after`` (memory's version, or the snapshot's the build started from
+    if that is later) and ``seq`` fingerprinted as ``below``, and the newest snapshot at
+    ``snapshot`` (None: none, or none used for this knowledge base). While memory, that event,
+    the rows below it and the newest snapshot are the same, the build would be refused at the
+    same event again, so it is not read or built again (``KBRuntime._refusal_holds``)."""
 
     seq: int
     event: tuple[int, str, str]
+    memory: int
+    after: int
+    below: events.Fingerprint
     snapshot: int | None
     error: StartupRefusedError
 
@@ -171,6 +175,7 @@ def apply_event(kb: KnowledgeBase, event: EventRecord) -> LearnResult:
             f"event {event.id} of {event.kb}/w{event.world} has seq {event.seq}, "
             f"but the world is at version {kb.version(event.world)}",
             seq=event.seq,
+            gap=True,
         )
     if event.kind not in ("learn", "unlearn"):
         raise EventRefusedError(
@@ -257,6 +262,7 @@ def rebuild_from_log(kb: KnowledgeBase, world: int, todo: Sequence[EventRecord])
                 f"event {event.id} of {event.kb}/w{event.world} has seq {event.seq}, "
                 f"but the world is at version {expected - 1}",
                 seq=event.seq,
+                gap=True,
             )
         history.append((event.kind, event_experience(event)))
     try:
@@ -788,11 +794,11 @@ class KBRuntime:
             except StartupRefusedError as exc:  # the world as far as it got is not taken
                 with self.lock:
                     self.refused[source.world] = _refusal(exc)
-                    met = [e for e in source.events if e.seq == getattr(exc, "seq", None)]
-                    if isinstance(exc, EventRefusedError) and met:
-                        self._refused_tails[source.world] = _RefusedTail(
-                            exc.seq, _event_key(met[0]), source.snapshot_seen, exc
-                        )
+                    kept = self._refused_tail(source, exc)
+                    if kept is None:  # nor an earlier refusal of the world kept
+                        self._refused_tails.pop(source.world, None)
+                    else:
+                        self._refused_tails[source.world] = kept
                 refused = refused or WorldRefusedError(source.world, exc)
                 worlds_refused.append(source.world)
                 continue
@@ -847,25 +853,41 @@ class KBRuntime:
         self.refused.pop(world, None)
         self._refused_tails.pop(world, None)
 
+    def _refused_tail(self, source: WorldSource, exc: StartupRefusedError) -> _RefusedTail | None:
+        """What keeps the refusal ``exc`` of ``source``'s build (under the lock): only one for
+        what an event holds (its kind, its experience, what it does to the world below it). A
+        gap's refusal is not kept: it names the event after the gap, which applies once the
+        gap is filled (kept, the world stayed refused for good, its events all there)."""
+        if not isinstance(exc, EventRefusedError) or exc.gap:
+            return None
+        met = [e for e in source.events if e.seq == exc.seq]
+        memory = self.kb.version(source.world)
+        if not met or exc.seq <= memory:
+            return None
+        after = max(memory, 0 if source.snapshot is None else source.snapshot.version)
+        below = events.fingerprint_of(e for e in source.events if after < e.seq < exc.seq)
+        key = _event_key(met[0])
+        return _RefusedTail(exc.seq, key, memory, after, below, source.snapshot_seen, exc)
+
     def _refusal_holds(self, conn: Connection, world: int, top: int) -> StartupRefusedError | None:
         """The refusal of ``world``'s long tail (``_RefusedTail``) when a batch build of its
-        log up to ``top`` would meet it again: the event refused is still the world's event
-        at its ``seq`` (same row, kind and experience), beyond memory, with every seq between
-        memory and it in the log, and the newest snapshot at or below ``top`` is the one read
-        then (a newer one, a newer release's, might take the world past the event). Else
-        None, and the tail is read and built as any other. Three small queries instead of a
-        read of the world's whole log and its build."""
+        log up to ``top`` would meet it again: memory is where it was then, the event refused
+        is still the world's event at its ``seq`` (same row, kind and experience), the events
+        between memory and it are the rows read then (``events.fingerprint_between``: none
+        added, taken back or replaced, which could let it apply), and the newest snapshot at
+        or below ``top`` is the one read then (a newer one, a newer release's, might take the
+        world past the event). Else None, and the tail is read and built as any other. Three
+        small queries instead of a read of the world's whole log and its build."""
         cached = self._refused_tails.get(world)  # no lock: this may run in a transaction
-        current = self.kb.version(world)
-        if cached is None or cached.seq <= current:
+        if cached is None or self.kb.version(world) != cached.memory:
             return None
         found = events.events_of_world(
             conn, self.name, world, after_seq=cached.seq - 1, upto_seq=cached.seq
         )
         if [_event_key(e) for e in found] != [cached.event]:
             return None
-        between = events.count_between(conn, self.name, world, current, cached.seq)
-        if between != cached.seq - current - 1:  # a gap below it (a refusal of its own)
+        below = events.fingerprint_between(conn, self.name, world, cached.after, cached.seq)
+        if below != cached.below:
             return None
         uses_snapshots = self.kb.space.turn_gap is None  # else read_world reads none
         newest = snapshots.newest_version(conn, self.name, world, at_most=top)

@@ -12,7 +12,7 @@ The replay reads ``kind``, ``experience`` and ``target_event_id`` only.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from datetime import datetime
 from typing import Literal, cast
@@ -156,12 +156,30 @@ def max_seq(conn: Connection, kb: str, world: int) -> int:
     return int(value or 0)
 
 
-def count_between(conn: Connection, kb: str, world: int, after_seq: int, before_seq: int) -> int:
-    """How many events of the world have ``after_seq < seq < before_seq``."""
-    query = select(func.count()).where(
+Fingerprint = tuple[int, int, int]
+"""Rows of the log as (how many, the sum of their ids, the largest id): ``fingerprint_between``
+of the store, ``fingerprint_of`` of rows read."""
+
+
+def fingerprint_between(
+    conn: Connection, kb: str, world: int, after_seq: int, before_seq: int
+) -> Fingerprint:
+    """The ``Fingerprint`` of the world's events with ``after_seq < seq < before_seq``, in one
+    aggregate query: equal to ``fingerprint_of`` the same rows read before unless a row was
+    added, taken back or replaced since (a new row has a new id; only SQLite's reuse of the id
+    of the table's newest row, deleted, goes unseen)."""
+    query = select(func.count(), func.coalesce(func.sum(TABLE.c.id), 0), func.max(TABLE.c.id))
+    query = query.where(
         TABLE.c.kb == kb, TABLE.c.world == world, TABLE.c.seq > after_seq, TABLE.c.seq < before_seq
     )
-    return int(conn.execute(query).scalar_one())
+    count, total, top = conn.execute(query).one()
+    return (int(count), int(total), int(top or 0))
+
+
+def fingerprint_of(records: Iterable[EventRecord]) -> Fingerprint:
+    """The ``Fingerprint`` of events read (``fingerprint_between``)."""
+    ids = [r.id for r in records]
+    return (len(ids), sum(ids), max(ids, default=0))
 
 
 def max_seqs(conn: Connection, kb: str) -> dict[int, int]:

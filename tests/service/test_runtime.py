@@ -1211,6 +1211,106 @@ def test_a_refused_long_tail_whose_refused_event_was_replaced_is_built_again(
     assert rt.kb.content_hash(0) == a.peek("bad").kb.content_hash(0)
 
 
+def _one_world_rolled_back(url: str, registry: Any) -> tuple[Any, int]:
+    """Replica ``b`` of ``bad`` that followed ``many`` learns in w0, then ``a``'s rollback of
+    w0 to 0 logged (a long tail of ``many`` rollback events for ``b``, not caught up yet)."""
+    a = registry(url, sync_listen=False)
+    b = registry(url, sync_listen=False)
+    a.create("bad", KBConfig())
+    many = kb_state.REPLAY_AT_MOST + 6
+    a.writer("bad").learn(_items_in(W0, many, "TSL", "a"), batch=True)
+    assert b.sync() == many
+    assert a.writer("bad").rollback(0, 0) == many
+    return b, many
+
+
+def _log_at(url: str, seq: int, kind: str, like_seq: int) -> None:
+    """Log, in bad/w0 at ``seq``, an event of ``kind`` with the experience of the event at
+    ``like_seq`` (as a newer release, or an operator's repair, could)."""
+    engine = create_engine(url)
+    with engine.begin() as conn:
+        conn.execute(
+            text(
+                "INSERT INTO events (kb, world, seq, kind, experience, created_at) "
+                "SELECT kb, world, :seq, :kind, experience, created_at FROM events "
+                "WHERE kb = 'bad' AND world = 0 AND seq = :like"
+            ),
+            {"seq": seq, "kind": kind, "like": like_seq},
+        )
+    engine.dispose()
+
+
+def _delete_at(url: str, seq: int) -> None:
+    engine = create_engine(url)
+    with engine.begin() as conn:
+        conn.execute(
+            text("DELETE FROM events WHERE kb = 'bad' AND world = 0 AND seq = :s"), {"s": seq}
+        )
+    engine.dispose()
+
+
+def _as_loaded_afresh(url: str, registry: Any) -> Any:
+    """``bad`` as a replica started now loads it."""
+    return registry(url, sync_listen=False).peek("bad")
+
+
+def test_a_long_tail_refused_at_a_gap_is_followed_once_the_gap_is_filled(
+    database_url: str, registry: Any
+) -> None:
+    """A long tail refused at its end (a newer release's ``merge``, a learn after it); the
+    ``merge`` taken back leaves a gap, refused at the learn after it; the gap filled with an
+    event this release applies: the next poll follows the world to the log's end. The kept
+    refusal was a gap's ("has seq N, but the world is at version N-2"), dropped while the gap
+    was there and then kept for good once it was filled (the events below counted, all
+    there): the world stayed refused at its old version until a restart."""
+    b, many = _one_world_rolled_back(database_url, registry)
+    rt = b.peek("bad")
+    assert rt is not None
+    top = 2 * many
+    _log_at(database_url, top + 1, "merge", 1)
+    _log_at(database_url, top + 2, "learn", 1)
+    b.sync()
+    assert "merge" in rt.refused[0].why
+    _delete_at(database_url, top + 1)
+    b.sync()
+    assert rt.refused[0].seq == top + 2
+    assert "but the world is at version" in rt.refused[0].why
+    _log_at(database_url, top + 1, "learn", 2)
+    for _ in range(2):
+        b.sync()
+    assert rt.refused == {}
+    assert rt.kb.version(0) == top + 2
+    fresh = _as_loaded_afresh(database_url, registry)
+    assert rt.kb.content_hash(0) == fresh.kb.content_hash(0)
+
+
+def test_a_refused_long_tail_whose_event_below_was_replaced_is_built_again(
+    database_url: str, registry: Any
+) -> None:
+    """The refusal is kept by the events below the one refused too, not only by how many
+    there are: a long tail refused at an unlearn of an experience it no longer holds, then
+    the event before it (the rollback's last unlearn of that experience) replaced by a
+    learn of it, is built and followed at the next poll (the unlearn applies now). It stayed
+    refused until a restart."""
+    b, many = _one_world_rolled_back(database_url, registry)
+    rt = b.peek("bad")
+    assert rt is not None
+    top = 2 * many
+    _log_at(database_url, top + 1, "unlearn", top)  # of what the rollback's last unlearned
+    b.sync()
+    assert rt.refused[0].seq == top + 1
+    assert "cannot be applied" in rt.refused[0].why
+    _log_at(database_url, top + 2, "learn", top)  # a placeholder: the replaced row's copy
+    _delete_at(database_url, top)
+    _log_at(database_url, top, "learn", top + 2)
+    _delete_at(database_url, top + 2)
+    b.sync()
+    assert rt.refused == {}
+    assert rt.kb.version(0) == top + 1
+    fresh = _as_loaded_afresh(database_url, registry)
+    assert rt.kb.content_hash(0) == fresh.kb.content_hash(0)
+
+
 def test_a_world_refusal_pickles_with_its_world_and_event() -> None:
     """``WorldRefusedError(world, refusal)`` could not be unpickled (the default pickles the
     message alone, which its ``__init__`` does not take): a refusal crossing a process
@@ -1231,7 +1331,10 @@ def test_a_world_refusal_pickles_with_its_world_and_event() -> None:
     assert (back.world, back.seq, str(back)) == (0, 3, str(cause))
     assert isinstance(back.__cause__, EventRefusedError)
     assert back.__cause__.seq == 3
+    assert back.__cause__.gap is False
     assert plain.seq is None
+    gap = pickle.loads(pickle.dumps(EventRefusedError("has seq 9", seq=9, gap=True)))
+    assert (gap.seq, gap.gap) == (9, True)
 
 
 def test_followed_again_is_not_logged_after_a_new_refusal_that_raced_it(
