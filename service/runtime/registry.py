@@ -209,14 +209,20 @@ class Registry:
     def refused_worlds(self) -> list[RefusedWorld]:
         """The worlds of loaded knowledge bases this process does not follow (an event of
         their log this release cannot apply), by knowledge base and world: their reads are
-        served at the version they stay at, their writes refused (no database access)."""
+        served at the version they stay at, their writes refused (no database access, and
+        no knowledge base's lock: ``GET /ready`` and ``GET /kbs`` call it, and the lock is
+        held for long stretches, a burst of another replica's learns applied, a resync, a
+        write until its commit; past 4 s ``/ready`` answered 503 "the database did not
+        answer", and ``/kbs`` waited)."""
         with self._guard:
             runtimes = sorted(self._runtimes.items())
         found: list[RefusedWorld] = []
         for name, rt in runtimes:
-            with rt.lock:
-                stuck = sorted((w, r, rt.kb.version(w)) for w, r in rt.refused.items())
-            found += [RefusedWorld(name, w, v, r.seq, r.why) for w, r, v in stuck]
+            # a copy first (one C call under the GIL: never "changed size during iteration"),
+            # as metrics.refresh reads them; a version a moment old is what a probe shows
+            refused = dict(rt.refused)
+            stuck = sorted((w, rt.kb.version(w)) for w in refused)
+            found += [RefusedWorld(name, w, v, refused[w].seq, refused[w].why) for w, v in stuck]
         return found
 
     def unserved(self) -> dict[str, str]:

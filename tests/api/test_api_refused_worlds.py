@@ -6,6 +6,7 @@ reads are served at the version it stays at), ``GET /kbs`` lists it under its kn
 
 from __future__ import annotations
 
+import threading
 from typing import Any
 
 from fastapi.testclient import TestClient
@@ -91,3 +92,41 @@ def test_a_world_not_followed_is_in_ready_kbs_and_metrics(
     assert "not followed" not in (ready["detail"] or "")
     assert client.get("/kbs").json()["kbs"][0]["refused_worlds"] == []
     assert _refused_gauge(client)[("default", "0")] == 0.0
+
+
+def test_ready_and_kbs_answer_while_a_knowledge_bases_lock_is_held(
+    make_client: Any, sqlite_url: str, bodies: Any
+) -> None:
+    """``GET /ready`` and ``GET /kbs`` list the worlds not followed without the knowledge
+    base's lock, which is held for long stretches (a burst of another replica's learns applied,
+    a resync, a write until its commit): they took it, so past 4 s ``/ready`` answered 503 "the
+    database did not answer" (the replica out of rotation for a wrong reason) and ``/kbs``
+    waited for the lock. Here both answer while another thread holds the lock."""
+    client = make_client(sync_interval=3600)
+    registry = client.app.state.fdt.registry
+    assert client.post("/learn", json=bodies.experience(30.0)).status_code == 200
+    _log_a_newer_release_event(sqlite_url, "default", 0)
+    registry.sync()
+    rt = registry.peek("default")
+    held, release = threading.Event(), threading.Event()
+
+    def hold() -> None:
+        with rt.lock:
+            held.set()
+            release.wait(60)  # so that a request waiting for the lock ends, and fails below
+
+    holder = threading.Thread(target=hold)
+    holder.start()
+    try:
+        assert held.wait(10)
+        ready = client.get("/ready")
+        kbs = client.get("/kbs")
+        assert holder.is_alive()  # answered while the lock was held
+    finally:
+        release.set()
+        holder.join(10)
+    assert ready.status_code == 200, ready.text
+    assert [r["world"] for r in ready.json()["refused_worlds"]] == [0]
+    assert kbs.status_code == 200, kbs.text
+    listed = {k["name"]: k for k in kbs.json()["kbs"]}
+    assert [r["version"] for r in listed["default"]["refused_worlds"]] == [1]
