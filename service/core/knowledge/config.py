@@ -408,15 +408,11 @@ def _check_new(config: KBConfig) -> None:
             f"{config.crisp_threshold + config.uncertain_band} (a sensor detects when it reads "
             "above the uncertain band, and no reading is above 1023: every percept would be w0)"
         )
-    share, ratio = config.over_general_max_useful_share, config.inhibition_ratio
-    least = 2 * config.over_general_min_each
-    if share < ratio and least >= config.inhibition_min_evidence:
+    unflaggable = _no_over_general_rule(config)
+    if unflaggable is not None:
         raise ValueError(
-            f"over_general_max_useful_share must not be below inhibition_ratio while 2 x "
-            f"over_general_min_each reaches inhibition_min_evidence, got {share:g} < {ratio:g} "
-            f"with {least} >= {config.inhibition_min_evidence} (an over-general rule has at "
-            "least that much evidence, so one useful in so small a share of it is inhibited: "
-            "no rule could ever be over-general)"
+            "over_general_max_useful_share, inhibition_ratio, over_general_min_each and "
+            f"inhibition_min_evidence leave no rule that could be over-general: {unflaggable}"
         )
     if config.oscillation_reversals >= config.oscillation_window:
         raise ValueError(
@@ -424,6 +420,54 @@ def _check_new(config: KBConfig) -> None:
             f"{config.oscillation_reversals} >= {config.oscillation_window} (a window of n "
             "steps holds at most n - 1 turn reversals: the robot could never oscillate)"
         )
+
+
+def _no_over_general_rule(config: KBConfig) -> str | None:
+    """Why no rule record can pass ``augmentation.is_over_general`` (None: some can, the cover
+    bound aside). Flagged needs useful >= k and harmful >= k (k = ``over_general_min_each``),
+    useful <= share x evidence, and not inhibited.
+
+    - share 0: no useful count passes.
+    - ``inhibition_ratio`` <= share and ratio < 1: records of a useful share between the two
+      pass, at large enough evidence.
+    - otherwise (share below the ratio, or ratio 1, which inhibits any harmful outcome) a
+      record of ``inhibition_min_evidence`` outcomes or more is inhibited (but for float
+      rounding within an ulp of the ratio, not counted on), and below that the easiest to flag
+      is useful = k at evidence e = min_evidence - 1 (share x e does not decrease with e),
+      tested with ``is_over_general``'s own comparison.
+
+    >>> c = KBConfig.from_stored({"over_general_max_useful_share": 0.3})
+    >>> _no_over_general_rule(c) is None  # evidence 6 is inhibited, 4 cannot have 3 + 3
+    False
+    >>> _no_over_general_rule(c.replace(inhibition_min_evidence=11)) is None  # 3 of 10
+    True
+    """
+    share, ratio, k = (
+        config.over_general_max_useful_share,
+        config.inhibition_ratio,
+        config.over_general_min_each,
+    )
+    if share == 0.0:
+        return (
+            f"over_general_max_useful_share is 0, and a rule needs over_general_min_each ({k}) "
+            "useful outcomes to be over-general"
+        )
+    if share >= ratio and ratio < 1.0:
+        return None
+    e = config.inhibition_min_evidence - 1
+    if e >= 2 * k and not k > share * e:  # is_over_general: useful > share x evidence fails
+        return None
+    above = (
+        f"got {share!r} < {ratio!r}, so a rule with a useful share that small"
+        if ratio < 1.0
+        else "inhibition_ratio is 1, so a rule with a harmful outcome"
+    )
+    return (
+        f"{above} and inhibition_min_evidence ({config.inhibition_min_evidence}) outcomes or "
+        f"more is inhibited, and with fewer (at most {e}) one with over_general_min_each ({k}) "
+        f"useful and {k} harmful outcomes "
+        + (f"has a useful share above {share!r}" if e >= 2 * k else f"has at least {2 * k}")
+    )
 
 
 def _finite(value: object) -> TypeGuard[int | float]:

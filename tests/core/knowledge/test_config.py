@@ -115,8 +115,18 @@ def test_a_stored_config_is_checked_as_the_releases_that_wrote_it_checked_it() -
         # useful >= 3 and harmful >= 3 is evidence 6 >= 5: a share of 0.3 < 0.4 is inhibited
         (
             {"over_general_max_useful_share": 0.3},
-            "over_general_max_useful_share must not be below inhibition_ratio while 2 x "
-            "over_general_min_each reaches inhibition_min_evidence, got 0.3 < 0.4 with 6 >= 5",
+            "over_general_max_useful_share, inhibition_ratio, over_general_min_each and "
+            "inhibition_min_evidence leave no rule that could be over-general: got 0.3 < 0.4, ",
+        ),
+        # below 7 outcomes a rule with 3 useful and 3 harmful is useful in 1/2 > 0.3 of them
+        (
+            {"over_general_max_useful_share": 0.3, "inhibition_min_evidence": 7},
+            r"with fewer \(at most 6\) one with over_general_min_each \(3\) useful and 3 "
+            r"harmful outcomes has a useful share above 0.3$",
+        ),
+        (
+            {"over_general_max_useful_share": 0.3, "inhibition_min_evidence": 10},
+            r"\(at most 9\) .* has a useful share above 0.3$",
         ),
         (
             {
@@ -124,7 +134,18 @@ def test_a_stored_config_is_checked_as_the_releases_that_wrote_it_checked_it() -
                 "over_general_min_each": 1,
                 "inhibition_min_evidence": 2,
             },
-            "got 0 < 0.4 with 2 >= 2",
+            "over_general_max_useful_share is 0, and a rule needs over_general_min_each",
+        ),
+        # a share of 0 flags no rule whatever the inhibition settings
+        (
+            {"over_general_max_useful_share": 0.0, "inhibition_ratio": 0.0},
+            "over_general_max_useful_share is 0",
+        ),
+        # ratio 1 inhibits every rule with a harmful outcome once it has 5 outcomes
+        (
+            {"inhibition_ratio": 1.0, "over_general_max_useful_share": 1.0},
+            "inhibition_ratio is 1, so a rule with a harmful outcome and inhibition_min_evidence "
+            r"\(5\) outcomes or more is inhibited, .* has at least 6$",
         ),
         # a crisp sensor detects above the band: at 1023 no reading does, every percept was w0
         (
@@ -164,7 +185,10 @@ def test_the_closest_settings_that_still_work_are_accepted() -> None:
     KBConfig(oscillation_window=2, oscillation_reversals=1)
     KBConfig(crisp_threshold=1023, uncertain_band=0)  # fuzzy mode reads neither
     KBConfig(over_general_max_useful_share=0.4)  # a share of 0.4 is not inhibited
-    KBConfig(over_general_max_useful_share=0.3, inhibition_min_evidence=7)  # evidence 6 is not
+    # 3 useful of 10 outcomes: 3 <= 0.3 x 10, and 10 < 11 is not inhibited
+    KBConfig(over_general_max_useful_share=0.3, inhibition_min_evidence=11)
+    KBConfig(inhibition_ratio=1.0, over_general_max_useful_share=0.5, inhibition_min_evidence=7)
+    KBConfig(over_general_max_useful_share=0.4, inhibition_ratio=0.4)  # 2 of 5 is not inhibited
     from service.core.knowledge import KnowledgeBase
     from service.core.percepts import Percept
 
@@ -184,3 +208,38 @@ def test_a_kb_document_with_an_earlier_releases_config_loads() -> None:
 def test_an_unknown_field_that_is_no_name_is_shown_quoted(name: str, shown: str) -> None:
     with pytest.raises(ValueError, match=f"unknown fields: {re.escape(shown)}$"):
         KBConfig.from_json({name: 1})
+
+
+def test_a_config_is_refused_exactly_when_no_rule_could_be_over_general() -> None:
+    """The refusal against ``is_over_general`` itself, exhaustive over the counts below 45
+    (enough here: every flaggable setting below has a flaggable record that small), on
+    settings not within an ulp of each other (float rounding there is not counted on)."""
+    import itertools
+
+    from service.core.knowledge.augmentation import is_over_general
+    from service.core.knowledge.inhibition import RuleRecord
+
+    refused = accepted = 0
+    for ratio, share, k, least in itertools.product(
+        (0.0, 0.2, 0.4, 0.5, 1.0), (0.0, 0.1, 0.3, 0.4, 0.5, 0.8, 1.0), (1, 2, 4), (1, 5, 7, 9, 12)
+    ):
+        fields = {
+            "inhibition_ratio": ratio,
+            "over_general_max_useful_share": share,
+            "over_general_min_each": k,
+            "inhibition_min_evidence": least,
+        }
+        stored = KBConfig.from_stored(fields)
+        flaggable = any(
+            is_over_general(RuleRecord(u, h), 0, stored) for u in range(45) for h in range(45)
+        )
+        try:
+            KBConfig(**fields)  # type: ignore[arg-type]
+        except ValueError:
+            refused += 1
+            assert not flaggable, fields
+        else:
+            accepted += 1
+            assert flaggable, fields
+    assert refused > 50
+    assert accepted > 50
