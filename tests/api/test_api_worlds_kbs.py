@@ -312,6 +312,11 @@ TURN_WITH_A_GAP = {**TURN_DEFAULT, "TSL": [10, 20, 40, 55], "TFW": [-15, -2, 2, 
             "membership.turn.TSL: an output term must have an area > 0, got breakpoints "
             "[0.0, 0.0, 5e-324]",
         ),
+        (  # before: 201, and /decide read LB as 0 where the engine (halving it) read 0.63
+            {"GRL": {**GRL_DEFAULT, "LB": [-1.7e308, -1e308, -1e308, 1.7e308]}},
+            "membership.GRL.LB: a ramp wider than the largest float, got breakpoints "
+            "[-1.7e+308, -1e+308, -1e+308, 1.7e+308]",
+        ),
         (  # before: 201, and a numeric action of 7° was learned as TLB (the first term)
             {"turn": TURN_WITH_A_GAP},
             "membership.turn: no term is above 0 at 5 (the terms must cover [-180, 180])",

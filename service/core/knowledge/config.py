@@ -527,6 +527,14 @@ def _membership(spec: object, *, stored: bool) -> MembershipSpec:
             values = tuple(float(p) for p in points)
             if list(values) != sorted(values):
                 raise ValueError(f"{where} breakpoints must be finite and non-decreasing")
+            a, b, c, d = _corners(values)
+            if not stored and (math.isinf(b - a) or math.isinf(d - c)):
+                # the engine halves such a ramp (terms.ramp_overflows), the decision's tables
+                # (trapezoids.py, encoding.py) do not: they would read another membership
+                raise ValueError(
+                    f"{where}: a ramp wider than the largest float, got breakpoints "
+                    f"{list(values)}"
+                )
             if not stored and group == "turn" and not term_area(_corners(values)) > 0.0:
                 # the output is defuzzified by its area (OutputGeometry divides by it)
                 raise ValueError(
