@@ -532,8 +532,7 @@ def _membership(spec: object, *, stored: bool) -> MembershipSpec:
                 # the engine halves such a ramp (terms.ramp_overflows), the decision's tables
                 # (trapezoids.py, encoding.py) do not: they would read another membership
                 raise ValueError(
-                    f"{where}: a ramp wider than the largest float, got breakpoints "
-                    f"{list(values)}"
+                    f"{where}: a ramp wider than the largest float, got breakpoints {list(values)}"
                 )
             if not stored and group == "turn" and not term_area(_corners(values)) > 0.0:
                 # the output is defuzzified by its area (OutputGeometry divides by it)
