@@ -233,16 +233,18 @@ def test_a_learn_that_waited_behind_a_rollback_gives_its_transaction_up_to_catch
 def test_a_follower_past_the_idle_transaction_timeout_learns_and_polls(
     postgres_url: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """Two replicas on PostgreSQL with a 200 ms idle-in-transaction timeout, each event applied
-    one by one taking 5 ms longer: B, 150 events behind after A's rollback, applied them inside
-    its /learn's write transaction (0.75 s idle: 503) and its poll's read transaction (the
-    session ended: an error). Now both catch up in one batch outside the transactions."""
+    """Two replicas on PostgreSQL with a 1 s idle-in-transaction timeout, each event applied
+    one by one taking 20 ms longer: B, 150 events behind after A's rollback, applied them inside
+    its /learn's write transaction (3 s idle: 503) and its poll's read transaction (the
+    session ended: an error). Now both catch up in one batch outside the transactions. (With
+    200 ms and 5 ms per event, a start's or a learn's own transaction went past the timeout
+    under the load of a full run.)"""
     upgrade_to_head(postgres_url)
     settings = Settings(
         database_url=postgres_url,
         sync_listen=False,
         sync_interval=3600,
-        pg_idle_in_transaction_timeout_ms=200,
+        pg_idle_in_transaction_timeout_ms=1000,
     )
     with (
         TestClient(create_app(settings), raise_server_exceptions=False) as a,
@@ -251,12 +253,12 @@ def test_a_follower_past_the_idle_transaction_timeout_learns_and_polls(
         learn_many(a, EVENTS)
         runtime(b).catch_up()
         assert world0(b) == world0(a)
-        slow_events(monkeypatch, 0.005)
+        slow_events(monkeypatch, 0.02)
         assert a.post("/worlds/w0/rollback", json={"to_version": 0}).status_code == 200
         began = time.perf_counter()
         r = b.post("/learn", json=experience(3))
         assert r.status_code == 200, r.text  # before: 503 (IdleInTransactionSessionTimeout)
-        assert time.perf_counter() - began < 5
+        assert time.perf_counter() - began < 30  # one catch-up, not one per retry
         assert r.json()["version"] == 2 * EVENTS + 1
         assert runtime(a).catch_up() == 1
         assert world0(b) == world0(a)

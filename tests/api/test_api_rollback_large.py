@@ -52,23 +52,24 @@ def slow_events(monkeypatch: pytest.MonkeyPatch, seconds: float) -> None:
 def test_a_rollback_longer_than_the_idle_transaction_timeout_succeeds(
     postgres_url: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """12 experiences undone at 150 ms each were 1.8 s of Python work inside the write
-    transaction, past an idle-in-transaction timeout of 1 s: 503 (``OperationalError``, the
-    session ended). (A timeout of 200 ms ended a plain ``/learn``'s transaction too, under the
-    load of a full run.) The state is now built outside the transaction: 200, and the world is
-    the batch rebuild of its log, on this replica and on a fresh start."""
+    """12 experiences undone at 400 ms each were 4.8 s of Python work inside the write
+    transaction, past an idle-in-transaction timeout of 2.5 s: 503 (``OperationalError``, the
+    session ended). (Timeouts of 200 ms and 1 s ended a plain ``/learn``'s transaction and the
+    start's reads too, under the load of a full run: the margin is wide, and the fresh start
+    has the default timeout.) The state is now built outside the transaction: 200, and the
+    world is the batch rebuild of its log, on this replica and on a fresh start."""
     upgrade_to_head(postgres_url)
     settings = Settings(
         database_url=postgres_url,
         sync_listen=False,
         sync_interval=3600,
-        pg_idle_in_transaction_timeout_ms=1000,
+        pg_idle_in_transaction_timeout_ms=2500,
     )
     with TestClient(create_app(settings), raise_server_exceptions=False) as client:
         for i in range(12):
             assert client.post("/learn", json=experience(i)).status_code == 200
         at_0 = client.get("/worlds").json()["worlds"][0]
-        slow_events(monkeypatch, 0.15)
+        slow_events(monkeypatch, 0.4)
         r = client.post("/worlds/w0/rollback", json={"to_version": 0})
         assert r.status_code == 200, r.text
         after = r.json()
@@ -81,7 +82,8 @@ def test_a_rollback_longer_than_the_idle_transaction_timeout_succeeds(
         same = ("examples", "nodes", "leaves", "inhibited", "over_general", "pruned")
         assert {k: again[k] for k in same} == {k: at_0[k] for k in same}
     monkeypatch.undo()
-    with TestClient(create_app(settings), raise_server_exceptions=False) as client:
+    fresh = Settings(database_url=postgres_url, sync_listen=False, sync_interval=3600)
+    with TestClient(create_app(fresh), raise_server_exceptions=False) as client:
         world = client.get("/worlds").json()["worlds"][0]
         assert (world["version"], world["content_hash"]) == (36, again["content_hash"])
 
