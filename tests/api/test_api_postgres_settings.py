@@ -160,7 +160,7 @@ def test_a_world_rebuilt_for_longer_than_the_idle_transaction_timeout_loads(
     rebuild = KnowledgeBase.rebuild_world
 
     def slow(self: KnowledgeBase, world: int, history: Any) -> None:
-        time.sleep(0.6)  # a long log's batch rebuild
+        time.sleep(2.0)  # a long log's batch rebuild, twice the timeout
         rebuild(self, world, history)
 
     monkeypatch.setattr(KnowledgeBase, "rebuild_world", slow)
@@ -168,7 +168,7 @@ def test_a_world_rebuilt_for_longer_than_the_idle_transaction_timeout_loads(
         database_url=postgres_url,
         sync_listen=False,
         sync_interval=3600,
-        pg_idle_in_transaction_timeout_ms=200,
+        pg_idle_in_transaction_timeout_ms=1000,  # 200 ms ended the start's own reads under load
     )
     with TestClient(create_app(settings), raise_server_exceptions=False) as client:
         assert client.get("/worlds").json()["worlds"][0]["version"] == 3
