@@ -279,7 +279,7 @@ def event_experience(event: EventRecord) -> Experience:
     """The experience of a logged event; StartupRefusedError when this release cannot read it."""
     try:
         return experience_from_json(event.experience)
-    except (ValueError, KeyError, TypeError) as exc:
+    except (ValueError, KeyError, TypeError, ArithmeticError) as exc:  # 10**400: OverflowError
         raise EventRefusedError(
             f"event {event.id} of {event.kb}/w{event.world}: this release cannot read its "
             f"experience ({exc!r}); was it logged by a newer release?",

@@ -463,6 +463,43 @@ def test_a_world_whose_log_cannot_be_applied_does_not_stop_the_others_of_its_kb(
     assert "merge" in refused[0]
 
 
+def test_a_logged_number_beyond_the_float_range_refuses_its_world_alone(
+    database_url: str, registry: Any
+) -> None:
+    """A logged experience whose goal angle is an integer of 400 digits (no release writes
+    one: log surgery, or another writer): its OverflowError was not a refusal, so every poll
+    raised, the other worlds were never caught up, and a fresh start died in a traceback."""
+    a = registry(database_url, sync_listen=False)
+    b = registry(database_url, sync_listen=False)
+    a.create("bad", KBConfig())
+    a.writer("bad").learn([item(10.0)])
+    assert b.sync() == 1
+    engine = create_engine(database_url)
+    with engine.begin() as conn:
+        logged = conn.execute(
+            text("SELECT experience FROM events WHERE kb = 'bad' AND seq = 1")
+        ).scalar_one()
+        doc = json.loads(logged)
+        huge = json.dumps(doc).replace(json.dumps(doc["percept"]["goal_angle"]), "9" * 400, 1)
+        conn.execute(
+            text(
+                "INSERT INTO events (kb, world, seq, kind, experience, created_at) "
+                "VALUES ('bad', 0, 2, 'learn', :x, CURRENT_TIMESTAMP)"
+            ),
+            {"x": huge},
+        )
+    engine.dispose()
+    a.writer("bad").learn([LearnItem(None, _w1_experience(), None, "hash-w1")])
+    b.sync()
+    rt = b.peek("bad")
+    assert rt is not None
+    assert (rt.kb.version(0), rt.kb.version(1)) == (1, 1)
+    assert set(rt.refused) == {0}
+    assert "cannot read its experience" in rt.refused[0].why
+    with pytest.raises(StartupRefusedError, match="cannot read its experience"):
+        registry(database_url, sync_listen=False)
+
+
 def test_a_world_refused_does_not_stop_a_long_tail_of_another_world_being_built(
     database_url: str, registry: Any, caplog: pytest.LogCaptureFixture
 ) -> None:
