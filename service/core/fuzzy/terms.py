@@ -86,7 +86,7 @@ def trapezoid_membership(corners: tuple[float, float, float, float], x: float) -
 
 def ramp_overflows(low: float, high: float) -> bool:
     """Whether the width ``high - low`` of a ramp (``a..b`` or ``c..d``, ``low < high``)
-    overflows to inf: only for edges on either side of 0 within a factor 2 of the largest
+    overflows to inf: only for edges on either side of 0 further apart than the largest
     float, such as ``(-1e308, 1e308)``. ``(x - a) / (b - a)`` would read 0 inside such a ramp
     (a finite numerator over inf) and NaN near its far end (inf over inf), so such a ramp is
     computed on halved values, ``(x/2 - a/2) / (b/2 - a/2)``: each difference of halves is
