@@ -5,14 +5,9 @@ A rule is over-general when it has been useful in some cases and harmful in othe
 them (a rule useful 964 times and harmful 6 times is a good rule with some noise, not an
 over-general one) — without being inhibited, while its leaf still covers at most
 ``over_general_cover_factor`` x (useful + harmful) examples. Percepts reaching such a rule
-(training vector in its leaf) get ``explore``; in fuzzy mode the rule is withheld from the
-percepts that only fire it from a neighbouring leaf (``base._in_leaf``), so while it is flagged
-its record changes only by outcomes reported for its own percepts' decisions, which explore.
-Their explored experiences land in its leaf, and either split it (new paths, new rule ids,
-fresh records) or outgrow the cover bound, which lifts the flag: exploration ends after at most
-about factor x evidence + 1 useful explorations, as long as explored steps are reported without
-the rules (as the simulator's agent does). The test is a function of counts only, so it does
-not depend on the order of the experiences.
+get ``explore``; the explored experiences land in its leaf, and either split it (new paths,
+new rule ids, fresh records) or outgrow the cover bound, which lifts the flag. The test is a
+function of counts only, so it does not depend on the order of the experiences.
 """
 
 from __future__ import annotations

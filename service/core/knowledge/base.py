@@ -318,15 +318,10 @@ class KnowledgeBase:
             h = [0.0] * n_classes
             fired = []
             weights = view.class_weights
-            instance = None
             for i, s in active:
-                if flags[i]:
-                    if instance is None:
-                        instance = self.space.training_instances(percept, k)[0]
-                    if not _in_leaf(view.rules[i], instance):
-                        continue  # withheld from a neighbouring leaf's percept (_in_leaf)
-                    over_general = True
                 fired.append(fast_fired_rule(ids[i], k, texts[i], s, freqs[i].copy()))
+                if flags[i] and not over_general:
+                    over_general = self._reaches(view.rules[i], percept, k)
                 if weights is None:
                     for j in class_indices[i]:
                         if s > h[j]:
@@ -370,6 +365,15 @@ class KnowledgeBase:
                 dict(activation),
             )
         return self._explore(world, percept, fuzzified)
+
+    def _reaches(self, rule: RuleView, percept: Percept, world: int) -> bool:
+        """Whether ``percept`` reaches ``rule`` of ``world`` (§4.9): its training vector there
+        (the strongest term of each variable, eq 7.2, as ``learn`` would add it) lies in the
+        rule's leaf. An over-general rule asks for exploration only there: an explored
+        experience of a percept that merely fires it lands in another leaf and cannot
+        specialise it, so such a percept explored for as long as the rule stayed flagged."""
+        instance = self.space.training_instances(percept, world)[0]
+        return all(instance[c.variable] in c.allowed for c in rule.conditions)
 
     def _defuzzified(
         self, h: list[float]
@@ -987,21 +991,6 @@ class HistoryError(ValueError):
     def __init__(self, index: int, message: str) -> None:
         super().__init__(message)
         self.index = index
-
-
-def _in_leaf(rule: RuleView, instance: Mapping[str, str]) -> bool:
-    """Whether a training vector (the strongest term of each variable, eq 7.2, as ``learn``
-    adds it) lies in the rule's leaf: whether its percept *reaches* the rule (§4.9).
-
-    A flagged over-general rule fires only for the percepts reaching it, and asks them to
-    explore. A percept that merely fires it from a neighbouring leaf would explore in vain (its
-    experience lands in the other leaf and never specialises the rule); and had such percepts
-    followed it and reported it, its evidence grew with their visits while its cover grew only
-    with its own leaf's examples, so the cover bound need never lift the flag and its own
-    percepts explored for ever. Withheld from them, the rule's record is untouched by them
-    while it is flagged, as when they explored (the simulator's agent reports no rules then).
-    """
-    return all(instance[c.variable] in c.allowed for c in rule.conditions)
 
 
 _EMPTY_RECORD = RuleRecord()

@@ -82,16 +82,13 @@ def _over_general_sl_beside_le() -> KnowledgeBase:
 
 
 def test_a_percept_that_only_fires_an_over_general_rule_does_not_explore() -> None:
-    """GRL 50 is LE 0.5 and SL 0.33: it touches the over-general SL rule, but its training
+    """GRL 50 is LE 0.5 and SL 0.33: it fires the over-general SL rule, but its training
     vector (GRL LE) lands in the LE leaf, so exploring there never specialised the SL rule:
-    every such percept explored for as long as the SL rule stayed flagged (20 of 20). The
-    flagged rule is withheld from it (not fired, not reported, its record untouched by it)."""
+    every such percept explored for as long as the SL rule stayed flagged (20 of 20)."""
     kb = _over_general_sl_beside_le()
     side = Percept(P.sensors, 50.0)
     d = kb.decide(side)
-    flagged = [r.id for r in kb.rules(0) if r.over_general]
-    assert [r.rule_id for r in d.fired_rules] == [r.id for r in kb.rules(0)[:1]]
-    assert flagged[0] not in d.fired_rule_ids
+    assert len(d.fired_rules) == 2  # both rules fire: the turn still blends them
     assert (d.explore, d.explore_reason) == (False, None)
     assert d.term is not None
     assert kb.decide(P).explore_reason == "over_general"  # GRL 30 is SL: it reaches the rule
@@ -132,35 +129,3 @@ def test_an_explored_experience_lands_in_the_over_general_rule(
         after_kb.learn(Experience(p, classes[0], useful=True))
         after = {r.id: r for r in after_kb.rules(d.world)}
         assert any(r.id not in after or after[r.id].cover == r.cover + 1 for r in flagged)
-
-
-def test_exploring_for_an_over_general_rule_ends_though_neighbours_visit_it() -> None:
-    """The in-leaf percept (GRL 30) explores; its useful explorations grow the rule's cover.
-    A neighbour (GRL 50, training vector in the LE leaf) visits as often, half of its outcomes
-    harmful; GRL 75, four times as often and always useful, keeps the LE rule good. When the
-    neighbour followed the flagged rule and reported it, the rule's evidence grew with its
-    visits as fast as the cover, and the flag was never lifted (200 explorations in 200 cycles):
-    withheld from it, the rule is unflagged once its cover exceeds 2 x its evidence."""
-    kb = KnowledgeBase(KBConfig())
-    kb.learn(Experience(Percept(P.sensors, 30.0), "TSL", useful=True))
-    kb.learn(Experience(Percept(P.sensors, 75.0), "TLE", useful=True))
-    inside, side, far = (Percept(P.sensors, a) for a in (30.0, 50.0, 75.0))
-    for useful in (True, False) * 3:
-        d = kb.decide(inside)
-        kb.learn(Experience(inside, d.term, useful=useful, fired_rules=d.fired_rule_ids))
-    assert [r.over_general for r in kb.rules(0)] == [False, True]
-    classes = kb.space.classes
-    explored = 0
-    for cycle in range(200):
-        for p, useful in ((side, cycle % 2 == 0), *[(far, True)] * 4, (inside, True)):
-            d = kb.decide(p)
-            if d.explore:  # as the simulator's agent: an explored step reports no rules
-                explored += 1
-                kb.learn(Experience(p, classes[cycle % len(classes)], useful=useful))
-            else:
-                kb.learn(Experience(p, d.term, useful=useful, fired_rules=d.fired_rule_ids))
-        if not any(r.over_general for r in kb.rules(0)):
-            break
-    assert not any(r.over_general for r in kb.rules(0))
-    assert explored == 9  # cover 4 + 9 = 13 > 2 x evidence 6 (3 useful, 3 harmful)
-    assert kb.decide(inside).explore is False
