@@ -320,8 +320,8 @@ class KnowledgeBase:
             weights = view.class_weights
             for i, s in active:
                 fired.append(fast_fired_rule(ids[i], k, texts[i], s, freqs[i].copy()))
-                if flags[i] and not over_general:
-                    over_general = self._reaches(view.rules[i], percept, k)
+                if flags[i]:
+                    over_general = True
                 if weights is None:
                     for j in class_indices[i]:
                         if s > h[j]:
@@ -365,15 +365,6 @@ class KnowledgeBase:
                 dict(activation),
             )
         return self._explore(world, percept, fuzzified)
-
-    def _reaches(self, rule: RuleView, percept: Percept, world: int) -> bool:
-        """Whether ``percept`` reaches ``rule`` of ``world`` (§4.9): its training vector there
-        (the strongest term of each variable, eq 7.2, as ``learn`` would add it) lies in the
-        rule's leaf. An over-general rule asks for exploration only there: an explored
-        experience of a percept that merely fires it lands in another leaf and cannot
-        specialise it, so such a percept explored for as long as the rule stayed flagged."""
-        instance = self.space.training_instances(percept, world)[0]
-        return all(instance[c.variable] in c.allowed for c in rule.conditions)
 
     def _defuzzified(
         self, h: list[float]
