@@ -11,6 +11,7 @@ recorded decisions (to pick one). The store's repositories (``service/store/even
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from datetime import datetime
@@ -21,6 +22,7 @@ from service.core.reward import cost as step_cost
 from service.store import decisions, events
 from service.store.codec import experience_from_json
 from service.store.db import Database
+from service.store.events import EventRecord
 
 
 def last_learned(db: Database, kb: str) -> dict[int, datetime]:
@@ -153,7 +155,13 @@ def world_history(
     seq_of = {link[1]: link[0] for link in links}
     out: list[HistoryEntry] = []
     for event in page:
-        experience = experience_from_json(event.experience)
+        try:
+            experience = experience_from_json(event.experience)
+        except (ValueError, KeyError, TypeError, ArithmeticError) as exc:
+            # an event this release cannot read (a newer release's, say: the world is then
+            # refused, GET /ready names it): shown as such, not a 500 for the whole history
+            out.append(_unreadable(event, exc))
+            continue
         action, evidence, sensors, angle, robot = _evidence(experience)
         useful, examples, reason = (None, None, None) if effect is None else effect(experience)
         out.append(
@@ -181,6 +189,22 @@ def world_history(
             )
         )
     return _grouped(out, links)
+
+
+def _unreadable(event: EventRecord, exc: Exception) -> HistoryEntry:
+    """The history row of an event whose experience this release cannot read."""
+    return HistoryEntry(
+        version=event.seq,
+        event_id=event.id,
+        kind=event.kind,
+        target_event_id=event.target_event_id,
+        created_at=event.created_at,
+        action="unreadable",
+        evidence=f"this release cannot read its experience ({type(exc).__name__}: {exc})",
+        sensors=(),
+        goal_angle=math.nan,
+        robot_id=None,
+    )
 
 
 def _grouped(entries: list[HistoryEntry], links: Links) -> list[HistoryRow]:

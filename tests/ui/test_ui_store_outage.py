@@ -100,3 +100,31 @@ def test_pages_that_need_the_store_say_what_still_works(outage: Any) -> None:
         assert r.status_code == 503, url
         assert r.headers["content-type"].startswith("text/html")
         assert "The overview and the current version of each world are shown" in r.text
+
+
+def test_the_history_shows_an_event_this_release_cannot_read(
+    taught_client: tuple[Any, Any],
+) -> None:
+    """A logged experience this release cannot read, below the version served (a newer
+    release's event, then its snapshot past it, which this replica loaded): the whole
+    history, and so the world page, was a 500. It is now a row saying so."""
+    from sqlalchemy import text
+
+    client, _ = taught_client
+    engine = client.app.state.fdt.db.engine
+    with engine.begin() as conn:
+        top = conn.execute(
+            text("SELECT max(seq) FROM events WHERE kb = 'default' AND world = 0")
+        ).scalar_one()
+        conn.execute(
+            text(
+                "UPDATE events SET experience = :x "
+                "WHERE kb = 'default' AND world = 0 AND seq = :seq"
+            ),
+            {"seq": top, "x": '{"percept": {"sensors": "six"}}'},
+        )
+    r = client.get("/ui/worlds/w0")
+    assert r.status_code == 200, r.text[-400:]
+    text_shown = markup.unescape(text_of(r.text))
+    assert "unreadable" in text_shown
+    assert "this release cannot read its experience" in text_shown
