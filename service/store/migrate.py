@@ -11,7 +11,7 @@ from alembic import command
 from alembic.config import Config
 from alembic.runtime.migration import MigrationContext
 from alembic.script import ScriptDirectory
-from sqlalchemy import Connection, Engine, text
+from sqlalchemy import Connection, Engine, inspect, text
 
 PACKAGED_SCHEMA = Path(__file__).resolve().parent / "schema"
 """The copy of alembic.ini and migrations/ a built (non-editable) package carries (setup.py)."""
@@ -150,7 +150,29 @@ def store_problem(conn: Connection) -> str | None:
     database that is not UTF8 (``encoding_problem``) or a schema behind this release's head
     (``schema_problem``). The app factory and ``python -m service.runtime.verify`` end the
     process with it on one line, exit status 2."""
-    return encoding_problem(conn) or schema_problem(revision_of(conn))
+    revision = revision_of(conn)
+    return encoding_problem(conn) or schema_problem(revision) or foreign_problem(conn, revision)
+
+
+STORE_TABLES = ("kbs", "events")
+"""Tables every revision of the schema has (0001 on); a later release's schema has them too."""
+
+
+def foreign_problem(conn: Connection, revision: str | None) -> str | None:
+    """Why a database whose revision reads as a later release's is not this service's, or
+    None: another application's, its own Alembic revision a number (``20240101``), has none of
+    the service's tables. The entrypoint took it for a rolling upgrade and ``verify`` ended in
+    a traceback (``no such table: kbs``)."""
+    if not newer_than_head(revision):
+        return None
+    missing = [t for t in STORE_TABLES if not inspect(conn).has_table(t)]
+    if not missing:
+        return None
+    return (
+        f"schema at {revision}, but the database has no {' or '.join(missing)} table: "
+        "not an FDT Navigator store (another application's database?); point "
+        "FDT_DATABASE_URL at the service's own"
+    )
 
 
 def schema_at_head(engine: Engine) -> bool:

@@ -225,6 +225,26 @@ def test_a_schema_behind_the_head_exits_2_as_the_app_does(
     engine.dispose()
 
 
+def test_another_applications_database_exits_2_saying_so(
+    sqlite_url: str, env: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Its own Alembic revision a number (``20240101``) read as a later release's schema: the
+    entrypoint skipped the upgrade as in a rolling upgrade, and the check ended in a
+    traceback (``no such table: kbs``)."""
+    engine = create_engine(sqlite_url)
+    with engine.begin() as conn:
+        conn.execute(text("CREATE TABLE alembic_version (version_num VARCHAR(32) NOT NULL)"))
+        conn.execute(text("INSERT INTO alembic_version VALUES ('20240101')"))
+    engine.dispose()
+    env.setenv("FDT_DATABASE_URL", sqlite_url)
+    assert main([]) == EXIT_INVALID
+    assert capsys.readouterr().err == (
+        "fdt: schema at 20240101, but the database has no kbs or events table: not an FDT "
+        "Navigator store (another application's database?); point FDT_DATABASE_URL at the "
+        "service's own\n"
+    )
+
+
 def test_an_invalid_environment_exits_2_with_its_line(
     sqlite_url: str, env: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
