@@ -160,7 +160,7 @@ def world_history(
         except (ValueError, KeyError, TypeError, ArithmeticError) as exc:
             # an event this release cannot read (a newer release's, say: the world is then
             # refused, GET /ready names it): shown as such, not a 500 for the whole history
-            out.append(_unreadable(event, exc))
+            out.append(_unreadable(event, exc, seq_of))
             continue
         action, evidence, sensors, angle, robot = _evidence(experience)
         useful, examples, reason = (None, None, None) if effect is None else effect(experience)
@@ -191,8 +191,9 @@ def world_history(
     return _grouped(out, links)
 
 
-def _unreadable(event: EventRecord, exc: Exception) -> HistoryEntry:
-    """The history row of an event whose experience this release cannot read."""
+def _unreadable(event: EventRecord, exc: Exception, seq_of: dict[int, int]) -> HistoryEntry:
+    """The history row of an event whose experience this release cannot read; a rollback's
+    keeps what its row holds besides the experience (the version it undoes, the target)."""
     return HistoryEntry(
         version=event.seq,
         event_id=event.id,
@@ -204,6 +205,12 @@ def _unreadable(event: EventRecord, exc: Exception) -> HistoryEntry:
         sensors=(),
         goal_angle=math.nan,
         robot_id=None,
+        target_version=(
+            None if event.target_event_id is None else seq_of.get(event.target_event_id)
+        ),
+        rollback_to_version=(
+            None if event.rollback_first_seq is None else event.rollback_to_version
+        ),
     )
 
 

@@ -198,3 +198,25 @@ def test_events_without_a_rollback_id_are_grouped_by_their_order(make_ui_client:
     _roll_back(client, 13)  # 17
     _as_before_0006(db, seq=16)
     assert _rows(client)[:5] == [(17, 17, 13), (16, 16, 14), 15, 14, 13]
+
+
+def test_a_rollback_whose_event_this_release_cannot_read_keeps_its_target(
+    make_ui_client: Any,
+) -> None:
+    """The unreadable row (its experience not readable by this release) kept nothing of the
+    row but the experience's place: a rollback to 4 read "rollback to version 2" again, and
+    its event "unlearn of version ?"."""
+    client = make_ui_client()
+    _teach(client, 3)
+    _roll_back(client, 2)  # 4
+    _teach(client, 1, start=3)  # 5
+    _roll_back(client, 4)  # 6: unlearns 5
+    with client.app.state.fdt.db.engine.begin() as conn:
+        conn.execute(
+            text("UPDATE events SET experience = :x WHERE seq = 6"),
+            {"x": '{"percept": {"sensors": "six"}}'},
+        )
+    assert _rows(client) == [(6, 6, 4), 5, (4, 4, 2), 3, 2, 1]
+    history = queries.world_history(client.app.state.fdt.db, "default", 0)
+    (event,) = history[0].entries  # type: ignore[union-attr]
+    assert (event.action, event.target_version) == ("unreadable", 5)
