@@ -11,30 +11,8 @@ from typing import Any
 
 from fastapi.testclient import TestClient
 from prometheus_client.parser import text_string_to_metric_families
-from sqlalchemy import create_engine, text
 
-
-def _log_a_newer_release_event(url: str, kb: str, world: int) -> None:
-    """Append to ``kb``/``world``'s log an event of a kind this release cannot apply."""
-    engine = create_engine(url)
-    with engine.begin() as conn:
-        conn.execute(
-            text(
-                "INSERT INTO events (kb, world, seq, kind, experience, created_at) "
-                "SELECT kb, world, seq + 1, 'merge', experience, created_at FROM events "
-                "WHERE kb = :kb AND world = :w AND seq = "
-                "(SELECT max(seq) FROM events WHERE kb = :kb AND world = :w)"
-            ),
-            {"kb": kb, "w": world},
-        )
-    engine.dispose()
-
-
-def _drop_newer_release_events(url: str) -> None:
-    engine = create_engine(url)
-    with engine.begin() as conn:
-        conn.execute(text("DELETE FROM events WHERE kind = 'merge'"))
-    engine.dispose()
+from tests.service.newer_release import drop_newer_release_events, log_a_newer_release_event
 
 
 def _refused_gauge(client: TestClient) -> dict[tuple[str, str], float]:
@@ -57,7 +35,7 @@ def test_a_world_not_followed_is_in_ready_kbs_and_metrics(
     assert (ready.status_code, ready.json()["refused_worlds"]) == (200, [])
     assert set(_refused_gauge(client).values()) == {0.0}
 
-    _log_a_newer_release_event(sqlite_url, "default", 0)  # seq 2 of default/w0
+    log_a_newer_release_event(sqlite_url, "default", 0)  # seq 2 of default/w0
     registry.sync()
 
     ready = client.get("/ready")
@@ -84,7 +62,7 @@ def test_a_world_not_followed_is_in_ready_kbs_and_metrics(
     assert {v for (kb, w), v in gauge.items() if w != "0"} == {0.0}
 
     # the newer release's event gone and the world learning again: followed, and shown so
-    _drop_newer_release_events(sqlite_url)
+    drop_newer_release_events(sqlite_url)
     registry.sync()
     assert client.post("/learn", json=bodies.experience(40.0)).status_code == 200
     ready = client.get("/ready").json()
@@ -105,7 +83,7 @@ def test_ready_and_kbs_answer_while_a_knowledge_bases_lock_is_held(
     client = make_client(sync_interval=3600)
     registry = client.app.state.fdt.registry
     assert client.post("/learn", json=bodies.experience(30.0)).status_code == 200
-    _log_a_newer_release_event(sqlite_url, "default", 0)
+    log_a_newer_release_event(sqlite_url, "default", 0)
     registry.sync()
     rt = registry.peek("default")
     held, release = threading.Event(), threading.Event()

@@ -25,6 +25,7 @@ from service.store import events
 from service.store.codec import experience_from_json
 from service.store.migrate import upgrade_to_head
 from tests.service.forgery import forge_v4_snapshot
+from tests.service.newer_release import drop_newer_release_events, log_a_newer_release_event
 
 with warnings.catch_warnings():
     warnings.simplefilter("ignore")
@@ -553,23 +554,6 @@ def _items_in(sensors: tuple[int, ...], n: int, action: str, tag: str) -> list[L
 W0, W1, W2 = (0, 0, 0, 0, 0, 0), (0, 0, 900, 900, 0, 0), (900, 900, 900, 900, 0, 0)
 
 
-def _log_a_newer_release_event(url: str, kb: str, world: int) -> None:
-    """Append to ``kb``/``world``'s log an event of a kind this release cannot apply, as a
-    newer release could log it."""
-    engine = create_engine(url)
-    with engine.begin() as conn:
-        conn.execute(
-            text(
-                "INSERT INTO events (kb, world, seq, kind, experience, created_at) "
-                "SELECT kb, world, seq + 1, 'merge', experience, created_at FROM events "
-                "WHERE kb = :kb AND world = :w AND seq = "
-                "(SELECT max(seq) FROM events WHERE kb = :kb AND world = :w)"
-            ),
-            {"kb": kb, "w": world},
-        )
-    engine.dispose()
-
-
 def _long_tails_with_w0_refused(url: str, registry: Any) -> tuple[Any, Any, int]:
     """Replicas ``a`` and ``b`` of ``bad``: ``b`` followed ``many`` learns in w0 and w1 and one
     in w2; then ``a`` rolled w0 and w1 back to 0 (a long tail each for ``b``: ``many`` rollback
@@ -592,7 +576,7 @@ def _long_tails_with_w0_refused(url: str, registry: Any) -> tuple[Any, Any, int]
     assert a.writer("bad").rollback(0, 0) == many
     assert a.writer("bad").rollback(1, 0) == many
     a.writer("bad").learn(w2[1:])
-    _log_a_newer_release_event(url, "bad", 0)
+    log_a_newer_release_event(url, "bad", 0)
     return a, b, many
 
 
@@ -648,8 +632,8 @@ def test_each_world_not_followed_is_logged_once_by_name(
     a.writer("bad").learn([LearnItem(None, _w1_experience(), None, "hash-w1")])
     a.writer("bad").learn(_items_in(W2, 1, "TFW", "c"))
     assert b.sync() == 3
-    _log_a_newer_release_event(database_url, "bad", 0)
-    _log_a_newer_release_event(database_url, "bad", 1)
+    log_a_newer_release_event(database_url, "bad", 0)
+    log_a_newer_release_event(database_url, "bad", 1)
     a.writer("bad").learn(_items_in(W2, 2, "TFW", "c")[1:])
     with caplog.at_level("ERROR", logger="fdt.runtime"):
         for _ in range(3):
@@ -679,7 +663,7 @@ def test_a_notice_of_a_world_not_followed_is_logged_once_without_a_traceback(
     a.create("bad", KBConfig())
     a.writer("bad").learn([item(10.0)])
     assert b.sync() == 1
-    _log_a_newer_release_event(database_url, "bad", 0)
+    log_a_newer_release_event(database_url, "bad", 0)
     with caplog.at_level("ERROR"):
         for seq in range(2, 7):
             assert b.on_notice(EventNotice("bad", 0, seq)) == 0
@@ -700,7 +684,7 @@ def test_a_world_not_followed_does_not_stop_the_prune_retries(
     a.create("bad", KBConfig())
     a.writer("bad").learn([item(10.0)])
     assert b.sync() == 1
-    _log_a_newer_release_event(database_url, "bad", 0)
+    log_a_newer_release_event(database_url, "bad", 0)
     rt = b.peek("bad")
     assert rt is not None
     retried: list[int] = []
@@ -715,15 +699,6 @@ def test_a_world_not_followed_does_not_stop_the_prune_retries(
     b.sync()
     assert retried == [1, 1]
     assert set(rt.refused) == {0}
-
-
-def _drop_newer_release_events(url: str, kb: str) -> None:
-    """Delete the events ``_log_a_newer_release_event`` logged in ``kb`` (the refusal was
-    transient: a newer release's row taken back, say)."""
-    engine = create_engine(url)
-    with engine.begin() as conn:
-        conn.execute(text("DELETE FROM events WHERE kb = :kb AND kind = 'merge'"), {"kb": kb})
-    engine.dispose()
 
 
 def _not_followed_lines(caplog: pytest.LogCaptureFixture, kb: str) -> list[tuple[str, str]]:
@@ -752,16 +727,16 @@ def test_a_world_followed_again_is_logged_and_so_is_its_next_refusal(
     rt = b.peek("bad")
     assert rt is not None
     with caplog.at_level("INFO", logger="fdt.runtime"):
-        _log_a_newer_release_event(database_url, "bad", 0)
+        log_a_newer_release_event(database_url, "bad", 0)
         b.sync()
         assert set(rt.refused) == {0}
-        _drop_newer_release_events(database_url, "bad")
+        drop_newer_release_events(database_url, "bad")
         a.writer("bad").learn([item(20.0)])
         assert b.sync() == 1
         assert rt.kb.version(0) == 2
         assert rt.refused == {}
         b.sync()  # followed: nothing more to log
-        _log_a_newer_release_event(database_url, "bad", 0)
+        log_a_newer_release_event(database_url, "bad", 0)
         for _ in range(2):
             b.sync()
         assert set(rt.refused) == {0}
@@ -787,13 +762,13 @@ def test_a_world_followed_again_through_a_notice_is_logged(
     rt = b.peek("bad")
     assert rt is not None
     with caplog.at_level("INFO", logger="fdt.runtime"):
-        _log_a_newer_release_event(database_url, "bad", 0)
+        log_a_newer_release_event(database_url, "bad", 0)
         assert b.on_notice(EventNotice("bad", 0, 2)) == 0
-        _drop_newer_release_events(database_url, "bad")
+        drop_newer_release_events(database_url, "bad")
         a.writer("bad").learn([item(20.0)])
         assert b.on_notice(EventNotice("bad", 0, 2)) == 1
         assert rt.refused == {}
-        _log_a_newer_release_event(database_url, "bad", 0)
+        log_a_newer_release_event(database_url, "bad", 0)
         assert b.on_notice(EventNotice("bad", 0, 3)) == 0
     lines = _not_followed_lines(caplog, "bad")
     assert [level for level, _ in lines] == ["ERROR", "INFO", "ERROR"], lines
@@ -813,7 +788,7 @@ def test_a_refused_long_tail_followed_again_is_built_and_logged(
         b.sync()
         assert set(rt.refused) == {0}
         assert rt.kb.version(0) == many
-        _drop_newer_release_events(database_url, "bad")
+        drop_newer_release_events(database_url, "bad")
         b.sync()
     assert rt.refused == {}
     assert [rt.kb.version(w) for w in (0, 1, 2)] == [2 * many, 2 * many, 2]
@@ -861,14 +836,14 @@ def test_a_resync_refusal_is_the_knowledge_bases_though_a_world_is_refused(
     assert b.sync() == 2
     rt = b.peek("bad")
     assert rt is not None
-    _log_a_newer_release_event(database_url, "bad", 0)
+    log_a_newer_release_event(database_url, "bad", 0)
     with caplog.at_level("ERROR", logger="fdt.runtime"):
         b.sync()
         assert set(rt.refused) == {0}
         # a write to w1 failed with the store unreachable (``discard_changes``), and w1's log
         # now holds what this release cannot apply: the resync is refused
         rt.diverged.add(1)
-        _log_a_newer_release_event(database_url, "bad", 1)
+        log_a_newer_release_event(database_url, "bad", 1)
         for _ in range(2):
             b.sync()
     lines = [m for _, m in _not_followed_lines(caplog, "bad")]
@@ -894,7 +869,7 @@ def test_a_world_refusal_raced_by_its_recovery_is_not_the_knowledge_bases(
     assert b.sync() == 1
     rt = b.peek("bad")
     assert rt is not None
-    _log_a_newer_release_event(database_url, "bad", 0)
+    log_a_newer_release_event(database_url, "bad", 0)
     real = rt.catch_up
 
     def raced(*args: Any, **kwargs: Any) -> int:
@@ -902,7 +877,7 @@ def test_a_world_refusal_raced_by_its_recovery_is_not_the_knowledge_bases(
             return real(*args, **kwargs)
         except StartupRefusedError:
             if not args:  # the poll's: a notice's catch-up follows w0 again meanwhile
-                _drop_newer_release_events(database_url, "bad")
+                drop_newer_release_events(database_url, "bad")
                 a.writer("bad").learn([item(20.0)])
                 assert b.on_notice(EventNotice("bad", 0, 2)) == 1
             raise
@@ -1213,7 +1188,7 @@ def test_a_refused_long_tail_is_not_read_or_built_again_until_its_log_changes(
     for _ in range(2):
         b.sync()
         assert b.on_notice(EventNotice("bad", 0, 2 * many + 1)) == 0
-    _log_a_newer_release_event(database_url, "bad", 0)  # the newer release learns on
+    log_a_newer_release_event(database_url, "bad", 0)  # the newer release learns on
     b.sync()
     assert b.on_notice(EventNotice("bad", 0, 2 * many + 2)) == 0
     assert (reads.count(0), rt.catch_up_builds) == (1, 1)
@@ -1221,7 +1196,7 @@ def test_a_refused_long_tail_is_not_read_or_built_again_until_its_log_changes(
     assert set(rt.refused) == {0}
     assert rt.refused[0].seq == 2 * many + 1  # the first event refused
 
-    _drop_newer_release_events(database_url, "bad")  # the log changed: built and followed
+    drop_newer_release_events(database_url, "bad")  # the log changed: built and followed
     b.sync()
     assert (reads.count(0), rt.catch_up_builds) == (2, 2)
     assert rt.refused == {}
@@ -1240,7 +1215,7 @@ def test_a_refused_long_tail_whose_refused_event_was_replaced_is_built_again(
     assert rt is not None
     b.sync()
     assert set(rt.refused) == {0}
-    _drop_newer_release_events(database_url, "bad")
+    drop_newer_release_events(database_url, "bad")
     a.writer("bad").learn(_items_in(W0, 1, "TSL", "z"))  # seq 2 * many + 1 again
     b.sync()
     assert rt.refused == {}
@@ -1394,17 +1369,17 @@ def test_followed_again_is_not_logged_after_a_new_refusal_that_raced_it(
     rt = b.peek("bad")
     assert rt is not None
     with caplog.at_level("INFO", logger="fdt.runtime"):
-        _log_a_newer_release_event(database_url, "bad", 0)
+        log_a_newer_release_event(database_url, "bad", 0)
         b.sync()
         assert set(rt.refused) == {0}
-        _drop_newer_release_events(database_url, "bad")
+        drop_newer_release_events(database_url, "bad")
         a.writer("bad").learn([item(20.0)])  # w0 followable again at v2
         real_info = registry_module.log.info
         raced: list[threading.Thread] = []
 
         def info(msg: str, *args: Any) -> None:
             if "followed again" in msg and not raced:
-                _log_a_newer_release_event(database_url, "bad", 0)  # v3: refused again
+                log_a_newer_release_event(database_url, "bad", 0)  # v3: refused again
                 notice = threading.Thread(target=b.on_notice, args=(EventNotice("bad", 0, 3),))
                 raced.append(notice)
                 notice.start()
@@ -1438,15 +1413,15 @@ def test_a_resync_refusal_is_forgotten_once_a_resync_passes_and_logged_if_it_com
     assert rt is not None
     with caplog.at_level("INFO", logger="fdt.runtime"):
         rt.diverged.add(0)  # a write failed with the store unreachable
-        _log_a_newer_release_event(database_url, "bad", 0)
+        log_a_newer_release_event(database_url, "bad", 0)
         b.sync()
         b.sync()
-        _drop_newer_release_events(database_url, "bad")
+        drop_newer_release_events(database_url, "bad")
         b.sync()  # the resync passes
         assert rt.diverged == set()
         b.sync()
         rt.diverged.add(0)
-        _log_a_newer_release_event(database_url, "bad", 0)
+        log_a_newer_release_event(database_url, "bad", 0)
         b.sync()
     lines = _not_followed_lines(caplog, "bad")
     assert [level for level, _ in lines] == ["ERROR", "INFO", "ERROR"], lines
