@@ -64,7 +64,7 @@ from service.runtime.errors import (
 )
 from service.runtime.pruning import PruneScheduler, PruneTask
 from service.store import events, lease, prune, snapshots
-from service.store.codec import canonical, experience_from_json
+from service.store.codec import UNREADABLE, canonical, experience_from_json
 from service.store.db import Database, DatabaseClosedError
 from service.store.events import EventRecord
 
@@ -279,7 +279,7 @@ def event_experience(event: EventRecord) -> Experience:
     """The experience of a logged event; StartupRefusedError when this release cannot read it."""
     try:
         return experience_from_json(event.experience)
-    except (ValueError, KeyError, TypeError, ArithmeticError) as exc:  # 10**400: OverflowError
+    except UNREADABLE as exc:
         raise EventRefusedError(
             f"event {event.id} of {event.kb}/w{event.world}: this release cannot read its "
             f"experience ({exc!r}); was it logged by a newer release?",

@@ -143,5 +143,11 @@ def experience_to_json(e: Experience) -> str:
     return canonical(experience_to_dict(e))
 
 
+UNREADABLE = (ValueError, KeyError, TypeError, ArithmeticError)
+"""What ``experience_from_json`` raises for a logged experience this release cannot read (a
+missing or malformed field, a number beyond the float range: OverflowError)."""
+
+
 def experience_from_json(text: str) -> Experience:
+    """The experience of a logged event; one of ``UNREADABLE`` when this release cannot read it."""
     return experience_from_dict(json.loads(text))

@@ -20,7 +20,7 @@ from typing import Any
 from service.core.knowledge import Experience
 from service.core.reward import cost as step_cost
 from service.store import decisions, events
-from service.store.codec import experience_from_json
+from service.store.codec import UNREADABLE, experience_from_json
 from service.store.db import Database
 from service.store.events import EventRecord
 
@@ -157,7 +157,7 @@ def world_history(
     for event in page:
         try:
             experience = experience_from_json(event.experience)
-        except (ValueError, KeyError, TypeError, ArithmeticError) as exc:
+        except UNREADABLE as exc:
             # an event this release cannot read (a newer release's, say: the world is then
             # refused, GET /ready names it): shown as such, not a 500 for the whole history
             out.append(_unreadable(event, exc, seq_of))
