@@ -186,9 +186,10 @@ GAPPED_TURN = {  # a turn partition with a gap at -120 (accepted before ec9c8ab)
     [
         {"wall_detect": 900, "wall_too_close": 900},
         {"oscillation_reversals": 4, "oscillation_window": 4},
+        {"over_general_cover_factor": 0.0},
         {"membership": {"turn": GAPPED_TURN}},
     ],
-    ids=["wall thresholds", "oscillation window", "turn gap"],
+    ids=["wall thresholds", "oscillation window", "cover factor 0", "turn gap"],
 )
 def test_a_creation_retried_for_what_an_earlier_release_created_is_still_200(
     make_client: Any, sqlite_url: str, migrated_template: Path, config: dict[str, Any]

@@ -477,6 +477,7 @@ def test_contradictory_settings_are_refused_on_creation_only(
             {"oscillation_window": 4},
             "oscillation_reversals must be below oscillation_window, got 4 >= 4",
         ),
+        ({"over_general_cover_factor": 0}, "over_general_cover_factor must be above 0, got 0"),
     ):
         r = client.post("/kbs", json={"name": "odd", "config": config})
         assert r.status_code == 422, r.text

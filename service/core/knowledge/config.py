@@ -414,6 +414,12 @@ def _check_new(config: KBConfig) -> None:
             "over_general_max_useful_share, inhibition_ratio, over_general_min_each and "
             f"inhibition_min_evidence leave no rule that could be over-general: {unflaggable}"
         )
+    if config.over_general_cover_factor == 0.0:
+        raise ValueError(
+            f"over_general_cover_factor must be above 0, got {config.over_general_cover_factor!r} "
+            "(a rule's leaf covers at least one example: a cover of at most 0 x its outcomes "
+            "would flag no rule over-general, ever)"
+        )
     if config.oscillation_reversals >= config.oscillation_window:
         raise ValueError(
             f"oscillation_reversals must be below oscillation_window, got "

@@ -147,6 +147,9 @@ def test_a_stored_config_is_checked_as_the_releases_that_wrote_it_checked_it() -
             "inhibition_ratio is 1, so a rule with a harmful outcome and inhibition_min_evidence "
             r"\(5\) outcomes or more is inhibited, .* has at least 6$",
         ),
+        # a leaf covers at least one example: a cover bound of 0 x evidence flags nothing
+        ({"over_general_cover_factor": 0.0}, r"over_general_cover_factor must be above 0, got 0.0"),
+        ({"over_general_cover_factor": 0}, r"over_general_cover_factor must be above 0, got 0\b"),
         # a crisp sensor detects above the band: at 1023 no reading does, every percept was w0
         (
             {"mode": "crisp", "crisp_threshold": 870, "uncertain_band": 153},
