@@ -2,6 +2,9 @@
 
 A request is retried on transport errors and on 429, 502, 503 and 504 answers, with exponential
 backoff (``backoff * 2**n`` seconds, capped) or the server's ``Retry-After`` when it gives one.
+A ``Retry-After`` longer than ``max_delay`` is not retried at all: an attempt before the time
+the server named would only earn another refusal, so the call ends with that answer's error,
+whose ``retry_after`` says how long the server asked for.
 Requests that change state and carry no idempotency key are retried only when they cannot have
 reached the service (connection refused, a connect timeout, or no connection free in the pool
 within its timeout) or were refused unprocessed (429).
@@ -120,7 +123,8 @@ class RetryPolicy:
 
     def delay(self, attempt: int, retry_after: float | None = None) -> float:
         """Seconds to wait before retry number ``attempt + 1``; ``Retry-After`` wins if given;
-        either is capped at ``max_delay``. Jitter lengthens the wait by up to its fraction; a
+        either is capped at ``max_delay`` (a :class:`RetryState` does not retry after a
+        ``Retry-After`` beyond it). Jitter lengthens the wait by up to its fraction; a
         backoff wait at the cap is spread as far below it instead, so clients that failed
         together still retry apart (a ``Retry-After`` wait is never shortened below the cap)."""
         # 2.0**1024 raises OverflowError; a product past the float range is inf (the cap)
@@ -152,7 +156,9 @@ class RetryState:
     def after_response(self, response: httpx.Response) -> float | None:
         """Seconds to wait before trying again after ``response``, or None to stop here.
 
-        Statuses in ``answers`` are final: the caller reads them as an answer.
+        Statuses in ``answers`` are final: the caller reads them as an answer. A
+        ``Retry-After`` beyond ``max_delay`` stops here too: retrying sooner than the server
+        asked would be refused again, and waiting longer is more than the policy allows.
         """
         status = response.status_code
         if status in self._answers:
@@ -160,7 +166,10 @@ class RetryState:
         retryable = status in RETRY_STATUSES and (self._safe or status in NOT_PROCESSED_STATUSES)
         if not retryable:
             return None
-        return self._next(retry_after_seconds(response.headers.get("Retry-After")))
+        retry_after = retry_after_seconds(response.headers.get("Retry-After"))
+        if retry_after is not None and retry_after > self._policy.max_delay:
+            return None
+        return self._next(retry_after)
 
     def after_error(self, error: httpx.TransportError) -> float | None:
         """Seconds to wait before trying again after a transport ``error``, or None to stop."""

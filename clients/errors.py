@@ -33,7 +33,7 @@ from typing import Any
 
 import httpx
 
-from clients._retry import may_have_arrived
+from clients._retry import may_have_arrived, retry_after_seconds
 from clients.models import Experience, LearnResult
 
 
@@ -148,8 +148,12 @@ class APIError(FDTError):
     ``body`` is the decoded JSON answer when it was JSON, else its text; ``message`` is the
     server's ``detail`` when it is a string, else a summary of it; ``request_id`` the answer's
     (:attr:`FDTError.request_id`), which a 5xx's text ends with: ``HTTP 503: ... (request id
-    9f86d081884c7d65)``.
+    9f86d081884c7d65)``; ``retry_after`` the seconds the answer's ``Retry-After`` asked to
+    wait (None without one), which the client does not wait when they exceed its
+    ``RetryPolicy.max_delay``: the call then raises at once, for the caller to schedule.
     """
+
+    retry_after: float | None = None
 
     def __init__(
         self,
@@ -329,7 +333,10 @@ def api_error(response: httpx.Response) -> APIError:
     except ValueError:
         body = response.text
     message = _message_of(body, response.reason_phrase or "error")
-    return error_class(response.status_code)(response.status_code, body, message, response=response)
+    status = response.status_code
+    error = error_class(status)(status, body, message, response=response)
+    error.retry_after = retry_after_seconds(response.headers.get("Retry-After"))
+    return error
 
 
 def counted_in_list(error: FDTError, first: int) -> FDTError:
@@ -357,6 +364,7 @@ def counted_in_list(error: FDTError, first: int) -> FDTError:
         request_id=error.request_id,
     )
     moved.earlier_attempt_may_have_arrived = error.earlier_attempt_may_have_arrived
+    moved.retry_after = error.retry_after
     moved.__cause__ = error
     return moved
 

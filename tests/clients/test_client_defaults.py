@@ -29,17 +29,36 @@ def test_retries_backoff_and_timeout_default_to_the_documented_values(api: Any) 
     }, "GET /worlds: 120 s by default (5 s to connect)"  # fmt: skip
 
 
-def test_a_long_retry_after_is_capped_at_30_seconds_by_default(api: Any) -> None:
+def test_a_retry_after_up_to_30_seconds_is_waited_by_default(api: Any) -> None:
     api.service.on(
         "GET",
         "/health",
-        httpx.Response(503, headers={"Retry-After": "120"}),
+        httpx.Response(503, headers={"Retry-After": "30"}),
         httpx.Response(200, json={"status": "ok"}),
     )
 
     api.client().health()
 
-    assert api.sleeps == [30.0], "docs/client.md: a Retry-After: 120 waits 30 s"
+    assert api.sleeps == [30.0], "RetryPolicy.max_delay is 30 s by default"
+
+
+def test_a_retry_after_beyond_30_seconds_is_raised_at_once_by_default(api: Any) -> None:
+    """It was retried after 30 s (the cap), earlier than the server asked, which earned another
+    503 three times over: 90 s blocked, then the same error."""
+    api.service.on(
+        "GET",
+        "/health",
+        httpx.Response(503, headers={"Retry-After": "120"}, json={"detail": "busy"}),
+        httpx.Response(200, json={"status": "ok"}),
+    )
+
+    with pytest.raises(clients.ServerError) as caught:
+        api.client().health()
+
+    assert api.sleeps == []
+    assert len(api.service.requests) == 1
+    assert caught.value.retry_after == 120.0
+    assert caught.value.message == "busy"
 
 
 def test_the_default_base_url_is_localhost_8000(api: Any) -> None:
@@ -80,3 +99,22 @@ def test_an_explicit_base_url_wins_over_the_injected_clients(service: Any, kind:
         asyncio.run(call())
 
     assert str(service.last.url) == "http://explicit:8001/fdt/health?kb=default"
+
+
+def test_a_learn_refused_with_a_long_retry_after_says_how_long_and_that_nothing_was_stored(
+    api: Any,
+) -> None:
+    api.service.on(
+        "POST",
+        "/learn",
+        httpx.Response(429, headers={"Retry-After": "60"}, json={"detail": "slow down"}),
+    )
+    experience = {"percept": {"sensors": [0] * 6, "goal_angle": 0.0}, "action": 30.0}
+
+    with pytest.raises(clients.RateLimitError) as caught:
+        api.client().learn({**experience, "useful": True})
+
+    assert len(api.service.requests) == 1
+    assert caught.value.retry_after == 60.0
+    assert caught.value.may_be_stored is False
+    assert caught.value.idempotency_key is not None

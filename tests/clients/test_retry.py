@@ -164,3 +164,14 @@ def test_a_long_run_of_failures_retries_until_the_retries_are_spent() -> None:
     waits = [state.after_response(httpx.Response(503, request=REQUEST)) for _ in range(1501)]
     assert waits[:1500] == [min(0.1 * 2**n, 30.0) for n in range(9)] + [30.0] * 1491
     assert waits[1500] is None
+
+
+@pytest.mark.parametrize("status", [429, 503])
+def test_a_retry_after_beyond_the_cap_stops_the_retries(status: int) -> None:
+    """It was waited as ``max_delay``, a retry sooner than the server asked for."""
+    policy = RetryPolicy(retries=3, backoff=0.1, max_delay=10.0, jitter=0.5)
+    state = RetryState(policy, safe=True)
+
+    assert state.after_response(response(status, **{"Retry-After": "10.5"})) is None
+    assert state.attempts == 0
+    assert state.after_response(response(status, **{"Retry-After": "10"})) == 10.0
