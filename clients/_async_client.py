@@ -84,11 +84,17 @@ class AsyncFDTClient(SessionClient):
         if client is not None and transport is not None:
             raise ValueError("give either transport or client, not both")
         # a blocking one (httpx.HTTPTransport, an httpx.Client) failed only on the first call
-        # or at aclose(), with an AttributeError
+        # or at aclose(), with an AttributeError; a duck-typed one is refused as httpx's
+        # contract has it (its own async with-block fails on one that does not subclass)
         if transport is not None and not isinstance(transport, httpx.AsyncBaseTransport):
+            hint = (
+                "an httpx.BaseTransport is for FDTClient"
+                if isinstance(transport, httpx.BaseTransport)
+                else "a custom transport subclasses it, as httpx documents"
+            )
             raise TypeError(
-                "transport must be an httpx.AsyncBaseTransport (an httpx.BaseTransport is for "
-                f"FDTClient), got {type(transport).__name__}"
+                f"transport must be an httpx.AsyncBaseTransport ({hint}), "
+                f"got {type(transport).__name__}"
             )
         if client is not None and not isinstance(client, httpx.AsyncClient):
             raise TypeError(

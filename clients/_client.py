@@ -71,11 +71,16 @@ class FDTClient(SessionClient):
         if client is not None and transport is not None:
             raise ValueError("give either transport or client, not both")
         # an asyncio one (httpx.ASGITransport, an httpx.AsyncClient) failed only on the first
-        # call or at close(), with an AttributeError
+        # call or at close(), with an AttributeError; a duck-typed one is refused as httpx's
+        # contract has it (its own with-block fails on one that does not subclass)
         if transport is not None and not isinstance(transport, httpx.BaseTransport):
+            hint = (
+                "an httpx.AsyncBaseTransport such as httpx.ASGITransport is for AsyncFDTClient"
+                if isinstance(transport, httpx.AsyncBaseTransport)
+                else "a custom transport subclasses it, as httpx documents"
+            )
             raise TypeError(
-                "transport must be an httpx.BaseTransport (an httpx.AsyncBaseTransport such as "
-                f"httpx.ASGITransport is for AsyncFDTClient), got {type(transport).__name__}"
+                f"transport must be an httpx.BaseTransport ({hint}), got {type(transport).__name__}"
             )
         if client is not None and not isinstance(client, httpx.Client):
             raise TypeError(

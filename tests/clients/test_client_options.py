@@ -232,3 +232,51 @@ def test_a_mock_transport_serves_either_client() -> None:
     with clients.FDTClient(transport=mock) as fdt:
         assert fdt.health().status == "ok"
     clients.AsyncFDTClient(transport=mock)
+
+
+class _DuckTransport:
+    """Has both methods of a transport but subclasses neither httpx base class."""
+
+    def handle_request(self, request: httpx.Request) -> httpx.Response:
+        raise AssertionError("not sent")
+
+    async def handle_async_request(self, request: httpx.Request) -> httpx.Response:
+        raise AssertionError("not sent")
+
+
+class _SyncTransport(httpx.BaseTransport):
+    def handle_request(self, request: httpx.Request) -> httpx.Response:
+        return httpx.Response(200, json={"status": "ok"})
+
+
+class _AsyncTransport(httpx.AsyncBaseTransport):
+    async def handle_async_request(self, request: httpx.Request) -> httpx.Response:
+        return httpx.Response(200, json={"status": "ok"})
+
+
+@pytest.mark.parametrize(
+    ("make", "base"),
+    [(clients.FDTClient, "BaseTransport"), (clients.AsyncFDTClient, "AsyncBaseTransport")],
+)
+def test_a_duck_typed_transport_is_refused_saying_to_subclass(make: Any, base: str) -> None:
+    """httpx's contract: a custom transport subclasses ``httpx.BaseTransport`` (or
+    ``AsyncBaseTransport``); ``with httpx.Client(transport=duck)`` fails with an
+    AttributeError (no ``__enter__``). The error said that one of the other kind was meant."""
+    with pytest.raises(TypeError) as caught:
+        make(transport=_DuckTransport())
+
+    assert str(caught.value) == (
+        f"transport must be an httpx.{base} (a custom transport subclasses it, as httpx "
+        "documents), got _DuckTransport"
+    )
+
+
+def test_a_custom_transport_subclassing_httpx_serves_its_client() -> None:
+    with clients.FDTClient(transport=_SyncTransport()) as fdt:
+        assert fdt.health().status == "ok"
+
+    async def main() -> str:
+        async with clients.AsyncFDTClient(transport=_AsyncTransport()) as fdt:
+            return (await fdt.health()).status
+
+    assert asyncio.run(main()) == "ok"
