@@ -179,7 +179,9 @@ class Session:
 
     def service_max_batch(self, limit: int) -> None:
         """The service refused a list as longer than its ``FDT_MAX_BATCH``, ``limit``: send no
-        longer ones from now on."""
+        longer ones from now on. It never grows back: the service reads its limit at its start
+        only, and behind a balancer the smallest replica's binds every request (docs/client.md,
+        "Lists and the service's limits")."""
         self.max_batch = min(self.max_batch, limit)
 
     @property
