@@ -252,12 +252,34 @@ def error_class(status_code: int) -> type[APIError]:
     return ServerError if status_code >= 500 else BadRequestError
 
 
+MESSAGE_MEMBERS = ("message", "error", "title")
+"""Members of a JSON error body that is not the service's (a balancer's, a gateway's
+``{"message": "API rate limit exceeded"}``, RFC 9457's ``title``) that carry its message."""
+
+
 def _message_of(body: Any, reason: str) -> str:
+    """The server's message in an error ``body``: the service's ``detail`` (a string, or
+    FastAPI's list of errors), else a proxy's own message, else its text; ``reason`` (the
+    status's phrase) when it has none.
+
+    >>> _message_of({"detail": "no kb"}, "Not Found"), _message_of({}, "Bad Gateway")
+    ('no kb', 'Bad Gateway')
+    >>> _message_of({"message": "API rate limit exceeded"}, "Too Many Requests")
+    'API rate limit exceeded'
+    >>> _message_of({"detail": {"message": "busy", "code": 7}}, "Service Unavailable")
+    'busy'
+    """
     detail = body.get("detail") if isinstance(body, dict) else None
     if isinstance(detail, str):
         return detail
     if isinstance(detail, list) and detail:
         return "; ".join(_describe_item(item) for item in detail)
+    for holder in (detail, body):
+        if isinstance(holder, dict):
+            for name in ("msg", *MESSAGE_MEMBERS):
+                member = holder.get(name)
+                if isinstance(member, str) and member.strip():
+                    return member.strip()[:500]
     if isinstance(body, str) and body.strip():
         return body.strip()[:500]
     return reason

@@ -76,3 +76,24 @@ def test_transport_errors_are_wrapped(cause: httpx.TransportError, kind: type) -
     assert str(wrapped) == f"{type(cause).__name__}: {cause}"
     assert wrapped.request is (None if isinstance(cause, httpx.PoolTimeout) else REQUEST)
     assert isinstance(wrapped, builtins.TimeoutError) is (kind is errors.TimeoutError)
+
+
+@pytest.mark.parametrize(
+    ("body", "message"),
+    [
+        ({"message": "API rate limit exceeded"}, "API rate limit exceeded"),  # a gateway's
+        ({"error": "upstream connect error"}, "upstream connect error"),
+        ({"title": "Too busy", "status": 503}, "Too busy"),  # RFC 9457, without detail
+        ({"detail": {"msg": "busy", "code": 7}}, "busy"),
+        ({"detail": None, "message": "draining"}, "draining"),
+        ({"error": {"code": 7}}, "Too Many Requests"),  # no message to take
+    ],
+)
+def test_a_json_error_body_not_the_services_keeps_its_message(body: object, message: str) -> None:
+    """Only the service's ``detail`` was read: a gateway's 429 ``{"message": ...}`` said
+    ``HTTP 429: Too Many Requests``, its own words only in ``.body``."""
+    error = errors.api_error(httpx.Response(429, json=body, request=REQUEST))
+
+    assert error.message == message
+    assert str(error) == f"HTTP 429: {message}"
+    assert error.body == body
