@@ -72,6 +72,8 @@ def check_token(token: str) -> str:
     ...
     ValueError: token must be printable ASCII without spaces...: character 10 is not (...)
     """
+    if not isinstance(token, str):
+        raise ValueError(f"token must be a str, got a {type(token).__name__}")
     for position, char in enumerate(token):
         if not (char.isascii() and char.isprintable()) or char == " ":
             hint = " (a token read from a file may end with a newline)" if char == "\n" else ""
@@ -160,7 +162,7 @@ class Session:
         if unknown:
             raise TypeError(f"unknown client options: {', '.join(unknown)}")
         kb = options.get("kb", "default")
-        if not re.fullmatch(KB_NAME_PATTERN, kb):
+        if not isinstance(kb, str) or not re.fullmatch(KB_NAME_PATTERN, kb):
             raise ValueError(f"kb must match {KB_NAME_PATTERN} (a knowledge base name), got {kb!r}")
         self.base_url = _resolve_base_url(base_url, http)
         self.endpoints = Endpoints(kb, _max_batch(options.get("max_batch", MAX_BATCH)))
@@ -169,7 +171,7 @@ class Session:
         self._timeout_given = "timeout" in options
         self.headers = {"User-Agent": USER_AGENT}
         token = options.get("token")
-        if token:
+        if token is not None and token != "":
             self.headers["Authorization"] = f"Bearer {check_token(token)}"
         self._cache: dict[CacheKey, httpx.Response] = {}
         self._cache_lock = threading.Lock()

@@ -280,3 +280,24 @@ def test_a_custom_transport_subclassing_httpx_serves_its_client() -> None:
             return (await fdt.health()).status
 
     assert asyncio.run(main()) == "ok"
+
+
+@pytest.mark.parametrize("make", CLIENTS)
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        ({"kb": None}, r"kb must match .* \(a knowledge base name\), got None"),
+        ({"kb": 5}, r"kb must match .* \(a knowledge base name\), got 5"),
+        ({"token": 5}, "token must be a str, got a int"),
+        ({"token": b"robot-7f3a"}, "token must be a str, got a bytes"),
+        ({"token": False}, "token must be a str, got a bool"),
+    ],
+)
+def test_a_kb_or_token_that_is_no_str_is_a_value_error_naming_it(
+    make: Any, options: dict[str, Any], message: str
+) -> None:
+    """``kb=os.environ.get("FDT_KB")`` unset raised re's ``TypeError: expected string or
+    bytes-like object``; a bytes token an ``AttributeError`` ('int' object has no attribute
+    'isascii'); ``token=False`` or ``0`` was taken as no token."""
+    with pytest.raises(ValueError, match=message):
+        make(**options)
