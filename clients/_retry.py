@@ -14,6 +14,7 @@ carry, say) is never retried: every attempt would fail the same way.
 
 from __future__ import annotations
 
+import datetime
 import email.utils
 import math
 import random
@@ -68,6 +69,8 @@ def retry_after_seconds(value: str | None, *, now: float | None = None) -> float
             moment = email.utils.parsedate_to_datetime(text)
         except (TypeError, ValueError):
             return None
+        if moment.tzinfo is None:  # asctime's form or -0000: an HTTP date is always GMT
+            moment = moment.replace(tzinfo=datetime.UTC)
         seconds = moment.timestamp() - (time.time() if now is None else now)
     return max(0.0, seconds) if math.isfinite(seconds) else None
 

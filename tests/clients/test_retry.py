@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import email.utils
+import time
 from typing import Any
 
 import httpx
@@ -175,3 +176,26 @@ def test_a_retry_after_beyond_the_cap_stops_the_retries(status: int) -> None:
     assert state.after_response(response(status, **{"Retry-After": "10.5"})) is None
     assert state.attempts == 0
     assert state.after_response(response(status, **{"Retry-After": "10"})) == 10.0
+
+
+@pytest.mark.parametrize(
+    "value",
+    [
+        "Thu, 01 Jan 1970 00:01:40 GMT",  # IMF-fixdate
+        "Thursday, 01-Jan-70 00:01:40 GMT",  # RFC 850
+        "Thu Jan  1 00:01:40 1970",  # asctime, no zone: GMT all the same (RFC 9110 §5.6.7)
+        "Thu, 01 Jan 1970 00:01:40 -0000",
+    ],
+)
+def test_every_http_date_form_is_gmt_whatever_the_local_zone(
+    value: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The asctime form (and ``-0000``) parse without a zone and were read as local time: on a
+    robot five hours behind GMT, 18,010 s instead of 10."""
+    monkeypatch.setenv("TZ", "EST+05")
+    time.tzset()
+    try:
+        assert retry_after_seconds(value, now=90.0) == 10.0
+    finally:
+        monkeypatch.undo()
+        time.tzset()
