@@ -232,3 +232,72 @@ def test_a_mock_transport_serves_either_client() -> None:
     with clients.FDTClient(transport=mock) as fdt:
         assert fdt.health().status == "ok"
     clients.AsyncFDTClient(transport=mock)
+
+
+class _DuckTransport:
+    """Has both methods of a transport but subclasses neither httpx base class."""
+
+    def handle_request(self, request: httpx.Request) -> httpx.Response:
+        raise AssertionError("not sent")
+
+    async def handle_async_request(self, request: httpx.Request) -> httpx.Response:
+        raise AssertionError("not sent")
+
+
+class _SyncTransport(httpx.BaseTransport):
+    def handle_request(self, request: httpx.Request) -> httpx.Response:
+        return httpx.Response(200, json={"status": "ok"})
+
+
+class _AsyncTransport(httpx.AsyncBaseTransport):
+    async def handle_async_request(self, request: httpx.Request) -> httpx.Response:
+        return httpx.Response(200, json={"status": "ok"})
+
+
+@pytest.mark.parametrize(
+    ("make", "base"),
+    [(clients.FDTClient, "BaseTransport"), (clients.AsyncFDTClient, "AsyncBaseTransport")],
+)
+def test_a_duck_typed_transport_is_refused_saying_to_subclass(make: Any, base: str) -> None:
+    """httpx's contract: a custom transport subclasses ``httpx.BaseTransport`` (or
+    ``AsyncBaseTransport``); ``with httpx.Client(transport=duck)`` fails with an
+    AttributeError (no ``__enter__``). The error said that one of the other kind was meant."""
+    with pytest.raises(TypeError) as caught:
+        make(transport=_DuckTransport())
+
+    assert str(caught.value) == (
+        f"transport must be an httpx.{base} (a custom transport subclasses it, as httpx "
+        "documents), got _DuckTransport"
+    )
+
+
+def test_a_custom_transport_subclassing_httpx_serves_its_client() -> None:
+    with clients.FDTClient(transport=_SyncTransport()) as fdt:
+        assert fdt.health().status == "ok"
+
+    async def main() -> str:
+        async with clients.AsyncFDTClient(transport=_AsyncTransport()) as fdt:
+            return (await fdt.health()).status
+
+    assert asyncio.run(main()) == "ok"
+
+
+@pytest.mark.parametrize("make", CLIENTS)
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        ({"kb": None}, r"kb must match .* \(a knowledge base name\), got None"),
+        ({"kb": 5}, r"kb must match .* \(a knowledge base name\), got 5"),
+        ({"token": 5}, "token must be a str, got a int"),
+        ({"token": b"robot-7f3a"}, "token must be a str, got a bytes"),
+        ({"token": False}, "token must be a str, got a bool"),
+    ],
+)
+def test_a_kb_or_token_that_is_no_str_is_a_value_error_naming_it(
+    make: Any, options: dict[str, Any], message: str
+) -> None:
+    """``kb=os.environ.get("FDT_KB")`` unset raised re's ``TypeError: expected string or
+    bytes-like object``; a bytes token an ``AttributeError`` ('int' object has no attribute
+    'isascii'); ``token=False`` or ``0`` was taken as no token."""
+    with pytest.raises(ValueError, match=message):
+        make(**options)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import email.utils
+import time
 from typing import Any
 
 import httpx
@@ -164,3 +165,37 @@ def test_a_long_run_of_failures_retries_until_the_retries_are_spent() -> None:
     waits = [state.after_response(httpx.Response(503, request=REQUEST)) for _ in range(1501)]
     assert waits[:1500] == [min(0.1 * 2**n, 30.0) for n in range(9)] + [30.0] * 1491
     assert waits[1500] is None
+
+
+@pytest.mark.parametrize("status", [429, 503])
+def test_a_retry_after_beyond_the_cap_stops_the_retries(status: int) -> None:
+    """It was waited as ``max_delay``, a retry sooner than the server asked for."""
+    policy = RetryPolicy(retries=3, backoff=0.1, max_delay=10.0, jitter=0.5)
+    state = RetryState(policy, safe=True)
+
+    assert state.after_response(response(status, **{"Retry-After": "10.5"})) is None
+    assert state.attempts == 0
+    assert state.after_response(response(status, **{"Retry-After": "10"})) == 10.0
+
+
+@pytest.mark.parametrize(
+    "value",
+    [
+        "Thu, 01 Jan 1970 00:01:40 GMT",  # IMF-fixdate
+        "Thursday, 01-Jan-70 00:01:40 GMT",  # RFC 850
+        "Thu Jan  1 00:01:40 1970",  # asctime, no zone: GMT all the same (RFC 9110 §5.6.7)
+        "Thu, 01 Jan 1970 00:01:40 -0000",
+    ],
+)
+def test_every_http_date_form_is_gmt_whatever_the_local_zone(
+    value: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The asctime form (and ``-0000``) parse without a zone and were read as local time: on a
+    robot five hours behind GMT, 18,010 s instead of 10."""
+    monkeypatch.setenv("TZ", "EST+05")
+    time.tzset()
+    try:
+        assert retry_after_seconds(value, now=90.0) == 10.0
+    finally:
+        monkeypatch.undo()
+        time.tzset()
