@@ -26,7 +26,9 @@ FLL without these comments imports with the ``"linear"`` seam policy (fuzzylite'
 semantics). As fuzzylite, import splits lines at ``\n`` alone (dropping a trailing ``\r``) and
 reads numbers in ASCII decimal/exponent syntax only; an antecedent may hold what a
 :class:`~service.core.fuzzy.rules.Rule` holds: ``and`` of propositions and of ``or``s on one
-variable, with or without (redundant) brackets. Import refuses, naming the line: metadata
+variable, with or without (redundant) brackets; a term may end in fuzzylite's optional height
+(``Trapezoid a b c d 1``, ``Triangle a b c 1``) when it is 1. Import refuses, naming the line:
+a term of another height (fuzzylite scales the term by it), metadata
 with unknown keys or mistyped values, a rule's ``weights`` that differ from its lines'
 ``with`` (the lines are what fuzzylite runs), what fuzzylite could not run (``and``/``or``
 under a ``none`` or missing conjunction or disjunction, a resolution below 1, no aggregation,
@@ -276,6 +278,8 @@ def _checked_name(kind: str, name: str, line: int) -> str:
 
 
 _TERM_SIZES = {"Trapezoid": 4, "Triangle": 3}
+"""The corners of each term type; fuzzylite reads one value more as the term's height
+(``Trapezoid a b c d h``, ``Triangle a b c h``) and ignores any after it."""
 
 _SPACE = " \t\n\r\x0b\x0c"
 """What fuzzylite (C++ ``isspace``, C locale) trims off lines and values and separates a
@@ -302,11 +306,23 @@ def _parse_term(text: str, line: int) -> Term:
     if len(parts) < 2:
         raise FLLError(line, f"term needs a name and a type, got {text!r}")
     name, kind, values = _checked_name("term", parts[0], line), parts[1], parts[2:]
-    if _TERM_SIZES.get(kind) != len(values):
+    size = _TERM_SIZES.get(kind)
+    if size is not None and len(values) == size + 1:
+        # fuzzylite reads one value more as the term's height, scaling its membership by it
+        height = _float(values[-1], line, f"height of term {name!r}")
+        if height != 1.0:
+            raise FLLError(
+                line,
+                f"term {name!r}: {kind} with {len(values)} parameters has height "
+                f"{values[-1]} (fuzzylite scales its membership by it): only height 1 is "
+                "supported, as this engine's terms peak at 1",
+            )
+        values = values[:-1]
+    if size != len(values):
         raise FLLError(
             line,
             f"term {name!r}: {kind} with {len(values)} parameters is not supported "
-            "(only 'Trapezoid a b c d' and 'Triangle a b c')",
+            "(only 'Trapezoid a b c d' and 'Triangle a b c', each with an optional height 1)",
         )
     numbers = [_float(v, line, f"corner of term {name!r}") for v in values]
     try:

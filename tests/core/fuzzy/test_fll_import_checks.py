@@ -541,3 +541,80 @@ def test_an_engine_name_with_a_space_fuzzylite_does_not_trim_round_trips() -> No
     for name in ("x\u00a0", "\u2003y"):
         engine = MamdaniEngine([distance_variable("D0")], turn_variable(), [], name=name)
         assert from_fll(to_fll(engine)) == engine
+
+
+@pytest.mark.parametrize(
+    ("old", "new"),
+    [
+        ("term: VF Trapezoid 0 0 100 200", "term: VF Trapezoid 0 0 100 200 1"),
+        ("term: SF Trapezoid 95 150 240 320", "term: SF Trapezoid 95 150 240 320 1.0"),
+        ("term: TFW Trapezoid -15 -5 5 15", "term: TFW Trapezoid -15 -5 5 15 1e0"),
+    ],
+)
+def test_a_term_of_height_1_written_out_imports_as_the_term(old: str, new: str) -> None:
+    """fuzzylite reads a value after a term's corners as its height (``Trapezoid a b c d h``,
+    the "5-parameter trapezoid"); at 1 it is the same term. Before: refused as a Trapezoid
+    "with 5 parameters", a file fuzzylite reads exactly as the one without it."""
+    text = exported()
+    assert old in text
+    assert from_fll(text.replace(old, new, 1)) == from_fll(text)
+
+
+def test_a_triangle_of_height_1_written_out_imports_as_the_triangle() -> None:
+    text = exported().replace("term: TFW Trapezoid -15 -5 5 15", "term: TFW Triangle -15 0 15")
+    assert from_fll(text.replace("Triangle -15 0 15", "Triangle -15 0 15 1")) == from_fll(text)
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "height"),
+    [
+        ("term: VF Trapezoid 0 0 100 200", "term: VF Trapezoid 0 0 100 200 0.5", "0.5"),
+        ("term: TFW Trapezoid -15 -5 5 15", "term: TFW Triangle -15 0 15 2", "2"),
+    ],
+)
+def test_a_term_of_another_height_is_refused_naming_it(old: str, new: str, height: str) -> None:
+    text = exported().replace(old, new, 1)
+    refused(text, line_with(text, new), f"has height {height} .*only height 1 is supported")
+
+
+def test_a_term_with_values_after_its_height_is_refused() -> None:
+    """fuzzylite ignores them; a file holding them is not one ``to_fll`` could write."""
+    text = exported().replace(
+        "term: VF Trapezoid 0 0 100 200", "term: VF Trapezoid 0 0 100 200 1 7"
+    )
+    refused(text, line_with(text, "VF Trapezoid"), "Trapezoid with 6 parameters is not supported")
+
+
+@pytest.mark.skipif(
+    FUZZYLITE is None, reason="the fuzzylite CLI is not installed (apt-get install fuzzylite)"
+)
+def test_fuzzylite_reads_a_height_of_1_as_no_height_and_another_as_a_scale(
+    tmp_path: Path,
+) -> None:
+    """What the import of a term's height rests on: fuzzylite 6.0 answers the same with a
+    height of 1 written out, and otherwise with a height of 0.5 (the rule fires at 0.5)."""
+    assert FUZZYLITE is not None
+
+    def turn(text: str) -> float:
+        fll, data, out = tmp_path / "e.fll", tmp_path / "in.fld", tmp_path / "out.fld"
+        fll.write_text(text, encoding="utf-8")
+        data.write_text("D0 D3\n50 50\n", encoding="utf-8")  # fires the TLB rule alone
+        subprocess.run(
+            [
+                *(FUZZYLITE, "-i", str(fll), "-of", "fld", "-d", str(data), "-o", str(out)),
+                *("-dheader", "false", "-dinputs", "false", "-decimals", "9"),
+            ],
+            check=True,
+            capture_output=True,
+            timeout=60,
+        )
+        return float(out.read_text())
+
+    text = exported()
+    vf = "term: VF Trapezoid 0 0 100 200"  # D3 = 50 is VF: the rule fires at its height
+    plain = turn(text)
+    assert turn(text.replace(vf, vf + " 1")) == plain
+    assert turn(text.replace(vf, vf + " 0.5")) != plain
+    assert from_fll(text.replace(vf, vf + " 1")).infer({"D0": 50.0, "D3": 50.0}).output == (
+        pytest.approx(plain, abs=0.05)
+    )
