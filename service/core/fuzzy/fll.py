@@ -28,7 +28,8 @@ reads numbers in ASCII decimal/exponent syntax only; an antecedent may hold what
 :class:`~service.core.fuzzy.rules.Rule` holds: ``and`` of propositions and of ``or``s on one
 variable, with or without (redundant) brackets; a term may end in fuzzylite's optional height
 (``Trapezoid a b c d 1``, ``Triangle a b c 1``) when it is 1. Import refuses, naming the line:
-a term of another height (fuzzylite scales the term by it), metadata
+a term of another height (fuzzylite scales the term by it), a rule naming an input variable
+declared below it (fuzzylite drops such a rule), metadata
 with unknown keys or mistyped values, a rule's ``weights`` that differ from its lines'
 ``with`` (the lines are what fuzzylite runs), what fuzzylite could not run (``and``/``or``
 under a ``none`` or missing conjunction or disjunction, a resolution below 1, no aggregation,
@@ -831,6 +832,24 @@ def _variable(parsed: _Variable) -> LinguisticVariable:
         raise FLLError(parsed.line, str(exc)) from None
 
 
+def _check_declared_before(rule: Rule, lines: list[_ParsedRule], declared: dict[str, int]) -> None:
+    """Every input variable a rule names is declared above the rule's line (``declared``: the
+    line of each one's ``InputVariable``). fuzzylite loads a rule when it reads the line: one
+    naming a variable declared further down is logged and dropped (it never fires), so taking
+    it would answer otherwise than fuzzylite."""
+    label = f"rule {rule.name!r}: " if rule.name else ""
+    for parsed in lines:
+        for name in parsed.variables:
+            at = declared.get(name)
+            if at is not None and at > parsed.line:
+                raise FLLError(
+                    parsed.line,
+                    f"{label}input variable {name!r} is declared below the rule (line {at}): "
+                    "fuzzylite reads a rule when it comes to it and drops one naming a "
+                    "variable not declared yet; declare the variables before the RuleBlock",
+                )
+
+
 def _check_names(
     rule: Rule,
     lines: list[_ParsedRule],
@@ -891,7 +910,9 @@ def from_fll(text: str) -> MamdaniEngine:
         raise FLLError(parser.output.line, f"output {parser.output.name!r} is also an input")
     inputs = [_variable(v) for v in parser.inputs]
     output = _variable(parser.output)
+    declared = {v.name: v.line for v in parser.inputs}
     for rule, source in zip(parser.rules, parser.sources, strict=True):
+        _check_declared_before(rule, source, declared)
         _check_names(rule, source, inputs, output)
     try:
         return MamdaniEngine(

@@ -618,3 +618,58 @@ def test_fuzzylite_reads_a_height_of_1_as_no_height_and_another_as_a_scale(
     assert from_fll(text.replace(vf, vf + " 1")).infer({"D0": 50.0, "D3": 50.0}).output == (
         pytest.approx(plain, abs=0.05)
     )
+
+
+def _with_d3_last(text: str) -> str:
+    """``text`` with the InputVariable D3 moved to the end, below the RuleBlock."""
+    lines = text.splitlines()
+    start = lines.index("InputVariable: D3")
+    end = next(i for i in range(start + 1, len(lines)) if not lines[i].startswith("  "))
+    return "\n".join(lines[:start] + lines[end:] + lines[start:end]) + "\n"
+
+
+def test_a_rule_naming_an_input_declared_below_it_is_refused_at_its_line() -> None:
+    """fuzzylite 6.0 loads a rule as it reads it: one naming a variable declared further down
+    is logged ("antecedent expected variable …") and dropped. Before, the import took it."""
+    text = _with_d3_last(exported())
+    assert text.index("InputVariable: D3") > text.index("RuleBlock:")
+    first = line_with(text, "rule: if (D3 is VF or D3 is SF)")
+    refused(text, first, "input variable 'D3' is declared below the rule \\(line ")
+
+
+def test_an_input_declared_below_a_rule_that_does_not_name_it_is_read() -> None:
+    rule = Rule((Condition.is_("D0", "VF"),), ("TLB",))
+    inputs = [distance_variable("D0"), distance_variable("D3")]
+    text = _with_d3_last(to_fll(MamdaniEngine(inputs, turn_variable(), [rule])))
+    assert text.index("InputVariable: D3") > text.index("rule: if D0 is VF")
+    engine = from_fll(text)
+    assert [v.name for v in engine.inputs] == ["D0", "D3"]
+    assert engine.rules == (rule,)
+
+
+@pytest.mark.skipif(
+    FUZZYLITE is None, reason="the fuzzylite CLI is not installed (apt-get install fuzzylite)"
+)
+def test_fuzzylite_drops_a_rule_naming_an_input_declared_below_it(tmp_path: Path) -> None:
+    """What the refusal rests on: with D3 declared below the rules, fuzzylite 6.0 fires no
+    rule at D0 = 150, D3 = 50 (only the rule on D3 would), where the file in order turns."""
+    assert FUZZYLITE is not None
+
+    def turn(text: str) -> str:
+        fll, data, out = tmp_path / "e.fll", tmp_path / "in.fld", tmp_path / "out.fld"
+        fll.write_text(text, encoding="utf-8")
+        data.write_text("D0 D3\n150 50\n", encoding="utf-8")
+        subprocess.run(
+            [
+                *(FUZZYLITE, "-i", str(fll), "-of", "fld", "-d", str(data), "-o", str(out)),
+                *("-dheader", "false", "-dinputs", "false"),
+            ],
+            check=True,
+            capture_output=True,
+            timeout=60,
+        )
+        return out.read_text().strip()
+
+    text = exported()
+    assert turn(text) != "nan"
+    assert turn(_with_d3_last(text)) == "nan"
