@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 from html import escape
 from typing import Any
 
-from service.core.rules import frequency_text
+from service.core.rules import failure_label, frequency_text, split_counts
 
 CHAR_W = 7.0  # width of one character of the 12 px monospace font, in px
 LINE_H = 15.0
@@ -70,10 +70,16 @@ def leaf_lines(node: Mapping[str, Any]) -> list[str]:
     ...             "over_general": True})
     ['R4 over-general', 'TSL 2 (0.67)', 'TFW 1 (0.33)', 'cover 3']
 
-    A leaf holding w4 failures (``w4_failures``) lists them after its cover:
+    A leaf holding w4 failures (``w4_failures``) lists them after its cover, and shows the
+    classes its rule gives (``rules.split_counts``: a class's useful examples less its failures,
+    kept while more remain) with their frequencies, as ``GET /rules`` does; its cover is its
+    useful examples:
 
     >>> leaf_lines({"n": 5, "class_counts": {"TSR": 2}, "failed": {"TFW": 3}, "rule": "R2"})
     ['R2', 'TSR', 'cover 2', 'failed TFW 3']
+    >>> leaf_lines({"n": 8, "class_counts": {"TFW": 4, "TSR": 1}, "failed": {"TFW": 3},
+    ...             "rule": "R1"})
+    ['R1', 'TFW 1 (0.50)', 'TSR 1 (0.50)', 'cover 5', 'failed TFW 3']
     >>> leaf_lines({"n": 3, "class_counts": {}, "failed": {"TFW": 3}})
     ['no rule', 'failed TFW 3']
     """
@@ -83,7 +89,10 @@ def leaf_lines(node: Mapping[str, Any]) -> list[str]:
     if failed:
         order = sorted(failed, key=lambda c: (-failed[c], c))
         tail = ["failed " + ", ".join(f"{c} {failed[c]}" for c in order)]
-    n = int(node.get("n", sum(counts.values()))) if not failed else sum(counts.values())
+        labelled = {**counts, **{failure_label(c): k for c, k in failed.items()}}
+        counts, _, n = split_counts(labelled)
+    else:
+        n = int(node.get("n", sum(counts.values())))
     if not counts:
         return ["no rule", *tail] if failed else ["empty leaf", "no examples"]
     head = str(node.get("rule") or "leaf")

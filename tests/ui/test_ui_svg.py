@@ -9,6 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from service.core.knowledge import Experience, KnowledgeBase
+from service.core.knowledge.config import KBConfig
 from service.core.percepts import Percept
 from service.ui.svg import describe_test, leaf_lines, tree_svg
 
@@ -100,6 +101,27 @@ def test_a_leaf_never_rounds_a_share_to_a_certainty_it_is_not() -> None:
     text says ``(>0.99)`` and ``(<0.01)`` (``frequency_text``), and so does the drawing now."""
     lines = leaf_lines({"n": 400, "class_counts": {"TFW": 399, "TSR": 1}, "rule": "R1"})
     assert lines[1:3] == ["TFW 399 (>0.99)", "TSR 1 (<0.01)"]
+
+
+def test_a_leaf_with_w4_failures_shows_the_classes_its_rule_gives() -> None:
+    """A w4 leaf of TFW 2, TSR 1 and 3 failed TFW steps is the rule ``THEN turn is TSR``
+    (a failure cancels a useful example of its class): the leaf read ``TFW 2 (0.67)``,
+    ``TSR 1 (0.33)``, the frequencies of no rule, under the rule's label. Two more useful TFW
+    make the rule ``TFW (0.50) or TSR (0.50)``; the leaf read ``TFW 4 (0.80)``."""
+    kb = KnowledgeBase(KBConfig(w4_failures="learn"))
+    percept = Percept((700, 250, 10, 0, 0, 0), 0.0, wall_side="LE")
+    for action, useful in [("TFW", True), ("TFW", True), ("TSR", True)] + [("TFW", False)] * 3:
+        kb.learn(Experience(percept, action, useful=useful))
+    (rule,) = kb.rules(4)
+    assert (rule.classes, rule.cover) == ({"TSR": 1}, 3)
+    root = kb.tree_json(4)["root"]
+    assert leaf_lines(root) == ["R1", "TSR", "cover 3", "failed TFW 3"]
+    for _ in range(2):
+        kb.learn(Experience(percept, "TFW", useful=True))
+    assert "THEN turn is TFW (0.50) or TSR (0.50)  [cover 5" in kb.rules_text(4, newest=True)
+    assert leaf_lines(kb.tree_json(4)["root"]) == [
+        "R1", "TFW 1 (0.50)", "TSR 1 (0.50)", "cover 5", "failed TFW 3"
+    ]  # fmt: skip
 
 
 def test_tests_are_described() -> None:
