@@ -28,8 +28,8 @@ reads numbers in ASCII decimal/exponent syntax only; an antecedent may hold what
 :class:`~service.core.fuzzy.rules.Rule` holds: ``and`` of propositions and of ``or``s on one
 variable, with or without (redundant) brackets; a term may end in fuzzylite's optional height
 (``Trapezoid a b c d 1``, ``Triangle a b c 1``) when it is 1. Import refuses, naming the line:
-a term of another height (fuzzylite scales the term by it), a rule naming an input variable
-declared below it (fuzzylite drops such a rule), metadata
+a term of another height (fuzzylite scales the term by it), an enabled rule naming an input
+variable declared below it (fuzzylite drops such a rule), metadata
 with unknown keys or mistyped values, a rule's ``weights`` that differ from its lines'
 ``with`` (the lines are what fuzzylite runs), what fuzzylite could not run (``and``/``or``
 under a ``none`` or missing conjunction or disjunction, a resolution below 1, no aggregation,
@@ -836,7 +836,10 @@ def _check_declared_before(rule: Rule, lines: list[_ParsedRule], declared: dict[
     """Every input variable a rule names is declared above the rule's line (``declared``: the
     line of each one's ``InputVariable``). fuzzylite loads a rule when it reads the line: one
     naming a variable declared further down is logged and dropped (it never fires), so taking
-    it would answer otherwise than fuzzylite."""
+    it would answer otherwise than fuzzylite. A disabled rule's lines are comments to
+    fuzzylite, which never reads them: such a rule may stand anywhere."""
+    if not rule.enabled:
+        return
     label = f"rule {rule.name!r}: " if rule.name else ""
     for parsed in lines:
         for name in parsed.variables:

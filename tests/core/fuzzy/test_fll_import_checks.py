@@ -647,6 +647,15 @@ def test_an_input_declared_below_a_rule_that_does_not_name_it_is_read() -> None:
     assert engine.rules == (rule,)
 
 
+def test_a_disabled_rule_naming_an_input_declared_below_it_is_read() -> None:
+    """Its lines are comments, which fuzzylite never reads: nothing to disagree on."""
+    rule = Rule((Condition.is_("D3", "VF"),), ("TLB",), enabled=False)
+    inputs = [distance_variable("D0"), distance_variable("D3")]
+    text = _with_d3_last(to_fll(MamdaniEngine(inputs, turn_variable(), [rule])))
+    assert text.index("InputVariable: D3") > text.index("# rule: if D3 is VF")
+    assert from_fll(text).rules == (rule,)
+
+
 @pytest.mark.skipif(
     FUZZYLITE is None, reason="the fuzzylite CLI is not installed (apt-get install fuzzylite)"
 )
