@@ -223,23 +223,24 @@ class DecisionRecorder:
         with self._flushing:  # one flush at a time: the batches taken stay buffered until written
             with self._guard:
                 pending = list(self._unwritten.items())
-            if not pending:
-                return 0
-            rows = [
-                decisions.NewDecisionBatch(
-                    batch_id,
-                    batch.kb,
-                    0,
-                    len(batch.answers),
-                    orjson.dumps([percept_to_dict(p) for p in batch.percepts]).decode(),
-                    batch.body.decode(),
-                )
-                for batch_id, batch in pending
-            ]
-            written = sum(row.count for row in rows)
-            with self._guard:  # from here on a batch leaving the full buffer may still be written
+                if not pending:
+                    return 0
+                # in the same hold: a batch leaving the full buffer while its row is made (the
+                # percepts serialised, seconds for a large buffer) is still written
                 self._in_flight = {batch_id for batch_id, _ in pending}
             try:
+                rows = [
+                    decisions.NewDecisionBatch(
+                        batch_id,
+                        batch.kb,
+                        0,
+                        len(batch.answers),
+                        orjson.dumps([percept_to_dict(p) for p in batch.percepts]).decode(),
+                        batch.body.decode(),
+                    )
+                    for batch_id, batch in pending
+                ]
+                written = sum(row.count for row in rows)
                 with self.db.write() as conn:  # on failure the batches stay for the next flush
                     end = decisions.insert_batches(conn, rows)
                     _, low = decisions.trim_from(conn, self.retention, end, self._trim_low)

@@ -278,6 +278,31 @@ def test_a_batch_leaving_the_full_buffer_while_it_is_written_is_not_dropped(
     assert (recorder.pending(), recorder.dropped, len(errors)) == (8, 8 if fails else 0, fails)
 
 
+def test_a_batch_leaving_the_full_buffer_while_its_row_is_made_is_not_dropped(
+    database: Database, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The flush marked its batches in flight only after making their rows (serialising the
+    percepts: seconds for a full buffer), so one leaving the full buffer meanwhile counted in
+    ``dropped`` (``fdt_decisions_dropped_total``) though the flush wrote it."""
+    from service.runtime import recorder as recorder_module
+
+    recorder = DecisionRecorder(database, retention=10)
+    first = record(recorder, 8)
+    to_dict = recorder_module.percept_to_dict
+    overflowed: list[Batch] = []
+
+    def recording_meanwhile(p: Percept) -> dict[str, Any]:
+        if not overflowed:  # a /decide on the event loop while the flush makes its rows
+            overflowed.append(record(recorder, 8))
+        return to_dict(p)
+
+    monkeypatch.setattr(recorder_module, "percept_to_dict", recording_meanwhile)
+    assert recorder.flush() == 8
+    assert (recorder.pending(), recorder.dropped) == (8, 0)
+    with database.read() as conn:
+        assert decisions.get_decision(conn, "default", first.ids[7]) is not None
+
+
 def test_a_flush_that_fails_before_writing_leaves_nothing_in_flight(
     database: Database, monkeypatch: pytest.MonkeyPatch
 ) -> None:
