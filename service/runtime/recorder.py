@@ -116,6 +116,12 @@ class DecisionRecorder:
         still buffered (all of that flush's batches too, if its write failed)."""
         self._entropy = ""
         self._entropy_at = 0
+        self._maybe_stored: set[str] = set()
+        """Batches of a flush whose write failed, still buffered: the failure may have come
+        after the commit (a connection lost while PostgreSQL committed), so the next flush asks
+        the store which it holds and writes only the others; their batch ids, already stored,
+        failed every flush (the unique index) and with it the shutdown's, until the full buffer
+        let them go."""
         self._trim_low: int | None = None
         """No stored batch starts below this sequence number (``decisions.trim_from``)."""
 
@@ -240,17 +246,24 @@ class DecisionRecorder:
                     )
                     for batch_id, batch in pending
                 ]
-                written = sum(row.count for row in rows)
                 with self.db.write() as conn:  # on failure the batches stay for the next flush
+                    if maybe_stored := [
+                        r.batch_id for r in rows if r.batch_id in self._maybe_stored
+                    ]:
+                        stored = decisions.stored_batch_ids(conn, maybe_stored)
+                        rows = [r for r in rows if r.batch_id not in stored]
+                    written = sum(row.count for row in rows)
                     end = decisions.insert_batches(conn, rows)
                     _, low = decisions.trim_from(conn, self.retention, end, self._trim_low)
             except BaseException:
                 with self._guard:  # those that left the full buffer meanwhile are lost now
                     self.dropped += self._evicted_in_flight
                     self._evicted_in_flight = 0
+                    self._maybe_stored = {b for b in self._in_flight if b in self._unwritten}
                     self._in_flight = set()
                 raise
             self._trim_low = low
+            self._maybe_stored = set()
             with self._guard:
                 for batch_id, _ in pending:
                     # gone already if it left the full buffer meanwhile: written all the same

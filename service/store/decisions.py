@@ -209,6 +209,24 @@ def _qmark_insert(n: int) -> str:
     return _INSERT_HEAD + ", ".join([_ROW_MARKS] * n)
 
 
+def stored_batch_ids(conn: Connection, batch_ids: Sequence[str]) -> set[str]:
+    """Those of ``batch_ids`` that the store holds (asked ``IDS_PER_QUERY`` at a time)."""
+    out: set[str] = set()
+    for start in range(0, len(batch_ids), IDS_PER_QUERY):
+        chunk = batch_ids[start : start + IDS_PER_QUERY]
+        out.update(
+            str(v)
+            for v in conn.execute(select(TABLE.c.batch_id).where(TABLE.c.batch_id.in_(chunk)))
+            .scalars()
+            .all()
+        )
+    return out
+
+
+IDS_PER_QUERY = 500
+"""Batch ids per ``IN`` list: parameters within SQLite's oldest limit (999)."""
+
+
 def get_batch(conn: Connection, kb: str, batch_id: str) -> StoredDecisionBatch | None:
     r = conn.execute(select(TABLE).where(TABLE.c.kb == kb, TABLE.c.batch_id == batch_id)).first()
     return None if r is None else _batch(r)

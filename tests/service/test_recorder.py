@@ -7,6 +7,8 @@ from __future__ import annotations
 import re
 import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -323,6 +325,77 @@ def test_a_flush_that_fails_before_writing_leaves_nothing_in_flight(
     record(recorder, 8)  # the first 8 leave the full buffer, never written
     assert recorder.flush() == 8
     assert (recorder.pending(), recorder.dropped) == (0, 8)
+
+
+class LostAcknowledgementError(Exception):
+    """What the driver raises when the connection drops while the server commits."""
+
+
+def committed_then_failing(database: Database, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Make the database's next write commit and then raise, as a connection lost during
+    PostgreSQL's ``COMMIT`` does (the client cannot tell whether it committed)."""
+    write = database.write
+
+    @contextmanager
+    def once(*args: Any, **kwargs: Any) -> Iterator[Any]:
+        monkeypatch.setattr(database, "write", write)
+        with write(*args, **kwargs) as conn:
+            yield conn
+        raise LostAcknowledgementError("server closed the connection unexpectedly")
+
+    monkeypatch.setattr(database, "write", once)
+
+
+def test_a_flush_whose_commit_was_not_acknowledged_writes_each_batch_once(
+    database: Database, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A flush that failed after its commit kept its batches buffered, and every later flush
+    inserted them again: the unique index refused the whole flush each time (and at shutdown
+    every buffered decision was dropped). The next flush now writes only those not stored."""
+    recorder = DecisionRecorder(database, retention=100)
+    first = record(recorder, 3)
+    committed_then_failing(database, monkeypatch)
+    with pytest.raises(LostAcknowledgementError):
+        recorder.flush()
+    assert recorder.pending() == 3
+    second = record(recorder, 2)
+    assert recorder.flush() == 2
+    assert (recorder.pending(), recorder.dropped) == (0, 0)
+    with database.read() as conn:
+        assert decisions.count_batches(conn) == 2
+        assert decisions.count_decisions(conn) == 5
+    restarted = DecisionRecorder(database, retention=100)  # from the store
+    assert restarted.find("default", first.ids[2]) == first.expected(2)
+    assert restarted.find("default", second.ids[1]) == second.expected(1)
+    third = record(recorder, 1)  # and the next flushes insert as before
+    assert recorder.flush() == 1
+    assert restarted.find("default", third.ids[0]) == third.expected(0)
+
+
+def test_the_shutdown_flush_after_an_unacknowledged_commit_loses_nothing(
+    database: Database, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    recorder = DecisionRecorder(database, retention=100)
+    record(recorder, 3)
+    committed_then_failing(database, monkeypatch)
+    with pytest.raises(LostAcknowledgementError):
+        recorder.flush()
+    last = record(recorder, 4)
+    assert recorder.flush_at_shutdown() == 4
+    assert recorder.dropped == 0
+    with database.read() as conn:
+        assert decisions.count_decisions(conn) == 7
+        assert decisions.get_decision(conn, "default", last.ids[3]) is not None
+
+
+def test_stored_batch_ids_asks_in_chunks(database: Database) -> None:
+    recorder = DecisionRecorder(database, retention=10_000)
+    made = [record(recorder, 1).batch_id for _ in range(decisions.IDS_PER_QUERY + 3)]
+    recorder.flush()
+    unknown = ["f" * 27, "e" * 27]
+    with database.read() as conn:
+        found = decisions.stored_batch_ids(conn, [*unknown, *made])
+    assert found == set(made)
 
 
 def test_find_many_reads_each_stored_batch_once(
