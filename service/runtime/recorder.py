@@ -27,6 +27,7 @@ import time
 from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
+from datetime import UTC, datetime
 from typing import Any
 
 import orjson
@@ -41,6 +42,11 @@ log = logging.getLogger("fdt.recorder")
 ENTROPY_BYTES = 8 * 4096
 """Random bytes fetched at once for batch ids (over 4000 ids per system call)."""
 RANDOM_DIGITS = decisions.BATCH_ID_DIGITS - 12
+OWN_TIME_AFTER = 1.0
+"""Seconds a batch may wait for its flush and still be stored with the flush's time (one for
+the rows of a flush, bound once: ``decisions.insert_batches``); one that waited longer (the
+store refused writes meanwhile) keeps the time it was recorded: the audit page showed every
+decision of an outage at the time the store came back."""
 _SUFFIXES = tuple(f"{i:05x}" for i in range(4096))
 """The last digits of the first decision ids of a batch, made once."""
 
@@ -90,6 +96,8 @@ class _Batch:
     answers: Sequence[bytes]
     body: bytes
     """The JSON list of ``answers`` (what the store gets)."""
+    at: float
+    """When it was recorded (``time.time()``)."""
 
 
 class DecisionRecorder:
@@ -160,7 +168,7 @@ class DecisionRecorder:
             return
         if body is None:
             body = b"[" + b",".join(answers) + b"]"
-        batch = _Batch(kb, percepts, answers, body)
+        batch = _Batch(kb, percepts, answers, body, time.time())
         with self._guard:
             recent = self._recent
             recent[batch_id] = batch
@@ -235,6 +243,7 @@ class DecisionRecorder:
                 # percepts serialised, seconds for a large buffer) is still written
                 self._in_flight = {batch_id for batch_id, _ in pending}
             try:
+                late = time.time() - OWN_TIME_AFTER
                 rows = [
                     decisions.NewDecisionBatch(
                         batch_id,
@@ -243,6 +252,7 @@ class DecisionRecorder:
                         len(batch.answers),
                         orjson.dumps([percept_to_dict(p) for p in batch.percepts]).decode(),
                         batch.body.decode(),
+                        None if batch.at > late else datetime.fromtimestamp(batch.at, UTC),
                     )
                     for batch_id, batch in pending
                 ]

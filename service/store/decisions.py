@@ -8,7 +8,7 @@ readers get single decisions (``get_decision``, ``recent_decisions``), cut out o
 from __future__ import annotations
 
 import re
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from datetime import datetime
 from typing import Any, cast
@@ -59,7 +59,7 @@ def split_decision_id(value: str) -> tuple[str, int] | None:
 @dataclass(frozen=True, slots=True)
 class NewDecisionBatch:
     """A batch to insert; ``percepts`` and ``answers`` are the JSON texts of two lists of
-    ``count`` items."""
+    ``count`` items; ``created_at`` when its request was answered (None: the insert's time)."""
 
     batch_id: str
     kb: str
@@ -67,6 +67,7 @@ class NewDecisionBatch:
     count: int
     percepts: str
     answers: str
+    created_at: datetime | None = None
 
     def values(self) -> tuple[str, str, int, int, str, str]:
         """The column values, in the order of ``NEW_COLUMNS``."""
@@ -141,8 +142,9 @@ def next_seq(conn: Connection) -> int:
 def insert_batches(
     conn: Connection, batches: Sequence[NewDecisionBatch], *, portable: bool = False
 ) -> int:
-    """Insert batches, their decisions numbered on from the newest stored ones; every batch of
-    one call gets the same ``created_at``. Returns the sequence number after the last.
+    """Insert batches, their decisions numbered on from the newest stored ones; a batch's
+    ``created_at`` is its own, else the insert's (the same for every such batch of one call).
+    Returns the sequence number after the last.
 
     The flushes of several processes take turns: on SQLite every write holds the write lock,
     on PostgreSQL they take the advisory lock ``FLUSH_LOCK`` first. On SQLite (unless
@@ -169,33 +171,40 @@ def insert_batches(
                 {
                     "first_seq": s,
                     **dict(zip(NEW_COLUMNS, b.values(), strict=True)),
-                    "created_at": now,
+                    "created_at": now if b.created_at is None else b.created_at,
                 }
                 for s, b in zip(seqs, batches, strict=True)
             ],
         )
         return seq
-    stamp = _sqlite_stamp(now, dialect)
+    process = _sqlite_bind(dialect)
+    stamp = process(now)
     for start in range(0, len(batches), SQLITE_ROWS_PER_INSERT):
         end = min(start + SQLITE_ROWS_PER_INSERT, len(batches))
         params: list[object] = []
         for i in range(start, end):
-            params += (seqs[i], *batches[i].values(), stamp)
+            b = batches[i]
+            params += (
+                seqs[i],
+                *b.values(),
+                stamp if b.created_at is None else process(b.created_at),
+            )
         conn.exec_driver_sql(_qmark_insert(end - start), tuple(params))
     return seq
 
 
-def _sqlite_stamp(now: datetime, dialect: Any) -> object:
-    """``now`` as SQLAlchemy binds it for the column on this dialect: the bind processor of the
+def _sqlite_bind(dialect: Any) -> Callable[[datetime], object]:
+    """A time as SQLAlchemy binds it for the column on this dialect: the bind processor of the
     column type's dialect implementation (SQLite's ``DATETIME`` writes ``2026-12-15
     16:22:44.154118``, the text every other insert of the table stores, through SQLAlchemy),
-    made and applied once per insert, not once per row; ``now`` itself where the dialect has none.
+    made once per insert, not once per row (and applied once to the insert's own time); the
+    time itself where the dialect has none.
 
     (Before 2026-12-15 this asked the generic ``DateTime`` type, which has no processor, and
     fell back to the driver's adapter, which wrote ``…+00:00``: rows of two formats. Both read
     back as the same time.)"""
     process = TABLE.c.created_at.type.dialect_impl(dialect).bind_processor(dialect)
-    return now if process is None else process(now)
+    return (lambda t: t) if process is None else cast(Callable[[datetime], object], process)
 
 
 ROW_COLUMNS = ("first_seq", *NEW_COLUMNS, "created_at")

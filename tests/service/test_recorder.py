@@ -398,6 +398,47 @@ def test_stored_batch_ids_asks_in_chunks(database: Database) -> None:
     assert found == set(made)
 
 
+def test_a_batch_written_late_keeps_the_time_it_was_recorded(
+    database: Database, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Every row of a flush was stored with the flush's time: the decisions buffered while the
+    store refused writes showed on the audit page (``/ui/decisions``) at the time it came back.
+    A batch that waited over ``OWN_TIME_AFTER`` keeps its own; the others share the flush's."""
+    from datetime import UTC, datetime
+    from types import SimpleNamespace
+
+    from service.runtime import recorder as recorder_module
+    from service.ui import queries
+
+    recorded = datetime(2026, 12, 16, 7, 0, 1, 250000, tzinfo=UTC)
+    flushed = datetime(2026, 12, 16, 7, 10, 0, tzinfo=UTC)
+    clock = SimpleNamespace(time=recorded.timestamp, time_ns=time.time_ns)
+    monkeypatch.setattr(recorder_module, "time", clock)
+    monkeypatch.setattr(decisions.models, "utcnow", lambda: flushed)
+    recorder = DecisionRecorder(database, retention=100)
+    during_outage = [record(recorder, 2), record(recorder, 1)]
+    clock.time = (flushed.timestamp() - 0.1).__float__  # recorded just before the flush
+    just_now = record(recorder, 1)
+    clock.time = flushed.timestamp
+    assert recorder.flush() == 4
+    with database.read() as conn:
+        times = {
+            b.batch_id: b.created_at
+            for b in (
+                decisions.get_batch(conn, "default", x.batch_id) for x in [*during_outage, just_now]
+            )
+            if b is not None
+        }
+    assert times == {
+        during_outage[0].batch_id: recorded,
+        during_outage[1].batch_id: recorded,
+        just_now.batch_id: flushed,
+    }
+    shown = {d.decision_id: d.created_at for d in queries.recent_decisions(database, "default")}
+    assert shown[during_outage[0].ids[1]] == recorded
+    assert shown[just_now.ids[0]] == flushed
+
+
 def test_find_many_reads_each_stored_batch_once(
     database: Database, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -519,10 +560,11 @@ def test_bulk_insert_stores_what_the_sqlalchemy_path_stores(database: Database) 
 def test_bulk_insert_stores_the_time_as_sqlalchemy_binds_it(
     sqlite_database: Database, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """On SQLite the bulk insert binds the batches' one time once (``_sqlite_stamp``) instead of
+    """On SQLite the bulk insert binds the batches' one time once (``_sqlite_bind``) instead of
     in every row: the stored text is SQLAlchemy's for the column (what its own insert stores,
     no ``+00:00``: the driver's adapter, used before 2026-12-15, wrote that), and every row of
-    a call holds it (SQLite only: on PostgreSQL SQLAlchemy's insert runs)."""
+    a call holds it (SQLite only: on PostgreSQL SQLAlchemy's insert runs), but for a batch of
+    its own time (one written late), bound as SQLAlchemy binds it too."""
     database = sqlite_database
     from datetime import UTC, datetime
 
@@ -532,10 +574,12 @@ def test_bulk_insert_stores_the_time_as_sqlalchemy_binds_it(
     batches = [
         decisions.NewDecisionBatch(f"{i:027x}", "default", 0, 1, "[{}]", "[{}]") for i in range(n)
     ]
+    own = datetime(2026, 12, 15, 10, 0, 0, 5, tzinfo=UTC)
+    late = decisions.NewDecisionBatch("f" * 27, "default", 0, 1, "[{}]", "[{}]", own)
     with database.write() as conn:
-        decisions.insert_batches(conn, batches)
-        stored = {
-            row[0]
-            for row in conn.exec_driver_sql("SELECT created_at FROM decision_batches").fetchall()
-        }
-    assert stored == {"2026-12-15 11:02:03.456789"}
+        decisions.insert_batches(conn, [*batches[:50], late, *batches[50:]])
+        stored = dict(
+            conn.exec_driver_sql("SELECT batch_id, created_at FROM decision_batches").fetchall()
+        )
+    assert stored.pop(late.batch_id) == "2026-12-15 10:00:00.000005"
+    assert set(stored.values()) == {"2026-12-15 11:02:03.456789"}
