@@ -27,6 +27,7 @@ import time
 from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
+from datetime import UTC, datetime
 from typing import Any
 
 import orjson
@@ -41,6 +42,11 @@ log = logging.getLogger("fdt.recorder")
 ENTROPY_BYTES = 8 * 4096
 """Random bytes fetched at once for batch ids (over 4000 ids per system call)."""
 RANDOM_DIGITS = decisions.BATCH_ID_DIGITS - 12
+OWN_TIME_AFTER = 1.0
+"""Seconds a batch may wait for its flush and still be stored with the flush's time (one for
+the rows of a flush, bound once: ``decisions.insert_batches``); one that waited longer (the
+store refused writes meanwhile) keeps the time it was recorded: the audit page showed every
+decision of an outage at the time the store came back."""
 _SUFFIXES = tuple(f"{i:05x}" for i in range(4096))
 """The last digits of the first decision ids of a batch, made once."""
 
@@ -90,6 +96,8 @@ class _Batch:
     answers: Sequence[bytes]
     body: bytes
     """The JSON list of ``answers`` (what the store gets)."""
+    at: float
+    """When it was recorded (``time.time()``)."""
 
 
 class DecisionRecorder:
@@ -116,6 +124,12 @@ class DecisionRecorder:
         still buffered (all of that flush's batches too, if its write failed)."""
         self._entropy = ""
         self._entropy_at = 0
+        self._maybe_stored: set[str] = set()
+        """Batches of a flush whose write failed, still buffered: the failure may have come
+        after the commit (a connection lost while PostgreSQL committed), so the next flush asks
+        the store which it holds and writes only the others; their batch ids, already stored,
+        failed every flush (the unique index) and with it the shutdown's, until the full buffer
+        let them go."""
         self._trim_low: int | None = None
         """No stored batch starts below this sequence number (``decisions.trim_from``)."""
 
@@ -154,7 +168,7 @@ class DecisionRecorder:
             return
         if body is None:
             body = b"[" + b",".join(answers) + b"]"
-        batch = _Batch(kb, percepts, answers, body)
+        batch = _Batch(kb, percepts, answers, body, time.time())
         with self._guard:
             recent = self._recent
             recent[batch_id] = batch
@@ -223,33 +237,43 @@ class DecisionRecorder:
         with self._flushing:  # one flush at a time: the batches taken stay buffered until written
             with self._guard:
                 pending = list(self._unwritten.items())
-            if not pending:
-                return 0
-            rows = [
-                decisions.NewDecisionBatch(
-                    batch_id,
-                    batch.kb,
-                    0,
-                    len(batch.answers),
-                    orjson.dumps([percept_to_dict(p) for p in batch.percepts]).decode(),
-                    batch.body.decode(),
-                )
-                for batch_id, batch in pending
-            ]
-            written = sum(row.count for row in rows)
-            with self._guard:  # from here on a batch leaving the full buffer may still be written
+                if not pending:
+                    return 0
+                # in the same hold: a batch leaving the full buffer while its row is made (the
+                # percepts serialised, seconds for a large buffer) is still written
                 self._in_flight = {batch_id for batch_id, _ in pending}
             try:
+                late = time.time() - OWN_TIME_AFTER
+                rows = [
+                    decisions.NewDecisionBatch(
+                        batch_id,
+                        batch.kb,
+                        0,
+                        len(batch.answers),
+                        orjson.dumps([percept_to_dict(p) for p in batch.percepts]).decode(),
+                        batch.body.decode(),
+                        None if batch.at > late else datetime.fromtimestamp(batch.at, UTC),
+                    )
+                    for batch_id, batch in pending
+                ]
                 with self.db.write() as conn:  # on failure the batches stay for the next flush
+                    if maybe_stored := [
+                        r.batch_id for r in rows if r.batch_id in self._maybe_stored
+                    ]:
+                        stored = decisions.stored_batch_ids(conn, maybe_stored)
+                        rows = [r for r in rows if r.batch_id not in stored]
+                    written = sum(row.count for row in rows)
                     end = decisions.insert_batches(conn, rows)
                     _, low = decisions.trim_from(conn, self.retention, end, self._trim_low)
             except BaseException:
                 with self._guard:  # those that left the full buffer meanwhile are lost now
                     self.dropped += self._evicted_in_flight
                     self._evicted_in_flight = 0
+                    self._maybe_stored = {b for b in self._in_flight if b in self._unwritten}
                     self._in_flight = set()
                 raise
             self._trim_low = low
+            self._maybe_stored = set()
             with self._guard:
                 for batch_id, _ in pending:
                     # gone already if it left the full buffer meanwhile: written all the same

@@ -7,6 +7,8 @@ from __future__ import annotations
 import re
 import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -278,6 +280,31 @@ def test_a_batch_leaving_the_full_buffer_while_it_is_written_is_not_dropped(
     assert (recorder.pending(), recorder.dropped, len(errors)) == (8, 8 if fails else 0, fails)
 
 
+def test_a_batch_leaving_the_full_buffer_while_its_row_is_made_is_not_dropped(
+    database: Database, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The flush marked its batches in flight only after making their rows (serialising the
+    percepts: seconds for a full buffer), so one leaving the full buffer meanwhile counted in
+    ``dropped`` (``fdt_decisions_dropped_total``) though the flush wrote it."""
+    from service.runtime import recorder as recorder_module
+
+    recorder = DecisionRecorder(database, retention=10)
+    first = record(recorder, 8)
+    to_dict = recorder_module.percept_to_dict
+    overflowed: list[Batch] = []
+
+    def recording_meanwhile(p: Percept) -> dict[str, Any]:
+        if not overflowed:  # a /decide on the event loop while the flush makes its rows
+            overflowed.append(record(recorder, 8))
+        return to_dict(p)
+
+    monkeypatch.setattr(recorder_module, "percept_to_dict", recording_meanwhile)
+    assert recorder.flush() == 8
+    assert (recorder.pending(), recorder.dropped) == (8, 0)
+    with database.read() as conn:
+        assert decisions.get_decision(conn, "default", first.ids[7]) is not None
+
+
 def test_a_flush_that_fails_before_writing_leaves_nothing_in_flight(
     database: Database, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -298,6 +325,118 @@ def test_a_flush_that_fails_before_writing_leaves_nothing_in_flight(
     record(recorder, 8)  # the first 8 leave the full buffer, never written
     assert recorder.flush() == 8
     assert (recorder.pending(), recorder.dropped) == (0, 8)
+
+
+class LostAcknowledgementError(Exception):
+    """What the driver raises when the connection drops while the server commits."""
+
+
+def committed_then_failing(database: Database, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Make the database's next write commit and then raise, as a connection lost during
+    PostgreSQL's ``COMMIT`` does (the client cannot tell whether it committed)."""
+    write = database.write
+
+    @contextmanager
+    def once(*args: Any, **kwargs: Any) -> Iterator[Any]:
+        monkeypatch.setattr(database, "write", write)
+        with write(*args, **kwargs) as conn:
+            yield conn
+        raise LostAcknowledgementError("server closed the connection unexpectedly")
+
+    monkeypatch.setattr(database, "write", once)
+
+
+def test_a_flush_whose_commit_was_not_acknowledged_writes_each_batch_once(
+    database: Database, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A flush that failed after its commit kept its batches buffered, and every later flush
+    inserted them again: the unique index refused the whole flush each time (and at shutdown
+    every buffered decision was dropped). The next flush now writes only those not stored."""
+    recorder = DecisionRecorder(database, retention=100)
+    first = record(recorder, 3)
+    committed_then_failing(database, monkeypatch)
+    with pytest.raises(LostAcknowledgementError):
+        recorder.flush()
+    assert recorder.pending() == 3
+    second = record(recorder, 2)
+    assert recorder.flush() == 2
+    assert (recorder.pending(), recorder.dropped) == (0, 0)
+    with database.read() as conn:
+        assert decisions.count_batches(conn) == 2
+        assert decisions.count_decisions(conn) == 5
+    restarted = DecisionRecorder(database, retention=100)  # from the store
+    assert restarted.find("default", first.ids[2]) == first.expected(2)
+    assert restarted.find("default", second.ids[1]) == second.expected(1)
+    third = record(recorder, 1)  # and the next flushes insert as before
+    assert recorder.flush() == 1
+    assert restarted.find("default", third.ids[0]) == third.expected(0)
+
+
+def test_the_shutdown_flush_after_an_unacknowledged_commit_loses_nothing(
+    database: Database, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    recorder = DecisionRecorder(database, retention=100)
+    record(recorder, 3)
+    committed_then_failing(database, monkeypatch)
+    with pytest.raises(LostAcknowledgementError):
+        recorder.flush()
+    last = record(recorder, 4)
+    assert recorder.flush_at_shutdown() == 4
+    assert recorder.dropped == 0
+    with database.read() as conn:
+        assert decisions.count_decisions(conn) == 7
+        assert decisions.get_decision(conn, "default", last.ids[3]) is not None
+
+
+def test_stored_batch_ids_asks_in_chunks(database: Database) -> None:
+    recorder = DecisionRecorder(database, retention=10_000)
+    made = [record(recorder, 1).batch_id for _ in range(decisions.IDS_PER_QUERY + 3)]
+    recorder.flush()
+    unknown = ["f" * 27, "e" * 27]
+    with database.read() as conn:
+        found = decisions.stored_batch_ids(conn, [*unknown, *made])
+    assert found == set(made)
+
+
+def test_a_batch_written_late_keeps_the_time_it_was_recorded(
+    database: Database, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Every row of a flush was stored with the flush's time: the decisions buffered while the
+    store refused writes showed on the audit page (``/ui/decisions``) at the time it came back.
+    A batch that waited over ``OWN_TIME_AFTER`` keeps its own; the others share the flush's."""
+    from datetime import UTC, datetime
+    from types import SimpleNamespace
+
+    from service.runtime import recorder as recorder_module
+    from service.ui import queries
+
+    recorded = datetime(2026, 12, 16, 7, 0, 1, 250000, tzinfo=UTC)
+    flushed = datetime(2026, 12, 16, 7, 10, 0, tzinfo=UTC)
+    clock = SimpleNamespace(time=recorded.timestamp, time_ns=time.time_ns)
+    monkeypatch.setattr(recorder_module, "time", clock)
+    monkeypatch.setattr(decisions.models, "utcnow", lambda: flushed)
+    recorder = DecisionRecorder(database, retention=100)
+    during_outage = [record(recorder, 2), record(recorder, 1)]
+    clock.time = (flushed.timestamp() - 0.1).__float__  # recorded just before the flush
+    just_now = record(recorder, 1)
+    clock.time = flushed.timestamp
+    assert recorder.flush() == 4
+    with database.read() as conn:
+        times = {
+            b.batch_id: b.created_at
+            for b in (
+                decisions.get_batch(conn, "default", x.batch_id) for x in [*during_outage, just_now]
+            )
+            if b is not None
+        }
+    assert times == {
+        during_outage[0].batch_id: recorded,
+        during_outage[1].batch_id: recorded,
+        just_now.batch_id: flushed,
+    }
+    shown = {d.decision_id: d.created_at for d in queries.recent_decisions(database, "default")}
+    assert shown[during_outage[0].ids[1]] == recorded
+    assert shown[just_now.ids[0]] == flushed
 
 
 def test_find_many_reads_each_stored_batch_once(
@@ -421,10 +560,11 @@ def test_bulk_insert_stores_what_the_sqlalchemy_path_stores(database: Database) 
 def test_bulk_insert_stores_the_time_as_sqlalchemy_binds_it(
     sqlite_database: Database, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """On SQLite the bulk insert binds the batches' one time once (``_sqlite_stamp``) instead of
+    """On SQLite the bulk insert binds the batches' one time once (``_sqlite_bind``) instead of
     in every row: the stored text is SQLAlchemy's for the column (what its own insert stores,
     no ``+00:00``: the driver's adapter, used before 2026-12-15, wrote that), and every row of
-    a call holds it (SQLite only: on PostgreSQL SQLAlchemy's insert runs)."""
+    a call holds it (SQLite only: on PostgreSQL SQLAlchemy's insert runs), but for a batch of
+    its own time (one written late), bound as SQLAlchemy binds it too."""
     database = sqlite_database
     from datetime import UTC, datetime
 
@@ -434,10 +574,12 @@ def test_bulk_insert_stores_the_time_as_sqlalchemy_binds_it(
     batches = [
         decisions.NewDecisionBatch(f"{i:027x}", "default", 0, 1, "[{}]", "[{}]") for i in range(n)
     ]
+    own = datetime(2026, 12, 15, 10, 0, 0, 5, tzinfo=UTC)
+    late = decisions.NewDecisionBatch("f" * 27, "default", 0, 1, "[{}]", "[{}]", own)
     with database.write() as conn:
-        decisions.insert_batches(conn, batches)
-        stored = {
-            row[0]
-            for row in conn.exec_driver_sql("SELECT created_at FROM decision_batches").fetchall()
-        }
-    assert stored == {"2026-12-15 11:02:03.456789"}
+        decisions.insert_batches(conn, [*batches[:50], late, *batches[50:]])
+        stored = dict(
+            conn.exec_driver_sql("SELECT batch_id, created_at FROM decision_batches").fetchall()
+        )
+    assert stored.pop(late.batch_id) == "2026-12-15 10:00:00.000005"
+    assert set(stored.values()) == {"2026-12-15 11:02:03.456789"}
