@@ -1,7 +1,12 @@
 #!/bin/sh
 # FDT Navigator container entrypoint (also runs unchanged outside a container).
 #
-# First, empty FDT_* variables are dropped (an empty setting means its default, below).
+# An FDT_* variable set but empty means its default, as an unset one does: docker-compose.yml
+# passes each setting through from the host, and an `.env` line left empty (FDT_MAX_BATCH=)
+# reaches the container as the empty string. The settings themselves take it so (service/
+# settings.py, env_ignore_empty), this script's own defaults below use ${NAME:=default}, which
+# fills in an empty value too, and so do the tools in deploy/ (healthcheck.py's FDT_PORT);
+# FDT_DATABASE_URL alone is refused empty, by name (by the settings and sqlite_backup.py).
 # With no arguments: bring the schema to the newest revision (Alembic owns the schema,
 # DESIGN §5; a schema already past it, a later release's, is left as it is), check once that
 # the store would start (python -m service.runtime.verify: exit 3 and one line when the start
@@ -17,17 +22,6 @@ set -eu
 # the interpreter of the service's packages: python3 on PATH (the image's venv; a host may have
 # no plain "python"), else python
 PYTHON=$(command -v python3 || command -v python || echo python3)
-
-# An empty FDT_* variable counts as unset: docker-compose.yml passes each setting through from the
-# host, and an `.env` line left empty (FDT_MAX_BATCH=) reached the container as the empty string,
-# which the settings refuse (or, FDT_HOST, take as given) instead of using the default. Dropped
-# here, before anything reads them. Not FDT_DATABASE_URL: an empty one stays refused rather than
-# falling back to a default file inside the container.
-for name in $("$PYTHON" -I -c 'import os, re
-print(*(k for k, v in os.environ.items()
-        if not v and re.fullmatch("FDT_[A-Z0-9_]+", k) and k != "FDT_DATABASE_URL"))'); do
-    unset "$name"
-done
 
 # The folder holding alembic.ini: /app in the image, the checkout when run from a clone.
 APP_DIR=$(CDPATH='' cd -- "$(dirname -- "$0")/.." && pwd)

@@ -112,7 +112,15 @@ def sqlite_uri(path: Path, mode: str) -> str:
 
 
 def database_from(environ: Mapping[str, str], override: str | None) -> Path:
-    """``--database`` if given, else ``FDT_DATABASE_URL``, else the service default."""
+    """``--database`` if given, else ``FDT_DATABASE_URL``, else the service default.
+
+    An empty ``FDT_DATABASE_URL`` is refused, as the service refuses it: taken for unset, it
+    backed up, or restored over, ``./data/fdt.sqlite3`` of the working folder (``/app/data``
+    in the image), not the database the service was told about."""
+    if not override and environ.get("FDT_DATABASE_URL") == "":
+        raise BackupError(
+            "FDT_DATABASE_URL is empty: set it to the service's sqlite:/// URL, or give --database"
+        )
     return sqlite_path(override or environ.get("FDT_DATABASE_URL") or DEFAULT_DATABASE_URL)
 
 

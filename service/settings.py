@@ -1,6 +1,8 @@
 """Every knob of the service, read from ``FDT_*`` environment variables (DESIGN §2, §5).
 
-``Settings()`` reads the environment; tests pass keyword arguments instead. Tokens use the compact
+``Settings()`` reads the environment; tests pass keyword arguments instead. A variable set but
+empty (``FDT_MAX_BATCH=``, as an ``.env`` line left empty gives it) means the setting's default,
+as an unset one does, except ``FDT_DATABASE_URL``, which is refused empty. Tokens use the compact
 form ``FDT_TOKENS="tokenA:read,write;tokenB:admin"`` (``;`` between tokens, ``,`` between scopes).
 Scopes are ordered ``read < write < admin``: a token holds its listed scopes and every lower one.
 
@@ -21,7 +23,8 @@ from pathlib import Path
 from typing import Literal
 
 from pydantic import Field, ValidationError, field_validator
-from pydantic_settings import BaseSettings, SettingsConfigDict
+from pydantic.fields import FieldInfo
+from pydantic_settings import BaseSettings, PydanticBaseSettingsSource, SettingsConfigDict
 
 from service.store.urls import database_url_problem, sqlite_file
 
@@ -102,10 +105,29 @@ larger one as 0, no wait at all, and PostgreSQL refuses it ("Value exceeds integ
 write transaction or every connection failing."""
 
 
+class _EmptyDatabaseUrl(PydanticBaseSettingsSource):
+    """``FDT_DATABASE_URL`` set but empty, which ``env_ignore_empty`` would drop, as the empty
+    string: refused by name (``Settings._database_on_disk``) rather than taken for the default
+    ``./data/fdt.sqlite3``, a file in whatever folder the process runs in (inside the image,
+    outside its volume). Read as the environment source reads names, whatever their case."""
+
+    def get_field_value(self, field: FieldInfo, field_name: str) -> tuple[object, str, bool]:
+        return None, field_name, False  # not used: __call__ answers for the one field
+
+    def __call__(self) -> dict[str, object]:
+        empty = any(k.upper() == "FDT_DATABASE_URL" and v == "" for k, v in os.environ.items())
+        return {"database_url": ""} if empty else {}
+
+
 class Settings(BaseSettings):
     """Service configuration; every field is the env var ``FDT_<NAME>`` (docs/configuration.md)."""
 
-    model_config = SettingsConfigDict(env_prefix="FDT_", extra="ignore", frozen=True)
+    # env_ignore_empty: an empty variable counts as unset (pydantic-settings drops it before
+    # parsing), so FDT_MAX_BATCH= is 256 and FDT_HOST= is 127.0.0.1 for every program that reads
+    # the settings, not only under deploy/entrypoint.sh (which used to drop them itself)
+    model_config = SettingsConfigDict(
+        env_prefix="FDT_", extra="ignore", frozen=True, env_ignore_empty=True
+    )
 
     database_url: str = "sqlite:///./data/fdt.sqlite3"
     auto_migrate: bool | None = None
@@ -133,10 +155,23 @@ class Settings(BaseSettings):
     workers: int = Field(1, ge=1)
     metrics_dir: Path | None = None
 
+    @classmethod
+    def settings_customise_sources(
+        cls,
+        settings_cls: type[BaseSettings],
+        init_settings: PydanticBaseSettingsSource,
+        env_settings: PydanticBaseSettingsSource,
+        dotenv_settings: PydanticBaseSettingsSource,
+        file_secret_settings: PydanticBaseSettingsSource,
+    ) -> tuple[PydanticBaseSettingsSource, ...]:
+        """The default sources, with an empty ``FDT_DATABASE_URL`` kept (``_EmptyDatabaseUrl``)."""
+        empty_url = _EmptyDatabaseUrl(settings_cls)
+        return init_settings, empty_url, env_settings, dotenv_settings, file_secret_settings
+
     @field_validator("metrics_dir", mode="before")
     @classmethod
     def _metrics_dir_unset(cls, value: object) -> object:
-        """``FDT_METRICS_DIR=`` (empty, as an ``.env`` line may leave it) means unset."""
+        """``metrics_dir=""`` means unset, as ``FDT_METRICS_DIR=`` (empty) does."""
         return None if value == "" else value
 
     @field_validator("tokens")
@@ -152,6 +187,12 @@ class Settings(BaseSettings):
         on, is refused here, by name (it failed at engine creation with a traceback). So is
         in-memory SQLite: it gives every connection its own empty database, and the service
         opens several (writer, readers, the decision flush)."""
+        if not value.strip():
+            raise ValueError(
+                "FDT_DATABASE_URL: empty; give the store's URL, e.g. sqlite:///./data/fdt.sqlite3 "
+                "or postgresql+psycopg://user@host/db (unlike the other settings, an empty one is "
+                "not taken for its default: the store would be a file in the working folder)"
+            )
         problem = database_url_problem(value)
         if problem is not None:
             raise ValueError(problem)  # the URL is not echoed: it may hold a password
@@ -227,6 +268,12 @@ def unknown_variables(environ: Mapping[str, str]) -> list[str]:
     database the service does not write. A misspelling in lower case (``fdt_token``) is refused
     as ``FDT_TOKEN`` is.
 
+    A variable set but empty is let through, whatever its name: empty, it counts as unset, as
+    an empty setting does (``env_ignore_empty``), so it changes nothing it could have meant.
+
+    >>> unknown_variables({"FDT_TOKEN": "", "fdt_port": ""})
+    []
+
     >>> environ = {"FDT_Port": "9000", "fdt_token": "x", "fdt_app_dir": "/"}
     >>> for problem in unknown_variables(environ):
     ...     print(problem)
@@ -241,6 +288,8 @@ def unknown_variables(environ: Mapping[str, str]) -> list[str]:
     for name in sorted(environ):
         upper = name.upper()
         if not upper.startswith("FDT_") or name in known or name.startswith(NOT_SETTING_PREFIXES):
+            continue
+        if environ[name] == "":
             continue
         if upper in settings:
             problems.append(f"{name} is not written as the setting is: write it {upper}")

@@ -124,3 +124,16 @@ def test_serve_bounds_the_graceful_shutdown_as_the_entrypoint_does(kit) -> None:
     decisions) until it was killed. The image's entrypoint gives it 8 s; so does ``make serve``."""
     argv = serve_command(kit)
     assert option(argv, "--timeout-graceful-shutdown") == "8"
+
+
+def test_serve_takes_an_empty_host_port_workers_and_log_level_for_unset(kit) -> None:
+    """An ``.env`` of empty lines sourced into the shell: ``make serve`` binds and logs with the
+    defaults (make's ``$(or …)`` skips an empty value), as the settings and the entrypoint take
+    an empty setting for unset, so the uvicorn flags agree with what the service reads."""
+    argv = serve_command(kit, FDT_HOST="", FDT_PORT="", FDT_WORKERS="", FDT_LOG_LEVEL="")
+    assert (option(argv, "--host"), option(argv, "--port"), option(argv, "--workers")) == (
+        "127.0.0.1",
+        "8000",
+        "1",
+    )
+    assert option(argv, "--log-level") == "info"

@@ -249,6 +249,29 @@ def test_a_refused_url_is_named_by_its_scheme_only(tmp_path: Path, given_as: str
         assert secret not in result.stderr + result.stdout
 
 
+@pytest.mark.parametrize("command", ["backup", "restore"])
+def test_an_empty_database_url_is_refused_not_taken_for_the_default(
+    tmp_path: Path, command: str
+) -> None:
+    """``FDT_DATABASE_URL=`` (empty) is refused as the service refuses it: taken for unset, the
+    tool backed up, or restored over, ``./data/fdt.sqlite3`` of its working folder."""
+    default = tmp_path / "data" / "fdt.sqlite3"
+    default.parent.mkdir()
+    make_database(default, rows=2)
+    backup_file = tmp_path / "b.sqlite3"
+    if command == "restore":
+        make_database(backup_file, rows=5)
+    env = {"PATH": str(Path(sys.executable).parent), "FDT_DATABASE_URL": ""}
+    result = run_tool(command, str(backup_file), env=env, cwd=tmp_path)
+    assert result.returncode == 1
+    assert result.stderr.strip() == (
+        f"{command} failed: FDT_DATABASE_URL is empty: set it to the service's sqlite:/// URL, "
+        "or give --database"
+    )
+    assert committed(default) == 2
+    assert (command == "restore") == backup_file.exists()  # no backup was written
+
+
 def test_missing_database_and_existing_backup_are_refused(tmp_path: Path) -> None:
     missing = run_tool("backup", str(tmp_path / "b.sqlite3"), database=tmp_path / "nope.sqlite3")
     assert missing.returncode == 1

@@ -18,6 +18,7 @@ from service.settings import (
     Settings,
     SettingsError,
     parse_tokens,
+    setting_names,
     settings_from_env,
     unknown_variables,
 )
@@ -81,7 +82,7 @@ def test_in_memory_sqlite_is_refused_by_name(url: str) -> None:
     ("url", "rule"),
     [
         ("not a url", "not a SQLAlchemy URL"),
-        ("", "not a SQLAlchemy URL"),
+        ("", "empty; give the store's URL"),  # it said "not a SQLAlchemy URL"
         ("postgresql://fdt:hunter2@db:five432/fdt", "not a SQLAlchemy URL"),
         ("postgresql+nodriver://fdt:hunter2@db/fdt", "names another database or driver"),
         ("postgresql+psycopg2://fdt:hunter2@db/fdt", "names another database or driver"),
@@ -223,6 +224,12 @@ BAD_ENVIRONMENTS = {
     "url-driver": (
         {"FDT_DATABASE_URL": "postgresql+nodriver://fdt:hunter2@db/fdt"},
         "FDT_DATABASE_URL: the store runs on SQLite",
+    ),
+    # empty, the one setting not taken for its default (./data/fdt.sqlite3, in any folder);
+    # it said "not a SQLAlchemy URL"
+    "url-empty": (
+        {"FDT_DATABASE_URL": ""},
+        "FDT_DATABASE_URL: empty; give the store's URL, e.g. sqlite:///./data/fdt.sqlite3",
     ),
     # a misspelled setting was ignored: authentication stayed off, with only a warning
     "misspelled": (
@@ -411,5 +418,91 @@ def test_every_fdt_variable_the_project_names_is_a_setting_or_let_through() -> N
             text = path.read_text(encoding="utf-8", errors="replace")
             named |= set(re.findall(r"\bFDT_[A-Z0-9]+(?:_[A-Z0-9]+)*\b", text))
     assert {"FDT_LB_API_1", "FDT_APP_DIR"} <= named  # the scan found them
-    refused = unknown_variables(dict.fromkeys(named - PASSED_ON, ""))
+    refused = unknown_variables(dict.fromkeys(named - PASSED_ON, "1"))  # empty ones pass anyway
     assert refused == []
+
+
+EVERY_SETTING_EMPTY = dict.fromkeys(setting_names()[1:], "")
+"""Every setting but ``FDT_DATABASE_URL`` (first) set and empty, as an ``.env`` file whose lines
+are left empty gives them through docker-compose.yml."""
+
+
+def test_a_setting_left_empty_means_its_default(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    """``FDT_MAX_BATCH=`` was refused (``Input should be a valid integer``, 17 settings so) and
+    ``FDT_HOST=`` taken as the empty host, except under deploy/entrypoint.sh, which dropped them
+    itself; now the settings take an empty one for unset, everywhere."""
+    url = f"sqlite:///{tmp_path / 'fdt.sqlite3'}"
+    for name, value in EVERY_SETTING_EMPTY.items():
+        monkeypatch.setenv(name, value)
+    monkeypatch.setenv("FDT_DATABASE_URL", url)
+    settings = settings_from_env()
+    assert settings == Settings(database_url=url)
+    assert (settings.host, settings.max_batch, settings.auto_migrate) == ("127.0.0.1", 256, None)
+    assert Settings() == settings  # Settings() itself, not only settings_from_env
+
+
+@pytest.mark.parametrize("value", ["", " "])
+def test_an_empty_database_url_is_refused_by_name_not_taken_for_the_default(
+    value: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("FDT_DATABASE_URL", value)
+    with pytest.raises(SettingsError) as caught:
+        settings_from_env()
+    assert str(caught.value) == (
+        "invalid configuration: FDT_DATABASE_URL: empty; give the store's URL, e.g. "
+        "sqlite:///./data/fdt.sqlite3 or postgresql+psycopg://user@host/db (unlike the other "
+        "settings, an empty one is not taken for its default: the store would be a file in the "
+        "working folder)"
+    )
+    with pytest.raises(ValidationError, match="FDT_DATABASE_URL: empty"):
+        Settings()
+    with pytest.raises(ValidationError, match="FDT_DATABASE_URL: empty"):
+        Settings(database_url="")
+    # given, the keyword wins over the environment, as for every setting
+    assert Settings(database_url="sqlite:///x.sqlite3").database_url == "sqlite:///x.sqlite3"
+
+
+def test_an_empty_variable_that_is_no_setting_is_let_through(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Empty, it counts as unset and changes nothing, whatever name it has; the entrypoint,
+    which dropped every empty ``FDT_*`` variable, never refused one either."""
+    monkeypatch.setenv("FDT_TOKEN", "")
+    monkeypatch.setenv("fdt_port", "")
+    assert settings_from_env() == Settings()
+    monkeypatch.setenv("FDT_TOKEN", "ops:admin")  # set, it is refused as before
+    with pytest.raises(SettingsError, match="FDT_TOKEN is not a setting"):
+        settings_from_env()
+
+
+@pytest.mark.parametrize(
+    "command",
+    [["alembic", "upgrade", "head"], ["service.runtime.verify"]],
+    ids=["alembic", "verify"],
+)
+def test_programs_start_with_every_setting_left_empty(command: list[str], tmp_path: Path) -> None:
+    """``make serve``'s first two commands (and the entrypoint's) with an ``.env`` of empty
+    lines sourced into the shell: each exited 2, ``fdt: invalid configuration: FDT_AUTO_MIGRATE:
+    Input should be a valid boolean ...`` for 17 settings."""
+    database = tmp_path / "fdt.sqlite3"
+    if command[0] != "alembic":
+        subprocess.run(
+            [sys.executable, "-m", "alembic", "upgrade", "head"],
+            cwd=ROOT, check=True, capture_output=True, timeout=60,
+            env={**os.environ, "FDT_DATABASE_URL": f"sqlite:///{database}"},
+        )  # fmt: skip
+    env = {
+        **{k: v for k, v in os.environ.items() if not k.upper().startswith("FDT_")},
+        **EVERY_SETTING_EMPTY,
+        "FDT_DATABASE_URL": f"sqlite:///{database}",
+    }
+    done = subprocess.run(
+        [sys.executable, "-m", *command],
+        cwd=ROOT, env=env, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert "invalid configuration" not in done.stderr
+    with closing(sqlite3.connect(database)) as conn:
+        assert conn.execute("SELECT count(*) FROM alembic_version").fetchone() == (1,)
