@@ -47,26 +47,39 @@ export FDT_HOST FDT_PORT FDT_WORKERS FDT_LOG_LEVEL FDT_AUTO_MIGRATE
 
 # A schema past this release's head (a rolling upgrade: `migrate` ran with the new image, and
 # this old replica restarted) is one the service serves (service/store/migrate.py,
-# newer_than_head) but Alembic cannot upgrade ("Can't locate revision"): leave it alone. Any
+# newer_than_head) but Alembic cannot upgrade ("Can't locate revision"): leave it alone. A
+# revision Alembic cannot start from that is no later release's (another application's:
+# migration_problem) stops here with the line the service and verify give, exit status 2. Any
 # other answer, or none (the database unreachable, a bad setting), goes on to Alembic, which
 # says what is wrong in its one line.
-ahead=$("$PYTHON" -c 'from service.settings import settings_from_env
+schema=$("$PYTHON" -c 'from service.settings import settings_from_env
 from service.store.db import make_engine
-from service.store.migrate import current_revision, head_revision, newer_than_head
+from service.store.migrate import head_revision, migration_problem, newer_than_head, revision_of
 engine = make_engine(settings_from_env())
 try:
-    revision = current_revision(engine)
+    with engine.connect() as conn:
+        revision, problem = revision_of(conn), migration_problem(conn)
 finally:
     engine.dispose()
-if newer_than_head(revision):
-    print(revision, head_revision())' 2>/dev/null || true)
-if [ -n "$ahead" ]; then
+if problem is not None:
+    print("refused", problem)
+elif newer_than_head(revision):
+    print("ahead", revision, head_revision())' 2>/dev/null || true)
+case "$schema" in
+refused\ *)
+    echo "fdt: ${schema#refused }" >&2
+    exit 2
+    ;;
+ahead\ *)
+    ahead=${schema#ahead }
     echo "entrypoint: the schema is at revision ${ahead% *}, newer than this release's head" \
         "${ahead#* }: not migrated (a rolling upgrade: replace this release)" >&2
-else
+    ;;
+*)
     echo "entrypoint: alembic upgrade head" >&2
     alembic -c "$APP_DIR/alembic.ini" upgrade head
-fi
+    ;;
+esac
 
 echo "entrypoint: $PYTHON -m service.runtime.verify" >&2
 "$PYTHON" -m service.runtime.verify || exit $?

@@ -36,7 +36,12 @@ from service.runtime import Registry, ServiceError, faults
 from service.runtime.errors import BusyError, InvalidItemError
 from service.settings import Settings, settings_or_exit
 from service.store.db import Database, StoreAccessError
-from service.store.migrate import MigrationsNotFoundError, migrations_problem, store_problem
+from service.store.migrate import (
+    MigrationsNotFoundError,
+    migration_problem,
+    migrations_problem,
+    store_problem,
+)
 from service.ui import router as ui_router
 
 log = logging.getLogger("fdt.app")
@@ -188,15 +193,17 @@ with nothing to receive it (about 20 µs of CPU a request, in-process). The serv
 through Python's ``logging`` (``FDT_LOG_LEVEL``)."""
 
 
-def _schema_or_exit(db: Database) -> None:
+def _schema_or_exit(db: Database, migrating: bool) -> None:
     """End the process with one line, as an invalid environment does (``settings_or_exit``),
     when the schema is behind this release's head (``schema_problem``) or the PostgreSQL
     database is not UTF8 (``encoding_problem``); a replica on an unmigrated PostgreSQL died in
-    its lifespan with a SQL traceback. A store that does not
+    its lifespan with a SQL traceback. A start that migrates (``migrating``) ends so only for
+    a schema Alembic cannot migrate (``migration_problem``: another application's revision,
+    ``abc123`` or ``20240101``), which ended it in Alembic's traceback. A store that does not
     answer yet is left to the start-up itself."""
     try:
         with db.engine.connect() as conn:
-            problem = store_problem(conn)
+            problem = migration_problem(conn) if migrating else store_problem(conn)
     except Exception:  # not reachable (yet): the lifespan's start reports it
         return
     if problem is not None:
@@ -210,7 +217,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     program's entry (``uvicorn --factory service.app:create_app``): an invalid environment then
     ends the process with its one-line message (``settings_or_exit``); pass ``Settings`` (or
     call ``settings_from_env``) to handle that yourself. So does a schema behind this release's
-    head when nothing migrates it at start (``_schema_or_exit``)."""
+    head when nothing migrates it at start, or one the start's migration cannot migrate
+    (``_schema_or_exit``)."""
     from_env = settings is None
     settings = settings or settings_or_exit()
     try:
@@ -222,8 +230,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             raise
         print(f"fdt: {exc}", file=sys.stderr, flush=True)
         raise SystemExit(2) from None
-    if from_env and not settings.migrate_at_start:
-        _schema_or_exit(db)
+    if from_env:
+        _schema_or_exit(db, settings.migrate_at_start)
     _configure_logging(settings.log_level.upper())
     logging.getLogger("alembic.runtime.migration").setLevel(logging.WARNING)
     if not settings.tokens_configured:

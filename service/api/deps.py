@@ -15,10 +15,10 @@ from starlette.concurrency import run_in_threadpool
 from service.api.schemas import KB_NAME_PATTERN
 from service.api.security import check_scope
 from service.api.telemetry import Metrics
-from service.runtime import Registry
+from service.runtime import Registry, StartupRefusedError
 from service.settings import Settings
 from service.store.db import Database
-from service.store.migrate import upgrade_to_head
+from service.store.migrate import upgrade_at_start
 
 
 @dataclass
@@ -32,7 +32,8 @@ class AppState:
     _guard: threading.Lock = field(default_factory=threading.Lock)
 
     def ensure_started(self) -> None:
-        """Migrate (``FDT_AUTO_MIGRATE``) and load every knowledge base, once; the lifespan
+        """Migrate (``FDT_AUTO_MIGRATE``; a schema Alembic cannot migrate is refused, a later
+        release's served as it is) and load every knowledge base, once; the lifespan
         calls it, and so does the first request of a client that skips the lifespan."""
         if self.started:
             return
@@ -41,7 +42,9 @@ class AppState:
                 return
             try:
                 if self.settings.migrate_at_start:
-                    upgrade_to_head(self.settings.database_url)
+                    problem = upgrade_at_start(self.db.engine, self.settings.database_url)
+                    if problem is not None:  # as Registry.start refuses a schema behind the head
+                        raise StartupRefusedError(problem)
                 self.registry.start()
             except Exception as exc:
                 self.startup_error = f"{exc.__class__.__name__}: {exc}"

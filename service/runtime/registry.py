@@ -50,7 +50,7 @@ from service.settings import Settings
 from service.store import events, kbs
 from service.store.codec import canonical
 from service.store.db import Database
-from service.store.migrate import revision_of, schema_problem
+from service.store.migrate import foreign_problem, revision_of, schema_problem
 from service.store.notify import EventNotice
 
 log = logging.getLogger("fdt.runtime")
@@ -101,11 +101,15 @@ class Registry:
 
     def start(self) -> None:
         """Check the schema (StartupRefusedError when it is behind this release's head: never
-        migrated, or not yet), ensure ``default`` exists, then load every knowledge base
-        (refusing on a mismatch). Started again (a new lifespan of the same app), it loads only
-        the knowledge bases it does not hold and brings the others up to date with the log."""
+        migrated, or not yet; or another application's), ensure ``default`` exists, then load
+        every knowledge base (refusing on a mismatch). Started again (a new lifespan of the same
+        app), it loads only the knowledge bases it does not hold and brings the others up to
+        date with the log."""
         with self.db.read() as conn:
-            problem = schema_problem(revision_of(conn))
+            revision = revision_of(conn)
+            # another application's database with a revision above the head: not a later
+            # release's schema, which is served (it failed on "no such table: kbs")
+            problem = schema_problem(revision) or foreign_problem(conn, revision)
         if problem is not None:
             raise StartupRefusedError(problem)
         self._ensure_default()

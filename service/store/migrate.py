@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import os
 from collections.abc import Mapping
 from functools import cache
@@ -12,6 +13,8 @@ from alembic.config import Config
 from alembic.runtime.migration import MigrationContext
 from alembic.script import ScriptDirectory
 from sqlalchemy import Connection, Engine, inspect, text
+
+log = logging.getLogger("fdt.store")
 
 PACKAGED_SCHEMA = Path(__file__).resolve().parent / "schema"
 """The copy of alembic.ini and migrations/ a built (non-editable) package carries (setup.py)."""
@@ -94,6 +97,13 @@ def head_revision() -> str | None:
     return ScriptDirectory.from_config(alembic_config("sqlite://")).get_current_head()
 
 
+@cache
+def known_revisions() -> frozenset[str]:
+    """Every revision of this release's migrations."""
+    script = ScriptDirectory.from_config(alembic_config("sqlite://"))
+    return frozenset(script.revision for script in script.walk_revisions())
+
+
 def current_revision(engine: Engine) -> str | None:
     with engine.connect() as conn:
         return revision_of(conn)
@@ -139,9 +149,22 @@ def schema_problem(revision: str | None) -> str | None:
     (True, True)
     >>> schema_problem(None) == f"schema at None, head is {head_revision()}: {MIGRATE_HINT}"
     True
+
+    A revision that is neither this release's nor a later one's (``abc123``, another
+    application's) is named as such: upgrading cannot help.
+
+    >>> print(schema_problem("abc123"))  # doctest: +ELLIPSIS
+    schema at abc123, a revision this release's migrations do not have (head is ...): not an FDT...
     """
     if revision == head_revision() or newer_than_head(revision):
         return None
+    if revision is not None and revision not in known_revisions():
+        # "alembic upgrade head" cannot start from it (Can't locate revision identified by …)
+        return (
+            f"schema at {revision}, a revision this release's migrations do not have (head is "
+            f"{head_revision()}): not an FDT Navigator store (another application's database?); "
+            "point FDT_DATABASE_URL at the service's own"
+        )
     return f"schema at {revision}, head is {head_revision()}: {MIGRATE_HINT}"
 
 
@@ -173,6 +196,41 @@ def foreign_problem(conn: Connection, revision: str | None) -> str | None:
         "not an FDT Navigator store (another application's database?); point "
         "FDT_DATABASE_URL at the service's own"
     )
+
+
+def migration_problem(conn: Connection) -> str | None:
+    """Why the start's ``alembic upgrade head`` (``FDT_AUTO_MIGRATE``, the SQLite default)
+    must not run on ``conn``'s database, or None: a revision this release's migrations do not
+    have, and not a later release's of this service (``foreign_problem``, else
+    ``schema_problem``); the start ended in Alembic's traceback (``Can't locate revision
+    identified by 'abc123'``). A later release's schema is none: it is left as it is and
+    served (``upgrade_at_start``), as the entrypoint leaves it."""
+    revision = revision_of(conn)
+    if newer_than_head(revision):
+        return foreign_problem(conn, revision)
+    if revision is None or revision in known_revisions():
+        return None
+    return schema_problem(revision)
+
+
+def upgrade_at_start(engine: Engine, database_url: str) -> str | None:
+    """``FDT_AUTO_MIGRATE``: ``alembic upgrade head`` unless the schema is a later release's (a
+    rolling upgrade, docs/operations.md: served as it is, as by ``deploy/entrypoint.sh``);
+    nothing is done, and the reason returned, for one Alembic cannot migrate
+    (``migration_problem``)."""
+    with engine.connect() as conn:
+        revision = revision_of(conn)
+        problem = migration_problem(conn)
+    if problem is None and newer_than_head(revision):
+        log.warning(
+            "the schema is at revision %s, newer than this release's head %s: not migrated "
+            "(a rolling upgrade: replace this release)",
+            revision,
+            head_revision(),
+        )
+    elif problem is None:
+        upgrade_to_head(database_url)
+    return problem
 
 
 def schema_at_head(engine: Engine) -> bool:

@@ -602,3 +602,40 @@ def test_an_unusable_metrics_dir_stops_the_start_before_uvicorn_under_two_worker
         f"fdt: FDT_METRICS_DIR: cannot use a metrics directory: {blocker / 'metrics'}: "
         "Not a directory"
     ], output
+
+
+def foreign_store(database: Path, revision: str, *, tables: bool) -> None:
+    """``database`` migrated to the head (``tables``) or holding only ``alembic_version``,
+    marked as being at ``revision``: another application's."""
+    if tables:
+        upgrade_to_head(f"sqlite:///{database}")
+    with closing(sqlite3.connect(database)) as conn, conn:
+        if not tables:
+            conn.execute("CREATE TABLE alembic_version (version_num VARCHAR(32) PRIMARY KEY)")
+            conn.execute("INSERT INTO alembic_version VALUES ('x')")
+        conn.execute("UPDATE alembic_version SET version_num = ?", (revision,))
+
+
+@pytest.mark.parametrize("program", START_PROGRAMS)
+@pytest.mark.parametrize(
+    ("revision", "tables"), [("abc123", True), ("20240101", False)], ids=["unknown", "no-tables"]
+)
+def test_a_foreign_revision_stops_every_start_with_the_same_line(
+    kit, tmp_path: Path, program: str, revision: str, tables: bool
+) -> None:
+    """Another application's revision: the entrypoint's ``alembic upgrade head`` said
+    ``FAILED: Can't locate revision identified by 'abc123'`` (exit 255), a bare uvicorn on
+    SQLite (which migrates at start) ended in Alembic's traceback, and only ``verify`` gave its
+    one line; now each gives that line, exit status 2, and migrates nothing."""
+    database = tmp_path / "fdt.sqlite3"
+    foreign_store(database, revision, tables=tables)
+    line = one_line_start_failure(
+        kit, START_PROGRAMS[program], REPO, FDT_DATABASE_URL=f"sqlite:///{database}"
+    )
+    assert line.startswith(f"fdt: schema at {revision}, "), line
+    assert line.endswith(
+        "not an FDT Navigator store (another application's database?); point FDT_DATABASE_URL "
+        "at the service's own"
+    ), line
+    with closing(sqlite3.connect(database)) as conn:
+        assert conn.execute("SELECT version_num FROM alembic_version").fetchall() == [(revision,)]

@@ -93,3 +93,99 @@ def test_a_later_release_schema_is_served(sqlite_url: str, monkeypatch: pytest.M
         assert (
             client.post("/decide", json={"sensors": [0] * 6, "goal_angle": 5.0}).status_code == 200
         )
+
+
+def set_revision(url: str, revision: str, *, tables: bool = True) -> None:
+    """The store at ``url`` migrated to the head (``tables``), or holding nothing but an
+    ``alembic_version`` table, then marked as being at ``revision``."""
+    if tables:
+        upgrade_to_head(url)
+    engine = create_engine(url)
+    with engine.begin() as conn:
+        if not tables:
+            conn.execute(text("CREATE TABLE alembic_version (version_num VARCHAR(32) PRIMARY KEY)"))
+            conn.execute(text("INSERT INTO alembic_version VALUES ('x')"))
+        conn.execute(text("UPDATE alembic_version SET version_num = :v"), {"v": revision})
+    engine.dispose()
+
+
+FOREIGN = {
+    # not a revision of this release nor a later one's: Alembic "Can't locate revision"
+    "unknown": ("abc123", True, "a revision this release's migrations do not have"),
+    # a number above the head, and none of the store's tables: another application's
+    "above-head-no-tables": ("20240101", False, "but the database has no kbs or events table"),
+}
+
+
+@pytest.mark.parametrize(("revision", "tables", "why"), FOREIGN.values(), ids=FOREIGN.keys())
+def test_a_migrating_start_on_a_foreign_revision_exits_with_the_line_verify_gives(
+    revision: str, tables: bool, why: str, sqlite_url: str
+) -> None:
+    """A bare SQLite start migrates by default (``FDT_AUTO_MIGRATE`` unset): on another
+    application's revision it ended in Alembic's traceback (``CommandError: Can't locate
+    revision identified by 'abc123'``, uvicorn's ``Application startup failed``, exit 3),
+    while ``python -m service.runtime.verify`` and the entrypoint refused it with one line."""
+    set_revision(sqlite_url, revision, tables=tables)
+    env = {
+        **{k: v for k, v in os.environ.items() if not k.startswith("FDT_")},
+        "FDT_DATABASE_URL": sqlite_url,
+    }
+    bin_dir = Path(sys.executable).parent
+    runs = {
+        name: subprocess.run(
+            argv, cwd=ROOT, env=env, capture_output=True, text=True, timeout=60
+        )
+        for name, argv in {
+            "uvicorn": [str(bin_dir / "uvicorn"), "--factory", "service.app:create_app",
+                        "--port", "0"],
+            "verify": [sys.executable, "-m", "service.runtime.verify"],
+        }.items()
+    }  # fmt: skip
+    for name, done in runs.items():
+        assert done.returncode == 2, (name, done.stderr)
+        [line] = done.stderr.strip().splitlines()
+        assert line.startswith(f"fdt: schema at {revision}, "), (name, line)
+        assert why in line
+        assert "point FDT_DATABASE_URL at the service's own" in line
+    assert runs["uvicorn"].stderr == runs["verify"].stderr
+    engine = create_engine(sqlite_url)  # nothing migrated, nothing created
+    with engine.connect() as conn:
+        assert conn.execute(text("SELECT version_num FROM alembic_version")).scalar() == revision
+    engine.dispose()
+
+
+@pytest.mark.parametrize("migrate", [True, False], ids=["migrating", "not-migrating"])
+@pytest.mark.parametrize(("revision", "tables", "why"), FOREIGN.values(), ids=FOREIGN.keys())
+def test_an_app_given_its_settings_refuses_a_foreign_revision(
+    revision: str, tables: bool, why: str, migrate: bool, sqlite_url: str
+) -> None:
+    """The lifespan refuses it with the same reason, and /ready says it: its migration ended in
+    Alembic's ``CommandError``, and without one ``20240101`` passed for a later release's
+    schema and the start failed on ``no such table: kbs``."""
+    set_revision(sqlite_url, revision, tables=tables)
+    settings = Settings(database_url=sqlite_url, auto_migrate=migrate)
+    with pytest.raises(StartupRefusedError, match=re.escape(why)), TestClient(create_app(settings)):
+        pass
+    ready = TestClient(create_app(settings)).get("/ready")
+    assert ready.status_code == 503
+    assert ready.json()["detail"].startswith(f"StartupRefusedError: schema at {revision}, ")
+
+
+def test_a_later_release_schema_is_served_by_a_migrating_start_too(
+    sqlite_url: str, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    """A rolling upgrade seen by a start that migrates (the SQLite default): left as it is and
+    served, as the entrypoint does (docs/operations.md); its ``alembic upgrade head`` failed
+    (``Can't locate revision identified by '0007'``) and the start with it."""
+    later = f"{int(str(head_revision())) + 1:04d}"
+    set_revision(sqlite_url, later)
+    monkeypatch.setenv("FDT_DATABASE_URL", sqlite_url)
+    monkeypatch.delenv("FDT_AUTO_MIGRATE", raising=False)
+    with TestClient(create_app()) as client:
+        r = client.get("/ready")
+        assert r.status_code == 200, r.text
+        assert r.json()["revision"] == later
+    assert (
+        f"the schema is at revision {later}, newer than this release's head {head_revision()}: "
+        "not migrated"
+    ) in caplog.text
