@@ -1,7 +1,12 @@
 #!/bin/sh
 # FDT Navigator container entrypoint (also runs unchanged outside a container).
 #
-# First, empty FDT_* variables are dropped (an empty setting means its default, below).
+# An FDT_* variable set but empty means its default, as an unset one does: docker-compose.yml
+# passes each setting through from the host, and an `.env` line left empty (FDT_MAX_BATCH=)
+# reaches the container as the empty string. The settings themselves take it so (service/
+# settings.py, env_ignore_empty), this script's own defaults below use ${NAME:=default}, which
+# fills in an empty value too, and so do the tools in deploy/ (healthcheck.py's FDT_PORT);
+# FDT_DATABASE_URL alone is refused empty, by name (by the settings and sqlite_backup.py).
 # With no arguments: bring the schema to the newest revision (Alembic owns the schema,
 # DESIGN §5; a schema already past it, a later release's, is left as it is), check once that
 # the store would start (python -m service.runtime.verify: exit 3 and one line when the start
@@ -17,17 +22,6 @@ set -eu
 # the interpreter of the service's packages: python3 on PATH (the image's venv; a host may have
 # no plain "python"), else python
 PYTHON=$(command -v python3 || command -v python || echo python3)
-
-# An empty FDT_* variable counts as unset: docker-compose.yml passes each setting through from the
-# host, and an `.env` line left empty (FDT_MAX_BATCH=) reached the container as the empty string,
-# which the settings refuse (or, FDT_HOST, take as given) instead of using the default. Dropped
-# here, before anything reads them. Not FDT_DATABASE_URL: an empty one stays refused rather than
-# falling back to a default file inside the container.
-for name in $("$PYTHON" -I -c 'import os, re
-print(*(k for k, v in os.environ.items()
-        if not v and re.fullmatch("FDT_[A-Z0-9_]+", k) and k != "FDT_DATABASE_URL"))'); do
-    unset "$name"
-done
 
 # The folder holding alembic.ini: /app in the image, the checkout when run from a clone.
 APP_DIR=$(CDPATH='' cd -- "$(dirname -- "$0")/.." && pwd)
@@ -53,26 +47,39 @@ export FDT_HOST FDT_PORT FDT_WORKERS FDT_LOG_LEVEL FDT_AUTO_MIGRATE
 
 # A schema past this release's head (a rolling upgrade: `migrate` ran with the new image, and
 # this old replica restarted) is one the service serves (service/store/migrate.py,
-# newer_than_head) but Alembic cannot upgrade ("Can't locate revision"): leave it alone. Any
+# newer_than_head) but Alembic cannot upgrade ("Can't locate revision"): leave it alone. A
+# revision Alembic cannot start from that is no later release's (another application's:
+# migration_problem) stops here with the line the service and verify give, exit status 2. Any
 # other answer, or none (the database unreachable, a bad setting), goes on to Alembic, which
 # says what is wrong in its one line.
-ahead=$("$PYTHON" -c 'from service.settings import settings_from_env
+schema=$("$PYTHON" -c 'from service.settings import settings_from_env
 from service.store.db import make_engine
-from service.store.migrate import current_revision, head_revision, newer_than_head
+from service.store.migrate import head_revision, migration_problem, newer_than_head, revision_of
 engine = make_engine(settings_from_env())
 try:
-    revision = current_revision(engine)
+    with engine.connect() as conn:
+        revision, problem = revision_of(conn), migration_problem(conn)
 finally:
     engine.dispose()
-if newer_than_head(revision):
-    print(revision, head_revision())' 2>/dev/null || true)
-if [ -n "$ahead" ]; then
+if problem is not None:
+    print("refused", problem)
+elif newer_than_head(revision):
+    print("ahead", revision, head_revision())' 2>/dev/null || true)
+case "$schema" in
+refused\ *)
+    echo "fdt: ${schema#refused }" >&2
+    exit 2
+    ;;
+ahead\ *)
+    ahead=${schema#ahead }
     echo "entrypoint: the schema is at revision ${ahead% *}, newer than this release's head" \
         "${ahead#* }: not migrated (a rolling upgrade: replace this release)" >&2
-else
+    ;;
+*)
     echo "entrypoint: alembic upgrade head" >&2
     alembic -c "$APP_DIR/alembic.ini" upgrade head
-fi
+    ;;
+esac
 
 echo "entrypoint: $PYTHON -m service.runtime.verify" >&2
 "$PYTHON" -m service.runtime.verify || exit $?
