@@ -296,7 +296,7 @@ def test_a_custom_transport_subclassing_httpx_serves_its_client() -> None:
 def test_a_kb_or_token_that_is_no_str_is_a_value_error_naming_it(
     make: Any, options: dict[str, Any], message: str
 ) -> None:
-    """``kb=os.environ.get("FDT_KB")`` unset raised re's ``TypeError: expected string or
+    """``kb=os.environ.get("ROBOT_KB")`` unset raised re's ``TypeError: expected string or
     bytes-like object``; a bytes token an ``AttributeError`` ('int' object has no attribute
     'isascii'); ``token=False`` or ``0`` was taken as no token."""
     with pytest.raises(ValueError, match=message):
