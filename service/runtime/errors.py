@@ -50,9 +50,10 @@ class WorldRefusedError(StartupRefusedError):
     """A catch-up met, in the log of world ``world`` (DESIGN §5: one log per world), an event
     this release cannot apply (a newer release's): that world is not followed and stays at its
     last event applied (``KBRuntime.refused``), the knowledge base's other worlds are. The
-    message is the refusal's. Raised by the catch-up only; a ``StartupRefusedError`` of any
-    other kind out of a catch-up (a resync of a diverged world whose log cannot be served, a
-    log read that cannot be trusted) is the whole knowledge base's (``Registry._stuck``)."""
+    message is the refusal's. Raised by the catch-up only (a resync that meets such an event
+    leaves its world so too, ``KBRuntime.reload_worlds``, and raises nothing); a
+    ``StartupRefusedError`` of any other kind out of a catch-up (a log read that cannot be
+    trusted) is the whole knowledge base's (``Registry._stuck``)."""
 
     def __init__(self, world: int, refusal: StartupRefusedError) -> None:
         super().__init__(str(refusal))

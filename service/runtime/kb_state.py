@@ -562,13 +562,49 @@ class KBRuntime:
         return from_snapshot
 
     def reload_worlds(self, worlds: Iterable[int]) -> None:
-        """Throw away the in-memory state of ``worlds`` and rebuild it from the store."""
+        """Throw away the in-memory state of ``worlds`` and rebuild it from the store (DESIGN
+        §5: the log is the truth). A world whose log holds an event this release cannot apply
+        (a newer release's) is rebuilt up to the event before it (``_build_followable``) and
+        recorded in ``refused``, where a catch-up of this release leaves it, so its reads are
+        served at that version and it is shown as not followed (``GET /ready``, ``GET /kbs``,
+        ``fdt_world_refused``); one rebuilt to its log's end is followed (``_followed``).
+        Before, such a refusal was raised: every request naming the knowledge base (any world)
+        answered 503 while the refused world was listed nowhere."""
         with self.lock:
             for world in sorted(set(worlds)):
-                rebuilt = build_world(self.db, self.name, self.config, world)
+                refusal: WorldRefusal | None = None
+                try:
+                    rebuilt = build_world(self.db, self.name, self.config, world)
+                except StartupRefusedError:  # an event, or a snapshot, it cannot load
+                    rebuilt, refusal = self._build_followable(world)
                 self.kb.load_world(world, rebuilt.world_to_json(world))
                 self.kb.set_prune_states(world, rebuilt.prune_states(world))
                 self.examples[world] = self.kb.examples(world)
+                if refusal is None:
+                    self._followed(world)
+                else:  # after the world is at its version: a probe never shows it higher
+                    self._refused_tails.pop(world, None)
+                    self.refused[world] = refusal
+
+    def _build_followable(self, world: int) -> tuple[KnowledgeBase, WorldRefusal | None]:
+        """``world`` as far as this release can follow its log, rebuilt from the whole log in
+        one batch (no snapshot: one this release cannot load is passed over), with the
+        refusal of the first event it cannot apply (None: it applies the whole log). The
+        events from that one on are left out, as a catch-up leaves them (``apply_new``); a
+        gap's refusal names the event after the gap, so the world stops below the gap."""
+        with self.db.read() as conn:
+            todo = events.events_of_world(conn, self.name, world)
+            decisions = prune.decisions_of_world(conn, self.name, world)
+        first: EventRefusedError | None = None
+        while True:
+            built = KnowledgeBase(self.config, name=self.name)
+            try:
+                apply_world(built, WorldSource(world, None, todo, decisions))
+            except EventRefusedError as exc:  # its event is in ``todo``: each round is shorter
+                first = first or exc
+                todo = [e for e in todo if e.seq < exc.seq]
+                continue
+            return built, None if first is None else _refusal(first)
 
     def discard_changes(self, worlds: Iterable[int]) -> None:
         """Undo a failed write's in-memory changes to ``worlds`` (under the lock it held): rebuild
@@ -597,7 +633,9 @@ class KBRuntime:
 
     def resync(self) -> None:
         """Rebuild the ``diverged`` worlds from the store; StoreUnavailableError (503) while it
-        cannot be read."""
+        cannot be read. A world whose log this release cannot follow to its end is not a
+        refusal of the resync: it is rebuilt as far as it can be and left in ``refused``
+        (``reload_worlds``), as a catch-up leaves it."""
         with self.lock:
             if not self.diverged:
                 return
@@ -674,9 +712,10 @@ class KBRuntime:
         newer release's), in a short tail or a long one, stays at its last event applied (or,
         long, where it was), recorded in ``refused``; every other world is caught up all the
         same, short tails and long ones, then the first refusal is raised: a
-        ``WorldRefusedError`` naming its world (any other ``StartupRefusedError``, a resync's
-        say, is the knowledge base's). A world refused in a build is not read again in the
-        next round (its log would be refused again).
+        ``WorldRefusedError`` naming its world (any other ``StartupRefusedError`` is the
+        knowledge base's; a resync refused by an event leaves its world refused as well,
+        ``reload_worlds``, and the catch-up after it meets that event). A world refused in a
+        build is not read again in the next round (its log would be refused again).
 
         The builds after a read transaction are single-flight per world (``_claim``): while
         one catch-up builds a world, another that finds the world's tail long (the poll, a

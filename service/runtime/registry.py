@@ -390,11 +390,13 @@ class Registry:
         the catch-up left not followed (``KBRuntime.refused``) the first time, with the version
         it stays at; its reads of that version are served, its other worlds followed. A world
         followed again since is logged again if it is refused again (``_followed_again``). Any
-        other refusal (the store answered a resync of a diverged world with a log that cannot
-        be served) is the knowledge base's (``_refused``), whatever worlds are refused besides.
-        Before, that was told from ``refused`` being empty: a resync refusal while a world was
-        refused went unlogged, and a world's refusal whose world a concurrent catch-up (a poll
-        racing a notice) had followed again meanwhile was logged as the knowledge base's."""
+        other refusal is the knowledge base's (``_refused``), whatever worlds are refused
+        besides (a resync meeting an event this release cannot apply is no longer one: it
+        leaves that world refused, ``KBRuntime.reload_worlds``, met again by the catch-up
+        after it). Before, that was told from ``refused`` being empty: a knowledge base's
+        refusal while a world was refused went unlogged, and a world's refusal whose world a
+        concurrent catch-up (a poll racing a notice) had followed again meanwhile was logged as
+        the knowledge base's."""
         if not isinstance(exc, WorldRefusedError):
             self._refused(rt.name, exc)
             return

@@ -108,3 +108,49 @@ def test_ready_and_kbs_answer_while_a_knowledge_bases_lock_is_held(
     assert kbs.status_code == 200, kbs.text
     listed = {k["name"]: k for k in kbs.json()["kbs"]}
     assert [r["version"] for r in listed["default"]["refused_worlds"]] == [1]
+
+
+def test_a_world_whose_resync_was_refused_is_shown_and_its_knowledge_base_served(
+    make_client: Any, sqlite_url: str, bodies: Any
+) -> None:
+    """A write failed with the store unreachable and left w0 out of step with its log
+    (``diverged``); its log then holds a newer release's event. The resync that brings it
+    back was refused and raised: every request naming the knowledge base answered 503, and
+    ``/ready``, ``/kbs`` and ``fdt_world_refused`` listed nothing. Now w0 is rebuilt up to
+    the event refused and shown like a world the catch-up refused; reads are served; the
+    event taken back, the next poll follows it and it is no longer listed."""
+    from service.core.knowledge import Experience
+    from service.core.percepts import Percept
+
+    client = make_client(sync_interval=3600)
+    registry = client.app.state.fdt.registry
+    assert client.post("/learn", json=bodies.experience(30.0)).status_code == 200
+    rt = registry.peek("default")
+    with rt.lock:  # the failed write's change, which the log never got
+        rt.kb.learn(Experience(Percept((0, 0, 0, 0, 0, 0), 50.0), "TSL", useful=True))
+        rt.diverged.add(0)
+    log_a_newer_release_event(sqlite_url, "default", 0)  # seq 2 of default/w0
+    registry.sync()
+
+    worlds = client.get("/worlds")
+    assert worlds.status_code == 200, worlds.text
+    assert worlds.json()["worlds"][0]["version"] == 1
+    ready = client.get("/ready")
+    assert ready.status_code == 200, ready.text
+    [refused] = ready.json()["refused_worlds"]
+    assert (refused["kb"], refused["world"], refused["version"], refused["seq"]) == (
+        "default",
+        0,
+        1,
+        2,
+    )
+    assert "'merge'" in refused["why"]
+    listed = {k["name"]: k for k in client.get("/kbs").json()["kbs"]}
+    assert [r["world"] for r in listed["default"]["refused_worlds"]] == [0]
+    assert _refused_gauge(client)[("default", "0")] == 1.0
+
+    drop_newer_release_events(sqlite_url)
+    registry.sync()
+    assert client.get("/ready").json()["refused_worlds"] == []
+    assert client.get("/kbs").json()["kbs"][0]["refused_worlds"] == []
+    assert _refused_gauge(client)[("default", "0")] == 0.0

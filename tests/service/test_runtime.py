@@ -821,13 +821,24 @@ def test_a_refused_long_tail_is_built_once_in_a_catch_up(database_url: str, regi
     assert set(rt.refused) == {0}
 
 
-def test_a_resync_refusal_is_the_knowledge_bases_though_a_world_is_refused(
+def _diverge(rt: Any, world: int, exp: Experience) -> None:
+    """A write to ``world`` learned ``exp`` in memory and failed with the store unreachable
+    (``discard_changes`` could not read it either): memory holds what the log lacks."""
+    with rt.lock:
+        rt.kb.learn(exp)
+        rt.diverged.add(world)
+
+
+def test_a_resync_refused_by_an_event_leaves_its_world_refused_and_the_rest_served(
     database_url: str, registry: Any, caplog: pytest.LogCaptureFixture
 ) -> None:
-    """A catch-up refused by its resync (a diverged world whose log the store answered and
-    this release cannot serve) while another world was in ``refused`` already: the registry
-    told a world's refusal from the knowledge base's by ``refused`` being empty, so this one
-    was taken for w0's (logged already) and never logged. Now by where it came from."""
+    """A resync of a diverged world whose log now holds an event this release cannot apply
+    (a newer release's) was raised: the knowledge base, every world of it, answered 503 to
+    every request, and nothing listed the world (``refused_worlds``, so neither ``GET /ready``,
+    ``GET /kbs`` nor ``fdt_world_refused``; ``unserved`` leaves out loaded knowledge bases).
+    Now the world is rebuilt from its log up to the event before the one refused, as a
+    catch-up leaves a world (memory's change the log lacks dropped), and shown as refused;
+    logged as a world not followed, with w0's refusal met by the poll beside it."""
     a = registry(database_url, sync_listen=False)
     b = registry(database_url, sync_listen=False)
     a.create("bad", KBConfig())
@@ -837,20 +848,100 @@ def test_a_resync_refusal_is_the_knowledge_bases_though_a_world_is_refused(
     rt = b.peek("bad")
     assert rt is not None
     log_a_newer_release_event(database_url, "bad", 0)
-    with caplog.at_level("ERROR", logger="fdt.runtime"):
+    with caplog.at_level("INFO", logger="fdt.runtime"):
         b.sync()
         assert set(rt.refused) == {0}
-        # a write to w1 failed with the store unreachable (``discard_changes``), and w1's log
-        # now holds what this release cannot apply: the resync is refused
-        rt.diverged.add(1)
-        log_a_newer_release_event(database_url, "bad", 1)
+        _diverge(rt, 1, Experience(Percept((0, 0, 900, 900, 0, 0), 30.0), "TSL", useful=True))
+        assert rt.kb.version(1) == 2
+        log_a_newer_release_event(database_url, "bad", 1)  # seq 2 of w1
         for _ in range(2):
             b.sync()
-    lines = [m for _, m in _not_followed_lines(caplog, "bad")]
-    assert len(lines) == 2, lines
-    assert lines[0].startswith("knowledge base bad world w0 not followed")
-    assert lines[1].startswith("knowledge base bad not followed: ")
-    assert "merge" in lines[1]
+        assert rt.diverged == set()
+        assert b.get("bad") is rt  # served: no refusal raised
+        assert [(r.kb, r.world, r.version, r.seq) for r in b.refused_worlds()] == [
+            ("bad", 0, 1, 2),
+            ("bad", 1, 1, 2),
+        ]
+        assert "'merge'" in rt.refused[1].why
+        assert rt.kb.content_hash(1) == a.peek("bad").kb.content_hash(1)  # the log's v1
+        assert b.unserved() == {}
+        drop_newer_release_events(database_url, "bad")
+        b.sync()
+        assert rt.refused == {}
+    lines = _not_followed_lines(caplog, "bad")
+    assert [level for level, _ in lines] == ["ERROR", "ERROR", "INFO", "INFO"], lines
+    assert lines[0][1].startswith("knowledge base bad world w0 not followed (it stays at v1;")
+    assert lines[1][1].startswith("knowledge base bad world w1 not followed (it stays at v1;")
+    assert "merge" in lines[1][1]
+    assert {m for _, m in lines[2:]} == {
+        "knowledge base bad world w0 followed again at v1",
+        "knowledge base bad world w1 followed again at v1",
+    }
+
+
+def test_a_resync_refusal_met_by_a_request_is_shown_at_once(
+    database_url: str, registry: Any
+) -> None:
+    """The resync a request runs (``Registry.get``: a diverged knowledge base is brought back
+    in step first) refused by an event: the request is served and the world listed at once,
+    before any poll; the poll then logs it. A resync that passes (the event gone) follows the
+    world again and forgets an earlier refusal of it."""
+    a = registry(database_url, sync_listen=False)
+    b = registry(database_url, sync_listen=False)
+    a.create("bad", KBConfig())
+    a.writer("bad").learn([item(10.0), item(20.0)], batch=True)
+    assert b.sync() == 2
+    rt = b.peek("bad")
+    assert rt is not None
+    _diverge(rt, 0, item(30.0).experience)
+    log_a_newer_release_event(database_url, "bad", 0)  # seq 3
+    assert b.get("bad") is rt
+    assert rt.diverged == set()
+    assert [(r.world, r.version, r.seq) for r in b.refused_worlds()] == [(0, 2, 3)]
+    assert rt.kb.content_hash(0) == a.peek("bad").kb.content_hash(0)
+    drop_newer_release_events(database_url, "bad")
+    _diverge(rt, 0, item(40.0).experience)
+    assert b.get("bad") is rt  # this resync passes: followed
+    assert (rt.diverged, rt.refused, rt.kb.version(0)) == (set(), {}, 2)
+    assert b.refused_worlds() == []
+
+
+def test_a_resync_refusal_at_a_gap_stops_below_it_and_is_followed_once_it_is_filled(
+    database_url: str, registry: Any
+) -> None:
+    """A diverged world whose log has a gap (an event taken back, the next one there) is
+    rebuilt up to the gap, refused at the event after it, and followed to the log's end by the
+    first catch-up after the gap is filled (the refusal is not kept for what the event
+    holds)."""
+    a = registry(database_url, sync_listen=False)
+    b = registry(database_url, sync_listen=False)
+    a.create("bad", KBConfig())
+    a.writer("bad").learn([item(10.0), item(20.0), item(30.0)], batch=True)
+    assert b.sync() == 3
+    rt = b.peek("bad")
+    assert rt is not None
+    engine = create_engine(database_url)
+    with engine.begin() as conn:
+        kept = conn.execute(
+            text("SELECT kind, experience FROM events WHERE kb = 'bad' AND seq = 2")
+        ).one()
+        conn.execute(text("DELETE FROM events WHERE kb = 'bad' AND seq = 2"))
+    _diverge(rt, 0, item(40.0).experience)
+    b.sync()
+    assert rt.diverged == set()
+    assert (rt.kb.version(0), rt.refused[0].seq) == (1, 3)
+    with engine.begin() as conn:
+        conn.execute(
+            text(
+                "INSERT INTO events (kb, world, seq, kind, experience, created_at) "
+                "VALUES ('bad', 0, 2, :k, :e, CURRENT_TIMESTAMP)"
+            ),
+            {"k": kept.kind, "e": kept.experience},
+        )
+    engine.dispose()
+    b.sync()
+    assert (rt.refused, rt.kb.version(0)) == ({}, 3)
+    assert rt.kb.content_hash(0) == a.peek("bad").kb.content_hash(0)
 
 
 def test_a_world_refusal_raced_by_its_recovery_is_not_the_knowledge_bases(
@@ -1398,12 +1489,13 @@ def test_followed_again_is_not_logged_after_a_new_refusal_that_raced_it(
     assert lines[2][1].startswith("knowledge base bad world w0 not followed (it stays at v2;")
 
 
-def test_a_resync_refusal_is_forgotten_once_a_resync_passes_and_logged_if_it_comes_again(
+def test_a_resync_refusal_is_forgotten_once_followed_and_logged_if_it_comes_again(
     database_url: str, registry: Any, caplog: pytest.LogCaptureFixture
 ) -> None:
-    """A resync of a diverged world refused (its log holds what this release cannot apply)
-    put the knowledge base in the registry's refusals for good: once the resync passed (the
-    event gone), nothing said so, and a later refusal of the same kind was never logged."""
+    """A resync refused by an event, then followable again (the event gone), then refused
+    again by a later resync: each refusal is logged as its world's, and the world in between
+    as followed again (before, the knowledge base was logged as not followed and every
+    request naming it answered 503 until a resync passed)."""
     a = registry(database_url, sync_listen=False)
     b = registry(database_url, sync_listen=False)
     a.create("bad", KBConfig())
@@ -1412,19 +1504,22 @@ def test_a_resync_refusal_is_forgotten_once_a_resync_passes_and_logged_if_it_com
     rt = b.peek("bad")
     assert rt is not None
     with caplog.at_level("INFO", logger="fdt.runtime"):
-        rt.diverged.add(0)  # a write failed with the store unreachable
+        _diverge(rt, 0, item(20.0).experience)
         log_a_newer_release_event(database_url, "bad", 0)
         b.sync()
         b.sync()
+        assert set(rt.refused) == {0}
         drop_newer_release_events(database_url, "bad")
-        b.sync()  # the resync passes
-        assert rt.diverged == set()
         b.sync()
-        rt.diverged.add(0)
+        assert rt.refused == {}
+        b.sync()
+        _diverge(rt, 0, item(30.0).experience)
         log_a_newer_release_event(database_url, "bad", 0)
         b.sync()
+        assert set(rt.refused) == {0}
     lines = _not_followed_lines(caplog, "bad")
     assert [level for level, _ in lines] == ["ERROR", "INFO", "ERROR"], lines
-    assert lines[0][1].startswith("knowledge base bad not followed: ")
-    assert lines[1][1] == "knowledge base bad followed again (in step with its log)"
-    assert lines[2][1].startswith("knowledge base bad not followed: ")
+    assert lines[0][1].startswith("knowledge base bad world w0 not followed (it stays at v1;")
+    assert lines[1][1] == "knowledge base bad world w0 followed again at v1"
+    assert lines[2][1].startswith("knowledge base bad world w0 not followed (it stays at v1;")
+    assert b.unserved() == {}
