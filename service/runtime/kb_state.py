@@ -39,6 +39,7 @@ from collections import OrderedDict
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from datetime import datetime
 from typing import Literal
 
 from sqlalchemy import Connection
@@ -128,28 +129,36 @@ class WorldRefusal:
     seq: int | None
 
 
+EventKey = tuple[int, int, str, str, datetime | None]
+"""A logged event's row as ``_RefusedTail`` keeps it: id, seq, kind, experience and when it
+was logged (``_event_key``)."""
+
+
 @dataclass(frozen=True)
 class _RefusedTail:
-    """A long tail whose batch build was refused for what the event ``event`` holds (its row
-    id, kind and experience, at ``seq``; not a gap below it), with memory at ``memory``, the
-    events read between ``after`` (memory's version, or the snapshot's the build started from
-    if that is later) and ``seq`` fingerprinted as ``below``, and the newest snapshot at
+    """A long tail whose batch build was refused for what the event ``event`` holds (its row,
+    ``EventKey``, at ``seq``; not a gap below it), with memory at ``memory``, the events read
+    between ``after`` (memory's version, or the snapshot's the build started from if that is
+    later) and ``seq`` fingerprinted as ``below``, the one of them with the largest id when it
+    is above the refused event's (``newest``; None: none is), and the newest snapshot at
     ``snapshot`` (None: none, or none used for this knowledge base). While memory, that event,
     the rows below it and the newest snapshot are the same, the build would be refused at the
     same event again, so it is not read or built again (``KBRuntime._refusal_holds``)."""
 
     seq: int
-    event: tuple[int, str, str]
+    event: EventKey
     memory: int
     after: int
     below: events.Fingerprint
+    newest: EventKey | None
     snapshot: int | None
     error: StartupRefusedError
 
 
-def _event_key(event: EventRecord) -> tuple[int, str, str]:
-    # the id alone is not enough: SQLite gives a new row the id of the newest row deleted
-    return (event.id, event.kind, event.experience)
+def _event_key(event: EventRecord) -> EventKey:
+    # the id alone is not enough: SQLite gives a new row the id after the highest left, so a
+    # row deleted with every one above it has its id reused; the time it was logged is not
+    return (event.id, event.seq, event.kind, event.experience, event.created_at)
 
 
 def _refusal(exc: StartupRefusedError) -> WorldRefusal:
@@ -904,19 +913,34 @@ class KBRuntime:
         if not met or exc.seq <= memory:
             return None
         after = max(memory, 0 if source.snapshot is None else source.snapshot.version)
-        below = events.fingerprint_of(e for e in source.events if after < e.seq < exc.seq)
+        rows = [e for e in source.events if after < e.seq < exc.seq]
+        top = max(rows, key=lambda e: e.id, default=None)
+        newest = None if top is None or top.id < met[0].id else _event_key(top)
         key = _event_key(met[0])
-        return _RefusedTail(exc.seq, key, memory, after, below, source.snapshot_seen, exc)
+        below = events.fingerprint_of(rows)
+        return _RefusedTail(exc.seq, key, memory, after, below, newest, source.snapshot_seen, exc)
 
     def _refusal_holds(self, conn: Connection, world: int, top: int) -> StartupRefusedError | None:
         """The refusal of ``world``'s long tail (``_RefusedTail``) when a batch build of its
         log up to ``top`` would meet it again: memory is where it was then, the event refused
-        is still the world's event at its ``seq`` (same row, kind and experience), the events
+        is still the world's event at its ``seq`` (same row: ``EventKey``), the events
         between memory and it are the rows read then (``events.fingerprint_between``: none
         added, taken back or replaced, which could let it apply), and the newest snapshot at
         or below ``top`` is the one read then (a newer one, a newer release's, might take the
         world past the event). Else None, and the tail is read and built as any other. Three
-        small queries instead of a read of the world's whole log and its build."""
+        small queries instead of a read of the world's whole log and its build (four when a
+        row below the event refused has a larger id than it: only after a hand edit).
+
+        Why the row with the largest id of them all (the refused event's, or ``newest``) is
+        compared whole, its logging time too: on SQLite a new row's id is the highest left
+        plus one, so an id kept here can name another row now only if that row was logged
+        when every row with an id at or above it was gone, the largest one's included; that
+        one, found again, was then logged again, later. (PostgreSQL's sequence never gives an
+        id twice unless it is set back: ``setval`` by hand, or a restore, made with every
+        replica stopped.) A row changed in place (``UPDATE``), or logged again with its old
+        ``created_at`` copied, still goes unseen until a restart or a newer snapshot: no
+        release updates or deletes an event (a rollback appends), so only a hand edit of the
+        log does it."""
         cached = self._refused_tails.get(world)  # no lock: this may run in a transaction
         if cached is None or self.kb.version(world) != cached.memory:
             return None
@@ -928,6 +952,11 @@ class KBRuntime:
         below = events.fingerprint_between(conn, self.name, world, cached.after, cached.seq)
         if below != cached.below:
             return None
+        if cached.newest is not None:
+            at = cached.newest[1]
+            found = events.events_of_world(conn, self.name, world, after_seq=at - 1, upto_seq=at)
+            if [_event_key(e) for e in found] != [cached.newest]:
+                return None
         uses_snapshots = self.kb.space.turn_gap is None  # else read_world reads none
         newest = snapshots.newest_version(conn, self.name, world, at_most=top)
         if uses_snapshots and newest != cached.snapshot:

@@ -166,8 +166,9 @@ def fingerprint_between(
 ) -> Fingerprint:
     """The ``Fingerprint`` of the world's events with ``after_seq < seq < before_seq``, in one
     aggregate query: equal to ``fingerprint_of`` the same rows read before unless a row was
-    added, taken back or replaced since (a new row has a new id; only SQLite's reuse of the id
-    of the table's newest row, deleted, goes unseen)."""
+    added, taken back or replaced since (a new row has a new id; SQLite's reuse of the ids of
+    the table's newest rows, deleted, is not seen here: ``KBRuntime._refusal_holds`` compares
+    the row with the largest id whole for it)."""
     query = select(func.count(), func.coalesce(func.sum(TABLE.c.id), 0), func.max(TABLE.c.id))
     query = query.where(
         TABLE.c.kb == kb, TABLE.c.world == world, TABLE.c.seq > after_seq, TABLE.c.seq < before_seq

@@ -1523,3 +1523,49 @@ def test_a_resync_refusal_is_forgotten_once_followed_and_logged_if_it_comes_agai
     assert lines[1][1] == "knowledge base bad world w0 followed again at v1"
     assert lines[2][1].startswith("knowledge base bad world w0 not followed (it stays at v1;")
     assert b.unserved() == {}
+
+
+def test_a_refused_long_tail_whose_rows_came_back_under_their_ids_is_built_again(
+    sqlite_url: str, registry: Any
+) -> None:
+    """On SQLite a new row gets the id after the highest left, so the table's newest rows
+    deleted and others logged in their place reuse their ids: here the long tail's refused
+    unlearn (of an experience the world no longer holds) and the rollback's last event below
+    it are taken back, a learn of that experience logged in the latter's place and the unlearn
+    again after it, each under its old id. The refusal kept by ids (count, sum, largest) and
+    the refused row's kind and experience looked unchanged, and the world, followable now,
+    stayed refused until a restart. The row with the largest id is compared with when it was
+    logged too: built and followed at the next poll."""
+    upgrade_to_head(sqlite_url)
+    b, many = _one_world_rolled_back(sqlite_url, registry)
+    rt = b.peek("bad")
+    assert rt is not None
+    top = 2 * many
+    _log_at(sqlite_url, top + 1, "unlearn", top)  # of what the rollback's last unlearned
+    b.sync()
+    assert rt.refused[0].seq == top + 1
+    engine = create_engine(sqlite_url)
+    with engine.begin() as conn:
+        ids = "SELECT id FROM events WHERE kb = 'bad' AND world = 0 AND seq IN (:a, :b)"
+        before = sorted(conn.execute(text(ids), {"a": top, "b": top + 1}).scalars())
+        assert before[1] == conn.execute(text("SELECT max(id) FROM events")).scalar_one()
+        conn.execute(
+            text("DELETE FROM events WHERE kb = 'bad' AND world = 0 AND seq >= :s"), {"s": top}
+        )
+        for seq, kind in ((top, "learn"), (top + 1, "unlearn")):
+            conn.execute(
+                text(
+                    "INSERT INTO events (kb, world, seq, kind, experience, created_at) "
+                    "SELECT kb, world, :seq, :kind, experience, CURRENT_TIMESTAMP FROM events "
+                    "WHERE kb = 'bad' AND world = 0 AND seq = 1"
+                ),
+                {"seq": seq, "kind": kind},
+            )
+        after = sorted(conn.execute(text(ids), {"a": top, "b": top + 1}).scalars())
+    engine.dispose()
+    assert after == before  # the ids came back
+    b.sync()
+    assert rt.refused == {}
+    assert rt.kb.version(0) == top + 1
+    fresh = _as_loaded_afresh(sqlite_url, registry)
+    assert rt.kb.content_hash(0) == fresh.kb.content_hash(0)
