@@ -547,8 +547,9 @@ class KBOut(BaseModel):
     unserved: str | None = Field(
         default=None,
         description="why this process does not serve it (a stored configuration no release "
-        "could build, a newer release's configuration or event): every request naming it "
-        "answers 503 with this reason; null when it is served",
+        "could build, a newer release's configuration or event, a resync refused by a "
+        "snapshot): every request naming it answers 503 with this reason; null when it is "
+        "served",
     )
     refused_worlds: list[RefusedWorldOut] = Field(
         default_factory=list,

@@ -578,13 +578,15 @@ class KBRuntime:
         served at that version and it is shown as not followed (``GET /ready``, ``GET /kbs``,
         ``fdt_world_refused``); one rebuilt to its log's end is followed (``_followed``).
         Before, such a refusal was raised: every request naming the knowledge base (any world)
-        answered 503 while the refused world was listed nowhere."""
+        answered 503 while the refused world was listed nowhere. A snapshot that does not
+        load or reproduce its hash is still raised (the log and the snapshots disagree, DESIGN
+        §5): the knowledge base is not served (``Registry.unserved`` lists it)."""
         with self.lock:
             for world in sorted(set(worlds)):
                 refusal: WorldRefusal | None = None
                 try:
                     rebuilt = build_world(self.db, self.name, self.config, world)
-                except StartupRefusedError:  # an event, or a snapshot, it cannot load
+                except EventRefusedError:  # not a snapshot that disagrees: that is raised
                     rebuilt, refusal = self._build_followable(world)
                 self.kb.load_world(world, rebuilt.world_to_json(world))
                 self.kb.set_prune_states(world, rebuilt.prune_states(world))
@@ -597,10 +599,10 @@ class KBRuntime:
 
     def _build_followable(self, world: int) -> tuple[KnowledgeBase, WorldRefusal | None]:
         """``world`` as far as this release can follow its log, rebuilt from the whole log in
-        one batch (no snapshot: one this release cannot load is passed over), with the
-        refusal of the first event it cannot apply (None: it applies the whole log). The
-        events from that one on are left out, as a catch-up leaves them (``apply_new``); a
-        gap's refusal names the event after the gap, so the world stops below the gap."""
+        one batch, with the refusal of the first event it cannot apply (None: it applies the
+        whole log, the event refused gone meanwhile). The events from that one on are left
+        out, as a catch-up leaves them (``apply_new``); a gap's refusal names the event after
+        the gap, so the world stops below the gap."""
         with self.db.read() as conn:
             todo = events.events_of_world(conn, self.name, world)
             decisions = prune.decisions_of_world(conn, self.name, world)
@@ -642,9 +644,10 @@ class KBRuntime:
 
     def resync(self) -> None:
         """Rebuild the ``diverged`` worlds from the store; StoreUnavailableError (503) while it
-        cannot be read. A world whose log this release cannot follow to its end is not a
+        cannot be read. A world whose log holds an event this release cannot apply is not a
         refusal of the resync: it is rebuilt as far as it can be and left in ``refused``
-        (``reload_worlds``), as a catch-up leaves it."""
+        (``reload_worlds``), as a catch-up leaves it; a snapshot that disagrees is
+        (StartupRefusedError)."""
         with self.lock:
             if not self.diverged:
                 return

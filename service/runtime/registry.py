@@ -226,11 +226,17 @@ class Registry:
         return found
 
     def unserved(self) -> dict[str, str]:
-        """The knowledge bases this process does not serve, and why (``_refused``): not one it
-        stopped following but still answers reads from (an event of a newer release met while
-        running, ``sync``)."""
+        """The knowledge bases this process does not serve, and why (``_refused``): one not
+        loaded, or one loaded whose resync was refused (``diverged``: every request naming it
+        answers 503 until a resync passes, ``_resynced``; it was left out, so nothing but the
+        log showed it); not one whose worlds are refused (``refused_worlds``: it is served).
+        No database access and no knowledge base's lock (``GET /ready``)."""
         with self._guard:
-            return {n: why for n, why in self._unloadable.items() if n not in self._runtimes}
+            return {
+                n: why
+                for n, why in self._unloadable.items()
+                if n not in self._runtimes or self._runtimes[n].diverged
+            }
 
     def names(self) -> list[str]:
         with self._guard:

@@ -154,3 +154,37 @@ def test_a_world_whose_resync_was_refused_is_shown_and_its_knowledge_base_served
     assert client.get("/ready").json()["refused_worlds"] == []
     assert client.get("/kbs").json()["kbs"][0]["refused_worlds"] == []
     assert _refused_gauge(client)[("default", "0")] == 0.0
+
+
+def test_a_knowledge_base_whose_resync_a_snapshot_refused_is_listed_as_not_served(
+    make_client: Any, sqlite_url: str, bodies: Any
+) -> None:
+    """A diverged world whose snapshot does not reproduce its hash (the log and the snapshots
+    disagree): its resync is refused and the knowledge base answers 503 (DESIGN §5), but
+    ``GET /ready`` and ``GET /kbs`` left it out of ``unserved`` (it is loaded), so only the
+    log said so. Now it is listed until a resync passes (the snapshot gone)."""
+    from sqlalchemy import create_engine, text
+
+    client = make_client(sync_interval=3600, snapshot_every=1)
+    registry = client.app.state.fdt.registry
+    assert client.post("/learn", json=bodies.experience(30.0)).status_code == 200
+    engine = create_engine(sqlite_url)
+    with engine.begin() as conn:
+        assert conn.execute(text("UPDATE snapshots SET content_hash = 'x'")).rowcount == 1
+    registry.peek("default").diverged.add(0)
+    registry.sync()
+
+    assert client.get("/worlds").status_code == 503
+    ready = client.get("/ready")
+    assert ready.status_code == 200, ready.text
+    assert "knowledge bases not served: default" in ready.json()["detail"]
+    listed = {k["name"]: k for k in client.get("/kbs").json()["kbs"]}
+    assert "does not reproduce its content hash" in listed["default"]["unserved"]
+
+    with engine.begin() as conn:
+        conn.execute(text("DELETE FROM snapshots"))
+    engine.dispose()
+    registry.sync()
+    assert client.get("/worlds").status_code == 200
+    assert "not served" not in (client.get("/ready").json()["detail"] or "")
+    assert client.get("/kbs").json()["kbs"][0]["unserved"] is None
