@@ -547,7 +547,7 @@ class KBOut(BaseModel):
     unserved: str | None = Field(
         default=None,
         description="why this process does not serve it (a stored configuration no release "
-        "could build, a newer release's configuration or event, a resync refused by a "
+        "could build, a newer release's configuration, a resync refused by a "
         "snapshot): every request naming it answers 503 with this reason; null when it is "
         "served",
     )

@@ -527,17 +527,23 @@ class KBRuntime:
         ``GET /rules`` hashes it into its ETag)."""
         return canonical(self.config.to_json())
 
-    def load(self, verify: bool) -> None:
+    def load(self, verify: bool, follow: bool = False) -> None:
         """Load every world: latest snapshot, then the log after it. With ``verify``, a world
         loaded from a snapshot is also rebuilt from its whole log, and a hash mismatch refuses
-        to serve (a world without snapshot is already that rebuild)."""
+        to serve (a world without snapshot is already that rebuild). A world whose log holds
+        an event this release cannot apply refuses the load (the start), unless ``follow``
+        (a knowledge base loaded while the process runs, created elsewhere): then it is loaded
+        up to the event before it and left in ``refused``, as a catch-up leaves a world
+        (``_build_followable``), and the knowledge base is served and followed."""
         fresh = KnowledgeBase(self.config, name=self.name)
         rebuild: KnowledgeBase | None = None
         with self.lock:
             self.kb = fresh
             self.from_snapshot = set()
+            self.refused.clear()  # of the worlds thrown away
+            self._refused_tails.clear()
             for world in WORLDS:
-                from_snapshot = self._load_world(world)
+                from_snapshot = self._load_world(world, follow)
                 if from_snapshot:
                     self.from_snapshot.add(world)
                 if not (verify and from_snapshot):
@@ -561,12 +567,22 @@ class KBRuntime:
             self.kb.tracker.max_robots = self.max_robots
         self.check_pruning(WORLDS)  # e.g. above the threshold with no decision recorded yet
 
-    def _load_world(self, world: int) -> bool:
+    def _load_world(self, world: int, follow: bool = False) -> bool:
         """Load one world from the store (read, then built outside the transaction); True
-        when a snapshot was used."""
+        when a snapshot was used. ``follow``: an event refused is the world's (``load``)."""
         with self.db.read() as conn:
             source = read_world(self.kb, conn, world)
-        from_snapshot = apply_world(self.kb, source)
+        try:
+            from_snapshot = apply_world(self.kb, source)
+        except EventRefusedError:
+            if not follow:
+                raise
+            built, refusal = self._build_followable(world)
+            self.kb.load_world(world, built.world_to_json(world))  # not the part applied
+            self.kb.set_prune_states(world, built.prune_states(world))
+            from_snapshot = False
+            if refusal is not None:
+                self.refused[world] = refusal
         self.examples[world] = self.kb.examples(world)
         return from_snapshot
 

@@ -16,8 +16,9 @@ rollback) is built in one batch, once however many of them find it at the same t
 A knowledge base this release cannot load (a newer release's stored configuration or event, in
 a rolling upgrade) refuses the start, as before; found while this process runs, it is logged
 once and the poll goes on with the others. Created elsewhere, the knowledge base is not loaded,
-and every request naming it gets the refusal; an event in one it follows leaves that world
-alone at its last event applied (logged once per world, ``Registry._stuck``): its reads are
+and every request naming it gets the refusal (a newer release's configuration); an event in
+one it follows, or in one it loads while running, leaves that world alone at its last event
+applied (logged once per world, ``Registry._stuck``): its reads are
 served at that version, its other worlds followed, and a write to it or a read of a version
 beyond memory gets the refusal. One whose stored configuration no release
 could build (``UnbuildableKBError``: stored by a release before a0f4a37, which stored before
@@ -176,13 +177,17 @@ class Registry:
             )
         except ValueError as exc:  # the partitions: the fuzzy engine's checks
             raise self._unbuildable(record.name, exc) from exc
-        runtime.load(verify=self.settings.verify_on_start)
+        # after the start, a world whose log this release cannot follow to its end is that
+        # world's refusal (served at the version before it, followed), not the whole
+        # knowledge base's: the poll never loaded such a one again
+        runtime.load(verify=self.settings.verify_on_start, follow=self.loaded)
         with self._guard:
             existing = self._runtimes.get(record.name)
             if existing is not None:
                 return existing
             self._runtimes[record.name] = runtime
             self._writers[record.name] = Writer(runtime, self.settings.snapshot_every)
+            self._unloadable.pop(record.name, None)  # served now: a later refusal is logged
         log.info("loaded knowledge base %s (%s)", record.name, config.mode)
         return runtime
 
@@ -467,8 +472,9 @@ class Registry:
     def _load_new(self, record: kbs.KBRecord) -> KBRuntime | None:
         """Load a knowledge base another process created while this one runs (the poll);
         None when it is loaded already or being loaded (by a request: the poll does not wait
-        for it), or when this release cannot load it (a newer release's configuration or
-        event: logged once, and a request naming it gets the refusal, ``get``). A store
+        for it), or when this release cannot load it (a newer release's configuration:
+        logged once, and a request naming it gets the refusal, ``get``; a newer release's
+        event leaves its world refused, ``KBRuntime.load``, and the rest loaded). A store
         failure is raised."""
         with self._guard:
             name = record.name

@@ -1569,3 +1569,40 @@ def test_a_refused_long_tail_whose_rows_came_back_under_their_ids_is_built_again
     assert rt.kb.version(0) == top + 1
     fresh = _as_loaded_afresh(sqlite_url, registry)
     assert rt.kb.content_hash(0) == fresh.kb.content_hash(0)
+
+
+def test_a_knowledge_base_created_elsewhere_with_a_world_refused_is_loaded_and_followed(
+    database_url: str, registry: Any, caplog: pytest.LogCaptureFixture
+) -> None:
+    """A knowledge base another replica created, whose w0 log holds a newer release's event
+    when the poll first meets it: the whole knowledge base was refused (``knowledge base bad
+    not followed``), none of its worlds served, and the poll never tried it again (only a
+    request naming it did, reading its whole log each time). Now it is loaded with w0 at
+    the event before it, refused (listed), the other worlds served, and followed: w0 once the
+    event is gone, w1's later learns at once."""
+    b = registry(database_url, sync_listen=False)
+    a = registry(database_url, sync_listen=False)
+    a.create("bad", KBConfig())
+    a.writer("bad").learn([item(10.0)])
+    a.writer("bad").learn([LearnItem(None, _w1_experience(), None, "hash-w1")])
+    log_a_newer_release_event(database_url, "bad", 0)
+    with caplog.at_level("INFO", logger="fdt.runtime"):
+        b.sync()
+        assert "bad" in b.names()
+        rt = b.peek("bad")
+        assert rt is not None
+        assert [(r.world, r.version, r.seq) for r in b.refused_worlds()] == [(0, 1, 2)]
+        assert (rt.kb.version(1), b.unserved()) == (1, {})
+        assert rt.kb.content_hash(0) == a.peek("bad").kb.content_hash(0)
+        b.sync()
+        drop_newer_release_events(database_url, "bad")
+        a.writer("bad").learn([item(20.0)])
+        a.writer("bad").learn([LearnItem(None, _w1_experience(), None, "hash-w1-2")])
+        b.sync()
+    assert rt.refused == {}
+    assert [rt.kb.version(w) for w in (0, 1)] == [2, 2]
+    lines = _not_followed_lines(caplog, "bad")
+    assert [level for level, _ in lines] == ["INFO", "ERROR", "INFO"], lines
+    assert lines[0][1] == "knowledge base bad created elsewhere, now followed here"
+    assert lines[1][1].startswith("knowledge base bad world w0 not followed (it stays at v1;")
+    assert lines[2][1] == "knowledge base bad world w0 followed again at v2"
