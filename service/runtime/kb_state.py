@@ -39,6 +39,7 @@ from collections import OrderedDict
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from datetime import datetime
 from typing import Literal
 
 from sqlalchemy import Connection
@@ -128,28 +129,36 @@ class WorldRefusal:
     seq: int | None
 
 
+EventKey = tuple[int, int, str, str, datetime | None]
+"""A logged event's row as ``_RefusedTail`` keeps it: id, seq, kind, experience and when it
+was logged (``_event_key``)."""
+
+
 @dataclass(frozen=True)
 class _RefusedTail:
-    """A long tail whose batch build was refused for what the event ``event`` holds (its row
-    id, kind and experience, at ``seq``; not a gap below it), with memory at ``memory``, the
-    events read between ``after`` (memory's version, or the snapshot's the build started from
-    if that is later) and ``seq`` fingerprinted as ``below``, and the newest snapshot at
+    """A long tail whose batch build was refused for what the event ``event`` holds (its row,
+    ``EventKey``, at ``seq``; not a gap below it), with memory at ``memory``, the events read
+    between ``after`` (memory's version, or the snapshot's the build started from if that is
+    later) and ``seq`` fingerprinted as ``below``, the one of them with the largest id when it
+    is above the refused event's (``newest``; None: none is), and the newest snapshot at
     ``snapshot`` (None: none, or none used for this knowledge base). While memory, that event,
     the rows below it and the newest snapshot are the same, the build would be refused at the
     same event again, so it is not read or built again (``KBRuntime._refusal_holds``)."""
 
     seq: int
-    event: tuple[int, str, str]
+    event: EventKey
     memory: int
     after: int
     below: events.Fingerprint
+    newest: EventKey | None
     snapshot: int | None
     error: StartupRefusedError
 
 
-def _event_key(event: EventRecord) -> tuple[int, str, str]:
-    # the id alone is not enough: SQLite gives a new row the id of the newest row deleted
-    return (event.id, event.kind, event.experience)
+def _event_key(event: EventRecord) -> EventKey:
+    # the id alone is not enough: SQLite gives a new row the id after the highest left, so a
+    # row deleted with every one above it has its id reused; the time it was logged is not
+    return (event.id, event.seq, event.kind, event.experience, event.created_at)
 
 
 def _refusal(exc: StartupRefusedError) -> WorldRefusal:
@@ -518,17 +527,23 @@ class KBRuntime:
         ``GET /rules`` hashes it into its ETag)."""
         return canonical(self.config.to_json())
 
-    def load(self, verify: bool) -> None:
+    def load(self, verify: bool, follow: bool = False) -> None:
         """Load every world: latest snapshot, then the log after it. With ``verify``, a world
         loaded from a snapshot is also rebuilt from its whole log, and a hash mismatch refuses
-        to serve (a world without snapshot is already that rebuild)."""
+        to serve (a world without snapshot is already that rebuild). A world whose log holds
+        an event this release cannot apply refuses the load (the start), unless ``follow``
+        (a knowledge base loaded while the process runs, created elsewhere): then it is loaded
+        up to the event before it and left in ``refused``, as a catch-up leaves a world
+        (``_build_followable``), and the knowledge base is served and followed."""
         fresh = KnowledgeBase(self.config, name=self.name)
         rebuild: KnowledgeBase | None = None
         with self.lock:
             self.kb = fresh
             self.from_snapshot = set()
+            self.refused.clear()  # of the worlds thrown away
+            self._refused_tails.clear()
             for world in WORLDS:
-                from_snapshot = self._load_world(world)
+                from_snapshot = self._load_world(world, follow)
                 if from_snapshot:
                     self.from_snapshot.add(world)
                 if not (verify and from_snapshot):
@@ -552,23 +567,71 @@ class KBRuntime:
             self.kb.tracker.max_robots = self.max_robots
         self.check_pruning(WORLDS)  # e.g. above the threshold with no decision recorded yet
 
-    def _load_world(self, world: int) -> bool:
+    def _load_world(self, world: int, follow: bool = False) -> bool:
         """Load one world from the store (read, then built outside the transaction); True
-        when a snapshot was used."""
+        when a snapshot was used. ``follow``: an event refused is the world's (``load``)."""
         with self.db.read() as conn:
             source = read_world(self.kb, conn, world)
-        from_snapshot = apply_world(self.kb, source)
+        try:
+            from_snapshot = apply_world(self.kb, source)
+        except EventRefusedError:
+            if not follow:
+                raise
+            built, refusal = self._build_followable(world)
+            self.kb.load_world(world, built.world_to_json(world))  # not the part applied
+            self.kb.set_prune_states(world, built.prune_states(world))
+            from_snapshot = False
+            if refusal is not None:
+                self.refused[world] = refusal
         self.examples[world] = self.kb.examples(world)
         return from_snapshot
 
     def reload_worlds(self, worlds: Iterable[int]) -> None:
-        """Throw away the in-memory state of ``worlds`` and rebuild it from the store."""
+        """Throw away the in-memory state of ``worlds`` and rebuild it from the store (DESIGN
+        §5: the log is the truth). A world whose log holds an event this release cannot apply
+        (a newer release's) is rebuilt up to the event before it (``_build_followable``) and
+        recorded in ``refused``, where a catch-up of this release leaves it, so its reads are
+        served at that version and it is shown as not followed (``GET /ready``, ``GET /kbs``,
+        ``fdt_world_refused``); one rebuilt to its log's end is followed (``_followed``).
+        Before, such a refusal was raised: every request naming the knowledge base (any world)
+        answered 503 while the refused world was listed nowhere. A snapshot that does not
+        load or reproduce its hash is still raised (the log and the snapshots disagree, DESIGN
+        §5): the knowledge base is not served (``Registry.unserved`` lists it)."""
         with self.lock:
             for world in sorted(set(worlds)):
-                rebuilt = build_world(self.db, self.name, self.config, world)
+                refusal: WorldRefusal | None = None
+                try:
+                    rebuilt = build_world(self.db, self.name, self.config, world)
+                except EventRefusedError:  # not a snapshot that disagrees: that is raised
+                    rebuilt, refusal = self._build_followable(world)
                 self.kb.load_world(world, rebuilt.world_to_json(world))
                 self.kb.set_prune_states(world, rebuilt.prune_states(world))
                 self.examples[world] = self.kb.examples(world)
+                if refusal is None:
+                    self._followed(world)
+                else:  # after the world is at its version: a probe never shows it higher
+                    self._refused_tails.pop(world, None)
+                    self.refused[world] = refusal
+
+    def _build_followable(self, world: int) -> tuple[KnowledgeBase, WorldRefusal | None]:
+        """``world`` as far as this release can follow its log, rebuilt from the whole log in
+        one batch, with the refusal of the first event it cannot apply (None: it applies the
+        whole log, the event refused gone meanwhile). The events from that one on are left
+        out, as a catch-up leaves them (``apply_new``); a gap's refusal names the event after
+        the gap, so the world stops below the gap."""
+        with self.db.read() as conn:
+            todo = events.events_of_world(conn, self.name, world)
+            decisions = prune.decisions_of_world(conn, self.name, world)
+        first: EventRefusedError | None = None
+        while True:
+            built = KnowledgeBase(self.config, name=self.name)
+            try:
+                apply_world(built, WorldSource(world, None, todo, decisions))
+            except EventRefusedError as exc:  # its event is in ``todo``: each round is shorter
+                first = first or exc
+                todo = [e for e in todo if e.seq < exc.seq]
+                continue
+            return built, None if first is None else _refusal(first)
 
     def discard_changes(self, worlds: Iterable[int]) -> None:
         """Undo a failed write's in-memory changes to ``worlds`` (under the lock it held): rebuild
@@ -597,7 +660,10 @@ class KBRuntime:
 
     def resync(self) -> None:
         """Rebuild the ``diverged`` worlds from the store; StoreUnavailableError (503) while it
-        cannot be read."""
+        cannot be read. A world whose log holds an event this release cannot apply is not a
+        refusal of the resync: it is rebuilt as far as it can be and left in ``refused``
+        (``reload_worlds``), as a catch-up leaves it; a snapshot that disagrees is
+        (StartupRefusedError)."""
         with self.lock:
             if not self.diverged:
                 return
@@ -674,9 +740,10 @@ class KBRuntime:
         newer release's), in a short tail or a long one, stays at its last event applied (or,
         long, where it was), recorded in ``refused``; every other world is caught up all the
         same, short tails and long ones, then the first refusal is raised: a
-        ``WorldRefusedError`` naming its world (any other ``StartupRefusedError``, a resync's
-        say, is the knowledge base's). A world refused in a build is not read again in the
-        next round (its log would be refused again).
+        ``WorldRefusedError`` naming its world (any other ``StartupRefusedError`` is the
+        knowledge base's; a resync refused by an event leaves its world refused as well,
+        ``reload_worlds``, and the catch-up after it meets that event). A world refused in a
+        build is not read again in the next round (its log would be refused again).
 
         The builds after a read transaction are single-flight per world (``_claim``): while
         one catch-up builds a world, another that finds the world's tail long (the poll, a
@@ -865,19 +932,34 @@ class KBRuntime:
         if not met or exc.seq <= memory:
             return None
         after = max(memory, 0 if source.snapshot is None else source.snapshot.version)
-        below = events.fingerprint_of(e for e in source.events if after < e.seq < exc.seq)
+        rows = [e for e in source.events if after < e.seq < exc.seq]
+        top = max(rows, key=lambda e: e.id, default=None)
+        newest = None if top is None or top.id < met[0].id else _event_key(top)
         key = _event_key(met[0])
-        return _RefusedTail(exc.seq, key, memory, after, below, source.snapshot_seen, exc)
+        below = events.fingerprint_of(rows)
+        return _RefusedTail(exc.seq, key, memory, after, below, newest, source.snapshot_seen, exc)
 
     def _refusal_holds(self, conn: Connection, world: int, top: int) -> StartupRefusedError | None:
         """The refusal of ``world``'s long tail (``_RefusedTail``) when a batch build of its
         log up to ``top`` would meet it again: memory is where it was then, the event refused
-        is still the world's event at its ``seq`` (same row, kind and experience), the events
+        is still the world's event at its ``seq`` (same row: ``EventKey``), the events
         between memory and it are the rows read then (``events.fingerprint_between``: none
         added, taken back or replaced, which could let it apply), and the newest snapshot at
         or below ``top`` is the one read then (a newer one, a newer release's, might take the
         world past the event). Else None, and the tail is read and built as any other. Three
-        small queries instead of a read of the world's whole log and its build."""
+        small queries instead of a read of the world's whole log and its build (four when a
+        row below the event refused has a larger id than it: only after a hand edit).
+
+        Why the row with the largest id of them all (the refused event's, or ``newest``) is
+        compared whole, its logging time too: on SQLite a new row's id is the highest left
+        plus one, so an id kept here can name another row now only if that row was logged
+        when every row with an id at or above it was gone, the largest one's included; that
+        one, found again, was then logged again, later. (PostgreSQL's sequence never gives an
+        id twice unless it is set back: ``setval`` by hand, or a restore, made with every
+        replica stopped.) A row changed in place (``UPDATE``), or logged again with its old
+        ``created_at`` copied, still goes unseen until a restart or a newer snapshot: no
+        release updates or deletes an event (a rollback appends), so only a hand edit of the
+        log does it."""
         cached = self._refused_tails.get(world)  # no lock: this may run in a transaction
         if cached is None or self.kb.version(world) != cached.memory:
             return None
@@ -889,6 +971,11 @@ class KBRuntime:
         below = events.fingerprint_between(conn, self.name, world, cached.after, cached.seq)
         if below != cached.below:
             return None
+        if cached.newest is not None:
+            at = cached.newest[1]
+            found = events.events_of_world(conn, self.name, world, after_seq=at - 1, upto_seq=at)
+            if [_event_key(e) for e in found] != [cached.newest]:
+                return None
         uses_snapshots = self.kb.space.turn_gap is None  # else read_world reads none
         newest = snapshots.newest_version(conn, self.name, world, at_most=top)
         if uses_snapshots and newest != cached.snapshot:
