@@ -80,9 +80,12 @@ class PotentialField:
             # 90° to one side) instead of being pulled back into the trap by the goal
             self._escape_left -= 1
             if rx or ry:
+                # the repulsion turned +90° (side +1) points ahead with the obstacle on the left
                 fx, fy = 0.2 * rx - self._side * ry, 0.2 * ry + self._side * rx
             else:
-                fx, fy = 1.0, -self._side * 0.05  # lost the obstacle: curve back toward it
+                # lost the obstacle (a wall's end): curve back toward its side, round the end;
+                # until 2026-12-16 this curved away and the robot left the wall it circulated
+                fx, fy = 1.0, self._side * 0.05
         else:
             g = math.radians(observation.goal_angle)
             fx, fy = math.cos(g) + rx, math.sin(g) + ry

@@ -8,6 +8,7 @@ from sim_client.arena import list_arenas, load_arena
 from sim_client.controllers.base import Observation
 from sim_client.controllers.bug2 import Bug2
 from sim_client.controllers.fuzzy import FuzzyController
+from sim_client.controllers.potential import PotentialField
 from sim_client.controllers.registry import BASELINES, make_baseline
 from sim_client.episode import run_episode
 from sim_client.geometry import Point, Pose
@@ -77,3 +78,21 @@ def test_fuzzy_rules_blend_avoidance_and_seeking() -> None:
     assert 0 < free.turn_deg <= 45
     assert near.turn_deg > free.turn_deg
     assert near.speed < free.speed
+
+
+@pytest.mark.parametrize("side", [1.0, -1.0])
+def test_potential_escape_curves_back_toward_the_obstacle_it_lost(side: float) -> None:
+    # while escaping, the robot circulates with the obstacle on one side: on the side sensor
+    # that lets it drive on (rather than turn round); when it loses the obstacle (a wall's end)
+    # it must curve back toward that side, round the end, not away from it
+    def escaping(sensors: tuple[int, ...]) -> float:
+        field = PotentialField()
+        field._escape_left, field._side, field._best = 50, side, 0.0
+        return field.act(obs(sensors, 0.0)).turn_deg
+
+    near = round(DEFAULT_SENSORS.curve.reading(0.02))
+    left, right = escaping((near, 0, 0, 0, 0, 0)), escaping((0, 0, 0, 0, 0, near))
+    kept_on = 1.0 if abs(left) < abs(right) else -1.0  # + = the obstacle kept on the left
+    assert min(abs(left), abs(right)) < 10.0
+    lost = escaping((0,) * 6)
+    assert lost * kept_on > 0, f"side {side}: lost the obstacle, turned {lost:.1f}° away from it"
