@@ -19,6 +19,7 @@ from sim_client.arena import Arena, load_arena
 from sim_client.episode import Trace, run_episode
 from sim_client.geometry import Pose
 from sim_client.metrics import path_length
+from sim_client.robot import DEFAULT_ROBOT
 from sim_client.training.agent import LearningAgent
 from sim_client.training.curriculum import Curriculum, RunOutcome, Stage
 from sim_client.training.evaluation import step_limit
@@ -149,7 +150,22 @@ class TrainingPlan:
 START_CLEARANCE = 0.03
 """A random start keeps this much free space around the robot, metres."""
 MIN_START_DISTANCE = 0.4
-"""A random start lies at least this far from the goal, metres."""
+"""A random start lies at least this far from the goal, metres, and at least
+``START_CLEARANCE`` outside the goal's disc where that is wider (:func:`start_distance`)."""
+
+
+def start_distance(arena: Arena) -> float:
+    """How far from the goal a random start lies at least: :data:`MIN_START_DISTANCE`, or, for
+    a goal disc about as wide, just outside it (a start inside it reached the goal in 0 steps).
+
+    >>> from sim_client.arena import EMPTY_EXAMPLE, arena_from_dict
+    >>> start_distance(arena_from_dict(EMPTY_EXAMPLE))
+    0.4
+    >>> wide = {**EMPTY_EXAMPLE, "goal": {"x": 0.9, "y": 0.9, "radius": 0.45}}
+    >>> round(start_distance(arena_from_dict(wide)), 2)
+    0.48
+    """
+    return max(MIN_START_DISTANCE, arena.goal_radius + START_CLEARANCE)
 
 
 def start_pose(
@@ -165,11 +181,12 @@ def start_pose(
     """
     heading = float(rng.uniform(-180.0, 180.0)) if random_heading else arena.start.heading
     if random_start:
-        radius = 0.0275
+        radius = DEFAULT_ROBOT.radius
+        least = start_distance(arena)
         for _ in range(1000):
             x = float(rng.uniform(0.0, arena.width))
             y = float(rng.uniform(0.0, arena.height))
-            far = np.hypot(x - arena.goal.x, y - arena.goal.y) >= MIN_START_DISTANCE
+            far = np.hypot(x - arena.goal.x, y - arena.goal.y) >= least
             if far and arena.free(x, y, radius + START_CLEARANCE):
                 return Pose(x, y, heading)
     return Pose(arena.start.x, arena.start.y, heading)

@@ -131,3 +131,26 @@ def test_the_stage_table_counts_examples_not_experiences(fake_service: Any) -> N
         {0: 2 * r.learned} if r.learned else {} for r in result.runs
     ]
     assert f"| empty | {result.total_runs} | no | w0: {2 * learned} |" in stage_table(result)
+
+
+def test_random_starts_lie_outside_a_goal_disc_wider_than_the_start_distance() -> None:
+    """A goal radius of 0.45 m (allowed) put random starts 0.40-0.45 m from the goal inside its
+    disc: a run "reached" in 0 steps, which a stage could never graduate on (0 steps count as
+    all exploration), and that taught nothing."""
+    import numpy as np
+
+    from sim_client.arena import arena_from_dict
+    from sim_client.training.trainer import START_CLEARANCE, start_pose
+
+    doc = {
+        "name": "wide_goal",
+        "size": [1.0, 1.0],
+        "start": {"x": 0.06, "y": 0.06, "heading": 0.0},
+        "goal": {"x": 0.5, "y": 0.5, "radius": 0.45},
+    }
+    arena = arena_from_dict(doc)
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        p = start_pose(arena, rng, random_heading=True, random_start=True)
+        away = float(np.hypot(p.x - arena.goal.x, p.y - arena.goal.y))
+        assert away > arena.goal_radius + START_CLEARANCE, (p, away)
