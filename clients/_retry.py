@@ -58,6 +58,12 @@ def retry_after_seconds(value: str | None, *, now: float | None = None) -> float
     (2.0, None, None)
     >>> retry_after_seconds("Thu, 01 Jan 1970 00:01:40 GMT", now=90.0)
     10.0
+
+    Delta-seconds past the float range are an infinite wait (more than any ``max_delay``),
+    not a header to ignore:
+
+    >>> retry_after_seconds("1" + "0" * 400), retry_after_seconds("inf")
+    (inf, None)
     """
     if value is None:
         return None
@@ -72,6 +78,8 @@ def retry_after_seconds(value: str | None, *, now: float | None = None) -> float
         if moment.tzinfo is None:  # asctime's form or -0000: an HTTP date is always GMT
             moment = moment.replace(tzinfo=datetime.UTC)
         seconds = moment.timestamp() - (time.time() if now is None else now)
+    if math.isinf(seconds) and text.isdigit():  # delta-seconds is digits only (RFC 9110)
+        return math.inf
     return max(0.0, seconds) if math.isfinite(seconds) else None
 
 
@@ -102,7 +110,10 @@ class RetryPolicy:
 
     ``jitter`` adds up to that fraction of each wait at random (0.5: up to 50 % longer), so
     clients that failed together do not all retry at the same moment; the wait is still
-    capped at ``max_delay``.
+    capped at ``max_delay``. A ``Retry-After`` beyond ``max_delay`` is not waited for at all: the
+    call raises that answer's error at once. So a ``max_delay`` below the service's own
+    ``Retry-After`` of 5 s (its busy ``503``) makes that answer final, and ``max_delay=0``
+    retries only answers that ask for no wait.
 
     >>> policy = RetryPolicy(retries=3, backoff=0.1)
     >>> [policy.delay(n) for n in range(3)]

@@ -188,12 +188,13 @@ def _draw_box(
     left = b.x - b.width / 2
     if b.kind == "decision":
         cls, fill, stroke = "decision", "#eef3fb", "#35608f"
+    elif b.lines[0] in ("no rule", "empty leaf"):
+        # no rule (leaf_lines): no useful example, or each class outweighed by its w4 failures
+        cls, fill, stroke = "leaf empty", "#f4f4f4", "#999999"
     elif node.get("inhibited"):
         cls, fill, stroke = "leaf inhibited", "#fbeaea", "#b03030"
     elif node.get("over_general"):
         cls, fill, stroke = "leaf over-general", "#fdf3e1", "#b7791f"
-    elif not node.get("class_counts"):
-        cls, fill, stroke = "leaf empty", "#f4f4f4", "#999999"
     else:
         cls, fill, stroke = "leaf", "#eef8ee", "#2f7d32"
     attrs = f'class="{cls}"'

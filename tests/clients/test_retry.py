@@ -178,6 +178,15 @@ def test_a_retry_after_beyond_the_cap_stops_the_retries(status: int) -> None:
     assert state.after_response(response(status, **{"Retry-After": "10"})) == 10.0
 
 
+def test_a_retry_after_of_digits_past_the_float_range_is_beyond_any_cap() -> None:
+    """``float`` reads 400 digits as inf, which was taken for no ``Retry-After`` at all: retried
+    after the 0.1 s backoff, the server having asked for more than any ``max_delay``."""
+    state = RetryState(RetryPolicy(retries=3, backoff=0.1), safe=True)
+
+    assert state.after_response(response(503, **{"Retry-After": "1" + "0" * 400})) is None
+    assert state.after_response(response(503, **{"Retry-After": "1e400"})) == 0.1  # no delta
+
+
 @pytest.mark.parametrize(
     "value",
     [

@@ -124,6 +124,20 @@ def test_a_leaf_with_w4_failures_shows_the_classes_its_rule_gives() -> None:
     ]  # fmt: skip
 
 
+def test_a_leaf_whose_classes_all_failed_is_drawn_as_no_rule() -> None:
+    """A w4 leaf of TFW 2 and 3 failed TFW gives no rule (``kb.rules(4)`` is empty): it read
+    ``no rule`` in the green box of a rule leaf."""
+    kb = KnowledgeBase(KBConfig(w4_failures="learn"))
+    percept = Percept((700, 250, 10, 0, 0, 0), 0.0, wall_side="LE")
+    for useful in [True, True, False, False, False]:
+        kb.learn(Experience(percept, "TFW", useful=useful))
+    assert kb.rules(4) == []
+    svg = ET.fromstring(tree_svg(kb.tree_json(4)))
+    (root,) = [g for g in svg.iter("{http://www.w3.org/2000/svg}g") if g.get("data-root")]
+    assert root.get("class") == "leaf empty"
+    assert root.findtext("{http://www.w3.org/2000/svg}title") == "no rule · failed TFW 3"
+
+
 def test_tests_are_described() -> None:
     assert describe_test({"attribute": "GRL", "value": "SL"}) == "GRL = SL"
     assert describe_test({"attribute": "S2", "cut": 750.0}) == "S2 < 750"
