@@ -147,7 +147,42 @@ def open_existing(
         os.close(os.open(path, os.O_RDONLY))
     except OSError as exc:
         raise BackupError(f"cannot read {role} {str(path)!r}: {cause(exc)}") from exc
-    return sqlite3.connect(sqlite_uri(path, "rw"), uri=True, timeout=busy_timeout_s)
+    connection = sqlite3.connect(sqlite_uri(path, "rw"), uri=True, timeout=busy_timeout_s)
+    try:
+        connection.execute("PRAGMA schema_version").fetchone()
+    except sqlite3.Error as exc:
+        if getattr(exc, "sqlite_errorcode", None) == SQLITE_READONLY_DIRECTORY:
+            connection.close()
+            raise BackupError(read_only_wal_folder(path, role)) from exc
+        # any other error (a file that is no database) is the caller's: verify reports it
+    return connection
+
+
+SQLITE_READONLY_DIRECTORY = 1544
+"""SQLite's extended code for a WAL database whose folder this user cannot write: reading it
+needs its ``-shm`` (and ``-wal``) file, which SQLite cannot create there; SQLite says only
+"attempt to write a readonly database" (https://sqlite.org/wal.html#readonly)."""
+
+
+def read_only_wal_folder(path: Path, role: str) -> str:
+    """The refusal for a WAL file SQLite cannot open because its folder is read-only."""
+    folder = path.parent
+    try:
+        mounted_read_only = bool(os.statvfs(folder).f_flag & os.ST_RDONLY)
+    except (OSError, AttributeError):
+        mounted_read_only = False
+    if mounted_read_only:
+        why, remedy = "a read-only mount", "mount it writable"
+    else:
+        uid = f" (the tool runs as user id {os.geteuid()})" if hasattr(os, "geteuid") else ""
+        why = f"not writable for this user{uid}"
+        remedy = "run the tool as a user who can write that folder (the service's)"
+    return (
+        f"cannot read {role} {str(path)!r}: it is in WAL mode, and SQLite reads such a file only "
+        f"with its '{path.name}-shm' and '{path.name}-wal' next to it, which it cannot create "
+        f"in folder {str(folder)!r} ({why}); {remedy}, or copy the file, with its -wal if "
+        "there is one, into a folder this user can write and name the copy"
+    )
 
 
 def create_partial(partial: Path, role: str) -> None:

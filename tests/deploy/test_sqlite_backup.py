@@ -760,3 +760,37 @@ def test_two_restores_in_the_same_second_keep_both_old_databases(
     assert assert_consistent(Path(one.moved_aside[0])) == 3
     assert assert_consistent(Path(two.moved_aside[0])) == 1
     assert assert_consistent(current) == 2
+
+
+def test_a_wal_database_in_a_folder_this_user_cannot_write_says_why_and_what_to_do(
+    unprivileged: tuple[list[str], Path],
+) -> None:
+    """A WAL file whose ``-shm``/``-wal`` SQLite must create in a folder this user cannot write
+    (the service stopped, the tool run as another user than the folder's): backup, verify and
+    restore from it said only ``attempt to write a readonly database``, as if the tool wrote to
+    the file it reads."""
+    prefix, scratch = unprivileged
+    locked = scratch / "data"
+    locked.mkdir()
+    database = locked / "fdt.sqlite3"
+    make_database(database, rows=4)  # WAL; its -wal and -shm go when it is closed
+    database.chmod(0o644)
+    locked.chmod(0o555)
+    out = scratch / "out"
+    out.mkdir()
+    out.chmod(0o777)
+    target = out / "fdt.sqlite3"
+    runs = [
+        ("backup", "database", ("--database", str(database), "backup", str(out / "b.sqlite3"))),
+        ("verify", "file", ("verify", str(database))),
+        ("restore", "backup file", ("--database", str(target), "restore", str(database))),
+    ]
+    for command, role, args in runs:
+        line = assert_one_line_refusal(run_as(prefix, *args, cwd=scratch), command)
+        assert f"cannot read {role} '{database}': it is in WAL mode" in line
+        assert f"cannot create in folder '{locked}' (not writable for this user" in line
+        assert "run the tool as a user who can write that folder" in line
+        assert "readonly database" not in line
+    assert sorted(p.name for p in locked.iterdir()) == ["fdt.sqlite3"]
+    assert list(out.iterdir()) == []
+    assert assert_consistent(database) == 4
