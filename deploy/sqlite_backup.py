@@ -192,8 +192,13 @@ def create_partial(partial: Path, role: str) -> None:
     "unable to open database file" (a mounted ``/backups`` owned by root, the image's user
     10001), so the folder and the cause are named here instead."""
     folder = partial.parent
+    missing = [f for f in (folder, *folder.parents) if not os.path.lexists(f)]
     try:
         folder.mkdir(parents=True, exist_ok=True)
+        # each new folder's entry in its parent, so that the file moved into it later (whose
+        # own folder is flushed after the rename) is not lost with the folder on a power cut
+        for created in reversed(missing):
+            fsync_path(created.parent)
     except OSError as exc:
         failed = exc.filename if exc.filename is not None else folder
         raise BackupError(

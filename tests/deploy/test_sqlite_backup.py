@@ -794,3 +794,56 @@ def test_a_wal_database_in_a_folder_this_user_cannot_write_says_why_and_what_to_
     assert sorted(p.name for p in locked.iterdir()) == ["fdt.sqlite3"]
     assert list(out.iterdir()) == []
     assert assert_consistent(database) == 4
+
+
+TRACED = """
+import os, runpy, sys
+log = open(sys.argv.pop(1), "w", buffering=1)
+real_fsync, real_replace = os.fsync, os.replace
+def fsync(fd):
+    real_fsync(fd)
+    log.write("fsync " + os.readlink(f"/proc/self/fd/{fd}") + "\\n")
+def replace(src, dst, **kw):
+    real_replace(src, dst, **kw)
+    log.write(f"replace {os.path.abspath(src)} {os.path.abspath(dst)}\\n")
+os.fsync, os.replace = fsync, replace
+sys.argv = sys.argv[1:]
+runpy.run_path(sys.argv[0], run_name="__main__")
+"""
+
+
+@pytest.mark.skipif(not Path("/proc/self/fd").is_dir(), reason="names fds by /proc/self/fd")
+@pytest.mark.parametrize("command", ["backup", "restore"])
+def test_the_written_file_and_every_folder_entry_up_to_it_are_flushed(
+    tmp_path: Path, command: str
+) -> None:
+    """A power cut right after the command said it succeeded must not lose the file: it is
+    flushed before its rename, its folder after, and a folder the command created in its parent
+    (``/data/backups`` made by the first backup, a restore into a new volume's folder). The new
+    folders' entries were not flushed: the file could go with its folder."""
+    source = tmp_path / "fdt.sqlite3"
+    make_database(source, rows=3)
+    written = tmp_path / "new" / "sub" / "fdt.sqlite3"
+    args = {
+        "backup": ["--database", str(source), "backup", str(written)],
+        "restore": ["--database", str(written), "restore", str(source)],
+    }[command]
+    log = tmp_path / "calls.log"
+    result = subprocess.run(
+        [sys.executable, "-c", TRACED, str(log), str(SCRIPT), *args],
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=120,
+    )
+    assert result.returncode == 0, result.stderr
+    calls = log.read_text().splitlines()
+    moved = [c for c in calls if c.startswith("replace ") and c.endswith(f" {written}")]
+    assert len(moved) == 1, calls
+    (partial,) = (Path(c.split()[1]) for c in moved)
+    rename = calls.index(moved[0])
+    assert f"fsync {partial}" in calls[:rename]
+    assert f"fsync {written.parent}" in calls[rename:]
+    for folder in (tmp_path, tmp_path / "new"):
+        assert f"fsync {folder}" in calls, calls
+    assert assert_consistent(written) == 3
