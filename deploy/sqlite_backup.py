@@ -261,7 +261,14 @@ def backup(database: Path, destination: Path, overwrite: bool = False) -> Report
     try:
         with closing(open_existing(database, "database")) as source:
             create_partial(partial, "backup file")
-            verdict, tables = copy_database(source, partial)
+            try:
+                verdict, tables = copy_database(source, partial)
+            except sqlite3.DatabaseError as exc:
+                if not unreadable(exc):
+                    raise
+                raise BackupError(
+                    f"database {str(database)!r} is no database SQLite can read: {exc}"
+                ) from exc
         if verdict != "ok":
             raise BackupError(f"the copy of {str(database)!r} failed integrity_check: {verdict}")
         os.replace(partial, destination)
@@ -278,6 +285,13 @@ UNREADABLE = (sqlite3.SQLITE_CORRUPT, sqlite3.SQLITE_NOTADB)
 malformed") or not one at all ("file is not a database")."""
 
 
+def unreadable(error: sqlite3.Error) -> bool:
+    """Whether ``error`` says the file is no database SQLite can read (``UNREADABLE``); a busy
+    or locked file (other codes) is not a damaged one. ``& 0xFF``: the primary code."""
+    code = getattr(error, "sqlite_errorcode", None)
+    return code is not None and code & 0xFF in UNREADABLE
+
+
 def verify(path: Path) -> Report:
     """Integrity verdict and table row counts of a database or backup file.
 
@@ -287,9 +301,7 @@ def verify(path: Path) -> Report:
         try:
             verdict, tables = inspect(connection)
         except sqlite3.DatabaseError as exc:
-            # a busy or locked file (other codes) is not a damaged one; & 0xFF: the primary code
-            code = getattr(exc, "sqlite_errorcode", None)
-            if code is None or code & 0xFF not in UNREADABLE:
+            if not unreadable(exc):
                 raise
             verdict, tables = str(exc), {}
     return Report("verify", str(path), str(path), verdict, tables, path.stat().st_size)
@@ -391,10 +403,25 @@ def restore(backup_file: Path, database: Path) -> Report:
     try:
         with closing(open_existing(backup_file, "backup file")) as source:
             create_partial(partial, "database")
-            verdict, tables = inspect(source)
+            try:
+                verdict, tables = inspect(source)
+            except sqlite3.DatabaseError as exc:
+                if not unreadable(exc):
+                    raise
+                raise BackupError(
+                    f"backup file {str(backup_file)!r} is no database SQLite can read: {exc}; "
+                    "not restored"
+                ) from exc
             if verdict != "ok":
                 raise BackupError(
                     f"backup {str(backup_file)!r} failed integrity_check: {verdict}; not restored"
+                )
+            if not tables:
+                # SQLite reads an empty file as an empty database: a failed copy or a wrong
+                # name would replace the database by none, the service then migrating it anew
+                raise BackupError(
+                    f"backup file {str(backup_file)!r} holds no tables (an empty file is an empty "
+                    "database to SQLite), so it is no backup of the service's; not restored"
                 )
             verdict, tables = copy_database(source, partial)
         if verdict != "ok":

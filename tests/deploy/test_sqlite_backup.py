@@ -847,3 +847,40 @@ def test_the_written_file_and_every_folder_entry_up_to_it_are_flushed(
     for folder in (tmp_path, tmp_path / "new"):
         assert f"fsync {folder}" in calls, calls
     assert assert_consistent(written) == 3
+
+
+@pytest.mark.parametrize(
+    ("content", "why"),
+    [
+        (b"", "holds no tables (an empty file is an empty database to SQLite)"),
+        (b"id,payload\n1,x\n", "is no database SQLite can read: file is not a database"),
+        (b"SQLite format 3\x00" + b"\x10\x00" + b"\x00" * 82, "is no database SQLite can read"),
+    ],
+    ids=["empty", "csv", "truncated"],
+)
+def test_restore_refuses_a_file_that_is_no_backup_naming_it(
+    tmp_path: Path, content: bytes, why: str
+) -> None:
+    """An empty file (a failed copy, a wrong name) was restored as an empty database with exit
+    status 0: the service then started on no knowledge bases. A file that is no database failed
+    with ``restore failed: file is not a database``, naming neither file."""
+    current = tmp_path / "fdt.sqlite3"
+    make_database(current, rows=7)
+    wrong = tmp_path / "wrong.sqlite3"
+    wrong.write_bytes(content)
+    line = assert_one_line_refusal(run_tool("restore", str(wrong), database=current), "restore")
+    assert line.startswith(f"restore failed: backup file '{wrong}' {why}"), line
+    assert line.endswith("; not restored"), line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fdt.sqlite3", "wrong.sqlite3"]
+    assert assert_consistent(current) == 7
+
+
+def test_backup_of_a_file_that_is_no_database_names_it(tmp_path: Path) -> None:
+    notes = tmp_path / "notes.txt"
+    notes.write_text("not a database\n" * 20)
+    made = run_tool("backup", str(tmp_path / "b.sqlite3"), database=notes)
+    line = assert_one_line_refusal(made, "backup")
+    assert line == (
+        f"backup failed: database '{notes}' is no database SQLite can read: file is not a database"
+    )
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"]
