@@ -29,8 +29,8 @@ import stat
 import sys
 import time
 import urllib.parse
-from collections.abc import Mapping, Sequence
-from contextlib import closing
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import closing, contextmanager
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -185,12 +185,26 @@ def read_only_wal_folder(path: Path, role: str) -> str:
     )
 
 
-def create_partial(partial: Path, role: str) -> None:
-    """Create the folder of ``partial`` if missing, then ``partial`` itself, empty.
+@dataclass
+class Claim:
+    """This run's hold on its temporary copy (``claimed``); ``keep``: leave the copy in place
+    when the run ends (the one restored copy of a restore stuck half-way)."""
 
-    This is the check, up front, that this user can write the folder: SQLite would say only
-    "unable to open database file" (a mounted ``/backups`` owned by root, the image's user
-    10001), so the folder and the cause are named here instead."""
+    keep: bool = False
+
+
+@contextmanager
+def claimed(partial: Path, role: str, other_run: str) -> Iterator[Claim]:
+    """Create the folder of ``partial`` if missing, then ``partial`` itself, empty, held for
+    this run under an exclusive ``flock`` until the run ends, when it is removed (unless
+    renamed into place, or ``keep``).
+
+    Creating it is the check, up front, that this user can write the folder: SQLite would say
+    only "unable to open database file" (a mounted ``/backups`` owned by root, the image's user
+    10001), so the folder and the cause are named here instead. The lock keeps a second run to
+    the same file (``other_run``, e.g. a cron backup overlapping a manual one) off this one's
+    copy: each removed the other's and both failed (``attempt to write a readonly database``,
+    ``disk I/O error``). A copy left by a killed run holds no lock and is reused."""
     folder = partial.parent
     missing = [f for f in (folder, *folder.parents) if not os.path.lexists(f)]
     try:
@@ -204,12 +218,48 @@ def create_partial(partial: Path, role: str) -> None:
         raise BackupError(
             f"cannot create folder {str(failed)!r} for the {role}: {cause(exc)}"
         ) from exc
+    fd = hold(partial, role, other_run)
+    claim = Claim()
     try:
-        os.close(os.open(partial, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644))
-    except OSError as exc:
-        raise BackupError(
-            f"cannot write to folder {str(folder)!r} for the {role}: {cause(exc)}"
-        ) from exc
+        os.ftruncate(fd, 0)
+        for suffix in SIDE_FILES:  # a killed run's: a hot -journal would be rolled into the copy
+            partial.with_name(partial.name + suffix).unlink(missing_ok=True)
+        yield claim
+    finally:
+        try:
+            if not claim.keep and os.path.samestat(os.fstat(fd), os.stat(partial)):
+                partial.unlink()
+        except FileNotFoundError:  # renamed into place
+            pass
+        finally:
+            os.close(fd)
+
+
+def hold(partial: Path, role: str, other_run: str) -> int:
+    """An open descriptor of ``partial`` (created if missing) holding its ``flock``."""
+    while True:
+        try:
+            fd = os.open(partial, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise BackupError(
+                f"cannot write to folder {str(partial.parent)!r} for the {role}: {cause(exc)}"
+            ) from exc
+        if fcntl is None:
+            return fd
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            raise BackupError(
+                f"{other_run} is running (it holds {str(partial)!r}); wait for it to end"
+            ) from None
+        try:
+            if os.path.samestat(os.fstat(fd), os.stat(partial)):
+                return fd
+        except FileNotFoundError:
+            pass
+        # the run that held it renamed or removed it meanwhile: this is no longer the copy
+        os.close(fd)
 
 
 def inspect(connection: sqlite3.Connection) -> tuple[str, dict[str, int]]:
@@ -257,24 +307,22 @@ def backup(database: Path, destination: Path, overwrite: bool = False) -> Report
     if destination.resolve() == database.resolve():
         raise BackupError("backup file and database are the same file")
     partial = destination.with_name(f".{destination.name}.partial")
-    partial.unlink(missing_ok=True)
-    try:
-        with closing(open_existing(database, "database")) as source:
-            create_partial(partial, "backup file")
-            try:
-                verdict, tables = copy_database(source, partial)
-            except sqlite3.DatabaseError as exc:
-                if not unreadable(exc):
-                    raise
-                raise BackupError(
-                    f"database {str(database)!r} is no database SQLite can read: {exc}"
-                ) from exc
+    with (
+        closing(open_existing(database, "database")) as source,
+        claimed(partial, "backup file", f"another backup to {str(destination)!r}"),
+    ):
+        try:
+            verdict, tables = copy_database(source, partial)
+        except sqlite3.DatabaseError as exc:
+            if not unreadable(exc):
+                raise
+            raise BackupError(
+                f"database {str(database)!r} is no database SQLite can read: {exc}"
+            ) from exc
         if verdict != "ok":
             raise BackupError(f"the copy of {str(database)!r} failed integrity_check: {verdict}")
         os.replace(partial, destination)
         fsync_path(destination.parent)
-    finally:
-        partial.unlink(missing_ok=True)
     return Report(
         "backup", str(database), str(destination), verdict, tables, destination.stat().st_size
     )
@@ -385,6 +433,14 @@ def in_use(database: Path) -> bool:
         os.close(fd)
 
 
+def refuse_in_use(database: Path) -> None:
+    """BackupError if another process has ``database`` open (``in_use``)."""
+    if in_use(database):
+        raise BackupError(
+            f"{str(database)!r} is open in another process (the service?); stop it, then restore"
+        )
+
+
 def restore(backup_file: Path, database: Path) -> Report:
     """Replace ``database`` by a checked copy of ``backup_file``; the service must be stopped
     (refused while another process has the database open)."""
@@ -393,49 +449,44 @@ def restore(backup_file: Path, database: Path) -> Report:
     if database.is_dir():
         # move_aside would rename the folder and put the database in its place
         raise BackupError(f"database {str(database)!r} is a folder, not a SQLite file")
-    if in_use(database):
-        raise BackupError(
-            f"{str(database)!r} is open in another process (the service?); stop it, then restore"
-        )
+    refuse_in_use(database)
     partial = database.with_name(f".{database.name}.restoring")
-    partial.unlink(missing_ok=True)
-    keep_partial = False  # the one copy of the restore when the old database is not back
-    try:
-        with closing(open_existing(backup_file, "backup file")) as source:
-            create_partial(partial, "database")
-            try:
-                verdict, tables = inspect(source)
-            except sqlite3.DatabaseError as exc:
-                if not unreadable(exc):
-                    raise
-                raise BackupError(
-                    f"backup file {str(backup_file)!r} is no database SQLite can read: {exc}; "
-                    "not restored"
-                ) from exc
-            if verdict != "ok":
-                raise BackupError(
-                    f"backup {str(backup_file)!r} failed integrity_check: {verdict}; not restored"
-                )
-            if not tables:
-                # SQLite reads an empty file as an empty database: a failed copy or a wrong
-                # name would replace the database by none, the service then migrating it anew
-                raise BackupError(
-                    f"backup file {str(backup_file)!r} holds no tables (an empty file is an empty "
-                    "database to SQLite), so it is no backup of the service's; not restored"
-                )
-            verdict, tables = copy_database(source, partial)
+    with (
+        closing(open_existing(backup_file, "backup file")) as source,
+        claimed(partial, "database", f"another restore of {str(database)!r}") as claim,
+    ):
+        try:
+            verdict, tables = inspect(source)
+        except sqlite3.DatabaseError as exc:
+            if not unreadable(exc):
+                raise
+            raise BackupError(
+                f"backup file {str(backup_file)!r} is no database SQLite can read: {exc}; "
+                "not restored"
+            ) from exc
+        if verdict != "ok":
+            raise BackupError(
+                f"backup {str(backup_file)!r} failed integrity_check: {verdict}; not restored"
+            )
+        if not tables:
+            # SQLite reads an empty file as an empty database: a failed copy or a wrong
+            # name would replace the database by none, the service then migrating it anew
+            raise BackupError(
+                f"backup file {str(backup_file)!r} holds no tables (an empty file is an empty "
+                "database to SQLite), so it is no backup of the service's; not restored"
+            )
+        verdict, tables = copy_database(source, partial)
         if verdict != "ok":
             raise BackupError(f"the restored copy failed integrity_check: {verdict}")
+        # again: checking and copying a large backup takes minutes, time to start the service
+        refuse_in_use(database)
         try:
             stamp = free_stamp(database, time.strftime("%Y%m%dT%H%M%S"))
             moved = swap_in(partial, database, stamp)
         except HalfRestoredError:
-            keep_partial = True
+            claim.keep = True  # the one copy of the restore while the old database is not back
             raise
         fsync_path(database.parent)
-    finally:
-        if not keep_partial:
-            partial.unlink(missing_ok=True)
     return Report(
         "restore", str(database), str(backup_file), verdict, tables, database.stat().st_size, moved
     )

@@ -24,6 +24,7 @@ from collections.abc import Iterator
 from contextlib import closing
 from pathlib import Path
 from types import ModuleType
+from typing import Any
 
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -884,3 +885,110 @@ def test_backup_of_a_file_that_is_no_database_names_it(tmp_path: Path) -> None:
         f"backup failed: database '{notes}' is no database SQLite can read: file is not a database"
     )
     assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"]
+
+
+PAUSED = """
+import os, runpy, sys, time
+from pathlib import Path
+paused, release = Path(sys.argv.pop(1)), Path(sys.argv.pop(1))
+real_fsync = os.fsync
+def fsync(fd):
+    name = os.readlink(f"/proc/self/fd/{fd}")
+    if name.endswith((".partial", ".restoring")) and not paused.exists():
+        # the copy is written, not yet in place
+        paused.touch()
+        while not release.exists():
+            time.sleep(0.02)
+    real_fsync(fd)
+os.fsync = fsync
+sys.argv = sys.argv[1:]
+runpy.run_path(sys.argv[0], run_name="__main__")
+"""
+
+
+def wait_for(path: Path, process: subprocess.Popen[Any]) -> None:
+    deadline = time.monotonic() + 60
+    while not path.exists():
+        assert process.poll() is None, process.communicate()
+        assert time.monotonic() < deadline
+        time.sleep(0.02)
+
+
+def paused_run(tmp_path: Path, *args: str) -> tuple[subprocess.Popen[str], Path]:
+    """The tool run with ``args``, stopped once its copy is written: the file to create to let
+    it go on."""
+    paused, release = tmp_path / "paused", tmp_path / "release"
+    process = subprocess.Popen(
+        [sys.executable, "-c", PAUSED, str(paused), str(release), str(SCRIPT), *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    wait_for(paused, process)
+    return process, release
+
+
+@pytest.mark.skipif(not Path("/proc/self/fd").is_dir(), reason="names fds by /proc/self/fd")
+def test_a_second_backup_to_the_same_file_is_refused_while_the_first_runs(
+    tmp_path: Path,
+) -> None:
+    """Both wrote the same ``.<name>.partial``: the second removed the first's copy at its
+    start, and the first then failed (``[Errno 2]``, ``attempt to write a readonly database``
+    or ``disk I/O error``), or both did."""
+    source = tmp_path / "fdt.sqlite3"
+    make_database(source, rows=6)
+    target = tmp_path / "backups" / "b.sqlite3"
+    first, release = paused_run(tmp_path, "--database", str(source), "backup", str(target))
+    try:
+        second = run_tool("backup", str(target), database=source)
+    finally:
+        release.touch()
+        out, err = first.communicate(timeout=120)
+    line = assert_one_line_refusal(second, "backup")
+    assert line == (
+        f"backup failed: another backup to '{target}' is running (it holds "
+        f"'{target.parent / '.b.sqlite3.partial'}'); wait for it to end"
+    )
+    assert first.returncode == 0, err
+    assert json.loads(out)["tables"] == {"events": 6, "ledger": 1}
+    assert sorted(p.name for p in target.parent.iterdir()) == ["b.sqlite3"]
+    assert assert_consistent(target) == 6
+
+
+def test_a_copy_left_by_a_killed_backup_is_reused(tmp_path: Path) -> None:
+    source = tmp_path / "fdt.sqlite3"
+    make_database(source, rows=2)
+    (tmp_path / ".b.sqlite3.partial").write_bytes(b"half a copy")
+    done = run_tool("backup", str(tmp_path / "b.sqlite3"), database=source)
+    assert done.returncode == 0, done.stderr
+    assert assert_consistent(tmp_path / "b.sqlite3") == 2
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["b.sqlite3", "fdt.sqlite3"]
+
+
+@pytest.mark.skipif(not Path("/proc/self/fd").is_dir(), reason="names fds by /proc/self/fd")
+def test_a_service_started_while_a_restore_copies_is_not_moved_aside(tmp_path: Path) -> None:
+    """Whether the database was open was asked only before the backup was checked and copied,
+    which takes minutes for a large one: a service started meanwhile had its files moved aside
+    under it, and went on writing there."""
+    backup_file = tmp_path / "b.sqlite3"
+    make_database(backup_file, rows=4)
+    live = tmp_path / "fdt.sqlite3"
+    make_database(live, rows=9)
+    restoring, release = paused_run(tmp_path, "--database", str(live), "restore", str(backup_file))
+    opened = tmp_path / "opened"
+    holder = subprocess.Popen([sys.executable, "-c", HOLDER, str(live), str(opened)])
+    try:
+        wait_for(opened, holder)
+        release.touch()
+        out, err = restoring.communicate(timeout=120)
+        assert restoring.returncode == 1, out + err
+        assert err == (
+            f"restore failed: '{live}' is open in another process (the service?); stop it, "
+            "then restore\n"
+        )
+        assert not list(tmp_path.glob("*.pre-restore-*"))
+        assert not list(tmp_path.glob(".*.restoring"))
+        assert assert_consistent(live) == 9
+    finally:
+        holder.kill()
+        holder.wait()
