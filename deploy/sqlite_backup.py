@@ -419,7 +419,15 @@ def in_use(database: Path) -> bool:
     shm = database.with_name(database.name + "-shm")
     if fcntl is None or not shm.exists():
         return False
-    fd = os.open(shm, os.O_RDWR)
+    try:
+        # read-write: only a write lock can find the readers' shared one
+        fd = os.open(shm, os.O_RDWR)
+    except OSError as exc:
+        raise BackupError(
+            f"cannot tell whether {str(database)!r} is open in another process (the service?): "
+            f"cannot open its {str(shm)!r} to ask: {cause(exc)}; run the tool as the user the "
+            "service runs as"
+        ) from exc
     try:
         fcntl.lockf(fd, fcntl.LOCK_EX | fcntl.LOCK_NB, 1, WAL_DMS_BYTE)
     except OSError as exc:

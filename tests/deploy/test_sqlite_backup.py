@@ -992,3 +992,34 @@ def test_a_service_started_while_a_restore_copies_is_not_moved_aside(tmp_path: P
     finally:
         holder.kill()
         holder.wait()
+
+
+def test_restore_that_cannot_ask_whether_the_database_is_open_says_so(
+    unprivileged: tuple[list[str], Path],
+) -> None:
+    """A ``-shm`` this user cannot open read-write (the service's, another user's) ended the
+    restore in ``restore failed: [Errno 13] Permission denied: '…-shm'``."""
+    if os.geteuid() != 0:
+        pytest.skip("needs a -shm owned by another user")
+    prefix, scratch = unprivileged
+    folder = scratch / "data"
+    folder.mkdir()
+    folder.chmod(0o777)
+    live = folder / "fdt.sqlite3"
+    make_database(live, rows=5)
+    shm = Path(f"{live}-shm")
+    shm.write_bytes(bytes(32768))
+    shm.chmod(0o644)
+    backup_file = scratch / "b.sqlite3"
+    make_database(backup_file, rows=1)
+    with closing(sqlite3.connect(backup_file)) as conn:
+        conn.execute("PRAGMA journal_mode=DELETE")
+    backup_file.chmod(0o644)
+    done = run_as(prefix, "--database", str(live), "restore", str(backup_file), cwd=scratch)
+    line = assert_one_line_refusal(done, "restore")
+    assert line.startswith(
+        f"restore failed: cannot tell whether '{live}' is open in another process (the "
+        f"service?): cannot open its '{shm}' to ask: Permission denied (the tool runs as user id"
+    ), line
+    assert line.endswith("; run the tool as the user the service runs as"), line
+    assert sorted(p.name for p in folder.iterdir()) == ["fdt.sqlite3", "fdt.sqlite3-shm"]
