@@ -441,6 +441,19 @@ def in_use(database: Path) -> bool:
         os.close(fd)
 
 
+def take_over_ownership(copy: Path, database: Path) -> None:
+    """Give ``copy`` the permission bits of the ``database`` it replaces and, run as root, its
+    owner: a restore run with ``sudo`` left a root-owned ``0644`` file that the service's user
+    cannot write, so the service's start was refused."""
+    try:
+        old = database.stat()
+    except FileNotFoundError:
+        return
+    os.chmod(copy, stat.S_IMODE(old.st_mode))
+    if hasattr(os, "geteuid") and os.geteuid() == 0:
+        os.chown(copy, old.st_uid, old.st_gid)
+
+
 def refuse_in_use(database: Path) -> None:
     """BackupError if another process has ``database`` open (``in_use``)."""
     if in_use(database):
@@ -486,6 +499,7 @@ def restore(backup_file: Path, database: Path) -> Report:
         verdict, tables = copy_database(source, partial)
         if verdict != "ok":
             raise BackupError(f"the restored copy failed integrity_check: {verdict}")
+        take_over_ownership(partial, database)
         # again: checking and copying a large backup takes minutes, time to start the service
         refuse_in_use(database)
         try:

@@ -1023,3 +1023,24 @@ def test_restore_that_cannot_ask_whether_the_database_is_open_says_so(
     ), line
     assert line.endswith("; run the tool as the user the service runs as"), line
     assert sorted(p.name for p in folder.iterdir()) == ["fdt.sqlite3", "fdt.sqlite3-shm"]
+
+
+def test_the_restored_database_keeps_the_owner_and_mode_of_the_one_it_replaces(
+    tmp_path: Path,
+) -> None:
+    """Run as root (``sudo``, ``docker compose run --user 0``), restore left a file owned by root
+    with mode 0644: the service's user could not write it, and its start was refused."""
+    if not hasattr(os, "geteuid") or os.geteuid() != 0:
+        pytest.skip("only root can give a file to another user")
+    backup_file = tmp_path / "b.sqlite3"
+    make_database(backup_file, rows=3)
+    live = tmp_path / "fdt.sqlite3"
+    make_database(live, rows=8)
+    os.chown(live, 10001, 10002)
+    live.chmod(0o640)
+    done = run_tool("restore", str(backup_file), database=live)
+    assert done.returncode == 0, done.stderr
+    restored = live.stat()
+    assert (restored.st_uid, restored.st_gid) == (10001, 10002)
+    assert oct(restored.st_mode & 0o777) == "0o640"
+    assert assert_consistent(live) == 3
