@@ -12,8 +12,9 @@ the service's default ``sqlite:///./data/fdt.sqlite3``.
 ``backup`` uses SQLite's online backup API in one step: it reads one consistent snapshot inside a
 single read transaction, which under WAL (DESIGN §5) never blocks the service's writer, so every
 ``/learn`` committed before the snapshot is in the copy and none half-written. The copy is written
-to a temporary file, checked with ``PRAGMA integrity_check``, switched to a self-contained rollback
-journal file and only then moved into place. ``restore`` checks the backup the same way, moves the
+to a temporary file (held under ``flock`` against a second run to the same file), checked with
+``PRAGMA integrity_check``, switched to a self-contained rollback journal file, flushed, and only
+then moved into place. ``restore`` checks the backup the same way, moves the
 current database and its ``-wal``/``-shm`` files aside (never deletes them) and puts the copy in
 their place; a stale ``-wal`` next to a restored file would corrupt it, hence the move.
 """
