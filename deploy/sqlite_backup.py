@@ -12,8 +12,9 @@ the service's default ``sqlite:///./data/fdt.sqlite3``.
 ``backup`` uses SQLite's online backup API in one step: it reads one consistent snapshot inside a
 single read transaction, which under WAL (DESIGN §5) never blocks the service's writer, so every
 ``/learn`` committed before the snapshot is in the copy and none half-written. The copy is written
-to a temporary file, checked with ``PRAGMA integrity_check``, switched to a self-contained rollback
-journal file and only then moved into place. ``restore`` checks the backup the same way, moves the
+to a temporary file (held under ``flock`` against a second run to the same file), checked with
+``PRAGMA integrity_check``, switched to a self-contained rollback journal file, flushed, and only
+then moved into place. ``restore`` checks the backup the same way, moves the
 current database and its ``-wal``/``-shm`` files aside (never deletes them) and puts the copy in
 their place; a stale ``-wal`` next to a restored file would corrupt it, hence the move.
 """
@@ -29,8 +30,8 @@ import stat
 import sys
 import time
 import urllib.parse
-from collections.abc import Mapping, Sequence
-from contextlib import closing
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import closing, contextmanager
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -155,29 +156,119 @@ def open_existing(
         os.close(os.open(path, os.O_RDONLY))
     except OSError as exc:
         raise BackupError(f"cannot read {role} {str(path)!r}: {cause(exc)}") from exc
-    return sqlite3.connect(sqlite_uri(path, "rw"), uri=True, timeout=busy_timeout_s)
+    connection = sqlite3.connect(sqlite_uri(path, "rw"), uri=True, timeout=busy_timeout_s)
+    try:
+        connection.execute("PRAGMA schema_version").fetchone()
+    except sqlite3.Error as exc:
+        if getattr(exc, "sqlite_errorcode", None) == SQLITE_READONLY_DIRECTORY:
+            connection.close()
+            raise BackupError(read_only_wal_folder(path, role)) from exc
+        # any other error (a file that is no database) is the caller's: verify reports it
+    return connection
 
 
-def create_partial(partial: Path, role: str) -> None:
-    """Create the folder of ``partial`` if missing, then ``partial`` itself, empty.
+SQLITE_READONLY_DIRECTORY = 1544
+"""SQLite's extended code for a WAL database whose folder this user cannot write: reading it
+needs its ``-shm`` (and ``-wal``) file, which SQLite cannot create there; SQLite says only
+"attempt to write a readonly database" (https://sqlite.org/wal.html#readonly)."""
 
-    This is the check, up front, that this user can write the folder: SQLite would say only
-    "unable to open database file" (a mounted ``/backups`` owned by root, the image's user
-    10001), so the folder and the cause are named here instead."""
+
+def read_only_wal_folder(path: Path, role: str) -> str:
+    """The refusal for a WAL file SQLite cannot open because its folder is read-only."""
+    folder = path.parent
+    try:
+        mounted_read_only = bool(os.statvfs(folder).f_flag & os.ST_RDONLY)
+    except (OSError, AttributeError):
+        mounted_read_only = False
+    if mounted_read_only:
+        why, remedy = "a read-only mount", "mount it writable"
+    else:
+        uid = f" (the tool runs as user id {os.geteuid()})" if hasattr(os, "geteuid") else ""
+        why = f"not writable for this user{uid}"
+        remedy = "run the tool as a user who can write that folder (the service's)"
+    return (
+        f"cannot read {role} {str(path)!r}: it is in WAL mode, and SQLite reads such a file only "
+        f"with its '{path.name}-shm' and '{path.name}-wal' next to it, which it cannot create "
+        f"in folder {str(folder)!r} ({why}); {remedy}, or copy the file, with its -wal if "
+        "there is one, into a folder this user can write and name the copy"
+    )
+
+
+@dataclass
+class Claim:
+    """This run's hold on its temporary copy (``claimed``); ``keep``: leave the copy in place
+    when the run ends (the one restored copy of a restore stuck half-way)."""
+
+    keep: bool = False
+
+
+@contextmanager
+def claimed(partial: Path, role: str, other_run: str) -> Iterator[Claim]:
+    """Create the folder of ``partial`` if missing, then ``partial`` itself, empty, held for
+    this run under an exclusive ``flock`` until the run ends, when it is removed (unless
+    renamed into place, or ``keep``).
+
+    Creating it is the check, up front, that this user can write the folder: SQLite would say
+    only "unable to open database file" (a mounted ``/backups`` owned by root, the image's user
+    10001), so the folder and the cause are named here instead. The lock keeps a second run to
+    the same file (``other_run``, e.g. a cron backup overlapping a manual one) off this one's
+    copy: each removed the other's and both failed (``attempt to write a readonly database``,
+    ``disk I/O error``). A copy left by a killed run holds no lock and is reused."""
     folder = partial.parent
+    missing = [f for f in (folder, *folder.parents) if not os.path.lexists(f)]
     try:
         folder.mkdir(parents=True, exist_ok=True)
+        # each new folder's entry in its parent, so that the file moved into it later (whose
+        # own folder is flushed after the rename) is not lost with the folder on a power cut
+        for created in reversed(missing):
+            fsync_path(created.parent)
     except OSError as exc:
         failed = exc.filename if exc.filename is not None else folder
         raise BackupError(
             f"cannot create folder {str(failed)!r} for the {role}: {cause(exc)}"
         ) from exc
+    fd = hold(partial, role, other_run)
+    claim = Claim()
     try:
-        os.close(os.open(partial, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644))
-    except OSError as exc:
-        raise BackupError(
-            f"cannot write to folder {str(folder)!r} for the {role}: {cause(exc)}"
-        ) from exc
+        os.ftruncate(fd, 0)
+        for suffix in SIDE_FILES:  # a killed run's: a hot -journal would be rolled into the copy
+            partial.with_name(partial.name + suffix).unlink(missing_ok=True)
+        yield claim
+    finally:
+        try:
+            if not claim.keep and os.path.samestat(os.fstat(fd), os.stat(partial)):
+                partial.unlink()
+        except FileNotFoundError:  # renamed into place
+            pass
+        finally:
+            os.close(fd)
+
+
+def hold(partial: Path, role: str, other_run: str) -> int:
+    """An open descriptor of ``partial`` (created if missing) holding its ``flock``."""
+    while True:
+        try:
+            fd = os.open(partial, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise BackupError(
+                f"cannot write to folder {str(partial.parent)!r} for the {role}: {cause(exc)}"
+            ) from exc
+        if fcntl is None:
+            return fd
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            raise BackupError(
+                f"{other_run} is running (it holds {str(partial)!r}); wait for it to end"
+            ) from None
+        try:
+            if os.path.samestat(os.fstat(fd), os.stat(partial)):
+                return fd
+        except FileNotFoundError:
+            pass
+        # the run that held it renamed or removed it meanwhile: this is no longer the copy
+        os.close(fd)
 
 
 def inspect(connection: sqlite3.Connection) -> tuple[str, dict[str, int]]:
@@ -225,17 +316,22 @@ def backup(database: Path, destination: Path, overwrite: bool = False) -> Report
     if destination.resolve() == database.resolve():
         raise BackupError("backup file and database are the same file")
     partial = destination.with_name(f".{destination.name}.partial")
-    partial.unlink(missing_ok=True)
-    try:
-        with closing(open_existing(database, "database")) as source:
-            create_partial(partial, "backup file")
+    with (
+        closing(open_existing(database, "database")) as source,
+        claimed(partial, "backup file", f"another backup to {str(destination)!r}"),
+    ):
+        try:
             verdict, tables = copy_database(source, partial)
+        except sqlite3.DatabaseError as exc:
+            if not unreadable(exc):
+                raise
+            raise BackupError(
+                f"database {str(database)!r} is no database SQLite can read: {exc}"
+            ) from exc
         if verdict != "ok":
             raise BackupError(f"the copy of {str(database)!r} failed integrity_check: {verdict}")
         os.replace(partial, destination)
         fsync_path(destination.parent)
-    finally:
-        partial.unlink(missing_ok=True)
     return Report(
         "backup", str(database), str(destination), verdict, tables, destination.stat().st_size
     )
@@ -244,6 +340,13 @@ def backup(database: Path, destination: Path, overwrite: bool = False) -> Report
 UNREADABLE = (sqlite3.SQLITE_CORRUPT, sqlite3.SQLITE_NOTADB)
 """SQLite's codes for a file it cannot read as a database: damaged ("database disk image is
 malformed") or not one at all ("file is not a database")."""
+
+
+def unreadable(error: sqlite3.Error) -> bool:
+    """Whether ``error`` says the file is no database SQLite can read (``UNREADABLE``); a busy
+    or locked file (other codes) is not a damaged one. ``& 0xFF``: the primary code."""
+    code = getattr(error, "sqlite_errorcode", None)
+    return code is not None and code & 0xFF in UNREADABLE
 
 
 def verify(path: Path) -> Report:
@@ -255,9 +358,7 @@ def verify(path: Path) -> Report:
         try:
             verdict, tables = inspect(connection)
         except sqlite3.DatabaseError as exc:
-            # a busy or locked file (other codes) is not a damaged one; & 0xFF: the primary code
-            code = getattr(exc, "sqlite_errorcode", None)
-            if code is None or code & 0xFF not in UNREADABLE:
+            if not unreadable(exc):
                 raise
             verdict, tables = str(exc), {}
     return Report("verify", str(path), str(path), verdict, tables, path.stat().st_size)
@@ -327,7 +428,15 @@ def in_use(database: Path) -> bool:
     shm = database.with_name(database.name + "-shm")
     if fcntl is None or not shm.exists():
         return False
-    fd = os.open(shm, os.O_RDWR)
+    try:
+        # read-write: only a write lock can find the readers' shared one
+        fd = os.open(shm, os.O_RDWR)
+    except OSError as exc:
+        raise BackupError(
+            f"cannot tell whether {str(database)!r} is open in another process (the service?): "
+            f"cannot open its {str(shm)!r} to ask: {cause(exc)}; run the tool as the user the "
+            "service runs as"
+        ) from exc
     try:
         fcntl.lockf(fd, fcntl.LOCK_EX | fcntl.LOCK_NB, 1, WAL_DMS_BYTE)
     except OSError as exc:
@@ -341,6 +450,27 @@ def in_use(database: Path) -> bool:
         os.close(fd)
 
 
+def take_over_ownership(copy: Path, database: Path) -> None:
+    """Give ``copy`` the permission bits of the ``database`` it replaces and, run as root, its
+    owner: a restore run with ``sudo`` left a root-owned ``0644`` file that the service's user
+    cannot write, so the service's start was refused."""
+    try:
+        old = database.stat()
+    except FileNotFoundError:
+        return
+    os.chmod(copy, stat.S_IMODE(old.st_mode))
+    if hasattr(os, "geteuid") and os.geteuid() == 0:
+        os.chown(copy, old.st_uid, old.st_gid)
+
+
+def refuse_in_use(database: Path) -> None:
+    """BackupError if another process has ``database`` open (``in_use``)."""
+    if in_use(database):
+        raise BackupError(
+            f"{str(database)!r} is open in another process (the service?); stop it, then restore"
+        )
+
+
 def restore(backup_file: Path, database: Path) -> Report:
     """Replace ``database`` by a checked copy of ``backup_file``; the service must be stopped
     (refused while another process has the database open)."""
@@ -349,34 +479,45 @@ def restore(backup_file: Path, database: Path) -> Report:
     if database.is_dir():
         # move_aside would rename the folder and put the database in its place
         raise BackupError(f"database {str(database)!r} is a folder, not a SQLite file")
-    if in_use(database):
-        raise BackupError(
-            f"{str(database)!r} is open in another process (the service?); stop it, then restore"
-        )
+    refuse_in_use(database)
     partial = database.with_name(f".{database.name}.restoring")
-    partial.unlink(missing_ok=True)
-    keep_partial = False  # the one copy of the restore when the old database is not back
-    try:
-        with closing(open_existing(backup_file, "backup file")) as source:
-            create_partial(partial, "database")
+    with (
+        closing(open_existing(backup_file, "backup file")) as source,
+        claimed(partial, "database", f"another restore of {str(database)!r}") as claim,
+    ):
+        try:
             verdict, tables = inspect(source)
-            if verdict != "ok":
-                raise BackupError(
-                    f"backup {str(backup_file)!r} failed integrity_check: {verdict}; not restored"
-                )
-            verdict, tables = copy_database(source, partial)
+        except sqlite3.DatabaseError as exc:
+            if not unreadable(exc):
+                raise
+            raise BackupError(
+                f"backup file {str(backup_file)!r} is no database SQLite can read: {exc}; "
+                "not restored"
+            ) from exc
+        if verdict != "ok":
+            raise BackupError(
+                f"backup {str(backup_file)!r} failed integrity_check: {verdict}; not restored"
+            )
+        if not tables:
+            # SQLite reads an empty file as an empty database: a failed copy or a wrong
+            # name would replace the database by none, the service then migrating it anew
+            raise BackupError(
+                f"backup file {str(backup_file)!r} holds no tables (an empty file is an empty "
+                "database to SQLite), so it is no backup of the service's; not restored"
+            )
+        verdict, tables = copy_database(source, partial)
         if verdict != "ok":
             raise BackupError(f"the restored copy failed integrity_check: {verdict}")
+        take_over_ownership(partial, database)
+        # again: checking and copying a large backup takes minutes, time to start the service
+        refuse_in_use(database)
         try:
             stamp = free_stamp(database, time.strftime("%Y%m%dT%H%M%S"))
             moved = swap_in(partial, database, stamp)
         except HalfRestoredError:
-            keep_partial = True
+            claim.keep = True  # the one copy of the restore while the old database is not back
             raise
         fsync_path(database.parent)
-    finally:
-        if not keep_partial:
-            partial.unlink(missing_ok=True)
     return Report(
         "restore", str(database), str(backup_file), verdict, tables, database.stat().st_size, moved
     )

@@ -24,6 +24,7 @@ from collections.abc import Iterator
 from contextlib import closing
 from pathlib import Path
 from types import ModuleType
+from typing import Any
 
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -783,3 +784,286 @@ def test_two_restores_in_the_same_second_keep_both_old_databases(
     assert assert_consistent(Path(one.moved_aside[0])) == 3
     assert assert_consistent(Path(two.moved_aside[0])) == 1
     assert assert_consistent(current) == 2
+
+
+def test_a_wal_database_in_a_folder_this_user_cannot_write_says_why_and_what_to_do(
+    unprivileged: tuple[list[str], Path],
+) -> None:
+    """A WAL file whose ``-shm``/``-wal`` SQLite must create in a folder this user cannot write
+    (the service stopped, the tool run as another user than the folder's): backup, verify and
+    restore from it said only ``attempt to write a readonly database``, as if the tool wrote to
+    the file it reads."""
+    prefix, scratch = unprivileged
+    locked = scratch / "data"
+    locked.mkdir()
+    database = locked / "fdt.sqlite3"
+    make_database(database, rows=4)  # WAL; its -wal and -shm go when it is closed
+    database.chmod(0o644)
+    locked.chmod(0o555)
+    out = scratch / "out"
+    out.mkdir()
+    out.chmod(0o777)
+    target = out / "fdt.sqlite3"
+    runs = [
+        ("backup", "database", ("--database", str(database), "backup", str(out / "b.sqlite3"))),
+        ("verify", "file", ("verify", str(database))),
+        ("restore", "backup file", ("--database", str(target), "restore", str(database))),
+    ]
+    for command, role, args in runs:
+        line = assert_one_line_refusal(run_as(prefix, *args, cwd=scratch), command)
+        assert f"cannot read {role} '{database}': it is in WAL mode" in line
+        assert f"cannot create in folder '{locked}' (not writable for this user" in line
+        assert "run the tool as a user who can write that folder" in line
+        assert "readonly database" not in line
+    assert sorted(p.name for p in locked.iterdir()) == ["fdt.sqlite3"]
+    assert list(out.iterdir()) == []
+    assert assert_consistent(database) == 4
+
+
+TRACED = """
+import os, runpy, sys
+log = open(sys.argv.pop(1), "w", buffering=1)
+real_fsync, real_replace = os.fsync, os.replace
+def fsync(fd):
+    real_fsync(fd)
+    log.write("fsync " + os.readlink(f"/proc/self/fd/{fd}") + "\\n")
+def replace(src, dst, **kw):
+    real_replace(src, dst, **kw)
+    log.write(f"replace {os.path.abspath(src)} {os.path.abspath(dst)}\\n")
+os.fsync, os.replace = fsync, replace
+sys.argv = sys.argv[1:]
+runpy.run_path(sys.argv[0], run_name="__main__")
+"""
+
+
+@pytest.mark.skipif(not Path("/proc/self/fd").is_dir(), reason="names fds by /proc/self/fd")
+@pytest.mark.parametrize("command", ["backup", "restore"])
+def test_the_written_file_and_every_folder_entry_up_to_it_are_flushed(
+    tmp_path: Path, command: str
+) -> None:
+    """A power cut right after the command said it succeeded must not lose the file: it is
+    flushed before its rename, its folder after, and a folder the command created in its parent
+    (``/data/backups`` made by the first backup, a restore into a new volume's folder). The new
+    folders' entries were not flushed: the file could go with its folder."""
+    source = tmp_path / "fdt.sqlite3"
+    make_database(source, rows=3)
+    written = tmp_path / "new" / "sub" / "fdt.sqlite3"
+    args = {
+        "backup": ["--database", str(source), "backup", str(written)],
+        "restore": ["--database", str(written), "restore", str(source)],
+    }[command]
+    log = tmp_path / "calls.log"
+    result = subprocess.run(
+        [sys.executable, "-c", TRACED, str(log), str(SCRIPT), *args],
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=120,
+    )
+    assert result.returncode == 0, result.stderr
+    calls = log.read_text().splitlines()
+    moved = [c for c in calls if c.startswith("replace ") and c.endswith(f" {written}")]
+    assert len(moved) == 1, calls
+    (partial,) = (Path(c.split()[1]) for c in moved)
+    rename = calls.index(moved[0])
+    assert f"fsync {partial}" in calls[:rename]
+    assert f"fsync {written.parent}" in calls[rename:]
+    for folder in (tmp_path, tmp_path / "new"):
+        assert f"fsync {folder}" in calls, calls
+    assert assert_consistent(written) == 3
+
+
+@pytest.mark.parametrize(
+    ("content", "why"),
+    [
+        (b"", "holds no tables (an empty file is an empty database to SQLite)"),
+        (b"id,payload\n1,x\n", "is no database SQLite can read: file is not a database"),
+        (b"SQLite format 3\x00" + b"\x10\x00" + b"\x00" * 82, "is no database SQLite can read"),
+    ],
+    ids=["empty", "csv", "truncated"],
+)
+def test_restore_refuses_a_file_that_is_no_backup_naming_it(
+    tmp_path: Path, content: bytes, why: str
+) -> None:
+    """An empty file (a failed copy, a wrong name) was restored as an empty database with exit
+    status 0: the service then started on no knowledge bases. A file that is no database failed
+    with ``restore failed: file is not a database``, naming neither file."""
+    current = tmp_path / "fdt.sqlite3"
+    make_database(current, rows=7)
+    wrong = tmp_path / "wrong.sqlite3"
+    wrong.write_bytes(content)
+    line = assert_one_line_refusal(run_tool("restore", str(wrong), database=current), "restore")
+    assert line.startswith(f"restore failed: backup file '{wrong}' {why}"), line
+    assert line.endswith("; not restored"), line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fdt.sqlite3", "wrong.sqlite3"]
+    assert assert_consistent(current) == 7
+
+
+def test_backup_of_a_file_that_is_no_database_names_it(tmp_path: Path) -> None:
+    notes = tmp_path / "notes.txt"
+    notes.write_text("not a database\n" * 20)
+    made = run_tool("backup", str(tmp_path / "b.sqlite3"), database=notes)
+    line = assert_one_line_refusal(made, "backup")
+    assert line == (
+        f"backup failed: database '{notes}' is no database SQLite can read: file is not a database"
+    )
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"]
+
+
+PAUSED = """
+import os, runpy, sys, time
+from pathlib import Path
+paused, release = Path(sys.argv.pop(1)), Path(sys.argv.pop(1))
+real_fsync = os.fsync
+def fsync(fd):
+    name = os.readlink(f"/proc/self/fd/{fd}")
+    if name.endswith((".partial", ".restoring")) and not paused.exists():
+        # the copy is written, not yet in place
+        paused.touch()
+        while not release.exists():
+            time.sleep(0.02)
+    real_fsync(fd)
+os.fsync = fsync
+sys.argv = sys.argv[1:]
+runpy.run_path(sys.argv[0], run_name="__main__")
+"""
+
+
+def wait_for(path: Path, process: subprocess.Popen[Any]) -> None:
+    deadline = time.monotonic() + 60
+    while not path.exists():
+        assert process.poll() is None, process.communicate()
+        assert time.monotonic() < deadline
+        time.sleep(0.02)
+
+
+def paused_run(tmp_path: Path, *args: str) -> tuple[subprocess.Popen[str], Path]:
+    """The tool run with ``args``, stopped once its copy is written: the file to create to let
+    it go on."""
+    paused, release = tmp_path / "paused", tmp_path / "release"
+    process = subprocess.Popen(
+        [sys.executable, "-c", PAUSED, str(paused), str(release), str(SCRIPT), *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    wait_for(paused, process)
+    return process, release
+
+
+@pytest.mark.skipif(not Path("/proc/self/fd").is_dir(), reason="names fds by /proc/self/fd")
+def test_a_second_backup_to_the_same_file_is_refused_while_the_first_runs(
+    tmp_path: Path,
+) -> None:
+    """Both wrote the same ``.<name>.partial``: the second removed the first's copy at its
+    start, and the first then failed (``[Errno 2]``, ``attempt to write a readonly database``
+    or ``disk I/O error``), or both did."""
+    source = tmp_path / "fdt.sqlite3"
+    make_database(source, rows=6)
+    target = tmp_path / "backups" / "b.sqlite3"
+    first, release = paused_run(tmp_path, "--database", str(source), "backup", str(target))
+    try:
+        second = run_tool("backup", str(target), database=source)
+    finally:
+        release.touch()
+        out, err = first.communicate(timeout=120)
+    line = assert_one_line_refusal(second, "backup")
+    assert line == (
+        f"backup failed: another backup to '{target}' is running (it holds "
+        f"'{target.parent / '.b.sqlite3.partial'}'); wait for it to end"
+    )
+    assert first.returncode == 0, err
+    assert json.loads(out)["tables"] == {"events": 6, "ledger": 1}
+    assert sorted(p.name for p in target.parent.iterdir()) == ["b.sqlite3"]
+    assert assert_consistent(target) == 6
+
+
+def test_a_copy_left_by_a_killed_backup_is_reused(tmp_path: Path) -> None:
+    source = tmp_path / "fdt.sqlite3"
+    make_database(source, rows=2)
+    (tmp_path / ".b.sqlite3.partial").write_bytes(b"half a copy")
+    done = run_tool("backup", str(tmp_path / "b.sqlite3"), database=source)
+    assert done.returncode == 0, done.stderr
+    assert assert_consistent(tmp_path / "b.sqlite3") == 2
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["b.sqlite3", "fdt.sqlite3"]
+
+
+@pytest.mark.skipif(not Path("/proc/self/fd").is_dir(), reason="names fds by /proc/self/fd")
+def test_a_service_started_while_a_restore_copies_is_not_moved_aside(tmp_path: Path) -> None:
+    """Whether the database was open was asked only before the backup was checked and copied,
+    which takes minutes for a large one: a service started meanwhile had its files moved aside
+    under it, and went on writing there."""
+    backup_file = tmp_path / "b.sqlite3"
+    make_database(backup_file, rows=4)
+    live = tmp_path / "fdt.sqlite3"
+    make_database(live, rows=9)
+    restoring, release = paused_run(tmp_path, "--database", str(live), "restore", str(backup_file))
+    opened = tmp_path / "opened"
+    holder = subprocess.Popen([sys.executable, "-c", HOLDER, str(live), str(opened)])
+    try:
+        wait_for(opened, holder)
+        release.touch()
+        out, err = restoring.communicate(timeout=120)
+        assert restoring.returncode == 1, out + err
+        assert err == (
+            f"restore failed: '{live}' is open in another process (the service?); stop it, "
+            "then restore\n"
+        )
+        assert not list(tmp_path.glob("*.pre-restore-*"))
+        assert not list(tmp_path.glob(".*.restoring"))
+        assert assert_consistent(live) == 9
+    finally:
+        holder.kill()
+        holder.wait()
+
+
+def test_restore_that_cannot_ask_whether_the_database_is_open_says_so(
+    unprivileged: tuple[list[str], Path],
+) -> None:
+    """A ``-shm`` this user cannot open read-write (the service's, another user's) ended the
+    restore in ``restore failed: [Errno 13] Permission denied: '…-shm'``."""
+    if os.geteuid() != 0:
+        pytest.skip("needs a -shm owned by another user")
+    prefix, scratch = unprivileged
+    folder = scratch / "data"
+    folder.mkdir()
+    folder.chmod(0o777)
+    live = folder / "fdt.sqlite3"
+    make_database(live, rows=5)
+    shm = Path(f"{live}-shm")
+    shm.write_bytes(bytes(32768))
+    shm.chmod(0o644)
+    backup_file = scratch / "b.sqlite3"
+    make_database(backup_file, rows=1)
+    with closing(sqlite3.connect(backup_file)) as conn:
+        conn.execute("PRAGMA journal_mode=DELETE")
+    backup_file.chmod(0o644)
+    done = run_as(prefix, "--database", str(live), "restore", str(backup_file), cwd=scratch)
+    line = assert_one_line_refusal(done, "restore")
+    assert line.startswith(
+        f"restore failed: cannot tell whether '{live}' is open in another process (the "
+        f"service?): cannot open its '{shm}' to ask: Permission denied (the tool runs as user id"
+    ), line
+    assert line.endswith("; run the tool as the user the service runs as"), line
+    assert sorted(p.name for p in folder.iterdir()) == ["fdt.sqlite3", "fdt.sqlite3-shm"]
+
+
+def test_the_restored_database_keeps_the_owner_and_mode_of_the_one_it_replaces(
+    tmp_path: Path,
+) -> None:
+    """Run as root (``sudo``, ``docker compose run --user 0``), restore left a file owned by root
+    with mode 0644: the service's user could not write it, and its start was refused."""
+    if not hasattr(os, "geteuid") or os.geteuid() != 0:
+        pytest.skip("only root can give a file to another user")
+    backup_file = tmp_path / "b.sqlite3"
+    make_database(backup_file, rows=3)
+    live = tmp_path / "fdt.sqlite3"
+    make_database(live, rows=8)
+    os.chown(live, 10001, 10002)
+    live.chmod(0o640)
+    done = run_tool("restore", str(backup_file), database=live)
+    assert done.returncode == 0, done.stderr
+    restored = live.stat()
+    assert (restored.st_uid, restored.st_gid) == (10001, 10002)
+    assert oct(restored.st_mode & 0o777) == "0o640"
+    assert assert_consistent(live) == 3
