@@ -29,7 +29,7 @@ MAX_SIDE = 3.0
 """The largest width or height of an arena, metres (``size``). The planner's memory and time
 grow with the area: its 10 mm grid has 10,000 cells per m² (about 4 MB), and where that grid
 finds no path (a walled-in goal) its 2.5 mm fallback has 160,000, each reached one holding
-about 400 bytes of search state. For a walled-in goal (the clearances computed in blocks,
+about 250 bytes of search state (measured). For a walled-in goal (the clearances computed in blocks,
 :data:`CLEARANCE_BLOCK`) that is about 70 MB and 0.8 s of CPU in 1 m², and 0.35 GB and 11 s at
 3 m × 3 m (measured 2026-12-16; a 3 m × 3 m serpentine whose gaps only the fallback grid passes
 took 27 s, its long path pulled taut; the 10–15 s per m² said before were measured under

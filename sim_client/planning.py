@@ -94,7 +94,7 @@ def shortest_path(
 ) -> ShortestPath | None:
     """Shortest collision-free path for a robot of ``radius`` from start to goal; None if none.
     First on a ``resolution`` grid whose free cells keep ``MARGIN``; if that finds none, once
-    more on the finer ``FALLBACK`` grid (seconds instead of a fiftieth of one, in 1 m²).
+    more on the finer ``FALLBACK`` grid (about a second instead of a fiftieth of one, in 1 m²).
 
     >>> from sim_client.arena import arena_from_dict, EMPTY_EXAMPLE
     >>> path = shortest_path(arena_from_dict(EMPTY_EXAMPLE))

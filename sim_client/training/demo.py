@@ -117,7 +117,7 @@ def demo_plan(quick: bool, seed: int = 0) -> DemoPlan:
             stages, seed=seed, max_steps=500, epsilon_start=1.0, report_every=8, random_start=True
         ),
         # every run may take its arena's own step limit: Bug2 needs about 1,250 steps in the
-        # long walls, the potential field up to 2,200 in the U trap
+        # long walls, the potential field up to 2,964 there (seed 0, of its 3,000)
         evaluation=EvalPlan(arenas, seeds=(0, 1, 2, 3)),
         learning_on=EvalPlan(arenas, seeds=(0,)),
         fleet_robots=3,
