@@ -28,8 +28,12 @@ def _record(r: Row[tuple[object, ...]]) -> KBRecord:
 
 
 def list_kbs(conn: Connection) -> list[KBRecord]:
-    rows = conn.execute(select(TABLE).order_by(TABLE.c.name)).all()
-    return [_record(r) for r in rows]
+    """Every knowledge base, in the order of their names' code points (SQLite's own order),
+    sorted here: PostgreSQL's ``ORDER BY name`` follows the database's collation, and on an
+    ``en_US.UTF-8`` database (glibc's, or ICU's ``en-US``) ``GET /kbs`` listed ``a_b, a-c, a0,
+    ab`` where SQLite lists ``a-c, a0, a_b, ab``."""
+    rows = conn.execute(select(TABLE)).all()
+    return sorted((_record(r) for r in rows), key=lambda k: k.name)
 
 
 def get_kb(conn: Connection, name: str) -> KBRecord | None:

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import threading
+import uuid
+from collections.abc import Iterator
 
 import pytest
 from sqlalchemy import text
@@ -13,6 +15,7 @@ from service.settings import Settings
 from service.store import decisions, events, idempotency, kbs, snapshots
 from service.store.db import Database, advisory_key
 from service.store.migrate import schema_at_head, upgrade_to_head
+from tests.conftest import POSTGRES_DB, POSTGRES_HOST, POSTGRES_PORT, POSTGRES_USER
 
 
 def event(seq: int, world: int = 1, key: str | None = None) -> events.NewEvent:
@@ -275,3 +278,59 @@ def test_advisory_key_is_stable_and_signed() -> None:
     assert -(2**31) <= k1 < 2**31
     assert k2 == 4
     assert advisory_key("other", 4) != (k1, k2)
+
+
+def store_at(url: str) -> Iterator[Database]:
+    """A migrated store at ``url`` with the ``default`` knowledge base; disposed afterwards."""
+    upgrade_to_head(url)
+    db = Database(Settings(database_url=url))
+    with db.write() as conn:
+        kbs.create_kb(conn, "default", "fuzzy", "{}")
+    yield db
+    db.dispose()
+
+
+@pytest.fixture
+def collated_database(request: pytest.FixtureRequest) -> Iterator[Database]:
+    """The store on SQLite, and on a PostgreSQL database whose collation is ICU's ``en-US``
+    (what ``initdb`` under ``en_US.UTF-8`` gives with glibc's): ``ORDER BY`` a text column
+    follows the language's rules there, the code points on SQLite."""
+    if request.param == "sqlite":
+        yield from store_at(request.getfixturevalue("sqlite_url"))
+        return
+    import psycopg
+
+    admin = f"host={POSTGRES_HOST} port={POSTGRES_PORT} dbname={POSTGRES_DB} user={POSTGRES_USER}"
+    name = f"fdt_test_{uuid.uuid4().hex[:12]}"
+    with psycopg.connect(admin, autocommit=True) as conn:
+        if conn.info.server_version < 150000:
+            pytest.skip("ICU database locales need PostgreSQL 15")
+        conn.execute(
+            f"CREATE DATABASE \"{name}\" TEMPLATE template0 ENCODING 'UTF8' "
+            "LOCALE_PROVIDER icu ICU_LOCALE 'en-US' LOCALE 'C.UTF-8'"
+        )
+    try:
+        yield from store_at(
+            f"postgresql+psycopg://{POSTGRES_USER}@{POSTGRES_HOST}:{POSTGRES_PORT}/{name}"
+        )
+    finally:
+        with psycopg.connect(admin, autocommit=True) as conn:
+            conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+
+
+@pytest.mark.parametrize(
+    "collated_database",
+    ["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)],
+    indirect=True,
+)
+def test_kbs_are_listed_in_the_same_order_on_both_backends(collated_database: Database) -> None:
+    """In the order of their names' code points, whatever the database's collation: on an
+    ``en-US`` PostgreSQL database ``GET /kbs`` listed ``a_b, a-c, a0, ab`` (punctuation
+    ignored first), on SQLite ``a-c, a0, a_b, ab``."""
+    names = ["ab", "a_b", "b", "a0", "a-c", "default"]
+    with collated_database.write() as conn:
+        for name in names[:-1]:
+            kbs.create_kb(conn, name, "fuzzy", "{}")
+    with collated_database.read() as conn:
+        assert [k.name for k in kbs.list_kbs(conn)] == sorted(names)
+    assert sorted(names) == ["a-c", "a0", "a_b", "ab", "b", "default"]
