@@ -86,6 +86,30 @@ def test_same_key_returns_the_first_answer_and_stores_once(
     assert len(events_in(sqlite_url)) == 1
 
 
+def test_a_key_belongs_to_its_kb_and_outlives_a_rollback(
+    client: TestClient, bodies: Any, sqlite_url: str
+) -> None:
+    """docs/api.md, Idempotency: the same key in another knowledge base is learned there; a
+    retry after a rollback unlearned its experience gets the first answer, learned once."""
+    assert client.post("/kbs", json={"name": "other", "mode": "fuzzy"}).status_code == 201
+    body = bodies.experience(idempotency_key="robot1-0002")
+    first = client.post("/learn", json=body)
+    elsewhere = client.post("/learn?kb=other", json=body)
+    assert elsewhere.status_code == 200
+    assert "idempotent-replayed" not in elsewhere.headers
+    world = first.json()["world"]
+    assert client.post(f"/worlds/w{world}/rollback", json={"to_version": 0}).status_code == 200
+    again = client.post("/learn", json=body)
+    assert again.content == first.content
+    assert again.headers["idempotent-replayed"] == "true"
+    assert [(w, seq, kind) for w, seq, kind, *_ in events_in(sqlite_url)] == [
+        (world, 1, "learn"),
+        (world, 1, "learn"),
+        (world, 2, "unlearn"),
+    ]
+    assert client.get("/worlds").json()["worlds"][world]["examples"] == 0
+
+
 def test_header_key_equals_field_key(client: TestClient, bodies: Any, sqlite_url: str) -> None:
     body = bodies.experience()
     first = client.post("/learn", json=body, headers={"Idempotency-Key": "k-1"})
