@@ -27,10 +27,10 @@ import time
 from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
-from datetime import UTC, datetime
 from typing import Any
 
 import orjson
+from sqlalchemy import Connection
 
 from service.core.percepts import Percept
 from service.store import decisions
@@ -43,10 +43,13 @@ ENTROPY_BYTES = 8 * 4096
 """Random bytes fetched at once for batch ids (over 4000 ids per system call)."""
 RANDOM_DIGITS = decisions.BATCH_ID_DIGITS - 12
 OWN_TIME_AFTER = 1.0
-"""Seconds a batch may wait for its flush and still be stored with the flush's time (one for
+"""Seconds a batch may wait for its insert and still be stored with the insert's time (one for
 the rows of a flush, bound once: ``decisions.insert_batches``); one that waited longer (the
-store refused writes meanwhile) keeps the time it was recorded: the audit page showed every
-decision of an outage at the time the store came back."""
+store refused writes meanwhile, or the flush waited for its lock) keeps the time it was
+answered, its id's (``decisions.batch_time``): the audit page showed every decision of an
+outage at the time the store came back. The wait is measured on ``time.monotonic()``, from the
+recording to the insert, after the flush's locks: a wall clock stepped back by more than the
+outage (NTP) made it look short."""
 _SUFFIXES = tuple(f"{i:05x}" for i in range(4096))
 """The last digits of the first decision ids of a batch, made once."""
 
@@ -78,6 +81,16 @@ def recorded_decision(
     )
 
 
+def _ends(rows: Sequence[decisions.NewDecisionBatch], end: int) -> dict[str, int]:
+    """The sequence number after each row's decisions, for rows inserted in order up to
+    ``end`` (what ``decisions.insert_batches`` returned)."""
+    out: dict[str, int] = {}
+    for r in reversed(rows):
+        out[r.batch_id] = end
+        end -= r.count
+    return out
+
+
 def batch_decision_ids(batch_id: str, n: int) -> list[str]:
     """The ids of the ``n`` decisions of a batch, in order (32 hex digits each)."""
     if n > decisions.MAX_BATCH:
@@ -97,7 +110,7 @@ class _Batch:
     body: bytes
     """The JSON list of ``answers`` (what the store gets)."""
     at: float
-    """When it was recorded (``time.time()``)."""
+    """When it was recorded (``time.monotonic()``; the wall time is its id's)."""
 
 
 class DecisionRecorder:
@@ -113,7 +126,8 @@ class DecisionRecorder:
         the oldest go, which the retention trim would delete once written anyway."""
         self._unwritten_count = 0
         self.dropped = 0
-        """Decisions dropped from a full flush buffer, never written (the store was down)."""
+        """Decisions dropped from a full flush buffer, never written (the store was down), or
+        at a retry as older than the retention bound (``_unstored``)."""
         self._in_flight: set[str] = set()
         """The batches the running flush is writing: one of them leaving the full buffer is
         dropped only if that write fails (``_evicted_in_flight`` decisions)."""
@@ -124,12 +138,15 @@ class DecisionRecorder:
         still buffered (all of that flush's batches too, if its write failed)."""
         self._entropy = ""
         self._entropy_at = 0
-        self._maybe_stored: set[str] = set()
-        """Batches of a flush whose write failed, still buffered: the failure may have come
-        after the commit (a connection lost while PostgreSQL committed), so the next flush asks
-        the store which it holds and writes only the others; their batch ids, already stored,
-        failed every flush (the unique index) and with it the shutdown's, until the full buffer
-        let them go."""
+        self._maybe_stored: dict[str, int | None] = {}
+        """Batches of a flush whose write failed, still buffered, with the sequence number
+        after the decisions that flush gave each (None: it failed before numbering them). The
+        failure may have come after the commit (a connection lost while PostgreSQL committed),
+        so the next flush asks the store which it holds and writes only the others (their batch
+        ids, already stored, failed every flush on the unique index, and with it the
+        shutdown's); and one no longer there whose numbers the retention bound has passed was
+        trimmed meanwhile, or would be: it is dropped, not written again as the newest
+        (``_unstored``)."""
         self._trim_low: int | None = None
         """No stored batch starts below this sequence number (``decisions.trim_from``)."""
 
@@ -168,7 +185,7 @@ class DecisionRecorder:
             return
         if body is None:
             body = b"[" + b",".join(answers) + b"]"
-        batch = _Batch(kb, percepts, answers, body, time.time())
+        batch = _Batch(kb, percepts, answers, body, time.monotonic())
         with self._guard:
             recent = self._recent
             recent[batch_id] = batch
@@ -242,8 +259,9 @@ class DecisionRecorder:
                 # in the same hold: a batch leaving the full buffer while its row is made (the
                 # percepts serialised, seconds for a large buffer) is still written
                 self._in_flight = {batch_id for batch_id, _ in pending}
+            rows: list[decisions.NewDecisionBatch] = []
+            end: int | None = None
             try:
-                late = time.time() - OWN_TIME_AFTER
                 rows = [
                     decisions.NewDecisionBatch(
                         batch_id,
@@ -252,29 +270,31 @@ class DecisionRecorder:
                         len(batch.answers),
                         orjson.dumps([percept_to_dict(p) for p in batch.percepts]).decode(),
                         batch.body.decode(),
-                        None if batch.at > late else datetime.fromtimestamp(batch.at, UTC),
+                        late_after=batch.at + OWN_TIME_AFTER,
                     )
                     for batch_id, batch in pending
                 ]
                 with self.db.write() as conn:  # on failure the batches stay for the next flush
-                    if maybe_stored := [
-                        r.batch_id for r in rows if r.batch_id in self._maybe_stored
-                    ]:
-                        stored = decisions.stored_batch_ids(conn, maybe_stored)
-                        rows = [r for r in rows if r.batch_id not in stored]
+                    rows, trimmed = self._unstored(conn, rows)
                     written = sum(row.count for row in rows)
                     end = decisions.insert_batches(conn, rows)
                     _, low = decisions.trim_from(conn, self.retention, end, self._trim_low)
             except BaseException:
+                numbered = {} if end is None else _ends(rows, end)
                 with self._guard:  # those that left the full buffer meanwhile are lost now
                     self.dropped += self._evicted_in_flight
                     self._evicted_in_flight = 0
-                    self._maybe_stored = {b for b in self._in_flight if b in self._unwritten}
+                    self._maybe_stored = {
+                        b: numbered.get(b, self._maybe_stored.get(b))
+                        for b in self._in_flight
+                        if b in self._unwritten
+                    }
                     self._in_flight = set()
                 raise
             self._trim_low = low
-            self._maybe_stored = set()
+            self._maybe_stored = {}
             with self._guard:
+                self.dropped += trimmed
                 for batch_id, _ in pending:
                     # gone already if it left the full buffer meanwhile: written all the same
                     gone = self._unwritten.pop(batch_id, None)
@@ -283,6 +303,35 @@ class DecisionRecorder:
                 self._evicted_in_flight = 0
                 self._in_flight = set()
             return written
+
+    def _unstored(
+        self, conn: Connection, rows: list[decisions.NewDecisionBatch]
+    ) -> tuple[list[decisions.NewDecisionBatch], int]:
+        """Of ``rows``, those to insert after a failed flush, and how many decisions were
+        dropped instead: a batch of that flush that the store holds is left out; one it does
+        not hold whose decisions that flush numbered below the retention bound's cutoff now
+        (``next_seq`` - ``retention``) was trimmed since (another replica's flushes numbered on
+        after it) or, never written, is older than the newest ``retention`` all the same: written
+        again it would be the newest, pushing newer ones out. ``FLUSH_LOCK`` first: under READ
+        COMMITTED the check saw a flush of ours still committing (the one whose acknowledgement
+        was lost) as not stored, then the insert waited for it and failed on the unique index."""
+        asked = [r.batch_id for r in rows if r.batch_id in self._maybe_stored]
+        if not asked:
+            return rows, 0
+        decisions.lock_flushes(conn)
+        stored = decisions.stored_batch_ids(conn, asked)
+        cutoff = decisions.next_seq(conn) - self.retention
+        keep: list[decisions.NewDecisionBatch] = []
+        trimmed = 0
+        for r in rows:
+            if r.batch_id in stored:
+                continue
+            end = self._maybe_stored.get(r.batch_id)
+            if end is not None and end <= cutoff:
+                trimmed += r.count
+            else:
+                keep.append(r)
+        return keep, trimmed
 
     def flush_at_shutdown(self) -> int:
         """The last flush, at shutdown: ``flush``, except that a store refusing the write (a

@@ -8,9 +8,10 @@ readers get single decisions (``get_decision``, ``recent_decisions``), cut out o
 from __future__ import annotations
 
 import re
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from datetime import datetime
+from datetime import UTC, datetime
 from typing import Any, cast
 
 import orjson
@@ -43,6 +44,19 @@ def decision_id(batch_id: str, index: int) -> str:
     return f"{batch_id}{index:05x}"
 
 
+def batch_time(batch_id: str) -> datetime | None:
+    """The time in a batch id (its first 12 hex digits, milliseconds since the epoch), or None
+    for an id not of that form.
+
+    >>> batch_time("01a27da69980" + "0" * 15).isoformat()
+    '2026-12-16T07:00:00+00:00'
+    """
+    try:
+        return datetime.fromtimestamp(int(batch_id[:12], 16) / 1000, UTC)
+    except (ValueError, OverflowError, OSError):
+        return None
+
+
 def split_decision_id(value: str) -> tuple[str, int] | None:
     """``(batch_id, index)`` of a decision id; None for anything but 32 lowercase hex digits.
 
@@ -59,7 +73,11 @@ def split_decision_id(value: str) -> tuple[str, int] | None:
 @dataclass(frozen=True, slots=True)
 class NewDecisionBatch:
     """A batch to insert; ``percepts`` and ``answers`` are the JSON texts of two lists of
-    ``count`` items; ``created_at`` when its request was answered (None: the insert's time)."""
+    ``count`` items; ``created_at`` when its request was answered (None: the insert's time).
+    With ``late_after`` (a ``time.monotonic()`` value) the batch gets the insert's time when
+    inserted by then, and only after it ``created_at`` or, without one, the time in its id
+    (``batch_time``, made only then: most batches of a flush are not late). Lateness is decided
+    once the insert holds its locks, so a wait for them counts (``insert_batches``)."""
 
     batch_id: str
     kb: str
@@ -68,6 +86,16 @@ class NewDecisionBatch:
     percepts: str
     answers: str
     created_at: datetime | None = None
+    late_after: float | None = None
+
+    def own_time(self, clock: float) -> datetime | None:
+        """The time stored for it when inserted at ``clock`` (``time.monotonic()``), or None
+        for the insert's."""
+        if self.late_after is None:
+            return self.created_at
+        if clock <= self.late_after:
+            return None
+        return batch_time(self.batch_id) if self.created_at is None else self.created_at
 
     def values(self) -> tuple[str, str, int, int, str, str]:
         """The column values, in the order of ``NEW_COLUMNS``."""
@@ -139,12 +167,23 @@ def next_seq(conn: Connection) -> int:
     return 1 if end is None else int(end)
 
 
+def lock_flushes(conn: Connection) -> None:
+    """Wait for the decision flushes of other transactions (``FLUSH_LOCK``, PostgreSQL; on
+    SQLite a write transaction holds the database's write lock already) and hold them off until
+    this transaction ends. ``insert_batches`` takes it too; take it before, in the same
+    transaction, to read what a flush still committing wrote (transaction-level advisory locks
+    stack: the second costs a round trip, no wait)."""
+    if conn.dialect.name == "postgresql":
+        conn.execute(text("SELECT pg_advisory_xact_lock(:key)"), {"key": FLUSH_LOCK})
+
+
 def insert_batches(
     conn: Connection, batches: Sequence[NewDecisionBatch], *, portable: bool = False
 ) -> int:
     """Insert batches, their decisions numbered on from the newest stored ones; a batch's
-    ``created_at`` is its own, else the insert's (the same for every such batch of one call).
-    Returns the sequence number after the last.
+    ``created_at`` is its own (``NewDecisionBatch.own_time``, decided here, after the locks:
+    ``late_after``), else the insert's (the same for every such batch of one call). Returns the
+    sequence number after the last.
 
     The flushes of several processes take turns: on SQLite every write holds the write lock,
     on PostgreSQL they take the advisory lock ``FLUSH_LOCK`` first. On SQLite (unless
@@ -154,8 +193,7 @@ def insert_batches(
     SQLAlchemy's per-row parameter handling costs more than SQLite's insert itself. The time is
     the value SQLAlchemy binds (its own bind processor for the column)."""
     dialect = conn.dialect
-    if dialect.name == "postgresql":
-        conn.execute(text("SELECT pg_advisory_xact_lock(:key)"), {"key": FLUSH_LOCK})
+    lock_flushes(conn)
     seq = next_seq(conn)
     if not batches:
         return seq
@@ -164,6 +202,7 @@ def insert_batches(
         seqs.append(seq)
         seq += b.count
     now = models.utcnow()
+    clock = time.monotonic()
     if portable or dialect.name != "sqlite" or dialect.paramstyle != "qmark":
         conn.execute(
             insert(TABLE),
@@ -171,7 +210,7 @@ def insert_batches(
                 {
                     "first_seq": s,
                     **dict(zip(NEW_COLUMNS, b.values(), strict=True)),
-                    "created_at": now if b.created_at is None else b.created_at,
+                    "created_at": now if (own := b.own_time(clock)) is None else own,
                 }
                 for s, b in zip(seqs, batches, strict=True)
             ],
@@ -184,11 +223,8 @@ def insert_batches(
         params: list[object] = []
         for i in range(start, end):
             b = batches[i]
-            params += (
-                seqs[i],
-                *b.values(),
-                stamp if b.created_at is None else process(b.created_at),
-            )
+            own = b.own_time(clock)
+            params += (seqs[i], *b.values(), stamp if own is None else process(own))
         conn.exec_driver_sql(_qmark_insert(end - start), tuple(params))
     return seq
 

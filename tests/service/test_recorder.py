@@ -10,6 +10,8 @@ import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
+from datetime import UTC, datetime, timedelta
+from types import SimpleNamespace
 from typing import Any
 
 import orjson
@@ -17,6 +19,7 @@ import pytest
 
 from service.api.schemas import DECISION_ID_PATTERN
 from service.core.percepts import Percept
+from service.runtime import recorder as recorder_module
 from service.runtime.recorder import DecisionRecorder, RecordedDecision, batch_decision_ids
 from service.store import decisions, kbs
 from service.store.codec import percept_to_dict
@@ -398,38 +401,57 @@ def test_stored_batch_ids_asks_in_chunks(database: Database) -> None:
     assert found == set(made)
 
 
+class Clocks:
+    """The wall clock and ``time.monotonic()`` of the recorder and of the insert
+    (``models.utcnow`` and the insert's monotonic time), set by the test."""
+
+    def __init__(self, monkeypatch: pytest.MonkeyPatch, wall: datetime) -> None:
+        self.wall = wall
+        self.mono = 5000.0
+        epoch = datetime(1970, 1, 1, tzinfo=UTC)
+        fake = SimpleNamespace(
+            time=lambda: self.wall.timestamp(),
+            time_ns=lambda: (self.wall - epoch) // timedelta(microseconds=1) * 1000,
+            monotonic=lambda: self.mono,
+        )
+        monkeypatch.setattr(recorder_module, "time", fake)
+        monkeypatch.setattr(decisions, "time", fake, raising=False)
+        monkeypatch.setattr(decisions.models, "utcnow", lambda: self.wall)
+
+    def advance(self, seconds: float, stepped: float = 0.0) -> None:
+        """``seconds`` pass; the wall clock is also stepped by ``stepped`` (NTP)."""
+        self.mono += seconds
+        self.wall += timedelta(seconds=seconds + stepped)
+
+
+def stored_times(database: Database, *batches: Batch) -> dict[str, datetime | None]:
+    with database.read() as conn:
+        got = [decisions.get_batch(conn, b.kb, b.batch_id) for b in batches]
+    return {
+        b.batch_id: g.created_at if g is not None else None
+        for b, g in zip(batches, got, strict=True)
+    }
+
+
 def test_a_batch_written_late_keeps_the_time_it_was_recorded(
     database: Database, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """Every row of a flush was stored with the flush's time: the decisions buffered while the
     store refused writes showed on the audit page (``/ui/decisions``) at the time it came back.
-    A batch that waited over ``OWN_TIME_AFTER`` keeps its own; the others share the flush's."""
-    from datetime import UTC, datetime
-    from types import SimpleNamespace
-
-    from service.runtime import recorder as recorder_module
+    A batch that waited over ``OWN_TIME_AFTER`` keeps its own (its id's, in milliseconds); the
+    others share the flush's."""
     from service.ui import queries
 
     recorded = datetime(2026, 12, 16, 7, 0, 1, 250000, tzinfo=UTC)
-    flushed = datetime(2026, 12, 16, 7, 10, 0, tzinfo=UTC)
-    clock = SimpleNamespace(time=recorded.timestamp, time_ns=time.time_ns)
-    monkeypatch.setattr(recorder_module, "time", clock)
-    monkeypatch.setattr(decisions.models, "utcnow", lambda: flushed)
+    clocks = Clocks(monkeypatch, recorded)
     recorder = DecisionRecorder(database, retention=100)
     during_outage = [record(recorder, 2), record(recorder, 1)]
-    clock.time = (flushed.timestamp() - 0.1).__float__  # recorded just before the flush
-    just_now = record(recorder, 1)
-    clock.time = flushed.timestamp
+    clocks.advance(598.65)
+    just_now = record(recorder, 1)  # recorded just before the flush
+    clocks.advance(0.1)
+    flushed = clocks.wall
     assert recorder.flush() == 4
-    with database.read() as conn:
-        times = {
-            b.batch_id: b.created_at
-            for b in (
-                decisions.get_batch(conn, "default", x.batch_id) for x in [*during_outage, just_now]
-            )
-            if b is not None
-        }
-    assert times == {
+    assert stored_times(database, *during_outage, just_now) == {
         during_outage[0].batch_id: recorded,
         during_outage[1].batch_id: recorded,
         just_now.batch_id: flushed,
@@ -437,6 +459,159 @@ def test_a_batch_written_late_keeps_the_time_it_was_recorded(
     shown = {d.decision_id: d.created_at for d in queries.recent_decisions(database, "default")}
     assert shown[during_outage[0].ids[1]] == recorded
     assert shown[just_now.ids[0]] == flushed
+
+
+def test_a_wall_clock_stepped_during_the_wait_does_not_decide_lateness(
+    database: Database, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The wait was measured on the wall clock: stepped back an hour (NTP) during a 10-minute
+    outage, the batches of the outage looked recorded after the flush and were stored with its
+    time, 50 minutes before they were answered; stepped forward during a wait of half a second,
+    one looked an hour late. ``time.monotonic()`` measures it now."""
+    answered = datetime(2026, 12, 16, 7, 0, 0, tzinfo=UTC)
+    clocks = Clocks(monkeypatch, answered)
+    recorder = DecisionRecorder(database, retention=100)
+    outage = record(recorder, 2)
+    clocks.advance(600, stepped=-3600)
+    recorder.flush()
+    assert stored_times(database, outage) == {outage.batch_id: answered}
+    short = record(recorder, 1)
+    clocks.advance(0.5, stepped=3600)
+    recorder.flush()
+    assert stored_times(database, short) == {short.batch_id: clocks.wall}
+
+
+def another_flush_holding_the_lock(database: Database) -> tuple[Any, Any]:
+    """A connection in a transaction that inserted a batch, as another replica's flush does:
+    it holds SQLite's write lock, or PostgreSQL's ``FLUSH_LOCK``, until it commits. Returns the
+    connection and its transaction."""
+    conn = database.engine.connect()
+    tx = conn.begin()
+    other = decisions.NewDecisionBatch("0" * 27, "default", 0, 1, "[{}]", "[{}]")
+    decisions.insert_batches(conn, [other])
+    return conn, tx
+
+
+def commit_later(conn: Any, tx: Any, delay: float = 0.5) -> threading.Thread:
+    def commit() -> None:
+        time.sleep(delay)
+        tx.commit()
+        conn.close()
+
+    thread = threading.Thread(target=commit)
+    thread.start()
+    return thread
+
+
+def test_the_wait_for_the_flush_lock_counts_towards_lateness(
+    database: Database, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Lateness was decided before the flush waited for its lock (SQLite's write lock, for up
+    to the busy timeout; PostgreSQL's ``FLUSH_LOCK``): a batch answered half a second before a
+    flush that then waited 8 s was stored with the insert's time, 8 s after it was answered. The
+    insert decides it now, once it holds the locks."""
+    monkeypatch.setattr(recorder_module, "OWN_TIME_AFTER", 0.2)
+    recorder = DecisionRecorder(database, retention=100)
+    conn, tx = another_flush_holding_the_lock(database)
+    waited = record(recorder, 1)
+    committing = commit_later(conn, tx)  # over OWN_TIME_AFTER after the batch was recorded
+    try:
+        assert recorder.flush() == 1
+    finally:
+        committing.join(10)
+    answered = datetime.fromtimestamp(int(waited.batch_id[:12], 16) / 1000, UTC)  # its id's
+    assert stored_times(database, waited) == {waited.batch_id: answered}
+
+
+@pytest.mark.parametrize("shutdown", [False, True], ids=["flush", "shutdown"])
+def test_the_retry_waits_for_the_unacknowledged_flush_still_committing(
+    database: Database, monkeypatch: pytest.MonkeyPatch, shutdown: bool
+) -> None:
+    """On PostgreSQL the retry asked which batches were stored before taking ``FLUSH_LOCK``:
+    under READ COMMITTED the flush whose acknowledgement was lost, still committing, was not
+    seen, then the insert waited for its lock and failed on the unique batch id (every later
+    flush too, and at shutdown every buffered decision was dropped). The retry takes the lock
+    first now. (SQLite's ``BEGIN IMMEDIATE`` waited for it before the question already.)"""
+    recorder = DecisionRecorder(database, retention=100)
+    first = record(recorder, 3)
+    write = database.write
+    committing: list[threading.Thread] = []
+
+    @contextmanager
+    def commit_unacknowledged(*args: Any, **kwargs: Any) -> Iterator[Any]:
+        monkeypatch.setattr(database, "write", write)
+        conn = database.engine.connect()
+        tx = conn.begin()
+        yield conn  # the flush's insert and trim, holding the locks until the commit
+        committing.append(commit_later(conn, tx))
+        raise LostAcknowledgementError("server closed the connection unexpectedly")
+
+    monkeypatch.setattr(database, "write", commit_unacknowledged)
+    with pytest.raises(LostAcknowledgementError):
+        recorder.flush()
+    second = record(recorder, 4)
+    try:
+        assert (recorder.flush_at_shutdown() if shutdown else recorder.flush()) == 4
+    finally:
+        committing[0].join(10)
+    assert (recorder.pending(), recorder.dropped) == (0, 0)
+    with database.read() as conn:
+        assert decisions.count_batches(conn) == 2
+        assert decisions.count_decisions(conn) == 7
+        assert decisions.get_decision(conn, "default", first.ids[2]) is not None
+        assert decisions.get_decision(conn, "default", second.ids[3]) is not None
+
+
+def test_a_batch_trimmed_by_another_replica_before_the_retry_is_not_written_again(
+    database: Database, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A's flush committed, its acknowledgement lost; B's flushes then pushed A's batch past
+    the retention bound and trimmed it. A's retry found it not stored and inserted it as the
+    newest, pushing out B's three oldest decisions. It is dropped now (counted), as the trim
+    dropped it; a batch of the failed flush still within the bound is written."""
+    replica_b = Database(database.settings)
+    try:
+        a = DecisionRecorder(database, retention=5)
+        b = DecisionRecorder(replica_b, retention=5)
+        trimmed = record(a, 3)
+        committed_then_failing(database, monkeypatch)
+        with pytest.raises(LostAcknowledgementError):
+            a.flush()
+        newer = [record(b, 1) for _ in range(5)]
+        assert b.flush() == 5
+        assert a.flush() == 0
+        assert (a.pending(), a.dropped) == (0, 3)
+        with replica_b.read() as conn:
+            assert decisions.count_decisions(conn) == 5
+            assert decisions.get_decision(conn, "default", trimmed.ids[0]) is None
+            for n in newer:
+                assert decisions.get_decision(conn, "default", n.ids[0]) is not None
+    finally:
+        replica_b.dispose()
+
+
+def test_a_batch_of_a_rolled_back_flush_within_the_bound_is_written_at_the_retry(
+    database: Database, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The flush failed after numbering its batches (in the trim), so it rolled back: not
+    stored, numbered within the bound, the retry writes them."""
+    recorder = DecisionRecorder(database, retention=5)
+    first = record(recorder, 3)
+    trim = decisions.trim_from
+
+    def failing(*args: Any, **kwargs: Any) -> Any:
+        monkeypatch.setattr(decisions, "trim_from", trim)
+        raise RuntimeError("connection lost")
+
+    monkeypatch.setattr(decisions, "trim_from", failing)
+    with pytest.raises(RuntimeError):
+        recorder.flush()
+    second = record(recorder, 1)
+    assert recorder.flush() == 4
+    assert (recorder.pending(), recorder.dropped) == (0, 0)
+    with database.read() as conn:
+        assert decisions.get_decision(conn, "default", first.ids[0]) is not None
+        assert decisions.get_decision(conn, "default", second.ids[0]) is not None
 
 
 def test_find_many_reads_each_stored_batch_once(
