@@ -403,3 +403,57 @@ def test_draining_by_removals_keeps_the_batch_tree_after_each(metric: str) -> No
         tree.remove(x, y)
         assert_is_batch_tree(tree, held, f"{len(held)} left")
     assert tree.snapshot() == ITITree(attributes, metric).snapshot()  # type: ignore[arg-type]
+
+
+def rule_stream(
+    seed: int, n: int, n_classes: int, kinds: tuple[str, ...]
+) -> tuple[list[Attribute], list[tuple[Any, str]]]:
+    """``n`` examples labelled by a simple rule over their values (each value's rank weighted
+    by its attribute's position, modulo the classes), 10 % of them at random."""
+    rng = random.Random(seed)
+    attributes = [Attribute(f"a{i}", k) for i, k in enumerate(kinds)]  # type: ignore[arg-type]
+    labels = [f"c{i}" for i in range(n_classes)]
+    examples: list[tuple[Any, str]] = []
+    for _ in range(n):
+        x: dict[str, Any] = {}
+        key = 0
+        for i, a in enumerate(attributes):
+            if a.kind == "symbolic":
+                rank = rng.randrange(2 + i % 3)
+                x[a.name] = "pqrs"[rank]
+            else:
+                rank = rng.randint(0, 6)
+                x[a.name] = float(rank)
+            key += (i + 1) * rank
+        y = rng.choice(labels) if rng.random() < 0.1 else labels[key % n_classes]
+        examples.append((x, y))
+    return attributes, examples
+
+
+MIXED = ("symbolic", "numeric", "symbolic")
+
+
+@pytest.mark.parametrize(
+    ("metric", "seed", "n_classes", "kinds"),
+    [
+        ("ks", 1, 2, ("symbolic",) * 4),
+        ("ks", 0, 3, ("symbolic",) * 4),
+        ("ks", 0, 2, MIXED),
+        ("ks", 1, 3, MIXED),
+        ("info_gain", 0, 3, ("symbolic",) * 4),
+        ("info_gain", 1, 2, MIXED),
+    ],
+)
+def test_a_rule_with_noise_keeps_the_batch_tree_after_every_add(
+    metric: str, seed: int, n_classes: int, kinds: tuple[str, ...]
+) -> None:
+    """A rule keeps a few tests ahead by moderate leads while the adds arrive: the merit guard
+    then settles most stale nodes without an evaluation, and a bound too loose keeps a test
+    that is no longer the best. The hypothesis datasets (hashed or random labels) passed with
+    the guard's margin ``2 * drift`` taken as ``drift``, or the KS drift halved; these streams
+    fail within 50 adds then (and with the information-gain lead step halved)."""
+    attributes, examples = rule_stream(seed, 80, n_classes, kinds)
+    tree = ITITree(attributes, metric)  # type: ignore[arg-type]
+    for i, (x, y) in enumerate(examples):
+        tree.add(x, y)
+        assert_is_batch_tree(tree, examples[: i + 1], f"after add {i + 1}")
