@@ -20,6 +20,7 @@ the same body, and a different body under the same key is a conflict.
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
 import functools
 import json
@@ -148,29 +149,44 @@ RECENT_SNAPSHOTS = 8
 def snapshots_kept(versions: Sequence[int], every: int, recent: int = RECENT_SNAPSHOTS) -> set[int]:
     """Which of a world's snapshot versions to keep: the newest ``recent`` (``every`` apart),
     then, the further back, the sparser: a snapshot ``age`` versions below the newest is kept
-    when its version is a multiple of ``every * 2**b``, ``b`` growing by one each time the age
-    doubles past ``recent * every``. A world's snapshots then grow with the logarithm of its
-    log's length, not with the length (their bytes as its square: each holds the whole tree):
-    22 of 100 at version 20,000 and 31 of 500 at 100,000 (``every`` 200, ``recent`` 8). A past
-    version ``age`` versions back is still rebuilt (``build_world``) from a snapshot at most
-    ``2.3 * age / recent`` versions below it (the worst over those two cases). A snapshot
+    when it is the oldest of ``versions`` in its stretch of ``every * 2**b`` versions (from a
+    multiple of that up; version 0, the empty world, stands for the first), ``b`` growing by
+    one each time the age doubles past ``recent * every``. A world's snapshots then grow with
+    the logarithm of its log's length, not with the length (their bytes as its square: each
+    holds the whole tree): 22 of 100 at version 20,000 and 31 of 500 at 100,000 (``every``
+    200, ``recent`` 8). A snapshot off the multiples (a rollback's, at the version its events
+    lead to; a ``/learn`` batch's before 2026-12-16, at its last) is kept for a stretch that
+    holds none older; until then only exact multiples of ``every * 2**b`` were, so every such
+    snapshot was thinned away once it left the newest ``recent``. With a snapshot at each
+    multiple of ``every`` (``Writer`` takes one at each a ``/learn`` reaches, inside a batch
+    too), a past version ``age`` versions below the world's newest is rebuilt
+    (``build_world``) from a snapshot at most ``max(every - 1, 2.3 * age / recent)`` versions
+    below it (``recent`` 8; pinned over batch sizes in tests/service/test_runtime.py); the
+    versions a rollback's events pass through have no snapshot of their own. A snapshot
     dropped is never kept again.
 
     >>> sorted(snapshots_kept(range(100, 2001, 100), 100, recent=4))
     [800, 1200, 1400, 1600, 1700, 1800, 1900, 2000]
+    >>> sorted(snapshots_kept([103, 290, 330, 410, 620, 700, 800, 900, 1000], 100, recent=4))
+    [290, 410, 620, 700, 800, 900, 1000]
     """
     if not versions:
         return set()
-    newest = max(versions)
+    ordered = sorted(versions)
+    newest = ordered[-1]
     window = recent * every
     kept = set()
-    for v in versions:
+    for v in ordered:
         age = newest - v
         if age < window:
             kept.add(v)
             continue
         band = (age // window).bit_length()  # 1 for ages in [window, 2 window), 2 for ...
-        if v % (every * 2**band) == 0:
+        span = every * 2**band
+        # nested stretches (each band's holds two of the band below), so a snapshot that has
+        # an older one in its stretch has one in every wider stretch later: never kept again
+        start = v - v % span
+        if start > 0 and ordered[bisect.bisect_left(ordered, start)] == v:
             kept.add(v)
     return kept
 
@@ -312,6 +328,12 @@ class Writer:
         answers: list[dict[str, Any] | None] = [replays.get(i) for i in range(len(items))]
         fresh: list[tuple[int, LearnItem, LearnResult]] = []
         held.enter_context(rt.lock)  # until after the commit: see the module docstring
+        counts: dict[int, int] = {}
+        for i in range(len(items)):
+            if answers[i] is None:
+                counts[worlds[i]] = counts.get(worlds[i], 0) + 1
+        due = self._snapshots_due(conn, counts)
+        snaps: list[snapshots.SnapshotRecord] = []
         for i, item in enumerate(items):
             if answers[i] is not None:
                 continue
@@ -322,7 +344,10 @@ class Writer:
                 raise InvalidItemError(_loc(item), str(exc)) from exc
             rt.examples[result.world] = result.examples
             fresh.append((i, item, result))
-        snaps = self._snapshots_due(fresh)
+            if result.version in due.get(result.world, ()):
+                # the tree at the multiple itself, which a batch only passes through: one at the
+                # batch's last version instead lay off the multiples, and thinning dropped it
+                snaps.extend(self._snapshots_of([result.world]))
         results: list[tuple[int, bool]] = []
         keys: list[idempotency.IdempotencyRecord] = []
         for i, item, result in fresh:
@@ -368,13 +393,25 @@ class Writer:
                 conn, snap.kb, snap.world, [v for v in versions if v not in kept]
             )
 
-    def _snapshots_due(
-        self, fresh: Sequence[tuple[int, LearnItem, LearnResult]]
-    ) -> list[snapshots.SnapshotRecord]:
-        """Snapshots of the worlds whose version crossed a multiple of ``snapshot_every``
-        (taken under the lock, of exactly the state this transaction commits)."""
-        due = sorted({r.world for _, _, r in fresh if r.version % self.snapshot_every == 0})
-        return self._snapshots_of(due)
+    def _snapshots_due(self, conn: Connection, counts: dict[int, int]) -> dict[int, set[int]]:
+        """The versions to snapshot each world at when this write learns ``counts[world]``
+        experiences in it (each one version on): every multiple of ``snapshot_every`` it
+        reaches, less those thinning would drop at once (``snapshots_kept``: a batch reaching
+        more multiples than its newest ``RECENT_SNAPSHOTS``), each taken under the lock as the
+        world passes it."""
+        every = self.snapshot_every
+        due: dict[int, set[int]] = {}
+        if self.rt.kb.space.turn_gap is not None:
+            return due  # never read (``_snapshots_of``)
+        for world, count in counts.items():
+            start = self.rt.kb.version(world)
+            reached = list(range((start // every + 1) * every, start + count + 1, every))
+            if len(reached) > 1:
+                stored = snapshots.snapshot_versions(conn, self.rt.name, world)
+                kept = snapshots_kept([*stored, *reached], every)
+                reached = [v for v in reached if v in kept]
+            due[world] = set(reached)
+        return due
 
     def _snapshots_of(
         self, worlds: Sequence[int], kb: KnowledgeBase | None = None

@@ -4,7 +4,11 @@ when a snapshot disagrees with the log, and rollback."""
 
 from __future__ import annotations
 
+import bisect
+import dataclasses
+import itertools
 import json
+import tempfile
 import threading
 import time
 import warnings
@@ -18,11 +22,12 @@ from sqlalchemy import create_engine, text
 
 from service.core.knowledge import Experience, KBConfig, KnowledgeBase
 from service.core.percepts import Percept
-from service.runtime import StartupRefusedError, kb_state, learning
+from service.runtime import Registry, StartupRefusedError, kb_state, learning
 from service.runtime.learning import LearnItem
 from service.settings import Settings
-from service.store import events
+from service.store import events, snapshots
 from service.store.codec import experience_from_json
+from service.store.db import Database
 from service.store.migrate import upgrade_to_head
 from tests.service.forgery import forge_v4_snapshot
 from tests.service.newer_release import drop_newer_release_events, log_a_newer_release_event
@@ -142,6 +147,163 @@ def test_a_snapshot_dropped_is_never_kept_again(every: int, count: int, recent: 
         assert set(versions[max(0, n - recent) : n]) <= kept  # the recent window
         assert not kept & dropped
         dropped |= set(versions[:n]) - kept
+
+
+def _snapshot_versions(url: str) -> list[int]:
+    engine = create_engine(url)
+    with engine.connect() as conn:
+        stored = [
+            v for (v,) in conn.execute(text("SELECT version FROM snapshots ORDER BY version"))
+        ]
+    engine.dispose()
+    return stored
+
+
+def _batch(start: int, n: int) -> list[LearnItem]:
+    """``n`` experiences of w0 (indexed as a batch's), the i-th of the world ``start + i``."""
+    return [
+        dataclasses.replace(
+            item(float((start + i) * 7 % 340 - 170), ("TSL", "TSR", "TFW")[(start + i) % 3]),
+            index=i,
+        )
+        for i in range(n)
+    ]
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(1, 4), st.lists(st.integers(1, 12), min_size=1, max_size=40))
+def test_a_past_version_is_near_a_snapshot_whatever_the_batch_sizes(
+    every: int, sizes: list[int]
+) -> None:
+    """``snapshots_kept``'s bound: a past version ``age`` versions back is rebuilt from a
+    snapshot at most ``max(every - 1, 2.3 * age / 8)`` versions below it. A batch crossing a
+    multiple of ``snapshot_every`` snapshotted its last version instead (every 5, 20 batches of
+    3: 21, 27, 30, 36, ...), thinning kept old snapshots only at exact multiples, so every one
+    older than the newest 8 off a multiple was dropped: version 20 of 60 was rebuilt from
+    version 0, where the bound is 11.5."""
+    with tempfile.TemporaryDirectory() as folder:
+        url = f"sqlite:///{folder}/fdt.sqlite3"
+        upgrade_to_head(url)
+        s = Settings(database_url=url, snapshot_every=every)
+        r = Registry(Database(s), s)
+        r.start()
+        try:
+            version = 0
+            for n in sizes:
+                r.writer("default").learn(_batch(version, n), batch=True)
+                version += n
+            assert r.get("default").kb.version(0) == version
+        finally:
+            r.db.dispose()
+        stored = _snapshot_versions(url)
+    below = [0, *stored]  # version 0, the empty world, needs no snapshot
+    for n in range(version + 1):
+        nearest = below[bisect.bisect_right(below, n) - 1]
+        assert n - nearest <= max(every - 1, 2.3 * (version - n) / learning.RECENT_SNAPSHOTS), (
+            n,
+            stored,
+        )
+
+
+def test_a_batch_snapshots_each_multiple_it_passes_as_the_world_was_there(
+    database_url: str, registry: Any
+) -> None:
+    """A batch of 12 from version 0 with ``snapshot_every`` 5 stores the snapshots of versions
+    5 and 10 (it stored one of 12), each the tree learned one by one to its version: a start
+    (verified against the whole log) and past versions read the same."""
+    first = registry(database_url, snapshot_every=5)
+    first.writer("default").learn(_batch(0, 12), batch=True)
+    assert _snapshot_versions(database_url) == [5, 10]
+    rt = first.get("default")
+    one_by_one = KnowledgeBase(rt.config)
+    hashes = {}
+    for i, learn_item in enumerate(_batch(0, 12), start=1):
+        one_by_one.learn(learn_item.experience)
+        hashes[i] = one_by_one.content_hash(0)
+    with first.db.read() as conn:
+        snaps = {v: snapshots.latest_snapshot(conn, "default", 0, at_most=v) for v in (5, 10)}
+    for v, snap in snaps.items():
+        assert snap is not None
+        assert (snap.version, snap.content_hash) == (v, hashes[v])
+    for v in (5, 7, 10, 12):
+        with rt.at_version(0, v) as past:
+            assert past.content_hash(0) == hashes[v]
+    second = registry(database_url, snapshot_every=5, verify_on_start=True)
+    assert second.get("default").kb.content_hash(0) == hashes[12]
+
+
+def test_twenty_batches_of_three_keep_the_snapshots_of_single_learns(
+    database_url: str, registry: Any
+) -> None:
+    """The reviewer's case: snapshot_every 5, 20 batches of 3 left snapshots at [21, 27, 30,
+    36, 42, 45, 51, 57, 60] (none older than 21: version 20 of 60 was rebuilt from version 0);
+    they are now where 60 single learns leave them."""
+    r = registry(database_url, snapshot_every=5)
+    for b in range(20):
+        r.writer("default").learn(_batch(3 * b, 3), batch=True)
+    assert _snapshot_versions(database_url) == sorted(learning.snapshots_kept(range(5, 61, 5), 5))
+    assert _snapshot_versions(database_url) == [10, 20, 25, 30, 35, 40, 45, 50, 55, 60]
+
+
+def test_a_batch_passing_many_multiples_snapshots_only_those_thinning_keeps(
+    database_url: str, registry: Any, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A batch of 100 with ``snapshot_every`` 2 reaches 50 multiples; it takes the 12 of them
+    thinning keeps (each holds the whole tree), not 50 to drop 38 at once."""
+    r = registry(database_url, snapshot_every=2)
+    writer = r.writer("default")
+    taken: list[int] = []
+    of = writer._snapshots_of
+
+    def counted(worlds: Any, kb: Any = None) -> Any:
+        snaps = of(worlds, kb)
+        taken.extend(s.version for s in snaps)
+        return snaps
+
+    monkeypatch.setattr(writer, "_snapshots_of", counted)
+    writer.learn(_batch(0, 100), batch=True)
+    kept = sorted(learning.snapshots_kept(range(2, 101, 2), 2))
+    assert taken == kept
+    assert _snapshot_versions(database_url) == kept
+
+
+def test_thinning_keeps_the_oldest_snapshot_of_each_stretch() -> None:
+    """A rollback's snapshot lies off the multiples (the version its events lead to): thinning
+    kept only exact multiples of ``every * 2**b``, so one standing alone in its stretch was
+    dropped once it left the newest 8, and its stretch had none."""
+    versions = [*range(5, 40, 5), 43, *range(50, 101, 5)]  # 45 was passed by a rollback
+    kept = learning.snapshots_kept(versions, 5)
+    # 43 is the only one of 40..49 (age 57: stretches of 10); 55 has 50 before it
+    assert sorted(kept) == [20, 30, 43, 50, 60, *range(65, 101, 5)]
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.integers(1, 50),
+    st.lists(st.integers(1, 120), min_size=1, max_size=200),
+    st.integers(1, 12),
+)
+def test_off_multiples_a_snapshot_dropped_is_never_kept_again(
+    every: int, steps: list[int], recent: int
+) -> None:
+    """``snapshots_kept`` on any versions (a rollback's lie anywhere): the newest and the
+    recent window are kept, a dropped one never comes back, each band's stretch keeps its
+    oldest (but the first, which version 0 stands for)."""
+    versions = list(itertools.accumulate(steps))
+    dropped: set[int] = set()
+    for n in range(1, len(versions) + 1):
+        kept = learning.snapshots_kept(versions[:n], every, recent)
+        newest = versions[n - 1]
+        assert newest in kept
+        assert {v for v in versions[:n] if newest - v < recent * every} <= kept
+        assert not kept & dropped
+        dropped |= set(versions[:n]) - kept
+        for v in versions[:n]:
+            age = newest - v
+            if age >= recent * every:
+                span = every * 2 ** (age // (recent * every)).bit_length()
+                stretch = [u for u in versions[:n] if u // span == v // span]
+                assert (v in kept) == (v == min(stretch) and v >= span)
 
 
 def test_a_long_log_is_rebuilt_in_one_batch_as_its_events_one_by_one(
