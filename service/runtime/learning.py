@@ -206,8 +206,11 @@ class Writer:
         batch: bool = False,
     ) -> LearnOutcome:
         """Learn ``items`` durably; retried once when a concurrent request took a key first.
-        A world it leaves due a prune decision gets its CV started, after the commit and
-        without waiting for it (``KBRuntime.check_pruning``)."""
+        Once is enough: the key the try failed on is committed by then, and the retry checks
+        every key before it writes, so it finds that one: taken for another body, a 409; for
+        the same body it cannot have raced (the same experience, in the same world, whose
+        write lock kept the two apart). A world it leaves due a prune decision gets its CV
+        started, after the commit and without waiting for it (``KBRuntime.check_pruning``)."""
         try:
             outcome = self._learn(items, request_key, request_hash, batch)
         except IntegrityError:

@@ -23,9 +23,10 @@ from sqlalchemy import create_engine, text
 from service.core.knowledge import Experience, KBConfig, KnowledgeBase
 from service.core.percepts import Percept
 from service.runtime import Registry, StartupRefusedError, kb_state, learning
+from service.runtime.errors import ConflictError
 from service.runtime.learning import LearnItem
 from service.settings import Settings
-from service.store import events, snapshots
+from service.store import events, idempotency, snapshots
 from service.store.codec import experience_from_json
 from service.store.db import Database
 from service.store.migrate import upgrade_to_head
@@ -1768,3 +1769,53 @@ def test_a_knowledge_base_created_elsewhere_with_a_world_refused_is_loaded_and_f
     assert lines[0][1] == "knowledge base bad created elsewhere, now followed here"
     assert lines[1][1].startswith("knowledge base bad world w0 not followed (it stays at v1;")
     assert lines[2][1] == "knowledge base bad world w0 followed again at v2"
+
+
+@pytest.mark.postgres
+def test_a_request_whose_keys_two_others_take_is_a_409_not_a_500(
+    postgres_url: str, registry: Any, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``Writer.learn`` retries once on an ``IntegrityError`` (a concurrent request took a key):
+    a batch in w0 with keys x and y, raced by a request in w1 taking x and one in w2 taking y
+    (other write locks, so concurrent on PostgreSQL), both committed after its first try's
+    check, fails that try on x. Its retry checks every key before it writes, finds x taken
+    for another body and answers 409; it cannot pass that check to hit y (a 500): the key a
+    try failed on is committed by then, and one taken for the same body is the same
+    experience, in the same world, whose write lock kept them apart."""
+    upgrade_to_head(postgres_url)
+    c, other = registry(postgres_url), registry(postgres_url)
+
+    def one(key: str, sensors: tuple[int, ...], angle: float, index: int | None) -> LearnItem:
+        return LearnItem(
+            index, Experience(Percept(sensors, angle), "TFW", True), key, key + str(angle)
+        )
+
+    put = idempotency.put_idempotency
+    puts: list[str] = []
+
+    def racing(conn: Any, kb: str, record: idempotency.IdempotencyRecord) -> None:
+        puts.append(record.key)
+        if len(puts) == 1:  # the batch's first try, past its check: the other two commit
+            other.writer("default").learn([one("x", W1, 1.0, None)])
+            other.writer("default").learn([one("y", W2, 2.0, None)])
+        put(conn, kb, record)
+
+    monkeypatch.setattr(idempotency, "put_idempotency", racing)
+    writer = c.writer("default")
+    tries: list[int] = []
+    learn = writer._learn
+
+    def counted(*args: Any) -> Any:
+        tries.append(1)
+        return learn(*args)
+
+    monkeypatch.setattr(writer, "_learn", counted)
+    batch = [one("x", W0, 10.0, 0), one("y", W0, 20.0, 1)]
+    with pytest.raises(ConflictError, match=r"idempotency_key of body\[0\] 'x'"):
+        writer.learn(batch, batch=True)
+    assert len(tries) == 2
+    assert puts == ["x", "x", "y"]  # the batch's x (failed), the others' x and y: no retry put
+    with c.db.read() as conn:
+        assert [e.idempotency_key for e in events.events_of_world(conn, "default", 0)] == []
+        assert events.max_seq(conn, "default", 1) == 1
+    assert c.get("default").kb.version(0) == 0  # memory rebuilt as the log
