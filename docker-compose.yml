@@ -8,8 +8,9 @@ name: fdt-navigator
 
 # Every service setting (service/settings.py) the host may set; a key without a value is passed
 # through from the host environment when set there and left to the service default otherwise.
-# One set but empty (an .env line "FDT_MAX_BATCH=") is passed as "", which deploy/entrypoint.sh
-# drops, so it means the default too.
+# One set but empty (an .env line "FDT_MAX_BATCH=") is passed as "", which the settings take for
+# unset (service/settings.py, env_ignore_empty), so it means the default too (FDT_DATABASE_URL,
+# which alone is refused empty, is set below).
 x-fdt-settings: &fdt-settings
   FDT_TOKENS:
   FDT_PUBLIC_READ:

@@ -51,7 +51,10 @@ export FDT_HOST FDT_PORT FDT_WORKERS FDT_LOG_LEVEL FDT_AUTO_MIGRATE
 # revision Alembic cannot start from that is no later release's (another application's:
 # migration_problem) stops here with the line the service and verify give, exit status 2. Any
 # other answer, or none (the database unreachable, a bad setting), goes on to Alembic, which
-# says what is wrong in its one line.
+# says what is wrong in its one line. A later release may migrate between this look and
+# Alembic's (which waits for the migration lock: a PostgreSQL advisory lock, SQLite's BEGIN
+# IMMEDIATE); `-x newer=leave` makes migrations/env.py look again under the lock and leave such a
+# schema as it is with one warning, where it failed with "Can't locate revision" (exit 255).
 schema=$("$PYTHON" -c 'from service.settings import settings_from_env
 from service.store.db import make_engine
 from service.store.migrate import head_revision, migration_problem, newer_than_head, revision_of
@@ -77,7 +80,7 @@ ahead\ *)
     ;;
 *)
     echo "entrypoint: alembic upgrade head" >&2
-    alembic -c "$APP_DIR/alembic.ini" upgrade head
+    alembic -c "$APP_DIR/alembic.ini" -x newer=leave upgrade head
     ;;
 esac
 

@@ -9,7 +9,13 @@ from alembic import context
 from sqlalchemy import Connection, text
 
 from service.settings import Settings, settings_or_exit
-from service.store.migrate import DatabaseEncodingError, encoding_problem
+from service.store.migrate import (
+    LEAVE_NEWER,
+    DatabaseEncodingError,
+    encoding_problem,
+    newer_than,
+    warn_newer,
+)
 from service.store.models import Base
 from service.store.urls import database_url_problem
 
@@ -37,7 +43,9 @@ def database_url() -> str:
 
 
 def run_with(connection: Connection) -> None:
-    """Run the migrations holding the write lock, so workers starting together queue up."""
+    """Run the migrations holding the write lock, so workers starting together queue up; none
+    on a later release's schema found once the lock is held, when the caller asks
+    (``leave_newer``)."""
     if connection.dialect.name == "sqlite":
         connection = connection.execution_options(fdt_write=True)  # BEGIN IMMEDIATE
     context.configure(
@@ -60,7 +68,24 @@ def run_with(connection: Connection) -> None:
     with context.begin_transaction():
         if connection.dialect.name == "postgresql":
             connection.execute(text("SELECT pg_advisory_xact_lock(8311, 0)"))
+        if leave_newer():
+            # asked here, under the lock: a later release may have migrated while this one
+            # waited for it, after the caller's own look (upgrade_at_start, the entrypoint)
+            revision = context.get_context().get_current_revision()
+            head = context.script.get_current_head()
+            if newer_than(revision, head):
+                warn_newer(revision, head)
+                return
         context.run_migrations()
+
+
+def leave_newer() -> bool:
+    """Whether the caller asked to leave a later release's schema as it is rather than fail on
+    it (``Can't locate revision``): ``upgrade_to_head(..., leave_newer=True)``, or ``alembic -x
+    newer=leave upgrade head`` (deploy/entrypoint.sh)."""
+    if config.attributes.get(LEAVE_NEWER):
+        return True
+    return context.get_x_argument(as_dictionary=True).get("newer") == "leave"
 
 
 OFFLINE_REFUSED = (

@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import multiprocessing
 import sys
 import time
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from typing import NoReturn
 
 from fastapi import FastAPI, Request
 from fastapi.responses import JSONResponse
@@ -34,7 +36,7 @@ from service.api.telemetry import (
 )
 from service.runtime import Registry, ServiceError, faults
 from service.runtime.errors import BusyError, InvalidItemError
-from service.settings import Settings, settings_or_exit
+from service.settings import Settings, SettingsError, settings_from_env
 from service.store.db import Database, StoreAccessError
 from service.store.migrate import (
     MigrationsNotFoundError,
@@ -193,6 +195,26 @@ with nothing to receive it (about 20 µs of CPU a request, in-process). The serv
 through Python's ``logging`` (``FDT_LOG_LEVEL``)."""
 
 
+UVICORN_STARTUP_FAILURE = 3
+"""uvicorn's exit status for a worker that failed before it served (``uvicorn.config.
+STARTUP_FAILURE``): its ``--workers`` supervisor then stops instead of starting it again."""
+
+
+def refused_status() -> int:
+    """The exit status of a start refused in one line: 2, or in a worker process uvicorn's
+    ``--workers`` started (``multiprocessing.parent_process``, as ``metrics_runs`` tells it)
+    ``UVICORN_STARTUP_FAILURE``. Each worker exited 2 and uvicorn's supervisor started it again,
+    every few seconds without end, the port bound and nothing served; so the parent logs
+    ``Child process [N] failed to start, stopping the parent process.`` and stops."""
+    return UVICORN_STARTUP_FAILURE if multiprocessing.parent_process() is not None else 2
+
+
+def _refuse(message: str) -> NoReturn:
+    """End the process with ``fdt: message`` on stderr, exit status ``refused_status()``."""
+    print(f"fdt: {message}", file=sys.stderr, flush=True)
+    raise SystemExit(refused_status())
+
+
 def _schema_or_exit(db: Database, migrating: bool) -> None:
     """End the process with one line, as an invalid environment does (``settings_or_exit``),
     when the schema is behind this release's head (``schema_problem``) or the PostgreSQL
@@ -208,19 +230,23 @@ def _schema_or_exit(db: Database, migrating: bool) -> None:
         return
     if problem is not None:
         db.dispose()
-        print(f"fdt: {problem}", file=sys.stderr, flush=True)
-        raise SystemExit(2)
+        _refuse(problem)
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
     """The service's app. Without ``settings`` it reads the ``FDT_*`` environment, as the
     program's entry (``uvicorn --factory service.app:create_app``): an invalid environment then
-    ends the process with its one-line message (``settings_or_exit``); pass ``Settings`` (or
-    call ``settings_from_env``) to handle that yourself. So does a schema behind this release's
-    head when nothing migrates it at start, or one the start's migration cannot migrate
+    ends the process with its one-line message, as ``settings_or_exit`` does (exit status 2, or
+    3 in a worker of uvicorn's ``--workers``: ``refused_status``); pass ``Settings`` (or call
+    ``settings_from_env``) to handle that yourself. So does a schema behind this release's head
+    when nothing migrates it at start, or one the start's migration cannot migrate
     (``_schema_or_exit``)."""
     from_env = settings is None
-    settings = settings or settings_or_exit()
+    if settings is None:
+        try:
+            settings = settings_from_env()
+        except SettingsError as exc:  # as settings_or_exit, with the worker's exit status
+            _refuse(str(exc))
     try:
         if from_env and (problem := migrations_problem()) is not None:
             raise MigrationsNotFoundError(problem)
@@ -228,8 +254,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     except (MigrationsNotFoundError, StoreAccessError) as exc:
         if not from_env:
             raise
-        print(f"fdt: {exc}", file=sys.stderr, flush=True)
-        raise SystemExit(2) from None
+        _refuse(str(exc))
     if from_env:
         _schema_or_exit(db, settings.migrate_at_start)
     _configure_logging(settings.log_level.upper())
@@ -249,12 +274,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         if not from_env:
             raise
         db.dispose()
-        print(
-            f"fdt: FDT_METRICS_DIR: cannot use a metrics directory: {exc}",
-            file=sys.stderr,
-            flush=True,
-        )
-        raise SystemExit(2) from None
+        _refuse(f"FDT_METRICS_DIR: cannot use a metrics directory: {exc}")
     if shared is not None:  # docs/operations.md#monitoring
         enable_multiprocess(shared)
     elif settings.workers > 1:

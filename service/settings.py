@@ -109,13 +109,17 @@ class _EmptyDatabaseUrl(PydanticBaseSettingsSource):
     """``FDT_DATABASE_URL`` set but empty, which ``env_ignore_empty`` would drop, as the empty
     string: refused by name (``Settings._database_on_disk``) rather than taken for the default
     ``./data/fdt.sqlite3``, a file in whatever folder the process runs in (inside the image,
-    outside its volume). Read as the environment source reads names, whatever their case."""
+    outside its volume). The names are matched as the environment source matches them, whatever
+    their case, and only when none of them is set to something: that one is what the
+    environment source reads (the empty ones dropped), so an empty ``fdt_database_url`` beside
+    ``FDT_DATABASE_URL=sqlite:///…`` changes nothing (it refused the start as empty)."""
 
     def get_field_value(self, field: FieldInfo, field_name: str) -> tuple[object, str, bool]:
         return None, field_name, False  # not used: __call__ answers for the one field
 
     def __call__(self) -> dict[str, object]:
-        empty = any(k.upper() == "FDT_DATABASE_URL" and v == "" for k, v in os.environ.items())
+        given = [v for k, v in os.environ.items() if k.upper() == "FDT_DATABASE_URL"]
+        empty = bool(given) and all(v == "" for v in given)
         return {"database_url": ""} if empty else {}
 
 

@@ -84,8 +84,18 @@ def alembic_config(database_url: str) -> Config:
     return config
 
 
-def upgrade_to_head(database_url: str) -> None:
-    command.upgrade(alembic_config(database_url), "head")
+LEAVE_NEWER = "leave_newer"
+"""The Alembic config attribute (``alembic -x newer=leave`` on the command line) asking
+``migrations/env.py`` to leave a later release's schema as it is (``newer_than``), decided under
+the migration lock, instead of failing on it (``Can't locate revision identified by '0007'``)."""
+
+
+def upgrade_to_head(database_url: str, *, leave_newer: bool = False) -> None:
+    """``alembic upgrade head``; with ``leave_newer`` a schema found past this release's head
+    once the migration lock is held is left as it is, with ``warn_newer``'s line."""
+    config = alembic_config(database_url)
+    config.attributes[LEAVE_NEWER] = leave_newer
+    command.upgrade(config, "head")
 
 
 def downgrade_to(database_url: str, revision: str) -> None:
@@ -215,22 +225,30 @@ def migration_problem(conn: Connection) -> str | None:
 
 def upgrade_at_start(engine: Engine, database_url: str) -> str | None:
     """``FDT_AUTO_MIGRATE``: ``alembic upgrade head`` unless the schema is a later release's (a
-    rolling upgrade, docs/operations.md: served as it is, as by ``deploy/entrypoint.sh``);
-    nothing is done, and the reason returned, for one Alembic cannot migrate
-    (``migration_problem``)."""
+    rolling upgrade, docs/operations.md: served as it is, as by ``deploy/entrypoint.sh``), also
+    one a later release migrated to while this start waited for the migration lock (Alembic
+    failed after the wait, ``Can't locate revision identified by '0007'``); nothing is done, and
+    the reason returned, for one Alembic cannot migrate (``migration_problem``)."""
     with engine.connect() as conn:
         revision = revision_of(conn)
         problem = migration_problem(conn)
     if problem is None and newer_than_head(revision):
-        log.warning(
-            "the schema is at revision %s, newer than this release's head %s: not migrated "
-            "(a rolling upgrade: replace this release)",
-            revision,
-            head_revision(),
-        )
+        warn_newer(revision, head_revision())
     elif problem is None:
-        upgrade_to_head(database_url)
+        # a later release may migrate while this one waits for the lock (the check above
+        # holds none): env.py looks again under it and leaves such a schema as it is
+        upgrade_to_head(database_url, leave_newer=True)
     return problem
+
+
+def warn_newer(revision: str | None, head: str | None) -> None:
+    """The line of a start that leaves a later release's schema as it is (a rolling upgrade)."""
+    log.warning(
+        "the schema is at revision %s, newer than this release's head %s: not migrated "
+        "(a rolling upgrade: replace this release)",
+        revision,
+        head,
+    )
 
 
 def schema_at_head(engine: Engine) -> bool:
@@ -247,7 +265,16 @@ def newer_than_head(revision: str | None) -> bool:
     >>> newer_than_head("9999"), newer_than_head(head_revision()), newer_than_head("old")
     (True, False, False)
     """
-    head = head_revision()
+    return newer_than(revision, head_revision())
+
+
+def newer_than(revision: str | None, head: str | None) -> bool:
+    """Whether ``revision`` comes after ``head`` (``newer_than_head`` for any script directory's
+    head: env.py asks about the one Alembic runs).
+
+    >>> newer_than("0007", "0006"), newer_than("0006", "0006"), newer_than("0007", None)
+    (True, False, False)
+    """
     if revision is None or head is None or not (revision.isdigit() and head.isdigit()):
         return False
     return int(revision) > int(head)

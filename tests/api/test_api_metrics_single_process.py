@@ -59,6 +59,8 @@ def test_an_uncreatable_metrics_dir_stops_a_worker_with_one_line(tmp_path: Path)
     done = subprocess.run(
         [sys.executable, str(script)], env=env, cwd=ROOT, capture_output=True, text=True, timeout=60
     )
-    assert done.returncode == 2, done.stderr
+    # uvicorn's start-up failure status, so that its supervisor stops rather than starting the
+    # worker again (it exited 2: tests/service/test_refused_workers.py)
+    assert done.returncode == 3, done.stderr
     assert "fdt: FDT_METRICS_DIR: cannot use a metrics directory" in done.stderr
     assert "Traceback" not in done.stderr

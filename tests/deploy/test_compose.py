@@ -240,8 +240,9 @@ def test_the_simulator_cli_accepts_the_demo_command(kit) -> None:
 
 def test_every_variable_the_compose_file_reads_means_its_default_when_empty(kit) -> None:
     """``${NAME}`` or ``${NAME-default}`` would pass an empty ``.env`` value on as it is (an empty
-    port, user or password); ``${NAME:-default}`` takes empty as unset. The settings passed
-    through by name are dropped when empty by the entrypoint (test_entrypoint.py)."""
+    port, user or password); ``${NAME:-default}`` takes empty as unset. A setting passed
+    through by name, empty, is taken for unset by the settings themselves (``env_ignore_empty``;
+    test_entrypoint.py, tests/service/test_settings.py)."""
     import re
 
     text = COMPOSE_FILE.read_text(encoding="utf-8")

@@ -253,8 +253,8 @@ def test_settings_left_empty_in_the_env_file_start_the_compose_service_with_defa
     string through the compose file's pass-through, and the settings refused 17 of them at the
     entrypoint's ``alembic upgrade head`` (``fdt: invalid configuration: FDT_PUBLIC_READ: Input
     should be a valid boolean ...``, exit 2, then ``restart: unless-stopped`` again and again).
-    The entrypoint now drops empty ``FDT_*`` variables, so each means the service default, as an
-    unset one does."""
+    The settings now take an empty ``FDT_*`` variable for unset (``env_ignore_empty``), so each
+    means the service default, as an unset one does."""
     from service.settings import NOT_SETTINGS, setting_names
 
     env_file = tmp_path / "compose.env"
@@ -300,6 +300,52 @@ def test_an_old_release_restarted_on_a_newer_schema_serves_it(kit, tmp_path: Pat
         f"entrypoint: the schema is at revision {newer}, newer than this release's head {head}: "
         "not migrated"
     ) in process.output()
+    status, _, body = kit.http_get(f"{base}/ready")
+    assert status == 200, body
+    with closing(sqlite3.connect(database)) as conn:
+        assert conn.execute("SELECT version_num FROM alembic_version").fetchall() == [(newer,)]
+    assert_graceful_stop(process)
+
+
+@pytest.mark.slow
+def test_a_later_release_migrating_after_the_entrypoint_looked_is_served(
+    kit, tmp_path: Path
+) -> None:
+    """A rolling upgrade racing the entrypoint: its look at the revision found the head, a later
+    release migrated before its ``alembic upgrade head`` held the migration lock, and that failed
+    after the wait (``FAILED: Can't locate revision identified by '0007'``, exit 255 under
+    ``set -e``), though the same schema found a moment earlier is served. Forced here by an
+    ``alembic`` on PATH that moves the revision on just before it runs the real one."""
+    database = tmp_path / "fdt.sqlite3"
+    upgrade_to_head(f"sqlite:///{database}")
+    head = head_revision()
+    assert head is not None
+    newer = f"{int(head) + 1:04d}"
+    tools = tmp_path / "bin"
+    tools.mkdir()
+    move_on = tools / "move_on.py"  # the later release's migration, committed
+    move_on.write_text(
+        "import sqlite3\n"
+        f"with sqlite3.connect({str(database)!r}) as conn:\n"
+        f"    conn.execute('UPDATE alembic_version SET version_num = ?', ({newer!r},))\n",
+        encoding="utf-8",
+    )
+    alembic = tools / "alembic"
+    alembic.write_text(
+        f'#!/bin/sh\n"{VENV_BIN / "python3"}" "{move_on}" || exit 9\n'
+        f'exec "{VENV_BIN / "alembic"}" "$@"\n',
+        encoding="utf-8",
+    )
+    alembic.chmod(0o755)
+    path = f"{tools}{os.pathsep}{kit.env()['PATH']}"
+    process, base = serve(kit, REPO, database, PATH=path)
+    output = process.output()
+    assert "entrypoint: alembic upgrade head" in output  # the look found the head
+    assert (
+        f"the schema is at revision {newer}, newer than this release's head {head}: not "
+        "migrated (a rolling upgrade: replace this release)"
+    ) in output, output
+    assert "FAILED" not in output, output
     status, _, body = kit.http_get(f"{base}/ready")
     assert status == 200, body
     with closing(sqlite3.connect(database)) as conn:

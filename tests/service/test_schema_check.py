@@ -6,20 +6,27 @@ traceback (``relation "kbs" does not exist``). A later release's schema is still
 
 from __future__ import annotations
 
+import logging
 import os
 import re
+import sqlite3
 import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 from fastapi.testclient import TestClient
-from sqlalchemy import create_engine, text
+from sqlalchemy import Connection, create_engine, text
 
 from service.app import create_app
 from service.runtime import StartupRefusedError
 from service.settings import Settings
-from service.store.migrate import downgrade_to, head_revision, upgrade_to_head
+from service.store import migrate
+from service.store.db import make_engine
+from service.store.migrate import downgrade_to, head_revision, upgrade_at_start, upgrade_to_head
 
 ROOT = Path(__file__).resolve().parents[2]
 HINT = "run alembic upgrade head (or FDT_AUTO_MIGRATE=true)"
@@ -189,3 +196,103 @@ def test_a_later_release_schema_is_served_by_a_migrating_start_too(
         f"the schema is at revision {later}, newer than this release's head {head_revision()}: "
         "not migrated"
     ) in caplog.text
+
+
+class NewerRelease:
+    """A later release's migration to ``later``, held open: the migration lock taken (the
+    advisory lock of migrations/env.py on PostgreSQL, ``BEGIN IMMEDIATE`` on SQLite) and the
+    revision written, not yet committed."""
+
+    def __init__(self, url: str, later: str) -> None:
+        if url.startswith("sqlite"):
+            self.conn: Any = sqlite3.connect(url.removeprefix("sqlite:///"), isolation_level=None)
+            self.conn.execute("BEGIN IMMEDIATE")
+            self.conn.execute("UPDATE alembic_version SET version_num = ?", (later,))
+        else:
+            import psycopg
+
+            self.conn = psycopg.connect(url.replace("postgresql+psycopg://", "postgresql://"))
+            self.conn.execute("SELECT pg_advisory_xact_lock(8311, 0)")
+            self.conn.execute("UPDATE alembic_version SET version_num = %s", (later,))
+
+    def commit(self) -> None:
+        if isinstance(self.conn, sqlite3.Connection):
+            self.conn.execute("COMMIT")  # isolation_level=None: the BEGIN above is this one's
+        else:
+            self.conn.commit()
+        self.conn.close()
+
+
+def waiting_for_the_migration_lock(url: str) -> bool:
+    """Whether a PostgreSQL session waits for migrations/env.py's advisory lock."""
+    engine = create_engine(url)
+    try:
+        with engine.connect() as conn:
+            waiting = conn.execute(
+                text("SELECT count(*) FROM pg_locks WHERE locktype = 'advisory' AND NOT granted")
+            ).scalar_one()
+    finally:
+        engine.dispose()
+    return bool(waiting)
+
+
+@pytest.mark.parametrize(
+    "backend", ["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)]
+)
+def test_a_later_release_migrating_while_the_start_waits_for_the_lock_is_served(
+    backend: str,
+    request: pytest.FixtureRequest,
+    monkeypatch: pytest.MonkeyPatch,
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    """A rolling upgrade racing a migrating start: the start reads the revision (the head, no
+    lock held), a later release migrates meanwhile, and the start's ``alembic upgrade head``,
+    after waiting for the migration lock, failed with ``CommandError: Can't locate revision
+    identified by '0007'`` (``Application startup failed``, exit 3), though the same schema
+    found a moment earlier is served. It is now looked at again under the lock, and left."""
+    url = str(request.getfixturevalue(f"{backend}_url"))
+    upgrade_to_head(url)
+    later = f"{int(str(head_revision())) + 1:04d}"
+    looked = threading.Event()
+    real_problem = migrate.migration_problem
+
+    def problem_then_signal(conn: Connection) -> str | None:
+        try:
+            return real_problem(conn)
+        finally:
+            looked.set()
+
+    monkeypatch.setattr(migrate, "migration_problem", problem_then_signal)
+    newer = NewerRelease(url, later)
+    engine = make_engine(Settings(database_url=url))
+    outcome: list[object] = []
+
+    def start() -> None:
+        try:
+            outcome.append(upgrade_at_start(engine, url))
+        except Exception as exc:  # the failure the start ended in
+            outcome.append(exc)
+
+    starting = threading.Thread(target=start)
+    with caplog.at_level(logging.WARNING, logger="fdt.store"):
+        starting.start()
+        try:
+            assert looked.wait(60), "the start never looked at the revision"
+            if backend == "postgres":  # commit only once the start waits for the lock
+                deadline = time.monotonic() + 60
+                while not waiting_for_the_migration_lock(url) and time.monotonic() < deadline:
+                    time.sleep(0.05)
+                assert waiting_for_the_migration_lock(url), "the start never waited for the lock"
+        finally:
+            newer.commit()
+            starting.join(120)
+    engine.dispose()
+    assert outcome == [None]  # served, nothing refused
+    assert (
+        f"the schema is at revision {later}, newer than this release's head {head_revision()}: "
+        "not migrated (a rolling upgrade: replace this release)"
+    ) in caplog.text
+    check = create_engine(url)
+    with check.connect() as conn:
+        assert conn.execute(text("SELECT version_num FROM alembic_version")).scalar() == later
+    check.dispose()

@@ -464,6 +464,22 @@ def test_an_empty_database_url_is_refused_by_name_not_taken_for_the_default(
     assert Settings(database_url="sqlite:///x.sqlite3").database_url == "sqlite:///x.sqlite3"
 
 
+def test_an_empty_database_url_in_another_case_beside_a_given_one_changes_nothing(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    """An empty ``fdt_database_url`` beside ``FDT_DATABASE_URL=sqlite:///…`` refused the start
+    as ``FDT_DATABASE_URL: empty``, though the settings read the given one (empty variables
+    count as unset, whatever their name); alone, in any case, an empty one is still refused."""
+    url = f"sqlite:///{tmp_path / 'fdt.sqlite3'}"
+    monkeypatch.setenv("FDT_DATABASE_URL", url)
+    monkeypatch.setenv("fdt_database_url", "")
+    assert settings_from_env().database_url == url
+    assert Settings().database_url == url
+    monkeypatch.delenv("FDT_DATABASE_URL")
+    with pytest.raises(SettingsError, match="FDT_DATABASE_URL: empty"):
+        settings_from_env()
+
+
 def test_an_empty_variable_that_is_no_setting_is_let_through(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
