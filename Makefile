@@ -60,7 +60,7 @@ bench: $(DEV)
 # FDT_WORKERS=$(WORKERS): the workers and the check know how many there are (WORKERS > 1: the
 # workers share their metrics in FDT_METRICS_DIR, which the check creates first).
 serve: $(SIM)
-	$(BIN)/python -m alembic upgrade head
+	$(BIN)/python -m alembic -x newer=leave upgrade head
 	FDT_WORKERS=$(WORKERS) $(BIN)/python -m service.runtime.verify
 	FDT_WORKERS=$(WORKERS) $(BIN)/uvicorn --factory service.app:create_app --host $(HOST) --port $(PORT) \
 		--workers $(WORKERS) --timeout-graceful-shutdown 8 --log-level $(or $(FDT_LOG_LEVEL),info) \

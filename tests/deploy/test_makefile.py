@@ -77,9 +77,11 @@ def test_serve_verifies_the_store_once_before_uvicorn(kit) -> None:
     lines = serve_two_workers_plan(kit)
     steps = [
         next(i for i, line in enumerate(lines) if needle in line)
-        for needle in ("alembic upgrade head", "-m service.runtime.verify", "uvicorn --factory")
+        for needle in ("alembic ", "-m service.runtime.verify", "uvicorn --factory")
     ]
     assert steps == sorted(steps), lines
+    # a later release's schema is left as it is and served, as the entrypoint does
+    assert "-x newer=leave upgrade head" in lines[steps[0]], lines
 
 
 def test_the_first_run_says_what_it_installs_before_its_quiet_pip(kit, tmp_path) -> None:
