@@ -31,6 +31,7 @@ under the same configuration.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import logging
 import threading
@@ -177,12 +178,14 @@ class KeptCV:
     took: float
 
 
-def apply_event(kb: KnowledgeBase, event: EventRecord) -> LearnResult:
-    """Apply one logged event; its seq must be the world's next version."""
-    if kb.version(event.world) + 1 != event.seq:
+def check_event(event: EventRecord, version: int) -> None:
+    """EventRefusedError unless ``event`` can follow ``version`` of its world as far as its
+    row tells: its ``seq`` the next version, its kind one this release applies (a newer
+    release's is not)."""
+    if version + 1 != event.seq:
         raise EventRefusedError(
             f"event {event.id} of {event.kb}/w{event.world} has seq {event.seq}, "
-            f"but the world is at version {kb.version(event.world)}",
+            f"but the world is at version {version}",
             seq=event.seq,
             gap=True,
         )
@@ -192,6 +195,11 @@ def apply_event(kb: KnowledgeBase, event: EventRecord) -> LearnResult:
             "this release cannot apply; was it logged by a newer release?",
             seq=event.seq,
         )
+
+
+def apply_event(kb: KnowledgeBase, event: EventRecord) -> LearnResult:
+    """Apply one logged event; its seq must be the world's next version."""
+    check_event(event, kb.version(event.world))
     experience = event_experience(event)
     try:
         result = kb.learn(experience) if event.kind == "learn" else kb.unlearn(experience)
@@ -534,7 +542,10 @@ class KBRuntime:
         an event this release cannot apply refuses the load (the start), unless ``follow``
         (a knowledge base loaded while the process runs, created elsewhere): then it is loaded
         up to the event before it and left in ``refused``, as a catch-up leaves a world
-        (``_build_followable``), and the knowledge base is served and followed."""
+        (``_build_followable``), and the knowledge base is served and followed. That holds for
+        an event met by the verification's rebuild too (a snapshot at or past the event, which
+        the world is then not served from): before, that refusal was raised out of the load
+        and the poll passed the knowledge base over for good."""
         fresh = KnowledgeBase(self.config, name=self.name)
         rebuild: KnowledgeBase | None = None
         with self.lock:
@@ -553,7 +564,17 @@ class KBRuntime:
                     rebuild = KnowledgeBase(self.config, name=self.name)
                 with self.db.read() as conn:
                     todo = events.events_of_world(conn, self.name, world, upto_seq=version)
-                rebuild_from_log(rebuild, world, todo)  # in one batch: ITI's tree is the same
+                try:
+                    rebuild_from_log(rebuild, world, todo)  # in one batch: ITI's tree is the same
+                except EventRefusedError as exc:
+                    if not follow:
+                        raise
+                    # a snapshot at or past the event refused: the log, the truth, is followed
+                    # up to the event before it (the snapshot is not served)
+                    source = WorldSource(world, None, todo, list(self.kb.prune_states(world)))
+                    self._install_followable(world, source, exc)
+                    self.from_snapshot.discard(world)
+                    continue
                 expected = rebuild.content_hash(world)
                 if expected != self.kb.content_hash(world):
                     raise StartupRefusedError(
@@ -574,64 +595,78 @@ class KBRuntime:
             source = read_world(self.kb, conn, world)
         try:
             from_snapshot = apply_world(self.kb, source)
-        except EventRefusedError:
+        except EventRefusedError as exc:
             if not follow:
                 raise
-            built, refusal = self._build_followable(world)
-            self.kb.load_world(world, built.world_to_json(world))  # not the part applied
-            self.kb.set_prune_states(world, built.prune_states(world))
-            from_snapshot = False
-            if refusal is not None:
-                self.refused[world] = refusal
+            from_snapshot = self._install_followable(world, source, exc)
         self.examples[world] = self.kb.examples(world)
         return from_snapshot
+
+    def _install_followable(self, world: int, source: WorldSource, exc: EventRefusedError) -> bool:
+        """Under the lock, put ``world`` of memory where ``source`` leads up to the event
+        before the one ``exc`` refused (``_build_followable``: no read) and record the world
+        in ``refused``; True when a snapshot was used (``load``'s verification checks it)."""
+        built, used, refusal = self._build_followable(source, exc)
+        self.kb.load_world(world, built.world_to_json(world))  # not the part applied
+        self.kb.set_prune_states(world, built.prune_states(world))
+        self.examples[world] = self.kb.examples(world)
+        self._refused_tails.pop(world, None)
+        self.refused[world] = refusal
+        return used.snapshot is not None
 
     def reload_worlds(self, worlds: Iterable[int]) -> None:
         """Throw away the in-memory state of ``worlds`` and rebuild it from the store (DESIGN
         §5: the log is the truth). A world whose log holds an event this release cannot apply
-        (a newer release's) is rebuilt up to the event before it (``_build_followable``) and
-        recorded in ``refused``, where a catch-up of this release leaves it, so its reads are
-        served at that version and it is shown as not followed (``GET /ready``, ``GET /kbs``,
-        ``fdt_world_refused``); one rebuilt to its log's end is followed (``_followed``).
-        Before, such a refusal was raised: every request naming the knowledge base (any world)
-        answered 503 while the refused world was listed nowhere. A snapshot that does not
-        load or reproduce its hash is still raised (the log and the snapshots disagree, DESIGN
-        §5): the knowledge base is not served (``Registry.unserved`` lists it)."""
+        (a newer release's) is rebuilt up to the event before it from what was read for the
+        whole (``_build_followable``: the snapshot below the event and the tail up to it, or
+        the log up to it; no second read) and recorded in ``refused``, where a catch-up of
+        this release leaves it, so its reads are served at that version and it is shown as not
+        followed (``GET /ready``, ``GET /kbs``, ``fdt_world_refused``); one rebuilt to its
+        log's end is followed (``_followed``). Before, such a refusal was raised: every request
+        naming the knowledge base (any world) answered 503 while the refused world was listed
+        nowhere. A snapshot that does not load or reproduce its hash is still raised (the log
+        and the snapshots disagree, DESIGN §5): the knowledge base is not served
+        (``Registry.unserved`` lists it)."""
         with self.lock:
             for world in sorted(set(worlds)):
-                refusal: WorldRefusal | None = None
+                with self.db.read() as conn:
+                    source = read_world(self.kb, conn, world)
+                rebuilt = KnowledgeBase(self.config, name=self.name)
                 try:
-                    rebuilt = build_world(self.db, self.name, self.config, world)
-                except EventRefusedError:  # not a snapshot that disagrees: that is raised
-                    rebuilt, refusal = self._build_followable(world)
+                    apply_world(rebuilt, source)
+                except EventRefusedError as exc:  # not a snapshot that disagrees: that is raised
+                    # after the world is at its version: a probe never shows it higher
+                    self._install_followable(world, source, exc)
+                    continue
                 self.kb.load_world(world, rebuilt.world_to_json(world))
                 self.kb.set_prune_states(world, rebuilt.prune_states(world))
                 self.examples[world] = self.kb.examples(world)
-                if refusal is None:
-                    self._followed(world)
-                else:  # after the world is at its version: a probe never shows it higher
-                    self._refused_tails.pop(world, None)
-                    self.refused[world] = refusal
+                self._followed(world)
 
-    def _build_followable(self, world: int) -> tuple[KnowledgeBase, WorldRefusal | None]:
-        """``world`` as far as this release can follow its log, rebuilt from the whole log in
-        one batch, with the refusal of the first event it cannot apply (None: it applies the
-        whole log, the event refused gone meanwhile). The events from that one on are left
-        out, as a catch-up leaves them (``apply_new``); a gap's refusal names the event after
-        the gap, so the world stops below the gap."""
-        with self.db.read() as conn:
-            todo = events.events_of_world(conn, self.name, world)
-            decisions = prune.decisions_of_world(conn, self.name, world)
-        first: EventRefusedError | None = None
+    def _build_followable(
+        self, source: WorldSource, refused: EventRefusedError
+    ) -> tuple[KnowledgeBase, WorldSource, WorldRefusal]:
+        """``source``'s world as far as this release can follow it, given ``refused``, the
+        refusal of building all of ``source``: built from ``source`` without the events from
+        the one refused on (its snapshot and the tail below that event, or the log below it
+        in one batch), again without the next one refused if any, and so on; with the source
+        used and the first refusal. Nothing is read: a resync that met such an event read and
+        batch-built the world's whole log twice more, under the lock (20,003 events: 1.7 s).
+        The events left out are those a catch-up leaves out (``apply_new``); a gap's refusal
+        names the event after the gap, so the world stops below the gap."""
+        exc = refused
         while True:
+            kept = [e for e in source.events if e.seq < exc.seq]
+            if len(kept) == len(source.events):  # not one of its events: cannot be left out
+                raise exc
+            source = dataclasses.replace(source, events=kept)
             built = KnowledgeBase(self.config, name=self.name)
             try:
-                apply_world(built, WorldSource(world, None, todo, decisions))
-            except EventRefusedError as exc:  # its event is in ``todo``: each round is shorter
-                first = first or exc
-                todo = [e for e in todo if e.seq < exc.seq]
+                apply_world(built, source)
+            except EventRefusedError as again:  # an event below: each round is shorter
+                exc = again
                 continue
-            return built, None if first is None else _refusal(first)
+            return built, source, _refusal(refused)
 
     def discard_changes(self, worlds: Iterable[int]) -> None:
         """Undo a failed write's in-memory changes to ``worlds`` (under the lock it held): rebuild

@@ -40,8 +40,8 @@ from service.core.knowledge import (
     PruneState,
 )
 from service.runtime import faults
-from service.runtime.errors import ConflictError, InvalidItemError
-from service.runtime.kb_state import KBRuntime, LongTailError, event_experience
+from service.runtime.errors import ConflictError, EventRefusedError, InvalidItemError
+from service.runtime.kb_state import KBRuntime, LongTailError, check_event, event_experience
 from service.store import events, idempotency, prune, snapshots
 from service.store.codec import canonical, compact_json, experience_to_json
 from service.store.events import EventKind, NewEvent
@@ -442,8 +442,14 @@ class Writer:
         """What a rollback of ``world`` to ``to_version`` appends to ``log`` (the world's whole
         log), and the world those events lead to, built in one batch: a knowledge base of its
         own, with the snapshot to store when the events cross a multiple of
-        ``snapshot_every``. ConflictError (409) for a version beyond the log's."""
+        ``snapshot_every``. ConflictError (409) for a version beyond the log's; the refusal
+        of the first event of ``log`` this release cannot apply (``EventRefusedError``, 503:
+        a newer release's kind, a gap, an experience it cannot read or apply), as a ``/learn``
+        to a world not followed gets it, before anything is appended (before, a 409 naming
+        the batch build's history, or the kind counted as an unlearn by ``_effective``)."""
         rt = self.rt
+        for version, event in enumerate(log):
+            check_event(event, version)
         current = len(log)
         if to_version > current:
             raise ConflictError(
@@ -470,7 +476,13 @@ class Writer:
         built = KnowledgeBase(rt.config, name=rt.name)
         try:
             built.rebuild_world(world, history)
-        except HistoryError as exc:  # the log's own events were checked at start
+        except HistoryError as exc:
+            if exc.index < len(log):  # the log's own event: the world's refusal, not the plan's
+                event = log[exc.index]
+                raise EventRefusedError(
+                    f"event {event.id} of {event.kb}/w{event.world} cannot be applied: {exc}",
+                    seq=event.seq,
+                ) from exc
             raise ConflictError(
                 f"rollback of w{world} to version {to_version} cannot be applied: {exc}"
             ) from exc
@@ -575,12 +587,18 @@ def _effective(log: Sequence[events.EventRecord]) -> dict[int, tuple[str, int]]:
     """Experiences in effect after ``log``: origin learn-event id → (experience, seq added).
 
     A ``learn`` with ``target_event_id`` re-learns that origin; an ``unlearn`` removes it.
+    ValueError for any other kind (``_plan_rollback`` refuses such a log first: it was counted
+    as an unlearn).
     """
     active: dict[int, tuple[str, int]] = {}
     for event in log:
         origin = event.target_event_id if event.target_event_id is not None else event.id
         if event.kind == "learn":
             active[origin] = (event.experience, event.seq)
-        else:
+        elif event.kind == "unlearn":
             active.pop(origin, None)
+        else:
+            raise ValueError(
+                f"event {event.id} is of kind {event.kind!r}, neither learn nor unlearn"
+            )
     return active

@@ -258,11 +258,17 @@ class Registry:
 
     def get(self, name: str) -> KBRuntime:
         """The knowledge base ``name``, loading it if another process created it; NotFoundError;
-        StoreUnavailableError while it is out of step with its log (``KBRuntime.resync``)."""
+        StoreUnavailableError while it is out of step with its log (``KBRuntime.resync``), and
+        the refusal of a resync refused (a snapshot that disagrees with the log), which lists
+        it in ``unserved`` at once (``_refused``): before, only the next poll or notice did."""
         runtime = self._runtimes.get(name)
         if runtime is not None:
             if runtime.diverged:  # a failed write left it out of step with the log
-                runtime.resync()
+                try:
+                    runtime.resync()
+                except StartupRefusedError as exc:
+                    self._refused(name, exc)
+                    raise
             return runtime
         with self.db.read() as conn:
             record = kbs.get_kb(conn, name)

@@ -393,7 +393,7 @@ def test_a_write_that_fails_with_the_store_gone_is_not_served_until_undone(
 
     with monkeypatch.context() as gone:
         gone.setattr(events, "append_event", store_gone)
-        gone.setattr(kb_state, "build_world", store_gone)
+        gone.setattr(kb_state, "read_world", store_gone)  # the rebuild's read
         failed = client.post("/learn", json=bodies.experience())
         assert failed.status_code == 503
         assert "the store is unavailable (OperationalError)" in failed.json()["detail"]
@@ -429,7 +429,7 @@ def test_a_decide_queued_behind_the_failing_write_is_not_served_from_it(
         raise OperationalError("SELECT", {}, Exception("the store went away"))
 
     monkeypatch.setattr(events, "append_event", hangs_then_fails)
-    monkeypatch.setattr(kb_state, "build_world", store_gone)
+    monkeypatch.setattr(kb_state, "read_world", store_gone)  # the rebuild's read
     failed: list[int] = []
 
     def learn() -> None:

@@ -188,3 +188,80 @@ def test_a_knowledge_base_whose_resync_a_snapshot_refused_is_listed_as_not_serve
     assert client.get("/worlds").status_code == 200
     assert "not served" not in (client.get("/ready").json()["detail"] or "")
     assert client.get("/kbs").json()["kbs"][0]["unserved"] is None
+
+
+def _events_of(url: str) -> list[tuple[int, str]]:
+    from sqlalchemy import create_engine, text
+
+    engine = create_engine(url)
+    with engine.begin() as conn:
+        rows = conn.execute(
+            text("SELECT seq, kind FROM events WHERE kb = 'default' AND world = 0 ORDER BY seq")
+        ).all()
+    engine.dispose()
+    return [(int(seq), str(kind)) for seq, kind in rows]
+
+
+def test_a_rollback_of_a_world_not_followed_gets_the_refusal_as_a_learn_does(
+    make_client: Any, sqlite_url: str, bodies: Any
+) -> None:
+    """A rollback of a world whose log holds a newer release's event answered ``409``, "rollback
+    of w0 to version 1 cannot be applied: history kind must be learn or unlearn, got 'merge'"
+    (the plan's batch build met the event), where docs/operations.md says a write to that
+    world gets the refusal. Now it is the refusal a ``/learn`` to the world gets (``503``,
+    naming the event), and nothing is appended."""
+    client = make_client(sync_interval=3600)
+    registry = client.app.state.fdt.registry
+    for angle in (30.0, 40.0):
+        assert client.post("/learn", json=bodies.experience(angle)).status_code == 200
+    log_a_newer_release_event(sqlite_url, "default", 0)  # seq 3 of default/w0
+    registry.sync()
+    before = _events_of(sqlite_url)
+    assert before[-1] == (3, "merge")
+
+    learned = client.post("/learn", json=bodies.experience(50.0))
+    assert learned.status_code == 503, learned.text
+    for to_version in (1, 0, 3):
+        rolled = client.post("/worlds/w0/rollback", json={"to_version": to_version})
+        assert rolled.status_code == 503, rolled.text
+        assert rolled.json()["detail"] == learned.json()["detail"]
+        assert "'merge'" in rolled.json()["detail"]
+    assert _events_of(sqlite_url) == before
+    assert client.get("/worlds").json()["worlds"][0]["version"] == 2
+
+    drop_newer_release_events(sqlite_url)
+    rolled = client.post("/worlds/w0/rollback", json={"to_version": 1})
+    assert rolled.status_code == 200, rolled.text
+    assert rolled.json()["version"] == 3
+
+
+def test_a_resync_a_snapshot_refused_on_a_request_is_listed_as_not_served_at_once(
+    make_client: Any, sqlite_url: str, bodies: Any
+) -> None:
+    """The resync a request runs (a diverged knowledge base is brought back in step first)
+    refused by a snapshot that disagrees with the log: the request answered 503, but ``GET
+    /ready`` and ``GET /kbs`` listed the knowledge base as not served only once a poll or a
+    notice had met the refusal too (up to ``FDT_SYNC_INTERVAL`` later). Now at once."""
+    from sqlalchemy import create_engine, text
+
+    client = make_client(sync_interval=3600, snapshot_every=1)
+    registry = client.app.state.fdt.registry
+    assert client.post("/learn", json=bodies.experience(30.0)).status_code == 200
+    engine = create_engine(sqlite_url)
+    with engine.begin() as conn:
+        assert conn.execute(text("UPDATE snapshots SET content_hash = 'x'")).rowcount == 1
+    registry.peek("default").diverged.add(0)
+
+    worlds = client.get("/worlds")
+    assert worlds.status_code == 503
+    assert "does not reproduce its content hash" in worlds.json()["detail"]
+    assert "knowledge bases not served: default" in client.get("/ready").json()["detail"]
+    listed = {k["name"]: k for k in client.get("/kbs").json()["kbs"]}
+    assert "does not reproduce its content hash" in listed["default"]["unserved"]
+
+    with engine.begin() as conn:
+        conn.execute(text("DELETE FROM snapshots"))
+    engine.dispose()
+    assert client.get("/worlds").status_code == 200  # this resync passes: served, not listed
+    assert "not served" not in (client.get("/ready").json()["detail"] or "")
+    assert client.get("/kbs").json()["kbs"][0]["unserved"] is None

@@ -1606,3 +1606,150 @@ def test_a_knowledge_base_created_elsewhere_with_a_world_refused_is_loaded_and_f
     assert lines[0][1] == "knowledge base bad created elsewhere, now followed here"
     assert lines[1][1].startswith("knowledge base bad world w0 not followed (it stays at v1;")
     assert lines[2][1] == "knowledge base bad world w0 followed again at v2"
+
+
+def _set_kind(url: str, seq: int, kind: str) -> None:
+    """Set the kind of bad/w0's event at ``seq`` in place (a hand edit, standing for a newer
+    release's event below a snapshot this release wrote)."""
+    engine = create_engine(url)
+    with engine.begin() as conn:
+        conn.execute(
+            text("UPDATE events SET kind = :k WHERE kb = 'bad' AND world = 0 AND seq = :s"),
+            {"k": kind, "s": seq},
+        )
+    engine.dispose()
+
+
+def test_a_knowledge_base_created_elsewhere_refused_past_its_snapshot_is_loaded_verified(
+    database_url: str, registry: Any
+) -> None:
+    """With ``FDT_VERIFY_ON_START`` on (the default), a knowledge base created elsewhere whose
+    w0 holds a newer release's event below its newest snapshot: the world loaded from the
+    snapshot, the verification's rebuild from the log met the event and its refusal was
+    raised out of the load, so the poll passed the whole knowledge base over, and never tried
+    it again once the event was back to what this release applies. Now w0 is loaded up to the
+    event before it (the log, not the snapshot past it), refused, the others served, and
+    followed once the event applies again."""
+    b = registry(database_url, sync_listen=False)
+    assert b.settings.verify_on_start
+    a = registry(database_url, sync_listen=False, snapshot_every=2)
+    a.create("bad", KBConfig())
+    a.writer("bad").learn([item(10.0), item(20.0)], batch=True)  # the snapshot at v2
+    a.writer("bad").learn([LearnItem(None, _w1_experience(), None, "hash-w1")])
+    _set_kind(database_url, 1, "merge")
+    b.sync()
+    assert "bad" in b.names()
+    assert b.unserved() == {}
+    rt = b.peek("bad")
+    assert rt is not None
+    assert [(r.world, r.version, r.seq) for r in b.refused_worlds()] == [(0, 0, 1)]
+    assert "'merge'" in rt.refused[0].why
+    assert (rt.kb.version(0), rt.kb.version(1)) == (0, 1)
+    assert 0 not in rt.from_snapshot
+
+    _set_kind(database_url, 1, "learn")
+    b.sync()
+    b.sync()
+    assert rt.refused == {}
+    assert rt.kb.version(0) == 2
+    assert rt.kb.content_hash(0) == a.peek("bad").kb.content_hash(0)
+
+
+@pytest.mark.parametrize(
+    ("snapshot_every", "whole_log_reads", "batch_builds"), [(5, 0, 0), (1000, 1, 2)]
+)
+def test_a_resync_refused_by_an_event_reads_the_log_once_and_builds_it_once(
+    database_url: str,
+    registry: Any,
+    monkeypatch: pytest.MonkeyPatch,
+    snapshot_every: int,
+    whole_log_reads: int,
+    batch_builds: int,
+) -> None:
+    """A resync of a diverged world whose log ends in a newer release's event read the log
+    for the build that met the event, then the whole log again and built it twice in one
+    batch (the first build refused at the event), all under the knowledge base's lock
+    (20,003 events: 1.7 s, the lock held 3.6 s). Now the world is built from what the first
+    read gave, without the event: from the snapshot below it and the tail up to it, no whole
+    log read or batch build at all; without a snapshot, the one read of the log, and one
+    batch build besides the one that met the event."""
+    a = registry(database_url, sync_listen=False, snapshot_every=snapshot_every)
+    b = registry(database_url, sync_listen=False, snapshot_every=snapshot_every)
+    a.create("bad", KBConfig())
+    a.writer("bad").learn(_items_in(W0, 12, "TSL", "a"), batch=True)
+    assert b.sync() == 12
+    rt = b.peek("bad")
+    assert rt is not None
+    log_a_newer_release_event(database_url, "bad", 0)  # seq 13
+    _diverge(rt, 0, item(1.0).experience)
+    reads: list[tuple[int, int | None]] = []
+    builds: list[int] = []
+    real_read, real_build = events.events_of_world, KnowledgeBase.rebuild_world
+
+    def read(
+        conn: Any, kb: str, world: int, after_seq: int = 0, upto_seq: int | None = None
+    ) -> list[events.EventRecord]:
+        reads.append((after_seq, upto_seq))
+        return real_read(conn, kb, world, after_seq, upto_seq)
+
+    def build(self: KnowledgeBase, world: int, history: Any) -> None:
+        builds.append(world)
+        real_build(self, world, history)
+
+    monkeypatch.setattr(events, "events_of_world", read)
+    monkeypatch.setattr(KnowledgeBase, "rebuild_world", build)
+    rt.resync()
+    monkeypatch.undo()
+    assert rt.diverged == set()
+    assert (rt.kb.version(0), rt.refused[0].seq) == (12, 13)
+    assert rt.kb.content_hash(0) == a.peek("bad").kb.content_hash(0)
+    assert reads.count((0, None)) == whole_log_reads, reads
+    assert len(reads) == 1, reads
+    assert len(builds) == batch_builds, builds
+
+
+def test_the_experiences_in_effect_refuse_a_kind_neither_learn_nor_unlearn() -> None:
+    """``_effective`` (a rollback's plan) counted an event of any other kind as an unlearn;
+    the plan now refuses such a log before it (``check_event``), and ``_effective`` itself
+    raises rather than guess."""
+    logged = [
+        events.EventRecord(1, "bad", 0, 1, "learn", "{}", None, None),
+        events.EventRecord(2, "bad", 0, 2, "merge", "{}", 1, None),  # type: ignore[arg-type]
+    ]
+    assert learning._effective(logged[:1]) == {1: ("{}", 1)}
+    with pytest.raises(ValueError, match="event 2 is of kind 'merge', neither learn nor unlearn"):
+        learning._effective(logged)
+
+
+def test_a_knowledge_base_created_elsewhere_refused_above_its_snapshot_loads_from_it(
+    database_url: str, registry: Any, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A newer release's event above w0's newest snapshot, met by the poll's load: the world
+    was rebuilt from its whole log read again (the snapshot and the tail read for the load
+    thrown away); now from that snapshot and the tail up to the event, without another read,
+    and verified against the log up to there as any world loaded from a snapshot."""
+    b = registry(database_url, sync_listen=False)
+    a = registry(database_url, sync_listen=False, snapshot_every=2)
+    a.create("bad", KBConfig())
+    a.writer("bad").learn([item(10.0), item(20.0)], batch=True)  # the snapshot at v2
+    a.writer("bad").learn([item(30.0)])
+    log_a_newer_release_event(database_url, "bad", 0)  # seq 4
+    reads: list[tuple[int, int | None]] = []
+    real_read = events.events_of_world
+
+    def read(
+        conn: Any, kb: str, world: int, after_seq: int = 0, upto_seq: int | None = None
+    ) -> list[events.EventRecord]:
+        if kb == "bad" and world == 0:
+            reads.append((after_seq, upto_seq))
+        return real_read(conn, kb, world, after_seq, upto_seq)
+
+    monkeypatch.setattr(events, "events_of_world", read)
+    b.sync()
+    monkeypatch.undo()
+    rt = b.peek("bad")
+    assert rt is not None
+    assert [(r.world, r.version, r.seq) for r in b.refused_worlds()] == [(0, 3, 4)]
+    assert 0 in rt.from_snapshot
+    assert reads == [(2, None), (0, 3)], reads  # the load's, the verification's
+    assert rt.kb.content_hash(0) == a.peek("bad").kb.content_hash(0)
