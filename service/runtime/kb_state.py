@@ -372,6 +372,21 @@ def apply_world(kb: KnowledgeBase, source: WorldSource) -> bool:
     return source.snapshot is not None
 
 
+def first_refused(source: WorldSource) -> EventRefusedError | None:
+    """The refusal of the first event of ``source`` that its row alone refuses
+    (``check_event``: a ``seq`` out of order, a kind this release cannot apply), None when
+    none does: found before anything is built, a build refused at such an event having cost
+    a pass over every event below it."""
+    version = 0 if source.snapshot is None else source.snapshot.version
+    for event in source.events:
+        try:
+            check_event(event, version)
+        except EventRefusedError as exc:
+            return exc
+        version = event.seq
+    return None
+
+
 def build_world(
     db: Database, name: str, config: KBConfig, world: int, version: int | None = None
 ) -> KnowledgeBase:
@@ -564,15 +579,19 @@ class KBRuntime:
                     rebuild = KnowledgeBase(self.config, name=self.name)
                 with self.db.read() as conn:
                     todo = events.events_of_world(conn, self.name, world, upto_seq=version)
-                try:
-                    rebuild_from_log(rebuild, world, todo)  # in one batch: ITI's tree is the same
-                except EventRefusedError as exc:
-                    if not follow:
-                        raise
+                logged = WorldSource(world, None, todo, list(self.kb.prune_states(world)))
+                refused = first_refused(logged) if follow else None
+                if refused is None:
+                    try:
+                        rebuild_from_log(rebuild, world, todo)  # one batch: ITI's tree is the same
+                    except EventRefusedError as exc:
+                        if not follow:
+                            raise
+                        refused = exc
+                if refused is not None:
                     # a snapshot at or past the event refused: the log, the truth, is followed
                     # up to the event before it (the snapshot is not served)
-                    source = WorldSource(world, None, todo, list(self.kb.prune_states(world)))
-                    self._install_followable(world, source, exc)
+                    self._install_followable(world, logged, refused)
                     self.from_snapshot.discard(world)
                     continue
                 expected = rebuild.content_hash(world)
@@ -593,12 +612,16 @@ class KBRuntime:
         when a snapshot was used. ``follow``: an event refused is the world's (``load``)."""
         with self.db.read() as conn:
             source = read_world(self.kb, conn, world)
-        try:
-            from_snapshot = apply_world(self.kb, source)
-        except EventRefusedError as exc:
-            if not follow:
-                raise
-            from_snapshot = self._install_followable(world, source, exc)
+        refused = first_refused(source) if follow else None
+        if refused is None:
+            try:
+                from_snapshot = apply_world(self.kb, source)
+            except EventRefusedError as exc:
+                if not follow:
+                    raise
+                refused = exc
+        if refused is not None:
+            from_snapshot = self._install_followable(world, source, refused)
         self.examples[world] = self.kb.examples(world)
         return from_snapshot
 
@@ -632,11 +655,15 @@ class KBRuntime:
                 with self.db.read() as conn:
                     source = read_world(self.kb, conn, world)
                 rebuilt = KnowledgeBase(self.config, name=self.name)
-                try:
-                    apply_world(rebuilt, source)
-                except EventRefusedError as exc:  # not a snapshot that disagrees: that is raised
+                refused = first_refused(source)
+                if refused is None:
+                    try:
+                        apply_world(rebuilt, source)
+                    except EventRefusedError as exc:  # not a snapshot that disagrees: raised
+                        refused = exc
+                if refused is not None:
                     # after the world is at its version: a probe never shows it higher
-                    self._install_followable(world, source, exc)
+                    self._install_followable(world, source, refused)
                     continue
                 self.kb.load_world(world, rebuilt.world_to_json(world))
                 self.kb.set_prune_states(world, rebuilt.prune_states(world))
@@ -647,13 +674,15 @@ class KBRuntime:
         self, source: WorldSource, refused: EventRefusedError
     ) -> tuple[KnowledgeBase, WorldSource, WorldRefusal]:
         """``source``'s world as far as this release can follow it, given ``refused``, the
-        refusal of building all of ``source``: built from ``source`` without the events from
-        the one refused on (its snapshot and the tail below that event, or the log below it
-        in one batch), again without the next one refused if any, and so on; with the source
-        used and the first refusal. Nothing is read: a resync that met such an event read and
-        batch-built the world's whole log twice more, under the lock (20,003 events: 1.7 s).
-        The events left out are those a catch-up leaves out (``apply_new``); a gap's refusal
-        names the event after the gap, so the world stops below the gap."""
+        refusal of one of its events (``first_refused``, or a build of all of ``source``):
+        built from ``source`` without the events from the one refused on (its snapshot and the
+        tail below that event, or the log below it in one batch), again without the next one
+        refused if any, and so on; with the source used and the refusal of the event the world
+        stops below (the one a catch-up would refuse next). Nothing is read: a resync that met
+        such an event read and batch-built the world's whole log twice more, under the lock
+        (20,003 events: 1.7 s). The events left out are those a catch-up leaves out
+        (``apply_new``); a gap's refusal names the event after the gap, so the world stops
+        below the gap."""
         exc = refused
         while True:
             kept = [e for e in source.events if e.seq < exc.seq]
@@ -666,7 +695,7 @@ class KBRuntime:
             except EventRefusedError as again:  # an event below: each round is shorter
                 exc = again
                 continue
-            return built, source, _refusal(refused)
+            return built, source, _refusal(exc)
 
     def discard_changes(self, worlds: Iterable[int]) -> None:
         """Undo a failed write's in-memory changes to ``worlds`` (under the lock it held): rebuild

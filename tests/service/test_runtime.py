@@ -1656,7 +1656,7 @@ def test_a_knowledge_base_created_elsewhere_refused_past_its_snapshot_is_loaded_
 
 
 @pytest.mark.parametrize(
-    ("snapshot_every", "whole_log_reads", "batch_builds"), [(5, 0, 0), (1000, 1, 2)]
+    ("snapshot_every", "whole_log_reads", "batch_builds"), [(5, 0, 0), (1000, 1, 1)]
 )
 def test_a_resync_refused_by_an_event_reads_the_log_once_and_builds_it_once(
     database_url: str,
@@ -1671,8 +1671,8 @@ def test_a_resync_refused_by_an_event_reads_the_log_once_and_builds_it_once(
     batch (the first build refused at the event), all under the knowledge base's lock
     (20,003 events: 1.7 s, the lock held 3.6 s). Now the world is built from what the first
     read gave, without the event: from the snapshot below it and the tail up to it, no whole
-    log read or batch build at all; without a snapshot, the one read of the log, and one
-    batch build besides the one that met the event."""
+    log read or batch build at all; without a snapshot, the one read of the log and one
+    batch build (the event's kind is seen before any build)."""
     a = registry(database_url, sync_listen=False, snapshot_every=snapshot_every)
     b = registry(database_url, sync_listen=False, snapshot_every=snapshot_every)
     a.create("bad", KBConfig())
@@ -1753,3 +1753,30 @@ def test_a_knowledge_base_created_elsewhere_refused_above_its_snapshot_loads_fro
     assert 0 in rt.from_snapshot
     assert reads == [(2, None), (0, 3)], reads  # the load's, the verification's
     assert rt.kb.content_hash(0) == a.peek("bad").kb.content_hash(0)
+
+
+def test_a_resync_refused_at_two_events_stops_below_the_lower_one(
+    database_url: str, registry: Any
+) -> None:
+    """A diverged world whose log holds a newer release's event (seq 4, its kind seen before
+    any build) and, below it, an experience this release cannot read (seq 2, met by the
+    build): the world is rebuilt up to v1 and refused at seq 2, the event a catch-up would
+    refuse next, not at the one found first."""
+    a = registry(database_url, sync_listen=False)
+    b = registry(database_url, sync_listen=False)
+    a.create("bad", KBConfig())
+    a.writer("bad").learn([item(10.0), item(20.0), item(30.0)], batch=True)
+    assert b.sync() == 3
+    rt = b.peek("bad")
+    assert rt is not None
+    log_a_newer_release_event(database_url, "bad", 0)  # seq 4
+    engine = create_engine(database_url)
+    with engine.begin() as conn:
+        conn.execute(text("UPDATE events SET experience = '[]' WHERE kb = 'bad' AND seq = 2"))
+        unread = conn.execute(text("SELECT id FROM events WHERE kb = 'bad' AND seq = 2"))
+        event_id = unread.scalar_one()
+    engine.dispose()
+    _diverge(rt, 0, item(40.0).experience)
+    rt.resync()
+    assert (rt.kb.version(0), rt.refused[0].seq) == (1, 2)
+    assert f"event {event_id} of bad/w0" in rt.refused[0].why
