@@ -12,11 +12,13 @@ the service's default ``sqlite:///./data/fdt.sqlite3``.
 ``backup`` uses SQLite's online backup API in one step: it reads one consistent snapshot inside a
 single read transaction, which under WAL (DESIGN §5) never blocks the service's writer, so every
 ``/learn`` committed before the snapshot is in the copy and none half-written. The copy is written
-to a temporary file (held under ``flock`` against a second run to the same file), checked with
-``PRAGMA integrity_check``, switched to a self-contained rollback journal file, flushed, and only
-then moved into place. ``restore`` checks the backup the same way, moves the
-current database and its ``-wal``/``-shm`` files aside (never deletes them) and puts the copy in
-their place; a stale ``-wal`` next to a restored file would corrupt it, hence the move.
+to a new temporary file (made under the ``flock`` of a lock file of its own, against a second run
+to the same file), checked with ``PRAGMA integrity_check``, switched to a self-contained rollback
+journal file, flushed, and only then moved into place. ``restore`` checks the backup the same
+way, moves the current database and its ``-wal``/``-shm`` files aside (never deletes them) and
+puts the copy in their place; a stale ``-wal`` next to a restored file would corrupt it, hence
+the move. Whether the service has the database open is asked before and after the swap; it must
+stay stopped (the checks narrow the window in which it could start, they cannot close it).
 """
 
 from __future__ import annotations
@@ -194,6 +196,11 @@ def read_only_wal_folder(path: Path, role: str) -> str:
     )
 
 
+NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
+CLOEXEC = getattr(os, "O_CLOEXEC", 0)
+NONBLOCK = getattr(os, "O_NONBLOCK", 0)
+
+
 @dataclass
 class Claim:
     """This run's hold on its temporary copy (``claimed``); ``keep``: leave the copy in place
@@ -203,17 +210,23 @@ class Claim:
 
 
 @contextmanager
-def claimed(partial: Path, role: str, other_run: str) -> Iterator[Claim]:
-    """Create the folder of ``partial`` if missing, then ``partial`` itself, empty, held for
-    this run under an exclusive ``flock`` until the run ends, when it is removed (unless
-    renamed into place, or ``keep``).
+def claimed(partial: Path, target: Path, role: str, other_run: str) -> Iterator[Claim]:
+    """Create the folder of ``partial`` if missing, then ``partial`` itself, a new empty file of
+    this run, while holding the lock of ``target`` (``hold``) until the run ends, when
+    ``partial`` is removed (unless renamed into place, or ``keep``).
 
     Creating it is the check, up front, that this user can write the folder: SQLite would say
     only "unable to open database file" (a mounted ``/backups`` owned by root, the image's user
     10001), so the folder and the cause are named here instead. The lock keeps a second run to
     the same file (``other_run``, e.g. a cron backup overlapping a manual one) off this one's
     copy: each removed the other's and both failed (``attempt to write a readonly database``,
-    ``disk I/O error``). A copy left by a killed run holds no lock and is reused."""
+    ``disk I/O error``).
+
+    Under the lock, whatever is at ``partial`` (a copy left by a killed run, whoever's it was)
+    is removed and a new file created with ``O_EXCL | O_NOFOLLOW``: opened as it was, a symbolic
+    or hard link put there by a user who can write the folder made a run as root truncate and
+    overwrite the file it points to; and a killed root run's copy, which the service's user
+    cannot open, stopped every later run of that user."""
     folder = partial.parent
     missing = [f for f in (folder, *folder.parents) if not os.path.lexists(f)]
     try:
@@ -227,47 +240,128 @@ def claimed(partial: Path, role: str, other_run: str) -> Iterator[Claim]:
         raise BackupError(
             f"cannot create folder {str(failed)!r} for the {role}: {cause(exc)}"
         ) from exc
-    fd = hold(partial, role, other_run)
+    lock = target.with_name(f".{target.name}.lock")
+    lock_fd = hold(lock, role, other_run)
     claim = Claim()
     try:
-        os.ftruncate(fd, 0)
-        for suffix in SIDE_FILES:  # a killed run's: a hot -journal would be rolled into the copy
-            partial.with_name(partial.name + suffix).unlink(missing_ok=True)
-        yield claim
-    finally:
+        # a killed run's: a hot -journal would be rolled into the copy
+        for stale in (partial, *(partial.with_name(partial.name + s) for s in SIDE_FILES)):
+            try:
+                stale.unlink(missing_ok=True)
+            except OSError as exc:
+                raise BackupError(
+                    f"cannot remove {str(stale)!r}, left by an earlier run, from folder "
+                    f"{str(folder)!r} for the {role}: {cause(exc)}; remove it"
+                ) from exc
         try:
-            if not claim.keep and os.path.samestat(os.fstat(fd), os.stat(partial)):
-                partial.unlink()
-        except FileNotFoundError:  # renamed into place
-            pass
-        finally:
-            os.close(fd)
-
-
-def hold(partial: Path, role: str, other_run: str) -> int:
-    """An open descriptor of ``partial`` (created if missing) holding its ``flock``."""
-    while True:
-        try:
-            fd = os.open(partial, os.O_RDWR | os.O_CREAT, 0o644)
+            fd = os.open(partial, os.O_RDWR | os.O_CREAT | os.O_EXCL | NOFOLLOW | CLOEXEC, 0o644)
+        except FileExistsError as exc:  # put there since: someone else writes this folder
+            raise BackupError(
+                f"{str(partial)!r} was created by another process while this run held its lock; "
+                "no other user should write this folder"
+            ) from exc
         except OSError as exc:
             raise BackupError(
-                f"cannot write to folder {str(partial.parent)!r} for the {role}: {cause(exc)}"
+                f"cannot write to folder {str(folder)!r} for the {role}: {cause(exc)}"
             ) from exc
+        created = os.fstat(fd)
+        os.close(fd)
+        try:
+            yield claim
+        finally:
+            try:
+                if not claim.keep and os.path.samestat(created, os.lstat(partial)):
+                    partial.unlink()
+            except FileNotFoundError:  # renamed into place
+                pass
+    finally:
+        release(lock, lock_fd)
+
+
+def hold(lock: Path, role: str, other_run: str) -> int:
+    """An open descriptor of the lock file ``lock`` (created if missing) holding its ``flock``.
+
+    The lock is on a file of its own, which SQLite never opens: on NFS, Linux emulates ``flock``
+    by a POSIX lock of the whole file, which conflicts with SQLite's own POSIX locks on the
+    file it writes, so a ``flock`` on the temporary copy made the copy wait for itself forever.
+    Not following a symbolic link, and never truncated or written: whatever a user who can
+    write the folder puts at that name is not changed (a symbolic link there is refused, a hard
+    link only locked). Read-write where it can (NFS's emulated exclusive ``flock`` needs a file
+    open for writing, flock(2)), else read-only: the lock file of a killed run of another user
+    (root's, which the service's user may read, not write)."""
+    while True:
+        fd, created = open_lock(lock, role)
+        opened = os.fstat(fd)
+        if not stat.S_ISREG(opened.st_mode):
+            os.close(fd)
+            raise BackupError(f"lock file {str(lock)!r} is not a regular file; remove it")
         if fcntl is None:
             return fd
+        if created:  # only this run's own file: not one linked there
+            # readable by the next run whoever it runs as (root now, the service's user later)
+            os.fchmod(fd, 0o644)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             os.close(fd)
             raise BackupError(
-                f"{other_run} is running (it holds {str(partial)!r}); wait for it to end"
+                f"{other_run} is running (it holds {str(lock)!r}); wait for it to end"
             ) from None
+        except OSError as exc:
+            os.close(fd)
+            raise BackupError(
+                f"cannot lock {str(lock)!r} (user id {opened.st_uid}'s): {cause(exc)}; if no "
+                "other backup or restore of that file runs, remove it"
+            ) from exc
         try:
-            if os.path.samestat(os.fstat(fd), os.stat(partial)):
+            if os.path.samestat(opened, os.lstat(lock)):
                 return fd
         except FileNotFoundError:
             pass
-        # the run that held it renamed or removed it meanwhile: this is no longer the copy
+        # the run that held it removed it meanwhile (``release``): this is no longer the lock
+        os.close(fd)
+
+
+def open_lock(lock: Path, role: str) -> tuple[int, bool]:
+    """``lock`` opened for ``hold``, and whether this call created it: read-write, created if
+    missing, else (an existing file this user may not write) read-only; BackupError naming the
+    folder, the lock file or the link otherwise."""
+    flags = NOFOLLOW | CLOEXEC | NONBLOCK  # NONBLOCK: a FIFO put there would wait forever
+    existing = False
+    try:
+        try:
+            return os.open(lock, os.O_RDWR | os.O_CREAT | os.O_EXCL | flags, 0o644), True
+        except FileExistsError:
+            existing = True
+        try:
+            return os.open(lock, os.O_RDWR | flags), False
+        except PermissionError:
+            return os.open(lock, os.O_RDONLY | flags), False
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            raise BackupError(
+                f"lock file {str(lock)!r} is a symbolic link; remove it (no other user should "
+                f"write folder {str(lock.parent)!r})"
+            ) from exc
+        if existing:
+            raise BackupError(
+                f"cannot open lock file {str(lock)!r}: {cause(exc)}; if no other backup or "
+                "restore of that file runs, remove it"
+            ) from exc
+        raise BackupError(
+            f"cannot write to folder {str(lock.parent)!r} for the {role}: {cause(exc)}"
+        ) from exc
+
+
+def release(lock: Path, fd: int) -> None:
+    """Remove the lock file ``hold`` returned ``fd`` of, if it is still there, then unlock it:
+    a run that opened it meanwhile finds it gone once it holds it, and opens the new one."""
+    try:
+        if os.path.samestat(os.fstat(fd), os.lstat(lock)):
+            lock.unlink()
+    except OSError:  # gone, or not this user's to remove (a sticky folder): left, harmless
+        pass
+    finally:
         os.close(fd)
 
 
@@ -318,7 +412,7 @@ def backup(database: Path, destination: Path, overwrite: bool = False) -> Report
     partial = destination.with_name(f".{destination.name}.partial")
     with (
         closing(open_existing(database, "database")) as source,
-        claimed(partial, "backup file", f"another backup to {str(destination)!r}"),
+        claimed(partial, destination, "backup file", f"another backup to {str(destination)!r}"),
     ):
         try:
             verdict, tables = copy_database(source, partial)
@@ -425,12 +519,17 @@ def in_use(database: Path) -> bool:
 
     A service running on the file would go on writing to the moved-aside copy and answer
     ``/learn`` with 200 for experiences that the restored file never sees."""
-    shm = database.with_name(database.name + "-shm")
+    return held(database.with_name(database.name + "-shm"), database)
+
+
+def held(shm: Path, database: Path) -> bool:
+    """Whether another process holds the DMS lock of ``shm``, the ``-shm`` file of ``database``
+    (or of the files moved aside from it); False when there is no such file."""
     if fcntl is None or not shm.exists():
         return False
     try:
         # read-write: only a write lock can find the readers' shared one
-        fd = os.open(shm, os.O_RDWR)
+        fd = os.open(shm, os.O_RDWR | NOFOLLOW | CLOEXEC)
     except OSError as exc:
         raise BackupError(
             f"cannot tell whether {str(database)!r} is open in another process (the service?): "
@@ -452,15 +551,54 @@ def in_use(database: Path) -> bool:
 
 def take_over_ownership(copy: Path, database: Path) -> None:
     """Give ``copy`` the permission bits of the ``database`` it replaces and, run as root, its
-    owner: a restore run with ``sudo`` left a root-owned ``0644`` file that the service's user
-    cannot write, so the service's start was refused."""
+    owner (for a new database, the owner of its folder): a restore run with ``sudo`` left a
+    root-owned ``0644`` file that the service's user cannot write, so the service's start was
+    refused. BackupError where the file would end up another user's than the service's: root
+    that may not change owners, or a restore by another user than the database's owner that
+    leaves it no access through the file's group or other bits."""
     try:
         old = database.stat()
     except FileNotFoundError:
+        old = None
+    euid = os.geteuid() if hasattr(os, "geteuid") else None
+    if old is not None:
+        os.chmod(copy, stat.S_IMODE(old.st_mode))
+    if euid is None:
         return
-    os.chmod(copy, stat.S_IMODE(old.st_mode))
-    if hasattr(os, "geteuid") and os.geteuid() == 0:
-        os.chown(copy, old.st_uid, old.st_gid)
+    if euid == 0:
+        owner = old if old is not None else database.parent.stat()
+        whose = "of the database it replaces" if old is not None else "of its folder"
+        try:
+            os.chown(copy, owner.st_uid, owner.st_gid)
+        except PermissionError as exc:
+            raise BackupError(
+                f"cannot give the restored copy of {str(database)!r} the owner {whose} (user id "
+                f"{owner.st_uid}, group id {owner.st_gid}): {exc.strerror}; the tool runs as "
+                "root without the right to change owners (a user namespace, an NFS root_squash, "
+                "a dropped CAP_CHOWN); run it as that user; not restored"
+            ) from exc
+        return
+    if old is None or old.st_uid == euid:
+        return
+    mode = stat.S_IMODE(old.st_mode)
+    try:  # the owner may give its file any group it is a member of
+        os.chown(copy, -1, old.st_gid)
+        same_group = True
+    except PermissionError:
+        same_group = False
+    if mode & 0o006 == 0o006 or (same_group and mode & 0o060 == 0o060):
+        print(
+            f"warning: the restored {str(database)!r} belongs to user id {euid} (this user), "
+            f"not {old.st_uid} as before; mode {mode:04o} lets that user read and write it",
+            file=sys.stderr,
+        )
+        return
+    raise BackupError(
+        f"database {str(database)!r} belongs to user id {old.st_uid} (the service's?) with mode "
+        f"{mode:04o}; restored by this user (id {euid}) it would belong to {euid}, and user id "
+        f"{old.st_uid} could no longer read and write it; run the tool as user id {old.st_uid} "
+        "or as root; not restored"
+    )
 
 
 def refuse_in_use(database: Path) -> None:
@@ -468,6 +606,28 @@ def refuse_in_use(database: Path) -> None:
     if in_use(database):
         raise BackupError(
             f"{str(database)!r} is open in another process (the service?); stop it, then restore"
+        )
+
+
+def refuse_opened_during_swap(database: Path, moved: Sequence[str]) -> None:
+    """BackupError if another process holds the ``-shm`` moved aside or a new one next to the
+    restored ``database``: a service started between the last ``refuse_in_use`` and the swap
+    goes on writing to the files moved aside (and answering ``/learn`` with 200)."""
+    shms = [Path(name) for name in moved if name.endswith("-shm")]
+    shms.append(database.with_name(database.name + "-shm"))
+    busy = []
+    for shm in shms:
+        try:
+            if held(shm, database):
+                busy.append(str(shm))
+        except BackupError:  # one this user cannot open was made by another since the check
+            busy.append(f"{shm} (perhaps: this user cannot open it to ask)")
+    if busy:
+        raise BackupError(
+            "the service opened the database during the restore; stop it and restore again "
+            f"(held open by another process: {', '.join(map(repr, busy))}; the restored copy is "
+            f"in place at {str(database)!r}, the files moved aside are "
+            f"{', '.join(map(repr, moved))})"
         )
 
 
@@ -483,7 +643,7 @@ def restore(backup_file: Path, database: Path) -> Report:
     partial = database.with_name(f".{database.name}.restoring")
     with (
         closing(open_existing(backup_file, "backup file")) as source,
-        claimed(partial, "database", f"another restore of {str(database)!r}") as claim,
+        claimed(partial, database, "database", f"another restore of {str(database)!r}") as claim,
     ):
         try:
             verdict, tables = inspect(source)
@@ -518,6 +678,7 @@ def restore(backup_file: Path, database: Path) -> Report:
             claim.keep = True  # the one copy of the restore while the old database is not back
             raise
         fsync_path(database.parent)
+        refuse_opened_during_swap(database, moved)
     return Report(
         "restore", str(database), str(backup_file), verdict, tables, database.stat().st_size, moved
     )

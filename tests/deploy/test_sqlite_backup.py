@@ -937,12 +937,14 @@ def wait_for(path: Path, process: subprocess.Popen[Any]) -> None:
         time.sleep(0.02)
 
 
-def paused_run(tmp_path: Path, *args: str) -> tuple[subprocess.Popen[str], Path]:
-    """The tool run with ``args``, stopped once its copy is written: the file to create to let
-    it go on."""
+def paused_run(
+    tmp_path: Path, *args: str, script: str = PAUSED
+) -> tuple[subprocess.Popen[str], Path]:
+    """The tool run with ``args``, stopped once its copy is written (where ``script`` stops
+    it): the file to create to let it go on."""
     paused, release = tmp_path / "paused", tmp_path / "release"
     process = subprocess.Popen(
-        [sys.executable, "-c", PAUSED, str(paused), str(release), str(SCRIPT), *args],
+        [sys.executable, "-c", script, str(paused), str(release), str(SCRIPT), *args],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -970,7 +972,7 @@ def test_a_second_backup_to_the_same_file_is_refused_while_the_first_runs(
     line = assert_one_line_refusal(second, "backup")
     assert line == (
         f"backup failed: another backup to '{target}' is running (it holds "
-        f"'{target.parent / '.b.sqlite3.partial'}'); wait for it to end"
+        f"'{target.parent / '.b.sqlite3.lock'}'); wait for it to end"
     )
     assert first.returncode == 0, err
     assert json.loads(out)["tables"] == {"events": 6, "ledger": 1}
@@ -978,10 +980,11 @@ def test_a_second_backup_to_the_same_file_is_refused_while_the_first_runs(
     assert assert_consistent(target) == 6
 
 
-def test_a_copy_left_by_a_killed_backup_is_reused(tmp_path: Path) -> None:
+def test_a_copy_left_by_a_killed_backup_is_replaced(tmp_path: Path) -> None:
     source = tmp_path / "fdt.sqlite3"
     make_database(source, rows=2)
     (tmp_path / ".b.sqlite3.partial").write_bytes(b"half a copy")
+    (tmp_path / ".b.sqlite3.lock").touch()  # held by no one
     done = run_tool("backup", str(tmp_path / "b.sqlite3"), database=source)
     assert done.returncode == 0, done.stderr
     assert assert_consistent(tmp_path / "b.sqlite3") == 2
@@ -1066,4 +1069,298 @@ def test_the_restored_database_keeps_the_owner_and_mode_of_the_one_it_replaces(
     restored = live.stat()
     assert (restored.st_uid, restored.st_gid) == (10001, 10002)
     assert oct(restored.st_mode & 0o777) == "0o640"
+    assert assert_consistent(live) == 3
+
+
+@pytest.mark.parametrize("link", ["symlink", "hardlink"])
+@pytest.mark.parametrize("command", ["backup", "restore"])
+def test_a_link_at_the_temporary_copys_name_is_replaced_not_written_through(
+    tmp_path: Path, command: str, link: str
+) -> None:
+    """The temporary copy was opened ``O_RDWR | O_CREAT``, following a link there, then
+    truncated and written: a user who can write the folder made a run as root overwrite any
+    file (``.b.sqlite3.partial -> /etc/shadow``)."""
+    victim = tmp_path / "victim.txt"
+    victim.write_bytes(b"not to be touched\n")
+    source = tmp_path / "fdt.sqlite3"
+    make_database(source, rows=3)
+    folder = tmp_path / "out"
+    folder.mkdir()
+    written = folder / "b.sqlite3"
+    args, temporary = {
+        "backup": (("backup", str(written)), ".b.sqlite3.partial"),
+        "restore": (("restore", str(source)), ".b.sqlite3.restoring"),
+    }[command]
+    planted = folder / temporary
+    if link == "symlink":
+        planted.symlink_to(victim)
+    else:
+        os.link(victim, planted)
+    database = source if command == "backup" else written
+    done = run_tool(*args, database=database)
+    assert done.returncode == 0, done.stderr
+    assert victim.read_bytes() == b"not to be touched\n"
+    assert assert_consistent(written) == 3
+    assert not written.is_symlink()
+    assert sorted(p.name for p in folder.iterdir()) == ["b.sqlite3"]
+
+
+def test_a_symbolic_link_at_the_lock_files_name_is_refused_not_followed(tmp_path: Path) -> None:
+    source = tmp_path / "fdt.sqlite3"
+    make_database(source, rows=3)
+    folder = tmp_path / "out"
+    folder.mkdir()
+    elsewhere = tmp_path / "created-through-the-link"
+    (folder / ".b.sqlite3.lock").symlink_to(elsewhere)
+    line = assert_one_line_refusal(
+        run_tool("backup", str(folder / "b.sqlite3"), database=source), "backup"
+    )
+    assert line == (
+        f"backup failed: lock file '{folder / '.b.sqlite3.lock'}' is a symbolic link; remove it "
+        f"(no other user should write folder '{folder}')"
+    )
+    assert not elsewhere.exists()
+    assert sorted(p.name for p in folder.iterdir()) == [".b.sqlite3.lock"]
+
+
+def test_a_hard_link_at_the_lock_files_name_is_only_locked(tmp_path: Path) -> None:
+    """A file linked there is neither written nor given the lock file's mode ``0644`` (root's
+    ``0600`` files would become readable to all)."""
+    source = tmp_path / "fdt.sqlite3"
+    make_database(source, rows=3)
+    folder = tmp_path / "out"
+    folder.mkdir()
+    victim = tmp_path / "secret"
+    victim.write_bytes(b"secret\n")
+    victim.chmod(0o600)
+    os.link(victim, folder / ".b.sqlite3.lock")
+    done = run_tool("backup", str(folder / "b.sqlite3"), database=source)
+    assert done.returncode == 0, done.stderr
+    assert victim.read_bytes() == b"secret\n"
+    assert oct(victim.stat().st_mode & 0o777) == "0o600"
+    assert assert_consistent(folder / "b.sqlite3") == 3
+
+
+@pytest.mark.parametrize("command", ["backup", "restore"])
+def test_a_copy_left_by_a_killed_root_run_does_not_stop_the_services_user(
+    unprivileged: tuple[list[str], Path], command: str
+) -> None:
+    """A root run (``docker compose run --user 0``) killed half-way left its temporary copy,
+    root's ``0644``: every later run as the service's user failed with ``cannot write to folder
+    … Permission denied`` though the folder was the user's own."""
+    if os.geteuid() != 0:
+        pytest.skip("needs a file of another user")
+    prefix, scratch = unprivileged
+    source = scratch / "fdt.sqlite3"
+    make_database(source, rows=3)
+    with closing(sqlite3.connect(source)) as conn:
+        conn.execute("PRAGMA journal_mode=DELETE")  # readable without writing a -shm
+    source.chmod(0o644)
+    folder = scratch / "data"
+    folder.mkdir()
+    os.chown(folder, 65534, 65534)  # the user's own folder
+    temporary = {"backup": ".b.sqlite3.partial", "restore": ".b.sqlite3.restoring"}[command]
+    for name in (temporary, ".b.sqlite3.lock"):  # root's, as a killed root run leaves them
+        (folder / name).write_bytes(b"half a copy")
+        (folder / name).chmod(0o644)
+    written = folder / "b.sqlite3"
+    args = {
+        "backup": ("--database", str(source), "backup", str(written)),
+        "restore": ("--database", str(written), "restore", str(source)),
+    }[command]
+    done = run_as(prefix, *args, cwd=scratch)
+    assert done.returncode == 0, done.stderr
+    assert assert_consistent(written) == 3
+    assert written.stat().st_uid == 65534
+    assert sorted(p.name for p in folder.iterdir()) == ["b.sqlite3"]
+
+
+NFS_FLOCK = """
+import fcntl, runpy, struct, sys
+def flock(fd, operation):
+    # as Linux's NFS client: a POSIX lock of the whole file (here an OFD one, which conflicts
+    # with this process's own POSIX locks as NFS's does), a write lock for LOCK_EX
+    if operation & fcntl.LOCK_UN:
+        kind = fcntl.F_UNLCK
+    elif operation & fcntl.LOCK_EX:
+        kind = fcntl.F_WRLCK
+    else:
+        kind = fcntl.F_RDLCK
+    command = fcntl.F_OFD_SETLK if operation & fcntl.LOCK_NB else fcntl.F_OFD_SETLKW
+    fcntl.fcntl(fd, command, struct.pack("hhqqi4x", kind, 0, 0, 0, 0))
+fcntl.flock = flock
+sys.argv = sys.argv[1:]
+runpy.run_path(sys.argv[0], run_name="__main__")
+"""
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="Linux's OFD locks")
+@pytest.mark.parametrize("command", ["backup", "restore"])
+def test_the_runs_lock_does_not_conflict_with_sqlites_on_nfs(tmp_path: Path, command: str) -> None:
+    """On NFS ``flock`` is a POSIX lock of the whole file: held on the temporary copy, it
+    conflicted with SQLite's own locks of that file, and the copy waited for itself forever
+    (Python's backup loop retries a busy step without end)."""
+    source = tmp_path / "fdt.sqlite3"
+    make_database(source, rows=3)
+    written = tmp_path / "out" / "b.sqlite3"
+    args = {
+        "backup": ("--database", str(source), "backup", str(written)),
+        "restore": ("--database", str(written), "restore", str(source)),
+    }[command]
+    try:
+        done = subprocess.run(
+            [sys.executable, "-c", NFS_FLOCK, str(SCRIPT), *args],
+            capture_output=True,
+            text=True,
+            check=False,
+            timeout=60,  # not a measure: the old code never ended
+        )
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"{command} waited for its own lock")
+    assert done.returncode == 0, done.stderr
+    assert assert_consistent(written) == 3
+
+
+SWAP_PAUSED = """
+import os, runpy, sys, time
+from pathlib import Path
+paused, release = Path(sys.argv.pop(1)), Path(sys.argv.pop(1))
+real_replace = os.replace
+def replace(src, dst, **kw):
+    if ".pre-restore-" in str(dst) and not paused.exists():
+        # the last check that the database is not open is done, the swap not begun
+        paused.touch()
+        while not release.exists():
+            time.sleep(0.02)
+    real_replace(src, dst, **kw)
+os.replace = replace
+sys.argv = sys.argv[1:]
+runpy.run_path(sys.argv[0], run_name="__main__")
+"""
+
+
+def test_a_service_started_just_before_the_swap_fails_the_restore(tmp_path: Path) -> None:
+    """A service started between the last check and the swap kept writing to the files moved
+    aside, and the restore said it succeeded (exit 0)."""
+    backup_file = tmp_path / "b.sqlite3"
+    make_database(backup_file, rows=4)
+    live = tmp_path / "fdt.sqlite3"
+    make_database(live, rows=9)
+    restoring, release = paused_run(
+        tmp_path, "--database", str(live), "restore", str(backup_file), script=SWAP_PAUSED
+    )
+    opened = tmp_path / "opened"
+    holder = subprocess.Popen([sys.executable, "-c", HOLDER, str(live), str(opened)])
+    try:
+        wait_for(opened, holder)
+        release.touch()
+        out, err = restoring.communicate(timeout=120)
+    finally:
+        holder.kill()
+        holder.wait()
+    assert restoring.returncode == 1, out + err
+    assert out == ""
+    (aside,) = (
+        p
+        for p in tmp_path.glob("fdt.sqlite3.pre-restore-*")
+        if not p.name.endswith(("-wal", "-shm"))
+    )
+    assert err.startswith(
+        "restore failed: the service opened the database during the restore; stop it and "
+        f"restore again (held open by another process: '{aside}-shm'; "
+    ), err
+    assert f"the restored copy is in place at '{live}'" in err
+    assert err.count("\n") == 1
+    assert assert_consistent(aside) == 9
+    assert assert_consistent(live) == 4
+
+
+def test_root_that_may_not_change_owners_says_so_and_restores_nothing(tmp_path: Path) -> None:
+    """Root without CAP_CHOWN (a user namespace, NFS root_squash, ``cap_drop``) failed with a
+    bare ``[Errno 1] Operation not permitted`` after the copy was made."""
+    setpriv = shutil.which("setpriv")
+    if not hasattr(os, "geteuid") or os.geteuid() != 0 or setpriv is None:
+        pytest.skip("needs root and setpriv to drop CAP_CHOWN")
+    backup_file = tmp_path / "b.sqlite3"
+    make_database(backup_file, rows=3)
+    live = tmp_path / "fdt.sqlite3"
+    make_database(live, rows=8)
+    os.chown(live, 10001, 10002)
+    without_chown = [setpriv, "--bounding-set=-chown", "--inh-caps=-chown"]
+    args = ["--database", str(live), "restore", str(backup_file)]
+    done = subprocess.run(
+        [*without_chown, sys.executable, str(SCRIPT), *args],
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=120,
+    )
+    line = assert_one_line_refusal(done, "restore")
+    assert line.startswith(
+        f"restore failed: cannot give the restored copy of '{live}' the owner of the database "
+        "it replaces (user id 10001, group id 10002): Operation not permitted; the tool runs as "
+        "root without the right to change owners"
+    ), line
+    assert line.endswith("; not restored"), line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["b.sqlite3", "fdt.sqlite3"]
+    assert assert_consistent(live) == 8
+
+
+@pytest.mark.parametrize(("mode", "refused"), [(0o600, True), (0o644, True), (0o666, False)])
+def test_a_restore_by_another_user_than_the_databases_owner(
+    unprivileged: tuple[list[str], Path], mode: int, refused: bool
+) -> None:
+    """Run as another user than the database's owner (who may write its folder), restore gave
+    a file of that user's with the old mode: a ``0600`` database became one the service's user
+    could not read, and the restore said it succeeded."""
+    if os.geteuid() != 0:
+        pytest.skip("needs a file of another user")
+    prefix, scratch = unprivileged
+    backup_file = scratch / "b.sqlite3"
+    make_database(backup_file, rows=3)
+    with closing(sqlite3.connect(backup_file)) as conn:
+        conn.execute("PRAGMA journal_mode=DELETE")
+    backup_file.chmod(0o644)
+    folder = scratch / "data"
+    folder.mkdir()
+    folder.chmod(0o777)
+    live = folder / "fdt.sqlite3"
+    make_database(live, rows=8)
+    os.chown(live, 10001, 10001)
+    live.chmod(mode)
+    done = run_as(prefix, "--database", str(live), "restore", str(backup_file), cwd=scratch)
+    if refused:
+        line = assert_one_line_refusal(done, "restore")
+        assert line == (
+            f"restore failed: database '{live}' belongs to user id 10001 (the service's?) with "
+            f"mode {mode:04o}; restored by this user (id 65534) it would belong to 65534, and "
+            "user id 10001 could no longer read and write it; run the tool as user id 10001 or "
+            "as root; not restored"
+        )
+        assert sorted(p.name for p in folder.iterdir()) == ["fdt.sqlite3"]
+        assert live.stat().st_uid == 10001
+        assert assert_consistent(live) == 8
+    else:
+        assert done.returncode == 0, done.stderr
+        assert done.stderr == (
+            f"warning: the restored '{live}' belongs to user id 65534 (this user), not 10001 as "
+            f"before; mode {mode:04o} lets that user read and write it\n"
+        )
+        assert assert_consistent(live) == 3
+
+
+def test_a_new_database_restored_by_root_belongs_to_its_folders_owner(tmp_path: Path) -> None:
+    """Root restoring into an empty volume (no database yet) left a root-owned file the
+    service's user could not write."""
+    if not hasattr(os, "geteuid") or os.geteuid() != 0:
+        pytest.skip("only root can give a file to another user")
+    backup_file = tmp_path / "b.sqlite3"
+    make_database(backup_file, rows=3)
+    folder = tmp_path / "data"
+    folder.mkdir()
+    os.chown(folder, 10001, 10002)
+    live = folder / "fdt.sqlite3"
+    done = run_tool("restore", str(backup_file), database=live)
+    assert done.returncode == 0, done.stderr
+    assert (live.stat().st_uid, live.stat().st_gid) == (10001, 10002)
     assert assert_consistent(live) == 3
