@@ -101,6 +101,15 @@ def batch_decision_ids(batch_id: str, n: int) -> list[str]:
 
 
 @dataclass(frozen=True, slots=True)
+class _Numbered:
+    """What a failed flush that may have committed gave a batch: the sequence number after its
+    decisions, and (PostgreSQL) its transaction's id, to ask whether it committed."""
+
+    end: int
+    xid: int | None
+
+
+@dataclass(frozen=True, slots=True)
 class _Batch:
     """A request's decisions as recorded: ``answers[i]`` answered ``percepts[i]``."""
 
@@ -126,8 +135,9 @@ class DecisionRecorder:
         the oldest go, which the retention trim would delete once written anyway."""
         self._unwritten_count = 0
         self.dropped = 0
-        """Decisions dropped from a full flush buffer, never written (the store was down), or
-        at a retry as older than the retention bound (``_unstored``)."""
+        """Decisions dropped unwritten: from a full flush buffer (the store was down), at
+        shutdown, or at the retry of a flush that may have committed, where the store could not
+        tell and the retention bound has passed them (``_unstored``)."""
         self._in_flight: set[str] = set()
         """The batches the running flush is writing: one of them leaving the full buffer is
         dropped only if that write fails (``_evicted_in_flight`` decisions)."""
@@ -138,15 +148,16 @@ class DecisionRecorder:
         still buffered (all of that flush's batches too, if its write failed)."""
         self._entropy = ""
         self._entropy_at = 0
-        self._maybe_stored: dict[str, int | None] = {}
-        """Batches of a flush whose write failed, still buffered, with the sequence number
-        after the decisions that flush gave each (None: it failed before numbering them). The
-        failure may have come after the commit (a connection lost while PostgreSQL committed),
-        so the next flush asks the store which it holds and writes only the others (their batch
-        ids, already stored, failed every flush on the unique index, and with it the
-        shutdown's); and one no longer there whose numbers the retention bound has passed was
-        trimmed meanwhile, or would be: it is dropped, not written again as the newest
-        (``_unstored``)."""
+        self._maybe_stored: dict[str, _Numbered | None] = {}
+        """Batches of a flush whose write failed, still buffered, with what that flush gave
+        each when it failed after its whole body, so may have committed (a connection lost while
+        PostgreSQL committed); None for one known not stored (that flush failed earlier in its
+        transaction, rolled back, or a retry found it not stored and within the bound). The next
+        flush asks the store which it holds and writes only the others (their batch ids, already
+        stored, failed every flush on the unique index, and with it the shutdown's); one no
+        longer there whose flush committed was trimmed meanwhile, and one whose numbers the
+        retention bound has passed was trimmed or would be: it is dropped, not written again as
+        the newest (``_unstored``)."""
         self._trim_low: int | None = None
         """No stored batch starts below this sequence number (``decisions.trim_from``)."""
 
@@ -260,7 +271,10 @@ class DecisionRecorder:
                 # percepts serialised, seconds for a large buffer) is still written
                 self._in_flight = {batch_id for batch_id, _ in pending}
             rows: list[decisions.NewDecisionBatch] = []
-            end: int | None = None
+            checked = False  # rows: those the store certainly did not hold (``_unstored``)
+            end = 0
+            xid: int | None = None
+            body_done = False  # only a failure after it may have followed the commit
             try:
                 rows = [
                     decisions.NewDecisionBatch(
@@ -276,16 +290,23 @@ class DecisionRecorder:
                 ]
                 with self.db.write() as conn:  # on failure the batches stay for the next flush
                     rows, trimmed = self._unstored(conn, rows)
+                    checked = True
                     written = sum(row.count for row in rows)
                     end = decisions.insert_batches(conn, rows)
+                    xid = decisions.transaction_id(conn)
                     _, low = decisions.trim_from(conn, self.retention, end, self._trim_low)
+                    body_done = True
             except BaseException:
-                numbered = {} if end is None else _ends(rows, end)
+                numbered: dict[str, _Numbered | None] = {}
+                if body_done:
+                    numbered = {b: _Numbered(e, xid) for b, e in _ends(rows, end).items()}
+                elif checked:  # rolled back: as not stored as the check found them
+                    numbered = dict.fromkeys((r.batch_id for r in rows), None)
                 with self._guard:  # those that left the full buffer meanwhile are lost now
                     self.dropped += self._evicted_in_flight
                     self._evicted_in_flight = 0
                     self._maybe_stored = {
-                        b: numbered.get(b, self._maybe_stored.get(b))
+                        b: numbered[b] if b in numbered else self._maybe_stored.get(b)
                         for b in self._in_flight
                         if b in self._unwritten
                     }
@@ -308,30 +329,45 @@ class DecisionRecorder:
         self, conn: Connection, rows: list[decisions.NewDecisionBatch]
     ) -> tuple[list[decisions.NewDecisionBatch], int]:
         """Of ``rows``, those to insert after a failed flush, and how many decisions were
-        dropped instead: a batch of that flush that the store holds is left out; one it does
-        not hold whose decisions that flush numbered below the retention bound's cutoff now
-        (``next_seq`` - ``retention``) was trimmed since (another replica's flushes numbered on
-        after it) or, never written, is older than the newest ``retention`` all the same: written
-        again it would be the newest, pushing newer ones out. ``FLUSH_LOCK`` first: under READ
-        COMMITTED the check saw a flush of ours still committing (the one whose acknowledgement
-        was lost) as not stored, then the insert waited for it and failed on the unique index."""
+        dropped instead, never written for all this replica knows. A batch the store holds is
+        left out. One it does not hold, of a flush that may have committed: on PostgreSQL,
+        when that transaction aborted, it is written; when it committed, it was stored and
+        trimmed since (other replicas' flushes numbered on after it): left out, not counted,
+        like any decision the retention trim deleted. Where the store cannot tell (SQLite, an
+        id it no longer knows) one whose decisions that flush numbered below the retention
+        bound's cutoff now (``next_seq`` - ``retention``, the same setting on every replica) was
+        trimmed since or, never written, is older than the newest ``retention`` all the same:
+        dropped, counted; written again it would be the newest, pushing newer ones out.
+        ``FLUSH_LOCK`` first: under READ COMMITTED the check saw a flush of ours still
+        committing (the one whose acknowledgement was lost) as not stored, then the insert
+        waited for it and failed on the unique index; and that flush's status is final then."""
         asked = [r.batch_id for r in rows if r.batch_id in self._maybe_stored]
         if not asked:
             return rows, 0
         decisions.lock_flushes(conn)
         stored = decisions.stored_batch_ids(conn, asked)
         cutoff = decisions.next_seq(conn) - self.retention
+        status: dict[int, str | None] = {}
         keep: list[decisions.NewDecisionBatch] = []
-        trimmed = 0
+        dropped = 0
         for r in rows:
             if r.batch_id in stored:
                 continue
-            end = self._maybe_stored.get(r.batch_id)
-            if end is not None and end <= cutoff:
-                trimmed += r.count
+            numbered = self._maybe_stored.get(r.batch_id)
+            if numbered is None:
+                keep.append(r)
+                continue
+            xid = numbered.xid
+            if xid is not None and xid not in status:
+                status[xid] = decisions.transaction_status(conn, xid)
+            said = None if xid is None else status[xid]
+            if said == "committed":
+                continue
+            if said != "aborted" and numbered.end <= cutoff:
+                dropped += r.count
             else:
                 keep.append(r)
-        return keep, trimmed
+        return keep, dropped
 
     def flush_at_shutdown(self) -> int:
         """The last flush, at shutdown: ``flush``, except that a store refusing the write (a

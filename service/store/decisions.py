@@ -177,6 +177,31 @@ def lock_flushes(conn: Connection) -> None:
         conn.execute(text("SELECT pg_advisory_xact_lock(:key)"), {"key": FLUSH_LOCK})
 
 
+def transaction_id(conn: Connection) -> int | None:
+    """PostgreSQL: this transaction's id (``pg_current_xact_id()``, 64 bits, never reused on
+    one server), to ask ``transaction_status`` later whether it committed; None on SQLite."""
+    if conn.dialect.name != "postgresql":
+        return None
+    return int(conn.execute(text("SELECT pg_current_xact_id()::text")).scalar_one())
+
+
+def transaction_status(conn: Connection, xid: int) -> str | None:
+    """PostgreSQL: ``committed`` or ``aborted`` for a transaction that ended (``in progress``
+    while it runs), from ``pg_xact_status``; None when the server cannot tell (too old, or an
+    id it has not given: after a failover to a standby that never saw it), and on SQLite."""
+    if conn.dialect.name != "postgresql":
+        return None
+    # pg_xact_status raises for an id the server has not given yet: asked only below that
+    status = conn.execute(
+        text(
+            "SELECT CASE WHEN CAST(:x AS text)::xid8 < pg_snapshot_xmax(pg_current_snapshot())"
+            " THEN pg_xact_status(CAST(:x AS text)::xid8) END"
+        ),
+        {"x": str(xid)},
+    ).scalar()
+    return None if status is None else str(status)
+
+
 def insert_batches(
     conn: Connection, batches: Sequence[NewDecisionBatch], *, portable: bool = False
 ) -> int:

@@ -567,8 +567,9 @@ def test_a_batch_trimmed_by_another_replica_before_the_retry_is_not_written_agai
 ) -> None:
     """A's flush committed, its acknowledgement lost; B's flushes then pushed A's batch past
     the retention bound and trimmed it. A's retry found it not stored and inserted it as the
-    newest, pushing out B's three oldest decisions. It is dropped now (counted), as the trim
-    dropped it; a batch of the failed flush still within the bound is written."""
+    newest, pushing out B's three oldest decisions. It is left out now, as the trim deleted it;
+    counted in ``dropped`` (never written, for all A knew) only where the store cannot tell
+    that the flush committed (SQLite; PostgreSQL's ``pg_xact_status`` tells)."""
     replica_b = Database(database.settings)
     try:
         a = DecisionRecorder(database, retention=5)
@@ -580,7 +581,8 @@ def test_a_batch_trimmed_by_another_replica_before_the_retry_is_not_written_agai
         newer = [record(b, 1) for _ in range(5)]
         assert b.flush() == 5
         assert a.flush() == 0
-        assert (a.pending(), a.dropped) == (0, 3)
+        # PostgreSQL says the flush committed: stored, then trimmed as any old decision
+        assert (a.pending(), a.dropped) == (0, 3 if database.is_sqlite else 0)
         with replica_b.read() as conn:
             assert decisions.count_decisions(conn) == 5
             assert decisions.get_decision(conn, "default", trimmed.ids[0]) is None
@@ -612,6 +614,156 @@ def test_a_batch_of_a_rolled_back_flush_within_the_bound_is_written_at_the_retry
     with database.read() as conn:
         assert decisions.get_decision(conn, "default", first.ids[0]) is not None
         assert decisions.get_decision(conn, "default", second.ids[0]) is not None
+
+
+def failing_once_in_the_trim(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Make the next ``trim_from`` raise: the flush fails inside its transaction, after its
+    insert numbered its batches, and rolls back."""
+    trim = decisions.trim_from
+
+    def failing(*args: Any, **kwargs: Any) -> Any:
+        monkeypatch.setattr(decisions, "trim_from", trim)
+        raise RuntimeError("connection lost")
+
+    monkeypatch.setattr(decisions, "trim_from", failing)
+
+
+def rolled_back_after_its_body(database: Database, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Make the database's next write fail once its body has run, before the commit (the
+    connection lost before ``COMMIT`` reached the server): rolled back, though the client
+    cannot tell it from a failure during the commit."""
+    write = database.write
+
+    @contextmanager
+    def once(*args: Any, **kwargs: Any) -> Iterator[Any]:
+        monkeypatch.setattr(database, "write", write)
+        with write(*args, **kwargs) as conn:
+            yield conn
+            raise LostAcknowledgementError("server closed the connection unexpectedly")
+
+    monkeypatch.setattr(database, "write", once)
+
+
+def stored(database: Database, *batches: Batch) -> list[bool]:
+    with database.read() as conn:
+        held = decisions.stored_batch_ids(conn, [b.batch_id for b in batches])
+    return [b.batch_id in held for b in batches]
+
+
+def test_a_rolled_back_flush_whose_range_other_replicas_passed_is_written_at_the_retry(
+    database: Database, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A's flush numbered its batch, then failed in the trim: rolled back, certainly. The
+    recorder kept the numbers all the same; B's flushes then wrote 8 decisions (retention 5 +
+    3), so A's retry took the batch for one trimmed and dropped it, never stored: acknowledged
+    to ``/decide``, then unknown to ``/learn`` (422) and ``GET /decisions`` (404). Only a
+    failure after the whole transaction's body (which may have followed the commit) numbers
+    a batch now."""
+    replica_b = Database(database.settings)
+    try:
+        a = DecisionRecorder(database, retention=5)
+        b = DecisionRecorder(replica_b, retention=5)
+        rolled_back = record(a, 3)
+        failing_once_in_the_trim(monkeypatch)
+        with pytest.raises(RuntimeError, match="connection lost"):
+            a.flush()
+        newer = []
+        for _ in range(8):  # B's flush buffer holds at most the retention
+            newer.append(record(b, 1))
+            assert b.flush() == 1
+        assert a.flush() == 3
+        assert (a.pending(), a.dropped) == (0, 0)
+        assert stored(database, rolled_back, *newer[-2:]) == [True, True, True]
+        assert DecisionRecorder(database, retention=5).find(
+            "default", rolled_back.ids[2]
+        ) == rolled_back.expected(2)
+    finally:
+        replica_b.dispose()
+
+
+def test_a_flush_rolled_back_after_its_body_is_written_at_the_retry_on_postgresql(
+    database: Database, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The connection lost before ``COMMIT``: rolled back, though the client cannot tell it
+    from a commit whose acknowledgement was lost. On PostgreSQL the retry asks the server
+    (``pg_xact_status`` of the flush's transaction) and writes the batch, however far other
+    replicas numbered on; SQLite cannot tell, so the batch, past the retention bound, is
+    dropped and counted, as one stored and trimmed would be."""
+    replica_b = Database(database.settings)
+    try:
+        a = DecisionRecorder(database, retention=5)
+        b = DecisionRecorder(replica_b, retention=5)
+        rolled_back = record(a, 3)
+        rolled_back_after_its_body(database, monkeypatch)
+        with pytest.raises(LostAcknowledgementError):
+            a.flush()
+        record(b, 8)
+        assert b.flush() == 8
+        if database.is_sqlite:
+            assert a.flush() == 0
+            assert (a.pending(), a.dropped) == (0, 3)
+            assert stored(database, rolled_back) == [False]
+        else:
+            assert a.flush() == 3
+            assert (a.pending(), a.dropped) == (0, 0)
+            assert stored(database, rolled_back) == [True]
+    finally:
+        replica_b.dispose()
+
+
+def test_a_batch_a_retry_found_not_stored_keeps_no_number_when_that_retry_rolls_back(
+    database: Database, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The first flush may have committed (it failed after its body): its numbers were kept.
+    The retry found the batch not stored, within the bound (so never stored: a trim deletes
+    only what the bound has passed), then failed in the trim. The batch kept the first flush's
+    numbers, or the retry's, and once other replicas had passed them the next retry dropped it,
+    never stored. It is known not stored now: written."""
+    replica_b = Database(database.settings)
+    try:
+        a = DecisionRecorder(database, retention=5)
+        b = DecisionRecorder(replica_b, retention=5)
+        batch = record(a, 3)
+        rolled_back_after_its_body(database, monkeypatch)
+        with pytest.raises(LostAcknowledgementError):
+            a.flush()
+        failing_once_in_the_trim(monkeypatch)
+        with pytest.raises(RuntimeError, match="connection lost"):
+            a.flush()
+        record(b, 8)
+        assert b.flush() == 8
+        assert a.flush() == 3
+        assert (a.pending(), a.dropped) == (0, 0)
+        assert stored(database, batch) == [True]
+    finally:
+        replica_b.dispose()
+
+
+def test_transaction_status_tells_committed_aborted_and_unknown(database: Database) -> None:
+    """What the retry asks on PostgreSQL; an id the server has not given (after a failover to
+    a standby that never saw it) is unknown, not an error (``pg_xact_status`` raises for it)."""
+    with database.write() as conn:
+        committed = decisions.transaction_id(conn)
+    ids: list[int | None] = []
+
+    def rolled_back() -> None:
+        with database.write() as conn:
+            ids.append(decisions.transaction_id(conn))
+            raise RuntimeError("rolled back")
+
+    with pytest.raises(RuntimeError):
+        rolled_back()
+    [aborted] = ids
+    with database.read() as conn:
+        if database.is_sqlite:
+            assert (committed, aborted) == (None, None)
+            assert decisions.transaction_status(conn, 1) is None
+            return
+        assert committed is not None
+        assert aborted is not None
+        assert decisions.transaction_status(conn, committed) == "committed"
+        assert decisions.transaction_status(conn, aborted) == "aborted"
+        assert decisions.transaction_status(conn, aborted + 10**9) is None
 
 
 def test_find_many_reads_each_stored_batch_once(
