@@ -155,9 +155,9 @@ class DecisionRecorder:
         transaction, rolled back, or a retry found it not stored and within the bound). The next
         flush asks the store which it holds and writes only the others (their batch ids, already
         stored, failed every flush on the unique index, and with it the shutdown's); one no
-        longer there whose flush committed was trimmed meanwhile, and one whose numbers the
-        retention bound has passed was trimmed or would be: it is dropped, not written again as
-        the newest (``_unstored``)."""
+        longer there whose numbers the retention bound has passed was trimmed meanwhile, or
+        would be: it is dropped, not written again as the newest, unless PostgreSQL says that
+        flush aborted (``_unstored``)."""
         self._trim_low: int | None = None
         """No stored batch starts below this sequence number (``decisions.trim_from``)."""
 
@@ -330,14 +330,15 @@ class DecisionRecorder:
     ) -> tuple[list[decisions.NewDecisionBatch], int]:
         """Of ``rows``, those to insert after a failed flush, and how many decisions were
         dropped instead, never written for all this replica knows. A batch the store holds is
-        left out. One it does not hold, of a flush that may have committed: on PostgreSQL,
-        when that transaction aborted, it is written; when it committed, it was stored and
-        trimmed since (other replicas' flushes numbered on after it): left out, not counted,
-        like any decision the retention trim deleted. Where the store cannot tell (SQLite, an
-        id it no longer knows) one whose decisions that flush numbered below the retention
-        bound's cutoff now (``next_seq`` - ``retention``, the same setting on every replica) was
-        trimmed since or, never written, is older than the newest ``retention`` all the same:
-        dropped, counted; written again it would be the newest, pushing newer ones out.
+        left out. One it does not hold, of a flush that may have committed, whose decisions
+        that flush numbered below the retention bound's cutoff now (``next_seq`` -
+        ``retention``, the same setting on every replica) was trimmed since (other replicas'
+        flushes numbered on after it) or, never written, is older than the newest ``retention``
+        all the same: left out, as written again it would be the newest, pushing newer ones
+        out; counted as dropped unless PostgreSQL says that flush committed (stored, then
+        trimmed as any old decision). When it says the flush aborted, the batch is written
+        however far the others numbered on. Its answer changes only that: after a failover
+        the promoted standby may have given the id to a transaction of its own.
         ``FLUSH_LOCK`` first: under READ COMMITTED the check saw a flush of ours still
         committing (the one whose acknowledgement was lost) as not stored, then the insert
         waited for it and failed on the unique index; and that flush's status is final then."""
@@ -361,12 +362,10 @@ class DecisionRecorder:
             if xid is not None and xid not in status:
                 status[xid] = decisions.transaction_status(conn, xid)
             said = None if xid is None else status[xid]
-            if said == "committed":
-                continue
-            if said != "aborted" and numbered.end <= cutoff:
-                dropped += r.count
-            else:
+            if said == "aborted" or numbered.end > cutoff:
                 keep.append(r)
+            elif said != "committed":  # committed: stored, then trimmed, as any old decision
+                dropped += r.count
         return keep, dropped
 
     def flush_at_shutdown(self) -> int:
