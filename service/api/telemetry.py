@@ -347,8 +347,9 @@ class Metrics:
 
 
 DROPPED_HELP = (
-    "Recorded decisions dropped unwritten since start: the flush buffer holds at most "
-    "FDT_DECISION_RETENTION while the store refuses writes"
+    "Recorded decisions dropped unwritten since start: pushed out of the flush buffer (at most "
+    "FDT_DECISION_RETENTION) while the store refused writes, left unwritten at shutdown, or "
+    "of a flush that may have committed, found not stored past the retention bound at its retry"
 )
 EVICTED_HELP = (
     "Robots whose oscillation state was dropped since start, the least recently seen "
