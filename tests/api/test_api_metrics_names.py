@@ -189,3 +189,49 @@ def test_the_api_overview_names_every_metric_and_only_those(client: Any) -> None
     api = (ROOT / "docs" / "api.md").read_text(encoding="utf-8")
     row = next(line for line in api.splitlines() if line.startswith("| `GET /metrics` |"))
     assert set(re.findall(r"`(fdt_[a-z_]+)", row)) == families
+
+
+NOT_READY_TESTS = """\
+rule_files: [fdt.rules.yml]
+evaluation_interval: 1m
+tests:
+  - interval: 1m
+    input_series:
+      # never ready since its start: no 200 series at all
+      - series: 'fdt_requests_total{instance="never",route="/ready",status="503"}'
+        values: '0+6x20'
+      # ready, then not ready: the 200 series is there, flat
+      - series: 'fdt_requests_total{instance="fell",route="/ready",status="200"}'
+        values: '0+6x5 30x15'
+      - series: 'fdt_requests_total{instance="fell",route="/ready",status="503"}'
+        values: '0x5 0+6x15'
+      # ready with a 503 now and then: not an alert
+      - series: 'fdt_requests_total{instance="flaky",route="/ready",status="200"}'
+        values: '0+6x20'
+      - series: 'fdt_requests_total{instance="flaky",route="/ready",status="503"}'
+        values: '0+1x20'
+    alert_rule_test:
+      - eval_time: 15m
+        alertname: FdtNotReady
+        exp_alerts:
+          - exp_labels: {instance: never}
+            exp_annotations: {summary: "never answers /ready with 503 only (see its log)"}
+          - exp_labels: {instance: fell}
+            exp_annotations: {summary: "fell answers /ready with 503 only (see its log)"}
+"""
+
+
+def test_the_not_ready_alert_fires_for_a_replica_never_ready(tmp_path: Path) -> None:
+    """``FdtNotReady`` on series (``promtool test rules``): it was written ``… and
+    sum(rate(…status="200"…)) == 0``, and a replica that never answered 200 has no such series,
+    so the alert stayed silent for a replica that never got ready."""
+    promtool = shutil.which("promtool")
+    if promtool is None:
+        pytest.skip("promtool is not on the PATH (Prometheus' package has it)")
+    (tmp_path / "fdt.rules.yml").write_text(alert_rules())
+    tests = tmp_path / "fdt.tests.yml"
+    tests.write_text(NOT_READY_TESTS)
+    done = subprocess.run(
+        [promtool, "test", "rules", str(tests)], capture_output=True, text=True, cwd=tmp_path
+    )
+    assert done.returncode == 0, done.stdout + done.stderr
