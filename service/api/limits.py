@@ -8,6 +8,8 @@ from starlette.exceptions import HTTPException
 from starlette.responses import JSONResponse
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+from service.api.methods import route_of
+
 
 class BodyTooLargeError(HTTPException):
     """The body grew past the limit while it was read: an HTTP 413, so that FastAPI's body
@@ -28,7 +30,10 @@ class BodyLimitMiddleware:
         self.app = app
         self.max_bytes = max_bytes
 
-    async def _reject(self, send: Send) -> None:
+    async def _reject(self, scope: Scope, send: Send) -> None:
+        route = route_of(scope["app"], scope) if "app" in scope else None
+        if route is not None:  # the metrics count it under its route (``route_template``)
+            scope["route"] = route
         body = json.dumps({"detail": too_large(self.max_bytes)}).encode()
         await send(
             {
@@ -53,7 +58,7 @@ class BodyLimitMiddleware:
                 except ValueError:
                     declared = 0
                 if declared > self.max_bytes:
-                    await self._reject(send)
+                    await self._reject(scope, send)
                     return
         received = 0
 

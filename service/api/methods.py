@@ -55,6 +55,20 @@ def allowed_methods(app: Any, scope: Scope) -> set[str]:
     return allowed
 
 
+def route_of(app: Any, scope: Scope) -> Any | None:
+    """The route the router would take for ``scope`` (its path and method; a route with the path
+    alone when none has the method, as the router's 405), or None: for an answer sent before
+    routing (a 413 for the declared length) to be counted under its route, not ``unmatched``."""
+    partial = None
+    for route in iter_route_contexts(app.router.routes):
+        match, _ = route.matches(scope)
+        if match is Match.FULL:
+            return route
+        if match is Match.PARTIAL and partial is None:
+            partial = route
+    return partial
+
+
 class MethodsMiddleware:
     """Serves ``HEAD`` and ``OPTIONS`` as the module docstring says."""
 

@@ -235,3 +235,24 @@ def test_the_not_ready_alert_fires_for_a_replica_never_ready(tmp_path: Path) -> 
         [promtool, "test", "rules", str(tests)], capture_output=True, text=True, cwd=tmp_path
     )
     assert done.returncode == 0, done.stdout + done.stderr
+
+
+def test_a_body_refused_for_its_declared_length_counts_under_its_route(make_client: Any) -> None:
+    """A ``Content-Length`` over ``FDT_MAX_BODY_BYTES`` is answered before routing: its 413
+    was counted under ``unmatched``, so the 413s of ``/learn`` and ``/kbs`` were nowhere in
+    their routes' series (a body that grows past the limit while read was counted right)."""
+    client = make_client(max_body_bytes=1024)
+    big = b"[" + b"1," * 1024 + b"1]"
+    json_type = {"content-type": "application/json"}
+    assert client.post("/learn", content=big, headers=json_type).status_code == 413
+    assert client.post("/kbs", content=big, headers=json_type).status_code == 413
+    assert client.put("/kbs", content=big, headers=json_type).status_code == 413
+    found = {
+        (labels["method"], labels["route"], labels["status"]): value
+        for name, labels, value in samples(client.get("/metrics").text)
+        if name == "fdt_requests_total"
+    }
+    assert found[("POST", "/learn", "413")] == 1.0
+    assert found[("POST", "/kbs", "413")] == 1.0
+    assert found[("PUT", "/kbs", "413")] == 1.0  # the path's route, as its 405 would be
+    assert not any(route == "unmatched" for _, route, _ in found)
