@@ -29,6 +29,7 @@ from service.api.telemetry import (
     RequestIdFilter,
     RequestIdMiddleware,
     enable_multiprocess,
+    install_access_filter,
     install_record_factory,
     multiprocess_dir,
 )
@@ -62,8 +63,10 @@ uvicorn's own lines (its access log too) take the same through ``deploy/logging.
 def _configure_logging(level: str) -> None:
     """The root logger's handler with ``LOG_FORMAT`` (unless one is configured already), every
     record with its ``fdt_request_id`` (``install_record_factory``), and a ``RequestIdFilter`` on
-    the root's handlers for a record made elsewhere that lacks it."""
+    the root's handlers for a record made elsewhere that lacks it; uvicorn's access lines with
+    any ``token`` query value redacted (``install_access_filter``)."""
     install_record_factory()
+    install_access_filter()  # a ?token= of the audit page's links never in the access log
     logging.basicConfig(level=level, format=LOG_FORMAT)
     for handler in logging.getLogger().handlers:
         if not any(isinstance(f, RequestIdFilter) for f in handler.filters):

@@ -21,6 +21,7 @@ from contextvars import ContextVar
 from pathlib import Path
 from random import getrandbits
 from typing import Any
+from urllib.parse import unquote_plus
 
 from prometheus_client import (
     CollectorRegistry,
@@ -550,6 +551,54 @@ class RequestIdFilter(logging.Filter):
         if not hasattr(record, RECORD_ATTRIBUTE):
             setattr(record, RECORD_ATTRIBUTE, REQUEST_ID.get())
         return True
+
+
+REDACTED = "REDACTED"
+"""What the access log writes in place of a ``token`` query parameter's value."""
+ACCESS_LOGGER = "uvicorn.access"
+
+
+def redact_token(path: str) -> str:
+    """``path`` (a request's path and query, as uvicorn's access line holds it) with the value
+    of every ``token`` query parameter replaced by ``REDACTED`` (its name decoded as Starlette
+    decodes it: ``%74oken`` is ``token`` too); the other parameters kept as written.
+
+    >>> redact_token("/ui/worlds/w1?kb=a&token=s3cret&%74oken=x&next=/ui")
+    '/ui/worlds/w1?kb=a&token=REDACTED&%74oken=REDACTED&next=/ui'
+    >>> redact_token("/ui?token"), redact_token("/rules/w0?kb=token")
+    ('/ui?token=REDACTED', '/rules/w0?kb=token')
+    """
+    where, question, query = path.partition("?")
+    if not question or "oken" not in unquote_plus(query):
+        return path
+    parts = []
+    for part in query.split("&"):
+        name = part.partition("=")[0]
+        parts.append(f"{name}={REDACTED}" if unquote_plus(name) == "token" else part)
+    return f"{where}?{'&'.join(parts)}"
+
+
+class AccessTokenFilter(logging.Filter):
+    """Redacts the ``token`` query parameter of uvicorn's access lines (``redact_token``): the
+    audit page takes a token from a ``?token=`` link (docs/audit.md), and the access log wrote
+    it whole, a refused ``write`` or ``admin`` one too. Set on the ``uvicorn.access`` logger
+    by ``create_app`` (whatever the log configuration) and on ``deploy/logging.json``'s access
+    handler. uvicorn logs ``(client, method, path with query, HTTP version, status)``."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        args = record.args
+        if isinstance(args, tuple) and len(args) == 5 and isinstance(args[2], str):
+            redacted = redact_token(args[2])
+            if redacted is not args[2]:
+                record.args = (*args[:2], redacted, *args[3:])
+        return True
+
+
+def install_access_filter() -> None:
+    """Put an ``AccessTokenFilter`` on the ``uvicorn.access`` logger, once."""
+    logger = logging.getLogger(ACCESS_LOGGER)
+    if not any(isinstance(f, AccessTokenFilter) for f in logger.filters):
+        logger.addFilter(AccessTokenFilter())
 
 
 def install_record_factory() -> None:
