@@ -3,12 +3,13 @@ the worlds not followed)."""
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Response
+from fastapi import APIRouter, Request, Response
 from prometheus_client import CONTENT_TYPE_LATEST
 
 from service.api.deps import AppState, State
+from service.api.errors import log_failure
 from service.api.routing import ProbeRoute
-from service.api.telemetry import RunDirGoneError
+from service.api.telemetry import RunDirGoneError, request_id_of
 from service.runtime.kb_state import WORLDS
 
 router = APIRouter(tags=["health"], route_class=ProbeRoute)
@@ -35,12 +36,17 @@ router = APIRouter(tags=["health"], route_class=ProbeRoute)
         },
     },
 )
-def metrics(state: State) -> Response:
+def metrics(request: Request, state: State) -> Response:
+    """The scrape; a 503 (text, for a scraper) as every 5xx: logged once, with the request's
+    id in its body (docs/operations.md#request-ids)."""
     refresh(state)
     try:
         body = state.metrics.scrape()
     except RunDirGoneError as exc:  # not an empty 200: a scraper sees the target down
-        return Response(f"fdt: {exc}\n", status_code=503, media_type="text/plain")
+        log_failure(request, 503, str(exc))
+        request_id = request_id_of(request.scope)
+        text = f"fdt: {exc} (request id {request_id})\n"
+        return Response(text, status_code=503, media_type="text/plain")
     return Response(body, media_type=CONTENT_TYPE_LATEST)
 
 

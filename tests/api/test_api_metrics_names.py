@@ -256,3 +256,29 @@ def test_a_body_refused_for_its_declared_length_counts_under_its_route(make_clie
     assert found[("POST", "/kbs", "413")] == 1.0
     assert found[("PUT", "/kbs", "413")] == 1.0  # the path's route, as its 405 would be
     assert not any(route == "unmatched" for _, route, _ in found)
+
+
+def test_a_metrics_503_is_logged_with_its_request_id(
+    client: Any, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    """The run's metrics directory gone (several workers): ``/metrics``' 503 was neither
+    logged nor carried the request's id, where every other 5xx does both (operations.md)."""
+    from service.api.telemetry import RunDirGoneError
+
+    def gone() -> bytes:
+        raise RunDirGoneError(Path("/tmp/fdt-metrics-1-2"))
+
+    monkeypatch.setattr(client.app.state.fdt.metrics, "scrape", gone)
+    with caplog.at_level("WARNING", logger="fdt.api"):
+        r = client.get("/metrics", headers={"X-Request-ID": "scrape-7"})
+    assert r.status_code == 503
+    assert r.headers["X-Request-ID"] == "scrape-7"
+    assert r.text.startswith("fdt: the metrics directory of this run, /tmp/fdt-metrics-1-2,")
+    assert r.text.endswith(" (request id scrape-7)\n")
+    lines = [
+        rec
+        for rec in caplog.records
+        if rec.name == "fdt.api" and "GET /metrics: 503" in rec.message
+    ]
+    assert len(lines) == 1
+    assert lines[0].fdt_request_id == "scrape-7"  # type: ignore[attr-defined]

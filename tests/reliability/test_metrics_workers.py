@@ -275,4 +275,6 @@ def test_a_run_whose_directory_vanished_answers_503_and_warns(
     assert (run / "fdt-run-lost").exists()
     log = server.log.read_text(errors="replace")
     assert "Traceback" not in log, log
-    assert log.count(f"the metrics directory of this run, {run}, is gone") == 2, log
+    gone = f"the metrics directory of this run, {run}, is gone (removed outside the service?)"
+    assert log.count(f"{gone}: /metrics answers 503 until") == 2, log  # each worker's, once
+    assert log.count(f"GET /metrics: 503 {gone}") == 4, log  # each 503, as every 5xx
