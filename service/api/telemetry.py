@@ -10,6 +10,7 @@ whichever worker takes the connection, adds them up (docs/operations.md#monitori
 
 from __future__ import annotations
 
+import contextlib
 import glob
 import logging
 import os
@@ -84,14 +85,19 @@ def enable_multiprocess(path: Path) -> None:
 
 def reap_dead_workers(path: Path) -> list[int]:
     """Drop the live gauges (``live*`` modes) of workers that no longer run, a killed one's
-    too, which never reached its own ``mark_process_dead``; their counters stay in the sums."""
-    dead = set()
+    too, which never reached its own ``mark_process_dead``; their counters stay in the sums.
+    A file gone meanwhile is skipped: the other workers reap at their scrapes too, and
+    prometheus_client's ``mark_process_dead`` (a glob, then ``os.remove``) raised
+    ``FileNotFoundError`` when one removed it between the two, a 500 for the scrape."""
+    dead: dict[int, list[str]] = {}
     for name in glob.glob(os.path.join(path, "gauge_live*_*.db")):
         pid_text = name.rsplit("_", 1)[1][: -len(".db")]
         if pid_text.isdigit() and not metrics_runs.pid_alive(int(pid_text)):
-            dead.add(int(pid_text))
+            dead.setdefault(int(pid_text), []).append(name)
     for pid in sorted(dead):
-        mark_process_dead(pid, str(path))  # type: ignore[no-untyped-call]
+        for name in dead[pid]:
+            with contextlib.suppress(FileNotFoundError):
+                os.remove(name)
     return sorted(dead)
 
 
