@@ -473,17 +473,26 @@ def route_template(scope: Scope) -> str:
     return "unmatched"
 
 
+_COUNTING: ContextVar[bool] = ContextVar("fdt_request_counting", default=False)
+"""Set while ``MetricsMiddleware`` counts a request: a call of the app from inside one (the
+audit page's ``/ui/api/…``, ``service.ui.raw``, asks the app for the API's document) is part of
+that request, not another one."""
+
+
 class MetricsMiddleware:
-    """Counts every HTTP request by its route template (``/rules/{world}``, not ``/rules/w3``)."""
+    """Counts every HTTP request by its route template (``/rules/{world}``, not ``/rules/w3``),
+    once: an inner call of the app made while serving it (``_COUNTING``) is not counted (a
+    ``GET /ui/api/worlds`` was counted under ``/ui/api/{rest:path}`` and ``/worlds`` both)."""
 
     def __init__(self, app: ASGIApp, metrics: Metrics) -> None:
         self.app = app
         self.metrics = metrics
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] != "http":
+        if scope["type"] != "http" or _COUNTING.get():
             await self.app(scope, receive, send)
             return
+        counting = _COUNTING.set(True)
         start = time.perf_counter()
         status = {"code": 500}
 
@@ -502,6 +511,7 @@ class MetricsMiddleware:
             count, latency = self.metrics.request_children(method, template, status["code"])
             count.inc()
             latency.observe(time.perf_counter() - start)
+            _COUNTING.reset(counting)
 
 
 REQUEST_ID_HEADER = "X-Request-ID"

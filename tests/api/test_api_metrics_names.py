@@ -282,3 +282,25 @@ def test_a_metrics_503_is_logged_with_its_request_id(
     ]
     assert len(lines) == 1
     assert lines[0].fdt_request_id == "scrape-7"  # type: ignore[attr-defined]
+
+
+def test_an_audit_page_document_is_one_request(client: Any) -> None:
+    """``/ui/api/worlds`` answers with the app's own ``GET /worlds`` (``service.ui.raw``),
+    which the metrics counted as a second request: one HTTP request, two counts and two
+    latency samples."""
+    assert client.get("/ui/api/worlds").status_code == 200
+    assert client.get("/ui/api/rules/w0").status_code == 200
+    found = {
+        (name, labels["route"]): value
+        for name, labels, value in samples(client.get("/metrics").text)
+        if name in ("fdt_requests_total", "fdt_request_duration_seconds_count")
+    }
+    assert found[("fdt_requests_total", "/ui/api/{rest:path}")] == 2.0
+    assert found[("fdt_request_duration_seconds_count", "/ui/api/{rest:path}")] == 2.0
+    routes = {route for _, route in found}
+    assert "/worlds" not in routes
+    assert "/rules/{world}" not in routes
+    assert client.get("/worlds").status_code == 200  # a request of its own is counted
+    assert ("fdt_requests_total", {"method": "GET", "route": "/worlds", "status": "200"}, 1.0) in (
+        samples(client.get("/metrics").text)
+    )
