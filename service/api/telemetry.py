@@ -10,6 +10,7 @@ whichever worker takes the connection, adds them up (docs/operations.md#monitori
 
 from __future__ import annotations
 
+import contextlib
 import glob
 import logging
 import os
@@ -21,6 +22,7 @@ from contextvars import ContextVar
 from pathlib import Path
 from random import getrandbits
 from typing import Any
+from urllib.parse import unquote_plus
 
 from prometheus_client import (
     CollectorRegistry,
@@ -83,14 +85,19 @@ def enable_multiprocess(path: Path) -> None:
 
 def reap_dead_workers(path: Path) -> list[int]:
     """Drop the live gauges (``live*`` modes) of workers that no longer run, a killed one's
-    too, which never reached its own ``mark_process_dead``; their counters stay in the sums."""
-    dead = set()
+    too, which never reached its own ``mark_process_dead``; their counters stay in the sums.
+    A file gone meanwhile is skipped: the other workers reap at their scrapes too, and
+    prometheus_client's ``mark_process_dead`` (a glob, then ``os.remove``) raised
+    ``FileNotFoundError`` when one removed it between the two, a 500 for the scrape."""
+    dead: dict[int, list[str]] = {}
     for name in glob.glob(os.path.join(path, "gauge_live*_*.db")):
         pid_text = name.rsplit("_", 1)[1][: -len(".db")]
         if pid_text.isdigit() and not metrics_runs.pid_alive(int(pid_text)):
-            dead.add(int(pid_text))
+            dead.setdefault(int(pid_text), []).append(name)
     for pid in sorted(dead):
-        mark_process_dead(pid, str(path))  # type: ignore[no-untyped-call]
+        for name in dead[pid]:
+            with contextlib.suppress(FileNotFoundError):
+                os.remove(name)
     return sorted(dead)
 
 
@@ -467,17 +474,26 @@ def route_template(scope: Scope) -> str:
     return "unmatched"
 
 
+_COUNTING: ContextVar[bool] = ContextVar("fdt_request_counting", default=False)
+"""Set while ``MetricsMiddleware`` counts a request: a call of the app from inside one (the
+audit page's ``/ui/api/…``, ``service.ui.raw``, asks the app for the API's document) is part of
+that request, not another one."""
+
+
 class MetricsMiddleware:
-    """Counts every HTTP request by its route template (``/rules/{world}``, not ``/rules/w3``)."""
+    """Counts every HTTP request by its route template (``/rules/{world}``, not ``/rules/w3``),
+    once: an inner call of the app made while serving it (``_COUNTING``) is not counted (a
+    ``GET /ui/api/worlds`` was counted under ``/ui/api/{rest:path}`` and ``/worlds`` both)."""
 
     def __init__(self, app: ASGIApp, metrics: Metrics) -> None:
         self.app = app
         self.metrics = metrics
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] != "http":
+        if scope["type"] != "http" or _COUNTING.get():
             await self.app(scope, receive, send)
             return
+        counting = _COUNTING.set(True)
         start = time.perf_counter()
         status = {"code": 500}
 
@@ -496,6 +512,7 @@ class MetricsMiddleware:
             count, latency = self.metrics.request_children(method, template, status["code"])
             count.inc()
             latency.observe(time.perf_counter() - start)
+            _COUNTING.reset(counting)
 
 
 REQUEST_ID_HEADER = "X-Request-ID"
@@ -551,6 +568,54 @@ class RequestIdFilter(logging.Filter):
         if not hasattr(record, RECORD_ATTRIBUTE):
             setattr(record, RECORD_ATTRIBUTE, REQUEST_ID.get())
         return True
+
+
+REDACTED = "REDACTED"
+"""What the access log writes in place of a ``token`` query parameter's value."""
+ACCESS_LOGGER = "uvicorn.access"
+
+
+def redact_token(path: str) -> str:
+    """``path`` (a request's path and query, as uvicorn's access line holds it) with the value
+    of every ``token`` query parameter replaced by ``REDACTED`` (its name decoded as Starlette
+    decodes it: ``%74oken`` is ``token`` too); the other parameters kept as written.
+
+    >>> redact_token("/ui/worlds/w1?kb=a&token=s3cret&%74oken=x&next=/ui")
+    '/ui/worlds/w1?kb=a&token=REDACTED&%74oken=REDACTED&next=/ui'
+    >>> redact_token("/ui?token"), redact_token("/rules/w0?kb=token")
+    ('/ui?token=REDACTED', '/rules/w0?kb=token')
+    """
+    where, question, query = path.partition("?")
+    if not question or "oken" not in unquote_plus(query):
+        return path
+    parts = []
+    for part in query.split("&"):
+        name = part.partition("=")[0]
+        parts.append(f"{name}={REDACTED}" if unquote_plus(name) == "token" else part)
+    return f"{where}?{'&'.join(parts)}"
+
+
+class AccessTokenFilter(logging.Filter):
+    """Redacts the ``token`` query parameter of uvicorn's access lines (``redact_token``): the
+    audit page takes a token from a ``?token=`` link (docs/audit.md), and the access log wrote
+    it whole, a refused ``write`` or ``admin`` one too. Set on the ``uvicorn.access`` logger
+    by ``create_app`` (whatever the log configuration) and on ``deploy/logging.json``'s access
+    handler. uvicorn logs ``(client, method, path with query, HTTP version, status)``."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        args = record.args
+        if isinstance(args, tuple) and len(args) == 5 and isinstance(args[2], str):
+            redacted = redact_token(args[2])
+            if redacted is not args[2]:
+                record.args = (*args[:2], redacted, *args[3:])
+        return True
+
+
+def install_access_filter() -> None:
+    """Put an ``AccessTokenFilter`` on the ``uvicorn.access`` logger, once."""
+    logger = logging.getLogger(ACCESS_LOGGER)
+    if not any(isinstance(f, AccessTokenFilter) for f in logger.filters):
+        logger.addFilter(AccessTokenFilter())
 
 
 def install_record_factory() -> None:

@@ -189,3 +189,118 @@ def test_the_api_overview_names_every_metric_and_only_those(client: Any) -> None
     api = (ROOT / "docs" / "api.md").read_text(encoding="utf-8")
     row = next(line for line in api.splitlines() if line.startswith("| `GET /metrics` |"))
     assert set(re.findall(r"`(fdt_[a-z_]+)", row)) == families
+
+
+NOT_READY_TESTS = """\
+rule_files: [fdt.rules.yml]
+evaluation_interval: 1m
+tests:
+  - interval: 1m
+    input_series:
+      # never ready since its start: no 200 series at all
+      - series: 'fdt_requests_total{instance="never",route="/ready",status="503"}'
+        values: '0+6x20'
+      # ready, then not ready: the 200 series is there, flat
+      - series: 'fdt_requests_total{instance="fell",route="/ready",status="200"}'
+        values: '0+6x5 30x15'
+      - series: 'fdt_requests_total{instance="fell",route="/ready",status="503"}'
+        values: '0x5 0+6x15'
+      # ready with a 503 now and then: not an alert
+      - series: 'fdt_requests_total{instance="flaky",route="/ready",status="200"}'
+        values: '0+6x20'
+      - series: 'fdt_requests_total{instance="flaky",route="/ready",status="503"}'
+        values: '0+1x20'
+    alert_rule_test:
+      - eval_time: 15m
+        alertname: FdtNotReady
+        exp_alerts:
+          - exp_labels: {instance: never}
+            exp_annotations: {summary: "never answers /ready with 503 only (see its log)"}
+          - exp_labels: {instance: fell}
+            exp_annotations: {summary: "fell answers /ready with 503 only (see its log)"}
+"""
+
+
+def test_the_not_ready_alert_fires_for_a_replica_never_ready(tmp_path: Path) -> None:
+    """``FdtNotReady`` on series (``promtool test rules``): it was written ``… and
+    sum(rate(…status="200"…)) == 0``, and a replica that never answered 200 has no such series,
+    so the alert stayed silent for a replica that never got ready."""
+    promtool = shutil.which("promtool")
+    if promtool is None:
+        pytest.skip("promtool is not on the PATH (Prometheus' package has it)")
+    (tmp_path / "fdt.rules.yml").write_text(alert_rules())
+    tests = tmp_path / "fdt.tests.yml"
+    tests.write_text(NOT_READY_TESTS)
+    done = subprocess.run(
+        [promtool, "test", "rules", str(tests)], capture_output=True, text=True, cwd=tmp_path
+    )
+    assert done.returncode == 0, done.stdout + done.stderr
+
+
+def test_a_body_refused_for_its_declared_length_counts_under_its_route(make_client: Any) -> None:
+    """A ``Content-Length`` over ``FDT_MAX_BODY_BYTES`` is answered before routing: its 413
+    was counted under ``unmatched``, so the 413s of ``/learn`` and ``/kbs`` were nowhere in
+    their routes' series (a body that grows past the limit while read was counted right)."""
+    client = make_client(max_body_bytes=1024)
+    big = b"[" + b"1," * 1024 + b"1]"
+    json_type = {"content-type": "application/json"}
+    assert client.post("/learn", content=big, headers=json_type).status_code == 413
+    assert client.post("/kbs", content=big, headers=json_type).status_code == 413
+    assert client.put("/kbs", content=big, headers=json_type).status_code == 413
+    found = {
+        (labels["method"], labels["route"], labels["status"]): value
+        for name, labels, value in samples(client.get("/metrics").text)
+        if name == "fdt_requests_total"
+    }
+    assert found[("POST", "/learn", "413")] == 1.0
+    assert found[("POST", "/kbs", "413")] == 1.0
+    assert found[("PUT", "/kbs", "413")] == 1.0  # the path's route, as its 405 would be
+    assert not any(route == "unmatched" for _, route, _ in found)
+
+
+def test_a_metrics_503_is_logged_with_its_request_id(
+    client: Any, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    """The run's metrics directory gone (several workers): ``/metrics``' 503 was neither
+    logged nor carried the request's id, where every other 5xx does both (operations.md)."""
+    from service.api.telemetry import RunDirGoneError
+
+    def gone() -> bytes:
+        raise RunDirGoneError(Path("/tmp/fdt-metrics-1-2"))
+
+    monkeypatch.setattr(client.app.state.fdt.metrics, "scrape", gone)
+    with caplog.at_level("WARNING", logger="fdt.api"):
+        r = client.get("/metrics", headers={"X-Request-ID": "scrape-7"})
+    assert r.status_code == 503
+    assert r.headers["X-Request-ID"] == "scrape-7"
+    assert r.text.startswith("fdt: the metrics directory of this run, /tmp/fdt-metrics-1-2,")
+    assert r.text.endswith(" (request id scrape-7)\n")
+    lines = [
+        rec
+        for rec in caplog.records
+        if rec.name == "fdt.api" and "GET /metrics: 503" in rec.message
+    ]
+    assert len(lines) == 1
+    assert lines[0].fdt_request_id == "scrape-7"  # type: ignore[attr-defined]
+
+
+def test_an_audit_page_document_is_one_request(client: Any) -> None:
+    """``/ui/api/worlds`` answers with the app's own ``GET /worlds`` (``service.ui.raw``),
+    which the metrics counted as a second request: one HTTP request, two counts and two
+    latency samples."""
+    assert client.get("/ui/api/worlds").status_code == 200
+    assert client.get("/ui/api/rules/w0").status_code == 200
+    found = {
+        (name, labels["route"]): value
+        for name, labels, value in samples(client.get("/metrics").text)
+        if name in ("fdt_requests_total", "fdt_request_duration_seconds_count")
+    }
+    assert found[("fdt_requests_total", "/ui/api/{rest:path}")] == 2.0
+    assert found[("fdt_request_duration_seconds_count", "/ui/api/{rest:path}")] == 2.0
+    routes = {route for _, route in found}
+    assert "/worlds" not in routes
+    assert "/rules/{world}" not in routes
+    assert client.get("/worlds").status_code == 200  # a request of its own is counted
+    assert ("fdt_requests_total", {"method": "GET", "route": "/worlds", "status": "200"}, 1.0) in (
+        samples(client.get("/metrics").text)
+    )
