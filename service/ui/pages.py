@@ -27,6 +27,7 @@ from service.core.percepts import crisp_symbol
 from service.core.rules import RulesHeader
 from service.core.rules_diff import RuleState, diff_rules
 from service.runtime.kb_state import KBRuntime
+from service.runtime.registry import RefusedWorld
 from service.store.codec import percept_from_dict
 from service.ui import queries
 from service.ui.output_set import aggregate, crisp_choice_svg, output_set_svg
@@ -155,11 +156,27 @@ def kb_choices(state: AppState, unavailable: list[str] | None = None) -> list[di
 
 def _kb_page(state: AppState, kb: str) -> tuple[KBRuntime, dict[str, Any]]:
     """The runtime of ``kb`` (404 when unknown) and what every page shows of it;
-    ``unavailable`` lists what the page could not read from the store."""
+    ``unavailable`` lists what the page could not read from the store, ``refused`` the worlds
+    this process does not follow (world → ``RefusedWorld``, as ``GET /ready`` lists them)."""
     rt = state.registry.get(kb)
     unavailable: list[str] = []
     choices = kb_choices(state, unavailable)
-    return rt, {"kb": kb, "mode": rt.mode, "kbs": choices, "unavailable": unavailable}
+    return rt, {
+        "kb": kb,
+        "mode": rt.mode,
+        "kbs": choices,
+        "unavailable": unavailable,
+        "refused": refused_worlds(state, kb),
+    }
+
+
+def refused_worlds(state: AppState, kb: str) -> dict[int, RefusedWorld]:
+    """The worlds of ``kb`` this process does not follow (an event of their log it cannot
+    apply: a newer release's), by world. Their pages show the version they stay at, which the
+    log has moved past; without this the pages showed it as the world's current version, and
+    the overview's "last learned" was the refused event's time (no store read, no lock:
+    ``Registry.refused_worlds``)."""
+    return {r.world: r for r in state.registry.refused_worlds() if r.kb == kb}
 
 
 def _rule_texts(rules_json: dict[str, Any]) -> dict[str, str]:
