@@ -96,15 +96,44 @@ def when(value: datetime | None) -> str:
     return value.strftime("%Y-%m-%d %H:%M:%S UTC")
 
 
-def number(value: float | None, digits: int = 1) -> str:
-    """A rounded number, or an em dash for none.
+MAX_DIGITS = 6
+"""The most decimals ``number`` gives a value that would otherwise read as zero."""
 
-    >>> number(23.456), number(None), number(0.5, 2)
-    ('23.5', '—', '0.50')
+
+def number(value: float | None, digits: int = 1) -> str:
+    """A number to ``digits`` decimals, or an em dash for none; a value other than zero that
+    would read ``0.0`` (or ``-0.0``) gets the decimals that show its first digit (at most
+    ``MAX_DIGITS``, beyond them its exponent form): a turn of 0.0047° read "0.0° (left)", a
+    rule's strength of 0.00007 "0.000", as if it had not fired.
+
+    >>> number(23.456), number(None), number(0.5, 2), number(0.0), number(-0.0)
+    ('23.5', '—', '0.50', '0.0', '0.0')
+    >>> number(0.0047), number(-0.04), number(6.7e-05, 3), number(3e-09)
+    ('0.005', '-0.04', '0.0001', '3e-09')
     """
     if value is None:
         return "—"
-    return f"{value:.{digits}f}"
+    if value == 0.0 or not math.isfinite(value):
+        return f"{abs(value) if value == 0.0 else value:.{digits}f}"
+    for places in range(digits, MAX_DIGITS + 1):
+        text = f"{value:.{places}f}"
+        if text.strip("-0.") != "":
+            return text
+    return f"{value:.0e}"
+
+
+def degree(value: float | None, digits: int = 3) -> str:
+    """A degree in [0, 1] (a membership, a rule's strength, an activation) as ``number``
+    gives it, but one below 1 that would read ``1.000`` reads ``>0.999``: a strength of
+    0.9999 is not a full one.
+
+    >>> degree(0.9999), degree(1.0), degree(0.99999, 2), degree(6.7e-05), degree(0.25, 2)
+    ('>0.999', '1.000', '>0.99', '0.0001', '0.25')
+    """
+    text = number(value, digits)
+    if value is not None and value < 1.0 and text == f"{1:.{digits}f}":
+        return ">0." + "9" * digits
+    return text
 
 
 def plural(count: int, singular: str, many: str | None = None) -> str:
@@ -216,6 +245,7 @@ def environment() -> Environment:
     env.filters["frequency"] = frequency
     env.filters["when"] = when
     env.filters["number"] = number
+    env.filters["degree"] = degree
     env.filters["plural"] = plural
     env.filters["prune_state"] = describe
     env.filters["ranges"] = ranges
