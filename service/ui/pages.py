@@ -15,6 +15,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, TypeVar
 
+from fastapi import HTTPException
 from markupsafe import Markup
 
 from service.api.deps import MAX_VERSION, AppState
@@ -26,6 +27,7 @@ from service.core.knowledge import WORLDS, Experience, KnowledgeBase, WorldSumma
 from service.core.percepts import crisp_symbol
 from service.core.rules import RulesHeader
 from service.core.rules_diff import RuleState, diff_rules
+from service.runtime.errors import StartupRefusedError
 from service.runtime.kb_state import KBRuntime
 from service.runtime.registry import RefusedWorld
 from service.store.codec import percept_from_dict
@@ -425,8 +427,11 @@ def decision_page(state: AppState, kb: str, decision_id: str) -> dict[str, Any]:
         svg = Markup(crisp_choice_svg(rt.kb.space.class_angles, activation, answer.get("term")))
     sensors = list(percept.get("sensors", []))
     rules = sorted(answer.get("rules", []), key=lambda r: -float(r.get("strength", 0.0)))
+    unheld: list[str] = []
     marks = from_store(
-        lambda: _rule_marks(rt, answer), "the rules' marks at that version", base["unavailable"]
+        lambda: not_held(lambda: _rule_marks(rt, answer), unheld),
+        "the rules' marks at that version",
+        base["unavailable"],
     )
     weighted = rt.mode == "fuzzy" and rt.config.consequents == "frequency"
     rules = [
@@ -457,12 +462,33 @@ def decision_page(state: AppState, kb: str, decision_id: str) -> dict[str, Any]:
         "over_general_rules": [r["id"] for r in rules if r.get("over_general")],
         "marks_read": marks is not None,
         "covering_inhibited": from_store(
-            lambda: _covering_inhibited(rt, answer, percept),
+            lambda: not_held(lambda: _covering_inhibited(rt, answer, percept), unheld),
             "which rules covered the percept at that version",
             base["unavailable"],
         )
         or [],
+        "unheld": unheld[0] if unheld else None,
     }
+
+
+def not_held(read: Callable[[], T], unheld: list[str]) -> T | None:
+    """``read()`` of a decision's version, or None when this process does not hold that
+    version (why added to ``unheld``): another replica learned and decided at it before this
+    one caught up (``read_world``'s 404), or it lies past an event this release cannot apply
+    (a refused world, ``StartupRefusedError``). The decision is shown then, without what that
+    version holds: the whole page was the 404 "w1 has no version 19 yet", or the refusal's
+    503, for a decision ``GET /decisions/{id}`` serves."""
+    try:
+        return read()
+    except HTTPException as exc:
+        if exc.status_code != 404:
+            raise
+        why = str(exc.detail)
+    except StartupRefusedError as exc:
+        why = str(exc)
+    if why not in unheld:
+        unheld.append(why)
+    return None
 
 
 def _sensor_cells(rt: KBRuntime, sensors: list[Any]) -> list[dict[str, Any]]:

@@ -10,6 +10,8 @@ import html as markup
 import re
 from typing import Any
 
+from sqlalchemy import create_engine, text
+
 from tests.service.newer_release import drop_newer_release_events, log_a_newer_release_event
 
 
@@ -73,3 +75,44 @@ def test_no_banner_once_the_world_is_followed_again_nor_for_another_knowledge_ba
     html = client.get("/ui").text
     assert 'id="refused-worlds"' not in html
     assert "not followed" not in html
+
+
+def test_a_decision_made_at_a_version_past_the_refused_event_is_shown_without_its_marks(
+    make_ui_client: Any, ui_kit: Any
+) -> None:
+    """A newer release's replica learned w0's next event (one this release cannot apply) and
+    decided at the version it made. Here the decision's page was the refusal's 503 (the
+    rules' marks are read at the version that decided, which this process cannot build),
+    though ``GET /decisions/{id}`` serves the decision; now it is shown, saying that version
+    is not held here, its rules' marks unknown."""
+    old = make_ui_client(sync_interval=3600)  # the test runs the poll itself
+    ui_kit.teach(old)
+    new = make_ui_client(sync_interval=3600)  # the newer release's replica, on the same store
+    body = {"percept": {"sensors": [0] * 6, "goal_angle": 35.0}, "action": "TSL", "useful": True}
+    learned = new.post("/learn", json=body)
+    assert learned.status_code == 200, learned.text
+    answer = new.post("/decide", json={"sensors": [0] * 6, "goal_angle": 35.0}).json()
+    assert (answer["knowledge_world"], answer["version"], answer["explore"]) == (0, 20, False)
+    new.app.state.fdt.registry.recorder.flush()  # the decision in the store, for `old`
+    assert new.app.state.fdt.registry.recorder.pending() == 0
+    url = old.app.state.fdt.settings.database_url
+    engine = create_engine(url)
+    with engine.begin() as conn:  # that event's kind is one this release cannot apply
+        conn.execute(
+            text("UPDATE events SET kind = 'merge' WHERE kb = 'default' AND world = 0 AND seq = 20")
+        )
+    engine.dispose()
+    old.app.state.fdt.registry.sync()
+    [refused] = old.get("/ready").json()["refused_worlds"]
+    assert (refused["world"], refused["version"], refused["seq"]) == (0, 19, 20)
+    assert old.get(f"/decisions/{answer['decision_id']}").status_code == 200
+
+    r = old.get(f"/ui/decisions/{answer['decision_id']}")
+    assert r.status_code == 200, text_of(r.text)[-400:]
+    note = re.search(r'id="version-not-held"[^>]*>(.*?)</p>', r.text, re.S)
+    assert note, "no note that the version that decided is not held here"
+    assert "'merge'" in text_of(note[1])
+    marks = re.findall(r'<td class="marks">(.*?)</td>', r.text, re.S)
+    assert marks
+    assert all("unknown: version not held here" in m for m in marks)
+    assert "turn is TSL" in text_of(r.text)  # the decision as recorded
