@@ -116,3 +116,6 @@ def test_a_decision_made_at_a_version_past_the_refused_event_is_shown_without_it
     assert marks
     assert all("unknown: version not held here" in m for m in marks)
     assert "turn is TSL" in text_of(r.text)  # the decision as recorded
+    # no link to that version's page, which this process cannot show (the refusal's 503)
+    assert "version=20" not in r.text
+    assert old.get("/ui/worlds/w0?version=20").status_code == 503
