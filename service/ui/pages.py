@@ -15,6 +15,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, TypeVar
 
+from fastapi import HTTPException
 from markupsafe import Markup
 
 from service.api.deps import MAX_VERSION, AppState
@@ -26,7 +27,9 @@ from service.core.knowledge import WORLDS, Experience, KnowledgeBase, WorldSumma
 from service.core.percepts import crisp_symbol
 from service.core.rules import RulesHeader
 from service.core.rules_diff import RuleState, diff_rules
+from service.runtime.errors import StartupRefusedError
 from service.runtime.kb_state import KBRuntime
+from service.runtime.registry import RefusedWorld
 from service.store.codec import percept_from_dict
 from service.ui import queries
 from service.ui.output_set import aggregate, crisp_choice_svg, output_set_svg
@@ -155,11 +158,27 @@ def kb_choices(state: AppState, unavailable: list[str] | None = None) -> list[di
 
 def _kb_page(state: AppState, kb: str) -> tuple[KBRuntime, dict[str, Any]]:
     """The runtime of ``kb`` (404 when unknown) and what every page shows of it;
-    ``unavailable`` lists what the page could not read from the store."""
+    ``unavailable`` lists what the page could not read from the store, ``refused`` the worlds
+    this process does not follow (world → ``RefusedWorld``, as ``GET /ready`` lists them)."""
     rt = state.registry.get(kb)
     unavailable: list[str] = []
     choices = kb_choices(state, unavailable)
-    return rt, {"kb": kb, "mode": rt.mode, "kbs": choices, "unavailable": unavailable}
+    return rt, {
+        "kb": kb,
+        "mode": rt.mode,
+        "kbs": choices,
+        "unavailable": unavailable,
+        "refused": refused_worlds(state, kb),
+    }
+
+
+def refused_worlds(state: AppState, kb: str) -> dict[int, RefusedWorld]:
+    """The worlds of ``kb`` this process does not follow (an event of their log it cannot
+    apply: a newer release's), by world. Their pages show the version they stay at, which the
+    log has moved past; without this the pages showed it as the world's current version, and
+    the overview's "last learned" was the refused event's time (no store read, no lock:
+    ``Registry.refused_worlds``)."""
+    return {r.world: r for r in state.registry.refused_worlds() if r.kb == kb}
 
 
 def _rule_texts(rules_json: dict[str, Any]) -> dict[str, str]:
@@ -408,8 +427,11 @@ def decision_page(state: AppState, kb: str, decision_id: str) -> dict[str, Any]:
         svg = Markup(crisp_choice_svg(rt.kb.space.class_angles, activation, answer.get("term")))
     sensors = list(percept.get("sensors", []))
     rules = sorted(answer.get("rules", []), key=lambda r: -float(r.get("strength", 0.0)))
+    unheld: list[str] = []
     marks = from_store(
-        lambda: _rule_marks(rt, answer), "the rules' marks at that version", base["unavailable"]
+        lambda: not_held(lambda: _rule_marks(rt, answer), unheld),
+        "the rules' marks at that version",
+        base["unavailable"],
     )
     weighted = rt.mode == "fuzzy" and rt.config.consequents == "frequency"
     rules = [
@@ -440,12 +462,33 @@ def decision_page(state: AppState, kb: str, decision_id: str) -> dict[str, Any]:
         "over_general_rules": [r["id"] for r in rules if r.get("over_general")],
         "marks_read": marks is not None,
         "covering_inhibited": from_store(
-            lambda: _covering_inhibited(rt, answer, percept),
+            lambda: not_held(lambda: _covering_inhibited(rt, answer, percept), unheld),
             "which rules covered the percept at that version",
             base["unavailable"],
         )
         or [],
+        "unheld": unheld[0] if unheld else None,
     }
+
+
+def not_held(read: Callable[[], T], unheld: list[str]) -> T | None:
+    """``read()`` of a decision's version, or None when this process does not hold that
+    version (why added to ``unheld``): another replica learned and decided at it before this
+    one caught up (``read_world``'s 404), or it lies past an event this release cannot apply
+    (a refused world, ``StartupRefusedError``). The decision is shown then, without what that
+    version holds: the whole page was the 404 "w1 has no version 19 yet", or the refusal's
+    503, for a decision ``GET /decisions/{id}`` serves."""
+    try:
+        return read()
+    except HTTPException as exc:
+        if exc.status_code != 404:
+            raise
+        why = str(exc.detail)
+    except StartupRefusedError as exc:
+        why = str(exc)
+    if why not in unheld:
+        unheld.append(why)
+    return None
 
 
 def _sensor_cells(rt: KBRuntime, sensors: list[Any]) -> list[dict[str, Any]]:
