@@ -26,7 +26,7 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import RedirectResponse, Response
 
 from service.api.deps import AppState, State
-from service.api.errors import store_unreachable
+from service.api.errors import log_failure, store_unreachable
 from service.api.methods import allowed_methods, fallback
 from service.api.schemas import KB_NAME_PATTERN
 from service.api.security import scopes_of
@@ -102,7 +102,10 @@ def _error(
     ``kb`` is kept when it is well formed (``_well_formed_kb``), never looked up: a page that
     kept only existing names told a visitor without a token which names are taken. A 5xx page
     shows the request id (``X-Request-ID``) to quote. ``offer`` (``NoPageError``'s) names the
-    pages it links to instead of the one asked for: ``"worlds"``, ``"decisions"``."""
+    pages it links to instead of the one asked for: ``"worlds"``, ``"decisions"``. A 5xx is
+    logged, one warning line, as the API's are (``log_failure``)."""
+    if status >= 500:
+        log_failure(request, status, message)
     asked = request.query_params.get("kb")
     if authorized or _may_read(request, state):
         known = pages.kb_choices(state) if authorized or asked is not None else []

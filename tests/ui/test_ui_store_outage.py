@@ -93,13 +93,24 @@ def test_a_decision_of_a_past_version_says_its_marks_are_unknown(
     assert "unknown: the store cannot be reached" in one.text
 
 
-def test_pages_that_need_the_store_say_what_still_works(outage: Any) -> None:
+def test_pages_that_need_the_store_say_what_still_works(
+    outage: Any, caplog: pytest.LogCaptureFixture
+) -> None:
+    """Each such 503 page is logged, one warning line, as the API's 5xx answers are (it was
+    not logged at all: nothing but the access line told an operator why)."""
     client, _ = outage
     for url in ("/ui/worlds/w0?version=3", "/ui/worlds/w0/diff?from=3&to=19"):
-        r = client.get(url)
+        caplog.clear()
+        with caplog.at_level("WARNING", logger="fdt"):
+            r = client.get(url)
         assert r.status_code == 503, url
         assert r.headers["content-type"].startswith("text/html")
         assert "The overview and the current version of each world are shown" in r.text
+        path = url.split("?")[0]
+        lines = [
+            rec.getMessage() for rec in caplog.records if f"GET {path}: 503" in rec.getMessage()
+        ]
+        assert len(lines) == 1, caplog.text
 
 
 def test_the_history_shows_an_event_this_release_cannot_read(
