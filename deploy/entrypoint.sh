@@ -54,7 +54,8 @@ export FDT_HOST FDT_PORT FDT_WORKERS FDT_LOG_LEVEL FDT_AUTO_MIGRATE
 # says what is wrong in its one line. A later release may migrate between this look and
 # Alembic's (which waits for the migration lock: a PostgreSQL advisory lock, SQLite's BEGIN
 # IMMEDIATE); `-x newer=leave` makes migrations/env.py look again under the lock and leave such a
-# schema as it is with one warning, where it failed with "Can't locate revision" (exit 255).
+# schema as it is with one warning, where it failed with "Can't locate revision" (exit 255);
+# another application's numbered revision found there stops it with the line above, exit 2.
 schema=$("$PYTHON" -c 'from service.settings import settings_from_env
 from service.store.db import make_engine
 from service.store.migrate import head_revision, migration_problem, newer_than_head, revision_of

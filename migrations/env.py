@@ -5,14 +5,16 @@ from __future__ import annotations
 import sys
 from logging.config import fileConfig
 
-from alembic import context
+from alembic import command, context
 from sqlalchemy import Connection, text
 
 from service.settings import Settings, settings_or_exit
 from service.store.migrate import (
     LEAVE_NEWER,
     DatabaseEncodingError,
+    ForeignStoreError,
     encoding_problem,
+    foreign_problem,
     newer_than,
     warn_newer,
 )
@@ -71,21 +73,43 @@ def run_with(connection: Connection) -> None:
         if leave_newer():
             # asked here, under the lock: a later release may have migrated while this one
             # waited for it, after the caller's own look (upgrade_at_start, the entrypoint)
-            revision = context.get_context().get_current_revision()
-            head = context.script.get_current_head()
-            if newer_than(revision, head):
-                warn_newer(revision, head)
+            revision = newer_revision(connection)
+            if revision is not None:
+                warn_newer(revision, context.script.get_current_head())
                 return
         context.run_migrations()
+
+
+def newer_revision(connection: Connection) -> str | None:
+    """The revision of a later release's schema, to be left as it is, or None (Alembic then
+    runs, and says what it cannot do). Only a single revision above the head counts: several
+    rows in ``alembic_version`` get Alembic's own ``Can't locate revision identified by …``
+    (``get_current_revision`` failed with ``more than one head present``). Another
+    application's database, its own revision a number (``20240101``), stops the command with
+    ``foreign_problem``'s line: it was left with this warning, and the start refused later."""
+    heads = context.get_context().get_current_heads()
+    head = context.script.get_current_head()
+    if len(heads) != 1 or not newer_than(heads[0], head):
+        return None
+    problem = foreign_problem(connection, heads[0], head=head)
+    if problem is None:
+        return heads[0]
+    if config.cmd_opts is not None:  # the alembic program: one line, as for a bad setting
+        print(f"fdt: {problem}", file=sys.stderr, flush=True)
+        raise SystemExit(2)
+    raise ForeignStoreError(problem)
 
 
 def leave_newer() -> bool:
     """Whether the caller asked to leave a later release's schema as it is rather than fail on
     it (``Can't locate revision``): ``upgrade_to_head(..., leave_newer=True)``, or ``alembic -x
-    newer=leave upgrade head`` (deploy/entrypoint.sh)."""
-    if config.attributes.get(LEAVE_NEWER):
-        return True
-    return context.get_x_argument(as_dictionary=True).get("newer") == "leave"
+    newer=leave upgrade head`` (deploy/entrypoint.sh). Only an upgrade is asked: ``-x
+    newer=leave`` given to ``downgrade``, ``stamp`` or ``current`` is ignored, so they fail on
+    such a schema as without it (they said "not migrated" and exited 0, having done nothing)."""
+    if config.cmd_opts is None:  # from Python: set by upgrade_to_head alone, which upgrades
+        return bool(config.attributes.get(LEAVE_NEWER))
+    asked = context.get_x_argument(as_dictionary=True).get("newer") == "leave"
+    return asked and getattr(config.cmd_opts, "cmd", (None,))[0] is command.upgrade
 
 
 OFFLINE_REFUSED = (

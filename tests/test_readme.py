@@ -157,3 +157,16 @@ def test_configuration_choices_in_the_table_are_the_code_choices(doc: str) -> No
         choices = get_args(field.annotation) if get_origin(field.annotation) is Literal else ()
         for choice in choices:
             assert f"`{choice}`" in rows[f"FDT_{name.upper()}"], (name, choice)
+
+
+def test_readme_says_what_plain_uvicorn_workers_do_with_a_refused_start() -> None:
+    """Each worker of plain ``uvicorn --workers N`` refused in one line exits 3 and uvicorn's
+    parent stops, exit status 0 (``service.app.refused_status``, docs/configuration.md); the
+    README still said uvicorn restarts each such worker without end, as before that fix."""
+    flat = " ".join(README.split())
+    sentences = [s for s in flat.split(". ") if "plain `uvicorn --workers N`" in s]
+    assert sentences
+    for sentence in sentences:
+        assert "restarts each worker" not in sentence
+        assert "exits 3" in sentence
+        assert "exit status 0" in sentence

@@ -85,14 +85,21 @@ def alembic_config(database_url: str) -> Config:
 
 
 LEAVE_NEWER = "leave_newer"
-"""The Alembic config attribute (``alembic -x newer=leave`` on the command line) asking
-``migrations/env.py`` to leave a later release's schema as it is (``newer_than``), decided under
-the migration lock, instead of failing on it (``Can't locate revision identified by '0007'``)."""
+"""The Alembic config attribute (``alembic -x newer=leave upgrade head`` on the command line)
+asking ``migrations/env.py`` to leave a later release's schema as it is (``newer_than``),
+decided under the migration lock, instead of failing on it (``Can't locate revision identified
+by '0007'``); ``upgrade_to_head`` sets it (the command line's is read for ``upgrade`` only)."""
+
+
+class ForeignStoreError(RuntimeError):
+    """An upgrade asked to leave a later release's schema found another application's
+    database (``foreign_problem``); raised by the migrations."""
 
 
 def upgrade_to_head(database_url: str, *, leave_newer: bool = False) -> None:
     """``alembic upgrade head``; with ``leave_newer`` a schema found past this release's head
-    once the migration lock is held is left as it is, with ``warn_newer``'s line."""
+    once the migration lock is held is left as it is, with ``warn_newer``'s line, unless it is
+    another application's (``ForeignStoreError``, ``foreign_problem``)."""
     config = alembic_config(database_url)
     config.attributes[LEAVE_NEWER] = leave_newer
     command.upgrade(config, "head")
@@ -191,12 +198,14 @@ STORE_TABLES = ("kbs", "events")
 """Tables every revision of the schema has (0001 on); a later release's schema has them too."""
 
 
-def foreign_problem(conn: Connection, revision: str | None) -> str | None:
-    """Why a database whose revision reads as a later release's is not this service's, or
-    None: another application's, its own Alembic revision a number (``20240101``), has none of
-    the service's tables. The entrypoint took it for a rolling upgrade and ``verify`` ended in
-    a traceback (``no such table: kbs``)."""
-    if not newer_than_head(revision):
+def foreign_problem(
+    conn: Connection, revision: str | None, *, head: str | None = None
+) -> str | None:
+    """Why a database whose revision reads as a later release's (above ``head``, by default
+    this release's) is not this service's, or None: another application's, its own Alembic
+    revision a number (``20240101``), has none of the service's tables. The entrypoint took it
+    for a rolling upgrade and ``verify`` ended in a traceback (``no such table: kbs``)."""
+    if not newer_than(revision, head_revision() if head is None else head):
         return None
     missing = [t for t in STORE_TABLES if not inspect(conn).has_table(t)]
     if not missing:
@@ -237,7 +246,10 @@ def upgrade_at_start(engine: Engine, database_url: str) -> str | None:
     elif problem is None:
         # a later release may migrate while this one waits for the lock (the check above
         # holds none): env.py looks again under it and leaves such a schema as it is
-        upgrade_to_head(database_url, leave_newer=True)
+        try:
+            upgrade_to_head(database_url, leave_newer=True)
+        except ForeignStoreError as exc:  # another application's, found under the lock
+            return str(exc)
     return problem
 
 
@@ -274,7 +286,20 @@ def newer_than(revision: str | None, head: str | None) -> bool:
 
     >>> newer_than("0007", "0006"), newer_than("0006", "0006"), newer_than("0007", None)
     (True, False, False)
+
+    Only ASCII digits are a number: ``str.isdigit`` also takes other scripts' digits (and
+    ``int`` reads them), so Arabic-Indic ``٧٧٧٧`` passed for revision 7777.
+
+    >>> newer_than("\u0667\u0667\u0667\u0667", "0006"), newer_than("\u00b2", "0001")
+    (False, False)
     """
-    if revision is None or head is None or not (revision.isdigit() and head.isdigit()):
+    if revision is None or head is None:
+        return False
+    if not (ascii_number(revision) and ascii_number(head)):
         return False
     return int(revision) > int(head)
+
+
+def ascii_number(revision: str) -> bool:
+    """Whether ``revision`` is ASCII digits alone."""
+    return revision.isascii() and revision.isdigit()
