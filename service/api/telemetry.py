@@ -474,15 +474,17 @@ def route_template(scope: Scope) -> str:
     return "unmatched"
 
 
-_COUNTING: ContextVar[bool] = ContextVar("fdt_request_counting", default=False)
-"""Set while ``MetricsMiddleware`` counts a request: a call of the app from inside one (the
-audit page's ``/ui/api/…``, ``service.ui.raw``, asks the app for the API's document) is part of
-that request, not another one."""
+INNER_CALL = "fdt.inner_call"
+"""The scope key marking a call of the app from inside a request it serves (the audit page's
+``/ui/api/…``, ``service.ui.raw``, asks the app for the API's document): part of that request,
+not another one. A mark on the scope, not a context variable: uvicorn starts a pipelined
+keep-alive request from inside the previous one's last ``send``, in a task that copies its
+context, so a variable set while counting one request hid the next from the counts."""
 
 
 class MetricsMiddleware:
     """Counts every HTTP request by its route template (``/rules/{world}``, not ``/rules/w3``),
-    once: an inner call of the app made while serving it (``_COUNTING``) is not counted (a
+    once: an inner call of the app made while serving it (``INNER_CALL``) is not counted (a
     ``GET /ui/api/worlds`` was counted under ``/ui/api/{rest:path}`` and ``/worlds`` both)."""
 
     def __init__(self, app: ASGIApp, metrics: Metrics) -> None:
@@ -490,10 +492,9 @@ class MetricsMiddleware:
         self.metrics = metrics
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] != "http" or _COUNTING.get():
+        if scope["type"] != "http" or scope.get(INNER_CALL):
             await self.app(scope, receive, send)
             return
-        counting = _COUNTING.set(True)
         start = time.perf_counter()
         status = {"code": 500}
 
@@ -512,7 +513,6 @@ class MetricsMiddleware:
             count, latency = self.metrics.request_children(method, template, status["code"])
             count.inc()
             latency.observe(time.perf_counter() - start)
-            _COUNTING.reset(counting)
 
 
 REQUEST_ID_HEADER = "X-Request-ID"

@@ -21,7 +21,7 @@ from fastapi import Request
 from fastapi.responses import Response
 from starlette.types import Message
 
-from service.api.telemetry import REQUEST_ID_HEADER, request_id_of
+from service.api.telemetry import INNER_CALL, REQUEST_ID_HEADER, request_id_of
 from service.ui.access import token_from
 
 PREFIX = "/ui/api"
@@ -74,6 +74,7 @@ async def api_answer(request: Request, path: str) -> Response:
     )
     if "state" in request.scope:
         scope["state"] = request.scope["state"]
+    scope[INNER_CALL] = True  # counted in /metrics as the outer request, not again
     started: dict[str, Any] = {}
     body = bytearray()
 
