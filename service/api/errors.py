@@ -452,13 +452,22 @@ async def store_handler(request: Request, exc: Exception) -> Response:
     other database error goes on to the server's 500 (a bug: its traceback is logged)."""
     if not store_unreachable(exc):
         raise exc
+    log_failure(request, 503, store_outage_reason(exc))
+    return server_error(request, 503, STORE_UNAVAILABLE.format(reason=_reason(exc)))
+
+
+def _reason(exc: Exception) -> str:
+    """The reason of a store outage's ``503`` ``detail``: the error's class and short cause."""
     if isinstance(exc, DatabaseClosedError):  # shutting down: another replica may serve it
-        reason = str(exc)
-    else:
-        short = store_cause(exc)
-        reason = exc.__class__.__name__ if short is None else f"{exc.__class__.__name__}: {short}"
-    log_failure(request, 503, STORE_UNAVAILABLE_LOG.format(reason=reason, cause=_more(exc)))
-    return server_error(request, 503, STORE_UNAVAILABLE.format(reason=reason))
+        return str(exc)
+    short = store_cause(exc)
+    return exc.__class__.__name__ if short is None else f"{exc.__class__.__name__}: {short}"
+
+
+def store_outage_reason(exc: Exception) -> str:
+    """The warning line's reason for a store outage's ``503`` (``STORE_UNAVAILABLE_LOG``), the
+    API's and the audit page's alike."""
+    return STORE_UNAVAILABLE_LOG.format(reason=_reason(exc), cause=_more(exc))
 
 
 def server_error(

@@ -27,7 +27,7 @@ from service.core.knowledge import WORLDS, Experience, KnowledgeBase, WorldSumma
 from service.core.percepts import crisp_symbol
 from service.core.rules import RulesHeader
 from service.core.rules_diff import RuleState, diff_rules
-from service.runtime.errors import StartupRefusedError
+from service.runtime.errors import EventRefusedError, WorldRefusedError
 from service.runtime.kb_state import KBRuntime
 from service.runtime.registry import RefusedWorld
 from service.store.codec import percept_from_dict
@@ -475,16 +475,18 @@ def not_held(read: Callable[[], T], unheld: list[str]) -> T | None:
     """``read()`` of a decision's version, or None when this process does not hold that
     version (why added to ``unheld``): another replica learned and decided at it before this
     one caught up (``read_world``'s 404), or it lies past an event this release cannot apply
-    (a refused world, ``StartupRefusedError``). The decision is shown then, without what that
-    version holds: the whole page was the 404 "w1 has no version 19 yet", or the refusal's
-    503, for a decision ``GET /decisions/{id}`` serves."""
+    (a refused world: ``WorldRefusedError``, ``EventRefusedError``). The decision is shown then,
+    without what that version holds: the whole page was the 404 "w1 has no version 19 yet", or
+    the refusal's 503, for a decision ``GET /decisions/{id}`` serves. Any other refusal (a
+    snapshot that cannot be read or does not reproduce its hash) is the 503 page it is
+    elsewhere, logged: it is no version held elsewhere but a store to look at."""
     try:
         return read()
     except HTTPException as exc:
         if exc.status_code != 404:
             raise
         why = str(exc.detail)
-    except StartupRefusedError as exc:
+    except (WorldRefusedError, EventRefusedError) as exc:
         why = str(exc)
     if why not in unheld:
         unheld.append(why)

@@ -115,24 +115,28 @@ def number(value: float | None, digits: int = 1) -> str:
         return "—"
     if value == 0.0 or not math.isfinite(value):
         return f"{abs(value) if value == 0.0 else value:.{digits}f}"
-    for places in range(digits, MAX_DIGITS + 1):
+    for places in range(digits, max(digits, MAX_DIGITS) + 1):
         text = f"{value:.{places}f}"
         if text.strip("-0.") != "":
             return text
     return f"{value:.0e}"
 
 
-def degree(value: float | None, digits: int = 3) -> str:
-    """A degree in [0, 1] (a membership, a rule's strength, an activation) as ``number``
-    gives it, but one below 1 that would read ``1.000`` reads ``>0.999``: a strength of
-    0.9999 is not a full one.
+def degree(value: float | None, digits: int = 3, top: float = 1.0) -> str:
+    """A degree in [0, top] (a membership, a rule's strength, an activation; an accuracy in
+    per cent, ``top`` 100) as ``number`` gives it, but one below ``top`` that would read
+    ``1.000`` reads ``>0.999``: a strength of 0.9999 is not a full one, nor a cross-validated
+    accuracy of 99.995 % (one example of 20,000 missed) a perfect one.
 
     >>> degree(0.9999), degree(1.0), degree(0.99999, 2), degree(6.7e-05), degree(0.25, 2)
     ('>0.999', '1.000', '>0.99', '0.0001', '0.25')
+    >>> degree(0.97, 0), number(123.456, 7), degree(99.995, 2, 100), degree(100.0, 2, 100)
+    ('>0.9', '123.4560000', '>99.99', '100.00')
     """
+    digits = max(digits, 1)  # "0." with no decimal is no figure
     text = number(value, digits)
-    if value is not None and value < 1.0 and text == f"{1:.{digits}f}":
-        return ">0." + "9" * digits
+    if value is not None and value < top and text == f"{top:.{digits}f}":
+        return f">{top - 10.0**-digits:.{digits}f}"
     return text
 
 

@@ -26,7 +26,7 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import RedirectResponse, Response
 
 from service.api.deps import AppState, State
-from service.api.errors import log_failure, store_unreachable
+from service.api.errors import log_failure, store_outage_reason, store_unreachable
 from service.api.methods import allowed_methods, fallback
 from service.api.schemas import KB_NAME_PATTERN
 from service.api.security import scopes_of
@@ -94,6 +94,7 @@ def _error(
     message: str,
     authorized: bool = False,
     offer: str | None = None,
+    logged: str | None = None,
 ) -> Response:
     """The error page. For a visitor with the read scope (``authorized``, or a token or
     ``FDT_PUBLIC_READ`` that grants it) its links keep the request's ``kb`` only when that
@@ -103,9 +104,11 @@ def _error(
     kept only existing names told a visitor without a token which names are taken. A 5xx page
     shows the request id (``X-Request-ID``) to quote. ``offer`` (``NoPageError``'s) names the
     pages it links to instead of the one asked for: ``"worlds"``, ``"decisions"``. A 5xx is
-    logged, one warning line, as the API's are (``log_failure``)."""
+    logged, one warning line, as the API's are (``log_failure``), with ``logged`` as its
+    reason when given (the store outage's cause, which the page does not show), else the
+    message."""
     if status >= 500:
-        log_failure(request, status, message)
+        log_failure(request, status, message if logged is None else logged)
     asked = request.query_params.get("kb")
     if authorized or _may_read(request, state):
         known = pages.kb_choices(state) if authorized or asked is not None else []
@@ -310,7 +313,9 @@ def serve(request: Request, state: AppState, build: Callable[[], Response]) -> R
     except Exception as exc:
         if not store_unreachable(exc):
             raise
-        return _error(request, state, 503, STORE_DOWN, authorized=True)
+        return _error(
+            request, state, 503, STORE_DOWN, authorized=True, logged=store_outage_reason(exc)
+        )
 
 
 def serve_page(

@@ -119,3 +119,39 @@ def test_a_decision_made_at_a_version_past_the_refused_event_is_shown_without_it
     # no link to that version's page, which this process cannot show (the refusal's 503)
     assert "version=20" not in r.text
     assert old.get("/ui/worlds/w0?version=20").status_code == 503
+
+
+def test_a_decision_whose_version_rebuilds_from_a_broken_snapshot_is_the_logged_503(
+    make_ui_client: Any, ui_kit: Any, caplog: Any
+) -> None:
+    """Only a version past a refused event is "not held here": a snapshot that cannot be read
+    (any refusal of the store's content) was shown so too, a 200 with every mark unknown and
+    nothing logged, where ``GET /rules/w0?version=N`` and the world page answer its 503."""
+    client = make_ui_client(sync_interval=3600, snapshot_every=2)
+    ui_kit.teach(client)
+    answer = client.post("/decide", json={"sensors": [0] * 6, "goal_angle": 35.0}).json()
+    version = answer["version"]
+    for angle in (1.0, 2.0, 3.0, 4.0):  # w0 moves on: the decision's version is a past one
+        body = {"percept": {"sensors": [0] * 6, "goal_angle": angle}, "action": "TFW"}
+        assert client.post("/learn", json={**body, "useful": True}).status_code == 200
+    client.app.state.fdt.registry.recorder.flush()
+    engine = create_engine(client.app.state.fdt.settings.database_url)
+    with engine.begin() as conn:
+        conn.execute(
+            text(
+                "UPDATE snapshots SET state = '{broken' "
+                "WHERE kb = 'default' AND world = 0 AND version <= :v"
+            ),
+            {"v": version},
+        )
+    engine.dispose()
+    assert client.get(f"/rules/w0?version={version}").status_code == 503
+    with caplog.at_level("WARNING", logger="fdt"):
+        r = client.get(f"/ui/decisions/{answer['decision_id']}")
+    assert r.status_code == 503, text_of(r.text)[-400:]
+    assert "cannot be read" in text_of(r.text)
+    assert 'id="version-not-held"' not in r.text
+    assert any(
+        ": 503 " in rec.getMessage() and "cannot be read" in rec.getMessage()
+        for rec in caplog.records
+    ), caplog.text

@@ -96,8 +96,8 @@ def test_a_decision_of_a_past_version_says_its_marks_are_unknown(
 def test_pages_that_need_the_store_say_what_still_works(
     outage: Any, caplog: pytest.LogCaptureFixture
 ) -> None:
-    """Each such 503 page is logged, one warning line, as the API's 5xx answers are (it was
-    not logged at all: nothing but the access line told an operator why)."""
+    """Each such 503 page is logged, one warning line with the outage's cause, as the API's
+    503 is (it was not logged at all: nothing but the access line told an operator why)."""
     client, _ = outage
     for url in ("/ui/worlds/w0?version=3", "/ui/worlds/w0/diff?from=3&to=19"):
         caplog.clear()
@@ -111,6 +111,8 @@ def test_pages_that_need_the_store_say_what_still_works(
             rec.getMessage() for rec in caplog.records if f"GET {path}: 503" in rec.getMessage()
         ]
         assert len(lines) == 1, caplog.text
+        assert "the store is unavailable: OperationalError" in lines[0]
+        assert "connection refused" in lines[0]  # the driver's message, as the API logs it
 
 
 def test_the_history_shows_an_event_this_release_cannot_read(
