@@ -335,10 +335,12 @@ class DecisionRecorder:
         ``retention``, the same setting on every replica) was trimmed since (other replicas'
         flushes numbered on after it) or, never written, is older than the newest ``retention``
         all the same: left out, as written again it would be the newest, pushing newer ones
-        out; counted as dropped unless PostgreSQL says that flush committed (stored, then
-        trimmed as any old decision). When it says the flush aborted, the batch is written
-        however far the others numbered on. Its answer changes only that: after a failover
-        the promoted standby may have given the id to a transaction of its own.
+        out; counted as dropped, even when PostgreSQL says that flush committed (stored, then
+        trimmed as any old decision, most likely): after a crash or a failover the server
+        hands out again the ids of transactions whose commit never reached its disk, and
+        "committed" may then be another transaction's. When it says the flush aborted, the
+        batch is written however far the others numbered on (an id is given again only when
+        its first transaction's commit was lost, so an aborted one never stored the batch).
         ``FLUSH_LOCK`` first: under READ COMMITTED the check saw a flush of ours still
         committing (the one whose acknowledgement was lost) as not stored, then the insert
         waited for it and failed on the unique index; and that flush's status is final then."""
@@ -364,7 +366,7 @@ class DecisionRecorder:
             said = None if xid is None else status[xid]
             if said == "aborted" or numbered.end > cutoff:
                 keep.append(r)
-            elif said != "committed":  # committed: stored, then trimmed, as any old decision
+            else:  # trimmed since, or never stored: counted either way (an over-count at worst)
                 dropped += r.count
         return keep, dropped
 

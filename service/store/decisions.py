@@ -178,9 +178,10 @@ def lock_flushes(conn: Connection) -> None:
 
 
 def transaction_id(conn: Connection) -> int | None:
-    """PostgreSQL: this transaction's id (``pg_current_xact_id()``, 64 bits: not reused by the
-    server, though a standby promoted by a failover may give again one it never saw), to ask
-    ``transaction_status`` later whether it committed; None on SQLite."""
+    """PostgreSQL: this transaction's id (``pg_current_xact_id()``, 64 bits, never wrapping;
+    but a server restarted after a crash, or a standby promoted by a failover, gives again the
+    ids of transactions whose commit it never saw), to ask ``transaction_status`` later whether
+    it committed; None on SQLite."""
     if conn.dialect.name != "postgresql":
         return None
     return int(conn.execute(text("SELECT pg_current_xact_id()::text")).scalar_one())

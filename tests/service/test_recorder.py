@@ -568,8 +568,9 @@ def test_a_batch_trimmed_by_another_replica_before_the_retry_is_not_written_agai
     """A's flush committed, its acknowledgement lost; B's flushes then pushed A's batch past
     the retention bound and trimmed it. A's retry found it not stored and inserted it as the
     newest, pushing out B's three oldest decisions. It is left out now, as the trim deleted it;
-    counted in ``dropped`` (never written, for all A knew) only where the store cannot tell
-    that the flush committed (SQLite; PostgreSQL's ``pg_xact_status`` tells)."""
+    counted in ``dropped`` (never written, for all A knew) also where PostgreSQL's
+    ``pg_xact_status`` says the flush committed: after a crash or a failover the server gives
+    again the ids of transactions whose commit it never saw, so "committed" may be another's."""
     replica_b = Database(database.settings)
     try:
         a = DecisionRecorder(database, retention=5)
@@ -581,8 +582,7 @@ def test_a_batch_trimmed_by_another_replica_before_the_retry_is_not_written_agai
         newer = [record(b, 1) for _ in range(5)]
         assert b.flush() == 5
         assert a.flush() == 0
-        # PostgreSQL says the flush committed: stored, then trimmed as any old decision
-        assert (a.pending(), a.dropped) == (0, 3 if database.is_sqlite else 0)
+        assert (a.pending(), a.dropped) == (0, 3)
         with replica_b.read() as conn:
             assert decisions.count_decisions(conn) == 5
             assert decisions.get_decision(conn, "default", trimmed.ids[0]) is None
