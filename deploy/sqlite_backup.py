@@ -19,6 +19,8 @@ way, moves the current database and its ``-wal``/``-shm`` files aside (never del
 puts the copy in their place; a stale ``-wal`` next to a restored file would corrupt it, hence
 the move. Whether the service has the database open is asked before and after the swap; it must
 stay stopped (the checks narrow the window in which it could start, they cannot close it).
+Run as root, the tool refuses to write in a folder another user can change
+(``refuse_shared_folder``): run it as that user, as docs/operations.md does.
 """
 
 from __future__ import annotations
@@ -38,6 +40,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 DEFAULT_DATABASE_URL = "sqlite:///./data/fdt.sqlite3"
+IMAGE_USER = (10001, 10001)
+"""The user and group the image runs as (Dockerfile), who owns its ``/data``."""
 SIDE_FILES = ("-wal", "-shm", "-journal")
 WAL_DMS_BYTE = 128
 """The byte of the ``-shm`` file on which every connection to a WAL database holds a shared
@@ -196,6 +200,69 @@ def read_only_wal_folder(path: Path, role: str) -> str:
     )
 
 
+def shared_folder(folder: Path) -> tuple[Path, os.stat_result] | None:
+    """The first folder of those holding ``folder`` (itself, or the nearest that exists, then
+    each one above it, as given and with links resolved) whose entries another user than root
+    can rename or remove: not root's, or writable by its group or others and not sticky; None if
+    there is none. A sticky folder of root's (``/tmp``) is fine: others may add entries there,
+    not rename or remove this run's."""
+    absolute = Path(os.path.abspath(folder))
+    for chain in (absolute, Path(os.path.realpath(absolute))):
+        for candidate in (chain, *chain.parents):
+            try:
+                found = os.stat(candidate)
+            except OSError:  # missing: the tool creates it, inside a folder checked next
+                continue
+            if not stat.S_ISDIR(found.st_mode):
+                continue
+            mode = found.st_mode
+            if found.st_uid != 0 or (mode & 0o022 and not mode & stat.S_ISVTX):
+                return candidate, found
+    return None
+
+
+def refuse_shared_folder(folder: Path, role: str, command: str) -> None:
+    """As root, BackupError if another user can change the entries of ``folder`` (that of the
+    file ``command`` writes, ``role``) or of one above it (``shared_folder``).
+
+    That user could swap the temporary copy for a link once it is made: SQLite (which opens by
+    path, and creates its journal beside it), the change of owner and mode, and the rename into
+    place then act on whatever file the link names, as root. Run as that user, the tool can do
+    no more than the user can."""
+    if not hasattr(os, "geteuid") or os.geteuid() != 0:
+        return
+    shared = shared_folder(folder)
+    if shared is None:
+        return
+    where, found = shared
+    mode = stat.S_IMODE(found.st_mode)
+    if found.st_uid != 0:
+        whose = f"belongs to user id {found.st_uid}"
+        owner = (found.st_uid, found.st_gid)
+        how = "exec" if command == "backup" else "run --rm --no-deps"  # restore: stopped
+        user = "" if owner == IMAGE_USER else f" --user {found.st_uid}:{found.st_gid}"
+        as_image = "" if user else ", the image's user"
+        remedy = (
+            "run the tool as that user: in Docker as docs/operations.md does, not as root "
+            f"(`docker compose {how}{user} api python deploy/sqlite_backup.py {command} …`"
+            f"{as_image}), else `setpriv "
+            f"--reuid={found.st_uid} --regid={found.st_gid} --clear-groups python "
+            f"deploy/sqlite_backup.py {command} …`"
+        )
+    else:
+        whose = f"is root's with mode {mode:04o}, writable by its group or others"
+        remedy = (
+            f"take those write bits off (`chmod go-w {str(where)!r}`), or run the tool as the "
+            "user the service runs as"
+        )
+    held_in = "" if where == Path(os.path.abspath(folder)) else f", which holds {str(folder)!r},"
+    raise BackupError(
+        f"folder {str(where)!r}{held_in} {whose}, and the tool runs as root: whoever can write "
+        f"it could swap the temporary copy of the {role} for a link to any file, which root "
+        f"would then change; {remedy}; nothing changed"
+    )
+
+
 NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
 CLOEXEC = getattr(os, "O_CLOEXEC", 0)
 NONBLOCK = getattr(os, "O_NONBLOCK", 0)
@@ -203,10 +270,26 @@ NONBLOCK = getattr(os, "O_NONBLOCK", 0)
 
 @dataclass
 class Claim:
-    """This run's hold on its temporary copy (``claimed``); ``keep``: leave the copy in place
-    when the run ends (the one restored copy of a restore stuck half-way)."""
+    """This run's hold on its temporary copy (``claimed``): ``fd``, the descriptor it was
+    created with (open until the run ends), and ``keep``: leave the copy in place when the run
+    ends (the one restored copy of a restore stuck half-way)."""
 
+    fd: int
+    created: os.stat_result
     keep: bool = False
+
+    def still_at(self, partial: Path) -> None:
+        """BackupError unless ``partial`` is still the file this run created, not a link or
+        another file put there since (checked just before it is renamed into place)."""
+        try:
+            same = os.path.samestat(os.fstat(self.fd), os.lstat(partial))
+        except FileNotFoundError:
+            same = False
+        if not same:
+            raise BackupError(
+                f"{str(partial)!r} was replaced by another process while this run wrote it; "
+                f"no other user should write folder {str(partial.parent)!r}; not moved into place"
+            )
 
 
 @contextmanager
@@ -242,7 +325,6 @@ def claimed(partial: Path, target: Path, role: str, other_run: str) -> Iterator[
         ) from exc
     lock = target.with_name(f".{target.name}.lock")
     lock_fd = hold(lock, role, other_run)
-    claim = Claim()
     try:
         # a killed run's: a hot -journal would be rolled into the copy
         for stale in (partial, *(partial.with_name(partial.name + s) for s in SIDE_FILES)):
@@ -264,16 +346,19 @@ def claimed(partial: Path, target: Path, role: str, other_run: str) -> Iterator[
             raise BackupError(
                 f"cannot write to folder {str(folder)!r} for the {role}: {cause(exc)}"
             ) from exc
-        created = os.fstat(fd)
-        os.close(fd)
+        # kept open until the run ends, for fchmod/fchown and the check before the rename; its
+        # close drops no lock of SQLite's: the copy's connection is closed by then
+        claim = Claim(fd, os.fstat(fd))
         try:
             yield claim
         finally:
             try:
-                if not claim.keep and os.path.samestat(created, os.lstat(partial)):
+                if not claim.keep and os.path.samestat(claim.created, os.lstat(partial)):
                     partial.unlink()
             except FileNotFoundError:  # renamed into place
                 pass
+            finally:
+                os.close(fd)
     finally:
         release(lock, lock_fd)
 
@@ -403,6 +488,7 @@ def copy_database(source: sqlite3.Connection, target: Path) -> tuple[str, dict[s
 
 def backup(database: Path, destination: Path, overwrite: bool = False) -> Report:
     """Write a consistent, checked copy of ``database`` to ``destination`` (service may run)."""
+    refuse_shared_folder(destination.parent, "backup file", "backup")
     if destination.is_dir():
         raise BackupError(f"backup file {str(destination)!r} is a folder; name a file in it")
     if destination.exists() and not overwrite:
@@ -412,7 +498,9 @@ def backup(database: Path, destination: Path, overwrite: bool = False) -> Report
     partial = destination.with_name(f".{destination.name}.partial")
     with (
         closing(open_existing(database, "database")) as source,
-        claimed(partial, destination, "backup file", f"another backup to {str(destination)!r}"),
+        claimed(
+            partial, destination, "backup file", f"another backup to {str(destination)!r}"
+        ) as claim,
     ):
         try:
             verdict, tables = copy_database(source, partial)
@@ -424,6 +512,7 @@ def backup(database: Path, destination: Path, overwrite: bool = False) -> Report
             ) from exc
         if verdict != "ok":
             raise BackupError(f"the copy of {str(database)!r} failed integrity_check: {verdict}")
+        claim.still_at(partial)
         os.replace(partial, destination)
         fsync_path(destination.parent)
     return Report(
@@ -549,40 +638,39 @@ def held(shm: Path, database: Path) -> bool:
         os.close(fd)
 
 
-def take_over_ownership(copy: Path, database: Path) -> None:
-    """Give ``copy`` the permission bits of the ``database`` it replaces and, run as root, its
-    owner (for a new database, the owner of its folder): a restore run with ``sudo`` left a
-    root-owned ``0644`` file that the service's user cannot write, so the service's start was
-    refused. BackupError where the file would end up another user's than the service's: root
-    that may not change owners, or a restore by another user than the database's owner that
-    leaves it no access through the file's group or other bits."""
+def take_over_ownership(claim: Claim, database: Path) -> None:
+    """Give the restored copy (``claim``'s file, changed through its descriptor, not its path)
+    the permission bits of the ``database`` it replaces and, run as root, its owner: a restore
+    run with ``sudo`` left a root-owned ``0644`` file that the service's user could not write,
+    so the service's start was refused. Root runs only in folders of root's
+    (``refuse_shared_folder``), so a new database stays root's, as that folder's files are.
+    BackupError where the file would end up another user's than the service's: root that may
+    not change owners, or a restore by another user than the database's owner that leaves it
+    no access through the file's group or other bits."""
     try:
         old = database.stat()
     except FileNotFoundError:
-        old = None
-    euid = os.geteuid() if hasattr(os, "geteuid") else None
-    if old is not None:
-        os.chmod(copy, stat.S_IMODE(old.st_mode))
-    if euid is None:
-        return
-    if euid == 0:
-        owner = old if old is not None else database.parent.stat()
-        whose = "of the database it replaces" if old is not None else "of its folder"
-        try:
-            os.chown(copy, owner.st_uid, owner.st_gid)
-        except PermissionError as exc:
-            raise BackupError(
-                f"cannot give the restored copy of {str(database)!r} the owner {whose} (user id "
-                f"{owner.st_uid}, group id {owner.st_gid}): {exc.strerror}; the tool runs as "
-                "root without the right to change owners (a user namespace, an NFS root_squash, "
-                "a dropped CAP_CHOWN); run it as that user; not restored"
-            ) from exc
-        return
-    if old is None or old.st_uid == euid:
         return
     mode = stat.S_IMODE(old.st_mode)
+    if not hasattr(os, "geteuid"):  # not POSIX (no fchmod before Python 3.13): no owners
+        return
+    os.fchmod(claim.fd, mode)
+    euid = os.geteuid()
+    if euid == 0:
+        try:
+            os.fchown(claim.fd, old.st_uid, old.st_gid)
+        except PermissionError as exc:
+            raise BackupError(
+                f"cannot give the restored copy of {str(database)!r} the owner of the database "
+                f"it replaces (user id {old.st_uid}, group id {old.st_gid}): {exc.strerror}; "
+                "the tool runs as root without the right to change owners (a user namespace, "
+                "an NFS root_squash, a dropped CAP_CHOWN); run it as that user; not restored"
+            ) from exc
+        return
+    if old.st_uid == euid:
+        return
     try:  # the owner may give its file any group it is a member of
-        os.chown(copy, -1, old.st_gid)
+        os.fchown(claim.fd, -1, old.st_gid)
         same_group = True
     except PermissionError:
         same_group = False
@@ -596,8 +684,8 @@ def take_over_ownership(copy: Path, database: Path) -> None:
     raise BackupError(
         f"database {str(database)!r} belongs to user id {old.st_uid} (the service's?) with mode "
         f"{mode:04o}; restored by this user (id {euid}) it would belong to {euid}, and user id "
-        f"{old.st_uid} could no longer read and write it; run the tool as user id {old.st_uid} "
-        "or as root; not restored"
+        f"{old.st_uid} could no longer read and write it; run the tool as user id {old.st_uid}; "
+        "not restored"
     )
 
 
@@ -611,29 +699,51 @@ def refuse_in_use(database: Path) -> None:
 
 def refuse_opened_during_swap(database: Path, moved: Sequence[str]) -> None:
     """BackupError if another process holds the ``-shm`` moved aside or a new one next to the
-    restored ``database``: a service started between the last ``refuse_in_use`` and the swap
-    goes on writing to the files moved aside (and answering ``/learn`` with 200)."""
-    shms = [Path(name) for name in moved if name.endswith("-shm")]
-    shms.append(database.with_name(database.name + "-shm"))
-    busy = []
-    for shm in shms:
+    restored ``database``, said after the swap, so the message says what is in place.
+
+    Any process with the database open holds its ``-shm``: a service started between the last
+    ``refuse_in_use`` and the swap, which goes on writing to the files moved aside (and
+    answering ``/learn`` with 200), but also a cron ``backup`` or a ``verify`` (both open it
+    read-write). Holding only the files moved aside, that process cannot reach the restored
+    copy, which is in place and intact: stopping it is enough. One holding the new ``-shm`` has
+    the restored file itself open (a service that found no database during the swap may have
+    created one, and its ``-wal`` is next to the copy now): restore again once it is stopped."""
+    aside = [Path(name) for name in moved if name.endswith("-shm")]
+    new = database.with_name(database.name + "-shm")
+    busy: list[str] = []
+    on_new = False
+    for shm in (*aside, new):
         try:
             if held(shm, database):
-                busy.append(str(shm))
+                busy.append(repr(str(shm)))
+                on_new = on_new or shm == new
         except BackupError:  # one this user cannot open was made by another since the check
-            busy.append(f"{shm} (perhaps: this user cannot open it to ask)")
-    if busy:
+            busy.append(f"{str(shm)!r} (perhaps: this user cannot open it to ask)")
+            on_new = on_new or shm == new
+    if not busy:
+        return
+    opened = (
+        "another process (the service, a backup or a verify?) opened the database during the "
+        f"restore (it holds {', '.join(busy)}); "
+    )
+    aside_files = f"the files moved aside are {', '.join(map(repr, moved))}"
+    if on_new:
         raise BackupError(
-            "the service opened the database during the restore; stop it and restore again "
-            f"(held open by another process: {', '.join(map(repr, busy))}; the restored copy is "
-            f"in place at {str(database)!r}, the files moved aside are "
-            f"{', '.join(map(repr, moved))})"
+            opened + f"the restored copy, intact when it was put in place at {str(database)!r}, "
+            f"is open in that process, which may have written next to it; {aside_files}; stop "
+            "that process and restore again"
         )
+    raise BackupError(
+        opened + f"the restored copy is in place at {str(database)!r} and intact, and only the "
+        f"files moved aside are held ({aside_files}): stopping that process is enough (what it "
+        "wrote since went to the files moved aside)"
+    )
 
 
 def restore(backup_file: Path, database: Path) -> Report:
     """Replace ``database`` by a checked copy of ``backup_file``; the service must be stopped
     (refused while another process has the database open)."""
+    refuse_shared_folder(database.parent, "database", "restore")
     if backup_file.resolve() == database.resolve():
         raise BackupError("backup file and database are the same file")
     if database.is_dir():
@@ -668,9 +778,10 @@ def restore(backup_file: Path, database: Path) -> Report:
         verdict, tables = copy_database(source, partial)
         if verdict != "ok":
             raise BackupError(f"the restored copy failed integrity_check: {verdict}")
-        take_over_ownership(partial, database)
+        take_over_ownership(claim, database)
         # again: checking and copying a large backup takes minutes, time to start the service
         refuse_in_use(database)
+        claim.still_at(partial)
         try:
             stamp = free_stamp(database, time.strftime("%Y%m%dT%H%M%S"))
             moved = swap_in(partial, database, stamp)

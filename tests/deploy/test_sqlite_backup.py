@@ -1265,12 +1265,13 @@ def test_a_service_started_just_before_the_swap_fails_the_restore(tmp_path: Path
         for p in tmp_path.glob("fdt.sqlite3.pre-restore-*")
         if not p.name.endswith(("-wal", "-shm"))
     )
-    assert err.startswith(
-        "restore failed: the service opened the database during the restore; stop it and "
-        f"restore again (held open by another process: '{aside}-shm'; "
-    ), err
-    assert f"the restored copy is in place at '{live}'" in err
-    assert err.count("\n") == 1
+    assert err == (
+        "restore failed: another process (the service, a backup or a verify?) opened the "
+        f"database during the restore (it holds '{aside}-shm'); the restored copy is in place "
+        f"at '{live}' and intact, and only the files moved aside are held (the files moved "
+        f"aside are '{aside}', '{aside}-wal', '{aside}-shm'): stopping that process is enough "
+        "(what it wrote since went to the files moved aside)\n"
+    )
     assert assert_consistent(aside) == 9
     assert assert_consistent(live) == 4
 
@@ -1334,8 +1335,8 @@ def test_a_restore_by_another_user_than_the_databases_owner(
         assert line == (
             f"restore failed: database '{live}' belongs to user id 10001 (the service's?) with "
             f"mode {mode:04o}; restored by this user (id 65534) it would belong to 65534, and "
-            "user id 10001 could no longer read and write it; run the tool as user id 10001 or "
-            "as root; not restored"
+            "user id 10001 could no longer read and write it; run the tool as user id 10001; "
+            "not restored"
         )
         assert sorted(p.name for p in folder.iterdir()) == ["fdt.sqlite3"]
         assert live.stat().st_uid == 10001
@@ -1349,18 +1350,249 @@ def test_a_restore_by_another_user_than_the_databases_owner(
         assert assert_consistent(live) == 3
 
 
-def test_a_new_database_restored_by_root_belongs_to_its_folders_owner(tmp_path: Path) -> None:
-    """Root restoring into an empty volume (no database yet) left a root-owned file the
-    service's user could not write."""
+def needs_root() -> None:
     if not hasattr(os, "geteuid") or os.geteuid() != 0:
-        pytest.skip("only root can give a file to another user")
-    backup_file = tmp_path / "b.sqlite3"
-    make_database(backup_file, rows=3)
+        pytest.skip("only root is refused a folder another user can write")
+
+
+SWAPPED = """
+import os, runpy, sys
+victim = sys.argv.pop(1)
+real_fsync = os.fsync
+def fsync(fd):
+    real_fsync(fd)
+    name = os.readlink(f"/proc/self/fd/{fd}")
+    if name.endswith((".partial", ".restoring")):
+        # what a user who can write the folder does once the copy is written: a link in its place
+        os.rename(name, name + ".moved")
+        os.symlink(victim, name)
+os.fsync = fsync
+sys.argv = sys.argv[1:]
+runpy.run_path(sys.argv[0], run_name="__main__")
+"""
+
+
+def swapped_run(victim: Path, *args: str) -> subprocess.CompletedProcess[str]:
+    """The tool run with ``args``, its temporary copy swapped for a link to ``victim`` once it
+    is written and flushed."""
+    return subprocess.run(
+        [sys.executable, "-c", SWAPPED, str(victim), str(SCRIPT), *args],
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=120,
+    )
+
+
+def root_secret(path: Path) -> Path:
+    path.write_bytes(b"root's own\n")
+    path.chmod(0o600)
+    return path
+
+
+def assert_untouched(secret: Path) -> None:
+    found = secret.stat()
+    assert secret.read_bytes() == b"root's own\n"
+    assert (found.st_uid, found.st_gid, found.st_mode & 0o7777) == (0, 0, 0o600)
+
+
+@pytest.mark.skipif(not Path("/proc/self/fd").is_dir(), reason="names fds by /proc/self/fd")
+@pytest.mark.parametrize("command", ["backup", "restore"])
+def test_root_refuses_a_folder_of_another_user_before_that_user_can_swap_its_copy(
+    tmp_path: Path, command: str
+) -> None:
+    """A user who can write the folder swapped the temporary copy for a link to a root-owned
+    ``0600`` file once it was made: root's restore said ``integrity ok``, the file became the
+    database's owner's and the database a link to it; root's backup wrote the copy into it."""
+    needs_root()
+    secret = root_secret(tmp_path / "secret")
     folder = tmp_path / "data"
     folder.mkdir()
-    os.chown(folder, 10001, 10002)
+    os.chown(folder, 10001, 10001)
+    other = tmp_path / "fdt.sqlite3"
+    make_database(other, rows=3)
     live = folder / "fdt.sqlite3"
-    done = run_tool("restore", str(backup_file), database=live)
-    assert done.returncode == 0, done.stderr
-    assert (live.stat().st_uid, live.stat().st_gid) == (10001, 10002)
-    assert assert_consistent(live) == 3
+    if command == "restore":
+        make_database(live, rows=9)
+        os.chown(live, 10001, 10001)
+        args = ("--database", str(live), "restore", str(other))
+        how, role = "run --rm --no-deps", "database"
+    else:
+        args = ("--database", str(other), "backup", str(folder / "b.sqlite3"))
+        how, role = "exec", "backup file"
+    line = assert_one_line_refusal(swapped_run(secret, *args), command)
+    assert line == (
+        f"{command} failed: folder '{folder}' belongs to user id 10001, and the tool runs as "
+        f"root: whoever can write it could swap the temporary copy of the {role} for a link to "
+        "any file, which root would then change; run the tool as that user: in Docker as "
+        f"docs/operations.md does, not as root (`docker compose {how} api python "
+        f"deploy/sqlite_backup.py {command} …`, the image's user), else `setpriv --reuid=10001 "
+        f"--regid=10001 --clear-groups python deploy/sqlite_backup.py {command} …`; nothing "
+        "changed"
+    )
+    assert_untouched(secret)
+    if command == "restore":
+        assert sorted(p.name for p in folder.iterdir()) == ["fdt.sqlite3"]
+        assert not live.is_symlink()
+        assert assert_consistent(live) == 9
+    else:
+        assert list(folder.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    ("owner", "mode", "refused"),
+    [
+        (0, 0o755, False),
+        (0, 0o1777, False),  # /tmp: others cannot rename or remove root's entries
+        (0, 0o775, True),
+        (0, 0o757, True),
+        (10001, 0o1755, True),
+    ],
+)
+def test_which_folders_root_writes_in(tmp_path: Path, owner: int, mode: int, refused: bool) -> None:
+    needs_root()
+    source = tmp_path / "fdt.sqlite3"
+    make_database(source, rows=3)
+    folder = tmp_path / "out"
+    folder.mkdir()
+    os.chown(folder, owner, owner)
+    folder.chmod(mode)
+    done = run_tool("backup", str(folder / "b.sqlite3"), database=source)
+    if not refused:
+        assert done.returncode == 0, done.stderr
+        assert assert_consistent(folder / "b.sqlite3") == 3
+        return
+    line = assert_one_line_refusal(done, "backup")
+    if owner == 0:
+        assert line.startswith(
+            f"backup failed: folder '{folder}' is root's with mode {mode:04o}, writable by its "
+            "group or others, and the tool runs as root: "
+        ), line
+        assert line.endswith(
+            f"take those write bits off (`chmod go-w '{folder}'`), or run the tool as the user "
+            "the service runs as; nothing changed"
+        ), line
+    else:
+        assert line.startswith(f"backup failed: folder '{folder}' belongs to user id 10001, "), line
+    assert list(folder.iterdir()) == []
+
+
+@pytest.mark.parametrize("made", [True, False])
+def test_root_refuses_a_folder_inside_one_of_another_user(tmp_path: Path, made: bool) -> None:
+    """Whoever can rename the entries of a folder above can put a link in place of the folder
+    written in, or of one the tool creates there."""
+    needs_root()
+    source = tmp_path / "fdt.sqlite3"
+    make_database(source, rows=3)
+    theirs = tmp_path / "theirs"
+    theirs.mkdir()
+    os.chown(theirs, 10001, 10002)
+    folder = theirs / "backups" / "daily"
+    if made:
+        folder.mkdir(parents=True)  # root's, 0755
+    target = folder / "b.sqlite3"
+    line = assert_one_line_refusal(run_tool("backup", str(target), database=source), "backup")
+    assert line.startswith(
+        f"backup failed: folder '{theirs}', which holds '{folder}', belongs to user id 10001, "
+    ), line
+    assert "--user 10001:10002 api python deploy/sqlite_backup.py backup …`" in line
+    assert "`setpriv --reuid=10001 --regid=10002 --clear-groups python" in line
+    assert [p.name for p in theirs.iterdir()] == (["backups"] if made else [])
+    assert not target.exists()
+
+
+@pytest.mark.skipif(not Path("/proc/self/fd").is_dir(), reason="names fds by /proc/self/fd")
+@pytest.mark.parametrize("command", ["backup", "restore"])
+def test_a_copy_swapped_for_a_link_is_not_moved_into_place(tmp_path: Path, command: str) -> None:
+    """In a folder only root writes, a copy swapped for a link all the same (by root itself,
+    here): the owner and mode were set through the link, by path, and the link renamed into
+    place; now through the copy's own descriptor, and the rename is refused."""
+    needs_root()
+    secret = root_secret(tmp_path / "secret")
+    other = tmp_path / "fdt.sqlite3"
+    make_database(other, rows=3)
+    folder = tmp_path / "data"
+    folder.mkdir()
+    live = folder / "fdt.sqlite3"
+    if command == "restore":
+        make_database(live, rows=9)
+        os.chown(live, 10001, 10001)
+        live.chmod(0o640)
+        args: tuple[str, ...] = ("--database", str(live), "restore", str(other))
+        partial, written = folder / ".fdt.sqlite3.restoring", live
+    else:
+        args = ("--database", str(other), "backup", str(folder / "b.sqlite3"))
+        partial, written = folder / ".b.sqlite3.partial", folder / "b.sqlite3"
+    line = assert_one_line_refusal(swapped_run(secret, *args), command)
+    assert line == (
+        f"{command} failed: '{partial}' was replaced by another process while this run wrote "
+        f"it; no other user should write folder '{folder}'; not moved into place"
+    )
+    assert_untouched(secret)
+    if command == "restore":
+        assert not live.is_symlink()
+        assert assert_consistent(live) == 9
+        moved = Path(f"{partial}.moved").stat()  # the file the tool created, changed by its fd
+        assert (moved.st_uid, moved.st_mode & 0o777) == (10001, 0o640)
+    else:
+        assert not written.exists()
+    assert not list(folder.glob("*.pre-restore-*"))
+
+
+def test_a_restored_database_opened_in_the_swap_is_said_to_need_a_new_restore(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A process holding the new ``-shm`` has the restored file itself open (a service that
+    found no database mid-swap creates one, and its ``-wal`` is next to the copy)."""
+    tool = load_tool_module()
+    backup_file, current = restore_case(tmp_path)
+    new_shm = current.with_name(current.name + "-shm")
+    swapped = functools.partial(tmp_path.glob, "fdt.sqlite3.pre-restore-*")
+    monkeypatch.setattr(tool, "held", lambda shm, _: shm == new_shm and any(swapped()))
+    with pytest.raises(tool.BackupError) as refused:
+        tool.restore(backup_file, current)
+    message = str(refused.value)
+    assert message.startswith(
+        "another process (the service, a backup or a verify?) opened the database during the "
+        f"restore (it holds '{new_shm}'); the restored copy, intact when it was put in place at "
+        f"'{current}', is open in that process, which may have written next to it; "
+    ), message
+    assert message.endswith("; stop that process and restore again"), message
+    assert assert_consistent(current) == 10
+
+
+def test_a_run_whose_lock_file_was_removed_before_it_locked_it_asks_for_the_new_one(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A run that opened the lock file just before the run holding it removed it (``release``)
+    and ended, then locked it, held a lock on a file no longer there, while a third run held
+    the new one: both wrote the same temporary copy. ``hold`` asks again after ``flock``."""
+    tool = load_tool_module()
+    source = tmp_path / "fdt.sqlite3"
+    make_database(source, rows=3)
+    target = tmp_path / "b.sqlite3"
+    lock = tmp_path / ".b.sqlite3.lock"
+    first = tool.hold(lock, "backup file", "another backup")
+    third: list[int] = []
+    real_open_lock = tool.open_lock
+
+    def open_lock(path: Path, role: str) -> tuple[int, bool]:
+        opened = real_open_lock(path, role)
+        if not third:
+            # between this run's open and its flock: the first run ends, a third one starts
+            tool.release(lock, first)
+            third.append(real_open_lock(path, role)[0])
+            tool.fcntl.flock(third[0], tool.fcntl.LOCK_EX | tool.fcntl.LOCK_NB)
+        return opened
+
+    monkeypatch.setattr(tool, "open_lock", open_lock)
+    try:
+        status = tool.main(["--database", str(source), "backup", str(target)])
+    finally:
+        os.close(third[0])
+    assert status == 1
+    assert capsys.readouterr().err == (
+        f"backup failed: another backup to '{target}' is running (it holds '{lock}'); wait for "
+        "it to end\n"
+    )
+    assert not target.exists()
