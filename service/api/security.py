@@ -87,8 +87,11 @@ def check_scope(request: Request, settings: Settings, scope: Scope) -> bool:
     if not tokens:
         return False
     given, why = _token_of(request)
-    if given is None and scope == "read" and settings.public_read:
-        return True  # a token presented is still checked: a wrong one is a client's mistake
+    if given is None and why == MISSING and scope == "read" and settings.public_read:
+        # an Authorization header presented is still checked, a wrong or malformed one (no
+        # Bearer scheme, an empty token) a client's mistake: it read as anonymous, and a
+        # robot's /decide with a robot_id as "needs a bearer token" though it sent one
+        return True
     granted = None if given is None else scopes_of(settings, given)
     if granted is None:
         raise HTTPException(401, detail=why, headers={"WWW-Authenticate": "Bearer"})

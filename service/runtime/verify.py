@@ -40,7 +40,7 @@ from service.runtime.errors import StartupRefusedError
 from service.runtime.registry import Registry
 from service.settings import Settings, settings_or_exit
 from service.store.db import Database, StoreAccessError
-from service.store.migrate import MigrationsNotFoundError, store_problem
+from service.store.migrate import MIGRATE_HINT, MigrationsNotFoundError, store_problem
 
 EXIT_INVALID = 2
 """An invalid environment or a store this release must not serve (``store_problem``)."""
@@ -86,6 +86,10 @@ class Loaded:
         return f"{events}; {worlds} loaded from a snapshot, each rebuilt from its log and compared"
 
 
+VERIFY_MIGRATE_HINT = "run alembic upgrade head first (this check migrates nothing)"
+"""What ``verify`` says of a schema behind the head, instead of the service's ``MIGRATE_HINT``."""
+
+
 def verify_store(settings: Settings) -> Loaded:
     """Load every knowledge base of ``settings``' store as a service process's start does and
     say what was loaded; ``StoreProblemError`` for a store this release must not serve,
@@ -96,7 +100,9 @@ def verify_store(settings: Settings) -> Loaded:
         with db.engine.connect() as conn:
             problem = store_problem(conn)
         if problem is not None:
-            raise StoreProblemError(problem)
+            # verify migrates nothing, whatever FDT_AUTO_MIGRATE says: the service's hint
+            # "(or FDT_AUTO_MIGRATE=true)" would not make this check pass
+            raise StoreProblemError(problem.replace(MIGRATE_HINT, VERIFY_MIGRATE_HINT))
         registry = Registry(db, quiet)
         registry.pruner.stop(0.0)  # queue no prune decision: only the loading is checked
         registry.start()

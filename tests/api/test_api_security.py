@@ -74,6 +74,18 @@ def test_public_reads_still_check_a_presented_token(make_client: Any, bodies: An
     assert public.get("/rules/w0", headers=auth("bad")).headers["www-authenticate"] == "Bearer"
 
 
+@pytest.mark.parametrize("header", ["Token reader", "Basic abc", "reader", "Bearer", "Bearer  "])
+def test_public_reads_check_a_malformed_authorization_too(make_client: Any, header: str) -> None:
+    """A header that is no ``Bearer`` token (another scheme, the token alone, none after the
+    scheme) read as no token at all under FDT_PUBLIC_READ: a robot sending its token so was
+    anonymous, its decisions unrecorded, its ``robot_id`` refused as needing a token."""
+    public = make_client(tokens=TOKENS, public_read=True)
+    r = public.get("/worlds", headers={"Authorization": header})
+    assert r.status_code == 401, r.text
+    assert r.headers["www-authenticate"] == "Bearer"
+    assert public.get("/worlds", headers={"Authorization": ""}).status_code == 200  # none
+
+
 @pytest.mark.parametrize(
     ("path", "raw"),
     [

@@ -208,16 +208,20 @@ def test_a_kb_no_release_could_build_is_named_and_the_store_would_start(
 def test_a_schema_behind_the_head_exits_2_as_the_app_does(
     sqlite_url: str, env: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    """The hint is not the app's "(or FDT_AUTO_MIGRATE=true)": this check migrates nothing,
+    whatever the setting, and it said so with the setting already true."""
     upgrade_to_head(sqlite_url)
     downgrade_to(sqlite_url, "0002")
     env.setenv("FDT_DATABASE_URL", sqlite_url)
-    assert main([]) == EXIT_INVALID == 2
-    assert capsys.readouterr().err == (
-        f"fdt: schema at 0002, head is {head_revision()}: run alembic upgrade head "
-        "(or FDT_AUTO_MIGRATE=true)\n"
+    said = (
+        f"fdt: schema at 0002, head is {head_revision()}: run alembic upgrade head first "
+        "(this check migrates nothing)\n"
     )
+    assert main([]) == EXIT_INVALID == 2
+    assert capsys.readouterr().err == said
     env.setenv("FDT_AUTO_MIGRATE", "true")  # a check: it migrates nothing, whatever the setting
     assert main([]) == EXIT_INVALID
+    assert capsys.readouterr().err == said
     engine = create_engine(sqlite_url)
     with engine.connect() as conn:
         assert conn.execute(text("SELECT version_num FROM alembic_version")).scalar() == "0002"
