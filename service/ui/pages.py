@@ -487,6 +487,8 @@ def not_held(read: Callable[[], T], unheld: list[str]) -> T | None:
             raise
         why = str(exc.detail)
     except (WorldRefusedError, EventRefusedError) as exc:
+        if isinstance(exc, WorldRefusedError) and exc.seq is None:
+            raise  # a long catch-up's snapshot that cannot be read, wrapped: no event refused
         why = str(exc)
     if why not in unheld:
         unheld.append(why)

@@ -155,3 +155,37 @@ def test_a_decision_whose_version_rebuilds_from_a_broken_snapshot_is_the_logged_
         ": 503 " in rec.getMessage() and "cannot be read" in rec.getMessage()
         for rec in caplog.records
     ), caplog.text
+
+
+def test_a_decision_past_a_long_tail_whose_snapshot_cannot_be_read_is_the_503(
+    make_ui_client: Any, ui_kit: Any
+) -> None:
+    """A long catch-up (past 64 events) reads the newest snapshot, and one that cannot be read
+    comes out of it wrapped as a world's refusal (``WorldRefusedError``) naming no event: the
+    decision's page took it for a version past a refused event, "not held here", a 200."""
+    old = make_ui_client(sync_interval=3600)  # the test runs the poll itself
+    ui_kit.teach(old)
+    new = make_ui_client(sync_interval=3600, snapshot_every=10)
+    experiences = [
+        {"percept": {"sensors": [0] * 6, "goal_angle": float(a)}, "action": "TFW", "useful": True}
+        for a in range(70)
+    ]
+    assert new.post("/learn", json=experiences).status_code == 200
+    assert new.post("/worlds/w0/rollback", json={"to_version": 19}).status_code == 200
+    answer = new.post("/decide", json={"sensors": [0] * 6, "goal_angle": 35.0}).json()
+    assert answer["version"] > 19 + 64
+    new.app.state.fdt.registry.recorder.flush()
+    engine = create_engine(old.app.state.fdt.settings.database_url)
+    with engine.begin() as conn:
+        conn.execute(
+            text(
+                "UPDATE snapshots SET state = '{broken' "
+                "WHERE kb = 'default' AND world = 0 AND version > 19"
+            )
+        )
+    engine.dispose()
+    old.app.state.fdt.registry.sync()
+    r = old.get(f"/ui/decisions/{answer['decision_id']}")
+    assert r.status_code == 503, text_of(r.text)[-400:]
+    assert "cannot be read" in text_of(r.text)
+    assert 'id="version-not-held"' not in r.text
