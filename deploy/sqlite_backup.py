@@ -20,7 +20,7 @@ puts the copy in their place; a stale ``-wal`` next to a restored file would cor
 the move. Whether the service has the database open is asked before and after the swap; it must
 stay stopped (the checks narrow the window in which it could start, they cannot close it).
 Run as root, the tool refuses to write in a folder another user can change
-(``refuse_shared_folder``): run it as that user, as docs/operations.md does.
+(``checked``): run it as that user, as docs/operations.md does.
 """
 
 from __future__ import annotations
@@ -29,6 +29,7 @@ import argparse
 import errno
 import json
 import os
+import shlex
 import sqlite3
 import stat
 import sys
@@ -200,54 +201,179 @@ def read_only_wal_folder(path: Path, role: str) -> str:
     )
 
 
-def shared_folder(folder: Path) -> tuple[Path, os.stat_result] | None:
-    """The first folder of those holding ``folder`` (itself, or the nearest that exists, then
-    each one above it, as given and with links resolved) whose entries another user than root
-    can rename or remove: not root's, or writable by its group or others and not sticky; None if
-    there is none. A sticky folder of root's (``/tmp``) is fine: others may add entries there,
-    not rename or remove this run's."""
-    absolute = Path(os.path.abspath(folder))
-    for chain in (absolute, Path(os.path.realpath(absolute))):
-        for candidate in (chain, *chain.parents):
-            try:
-                found = os.stat(candidate)
-            except OSError:  # missing: the tool creates it, inside a folder checked next
-                continue
-            if not stat.S_ISDIR(found.st_mode):
-                continue
-            mode = found.st_mode
-            if found.st_uid != 0 or (mode & 0o022 and not mode & stat.S_ISVTX):
-                return candidate, found
+MAX_LINKS = 40
+"""Symbolic links followed in one path at most, as Linux does (path_resolution(7))."""
+
+
+@dataclass(frozen=True)
+class Resolved:
+    """A path resolved once (``resolve``), and what decided its resolved form: ``folders``,
+    every folder in which a name was looked up (that of each link followed too), nearest last;
+    ``entries``, each link followed and, unless its name was kept, the final file, with the
+    ``lstat`` of each."""
+
+    path: Path
+    folders: tuple[Path, ...]
+    entries: tuple[tuple[Path, os.stat_result], ...]
+
+
+def resolve(path: Path, *, keep_name: bool = False) -> Resolved:
+    """``path`` resolved as ``os.path.realpath`` does (every link, nested ones too; a missing
+    part kept as it is), the one form every later step uses; ``keep_name``: only its folder, for
+    a file written whose name is replaced, not followed (the backup file).
+
+    Walking the path as given and its resolved form missed a folder holding a link reached
+    through another link, which is in neither: its owner could point the link elsewhere."""
+    pending = list(Path(os.path.join(os.getcwd(), path)).parts[1:])
+    name = pending.pop() if keep_name and pending else None
+    current = Path("/")
+    folders: list[Path] = []
+    entries: list[tuple[Path, os.stat_result]] = []
+    links = 0
+    while pending:
+        part = pending.pop(0)
+        if part in ("", "."):
+            continue
+        if part == "..":
+            current = current.parent
+            continue
+        candidate = current / part
+        folders.append(current)
+        try:
+            found = os.lstat(candidate)
+        except OSError:  # missing (or through a file): kept, and said by the step that needs it
+            current = candidate
+            continue
+        if not stat.S_ISLNK(found.st_mode):
+            current = candidate
+            if not pending and not keep_name:
+                entries.append((candidate, found))
+            continue
+        links += 1
+        if links > MAX_LINKS:
+            raise BackupError(f"{str(path)!r}: too many levels of symbolic links")
+        entries.append((candidate, found))
+        target = Path(os.readlink(candidate))
+        if target.is_absolute():
+            current = Path("/")
+        pending[:0] = target.parts[1:] if target.is_absolute() else target.parts
+    if name is not None:
+        folders.append(current)
+        current = current / name
+    return Resolved(current, tuple(dict.fromkeys(folders)), tuple(entries))
+
+
+def others_can_change(found: os.stat_result) -> bool:
+    """Whether another user than root can rename or remove the entries of the folder ``found``:
+    not root's, or writable by its group or others and not sticky."""
+    mode = found.st_mode
+    return found.st_uid != 0 or bool(mode & 0o022 and not mode & stat.S_ISVTX)
+
+
+def shared_folder(folders: Sequence[Path]) -> tuple[Path, os.stat_result] | None:
+    """The nearest of ``folders`` (``Resolved.folders``) whose entries another user than root
+    can change (``others_can_change``); None if there is none. A sticky folder of root's
+    (``/tmp``) is fine: others may add entries there, not rename or remove root's."""
+    for candidate in reversed(folders):
+        try:
+            found = os.stat(candidate)
+        except OSError:  # missing: the tool creates it, inside a folder checked next
+            continue
+        if stat.S_ISDIR(found.st_mode) and others_can_change(found):
+            return candidate, found
     return None
 
 
-def refuse_shared_folder(folder: Path, role: str, command: str) -> None:
-    """As root, BackupError if another user can change the entries of ``folder`` (that of the
-    file ``command`` writes, ``role``) or of one above it (``shared_folder``).
+def tool_command(command: str) -> str:
+    """This tool's command line for ``command``, runnable from any folder where there is no
+    ``python``: this interpreter and this file, by their absolute paths."""
+    return f"{shlex.quote(sys.executable)} {shlex.quote(os.path.abspath(__file__))} {command}"
 
-    That user could swap the temporary copy for a link once it is made: SQLite (which opens by
-    path, and creates its journal beside it), the change of owner and mode, and the rename into
-    place then act on whatever file the link names, as root. Run as that user, the tool can do
-    no more than the user can."""
+
+def run_as_owner(uid: int, gid: int, command: str) -> str:
+    """The advice to run the tool as user ``uid`` (group ``gid``) instead of root."""
+    how = "run --rm --no-deps" if command == "restore" else "exec"  # restore: stopped
+    user = "" if (uid, gid) == IMAGE_USER else f" --user {uid}:{gid}"
+    as_image = "" if user else ", the image's user"
+    return (
+        "run the tool as that user: in Docker as docs/operations.md does, not as root "
+        f"(`docker compose {how}{user} api python deploy/sqlite_backup.py {command} …`"
+        f"{as_image}), else `setpriv --reuid={uid} --regid={gid} --clear-groups "
+        f"{tool_command(command)} …`"
+    )
+
+
+def checked(
+    path: Path,
+    role: str,
+    command: str,
+    *,
+    reads: bool = False,
+    keep_name: bool = False,
+    database: bool = False,
+) -> Path:
+    """``path`` resolved once (``resolve``); as root, BackupError first if another user can
+    change what it names: the entries of a folder looked up on the way, or above, or one the
+    tool creates (``shared_folder``), or a link followed or the file itself, another user's in a
+    folder others may write (sticky: its owner may still rename it).
+
+    ``path`` is the ``role`` file ``command`` writes, or with ``reads`` reads; ``database``: it
+    is the database, whose folder the service may write through its group. Written: that user
+    could swap the temporary copy for a link once it is made: SQLite (which opens by path, and
+    creates its journal beside it), the change of owner and mode, and the rename into place then
+    act on whatever file the link names, as root. Read: that user could put a link to a file
+    only root may read (a root-owned ``0600`` SQLite file) at the name read, and root would copy
+    it into a backup, or a database, that user can read. Run as that user, the tool can do no
+    more than the user can."""
+    found = resolve(path, keep_name=keep_name)
     if not hasattr(os, "geteuid") or os.geteuid() != 0:
-        return
-    shared = shared_folder(folder)
+        return found.path
+    if reads:
+        why = (
+            f"put a link to any file in place of the {role}, which root would then read (and "
+            "copy where that user may read it)"
+        )
+    else:
+        why = (
+            f"swap the temporary copy of the {role} for a link to any file, which root would "
+            "then change"
+        )
+    shared = shared_folder(found.folders)
     if shared is None:
-        return
-    where, found = shared
-    mode = stat.S_IMODE(found.st_mode)
-    if found.st_uid != 0:
-        whose = f"belongs to user id {found.st_uid}"
-        owner = (found.st_uid, found.st_gid)
-        how = "exec" if command == "backup" else "run --rm --no-deps"  # restore: stopped
-        user = "" if owner == IMAGE_USER else f" --user {found.st_uid}:{found.st_gid}"
-        as_image = "" if user else ", the image's user"
+        for entry, stats in found.entries:
+            try:
+                writable = bool(os.stat(entry.parent).st_mode & 0o022)
+            except OSError:
+                continue
+            if stats.st_uid != 0 and writable:
+                kind = "link" if stat.S_ISLNK(stats.st_mode) else role
+                raise BackupError(
+                    f"{kind} {str(entry)!r} belongs to user id {stats.st_uid}, in folder "
+                    f"{str(entry.parent)!r} that others may write, and the tool runs as root: "
+                    f"that user could {why}; {run_as_owner(stats.st_uid, stats.st_gid, command)}"
+                    "; nothing changed"
+                )
+        return found.path
+    where, owner = shared
+    mode = stat.S_IMODE(owner.st_mode)
+    if owner.st_uid != 0:
+        whose = f"belongs to user id {owner.st_uid}"
+        remedy = run_as_owner(owner.st_uid, owner.st_gid, command)
+    elif database and where == found.path.parent:
+        # ``chmod go-w`` would take from the service the folder it writes through its group
+        whose = f"is root's with mode {mode:04o}, writable by its group or others"
+        as_owner = ""
+        try:
+            file = os.stat(found.path)
+        except OSError:
+            file = None
+        if file is not None and file.st_uid != 0:
+            as_owner = f" ({run_as_owner(file.st_uid, file.st_gid, command)})"
         remedy = (
-            "run the tool as that user: in Docker as docs/operations.md does, not as root "
-            f"(`docker compose {how}{user} api python deploy/sqlite_backup.py {command} …`"
-            f"{as_image}), else `setpriv "
-            f"--reuid={found.st_uid} --regid={found.st_gid} --clear-groups python "
-            f"deploy/sqlite_backup.py {command} …`"
+            f"run the tool as the user the service runs as, the database's owner{as_owner}, or "
+            f"make the folder sticky (`chmod +t {shlex.quote(str(where))}`: its entries are then "
+            "renamed or removed by their owners alone, and root runs there only on files of "
+            "root's)"
         )
     else:
         whose = f"is root's with mode {mode:04o}, writable by its group or others"
@@ -255,11 +381,11 @@ def refuse_shared_folder(folder: Path, role: str, command: str) -> None:
             f"take those write bits off (`chmod go-w {str(where)!r}`), or run the tool as the "
             "user the service runs as"
         )
-    held_in = "" if where == Path(os.path.abspath(folder)) else f", which holds {str(folder)!r},"
+    given = Path(os.path.abspath(path.parent))
+    held_in = "" if where == given else f", which holds {str(path.parent)!r},"
     raise BackupError(
         f"folder {str(where)!r}{held_in} {whose}, and the tool runs as root: whoever can write "
-        f"it could swap the temporary copy of the {role} for a link to any file, which root "
-        f"would then change; {remedy}; nothing changed"
+        f"it could {why}; {remedy}; nothing changed"
     )
 
 
@@ -313,7 +439,15 @@ def claimed(partial: Path, target: Path, role: str, other_run: str) -> Iterator[
     folder = partial.parent
     missing = [f for f in (folder, *folder.parents) if not os.path.lexists(f)]
     try:
-        folder.mkdir(parents=True, exist_ok=True)
+        for created in reversed(missing):
+            # 0755 exactly, not through the umask (under 000 a root run made drwxrwxrwx)
+            try:
+                os.mkdir(created, 0o755)
+            except FileExistsError:  # made meanwhile (a second run): checked as any folder
+                if not created.is_dir():
+                    raise
+                continue
+            os.chmod(created, 0o755)
         # each new folder's entry in its parent, so that the file moved into it later (whose
         # own folder is flushed after the rename) is not lost with the folder on a power cut
         for created in reversed(missing):
@@ -488,7 +622,8 @@ def copy_database(source: sqlite3.Connection, target: Path) -> tuple[str, dict[s
 
 def backup(database: Path, destination: Path, overwrite: bool = False) -> Report:
     """Write a consistent, checked copy of ``database`` to ``destination`` (service may run)."""
-    refuse_shared_folder(destination.parent, "backup file", "backup")
+    destination = checked(destination, "backup file", "backup", keep_name=True)
+    database = checked(database, "database", "backup", reads=True, database=True)
     if destination.is_dir():
         raise BackupError(f"backup file {str(destination)!r} is a folder; name a file in it")
     if destination.exists() and not overwrite:
@@ -537,6 +672,7 @@ def verify(path: Path) -> Report:
 
     A file SQLite cannot read is a verdict too, not a failure of the command: the report then
     holds SQLite's error as its ``integrity`` and no table counts (exit status 1)."""
+    path = checked(path, "file", "verify", reads=True)
     with closing(open_existing(path, "file")) as connection:
         try:
             verdict, tables = inspect(connection)
@@ -643,7 +779,7 @@ def take_over_ownership(claim: Claim, database: Path) -> None:
     the permission bits of the ``database`` it replaces and, run as root, its owner: a restore
     run with ``sudo`` left a root-owned ``0644`` file that the service's user could not write,
     so the service's start was refused. Root runs only in folders of root's
-    (``refuse_shared_folder``), so a new database stays root's, as that folder's files are.
+    (``checked``), so a new database stays root's, as that folder's files are.
     BackupError where the file would end up another user's than the service's: root that may
     not change owners, or a restore by another user than the database's owner that leaves it
     no access through the file's group or other bits."""
@@ -743,7 +879,8 @@ def refuse_opened_during_swap(database: Path, moved: Sequence[str]) -> None:
 def restore(backup_file: Path, database: Path) -> Report:
     """Replace ``database`` by a checked copy of ``backup_file``; the service must be stopped
     (refused while another process has the database open)."""
-    refuse_shared_folder(database.parent, "database", "restore")
+    database = checked(database, "database", "restore", database=True)
+    backup_file = checked(backup_file, "backup file", "restore", reads=True)
     if backup_file.resolve() == database.resolve():
         raise BackupError("backup file and database are the same file")
     if database.is_dir():

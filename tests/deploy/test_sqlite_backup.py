@@ -1427,8 +1427,7 @@ def test_root_refuses_a_folder_of_another_user_before_that_user_can_swap_its_cop
         "any file, which root would then change; run the tool as that user: in Docker as "
         f"docs/operations.md does, not as root (`docker compose {how} api python "
         f"deploy/sqlite_backup.py {command} …`, the image's user), else `setpriv --reuid=10001 "
-        f"--regid=10001 --clear-groups python deploy/sqlite_backup.py {command} …`; nothing "
-        "changed"
+        f"--regid=10001 --clear-groups {sys.executable} {SCRIPT} {command} …`; nothing changed"
     )
     assert_untouched(secret)
     if command == "restore":
@@ -1496,7 +1495,10 @@ def test_root_refuses_a_folder_inside_one_of_another_user(tmp_path: Path, made: 
         f"backup failed: folder '{theirs}', which holds '{folder}', belongs to user id 10001, "
     ), line
     assert "--user 10001:10002 api python deploy/sqlite_backup.py backup …`" in line
-    assert "`setpriv --reuid=10001 --regid=10002 --clear-groups python" in line
+    assert (
+        f"`setpriv --reuid=10001 --regid=10002 --clear-groups {sys.executable} {SCRIPT} backup"
+        in line
+    )
     assert [p.name for p in theirs.iterdir()] == (["backups"] if made else [])
     assert not target.exists()
 
@@ -1596,3 +1598,204 @@ def test_a_run_whose_lock_file_was_removed_before_it_locked_it_asks_for_the_new_
         "it to end\n"
     )
     assert not target.exists()
+
+
+def root_database(path: Path) -> Path:
+    """A SQLite file only root may read (``0600``), holding 2 rows."""
+    make_database(path, rows=2)
+    path.chmod(0o600)
+    return path
+
+
+@pytest.mark.parametrize("command", ["backup", "restore", "verify"])
+def test_root_refuses_to_read_a_name_another_user_can_swap_for_a_link(
+    tmp_path: Path, command: str
+) -> None:
+    """The service's user replaced ``fdt.sqlite3`` (in its folder) by a link to a root-only
+    ``0600`` SQLite file: root's backup copied it into a ``0644`` backup that user could read;
+    restore and verify read a backup file through such a link alike."""
+    needs_root()
+    secret = root_database(tmp_path / "secret.sqlite3")
+    theirs = tmp_path / "theirs"
+    theirs.mkdir()
+    os.chown(theirs, 10001, 10001)
+    link = theirs / "fdt.sqlite3"
+    link.symlink_to(secret)
+    os.lchown(link, 10001, 10001)
+    out = tmp_path / "out"
+    out.mkdir()
+    live = out / "fdt.sqlite3"
+    if command == "backup":
+        args: tuple[str, ...] = ("--database", str(link), "backup", str(out / "b.sqlite3"))
+        role, how = "database", "exec"
+    elif command == "restore":
+        make_database(live, rows=9)
+        args = ("--database", str(live), "restore", str(link))
+        role, how = "backup file", "run --rm --no-deps"
+    else:
+        args = ("verify", str(link))
+        role, how = "file", "exec"
+    line = assert_one_line_refusal(run_tool(*args), command)
+    assert line == (
+        f"{command} failed: folder '{theirs}' belongs to user id 10001, and the tool runs as "
+        f"root: whoever can write it could put a link to any file in place of the {role}, which "
+        "root would then read (and copy where that user may read it); run the tool as that "
+        "user: in Docker as docs/operations.md does, not as root (`docker compose "
+        f"{how} api python deploy/sqlite_backup.py {command} …`, the image's user), else "
+        f"`setpriv --reuid=10001 --regid=10001 --clear-groups {sys.executable} {SCRIPT} "
+        f"{command} …`; nothing changed"
+    )
+    if command == "restore":
+        assert sorted(p.name for p in out.iterdir()) == ["fdt.sqlite3"]
+        assert assert_consistent(live) == 9
+    else:
+        assert list(out.iterdir()) == []
+
+
+@pytest.mark.parametrize("owner", [0, 10001])
+def test_root_reads_in_a_sticky_folder_only_a_file_of_roots(tmp_path: Path, owner: int) -> None:
+    """In a sticky folder others may write (``/tmp``), the owner of a file may still rename it
+    and put a link at its name."""
+    needs_root()
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    shared.chmod(0o1777)
+    source = shared / "fdt.sqlite3"
+    make_database(source, rows=3)
+    os.chown(source, owner, owner)
+    checked = run_tool("verify", str(source))
+    if owner == 0:
+        assert checked.returncode == 0, checked.stderr
+        return
+    line = assert_one_line_refusal(checked, "verify")
+    assert line.startswith(
+        f"verify failed: file '{source}' belongs to user id 10001, in folder '{shared}' that "
+        "others may write, and the tool runs as root: that user could put a link to any file "
+        "in place of the file, "
+    ), line
+    assert f"--reuid=10001 --regid=10001 --clear-groups {sys.executable} {SCRIPT} verify" in line
+
+
+RETARGETED = """
+import fcntl, os, runpy, sys
+link, target = sys.argv.pop(1), sys.argv.pop(1)
+real_flock = fcntl.flock
+def flock(fd, operation):
+    if os.readlink(link) != target:
+        # what the owner of the folder holding the link may do at any time after the check
+        os.unlink(link)
+        os.symlink(target, link)
+    return real_flock(fd, operation)
+fcntl.flock = flock
+sys.argv = sys.argv[1:]
+runpy.run_path(sys.argv[0], run_name="__main__")
+"""
+
+
+@pytest.mark.parametrize("hop_owner", [0, 10001])
+def test_a_link_reached_through_another_link_is_resolved_once(
+    tmp_path: Path, hop_owner: int
+) -> None:
+    """``out -> hops/hop -> real``: with ``hops`` 10001's, neither on the path as given nor on its
+    resolved form, it was not checked, and its owner could point ``hop`` at a folder of theirs
+    once the check was done: root's backup went on there, in a folder that user writes. Now the
+    folder of every link followed is checked, and the resolved path alone is used."""
+    needs_root()
+    source = tmp_path / "fdt.sqlite3"
+    make_database(source, rows=3)
+    real = tmp_path / "real"
+    real.mkdir()
+    hops = tmp_path / "hops"
+    hops.mkdir()
+    mine = hops / "mine"
+    mine.mkdir()
+    for folder in (hops, mine):
+        os.chown(folder, hop_owner, hop_owner)
+    hop = hops / "hop"
+    hop.symlink_to(real)
+    (tmp_path / "out").symlink_to(hop)
+    done = subprocess.run(
+        [
+            *(sys.executable, "-c", RETARGETED, str(hop), str(mine), str(SCRIPT)),
+            *("--database", str(source), "backup", str(tmp_path / "out" / "b.sqlite3")),
+        ],
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=120,
+    )
+    if hop_owner == 0:  # only root could point it elsewhere: followed once, and never again
+        assert done.returncode == 0, done.stderr
+        assert json.loads(done.stdout)["file"] == str(real / "b.sqlite3")
+        assert assert_consistent(real / "b.sqlite3") == 3
+    else:
+        line = assert_one_line_refusal(done, "backup")
+        assert line.startswith(
+            f"backup failed: folder '{hops}', which holds '{tmp_path / 'out'}', belongs to user "
+            "id 10001, and the tool runs as root: "
+        ), line
+        assert list(real.iterdir()) == []
+    assert list(mine.iterdir()) == []
+
+
+@pytest.mark.parametrize("command", ["backup", "restore"])
+def test_a_database_folder_the_service_writes_through_its_group_is_not_told_chmod_go_w(
+    tmp_path: Path, command: str
+) -> None:
+    """``chmod go-w`` on a folder of root's that the service writes through its group stops the
+    service: run as the database's owner, or make the folder sticky."""
+    needs_root()
+    data = tmp_path / "data"
+    data.mkdir()
+    os.chown(data, 0, 10001)
+    data.chmod(0o775)
+    live = data / "fdt.sqlite3"
+    make_database(live, rows=3)
+    os.chown(live, 10001, 10001)
+    other = tmp_path / "b.sqlite3"
+    if command == "restore":
+        make_database(other, rows=5)
+        args: tuple[str, ...] = ("restore", str(other))
+    else:
+        args = ("backup", str(other))
+    line = assert_one_line_refusal(run_tool(*args, database=live), command)
+    assert line.startswith(
+        f"{command} failed: folder '{data}' is root's with mode 0775, writable by its group or "
+        "others, and the tool runs as root: "
+    ), line
+    assert "go-w" not in line
+    assert line.endswith(
+        "run the tool as the user the service runs as, the database's owner (run the tool as "
+        "that user: in Docker as docs/operations.md does, not as root (`docker compose "
+        f"{'exec' if command == 'backup' else 'run --rm --no-deps'} api python "
+        f"deploy/sqlite_backup.py {command} …`, the image's user), else `setpriv --reuid=10001 "
+        f"--regid=10001 --clear-groups {sys.executable} {SCRIPT} {command} …`), or make the "
+        f"folder sticky (`chmod +t {data}`: its entries are then renamed or removed by their "
+        "owners alone, and root runs there only on files of root's); nothing changed"
+    ), line
+    assert sorted(p.name for p in data.iterdir()) == ["fdt.sqlite3"]
+    assert assert_consistent(live) == 3
+    data.chmod(0o1775)  # as advised: now only a database of root's is read or replaced by root
+    os.chown(live, 0, 0)
+    done = run_tool(*args, database=live)
+    assert done.returncode == 0, done.stderr
+
+
+def test_the_folders_the_tool_creates_are_0755_whatever_the_umask(tmp_path: Path) -> None:
+    """Under ``umask 000`` a root run made ``drwxrwxrwx`` folders, which anyone could then
+    write (and root refuse ever after)."""
+    source = tmp_path / "fdt.sqlite3"
+    make_database(source, rows=3)
+    target = tmp_path / "new" / "deeper" / "b.sqlite3"
+    done = subprocess.run(
+        [sys.executable, str(SCRIPT), "--database", str(source), "backup", str(target)],
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=120,
+        preexec_fn=lambda: os.umask(0),
+    )
+    assert done.returncode == 0, done.stderr
+    for folder in (tmp_path / "new", target.parent):
+        assert folder.stat().st_mode & 0o7777 == 0o755
+    assert assert_consistent(target) == 3
