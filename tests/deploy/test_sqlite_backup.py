@@ -13,6 +13,7 @@ import functools
 import importlib.util
 import json
 import os
+import shlex
 import shutil
 import sqlite3
 import subprocess
@@ -1799,3 +1800,70 @@ def test_the_folders_the_tool_creates_are_0755_whatever_the_umask(tmp_path: Path
     for folder in (tmp_path / "new", target.parent):
         assert folder.stat().st_mode & 0o7777 == 0o755
     assert assert_consistent(target) == 3
+
+
+def test_the_suggested_setpriv_command_runs_from_any_folder() -> None:
+    """``setpriv … python deploy/sqlite_backup.py`` ran nothing where there is no ``python``, nor
+    from another folder than the checkout's: the line names this interpreter and file."""
+    needs_root()
+    scratch = Path(tempfile.mkdtemp(prefix="sqlite-backup-test-"))  # 0755: user 10001 reaches it
+    try:
+        scratch.chmod(0o755)
+        run_suggested(scratch)
+    finally:
+        shutil.rmtree(scratch)
+
+
+def run_suggested(scratch: Path) -> None:
+    data = scratch / "data"
+    data.mkdir()
+    os.chown(data, 10001, 10001)
+    live = data / "fdt.sqlite3"
+    make_database(live, rows=3)
+    os.chown(live, 10001, 10001)
+    backup_file = scratch / "b.sqlite3"
+    make_database(backup_file, rows=4)
+    with closing(sqlite3.connect(backup_file)) as conn:
+        conn.execute("PRAGMA journal_mode=DELETE")  # readable without writing a -shm
+    backup_file.chmod(0o644)
+    refused = run_tool("restore", str(backup_file), database=live, cwd=Path("/"))
+    line = assert_one_line_refusal(refused, "restore")
+    suggested = line.split("else `", 1)[1].split("`", 1)[0]
+    words = shlex.split(suggested)
+    assert words[-2:] == ["restore", "…"], suggested
+    tool = words[:-2]
+    can_run = subprocess.run(
+        [*tool[:-2], sys.executable, "-c", "pass"], capture_output=True, check=False, cwd="/"
+    )
+    if can_run.returncode != 0:
+        pytest.skip(f"user 10001 may not run {sys.executable}")
+    probe = subprocess.run([*tool, "--help"], capture_output=True, text=True, check=False, cwd="/")
+    assert probe.returncode == 0, probe.stderr
+    done = subprocess.run(
+        [*tool, "--database", str(live), "restore", str(backup_file)],
+        capture_output=True,
+        text=True,
+        check=False,
+        cwd="/",
+    )
+    assert done.returncode == 0, done.stderr
+    assert assert_consistent(live) == 4
+    assert live.stat().st_uid == 10001
+
+
+def test_a_database_named_through_a_link_is_restored_where_it_leads(tmp_path: Path) -> None:
+    """SQLite (the service's too) follows the link, and keeps its ``-wal`` next to the file it
+    leads to: that file is the one moved aside and replaced, the link is left."""
+    real = tmp_path / "real" / "fdt.sqlite3"
+    real.parent.mkdir()
+    make_database(real, rows=9)
+    link = tmp_path / "fdt.sqlite3"
+    link.symlink_to(real)
+    backup_file = tmp_path / "b.sqlite3"
+    make_database(backup_file, rows=4)
+    done = run_tool("restore", str(backup_file), database=link)
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout)["database"] == str(real)
+    assert link.is_symlink()
+    assert assert_consistent(real) == 4
+    assert len(list(real.parent.glob("fdt.sqlite3.pre-restore-*"))) == 1
