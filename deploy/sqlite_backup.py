@@ -19,7 +19,7 @@ way, moves the current database and its ``-wal``/``-shm`` files aside (never del
 puts the copy in their place; a stale ``-wal`` next to a restored file would corrupt it, hence
 the move. Whether the service has the database open is asked before and after the swap; it must
 stay stopped (the checks narrow the window in which it could start, they cannot close it).
-Run as root, the tool refuses to write in a folder another user can change
+Run as root, the tool refuses to write in, or read from, a folder another user can change
 (``checked``): run it as that user, as docs/operations.md does.
 """
 
@@ -224,6 +224,9 @@ def resolve(path: Path, *, keep_name: bool = False) -> Resolved:
 
     Walking the path as given and its resolved form missed a folder holding a link reached
     through another link, which is in neither: its owner could point the link elsewhere."""
+    if os.name != "posix":  # no owners to check (``checked``): the resolved form alone
+        whole = Path(os.path.realpath(path.parent if keep_name else path))
+        return Resolved(whole / path.name if keep_name else whole, (), ())
     pending = list(Path(os.path.join(os.getcwd(), path)).parts[1:])
     name = pending.pop() if keep_name and pending else None
     current = Path("/")
