@@ -227,7 +227,10 @@ def resolve(path: Path, *, keep_name: bool = False) -> Resolved:
     if os.name != "posix":  # no owners to check (``checked``): the resolved form alone
         whole = Path(os.path.realpath(path.parent if keep_name else path))
         return Resolved(whole / path.name if keep_name else whole, (), ())
-    pending = list(Path(os.path.join(os.getcwd(), path)).parts[1:])
+    # getcwd() only for a relative path: in a removed working folder it fails, and an absolute
+    # path failed with it ("No such file or directory", no file named)
+    whole_path = path if path.is_absolute() else Path(os.getcwd(), path)
+    pending = list(whole_path.parts[1:])
     name = pending.pop() if keep_name and pending else None
     current = Path("/")
     folders: list[Path] = []
@@ -372,12 +375,14 @@ def checked(
             file = None
         if file is not None and file.st_uid != 0:
             as_owner = f" ({run_as_owner(file.st_uid, file.st_gid, command)})"
-        remedy = (
-            f"run the tool as the user the service runs as, the database's owner{as_owner}, or "
-            f"make the folder sticky (`chmod +t {shlex.quote(str(where))}`: its entries are then "
-            "renamed or removed by their owners alone, and root runs there only on files of "
-            "root's)"
-        )
+            # a sticky folder still refuses another user's file (its owner may rename it)
+            remedy = f"run the tool as the user the service runs as, the database's owner{as_owner}"
+        else:
+            remedy = (
+                f"run the tool as the user the service runs as, or make the folder sticky "
+                f"(`chmod +t {shlex.quote(str(where))}`: its entries are then renamed or removed "
+                "by their owners alone, and root runs there only on files of root's)"
+            )
     else:
         whose = f"is root's with mode {mode:04o}, writable by its group or others"
         remedy = (
@@ -385,7 +390,7 @@ def checked(
             "user the service runs as"
         )
     given = Path(os.path.abspath(path.parent))
-    held_in = "" if where == given else f", which holds {str(path.parent)!r},"
+    held_in = "" if where == given else f", on the way to {str(path)!r},"
     raise BackupError(
         f"folder {str(where)!r}{held_in} {whose}, and the tool runs as root: whoever can write "
         f"it could {why}; {remedy}; nothing changed"
@@ -446,11 +451,24 @@ def claimed(partial: Path, target: Path, role: str, other_run: str) -> Iterator[
             # 0755 exactly, not through the umask (under 000 a root run made drwxrwxrwx)
             try:
                 os.mkdir(created, 0o755)
-            except FileExistsError:  # made meanwhile (a second run): checked as any folder
+            except FileExistsError:  # made meanwhile (a second run, or another user): checked below
                 if not created.is_dir():
                     raise
                 continue
             os.chmod(created, 0o755)
+        if os.name == "posix" and os.geteuid() == 0:
+            # checked() may have seen some missing: one another user made since (in a sticky
+            # /tmp, say, mode 0777) would let that user swap the copy for a link, as checked()
+            # refuses; the folder and those above it are asked again, now that they exist
+            for made in (folder, *folder.parents):
+                found = os.lstat(made)
+                if not stat.S_ISDIR(found.st_mode) or others_can_change(found):
+                    raise BackupError(
+                        f"folder {str(made)!r} for the {role} is user id {found.st_uid}'s with "
+                        f"mode {stat.S_IMODE(found.st_mode):04o} (made or changed since the tool "
+                        "looked), and the tool runs as root: whoever can write it could swap the "
+                        "copy for a link; remove it, or run the tool as that user; nothing changed"
+                    )
         # each new folder's entry in its parent, so that the file moved into it later (whose
         # own folder is flushed after the rename) is not lost with the folder on a power cut
         for created in reversed(missing):
@@ -935,6 +953,14 @@ def restore(backup_file: Path, database: Path) -> Report:
     )
 
 
+def no_nul(path: Path, what: str) -> Path:
+    """``path``, or BackupError for one holding a NUL byte (a ``%00`` in a URL), which no file
+    name can: it ended in ``ValueError: embedded null byte``, a traceback."""
+    if "\x00" in str(path):
+        raise BackupError(f"the {what} path {str(path)!r} holds a NUL byte, which no file name can")
+    return path
+
+
 def main(argv: Sequence[str] | None = None, environ: Mapping[str, str] = os.environ) -> int:
     parser = argparse.ArgumentParser(prog="sqlite_backup.py", description="SQLite backup/restore")
     parser.add_argument("--database", help="path or sqlite:/// URL (default $FDT_DATABASE_URL)")
@@ -949,9 +975,10 @@ def main(argv: Sequence[str] | None = None, environ: Mapping[str, str] = os.envi
     args = parser.parse_args(argv)
     try:
         if args.command == "verify":
-            report = verify(args.file)
+            report = verify(no_nul(args.file, "file"))
         else:
-            database = database_from(environ, args.database)
+            database = no_nul(database_from(environ, args.database), "database")
+            no_nul(args.file, "file")
             if args.command == "backup":
                 report = backup(database, args.file, overwrite=args.overwrite)
             else:

@@ -1493,7 +1493,7 @@ def test_root_refuses_a_folder_inside_one_of_another_user(tmp_path: Path, made: 
     target = folder / "b.sqlite3"
     line = assert_one_line_refusal(run_tool("backup", str(target), database=source), "backup")
     assert line.startswith(
-        f"backup failed: folder '{theirs}', which holds '{folder}', belongs to user id 10001, "
+        f"backup failed: folder '{theirs}', on the way to '{target}', belongs to user id 10001, "
     ), line
     assert "--user 10001:10002 api python deploy/sqlite_backup.py backup …`" in line
     assert (
@@ -1732,7 +1732,8 @@ def test_a_link_reached_through_another_link_is_resolved_once(
     else:
         line = assert_one_line_refusal(done, "backup")
         assert line.startswith(
-            f"backup failed: folder '{hops}', which holds '{tmp_path / 'out'}', belongs to user "
+            f"backup failed: folder '{hops}', on the way to '{tmp_path / 'out' / 'b.sqlite3'}', "
+            "belongs to user "
             "id 10001, and the tool runs as root: "
         ), line
         assert list(real.iterdir()) == []
@@ -1744,7 +1745,8 @@ def test_a_database_folder_the_service_writes_through_its_group_is_not_told_chmo
     tmp_path: Path, command: str
 ) -> None:
     """``chmod go-w`` on a folder of root's that the service writes through its group stops the
-    service: run as the database's owner, or make the folder sticky."""
+    service: run as the database's owner (``chmod +t`` is offered only for a database of root's:
+    a sticky folder still refuses another user's file, which its owner may rename)."""
     needs_root()
     data = tmp_path / "data"
     data.mkdir()
@@ -1770,14 +1772,18 @@ def test_a_database_folder_the_service_writes_through_its_group_is_not_told_chmo
         "that user: in Docker as docs/operations.md does, not as root (`docker compose "
         f"{'exec' if command == 'backup' else 'run --rm --no-deps'} api python "
         f"deploy/sqlite_backup.py {command} …`, the image's user), else `setpriv --reuid=10001 "
-        f"--regid=10001 --clear-groups {sys.executable} {SCRIPT} {command} …`), or make the "
-        f"folder sticky (`chmod +t {data}`: its entries are then renamed or removed by their "
-        "owners alone, and root runs there only on files of root's); nothing changed"
+        f"--regid=10001 --clear-groups {sys.executable} {SCRIPT} {command} …`); nothing changed"
     ), line
     assert sorted(p.name for p in data.iterdir()) == ["fdt.sqlite3"]
     assert assert_consistent(live) == 3
-    data.chmod(0o1775)  # as advised: now only a database of root's is read or replaced by root
-    os.chown(live, 0, 0)
+    os.chown(live, 0, 0)  # a database of root's: the sticky bit is the other way out
+    line = assert_one_line_refusal(run_tool(*args, database=live), command)
+    assert line.endswith(
+        "run the tool as the user the service runs as, or make the folder sticky (`chmod +t "
+        f"{data}`: its entries are then renamed or removed by their owners alone, and root runs "
+        "there only on files of root's); nothing changed"
+    ), line
+    data.chmod(0o1775)  # as advised
     done = run_tool(*args, database=live)
     assert done.returncode == 0, done.stderr
 
@@ -1867,3 +1873,79 @@ def test_a_database_named_through_a_link_is_restored_where_it_leads(tmp_path: Pa
     assert link.is_symlink()
     assert assert_consistent(real) == 4
     assert len(list(real.parent.glob("fdt.sqlite3.pre-restore-*"))) == 1
+
+
+MADE_IN_THE_GAP = """
+import os, runpy, sys
+folder, owner = sys.argv.pop(1), int(sys.argv.pop(1))
+sys.argv = sys.argv[1:]
+tool = runpy.run_path(sys.argv[0], run_name="tool")
+real_checked = tool["checked"]
+def checked(path, *args, **kwargs):
+    found = real_checked(path, *args, **kwargs)
+    if not os.path.exists(folder):  # another user's mkdir between the check and the tool's
+        os.mkdir(folder, 0o777)
+        os.chmod(folder, 0o777)
+        os.chown(folder, owner, owner)
+    return found
+tool["main"].__globals__["checked"] = checked
+sys.exit(tool["main"]())
+"""
+
+
+def test_root_refuses_a_folder_another_user_made_after_the_check(tmp_path: Path) -> None:
+    """In a sticky shared folder (``/tmp``, which root may write in) another user could make
+    the missing backup folder, mode 0777, between the check and the tool's own ``mkdir``: root's
+    backup then went on in it (``FileExistsError`` was taken as a second run's folder)."""
+    needs_root()
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    os.chmod(shared, 0o1777)
+    source = tmp_path / "fdt.sqlite3"
+    make_database(source, rows=3)
+    gap = shared / "gap"
+    done = subprocess.run(
+        [
+            *(sys.executable, "-c", MADE_IN_THE_GAP, str(gap), "10001", str(SCRIPT)),
+            *("--database", str(source), "backup", str(gap / "b.sqlite3")),
+        ],
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=120,
+    )
+    line = assert_one_line_refusal(done, "backup")
+    assert line.startswith(
+        f"backup failed: folder '{gap}' for the backup file is user id 10001's with mode 0777 "
+        "(made or changed since the tool looked), and the tool runs as root"
+    ), line
+    assert list(gap.iterdir()) == []
+
+
+def test_an_absolute_path_works_from_a_removed_working_folder(tmp_path: Path) -> None:
+    """``os.getcwd()`` was called for an absolute path too, and fails in a folder removed
+    meanwhile: ``verify failed: [Errno 2] No such file or directory``, no file named."""
+    source = tmp_path / "fdt.sqlite3"
+    make_database(source, rows=3)
+    gone = tmp_path / "gone"
+    gone.mkdir()
+    script = (
+        "import os, runpy, sys; os.chdir(sys.argv[1]); os.rmdir(sys.argv[1]); "
+        "sys.argv = sys.argv[2:]; runpy.run_path(sys.argv[0], run_name='__main__')"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", script, str(gone), str(SCRIPT), "verify", str(source)],
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=120,
+    )
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout)["integrity"] == "ok"
+
+
+def test_a_nul_byte_in_the_database_url_is_one_line(tmp_path: Path) -> None:
+    env = {**os.environ, "FDT_DATABASE_URL": "sqlite:////tmp/a%00b"}
+    done = run_tool("backup", str(tmp_path / "b.sqlite3"), env=env)
+    line = assert_one_line_refusal(done, "backup")
+    assert "holds a NUL byte" in line, line
