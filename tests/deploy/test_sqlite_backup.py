@@ -1832,7 +1832,19 @@ def run_suggested(scratch: Path) -> None:
     with closing(sqlite3.connect(backup_file)) as conn:
         conn.execute("PRAGMA journal_mode=DELETE")  # readable without writing a -shm
     backup_file.chmod(0o644)
-    refused = run_tool("restore", str(backup_file), database=live, cwd=Path("/"))
+    # the tool's file copied where user 10001 reaches it: a checkout may lie in a folder of
+    # root's alone (mktemp -d makes 0700), which the suggested command cannot read from
+    script = scratch / "sqlite_backup.py"
+    shutil.copy(SCRIPT, script)
+    script.chmod(0o644)
+    refused = subprocess.run(
+        [sys.executable, str(script), "--database", str(live), "restore", str(backup_file)],
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=120,
+        cwd="/",
+    )
     line = assert_one_line_refusal(refused, "restore")
     suggested = line.split("else `", 1)[1].split("`", 1)[0]
     words = shlex.split(suggested)
@@ -1843,6 +1855,7 @@ def run_suggested(scratch: Path) -> None:
     )
     if can_run.returncode != 0:
         pytest.skip(f"user 10001 may not run {sys.executable}")
+    assert tool[-1] == str(script), suggested
     probe = subprocess.run([*tool, "--help"], capture_output=True, text=True, check=False, cwd="/")
     assert probe.returncode == 0, probe.stderr
     done = subprocess.run(
