@@ -688,11 +688,17 @@ def unreadable(error: sqlite3.Error) -> bool:
     return code is not None and code & 0xFF in UNREADABLE
 
 
+NO_TABLES = "no tables (an empty file is an empty database to SQLite): no backup of the store"
+"""``verify``'s verdict for a file without tables, which ``restore`` refuses."""
+
+
 def verify(path: Path) -> Report:
     """Integrity verdict and table row counts of a database or backup file.
 
     A file SQLite cannot read is a verdict too, not a failure of the command: the report then
-    holds SQLite's error as its ``integrity`` and no table counts (exit status 1)."""
+    holds SQLite's error as its ``integrity`` and no table counts (exit status 1). So is one that
+    holds no tables (``NO_TABLES``: an empty file, which SQLite reads as an empty database):
+    ``restore`` refuses it, and ``verify`` said ``ok``."""
     path = checked(path, "file", "verify", reads=True)
     with closing(open_existing(path, "file")) as connection:
         try:
@@ -701,6 +707,8 @@ def verify(path: Path) -> Report:
             if not unreadable(exc):
                 raise
             verdict, tables = str(exc), {}
+    if verdict == "ok" and not tables:
+        verdict = NO_TABLES
     return Report("verify", str(path), str(path), verdict, tables, path.stat().st_size)
 
 

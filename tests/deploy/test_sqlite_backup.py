@@ -427,6 +427,18 @@ def test_verify_reports_a_file_sqlite_cannot_read_as_json(
     assert report["bytes"] == target.stat().st_size
 
 
+def test_verify_of_an_empty_file_is_no_backup(tmp_path: Path) -> None:
+    """An empty file is an empty database to SQLite: ``verify`` said ``ok`` (exit 0) where
+    ``restore`` refuses it as holding no tables."""
+    target = tmp_path / "empty.sqlite3"
+    target.write_bytes(b"")
+    checked = run_tool("verify", str(target))
+    assert checked.returncode == 1, checked.stderr
+    report = json.loads(checked.stdout)
+    assert report["integrity"].startswith("no tables (an empty file is an empty database")
+    assert report["tables"] == {}
+
+
 # Characters that mean something in a SQLite ``file:`` URI (``#`` ends it, ``?`` starts its query,
 # ``%XX`` is decoded) or in a URL; each a folder of its own and also in the file names.
 ODD_NAMES = ["a#b", "a?b", "c%41", "d%2541", "sp ace", "e&mode=ro"]
