@@ -632,7 +632,10 @@ def unprivileged(tmp_path: Path) -> Iterator[tuple[list[str], Path]]:
         shutil.rmtree(scratch)
 
 
-def run_as(command: list[str], *args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
+def run_as(
+    command: list[str], *args: str, cwd: Path | str | None = None
+) -> subprocess.CompletedProcess[str]:
+    """``command`` and ``args`` run to the end (at most 120 s), their output as text."""
     return subprocess.run(
         [*command, *args],
         capture_output=True,
@@ -866,12 +869,8 @@ def test_the_written_file_and_every_folder_entry_up_to_it_are_flushed(
         "restore": ["--database", str(written), "restore", str(source)],
     }[command]
     log = tmp_path / "calls.log"
-    result = subprocess.run(
+    result = run_as(
         [sys.executable, "-c", TRACED, str(log), str(SCRIPT), *args],
-        capture_output=True,
-        text=True,
-        check=False,
-        timeout=120,
     )
     assert result.returncode == 0, result.stderr
     calls = log.read_text().splitlines()
@@ -1302,12 +1301,8 @@ def test_root_that_may_not_change_owners_says_so_and_restores_nothing(tmp_path: 
     os.chown(live, 10001, 10002)
     without_chown = [setpriv, "--bounding-set=-chown", "--inh-caps=-chown"]
     args = ["--database", str(live), "restore", str(backup_file)]
-    done = subprocess.run(
+    done = run_as(
         [*without_chown, sys.executable, str(SCRIPT), *args],
-        capture_output=True,
-        text=True,
-        check=False,
-        timeout=120,
     )
     line = assert_one_line_refusal(done, "restore")
     assert line.startswith(
@@ -1388,13 +1383,7 @@ runpy.run_path(sys.argv[0], run_name="__main__")
 def swapped_run(victim: Path, *args: str) -> subprocess.CompletedProcess[str]:
     """The tool run with ``args``, its temporary copy swapped for a link to ``victim`` once it
     is written and flushed."""
-    return subprocess.run(
-        [sys.executable, "-c", SWAPPED, str(victim), str(SCRIPT), *args],
-        capture_output=True,
-        text=True,
-        check=False,
-        timeout=120,
-    )
+    return run_as([sys.executable, "-c", SWAPPED, str(victim), str(SCRIPT), *args])
 
 
 def root_secret(path: Path) -> Path:
@@ -1727,15 +1716,11 @@ def test_a_link_reached_through_another_link_is_resolved_once(
     hop = hops / "hop"
     hop.symlink_to(real)
     (tmp_path / "out").symlink_to(hop)
-    done = subprocess.run(
+    done = run_as(
         [
             *(sys.executable, "-c", RETARGETED, str(hop), str(mine), str(SCRIPT)),
             *("--database", str(source), "backup", str(tmp_path / "out" / "b.sqlite3")),
         ],
-        capture_output=True,
-        text=True,
-        check=False,
-        timeout=120,
     )
     if hop_owner == 0:  # only root could point it elsewhere: followed once, and never again
         assert done.returncode == 0, done.stderr
@@ -1849,12 +1834,8 @@ def run_suggested(scratch: Path) -> None:
     script = scratch / "sqlite_backup.py"
     shutil.copy(SCRIPT, script)
     script.chmod(0o644)
-    refused = subprocess.run(
+    refused = run_as(
         [sys.executable, str(script), "--database", str(live), "restore", str(backup_file)],
-        capture_output=True,
-        text=True,
-        check=False,
-        timeout=120,
         cwd="/",
     )
     line = assert_one_line_refusal(refused, "restore")
@@ -1862,21 +1843,13 @@ def run_suggested(scratch: Path) -> None:
     words = shlex.split(suggested)
     assert words[-2:] == ["restore", "…"], suggested
     tool = words[:-2]
-    can_run = subprocess.run(
-        [*tool[:-2], sys.executable, "-c", "pass"], capture_output=True, check=False, cwd="/"
-    )
+    can_run = run_as([*tool[:-2], sys.executable, "-c", "pass"], cwd="/")
     if can_run.returncode != 0:
         pytest.skip(f"user 10001 may not run {sys.executable}")
     assert tool[-1] == str(script), suggested
-    probe = subprocess.run([*tool, "--help"], capture_output=True, text=True, check=False, cwd="/")
+    probe = run_as([*tool, "--help"], cwd="/")
     assert probe.returncode == 0, probe.stderr
-    done = subprocess.run(
-        [*tool, "--database", str(live), "restore", str(backup_file)],
-        capture_output=True,
-        text=True,
-        check=False,
-        cwd="/",
-    )
+    done = run_as([*tool, "--database", str(live), "restore", str(backup_file)], cwd="/")
     assert done.returncode == 0, done.stderr
     assert assert_consistent(live) == 4
     assert live.stat().st_uid == 10001
@@ -1929,15 +1902,11 @@ def test_root_refuses_a_folder_another_user_made_after_the_check(tmp_path: Path)
     source = tmp_path / "fdt.sqlite3"
     make_database(source, rows=3)
     gap = shared / "gap"
-    done = subprocess.run(
+    done = run_as(
         [
             *(sys.executable, "-c", MADE_IN_THE_GAP, str(gap), "10001", str(SCRIPT)),
             *("--database", str(source), "backup", str(gap / "b.sqlite3")),
         ],
-        capture_output=True,
-        text=True,
-        check=False,
-        timeout=120,
     )
     line = assert_one_line_refusal(done, "backup")
     assert line.startswith(
@@ -1958,12 +1927,8 @@ def test_an_absolute_path_works_from_a_removed_working_folder(tmp_path: Path) ->
         "import os, runpy, sys; os.chdir(sys.argv[1]); os.rmdir(sys.argv[1]); "
         "sys.argv = sys.argv[2:]; runpy.run_path(sys.argv[0], run_name='__main__')"
     )
-    done = subprocess.run(
+    done = run_as(
         [sys.executable, "-c", script, str(gone), str(SCRIPT), "verify", str(source)],
-        capture_output=True,
-        text=True,
-        check=False,
-        timeout=120,
     )
     assert done.returncode == 0, done.stderr
     assert json.loads(done.stdout)["integrity"] == "ok"
