@@ -334,9 +334,13 @@ class LostAcknowledgementError(Exception):
     """What the driver raises when the connection drops while the server commits."""
 
 
-def committed_then_failing(database: Database, monkeypatch: pytest.MonkeyPatch) -> None:
-    """Make the database's next write commit and then raise, as a connection lost during
-    PostgreSQL's ``COMMIT`` does (the client cannot tell whether it committed)."""
+def lose_next_acknowledgement(
+    database: Database, monkeypatch: pytest.MonkeyPatch, *, committed: bool
+) -> None:
+    """Make the database's next write raise once its body has run, as a connection lost
+    around ``COMMIT`` does (the client cannot tell whether it committed): after the commit
+    (``committed``: lost during PostgreSQL's ``COMMIT``), or before it, rolled back (lost
+    before ``COMMIT`` reached the server)."""
     write = database.write
 
     @contextmanager
@@ -344,9 +348,15 @@ def committed_then_failing(database: Database, monkeypatch: pytest.MonkeyPatch) 
         monkeypatch.setattr(database, "write", write)
         with write(*args, **kwargs) as conn:
             yield conn
+            if not committed:
+                raise LostAcknowledgementError("server closed the connection unexpectedly")
         raise LostAcknowledgementError("server closed the connection unexpectedly")
 
     monkeypatch.setattr(database, "write", once)
+
+
+def committed_then_failing(database: Database, monkeypatch: pytest.MonkeyPatch) -> None:
+    lose_next_acknowledgement(database, monkeypatch, committed=True)
 
 
 def test_a_flush_whose_commit_was_not_acknowledged_writes_each_batch_once(
@@ -629,19 +639,7 @@ def failing_once_in_the_trim(monkeypatch: pytest.MonkeyPatch) -> None:
 
 
 def rolled_back_after_its_body(database: Database, monkeypatch: pytest.MonkeyPatch) -> None:
-    """Make the database's next write fail once its body has run, before the commit (the
-    connection lost before ``COMMIT`` reached the server): rolled back, though the client
-    cannot tell it from a failure during the commit."""
-    write = database.write
-
-    @contextmanager
-    def once(*args: Any, **kwargs: Any) -> Iterator[Any]:
-        monkeypatch.setattr(database, "write", write)
-        with write(*args, **kwargs) as conn:
-            yield conn
-            raise LostAcknowledgementError("server closed the connection unexpectedly")
-
-    monkeypatch.setattr(database, "write", once)
+    lose_next_acknowledgement(database, monkeypatch, committed=False)
 
 
 def stored(database: Database, *batches: Batch) -> list[bool]:
