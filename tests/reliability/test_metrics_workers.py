@@ -72,6 +72,23 @@ def send(server: Server, count: int) -> None:
         assert r.status_code == 200
 
 
+def counted(server: Server, pids: set[int], count: int, timeout: float = 30.0) -> int:
+    """Wait until the scrapes count ``count`` ``/health`` requests; the scrapes it took. A
+    worker counts a request once its answer has gone out, so the client can have it a moment
+    before the count (a worker killed in that moment took its last request's count with it:
+    the test read 39 of 40)."""
+    deadline = time.monotonic() + timeout
+    scrapes = 0
+    while True:
+        scrapes += 1
+        seen = total(scrape(server.port, pids)[1], "fdt_requests_total", route="/health")
+        if seen >= count or time.monotonic() > deadline:
+            break
+        time.sleep(0.05)
+    assert seen == count
+    return scrapes
+
+
 def two_workers(server_factory: type[Server], tmp_path: Path) -> Server:
     return server_factory(
         f"sqlite:///{tmp_path / 'fdt.sqlite3'}",
@@ -99,6 +116,7 @@ def test_every_scrape_sums_both_workers_and_a_restart_starts_from_zero(
     server = two_workers(server_factory, tmp_path)
     workers = started_workers(server)
     send(server, REQUESTS)
+    waited = counted(server, workers, REQUESTS)  # scrapes, counted under /metrics below
     answered: set[int] = set()
     health, scrapes = [], []
     # at least SCRAPES, and on until both workers answered one (under load one worker can win
@@ -116,7 +134,8 @@ def test_every_scrape_sums_both_workers_and_a_restart_starts_from_zero(
     assert health == [REQUESTS] * len(health), health
     assert scrapes == sorted(scrapes), scrapes
     # each scrape counts once it is answered: at most the one just before may not be in yet
-    assert len(scrapes) - 2 <= scrapes[-1] <= len(scrapes) - 1, scrapes
+    made = waited + len(scrapes)
+    assert made - 2 <= scrapes[-1] <= made - 1, scrapes
     assert "each worker has its own /metrics" not in server.tail()
 
     server.stop()
@@ -126,8 +145,7 @@ def test_every_scrape_sums_both_workers_and_a_restart_starts_from_zero(
     _, samples = scrape(server.port, workers)
     assert total(samples, "fdt_requests_total", route="/health") == 0
     send(server, 5)
-    _, samples = scrape(server.port, workers)
-    assert total(samples, "fdt_requests_total", route="/health") == 5
+    counted(server, workers, 5)
     now = list((tmp_path / "metrics").iterdir())
     assert len(now) == 1
     assert now != runs, "the stopped run's directory is removed, a new one made"
@@ -139,6 +157,7 @@ def test_a_killed_workers_counts_stay_and_its_live_gauges_go(
     server = two_workers(server_factory, tmp_path)
     workers = started_workers(server)
     send(server, REQUESTS)
+    counted(server, workers, REQUESTS)
     victim = min(workers)
     os.kill(victim, signal.SIGKILL)  # no shutdown of its own: the others drop its gauges
     assert server.proc is not None

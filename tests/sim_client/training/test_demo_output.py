@@ -279,6 +279,18 @@ def _running(pid: int) -> bool:
     return stat.rsplit(")", 1)[1].split()[0] != "Z"
 
 
+DEMO_WITH_CTRL_C = """
+import signal, sys
+from sim_client.cli import main
+signal.signal(signal.SIGINT, signal.default_int_handler)
+raise SystemExit(main(sys.argv[1:]))
+"""
+"""``python -m sim_client`` with Ctrl-C's handler set, whatever ran pytest: a shell without job
+control starts a background job, and ``nohup`` runners, with SIGINT ignored, which every
+child inherits, and Python leaves an inherited SIGINT ignored (the demo then ran to the end
+and exited 0, not 130)."""
+
+
 def start_demo(out: Path) -> tuple[subprocess.Popen[str], int]:
     """The quick demo as a command, and its service's pid once the service answers."""
     env = {
@@ -288,8 +300,8 @@ def start_demo(out: Path) -> tuple[subprocess.Popen[str], int]:
     demo = subprocess.Popen(
         [
             sys.executable,
-            "-m",
-            "sim_client",
+            "-c",
+            DEMO_WITH_CTRL_C,
             "demo",
             "--quick",
             "--no-progress",
