@@ -123,9 +123,10 @@ def concurrent_catch_ups(b: TestClient, fresh: list[Experience], percept: object
 
     def poll() -> None:
         try:
-            statuses.append(b.app.state.fdt.registry.sync())  # type: ignore[attr-defined]
+            applied = b.app.state.fdt.registry.sync()  # type: ignore[attr-defined]
+            statuses.append(f"poll applied {applied}")  # not a status: 500 read as one
         except Exception as exc:
-            statuses.append(type(exc).__name__)
+            statuses.append(f"poll raised {type(exc).__name__}")
 
     stop = threading.Event()
     decides = decide_while(b, percept, stop)
