@@ -82,9 +82,10 @@ def time_catch_up(url: str) -> None:
         assert r2.status_code == 200, r2.text
         began = time.perf_counter()
         try:
-            polled: object = b.app.state.fdt.registry.sync()  # type: ignore[attr-defined]
+            applied = b.app.state.fdt.registry.sync()  # type: ignore[attr-defined]
+            polled = f"{applied} events applied"
         except Exception as exc:
-            polled = f"{type(exc).__name__}"
+            polled = f"raised {type(exc).__name__}"
         poll_took = time.perf_counter() - began
         r3 = a.post("/worlds/w3/rollback", json={"to_version": EVENTS // 2})
         assert r3.status_code == 200, r3.text
