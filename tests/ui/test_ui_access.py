@@ -98,6 +98,21 @@ def test_login_form_and_logout(make_ui_client: Any) -> None:
     assert away.headers["location"] == "/ui"
 
 
+def test_a_proxys_basic_credentials_leave_the_cookie_in_charge(make_ui_client: Any) -> None:
+    """Behind a proxy asking for HTTP Basic credentials every request of the browser carries
+    ``Authorization: Basic …``: the page reads its cookie then (refusing the header, as the
+    API does, would send the browser back to the login form however often it logged in)."""
+    basic = {"Authorization": "Basic dXNlcjpwYXNz"}
+    secured = make_ui_client(tokens=TOKENS)
+    assert secured.get("/ui", headers=basic).status_code == 401  # no cookie: the login page
+    secured.cookies.set("fdt_token", "reader", path="/ui")
+    assert secured.get("/ui", headers=basic).status_code == 200
+    assert secured.get("/ui/api/worlds", headers=basic).status_code == 200
+    public = make_ui_client(tokens=TOKENS, public_read=True)
+    assert public.get("/ui/api/worlds", headers=basic).status_code == 200  # no token: anonymous
+    assert public.get("/worlds", headers=basic).status_code == 401  # the API wants Bearer
+
+
 def test_public_read_and_no_tokens_need_nothing(make_ui_client: Any) -> None:
     public = make_ui_client(tokens=TOKENS, public_read=True)
     assert public.get("/ui").status_code == 200
