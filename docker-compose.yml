@@ -115,11 +115,15 @@ services:
       start_period: 10s
 
   # Runs the migrations once before the replicas start, so that they never race to do it.
+  # -x newer=leave, as the entrypoint and `make serve`: a schema a later release already migrated
+  # (a rolling upgrade, an image tag set back) is left as it is with one warning, exit 0, and the
+  # replicas, which serve it, start; without it Alembic failed ("Can't locate revision", exit
+  # 255) and kept them from starting at all (docs/operations.md, "Upgrades and migrations").
   migrate:
     <<: *api-common
     profiles: [cluster]
     restart: "no"
-    command: ["alembic", "upgrade", "head"]
+    command: ["alembic", "-x", "newer=leave", "upgrade", "head"]
     environment:
       <<: *cluster-database
     healthcheck:

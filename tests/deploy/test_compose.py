@@ -4,7 +4,9 @@ the resolved model of each profile (no Docker engine runs here, so nothing is st
 from __future__ import annotations
 
 import json
+import sqlite3
 import subprocess
+from contextlib import closing
 from pathlib import Path
 from typing import Any
 
@@ -181,7 +183,7 @@ def test_cluster_profile_has_postgres_two_replicas_and_a_balancer(kit) -> None:
     assert "pg_isready -h 127.0.0.1" in " ".join(postgres["healthcheck"]["test"])
     assert any(v["source"] == "fdt-pg" for v in postgres["volumes"])
     migrate = services["migrate"]
-    assert migrate["command"] == ["alembic", "upgrade", "head"]
+    assert migrate["command"] == ["alembic", "-x", "newer=leave", "upgrade", "head"]
     assert migrate["depends_on"]["postgres"]["condition"] == "service_healthy"
     for replica in ("api-1", "api-2"):
         service = services[replica]
@@ -257,3 +259,54 @@ def test_every_variable_the_compose_file_reads_means_its_default_when_empty(kit)
     assert services["api"]["ports"][0]["published"] == "8000"
     assert services["postgres"]["environment"]["POSTGRES_PASSWORD"] == "fdt"
     assert services["api"]["environment"]["FDT_WORKERS"] == "1"
+
+
+def run_migrate(kit, database: Path) -> subprocess.CompletedProcess[str]:
+    """The cluster's ``migrate`` as the image runs it: its compose command given to the image's
+    entrypoint (``ENTRYPOINT`` + ``command``), on ``database`` instead of the cluster's
+    PostgreSQL (``migrations/env.py`` runs the same code on either)."""
+    command = resolved(kit, ("cluster",))["services"]["migrate"]["command"]
+    return subprocess.run(
+        [str(REPO / "deploy" / "entrypoint.sh"), *command],
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=120,
+        env=kit.env(FDT_DATABASE_URL=f"sqlite:///{database}"),
+    )
+
+
+def stored_revisions(database: Path) -> list[tuple[str]]:
+    with closing(sqlite3.connect(database)) as conn:
+        return conn.execute("SELECT version_num FROM alembic_version").fetchall()
+
+
+def test_migrate_leaves_a_later_releases_schema_as_the_entrypoint_does(kit, tmp_path: Path) -> None:
+    """A rolling upgrade: the newer release has migrated the shared database, and the cluster is
+    brought up with the older image (``FDT_IMAGE_TAG`` set back, or another host's compose).
+    ``migrate`` ran a plain ``alembic upgrade head``: ``FAILED: Can't locate revision identified
+    by …``, exit 255, and the replicas, which wait for it to succeed, never started, though their
+    entrypoint and ``/ready`` serve such a schema. It now leaves it with the entrypoint's
+    warning, exit 0; an empty database it still migrates to the head."""
+    from alembic.config import Config
+    from alembic.script import ScriptDirectory
+
+    head = ScriptDirectory.from_config(Config(str(REPO / "alembic.ini"))).get_current_head()
+    assert head is not None
+    assert head.isdigit()
+    database = tmp_path / "fdt.sqlite3"
+    first = run_migrate(kit, database)
+    assert first.returncode == 0, first.stderr
+    assert stored_revisions(database) == [(head,)]
+
+    newer = f"{int(head) + 1:04d}"
+    with closing(sqlite3.connect(database)) as conn, conn:
+        conn.execute("UPDATE alembic_version SET version_num = ?", (newer,))
+    again = run_migrate(kit, database)
+    assert again.returncode == 0, again.stderr
+    assert "Can't locate revision" not in again.stderr, again.stderr
+    assert (
+        f"the schema is at revision {newer}, newer than this release's head {head}: not "
+        "migrated (a rolling upgrade: replace this release)"
+    ) in again.stderr
+    assert stored_revisions(database) == [(newer,)]

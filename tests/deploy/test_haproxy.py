@@ -13,6 +13,7 @@ import socket
 import subprocess
 import threading
 import time
+import urllib.request
 from collections.abc import Iterator
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
@@ -286,3 +287,44 @@ def test_request_ids_pass_through_or_are_set_by_the_balancer(kit, replicas) -> N
         "the id in haproxy's log line",
         balancer.exited,
     )
+
+
+def test_the_balancers_log_carries_the_path_without_the_query(kit, replicas) -> None:
+    """The audit page accepts a read token as ``?token=``; the replica's access log writes it
+    as ``REDACTED`` (``service.api.telemetry.redact_token``), while HAProxy's line (``option
+    httplog``: the whole request line) wrote it whole. Its line now has the path alone, and the
+    request id that leads to the replica's line, which has the query without the token."""
+    haproxy = kit.tool("haproxy", "Debian package haproxy")
+    port = kit.free_port()
+    balancer = kit.start(
+        [str(haproxy), "-db", "-f", str(CONFIG)],
+        lb_env(kit, f"127.0.0.1:{port}", replicas),
+        "haproxy",
+    )
+
+    def up() -> bool:
+        try:
+            return kit.http_get(f"http://127.0.0.1:{port}/health")[0] == 200
+        except OSError:
+            return False
+
+    kit.wait_until(up, 30, "a replica behind haproxy", balancer.exited)
+    secret = "s3cret-read-token"
+    path = "/ui/worlds/w1"
+    request = urllib.request.Request(
+        f"http://127.0.0.1:{port}{path}?kb=nav&token={secret}&%74oken={secret}x&version=3",
+        headers={"X-Request-ID": "token-in-the-query"},
+    )
+    with urllib.request.urlopen(request, timeout=5) as response:
+        assert response.status == 200
+    kit.wait_until(
+        lambda: "{token-in-the-query}" in balancer.output(),
+        10,
+        "the request's line in haproxy's log",
+        balancer.exited,
+    )
+    [line] = [row for row in balancer.output().splitlines() if "{token-in-the-query}" in row]
+    assert f'"GET {path} HTTP/1.1"' in line, line
+    assert secret not in balancer.output()
+    assert "?" not in line, line
+    assert "token=" not in line, line
