@@ -71,14 +71,28 @@ def start_ticks(pid: int) -> int:
 
 
 def pid_alive(pid: int) -> bool:
-    """Whether ``pid`` runs in this PID namespace (another user's process counts)."""
+    """Whether ``pid`` runs in this PID namespace (another user's process counts). A zombie
+    does not: it has exited and waits only for its parent to collect its status (a killed
+    uvicorn worker until the supervisor's next check, up to half a second, during which the
+    scrapes still showed its live gauges), yet ``kill(pid, 0)`` succeeds on it."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
     except PermissionError:
         return True
-    return True
+    return process_state(pid) not in EXITED_STATES
+
+
+EXITED_STATES = ("Z", "X")
+"""``/proc/<pid>/stat`` states of a process that has exited: zombie, dead."""
+
+
+def process_state(pid: int) -> str:
+    """The state letter of process ``pid`` (``/proc/<pid>/stat``, field 3: ``R``, ``S``, ``Z``,
+    …), "" where it cannot be read (no ``/proc``; the process gone meanwhile)."""
+    fields = _read(f"/proc/{pid}/stat").rsplit(")", 1)
+    return fields[1].split()[0] if len(fields) == 2 and fields[1].split() else ""
 
 
 def this_host() -> dict[str, str]:

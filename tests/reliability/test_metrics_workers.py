@@ -89,6 +89,14 @@ def counted(server: Server, pids: set[int], count: int, timeout: float = 30.0) -
     return scrapes
 
 
+def state(pid: int) -> str:
+    """Process ``pid``'s state letter (``/proc/<pid>/stat``: ``S``, ``R``, ``Z``…), or "gone"."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except FileNotFoundError:
+        return "gone"
+
+
 def two_workers(server_factory: type[Server], tmp_path: Path) -> Server:
     return server_factory(
         f"sqlite:///{tmp_path / 'fdt.sqlite3'}",
@@ -154,12 +162,24 @@ def test_every_scrape_sums_both_workers_and_a_restart_starts_from_zero(
 def test_a_killed_workers_counts_stay_and_its_live_gauges_go(
     server_factory: type[Server], tmp_path: Path
 ) -> None:
+    """From the first scrape after its death, before uvicorn has collected it (a zombie for up to
+    half a second, ``metrics_runs.pid_alive``) and started another, and on."""
     server = two_workers(server_factory, tmp_path)
     workers = started_workers(server)
     send(server, REQUESTS)
     counted(server, workers, REQUESTS)
     victim = min(workers)
     os.kill(victim, signal.SIGKILL)  # no shutdown of its own: the others drop its gauges
+    # the next scrape, answered by the one left (uvicorn checks its workers every half second,
+    # and the victim is a zombie until then): its series were still there
+    (survivor,) = workers - {victim}
+    deadline = time.monotonic() + 30
+    while state(victim) not in ("Z", "gone"):  # SIGKILL acts in its own time
+        assert time.monotonic() < deadline, "the killed worker did not exit"
+        time.sleep(0.01)
+    _, samples = scrape(server.port, {survivor})
+    assert str(victim) not in {s.labels.get("pid") for s in samples}, "shown after its death"
+    assert total(samples, "fdt_requests_total", route="/health") == REQUESTS
     assert server.proc is not None
     deadline = time.monotonic() + 30
     while (now := worker_pids(server.proc.pid)) == workers or len(now) != 2:

@@ -13,6 +13,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -51,3 +52,24 @@ def test_reaping_a_dead_workers_gauges_another_worker_reaped_meanwhile(
     monkeypatch.setattr(os, "remove", raced)
     assert reap_dead_workers(tmp_path) == [gone.pid]
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted([kept.name, counter.name])
+
+
+def test_a_killed_workers_gauges_go_before_its_supervisor_collects_it(tmp_path: Path) -> None:
+    """A SIGKILLed worker is a zombie until uvicorn's supervisor next checks its workers (every
+    half second): the scrapes in between still showed its live gauges (its ``fdt_worker_info``
+    and ``fdt_robots_tracked`` series), since ``kill(pid, 0)`` succeeds on a zombie."""
+    worker = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        (tmp_path / f"gauge_liveall_{worker.pid}.db").write_bytes(b"")
+        assert reap_dead_workers(tmp_path) == []  # running: kept
+        worker.kill()
+        stat = Path(f"/proc/{worker.pid}/stat")
+        deadline = time.monotonic() + 30
+        while stat.read_text().rsplit(")", 1)[1].split()[0] != "Z":  # exited, not collected
+            assert time.monotonic() < deadline, "the worker did not exit"
+            time.sleep(0.01)
+        assert reap_dead_workers(tmp_path) == [worker.pid]
+        assert list(tmp_path.iterdir()) == []
+    finally:
+        worker.kill()
+        worker.wait()

@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import os
 import time
+from collections.abc import Callable
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -86,3 +87,35 @@ def test_a_run_directory_is_made_once_with_its_marker(
     link = tmp_path / "link"
     link.symlink_to(tmp_path / "m")
     assert metrics_runs.remove_runs_over(link) == []
+
+
+def zombie_pid() -> tuple[int, Callable[[], None]]:
+    """A child that has exited and not been waited for (a zombie), and how to collect it."""
+    pid = os.fork()
+    if pid == 0:
+        os._exit(0)
+    deadline = time.monotonic() + 30
+    stat = Path(f"/proc/{pid}/stat")
+    while stat.read_text().rsplit(")", 1)[1].split()[0] != "Z":
+        assert time.monotonic() < deadline, "the child did not exit"
+        time.sleep(0.01)
+
+    def collect() -> None:
+        os.waitpid(pid, 0)
+
+    return pid, collect
+
+
+def test_a_zombie_is_not_alive() -> None:
+    """``kill(pid, 0)`` succeeds on a process that has exited and whose parent has not yet
+    collected it (a killed uvicorn worker until its supervisor's next check): it was taken for
+    a live one."""
+    assert metrics_runs.pid_alive(os.getpid())
+    pid, collect = zombie_pid()
+    try:
+        assert not metrics_runs.pid_alive(pid)
+        assert metrics_runs.process_state(pid) == "Z"
+    finally:
+        collect()
+    assert not metrics_runs.pid_alive(pid)
+    assert metrics_runs.process_state(pid) == ""
