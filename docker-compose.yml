@@ -124,8 +124,10 @@ services:
     profiles: [cluster]
     restart: "no"
     command: ["alembic", "-x", "newer=leave", "upgrade", "head"]
+    # the settings too: Alembic connects with the service's engine (FDT_PG_CONNECT_TIMEOUT,
+    # FDT_PG_KEEPALIVES_IDLE, FDT_LOG_LEVEL …), and a setting the replicas would refuse stops it
     environment:
-      <<: *cluster-database
+      <<: [*fdt-settings, *cluster-database]
     healthcheck:
       disable: true
     depends_on:

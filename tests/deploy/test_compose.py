@@ -84,6 +84,19 @@ def test_every_service_setting_can_be_given_from_the_environment(kit) -> None:
     assert expected <= set(api["environment"]), expected - set(api["environment"])
 
 
+def test_the_cluster_migration_gets_the_settings_the_replicas_get(kit) -> None:
+    """``migrate`` connects with the service's engine, so ``FDT_PG_CONNECT_TIMEOUT`` and the
+    other settings count there too: it was given the database URL and password alone, and a
+    timeout set for a slow network reached the replicas but not the migration before them."""
+    services = resolved(kit, ("cluster",), FDT_PG_CONNECT_TIMEOUT="30", FDT_LOG_LEVEL="debug")[
+        "services"
+    ]
+    migrate, replica = services["migrate"]["environment"], services["api-1"]["environment"]
+    assert migrate == replica
+    assert migrate["FDT_PG_CONNECT_TIMEOUT"] == "30"
+    assert migrate["FDT_LOG_LEVEL"] == "debug"
+
+
 def test_settings_reach_the_service_from_the_host_environment(kit) -> None:
     model = resolved(
         kit,
