@@ -103,7 +103,8 @@ def newer_revision(connection: Connection) -> str | None:
 def leave_newer() -> bool:
     """Whether the caller asked to leave a later release's schema as it is rather than fail on
     it (``Can't locate revision``): ``upgrade_to_head(..., leave_newer=True)``, or ``alembic -x
-    newer=leave upgrade head`` (deploy/entrypoint.sh). Only an upgrade is asked: ``-x
+    newer=leave upgrade head`` (deploy/entrypoint.sh, ``make serve``, the compose ``migrate``
+    service). Only an upgrade is asked: ``-x
     newer=leave`` given to ``downgrade``, ``stamp`` or ``current`` is ignored, so they fail on
     such a schema as without it (they said "not migrated" and exited 0, having done nothing)."""
     if config.cmd_opts is None:  # from Python: set by upgrade_to_head alone, which upgrades

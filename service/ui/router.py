@@ -269,8 +269,9 @@ def take_link_token(
         return _login(request, state, exc.status_code, _refused(exc, "in this link"), target)
     strong = LINK_SCOPES_REFUSED & (scopes_of(state.settings, token) or frozenset())
     if strong:
-        # the address, token and all, is written to access logs (uvicorn's, HAProxy's
-        # option httplog): only a read token may travel in one
+        # the address, token and all, is kept by whatever it passes (a proxy's log, a
+        # browser's history; uvicorn's access log and the cluster's HAProxy leave the token
+        # out): only a read token may travel in one
         scope = max(strong, key=SCOPES.index)
         return _login(request, state, 422, link_token_refused(scope), target)
     # a link to the login page itself goes on to the overview, as the login page does

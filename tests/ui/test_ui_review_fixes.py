@@ -78,7 +78,8 @@ def test_same_site_links_ask_before_replacing_the_cookie(make_ui_client: Any) ->
 
 @pytest.mark.parametrize(("token", "scope"), [("writer", "write"), ("boss", "admin")])
 def test_a_link_may_not_carry_a_write_or_admin_token(secured: Any, token: str, scope: str) -> None:
-    """The address, token and all, is written to access logs (uvicorn's, HAProxy's)."""
+    """The address, token and all, is kept by whatever it passes (a proxy's log, a browser's
+    history)."""
     r = secured.get(f"/ui/worlds/w0?kb=default&token={token}", follow_redirects=False)
     assert r.status_code == 422
     assert "set-cookie" not in r.headers
