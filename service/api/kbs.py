@@ -27,6 +27,7 @@ from service.api.schemas import (
 from service.core.knowledge import KBConfig, KnowledgeBase
 from service.core.knowledge.config import WITHDRAWN_FIELDS, whole_integers
 from service.runtime.kb_state import KBRuntime
+from service.store import kbs
 
 router = APIRouter(tags=["knowledge bases"], route_class=CheckedRoute)
 
@@ -74,9 +75,12 @@ def _listed(
     """A knowledge base as listed: its configuration as this release reads and uses it
     (``KBConfig.from_stored``: every field, a field added since at its default, a withdrawn
     one dropped and shown in ``withdrawn`` with its stored value); one this release cannot
-    read (a newer release's) as stored. ``unserved``: why this process does not serve it
-    (``Registry.unserved``); ``refused``: its worlds it does not follow
-    (``Registry.refused_worlds``)."""
+    read (a newer release's) as stored, and its ``mode`` column as stored. ``unserved``: why
+    this process does not serve it (``Registry.unserved``), or why no start would serve a row
+    no release wrote (changed under a running service, which goes on serving what it loaded:
+    a configuration that is no JSON object, or a mode column that disagrees with the
+    configuration's, ``kbs.mode_disagreement``; the start refuses either); ``refused``: its
+    worlds it does not follow (``Registry.refused_worlds``)."""
     try:
         doc = json.loads(stored)
     except (ValueError, RecursionError):  # a row no release wrote (nested past the parser)
@@ -89,6 +93,7 @@ def _listed(
             config = KBConfig.from_stored(doc).to_json()
         except (ValueError, TypeError):
             config = doc
+        unserved = unserved or kbs.mode_disagreement(mode, doc)
     withdrawn = {k: v for k, v in doc.items() if k in WITHDRAWN_FIELDS and k not in config}
     return KBOut.model_validate(
         {

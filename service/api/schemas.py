@@ -564,7 +564,10 @@ class KBOut(BaseModel):
     )
 
     name: str
-    mode: Literal["fuzzy", "crisp"]
+    mode: str = Field(
+        description="fuzzy or crisp, as stored (a row this release cannot read may hold "
+        "another value: a newer release's, or one edited by hand, which unserved names)"
+    )
     config: dict[str, Any] = Field(
         description="the configuration as this release reads and uses it: every field, "
         "defaults applied to the fields added since it was stored (one this release cannot "
@@ -580,8 +583,10 @@ class KBOut(BaseModel):
         default=None,
         description="why this process does not serve it (a stored configuration no release "
         "could build, a newer release's configuration, a resync refused by a "
-        "snapshot): every request naming it answers 503 with this reason; null when it is "
-        "served",
+        "snapshot): every request naming it answers 503 with this reason; or why no start "
+        "would, for a row changed under this process (its configuration no JSON object, its "
+        "mode column not its configuration's mode), which it goes on serving as it loaded "
+        "it; null when it is served",
     )
     refused_worlds: list[RefusedWorldOut] = Field(
         default_factory=list,

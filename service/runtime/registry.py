@@ -80,6 +80,25 @@ class RefusedWorld:
     why: str
 
 
+def stored_config(record: kbs.KBRecord) -> KBConfig:
+    """The configuration of a stored row as this release reads it: what an earlier release
+    accepted loads (``KBConfig.from_stored``). ValueError saying what no release could have
+    written: not JSON (JSON nested past the parser's recursion limit included: its
+    ``RecursionError`` escaped as a traceback), not an object, a field or value no release
+    took (a newer release's), or a ``mode`` column that disagrees with the configuration's
+    (``kbs.mode_disagreement``: the listing showed such a row, or answered 500 for a mode
+    column neither fuzzy nor crisp, while every start served the configuration's mode)."""
+    try:
+        document = json.loads(record.config)
+    except RecursionError as exc:
+        raise ValueError(str(exc)) from exc
+    config = KBConfig.from_stored(document)
+    disagreement = kbs.mode_disagreement(record.mode, document)
+    if disagreement is not None:
+        raise ValueError(disagreement)
+    return config
+
+
 class Registry:
     def __init__(self, db: Database, settings: Settings) -> None:
         self.db = db
@@ -171,10 +190,8 @@ class Registry:
 
     def _load(self, record: kbs.KBRecord) -> KBRuntime:
         try:
-            # as stored: what an earlier release accepted loads (KBConfig.from_stored)
-            config = KBConfig.from_stored(json.loads(record.config))
-        except (ValueError, RecursionError) as exc:  # JSONDecodeError is a ValueError; JSON
-            # nested past the parser's recursion limit a RecursionError (it escaped: a traceback)
+            config = stored_config(record)
+        except ValueError as exc:
             raise StartupRefusedError(
                 f"knowledge base {record.name!r}: its stored configuration is not one this or "
                 f"an earlier release could have written: {exc}"
@@ -309,11 +326,11 @@ class Registry:
             if record is None:  # deleted meanwhile: there is no deletion, so not expected
                 raise ConflictError(f"knowledge base {name!r} already exists") from exc
             try:
-                stored = KBConfig.from_stored(json.loads(record.config))
-            except (ValueError, RecursionError):  # RecursionError: nested past the parser
+                stored = stored_config(record)
+            except ValueError as unreadable:
                 raise ConflictError(
                     f"knowledge base {name!r} already exists, with a configuration this "
-                    "release cannot read"
+                    f"release cannot read: {unreadable}"
                 ) from exc
             differences = [
                 f"{field} is {mine}, this request {asked}"
@@ -338,8 +355,8 @@ class Registry:
         if record is None:
             return None
         try:
-            stored = KBConfig.from_stored(json.loads(record.config))
-        except (ValueError, RecursionError):  # RecursionError: nested past the parser
+            stored = stored_config(record)
+        except ValueError:
             return None
         return None if stored.differences(config) else self.get(name)
 

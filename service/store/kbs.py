@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from datetime import datetime
 from typing import cast
 
 from sqlalchemy import Connection, Row, Table, insert, select
 
+from service.core.knowledge import KBConfig
 from service.store.models import KnowledgeBaseRow, as_utc
 
 TABLE = cast(Table, KnowledgeBaseRow.__table__)
@@ -19,6 +21,32 @@ class KBRecord:
     mode: str
     config: str
     created_at: datetime  # UTC
+
+
+def mode_disagreement(mode: str, document: Mapping[str, object]) -> str | None:
+    """Why a row is one no release wrote when its ``mode`` column (``mode``) is not the mode
+    its configuration ``document`` (its ``config`` parsed) holds, else None. Every release
+    stored the configuration's mode in both (``create_kb``'s callers), so only a hand-edited
+    database makes them differ, and nothing tells which of the two the knowledge base learned
+    with.
+
+    >>> mode_disagreement("crisp", {"mode": "crisp", "seed": 1}) is None
+    True
+    >>> print(mode_disagreement("crisp", {"seed": 1}))
+    its mode column is 'crisp', its configuration's 'fuzzy' (every release wrote them alike)
+    """
+    stored = document.get("mode", KBConfig.mode)  # from_stored's default for a missing mode
+    if stored == mode:
+        return None
+    return (
+        f"its mode column is {_cut(repr(mode))}, its configuration's {_cut(repr(stored))} "
+        "(every release wrote them alike)"
+    )
+
+
+def _cut(shown: str) -> str:
+    """A hand-edited value as a message shows it: at most 40 characters."""
+    return shown if len(shown) <= 40 else shown[:40] + "…"
 
 
 def _record(r: Row[tuple[object, ...]]) -> KBRecord:

@@ -359,3 +359,64 @@ def test_a_configuration_corrupted_while_serving_is_listed_and_refused_not_a_500
     again = client.post("/kbs", json={"name": "lab"})
     assert again.status_code == 409, again.text
     assert "a configuration this release cannot read" in again.json()["detail"]
+
+
+DISAGREES = (
+    "its mode column is {column!r}, its configuration's 'fuzzy' (every release wrote them alike)"
+)
+"""The reason given for a row whose mode column is ``column`` and whose configuration is fuzzy."""
+
+
+@pytest.mark.parametrize("column", ["neural", "crisp"])
+def test_a_mode_column_changed_while_serving_is_listed_and_refused_not_a_500(
+    client: Any, bodies: Any, sqlite_url: str, column: str
+) -> None:
+    """A row whose mode column disagrees with its configuration's mode (a hand-edited
+    database: every release wrote the two alike): ``GET /kbs`` answered 500 for a column
+    neither fuzzy nor crisp, and listed a crisp one as served, in a mode it is not served in,
+    while a ``POST /kbs`` of its name answered 200. Now as a configuration corrupted so: listed
+    with the reason no start would serve it, a 409, and served as loaded meanwhile."""
+    assert client.post("/kbs", json={"name": "lab"}).status_code == 201
+    with sqlite3.connect(sqlite_url.removeprefix("sqlite:///")) as db:
+        db.execute("UPDATE kbs SET mode = ? WHERE name = 'lab'", (column,))
+    listed = client.get("/kbs")
+    assert listed.status_code == 200, listed.text
+    lab = {k["name"]: k for k in listed.json()["kbs"]}["lab"]
+    assert (lab["mode"], lab["config"]["mode"]) == (column, "fuzzy")
+    assert lab["unserved"] == DISAGREES.format(column=column)
+    for mode in sorted({"fuzzy", column} & {"fuzzy", "crisp"}):  # neither mode is a retry
+        again = client.post("/kbs", json={"name": "lab", "mode": mode})
+        assert again.status_code == 409, again.text
+        assert again.json()["detail"] == (
+            "knowledge base 'lab' already exists, with a configuration this release cannot "
+            f"read: {DISAGREES.format(column=column)}"
+        )
+    assert client.post("/decide?kb=lab", json=bodies.percept()).status_code == 200
+    ready = client.get("/ready")  # as for a configuration corrupted while serving
+    assert (ready.status_code, ready.json()["detail"]) == (200, None)
+
+
+def test_a_kb_created_elsewhere_with_a_mode_column_that_disagrees_is_not_served(
+    client: Any, bodies: Any, sqlite_url: str
+) -> None:
+    """Met by a request (or the poll) after the start, as a newer release's configuration is:
+    every request naming it is a 503 saying why, ``GET /kbs`` lists it unserved and ``/ready``
+    names it; it was loaded in its configuration's mode."""
+    db = Database(Settings(database_url=sqlite_url))
+    try:
+        with db.write() as conn:
+            store_kbs.create_kb(conn, "lab", "crisp", json.dumps(KBConfig().to_json()))
+    finally:
+        db.dispose()
+    refused = client.post("/decide?kb=lab", json=bodies.percept())
+    assert refused.status_code == 503, refused.text
+    why = (
+        "knowledge base 'lab': its stored configuration is not one this or an earlier release "
+        f"could have written: {DISAGREES.format(column='crisp')}"
+    )
+    assert refused.json()["detail"] == why
+    lab = {k["name"]: k for k in client.get("/kbs").json()["kbs"]}["lab"]
+    assert lab["unserved"] == why
+    ready = client.get("/ready")
+    assert ready.status_code == 200
+    assert ready.json()["detail"] == "knowledge bases not served: lab (GET /kbs says why)"

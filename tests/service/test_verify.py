@@ -179,6 +179,28 @@ def test_a_configuration_this_release_cannot_load_exits_3_naming_it(
     )
 
 
+def test_a_mode_column_that_disagrees_with_the_configuration_exits_3_naming_both(
+    sqlite_url: str, registry: Any, env: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A row no release wrote (every one stored the configuration's mode in both): the start
+    served the configuration's mode, while ``GET /kbs`` showed the column's (or answered 500
+    for one neither fuzzy nor crisp)."""
+    upgrade_to_head(sqlite_url)
+    registry(sqlite_url).create("lab", KBConfig(mode="crisp"))
+    engine = create_engine(sqlite_url)
+    with engine.begin() as conn:
+        conn.execute(text("UPDATE kbs SET mode = 'fuzzy' WHERE name = 'lab'"))
+    engine.dispose()
+    env.setenv("FDT_DATABASE_URL", sqlite_url)
+    assert main([]) == EXIT_REFUSED
+    [line] = capsys.readouterr().err.splitlines()
+    assert line == (
+        "fdt: start refused: knowledge base 'lab': its stored configuration is not one this or "
+        "an earlier release could have written: its mode column is 'fuzzy', its "
+        "configuration's 'crisp' (every release wrote them alike)"
+    )
+
+
 def test_a_kb_no_release_could_build_is_named_and_the_store_would_start(
     sqlite_url: str, registry: Any, env: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
