@@ -1,7 +1,8 @@
 """The OpenAPI document's security: an HTTP bearer scheme and, per operation, the scope it
 needs (``check_scope`` enforces them; this only describes them, so that Swagger UI's
-"Authorize" sends the token and clients see which routes need which scope); and the nulls of
-the models' examples, which FastAPI's encoding drops (``restore_example_nulls``)."""
+"Authorize" sends the token and clients see which routes need which scope); the body limit's
+413 on every operation (``add_body_limit``); and the nulls of the models' examples, which
+FastAPI's encoding drops (``restore_example_nulls``)."""
 
 from __future__ import annotations
 
@@ -48,6 +49,26 @@ def add_security(schema: dict[str, Any], app: FastAPI, settings: Settings) -> No
                 operation["security"] = required
 
 
+BODY_LIMIT_413 = {
+    "description": "the body, as declared (Content-Length) or as sent, exceeds "
+    "FDT_MAX_BODY_BYTES: every request is held to it before it reaches its route, one whose "
+    "body this operation does not read too",
+    "content": {"application/json": {"schema": {"$ref": "#/components/schemas/ErrorOut"}}},
+}
+"""The 413 of ``limits.BodyLimitMiddleware`` on an operation that declares no 413 of its own."""
+
+
+def add_body_limit(schema: dict[str, Any]) -> None:
+    """Document the body limit's 413 on every operation (in place): the middleware answers it
+    before routing, for any method, so a ``GET /worlds`` sent with a body over the limit got a
+    413 its entry did not list. The routes that read a body declare theirs (``BODY_ERRORS``,
+    ``BATCH_TOO_LARGE``), kept as they are."""
+    for path_item in schema.get("paths", {}).values():
+        for operation in path_item.values():
+            if isinstance(operation, dict) and "responses" in operation:
+                operation["responses"].setdefault("413", BODY_LIMIT_413)
+
+
 def restore_example_nulls(schema: dict[str, Any], models: Iterable[type[BaseModel]]) -> None:
     """Put back each component's ``examples`` as its model declares them (in place).
 
@@ -75,14 +96,15 @@ def api_models() -> list[type[BaseModel]]:
 
 
 def with_security(app: FastAPI, settings: Settings) -> Callable[[], dict[str, Any]]:
-    """``app.openapi`` with ``add_security`` and ``restore_example_nulls`` applied to the
-    document it builds (once)."""
+    """``app.openapi`` with ``add_security``, ``add_body_limit`` and ``restore_example_nulls``
+    applied to the document it builds (once)."""
     build = app.openapi
 
     def openapi() -> dict[str, Any]:
         if app.openapi_schema is None:
             document = build()
             add_security(document, app, settings)
+            add_body_limit(document)
             restore_example_nulls(document, api_models())
         assert app.openapi_schema is not None
         return app.openapi_schema

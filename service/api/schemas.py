@@ -823,7 +823,11 @@ KB_UNAVAILABLE: dict[int | str, dict[str, Any]] = {
     },
 }
 BODY_ERRORS: dict[int | str, dict[str, Any]] = {
-    400: {"model": ErrorOut, "description": "the body is not decodable JSON"},
+    400: {
+        "model": ErrorOut,
+        "description": "the body is not UTF-8 text (a stray byte, UTF-16 or UTF-32), or is "
+        "nested too deeply to parse; JSON that does not parse is a 422",
+    },
     413: {"model": ErrorOut, "description": "the body exceeds FDT_MAX_BODY_BYTES"},
     415: {
         "model": ErrorOut,

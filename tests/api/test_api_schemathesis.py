@@ -1,5 +1,8 @@
 """Schemathesis against the app's own OpenAPI schema: every operation, no 5xx, and every
 response conforms to the schema (status code documented, body matching, headers).
+``test_every_status_an_operation_answers_is_documented`` sends each operation the requests
+schemathesis does not generate (a token missing or lacking the scope, a body over the limit
+sent to a GET, a knowledge base that cannot be loaded, …): their statuses were never checked.
 
 The store is seeded before (``SEEDED``: learns in every world, recorded decisions), so the
 generated requests reach the answers that need data (a past version's rules, a diff, a real
@@ -10,7 +13,9 @@ must succeed and validates its 200 against the schema."""
 from __future__ import annotations
 
 import atexit
+import json
 import shutil
+import sqlite3
 import tempfile
 import time
 import warnings
@@ -23,6 +28,7 @@ from hypothesis import HealthCheck, settings
 from starlette.types import Receive, Scope, Send
 
 from service.app import create_app
+from service.core.fuzzy.defaults import TURN_TERMS, angle_corners
 from service.settings import Settings
 
 with warnings.catch_warnings():
@@ -30,6 +36,12 @@ with warnings.catch_warnings():
     import schemathesis
     from schemathesis import Case
     from schemathesis.checks import positive_data_acceptance
+    from schemathesis.core.failures import FailureGroup
+    from schemathesis.specs.openapi.checks import (
+        content_type_conformance,
+        response_schema_conformance,
+        status_code_conformance,
+    )
 
 
 # schemathesis.pytest.from_fixture fails under pytest 9, so the app is built at import, on a
@@ -163,6 +175,112 @@ def test_answers_to_valid_bodies_conform(label: str, body: Any) -> None:
     case = operation(label).Case(body=body, media_type="application/json")
     response = case.call_and_validate(excluded_checks=[positive_data_acceptance])
     assert response.status_code == 200, response.text
+
+
+EDGE_TOKENS = {"admin": "Bearer edge-admin", "read": "Bearer edge-read"}
+EDGE_BODY_LIMIT = 8192
+JSON_BODY = {"Content-Type": "application/json"}
+PATH_VALUES = {"world": "w0", "decision_id": "0" * 32}
+BAD_PATH_VALUES = {"world": "w9", "decision_id": "not-an-id"}
+EDGE_VALID_BODIES: dict[str, Any] = {
+    "POST /decide": {"sensors": [0] * 6, "goal_angle": 5.0},
+    "POST /learn": {"percept": {"sensors": [0] * 6, "goal_angle": 5.0}, "action": "TSL",
+                    "useful": True},
+    "POST /worlds/{world}/rollback": {"to_version": 0},
+    "POST /kbs": {"name": "edge"},
+}  # fmt: skip
+VALID = object()
+"""In ``EDGE_REQUESTS``: the operation's valid body (none for one that takes none)."""
+EDGE_REQUESTS: list[tuple[str, dict[str, str], str, Any]] = [
+    # (what it is, headers besides the admin token, query, body)
+    ("valid", {}, "", VALID),
+    ("no token", {"Authorization": ""}, "", VALID),
+    ("an unknown token", {"Authorization": "Bearer nope"}, "", VALID),
+    ("not a bearer token", {"Authorization": "Basic eA=="}, "", VALID),
+    ("the read scope only", {"Authorization": EDGE_TOKENS["read"]}, "", VALID),
+    ("an unknown query parameter", {}, "?verison=1", VALID),
+    ("kb given twice", {}, "?kb=default&kb=default", VALID),
+    ("an invalid kb", {}, "?kb=NOT_VALID", VALID),
+    ("an unknown kb", {}, "?kb=nokb", VALID),
+    ("a kb no release could build", {}, "?kb=odd", VALID),
+    ("a version not there yet", {}, "?version=99", VALID),
+    ("If-None-Match *", {"If-None-Match": "*"}, "", VALID),
+    ("a body over the limit", JSON_BODY, "", b" " * (EDGE_BODY_LIMIT + 1)),
+    ("a compressed body", {**JSON_BODY, "Content-Encoding": "gzip"}, "", b"{}"),
+    ("a body not UTF-8", JSON_BODY, "", b'{"a": "\xff"}'),
+    ("a body in UTF-16", JSON_BODY, "", '{"a": 1}'.encode("utf-16")),
+    ("a body nested too deeply", JSON_BODY, "", b"[" * 2000 + b"]" * 2000),
+    ("JSON that does not parse", JSON_BODY, "", b"{"),
+    ("a body not sent as JSON", {"Content-Type": "text/plain"}, "", b"{}"),
+    ("a key given twice", JSON_BODY, "", b'{"a": 1, "a": 2}'),
+    ("an integer too long to read", JSON_BODY, "", b'{"a": ' + b"9" * 5000 + b"}"),
+    ("a list of bodies", JSON_BODY, "", b"[{}, {}]"),
+]
+EDGE_BODIES: dict[str, list[tuple[str, Any]]] = {
+    "POST /worlds/{world}/rollback": [("a version beyond the current one", {"to_version": 99})],
+    "POST /kbs": [("a name taken with another mode", {"name": "default", "mode": "crisp"})],
+}
+"""Bodies that only one operation reads as a conflict with state (409)."""
+
+
+def test_every_status_an_operation_answers_is_documented(tmp_path: Path) -> None:
+    """Every operation of the schema gets each of ``EDGE_REQUESTS`` (and a path parameter
+    its pattern refuses), on an app with tokens and a small body limit whose store holds a
+    knowledge base no release could build; every answer's status must be one its OpenAPI
+    entry lists, with the body and content type documented for it. schemathesis' generated
+    requests send no body to a GET, a valid token always, and only the default knowledge
+    base: the 413 of a GET with a body over the limit was answered and never documented."""
+    url = f"sqlite:///{tmp_path / 'edge.sqlite3'}"
+    tokens = f"{EDGE_TOKENS['admin'][7:]}:admin;{EDGE_TOKENS['read'][7:]}:read"
+    app = create_app(Settings(database_url=url, tokens=tokens, max_body_bytes=EDGE_BODY_LIMIT))
+    turn = {**{t: list(c) for t, c in angle_corners(TURN_TERMS).items()}, "TSL": [5, 5, 5]}
+    undocumented: list[str] = []
+    with TestClient(app, raise_server_exceptions=False) as client:
+        with sqlite3.connect(tmp_path / "edge.sqlite3") as db:  # a pre-a0f4a37 row
+            db.execute(
+                "INSERT INTO kbs (name, mode, config, created_at) "
+                "VALUES ('odd', 'fuzzy', ?, CURRENT_TIMESTAMP)",
+                (json.dumps({"membership": {"turn": turn}}),),
+            )
+        edge_schema = schemathesis.openapi.from_asgi("/openapi.json", app)
+        for result in edge_schema.get_all_operations():
+            op = result.ok()
+            valid = EDGE_VALID_BODIES.get(op.label)
+            sent = [
+                (what, headers, query, valid if body is VALID else body, PATH_VALUES)
+                for what, headers, query, body in EDGE_REQUESTS
+            ]
+            sent += [(what, JSON_BODY, "", body, PATH_VALUES) for what, body in
+                     EDGE_BODIES.get(op.label, [])]  # fmt: skip
+            if "{" in op.path:
+                sent.append(("a path parameter its pattern refuses", {}, "", valid,
+                             BAD_PATH_VALUES))  # fmt: skip
+            for what, headers, query, body, values in sent:
+                path = op.path.format(**values)
+                if isinstance(body, dict):
+                    headers, body = {**JSON_BODY, **headers}, json.dumps(body).encode()
+                response = client.request(
+                    op.method.upper(),
+                    path + query,
+                    headers={"Authorization": EDGE_TOKENS["admin"], **headers},
+                    content=body,
+                )
+                case = op.Case(
+                    path_parameters={k: v for k, v in values.items() if f"{{{k}}}" in op.path}
+                )
+                try:
+                    case.validate_response(
+                        response,
+                        checks=[
+                            status_code_conformance,
+                            content_type_conformance,
+                            response_schema_conformance,
+                        ],
+                    )
+                except FailureGroup as group:  # every failure listed at the end, not the first
+                    found = "; ".join(" ".join(str(f).split()) for f in group.exceptions)
+                    undocumented.append(f"{op.label}, {what}: {response.status_code}: {found}")
+    assert not undocumented, "\n".join(undocumented)
 
 
 def test_a_rollback_that_undoes_versions_conforms() -> None:
