@@ -177,7 +177,8 @@ def test_answers_to_valid_bodies_conform(label: str, body: Any) -> None:
     assert response.status_code == 200, response.text
 
 
-EDGE_TOKENS = {"admin": "Bearer edge-admin", "read": "Bearer edge-read"}
+EDGE_TOKENS = "edge-admin:admin;edge-read:read"
+ADMIN_AUTH, READ_AUTH = "Bearer edge-admin", "Bearer edge-read"
 EDGE_BODY_LIMIT = 8192
 JSON_BODY = {"Content-Type": "application/json"}
 PATH_VALUES = {"world": "w0", "decision_id": "0" * 32}
@@ -197,7 +198,7 @@ EDGE_REQUESTS: list[tuple[str, dict[str, str], str, Any]] = [
     ("no token", {"Authorization": ""}, "", VALID),
     ("an unknown token", {"Authorization": "Bearer nope"}, "", VALID),
     ("not a bearer token", {"Authorization": "Basic eA=="}, "", VALID),
-    ("the read scope only", {"Authorization": EDGE_TOKENS["read"]}, "", VALID),
+    ("the read scope only", {"Authorization": READ_AUTH}, "", VALID),
     ("an unknown query parameter", {}, "?verison=1", VALID),
     ("kb given twice", {}, "?kb=default&kb=default", VALID),
     ("an invalid kb", {}, "?kb=NOT_VALID", VALID),
@@ -231,8 +232,8 @@ def test_every_status_an_operation_answers_is_documented(tmp_path: Path) -> None
     requests send no body to a GET, a valid token always, and only the default knowledge
     base: the 413 of a GET with a body over the limit was answered and never documented."""
     url = f"sqlite:///{tmp_path / 'edge.sqlite3'}"
-    tokens = f"{EDGE_TOKENS['admin'][7:]}:admin;{EDGE_TOKENS['read'][7:]}:read"
-    app = create_app(Settings(database_url=url, tokens=tokens, max_body_bytes=EDGE_BODY_LIMIT))
+    edge = Settings(database_url=url, tokens=EDGE_TOKENS, max_body_bytes=EDGE_BODY_LIMIT)
+    app = create_app(edge)
     turn = {**{t: list(c) for t, c in angle_corners(TURN_TERMS).items()}, "TSL": [5, 5, 5]}
     undocumented: list[str] = []
     with TestClient(app, raise_server_exceptions=False) as client:
@@ -262,7 +263,7 @@ def test_every_status_an_operation_answers_is_documented(tmp_path: Path) -> None
                 response = client.request(
                     op.method.upper(),
                     path + query,
-                    headers={"Authorization": EDGE_TOKENS["admin"], **headers},
+                    headers={"Authorization": ADMIN_AUTH, **headers},
                     content=body,
                 )
                 case = op.Case(
