@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from sim_client import markdown
 from sim_client.arena import Arena
 from sim_client.episode import Trace
 from sim_client.geometry import Pose
@@ -255,33 +256,67 @@ def _per_metre(value: float | None, unmoved: int, digits: int) -> str:
 
 def markdown_table(runs: Sequence[EpisodeMetrics]) -> str:
     """Per-run table (one row per arena × controller × seed) followed by the per-controller
-    summary."""
-    lines = [
-        "| arena | controller | seed | reached | collisions | steps | path (m) | ratio | °/m "
-        "| reversals/m |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    summary (cells escaped: :func:`sim_client.markdown.markdown_table`)."""
+    per_run = [
+        [
+            m.arena,
+            m.controller,
+            m.seed,
+            "yes" if m.reached else "no",
+            m.collisions,
+            m.steps,
+            f"{m.path_length:.2f}",
+            _fmt(m.path_ratio),
+            _fmt(m.heading_change_per_m, 0),
+            _fmt(m.reversals_per_m, 1),
+        ]
+        for m in runs
     ]
-    for m in runs:
-        lines.append(
-            f"| {m.arena} | {m.controller} | {m.seed} | {'yes' if m.reached else 'no'} | "
-            f"{m.collisions} | "
-            f"{m.steps} | {m.path_length:.2f} | {_fmt(m.path_ratio)} | "
-            f"{_fmt(m.heading_change_per_m, 0)} | {_fmt(m.reversals_per_m, 1)} |"
-        )
-    lines += [
-        "",
-        "| controller | runs | reached | collisions | steps | path ratio | °/m | reversals/m |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+    summary = [
+        [
+            s.controller,
+            s.runs,
+            f"{100 * s.reached_rate:.0f}%",
+            _fmt(s.collisions, 1),
+            _fmt(s.steps, 0),
+            _ratio(s),
+            _per_metre(s.heading_change_per_m, s.unmoved, 0),
+            _per_metre(s.reversals_per_m, s.unmoved, 1),
+        ]
+        for s in summarize(runs)
     ]
-    for s in summarize(runs):
-        lines.append(
-            f"| {s.controller} | {s.runs} | {100 * s.reached_rate:.0f}% | "
-            f"{_fmt(s.collisions, 1)} | "
-            f"{_fmt(s.steps, 0)} | {_ratio(s)} | "
-            f"{_per_metre(s.heading_change_per_m, s.unmoved, 0)} | "
-            f"{_per_metre(s.reversals_per_m, s.unmoved, 1)} |"
+    return (
+        markdown.markdown_table(
+            [
+                "arena",
+                "controller",
+                "seed",
+                "reached",
+                "collisions",
+                "steps",
+                "path (m)",
+                "ratio",
+                "°/m",
+                "reversals/m",
+            ],
+            per_run,
         )
-    return "\n".join(lines) + "\n"
+        + "\n\n"
+        + markdown.markdown_table(
+            [
+                "controller",
+                "runs",
+                "reached",
+                "collisions",
+                "steps",
+                "path ratio",
+                "°/m",
+                "reversals/m",
+            ],
+            summary,
+        )
+        + "\n"
+    )
 
 
 def world_shares(runs: Sequence[EpisodeMetrics]) -> Mapping[int, float]:

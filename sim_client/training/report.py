@@ -11,6 +11,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from sim_client.markdown import markdown_table, strong
 from sim_client.training.attribution import (
     CollisionAttribution,
     RuleCollisions,
@@ -78,19 +79,6 @@ class DemoReport:
     step_logs: list[str] = field(default_factory=list)
     """Paths of the learned controllers' learning-off step logs (CSV), relative to the report."""
     notes: list[str] = field(default_factory=list)
-
-
-def markdown_table(headers: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
-    """A GitHub-flavoured Markdown table.
-
-    >>> print(markdown_table(["a", "b"], [[1, "x"]]))
-    | a | b |
-    | --- | --- |
-    | 1 | x |
-    """
-    lines = ["| " + " | ".join(headers) + " |", "| " + " | ".join("---" for _ in headers) + " |"]
-    lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
-    return "\n".join(lines)
 
 
 def _fmt(x: float | None, digits: int = 2, suffix: str = "") -> str:
@@ -258,7 +246,7 @@ def evaluation_table(episodes: Sequence[EvalEpisode]) -> str:
     rows = [
         [
             s.controller,
-            s.arena if s.arena != "all" else "**all**",
+            s.arena if s.arena != "all" else strong("all"),
             s.episodes,
             _pct(s.success_rate),
             _pct(s.reached_rate),
@@ -290,7 +278,9 @@ def evaluation_table(episodes: Sequence[EvalEpisode]) -> str:
 
 
 def targets_table(checks: Sequence[TargetCheck]) -> str:
-    rows = [[c.name, c.target, c.measured, "**met**" if c.met else "**MISSED**"] for c in checks]
+    rows = [
+        [c.name, c.target, c.measured, strong("met") if c.met else strong("MISSED")] for c in checks
+    ]
     return markdown_table(["target", "asked", "measured", "result"], rows)
 
 

@@ -22,6 +22,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO, TextIO
 
+from sim_client.markdown import markdown_table
 from sim_client.training.child_guard import guarded
 from sim_client.training.demo import CRISP, FUZZY, demo_report_text
 
@@ -128,34 +129,36 @@ def _controller_table(mine: Sequence[SeedRow]) -> list[str]:
     once = len(mine) > 1 and all(
         r.training_runs is None and dataclasses.replace(r, seed=0) == first for r in mine
     )
-    lines = ["The same in every seed (it is not trained).", ""] if once else []
-    lines += [
-        "| seed | success | reached | collisions per run | training runs |",
-        "| --- | --- | --- | --- | --- |",
+    rows: list[list[object]] = [
+        [
+            r.seed,
+            _share(r.successes, r.runs),
+            _share(r.reached, r.runs),
+            f"{r.collisions_per_run:.1f}",
+            _or_dash(r.training_runs),
+        ]
+        for r in ([] if once else mine)
     ]
-    for r in [] if once else mine:
-        lines.append(
-            f"| {r.seed} | {_share(r.successes, r.runs)} | {_share(r.reached, r.runs)} "
-            f"| {r.collisions_per_run:.1f} | {_or_dash(r.training_runs)} |"
-        )
     runs = sum(r.runs for r in mine)
     trained = [r.training_runs for r in mine if r.training_runs is not None]
-    lines.append(
-        f"| all | {_share(sum(r.successes for r in mine), runs)} "
-        f"| {_share(sum(r.reached for r in mine), runs)} "
-        f"| {sum(r.collisions for r in mine) / runs if runs else 0.0:.1f} "
-        f"| {sum(trained) if trained else '–'} |"
+    rows.append(
+        [
+            "all",
+            _share(sum(r.successes for r in mine), runs),
+            _share(sum(r.reached for r in mine), runs),
+            f"{sum(r.collisions for r in mine) / runs if runs else 0.0:.1f}",
+            sum(trained) if trained else "–",
+        ]
     )
-    return lines
+    headers = ["seed", "success", "reached", "collisions per run", "training runs"]
+    lines = ["The same in every seed (it is not trained).", ""] if once else []
+    return lines + markdown_table(headers, rows).splitlines()
 
 
 def _arena_table(rows: Sequence[SeedRow], controllers: Sequence[str]) -> list[str]:
     """Successes of each controller per arena, summed over the seeds."""
     arenas = list(dict.fromkeys(a for r in rows for a in r.arenas))
-    lines = [
-        "| controller | " + " | ".join(a.removeprefix("eval_") for a in arenas) + " |",
-        "| --- |" + " --- |" * len(arenas),
-    ]
+    table: list[list[object]] = []
     for controller in controllers:
         mine = [r for r in rows if r.controller == controller]
         cells = [
@@ -163,8 +166,9 @@ def _arena_table(rows: Sequence[SeedRow], controllers: Sequence[str]) -> list[st
             f"{sum(r.arenas.get(a, (0, 0))[1] for r in mine)}"
             for a in arenas
         ]
-        lines.append(f"| {controller} | " + " | ".join(cells) + " |")
-    return lines
+        table.append([controller, *cells])
+    headers = ["controller", *(a.removeprefix("eval_") for a in arenas)]
+    return markdown_table(headers, table).splitlines()
 
 
 def _share(part: int, whole: int) -> str:
