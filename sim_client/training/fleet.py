@@ -95,6 +95,61 @@ async def run_episode_async(
     return record.trace(arena.name, name, seed, reached)
 
 
+class WorldCounts:
+    """Each world's newest example count in the answers the fleet's robots had, ``/learn``'s
+    and ``GET /worlds``', by ``version`` (the count of the world's learning events, which never
+    goes back; a rollback appends events too).
+
+    The robots poll ``GET /worlds`` at once, and its answers can come back out of order (other
+    connections, other workers): an older answer recorded after a newer one made the runs'
+    ``examples`` go down and up again, and the stage table, which counts their growth, counted
+    the examples between the two answers twice. The robots' own ``/learn`` answers are in too,
+    so a run's counts hold its own examples whatever its ``GET /worlds`` answered.
+
+    >>> counts = WorldCounts()
+    >>> counts.see(0, version=7, examples=5)
+    >>> counts.see(0, version=6, examples=4)  # older: arrived late
+    >>> counts.see(1, version=2, examples=2)
+    >>> counts.examples()
+    {0: 5, 1: 2}
+    """
+
+    def __init__(self) -> None:
+        self._newest: dict[int, tuple[int, int]] = {}
+        """World → (version, examples) of its newest answer."""
+
+    def see(self, world: int, *, version: int, examples: int) -> None:
+        known = self._newest.get(world)
+        if known is None or version >= known[0]:
+            self._newest[world] = (version, examples)
+
+    def saw_worlds(self, overview: WorldsOverview) -> None:
+        for w in overview.worlds:
+            self.see(w.world, version=w.version, examples=w.examples)
+
+    def saw_learned(self, results: Sequence[LearnResult]) -> None:
+        for r in results:
+            self.see(r.world, version=r.version, examples=r.examples)
+
+    def examples(self) -> dict[int, int]:
+        return {w: examples for w, (_, examples) in sorted(self._newest.items())}
+
+
+class _CountingService:
+    """The fleet's service for one episode: each ``/learn`` answer goes into the counts too."""
+
+    def __init__(self, service: AsyncDecisionService, counts: WorldCounts) -> None:
+        self.service, self.counts = service, counts
+
+    async def decide(self, percept: Percept) -> Decision:
+        return await self.service.decide(percept)
+
+    async def learn_many(self, experiences: Sequence[Experience]) -> list[LearnResult]:
+        results = await self.service.learn_many(experiences)
+        self.counts.saw_learned(results)
+        return results
+
+
 @dataclass
 class _Dispatch:
     """Runs handed out per stage, so no stage starts more runs than its limit."""
@@ -125,7 +180,8 @@ async def train_fleet(
     on_run: Callable[[TrainingRun], None] | None = None,
     poll: float = 0.02,
 ) -> TrainingResult:
-    """N robots climb one curriculum together on one knowledge base."""
+    """N robots climb one curriculum together on one knowledge base. A run's ``examples``
+    are each world's newest count in the answers so far (:class:`WorldCounts`)."""
     if robots < 1:
         raise ValueError(f"robots must be >= 1, got {robots}")
     began = time.monotonic()
@@ -135,6 +191,9 @@ async def train_fleet(
     arenas: dict[str, Arena] = {}
     rng = np.random.default_rng(plan.seed)
     start = await service.worlds()
+    counts = WorldCounts()
+    counts.saw_worlds(start)
+    counting = _CountingService(service, counts)
 
     async def robot(index: int) -> None:
         agent = LearningAgent(
@@ -159,7 +218,7 @@ async def train_fleet(
             trace = await run_episode_async(
                 arena,
                 agent,
-                service,
+                counting,
                 seed=plan.seed * 10_000 + number,
                 max_steps=step_limit(arena, plan.max_steps),
                 start=RobotState.at(start_pose(arena, rng, plan.random_heading, plan.random_start)),
@@ -170,7 +229,9 @@ async def train_fleet(
             overview = await service.worlds()
             # numbered only after the await, with no await before the append: robots that
             # finish together each get their own number (both took len(runs) + 1 before)
+            counts.saw_worlds(overview)
             run = training_run(len(runs) + 1, progress.stage.name, name, agent, trace, overview)
+            run = replace(run, examples=counts.examples())
             if robots > 1 and agent.stats.added_unsure:
                 # its growth holds the other robots' examples: the run's own are not known
                 run = replace(run, added_worlds=None)

@@ -30,7 +30,9 @@ class TrainingRun:
     learned: int
     path_length: float
     examples: Mapping[int, int]
-    """Examples per world in the knowledge base right after this run (``GET /worlds``)."""
+    """Examples per world in the knowledge base right after this run (``GET /worlds``; a
+    fleet's run: each world's newest count in the answers so far, by version,
+    :class:`sim_client.training.fleet.WorldCounts`)."""
     decided_worlds: Mapping[int, int] = field(default_factory=dict)
     """Steps per world the service classified the percept into during this run."""
     learned_worlds: Mapping[int, int] | None = None

@@ -165,3 +165,51 @@ def test_one_robots_failure_stops_the_others_and_is_raised_as_it_is(
     with pytest.raises(ConnectionError, match="robot 1"):
         asyncio.run(go())
     assert service.after_close == 0
+
+
+class WorldsOutOfOrder:
+    """The fake service, whose every third ``GET /worlds`` answers with what it held two calls
+    before: an answer older than one the fleet has had already, as when robots poll at once
+    and the answers come back out of order."""
+
+    def __init__(self, service: Any) -> None:
+        self.service = service
+        self.taken: list[Any] = []
+        self.older = 0
+        """Answers older than one given before them."""
+
+    async def decide(self, percept: Any) -> Any:
+        return await self.service.decide(percept)
+
+    async def learn_many(self, experiences: Any) -> Any:
+        return await self.service.learn_many(experiences)
+
+    async def worlds(self) -> Any:
+        self.taken.append(await self.service.worlds())
+        if len(self.taken) % 3:
+            return self.taken[-1]
+        answer = self.taken[-3]
+        self.older += sum(w.examples for w in answer.worlds) < sum(
+            w.examples for w in self.taken[-2].worlds
+        )
+        return answer
+
+
+def test_answers_out_of_order_count_no_example_twice(async_fake_service: Any) -> None:
+    """A run's ``examples`` were the answer its robot got: an older one recorded after a newer
+    made them go down, and the stage table's growth counted the examples in between again."""
+    stages = (
+        Stage("empty", 0, ("empty",), min_runs=4, max_runs=4, streak=4),
+        Stage("sparse", 1, ("sparse",), min_runs=4, max_runs=4, streak=4),
+    )
+    plan = TrainingPlan(stages, seed=3, max_steps=60, report_every=5)
+    service = WorldsOutOfOrder(async_fake_service(knows_after=10_000))  # learns every run
+    result = asyncio.run(train_fleet(service, plan, robots=3, kb="fake", mode="fuzzy"))
+    assert service.older > 0
+    held = service.service.sync.examples
+    assert any(r.added_worlds is None for r in result.runs)  # the growth of examples counts
+    for w in range(5):
+        assert sum(result.examples_added(s.name, w) for s in stages) == held[w], w
+        assert result.examples_per_world()[w] == held[w], w
+        counts = [r.examples.get(w, 0) for r in result.runs]
+        assert counts == sorted(counts), w
