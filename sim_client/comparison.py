@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import json
 import re
+import sys
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from tqdm import tqdm
 
@@ -24,6 +26,7 @@ from sim_client.metrics import (
     summarize,
 )
 from sim_client.plots import save_trace_plot
+from sim_client.progress import LineProgress
 
 
 @dataclass(frozen=True)
@@ -130,15 +133,36 @@ def clear_previous_comparison(
     return len(gone)
 
 
+LINE_EVERY = 30.0
+"""Seconds a progress line waits at least after the one before (the demo's interval)."""
+
+
+def _say(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
+
+
+def progress_bar(total: int, bar: bool, lines: bool) -> Any:
+    """The comparison's progress over ``total`` runs: a tqdm bar (on stderr, for a terminal),
+    else with ``lines`` one line on stderr at most every ``LINE_EVERY`` s and one at the end,
+    as the demo's (``baselines: 12/28 runs (last: bug2 in eval_dense)``, ``… runs, done``, or
+    ``… runs, stopped`` when an error or Ctrl-C ended it), else nothing."""
+    if not bar and lines:
+        return LineProgress(total, "baselines", LINE_EVERY, say=_say)
+    return tqdm(total=total, desc="baselines", unit="run", disable=not bar)
+
+
 def run_comparison(
     arenas: Sequence[Arena],
     controllers: dict[str, Callable[[], Controller]],
     output: Path | None = None,
     seeds: Sequence[int] = (0,),
     progress: bool = True,
+    progress_lines: bool = False,
 ) -> ComparisonReport:
-    """Every controller on every arena for every seed; with ``output``, write ``results.md``,
-    ``results.json`` and ``<controller>_<arena>_s<seed>.png`` there, once an earlier
+    """Every controller on every arena for every seed (a tqdm bar with ``progress``, else
+    with ``progress_lines`` a line on stderr now and then: :func:`progress_bar`); with
+    ``output``, write ``results.md``, ``results.json`` and ``<controller>_<arena>_s<seed>.png``
+    there, once an earlier
     comparison's files there are gone (:func:`clear_previous_comparison`, after
     :func:`check_comparison_output`), and delete the note ``unfinished.md`` at the end.
     ``ArenaError`` when two arenas share a name (a file named as a packaged arena): the
@@ -158,19 +182,22 @@ def run_comparison(
     runs: list[EpisodeMetrics] = []
     pictures: list[Path] = []
     paths = {a.name: planned_path(a) for a in arenas} if output else {}
-    for arena, name, seed in tqdm(jobs, desc="baselines", unit="run", disable=not progress):
-        trace = run_episode(arena, controllers[name](), seed=seed, name=name)
-        runs.append(episode_metrics(trace, arena))
-        if output is not None:
-            best = paths.get(arena.name)
-            pictures.append(
-                save_trace_plot(
-                    trace,
-                    arena,
-                    output / f"{name}_{arena.name}_s{seed}.png",
-                    shortest=None if best is None else best.points,
+    with progress_bar(len(jobs), progress, progress_lines) as bar:
+        for arena, name, seed in jobs:
+            trace = run_episode(arena, controllers[name](), seed=seed, name=name)
+            runs.append(episode_metrics(trace, arena))
+            if output is not None:
+                best = paths.get(arena.name)
+                pictures.append(
+                    save_trace_plot(
+                        trace,
+                        arena,
+                        output / f"{name}_{arena.name}_s{seed}.png",
+                        shortest=None if best is None else best.points,
+                    )
                 )
-            )
+            bar.set_postfix_str(f"{name} in {arena.name}")
+            bar.update(1)
     table = markdown_table(runs)
     if output is not None:
         output.mkdir(parents=True, exist_ok=True)

@@ -93,7 +93,11 @@ def register(sub: Any) -> None:
         default=None,
         help="comma-separated arena names, each once (default: the split)",
     )
-    p.add_argument("--no-progress", action="store_true", help="no progress bar (off unless a TTY)")
+    p.add_argument(
+        "--no-progress",
+        action="store_true",
+        help="no progress bar (nor, when stderr is not a terminal, progress lines)",
+    )
     p.set_defaults(func=run)
 
 
@@ -104,26 +108,38 @@ def compare(
     seeds: int = 1,
     progress: bool = True,
     arena_names: str = "",
+    progress_lines: bool = False,
 ) -> ComparisonReport:
     """The comparison behind the command; ValueError for an unknown controller name, no
-    controller, fewer than one seed, or ``arena_names`` that name no arena or one twice."""
+    controller, fewer than one seed, or ``arena_names`` that name no arena or one twice.
+    ``progress``: a tqdm bar; else ``progress_lines``: a line now and then
+    (:func:`sim_client.comparison.progress_bar`)."""
     chosen = controller_names(names)
     if seeds < 1:
         raise ValueError(f"seeds must be at least 1, got {seeds}")
     arenas = list_arenas(None if split == "all" else split)  # type: ignore[arg-type]
     if arena_names.strip():
         arenas = [load_arena(n) for n in parse_arena_names(arena_names)]
-    return run_comparison(arenas, {n: BASELINES[n] for n in chosen}, output, range(seeds), progress)
+    controllers = {n: BASELINES[n] for n in chosen}
+    return run_comparison(arenas, controllers, output, range(seeds), progress, progress_lines)
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the comparison and print the table; the progress bar only on a terminal (as the
-    demo's), so redirected output gets no bar redrawn into it. A ``results.json`` or
-    ``unfinished.md`` in ``--output`` that is not a comparison's is refused (exit 2)."""
-    progress = not args.no_progress and sys.stderr.isatty()
+    """Run the comparison and print the table; as the demo's, the progress bar only on a
+    terminal, and for a log or a pipe a line on stderr now and then and one at the end
+    instead, so redirected output gets no bar redrawn into it, and still hears of the runs.
+    A ``results.json`` or ``unfinished.md`` in ``--output`` that is not a comparison's is
+    refused (exit 2)."""
+    terminal = sys.stderr.isatty()
     try:
         report = compare(
-            args.output, args.split, args.controllers, args.seeds, progress, args.arenas or ""
+            args.output,
+            args.split,
+            args.controllers,
+            args.seeds,
+            progress=not args.no_progress and terminal,
+            arena_names=args.arenas or "",
+            progress_lines=not args.no_progress and not terminal,
         )
     except ComparisonFolderError as exc:  # a file of the folder it did not write: exit 2
         print(f"python -m sim_client baselines: error: {exc}", file=sys.stderr)

@@ -64,7 +64,7 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--no-progress",
         action="store_true",
-        help="no progress bars (nor, when the output is not a terminal, progress lines)",
+        help="no progress bars (nor, when stderr is not a terminal, progress lines)",
     )
     p.set_defaults(func=main)
 

@@ -32,6 +32,7 @@ from tqdm import tqdm
 from clients import AsyncFDTClient, ConflictError, Experience, FDTClient, FDTError
 from sim_client.arena import load_arena
 from sim_client.episode import Trace
+from sim_client.progress import LineProgress as PlainLineProgress
 from sim_client.training.attribution import (
     CollisionAttribution,
     attribute_collisions,
@@ -467,11 +468,11 @@ def say(message: str) -> None:
     print(f"demo: {message}", flush=True)
 
 
-class LineProgress:
-    """A progress bar's interface as plain ``say`` lines, one at most every ``every`` seconds
-    and one at the end, for output that is not a terminal (a log would otherwise hear nothing
-    for minutes). The end says ``done``, or ``stopped`` for a phase that failed or was
-    interrupted (before 2026-12-16 that read ``done`` too, with the runs so far as the total).
+class LineProgress(PlainLineProgress):
+    """:class:`sim_client.progress.LineProgress` whose lines are the demo's (:func:`say`), for
+    output that is not a terminal (a log would otherwise hear nothing for minutes). Before
+    2026-12-16 the end of a phase that failed or was interrupted read ``done`` too, with the
+    runs so far as the total.
 
     >>> p = LineProgress(3, "evaluation", every=0.0)
     >>> p.update(1)
@@ -484,35 +485,7 @@ class LineProgress:
     """
 
     def __init__(self, total: int, desc: str, every: float = 30.0) -> None:
-        self.total, self.n, self.desc, self.every = total, 0, desc, every
-        self._last = time.monotonic()
-        self._postfix = ""
-        self._closed = False
-
-    def update(self, n: int = 1) -> None:
-        self.n += n
-        if time.monotonic() - self._last >= self.every:
-            self._last = time.monotonic()
-            say(f"{self.desc}: {self.n}/{self.total} runs{self._postfix}")
-
-    def set_postfix_str(self, text: str) -> None:
-        self._postfix = f" (last: {text})"
-
-    def refresh(self) -> None:
-        pass
-
-    def close(self, stopped: bool = False) -> None:
-        """The last line (once): ``done``, or ``stopped`` when the phase did not finish."""
-        if self._closed:
-            return
-        self._closed = True
-        say(f"{self.desc}: {self.n}/{self.total} runs, {'stopped' if stopped else 'done'}")
-
-    def __enter__(self) -> LineProgress:
-        return self
-
-    def __exit__(self, exc_type: type[BaseException] | None, *exc: object) -> None:
-        self.close(stopped=exc_type is not None)
+        super().__init__(total, desc, every, say=say)
 
 
 def progress_bar(total: int, desc: str, config: DemoConfig) -> Any:

@@ -47,11 +47,17 @@ def test_every_seed_has_its_row_and_labelled_picture(
             plt.close(fig)
 
 
-def test_the_progress_bar_shows_on_a_terminal_only(
+def test_the_progress_bar_shows_on_a_terminal_and_lines_in_a_log(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: Any
 ) -> None:
-    """Redirected stderr got tqdm's bar (carriage returns and all), unlike the demo's."""
+    """Redirected stderr got tqdm's bar (carriage returns and all), then nothing at all; now,
+    as the demo's, a plain line now and then and one at the end (stdout keeps the table)."""
     assert main(["baselines", "--output", str(tmp_path / "piped"), *QUICK]) == 0
+    piped = capsys.readouterr()
+    assert piped.err == "baselines: 1/1 runs, done\n"
+    assert "baselines:" not in piped.out
+    quiet = ["baselines", "--output", str(tmp_path / "quiet-log"), *QUICK, "--no-progress"]
+    assert main(quiet) == 0
     assert capsys.readouterr().err == ""
 
     class Terminal(io.StringIO):
@@ -66,6 +72,32 @@ def test_the_progress_bar_shows_on_a_terminal_only(
     args = ["baselines", "--output", str(tmp_path / "quiet"), *QUICK, "--no-progress"]
     assert main(args) == 0
     assert terminal.getvalue() == ""
+
+
+def test_a_log_hears_of_the_runs_as_they_go_and_of_a_run_stopped_half_way(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: Any
+) -> None:
+    """A line at most every 30 s (every run here), and ``stopped`` with the runs so far when
+    Ctrl-C ends it, as the demo's lines say."""
+    assert comparison.LINE_EVERY == 30.0
+    monkeypatch.setattr(comparison, "LINE_EVERY", 0.0)
+    real = comparison.save_trace_plot
+
+    def stop_at_the_third(*args: Any, **kwargs: Any) -> Path:
+        if len(list(tmp_path.glob("*.png"))) == 2:
+            raise KeyboardInterrupt
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(comparison, "save_trace_plot", stop_at_the_third)
+    with pytest.raises(SystemExit) as stopped:
+        main(["baselines", "--output", str(tmp_path), *QUICK, "--seeds", "3"])
+    assert stopped.value.code == 130
+    assert capsys.readouterr().err.splitlines() == [
+        "baselines: 1/3 runs (last: bug2 in eval_open)",
+        "baselines: 2/3 runs (last: bug2 in eval_open)",
+        "baselines: 2/3 runs, stopped",
+        "python -m sim_client baselines: interrupted",
+    ]
 
 
 def test_an_unknown_controller_is_a_usage_error(
