@@ -14,7 +14,12 @@ from sim_client.plots import save_gallery
 def register(sub: Any) -> None:
     """Add the ``arenas`` command."""
     p = sub.add_parser("arenas", help="list the packaged arenas")
-    p.add_argument("--split", choices=("train", "eval"), default=None)
+    p.add_argument(
+        "--split",
+        choices=("train", "eval"),
+        default=None,
+        help="list only the arenas of this split (default: both)",
+    )
     p.add_argument(
         "--picture",
         type=picture_path,

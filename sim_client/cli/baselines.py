@@ -74,12 +74,18 @@ def register(sub: Any) -> None:
     """Add the ``baselines`` command."""
     p = sub.add_parser("baselines", help="compare the baseline controllers on the arenas")
     p.add_argument("--output", type=Path, required=True, help="folder for results.md/json and PNGs")
-    p.add_argument("--split", choices=("train", "eval", "all"), default="eval")
+    p.add_argument(
+        "--split",
+        choices=("train", "eval", "all"),
+        default="eval",
+        help="the packaged arenas of this split, all: both (default eval; --arenas instead "
+        "names them)",
+    )
     p.add_argument(
         "--controllers",
         type=_controllers_argument,
         default=",".join(BASELINES),
-        help=f"comma-separated names, from {', '.join(BASELINES)}",
+        help=f"comma-separated names, from {', '.join(BASELINES)} (default: all)",
     )
     p.add_argument(
         "--seeds",
@@ -91,7 +97,7 @@ def register(sub: Any) -> None:
         "--arenas",
         type=_arenas_argument,
         default=None,
-        help="comma-separated arena names, each once (default: the split)",
+        help="comma-separated packaged arena names or JSON files, each once (default: the split)",
     )
     p.add_argument(
         "--no-progress",

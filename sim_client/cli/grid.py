@@ -11,7 +11,9 @@ from sim_client.gridworld import list_grids, load_grid, run_grid_episode
 def register(sub: Any) -> None:
     """Add the ``grid`` command."""
     p = sub.add_parser("grid", help="run the greedy baseline in a chapter-4 grid world")
-    p.add_argument("--map", default="figure_4_2", choices=list_grids())
+    p.add_argument(
+        "--map", default="figure_4_2", choices=list_grids(), help="grid map (default figure_4_2)"
+    )
     p.set_defaults(func=run)
 
 

@@ -20,7 +20,12 @@ def register(sub: Any) -> None:
     """Add the ``run`` command."""
     p = sub.add_parser("run", help="run one baseline controller in one arena")
     p.add_argument("--arena", required=True, help="packaged arena name or a JSON file")
-    p.add_argument("--controller", choices=sorted(BASELINES), default="bug2")
+    p.add_argument(
+        "--controller",
+        choices=sorted(BASELINES),
+        default="bug2",
+        help="the baseline that drives (default bug2)",
+    )
     p.add_argument(
         "--seed",
         type=non_negative_int,

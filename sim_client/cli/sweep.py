@@ -63,7 +63,8 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--aggregate-only",
         action="store_true",
-        help="do not run demos: only write sweep.md from the seed folders already there",
+        help="do not run demos: only write sweep.md and sweep.json from the seed folders "
+        "already there",
     )
     p.set_defaults(func=main)
 

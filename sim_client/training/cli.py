@@ -1,4 +1,5 @@
-"""The ``demo`` command: ``python -m sim_client demo [--quick] [--output DIR] [--url URL]``.
+"""The ``demo`` command: ``python -m sim_client demo [--output DIR] [--quick] [--url URL]
+[--token T] [--seed N] [--no-progress]`` (docs/demo.md).
 
 With ``--url`` and no ``--token`` the token is ``$FDT_DEMO_TOKEN`` when set (as docker-compose.yml
 passes it: a compose command cannot leave an option out when a variable is empty).
