@@ -3,11 +3,52 @@
 from __future__ import annotations
 
 import math
+from typing import Any, TypeGuard
 
 import numpy as np
 
 
-def finite_number(value: object, *, numpy: bool = False) -> bool:
+def real_number(
+    value: object, *, numpy: bool = False
+) -> TypeGuard[int | float | np.integer[Any] | np.floating[Any]]:
+    """Whether ``value`` is an int or a float, not a bool (numpy's integers and floats too with
+    ``numpy``), finite or not: the one type check of every number the core takes. A string
+    such as ``"5"`` is no number, though ``float`` would read it.
+
+    >>> real_number(2.5), real_number(10**400), real_number(math.nan), real_number("5")
+    (True, True, True, False)
+    >>> real_number(True), real_number(np.int64(3)), real_number(np.int64(3), numpy=True)
+    (False, False, True)
+    """
+    kinds = (int, float, np.integer, np.floating) if numpy else (int, float)
+    return isinstance(value, kinds) and not isinstance(value, bool | np.bool_)
+
+
+def checked_real(value: object, what: str) -> float:
+    """``value`` (a real number, numpy's too, see :func:`real_number`) as a float: NaN and
+    inf kept, an int beyond the float range as the infinity of its sign. ``ValueError`` naming
+    ``what`` for anything else (a string, a bool, None).
+
+    >>> checked_real(3, "x"), checked_real(-(10**400), "x")
+    (3.0, -inf)
+    >>> checked_real("5", "rule 'R1': weight 0")
+    Traceback (most recent call last):
+    ...
+    ValueError: rule 'R1': weight 0 must be a number, got '5'
+    """
+    if not real_number(value, numpy=True):
+        # numpy's numbers are taken here: only its other scalars (np.True_) are refused
+        shown = repr(value) if isinstance(value, np.generic) else shown_number(value)
+        raise ValueError(f"{what} must be a number, got {shown}")
+    try:
+        return float(value)
+    except OverflowError:  # an int beyond the float range (10**400)
+        return math.inf if value > 0 else -math.inf
+
+
+def finite_number(
+    value: object, *, numpy: bool = False
+) -> TypeGuard[int | float | np.integer[Any] | np.floating[Any]]:
     """Whether ``value`` is a real number -- an int or a float, not a bool; numpy's too with
     ``numpy`` -- whose float is finite (an int beyond the float range, ``10**400``, is not: its
     ``float`` raises ``OverflowError``, as ``math.isfinite`` does).
@@ -22,8 +63,7 @@ def finite_number(value: object, *, numpy: bool = False) -> bool:
     >>> finite_number(np.int64(7), numpy=True), finite_number(np.bool_(1), numpy=True)
     (True, False)
     """
-    kinds = (int, float, np.integer, np.floating) if numpy else (int, float)
-    if isinstance(value, bool | np.bool_) or not isinstance(value, kinds):
+    if not real_number(value, numpy=numpy):
         return False
     try:
         return math.isfinite(float(value))

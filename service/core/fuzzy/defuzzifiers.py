@@ -18,7 +18,6 @@ by the tests. Both return ``None`` when no term is active, and both apply the ±
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from typing import ClassVar, Protocol
 
@@ -28,6 +27,7 @@ from service.core.fuzzy.geometry import OutputGeometry
 from service.core.fuzzy.seam import DEFAULT_SEAM, SeamPolicy, apply_seam_policy, check_seam
 from service.core.fuzzy.terms import FloatArray
 from service.core.fuzzy.variables import LinguisticVariable
+from service.core.numbers import checked_real
 
 
 class Defuzzifier(Protocol):
@@ -231,10 +231,7 @@ def _activation_list(output: LinguisticVariable, activation: Mapping[str, float]
     values = []
     for name in output.term_names:
         given = activation.get(name, 0.0)
-        try:
-            h = float(given)
-        except OverflowError:  # an int beyond the float range (10**400)
-            h = math.inf
+        h = checked_real(given, f"activation of {name!r}")  # "1" and True are no numbers
         if not 0.0 <= h <= 1.0:
             raise ValueError(f"activation of {name!r} must lie in [0, 1], got {given}")
         values.append(h)

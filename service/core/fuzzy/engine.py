@@ -8,7 +8,6 @@ defuzzified (eq 7.10 exactly, or eq 7.11), after the ±180° seam policy.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from functools import cached_property
 from itertools import pairwise, repeat
@@ -28,8 +27,10 @@ from service.core.fuzzy.seam import (
 )
 from service.core.fuzzy.terms import FloatArray, float_array
 from service.core.fuzzy.variables import LinguisticVariable
+from service.core.numbers import checked_real
 
 _ZEROS = repeat(0.0)  # endless defaults for map(dict.get, names, _ZEROS)
+_PLAIN_TYPES = frozenset({float, int})  # memberships taken as they are; other types are checked
 _max_at = np.maximum.reduceat
 _min_at = np.minimum.reduceat
 
@@ -215,25 +216,21 @@ class MamdaniEngine:
             row = [values[name] for name in self._input_names]
         except KeyError as exc:
             raise KeyError(f"missing value for input variable {exc.args[0]!r}") from None
-        try:
-            for v, lo, hi in zip(row, self._lows, self._highs, strict=True):
-                if not lo <= v <= hi or type(v) is bool:  # out of range, NaN, a bool: checked
-                    return self._infer_mu(self._bank.memberships(self._checked(row)))
-        except TypeError:
-            self._checked(row)
+        for v, lo, hi in zip(row, self._lows, self._highs, strict=True):
+            # a float (np.float64 is one) or a plain int inside its universe is taken as it
+            # is; anything else (out of range, NaN, numpy's other scalars, a bool, "5", a
+            # Decimal) goes through the check, which refuses what is no number
+            if (not isinstance(v, float) and type(v) is not int) or not lo <= v <= hi:
+                return self._infer_mu(self._bank.memberships(self._checked(row)))
         return self._infer_mu(self._bank.fuzzify_inside(np.array(row, dtype=np.float64)))
 
     def _checked(self, row: list[float]) -> FloatArray:
         out = np.empty(len(row))
         for k, (name, v) in enumerate(zip(self._input_names, row, strict=True)):
-            if isinstance(v, bool) or not isinstance(v, int | float | np.integer | np.floating):
-                raise ValueError(f"input {name!r} must be a number, got {v!r}")
-            if v != v:
+            value = checked_real(v, f"input {name!r}")  # 10**400 is inf: clamped
+            if value != value:
                 raise ValueError(f"input {name!r} is NaN")
-            try:
-                out[k] = v
-            except OverflowError:  # an int beyond the float range: clamped like inf
-                out[k] = math.inf if v > 0 else -math.inf
+            out[k] = value
         return out
 
     def infer_memberships(self, memberships: Mapping[str, Mapping[str, float]]) -> Inference:
@@ -249,12 +246,16 @@ class MamdaniEngine:
                     f"memberships of {name!r} name unknown terms {sorted(set(m) - known)}"
                 )
             row.extend(map(m.get, term_names, _ZEROS))
-        try:
-            total = sum(row)
-            ok = total == total and min(row) >= 0.0 and max(row) <= 1.0
-        except TypeError:
-            raise ValueError("memberships must be numbers in [0, 1]") from None
-        if not ok:
+        if not _PLAIN_TYPES.issuperset(map(type, row)):  # numpy's scalars, "1", True: checked
+            row = [
+                checked_real(
+                    memberships[name].get(term, 0.0), f"membership of {name!r} in {term!r}"
+                )
+                for name, term_names, _ in self._input_terms
+                for term in term_names
+            ]
+        total = sum(row)
+        if not (total == total and min(row) >= 0.0 and max(row) <= 1.0):
             raise ValueError("memberships must lie in [0, 1] (no NaN)")
         row.append(1.0)
         row.append(0.0)
@@ -317,7 +318,7 @@ class MamdaniEngine:
         ``(n, terms)``, after the seam policy. An activation above 1 is a ``ValueError``, as
         in :func:`~service.core.fuzzy.defuzzifiers.defuzzify` (the closed forms hold for
         heights up to 1: a term at 5 read NaN)."""
-        h = float_array(activation)
+        h = float_array(activation, "activation")
         if h.ndim != 2 or h.shape[1] != len(self.output.terms):
             raise ValueError(
                 f"activation must have shape (n, {len(self.output.terms)}), got {h.shape}"

@@ -71,6 +71,7 @@ from service.core.fuzzy.rules import Condition, Rule
 from service.core.fuzzy.seam import SeamPolicy, check_seam
 from service.core.fuzzy.terms import Term, Trapezoid, Triangle
 from service.core.fuzzy.variables import LinguisticVariable
+from service.core.numbers import finite_number
 
 ENGINE_TAG = "# fdt-engine:"
 RULE_TAG = "# fdt-rule:"
@@ -553,16 +554,6 @@ def _engine_meta(data: dict[str, Any], line: int) -> tuple[Defuzzifier, SeamPoli
     return defuzzifier, seam
 
 
-def _finite(value: object) -> bool:
-    """Whether a JSON value is a finite number (not a bool; an int too big for a float is not)."""
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        return False
-    try:
-        return math.isfinite(value)
-    except OverflowError:  # an int beyond the float range
-        return False
-
-
 def _rule_meta(data: dict[str, Any], line: int) -> dict[str, Any]:
     """An ``# fdt-rule:`` object whose keys and value types are the ones ``to_fll`` writes."""
     unknown = sorted(set(data) - _RULE_KEYS)
@@ -578,7 +569,7 @@ def _rule_meta(data: dict[str, Any], line: int) -> dict[str, Any]:
     if isinstance(lines, bool) or not isinstance(lines, int) or lines < 1:
         raise FLLError(line, f"fdt-rule 'lines' must be an integer >= 1, got {lines!r}")
     weights = data.get("weights", [])
-    if not isinstance(weights, list) or not all(map(_finite, weights)):
+    if not isinstance(weights, list) or not all(map(finite_number, weights)):
         raise FLLError(line, f"fdt-rule 'weights' must be a list of numbers, got {weights!r}")
     return data
 
@@ -884,6 +875,8 @@ def _check_names(
 def from_fll(text: str) -> MamdaniEngine:
     """An engine from FLL text (the subset :func:`to_fll` writes); ``FLLError`` (a
     ``ValueError``) names the offending line otherwise."""
+    if not isinstance(text, str):  # bytes split on a str raised a TypeError
+        raise ValueError(f"text must be a str (FLL text), got {type(text).__name__}")
     parser = _Parser()
     # fuzzylite splits on "\n" alone; str.splitlines would also break at "\r", "\x0b",
     # "\x85", "\u2028" ..., which an engine name may hold (to_fll writes it as it is)

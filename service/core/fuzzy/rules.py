@@ -13,6 +13,8 @@ import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
+from service.core.numbers import checked_real
+
 
 @dataclass(frozen=True, slots=True)
 class Condition:
@@ -131,12 +133,16 @@ class Rule:
         if not isinstance(self.enabled, bool):
             raise ValueError(f"rule {self.name!r}: enabled must be a bool, got {self.enabled!r}")
         if self.weights is not None:
-            try:
-                weights = tuple(float(w) for w in self.weights)
-            except OverflowError:  # an int beyond the float range (10**400)
+            if isinstance(self.weights, str):
                 raise ValueError(
-                    f"rule {self.name!r}: weights must lie in [0, 1], got {list(self.weights)}"
-                ) from None
+                    f"rule {self.name!r}: weights must be a sequence of numbers, got the "
+                    f"string {self.weights!r}"
+                )
+            # numbers only ("0.5" and True are none); 10**400 is inf, refused below
+            weights = tuple(
+                checked_real(w, f"rule {self.name!r}: weight {i}")
+                for i, w in enumerate(self.weights)
+            )
             if len(weights) != len(consequents):
                 raise ValueError(
                     f"rule {self.name!r}: weights must have one entry per consequent "

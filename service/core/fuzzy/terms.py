@@ -17,7 +17,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 import numpy.typing as npt
 
-from service.core.numbers import finite_number
+from service.core.numbers import finite_number, real_number, shown_number
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -67,7 +67,14 @@ def trapezoid_membership(corners: tuple[float, float, float, float], x: float) -
     0.5
     >>> trapezoid_membership((0.0, 0.0, 20.0, 40.0), 0.0)
     1.0
+    >>> trapezoid_membership((0.0, 10.0, 20.0, 40.0), "5")
+    Traceback (most recent call last):
+    ...
+    ValueError: x must be a number, got '5'
     """
+    # "5" compared with a float raised a TypeError, True was 1 (a float skips the check)
+    if type(x) is not float and not real_number(x, numpy=True):
+        raise ValueError(f"x must be a number, got {shown_number(x)}")
     if x != x:
         raise ValueError("membership of NaN is undefined")
     a, b, c, d = corners
@@ -114,28 +121,51 @@ def _as_float(v: object) -> float:
         return math.inf if v > 0 else -math.inf  # type: ignore[operator]
 
 
-def float_array(values: npt.ArrayLike) -> FloatArray:
+def float_array(values: npt.ArrayLike, what: str = "values") -> FloatArray:
     """``values`` as float64; an int beyond the float range (``10**400``) becomes the infinity
     of its sign: beyond every term (membership 0) and clamped to a universe's edge, as the
-    scalar int is (``np.asarray`` raised ``OverflowError``).
+    scalar int is (``np.asarray`` raised ``OverflowError``). Only numbers are taken, as a
+    scalar is taken (:func:`~service.core.numbers.real_number`): a string or a bool, in a
+    sequence or as an array's dtype, is a ``ValueError`` naming ``what`` (``np.asarray`` read
+    ``"5"`` as 5.0 and ``True`` as 1.0).
 
     >>> float_array([[1, 10**400, -(10**400)]]).tolist()
     [[1.0, inf, -inf]]
+    >>> float_array([[1, True]], "D2")
+    Traceback (most recent call last):
+    ...
+    ValueError: D2 must be numbers, got True
     """
+    if isinstance(values, np.ndarray) and values.dtype.kind in "fiu":
+        return values.astype(np.float64, copy=False)
+    if isinstance(values, np.ndarray) and values.dtype.kind != "O":
+        raise ValueError(f"{what} must be numbers, got an array of {values.dtype}")
+    cells = np.asarray(values, dtype=object)
+    # the types, not the cells, are checked one by one: there are few of them
+    if not all(map(_numeric_type, set(map(type, cells.flat)))):
+        bad = next(v for v in cells.flat if not real_number(v, numpy=True))
+        if isinstance(bad, list | tuple | np.ndarray):  # rows of unequal length
+            raise ValueError(f"{what} must be numbers in rows of one length, got a row {bad!r}")
+        raise ValueError(f"{what} must be numbers, got {shown_number(bad)}")
     try:
-        return np.asarray(values, dtype=np.float64)
+        return cells.astype(np.float64)
     except OverflowError:
-        out: FloatArray = np.vectorize(_as_float, otypes=[np.float64])(
-            np.asarray(values, dtype=object)
-        )
+        out: FloatArray = np.vectorize(_as_float, otypes=[np.float64])(cells)
         return out
+
+
+def _numeric_type(kind: type) -> bool:
+    """Whether a value of type ``kind`` is a number to :func:`real_number` (numpy's too)."""
+    return issubclass(kind, int | float | np.integer | np.floating) and not issubclass(
+        kind, bool | np.bool_
+    )
 
 
 def trapezoid_membership_array(
     corners: tuple[float, float, float, float], xs: npt.ArrayLike
 ) -> FloatArray:
     """Vectorised :func:`trapezoid_membership`; equal to it element by element."""
-    x = float_array(xs)
+    x = float_array(xs, "xs")
     if np.isnan(x).any():
         raise ValueError("membership of NaN is undefined")
     a, b, c, d = corners

@@ -10,13 +10,14 @@ from __future__ import annotations
 
 import itertools
 import math
+import struct
 from collections.abc import Sequence
 
 import numpy as np
 import numpy.typing as npt
 
 from service.core.fuzzy.terms import FloatArray, Term, float_array
-from service.core.numbers import finite_number
+from service.core.numbers import checked_real, finite_number
 
 
 def _middle(a: float, b: float) -> float:
@@ -28,6 +29,58 @@ def _middle(a: float, b: float) -> float:
     """
     middle = (a + b) / 2.0
     return middle if math.isfinite(middle) else a / 2.0 + b / 2.0
+
+
+def _ordinal(x: float) -> int:
+    """The position of ``x`` among the floats (0.0 and -0.0 at 0): neighbours differ by 1.
+
+    >>> _ordinal(5e-324), _ordinal(-5e-324), _from_ordinal(_ordinal(1.5) + 1) > 1.5
+    (1, -1, True)
+    """
+    bits: int = struct.unpack("<q", struct.pack("<d", x))[0]
+    return bits if bits >= 0 else -(bits & 0x7FFF_FFFF_FFFF_FFFF)
+
+
+def _from_ordinal(n: int) -> float:
+    """The float at position ``n`` (:func:`_ordinal`)."""
+    bits = n if n >= 0 else -n | 1 << 63
+    value: float = struct.unpack("<d", struct.pack("<Q", bits))[0]
+    return value
+
+
+def _ramp_zeros(term: Term) -> list[float]:
+    """For each sloped ramp of ``term``, the float furthest from its foot at which the term,
+    as computed (``term.membership``), still reads 0: its foot itself unless the ramp
+    underflows there (``(x - a) / (b - a)`` is 0 for ``x = 5e-324, a = 0, b = 3``). Found by
+    bisection over the floats: a ramp read as 0 at some ``x`` is 0 from its foot to ``x``.
+
+    >>> from service.core.fuzzy.terms import Trapezoid
+    >>> _ramp_zeros(Trapezoid("R", 0, 3, 5, 6))
+    [5e-324, 6.0]
+    """
+    a, b, c, d = getattr(term, "corners", (0.0, 0.0, 0.0, 0.0))
+    out = []
+    if a < b:  # rising: 0 at a, 1 at b
+        out.append(_last_zero(term, a, b))
+    if c < d:  # falling: 0 at d, 1 at c
+        out.append(_last_zero(term, d, c))
+    return out
+
+
+def _last_zero(term: Term, foot: float, top: float) -> float:
+    """The float furthest from ``foot`` toward ``top`` at which ``term`` reads 0 (it reads 0
+    at ``foot`` and 1 at ``top``, monotonically between them)."""
+    step = math.inf if top > foot else -math.inf
+    if term.membership(math.nextafter(foot, step)) != 0.0:
+        return foot  # no underflow: the common case, without bisection
+    zero, one = _ordinal(foot), _ordinal(top)
+    while abs(one - zero) > 1:
+        middle = (zero + one) // 2
+        if term.membership(_from_ordinal(middle)) == 0.0:
+            zero = middle
+        else:
+            one = middle
+    return _from_ordinal(zero)
 
 
 class LinguisticVariable:
@@ -88,32 +141,56 @@ class LinguisticVariable:
         return self._index[name]
 
     def clamp(self, x: float) -> float:
-        """``x`` clamped to the universe; ``ValueError`` for NaN. An int beyond the float range
-        (``10**400``, whose ``float`` overflows) is beyond the universe: clamped to its edge.
+        """``x`` clamped to the universe; ``ValueError`` for NaN and for what is no number (a
+        string such as ``"5"``, a bool: ``service.core.numbers.real_number``). An int beyond
+        the float range (``10**400``, whose ``float`` overflows) is beyond the universe:
+        clamped to its edge.
 
         >>> from service.core.fuzzy.terms import Trapezoid
         >>> v = LinguisticVariable("D", 0, 1023, [Trapezoid("VF", 0, 0, 100, 200)])
         >>> v.clamp(2000), v.clamp(10**400), v.clamp(-(10**400))
         (1023.0, 1023.0, 0.0)
+        >>> v.clamp("5")
+        Traceback (most recent call last):
+        ...
+        ValueError: variable 'D': value must be a number, got '5'
         """
-        if x != x:
+        value = x if type(x) is float else checked_real(x, f"variable {self.name!r}: value")
+        if value != value:
             raise ValueError(f"variable {self.name!r}: value is NaN")
-        try:
-            return min(max(float(x), self.minimum), self.maximum)
-        except OverflowError:
-            return self.maximum if x > 0 else self.minimum
+        return min(max(value, self.minimum), self.maximum)
 
     def _probes(self) -> list[float]:
         """Values where piecewise-linear terms can be told apart on the universe: its edges,
         every corner inside it and the middle of each two neighbouring ones (a term above 0
-        somewhere in the universe is above 0 at one of them, and so is a gap between terms)."""
+        somewhere in the universe is above 0 at one of them, and so is a gap between terms),
+        then the :meth:`_underflow_probes`."""
         low, high = self.minimum, self.maximum
         points = {low, high}
         for term in self.terms:
             points.update(c for c in getattr(term, "corners", ()) if low < c < high)
         ordered = sorted(points)
         middles = [_middle(a, b) for a, b in itertools.pairwise(ordered)]
-        return sorted((*ordered, *middles))
+        return [*sorted((*ordered, *middles)), *self._underflow_probes()]
+
+    def _underflow_probes(self) -> list[float]:
+        """Where floating point reads a ramp as 0 beside its foot, in the universe: the float
+        next to every corner on either side, and the float furthest from each ramp's foot at
+        which it still reads 0 (:func:`_ramp_zeros`).
+
+        Between two neighbouring corners each term, as computed, is 0 nowhere, everywhere, or
+        on a run of floats from one end (``(x - a) / (b - a)`` underflows to 0 for an ``x`` a
+        few subnormals above ``a`` when ``b - a`` is above 2: 5e-324 / 3 is 0). The floats
+        at which all are 0 there are the overlap of such runs, which starts at the float next
+        to a corner or at the end of a run: a gap the corners and middles miss holds one of
+        these."""
+        low, high = self.minimum, self.maximum
+        points: set[float] = set()
+        for term in self.terms:
+            for c in getattr(term, "corners", ()):
+                points.update((math.nextafter(c, -math.inf), math.nextafter(c, math.inf)))
+            points.update(_ramp_zeros(term))
+        return sorted(p for p in points if low <= p <= high)
 
     def uncovered(self) -> float | None:
         """A value of the universe at which every term is 0, or None when the terms cover it
@@ -125,6 +202,12 @@ class LinguisticVariable:
         >>> d(Trapezoid("FAR", 150, 300, 400, 400)).uncovered()
         >>> d(Trapezoid("FAR", 200, 300, 400, 400)).uncovered()
         200.0
+
+        As computed in floating point: just above 0, ``(x - 0) / (300 - 0)`` underflows.
+
+        >>> LinguisticVariable("D", 0, 400, [Trapezoid("N", -9, -9, 0, 0),
+        ...                                  Trapezoid("F", 0, 300, 400, 400)]).uncovered()
+        5e-324
         """
         for x in self._probes():
             if all(term.membership(x) == 0.0 for term in self.terms):
@@ -165,7 +248,7 @@ class LinguisticVariable:
     def fuzzify_array(self, xs: npt.ArrayLike) -> FloatArray:
         """Memberships of many values at once: shape ``(n, len(terms))``, clamped like
         :meth:`fuzzify`."""
-        x = float_array(xs).reshape(-1)
+        x = float_array(xs, f"variable {self.name!r}: values").reshape(-1)
         if np.isnan(x).any():
             raise ValueError(f"variable {self.name!r}: values contain NaN")
         x = np.clip(x, self.minimum, self.maximum)

@@ -16,6 +16,8 @@ from __future__ import annotations
 import bisect
 from collections.abc import Sequence
 
+from service.core.numbers import checked_real
+
 
 class ScalarTrapezoids:
     """Memberships, non-zero mask and strongest term of ``x`` in trapezoids ``corners``."""
@@ -45,10 +47,13 @@ class ScalarTrapezoids:
         )
 
     def clamp(self, x: float) -> float:
-        """``x`` in the universe (``LinguisticVariable.clamp``); ValueError for NaN."""
+        """``x`` in the universe (``LinguisticVariable.clamp``); ValueError for NaN and for
+        what is no number (``"5"``, a bool: ``service.core.numbers.real_number``)."""
+        if type(x) is not float:  # the hot path's floats skip the check
+            x = checked_real(x, "value")
         if x != x:
             raise ValueError("value is NaN")
-        return min(max(float(x), self.low), self.high)
+        return min(max(x, self.low), self.high)
 
     def row(self, x: float) -> tuple[float, ...]:
         """Membership of (clamped) ``x`` in every term, in term order."""

@@ -246,7 +246,7 @@ def test_input_errors() -> None:
         engine.infer_memberships({**memberships, "D0": {"XX": 1.0}})
     with pytest.raises(ValueError, match=r"memberships must lie in \[0, 1\]"):
         engine.infer_memberships({**memberships, "D0": {"VF": 1.5}})
-    with pytest.raises(ValueError, match="memberships must be numbers"):
+    with pytest.raises(ValueError, match=r"membership of .D0. in .VF. must be a number"):
         engine.infer_memberships({**memberships, "D0": {"VF": "high"}})  # type: ignore[dict-item]
     with pytest.raises(ValueError, match="activation must have shape"):
         engine.defuzzify_batch(np.zeros((2, 3)))

@@ -1,0 +1,141 @@
+"""The fuzzy engine's Python API takes numbers only (``service.core.numbers.real_number``): a
+string such as ``"5"`` or a bool, which ``float()`` and ``np.asarray`` read as 5.0 and 1.0, is a
+``ValueError`` naming the parameter at every entry point; FLL text carries its numbers as
+text, and ``from_fll`` still parses them."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from service.core.fuzzy import (
+    Condition,
+    MamdaniEngine,
+    Rule,
+    defuzzify,
+    distance_variable,
+    from_fll,
+    to_fll,
+    turn_variable,
+)
+from service.core.fuzzy.terms import Trapezoid, float_array
+from service.core.knowledge.trapezoids import ScalarTrapezoids
+
+NOT_NUMBERS = ["5", True, False, np.True_, None, b"5"]
+"""What ``float()`` read as a number (a string, bytes, a bool) or ``np.asarray`` did
+(``np.True_``), and None."""
+
+D2 = distance_variable("D2")
+ENGINE = MamdaniEngine([D2], turn_variable(), [Rule((Condition.is_("D2", "SF"),), ("TFW",))])
+
+
+def _entry_points(value: object) -> dict[str, tuple[Callable[[], object], str]]:
+    """Each API call given ``value`` where a number belongs, and the name its error says."""
+    return {
+        "clamp": (lambda: D2.clamp(value), "variable 'D2': value"),  # type: ignore[arg-type]
+        "fuzzify": (lambda: D2.fuzzify(value), "variable 'D2': value"),  # type: ignore[arg-type]
+        "label": (lambda: D2.label(value), "variable 'D2': value"),  # type: ignore[arg-type]
+        "membership": (lambda: D2.terms[1].membership(value), "x"),  # type: ignore[arg-type]
+        "membership_array": (lambda: D2.terms[1].membership_array([1.0, value]), "xs"),
+        "fuzzify_array": (lambda: D2.fuzzify_array([value]), "variable 'D2': values"),
+        "labels_array": (lambda: D2.labels_array([[value]]), "variable 'D2': values"),
+        "rule weight": (
+            lambda: Rule((), ("TFW", "TSL"), name="R1", weights=(0.5, value)),  # type: ignore[arg-type]
+            "rule 'R1': weight 1",
+        ),
+        "defuzzify": (
+            lambda: defuzzify(turn_variable(), {"TFW": value}),  # type: ignore[dict-item]
+            "activation of 'TFW'",
+        ),
+        "infer": (lambda: ENGINE.infer({"D2": value}), "input 'D2'"),  # type: ignore[dict-item]
+        "infer_memberships": (
+            lambda: ENGINE.infer_memberships({"D2": {"SF": value}}),  # type: ignore[dict-item]
+            "membership of 'D2' in 'SF'",
+        ),
+        "infer_batch": (lambda: ENGINE.infer_batch([[value]]), "values"),
+        "activation_batch": (lambda: ENGINE.activation_batch([[value]]), "values"),
+        "strengths_batch": (lambda: ENGINE.strengths_batch([[value]]), "values"),
+        "defuzzify_batch": (lambda: ENGINE.defuzzify_batch([[value] + [0.0] * 6]), "activation"),
+        "ScalarTrapezoids.clamp": (
+            lambda: ScalarTrapezoids(((0, 0, 1, 2),), 0.0, 2.0).clamp(value),  # type: ignore[arg-type]
+            "value",
+        ),
+    }
+
+
+CASES = [
+    pytest.param(value, name, id=f"{name}-{value!r}")
+    for value in NOT_NUMBERS
+    for name in _entry_points(0.0)
+]
+
+
+@pytest.mark.parametrize(("value", "entry"), CASES)
+def test_a_string_or_a_bool_is_refused_naming_the_parameter(value: object, entry: str) -> None:
+    """``clamp("5")`` was 5.0 and ``clamp(True)`` 1.0; ``Rule(weights=("0.5",))`` kept 0.5;
+    ``defuzzify`` took ``"1"``; ``infer`` took ``np.True_`` (only ``bool`` was checked) and
+    ``infer_memberships`` took ``True``; the batch calls took ``[["165"]]`` (np.asarray)."""
+    call, what = _entry_points(value)[entry]
+    with pytest.raises(ValueError, match=rf"^{_escaped(what)} must be (a number|numbers)"):
+        call()
+
+
+def _escaped(text: str) -> str:
+    return "".join("\\" + c if c in r".^$*+?{}[]\|()" else c for c in text)
+
+
+def test_an_array_of_strings_or_bools_is_refused_by_its_dtype() -> None:
+    for array in (np.array([["165"]]), np.array([[True]])):
+        with pytest.raises(ValueError, match=r"^values must be numbers, got an array of"):
+            ENGINE.infer_batch(array)
+    with pytest.raises(ValueError, match="rows of one length"):
+        float_array([[1.0, 2.0], [3.0]])
+
+
+@pytest.mark.parametrize(
+    "value", [165, 165.0, np.float64(165.0), np.float32(165.0), np.int64(165), 10**400]
+)
+def test_numbers_still_pass_numpy_scalars_and_huge_ints_included(value: object) -> None:
+    """Every number type the engine took before, it still takes (10**400 clamped to the
+    edge), and the fast and checked paths of ``infer`` agree."""
+    expected = D2.clamp(float(min(value, 1023)))  # type: ignore[call-overload]
+    assert D2.clamp(value) == expected  # type: ignore[arg-type]
+    assert ENGINE.infer({"D2": value}).output == ENGINE.infer({"D2": expected}).output  # type: ignore[dict-item]
+    assert D2.fuzzify_array([value]).tolist() == D2.fuzzify_array(np.array([expected])).tolist()
+    assert Rule((), ("TFW",), weights=(np.float32(0.5),)).weights == (0.5,)
+
+
+@given(st.floats(allow_nan=False))
+def test_text_of_a_number_is_refused_where_its_float_is_taken(x: float) -> None:
+    """Property: for any float, ``clamp(x)`` equals ``clamp(np.float64(x))`` and ``clamp``
+    of its text is a ValueError (not its float)."""
+    assert D2.clamp(x) == D2.clamp(np.float64(x)) == min(max(x, 0.0), 1023.0)
+    with pytest.raises(ValueError, match="must be a number"):
+        D2.clamp(repr(x))  # type: ignore[arg-type]
+    weight = abs(x) / (1 + abs(x)) if math.isfinite(x) else 1.0
+    assert Rule((), ("TFW",), weights=(weight,)).weights == (weight,)
+    with pytest.raises(ValueError, match="weight 0 must be a number"):
+        Rule((), ("TFW",), weights=(repr(weight),))  # type: ignore[arg-type]
+
+
+def test_fll_text_carries_numbers_as_text_and_from_fll_parses_them() -> None:
+    """The importer reads corners, ranges and rule weights from text (``"0.5"`` is right
+    there); only a Python call refuses a string. ``from_fll`` of bytes is a ValueError saying
+    so (it was a TypeError from ``split``)."""
+    weighted = MamdaniEngine(
+        [D2],
+        turn_variable(),
+        [Rule((Condition.is_("D2", "SF"),), ("TFW", "TSL"), name="R1", weights=(0.5, 0.25))],
+    )
+    text = to_fll(weighted)
+    assert " with 0.5" in text
+    engine = from_fll(text)
+    assert engine.rules[0].weights == (0.5, 0.25)
+    assert engine.inputs[0].terms[1] == Trapezoid("SF", 95, 150, 240, 320)
+    with pytest.raises(ValueError, match="text must be a str"):
+        from_fll(text.encode())  # type: ignore[arg-type]
