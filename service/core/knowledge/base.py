@@ -77,6 +77,11 @@ class KnowledgeBase:
     def __init__(self, config: KBConfig | None = None, name: str = "default") -> None:
         if not isinstance(name, str) or not name:
             raise ValueError("name must be a non-empty string")
+        if config is not None and not isinstance(config, KBConfig):
+            raise ValueError(
+                f"config must be a KBConfig (KBConfig.from_json for a JSON object), got "
+                f"{type(config).__name__}"
+            )
         self.config = config if config is not None else KBConfig()
         self.name = name
         self.space = FeatureSpace(self.config)

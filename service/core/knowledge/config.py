@@ -11,10 +11,12 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
-from typing import Any, Literal, TypeGuard
+from typing import Any, Literal, TypeVar
 
 from service.core.fuzzy.geometry import term_area
+from service.core.numbers import finite_number
 
 Mode = Literal["fuzzy", "crisp"]
 MetricName = Literal["ks", "gain_ratio", "info_gain"]
@@ -25,9 +27,53 @@ OutputPolicy = Literal["dominant_side", "largest_mode"]
 W4Usefulness = Literal["step", "band"]
 W4Failures = Literal["ignore", "learn", "contact"]
 
-MembershipSpec = dict[str, dict[str, tuple[float, ...]]]
+K = TypeVar("K")
+V = TypeVar("V")
+
+
+class FrozenMapping(Mapping[K, V]):
+    """A read-only mapping, hashable when its values are: a copy of the mapping it is built
+    from (the caller's dict can change afterwards; this does not). Equal to any mapping of the
+    same items, a plain dict included, as a dict is.
+
+    >>> m = FrozenMapping({"A": (0.0, 1.0, 2.0)})
+    >>> m == {"A": (0.0, 1.0, 2.0)}, hash(m) == hash(FrozenMapping(m)), m["A"]
+    (True, True, (0.0, 1.0, 2.0))
+    >>> m["B"] = (1.0, 2.0, 3.0)
+    Traceback (most recent call last):
+    ...
+    TypeError: 'FrozenMapping' object does not support item assignment
+    """
+
+    __slots__ = ("_items",)
+
+    def __init__(self, items: Mapping[K, V] | None = None) -> None:
+        self._items: dict[K, V] = dict(items or {})
+
+    def __getitem__(self, key: K) -> V:
+        return self._items[key]
+
+    def __iter__(self) -> Iterator[K]:
+        return iter(self._items)
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def __hash__(self) -> int:
+        return hash(frozenset(self._items.items()))
+
+    def __repr__(self) -> str:
+        return f"FrozenMapping({self._items!r})"
+
+    def __reduce__(self) -> tuple[type[FrozenMapping[K, V]], tuple[dict[K, V]]]:
+        return (type(self), (self._items,))
+
+
+MembershipSpec = FrozenMapping[str, FrozenMapping[str, tuple[float, ...]]]
 """Per variable group ("distance", "GRL", "turn"): term name -> 3 (triangle) or 4 (trapezoid)
-breakpoints. Missing groups use the fuzzy engine's defaults (DESIGN §3.3)."""
+breakpoints. Missing groups use the fuzzy engine's defaults (DESIGN §3.3). Read-only (the
+configuration is hashable); ``KBConfig`` takes any mapping of this shape, a JSON object's
+dicts and lists say, and keeps a copy."""
 
 
 MAX_COUNT = 1_000_000_000
@@ -88,7 +134,15 @@ now: a stored configuration's are checked as their release checked them and then
 
 @dataclass(frozen=True)
 class KBConfig:
-    """Every knob of a knowledge base; immutable, JSON round-trippable."""
+    """Every knob of a knowledge base; immutable (``membership`` too: a read-only copy of
+    the mapping given), hashable, JSON round-trippable.
+
+    >>> spec = {"GRL": {"A": [0, 1, 2]}}
+    >>> config = KBConfig(membership=spec)
+    >>> spec["GRL"]["A"] = [5, 6, 7]
+    >>> config.membership["GRL"]["A"], hash(config) == hash(KBConfig(membership=config.membership))
+    ((0.0, 1.0, 2.0), True)
+    """
 
     mode: Mode = "fuzzy"
     metric: MetricName = "info_gain"
@@ -198,7 +252,7 @@ class KBConfig:
     goal_clear_cone: float = 50.0
     """w4 ends when no sensor within this angle of the goal direction detects an obstacle."""
 
-    membership: MembershipSpec = field(default_factory=dict)
+    membership: MembershipSpec = field(default_factory=FrozenMapping)
 
     def __post_init__(self) -> None:
         self._check(stored=False)
@@ -242,10 +296,10 @@ class KBConfig:
         object.__setattr__(self, "membership", _membership(self.membership, stored=stored))
 
     def to_json(self) -> dict[str, Any]:
-        """Every field, JSON-ready (tuples become lists)."""
-        d = dataclasses.asdict(self)
+        """Every field, JSON-ready (``membership`` as dicts of lists)."""
+        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
         d["membership"] = {
-            g: {t: list(p) for t, p in terms.items()} for g, terms in d["membership"].items()
+            g: {t: list(p) for t, p in terms.items()} for g, terms in self.membership.items()
         }
         return d
 
@@ -493,21 +547,10 @@ def _no_over_general_rule(config: KBConfig) -> str | None:
     )
 
 
-def _finite(value: object) -> TypeGuard[int | float]:
-    """Whether ``value`` is an int or float that is a finite float (an int beyond the float
-    range, 10**400 say, is not: ``math.isfinite`` would raise ``OverflowError`` on it)."""
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        return False
-    try:
-        return math.isfinite(float(value))
-    except OverflowError:
-        return False
-
-
 def _number_in(name: str, value: object, low: float, high: float) -> None:
-    if isinstance(value, int) and not isinstance(value, bool) and not _finite(value):
+    if isinstance(value, int) and not isinstance(value, bool) and not finite_number(value):
         raise ValueError(f"{name} must lie in [{low}, {high}], got {_shown(value)}")
-    if not _finite(value):
+    if not finite_number(value):
         raise ValueError(f"{name} must be a finite number, got {value!r}")
     if not low <= value <= high:
         raise ValueError(f"{name} must lie in [{low}, {high}], got {value!r}")
@@ -524,17 +567,17 @@ def _corners(values: tuple[float, ...]) -> tuple[float, float, float, float]:
 
 
 def _membership(spec: object, *, stored: bool) -> MembershipSpec:
-    """The partitions, parsed; ``stored``: without the area check of the output terms, which
-    came with 170ef4f (a release before it took such a term and stored it, see
-    ``KBConfig.from_stored``)."""
-    if not isinstance(spec, dict):
+    """The partitions, parsed into a read-only copy; ``stored``: without the area check of the
+    output terms, which came with 170ef4f (a release before it took such a term and stored it,
+    see ``KBConfig.from_stored``)."""
+    if not isinstance(spec, Mapping):
         raise ValueError("membership must be an object of variable groups")
-    out: MembershipSpec = {}
+    out: dict[str, FrozenMapping[str, tuple[float, ...]]] = {}
     for group in sorted(spec, key=str):  # (a group that is no string is named, not sorted)
         if group not in _GROUPS:
             raise ValueError(f"membership: unknown group {group!r} (use {', '.join(_GROUPS)})")
         terms = spec[group]
-        if not isinstance(terms, dict) or not terms:
+        if not isinstance(terms, Mapping) or not terms:
             raise ValueError(f"membership.{group} must map term names to breakpoints")
         parsed: dict[str, tuple[float, ...]] = {}
         for term, points in terms.items():
@@ -545,7 +588,7 @@ def _membership(spec: object, *, stored: bool) -> MembershipSpec:
                 or any(isinstance(p, bool) or not isinstance(p, int | float) for p in points)
             ):
                 raise ValueError(f"{where} must hold 3 (triangle) or 4 (trapezoid) numbers")
-            if not all(_finite(p) for p in points):
+            if not all(finite_number(p) for p in points):
                 raise ValueError(f"{where} breakpoints must be finite and non-decreasing")
             values = tuple(float(p) for p in points)
             if list(values) != sorted(values):
@@ -563,5 +606,5 @@ def _membership(spec: object, *, stored: bool) -> MembershipSpec:
                     f"{where}: an output term must have an area > 0, got breakpoints {list(values)}"
                 )
             parsed[str(term)] = values
-        out[group] = parsed
-    return out
+        out[group] = FrozenMapping(parsed)
+    return FrozenMapping(out)

@@ -57,7 +57,7 @@ def _variable(
     name: str,
     low: float,
     high: float,
-    spec: dict[str, tuple[float, ...]],
+    spec: Mapping[str, tuple[float, ...]],
     default: LinguisticVariable,
 ) -> LinguisticVariable:
     """The variable ``name`` of the configured partition ``membership.<group>``."""

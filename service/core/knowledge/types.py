@@ -57,6 +57,11 @@ class Experience:
             raise ValueError(
                 f"action as a turn must lie in [-180, 180] degrees, got {shown_number(self.action)}"
             )
+        if isinstance(self.fired_rules, str):  # tuple("w0:3") would be its characters
+            raise ValueError(
+                f"fired_rules must be a sequence of rule ids, got the string {self.fired_rules!r}"
+                f" (write ({self.fired_rules!r},))"
+            )
         rules = tuple(self.fired_rules)
         if any(not isinstance(r, str) or not r for r in rules):
             raise ValueError("fired_rules must be non-empty rule id strings")

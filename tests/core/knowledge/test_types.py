@@ -74,3 +74,13 @@ def test_an_integer_beyond_the_float_range_is_refused_naming_the_field(
     # an Experience: each promises a ValueError for what they refuse)
     with pytest.raises(ValueError, match=message):
         Experience(Percept((0,) * 6, 0.0), **fields)  # type: ignore[arg-type]
+
+
+def test_fired_rules_given_as_one_string_is_refused() -> None:
+    """``fired_rules="w0:3"`` became the rule ids ``w``, ``0``, ``:`` and ``3`` (the string's
+    characters), each a non-empty string: the rule's record never got the outcome."""
+    with pytest.raises(ValueError, match=r"fired_rules must be a sequence of rule ids, got the"):
+        Experience(Percept((0,) * 6, 0.0), "TFW", useful=True, fired_rules="w0:3")  # type: ignore[arg-type]
+    assert Experience(
+        Percept((0,) * 6, 0.0), "TFW", useful=True, fired_rules=["w0:3"]
+    ).fired_rules == ("w0:3",)
