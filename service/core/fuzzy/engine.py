@@ -118,13 +118,13 @@ class MamdaniEngine:
         "_highs",
         "_input_names",
         "_input_terms",
+        "_inputs",
         "_lows",
+        "_name",
+        "_output",
+        "_rules",
+        "_seam",
         "_table",
-        "inputs",
-        "name",
-        "output",
-        "rules",
-        "seam",
     )
 
     def __init__(
@@ -137,13 +137,13 @@ class MamdaniEngine:
         seam: SeamPolicy = DEFAULT_SEAM,
         name: str = "fdt",
     ) -> None:
-        self.inputs: tuple[LinguisticVariable, ...] = tuple(inputs)
-        self.output = output
-        self.rules: tuple[Rule, ...] = tuple(rules)
-        self.seam: SeamPolicy = check_seam(seam)
+        self._inputs: tuple[LinguisticVariable, ...] = tuple(inputs)
+        self._output = output
+        self._rules: tuple[Rule, ...] = tuple(rules)
+        self.seam = seam
         if not isinstance(name, str) or not name:
             raise ValueError(f"engine name must be a non-empty string, got {name!r}")
-        self.name = name
+        self._name = name
         self._validate()
         self._input_names = tuple(v.name for v in self.inputs)
         self._input_terms = tuple(
@@ -199,6 +199,33 @@ class MamdaniEngine:
     def defuzzifier(self, defuzzifier: Defuzzifier) -> None:
         defuzzifier.check(self._geometry)
         self._defuzzifier = defuzzifier
+
+    # Read-only: the compiled tables are built from them (``with_rules`` for other rules).
+    @property
+    def inputs(self) -> tuple[LinguisticVariable, ...]:
+        return self._inputs
+
+    @property
+    def output(self) -> LinguisticVariable:
+        return self._output
+
+    @property
+    def rules(self) -> tuple[Rule, ...]:
+        return self._rules
+
+    @property
+    def name(self) -> str:
+        return self._name
+
+    @property
+    def seam(self) -> SeamPolicy:
+        """The ±180° seam policy; assigning one checks it names a policy (``ValueError``
+        otherwise: an unknown name was taken, and behaved as ``"dominant_side"``)."""
+        return self._seam
+
+    @seam.setter
+    def seam(self, seam: SeamPolicy) -> None:
+        self._seam = check_seam(seam)
 
     @property
     def input_names(self) -> tuple[str, ...]:
@@ -276,8 +303,8 @@ class MamdaniEngine:
         output = None
         for x in h:
             if x > 0.0:
-                if self.seam != "linear":
-                    h = apply_seam_policy(self._geometry, h, self.seam)
+                if self._seam != "linear":
+                    h = apply_seam_policy(self._geometry, h, self._seam)
                 output = self._defuzzifier.crisp(self._geometry, h)
                 break
         return Inference(output, strengths, activation, mu, self)

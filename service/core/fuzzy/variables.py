@@ -124,7 +124,18 @@ class LinguisticVariable:
         self.maximum = float(maximum)
         self.terms: tuple[Term, ...] = terms
         self.term_names: tuple[str, ...] = names
-        self._index = {n: i for i, n in enumerate(names)}
+        self._index = {n: i for i, n in enumerate(names)}  # set last: the variable is made
+
+    def __setattr__(self, name: str, value: object) -> None:
+        """Refused once the variable is made: it is checked once and hashed (engines, their
+        compiled tables and the knowledge bases' cached reading tables are keyed by it), so a
+        changed bound or term would bypass the checks and leave those stale."""
+        if hasattr(self, "_index"):
+            raise AttributeError(f"variable {self.name!r} is immutable: cannot set {name}")
+        object.__setattr__(self, name, value)
+
+    def __reduce__(self) -> tuple[type[LinguisticVariable], tuple[object, ...]]:
+        return (type(self), (self.name, self.minimum, self.maximum, self.terms))
 
     def term(self, name: str) -> Term:
         """The term called ``name``; ``KeyError`` naming the variable otherwise."""
