@@ -23,7 +23,7 @@ from collections.abc import Sequence
 
 from service.core.fuzzy.defuzzifiers import Centroid, Defuzzifier
 from service.core.fuzzy.geometry import OutputGeometry
-from service.core.fuzzy.seam import DEFAULT_SEAM, SeamPolicy, apply_seam_policy
+from service.core.fuzzy.seam import DEFAULT_SEAM, SeamPolicy, apply_seam_policy, check_seam
 from service.core.fuzzy.variables import LinguisticVariable
 from service.core.knowledge.trapezoids import ScalarTrapezoids
 
@@ -53,7 +53,7 @@ class TurnDefuzzifier:
     ) -> None:
         g = OutputGeometry(variable)
         defuzzifier.check(g)  # too large for the exact centroid: ValueError, not NaN turns
-        self.policy = policy
+        self.policy = check_seam(policy)
         self.variable = variable
         self.geometry = g
         self.defuzzifier = defuzzifier

@@ -115,16 +115,25 @@ class OscillationTracker:
     """
 
     def __init__(self, config: KBConfig, max_robots: int = DEFAULT_MAX_ROBOTS) -> None:
-        if max_robots < 1:
-            raise ValueError("max_robots must be at least 1")
         self.config = config
         self.max_robots = max_robots
-        """The cap; the service sets it from ``FDT_MAX_ROBOTS`` (lowering it takes effect as
-        new robots arrive)."""
         self.evicted = 0
         """Robots dropped to stay within ``max_robots``, since this tracker was made."""
         # least recently seen first
         self._robots: OrderedDict[str, RobotState] = OrderedDict()
+
+    @property
+    def max_robots(self) -> int:
+        """The cap; the service sets it from ``FDT_MAX_ROBOTS`` (lowering it takes effect as
+        new robots arrive). An integer >= 1, checked when set (``True`` and ``2.5`` were taken,
+        and ``"5"`` failed the first comparison with a TypeError)."""
+        return self._max_robots
+
+    @max_robots.setter
+    def max_robots(self, value: int) -> None:
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ValueError(f"max_robots must be an integer >= 1, got {value!r}")
+        self._max_robots = value
 
     def _seen(self, robot_id: str) -> RobotState | None:
         """The robot's state, if any, marked as the most recently seen."""

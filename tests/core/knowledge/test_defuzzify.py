@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -51,3 +52,9 @@ SPACE = FeatureSpace(KBConfig())
 def test_strongest_term_is_the_turn_label(x: float) -> None:
     t = TurnDefuzzifier(SPACE.turn, Centroid())
     assert SPACE.classes[t.strongest(x)] == SPACE.turn_label(x)
+
+
+def test_an_unknown_output_policy_is_refused() -> None:
+    """``TurnDefuzzifier(..., "bogus")`` was taken and acted as ``dominant_side``."""
+    with pytest.raises(ValueError, match="seam must be one of"):
+        TurnDefuzzifier(turn_variable(), Centroid(), "bogus")  # type: ignore[arg-type]

@@ -71,3 +71,15 @@ def test_forgetting_the_robots_keeps_the_cap() -> None:
     kb.forget_robots()
     assert len(kb.tracker) == 0
     assert kb.tracker.max_robots == 2
+
+
+@pytest.mark.parametrize("value", [0, True, 2.5, "5", None])
+def test_the_cap_is_an_integer_of_at_least_one_however_it_is_set(value: object) -> None:
+    """The constructor refused 0 only, and the service's assignment
+    (``tracker.max_robots = ...``) was not checked at all: ``True`` and 2.5 were taken."""
+    with pytest.raises(ValueError, match="max_robots must be an integer >= 1"):
+        OscillationTracker(KBConfig(), max_robots=value)  # type: ignore[arg-type]
+    tracker = OscillationTracker(KBConfig(), max_robots=3)
+    with pytest.raises(ValueError, match="max_robots must be an integer >= 1"):
+        tracker.max_robots = value  # type: ignore[assignment]
+    assert tracker.max_robots == 3
