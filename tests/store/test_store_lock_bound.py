@@ -155,6 +155,21 @@ def test_postgres_a_write_whose_world_lock_is_held_fails_after_the_bound(
 
 
 @pytest.mark.postgres
+def test_postgres_a_bound_of_zero_does_not_wait(postgres_url: str, held_advisory_lock: Any) -> None:
+    """``FDT_SQLITE_BUSY_TIMEOUT_MS=0`` on PostgreSQL: the wait left for the advisory lock is
+    0 ms, which ``lock_timeout`` reads as no limit; it is set to 1 ms, so a write whose world
+    lock another session holds fails instead of waiting until that session ends."""
+    held_advisory_lock(*advisory_key("default", 0))
+    db = Database(Settings(database_url=postgres_url, sqlite_busy_timeout_ms=0))
+    try:
+        [(_, exc)] = run_writers(db, 1, [("default", 0)])
+        assert isinstance(exc, OperationalError), exc
+        assert type(exc.orig).__name__ == "LockNotAvailable", exc
+    finally:
+        db.dispose()
+
+
+@pytest.mark.postgres
 def test_postgres_a_decision_flush_behind_a_held_flush_lock_fails_after_the_bound(
     postgres_url: str, held_advisory_lock: Any
 ) -> None:
