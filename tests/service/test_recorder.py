@@ -16,7 +16,7 @@ from typing import Any
 
 import orjson
 import pytest
-from sqlalchemy import event
+from sqlalchemy import event, text
 
 from service.api.schemas import DECISION_ID_PATTERN
 from service.core.percepts import Percept
@@ -763,6 +763,12 @@ def test_transaction_status_tells_committed_aborted_and_unknown(database: Databa
         assert decisions.transaction_status(conn, committed) == "committed"
         assert decisions.transaction_status(conn, aborted) == "aborted"
         assert decisions.transaction_status(conn, aborted + 10**9) is None
+    # the first id not given yet (the snapshot's xmax, fixed for the transaction under
+    # REPEATABLE READ): pg_xact_status raised for it, or named another transaction given it
+    reader = database.engine.connect().execution_options(isolation_level="REPEATABLE READ")
+    with reader, reader.begin():
+        xmax = reader.execute(text("SELECT pg_snapshot_xmax(pg_current_snapshot())::text"))
+        assert decisions.transaction_status(reader, int(xmax.scalar_one())) is None
 
 
 def test_find_many_reads_each_stored_batch_once(
