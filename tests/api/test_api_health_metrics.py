@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
+import pytest
 from fastapi.testclient import TestClient
 from sqlalchemy import create_engine, text
 
+from service.api import health
 from service.app import create_app
 from service.settings import Settings
 from service.store.migrate import head_revision
@@ -162,3 +167,42 @@ def test_the_root_redirects_to_the_audit_page(make_client: Any) -> None:
         assert client.head("/", follow_redirects=False).status_code == 307
         assert "/" not in client.get("/openapi.json").json()["paths"]
     assert make_client().get("/").status_code == 200  # followed: the audit page
+
+
+def test_probes_while_a_readiness_check_hangs_share_it_and_answer_503(
+    client: TestClient, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``/ready`` is single-flight: probes that arrive while a check hangs in the store (a
+    frozen PostgreSQL) wait for that check, up to ``READY_TIMEOUT_S``, and start none of their
+    own, so at most one threadpool thread hangs; each probe answers 503 naming the wait. Once
+    that check ends, the next probe starts a new one. (Each probe starting its own check filled
+    the threadpool with hung pings and every synchronous route hung; the frozen-store test of
+    tests/reliability sees it only where the pings hang longer than its connect timeout.)"""
+    monkeypatch.setattr(health, "READY_TIMEOUT_S", 0.2)
+    db = client.app.state.fdt.db  # type: ignore[attr-defined]
+    release = threading.Event()
+    pings: list[int] = []
+    ping = db.ping
+
+    def hung_ping() -> None:
+        pings.append(1)
+        release.wait(60)  # bounded: released below once every probe answered
+        ping()
+
+    monkeypatch.setattr(db, "ping", hung_ping)
+    try:
+        with ThreadPoolExecutor(5) as pool:
+            answers = list(pool.map(lambda _: client.get("/ready"), range(5)))
+        assert [r.status_code for r in answers] == [503] * 5
+        assert {r.json()["detail"] for r in answers} == {"the database did not answer within 0.2 s"}
+        assert len(pings) == 1, "a probe started a check of its own while one was running"
+    finally:
+        release.set()
+    check = client.app.state.fdt_ready_check  # type: ignore[attr-defined]
+    deadline = time.monotonic() + 30  # the hung check ends once released
+    while not check.task.done():
+        assert time.monotonic() < deadline, "the released check did not end"
+        time.sleep(0.01)
+    monkeypatch.setattr(health, "READY_TIMEOUT_S", 30.0)
+    assert client.get("/ready").status_code == 200  # a finished check is not reused
+    assert len(pings) == 2
