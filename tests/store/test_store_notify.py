@@ -79,6 +79,34 @@ def test_a_commit_notifies_the_newest_seq_of_each_world(pg_database: Database) -
 
 
 @pytest.mark.postgres
+def test_a_rollbacks_events_are_announced_with_the_newest_seq(pg_database: Database) -> None:
+    """``append_rollback`` inserts its events in one statement, apart from ``append_event``:
+    they are announced too, or the other replicas learned of a rollback at the next poll."""
+    got: list[EventNotice] = []
+    connected = threading.Event()
+    pg_database.listen(got.append, on_connect=connected.set)
+    assert connected.wait(10)
+    with pg_database.write([("default", 3)]) as conn:
+        ids = [
+            events.append_event(conn, events.NewEvent("default", 3, s, "learn", "{}"))
+            for s in (1, 2)
+        ]
+    undo = [
+        events.NewEvent("default", 3, 3, "unlearn", "{}", target_event_id=ids[1]),
+        events.NewEvent("default", 3, 4, "unlearn", "{}", target_event_id=ids[0]),
+    ]
+    with pg_database.write([("default", 3)]) as conn:
+        assert events.append_rollback(conn, undo, to_version=0) == 3
+    append(pg_database, 4, range(1, 2))  # a marker: once it arrives, the rollback's would have
+    assert wait_for(lambda: any(n.world == 4 for n in got))
+    assert got == [
+        EventNotice("default", 3, 2),
+        EventNotice("default", 3, 4),
+        EventNotice("default", 4, 1),
+    ]
+
+
+@pytest.mark.postgres
 def test_a_rolled_back_write_notifies_nothing(pg_database: Database) -> None:
     got: list[EventNotice] = []
     connected = threading.Event()
