@@ -155,6 +155,31 @@ def test_postgres_a_write_whose_world_lock_is_held_fails_after_the_bound(
 
 
 @pytest.mark.postgres
+def test_postgres_a_write_of_several_worlds_holds_each_worlds_lock(pg_database: Database) -> None:
+    """A batch ``/learn`` across worlds writes each of them: another session (another replica)
+    cannot take the advisory lock of any of them until the write ends."""
+    keys = [("default", 3), ("default", 1), ("default", 4)]
+    other = pg_database.engine.connect()
+
+    def free(kb: str, world: int) -> bool:
+        k1, k2 = advisory_key(kb, world)
+        with other.begin():  # a transaction-level try: released at once when it is free
+            taken = other.execute(
+                text("SELECT pg_try_advisory_xact_lock(:k1, :k2)"), {"k1": k1, "k2": k2}
+            )
+            return bool(taken.scalar_one())
+
+    try:
+        with pg_database.write(keys) as conn:
+            conn.execute(text("SELECT 1"))
+            assert [free(*key) for key in keys] == [False, False, False]
+            assert free("default", 2)
+        assert [free(*key) for key in keys] == [True, True, True]
+    finally:
+        other.close()
+
+
+@pytest.mark.postgres
 def test_postgres_a_bound_of_zero_does_not_wait(postgres_url: str, held_advisory_lock: Any) -> None:
     """``FDT_SQLITE_BUSY_TIMEOUT_MS=0`` on PostgreSQL: the wait left for the advisory lock is
     0 ms, which ``lock_timeout`` reads as no limit; it is set to 1 ms, so a write whose world
