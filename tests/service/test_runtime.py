@@ -466,6 +466,40 @@ def test_a_notice_catches_another_replica_up_at_once(postgres_url: str, registry
 
 
 @pytest.mark.postgres
+def test_a_listener_that_reconnects_catches_up_what_it_missed(
+    postgres_url: str, registry: Any
+) -> None:
+    """A notice is a hint: one sent while the listener's connection was lost never arrives.
+    Each time the listener connects again it asks for a full catch-up (``on_connect``), which
+    brings A up to what B committed meanwhile; no poll runs here (no app)."""
+    upgrade_to_head(postgres_url)
+    a = registry(postgres_url)
+    b = registry(postgres_url, sync_listen=False)
+    listener = a.db.listener
+    assert listener is not None
+    assert wait_until(listener.listening.is_set)
+    heard = listener.on_notice
+    listener.on_notice = lambda notice: None  # B's notice is lost, as while reconnecting
+    b.writer("default").learn([item(10.0)])
+    assert wait_until(lambda: listener.received >= 1)
+    listener.on_notice = heard
+    rt_a = a.get("default")
+    assert rt_a.kb.version(0) == 0
+    engine = create_engine(postgres_url)
+    with engine.connect() as conn:  # A's listening session ends (a network blip, a restart)
+        ended = conn.execute(
+            text(
+                "SELECT count(pg_terminate_backend(pid)) FROM pg_stat_activity "
+                "WHERE datname = current_database() AND query = 'LISTEN fdt_events'"
+            )
+        ).scalar_one()
+    engine.dispose()
+    assert ended == 1
+    assert wait_until(lambda: rt_a.kb.version(0) == 1, timeout=30)
+    assert rt_a.kb.content_hash(0) == b.get("default").kb.content_hash(0)
+
+
+@pytest.mark.postgres
 def test_with_listen_off_the_poll_alone_catches_up(postgres_url: str, registry: Any) -> None:
     upgrade_to_head(postgres_url)
     a = registry(postgres_url, sync_listen=False)
