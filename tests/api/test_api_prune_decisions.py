@@ -543,6 +543,40 @@ def skipped(client: TestClient, reason: str) -> float:
     return prune_metrics(client).get(SKIPPED % f'"{reason}"', 0)
 
 
+def test_a_replica_that_gets_the_lease_after_the_decision_was_recorded_runs_no_cv(
+    store_url: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """b finds the world due while a's CV holds the lease, and backs off; a records its
+    decision and lets the lease go; b's retry then gets the lease with the world still due in
+    its memory (it has not caught up). It reads the store's rows first and runs no CV
+    (``decided_elsewhere``): without that read it cross-validated the same examples again
+    (seconds of CPU) for a row that is dropped."""
+    from service.runtime import kb_state
+    from service.settings import Settings
+
+    monkeypatch.setattr(kb_state, "LEASE_RETRY_AFTER", 0.0)  # b's retry is the test's call
+    settings = Settings(database_url=store_url, sync_interval=60.0)
+    quiet = settings.model_copy(update={"sync_listen": False})  # b learns of nothing itself
+    gate = Gate(monkeypatch, hold=lambda job: True)
+    with TestClient(create_app(settings)) as a, TestClient(create_app(quiet)) as b:
+        assert a.post("/kbs", json={"name": "k", "config": ACCEPTS}).status_code == 201
+        assert a.post("/learn", params={"kb": "k"}, json=noisy(70)).status_code == 200
+        gate.wait_started(1)  # a's CV, holding the lease
+        assert runtime(b, "k").kb.prune_due(0)  # b loads k: due, the lease held elsewhere
+        assert runtime(b, "k").wait_for_pruning()
+        assert skipped(b, "lease_held_elsewhere") == 1
+        gate.open()
+        assert runtime(a, "k").wait_for_pruning()
+        assert rows(store_url, "k") == [(71, 70, 70, True)]
+        assert runtime(b, "k").kb.prune_due(0)  # b has not read the row
+        runtime(b, "k").retry_pruning()
+        assert runtime(b, "k").wait_for_pruning()
+        assert gate.started == [70]  # a's only
+        assert skipped(b, "decided_elsewhere") == 1
+        assert not runtime(b, "k").kb.prune_due(0)  # the row read is taken into memory
+        assert rows(store_url, "k") == [(71, 70, 70, True)]
+
+
 def test_a_lease_held_by_a_replica_that_dies_passes_to_a_check_after_the_back_off(
     store_url: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
