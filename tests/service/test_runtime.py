@@ -1511,6 +1511,36 @@ def test_a_refused_long_tail_whose_refused_event_was_replaced_is_built_again(
     assert rt.kb.content_hash(0) == a.peek("bad").kb.content_hash(0)
 
 
+def test_a_refused_long_tail_is_built_again_from_a_newer_releases_snapshot_past_it(
+    database_url: str, registry: Any
+) -> None:
+    """The refusal is kept by the newest snapshot read too: a newer release's replica that
+    applies the refused event saves a snapshot at or past it, and the next poll here reads the
+    world from that snapshot and follows it, with its log unchanged below the event. (Kept
+    by the event alone, the world stayed refused until a restart.)"""
+    from service.store.codec import canonical
+
+    a, b, many = _long_tails_with_w0_refused(database_url, registry)
+    rt = b.peek("bad")
+    assert rt is not None
+    b.sync()
+    assert set(rt.refused) == {0}
+    assert rt.kb.version(0) == many
+    # the newer release's tree after its event at 2 * many + 1 (one more learn stands for it)
+    newer = kb_state.build_world(a.db, "bad", KBConfig(), 0, version=2 * many)
+    newer.learn(_items_in(W0, 1, "TSL", "z")[0].experience)
+    assert newer.version(0) == 2 * many + 1
+    snap = snapshots.SnapshotRecord(
+        "bad", 0, 2 * many + 1, newer.content_hash(0), canonical(newer.world_to_json(0))
+    )
+    with a.db.write() as conn:
+        snapshots.save_snapshot(conn, snap)
+    b.sync()
+    assert rt.refused == {}
+    assert rt.kb.version(0) == 2 * many + 1
+    assert rt.kb.content_hash(0) == newer.content_hash(0)
+
+
 def _one_world_rolled_back(url: str, registry: Any) -> tuple[Any, int]:
     """Replica ``b`` of ``bad`` that followed ``many`` learns in w0, then ``a``'s rollback of
     w0 to 0 logged (a long tail of ``many`` rollback events for ``b``, not caught up yet)."""
