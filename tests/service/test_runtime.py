@@ -466,6 +466,40 @@ def test_a_notice_catches_another_replica_up_at_once(postgres_url: str, registry
 
 
 @pytest.mark.postgres
+def test_a_listener_that_reconnects_catches_up_what_it_missed(
+    postgres_url: str, registry: Any
+) -> None:
+    """A notice is a hint: one sent while the listener's connection was lost never arrives.
+    Each time the listener connects again it asks for a full catch-up (``on_connect``), which
+    brings A up to what B committed meanwhile; no poll runs here (no app)."""
+    upgrade_to_head(postgres_url)
+    a = registry(postgres_url)
+    b = registry(postgres_url, sync_listen=False)
+    listener = a.db.listener
+    assert listener is not None
+    assert wait_until(listener.listening.is_set)
+    heard = listener.on_notice
+    listener.on_notice = lambda notice: None  # B's notice is lost, as while reconnecting
+    b.writer("default").learn([item(10.0)])
+    assert wait_until(lambda: listener.received >= 1)
+    listener.on_notice = heard
+    rt_a = a.get("default")
+    assert rt_a.kb.version(0) == 0
+    engine = create_engine(postgres_url)
+    with engine.connect() as conn:  # A's listening session ends (a network blip, a restart)
+        ended = conn.execute(
+            text(
+                "SELECT count(pg_terminate_backend(pid)) FROM pg_stat_activity "
+                "WHERE datname = current_database() AND query = 'LISTEN fdt_events'"
+            )
+        ).scalar_one()
+    engine.dispose()
+    assert ended == 1
+    assert wait_until(lambda: rt_a.kb.version(0) == 1, timeout=30)
+    assert rt_a.kb.content_hash(0) == b.get("default").kb.content_hash(0)
+
+
+@pytest.mark.postgres
 def test_with_listen_off_the_poll_alone_catches_up(postgres_url: str, registry: Any) -> None:
     upgrade_to_head(postgres_url)
     a = registry(postgres_url, sync_listen=False)
@@ -1475,6 +1509,36 @@ def test_a_refused_long_tail_whose_refused_event_was_replaced_is_built_again(
     assert rt.refused == {}
     assert rt.kb.version(0) == 2 * many + 1
     assert rt.kb.content_hash(0) == a.peek("bad").kb.content_hash(0)
+
+
+def test_a_refused_long_tail_is_built_again_from_a_newer_releases_snapshot_past_it(
+    database_url: str, registry: Any
+) -> None:
+    """The refusal is kept by the newest snapshot read too: a newer release's replica that
+    applies the refused event saves a snapshot at or past it, and the next poll here reads the
+    world from that snapshot and follows it, with its log unchanged below the event. (Kept
+    by the event alone, the world stayed refused until a restart.)"""
+    from service.store.codec import canonical
+
+    a, b, many = _long_tails_with_w0_refused(database_url, registry)
+    rt = b.peek("bad")
+    assert rt is not None
+    b.sync()
+    assert set(rt.refused) == {0}
+    assert rt.kb.version(0) == many
+    # the newer release's tree after its event at 2 * many + 1 (one more learn stands for it)
+    newer = kb_state.build_world(a.db, "bad", KBConfig(), 0, version=2 * many)
+    newer.learn(_items_in(W0, 1, "TSL", "z")[0].experience)
+    assert newer.version(0) == 2 * many + 1
+    snap = snapshots.SnapshotRecord(
+        "bad", 0, 2 * many + 1, newer.content_hash(0), canonical(newer.world_to_json(0))
+    )
+    with a.db.write() as conn:
+        snapshots.save_snapshot(conn, snap)
+    b.sync()
+    assert rt.refused == {}
+    assert rt.kb.version(0) == 2 * many + 1
+    assert rt.kb.content_hash(0) == newer.content_hash(0)
 
 
 def _one_world_rolled_back(url: str, registry: Any) -> tuple[Any, int]:
