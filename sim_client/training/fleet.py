@@ -17,7 +17,14 @@ from typing import Protocol
 
 import numpy as np
 
-from clients.models import Decision, Experience, LearnResult, Percept, WorldsOverview
+from clients.models import (
+    Decision,
+    Experience,
+    LearnResult,
+    Percept,
+    WorldsOverview,
+    WorldSummary,
+)
 from sim_client.arena import Arena
 from sim_client.episode import Trace, TraceRecorder, observation_of, reached_goal
 from sim_client.motion import step
@@ -98,7 +105,7 @@ async def run_episode_async(
 class WorldCounts:
     """Each world's newest example count in the answers the fleet's robots had, ``/learn``'s
     and ``GET /worlds``', by ``version`` (the count of the world's learning events, which never
-    goes back; a rollback appends events too).
+    goes back; a rollback appends events too), and its newest ``GET /worlds`` row.
 
     The robots poll ``GET /worlds`` at once, and its answers can come back out of order (other
     connections, other workers): an older answer recorded after a newer one made the runs'
@@ -112,11 +119,15 @@ class WorldCounts:
     >>> counts.see(1, version=2, examples=2)
     >>> counts.examples()
     {0: 5, 1: 2}
+    >>> counts.behind()  # no GET /worlds row of either world yet
+    [0, 1]
     """
 
     def __init__(self) -> None:
         self._newest: dict[int, tuple[int, int]] = {}
         """World → (version, examples) of its newest answer."""
+        self._rows: dict[int, WorldSummary] = {}
+        """World → its newest ``GET /worlds`` row (by version)."""
 
     def see(self, world: int, *, version: int, examples: int) -> None:
         known = self._newest.get(world)
@@ -126,6 +137,9 @@ class WorldCounts:
     def saw_worlds(self, overview: WorldsOverview) -> None:
         for w in overview.worlds:
             self.see(w.world, version=w.version, examples=w.examples)
+            row = self._rows.get(w.world)
+            if row is None or w.version >= row.version:
+                self._rows[w.world] = w
 
     def saw_learned(self, results: Sequence[LearnResult]) -> None:
         for r in results:
@@ -133,6 +147,62 @@ class WorldCounts:
 
     def examples(self) -> dict[int, int]:
         return {w: examples for w, (_, examples) in sorted(self._newest.items())}
+
+    def behind(self) -> list[int]:
+        """The worlds whose newest ``GET /worlds`` row is older than a ``/learn`` answer (or
+        that no ``GET /worlds`` answer listed yet)."""
+        return [
+            w
+            for w, (version, _) in sorted(self._newest.items())
+            if w not in self._rows or self._rows[w].version < version
+        ]
+
+    def overview(self, kb: str, mode: str) -> tuple[WorldsOverview, list[str]]:
+        """``GET /worlds`` as of each world's newest row, and a note per world :meth:`behind`:
+        such a row takes the count's version and examples (so the report's "Training
+        examples" row holds what the stage table counted), its tree's figures stay its own."""
+        rows, notes = [], []
+        for w, (version, examples) in sorted(self._newest.items()):
+            row = self._rows.get(w)
+            if row is None:
+                notes.append(
+                    f"GET /worlds never listed w{w}, which /learn answered at version "
+                    f"{version} with {examples} examples: it is not in the knowledge table"
+                )
+                continue
+            if row.version < version:
+                notes.append(
+                    f"GET /worlds answered w{w} at version {row.version} at best, /learn at "
+                    f"version {version}: its {examples} examples are /learn's, its nodes, "
+                    f"leaves and accuracy those of version {row.version}"
+                )
+                row = row.model_copy(update={"version": version, "examples": examples})
+            rows.append(row)
+        return WorldsOverview(kb=kb, mode=mode, worlds=rows), notes
+
+
+async def final_overview(
+    service: AsyncTrainingService,
+    counts: WorldCounts,
+    *,
+    settle: float,
+    poll: float,
+) -> tuple[WorldsOverview, list[str]]:
+    """``GET /worlds`` once the robots are done, through ``counts``: asked again (every
+    ``poll`` s, doubling up to the service's 0.5 s catch-up interval) for up to ``settle`` s
+    while a world answers older than a robot's ``/learn`` answer or an earlier ``GET /worlds``
+    (another worker or replica not yet caught up). Each world's row is its newest
+    (:meth:`WorldCounts.overview`, with a note for a world still behind at the end)."""
+    deadline = time.monotonic() + settle
+    wait = poll
+    while True:
+        answer = await service.worlds()
+        counts.saw_worlds(answer)
+        left = deadline - time.monotonic()
+        if not counts.behind() or left <= 0:
+            return counts.overview(answer.kb, answer.mode)
+        await asyncio.sleep(min(wait, left))
+        wait = min(wait * 2, 0.5)
 
 
 class _CountingService:
@@ -179,9 +249,12 @@ async def train_fleet(
     mode: Mode,
     on_run: Callable[[TrainingRun], None] | None = None,
     poll: float = 0.02,
+    settle: float = 10.0,
 ) -> TrainingResult:
     """N robots climb one curriculum together on one knowledge base. A run's ``examples``
-    are each world's newest count in the answers so far (:class:`WorldCounts`)."""
+    are each world's newest count in the answers so far (:class:`WorldCounts`); the result's
+    ``worlds`` are each world's newest ``GET /worlds`` row, asked again for up to ``settle``
+    s at the end while one is behind the counts (:func:`final_overview`)."""
     if robots < 1:
         raise ValueError(f"robots must be >= 1, got {robots}")
     began = time.monotonic()
@@ -246,4 +319,9 @@ async def train_fleet(
                 on_run(run)
 
     await all_or_none(robot(i) for i in range(robots))
-    return training_result(kb, mode, runs, curriculum, await service.worlds(), began, robots)
+    # the final answer too may be an older worker's or replica's: the report's "Training
+    # examples" row and knowledge table then held fewer examples than its stage table
+    overview, notes = await final_overview(service, counts, settle=settle, poll=poll)
+    result = training_result(kb, mode, runs, curriculum, overview, began, robots)
+    result.notes.extend(notes)
+    return result

@@ -447,6 +447,7 @@ def render(report: DemoReport) -> str:
             "",
             training_table(fleet.training),
             "",
+            *(f"Note: {n}\n" for n in fleet.training.notes),
         ]
     if report.grid is not None:
         grid = report.grid

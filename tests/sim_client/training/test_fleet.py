@@ -213,3 +213,73 @@ def test_answers_out_of_order_count_no_example_twice(async_fake_service: Any) ->
         assert result.examples_per_world()[w] == held[w], w
         counts = [r.examples.get(w, 0) for r in result.runs]
         assert counts == sorted(counts), w
+
+
+class LaggingReplica:
+    """The fake service behind a replica that answers ``GET /worlds`` with what it held
+    ``lag`` calls before (the first answers: what it held at the first), as a worker or
+    replica not yet caught up does; ``stale`` says of each answer whether the service held
+    more by then, ``learned_by`` how many answers had been given at the last ``/learn``."""
+
+    def __init__(self, service: Any, lag: int) -> None:
+        self.service, self.lag = service, lag
+        self.taken: list[Any] = []
+        self.stale: list[bool] = []
+        self.learned_by = 0
+
+    async def decide(self, percept: Any) -> Any:
+        return await self.service.decide(percept)
+
+    async def learn_many(self, experiences: Any) -> Any:
+        self.learned_by = len(self.taken)
+        return await self.service.learn_many(experiences)
+
+    async def worlds(self) -> Any:
+        self.taken.append(await self.service.worlds())
+        answer = self.taken[max(0, len(self.taken) - 1 - self.lag)]
+        self.stale.append(answer != self.taken[-1])
+        return answer
+
+
+def test_a_stale_final_answer_leaves_no_world_short(async_fake_service: Any) -> None:
+    """The result's worlds were the final ``GET /worlds`` answer as it came: an older
+    replica's made the report's "Training examples" row and knowledge table hold fewer
+    examples than the stage table counted (246 held and counted, 231 in the row)."""
+    stages = (
+        Stage("empty", 0, ("empty",), min_runs=3, max_runs=3, streak=3),
+        Stage("sparse", 1, ("sparse",), min_runs=3, max_runs=3, streak=3),
+    )
+    plan = TrainingPlan(stages, seed=3, max_steps=60, report_every=5)
+    service = LaggingReplica(async_fake_service(knows_after=10_000), lag=4)
+    result = asyncio.run(train_fleet(service, plan, robots=3, kb="fake", mode="fuzzy"))
+    held = service.service.sync.examples
+    assert service.stale[service.learned_by]  # the first answer after the robots were done
+    for w in range(5):
+        assert sum(result.examples_added(s.name, w) for s in stages) == held[w], w
+        assert result.examples_per_world()[w] == held[w], w
+    assert [(s.world, s.version, s.examples) for s in result.worlds] == [
+        (w, n, n) for w, n in enumerate(held)
+    ]
+    assert not service.stale[-1]  # asked again until caught up
+    assert result.notes == []
+
+
+def test_a_replica_that_never_catches_up_still_counts_every_example(
+    async_fake_service: Any,
+) -> None:
+    """Asked again for ``settle`` s, a replica still behind leaves the rows the robots'
+    ``/learn`` counts and the report a note per world saying whose figures are whose."""
+    stages = (Stage("empty", 0, ("empty",), min_runs=3, max_runs=3, streak=3),)
+    plan = TrainingPlan(stages, seed=3, max_steps=60, report_every=5)
+    service = LaggingReplica(async_fake_service(knows_after=10_000), lag=10_000)
+    result = asyncio.run(train_fleet(service, plan, robots=3, kb="fake", mode="fuzzy", settle=0.05))
+    held = service.service.sync.examples
+    assert all(service.stale[1:])
+    assert result.examples_per_world() == dict(enumerate(held))
+    grown = [w for w in range(5) if held[w]]
+    assert grown
+    assert [n.split(" at ")[0] for n in result.notes] == [
+        f"GET /worlds answered w{w}" for w in grown
+    ]
+    assert f"its {held[grown[0]]} examples are /learn's" in result.notes[0]
+    assert "those of version 0" in result.notes[0]

@@ -146,3 +146,12 @@ def test_the_fleet_table_says_which_stages_graduated() -> None:
     assert "| 3 | 2 | 0.7 | 18 | 1 of 2 (not sparse) |" in section
     assert "Curriculum stages of the fleet:" in section
     assert stage_table(fleet) in section
+
+
+def test_the_fleet_section_says_its_notes() -> None:
+    """A fleet's notes (a world whose ``GET /worlds`` row stayed behind the counts:
+    ``fleet.final_overview``) went into results.json alone."""
+    fleet = training()
+    fleet.notes.append("GET /worlds answered w1 at version 40 at best, /learn at version 60")
+    section = render(DemoReport(fleet=FleetResult(3, fleet, 18))).split("## Fleet", 1)[1]
+    assert "Note: GET /worlds answered w1 at version 40 at best, /learn at version 60\n" in section
