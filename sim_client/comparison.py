@@ -26,7 +26,7 @@ from sim_client.metrics import (
     summarize,
 )
 from sim_client.plots import save_trace_plot
-from sim_client.progress import LineProgress
+from sim_client.progress import LineProgress, one_line
 
 
 @dataclass(frozen=True)
@@ -196,16 +196,18 @@ def run_comparison(
                         shortest=None if best is None else best.points,
                     )
                 )
-            bar.set_postfix_str(f"{name} in {arena.name}")
+            bar.set_postfix_str(one_line(f"{name} in {arena.name}"))
             bar.update(1)
-    table = markdown_table(runs)
-    if output is not None:
-        output.mkdir(parents=True, exist_ok=True)
-        (output / TABLE).write_text(table, encoding="utf-8")
-        doc = {
-            "runs": [m.to_dict() for m in runs],
-            "summary": [s.__dict__ for s in summarize(runs)],
-        }
-        (output / RESULTS).write_text(json.dumps(doc, indent=1), encoding="utf-8")
-        (output / UNFINISHED).unlink(missing_ok=True)
+        # inside the bar: its last line says "done" only once the files are written (a
+        # failed write said "done", then the error)
+        table = markdown_table(runs)
+        if output is not None:
+            output.mkdir(parents=True, exist_ok=True)
+            (output / TABLE).write_text(table, encoding="utf-8")
+            doc = {
+                "runs": [m.to_dict() for m in runs],
+                "summary": [s.__dict__ for s in summarize(runs)],
+            }
+            (output / RESULTS).write_text(json.dumps(doc, indent=1), encoding="utf-8")
+            (output / UNFINISHED).unlink(missing_ok=True)
     return ComparisonReport(runs=runs, table=table, pictures=pictures)

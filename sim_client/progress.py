@@ -12,6 +12,16 @@ import time
 from collections.abc import Callable
 
 
+def one_line(text: str) -> str:
+    """``text`` with its line breaks (any :meth:`str.splitlines` boundary) as spaces: a
+    progress line's or bar's postfix naming an arena whose name holds one stays one line.
+
+    >>> one_line("walls\\nof\\r\\nglass")
+    'walls of glass'
+    """
+    return " ".join(text.splitlines())
+
+
 class LineProgress:
     """A progress bar's interface (tqdm's ``update``, ``set_postfix_str``, ``refresh``,
     ``close``, and a context manager) as lines given to ``say``, one at most every ``every``
@@ -47,7 +57,7 @@ class LineProgress:
             self.say(f"{self.desc}: {self.n}/{self.total} runs{self._postfix}")
 
     def set_postfix_str(self, text: str) -> None:
-        self._postfix = f" (last: {text})"
+        self._postfix = f" (last: {one_line(text)})"
 
     def refresh(self) -> None:
         pass

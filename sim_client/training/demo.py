@@ -33,6 +33,7 @@ from clients import AsyncFDTClient, ConflictError, Experience, FDTClient, FDTErr
 from sim_client.arena import load_arena
 from sim_client.episode import Trace
 from sim_client.progress import LineProgress as PlainLineProgress
+from sim_client.progress import one_line
 from sim_client.training.attribution import (
     CollisionAttribution,
     attribute_collisions,
@@ -502,8 +503,10 @@ def _run_bar(
 
     def hook(run: TrainingRun) -> None:
         bar.set_postfix_str(
-            f"{run.stage}: {'goal' if run.reached else 'lost'}, {run.collisions} coll., "
-            f"{run.steps} steps"
+            one_line(
+                f"{run.stage}: {'goal' if run.reached else 'lost'}, {run.collisions} coll., "
+                f"{run.steps} steps"
+            )
         )
         bar.update(1)
 
@@ -595,7 +598,7 @@ def evaluate_all(
         bar = stack.enter_context(progress_bar(total, desc, config))
 
         def hook(e: EvalEpisode) -> None:
-            bar.set_postfix_str(f"{e.controller} in {e.arena}")
+            bar.set_postfix_str(one_line(f"{e.controller} in {e.arena}"))
             bar.update(1)
 
         if learning:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import sys
 from pathlib import Path
@@ -11,8 +12,10 @@ import matplotlib.pyplot as plt
 import pytest
 
 from sim_client import comparison
+from sim_client.arena import load_arena
 from sim_client.cli import main
 from sim_client.cli.baselines import compare
+from sim_client.controllers.registry import BASELINES
 
 QUICK = ["--controllers", "bug2", "--arenas", "eval_open"]  # one run, under a second
 
@@ -207,3 +210,50 @@ def test_a_file_of_those_names_that_is_not_a_comparisons_is_refused(
     )
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted([name, picture.name])
     assert (tmp_path / name).read_text(encoding="utf-8") == text
+
+
+def test_a_failed_write_of_the_results_is_not_said_done(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: Any
+) -> None:
+    """The bar was closed before ``results.md`` and ``results.json`` were written: a log read
+    ``1/1 runs, done``, then the write's error."""
+    real = Path.write_text
+
+    def disk_full(self: Path, *args: Any, **kwargs: Any) -> int:
+        if self.name == "results.json":
+            raise OSError(28, "No space left on device")
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "write_text", disk_full)
+    with pytest.raises(SystemExit) as failed:
+        main(["baselines", "--output", str(tmp_path), *QUICK])
+    assert failed.value.code == 1
+    assert capsys.readouterr().err.splitlines() == [
+        "baselines: 1/1 runs, stopped",
+        "python -m sim_client baselines: error: [Errno 28] No space left on device",
+    ]
+
+
+def test_an_arena_name_with_a_line_break_keeps_each_progress_line_one_line(
+    capsys: pytest.CaptureFixture[str], monkeypatch: Any
+) -> None:
+    """An arena built in Python (``run_comparison``'s arenas) may have any name: its line break
+    split the ``(last: …)`` line in two, and the terminal's bar over two rows."""
+    monkeypatch.setattr(comparison, "LINE_EVERY", 0.0)
+    arena = dataclasses.replace(load_arena("eval_open"), name="walls\nof\u2028glass")
+    bug2 = {"bug2": BASELINES["bug2"]}
+    comparison.run_comparison([arena], bug2, progress=False, progress_lines=True)
+    assert capsys.readouterr().err.splitlines() == [
+        "baselines: 1/1 runs (last: bug2 in walls of glass)",
+        "baselines: 1/1 runs, done",
+    ]
+
+    class Terminal(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    terminal = Terminal()
+    monkeypatch.setattr(sys, "stderr", terminal)
+    comparison.run_comparison([arena], bug2, progress=True)
+    assert "bug2 in walls of glass" in terminal.getvalue()
+    assert "\n" not in terminal.getvalue().rstrip("\n")

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
+import io
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -61,3 +64,26 @@ def _run() -> Any:
     from sim_client.training.results import TrainingRun
 
     return TrainingRun(1, "empty", "empty", "robot-1", True, 0, 40, 3, 2, 0.3, {0: 2})
+
+
+def test_a_name_with_a_line_break_keeps_each_progress_line_and_bar_one_line(
+    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    """A stage's or an arena's line break in the ``(last: …)`` part split the line in two (and
+    the terminal's bar over two rows)."""
+    lines = DemoConfig(tmp_path, quick=True, progress=False, progress_lines=True)
+    bar, hook = demo._run_bar(2, "training fuzzy", lines)
+    with bar:
+        bar.every = 0.0
+        hook(dataclasses.replace(_run(), stage="empty\r\nroom"))
+    assert _lines(capsys) == [
+        "demo: training fuzzy: 1/2 runs (last: empty room: goal, 0 coll., 40 steps)",
+        "demo: training fuzzy: 1/2 runs, done",
+    ]
+    terminal = io.StringIO()
+    monkeypatch.setattr(sys, "stderr", terminal)
+    bar, hook = demo._run_bar(2, "training fuzzy", DemoConfig(tmp_path, quick=True))
+    with bar:
+        hook(dataclasses.replace(_run(), stage="empty\nroom"))
+    assert "empty room: goal" in terminal.getvalue()
+    assert "\n" not in terminal.getvalue().rstrip("\n")
