@@ -17,6 +17,7 @@ from sim_client.training.report import DemoReport, evaluation_table, render
 from sim_client.training.results import EvalEpisode
 from sim_client.training.sweep import SeedRow, sweep_markdown
 
+ROOT = Path(__file__).resolve().parents[2]
 AWKWARD = "walls | of *glass* [1](x) <b>`~~$x$~~` & _a_ \\|"
 """A name holding every character a table or inline Markdown reads as markup."""
 
@@ -108,7 +109,7 @@ def test_baselines_results_md_keeps_its_columns_for_an_arena_named_with_a_pipe(
 ) -> None:
     """``python -m sim_client baselines --arenas FILE.json``: the arena's own name goes into
     results.md (an arena's name may hold ``|`` and ``*``: docs/simulator.md §2)."""
-    arena = json.loads(Path("sim_client/arenas/eval/eval_open.json").read_text(encoding="utf-8"))
+    arena = json.loads((ROOT / "sim_client/arenas/eval/eval_open.json").read_text(encoding="utf-8"))
     name = "walls | of *glass*"
     arena.update(name=name, split="custom")
     path = tmp_path / "glass.json"
