@@ -54,9 +54,10 @@ class ServiceStartError(RuntimeError):
 class ServiceProcess:
     """The service in a child process: ``with ServiceProcess(db) as svc: svc.base_url``.
 
-    ``migrate`` runs ``alembic upgrade head`` against the same database first, as ``make serve``
-    does. The child's output goes to ``log_path`` so a failed start can be diagnosed. ``stop``
-    (and leaving the ``with``) ends it; should this process die without stopping it (SIGKILL),
+    ``migrate`` runs ``alembic upgrade head`` against the same database first (``make serve``
+    runs it with ``-x newer=leave``, leaving a later release's schema as it is). The child's
+    output goes to ``log_path`` so a failed start can be diagnosed. ``stop`` (and leaving the
+    ``with``) ends it; should this process die without stopping it (SIGKILL),
     the kernel sends the child SIGTERM on Linux (:mod:`sim_client.training.child_guard`), so
     start it from a thread that outlives it (the main thread, as the demo does).
     """
