@@ -528,15 +528,31 @@ def _named(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
 
 
+def sent_to(request: httpx.Request | None) -> str:
+    """`` for METHOD URL``: where a request that got no answer was sent, with any user and
+    password of the address left out; empty without a request.
+
+    >>> sent_to(httpx.Request("POST", "http://bob:pw@127.0.0.1:18749/decide?kb=lab"))
+    ' for POST http://127.0.0.1:18749/decide?kb=lab'
+    """
+    if request is None:
+        return ""
+    return f" for {request.method} {request.url.copy_with(userinfo=b'')}"
+
+
 def transport_error(exc: httpx.TransportError) -> TransportError:
     """Our :class:`TransportError` (or :class:`TimeoutError`) for an ``httpx`` transport error,
-    with the ``X-Request-ID`` the request was sent with as its ``request_id``, which its text
-    ends with, as a 5xx's does: ``ReadTimeout: timed out (request id 3f9a0c1d2e4b5a67-4)``
-    (the service's log lines for it say whether it arrived)."""
+    naming the method and address it was sent to (httpx's "Connection refused" does not say
+    which service was down), with the ``X-Request-ID`` the request was sent with as its
+    ``request_id``, which its text ends with, as a 5xx's does: ``ReadTimeout: timed out for
+    POST http://127.0.0.1:8000/learn?kb=default (request id 3f9a0c1d2e4b5a67-4)`` (the
+    service's log lines for it say whether it arrived)."""
     kind = TimeoutError if isinstance(exc, httpx.TimeoutException) else TransportError
     request = _request_of(exc)
     request_id = sent_request_id(request)
-    text = _described(exc) + (f" (request id {request_id})" if request_id else "")
+    text = (
+        _described(exc) + sent_to(request) + (f" (request id {request_id})" if request_id else "")
+    )
     error = kind(text, request=request, may_have_arrived=may_have_arrived(exc))
     error.request_id = request_id
     return error

@@ -73,7 +73,8 @@ def test_transport_errors_are_wrapped(cause: httpx.TransportError, kind: type) -
     wrapped = errors.transport_error(cause)
 
     assert type(wrapped) is kind
-    assert str(wrapped) == f"{type(cause).__name__}: {cause}"
+    sent_to = "" if isinstance(cause, httpx.PoolTimeout) else " for POST http://fdt.test/decide"
+    assert str(wrapped) == f"{type(cause).__name__}: {cause}{sent_to}"
     assert wrapped.request is (None if isinstance(cause, httpx.PoolTimeout) else REQUEST)
     assert isinstance(wrapped, builtins.TimeoutError) is (kind is errors.TimeoutError)
 

@@ -101,7 +101,8 @@ def test_an_answer_without_an_id_and_no_answer_at_all_name_the_id_sent(api: Any)
         api.client(retries=1).learn(EXPERIENCE)
     sent = api.service.last.headers["X-Request-ID"]
     assert lost.value.request_id == sent
-    assert str(lost.value) == f"ReadTimeout: fake ReadTimeout (request id {sent})"
+    url = api.service.last.url
+    assert str(lost.value) == f"ReadTimeout: fake ReadTimeout for POST {url} (request id {sent})"
 
 
 def test_each_attempt_sends_the_calls_id_and_its_number(api: Any) -> None:
