@@ -32,6 +32,7 @@ from service.runtime.kb_state import KBRuntime
 from service.runtime.registry import RefusedWorld
 from service.store.codec import percept_from_dict
 from service.ui import queries
+from service.ui.legend import legend
 from service.ui.output_set import aggregate, crisp_choice_svg, output_set_svg
 from service.ui.prune_view import PruneView, between, changes_by_version, prune_view
 from service.ui.svg import tree_svg
@@ -331,6 +332,7 @@ def world_page(
         "header": view.rules_text.splitlines()[0] if view.rules_text else "",
         "rules_text": view.rules_text,
         "rules": rules,
+        "legend": legend(rt.kb.space, world),
         "tree_svg": Markup(tree_svg(view.tree, _rule_texts(view.rules_json), link_rules=True)),
         "cv": view.cv,
         "cv_computed": view.cv_computed,
@@ -452,6 +454,7 @@ def decision_page(state: AppState, kb: str, decision_id: str) -> dict[str, Any]:
         "crisp_threshold": rt.config.crisp_threshold,
         "uncertain_band": rt.config.uncertain_band,
         "fuzzified": _fuzzified_rows(answer.get("fuzzified", {})),
+        "legend": legend(rt.kb.space, int(answer["world"])),
         "rules": rules,
         "activation": activation,
         "output_set": output_set,
