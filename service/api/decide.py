@@ -22,6 +22,7 @@ from service.api.errors import (
     check_utf8_json,
     is_json_content_type,
     long_integer_error,
+    takes_one_or_many,
 )
 from service.api.limits import batch_too_large, check_content_encoding
 from service.api.routing import check_query, query_names_sent
@@ -375,6 +376,7 @@ router = APIRouter(tags=["decide"], route_class=DecideRoute)
         404: {"model": ErrorOut, "description": "unknown knowledge base"},
     },
 )
+@takes_one_or_many
 async def decide(
     request: Request,
     state: State,

@@ -24,6 +24,11 @@ router = APIRouter(tags=["decisions"], route_class=CheckedRoute)
     "/decisions/{decision_id}",
     dependencies=READ,
     summary="A recorded decision, with the percept it answered",
+    description=(
+        "A decision recorded by /decide (kept FDT_DECISION_RETENTION), with the percept it "
+        "answered (sensors, the goal_angle as resolved, robot_id, wall_side), the rules that "
+        "fired and the answer given. 404 when unknown or expired."
+    ),
     responses={
         **READ_ERRORS,
         **KB_UNAVAILABLE,

@@ -18,8 +18,8 @@ import logging
 import math
 import re
 import sys
-from collections.abc import Mapping, Sequence
-from typing import Any
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any, TypeVar
 
 from fastapi import FastAPI, HTTPException, Request
 from fastapi.exception_handlers import http_exception_handler
@@ -143,6 +143,8 @@ async def validation_handler(request: Request, exc: Exception) -> JSONResponse:
         elif error["loc"] == ["body"] and error["type"] in WRONG_BODY_TYPES:
             error["msg"] = wrong_body_message(request)
             error.pop("ctx", None)  # the model's class name, not the API's
+        elif error["loc"] == ["body"] and error["type"] == "missing":
+            error["msg"] = empty_body_message(request)
         detail.append(error)
     if len(errors) > MAX_ERRORS:
         detail.append(errors_left_out(len(errors)))
@@ -152,14 +154,42 @@ async def validation_handler(request: Request, exc: Exception) -> JSONResponse:
 WRONG_BODY_TYPES = frozenset(("model_type", "model_attributes_type", "dict_type", "list_type"))
 """pydantic's error types for a body that is not even an object (a number, a string, null)."""
 ONE_OR_MANY_PATHS = frozenset(("/decide", "/learn"))
+ONE_OR_MANY_ENDPOINTS: set[Callable[..., Any]] = set()
+"""The endpoints marked by ``takes_one_or_many``, wherever they are mounted."""
+
+Endpoint = TypeVar("Endpoint", bound=Callable[..., Any])
+
+
+def takes_one_or_many(endpoint: Endpoint) -> Endpoint:
+    """Mark a route's endpoint as taking a JSON object or a non-empty list of them (the body
+    messages say so of it under any path, as of ``ONE_OR_MANY_PATHS``)."""
+    ONE_OR_MANY_ENDPOINTS.add(endpoint)
+    return endpoint
+
+
+def body_shape(request: Request) -> str:
+    """What the body of this route must be: "a JSON object", or on ``/decide`` and ``/learn``
+    "a JSON object or a non-empty list of JSON objects"."""
+    route = request.scope.get("route")
+    if (
+        getattr(route, "path", None) in ONE_OR_MANY_PATHS
+        or getattr(route, "endpoint", None) in ONE_OR_MANY_ENDPOINTS
+    ):
+        return "a JSON object or a non-empty list of JSON objects"
+    return "a JSON object"
 
 
 def wrong_body_message(request: Request) -> str:
     """What the body of this route must be, instead of pydantic's message naming a model class
     ("Input should be a valid dictionary or instance of PerceptIn")."""
-    if getattr(request.scope.get("route"), "path", None) in ONE_OR_MANY_PATHS:
-        return "the body must be a JSON object or a non-empty list of JSON objects"
-    return "the body must be a JSON object"
+    return f"the body must be {body_shape(request)}"
+
+
+def empty_body_message(request: Request) -> str:
+    """The message for a request with no body at all (``curl -X POST`` without ``-d``), instead
+    of pydantic's "Field required" at ``["body"]``, which does not say that the body is what is
+    missing, nor what it must be."""
+    return f"the body is empty: it must be {body_shape(request)}"
 
 
 def unparsed_body_message(request: Request) -> str:

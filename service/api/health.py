@@ -53,7 +53,14 @@ def root(request: Request) -> RedirectResponse:
     return RedirectResponse(page + (f"?{query}" if query else ""), status_code=307)
 
 
-@router.get("/health", summary="Liveness")
+@router.get(
+    "/health",
+    summary="Liveness",
+    description=(
+        '{"status": "ok"} while the process runs: nothing else is checked (the database, '
+        "the schema and the trees are /ready's)."
+    ),
+)
 async def health() -> HealthOut:
     return HealthOut(status="ok")
 

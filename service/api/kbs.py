@@ -46,6 +46,11 @@ the OpenAPI document lists it and the 422 of a wrong query."""
     "/kbs",
     dependencies=READ,
     summary="List the knowledge bases",
+    description=(
+        "Every knowledge base of the store: its name, mode and configuration, the withdrawn "
+        "fields of its stored configuration, why this process does not serve it (unserved) and "
+        "the worlds it does not follow (refused_worlds)."
+    ),
     responses={
         **READ_ERRORS,
         503: {"model": ServerErrorOut, "description": "the store is unavailable"},
@@ -116,6 +121,11 @@ CREATED_EXAMPLE = {"name": "crisp-demo", "mode": "crisp", "config": {"mode": "cr
     dependencies=ADMIN,
     status_code=201,
     summary="Create a knowledge base with its mode and configuration (safe to retry)",
+    description=(
+        "Create a knowledge base {name, mode, config} (config: KBConfig fields, defaults for "
+        "the others): 201. The same name, mode and configuration again is a 200 (safe to "
+        "retry); another mode or configuration under an existing name is a 409."
+    ),
     responses={
         **BODY_ERRORS,
         201: {

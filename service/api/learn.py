@@ -11,7 +11,7 @@ from pydantic import RootModel
 
 from service.api.convert import to_experience
 from service.api.deps import WRITE, KBName, State
-from service.api.errors import validation_error
+from service.api.errors import takes_one_or_many, validation_error
 from service.api.limits import batch_too_large
 from service.api.routing import BatchRoute
 from service.api.schemas import (
@@ -182,6 +182,15 @@ def percept_difference(recorded: dict[str, Any], percept: Percept) -> str | None
     "/learn",
     dependencies=WRITE,
     summary="Learn from one experience or a batch (idempotent with a key)",
+    description=(
+        "Learn from an experience (a percept, the action taken and exactly one of useful, cost "
+        "or outcome) or a list of them: each is a learning event appended to its world's log, "
+        "answered only after its commit. A key (the Idempotency-Key header or the "
+        "idempotency_key field) makes a retry safe: the same key with the same body returns "
+        "the first answer (Idempotent-Replayed: true) and stores nothing again; with a "
+        "different body it is a 409. With decision_id, the rules that decision fired get the "
+        "outcome (dynamic rule inhibition)."
+    ),
     responses={
         **BODY_ERRORS,
         503: {
@@ -198,6 +207,7 @@ def percept_difference(recorded: dict[str, Any], percept: Percept) -> str | None
         **BATCH_TOO_LARGE,
     },
 )
+@takes_one_or_many
 def learn(
     request: Request,
     state: State,

@@ -1,7 +1,8 @@
 """The OpenAPI document's security: an HTTP bearer scheme and, per operation, the scope it
 needs (``check_scope`` enforces them; this only describes them, so that Swagger UI's
 "Authorize" sends the token and clients see which routes need which scope); the body limit's
-413 on every operation (``add_body_limit``); and the nulls of the models' examples, which
+413 on every operation (``add_body_limit``); the fields of FastAPI's own 422 components
+(``describe_validation_errors``); and the nulls of the models' examples, which
 FastAPI's encoding drops (``restore_example_nulls``)."""
 
 from __future__ import annotations
@@ -69,6 +70,36 @@ def add_body_limit(schema: dict[str, Any]) -> None:
                 operation["responses"].setdefault("413", BODY_LIMIT_413)
 
 
+VALIDATION_ERROR_FIELDS: dict[str, dict[str, str]] = {
+    "HTTPValidationError": {
+        "detail": "every rule the request broke, one entry each (at most 50, then one entry of "
+        "type too_many_errors saying how many more)",
+    },
+    "ValidationError": {
+        "loc": 'where: "body", "query", "path" or "header", then the field\'s path (["body", '
+        '"sensors", 2], ["body", 0, "decision_id"])',
+        "msg": "the rule broken, in words (the body's shape when the body is empty or not even "
+        "an object)",
+        "type": "the rule's kind, pydantic's error type (missing, int_type, string_too_long, "
+        "value_error, …)",
+        "input": "the value given there (at most 32 levels deep), when there was one",
+        "ctx": "the rule's parameters (ge, max_length, pattern, …), when it has any",
+    },
+}
+"""Descriptions of the fields of FastAPI's own 422 components, which it gives none (every
+other answer's fields are described in ``service.api.schemas``)."""
+
+
+def describe_validation_errors(schema: dict[str, Any]) -> None:
+    """Describe the fields of the 422 components (``VALIDATION_ERROR_FIELDS``), in place."""
+    components = schema.get("components", {}).get("schemas", {})
+    for name, fields in VALIDATION_ERROR_FIELDS.items():
+        properties = components.get(name, {}).get("properties", {})
+        for field, description in fields.items():
+            if field in properties:
+                properties[field]["description"] = description
+
+
 def restore_example_nulls(schema: dict[str, Any], models: Iterable[type[BaseModel]]) -> None:
     """Put back each component's ``examples`` as its model declares them (in place).
 
@@ -96,8 +127,8 @@ def api_models() -> list[type[BaseModel]]:
 
 
 def with_security(app: FastAPI, settings: Settings) -> Callable[[], dict[str, Any]]:
-    """``app.openapi`` with ``add_security``, ``add_body_limit`` and ``restore_example_nulls``
-    applied to the document it builds (once)."""
+    """``app.openapi`` with ``add_security``, ``add_body_limit``, ``describe_validation_errors``
+    and ``restore_example_nulls`` applied to the document it builds (once)."""
     build = app.openapi
 
     def openapi() -> dict[str, Any]:
@@ -105,6 +136,7 @@ def with_security(app: FastAPI, settings: Settings) -> Callable[[], dict[str, An
             document = build()
             add_security(document, app, settings)
             add_body_limit(document)
+            describe_validation_errors(document)
             restore_example_nulls(document, api_models())
         assert app.openapi_schema is not None
         return app.openapi_schema

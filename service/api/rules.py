@@ -38,6 +38,35 @@ def etag_for(kb: str, world: int, version: int, fmt: str, content: str) -> str:
     return f'"{kb}-w{world}-v{version}-{fmt}-{content}"'
 
 
+TEXT_NOTE_REVISION = 1
+"""The revision of what this router adds to the text rendering (1: the ``# No rules…`` line of
+a world without rules, 2026-12-16), part of its ETag as ``RENDERING_REVISIONS`` is: a cache
+holding the old body of an empty world gets the new one."""
+
+
+def no_rules_note(version: int) -> str:
+    """The ``#`` comment line the text format of a world without rules ends with, in the audit
+    page's words (a comment, so what reads the format skips it as it does the header):
+
+    >>> print(no_rules_note(0)); print(no_rules_note(1))
+    # No rules yet: this world has learned nothing
+    # No rules: the tree holds no example after 1 learning event
+    """
+    if version == 0:
+        return "# No rules yet: this world has learned nothing"
+    events = f"{version} learning event{'' if version == 1 else 's'}"
+    return f"# No rules: the tree holds no example after {events}"
+
+
+def rules_text_with_note(k: KnowledgeBase, world: int, newest: bool) -> str:
+    """``k.rules_text``, with ``no_rules_note`` after the header when the world has no rules
+    (it printed the header alone, which did not say why)."""
+    text = k.rules_text(world, newest=newest)
+    if k.rules(world):
+        return text
+    return f"{text}{no_rules_note(k.version(world))}\n"
+
+
 def content_tag(config_json: str, k: KnowledgeBase, world: int, fmt: str) -> str:
     """16 hex digits of sha256 over the knowledge base's configuration, the world's content
     hash (cached per version), whether its tree is used pruned and the revision of the ``fmt``
@@ -47,7 +76,9 @@ def content_tag(config_json: str, k: KnowledgeBase, world: int, fmt: str) -> str
     prune state (not part of the world's document), the same tree read pruned in one history
     and in full in another (its decision recorded one event later: a knowledge base created
     again, a restore) under one ETag."""
-    revision = RENDERING_REVISIONS[fmt]
+    revision = str(RENDERING_REVISIONS[fmt])
+    if fmt == "text":  # and the revision of what this router adds to it
+        revision += f".{TEXT_NOTE_REVISION}"
     pruned = "pruned" if k.pruned(world) else "unpruned"
     text = f"{config_json}\n{k.content_hash(world)}\n{pruned}\n{fmt} {revision}"
     return hashlib.sha256(text.encode()).hexdigest()[:16]
@@ -57,6 +88,13 @@ def content_tag(config_json: str, k: KnowledgeBase, world: int, fmt: str) -> str
     "/rules/{world}",
     dependencies=READ,
     summary="The rules of a world (text, JSON or FLL), now or at a past version",
+    description=(
+        "The rules of a world: text (a # header line, then one IF-THEN line per rule; a world "
+        "without rules has a # line saying why), json (ids, conditions, class counts and "
+        "frequencies, cover, inhibited and over-general marks) or fll (a fuzzylite engine, "
+        "fuzzy mode only). version=N reads a past version, rebuilt from the world's log. A "
+        "strong ETag; If-None-Match gives a 304."
+    ),
     responses={
         **READ_ERRORS,
         **PAST_VERSION_UNAVAILABLE,
@@ -113,7 +151,7 @@ def rules(
         if format == "json":
             body: Any = k.rules_json(w, newest=live)
         else:
-            body = k.rules_fll(w) if format == "fll" else k.rules_text(w, newest=live)
+            body = k.rules_fll(w) if format == "fll" else rules_text_with_note(k, w, live)
         tag = content_tag(config, k, w, format)
         shown = k.cv_version(w) if live and format != "fll" else None
         if shown is not None and shown != k.version(w):  # an earlier version's accuracy:
@@ -140,6 +178,11 @@ def _change_out(change: RuleChange) -> RuleChangeOut:
     "/rules/{world}/diff",
     dependencies=READ,
     summary="Rules added, removed or changed between two versions of a world",
+    description=(
+        "The rules added, removed and changed between two versions of a world (from required; "
+        "to the current version when left out; from above to gives the change backwards), as "
+        "JSON or, with format=text, as text lines marked + - ~."
+    ),
     response_model=RulesDiffOut,
     responses={
         **PAST_VERSION_UNAVAILABLE,

@@ -275,11 +275,22 @@ BODY_TAGS = ("one", "list")
 
 
 class FiredRuleOut(BaseModel):
-    id: str
-    world: int
-    text: str
-    strength: float
-    classes: dict[str, float]
+    """A rule that fired for the percept, with its firing strength."""
+
+    id: str = Field(
+        description="the rule's id, `w{world}:` and 8 hex digits, stable across versions"
+    )
+    world: int = Field(description="the world whose tree holds the rule, 0..4")
+    text: str = Field(
+        description="the rule as IF-THEN text (`IF D2 is SF AND GRL is SL THEN turn is TSL`)"
+    )
+    strength: float = Field(
+        description="its firing strength for this percept, 0..1: the least of its conditions' "
+        "memberships"
+    )
+    classes: dict[str, float] = Field(
+        description="the output terms of its leaf with their relative frequencies"
+    )
 
 
 _UNSEEN: dict[str, JsonValue] = {"VF": 1.0, "SF": 0.0, "SC": 0.0, "CL": 0.0, "VC": 0.0}
@@ -330,12 +341,20 @@ rules of w1 (§5.6 propagation), after four experiences of w1."""
 class DecisionOut(BaseModel):
     model_config = ConfigDict(json_schema_extra={"examples": [DECISION_EXAMPLE]})
 
-    decision_id: str
-    kb: str
-    world: int
-    knowledge_world: int | None
-    propagated: bool
-    explore: bool
+    decision_id: str = Field(
+        description="32 hex digits naming this decision: send it with the experience of "
+        "following it (/learn's decision_id) so its fired rules get the outcome"
+    )
+    kb: str = Field(description="the knowledge base that decided")
+    world: int = Field(description="the percept's world, 0..4 (§5.6)")
+    knowledge_world: int | None = Field(
+        description="the world whose rules decided: lower than world when that world has no "
+        "usable rule for the percept (§5.6 propagation); null with no_knowledge"
+    )
+    propagated: bool = Field(description="whether knowledge_world is lower than world")
+    explore: bool = Field(
+        description="whether to explore: no knowledge, or an over-general rule (explore_reason)"
+    )
     explore_reason: str | None = Field(
         description="why to explore: no_knowledge (no turn) or over_general (§4.9: the turn "
         "of the rules is still given; a learner explores, a navigator may follow it)"
@@ -346,14 +365,23 @@ class DecisionOut(BaseModel):
         "7.2; ties to the earlier term), not necessarily the largest activation; crisp mode: "
         "the class the leaf chose"
     )
-    wall_side: Literal["LE", "RI"] | None
-    version: int
-    rules: list[FiredRuleOut]
+    wall_side: Literal["LE", "RI"] | None = Field(
+        description="the wall side the robot follows after this decision (w4), LE or RI; null "
+        "outside wall-following"
+    )
+    version: int = Field(
+        description="knowledge_world's version (the percept's world's when no world had knowledge)"
+    )
+    rules: list[FiredRuleOut] = Field(description="the rules that fired, with their strengths")
     fuzzified: dict[str, dict[str, float]] = Field(
         description="memberships of the input variables the percept's world reads (w0: GRL "
         "alone; w1..w3: D0..D5 and GRL; w4: also WallLoc); {} in crisp mode"
     )
-    activation: dict[str, float]
+    activation: dict[str, float] = Field(
+        description="each output term's activation: the largest strength of the rules giving "
+        "it (weighted by its frequency with consequents=frequency); the largest activation is "
+        "not necessarily term"
+    )
 
 
 class LearnResultOut(BaseModel):
@@ -374,14 +402,27 @@ class LearnResultOut(BaseModel):
         }
     )
 
-    accepted: bool
-    learned: bool
-    useful: bool
-    cost: float | None
-    world: int
-    version: int
-    examples: int
-    event_id: int
+    accepted: bool = Field(
+        description="the experience is stored: appended to the world's log as a learning event"
+    )
+    learned: bool = Field(
+        description="whether it grew the tree (a useful experience, or a failure added under "
+        "its failure label); a useless one is forgotten but still counts against the rules "
+        "that fired"
+    )
+    useful: bool = Field(
+        description="its judgement: the useful given, a cost >= 0 (eq 4.10), or the outcome's "
+        "(eq 4.9 and the near-miss and w4 rules)"
+    )
+    cost: float | None = Field(
+        description="the cost given or computed from outcome (eq 4.9); null when useful was given"
+    )
+    world: int = Field(description="the percept's world, 0..4, whose log holds the event")
+    version: int = Field(
+        description="the world's version after this event (the count of its events)"
+    )
+    examples: int = Field(description="the examples in the world's tree after this event")
+    event_id: int = Field(description="the event's seq in the log")
 
 
 WORLD_SUMMARY_EXAMPLE: dict[str, JsonValue] = {
@@ -423,11 +464,11 @@ class WorldSummaryOut(BaseModel):
         json_schema_extra={"examples": [WORLD_SUMMARY_EXAMPLE, WORLD_SUMMARY_TRIED_EXAMPLE]}
     )
 
-    world: int
-    version: int
-    examples: int
-    nodes: int
-    leaves: int
+    world: int = Field(description="world number 0..4")
+    version: int = Field(description="its version (the count of its events)")
+    examples: int = Field(description="the examples in its tree")
+    nodes: int = Field(description="nodes of the tree as used (the pruned view when pruned)")
+    leaves: int = Field(description="leaves of the tree as used (the pruned view when pruned)")
     cv_accuracy: float | None = Field(
         description="mean cv_folds-fold CV accuracy (percent, not rounded) of the tree as used "
         "(pruned or not); null with fewer examples than cv_folds"
@@ -437,14 +478,14 @@ class WorldSummaryOut(BaseModel):
         "when the §7.9 policy would try pruning (more than prune_threshold examples), whatever "
         "the prune state in use; null otherwise"
     )
-    inhibited: int
-    over_general: int
+    inhibited: int = Field(description="rules marked inhibited")
+    over_general: int = Field(description="rules marked over-general")
     pruned: bool = Field(
         description="whether the tree is used pruned (§7.9): the prune state recorded for this "
         "version, as /decide, /rules and /trees use it (a decision, made by a CV apart from the "
         "requests, takes effect at the world's next learning event; none yet: unpruned)"
     )
-    content_hash: str
+    content_hash: str = Field(description="sha256 of the world's canonical document")
     cv_version: int | None = Field(
         default=None,
         description="the version whose examples cv_accuracy and cv_accuracy_pruned were "
@@ -468,9 +509,9 @@ class WorldsOut(BaseModel):
         }
     )
 
-    kb: str
-    mode: Literal["fuzzy", "crisp"]
-    worlds: list[WorldSummaryOut]
+    kb: str = Field(description="the knowledge base")
+    mode: Literal["fuzzy", "crisp"] = Field(description="its mode: fuzzy or crisp")
+    worlds: list[WorldSummaryOut] = Field(description="its five worlds, w0 .. w4")
 
 
 class RollbackIn(Strict):
@@ -538,7 +579,7 @@ class RefusedWorldOut(BaseModel):
     """A world this process does not follow: the next event of its log is one this release
     cannot apply (a newer release's, in a rolling upgrade)."""
 
-    world: int
+    world: int = Field(description="world number 0..4")
     version: int = Field(
         description="the version it stays at: its reads (/decide, /rules, /trees) are served "
         "at it, its writes answer 503"
@@ -553,7 +594,7 @@ class RefusedWorldOut(BaseModel):
 class ReadyRefusedWorldOut(RefusedWorldOut):
     """A world of a knowledge base this process does not follow (``GET /ready``)."""
 
-    kb: str
+    kb: str = Field(description="the knowledge base the world belongs to")
 
 
 class KBOut(BaseModel):
@@ -563,7 +604,7 @@ class KBOut(BaseModel):
         }
     )
 
-    name: str
+    name: str = Field(description="the knowledge base's name (the kb of every request)")
     mode: str = Field(
         description="fuzzy or crisp, as stored (a row this release cannot read may hold "
         "another value: a newer release's, or one edited by hand, which unserved names)"
@@ -604,7 +645,7 @@ class KBListOut(BaseModel):
         }
     )
 
-    kbs: list[KBOut]
+    kbs: list[KBOut] = Field(description="every knowledge base of the store, by name")
 
 
 class RecordedPerceptOut(BaseModel):
@@ -612,10 +653,10 @@ class RecordedPerceptOut(BaseModel):
     (``store.codec.percept_to_dict``): the readings, the goal angle as resolved (also when the
     request gave ``pose`` and ``goal`` instead), the robot and the wall side it was sent with."""
 
-    sensors: list[int]
+    sensors: list[int] = Field(description="the six IR readings S0 .. S5, 0..1023")
     goal_angle: float = Field(description="degrees, + = goal to the left; resolved from pose/goal")
-    robot_id: str | None = None
-    wall_side: Literal["LE", "RI"] | None = None
+    robot_id: str | None = Field(None, description="the robot_id sent, or null")
+    wall_side: Literal["LE", "RI"] | None = Field(None, description="the wall_side sent, or null")
 
 
 RECORD_EXAMPLE: dict[str, JsonValue] = {
@@ -665,13 +706,13 @@ rule that fired (``fired_rules``) and w0's memberships (``GRL`` alone)."""
 class DecisionRecordOut(BaseModel):
     model_config = ConfigDict(json_schema_extra={"examples": [RECORD_EXAMPLE]})
 
-    decision_id: str
-    kb: str
-    world: int
-    version: int
-    fired_rules: list[str]
-    percept: RecordedPerceptOut
-    decision: DecisionOut
+    decision_id: str = Field(description="the decision's id, 32 hex digits")
+    kb: str = Field(description="the knowledge base that decided")
+    world: int = Field(description="the percept's world, 0..4")
+    version: int = Field(description="the version of the world whose rules decided")
+    fired_rules: list[str] = Field(description="the ids of the rules that fired")
+    percept: RecordedPerceptOut = Field(description="the percept the decision answered")
+    decision: DecisionOut = Field(description="the answer /decide gave")
 
 
 class RulesJsonOut(BaseModel):
@@ -679,9 +720,9 @@ class RulesJsonOut(BaseModel):
 
 
 class RuleChangeOut(BaseModel):
-    id: str
-    before: str | None
-    after: str | None
+    id: str = Field(description="the rule's id (`w{world}:` and 8 hex digits)")
+    before: str | None = Field(description="its text line at from_version; null for a rule added")
+    after: str | None = Field(description="its text line at to_version; null for a rule removed")
     changes: list[str] = Field(
         default_factory=list,
         description="for a changed rule: classes, cover, inhibited, over_general, evidence, failed",
@@ -713,20 +754,22 @@ class RulesDiffOut(BaseModel):
         }
     )
 
-    kb: str
-    world: int
-    from_version: int
-    to_version: int
-    added: list[RuleChangeOut]
-    removed: list[RuleChangeOut]
-    changed: list[RuleChangeOut]
+    kb: str = Field(description="the knowledge base")
+    world: int = Field(description="world number 0..4")
+    from_version: int = Field(description="the version compared from (the from query)")
+    to_version: int = Field(
+        description="the version compared to (the to query, or the current one)"
+    )
+    added: list[RuleChangeOut] = Field(description="rules in to_version alone")
+    removed: list[RuleChangeOut] = Field(description="rules in from_version alone")
+    changed: list[RuleChangeOut] = Field(description="rules in both that differ (changes says how)")
     unchanged: int = Field(0, description="rules present in both versions and alike")
 
 
 class HealthOut(BaseModel):
     model_config = ConfigDict(json_schema_extra={"examples": [{"status": "ok"}]})
 
-    status: Literal["ok"]
+    status: Literal["ok"] = Field(description="ok: the process answers (nothing else is checked)")
 
 
 class ReadyOut(BaseModel):
@@ -746,12 +789,19 @@ class ReadyOut(BaseModel):
         }
     )
 
-    status: Literal["ready", "not_ready"]
-    database: bool
-    schema_at_head: bool
-    trees_loaded: bool
-    revision: str | None
-    detail: str | None = None
+    status: Literal["ready", "not_ready"] = Field(description="ready (200) or not_ready (503)")
+    database: bool = Field(description="whether the database answered")
+    schema_at_head: bool = Field(
+        description="whether the schema is at this release's Alembic head (false on a later "
+        "release's schema too, which is still ready)"
+    )
+    trees_loaded: bool = Field(description="whether the knowledge bases' trees are loaded")
+    revision: str | None = Field(
+        description="the schema's Alembic revision; null when it could not be read"
+    )
+    detail: str | None = Field(
+        None, description="why not ready, or what is worth knowing while ready; null when nothing"
+    )
     refused_worlds: list[ReadyRefusedWorldOut] = Field(
         default_factory=list,
         description="the worlds this process does not follow (the next event of their log is "
@@ -761,7 +811,9 @@ class ReadyOut(BaseModel):
 
 
 class ErrorOut(BaseModel):
-    detail: str
+    """A 4xx answer other than a 422: what was wrong with the request."""
+
+    detail: str = Field(description="what was wrong, and where it helps what to do instead")
 
 
 class ServerErrorOut(BaseModel):
@@ -780,7 +832,7 @@ class ServerErrorOut(BaseModel):
         }
     )
 
-    detail: str
+    detail: str = Field(description="what failed (the store, a knowledge base, …)")
     request_id: str = Field(
         description="The request's id, as in the X-Request-ID answer header and the "
         "service's log lines for it: quote it when reporting the error"

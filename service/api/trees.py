@@ -38,6 +38,11 @@ useful); ``rule`` is the rule's label as ``GET /rules`` numbers it."""
     "/trees/{world}",
     dependencies=READ,
     summary="The tree of a world as JSON, now or at a past version",
+    description=(
+        "The tree of a world as JSON: its tests, class counts, rule ids and inhibited flags "
+        "(failed per class at a node holding w4 failures), as used (pruned or not), now or "
+        "at version=N."
+    ),
     responses={
         **READ_ERRORS,
         **PAST_VERSION_UNAVAILABLE,

@@ -29,6 +29,10 @@ router = APIRouter(tags=["worlds"], route_class=CheckedRoute)
     "/worlds",
     dependencies=READ,
     summary="Every world of a knowledge base at a glance",
+    description=(
+        "Every world of a knowledge base at a glance: its version, examples, tree size, CV "
+        "accuracy, inhibited and over-general rules, prune state and content hash."
+    ),
     responses={
         **READ_ERRORS,
         **KB_UNAVAILABLE,
@@ -47,6 +51,12 @@ def worlds(state: State, kb: KBName = "default") -> WorldsOut:
     "/worlds/{world}/rollback",
     dependencies=ADMIN,
     summary="Return a world to an earlier version by appending inverse events",
+    description=(
+        "Return a world to what it was at to_version by appending events, never deleting: an "
+        "unlearn for each experience learned since (newest first) and a learn again for each "
+        "one undone since. The version keeps growing, and every version's rules stay readable. "
+        "Answers the world's summary; to_version beyond the current version is a 409."
+    ),
     responses={
         **BODY_ERRORS,
         **KB_UNAVAILABLE,

@@ -143,7 +143,10 @@ def _stored(
     if record is None:
         return None
     if record.request_hash != body_hash:
-        raise ConflictError(f"{where} {key!r} was first used with a different body")
+        raise ConflictError(
+            f"{where} {key!r} was first used with a different body: a new experience needs a "
+            "new key; the same key is for a retry of the same body"
+        )
     return json.loads(record.response)
 
 

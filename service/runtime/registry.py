@@ -301,7 +301,10 @@ class Registry:
         with self.db.read() as conn:
             record = kbs.get_kb(conn, name)
         if record is None:
-            raise NotFoundError(f"knowledge base {name!r} does not exist")
+            raise NotFoundError(
+                f"knowledge base {name!r} does not exist (GET /kbs lists them; POST /kbs "
+                "creates one)"
+            )
         try:
             return self._load_once(record)
         except StartupRefusedError as exc:  # listed in ``unserved`` now, not at the next poll

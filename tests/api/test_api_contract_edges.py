@@ -299,7 +299,9 @@ def test_a_decision_in_an_unknown_kb_is_404_naming_the_kb(client: TestClient) ->
     """DS1: the knowledge base is looked up first: its own 404."""
     r = client.get(f"/decisions/{'0' * 32}", params={"kb": "nope"})
     assert r.status_code == 404
-    assert r.json()["detail"] == "knowledge base 'nope' does not exist"
+    assert r.json()["detail"] == (
+        "knowledge base 'nope' does not exist (GET /kbs lists them; POST /kbs creates one)"
+    )
 
 
 def test_learn_metrics_count_experiences_not_learned(client: TestClient, bodies: Any) -> None:

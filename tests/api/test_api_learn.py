@@ -125,6 +125,7 @@ def test_same_key_different_body_is_409(client: TestClient, bodies: Any, sqlite_
     # the key came from the field: the 409 names the field (it said "Idempotency-Key")
     assert (
         r.json()["detail"] == "the idempotency_key field 'k' was first used with a different body"
+        ": a new experience needs a new key; the same key is for a retry of the same body"
     )
     assert len(events_in(sqlite_url)) == 1
 

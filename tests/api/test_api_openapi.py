@@ -176,7 +176,9 @@ def test_the_404s_of_the_decision_routes_are_described_as_answered(client: TestC
     doc = client.get("/openapi.json").json()
     unknown_kb = client.get(f"/decisions/{'0' * 32}?kb=nope")
     assert unknown_kb.status_code == 404
-    assert unknown_kb.json()["detail"] == "knowledge base 'nope' does not exist"
+    assert unknown_kb.json()["detail"] == (
+        "knowledge base 'nope' does not exist (GET /kbs lists them; POST /kbs creates one)"
+    )
     for path, method in [("/decisions/{decision_id}", "get"), ("/decide", "post")]:
         described = doc["paths"][path][method]["responses"]["404"]["description"]
         assert "unknown knowledge base" in described, (path, described)

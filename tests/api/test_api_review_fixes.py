@@ -120,28 +120,31 @@ def test_a_header_key_stored_since_the_cut_over_stands_for_itself(
     assert batch.status_code == 409  # the batch's header key is the single's key: its own
 
 
+REUSED = ": a new experience needs a new key; the same key is for a retry of the same body"
+
+
 def test_the_409_names_where_the_key_came_from(client: TestClient, bodies: Any) -> None:
     """The 409 said "Idempotency-Key" for a key given in the field, or in a batch's header."""
     client.post("/learn", json=bodies.experience(idempotency_key="f"))
     field = client.post("/learn", json=bodies.experience(-9.0, idempotency_key="f"))
     assert (
         field.json()["detail"]
-        == "the idempotency_key field 'f' was first used with a different body"
+        == "the idempotency_key field 'f' was first used with a different body" + REUSED
     )
     client.post("/learn", json=bodies.experience(), headers={"Idempotency-Key": "h"})
     header = client.post("/learn", json=bodies.experience(-9.0), headers={"Idempotency-Key": "h"})
     assert header.json()["detail"] == (
-        "the Idempotency-Key header 'h' was first used with a different body"
+        "the Idempotency-Key header 'h' was first used with a different body" + REUSED
     )
     item = client.post("/learn", json=[bodies.experience(-9.0, idempotency_key="f")])
     assert item.status_code == 409
     assert item.json()["detail"] == (
-        "the idempotency_key of body[0] 'f' was first used with a different body"
+        "the idempotency_key of body[0] 'f' was first used with a different body" + REUSED
     )
     client.post("/learn", json=[bodies.experience()], headers={"Idempotency-Key": "b"})
     whole = client.post("/learn", json=[bodies.experience(1.0)], headers={"Idempotency-Key": "b"})
     assert whole.json()["detail"] == (
-        "the batch's Idempotency-Key header 'b' was first used with a different body"
+        "the batch's Idempotency-Key header 'b' was first used with a different body" + REUSED
     )
 
 
