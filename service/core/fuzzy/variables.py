@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import struct
 from collections.abc import Sequence
 
 import numpy as np
@@ -29,58 +28,6 @@ def _middle(a: float, b: float) -> float:
     """
     middle = (a + b) / 2.0
     return middle if math.isfinite(middle) else a / 2.0 + b / 2.0
-
-
-def _ordinal(x: float) -> int:
-    """The position of ``x`` among the floats (0.0 and -0.0 at 0): neighbours differ by 1.
-
-    >>> _ordinal(5e-324), _ordinal(-5e-324), _from_ordinal(_ordinal(1.5) + 1) > 1.5
-    (1, -1, True)
-    """
-    bits: int = struct.unpack("<q", struct.pack("<d", x))[0]
-    return bits if bits >= 0 else -(bits & 0x7FFF_FFFF_FFFF_FFFF)
-
-
-def _from_ordinal(n: int) -> float:
-    """The float at position ``n`` (:func:`_ordinal`)."""
-    bits = n if n >= 0 else -n | 1 << 63
-    value: float = struct.unpack("<d", struct.pack("<Q", bits))[0]
-    return value
-
-
-def _ramp_zeros(term: Term) -> list[float]:
-    """For each sloped ramp of ``term``, the float furthest from its foot at which the term,
-    as computed (``term.membership``), still reads 0: its foot itself unless the ramp
-    underflows there (``(x - a) / (b - a)`` is 0 for ``x = 5e-324, a = 0, b = 3``). Found by
-    bisection over the floats: a ramp read as 0 at some ``x`` is 0 from its foot to ``x``.
-
-    >>> from service.core.fuzzy.terms import Trapezoid
-    >>> _ramp_zeros(Trapezoid("R", 0, 3, 5, 6))
-    [5e-324, 6.0]
-    """
-    a, b, c, d = getattr(term, "corners", (0.0, 0.0, 0.0, 0.0))
-    out = []
-    if a < b:  # rising: 0 at a, 1 at b
-        out.append(_last_zero(term, a, b))
-    if c < d:  # falling: 0 at d, 1 at c
-        out.append(_last_zero(term, d, c))
-    return out
-
-
-def _last_zero(term: Term, foot: float, top: float) -> float:
-    """The float furthest from ``foot`` toward ``top`` at which ``term`` reads 0 (it reads 0
-    at ``foot`` and 1 at ``top``, monotonically between them)."""
-    step = math.inf if top > foot else -math.inf
-    if term.membership(math.nextafter(foot, step)) != 0.0:
-        return foot  # no underflow: the common case, without bisection
-    zero, one = _ordinal(foot), _ordinal(top)
-    while abs(one - zero) > 1:
-        middle = (zero + one) // 2
-        if term.membership(_from_ordinal(middle)) == 0.0:
-            zero = middle
-        else:
-            one = middle
-    return _from_ordinal(zero)
 
 
 class LinguisticVariable:
@@ -174,34 +121,14 @@ class LinguisticVariable:
     def _probes(self) -> list[float]:
         """Values where piecewise-linear terms can be told apart on the universe: its edges,
         every corner inside it and the middle of each two neighbouring ones (a term above 0
-        somewhere in the universe is above 0 at one of them, and so is a gap between terms),
-        then the :meth:`_underflow_probes`."""
+        somewhere in the universe is above 0 at one of them, and so is a gap between terms)."""
         low, high = self.minimum, self.maximum
         points = {low, high}
         for term in self.terms:
             points.update(c for c in getattr(term, "corners", ()) if low < c < high)
         ordered = sorted(points)
         middles = [_middle(a, b) for a, b in itertools.pairwise(ordered)]
-        return [*sorted((*ordered, *middles)), *self._underflow_probes()]
-
-    def _underflow_probes(self) -> list[float]:
-        """Where floating point reads a ramp as 0 beside its foot, in the universe: the float
-        next to every corner on either side, and the float furthest from each ramp's foot at
-        which it still reads 0 (:func:`_ramp_zeros`).
-
-        Between two neighbouring corners each term, as computed, is 0 nowhere, everywhere, or
-        on a run of floats from one end (``(x - a) / (b - a)`` underflows to 0 for an ``x`` a
-        few subnormals above ``a`` when ``b - a`` is above 2: 5e-324 / 3 is 0). The floats
-        at which all are 0 there are the overlap of such runs, which starts at the float next
-        to a corner or at the end of a run: a gap the corners and middles miss holds one of
-        these."""
-        low, high = self.minimum, self.maximum
-        points: set[float] = set()
-        for term in self.terms:
-            for c in getattr(term, "corners", ()):
-                points.update((math.nextafter(c, -math.inf), math.nextafter(c, math.inf)))
-            points.update(_ramp_zeros(term))
-        return sorted(p for p in points if low <= p <= high)
+        return sorted((*ordered, *middles))
 
     def uncovered(self) -> float | None:
         """A value of the universe at which every term is 0, or None when the terms cover it
@@ -214,11 +141,15 @@ class LinguisticVariable:
         >>> d(Trapezoid("FAR", 200, 300, 400, 400)).uncovered()
         200.0
 
-        As computed in floating point: just above 0, ``(x - 0) / (300 - 0)`` underflows.
+        It probes the edges, the corners and their middles (:meth:`_probes`), so a gap narrower
+        than the float step next to a corner goes unseen: beside a vertical edge at 0, a ramp
+        rising from 0 to 300 reads ``5e-324 / 300``, which underflows to 0. No distance reading
+        (an integer) and no goal angle or action in practice falls there, and a stored partition
+        keeps the meaning it was accepted with (``FeatureSpace.turn_gap`` and snapshots hang on
+        this answer).
 
         >>> LinguisticVariable("D", 0, 400, [Trapezoid("N", -9, -9, 0, 0),
         ...                                  Trapezoid("F", 0, 300, 400, 400)]).uncovered()
-        5e-324
         """
         for x in self._probes():
             if all(term.membership(x) == 0.0 for term in self.terms):
