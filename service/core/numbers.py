@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any, TypeGuard
 
 import numpy as np
@@ -44,6 +45,26 @@ def checked_real(value: object, what: str) -> float:
         return float(value)
     except OverflowError:  # an int beyond the float range (10**400)
         return math.inf if value > 0 else -math.inf
+
+
+def checked_reals(values: Sequence[object], what: str) -> Sequence[float]:
+    """``values`` as real numbers (:func:`checked_real`, ``ValueError`` naming ``what`` and
+    the index otherwise). Python floats, the hot path's, are checked by one scan of their
+    types and given back as they are; anything else as a new list of floats.
+
+    >>> checked_reals([0.0, 1.0], "activation"), checked_reals([0, np.float64(0.5)], "h")
+    ([0.0, 1.0], [0.0, 0.5])
+    >>> checked_reals([0.0, True], "activation")
+    Traceback (most recent call last):
+    ...
+    ValueError: activation 1 must be a number, got True
+    """
+    if set(map(type, values)) <= _FLOAT:
+        return values  # type: ignore[return-value]
+    return [checked_real(v, f"{what} {j}") for j, v in enumerate(values)]
+
+
+_FLOAT = frozenset((float,))
 
 
 def finite_number(

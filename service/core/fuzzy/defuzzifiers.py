@@ -27,7 +27,7 @@ from service.core.fuzzy.geometry import OutputGeometry
 from service.core.fuzzy.seam import DEFAULT_SEAM, SeamPolicy, apply_seam_policy, check_seam
 from service.core.fuzzy.terms import FloatArray
 from service.core.fuzzy.variables import LinguisticVariable
-from service.core.numbers import checked_real
+from service.core.numbers import checked_real, checked_reals
 
 
 class Defuzzifier(Protocol):
@@ -67,7 +67,9 @@ class Centroid:
             raise ValueError(problem)
 
     def crisp(self, geometry: OutputGeometry, activation: Sequence[float]) -> float | None:
-        area, moment = geometry.area_moment(activation)
+        """The crisp value of ``activation`` (numbers in term order: ``"1"`` or ``True`` is a
+        ValueError), None when nothing is active."""
+        area, moment = geometry.area_moment(checked_reals(activation, "activation"))
         if area <= 0.0:
             return None
         return min(max(moment / area, geometry.minimum), geometry.maximum)
@@ -166,9 +168,11 @@ class AreaWeightedCentroid:
         ``OutputGeometry`` precomputed (``weighted_areas``, ``weighted_centres``)."""
 
     def crisp(self, geometry: OutputGeometry, activation: Sequence[float]) -> float | None:
+        """As :meth:`Centroid.crisp`, by eq 7.11."""
         weight = moment = 0.0
+        h_checked = checked_reals(activation, "activation")
         for area, centre, h in zip(
-            geometry.weighted_areas, geometry.weighted_centres, activation, strict=True
+            geometry.weighted_areas, geometry.weighted_centres, h_checked, strict=True
         ):
             if h > 0.0:
                 weight += area * h

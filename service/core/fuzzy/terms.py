@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
@@ -135,18 +136,29 @@ def float_array(values: npt.ArrayLike, what: str = "values") -> FloatArray:
     Traceback (most recent call last):
     ...
     ValueError: D2 must be numbers, got True
+
+    A list is read by ``np.asarray`` first (fast), a 0-d array in it as its number:
+
+    >>> float_array([np.array(2), 0.5]).tolist()
+    [2.0, 0.5]
     """
-    if isinstance(values, np.ndarray) and values.dtype.kind in "fiu":
-        return values.astype(np.float64, copy=False)
-    if isinstance(values, np.ndarray) and values.dtype.kind != "O":
-        raise ValueError(f"{what} must be numbers, got an array of {values.dtype}")
+    if isinstance(values, np.ndarray):
+        if values.dtype.kind in "fiu":
+            return values.astype(np.float64, copy=False)
+        if values.dtype.kind != "O":
+            raise ValueError(f"{what} must be numbers, got an array of {values.dtype}")
+    else:
+        numbers = _numeric_array(values)
+        if numbers is not None:
+            return numbers
     cells = np.asarray(values, dtype=object)
     # the types, not the cells, are checked one by one: there are few of them
     if not all(map(_numeric_type, set(map(type, cells.flat)))):
-        bad = next(v for v in cells.flat if not real_number(v, numpy=True))
-        if isinstance(bad, list | tuple | np.ndarray):  # rows of unequal length
-            raise ValueError(f"{what} must be numbers in rows of one length, got a row {bad!r}")
-        raise ValueError(f"{what} must be numbers, got {shown_number(bad)}")
+        for bad in (v for v in cells.flat if not _number_cell(v)):
+            if isinstance(bad, list | tuple) or (isinstance(bad, np.ndarray) and bad.ndim):
+                raise ValueError(f"{what} must be numbers in rows of one length, got a row {bad!r}")
+            shown = repr(bad) if isinstance(bad, np.ndarray) else shown_number(bad)
+            raise ValueError(f"{what} must be numbers, got {shown}")
     try:
         return cells.astype(np.float64)
     except OverflowError:
@@ -154,11 +166,58 @@ def float_array(values: npt.ArrayLike, what: str = "values") -> FloatArray:
         return out
 
 
+def _numeric_array(values: npt.ArrayLike) -> FloatArray | None:
+    """``values`` (no ndarray) read by ``np.asarray`` as float64 when that reads numbers
+    only, else None (text, an object array, rows of unequal length: :func:`float_array`
+    names them). The fast path for lists: numpy reads a bool beside numbers as 0 or 1, so
+    only the cells equal to 0 or 1 have their types checked (all of them in a short list)."""
+    try:
+        numbers = np.asarray(values)
+    except ValueError:  # rows of unequal length
+        return None
+    if numbers.dtype.kind not in "fiu":
+        return None
+    row = values if numbers.ndim == 1 and isinstance(values, list | tuple) else None
+    suspects: Iterable[object]
+    if row is not None and len(row) <= _FEW:
+        if set(map(type, row)) <= _PLAIN:
+            return numbers.astype(np.float64, copy=False)
+        suspects = row
+    else:
+        flags = np.logical_or(numbers == 0, numbers == 1)
+        if not flags.any():
+            return numbers.astype(np.float64, copy=False)
+        if row is not None:
+            suspects = map(row.__getitem__, np.flatnonzero(flags).tolist())
+        else:
+            cells = np.asarray(values, dtype=object)
+            if cells.shape != numbers.shape:
+                return None
+            suspects = cells[flags]
+    if not all(map(_number_cell, suspects)):
+        return None
+    return numbers.astype(np.float64, copy=False)
+
+
+_FEW = 16
+"""Up to this many values in a list, every cell's type is checked: cheaper than numpy's
+comparisons."""
+_PLAIN = frozenset((float, int))
+
+
 def _numeric_type(kind: type) -> bool:
     """Whether a value of type ``kind`` is a number to :func:`real_number` (numpy's too)."""
     return issubclass(kind, int | float | np.integer | np.floating) and not issubclass(
         kind, bool | np.bool_
     )
+
+
+def _number_cell(value: object) -> bool:
+    """Whether a cell of a sequence is a number: a :func:`real_number` (numpy's too) or a
+    0-d array of integers or floats (``np.asarray`` reads it as its number)."""
+    if isinstance(value, np.ndarray):
+        return value.ndim == 0 and value.dtype.kind in "fiu"
+    return real_number(value, numpy=True)
 
 
 def trapezoid_membership_array(

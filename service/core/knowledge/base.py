@@ -382,7 +382,7 @@ class KnowledgeBase:
         if crisp is not _MISSING:
             return crisp  # type: ignore[return-value]
         turns = self._turns
-        turn = turns.crisp(h)
+        turn = turns.crisp_of_floats(h)  # h is this method's floats: no check
         terms = self.space.classes
         crisp = (
             None

@@ -26,6 +26,7 @@ from service.core.fuzzy.geometry import OutputGeometry
 from service.core.fuzzy.seam import DEFAULT_SEAM, SeamPolicy, apply_seam_policy, check_seam
 from service.core.fuzzy.variables import LinguisticVariable
 from service.core.knowledge.trapezoids import ScalarTrapezoids
+from service.core.numbers import checked_reals
 
 
 class TurnDefuzzifier:
@@ -69,8 +70,13 @@ class TurnDefuzzifier:
         self.overlaps = g.overlap_coefficients
 
     def crisp(self, h: Sequence[float]) -> float | None:
-        """The crisp turn of activations ``h`` (term order) under the output policy; None
-        when nothing is active."""
+        """The crisp turn of activations ``h`` (numbers in term order: ``True`` or ``"1"`` is
+        a ValueError) under the output policy; None when nothing is active."""
+        return self.crisp_of_floats(checked_reals(h, "activation"))
+
+    def crisp_of_floats(self, h: Sequence[float]) -> float | None:
+        """:meth:`crisp` of activations the caller made as Python floats, unchecked: the
+        knowledge base's decision path, which builds ``h`` itself from its tables."""
         if self.policy != DEFAULT_SEAM:  # the policy resolves the seam as well
             h = apply_seam_policy(self.geometry, h, self.policy)
         else:

@@ -99,6 +99,8 @@ def nearest_term(corners: Sequence[tuple[float, float, float, float]], x: float)
     >>> nearest_term([(-5, -2, 2, 5), (10, 20, 40, 55)], 8.0)
     1
     """
+    if type(x) is not float:  # "5" was a TypeError, True was 1
+        x = checked_real(x, "x")
     return min(
         range(len(corners)),
         key=lambda j: max(corners[j][0] - x, x - corners[j][3], 0.0),

@@ -23,8 +23,11 @@ from service.core.fuzzy import (
     to_fll,
     turn_variable,
 )
+from service.core.fuzzy.defuzzifiers import AreaWeightedCentroid, Centroid
+from service.core.fuzzy.geometry import OutputGeometry
 from service.core.fuzzy.terms import Trapezoid, float_array
-from service.core.knowledge.trapezoids import ScalarTrapezoids
+from service.core.knowledge.defuzzify import TurnDefuzzifier
+from service.core.knowledge.trapezoids import ScalarTrapezoids, nearest_term
 
 NOT_NUMBERS = ["5", True, False, np.True_, None, b"5"]
 """What ``float()`` read as a number (a string, bytes, a bool) or ``np.asarray`` did
@@ -32,6 +35,8 @@ NOT_NUMBERS = ["5", True, False, np.True_, None, b"5"]
 
 D2 = distance_variable("D2")
 ENGINE = MamdaniEngine([D2], turn_variable(), [Rule((Condition.is_("D2", "SF"),), ("TFW",))])
+GEOMETRY = OutputGeometry(turn_variable())
+TURNS = TurnDefuzzifier(turn_variable(), Centroid())
 
 
 def _entry_points(value: object) -> dict[str, tuple[Callable[[], object], str]]:
@@ -61,6 +66,19 @@ def _entry_points(value: object) -> dict[str, tuple[Callable[[], object], str]]:
         "activation_batch": (lambda: ENGINE.activation_batch([[value]]), "values"),
         "strengths_batch": (lambda: ENGINE.strengths_batch([[value]]), "values"),
         "defuzzify_batch": (lambda: ENGINE.defuzzify_batch([[value] + [0.0] * 6]), "activation"),
+        "Centroid.crisp": (
+            lambda: Centroid().crisp(GEOMETRY, [0.0, 0.0, value, 0.0, 0.0, 0.0, 0.0]),  # type: ignore[list-item]
+            "activation 2",
+        ),
+        "AreaWeightedCentroid.crisp": (
+            lambda: AreaWeightedCentroid().crisp(GEOMETRY, [0.0, 0.0, value, 0.0, 0.0, 0.0, 0.0]),  # type: ignore[list-item]
+            "activation 2",
+        ),
+        "TurnDefuzzifier.crisp": (
+            lambda: TURNS.crisp([0.0, 0.0, value, 0.0, 0.0, 0.0, 0.0]),  # type: ignore[list-item]
+            "activation 2",
+        ),
+        "nearest_term": (lambda: nearest_term([(0, 0, 1, 2), (5, 6, 7, 8)], value), "x"),  # type: ignore[arg-type]
         "ScalarTrapezoids.clamp": (
             lambda: ScalarTrapezoids(((0, 0, 1, 2),), 0.0, 2.0).clamp(value),  # type: ignore[arg-type]
             "value",
@@ -79,7 +97,9 @@ CASES = [
 def test_a_string_or_a_bool_is_refused_naming_the_parameter(value: object, entry: str) -> None:
     """``clamp("5")`` was 5.0 and ``clamp(True)`` 1.0; ``Rule(weights=("0.5",))`` kept 0.5;
     ``defuzzify`` took ``"1"``; ``infer`` took ``np.True_`` (only ``bool`` was checked) and
-    ``infer_memberships`` took ``True``; the batch calls took ``[["165"]]`` (np.asarray)."""
+    ``infer_memberships`` took ``True``; the batch calls took ``[["165"]]`` (np.asarray); the
+    defuzzifiers' and ``TurnDefuzzifier``'s ``crisp`` took ``True`` as 1 (``[0, 0, True, ...]``
+    gave 30.0), and ``nearest_term("5")`` was a TypeError."""
     call, what = _entry_points(value)[entry]
     with pytest.raises(ValueError, match=rf"^{_escaped(what)} must be (a number|numbers)"):
         call()
@@ -95,6 +115,35 @@ def test_an_array_of_strings_or_bools_is_refused_by_its_dtype() -> None:
             ENGINE.infer_batch(array)
     with pytest.raises(ValueError, match="rows of one length"):
         float_array([[1.0, 2.0], [3.0]])
+
+
+@pytest.mark.parametrize(
+    "values",
+    [
+        [1.0, True],
+        [1.5, np.True_],
+        [np.array(True), 2.0],
+        [*[3.0] * 40, False],
+        [[2.0, 3.0], [4.0, True]],
+    ],
+)
+def test_a_bool_among_numbers_in_a_list_is_refused(values: list[object]) -> None:
+    """``np.asarray`` reads a bool beside numbers as 0 or 1 (an int or float array): the fast
+    path for lists checks those cells, in a short list, a long one and rows."""
+    with pytest.raises(ValueError, match=r"^values must be numbers, got "):
+        float_array(values)
+
+
+def test_a_list_of_0d_arrays_and_plain_lists_read_as_before() -> None:
+    """A list of 0-d arrays was refused (cf695b0) and is read as its numbers again, as
+    ``np.asarray`` read it; lists of floats, ints, 0 and 1 and rows are float64 unchanged."""
+    assert float_array([np.array(1.0), np.array(2), np.array(0)]).tolist() == [1.0, 2.0, 0.0]
+    assert float_array([[np.array(1), 5]] * 3).tolist() == [[1.0, 5.0]] * 3
+    assert D2.fuzzify_array([np.array(150.0)]).tolist() == D2.fuzzify_array([150.0]).tolist()
+    for values in ([0, 1, 2], [0.0, 1.0] * 20, [[0, 1], [1, 0]], (1, 2.5), list(range(1024))):
+        out = float_array(values)
+        assert out.dtype == np.float64
+        assert out.tolist() == np.asarray(values, dtype=np.float64).tolist()
 
 
 @pytest.mark.parametrize(
