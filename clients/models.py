@@ -485,8 +485,12 @@ class KnowledgeBaseInfo(_Response):
     values (no effect; ``{}`` from a service that does not send them)."""
     unserved: str | None = None
     """Why the service does not serve it (a stored configuration no release could build, a
-    newer release's): every call naming it raises ``ServerError`` (503) with this reason;
-    None when it is served (or from a service that does not send it; docs/api.md, "Stored
+    newer release's, a resync refused by a snapshot): every call naming it then raises
+    ``ServerError`` (503) with this reason. Or why no start would serve it, for a row changed
+    under the running service (its configuration no JSON object, its mode column not its
+    configuration's mode): that process goes on serving it as it loaded it, so calls naming
+    it succeed until it restarts (``create_knowledge_base`` of its name: ``ConflictError``). None
+    when it is served (or from a service that does not send it; docs/api.md, "Stored
     configurations")."""
     created: bool | None = None
     """From ``create_knowledge_base()``: True when its request created the knowledge base

@@ -81,6 +81,10 @@ class LinguisticVariable:
             raise AttributeError(f"variable {self.name!r} is immutable: cannot set {name}")
         object.__setattr__(self, name, value)
 
+    def __delattr__(self, name: str) -> None:
+        """Refused, as :meth:`__setattr__` is once the variable is made."""
+        raise AttributeError(f"variable {self.name!r} is immutable: cannot delete {name}")
+
     def __reduce__(self) -> tuple[type[LinguisticVariable], tuple[object, ...]]:
         return (type(self), (self.name, self.minimum, self.maximum, self.terms))
 

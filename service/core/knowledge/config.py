@@ -68,6 +68,23 @@ class FrozenMapping(Mapping[K, V]):
     def __reduce__(self) -> tuple[type[FrozenMapping[K, V]], tuple[dict[K, V]]]:
         return (type(self), (self._items,))
 
+    def __or__(self, other: object) -> dict[K, V]:
+        """A plain dict of these items updated by ``other``'s, as ``dict | dict`` is: the start
+        of a changed configuration (``KBConfig(membership=config.membership | {...})``).
+
+        >>> FrozenMapping({"A": 1}) | {"B": 2}
+        {'A': 1, 'B': 2}
+        """
+        if not isinstance(other, Mapping):
+            return NotImplemented
+        return {**self._items, **other}
+
+    def __ror__(self, other: object) -> dict[K, V]:
+        """``other``'s items updated by these, as a plain dict (``{...} | m``)."""
+        if not isinstance(other, Mapping):
+            return NotImplemented
+        return {**other, **self._items}
+
 
 MembershipSpec = FrozenMapping[str, FrozenMapping[str, tuple[float, ...]]]
 """Per variable group ("distance", "GRL", "turn"): term name -> 3 (triangle) or 4 (trapezoid)

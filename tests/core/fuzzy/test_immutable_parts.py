@@ -45,3 +45,16 @@ def test_an_engines_parts_are_read_only_and_its_seam_is_checked() -> None:
         with pytest.raises(AttributeError):
             setattr(e, name, getattr(e, name))
     assert e.with_rules(()).rules == ()
+
+
+def test_a_variables_attributes_cannot_be_deleted() -> None:
+    """``del v.terms`` was taken (only assignment was refused), leaving a variable whose
+    methods raise AttributeError and whose hash fails."""
+    v = distance_variable("D0")
+    for name in ("minimum", "terms", "name", "_index"):
+        with pytest.raises(
+            AttributeError, match=f"variable 'D0' is immutable: cannot delete {name}"
+        ):
+            delattr(v, name)
+    assert v == distance_variable("D0")
+    assert v.fuzzify(150)["SF"] == 1.0

@@ -96,3 +96,24 @@ def test_equal_configurations_hash_equal_and_survive_json(
         assert twin == config
         assert hash(twin) == hash(config)
         assert twin.to_json() == before
+
+
+def test_a_membership_joined_with_a_dict_is_a_plain_dict_for_a_new_configuration() -> None:
+    """``config.membership | {...}`` was a TypeError (a FrozenMapping is no dict); it is a
+    dict, as ``dict | dict`` is, and builds a new configuration. The JSON form is
+    ``to_json()``: ``json.dumps`` of the membership itself stays a TypeError."""
+    turn = {t: list(c) for t, c in defaults.angle_corners(defaults.TURN_TERMS).items()}
+    config = KBConfig(membership={"GRL": GRL})
+    joined = config.membership | {"turn": turn}
+    assert type(joined) is dict
+    assert list(joined) == ["GRL", "turn"]
+    assert (
+        KBConfig(membership=joined).membership["turn"]
+        == KBConfig(membership={"turn": turn}).membership["turn"]
+    )
+    flipped = {"GRL": {}, "turn": turn} | config.membership
+    assert type(flipped) is dict
+    assert flipped["GRL"] == config.membership["GRL"]
+    assert json.loads(json.dumps(config.to_json()))["membership"]["GRL"] == GRL
+    with pytest.raises(TypeError):
+        json.dumps(config.membership)
