@@ -412,6 +412,9 @@ def _line_on(geometry: OutputGeometry, j: int, h: float, p: float, q: float) -> 
     fu = _clipped_value(geometry, j, h, u)
     fv = _clipped_value(geometry, j, h, v)
     slope = (fv - fu) / (v - u)
+    if not math.isfinite(slope):  # a ramp a few subnormals wide: its slope overflows (inf,
+        f = _clipped_value(geometry, j, h, p + (q - p) / 2.0)  # then NaN); its area is ~0
+        return f, f
     return fu - slope * (u - p), fv + slope * (q - v)
 
 

@@ -133,6 +133,27 @@ def test_a_tiny_output_term_of_positive_area_is_kept() -> None:
     assert OutputGeometry(output).full_areas[0] > 0
 
 
+def test_a_ramp_a_few_subnormals_wide_does_not_make_the_centroid_nan() -> None:
+    """A term set that is no chain is integrated piece by piece; on the piece of a ramp
+    2.2e-313 wide the line's slope overflowed to inf and the centroid of a fully active term
+    was NaN (found by hypothesis in test_compiled_properties)."""
+    output = LinguisticVariable(
+        "turn",
+        -180,
+        180,
+        [
+            Trapezoid("T0", -180, -180, 0, 2.2250738585e-313),
+            Trapezoid("T1", -180, -180, 180, 180),
+            Trapezoid("T2", -180, -180, 180, 180),
+        ],
+    )
+    geometry = OutputGeometry(output)
+    assert not geometry.chain
+    assert Centroid().crisp(geometry, [1.0, 0.0, 0.0]) == pytest.approx(-90.0)
+    batch = Centroid().crisp_columns(geometry, np.array([[1.0], [0.0], [0.0]]))
+    assert batch.tolist() == [Centroid().crisp(geometry, [1.0, 0.0, 0.0])]
+
+
 # -- any term set against exact rational integration -------------------------------------
 
 
