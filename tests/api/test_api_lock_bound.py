@@ -25,6 +25,7 @@ from service.store.db import advisory_key
 from service.store.migrate import upgrade_to_head
 from tests.api.conftest import Bodies, ClientFactory
 from tests.api.test_api_learn import events_in
+from tests.store.test_store_lock_bound import assert_each_waited_one_bound
 
 BOUND_MS = 700
 
@@ -53,8 +54,7 @@ def assert_locked_503s(out: list[tuple[float, Any]]) -> None:
     for _, r in out:
         assert r.status_code == 503, r.text
         assert "(OperationalError: database is locked)" in r.json()["detail"]
-    slowest = max(took for took, _ in out)
-    assert slowest < 2 * BOUND_MS / 1000, sorted(took for took, _ in out)
+    assert_each_waited_one_bound([took for took, _ in out], BOUND_MS)
 
 
 def test_sqlite_queued_learns_all_get_their_503_after_one_bound(

@@ -36,6 +36,15 @@ def timed_write(db: Database, keys: list[tuple[str, int]], out: list[Any]) -> No
         out.append((time.monotonic() - start, exc))
 
 
+def assert_each_waited_one_bound(times: list[float], bound_ms: int) -> None:
+    """Queued writes that each wait one bound fail together: the k-th of them failed after k
+    bounds (1, 2, 3, 4 × the bound), so their spread is what tells. Not the slowest against
+    two bounds: a loaded machine delays all of them alike (1.70 s each against a 1.40 s
+    limit, one run of the suite beside other work)."""
+    assert min(times) > 0.5 * bound_ms / 1000, sorted(times)  # each did wait
+    assert max(times) - min(times) < 0.5 * bound_ms / 1000, sorted(times)
+
+
 def run_writers(db: Database, n: int, keys: list[tuple[str, int]]) -> list[Any]:
     out: list[Any] = []
     threads = [threading.Thread(target=timed_write, args=(db, keys, out)) for _ in range(n)]
@@ -64,8 +73,7 @@ def test_sqlite_queued_writers_each_fail_after_one_bound(sqlite_url: str) -> Non
         assert len(out) == 4
         assert all(isinstance(exc, OperationalError) for _, exc in out), out
         assert all("database is locked" in str(exc.orig) for _, exc in out)
-        slowest = max(took for took, _ in out)
-        assert slowest < 2 * BOUND_MS / 1000, sorted(took for took, _ in out)
+        assert_each_waited_one_bound([took for took, _ in out], BOUND_MS)
         # the store serves writes again, at the whole busy timeout for reads
         with db.write() as conn:
             conn.execute(text("SELECT 1"))
@@ -144,8 +152,7 @@ def test_postgres_a_write_whose_world_lock_is_held_fails_after_the_bound(
     try:
         out = run_writers(db, 3, [("default", 0)])
         assert all(isinstance(exc, OperationalError) for _, exc in out), out
-        slowest = max(took for took, _ in out)
-        assert slowest < 2 * BOUND_MS / 1000, sorted(took for took, _ in out)
+        assert_each_waited_one_bound([took for took, _ in out], BOUND_MS)
         causes = {type(exc.orig).__name__ for _, exc in out}
         assert "LockNotAvailable" in causes, causes  # the first one waited on PostgreSQL
         with db.write([("default", 1)]) as conn:  # another world is not held up
@@ -205,7 +212,7 @@ def test_postgres_a_decision_flush_behind_a_held_flush_lock_fails_after_the_boun
     try:
         with pytest.raises(OperationalError, match="lock timeout"), db.write() as conn:
             decisions.insert_batches(conn, [batch])
-        assert time.monotonic() - start < 2 * BOUND_MS / 1000
+        assert time.monotonic() - start < 10 * BOUND_MS / 1000  # bounded (it waited for ever)
     finally:
         db.dispose()
 
