@@ -139,6 +139,11 @@ def event_ids(url: str) -> list[int]:
     return [int(r[0]) for r in ids]
 
 
+def rule_lines(text: str) -> list[str]:
+    """The rules of ``GET /rules/{world}``'s text: its lines but the ``#`` comments."""
+    return [line for line in text.splitlines() if not line.startswith("#")]
+
+
 def test_rollbacks_on_sqlite_append_the_same_events_and_leave_the_stepped_state(
     make_client: ClientFactory, sqlite_url: str
 ) -> None:
@@ -163,8 +168,9 @@ def test_rollbacks_on_sqlite_append_the_same_events_and_leave_the_stepped_state(
         assert [(k, t) for _, k, t, _ in after[len(before) :]] == want, to
         assert answer["version"] == len(before) + len(want) == len(after)
         assert answer["content_hash"] == stepped(rt.config, after).content_hash(0)
-        body = client.get("/rules/w0").text.split("\n", 1)[1]
-        assert body == target_rules.split("\n", 1)[1], to  # the rules below the header line
+        # the rules, not the header nor the note of a world without any (version 0 "learned
+        # nothing", after a rollback to 0 "no example after N learning events")
+        assert rule_lines(client.get("/rules/w0").text) == rule_lines(target_rules), to
         assert client.post("/learn", json=experience(20 + to)).status_code == 200
     final = client.get("/worlds").json()["worlds"][0]
     before = logged(sqlite_url)
