@@ -46,17 +46,32 @@ CacheKey = tuple[str, tuple[tuple[str, str], ...]]
 
 def _base_url(url: str | httpx.URL) -> str:
     """``url`` as the prefix of every request's address: an http(s) URL with a host, without a
-    query or a fragment (each call appends its own path and ``?kb=...``)."""
+    query or a fragment (each call appends its own path and ``?kb=...``). Its messages show the
+    URL without its user and password (``shown_url``), as the transport errors do."""
     parsed = httpx.URL(url)
     if parsed.scheme not in ("http", "https") or not parsed.host:
-        raise ValueError(f"base_url must be an http:// or https:// URL, got {str(url)!r}")
+        raise ValueError(f"base_url must be an http:// or https:// URL, got {shown_url(parsed)!r}")
     text = str(parsed)
     if "?" in text or "#" in text:
         raise ValueError(
             "base_url must have no query (?...) or fragment (#...): each call appends its own "
-            f"path and ?kb=; got {str(url)!r}"
+            f"path and ?kb=; got {shown_url(parsed)!r}"
         )
     return text.rstrip("/")
+
+
+def shown_url(url: httpx.URL) -> str:
+    """``url`` as a message may repeat it: without the user and password before its host. A
+    text with no host that holds an ``@`` (``bob:pw@host``, the scheme forgotten) keeps only
+    what follows the last ``@``.
+
+    >>> shown_url(httpx.URL("http://bob:s3cret@host/?x=1")), shown_url(httpx.URL("bob:pw@host"))
+    ('http://host/?x=1', '…@host')
+    """
+    if url.host:
+        return str(url.copy_with(userinfo=b""))
+    text = str(url)
+    return f"…@{text.rsplit('@', 1)[1]}" if "@" in text else text
 
 
 def check_token(token: str) -> str:

@@ -29,8 +29,17 @@ from service.core.fuzzy.defaults import (
 )
 from service.core.fuzzy.defuzzifiers import Centroid
 from service.core.knowledge.actions import CRISP_ANGLES, CRISP_CLASSES
+from service.core.knowledge.base import KnowledgeBase
+from service.core.knowledge.config import KBConfig
 from service.core.knowledge.defuzzify import TurnDefuzzifier
-from service.core.percepts import SECTORS_7
+from service.core.percepts import (
+    CRISP_THRESHOLD,
+    SECTORS_7,
+    UNCERTAIN_BAND,
+    Percept,
+    crisp_symbol,
+    world_of,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text(encoding="utf-8")
@@ -108,14 +117,60 @@ def test_the_readme_says_how_to_read_a_rule() -> None:
         assert "centre angle (docs/knowledge.md)" not in text, page
 
 
+def test_the_docs_give_crisp_mode_its_own_rule_for_the_world() -> None:
+    """README said the example percept is w1 because "a sensor sees an obstacle when its
+    reading is not VF", and the glossary's crisp ``Y`` was 750 or more; but a crisp knowledge
+    base counts a sensor towards the world only above 750 + 153, so that percept is w0 there."""
+    counts_above = CRISP_THRESHOLD + UNCERTAIN_BAND
+    assert (CRISP_THRESHOLD, UNCERTAIN_BAND, counts_above) == (750, 153, 903)
+    assert (crisp_symbol(CRISP_THRESHOLD - 1), crisp_symbol(CRISP_THRESHOLD)) == ("N", "Y")
+    one = [0] * 6
+    one[2] = counts_above
+    assert world_of(one, mode="crisp") == 0
+    one[2] = counts_above + 1
+    assert world_of(one, mode="crisp") == 1
+    crisp = KnowledgeBase(KBConfig(mode="crisp"))
+    fuzzy = KnowledgeBase(KBConfig())
+    example = Percept(sensors=tuple(PERCEPT["sensors"]), goal_angle=30.0)  # type: ignore[arg-type]
+    seen = Percept(sensors=(0, 0, 950, 0, 0, 0), goal_angle=30.0)
+    assert (fuzzy.world_of_percept(example), crisp.world_of_percept(example)) == (1, 0)
+    assert crisp.world_of_percept(seen) == 1
+    assert (KBConfig().crisp_threshold, KBConfig().uncertain_band) == (750, 153)
+
+    readme = " ".join(README.split())
+    assert (
+        "The example's percept is world 1 in fuzzy mode (the `default` knowledge base's)" in readme
+    )
+    assert (
+        f"In crisp mode a sensor counts towards the world only above {counts_above} "
+        f"({CRISP_THRESHOLD} plus the uncertain band of {UNCERTAIN_BAND}, §4.8.3): there the same "
+        "percept is world 0, and `[0, 0, 950, 0, 0, 0]` world 1."
+    ) in readme
+    assert (
+        f"`Y` ({CRISP_THRESHOLD} or more) or `N` (a sensor counts towards the world only above "
+        f"{counts_above}: {CRISP_THRESHOLD} + {UNCERTAIN_BAND})"
+    ) in readme
+    glossary = " ".join(_section(KNOWLEDGE, "Reading the rules").split())
+    assert f"`Y` (the reading is {CRISP_THRESHOLD} or more)" in glossary
+    assert f"a reading within {UNCERTAIN_BAND} of {CRISP_THRESHOLD} is taken both ways" in glossary
+    assert (
+        f"counts towards the percept's world only above {counts_above} "
+        f"({CRISP_THRESHOLD} + {UNCERTAIN_BAND}: an uncertain sensor does not count"
+    ) in glossary
+    assert "`[0, 12, 800, 640, 3, 0]` is world 0, `[0, 0, 950, 0, 0, 0]` world 1" in glossary
+    assert f"{CRISP_THRESHOLD} to {counts_above} that did not count" in glossary
+
+
 def test_the_quick_start_waits_for_the_service_and_shows_curl_errors() -> None:
     """``make serve &`` then a curl at once failed silently on a first run: the install takes
-    a minute and ``curl -s`` prints nothing when the connection is refused."""
+    a minute and ``curl -s`` prints nothing when the connection is refused. The wait loop
+    spun forever when ``make serve`` failed: it stops when the background job has ended."""
     block = README.split("## Calling the API\n", 1)[1].split("```console\n", 1)[1]
     lines = [line for line in block.split("```", 1)[0].splitlines() if line.startswith("$ ")]
     assert lines[0].startswith("$ make serve &")
     assert lines[1].split("#")[0].strip() == (
-        "$ until curl -sf localhost:8000/health >/dev/null; do sleep 1; done"
+        "$ until curl -sf localhost:8000/health >/dev/null; "
+        "do kill -0 $! 2>/dev/null || break; sleep 1; done"
     )
     curls = [line for line in lines[2:] if line.startswith("$ curl ")]
     assert curls

@@ -18,6 +18,7 @@ from service.api.convert import answer_encoder, to_percept
 from service.api.deps import KB_NAME_MAX, READ, AppState, KBName, State
 from service.api.errors import (
     TOO_DEEP,
+    check_not_blank,
     check_unique_keys,
     check_utf8_json,
     is_json_content_type,
@@ -328,6 +329,7 @@ async def lean_decide(request: Request) -> Response:
                 }
             ]
         )
+    check_not_blank(raw)
     data = _json_body(raw)
     if type(data) is list and len(data) > state.settings.max_batch:  # before any item's check
         return batch_too_large(len(data), state.settings.max_batch)

@@ -153,28 +153,24 @@ async def validation_handler(request: Request, exc: Exception) -> JSONResponse:
 
 WRONG_BODY_TYPES = frozenset(("model_type", "model_attributes_type", "dict_type", "list_type"))
 """pydantic's error types for a body that is not even an object (a number, a string, null)."""
-ONE_OR_MANY_PATHS = frozenset(("/decide", "/learn"))
 ONE_OR_MANY_ENDPOINTS: set[Callable[..., Any]] = set()
-"""The endpoints marked by ``takes_one_or_many``, wherever they are mounted."""
+"""The endpoints marked by ``takes_one_or_many`` (``/decide``'s and ``/learn``'s)."""
 
 Endpoint = TypeVar("Endpoint", bound=Callable[..., Any])
 
 
 def takes_one_or_many(endpoint: Endpoint) -> Endpoint:
-    """Mark a route's endpoint as taking a JSON object or a non-empty list of them (the body
-    messages say so of it under any path, as of ``ONE_OR_MANY_PATHS``)."""
+    """Mark a route's endpoint as taking a JSON object or a non-empty list of them: the body
+    messages say so of it under whatever path it is mounted."""
     ONE_OR_MANY_ENDPOINTS.add(endpoint)
     return endpoint
 
 
 def body_shape(request: Request) -> str:
-    """What the body of this route must be: "a JSON object", or on ``/decide`` and ``/learn``
-    "a JSON object or a non-empty list of JSON objects"."""
+    """What the body of this route must be: "a JSON object", or for an endpoint marked by
+    ``takes_one_or_many`` "a JSON object or a non-empty list of JSON objects"."""
     route = request.scope.get("route")
-    if (
-        getattr(route, "path", None) in ONE_OR_MANY_PATHS
-        or getattr(route, "endpoint", None) in ONE_OR_MANY_ENDPOINTS
-    ):
+    if getattr(route, "endpoint", None) in ONE_OR_MANY_ENDPOINTS:
         return "a JSON object or a non-empty list of JSON objects"
     return "a JSON object"
 
@@ -190,6 +186,28 @@ def empty_body_message(request: Request) -> str:
     of pydantic's "Field required" at ``["body"]``, which does not say that the body is what is
     missing, nor what it must be."""
     return f"the body is empty: it must be {body_shape(request)}"
+
+
+JSON_WHITESPACE = b" \t\n\r"
+"""The bytes RFC 8259 §2 allows around a JSON value."""
+
+
+def check_not_blank(raw: bytes) -> None:
+    """The 422 of an absent body (``empty_body_message``) for a JSON body of nothing but
+    whitespace too, instead of "JSON decode error" at the position after it: such a body holds
+    no value, just as an empty one. Every route with a body requires one.
+
+    >>> check_not_blank(b' \\n')
+    Traceback (most recent call last):
+    ...
+    fastapi.exceptions.RequestValidationError: 1 validation error:
+      {'loc': ('body',), 'msg': 'Field required', 'type': 'missing', 'input': None}
+    >>> check_not_blank(b' {}')
+    """
+    if not raw.strip(JSON_WHITESPACE):
+        raise RequestValidationError(
+            [{"loc": ("body",), "msg": "Field required", "type": "missing", "input": None}]
+        )
 
 
 def unparsed_body_message(request: Request) -> str:

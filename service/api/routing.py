@@ -28,7 +28,12 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.routing import APIRoute
 
 from service.api.deps import need_admin, need_read, need_write
-from service.api.errors import check_unique_keys, check_utf8_json, is_json_content_type
+from service.api.errors import (
+    check_not_blank,
+    check_unique_keys,
+    check_utf8_json,
+    is_json_content_type,
+)
 from service.api.limits import batch_too_large, check_content_encoding
 from service.api.security import check_scope
 from service.settings import Scope
@@ -168,6 +173,7 @@ class CheckedRoute(APIRoute):
             if takes_body and is_json_content_type(request.headers.get("content-type")):
                 raw = await request.body()  # read once: FastAPI reuses it
                 check_utf8_json(raw)
+                check_not_blank(raw)
                 data = await parsed_json(request)
                 if checks_batch and type(data) is list:
                     limit = request.app.state.fdt.settings.max_batch

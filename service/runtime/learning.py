@@ -125,11 +125,16 @@ def legacy_header_key(key: str) -> str | None:
     return None if key.isascii() else key.encode("utf-8").decode("latin-1")
 
 
+BATCH_KEY = "the batch's Idempotency-Key header"
+"""Where a whole batch's key comes from, as a 409 names it."""
+
+
 def _stored(
     conn: Connection, kb: str, key: str, body_hash: str, where: str, header: bool
 ) -> Any | None:
     """The stored first answer of ``key`` (None if it has none), or a 409 (``ConflictError``
-    naming the key's source ``where``) when it answered another body. A header key not found
+    naming the key's source ``where``, and what a key names: an experience, or the batch for
+    ``BATCH_KEY``) when it answered another body. A header key not found
     is also looked up in its old-release form (``legacy_header_key``), among the records
     stored before ``LEGACY_HEADER_KEYS_BEFORE`` alone: the form is also a key of its own
     (``order-Ã©`` in a field, or in a header since), which must not stand for ``order-é``."""
@@ -143,8 +148,9 @@ def _stored(
     if record is None:
         return None
     if record.request_hash != body_hash:
+        named = "batch" if where == BATCH_KEY else "experience"  # what the key names
         raise ConflictError(
-            f"{where} {key!r} was first used with a different body: a new experience needs a "
+            f"{where} {key!r} was first used with a different body: a new {named} needs a "
             "new key; the same key is for a retry of the same body"
         )
     return json.loads(record.response)
@@ -323,7 +329,7 @@ class Writer:
         transaction (``KBRuntime.catch_up``)."""
         rt = self.rt
         if request is not None:
-            whole = _stored(conn, rt.name, *request, "the batch's Idempotency-Key header", True)
+            whole = _stored(conn, rt.name, *request, BATCH_KEY, True)
             if whole is not None:
                 return LearnOutcome(whole if batch else [whole], True, 0, [])
         replays = self._replays(conn, items)

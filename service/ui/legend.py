@@ -42,7 +42,14 @@ CRISP_GOAL_TERMS = {
     "n_east": "ahead right",
 }
 WALL_TERMS = {"LE": "the wall is on the left", "RI": "the wall is on the right"}
-SENSOR_STATES = {"Y": "an obstacle detected", "N": "none detected"}
+
+
+def sensor_states(threshold: int) -> dict[str, str]:
+    """What a crisp rule's ``S3 is Y`` / ``N`` tests: the bare threshold (§4.8.1, 750 by
+    default), not whether the sensor counted towards the world (above threshold + band)."""
+    return {"Y": f"the reading is {threshold} or more", "N": f"below {threshold}"}
+
+
 FUZZY_TURN_TERMS = {
     "TLB": "turn left big",
     "TLE": "turn left",
@@ -99,7 +106,8 @@ def legend(space: FeatureSpace, world: int) -> list[LegendRow]:
             meaning = "IR sensor S0 (leftmost) … S5"
         # in term order; a knowledge base's own memberships may name one sensor's otherwise
         names = tuple(dict.fromkeys(t for f in sensors for t in space.domain(f)))
-        terms = _terms(names, DISTANCE_TERMS if fuzzy else SENSOR_STATES)
+        states = DISTANCE_TERMS if fuzzy else sensor_states(space.config.crisp_threshold)
+        terms = _terms(names, states)
         rows.append(LegendRow(f"{first} … {last}", meaning, terms))
     goal = FUZZY_GOAL_TERMS if fuzzy else CRISP_GOAL_TERMS
     rows.append(

@@ -5,11 +5,20 @@ of its answers."""
 
 from __future__ import annotations
 
+import importlib
 from typing import Any
 
 import pytest
 from fastapi.testclient import TestClient
 
+BODY_SHAPES = [
+    ("/decide", "a JSON object or a non-empty list of JSON objects"),
+    ("/learn", "a JSON object or a non-empty list of JSON objects"),
+    ("/worlds/w0/rollback", "a JSON object"),
+    ("/kbs", "a JSON object"),
+]
+"""Every route with a body, and what its body must be."""
+JSON = {"content-type": "application/json"}
 REUSED_KEY_ADVICE = (
     "was first used with a different body: a new experience needs a new key; the same key is "
     "for a retry of the same body"
@@ -31,15 +40,7 @@ def test_a_key_reused_with_another_body_says_what_to_do(client: TestClient, bodi
     assert field.json()["detail"] == f"the idempotency_key field 'r1-2' {REUSED_KEY_ADVICE}"
 
 
-@pytest.mark.parametrize(
-    ("path", "shape"),
-    [
-        ("/decide", "a JSON object or a non-empty list of JSON objects"),
-        ("/learn", "a JSON object or a non-empty list of JSON objects"),
-        ("/worlds/w0/rollback", "a JSON object"),
-        ("/kbs", "a JSON object"),
-    ],
-)
+@pytest.mark.parametrize(("path", "shape"), BODY_SHAPES)
 @pytest.mark.parametrize("content_type", [None, "application/json"])
 def test_a_request_without_a_body_says_the_body_is_empty(
     client: TestClient, path: str, shape: str, content_type: str | None
@@ -57,6 +58,55 @@ def test_a_request_without_a_body_says_the_body_is_empty(
             "input": None,
         }
     ]
+
+
+def test_body_shapes_lists_every_route_with_a_body(client: TestClient) -> None:
+    paths = client.get("/openapi.json").json()["paths"]
+    with_body = {
+        path.replace("{world}", "w0")
+        for path, operations in paths.items()
+        for operation in operations.values()
+        if "requestBody" in operation
+    }
+    assert with_body == {path for path, _ in BODY_SHAPES}
+
+
+@pytest.mark.parametrize(("path", "shape"), BODY_SHAPES)
+@pytest.mark.parametrize("blank", [b" ", b"  ", b"\n", b" \t\r\n "])
+def test_a_body_of_only_whitespace_says_the_body_is_empty(
+    client: TestClient, path: str, shape: str, blank: bytes
+) -> None:
+    """``"  "`` sent as JSON was ``json_invalid`` "JSON decode error" at ``["body", 2]``: it
+    holds no JSON value, as an empty body holds none, and gets the empty body's message."""
+    r = client.post(path, content=blank, headers={"content-type": "application/json"})
+    assert r.status_code == 422, r.text
+    assert r.json()["detail"] == [
+        {
+            "loc": ["body"],
+            "msg": f"the body is empty: it must be {shape}",
+            "type": "missing",
+            "input": None,
+        }
+    ]
+
+
+@pytest.mark.parametrize(
+    ("module", "path"),
+    [("service.api.decide", "/decide-elsewhere"), ("service.api.learn", "/learn-elsewhere")],
+)
+def test_the_one_or_many_shape_goes_with_the_endpoint_not_its_path(
+    make_client: Any, module: str, path: str
+) -> None:
+    """``body_shape`` knows ``/decide`` and ``/learn`` by their mark (``takes_one_or_many``),
+    so the same endpoint mounted under another path says its body may be a list too."""
+    endpoint = getattr(importlib.import_module(module), path.split("-")[0].lstrip("/"))
+    client = make_client()
+    client.app.add_api_route(path, endpoint, methods=["POST"])  # type: ignore[attr-defined]
+    for r in (client.post(path), client.post(path, content=b"5", headers=JSON)):
+        assert r.status_code == 422, r.text
+        (error,) = r.json()["detail"]
+        assert error["loc"] == ["body"]
+        assert error["msg"].endswith("a JSON object or a non-empty list of JSON objects"), error
 
 
 @pytest.mark.parametrize(

@@ -144,7 +144,8 @@ def test_the_409_names_where_the_key_came_from(client: TestClient, bodies: Any) 
     client.post("/learn", json=[bodies.experience()], headers={"Idempotency-Key": "b"})
     whole = client.post("/learn", json=[bodies.experience(1.0)], headers={"Idempotency-Key": "b"})
     assert whole.json()["detail"] == (
-        "the batch's Idempotency-Key header 'b' was first used with a different body" + REUSED
+        "the batch's Idempotency-Key header 'b' was first used with a different body: a new "
+        "batch needs a new key; the same key is for a retry of the same body"
     )
 
 

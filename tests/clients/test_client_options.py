@@ -187,6 +187,25 @@ def test_a_base_url_with_a_query_or_fragment_is_refused(make: Any, url: str) -> 
         make(url)
 
 
+@pytest.mark.parametrize("make", CLIENTS)
+@pytest.mark.parametrize(
+    ("url", "shown"),
+    [
+        ("http://bob:s3cret@fdt.test/?x=1", "'http://fdt.test/?x=1'"),
+        ("ftp://bob:s3cret@fdt.test/", "'ftp://fdt.test/'"),
+        ("bob:s3cret@fdt.test", "'…@fdt.test'"),  # the scheme forgotten: no host parsed
+    ],
+)
+def test_a_refused_base_url_is_shown_without_its_password(make: Any, url: str, shown: str) -> None:
+    """``FDTClient("http://bob:s3cret@host/?x=1")`` raised a ValueError that repeated the
+    password (the transport errors already leave it out)."""
+    with pytest.raises(ValueError, match="base_url must") as refused:
+        make(url)
+    assert "s3cret" not in str(refused.value)
+    assert "bob" not in str(refused.value)
+    assert str(refused.value).endswith(f"got {shown}")
+
+
 def _app(scope: Any, receive: Any, send: Any) -> None:  # never called
     raise AssertionError("not sent")
 

@@ -6,6 +6,9 @@ from __future__ import annotations
 import re
 from typing import Any
 
+from service.core.knowledge.config import KBConfig
+from service.core.knowledge.encoding import FeatureSpace
+from service.ui.legend import legend
 from service.ui.static import STATIC
 
 
@@ -54,7 +57,8 @@ def test_the_world_page_explains_the_fuzzy_abbreviations(make_ui_client: Any) ->
 def test_the_decision_page_has_the_legend_of_the_percepts_world(make_ui_client: Any) -> None:
     client = make_ui_client()
     percept = {"sensors": [0, 0, 800, 0, 0, 0], "goal_angle": 30.0}
-    assert client.post("/learn", json={"percept": percept, "action": "TSL", "useful": True})
+    body = {"percept": percept, "action": "TSL", "useful": True}
+    assert client.post("/learn", json=body).status_code == 200
     answer = client.post("/decide", json=percept).json()
     text = legend_text(client.get(f"/ui/decisions/{answer['decision_id']}").text)
     for phrase in ("D0 … D5", "SF slightly far", "TSL turn slightly left"):
@@ -68,10 +72,30 @@ def test_a_crisp_knowledge_base_has_its_own_legend(make_ui_client: Any) -> None:
     body = {"percept": percept, "action": "L", "useful": True}
     assert client.post("/learn", params={"kb": "yn"}, json=body).status_code == 200
     text = legend_text(client.get("/ui/worlds/w1", params={"kb": "yn"}).text)
-    for phrase in ("S0 … S5", "Y an obstacle detected", "N ahead", "W left", "BL back left"):
+    for phrase in (
+        "S0 … S5",
+        "Y the reading is 750 or more",
+        "N below 750",
+        "N ahead",
+        "W left",
+        "BL back left",
+    ):
         assert phrase in text, phrase
     assert "TSL" not in text
     assert "fuzzy complement" not in text
+
+
+def test_the_crisp_legend_gives_the_threshold_a_rule_tests() -> None:
+    """The legend read ``Y`` as "an obstacle detected", but a rule's ``S2 is Y`` holds from
+    the threshold up (750), while a sensor counts towards the world only above 903."""
+    for threshold in (750, 600):
+        space = FeatureSpace(KBConfig(mode="crisp", crisp_threshold=threshold))
+        sensors = legend(space, 1)[0]
+        assert sensors.names == "S0 … S5"
+        assert dict(sensors.terms) == {
+            "Y": f"the reading is {threshold} or more",
+            "N": f"below {threshold}",
+        }
 
 
 def test_the_legend_is_styled_by_the_stylesheet() -> None:
