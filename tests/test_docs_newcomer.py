@@ -32,6 +32,7 @@ from service.core.knowledge.actions import CRISP_ANGLES, CRISP_CLASSES
 from service.core.knowledge.base import KnowledgeBase
 from service.core.knowledge.config import KBConfig
 from service.core.knowledge.defuzzify import TurnDefuzzifier
+from service.core.knowledge.types import Experience
 from service.core.percepts import (
     CRISP_THRESHOLD,
     SECTORS_7,
@@ -273,3 +274,18 @@ def test_the_api_table_gives_the_answer_shapes_the_app_returns(tmp_path: Path) -
     assert rows["GET /health"].startswith('`{"status": "ok"}`')
     assert (learned["accepted"], learned["learned"]) == (True, False)
     assert "`accepted` is `true` in every `200`" in " ".join(api.split())
+
+
+def test_api_md_says_a_w4_failure_grows_the_tree_with_w4_failures_learn() -> None:
+    """docs/api.md's ``learned`` said only a useful experience grows the tree; with
+    ``w4_failures="learn"`` a w4 step judged not useful grows it too, under its failure label."""
+    api = " ".join((ROOT / "docs" / "api.md").read_text(encoding="utf-8").split())
+    assert (
+        'with `w4_failures="learn"` a w4 step judged not useful does too, under its failure '
+        "label `failed:<class>`"
+    ) in api
+    wall = Percept(sensors=(0, 0, 0, 0, 500, 0), goal_angle=30.0, wall_side="RI")
+    failed = Experience(percept=wall, action="TSL", useful=False)
+    for policy, grows in (("ignore", False), ("learn", True)):
+        result = KnowledgeBase(KBConfig(w4_failures=policy)).learn(failed)
+        assert (result.world, result.useful, result.learned) == (4, False, grows), policy
