@@ -59,6 +59,8 @@ def checked_reals(values: Sequence[object], what: str) -> Sequence[float]:
     ...
     ValueError: activation 1 must be a number, got True
     """
+    if not isinstance(values, list | tuple):
+        values = list(values)  # an iterator is read once (the type scan emptied it)
     if set(map(type, values)) <= _FLOAT:
         return values  # type: ignore[return-value]
     return [checked_real(v, f"{what} {j}") for j, v in enumerate(values)]

@@ -125,6 +125,9 @@ def test_an_array_of_strings_or_bools_is_refused_by_its_dtype() -> None:
         [np.array(True), 2.0],
         [*[3.0] * 40, False],
         [[2.0, 3.0], [4.0, True]],
+        [(2.0, 3.0), (np.True_, 0.0)],
+        [[0.0] * 7] * 20 + [[0.0] * 6 + [False]],
+        [[np.array(True), 0.0]],
     ],
 )
 def test_a_bool_among_numbers_in_a_list_is_refused(values: list[object]) -> None:
@@ -132,6 +135,13 @@ def test_a_bool_among_numbers_in_a_list_is_refused(values: list[object]) -> None
     path for lists checks those cells, in a short list, a long one and rows."""
     with pytest.raises(ValueError, match=r"^values must be numbers, got "):
         float_array(values)
+
+
+def test_the_crisp_value_of_an_iterator_of_activations_is_computed() -> None:
+    """The type scan of ``checked_reals`` read an iterator once, leaving it empty for the sums
+    (``zip() argument 2 is longer``)."""
+    h = [0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0]
+    assert Centroid().crisp(GEOMETRY, iter(h)) == Centroid().crisp(GEOMETRY, h)
 
 
 def test_a_list_of_0d_arrays_and_plain_lists_read_as_before() -> None:
