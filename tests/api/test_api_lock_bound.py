@@ -27,7 +27,7 @@ from tests.api.conftest import Bodies, ClientFactory
 from tests.api.test_api_learn import events_in
 from tests.store.test_store_lock_bound import assert_each_waited_one_bound
 
-BOUND_MS = 700
+BOUND_MS = 1500  # as in tests/store/test_store_lock_bound.py
 
 
 def learn_in_threads(client: TestClient, n: int) -> list[tuple[float, Any]]:

@@ -22,7 +22,7 @@ from service.store import decisions
 from service.store.db import Database, advisory_key, postgres_connect_args
 from service.store.migrate import upgrade_to_head
 
-BOUND_MS = 600
+BOUND_MS = 1500  # three bounds must stand out from a loaded machine's delay
 
 
 def timed_write(db: Database, keys: list[tuple[str, int]], out: list[Any]) -> None:
@@ -38,11 +38,14 @@ def timed_write(db: Database, keys: list[tuple[str, int]], out: list[Any]) -> No
 
 def assert_each_waited_one_bound(times: list[float], bound_ms: int) -> None:
     """Queued writes that each wait one bound fail together: the k-th of them failed after k
-    bounds (1, 2, 3, 4 × the bound), so their spread is what tells. Not the slowest against
-    two bounds: a loaded machine delays all of them alike (1.70 s each against a 1.40 s
-    limit, one run of the suite beside other work)."""
-    assert min(times) > 0.5 * bound_ms / 1000, sorted(times)  # each did wait
-    assert max(times) - min(times) < 0.5 * bound_ms / 1000, sorted(times)
+    bounds (1, 2, 3, 4 × the bound), so their spread tells that; and the first fails within
+    the bound and 2 s, a margin for a loaded machine, which delays all of them alike (1.70 s
+    each against a 0.7 s bound, one run of the suite beside other work), while a wait of
+    three bounds (4.5 s) breaks it."""
+    bound = bound_ms / 1000
+    assert min(times) > 0.5 * bound, sorted(times)  # each did wait
+    assert max(times) - min(times) < 0.5 * bound, sorted(times)
+    assert min(times) < bound + 2.0, sorted(times)
 
 
 def run_writers(db: Database, n: int, keys: list[tuple[str, int]]) -> list[Any]:
