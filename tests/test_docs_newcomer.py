@@ -6,15 +6,9 @@ sentence and docs/api.md's answer shapes, each checked against the code or the r
 from __future__ import annotations
 
 import re
-import socket
-import subprocess
-import sys
-import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import httpx
-import pytest
 
 from service.core.fuzzy.defaults import (
     DISTANCE_CORNERS,
@@ -41,6 +35,7 @@ from service.core.percepts import (
     crisp_symbol,
     world_of,
 )
+from tests.test_readme import served  # noqa: F401  (the README's live service, a fixture)
 
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text(encoding="utf-8")
@@ -178,44 +173,7 @@ def test_the_quick_start_waits_for_the_service_and_shows_curl_errors() -> None:
     assert all(line.startswith("$ curl -sS ") for line in curls), curls
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-@pytest.fixture
-def served(tmp_path: Path) -> Iterator[str]:
-    port = _free_port()
-    env = {
-        "PATH": str(Path(sys.executable).parent) + ":/usr/bin:/bin",
-        "FDT_DATABASE_URL": f"sqlite:///{tmp_path / 'newcomer.sqlite3'}",
-    }
-    process = subprocess.Popen(
-        [sys.executable, "-m", "uvicorn", "--factory", "service.app:create_app",
-         "--host", "127.0.0.1", "--port", str(port)],
-        cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-    )  # fmt: skip
-    base = f"http://127.0.0.1:{port}"
-    try:
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline:
-            try:
-                if httpx.get(f"{base}/ready", timeout=1).status_code == 200:
-                    break
-            except httpx.TransportError:
-                pass
-            assert process.poll() is None, "the service exited at start"
-            time.sleep(0.2)
-        else:
-            pytest.fail("the service did not become ready within 60 s")
-        yield base
-    finally:
-        process.terminate()
-        process.wait(timeout=30)
-
-
-def test_the_python_example_says_what_it_gets_after_the_curls(served: str) -> None:
+def test_the_python_example_says_what_it_gets_after_the_curls(served: str) -> None:  # noqa: F811
     """The README's curls teach w1 the percept (TSL); its Python example then said
     ``# decision.explore: nothing learned yet``, which it no longer was. A retry of the /learn
     with its key is replayed, and another body under that key is a 409, as the README says."""
