@@ -204,6 +204,8 @@ def check_not_blank(raw: bytes) -> None:
       {'loc': ('body',), 'msg': 'Field required', 'type': 'missing', 'input': None}
     >>> check_not_blank(b' {}')
     """
+    if raw and raw[0] not in JSON_WHITESPACE:
+        return  # the usual body: no copy of it (strip copies one that ends in a newline)
     if not raw.strip(JSON_WHITESPACE):
         raise RequestValidationError(
             [{"loc": ("body",), "msg": "Field required", "type": "missing", "input": None}]
