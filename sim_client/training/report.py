@@ -11,7 +11,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from sim_client.markdown import markdown_table, strong
+from sim_client.markdown import escape_inline, image, link, markdown_table, strong
 from sim_client.training.attribution import (
     CollisionAttribution,
     RuleCollisions,
@@ -297,8 +297,8 @@ def collision_section(
     the most began, with the steps each decided (:mod:`sim_client.training.attribution`)."""
     a = attribution
     lead = (
-        f"**{a.controller}**: {counted(a.onsets, 'contact onset')} in {counted(a.runs, 'run')} "
-        f"({counted(a.steps, 'step')})."
+        f"**{escape_inline(a.controller)}**: {counted(a.onsets, 'contact onset')} in "
+        f"{counted(a.runs, 'run')} ({counted(a.steps, 'step')})."
     )
     if a.onsets == 0:
         return lead
@@ -481,7 +481,7 @@ def render(report: DemoReport) -> str:
             "",
         ]
         if report.step_logs:
-            links = ", ".join(f"[{p}]({p})" for p in report.step_logs)
+            links = ", ".join(link(p, p) for p in report.step_logs)
             out += [
                 f"Every step of these runs, with its readings, world, turn and deciding rule: "
                 f"{links}.",
@@ -494,12 +494,12 @@ def render(report: DemoReport) -> str:
         out += ["## Evaluation in the unseen arenas — learning on", ""]
         out += [evaluation_table(report.evaluation_on), ""]
     for section, images in report.pictures.items():
-        out += [f"## {section}", ""]
-        out += [f"![{Path(image).stem}]({image})" for image in images]
+        out += [f"## {escape_inline(section)}", ""]
+        out += [image(Path(picture).stem, picture) for picture in images]
         out += [""]
     if report.rules_files:
         out += ["## Learned rules", ""]
-        out += [f"- [{p}]({p})" for p in report.rules_files]  # the path says which tree
+        out += [f"- {link(p, p)}" for p in report.rules_files]  # the path says which tree
         out += [""]
     if report.notes:
         out += ["## Notes", ""]

@@ -22,7 +22,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO, TextIO
 
-from sim_client.markdown import markdown_table
+from sim_client.markdown import escape_inline, markdown_table
 from sim_client.training.child_guard import guarded
 from sim_client.training.demo import CRISP, FUZZY, demo_report_text
 
@@ -117,7 +117,7 @@ def sweep_markdown(rows: Sequence[SeedRow]) -> str:
     ]
     for controller in controllers:
         mine = sorted((r for r in rows if r.controller == controller), key=lambda r: r.seed)
-        lines += ["", f"## {controller}", "", *_controller_table(mine)]
+        lines += ["", f"## {escape_inline(controller)}", "", *_controller_table(mine)]
     lines += ["", "## Successes per arena, all seeds", "", *_arena_table(rows, controllers)]
     return "\n".join(lines) + "\n"
 

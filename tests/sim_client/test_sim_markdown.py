@@ -1,4 +1,5 @@
 """Markdown tables hold any text: a name with ``|``, a line break or markup stays one cell.
+Outside tables too, a heading, a bold name or a picture link reads as the name it was given.
 
 Every writer of a table (``baselines``' results.md, the demo's report.md, the sweep's sweep.md)
 goes through ``sim_client.markdown.markdown_table``; before, each joined its cells with ``|``
@@ -13,7 +14,8 @@ from pathlib import Path
 import pytest
 
 from sim_client.cli import main
-from sim_client.training.report import DemoReport, evaluation_table, render
+from sim_client.training.attribution import CollisionAttribution
+from sim_client.training.report import DemoReport, collision_section, evaluation_table, render
 from sim_client.training.results import EvalEpisode
 from sim_client.training.sweep import SeedRow, sweep_markdown
 
@@ -23,6 +25,13 @@ AWKWARD = "walls | of *glass* [1](x) <b>`~~$x$~~` & _a_ \\|"
 
 _CELL_BOUND = re.compile(r"(?<!\\)((?:\\\\)*)\|")
 _ESCAPE = re.compile(r"\\([!-/:-@\[-`{-~])")
+BROKEN = "x*y_ | [a](b) <i>\nz"
+"""A controller or arena name with markup and a line break, for text outside tables."""
+
+
+def unescaped(text: str) -> str:
+    """Inline Markdown text as GitHub reads it when it holds no markup: escapes undone."""
+    return _ESCAPE.sub(r"\1", text)
 
 
 def cells(row: str) -> list[str]:
@@ -124,3 +133,48 @@ def test_baselines_results_md_keeps_its_columns_for_an_arena_named_with_a_pipe(
     summary = table_rows(text, "| controller |")
     assert all(len(r) == 8 for r in summary)
     assert "results.md" in capsys.readouterr().out
+
+
+def test_the_sweeps_controller_heading_reads_as_the_name() -> None:
+    """sweep.md: ``## {controller}`` was written as it was, so ``*``, ``[…](…)`` and ``<i>``
+    became markup and a line break ended the heading half-way."""
+    text = sweep_markdown([SeedRow(0, BROKEN, 1, 1, 1, 0, 5, {"eval_open": (1, 1)})])
+    headings = [line for line in text.splitlines() if line.startswith("## ")]
+    assert headings[0] == "## x\\*y\\_ \\| \\[a\\](b) \\<i\\> z"
+    assert unescaped(headings[0][3:]) == BROKEN.replace("\n", " ")
+    assert not any(line.startswith("z") for line in text.splitlines())
+
+
+def test_the_bold_controller_before_a_collision_table_reads_as_the_name() -> None:
+    """report.md: ``**{controller}**`` before each collision table."""
+    lead = collision_section(CollisionAttribution(BROKEN, 2, 10, 0, 0, ()), {})
+    assert "\n" not in lead
+    bold = lead.split("**")
+    assert len(bold) == 3  # one bold run, nothing in the name closes it
+    assert unescaped(bold[1]) == BROKEN.replace("\n", " ")
+
+
+def test_a_picture_of_an_arena_with_markup_in_its_name_keeps_its_link() -> None:
+    """report.md: ``![stem](path)`` with the arena's name in the path; ``)`` or a space ended
+    the target early and ``]`` the alt text."""
+    name = "eval-a (b) ]c*d_ <e>"
+    text = render(DemoReport(pictures={"Trajectories": [f"pictures/{name}.png"]}))
+    line = next(line for line in text.splitlines() if line.startswith("!["))
+    match = re.fullmatch(r"!\[((?:[^\]\\]|\\.)*)\]\(([^\s()<>]*)\)", line)
+    assert match, line
+    assert unescaped(match.group(1)) == name
+    assert match.group(2) == "pictures/eval-a%20%28b%29%20%5Dc%2Ad_%20%3Ce%3E.png"
+
+
+def test_the_packaged_pictures_and_links_read_as_before() -> None:
+    report = DemoReport(
+        pictures={"Learning curves": ["pictures/eval-eval_open.png"]},
+        collisions=[CollisionAttribution("fuzzy DT", 2, 10, 0, 0, ())],
+        step_logs=["steps/fuzzy-DT.csv"],
+        rules_files=["rules/crisp/w0.txt"],
+    )
+    text = render(report)
+    assert "![eval-eval_open](pictures/eval-eval_open.png)" in text.splitlines()
+    assert "[steps/fuzzy-DT.csv](steps/fuzzy-DT.csv)" in text
+    assert "**fuzzy DT**: 0 contact onsets in 2 runs (10 steps)." in text.splitlines()
+    assert "- [rules/crisp/w0.txt](rules/crisp/w0.txt)" in text.splitlines()
