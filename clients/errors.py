@@ -529,8 +529,8 @@ def _named(exc: BaseException) -> str:
 
 
 def sent_to(request: httpx.Request | None) -> str:
-    """`` for METHOD URL``: where a request that got no answer was sent, with any user and
-    password of the address left out; empty without a request.
+    """`` for METHOD URL``: where a request that got no answer, or no readable one, was sent,
+    with any user and password of the address left out; empty without a request.
 
     >>> sent_to(httpx.Request("POST", "http://bob:pw@127.0.0.1:18749/decide?kb=lab"))
     ' for POST http://127.0.0.1:18749/decide?kb=lab'
@@ -561,9 +561,12 @@ def transport_error(exc: httpx.TransportError) -> TransportError:
 def unreadable_answer(exc: httpx.RequestError) -> UnexpectedResponseError:
     """Our error for an ``httpx`` request error that is not a transport error: an answer came
     but could not be read (``DecodingError``: the body does not match its Content-Encoding;
-    ``TooManyRedirects``). Not retried: the next attempt would get the same answer."""
-    error = UnexpectedResponseError(_described(exc))
-    error.request_id = sent_request_id(_request_of(exc))
+    ``TooManyRedirects``), naming the method and address, as :func:`transport_error` does:
+    ``DecodingError: ... for GET http://127.0.0.1:8000/worlds``. Not retried: the next attempt
+    would get the same answer."""
+    request = _request_of(exc)
+    error = UnexpectedResponseError(_described(exc) + sent_to(request))
+    error.request_id = sent_request_id(request)
     return error
 
 

@@ -313,7 +313,9 @@ async def lean_decide(request: Request) -> Response:
             )
     check_content_encoding(request.headers.get("content-encoding"))
     raw = await request.body()
-    if not raw:  # as FastAPI answers for a required body that is absent
+    # as FastAPI answers for a required body that is absent, whatever its Content-Type (so it
+    # comes before that check, and check_not_blank, for JSON alone, does not replace it)
+    if not raw:
         raise RequestValidationError(
             [{"loc": ("body",), "msg": "Field required", "type": "missing", "input": None}]
         )

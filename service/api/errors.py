@@ -12,6 +12,7 @@ characters and containers beyond ``ECHO_DEPTH`` levels are cut, and a body that 
 
 from __future__ import annotations
 
+import codecs
 import email.message
 import json
 import logging
@@ -192,21 +193,32 @@ JSON_WHITESPACE = b" \t\n\r"
 """The bytes RFC 8259 §2 allows around a JSON value."""
 
 
+BLANK_BODY_START = JSON_WHITESPACE + codecs.BOM_UTF8[:1]
+"""The first bytes a blank body can start with: whitespace, or a UTF-8 byte-order mark's."""
+
+
 def check_not_blank(raw: bytes) -> None:
     """The 422 of an absent body (``empty_body_message``) for a JSON body of nothing but
     whitespace too, instead of "JSON decode error" at the position after it: such a body holds
-    no value, just as an empty one. Every route with a body requires one.
+    no value, just as an empty one. Every route with a body requires one. A UTF-8 byte-order
+    mark before the whitespace (or alone) is blank as well: the parser skips it, as
+    ``check_utf8_json`` allows it.
 
     >>> check_not_blank(b' \\n')
     Traceback (most recent call last):
     ...
     fastapi.exceptions.RequestValidationError: 1 validation error:
       {'loc': ('body',), 'msg': 'Field required', 'type': 'missing', 'input': None}
+    >>> check_not_blank(b'\\xef\\xbb\\xbf ')
+    Traceback (most recent call last):
+    ...
+    fastapi.exceptions.RequestValidationError: 1 validation error:
+      {'loc': ('body',), 'msg': 'Field required', 'type': 'missing', 'input': None}
     >>> check_not_blank(b' {}')
     """
-    if raw and raw[0] not in JSON_WHITESPACE:
+    if raw and raw[0] not in BLANK_BODY_START:
         return  # the usual body: no copy of it (strip copies one that ends in a newline)
-    if not raw.strip(JSON_WHITESPACE):
+    if not raw.removeprefix(codecs.BOM_UTF8).strip(JSON_WHITESPACE):
         raise RequestValidationError(
             [{"loc": ("body",), "msg": "Field required", "type": "missing", "input": None}]
         )

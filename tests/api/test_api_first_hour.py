@@ -90,6 +90,26 @@ def test_a_body_of_only_whitespace_says_the_body_is_empty(
     ]
 
 
+@pytest.mark.parametrize(("path", "shape"), BODY_SHAPES)
+@pytest.mark.parametrize("blank", [b"\xef\xbb\xbf", b"\xef\xbb\xbf ", b"\xef\xbb\xbf\r\n\t"])
+def test_a_byte_order_mark_and_whitespace_says_the_body_is_empty(
+    client: TestClient, path: str, shape: str, blank: bytes
+) -> None:
+    """A UTF-8 byte-order mark is allowed before a JSON body and skipped by the parser, so
+    ``b"\\xef\\xbb\\xbf "`` holds no JSON value either; it was "JSON decode error" at
+    ``["body", 1]``."""
+    r = client.post(path, content=blank, headers={"content-type": "application/json"})
+    assert r.status_code == 422, r.text
+    assert r.json()["detail"] == [
+        {
+            "loc": ["body"],
+            "msg": f"the body is empty: it must be {shape}",
+            "type": "missing",
+            "input": None,
+        }
+    ]
+
+
 @pytest.mark.parametrize(
     ("module", "path"),
     [("service.api.decide", "/decide-elsewhere"), ("service.api.learn", "/learn-elsewhere")],

@@ -678,6 +678,25 @@ def test_an_answer_that_cannot_be_decoded_is_unexpected_and_not_retried(api: Any
     assert len(api.service.requests) == 1
 
 
+def test_an_answer_that_cannot_be_decoded_names_the_method_and_address(api: Any) -> None:
+    """The error said "DecodingError: ..." alone, while a transport error names where the
+    request went; the address's user and password are left out."""
+
+    def garbled(request: httpx.Request) -> httpx.Response:
+        gzip = {"Content-Encoding": "gzip"}
+        return httpx.Response(200, stream=httpx.ByteStream(b"not gzip"), headers=gzip)
+
+    api.service.on("GET", "/worlds", garbled)
+
+    with pytest.raises(clients.UnexpectedResponseError) as caught:
+        api.client("http://bob:secret@fdt.test:8000").worlds()
+
+    text = str(caught.value)
+    assert text.startswith("DecodingError: "), text
+    assert text.endswith(" for GET http://fdt.test:8000/worlds?kb=default"), text
+    assert "secret" not in text
+
+
 def test_rules_are_revalidated_with_their_etag(api: Any) -> None:
     api.service.on(
         "GET",

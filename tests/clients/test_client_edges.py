@@ -156,6 +156,7 @@ def test_endless_redirects_are_an_unexpected_response(kind: str) -> None:
     with pytest.raises(clients.UnexpectedResponseError, match="TooManyRedirects") as caught:
         worlds()
     assert isinstance(caught.value.__cause__, httpx.TooManyRedirects)
+    assert " for GET http://fdt.test/worlds" in str(caught.value), caught.value
 
 
 def test_the_async_client_leaves_an_injected_client_open() -> None:
