@@ -45,6 +45,9 @@ def alter_database(url: str, setting: str) -> None:
         engine.dispose()
 
 
+JSON = {"content-type": "application/json"}
+
+
 def replica(url: str) -> TestClient:
     """A service process of its own on ``url`` (its own engine and in-process locks)."""
     settings = Settings(database_url=url, sync_listen=False, sync_interval=3600)
@@ -88,6 +91,12 @@ def test_replicas_learn_one_world_whatever_the_databases_default_isolation(
     try:
         with replica(postgres_url) as a, replica(postgres_url) as b, replica(postgres_url) as c:
             replicas = dict(zip(names, (a, b, c), strict=True))
+            for client in replicas.values():  # each route built before the threads start:
+                # FastAPI builds it on its first request under catch_warnings, which is not
+                # thread-safe, so three first /learns at once could leak pydantic's warning,
+                # which the suite's "error" filter made a 500 (1 run in about 25, loaded)
+                empty = client.post("/learn", content=b"", headers=JSON)
+                assert empty.status_code == 422, empty.text
             holder = engine.connect()
             tx = holder.begin()
             for world in WORLDS:  # whichever world the experience is in
