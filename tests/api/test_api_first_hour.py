@@ -40,15 +40,8 @@ def test_a_key_reused_with_another_body_says_what_to_do(client: TestClient, bodi
     assert field.json()["detail"] == f"the idempotency_key field 'r1-2' {REUSED_KEY_ADVICE}"
 
 
-@pytest.mark.parametrize(("path", "shape"), BODY_SHAPES)
-@pytest.mark.parametrize("content_type", [None, "application/json"])
-def test_a_request_without_a_body_says_the_body_is_empty(
-    client: TestClient, path: str, shape: str, content_type: str | None
-) -> None:
-    """``curl -X POST …/learn`` without ``-d`` got pydantic's "Field required" at ``["body"]``,
-    which named neither the body nor what it must be (``5`` or ``null`` got the shape)."""
-    headers = {"content-type": content_type} if content_type else {}
-    r = client.post(path, headers=headers)
+def assert_empty_body(r: Any, shape: str) -> None:
+    """The 422 of a body that holds no JSON value: the empty body's message, as one error."""
     assert r.status_code == 422, r.text
     assert r.json()["detail"] == [
         {
@@ -58,6 +51,18 @@ def test_a_request_without_a_body_says_the_body_is_empty(
             "input": None,
         }
     ]
+
+
+@pytest.mark.parametrize(("path", "shape"), BODY_SHAPES)
+@pytest.mark.parametrize("content_type", [None, "application/json"])
+def test_a_request_without_a_body_says_the_body_is_empty(
+    client: TestClient, path: str, shape: str, content_type: str | None
+) -> None:
+    """``curl -X POST …/learn`` without ``-d`` got pydantic's "Field required" at ``["body"]``,
+    which named neither the body nor what it must be (``5`` or ``null`` got the shape)."""
+    headers = {"content-type": content_type} if content_type else {}
+    r = client.post(path, headers=headers)
+    assert_empty_body(r, shape)
 
 
 def test_body_shapes_lists_every_route_with_a_body(client: TestClient) -> None:
@@ -79,15 +84,7 @@ def test_a_body_of_only_whitespace_says_the_body_is_empty(
     """``"  "`` sent as JSON was ``json_invalid`` "JSON decode error" at ``["body", 2]``: it
     holds no JSON value, as an empty body holds none, and gets the empty body's message."""
     r = client.post(path, content=blank, headers={"content-type": "application/json"})
-    assert r.status_code == 422, r.text
-    assert r.json()["detail"] == [
-        {
-            "loc": ["body"],
-            "msg": f"the body is empty: it must be {shape}",
-            "type": "missing",
-            "input": None,
-        }
-    ]
+    assert_empty_body(r, shape)
 
 
 @pytest.mark.parametrize(("path", "shape"), BODY_SHAPES)
@@ -99,15 +96,7 @@ def test_a_byte_order_mark_and_whitespace_says_the_body_is_empty(
     ``b"\\xef\\xbb\\xbf "`` holds no JSON value either; it was "JSON decode error" at
     ``["body", 1]``."""
     r = client.post(path, content=blank, headers={"content-type": "application/json"})
-    assert r.status_code == 422, r.text
-    assert r.json()["detail"] == [
-        {
-            "loc": ["body"],
-            "msg": f"the body is empty: it must be {shape}",
-            "type": "missing",
-            "input": None,
-        }
-    ]
+    assert_empty_body(r, shape)
 
 
 @pytest.mark.parametrize(
